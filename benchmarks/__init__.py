@@ -1,0 +1,1 @@
+"""Closed-loop harness, scores, results store and command line of the benchmark suite."""

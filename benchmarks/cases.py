@@ -1,0 +1,131 @@
+"""One benchmark case end to end: scenario -> problem -> solver -> closed loop -> scores.
+
+:func:`run_case` is the single entry point used by the ``run`` command and by the suite;
+what crosses it is plain data (a :class:`CaseConfig` in, a summary dict and a per-step
+table out).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.closed_loop import RunLog, run_closed_loop
+from benchmarks.scores import path_distance, score_run
+from formulations.errors import ConfigError
+from formulations.problem import Problem, build_problem
+from formulations.scenario import load_scenario
+from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
+from solvers.registry import check_solver_name, make_solver
+
+WeightKind = Literal["fixed", "logistic"]
+
+STEP_COLUMNS = [
+    "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
+    "path_error", "solve_time_s", "iterations", "status",
+]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class CaseConfig:
+    """Identity of one closed-loop run.
+
+    ``alpha`` is used by the ``fixed`` policy, ``beta`` by ``logistic``; ``steps`` None
+    means the scenario's own duration.
+    """
+
+    solver: str
+    weights: WeightKind = "logistic"
+    alpha: float = 0.5
+    beta: float = 1.0
+    scenario: str = "paper"
+    steps: int | None = None
+    solver_options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_solver_name(self.solver)
+        if self.weights not in ("fixed", "logistic"):
+            raise ConfigError(f"weights: expected fixed or logistic, got {self.weights!r}")
+        self.policy()  # validates alpha or beta
+        load_scenario(self.scenario)  # validates the name or the file
+        if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
+            raise ConfigError(f"steps: must be an integer >= 1, got {self.steps!r}")
+
+    def policy(self) -> WeightPolicy:
+        """The weight policy this case names."""
+        if self.weights == "fixed":
+            return FixedWeight(self.alpha)
+        return LogisticWeight(self.beta)
+
+    def label(self) -> str:
+        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper``."""
+        w = (
+            f"fixed(alpha={self.alpha:g})"
+            if self.weights == "fixed"
+            else f"logistic(beta={self.beta:g})"
+        )
+        return f"{self.solver}/{w}/{self.scenario}"
+
+
+def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
+    """Per sampling instant: plant state, applied input (empty on the last row), log columns."""
+    n = log.states.shape[0]
+    pad = n - log.inputs.shape[0]
+
+    def col(values: np.ndarray, fill: float = math.nan) -> np.ndarray:
+        values = np.asarray(values, dtype=float)
+        return np.concatenate([values, np.full(max(pad, 0), fill)])[:n]
+
+    error, _ = path_distance(problem.scenario.path, log.states[:, :2])
+    data: dict[str, Any] = {"t": log.t}
+    for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
+        data[name] = log.states[:, i]
+    for i, name in enumerate(["Fu", "Fv", "Fr", "vs"]):
+        data[name] = col(log.inputs[:, i])
+    data["alpha"] = col(log.alpha)
+    data["path_error"] = error
+    data["solve_time_s"] = col(log.solve_time_s)
+    data["iterations"] = pd.array(
+        list(log.iterations[:n]) + [None] * max(n - len(log.iterations), 0), dtype="Int64"
+    )
+    data["status"] = (list(log.status) + [""] * n)[:n]
+    return pd.DataFrame(data, columns=STEP_COLUMNS)
+
+
+def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
+    """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError."""
+    scenario = load_scenario(case.scenario)
+    problem = build_problem(scenario)
+    policy = case.policy()
+    tic = time.perf_counter()
+    solver = make_solver(case.solver, problem, **case.solver_options)
+    setup_s = time.perf_counter() - tic
+    log = run_closed_loop(problem, solver, policy, steps=case.steps)
+    scores = score_run(
+        scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
+        scenario.surge_ref, log.solve_time_s, log.iterations, log.status,
+    )  # fmt: skip
+    status = log.run_status if log.run_status != "ok" else ("failures" if log.failures else "ok")
+    summary: dict[str, Any] = {
+        "solver": case.solver,
+        "solver_settings": solver.settings(),
+        "weights": case.weights,
+        "alpha": case.alpha if case.weights == "fixed" else None,
+        "beta": case.beta if case.weights == "logistic" else None,
+        "scenario": scenario.name,
+        "input_penalty": scenario.input_penalty,
+        "steps": int(log.inputs.shape[0]),
+        **scores,
+        "alpha_final": float(log.alpha[-1]) if log.alpha.size else None,
+        "cold_restarts": log.cold_restarts,
+        "setup_s": setup_s,
+        "status": status,
+        "message": log.message,
+        "case": asdict(case),
+    }
+    return summary, steps_table(problem, log), log

@@ -1,0 +1,156 @@
+"""Command line of the suite (DESIGN section 5): ``python -m benchmarks COMMAND ...``.
+
+Every bad input ends in one line ``error: ...`` on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from benchmarks.cases import CaseConfig, run_case
+from benchmarks.io import write_csv, write_json
+from formulations.errors import ConfigError
+from formulations.problem import build_problem
+from formulations.scenario import NX, load_scenario
+from formulations.weights import FixedWeight
+from solvers.registry import REGISTRY, make_solver
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message instead of usage + message."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"error: {message}\n")
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m benchmarks", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="one closed-loop run -> summary.json, steps.csv")
+    run.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
+    run.add_argument("--weights", required=True, choices=["fixed", "logistic"])
+    run.add_argument("--alpha", type=_finite_float, default=0.5, help="fixed weight on J1")
+    run.add_argument("--beta", type=_finite_float, default=1.0, help="logistic slope")
+    run.add_argument("--scenario", default="paper", help="paper, paper-ff or FILE.toml")
+    run.add_argument("--steps", type=_positive_int, default=None, help="sampling periods")
+    run.add_argument("--out", required=True, type=Path)
+
+    solve = sub.add_parser("solve", help="open-loop solves from given states -> OUT.json")
+    solve.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
+    solve.add_argument("--alpha", type=_finite_float, required=True)
+    solve.add_argument("--scenario", default="paper")
+    solve.add_argument("--states", required=True, type=Path, help="JSON {'states': [[7], ...]}")
+    solve.add_argument("--out", required=True, type=Path)
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    case = CaseConfig(solver=args.solver, weights=args.weights, alpha=args.alpha,
+                      beta=args.beta, scenario=args.scenario, steps=args.steps)  # fmt: skip
+    print(f"running {case.label()} ...", file=sys.stderr)
+    summary, steps, _ = run_case(case)
+    write_json(args.out / "summary.json", summary)
+    write_csv(args.out / "steps.csv", steps)
+    conv = summary["convergence_time_s"]
+    print(
+        f"{case.label()}: status {summary['status']}, convergence "
+        f"{'never' if conv is None else f'{conv:.1f} s'}, "
+        f"mean surge {summary['speed_mean']:.3f} m/s, "
+        f"median solve {summary['solve_median_ms']:.2f} ms -> {args.out}",
+        file=sys.stderr,
+    )
+    return 0 if summary["status"] in ("ok", "failures") else 1
+
+
+def _read_states(path: Path) -> list[np.ndarray]:
+    if not path.is_file():
+        raise ConfigError(f"states: file not found: {path}")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"states: {path} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("states"), list) or not doc["states"]:
+        raise ConfigError(f'states: {path} must hold {{"states": [[x, y, psi, u, v, r, s], ...]}}')
+    out = []
+    for i, row in enumerate(doc["states"]):
+        if not isinstance(row, list) or len(row) != NX:
+            raise ConfigError(f"states[{i}]: expected a list of {NX} numbers, got {row!r}")
+        if any(not isinstance(v, (int, float)) or isinstance(v, bool) for v in row):
+            raise ConfigError(f"states[{i}]: expected numbers, got {row!r}")
+        arr = np.array(row, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f"states[{i}]: must be finite, got {row!r}")
+        out.append(arr)
+    return out
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    FixedWeight(args.alpha)  # validates alpha in (0, 1)
+    states = _read_states(args.states)
+    problem = build_problem(load_scenario(args.scenario))
+    solver = make_solver(args.solver, problem)
+    solutions: list[dict[str, Any]] = []
+    for xi in states:
+        xi = problem.wrap_heading(xi)
+        solver.reset()
+        tic = time.perf_counter()
+        result = solver.solve(xi, args.alpha, None)
+        elapsed = time.perf_counter() - tic
+        cost, j1, j2 = problem.evaluate(xi, result.x, args.alpha)
+        solutions.append({
+            "w": result.x.tolist(), "cost": cost, "J1": j1, "J2": j2,
+            "status": result.status.value, "iterations": result.nit, "solve_time_s": elapsed,
+        })  # fmt: skip
+    write_json(args.out, {"solver": args.solver, "alpha": args.alpha, "scenario": args.scenario,
+                          "solutions": solutions})  # fmt: skip
+    bad = sum(s["status"] != "success" for s in solutions)
+    print(f"{len(solutions)} solves, {bad} not successful -> {args.out}", file=sys.stderr)
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "solve": _cmd_solve}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the command; bad input -> one line on stderr, exit 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,147 @@
+"""The one closed-loop runner: weight policy, timed solve, plant step, per-step log.
+
+At each sampling instant k (t = k dt): measure the plant state, re-wrap its heading
+(DESIGN section 1), evaluate the weight policy once, solve (only this call is timed), apply
+the first input for one dt. A failed solve (non-success status, an exception, or non-finite
+inputs) is recorded and the previous solution shifted by one stage (clipped to the bounds)
+is applied instead; after ``max_consecutive_failures`` failures in a row the next solve is
+cold-started. A non-finite plant state stops the run with status ``diverged``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from benchmarks.plant import Plant
+from formulations.problem import Problem
+from formulations.weights import WeightPolicy
+from solvers.base import Solver, SolveResult, Status
+from solvers.warmstart import cold_start, shift
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class RunLog:
+    """Everything measured in one closed-loop run; K applied inputs, K+1 sampled states.
+
+    ``states[k]`` is the plant state at t = k dt (heading unwrapped); ``inputs[k]`` is the
+    input applied on [t_k, t_k + dt). A diverged run ends with the input that produced the
+    first non-finite state, so it has as many inputs as states. Per-step arrays of length K:
+    ``alpha``, ``solve_time_s`` (wall time of the solver call alone), ``iterations``, ``status``,
+    ``predicted_J1``/``predicted_J2`` (objectives of the returned inputs from the measured
+    state), ``fallback`` (True where the shifted previous solution was applied).
+    """
+
+    t: FloatArray
+    states: FloatArray
+    inputs: FloatArray
+    alpha: FloatArray
+    solve_time_s: FloatArray
+    iterations: NDArray[np.int64]
+    status: list[str]
+    predicted_J1: FloatArray
+    predicted_J2: FloatArray
+    fallback: NDArray[np.bool_]
+    run_status: str = "ok"
+    message: str = ""
+    cold_restarts: int = 0
+    info: list[dict[str, float]] = field(default_factory=list)
+
+    @property
+    def failures(self) -> int:
+        return sum(s != Status.SUCCESS.value for s in self.status)
+
+
+def _finite(result: SolveResult) -> bool:
+    return bool(np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.states)))
+
+
+def run_closed_loop(
+    problem: Problem,
+    solver: Solver,
+    policy: WeightPolicy,
+    steps: int | None = None,
+    max_consecutive_failures: int = 3,
+) -> RunLog:
+    """Simulate ``steps`` sampling periods (default: the scenario's T / dt)."""
+    scenario = problem.scenario
+    K = scenario.steps if steps is None else steps
+    plant = Plant(scenario)
+    solver.reset()
+    states = [plant.state.copy()]
+    inputs: list[FloatArray] = []
+    alpha_log, times, iters, status, j1s, j2s, fallback = [], [], [], [], [], [], []
+    info: list[dict[str, float]] = []
+    warm: SolveResult | None = None
+    last_good: SolveResult | None = None
+    consecutive = 0
+    restarts = 0
+    run_status, message = "ok", ""
+    for _ in range(K):
+        xi = problem.wrap_heading(plant.state)
+        alpha = policy.alpha(problem, xi)
+        tic = time.perf_counter()
+        try:
+            result: SolveResult | None = solver.solve(xi, alpha, warm)
+            error = ""
+        except Exception as exc:  # a crashing backend is a recorded failure, not a crash
+            result, error = None, f"{type(exc).__name__}: {exc}"
+        elapsed = time.perf_counter() - tic
+        ok = result is not None and result.status.ok and _finite(result)
+        if ok:
+            assert result is not None
+            applied, consecutive, last_good, warm = result.first_input, 0, result, result
+            step_status = Status.SUCCESS.value
+        else:
+            consecutive += 1
+            step_status = (result.status.value if result is not None and not result.status.ok
+                           else Status.NUMERICAL_ERROR.value if result is not None
+                           else Status.FAILED.value)  # fmt: skip
+            if error and not message:
+                message = error
+            if last_good is not None:
+                fb_states, fb_inputs = shift(problem, last_good, xi)
+            else:
+                fb_states, fb_inputs = cold_start(problem, xi)
+            fb = SolveResult(x=fb_inputs, states=fb_states, fun=float("nan"),
+                             status=Status.FAILED, nit=0, warm=None)  # fmt: skip
+            applied = np.clip(fb.first_input, problem.lb, problem.ub)
+            last_good = fb if last_good is not None else None
+            if consecutive >= max_consecutive_failures:
+                warm, consecutive = None, 0
+                restarts += 1
+            else:
+                warm = result if result is not None and _finite(result) else fb
+        if result is not None and _finite(result):
+            _, j1, j2 = problem.evaluate(xi, result.x, alpha)
+        else:
+            j1 = j2 = float("nan")
+        inputs.append(np.asarray(applied, dtype=float))
+        alpha_log.append(alpha)
+        times.append(elapsed)
+        iters.append(result.nit if result is not None else 0)
+        status.append(step_status)
+        j1s.append(j1)
+        j2s.append(j2)
+        fallback.append(not ok)
+        info.append(dict(result.info) if result is not None else {})
+        new_state = plant.step(applied)
+        if not np.all(np.isfinite(new_state)):
+            run_status, message = "diverged", "non-finite plant state"
+            break
+        states.append(new_state.copy())
+    n_states = len(states)
+    return RunLog(
+        t=np.round(np.arange(n_states) * problem.dt, 10), states=np.array(states),
+        inputs=np.array(inputs).reshape(-1, problem.nu),
+        alpha=np.array(alpha_log), solve_time_s=np.array(times),
+        iterations=np.array(iters, dtype=np.int64), status=status,
+        predicted_J1=np.array(j1s), predicted_J2=np.array(j2s),
+        fallback=np.array(fallback, dtype=bool), run_status=run_status, message=message,
+        cold_restarts=restarts, info=info,
+    )  # fmt: skip

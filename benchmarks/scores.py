@@ -1,0 +1,124 @@
+"""Scores of one closed-loop run (DESIGN section 3), computed from the plant trajectory only.
+
+Nothing here reads the controller's predictions or its path parameter: the path error is
+the distance from the plant's (x, y) to the nearest point of the path curve.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formulations.paths import Path
+
+FloatArray = NDArray[np.float64]
+
+CONVERGENCE_RADIUS_M = 0.05
+"""Path error (m) below which the vehicle counts as converged."""
+
+
+def path_distance(
+    path: Path, xy: FloatArray, grid: int = 64, newton: int = 12
+) -> tuple[FloatArray, FloatArray]:
+    """Distance (m) from each point of ``xy`` (M, 2) to the path, and the nearest s.
+
+    Bracket on a uniform grid of ``grid`` points over the path's per-point search interval,
+    then refine by Newton on ``d/ds |p(s) - q|^2 / 2 = 0``, keeping a step only when it lowers
+    the distance and stays inside the interval.
+    """
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    lo, hi = path.search_interval(xy)
+    frac = np.linspace(0.0, 1.0, grid)
+    s_grid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
+    p = np.asarray(path.geometry(s_grid.reshape(1, -1))[0]).reshape(2, *s_grid.shape)
+    d2 = (p[0] - xy[:, 0:1]) ** 2 + (p[1] - xy[:, 1:2]) ** 2
+    best = np.argmin(d2, axis=1)
+    s = s_grid[np.arange(len(xy)), best]
+    dist2 = d2[np.arange(len(xy)), best]
+    for _ in range(newton):
+        pos, dp, ddp = (np.asarray(a).reshape(2, -1) for a in path.geometry(s.reshape(1, -1)))
+        diff = pos - xy.T
+        grad = np.sum(diff * dp, axis=0)
+        curv = np.sum(dp * dp, axis=0) + np.sum(diff * ddp, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            trial = np.clip(np.where(curv > 0, s - grad / curv, s), lo, hi)
+        tp = np.asarray(path.geometry(trial.reshape(1, -1))[0]).reshape(2, -1)
+        trial_d2 = np.sum((tp - xy.T) ** 2, axis=0)
+        better = trial_d2 < dist2
+        s = np.where(better, trial, s)
+        dist2 = np.where(better, trial_d2, dist2)
+    return np.sqrt(dist2), s
+
+
+def convergence_index(error: FloatArray, radius: float = CONVERGENCE_RADIUS_M) -> int | None:
+    """First sample index after which ``error < radius`` for the rest of the run, or None."""
+    outside = np.flatnonzero(~(error < radius))
+    if outside.size == 0:
+        return 0
+    first = int(outside[-1]) + 1
+    return first if first < error.size else None
+
+
+def input_margins(inputs: FloatArray, lb: FloatArray, ub: FloatArray) -> FloatArray:
+    """Per applied input and channel, ``min(w - lb, ub - w) / (ub - lb)``; < 0 is a violation."""
+    return np.minimum(inputs - lb, ub - inputs) / (ub - lb)
+
+
+def _nan_to_none(value: float) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def score_run(
+    path: Path,
+    t: FloatArray,
+    states: FloatArray,
+    inputs: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    dt: float,
+    surge_ref: float,
+    solve_time_s: FloatArray,
+    iterations: NDArray[np.int64],
+    statuses: list[str],
+) -> dict[str, Any]:
+    """The scores of DESIGN section 3 from the sampled plant trajectory and applied inputs.
+
+    Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined values are None.
+    """
+    error, _ = path_distance(path, states[:, :2])
+    k_conv = convergence_index(error)
+    T = float(t[-1]) if t.size else 0.0
+    scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1]))}
+    if k_conv is None:
+        scores.update(convergence_time_s=None, path_rms_m=None, path_max_m=None)
+    else:
+        tail = error[k_conv:]
+        scores.update(
+            convergence_time_s=float(t[k_conv]),
+            path_rms_m=float(np.sqrt(np.mean(tail**2))),
+            path_max_m=float(np.max(tail)),
+        )
+    late = t >= T / 2.0 - 1e-9
+    surge = states[late, 3]
+    scores["speed_rms"] = _nan_to_none(float(np.sqrt(np.mean((surge - surge_ref) ** 2))))
+    scores["speed_mean"] = _nan_to_none(float(np.mean(surge)))
+    margins = input_margins(inputs, lb, ub)
+    scores["constraint_margin"] = _nan_to_none(float(np.min(margins))) if margins.size else None
+    scores["violations"] = int(np.sum(margins < 0.0))
+    scores["margin_per_input"] = [float(m) for m in np.min(margins, axis=0)] if margins.size else []
+    scores["effort"] = float(np.sum(inputs[:, :3] ** 2) * dt)
+    ms = np.asarray(solve_time_s, dtype=float) * 1e3
+    warm = ms[1:] if ms.size > 1 else ms
+    scores.update(
+        solve_first_ms=float(ms[0]) if ms.size else None,
+        solve_median_ms=float(np.median(warm)) if warm.size else None,
+        solve_p95_ms=float(np.percentile(warm, 95)) if warm.size else None,
+        solve_max_ms=float(np.max(warm)) if warm.size else None,
+        iterations_median=float(np.median(iterations[1:] if iterations.size > 1 else iterations))
+        if iterations.size else None,
+        failures=int(sum(s != "success" for s in statuses)),
+    )  # fmt: skip
+    return scores

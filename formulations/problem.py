@@ -1,0 +1,209 @@
+"""Build the MO-MPC optimal control problem of a scenario as CasADi functions.
+
+This is the single transcription-free statement of the problem (DESIGN section 1). Shapes
+follow CasADi's column convention: a state ``xi`` is (7, 1) ``[x, y, psi, u, v, r, s]``, an
+input ``w`` is (4, 1) ``[F_u, F_v, F_r, v_s]``; horizon sequences are (7, N+1) and (4, N).
+
+Objectives (eq. 15-16, a plain sum over k = 0..N-1 plus the terminal term)::
+
+    J_i = sum_k |r_i,k|^2_{W_i} + |e_i,N|^2_{P_i},   W_i = diag(Q_i, R_i)
+
+with residuals ``r_1,k = [xi_k - xi_p(s_k, v_s,k); w_k - w_ref,1]`` and
+``r_2,k = [xi_k - xi_t(s_r,k, v_sr,k); w_k - w_ref,2]``. Every cost is a weighted sum of
+squared residuals, which the Gauss-Newton solvers exploit through :attr:`Problem.stage_residual`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
+from formulations.scenario import NU, NX, Scenario
+from formulations.vehicle import vehicle_ode
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Compiled problem functions of one scenario; every solver consumes these.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The definition this was built from.
+    nx, nu, N : int
+        State size (7), input size (4), horizon (stages).
+    dt : float
+        Sampling period, s.
+    lb, ub : ndarray (4,)
+        Input bounds.
+    ode : Function ``(xi, w) -> xi_dot``
+        Augmented continuous model (prediction vehicle).
+    step : Function ``(xi, w) -> xi_next``
+        Explicit Euler prediction model ``xi + dt * ode(xi, w)``.
+    speed_reference : Function ``s0 -> (s_r (1, N+1), v_sr (1, N+1))``
+        The speed-assignment reference, restarted from the measured ``s0``.
+    stage_residual : Function ``(xi, w, s_r, v_sr, alpha) -> R (22,)``
+        Weighted residual with ``alpha L_1 + (1 - alpha) L_2 = |R|^2``.
+    terminal_residual : Function ``(xi_N, w_last, s_r, v_sr, alpha) -> R (14,)``
+        Weighted terminal residual with ``alpha E_1 + (1 - alpha) E_2 = |R|^2``.
+    stage_costs : Function ``(xi, w, s_r, v_sr) -> (L_1, L_2)``
+    terminal_costs : Function ``(xi_N, w_last, s_r, v_sr) -> (E_1, E_2)``
+    horizon_costs : Function ``(X (7, N+1), U (4, N), s0) -> (J_1, J_2)``
+        Both objectives of given state and input sequences (multiple-shooting form); the
+        speed reference restarts from ``s0``, the measured path parameter.
+    objectives : Function ``(xi0, U (4, N)) -> (J_1, J_2)``
+        Both objectives on the Euler rollout from ``xi0`` (single-shooting form).
+    eta_error : Function ``xi -> (3,)``
+        ``[x - p_x(s), y - p_y(s), psi - p_psi(s)]``, heading not wrapped.
+    """
+
+    scenario: Scenario
+    nx: int
+    nu: int
+    N: int
+    dt: float
+    lb: FloatArray
+    ub: FloatArray
+    ode: ca.Function
+    step: ca.Function
+    speed_reference: ca.Function
+    stage_residual: ca.Function
+    terminal_residual: ca.Function
+    stage_costs: ca.Function
+    terminal_costs: ca.Function
+    horizon_costs: ca.Function
+    objectives: ca.Function
+    eta_error: ca.Function
+
+    def wrap_heading(self, xi: FloatArray) -> FloatArray:
+        """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]."""
+        out = np.array(xi, dtype=float)
+        delta = float(self.eta_error(out)[2])
+        wrapped = delta - 2.0 * math.pi * math.ceil((delta - math.pi) / (2.0 * math.pi))
+        out[2] += wrapped - delta
+        return out
+
+    def evaluate(
+        self, xi0: FloatArray, inputs: FloatArray, alpha: float
+    ) -> tuple[float, float, float]:
+        """``(alpha J1 + (1 - alpha) J2, J1, J2)`` of ``inputs`` (N, 4) on the Euler rollout."""
+        j1, j2 = self.objectives(np.asarray(xi0, float), np.asarray(inputs, float).T)
+        j1, j2 = float(j1), float(j2)
+        return alpha * j1 + (1.0 - alpha) * j2, j1, j2
+
+    def rollout(self, xi0: FloatArray, inputs: FloatArray) -> FloatArray:
+        """States (N+1, 7) of the Euler model from ``xi0`` under ``inputs`` (N, 4)."""
+        states = np.empty((inputs.shape[0] + 1, self.nx))
+        states[0] = xi0
+        for k, w in enumerate(inputs):
+            states[k + 1] = np.asarray(self.step(states[k], w)).ravel()
+        return states
+
+
+def build_problem(scenario: Scenario) -> Problem:
+    """Build every CasADi function of ``scenario``'s optimal control problem (untimed, ~0.1 s)."""
+    path, veh = scenario.path, scenario.vehicle
+    N, dt = scenario.horizon, scenario.dt
+    W = scenario.weights
+    W1 = ca.DM(list(W.Q1) + list(W.R1))
+    W2 = ca.DM(list(W.Q2) + list(W.R2))
+    P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
+
+    xi = ca.SX.sym("xi", NX)
+    w = ca.SX.sym("w", NU)
+    s_r = ca.SX.sym("s_r")
+    v_sr = ca.SX.sym("v_sr")
+    alpha = ca.SX.sym("alpha")
+
+    xi_dot = ca.vertcat(vehicle_ode(veh, xi[:6], w[:3]), w[3])
+    ode = ca.Function("ode", [xi, w], [xi_dot], ["xi", "w"], ["xi_dot"])
+    step = ca.Function("step", [xi, w], [xi + dt * xi_dot], ["xi", "w"], ["xi_next"])
+
+    # Speed-assignment reference s_r,k+1 = s_r,k + dt v_sr(s_r,k), s_r,0 = s0 (k = 0..N).
+    s0 = ca.SX.sym("s0")
+    sr_seq, vsr_seq = [s0], []
+    for k in range(N + 1):
+        vsr_seq.append(desired_path_speed(path, sr_seq[k], scenario.surge_ref))
+        if k < N:
+            sr_seq.append(sr_seq[k] + dt * vsr_seq[k])
+    speed_reference = ca.Function(
+        "speed_reference",
+        [s0],
+        [ca.horzcat(*sr_seq), ca.horzcat(*vsr_seq)],
+        ["s0"],
+        ["s_r", "v_sr"],
+    )
+
+    def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
+        if scenario.input_penalty == "absolute":
+            return ca.SX.zeros(NU)
+        return ca.vertcat(feedforward_thrust(veh, path, s, sdot), path_speed_ref)
+
+    s_k, vs_k = xi[6], w[3]
+    r1 = ca.vertcat(
+        xi - manifold_state(path, s_k, vs_k),
+        w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, scenario.surge_ref)),
+    )
+    r2 = ca.vertcat(xi - manifold_state(path, s_r, v_sr), w - input_reference(s_r, v_sr, v_sr))
+    e1 = xi - manifold_state(path, s_k, vs_k)  # at stage N, vs_k is the last stage's v_s
+    e2 = xi - manifold_state(path, s_r, v_sr)
+
+    args, names = [xi, w, s_r, v_sr], ["xi", "w", "s_r", "v_sr"]
+    stage_costs = ca.Function(
+        "stage_costs", args, [ca.sumsqr(ca.sqrt(W1) * r1), ca.sumsqr(ca.sqrt(W2) * r2)],
+        names, ["L1", "L2"],
+    )  # fmt: skip
+    terminal_costs = ca.Function(
+        "terminal_costs", args, [ca.sumsqr(ca.sqrt(P1) * e1), ca.sumsqr(ca.sqrt(P2) * e2)],
+        [*names[:1], "w_last", *names[2:]], ["E1", "E2"],
+    )  # fmt: skip
+    stage_residual = ca.Function(
+        "stage_residual", [*args, alpha],
+        [ca.vertcat(ca.sqrt(alpha * W1) * r1, ca.sqrt((1 - alpha) * W2) * r2)],
+        [*names, "alpha"], ["R"],
+    )  # fmt: skip
+    terminal_residual = ca.Function(
+        "terminal_residual", [*args, alpha],
+        [ca.vertcat(ca.sqrt(alpha * P1) * e1, ca.sqrt((1 - alpha) * P2) * e2)],
+        ["xi", "w_last", "s_r", "v_sr", "alpha"], ["R"],
+    )  # fmt: skip
+
+    X = ca.SX.sym("X", NX, N + 1)
+    U = ca.SX.sym("U", NU, N)
+    s0_seq = ca.SX.sym("s0")
+    sr, vsr = speed_reference(s0_seq)
+    J1, J2 = ca.SX(0), ca.SX(0)
+    for k in range(N):
+        l1, l2 = stage_costs(X[:, k], U[:, k], sr[k], vsr[k])
+        J1, J2 = J1 + l1, J2 + l2
+    e1_N, e2_N = terminal_costs(X[:, N], U[:, N - 1], sr[N], vsr[N])
+    horizon_costs = ca.Function(
+        "horizon_costs", [X, U, s0_seq], [J1 + e1_N, J2 + e2_N], ["X", "U", "s0"], ["J1", "J2"]
+    )
+    xi0 = ca.SX.sym("xi0", NX)
+    states = [xi0]
+    for k in range(N):
+        states.append(step(states[k], U[:, k]))
+    objectives = ca.Function(
+        "objectives", [xi0, U], list(horizon_costs(ca.horzcat(*states), U, xi0[6])),
+        ["xi0", "U"], ["J1", "J2"],
+    )  # fmt: skip
+
+    ref0 = manifold_state(path, xi[6], ca.SX(0.0))
+    eta_error = ca.Function("eta_error", [xi], [xi[:3] - ref0[:3]], ["xi"], ["e"])
+
+    return Problem(
+        scenario=scenario, nx=NX, nu=NU, N=N, dt=dt,
+        lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper),
+        ode=ode, step=step, speed_reference=speed_reference,
+        stage_residual=stage_residual, terminal_residual=terminal_residual,
+        stage_costs=stage_costs, terminal_costs=terminal_costs,
+        horizon_costs=horizon_costs, objectives=objectives, eta_error=eta_error,
+    )  # fmt: skip

@@ -1,0 +1,256 @@
+"""Scenarios: the named ``paper`` and ``paper-ff`` set-ups and TOML scenario files.
+
+A scenario is everything that defines one closed-loop experiment apart from the solver and
+the weight policy: path, vehicle (prediction model and plant), horizon, weights, bounds,
+input penalty, initial state and duration. Files are validated on load; any problem raises
+:class:`~formulations.errors.ConfigError` with one line naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any, Literal, get_args
+
+from formulations.errors import ConfigError
+from formulations.paths import Path, Sinusoid, make_path
+from formulations.vehicle import VehicleParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+InputPenalty = Literal["absolute", "deviation"]
+"""``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
+
+NX = 7
+NU = 4
+
+
+def _vector(name: str, value: Any, size: int) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name}: expected a list of {size} numbers, got {value!r}")
+    if len(value) != size:
+        raise ConfigError(f"{name}: expected {size} entries, got {len(value)}")
+    out = []
+    for i, item in enumerate(value):
+        if not isinstance(item, (int, float)) or isinstance(item, bool):
+            raise ConfigError(f"{name}[{i}]: expected a number, got {item!r}")
+        if not math.isfinite(item):
+            raise ConfigError(f"{name}[{i}]: must be finite, got {item!r}")
+        out.append(float(item))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Diagonals of the paper's weighting matrices (IV-B).
+
+    Q1, Q2, P1, P2 weight the 7 augmented-state errors ``[x, y, psi, u, v, r, s]``;
+    R1, R2 weight the 4 inputs ``[F_u, F_v, F_r, v_s]``.
+    """
+
+    Q1: tuple[float, ...] = (1e5, 1e5, 1e2, 0.1, 0.1, 0.1, 0.1)
+    Q2: tuple[float, ...] = (1.0, 1.0, 1.0, 1e3, 0.1, 0.1, 0.1)
+    P1: tuple[float, ...] = (100.0, 100.0, 10.0, 1e-3, 1e-3, 1e-3, 1e-3)
+    P2: tuple[float, ...] = (0.1, 0.1, 0.1, 100.0, 1e-3, 1e-3, 1e-3)
+    R1: tuple[float, ...] = (1e-3, 1e-3, 1e-3, 1e-3)
+    R2: tuple[float, ...] = (1e-3, 1e-3, 1e-3, 1e-3)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            size = NU if f.name.startswith("R") else NX
+            values = _vector(f"weights.{f.name}", list(getattr(self, f.name)), size)
+            for i, v in enumerate(values):
+                if v < 0.0:
+                    raise ConfigError(f"weights.{f.name}[{i}]: must be >= 0, got {v!r}")
+            object.__setattr__(self, f.name, values)
+
+
+@dataclass(frozen=True)
+class InputBounds:
+    """Box on ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]``; strictly lower < upper."""
+
+    lower: tuple[float, ...] = (-2000.0, -2000.0, -900.0, 0.0)
+    upper: tuple[float, ...] = (2000.0, 2000.0, 900.0, 2.0)
+
+    def __post_init__(self) -> None:
+        lower = _vector("bounds.lower", list(self.lower), NU)
+        upper = _vector("bounds.upper", list(self.upper), NU)
+        for i, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
+            if not lo < hi:
+                raise ConfigError(f"bounds: lower[{i}] = {lo!r} must be below upper[{i}] = {hi!r}")
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment set-up (DESIGN section 1).
+
+    Attributes
+    ----------
+    name : str
+        Identifier used in results.
+    path : Path
+        The geometric path.
+    vehicle : VehicleParams
+        Coefficients of the prediction model.
+    plant_vehicle : VehicleParams
+        Coefficients of the simulated truth (equal to ``vehicle`` unless mismatch is studied).
+    input_penalty : {"absolute", "deviation"}
+        Input reference in the cost.
+    dt : float
+        Sampling period, s.
+    horizon : int
+        Prediction horizon N, stages.
+    duration_s : float
+        Simulated time T, s.
+    surge_ref : float
+        Desired surge u_r, m/s.
+    initial_state : tuple of 7 floats
+        ``[x, y, psi, u, v, r, s]`` at t = 0.
+    plant_substeps : int
+        RK4 substeps of the plant per sampling period.
+    """
+
+    name: str = "paper"
+    path: Path = field(default_factory=Sinusoid)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    plant_vehicle: VehicleParams = field(default_factory=VehicleParams)
+    input_penalty: InputPenalty = "absolute"
+    dt: float = 0.1
+    horizon: int = 10
+    duration_s: float = 20.0
+    surge_ref: float = 1.0
+    initial_state: tuple[float, ...] = (0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    weights: CostWeights = field(default_factory=CostWeights)
+    bounds: InputBounds = field(default_factory=InputBounds)
+    plant_substeps: int = 10
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"name: expected a non-empty string, got {self.name!r}")
+        if self.input_penalty not in get_args(InputPenalty):
+            choices = ", ".join(get_args(InputPenalty))
+            raise ConfigError(
+                f"input_penalty: expected one of {choices}, got {self.input_penalty!r}"
+            )
+        for key in ("dt", "duration_s", "surge_ref"):
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ConfigError(f"{key}: expected a number, got {value!r}")
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{key}: must be a positive finite number, got {value!r}")
+        for key in ("horizon", "plant_substeps"):
+            value = getattr(self, key)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{key}: must be an integer >= 1, got {value!r}")
+        state = _vector("initial_state", list(self.initial_state), NX)
+        object.__setattr__(self, "initial_state", state)
+        if self.steps < 1:
+            raise ConfigError(f"duration_s: shorter than one sampling period dt = {self.dt!r}")
+
+    @property
+    def steps(self) -> int:
+        """Number of sampling instants with an applied input, round(T / dt)."""
+        return round(self.duration_s / self.dt)
+
+
+def _paper() -> Scenario:
+    return Scenario()
+
+
+def _paper_ff() -> Scenario:
+    return Scenario(name="paper-ff", input_penalty="deviation")
+
+
+NAMED_SCENARIOS = {"paper": _paper, "paper-ff": _paper_ff}
+
+_TOP_KEYS = {
+    "name", "base", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
+    "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "weights", "bounds",
+}  # fmt: skip
+
+
+def _table(doc: Mapping[str, Any], key: str) -> dict[str, Any]:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key}: expected a table, got {value!r}")
+    return dict(value)
+
+
+def _vehicle(base: VehicleParams, table: dict[str, Any], key: str) -> VehicleParams:
+    known = {f.name for f in dataclasses.fields(VehicleParams)}
+    for name in table:
+        if name not in known:
+            raise ConfigError(f"{key}.{name}: unknown key (known: {', '.join(sorted(known))})")
+    return dataclasses.replace(base, **table)
+
+
+def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> Scenario:
+    """Build a validated :class:`Scenario` from a parsed TOML document.
+
+    ``base`` names the scenario whose values are the defaults (``paper`` if absent); every
+    other key overrides one field. Unknown keys are rejected.
+    """
+    for key in doc:
+        if key not in _TOP_KEYS:
+            raise ConfigError(
+                f"{key}: unknown key in {source} (known: {', '.join(sorted(_TOP_KEYS))})"
+            )
+    base_name = doc.get("base", "paper")
+    if base_name not in NAMED_SCENARIOS:
+        raise ConfigError(
+            f"base: unknown scenario {base_name!r} (known: {', '.join(NAMED_SCENARIOS)})"
+        )
+    base = NAMED_SCENARIOS[base_name]()
+    changes: dict[str, Any] = {}
+    for key in ("name", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
+                "plant_substeps"):  # fmt: skip
+        if key in doc:
+            changes[key] = doc[key]
+    if "initial_state" in doc:
+        changes["initial_state"] = _vector("initial_state", doc["initial_state"], NX)
+    if "path" in doc:
+        changes["path"] = make_path(_table(doc, "path"))
+    vehicle = _vehicle(base.vehicle, _table(doc, "vehicle"), "vehicle")
+    changes["vehicle"] = vehicle
+    # The plant follows the model unless it is given on its own.
+    plant_base = vehicle if "plant_vehicle" not in doc else base.plant_vehicle
+    changes["plant_vehicle"] = _vehicle(plant_base, _table(doc, "plant_vehicle"), "plant_vehicle")
+    weights = _table(doc, "weights")
+    for name in weights:
+        if name not in {f.name for f in dataclasses.fields(CostWeights)}:
+            raise ConfigError(f"weights.{name}: unknown key (known: Q1, Q2, P1, P2, R1, R2)")
+    changes["weights"] = dataclasses.replace(base.weights, **weights)
+    bounds = _table(doc, "bounds")
+    for name in bounds:
+        if name not in ("lower", "upper"):
+            raise ConfigError(f"bounds.{name}: unknown key (known: lower, upper)")
+    changes["bounds"] = dataclasses.replace(base.bounds, **bounds)
+    return dataclasses.replace(base, **changes)
+
+
+def load_scenario(spec: str) -> Scenario:
+    """A named scenario (``paper``, ``paper-ff``) or the path of a TOML scenario file."""
+    if spec in NAMED_SCENARIOS:
+        return NAMED_SCENARIOS[spec]()
+    file = FsPath(spec)
+    if file.suffix != ".toml":
+        known = ", ".join(NAMED_SCENARIOS)
+        raise ConfigError(f"scenario: unknown name {spec!r} (known: {known}, or a .toml file)")
+    if not file.is_file():
+        raise ConfigError(f"scenario: file not found: {spec}")
+    try:
+        doc = tomllib.loads(file.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"scenario: {spec} is not valid TOML: {first}") from None
+    doc.setdefault("name", file.stem)
+    return scenario_from_mapping(doc, source=spec)

@@ -1,0 +1,107 @@
+"""Falcon 3-DOF vehicle: parameters and the continuous horizontal-plane dynamics.
+
+Conventions: state ``x = [x, y, psi, u, v, r]`` (m, m, rad, m/s, m/s, rad/s), thrust
+``tau = [F_u, F_v, F_r]`` (N, N, N m). Model (paper eq. 1-3, equation 2 restored in
+DESIGN.md section 1)::
+
+    M_x u' - M_y v r + X_u u + D_u u|u| = F_u
+    M_y v' + M_x u r + Y_v v + D_v v|v| = F_v
+    M_psi r' - (M_x - M_y) u v + N_r r + D_r r|r| = F_r
+
+The functions accept CasADi symbols or numbers, so the same lines serve the prediction model,
+the plant and the feed-forward thrust.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import casadi as ca
+
+from formulations.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Identified Saab SeaEye Falcon coefficients (paper IV-B).
+
+    Attributes
+    ----------
+    m : float
+        Mass, kg.
+    I_z : float
+        Yaw moment of inertia, kg m^2.
+    X_udot, Y_vdot, N_rdot : float
+        Added-mass coefficients (kg, kg, kg m^2); negative by convention.
+    X_u, Y_v, N_r : float
+        Linear damping (N s/m, N s/m, N m s/rad).
+    D_u, D_v, D_r : float
+        Quadratic damping (N s^2/m^2, N s^2/m^2, N m s^2/rad^2).
+    """
+
+    m: float = 116.0
+    I_z: float = 13.1
+    X_udot: float = -167.6
+    Y_vdot: float = -477.2
+    N_rdot: float = -15.9
+    X_u: float = 26.9
+    Y_v: float = 35.8
+    N_r: float = 3.5
+    D_u: float = 241.3
+    D_v: float = 503.8
+    D_r: float = 76.9
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ConfigError(f"vehicle.{f.name}: expected a number, got {value!r}")
+            if value != value or abs(value) == float("inf"):
+                raise ConfigError(f"vehicle.{f.name}: must be finite, got {value!r}")
+        for name in ("M_x", "M_y", "M_psi"):
+            if getattr(self, name) <= 0.0:
+                raise ConfigError(f"vehicle: inertia {name} must be positive")
+
+    @property
+    def M_x(self) -> float:
+        """Surge inertia m - X_udot, kg."""
+        return self.m - self.X_udot
+
+    @property
+    def M_y(self) -> float:
+        """Sway inertia m - Y_vdot, kg."""
+        return self.m - self.Y_vdot
+
+    @property
+    def M_psi(self) -> float:
+        """Yaw inertia I_z - N_rdot, kg m^2."""
+        return self.I_z - self.N_rdot
+
+
+def hydrodynamic_load(p: VehicleParams, nu: ca.SX) -> ca.SX:
+    """Coriolis and damping terms ``C(nu) nu + D(nu) nu`` (3,), N and N m, for nu = [u, v, r]."""
+    u, v, r = nu[0], nu[1], nu[2]
+    return ca.vertcat(
+        -p.M_y * v * r + p.X_u * u + p.D_u * u * ca.fabs(u),
+        p.M_x * u * r + p.Y_v * v + p.D_v * v * ca.fabs(v),
+        -(p.M_x - p.M_y) * u * v + p.N_r * r + p.D_r * r * ca.fabs(r),
+    )
+
+
+def inertia(p: VehicleParams) -> ca.DM:
+    """Diagonal of the (diagonal) inertia matrix, [M_x, M_y, M_psi]."""
+    return ca.DM([p.M_x, p.M_y, p.M_psi])
+
+
+def vehicle_ode(p: VehicleParams, x: ca.SX, tau: ca.SX) -> ca.SX:
+    """Time derivative of the 6-state ``x`` under thrust ``tau`` (continuous model, eq. 4)."""
+    psi = x[2]
+    u, v, r = x[3], x[4], x[5]
+    eta_dot = ca.vertcat(u * ca.cos(psi) - v * ca.sin(psi), u * ca.sin(psi) + v * ca.cos(psi), r)
+    nu_dot = (tau - hydrodynamic_load(p, x[3:6])) / inertia(p)
+    return ca.vertcat(eta_dot, nu_dot)
+
+
+def inverse_dynamics(p: VehicleParams, nu: ca.SX, nu_dot: ca.SX) -> ca.SX:
+    """Thrust that produces the body acceleration ``nu_dot`` at velocity ``nu`` (3,)."""
+    return inertia(p) * nu_dot + hydrodynamic_load(p, nu)

@@ -1,0 +1,1 @@
+"""Rendering of study results into Markdown and HTML reports (reads results, never solves)."""

@@ -1,0 +1,154 @@
+"""CasADi/IPOPT: multiple shooting over the Euler prediction model with the exact Hessian.
+
+Method: interior-point NLP solver IPOPT (Wachter and Biegler, Math. Program. 106, 2006) on
+the multiple-shooting transcription (Bock and Plitt, IFAC 1984) of the problem built by
+:func:`formulations.problem.build_problem`. Decision vector, stage-interleaved:
+``z = [xi_0, w_0, xi_1, w_1, ..., w_{N-1}, xi_N]``; parameters ``p = [xi0 (7), alpha]``;
+constraints ``g = [xi_0 - xi0, xi_{k+1} - h_d(xi_k, w_k)] = 0``.
+
+Warm start: the previous primal and dual solution shifted by one stage (IPOPT's
+``warm_start_init_point``). Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from formulations.problem import Problem
+from solvers.base import FloatArray, SolveResult, Status
+from solvers.warmstart import cold_start, shift
+
+_STATUS = {
+    "Solve_Succeeded": Status.SUCCESS,
+    "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_CpuTime_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_WallTime_Exceeded": Status.ITERATION_LIMIT,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Restoration_Failed": Status.NUMERICAL_ERROR,
+    "Error_In_Step_Computation": Status.NUMERICAL_ERROR,
+    "Invalid_Number_Detected": Status.NUMERICAL_ERROR,
+}
+
+
+@dataclass
+class _Duals:
+    lam_x: FloatArray
+    lam_g: FloatArray
+
+
+@dataclass
+class IpoptSolver:
+    """IPOPT on the multiple-shooting NLP.
+
+    Parameters
+    ----------
+    tol : float
+        IPOPT's ``tol`` (scaled NLP error), default 1e-8.
+    max_iter : int
+        Iteration cap per solve.
+    """
+
+    tol: float = 1e-8
+    max_iter: int = 200
+    name: str = "ipopt"
+    _problem: Problem | None = field(default=None, repr=False)
+    _cold: Any = field(default=None, repr=False)
+    _warm: Any = field(default=None, repr=False)
+
+    def settings(self) -> dict[str, Any]:
+        return {"tol": self.tol, "max_iter": self.max_iter, "hessian": "exact",
+                "transcription": "multiple_shooting"}  # fmt: skip
+
+    def setup(self, problem: Problem) -> None:
+        self._problem = problem
+        N, nx, nu = problem.N, problem.nx, problem.nu
+        X = ca.SX.sym("X", nx, N + 1)
+        U = ca.SX.sym("U", nu, N)
+        xi0 = ca.SX.sym("xi0", nx)
+        alpha = ca.SX.sym("alpha")
+        J1, J2 = problem.horizon_costs(X, U, xi0[6])
+        g = [X[:, 0] - xi0] + [X[:, k + 1] - problem.step(X[:, k], U[:, k]) for k in range(N)]
+        z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
+        nlp = {"x": z, "p": ca.vertcat(xi0, alpha), "f": alpha * J1 + (1 - alpha) * J2,
+               "g": ca.vertcat(*g)}  # fmt: skip
+        common: dict[str, Any] = {
+            "expand": True, "print_time": False, "error_on_fail": False,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": self.tol,
+            "ipopt.max_iter": self.max_iter, "ipopt.honor_original_bounds": "yes",
+        }  # fmt: skip
+        warm: dict[str, Any] = {
+            **common,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-9,
+            "ipopt.warm_start_bound_frac": 1e-9,
+            "ipopt.warm_start_slack_bound_frac": 1e-9,
+            "ipopt.warm_start_slack_bound_push": 1e-9,
+            "ipopt.warm_start_mult_bound_push": 1e-9,
+            "ipopt.mu_init": 1e-5,
+        }
+        self._cold = ca.nlpsol("ipopt_cold", "ipopt", nlp, common)
+        self._warm = ca.nlpsol("ipopt_warm", "ipopt", nlp, warm)
+        inf = np.full(nx, np.inf)
+        self._lbz = np.concatenate([np.concatenate([-inf, problem.lb])] * N + [-inf])
+        self._ubz = np.concatenate([np.concatenate([inf, problem.ub])] * N + [inf])
+        self._ng = nx * (N + 1)
+
+    def reset(self) -> None:
+        """Nothing is kept between solves; warm starts come in as arguments."""
+
+    def _pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
+        stages = [np.concatenate([states[k], inputs[k]]) for k in range(inputs.shape[0])]
+        return np.concatenate([*stages, states[-1]])
+
+    def _unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        p = self._problem
+        assert p is not None
+        block = p.nx + p.nu
+        body = z[: p.N * block].reshape(p.N, block)
+        states = np.vstack([body[:, : p.nx], z[p.N * block :][None, :]])
+        return states, body[:, p.nx :].copy()
+
+    def _shift_duals(self, duals: _Duals) -> _Duals:
+        p = self._problem
+        assert p is not None
+        block = p.nx + p.nu
+        lam_x = np.concatenate(
+            [duals.lam_x[block:], duals.lam_x[-block - p.nx : -p.nx], np.zeros(p.nx)]
+        )
+        lam_g = np.concatenate([duals.lam_g[p.nx :], duals.lam_g[-p.nx :]])
+        return _Duals(lam_x[: len(duals.lam_x)], lam_g)
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None
+    ) -> SolveResult:
+        p = self._problem
+        if p is None:
+            raise RuntimeError("IpoptSolver.solve called before setup")
+        xi0 = np.asarray(xi0, dtype=float)
+        args: dict[str, Any] = {"p": np.concatenate([xi0, [alpha]]), "lbx": self._lbz,
+                                "ubx": self._ubz, "lbg": 0.0, "ubg": 0.0}  # fmt: skip
+        if warm_start is None or not isinstance(warm_start.warm, _Duals):
+            states, inputs = cold_start(p, xi0)
+            solver = self._cold
+        else:
+            states, inputs = shift(p, warm_start, xi0)
+            duals = self._shift_duals(warm_start.warm)
+            args["lam_x0"], args["lam_g0"] = duals.lam_x, duals.lam_g
+            solver = self._warm
+        args["x0"] = self._pack(states, inputs)
+        sol = solver(**args)
+        stats = solver.stats()
+        z = np.asarray(sol["x"]).ravel()
+        states, inputs = self._unpack(z)
+        status = _STATUS.get(stats["return_status"], Status.FAILED)
+        if status is Status.SUCCESS and not np.all(np.isfinite(z)):
+            status = Status.NUMERICAL_ERROR
+        return SolveResult(
+            x=inputs, states=states, fun=float(sol["f"]), status=status,
+            nit=int(stats["iter_count"]), message=str(stats["return_status"]),
+            warm=_Duals(np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()),
+        )  # fmt: skip

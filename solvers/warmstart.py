@@ -1,0 +1,42 @@
+"""Initial guesses shared by every solver: the cold start and the one-stage shift."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from formulations.problem import Problem
+from solvers.base import FloatArray, SolveResult
+
+
+def cold_start(problem: Problem, xi0: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Euler rollout of ``w = [0, 0, 0, v_sr(s0)]``: (states (N+1, 7), inputs (N, 4))."""
+    _, vsr = problem.speed_reference(float(xi0[6]))
+    w = np.zeros((problem.N, problem.nu))
+    w[:, 3] = np.clip(float(vsr[0]), problem.lb[3], problem.ub[3])
+    return problem.rollout(np.asarray(xi0, float), w), w
+
+
+def shift(
+    problem: Problem, previous: SolveResult, xi0: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The previous solution advanced by one stage, last input repeated.
+
+    The new last state is the Euler step of the old last state under the repeated input;
+    the first state is replaced by the measurement ``xi0``. Headings are shifted by the
+    multiple of 2 pi that the measurement's re-wrapping introduced.
+    """
+    inputs = np.vstack([previous.x[1:], previous.x[-1:]])
+    last = np.asarray(problem.step(previous.states[-1], previous.x[-1])).ravel()
+    states = np.vstack([previous.states[1:], last[None, :]])
+    turn = 2.0 * math.pi * round((float(xi0[2]) - states[0, 2]) / (2.0 * math.pi))
+    states[:, 2] += turn
+    states[0] = xi0
+    return states, inputs
+
+
+def strictly_inside(problem: Problem, inputs: FloatArray, fraction: float = 1e-3) -> FloatArray:
+    """Inputs moved into the bounds by at least ``fraction`` of each input's range."""
+    margin = fraction * (problem.ub - problem.lb)
+    return np.clip(inputs, problem.lb + margin, problem.ub - margin)

@@ -1,0 +1,40 @@
+"""Shared fixtures: built problems and set-up solvers (session scope: build once)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formulations.problem import Problem, build_problem
+from formulations.scenario import load_scenario
+from solvers.base import Solver
+from solvers.registry import make_solver
+
+
+@pytest.fixture(scope="session")
+def paper() -> Problem:
+    return build_problem(load_scenario("paper"))
+
+
+@pytest.fixture(scope="session")
+def paper_ff() -> Problem:
+    return build_problem(load_scenario("paper-ff"))
+
+
+@pytest.fixture(scope="session")
+def ipopt(paper: Problem) -> Solver:
+    return make_solver("ipopt", paper)
+
+
+def seeded_states(n: int, seed: int = 20261213) -> list[np.ndarray]:
+    """``n`` reproducible augmented states near the sinusoid (offsets ~0.3 m, 0.3 rad)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        s = rng.uniform(0.0, 6.0)
+        out.append(np.array([
+            s + rng.normal(0, 0.3), np.sin(s) + rng.normal(0, 0.3),
+            np.arctan2(np.cos(s), 1.0) + rng.normal(0, 0.3),
+            rng.uniform(0.2, 1.0), rng.normal(0, 0.1), rng.normal(0, 0.1), s,
+        ]))  # fmt: skip
+    return out

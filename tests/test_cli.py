@@ -1,0 +1,90 @@
+"""The command line: files of DESIGN section 5 and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks.cases import STEP_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+SUMMARY_KEYS = {
+    "solver", "weights", "alpha", "beta", "scenario", "steps", "convergence_time_s",
+    "path_rms_m", "path_max_m", "speed_rms", "speed_mean", "constraint_margin", "violations",
+    "effort", "solve_median_ms", "solve_p95_ms", "solve_max_ms", "solve_first_ms",
+    "iterations_median", "failures", "status",
+}  # fmt: skip
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+@pytest.mark.parametrize("scenario", ["paper", "paper-ff"])
+def test_run_writes_summary_and_steps(tmp_path: Path, scenario: str) -> None:
+    out = tmp_path / scenario
+    proc = cli("run", "--solver", "ipopt", "--weights", "logistic", "--beta", "1",
+               "--scenario", scenario, "--steps", "30", "--out", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) >= SUMMARY_KEYS
+    assert summary["steps"] == 30 and summary["scenario"] == scenario
+    steps = pd.read_csv(out / "steps.csv")
+    assert list(steps.columns) == STEP_COLUMNS
+    assert len(steps) == 31
+    assert steps.t.iloc[-1] == pytest.approx(3.0)
+
+
+def test_solve_writes_one_solution_per_state(tmp_path: Path) -> None:
+    states = tmp_path / "in.json"
+    states.write_text(json.dumps({"states": [[0.5, 0, 0, 0, 0, 0, 0], [1, 1, 0.5, 0.8, 0, 0, 1]]}))
+    out = tmp_path / "out.json"
+    proc = cli("solve", "--solver", "ipopt", "--alpha", "0.5", "--states", str(states),
+               "--out", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    sols = json.loads(out.read_text())["solutions"]
+    assert len(sols) == 2
+    for sol in sols:
+        assert len(sol["w"]) == 10 and all(len(w) == 4 for w in sol["w"])
+        assert sol["status"] == "success"
+        assert sol["cost"] == pytest.approx(0.5 * sol["J1"] + 0.5 * sol["J2"])
+
+
+BAD = [
+    (("run", "--solver", "ipopx", "--weights", "logistic", "--out", "x"),
+     "error: solver: unknown solver 'ipopx'"),
+    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "1.5", "--out", "x"),
+     "error: alpha: must be in (0, 1), got 1.5"),
+    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "0", "--out", "x"),
+     "error: alpha: must be in (0, 1), got 0.0"),
+    (("run", "--solver", "ipopt", "--weights", "logistic", "--beta", "-1", "--out", "x"),
+     "error: beta: must be a positive finite number, got -1.0"),
+    (("run", "--solver", "ipopt", "--weights", "logistic", "--scenario", "missing.toml",
+      "--out", "x"), "error: scenario: file not found: missing.toml"),
+    (("run", "--solver", "ipopt", "--weights", "logistic", "--scenario", "papr", "--out", "x"),
+     "error: scenario: unknown name 'papr'"),
+    (("run", "--solver", "ipopt", "--weights", "both", "--out", "x"),
+     "error: argument --weights: invalid choice: 'both'"),
+    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "nan", "--out", "x"),
+     "error: argument --alpha: expected a finite number, got 'nan'"),
+    (("run", "--solver", "ipopt", "--weights", "fixed", "--steps", "0", "--out", "x"),
+     "error: argument --steps: expected an integer >= 1, got '0'"),
+    (("solve", "--solver", "ipopt", "--alpha", "0.5", "--states", "missing.json", "--out", "x"),
+     "error: states: file not found: missing.json"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("args", "message"), BAD)
+def test_bad_input_is_one_line_and_exit_2(args: tuple[str, ...], message: str) -> None:
+    proc = cli(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(message), lines[0]
+    assert "Traceback" not in proc.stderr

@@ -1,0 +1,76 @@
+"""The scorer: nearest-point distance, convergence instant, input margins."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from benchmarks.scores import convergence_index, input_margins, path_distance, score_run
+from formulations.paths import Sinusoid
+
+
+@pytest.mark.parametrize("offset", [-0.5, -0.1, 0.0, 0.02, 0.3, 0.5])
+def test_distance_of_points_offset_along_the_normal(offset: float) -> None:
+    path = Sinusoid()
+    s = np.linspace(0.5, 12.0, 40)
+    p, dp, _ = (np.asarray(a) for a in path.geometry(s.reshape(1, -1)))
+    normal = np.vstack([-dp[1], dp[0]]) / np.linalg.norm(dp, axis=0)
+    q = (p + offset * normal).T
+    dist, s_near = path_distance(path, q)
+    # the radius of curvature of sin is >= 1 m, so |offset| <= 0.5 m keeps s the nearest point
+    assert np.allclose(dist, abs(offset), atol=1e-9)
+    if offset != 0.0:
+        assert np.allclose(s_near, s, atol=1e-7)
+
+
+def test_distance_never_exceeds_any_sampled_point() -> None:
+    path = Sinusoid()
+    rng = np.random.default_rng(1)
+    q = np.column_stack([rng.uniform(-1, 15, 200), rng.uniform(-3, 3, 200)])
+    dist, _ = path_distance(path, q)
+    s = np.linspace(0.0, 20.0, 20001)
+    pts = np.asarray(path.geometry(ca.DM(s).T)[0])
+    brute = np.min(np.hypot(pts[0][None, :] - q[:, :1], pts[1][None, :] - q[:, 1:2]), axis=1)
+    assert np.all(dist <= brute + 1e-12)
+    # a 1 mm grid is off by up to (0.5 mm)^2 / (2 d), about 1e-5 m at d = 1 cm
+    assert np.allclose(dist, brute, atol=1e-4)
+
+
+def test_convergence_index() -> None:
+    e = np.array([0.4, 0.2, 0.04, 0.06, 0.03, 0.01, 0.0])
+    assert convergence_index(e) == 4
+    assert convergence_index(np.array([0.01, 0.02])) == 0
+    assert convergence_index(np.array([0.01, 0.07])) is None
+
+
+def test_margins_at_and_beyond_bounds() -> None:
+    lb, ub = np.array([-2.0, 0.0]), np.array([2.0, 2.0])
+    w = np.array([[0.0, 1.0], [2.0, 0.0], [-2.5, 2.2]])
+    m = input_margins(w, lb, ub)
+    assert m[0].tolist() == [0.5, 0.5]
+    assert m[1].tolist() == [0.0, 0.0]
+    assert m[2] == pytest.approx([-0.125, -0.1])
+
+
+def test_score_run_on_a_known_trajectory() -> None:
+    """A trajectory on the path from t = 0.3 s, surge 1 m/s: scores known in closed form."""
+    path = Sinusoid()
+    t = np.round(np.arange(11) * 0.1, 10)
+    s = np.linspace(1.0, 2.0, 11)
+    p = np.asarray(path.geometry(s.reshape(1, -1))[0]).T
+    off = np.array([0.3, 0.2, 0.1] + [0.0] * 8)
+    states = np.zeros((11, 7))
+    states[:, 0], states[:, 1] = p[:, 0], p[:, 1] + off
+    states[:, 3] = 1.0
+    inputs = np.tile([100.0, 0.0, 0.0, 1.0], (10, 1))
+    scores = score_run(path, t, states, inputs, np.array([-2000.0, -2000, -900, 0]),
+                       np.array([2000.0, 2000, 900, 2]), 0.1, 1.0, np.full(10, 1e-3),
+                       np.full(10, 3), ["success"] * 10)  # fmt: skip
+    assert scores["convergence_time_s"] == pytest.approx(0.3)
+    assert scores["path_rms_m"] == pytest.approx(0.0, abs=1e-9)
+    assert scores["speed_rms"] == pytest.approx(0.0, abs=1e-12)
+    assert scores["effort"] == pytest.approx(10 * 100.0**2 * 0.1)
+    assert scores["constraint_margin"] == pytest.approx(1900.0 / 4000.0)
+    assert scores["violations"] == 0
+    assert scores["failures"] == 0
