@@ -123,6 +123,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         **scores,
         "alpha_final": float(log.alpha[-1]) if log.alpha.size else None,
         "cold_restarts": log.cold_restarts,
+        "stalls": int(sum(step.get("stalled", 0.0) for step in log.info)),
         "setup_s": setup_s,
         "status": status,
         "message": log.message,

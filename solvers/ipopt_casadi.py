@@ -20,6 +20,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
+from solvers.pmp_barrier import barrier
 from solvers.warmstart import cold_start, shift
 
 _STATUS = {
@@ -50,18 +51,25 @@ class IpoptSolver:
         IPOPT's ``tol`` (scaled NLP error), default 1e-8.
     max_iter : int
         Iteration cap per solve.
+    barrier_gamma : float or None
+        If set, add the PMP solver's log barrier ``-gamma sum_k b(w_k)`` to the objective:
+        IPOPT then solves exactly the barrier-augmented problem of ``pmp`` (a reference
+        for tests, not a registered variant).
     """
 
     tol: float = 1e-8
     max_iter: int = 200
+    barrier_gamma: float | None = None
     name: str = "ipopt"
     _problem: Problem | None = field(default=None, repr=False)
     _cold: Any = field(default=None, repr=False)
     _warm: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
-        return {"tol": self.tol, "max_iter": self.max_iter, "hessian": "exact",
-                "transcription": "multiple_shooting"}  # fmt: skip
+        return {
+            "tol": self.tol, "max_iter": self.max_iter, "hessian": "exact",
+            "transcription": "multiple_shooting", "barrier_gamma": self.barrier_gamma,
+        }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
         self._problem = problem
@@ -73,13 +81,19 @@ class IpoptSolver:
         J1, J2 = problem.horizon_costs(X, U, xi0[6])
         g = [X[:, 0] - xi0] + [X[:, k + 1] - problem.step(X[:, k], U[:, k]) for k in range(N)]
         z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
-        nlp = {"x": z, "p": ca.vertcat(xi0, alpha), "f": alpha * J1 + (1 - alpha) * J2,
-               "g": ca.vertcat(*g)}  # fmt: skip
         common: dict[str, Any] = {
             "expand": True, "print_time": False, "error_on_fail": False,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": self.tol,
             "ipopt.max_iter": self.max_iter, "ipopt.honor_original_bounds": "yes",
         }  # fmt: skip
+        f = alpha * J1 + (1 - alpha) * J2
+        if self.barrier_gamma is not None:
+            f -= self.barrier_gamma * sum(
+                barrier(U[:, k], problem.lb, problem.ub) for k in range(N)
+            )
+            # IPOPT relaxes bounds by 1e-8 by default; the log barrier is undefined there.
+            common["ipopt.bound_relax_factor"] = 0.0
+        nlp = {"x": z, "p": ca.vertcat(xi0, alpha), "f": f, "g": ca.vertcat(*g)}
         warm: dict[str, Any] = {
             **common,
             "ipopt.warm_start_init_point": "yes",

@@ -40,9 +40,37 @@ def register(spec: SolverSpec) -> None:
     REGISTRY[spec.name] = spec
 
 
+register(
+    SolverSpec(
+        "ipopt",
+        "solvers.ipopt_casadi",
+        "IpoptSolver",
+        ("casadi",),
+        "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
+    )
+)
+register(
+    SolverSpec(
+        "pmp",
+        "solvers.pmp_barrier",
+        "PmpNewtonSolver",
+        ("casadi", "scipy"),
+        "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
+    )
+)
+register(
+    SolverSpec(
+        "pmp-rt",
+        "solvers.pmp_barrier",
+        "PmpNewtonSolver",
+        ("casadi", "scipy"),
+        "barrier PMP, real-time: one Newton step per sampling instant",
+        {"realtime": True, "max_iter": 1, "name": "pmp-rt"},
+    )
+)
 register(SolverSpec(
-    "ipopt", "solvers.ipopt_casadi", "IpoptSolver", ("casadi",),
-    "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
+    "pmp-cgmres", "solvers.pmp_cgmres", "PmpCgmresSolver", ("casadi", "scipy"),
+    "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
 ))  # fmt: skip
 
 

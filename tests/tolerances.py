@@ -15,3 +15,21 @@ CONVERGENCE_DEADLINE_S = 1.5
 ALPHA_FINAL_MAX = 0.55
 FF_SURGE_TOL = 0.02
 ABSOLUTE_SURGE_MAX = 0.9
+# PMP against IPOPT on the same barrier-augmented objective: |dU| / |U| (2-norms). The
+# barrier makes the Newton matrix ill-conditioned (cond ~1e10 in range-scaled inputs), and
+# IPOPT at tol 1e-10 is the limit: measured worst 1.5e-7 over the 40 seeded solves.
+PMP_VS_BARRIER_IPOPT_U_REL = 1e-6
+# Costs count as the same local minimum within this relative difference.
+SAME_MINIMUM_COST_REL = 1e-8
+# Seeded states (of 40 solves) allowed to reach a different local minimum than IPOPT.
+DISTINCT_MINIMA_MAX = 2
+# Barrier bias of the cost against the constrained optimum, per active bound, in gammas
+# (theory: about 1 gamma per active bound, from w - lb = gamma / |dJ/dw|).
+BARRIER_COST_GAMMAS_PER_BOUND = 3.0
+# First input of the barrier solution against the constrained one, fraction of the range.
+BARRIER_FIRST_INPUT_FRAC = 1e-3
+# PMP closed loop against IPOPT's: path RMS relative difference and mean-surge difference.
+CLOSED_LOOP_PATH_RMS_REL = 0.05
+CLOSED_LOOP_SURGE_ABS = 0.005
+# Real-time variants against their converged counterpart: path RMS relative difference.
+REALTIME_PATH_RMS_REL = 0.10

@@ -1,0 +1,63 @@
+"""Compile CasADi functions to C once and load them back (a cache keyed by the C source).
+
+The interpreted CasADi virtual machine evaluates a large SX graph (e.g. the PMP Newton
+system, ~60k instructions at N = 10) about 4x slower than the same graph compiled with
+``gcc -O1``. ``-O2`` and ``-O3`` were measured no faster on this graph and take 6x longer to
+compile. Compiled libraries are cached in ``.cache/compiled/`` at the repository root (or
+``$MOMPC_CACHE``), written atomically so that parallel workers can share them. Without a C
+compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted functions are used and the
+solver records that in its settings.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+CACHE = Path(
+    os.environ.get("MOMPC_CACHE", Path(__file__).resolve().parents[1] / ".cache" / "compiled")
+)
+FLAGS = ("-O1", "-fPIC", "-shared")
+MAX_INSTRUCTIONS = 1_500_000
+"""Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
+
+
+def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
+    """Compiled equivalents of ``functions`` (same names and signatures) and a note.
+
+    The note is ``"gcc -O1"`` when compiled, otherwise the reason they were not.
+    """
+    if os.environ.get("MOMPC_NO_COMPILE") == "1":
+        return functions, "interpreted (MOMPC_NO_COMPILE=1)"
+    size = sum(f.n_instructions() for f in functions)
+    if size > MAX_INSTRUCTIONS:
+        return functions, f"interpreted ({size} instructions > {MAX_INSTRUCTIONS})"
+    compiler = shutil.which(os.environ.get("CC", "gcc"))
+    if compiler is None:
+        return functions, "interpreted (no C compiler)"
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        source = Path(tmp, f"{tag}.c")
+        digest = hashlib.sha256(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
+        library = CACHE / f"{tag}-{digest}.so"
+        if not library.exists():
+            CACHE.mkdir(parents=True, exist_ok=True)
+            partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
+            try:
+                subprocess.run([compiler, *FLAGS, str(source), "-o", str(partial)],
+                               check=True, capture_output=True)  # fmt: skip
+                os.replace(partial, library)
+            except (OSError, subprocess.CalledProcessError) as exc:
+                partial.unlink(missing_ok=True)
+                return functions, f"interpreted (compile failed: {type(exc).__name__})"
+    loaded = [ca.external(f.name(), str(library)) for f in functions]
+    return loaded, "gcc " + FLAGS[0]
