@@ -19,8 +19,8 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
+from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.pmp_barrier import barrier
 from solvers.warmstart import cold_start, shift
 
 _STATUS = {

@@ -17,24 +17,29 @@ inside the bounds, and an Armijo line search on the barrier objective
 
     Phi(U) = alpha J_1 + (1 - alpha) J_2 - gamma sum_k b(w_k).
 
-The forward sweep, the backward costate sweep, F and dF/dU are one compiled CasADi function
-of ``(xi0, U, alpha)``; there is no Python loop over stages at solve time.
+The Newton step comes from one compiled CasADi function of ``(xi0, U, alpha, mu)``, with no
+Python loop over stages at solve time. Two equivalent linear algebras are offered:
+``riccati`` (default; :mod:`solvers.pmp_riccati`, O(N)) and ``dense`` (the 4N x 4N
+Jacobian ``dF/dU`` by AD and a Cholesky solve, O(N^2) to build and O(N^3) to solve; its
+SX graph grows as N^2 and takes minutes to compile beyond N = 20).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 import scipy.linalg.lapack as lapack
 
 from formulations.problem import Problem
+from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.compiled import compile_functions
 from solvers.numeric import BufferedFunction
+from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, strictly_inside
 
 FRACTION_TO_BOUNDARY = 0.995
@@ -47,23 +52,18 @@ ARMIJO = 1e-4
 class BarrierSweep:
     """Compiled functions of the barrier PMP conditions of one problem.
 
-    ``newton(xi0, U (4, N), alpha) -> (F (4N,), dF/dU (4N, 4N), Phi)``,
-    ``residual(xi0, U, alpha) -> F``, ``merit(xi0, U, alpha) -> Phi``,
-    ``states(xi0, U) -> X (7, N+1)``. ``F`` is stage-major: ``F[4k + j] = H_w,k[j]``.
+    ``residual(xi0, U (4, N), alpha) -> F (4N,)`` (stage-major: ``F[4k + j] = H_w,k[j]``),
+    ``merit(xi0, U, alpha) -> Phi``, ``states(xi0, U) -> X (7, N+1)`` and, when built,
+    ``jacobian(xi0, U, alpha) -> (F, dF/dU (4N, 4N), Phi)`` for the dense Newton step.
     """
 
-    newton: ca.Function
     residual: ca.Function
     merit: ca.Function
     states: ca.Function
+    jacobian: ca.Function | None = None
 
 
-def barrier(w: ca.SX, lb: FloatArray, ub: FloatArray) -> ca.SX:
-    """``b(w) = sum_j log(w_j - lb_j) + log(ub_j - w_j)`` (paper's b_1 + b_2)."""
-    return ca.sum1(ca.log(w - ca.DM(lb)) + ca.log(ca.DM(ub) - w))
-
-
-def build_sweep(problem: Problem, gamma: float) -> BarrierSweep:
+def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) -> BarrierSweep:
     """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup)."""
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
@@ -99,13 +99,16 @@ def build_sweep(problem: Problem, gamma: float) -> BarrierSweep:
     Hw[N - 1] = Hw[N - 1] + E_w
     F = ca.vertcat(*Hw)
     args, names = [xi0, U, alpha], ["xi0", "U", "alpha"]
+    jacobian = None
+    if dense_jacobian:
+        jacobian = ca.Function("pmp_dense_jacobian", args,
+                               [F, ca.densify(ca.jacobian(F, ca.vec(U))), phi], names,
+                               ["F", "dF", "phi"], {"cse": True})  # fmt: skip
     return BarrierSweep(
-        newton=ca.Function("pmp_newton", args,
-                           [F, ca.densify(ca.jacobian(F, ca.vec(U))), phi], names,
-                           ["F", "dF", "phi"], {"cse": True}),
         residual=ca.Function("pmp_residual", args, [F], names, ["F"]),
         merit=ca.Function("pmp_merit", args, [phi], names, ["phi"]),
         states=ca.Function("pmp_states", [xi0, U], [ca.horzcat(*X)], ["xi0", "U"], ["X"]),
+        jacobian=jacobian,
     )  # fmt: skip
 
 
@@ -117,25 +120,27 @@ def max_interior_step(U: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArr
     return float(min(1.0, FRACTION_TO_BOUNDARY * np.min(np.minimum(to_ub, to_lb))))
 
 
-def newton_direction(H: FloatArray, F: FloatArray, width: FloatArray) -> tuple[FloatArray, float]:
-    """Descent direction ``d`` from ``(D H D + mu I) D^-1 d = -D F``, D = diag(width).
-
-    The inputs differ in scale by 10^3 (N against 1/s), so the Hessian is regularised in
-    range-scaled variables: mu is the smallest of {0, 1e-10 s, 1e-9 s, ...} (s = max |diag|)
-    for which the Cholesky factorisation exists. Returns (d, mu).
-    """
+def dense_direction(
+    H: FloatArray, F: FloatArray, width: FloatArray, mu: float
+) -> FloatArray | None:
+    """``d`` from ``(D H D + mu I) D^-1 d = -D F`` with D = diag(width), or None if the
+    matrix is not positive definite (Cholesky fails)."""
     Hs = H * width[:, None] * width[None, :]
-    rhs = -F * width
-    scale = max(float(np.max(np.abs(np.diag(Hs)))), 1e-300)
-    mu = 0.0
-    eye = np.eye(Hs.shape[0])
-    for _ in range(16):
-        factor, info = lapack.dpotrf(Hs + mu * eye if mu else Hs, lower=0)
-        if info == 0:
-            d, _ = lapack.dpotrs(factor, rhs)
-            return d * width, mu
-        mu = 1e-10 * scale if mu == 0.0 else mu * 10.0
-    raise np.linalg.LinAlgError("Newton matrix not positive definite after regularisation")
+    if mu:
+        Hs = Hs + mu * np.eye(Hs.shape[0])
+    factor, info = lapack.dpotrf(Hs, lower=0)
+    if info != 0:
+        return None
+    d, _ = lapack.dpotrs(factor, -F * width)
+    return np.asarray(d) * width
+
+
+MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14
+"""Inertia correction in range-scaled units (the scaled Hessian's diagonal is ~1e2-1e10
+here): when the Newton matrix is not positive definite, mu starts at a third of the last
+successful value (or MU_FIRST) and grows by MU_GROWTH until it is (after IPOPT's rule)."""
+
+LinearSolver = Literal["riccati", "dense"]
 
 
 @dataclass
@@ -156,37 +161,48 @@ class PmpNewtonSolver:
         measured before the last step (no extra evaluation is spent after it).
     realtime : bool
         The real-time variant ``pmp-rt``.
+    linear_solver : {"riccati", "dense"}
+        How the Newton system is solved (see the module docstring).
+    compiled : bool
+        Compile the functions to C (see :mod:`solvers.compiled`).
     """
 
     gamma: float = 1e-4
     step_tol: float = 1e-9
     max_iter: int = 50
-    compiled: bool = True
     realtime: bool = False
+    linear_solver: LinearSolver = "riccati"
+    compiled: bool = True
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
-    _sweep: BarrierSweep | None = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted", repr=False)
 
     def settings(self) -> dict[str, Any]:
-        return {"gamma": self.gamma, "step_tol": self.step_tol, "max_iter": self.max_iter,
-                "evaluation": self._evaluation,
-                "realtime": self.realtime, "jacobian": "exact",
-                "fraction_to_boundary": FRACTION_TO_BOUNDARY}  # fmt: skip
+        return {
+            "gamma": self.gamma, "step_tol": self.step_tol, "max_iter": self.max_iter,
+            "realtime": self.realtime, "linear_solver": self.linear_solver,
+            "evaluation": self._evaluation, "jacobian": "exact",
+            "fraction_to_boundary": FRACTION_TO_BOUNDARY,
+        }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
-        self._problem = problem
-        sweep = build_sweep(problem, self.gamma)
-        if self.compiled:
-            funcs, self._evaluation = compile_functions(
-                f"pmp_N{problem.N}", [sweep.newton, sweep.residual, sweep.merit, sweep.states]
+        if self.linear_solver not in ("riccati", "dense"):
+            raise ValueError(
+                f"linear_solver: expected riccati or dense, got {self.linear_solver!r}"
             )
-            sweep = BarrierSweep(*funcs)
-        self._sweep = sweep
-        self._newton = BufferedFunction(sweep.newton)
-        self._residual = BufferedFunction(sweep.residual)
-        self._merit = BufferedFunction(sweep.merit)
-        self._states = BufferedFunction(sweep.states)
+        self._problem = problem
+        dense = self.linear_solver == "dense"
+        sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
+        step_fn = sweep.jacobian if dense else build_riccati_newton(problem, self.gamma)
+        assert step_fn is not None
+        funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
+        if self.compiled:
+            tag = f"pmp_{self.linear_solver}_N{problem.N}"
+            funcs, self._evaluation = compile_functions(tag, funcs)
+        self._step_fn = BufferedFunction(funcs[0])
+        self._residual = BufferedFunction(funcs[1])
+        self._merit = BufferedFunction(funcs[2])
+        self._states = BufferedFunction(funcs[3])
         self._width = np.tile(problem.ub - problem.lb, problem.N)
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
@@ -204,31 +220,54 @@ class PmpNewtonSolver:
         return strictly_inside(p, shifted, fraction=1e-9)
 
     def residual_norm(self, F: FloatArray, phi: float) -> float:
-        """``max_i |F_i| (ub_i - lb_i) / max(1, |Phi|)``: the relative stopping measure."""
+        """``max_i |F_i| (ub_i - lb_i) / max(1, |Phi|)``: the relative stationarity measure."""
         return float(np.max(np.abs(F) * self._width)) / max(1.0, abs(phi))
+
+    def _direction(self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float
+                   ) -> tuple[FloatArray, FloatArray | None, float]:  # fmt: skip
+        """(F, direction with regularisation mu or None if not positive definite, Phi)."""
+        if self.linear_solver == "dense":
+            F, dF, phi_arr = self._step_fn(xi0, u, alpha)
+            d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
+            return F.copy(), d, float(phi_arr[0])
+        F, d_arr, phi_arr, pivot = self._step_fn(xi0, u, alpha, mu)
+        ok = pivot[0] > 0.0 and bool(np.all(np.isfinite(d_arr)))
+        return F.copy(), d_arr.copy() if ok else None, float(phi_arr[0])
+
+    def newton_step(
+        self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0
+    ) -> tuple[FloatArray, FloatArray | None, float, float]:
+        """(F, Newton direction or None, Phi, mu used) at ``u`` with inertia correction."""
+        F, d, phi = self._direction(xi0, u, alpha, 0.0)
+        if d is not None:
+            return F, d, phi, 0.0
+        mu = max(MU_FIRST, mu_last / 3.0)
+        while mu <= MU_MAX and np.all(np.isfinite(F)):
+            F, d, phi = self._direction(xi0, u, alpha, mu)
+            if d is not None:
+                return F, d, phi, mu
+            mu *= MU_GROWTH
+        return F, None, phi, mu
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None
     ) -> SolveResult:
-        p, sweep = self._problem, self._sweep
-        if p is None or sweep is None:
+        if self._problem is None:
             raise RuntimeError("PmpNewtonSolver.solve called before setup")
         xi0 = np.asarray(xi0, dtype=float)
         u = self.initial_guess(xi0, warm_start).ravel()
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         res = step = phi = math.nan
         nit = 0
+        mu = 0.0
         while True:
-            F, dF, phi_arr = self._newton(xi0, u, alpha)
-            phi = float(phi_arr[0])
+            F, d, phi, mu = self.newton_step(xi0, u, alpha, mu)
             res = self.residual_norm(F, phi)
             if not (math.isfinite(res) and math.isfinite(phi)):
                 status, message = Status.NUMERICAL_ERROR, "non-finite residual"
                 break
-            try:
-                d, _ = newton_direction(dF.reshape(F.size, F.size, order="F"), F, self._width)
-            except np.linalg.LinAlgError as exc:
-                status, message = Status.NUMERICAL_ERROR, str(exc)
+            if d is None:
+                status, message = Status.NUMERICAL_ERROR, "Newton matrix not positive definite"
                 break
             step = float(np.max(np.abs(d) / self._width))
             if step <= self.step_tol:

@@ -108,8 +108,7 @@ class PmpCgmresSolver(PmpNewtonSolver):
     ) -> SolveResult:
         if warm_start is None:
             return super().solve(xi0, alpha, None)
-        p, sweep = self._problem, self._sweep
-        if p is None or sweep is None:
+        if self._problem is None:
             raise RuntimeError("PmpCgmresSolver.solve called before setup")
         xi0 = np.asarray(xi0, dtype=float)
         u = self.initial_guess(xi0, warm_start).ravel()

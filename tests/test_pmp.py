@@ -76,16 +76,18 @@ def test_agrees_with_ipopt_on_the_barrier_objective(
             assert rel < PMP_VS_BARRIER_IPOPT_U_REL, (i, rel)
         else:
             distinct.append(i)
-            _assert_strict_local_minimum(pmp, xi0, ours.x, alpha)
+            _assert_strict_local_minimum(paper, xi0, ours.x, alpha)
     assert len(distinct) <= DISTINCT_MINIMA_MAX, distinct
 
 
-def _assert_strict_local_minimum(pmp: PmpNewtonSolver, xi0: np.ndarray, U: np.ndarray,
+def _assert_strict_local_minimum(problem: Problem, xi0: np.ndarray, U: np.ndarray,
                                  alpha: float) -> None:  # fmt: skip
-    """Certificate for a different local minimum: H_w ~ 0 and a positive definite Hessian."""
-    assert pmp._sweep is not None
-    F, dF, _ = pmp._sweep.newton(xi0, U.T, alpha)
-    width = np.tile(pmp._problem.ub - pmp._problem.lb, pmp._problem.N)  # type: ignore[union-attr]
+    """Certificate for a different local minimum: H_w ~ 0 and a positive definite Hessian
+    (the dense AD Hessian, independent of the Riccati step the solver uses)."""
+    jacobian = build_sweep(problem, GAMMA, dense_jacobian=True).jacobian
+    assert jacobian is not None
+    F, dF, _ = jacobian(xi0, U.T, alpha)
+    width = np.tile(problem.ub - problem.lb, problem.N)
     Hs = np.asarray(dF) * width[:, None] * width[None, :]
     assert np.min(np.linalg.eigvalsh(0.5 * (Hs + Hs.T))) > 0.0
     step = np.linalg.solve(Hs, np.asarray(F).ravel() * width)
@@ -154,3 +156,19 @@ def test_closed_loop_cgmres_converges_and_counts_stalls(closed_loops: dict[str, 
     assert ours["convergence_time_s"] is not None
     assert ours["violations"] == 0
     assert ours["stalls"] > 0  # v_s sits on its bounds early on: the known weakness
+
+
+def test_riccati_step_equals_dense_step(paper: Problem) -> None:
+    """Where the reduced Hessian is positive definite, the O(N) step is the dense one."""
+    riccati = make_solver("pmp", paper, compiled=False)
+    dense = make_solver("pmp", paper, compiled=False, linear_solver="dense")
+    assert isinstance(riccati, PmpNewtonSolver) and isinstance(dense, PmpNewtonSolver)
+    width = np.tile(paper.ub - paper.lb, paper.N)
+    for xi0 in STATES[:6]:
+        u = riccati.solve(xi0, 0.5).x.ravel() * (1 - 1e-3) + 1e-3 * np.tile([0, 0, 0, 1.0], 10)
+        F1, d1, phi1, _ = riccati.newton_step(xi0, u, 0.5)
+        F2, d2, phi2, _ = dense.newton_step(xi0, u, 0.5)
+        assert d1 is not None and d2 is not None
+        assert np.allclose(F1, F2, rtol=1e-9, atol=1e-12)
+        assert phi1 == pytest.approx(phi2, rel=1e-12)
+        assert np.max(np.abs(d1 - d2) / width) < 1e-9 * max(1.0, np.max(np.abs(d2) / width))
