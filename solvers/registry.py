@@ -68,9 +68,39 @@ register(
         {"realtime": True, "max_iter": 1, "name": "pmp-rt"},
     )
 )
+register(
+    SolverSpec(
+        "pmp-cgmres",
+        "solvers.pmp_cgmres",
+        "PmpCgmresSolver",
+        ("casadi", "scipy"),
+        "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+    )
+)
+register(
+    SolverSpec(
+        "sqp",
+        "solvers.sqp_osqp",
+        "SqpSolver",
+        ("casadi", "osqp", "qpsolvers"),
+        "SQP, multiple shooting, exact Lagrangian Hessian projected blockwise, OSQP, l1 merit",
+        {"hessian": "exact"},
+    )
+)
+register(
+    SolverSpec(
+        "sqp-gn",
+        "solvers.sqp_osqp",
+        "SqpSolver",
+        ("casadi", "osqp", "qpsolvers"),
+        "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
+        {"hessian": "gauss-newton", "name": "sqp-gn"},
+    )
+)
 register(SolverSpec(
-    "pmp-cgmres", "solvers.pmp_cgmres", "PmpCgmresSolver", ("casadi", "scipy"),
-    "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+    "sqp-rti", "solvers.sqp_osqp", "SqpSolver", ("casadi", "osqp", "qpsolvers"),
+    "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
+    {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti"},
 ))  # fmt: skip
 
 

@@ -33,3 +33,10 @@ CLOSED_LOOP_PATH_RMS_REL = 0.05
 CLOSED_LOOP_SURGE_ABS = 0.005
 # Real-time variants against their converged counterpart: path RMS relative difference.
 REALTIME_PATH_RMS_REL = 0.10
+# SQP against IPOPT's optimum (issue 4): relative cost and first input (fraction of range).
+SQP_COST_REL = 1e-6
+SQP_FIRST_INPUT_FRAC = 1e-4
+# Hand-built QP against the cvxpy statement: step (fraction of range) and multipliers
+# (relative to the largest); OSQP polished vs Clarabel at 1e-10.
+QP_STEP_FRAC = 1e-6
+QP_MULTIPLIER_REL = 1e-6

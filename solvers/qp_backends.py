@@ -1,0 +1,211 @@
+"""QP backends for the SQP: OSQP set up once and updated in place, or any qpsolvers solver.
+
+Every backend solves ``min 1/2 d^T P d + q^T d  s.t.  l <= A d <= u`` on the fixed sparsity
+of :class:`~solvers.qp_transcription.QpTranscription` and returns the primal step and the
+row multipliers ``y`` in OSQP's convention (``P d + q + A^T y = 0``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import scipy.sparse as sp
+
+from solvers.base import FloatArray
+from solvers.qp_transcription import QpData, QpTranscription
+
+
+@dataclass
+class QpResult:
+    """Step ``d`` (n,), multipliers ``y`` (m,), success flag, backend status, iterations,
+    and the time spent building (updating matrices) and solving, in seconds."""
+
+    d: FloatArray
+    y: FloatArray
+    ok: bool
+    status: str
+    iterations: int
+    build_s: float
+    solve_s: float
+
+
+class QpBackend(Protocol):
+    name: str
+
+    def setup(self, qp: QpTranscription, first: QpData) -> None: ...
+
+    def solve(self, data: QpData) -> QpResult: ...
+
+    def reset(self) -> None:
+        """Forget any warm start kept inside the backend."""
+        ...
+
+    def settings(self) -> dict[str, Any]: ...
+
+
+@dataclass
+class OsqpBackend:
+    """OSQP, set up once on the fixed pattern and updated by value every iteration.
+
+    The QP is equilibrated before OSQP sees it: variables by the inverse square root of
+    P's diagonal at set-up (Jacobi; forces in N and positions in m differ by 1e8 in
+    curvature), rows by their largest entry. Measured on the paper's first QP, this cut
+    OSQP's iterations from 5550 to 1100 at eps 1e-7 and made polishing succeed. ADMM is
+    then only asked to find the active set (``eps``); the polished solution is an
+    active-set solution accurate to ~1e-10. When polishing fails, the QP is re-solved once
+    at ``eps_retry``, warm-started; a QP whose polish still fails is reported as not solved.
+    """
+
+    eps: float = 1e-5
+    eps_retry: float = 1e-8
+    max_iter: int = 100_000
+    name: str = "osqp"
+    _solver: Any = field(default=None, repr=False)
+
+    def settings(self) -> dict[str, Any]:
+        return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
+                "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
+                "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
+
+    def setup(self, qp: QpTranscription, first: QpData) -> None:
+        import osqp
+
+        self._qp, self._first = qp, first
+        P, A = qp.matrices(first)
+        diag = np.zeros(qp.n)
+        P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
+        on_diag = P_rows == P_cols
+        diag[P_rows[on_diag]] = first.P_data[on_diag]
+        self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))
+        A_rows, A_cols = A.indices, np.repeat(np.arange(qp.n), np.diff(A.indptr))
+        scaled_A = np.abs(first.A_data * self._s[A_cols])
+        row_max = np.zeros(qp.m)
+        np.maximum.at(row_max, A_rows, scaled_A)
+        self._r = 1.0 / np.maximum(row_max, 1e-12)
+        self._P_factor = self._s[P_rows] * self._s[P_cols]
+        self._A_factor = self._r[A_rows] * self._s[A_cols]
+        P.data = first.P_data * self._P_factor
+        A.data = first.A_data * self._A_factor
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=P, q=self._s * first.q, A=A, l=self._r * first.lower, u=self._r * first.upper,
+            verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
+            polish_refine_iter=10, warm_starting=True, max_iter=self.max_iter,
+        )  # fmt: skip
+
+    def reset(self) -> None:
+        """Set OSQP up afresh: its warm start and adapted rho both carry over solves."""
+        self.setup(self._qp, self._first)
+
+    def solve(self, data: QpData) -> QpResult:
+        tic = time.perf_counter()
+        self._solver.update(
+            Px=data.P_data * self._P_factor, Ax=data.A_data * self._A_factor,
+            q=self._s * data.q, l=self._r * data.lower, u=self._r * data.upper,
+        )  # fmt: skip
+        mid = time.perf_counter()
+        res = self._solver.solve(raise_error=False)
+        iterations = int(res.info.iter)
+        if res.info.status_polish != 1:
+            self._solver.update_settings(eps_abs=self.eps_retry, eps_rel=self.eps_retry)
+            res = self._solver.solve(raise_error=False)
+            iterations += int(res.info.iter)
+            self._solver.update_settings(eps_abs=self.eps, eps_rel=self.eps)
+        toc = time.perf_counter()
+        status = str(res.info.status)
+        polished = res.info.status_polish == 1
+        ok = (status == "solved" and polished and res.x is not None
+              and bool(np.all(np.isfinite(res.x))))  # fmt: skip
+        if status == "solved" and not polished:
+            status = "solved, polish failed"
+        d = self._s * np.asarray(res.x, dtype=float) if ok else np.zeros(data.q.size)
+        y = self._r * np.asarray(res.y, dtype=float) if ok else np.zeros(data.lower.size)
+        return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid)
+
+
+HIGH_ACCURACY: dict[str, dict[str, Any]] = {
+    "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
+    "scs": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 200_000},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200_000, "polishing": True},
+}
+"""Settings for first-order backends whose defaults (~1e-4..1e-6) leave steps too
+inaccurate for the SQP line search near convergence (measured: proxqp and scs at their
+defaults reached the optimum's cost to 1e-10 and then failed the line search)."""
+
+
+@dataclass
+class QpsolversBackend:
+    """Any solver that ``qpsolvers`` reaches; equality rows and input boxes are passed
+    as ``A d = b`` and ``lb <= d <= ub`` (no warm start: the API has none in common).
+    Active-set and interior-point backends run at their defaults; first-order ones at
+    :data:`HIGH_ACCURACY`."""
+
+    solver: str = "daqp"
+    name: str = ""
+    _qp: QpTranscription | None = field(default=None, repr=False)
+
+    def settings(self) -> dict[str, Any]:
+        return {"backend": "qpsolvers", "solver": self.solver,
+                **HIGH_ACCURACY.get(self.solver, {})}  # fmt: skip
+
+    def setup(self, qp: QpTranscription, first: QpData) -> None:
+        import qpsolvers
+
+        if self.solver not in qpsolvers.available_solvers:
+            raise ValueError(f"qp solver {self.solver!r} is not installed "
+                             f"(available: {', '.join(qpsolvers.available_solvers)})")  # fmt: skip
+        self._qp = qp
+        self.name = self.solver
+        self._dense = self.solver in qpsolvers.dense_solvers
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def solve(self, data: QpData) -> QpResult:
+        import qpsolvers
+
+        qp = self._qp
+        assert qp is not None
+        tic = time.perf_counter()
+        P, A = qp.matrices(data)
+        P_full = (P + sp.triu(P, k=1).T).tocsc()
+        A_eq = A[: qp.n_eq]
+        lb = np.full(qp.n, -np.inf)
+        ub = np.full(qp.n, np.inf)
+        lb[qp.w_index] = data.lower[qp.n_eq :]
+        ub[qp.w_index] = data.upper[qp.n_eq :]
+        if self._dense:
+            P_full, A_eq = P_full.toarray(), A_eq.toarray()
+        problem = qpsolvers.Problem(P_full, data.q, A=A_eq, b=data.lower[: qp.n_eq], lb=lb, ub=ub)
+        mid = time.perf_counter()
+        try:
+            sol = qpsolvers.solve_problem(problem, solver=self.solver,
+                                          **HIGH_ACCURACY.get(self.solver, {}))  # fmt: skip
+            ok = bool(sol.found) and sol.x is not None and bool(np.all(np.isfinite(sol.x)))
+        except Exception as exc:  # backends raise their own types on numerical trouble
+            toc = time.perf_counter()
+            return QpResult(np.zeros(qp.n), np.zeros(qp.m), False, f"error: {exc}", 0,
+                            mid - tic, toc - mid)  # fmt: skip
+        toc = time.perf_counter()
+        if not ok:
+            return QpResult(np.zeros(qp.n), np.zeros(qp.m), False, "not found", 0, mid - tic,
+                            toc - mid)  # fmt: skip
+        y = np.zeros(qp.m)
+        y[: qp.n_eq] = sol.y if sol.y is not None else 0.0
+        if sol.z_box is not None:
+            y[qp.n_eq :] = np.asarray(sol.z_box)[qp.w_index]
+        return QpResult(np.asarray(sol.x, float), y, True, "solved", 0, mid - tic, toc - mid)
+
+
+def make_backend(name: str) -> QpBackend:
+    """``osqp`` (in-place updates) or the name of any installed qpsolvers backend."""
+    if name == "osqp":
+        return OsqpBackend()
+    if name == "cvxpy":
+        from solvers.sqp_cvxpy import CvxpyBackend
+
+        return CvxpyBackend()
+    return QpsolversBackend(solver=name)

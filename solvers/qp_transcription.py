@@ -1,0 +1,263 @@
+"""The Gauss-Newton QP subproblem of the multiple-shooting SQP, with a fixed sparsity.
+
+Variables, stage-interleaved like the IPOPT transcription:
+``z = [x_0, w_0, x_1, w_1, ..., x_{N-1}, w_{N-1}, x_N]`` (n = 11 N + 7). At a linearisation
+point ``z`` the QP in the step ``d`` is (OSQP's form)::
+
+    min 1/2 d^T P d + q^T d   s.t.   l <= A d <= u
+
+with ``P = 2 sum J_k^T J_k`` (Gauss-Newton: every cost is ``|R|^2`` with the weighted
+residuals of :mod:`formulations.problem`), ``q = 2 sum J_k^T R_k`` (the exact gradient),
+or, with ``hessian="exact"``, the stage blocks of the exact Lagrangian Hessian
+``d^2(|R_k|^2 - y_k^T h_d(x_k, w_k))`` (``y_k`` the multipliers of the dynamics rows)
+projected onto the positive semidefinite cone block by block (eigenvalues floored at
+``PROJECTION_FLOOR`` times the block's largest), as acados' ``PROJECT`` regularisation;
+and rows ``[initial state; linearised Euler dynamics; input boxes]``::
+
+    d_x0                             = xi0 - x_0
+    d_x{k+1} - A_k d_xk - B_k d_wk   = h_d(x_k, w_k) - x_{k+1}
+    lb - w_k <= d_wk                 <= ub - w_k
+
+Stage quantities come from one compiled CasADi ``map`` over the stages; they are scattered
+into the CSC value arrays of P (upper triangle) and A by precomputed index arrays, so a
+linearisation has no Python loop over stages and the sparsity never changes (which lets
+OSQP update its matrices in place).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from formulations.problem import Problem
+from solvers.base import FloatArray
+from solvers.compiled import compile_functions
+from solvers.numeric import BufferedFunction
+
+IntArray = NDArray[np.int64]
+Hessian = Literal["gauss-newton", "exact"]
+PROJECTION_FLOOR = 1e-10
+
+
+@dataclass
+class QpData:
+    """One linearisation: CSC values of P and A (fixed patterns), the vectors q and the
+    row bounds ``lower <= A d <= upper``, and the NLP's cost ``J`` and equality residual
+    ``c`` at the linearisation point."""
+
+    P_data: FloatArray
+    q: FloatArray
+    A_data: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    J: float
+    c: FloatArray
+    z: FloatArray | None = None
+    xi0: FloatArray | None = None
+    alpha: float = 0.5
+
+
+def project_psd(blocks: FloatArray) -> FloatArray:
+    """Each symmetric block (K, n, n) with eigenvalues floored at PROJECTION_FLOOR times
+    the block's largest magnitude (at least 1e-12)."""
+    sym = 0.5 * (blocks + np.swapaxes(blocks, 1, 2))
+    vals, vecs = np.linalg.eigh(sym)
+    floor = np.maximum(PROJECTION_FLOOR * np.max(np.abs(vals), axis=1, keepdims=True), 1e-12)
+    vals = np.maximum(vals, floor)
+    return np.asarray(np.einsum("kij,kj,klj->kil", vecs, vals, vecs), dtype=float)
+
+
+def _csc_positions(rows: IntArray, cols: IntArray, shape: tuple[int, int]
+                   ) -> tuple[sp.csc_matrix, IntArray]:  # fmt: skip
+    """CSC pattern of the (row, col) entries and, per entry, its index in the data array.
+    Repeated entries map to the same position (their values are summed)."""
+    key = cols.astype(np.int64) * shape[0] + rows
+    unique, inverse = np.unique(key, return_inverse=True)
+    ur, uc = unique % shape[0], unique // shape[0]
+    pattern = sp.csc_matrix((np.arange(1, unique.size + 1, dtype=float), (ur, uc)), shape=shape)
+    pattern.sort_indices()
+    # position of each unique entry in CSC order: the data holds 1..nnz placed by key
+    order = np.empty(unique.size, dtype=np.int64)
+    order[pattern.data.astype(np.int64) - 1] = np.arange(unique.size)
+    pattern.data = np.zeros(unique.size)
+    return pattern, order[inverse]
+
+
+class QpTranscription:
+    """Builds and evaluates the Gauss-Newton QP of ``problem`` (see module docstring)."""
+
+    def __init__(self, problem: Problem, compiled: bool = True,
+                 hessian: Hessian = "gauss-newton") -> None:  # fmt: skip
+        if hessian not in ("gauss-newton", "exact"):
+            raise ValueError(f"hessian: expected gauss-newton or exact, got {hessian!r}")
+        self.hessian = hessian
+        self.problem = problem
+        N, nx, nu = problem.N, problem.nx, problem.nu
+        self.N, self.nx, self.nu = N, nx, nu
+        self.block = nx + nu
+        self.n = N * self.block + nx
+        self.n_eq = nx * (N + 1)
+        self.m = self.n_eq + nu * N
+        self._build_kernels(compiled)
+        self._build_patterns()
+
+    # -- symbolic part --------------------------------------------------------------
+    def _build_kernels(self, compiled: bool) -> None:
+        p, nx, nu = self.problem, self.nx, self.nu
+        x, w, x1 = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_next", nx)
+        sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+        xw = ca.vertcat(x, w)
+        R = p.stage_residual(x, w, sr, vsr, alpha)
+        Jr = ca.jacobian(R, xw)
+        f = p.step(x, w)
+        dense = ca.densify
+        mult = ca.SX.sym("y", nx)
+        RT = p.terminal_residual(x, w, sr, vsr, alpha)
+        JT = ca.jacobian(RT, xw)
+        if self.hessian == "exact":
+            H_stage = ca.hessian(ca.sumsqr(R) - ca.dot(mult, f), xw)[0]
+            H_term = ca.hessian(ca.sumsqr(RT), xw)[0]
+        else:
+            H_stage, H_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
+        stage = ca.Function(
+            "sqp_stage", [x, w, x1, sr, vsr, alpha, mult],
+            [dense(H_stage), dense(2 * Jr.T @ R), dense(ca.jacobian(f, x)),
+             dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R)],
+        )  # fmt: skip
+        terminal = ca.Function("sqp_terminal", [x, w, sr, vsr, alpha],
+                               [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT)])  # fmt: skip
+        merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
+                                  [ca.sumsqr(R), f - x1])  # fmt: skip
+        # Horizon wrappers: Z holds columns [x_k; w_k] for k < N; x_N apart.
+        N = self.N
+        XW = ca.SX.sym("XW", nx + nu, N)
+        xN = ca.SX.sym("xN", nx)
+        xi0 = ca.SX.sym("xi0", nx)
+        a = ca.SX.sym("alpha")
+        s_r, v_sr = p.speed_reference(xi0[6])
+        X_next = ca.horzcat(XW[:nx, 1:], xN)
+        Y = ca.SX.sym("Y", nx, N)
+        args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
+        H, g, A, B, d, ell = stage.map(N)(*args, Y)
+        HT, gT, ET = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
+        ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
+        lin_ins, lin_names = [*ins, Y], [*names, "Y"]
+        lin = ca.Function(
+            "sqp_linearise", lin_ins,
+            [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
+             ca.sum2(ell) + ET],
+            lin_names, ["H", "g", "A", "B", "defect", "HT", "gT", "J"],
+        )  # fmt: skip
+        ell_m, d_m = merit_stage.map(N)(*args)
+        merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
+                            ["J", "defect"])  # fmt: skip
+        funcs = [lin, merit]
+        self.evaluation = "interpreted"
+        if compiled:
+            tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
+            funcs, self.evaluation = compile_functions(tag, funcs)
+        self._lin = BufferedFunction(funcs[0])
+        self._merit = BufferedFunction(funcs[1])
+
+    # -- sparsity -------------------------------------------------------------------
+    def _build_patterns(self) -> None:
+        N, nx, nu, blk = self.N, self.nx, self.nu, self.block
+        # P: stage k block over indices [k blk, k blk + blk); terminal over [x_N, w_{N-1}].
+        r_st, c_st = np.meshgrid(np.arange(blk), np.arange(blk), indexing="ij")
+        rows = [(k * blk + r_st).ravel(order="F") for k in range(N)]
+        cols = [(k * blk + c_st).ravel(order="F") for k in range(N)]
+        term_idx = np.concatenate([N * blk + np.arange(nx), (N - 1) * blk + nx + np.arange(nu)])
+        rT, cT = np.meshgrid(term_idx, term_idx, indexing="ij")
+        rows.append(rT.ravel(order="F"))
+        cols.append(cT.ravel(order="F"))
+        r_all, c_all = np.concatenate(rows), np.concatenate(cols)
+        upper = r_all <= c_all
+        self._P_keep = upper
+        self.P_pattern, self._P_pos = _csc_positions(r_all[upper], c_all[upper], (self.n, self.n))
+        # A: rows [initial (nx); dynamics k (nx each); boxes (nu each)].
+        rA, cA = [], []
+        rA.append(np.arange(nx))
+        cA.append(np.arange(nx))
+        r_blk, c_blk = np.meshgrid(np.arange(nx), np.arange(nx), indexing="ij")
+        rB, cB = np.meshgrid(np.arange(nx), np.arange(nu), indexing="ij")
+        for k in range(N):
+            row0 = nx * (k + 1)
+            rA.append(row0 + r_blk.ravel(order="F"))  # -A_k on x_k
+            cA.append(k * blk + c_blk.ravel(order="F"))
+        for k in range(N):
+            row0 = nx * (k + 1)
+            rA.append(row0 + rB.ravel(order="F"))  # -B_k on w_k
+            cA.append(k * blk + nx + cB.ravel(order="F"))
+        for k in range(N):
+            rA.append(nx * (k + 1) + np.arange(nx))  # +I on x_{k+1}
+            cA.append((k + 1) * blk + np.arange(nx))
+        for k in range(N):
+            rA.append(self.n_eq + nu * k + np.arange(nu))  # box rows on w_k
+            cA.append(k * blk + nx + np.arange(nu))
+        self.A_pattern, self._A_pos = _csc_positions(
+            np.concatenate(rA), np.concatenate(cA), (self.m, self.n)
+        )
+        self._n_A_entries = sum(len(r) for r in rA)
+        self.w_index = np.concatenate([k * blk + nx + np.arange(nu) for k in range(N)])
+        self.x_index = np.setdiff1d(np.arange(self.n), self.w_index)
+        self._A_const = np.concatenate([np.ones(nx), np.ones(nx * N), np.ones(nu * N)])
+
+    # -- numeric part ---------------------------------------------------------------
+    def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
+        """``z`` from states (N+1, 7) and inputs (N, 4)."""
+        body = np.hstack([states[:-1], inputs]).ravel()
+        return np.concatenate([body, states[-1]])
+
+    def unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        body = z[: self.N * self.block].reshape(self.N, self.block)
+        return np.vstack([body[:, : self.nx], z[-self.nx :]]), body[:, self.nx :].copy()
+
+    def _args(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        XW = z[: self.N * self.block]  # column-major (11, N): stage blocks in order
+        return XW, z[self.N * self.block :]
+
+    def linearise(self, z: FloatArray, xi0: FloatArray, alpha: float,
+                  y: FloatArray | None = None) -> QpData:  # fmt: skip
+        """The QP of the step from ``z`` (see module docstring); ``y`` (m,) are the row
+        multipliers of the last QP, used by the exact Hessian (zero if None)."""
+        N, nx, nu, blk = self.N, self.nx, self.nu, self.block
+        XW, xN = self._args(z)
+        Y = np.zeros(nx * N) if y is None else y[nx : self.n_eq]
+        H, g, A, B, d, HT, gT, J = self._lin(XW, xN, xi0, alpha, Y)
+        if self.hessian == "exact":
+            H, HT = project_psd(H.reshape(N, blk, blk)), project_psd(HT.reshape(1, blk, blk))
+        P_entries = np.concatenate([H.ravel(), HT.ravel()])[self._P_keep]
+        P_data = np.bincount(self._P_pos, weights=P_entries, minlength=self.P_pattern.nnz)
+        q = np.zeros(self.n)
+        q[: N * blk] = g
+        term_idx = np.concatenate([N * blk + np.arange(nx), (N - 1) * blk + nx + np.arange(nu)])
+        np.add.at(q, term_idx, gT)
+        A_entries = np.concatenate([np.ones(nx), -A, -B, np.ones(nx * N), np.ones(nu * N)])
+        A_data = np.bincount(self._A_pos, weights=A_entries, minlength=self.A_pattern.nnz)
+        c = np.concatenate([z[:nx] - xi0, -d])  # equality residuals (x_0 - xi0, x_{k+1} - f)
+        w = z[self.w_index]
+        lb = np.tile(self.problem.lb, N) - w
+        ub = np.tile(self.problem.ub, N) - w
+        lower = np.concatenate([-c, lb])
+        upper = np.concatenate([-c, ub])
+        return QpData(P_data.astype(float), q, A_data.astype(float), lower, upper, float(J[0]), c,
+                      z.copy(), np.asarray(xi0, float).copy(), alpha)  # fmt: skip
+
+    def merit_parts(self, z: FloatArray, xi0: FloatArray, alpha: float) -> tuple[float, FloatArray]:
+        """(cost J, equality residual c) at ``z``."""
+        XW, xN = self._args(z)
+        J, d = self._merit(XW, xN, xi0, alpha)
+        return float(J[0]), np.concatenate([z[: self.nx] - xi0, -d])
+
+    def matrices(self, data: QpData) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+        """P (upper triangle) and A as scipy CSC with ``data``'s values."""
+        P = self.P_pattern.copy()
+        P.data = data.P_data.copy()
+        A = self.A_pattern.copy()
+        A.data = data.A_data.copy()
+        return P, A

@@ -1,0 +1,242 @@
+"""SQP on successive linearisations (multiple shooting) with OSQP or any QP solver.
+
+Method: sequential quadratic programming on the multiple-shooting transcription; every
+iteration solves the sparse QP of :mod:`solvers.qp_transcription`, with either the
+Gauss-Newton Hessian of the least-squares costs (Bock, "Recent advances in parameter
+identification techniques for ODE", 1983) or the exact Lagrangian Hessian projected
+blockwise onto the PSD cone. Globalisation: backtracking line search on the weighted
+exact-penalty merit ``M(z) = J(z) + sum_i rho_i |c_i(z)|`` with ``rho_i >= 1.1 |y_i|``
+(Han 1977; Nocedal and Wright, Numerical Optimization, ch. 18.3), and one second-order
+correction before the first cut. Measured here: with a single penalty ``rho = 1.1 max|y|``
+the line search cut warm-started steps to 1/64 for 20 iterations (the multipliers of the
+position rows are ~1e4, those of the velocity rows far smaller); per-row weights accept
+full steps. ``sqp`` iterates to a KKT tolerance; ``sqp-rti`` is the real-time iteration
+(Diehl, Bock, Schloeder, SIAM J. Control Optim. 43, 2005): one full Gauss-Newton QP step
+per sampling instant from the shifted previous solution.
+
+Converged (``sqp``) when, at the current point, with the multipliers of the last QP,
+the scaled stationarity ``max_i |q + A^T y|_i s_i / max(1, J)`` is below ``kkt_tol``
+(``s_i`` the input's range for inputs, 1 for states) and the dynamics residual is below
+``feas_tol``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formulations.problem import Problem
+from solvers.base import FloatArray, SolveResult, Status
+from solvers.qp_backends import QpBackend, make_backend
+from solvers.qp_transcription import Hessian, QpData, QpTranscription
+from solvers.warmstart import cold_start, shift
+
+
+@dataclass
+class SqpSolver:
+    """Gauss-Newton SQP (see module docstring).
+
+    Parameters
+    ----------
+    qp_solver : str
+        ``osqp`` (default; matrices updated in place) or any installed qpsolvers backend
+        (``daqp``, ``proxqp``, ``clarabel``, ``piqp``, ``quadprog``, ``highs``, ``scs``),
+        or ``cvxpy`` (a slow reference stated from the problem definition).
+    hessian : {"exact", "gauss-newton"}
+        ``gauss-newton`` ignores the dynamics' curvature ``y^T d^2 h_d``, which is large
+        here (the multipliers carry the 1e5 position weights): measured from the paper's
+        initial state, the Gauss-Newton SQP contracts the KKT residual by only ~0.7 per
+        iteration and hits a 100-iteration cap in 93 of 200 closed-loop steps. ``exact``
+        keeps that curvature, projected blockwise (see :mod:`solvers.qp_transcription`).
+    rti : bool
+        Real-time iteration: one QP per sampling instant, full step.
+    kkt_tol, feas_tol : float
+        Convergence tolerances (see module docstring).
+    max_iter : int
+        SQP iterations per solve.
+    """
+
+    qp_solver: str = "osqp"
+    hessian: Hessian = "exact"
+    rti: bool = False
+    kkt_tol: float = 1e-8
+    feas_tol: float = 1e-9
+    max_iter: int = 100
+    compiled: bool = True
+    name: str = "sqp"
+    _qp: QpTranscription | None = field(default=None, repr=False)
+    _backend: QpBackend | None = field(default=None, repr=False)
+
+    def settings(self) -> dict[str, Any]:
+        backend = self._backend.settings() if self._backend is not None else {}
+        evaluation = self._qp.evaluation if self._qp is not None else "?"
+        return {
+            "qp_solver": self.qp_solver, "hessian": self.hessian, "rti": self.rti,
+            "kkt_tol": self.kkt_tol,
+            "feas_tol": self.feas_tol, "max_iter": self.max_iter,
+            "globalisation": "none (RTI)" if self.rti else "l1 merit line search",
+            "evaluation": evaluation, **{f"qp_{k}": v for k, v in backend.items()},
+        }  # fmt: skip
+
+    def setup(self, problem: Problem) -> None:
+        self._problem = problem
+        self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian)
+        xi0 = np.array(problem.scenario.initial_state)
+        states, inputs = cold_start(problem, xi0)
+        first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
+        self._backend = make_backend(self.qp_solver)
+        self._backend.setup(self._qp, first)
+        scale = np.ones(self._qp.n)
+        scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)
+        self._scale = scale
+        self._rho_vec = np.zeros(self._qp.n_eq)
+
+    def reset(self) -> None:
+        """Forget the QP backend's internal warm start (penalties restart every solve)."""
+        if self._backend is not None:
+            self._backend.reset()
+
+    def kkt_residual(self, data: QpData, y: FloatArray) -> float:
+        """Scaled stationarity of the NLP at the linearisation point of ``data``."""
+        assert self._qp is not None
+        A = self._qp.matrices(data)[1]
+        r = data.q + A.T @ y
+        return float(np.max(np.abs(r) * self._scale)) / max(1.0, abs(data.J))
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None
+    ) -> SolveResult:
+        qp, backend = self._qp, self._backend
+        if qp is None or backend is None:
+            raise RuntimeError("SqpSolver.solve called before setup")
+        p = self._problem
+        xi0 = np.asarray(xi0, dtype=float)
+        if warm_start is None:
+            states, inputs = cold_start(p, xi0)
+        else:
+            states, inputs = shift(p, warm_start, xi0)
+        z = qp.pack(states, inputs)
+        y: FloatArray | None = None
+        y_start = self._shift_multipliers(warm_start)
+        self._rho_vec = np.zeros(qp.n_eq)
+        t_lin = t_build = t_qp = 0.0
+        qp_iters = 0
+        status, message = Status.ITERATION_LIMIT, "iteration limit"
+        kkt = feas = math.nan
+        nit = 0
+        while True:
+            tic = time.perf_counter()
+            data = qp.linearise(z, xi0, alpha, y if y is not None else y_start)
+            t_lin += time.perf_counter() - tic
+            feas = float(np.max(np.abs(data.c)))
+            if not (math.isfinite(data.J) and math.isfinite(feas)):
+                status, message = Status.NUMERICAL_ERROR, "non-finite cost or constraints"
+                break
+            if y is not None:
+                kkt = self.kkt_residual(data, y)
+                if kkt <= self.kkt_tol and feas <= self.feas_tol:
+                    status, message = Status.SUCCESS, "converged"
+                    break
+            if nit == self.max_iter:
+                break
+            result = backend.solve(data)
+            t_build += result.build_s
+            t_qp += result.solve_s
+            qp_iters += result.iterations
+            if not result.ok:
+                status, message = Status.FAILED, f"QP {result.status}"
+                break
+            d, y = result.d, result.y
+            t = 1.0
+            if not self.rti:
+                outcome = self._line_search(data, z, d, y, xi0, alpha)
+                if outcome is None:
+                    status, message = Status.NUMERICAL_ERROR, "line search failed"
+                    break
+                d, t, extra = outcome
+                t_lin += extra.get("merit_s", 0.0)
+                t_build += extra.get("build_s", 0.0)
+                t_qp += extra.get("solve_s", 0.0)
+                qp_iters += int(extra.get("iterations", 0))
+            z = z + t * d
+            nit += 1
+            if self.rti:  # the budget is the method: no linearisation after the step
+                status, message = Status.SUCCESS, "real-time iteration"
+                break
+        states, inputs = qp.unpack(z)
+        # QP solutions meet the boxes to the QP's tolerance; project round-off (<= 1e-9 of
+        # the range) so that the plant never sees a nominal violation. Larger ones stay.
+        width = p.ub - p.lb
+        outside = np.maximum(p.lb - inputs, inputs - p.ub) / width
+        if np.max(outside) <= 1e-9:
+            inputs = np.clip(inputs, p.lb, p.ub)
+        info = {"kkt": kkt, "feasibility": feas, "linearise_s": t_lin, "qp_build_s": t_build,
+                "qp_solve_s": t_qp, "qp_iterations": float(qp_iters)}  # fmt: skip
+        return SolveResult(x=inputs, states=states, fun=data.J, status=status, nit=nit,
+                           message=message, info=info, warm=y)  # fmt: skip
+
+    def _shift_multipliers(self, warm_start: SolveResult | None) -> FloatArray | None:
+        """The previous solution's dynamics multipliers advanced by one stage."""
+        qp = self._qp
+        if warm_start is None or not isinstance(warm_start.warm, np.ndarray) or qp is None:
+            return None
+        y = warm_start.warm.copy()
+        nx = qp.nx
+        dyn = y[nx : qp.n_eq].reshape(qp.N, nx)
+        y[nx : qp.n_eq] = np.vstack([dyn[1:], dyn[-1:]]).ravel()
+        return y
+
+    def _merit(self, J: float, c: FloatArray) -> float:
+        return J + float(self._rho_vec @ np.abs(c))
+
+    def _line_search(
+        self,
+        data: QpData,
+        z: FloatArray,
+        d: FloatArray,
+        y: FloatArray,
+        xi0: FloatArray,
+        alpha: float,
+    ) -> tuple[FloatArray, float, dict[str, float]] | None:
+        """(direction, step length, time split) by Armijo backtracking on the merit,
+        trying a second-order correction before the first cut; None if it fails."""
+        qp, backend = self._qp, self._backend
+        assert qp is not None and backend is not None
+        n_eq = qp.n_eq
+        self._rho_vec = np.maximum(self._rho_vec, 1.1 * np.abs(y[:n_eq]) + 1e-8)
+        merit = self._merit(data.J, data.c)
+        slope = float(data.q @ d) - float(self._rho_vec @ np.abs(data.c))
+        tiny = 1e3 * np.finfo(float).eps * max(1.0, abs(merit))
+        extra: dict[str, float] = {}
+        tic = time.perf_counter()
+        J_t, c_t = qp.merit_parts(z + d, xi0, alpha)
+        if self._merit(J_t, c_t) <= merit + 1e-4 * slope or -slope <= tiny:
+            extra["merit_s"] = time.perf_counter() - tic
+            return d, 1.0, extra
+        # Second-order correction: the same QP with A d_total = A d - c(z + d).
+        A_d = qp.matrices(data)[1] @ d
+        soc = QpData(data.P_data, data.q, data.A_data, data.lower.copy(), data.upper.copy(), data.J,
+                     data.c)  # fmt: skip
+        soc.lower[:n_eq] = soc.upper[:n_eq] = A_d[:n_eq] - c_t
+        extra["merit_s"] = time.perf_counter() - tic
+        result = backend.solve(soc)
+        extra.update(build_s=result.build_s, solve_s=result.solve_s,
+                     iterations=float(result.iterations))  # fmt: skip
+        tic = time.perf_counter()
+        if result.ok:
+            J_s, c_s = qp.merit_parts(z + result.d, xi0, alpha)
+            if self._merit(J_s, c_s) <= merit + 1e-4 * slope:
+                extra["merit_s"] += time.perf_counter() - tic
+                return result.d, 1.0, extra
+        t = 0.5
+        for _ in range(30):
+            J_t, c_t = qp.merit_parts(z + t * d, xi0, alpha)
+            if self._merit(J_t, c_t) <= merit + 1e-4 * t * slope:
+                extra["merit_s"] += time.perf_counter() - tic
+                return d, t, extra
+            t *= 0.5
+        return None

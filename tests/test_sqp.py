@@ -1,0 +1,111 @@
+"""SQP: the hand-built QP against cvxpy, optimality against IPOPT, closed loop, backends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks.cases import CaseConfig, run_case
+from formulations.problem import Problem
+from solvers.base import Solver, Status
+from solvers.qp_backends import OsqpBackend
+from solvers.qp_transcription import QpTranscription
+from solvers.registry import make_solver
+from solvers.sqp_cvxpy import CvxpyBackend
+from solvers.sqp_osqp import SqpSolver
+from tests.conftest import seeded_states
+from tests.tolerances import (
+    CLOSED_LOOP_PATH_RMS_REL,
+    CLOSED_LOOP_SURGE_ABS,
+    QP_MULTIPLIER_REL,
+    QP_STEP_FRAC,
+    REALTIME_PATH_RMS_REL,
+    SQP_COST_REL,
+    SQP_FIRST_INPUT_FRAC,
+)
+
+STATES = seeded_states(20)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_hand_built_qp_equals_cvxpy_statement(paper: Problem, ipopt: Solver, seed: int) -> None:
+    """At perturbed optima (some inputs on their bounds), OSQP on the hand-built matrices
+    and Clarabel on the stage-wise cvxpy statement give the same step and multipliers."""
+    qp = QpTranscription(paper, hessian="gauss-newton")
+    xi0 = STATES[seed]
+    ref = ipopt.solve(xi0, 0.5)
+    rng = np.random.default_rng(seed)
+    states = ref.states + rng.normal(0, 1e-2, ref.states.shape)
+    inputs = np.clip(ref.x + rng.normal(0, 1, ref.x.shape) * [5, 5, 5, 0.02], paper.lb, paper.ub)
+    data = qp.linearise(qp.pack(states, inputs), xi0, 0.5)
+    osqp_, cvx = OsqpBackend(), CvxpyBackend()
+    osqp_.setup(qp, data)
+    cvx.setup(qp, data)
+    a, b = osqp_.solve(data), cvx.solve(data)
+    assert a.ok and b.ok
+    width = np.ones(qp.n)
+    width[qp.w_index] = np.tile(paper.ub - paper.lb, paper.N)
+    assert np.max(np.abs(a.d - b.d) / width) < QP_STEP_FRAC
+    assert np.max(np.abs(a.y - b.y)) < QP_MULTIPLIER_REL * np.max(np.abs(b.y))
+
+
+@pytest.fixture(scope="module")
+def sqp(paper: Problem) -> SqpSolver:
+    solver = make_solver("sqp", paper)
+    assert isinstance(solver, SqpSolver)
+    return solver
+
+
+def test_reaches_ipopt_optimum_from_seeded_states(paper: Problem, sqp: SqpSolver,
+                                                  ipopt: Solver) -> None:  # fmt: skip
+    width = paper.ub - paper.lb
+    distinct = []
+    for i, xi0 in enumerate(STATES):
+        ours, ref = sqp.solve(xi0, 0.5), ipopt.solve(xi0, 0.5)
+        assert ours.status is Status.SUCCESS, (i, ours.message)
+        assert ours.info["kkt"] <= sqp.kkt_tol and ours.info["feasibility"] <= sqp.feas_tol
+        j_ours = paper.evaluate(xi0, ours.x, 0.5)[0]
+        j_ref = paper.evaluate(xi0, ref.x, 0.5)[0]
+        if abs(j_ours - j_ref) > 1e-3 * j_ref:
+            distinct.append(i)  # another local minimum: both are KKT points
+            continue
+        assert abs(j_ours - j_ref) <= SQP_COST_REL * j_ref, i
+        assert np.max(np.abs(ours.x[0] - ref.x[0]) / width) < SQP_FIRST_INPUT_FRAC, i
+    assert len(distinct) <= 2, distinct
+
+
+@pytest.mark.parametrize(
+    "backend", ["daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs"]
+)
+def test_qpsolvers_backends_reach_the_same_optimum(paper: Problem, backend: str) -> None:
+    import qpsolvers
+
+    if backend not in qpsolvers.available_solvers:
+        pytest.skip(f"{backend} is not installed")
+    xi0 = STATES[0]
+    ref = make_solver("sqp", paper).solve(xi0, 0.5)
+    ours = make_solver("sqp", paper, qp_solver=backend).solve(xi0, 0.5)
+    assert ours.status is Status.SUCCESS, ours.message
+    cost_ref = paper.evaluate(xi0, ref.x, 0.5)[0]
+    assert paper.evaluate(xi0, ours.x, 0.5)[0] == pytest.approx(cost_ref, rel=1e-7)
+
+
+@pytest.fixture(scope="module")
+def closed_loops() -> dict[str, dict]:
+    return {s: run_case(CaseConfig(solver=s, weights="logistic", beta=1.0))[0]
+            for s in ("ipopt", "sqp", "sqp-rti")}  # fmt: skip
+
+
+def test_closed_loop_sqp_equals_ipopt(closed_loops: dict[str, dict]) -> None:
+    ours, ref = closed_loops["sqp"], closed_loops["ipopt"]
+    assert ours["failures"] == 0 and ours["violations"] == 0
+    assert ours["convergence_time_s"] == pytest.approx(ref["convergence_time_s"])
+    assert abs(ours["path_rms_m"] / ref["path_rms_m"] - 1) < CLOSED_LOOP_PATH_RMS_REL
+    assert abs(ours["speed_mean"] - ref["speed_mean"]) < CLOSED_LOOP_SURGE_ABS
+
+
+def test_closed_loop_rti_converges(closed_loops: dict[str, dict]) -> None:
+    ours, ref = closed_loops["sqp-rti"], closed_loops["ipopt"]
+    assert ours["failures"] == 0 and ours["violations"] == 0
+    assert ours["convergence_time_s"] is not None
+    assert abs(ours["path_rms_m"] / ref["path_rms_m"] - 1) < REALTIME_PATH_RMS_REL
