@@ -46,6 +46,7 @@ class CaseConfig:
     scenario: str = "paper"
     steps: int | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
 
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
@@ -62,14 +63,23 @@ class CaseConfig:
             return FixedWeight(self.alpha)
         return LogisticWeight(self.beta)
 
+    def weight_label(self) -> str:
+        """``fixed(alpha=0.5)`` or ``logistic(beta=1)``."""
+        if self.weights == "fixed":
+            return f"fixed(alpha={self.alpha:g})"
+        return f"logistic(beta={self.beta:g})"
+
+    def solver_label(self) -> str:
+        """``sqp`` or, with options, ``sqp[qp_solver=daqp]``."""
+        if not self.solver_options:
+            return self.solver
+        opts = ",".join(f"{k}={v}" for k, v in sorted(self.solver_options.items()))
+        return f"{self.solver}[{opts}]"
+
     def label(self) -> str:
-        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper``."""
-        w = (
-            f"fixed(alpha={self.alpha:g})"
-            if self.weights == "fixed"
-            else f"logistic(beta={self.beta:g})"
-        )
-        return f"{self.solver}/{w}/{self.scenario}"
+        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0)."""
+        seed = f"/seed={self.seed}" if self.seed else ""
+        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario}{seed}"
 
 
 def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:

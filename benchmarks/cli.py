@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -18,6 +19,7 @@ import numpy as np
 
 from benchmarks.cases import CaseConfig, run_case
 from benchmarks.io import write_csv, write_json
+from benchmarks.store import StoreError
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import NX, load_scenario
@@ -73,7 +75,52 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--scenario", default="paper")
     solve.add_argument("--states", required=True, type=Path, help="JSON {'states': [[7], ...]}")
     solve.add_argument("--out", required=True, type=Path)
+    suite = sub.add_parser("suite", help="a study: solvers x weightings x scenarios -> DIR")
+    suite.add_argument("--config", default="default", help="default, quick or FILE.toml")
+    suite.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="local processes (default: the number of cores)",
+    )
+    suite.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://...)")
+    suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
+    suite.add_argument("--out", required=True, type=Path)
+
+    report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite")
+    report.add_argument("dir", type=Path)
     return parser
+
+
+def _cmd_suite(args: argparse.Namespace) -> int:
+    from benchmarks.suite import progress_bar, run_suite
+    from benchmarks.suite_config import load_suite_config
+
+    config = load_suite_config(args.config)
+    cases = list(config.cases)
+    where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
+    print(f"suite {config.source}: {len(cases)} runs on {where} -> {args.out}", file=sys.stderr)
+    update, close = progress_bar(len(cases))
+    tic = time.perf_counter()
+    try:
+        table = run_suite(cases, args.out, workers=args.workers, scheduler=args.scheduler,
+                          rerun=args.rerun, progress=update)  # fmt: skip
+    finally:
+        close()
+    bad = table[table.status.isin(["error", "diverged"])]
+    print(f"{len(table)} runs stored in {time.perf_counter() - tic:.0f} s; "
+          f"{len(bad)} errored or diverged", file=sys.stderr)  # fmt: skip
+    for _, row in bad.iterrows():
+        print(f"  {row['key']}: {row['status']}: {row.get('message', '')}", file=sys.stderr)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from reports.render import render_report
+
+    md, html = render_report(args.dir)
+    print(f"wrote {md} and {html}", file=sys.stderr)
+    return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -140,7 +187,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "solve": _cmd_solve}
+COMMANDS = {"run": _cmd_run, "solve": _cmd_solve, "suite": _cmd_suite, "report": _cmd_report}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -148,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except ConfigError as exc:
+    except (ConfigError, StoreError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

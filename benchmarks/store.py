@@ -1,0 +1,108 @@
+"""The results store of a suite: one tidy summary table plus one trace file per run.
+
+Layout of a results folder::
+
+    results.csv          one row per run (stable sort), every score of DESIGN section 3,
+                         stamped with the run's hash, commit and machine
+    runs/<hash>.parquet  the per-step trace of that run (the steps.csv columns plus the
+                         predicted objectives J1, J2 and the fallback flag)
+    environment.json     versions, machine, commit and date of the latest suite
+
+Every write is atomic (temporary file + rename). A run is identified by its key (solver
+variant / weighting / scenario / seed); its hash covers everything that decides its
+numbers. The table holds one row per key: a re-run with a new hash replaces the old row.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from benchmarks.io import atomic_write_text
+
+SORT_KEYS = ["scenario", "solver_label", "weights", "alpha", "beta", "seed"]
+REQUIRED = {
+    "key", "hash", "solver", "solver_label", "weights", "alpha", "beta", "scenario", "seed",
+    "status", "convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_mean",
+    "constraint_margin", "violations", "effort", "solve_median_ms", "solve_p95_ms",
+    "solve_max_ms", "solve_first_ms", "iterations_median", "failures",
+}  # fmt: skip
+
+
+class StoreError(ValueError):
+    """The results folder does not hold what a suite writes."""
+
+
+def results_path(root: Path) -> Path:
+    return root / "results.csv"
+
+
+def trace_path(root: Path, run_hash: str) -> Path:
+    return root / "runs" / f"{run_hash}.parquet"
+
+
+def load_results(root: Path) -> pd.DataFrame:
+    """The summary table, schema-checked; empty (with the required columns) if absent."""
+    path = results_path(root)
+    if not path.is_file():
+        return pd.DataFrame(columns=sorted(REQUIRED))
+    try:
+        table = pd.read_csv(path, dtype={"hash": str, "key": str, "status": str, "message": str})
+    except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
+        raise StoreError(f"{path}: unreadable results table ({exc})") from None
+    missing = REQUIRED - set(table.columns)
+    if missing:
+        raise StoreError(f"{path}: missing columns {', '.join(sorted(missing))}")
+    return table
+
+
+def save_results(root: Path, rows: list[dict[str, Any]]) -> pd.DataFrame:
+    """Write ``rows`` (one per key) as the summary table, sorted stably."""
+    table = pd.DataFrame(rows)
+    if table.empty:
+        table = pd.DataFrame(columns=sorted(REQUIRED))
+    else:
+        table = table.sort_values(SORT_KEYS, kind="stable", na_position="first")
+        first = [c for c in ["key", "hash", *SORT_KEYS, "status"] if c in table.columns]
+        table = table[first + sorted(c for c in table.columns if c not in first)]
+    atomic_write_text(results_path(root), table.to_csv(index=False, float_format="%.10g"))
+    return table
+
+
+def save_trace(root: Path, run_hash: str, trace: pd.DataFrame) -> None:
+    """Write one run's per-step trace as Parquet, atomically."""
+    path = trace_path(root, run_hash)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    trace.to_parquet(buffer, index=False)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buffer.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_trace(root: Path, run_hash: str) -> pd.DataFrame | None:
+    path = trace_path(root, run_hash)
+    return pd.read_parquet(path) if path.is_file() else None
+
+
+def save_environment(root: Path, env: dict[str, Any]) -> None:
+    atomic_write_text(root / "environment.json", json.dumps(env, indent=2, sort_keys=True) + "\n")
+
+
+def load_environment(root: Path) -> dict[str, Any]:
+    path = root / "environment.json"
+    return json.loads(path.read_text()) if path.is_file() else {}

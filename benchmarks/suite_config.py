@@ -1,0 +1,129 @@
+"""Suite configuration files: solvers (with variants) x weight policies x scenarios x seeds.
+
+A config is TOML::
+
+    solvers = ["ipopt", "pmp", "sqp[qp=daqp]"]     # name[option=value,...]
+    scenarios = ["paper", "paper-ff"]                # names or scenario files
+    seeds = [0]
+    steps = 200                                      # optional, default: the scenario's
+    weights = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0}]
+
+``qp`` is short for the SQP's ``qp_solver`` option. Seeds are part of every run's identity;
+the shipped scenarios are deterministic, so they do not change results yet.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.cases import CaseConfig
+from formulations.errors import ConfigError
+from formulations.scenario import load_scenario
+from solvers.registry import check_solver_name
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+OPTION_ALIASES = {"qp": "qp_solver"}
+_SPEC = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(.*)\])?$")
+_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights"}
+
+
+def _value(text: str) -> Any:
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            continue
+    return text
+
+
+def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated against the
+    solver's constructor fields."""
+    match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
+    if match is None:
+        raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value])")
+    name, body = match.group(1), match.group(2)
+    registered = check_solver_name(name)
+    options: dict[str, Any] = {}
+    if body:
+        cls = getattr(importlib.import_module(registered.module), registered.cls)
+        fields = {f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")}
+        for item in body.split(","):
+            key, sep, raw = item.partition("=")
+            key = OPTION_ALIASES.get(key.strip(), key.strip())
+            if not sep or key not in fields - {"name"}:
+                known = ", ".join(sorted(fields - {"name"}))
+                raise ConfigError(
+                    f"solvers: {spec!r}: unknown option {item.strip()!r} (known: {known})"
+                )
+            options[key] = _value(raw.strip())
+    return name, options
+
+
+@dataclass(frozen=True)
+class SuiteConfig:
+    """The validated plan of a suite."""
+
+    cases: tuple[CaseConfig, ...]
+    source: str
+
+
+def load_suite_config(spec: str | Path) -> SuiteConfig:
+    """A named config (``default``, ``quick``) or a TOML file, expanded into cases."""
+    path = Path(spec)
+    if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
+        path = CONFIG_DIR / f"{spec}.toml"
+    if not path.is_file():
+        raise ConfigError(f"config: file not found: {spec}")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config: {spec} is not valid TOML: {str(exc).splitlines()[0]}") from None
+    for key in doc:
+        if key not in _KEYS:
+            raise ConfigError(f"config: unknown key {key!r} (known: {', '.join(sorted(_KEYS))})")
+    for key in ("solvers", "scenarios", "weights"):
+        if not isinstance(doc.get(key), list) or not doc[key]:
+            raise ConfigError(f"config: {key} must be a non-empty list")
+    seeds = doc.get("seeds", [0])
+    if not isinstance(seeds, list) or not all(isinstance(s, int) for s in seeds):
+        raise ConfigError(f"config: seeds must be a list of integers, got {seeds!r}")
+    steps = doc.get("steps")
+    solvers = [parse_solver(s) for s in doc["solvers"]]
+    for scenario in doc["scenarios"]:
+        if not isinstance(scenario, str):
+            raise ConfigError(f"config: scenarios entries must be strings, got {scenario!r}")
+        load_scenario(scenario)
+    weights = []
+    for i, entry in enumerate(doc["weights"]):
+        if not isinstance(entry, dict) or entry.get("kind") not in ("fixed", "logistic"):
+            raise ConfigError(f'config: weights[{i}] needs kind = "fixed" or "logistic"')
+        extra = set(entry) - {"kind", "alpha", "beta"}
+        if extra:
+            raise ConfigError(f"config: weights[{i}]: unknown key {sorted(extra)[0]!r}")
+        weights.append(entry)
+    cases = []
+    for scenario in doc["scenarios"]:
+        for name, options in solvers:
+            for entry in weights:
+                for seed in seeds:
+                    cases.append(CaseConfig(
+                        solver=name, weights=entry["kind"], alpha=float(entry.get("alpha", 0.5)),
+                        beta=float(entry.get("beta", 1.0)), scenario=scenario, steps=steps,
+                        solver_options=options, seed=seed,
+                    ))  # fmt: skip
+    return SuiteConfig(cases=tuple(cases), source=str(path))

@@ -1,0 +1,190 @@
+"""Figures of a study (matplotlib, Agg): the paper's Fig. 1-4 per scenario, path error,
+solve-time distributions and J1 against J2. Each function returns a saved PNG path."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from formulations.scenario import load_scenario
+
+Traces = Callable[[str], pd.DataFrame | None]
+BETAS = (0.1, 1.0, 10.0)
+DT_BUDGET_MS = 100.0
+
+
+def _legend(ax: Axes, **kwargs: object) -> None:
+    """A legend only when something is labelled (a study may lack a weighting)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kwargs)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _logistic(table: pd.DataFrame, scenario: str, beta: float) -> pd.DataFrame:
+    sel = table[(table.scenario == scenario) & (table.weights == "logistic")]
+    return sel[np.isclose(sel.beta.astype(float), beta)]
+
+
+def trajectories(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+    """Paper Fig. 1: (x, y) against the path for each beta, one panel per solver."""
+    solvers = sorted(table.solver_label.unique())
+    cols = min(4, len(solvers))
+    rows = int(np.ceil(len(solvers) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.6 * rows), squeeze=False)
+    s = np.linspace(0, 14, 400)
+    path = load_scenario(scenario).path
+    p = np.asarray(path.geometry(s.reshape(1, -1))[0])
+    for ax, solver in zip(axes.ravel(), solvers, strict=False):
+        ax.plot(p[0], p[1], "k--", lw=1, label="path")
+        for beta in BETAS:
+            for _, row in (
+                _logistic(table, scenario, beta).query("solver_label == @solver").iterrows()
+            ):
+                tr = traces(row["hash"])
+                if tr is not None:
+                    ax.plot(tr.x, tr.y, lw=1.2, label=f"beta={beta:g}")
+        ax.set_title(solver, fontsize=9)
+        ax.set_xlim(-0.5, 4.5)
+        ax.set_ylim(-1.5, 1.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    for ax in axes.ravel()[len(solvers) :]:
+        ax.axis("off")
+    _legend(axes[0, 0], fontsize=7)
+    fig.suptitle(f"Fig. 1 ({scenario}): trajectories over the first 4 m, logistic weight")
+    fig.tight_layout()
+    return _save(fig, out / f"fig1_trajectories_{scenario}.png")
+
+
+def _per_solver_lines(ax: Axes, rows: pd.DataFrame, traces: Traces, column: str) -> None:
+    for _, row in rows.iterrows():
+        tr = traces(row["hash"])
+        if tr is not None:
+            ax.plot(tr.t, tr[column], lw=1, label=row["solver_label"])
+
+
+def surge(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+    """Paper Fig. 2: surge velocity (beta = 1) against the desired 1 m/s."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    _per_solver_lines(ax, _logistic(table, scenario, 1.0), traces, "u")
+    ax.axhline(load_scenario(scenario).surge_ref, color="k", ls="--", lw=1, label="u_r")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("u (m/s)")
+    _legend(ax, fontsize=7, ncol=3)
+    ax.set_title(f"Fig. 2 ({scenario}): surge velocity, logistic beta = 1")
+    return _save(fig, out / f"fig2_surge_{scenario}.png")
+
+
+def inputs(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+    """Paper Fig. 3: the inputs and the path speed against their bounds (beta = 1)."""
+    sc = load_scenario(scenario)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
+    names = [("Fu", "F_u (N)"), ("Fv", "F_v (N)"), ("Fr", "F_r (N m)"), ("vs", "v_s (1/s)")]
+    rows = _logistic(table, scenario, 1.0)
+    for i, (ax, (col, label)) in enumerate(zip(axes.ravel(), names, strict=True)):
+        _per_solver_lines(ax, rows, traces, col)
+        for bound in (sc.bounds.lower[i], sc.bounds.upper[i]):
+            ax.axhline(bound, color="r", ls=":", lw=1)
+        ax.set_ylabel(label)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+        ax.set_xlim(0, 5)
+    _legend(axes[0, 0], fontsize=6, ncol=2)
+    fig.suptitle(f"Fig. 3 ({scenario}): inputs (first 5 s) and bounds (dotted), beta = 1")
+    return _save(fig, out / f"fig3_inputs_{scenario}.png")
+
+
+def weights(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+    """Paper Fig. 4: the logistic weight alpha over time, one panel per beta."""
+    fig, axes = plt.subplots(1, len(BETAS), figsize=(12, 3), sharey=True)
+    for ax, beta in zip(axes, BETAS, strict=True):
+        _per_solver_lines(ax, _logistic(table, scenario, beta), traces, "alpha")
+        ax.set_title(f"beta = {beta:g}", fontsize=9)
+        ax.set_xlabel("t (s)")
+    axes[0].set_ylabel("alpha")
+    _legend(axes[0], fontsize=6)
+    fig.suptitle(f"Fig. 4 ({scenario}): weight alpha of the logistic policy")
+    return _save(fig, out / f"fig4_alpha_{scenario}.png")
+
+
+def path_error(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+    """Path error e(t) on a log scale (beta = 1) with the 5 cm convergence radius."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    _per_solver_lines(ax, _logistic(table, scenario, 1.0), traces, "path_error")
+    ax.axhline(0.05, color="k", ls="--", lw=1, label="5 cm")
+    ax.set_yscale("log")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("path error (m)")
+    _legend(ax, fontsize=7, ncol=3)
+    ax.set_title(f"Path error ({scenario}), logistic beta = 1")
+    return _save(fig, out / f"path_error_{scenario}.png")
+
+
+def solve_times(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
+    """Warm-started solve time per step, every run of each solver, with the 100 ms budget."""
+    data, labels = [], []
+    for solver in sorted(table.solver_label.unique()):
+        times: list[np.ndarray] = []
+        for h in table[table.solver_label == solver].hash:
+            tr = traces(h)
+            if tr is not None:
+                times.append(tr.solve_time_s.to_numpy()[1:-1] * 1e3)
+        if times:
+            data.append(np.concatenate(times))
+            labels.append(solver)
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(labels)), 3.5))
+    if data:
+        ax.boxplot(data, whis=(5, 95), showfliers=True, flierprops={"markersize": 2})
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right", fontsize=8)
+    ax.axhline(DT_BUDGET_MS, color="r", ls="--", lw=1, label="real-time budget dt = 100 ms")
+    ax.set_yscale("log")
+    ax.set_ylabel("solve time per step (ms)")
+    _legend(ax, fontsize=7)
+    ax.set_title("Solve time per warm-started step (whiskers 5-95 %)")
+    return _save(fig, out / "solve_times.png")
+
+
+def objectives(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
+    """Mean predicted J1 against J2 over each run's steps, by weighting and scenario."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    markers = {"paper": "o", "paper-ff": "s"}
+    for _, row in table.iterrows():
+        tr = traces(row["hash"])
+        if tr is None or "predicted_J1" not in tr:
+            continue
+        j1, j2 = np.nanmean(tr.predicted_J1), np.nanmean(tr.predicted_J2)
+        w = (f"alpha={row['alpha']:g}" if row["weights"] == "fixed"
+             else f"beta={row['beta']:g}")  # fmt: skip
+        ax.scatter(j1, j2, marker=markers.get(row["scenario"], "^"), s=18,
+                   c=f"C{sorted(set(_weights(table))).index(w) % 10}", label=w)  # fmt: skip
+    handles, names = ax.get_legend_handles_labels()
+    unique = dict(zip(names, handles, strict=False))
+    if unique:
+        ax.legend(unique.values(), unique.keys(), fontsize=7)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("mean predicted J1 (path convergence)")
+    ax.set_ylabel("mean predicted J2 (speed assignment)")
+    ax.set_title("J1 against J2 per run (o paper, s paper-ff)")
+    return _save(fig, out / "j1_j2.png")
+
+
+def _weights(table: pd.DataFrame) -> list[str]:
+    return [f"alpha={r['alpha']:g}" if r["weights"] == "fixed" else f"beta={r['beta']:g}"
+            for _, r in table.iterrows()]  # fmt: skip

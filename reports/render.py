@@ -1,0 +1,282 @@
+"""Render a suite's results folder into report.md and a self-contained report.html.
+
+Reads only what the suite stored (results.csv, runs/*.parquet, environment.json); never
+runs a solver. Sections come in a fixed order and numbers in fixed formats, so that two
+reports of the same results diff cleanly; the date appears only in the environment table.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+from benchmarks.store import StoreError, load_environment, load_results, load_trace
+from reports import figures
+
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+T_FINAL_S = 20.0
+
+SUMMARY_COLUMNS = [
+    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), ("status", "status", "{}"),
+    ("convergence_time_s", "conv. (s)", "{:.1f}"), ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
+    ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
+    ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
+    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.0f}"),
+    ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
+    ("solve_max_ms", "max (ms)", "{:.2f}"), ("solve_first_ms", "first (ms)", "{:.2f}"),
+    ("iterations_median", "iter.", "{:.0f}"), ("failures", "failed", "{:.0f}"),
+    ("stalls", "stalls", "{:.0f}"),
+]  # fmt: skip
+
+RANKED = [
+    ("solve_median_ms", "median solve time", 0.1, "ms"),
+    ("path_rms_m", "path RMS after convergence", 1e-3, "m"),
+    ("convergence_time_s", "convergence time", 0.1, "s"),
+    ("speed_rms", "speed RMS (second half)", 0.01, "m/s"),
+    ("effort", "effort", 0.0, "N^2 s"),
+]  # fmt: skip
+"""(column, title, shift, unit) of the shifted-geometric-mean rankings."""
+
+
+def _fmt(value: Any, pattern: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    try:
+        return pattern.format(value)
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def shifted_geometric_mean(values: np.ndarray, shift: float) -> float:
+    """``exp(mean(log(v + shift))) - shift`` (qpbenchmark's aggregate of positive scores)."""
+    v = np.asarray(values, dtype=float)
+    return float(np.exp(np.mean(np.log(v + shift))) - shift) if v.size else math.nan
+
+
+def _prepare(table: pd.DataFrame) -> pd.DataFrame:
+    t = table.copy()
+    t["weighting"] = [
+        f"fixed {r.alpha:g}" if r.weights == "fixed" else f"logistic {r.beta:g}"
+        for r in t.itertuples()
+    ]
+    t["path_rms_mm"] = t.path_rms_m * 1e3
+    t["path_max_mm"] = t.path_max_m * 1e3
+    t["effort_kN2s"] = t.effort / 1e6
+    if "stalls" not in t:
+        t["stalls"] = np.nan
+    return t
+
+
+def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
+    out = []
+    for scenario in sorted(t.scenario.unique()):
+        rows = t[t.scenario == scenario]
+        out.append({
+            "title": f"Scenario {scenario}: every score per run",
+            "header": [c[1] for c in SUMMARY_COLUMNS],
+            "rows": [[_fmt(r[c[0]], c[2]) for c in SUMMARY_COLUMNS] for _, r in rows.iterrows()],
+        })  # fmt: skip
+    return out
+
+
+def rankings(t: pd.DataFrame) -> dict[str, Any]:
+    """Per solver: shifted geometric mean of each score over all its runs, divided by the
+    best solver's (1.0 is best). A run that never converged counts with T = 20 s of
+    convergence time and its whole-run values elsewhere; errored runs count as missing."""
+    solvers = sorted(t.solver_label.unique())
+    header = ["solver", "runs", "success rate"] + [f"{title}" for _, title, _, _ in RANKED]
+    ok = t[t.status != "error"]
+    means: dict[str, dict[str, float]] = {s: {} for s in solvers}
+    for col, _, shift, _ in RANKED:
+        for s in solvers:
+            vals = ok[ok.solver_label == s][col].astype(float)
+            if col == "convergence_time_s":
+                vals = vals.fillna(T_FINAL_S)
+            means[s][col] = shifted_geometric_mean(vals.dropna().to_numpy(), shift)
+    best = {col: min((means[s][col] for s in solvers if math.isfinite(means[s][col])),
+                     default=math.nan) for col, *_ in RANKED}  # fmt: skip
+    rows = []
+    for s in solvers:
+        runs = t[t.solver_label == s]
+        success = float(np.mean((runs.status == "ok").to_numpy())) if len(runs) else math.nan
+        cells = [s, str(len(runs)), f"{success:.2f}"]
+        for col, *_ in RANKED:
+            m, b = means[s][col], best[col]
+            cells.append(_fmt(m / b if b and math.isfinite(b) and b > 0 else math.nan, "{:.2f}"))
+        rows.append(cells)
+    rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
+    notes = ", ".join(f"{title} shift {shift:g} {unit}" for _, title, shift, unit in RANKED)
+    return {"title": "Rankings: shifted geometric means normalised so that the best is 1.0",
+            "header": header, "rows": rows, "note": notes}  # fmt: skip
+
+
+def _pick(t: pd.DataFrame, solver: str, scenario: str, beta: float = 1.0) -> pd.Series | None:
+    sel = t[(t.solver_label == solver) & (t.scenario == scenario) & (t.weights == "logistic")]
+    sel = sel[np.isclose(sel.beta.astype(float), beta)]
+    return sel.iloc[0] if len(sel) else None
+
+
+def findings(t: pd.DataFrame) -> list[str]:
+    """What the paper claims against what this run measured (sentences from the numbers)."""
+    out: list[str] = []
+    ref = "ipopt" if "ipopt" in set(t.solver_label) else sorted(t.solver_label.unique())[0]
+    a, b = _pick(t, ref, "paper"), _pick(t, ref, "paper-ff")
+    if a is not None and b is not None:
+        out.append(
+            "Surge. The paper's Fig. 2 shows the surge holding the desired 1 m/s. With the cost "
+            "as printed (scenario paper, input penalty |w|^2_R) the measured mean surge over the "
+            f"second half is {a.speed_mean:.3f} m/s ({ref}, logistic beta = 1): holding 1 m/s "
+            "takes about "
+            f"268 N of surge thrust, which the R weight outbids. Penalising the deviation from the "
+            f"feed-forward input instead (paper-ff) gives {b.speed_mean:.3f} m/s."
+        )
+    conv = t[(t.status == "ok") & (t.weights == "logistic")].convergence_time_s.dropna()
+    if len(conv):
+        out.append(
+            f"Convergence. Every converged logistic run reaches the path (error < 5 cm for good) "
+            f"between {conv.min():.1f} s and {conv.max():.1f} s."
+        )
+    picked = [_pick(t, ref, "paper", beta) for beta in figures.BETAS]
+    rows = [r for r in picked if r is not None]
+    if len(rows) == len(picked):
+        times = ", ".join(f"beta = {beta:g}: {_fmt(r.convergence_time_s, '{:.1f}')} s"
+                          for beta, r in zip(figures.BETAS, rows, strict=True))  # fmt: skip
+        out.append(
+            f"Larger beta, faster convergence (paper IV-C)? Measured ({ref}, paper): {times}."
+        )
+    ok = t[t.status != "error"]
+    if len(ok):
+        thrust = min(float(ok[c].min()) for c in ("margin_Fu", "margin_Fv", "margin_Fr") if c in ok)
+        vs = float(ok["margin_vs"].min()) if "margin_vs" in ok else math.nan
+        active = ok[(ok[["margin_Fu", "margin_Fv", "margin_Fr"]].min(axis=1) < 1e-6)]
+        where = ("the thrust bounds are never active" if active.empty else
+                 f"a thrust bound is active in {len(active)} of {len(ok)} runs: "
+                 + ", ".join(sorted(set(active.weighting))))  # fmt: skip
+        out.append(
+            f"Constraints. {int(ok.violations.sum())} input-bound violations in all runs; the "
+            f"smallest thrust margin is {thrust:.3f} of the range ({where}); v_s comes within "
+            f"{vs:.1e} of a bound."
+        )
+    speeds = {s: float(t[(t.solver_label == s) & (t.status != "error")].solve_median_ms.median())
+              for s in t.solver_label.unique()}  # fmt: skip
+    if "pmp" in speeds and "ipopt" in speeds:
+        line = (
+            f"Speed. The paper argues that PMP avoids expensive successive linearisations. "
+            f"Median over runs of the per-step median solve time: pmp {speeds['pmp']:.3f} ms, "
+            f"ipopt {speeds['ipopt']:.3f} ms ({speeds['ipopt'] / speeds['pmp']:.1f}x)"
+        )
+        for name in ("sqp", "sqp-rti", "pmp-rt"):
+            if name in speeds:
+                line += f", {name} {speeds[name]:.3f} ms"
+        out.append(line + ", all measured in the same suite on the same machine.")
+    return out
+
+
+def limitations(t: pd.DataFrame) -> list[str]:
+    out = []
+    for s in sorted(t.solver_label.unique()):
+        runs = t[t.solver_label == s]
+        failed = int(runs.failures.fillna(0).sum())
+        if failed:
+            out.append(f"{s}: {failed} failed solves over {len(runs)} runs (the previous "
+                       f"solution, shifted, was applied at those steps).")  # fmt: skip
+        stalls = runs.stalls.fillna(0).sum() if "stalls" in runs else 0
+        if stalls:
+            out.append(f"{s}: {int(stalls)} stalled continuation steps over {len(runs)} runs "
+                       f"(updates cut at the input bounds, or GMRES not converging).")  # fmt: skip
+        errors = runs[runs.status == "error"]
+        for _, r in errors.iterrows():
+            out.append(f"{r['key']}: run error: {r.get('message', '')}")
+    out.append(
+        "Timings are wall-clock on a shared 2-core machine: compare ratios within one "
+        "report, not absolute values across reports."
+    )
+    out.append(
+        "The stability-guaranteeing weight of the paper's eq. (22), Pareto fronts and "
+        "lexicographic MO-MPC are not part of this study yet."
+    )
+    return out
+
+
+@cache
+def _image_data(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _figures(t: pd.DataFrame, root: Path, traces: Callable[[str], pd.DataFrame | None]
+             ) -> list[dict[str, str]]:  # fmt: skip
+    out_dir = root / "figures"
+    made: list[tuple[str, Path]] = []
+    for scenario in sorted(t.scenario.unique()):
+        sub = t[t.scenario == scenario]
+        made.append(
+            (
+                f"Fig. 1, {scenario}: trajectories",
+                figures.trajectories(sub, traces, scenario, out_dir),
+            )
+        )
+        made.append(
+            (f"Fig. 2, {scenario}: surge velocity", figures.surge(sub, traces, scenario, out_dir))
+        )
+        made.append(
+            (
+                f"Fig. 3, {scenario}: inputs and bounds",
+                figures.inputs(sub, traces, scenario, out_dir),
+            )
+        )
+        made.append(
+            (f"Fig. 4, {scenario}: weight alpha", figures.weights(sub, traces, scenario, out_dir))
+        )
+        made.append((f"Path error, {scenario}", figures.path_error(sub, traces, scenario, out_dir)))
+    made.append(("Solve time per step", figures.solve_times(t, traces, out_dir)))
+    made.append(("J1 against J2", figures.objectives(t, traces, out_dir)))
+    return [{"title": title, "file": str(p.relative_to(root)), "data": _image_data(p)}
+            for title, p in made]  # fmt: skip
+
+
+def environment_table(env: dict[str, Any]) -> list[list[str]]:
+    rows = [["date", str(env.get("date", "-"))], ["commit", str(env.get("commit", "-"))]]
+    m = env.get("machine", {})
+    rows += [["CPU", str(m.get("cpu", "-"))], ["cores", str(m.get("cores", "-"))],
+             ["platform", str(m.get("platform", "-"))]]  # fmt: skip
+    rows += [[k, v] for k, v in sorted(env.get("versions", {}).items())]
+    return rows
+
+
+def render_report(root: Path) -> tuple[Path, Path]:
+    """Write ``root``/report.md and ``root``/report.html; returns their paths."""
+    table = load_results(root)
+    if table.empty:
+        raise StoreError(f"{root}: no results to report (run the suite first)")
+    t = _prepare(table)
+    traces = cache(lambda h: load_trace(root, h))
+    context = {
+        "environment": environment_table(load_environment(root)),
+        "summaries": summary_tables(t),
+        "ranking": rankings(t),
+        "findings": findings(t),
+        "limitations": limitations(t),
+        "figures": _figures(t, root, traces),
+        "n_runs": len(t),
+        "solvers": sorted(t.solver_label.unique()),
+        "scenarios": sorted(t.scenario.unique()),
+    }
+    md_env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=False,
+                         keep_trailing_newline=True)  # fmt: skip
+    # autoescape every HTML template (".html.j2" would escape select_autoescape's check)
+    html_env = Environment(loader=FileSystemLoader(TEMPLATES),
+                           autoescape=select_autoescape(default=True))  # fmt: skip
+    md_path, html_path = root / "report.md", root / "report.html"
+    from benchmarks.io import atomic_write_text
+
+    atomic_write_text(md_path, md_env.get_template("report.md.j2").render(**context))
+    atomic_write_text(html_path, html_env.get_template("report.html.j2").render(**context))
+    return md_path, html_path

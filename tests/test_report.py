@@ -1,0 +1,96 @@
+"""The report: fixed sections, escaping, numbers from the run, and a real headless browser."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from benchmarks.suite import run_suite
+from benchmarks.suite_config import load_suite_config
+from reports.render import render_report, shifted_geometric_mean
+
+SECTIONS = ["## Environment", "## The problem in brief",
+            "## What the paper claims and what the suite measures", "## Summary tables",
+            "## Rankings", "## Figures", "## Known limitations"]  # fmt: skip
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("study")
+    config = root / "c.toml"
+    config.write_text('solvers = ["pmp", "ipopt"]\nscenarios = ["paper", "paper-ff"]\nsteps = 40\n'
+                      'weights = [{kind = "logistic", beta = 0.1}, '
+                      '{kind = "logistic", beta = 1.0}, {kind = "logistic", beta = 10.0}, '
+                      '{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
+    out = root / "out"
+    run_suite(list(load_suite_config(config).cases), out, workers=2)
+    render_report(out)
+    return out
+
+
+def test_sections_in_fixed_order(report_dir: Path) -> None:
+    md = (report_dir / "report.md").read_text()
+    positions = [md.index(s) for s in SECTIONS]
+    assert positions == sorted(positions)
+    assert "Scenario paper: every score per run." in md
+    # the surge finding is computed from the runs: paper-ff near 1 m/s, paper below 0.9
+    match = re.search(r"half is (\d\.\d+) m/s .*\(paper-ff\) gives (\d\.\d+) m/s", md)
+    assert match is not None
+    assert float(match.group(1)) < 0.9 < float(match.group(2)) < 1.1
+
+
+def test_report_is_reproducible(report_dir: Path) -> None:
+    first = (report_dir / "report.md").read_text()
+    render_report(report_dir)
+    assert (report_dir / "report.md").read_text() == first
+
+
+def test_html_escapes_user_strings(report_dir: Path, tmp_path: Path) -> None:
+    import pandas as pd
+
+    from benchmarks.store import save_results
+
+    table = pd.read_csv(report_dir / "results.csv", dtype={"message": object})
+    copy = tmp_path / "copy"
+    shutil.copytree(report_dir, copy)
+    table.loc[0, "status"] = "error"
+    table.loc[0, "message"] = "<script>alert(1)</script>"
+    save_results(copy, table.to_dict("records"))
+    render_report(copy)
+    html = (copy / "report.html").read_text()
+    assert "<script>alert(1)</script>" not in html
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+
+
+def test_shifted_geometric_mean() -> None:
+    assert shifted_geometric_mean([1.0, 4.0], 0.0) == pytest.approx(2.0)
+    assert shifted_geometric_mean([0.0, 0.0], 1.0) == pytest.approx(0.0)
+
+
+def test_report_in_a_real_browser(report_dir: Path) -> None:
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        if os.environ.get("REQUIRE_BROWSER") == "1":
+            pytest.fail("chromium is required (REQUIRE_BROWSER=1) but not installed")
+        pytest.skip("chromium not installed (CI installs it and sets REQUIRE_BROWSER=1)")
+    from playwright.sync_api import sync_playwright
+
+    errors: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_FLAGS)
+        page = browser.new_page()
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto((report_dir / "report.html").as_uri())
+        widths = page.eval_on_selector_all("img", "imgs => imgs.map(i => i.naturalWidth)")
+        tables = page.eval_on_selector_all("table", "ts => ts.map(t => t.rows.length)")
+        browser.close()
+    assert len(widths) >= 12 and all(w > 0 for w in widths), widths
+    assert len(tables) >= 4 and all(n > 1 for n in tables), tables
+    assert errors == []
