@@ -27,7 +27,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 perf-check: $(STAMP)
-	$(BIN)/python -m benchmarks perf-check
+	$(BIN)/python -m benchmarks perf-check --out $(OUT)/perf
 
 clean-out:
 	rm -rf $(OUT)

@@ -89,7 +89,36 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite")
     report.add_argument("dir", type=Path)
+
+    perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
+    perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
+    perf.add_argument("--no-micro", action="store_true", help="skip the micro-benchmarks")
+    perf.add_argument("--update-baseline", action="store_true")
+    perf.add_argument("--reason", default="", help="why the baseline changes (required)")
+    perf.add_argument("--out", type=Path, default=None, help="keep the measurements here")
+    perf.add_argument(
+        "--calibration-scale",
+        type=_finite_float,
+        default=1.0,
+        help="multiply the calibration time (to simulate another machine)",
+    )
     return parser
+
+
+def _cmd_perf_check(args: argparse.Namespace) -> int:
+    from benchmarks.perf_check import perf_check
+    from solvers.registry import check_solver_name
+
+    solvers = None
+    if args.solvers:
+        solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+        for s in solvers:
+            check_solver_name(s)
+    if not args.calibration_scale > 0:
+        raise ConfigError(f"calibration-scale: must be positive, got {args.calibration_scale!r}")
+    return perf_check(solvers=solvers, micro=not args.no_micro,
+                      update_baseline=args.update_baseline, reason=args.reason, out=args.out,
+                      calibration_scale=args.calibration_scale)  # fmt: skip
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
@@ -187,7 +216,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "solve": _cmd_solve, "suite": _cmd_suite, "report": _cmd_report}
+COMMANDS = {"run": _cmd_run, "solve": _cmd_solve, "suite": _cmd_suite, "report": _cmd_report,
+            "perf-check": _cmd_perf_check}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
