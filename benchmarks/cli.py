@@ -122,7 +122,8 @@ def _cmd_perf_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
-    from benchmarks.suite import progress_bar, run_suite
+    from benchmarks.store import load_results
+    from benchmarks.suite import Terminated, progress_bar, run_suite
     from benchmarks.suite_config import load_suite_config
 
     config = load_suite_config(args.config)
@@ -134,6 +135,12 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     try:
         table = run_suite(cases, args.out, workers=args.workers, scheduler=args.scheduler,
                           rerun=args.rerun, progress=update)  # fmt: skip
+    except (KeyboardInterrupt, Terminated):
+        close()
+        done = len(load_results(args.out))
+        print(f"error: interrupted; {done} runs are stored in {args.out}, run the same "
+              "command again to complete the rest", file=sys.stderr)  # fmt: skip
+        return 130
     finally:
         close()
     bad = table[table.status.isin(["error", "diverged"])]
@@ -228,6 +235,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, StoreError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except RuntimeError as exc:  # a measurement that could not be made (perf-check)
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

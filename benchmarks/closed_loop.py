@@ -2,10 +2,12 @@
 
 At each sampling instant k (t = k dt): measure the plant state, re-wrap its heading
 (DESIGN section 1), evaluate the weight policy once, solve (only this call is timed), apply
-the first input for one dt. A failed solve (non-success status, an exception, or non-finite
-inputs) is recorded and the previous solution shifted by one stage (clipped to the bounds)
-is applied instead; after ``max_consecutive_failures`` failures in a row the next solve is
-cold-started. A non-finite plant state stops the run with status ``diverged``.
+the first input for one dt. A failed solve (a non-success status or an exception) is
+recorded and the previous solution shifted by one stage (clipped to the bounds) is applied
+instead; after ``max_consecutive_failures`` failures in a row the next solve is
+cold-started (a poisoned warm start is a known cause of failure cascades). A non-finite
+input from the solver or a non-finite plant state stops the run with status ``diverged``;
+the log keeps every step up to that one.
 """
 
 from __future__ import annotations
@@ -68,7 +70,10 @@ def run_closed_loop(
     steps: int | None = None,
     max_consecutive_failures: int = 3,
 ) -> RunLog:
-    """Simulate ``steps`` sampling periods (default: the scenario's T / dt)."""
+    """Simulate ``steps`` sampling periods (default: the scenario's T / dt).
+
+    ``max_consecutive_failures`` failed solves in a row trigger a cold start of the next.
+    """
     scenario = problem.scenario
     K = scenario.steps if steps is None else steps
     plant = Plant(scenario)
@@ -92,6 +97,18 @@ def run_closed_loop(
         except Exception as exc:  # a crashing backend is a recorded failure, not a crash
             result, error = None, f"{type(exc).__name__}: {exc}"
         elapsed = time.perf_counter() - tic
+        if result is not None and not np.all(np.isfinite(result.first_input)):
+            inputs.append(np.asarray(result.first_input, dtype=float))
+            alpha_log.append(alpha)
+            times.append(elapsed)
+            iters.append(result.nit)
+            status.append(Status.NUMERICAL_ERROR.value)
+            j1s.append(float("nan"))
+            j2s.append(float("nan"))
+            fallback.append(False)
+            info.append(dict(result.info))
+            run_status, message = "diverged", f"non-finite input from the solver ({result.message})"
+            break
         ok = result is not None and result.status.ok and _finite(result)
         if ok:
             assert result is not None

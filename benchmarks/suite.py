@@ -99,12 +99,12 @@ def environment_record() -> dict[str, Any]:
             "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}  # fmt: skip
 
 
-class _Terminated(Exception):
+class Terminated(Exception):
     """SIGTERM, turned into an exception so that the suite can stop cleanly."""
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    raise _Terminated()
+    raise Terminated()
 
 
 def _local_results(cases: list[CaseConfig], workers: int) -> Iterator[Outcome]:
@@ -155,6 +155,8 @@ def run_suite(
 ) -> pd.DataFrame:
     """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``); returns the table."""
     out.mkdir(parents=True, exist_ok=True)
+    for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp")]:
+        stale.unlink(missing_ok=True)  # left by a process killed mid-write; never read
     save_environment(out, environment_record())
     table = load_results(out)
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}

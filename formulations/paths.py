@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, field_name
 
 FloatArray = NDArray[np.float64]
 
@@ -98,7 +98,7 @@ def make_path(spec: dict[str, Any]) -> Path:
     allowed = set(getattr(cls, "__dataclass_fields__", {}))
     for key, value in spec.items():
         if key not in allowed:
-            raise ConfigError(f"path.{key}: unknown key for path kind {kind!r}")
+            raise ConfigError(f"path.{field_name(key)}: unknown key for path kind {kind!r}")
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise ConfigError(f"path.{key}: expected a number, got {value!r}")
     return cls(**{k: float(v) for k, v in spec.items()})

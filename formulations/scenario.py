@@ -9,6 +9,7 @@ input penalty, initial state and duration. Files are validated on load; any prob
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import sys
 from collections.abc import Mapping
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Literal, get_args
 
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, field_name
 from formulations.paths import Path, Sinusoid, make_path
 from formulations.vehicle import VehicleParams
 
@@ -189,7 +190,9 @@ def _vehicle(base: VehicleParams, table: dict[str, Any], key: str) -> VehiclePar
     known = {f.name for f in dataclasses.fields(VehicleParams)}
     for name in table:
         if name not in known:
-            raise ConfigError(f"{key}.{name}: unknown key (known: {', '.join(sorted(known))})")
+            raise ConfigError(
+                f"{key}.{field_name(name)}: unknown key (known: {', '.join(sorted(known))})"
+            )
     return dataclasses.replace(base, **table)
 
 
@@ -202,10 +205,11 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     for key in doc:
         if key not in _TOP_KEYS:
             raise ConfigError(
-                f"{key}: unknown key in {source} (known: {', '.join(sorted(_TOP_KEYS))})"
+                f"{field_name(key)}: unknown key in {source} "
+                f"(known: {', '.join(sorted(_TOP_KEYS))})"
             )
     base_name = doc.get("base", "paper")
-    if base_name not in NAMED_SCENARIOS:
+    if not isinstance(base_name, str) or base_name not in NAMED_SCENARIOS:
         raise ConfigError(
             f"base: unknown scenario {base_name!r} (known: {', '.join(NAMED_SCENARIOS)})"
         )
@@ -227,12 +231,14 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     weights = _table(doc, "weights")
     for name in weights:
         if name not in {f.name for f in dataclasses.fields(CostWeights)}:
-            raise ConfigError(f"weights.{name}: unknown key (known: Q1, Q2, P1, P2, R1, R2)")
+            raise ConfigError(
+                f"weights.{field_name(name)}: unknown key (known: Q1, Q2, P1, P2, R1, R2)"
+            )
     changes["weights"] = dataclasses.replace(base.weights, **weights)
     bounds = _table(doc, "bounds")
     for name in bounds:
         if name not in ("lower", "upper"):
-            raise ConfigError(f"bounds.{name}: unknown key (known: lower, upper)")
+            raise ConfigError(f"bounds.{field_name(name)}: unknown key (known: lower, upper)")
     changes["bounds"] = dataclasses.replace(base.bounds, **bounds)
     return dataclasses.replace(base, **changes)
 
@@ -244,7 +250,11 @@ def load_scenario(spec: str) -> Scenario:
     file = FsPath(spec)
     if file.suffix != ".toml":
         known = ", ".join(NAMED_SCENARIOS)
-        raise ConfigError(f"scenario: unknown name {spec!r} (known: {known}, or a .toml file)")
+        hint = difflib.get_close_matches(spec, NAMED_SCENARIOS, n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ConfigError(
+            f"scenario: unknown name {spec!r} (known: {known}, or a .toml file){extra}"
+        )
     if not file.is_file():
         raise ConfigError(f"scenario: file not found: {spec}")
     try:

@@ -1,0 +1,57 @@
+"""Test doubles registered by the failure tests: a real solver with injected faults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from formulations.problem import Problem
+from solvers.base import FloatArray, SolveResult, Status
+from solvers.pmp_barrier import PmpNewtonSolver
+
+
+@dataclass
+class FaultySolver:
+    """``pmp`` that fails on chosen calls: ``fail_on`` returns a finite non-success result,
+    ``raise_on`` raises, ``nan_on`` returns NaN inputs. ``warm_seen`` records, per call,
+    whether a warm start was passed."""
+
+    fail_on: tuple[int, ...] = ()
+    raise_on: tuple[int, ...] = ()
+    nan_on: int | None = None
+    name: str = "faulty"
+    calls: int = 0
+    warm_seen: list[bool] = field(default_factory=list)
+    _inner: PmpNewtonSolver = field(default_factory=PmpNewtonSolver)
+
+    def setup(self, problem: Problem) -> None:
+        self._inner.setup(problem)
+
+    def reset(self) -> None:
+        self.calls = 0
+        self.warm_seen.clear()
+
+    def settings(self) -> dict[str, Any]:
+        return {"fail_on": list(self.fail_on), "raise_on": list(self.raise_on)}
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None
+    ) -> SolveResult:
+        k = self.calls
+        self.calls += 1
+        self.warm_seen.append(warm_start is not None)
+        if k in self.raise_on:
+            raise RuntimeError(f"injected exception at call {k}")
+        result = self._inner.solve(xi0, alpha, warm_start)
+        if k in self.fail_on:
+            garbage = np.full_like(result.x, 123.0)
+            return SolveResult(
+                x=garbage, states=result.states, fun=result.fun, status=Status.FAILED,
+                nit=result.nit, message="injected",
+            )  # fmt: skip
+        if k == self.nan_on:
+            result.x = result.x.copy()
+            result.x[0] = np.nan
+        return result
