@@ -50,13 +50,15 @@ class QpBackend(Protocol):
 class OsqpBackend:
     """OSQP, set up once on the fixed pattern and updated by value every iteration.
 
-    The QP is equilibrated before OSQP sees it: variables by the inverse square root of
-    P's diagonal at set-up (Jacobi; forces in N and positions in m differ by 1e8 in
-    curvature), rows by their largest entry. Measured on the paper's first QP, this cut
-    OSQP's iterations from 5550 to 1100 at eps 1e-7 and made polishing succeed. ADMM is
+    The QP is equilibrated before OSQP sees it, rows by their largest entry and variables
+    by a fixed diagonal: for the Gauss-Newton QP the inverse square root of P's diagonal at
+    set-up (Jacobi; forces in N and positions in m differ by 1e8 in curvature: measured on
+    the paper's first QP, this cut OSQP's iterations from 5550 to 1100 at eps 1e-7 and made
+    polishing succeed); for the convexified exact-Hessian QP, whose state blocks are rank
+    deficient, the inputs by a hundredth of their range (Jacobi there made OSQP fail). ADMM is
     then only asked to find the active set (``eps``); the polished solution is an
     active-set solution accurate to ~1e-10. When polishing fails, the QP is re-solved once
-    at ``eps_retry``, warm-started; a QP whose polish still fails is reported as not solved.
+    at ``eps_retry``, warm-started, and that solution is accepted (polished or not).
     """
 
     eps: float = 1e-5
@@ -79,7 +81,11 @@ class OsqpBackend:
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
         on_diag = P_rows == P_cols
         diag[P_rows[on_diag]] = first.P_data[on_diag]
-        self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))
+        if qp.hessian == "gauss-newton":
+            self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))  # Jacobi
+        else:  # convexified blocks are rank-deficient in the states: scale inputs only
+            self._s = np.ones(qp.n)
+            self._s[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N) / 100.0
         A_rows, A_cols = A.indices, np.repeat(np.arange(qp.n), np.diff(A.indptr))
         scaled_A = np.abs(first.A_data * self._s[A_cols])
         row_max = np.zeros(qp.m)
@@ -109,7 +115,8 @@ class OsqpBackend:
         mid = time.perf_counter()
         res = self._solver.solve(raise_error=False)
         iterations = int(res.info.iter)
-        if res.info.status_polish != 1:
+        retried = res.info.status_polish != 1
+        if retried:
             self._solver.update_settings(eps_abs=self.eps_retry, eps_rel=self.eps_retry)
             res = self._solver.solve(raise_error=False)
             iterations += int(res.info.iter)
@@ -117,10 +124,11 @@ class OsqpBackend:
         toc = time.perf_counter()
         status = str(res.info.status)
         polished = res.info.status_polish == 1
-        ok = (status == "solved" and polished and res.x is not None
+        # solved at eps_retry without a polish is still accurate to ~eps_retry: accept it
+        ok = (status == "solved" and (polished or retried) and res.x is not None
               and bool(np.all(np.isfinite(res.x))))  # fmt: skip
         if status == "solved" and not polished:
-            status = "solved, polish failed"
+            status = "solved at eps_retry, polish failed" if ok else "solved, polish failed"
         d = self._s * np.asarray(res.x, dtype=float) if ok else np.zeros(data.q.size)
         y = self._r * np.asarray(res.y, dtype=float) if ok else np.zeros(data.lower.size)
         return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid)

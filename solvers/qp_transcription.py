@@ -9,9 +9,14 @@ point ``z`` the QP in the step ``d`` is (OSQP's form)::
 with ``P = 2 sum J_k^T J_k`` (Gauss-Newton: every cost is ``|R|^2`` with the weighted
 residuals of :mod:`formulations.problem`), ``q = 2 sum J_k^T R_k`` (the exact gradient),
 or, with ``hessian="exact"``, the stage blocks of the exact Lagrangian Hessian
-``d^2(|R_k|^2 - y_k^T h_d(x_k, w_k))`` (``y_k`` the multipliers of the dynamics rows)
-projected onto the positive semidefinite cone block by block (eigenvalues floored at
-``PROJECTION_FLOOR`` times the block's largest), as acados' ``PROJECT`` regularisation;
+``d^2(|R_k|^2 - y_k^T h_d(x_k, w_k))`` (``y_k`` the multipliers of the dynamics rows),
+made convex without changing the QP's solution by :func:`convexify` (a backward Riccati
+sweep; Verschueren, Zanelli, Diehl, "A sparsity preserving convexification procedure for
+indefinite quadratic programs arising in direct optimal control", SIAM J. Optim. 27,
+2017). Measured on this problem: the stage blocks have eigenvalues down to -6e3 at the
+optimum (the dynamics' curvature weighted by multipliers that carry the 1e5 position
+weights) while the reduced Hessian is positive definite, so a blockwise projection (tried
+first) slowed the SQP to 15-30 iterations per warm-started solve;
 and rows ``[initial state; linearised Euler dynamics; input boxes]``::
 
     d_x0                             = xi0 - x_0
@@ -31,6 +36,7 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
+import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
@@ -57,9 +63,64 @@ class QpData:
     upper: FloatArray
     J: float
     c: FloatArray
+    gradient: FloatArray | None = None
+    """The NLP cost's gradient at the point (equal to q unless the QP was convexified)."""
+    correction: tuple[FloatArray, FloatArray] | None = None
+    """Convexification data to map the QP's multipliers back (see :meth:`nlp_multipliers`)."""
     z: FloatArray | None = None
     xi0: FloatArray | None = None
     alpha: float = 0.5
+
+
+def convexify(
+    H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Sparsity-preserving convexification of the stage Hessians (module docstring).
+
+    ``H`` (N, n, n) stage blocks over ``[x_k; w_k]``, ``T`` (n, n) the terminal block over
+    ``[x_N; w_{N-1}]``, dynamics ``dx_{k+1} = A_k dx_k + B_k dw_k + c_k``. The terminal
+    cross term is first moved into stage N-1 (through ``dx_N = A dx + B dw + c``); then,
+    backwards, ``G_k = H_k + M_k^T P_{k+1} M_k`` (``M_k = [A_k B_k]``),
+    ``P_k = G_xx - G_xw G_ww^-1 G_wx`` and the new block is ``G_k - diag(P_k, 0)``, positive
+    semidefinite by construction; the linear terms gain ``M_k^T P_{k+1} c_k``. If a
+    ``G_ww`` is not positive definite it is shifted until it is (the only change to the QP,
+    needed only far from a minimum). Returns (blocks, terminal block, added linear terms
+    (N, n), P_{k+1} per dynamics row (N, nx, nx), terminal cross block T_xw).
+    """
+    N, n, _ = H.shape
+    H = H.copy()
+    Txx, Txw, Tww = T[:nx, :nx], T[:nx, nx:], T[nx:, nx:]
+    H[-1, :nx, nx:] += A[-1].T @ Txw
+    H[-1, nx:, :nx] += (A[-1].T @ Txw).T
+    H[-1, nx:, nx:] += B[-1].T @ Txw + Txw.T @ B[-1] + Tww
+    lin = np.zeros((N, n))
+    lin[-1, nx:] += Txw.T @ c[-1]
+    P = 0.5 * (Txx + Txx.T)
+    P_next = np.empty((N, nx, nx))
+    out = np.empty_like(H)
+    Ms = np.concatenate([A, B], axis=2)  # (N, nx, n)
+    eye = np.eye(n - nx)
+    for k in range(N - 1, -1, -1):
+        M = Ms[k]
+        G = H[k] + M.T @ P @ M
+        G = 0.5 * (G + G.T)
+        Gww = G[nx:, nx:]
+        factor, info = lapack.dpotrf(Gww, lower=0)
+        shift = 0.0
+        while info != 0:
+            shift = max(1e-8 * float(np.max(np.abs(np.diag(Gww)))), 10.0 * shift, 1e-12)
+            factor, info = lapack.dpotrf(Gww + shift * eye, lower=0)
+        if shift:
+            G[nx:, nx:] += shift * eye
+        K, _ = lapack.dpotrs(factor, G[nx:, :nx])
+        P_k = G[:nx, :nx] - G[:nx, nx:] @ K
+        P_next[k] = P
+        lin[k] += M.T @ P @ c[k]
+        G[:nx, :nx] -= P_k
+        out[k] = G
+        P = 0.5 * (P_k + P_k.T)
+    terminal = np.zeros_like(T)
+    return out, terminal, lin, P_next, Txw.copy()
 
 
 def project_psd(blocks: FloatArray) -> FloatArray:
@@ -229,14 +290,23 @@ class QpTranscription:
         XW, xN = self._args(z)
         Y = np.zeros(nx * N) if y is None else y[nx : self.n_eq]
         H, g, A, B, d, HT, gT, J = self._lin(XW, xN, xi0, alpha, Y)
-        if self.hessian == "exact":
-            H, HT = project_psd(H.reshape(N, blk, blk)), project_psd(HT.reshape(1, blk, blk))
-        P_entries = np.concatenate([H.ravel(), HT.ravel()])[self._P_keep]
-        P_data = np.bincount(self._P_pos, weights=P_entries, minlength=self.P_pattern.nnz)
         q = np.zeros(self.n)
         q[: N * blk] = g
         term_idx = np.concatenate([N * blk + np.arange(nx), (N - 1) * blk + nx + np.arange(nu)])
         np.add.at(q, term_idx, gT)
+        q_qp, correction = q, None
+        if self.hessian == "exact":
+            A_k = A.reshape(N, nx, nx).transpose(0, 2, 1)  # column-major blocks
+            B_k = B.reshape(N, nu, nx).transpose(0, 2, 1)
+            H_k, HT_b, q_stage, P_next, T_xw = convexify(
+                H.reshape(N, blk, blk), HT.reshape(blk, blk), A_k, B_k, d.reshape(N, nx), nx
+            )
+            H, HT = H_k, HT_b
+            q_qp = q.copy()
+            q_qp[: N * blk] += q_stage.ravel()
+            correction = (P_next, T_xw)
+        P_entries = np.concatenate([H.ravel(), HT.ravel()])[self._P_keep]
+        P_data = np.bincount(self._P_pos, weights=P_entries, minlength=self.P_pattern.nnz)
         A_entries = np.concatenate([np.ones(nx), -A, -B, np.ones(nx * N), np.ones(nu * N)])
         A_data = np.bincount(self._A_pos, weights=A_entries, minlength=self.A_pattern.nnz)
         c = np.concatenate([z[:nx] - xi0, -d])  # equality residuals (x_0 - xi0, x_{k+1} - f)
@@ -245,8 +315,29 @@ class QpTranscription:
         ub = np.tile(self.problem.ub, N) - w
         lower = np.concatenate([-c, lb])
         upper = np.concatenate([-c, ub])
-        return QpData(P_data.astype(float), q, A_data.astype(float), lower, upper, float(J[0]), c,
-                      z.copy(), np.asarray(xi0, float).copy(), alpha)  # fmt: skip
+        return QpData(P_data.astype(float), q_qp, A_data.astype(float), lower, upper,
+                      float(J[0]), c, q, correction, z.copy(), np.asarray(xi0, float).copy(),
+                      alpha)  # fmt: skip
+
+    def nlp_multipliers(self, data: QpData, d: FloatArray, y: FloatArray) -> FloatArray:
+        """Multipliers of the original QP from those of the convexified one.
+
+        The convexification adds ``sum_k 1/2 r_k^T P_{k+1} r_k - 1/2 dx_{k+1}^T P_{k+1} dx_{k+1}``
+        (zero on the feasible set) and moves the terminal cross term; at the solution that
+        shifts dynamics row k's multiplier by ``-P_{k+1} dx_{k+1}`` (and row N-1's by
+        ``-T_xw dw_{N-1}``).
+        """
+        if data.correction is None:
+            return y
+        P_next, T_xw = data.correction
+        nx, nu, blk, N = self.nx, self.nu, self.block, self.N
+        out = y.copy()
+        dx_next = np.vstack([d[(k + 1) * blk : (k + 1) * blk + nx] for k in range(N)])
+        dyn = out[nx : self.n_eq].reshape(N, nx)
+        dyn -= np.einsum("kij,kj->ki", P_next, dx_next)
+        dyn[N - 1] -= T_xw @ d[(N - 1) * blk + nx : (N - 1) * blk + nx + nu]
+        out[nx : self.n_eq] = dyn.ravel()
+        return out
 
     def merit_parts(self, z: FloatArray, xi0: FloatArray, alpha: float) -> tuple[float, FloatArray]:
         """(cost J, equality residual c) at ``z``."""

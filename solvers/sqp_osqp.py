@@ -22,6 +22,7 @@ the scaled stationarity ``max_i |q + A^T y|_i s_i / max(1, J)`` is below ``kkt_t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -104,7 +105,7 @@ class SqpSolver:
         """Scaled stationarity of the NLP at the linearisation point of ``data``."""
         assert self._qp is not None
         A = self._qp.matrices(data)[1]
-        r = data.q + A.T @ y
+        r = (data.q if data.gradient is None else data.gradient) + A.T @ y
         return float(np.max(np.abs(r) * self._scale)) / max(1.0, abs(data.J))
 
     def solve(
@@ -150,7 +151,7 @@ class SqpSolver:
             if not result.ok:
                 status, message = Status.FAILED, f"QP {result.status}"
                 break
-            d, y = result.d, result.y
+            d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
             t = 1.0
             if not self.rti:
                 outcome = self._line_search(data, z, d, y, xi0, alpha)
@@ -209,7 +210,8 @@ class SqpSolver:
         n_eq = qp.n_eq
         self._rho_vec = np.maximum(self._rho_vec, 1.1 * np.abs(y[:n_eq]) + 1e-8)
         merit = self._merit(data.J, data.c)
-        slope = float(data.q @ d) - float(self._rho_vec @ np.abs(data.c))
+        grad = data.q if data.gradient is None else data.gradient
+        slope = float(grad @ d) - float(self._rho_vec @ np.abs(data.c))
         tiny = 1e3 * np.finfo(float).eps * max(1.0, abs(merit))
         extra: dict[str, float] = {}
         tic = time.perf_counter()
@@ -217,17 +219,22 @@ class SqpSolver:
         if self._merit(J_t, c_t) <= merit + 1e-4 * slope or -slope <= tiny:
             extra["merit_s"] = time.perf_counter() - tic
             return d, 1.0, extra
-        # Second-order correction: the same QP with A d_total = A d - c(z + d).
-        A_d = qp.matrices(data)[1] @ d
-        soc = QpData(data.P_data, data.q, data.A_data, data.lower.copy(), data.upper.copy(), data.J,
-                     data.c)  # fmt: skip
-        soc.lower[:n_eq] = soc.upper[:n_eq] = A_d[:n_eq] - c_t
-        extra["merit_s"] = time.perf_counter() - tic
-        result = backend.solve(soc)
-        extra.update(build_s=result.build_s, solve_s=result.solve_s,
-                     iterations=float(result.iterations))  # fmt: skip
-        tic = time.perf_counter()
-        if result.ok:
+        # Second-order correction: the same QP with A d_total = A d - c(z + d). Not with a
+        # convexified QP, whose added linear terms hold for the original right-hand side.
+        result = None
+        if data.correction is None:
+            A_d = qp.matrices(data)[1] @ d
+            soc = dataclasses.replace(data, lower=data.lower.copy(), upper=data.upper.copy())
+            soc.lower[:n_eq] = soc.upper[:n_eq] = A_d[:n_eq] - c_t
+            extra["merit_s"] = time.perf_counter() - tic
+            result = backend.solve(soc)
+            extra.update(build_s=result.build_s, solve_s=result.solve_s,
+                         iterations=float(result.iterations))  # fmt: skip
+            tic = time.perf_counter()
+        else:
+            extra["merit_s"] = time.perf_counter() - tic
+            tic = time.perf_counter()
+        if result is not None and result.ok:
             J_s, c_s = qp.merit_parts(z + result.d, xi0, alpha)
             if self._merit(J_s, c_s) <= merit + 1e-4 * slope:
                 extra["merit_s"] += time.perf_counter() - tic

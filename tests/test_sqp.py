@@ -74,17 +74,35 @@ def test_reaches_ipopt_optimum_from_seeded_states(paper: Problem, sqp: SqpSolver
     assert len(distinct) <= 2, distinct
 
 
-@pytest.mark.parametrize(
-    "backend", ["daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs"]
+PD_ONLY = pytest.mark.xfail(
+    reason="quadprog needs a positive definite P; the convexified exact-Hessian QP is only "
+    "semidefinite in the states",
+    strict=True,
 )
-def test_qpsolvers_backends_reach_the_same_optimum(paper: Problem, backend: str) -> None:
+SCS_GN = pytest.mark.xfail(
+    reason="scs (first-order, conic) does not reach the 1e-10 accuracy the Gauss-Newton SQP's "
+    "line search needs in one of its ~30 QPs (qpsolvers reports 'not found')",
+    strict=True,
+)
+EXPECTED = {("quadprog", "exact"): PD_ONLY, ("scs", "gauss-newton"): SCS_GN}
+BACKENDS = [
+    pytest.param(b, h, marks=EXPECTED[(b, h)]) if (b, h) in EXPECTED else (b, h)
+    for b in ("daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs")
+    for h in ("exact", "gauss-newton")
+]
+
+
+@pytest.mark.parametrize(("backend", "hessian"), BACKENDS)
+def test_qpsolvers_backends_reach_the_same_optimum(
+    paper: Problem, backend: str, hessian: str
+) -> None:
     import qpsolvers
 
     if backend not in qpsolvers.available_solvers:
-        pytest.skip(f"{backend} is not installed")
+        pytest.fail(f"{backend} is not installed although pyproject.toml asks for it")
     xi0 = STATES[0]
     ref = make_solver("sqp", paper).solve(xi0, 0.5)
-    ours = make_solver("sqp", paper, qp_solver=backend).solve(xi0, 0.5)
+    ours = make_solver("sqp", paper, qp_solver=backend, hessian=hessian).solve(xi0, 0.5)
     assert ours.status is Status.SUCCESS, ours.message
     cost_ref = paper.evaluate(xi0, ref.x, 0.5)[0]
     assert paper.evaluate(xi0, ours.x, 0.5)[0] == pytest.approx(cost_ref, rel=1e-7)

@@ -37,7 +37,7 @@ def test_solver_specs() -> None:
 
 def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
-    assert len(default.cases) == 8 * 5 * 2
+    assert len(default.cases) == 9 * 5 * 2
     assert len(load_suite_config("quick").cases) == 10
 
 
