@@ -36,6 +36,13 @@ from solvers.qp_backends import QpBackend, make_backend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import cold_start, shift
 
+STEP_FLOOR = 1e-7
+"""A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
+KKT residual within 100x of the tolerance counts as converged to working precision.
+Measured: DAQP on the convexified QP (paper-ff, alpha = 0.99, cold start) stalls with
+steps of 1e-8 and the KKT residual creeping from 5.5e-8 to 4.4e-8 over a dozen
+iterations, the cost constant to 1e-12."""
+
 
 @dataclass
 class SqpSolver:
@@ -152,6 +159,11 @@ class SqpSolver:
                 status, message = Status.FAILED, f"QP {result.status}"
                 break
             d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
+            step = float(np.max(np.abs(d) / self._scale))
+            if (not self.rti and step <= STEP_FLOOR and kkt <= 100 * self.kkt_tol
+                    and feas <= self.feas_tol):  # fmt: skip
+                status, message = Status.SUCCESS, "converged to working precision"
+                break
             t = 1.0
             if not self.rti:
                 outcome = self._line_search(data, z, d, y, xi0, alpha)
