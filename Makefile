@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks suite --config benchmarks/configs/default.toml --out $(OUT)
+	$(BIN)/python -m benchmarks horizon --out $(OUT)
 	$(BIN)/python -m benchmarks report $(OUT)
 
 test: $(STAMP)

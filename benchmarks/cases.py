@@ -107,6 +107,14 @@ def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
     return pd.DataFrame(data, columns=STEP_COLUMNS)
 
 
+def time_split(log: RunLog) -> dict[str, float]:
+    """Median per warm-started step of every time a solver reports in its ``info`` (keys
+    ending in ``_s``, e.g. the SQP's linearise/QP build/QP solve split), in ms."""
+    keys = sorted({k for step in log.info[1:] for k in step if k.endswith("_s")})
+    return {f"{k[:-2]}_median_ms": float(np.median([s.get(k, np.nan) for s in log.info[1:]])) * 1e3
+            for k in keys}  # fmt: skip
+
+
 def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError."""
     scenario = load_scenario(case.scenario)
@@ -134,6 +142,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "alpha_final": float(log.alpha[-1]) if log.alpha.size else None,
         "cold_restarts": log.cold_restarts,
         "stalls": int(sum(step.get("stalled", 0.0) for step in log.info)),
+        **time_split(log),
         "setup_s": setup_s,
         "status": status,
         "message": log.message,

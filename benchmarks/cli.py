@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite")
     report.add_argument("dir", type=Path)
 
+    horizon = sub.add_parser("horizon", help="solve time against N -> DIR/horizon.csv")
+    horizon.add_argument("--steps", type=_positive_int, default=15)
+    horizon.add_argument("--full", action="store_true", help="also the slow SQP at N = 80")
+    horizon.add_argument("--out", required=True, type=Path)
+
     perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
     perf.add_argument("--no-micro", action="store_true", help="skip the micro-benchmarks")
@@ -103,6 +108,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="multiply the calibration time (to simulate another machine)",
     )
     return parser
+
+
+def _cmd_horizon(args: argparse.Namespace) -> int:
+    from benchmarks.horizon import horizon_study
+
+    print("horizon study: N in 10, 20, 40, 80 (a few minutes)", file=sys.stderr)
+    table = horizon_study(args.out, steps=args.steps, full=args.full)
+    for solver, rows in table.groupby("solver"):
+        times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
+        fails = int(rows.failures.sum())
+        print(f"{solver}: {times}; log-log slope {rows.loglog_slope.iloc[0]:.2f}; "
+              f"{fails} failed solves", file=sys.stderr)  # fmt: skip
+    return 0
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
@@ -224,7 +242,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": _cmd_run, "solve": _cmd_solve, "suite": _cmd_suite, "report": _cmd_report,
-            "perf-check": _cmd_perf_check}  # fmt: skip
+            "perf-check": _cmd_perf_check, "horizon": _cmd_horizon}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

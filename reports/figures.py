@@ -188,3 +188,19 @@ def objectives(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
 def _weights(table: pd.DataFrame) -> list[str]:
     return [f"alpha={r['alpha']:g}" if r["weights"] == "fixed" else f"beta={r['beta']:g}"
             for _, r in table.iterrows()]  # fmt: skip
+
+
+def horizon(table: pd.DataFrame, out: Path) -> Path:
+    """Median warm-started solve time against the horizon N, log-log, with fitted slopes."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for solver, rows in table.groupby("solver"):
+        slope = rows.loglog_slope.iloc[0]
+        ax.plot(rows.N, rows.median_ms, "o-", label=f"{solver} (slope {slope:.2f})")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks([10, 20, 40, 80], ["10", "20", "40", "80"])
+    ax.set_xlabel("horizon N (stages)")
+    ax.set_ylabel("median solve time per step (ms)")
+    _legend(ax, fontsize=7)
+    ax.set_title("Solve time against the horizon (paper, logistic beta = 1)")
+    return _save(fig, out / "horizon.png")

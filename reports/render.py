@@ -237,9 +237,32 @@ def _figures(t: pd.DataFrame, root: Path, traces: Callable[[str], pd.DataFrame |
         )
         made.append((f"Path error, {scenario}", figures.path_error(sub, traces, scenario, out_dir)))
     made.append(("Solve time per step", figures.solve_times(t, traces, out_dir)))
+    horizon = root / "horizon.csv"
+    if horizon.is_file():
+        made.append(("Solve time against the horizon N",
+                     figures.horizon(pd.read_csv(horizon), out_dir)))  # fmt: skip
     made.append(("J1 against J2", figures.objectives(t, traces, out_dir)))
     return [{"title": title, "file": str(p.relative_to(root)), "data": _image_data(p)}
             for title, p in made]  # fmt: skip
+
+
+def horizon_table(root: Path) -> dict[str, Any] | None:
+    """The horizon study's table (``python -m benchmarks horizon``), if it was run."""
+    path = root / "horizon.csv"
+    if not path.is_file():
+        return None
+    table = pd.read_csv(path)
+    Ns = sorted(table.N.unique())
+    rows = []
+    for solver, g in table.groupby("solver"):
+        by_n = dict(zip(g.N, g.median_ms, strict=True))
+        fails = dict(zip(g.N, g.failures, strict=True))
+        cells = [_fmt(by_n.get(n), "{:.3f}") + (f" ({fails[n]} failed)" if fails.get(n) else "")
+                 for n in Ns]  # fmt: skip
+        rows.append([solver, *cells, _fmt(g.loglog_slope.iloc[0], "{:.2f}")])
+    return {"title": "Median solve time per step (ms) against the horizon N, and the "
+                     "log-log slope", "header": ["solver", *(f"N = {n}" for n in Ns), "slope"],
+            "rows": rows}  # fmt: skip
 
 
 def environment_table(env: dict[str, Any]) -> list[list[str]]:
@@ -262,6 +285,7 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "environment": environment_table(load_environment(root)),
         "summaries": summary_tables(t),
         "ranking": rankings(t),
+        "horizon": horizon_table(root),
         "findings": findings(t),
         "limitations": limitations(t),
         "figures": _figures(t, root, traces),

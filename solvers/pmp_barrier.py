@@ -156,9 +156,10 @@ class PmpNewtonSolver:
         solution the step is the distance to it (quadratic convergence), and it remains
         resolvable where the residual has reached its round-off floor (~1e-10 relative).
     max_iter : int
-        Newton iterations per solve. With ``realtime`` the budget is the method: the solve
-        returns after ``max_iter`` steps with status SUCCESS and ``info`` holds the residual
-        measured before the last step (no extra evaluation is spent after it).
+        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40).
+        With ``realtime`` the budget is the method: the solve returns after ``max_iter``
+        steps with status SUCCESS and ``info`` holds the residual measured before the last
+        step (no extra evaluation is spent after it).
     realtime : bool
         The real-time variant ``pmp-rt``.
     linear_solver : {"riccati", "dense"}
@@ -169,7 +170,7 @@ class PmpNewtonSolver:
 
     gamma: float = 1e-4
     step_tol: float = 1e-9
-    max_iter: int = 50
+    max_iter: int = 100
     realtime: bool = False
     linear_solver: LinearSolver = "riccati"
     compiled: bool = True
