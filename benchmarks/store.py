@@ -17,14 +17,12 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from benchmarks.io import atomic_write_text
+from benchmarks.io import atomic_write_bytes, atomic_write_text
 
 SORT_KEYS = ["scenario", "solver_label", "weights", "alpha", "beta", "seed"]
 REQUIRED = {
@@ -77,21 +75,9 @@ def save_results(root: Path, rows: list[dict[str, Any]]) -> pd.DataFrame:
 
 def save_trace(root: Path, run_hash: str, trace: pd.DataFrame) -> None:
     """Write one run's per-step trace as Parquet, atomically."""
-    path = trace_path(root, run_hash)
-    path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     trace.to_parquet(buffer, index=False)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buffer.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(trace_path(root, run_hash), buffer.getvalue())
 
 
 def load_trace(root: Path, run_hash: str) -> pd.DataFrame | None:

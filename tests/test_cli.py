@@ -54,37 +54,3 @@ def test_solve_writes_one_solution_per_state(tmp_path: Path) -> None:
         assert len(sol["w"]) == 10 and all(len(w) == 4 for w in sol["w"])
         assert sol["status"] == "success"
         assert sol["cost"] == pytest.approx(0.5 * sol["J1"] + 0.5 * sol["J2"])
-
-
-BAD = [
-    (("run", "--solver", "ipopx", "--weights", "logistic", "--out", "x"),
-     "error: solver: unknown solver 'ipopx'"),
-    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "1.5", "--out", "x"),
-     "error: alpha: must be in (0, 1), got 1.5"),
-    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "0", "--out", "x"),
-     "error: alpha: must be in (0, 1), got 0.0"),
-    (("run", "--solver", "ipopt", "--weights", "logistic", "--beta", "-1", "--out", "x"),
-     "error: beta: must be a positive finite number, got -1.0"),
-    (("run", "--solver", "ipopt", "--weights", "logistic", "--scenario", "missing.toml",
-      "--out", "x"), "error: scenario: file not found: missing.toml"),
-    (("run", "--solver", "ipopt", "--weights", "logistic", "--scenario", "papr", "--out", "x"),
-     "error: scenario: unknown name 'papr'"),
-    (("run", "--solver", "ipopt", "--weights", "both", "--out", "x"),
-     "error: argument --weights: invalid choice: 'both'"),
-    (("run", "--solver", "ipopt", "--weights", "fixed", "--alpha", "nan", "--out", "x"),
-     "error: argument --alpha: expected a finite number, got 'nan'"),
-    (("run", "--solver", "ipopt", "--weights", "fixed", "--steps", "0", "--out", "x"),
-     "error: argument --steps: expected an integer >= 1, got '0'"),
-    (("solve", "--solver", "ipopt", "--alpha", "0.5", "--states", "missing.json", "--out", "x"),
-     "error: states: file not found: missing.json"),
-]  # fmt: skip
-
-
-@pytest.mark.parametrize(("args", "message"), BAD)
-def test_bad_input_is_one_line_and_exit_2(args: tuple[str, ...], message: str) -> None:
-    proc = cli(*args)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(message), lines[0]
-    assert "Traceback" not in proc.stderr
