@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 from formulations.scenario import load_scenario
 
@@ -199,6 +200,7 @@ def horizon(table: pd.DataFrame, out: Path) -> Path:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xticks([10, 20, 40, 80], ["10", "20", "40", "80"])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("horizon N (stages)")
     ax.set_ylabel("median solve time per step (ms)")
     _legend(ax, fontsize=7)
