@@ -7,6 +7,7 @@ taken by CasADi AD from that one expression, so a new path is one method long.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
@@ -84,7 +85,37 @@ class Sinusoid(Path):
         return f"sinusoid p(s) = (s, {self.amplitude:g} sin({self.wavenumber:g} s))"
 
 
-PATH_KINDS: dict[str, type[Path]] = {Sinusoid.kind: Sinusoid}
+@dataclass(frozen=True)
+class StraightLine(Path):
+    """``p(s) = (x0 + s cos(theta), y0 + s sin(theta))``, s >= 0 (m, m, rad)."""
+
+    kind: ClassVar[str] = "line"
+    x0: float = 0.0
+    y0: float = 0.0
+    theta: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("x0", "y0", "theta"):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ConfigError(f"path.{name}: must be finite, got {value!r}")
+
+    def position(self, s: ca.SX) -> ca.SX:
+        return ca.vertcat(self.x0 + s * math.cos(self.theta), self.y0 + s * math.sin(self.theta))
+
+    def search_interval(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        # the nearest point is the projection onto the line, clamped to s >= s_min
+        proj = (xy[:, 0] - self.x0) * math.cos(self.theta) + (xy[:, 1] - self.y0) * math.sin(
+            self.theta
+        )
+        s = np.maximum(proj, self.s_min)
+        return s, s
+
+    def describe(self) -> str:
+        return f"straight line from ({self.x0:g}, {self.y0:g}) at {self.theta:g} rad"
+
+
+PATH_KINDS: dict[str, type[Path]] = {Sinusoid.kind: Sinusoid, StraightLine.kind: StraightLine}
 
 
 def make_path(spec: dict[str, Any]) -> Path:
