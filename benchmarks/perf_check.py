@@ -254,6 +254,10 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
         work.mkdir(parents=True, exist_ok=True)
         current = measure(solvers, micro, calibration_scale, work)
         if update_baseline:
+            # a baseline is a best case: measure every timing twice, keep the faster
+            for name, value in remeasure(list(current["timing"]), solvers, calibration_scale,
+                                         work).items():  # fmt: skip
+                current["timing"][name] = min(current["timing"][name], value)
             write_baseline(current, reason)
             print(f"perf-check: baseline written to {baseline_path}", file=sys.stderr)
             return 0
