@@ -154,7 +154,6 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         table = run_suite(cases, args.out, workers=args.workers, scheduler=args.scheduler,
                           rerun=args.rerun, progress=update)  # fmt: skip
     except (KeyboardInterrupt, Terminated):
-        close()
         done = len(load_results(args.out))
         print(f"error: interrupted; {done} runs are stored in {args.out}, run the same "
               "command again to complete the rest", file=sys.stderr)  # fmt: skip

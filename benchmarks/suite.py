@@ -99,8 +99,9 @@ def environment_record() -> dict[str, Any]:
             "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}  # fmt: skip
 
 
-class Terminated(Exception):
-    """SIGTERM, turned into an exception so that the suite can stop cleanly."""
+class Terminated(BaseException):
+    """SIGTERM, turned into an exception so that the suite can stop cleanly. A
+    BaseException, like KeyboardInterrupt, so that no run's error handling records it."""
 
 
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:

@@ -47,7 +47,6 @@ from solvers.numeric import BufferedFunction
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
-PROJECTION_FLOOR = 1e-10
 
 
 @dataclass
@@ -121,16 +120,6 @@ def convexify(
         P = 0.5 * (P_k + P_k.T)
     terminal = np.zeros_like(T)
     return out, terminal, lin, P_next, Txw.copy()
-
-
-def project_psd(blocks: FloatArray) -> FloatArray:
-    """Each symmetric block (K, n, n) with eigenvalues floored at PROJECTION_FLOOR times
-    the block's largest magnitude (at least 1e-12)."""
-    sym = 0.5 * (blocks + np.swapaxes(blocks, 1, 2))
-    vals, vecs = np.linalg.eigh(sym)
-    floor = np.maximum(PROJECTION_FLOOR * np.max(np.abs(vals), axis=1, keepdims=True), 1e-12)
-    vals = np.maximum(vals, floor)
-    return np.asarray(np.einsum("kij,kj,klj->kil", vecs, vals, vecs), dtype=float)
 
 
 def _csc_positions(rows: IntArray, cols: IntArray, shape: tuple[int, int]

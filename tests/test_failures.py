@@ -99,22 +99,30 @@ def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: Non
     assert len(steps) == 4
 
 
-def test_a_killed_suite_loses_nothing_and_resumes(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("sig", "workers"), [
+    (signal.SIGKILL, "1"), (signal.SIGTERM, "1"), (signal.SIGTERM, "2"),
+])  # fmt: skip
+def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int,
+                                                        workers: str) -> None:  # fmt: skip
     config = tmp_path / "c.toml"
     config.write_text('solvers = ["pmp", "ipopt", "pmp-rt"]\nscenarios = ["paper", "paper-ff"]\n'
                       'steps = 40\nweights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "benchmarks", "suite", "--config", str(config), "--workers", "1",
-           "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cmd = [sys.executable, "-m", "benchmarks", "suite", "--config", str(config), "--workers",
+           workers, "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
     deadline = time.monotonic() + 120
     results = out / "results.csv"
     while time.monotonic() < deadline:
         if results.is_file() and len(pd.read_csv(results)) >= 2:
             break
         time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 130, err
+        assert err.strip().splitlines()[-1].startswith("error: interrupted;"), err
     done = pd.read_csv(results)
     assert 2 <= len(done) < 6, "kill the suite before it finishes"
     assert (done.status == "ok").all()
