@@ -83,7 +83,7 @@ register(
         "solvers.sqp_osqp",
         "SqpSolver",
         ("casadi", "osqp", "qpsolvers"),
-        "SQP, multiple shooting, exact Lagrangian Hessian projected blockwise, OSQP, l1 merit",
+        "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
         {"hessian": "exact"},
     )
 )

@@ -3,8 +3,10 @@
 Method: sequential quadratic programming on the multiple-shooting transcription; every
 iteration solves the sparse QP of :mod:`solvers.qp_transcription`, with either the
 Gauss-Newton Hessian of the least-squares costs (Bock, "Recent advances in parameter
-identification techniques for ODE", 1983) or the exact Lagrangian Hessian projected
-blockwise onto the PSD cone. Globalisation: backtracking line search on the weighted
+identification techniques for ODE", 1983) or the exact Lagrangian Hessian made convex by
+the sparsity-preserving Riccati sweep of :func:`solvers.qp_transcription.convexify`
+(the QP's solution is unchanged where the reduced Hessian is positive definite).
+Globalisation: backtracking line search on the weighted
 exact-penalty merit ``M(z) = J(z) + sum_i rho_i |c_i(z)|`` with ``rho_i >= 1.1 |y_i|``
 (Han 1977; Nocedal and Wright, Numerical Optimization, ch. 18.3), and one second-order
 correction before the first cut. Measured here: with a single penalty ``rho = 1.1 max|y|``
@@ -58,8 +60,8 @@ class SqpSolver:
         ``gauss-newton`` ignores the dynamics' curvature ``y^T d^2 h_d``, which is large
         here (the multipliers carry the 1e5 position weights): measured from the paper's
         initial state, the Gauss-Newton SQP contracts the KKT residual by only ~0.7 per
-        iteration and hits a 100-iteration cap in 93 of 200 closed-loop steps. ``exact``
-        keeps that curvature, projected blockwise (see :mod:`solvers.qp_transcription`).
+        iteration and needs ~60 iterations per closed-loop step. ``exact`` keeps that
+        curvature (convexified, see :mod:`solvers.qp_transcription`): 3-4 iterations.
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
