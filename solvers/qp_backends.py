@@ -55,13 +55,18 @@ class OsqpBackend:
     set-up (Jacobi; forces in N and positions in m differ by 1e8 in curvature: measured on
     the paper's first QP, this cut OSQP's iterations from 5550 to 1100 at eps 1e-7 and made
     polishing succeed); for the convexified exact-Hessian QP, whose state blocks are rank
-    deficient, the inputs by a hundredth of their range (Jacobi there made OSQP fail). ADMM is
+    deficient, the inputs by a hundredth of their range (Jacobi there made OSQP fail).
+    ``eps`` = 1e-3 is enough for ADMM to find the active set that polishing then solves
+    exactly: measured in closed loop (paper and paper-ff, beta = 1), eps 1e-3, 1e-4 and 1e-5
+    give identical scores, and 1e-3 takes 200-325 ADMM iterations per solve instead of
+    650-925 (sqp median 3.6-3.8 ms instead of 4.8-6.1 ms; sqp-rti 0.50-0.56 instead of
+    0.83-0.89 ms). ADMM is
     then only asked to find the active set (``eps``); the polished solution is an
     active-set solution accurate to ~1e-10. When polishing fails, the QP is re-solved once
     at ``eps_retry``, warm-started, and that solution is accepted (polished or not).
     """
 
-    eps: float = 1e-5
+    eps: float = 1e-3
     eps_retry: float = 1e-8
     max_iter: int = 100_000
     name: str = "osqp"
