@@ -16,6 +16,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -104,7 +105,16 @@ class Terminated(BaseException):
     BaseException, like KeyboardInterrupt, so that no run's error handling records it."""
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+_STOP = threading.Event()
+"""Set by SIGTERM. The exception alone is not enough: raised while IPOPT runs, CasADi
+catches it (it becomes a failed solve), so the flag is also checked between runs, and the
+outcome of a run that was interrupted is not stored."""
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    _STOP.set()
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt()
     raise Terminated()
 
 
@@ -175,9 +185,13 @@ def run_suite(
         progress(skipped)
     results = (_dask_results(todo, scheduler) if scheduler
                else _local_results(todo, workers or os.cpu_count() or 1))  # fmt: skip
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if _main_thread() else None
+    _STOP.clear()
+    previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+                if _main_thread() else {})  # fmt: skip
     try:
         for outcome in results:
+            if _STOP.is_set():
+                raise Terminated()
             if outcome.trace is not None:
                 save_trace(out, outcome.row["hash"], outcome.trace)
             rows[outcome.row["key"]] = outcome.row
@@ -185,14 +199,12 @@ def run_suite(
             if progress is not None:
                 progress(1)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return save_results(out, list(rows.values()))
 
 
 def _main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()
 
 

@@ -100,13 +100,15 @@ def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: Non
 
 
 @pytest.mark.parametrize(("sig", "workers"), [
-    (signal.SIGKILL, "1"), (signal.SIGTERM, "1"), (signal.SIGTERM, "2"),
+    (signal.SIGKILL, "1"), (signal.SIGTERM, "1"), (signal.SIGTERM, "2"), (signal.SIGINT, "1"),
 ])  # fmt: skip
 def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int,
                                                         workers: str) -> None:  # fmt: skip
     config = tmp_path / "c.toml"
+    # 12 full-length runs (~0.5 s each): the signal lands while most are still to come
     config.write_text('solvers = ["pmp", "ipopt", "pmp-rt"]\nscenarios = ["paper", "paper-ff"]\n'
-                      'steps = 40\nweights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'weights = [{kind = "logistic", beta = 1.0}, '
+                      '{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "benchmarks", "suite", "--config", str(config), "--workers",
            workers, "--out", str(out)]  # fmt: skip
@@ -120,17 +122,17 @@ def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int
         time.sleep(0.05)
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=60)
-    if sig == signal.SIGTERM:
+    if sig in (signal.SIGTERM, signal.SIGINT):
         assert proc.returncode == 130, err
         assert err.strip().splitlines()[-1].startswith("error: interrupted;"), err
     done = pd.read_csv(results)
-    assert 2 <= len(done) < 6, "kill the suite before it finishes"
+    assert 2 <= len(done) < 12, "kill the suite before it finishes"
     assert (done.status == "ok").all()
     assert all((out / "runs" / f"{h}.parquet").is_file() for h in done.hash)
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     final = pd.read_csv(results)
-    assert len(final) == 6 and (final.status == "ok").all()
+    assert len(final) == 12 and (final.status == "ok").all()
     kept = final.set_index("key").loc[done.key]
     assert list(kept.hash) == list(done.hash)
     assert np.allclose(kept.wall_s, done.wall_s)  # completed runs were skipped, not redone
