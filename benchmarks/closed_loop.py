@@ -87,6 +87,20 @@ def run_closed_loop(
     consecutive = 0
     restarts = 0
     run_status, message = "ok", ""
+
+    def record(result: SolveResult | None, alpha: float, elapsed: float, applied: FloatArray,
+               step_status: str, j1: float, j2: float, fell_back: bool) -> None:  # fmt: skip
+        """Append one sampling instant to every per-step log."""
+        inputs.append(np.asarray(applied, dtype=float))
+        alpha_log.append(alpha)
+        times.append(elapsed)
+        iters.append(result.nit if result is not None else 0)
+        status.append(step_status)
+        j1s.append(j1)
+        j2s.append(j2)
+        fallback.append(fell_back)
+        info.append(dict(result.info) if result is not None else {})
+
     for _ in range(K):
         xi = problem.wrap_heading(plant.state)
         alpha = policy.alpha(problem, xi)
@@ -98,15 +112,9 @@ def run_closed_loop(
             result, error = None, f"{type(exc).__name__}: {exc}"
         elapsed = time.perf_counter() - tic
         if result is not None and not np.all(np.isfinite(result.first_input)):
-            inputs.append(np.asarray(result.first_input, dtype=float))
-            alpha_log.append(alpha)
-            times.append(elapsed)
-            iters.append(result.nit)
-            status.append(Status.NUMERICAL_ERROR.value)
-            j1s.append(float("nan"))
-            j2s.append(float("nan"))
-            fallback.append(False)
-            info.append(dict(result.info))
+            nan = float("nan")
+            record(result, alpha, elapsed, result.first_input, Status.NUMERICAL_ERROR.value,
+                   nan, nan, False)  # fmt: skip
             run_status, message = "diverged", f"non-finite input from the solver ({result.message})"
             break
         ok = result is not None and result.status.ok and _finite(result)
@@ -138,15 +146,7 @@ def run_closed_loop(
             _, j1, j2 = problem.evaluate(xi, result.x, alpha)
         else:
             j1 = j2 = float("nan")
-        inputs.append(np.asarray(applied, dtype=float))
-        alpha_log.append(alpha)
-        times.append(elapsed)
-        iters.append(result.nit if result is not None else 0)
-        status.append(step_status)
-        j1s.append(j1)
-        j2s.append(j2)
-        fallback.append(not ok)
-        info.append(dict(result.info) if result is not None else {})
+        record(result, alpha, elapsed, applied, step_status, j1, j2, not ok)
         new_state = plant.step(applied)
         if not np.all(np.isfinite(new_state)):
             run_status, message = "diverged", "non-finite plant state"

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,12 +24,8 @@ from typing import Any
 from benchmarks.cases import CaseConfig
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario
+from formulations.toml_files import read_toml
 from solvers.registry import check_solver_name
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 OPTION_ALIASES = {"qp": "qp_solver"}
@@ -87,12 +82,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     path = Path(spec)
     if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
         path = CONFIG_DIR / f"{spec}.toml"
-    if not path.is_file():
-        raise ConfigError(f"config: file not found: {spec}")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"config: {spec} is not valid TOML: {str(exc).splitlines()[0]}") from None
+    doc = read_toml(path, "config", str(spec))
     for key in doc:
         if key not in _KEYS:
             raise ConfigError(f"config: unknown key {key!r} (known: {', '.join(sorted(_KEYS))})")

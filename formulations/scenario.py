@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -19,12 +18,8 @@ from typing import Any, Literal, get_args
 
 from formulations.errors import ConfigError, field_name
 from formulations.paths import Path, Sinusoid, make_path
+from formulations.toml_files import read_toml
 from formulations.vehicle import VehicleParams
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 InputPenalty = Literal["absolute", "deviation"]
 """``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
@@ -255,12 +250,6 @@ def load_scenario(spec: str) -> Scenario:
         raise ConfigError(
             f"scenario: unknown name {spec!r} (known: {known}, or a .toml file){extra}"
         )
-    if not file.is_file():
-        raise ConfigError(f"scenario: file not found: {spec}")
-    try:
-        doc = tomllib.loads(file.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"scenario: {spec} is not valid TOML: {first}") from None
+    doc = read_toml(file, "scenario", spec)
     doc.setdefault("name", file.stem)
     return scenario_from_mapping(doc, source=spec)
