@@ -119,7 +119,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     horizon = sub.add_parser("horizon", help="solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=15)
-    horizon.add_argument("--full", action="store_true", help="also the slow SQP at N = 80")
     horizon.add_argument("--out", required=True, type=Path)
 
     perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
@@ -141,7 +140,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     from benchmarks.horizon import horizon_study
 
     print("horizon study: N in 10, 20, 40, 80 (a few minutes)", file=sys.stderr)
-    table = horizon_study(args.out, steps=args.steps, full=args.full)
+    table = horizon_study(args.out, steps=args.steps)
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())

@@ -32,12 +32,12 @@ DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], tuple[int, ...]], ...] = (
     ("pmp", {"linear_solver": "dense"}, (10, 20)),
     ("pmp-rt", {}, HORIZONS),
     ("ipopt", {}, HORIZONS),
-    ("sqp", {}, (10, 20, 40)),
+    ("sqp", {}, HORIZONS),
+    ("sqp", {"qp_solver": "daqp-condensed"}, HORIZONS),
     ("sqp-rti", {}, HORIZONS),
 )
-FULL_EXTRA: tuple[tuple[str, dict[str, Any], tuple[int, ...]], ...] = (("sqp", {}, (80,)),)
-"""Left out of the default study: at N = 80 the SQP hit its 100-iteration cap at every
-step, 14 s per step (measured), which alone would take minutes."""
+"""The condensed backend is in the study because its dense QP grows as (N nu)^2 and its
+active-set solve faster still, against the sparse QP's ~N."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -48,11 +48,11 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
-def horizon_study(out: Path, steps: int = 15, full: bool = False) -> pd.DataFrame:
+def horizon_study(out: Path, steps: int = 15) -> pd.DataFrame:
     """Run the study, write ``out``/horizon.csv, return the table (one row per solver, N)."""
     rows = []
     base = load_scenario("paper")
-    for name, options, horizons in DEFAULT_SOLVERS + (FULL_EXTRA if full else ()):
+    for name, options, horizons in DEFAULT_SOLVERS:
         label = (
             name if not options else f"{name}[{','.join(f'{k}={v}' for k, v in options.items())}]"
         )

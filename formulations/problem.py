@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
+from formulations.numeric import BufferedFunction
 from formulations.scenario import NU, NX, Scenario
 from formulations.vehicle import vehicle_ode
 
@@ -100,6 +101,15 @@ class Problem:
         j1, j2 = self.objectives(np.asarray(xi0, float), np.asarray(inputs, float).T)
         j1, j2 = float(j1), float(j2)
         return alpha * j1 + (1.0 - alpha) * j2, j1, j2
+
+    def euler_step(self, xi: FloatArray, w: FloatArray) -> FloatArray:
+        """``step`` evaluated on numpy buffers (~1 us instead of ~30 us of conversions:
+        the shift of every warm start calls it once per sampling instant)."""
+        fast = self.__dict__.get("_step_buffered")
+        if fast is None:
+            fast = self.__dict__["_step_buffered"] = BufferedFunction(self.step)
+        out: FloatArray = fast(np.asarray(xi, float), np.asarray(w, float))[0].copy()
+        return out
 
     def rollout(self, xi0: FloatArray, inputs: FloatArray) -> FloatArray:
         """States (N+1, 7) of the Euler model from ``xi0`` under ``inputs`` (N, 4)."""

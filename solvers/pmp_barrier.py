@@ -34,11 +34,11 @@ import casadi as ca
 import numpy as np
 import scipy.linalg.lapack as lapack
 
+from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.compiled import compile_functions
-from solvers.numeric import BufferedFunction
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
 

@@ -57,25 +57,29 @@ class OsqpBackend:
     the paper's first QP, this cut OSQP's iterations from 5550 to 1100 at eps 1e-7 and made
     polishing succeed); for the convexified exact-Hessian QP, whose state blocks are rank
     deficient, the inputs by a hundredth of their range (Jacobi there made OSQP fail).
-    ``eps`` = 1e-3 is enough for ADMM to find the active set that polishing then solves
-    exactly: measured in closed loop (paper and paper-ff, beta = 1), eps 1e-3, 1e-4 and 1e-5
-    give identical scores, and 1e-3 takes 200-325 ADMM iterations per solve instead of
-    650-925 (sqp median 3.6-3.8 ms instead of 4.8-6.1 ms; sqp-rti 0.50-0.56 instead of
-    0.83-0.89 ms). ADMM is
-    then only asked to find the active set (``eps``); the polished solution is an
-    active-set solution accurate to ~1e-10. When polishing fails, the QP is re-solved once
-    at ``eps_retry``, warm-started, and that solution is accepted (polished or not).
+    ``eps`` = 3e-3 (checked every 5 ADMM iterations) is enough for ADMM to find the
+    active set that polishing then solves exactly: measured on 230 closed-loop QPs (paper,
+    beta = 1), eps 1e-3 and 3e-3 polish to the same solutions (and to DAQP's, where it is
+    unique), 3e-3 in 25 ADMM iterations instead of 40 (1e-2: polishing failed in 1.3 %).
+    Each QP starts ADMM from ``d = 0`` with the last QP's multipliers: the step shrinks
+    to 0 as the SQP converges while the multipliers settle (75 -> 40 iterations against
+    starting from the last step). Earlier, in closed loop (paper and paper-ff, beta = 1),
+    eps 1e-3, 1e-4 and 1e-5 gave identical scores. When polishing fails, the QP is
+    re-solved once at ``eps_retry``, warm-started, and that solution is accepted (polished
+    or not).
     """
 
-    eps: float = 1e-3
+    eps: float = 3e-3
     eps_retry: float = 1e-8
     max_iter: int = 100_000
+    check_termination: int = 5
     name: str = "osqp"
     _solver: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
+                "check_termination": self.check_termination, "warm_start": "x = 0, last y",
                 "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
@@ -106,7 +110,9 @@ class OsqpBackend:
             P=P, q=self._s * first.q, A=A, l=self._r * first.lower, u=self._r * first.upper,
             verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
             polish_refine_iter=10, warm_starting=True, max_iter=self.max_iter,
+            check_termination=self.check_termination,
         )  # fmt: skip
+        self._zero = np.zeros(qp.n)
 
     def reset(self) -> None:
         """Set OSQP up afresh: its warm start and adapted rho both carry over solves."""
@@ -118,6 +124,8 @@ class OsqpBackend:
             Px=data.P_data * self._P_factor, Ax=data.A_data * self._A_factor,
             q=self._s * data.q, l=self._r * data.lower, u=self._r * data.upper,
         )  # fmt: skip
+        # ADMM from d = 0 and the last QP's y (see the class docstring)
+        self._solver.warm_start(x=self._zero)
         mid = time.perf_counter()
         res = self._solver.solve(raise_error=False)
         iterations = int(res.info.iter)

@@ -21,8 +21,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from formulations.numeric import BufferedFunction
 from solvers.compiled import compile_functions
-from solvers.numeric import BufferedFunction
 from solvers.qp_transcription import QpData, QpTranscription
 
 

@@ -31,6 +31,7 @@ OSQP update its matrices in place).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -40,10 +41,10 @@ import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
 from solvers.compiled import compile_functions
-from solvers.numeric import BufferedFunction
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
@@ -73,6 +74,13 @@ class QpData:
     """The QP by stages, flat: (P's stage blocks over [x_k; w_k] (N n n), terminal block over
     [x_N; w_{N-1}] (n n), A_k (N nx nx), B_k (N nx nu)), blocks column-major (for the
     condensing backend)."""
+    gn_blocks: tuple[FloatArray, FloatArray] | None = None
+    """Gauss-Newton stage and terminal blocks at the same point (exact transcriptions only;
+    see :meth:`QpTranscription.gauss_newton`)."""
+
+    def gradient_or_q(self) -> FloatArray:
+        """The NLP cost's gradient at the linearisation point."""
+        return self.q if self.gradient is None else self.gradient
 
 
 def convexify(
@@ -256,18 +264,24 @@ class QpTranscription:
         mult = ca.SX.sym("y", nx)
         RT = p.terminal_residual(x, w, sr, vsr, alpha)
         JT = ca.jacobian(RT, xw)
-        if self.hessian == "exact":
+        exact = self.hessian == "exact"
+        gn_stage, gn_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
+        if exact:  # the Gauss-Newton blocks too, for the globalisation phase
             H_stage = ca.hessian(ca.sumsqr(R) - ca.dot(mult, f), xw)[0]
             H_term = ca.hessian(ca.sumsqr(RT), xw)[0]
         else:
-            H_stage, H_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
+            H_stage, H_term = gn_stage, gn_term
         stage = ca.Function(
             "sqp_stage", [x, w, x1, sr, vsr, alpha, mult],
             [dense(H_stage), dense(2 * Jr.T @ R), dense(ca.jacobian(f, x)),
-             dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R)],
+             dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R),
+             *([dense(gn_stage)] if exact else [])],
         )  # fmt: skip
-        terminal = ca.Function("sqp_terminal", [x, w, sr, vsr, alpha],
-                               [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT)])  # fmt: skip
+        terminal = ca.Function(
+            "sqp_terminal", [x, w, sr, vsr, alpha],
+            [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT),
+             *([dense(gn_term)] if exact else [])],
+        )  # fmt: skip
         merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
                                   [ca.sumsqr(R), f - x1])  # fmt: skip
         # Horizon wrappers: Z holds columns [x_k; w_k] for k < N; x_N apart.
@@ -280,24 +294,25 @@ class QpTranscription:
         X_next = ca.horzcat(XW[:nx, 1:], xN)
         Y = ca.SX.sym("Y", nx, N)
         args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
-        H, g, A, B, d, ell = stage.map(N)(*args, Y)
-        HT, gT, ET = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
+        H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y)
+        HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
         ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
         lin_ins, lin_names = [*ins, Y], [*names, "Y"]
+        out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
         lin = ca.Function(
             "sqp_linearise", lin_ins,
             [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
-             ca.sum2(ell) + ET],
-            lin_names, ["H", "g", "A", "B", "defect", "HT", "gT", "J"],
+             ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)],
+            lin_names, out_names + (["H_gn", "HT_gn"] if exact else []),
         )  # fmt: skip
-        if self.hessian == "exact":  # the convexification, chained into the same call
+        if exact:  # the convexification, chained into the same call
             mx_ins = [ca.MX.sym(nm, f.sparsity()) for nm, f in zip(lin_names, lin_ins, strict=True)]
             outs = lin(*mx_ins)
             cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
             lin = ca.Function(
                 "sqp_linearise", mx_ins, [*outs, *(ca.densify(o) for o in cvx)], lin_names,
-                ["H", "g", "A", "B", "defect", "HT", "gT", "J", "cvx_H", "cvx_lin",
-                 "cvx_P_next", "cvx_T_xw", "cvx_min_pivot"],
+                [*out_names, "H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
+                 "cvx_min_pivot"],
             )  # fmt: skip
         ell_m, d_m = merit_stage.map(N)(*args)
         merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
@@ -353,7 +368,11 @@ class QpTranscription:
         self._A_cols = np.repeat(np.arange(self.n), np.diff(self.A_pattern.indptr))
         self.w_index = np.concatenate([k * blk + nx + np.arange(nu) for k in range(N)])
         self.x_index = np.setdiff1d(np.arange(self.n), self.w_index)
-        self._A_const = np.concatenate([np.ones(nx), np.ones(nx * N), np.ones(nu * N)])
+        self._term_idx = np.concatenate([N * blk + np.arange(nx),
+                                         (N - 1) * blk + nx + np.arange(nu)])  # fmt: skip
+        self._lb_tiled = np.tile(self.problem.lb, N)
+        self._x_next_index = np.array([(k + 1) * blk + np.arange(nx) for k in range(N)])
+        self._ub_tiled = np.tile(self.problem.ub, N)
 
     # -- numeric part ---------------------------------------------------------------
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
@@ -376,11 +395,12 @@ class QpTranscription:
         N, nx, nu, blk = self.N, self.nx, self.nu, self.block
         XW, xN = self._args(z)
         Y = np.zeros(nx * N) if y is None else y[nx : self.n_eq]
-        H, g, A, B, d, HT, gT, J, *cvx = self._lin(XW, xN, xi0, alpha, Y)
+        H, g, A, B, d, HT, gT, J, *rest = self._lin(XW, xN, xi0, alpha, Y)
+        gn_blocks = (rest[0].copy(), rest[1].copy()) if self.hessian == "exact" else None
+        cvx = rest[2:]
         q = np.zeros(self.n)
         q[: N * blk] = g
-        term_idx = np.concatenate([N * blk + np.arange(nx), (N - 1) * blk + nx + np.arange(nu)])
-        np.add.at(q, term_idx, gT)
+        np.add.at(q, self._term_idx, gT)
         q_qp, correction = q, None
         if self.hessian == "exact" and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
             H, HT = cvx[0].copy(), np.zeros(blk * blk)
@@ -400,20 +420,34 @@ class QpTranscription:
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage.ravel()
             correction = (P_next, T_xw)
-        P_entries = np.concatenate([H.ravel(), HT.ravel()])[self._P_keep]
-        P_data = np.bincount(self._P_pos, weights=P_entries, minlength=self.P_pattern.nnz)
         A_entries = np.concatenate([np.ones(nx), -A, -B, np.ones(nx * N), np.ones(nu * N)])
         A_data = np.bincount(self._A_pos, weights=A_entries, minlength=self.A_pattern.nnz)
         c = np.concatenate([z[:nx] - xi0, -d])  # equality residuals (x_0 - xi0, x_{k+1} - f)
         w = z[self.w_index]
-        lb = np.tile(self.problem.lb, N) - w
-        ub = np.tile(self.problem.ub, N) - w
-        lower = np.concatenate([-c, lb])
-        upper = np.concatenate([-c, ub])
+        lower = np.concatenate([-c, self._lb_tiled - w])
+        upper = np.concatenate([-c, self._ub_tiled - w])
         blocks = (np.ravel(H).copy(), np.ravel(HT).copy(), A.copy(), B.copy())
-        return QpData(P_data.astype(float), q_qp, A_data.astype(float), lower, upper,
+        return QpData(self._P_values(H, HT), q_qp, A_data.astype(float), lower, upper,
                       float(J[0]), c, q, correction, z.copy(), np.asarray(xi0, float).copy(),
-                      alpha, blocks)  # fmt: skip
+                      alpha, blocks, gn_blocks)  # fmt: skip
+
+    def _P_values(self, H: FloatArray, HT: FloatArray) -> FloatArray:
+        """CSC values of P (upper triangle) from the stage and terminal blocks."""
+        P_entries = np.concatenate([np.ravel(H), np.ravel(HT)])[self._P_keep]
+        P_data: FloatArray = np.bincount(self._P_pos, weights=P_entries,
+                                         minlength=self.P_pattern.nnz).astype(float)  # fmt: skip
+        return P_data
+
+    def gauss_newton(self, data: QpData) -> QpData:
+        """The same linearisation with the Gauss-Newton Hessian (no convexification needed:
+        it is positive semidefinite); only for an ``exact`` transcription."""
+        if data.gn_blocks is None:
+            raise ValueError("gauss_newton: this linearisation has no Gauss-Newton blocks")
+        H, HT = data.gn_blocks
+        assert data.blocks is not None
+        blocks = (H, HT, data.blocks[2], data.blocks[3])
+        return dataclasses.replace(data, P_data=self._P_values(H, HT), q=data.gradient_or_q(),
+                                   correction=None, blocks=blocks)  # fmt: skip
 
     def nlp_multipliers(self, data: QpData, d: FloatArray, y: FloatArray) -> FloatArray:
         """Multipliers of the original QP from those of the convexified one.
@@ -426,13 +460,11 @@ class QpTranscription:
         if data.correction is None:
             return y
         P_next, T_xw = data.correction
-        nx, nu, blk, N = self.nx, self.nu, self.block, self.N
+        nx, N = self.nx, self.N
         out = y.copy()
-        dx_next = np.vstack([d[(k + 1) * blk : (k + 1) * blk + nx] for k in range(N)])
-        dyn = out[nx : self.n_eq].reshape(N, nx)
-        dyn -= np.einsum("kij,kj->ki", P_next, dx_next)
-        dyn[N - 1] -= T_xw @ d[(N - 1) * blk + nx : (N - 1) * blk + nx + nu]
-        out[nx : self.n_eq] = dyn.ravel()
+        dyn = out[nx : self.n_eq].reshape(N, nx)  # a view: updated in place
+        dyn -= np.matmul(P_next, d[self._x_next_index][:, :, None])[:, :, 0]
+        dyn[N - 1] -= T_xw @ d[self.w_index[-self.nu :]]
         return out
 
     def merit_parts(self, z: FloatArray, xi0: FloatArray, alpha: float) -> tuple[float, FloatArray]:

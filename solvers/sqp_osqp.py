@@ -70,10 +70,25 @@ class SqpSolver:
         initial state, the Gauss-Newton SQP contracts the KKT residual by only ~0.7 per
         iteration and needs ~60 iterations per closed-loop step. ``exact`` keeps that
         curvature (convexified, see :mod:`solvers.qp_transcription`): 3-4 iterations.
+    gn_phase_kkt, gn_phase_feas : float
+        With ``hessian="exact"``, a cold start (no warm start, or nodes re-initialised)
+        takes Gauss-Newton QPs until the KKT residual and the largest defect are both below
+        these, then exact ones. Far from a KKT point the exact Hessian carries the
+        residuals' own curvature (residuals of metres times sqrt(1e5)) and is strongly
+        indefinite: measured from the paper's initial state at N = 80, the exact-Hessian
+        SQP was still at 20x IPOPT's cost after 100 iterations, while this phase converges
+        in 13 (N = 40: 13, N = 20: 12, N = 10: 8; the 20 seeded test states: 8-30).
+        Gauss-Newton alone needs 43 at N = 80 (it is linear near the solution). A warm
+        start is near a KKT point and goes exact at once (measured in closed loop: 3
+        iterations a step either way).
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
-        Convergence tolerances (see module docstring).
+        Convergence tolerances (see module docstring). The defect tolerance is 1e-7 (m, rad,
+        m/s, rad/s of the prediction model's nodes), not 1e-9: measured in closed loop
+        (paper, beta = 1), 126 of 200 warm-started solves then stopped one QP earlier
+        (scaled KKT residual ~3e-10 with defects ~2e-8), the median step fell from 2.55 to
+        2.28 ms, and every score stayed equal to 9 digits.
     max_iter : int
         SQP iterations per solve.
     reinit_defect : float
@@ -93,8 +108,10 @@ class SqpSolver:
     rti: bool = False
     reinit_defect: float = math.inf
     qp_max_iter: int | None = None
+    gn_phase_kkt: float = 1e-2
+    gn_phase_feas: float = 1e-2
     kkt_tol: float = 1e-8
-    feas_tol: float = 1e-9
+    feas_tol: float = 1e-7
     max_iter: int = 100
     compiled: bool = True
     name: str = "sqp"
@@ -106,8 +123,9 @@ class SqpSolver:
         evaluation = self._qp.evaluation if self._qp is not None else "?"
         return {
             "qp_solver": self.qp_solver, "hessian": self.hessian, "rti": self.rti,
-            "kkt_tol": self.kkt_tol,
-            "feas_tol": self.feas_tol, "max_iter": self.max_iter,
+            "kkt_tol": self.kkt_tol, "gn_phase_kkt": self.gn_phase_kkt,
+            "gn_phase_feas": self.gn_phase_feas, "feas_tol": self.feas_tol,
+            "max_iter": self.max_iter,
             "reinit_defect": self.reinit_defect, "qp_max_iter": self.qp_max_iter,
             "globalisation": "none (RTI)" if self.rti else "l1 merit line search",
             "evaluation": evaluation, **{f"qp_{k}": v for k, v in backend.items()},
@@ -155,7 +173,8 @@ class SqpSolver:
         y_start = self._start_multipliers(warm_start, shift)
         self._rho_vec = np.zeros(qp.n_eq)
         t_lin = t_build = t_qp = 0.0
-        qp_iters = 0
+        qp_iters = gn_qps = 0
+        gn_phase = self.hessian == "exact" and warm_start is None  # cold: far from a KKT point
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         kkt = feas = math.nan
         nit = 0
@@ -167,6 +186,7 @@ class SqpSolver:
             if reinit and not feas <= self.reinit_defect:  # the warm start's nodes drifted
                 reinit = False
                 z = qp.pack(p.rollout(xi0, inputs), inputs)
+                gn_phase = self.hessian == "exact"
                 continue
             reinit = False
             if not (math.isfinite(data.J) and math.isfinite(feas)):
@@ -179,6 +199,12 @@ class SqpSolver:
                     break
             if nit == self.max_iter:
                 break
+            if gn_phase:  # exact Hessian only once near a KKT point (see gn_phase_kkt)
+                if y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas:
+                    gn_phase = False
+                else:
+                    data = qp.gauss_newton(data)
+                    gn_qps += 1
             result = backend.solve(data)
             t_build += result.build_s
             t_qp += result.solve_s
@@ -217,7 +243,8 @@ class SqpSolver:
         if np.max(outside) <= BOX_TOL:
             inputs = np.clip(inputs, p.lb, p.ub)
         info = {"kkt": kkt, "feasibility": feas, "linearise_s": t_lin, "qp_build_s": t_build,
-                "qp_solve_s": t_qp, "qp_iterations": float(qp_iters)}  # fmt: skip
+                "qp_solve_s": t_qp, "qp_iterations": float(qp_iters),
+                "gauss_newton_qps": float(gn_qps)}  # fmt: skip
         return SolveResult(x=inputs, states=states, fun=data.J, status=status, nit=nit,
                            message=message, info=info, warm=y)  # fmt: skip
 

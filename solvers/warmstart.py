@@ -28,7 +28,7 @@ def shift(
     multiple of 2 pi that the measurement's re-wrapping introduced.
     """
     inputs = shifted_inputs(previous)
-    last = np.asarray(problem.step(previous.states[-1], previous.x[-1])).ravel()
+    last = problem.euler_step(previous.states[-1], previous.x[-1])
     states = np.vstack([previous.states[1:], last[None, :]])
     turn = 2.0 * math.pi * round((float(xi0[2]) - states[0, 2]) / (2.0 * math.pi))
     states[:, 2] += turn

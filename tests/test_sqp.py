@@ -109,11 +109,13 @@ PD_ONLY = pytest.mark.xfail(
     strict=True,
 )
 SCS_GN = pytest.mark.xfail(
-    reason="scs (first-order, conic) does not reach the 1e-10 accuracy the Gauss-Newton SQP's "
-    "line search needs in one of its ~30 QPs (qpsolvers reports 'not found')",
+    reason="scs (first-order, conic) does not reach the 1e-10 accuracy the line search needs "
+    "in one of the Gauss-Newton QPs (those of sqp-gn, and of the exact SQP's cold-start phase): "
+    "qpsolvers reports 'not found'",
     strict=True,
 )
-EXPECTED = {("quadprog", "exact"): PD_ONLY, ("scs", "gauss-newton"): SCS_GN}
+EXPECTED = {("quadprog", "exact"): PD_ONLY, ("scs", "gauss-newton"): SCS_GN,
+            ("scs", "exact"): SCS_GN}  # fmt: skip
 BACKENDS = [
     pytest.param(b, h, marks=EXPECTED[(b, h)]) if (b, h) in EXPECTED else (b, h)
     for b in ("daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs", "daqp-condensed")
