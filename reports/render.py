@@ -256,6 +256,34 @@ def rankings(t: pd.DataFrame) -> dict[str, Any]:
             "header": header, "rows": rows, "note": notes}  # fmt: skip
 
 
+SPEED_TARGETS_MS = {"ipopt": 4.0, "pmp": 0.5, "pmp-rt": 0.2, "sqp": 1.5, "sqp-rti": 0.5}
+"""Per-step targets the project's issues set (median step time, ms). A QP-backend variant
+(``sqp[qp_solver=...]``) is held to its solver's target."""
+
+
+def speed_target_table(t: pd.DataFrame) -> dict[str, Any] | None:
+    """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
+    median step time, against its target: met or missed, never hidden."""
+    plain = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
+              & (t.status != "error")]  # fmt: skip
+    rows = []
+    for label, g in plain.groupby("solver_label", sort=True):
+        target = SPEED_TARGETS_MS.get(str(g.solver.iloc[0]))
+        if target is None:
+            continue
+        median = float(g.solve_median_ms.median())
+        verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
+        rows.append([str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict])
+    if not rows:
+        return None
+    return {"title": "Speed against the targets: median over runs of the per-step median "
+                     "solve time (ms), the paper's two scenarios, fixed and logistic weights, "
+                     "measured in this suite (workers in parallel: ~10-30 % above a single "
+                     "process)",
+            "header": ["solver", "runs", "median (ms)", "target (ms)", "verdict"],
+            "rows": rows}  # fmt: skip
+
+
 def _pick(t: pd.DataFrame, solver: str, scenario: str, beta: float = 1.0) -> pd.Series | None:
     sel = t[(t.solver_label == solver) & (t.scenario == scenario) & (t.weights == "logistic")]
     sel = sel[np.isclose(sel.beta.astype(float), beta)]
@@ -537,6 +565,7 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "environment": environment_table(load_environment(root)),
         "summaries": summary_tables(t),
         "ranking": rankings(t),
+        "speed_targets": speed_target_table(t),
         "horizon": horizon_table(root),
         "findings": findings(t) + policy_findings(t) + peer_findings(t),
         "peer": peer_table(t),

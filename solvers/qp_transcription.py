@@ -364,6 +364,12 @@ class QpTranscription:
             np.concatenate(rA), np.concatenate(cA), (self.m, self.n)
         )
         self._n_A_entries = sum(len(r) for r in rA)
+        if np.unique(self._A_pos).size != self._n_A_entries:
+            raise AssertionError("A's pattern has repeated entries")
+        n_dyn = N * nx * (nx + nu)  # the -A_k and -B_k entries, after the initial rows
+        self._A_pos_dynamics = self._A_pos[nx : nx + n_dyn]
+        self._A_template = np.zeros(self.A_pattern.nnz)
+        self._A_template[np.delete(self._A_pos, np.arange(nx, nx + n_dyn))] = 1.0
         self._A_rows = self.A_pattern.indices.astype(np.int64)
         self._A_cols = np.repeat(np.arange(self.n), np.diff(self.A_pattern.indptr))
         self.w_index = np.concatenate([k * blk + nx + np.arange(nu) for k in range(N)])
@@ -398,9 +404,10 @@ class QpTranscription:
         H, g, A, B, d, HT, gT, J, *rest = self._lin(XW, xN, xi0, alpha, Y)
         gn_blocks = (rest[0].copy(), rest[1].copy()) if self.hessian == "exact" else None
         cvx = rest[2:]
-        q = np.zeros(self.n)
+        q = np.empty(self.n)
         q[: N * blk] = g
-        np.add.at(q, self._term_idx, gT)
+        q[N * blk :] = 0.0
+        q[self._term_idx] += gT  # distinct indices: x_N and w_{N-1}
         q_qp, correction = q, None
         if self.hessian == "exact" and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
             H, HT = cvx[0].copy(), np.zeros(blk * blk)
@@ -420,14 +427,14 @@ class QpTranscription:
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage.ravel()
             correction = (P_next, T_xw)
-        A_entries = np.concatenate([np.ones(nx), -A, -B, np.ones(nx * N), np.ones(nu * N)])
-        A_data = np.bincount(self._A_pos, weights=A_entries, minlength=self.A_pattern.nnz)
+        A_data = self._A_template.copy()  # the unit entries; A's entries are distinct
+        A_data[self._A_pos_dynamics] = -np.concatenate([A, B])
         c = np.concatenate([z[:nx] - xi0, -d])  # equality residuals (x_0 - xi0, x_{k+1} - f)
         w = z[self.w_index]
         lower = np.concatenate([-c, self._lb_tiled - w])
         upper = np.concatenate([-c, self._ub_tiled - w])
         blocks = (np.ravel(H).copy(), np.ravel(HT).copy(), A.copy(), B.copy())
-        return QpData(self._P_values(H, HT), q_qp, A_data.astype(float), lower, upper,
+        return QpData(self._P_values(H, HT), q_qp, A_data, lower, upper,
                       float(J[0]), c, q, correction, z.copy(), np.asarray(xi0, float).copy(),
                       alpha, blocks, gn_blocks)  # fmt: skip
 

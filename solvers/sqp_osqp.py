@@ -178,10 +178,14 @@ class SqpSolver:
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         kkt = feas = math.nan
         nit = 0
+        accepted: QpData | None = None  # the line search's linearisation at the new z
         while True:
-            tic = time.perf_counter()
-            data = qp.linearise(z, xi0, alpha, y if y is not None else y_start)
-            t_lin += time.perf_counter() - tic
+            if accepted is None:
+                tic = time.perf_counter()
+                data = qp.linearise(z, xi0, alpha, y if y is not None else y_start)
+                t_lin += time.perf_counter() - tic
+            else:
+                data, accepted = accepted, None
             feas = float(np.max(np.abs(data.c)))
             if reinit and not feas <= self.reinit_defect:  # the warm start's nodes drifted
                 reinit = False
@@ -224,7 +228,7 @@ class SqpSolver:
                 if outcome is None:
                     status, message = Status.NUMERICAL_ERROR, "line search failed"
                     break
-                d, t, extra = outcome
+                d, t, extra, accepted = outcome
                 t_lin += extra.get("merit_s", 0.0)
                 t_build += extra.get("build_s", 0.0)
                 t_qp += extra.get("solve_s", 0.0)
@@ -273,9 +277,15 @@ class SqpSolver:
         y: FloatArray,
         xi0: FloatArray,
         alpha: float,
-    ) -> tuple[FloatArray, float, dict[str, float]] | None:
-        """(direction, step length, time split) by Armijo backtracking on the merit,
-        trying a second-order correction before the first cut; None if it fails."""
+    ) -> tuple[FloatArray, float, dict[str, float], QpData | None] | None:
+        """(direction, step length, time split, linearisation at the full step if that was
+        accepted) by Armijo backtracking on the merit, trying a second-order correction
+        before the first cut; None if it fails.
+
+        The full step is tried by linearising there (its cost and defects are the merit's
+        parts): it is accepted at almost every warm-started iteration, and then the next
+        iteration reuses that linearisation instead of evaluating the merit and then
+        linearising at the same point."""
         qp, backend = self._qp, self._backend
         assert qp is not None and backend is not None
         n_eq = qp.n_eq
@@ -286,10 +296,11 @@ class SqpSolver:
         tiny = 1e3 * np.finfo(float).eps * max(1.0, abs(merit))
         extra: dict[str, float] = {}
         tic = time.perf_counter()
-        J_t, c_t = qp.merit_parts(z + d, xi0, alpha)
+        trial = qp.linearise(z + d, xi0, alpha, y)
+        J_t, c_t = trial.J, trial.c
         if self._merit(J_t, c_t) <= merit + 1e-4 * slope or -slope <= tiny:
             extra["merit_s"] = time.perf_counter() - tic
-            return d, 1.0, extra
+            return d, 1.0, extra, trial
         # Second-order correction: the same QP with A d_total = A d - c(z + d). Not with a
         # convexified QP, whose added linear terms hold for the original right-hand side.
         result = None
@@ -309,12 +320,12 @@ class SqpSolver:
             J_s, c_s = qp.merit_parts(z + result.d, xi0, alpha)
             if self._merit(J_s, c_s) <= merit + 1e-4 * slope:
                 extra["merit_s"] += time.perf_counter() - tic
-                return result.d, 1.0, extra
+                return result.d, 1.0, extra, None
         t = 0.5
         for _ in range(30):
             J_t, c_t = qp.merit_parts(z + t * d, xi0, alpha)
             if self._merit(J_t, c_t) <= merit + 1e-4 * t * slope:
                 extra["merit_s"] += time.perf_counter() - tic
-                return d, t, extra
+                return d, t, extra, None
             t *= 0.5
         return None

@@ -117,3 +117,29 @@ def test_report_in_a_real_browser(report_dir: Path) -> None:
     assert len(widths) >= 12 and all(w > 0 for w in widths), widths
     assert len(tables) >= 4 and all(n > 1 for n in tables), tables
     assert errors == []
+
+
+def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
+    import pandas as pd
+
+    from reports.render import speed_target_table
+
+    rows = [
+        ("pmp", "pmp", "paper", "logistic", 0.2),
+        ("pmp", "pmp", "paper-ff", "fixed", 0.4),
+        ("sqp", "sqp", "paper", "logistic", 1.9),
+        ("sqp", "sqp", "line", "logistic", 0.1),
+        ("sqp", "sqp[qp_solver=daqp-condensed]", "paper", "logistic", 1.2),
+        ("sqp", "sqp", "paper", "stabilizing", 0.1),
+        ("dompc", "dompc", "paper", "fixed", 6.0),
+    ]
+    t = pd.DataFrame(rows, columns=["solver", "solver_label", "scenario", "weights",
+                                    "solve_median_ms"]).assign(status="ok")  # fmt: skip
+    table = speed_target_table(t)
+    assert table is not None
+    by = {r[0]: r for r in table["rows"]}
+    assert set(by) == {"pmp", "sqp", "sqp[qp_solver=daqp-condensed]"}  # dompc has no target
+    assert by["pmp"][1:] == ["2", "0.300", "0.5", "met"]
+    assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)"]  # paper only
+    assert by["sqp[qp_solver=daqp-condensed]"][4] == "met"
+    assert "Speed against the targets" in (report_dir / "report.md").read_text()

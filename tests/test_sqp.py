@@ -173,3 +173,51 @@ def test_rti_reinitialises_drifted_shooting_nodes() -> None:
     raw = run_case(CaseConfig(solver="sqp-rti", solver_options={"reinit_defect": float("inf")},
                               **far))[0]  # type: ignore[arg-type]  # fmt: skip
     assert raw["failures"] >= 2 * safe["failures"] + 4  # measured: 9 against 2
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_gauss_newton_phase_qp_is_the_gauss_newton_transcription(
+    paper: Problem, ipopt: Solver, seed: int
+) -> None:
+    """The Gauss-Newton QP an exact transcription switches to (cold-start phase) equals the
+    QP of the separate Gauss-Newton transcription at the same point."""
+    exact, data = _perturbed_qp(paper, ipopt, seed, "exact", 1e-2)
+    gn = QpTranscription(paper, hessian="gauss-newton")
+    assert data.z is not None and data.xi0 is not None
+    ref = gn.linearise(data.z, data.xi0, 0.5)
+    ours = exact.gauss_newton(data)
+    scale = np.max(np.abs(ref.P_data))
+    assert np.max(np.abs(ours.P_data - ref.P_data)) <= 1e-12 * scale
+    assert np.array_equal(ours.q, ref.q) and ours.correction is None
+    assert np.array_equal(ours.A_data, ref.A_data)
+
+
+@pytest.mark.parametrize("N", [40, 80])
+def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
+    """From the cold start at N = 40 and 80 the exact-Hessian SQP stalled (measured: N = 80
+    still at 20x IPOPT's cost after 100 iterations); its Gauss-Newton phase reaches IPOPT's
+    optimum (measured: 13 iterations at both). Interpreted CasADi: no long compile."""
+    import dataclasses
+
+    from formulations.problem import build_problem
+    from formulations.scenario import load_scenario
+
+    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    xi0 = np.array(problem.scenario.initial_state)
+    ours = make_solver("sqp", problem, compiled=False).solve(xi0, 0.5)
+    ref = make_solver("ipopt", problem).solve(xi0, 0.5)
+    assert ours.status is Status.SUCCESS, ours.message
+    assert ours.info["gauss_newton_qps"] > 0 and ours.nit < 40
+    assert abs(ours.fun - ref.fun) <= SQP_COST_REL * ref.fun
+    width = problem.ub - problem.lb
+    assert np.max(np.abs(ours.x[0] - ref.x[0]) / width) < SQP_FIRST_INPUT_FRAC
+
+
+def test_warm_started_solves_use_the_exact_hessian_at_once(paper: Problem, sqp: SqpSolver) -> None:
+    """A warm start is near a KKT point: no Gauss-Newton QP, and a few iterations."""
+    xi0 = STATES[3]
+    first = sqp.solve(xi0, 0.5)
+    again = sqp.solve(xi0, 0.6, warm_start=first, shift=False)
+    assert first.info["gauss_newton_qps"] > 0
+    assert again.status is Status.SUCCESS and again.info["gauss_newton_qps"] == 0
+    assert again.nit <= 5
