@@ -22,6 +22,12 @@ Python loop over stages at solve time. Two equivalent linear algebras are offere
 ``riccati`` (default; :mod:`solvers.pmp_riccati`, O(N)) and ``dense`` (the 4N x 4N
 Jacobian ``dF/dU`` by AD and a Cholesky solve, O(N^2) to build and O(N^3) to solve; its
 SX graph grows as N^2 and takes minutes to compile beyond N = 20).
+
+Where the exact Newton matrix is not positive definite (far from a solution: the residuals'
+and the costates' curvature), the Riccati solver takes the Gauss-Newton step instead
+(:func:`solvers.pmp_riccati.build_riccati_newton` with ``gauss_newton``), a descent
+direction of ``Phi`` by construction; the dense one, and ``indefinite="shift"``, shift the
+exact matrix by ``mu`` until it is positive definite (IPOPT's inertia correction).
 """
 
 from __future__ import annotations
@@ -140,7 +146,11 @@ MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14
 here): when the Newton matrix is not positive definite, mu starts at a third of the last
 successful value (or MU_FIRST) and grows by MU_GROWTH until it is (after IPOPT's rule)."""
 
+GAUSS_NEWTON = -1.0
+"""The ``mu`` that :meth:`PmpNewtonSolver.newton_step` reports for a Gauss-Newton direction."""
+
 LinearSolver = Literal["riccati", "dense"]
+Indefinite = Literal["gauss-newton", "shift"]
 
 
 @dataclass
@@ -164,6 +174,14 @@ class PmpNewtonSolver:
         The real-time variant ``pmp-rt``.
     linear_solver : {"riccati", "dense"}
         How the Newton system is solved (see the module docstring).
+    indefinite : {"gauss-newton", "shift"}
+        What replaces a Newton matrix that is not positive definite (Riccati only). Measured
+        from the paper's initial state: at N = 80 the shift (mu up to 1e8-1e12, gradient-like
+        steps) hit the 100-iteration cap at 1.7x IPOPT's cost and every closed-loop step of
+        the horizon study did too (15 of 15 failed); the Gauss-Newton step converges to
+        IPOPT's optimum in 36 iterations, and the horizon study's N = 80 steps in a median
+        of 16 with no failure. At N = 10 the two give identical closed-loop scores and
+        times (Gauss-Newton steps only in the first solves: 11 over a 200-step run).
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
     """
@@ -173,6 +191,7 @@ class PmpNewtonSolver:
     max_iter: int = 100
     realtime: bool = False
     linear_solver: LinearSolver = "riccati"
+    indefinite: Indefinite = "gauss-newton"
     compiled: bool = True
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
@@ -182,6 +201,7 @@ class PmpNewtonSolver:
         return {
             "gamma": self.gamma, "step_tol": self.step_tol, "max_iter": self.max_iter,
             "realtime": self.realtime, "linear_solver": self.linear_solver,
+            "indefinite": self.indefinite if self.linear_solver == "riccati" else "shift",
             "evaluation": self._evaluation, "jacobian": "exact",
             "fraction_to_boundary": FRACTION_TO_BOUNDARY,
         }  # fmt: skip
@@ -191,12 +211,16 @@ class PmpNewtonSolver:
             raise ValueError(
                 f"linear_solver: expected riccati or dense, got {self.linear_solver!r}"
             )
+        if self.indefinite not in ("gauss-newton", "shift"):
+            raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
         dense = self.linear_solver == "dense"
         sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
         step_fn = sweep.jacobian if dense else build_riccati_newton(problem, self.gamma)
         assert step_fn is not None
         funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
+        if not dense and self.indefinite == "gauss-newton":
+            funcs.append(build_riccati_newton(problem, self.gamma, gauss_newton=True))
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
             funcs, self._evaluation = compile_functions(tag, funcs)
@@ -204,6 +228,7 @@ class PmpNewtonSolver:
         self._residual = BufferedFunction(funcs[1])
         self._merit = BufferedFunction(funcs[2])
         self._states = BufferedFunction(funcs[3])
+        self._gn_fn = BufferedFunction(funcs[4]) if len(funcs) > 4 else None
         self._width = np.tile(problem.ub - problem.lb, problem.N)
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
@@ -225,24 +250,32 @@ class PmpNewtonSolver:
         """``max_i |F_i| (ub_i - lb_i) / max(1, |Phi|)``: the relative stationarity measure."""
         return float(np.max(np.abs(F) * self._width)) / max(1.0, abs(phi))
 
-    def _direction(self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float
-                   ) -> tuple[FloatArray, FloatArray | None, float]:  # fmt: skip
+    def _direction(
+        self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float, gauss_newton: bool = False
+    ) -> tuple[FloatArray, FloatArray | None, float]:
         """(F, direction with regularisation mu or None if not positive definite, Phi)."""
         if self.linear_solver == "dense":
             F, dF, phi_arr = self._step_fn(xi0, u, alpha)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return F.copy(), d, float(phi_arr[0])
-        F, d_arr, phi_arr, pivot = self._step_fn(xi0, u, alpha, mu)
+        fn = self._gn_fn if gauss_newton and self._gn_fn is not None else self._step_fn
+        F, d_arr, phi_arr, pivot = fn(xi0, u, alpha, mu)
         ok = pivot[0] > 0.0 and bool(np.all(np.isfinite(d_arr)))
         return F.copy(), d_arr.copy() if ok else None, float(phi_arr[0])
 
     def newton_step(
         self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0
     ) -> tuple[FloatArray, FloatArray | None, float, float]:
-        """(F, Newton direction or None, Phi, mu used) at ``u`` with inertia correction."""
+        """(F, Newton direction or None, Phi, mu used) at ``u`` with inertia correction:
+        the Gauss-Newton direction (mu reported as :data:`GAUSS_NEWTON`) or, failing that or with
+        ``indefinite="shift"``, the exact matrix shifted by mu."""
         F, d, phi = self._direction(xi0, u, alpha, 0.0)
         if d is not None:
             return F, d, phi, 0.0
+        if self._gn_fn is not None:
+            F, d, phi = self._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+            if d is not None:
+                return F, d, phi, GAUSS_NEWTON
         mu = max(MU_FIRST, mu_last / 3.0)
         while mu <= MU_MAX and np.all(np.isfinite(F)):
             F, d, phi = self._direction(xi0, u, alpha, mu)
@@ -263,8 +296,10 @@ class PmpNewtonSolver:
         res = step = phi = math.nan
         nit = 0
         mu = 0.0
+        gn_steps = 0
         while True:
             F, d, phi, mu = self.newton_step(xi0, u, alpha, mu)
+            gn_steps += mu == GAUSS_NEWTON
             res = self.residual_norm(F, phi)
             if not (math.isfinite(res) and math.isfinite(phi)):
                 status, message = Status.NUMERICAL_ERROR, "non-finite residual"
@@ -298,7 +333,8 @@ class PmpNewtonSolver:
                 status, message = Status.SUCCESS, "step budget used (residual before last step)"
                 break
         return self._result(xi0, u, phi, status, message, nit,
-                            {"residual": res, "newton_step": step})  # fmt: skip
+                            {"residual": res, "newton_step": step,
+                             "gauss_newton_steps": float(gn_steps)})  # fmt: skip
 
     def _result(self, xi0: FloatArray, u: FloatArray, phi: float, status: Status, message: str,
                 nit: int, info: dict[str, float]) -> SolveResult:  # fmt: skip

@@ -52,11 +52,16 @@ def _cholesky_solve(G: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
     return Z, ca.mmin(ca.vertcat(*pivots))
 
 
-def build_riccati_newton(problem: Problem, gamma: float) -> ca.Function:
+def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = False
+                         ) -> ca.Function:  # fmt: skip
     """``(xi0, U (4, N), alpha, mu) -> (F (4N), d (4N), phi, min_pivot)``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
     barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block.
+    With ``gauss_newton`` the stage blocks are ``2 J_r^T J_r`` of the weighted residuals
+    plus the barrier's Hessian (the costate's curvature ``lam^T d^2 h_d`` and the
+    residuals' own curvature dropped, as iLQR drops them from DDP): the subproblem is then
+    convex and ``d`` a descent direction of ``phi`` wherever the exact one is not.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     width = ca.DM(problem.ub - problem.lb)
@@ -70,19 +75,30 @@ def build_riccati_newton(problem: Problem, gamma: float) -> ca.Function:
     E = alpha * E1 + (1 - alpha) * E2
     H = ell + ca.dot(lam, x_next)
     H_x, H_w = ca.gradient(H, x), ca.gradient(H, w)
-    Hxx = ca.jacobian(H_x, x)
-    Hxw = ca.jacobian(H_x, w)
-    Hww = ca.jacobian(H_w, w)
+    if gauss_newton:
+        R = problem.stage_residual(x, w, sr, vsr, alpha)
+        Jx, Jw = ca.jacobian(R, x), ca.jacobian(R, w)
+        Hxx, Hxw = 2 * Jx.T @ Jx, 2 * Jx.T @ Jw
+        Hww = 2 * Jw.T @ Jw + ca.hessian(-gamma * b, w)[0]
+    else:
+        Hxx = ca.jacobian(H_x, x)
+        Hxw = ca.jacobian(H_x, w)
+        Hww = ca.jacobian(H_w, w)
     A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, w)
     dense = ca.densify
     costate = ca.Function("pmp_costate_step", [lam, x, w, sr, vsr, alpha], [H_x, H_w])
     blocks = ca.Function("pmp_stage_blocks", [x, w, sr, vsr, alpha, lam],
                          [dense(A), dense(B), dense(Hxx), dense(Hxw), dense(Hww)])  # fmt: skip
     E_x, E_w = ca.gradient(E, x), ca.gradient(E, w)
+    if gauss_newton:
+        RT = problem.terminal_residual(x, w, sr, vsr, alpha)
+        JTx, JTw = ca.jacobian(RT, x), ca.jacobian(RT, w)
+        Txx, Txw, Tww = 2 * JTx.T @ JTx, 2 * JTx.T @ JTw, 2 * JTw.T @ JTw
+    else:
+        Txx, Txw, Tww = ca.jacobian(E_x, x), ca.jacobian(E_x, w), ca.jacobian(E_w, w)
     terminal = ca.Function(
         "pmp_terminal_blocks", [x, w, sr, vsr, alpha],
-        [E_x, E_w, dense(ca.jacobian(E_x, x)), dense(ca.jacobian(E_x, w)),
-         dense(ca.jacobian(E_w, w))],
+        [E_x, E_w, dense(Txx), dense(Txw), dense(Tww)],
     )  # fmt: skip
     stage_phi = ca.Function("pmp_stage_phi", [x, w, sr, vsr, alpha], [ell])
     step = ca.Function("pmp_step", [x, w], [x_next])
@@ -148,7 +164,8 @@ def build_riccati_newton(problem: Problem, gamma: float) -> ca.Function:
     phi = terminal_phi + ca.sum2(
         stage_phi.map("pmp_phi", "serial", N, [], [])(X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row)
     )
+    name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
-        "pmp_riccati_newton", [xi0, U, a, m], [ca.vec(Hw), ca.vec(dW), phi, ca.mmin(piv)],
+        name, [xi0, U, a, m], [ca.vec(Hw), ca.vec(dW), phi, ca.mmin(piv)],
         ["xi0", "U", "alpha", "mu"], ["F", "d", "phi", "min_pivot"],
     )  # fmt: skip

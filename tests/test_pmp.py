@@ -172,3 +172,55 @@ def test_riccati_step_equals_dense_step(paper: Problem) -> None:
         assert np.allclose(F1, F2, rtol=1e-9, atol=1e-12)
         assert phi1 == pytest.approx(phi2, rel=1e-12)
         assert np.max(np.abs(d1 - d2) / width) < 1e-9 * max(1.0, np.max(np.abs(d2) / width))
+
+
+def test_gauss_newton_riccati_step_equals_the_dense_gauss_newton_step(paper: Problem) -> None:
+    """The Gauss-Newton Riccati step solves ``(2 J^T J + gamma d^2 b) d = -F`` with J the
+    Jacobian of every weighted residual of the rollout with respect to U (stated here
+    from the problem's residual functions, independently of the stage blocks)."""
+    solver = make_solver("pmp", paper, compiled=False)
+    assert isinstance(solver, PmpNewtonSolver)
+    N, nu = paper.N, paper.nu
+    U = ca.SX.sym("U", nu, N)
+    xi0_sym, alpha = ca.SX.sym("xi0", paper.nx), 0.5
+    s_r, v_sr = paper.speed_reference(xi0_sym[6])
+    X, R = [xi0_sym], []
+    for k in range(N):
+        R.append(paper.stage_residual(X[k], U[:, k], s_r[k], v_sr[k], alpha))
+        X.append(paper.step(X[k], U[:, k]))
+    R.append(paper.terminal_residual(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha))
+    from solvers.barrier import barrier
+
+    b = sum(barrier(U[:, k], paper.lb, paper.ub) for k in range(N))
+    J = ca.jacobian(ca.vertcat(*R), ca.vec(U))
+    H = ca.Function("H", [xi0_sym, U], [2 * J.T @ J + ca.hessian(-GAMMA * b, ca.vec(U))[0]])
+    width = np.tile(paper.ub - paper.lb, N)
+    for xi0 in STATES[:4]:
+        u = solver.solve(xi0, alpha).x.ravel() * 0.9 + 0.1 * np.tile([0, 0, 0, 1.0], N)
+        F, d, _ = solver._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+        assert d is not None
+        ref = np.linalg.solve(np.asarray(H(xi0, u.reshape(N, nu).T)), -F)
+        assert np.max(np.abs(d - ref) / width) < 1e-9 * max(1.0, np.max(np.abs(ref) / width))
+
+
+@pytest.mark.parametrize("N", [40, 80])
+def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
+    """Where the exact Newton matrix is indefinite the step is the Gauss-Newton one (not
+    the exact matrix shifted by mu): measured from the paper's initial state at N = 80,
+    the shifted Newton hit its 100-iteration cap at 1.7x IPOPT's cost; the Gauss-Newton
+    fallback converges (36 iterations; N = 40: 23)."""
+    import dataclasses
+
+    from formulations.problem import build_problem
+    from formulations.scenario import load_scenario
+
+    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    xi0 = np.array(problem.scenario.initial_state)
+    ours = make_solver("pmp", problem, compiled=False).solve(xi0, 0.5)
+    ref = make_solver("ipopt", problem).solve(xi0, 0.5)
+    assert ours.status is Status.SUCCESS, ours.message
+    assert ours.info["gauss_newton_steps"] > 0
+    j_ours = problem.evaluate(xi0, ours.x, 0.5)[0]
+    assert abs(j_ours - ref.fun) <= 1e-6 * ref.fun
+    width = problem.ub - problem.lb
+    assert np.max(np.abs(ours.x[0] - ref.x[0]) / width) < BARRIER_FIRST_INPUT_FRAC
