@@ -56,7 +56,10 @@ class OsqpBackend:
     set-up (Jacobi; forces in N and positions in m differ by 1e8 in curvature: measured on
     the paper's first QP, this cut OSQP's iterations from 5550 to 1100 at eps 1e-7 and made
     polishing succeed); for the convexified exact-Hessian QP, whose state blocks are rank
-    deficient, the inputs by a hundredth of their range (Jacobi there made OSQP fail).
+    deficient, the inputs by a tenth of their range (Jacobi there made OSQP fail; floored
+    Jacobi on the states failed the first Gauss-Newton QP at N = 80). Measured on the
+    closed-loop QPs of paper and paper-ff (beta = 1): a tenth instead of a hundredth cut
+    the mean ADMM iterations from 55 and 86 to 23 and 28, polishing succeeding in all.
     ``eps`` = 3e-3 (checked every 5 ADMM iterations) is enough for ADMM to find the
     active set that polishing then solves exactly: measured on 230 closed-loop QPs (paper,
     beta = 1), eps 1e-3 and 3e-3 polish to the same solutions (and to DAQP's, where it is
@@ -64,15 +67,18 @@ class OsqpBackend:
     Each QP starts ADMM from ``d = 0`` with the last QP's multipliers: the step shrinks
     to 0 as the SQP converges while the multipliers settle (75 -> 40 iterations against
     starting from the last step). Earlier, in closed loop (paper and paper-ff, beta = 1),
-    eps 1e-3, 1e-4 and 1e-5 gave identical scores. When polishing fails, the QP is
-    re-solved once at ``eps_retry``, warm-started, and that solution is accepted (polished
-    or not).
+    eps 1e-3, 1e-4 and 1e-5 gave identical scores. Polishing refines 3 times (OSQP's
+    default; 10 before): the same polish successes on those QPs, 10 % less time a QP, sqp
+    scores equal to 12 digits, sqp-rti's path RMS within 1e-6 relative. When polishing
+    fails, the QP is re-solved once at ``eps_retry``, warm-started, and that solution is
+    accepted (polished or not).
     """
 
     eps: float = 3e-3
     eps_retry: float = 1e-8
     max_iter: int = 100_000
     check_termination: int = 5
+    polish_refine_iter: int = 3
     name: str = "osqp"
     _solver: Any = field(default=None, repr=False)
 
@@ -80,6 +86,7 @@ class OsqpBackend:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
+                "polish_refine_iter": self.polish_refine_iter,
                 "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
@@ -95,7 +102,7 @@ class OsqpBackend:
             self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))  # Jacobi
         else:  # convexified blocks are rank-deficient in the states: scale inputs only
             self._s = np.ones(qp.n)
-            self._s[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N) / 100.0
+            self._s[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N) / 10.0
         A_rows, A_cols = A.indices, np.repeat(np.arange(qp.n), np.diff(A.indptr))
         scaled_A = np.abs(first.A_data * self._s[A_cols])
         row_max = np.zeros(qp.m)
@@ -109,7 +116,8 @@ class OsqpBackend:
         self._solver.setup(
             P=P, q=self._s * first.q, A=A, l=self._r * first.lower, u=self._r * first.upper,
             verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
-            polish_refine_iter=10, warm_starting=True, max_iter=self.max_iter,
+            polish_refine_iter=self.polish_refine_iter, warm_starting=True,
+            max_iter=self.max_iter,
             check_termination=self.check_termination,
         )  # fmt: skip
         self._zero = np.zeros(qp.n)
