@@ -181,7 +181,12 @@ class PmpNewtonSolver:
         the horizon study did too (15 of 15 failed); the Gauss-Newton step converges to
         IPOPT's optimum in 36 iterations, and the horizon study's N = 80 steps in a median
         of 16 with no failure. At N = 10 the two give identical closed-loop scores and
-        times (Gauss-Newton steps only in the first solves: 11 over a 200-step run).
+        times (Gauss-Newton steps only in the first solves: 11 over a 200-step run), and
+        over 10 seeded far starts per scenario 4 failed solves instead of 10 (circle-centre)
+        and 14 instead of 15 (figure-eight). ``pmp-rt`` keeps the shift: its one step per
+        instant, taken in full from where the exact matrix is indefinite, ran its thrusts
+        onto their bounds (margin 0.18 -> 5e-7) and slowed convergence at beta = 10
+        (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
     """

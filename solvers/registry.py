@@ -65,7 +65,9 @@ register(
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP, real-time: one Newton step per sampling instant",
-        {"realtime": True, "max_iter": 1, "name": "pmp-rt"},
+        # one step an instant: the shifted exact step, not the Gauss-Newton one (see
+        # PmpNewtonSolver.indefinite)
+        {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
     )
 )
 register(
