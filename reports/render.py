@@ -331,12 +331,16 @@ def findings(t: pd.DataFrame) -> list[str]:
             f"smallest thrust margin is {thrust:.3f} of the range ({where}); v_s comes within "
             f"{vs:.1e} of a bound."
         )
-    speeds = {s: float(t[(t.solver_label == s) & (t.status != "error")].solve_median_ms.median())
-              for s in t.solver_label.unique()}  # fmt: skip
+    # the runs of the rankings and the speed table: paper scenarios, plain weights
+    plain = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
+              & (t.status != "error")]  # fmt: skip
+    speeds = {s: float(plain[plain.solver_label == s].solve_median_ms.median())
+              for s in plain.solver_label.unique()}  # fmt: skip
     if "pmp" in speeds and "ipopt" in speeds:
         line = (
             f"Speed. The paper argues that PMP avoids expensive successive linearisations. "
-            f"Median over runs of the per-step median solve time: pmp {speeds['pmp']:.3f} ms, "
+            f"Median over the paper scenarios' fixed and logistic runs of the per-step median "
+            f"solve time: pmp {speeds['pmp']:.3f} ms, "
             f"ipopt {speeds['ipopt']:.3f} ms ({speeds['ipopt'] / speeds['pmp']:.1f}x)"
         )
         for name in ("sqp", "sqp-rti", "pmp-rt"):

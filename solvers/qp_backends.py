@@ -67,9 +67,11 @@ class OsqpBackend:
     Each QP starts ADMM from ``d = 0`` with the last QP's multipliers: the step shrinks
     to 0 as the SQP converges while the multipliers settle (75 -> 40 iterations against
     starting from the last step). Earlier, in closed loop (paper and paper-ff, beta = 1),
-    eps 1e-3, 1e-4 and 1e-5 gave identical scores. Polishing refines 3 times (OSQP's
-    default; 10 before): the same polish successes on those QPs, 10 % less time a QP, sqp
-    scores equal to 12 digits, sqp-rti's path RMS within 1e-6 relative. When polishing
+    eps 1e-3, 1e-4 and 1e-5 gave identical scores. Polishing refines 3 times on the
+    exact-Hessian QP (OSQP's default; 10 before): the same polish successes, 10 % less time
+    a QP, sqp scores equal to 12 digits; and 10 times on the Gauss-Newton QP, whose line
+    search needs the accuracy (measured, sqp-gn, paper-ff, alpha = 0.99: 3 refinements
+    failed 20 solves, 14 of them in the line search; 10 refinements failed 7). When polishing
     fails, the QP is re-solved once at ``eps_retry``, warm-started, and that solution is
     accepted (polished or not).
     """
@@ -78,7 +80,8 @@ class OsqpBackend:
     eps_retry: float = 1e-8
     max_iter: int = 100_000
     check_termination: int = 5
-    polish_refine_iter: int = 3
+    polish_refine_iter: int | None = None
+    """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
     name: str = "osqp"
     _solver: Any = field(default=None, repr=False)
 
@@ -86,13 +89,17 @@ class OsqpBackend:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
-                "polish_refine_iter": self.polish_refine_iter,
+                "polish_refine_iter": getattr(self, "_refine", self.polish_refine_iter),
                 "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
         import osqp
 
         self._qp, self._first = qp, first
+        default_refine = 3 if qp.hessian == "exact" else 10
+        self._refine = (
+            default_refine if self.polish_refine_iter is None else self.polish_refine_iter
+        )
         P, A = qp.matrices(first)
         diag = np.zeros(qp.n)
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
@@ -116,7 +123,7 @@ class OsqpBackend:
         self._solver.setup(
             P=P, q=self._s * first.q, A=A, l=self._r * first.lower, u=self._r * first.upper,
             verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
-            polish_refine_iter=self.polish_refine_iter, warm_starting=True,
+            polish_refine_iter=self._refine, warm_starting=True,
             max_iter=self.max_iter,
             check_termination=self.check_termination,
         )  # fmt: skip
