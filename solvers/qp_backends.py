@@ -71,7 +71,11 @@ class OsqpBackend:
     exact-Hessian QP (OSQP's default; 10 before): the same polish successes, 10 % less time
     a QP, sqp scores equal to 12 digits; and 10 times on the Gauss-Newton QP, whose line
     search needs the accuracy (measured, sqp-gn, paper-ff, alpha = 0.99: 3 refinements
-    failed 20 solves, 14 of them in the line search; 10 refinements failed 7). When polishing
+    failed 20 solves, 14 of them in the line search; 10 refinements failed 7). OSQP's own
+    Ruiz equilibration is redone at every matrix update: 4 iterations on the exact-Hessian
+    QP (10 is OSQP's default) cut the update from 0.095 to 0.064 ms a QP with the same ADMM
+    iterations and polish successes; on the Gauss-Newton QP 4 doubled the ADMM iterations,
+    so it keeps 10. When polishing
     fails, the QP is re-solved once at ``eps_retry``, warm-started, and that solution is
     accepted (polished or not).
     """
@@ -96,7 +100,9 @@ class OsqpBackend:
         import osqp
 
         self._qp, self._first = qp, first
-        default_refine = 3 if qp.hessian == "exact" else 10
+        exact = qp.hessian == "exact"
+        default_refine = 3 if exact else 10
+        self._ruiz = 4 if exact else 10  # OSQP's own scaling iterations, redone every update
         self._refine = (
             default_refine if self.polish_refine_iter is None else self.polish_refine_iter
         )
@@ -125,7 +131,7 @@ class OsqpBackend:
             verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
             polish_refine_iter=self._refine, warm_starting=True,
             max_iter=self.max_iter,
-            check_termination=self.check_termination,
+            check_termination=self.check_termination, scaling=self._ruiz,
         )  # fmt: skip
         self._zero = np.zeros(qp.n)
 
