@@ -22,6 +22,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks horizon --out $(OUT)
 	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper --out $(OUT)/pareto/paper
 	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper-ff --out $(OUT)/pareto/paper-ff
+	$(BIN)/python -m benchmarks suite --config benchmarks/configs/speed.toml --workers 1 --out $(OUT)/speed
 	$(BIN)/python -m benchmarks report $(OUT)
 
 test: $(STAMP)

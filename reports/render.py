@@ -261,7 +261,12 @@ SPEED_TARGETS_MS = {"ipopt": 4.0, "pmp": 0.5, "pmp-rt": 0.2, "sqp": 1.5, "sqp-rt
 (``sqp[qp_solver=...]``) is held to its solver's target."""
 
 
-def speed_target_table(t: pd.DataFrame) -> dict[str, Any] | None:
+SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
+STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
+
+
+def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS
+                       ) -> dict[str, Any] | None:  # fmt: skip
     """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
     median step time, against its target: met or missed, never hidden."""
     plain = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
@@ -276,10 +281,10 @@ def speed_target_table(t: pd.DataFrame) -> dict[str, Any] | None:
         rows.append([str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict])
     if not rows:
         return None
+    scenarios = ", ".join(sorted(set(plain.scenario)))
     return {"title": "Speed against the targets: median over runs of the per-step median "
-                     "solve time (ms), the paper's two scenarios, fixed and logistic weights, "
-                     "measured in this suite (workers in parallel: ~10-30 % above a single "
-                     "process)",
+                     f"solve time (ms), scenario {scenarios}, fixed and logistic weights, "
+                     f"N = 10, warm-started ({conditions})",
             "header": ["solver", "runs", "median (ms)", "target (ms)", "verdict"],
             "rows": rows}  # fmt: skip
 
@@ -555,6 +560,15 @@ def environment_table(env: dict[str, Any]) -> list[list[str]]:
     return rows
 
 
+def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
+    """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
+    else from the study's own runs."""
+    speed_root = root / "speed"
+    if (speed_root / "results.csv").is_file():
+        return speed_target_table(_prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS)
+    return speed_target_table(t)
+
+
 def render_report(root: Path) -> tuple[Path, Path]:
     """Write ``root``/report.md and ``root``/report.html; returns their paths."""
     table = load_results(root)
@@ -569,7 +583,7 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "environment": environment_table(load_environment(root)),
         "summaries": summary_tables(t),
         "ranking": rankings(t),
-        "speed_targets": speed_target_table(t),
+        "speed_targets": _speed_targets(root, t),
         "horizon": horizon_table(root),
         "findings": findings(t) + policy_findings(t) + peer_findings(t),
         "peer": peer_table(t),

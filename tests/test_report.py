@@ -143,3 +143,23 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
     assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)"]  # paper only
     assert by["sqp[qp_solver=daqp-condensed]"][4] == "met"
     assert "Speed against the targets" in (report_dir / "report.md").read_text()
+
+
+def test_speed_targets_come_from_the_one_worker_runs_when_present(tmp_path: Path) -> None:
+    import pandas as pd
+
+    from reports.render import SPEED_RUN_CONDITIONS, STUDY_RUN_CONDITIONS, _speed_targets
+
+    config = tmp_path / "speed.toml"
+    config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 10\n'
+                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+    run_suite(list(load_suite_config(config).cases), tmp_path / "speed", workers=1)
+    study = pd.DataFrame([("pmp", "pmp", "paper", "logistic", 9.0)],
+                         columns=["solver", "solver_label", "scenario", "weights",
+                                  "solve_median_ms"]).assign(status="ok")  # fmt: skip
+    table = _speed_targets(tmp_path, study)
+    assert table is not None and SPEED_RUN_CONDITIONS in table["title"]
+    assert table["rows"][0][0] == "pmp" and float(table["rows"][0][2]) < 9.0  # the real run
+    fallback = _speed_targets(tmp_path / "nowhere", study)
+    assert fallback is not None and STUDY_RUN_CONDITIONS in fallback["title"]
+    assert fallback["rows"][0][2] == "9.000"
