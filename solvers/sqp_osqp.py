@@ -170,7 +170,8 @@ class SqpSolver:
         z = qp.pack(states, inputs)
         reinit = warm_start is not None
         y: FloatArray | None = None
-        y_start = self._start_multipliers(warm_start, shift)
+        # only the exact Hessian uses multipliers before the first QP
+        y_start = self._start_multipliers(warm_start, shift) if self.hessian == "exact" else None
         self._rho_vec = np.zeros(qp.n_eq)
         t_lin = t_build = t_qp = 0.0
         qp_iters = gn_qps = 0
@@ -217,9 +218,8 @@ class SqpSolver:
                 status, message = Status.FAILED, f"QP {result.status}"
                 break
             d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
-            step = float(np.max(np.abs(d) / self._scale))
-            if (not self.rti and step <= STEP_FLOOR and kkt <= 100 * self.kkt_tol
-                    and feas <= self.feas_tol):  # fmt: skip
+            if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
+                    and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
                 status, message = Status.SUCCESS, "converged to working precision"
                 break
             t = 1.0
