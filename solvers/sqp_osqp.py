@@ -152,9 +152,7 @@ class SqpSolver:
     def kkt_residual(self, data: QpData, y: FloatArray) -> float:
         """Scaled stationarity of the NLP at the linearisation point of ``data``."""
         assert self._qp is not None
-        r = (data.q if data.gradient is None else data.gradient) + self._qp.A_transpose_times(
-            data, y
-        )
+        r = data.gradient_or_q() + self._qp.A_transpose_times(data, y)
         return float(np.max(np.abs(r) * self._scale)) / max(1.0, abs(data.J))
 
     def solve(
@@ -291,7 +289,7 @@ class SqpSolver:
         n_eq = qp.n_eq
         self._rho_vec = np.maximum(self._rho_vec, 1.1 * np.abs(y[:n_eq]) + 1e-8)
         merit = self._merit(data.J, data.c)
-        grad = data.q if data.gradient is None else data.gradient
+        grad = data.gradient_or_q()
         slope = float(grad @ d) - float(self._rho_vec @ np.abs(data.c))
         tiny = 1e3 * np.finfo(float).eps * max(1.0, abs(merit))
         extra: dict[str, float] = {}

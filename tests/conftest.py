@@ -26,6 +26,13 @@ def ipopt(paper: Problem) -> Solver:
     return make_solver("ipopt", paper)
 
 
+def paper_with_horizon(N: int) -> Problem:
+    """The paper scenario with horizon ``N`` (the long-horizon cold-start tests)."""
+    import dataclasses
+
+    return build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+
+
 def seeded_states(n: int, seed: int = 20261213) -> list[np.ndarray]:
     """``n`` reproducible augmented states near the sinusoid (offsets ~0.3 m, 0.3 rad)."""
     rng = np.random.default_rng(seed)

@@ -12,7 +12,7 @@ from solvers.base import Solver, Status
 from solvers.ipopt_casadi import IpoptSolver
 from solvers.pmp_barrier import PmpNewtonSolver, build_sweep
 from solvers.registry import make_solver
-from tests.conftest import seeded_states
+from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     ACTIVE_BOUND_FRAC,
     BARRIER_COST_GAMMAS_PER_BOUND,
@@ -209,12 +209,7 @@ def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
     the exact matrix shifted by mu): measured from the paper's initial state at N = 80,
     the shifted Newton hit its 100-iteration cap at 1.7x IPOPT's cost; the Gauss-Newton
     fallback converges (36 iterations; N = 40: 23)."""
-    import dataclasses
-
-    from formulations.problem import build_problem
-    from formulations.scenario import load_scenario
-
-    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    problem = paper_with_horizon(N)
     xi0 = np.array(problem.scenario.initial_state)
     ours = make_solver("pmp", problem, compiled=False).solve(xi0, 0.5)
     ref = make_solver("ipopt", problem).solve(xi0, 0.5)

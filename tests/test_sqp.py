@@ -15,7 +15,7 @@ from solvers.qp_transcription import QpTranscription
 from solvers.registry import make_solver
 from solvers.sqp_cvxpy import CvxpyBackend
 from solvers.sqp_osqp import SqpSolver
-from tests.conftest import seeded_states
+from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
     CLOSED_LOOP_SURGE_ABS,
@@ -197,12 +197,7 @@ def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
     """From the cold start at N = 40 and 80 the exact-Hessian SQP stalled (measured: N = 80
     still at 20x IPOPT's cost after 100 iterations); its Gauss-Newton phase reaches IPOPT's
     optimum (measured: 13 iterations at both). Interpreted CasADi: no long compile."""
-    import dataclasses
-
-    from formulations.problem import build_problem
-    from formulations.scenario import load_scenario
-
-    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    problem = paper_with_horizon(N)
     xi0 = np.array(problem.scenario.initial_state)
     ours = make_solver("sqp", problem, compiled=False).solve(xi0, 0.5)
     ref = make_solver("ipopt", problem).solve(xi0, 0.5)
