@@ -71,7 +71,10 @@ class OsqpBackend:
     exact-Hessian QP (OSQP's default; 10 before): the same polish successes, 10 % less time
     a QP, sqp scores equal to 12 digits; and 10 times on the Gauss-Newton QP, whose line
     search needs the accuracy (measured, sqp-gn, paper-ff, alpha = 0.99: 3 refinements
-    failed 20 solves, 14 of them in the line search; 10 refinements failed 7). OSQP's own
+    failed 20 solves, 14 of them in the line search; 10 refinements failed 7). The RTI has
+    no line search and asks for 3 (``make_backend``'s ``osqp_refine``): measured
+    interleaved, 0.493 -> 0.447 ms a step, path RMS within 1.1e-6 relative, and over 10 far
+    starts in each of four scenarios no more failed solves (figure-eight 2 -> 0). OSQP's own
     Ruiz equilibration is redone at every matrix update: 4 iterations on the exact-Hessian
     QP (10 is OSQP's default) cut the update from 0.095 to 0.064 ms a QP with the same ADMM
     iterations and polish successes; on the Gauss-Newton QP 4 doubled the ADMM iterations,
@@ -257,12 +260,17 @@ def check_backend_name(name: str) -> str:
     return name
 
 
-def make_backend(name: str, osqp_max_iter: int | None = None) -> QpBackend:
-    """``osqp`` (in-place updates; ``osqp_max_iter`` caps its ADMM iterations) or the name
-    of any installed qpsolvers backend."""
+def make_backend(name: str, osqp_max_iter: int | None = None,
+                 osqp_refine: int | None = None) -> QpBackend:  # fmt: skip
+    """``osqp`` (in-place updates; ``osqp_max_iter`` caps its ADMM iterations,
+    ``osqp_refine`` sets its polish refinements) or the name of any installed qpsolvers
+    backend."""
     check_backend_name(name)
     if name == "osqp":
-        return OsqpBackend() if osqp_max_iter is None else OsqpBackend(max_iter=osqp_max_iter)
+        backend = OsqpBackend(polish_refine_iter=osqp_refine)
+        if osqp_max_iter is not None:
+            backend.max_iter = osqp_max_iter
+        return backend
     if name == "daqp-condensed":
         from solvers.qp_condensed import CondensedDaqpBackend
 
