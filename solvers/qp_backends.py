@@ -91,12 +91,14 @@ class OsqpBackend:
     """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
     name: str = "osqp"
     _solver: Any = field(default=None, repr=False)
+    _refine: int | None = field(default=None, init=False, repr=False)
+    _ruiz: int | None = field(default=None, init=False, repr=False)
 
     def settings(self) -> dict[str, Any]:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
-                "polish_refine_iter": getattr(self, "_refine", self.polish_refine_iter),
+                "polish_refine_iter": self._refine, "ruiz_iterations": self._ruiz,
                 "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
@@ -104,17 +106,16 @@ class OsqpBackend:
 
         self._qp, self._first = qp, first
         exact = qp.hessian == "exact"
-        default_refine = 3 if exact else 10
-        self._ruiz = 4 if exact else 10  # OSQP's own scaling iterations, redone every update
-        self._refine = (
-            default_refine if self.polish_refine_iter is None else self.polish_refine_iter
-        )
+        # per QP kind (see the class docstring): polish refinements, OSQP's own scaling
+        # iterations (redone at every update), the variable scaling below
+        self._refine = self.polish_refine_iter or (3 if exact else 10)
+        self._ruiz = 4 if exact else 10
         P, A = qp.matrices(first)
         diag = np.zeros(qp.n)
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
         on_diag = P_rows == P_cols
         diag[P_rows[on_diag]] = first.P_data[on_diag]
-        if qp.hessian == "gauss-newton":
+        if not exact:
             self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))  # Jacobi
         else:  # convexified blocks are rank-deficient in the states: scale inputs only
             self._s = np.ones(qp.n)
