@@ -181,9 +181,12 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         scenario.surge_ref, log.solve_time_s, log.iterations, log.status,
     )  # fmt: skip
     status = log.run_status if log.run_status != "ok" else ("failures" if log.failures else "ok")
+    spec = check_solver_name(case.solver)
     summary: dict[str, Any] = {
         "solver": case.solver,
         "solver_settings": solver.settings(),
+        "solver_peer": spec.peer,
+        "speed_target_ms": spec.speed_target_ms,
         "weights": case.weights,
         "alpha": case.alpha if case.weights == "fixed" else None,
         "beta": case.beta if case.weights in ("logistic", "stabilizing") else None,

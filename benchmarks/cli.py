@@ -203,14 +203,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _solver_options(solver: str, qp_solver: str | None) -> dict[str, Any]:
-    """``{"qp_solver": ...}`` for the SQP family; an error for a solver without a QP."""
+    """``{"qp_solver": ...}`` for a solver that takes a QP backend; an error otherwise."""
     if qp_solver is None:
         return {}
-    from solvers.qp_backends import check_backend_name
-
-    if check_solver_name(solver).module != "solvers.sqp_osqp":
-        raise ConfigError(f"qp-solver: solver {solver!r} solves no QP (the sqp family does)")
-    return {"qp_solver": check_backend_name(qp_solver)}
+    return {"qp_solver": check_solver_name(solver).check_qp_backend(qp_solver)}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -35,6 +35,8 @@ DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], tuple[int, ...]], ...] = (
     ("sqp", {}, HORIZONS),
     ("sqp", {"qp_solver": "daqp-condensed"}, HORIZONS),
     ("sqp-rti", {}, HORIZONS),
+    ("sqp", {"qp_solver": "hpipm"}, HORIZONS),
+    ("fatrop", {}, HORIZONS),
 )
 """The condensed backend is in the study because its dense QP grows as (N nu)^2 and its
 active-set solve faster still, against the sparse QP's ~N."""

@@ -133,52 +133,72 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
              "rows": rows}]  # fmt: skip
 
 
-PEER = "dompc"
+def _plain_paper_runs(t: pd.DataFrame) -> pd.DataFrame:
+    """The fixed and logistic runs of the paper's scenarios that did not error: the cases
+    every solver runs."""
+    return t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
+             & (t.status != "error")]  # fmt: skip
+
+
+def _is_peer(g: pd.DataFrame) -> bool:
+    """The runs' solver declares itself a peer (older stores lack the column: not a peer)."""
+    return bool(g.solver_peer.fillna(False).astype(bool).any()) if "solver_peer" in g else False
+
+
+def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
+    """(label, median over its runs of the per-run median step time, ms) of the fastest
+    peer on the paper scenarios' plain runs, or None without peers."""
+    plain = _plain_paper_runs(t)
+    medians = {str(label): float(g.solve_median_ms.median())
+               for label, g in plain.groupby("solver_label") if _is_peer(g)}  # fmt: skip
+    if not medians:
+        return None
+    label = min(medians, key=lambda k: medians[k])
+    return label, medians[label]
 
 
 def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
-    """do-mpc next to ipopt and pmp from the same suite: per scenario and weighting, the
-    median step times, do-mpc's time as a multiple of each, and the largest score gap."""
-    if PEER not in set(t.solver_label):
+    """Every solver against the fastest peer on the same runs: median step time, its ratio
+    to the fastest peer's, path RMS, mean surge and failed solves."""
+    best = fastest_peer(t)
+    if best is None:
         return None
+    plain = _plain_paper_runs(t)
     rows = []
-    for (scenario, weighting), g in t[t.weights.isin(PLAIN_POLICIES)].groupby(
-        ["scenario", "weighting"], sort=True
-    ):
-        by: dict[str, dict[str, float]] = {
-            str(r["solver_label"]): {k: float(r[k]) for k in
-                                     ("solve_median_ms", "path_rms_m", "speed_mean", "failures")}
-            for _, r in g.iterrows()
-        }  # fmt: skip
-        if PEER not in by or "ipopt" not in by:
-            continue
-        peer, ref = by[PEER], by["ipopt"]
-        pmp_ms = by["pmp"]["solve_median_ms"] if "pmp" in by else math.nan
-        gap = abs(peer["path_rms_m"] - ref["path_rms_m"]) / ref["path_rms_m"]
-        rows.append([str(scenario), str(weighting), _fmt(peer["solve_median_ms"], "{:.3f}"),
-                     _fmt(ref["solve_median_ms"], "{:.3f}"), _fmt(pmp_ms, "{:.3f}"),
-                     _fmt(peer["solve_median_ms"] / ref["solve_median_ms"], "{:.2f}"),
-                     _fmt(peer["solve_median_ms"] / pmp_ms, "{:.1f}"), _fmt(gap, "{:.1e}"),
-                     _fmt(abs(peer["speed_mean"] - ref["speed_mean"]), "{:.1e}"),
-                     _fmt(peer["failures"], "{:.0f}")])  # fmt: skip
-    return {"title": "The peer: do-mpc on the same problem, from the same suite (median step "
-                     "time, ms; score gaps to ipopt)",
-            "header": ["scenario", "weighting", "dompc", "ipopt", "pmp", "dompc / ipopt",
-                       "dompc / pmp", "path RMS gap (rel.)", "mean surge gap (m/s)",
-                       "dompc failed"], "rows": rows}  # fmt: skip
+    for label, g in plain.groupby("solver_label", sort=True):
+        median = float(g.solve_median_ms.median())
+        rows.append([str(label), "peer" if _is_peer(g) else "ours", str(len(g)),
+                     _fmt(median, "{:.3f}"), _fmt(median / best[1], "{:.2f}"),
+                     _fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),
+                     _fmt(float(g.speed_mean.median()), "{:.3f}"),
+                     _fmt(float(g.failures.fillna(0).sum()), "{:.0f}")])  # fmt: skip
+    rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
+    return {"title": "Peers and the suite's own solvers on the same runs (the paper's two "
+                     "scenarios, fixed and logistic weights): median over runs of the per-run "
+                     f"median step time, and its multiple of the fastest peer's ({best[0]})",
+            "header": ["solver", "role", "runs", "median step (ms)", "/ fastest peer",
+                       "path RMS (mm, median)", "mean surge (m/s, median)", "failed solves"],
+            "rows": rows}  # fmt: skip
 
 
 def peer_findings(t: pd.DataFrame) -> list[str]:
+    """Which peer is fastest and by how much, and where the suite's own solvers stand."""
     table = peer_table(t)
-    if not table or not table["rows"]:
+    best = fastest_peer(t)
+    if not table or best is None:
         return []
-    ratios = [float(r[5]) for r in table["rows"] if r[5] != "-"]
-    gaps = [float(r[7]) for r in table["rows"] if r[7] != "-"]
-    return [
-        f"Peer. do-mpc on the same problem takes {min(ratios):.1f}x to {max(ratios):.1f}x "
-        f"ipopt's median step time over {len(ratios)} runs (the target: ours at least 2x "
-        f"faster at equal scores; largest relative path-RMS gap {max(gaps):.1e})."
-    ]
+    peers = [r for r in table["rows"] if r[1] == "peer" and r[0] != best[0] and r[3] != "-"]
+    ours = [r for r in table["rows"] if r[1] == "ours" and r[4] != "-"]
+    text = f"Peers. The fastest peer is {best[0]} at {best[1]:.3f} ms a step"
+    if peers:
+        runner = min(peers, key=lambda r: float(r[3]))
+        text += f", {float(runner[3]) / best[1]:.1f}x faster than the next peer ({runner[0]})"
+    if ours:
+        faster = [r[0] for r in ours if float(r[4]) < 1.0]
+        text += f"; of the suite's own solvers {len(faster)} of {len(ours)} are faster than it" + (
+            f" ({', '.join(faster)})" if faster else ""
+        )
+    return [text + "."]
 
 
 def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
@@ -256,11 +276,6 @@ def rankings(t: pd.DataFrame) -> dict[str, Any]:
             "header": header, "rows": rows, "note": notes}  # fmt: skip
 
 
-SPEED_TARGETS_MS = {"ipopt": 4.0, "pmp": 0.5, "pmp-rt": 0.2, "sqp": 1.5, "sqp-rti": 0.5}
-"""Per-step targets the project's issues set (median step time, ms). A QP-backend variant
-(``sqp[qp_solver=...]``) is held to its solver's target."""
-
-
 SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
 STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
 
@@ -268,24 +283,31 @@ STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % abov
 def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS
                        ) -> dict[str, Any] | None:  # fmt: skip
     """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
-    median step time, against its target: met or missed, never hidden."""
-    plain = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
-              & (t.status != "error")]  # fmt: skip
+    median step time, against the target its registry entry declares (a QP-backend variant
+    is held to its solver's) and as a multiple of the fastest peer in the same runs: met or
+    missed, never hidden."""
+    plain = _plain_paper_runs(t)
+    if "speed_target_ms" not in plain:
+        return None
+    best = fastest_peer(t)
     rows = []
     for label, g in plain.groupby("solver_label", sort=True):
-        target = SPEED_TARGETS_MS.get(str(g.solver.iloc[0]))
-        if target is None:
+        target = float(g.speed_target_ms.astype(float).max())
+        if not math.isfinite(target):
             continue
         median = float(g.solve_median_ms.median())
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
-        rows.append([str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict])
+        ratio = _fmt(median / best[1], "{:.2f}") if best else "-"
+        rows.append([str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict, ratio])
     if not rows:
         return None
     scenarios = ", ".join(sorted(set(plain.scenario)))
+    peer = f"{best[0]}, {best[1]:.3f} ms" if best else "none in these runs"
     return {"title": "Speed against the targets: median over runs of the per-step median "
                      f"solve time (ms), scenario {scenarios}, fixed and logistic weights, "
-                     f"N = 10, warm-started ({conditions})",
-            "header": ["solver", "runs", "median (ms)", "target (ms)", "verdict"],
+                     f"N = 10, warm-started ({conditions}); fastest peer: {peer}",
+            "header": ["solver", "runs", "median (ms)", "target (ms)", "verdict",
+                       "/ fastest peer"],
             "rows": rows}  # fmt: skip
 
 

@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -28,19 +29,19 @@ MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
 
 
-def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
-    """Compiled equivalents of ``functions`` (same names and signatures) and a note.
+def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None, str]:
+    """A shared library holding ``functions`` compiled with gcc (cached), and a note.
 
-    The note is ``"gcc -O1"`` when compiled, otherwise the reason they were not.
+    Returns ``(path, "gcc -O1")``, or ``(None, reason)`` when they are to stay interpreted.
     """
     if os.environ.get("MOMPC_NO_COMPILE") == "1":
-        return functions, "interpreted (MOMPC_NO_COMPILE=1)"
+        return None, "interpreted (MOMPC_NO_COMPILE=1)"
     size = sum(f.n_instructions() for f in functions)
     if size > MAX_INSTRUCTIONS:
-        return functions, f"interpreted ({size} instructions > {MAX_INSTRUCTIONS})"
+        return None, f"interpreted ({size} instructions > {MAX_INSTRUCTIONS})"
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
-        return functions, "interpreted (no C compiler)"
+        return None, "interpreted (no C compiler)"
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
         for f in functions:
@@ -58,6 +59,31 @@ def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.F
                 os.replace(partial, library)
             except (OSError, subprocess.CalledProcessError) as exc:
                 partial.unlink(missing_ok=True)
-                return functions, f"interpreted (compile failed: {type(exc).__name__})"
-    loaded = [ca.external(f.name(), str(library)) for f in functions]
-    return loaded, "gcc " + FLAGS[0]
+                return None, f"interpreted (compile failed: {type(exc).__name__})"
+    return library, "gcc " + FLAGS[0]
+
+
+def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
+    """Compiled equivalents of ``functions`` (same names and signatures) and a note.
+
+    The note is ``"gcc -O1"`` when compiled, otherwise the reason they were not.
+    """
+    library, note = compile_library(tag, functions)
+    if library is None:
+        return functions, note
+    return [ca.external(f.name(), str(library)) for f in functions], note
+
+
+def compiled_nlpsol(
+    tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any]
+) -> tuple[ca.Function, str]:
+    """``nlpsol(plugin)`` on ``nlp`` with its derivative functions compiled (cached), and
+    the note of :func:`compile_library`. The NLP and the functions the plugin asks for are
+    generated from an interpreted instance and loaded back from the library by name."""
+    interpreted = ca.nlpsol(f"{tag}_vm", plugin, nlp, {**options, "expand": True})
+    functions = [interpreted.oracle()]  # "nlp": the loader looks for it by that name
+    functions += [interpreted.get_function(n) for n in interpreted.get_function()]
+    library, note = compile_library(tag, functions)
+    if library is None:
+        return interpreted, note
+    return ca.nlpsol(tag, plugin, str(library), options), note

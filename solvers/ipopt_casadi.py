@@ -1,10 +1,7 @@
 """CasADi/IPOPT: multiple shooting over the Euler prediction model with the exact Hessian.
 
 Method: interior-point NLP solver IPOPT (Wachter and Biegler, Math. Program. 106, 2006) on
-the multiple-shooting transcription (Bock and Plitt, IFAC 1984) of the problem built by
-:func:`formulations.problem.build_problem`. Decision vector, stage-interleaved:
-``z = [xi_0, w_0, xi_1, w_1, ..., w_{N-1}, xi_N]``; parameters ``p = [xi0 (7), alpha]``;
-constraints ``g = [xi_0 - xi0, xi_{k+1} - h_d(xi_k, w_k)] = 0``.
+the multiple-shooting NLP of :mod:`solvers.multiple_shooting`.
 
 Warm start: the previous primal and dual solution shifted by one stage (IPOPT's
 ``warm_start_init_point``). Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
@@ -19,8 +16,8 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
+from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
 IPOPT_STATUS = {
@@ -34,12 +31,6 @@ IPOPT_STATUS = {
     "Error_In_Step_Computation": Status.NUMERICAL_ERROR,
     "Invalid_Number_Detected": Status.NUMERICAL_ERROR,
 }
-
-
-@dataclass
-class _Duals:
-    lam_x: FloatArray
-    lam_g: FloatArray
 
 
 @dataclass
@@ -74,27 +65,15 @@ class IpoptSolver:
 
     def setup(self, problem: Problem) -> None:
         self._problem = problem
-        N, nx, nu = problem.N, problem.nx, problem.nu
-        X = ca.SX.sym("X", nx, N + 1)
-        U = ca.SX.sym("U", nu, N)
-        xi0 = ca.SX.sym("xi0", nx)
-        alpha = ca.SX.sym("alpha")
-        J1, J2 = problem.horizon_costs(X, U, xi0[6])
-        g = [X[:, 0] - xi0] + [X[:, k + 1] - problem.step(X[:, k], U[:, k]) for k in range(N)]
-        z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
+        self._ms = MultipleShootingNlp(problem, self.barrier_gamma)
         common: dict[str, Any] = {
             "expand": True, "print_time": False, "error_on_fail": False,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": self.tol,
             "ipopt.max_iter": self.max_iter, "ipopt.honor_original_bounds": "yes",
         }  # fmt: skip
-        f = alpha * J1 + (1 - alpha) * J2
         if self.barrier_gamma is not None:
-            f -= self.barrier_gamma * sum(
-                barrier(U[:, k], problem.lb, problem.ub) for k in range(N)
-            )
             # IPOPT relaxes bounds by 1e-8 by default; the log barrier is undefined there.
             common["ipopt.bound_relax_factor"] = 0.0
-        nlp = {"x": z, "p": ca.vertcat(xi0, alpha), "f": f, "g": ca.vertcat(*g)}
         warm: dict[str, Any] = {
             **common,
             "ipopt.warm_start_init_point": "yes",
@@ -105,44 +84,15 @@ class IpoptSolver:
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-5,
         }
+        nlp = self._ms.nlp
         self._cold = ca.nlpsol("ipopt_cold", "ipopt", nlp, common)
         self._warm = ca.nlpsol("ipopt_warm", "ipopt", nlp, warm)
         # The epsilon-constraint variant (J1 <= j1_max as one extra row), built on first use.
-        j1_max = ca.SX.sym("j1_max")
-        self._bounded_nlp = {"x": z, "p": ca.vertcat(xi0, alpha, j1_max), "f": f,
-                             "g": ca.vertcat(*g, J1 - j1_max)}  # fmt: skip
         self._bounded_opts = (common, warm)
-        self._bounded: tuple[Any, Any] | None = None
-        inf = np.full(nx, np.inf)
-        self._lbz = np.concatenate([np.concatenate([-inf, problem.lb])] * N + [-inf])
-        self._ubz = np.concatenate([np.concatenate([inf, problem.ub])] * N + [inf])
-        self._ng = nx * (N + 1)
+        self._bounded: tuple[MultipleShootingNlp, Any, Any] | None = None
 
     def reset(self) -> None:
         """Nothing is kept between solves; warm starts come in as arguments."""
-
-    def _pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
-        stages = [np.concatenate([states[k], inputs[k]]) for k in range(inputs.shape[0])]
-        return np.concatenate([*stages, states[-1]])
-
-    def _unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
-        p = self._problem
-        assert p is not None
-        block = p.nx + p.nu
-        body = z[: p.N * block].reshape(p.N, block)
-        states = np.vstack([body[:, : p.nx], z[p.N * block :][None, :]])
-        return states, body[:, p.nx :].copy()
-
-    def _shift_duals(self, duals: _Duals) -> _Duals:
-        p = self._problem
-        assert p is not None
-        block = p.nx + p.nu
-        lam_x = np.concatenate(
-            [duals.lam_x[block:], duals.lam_x[-block - p.nx : -p.nx], np.zeros(p.nx)]
-        )
-        dyn = duals.lam_g[: self._ng]  # the dynamics rows; a J1 row's multiplier is kept
-        lam_g = np.concatenate([dyn[p.nx :], dyn[-p.nx :], duals.lam_g[self._ng :]])
-        return _Duals(lam_x[: len(duals.lam_x)], lam_g)
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -158,15 +108,17 @@ class IpoptSolver:
         inequality row: the epsilon-constraint problem of lexicographic MO-MPC)."""
         return self._solve(xi0, alpha, warm_start, shift, float(j1_max))
 
-    def _solvers(self, bounded: bool) -> tuple[Any, Any]:
-        """(cold, warm) nlpsol instances of the plain or the J1-bounded NLP."""
+    def _solvers(self, bounded: bool) -> tuple[MultipleShootingNlp, Any, Any]:
+        """(transcription, cold, warm nlpsol) of the plain or the J1-bounded NLP."""
         if not bounded:
-            return self._cold, self._warm
+            return self._ms, self._cold, self._warm
         if self._bounded is None:
             common, warm = self._bounded_opts
+            ms = MultipleShootingNlp(self._ms.problem, self.barrier_gamma, j1_bounded=True)
             self._bounded = (
-                ca.nlpsol("ipopt_bounded_cold", "ipopt", self._bounded_nlp, common),
-                ca.nlpsol("ipopt_bounded_warm", "ipopt", self._bounded_nlp, warm),
+                ms,
+                ca.nlpsol("ipopt_bounded_cold", "ipopt", ms.nlp, common),
+                ca.nlpsol("ipopt_bounded_warm", "ipopt", ms.nlp, warm),
             )
         return self._bounded
 
@@ -177,25 +129,25 @@ class IpoptSolver:
             raise RuntimeError("IpoptSolver.solve called before setup")
         xi0 = np.asarray(xi0, dtype=float)
         bounded = j1_max is not None
+        ms, cold, warm = self._solvers(bounded)
         params = np.r_[xi0, alpha, [j1_max] if j1_max is not None else []]
-        args: dict[str, Any] = {"p": params, "lbx": self._lbz, "ubx": self._ubz,
-                                "lbg": np.r_[np.zeros(self._ng), [-np.inf] if bounded else []],
-                                "ubg": np.zeros(self._ng + bounded)}  # fmt: skip
-        cold, warm = self._solvers(bounded)
+        args: dict[str, Any] = {"p": params, "lbx": ms.lbz, "ubx": ms.ubz, "lbg": ms.lbg,
+                                "ubg": ms.ubg}  # fmt: skip
         states, inputs = initial_trajectory(p, xi0, warm_start, shift)
-        if warm_start is None or not isinstance(warm_start.warm, _Duals):
+        if warm_start is None or not isinstance(warm_start.warm, Duals):
             solver = cold
         else:
-            duals = self._shift_duals(warm_start.warm) if shift else warm_start.warm
-            extra = duals.lam_g[self._ng :] if duals.lam_g.size > self._ng else np.zeros(1)
+            duals = ms.shift_duals(warm_start.warm) if shift else warm_start.warm
+            n_dyn = ms.n_dynamics
+            extra = duals.lam_g[n_dyn:] if duals.lam_g.size > n_dyn else np.zeros(1)
             args["lam_x0"] = duals.lam_x
-            args["lam_g0"] = np.r_[duals.lam_g[: self._ng], extra if bounded else []]
+            args["lam_g0"] = np.r_[duals.lam_g[:n_dyn], extra if bounded else []]
             solver = warm
-        args["x0"] = self._pack(states, inputs)
+        args["x0"] = ms.pack(states, inputs)
         sol = solver(**args)
         stats = solver.stats()
         z = np.asarray(sol["x"]).ravel()
-        states, inputs = self._unpack(z)
+        states, inputs = ms.unpack(z)
         status = IPOPT_STATUS.get(stats["return_status"], Status.FAILED)
         if status is Status.SUCCESS and not np.all(np.isfinite(z)):
             status = Status.NUMERICAL_ERROR
@@ -204,5 +156,5 @@ class IpoptSolver:
         return SolveResult(
             x=inputs, states=states, fun=float(sol["f"]), status=status,
             nit=int(stats["iter_count"]), message=str(stats["return_status"]), info=info,
-            warm=_Duals(np.asarray(sol["lam_x"]).ravel(), lam_g),
+            warm=Duals(np.asarray(sol["lam_x"]).ravel(), lam_g),
         )  # fmt: skip

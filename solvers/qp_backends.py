@@ -9,42 +9,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from formulations.errors import ConfigError
-from solvers.base import FloatArray
+from solvers.qp_result import QpBackend, QpResult
 from solvers.qp_transcription import QpData, QpTranscription
 
-
-@dataclass
-class QpResult:
-    """Step ``d`` (n,), multipliers ``y`` (m,), success flag, backend status, iterations,
-    and the time spent building (updating matrices) and solving, in seconds."""
-
-    d: FloatArray
-    y: FloatArray
-    ok: bool
-    status: str
-    iterations: int
-    build_s: float
-    solve_s: float
-
-
-class QpBackend(Protocol):
-    name: str
-
-    def setup(self, qp: QpTranscription, first: QpData) -> None: ...
-
-    def solve(self, data: QpData) -> QpResult: ...
-
-    def reset(self) -> None:
-        """Forget any warm start kept inside the backend."""
-        ...
-
-    def settings(self) -> dict[str, Any]: ...
+__all__ = ["QpBackend", "QpResult", "make_backend"]
 
 
 @dataclass
@@ -247,7 +221,7 @@ class QpsolversBackend:
         return QpResult(np.asarray(sol.x, float), y, True, "solved", 0, mid - tic, toc - mid)
 
 
-OWN_BACKENDS = ("osqp", "daqp-condensed", "cvxpy")
+OWN_BACKENDS = ("osqp", "daqp-condensed", "hpipm", "qpoases", "cvxpy")
 
 
 def check_backend_name(name: str) -> str:
@@ -276,6 +250,14 @@ def make_backend(name: str, osqp_max_iter: int | None = None,
         from solvers.qp_condensed import CondensedDaqpBackend
 
         return CondensedDaqpBackend()
+    if name == "hpipm":
+        from solvers.qp_hpipm import HpipmBackend
+
+        return HpipmBackend()
+    if name == "qpoases":
+        from solvers.qp_qpoases import CondensedQpoasesBackend
+
+        return CondensedQpoasesBackend()
     if name == "cvxpy":
         from solvers.sqp_cvxpy import CvxpyBackend
 

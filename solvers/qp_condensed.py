@@ -15,6 +15,7 @@ QP (same solution, to DAQP's tolerance); the tests compare it with OSQP's.
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +23,9 @@ import casadi as ca
 import numpy as np
 
 from formulations.numeric import BufferedFunction
+from solvers.base import FloatArray
 from solvers.compiled import compile_functions
+from solvers.qp_result import QpResult
 from solvers.qp_transcription import QpData, QpTranscription
 
 
@@ -79,37 +82,28 @@ def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Func
 
 
 @dataclass
-class CondensedDaqpBackend:
-    """Full condensing + DAQP (see module docstring); stateless between solves."""
+class CondensedBackend(ABC):
+    """Full condensing (see module docstring) and a dense box-constrained QP solver."""
 
-    name: str = "daqp-condensed"
-    primal_tol: float = 1e-9
+    name: str = "condensed"
     _condense: Any = field(default=None, repr=False)
     _recover: Any = field(default=None, repr=False)
     evaluation: str = ""
 
-    def settings(self) -> dict[str, Any]:
-        return {"backend": "daqp (dense, active set) on the condensed QP",
-                "primal_tol": self.primal_tol, "condensing": self.evaluation}  # fmt: skip
+    @abstractmethod
+    def solve_dense(self, Hc: FloatArray, hc: FloatArray, lb: FloatArray, ub: FloatArray
+                    ) -> tuple[FloatArray | None, str, int]:  # fmt: skip
+        """``min 1/2 dw^T Hc dw + hc^T dw, lb <= dw <= ub``: (dw or None on failure, the
+        solver's status text, its iterations)."""
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
-        import daqp  # noqa: F401 (fail at set-up, not in the first solve)
-
         self._qp = qp
         funcs, self.evaluation = compile_functions(
             f"qp_condensed_N{qp.N}", list(condensing_functions(qp.N, qp.nx, qp.nu))
         )
         self._condense, self._recover = BufferedFunction(funcs[0]), BufferedFunction(funcs[1])
-        self._A = np.zeros((0, qp.N * qp.nu))
 
-    def reset(self) -> None:
-        """Stateless: nothing to forget."""
-
-    def solve(self, data: QpData) -> Any:
-        import daqp
-
-        from solvers.qp_backends import QpResult
-
+    def solve(self, data: QpData) -> QpResult:
         qp = self._qp
         if data.blocks is None:
             raise ValueError("the condensed backend needs the QP's stage blocks")
@@ -120,15 +114,43 @@ class CondensedDaqpBackend:
         nw = qp.N * qp.nu
         Hc = Hc.reshape(nw, nw)  # symmetric: the flat order does not matter
         mid = time.perf_counter()
-        x, _, flag, info = daqp.solve(Hc, hc.copy(), self._A, data.upper[qp.n_eq :].copy(),
-                                      data.lower[qp.n_eq :].copy(),
-                                      primal_tol=self.primal_tol)  # fmt: skip
-        ok = flag == 1 and bool(np.all(np.isfinite(x)))
-        if not ok:
+        x, status, iterations = self.solve_dense(Hc, hc.copy(), data.lower[qp.n_eq :].copy(),
+                                                 data.upper[qp.n_eq :].copy())  # fmt: skip
+        if x is None or not np.all(np.isfinite(x)):
             toc = time.perf_counter()
-            return QpResult(np.zeros(qp.n), np.zeros(qp.m), False, f"daqp exit flag {flag}",
-                            int(info.get("iterations", 0)), mid - tic, toc - mid)  # fmt: skip
+            return QpResult(np.zeros(qp.n), np.zeros(qp.m), False, status, iterations,
+                            mid - tic, toc - mid)  # fmt: skip
         d, y = self._recover(np.asarray(x, float), H, HT, A, B, data.q, b)
         toc = time.perf_counter()
-        return QpResult(d.copy(), y.copy(), True, "solved", int(info["iterations"]), mid - tic,
-                        toc - mid)  # fmt: skip
+        return QpResult(d.copy(), y.copy(), True, "solved", iterations, mid - tic, toc - mid)
+
+
+@dataclass
+class CondensedDaqpBackend(CondensedBackend):
+    """Full condensing + DAQP (see module docstring); stateless between solves."""
+
+    name: str = "daqp-condensed"
+    primal_tol: float = 1e-9
+
+    def settings(self) -> dict[str, Any]:
+        return {"backend": "daqp (dense, active set) on the condensed QP",
+                "primal_tol": self.primal_tol, "condensing": self.evaluation}  # fmt: skip
+
+    def setup(self, qp: QpTranscription, first: QpData) -> None:
+        import daqp  # noqa: F401 (fail at set-up, not in the first solve)
+
+        super().setup(qp, first)
+        self._A = np.zeros((0, qp.N * qp.nu))
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def solve_dense(self, Hc: FloatArray, hc: FloatArray, lb: FloatArray, ub: FloatArray
+                    ) -> tuple[FloatArray | None, str, int]:  # fmt: skip
+        import daqp
+
+        x, _, flag, info = daqp.solve(Hc, hc, self._A, ub, lb, primal_tol=self.primal_tol)
+        iterations = int(info.get("iterations", 0))
+        if flag != 1:
+            return None, f"daqp exit flag {flag}", iterations
+        return np.asarray(x, float), "solved", iterations

@@ -15,9 +15,25 @@ from solvers.base import Solver
 
 @dataclass(frozen=True)
 class SolverSpec:
-    """Where a solver lives and what it needs.
+    """Where a solver lives, what it needs and what it declares about itself.
 
-    ``options`` are the constructor keywords that make this registered variant.
+    The harness, the command line and the report read these declarations; they never
+    test a solver's name.
+
+    Attributes
+    ----------
+    options : dict
+        The constructor keywords that make this registered variant.
+    peer : bool
+        An outside method the suite's own solvers are measured against (the report's
+        ratios "to the fastest peer"); False for the suite's own methods.
+    qp_backends : str or None
+        ``"module:function"`` that checks a QP backend name for the solver's ``qp_solver``
+        option and returns it (raising ConfigError otherwise); None: the solver takes no QP
+        backend.
+    speed_target_ms : float or None
+        The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
+        the project holds this solver to; None: no target.
     """
 
     name: str
@@ -26,13 +42,25 @@ class SolverSpec:
     requires: tuple[str, ...]
     description: str
     options: dict[str, Any] = field(default_factory=dict)
+    peer: bool = False
+    qp_backends: str | None = None
+    speed_target_ms: float | None = None
 
     def available(self) -> bool:
         """True when every required package can be found (nothing is imported)."""
         return all(importlib.util.find_spec(pkg) is not None for pkg in self.requires)
 
+    def check_qp_backend(self, backend: str) -> str:
+        """``backend`` if this solver takes it as its ``qp_solver``, else a ConfigError."""
+        if self.qp_backends is None:
+            raise ConfigError(f"qp-solver: solver {self.name!r} solves no QP subproblem")
+        module, function = self.qp_backends.split(":")
+        checked: str = getattr(importlib.import_module(module), function)(backend)
+        return checked
+
 
 REGISTRY: dict[str, SolverSpec] = {}
+SQP_BACKENDS = "solvers.qp_backends:check_backend_name"
 
 
 def register(spec: SolverSpec) -> None:
@@ -47,6 +75,8 @@ register(
         "IpoptSolver",
         ("casadi",),
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
+        peer=True,
+        speed_target_ms=4.0,
     )
 )
 register(
@@ -56,6 +86,7 @@ register(
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
+        speed_target_ms=0.5,
     )
 )
 register(
@@ -68,6 +99,7 @@ register(
         # one step an instant: the shifted exact step, not the Gauss-Newton one (see
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
+        speed_target_ms=0.2,
     )
 )
 register(
@@ -87,6 +119,8 @@ register(
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
         {"hessian": "exact"},
+        qp_backends=SQP_BACKENDS,
+        speed_target_ms=1.5,
     )
 )
 register(
@@ -97,6 +131,7 @@ register(
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
+        qp_backends=SQP_BACKENDS,
     )
 )
 register(SolverSpec(
@@ -104,12 +139,24 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
+    qp_backends=SQP_BACKENDS, speed_target_ms=0.5,
 ))  # fmt: skip
 
 
 register(SolverSpec(
+    "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
+    "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
+    peer=True,
+))  # fmt: skip
+register(SolverSpec(
+    "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
+    "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp",
+))  # fmt: skip
+register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
+    peer=True,
 ))  # fmt: skip
 
 

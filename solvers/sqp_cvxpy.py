@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.qp_backends import QpResult
+from solvers.qp_result import QpResult
 from solvers.qp_transcription import QpData, QpTranscription
 
 

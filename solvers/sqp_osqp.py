@@ -36,7 +36,7 @@ from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.qp_backends import QpBackend, make_backend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
-from solvers.warmstart import cold_start, initial_trajectory
+from solvers.warmstart import cold_start, initial_trajectory, within_bounds
 
 STEP_FLOOR = 1e-7
 """A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
@@ -44,12 +44,6 @@ KKT residual within 100x of the tolerance counts as converged to working precisi
 Measured: DAQP on the convexified QP (paper-ff, alpha = 0.99, cold start) stalls with
 steps of 1e-8 and the KKT residual creeping from 5.5e-8 to 4.4e-8 over a dozen
 iterations, the cost constant to 1e-12."""
-
-
-BOX_TOL = 1e-6
-"""Box excess (fraction of each input's range) that counts as QP round-off. Measured: an
-RTI step accepted at OSQP's ``eps_retry`` = 1e-8 (unpolished) left v_s 9.4e-9 of its range
-above its bound, which the scorer counts as a violation."""
 
 
 @dataclass
@@ -238,13 +232,8 @@ class SqpSolver:
                 status, message = Status.SUCCESS, "real-time iteration"
                 break
         states, inputs = qp.unpack(z)
-        # QP solutions meet the boxes to the QP's tolerance; project what is within it
-        # (BOX_TOL of the range) so that the plant never sees a nominal violation. Larger
-        # ones stay (and are scored as violations).
-        width = p.ub - p.lb
-        outside = np.maximum(p.lb - inputs, inputs - p.ub) / width
-        if np.max(outside) <= BOX_TOL:
-            inputs = np.clip(inputs, p.lb, p.ub)
+        # QP solutions meet the boxes to the QP's tolerance: round-off is projected
+        inputs = within_bounds(p, inputs)
         info = {"kkt": kkt, "feasibility": feas, "linearise_s": t_lin, "qp_build_s": t_build,
                 "qp_solve_s": t_qp, "qp_iterations": float(qp_iters),
                 "gauss_newton_qps": float(gn_qps)}  # fmt: skip

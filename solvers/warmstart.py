@@ -1,4 +1,5 @@
-"""Initial guesses shared by every solver: the cold start and the one-stage shift."""
+"""Initial guesses shared by every solver (the cold start and the one-stage shift), and the
+box clean-up of returned inputs."""
 
 from __future__ import annotations
 
@@ -70,3 +71,20 @@ def strictly_inside(problem: Problem, inputs: FloatArray, fraction: float = 1e-3
     """Inputs moved into the bounds by at least ``fraction`` of each input's range."""
     margin = fraction * (problem.ub - problem.lb)
     return np.clip(inputs, problem.lb + margin, problem.ub - margin)
+
+
+BOX_TOL = 1e-6
+"""Box excess (fraction of each input's range) that counts as a solver's round-off.
+Measured: an SQP-RTI step accepted at OSQP's ``eps_retry`` = 1e-8 (unpolished) left v_s
+9.4e-9 of its range above its bound; FATROP returns v_s up to 1e-8 above its bound (its
+bound relaxation), which the scorer would count as violations."""
+
+
+def within_bounds(problem: Problem, inputs: FloatArray) -> FloatArray:
+    """``inputs`` (N, 4) clipped to the bounds when no input lies outside them by more than
+    :data:`BOX_TOL` of its range (round-off); otherwise unchanged, so that a real
+    violation stays visible to the scorer."""
+    outside = np.maximum(problem.lb - inputs, inputs - problem.ub) / (problem.ub - problem.lb)
+    if np.max(outside) <= BOX_TOL:
+        return np.clip(inputs, problem.lb, problem.ub)
+    return inputs

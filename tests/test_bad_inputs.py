@@ -46,7 +46,7 @@ CASES = [
     ((*RUN, "--steps", "ten"), "error: argument --steps: expected an integer, got 'ten'"),
     ((*RUN, "--scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
     (("run", "--solver", "pmp", "--qp-solver", "osqp", "--weights", "fixed", "--out", "OUT"),
-     "error: qp-solver: solver 'pmp' solves no QP (the sqp family does)"),
+     "error: qp-solver: solver 'pmp' solves no QP subproblem"),
     (("run", "--solver", "sqp", "--qp-solver", "nope", "--weights", "fixed", "--out", "OUT"),
      "error: qp_solver: unknown or not installed 'nope' (available: osqp, daqp-condensed, "),
     ((*RUN, "--scenario", "circle"), "error: scenario: unknown name 'circle' (known: paper, "

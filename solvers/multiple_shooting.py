@@ -1,0 +1,98 @@
+"""The multiple-shooting NLP of the problem, in stage order, for CasADi's NLP solvers.
+
+One transcription of :func:`formulations.problem.build_problem` that IPOPT, FATROP and
+CasADi's SQP all consume (Bock and Plitt, IFAC 1984). Decision vector, stage-interleaved:
+``z = [xi_0, w_0, xi_1, w_1, ..., w_{N-1}, xi_N]`` (n = 11 N + 7); parameters
+``p = [xi0 (7), alpha]`` (plus ``j1_max`` for the J1-bounded variant); constraints in stage
+order ``g = [xi_0 - xi0, xi_1 - h_d(xi_0, w_0), ..., xi_N - h_d(xi_{N-1}, w_{N-1})] = 0``
+(the order FATROP's structure detection reads: stage k's path rows, then its gap).
+Input bounds are simple bounds on ``z``; states are free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from formulations.problem import Problem
+from solvers.barrier import barrier
+from solvers.base import FloatArray
+
+
+@dataclass
+class Duals:
+    """Multipliers of one NLP solution: simple bounds ``lam_x`` (n,), rows ``lam_g``."""
+
+    lam_x: FloatArray
+    lam_g: FloatArray
+
+
+class MultipleShootingNlp:
+    """The NLP (see module docstring) with its bounds, packing and dual shift.
+
+    Parameters
+    ----------
+    problem : Problem
+    barrier_gamma : float or None
+        If set, the objective gains the PMP solver's log barrier ``-gamma sum_k b(w_k)``.
+    j1_bounded : bool
+        Add the row ``J1 - j1_max <= 0`` (parameter ``j1_max`` after ``alpha``): the
+        epsilon-constraint problem of lexicographic MO-MPC.
+    """
+
+    def __init__(self, problem: Problem, barrier_gamma: float | None = None,
+                 j1_bounded: bool = False) -> None:  # fmt: skip
+        self.problem = problem
+        N, nx, nu = problem.N, problem.nx, problem.nu
+        self.N, self.nx, self.nu = N, nx, nu
+        self.block = nx + nu
+        X = ca.SX.sym("X", nx, N + 1)
+        U = ca.SX.sym("U", nu, N)
+        xi0 = ca.SX.sym("xi0", nx)
+        alpha = ca.SX.sym("alpha")
+        J1, J2 = problem.horizon_costs(X, U, xi0[6])
+        g = [X[:, 0] - xi0] + [X[:, k + 1] - problem.step(X[:, k], U[:, k]) for k in range(N)]
+        z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
+        f = alpha * J1 + (1 - alpha) * J2
+        if barrier_gamma is not None:
+            f -= barrier_gamma * sum(barrier(U[:, k], problem.lb, problem.ub) for k in range(N))
+        params = [xi0, alpha]
+        self.n_dynamics = nx * (N + 1)
+        """Rows of the initial-state and dynamics constraints (all equalities)."""
+        if j1_bounded:
+            j1_max = ca.SX.sym("j1_max")
+            params.append(j1_max)
+            g.append(J1 - j1_max)
+        self.nlp: dict[str, Any] = {"x": z, "p": ca.vertcat(*params), "f": f,
+                                    "g": ca.vertcat(*g)}  # fmt: skip
+        self.ng = self.n_dynamics + int(j1_bounded)
+        inf = np.full(nx, np.inf)
+        self.lbz = np.concatenate([np.concatenate([-inf, problem.lb])] * N + [-inf])
+        self.ubz = np.concatenate([np.concatenate([inf, problem.ub])] * N + [inf])
+        self.lbg = np.r_[np.zeros(self.n_dynamics), [-np.inf] * int(j1_bounded)]
+        self.ubg = np.zeros(self.ng)
+
+    def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
+        """``z`` (n,) from states (N+1, 7) and inputs (N, 4)."""
+        body = np.hstack([states[:-1], inputs]).ravel()
+        return np.concatenate([body, states[-1]])
+
+    def unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(states (N+1, 7), inputs (N, 4)) from ``z``."""
+        body = z[: self.N * self.block].reshape(self.N, self.block)
+        states = np.vstack([body[:, : self.nx], z[self.N * self.block :][None, :]])
+        return states, body[:, self.nx :].copy()
+
+    def shift_duals(self, duals: Duals) -> Duals:
+        """Multipliers advanced by one stage: the dynamics rows' with the last stage's
+        repeated, the bounds' with the tail filled from the old last stage (the states are
+        free, so in effect the last input's bound multipliers start at zero); a J1 row's
+        multiplier is kept as it is."""
+        block, nx = self.block, self.nx
+        lam_x = np.concatenate([duals.lam_x[block:], duals.lam_x[-block - nx : -nx], np.zeros(nx)])
+        dyn = duals.lam_g[: self.n_dynamics]
+        lam_g = np.concatenate([dyn[nx:], dyn[-nx:], duals.lam_g[self.n_dynamics :]])
+        return Duals(lam_x[: duals.lam_x.size], lam_g)
