@@ -17,6 +17,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
+from solvers.compiled import compiled_nlpsol
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
@@ -43,6 +44,11 @@ class IpoptSolver:
         IPOPT's ``tol`` (scaled NLP error), default 1e-8.
     max_iter : int
         Iteration cap per solve.
+    compiled : bool
+        The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
+        Off by default: IPOPT's time goes into its own iterations and MUMPS, not into the
+        function evaluations (measured in closed loop, paper, beta = 1: 2.99 ms a step
+        compiled, 2.59 ms interpreted).
     barrier_gamma : float or None
         If set, add the PMP solver's log barrier ``-gamma sum_k b(w_k)`` to the objective:
         IPOPT then solves exactly the barrier-augmented problem of ``pmp`` (a reference
@@ -52,15 +58,18 @@ class IpoptSolver:
     tol: float = 1e-8
     max_iter: int = 200
     barrier_gamma: float | None = None
+    compiled: bool = False
     name: str = "ipopt"
     _problem: Problem | None = field(default=None, repr=False)
     _cold: Any = field(default=None, repr=False)
     _warm: Any = field(default=None, repr=False)
+    _evaluation: str = field(default="interpreted (CasADi VM)", repr=False)
 
     def settings(self) -> dict[str, Any]:
         return {
             "tol": self.tol, "max_iter": self.max_iter, "hessian": "exact",
             "transcription": "multiple_shooting", "barrier_gamma": self.barrier_gamma,
+            "evaluation": self._evaluation,
         }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
@@ -84,9 +93,7 @@ class IpoptSolver:
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-5,
         }
-        nlp = self._ms.nlp
-        self._cold = ca.nlpsol("ipopt_cold", "ipopt", nlp, common)
-        self._warm = ca.nlpsol("ipopt_warm", "ipopt", nlp, warm)
+        self._cold, self._warm = self._nlpsol("ipopt", self._ms, common, warm)
         # The epsilon-constraint variant (J1 <= j1_max as one extra row), built on first use.
         self._bounded_opts = (common, warm)
         self._bounded: tuple[MultipleShootingNlp, Any, Any] | None = None
@@ -115,12 +122,22 @@ class IpoptSolver:
         if self._bounded is None:
             common, warm = self._bounded_opts
             ms = MultipleShootingNlp(self._ms.problem, self.barrier_gamma, j1_bounded=True)
-            self._bounded = (
-                ms,
-                ca.nlpsol("ipopt_bounded_cold", "ipopt", ms.nlp, common),
-                ca.nlpsol("ipopt_bounded_warm", "ipopt", ms.nlp, warm),
-            )
+            self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm))
         return self._bounded
+
+    def _nlpsol(self, tag: str, ms: MultipleShootingNlp, cold: dict[str, Any],
+                warm: dict[str, Any]) -> tuple[Any, Any]:  # fmt: skip
+        """(cold, warm) IPOPT instances on ``ms``'s NLP, compiled if ``self.compiled``."""
+        if not self.compiled:
+            return (ca.nlpsol(f"{tag}_cold", "ipopt", ms.nlp, cold),
+                    ca.nlpsol(f"{tag}_warm", "ipopt", ms.nlp, warm))  # fmt: skip
+        name = f"{tag}_N{ms.N}{'' if self.barrier_gamma is None else '_barrier'}"
+        built = []
+        for options in (cold, warm):
+            plain = {k: v for k, v in options.items() if k != "expand"}
+            solver, self._evaluation = compiled_nlpsol(name, "ipopt", ms.nlp, plain)
+            built.append(solver)
+        return built[0], built[1]
 
     def _solve(self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None,
                shift: bool, j1_max: float | None) -> SolveResult:  # fmt: skip
