@@ -1,6 +1,7 @@
-"""Command line of the suite (DESIGN section 5): ``python -m benchmarks COMMAND ...``.
+"""Command line of the suite: ``python -m benchmarks COMMAND ...`` (docs/cli.md).
 
 Every bad input ends in one line ``error: ...`` on stderr and exit status 2.
+``python -m benchmarks COMMAND --help`` lists a command's options with examples.
 """
 
 from __future__ import annotations
@@ -57,13 +58,91 @@ def _positive_int(text: str) -> int:
     return value
 
 
+EXAMPLES = {
+    "run": """
+examples:
+  # the paper's logistic weight (beta = 1), IPOPT, 20 s -> out/ipopt-b1/summary.json, steps.csv
+  python -m benchmarks run --solver ipopt --weights logistic --beta 1 --out out/ipopt-b1
+  # a fixed weight on the feed-forward scenario, the SQP on condensed DAQP, the first 6 s
+  python -m benchmarks run --solver sqp --qp-solver daqp-condensed --weights fixed \\
+      --alpha 0.99 --scenario paper-ff --steps 60 --out out/sqp-daqp
+  # the stabilizing weight of eq. (22), a scenario file (docs/scenarios.md)
+  python -m benchmarks run --solver pmp --weights stabilizing --beta 10 \\
+      --scenario my-scenario.toml --out out/pmp-stab
+""",
+    "solve": """
+examples:
+  # states.json: {"states": [[0.5, 0, 0, 0, 0, 0, 0], [1, 1, 0.5, 0.8, 0, 0, 1]]}
+  python -m benchmarks solve --solver ipopt --alpha 0.5 --states states.json --out sol.json
+  python -m benchmarks solve --solver pmp --alpha 0.99 --scenario paper-ff \\
+      --states states.json --out sol-pmp.json
+""",
+    "pareto": """
+examples:
+  # the front at the scenario's initial state, three solvers
+  python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper --out out/front
+  # at the measured state of step 5 of a run written by `run`
+  python -m benchmarks pareto --solvers ipopt --run out/ipopt-b1 --step 5 --out out/front-5
+  # at a given state x,y,psi,u,v,r,s
+  python -m benchmarks pareto --state 1,0.5,0,1,0,0,1 --points 11 --out out/front-s
+""",
+    "limit": """
+examples:
+  # T_min of two scenarios -> out/limit/limits.csv
+  python -m benchmarks limit --scenarios paper,circle-centre --out out/limit
+  # every named scenario
+  python -m benchmarks limit --out reports/out
+""",
+    "suite": """
+examples:
+  # the quick study (12 runs) -> out/quick/results.csv, out/quick/runs/*.parquet
+  python -m benchmarks suite --config quick --out out/quick
+  # the Monte-Carlo robustness sweep on two local workers; a second call resumes
+  python -m benchmarks suite --config robustness --workers 2 --out reports/out
+  # on a Dask cluster (start the workers from the repository root)
+  python -m benchmarks suite --config my-study.toml --scheduler tcp://10.0.0.1:8786 --out out/s
+""",
+    "report": """
+examples:
+  # report.md and report.html from what `suite` stored in out/quick
+  python -m benchmarks report out/quick
+""",
+    "horizon": """
+examples:
+  # median solve time at N = 10, 20, 40, 80 -> out/horizon/horizon.csv
+  python -m benchmarks horizon --out out/horizon
+  python -m benchmarks horizon --steps 5 --out out/horizon-short
+""",
+    "perf-check": """
+examples:
+  # the gate as CI runs it; exit 1 on a regression
+  python -m benchmarks perf-check --out out/perf
+  # two solvers, without the micro-benchmarks
+  python -m benchmarks perf-check --solvers ipopt,pmp --no-micro
+  # accept the current figures as the new baseline
+  python -m benchmarks perf-check --update-baseline --reason "sqp: faster QP updates"
+""",
+}
+"""One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
+
+
+def _command(sub: Any, name: str, help_text: str) -> argparse.ArgumentParser:
+    """A sub-command parser whose help ends with the command's examples."""
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name, help=help_text, description=f"{help_text} (docs/cli.md)",
+        epilog=EXAMPLES[name], formatter_class=argparse.RawDescriptionHelpFormatter,
+    )  # fmt: skip
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m benchmarks", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    run = sub.add_parser("run", help="one closed-loop run -> summary.json, steps.csv")
+    run = _command(sub, "run", "one closed-loop run -> summary.json, steps.csv")
     run.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
-    run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS))
+    run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS),
+                     help="the weight policy (docs/problem.md)")  # fmt: skip
     run.add_argument("--alpha", type=_finite_float, default=0.5, help="fixed weight on J1")
     run.add_argument("--beta", type=_finite_float, default=1.0,
                      help="logistic slope (also the stabilizing policy's target)")  # fmt: skip
@@ -76,20 +155,23 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="SQP only: osqp (default), daqp-condensed, a qpsolvers backend",
     )
-    run.add_argument("--scenario", default="paper", help="paper, paper-ff or FILE.toml")
-    run.add_argument("--steps", type=_positive_int, default=None, help="sampling periods")
-    run.add_argument("--out", required=True, type=Path)
+    run.add_argument(
+        "--scenario", default="paper", help="a named scenario (docs/scenarios.md) or FILE.toml"
+    )
+    run.add_argument("--steps", type=_positive_int, default=None,
+                     help="sampling periods (default: the scenario's T / dt)")  # fmt: skip
+    run.add_argument("--out", required=True, type=Path, help="folder for the two files")
 
-    solve = sub.add_parser("solve", help="open-loop solves from given states -> OUT.json")
+    solve = _command(sub, "solve", "open-loop solves from given states -> OUT.json")
     solve.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
     solve.add_argument("--alpha", type=_finite_float, required=True)
     solve.add_argument("--qp-solver", default=None, help="SQP only: the QP backend")
-    solve.add_argument("--scenario", default="paper")
+    solve.add_argument("--scenario", default="paper", help="a named scenario or FILE.toml")
     solve.add_argument("--states", required=True, type=Path, help="JSON {'states': [[7], ...]}")
     solve.add_argument("--out", required=True, type=Path)
-    pareto = sub.add_parser("pareto", help="Pareto front J1 against J2 at one state -> DIR")
+    pareto = _command(sub, "pareto", "Pareto front J1 against J2 at one state -> DIR")
     pareto.add_argument("--solvers", default="ipopt", help="comma-separated, e.g. ipopt,pmp,sqp")
-    pareto.add_argument("--scenario", default="paper")
+    pareto.add_argument("--scenario", default="paper", help="a named scenario or FILE.toml")
     where = pareto.add_mutually_exclusive_group()
     where.add_argument("--state", default=None, help="x,y,psi,u,v,r,s (default: the initial)")
     where.add_argument("--run", type=Path, default=None, help="a run folder (its steps.csv)")
@@ -97,13 +179,17 @@ def build_parser() -> argparse.ArgumentParser:
     pareto.add_argument("--points", type=_positive_int, default=21)
     pareto.add_argument("--out", required=True, type=Path)
 
-    limit = sub.add_parser("limit", help="time-optimal reaching time per scenario -> DIR")
+    limit = _command(sub, "limit", "time-optimal reaching time per scenario -> DIR")
     limit.add_argument("--scenarios", default=None,
                        help="comma-separated (default: every named scenario)")  # fmt: skip
     limit.add_argument("--out", required=True, type=Path)
 
-    suite = sub.add_parser("suite", help="a study: solvers x weightings x scenarios -> DIR")
-    suite.add_argument("--config", default="default", help="default, quick or FILE.toml")
+    suite = _command(sub, "suite", "a study: solvers x weightings x scenarios -> DIR")
+    suite.add_argument(
+        "--config",
+        default="default",
+        help="default, quick, scenarios, robustness, speed or FILE.toml",
+    )
     suite.add_argument(
         "--workers",
         type=_positive_int,
@@ -114,14 +200,14 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
     suite.add_argument("--out", required=True, type=Path)
 
-    report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite")
+    report = _command(sub, "report", "DIR/report.md and DIR/report.html from a suite")
     report.add_argument("dir", type=Path)
 
-    horizon = sub.add_parser("horizon", help="solve time against N -> DIR/horizon.csv")
+    horizon = _command(sub, "horizon", "solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=15)
     horizon.add_argument("--out", required=True, type=Path)
 
-    perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
+    perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
     perf.add_argument("--no-micro", action="store_true", help="skip the micro-benchmarks")
     perf.add_argument("--update-baseline", action="store_true")

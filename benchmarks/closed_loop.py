@@ -1,14 +1,14 @@
 """The one closed-loop runner: weight policy, timed solve, plant step, per-step log.
 
 At each sampling instant k (t = k dt): measure the plant state, re-wrap its heading
-(DESIGN section 1), evaluate the weight policy once, solve (only this call is timed), apply
-the first input for one dt. A solving policy (:mod:`benchmarks.solving_policies`) replaces
-the last two: it solves as often as it needs and is timed as a whole. A failed solve (a
-non-success status or an exception) is recorded and the previous solution shifted by one
-stage (clipped to the bounds) is applied instead; after ``max_consecutive_failures``
-failures in a row the next solve is cold-started (a poisoned warm start is a known cause
-of failure cascades). A non-finite
-input from the solver or a non-finite plant state stops the run with status ``diverged``;
+(docs/problem.md, Headings), evaluate the weight policy once, solve (only this call is
+timed), apply the first input for one dt. A solving policy
+(:mod:`benchmarks.solving_policies`) replaces the last two: it solves as often as it needs
+and is timed as a whole. A failed solve (a non-success status or an exception) is recorded
+and the previous solution shifted by one stage (clipped to the bounds) is applied instead;
+after ``max_consecutive_failures`` failures in a row the next solve is cold-started (a
+poisoned warm start is a known cause of failure cascades). A non-finite input from the
+solver or a non-finite plant state stops the run with status ``diverged``;
 the log keeps every step up to that one.
 """
 

@@ -1,4 +1,4 @@
-"""Atomic file writes and the JSON/CSV formats of DESIGN section 5."""
+"""Atomic file writes and the JSON/CSV formats of docs/outputs.md."""
 
 from __future__ import annotations
 

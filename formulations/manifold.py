@@ -34,7 +34,7 @@ def feedforward_thrust(vehicle: VehicleParams, path: Path, s: ca.SX, sdot: ca.SX
     """Thrust (3,) that holds the vehicle on the manifold at constant path speed ``sdot``.
 
     Inverse dynamics at ``v = 0, u = p_u, r = p_r`` with ``u' = dp_u/ds sdot`` and
-    ``r' = dp_r/ds sdot`` (DESIGN section 1, the ``deviation`` input penalty).
+    ``r' = dp_r/ds sdot`` (docs/problem.md, the ``deviation`` input penalty).
     """
     s_sym = ca.SX.sym("s")
     sd_sym = ca.SX.sym("sdot")

@@ -1,6 +1,6 @@
 """Build the MO-MPC optimal control problem of a scenario as CasADi functions.
 
-This is the single transcription-free statement of the problem (DESIGN section 1). Shapes
+This is the single transcription-free statement of the problem (docs/problem.md). Shapes
 follow CasADi's column convention: a state ``xi`` is (7, 1) ``[x, y, psi, u, v, r, s]``, an
 input ``w`` is (4, 1) ``[F_u, F_v, F_r, v_s]``; horizon sequences are (7, N+1) and (4, N).
 

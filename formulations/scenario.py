@@ -1,4 +1,4 @@
-"""Scenarios: the named ``paper`` and ``paper-ff`` set-ups and TOML scenario files.
+"""Scenarios: the named set-ups and TOML scenario files (both in docs/scenarios.md).
 
 A scenario is everything that defines one closed-loop experiment apart from the solver and
 the weight policy: path, vehicle (prediction model and plant), horizon, weights, bounds,
@@ -132,7 +132,7 @@ class PlantDisturbance:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One closed-loop experiment set-up (DESIGN section 1).
+    """One closed-loop experiment set-up (docs/scenarios.md, docs/problem.md).
 
     Attributes
     ----------
@@ -329,7 +329,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
 
 
 def load_scenario(spec: str) -> Scenario:
-    """A named scenario (``paper``, ``paper-ff``) or the path of a TOML scenario file."""
+    """A named scenario (:data:`NAMED_SCENARIOS`) or the path of a TOML scenario file."""
     if spec in NAMED_SCENARIOS:
         return NAMED_SCENARIOS[spec]()
     file = FsPath(spec)

@@ -1,8 +1,8 @@
 """Falcon 3-DOF vehicle: parameters and the continuous horizontal-plane dynamics.
 
 Conventions: state ``x = [x, y, psi, u, v, r]`` (m, m, rad, m/s, m/s, rad/s), thrust
-``tau = [F_u, F_v, F_r]`` (N, N, N m). Model (paper eq. 1-3, equation 2 restored in
-DESIGN.md section 1)::
+``tau = [F_u, F_v, F_r]`` (N, N, N m). Model (paper eq. 1-3; equation 2 as stated in
+docs/problem.md)::
 
     M_x u' - M_y v r + X_u u + D_u u|u| = F_u
     M_y v' + M_x u r + Y_v v + D_v v|v| = F_v

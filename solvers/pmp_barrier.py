@@ -2,7 +2,7 @@
 
 Log barriers with weight ``gamma`` on all eight input bounds turn the input-constrained OCP
 into an unconstrained one whose discrete PMP conditions are, for this problem (a plain-sum
-cost, DESIGN section 2)::
+cost, docs/solvers.md)::
 
     xi_{k+1} = h_d(xi_k, w_k),                      xi_0 = measured state
     lam_N    = dE/dxi_N

@@ -1,4 +1,5 @@
-"""The command line: files of DESIGN section 5 and one-line errors on bad input."""
+"""The command line: the files of docs/outputs.md, help texts with examples, one-line
+errors on bad input."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pandas as pd
 import pytest
 
 from benchmarks.cases import STEP_COLUMNS
+from benchmarks.cli import COMMANDS, main
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {
@@ -73,3 +75,27 @@ def test_pareto_from_a_run_step(tmp_path: Path) -> None:
     marks = pd.read_csv(out / "marks.csv")
     assert {"fixed 0.5", "logistic beta=10"} <= set(marks.label)
     assert (out / "pareto.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_every_command_help_shows_an_example(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``python -m benchmarks COMMAND --help`` ends with examples of that very command, and
+    points to the repository's docs, never to a document outside it."""
+    with pytest.raises(SystemExit) as done:
+        main([command, "--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "examples:" in text
+    assert f"python -m benchmarks {command} " in text
+    assert "docs/cli.md" in text
+    assert "DESIGN" not in text
+
+
+def test_top_level_help_names_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert all(command in text for command in COMMANDS)
+    assert "docs/cli.md" in text and "DESIGN" not in text
