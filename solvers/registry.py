@@ -146,7 +146,7 @@ register(SolverSpec(
 register(SolverSpec(
     "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
-    peer=True,
+    peer=True, speed_target_ms=0.5,
 ))  # fmt: skip
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),

@@ -124,24 +124,29 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
 
     from reports.render import speed_target_table
 
-    rows = [
-        ("pmp", "pmp", "paper", "logistic", 0.2),
-        ("pmp", "pmp", "paper-ff", "fixed", 0.4),
-        ("sqp", "sqp", "paper", "logistic", 1.9),
-        ("sqp", "sqp", "line", "logistic", 0.1),
-        ("sqp", "sqp[qp_solver=daqp-condensed]", "paper", "logistic", 1.2),
-        ("sqp", "sqp", "paper", "stabilizing", 0.1),
-        ("dompc", "dompc", "paper", "fixed", 6.0),
+    nan = float("nan")
+    rows = [  # solver, label, scenario, weights, median ms, target (its spec's), peer
+        ("pmp", "pmp", "paper", "logistic", 0.2, 0.5, False),
+        ("pmp", "pmp", "paper-ff", "fixed", 0.4, 0.5, False),
+        ("sqp", "sqp", "paper", "logistic", 1.9, 1.5, False),
+        ("sqp", "sqp", "line", "logistic", 0.1, 1.5, False),
+        ("sqp", "sqp[qp_solver=daqp-condensed]", "paper", "logistic", 1.2, 1.5, False),
+        ("sqp", "sqp", "paper", "stabilizing", 0.1, 1.5, False),
+        ("dompc", "dompc", "paper", "fixed", 6.0, nan, True),
+        ("fatrop", "fatrop", "paper", "fixed", 0.6, 0.5, True),
     ]
     t = pd.DataFrame(rows, columns=["solver", "solver_label", "scenario", "weights",
-                                    "solve_median_ms"]).assign(status="ok")  # fmt: skip
+                                    "solve_median_ms", "speed_target_ms",
+                                    "solver_peer"]).assign(status="ok")  # fmt: skip
     table = speed_target_table(t)
     assert table is not None
     by = {r[0]: r for r in table["rows"]}
-    assert set(by) == {"pmp", "sqp", "sqp[qp_solver=daqp-condensed]"}  # dompc has no target
-    assert by["pmp"][1:] == ["2", "0.300", "0.5", "met"]
-    assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)"]  # paper only
+    assert set(by) == {"pmp", "sqp", "sqp[qp_solver=daqp-condensed]", "fatrop"}  # no dompc
+    assert by["pmp"][1:] == ["2", "0.300", "0.5", "met", "0.50"]  # 0.3 ms / fatrop's 0.6
+    assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)", "3.17"]
     assert by["sqp[qp_solver=daqp-condensed]"][4] == "met"
+    assert by["fatrop"][4] == "missed (1.20x the target)"
+    assert "fastest peer: fatrop, 0.600 ms" in table["title"]
     assert "Speed against the targets" in (report_dir / "report.md").read_text()
 
 
@@ -154,9 +159,10 @@ def test_speed_targets_come_from_the_one_worker_runs_when_present(tmp_path: Path
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 10\n'
                       'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     run_suite(list(load_suite_config(config).cases), tmp_path / "speed", workers=1)
-    study = pd.DataFrame([("pmp", "pmp", "paper", "logistic", 9.0)],
-                         columns=["solver", "solver_label", "scenario", "weights",
-                                  "solve_median_ms"]).assign(status="ok")  # fmt: skip
+    columns = ["solver", "solver_label", "scenario", "weights", "solve_median_ms",
+               "speed_target_ms"]  # fmt: skip
+    study = pd.DataFrame([("pmp", "pmp", "paper", "logistic", 9.0, 0.5)], columns=columns)
+    study = study.assign(status="ok")
     table = _speed_targets(tmp_path, study)
     assert table is not None and SPEED_RUN_CONDITIONS in table["title"]
     assert table["rows"][0][0] == "pmp" and float(table["rows"][0][2]) < 9.0  # the real run
