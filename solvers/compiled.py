@@ -63,6 +63,31 @@ def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None
     return library, "gcc " + FLAGS[0]
 
 
+def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Path:
+    """A shared library built from the C file ``source`` with gcc and ``extra`` flags
+    (include paths, libraries), cached by the source's and the flags' hash, written
+    atomically. Raises RuntimeError (with gcc's message) if it does not build."""
+    compiler = shutil.which(os.environ.get("CC", "gcc"))
+    if compiler is None:
+        raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
+    flags = ("-O2", "-fPIC", "-shared", *extra)
+    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    library = CACHE / f"{tag}-{digest}.so"
+    if library.exists():
+        return library
+    CACHE.mkdir(parents=True, exist_ok=True)
+    partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
+    try:
+        done = subprocess.run([compiler, str(source), "-o", str(partial), *flags],
+                              capture_output=True, text=True)  # fmt: skip
+        if done.returncode != 0:
+            raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
+        os.replace(partial, library)
+    finally:
+        partial.unlink(missing_ok=True)
+    return library
+
+
 def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
     """Compiled equivalents of ``functions`` (same names and signatures) and a note.
 

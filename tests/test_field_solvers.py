@@ -113,3 +113,19 @@ def test_casadi_sqp_qp_plugins_that_cannot_solve_this_problem(paper: Problem, qp
     result = solver.solve(xi0, 0.5)
     assert result.status is Status.SUCCESS, result.message
     assert result.nit <= 20, result.nit
+
+
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+@pytest.mark.parametrize("backend", ["hpipm", "qpoases"])
+@pytest.mark.parametrize("seed", range(3))
+def test_structured_qp_backends_equal_the_sparse_qp(
+    paper: Problem, ipopt: Solver, seed: int, backend: str, hessian: str
+) -> None:
+    """HPIPM on the stage-wise QP (last state augmented) and qpOASES on the condensed QP
+    give the multiple-shooting QP's step and multipliers (proxqp at 1e-10 on the sparse
+    QP), at perturbed optima with inputs on their bounds."""
+    from solvers.qp_backends import QpsolversBackend, make_backend
+    from tests.test_sqp import _perturbed_qp, _same_qp_solution
+
+    qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
+    _same_qp_solution(qp, data, QpsolversBackend(solver="proxqp"), make_backend(backend))
