@@ -52,7 +52,7 @@ def _library() -> ctypes.CDLL:
     library.hpipm_ocp_qp_create.argtypes = [ctypes.c_int] * 5 + [ctypes.c_double]
     library.hpipm_ocp_qp_free.argtypes = [ctypes.c_void_p]
     library.hpipm_ocp_qp_solve.restype = ctypes.c_int
-    library.hpipm_ocp_qp_solve.argtypes = [ctypes.c_void_p, *[double_p] * 13,
+    library.hpipm_ocp_qp_solve.argtypes = [ctypes.c_void_p, *[double_p] * 14,
                                            ctypes.POINTER(ctypes.c_int)]  # fmt: skip
     return library
 
@@ -67,18 +67,29 @@ class HpipmBackend:
         HPIPM's preset, one of :data:`MODES`.
     tol : float
         HPIPM's stationarity, equality, inequality and complementarity tolerances.
+        Measured in closed loop (paper-ff, fixed alpha 0.99, the exact-Hessian SQP): at
+        1e-8 and 1e-9 the SQP's line search failed or hit its cap at 2-3 of 200 steps
+        (steps too inexact near convergence), at 1e-10 at none, in the same time.
+    accept_tol : float
+        A QP stopped at ``iter_max`` is accepted when its residuals are below this
+        (stationarity relative to the largest gradient entry, the others absolute).
+        Measured in closed loop (paper, fixed alpha 0.99): the exact-Hessian QPs near an
+        SQP solution sometimes stall at a stationarity residual of 5e-7 against gradients
+        of 250 (2e-9 relative), with equality, inequality and complementarity residuals
+        below 1e-12, and reach HPIPM's cap.
     iter_max : int
     """
 
     mode: str = "robust"
-    tol: float = 1e-8
+    tol: float = 1e-10
+    accept_tol: float = 1e-6
     iter_max: int = 100
     name: str = "hpipm"
     _handle: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
         return {"backend": "hpipm (C API, workspace reused)", "mode": self.mode,
-                "tol": self.tol, "iter_max": self.iter_max,
+                "tol": self.tol, "accept_tol": self.accept_tol, "iter_max": self.iter_max,
                 "structure": "stage-wise, last state augmented with the last input"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
@@ -93,7 +104,8 @@ class HpipmBackend:
         blk = nx + nu
         sizes = {"H": N * blk * blk, "T": blk * blk, "A": N * nx * nx, "B": N * nx * nu,
                  "q": qp.n, "c": N * nx, "x0": nx, "lbu": N * nu, "ubu": N * nu,
-                 "d": qp.n, "y0": nx, "y_dyn": N * nx, "y_box": N * nu}  # fmt: skip
+                 "d": qp.n, "y0": nx, "y_dyn": N * nx, "y_box": N * nu,
+                 "residuals": 4}  # fmt: skip
         self._buffers = {k: np.zeros(v) for k, v in sizes.items()}
         double_p = ctypes.POINTER(ctypes.c_double)
         self._pointers = [self._buffers[k].ctypes.data_as(double_p) for k in sizes]
@@ -130,9 +142,13 @@ class HpipmBackend:
         toc = time.perf_counter()
         iterations = int(self._iterations.value)
         d = buf["d"].copy()
-        ok = status == 0 and bool(np.all(np.isfinite(d)))
+        stat, eq, ineq, comp = buf["residuals"]
+        accurate = (stat <= self.accept_tol * max(1.0, float(np.max(np.abs(data.q))))
+                    and max(eq, ineq, comp) <= self.accept_tol)  # fmt: skip
+        ok = (status == 0 or (status == 1 and accurate)) and bool(np.all(np.isfinite(d)))
         if not ok:
             return QpResult(np.zeros(qp.n), np.zeros(qp.m), False,
                             f"hpipm status {status}", iterations, mid - tic, toc - mid)  # fmt: skip
         y = np.concatenate([buf["y0"], buf["y_dyn"], buf["y_box"]])
-        return QpResult(d, y, True, "solved", iterations, mid - tic, toc - mid)
+        text = "solved" if status == 0 else "iteration cap, residuals within accept_tol"
+        return QpResult(d, y, True, text, iterations, mid - tic, toc - mid)

@@ -105,11 +105,12 @@ static void split_block(const double *H, int nx, int nu, double *Q, double *S, d
 
 /* Returns HPIPM's status (0: solved to tolerance); writes the step d (N (nx+nu) + nx), the
  * multipliers of the initial rows y0 (nx), of the dynamics rows y_dyn (N nx) and of the
- * input boxes y_box (N nu), and the iterations. */
+ * input boxes y_box (N nu), HPIPM's largest residuals (stationarity, equality, inequality,
+ * complementarity) and the iterations. */
 int hpipm_ocp_qp_solve(void *handle, const double *H, const double *T, const double *A,
                        const double *B, const double *q, const double *c, const double *x0,
                        const double *lbu, const double *ubu, double *d, double *y0,
-                       double *y_dyn, double *y_box, int *iterations) {
+                       double *y_dyn, double *y_box, double *residuals, int *iterations) {
     solver_t *s = handle;
     int N = s->N, nx = s->nx, nu = s->nu, n = nx + nu, k, i, j, status;
     double *Q = s->buf, *S = Q + n * n, *R = S + n * n, *tmp = R + n * n;
@@ -153,6 +154,10 @@ int hpipm_ocp_qp_solve(void *handle, const double *H, const double *T, const dou
     d_ocp_qp_ipm_solve(s->qp, s->sol, s->arg, s->ws);
     d_ocp_qp_ipm_get_status(s->ws, &status);
     d_ocp_qp_ipm_get_iter(s->ws, iterations);
+    d_ocp_qp_ipm_get_max_res_stat(s->ws, residuals);
+    d_ocp_qp_ipm_get_max_res_eq(s->ws, residuals + 1);
+    d_ocp_qp_ipm_get_max_res_ineq(s->ws, residuals + 2);
+    d_ocp_qp_ipm_get_max_res_comp(s->ws, residuals + 3);
 
     for (k = 0; k < N; k++) {
         d_ocp_qp_sol_get_x(k, s->sol, d + k * n);
