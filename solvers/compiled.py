@@ -29,11 +29,14 @@ MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
 
 
-def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None, str]:
-    """A shared library holding ``functions`` compiled with gcc (cached), and a note.
+def compile_library(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
+                    ) -> tuple[Path | None, str]:  # fmt: skip
+    """A shared library holding ``functions`` compiled with gcc at ``optimisation``
+    (cached), and a note.
 
     Returns ``(path, "gcc -O1")``, or ``(None, reason)`` when they are to stay interpreted.
     """
+    flags = (optimisation, *FLAGS[1:])
     if os.environ.get("MOMPC_NO_COMPILE") == "1":
         return None, "interpreted (MOMPC_NO_COMPILE=1)"
     size = sum(f.n_instructions() for f in functions)
@@ -48,19 +51,19 @@ def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None
             gen.add(f)
         gen.generate(tmp + os.sep)
         source = Path(tmp, f"{tag}.c")
-        digest = hashlib.sha256(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
+        digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
         library = CACHE / f"{tag}-{digest}.so"
         if not library.exists():
             CACHE.mkdir(parents=True, exist_ok=True)
             partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
             try:
-                subprocess.run([compiler, *FLAGS, str(source), "-o", str(partial)],
+                subprocess.run([compiler, *flags, str(source), "-o", str(partial)],
                                check=True, capture_output=True)  # fmt: skip
                 os.replace(partial, library)
             except (OSError, subprocess.CalledProcessError) as exc:
                 partial.unlink(missing_ok=True)
                 return None, f"interpreted (compile failed: {type(exc).__name__})"
-    return library, "gcc " + FLAGS[0]
+    return library, "gcc " + optimisation
 
 
 def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Path:
@@ -88,12 +91,14 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
     return library
 
 
-def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
+def compile_functions(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
+                      ) -> tuple[list[ca.Function], str]:  # fmt: skip
     """Compiled equivalents of ``functions`` (same names and signatures) and a note.
 
-    The note is ``"gcc -O1"`` when compiled, otherwise the reason they were not.
+    The note is ``"gcc -O1"`` (the level used) when compiled, otherwise the reason they
+    were not.
     """
-    library, note = compile_library(tag, functions)
+    library, note = compile_library(tag, functions, optimisation)
     if library is None:
         return functions, note
     return [ca.external(f.name(), str(library)) for f in functions], note

@@ -118,6 +118,40 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
     )  # fmt: skip
 
 
+def build_iteration(step: ca.Function, sweep: BarrierSweep, problem: Problem) -> ca.Function:
+    """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu) ->
+    (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope)``.
+
+    ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`);
+    ``t`` the fraction-to-boundary step length of ``d`` (:func:`max_interior_step`),
+    ``phi_trial`` the barrier objective at ``U + t d`` (the line search's first trial,
+    accepted at almost every iteration), ``X`` and ``X_trial`` the predicted states
+    (7, N+1) at ``U`` and at the trial point: a converged or accepted iterate needs no
+    further call. ``residual`` is :meth:`PmpNewtonSolver.residual_norm` of ``F``, ``step``
+    the largest ``|d|`` as a fraction of its input's range, ``slope`` ``F^T d``.
+    """
+    N, nu = problem.N, problem.nu
+    xi0, U = ca.MX.sym("xi0", problem.nx), ca.MX.sym("U", nu, N)
+    a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
+    F, d, phi, pivot = step(xi0, U, a, m)
+    u = ca.vec(U)
+    lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
+    safe = ca.if_else(d == 0, 1.0, d)
+    to_bound = ca.if_else(d > 0, (ub - u) / safe, ca.if_else(d < 0, (lb - u) / safe, ca.inf))
+    t = ca.fmin(1.0, FRACTION_TO_BOUNDARY * ca.mmin(to_bound))
+    trial = ca.reshape(u + t * d, nu, N)
+    width = ca.DM(np.tile(problem.ub - problem.lb, N))
+    residual = ca.mmax(ca.fabs(F) * width) / ca.fmax(1.0, ca.fabs(phi))
+    return ca.Function(
+        f"{step.name()}_iteration", [xi0, U, a, m],
+        [F, d, phi, pivot, t, sweep.merit(xi0, trial, a), sweep.states(xi0, U),
+         sweep.states(xi0, trial), residual, ca.mmax(ca.fabs(d) / width), ca.dot(F, d)],
+        ["xi0", "U", "alpha", "mu"],
+        ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
+         "slope"],
+    )  # fmt: skip
+
+
 def max_interior_step(U: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray) -> float:
     """Largest t <= 1 with ``U + t d`` keeping ``FRACTION_TO_BOUNDARY`` of every bound gap."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -146,8 +180,35 @@ MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14
 here): when the Newton matrix is not positive definite, mu starts at a third of the last
 successful value (or MU_FIRST) and grows by MU_GROWTH until it is (after IPOPT's rule)."""
 
+EXPAND_MAX_N = 40
+"""Horizons up to this are compiled as one flat SX graph (the MX passes expanded): measured
+at N = 10, 10 us a Newton iteration with gcc -O2 against 42 us for the MX graph at -O1."""
+
 GAUSS_NEWTON = -1.0
 """The ``mu`` that :meth:`PmpNewtonSolver.newton_step` reports for a Gauss-Newton direction."""
+
+
+@dataclass
+class NewtonIterate:
+    """One Newton iteration's evaluations at the current inputs: residual ``F`` (4N,),
+    direction ``d`` (None if no positive definite matrix was found), barrier objective
+    ``phi``, the regularisation ``mu`` used, and (Riccati) the fraction-to-boundary step
+    ``t``, the objective at ``U + t d``, the predicted states (flat, column-major
+    (7, N+1)) at ``U`` and at ``U + t d``, and the residual norm, step norm and slope
+    ``F^T d`` (see :func:`build_iteration`)."""
+
+    F: FloatArray
+    d: FloatArray | None
+    phi: float
+    mu: float
+    t: float | None = None
+    phi_trial: float | None = None
+    X: FloatArray | None = None
+    X_trial: FloatArray | None = None
+    residual: float | None = None
+    step: float | None = None
+    slope: float | None = None
+
 
 LinearSolver = Literal["riccati", "dense"]
 Indefinite = Literal["gauss-newton", "shift"]
@@ -221,14 +282,20 @@ class PmpNewtonSolver:
         self._problem = problem
         dense = self.linear_solver == "dense"
         sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
-        step_fn = sweep.jacobian if dense else build_riccati_newton(problem, self.gamma)
-        assert step_fn is not None
+        if dense:
+            assert sweep.jacobian is not None
+            step_fn = sweep.jacobian
+        else:
+            step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
         funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
         if not dense and self.indefinite == "gauss-newton":
-            funcs.append(build_riccati_newton(problem, self.gamma, gauss_newton=True))
+            gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
+            funcs.append(build_iteration(gn, sweep, problem))
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
-            funcs, self._evaluation = compile_functions(tag, funcs)
+            if not dense and problem.N <= EXPAND_MAX_N:
+                funcs, tag = [f.expand() for f in funcs], tag + "_sx"
+            funcs, self._evaluation = compile_functions(tag, funcs, optimisation="-O2")
         self._step_fn = BufferedFunction(funcs[0])
         self._residual = BufferedFunction(funcs[1])
         self._merit = BufferedFunction(funcs[2])
@@ -257,37 +324,43 @@ class PmpNewtonSolver:
 
     def _direction(
         self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float, gauss_newton: bool = False
-    ) -> tuple[FloatArray, FloatArray | None, float]:
-        """(F, direction with regularisation mu or None if not positive definite, Phi)."""
+    ) -> NewtonIterate:
+        """The iteration's evaluations at ``u`` with regularisation ``mu`` (its direction
+        None if the Newton matrix is not positive definite)."""
         if self.linear_solver == "dense":
             F, dF, phi_arr = self._step_fn(xi0, u, alpha)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
-            return F.copy(), d, float(phi_arr[0])
+            return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
         fn = self._gn_fn if gauss_newton and self._gn_fn is not None else self._step_fn
-        F, d_arr, phi_arr, pivot = fn(xi0, u, alpha, mu)
-        ok = pivot[0] > 0.0 and bool(np.all(np.isfinite(d_arr)))
-        return F.copy(), d_arr.copy() if ok else None, float(phi_arr[0])
+        F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope = fn(xi0, u, alpha, mu)
+        ok = pivot[0] > 0.0 and math.isfinite(step[0])
+        if not ok:
+            return NewtonIterate(F.copy(), None, float(phi[0]), mu, X=X.copy())
+        return NewtonIterate(F.copy(), d.copy(), float(phi[0]), mu, float(t[0]),
+                             float(phi_trial[0]), X.copy(), X_trial.copy(), float(res[0]),
+                             float(step[0]), float(slope[0]))  # fmt: skip
 
     def newton_step(
         self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0
-    ) -> tuple[FloatArray, FloatArray | None, float, float]:
-        """(F, Newton direction or None, Phi, mu used) at ``u`` with inertia correction:
-        the Gauss-Newton direction (mu reported as :data:`GAUSS_NEWTON`) or, failing that or with
-        ``indefinite="shift"``, the exact matrix shifted by mu."""
-        F, d, phi = self._direction(xi0, u, alpha, 0.0)
-        if d is not None:
-            return F, d, phi, 0.0
+    ) -> NewtonIterate:
+        """The Newton iteration at ``u`` with inertia correction: the exact direction, else
+        the Gauss-Newton one (``mu`` reported as :data:`GAUSS_NEWTON`) or, failing that or
+        with ``indefinite="shift"``, the exact matrix shifted by mu."""
+        it = self._direction(xi0, u, alpha, 0.0)
+        if it.d is not None:
+            return it
         if self._gn_fn is not None:
-            F, d, phi = self._direction(xi0, u, alpha, 0.0, gauss_newton=True)
-            if d is not None:
-                return F, d, phi, GAUSS_NEWTON
+            it = self._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+            if it.d is not None:
+                it.mu = GAUSS_NEWTON
+                return it
         mu = max(MU_FIRST, mu_last / 3.0)
-        while mu <= MU_MAX and np.all(np.isfinite(F)):
-            F, d, phi = self._direction(xi0, u, alpha, mu)
-            if d is not None:
-                return F, d, phi, mu
+        while mu <= MU_MAX and np.all(np.isfinite(it.F)):
+            it = self._direction(xi0, u, alpha, mu)
+            if it.d is not None:
+                return it
             mu *= MU_GROWTH
-        return F, None, phi, mu
+        return it
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -302,36 +375,44 @@ class PmpNewtonSolver:
         nit = 0
         mu = 0.0
         gn_steps = 0
+        states: FloatArray | None = None  # predicted states at the returned u, if known
         while True:
-            F, d, phi, mu = self.newton_step(xi0, u, alpha, mu)
+            it = self.newton_step(xi0, u, alpha, mu)
+            F, d, phi, mu = it.F, it.d, it.phi, it.mu
+            states = it.X
             gn_steps += mu == GAUSS_NEWTON
-            res = self.residual_norm(F, phi)
+            res = self.residual_norm(F, phi) if it.residual is None else it.residual
             if not (math.isfinite(res) and math.isfinite(phi)):
                 status, message = Status.NUMERICAL_ERROR, "non-finite residual"
                 break
             if d is None:
                 status, message = Status.NUMERICAL_ERROR, "Newton matrix not positive definite"
                 break
-            step = float(np.max(np.abs(d) / self._width))
+            step = float(np.max(np.abs(d) / self._width)) if it.step is None else it.step
             if step <= self.step_tol:
                 status, message = Status.SUCCESS, "converged"
                 break
             if nit == self.max_iter:
                 break
-            t = max_interior_step(u, d, self._lb, self._ub)
-            slope = float(F @ d)
+            t_first = it.t if it.t is not None else max_interior_step(u, d, self._lb, self._ub)
+            t = t_first
+            slope = float(F @ d) if it.slope is None else it.slope
             resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(phi))
             for _ in range(40):
                 trial = u + t * d
                 if not resolvable:
                     break  # the decrease is below the merit's round-off: take the step
-                phi_trial = float(self._merit(xi0, trial, alpha)[0][0])
+                if t == t_first and it.phi_trial is not None:
+                    phi_trial = it.phi_trial  # evaluated with the direction
+                else:
+                    phi_trial = float(self._merit(xi0, trial, alpha)[0][0])
                 if phi_trial <= phi + ARMIJO * t * slope:
                     break
                 t *= 0.5
             else:
                 status, message = Status.NUMERICAL_ERROR, "line search failed"
                 break
+            states = it.X_trial if t == t_first else None
             u = trial
             nit += 1
             if self.realtime and nit == self.max_iter:
@@ -339,13 +420,16 @@ class PmpNewtonSolver:
                 break
         return self._result(xi0, u, phi, status, message, nit,
                             {"residual": res, "newton_step": step,
-                             "gauss_newton_steps": float(gn_steps)})  # fmt: skip
+                             "gauss_newton_steps": float(gn_steps)}, states)  # fmt: skip
 
     def _result(self, xi0: FloatArray, u: FloatArray, phi: float, status: Status, message: str,
-                nit: int, info: dict[str, float]) -> SolveResult:  # fmt: skip
-        """Package ``u`` (flat, stage-major) with its predicted states."""
+                nit: int, info: dict[str, float], states: FloatArray | None = None
+                ) -> SolveResult:  # fmt: skip
+        """Package ``u`` (flat, stage-major) with its predicted states (``states``, flat
+        column-major (7, N+1), when the iteration already evaluated them at ``u``)."""
         assert self._problem is not None
         nx, nu = self._problem.nx, self._problem.nu
-        X = self._states(xi0, u)[0].reshape(-1, nx)  # column-major (7, N+1) -> (N+1, 7)
+        flat = self._states(xi0, u)[0] if states is None else states
+        X = flat.reshape(-1, nx)  # column-major (7, N+1) -> (N+1, 7)
         return SolveResult(x=u.reshape(-1, nu).copy(), states=X.copy(), fun=phi, status=status,
                            nit=nit, message=message, info=info)  # fmt: skip

@@ -166,8 +166,8 @@ def test_riccati_step_equals_dense_step(paper: Problem) -> None:
     width = np.tile(paper.ub - paper.lb, paper.N)
     for xi0 in STATES[:6]:
         u = riccati.solve(xi0, 0.5).x.ravel() * (1 - 1e-3) + 1e-3 * np.tile([0, 0, 0, 1.0], 10)
-        F1, d1, phi1, _ = riccati.newton_step(xi0, u, 0.5)
-        F2, d2, phi2, _ = dense.newton_step(xi0, u, 0.5)
+        a, b = riccati.newton_step(xi0, u, 0.5), dense.newton_step(xi0, u, 0.5)
+        F1, d1, phi1, F2, d2, phi2 = a.F, a.d, a.phi, b.F, b.d, b.phi
         assert d1 is not None and d2 is not None
         assert np.allclose(F1, F2, rtol=1e-9, atol=1e-12)
         assert phi1 == pytest.approx(phi2, rel=1e-12)
@@ -197,7 +197,8 @@ def test_gauss_newton_riccati_step_equals_the_dense_gauss_newton_step(paper: Pro
     width = np.tile(paper.ub - paper.lb, N)
     for xi0 in STATES[:4]:
         u = solver.solve(xi0, alpha).x.ravel() * 0.9 + 0.1 * np.tile([0, 0, 0, 1.0], N)
-        F, d, _ = solver._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+        step = solver._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+        F, d = step.F, step.d
         assert d is not None
         ref = np.linalg.solve(np.asarray(H(xi0, u.reshape(N, nu).T)), -F)
         assert np.max(np.abs(d - ref) / width) < 1e-9 * max(1.0, np.max(np.abs(ref) / width))
