@@ -104,6 +104,24 @@ def compile_functions(tag: str, functions: list[ca.Function], optimisation: str 
     return [ca.external(f.name(), str(library)) for f in functions], note
 
 
+FLAT_MAX_N = 10
+"""Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
+SX graph and compiled at -O2 up to this horizon. Measured at N = 10: a PMP Newton
+iteration 10 us flat against 42 us as an MX graph at -O1, an exact-Hessian SQP
+linearisation 12 us against 41 (compile 5-18 s); at N = 20 the flat PMP functions took
+66 s of gcc, so longer horizons keep the MX graph (its loops make its code size
+independent of N)."""
+
+
+def compile_stagewise(tag: str, functions: list[ca.Function], N: int
+                      ) -> tuple[list[ca.Function], str]:  # fmt: skip
+    """:func:`compile_functions` of stage-wise ``functions`` of horizon ``N``: flat SX at
+    -O2 up to :data:`FLAT_MAX_N`, the MX graphs at -O1 beyond."""
+    if N <= FLAT_MAX_N:
+        return compile_functions(f"{tag}_sx", [f.expand() for f in functions], "-O2")
+    return compile_functions(tag, functions)
+
+
 def compiled_nlpsol(
     tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any]
 ) -> tuple[ca.Function, str]:

@@ -44,7 +44,7 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.compiled import compile_functions
+from solvers.compiled import compile_functions, compile_stagewise
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
 
@@ -180,10 +180,6 @@ MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14
 here): when the Newton matrix is not positive definite, mu starts at a third of the last
 successful value (or MU_FIRST) and grows by MU_GROWTH until it is (after IPOPT's rule)."""
 
-EXPAND_MAX_N = 40
-"""Horizons up to this are compiled as one flat SX graph (the MX passes expanded): measured
-at N = 10, 10 us a Newton iteration with gcc -O2 against 42 us for the MX graph at -O1."""
-
 GAUSS_NEWTON = -1.0
 """The ``mu`` that :meth:`PmpNewtonSolver.newton_step` reports for a Gauss-Newton direction."""
 
@@ -293,9 +289,10 @@ class PmpNewtonSolver:
             funcs.append(build_iteration(gn, sweep, problem))
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
-            if not dense and problem.N <= EXPAND_MAX_N:
-                funcs, tag = [f.expand() for f in funcs], tag + "_sx"
-            funcs, self._evaluation = compile_functions(tag, funcs, optimisation="-O2")
+            if dense:
+                funcs, self._evaluation = compile_functions(tag, funcs)
+            else:
+                funcs, self._evaluation = compile_stagewise(tag, funcs, problem.N)
         self._step_fn = BufferedFunction(funcs[0])
         self._residual = BufferedFunction(funcs[1])
         self._merit = BufferedFunction(funcs[2])
