@@ -32,7 +32,8 @@ OSQP update its matrices in place).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import casadi as ca
@@ -52,11 +53,11 @@ Hessian = Literal["gauss-newton", "exact"]
 
 @dataclass
 class QpData:
-    """One linearisation: CSC values of P and A (fixed patterns), the vectors q and the
-    row bounds ``lower <= A d <= upper``, and the NLP's cost ``J`` and equality residual
-    ``c`` at the linearisation point."""
+    """One linearisation: CSC values of A (fixed pattern) and, on first use, of P (upper
+    triangle; computed from the stage blocks, since backends that take the blocks never
+    need it), the vectors q and the row bounds ``lower <= A d <= upper``, and the NLP's
+    cost ``J`` and equality residual ``c`` at the linearisation point."""
 
-    P_data: FloatArray
     q: FloatArray
     A_data: FloatArray
     lower: FloatArray
@@ -77,6 +78,20 @@ class QpData:
     gn_blocks: tuple[FloatArray, FloatArray] | None = None
     """Gauss-Newton stage and terminal blocks at the same point (exact transcriptions only;
     see :meth:`QpTranscription.gauss_newton`)."""
+    P_values: Callable[[FloatArray, FloatArray], FloatArray] | None = field(
+        default=None, repr=False
+    )
+    """Maps the stage and terminal blocks to P's CSC values (the transcription's)."""
+    _P: FloatArray | None = field(default=None, repr=False)
+
+    @property
+    def P_data(self) -> FloatArray:
+        """CSC values of P (upper triangle), computed from the blocks on first use."""
+        if self._P is None:
+            if self.blocks is None or self.P_values is None:
+                raise ValueError("QpData: no blocks to build P from")
+            self._P = self.P_values(self.blocks[0], self.blocks[1])
+        return self._P
 
     def gradient_or_q(self) -> FloatArray:
         """The NLP cost's gradient at the linearisation point."""
@@ -434,9 +449,9 @@ class QpTranscription:
         lower = np.concatenate([-c, self._lb_tiled - w])
         upper = np.concatenate([-c, self._ub_tiled - w])
         blocks = (np.ravel(H).copy(), np.ravel(HT).copy(), A.copy(), B.copy())
-        return QpData(self._P_values(H, HT), q_qp, A_data, lower, upper,
-                      float(J[0]), c, q, correction, z.copy(), np.asarray(xi0, float).copy(),
-                      alpha, blocks, gn_blocks)  # fmt: skip
+        return QpData(q_qp, A_data, lower, upper, float(J[0]), c, q, correction, z.copy(),
+                      np.asarray(xi0, float).copy(), alpha, blocks, gn_blocks,
+                      self._P_values)  # fmt: skip
 
     def _P_values(self, H: FloatArray, HT: FloatArray) -> FloatArray:
         """CSC values of P (upper triangle) from the stage and terminal blocks."""
@@ -453,8 +468,8 @@ class QpTranscription:
         H, HT = data.gn_blocks
         assert data.blocks is not None
         blocks = (H, HT, data.blocks[2], data.blocks[3])
-        return dataclasses.replace(data, P_data=self._P_values(H, HT), q=data.gradient_or_q(),
-                                   correction=None, blocks=blocks)  # fmt: skip
+        return dataclasses.replace(data, q=data.gradient_or_q(), correction=None,
+                                   blocks=blocks, _P=None)  # fmt: skip
 
     def nlp_multipliers(self, data: QpData, d: FloatArray, y: FloatArray) -> FloatArray:
         """Multipliers of the original QP from those of the convexified one.

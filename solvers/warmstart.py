@@ -84,7 +84,10 @@ def within_bounds(problem: Problem, inputs: FloatArray) -> FloatArray:
     """``inputs`` (N, 4) clipped to the bounds when no input lies outside them by more than
     :data:`BOX_TOL` of its range (round-off); otherwise unchanged, so that a real
     violation stays visible to the scorer."""
-    outside = np.maximum(problem.lb - inputs, inputs - problem.ub) / (problem.ub - problem.lb)
+    below, above = problem.lb - inputs, inputs - problem.ub
+    if not (below.max() > 0.0 or above.max() > 0.0):  # inside: the common case, no copy
+        return inputs
+    outside = np.maximum(below, above) / (problem.ub - problem.lb)
     if np.max(outside) <= BOX_TOL:
         return np.clip(inputs, problem.lb, problem.ub)
     return inputs
