@@ -113,13 +113,20 @@ linearisation 12 us against 41 (compile 5-18 s); at N = 20 the flat PMP function
 independent of N)."""
 
 
+def stagewise_graphs(functions: list[ca.Function], N: int) -> list[ca.Function]:
+    """The graphs :func:`compile_stagewise` compiles for horizon ``N``: ``functions``
+    expanded into flat SX up to :data:`FLAT_MAX_N`, the MX graphs as they are beyond (the
+    standalone C export generates the same ones)."""
+    return [f.expand() for f in functions] if N <= FLAT_MAX_N else list(functions)
+
+
 def compile_stagewise(tag: str, functions: list[ca.Function], N: int
                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
     """:func:`compile_functions` of stage-wise ``functions`` of horizon ``N``: flat SX at
     -O2 up to :data:`FLAT_MAX_N`, the MX graphs at -O1 beyond."""
     if N <= FLAT_MAX_N:
-        return compile_functions(f"{tag}_sx", [f.expand() for f in functions], "-O2")
-    return compile_functions(tag, functions)
+        return compile_functions(f"{tag}_sx", stagewise_graphs(functions, N), "-O2")
+    return compile_functions(tag, stagewise_graphs(functions, N))
 
 
 def compiled_nlpsol(

@@ -44,7 +44,8 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.compiled import compile_functions, compile_stagewise
+from solvers.compiled import compile_functions, compile_stagewise, stagewise_graphs
+from solvers.exportable import NATIVE, NativeController
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
 
@@ -52,6 +53,12 @@ FRACTION_TO_BOUNDARY = 0.995
 """Largest fraction of the distance to a bound that one step may cover (IPOPT's tau_min)."""
 ARMIJO = 1e-4
 """Sufficient-decrease constant of the backtracking line search."""
+LINE_SEARCH_TRIALS = 40
+"""Step lengths tried (halving) before the line search fails."""
+COLD_START_FRACTION = 1e-3
+"""The cold start's inputs are moved this fraction of each range inside the bounds."""
+WARM_START_FRACTION = 1e-9
+"""The shifted warm start's inputs are kept this fraction of each range inside the bounds."""
 
 
 @dataclass(frozen=True)
@@ -277,16 +284,7 @@ class PmpNewtonSolver:
             raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
         dense = self.linear_solver == "dense"
-        sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
-        if dense:
-            assert sweep.jacobian is not None
-            step_fn = sweep.jacobian
-        else:
-            step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
-        funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
-        if not dense and self.indefinite == "gauss-newton":
-            gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
-            funcs.append(build_iteration(gn, sweep, problem))
+        funcs = self._functions(problem)
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
             if dense:
@@ -302,6 +300,46 @@ class PmpNewtonSolver:
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
 
+    def _functions(self, problem: Problem) -> list[ca.Function]:
+        """``[iteration, residual, merit, states]`` plus the Gauss-Newton iteration where it
+        is the fallback (Riccati; with the dense linear solver the first is the dense
+        Jacobian), as CasADi graphs before compilation."""
+        dense = self.linear_solver == "dense"
+        sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
+        if dense:
+            assert sweep.jacobian is not None
+            step_fn = sweep.jacobian
+        else:
+            step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
+        funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
+        if not dense and self.indefinite == "gauss-newton":
+            gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
+            funcs.append(build_iteration(gn, sweep, problem))
+        return funcs
+
+    def native_controller(self, problem: Problem) -> NativeController:
+        """This solver's step as C (:mod:`solvers.exportable`): the iteration, merit and
+        states functions as :meth:`setup` compiles them, the speed reference (cold start),
+        and ``native/pmp_controller.c``, the logic of :meth:`solve` in C."""
+        if self.linear_solver != "riccati":
+            raise ValueError(f"{self.name}: only the Riccati linear algebra is exported, got "
+                             f"linear_solver={self.linear_solver!r}")  # fmt: skip
+        funcs = stagewise_graphs(self._functions(problem), problem.N)
+        roles = ["iteration", "residual", "merit", "states", "gauss_newton_iteration"]
+        functions = dict(zip(roles, funcs, strict=False))
+        del functions["residual"]  # the iteration function returns the residual norm
+        functions["speed_reference"] = problem.speed_reference
+        constants: dict[str, float | int | bool] = {
+            "GAMMA": self.gamma, "STEP_TOL": self.step_tol, "MAX_ITER": self.max_iter,
+            "REALTIME": self.realtime, "GAUSS_NEWTON_FALLBACK": len(funcs) > 4,
+            "ARMIJO": ARMIJO, "LINE_SEARCH_TRIALS": LINE_SEARCH_TRIALS,
+            "FRACTION_TO_BOUNDARY": FRACTION_TO_BOUNDARY, "MU_FIRST": MU_FIRST,
+            "MU_GROWTH": MU_GROWTH, "MU_MAX": MU_MAX, "GAUSS_NEWTON_MU": GAUSS_NEWTON,
+            "COLD_START_FRACTION": COLD_START_FRACTION,
+            "WARM_START_FRACTION": WARM_START_FRACTION,
+        }  # fmt: skip
+        return NativeController(NATIVE / "pmp_controller.c", functions, constants)
+
     def reset(self) -> None:
         """Nothing is kept between solves."""
 
@@ -312,8 +350,8 @@ class PmpNewtonSolver:
         p = self._problem
         assert p is not None
         if warm_start is None:
-            return strictly_inside(p, cold_start(p, xi0)[1])
-        return strictly_inside(p, initial_inputs(warm_start, shift), fraction=1e-9)
+            return strictly_inside(p, cold_start(p, xi0)[1], fraction=COLD_START_FRACTION)
+        return strictly_inside(p, initial_inputs(warm_start, shift), fraction=WARM_START_FRACTION)
 
     def residual_norm(self, F: FloatArray, phi: float) -> float:
         """``max_i |F_i| (ub_i - lb_i) / max(1, |Phi|)``: the relative stationarity measure."""
@@ -395,7 +433,7 @@ class PmpNewtonSolver:
             t = t_first
             slope = float(F @ d) if it.slope is None else it.slope
             resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(phi))
-            for _ in range(40):
+            for _ in range(LINE_SEARCH_TRIALS):
                 trial = u + t * d
                 if not resolvable:
                     break  # the decrease is below the merit's round-off: take the step

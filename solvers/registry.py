@@ -34,6 +34,10 @@ class SolverSpec:
     speed_target_ms : float or None
         The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
         the project holds this solver to; None: no target.
+    exportable : bool
+        The solver's controller step can be exported as a standalone C library
+        (``python -m benchmarks export``): its class implements
+        :class:`solvers.exportable.ExportableSolver`.
     """
 
     name: str
@@ -45,6 +49,7 @@ class SolverSpec:
     peer: bool = False
     qp_backends: str | None = None
     speed_target_ms: float | None = None
+    exportable: bool = False
 
     def available(self) -> bool:
         """True when every required package can be found (nothing is imported)."""
@@ -87,6 +92,7 @@ register(
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
         speed_target_ms=0.5,
+        exportable=True,
     )
 )
 register(
@@ -100,6 +106,7 @@ register(
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
         speed_target_ms=0.2,
+        exportable=True,
     )
 )
 register(

@@ -1,0 +1,57 @@
+"""The contract of a solver whose controller step can be exported as standalone C.
+
+``python -m benchmarks export`` (:mod:`benchmarks.export_c`) writes a dependency-free C
+library of one controller step. A solver takes part by declaring ``exportable`` in its
+registry entry and implementing :class:`ExportableSolver`: it hands over its CasADi
+functions (generated to C by CasADi, from the one problem definition) and the hand-written
+C file of its step logic, which implements the API of
+``benchmarks/export_templates/mompc_controller.h``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import casadi as ca
+
+from formulations.problem import Problem
+
+NATIVE = Path(__file__).resolve().parent / "native"
+"""Folder of the solvers' hand-written C sources."""
+
+
+@dataclass(frozen=True)
+class NativeController:
+    """A solver's controller step as C, ready for code generation.
+
+    Attributes
+    ----------
+    source : Path
+        The C file of the step logic (implements ``mompc_controller.h``); it calls the
+        generated functions by their role names.
+    functions : dict of str to casadi.Function
+        Role -> function; each is generated as ``mompc_<role>`` (``mompc_<role>.c`` and
+        ``.h``) with the graph the Python solver compiles, so that both evaluate the same
+        instructions.
+    constants : dict of str to float, int or bool
+        The solver's settings the step logic is compiled with, written as
+        ``#define MOMPC_<NAME> value`` into ``mompc_config.h``.
+    """
+
+    source: Path
+    functions: dict[str, ca.Function]
+    constants: dict[str, float | int | bool]
+
+
+class ExportableSolver(Protocol):
+    """A solver with a standalone C controller step (its registry entry: ``exportable``)."""
+
+    name: str
+
+    def native_controller(self, problem: Problem) -> NativeController:
+        """The functions, C source and constants of this solver's step on ``problem``
+        (untimed; no set-up needed). Raises ValueError if these settings cannot be
+        exported."""
+        ...
