@@ -113,6 +113,15 @@ examples:
   python -m benchmarks horizon --out out/horizon
   python -m benchmarks horizon --steps 5 --out out/horizon-short
 """,
+    "export": """
+examples:
+  # the real-time PMP controller as C for the paper scenario; build and run its closed loop
+  python -m benchmarks export --solver pmp-rt --out out/export-rt
+  make -C out/export-rt && out/export-rt/closed_loop     # -> out/export-rt/steps.csv
+  # the converged PMP, beta = 10, 60 steps; also time it beside the Python-called solver
+  python -m benchmarks export --solver pmp --scenario paper-ff --beta 10 --steps 60 \
+      --measure --out out/export-pmp                      # -> out/export-pmp/export_timing.json
+""",
     "perf-check": """
 examples:
   # the gate as CI runs it; exit 1 on a regression
@@ -207,6 +216,20 @@ def build_parser() -> argparse.ArgumentParser:
     horizon.add_argument("--steps", type=_positive_int, default=15)
     horizon.add_argument("--out", required=True, type=Path)
 
+    export = _command(sub, "export", "a solver's controller step as standalone C -> DIR")
+    exportable = ", ".join(name for name, spec in REGISTRY.items() if spec.exportable)
+    export.add_argument("--solver", required=True, help=f"an exportable solver: {exportable}")
+    export.add_argument("--scenario", default="paper",
+                        help="a named scenario or FILE.toml (library and driver)")  # fmt: skip
+    export.add_argument("--beta", type=_finite_float, default=1.0,
+                        help="the driver's logistic slope")  # fmt: skip
+    export.add_argument("--steps", type=_positive_int, default=None,
+                        help="the driver's sampling periods (default: T / dt)")  # fmt: skip
+    export.add_argument("--measure", action="store_true",
+                        help="also build and run it, run the Python-called solver on the same "
+                        "case, write DIR/export_timing.json")  # fmt: skip
+    export.add_argument("--out", required=True, type=Path, help="folder for the C sources")
+
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
     perf.add_argument("--no-micro", action="store_true", help="skip the micro-benchmarks")
@@ -277,6 +300,24 @@ def _cmd_suite(args: argparse.Namespace) -> int:
           f"{len(bad)} errored or diverged", file=sys.stderr)  # fmt: skip
     for _, row in bad.iterrows():
         print(f"  {row['key']}: {row['status']}: {row.get('message', '')}", file=sys.stderr)
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from benchmarks.export_c import export_controller, measure_export
+
+    files = export_controller(args.solver, args.out, scenario=args.scenario, beta=args.beta,
+                              steps=args.steps)  # fmt: skip
+    print(f"wrote {len(files)} files to {args.out}; build with: make -C {args.out}",
+          file=sys.stderr)  # fmt: skip
+    if args.measure:
+        t = measure_export(args.out, args.solver, scenario=args.scenario, beta=args.beta,
+                           steps=args.steps)  # fmt: skip
+        print(f"{args.solver} step time, C: median {t['c_median_ms']:.4f} ms, max "
+              f"{t['c_max_ms']:.3f} ms; Python-called: median {t['python_median_ms']:.4f} ms, "
+              f"max {t['python_max_ms']:.3f} ms; largest position difference "
+              f"{t['max_position_difference_m']:.1e} m -> {args.out / 'export_timing.json'}",
+              file=sys.stderr)  # fmt: skip
     return 0
 
 
@@ -440,7 +481,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
-            "horizon": _cmd_horizon}  # fmt: skip
+            "horizon": _cmd_horizon, "export": _cmd_export}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -29,6 +29,9 @@ from solvers.warmstart import cold_start, shift
 
 FloatArray = NDArray[np.float64]
 
+MAX_CONSECUTIVE_FAILURES = 3
+"""Failed solves in a row after which the next solve is cold-started."""
+
 
 @dataclass
 class RunLog:
@@ -110,7 +113,7 @@ def run_closed_loop(
     solver: Solver,
     policy: WeightPolicy | SolvingPolicy,
     steps: int | None = None,
-    max_consecutive_failures: int = 3,
+    max_consecutive_failures: int = MAX_CONSECUTIVE_FAILURES,
     seed: int = 0,
 ) -> RunLog:
     """Simulate ``steps`` sampling periods (default: the scenario's T / dt).

@@ -18,10 +18,12 @@ FloatArray = NDArray[np.float64]
 
 CONVERGENCE_RADIUS_M = 0.05
 """Path error (m) below which the vehicle counts as converged."""
+NEAREST_NEWTON_STEPS = 12
+"""Newton refinements of the nearest path point after the grid bracket."""
 
 
 def path_distance(
-    path: Path, xy: FloatArray, grid: int | None = None, newton: int = 12
+    path: Path, xy: FloatArray, grid: int | None = None, newton: int = NEAREST_NEWTON_STEPS
 ) -> tuple[FloatArray, FloatArray]:
     """Distance (m) from each point of ``xy`` (M, 2) to the path, and the nearest s.
 

@@ -43,6 +43,17 @@ class Path(ABC):
         geometry has one; None makes the scorer bracket and refine numerically."""
         return None
 
+    def search_interval_expr(self, x: ca.SX, y: ca.SX) -> tuple[ca.SX, ca.SX] | None:
+        """:meth:`search_interval` of the one point ``(x, y)`` (m) as CasADi expressions,
+        where it depends on that point alone (the exported C driver computes the path error
+        from it); None where it depends on the whole batch."""
+        return None
+
+    def nearest_exact_expr(self, x: ca.SX, y: ca.SX) -> ca.SX | None:
+        """The distance (m) of :meth:`nearest_exact` from the one point ``(x, y)`` as a
+        CasADi expression, where the path has a closed form; None otherwise."""
+        return None
+
     def heading(self, dp: ca.SX) -> ca.SX:
         """Path heading ``p_psi = atan2(p_y', p_x')`` (rad) from the tangent ``dp``."""
         return ca.atan2(dp[1], dp[0])
@@ -88,6 +99,10 @@ class Sinusoid(Path):
         hi = np.maximum(x + d, self.s_min)
         return lo, hi
 
+    def search_interval_expr(self, x: ca.SX, y: ca.SX) -> tuple[ca.SX, ca.SX]:
+        d = ca.fabs(y - self.amplitude * ca.sin(self.wavenumber * x))
+        return ca.fmax(x - d, self.s_min), ca.fmax(x + d, self.s_min)
+
     def describe(self) -> str:
         return f"sinusoid p(s) = (s, {self.amplitude:g} sin({self.wavenumber:g} s))"
 
@@ -116,6 +131,11 @@ class StraightLine(Path):
             self.theta
         )
         s = np.maximum(proj, self.s_min)
+        return s, s
+
+    def search_interval_expr(self, x: ca.SX, y: ca.SX) -> tuple[ca.SX, ca.SX]:
+        proj = (x - self.x0) * math.cos(self.theta) + (y - self.y0) * math.sin(self.theta)
+        s = ca.fmax(proj, self.s_min)
         return s, s
 
     def describe(self) -> str:
@@ -151,6 +171,9 @@ class Circle(Path):
         angle = np.mod(np.arctan2(dx, -dy), 2.0 * math.pi)  # 0 at the lowest point
         return np.abs(np.hypot(dx, dy) - self.radius), self.radius * angle
 
+    def nearest_exact_expr(self, x: ca.SX, y: ca.SX) -> ca.SX:
+        return ca.fabs(ca.hypot(x - self.cx, y - self.cy) - self.radius)
+
     def describe(self) -> str:
         return f"circle of radius {self.radius:g} m about ({self.cx:g}, {self.cy:g})"
 
@@ -178,6 +201,10 @@ class Lemniscate(Path):
     def search_interval(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
         lap = 2.0 * math.pi / self.k
         return np.full(len(xy), self.s_min), np.full(len(xy), self.s_min + lap)
+
+    def search_interval_expr(self, x: ca.SX, y: ca.SX) -> tuple[ca.SX, ca.SX]:
+        lap = 2.0 * math.pi / self.k
+        return ca.SX(self.s_min), ca.SX(self.s_min + lap)
 
     def describe(self) -> str:
         return f"figure-eight (Gerono) of half-width {self.a:g} m"

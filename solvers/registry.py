@@ -179,10 +179,16 @@ def check_solver_name(name: str) -> SolverSpec:
     return spec
 
 
-def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
-    """Instantiate and set up the registered solver ``name`` (setup is not timed)."""
+def solver_instance(name: str, **options: Any) -> Any:
+    """The registered solver ``name`` with its registered and the given options, not set
+    up."""
     spec = check_solver_name(name)
     module = importlib.import_module(spec.module)
-    solver: Solver = getattr(module, spec.cls)(**{**spec.options, **options})
+    return getattr(module, spec.cls)(**{**spec.options, **options})
+
+
+def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
+    """Instantiate and set up the registered solver ``name`` (setup is not timed)."""
+    solver: Solver = solver_instance(name, **options)
     solver.setup(problem)
     return solver

@@ -48,3 +48,11 @@ VALUE_BOUND_REL = 1e-6
 # Lexicographic by weight (root search to 0.1 % of eps) against IPOPT's direct epsilon
 # constraint: relative J2 difference.
 LEX_J2_REL = 2e-3
+# The exported C controller's closed loop against the Python-called solver's (same
+# scenario, beta = 1): states (m, rad, m/s, ...). The C mirrors the solver's arithmetic
+# order and the CasADi functions are generated from the same graphs (measured: 0, equal
+# bit for bit, pmp and pmp-rt on the paper scenario).
+EXPORT_TRAJECTORY_ABS = 1e-6
+# The C driver's path error against benchmarks/scores.py on the same states, m (measured
+# 1e-16: the same grid and Newton steps; only numpy's and libm's sin may differ by an ulp).
+EXPORT_PATH_ERROR_ABS = 1e-9

@@ -1,0 +1,103 @@
+"""The controller as standalone C (``python -m benchmarks export``, docs/solvers.md): the
+exported library with its C closed loop runs the paper scenario as the Python-called
+solver does, and only solvers that declare it can be exported."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from benchmarks.cases import STEP_COLUMNS, CaseConfig, run_case
+from benchmarks.scores import path_distance
+from formulations.scenario import load_scenario
+from tests.tolerances import EXPORT_PATH_ERROR_ABS, EXPORT_TRAJECTORY_ABS
+
+ROOT = Path(__file__).resolve().parents[1]
+STATES = ["x", "y", "psi", "u", "v", "r", "s"]
+
+needs_gcc = pytest.mark.skipif(
+    shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make"
+)
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+@needs_gcc
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["pmp-rt", "pmp"])
+def test_exported_closed_loop_equals_the_python_one(tmp_path: Path, solver: str) -> None:
+    """export, ``make -C DIR``, ``DIR/closed_loop``: its steps.csv has the columns of
+    ``run`` and the trajectory of ``run --solver SOLVER`` (paper, beta = 1); its path
+    error is the scorer's."""
+    out = tmp_path / solver
+    done = cli("export", "--solver", solver, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    build = subprocess.run(["make", "-C", str(out), "-j2"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    # run from elsewhere: the file lands next to the executable
+    run = subprocess.run([str(out / "closed_loop")], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "median" in run.stdout and "max" in run.stdout
+    c = pd.read_csv(out / "steps.csv")
+    assert list(c.columns) == STEP_COLUMNS
+    _, py, _ = run_case(CaseConfig(solver=solver, weights="logistic", beta=1.0))
+    assert len(c) == len(py) == 201
+    np.testing.assert_allclose(c[STATES].to_numpy(), py[STATES].to_numpy(), rtol=0,
+                               atol=EXPORT_TRAJECTORY_ABS)  # fmt: skip
+    assert list(c.status.fillna("")) == list(py.status.fillna(""))
+    assert list(c.iterations.dropna()) == list(py.iterations.dropna())
+    np.testing.assert_allclose(c.alpha.dropna(), py.alpha.dropna(), rtol=0, atol=1e-9)
+    error, _ = path_distance(load_scenario("paper").path, c[["x", "y"]].to_numpy())
+    assert np.max(np.abs(error - c.path_error.to_numpy())) <= EXPORT_PATH_ERROR_ABS
+    times = c.solve_time_s.to_numpy()[:-1]
+    assert np.all(np.isfinite(times)) and np.all(times > 0)
+
+
+def test_the_library_is_self_contained(tmp_path: Path) -> None:
+    """The library includes only the C standard library's math, float and string headers
+    (no Python, no CasADi), allocates nothing, and its header declares the API."""
+    out = tmp_path / "rt"
+    assert cli("export", "--solver", "pmp-rt", "--steps", "3", "--out", str(out)).returncode == 0
+    library = {p.name: p.read_text() for p in out.glob("mompc_*") if p.suffix in (".c", ".h")}
+    assert {"mompc_controller.c", "mompc_controller.h", "mompc_fn_iteration.c"} <= set(library)
+    for name, text in library.items():
+        system = set(re.findall(r"#include <([^>]+)>", text))
+        assert system <= {"math.h", "float.h", "string.h"}, (name, system)
+        assert "malloc" not in text, name
+    header = library["mompc_controller.h"]
+    for api in ("mompc_init", "mompc_reset", "mompc_step", "mompc_set_warm_start"):
+        assert f"{api}(" in header
+    assert "#define SIM_STEPS 3" in (out / "closed_loop_config.h").read_text()
+    assert (out / "Makefile").is_file()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--solver", "ipopt"), "error: solver: 'ipopt' cannot be exported as C (exportable: "),
+        (("--solver", "pmq"), "error: solver: unknown solver 'pmq'"),
+        (("--solver", "pmp-rt", "--beta", "0"), "error: beta: must be a positive finite number"),
+        (("--solver", "pmp-rt", "--scenario", "noise"),
+         "error: scenario: 'noise' has measurement noise"),
+        (("--solver", "pmp-rt", "--steps", "0"), "error: argument --steps: expected an integer"),
+    ],
+)  # fmt: skip
+def test_bad_export_input(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    """One line ``error: ...``, exit status 2, nothing written."""
+    out = tmp_path / "out"
+    done = cli("export", *args, "--out", str(out))
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message), done.stderr
+    assert not out.exists()
