@@ -8,6 +8,7 @@ reports of the same results diff cleanly; the date appears only in the environme
 from __future__ import annotations
 
 import base64
+import json
 import math
 from collections.abc import Callable
 from functools import cache
@@ -591,6 +592,35 @@ def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     return speed_target_table(t)
 
 
+def export_timing_table(root: Path) -> dict[str, Any] | None:
+    """The exported C controller's step time beside the Python-called solver's on the same
+    closed loop, from ``root``/export/export_timing.json (``python -m benchmarks export
+    --measure``), if it is there."""
+    path = root / "export" / "export_timing.json"
+    if not path.is_file():
+        return None
+    t = json.loads(path.read_text(encoding="utf-8"))
+    python = t.get("python_median_ms")
+
+    def row(label: str, key: str, failed: str) -> list[str]:
+        median = t.get(f"{key}_median_ms")
+        ratio = median / python if median is not None and python else None
+        return [label, _fmt(median, "{:.4f}"), _fmt(ratio, "{:.2f}"),
+                _fmt(t.get(f"{key}_max_ms"), "{:.3f}"), _fmt(t.get(f"{key}_first_ms"), "{:.3f}"),
+                _fmt(t.get(failed), "{:.0f}")]  # fmt: skip
+
+    return {"title": f"The controller as standalone C: {t.get('solver')} on {t.get('scenario')} "
+                     f"(logistic beta = {t.get('beta', math.nan):g}, {t.get('steps')} steps), "
+                     "step time over the warm-started steps of the exported C library called "
+                     f"from its C closed loop ({t.get('compiler', 'gcc')}) and of the same "
+                     "solver called from Python, same machine; the two trajectories differ by "
+                     f"{_fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most",
+            "header": ["controller", "median step (ms)", "/ Python-called", "max step (ms)",
+                       "first step (ms)", "failed steps"],
+            "rows": [row("C library (mompc_step)", "c", "c_failed_steps"),
+                     row("Python-called (solve)", "python", "python_failed_steps")]}  # fmt: skip
+
+
 def render_report(root: Path) -> tuple[Path, Path]:
     """Write ``root``/report.md and ``root``/report.html; returns their paths."""
     table = load_results(root)
@@ -606,6 +636,7 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "summaries": summary_tables(t),
         "ranking": rankings(t),
         "speed_targets": _speed_targets(root, t),
+        "export_timing": export_timing_table(root),
         "horizon": horizon_table(root),
         "findings": findings(t) + policy_findings(t) + peer_findings(t),
         "peer": peer_table(t),

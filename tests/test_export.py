@@ -15,8 +15,10 @@ import pandas as pd
 import pytest
 
 from benchmarks.cases import STEP_COLUMNS, CaseConfig, run_case
+from benchmarks.io import write_json
 from benchmarks.scores import path_distance
 from formulations.scenario import load_scenario
+from reports.render import export_timing_table
 from tests.tolerances import EXPORT_PATH_ERROR_ABS, EXPORT_TRAJECTORY_ABS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,3 +103,19 @@ def test_bad_export_input(tmp_path: Path, args: tuple[str, ...], message: str) -
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), done.stderr
     assert not out.exists()
+
+
+def test_report_table_of_the_export_timing(tmp_path: Path) -> None:
+    """The report's table reads DIR/export/export_timing.json when it is there."""
+    assert export_timing_table(tmp_path) is None
+    write_json(tmp_path / "export" / "export_timing.json", {
+        "solver": "pmp-rt", "scenario": "paper", "beta": 1.0, "steps": 200,
+        "c_median_ms": 0.01, "c_max_ms": 0.05, "c_first_ms": 0.3, "c_failed_steps": 0,
+        "python_median_ms": 0.06, "python_max_ms": 0.2, "python_first_ms": 1.0,
+        "python_failed_steps": 0, "max_position_difference_m": 0.0, "compiler": "gcc 12 -O2",
+    })  # fmt: skip
+    table = export_timing_table(tmp_path)
+    assert table is not None
+    assert table["rows"][0][:3] == ["C library (mompc_step)", "0.0100", "0.17"]
+    assert table["rows"][1][:3] == ["Python-called (solve)", "0.0600", "1.00"]
+    assert "pmp-rt on paper" in table["title"] and "0.0e+00 m" in table["title"]
