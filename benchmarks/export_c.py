@@ -231,11 +231,12 @@ def run_export(out: Path) -> tuple[pd.DataFrame, str]:
     return pd.read_csv(out / "steps.csv"), done.stdout
 
 
-def _warm_ms(solve_time_s: pd.Series) -> tuple[float, float]:
-    """(median, max) in ms of the warm-started steps' times (all but the first)."""
+def _warm_ms(solve_time_s: pd.Series) -> tuple[float, float, float]:
+    """(median, p95, max) in ms of the warm-started steps' times (all but the first), as
+    the suite's scores define them."""
     times = solve_time_s.dropna().to_numpy(float) * 1e3
     warm = times[1:] if times.size > 1 else times
-    return float(np.median(warm)), float(np.max(warm))
+    return float(np.median(warm)), float(np.percentile(warm, 95)), float(np.max(warm))
 
 
 def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float = 1.0,
@@ -247,16 +248,17 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
     c_steps, printed = run_export(out)
     summary, py_steps, _ = run_case(CaseConfig(solver=solver, weights="logistic", beta=beta,
                                                scenario=scenario, steps=steps))  # fmt: skip
-    c_median, c_max = _warm_ms(c_steps.solve_time_s)
+    c_median, c_p95, c_max = _warm_ms(c_steps.solve_time_s)
     n = min(len(c_steps), len(py_steps))
     diff = np.abs(c_steps[STATE_COLUMNS].to_numpy(float)[:n]
                   - py_steps[STATE_COLUMNS].to_numpy(float)[:n])  # fmt: skip
     timing = {
         "solver": solver, "scenario": summary["scenario"], "beta": beta,
         "steps": int(summary["steps"]), "c_steps": int(len(c_steps) - 1),
-        "c_median_ms": c_median, "c_max_ms": c_max,
+        "c_median_ms": c_median, "c_p95_ms": c_p95, "c_max_ms": c_max,
         "c_first_ms": float(c_steps.solve_time_s.iloc[0]) * 1e3,
-        "python_median_ms": summary["solve_median_ms"], "python_max_ms": summary["solve_max_ms"],
+        "python_median_ms": summary["solve_median_ms"], "python_p95_ms": summary["solve_p95_ms"],
+        "python_max_ms": summary["solve_max_ms"],
         "python_first_ms": summary["solve_first_ms"],
         "max_position_difference_m": float(np.max(np.hypot(diff[:, 0], diff[:, 1]))),
         "max_state_difference": float(np.max(diff)),

@@ -606,7 +606,8 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
         median = t.get(f"{key}_median_ms")
         ratio = median / python if median is not None and python else None
         return [label, _fmt(median, "{:.4f}"), _fmt(ratio, "{:.2f}"),
-                _fmt(t.get(f"{key}_max_ms"), "{:.3f}"), _fmt(t.get(f"{key}_first_ms"), "{:.3f}"),
+                _fmt(t.get(f"{key}_p95_ms"), "{:.4f}"), _fmt(t.get(f"{key}_max_ms"), "{:.3f}"),
+                _fmt(t.get(f"{key}_first_ms"), "{:.3f}"),
                 _fmt(t.get(failed), "{:.0f}")]  # fmt: skip
 
     return {"title": f"The controller as standalone C: {t.get('solver')} on {t.get('scenario')} "
@@ -614,9 +615,10 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
                      "step time over the warm-started steps of the exported C library called "
                      f"from its C closed loop ({t.get('compiler', 'gcc')}) and of the same "
                      "solver called from Python, same machine; the two trajectories differ by "
-                     f"{_fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most",
-            "header": ["controller", "median step (ms)", "/ Python-called", "max step (ms)",
-                       "first step (ms)", "failed steps"],
+                     f"{_fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most (on a "
+                     "shared machine the maxima include preemptions)",
+            "header": ["controller", "median step (ms)", "/ Python-called", "p95 step (ms)",
+                       "max step (ms)", "first step (ms)", "failed steps"],
             "rows": [row("C library (mompc_step)", "c", "c_failed_steps"),
                      row("Python-called (solve)", "python", "python_failed_steps")]}  # fmt: skip
 
