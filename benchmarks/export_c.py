@@ -192,6 +192,18 @@ def _driver(out: Path, scenario: Scenario, solver: str, beta: float, steps: int)
         shutil.copyfile(TEMPLATES / name, out / name)
 
 
+GENERATED = ("mompc_fn_*.[ch]", "sim_fn_*.[ch]", "*.o", "libmompc.a", "closed_loop")
+"""What an earlier export (and its build) left in the folder: removed before writing."""
+
+
+def _clean(out: Path) -> None:
+    """Remove an earlier export's generated functions and build products from ``out``."""
+    for pattern in GENERATED:
+        for old in out.glob(pattern):
+            if old.is_file():
+                old.unlink()
+
+
 def export_controller(solver: str, out: Path, scenario: str = "paper", beta: float = 1.0,
                       steps: int | None = None) -> list[Path]:  # fmt: skip
     """Write the C library of ``solver``'s controller step on ``scenario`` and its
@@ -206,6 +218,7 @@ def export_controller(solver: str, out: Path, scenario: str = "paper", beta: flo
     problem = build_problem(definition)
     native = _native(solver, problem)
     out.mkdir(parents=True, exist_ok=True)
+    _clean(out)
     _library(out, problem, native, solver)
     _driver(out, definition, solver, beta, definition.steps if steps is None else steps)
     return sorted(p for p in out.iterdir() if p.suffix in (".c", ".h") or p.name == "Makefile")

@@ -4,8 +4,8 @@
 library of one controller step. A solver takes part by declaring ``exportable`` in its
 registry entry and implementing :class:`ExportableSolver`: it hands over its CasADi
 functions (generated to C by CasADi, from the one problem definition) and the hand-written
-C file of its step logic, which implements the API of
-``benchmarks/export_templates/mompc_controller.h``.
+C file of its step logic with its header, the library's API (``mompc_controller.h`` in the
+export).
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ class NativeController:
     Attributes
     ----------
     source : Path
-        The C file of the step logic (implements ``mompc_controller.h``); it calls the
-        generated functions by their role names.
+        The C file of the step logic, exported as ``mompc_controller.c``; the file of the
+        same name with ``.h`` declares its API and is exported as ``mompc_controller.h``.
+        It calls the generated functions as ``mompc_<role>``.
     functions : dict of str to casadi.Function
         Role -> function; each is generated as ``mompc_<role>`` (``mompc_<role>.c`` and
         ``.h``) with the graph the Python solver compiles, so that both evaluate the same

@@ -324,14 +324,17 @@ class PmpNewtonSolver:
         if self.linear_solver != "riccati":
             raise ValueError(f"{self.name}: only the Riccati linear algebra is exported, got "
                              f"linear_solver={self.linear_solver!r}")  # fmt: skip
-        funcs = stagewise_graphs(self._functions(problem), problem.N)
-        roles = ["iteration", "residual", "merit", "states", "gauss_newton_iteration"]
-        functions = dict(zip(roles, funcs, strict=False))
-        del functions["residual"]  # the iteration function returns the residual norm
-        functions["speed_reference"] = problem.speed_reference
+        # the residual's norm comes with the iteration: no residual function
+        iteration, _, merit, states, *gauss_newton = stagewise_graphs(
+            self._functions(problem), problem.N
+        )
+        functions = {"iteration": iteration, "merit": merit, "states": states,
+                     "speed_reference": problem.speed_reference}  # fmt: skip
+        if gauss_newton:
+            functions["gauss_newton_iteration"] = gauss_newton[0]
         constants: dict[str, float | int | bool] = {
             "GAMMA": self.gamma, "STEP_TOL": self.step_tol, "MAX_ITER": self.max_iter,
-            "REALTIME": self.realtime, "GAUSS_NEWTON_FALLBACK": len(funcs) > 4,
+            "REALTIME": self.realtime, "GAUSS_NEWTON_FALLBACK": bool(gauss_newton),
             "ARMIJO": ARMIJO, "LINE_SEARCH_TRIALS": LINE_SEARCH_TRIALS,
             "FRACTION_TO_BOUNDARY": FRACTION_TO_BOUNDARY, "MU_FIRST": MU_FIRST,
             "MU_GROWTH": MU_GROWTH, "MU_MAX": MU_MAX, "GAUSS_NEWTON_MU": GAUSS_NEWTON,

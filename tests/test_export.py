@@ -19,6 +19,7 @@ from benchmarks.io import write_json
 from benchmarks.scores import path_distance
 from formulations.scenario import load_scenario
 from reports.render import export_timing_table
+from solvers.registry import REGISTRY, solver_instance
 from tests.tolerances import EXPORT_PATH_ERROR_ABS, EXPORT_TRAJECTORY_ABS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,3 +120,12 @@ def test_report_table_of_the_export_timing(tmp_path: Path) -> None:
     assert table["rows"][0][:3] == ["C library (mompc_step)", "0.0100", "0.17"]
     assert table["rows"][1][:3] == ["Python-called (solve)", "0.0600", "1.00"]
     assert "pmp-rt on paper" in table["title"] and "0.0e+00 m" in table["title"]
+
+
+def test_exportable_solvers_implement_the_contract() -> None:
+    """Every registry entry that declares ``exportable`` has a native controller (the CLI
+    reads the declaration only)."""
+    exportable = [name for name, spec in REGISTRY.items() if spec.exportable]
+    assert {"pmp", "pmp-rt"} <= set(exportable)
+    for name in exportable:
+        assert callable(getattr(solver_instance(name), "native_controller", None)), name
