@@ -28,6 +28,12 @@ from formulations.weights import FixedWeight
 from solvers.registry import REGISTRY, check_solver_name, make_solver
 
 EXIT_USAGE = 2
+EXIT_NONCONFORMING = 1
+
+
+def _spec_help() -> str:
+    return (f"a registered name ({', '.join(REGISTRY)}) or a plugin package.module:Class or "
+            "path/file.py:Class, optionally with [key=value,...]")  # fmt: skip
 
 
 class _Parser(argparse.ArgumentParser):
@@ -62,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="one closed-loop run -> summary.json, steps.csv")
-    run.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
+    run.add_argument("--solver", required=True, help=_spec_help())
     run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS))
     run.add_argument("--alpha", type=_finite_float, default=0.5, help="fixed weight on J1")
     run.add_argument("--beta", type=_finite_float, default=1.0,
@@ -81,14 +87,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, type=Path)
 
     solve = sub.add_parser("solve", help="open-loop solves from given states -> OUT.json")
-    solve.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
+    solve.add_argument("--solver", required=True, help=_spec_help())
     solve.add_argument("--alpha", type=_finite_float, required=True)
     solve.add_argument("--qp-solver", default=None, help="SQP only: the QP backend")
     solve.add_argument("--scenario", default="paper")
     solve.add_argument("--states", required=True, type=Path, help="JSON {'states': [[7], ...]}")
     solve.add_argument("--out", required=True, type=Path)
     pareto = sub.add_parser("pareto", help="Pareto front J1 against J2 at one state -> DIR")
-    pareto.add_argument("--solvers", default="ipopt", help="comma-separated, e.g. ipopt,pmp,sqp")
+    pareto.add_argument("--solvers", default="ipopt",
+                        help="comma-separated specs, e.g. ipopt,pmp,sqp[qp=daqp]")  # fmt: skip
     pareto.add_argument("--scenario", default="paper")
     where = pareto.add_mutually_exclusive_group()
     where.add_argument("--state", default=None, help="x,y,psi,u,v,r,s (default: the initial)")
@@ -119,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     horizon = sub.add_parser("horizon", help="solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=15)
+    horizon.add_argument("--solvers", default=None,
+                         help="comma-separated specs (default: the study's own list)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
     perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
@@ -137,10 +146,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_horizon(args: argparse.Namespace) -> int:
-    from benchmarks.horizon import horizon_study
+    from benchmarks.horizon import HORIZONS, horizon_study
+    from benchmarks.suite_config import parse_solver, split_specs
 
+    chosen = None
+    if args.solvers is not None:
+        chosen = [(*parse_solver(s), HORIZONS) for s in split_specs(args.solvers)]
+        if not chosen:
+            raise ConfigError("solvers: give at least one solver")
     print("horizon study: N in 10, 20, 40, 80 (a few minutes)", file=sys.stderr)
-    table = horizon_study(args.out, steps=args.steps)
+    table = horizon_study(args.out, steps=args.steps, solvers=chosen)
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())
@@ -213,11 +228,19 @@ def _solver_options(solver: str, qp_solver: str | None) -> dict[str, Any]:
     return {"qp_solver": check_backend_name(qp_solver)}
 
 
+def _solver_spec(text: str, qp_solver: str | None) -> tuple[str, dict[str, Any]]:
+    """(name, options) of ``--solver SPEC`` with ``--qp-solver`` merged in."""
+    from benchmarks.suite_config import parse_solver
+
+    name, options = parse_solver(text)
+    return name, {**options, **_solver_options(name, qp_solver)}
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    case = CaseConfig(solver=args.solver, weights=args.weights, alpha=args.alpha,
+    name, options = _solver_spec(args.solver, args.qp_solver)
+    case = CaseConfig(solver=name, weights=args.weights, alpha=args.alpha,
                       beta=args.beta, scenario=args.scenario, steps=args.steps,
-                      eps=args.eps, slack=args.slack,
-                      solver_options=_solver_options(args.solver, args.qp_solver))  # fmt: skip
+                      eps=args.eps, slack=args.slack, solver_options=options)  # fmt: skip
     print(f"running {case.label()} ...", file=sys.stderr)
     summary, steps, _ = run_case(case)
     write_json(args.out / "summary.json", summary)
@@ -259,7 +282,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     FixedWeight(args.alpha)  # validates alpha in (0, 1)
     states = _read_states(args.states)
     problem = build_problem(load_scenario(args.scenario))
-    solver = make_solver(args.solver, problem, **_solver_options(args.solver, args.qp_solver))
+    name, options = _solver_spec(args.solver, args.qp_solver)
+    solver = make_solver(name, problem, **options)
     solutions: list[dict[str, Any]] = []
     for xi in states:
         xi = problem.wrap_heading(xi)
@@ -308,16 +332,19 @@ def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
 
 def _cmd_pareto(args: argparse.Namespace) -> int:
     from benchmarks.pareto import monotonicity_breaks, pareto_study
+    from benchmarks.suite_config import parse_solver, split_specs
     from reports.figures import pareto_figure
 
-    names = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    names = split_specs(args.solvers)
     if not names:
         raise ConfigError("solvers: give at least one solver")
+    specs = [parse_solver(n) for n in names]  # validates every spec before any setup
     if args.points < 2:
         raise ConfigError(f"points: need at least 2, got {args.points}")
     scenario = load_scenario(args.scenario)
     problem = build_problem(scenario)
-    solvers = {n: make_solver(n, problem) for n in names}
+    solvers = {n: make_solver(name, problem, **opts)
+               for n, (name, opts) in zip(names, specs, strict=True)}  # fmt: skip
     state = _pareto_state(args)
     xi = np.array(scenario.initial_state) if state is None else state
     print(f"Pareto front at {np.round(xi, 3).tolist()}: {len(names)} solvers x "

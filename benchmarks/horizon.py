@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,11 +49,17 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
-def horizon_study(out: Path, steps: int = 15) -> pd.DataFrame:
-    """Run the study, write ``out``/horizon.csv, return the table (one row per solver, N)."""
+def horizon_study(
+    out: Path, steps: int = 15,
+    solvers: Sequence[tuple[str, dict[str, Any], tuple[int, ...]]] | None = None,
+) -> pd.DataFrame:  # fmt: skip
+    """Run the study, write ``out``/horizon.csv, return the table (one row per solver, N).
+
+    ``solvers``: (registered name or plugin, options, horizons) per line of the study
+    (default :data:`DEFAULT_SOLVERS`)."""
     rows = []
     base = load_scenario("paper")
-    for name, options, horizons in DEFAULT_SOLVERS:
+    for name, options, horizons in DEFAULT_SOLVERS if solvers is None else solvers:
         label = (
             name if not options else f"{name}[{','.join(f'{k}={v}' for k, v in options.items())}]"
         )

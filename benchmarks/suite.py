@@ -31,15 +31,18 @@ import pandas as pd
 from benchmarks.cases import CaseConfig, run_case
 from benchmarks.environment import git_commit, machine, package_versions
 from benchmarks.store import load_results, save_environment, save_results, save_trace
-from solvers.registry import REGISTRY
+from solvers.registry import check_solver_name
 
 
 def run_hash(case: CaseConfig) -> str:
     """Hash of everything that decides a run's numbers (16 hex digits)."""
+    spec = check_solver_name(case.solver)
     identity = {
-        "case": asdict(case), "registered_options": REGISTRY[case.solver].options,
+        "case": asdict(case), "registered_options": spec.options,
         "versions": package_versions(), "commit": git_commit(), "machine": machine(),
     }  # fmt: skip
+    if spec.plugin:  # its code lives outside the commit
+        identity["plugin_source"] = spec.plugin_source
     blob = json.dumps(identity, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 

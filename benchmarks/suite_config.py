@@ -2,7 +2,8 @@
 
 A config is TOML::
 
-    solvers = ["ipopt", "pmp", "sqp[qp=daqp]"]     # name[option=value,...]
+    solvers = ["ipopt", "pmp", "sqp[qp=daqp]"]     # name[option=value,...], or a plugin:
+                                                     # "pkg.module:Class[...]", "file.py:Class"
     scenarios = ["paper", "paper-ff"]                # names or scenario files
     seeds = [0]                                      # or a count: seeds = 20
     steps = 200                                      # optional, default: the scenario's
@@ -19,8 +20,6 @@ they draw the measurement noise of scenarios that have some and, with
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +29,13 @@ from benchmarks.cases import WEIGHT_KINDS, CaseConfig
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario
 from formulations.toml_files import read_toml
-from solvers.registry import check_solver_name
+from solvers.plugins import constructor_options
+from solvers.registry import check_solver_name, solver_class
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 OPTION_ALIASES = {"qp": "qp_solver"}
-_SPEC = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(.*)\])?$")
+_SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
+"""A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m", "initial_heading"}
 
 
@@ -52,7 +53,7 @@ def _value(text: str) -> Any:
 
 def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
     """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated against the
-    solver's constructor fields."""
+    solver's constructor fields; a plugin ``"pkg.mod:Class[tol=1e-6]"`` likewise."""
     match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
     if match is None:
         raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value])")
@@ -60,18 +61,33 @@ def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
     registered = check_solver_name(name)
     options: dict[str, Any] = {}
     if body:
-        cls = getattr(importlib.import_module(registered.module), registered.cls)
-        fields = {f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")}
+        taken = constructor_options(solver_class(registered))
+        fields = {*(taken or set()), "name"}
         for item in body.split(","):
             key, sep, raw = item.partition("=")
             key = OPTION_ALIASES.get(key.strip(), key.strip())
-            if not sep or key not in fields - {"name"}:
+            if not sep or key == "name" or (taken is not None and key not in fields):
                 known = ", ".join(sorted(fields - {"name"}))
                 raise ConfigError(
                     f"solvers: {spec!r}: unknown option {item.strip()!r} (known: {known})"
                 )
             options[key] = _value(raw.strip())
     return name, options
+
+
+def split_specs(text: str) -> list[str]:
+    """A comma-separated list of solver specs, commas inside ``[...]`` kept:
+    ``"ipopt,sqp[qp=daqp,kkt_tol=1e-6]"`` -> ``["ipopt", "sqp[qp=daqp,kkt_tol=1e-6]"]``."""
+    out, depth, current = [], 0, ""
+    for char in text:
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            out.append(current)
+            current = ""
+        else:
+            current += char
+    out.append(current)
+    return [s.strip() for s in out if s.strip()]
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,9 @@
-"""Registry of solvers by stable name; availability is checked without importing backends."""
+"""Registry of solvers by stable name; availability is checked without importing backends.
+
+Wherever a registered name is accepted, so is a plugin (``package.module:ClassName`` or
+``path/to/file.py:ClassName``, see :mod:`solvers.plugins`): :func:`check_solver_name` and
+:func:`make_solver` take both.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,11 @@ from typing import Any
 
 from formulations.errors import ConfigError
 from formulations.problem import Problem
+from solvers import plugins
 from solvers.base import Solver
+
+CONTRACTS = ("converged", "barrier", "real-time")
+"""What one cold ``solve`` promises (the tolerance classes of :mod:`benchmarks.contracts`)."""
 
 
 @dataclass(frozen=True)
@@ -18,6 +27,18 @@ class SolverSpec:
     """Where a solver lives and what it needs.
 
     ``options`` are the constructor keywords that make this registered variant.
+
+    ``contract`` is what one cold solve promises, judged by ``conformance``: ``converged``
+    (the constrained optimum to a tight tolerance), ``barrier`` (the optimum of a
+    log-barrier problem: a bias of about ``gamma`` per active bound, ``gamma`` read from
+    ``settings()["gamma"]``) or ``real-time`` (a fixed budget per sampling instant: judged
+    on feasibility and in closed loop, not on the open-loop optimum).
+    ``accuracy_option`` is the constructor keyword of the solver's accuracy knob and
+    ``accuracy_sweep`` its values for ``precision``, loosest first (a dict entry sets
+    several keywords at once, e.g. the barrier weight with a step tolerance to match).
+    ``nonconformance`` declares, with the measured reason, that the solver is known not
+    to conform ("": it conforms). ``plugin_source`` is set for plugins only (a digest of
+    their file, part of a run's identity).
     """
 
     name: str
@@ -26,13 +47,38 @@ class SolverSpec:
     requires: tuple[str, ...]
     description: str
     options: dict[str, Any] = field(default_factory=dict)
+    contract: str = "converged"
+    accuracy_option: str | None = None
+    accuracy_sweep: tuple[float | dict[str, float], ...] = ()
+    nonconformance: str = ""
+    plugin_source: str = ""
 
     def available(self) -> bool:
         """True when every required package can be found (nothing is imported)."""
         return all(importlib.util.find_spec(pkg) is not None for pkg in self.requires)
 
+    @property
+    def plugin(self) -> bool:
+        """True for a solver named by where it lives (``module:Class``, ``file.py:Class``)."""
+        return plugins.is_plugin(self.name)
+
+    def accuracy_points(self) -> list[dict[str, float]]:
+        """``accuracy_sweep`` as constructor options, one dict per point."""
+        if self.accuracy_option is None:
+            return []
+        return [dict(v) if isinstance(v, dict) else {self.accuracy_option: float(v)}
+                for v in self.accuracy_sweep]  # fmt: skip
+
 
 REGISTRY: dict[str, SolverSpec] = {}
+
+BARRIER_SWEEP: tuple[float | dict[str, float], ...] = tuple(
+    {"gamma": g, "step_tol": s} for g, s in ((1e-1, 1e-6), (1e-2, 1e-7), (1e-3, 1e-8),
+                                             (1e-4, 1e-9), (1e-5, 1e-10))
+)  # fmt: skip
+"""The barrier weight sets the error floor (about gamma per active bound); the Newton step
+tolerance follows it down so that convergence never hides the bias."""
+KKT_SWEEP: tuple[float | dict[str, float], ...] = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 
 
 def register(spec: SolverSpec) -> None:
@@ -47,6 +93,8 @@ register(
         "IpoptSolver",
         ("casadi",),
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
+        accuracy_option="tol",
+        accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     )
 )
 register(
@@ -56,6 +104,9 @@ register(
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
+        contract="barrier",
+        accuracy_option="gamma",
+        accuracy_sweep=BARRIER_SWEEP,
     )
 )
 register(
@@ -68,6 +119,7 @@ register(
         # one step an instant: the shifted exact step, not the Gauss-Newton one (see
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
+        contract="real-time",
     )
 )
 register(
@@ -77,6 +129,9 @@ register(
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+        contract="barrier",  # a cold solve is the PMP's Newton solve
+        accuracy_option="gamma",
+        accuracy_sweep=BARRIER_SWEEP,
     )
 )
 register(
@@ -87,6 +142,8 @@ register(
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
         {"hessian": "exact"},
+        accuracy_option="kkt_tol",
+        accuracy_sweep=KKT_SWEEP,
     )
 )
 register(
@@ -97,24 +154,57 @@ register(
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
+        accuracy_option="kkt_tol",
+        accuracy_sweep=KKT_SWEEP,
     )
 )
 register(SolverSpec(
     "sqp-rti", "solvers.sqp_osqp", "SqpSolver", ("casadi", "osqp", "qpsolvers"),
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
-     "qp_max_iter": 4000},
+     "qp_max_iter": 4000}, contract="real-time",
 ))  # fmt: skip
 
 
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
+    accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 
 
+def plugin_spec(target: str) -> SolverSpec:
+    """A spec for the plugin class named by ``target`` (imported and checked; its class
+    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep`` as declared)."""
+    cls = plugins.load_plugin(target)
+    where, name = plugins.split_target(target)
+    doc = (cls.__doc__ or "").strip().splitlines()
+    contract = getattr(cls, "contract", "converged")
+    if contract not in CONTRACTS:
+        raise ConfigError(f"solver: {target!r}: contract must be one of "
+                          f"{', '.join(CONTRACTS)}, got {contract!r}")  # fmt: skip
+    option = getattr(cls, "accuracy_option", None)
+    sweep = tuple(getattr(cls, "accuracy_sweep", ()))
+    if option is not None and not isinstance(option, str):
+        raise ConfigError(f"solver: {target!r}: accuracy_option must be a keyword name")
+    return SolverSpec(target, where, name, (), doc[0] if doc else "plugin", contract=contract,
+                      accuracy_option=option, accuracy_sweep=sweep,
+                      plugin_source=plugins.source_digest(cls))  # fmt: skip
+
+
+def solver_class(spec: SolverSpec) -> type:
+    """The class a spec names (registered or plugin), imported."""
+    if spec.plugin:
+        return plugins.load_plugin(spec.name)
+    cls: type = getattr(importlib.import_module(spec.module), spec.cls)
+    return cls
+
+
 def check_solver_name(name: str) -> SolverSpec:
-    """The spec of ``name``, or a ConfigError with a did-you-mean hint."""
+    """The spec of ``name`` (registered, or a plugin ``module:Class``/``file.py:Class``),
+    or a ConfigError with a did-you-mean hint."""
+    if plugins.is_plugin(name):
+        return plugin_spec(name)
     if name not in REGISTRY:
         hint = difflib.get_close_matches(name, REGISTRY, n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
@@ -125,10 +215,25 @@ def check_solver_name(name: str) -> SolverSpec:
     return spec
 
 
+def check_options(spec: SolverSpec, options: dict[str, Any]) -> None:
+    """A ConfigError naming the first of ``options`` that the solver's constructor does
+    not take."""
+    known = plugins.constructor_options(solver_class(spec))
+    if known is None:
+        return
+    for key in options:
+        if key not in known:
+            raise ConfigError(f"solver: {spec.name!r} takes no option {key!r} "
+                              f"(known: {', '.join(sorted(known)) or 'none'})")  # fmt: skip
+
+
 def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
-    """Instantiate and set up the registered solver ``name`` (setup is not timed)."""
+    """Instantiate and set up the solver ``name`` (registered, or a plugin; setup is not
+    timed). Plugin authors may call it to wrap a registered solver."""
     spec = check_solver_name(name)
-    module = importlib.import_module(spec.module)
-    solver: Solver = getattr(module, spec.cls)(**{**spec.options, **options})
+    check_options(spec, options)
+    solver: Solver = solver_class(spec)(**{**spec.options, **options})
+    if spec.plugin:
+        plugins.check_instance(solver, name)
     solver.setup(problem)
     return solver
