@@ -35,6 +35,14 @@ STEP_COLUMNS = [
 ]  # fmt: skip
 
 
+def solver_label(solver: str, options: dict[str, Any]) -> str:
+    """``sqp`` or, with options, ``sqp[qp_solver=daqp]`` (options sorted by key)."""
+    if not options:
+        return solver
+    opts = ",".join(f"{k}={v}" for k, v in sorted(options.items()))
+    return f"{solver}[{opts}]"
+
+
 @dataclass(frozen=True)
 class CaseConfig:
     """Identity of one closed-loop run.
@@ -106,10 +114,7 @@ class CaseConfig:
 
     def solver_label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp_solver=daqp]``."""
-        if not self.solver_options:
-            return self.solver
-        opts = ",".join(f"{k}={v}" for k, v in sorted(self.solver_options.items()))
-        return f"{self.solver}[{opts}]"
+        return solver_label(self.solver, self.solver_options)
 
     def label(self) -> str:
         """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0)."""

@@ -144,6 +144,9 @@ register(
         {"hessian": "exact"},
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
+        nonconformance="4 of the 80 certified cold solves (circle-centre, far from the path, "
+        "11-30 bounds active) stop at the 100-iteration limit off every certified minimum "
+        "(cost 3e-3 to 9e-3 above, a first input on the opposite bound); the status says so",
     )
 )
 register(
@@ -156,6 +159,9 @@ register(
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
+        nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
+        "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
+        "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
     )
 )
 register(SolverSpec(
