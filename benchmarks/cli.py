@@ -159,6 +159,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="exit 0 whatever the verdicts (the report shows them)",
     )
 
+    prec = sub.add_parser("precision", help="work-precision: each solver's accuracy knob "
+                          "swept over the certified set -> DIR/precision.csv")  # fmt: skip
+    prec.add_argument("--solvers", required=True,
+                      help="comma-separated specs, or 'registered' for every available "
+                      "registered solver that declares an accuracy knob")  # fmt: skip
+    prec.add_argument("--set", type=Path, default=None, help="a certified set (default: shipped)")
+    prec.add_argument("--per-class", type=_positive_int, default=None,
+                      help="only this many instances of each class (default: all)")  # fmt: skip
+    prec.add_argument("--out", required=True, type=Path)
+
     certify = sub.add_parser("certify", help="regenerate the certified open-loop problem set")
     certify.add_argument(
         "--out",
@@ -205,12 +215,15 @@ def _conformance_candidates(text: str) -> list[Any]:
     from benchmarks.conformance import Candidate
     from benchmarks.suite_config import parse_solver, split_specs
 
-    if text.strip() == "registered":
-        return [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
-    specs = split_specs(text)
-    if not specs:
+    out = []
+    for item in split_specs(text):
+        if item == "registered":  # every available registered solver, in registry order
+            out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
+        else:
+            out.append(Candidate(*parse_solver(item)))
+    if not out:
         raise ConfigError("solver: give at least one solver")
-    return [Candidate(*parse_solver(s)) for s in specs]
+    return out
 
 
 def _cmd_conformance(args: argparse.Namespace) -> int:
@@ -253,6 +266,49 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
               "are declared not to" + (f"; not conforming: {', '.join(unexpected)}"
                                        if unexpected else ""), file=sys.stderr)  # fmt: skip
     return EXIT_NONCONFORMING if unexpected and not args.no_fail else 0
+
+
+def _cmd_precision(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmarks import precision
+    from benchmarks.certified_set import DATA, load_set
+    from benchmarks.conformance import select
+    from reports.figures import work_precision
+
+    candidates = _conformance_candidates(args.solvers)
+    cset = load_set(args.set or DATA)
+    instances = select(cset.instances, args.per_class)
+    frames = []
+    for c in candidates:
+        spec = check_solver_name(c.name)
+        if spec.accuracy_option is None:
+            print(f"{c.label}: skipped, it declares no accuracy knob ({spec.contract})",
+                  file=sys.stderr)  # fmt: skip
+            continue
+        tic = time.perf_counter()
+        rows = precision.sweep(c.name, c.options, cset, instances)
+        frames.append(rows)
+        summary = precision.summarise(rows)
+        print(
+            f"{c.label}: {len(summary)} settings of {spec.accuracy_option} x "
+            f"{len(instances)} instances ({time.perf_counter() - tic:.0f} s)",
+            file=sys.stderr,
+        )
+        for r in summary.itertuples():
+            print(f"  {r.point}: median {r.time_median_ms:.2f} ms, cost gap median "
+                  f"{r.cost_gap_median:.1e} max {r.cost_gap_max:.1e}, first input median "
+                  f"{r.first_input_median:.1e} max {r.first_input_max:.1e}, "
+                  f"{r.not_success} not success", file=sys.stderr)  # fmt: skip
+    if not frames:
+        raise ConfigError("solvers: none of them declares an accuracy knob")
+    rows = pd.concat(frames, ignore_index=True)
+    write_csv(args.out / precision.PRECISION_INSTANCES_CSV, rows)
+    table = precision.summarise(rows)
+    write_csv(args.out / precision.PRECISION_CSV, table)
+    figure = work_precision(table, args.out)
+    print(f"wrote {args.out / precision.PRECISION_CSV} and {figure}", file=sys.stderr)
+    return 0
 
 
 def _cmd_certify(args: argparse.Namespace) -> int:
@@ -509,7 +565,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "certify": _cmd_certify,
-            "conformance": _cmd_conformance}  # fmt: skip
+            "conformance": _cmd_conformance, "precision": _cmd_precision}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -97,7 +97,7 @@ def verdict_row(v: Verdict, rows: pd.DataFrame, sha256: str) -> dict[str, Any]:
         "solver": v.solver, "contract": v.contract, "conforms": v.conforms,
         "declared": v.declared, "reason": "; ".join(v.reasons), "notes": "; ".join(v.notes),
         "tolerances": v.tolerance_text, "accuracy": v.accuracy, "instances": len(rows),
-        "passed": int(rows.passed.sum()), "global": int((rows.matched == "global").sum()),
+        "passed": int(rows.passed.sum()), "at_global": int((rows.matched == "global").sum()),
         "gap_median": float(rows.match_gap_rel.median()),
         "gap_max": float(rows.match_gap_rel.max()),
         "first_input_max": float(rows.first_input_err.max()),

@@ -1,11 +1,18 @@
 """An outside solver for the suite: single shooting with SciPy's L-BFGS-B.
 
 The decision is the input sequence alone; the states are the Euler rollout of the
-problem's own model (``Problem.objectives`` and ``Problem.trajectory``), so the dynamics
-hold exactly and only the input box remains: L-BFGS-B's bound constraints. The objective
-and its gradient come from one CasADi function (reverse-mode AD of
+problem's own model (``Problem.objectives`` and ``Problem.rollout``), so the dynamics hold
+exactly and only the input box remains: L-BFGS-B's bound constraints. The objective and
+its gradient come from one CasADi function (reverse-mode AD of
 ``alpha J1 + (1 - alpha) J2``); the inputs are scaled to [0, 1] by their ranges and the
 objective by its value at the starting point, so that one tolerance fits every instance.
+
+L-BFGS-B stops when its line search can no longer reduce f, which on this ill-conditioned
+problem can happen far from a minimum (measured on the certified set: one instance 2e-3
+above the optimum with a projected gradient of 4e-3, reported as converged). So the solve
+restarts L-BFGS-B from its own answer, with a fresh curvature memory, until a restart no
+longer lowers f by more than ``tol`` (relative): only then is the status SUCCESS; out of
+restarts it is ITERATION_LIMIT. Conformance checks exactly this honesty.
 
 Run it as a plugin, without editing the suite::
 
@@ -35,16 +42,20 @@ class SingleShootingSolver:
     Parameters
     ----------
     tol : float
-        L-BFGS-B's ``gtol`` on the projected gradient of the scaled problem and its
-        ``ftol`` on the relative decrease per iteration.
+        L-BFGS-B's ``gtol`` (projected gradient of the scaled problem) and ``ftol``
+        (relative decrease per iteration), and the relative decrease below which a restart
+        confirms convergence.
     max_iter : int
-        Iteration cap per solve.
+        L-BFGS-B iterations per run.
+    restarts : int
+        L-BFGS-B runs per solve at most (the first included).
     memory : int
         Correction pairs kept by L-BFGS-B.
     """
 
     tol: float = 1e-12
     max_iter: int = 5000
+    restarts: int = 5
     memory: int = 30
     name: str = "single-shooting"
 
@@ -58,8 +69,8 @@ class SingleShootingSolver:
     _fg: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
-        return {"tol": self.tol, "max_iter": self.max_iter, "memory": self.memory,
-                "method": "single shooting, scipy L-BFGS-B"}  # fmt: skip
+        return {"tol": self.tol, "max_iter": self.max_iter, "restarts": self.restarts,
+                "memory": self.memory, "method": "single shooting, scipy L-BFGS-B"}  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
         self._problem = problem
@@ -91,19 +102,29 @@ class SingleShootingSolver:
             grad = np.asarray(g).T * self._width  # d/dz = d/dU * width
             return float(f) / scale, grad.ravel() / scale
 
-        out = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * z0.size,
-                       options={"gtol": self.tol, "ftol": self.tol, "maxiter": self.max_iter,
-                                "maxcor": self.memory})  # fmt: skip
-        inputs = self._inputs(out.x)
-        finite = bool(np.all(np.isfinite(inputs)))
-        if out.success and finite:
+        options = {"gtol": self.tol, "ftol": self.tol, "maxiter": self.max_iter,
+                   "maxcor": self.memory}  # fmt: skip
+        z, f_last, nit, confirmed, message = z0, np.inf, 0, False, ""
+        for _ in range(self.restarts):
+            out = minimize(fun, z, jac=True, method="L-BFGS-B",
+                           bounds=[(0.0, 1.0)] * z0.size, options=options)  # fmt: skip
+            nit += int(out.nit)
+            message = str(out.message)
+            if not np.all(np.isfinite(out.x)):
+                break
+            confirmed = bool(out.success) and f_last - out.fun <= self.tol * max(1.0, out.fun)
+            z, f_last = out.x, float(out.fun)
+            if confirmed:
+                break
+        inputs = self._inputs(z)
+        if confirmed:
             status = Status.SUCCESS
-        elif out.status == 1:  # iteration or evaluation limit
+        elif np.all(np.isfinite(inputs)):
             status = Status.ITERATION_LIMIT
         else:
-            status = Status.NUMERICAL_ERROR if not finite else Status.FAILED
-        return SolveResult(x=inputs, states=p.rollout(xi0, inputs), fun=float(out.fun) * scale,
-                           status=status, nit=int(out.nit), message=str(out.message))  # fmt: skip
+            status = Status.NUMERICAL_ERROR
+        return SolveResult(x=inputs, states=p.rollout(xi0, inputs), fun=f_last * scale,
+                           status=status, nit=nit, message=message)  # fmt: skip
 
     def _inputs(self, z: FloatArray) -> FloatArray:
         """Scaled decision -> inputs (N, 4), clipped onto the box."""

@@ -317,3 +317,39 @@ def horizon(table: pd.DataFrame, out: Path) -> Path:
     _legend(ax, fontsize=7)
     ax.set_title("Solve time against the horizon (paper, logistic beta = 1)")
     return _save(fig, out / "horizon.png")
+
+
+ERROR_FLOOR = 1e-16
+"""Errors of exactly zero are drawn here (a log axis has no zero)."""
+
+
+def work_precision(table: pd.DataFrame, out: Path) -> Path:
+    """Median solve time against the median (solid, filled) and maximum (dashed, open)
+    error over the certified set, one line per solver through its accuracy sweep; left
+    the cost gap, right the first-input error."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    panels = (("cost_gap", "cost gap to the certified minimum (relative)"),
+              ("first_input", "first-input error (fraction of the range)"))  # fmt: skip
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (solver, rows) in enumerate(table.groupby("solver", sort=True)):
+        rows = rows.sort_values("order")
+        colour = colours[i % len(colours)]
+        for ax, (key, _) in zip(axes, panels, strict=True):
+            t = rows.time_median_ms
+            ax.plot(np.maximum(rows[f"{key}_median"], ERROR_FLOOR), t, "o-", color=colour,
+                    label=f"{solver} ({rows.accuracy_option.iloc[0]})")  # fmt: skip
+            ax.plot(np.maximum(rows[f"{key}_max"], ERROR_FLOOR), t, "x--", color=colour,
+                    mfc="none", alpha=0.7)  # fmt: skip
+    for ax, (_, title) in zip(axes, panels, strict=True):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(title)
+        ax.grid(True, which="major", alpha=0.3)
+    axes[0].set_ylabel("median solve time, cold start (ms)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3,
+                   fontsize=7)  # fmt: skip
+    fig.suptitle("Work-precision over the certified set: median (o, solid) and maximum "
+                 "(x, dashed) error per accuracy setting", fontsize=10)  # fmt: skip
+    return _save(fig, out / "precision.png")

@@ -19,7 +19,7 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.store import StoreError, load_environment, load_results, load_trace
-from reports import figures
+from reports import figures, solver_checks
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 T_FINAL_S = 20.0
@@ -265,10 +265,13 @@ SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
 STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
 
 
-def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS
+def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
+                       accuracy: dict[str, tuple[str, str]] | None = None
                        ) -> dict[str, Any] | None:  # fmt: skip
     """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
-    median step time, against its target: met or missed, never hidden."""
+    median step time, against its target: met or missed, never hidden. With ``accuracy``
+    (conformance results: label -> (setting, error reached)) two columns say at which
+    tolerance each solver ran and which error it reached on the certified set."""
     plain = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
               & (t.status != "error")]  # fmt: skip
     rows = []
@@ -278,15 +281,20 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS
             continue
         median = float(g.solve_median_ms.median())
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
-        rows.append([str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict])
+        row = [str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict]
+        if accuracy is not None:
+            row += list(accuracy.get(str(label), ("-", "-")))
+        rows.append(row)
     if not rows:
         return None
     scenarios = ", ".join(sorted(set(plain.scenario)))
+    header = ["solver", "runs", "median (ms)", "target (ms)", "verdict"]
+    if accuracy is not None:
+        header += ["ran at", "error reached (median / max cost gap, certified set)"]
     return {"title": "Speed against the targets: median over runs of the per-step median "
                      f"solve time (ms), scenario {scenarios}, fixed and logistic weights, "
                      f"N = 10, warm-started ({conditions})",
-            "header": ["solver", "runs", "median (ms)", "target (ms)", "verdict"],
-            "rows": rows}  # fmt: skip
+            "header": header, "rows": rows}  # fmt: skip
 
 
 def _pick(t: pd.DataFrame, solver: str, scenario: str, beta: float = 1.0) -> pd.Series | None:
@@ -480,6 +488,11 @@ def _figures(t: pd.DataFrame, root: Path, traces: Callable[[str], pd.DataFrame |
         made.append(("Scenarios beyond the paper: trajectories (logistic beta = 1)",
                      figures.scenario_gallery(beyond, traces, out_dir)))  # fmt: skip
     made.append(("Solve time per step", figures.solve_times(t, traces, out_dir)))
+    precision = root / solver_checks.PRECISION
+    if precision.is_file():
+        made.append(("Work-precision over the certified set (median solve time against the "
+                     "median and maximum error per accuracy setting)",
+                     figures.work_precision(pd.read_csv(precision), out_dir)))  # fmt: skip
     horizon = root / "horizon.csv"
     if horizon.is_file():
         made.append(("Solve time against the horizon N",
@@ -564,9 +577,11 @@ def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
     else from the study's own runs."""
     speed_root = root / "speed"
+    accuracy = solver_checks.accuracy_reached(root)
     if (speed_root / "results.csv").is_file():
-        return speed_target_table(_prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS)
-    return speed_target_table(t)
+        return speed_target_table(_prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
+                                  accuracy)  # fmt: skip
+    return speed_target_table(t, accuracy=accuracy)
 
 
 def render_report(root: Path) -> tuple[Path, Path]:
@@ -585,6 +600,9 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "ranking": rankings(t),
         "speed_targets": _speed_targets(root, t),
         "horizon": horizon_table(root),
+        "conformance": solver_checks.conformance_table(root),
+        "conformance_loops": solver_checks.conformance_loops_table(root),
+        "precision": solver_checks.precision_table(root),
         "findings": findings(t) + policy_findings(t) + peer_findings(t),
         "peer": peer_table(t),
         "policies": policy_tables(t),
