@@ -275,8 +275,8 @@ def verdict(candidate: Candidate, rows: list[dict[str, Any]], loops: list[dict[s
         worst = max(members, key=lambda r: abs(r["gap_rel"]) if math.isfinite(r["gap_rel"])
                     else math.inf)  # fmt: skip
         detail = str(worst["reason"]).removeprefix(f"{kind}: ")
-        reasons.append(f"{len(members)} of {len(rows)} instances {kind} (worst {worst['id']}: "
-                       f"{detail})")  # fmt: skip
+        reasons.append(f"{len(members)} of {len(rows)} instances: {kind} (worst "
+                       f"{worst['id']}: {detail})")  # fmt: skip
     for loop in loops:
         if not loop["passed"]:
             reasons.append(f"closed loop {loop['scenario']}: {loop['reason']}")

@@ -56,7 +56,8 @@ def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
     solver's constructor fields; a plugin ``"pkg.mod:Class[tol=1e-6]"`` likewise."""
     match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
     if match is None:
-        raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value])")
+        raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value], "
+                          "package.module:Class[...] or path/file.py:Class[...])")  # fmt: skip
     name, body = match.group(1), match.group(2)
     registered = check_solver_name(name)
     options: dict[str, Any] = {}

@@ -9,14 +9,11 @@ from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.registry import REGISTRY, make_solver
 
-NOT_OPTIMAL_IN_ONE_CALL = {
-    "pmp-rt": "real-time iteration: a fixed budget of Newton steps, not a converged optimum",
-    "sqp-rti": "real-time iteration: one QP per sampling instant, not a converged optimum",
-}
+NOT_OPTIMAL_IN_ONE_CALL = "real-time contract: a fixed budget per call, not a converged optimum"
 SOLVERS = [
-    pytest.param(name, marks=pytest.mark.xfail(reason=NOT_OPTIMAL_IN_ONE_CALL[name], strict=True))
-    if name in NOT_OPTIMAL_IN_ONE_CALL else name
-    for name in REGISTRY
+    pytest.param(name, marks=pytest.mark.xfail(reason=NOT_OPTIMAL_IN_ONE_CALL, strict=True))
+    if spec.contract == "real-time" else name
+    for name, spec in REGISTRY.items()
 ]  # fmt: skip
 ALL = list(REGISTRY)
 
