@@ -23,6 +23,8 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper --out $(OUT)/pareto/paper
 	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper-ff --out $(OUT)/pareto/paper-ff
 	$(BIN)/python -m benchmarks suite --config benchmarks/configs/speed.toml --workers 1 --out $(OUT)/speed
+	$(BIN)/python -m benchmarks conformance --solver registered --out $(OUT) --no-fail
+	$(BIN)/python -m benchmarks precision --solvers registered --out $(OUT)
 	$(BIN)/python -m benchmarks report $(OUT)
 
 test: $(STAMP)
