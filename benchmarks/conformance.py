@@ -254,12 +254,18 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
 
 
 def accuracy_text(candidate: Candidate, settings: dict[str, Any]) -> str:
-    """``tol=1e-08`` (the declared accuracy knob at the value it ran with), or ""."""
-    option = check_solver_name(candidate.name).accuracy_option
-    if option is None:
+    """``tol=1e-08``: the declared accuracy knob (and the keywords its sweep sets with it,
+    e.g. the PMP's step tolerance) at the values the solver ran with; "" without a knob."""
+    spec = check_solver_name(candidate.name)
+    if spec.accuracy_option is None:
         return ""
-    value = candidate.options.get(option, settings.get(option))
-    return f"{option}={value:g}" if isinstance(value, (int, float)) else f"{option}={value}"
+    keys = [spec.accuracy_option]
+    keys += sorted({k for p in spec.accuracy_points() for k in p} - {spec.accuracy_option})
+    parts = []
+    for key in keys:
+        value = candidate.options.get(key, settings.get(key))
+        parts.append(f"{key}={value:g}" if isinstance(value, (int, float)) else f"{key}={value}")
+    return ",".join(parts)
 
 
 def verdict(candidate: Candidate, rows: list[dict[str, Any]], loops: list[dict[str, Any]],

@@ -238,8 +238,13 @@ def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
     timed). Plugin authors may call it to wrap a registered solver."""
     spec = check_solver_name(name)
     check_options(spec, options)
-    solver: Solver = solver_class(spec)(**{**spec.options, **options})
     if spec.plugin:
+        try:
+            solver: Solver = solver_class(spec)(**options)
+        except (TypeError, ValueError) as exc:  # the plugin's own check of its options
+            raise ConfigError(f"solver: {name!r} rejects its options {options!r}: {exc}") from None
         plugins.check_instance(solver, name)
+    else:
+        solver = solver_class(spec)(**{**spec.options, **options})
     solver.setup(problem)
     return solver
