@@ -19,6 +19,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cases import WEIGHT_KINDS, CaseConfig, run_case
+from benchmarks.check_commands import CHECK_COMMANDS, add_check_parsers
 from benchmarks.io import write_csv, write_json
 from benchmarks.store import StoreError
 from formulations.errors import ConfigError
@@ -28,7 +29,6 @@ from formulations.weights import FixedWeight
 from solvers.registry import REGISTRY, check_solver_name, make_solver
 
 EXIT_USAGE = 2
-EXIT_NONCONFORMING = 1
 
 
 def _spec_help() -> str:
@@ -130,52 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="comma-separated specs (default: the study's own list)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
-    conf = sub.add_parser("conformance", help="judge solvers on the certified set and two "
-                          "closed loops; exit 1 if one does not conform")  # fmt: skip
-    conf.add_argument("--solver", required=True,
-                      help=f"{_spec_help()}; several comma-separated, or 'registered' for "
-                      "every available registered solver")  # fmt: skip
-    conf.add_argument(
-        "--set",
-        type=Path,
-        default=None,
-        help="a certified set (default: benchmarks/data/certified.json)",
-    )
-    conf.add_argument(
-        "--per-class",
-        type=_positive_int,
-        default=None,
-        help="judge only this many instances of each class (default: all)",
-    )
-    conf.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="store the results in DIR/conformance*.csv for the report",
-    )
-    conf.add_argument(
-        "--no-fail",
-        action="store_true",
-        help="exit 0 whatever the verdicts (the report shows them)",
-    )
-
-    prec = sub.add_parser("precision", help="work-precision: each solver's accuracy knob "
-                          "swept over the certified set -> DIR/precision.csv")  # fmt: skip
-    prec.add_argument("--solvers", required=True,
-                      help="comma-separated specs, or 'registered' for every available "
-                      "registered solver that declares an accuracy knob")  # fmt: skip
-    prec.add_argument("--set", type=Path, default=None, help="a certified set (default: shipped)")
-    prec.add_argument("--per-class", type=_positive_int, default=None,
-                      help="only this many instances of each class (default: all)")  # fmt: skip
-    prec.add_argument("--out", required=True, type=Path)
-
-    certify = sub.add_parser("certify", help="regenerate the certified open-loop problem set")
-    certify.add_argument(
-        "--out",
-        required=True,
-        type=Path,
-        help="the file to write (shipped: benchmarks/data/certified.json)",
-    )
+    add_check_parsers(sub, _spec_help(), _positive_int)
 
     perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -208,138 +163,6 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
         fails = int(rows.failures.sum())
         print(f"{solver}: {times}; log-log slope {rows.loglog_slope.iloc[0]:.2f}; "
               f"{fails} failed solves", file=sys.stderr)  # fmt: skip
-    return 0
-
-
-def _conformance_candidates(text: str) -> list[Any]:
-    from benchmarks.conformance import Candidate
-    from benchmarks.suite_config import parse_solver, split_specs
-
-    out = []
-    for item in split_specs(text):
-        if item == "registered":  # every available registered solver, in registry order
-            out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
-        else:
-            out.append(Candidate(*parse_solver(item)))
-    if not out:
-        raise ConfigError("solver: give at least one solver")
-    return out
-
-
-def _cmd_conformance(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from benchmarks import conformance_tables as tables
-    from benchmarks.certified_set import DATA, load_set
-    from benchmarks.conformance import check
-
-    candidates = _conformance_candidates(args.solver)  # validates every spec first
-    path = args.set or DATA
-    cset = load_set(path)
-    unexpected = []
-    for candidate in candidates:
-        n = (
-            len(cset.instances)
-            if args.per_class is None
-            else f"up to {args.per_class} per class of"
-        )
-        print(
-            f"\nconformance of {candidate.label}: {n} instances of {path} (sha256 "
-            f"{cset.sha256[:12]}...), {len(cset.closed_loops)} closed loops",
-            file=sys.stderr,
-        )
-        rows, loops, verdict = check(candidate, cset, args.per_class)
-        frame, loop_frame = pd.DataFrame(rows), pd.DataFrame(loops)
-        print(f"tolerances: {verdict.tolerance_text}", file=sys.stderr)
-        print(tables.text_table(tables.class_table(frame), tables.CLASS_COLUMNS), file=sys.stderr)
-        if loops:
-            print(tables.text_table(tables.loop_table(loop_frame), tables.LOOP_COLUMNS),
-                  file=sys.stderr)  # fmt: skip
-        print(verdict.line(), file=sys.stderr)
-        if not verdict.conforms and not verdict.declared:
-            unexpected.append(candidate.label)
-        if args.out is not None:
-            summary = pd.DataFrame([tables.verdict_row(verdict, frame, cset.sha256)])
-            tables.store(args.out, frame, loop_frame, summary)
-    if len(candidates) > 1:
-        print(f"\n{len(candidates) - len(unexpected)} of {len(candidates)} solvers conform or "
-              "are declared not to" + (f"; not conforming: {', '.join(unexpected)}"
-                                       if unexpected else ""), file=sys.stderr)  # fmt: skip
-    return EXIT_NONCONFORMING if unexpected and not args.no_fail else 0
-
-
-def _cmd_precision(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from benchmarks import precision
-    from benchmarks.certified_set import DATA, load_set
-    from benchmarks.conformance import select
-    from reports.figures import work_precision
-
-    candidates = _conformance_candidates(args.solvers)
-    cset = load_set(args.set or DATA)
-    instances = select(cset.instances, args.per_class)
-    frames = []
-    for c in candidates:
-        spec = check_solver_name(c.name)
-        if spec.accuracy_option is None:
-            print(f"{c.label}: skipped, it declares no accuracy knob ({spec.contract})",
-                  file=sys.stderr)  # fmt: skip
-            continue
-        tic = time.perf_counter()
-        rows = precision.sweep(c.name, c.options, cset, instances)
-        frames.append(rows)
-        summary = precision.summarise(rows)
-        print(
-            f"{c.label}: {len(summary)} settings of {spec.accuracy_option} x "
-            f"{len(instances)} instances ({time.perf_counter() - tic:.0f} s)",
-            file=sys.stderr,
-        )
-        for r in summary.itertuples():
-            print(f"  {r.point}: median {r.time_median_ms:.2f} ms, cost gap median "
-                  f"{r.cost_gap_median:.1e} max {r.cost_gap_max:.1e}, first input median "
-                  f"{r.first_input_median:.1e} max {r.first_input_max:.1e}, "
-                  f"{r.not_success} not success", file=sys.stderr)  # fmt: skip
-    if not frames:
-        raise ConfigError("solvers: none of them declares an accuracy knob")
-    rows = pd.concat(frames, ignore_index=True)
-    write_csv(args.out / precision.PRECISION_INSTANCES_CSV, rows)
-    table = precision.summarise(rows)
-    write_csv(args.out / precision.PRECISION_CSV, table)
-    figure = work_precision(table, args.out)
-    print(f"wrote {args.out / precision.PRECISION_CSV} and {figure}", file=sys.stderr)
-    return 0
-
-
-def _cmd_certify(args: argparse.Namespace) -> int:
-    from benchmarks.certified_set import (
-        Plan,
-        build_document,
-        certify_instances,
-        reference_closed_loops,
-        write_set,
-    )  # fmt: skip
-
-    plan = Plan()
-    total = len(plan.scenarios) * len(plan.weightings) * len(plan.steps)
-    print(f"certify: {total} instances, {plan.random_starts + 2} starts each, then "
-          f"{len(plan.closed_loops)} reference closed loops", file=sys.stderr)  # fmt: skip
-    tic = time.perf_counter()
-    done = [0]
-
-    def progress(line: str) -> None:
-        done[0] += 1
-        print(f"  [{done[0]}/{total}] {line}", file=sys.stderr)
-
-    instances = certify_instances(plan, progress)
-    loops = reference_closed_loops(plan)
-    command = f"python -m benchmarks certify --out {args.out}"
-    doc = build_document(plan, instances, loops, command, time.perf_counter() - tic)
-    write_set(args.out, doc)
-    several = sum(len(i.minima) > 1 for i in instances)
-    print(f"wrote {args.out}: {len(instances)} instances ({several} with several local minima), "
-          f"sha256 {doc['sha256'][:16]}..., {time.perf_counter() - tic:.0f} s",
-          file=sys.stderr)  # fmt: skip
     return 0
 
 
@@ -564,8 +387,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
-            "horizon": _cmd_horizon, "certify": _cmd_certify,
-            "conformance": _cmd_conformance, "precision": _cmd_precision}  # fmt: skip
+            "horizon": _cmd_horizon, **CHECK_COMMANDS}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

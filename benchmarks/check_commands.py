@@ -1,0 +1,184 @@
+"""The solver-check commands of the command line: ``conformance``, ``precision``, ``certify``.
+
+They share the solver specs of the other commands (registered names, plugins, options)
+and add ``registered``: every available registered solver, in registry order.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from benchmarks.conformance import Candidate
+from benchmarks.io import write_csv
+from benchmarks.suite_config import parse_solver, split_specs
+from formulations.errors import ConfigError
+from solvers.registry import REGISTRY, check_solver_name
+
+EXIT_NONCONFORMING = 1
+
+
+def add_check_parsers(sub: Any, spec_help: str, count: Callable[[str], int]) -> None:
+    """Add the three commands to the subparsers ``sub`` (``count`` parses an integer >= 1)."""
+    conf = sub.add_parser("conformance", help="judge solvers on the certified set and two "
+                          "closed loops; exit 1 if one does not conform")  # fmt: skip
+    conf.add_argument("--solver", required=True,
+                      help=f"{spec_help}; several comma-separated, or 'registered' for "
+                      "every available registered solver")  # fmt: skip
+    conf.add_argument("--set", type=Path, default=None,
+                      help="a certified set (default: benchmarks/data/certified.json)")  # fmt: skip
+    conf.add_argument("--per-class", type=count, default=None,
+                      help="judge only this many instances per class (default: all)")  # fmt: skip
+    conf.add_argument("--out", type=Path, default=None,
+                      help="store the results in DIR/conformance*.csv for the report")  # fmt: skip
+    conf.add_argument("--no-fail", action="store_true",
+                      help="exit 0 whatever the verdicts (the report shows them)")  # fmt: skip
+
+    prec = sub.add_parser("precision", help="work-precision: each solver's accuracy knob "
+                          "swept over the certified set -> DIR/precision.csv")  # fmt: skip
+    prec.add_argument("--solvers", required=True,
+                      help="comma-separated specs, or 'registered' for every available "
+                      "registered solver that declares an accuracy knob")  # fmt: skip
+    prec.add_argument("--set", type=Path, default=None, help="a certified set (default: shipped)")
+    prec.add_argument("--per-class", type=count, default=None,
+                      help="only this many instances of each class (default: all)")  # fmt: skip
+    prec.add_argument("--out", required=True, type=Path)
+
+    certify = sub.add_parser("certify", help="regenerate the certified open-loop problem set")
+    certify.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="the file to write (shipped: benchmarks/data/certified.json)",
+    )
+
+
+def candidates(text: str) -> list[Candidate]:
+    """The solvers named by a comma-separated list of specs (``registered`` expands)."""
+    out = []
+    for item in split_specs(text):
+        if item == "registered":
+            out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
+        else:
+            out.append(Candidate(*parse_solver(item)))
+    if not out:
+        raise ConfigError("solver: give at least one solver")
+    return out
+
+
+def _cmd_conformance(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmarks import conformance_tables as tables
+    from benchmarks.certified_set import DATA, load_set
+    from benchmarks.conformance import check
+
+    chosen = candidates(args.solver)  # validates every spec first
+    path = args.set or DATA
+    cset = load_set(path)
+    unexpected = []
+    for candidate in chosen:
+        n = len(cset.instances) if args.per_class is None else f"{args.per_class} per class of"
+        print(f"\nconformance of {candidate.label}: {n} instances of {path} (sha256 "
+              f"{cset.sha256[:12]}...), {len(cset.closed_loops)} closed loops",
+              file=sys.stderr)  # fmt: skip
+        rows, loops, verdict = check(candidate, cset, args.per_class)
+        frame, loop_frame = pd.DataFrame(rows), pd.DataFrame(loops)
+        print(f"tolerances: {verdict.tolerance_text}", file=sys.stderr)
+        print(tables.text_table(tables.class_table(frame), tables.CLASS_COLUMNS), file=sys.stderr)
+        if loops:
+            print(tables.text_table(tables.loop_table(loop_frame), tables.LOOP_COLUMNS),
+                  file=sys.stderr)  # fmt: skip
+        print(verdict.line(), file=sys.stderr)
+        if not verdict.conforms and not verdict.declared:
+            unexpected.append(candidate.label)
+        if args.out is not None:
+            summary = pd.DataFrame([tables.verdict_row(verdict, frame, cset.sha256)])
+            tables.store(args.out, frame, loop_frame, summary)
+    if len(chosen) > 1:
+        tail = f"; not conforming: {', '.join(unexpected)}" if unexpected else ""
+        print(f"\n{len(chosen) - len(unexpected)} of {len(chosen)} solvers conform or are "
+              f"declared not to{tail}", file=sys.stderr)  # fmt: skip
+    return EXIT_NONCONFORMING if unexpected and not args.no_fail else 0
+
+
+def _cmd_precision(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmarks import precision
+    from benchmarks.certified_set import DATA, load_set
+    from benchmarks.conformance import select
+    from reports.figures import work_precision
+
+    chosen = candidates(args.solvers)
+    cset = load_set(args.set or DATA)
+    instances = select(cset.instances, args.per_class)
+    frames = []
+    for c in chosen:
+        spec = check_solver_name(c.name)
+        if spec.accuracy_option is None:
+            print(f"{c.label}: skipped, it declares no accuracy knob ({spec.contract})",
+                  file=sys.stderr)  # fmt: skip
+            continue
+        tic = time.perf_counter()
+        rows = precision.sweep(c.name, c.options, cset, instances)
+        frames.append(rows)
+        summary = precision.summarise(rows)
+        print(f"{c.label}: {len(summary)} settings of {spec.accuracy_option} x "
+              f"{len(instances)} instances ({time.perf_counter() - tic:.0f} s)",
+              file=sys.stderr)  # fmt: skip
+        for r in summary.itertuples():
+            print(f"  {r.point}: median {r.time_median_ms:.2f} ms, cost gap median "
+                  f"{r.cost_gap_median:.1e} max {r.cost_gap_max:.1e}, first input median "
+                  f"{r.first_input_median:.1e} max {r.first_input_max:.1e}, "
+                  f"{r.not_success} not success", file=sys.stderr)  # fmt: skip
+    if not frames:
+        raise ConfigError("solvers: none of them declares an accuracy knob")
+    rows = pd.concat(frames, ignore_index=True)
+    write_csv(args.out / precision.PRECISION_INSTANCES_CSV, rows)
+    table = precision.summarise(rows)
+    write_csv(args.out / precision.PRECISION_CSV, table)
+    figure = work_precision(table, args.out)
+    print(f"wrote {args.out / precision.PRECISION_CSV} and {figure}", file=sys.stderr)
+    return 0
+
+
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from benchmarks.certified_set import (
+        Plan,
+        build_document,
+        certify_instances,
+        reference_closed_loops,
+        write_set,
+    )  # fmt: skip
+
+    plan = Plan()
+    total = len(plan.scenarios) * len(plan.weightings) * len(plan.steps)
+    print(f"certify: {total} instances, {plan.random_starts + 2} starts each, then "
+          f"{len(plan.closed_loops)} reference closed loops", file=sys.stderr)  # fmt: skip
+    tic = time.perf_counter()
+    done = [0]
+
+    def progress(line: str) -> None:
+        done[0] += 1
+        print(f"  [{done[0]}/{total}] {line}", file=sys.stderr)
+
+    instances = certify_instances(plan, progress)
+    loops = reference_closed_loops(plan)
+    command = f"python -m benchmarks certify --out {args.out}"
+    doc = build_document(plan, instances, loops, command, time.perf_counter() - tic)
+    write_set(args.out, doc)
+    several = sum(len(i.minima) > 1 for i in instances)
+    print(f"wrote {args.out}: {len(instances)} instances ({several} with several local minima), "
+          f"sha256 {doc['sha256'][:16]}..., {time.perf_counter() - tic:.0f} s",
+          file=sys.stderr)  # fmt: skip
+    return 0
+
+
+CHECK_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "conformance": _cmd_conformance, "precision": _cmd_precision, "certify": _cmd_certify,
+}  # fmt: skip
