@@ -107,6 +107,7 @@ class Instance:
 
     @property
     def best(self) -> Minimum:
+        """The global minimum (the cheapest found)."""
         return self.minima[0]
 
 
