@@ -225,13 +225,14 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
         summary, _, _ = run_case(case)
         rms, ref_rms = summary["path_rms_m"], float(ref["path_rms_m"])
         wrong = []
-        if summary["status"] == "diverged" or summary["convergence_time_s"] is None:
-            wrong.append(f"did not converge to the path ({summary['status']})")
         rel = (rms - ref_rms) / ref_rms if rms is not None else math.nan
-        if not abs(rel) <= tol.path_rms_rel:
-            wrong.append(f"path RMS {rms * 1e3 if rms is not None else math.nan:.2f} mm against "
-                         f"{ref_rms * 1e3:.2f} mm ({rel:+.1%}, allowed "
-                         f"{tol.path_rms_rel:.0%})")  # fmt: skip
+        if summary["status"] == "diverged":
+            wrong.append(f"diverged: {summary['message']}")
+        elif summary["convergence_time_s"] is None or rms is None:
+            wrong.append("never converged to the path (within 5 cm for good)")
+        elif not abs(rel) <= tol.path_rms_rel:
+            wrong.append(f"path RMS {rms * 1e3:.2f} mm against {ref_rms * 1e3:.2f} mm "
+                         f"({rel:+.1%}, allowed {tol.path_rms_rel:.0%})")  # fmt: skip
         surge = abs(summary["speed_mean"] - float(ref["speed_mean"]))
         if not surge <= tol.surge_abs:
             wrong.append(
