@@ -1,4 +1,9 @@
-"""Registry of solvers by stable name; availability is checked without importing backends."""
+"""Registry of solvers by stable name; availability is checked without importing backends.
+
+Wherever a registered name is accepted, so is a plugin (``package.module:ClassName`` or
+``path/to/file.py:ClassName``, see :mod:`solvers.plugins`): :func:`check_solver_name` and
+:func:`make_solver` take both.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,11 @@ from typing import Any
 
 from formulations.errors import ConfigError
 from formulations.problem import Problem
+from solvers import plugins
 from solvers.base import Solver
+
+CONTRACTS = ("converged", "barrier", "real-time")
+"""What one cold ``solve`` promises (the tolerance classes of :mod:`benchmarks.contracts`)."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,18 @@ class SolverSpec:
         The solver's controller step can be exported as a standalone C library
         (``python -m benchmarks export``): its class implements
         :class:`solvers.exportable.ExportableSolver`.
+
+    ``contract`` is what one cold solve promises, judged by ``conformance``: ``converged``
+    (the constrained optimum to a tight tolerance), ``barrier`` (the optimum of a
+    log-barrier problem: a bias of about ``gamma`` per active bound, ``gamma`` read from
+    ``settings()["gamma"]``) or ``real-time`` (a fixed budget per sampling instant: judged
+    on feasibility and in closed loop, not on the open-loop optimum).
+    ``accuracy_option`` is the constructor keyword of the solver's accuracy knob and
+    ``accuracy_sweep`` its values for ``precision``, loosest first (a dict entry sets
+    several keywords at once, e.g. the barrier weight with a step tolerance to match).
+    ``nonconformance`` declares, with the measured reason, that the solver is known not
+    to conform ("": it conforms). ``plugin_source`` is set for plugins only (a digest of
+    their file, part of a run's identity).
     """
 
     name: str
@@ -50,6 +71,11 @@ class SolverSpec:
     qp_backends: str | None = None
     speed_target_ms: float | None = None
     exportable: bool = False
+    contract: str = "converged"
+    accuracy_option: str | None = None
+    accuracy_sweep: tuple[float | dict[str, float], ...] = ()
+    nonconformance: str = ""
+    plugin_source: str = ""
 
     def available(self) -> bool:
         """True when every required package can be found (nothing is imported)."""
@@ -62,10 +88,29 @@ class SolverSpec:
         module, function = self.qp_backends.split(":")
         checked: str = getattr(importlib.import_module(module), function)(backend)
         return checked
+    @property
+    def plugin(self) -> bool:
+        """True for a solver named by where it lives (``module:Class``, ``file.py:Class``)."""
+        return plugins.is_plugin(self.name)
+
+    def accuracy_points(self) -> list[dict[str, float]]:
+        """``accuracy_sweep`` as constructor options, one dict per point."""
+        if self.accuracy_option is None:
+            return []
+        return [dict(v) if isinstance(v, dict) else {self.accuracy_option: float(v)}
+                for v in self.accuracy_sweep]  # fmt: skip
 
 
 REGISTRY: dict[str, SolverSpec] = {}
 SQP_BACKENDS = "solvers.qp_backends:check_backend_name"
+
+BARRIER_SWEEP: tuple[float | dict[str, float], ...] = tuple(
+    {"gamma": g, "step_tol": s} for g, s in ((1e-1, 1e-6), (1e-2, 1e-7), (1e-3, 1e-8),
+                                             (1e-4, 1e-9), (1e-5, 1e-10))
+)  # fmt: skip
+"""The barrier weight sets the error floor (about gamma per active bound); the Newton step
+tolerance follows it down so that convergence never hides the bias."""
+KKT_SWEEP: tuple[float | dict[str, float], ...] = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 
 
 def register(spec: SolverSpec) -> None:
@@ -82,6 +127,8 @@ register(
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
         peer=True,
         speed_target_ms=4.0,
+        accuracy_option="tol",
+        accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     )
 )
 register(
@@ -93,6 +140,9 @@ register(
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
         speed_target_ms=0.5,
         exportable=True,
+        contract="barrier",
+        accuracy_option="gamma",
+        accuracy_sweep=BARRIER_SWEEP,
     )
 )
 register(
@@ -107,6 +157,7 @@ register(
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
         speed_target_ms=0.2,
         exportable=True,
+        contract="real-time",
     )
 )
 register(
@@ -116,6 +167,9 @@ register(
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+        contract="barrier",  # a cold solve is the PMP's Newton solve
+        accuracy_option="gamma",
+        accuracy_sweep=BARRIER_SWEEP,
     )
 )
 register(
@@ -128,6 +182,11 @@ register(
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
         speed_target_ms=1.5,
+        accuracy_option="kkt_tol",
+        accuracy_sweep=KKT_SWEEP,
+        nonconformance="4 of the 80 certified cold solves (circle-centre, far from the path, "
+        "11-30 bounds active) stop at the 100-iteration limit off every certified minimum "
+        "(cost 3e-3 to 9e-3 above, a first input on the opposite bound); the status says so",
     )
 )
 register(
@@ -139,6 +198,11 @@ register(
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         qp_backends=SQP_BACKENDS,
+        accuracy_option="kkt_tol",
+        accuracy_sweep=KKT_SWEEP,
+        nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
+        "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
+        "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
     )
 )
 register(SolverSpec(
@@ -146,29 +210,62 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
-    qp_backends=SQP_BACKENDS, speed_target_ms=0.5,
+    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time",
 ))  # fmt: skip
 
 
 register(SolverSpec(
     "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
-    peer=True, speed_target_ms=0.5,
+    peer=True, speed_target_ms=0.5, accuracy_option="tol",
+    accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", accuracy_option="tol_du",
+    accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
     peer=True,
+    accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 
 
+def plugin_spec(target: str) -> SolverSpec:
+    """A spec for the plugin class named by ``target`` (imported and checked; its class
+    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep`` as declared)."""
+    cls = plugins.load_plugin(target)
+    where, name = plugins.split_target(target)
+    doc = (cls.__doc__ or "").strip().splitlines()
+    contract = getattr(cls, "contract", "converged")
+    if contract not in CONTRACTS:
+        raise ConfigError(f"solver: {target!r}: contract must be one of "
+                          f"{', '.join(CONTRACTS)}, got {contract!r}")  # fmt: skip
+    option = getattr(cls, "accuracy_option", None)
+    sweep = tuple(getattr(cls, "accuracy_sweep", ()))
+    if option is not None and not isinstance(option, str):
+        raise ConfigError(f"solver: {target!r}: accuracy_option must be a keyword name")
+    return SolverSpec(target, where, name, (), doc[0] if doc else "plugin", contract=contract,
+                      accuracy_option=option, accuracy_sweep=sweep,
+                      plugin_source=plugins.source_digest(cls))  # fmt: skip
+
+
+def solver_class(spec: SolverSpec) -> type:
+    """The class a spec names (registered or plugin), imported."""
+    if spec.plugin:
+        return plugins.load_plugin(spec.name)
+    cls: type = getattr(importlib.import_module(spec.module), spec.cls)
+    return cls
+
+
 def check_solver_name(name: str) -> SolverSpec:
-    """The spec of ``name``, or a ConfigError with a did-you-mean hint."""
+    """The spec of ``name`` (registered, or a plugin ``module:Class``/``file.py:Class``),
+    or a ConfigError with a did-you-mean hint."""
+    if plugins.is_plugin(name):
+        return plugin_spec(name)
     if name not in REGISTRY:
         hint = difflib.get_close_matches(name, REGISTRY, n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
@@ -179,16 +276,36 @@ def check_solver_name(name: str) -> SolverSpec:
     return spec
 
 
+def check_options(spec: SolverSpec, options: dict[str, Any]) -> None:
+    """A ConfigError naming the first of ``options`` that the solver's constructor does
+    not take."""
+    known = plugins.constructor_options(solver_class(spec))
+    if known is None:
+        return
+    for key in options:
+        if key not in known:
+            raise ConfigError(f"solver: {spec.name!r} takes no option {key!r} "
+                              f"(known: {', '.join(sorted(known)) or 'none'})")  # fmt: skip
+
+
 def solver_instance(name: str, **options: Any) -> Any:
-    """The registered solver ``name`` with its registered and the given options, not set
-    up."""
+    """The solver ``name`` (registered, with its registered options, or a plugin) with the
+    given options, not set up."""
     spec = check_solver_name(name)
-    module = importlib.import_module(spec.module)
-    return getattr(module, spec.cls)(**{**spec.options, **options})
+    check_options(spec, options)
+    if not spec.plugin:
+        return solver_class(spec)(**{**spec.options, **options})
+    try:
+        solver = solver_class(spec)(**options)
+    except (TypeError, ValueError) as exc:  # the plugin's own check of its options
+        raise ConfigError(f"solver: {name!r} rejects its options {options!r}: {exc}") from None
+    plugins.check_instance(solver, name)
+    return solver
 
 
 def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
-    """Instantiate and set up the registered solver ``name`` (setup is not timed)."""
+    """Instantiate and set up the solver ``name`` (registered, or a plugin; setup is not
+    timed). Plugin authors may call it to wrap a registered solver."""
     solver: Solver = solver_instance(name, **options)
     solver.setup(problem)
     return solver
