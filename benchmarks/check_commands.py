@@ -22,10 +22,12 @@ from solvers.registry import REGISTRY, check_solver_name
 EXIT_NONCONFORMING = 1
 
 
-def add_check_parsers(sub: Any, spec_help: str, count: Callable[[str], int]) -> None:
-    """Add the three commands to the subparsers ``sub`` (``count`` parses an integer >= 1)."""
-    conf = sub.add_parser("conformance", help="judge solvers on the certified set and two "
-                          "closed loops; exit 1 if one does not conform")  # fmt: skip
+def add_check_parsers(command: Callable[[str, str], Any], spec_help: str,
+                      count: Callable[[str], int]) -> None:  # fmt: skip
+    """Add the three commands through ``command(name, help) -> parser`` (``count`` parses
+    an integer >= 1)."""
+    conf = command("conformance", "judge solvers on the certified set and two "
+                   "closed loops; exit 1 if one does not conform")  # fmt: skip
     conf.add_argument("--solver", required=True,
                       help=f"{spec_help}; several comma-separated, or 'registered' for "
                       "every available registered solver")  # fmt: skip
@@ -38,8 +40,8 @@ def add_check_parsers(sub: Any, spec_help: str, count: Callable[[str], int]) -> 
     conf.add_argument("--no-fail", action="store_true",
                       help="exit 0 whatever the verdicts (the report shows them)")  # fmt: skip
 
-    prec = sub.add_parser("precision", help="work-precision: each solver's accuracy knob "
-                          "swept over the certified set -> DIR/precision.csv")  # fmt: skip
+    prec = command("precision", "work-precision: each solver's accuracy knob "
+                   "swept over the certified set -> DIR/precision.csv")  # fmt: skip
     prec.add_argument("--solvers", required=True,
                       help="comma-separated specs, or 'registered' for every available "
                       "registered solver that declares an accuracy knob")  # fmt: skip
@@ -48,7 +50,7 @@ def add_check_parsers(sub: Any, spec_help: str, count: Callable[[str], int]) -> 
                       help="only this many instances of each class (default: all)")  # fmt: skip
     prec.add_argument("--out", required=True, type=Path)
 
-    certify = sub.add_parser("certify", help="regenerate the certified open-loop problem set")
+    certify = command("certify", "regenerate the certified open-loop problem set")
     certify.add_argument(
         "--out",
         required=True,

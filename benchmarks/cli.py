@@ -137,6 +137,28 @@ examples:
   # accept the current figures as the new baseline
   python -m benchmarks perf-check --update-baseline --reason "sqp: faster QP updates"
 """,
+    "conformance": """
+examples:
+  # judge one solver on the certified set and the two closed loops (exit 1 if it does not
+  # conform)
+  python -m benchmarks conformance --solver fatrop
+  # an outside solver given by its file, a subset of the set
+  python -m benchmarks conformance --solver examples/single_shooting.py:SingleShooting \
+      --per-class 2
+  # every registered solver, results stored for the report, never failing
+  python -m benchmarks conformance --solver registered --out reports/out --no-fail
+""",
+    "precision": """
+examples:
+  # work-precision: each solver's declared accuracy knob swept over the certified set
+  python -m benchmarks precision --solvers ipopt,pmp,fatrop --out out/precision
+  python -m benchmarks precision --solvers registered --per-class 1 --out out/precision
+""",
+    "certify": """
+examples:
+  # regenerate the certified open-loop problem set (a minute or two; reproducible)
+  python -m benchmarks certify --out benchmarks/data/certified.json
+""",
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
 
@@ -239,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "case, write DIR/export_timing.json")  # fmt: skip
     export.add_argument("--out", required=True, type=Path, help="folder for the C sources")
 
-    add_check_parsers(sub, _spec_help(), _positive_int)
+    add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
