@@ -88,6 +88,7 @@ class SolverSpec:
         module, function = self.qp_backends.split(":")
         checked: str = getattr(importlib.import_module(module), function)(backend)
         return checked
+
     @property
     def plugin(self) -> bool:
         """True for a solver named by where it lives (``module:Class``, ``file.py:Class``)."""
@@ -225,6 +226,11 @@ register(SolverSpec(
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
     peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
+    nonconformance="from cold starts far from the optimum sqpmethod (exact, indefinite "
+    "Hessian, no convexification) leaves the certified minimum: measured on 20 certified "
+    "instances (one per class), paper-ff and current at alpha 0.99 end 'failed' with inputs "
+    "4e3 ranges outside their bounds, alpha 0.5 5 % above the certified cost, and "
+    "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures)",
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
