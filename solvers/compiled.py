@@ -4,9 +4,19 @@ The interpreted CasADi virtual machine evaluates a large SX graph (e.g. the PMP 
 system, ~60k instructions at N = 10) about 4x slower than the same graph compiled with
 ``gcc -O1``. ``-O2`` and ``-O3`` were measured no faster on this graph and take 6x longer to
 compile. Compiled libraries are cached in ``.cache/compiled/`` at the repository root (or
-``$MOMPC_CACHE``), written atomically so that parallel workers can share them. Without a C
-compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted functions are used and the
-solver records that in its settings.
+``$MOMPC_CACHE``). Without a C compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted
+functions are used and the solver records that in its settings.
+
+The cache is safe to share between processes and to interrupt:
+
+- gcc writes into a private temporary folder; the library is then copied into the cache
+  under a temporary name that carries this process's id and renamed into place (atomic);
+- a temporary file whose process is gone (killed mid-copy) is removed by the next
+  compile; an interrupted compile removes its own;
+- an entry that is empty, not a shared library, or that fails to load is removed and
+  built again;
+- a compile expected to take more than :data:`ANNOUNCE_S` says on stderr what it
+  compiles and about how long it takes.
 """
 
 from __future__ import annotations
@@ -15,7 +25,9 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -26,6 +38,108 @@ CACHE = Path(
 FLAGS = ("-O1", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
+SECONDS_PER_MB = 15.0
+"""gcc -O1 time per MB of generated C, s. Measured on this repository's functions on a
+shared 2-core machine: 8-36 s/MB (pmp_riccati_N80 1.7 MB in 18 s, sqp_exact_N80 3.0 MB
+in 106 s, qp_condensed_N10 3.4 MB in 29 s); the C size predicts it better than the
+instruction count (sqp_exact: 18k instructions, the largest source). A guide for the
+announcement, not a promise."""
+ANNOUNCE_S = 10.0
+"""Compiles expected to take longer than this (s) are announced on stderr."""
+STALE_TEMP_AGE_S = 60.0
+"""A temporary cache file lives for one copy (milliseconds): one older than this whose
+process is gone is debris (the age also protects a process of another PID namespace)."""
+LEGACY_TEMP_AGE_S = 6 * 3600.0
+"""``tmp*.so.tmp`` files of an older naming (no process id) older than this are debris."""
+ELF_MAGIC = b"\x7fELF"
+
+
+def estimate_s(source_bytes: int) -> float:
+    """About how long gcc -O1 takes on ``source_bytes`` of generated C, s."""
+    return source_bytes / 1e6 * SECONDS_PER_MB
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_temporaries(cache: Path) -> list[Path]:
+    """Remove temporary files left in ``cache`` by processes that no longer run (and old
+    ones of the previous naming); returns what was removed."""
+    removed = []
+    now = time.time()
+    candidates = [(p, STALE_TEMP_AGE_S) for p in cache.glob(".*.tmp")]
+    candidates += [(p, LEGACY_TEMP_AGE_S) for p in cache.glob("tmp*.so.tmp")]
+    for path, age in candidates:
+        pid_text = path.name.rsplit(".", 2)[-2] if path.name.startswith(".") else ""
+        if pid_text.isdigit() and _alive(int(pid_text)):
+            continue
+        try:
+            old = now - path.stat().st_mtime > age
+        except OSError:
+            continue
+        if old:
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
+
+
+def _looks_valid(library: Path) -> bool:
+    """A non-empty file that starts like a shared library."""
+    try:
+        with library.open("rb") as fh:
+            return fh.read(4) == ELF_MAGIC
+    except OSError:
+        return False
+
+
+def _load(library: Path, functions: list[ca.Function]) -> list[ca.Function] | None:
+    """The functions from ``library``, or None if it is not a loadable library holding them."""
+    if not _looks_valid(library):
+        return None
+    try:
+        return [ca.external(f.name(), str(library)) for f in functions]
+    except RuntimeError:
+        return None
+
+
+def _publish(built: Path, library: Path) -> None:
+    """Copy ``built`` into the cache as ``library``: a temporary name with this process's
+    id, then an atomic rename (readers see the old entry or the whole new one)."""
+    library.parent.mkdir(parents=True, exist_ok=True)
+    partial = library.with_name(f".{library.name}.{os.getpid()}.tmp")
+    try:
+        shutil.copyfile(built, partial)
+        os.replace(partial, library)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+
+
+def _gcc(compiler: str, source: Path, tag: str) -> Path:
+    """Compile ``source`` next to it; announce it first if it will take a while."""
+    size = source.stat().st_size
+    expected = estimate_s(size)
+    if expected > ANNOUNCE_S:
+        print(
+            f"compiling {tag} ({size / 1e6:.1f} MB of C) with gcc {FLAGS[0]}: about "
+            f"{expected:.0f} s, once (cached in {CACHE})",
+            file=sys.stderr,
+            flush=True,
+        )
+    tic = time.perf_counter()
+    built = source.with_suffix(".so")
+    subprocess.run([compiler, *FLAGS, str(source), "-o", str(built)],
+                   check=True, capture_output=True)  # fmt: skip
+    if expected > ANNOUNCE_S:
+        print(f"compiled {tag} in {time.perf_counter() - tic:.0f} s", file=sys.stderr, flush=True)
+    return built
 
 
 def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
@@ -41,7 +155,7 @@ def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.F
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         return functions, "interpreted (no C compiler)"
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
         gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
         for f in functions:
             gen.add(f)
@@ -49,15 +163,17 @@ def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.F
         source = Path(tmp, f"{tag}.c")
         digest = hashlib.sha256(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
         library = CACHE / f"{tag}-{digest}.so"
-        if not library.exists():
+        loaded = _load(library, functions) if library.exists() else None
+        if loaded is not None:
+            return loaded, "gcc " + FLAGS[0]
+        library.unlink(missing_ok=True)  # absent, empty or corrupt: build it (again)
+        try:
             CACHE.mkdir(parents=True, exist_ok=True)
-            partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
-            try:
-                subprocess.run([compiler, *FLAGS, str(source), "-o", str(partial)],
-                               check=True, capture_output=True)  # fmt: skip
-                os.replace(partial, library)
-            except (OSError, subprocess.CalledProcessError) as exc:
-                partial.unlink(missing_ok=True)
-                return functions, f"interpreted (compile failed: {type(exc).__name__})"
-    loaded = [ca.external(f.name(), str(library)) for f in functions]
+            sweep_temporaries(CACHE)
+            _publish(_gcc(compiler, source, tag), library)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            return functions, f"interpreted (compile failed: {type(exc).__name__})"
+    loaded = _load(library, functions)
+    if loaded is None:
+        return functions, "interpreted (the compiled library does not load)"
     return loaded, "gcc " + FLAGS[0]

@@ -1,0 +1,156 @@
+"""The compiled-function cache: entries appear whole or not at all, a corrupt or empty entry
+is rebuilt, an interrupted compile leaves nothing in the cache, debris of killed processes
+is swept, and a long compile says what it does and about how long it takes."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import solvers.compiled as compiled
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
+
+
+def _function(terms: int = 40, name: str = "cache_probe") -> ca.Function:
+    """A small SX function whose value is known: sum_k sin(k x) x^k / k!, k < terms."""
+    x = ca.SX.sym("x")
+    expr = sum(ca.sin(k * x) * x**k / float(np.prod(np.arange(1, k + 1))) for k in range(terms))
+    return ca.Function(name, [x], [expr])
+
+
+def _big_function(width: int = 200, depth: int = 40) -> ca.Function:
+    """A function whose C takes gcc several seconds (~1 MB): time to interrupt it."""
+    x = ca.SX.sym("x", width)
+    expr = x
+    for _ in range(depth):
+        expr = ca.sin(expr) * 1.01 + ca.cos(expr[::-1]) * 0.5
+    return ca.Function("slow_probe", [x], [expr])
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    folder = tmp_path / "cache"
+    monkeypatch.setattr(compiled, "CACHE", folder)
+    monkeypatch.delenv("MOMPC_NO_COMPILE", raising=False)
+    return folder
+
+
+def _entries(cache: Path) -> list[str]:
+    return sorted(p.name for p in cache.iterdir()) if cache.is_dir() else []
+
+
+def _compile_elsewhere(cache: Path) -> None:
+    """Build the probe's entry in another process (this one must not have it loaded: a
+    library overwritten in place under a process that mapped it crashes that process)."""
+    code = ("import solvers.compiled as c\nfrom tests.test_compiled import _function\n"
+            "c.compile_functions('probe', [_function()])\n")  # fmt: skip
+    env = {**os.environ, "MOMPC_CACHE": str(cache), "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True, timeout=120)
+
+
+@pytest.mark.parametrize("content", [b"", b"\x7fELF but cut short", b"not a library at all"])
+def test_an_empty_or_corrupt_entry_is_rebuilt(cache: Path, content: bytes) -> None:
+    f = _function()
+    _compile_elsewhere(cache)
+    (library,) = cache.glob("probe-*.so")
+    library.write_bytes(content)  # what a crash, a full disk or a bad copy could leave
+    again, note = compiled.compile_functions("probe", [f])
+    assert note == "gcc -O1"
+    assert library.read_bytes()[:4] == b"\x7fELF" and library.stat().st_size > 1000
+    assert float(again[0](0.7)) == pytest.approx(float(f(0.7)), rel=1e-12)
+    assert _entries(cache) == [library.name]
+
+
+def test_debris_of_killed_processes_is_swept(cache: Path) -> None:
+    cache.mkdir()
+    old = time.time() - 2 * compiled.LEGACY_TEMP_AGE_S
+    dead = cache / ".probe-0123.so.99999999.tmp"  # no such process
+    legacy = cache / "tmpabcd1234.so.tmp"  # the 0-byte partial of the previous naming
+    mine = cache / f".probe-4567.so.{os.getpid()}.tmp"  # a copy in progress: kept
+    young = cache / "tmpyoung.so.tmp"
+    for path in (dead, legacy, mine, young):
+        path.write_bytes(b"")
+    for path in (dead, legacy, mine):
+        os.utime(path, (old, old))
+    compiled.compile_functions("probe", [_function()])
+    left = _entries(cache)
+    assert dead.name not in left and legacy.name not in left
+    assert mine.name in left and young.name in left
+
+
+def test_a_long_compile_says_what_and_how_long(
+    cache: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(compiled, "ANNOUNCE_S", 0.0)
+    compiled.compile_functions("probe", [_function()])
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("compiling probe (0.0 MB of C) with gcc -O1: about 0 s, once "
+                             f"(cached in {cache})")  # fmt: skip
+    assert err[1].startswith("compiled probe in ")
+    compiled.compile_functions("probe", [_function()])  # cached: silent
+    assert capsys.readouterr().err == ""
+
+
+SCRIPT = """
+import solvers.compiled as c
+from tests.test_compiled import _big_function
+c.compile_functions("slow_probe", [_big_function()])
+"""
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes started by ``pid`` and theirs (gcc and its passes), from /proc."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            children = [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+        for child in children:
+            out += [child, *_descendants(child)]
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_an_interrupted_compile_leaves_nothing_in_the_cache(tmp_path: Path, sig: int) -> None:
+    """Stopped while gcc runs (Ctrl-C, or killed outright), the cache holds no file: gcc
+    writes into a private temporary folder and the entry is renamed in whole."""
+    cache, tmp = tmp_path / "cache", tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "MOMPC_CACHE": str(cache), "TMPDIR": str(tmp), "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    gcc: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not gcc:
+            time.sleep(0.05)
+            gcc = _descendants(proc.pid) if list(tmp.glob("mompc-compile-*/*.c")) else []
+        assert gcc, "gcc never started"
+        time.sleep(0.3)
+        assert proc.poll() is None, "the compile ended before it could be interrupted"
+        gcc = _descendants(proc.pid)
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in gcc:  # orphaned by SIGKILL: stop them (this test started them)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    assert _entries(cache) == []
+    if sig == signal.SIGINT:  # the interrupted process cleaned its own temporary folder
+        assert not list(tmp.glob("mompc-compile-*"))
