@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
+
 
 class ConfigError(ValueError):
     """A user-supplied value is invalid; the message is one line naming the field and value."""
@@ -11,3 +14,22 @@ def field_name(key: object) -> str:
     """A user-supplied key as it may appear in a one-line message (quoted if unusual)."""
     text = str(key)
     return text if text.isidentifier() or text.replace("-", "_").isidentifier() else repr(text)
+
+
+def did_you_mean(word: object, choices: Iterable[str]) -> str:
+    """``"; did you mean 'horizon'?"`` for the closest of ``choices`` (letter case ignored),
+    or ``""``."""
+    by_lower = {c.lower(): c for c in choices}
+    hint = difflib.get_close_matches(str(word).lower(), list(by_lower), n=1)
+    return f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
+
+
+def unknown_key(where: str, key: object, known: Iterable[str], source: str = "") -> ConfigError:
+    """The error for a key that is not one of ``known``: names the field (``where.key``, or
+    ``key`` alone when ``where`` is empty), lists the known keys and suggests the closest."""
+    names = sorted(known)
+    field = f"{where}.{field_name(key)}" if where else field_name(key)
+    place = f" in {source}" if source else ""
+    return ConfigError(
+        f"{field}: unknown key{place} (known: {', '.join(names)}){did_you_mean(key, names)}"
+    )

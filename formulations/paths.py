@@ -7,6 +7,7 @@ taken by CasADi AD from that one expression, so a new path is one method long.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from formulations.errors import ConfigError, field_name
+from formulations.errors import ConfigError, did_you_mean, field_name
 
 FloatArray = NDArray[np.float64]
 
@@ -268,13 +269,18 @@ def make_path(spec: dict[str, Any]) -> Path:
     kind = spec.pop("kind", "sinusoid")
     if kind not in PATH_KINDS:
         known = ", ".join(sorted(PATH_KINDS))
-        raise ConfigError(f"path.kind: unknown path {kind!r} (known: {known})")
+        raise ConfigError(
+            f"path.kind: unknown path {kind!r} (known: {known}){did_you_mean(kind, PATH_KINDS)}"
+        )
     cls = PATH_KINDS[kind]
-    allowed = set(getattr(cls, "__dataclass_fields__", {}))
+    allowed = sorted({"kind", *getattr(cls, "__dataclass_fields__", {})})
     values: dict[str, Any] = {}
     for key, value in spec.items():
         if key not in allowed:
-            raise ConfigError(f"path.{field_name(key)}: unknown key for path kind {kind!r}")
+            raise ConfigError(
+                f"path.{field_name(key)}: unknown key for path kind {kind!r} "
+                f"(known: {', '.join(allowed)}){did_you_mean(key, allowed)}"
+            )
         if key == "waypoints":
             if not isinstance(value, list) or not all(
                 isinstance(p, list) and len(p) == 2 and all(
@@ -287,3 +293,14 @@ def make_path(spec: dict[str, Any]) -> Path:
             raise ConfigError(f"path.{key}: expected a number, got {value!r}")
         values[key] = float(value)
     return cls(**values)
+
+
+def path_to_mapping(path: Path) -> dict[str, Any]:
+    """The ``[path]`` table that :func:`make_path` turns back into ``path``: its kind and
+    every field (m, rad, rad/m as the kind defines them)."""
+    table: dict[str, Any] = {"kind": path.kind}
+    if dataclasses.is_dataclass(path):
+        for f in dataclasses.fields(path):
+            value = getattr(path, f.name)
+            table[f.name] = [list(p) for p in value] if f.name == "waypoints" else value
+    return table

@@ -9,16 +9,24 @@ input penalty, initial state and duration. Files are validated on load; any prob
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Literal, get_args
 
-from formulations.errors import ConfigError, field_name
-from formulations.paths import Circle, Lemniscate, Path, Sinusoid, Spline, StraightLine, make_path
-from formulations.toml_files import read_toml
+from formulations.errors import ConfigError, did_you_mean, unknown_key
+from formulations.paths import (
+    Circle,
+    Lemniscate,
+    Path,
+    Sinusoid,
+    Spline,
+    StraightLine,
+    make_path,
+    path_to_mapping,
+)
+from formulations.toml_files import dumps_toml, read_toml
 from formulations.vehicle import VehicleParams
 
 InputPenalty = Literal["absolute", "deviation"]
@@ -26,6 +34,10 @@ InputPenalty = Literal["absolute", "deviation"]
 
 NX = 7
 NU = 4
+MAX_HORIZON = 400
+"""The longest prediction horizon a scenario may ask for, stages (40 s at dt = 0.1 s, twice
+the paper's run). The solvers' set-up grows with N (CasADi graphs, compiled C, factorised
+KKT patterns) and beyond this it takes minutes to hours for no study of this suite."""
 
 
 def _vector(name: str, value: Any, size: int) -> tuple[float, ...]:
@@ -195,6 +207,12 @@ class Scenario:
             value = getattr(self, key)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"{key}: must be an integer >= 1, got {value!r}")
+        if self.horizon > MAX_HORIZON:
+            raise ConfigError(
+                f"horizon: at most {MAX_HORIZON} stages, got {self.horizon} (the solvers' "
+                "set-up grows with N: compiled functions and KKT patterns of that size take "
+                "minutes to hours to build)"
+            )
         state = _vector("initial_state", list(self.initial_state), NX)
         object.__setattr__(self, "initial_state", state)
         if self.steps < 1:
@@ -267,9 +285,7 @@ def _vehicle(base: VehicleParams, table: dict[str, Any], key: str) -> VehiclePar
     known = {f.name for f in dataclasses.fields(VehicleParams)}
     for name in table:
         if name not in known:
-            raise ConfigError(
-                f"{key}.{field_name(name)}: unknown key (known: {', '.join(sorted(known))})"
-            )
+            raise unknown_key(key, name, known)
     return dataclasses.replace(base, **table)
 
 
@@ -281,14 +297,12 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     """
     for key in doc:
         if key not in _TOP_KEYS:
-            raise ConfigError(
-                f"{field_name(key)}: unknown key in {source} "
-                f"(known: {', '.join(sorted(_TOP_KEYS))})"
-            )
+            raise unknown_key("", key, _TOP_KEYS, source)
     base_name = doc.get("base", "paper")
     if not isinstance(base_name, str) or base_name not in NAMED_SCENARIOS:
         raise ConfigError(
             f"base: unknown scenario {base_name!r} (known: {', '.join(NAMED_SCENARIOS)})"
+            + did_you_mean(base_name, NAMED_SCENARIOS)
         )
     base = NAMED_SCENARIOS[base_name]()
     changes: dict[str, Any] = {}
@@ -308,22 +322,18 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     weights = _table(doc, "weights")
     for name in weights:
         if name not in {f.name for f in dataclasses.fields(CostWeights)}:
-            raise ConfigError(
-                f"weights.{field_name(name)}: unknown key (known: Q1, Q2, P1, P2, R1, R2)"
-            )
+            raise unknown_key("weights", name, [f.name for f in dataclasses.fields(CostWeights)])
     changes["weights"] = dataclasses.replace(base.weights, **weights)
     bounds = _table(doc, "bounds")
     for name in bounds:
         if name not in ("lower", "upper"):
-            raise ConfigError(f"bounds.{field_name(name)}: unknown key (known: lower, upper)")
+            raise unknown_key("bounds", name, ("lower", "upper"))
     changes["bounds"] = dataclasses.replace(base.bounds, **bounds)
     plant = _table(doc, "plant")
     known = {f.name for f in dataclasses.fields(PlantDisturbance)}
     for name in plant:
         if name not in known:
-            raise ConfigError(
-                f"plant.{field_name(name)}: unknown key (known: {', '.join(sorted(known))})"
-            )
+            raise unknown_key("plant", name, known)
     changes["plant"] = dataclasses.replace(base.plant, **plant)
     return dataclasses.replace(base, **changes)
 
@@ -335,11 +345,39 @@ def load_scenario(spec: str) -> Scenario:
     file = FsPath(spec)
     if file.suffix != ".toml":
         known = ", ".join(NAMED_SCENARIOS)
-        hint = difflib.get_close_matches(spec, NAMED_SCENARIOS, n=1)
-        extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ConfigError(
-            f"scenario: unknown name {spec!r} (known: {known}, or a .toml file){extra}"
+            f"scenario: unknown name {spec!r} (known: {known}, or a .toml file)"
+            + did_you_mean(spec, NAMED_SCENARIOS)
         )
     doc = read_toml(file, "scenario", spec)
     doc.setdefault("name", file.stem)
     return scenario_from_mapping(doc, source=spec)
+
+
+def _plain(value: Any) -> Any:
+    """A scenario field as TOML-ready plain data: tuples become lists, dataclasses tables,
+    paths their ``[path]`` table; None (no value) stays None and is left out by callers."""
+    if isinstance(value, Path):
+        return path_to_mapping(value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        items = ((f.name, _plain(getattr(value, f.name))) for f in dataclasses.fields(value))
+        return {k: v for k, v in items if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
+    """Every value of ``scenario`` as plain data (the resolved scenario: ``base`` and the
+    overrides applied). :func:`scenario_from_mapping` of it gives ``scenario`` back."""
+    resolved: dict[str, Any] = _plain(scenario)
+    return resolved
+
+
+def scenario_to_toml(scenario: Scenario) -> str:
+    """The resolved ``scenario`` as a scenario file (every field written out)."""
+    header = (
+        f"# scenario {scenario.name}, resolved: every value after base and the overrides\n"
+        "# (units: see the scenario format; load it with --scenario FILE)\n"
+    )
+    return header + dumps_toml(scenario_to_mapping(scenario))

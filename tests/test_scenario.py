@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from formulations.errors import ConfigError
-from formulations.scenario import load_scenario
+from formulations.scenario import (
+    MAX_HORIZON,
+    NAMED_SCENARIOS,
+    load_scenario,
+    scenario_from_mapping,
+    scenario_to_mapping,
+    scenario_to_toml,
+)
 
 
 def test_named_scenarios() -> None:
@@ -46,3 +55,54 @@ def test_bad_files_name_the_field(tmp_path: Path, text: str, message: str) -> No
         load_scenario(str(f))
     assert message in str(err.value)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", list(NAMED_SCENARIOS))
+def test_the_resolved_scenario_round_trips(name: str, tmp_path: Path) -> None:
+    """Every value written out (plain data and TOML) gives the same scenario back, so the
+    run hash, summary.json and the store can hold the scenario itself."""
+    scenario = load_scenario(name)
+    assert scenario_from_mapping(scenario_to_mapping(scenario)) == scenario
+    text = scenario_to_toml(scenario)
+    assert scenario_from_mapping(tomllib.loads(text)) == scenario
+    f = tmp_path / "resolved.toml"
+    f.write_text(text)
+    assert load_scenario(str(f)) == scenario
+
+
+def test_a_file_resolves_base_and_overrides(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text('base = "thrust-500N"\nhorizon = 20\n[vehicle]\nm = 400\n')
+    resolved = scenario_to_mapping(load_scenario(str(f)))
+    assert resolved["name"] == "mine" and resolved["horizon"] == 20
+    assert resolved["input_penalty"] == "deviation"  # from the base
+    assert resolved["plant"]["thrust_limit"] == 500.0
+    assert resolved["vehicle"]["m"] == resolved["plant_vehicle"]["m"] == 400
+    assert "base" not in resolved
+
+
+@pytest.mark.parametrize(("text", "hint"), [
+    ("horizn = 20\n", "bad.toml (known: base, bounds, dt, duration_s, horizon, "),
+    ("horizn = 20\n", "did you mean 'horizon'?"),
+    ("[vehicle]\nI_Z = 13\n", "did you mean 'I_z'?"),
+    ("[weights]\nq1 = [1, 1, 1, 1, 1, 1, 1]\n", "did you mean 'Q1'?"),
+    ("[bounds]\nlowr = [0, 0, 0, 0]\n", "did you mean 'lower'?"),
+    ("[plant]\ncurent = [0, 0.2]\n", "did you mean 'current'?"),
+    ("[path]\namplitud = 2\n", "path.amplitud: unknown key for path kind 'sinusoid' (known: "
+     "amplitude, kind, wavenumber); did you mean 'amplitude'?"),
+    ('[path]\nkind = "circel"\n', "did you mean 'circle'?"),
+    ('base = "paper_ff"\n', "did you mean 'paper-ff'?"),
+])  # fmt: skip
+def test_unknown_keys_suggest_the_closest(tmp_path: Path, text: str, hint: str) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(str(f))
+    assert hint in str(err.value)
+
+
+def test_absurd_horizons_are_bounded() -> None:
+    base = load_scenario("paper")
+    assert dataclasses.replace(base, horizon=MAX_HORIZON).horizon == MAX_HORIZON
+    with pytest.raises(ConfigError, match=f"horizon: at most {MAX_HORIZON} stages, got 2000"):
+        dataclasses.replace(base, horizon=2000)
