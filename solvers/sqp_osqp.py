@@ -34,7 +34,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.qp_backends import QpBackend, make_backend
+from solvers.qp_backends import QpBackend, check_backend_name, make_backend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import cold_start, initial_trajectory
 
@@ -117,6 +117,9 @@ class SqpSolver:
     name: str = "sqp"
     _qp: QpTranscription | None = field(default=None, repr=False)
     _backend: QpBackend | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        check_backend_name(self.qp_solver)  # a bad backend fails here, before any run
 
     def settings(self) -> dict[str, Any]:
         backend = self._backend.settings() if self._backend is not None else {}
