@@ -10,24 +10,30 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.closed_loop import RunLog, run_closed_loop
+from benchmarks.outcome import run_outcome
 from benchmarks.scores import path_distance, score_run
 from benchmarks.solving_policies import LexicographicWeight, SolvingPolicy, StabilizingWeight
 from benchmarks.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
-from formulations.scenario import Scenario, load_scenario
+from formulations.scenario import (
+    Scenario,
+    load_scenario,
+    scenario_from_mapping,
+    scenario_to_mapping,
+)
 from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
 from solvers.registry import check_solver_name, make_solver
 
 WeightKind = Literal["fixed", "logistic", "stabilizing", "lexicographic"]
-WEIGHT_KINDS = ("fixed", "logistic", "stabilizing", "lexicographic")
 
 STEP_COLUMNS = [
     "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
@@ -36,39 +42,110 @@ STEP_COLUMNS = [
 
 
 @dataclass(frozen=True)
+class PolicyOptions:
+    """The options one weight policy takes: ``required`` ones (no neutral default exists)
+    and optional ones with their ``defaults``. Every other policy option is refused."""
+
+    required: tuple[str, ...] = ()
+    defaults: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def takes(self) -> tuple[str, ...]:
+        return (*self.required, *self.defaults)
+
+
+POLICY_OPTIONS: dict[str, PolicyOptions] = {
+    "fixed": PolicyOptions(required=("alpha",)),
+    "logistic": PolicyOptions(required=("beta",)),
+    "stabilizing": PolicyOptions(required=("beta",), defaults={"slack": 0.0}),
+    "lexicographic": PolicyOptions(defaults={"eps": 0.05}),
+}
+"""Per weight policy, the options it takes: the rule behind the command line's and the
+configs' checks (an option another policy takes is an error, not ignored)."""
+WEIGHT_KINDS = tuple(POLICY_OPTIONS)
+POLICY_PARAMETERS = ("alpha", "beta", "eps", "slack")
+PARAMETER_MEANING = {
+    "alpha": "the fixed weight on J1, in (0, 1)",
+    "beta": "the logistic slope, > 0",
+    "eps": "the relative relaxation of J1*, > 0",
+    "slack": "the relative relaxation of the value bound, in [0, 1)",
+}
+
+
+def resolve_policy_options(
+    kind: str, given: Mapping[str, float | None], name: Callable[[str], str] = str,
+    policy: str | None = None, spell: Callable[[str], str] | None = None,
+) -> dict[str, float]:  # fmt: skip
+    """The options of weight policy ``kind`` from ``given`` (None: not given): every
+    required one present, the optional ones defaulted, no option another policy takes.
+
+    ``name`` names the field of a message (``--alpha``, ``config: weights[0].alpha``),
+    ``spell`` an option in the list of those the policy takes (default: ``name``), and
+    ``policy`` the policy (default ``weights KIND``). Raises ConfigError.
+    """
+    if kind not in POLICY_OPTIONS:
+        raise ConfigError(f"weights: expected one of {', '.join(WEIGHT_KINDS)}, got {kind!r}")
+    spec = POLICY_OPTIONS[kind]
+    where = policy or f"weights {kind}"
+    takes = ", ".join((spell or name)(o) for o in spec.takes) or "no options"
+    for option, value in given.items():
+        if value is not None and option not in spec.takes:
+            raise ConfigError(f"{name(option)}: does not apply to {where} (it takes {takes})")
+    out: dict[str, float] = {}
+    for option in spec.required:
+        value = given.get(option)
+        if value is None:
+            raise ConfigError(
+                f"{name(option)}: required with {where} ({PARAMETER_MEANING[option]})"
+            )
+        out[option] = value
+    for option, default in spec.defaults.items():
+        value = given.get(option)
+        out[option] = default if value is None else value
+    return out
+
+
+@dataclass(frozen=True)
 class CaseConfig:
     """Identity of one closed-loop run.
 
-    ``alpha`` is used by the ``fixed`` policy, ``beta`` by ``logistic`` and ``stabilizing``
-    (its target; ``slack`` relaxes the latter's value bound), ``eps`` (relative
-    relaxation of J1*) by ``lexicographic``; ``steps`` None
-    means the scenario's own duration. ``initial_offset_m`` > 0 or ``initial_heading`` "any"
-    make a Monte-Carlo case: the seed draws the initial position uniformly from the disc of
-    that radius about the scenario's initial position, and the heading uniformly from
-    (-pi, pi] (see :func:`initial_state`). The seed also draws the measurement noise.
+    The policy options follow :data:`POLICY_OPTIONS`: ``alpha`` (fixed), ``beta``
+    (logistic; the stabilizing policy's target), ``slack`` (stabilizing: relaxes its value
+    bound), ``eps`` (lexicographic: relative relaxation of J1*). The ones the policy takes
+    hold their values (defaults filled in); the others are None, and giving one is an
+    error. ``scenario`` is a name or a file as the user gave it; ``resolved_scenario`` is
+    every value of that scenario (read once, here: what the run and its hash use, so a
+    worker never reads the file). ``steps`` None means the scenario's own duration.
+    ``initial_offset_m`` > 0 or ``initial_heading`` "any" make a Monte-Carlo case: the seed
+    draws the initial position uniformly from the disc of that radius about the scenario's
+    initial position, and the heading uniformly from (-pi, pi] (see
+    :func:`initial_state`). The seed also draws the measurement noise.
     """
 
     solver: str
     weights: WeightKind = "logistic"
-    alpha: float = 0.5
-    beta: float = 1.0
+    alpha: float | None = None
+    beta: float | None = None
     scenario: str = "paper"
     steps: int | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
-    eps: float = 0.05
-    slack: float = 0.0
+    eps: float | None = None
+    slack: float | None = None
     initial_offset_m: float = 0.0
     initial_heading: Literal["scenario", "any"] = "scenario"
+    resolved_scenario: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
-        if self.weights not in WEIGHT_KINDS:
-            raise ConfigError(
-                f"weights: expected one of {', '.join(WEIGHT_KINDS)}, got {self.weights!r}"
-            )
-        self.policy()  # validates alpha or beta
-        load_scenario(self.scenario)  # validates the name or the file
+        given = {p: getattr(self, p) for p in POLICY_PARAMETERS}
+        options = resolve_policy_options(self.weights, given)
+        for p in POLICY_PARAMETERS:
+            value = options.get(p)
+            object.__setattr__(self, p, None if value is None else float(value))
+        self.policy()  # validates the values
+        resolved = scenario_to_mapping(load_scenario(self.scenario))  # validates the spec
+        object.__setattr__(self, "resolved_scenario", resolved)
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
             raise ConfigError(f"steps: must be an integer >= 1, got {self.steps!r}")
         if not (math.isfinite(self.initial_offset_m) and self.initial_offset_m >= 0.0):
@@ -82,27 +159,41 @@ class CaseConfig:
         """True when the seed draws the initial state (a Monte-Carlo case)."""
         return self.initial_offset_m > 0.0 or self.initial_heading == "any"
 
+    @property
+    def scenario_name(self) -> str:
+        """The scenario's ``name`` (a file's own, or its stem), as runs are labelled."""
+        return str(self.resolved_scenario["name"])
+
+    def parameters(self) -> dict[str, float]:
+        """The policy options of this case, e.g. ``{"beta": 10.0, "slack": 0.0}``."""
+        return {p: v for p in POLICY_PARAMETERS if (v := getattr(self, p)) is not None}
+
+    def _option(self, name: str) -> float:
+        value = getattr(self, name)
+        assert value is not None, name  # resolve_policy_options filled it
+        return float(value)
+
     def policy(self) -> WeightPolicy | SolvingPolicy:
         """The weight policy this case names (a fresh one: solving policies keep state)."""
         if self.weights == "fixed":
-            return FixedWeight(self.alpha)
+            return FixedWeight(self._option("alpha"))
         if self.weights == "stabilizing":
-            LogisticWeight(self.beta)  # validates beta
-            return StabilizingWeight(self.beta, slack=self.slack)
+            LogisticWeight(self._option("beta"))  # validates beta
+            return StabilizingWeight(self._option("beta"), slack=self._option("slack"))
         if self.weights == "lexicographic":
-            return LexicographicWeight(eps_rel=self.eps)
-        return LogisticWeight(self.beta)
+            return LexicographicWeight(eps_rel=self._option("eps"))
+        return LogisticWeight(self._option("beta"))
 
     def weight_label(self) -> str:
         """``fixed(alpha=0.5)``, ``logistic(beta=1)``, ``stabilizing(beta=10)`` or
         ``lexicographic(eps=0.05)``."""
         if self.weights == "fixed":
-            return f"fixed(alpha={self.alpha:g})"
+            return f"fixed(alpha={self._option('alpha'):g})"
         if self.weights == "lexicographic":
-            return f"lexicographic(eps={self.eps:g})"
+            return f"lexicographic(eps={self._option('eps'):g})"
         if self.weights == "stabilizing" and self.slack:
-            return f"stabilizing(beta={self.beta:g},slack={self.slack:g})"
-        return f"{self.weights}(beta={self.beta:g})"
+            return f"stabilizing(beta={self._option('beta'):g},slack={self.slack:g})"
+        return f"{self.weights}(beta={self._option('beta'):g})"
 
     def solver_label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp_solver=daqp]``."""
@@ -112,9 +203,17 @@ class CaseConfig:
         return f"{self.solver}[{opts}]"
 
     def label(self) -> str:
-        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0)."""
+        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0);
+        the scenario by its name, not by the file that holds it."""
         seed = f"/seed={self.seed}" if self.seed or self.randomized else ""
-        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario}{seed}"
+        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario_name}{seed}"
+
+    def identity(self) -> dict[str, Any]:
+        """The case as plain data, only the policy options that apply (summary.json's
+        ``case``; the resolved scenario is recorded beside it)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+               if f.init and f.name not in POLICY_PARAMETERS}  # fmt: skip
+        return {**out, **self.parameters(), "solver_options": dict(self.solver_options)}
 
 
 def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
@@ -167,8 +266,10 @@ def initial_state(case: CaseConfig, scenario: Scenario) -> tuple[float, ...]:
 
 
 def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
-    """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError."""
-    scenario = load_scenario(case.scenario)
+    """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError.
+
+    The scenario is the case's resolved one (never re-read from its file)."""
+    scenario = scenario_from_mapping(case.resolved_scenario)
     scenario = dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
     problem = build_problem(scenario)
     policy = case.policy()
@@ -180,28 +281,21 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
         scenario.surge_ref, log.solve_time_s, log.iterations, log.status,
     )  # fmt: skip
-    status = log.run_status if log.run_status != "ok" else ("failures" if log.failures else "ok")
+    outcome = run_outcome(log, scores, problem.dt)
     summary: dict[str, Any] = {
         "solver": case.solver,
         "solver_settings": solver.settings(),
         "weights": case.weights,
-        "alpha": case.alpha if case.weights == "fixed" else None,
-        "beta": case.beta if case.weights in ("logistic", "stabilizing") else None,
-        "eps": case.eps if case.weights == "lexicographic" else None,
-        "slack": case.slack if case.weights == "stabilizing" else None,
+        "alpha": case.alpha,
+        "beta": case.beta,
+        "eps": case.eps,
+        "slack": case.slack,
         "scenario": scenario.name,
+        "scenario_source": case.scenario,
         "input_penalty": scenario.input_penalty,
         "steps": int(log.inputs.shape[0]),
         **scores,
         "alpha_final": float(log.alpha[-1]) if log.alpha.size else None,
-        "realtime_ok": bool(log.solve_time_s.size and np.max(log.solve_time_s) <= problem.dt),
-        "success": bool(
-            scores["convergence_time_s"] is not None
-            and scores["violations"] == 0
-            and log.run_status != "diverged"
-            and log.solve_time_s.size
-            and np.max(log.solve_time_s) <= problem.dt
-        ),
         "cold_restarts": log.cold_restarts,
         "initial_state": list(scenario.initial_state),
         "stalls": int(sum(step.get("stalled", 0.0) for step in log.info)),
@@ -211,8 +305,8 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         **value_trace_scores(log.alpha, log.predicted_J1, log.predicted_J2, log.shifted_value),
         **time_split(log),
         "setup_s": setup_s,
-        "status": status,
-        "message": log.message,
-        "case": asdict(case),
+        **outcome,
+        "case": case.identity(),
+        "scenario_resolved": case.resolved_scenario,
     }
     return summary, steps_table(problem, log), log

@@ -1,6 +1,8 @@
-"""Command line of the suite (DESIGN section 5): ``python -m benchmarks COMMAND ...``.
+"""Command line of the suite: ``python -m benchmarks COMMAND ...``.
 
-Every bad input ends in one line ``error: ...`` on stderr and exit status 2.
+Every command checks all its inputs and its output location before any work; every bad
+input ends in one line ``error: ...`` on stderr and exit status 2. An option that does not
+apply (``--beta`` with ``--weights fixed``, ``--step`` without ``--run``) is an error too.
 """
 
 from __future__ import annotations
@@ -18,14 +20,21 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from benchmarks.cases import WEIGHT_KINDS, CaseConfig, run_case
-from benchmarks.io import write_csv, write_json
+from benchmarks.cases import (
+    POLICY_OPTIONS,
+    POLICY_PARAMETERS,
+    WEIGHT_KINDS,
+    CaseConfig,
+    resolve_policy_options,
+    run_case,
+)
+from benchmarks.io import check_output_dir, check_output_file, write_csv, write_json
 from benchmarks.store import StoreError
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
-from formulations.scenario import NX, load_scenario
+from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
 from formulations.weights import FixedWeight
-from solvers.registry import REGISTRY, check_solver_name, make_solver
+from solvers.registry import REGISTRY, check_solver_name, check_solver_options, make_solver
 
 EXIT_USAGE = 2
 
@@ -57,43 +66,58 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m benchmarks", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+SCENARIO_HELP = f"a named scenario ({', '.join(NAMED_SCENARIOS)}) or FILE.toml"
+SOLVER_HELP = f"one of {', '.join(REGISTRY)}, optionally with options: sqp[qp=daqp]"
+OPTION_HELP = {
+    "alpha": "the fixed weight on J1 in (0, 1); required with --weights fixed",
+    "beta": "the logistic slope; required with --weights logistic and stabilizing (its target)",
+    "eps": "lexicographic: relative relaxation of J1* (default 0.05)",
+    "slack": "stabilizing: relative relaxation of the value bound (default 0)",
+}
 
+
+def _policy_help() -> str:
+    takes = "; ".join(f"{kind}: {', '.join('--' + o for o in spec.takes) or 'no options'}"
+                      for kind, spec in POLICY_OPTIONS.items())  # fmt: skip
+    return f"weight policy (options it takes: {takes})"
+
+
+def _add_run_parsers(sub: Any) -> None:
     run = sub.add_parser("run", help="one closed-loop run -> summary.json, steps.csv")
-    run.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
-    run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS))
-    run.add_argument("--alpha", type=_finite_float, default=0.5, help="fixed weight on J1")
-    run.add_argument("--beta", type=_finite_float, default=1.0,
-                     help="logistic slope (also the stabilizing policy's target)")  # fmt: skip
-    run.add_argument("--eps", type=_finite_float, default=0.05,
-                     help="lexicographic: relative relaxation of J1*")  # fmt: skip
-    run.add_argument("--slack", type=_finite_float, default=0.0,
-                     help="stabilizing: relative relaxation of the value bound")  # fmt: skip
+    run.add_argument("--solver", required=True, help=SOLVER_HELP)
+    run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS), help=_policy_help())
+    for option in POLICY_PARAMETERS:
+        run.add_argument(f"--{option}", type=_finite_float, default=None, help=OPTION_HELP[option])
     run.add_argument(
         "--qp-solver",
         default=None,
         help="SQP only: osqp (default), daqp-condensed, a qpsolvers backend",
     )
-    run.add_argument("--scenario", default="paper", help="paper, paper-ff or FILE.toml")
+    run.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     run.add_argument("--steps", type=_positive_int, default=None, help="sampling periods")
-    run.add_argument("--out", required=True, type=Path)
+    run.add_argument("--out", required=True, type=Path, help="a folder")
 
     solve = sub.add_parser("solve", help="open-loop solves from given states -> OUT.json")
-    solve.add_argument("--solver", required=True, help=f"one of: {', '.join(REGISTRY)}")
+    solve.add_argument("--solver", required=True, help=SOLVER_HELP)
     solve.add_argument("--alpha", type=_finite_float, required=True)
     solve.add_argument("--qp-solver", default=None, help="SQP only: the QP backend")
-    solve.add_argument("--scenario", default="paper")
+    solve.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     solve.add_argument("--states", required=True, type=Path, help="JSON {'states': [[7], ...]}")
-    solve.add_argument("--out", required=True, type=Path)
+    solve.add_argument("--out", required=True, type=Path, help="a JSON file")
+
+    scenario = sub.add_parser("scenario", help="print a scenario, every value resolved, as TOML")
+    scenario.add_argument("scenario", help=SCENARIO_HELP)
+
+
+def _add_study_parsers(sub: Any) -> None:
     pareto = sub.add_parser("pareto", help="Pareto front J1 against J2 at one state -> DIR")
     pareto.add_argument("--solvers", default="ipopt", help="comma-separated, e.g. ipopt,pmp,sqp")
-    pareto.add_argument("--scenario", default="paper")
+    pareto.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     where = pareto.add_mutually_exclusive_group()
     where.add_argument("--state", default=None, help="x,y,psi,u,v,r,s (default: the initial)")
     where.add_argument("--run", type=Path, default=None, help="a run folder (its steps.csv)")
-    pareto.add_argument("--step", type=int, default=0, help="with --run: the sampling instant")
+    pareto.add_argument("--step", type=int, default=None,
+                        help="with --run: the sampling instant (default 0)")  # fmt: skip
     pareto.add_argument("--points", type=_positive_int, default=21)
     pareto.add_argument("--out", required=True, type=Path)
 
@@ -104,22 +128,34 @@ def build_parser() -> argparse.ArgumentParser:
 
     suite = sub.add_parser("suite", help="a study: solvers x weightings x scenarios -> DIR")
     suite.add_argument("--config", default="default", help="default, quick or FILE.toml")
-    suite.add_argument(
+    where_run = suite.add_mutually_exclusive_group()
+    where_run.add_argument(
         "--workers",
         type=_positive_int,
         default=None,
         help="local processes (default: the number of cores)",
     )
-    suite.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://...)")
+    where_run.add_argument("--scheduler", default=None,
+                           help="Dask scheduler address (tcp://HOST:PORT)")  # fmt: skip
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
     suite.add_argument("--out", required=True, type=Path)
 
-    report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite")
+    report = sub.add_parser("report", help="DIR/report.md and DIR/report.html from a suite's "
+                            "folder or a run's (summary.json, steps.csv)")  # fmt: skip
     report.add_argument("dir", type=Path)
 
     horizon = sub.add_parser("horizon", help="solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=15)
+    horizon.add_argument("--horizons", default="10,20,40,80",
+                         help=f"comma-separated N, each at most {MAX_HORIZON}")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m benchmarks", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run_parsers(sub)
+    _add_study_parsers(sub)
 
     perf = sub.add_parser("perf-check", help="gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -136,11 +172,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _horizons(text: str) -> tuple[int, ...]:
+    """``--horizons 10,20,40``: positive integers, each at most MAX_HORIZON."""
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(f"horizons: expected comma-separated integers, got {text!r}") from None
+    if not values or any(n < 1 for n in values):
+        raise ConfigError(f"horizons: expected integers >= 1, got {text!r}")
+    too_long = [n for n in values if n > MAX_HORIZON]
+    if too_long:
+        raise ConfigError(f"horizons: at most {MAX_HORIZON} stages, got {too_long[0]} (the "
+                          "solvers' set-up grows with N: minutes to hours beyond it)")  # fmt: skip
+    return values
+
+
 def _cmd_horizon(args: argparse.Namespace) -> int:
     from benchmarks.horizon import horizon_study
 
-    print("horizon study: N in 10, 20, 40, 80 (a few minutes)", file=sys.stderr)
-    table = horizon_study(args.out, steps=args.steps)
+    horizons = _horizons(args.horizons)
+    check_output_dir(args.out)
+    print(f"horizon study: N in {', '.join(map(str, horizons))} (a few minutes; a long "
+          "compile says so)", file=sys.stderr)  # fmt: skip
+    table = horizon_study(args.out, steps=args.steps, horizons=horizons)
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())
@@ -151,7 +205,6 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
     from benchmarks.perf_check import perf_check
-    from solvers.registry import check_solver_name
 
     solvers = None
     if args.solvers:
@@ -160,6 +213,10 @@ def _cmd_perf_check(args: argparse.Namespace) -> int:
             check_solver_name(s)
     if not args.calibration_scale > 0:
         raise ConfigError(f"calibration-scale: must be positive, got {args.calibration_scale!r}")
+    if args.reason and not args.update_baseline:
+        raise ConfigError("--reason: applies only with --update-baseline")
+    if args.out is not None:
+        check_output_dir(args.out)
     return perf_check(solvers=solvers, micro=not args.no_micro,
                       update_baseline=args.update_baseline, reason=args.reason, out=args.out,
                       calibration_scale=args.calibration_scale)  # fmt: skip
@@ -167,18 +224,26 @@ def _cmd_perf_check(args: argparse.Namespace) -> int:
 
 def _cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.store import load_results
-    from benchmarks.suite import Terminated, progress_bar, run_suite
+    from benchmarks.suite import Plan, Terminated, progress_bar, run_suite
     from benchmarks.suite_config import load_suite_config
 
     config = load_suite_config(args.config)
+    check_output_dir(args.out)
+    if args.out.is_dir():
+        load_results(args.out)  # a folder that holds something else fails here, before any run
+    if args.scheduler:
+        from benchmarks.suite import connect
+
+        connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)
     where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
     print(f"suite {config.source}: {len(cases)} runs on {where} -> {args.out}", file=sys.stderr)
+    planned: list[Plan] = []
     update, close = progress_bar(len(cases))
     tic = time.perf_counter()
     try:
         table = run_suite(cases, args.out, workers=args.workers, scheduler=args.scheduler,
-                          rerun=args.rerun, progress=update)  # fmt: skip
+                          rerun=args.rerun, progress=update, on_plan=planned.append)  # fmt: skip
     except (KeyboardInterrupt, Terminated):
         done = len(load_results(args.out))
         print(f"error: interrupted; {done} runs are stored in {args.out}, run the same "
@@ -186,9 +251,11 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         return 130
     finally:
         close()
+    reused = planned[0].reused if planned else 0
     bad = table[table.status.isin(["error", "diverged"])]
-    print(f"{len(table)} runs stored in {time.perf_counter() - tic:.0f} s; "
-          f"{len(bad)} errored or diverged", file=sys.stderr)  # fmt: skip
+    print(f"{len(cases)} runs stored in {time.perf_counter() - tic:.0f} s: {reused} reused "
+          f"(same hash), {len(cases) - reused} computed; {len(bad)} errored or diverged",
+          file=sys.stderr)  # fmt: skip
     for _, row in bad.iterrows():
         print(f"  {row['key']}: {row['status']}: {row.get('message', '')}", file=sys.stderr)
     return 0
@@ -196,30 +263,63 @@ def _cmd_suite(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from reports.render import render_report
+    from reports.run_report import is_run_dir, render_run_report
 
-    md, html = render_report(args.dir)
+    if not args.dir.is_dir():
+        raise ConfigError(f"report: {args.dir} is not a folder (a suite's --out or a run's)")
+    check_output_dir(args.dir, "report")
+    render = render_run_report if is_run_dir(args.dir) else render_report
+    md, html = render(args.dir)
     print(f"wrote {md} and {html}", file=sys.stderr)
     return 0
 
 
-def _solver_options(solver: str, qp_solver: str | None) -> dict[str, Any]:
-    """``{"qp_solver": ...}`` for the SQP family; an error for a solver without a QP."""
-    if qp_solver is None:
-        return {}
-    from solvers.qp_backends import check_backend_name
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    from formulations.scenario import scenario_to_toml
 
-    if check_solver_name(solver).module != "solvers.sqp_osqp":
-        raise ConfigError(f"qp-solver: solver {solver!r} solves no QP (the sqp family does)")
-    return {"qp_solver": check_backend_name(qp_solver)}
+    sys.stdout.write(scenario_to_toml(load_scenario(args.scenario)))
+    return 0
+
+
+def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any]]:
+    """``--solver NAME`` or ``NAME[key=value,...]`` and ``--qp-solver``, validated: the
+    name, every option and the backend (an error for a solver that solves no QP)."""
+    from benchmarks.suite_config import parse_solver
+
+    name, options = parse_solver(solver)
+    if qp_solver is not None:
+        if check_solver_name(name).module != "solvers.sqp_osqp":
+            raise ConfigError(f"qp-solver: solver {name!r} solves no QP (the sqp family does)")
+        if "qp_solver" in options:
+            raise ConfigError("qp-solver: given twice (in --solver and --qp-solver)")
+        from solvers.qp_backends import check_backend_name
+
+        options = check_solver_options(
+            name, {**options, "qp_solver": check_backend_name(qp_solver)}
+        )
+    return name, options
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    case = CaseConfig(solver=args.solver, weights=args.weights, alpha=args.alpha,
-                      beta=args.beta, scenario=args.scenario, steps=args.steps,
-                      eps=args.eps, slack=args.slack,
-                      solver_options=_solver_options(args.solver, args.qp_solver))  # fmt: skip
+    name, options = _solver_spec(args.solver, args.qp_solver)
+    params = resolve_policy_options(
+        args.weights, {p: getattr(args, p) for p in POLICY_PARAMETERS},
+        name=lambda o: f"--{o}", policy=f"--weights {args.weights}",
+    )  # fmt: skip
+    case = CaseConfig(solver=name, weights=args.weights, scenario=args.scenario,
+                      steps=args.steps, solver_options=options, alpha=params.get("alpha"),
+                      beta=params.get("beta"), eps=params.get("eps"),
+                      slack=params.get("slack"))  # fmt: skip
+    check_output_dir(args.out)
     print(f"running {case.label()} ...", file=sys.stderr)
-    summary, steps, _ = run_case(case)
+    try:
+        summary, steps, _ = run_case(case)
+    except ConfigError:
+        raise
+    except Exception as exc:  # the run itself raised (a solver's set-up, a backend)
+        print(f"error: the run raised {type(exc).__name__}: {str(exc).splitlines()[0]}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     write_json(args.out / "summary.json", summary)
     write_csv(args.out / "steps.csv", steps)
     conv = summary["convergence_time_s"]
@@ -258,8 +358,11 @@ def _read_states(path: Path) -> list[np.ndarray]:
 def _cmd_solve(args: argparse.Namespace) -> int:
     FixedWeight(args.alpha)  # validates alpha in (0, 1)
     states = _read_states(args.states)
-    problem = build_problem(load_scenario(args.scenario))
-    solver = make_solver(args.solver, problem, **_solver_options(args.solver, args.qp_solver))
+    name, options = _solver_spec(args.solver, args.qp_solver)
+    scenario = load_scenario(args.scenario)
+    check_output_file(args.out)
+    problem = build_problem(scenario)
+    solver = make_solver(name, problem, **options)
     solutions: list[dict[str, Any]] = []
     for xi in states:
         xi = problem.wrap_heading(xi)
@@ -272,8 +375,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             "w": result.x.tolist(), "cost": cost, "J1": j1, "J2": j2,
             "status": result.status.value, "iterations": result.nit, "solve_time_s": elapsed,
         })  # fmt: skip
-    write_json(args.out, {"solver": args.solver, "alpha": args.alpha, "scenario": args.scenario,
-                          "solutions": solutions})  # fmt: skip
+    write_json(args.out, {"solver": args.solver, "alpha": args.alpha, "scenario": scenario.name,
+                          "scenario_source": args.scenario, "solutions": solutions})  # fmt: skip
     bad = sum(s["status"] != "success" for s in solutions)
     print(f"{len(solutions)} solves, {bad} not successful -> {args.out}", file=sys.stderr)
     return 0
@@ -281,6 +384,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
     """The state of ``--state`` or ``--run DIR --step K``; None for the scenario's initial."""
+    if args.step is not None and args.run is None:
+        raise ConfigError("--step: applies only with --run DIR (the instant of that run)")
     if args.state is not None:
         try:
             values = [float(v) for v in args.state.split(",")]
@@ -297,11 +402,10 @@ def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
         if not path.is_file():
             raise ConfigError(f"run: {path} not found (a folder written by `run`)")
         steps = pd.read_csv(path)
-        if not 0 <= args.step < len(steps):
-            raise ConfigError(f"step: {path} has steps 0..{len(steps) - 1}, got {args.step}")
-        row: np.ndarray = steps.loc[args.step, ["x", "y", "psi", "u", "v", "r", "s"]].to_numpy(
-            float
-        )
+        step = 0 if args.step is None else args.step
+        if not 0 <= step < len(steps):
+            raise ConfigError(f"step: {path} has steps 0..{len(steps) - 1}, got {step}")
+        row: np.ndarray = steps.loc[step, ["x", "y", "psi", "u", "v", "r", "s"]].to_numpy(float)
         return row
     return None
 
@@ -313,12 +417,15 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     names = [s.strip() for s in args.solvers.split(",") if s.strip()]
     if not names:
         raise ConfigError("solvers: give at least one solver")
+    for n in names:
+        check_solver_name(n)
     if args.points < 2:
         raise ConfigError(f"points: need at least 2, got {args.points}")
     scenario = load_scenario(args.scenario)
+    state = _pareto_state(args)
+    check_output_dir(args.out)
     problem = build_problem(scenario)
     solvers = {n: make_solver(n, problem) for n in names}
-    state = _pareto_state(args)
     xi = np.array(scenario.initial_state) if state is None else state
     print(f"Pareto front at {np.round(xi, 3).tolist()}: {len(names)} solvers x "
           f"{args.points} weights", file=sys.stderr)  # fmt: skip
@@ -345,6 +452,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
     names = ([s.strip() for s in args.scenarios.split(",") if s.strip()] if args.scenarios
              else list(NAMED_SCENARIOS))  # fmt: skip
     scenarios = [load_scenario(n) for n in names]  # validates every name first
+    check_output_dir(args.out)
     rows = []
     for scenario in scenarios:
         limit = minimum_time(scenario)
@@ -358,7 +466,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
-            "horizon": _cmd_horizon}  # fmt: skip
+            "horizon": _cmd_horizon, "scenario": _cmd_scenario}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -368,6 +476,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return COMMANDS[args.command](args)
     except (ConfigError, StoreError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # a write that the up-front checks could not foresee
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except RuntimeError as exc:  # a measurement that could not be made (perf-check)
         print(f"error: {exc}", file=sys.stderr)

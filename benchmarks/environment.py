@@ -37,14 +37,38 @@ def _git(*args: str) -> str:
     return proc.stdout
 
 
+CODE_DIRS = ("formulations", "solvers", "benchmarks")
+"""The folders whose code decides a run's numbers (reports/ only renders them)."""
+
+
+def _untracked(dirs: tuple[str, ...]) -> bytes:
+    """Names and contents of the files in ``dirs`` that git does not track (and does not
+    ignore): a new module is code as much as a changed one."""
+    listing = _git("ls-files", "--others", "--exclude-standard", "-z", "--", *dirs)
+    blob = b""
+    for name in sorted(n for n in listing.split("\0") if n):
+        try:
+            blob += name.encode() + b"\0" + (ROOT / name).read_bytes() + b"\0"
+        except OSError:
+            continue
+    return blob
+
+
 @cache
 def git_commit() -> str:
-    """HEAD's commit, with ``+dirty.<hash of the diff>`` when the tree has changes."""
+    """HEAD's commit, with ``+dirty.<hash>`` when the code folders differ from it: the
+    hash covers the diff against HEAD and the untracked files there."""
     head = _git("rev-parse", "HEAD").strip() or "unknown"
-    diff = _git("diff", "HEAD", "--", "formulations", "solvers", "benchmarks")
-    if diff:
-        head += "+dirty." + hashlib.sha256(diff.encode()).hexdigest()[:10]
+    changes = _git("diff", "HEAD", "--", *CODE_DIRS).encode() + _untracked(CODE_DIRS)
+    if changes:
+        head += "+dirty." + hashlib.sha256(changes).hexdigest()[:10]
     return head
+
+
+def code_stamp() -> dict[str, Any]:
+    """What a process computes runs with: the code (commit and changes) and the versions
+    of the packages that decide the numbers. A worker must match its client's."""
+    return {"commit": git_commit(), "versions": package_versions()}
 
 
 @cache

@@ -27,17 +27,18 @@ from formulations.weights import LogisticWeight
 from solvers.registry import make_solver
 
 HORIZONS = (10, 20, 40, 80)
-DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], tuple[int, ...]], ...] = (
-    ("pmp", {}, HORIZONS),
-    ("pmp", {"linear_solver": "dense"}, (10, 20)),
-    ("pmp-rt", {}, HORIZONS),
-    ("ipopt", {}, HORIZONS),
-    ("sqp", {}, HORIZONS),
-    ("sqp", {"qp_solver": "daqp-condensed"}, HORIZONS),
-    ("sqp-rti", {}, HORIZONS),
+DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], int | None], ...] = (
+    ("pmp", {}, None),
+    ("pmp", {"linear_solver": "dense"}, 20),
+    ("pmp-rt", {}, None),
+    ("ipopt", {}, None),
+    ("sqp", {}, None),
+    ("sqp", {"qp_solver": "daqp-condensed"}, None),
+    ("sqp-rti", {}, None),
 )
-"""The condensed backend is in the study because its dense QP grows as (N nu)^2 and its
-active-set solve faster still, against the sparse QP's ~N."""
+"""(solver, options, largest N measured or None). The condensed backend is in the study
+because its dense QP grows as (N nu)^2 and its active-set solve faster still, against the
+sparse QP's ~N."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -48,15 +49,17 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
-def horizon_study(out: Path, steps: int = 15) -> pd.DataFrame:
-    """Run the study, write ``out``/horizon.csv, return the table (one row per solver, N)."""
+def horizon_study(out: Path, steps: int = 15, horizons: tuple[int, ...] = HORIZONS
+                  ) -> pd.DataFrame:  # fmt: skip
+    """Run the study at the ``horizons`` (stages), write ``out``/horizon.csv, return the
+    table (one row per solver, N)."""
     rows = []
     base = load_scenario("paper")
-    for name, options, horizons in DEFAULT_SOLVERS:
+    for name, options, largest in DEFAULT_SOLVERS:
         label = (
             name if not options else f"{name}[{','.join(f'{k}={v}' for k, v in options.items())}]"
         )
-        for N in horizons:
+        for N in (n for n in horizons if largest is None or n <= largest):
             problem = build_problem(dataclasses.replace(base, horizon=N))
             tic = time.perf_counter()
             solver = make_solver(name, problem, **options)

@@ -1,4 +1,5 @@
-"""Atomic file writes and the JSON/CSV formats of DESIGN section 5."""
+"""Atomic file writes, the JSON/CSV formats of the outputs, and the checks that an output
+location can be written before any work is done."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from formulations.errors import ConfigError
 
 
 def _clean(value: Any) -> Any:
@@ -54,3 +57,37 @@ def write_json(path: Path, data: Any) -> None:
 def write_csv(path: Path, frame: pd.DataFrame) -> None:
     """CSV with full float precision, atomic."""
     atomic_write_text(path, frame.to_csv(index=False, float_format="%.10g"))
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (``.`` for a relative path)."""
+    current = path
+    while not current.exists() and current != current.parent:
+        current = current.parent
+    return current
+
+
+def check_output_dir(path: Path, field: str = "out") -> None:
+    """Raise ConfigError (one line) unless ``path`` is a folder this process can write
+    into, or can be created as one. Creates nothing: a probe file is made and removed in
+    ``path`` or in the nearest existing ancestor that would hold it."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{field}: {path} is a file, not a folder")
+    ancestor = _existing_ancestor(path)
+    if not ancestor.is_dir():
+        raise ConfigError(f"{field}: cannot create {path}: {ancestor} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=ancestor, prefix=".mompc-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        what = "write into" if ancestor == path else f"create {path} in"
+        raise ConfigError(f"{field}: cannot {what} {ancestor} ({exc.strerror})") from None
+
+
+def check_output_file(path: Path, field: str = "out") -> None:
+    """Raise ConfigError unless the file ``path`` can be written (its folder checked as by
+    :func:`check_output_dir`; ``path`` itself must not be a folder)."""
+    if path.is_dir():
+        raise ConfigError(f"{field}: {path} is a folder, not a file")
+    check_output_dir(path.parent if str(path.parent) else Path("."), field)

@@ -18,6 +18,8 @@ FloatArray = NDArray[np.float64]
 
 CONVERGENCE_RADIUS_M = 0.05
 """Path error (m) below which the vehicle counts as converged."""
+INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
+"""The inputs ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]`` as the scores and traces name them."""
 
 
 def path_distance(
@@ -114,7 +116,11 @@ def score_run(
     margins = input_margins(inputs, lb, ub)
     scores["constraint_margin"] = _nan_to_none(float(np.min(margins))) if margins.size else None
     scores["violations"] = int(np.sum(margins < 0.0))
-    scores["margin_per_input"] = [float(m) for m in np.min(margins, axis=0)] if margins.size else []
+    scores["margin_per_input"] = (
+        {name: float(m) for name, m in zip(INPUT_NAMES, np.min(margins, axis=0), strict=True)}
+        if margins.size
+        else {}
+    )
     scores["effort"] = float(np.sum(inputs[:, :3] ** 2) * dt)
     ms = np.asarray(solve_time_s, dtype=float) * 1e3
     warm = ms[1:] if ms.size > 1 else ms

@@ -6,6 +6,9 @@ Layout of a results folder::
                          stamped with the run's hash, commit and machine
     runs/<hash>.parquet  the per-step trace of that run (the steps.csv columns plus the
                          predicted objectives J1, J2 and the fallback flag)
+    scenarios/<name>-<digest>.toml
+                         every resolved scenario the runs used (a scenario file: every
+                         value written out); a row names its file in ``scenario_file``
     environment.json     versions, machine, commit and date of the latest suite
 
 Every write is atomic (temporary file + rename). A run is identified by its key (solver
@@ -15,14 +18,17 @@ numbers. The table holds one row per key: a re-run with a new hash replaces the 
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from benchmarks.io import atomic_write_bytes, atomic_write_text
+from formulations.scenario import Scenario, load_scenario, scenario_from_mapping, scenario_to_toml
 
 SORT_KEYS = ["scenario", "solver_label", "weights", "alpha", "beta", "seed"]
 REQUIRED = {
@@ -92,3 +98,24 @@ def save_environment(root: Path, env: dict[str, Any]) -> None:
 def load_environment(root: Path) -> dict[str, Any]:
     path = root / "environment.json"
     return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def save_scenario(root: Path, resolved: dict[str, Any]) -> str:
+    """Write the resolved scenario ``resolved`` (once per content) as a scenario file under
+    ``root``/scenarios; returns its path relative to ``root``."""
+    text = scenario_to_toml(scenario_from_mapping(resolved))
+    digest = hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()[:12]
+    stem = re.sub(r"[^A-Za-z0-9_+.-]", "_", str(resolved["name"]))
+    relative = f"scenarios/{stem}-{digest}.toml"
+    if not (root / relative).is_file():
+        atomic_write_text(root / relative, text)
+    return relative
+
+
+def stored_scenario(root: Path, row: Any) -> Scenario:
+    """The scenario of a stored run: its ``scenario_file`` when the row has one (a file
+    scenario is labelled by its name, which names no file), else the named scenario."""
+    relative = row.get("scenario_file") if hasattr(row, "get") else None
+    if isinstance(relative, str) and (root / relative).is_file():
+        return load_scenario(str(root / relative))
+    return load_scenario(str(row["scenario"]))

@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from types import FrameType
@@ -28,20 +28,69 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.environment import git_commit, machine, package_versions
-from benchmarks.store import load_results, save_environment, save_results, save_trace
-from solvers.registry import REGISTRY
+from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, run_case
+from benchmarks.environment import code_stamp, git_commit, machine, package_versions
+from benchmarks.outcome import error_outcome
+from benchmarks.scores import INPUT_NAMES
+from benchmarks.store import (
+    load_results,
+    save_environment,
+    save_results,
+    save_scenario,
+    save_trace,
+)
+from formulations.errors import ConfigError
+from solvers.registry import solver_identity
+
+SolverKey = tuple[str, str]
 
 
-def run_hash(case: CaseConfig) -> str:
-    """Hash of everything that decides a run's numbers (16 hex digits)."""
-    identity = {
-        "case": asdict(case), "registered_options": REGISTRY[case.solver].options,
-        "versions": package_versions(), "commit": git_commit(), "machine": machine(),
-    }  # fmt: skip
-    blob = json.dumps(identity, sort_keys=True, default=str).encode()
+def run_identity(case: CaseConfig, solvers: dict[SolverKey, dict[str, Any]] | None = None
+                 ) -> dict[str, Any]:  # fmt: skip
+    """Everything that decides a run's numbers, as plain data: the case (policy options
+    that apply, seed, steps, Monte-Carlo draw), the resolved scenario (every value, not
+    the file's path), the solver's identity (spec, options, resolved settings, plugin
+    code stamp), the code (commit and changes), package versions and the machine.
+    ``solvers`` caches solver identities between cases."""
+    case_part = {k: v for k, v in case.identity().items() if k != "scenario"}
+    key = (case.solver, json.dumps(case.solver_options, sort_keys=True, default=str))
+    cached = solvers.get(key) if solvers is not None else None
+    solver = cached or solver_identity(case.solver, case.solver_options)
+    if solvers is not None:
+        solvers[key] = solver
+    return {"case": case_part, "scenario": case.resolved_scenario, "solver": solver,
+            **code_stamp(), "machine": machine()}  # fmt: skip
+
+
+def run_hash(case: CaseConfig, solvers: dict[SolverKey, dict[str, Any]] | None = None) -> str:
+    """Hash of :func:`run_identity` (16 hex digits)."""
+    blob = json.dumps(run_identity(case, solvers), sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+class WorkerMismatch(ConfigError):
+    """A worker's code or package versions differ from the client's: its numbers would be
+    stored under the client's stamp, so the run is refused."""
+
+
+def stamp_difference(mine: dict[str, Any], theirs: dict[str, Any]) -> str:
+    """What differs between two :func:`code_stamp` records ("" if nothing)."""
+    if mine["commit"] != theirs["commit"]:
+        return f"code {theirs['commit']} (the client's: {mine['commit']})"
+    ours, other = mine["versions"], theirs["versions"]
+    changed = [f"{k} {other.get(k, '-')} (the client's: {ours.get(k, '-')})"
+               for k in sorted(set(ours) | set(other)) if ours.get(k) != other.get(k)]  # fmt: skip
+    return ", ".join(changed)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run as a worker receives it: the case, the hash the client stamped it with and
+    the client's :func:`code_stamp`, which the worker checks against its own."""
+
+    case: CaseConfig
+    hash: str
+    stamp: dict[str, Any]
 
 
 @dataclass
@@ -52,51 +101,79 @@ class Outcome:
     trace: pd.DataFrame | None = field(default=None)
 
 
-def _row_base(case: CaseConfig, h: str) -> dict[str, Any]:
+def _row_base(task: Task) -> dict[str, Any]:
+    case = task.case
+    params = {p: np.nan if getattr(case, p) is None else getattr(case, p)
+              for p in POLICY_PARAMETERS}  # fmt: skip
     return {
-        "key": case.label(), "hash": h, "solver": case.solver, "solver_label": case.solver_label(),
+        "key": case.label(), "hash": task.hash, "solver": case.solver,
+        "solver_label": case.solver_label(),
         "solver_options": json.dumps(case.solver_options, sort_keys=True),
-        "weights": case.weights, "alpha": case.alpha if case.weights == "fixed" else np.nan,
-        "beta": case.beta if case.weights in ("logistic", "stabilizing") else np.nan,
-        "eps": case.eps if case.weights == "lexicographic" else np.nan,
-        "slack": case.slack if case.weights == "stabilizing" else np.nan,
-        "scenario": case.scenario, "seed": case.seed, "commit": git_commit(),
+        "weights": case.weights, **params, "scenario": case.scenario_name,
+        "scenario_source": case.scenario, "seed": case.seed, "commit": task.stamp["commit"],
         "initial_offset_m": case.initial_offset_m, "initial_heading": case.initial_heading,
         "cpu": machine()["cpu"], "cores": machine()["cores"],
     }  # fmt: skip
 
 
-def execute_case(case: CaseConfig) -> Outcome:
-    """Run one case in this process; never raises (an exception becomes an error row)."""
-    h = run_hash(case)
-    base = _row_base(case, h)
-    tic = time.perf_counter()
-    try:
-        summary, steps, log = run_case(case)
-    except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
-        message = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        return Outcome({**base, "status": "error", "message": message,
-                        "wall_s": time.perf_counter() - tic})  # fmt: skip
+_IDENTITY_KEYS = {"case", "solver", "weights", "scenario", "scenario_source",
+                  "scenario_resolved", *POLICY_PARAMETERS}  # fmt: skip
+"""Summary fields the row already holds (from the case) or the store keeps elsewhere."""
+
+
+def _summary_row(base: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any]:
     row = dict(base)
     for key, value in summary.items():
-        if key in ("case", "solver", "weights", "alpha", "beta", "eps", "slack", "scenario"):
+        if key in _IDENTITY_KEYS:
             continue
         if key == "margin_per_input":
-            for name, margin in zip(("Fu", "Fv", "Fr", "vs"), value, strict=False):
-                row[f"margin_{name}"] = margin
+            for name in INPUT_NAMES:
+                row[f"margin_{name}"] = value.get(name, np.nan)
         elif isinstance(value, (dict, list)):
             row[key] = json.dumps(value, sort_keys=True)
         else:
             row[key] = np.nan if value is None else value
-    row["wall_s"] = time.perf_counter() - tic
+    return row
+
+
+def _trace(steps: pd.DataFrame, log: Any) -> pd.DataFrame:
+    """The steps table with the predicted objectives, eq. (22)'s bound and the fallback
+    flag (NaN / False on the last row, which has no decision)."""
     trace = steps.copy()
-    n = len(log.predicted_J1)
-    pad = len(trace) - n
-    trace["predicted_J1"] = np.concatenate([log.predicted_J1, np.full(pad, np.nan)])[: len(trace)]
-    trace["predicted_J2"] = np.concatenate([log.predicted_J2, np.full(pad, np.nan)])[: len(trace)]
-    trace["shifted_value"] = np.concatenate([log.shifted_value, np.full(pad, np.nan)])[: len(trace)]
+    pad = len(trace) - len(log.predicted_J1)
+    for name in ("predicted_J1", "predicted_J2", "shifted_value"):
+        values = getattr(log, name)
+        trace[name] = np.concatenate([values, np.full(pad, np.nan)])[: len(trace)]
     trace["fallback"] = np.concatenate([log.fallback, np.zeros(pad, bool)])[: len(trace)]
-    return Outcome(row, trace)
+    return trace
+
+
+def check_worker(stamp: dict[str, Any]) -> None:
+    """Raise :class:`WorkerMismatch` unless this process runs the code (and package
+    versions) of the client's ``stamp``."""
+    difference = stamp_difference(stamp, code_stamp())
+    if difference:
+        raise WorkerMismatch(
+            f"worker {os.uname().nodename} pid {os.getpid()} runs {difference}: its numbers "
+            "would be stored under the client's stamp; start the workers from the client's "
+            "checkout (same commit, same changes) and environment"
+        )
+
+
+def execute_case(task: Task) -> Outcome:
+    """Run one case in this process. Refuses (raises :class:`WorkerMismatch`) if this
+    process's code is not the client's; otherwise never raises: an exception inside the
+    run becomes an error row."""
+    check_worker(task.stamp)
+    base = _row_base(task)
+    tic = time.perf_counter()
+    try:
+        summary, steps, log = run_case(task.case)
+    except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
+        return Outcome({**base, **error_outcome(exc), "wall_s": time.perf_counter() - tic})
+    row = _summary_row(base, summary)
+    row["wall_s"] = time.perf_counter() - tic
+    return Outcome(row, _trace(steps, log))
 
 
 def environment_record() -> dict[str, Any]:
@@ -122,42 +199,125 @@ def _on_signal(signum: int, frame: FrameType | None) -> None:
     raise Terminated()
 
 
-def _local_results(cases: list[CaseConfig], workers: int) -> Iterator[Outcome]:
+def _local_results(tasks: list[Task], workers: int) -> Iterator[Outcome]:
     if workers <= 1:
-        for case in cases:
-            yield execute_case(case)
+        for task in tasks:
+            yield execute_case(task)
         return
     ctx = multiprocessing.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(execute_case, case): case for case in cases}
+        futures = {pool.submit(execute_case, task): task for task in tasks}
         try:
             for future in cf.as_completed(futures):
                 try:
                     yield future.result()
-                except cf.process.BrokenProcessPool:
+                except (cf.process.BrokenProcessPool, WorkerMismatch):
                     raise
                 except Exception as exc:  # pickling or transport trouble for one run
-                    case = futures[future]
-                    yield Outcome({**_row_base(case, run_hash(case)), "status": "error",
-                                   "message": f"{type(exc).__name__}: {exc}"})  # fmt: skip
+                    task = futures[future]
+                    yield Outcome({**_row_base(task), **error_outcome(exc)})
         except BaseException:
             for f in futures:
                 f.cancel()
             raise
 
 
-def _dask_results(cases: list[CaseConfig], address: str) -> Iterator[Outcome]:
+SETUP_HINT = ("start the scheduler and the workers from the repository root with "
+              "PYTHONPATH=$PWD (README: Run a study)")  # fmt: skip
+
+
+class ClusterError(ConfigError):
+    """The Dask cluster cannot run the suite (unreachable, no workers, wrong code)."""
+
+
+def _first_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+def check_cluster(client: Any, address: str, stamp: dict[str, Any], wait_s: float = 30.0) -> int:
+    """Before any run: the scheduler can import the suite's modules, at least one worker is
+    connected and every worker runs the client's code (``stamp``). Returns the number of
+    workers; raises :class:`ClusterError` or :class:`WorkerMismatch`."""
+    try:
+        client.wait_for_workers(1, timeout=wait_s)
+    except Exception:  # distributed raises its own TimeoutError
+        raise ClusterError(f"scheduler: no worker connected to {address} within "
+                           f"{wait_s:g} s; {SETUP_HINT}") from None  # fmt: skip
+    try:
+        client.run_on_scheduler(code_stamp)
+        stamps: dict[str, dict[str, Any]] = client.run(code_stamp)
+    except Exception as exc:  # the scheduler or a worker could not load the function
+        raise ClusterError(f"scheduler: the cluster at {address} cannot load the suite's "
+                           f"code ({_first_line(exc)}); {SETUP_HINT}") from None  # fmt: skip
+    for worker, theirs in sorted(stamps.items()):
+        difference = stamp_difference(stamp, theirs)
+        if difference:
+            raise WorkerMismatch(
+                f"scheduler: worker {worker} runs {difference}: its numbers would be stored "
+                "under this client's stamp; start the workers from this checkout (same "
+                "commit, same changes) and environment"
+            )
+    return len(stamps)
+
+
+def connect(address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, the cluster checked
+    (:func:`check_cluster`); raises :class:`ClusterError` if it cannot run the suite."""
     import distributed
 
     dask: Any = distributed  # untyped
-    with dask.Client(address, timeout="30s") as client:
-        futures = client.map(execute_case, cases, pure=False)
+    try:
+        client = dask.Client(address, timeout="30s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ClusterError(f"scheduler: cannot connect to {address} ({_first_line(exc)})"
+                           ) from None  # fmt: skip
+    try:
+        check_cluster(client, address, code_stamp())
+    except BaseException:
+        client.close()
+        raise
+    return client
+
+
+def _dask_results(tasks: list[Task], address: str) -> Iterator[Outcome]:
+    import distributed
+
+    dask: Any = distributed  # untyped
+    with connect(address) as client:
+        futures = client.map(execute_case, tasks, pure=False)
         try:
             for future in dask.as_completed(futures):
                 yield future.result()
         except BaseException:
             client.cancel(futures)
             raise
+
+
+@dataclass
+class Plan:
+    """What a suite call will do: the runs to compute and how many stored ones it reuses."""
+
+    todo: list[Task]
+    reused: int
+    scenario_files: dict[str, str]
+
+
+def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
+               rerun: bool) -> Plan:  # fmt: skip
+    """Hash every case; a case whose key is stored with the same hash and no error is
+    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios."""
+    stamp = code_stamp()
+    solvers: dict[SolverKey, dict[str, Any]] = {}
+    todo, files = [], {}
+    for case in cases:
+        h = run_hash(case, solvers)
+        files[case.label()] = save_scenario(out, case.resolved_scenario)
+        done = rows.get(case.label())
+        if not rerun and done is not None and done.get("hash") == h \
+                and done.get("status") != "error":  # fmt: skip
+            continue
+        todo.append(Task(case, h, stamp))
+    return Plan(todo, len(cases) - len(todo), files)
 
 
 def run_suite(
@@ -167,28 +327,30 @@ def run_suite(
     scheduler: str | None = None,
     rerun: bool = False,
     progress: Callable[[int], Any] | None = None,
+    on_plan: Callable[[Plan], Any] | None = None,
 ) -> pd.DataFrame:
-    """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``); returns the table."""
+    """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``); returns the table.
+
+    ``on_plan`` hears the plan (runs reused and to compute) before the first run;
+    ``progress`` hears every finished or reused run."""
+    labels = [case.label() for case in cases]
+    if len(set(labels)) != len(labels):
+        raise ConfigError("suite: two cases have the same key (their rows would collide)")
     out.mkdir(parents=True, exist_ok=True)
-    for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp")]:
+    for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp"), *out.glob("scenarios/.*.tmp")]:
         stale.unlink(missing_ok=True)  # left by a process killed mid-write; never read
     save_environment(out, environment_record())
     table = load_results(out)
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
                                      for r in table.to_dict("records")]  # fmt: skip
     rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
-    todo = []
-    for case in cases:
-        done = rows.get(case.label())
-        if not rerun and done is not None and done.get("hash") == run_hash(case) \
-                and done.get("status") != "error":  # fmt: skip
-            continue
-        todo.append(case)
-    skipped = len(cases) - len(todo)
-    if progress is not None and skipped:
-        progress(skipped)
-    results = (_dask_results(todo, scheduler) if scheduler
-               else _local_results(todo, workers or os.cpu_count() or 1))  # fmt: skip
+    plan = plan_suite(cases, out, rows, rerun)
+    if on_plan is not None:
+        on_plan(plan)
+    if progress is not None and plan.reused:
+        progress(plan.reused)
+    results = (_dask_results(plan.todo, scheduler) if scheduler
+               else _local_results(plan.todo, workers or os.cpu_count() or 1))  # fmt: skip
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
                 if _main_thread() else {})  # fmt: skip
@@ -198,6 +360,7 @@ def run_suite(
                 raise Terminated()
             if outcome.trace is not None:
                 save_trace(out, outcome.row["hash"], outcome.trace)
+            outcome.row["scenario_file"] = plan.scenario_files[outcome.row["key"]]
             rows[outcome.row["key"]] = outcome.row
             save_results(out, list(rows.values()))
             if progress is not None:

@@ -19,29 +19,31 @@ they draw the measurement noise of scenarios that have some and, with
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cases import WEIGHT_KINDS, CaseConfig
-from formulations.errors import ConfigError
+from benchmarks.cases import POLICY_PARAMETERS, WEIGHT_KINDS, CaseConfig, resolve_policy_options
+from formulations.errors import ConfigError, unknown_key
 from formulations.scenario import load_scenario
 from formulations.toml_files import read_toml
-from solvers.registry import check_solver_name
+from solvers.registry import check_solver_options
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 OPTION_ALIASES = {"qp": "qp_solver"}
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(.*)\])?$")
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m", "initial_heading"}
+_WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
 
 def _value(text: str) -> Any:
+    """A solver option's value from its text: bool, none, int, float or the text itself."""
     low = text.lower()
     if low in ("true", "false"):
         return low == "true"
+    if low == "none":
+        return None
     for kind in (int, float):
         try:
             return kind(text)
@@ -51,27 +53,21 @@ def _value(text: str) -> Any:
 
 
 def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated against the
-    solver's constructor fields."""
+    """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated: every option a
+    constructor field of the solver, of its type, and the solver constructible with them
+    (its QP backend installed, ...)."""
     match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
     if match is None:
         raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value])")
     name, body = match.group(1), match.group(2)
-    registered = check_solver_name(name)
     options: dict[str, Any] = {}
-    if body:
-        cls = getattr(importlib.import_module(registered.module), registered.cls)
-        fields = {f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")}
-        for item in body.split(","):
-            key, sep, raw = item.partition("=")
-            key = OPTION_ALIASES.get(key.strip(), key.strip())
-            if not sep or key not in fields - {"name"}:
-                known = ", ".join(sorted(fields - {"name"}))
-                raise ConfigError(
-                    f"solvers: {spec!r}: unknown option {item.strip()!r} (known: {known})"
-                )
-            options[key] = _value(raw.strip())
-    return name, options
+    for item in body.split(",") if body else []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"solvers: {spec!r}: malformed option {item.strip()!r} "
+                              "(expected key=value)")  # fmt: skip
+        options[OPTION_ALIASES.get(key.strip(), key.strip())] = _value(raw.strip())
+    return name, check_solver_options(name, options, where=f"solvers: {spec!r}")
 
 
 @dataclass(frozen=True)
@@ -82,23 +78,80 @@ class SuiteConfig:
     source: str
 
 
+def _seeds(doc: dict[str, Any]) -> list[int]:
+    seeds = doc.get("seeds", [0])
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
+        seeds = list(range(seeds))  # seeds = 20: the seeds 0..19
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+    ):
+        raise ConfigError(f"config: seeds must be a list of integers or a count, got {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"config: seeds: repeated seed in {seeds!r} (a run would be done twice)")
+    return seeds
+
+
+def _weights(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """The weightings, each with its policy options resolved (required given, defaults
+    filled, options of other policies refused)."""
+    known = {s for s in doc["solvers"] if isinstance(s, str)}
+    out = []
+    for i, entry in enumerate(doc["weights"]):
+        if not isinstance(entry, dict) or entry.get("kind") not in WEIGHT_KINDS:
+            raise ConfigError(f"config: weights[{i}] needs kind = one of {', '.join(WEIGHT_KINDS)}")
+        for key in entry:
+            if key not in _WEIGHT_KEYS:
+                raise unknown_key(f"config: weights[{i}]", key, _WEIGHT_KEYS)
+        for key in POLICY_PARAMETERS:
+            value = entry.get(key)
+            if value is not None and (not isinstance(value, (int, float))
+                                      or isinstance(value, bool)):  # fmt: skip
+                raise ConfigError(f"config: weights[{i}].{key}: expected a number, got {value!r}")
+        kind = entry["kind"]
+        prefix = f"config: weights[{i}]."
+        options = resolve_policy_options(kind, {k: entry.get(k) for k in POLICY_PARAMETERS},
+                                         name=prefix.__add__, policy=f"kind {kind}",
+                                         spell=str)  # fmt: skip
+        only = entry.get("solvers")
+        if only is not None and (not isinstance(only, list) or not only
+                                 or not all(isinstance(x, str) for x in only)):  # fmt: skip
+            raise ConfigError(f"config: weights[{i}].solvers must be a non-empty list of names")
+        for name in only or []:
+            if name not in known:
+                raise ConfigError(f"config: weights[{i}].solvers: {name!r} is not in solvers")
+        out.append({"kind": kind, "solvers": only, **options})
+    return out
+
+
+def _check_unique(cases: list[CaseConfig]) -> None:
+    """Two cases with one label would overwrite each other's row: refuse the config."""
+    seen: dict[str, CaseConfig] = {}
+    for case in cases:
+        other = seen.setdefault(case.label(), case)
+        if other is not case:
+            same = (f"scenarios {other.scenario!r} and {case.scenario!r} are both named "
+                    f"{case.scenario_name!r}" if other.scenario != case.scenario
+                    else "an entry is repeated")  # fmt: skip
+            raise ConfigError(f"config: two runs would be {case.label()!r}: {same}")
+
+
 def load_suite_config(spec: str | Path) -> SuiteConfig:
-    """A named config (``default``, ``quick``) or a TOML file, expanded into cases."""
+    """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
+    validated whole (every solver spec, option, backend, weighting, scenario) before any
+    run."""
     path = Path(spec)
     if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
         path = CONFIG_DIR / f"{spec}.toml"
     doc = read_toml(path, "config", str(spec))
     for key in doc:
         if key not in _KEYS:
-            raise ConfigError(f"config: unknown key {key!r} (known: {', '.join(sorted(_KEYS))})")
+            raise ConfigError(f"config: {unknown_key('', key, _KEYS)}")
     for key in ("solvers", "scenarios", "weights"):
         if not isinstance(doc.get(key), list) or not doc[key]:
             raise ConfigError(f"config: {key} must be a non-empty list")
-    seeds = doc.get("seeds", [0])
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
-        seeds = list(range(seeds))  # seeds = 20: the seeds 0..19
-    if not isinstance(seeds, list) or not all(isinstance(s, int) for s in seeds):
-        raise ConfigError(f"config: seeds must be a list of integers or a count, got {seeds!r}")
+    seeds = _seeds(doc)
     offset = doc.get("initial_offset_m", 0.0)
     if not isinstance(offset, (int, float)) or isinstance(offset, bool):
         raise ConfigError(f"config: initial_offset_m must be a number, got {offset!r}")
@@ -109,34 +162,19 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
         if not isinstance(scenario, str):
             raise ConfigError(f"config: scenarios entries must be strings, got {scenario!r}")
         load_scenario(scenario)
-    weights = []
-    for i, entry in enumerate(doc["weights"]):
-        if not isinstance(entry, dict) or entry.get("kind") not in WEIGHT_KINDS:
-            raise ConfigError(f"config: weights[{i}] needs kind = one of {', '.join(WEIGHT_KINDS)}")
-        extra = set(entry) - {"kind", "alpha", "beta", "eps", "slack", "solvers"}
-        if extra:
-            raise ConfigError(f"config: weights[{i}]: unknown key {sorted(extra)[0]!r}")
-        only = entry.get("solvers")
-        if only is not None and (not isinstance(only, list) or not only
-                                 or not all(isinstance(x, str) for x in only)):  # fmt: skip
-            raise ConfigError(f"config: weights[{i}].solvers must be a non-empty list of names")
-        known = {s for s in doc["solvers"] if isinstance(s, str)}
-        for name in only or []:
-            if name not in known:
-                raise ConfigError(f"config: weights[{i}].solvers: {name!r} is not in solvers")
-        weights.append(entry)
+    weights = _weights(doc)
     cases = []
     for scenario in doc["scenarios"]:
-        for spec, (name, options) in zip(doc["solvers"], solvers, strict=True):
+        for spec_text, (name, options) in zip(doc["solvers"], solvers, strict=True):
             for entry in weights:
-                if entry.get("solvers") is not None and spec not in entry["solvers"]:
+                if entry["solvers"] is not None and spec_text not in entry["solvers"]:
                     continue
+                params = {k: entry.get(k) for k in POLICY_PARAMETERS}
                 for seed in seeds:
                     cases.append(CaseConfig(
-                        solver=name, weights=entry["kind"], alpha=float(entry.get("alpha", 0.5)),
-                        beta=float(entry.get("beta", 1.0)), scenario=scenario, steps=steps,
-                        solver_options=options, seed=seed, eps=float(entry.get("eps", 0.05)),
-                        slack=float(entry.get("slack", 0.0)), initial_offset_m=float(offset),
-                        initial_heading=heading,
+                        solver=name, weights=entry["kind"], scenario=scenario, steps=steps,
+                        solver_options=options, seed=seed, initial_offset_m=float(offset),
+                        initial_heading=heading, **params,
                     ))  # fmt: skip
+    _check_unique(cases)
     return SuiteConfig(cases=tuple(cases), source=str(path))

@@ -3,7 +3,7 @@ solve-time distributions and J1 against J2. Each function returns a saved PNG pa
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +16,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
-from formulations.scenario import load_scenario
+from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]
 BETAS = (0.1, 1.0, 10.0)
@@ -41,15 +41,20 @@ def _logistic(table: pd.DataFrame, scenario: str, beta: float) -> pd.DataFrame:
     return sel[np.isclose(sel.beta.astype(float), beta)]
 
 
-def trajectories(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+def path_points(scenario: Scenario, s_end: float = 14.0, n: int = 400) -> np.ndarray:
+    """(2, n) points of the scenario's path for s from its start to ``s_end`` (m)."""
+    s = np.linspace(scenario.path.s_min, s_end, n)
+    return np.asarray(scenario.path.geometry(s.reshape(1, -1))[0])
+
+
+def trajectories(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path:
     """Paper Fig. 1: (x, y) against the path for each beta, one panel per solver."""
+    scenario = sc.name
     solvers = sorted(table.solver_label.unique())
     cols = min(4, len(solvers))
     rows = int(np.ceil(len(solvers) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.6 * rows), squeeze=False)
-    s = np.linspace(0, 14, 400)
-    path = load_scenario(scenario).path
-    p = np.asarray(path.geometry(s.reshape(1, -1))[0])
+    p = path_points(sc)
     for ax, solver in zip(axes.ravel(), solvers, strict=False):
         ax.plot(p[0], p[1], "k--", lw=1, label="path")
         for beta in BETAS:
@@ -80,11 +85,12 @@ def _per_solver_lines(ax: Axes, rows: pd.DataFrame, traces: Traces, column: str)
             ax.plot(tr.t, tr[column], lw=1, label=row["solver_label"])
 
 
-def surge(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+def surge(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path:
     """Paper Fig. 2: surge velocity (beta = 1) against the desired 1 m/s."""
+    scenario = sc.name
     fig, ax = plt.subplots(figsize=(7, 3))
     _per_solver_lines(ax, _logistic(table, scenario, 1.0), traces, "u")
-    ax.axhline(load_scenario(scenario).surge_ref, color="k", ls="--", lw=1, label="u_r")
+    ax.axhline(sc.surge_ref, color="k", ls="--", lw=1, label="u_r")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("u (m/s)")
     _legend(ax, fontsize=7, ncol=3)
@@ -92,9 +98,9 @@ def surge(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path
     return _save(fig, out / f"fig2_surge_{scenario}.png")
 
 
-def inputs(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
+def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path:
     """Paper Fig. 3: the inputs and the path speed against their bounds (beta = 1)."""
-    sc = load_scenario(scenario)
+    scenario = sc.name
     fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
     names = [("Fu", "F_u (N)"), ("Fv", "F_v (N)"), ("Fr", "F_r (N m)"), ("vs", "v_s (1/s)")]
     rows = _logistic(table, scenario, 1.0)
@@ -214,13 +220,15 @@ def pareto_figure(front: pd.DataFrame, marks: pd.DataFrame, scenario: str, path:
     return _save(fig, path)
 
 
-def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
-    """One panel per scenario: the path and every solver's (x, y) under logistic beta = 1."""
-    scenarios = sorted(table.scenario.unique())
-    cols = min(4, len(scenarios))
-    rows = int(np.ceil(len(scenarios) / cols))
+def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path,
+                     scenarios: Mapping[str, Scenario]) -> Path:  # fmt: skip
+    """One panel per scenario: the path and every solver's (x, y) under logistic beta = 1;
+    ``scenarios`` gives each scenario (by name) its path."""
+    names = sorted(table.scenario.unique())
+    cols = min(4, len(names))
+    rows = int(np.ceil(len(names) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
-    for ax, scenario in zip(axes.ravel(), scenarios, strict=False):
+    for ax, scenario in zip(axes.ravel(), names, strict=False):
         sel = _logistic(table, scenario, 1.0)
         s_end = 20.0
         for i, (_, row) in enumerate(sel.sort_values("solver_label").iterrows()):
@@ -229,14 +237,12 @@ def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
                 s_end = max(s_end, float(np.nanmax(tr.s)) + 1.0)
                 ax.plot(tr.x, tr.y, lw=1, color=f"C{i}", label=row["solver_label"])
                 ax.plot(tr.x.iloc[0], tr.y.iloc[0], "o", color=f"C{i}", ms=3)
-        path = load_scenario(scenario).path
-        s = np.linspace(path.s_min, s_end, 800)
-        p = np.asarray(path.geometry(s.reshape(1, -1))[0])
+        p = path_points(scenarios[scenario], s_end, 800)
         ax.plot(p[0], p[1], "k--", lw=0.8, label="path")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(scenario, fontsize=9)
         _legend(ax, fontsize=6)
-    for ax in axes.ravel()[len(scenarios) :]:
+    for ax in axes.ravel()[len(names) :]:
         ax.axis("off")
     return _save(fig, out / "scenarios.png")
 
@@ -317,3 +323,55 @@ def horizon(table: pd.DataFrame, out: Path) -> Path:
     _legend(ax, fontsize=7)
     ax.set_title("Solve time against the horizon (paper, logistic beta = 1)")
     return _save(fig, out / "horizon.png")
+
+
+def _run_axes(title: str, ylabel: str, size: tuple[float, float] = (7, 3)) -> tuple[Figure, Axes]:
+    fig, ax = plt.subplots(figsize=size)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    return fig, ax
+
+
+def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
+                ) -> list[tuple[str, Path]]:  # fmt: skip
+    """One run's figures from its steps table (``run``'s steps.csv): the paper's Fig. 1-4
+    (trajectory against the path, surge against u_r, inputs against their bounds, alpha)
+    and the path error with the 5 cm radius; (title, PNG path) each."""
+    made = []
+    fig, ax = plt.subplots(figsize=(7, 4))
+    p = path_points(sc, float(np.nanmax(steps.s)) + 1.0, 800)
+    ax.plot(p[0], p[1], "k--", lw=1, label="path")
+    ax.plot(steps.x, steps.y, lw=1.2, label=label)
+    ax.plot(steps.x.iloc[0], steps.y.iloc[0], "o", ms=4, label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title=f"Fig. 1: trajectory, {label}")
+    _legend(ax, fontsize=7)
+    made.append(("Fig. 1: trajectory against the path", _save(fig, out / "fig1_trajectory.png")))
+    fig, ax = _run_axes(f"Fig. 2: surge velocity, {label}", "u (m/s)")
+    ax.plot(steps.t, steps.u, lw=1, label="u")
+    ax.axhline(sc.surge_ref, color="k", ls="--", lw=1, label="u_r")
+    _legend(ax, fontsize=7)
+    made.append(("Fig. 2: surge velocity", _save(fig, out / "fig2_surge.png")))
+    fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
+    names = [("Fu", "F_u (N)"), ("Fv", "F_v (N)"), ("Fr", "F_r (N m)"), ("vs", "v_s (1/s)")]
+    for i, (ax, (col, ylabel)) in enumerate(zip(axes.ravel(), names, strict=True)):
+        ax.plot(steps.t, steps[col], lw=1)
+        for bound in (sc.bounds.lower[i], sc.bounds.upper[i]):
+            ax.axhline(bound, color="r", ls=":", lw=1)
+        ax.set_ylabel(ylabel)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle(f"Fig. 3: inputs and bounds (dotted), {label}", fontsize=10)
+    made.append(("Fig. 3: inputs and their bounds", _save(fig, out / "fig3_inputs.png")))
+    fig, ax = _run_axes(f"Fig. 4: weight alpha, {label}", "alpha")
+    ax.plot(steps.t, steps.alpha, lw=1)
+    made.append(("Fig. 4: weight alpha", _save(fig, out / "fig4_alpha.png")))
+    fig, ax = _run_axes(f"Path error, {label}", "path error (m)")
+    ax.plot(steps.t, steps.path_error.clip(lower=1e-9), lw=1, label="path error")
+    ax.axhline(0.05, color="k", ls="--", lw=1, label="5 cm")
+    ax.set_yscale("log")
+    _legend(ax, fontsize=7)
+    made.append(("Path error (distance to the nearest point of the path)",
+                 _save(fig, out / "path_error.png")))  # fmt: skip
+    return made

@@ -18,7 +18,14 @@ import numpy as np
 import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from benchmarks.store import StoreError, load_environment, load_results, load_trace
+from benchmarks.store import (
+    StoreError,
+    load_environment,
+    load_results,
+    load_trace,
+    stored_scenario,
+)
+from formulations.scenario import Scenario
 from reports import figures
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -26,7 +33,8 @@ T_FINAL_S = 20.0
 
 SUMMARY_COLUMNS = [
     ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), ("status", "status", "{}"),
-    ("convergence_time_s", "conv. (s)", "{:.1f}"), ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
+    ("success_text", "success", "{}"), ("convergence_time_s", "conv. (s)", "{:.1f}"),
+    ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
     ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
     ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
     ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.0f}"),
@@ -91,7 +99,18 @@ def _prepare(table: pd.DataFrame) -> pd.DataFrame:
     offset = t["initial_offset_m"].fillna(0.0) if "initial_offset_m" in t else 0.0
     heading = t["initial_heading"].fillna("scenario") if "initial_heading" in t else "scenario"
     t["monte_carlo"] = (offset > 0) | (heading == "any")
+    t["success"] = run_success(t)
+    t["success_text"] = np.where(t.success, "yes", "no")
     return t
+
+
+def run_success(t: pd.DataFrame) -> pd.Series:
+    """Each run's ``success`` (docs/outputs.md): the stored field; a table from before the
+    field existed falls back to status ``ok`` (error rows are never a success)."""
+    if "success" not in t:
+        return t.status == "ok"
+    stored = t.success.map(lambda v: str(v).lower() in ("true", "1", "1.0"))
+    return stored & (t.status != "error")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -112,7 +131,7 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     rows = []
     keys = ["scenario", "solver_label", "weighting"]
     for (scenario, solver, weighting), g in mc.groupby(keys, sort=True):
-        ok = g.success.fillna(False).astype(bool) if "success" in g else g.status == "ok"
+        ok = g.success
         n, k = len(g), int(ok.sum())
         lo, hi = wilson_interval(k, n)
         conv = g.convergence_time_s.dropna()
@@ -243,7 +262,7 @@ def rankings(t: pd.DataFrame) -> dict[str, Any]:
     rows = []
     for s in solvers:
         runs = t[t.solver_label == s]
-        success = float(np.mean((runs.status == "ok").to_numpy())) if len(runs) else math.nan
+        success = float(np.mean(runs.success.to_numpy(bool))) if len(runs) else math.nan
         cells = [s, str(len(runs)), f"{success:.2f}"]
         for col, *_ in RANKED:
             m, b = means[s][col], best[col]
@@ -449,36 +468,38 @@ def _image_data(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
+def scenarios_of(t: pd.DataFrame, root: Path) -> dict[str, Scenario]:
+    """Each scenario of the table by name, from the resolved scenario the store kept (a
+    file's scenario is labelled by its name, which names no file)."""
+    return {str(name): stored_scenario(root, g.iloc[0]) for name, g in t.groupby("scenario")}
+
+
+def _paper_figures(
+    t: pd.DataFrame, sc: Scenario, out_dir: Path, traces: Callable[[str], pd.DataFrame | None]
+) -> list[tuple[str, Path]]:
+    """The paper's Fig. 1-4 and the path error of one scenario."""
+    name = sc.name
+    sub = t[t.scenario == name]
+    return [
+        (f"Fig. 1, {name}: trajectories", figures.trajectories(sub, traces, sc, out_dir)),
+        (f"Fig. 2, {name}: surge velocity", figures.surge(sub, traces, sc, out_dir)),
+        (f"Fig. 3, {name}: inputs and bounds", figures.inputs(sub, traces, sc, out_dir)),
+        (f"Fig. 4, {name}: weight alpha", figures.weights(sub, traces, name, out_dir)),
+        (f"Path error, {name}", figures.path_error(sub, traces, name, out_dir)),
+    ]
+
+
 def _figures(t: pd.DataFrame, root: Path, traces: Callable[[str], pd.DataFrame | None]
              ) -> list[dict[str, str]]:  # fmt: skip
     out_dir = root / "figures"
     made: list[tuple[str, Path]] = []
-    paper_like = [s for s in sorted(t.scenario.unique()) if s in PAPER_SCENARIOS]
-    for scenario in paper_like:
-        sub = t[t.scenario == scenario]
-        made.append(
-            (
-                f"Fig. 1, {scenario}: trajectories",
-                figures.trajectories(sub, traces, scenario, out_dir),
-            )
-        )
-        made.append(
-            (f"Fig. 2, {scenario}: surge velocity", figures.surge(sub, traces, scenario, out_dir))
-        )
-        made.append(
-            (
-                f"Fig. 3, {scenario}: inputs and bounds",
-                figures.inputs(sub, traces, scenario, out_dir),
-            )
-        )
-        made.append(
-            (f"Fig. 4, {scenario}: weight alpha", figures.weights(sub, traces, scenario, out_dir))
-        )
-        made.append((f"Path error, {scenario}", figures.path_error(sub, traces, scenario, out_dir)))
+    scenarios = scenarios_of(t, root)
+    for name in sorted(s for s in scenarios if s in PAPER_SCENARIOS):
+        made += _paper_figures(t, scenarios[name], out_dir, traces)
     beyond = t[~t.scenario.isin(PAPER_SCENARIOS)]
     if not beyond.empty:
         made.append(("Scenarios beyond the paper: trajectories (logistic beta = 1)",
-                     figures.scenario_gallery(beyond, traces, out_dir)))  # fmt: skip
+                     figures.scenario_gallery(beyond, traces, out_dir, scenarios)))  # fmt: skip
     made.append(("Solve time per step", figures.solve_times(t, traces, out_dir)))
     horizon = root / "horizon.csv"
     if horizon.is_file():

@@ -56,3 +56,13 @@ class FaultySolver:
             result.x = result.x.copy()
             result.x[0] = np.nan
         return result
+
+
+@dataclass
+class BrokenSetupSolver(PmpNewtonSolver):
+    """``pmp`` whose set-up raises: a run of it ends before its first step (an error row)."""
+
+    name: str = "broken"
+
+    def setup(self, problem: Problem) -> None:
+        raise RuntimeError("injected set-up failure")

@@ -1,5 +1,6 @@
-"""Bad input anywhere (arguments, scenario files, suite configs, states) ends in exactly one
-line naming the field and the value, exit status 2, and no traceback."""
+"""Bad input anywhere (arguments, scenario files, suite configs, states, output locations)
+ends in exactly one line naming the field and the value, exit status 2, no traceback, and
+nothing written: every check comes before any work."""
 
 from __future__ import annotations
 
@@ -10,10 +11,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RUN = ("run", "--solver", "pmp", "--weights", "logistic", "--out", "OUT")
+RUN = ("run", "--solver", "pmp", "--weights", "logistic", "--beta", "1", "--out", "OUT")
+BARE = ("run", "--solver", "pmp", "--out", "OUT")  # the weights and their options to add
+QUICK = ("suite", "--config", "quick")
 
 FILES = {
     "horizon0.toml": "horizon = 0\n",
+    "horizon2000.toml": "horizon = 2000\n",
+    "horizn.toml": "horizn = 20\n",
+    "iz.toml": "[vehicle]\nI_Z = 13\n",
+    "afile": "not a folder\n",
     "bounds.toml": "[bounds]\nlower = [0, -1, -1, 0]\nupper = [0, 1, 1, 2]\n",
     "q1.toml": "[weights]\nQ1 = [1, 2]\n",
     "key.toml": "colour = 1\n",
@@ -22,24 +29,37 @@ FILES = {
     "nan_state.toml": "initial_state = [nan, 0, 0, 0, 0, 0, 0]\n",
     "mass.toml": 'base = "paper"\n[vehicle]\nm = "heavy"\n',
     "dt.toml": "dt = 0\n",
-    "suite_missing_solvers.toml": 'scenarios = ["paper"]\nweights = [{kind = "fixed"}]\n',
-    "suite_key.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed"}]\nfoo = 1\n',
-    "suite_option.toml": 'solvers = ["pmp[speed=fast]"]\nscenarios = ["paper"]\nweights = [{kind = "fixed"}]\n',
+    "suite_missing_solvers.toml": 'scenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_key.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\nfoo = 1\n',
+    "suite_option.toml": 'solvers = ["pmp[speed=fast]"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_weight.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "pareto"}]\n',
     "suite_alpha.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 2.0}]\n',
     "suite_only.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "lexicographic", solvers = ["sqp"]}]\n',
-    "suite_slack.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "stabilizing", slack = -0.1}]\n',
+    "suite_slack.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "stabilizing", beta = 10.0, slack = -0.1}]\n',
+    "suite_daqpp.toml": 'solvers = ["pmp", "sqp[qp=daqpp]"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0}]\n',
+    "suite_type.toml": 'solvers = ["pmp[max_iter=many]"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0}]\n',
+    "suite_literal.toml": 'solvers = ["pmp[linear_solver=lu]"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0}]\n',
+    "suite_no_alpha.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed"}]\n',
+    "suite_alpha_logistic.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0, alpha = 0.5}]\n',
+    "suite_twice.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0}, {kind = "logistic", beta = 1.0}]\n',
+    "suite_aplha.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", aplha = 0.5}]\n',
+    "suite_solver_key.toml": 'solver = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_seeds.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nseeds = [0, 0]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_scenario.toml": 'solvers = ["pmp"]\nscenarios = ["horizn.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
+    "named_paper.toml": 'name = "paper"\n',
+    "suite_same_name.toml": 'solvers = ["pmp"]\nscenarios = ["paper", "named_paper.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "spline_bad.toml": '[path]\nkind = "spline"\nwaypoints = [[0, 0], [1, 1]]\n',
     "plant_bad.toml": '[plant]\ncurrent = [0.1, 0.2, 0.3]\n',
     "states_short.json": '{"states": [[0, 0, 0, 0, 0, 0]]}',
     "states_nan.json": '{"states": [[NaN, 0, 0, 0, 0, 0, 0]]}',
     "states_text.json": "states: 1",
+    "states_ok.json": '{"states": [[0.5, 0, 0, 0, 0, 0, 0]]}',
 }  # fmt: skip
 
 CASES = [
     ((*RUN[:2], "pmq", *RUN[3:]), "error: solver: unknown solver 'pmq' (known: ipopt, pmp, "),
-    ((*RUN, "--alpha", "1.5", "--weights", "fixed"), "error: alpha: must be in (0, 1), got 1.5"),
-    ((*RUN, "--weights", "fixed", "--alpha", "0"), "error: alpha: must be in (0, 1), got 0.0"),
+    ((*BARE, "--alpha", "1.5", "--weights", "fixed"), "error: alpha: must be in (0, 1), got 1.5"),
+    ((*BARE, "--weights", "fixed", "--alpha", "0"), "error: alpha: must be in (0, 1), got 0.0"),
     ((*RUN, "--beta", "-1"), "error: beta: must be a positive finite number, got -1.0"),
     ((*RUN, "--beta", "inf"), "error: argument --beta: expected a finite number, got 'inf'"),
     ((*RUN, "--steps", "0"), "error: argument --steps: expected an integer >= 1, got '0'"),
@@ -78,9 +98,9 @@ CASES = [
     (("suite", "--config", "absent.toml", "--out", "OUT"), "error: config: file not found: absent.toml"),
     (("suite", "--config", "suite_missing_solvers.toml", "--out", "OUT"),
      "error: config: solvers must be a non-empty list"),
-    (("suite", "--config", "suite_key.toml", "--out", "OUT"), "error: config: unknown key 'foo'"),
+    (("suite", "--config", "suite_key.toml", "--out", "OUT"), "error: config: foo: unknown key (known: "),
     (("suite", "--config", "suite_option.toml", "--out", "OUT"),
-     "error: solvers: 'pmp[speed=fast]': unknown option 'speed=fast'"),
+     "error: solvers: 'pmp[speed=fast]': unknown option 'speed' for solver 'pmp' (known: "),
     (("suite", "--config", "suite_weight.toml", "--out", "OUT"),
      "error: config: weights[0] needs kind = one of fixed, logistic, stabilizing, lexicographic"),
     (("suite", "--config", "suite_only.toml", "--out", "OUT"),
@@ -95,17 +115,84 @@ CASES = [
      "error: run: nowhere/steps.csv not found (a folder written by `run`)"),
     (("pareto", "--solvers", "ipopt,nope", "--out", "OUT"), "error: solver: unknown solver 'nope'"),
     (("pareto", "--points", "1", "--out", "OUT"), "error: points: need at least 2, got 1"),
-    ((*RUN, "--weights", "lexicographic", "--eps", "-1"),
+    ((*BARE, "--weights", "lexicographic", "--eps", "-1"),
      "error: eps: must be a finite number > 0, got -1.0"),
     (("suite", "--config", "suite_alpha.toml", "--out", "OUT"),
      "error: alpha: must be in (0, 1), got 2.0"),
     (("suite", "--config", "quick", "--workers", "0", "--out", "OUT"),
      "error: argument --workers: expected an integer >= 1, got '0'"),
-    (("report", "empty_dir"), "error: empty_dir: no results to report (run the suite first)"),
+    (("report", "empty_dir"), "error: empty_dir: no results to report (run the suite first"),
     (("perf-check", "--solvers", "pmp,nope"), "error: solver: unknown solver 'nope'"),
     (("perf-check", "--calibration-scale", "-1"), "error: calibration-scale: must be positive, got -1.0"),
     (("frobnicate",), "error: argument command: invalid choice: 'frobnicate'"),
+    # options that do not apply to the weight policy, or that it needs
+    ((*BARE, "--weights", "fixed"), "error: --alpha: required with --weights fixed (the fixed weight on J1, in (0, 1))"),
+    ((*BARE, "--weights", "fixed", "--alpha", "0.5", "--beta", "10"),
+     "error: --beta: does not apply to --weights fixed (it takes --alpha)"),
+    ((*BARE, "--weights", "logistic"), "error: --beta: required with --weights logistic"),
+    ((*RUN, "--alpha", "0.5"), "error: --alpha: does not apply to --weights logistic (it takes --beta)"),
+    ((*BARE, "--weights", "stabilizing", "--beta", "10", "--eps", "0.1"),
+     "error: --eps: does not apply to --weights stabilizing (it takes --beta, --slack)"),
+    ((*BARE, "--weights", "lexicographic", "--slack", "0.1"),
+     "error: --slack: does not apply to --weights lexicographic (it takes --eps)"),
+    ((*BARE, "--weights", "stabilizing"), "error: --beta: required with --weights stabilizing"),
+    (("pareto", "--state", "0.5,0,0,0,0,0,0", "--step", "3", "--out", "OUT"),
+     "error: --step: applies only with --run DIR"),
+    (("suite", "--config", "quick", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1", "--out", "OUT"),
+     "error: argument --scheduler: not allowed with argument --workers"),
+    (("perf-check", "--reason", "faster"), "error: --reason: applies only with --update-baseline"),
+    # output locations: a file, a path under a file, a folder that cannot be written
+    ((*RUN[:-1], "afile"), "error: out: afile is a file, not a folder"),
+    ((*RUN[:-1], "afile/sub"), "error: out: cannot create afile/sub: afile is a file, not a folder"),
+    ((*RUN[:-1], "/sys/mompc-bench-out"), "error: out: cannot create /sys/mompc-bench-out in /sys ("),
+    ((*QUICK, "--out", "afile"), "error: out: afile is a file, not a folder"),
+    ((*QUICK, "--out", "afile/results"), "error: out: cannot create afile/results: afile is a file"),
+    ((*QUICK, "--out", "/sys/mompc-bench-out"), "error: out: cannot create /sys/mompc-bench-out in /sys ("),
+    (("solve", "--solver", "pmp", "--alpha", "0.5", "--states", "states_ok.json", "--out", "empty_dir"),
+     "error: out: empty_dir is a folder, not a file"),
+    (("solve", "--solver", "pmp", "--alpha", "0.5", "--states", "states_ok.json", "--out", "afile/o.json"),
+     "error: out: afile is a file, not a folder"),
+    (("pareto", "--out", "afile"), "error: out: afile is a file, not a folder"),
+    (("limit", "--scenarios", "paper", "--out", "afile/sub"), "error: out: cannot create afile/sub: afile is a file"),
+    (("horizon", "--out", "afile"), "error: out: afile is a file, not a folder"),
+    (("perf-check", "--out", "afile"), "error: out: afile is a file, not a folder"),
+    (("report", "afile"), "error: report: afile is not a folder"),
+    # a suite config is validated whole before the first run
+    (("suite", "--config", "suite_daqpp.toml", "--out", "OUT"),
+     "error: solvers: 'sqp[qp=daqpp]': qp_solver: unknown or not installed 'daqpp' (available: osqp, "),
+    (("suite", "--config", "suite_type.toml", "--out", "OUT"),
+     "error: solvers: 'pmp[max_iter=many]': option max_iter of solver 'pmp': expected int, got 'many'"),
+    (("suite", "--config", "suite_literal.toml", "--out", "OUT"),
+     "error: solvers: 'pmp[linear_solver=lu]': option linear_solver of solver 'pmp': expected one of riccati, dense, got 'lu'"),
+    (("suite", "--config", "suite_no_alpha.toml", "--out", "OUT"),
+     "error: config: weights[0].alpha: required with kind fixed"),
+    (("suite", "--config", "suite_alpha_logistic.toml", "--out", "OUT"),
+     "error: config: weights[0].alpha: does not apply to kind logistic (it takes beta)"),
+    (("suite", "--config", "suite_twice.toml", "--out", "OUT"),
+     "error: config: two runs would be 'pmp/logistic(beta=1)/paper': an entry is repeated"),
+    (("suite", "--config", "suite_same_name.toml", "--out", "OUT"),
+     "error: config: two runs would be 'pmp/fixed(alpha=0.5)/paper': scenarios 'paper' and 'named_paper.toml' are both named 'paper'"),
+    (("suite", "--config", "suite_seeds.toml", "--out", "OUT"), "error: config: seeds: repeated seed in [0, 0]"),
+    (("suite", "--config", "suite_scenario.toml", "--out", "OUT"), "error: horizn: unknown key in horizn.toml"),
+    (("run", "--solver", "pmp[max_iter=0.5]", "--weights", "logistic", "--beta", "1", "--out", "OUT"),
+     "error: solvers: 'pmp[max_iter=0.5]': option max_iter of solver 'pmp': expected int, got 0.5"),
+    # unknown keys suggest the closest valid one
+    (("suite", "--config", "suite_aplha.toml", "--out", "OUT"),
+     "error: config: weights[0].aplha: unknown key (known: alpha, beta, eps, kind, slack, solvers); did you mean 'alpha'?"),
+    (("suite", "--config", "suite_solver_key.toml", "--out", "OUT"),
+     "error: config: solver: unknown key (known: "),
+    ((*RUN, "--scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml (known: "),
+    ((*RUN, "--scenario", "iz.toml"), "error: vehicle.I_Z: unknown key (known: "),
+    # absurd horizons
+    ((*RUN, "--scenario", "horizon2000.toml"), "error: horizon: at most 400 stages, got 2000"),
+    (("horizon", "--horizons", "10,2000", "--out", "OUT"), "error: horizons: at most 400 stages, got 2000"),
+    (("horizon", "--horizons", "ten", "--out", "OUT"), "error: horizons: expected comma-separated integers, got 'ten'"),
+    # the scenario command
+    (("scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
+    (("scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml"),
 ]  # fmt: skip
+HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
+         "iz.toml": "did you mean 'I_z'?"}  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "message"), CASES, ids=[" ".join(a)[:60] for a, _ in CASES])
@@ -113,6 +200,7 @@ def test_bad_input(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
     for name, text in FILES.items():
         (tmp_path / name).write_text(text)
     (tmp_path / "empty_dir").mkdir()
+    before = sorted(tmp_path.rglob("*"))
     args = tuple(str(tmp_path / "out") if a == "OUT" else a for a in args)
     proc = subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=tmp_path,
                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
@@ -122,3 +210,8 @@ def test_bad_input(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(message), lines[0]
     assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
+    assert sorted(tmp_path.rglob("*")) == before  # nothing created, nothing half-written
+    for file, hint in HINTS.items():
+        if file in args:
+            assert lines[0].endswith(hint), lines[0]

@@ -1,24 +1,36 @@
-"""The command line: files of DESIGN section 5 and one-line errors on bad input."""
+"""The command line: the files it writes, what they say (one vocabulary for a run's outcome,
+every field documented), the scenario command and the report of a run's folder."""
 
 from __future__ import annotations
 
+import fnmatch
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+import tomllib
 
 from benchmarks.cases import STEP_COLUMNS
+from formulations.scenario import (
+    NAMED_SCENARIOS,
+    load_scenario,
+    scenario_from_mapping,
+    scenario_to_mapping,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {
     "solver", "weights", "alpha", "beta", "scenario", "steps", "convergence_time_s",
     "path_rms_m", "path_max_m", "speed_rms", "speed_mean", "constraint_margin", "violations",
     "effort", "solve_median_ms", "solve_p95_ms", "solve_max_ms", "solve_first_ms",
-    "iterations_median", "failures", "status",
+    "iterations_median", "failures", "status", "success", "message", "scenario_resolved",
 }  # fmt: skip
+OUTCOME_FIELDS = ("status", "success", "failures", "message")
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -31,6 +43,7 @@ def test_run_writes_summary_and_steps(tmp_path: Path, scenario: str) -> None:
     out = tmp_path / scenario
     proc = cli("run", "--solver", "ipopt", "--weights", "logistic", "--beta", "1",
                "--scenario", scenario, "--steps", "30", "--out", str(out))  # fmt: skip
+    assert proc.stderr.splitlines()[0] == f"running ipopt/logistic(beta=1)/{scenario} ..."
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= SUMMARY_KEYS
@@ -73,3 +86,94 @@ def test_pareto_from_a_run_step(tmp_path: Path) -> None:
     marks = pd.read_csv(out / "marks.csv")
     assert {"fixed 0.5", "logistic beta=10"} <= set(marks.label)
     assert (out / "pareto.png").stat().st_size > 1000
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """One case two ways: ``run`` into a folder, and the same case through the suite."""
+    root = tmp_path_factory.mktemp("outputs")
+    proc = cli("run", "--solver", "pmp", "--weights", "logistic", "--beta", "1", "--steps",
+               "30", "--out", str(root / "run"))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    config = root / "c.toml"
+    config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 30\n'
+                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+    proc = cli("suite", "--config", str(config), "--workers", "1", "--out", str(root / "suite"))
+    assert proc.returncode == 0, proc.stderr
+    return root / "run", root / "suite"
+
+
+def test_summary_and_results_speak_one_vocabulary(outputs: tuple[Path, Path]) -> None:
+    """status, success, failures and message mean the same in summary.json and
+    results.csv; only the policy's own options are set; the margins are labelled; the
+    resolved scenario is kept."""
+    run_dir, suite_dir = outputs
+    summary = json.loads((run_dir / "summary.json").read_text())
+    row = pd.read_csv(suite_dir / "results.csv").iloc[0]
+    for field in OUTCOME_FIELDS:
+        assert summary[field] == row[field], field
+    assert summary["status"] == "ok" and summary["success"] is True
+    assert summary["message"] == "success: converged at 0.7 s; all 30 solves succeeded"
+    assert summary["alpha"] is None and summary["eps"] is None and summary["beta"] == 1.0
+    assert "alpha" not in summary["case"] and summary["case"]["beta"] == 1.0
+    assert set(summary["margin_per_input"]) == {"Fu", "Fv", "Fr", "vs"}
+    assert summary["margin_per_input"]["Fu"] == pytest.approx(row["margin_Fu"], rel=1e-9)
+    assert summary["scenario_resolved"] == scenario_to_mapping(load_scenario("paper"))
+    stored = load_scenario(str(suite_dir / row["scenario_file"]))
+    assert stored == load_scenario("paper") and row["scenario"] == "paper"
+
+
+def test_every_output_field_is_documented(outputs: tuple[Path, Path]) -> None:
+    """docs/outputs.md names every field of summary.json, results.csv and steps.csv."""
+    documented = set(re.findall(r"`([A-Za-z0-9_*]+)`", (ROOT / "docs" / "outputs.md").read_text()))
+    patterns = [d for d in documented if "*" in d]
+
+    def known(name: str) -> bool:
+        return name in documented or any(fnmatch.fnmatch(name, p) for p in patterns)
+
+    run_dir, suite_dir = outputs
+    summary = json.loads((run_dir / "summary.json").read_text())
+    fields = [*summary, *summary["case"], *pd.read_csv(suite_dir / "results.csv").columns,
+              *pd.read_csv(run_dir / "steps.csv").columns]  # fmt: skip
+    missing = sorted({f for f in fields if not known(f)})
+    assert not missing, f"not in docs/outputs.md: {missing}"
+
+
+def test_report_of_a_run_folder(outputs: tuple[Path, Path]) -> None:
+    """``report RUN_DIR`` draws the run's Fig. 1-4 and path error into a small report."""
+    run_dir, _ = outputs
+    proc = cli("report", str(run_dir))
+    assert proc.returncode == 0, proc.stderr
+    md = (run_dir / "report.md").read_text()
+    for title in ("Fig. 1: trajectory", "Fig. 2: surge", "Fig. 3: inputs", "Fig. 4: weight alpha",
+                  "Path error"):  # fmt: skip
+        assert title in md
+    assert "| message | success: converged at 0.7 s; all 30 solves succeeded |" in md
+    pictures = sorted(p.name for p in (run_dir / "figures").glob("*.png"))
+    assert pictures == ["fig1_trajectory.png", "fig2_surge.png", "fig3_inputs.png",
+                        "fig4_alpha.png", "path_error.png"]  # fmt: skip
+    assert all((run_dir / "figures" / p).stat().st_size > 5000 for p in pictures)
+    assert (run_dir / "report.html").read_text().count('<img src="data:image/png;base64,') == 5
+
+
+def test_the_scenario_command_prints_the_resolved_scenario(tmp_path: Path) -> None:
+    mine = tmp_path / "mine.toml"
+    mine.write_text('base = "current"\nhorizon = 15\n[vehicle]\nm = 400\n')
+    proc = cli("scenario", str(mine))
+    assert proc.returncode == 0, proc.stderr
+    printed = tomllib.loads(proc.stdout)
+    assert scenario_from_mapping(printed) == load_scenario(str(mine))
+    assert printed["plant"]["current"] == [0.0, 0.2] and printed["plant_vehicle"]["m"] == 400
+
+
+def test_help_lists_every_named_scenario() -> None:
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "run", "--help"], cwd=ROOT,
+                          env={**os.environ, "COLUMNS": "2000"}, capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    text = " ".join(proc.stdout.split())
+    for name in NAMED_SCENARIOS:
+        assert name in text
+    assert (
+        "fixed: --alpha; logistic: --beta; stabilizing: --beta, --slack; lexicographic: --eps"
+        in text
+    )

@@ -93,7 +93,7 @@ def test_nan_inputs_stop_the_run_as_diverged(paper: Problem) -> None:
 def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: None) -> None:
     from benchmarks.cases import CaseConfig, run_case
 
-    summary, steps, _ = run_case(CaseConfig(solver="faulty", steps=10,
+    summary, steps, _ = run_case(CaseConfig(solver="faulty", beta=1.0, steps=10,
                                             solver_options={"nan_on": 3}))  # fmt: skip
     assert summary["status"] == "diverged"
     assert len(steps) == 4
@@ -137,3 +137,33 @@ def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int
     assert list(kept.hash) == list(done.hash)
     assert np.allclose(kept.wall_s, done.wall_s)  # completed runs were skipped, not redone
     assert not list(out.glob(".*.tmp")) and not list((out / "runs").glob(".*.tmp"))
+
+
+def test_outcomes_read_consistently(faulty_registered: None) -> None:
+    """status, success, failures and message of the same vocabulary (docs/outputs.md):
+    failed solves make status ``failures`` and are counted and named in the message; a
+    diverged run is never a success and says where it stopped."""
+    from benchmarks.cases import CaseConfig, run_case
+
+    def outcome(**options: object) -> dict[str, object]:
+        case = CaseConfig(solver="faulty", beta=1.0, steps=30, solver_options=options)
+        summary = run_case(case)[0]
+        return {k: summary[k] for k in ("status", "success", "failures", "message",
+                                        "convergence_time_s")}  # fmt: skip
+
+    clean = outcome()
+    assert clean["status"] == "ok" and clean["failures"] == 0
+    assert clean["message"] == f"success: converged at {clean['convergence_time_s']:.1f} s; " \
+        "all 30 solves succeeded"  # fmt: skip
+    failed = outcome(fail_on=(2, 5), raise_on=(7,))
+    assert failed["status"] == "failures" and failed["failures"] == 3
+    expected = ("3 of 30 solves failed (first at t = 0.2 s: failed; RuntimeError: injected "
+                "exception at call 7), the shifted previous solution applied")  # fmt: skip
+    assert expected in str(failed["message"])
+    assert str(failed["message"]).startswith(
+        "success: " if failed["success"] else "not a success: "
+    )
+    diverged = outcome(nan_on=3)
+    assert diverged["status"] == "diverged" and diverged["success"] is False
+    assert str(diverged["message"]).startswith("not a success: diverged at t = 0.3 s "
+                                               "(non-finite input from the solver")  # fmt: skip

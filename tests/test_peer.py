@@ -45,8 +45,8 @@ def test_peer_cold_start_forgets_the_previous_solve(paper: Problem, dompc) -> No
 
 @pytest.mark.parametrize("scenario", ["paper", "paper-ff"])
 def test_peer_closed_loop_scores_equal_ipopts(scenario: str) -> None:
-    ours = run_case(CaseConfig(solver="ipopt", scenario=scenario, steps=60))[0]
-    peer = run_case(CaseConfig(solver="dompc", scenario=scenario, steps=60))[0]
+    ours = run_case(CaseConfig(solver="ipopt", beta=1.0, scenario=scenario, steps=60))[0]
+    peer = run_case(CaseConfig(solver="dompc", beta=1.0, scenario=scenario, steps=60))[0]
     assert peer["failures"] == 0 and peer["violations"] == 0
     assert peer["convergence_time_s"] == ours["convergence_time_s"]
     assert peer["path_rms_m"] == pytest.approx(ours["path_rms_m"], rel=1e-4)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
+from benchmarks.cases import POLICY_OPTIONS, POLICY_PARAMETERS, CaseConfig, run_case
 from benchmarks.closed_loop import run_closed_loop
 from benchmarks.solving_policies import InstantSolves, LexicographicWeight, StabilizingWeight
 from formulations.errors import ConfigError
@@ -144,9 +144,34 @@ def test_policies_through_a_case() -> None:
 
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"weights": "stabilizing", "beta": -1.0}, "beta"),
-    ({"weights": "stabilizing", "slack": 1.5}, "slack"),
+    ({"weights": "stabilizing", "beta": 10.0, "slack": 1.5}, "slack"),
     ({"weights": "lexicographic", "eps": 0.0}, "eps"),
 ])  # fmt: skip
 def test_bad_policy_parameters(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         CaseConfig(solver="pmp", **kwargs).policy()  # type: ignore[arg-type]
+
+
+RULES = [(kind, option) for kind in POLICY_OPTIONS for option in POLICY_PARAMETERS]
+
+
+@pytest.mark.parametrize(("kind", "option"), RULES, ids=[f"{k}-{o}" for k, o in RULES])
+def test_each_policy_takes_its_options_and_refuses_the_others(kind: str, option: str) -> None:
+    """The rule every entry point applies (command line, configs, cases): an option the
+    policy takes is used (a required one must be given), any other is an error."""
+    spec = POLICY_OPTIONS[kind]
+    needed = {o: 0.5 for o in spec.required}
+    value = {"alpha": 0.3, "beta": 3.0, "eps": 0.1, "slack": 0.02}[option]
+    if option in spec.takes:
+        case = CaseConfig(solver="pmp", weights=kind, **{**needed, option: value})  # type: ignore[arg-type]
+        assert getattr(case, option) == value and case.parameters()[option] == value
+        for other in set(POLICY_PARAMETERS) - set(spec.takes):
+            assert getattr(case, other) is None and other not in case.identity()
+    else:
+        with pytest.raises(ConfigError, match=f"^{option}: does not apply to weights {kind}"):
+            CaseConfig(solver="pmp", weights=kind, **{**needed, option: value})  # type: ignore[arg-type]
+    for required in spec.required:
+        with pytest.raises(ConfigError, match=f"^{required}: required with weights {kind}"):
+            CaseConfig(solver="pmp", weights=kind)  # type: ignore[arg-type]
+    for optional, default in spec.defaults.items():
+        assert getattr(CaseConfig(solver="pmp", weights=kind, **needed), optional) == default  # type: ignore[arg-type]

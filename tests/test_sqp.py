@@ -166,7 +166,7 @@ def test_rti_reinitialises_drifted_shooting_nodes() -> None:
     steps, then QPs declared infeasible); with it few QPs fail and the run succeeds."""
     from benchmarks.cases import CaseConfig, run_case
 
-    far = {"scenario": "circle-centre", "seed": 0, "initial_offset_m": 3.0,
+    far = {"scenario": "circle-centre", "beta": 1.0, "seed": 0, "initial_offset_m": 3.0,
            "initial_heading": "any"}  # fmt: skip
     safe = run_case(CaseConfig(solver="sqp-rti", **far))[0]  # type: ignore[arg-type]
     assert safe["success"] and safe["failures"] <= 3 and safe["violations"] == 0

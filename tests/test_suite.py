@@ -1,15 +1,25 @@
-"""The suite: config parsing, isolation of failing runs, resumption, and a real Dask cluster."""
+"""The suite: config parsing, isolation of failing runs, resumption, and a run hash that
+covers every input (scenario values, policy options, solver settings, plugin code)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
 
-from benchmarks.suite import run_suite
+from benchmarks.cases import CaseConfig
+from benchmarks.suite import Plan, run_hash, run_suite
 from benchmarks.suite_config import load_suite_config, parse_solver
 from formulations.errors import ConfigError
+from formulations.scenario import load_scenario, scenario_to_toml
+from solvers.registry import REGISTRY, SolverSpec, register, solver_source_stamp
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SCORES = ["convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_mean",
           "constraint_margin", "violations", "effort", "iterations_median", "failures"]  # fmt: skip
@@ -29,10 +39,16 @@ def test_solver_specs() -> None:
         "pmp",
         {"max_iter": 3, "realtime": True},
     )
-    with pytest.raises(ConfigError, match="unknown option 'colour=red'"):
+    assert parse_solver("sqp-rti[reinit_defect=2]") == ("sqp-rti", {"reinit_defect": 2.0})
+    assert parse_solver("sqp[qp_max_iter=none]") == ("sqp", {"qp_max_iter": None})
+    with pytest.raises(ConfigError, match="unknown option 'colour' for solver 'pmp'"):
         parse_solver("pmp[colour=red]")
     with pytest.raises(ConfigError, match="unknown solver 'pmq'"):
         parse_solver("pmq")
+    with pytest.raises(ConfigError, match="qp_solver: unknown or not installed 'daqpp'"):
+        parse_solver("sqp[qp=daqpp]")
+    with pytest.raises(ConfigError, match="expected one of gauss-newton, exact, got 'newton'"):
+        parse_solver("sqp[hessian=newton]")
 
 
 def test_shipped_configs_expand() -> None:
@@ -44,45 +60,110 @@ def test_shipped_configs_expand() -> None:
                and c.weights != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
     assert len(load_suite_config("quick").cases) == 12
+    for name in ("scenarios", "robustness", "speed"):
+        assert load_suite_config(name).cases
 
 
-def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
-    config = _config(tmp_path, '"pmp", "sqp[qp=nonexistent]"')
+@pytest.fixture
+def broken_registered() -> Iterator[None]:
+    register(SolverSpec("broken", "tests.doubles", "BrokenSetupSolver", ("casadi",), "double"))
+    yield
+    REGISTRY.pop("broken", None)
+
+
+def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path, broken_registered: None) -> None:
+    config = _config(tmp_path, '"pmp", "broken"')
     cases = list(load_suite_config(config).cases)
     out = tmp_path / "out"
     table = run_suite(cases, out, workers=1)
     assert len(table) == 4
-    bad = table[table.solver_label == "sqp[qp_solver=nonexistent]"]
-    assert (bad.status == "error").all()
-    assert bad.message.str.contains("nonexistent").all()
+    bad = table[table.solver_label == "broken"]
+    assert (bad.status == "error").all() and (~bad.success.astype(bool)).all()
+    assert bad.message.str.contains("RuntimeError: injected set-up failure").all()
     good = table[table.solver == "pmp"]
     assert (good.status == "ok").all()
     assert all((out / "runs" / f"{h}.parquet").is_file() for h in good.hash)
     before = (out / "results.csv").read_text()
     calls: list[int] = []
-    again = run_suite(cases[:2], out, workers=1, progress=calls.append)
+    plans: list[Plan] = []
+    again = run_suite(cases[:2], out, workers=1, progress=calls.append, on_plan=plans.append)
     assert calls == [2]  # both pmp runs were skipped, nothing ran
+    assert plans[0].reused == 2 and not plans[0].todo
     assert (out / "results.csv").read_text() == before
     assert len(again) == 4
 
 
-def test_monte_carlo_sweep_on_a_dask_cluster_gives_the_local_results(tmp_path: Path) -> None:
-    """The robustness sweep's path: seeded initial conditions and measurement noise, run
-    on a real Dask cluster (started here on loopback) and locally, the same numbers."""
-    distributed = pytest.importorskip("distributed")
-    config = tmp_path / "mc.toml"
-    config.write_text('solvers = ["pmp", "ipopt"]\nscenarios = ["noise", "circle-centre"]\n'
-                      'steps = 20\nseeds = 2\ninitial_offset_m = 2.0\ninitial_heading = "any"\n'
+def _suite_cli(config: Path, out: Path) -> str:
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "suite", "--config", str(config),
+                           "--workers", "1", "--out", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return proc.stderr.strip().splitlines()[-1]
+
+
+def test_editing_a_scenario_file_recomputes_its_runs(tmp_path: Path) -> None:
+    """The hash covers the scenario's values, not its file's path: changing the vehicle's
+    mass in the file makes the next suite call compute the run again (and say so)."""
+    scenario = tmp_path / "heavy.toml"
+    scenario.write_text('base = "paper"\n[vehicle]\nm = 116\n')
+    config = tmp_path / "c.toml"
+    config.write_text(f'solvers = ["pmp"]\nscenarios = ["{scenario}"]\nsteps = 10\n'
                       'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
-    cases = list(load_suite_config(config).cases)
-    assert len(cases) == 8 and len({c.seed for c in cases}) == 2
-    local = run_suite(cases, tmp_path / "local", workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:  # fmt: skip
-        remote = run_suite(cases, tmp_path / "dask", scheduler=cluster.scheduler_address)
-    key = ["key", "hash"]
-    a = local.sort_values("key").reset_index(drop=True)
-    b = remote.sort_values("key").reset_index(drop=True)
-    assert list(a.key) == list(b.key)
-    pd.testing.assert_frame_equal(a[key + SCORES], b[key + SCORES], check_exact=False, rtol=1e-9)
-    assert a.initial_state.nunique() == 4  # 2 seeds x 2 scenarios, drawn, not the nominal
+    out = tmp_path / "out"
+    assert ": 0 reused (same hash), 1 computed;" in _suite_cli(config, out)
+    light = pd.read_csv(out / "results.csv").iloc[0]
+    assert ": 1 reused (same hash), 0 computed;" in _suite_cli(config, out)
+    scenario.write_text('base = "paper"\n[vehicle]\nm = 400\n')
+    assert ": 0 reused (same hash), 1 computed;" in _suite_cli(config, out)
+    heavy = pd.read_csv(out / "results.csv").iloc[0]
+    assert heavy.key == light.key == "pmp/logistic(beta=1)/heavy"  # labelled by its name
+    assert heavy.hash != light.hash and heavy.effort != light.effort
+    assert load_scenario(str(out / heavy.scenario_file)).vehicle.m == 400
+    assert load_scenario(str(out / light.scenario_file)).vehicle.m == 116
+
+
+def test_the_hash_covers_values_not_paths(tmp_path: Path) -> None:
+    """The same scenario in two files (or the named one spelt out) hashes alike; any
+    value of the scenario, the policy or the solver's settings changes the hash."""
+    (tmp_path / "a").mkdir()
+    first, second = tmp_path / "a" / "mine.toml", tmp_path / "mine.toml"
+    for f in (first, second):
+        f.write_text('base = "paper-ff"\nhorizon = 12\n')
+    spelt = tmp_path / "paper.toml"
+    spelt.write_text(scenario_to_toml(load_scenario("paper")))
+
+    def h(**kw: Any) -> str:
+        beta = {"beta": 1.0} if kw.get("weights", "logistic") == "logistic" else {}
+        return run_hash(CaseConfig(**{"solver": "pmp", **beta, **kw}))
+
+    assert h(scenario=str(first)) == h(scenario=str(second))
+    assert h(scenario=str(spelt)) == h(scenario="paper")
+    variants = [h(), h(beta=2.0), h(weights="fixed", alpha=0.5), h(seed=1), h(steps=5),
+                h(solver_options={"max_iter": 50}), h(solver="pmp-rt"),
+                h(scenario="paper-ff"), h(scenario=str(first))]  # fmt: skip
+    assert len(set(variants)) == len(variants)
+
+
+def test_a_plugin_solver_s_source_is_in_the_hash(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A solver module outside the repository is stamped by its source file's hash: an
+    edit to it changes the run hash (the repository's own code is stamped by git)."""
+    plugin = tmp_path / "my_plugin_solver.py"
+    source = ("from dataclasses import dataclass\nfrom solvers.pmp_barrier import "
+              "PmpNewtonSolver\n\n\n@dataclass\nclass Mine(PmpNewtonSolver):\n"
+              '    name: str = "mine"\n')  # fmt: skip
+    plugin.write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    spec = SolverSpec("mine", "my_plugin_solver", "Mine", ("casadi",), "a plugin")
+    register(spec)
+    try:
+        stamp = solver_source_stamp(spec)
+        assert stamp.startswith("sha256:")
+        before = run_hash(CaseConfig(solver="mine", beta=1.0))
+        plugin.write_text(source + "# tuned\n")
+        assert solver_source_stamp(spec) != stamp
+        assert run_hash(CaseConfig(solver="mine", beta=1.0)) != before
+    finally:
+        REGISTRY.pop("mine", None)
+    assert solver_source_stamp(REGISTRY["pmp"]) == "repository"

@@ -1,0 +1,79 @@
+"""A run's outcome in one vocabulary, the same in summary.json, results.csv and the report.
+
+Four fields (docs/outputs.md describes them for the user):
+
+- ``status``: how the run went mechanically. ``ok`` (every solve succeeded), ``failures``
+  (some solves failed and the shifted previous solution was applied; the run completed),
+  ``diverged`` (stopped early on a non-finite input or plant state), ``error`` (the run
+  raised before it had scores; suite rows only).
+- ``success``: whether the run met the benchmark's criteria: converged (path error below
+  5 cm to the end), no input bound violated, not diverged, every solve within dt. A run
+  with status ``failures`` can be a success; a run with status ``ok`` can miss one.
+- ``failures``: the number of failed solves (empty for ``error``).
+- ``message``: one line that says both, e.g. ``success: converged at 3.4 s; all 60 solves
+  succeeded`` or ``not a success: never converged; 2 of 60 solves failed (first at
+  t = 1.2 s: iteration_limit)``; for ``error`` the exception.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from benchmarks.closed_loop import RunLog
+from benchmarks.scores import CONVERGENCE_RADIUS_M
+from solvers.base import Status
+
+STATUSES = ("ok", "failures", "diverged", "error")
+
+
+def run_status(log: RunLog) -> str:
+    """``diverged`` if the run stopped early, else ``failures`` or ``ok``."""
+    if log.run_status != "ok":
+        return log.run_status
+    return "failures" if log.failures else "ok"
+
+
+def _solves_part(log: RunLog, dt: float) -> str:
+    steps = len(log.status)
+    if not log.failures:
+        return f"all {steps} solves succeeded"
+    first = next(k for k, s in enumerate(log.status) if s != Status.SUCCESS.value)
+    detail = f"; {log.message}" if log.message and log.run_status == "ok" else ""
+    return (f"{log.failures} of {steps} solves failed (first at t = {first * dt:.1f} s: "
+            f"{log.status[first]}{detail}), the shifted previous solution applied")  # fmt: skip
+
+
+def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any]:
+    """``status``, ``success``, ``realtime_ok``, ``failures`` and ``message`` of one run
+    from its log and its scores; ``dt`` is the sampling period, s."""
+    status = run_status(log)
+    slowest = float(np.max(log.solve_time_s)) if log.solve_time_s.size else None
+    realtime_ok = slowest is not None and slowest <= dt
+    converged = scores["convergence_time_s"]
+    success = (converged is not None and scores["violations"] == 0 and status != "diverged"
+               and realtime_ok)  # fmt: skip
+    parts = []
+    if status == "diverged":
+        parts.append(f"diverged at t = {(len(log.status) - 1) * dt:.1f} s ({log.message})")
+    parts.append(
+        f"converged at {converged:.1f} s" if converged is not None
+        else f"never converged (path error below {CONVERGENCE_RADIUS_M * 100:g} cm to the end)"
+    )  # fmt: skip
+    if scores["violations"]:
+        parts.append(f"{scores['violations']} input-bound violations")
+    parts.append(_solves_part(log, dt))
+    if slowest is not None and not realtime_ok:
+        parts.append(f"slowest solve {slowest * 1e3:.1f} ms > dt = {dt * 1e3:g} ms")
+    verdict = "success" if success else "not a success"
+    message = f"{verdict}: " + "; ".join(parts)
+    return {"status": status, "success": bool(success), "realtime_ok": bool(realtime_ok),
+            "failures": int(log.failures), "message": message}  # fmt: skip
+
+
+def error_outcome(exc: BaseException) -> dict[str, Any]:
+    """The outcome of a run that raised: status ``error`` and the exception's first line."""
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    return {"status": "error", "success": False, "realtime_ok": None, "failures": None,
+            "message": text}  # fmt: skip
