@@ -21,6 +21,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cases import (
+    PARAMETER_MEANING,
     POLICY_OPTIONS,
     POLICY_PARAMETERS,
     WEIGHT_KINDS,
@@ -68,12 +69,14 @@ def _positive_int(text: str) -> int:
 
 SCENARIO_HELP = f"a named scenario ({', '.join(NAMED_SCENARIOS)}) or FILE.toml"
 SOLVER_HELP = f"one of {', '.join(REGISTRY)}, optionally with options: sqp[qp=daqp]"
-OPTION_HELP = {
-    "alpha": "the fixed weight on J1 in (0, 1); required with --weights fixed",
-    "beta": "the logistic slope; required with --weights logistic and stabilizing (its target)",
-    "eps": "lexicographic: relative relaxation of J1* (default 0.05)",
-    "slack": "stabilizing: relative relaxation of the value bound (default 0)",
-}
+
+
+def _option_help(option: str) -> str:
+    """``--beta``'s help from the policies' declarations: what it is, who takes it."""
+    uses = [f"required with --weights {kind}" if option in spec.required
+            else f"taken by --weights {kind} (default {spec.defaults[option]:g})"
+            for kind, spec in POLICY_OPTIONS.items() if option in spec.takes]  # fmt: skip
+    return f"{PARAMETER_MEANING[option]}; {', '.join(uses)}; refused by the other policies"
 
 
 def _policy_help() -> str:
@@ -87,7 +90,8 @@ def _add_run_parsers(sub: Any) -> None:
     run.add_argument("--solver", required=True, help=SOLVER_HELP)
     run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS), help=_policy_help())
     for option in POLICY_PARAMETERS:
-        run.add_argument(f"--{option}", type=_finite_float, default=None, help=OPTION_HELP[option])
+        run.add_argument(f"--{option}", type=_finite_float, default=None,
+                         help=_option_help(option))  # fmt: skip
     run.add_argument(
         "--qp-solver",
         default=None,
