@@ -1,4 +1,4 @@
-"""Scores of one closed-loop run (DESIGN section 3), computed from the plant trajectory only.
+"""Scores of one closed-loop run (docs/outputs.md), computed from the plant trajectory only.
 
 Nothing here reads the controller's predictions or its path parameter: the path error is
 the distance from the plant's (x, y) to the nearest point of the path curve.
@@ -92,7 +92,7 @@ def score_run(
     iterations: NDArray[np.int64],
     statuses: list[str],
 ) -> dict[str, Any]:
-    """The scores of DESIGN section 3 from the sampled plant trajectory and applied inputs.
+    """The scores (docs/outputs.md) from the sampled plant trajectory and applied inputs.
 
     Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined values are None.
     """

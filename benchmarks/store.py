@@ -2,7 +2,7 @@
 
 Layout of a results folder::
 
-    results.csv          one row per run (stable sort), every score of DESIGN section 3,
+    results.csv          one row per run (stable sort), every score of docs/outputs.md,
                          stamped with the run's hash, commit and machine
     runs/<hash>.parquet  the per-step trace of that run (the steps.csv columns plus the
                          predicted objectives J1, J2 and the fallback flag)
