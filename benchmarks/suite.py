@@ -1,6 +1,12 @@
 """Run a suite: plan the cases of a config, skip those already stored, run the rest on a
 local process pool or a Dask cluster, and store every outcome as soon as it arrives.
 
+A stored run is reused only when its key and its hash match; the hash
+(:func:`run_identity`) covers every input that decides the numbers. The client stamps
+every task with its code; a worker whose code or package versions differ refuses it, and a
+Dask cluster is checked (scheduler importing the suite, workers on the client's code)
+before the first run.
+
 Each run is isolated: an exception inside a run becomes a row with status ``error`` and
 its message; the other runs go on. The table is rewritten atomically after every run, so
 an interrupted suite (SIGINT, SIGTERM, a killed worker) leaves every completed run on disk,

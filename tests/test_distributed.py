@@ -28,8 +28,6 @@ START_TIMEOUT_S = 60.0
 SCORES = ["convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_mean",
           "constraint_margin", "violations", "effort", "iterations_median", "failures"]  # fmt: skip
 
-pytestmark = pytest.mark.slow
-
 
 def scheduler_args(port: int) -> list[str]:
     """The README's scheduler command, on ``port``."""
@@ -134,6 +132,7 @@ def _same_results(local: Path, remote: Path) -> pd.DataFrame:
     return a
 
 
+@pytest.mark.slow
 def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: Path) -> None:
     """The README's commands, as separate processes: the 12 runs of the quick suite and a
     seeded Monte-Carlo sweep (initial states and noise drawn per seed) give the local
@@ -170,6 +169,7 @@ def _other_checkout(tmp_path: Path) -> Path:
     return copy
 
 
+@pytest.mark.slow
 def test_a_worker_on_other_code_is_refused_before_any_run(tmp_path: Path) -> None:
     """A worker started from another checkout (another commit, a changed tree) would store
     its numbers under the client's stamp: the suite refuses, one line, exit 2, no run."""
@@ -183,6 +183,7 @@ def test_a_worker_on_other_code_is_refused_before_any_run(tmp_path: Path) -> Non
     assert not (tmp_path / "o").exists()  # refused before anything was written
 
 
+@pytest.mark.slow
 def test_a_scheduler_that_cannot_import_the_suite_is_named(tmp_path: Path) -> None:
     """The README's old trap: a scheduler started away from the repository without
     PYTHONPATH cannot deserialise the suite's tasks. One line says what to do."""
