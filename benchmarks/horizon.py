@@ -28,19 +28,20 @@ from formulations.weights import LogisticWeight
 from solvers.registry import make_solver
 
 HORIZONS = (10, 20, 40, 80)
-DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], tuple[int, ...]], ...] = (
-    ("pmp", {}, HORIZONS),
-    ("pmp", {"linear_solver": "dense"}, (10, 20)),
-    ("pmp-rt", {}, HORIZONS),
-    ("ipopt", {}, HORIZONS),
-    ("sqp", {}, HORIZONS),
-    ("sqp", {"qp_solver": "daqp-condensed"}, HORIZONS),
-    ("sqp-rti", {}, HORIZONS),
-    ("sqp", {"qp_solver": "hpipm"}, HORIZONS),
-    ("fatrop", {}, HORIZONS),
+DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], int | None], ...] = (
+    ("pmp", {}, None),
+    ("pmp", {"linear_solver": "dense"}, 20),
+    ("pmp-rt", {}, None),
+    ("ipopt", {}, None),
+    ("sqp", {}, None),
+    ("sqp", {"qp_solver": "daqp-condensed"}, None),
+    ("sqp-rti", {}, None),
+    ("sqp", {"qp_solver": "hpipm"}, None),
+    ("fatrop", {}, None),
 )
-"""The condensed backend is in the study because its dense QP grows as (N nu)^2 and its
-active-set solve faster still, against the sparse QP's ~N."""
+"""(solver, options, largest N measured or None). The condensed backend is in the study
+because its dense QP grows as (N nu)^2 and its active-set solve faster still, against the
+sparse QP's ~N."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -52,20 +53,21 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
 
 
 def horizon_study(
-    out: Path, steps: int = 15,
-    solvers: Sequence[tuple[str, dict[str, Any], tuple[int, ...]]] | None = None,
+    out: Path, steps: int = 15, horizons: tuple[int, ...] = HORIZONS,
+    solvers: Sequence[tuple[str, dict[str, Any], int | None]] | None = None,
 ) -> pd.DataFrame:  # fmt: skip
-    """Run the study, write ``out``/horizon.csv, return the table (one row per solver, N).
+    """Run the study at the ``horizons`` (stages), write ``out``/horizon.csv, return the
+    table (one row per solver, N).
 
-    ``solvers``: (registered name or plugin, options, horizons) per line of the study
-    (default :data:`DEFAULT_SOLVERS`)."""
+    ``solvers``: (registered name or plugin, options, largest N measured or None) per line
+    of the study (default :data:`DEFAULT_SOLVERS`)."""
     rows = []
     base = load_scenario("paper")
-    for name, options, horizons in DEFAULT_SOLVERS if solvers is None else solvers:
+    for name, options, largest in DEFAULT_SOLVERS if solvers is None else solvers:
         label = (
             name if not options else f"{name}[{','.join(f'{k}={v}' for k, v in options.items())}]"
         )
-        for N in horizons:
+        for N in (n for n in horizons if largest is None or n <= largest):
             problem = build_problem(dataclasses.replace(base, horizon=N))
             tic = time.perf_counter()
             solver = make_solver(name, problem, **options)
