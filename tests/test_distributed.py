@@ -151,7 +151,7 @@ def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: 
             assert remote.returncode == 0, remote.stderr
             assert "0 reused (same hash)" in remote.stderr.splitlines()[-1]
     table = _same_results(tmp_path / "local", tmp_path / "dask")
-    assert len(table) == 12 + 8
+    assert len(table) == 16 + 8  # the quick suite (8 solvers x 2 scenarios) and the sweep
     drawn = table[table.scenario.isin(["noise", "circle-centre"])]
     assert drawn.initial_state.nunique() == 4  # 2 seeds x 2 scenarios, drawn, not the nominal
 

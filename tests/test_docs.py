@@ -18,7 +18,8 @@ import pytest
 
 from benchmarks.cases import STEP_COLUMNS, CaseConfig
 from benchmarks.cli import COMMANDS, build_parser
-from benchmarks.suite import execute_case
+from benchmarks.environment import code_stamp
+from benchmarks.suite import Task, execute_case, run_hash
 from benchmarks.suite_config import _KEYS, CONFIG_DIR, load_suite_config
 from formulations.paths import PATH_KINDS
 from formulations.scenario import (
@@ -243,7 +244,8 @@ def test_every_summary_key_and_step_column_is_documented(tmp_path: Path) -> None
     """The keys that ``run`` writes (a 3-step run) and the columns of steps.csv."""
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "run", "--solver", "ipopt",
-                           "--weights", "logistic", "--steps", "3", "--out", str(out)],
+                           "--weights", "logistic", "--beta", "1", "--steps", "3",
+                           "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -256,7 +258,8 @@ def test_every_summary_key_and_step_column_is_documented(tmp_path: Path) -> None
 
 def test_every_results_column_is_documented() -> None:
     """The row and the trace that a suite stores for one run (3 steps)."""
-    outcome = execute_case(CaseConfig(solver="ipopt", steps=3))
+    case = CaseConfig(solver="ipopt", steps=3, beta=1.0)
+    outcome = execute_case(Task(case, run_hash(case), code_stamp()))
     spans = code_spans(page("outputs.md"))
     assert set(outcome.row) - spans == set()
     assert outcome.trace is not None

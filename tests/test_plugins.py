@@ -30,7 +30,7 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("spec", [FILE_SPEC, f"{MODULE_SPEC}[tol=1e-10]"])
 def test_plugin_runs_through_run(tmp_path: Path, spec: str) -> None:
     out = tmp_path / "run"
-    proc = cli("run", "--solver", spec, "--weights", "logistic", "--steps", "12",
+    proc = cli("run", "--solver", spec, "--weights", "logistic", "--beta", "1", "--steps", "12",
                "--out", str(out))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -58,7 +58,7 @@ def test_editing_a_plugin_changes_its_runs_identity(tmp_path: Path) -> None:
     """A stored run of a plugin is redone when the plugin's file changes."""
     copy = tmp_path / "mine.py"
     shutil.copy(ROOT / "examples" / "single_shooting.py", copy)
-    case = CaseConfig(solver=f"{copy}:SingleShootingSolver", steps=5)
+    case = CaseConfig(solver=f"{copy}:SingleShootingSolver", steps=5, beta=1.0)
     before = run_hash(case)
     copy.write_text(copy.read_text() + "\n# edited\n")
     assert run_hash(case) != before
@@ -103,7 +103,7 @@ BROKEN = "import numpy\nraise RuntimeError('boom at import')\n"
          "error: solver: 'tests.plugins.wrong_solvers:NotASolver' does not implement the Solver "
          "protocol (solvers.base): missing reset, settings"),
         (f"{FILE_SPEC}[colour=red]",
-         f"error: solvers: '{FILE_SPEC}[colour=red]': unknown option 'colour=red' (known: "),
+         f"error: solver: '{FILE_SPEC}' takes no option 'colour' (known: "),
         ("examples/single_shooting.py:", "error: solvers: malformed solver entry "
          "'examples/single_shooting.py:' (expected name[key=value], package.module:Class[...] "
          "or path/file.py:Class[...])"),
