@@ -21,7 +21,7 @@ def manifold_state(path: Path, s: ca.SX, sdot: ca.SX) -> ca.SX:
     p, dp, ddp = path.geometry(s)
     speed = ca.norm_2(dp)
     curvature_rate = (dp[0] * ddp[1] - dp[1] * ddp[0]) / (speed**2)
-    return ca.vertcat(p, path.heading(dp), speed * sdot, 0, curvature_rate * sdot, s)
+    return ca.vertcat(p, path.heading(s, dp), speed * sdot, 0, curvature_rate * sdot, s)
 
 
 def desired_path_speed(path: Path, s: ca.SX, surge: float) -> ca.SX:

@@ -43,8 +43,14 @@ class Path(ABC):
         geometry has one; None makes the scorer bracket and refine numerically."""
         return None
 
-    def heading(self, dp: ca.SX) -> ca.SX:
-        """Path heading ``p_psi = atan2(p_y', p_x')`` (rad) from the tangent ``dp``."""
+    def heading(self, s: ca.SX, dp: ca.SX) -> ca.SX:
+        """Path heading ``p_psi(s)`` (rad) from the tangent ``dp`` at ``s``, continuous in s.
+
+        ``atan2(p_y', p_x')`` here: right for any path whose heading stays inside
+        (-pi, pi) (the sinusoid, a line). A path whose heading passes +-pi overrides this
+        with a branch that follows it (:func:`heading_about`): inside the horizon the
+        heading error ``psi_k - p_psi(s_k)`` must not jump by 2 pi.
+        """
         return ca.atan2(dp[1], dp[0])
 
     def describe(self) -> str:
@@ -59,6 +65,14 @@ class Path(ABC):
         dp = ca.jacobian(p, s)
         ddp = ca.jacobian(dp, s)
         return ca.Function("path_geometry", [s], [p, dp, ddp], ["s"], ["p", "dp", "ddp"])
+
+
+def heading_about(centre: ca.SX | float, dp: ca.SX) -> ca.SX:
+    """The tangent's angle (rad) on the branch ``(centre - pi, centre + pi)``:
+    ``centre + atan2`` of ``dp`` rotated by ``-centre``. Continuous in s wherever the path
+    heading stays within pi of ``centre``."""
+    c, sn = ca.cos(centre), ca.sin(centre)
+    return centre + ca.atan2(c * dp[1] - sn * dp[0], c * dp[0] + sn * dp[1])
 
 
 @dataclass(frozen=True)
@@ -142,6 +156,11 @@ class Circle(Path):
         R = self.radius
         return ca.vertcat(self.cx + R * ca.sin(s / R), self.cy - R * ca.cos(s / R))
 
+    def heading(self, s: ca.SX, dp: ca.SX) -> ca.SX:
+        """``s / R``: the tangent ``(cos(s / R), sin(s / R))``'s angle, accumulated over
+        the laps (atan2 would jump by 2 pi at ``s = pi R`` and every lap after)."""
+        return s / self.radius
+
     def search_interval(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
         lap = 2.0 * math.pi * self.radius
         return np.full(len(xy), self.s_min), np.full(len(xy), self.s_min + lap)
@@ -174,6 +193,13 @@ class Lemniscate(Path):
     def position(self, s: ca.SX) -> ca.SX:
         t = self.k * s
         return ca.vertcat(self.a * ca.sin(t), self.a * ca.sin(t) * ca.cos(t))
+
+    def heading(self, s: ca.SX, dp: ca.SX) -> ca.SX:
+        """On the branch about ``-pi / 2``: over a lap the tangent
+        ``k a (cos ks, cos 2ks)`` turns through ``[-5 pi / 4, pi / 4]`` and back (the two
+        lobes turn opposite ways), so this branch never cuts it, where atan2 jumps by 2 pi
+        twice a lap (at ``ks = 3 pi / 4`` and ``5 pi / 4``)."""
+        return heading_about(-math.pi / 2, dp)
 
     def search_interval(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
         lap = 2.0 * math.pi / self.k
@@ -238,6 +264,27 @@ class Spline(Path):
             piece = ca.vertcat(*(sum(float(coef[i][j][c]) * d ** (3 - j) for j in range(4))
                                  for c in range(2)))  # fmt: skip
             out = ca.if_else(s < knots[i + 1], piece, out)
+        result: ca.SX = out
+        return result
+
+    @cached_property
+    def _piece_headings(self) -> FloatArray:
+        """The heading (rad) at each piece's middle and on the end tangent, unwrapped
+        along the path (one branch centre per piece for :meth:`heading`)."""
+        knots, _ = self._pieces
+        mids = np.r_[0.5 * (knots[:-1] + knots[1:]), knots[-1] + 1.0]
+        dp = np.asarray(self.geometry(mids.reshape(1, -1))[1]).reshape(2, -1)
+        return np.unwrap(np.arctan2(dp[1], dp[0]))
+
+    def heading(self, s: ca.SX, dp: ca.SX) -> ca.SX:
+        """Per piece, the tangent's angle on the branch about that piece's unwrapped middle
+        heading: continuous where the path heading passes +-pi (a piece turning less than
+        pi either side of its middle, as a cubic between nearby waypoints does)."""
+        knots, _ = self._pieces
+        centres = self._piece_headings
+        out = heading_about(float(centres[-1]), dp)
+        for i in range(len(knots) - 2, -1, -1):
+            out = ca.if_else(s < knots[i + 1], heading_about(float(centres[i]), dp), out)
         result: ca.SX = out
         return result
 

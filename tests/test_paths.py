@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from benchmarks.scores import path_distance
 from formulations.errors import ConfigError
+from formulations.manifold import manifold_state
 from formulations.paths import Circle, Lemniscate, Path, Sinusoid, Spline, StraightLine, make_path
 from tests.tolerances import FD_REL
 
@@ -105,3 +107,30 @@ def test_spline_from_a_table() -> None:
     assert isinstance(path, Spline) and path.length == pytest.approx(
         2 * math.hypot(3, 1) + math.hypot(3, 1)
     )
+
+
+@pytest.mark.parametrize(
+    "path",
+    [*PATHS, Spline(waypoints=((0, 0), (4, 2), (0, 4), (-4, 2), (0, 0), (4, -2)))],
+    ids=[*IDS, "spline-loop"],
+)
+def test_reference_heading_is_continuous_and_the_tangent_angle(path: Path) -> None:
+    """p_psi(s) never jumps (the circle and the figure-eight pass +-pi, the looping spline
+    turns through 2 pi) and equals atan2(p_y', p_x') modulo 2 pi."""
+    s = ca.SX.sym("s")
+    heading = ca.Function("h", [s], [manifold_state(path, s, ca.SX(1.0))[2]])
+    grid = np.linspace(0.0, 60.0, 20_001)
+    h = np.asarray(heading(grid.reshape(1, -1))).ravel()
+    dp = np.asarray(path.geometry(grid.reshape(1, -1))[1]).reshape(2, -1)
+    assert np.max(np.abs(np.diff(h))) < 0.01  # at most |p_psi'| ds, no 2 pi step
+    gap = np.remainder(h - np.arctan2(dp[1], dp[0]) + math.pi, 2 * math.pi) - math.pi
+    assert np.max(np.abs(gap)) <= 1e-12
+
+
+def test_sinusoid_heading_is_the_plain_atan2() -> None:
+    """The paper's path keeps its numbers: its heading is atan2 itself."""
+    s = ca.SX.sym("s")
+    path = Sinusoid()
+    dp = path.geometry(s)[1]
+    f = ca.Function("d", [s], [path.heading(s, dp) - ca.atan2(dp[1], dp[0])])
+    assert float(np.max(np.abs(np.asarray(f(np.linspace(0, 30, 301).reshape(1, -1)))))) == 0.0
