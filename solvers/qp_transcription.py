@@ -77,15 +77,37 @@ class QpData:
     gn_blocks: tuple[FloatArray, FloatArray] | None = None
     """Gauss-Newton stage and terminal blocks at the same point (exact transcriptions only;
     see :meth:`QpTranscription.gauss_newton`)."""
+    shifted: bool = False
+    """The convexification had to shift a ``G_ww`` in a free input (the exact Hessian's
+    reduced Hessian is not positive definite on the inputs off their bounds: far from a
+    strict local minimum); see :func:`convexify`."""
 
     def gradient_or_q(self) -> FloatArray:
         """The NLP cost's gradient at the linearisation point."""
         return self.q if self.gradient is None else self.gradient
 
 
+def _shift_until_definite(Gww: FloatArray, scale: FloatArray, which: FloatArray
+                          ) -> tuple[FloatArray, float] | None:  # fmt: skip
+    """(Cholesky factor of ``Gww + shift * diag(which / scale^2)``, shift) for the least
+    shift of the form ``max(1e-8 max|diag(D Gww D)|, 1e-12) * 10^j`` (``D`` =
+    diag(scale)) that makes it positive definite, or None if none below ``1e8`` times
+    that size does (the inputs ``which`` = 0 cannot make it so)."""
+    size = max(float(np.max(np.abs(np.diag(Gww)) * scale**2)), 1e-4)
+    extra = np.diag(which / scale**2)
+    shift = max(1e-8 * size, 1e-12)
+    while shift <= 1e8 * size:
+        factor, info = lapack.dpotrf(Gww + shift * extra, lower=0)
+        if info == 0:
+            return factor, shift
+        shift *= 10.0
+    return None
+
+
 def convexify(
-    H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int,
+    input_scale: FloatArray | None = None, fixed: NDArray[np.bool_] | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, bool]:  # fmt: skip
     """Sparsity-preserving convexification of the stage Hessians (module docstring).
 
     ``H`` (N, n, n) stage blocks over ``[x_k; w_k]``, ``T`` (n, n) the terminal block over
@@ -93,12 +115,24 @@ def convexify(
     cross term is first moved into stage N-1 (through ``dx_N = A dx + B dw + c``); then,
     backwards, ``G_k = H_k + M_k^T P_{k+1} M_k`` (``M_k = [A_k B_k]``),
     ``P_k = G_xx - G_xw G_ww^-1 G_wx`` and the new block is ``G_k - diag(P_k, 0)``, positive
-    semidefinite by construction; the linear terms gain ``M_k^T P_{k+1} c_k``. If a
-    ``G_ww`` is not positive definite it is shifted until it is (the only change to the QP,
-    needed only far from a minimum). Returns (blocks, terminal block, added linear terms
-    (N, n), P_{k+1} per dynamics row (N, nx, nx), terminal cross block T_xw).
+    semidefinite by construction; the linear terms gain ``M_k^T P_{k+1} c_k``.
+
+    If a ``G_ww`` is not positive definite it is shifted until it is, by
+    ``shift * diag(1 / input_scale^2)`` (a multiple of the identity in inputs scaled by
+    their ranges ``input_scale``, so that one input's negative curvature does not swamp the
+    thrusts' 1e-3 per N^2). ``fixed`` (N, nu) marks the inputs held at a bound by the last
+    QP: the shift goes on those alone when that makes ``G_ww`` definite, which leaves the
+    QP's solution unchanged as long as they stay at their bounds (their step is zero
+    there); only otherwise on every input, which changes the QP. Measured on
+    ``circle-centre`` 3 m off the path, thrusts and path speed on their bounds in the
+    first stages: the stage-0 block had a scaled eigenvalue of -1e9 against +7e4, the
+    uniform shift froze the applied input (steps of 1e-5 of its range, 100 iterations).
+
+    Returns (blocks, terminal block, added linear terms (N, n), P_{k+1} per dynamics row
+    (N, nx, nx), terminal cross block T_xw, whether a shift had to touch a free input).
     """
     N, n, _ = H.shape
+    nu = n - nx
     H = H.copy()
     Txx, Txw, Tww = T[:nx, :nx], T[:nx, nx:], T[nx:, nx:]
     H[-1, :nx, nx:] += A[-1].T @ Txw
@@ -110,19 +144,25 @@ def convexify(
     P_next = np.empty((N, nx, nx))
     out = np.empty_like(H)
     Ms = np.concatenate([A, B], axis=2)  # (N, nx, n)
-    eye = np.eye(n - nx)
+    scale = np.ones(nu) if input_scale is None else np.asarray(input_scale, dtype=float)
+    held = np.zeros((N, nu), dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    indefinite = False
     for k in range(N - 1, -1, -1):
         M = Ms[k]
         G = H[k] + M.T @ P @ M
         G = 0.5 * (G + G.T)
-        Gww = G[nx:, nx:]
-        factor, info = lapack.dpotrf(Gww, lower=0)
-        shift = 0.0
-        while info != 0:
-            shift = max(1e-8 * float(np.max(np.abs(np.diag(Gww)))), 10.0 * shift, 1e-12)
-            factor, info = lapack.dpotrf(Gww + shift * eye, lower=0)
-        if shift:
-            G[nx:, nx:] += shift * eye
+        factor, info = lapack.dpotrf(G[nx:, nx:], lower=0)
+        if info != 0:
+            found = (_shift_until_definite(G[nx:, nx:], scale, held[k].astype(float))
+                     if held[k].any() else None)  # fmt: skip
+            which = held[k].astype(float)
+            if found is None:
+                indefinite = True
+                which = np.ones(nu)
+                found = _shift_until_definite(G[nx:, nx:], scale, which)
+                assert found is not None  # a large enough shift of every input always does
+            factor, shift = found
+            G[nx:, nx:] += shift * np.diag(which / scale**2)
         K, _ = lapack.dpotrs(factor, G[nx:, :nx])
         P_k = G[:nx, :nx] - G[:nx, nx:] @ K
         P_next[k] = P
@@ -131,7 +171,7 @@ def convexify(
         out[k] = G
         P = 0.5 * (P_k + P_k.T)
     terminal = np.zeros_like(T)
-    return out, terminal, lin, P_next, Txw.copy()
+    return out, terminal, lin, P_next, Txw.copy(), indefinite
 
 
 def _sym_cholesky_solve(G: ca.SX, rhs: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -408,7 +448,7 @@ class QpTranscription:
         q[: N * blk] = g
         q[N * blk :] = 0.0
         q[self._term_idx] += gT  # distinct indices: x_N and w_{N-1}
-        q_qp, correction = q, None
+        q_qp, correction, shifted = q, None, False
         if self.hessian == "exact" and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
             H, HT = cvx[0].copy(), np.zeros(blk * blk)
             q_stage = cvx[1]
@@ -420,8 +460,15 @@ class QpTranscription:
         elif self.hessian == "exact":  # a G_ww needs a shift: the numpy sweep does that
             A_k = A.reshape(N, nx, nx).transpose(0, 2, 1)  # column-major blocks
             B_k = B.reshape(N, nu, nx).transpose(0, 2, 1)
-            H_k, HT_b, q_stage, P_next, T_xw = convexify(
-                H.reshape(N, blk, blk), HT.reshape(blk, blk), A_k, B_k, d.reshape(N, nx), nx
+            H_k, HT_b, q_stage, P_next, T_xw, shifted = convexify(
+                H.reshape(N, blk, blk),
+                HT.reshape(blk, blk),
+                A_k,
+                B_k,
+                d.reshape(N, nx),
+                nx,
+                self.problem.ub - self.problem.lb,
+                self.held_inputs(z, y),
             )
             H, HT = H_k, HT_b
             q_qp = q.copy()
@@ -436,7 +483,21 @@ class QpTranscription:
         blocks = (np.ravel(H).copy(), np.ravel(HT).copy(), A.copy(), B.copy())
         return QpData(self._P_values(H, HT), q_qp, A_data, lower, upper,
                       float(J[0]), c, q, correction, z.copy(), np.asarray(xi0, float).copy(),
-                      alpha, blocks, gn_blocks)  # fmt: skip
+                      alpha, blocks, gn_blocks, shifted)  # fmt: skip
+
+    def held_inputs(self, z: FloatArray, y: FloatArray | None) -> NDArray[np.bool_]:
+        """(N, nu): the inputs of ``z`` on a bound (to 1e-9 of their range) whose box row
+        has a multiplier of the sign that holds them there (OSQP's convention: positive
+        on the upper bound) in ``y`` (m,); none without ``y``."""
+        if y is None:
+            return np.zeros((self.N, self.nu), dtype=bool)
+        w = z[self.w_index]
+        tol = 1e-9 * (self._ub_tiled - self._lb_tiled)
+        box = y[self.n_eq :]
+        held: NDArray[np.bool_] = ((self._ub_tiled - w <= tol) & (box > 0)) | (
+            (w - self._lb_tiled <= tol) & (box < 0)
+        )
+        return held.reshape(self.N, self.nu)
 
     def _P_values(self, H: FloatArray, HT: FloatArray) -> FloatArray:
         """CSC values of P (upper triangle) from the stage and terminal blocks."""
@@ -454,7 +515,7 @@ class QpTranscription:
         assert data.blocks is not None
         blocks = (H, HT, data.blocks[2], data.blocks[3])
         return dataclasses.replace(data, P_data=self._P_values(H, HT), q=data.gradient_or_q(),
-                                   correction=None, blocks=blocks)  # fmt: skip
+                                   correction=None, blocks=blocks, shifted=False)  # fmt: skip
 
     def nlp_multipliers(self, data: QpData, d: FloatArray, y: FloatArray) -> FloatArray:
         """Multipliers of the original QP from those of the convexified one.

@@ -28,7 +28,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -37,6 +37,8 @@ from solvers.base import FloatArray, SolveResult, Status
 from solvers.qp_backends import QpBackend, make_backend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import cold_start, initial_trajectory, within_bounds
+
+Indefinite = Literal["gauss-newton", "shift"]
 
 STEP_FLOOR = 1e-7
 """A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
@@ -75,6 +77,15 @@ class SqpSolver:
         Gauss-Newton alone needs 43 at N = 80 (it is linear near the solution). A warm
         start is near a KKT point and goes exact at once (measured in closed loop: 3
         iterations a step either way).
+    indefinite : {"gauss-newton", "shift"}
+        What an exact-Hessian iteration does where the convexification has to shift a
+        ``G_ww`` (the reduced Hessian is not positive definite: far from a strict local
+        minimum): take the Gauss-Newton QP instead (the default, as ``pmp`` does with its
+        Newton matrix), or keep the shifted exact QP. Measured on ``circle-centre``
+        (logistic, beta = 1), where the start is 3 m off the path: with the shift every
+        QP of the first 20 steps was shifted, the steps fell to 1e-5 of the input range
+        with the KKT residual stuck at 1.4e-2, and 13 solves hit the 100-iteration cap
+        (up to 0.5 s a step).
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
@@ -99,6 +110,7 @@ class SqpSolver:
 
     qp_solver: str = "osqp"
     hessian: Hessian = "exact"
+    indefinite: Indefinite = "gauss-newton"
     rti: bool = False
     reinit_defect: float = math.inf
     qp_max_iter: int | None = None
@@ -117,6 +129,7 @@ class SqpSolver:
         evaluation = self._qp.evaluation if self._qp is not None else "?"
         return {
             "qp_solver": self.qp_solver, "hessian": self.hessian, "rti": self.rti,
+            "indefinite": self.indefinite,
             "kkt_tol": self.kkt_tol, "gn_phase_kkt": self.gn_phase_kkt,
             "gn_phase_feas": self.gn_phase_feas, "feas_tol": self.feas_tol,
             "max_iter": self.max_iter,
@@ -126,6 +139,8 @@ class SqpSolver:
         }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
+        if self.indefinite not in ("gauss-newton", "shift"):
+            raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian)
         xi0 = np.array(problem.scenario.initial_state)
@@ -197,12 +212,12 @@ class SqpSolver:
                     break
             if nit == self.max_iter:
                 break
-            if gn_phase:  # exact Hessian only once near a KKT point (see gn_phase_kkt)
-                if y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas:
-                    gn_phase = False
-                else:
-                    data = qp.gauss_newton(data)
-                    gn_qps += 1
+            near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
+            if gn_phase and near:  # exact Hessian only once near a KKT point (gn_phase_kkt)
+                gn_phase = False
+            if gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
+                data = qp.gauss_newton(data)
+                gn_qps += 1
             result = backend.solve(data)
             t_build += result.build_s
             t_qp += result.solve_s

@@ -11,7 +11,7 @@ from benchmarks.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.qp_backends import OsqpBackend, QpsolversBackend
-from solvers.qp_transcription import QpTranscription
+from solvers.qp_transcription import QpTranscription, convexify
 from solvers.registry import make_solver
 from solvers.sqp_cvxpy import CvxpyBackend
 from solvers.sqp_osqp import SqpSolver
@@ -216,3 +216,26 @@ def test_warm_started_solves_use_the_exact_hessian_at_once(paper: Problem, sqp: 
     assert first.info["gauss_newton_qps"] > 0
     assert again.status is Status.SUCCESS and again.info["gauss_newton_qps"] == 0
     assert again.nit <= 5
+
+
+def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
+    """A stage whose negative curvature lies in an input the last QP held on its bound is
+    made definite by shifting that input alone (the QP's solution on that face is the
+    exact one), and reports no indefiniteness; without the held input it must shift
+    every input and says so."""
+    nx, nu, N = 2, 2, 2
+    n = nx + nu
+    H = np.stack([np.eye(n), np.eye(n)])
+    H[0, nx, nx] = -5.0  # input 0 of stage 0: negative curvature
+    T = np.eye(n)
+    A = np.stack([np.eye(nx)] * N)
+    B = np.stack([np.zeros((nx, nu))] * N)
+    c = np.zeros((N, nx))
+    held = np.zeros((N, nu), dtype=bool)
+    held[0, 0] = True
+    blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu), held)
+    assert not indefinite
+    assert blocks[0, nx, nx] > 0.0 and blocks[0, nx + 1, nx + 1] == pytest.approx(1.0)
+    blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu))
+    assert indefinite
+    assert blocks[0, nx + 1, nx + 1] > 1.0
