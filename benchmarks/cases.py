@@ -22,7 +22,7 @@ from benchmarks.solving_policies import LexicographicWeight, SolvingPolicy, Stab
 from benchmarks.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
-from formulations.scenario import Scenario, load_scenario
+from formulations.scenario import Scenario, check_deadline_ms, load_scenario
 from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
 from solvers.registry import check_solver_name, make_solver
 
@@ -46,6 +46,8 @@ class CaseConfig:
     make a Monte-Carlo case: the seed draws the initial position uniformly from the disc of
     that radius about the scenario's initial position, and the heading uniformly from
     (-pi, pi] (see :func:`initial_state`). The seed also draws the measurement noise.
+    ``deadline_ms`` (ms, None: the scenario's, itself off by default) turns on the deadline
+    mode of :func:`~benchmarks.closed_loop.run_closed_loop`.
     """
 
     solver: str
@@ -60,6 +62,7 @@ class CaseConfig:
     slack: float = 0.0
     initial_offset_m: float = 0.0
     initial_heading: Literal["scenario", "any"] = "scenario"
+    deadline_ms: float | None = None
 
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
@@ -76,6 +79,7 @@ class CaseConfig:
         if self.initial_heading not in ("scenario", "any"):
             raise ConfigError(f"initial_heading: expected scenario or any, got "
                               f"{self.initial_heading!r}")  # fmt: skip
+        check_deadline_ms(self.deadline_ms)
 
     @property
     def randomized(self) -> bool:
@@ -112,9 +116,11 @@ class CaseConfig:
         return f"{self.solver}[{opts}]"
 
     def label(self) -> str:
-        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0)."""
+        """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0,
+        ``/deadline=100ms`` with a deadline)."""
         seed = f"/seed={self.seed}" if self.seed or self.randomized else ""
-        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario}{seed}"
+        deadline = f"/deadline={self.deadline_ms:g}ms" if self.deadline_ms is not None else ""
+        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario}{seed}{deadline}"
 
 
 def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
@@ -175,10 +181,13 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     tic = time.perf_counter()
     solver = make_solver(case.solver, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
-    log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed)
+    deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
+    deadline_s = None if deadline_ms is None else deadline_ms / 1e3
+    log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
+                          deadline_s=deadline_s)  # fmt: skip
     scores = score_run(
         scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
-        scenario.surge_ref, log.solve_time_s, log.iterations, log.status,
+        scenario.surge_ref, log.solve_time_s, log.iterations, log.status, deadline_ms,
     )  # fmt: skip
     status = log.run_status if log.run_status != "ok" else ("failures" if log.failures else "ok")
     spec = check_solver_name(case.solver)

@@ -66,6 +66,9 @@ examples:
   # a fixed weight on the feed-forward scenario, the SQP on condensed DAQP, the first 6 s
   python -m benchmarks run --solver sqp --qp-solver daqp-condensed --weights fixed \\
       --alpha 0.99 --scenario paper-ff --steps 60 --out out/sqp-daqp
+  # the deadline mode: every decision within the 100 ms sampling period
+  python -m benchmarks run --solver sqp --weights logistic --scenario circle-centre \
+      --deadline 100 --out out/sqp-rt
   # the stabilizing weight of eq. (22), a scenario file (docs/scenarios.md)
   python -m benchmarks run --solver pmp --weights stabilizing --beta 10 \\
       --scenario my-scenario.toml --out out/pmp-stab
@@ -160,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--steps", type=_positive_int, default=None,
                      help="sampling periods (default: the scenario's T / dt)")  # fmt: skip
+    run.add_argument("--deadline", type=_finite_float, default=None, metavar="MS",
+                     help="deadline mode: each decision within MS ms (default: the "
+                          "scenario's deadline_ms, off)")  # fmt: skip
     run.add_argument("--out", required=True, type=Path, help="folder for the two files")
 
     solve = _command(sub, "solve", "open-loop solves from given states -> OUT.json")
@@ -296,9 +302,11 @@ def _solver_options(solver: str, qp_solver: str | None) -> dict[str, Any]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.deadline is not None and not args.deadline > 0:
+        raise ConfigError(f"deadline: must be a positive number of ms, got {args.deadline:g}")
     case = CaseConfig(solver=args.solver, weights=args.weights, alpha=args.alpha,
                       beta=args.beta, scenario=args.scenario, steps=args.steps,
-                      eps=args.eps, slack=args.slack,
+                      eps=args.eps, slack=args.slack, deadline_ms=args.deadline,
                       solver_options=_solver_options(args.solver, args.qp_solver))  # fmt: skip
     print(f"running {case.label()} ...", file=sys.stderr)
     summary, steps, _ = run_case(case)
@@ -309,7 +317,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{case.label()}: status {summary['status']}, convergence "
         f"{'never' if conv is None else f'{conv:.1f} s'}, "
         f"mean surge {summary['speed_mean']:.3f} m/s, "
-        f"median solve {summary['solve_median_ms']:.2f} ms -> {args.out}",
+        f"median solve {summary['solve_median_ms']:.2f} ms, worst "
+        f"{summary['solve_max_ms']:.1f} ms, {summary['deadline_misses']} over the deadline "
+        f"-> {args.out}",
         file=sys.stderr,
     )
     return 0 if summary["status"] in ("ok", "failures") else 1

@@ -10,6 +10,13 @@ after ``max_consecutive_failures`` failures in a row the next solve is cold-star
 poisoned warm start is a known cause of failure cascades). A non-finite input from the
 solver or a non-finite plant state stops the run with status ``diverged``;
 the log keeps every step up to that one.
+
+Deadline mode (``deadline_s``): a solver that implements
+:class:`~solvers.base.TimeBudgeted` gets the deadline as its time budget and stops itself
+(status ``deadline``, its last accepted iterate applied); any decision that still takes
+longer than the deadline is a miss: its result comes too late for this sampling instant,
+so the shifted previous plan is applied instead, and the late result warm-starts the next
+solve (it was computed from this instant's state). A solve is never stopped from outside.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from benchmarks.plant import Plant
 from benchmarks.solving_policies import SolvingPolicy, shifted_cost
 from formulations.problem import Problem
 from formulations.weights import WeightPolicy
-from solvers.base import Solver, SolveResult, Status
+from solvers.base import Solver, SolveResult, Status, TimeBudgeted
 from solvers.warmstart import cold_start, shift
 
 FloatArray = NDArray[np.float64]
@@ -41,7 +48,9 @@ class RunLog:
     ``predicted_J1``/``predicted_J2`` (objectives of the returned inputs from the measured
     state), ``shifted_value`` (the previous weight's cost of the previous solution shifted
     by one stage, from the measured state: the bound of eq. 22; NaN at the first step),
-    ``fallback`` (True where the shifted previous solution was applied).
+    ``fallback`` (True where the shifted previous solution was applied),
+    ``deadline_miss`` (True where the decision took longer than the deadline, in deadline
+    mode: the shifted previous plan was applied).
     """
 
     t: FloatArray
@@ -55,6 +64,7 @@ class RunLog:
     predicted_J2: FloatArray
     shifted_value: FloatArray
     fallback: NDArray[np.bool_]
+    deadline_miss: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     run_status: str = "ok"
     message: str = ""
     cold_restarts: int = 0
@@ -62,11 +72,23 @@ class RunLog:
 
     @property
     def failures(self) -> int:
-        return sum(s != Status.SUCCESS.value for s in self.status)
+        """Steps whose solve neither converged nor stopped at the time budget."""
+        return sum(s not in (Status.SUCCESS.value, Status.DEADLINE.value) for s in self.status)
 
 
 def _finite(result: SolveResult) -> bool:
     return bool(np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.states)))
+
+
+def _fallback(problem: Problem, last_good: SolveResult | None, xi: FloatArray) -> SolveResult:
+    """The plan applied when a solve fails or comes too late: the last good solution
+    shifted by one stage from the measured ``xi`` (before any: the cold start)."""
+    if last_good is not None:
+        fb_states, fb_inputs = shift(problem, last_good, xi)
+    else:
+        fb_states, fb_inputs = cold_start(problem, xi)
+    return SolveResult(x=fb_inputs, states=fb_states, fun=float("nan"), status=Status.FAILED,
+                       nit=0, warm=None)  # fmt: skip
 
 
 def _shifted_value(problem: Problem, warm: SolveResult | None, xi: FloatArray,
@@ -112,19 +134,24 @@ def run_closed_loop(
     steps: int | None = None,
     max_consecutive_failures: int = 3,
     seed: int = 0,
+    deadline_s: float | None = None,
 ) -> RunLog:
     """Simulate ``steps`` sampling periods (default: the scenario's T / dt).
 
     ``max_consecutive_failures`` failed solves in a row trigger a cold start of the next;
-    ``seed`` draws the plant's measurement noise (if the scenario has any).
+    ``seed`` draws the plant's measurement noise (if the scenario has any); ``deadline_s``
+    (s, None: off) is the deadline mode of the module docstring.
     """
     scenario = problem.scenario
     K = scenario.steps if steps is None else steps
     plant = Plant(scenario, seed=seed)
+    if isinstance(solver, TimeBudgeted):
+        solver.set_time_budget(deadline_s)
     solver.reset()
     states = [plant.state.copy()]
     inputs: list[FloatArray] = []
     alpha_log, times, iters, status, j1s, j2s, fallback = [], [], [], [], [], [], []
+    misses: list[bool] = []
     bounds: list[float] = []
     info: list[dict[str, float]] = []
     warm: SolveResult | None = None
@@ -151,6 +178,8 @@ def run_closed_loop(
     for _ in range(K):
         xi = problem.wrap_heading(plant.measure())
         result, alpha, elapsed, error, extra = _decide(problem, solver, policy, xi, warm)
+        late = deadline_s is not None and elapsed > deadline_s
+        misses.append(late)
         bounds.append(_shifted_value(problem, warm, xi, alpha_log[-1] if alpha_log else None))
         if result is not None and not np.all(np.isfinite(result.first_input)):
             nan = float("nan")
@@ -158,11 +187,17 @@ def run_closed_loop(
                    nan, nan, False)  # fmt: skip
             run_status, message = "diverged", f"non-finite input from the solver ({result.message})"
             break
-        ok = result is not None and result.status.ok and _finite(result)
-        if ok:
+        usable = result is not None and result.status.usable and _finite(result)
+        ok = usable and not late
+        if usable:
             assert result is not None
-            applied, consecutive, last_good, warm = result.first_input, 0, result, result
-            step_status = Status.SUCCESS.value
+            if late:  # too late for this instant: the shifted previous plan applies
+                fb_input = _fallback(problem, last_good, xi).first_input
+                applied = np.clip(fb_input, problem.lb, problem.ub)
+            else:
+                applied = result.first_input
+            consecutive, last_good, warm = 0, result, result
+            step_status = result.status.value
         else:
             consecutive += 1
             step_status = (result.status.value if result is not None and not result.status.ok
@@ -170,12 +205,7 @@ def run_closed_loop(
                            else Status.FAILED.value)  # fmt: skip
             if error and not message:
                 message = error
-            if last_good is not None:
-                fb_states, fb_inputs = shift(problem, last_good, xi)
-            else:
-                fb_states, fb_inputs = cold_start(problem, xi)
-            fb = SolveResult(x=fb_inputs, states=fb_states, fun=float("nan"),
-                             status=Status.FAILED, nit=0, warm=None)  # fmt: skip
+            fb = _fallback(problem, last_good, xi)
             applied = np.clip(fb.first_input, problem.lb, problem.ub)
             last_good = fb if last_good is not None else None
             if consecutive >= max_consecutive_failures:
@@ -201,6 +231,7 @@ def run_closed_loop(
         iterations=np.array(iters, dtype=np.int64), status=status,
         predicted_J1=np.array(j1s), predicted_J2=np.array(j2s),
         shifted_value=np.array(bounds[: len(j1s)]),
-        fallback=np.array(fallback, dtype=bool), run_status=run_status, message=message,
+        fallback=np.array(fallback, dtype=bool), deadline_miss=np.array(misses, dtype=bool),
+        run_status=run_status, message=message,
         cold_restarts=restarts, info=info,
     )  # fmt: skip

@@ -89,10 +89,13 @@ def score_run(
     solve_time_s: FloatArray,
     iterations: NDArray[np.int64],
     statuses: list[str],
+    deadline_ms: float | None = None,
 ) -> dict[str, Any]:
     """The scores of docs/scores.md from the sampled plant trajectory and applied inputs.
 
-    Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined values are None.
+    ``deadline_ms`` is the run's deadline (None: the sampling period ``dt`` counts as it,
+    for the miss count). Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined
+    values are None.
     """
     error, _ = path_distance(path, states[:, :2])
     k_conv = convergence_index(error)
@@ -116,15 +119,30 @@ def score_run(
     scores["violations"] = int(np.sum(margins < 0.0))
     scores["margin_per_input"] = [float(m) for m in np.min(margins, axis=0)] if margins.size else []
     scores["effort"] = float(np.sum(inputs[:, :3] ** 2) * dt)
-    ms = np.asarray(solve_time_s, dtype=float) * 1e3
-    warm = ms[1:] if ms.size > 1 else ms
+    scores.update(solve_time_scores(solve_time_s, dt, deadline_ms))
     scores.update(
-        solve_first_ms=float(ms[0]) if ms.size else None,
-        solve_median_ms=float(np.median(warm)) if warm.size else None,
-        solve_p95_ms=float(np.percentile(warm, 95)) if warm.size else None,
-        solve_max_ms=float(np.max(warm)) if warm.size else None,
         iterations_median=float(np.median(iterations[1:] if iterations.size > 1 else iterations))
         if iterations.size else None,
-        failures=int(sum(s != "success" for s in statuses)),
+        failures=int(sum(s not in ("success", "deadline") for s in statuses)),
+        deadline_stops=int(sum(s == "deadline" for s in statuses)),
     )  # fmt: skip
     return scores
+
+
+def solve_time_scores(solve_time_s: FloatArray, dt: float, deadline_ms: float | None
+                      ) -> dict[str, Any]:  # fmt: skip
+    """Step-time scores (ms): the cold first solve, median, p95 and p99 of the warm-started
+    rest, the worst case over every step (the first included), and the steps longer than
+    the deadline (``deadline_ms``, or the sampling period ``dt`` (s) without one)."""
+    ms = np.asarray(solve_time_s, dtype=float) * 1e3
+    warm = ms[1:] if ms.size > 1 else ms
+    limit = dt * 1e3 if deadline_ms is None else deadline_ms
+    return {
+        "solve_first_ms": float(ms[0]) if ms.size else None,
+        "solve_median_ms": float(np.median(warm)) if warm.size else None,
+        "solve_p95_ms": float(np.percentile(warm, 95)) if warm.size else None,
+        "solve_p99_ms": float(np.percentile(warm, 99)) if warm.size else None,
+        "solve_max_ms": float(np.max(ms)) if ms.size else None,
+        "deadline_ms": deadline_ms,
+        "deadline_misses": int(np.sum(ms > limit)),
+    }

@@ -96,6 +96,8 @@ def execute_case(case: CaseConfig) -> Outcome:
     trace["predicted_J2"] = np.concatenate([log.predicted_J2, np.full(pad, np.nan)])[: len(trace)]
     trace["shifted_value"] = np.concatenate([log.shifted_value, np.full(pad, np.nan)])[: len(trace)]
     trace["fallback"] = np.concatenate([log.fallback, np.zeros(pad, bool)])[: len(trace)]
+    miss = np.concatenate([log.deadline_miss, np.zeros(pad, bool)])[: len(trace)]
+    trace["deadline_miss"] = miss
     return Outcome(row, trace)
 
 

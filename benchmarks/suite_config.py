@@ -8,6 +8,7 @@ A config is TOML::
     steps = 200                                      # optional, default: the scenario's
     initial_offset_m = 3.0                           # optional Monte Carlo: the seed draws
     initial_heading = "any"                          # the start (see CaseConfig)
+    deadline_ms = 100                                # optional: the deadline mode
     weights = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0},
                {kind = "stabilizing", beta = 10.0, slack = 0.0, solvers = ["ipopt"]},
                {kind = "lexicographic", eps = 0.05}]
@@ -28,14 +29,15 @@ from typing import Any
 
 from benchmarks.cases import WEIGHT_KINDS, CaseConfig
 from formulations.errors import ConfigError
-from formulations.scenario import load_scenario
+from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_name
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 OPTION_ALIASES = {"qp": "qp_solver"}
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(.*)\])?$")
-_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m", "initial_heading"}
+_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m",
+         "initial_heading", "deadline_ms"}  # fmt: skip
 
 
 def _value(text: str) -> Any:
@@ -103,6 +105,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     if not isinstance(offset, (int, float)) or isinstance(offset, bool):
         raise ConfigError(f"config: initial_offset_m must be a number, got {offset!r}")
     heading = doc.get("initial_heading", "scenario")
+    deadline = check_deadline_ms(doc.get("deadline_ms"))
     steps = doc.get("steps")
     solvers = [parse_solver(s) for s in doc["solvers"]]
     for scenario in doc["scenarios"]:
@@ -137,6 +140,6 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
                         beta=float(entry.get("beta", 1.0)), scenario=scenario, steps=steps,
                         solver_options=options, seed=seed, eps=float(entry.get("eps", 0.05)),
                         slack=float(entry.get("slack", 0.0)), initial_offset_m=float(offset),
-                        initial_heading=heading,
+                        initial_heading=heading, deadline_ms=deadline,
                     ))  # fmt: skip
     return SuiteConfig(cases=tuple(cases), source=str(path))

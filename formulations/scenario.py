@@ -160,6 +160,9 @@ class Scenario:
         RK4 substeps of the plant per sampling period.
     plant : PlantDisturbance
         Current, measurement noise and actuator saturation of the plant only.
+    deadline_ms : float or None
+        The closed loop's deadline mode: each decision must take at most this, ms (None:
+        off); see docs/solvers.md, Deadlines.
     """
 
     name: str = "paper"
@@ -176,6 +179,7 @@ class Scenario:
     bounds: InputBounds = field(default_factory=InputBounds)
     plant_substeps: int = 10
     plant: PlantDisturbance = field(default_factory=PlantDisturbance)
+    deadline_ms: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -197,6 +201,7 @@ class Scenario:
                 raise ConfigError(f"{key}: must be an integer >= 1, got {value!r}")
         state = _vector("initial_state", list(self.initial_state), NX)
         object.__setattr__(self, "initial_state", state)
+        object.__setattr__(self, "deadline_ms", check_deadline_ms(self.deadline_ms))
         if self.steps < 1:
             raise ConfigError(f"duration_s: shorter than one sampling period dt = {self.dt!r}")
 
@@ -204,6 +209,17 @@ class Scenario:
     def steps(self) -> int:
         """Number of sampling instants with an applied input, round(T / dt)."""
         return round(self.duration_s / self.dt)
+
+
+def check_deadline_ms(value: Any) -> float | None:
+    """A deadline (ms): None (off) or a positive finite number, else a ConfigError."""
+    if value is None:
+        return None
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"deadline_ms: expected a number of ms, got {value!r}")
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"deadline_ms: must be a positive number of ms, got {value!r}")
+    return float(value)
 
 
 HYDRODYNAMIC = ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "D_u", "D_v", "D_r")
@@ -252,7 +268,7 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
 _TOP_KEYS = {
     "name", "base", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
     "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "weights", "bounds",
-    "plant",
+    "plant", "deadline_ms",
 }  # fmt: skip
 
 
@@ -293,7 +309,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     base = NAMED_SCENARIOS[base_name]()
     changes: dict[str, Any] = {}
     for key in ("name", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
-                "plant_substeps"):  # fmt: skip
+                "plant_substeps", "deadline_ms"):  # fmt: skip
         if key in doc:
             changes[key] = doc[key]
     if "initial_state" in doc:

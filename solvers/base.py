@@ -6,9 +6,11 @@ Conventions: numpy arrays, stage-major. ``states`` is (N+1, 7) ``[x, y, psi, u, 
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,10 +32,19 @@ class Status(str, Enum):
     NUMERICAL_ERROR = "numerical_error"
     FAILED = "failed"
     """Any other failure, including an exception inside the backend."""
+    DEADLINE = "deadline"
+    """Stopped by the time budget (:class:`TimeBudgeted`) before the tolerance; the result
+    is the solver's last accepted iterate, inside the input bounds, and is applied."""
 
     @property
     def ok(self) -> bool:
+        """Converged (or a real-time variant's fixed budget used)."""
         return self is Status.SUCCESS
+
+    @property
+    def usable(self) -> bool:
+        """The result may be applied: converged, or stopped at the time budget."""
+        return self in (Status.SUCCESS, Status.DEADLINE)
 
 
 @dataclass
@@ -104,3 +115,62 @@ class Solver(Protocol):
     def settings(self) -> dict[str, Any]:
         """The solver's settings as plain data, recorded with every result."""
         ...
+
+
+@runtime_checkable
+class TimeBudgeted(Protocol):
+    """An optional capability: a solver that turns a time budget into its own stopping rule.
+
+    ``set_time_budget(seconds)`` (untimed, called before a closed-loop run; None: no
+    budget) makes every later ``solve`` return by about ``seconds`` of wall time: the
+    solver checks the elapsed time inside its iteration (never a thread stopped from
+    outside) and, out of time, returns its last accepted iterate with status
+    :attr:`Status.DEADLINE`. The harness asks ``isinstance(solver, TimeBudgeted)``; a
+    solver without it is timed from outside, and a late result is replaced by the shifted
+    previous plan (docs/solvers.md, Deadlines).
+    """
+
+    def set_time_budget(self, seconds: float | None) -> None: ...
+
+
+@dataclass
+class Stopwatch:
+    """The stopping rule of an iterative solver under a time budget (seconds, None: none).
+
+    :meth:`another` is asked before each iteration: True while the time so far plus the
+    longest iteration so far fits in the budget (the "maximum call" estimate of real-time
+    NMPC codes), so that the solve returns before the budget rather than after it.
+    """
+
+    budget: float | None
+    start: float = field(default_factory=time.perf_counter)
+    last: float = 0.0
+    slowest: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.last = self.start
+
+    def lap(self) -> None:
+        """Mark the end of an iteration."""
+        now = time.perf_counter()
+        self.slowest = max(self.slowest, now - self.last)
+        self.last = now
+
+    def another(self) -> bool:
+        """Whether another iteration fits in the budget (always without one)."""
+        if self.budget is None:
+            return True
+        return time.perf_counter() - self.start + self.slowest <= self.budget
+
+    def remaining(self) -> float | None:
+        """Seconds left in the budget (None without one; never below 0)."""
+        if self.budget is None:
+            return None
+        return max(0.0, self.budget - (time.perf_counter() - self.start))
+
+
+def check_time_budget(seconds: float | None) -> float | None:
+    """``seconds`` if it is None or a positive finite number, else a ValueError."""
+    if seconds is not None and not (isinstance(seconds, (int, float)) and 0.0 < seconds < math.inf):
+        raise ValueError(f"time budget: must be a positive number of seconds, got {seconds!r}")
+    return None if seconds is None else float(seconds)

@@ -16,17 +16,22 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, check_time_budget
 from solvers.compiled import compiled_nlpsol
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
+
+WALL_TIME_FRACTION = 0.9
+"""IPOPT's ``max_wall_time`` as a fraction of the time budget: IPOPT checks it after each
+iteration, so a solve overruns it by up to one iteration (about 1 ms here) and the
+return; the rest of the budget is that margin."""
 
 IPOPT_STATUS = {
     # IPOPT's return_status -> the suite's vocabulary (also used for do-mpc's IPOPT)
     "Solve_Succeeded": Status.SUCCESS,
     "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
     "Maximum_CpuTime_Exceeded": Status.ITERATION_LIMIT,
-    "Maximum_WallTime_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_WallTime_Exceeded": Status.DEADLINE,
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "Restoration_Failed": Status.NUMERICAL_ERROR,
     "Error_In_Step_Computation": Status.NUMERICAL_ERROR,
@@ -53,6 +58,10 @@ class IpoptSolver:
         If set, add the PMP solver's log barrier ``-gamma sum_k b(w_k)`` to the objective:
         IPOPT then solves exactly the barrier-augmented problem of ``pmp`` (a reference
         for tests, not a registered variant).
+
+    Under a time budget (:meth:`set_time_budget`) IPOPT gets ``max_wall_time`` =
+    :data:`WALL_TIME_FRACTION` of it and returns its current iterate (inside the bounds,
+    as every interior-point iterate) with ``Maximum_WallTime_Exceeded``: status DEADLINE.
     """
 
     tol: float = 1e-8
@@ -64,12 +73,24 @@ class IpoptSolver:
     _cold: Any = field(default=None, repr=False)
     _warm: Any = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted (CasADi VM)", repr=False)
+    _budget: float | None = field(default=None, repr=False)
+
+    def set_time_budget(self, seconds: float | None) -> None:
+        """Wall time (s) a solve may take (None: none); rebuilds the IPOPT instances with
+        their ``max_wall_time`` when it changes (untimed, like :meth:`setup`)."""
+        budget = check_time_budget(seconds)
+        if budget == self._budget:
+            return
+        self._budget = budget
+        if self._problem is not None:
+            self.setup(self._problem)
 
     def settings(self) -> dict[str, Any]:
         return {
             "tol": self.tol, "max_iter": self.max_iter, "hessian": "exact",
             "transcription": "multiple_shooting", "barrier_gamma": self.barrier_gamma,
             "evaluation": self._evaluation,
+            "max_wall_time": None if self._budget is None else WALL_TIME_FRACTION * self._budget,
         }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
@@ -83,6 +104,8 @@ class IpoptSolver:
         if self.barrier_gamma is not None:
             # IPOPT relaxes bounds by 1e-8 by default; the log barrier is undefined there.
             common["ipopt.bound_relax_factor"] = 0.0
+        if self._budget is not None:
+            common["ipopt.max_wall_time"] = WALL_TIME_FRACTION * self._budget
         warm: dict[str, Any] = {
             **common,
             "ipopt.warm_start_init_point": "yes",

@@ -43,7 +43,7 @@ import scipy.linalg.lapack as lapack
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
-from solvers.base import FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.compiled import compile_functions, compile_stagewise
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
@@ -246,6 +246,11 @@ class PmpNewtonSolver:
         (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
+
+    Under a time budget (:meth:`set_time_budget`) a solve starts another Newton iteration
+    only while the time so far plus its longest iteration fits in the budget; otherwise it
+    returns the last accepted iterate (strictly inside the bounds, as every iterate) with
+    status DEADLINE. ``realtime`` takes its one step regardless.
     """
 
     gamma: float = 1e-4
@@ -258,6 +263,11 @@ class PmpNewtonSolver:
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted", repr=False)
+    _budget: float | None = field(default=None, repr=False)
+
+    def set_time_budget(self, seconds: float | None) -> None:
+        """Wall time (s) a solve may take (None: no budget); see the class docstring."""
+        self._budget = check_time_budget(seconds)
 
     def settings(self) -> dict[str, Any]:
         return {
@@ -373,7 +383,11 @@ class PmpNewtonSolver:
         mu = 0.0
         gn_steps = 0
         states: FloatArray | None = None  # predicted states at the returned u, if known
+        watch = Stopwatch(self._budget)
         while True:
+            if nit and not watch.another():
+                status, message = Status.DEADLINE, "time budget: last accepted iterate"
+                break
             it = self.newton_step(xi0, u, alpha, mu)
             F, d, phi, mu = it.F, it.d, it.phi, it.mu
             states = it.X
@@ -412,6 +426,7 @@ class PmpNewtonSolver:
             states = it.X_trial if t == t_first else None
             u = trial
             nit += 1
+            watch.lap()
             if self.realtime and nit == self.max_iter:
                 status, message = Status.SUCCESS, "step budget used (residual before last step)"
                 break

@@ -64,6 +64,8 @@ class OsqpBackend:
     polish_refine_iter: int | None = None
     """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
     name: str = "osqp"
+    time_limit: float | None = field(default=None, init=False, repr=False)
+    """OSQP's ``time_limit`` for the next solves (s; None: none), set by the SQP."""
     _solver: Any = field(default=None, repr=False)
     _refine: int | None = field(default=None, init=False, repr=False)
     _ruiz: int | None = field(default=None, init=False, repr=False)
@@ -117,8 +119,19 @@ class OsqpBackend:
         """Set OSQP up afresh: its warm start and adapted rho both carry over solves."""
         self.setup(self._qp, self._first)
 
+    def set_time_limit(self, seconds: float | None) -> None:
+        """OSQP stops its ADMM (and the retry) after ``seconds`` (None: no limit)."""
+        self.time_limit = seconds
+
+    def _limit(self, seconds: float | None) -> None:
+        """Pass a time limit to OSQP (None: OSQP's default 1e10 s, i.e. none; it takes
+        positive values only)."""
+        self._solver.update_settings(time_limit=1e10 if seconds is None else max(seconds, 1e-9))
+
     def solve(self, data: QpData) -> QpResult:
         tic = time.perf_counter()
+        if self.time_limit is not None:
+            self._limit(self.time_limit)
         self._solver.update(
             Px=data.P_data * self._P_factor, Ax=data.A_data * self._A_factor,
             q=self._s * data.q, l=self._r * data.lower, u=self._r * data.upper,
@@ -128,12 +141,18 @@ class OsqpBackend:
         mid = time.perf_counter()
         res = self._solver.solve(raise_error=False)
         iterations = int(res.info.iter)
-        retried = res.info.status_polish != 1
+        timed_out = "time limit" in str(res.info.status)
+        retried = res.info.status_polish != 1 and not timed_out
         if retried:
+            if self.time_limit is not None:
+                self._limit(self.time_limit - (time.perf_counter() - tic))
             self._solver.update_settings(eps_abs=self.eps_retry, eps_rel=self.eps_retry)
             res = self._solver.solve(raise_error=False)
             iterations += int(res.info.iter)
             self._solver.update_settings(eps_abs=self.eps, eps_rel=self.eps)
+            timed_out = "time limit" in str(res.info.status)
+        if self.time_limit is not None:
+            self._limit(None)
         toc = time.perf_counter()
         status = str(res.info.status)
         polished = res.info.status_polish == 1
@@ -144,7 +163,7 @@ class OsqpBackend:
             status = "solved at eps_retry, polish failed" if ok else "solved, polish failed"
         d = self._s * np.asarray(res.x, dtype=float) if ok else np.zeros(data.q.size)
         y = self._r * np.asarray(res.y, dtype=float) if ok else np.zeros(data.lower.size)
-        return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid)
+        return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid, timed_out)
 
 
 HIGH_ACCURACY: dict[str, dict[str, Any]] = {

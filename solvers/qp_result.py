@@ -8,7 +8,7 @@ row multipliers ``y`` in OSQP's convention (``P d + q + A^T y = 0``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 from solvers.base import FloatArray
 from solvers.qp_transcription import QpData, QpTranscription
@@ -26,6 +26,8 @@ class QpResult:
     iterations: int
     build_s: float
     solve_s: float
+    timed_out: bool = False
+    """Stopped by the backend's time limit (:class:`TimeLimitedQp`)."""
 
 
 class QpBackend(Protocol):
@@ -40,3 +42,11 @@ class QpBackend(Protocol):
         ...
 
     def settings(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class TimeLimitedQp(Protocol):
+    """A backend that stops a QP at a wall-time limit (seconds; None: no limit) and says
+    so in :attr:`QpResult.timed_out` (the SQP's deadline mode)."""
+
+    def set_time_limit(self, seconds: float | None) -> None: ...

@@ -33,8 +33,9 @@ from typing import Any, Literal
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.qp_backends import QpBackend, make_backend
+from solvers.qp_result import TimeLimitedQp
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import cold_start, initial_trajectory, within_bounds
 
@@ -123,6 +124,14 @@ class SqpSolver:
     name: str = "sqp"
     _qp: QpTranscription | None = field(default=None, repr=False)
     _backend: QpBackend | None = field(default=None, repr=False)
+    _budget: float | None = field(default=None, repr=False)
+
+    def set_time_budget(self, seconds: float | None) -> None:
+        """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
+        only while the time so far plus the longest iteration so far fits, and a QP
+        backend with a time limit (OSQP) gets what is left; out of time, the last accepted
+        iterate (inputs inside their boxes) is returned with status DEADLINE."""
+        self._budget = check_time_budget(seconds)
 
     def settings(self) -> dict[str, Any]:
         backend = self._backend.settings() if self._backend is not None else {}
@@ -188,6 +197,7 @@ class SqpSolver:
         kkt = feas = math.nan
         nit = 0
         accepted: QpData | None = None  # the line search's linearisation at the new z
+        watch = Stopwatch(self._budget)
         while True:
             if accepted is None:
                 tic = time.perf_counter()
@@ -212,18 +222,25 @@ class SqpSolver:
                     break
             if nit == self.max_iter:
                 break
+            if nit and not watch.another():
+                status, message = Status.DEADLINE, "time budget: last accepted iterate"
+                break
             near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
             if gn_phase and near:  # exact Hessian only once near a KKT point (gn_phase_kkt)
                 gn_phase = False
             if gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
                 data = qp.gauss_newton(data)
                 gn_qps += 1
+            if isinstance(backend, TimeLimitedQp):
+                backend.set_time_limit(watch.remaining())
             result = backend.solve(data)
             t_build += result.build_s
             t_qp += result.solve_s
             qp_iters += result.iterations
             if not result.ok:
-                status, message = Status.FAILED, f"QP {result.status}"
+                timed_out = result.timed_out and self._budget is not None
+                status = Status.DEADLINE if timed_out else Status.FAILED
+                message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
                 break
             d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
             if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
@@ -243,6 +260,7 @@ class SqpSolver:
                 qp_iters += int(extra.get("iterations", 0))
             z = z + t * d
             nit += 1
+            watch.lap()
             if self.rti:  # the budget is the method: no linearisation after the step
                 status, message = Status.SUCCESS, "real-time iteration"
                 break

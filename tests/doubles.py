@@ -56,3 +56,44 @@ class FaultySolver:
             result.x = result.x.copy()
             result.x[0] = np.nan
         return result
+
+
+@dataclass
+class LateSolver:
+    """``pmp`` whose chosen calls take ``delay`` seconds longer on the clock the harness
+    reads: :meth:`clock` replaces ``time.perf_counter`` (the real one plus the delays so
+    far), so that a late solve is simulated without waiting. ``plans`` holds every result."""
+
+    late_on: tuple[int, ...] = ()
+    delay: float = 0.2
+    name: str = "late"
+    calls: int = 0
+    offset: float = 0.0
+    plans: list[SolveResult] = field(default_factory=list)
+    _inner: PmpNewtonSolver = field(default_factory=PmpNewtonSolver)
+    _real: Any = None
+
+    def clock(self) -> float:
+        assert self._real is not None
+        return float(self._real()) + self.offset
+
+    def setup(self, problem: Problem) -> None:
+        self._inner.setup(problem)
+
+    def reset(self) -> None:
+        self.calls = 0
+        self.plans.clear()
+
+    def settings(self) -> dict[str, Any]:
+        return {"late_on": list(self.late_on), "delay": self.delay}
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
+        shift: bool = True,
+    ) -> SolveResult:  # fmt: skip
+        if self.calls in self.late_on:
+            self.offset += self.delay
+        self.calls += 1
+        result = self._inner.solve(xi0, alpha, warm_start, shift)
+        self.plans.append(result)
+        return result
