@@ -181,7 +181,15 @@ class QpsolversBackend:
     """Any solver that ``qpsolvers`` reaches; equality rows and input boxes are passed
     as ``A d = b`` and ``lb <= d <= ub`` (no warm start: the API has none in common).
     Active-set and interior-point backends run at their defaults; first-order ones at
-    :data:`HIGH_ACCURACY`."""
+    :data:`HIGH_ACCURACY`.
+
+    The inputs are passed scaled by their ranges (``d_w = range * d~_w``), as OSQP's are:
+    measured on the convexified QP of ``sqp[qp=daqp]`` (paper-ff, alpha = 0.99, step 4),
+    DAQP on the unscaled QP (P's diagonal from 1e-3 per N^2 to 6e5 per m^2, 77 of its 117
+    eigenvalues zero) stopped with a stationarity residual of 1e-6 and a step of 1.4e-8 of
+    the input range where the QP's solution (Clarabel, ProxQP, PIQP) is 3.5e-5: the SQP
+    crawled to its 100-iteration cap at 181 of 200 steps. Scaled, DAQP's residual is 2e-12
+    and its step Clarabel's."""
 
     solver: str = "daqp"
     name: str = ""
@@ -200,6 +208,10 @@ class QpsolversBackend:
         self._qp = qp
         self.name = self.solver
         self._dense = self.solver in qpsolvers.dense_solvers
+        scale = np.ones(qp.n)
+        scale[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N)
+        self._scale = scale
+        self._S = sp.diags(scale, format="csc")
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -211,15 +223,17 @@ class QpsolversBackend:
         assert qp is not None
         tic = time.perf_counter()
         P, A = qp.matrices(data)
-        P_full = (P + sp.triu(P, k=1).T).tocsc()
-        A_eq = A[: qp.n_eq]
+        S, scale = self._S, self._scale  # the QP in d~ = d / scale (see the class docstring)
+        P_full = (S @ (P + sp.triu(P, k=1).T) @ S).tocsc()
+        A_eq = (A[: qp.n_eq] @ S).tocsc()
         lb = np.full(qp.n, -np.inf)
         ub = np.full(qp.n, np.inf)
         lb[qp.w_index] = data.lower[qp.n_eq :]
         ub[qp.w_index] = data.upper[qp.n_eq :]
         if self._dense:
             P_full, A_eq = P_full.toarray(), A_eq.toarray()
-        problem = qpsolvers.Problem(P_full, data.q, A=A_eq, b=data.lower[: qp.n_eq], lb=lb, ub=ub)
+        problem = qpsolvers.Problem(P_full, scale * data.q, A=A_eq, b=data.lower[: qp.n_eq],
+                                    lb=lb / scale, ub=ub / scale)  # fmt: skip
         mid = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, solver=self.solver,
@@ -236,8 +250,9 @@ class QpsolversBackend:
         y = np.zeros(qp.m)
         y[: qp.n_eq] = sol.y if sol.y is not None else 0.0
         if sol.z_box is not None:
-            y[qp.n_eq :] = np.asarray(sol.z_box)[qp.w_index]
-        return QpResult(np.asarray(sol.x, float), y, True, "solved", 0, mid - tic, toc - mid)
+            y[qp.n_eq :] = (np.asarray(sol.z_box) / scale)[qp.w_index]
+        d = scale * np.asarray(sol.x, float)
+        return QpResult(d, y, True, "solved", 0, mid - tic, toc - mid)
 
 
 OWN_BACKENDS = ("osqp", "daqp-condensed", "hpipm", "qpoases", "cvxpy")

@@ -108,14 +108,9 @@ PD_ONLY = pytest.mark.xfail(
     "semidefinite in the states",
     strict=True,
 )
-SCS_GN = pytest.mark.xfail(
-    reason="scs (first-order, conic) does not reach the 1e-10 accuracy the line search needs "
-    "in one of the Gauss-Newton QPs (those of sqp-gn, and of the exact SQP's cold-start phase): "
-    "qpsolvers reports 'not found'",
-    strict=True,
-)
-EXPECTED = {("quadprog", "exact"): PD_ONLY, ("scs", "gauss-newton"): SCS_GN,
-            ("scs", "exact"): SCS_GN}  # fmt: skip
+# scs reaches the line search's accuracy since the inputs are passed scaled by their
+# ranges (before, qpsolvers reported 'not found' in a Gauss-Newton QP)
+EXPECTED = {("quadprog", "exact"): PD_ONLY}
 BACKENDS = [
     pytest.param(b, h, marks=EXPECTED[(b, h)]) if (b, h) in EXPECTED else (b, h)
     for b in ("daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs", "daqp-condensed")
@@ -137,6 +132,16 @@ def test_qpsolvers_backends_reach_the_same_optimum(
     assert ours.status is Status.SUCCESS, ours.message
     cost_ref = paper.evaluate(xi0, ref.x, 0.5)[0]
     assert paper.evaluate(xi0, ours.x, 0.5)[0] == pytest.approx(cost_ref, rel=1e-7)
+
+
+def test_daqp_on_the_sparse_qp_converges_in_closed_loop() -> None:
+    """DAQP on the unscaled sparse QP stalled (steps of 1e-8 of the input range, 181 of 200
+    solves at the iteration cap on paper-ff, alpha = 0.99); with the inputs scaled, the
+    first 10 steps converge as with OSQP."""
+    case = CaseConfig(solver="sqp", weights="fixed", alpha=0.99, scenario="paper-ff", steps=10,
+                      solver_options={"qp_solver": "daqp"})  # fmt: skip
+    summary = run_case(case)[0]
+    assert summary["failures"] == 0 and summary["iterations_median"] <= 8
 
 
 @pytest.fixture(scope="module")
