@@ -354,7 +354,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     solver = make_solver(args.solver, problem, **_solver_options(args.solver, args.qp_solver))
     solutions: list[dict[str, Any]] = []
     for xi in states:
-        xi = problem.wrap_heading(xi)
+        xi = problem.wrap_heading(problem.augment(xi))  # a zero current estimate, if any
         solver.reset()
         tic = time.perf_counter()
         result = solver.solve(xi, args.alpha, None)

@@ -17,6 +17,10 @@ Deadline mode (``deadline_s``): a solver that implements
 longer than the deadline is a miss: its result comes too late for this sampling instant,
 so the shifted previous plan is applied instead, and the late result warm-starts the next
 solve (it was computed from this instant's state). A solve is never stopped from outside.
+
+When the prediction model carries a current estimate (the scenario's ``estimate_current``),
+the observer of :mod:`benchmarks.current_observer` updates it from each measurement and it
+is appended to the measured state that every solver and the weight policy see.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from benchmarks.current_observer import CurrentObserver
 from benchmarks.plant import Plant
 from benchmarks.solving_policies import SolvingPolicy, shifted_cost
 from formulations.problem import Problem
@@ -50,7 +55,9 @@ class RunLog:
     by one stage, from the measured state: the bound of eq. 22; NaN at the first step),
     ``fallback`` (True where the shifted previous solution was applied),
     ``deadline_miss`` (True where the decision took longer than the deadline, in deadline
-    mode: the shifted previous plan was applied).
+    mode: the shifted previous plan was applied), ``current_estimate`` (K, 2) (the
+    observer's current estimate, m/s, earth frame, that the step predicted with; NaN when
+    the model carries none).
     """
 
     t: FloatArray
@@ -65,6 +72,7 @@ class RunLog:
     shifted_value: FloatArray
     fallback: NDArray[np.bool_]
     deadline_miss: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    current_estimate: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     run_status: str = "ok"
     message: str = ""
     cold_restarts: int = 0
@@ -152,6 +160,8 @@ def run_closed_loop(
     inputs: list[FloatArray] = []
     alpha_log, times, iters, status, j1s, j2s, fallback = [], [], [], [], [], [], []
     misses: list[bool] = []
+    observer = CurrentObserver(problem.dt) if problem.estimates_current else None
+    estimates: list[FloatArray] = []
     bounds: list[float] = []
     info: list[dict[str, float]] = []
     warm: SolveResult | None = None
@@ -176,7 +186,10 @@ def run_closed_loop(
     if isinstance(policy, SolvingPolicy):
         policy.reset()
     for _ in range(K):
-        xi = problem.wrap_heading(plant.measure())
+        measured = plant.measure()
+        current = observer.update(measured) if observer is not None else None
+        estimates.append(np.full(2, np.nan) if current is None else current)
+        xi = problem.wrap_heading(problem.augment(measured, current))
         result, alpha, elapsed, error, extra = _decide(problem, solver, policy, xi, warm)
         late = deadline_s is not None and elapsed > deadline_s
         misses.append(late)
@@ -232,6 +245,7 @@ def run_closed_loop(
         predicted_J1=np.array(j1s), predicted_J2=np.array(j2s),
         shifted_value=np.array(bounds[: len(j1s)]),
         fallback=np.array(fallback, dtype=bool), deadline_miss=np.array(misses, dtype=bool),
+        current_estimate=np.array(estimates).reshape(-1, 2),
         run_status=run_status, message=message,
         cold_restarts=restarts, info=info,
     )  # fmt: skip

@@ -59,7 +59,7 @@ def pareto_front(
 
     A failed solve keeps its row (status, NaN objectives) and does not seed the next one.
     """
-    xi = problem.wrap_heading(np.asarray(xi, dtype=float))
+    xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))
     rows = []
     warm: SolveResult | None = None
     solver.reset()
@@ -106,7 +106,7 @@ def marked_weights(problem: Problem, xi: FloatArray) -> list[tuple[str, float]]:
     """(label, alpha) of the study's fixed weights and of the logistic choice at ``xi``."""
     from formulations.weights import LogisticWeight
 
-    xi = problem.wrap_heading(np.asarray(xi, dtype=float))
+    xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))
     marks = [(f"fixed {a:g}", a) for a in MARKED_FIXED]
     marks += [(f"logistic beta={b:g}", LogisticWeight(b).alpha(problem, xi)) for b in MARKED_BETAS]
     return marks
@@ -123,7 +123,7 @@ def pareto_study(
     grid = alpha_grid(points)
     fronts = [pareto_front(problem, s, xi, grid) for s in solvers.values()]
     marks = []
-    xi_w = problem.wrap_heading(np.asarray(xi, dtype=float))
+    xi_w = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))
     for name, solver in solvers.items():
         for label, alpha in marked_weights(problem, xi):
             solver.reset()

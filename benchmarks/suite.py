@@ -98,6 +98,9 @@ def execute_case(case: CaseConfig) -> Outcome:
     trace["fallback"] = np.concatenate([log.fallback, np.zeros(pad, bool)])[: len(trace)]
     miss = np.concatenate([log.deadline_miss, np.zeros(pad, bool)])[: len(trace)]
     trace["deadline_miss"] = miss
+    for i, axis in enumerate("xy"):
+        estimate = np.concatenate([log.current_estimate[:, i], np.full(pad, np.nan)])
+        trace[f"current_est_{axis}"] = estimate[: len(trace)]
     return Outcome(row, trace)
 
 

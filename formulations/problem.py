@@ -4,6 +4,13 @@ This is the single transcription-free statement of the problem (docs/problem.md)
 follow CasADi's column convention: a state ``xi`` is (7, 1) ``[x, y, psi, u, v, r, s]``, an
 input ``w`` is (4, 1) ``[F_u, F_v, F_r, v_s]``; horizon sequences are (7, N+1) and (4, N).
 
+With the scenario's ``estimate_current`` (off in the paper's scenarios) the prediction model
+carries an estimate of the ocean current, ``xi = [x, y, psi, u, v, r, s, c_x, c_y]`` (9,):
+``x' = u cos psi - v sin psi + c_x``, ``y' = u sin psi + v cos psi + c_y``, ``c' = 0``, a
+current constant over the horizon that the closed loop's observer sets at each sampling
+instant through the measured state (:meth:`Problem.augment`). Every solver sees it only
+through these functions; the costs never weigh it.
+
 Objectives (eq. 15-16, a plain sum over k = 0..N-1 plus the terminal term)::
 
     J_i = sum_k |r_i,k|^2_{W_i} + |e_i,N|^2_{P_i},   W_i = diag(Q_i, R_i)
@@ -39,7 +46,7 @@ class Problem:
     scenario : Scenario
         The definition this was built from.
     nx, nu, N : int
-        State size (7), input size (4), horizon (stages).
+        State size (7; 9 with the current estimate), input size (4), horizon (stages).
     dt : float
         Sampling period, s.
     lb, ub : ndarray (4,)
@@ -85,6 +92,21 @@ class Problem:
     objectives: ca.Function
     trajectory: ca.Function
     eta_error: ca.Function
+
+    @property
+    def estimates_current(self) -> bool:
+        """The prediction model carries a current estimate (states 7 and 8, m/s)."""
+        return self.nx > NX
+
+    def augment(self, measured: FloatArray, current: FloatArray | None = None) -> FloatArray:
+        """The solvers' state from a measured plant state ``[x, y, psi, u, v, r, s]`` (7,):
+        itself, or with the current estimate ``current`` (2,, m/s, earth frame; zeros if
+        None) appended when the prediction model carries one."""
+        out = np.asarray(measured, dtype=float)
+        if not self.estimates_current:
+            return out
+        estimate = np.zeros(2) if current is None else np.asarray(current, dtype=float)
+        return np.concatenate([out[:NX], estimate])
 
     def wrap_heading(self, xi: FloatArray) -> FloatArray:
         """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]."""
@@ -132,13 +154,17 @@ def build_problem(scenario: Scenario) -> Problem:
     W2 = ca.DM(list(W.Q2) + list(W.R2))
     P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
 
-    xi = ca.SX.sym("xi", NX)
+    nx = NX + 2 if scenario.estimate_current else NX
+    xi = ca.SX.sym("xi", nx)
     w = ca.SX.sym("w", NU)
     s_r = ca.SX.sym("s_r")
     v_sr = ca.SX.sym("v_sr")
     alpha = ca.SX.sym("alpha")
 
     xi_dot = ca.vertcat(vehicle_ode(veh, xi[:6], w[:3]), w[3])
+    if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
+        xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
+    state = xi if nx == NX else xi[:NX]  # what the costs weigh
     ode = ca.Function("ode", [xi, w], [xi_dot], ["xi", "w"], ["xi_dot"])
     step = ca.Function("step", [xi, w], [xi + dt * xi_dot], ["xi", "w"], ["xi_next"])
 
@@ -164,12 +190,13 @@ def build_problem(scenario: Scenario) -> Problem:
 
     s_k, vs_k = xi[6], w[3]
     r1 = ca.vertcat(
-        xi - manifold_state(path, s_k, vs_k),
+        state - manifold_state(path, s_k, vs_k),
         w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, scenario.surge_ref)),
     )
-    r2 = ca.vertcat(xi - manifold_state(path, s_r, v_sr), w - input_reference(s_r, v_sr, v_sr))
-    e1 = xi - manifold_state(path, s_k, vs_k)  # at stage N, vs_k is the last stage's v_s
-    e2 = xi - manifold_state(path, s_r, v_sr)
+    r2 = ca.vertcat(state - manifold_state(path, s_r, v_sr),
+                    w - input_reference(s_r, v_sr, v_sr))  # fmt: skip
+    e1 = state - manifold_state(path, s_k, vs_k)  # at stage N, vs_k is the last stage's v_s
+    e2 = state - manifold_state(path, s_r, v_sr)
 
     args, names = [xi, w, s_r, v_sr], ["xi", "w", "s_r", "v_sr"]
     stage_costs = ca.Function(
@@ -191,7 +218,7 @@ def build_problem(scenario: Scenario) -> Problem:
         ["xi", "w_last", "s_r", "v_sr", "alpha"], ["R"],
     )  # fmt: skip
 
-    X = ca.SX.sym("X", NX, N + 1)
+    X = ca.SX.sym("X", nx, N + 1)
     U = ca.SX.sym("U", NU, N)
     s0_seq = ca.SX.sym("s0")
     sr, vsr = speed_reference(s0_seq)
@@ -203,7 +230,7 @@ def build_problem(scenario: Scenario) -> Problem:
     horizon_costs = ca.Function(
         "horizon_costs", [X, U, s0_seq], [J1 + e1_N, J2 + e2_N], ["X", "U", "s0"], ["J1", "J2"]
     )
-    xi0 = ca.SX.sym("xi0", NX)
+    xi0 = ca.SX.sym("xi0", nx)
     states = [xi0]
     for k in range(N):
         states.append(step(states[k], U[:, k]))
@@ -217,7 +244,7 @@ def build_problem(scenario: Scenario) -> Problem:
     eta_error = ca.Function("eta_error", [xi], [xi[:3] - ref0[:3]], ["xi"], ["e"])
 
     return Problem(
-        scenario=scenario, nx=NX, nu=NU, N=N, dt=dt,
+        scenario=scenario, nx=nx, nu=NU, N=N, dt=dt,
         lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper),
         ode=ode, step=step, speed_reference=speed_reference,
         stage_residual=stage_residual, terminal_residual=terminal_residual,

@@ -163,6 +163,10 @@ class Scenario:
     deadline_ms : float or None
         The closed loop's deadline mode: each decision must take at most this, ms (None:
         off); see docs/solvers.md, Deadlines.
+    estimate_current : bool
+        Offset-free path following under current: the controller estimates the ocean
+        current from the measured states (a disturbance observer) and predicts with it
+        (docs/problem.md, Current estimate). Off in the paper's scenarios.
     """
 
     name: str = "paper"
@@ -180,6 +184,7 @@ class Scenario:
     plant_substeps: int = 10
     plant: PlantDisturbance = field(default_factory=PlantDisturbance)
     deadline_ms: float | None = None
+    estimate_current: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -202,6 +207,9 @@ class Scenario:
         state = _vector("initial_state", list(self.initial_state), NX)
         object.__setattr__(self, "initial_state", state)
         object.__setattr__(self, "deadline_ms", check_deadline_ms(self.deadline_ms))
+        if not isinstance(self.estimate_current, bool):
+            raise ConfigError(f"estimate_current: expected true or false, got "
+                              f"{self.estimate_current!r}")  # fmt: skip
         if self.steps < 1:
             raise ConfigError(f"duration_s: shorter than one sampling period dt = {self.dt!r}")
 
@@ -258,6 +266,12 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "current": _beyond("current", plant=PlantDisturbance(current=(0.0, 0.2))),
     "turning-current": _beyond("turning-current",
                                plant=PlantDisturbance(current=(0.0, 0.2), current_turn_rate=0.1)),
+    # the same plants, the controller estimating the current (offset-free)
+    "current-ofs": _beyond("current-ofs", plant=PlantDisturbance(current=(0.0, 0.2)),
+                           estimate_current=True),
+    "turning-current-ofs": _beyond("turning-current-ofs", estimate_current=True,
+                                   plant=PlantDisturbance(current=(0.0, 0.2),
+                                                          current_turn_rate=0.1)),
     "mismatch+20": _beyond("mismatch+20", plant_vehicle=scaled_vehicle(VehicleParams(), 1.2)),
     "mismatch-20": _beyond("mismatch-20", plant_vehicle=scaled_vehicle(VehicleParams(), 0.8)),
     "noise": _beyond("noise", plant=PlantDisturbance(
@@ -268,7 +282,7 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
 _TOP_KEYS = {
     "name", "base", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
     "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "weights", "bounds",
-    "plant", "deadline_ms",
+    "plant", "deadline_ms", "estimate_current",
 }  # fmt: skip
 
 
@@ -309,7 +323,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     base = NAMED_SCENARIOS[base_name]()
     changes: dict[str, Any] = {}
     for key in ("name", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
-                "plant_substeps", "deadline_ms"):  # fmt: skip
+                "plant_substeps", "deadline_ms", "estimate_current"):  # fmt: skip
         if key in doc:
             changes[key] = doc[key]
     if "initial_state" in doc:

@@ -91,8 +91,8 @@ class OsqpBackend:
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
         on_diag = P_rows == P_cols
         diag[P_rows[on_diag]] = first.P_data[on_diag]
-        if not exact:
-            self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))  # Jacobi
+        if not exact:  # Jacobi; a variable without curvature (a current estimate's) keeps 1
+            self._s = np.where(diag > 0.0, 1.0 / np.sqrt(np.maximum(diag, 1e-8)), 1.0)
         else:  # convexified blocks are rank-deficient in the states: scale inputs only
             self._s = np.ones(qp.n)
             self._s[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N) / 10.0

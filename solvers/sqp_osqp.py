@@ -152,7 +152,7 @@ class SqpSolver:
             raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian)
-        xi0 = np.array(problem.scenario.initial_state)
+        xi0 = problem.augment(np.array(problem.scenario.initial_state))
         states, inputs = cold_start(problem, xi0)
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
         # the RTI applies its one QP step: 3 polish refinements (see OsqpBackend)
