@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks suite --config benchmarks/configs/default.toml --out $(OUT)
 	$(BIN)/python -m benchmarks suite --config benchmarks/configs/scenarios.toml --out $(OUT)
+	$(BIN)/python -m benchmarks suite --config benchmarks/configs/realtime.toml --out $(OUT)
 	$(BIN)/python -m benchmarks suite --config benchmarks/configs/robustness.toml --out $(OUT)
 	$(BIN)/python -m benchmarks limit --out $(OUT)
 	$(BIN)/python -m benchmarks horizon --out $(OUT)

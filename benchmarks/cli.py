@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument(
         "--config",
         default="default",
-        help="default, quick, scenarios, robustness, speed or FILE.toml",
+        help="default, quick, scenarios, realtime, robustness, speed or FILE.toml",
     )
     suite.add_argument(
         "--workers",

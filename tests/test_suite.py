@@ -43,7 +43,12 @@ def test_shipped_configs_expand() -> None:
     solving = {c.solver_label() for c in default.cases if c.weights != "fixed"
                and c.weights != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
-    assert len(load_suite_config("quick").cases) == 12
+    assert len(load_suite_config("quick").cases) == 16  # 8 solver variants x 2 scenarios
+    realtime = load_suite_config("realtime").cases
+    assert len(realtime) == 6 * 14 and {c.deadline_ms for c in realtime} == {100.0}
+    robustness = load_suite_config("robustness").cases
+    assert len(robustness) == 3 * 11 * 20 and all(c.randomized for c in robustness)
+    assert {c.deadline_ms for c in robustness} == {100.0}
 
 
 def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
