@@ -20,6 +20,12 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.store import StoreError, load_environment, load_results, load_trace
 from reports import figures
+from reports.realtime import (
+    realtime_findings,
+    realtime_limitations,
+    realtime_tables,
+    split_deadline_runs,
+)
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 T_FINAL_S = 20.0
@@ -600,6 +606,12 @@ def render_report(root: Path) -> tuple[Path, Path]:
     t, mc = prepared[~prepared.monte_carlo], prepared[prepared.monte_carlo]
     if t.empty:
         raise StoreError(f"{root}: only Monte-Carlo runs; the report needs the nominal study")
+    # runs in deadline mode go to the real-time section only (unless there are no others)
+    free, held = split_deadline_runs(t)
+    mc_free, mc_held = split_deadline_runs(mc)
+    t = free if not free.empty else t
+    timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
+    timing_findings = realtime_findings(*timing)
     traces = cache(lambda h: load_trace(root, h))
     context = {
         "environment": environment_table(load_environment(root)),
@@ -607,13 +619,14 @@ def render_report(root: Path) -> tuple[Path, Path]:
         "ranking": rankings(t),
         "speed_targets": _speed_targets(root, t),
         "horizon": horizon_table(root),
-        "findings": findings(t) + policy_findings(t) + peer_findings(t),
+        "findings": findings(t) + policy_findings(t) + peer_findings(t) + timing_findings,
+        "realtime": realtime_tables(*timing),
         "peer": peer_table(t),
         "policies": policy_tables(t),
         "pareto": pareto_tables(root),
         "robustness": robustness_tables(mc),
         "limit": limit_table(root, t),
-        "limitations": limitations(t),
+        "limitations": limitations(t) + realtime_limitations(*timing),
         "figures": _figures(t, root, traces) + _robustness_figures(mc, root),
         "n_runs": len(t),
         "solvers": sorted(t.solver_label.unique()),
