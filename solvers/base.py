@@ -133,13 +133,22 @@ class TimeBudgeted(Protocol):
     def set_time_budget(self, seconds: float | None) -> None: ...
 
 
+BUDGET_USE = 0.8
+"""The fraction of a time budget that a solver's own stopping rule plans to use; the rest
+is the margin for an iteration slower than those before it, and the return. Measured in
+deadline mode on this loaded 2-core machine: planning to the whole 100 ms budget, an SQP
+iteration at circle-centre (8.7 ms on average) overran the slowest one before it and
+the decision took 113 ms."""
+
+
 @dataclass
 class Stopwatch:
     """The stopping rule of an iterative solver under a time budget (seconds, None: none).
 
     :meth:`another` is asked before each iteration: True while the time so far plus the
-    longest iteration so far fits in the budget (the "maximum call" estimate of real-time
-    NMPC codes), so that the solve returns before the budget rather than after it.
+    longest iteration so far fits in :data:`BUDGET_USE` of the budget (the "maximum call"
+    estimate of real-time NMPC codes), so that the solve returns before the budget rather
+    than after it.
     """
 
     budget: float | None
@@ -160,13 +169,14 @@ class Stopwatch:
         """Whether another iteration fits in the budget (always without one)."""
         if self.budget is None:
             return True
-        return time.perf_counter() - self.start + self.slowest <= self.budget
+        return time.perf_counter() - self.start + self.slowest <= BUDGET_USE * self.budget
 
     def remaining(self) -> float | None:
-        """Seconds left in the budget (None without one; never below 0)."""
+        """Seconds left of the planned :data:`BUDGET_USE` of the budget (None without a
+        budget; never below 0)."""
         if self.budget is None:
             return None
-        return max(0.0, self.budget - (time.perf_counter() - self.start))
+        return max(0.0, BUDGET_USE * self.budget - (time.perf_counter() - self.start))
 
 
 def check_time_budget(seconds: float | None) -> float | None:

@@ -16,15 +16,15 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import FloatArray, SolveResult, Status, check_time_budget
+from solvers.base import BUDGET_USE, FloatArray, SolveResult, Status, check_time_budget
 from solvers.compiled import compiled_nlpsol
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
-WALL_TIME_FRACTION = 0.9
-"""IPOPT's ``max_wall_time`` as a fraction of the time budget: IPOPT checks it after each
-iteration, so a solve overruns it by up to one iteration (about 1 ms here) and the
-return; the rest of the budget is that margin."""
+WALL_TIME_FRACTION = BUDGET_USE
+"""IPOPT's ``max_wall_time`` as a fraction of the time budget (the fraction every budgeted
+solver plans to use): IPOPT checks it after each iteration, so a solve overruns it by up
+to one iteration (1-15 ms here, loaded) and the return; the rest is that margin."""
 
 IPOPT_STATUS = {
     # IPOPT's return_status -> the suite's vocabulary (also used for do-mpc's IPOPT)
