@@ -9,6 +9,7 @@ Warm start: the previous primal and dual solution shifted by one stage (IPOPT's
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,15 +17,21 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import BUDGET_USE, FloatArray, SolveResult, Status, check_time_budget
+from solvers.base import (
+    FloatArray,
+    SolveResult,
+    Status,
+    Stopwatch,
+    check_time_budget,
+)
 from solvers.compiled import compiled_nlpsol
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
-WALL_TIME_FRACTION = BUDGET_USE
-"""IPOPT's ``max_wall_time`` as a fraction of the time budget (the fraction every budgeted
-solver plans to use): IPOPT checks it after each iteration, so a solve overruns it by up
-to one iteration (1-15 ms here, loaded) and the return; the rest is that margin."""
+WALL_TIME_FRACTION = 1.0
+"""IPOPT's ``max_wall_time`` as a fraction of the time budget: the backstop behind the
+iteration callback's stopping rule (:class:`BudgetCallback`), which plans to use
+:data:`~solvers.base.BUDGET_USE` of it."""
 
 IPOPT_STATUS = {
     # IPOPT's return_status -> the suite's vocabulary (also used for do-mpc's IPOPT)
@@ -32,11 +39,48 @@ IPOPT_STATUS = {
     "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
     "Maximum_CpuTime_Exceeded": Status.ITERATION_LIMIT,
     "Maximum_WallTime_Exceeded": Status.DEADLINE,
+    "User_Requested_Stop": Status.DEADLINE,  # only the time budget's callback asks
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "Restoration_Failed": Status.NUMERICAL_ERROR,
     "Error_In_Step_Computation": Status.NUMERICAL_ERROR,
     "Invalid_Number_Detected": Status.NUMERICAL_ERROR,
 }
+
+
+class BudgetCallback(ca.Callback):
+    """IPOPT's iteration callback under a time budget: after each iteration it asks the
+    solve's :class:`~solvers.base.Stopwatch` whether another fits (time so far plus the
+    longest iteration so far within 0.8 of the budget) and otherwise stops IPOPT
+    (``User_Requested_Stop``). ``max_wall_time`` alone is checked only after an iteration
+    has overrun: measured in the Monte-Carlo runs of ``current`` (loaded machine), IPOPT
+    stopped by it at 80 ms took 103-105 ms. The Python callback costs about 0.4 ms a step
+    (paper, beta = 1: median 2.5-2.7 ms without a budget, 2.9-3.1 ms with one); it is
+    installed only under a budget."""
+
+    def __init__(self, name: str, sizes: dict[str, int]) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = sizes
+        self.watch = Stopwatch(None)
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return ca.Sparsity.dense(self._sizes.get(str(ca.nlpsol_out(i)), 0), 1)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
+        self.watch.lap()
+        return [0 if self.watch.another() else 1]
 
 
 @dataclass
@@ -59,9 +103,10 @@ class IpoptSolver:
         IPOPT then solves exactly the barrier-augmented problem of ``pmp`` (a reference
         for tests, not a registered variant).
 
-    Under a time budget (:meth:`set_time_budget`) IPOPT gets ``max_wall_time`` =
-    :data:`WALL_TIME_FRACTION` of it and returns its current iterate (inside the bounds,
-    as every interior-point iterate) with ``Maximum_WallTime_Exceeded``: status DEADLINE.
+    Under a time budget (:meth:`set_time_budget`) IPOPT gets an iteration callback that
+    stops it before an iteration that would not fit (:class:`BudgetCallback`) and the
+    budget as ``max_wall_time``; stopped, it returns its current iterate (inside the
+    bounds, as every interior-point iterate): status DEADLINE.
     """
 
     tol: float = 1e-8
@@ -104,8 +149,12 @@ class IpoptSolver:
         if self.barrier_gamma is not None:
             # IPOPT relaxes bounds by 1e-8 by default; the log barrier is undefined there.
             common["ipopt.bound_relax_factor"] = 0.0
+        self._callback: BudgetCallback | None = None
+        self._bounded_callback: BudgetCallback | None = None
         if self._budget is not None:
             common["ipopt.max_wall_time"] = WALL_TIME_FRACTION * self._budget
+            self._callback = self._budget_callback("ipopt_budget", self._ms)
+            common["iteration_callback"] = self._callback
         warm: dict[str, Any] = {
             **common,
             "ipopt.warm_start_init_point": "yes",
@@ -138,6 +187,14 @@ class IpoptSolver:
         inequality row: the epsilon-constraint problem of lexicographic MO-MPC)."""
         return self._solve(xi0, alpha, warm_start, shift, float(j1_max))
 
+    @staticmethod
+    def _budget_callback(name: str, ms: MultipleShootingNlp) -> BudgetCallback:
+        """The iteration callback for the NLP ``ms`` (the sizes of nlpsol's outputs)."""
+        n, ng = ms.lbz.size, ms.ng
+        n_p = int(ms.nlp["p"].numel())
+        return BudgetCallback(name, {"x": n, "f": 1, "g": ng, "lam_x": n, "lam_g": ng,
+                                     "lam_p": n_p})  # fmt: skip
+
     def _solvers(self, bounded: bool) -> tuple[MultipleShootingNlp, Any, Any]:
         """(transcription, cold, warm nlpsol) of the plain or the J1-bounded NLP."""
         if not bounded:
@@ -145,6 +202,11 @@ class IpoptSolver:
         if self._bounded is None:
             common, warm = self._bounded_opts
             ms = MultipleShootingNlp(self._ms.problem, self.barrier_gamma, j1_bounded=True)
+            if self._budget is not None:  # its own sizes (one more row and parameter)
+                callback = self._budget_callback("ipopt_bounded_budget", ms)
+                self._bounded_callback = callback
+                common = {**common, "iteration_callback": callback}
+                warm = {**warm, "iteration_callback": callback}
             self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm))
         return self._bounded
 
@@ -184,6 +246,9 @@ class IpoptSolver:
             args["lam_g0"] = np.r_[duals.lam_g[:n_dyn], extra if bounded else []]
             solver = warm
         args["x0"] = ms.pack(states, inputs)
+        for callback in (self._callback, self._bounded_callback):
+            if callback is not None:
+                callback.watch = Stopwatch(self._budget)
         sol = solver(**args)
         stats = solver.stats()
         z = np.asarray(sol["x"]).ravel()

@@ -223,7 +223,11 @@ class PmpNewtonSolver:
         solution the step is the distance to it (quadratic convergence), and it remains
         resolvable where the residual has reached its round-off floor (~1e-10 relative).
     max_iter : int
-        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40).
+        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40 from
+        the paper's start; from the Monte-Carlo starts, 3 m off with any heading, 102-112,
+        80-99 of them Gauss-Newton steps: with a cap of 100 the first solve failed in 34 of
+        100 such runs over five scenarios; 300 leaves room and costs nothing where it
+        converges sooner).
         With ``realtime`` the budget is the method: the solve returns after ``max_iter``
         steps with status SUCCESS and ``info`` holds the residual measured before the last
         step (no extra evaluation is spent after it).
@@ -255,7 +259,7 @@ class PmpNewtonSolver:
 
     gamma: float = 1e-4
     step_tol: float = 1e-9
-    max_iter: int = 100
+    max_iter: int = 300
     realtime: bool = False
     linear_solver: LinearSolver = "riccati"
     indefinite: Indefinite = "gauss-newton"
