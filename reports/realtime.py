@@ -26,6 +26,14 @@ FAILURE_REASONS: dict[str, str] = {
         "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
         "limit, not a defect (sqp with the exact Hessian needs 2-4)"
     ),
+    "sqp-rti": (
+        "the real-time iteration takes one full Gauss-Newton QP step per instant without "
+        "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
+        "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
+        "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
+        "scaled QP non-convex (measured: circle-centre, seeds 2 and 12); the shifted previous "
+        "plan is applied and the run converges"
+    ),
     "pmp-cgmres": (
         "C/GMRES continues the input sequence instead of iterating to convergence; its "
         "instants count as stalls where the fraction-to-boundary rule cuts the update at "

@@ -242,7 +242,7 @@ class SqpSolver:
                 status = Status.DEADLINE if timed_out else Status.FAILED
                 message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
                 break
-            d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
+            d, y = self._into_box(data, result.d), qp.nlp_multipliers(data, result.d, result.y)
             if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
                     and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
                 status, message = Status.SUCCESS, "converged to working precision"
@@ -272,6 +272,19 @@ class SqpSolver:
                 "gauss_newton_qps": float(gn_qps)}  # fmt: skip
         return SolveResult(x=inputs, states=states, fun=data.J, status=status, nit=nit,
                            message=message, info=info, warm=y)  # fmt: skip
+
+    def _into_box(self, data: QpData, d: FloatArray) -> FloatArray:
+        """The QP step with its inputs projected onto the QP's boxes
+        ``lb - w <= d_w <= ub - w``: a backend meets them only to its tolerance. Measured
+        (sqp-rti, circle-centre, a Monte-Carlo start): OSQP's unpolished retry at 1e-8,
+        relative to rows of 1e3, left F_r 0.038 N m (2e-5 of its range) outside, which the
+        plant then received as a bound violation."""
+        qp = self._qp
+        assert qp is not None
+        out = d.copy()
+        box = slice(qp.n_eq, None)
+        out[qp.w_index] = np.clip(d[qp.w_index], data.lower[box], data.upper[box])
+        return out
 
     def _start_multipliers(self, warm_start: SolveResult | None, shift: bool
                            ) -> FloatArray | None:  # fmt: skip

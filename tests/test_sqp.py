@@ -244,3 +244,21 @@ def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
     blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu))
     assert indefinite
     assert blocks[0, nx + 1, nx + 1] > 1.0
+
+
+def test_qp_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
+    """A backend meets the boxes only to its tolerance: the step's inputs are projected
+    onto ``lb - w <= d_w <= ub - w`` (OSQP's unpolished retry once left F_r 2e-5 of its
+    range outside, which reached the plant as a violation)."""
+    solver = make_solver("sqp-rti", paper)
+    assert isinstance(solver, SqpSolver) and solver._qp is not None
+    qp = solver._qp
+    xi0 = np.array(paper.scenario.initial_state)
+    states = np.tile(xi0, (paper.N + 1, 1))
+    inputs = np.tile(paper.ub, (paper.N, 1))  # every input on its upper bound
+    data = qp.linearise(qp.pack(states, inputs), xi0, 0.5)
+    d = np.zeros(qp.n)
+    d[qp.w_index] = 1e-3  # outside: the box allows d_w <= 0
+    stepped = solver._into_box(data, d)
+    assert np.all(stepped[qp.w_index] == 0.0)
+    assert np.array_equal(stepped[qp.x_index], d[qp.x_index])
