@@ -99,6 +99,9 @@ examples:
   # a fixed weight on the feed-forward scenario, the SQP on condensed DAQP, the first 6 s
   python -m benchmarks run --solver sqp --qp-solver daqp-condensed --weights fixed \\
       --alpha 0.99 --scenario paper-ff --steps 60 --out out/sqp-daqp
+  # the deadline mode: every decision within the 100 ms sampling period
+  python -m benchmarks run --solver sqp --weights logistic --scenario circle-centre \
+      --deadline 100 --out out/sqp-rt
   # the stabilizing weight of eq. (22), a scenario file (docs/scenarios.md)
   python -m benchmarks run --solver pmp --weights stabilizing --beta 10 \\
       --scenario my-scenario.toml --out out/pmp-stab
@@ -220,7 +223,11 @@ def _add_run_parsers(sub: Any) -> None:
         help="SQP only: osqp (default), daqp-condensed, a qpsolvers backend",
     )
     run.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
-    run.add_argument("--steps", type=_positive_int, default=None, help="sampling periods")
+    run.add_argument("--steps", type=_positive_int, default=None,
+                     help="sampling periods (default: the scenario's T / dt)")  # fmt: skip
+    run.add_argument("--deadline", type=_finite_float, default=None, metavar="MS",
+                     help="deadline mode: each decision within MS ms (default: the "
+                          "scenario's deadline_ms, off)")  # fmt: skip
     run.add_argument("--out", required=True, type=Path, help="a folder")
 
     solve = _command(sub, "solve", "open-loop solves from given states -> OUT.json")
@@ -254,7 +261,11 @@ def _add_study_parsers(sub: Any) -> None:
     limit.add_argument("--out", required=True, type=Path)
 
     suite = _command(sub, "suite", "a study: solvers x weightings x scenarios -> DIR")
-    suite.add_argument("--config", default="default", help="default, quick or FILE.toml")
+    suite.add_argument(
+        "--config",
+        default="default",
+        help="default, quick, scenarios, realtime, robustness, speed or FILE.toml",
+    )
     where_run = suite.add_mutually_exclusive_group()
     where_run.add_argument(
         "--workers",
@@ -465,6 +476,8 @@ def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.deadline is not None and not args.deadline > 0:
+        raise ConfigError(f"deadline: must be a positive number of ms, got {args.deadline:g}")
     name, options = _solver_spec(args.solver, args.qp_solver)
     params = resolve_policy_options(
         args.weights, {p: getattr(args, p) for p in POLICY_PARAMETERS},
@@ -473,7 +486,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     case = CaseConfig(solver=name, weights=args.weights, scenario=args.scenario,
                       steps=args.steps, solver_options=options, alpha=params.get("alpha"),
                       beta=params.get("beta"), eps=params.get("eps"),
-                      slack=params.get("slack"))  # fmt: skip
+                      slack=params.get("slack"), deadline_ms=args.deadline)  # fmt: skip
     check_output_dir(args.out)
     print(f"running {case.label()} ...", file=sys.stderr)
     try:
@@ -491,7 +504,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{case.label()}: status {summary['status']}, convergence "
         f"{'never' if conv is None else f'{conv:.1f} s'}, "
         f"mean surge {summary['speed_mean']:.3f} m/s, "
-        f"median solve {summary['solve_median_ms']:.2f} ms -> {args.out}",
+        f"median solve {summary['solve_median_ms']:.2f} ms, worst "
+        f"{summary['solve_max_ms']:.1f} ms, {summary['deadline_misses']} over the deadline "
+        f"-> {args.out}",
         file=sys.stderr,
     )
     return 0 if summary["status"] in ("ok", "failures") else 1
@@ -529,7 +544,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     solver = make_solver(name, problem, **options)
     solutions: list[dict[str, Any]] = []
     for xi in states:
-        xi = problem.wrap_heading(xi)
+        xi = problem.wrap_heading(problem.augment(xi))  # a zero current estimate, if any
         solver.reset()
         tic = time.perf_counter()
         result = solver.solve(xi, args.alpha, None)

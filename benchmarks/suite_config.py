@@ -9,6 +9,7 @@ A config is TOML::
     steps = 200                                      # optional, default: the scenario's
     initial_offset_m = 3.0                           # optional Monte Carlo: the seed draws
     initial_heading = "any"                          # the start (see CaseConfig)
+    deadline_ms = 100                                # optional: the deadline mode
     weights = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0},
                {kind = "stabilizing", beta = 10.0, slack = 0.0, solvers = ["ipopt"]},
                {kind = "lexicographic", eps = 0.05}]
@@ -27,7 +28,7 @@ from typing import Any
 
 from benchmarks.cases import POLICY_PARAMETERS, WEIGHT_KINDS, CaseConfig, resolve_policy_options
 from formulations.errors import ConfigError, unknown_key
-from formulations.scenario import load_scenario
+from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_options
 
@@ -35,7 +36,8 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 OPTION_ALIASES = {"qp": "qp_solver"}
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
-_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m", "initial_heading"}
+_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m",
+         "initial_heading", "deadline_ms"}  # fmt: skip
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
 
@@ -174,6 +176,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     if not isinstance(offset, (int, float)) or isinstance(offset, bool):
         raise ConfigError(f"config: initial_offset_m must be a number, got {offset!r}")
     heading = doc.get("initial_heading", "scenario")
+    deadline = check_deadline_ms(doc.get("deadline_ms"))
     steps = doc.get("steps")
     solvers = [parse_solver(s) for s in doc["solvers"]]
     for scenario in doc["scenarios"]:
@@ -192,7 +195,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
                     cases.append(CaseConfig(
                         solver=name, weights=entry["kind"], scenario=scenario, steps=steps,
                         solver_options=options, seed=seed, initial_offset_m=float(offset),
-                        initial_heading=heading, **params,
+                        initial_heading=heading, deadline_ms=deadline, **params,
                     ))  # fmt: skip
     _check_unique(cases)
     return SuiteConfig(cases=tuple(cases), source=str(path))

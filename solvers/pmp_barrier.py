@@ -43,7 +43,7 @@ import scipy.linalg.lapack as lapack
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
-from solvers.base import FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.compiled import compile_functions, compile_stagewise, stagewise_graphs
 from solvers.exportable import NATIVE, NativeController
 from solvers.pmp_riccati import build_riccati_newton
@@ -230,7 +230,11 @@ class PmpNewtonSolver:
         solution the step is the distance to it (quadratic convergence), and it remains
         resolvable where the residual has reached its round-off floor (~1e-10 relative).
     max_iter : int
-        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40).
+        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40 from
+        the paper's start; from the Monte-Carlo starts, 3 m off with any heading, 102-112,
+        80-99 of them Gauss-Newton steps: with a cap of 100 the first solve failed in 34 of
+        100 such runs over five scenarios; 300 leaves room and costs nothing where it
+        converges sooner).
         With ``realtime`` the budget is the method: the solve returns after ``max_iter``
         steps with status SUCCESS and ``info`` holds the residual measured before the last
         step (no extra evaluation is spent after it).
@@ -253,11 +257,16 @@ class PmpNewtonSolver:
         (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
+
+    Under a time budget (:meth:`set_time_budget`) a solve starts another Newton iteration
+    only while the time so far plus its longest iteration fits in the budget; otherwise it
+    returns the last accepted iterate (strictly inside the bounds, as every iterate) with
+    status DEADLINE. ``realtime`` takes its one step regardless.
     """
 
     gamma: float = 1e-4
     step_tol: float = 1e-9
-    max_iter: int = 100
+    max_iter: int = 300
     realtime: bool = False
     linear_solver: LinearSolver = "riccati"
     indefinite: Indefinite = "gauss-newton"
@@ -265,6 +274,11 @@ class PmpNewtonSolver:
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted", repr=False)
+    _budget: float | None = field(default=None, repr=False)
+
+    def set_time_budget(self, seconds: float | None) -> None:
+        """Wall time (s) a solve may take (None: no budget); see the class docstring."""
+        self._budget = check_time_budget(seconds)
 
     def settings(self) -> dict[str, Any]:
         return {
@@ -414,7 +428,11 @@ class PmpNewtonSolver:
         mu = 0.0
         gn_steps = 0
         states: FloatArray | None = None  # predicted states at the returned u, if known
+        watch = Stopwatch(self._budget)
         while True:
+            if nit and not watch.another():
+                status, message = Status.DEADLINE, "time budget: last accepted iterate"
+                break
             it = self.newton_step(xi0, u, alpha, mu)
             F, d, phi, mu = it.F, it.d, it.phi, it.mu
             states = it.X
@@ -453,6 +471,7 @@ class PmpNewtonSolver:
             states = it.X_trial if t == t_first else None
             u = trial
             nit += 1
+            watch.lap()
             if self.realtime and nit == self.max_iter:
                 status, message = Status.SUCCESS, "step budget used (residual before last step)"
                 break

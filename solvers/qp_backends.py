@@ -64,6 +64,8 @@ class OsqpBackend:
     polish_refine_iter: int | None = None
     """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
     name: str = "osqp"
+    time_limit: float | None = field(default=None, init=False, repr=False)
+    """OSQP's ``time_limit`` for the next solves (s; None: none), set by the SQP."""
     _solver: Any = field(default=None, repr=False)
     _refine: int | None = field(default=None, init=False, repr=False)
     _ruiz: int | None = field(default=None, init=False, repr=False)
@@ -89,8 +91,8 @@ class OsqpBackend:
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
         on_diag = P_rows == P_cols
         diag[P_rows[on_diag]] = first.P_data[on_diag]
-        if not exact:
-            self._s = 1.0 / np.sqrt(np.maximum(diag, 1e-8))  # Jacobi
+        if not exact:  # Jacobi; a variable without curvature (a current estimate's) keeps 1
+            self._s = np.where(diag > 0.0, 1.0 / np.sqrt(np.maximum(diag, 1e-8)), 1.0)
         else:  # convexified blocks are rank-deficient in the states: scale inputs only
             self._s = np.ones(qp.n)
             self._s[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N) / 10.0
@@ -117,8 +119,19 @@ class OsqpBackend:
         """Set OSQP up afresh: its warm start and adapted rho both carry over solves."""
         self.setup(self._qp, self._first)
 
+    def set_time_limit(self, seconds: float | None) -> None:
+        """OSQP stops its ADMM (and the retry) after ``seconds`` (None: no limit)."""
+        self.time_limit = seconds
+
+    def _limit(self, seconds: float | None) -> None:
+        """Pass a time limit to OSQP (None: OSQP's default 1e10 s, i.e. none; it takes
+        positive values only)."""
+        self._solver.update_settings(time_limit=1e10 if seconds is None else max(seconds, 1e-9))
+
     def solve(self, data: QpData) -> QpResult:
         tic = time.perf_counter()
+        if self.time_limit is not None:
+            self._limit(self.time_limit)
         self._solver.update(
             Px=data.P_data * self._P_factor, Ax=data.A_data * self._A_factor,
             q=self._s * data.q, l=self._r * data.lower, u=self._r * data.upper,
@@ -128,12 +141,18 @@ class OsqpBackend:
         mid = time.perf_counter()
         res = self._solver.solve(raise_error=False)
         iterations = int(res.info.iter)
-        retried = res.info.status_polish != 1
+        timed_out = "time limit" in str(res.info.status)
+        retried = res.info.status_polish != 1 and not timed_out
         if retried:
+            if self.time_limit is not None:
+                self._limit(self.time_limit - (time.perf_counter() - tic))
             self._solver.update_settings(eps_abs=self.eps_retry, eps_rel=self.eps_retry)
             res = self._solver.solve(raise_error=False)
             iterations += int(res.info.iter)
             self._solver.update_settings(eps_abs=self.eps, eps_rel=self.eps)
+            timed_out = "time limit" in str(res.info.status)
+        if self.time_limit is not None:
+            self._limit(None)
         toc = time.perf_counter()
         status = str(res.info.status)
         polished = res.info.status_polish == 1
@@ -144,7 +163,7 @@ class OsqpBackend:
             status = "solved at eps_retry, polish failed" if ok else "solved, polish failed"
         d = self._s * np.asarray(res.x, dtype=float) if ok else np.zeros(data.q.size)
         y = self._r * np.asarray(res.y, dtype=float) if ok else np.zeros(data.lower.size)
-        return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid)
+        return QpResult(d, y, ok, status, iterations, mid - tic, toc - mid, timed_out)
 
 
 HIGH_ACCURACY: dict[str, dict[str, Any]] = {
@@ -162,7 +181,15 @@ class QpsolversBackend:
     """Any solver that ``qpsolvers`` reaches; equality rows and input boxes are passed
     as ``A d = b`` and ``lb <= d <= ub`` (no warm start: the API has none in common).
     Active-set and interior-point backends run at their defaults; first-order ones at
-    :data:`HIGH_ACCURACY`."""
+    :data:`HIGH_ACCURACY`.
+
+    The inputs are passed scaled by their ranges (``d_w = range * d~_w``), as OSQP's are:
+    measured on the convexified QP of ``sqp[qp=daqp]`` (paper-ff, alpha = 0.99, step 4),
+    DAQP on the unscaled QP (P's diagonal from 1e-3 per N^2 to 6e5 per m^2, 77 of its 117
+    eigenvalues zero) stopped with a stationarity residual of 1e-6 and a step of 1.4e-8 of
+    the input range where the QP's solution (Clarabel, ProxQP, PIQP) is 3.5e-5: the SQP
+    crawled to its 100-iteration cap at 181 of 200 steps. Scaled, DAQP's residual is 2e-12
+    and its step Clarabel's."""
 
     solver: str = "daqp"
     name: str = ""
@@ -181,6 +208,10 @@ class QpsolversBackend:
         self._qp = qp
         self.name = self.solver
         self._dense = self.solver in qpsolvers.dense_solvers
+        scale = np.ones(qp.n)
+        scale[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N)
+        self._scale = scale
+        self._S = sp.diags(scale, format="csc")
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -192,15 +223,17 @@ class QpsolversBackend:
         assert qp is not None
         tic = time.perf_counter()
         P, A = qp.matrices(data)
-        P_full = (P + sp.triu(P, k=1).T).tocsc()
-        A_eq = A[: qp.n_eq]
+        S, scale = self._S, self._scale  # the QP in d~ = d / scale (see the class docstring)
+        P_full = (S @ (P + sp.triu(P, k=1).T) @ S).tocsc()
+        A_eq = (A[: qp.n_eq] @ S).tocsc()
         lb = np.full(qp.n, -np.inf)
         ub = np.full(qp.n, np.inf)
         lb[qp.w_index] = data.lower[qp.n_eq :]
         ub[qp.w_index] = data.upper[qp.n_eq :]
         if self._dense:
             P_full, A_eq = P_full.toarray(), A_eq.toarray()
-        problem = qpsolvers.Problem(P_full, data.q, A=A_eq, b=data.lower[: qp.n_eq], lb=lb, ub=ub)
+        problem = qpsolvers.Problem(P_full, scale * data.q, A=A_eq, b=data.lower[: qp.n_eq],
+                                    lb=lb / scale, ub=ub / scale)  # fmt: skip
         mid = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, solver=self.solver,
@@ -217,8 +250,9 @@ class QpsolversBackend:
         y = np.zeros(qp.m)
         y[: qp.n_eq] = sol.y if sol.y is not None else 0.0
         if sol.z_box is not None:
-            y[qp.n_eq :] = np.asarray(sol.z_box)[qp.w_index]
-        return QpResult(np.asarray(sol.x, float), y, True, "solved", 0, mid - tic, toc - mid)
+            y[qp.n_eq :] = (np.asarray(sol.z_box) / scale)[qp.w_index]
+        d = scale * np.asarray(sol.x, float)
+        return QpResult(d, y, True, "solved", 0, mid - tic, toc - mid)
 
 
 OWN_BACKENDS = ("osqp", "daqp-condensed", "hpipm", "qpoases", "cvxpy")

@@ -28,15 +28,18 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.qp_backends import QpBackend, check_backend_name, make_backend
+from solvers.qp_result import TimeLimitedQp
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import cold_start, initial_trajectory, within_bounds
+
+Indefinite = Literal["gauss-newton", "shift"]
 
 STEP_FLOOR = 1e-7
 """A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
@@ -75,6 +78,15 @@ class SqpSolver:
         Gauss-Newton alone needs 43 at N = 80 (it is linear near the solution). A warm
         start is near a KKT point and goes exact at once (measured in closed loop: 3
         iterations a step either way).
+    indefinite : {"gauss-newton", "shift"}
+        What an exact-Hessian iteration does where the convexification has to shift a
+        ``G_ww`` (the reduced Hessian is not positive definite: far from a strict local
+        minimum): take the Gauss-Newton QP instead (the default, as ``pmp`` does with its
+        Newton matrix), or keep the shifted exact QP. Measured on ``circle-centre``
+        (logistic, beta = 1), where the start is 3 m off the path: with the shift every
+        QP of the first 20 steps was shifted, the steps fell to 1e-5 of the input range
+        with the KKT residual stuck at 1.4e-2, and 13 solves hit the 100-iteration cap
+        (up to 0.5 s a step).
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
@@ -99,6 +111,7 @@ class SqpSolver:
 
     qp_solver: str = "osqp"
     hessian: Hessian = "exact"
+    indefinite: Indefinite = "gauss-newton"
     rti: bool = False
     reinit_defect: float = math.inf
     qp_max_iter: int | None = None
@@ -111,6 +124,14 @@ class SqpSolver:
     name: str = "sqp"
     _qp: QpTranscription | None = field(default=None, repr=False)
     _backend: QpBackend | None = field(default=None, repr=False)
+    _budget: float | None = field(default=None, repr=False)
+
+    def set_time_budget(self, seconds: float | None) -> None:
+        """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
+        only while the time so far plus the longest iteration so far fits, and a QP
+        backend with a time limit (OSQP) gets what is left; out of time, the last accepted
+        iterate (inputs inside their boxes) is returned with status DEADLINE."""
+        self._budget = check_time_budget(seconds)
 
     def __post_init__(self) -> None:
         check_backend_name(self.qp_solver)  # a bad backend fails here, before any run
@@ -120,6 +141,7 @@ class SqpSolver:
         evaluation = self._qp.evaluation if self._qp is not None else "?"
         return {
             "qp_solver": self.qp_solver, "hessian": self.hessian, "rti": self.rti,
+            "indefinite": self.indefinite,
             "kkt_tol": self.kkt_tol, "gn_phase_kkt": self.gn_phase_kkt,
             "gn_phase_feas": self.gn_phase_feas, "feas_tol": self.feas_tol,
             "max_iter": self.max_iter,
@@ -129,9 +151,11 @@ class SqpSolver:
         }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
+        if self.indefinite not in ("gauss-newton", "shift"):
+            raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian)
-        xi0 = np.array(problem.scenario.initial_state)
+        xi0 = problem.augment(np.array(problem.scenario.initial_state))
         states, inputs = cold_start(problem, xi0)
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
         # the RTI applies its one QP step: 3 polish refinements (see OsqpBackend)
@@ -176,6 +200,7 @@ class SqpSolver:
         kkt = feas = math.nan
         nit = 0
         accepted: QpData | None = None  # the line search's linearisation at the new z
+        watch = Stopwatch(self._budget)
         while True:
             if accepted is None:
                 tic = time.perf_counter()
@@ -200,20 +225,27 @@ class SqpSolver:
                     break
             if nit == self.max_iter:
                 break
-            if gn_phase:  # exact Hessian only once near a KKT point (see gn_phase_kkt)
-                if y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas:
-                    gn_phase = False
-                else:
-                    data = qp.gauss_newton(data)
-                    gn_qps += 1
+            if nit and not watch.another():
+                status, message = Status.DEADLINE, "time budget: last accepted iterate"
+                break
+            near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
+            if gn_phase and near:  # exact Hessian only once near a KKT point (gn_phase_kkt)
+                gn_phase = False
+            if gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
+                data = qp.gauss_newton(data)
+                gn_qps += 1
+            if isinstance(backend, TimeLimitedQp):
+                backend.set_time_limit(watch.remaining())
             result = backend.solve(data)
             t_build += result.build_s
             t_qp += result.solve_s
             qp_iters += result.iterations
             if not result.ok:
-                status, message = Status.FAILED, f"QP {result.status}"
+                timed_out = result.timed_out and self._budget is not None
+                status = Status.DEADLINE if timed_out else Status.FAILED
+                message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
                 break
-            d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
+            d, y = self._into_box(data, result.d), qp.nlp_multipliers(data, result.d, result.y)
             if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
                     and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
                 status, message = Status.SUCCESS, "converged to working precision"
@@ -231,6 +263,7 @@ class SqpSolver:
                 qp_iters += int(extra.get("iterations", 0))
             z = z + t * d
             nit += 1
+            watch.lap()
             if self.rti:  # the budget is the method: no linearisation after the step
                 status, message = Status.SUCCESS, "real-time iteration"
                 break
@@ -242,6 +275,19 @@ class SqpSolver:
                 "gauss_newton_qps": float(gn_qps)}  # fmt: skip
         return SolveResult(x=inputs, states=states, fun=data.J, status=status, nit=nit,
                            message=message, info=info, warm=y)  # fmt: skip
+
+    def _into_box(self, data: QpData, d: FloatArray) -> FloatArray:
+        """The QP step with its inputs projected onto the QP's boxes
+        ``lb - w <= d_w <= ub - w``: a backend meets them only to its tolerance. Measured
+        (sqp-rti, circle-centre, a Monte-Carlo start): OSQP's unpolished retry at 1e-8,
+        relative to rows of 1e3, left F_r 0.038 N m (2e-5 of its range) outside, which the
+        plant then received as a bound violation."""
+        qp = self._qp
+        assert qp is not None
+        out = d.copy()
+        box = slice(qp.n_eq, None)
+        out[qp.w_index] = np.clip(d[qp.w_index], data.lower[box], data.upper[box])
+        return out
 
     def _start_multipliers(self, warm_start: SolveResult | None, shift: bool
                            ) -> FloatArray | None:  # fmt: skip

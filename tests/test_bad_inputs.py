@@ -29,6 +29,8 @@ FILES = {
     "nan_state.toml": "initial_state = [nan, 0, 0, 0, 0, 0, 0]\n",
     "mass.toml": 'base = "paper"\n[vehicle]\nm = "heavy"\n',
     "dt.toml": "dt = 0\n",
+    "deadline.toml": "deadline_ms = -1\n",
+    "suite_deadline.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\ndeadline_ms = "soon"\n',
     "suite_missing_solvers.toml": 'scenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_key.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\nfoo = 1\n',
     "suite_option.toml": 'solvers = ["pmp[speed=fast]"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
@@ -64,6 +66,12 @@ CASES = [
     ((*RUN, "--beta", "inf"), "error: argument --beta: expected a finite number, got 'inf'"),
     ((*RUN, "--steps", "0"), "error: argument --steps: expected an integer >= 1, got '0'"),
     ((*RUN, "--steps", "ten"), "error: argument --steps: expected an integer, got 'ten'"),
+    ((*RUN, "--deadline", "-5"), "error: deadline: must be a positive number of ms, got -5"),
+    ((*RUN, "--deadline", "0"), "error: deadline: must be a positive number of ms, got 0"),
+    ((*RUN, "--deadline", "soon"), "error: argument --deadline: expected a number, got 'soon'"),
+    ((*RUN, "--scenario", "deadline.toml"), "error: deadline_ms: must be a positive number of ms, got -1"),
+    (("suite", "--config", "suite_deadline.toml", "--out", "OUT"),
+     "error: deadline_ms: expected a number of ms, got 'soon'"),
     ((*RUN, "--scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
     (("run", "--solver", "pmp", "--qp-solver", "osqp", "--weights", "fixed", "--out", "OUT"),
      "error: qp-solver: solver 'pmp' solves no QP subproblem"),
@@ -71,7 +79,7 @@ CASES = [
      "error: qp_solver: unknown or not installed 'nope' (available: osqp, daqp-condensed, "),
     ((*RUN, "--scenario", "circle"), "error: scenario: unknown name 'circle' (known: paper, "
      "paper-ff, line, circle-centre, figure-eight, spline, current, turning-current, "
-     "mismatch+20, mismatch-20, noise, thrust-500N, or a .toml file); did you mean "
+     "current-ofs, turning-current-ofs, mismatch+20, mismatch-20, noise, thrust-500N, or a .toml file); did you mean "
      "'circle-centre'?"),
     ((*RUN, "--scenario", "spline_bad.toml"), "error: path.waypoints: need at least 3 [x, y] pairs"),
     ((*RUN, "--scenario", "plant_bad.toml"), "error: plant.current: expected 2 entries, got 3"),

@@ -11,7 +11,7 @@ from benchmarks.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.qp_backends import OsqpBackend, QpsolversBackend
-from solvers.qp_transcription import QpTranscription
+from solvers.qp_transcription import QpTranscription, convexify
 from solvers.registry import make_solver
 from solvers.sqp_cvxpy import CvxpyBackend
 from solvers.sqp_osqp import SqpSolver
@@ -108,14 +108,9 @@ PD_ONLY = pytest.mark.xfail(
     "semidefinite in the states",
     strict=True,
 )
-SCS_GN = pytest.mark.xfail(
-    reason="scs (first-order, conic) does not reach the 1e-10 accuracy the line search needs "
-    "in one of the Gauss-Newton QPs (those of sqp-gn, and of the exact SQP's cold-start phase): "
-    "qpsolvers reports 'not found'",
-    strict=True,
-)
-EXPECTED = {("quadprog", "exact"): PD_ONLY, ("scs", "gauss-newton"): SCS_GN,
-            ("scs", "exact"): SCS_GN}  # fmt: skip
+# scs reaches the line search's accuracy since the inputs are passed scaled by their
+# ranges (before, qpsolvers reported 'not found' in a Gauss-Newton QP)
+EXPECTED = {("quadprog", "exact"): PD_ONLY}
 BACKENDS = [
     pytest.param(b, h, marks=EXPECTED[(b, h)]) if (b, h) in EXPECTED else (b, h)
     for b in ("daqp", "proxqp", "clarabel", "piqp", "quadprog", "highs", "scs", "daqp-condensed")
@@ -137,6 +132,16 @@ def test_qpsolvers_backends_reach_the_same_optimum(
     assert ours.status is Status.SUCCESS, ours.message
     cost_ref = paper.evaluate(xi0, ref.x, 0.5)[0]
     assert paper.evaluate(xi0, ours.x, 0.5)[0] == pytest.approx(cost_ref, rel=1e-7)
+
+
+def test_daqp_on_the_sparse_qp_converges_in_closed_loop() -> None:
+    """DAQP on the unscaled sparse QP stalled (steps of 1e-8 of the input range, 181 of 200
+    solves at the iteration cap on paper-ff, alpha = 0.99); with the inputs scaled, the
+    first 10 steps converge as with OSQP."""
+    case = CaseConfig(solver="sqp", weights="fixed", alpha=0.99, scenario="paper-ff", steps=10,
+                      solver_options={"qp_solver": "daqp"})  # fmt: skip
+    summary = run_case(case)[0]
+    assert summary["failures"] == 0 and summary["iterations_median"] <= 8
 
 
 @pytest.fixture(scope="module")
@@ -216,3 +221,44 @@ def test_warm_started_solves_use_the_exact_hessian_at_once(paper: Problem, sqp: 
     assert first.info["gauss_newton_qps"] > 0
     assert again.status is Status.SUCCESS and again.info["gauss_newton_qps"] == 0
     assert again.nit <= 5
+
+
+def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
+    """A stage whose negative curvature lies in an input the last QP held on its bound is
+    made definite by shifting that input alone (the QP's solution on that face is the
+    exact one), and reports no indefiniteness; without the held input it must shift
+    every input and says so."""
+    nx, nu, N = 2, 2, 2
+    n = nx + nu
+    H = np.stack([np.eye(n), np.eye(n)])
+    H[0, nx, nx] = -5.0  # input 0 of stage 0: negative curvature
+    T = np.eye(n)
+    A = np.stack([np.eye(nx)] * N)
+    B = np.stack([np.zeros((nx, nu))] * N)
+    c = np.zeros((N, nx))
+    held = np.zeros((N, nu), dtype=bool)
+    held[0, 0] = True
+    blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu), held)
+    assert not indefinite
+    assert blocks[0, nx, nx] > 0.0 and blocks[0, nx + 1, nx + 1] == pytest.approx(1.0)
+    blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu))
+    assert indefinite
+    assert blocks[0, nx + 1, nx + 1] > 1.0
+
+
+def test_qp_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
+    """A backend meets the boxes only to its tolerance: the step's inputs are projected
+    onto ``lb - w <= d_w <= ub - w`` (OSQP's unpolished retry once left F_r 2e-5 of its
+    range outside, which reached the plant as a violation)."""
+    solver = make_solver("sqp-rti", paper)
+    assert isinstance(solver, SqpSolver) and solver._qp is not None
+    qp = solver._qp
+    xi0 = np.array(paper.scenario.initial_state)
+    states = np.tile(xi0, (paper.N + 1, 1))
+    inputs = np.tile(paper.ub, (paper.N, 1))  # every input on its upper bound
+    data = qp.linearise(qp.pack(states, inputs), xi0, 0.5)
+    d = np.zeros(qp.n)
+    d[qp.w_index] = 1e-3  # outside: the box allows d_w <= 0
+    stepped = solver._into_box(data, d)
+    assert np.all(stepped[qp.w_index] == 0.0)
+    assert np.array_equal(stepped[qp.x_index], d[qp.x_index])
