@@ -195,9 +195,6 @@ register(
         speed_target_ms=1.5,
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
-        nonconformance="4 of the 80 certified cold solves (circle-centre, far from the path, "
-        "11-30 bounds active) stop at the 100-iteration limit off every certified minimum "
-        "(cost 3e-3 to 9e-3 above, a first input on the opposite bound); the status says so",
     )
 )
 register(

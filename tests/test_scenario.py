@@ -82,7 +82,7 @@ def test_a_file_resolves_base_and_overrides(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("text", "hint"), [
-    ("horizn = 20\n", "bad.toml (known: base, bounds, dt, duration_s, horizon, "),
+    ("horizn = 20\n", "bad.toml (known: base, bounds, deadline_ms, dt, duration_s, "),
     ("horizn = 20\n", "did you mean 'horizon'?"),
     ("[vehicle]\nI_Z = 13\n", "did you mean 'I_z'?"),
     ("[weights]\nq1 = [1, 1, 1, 1, 1, 1, 1]\n", "did you mean 'Q1'?"),
