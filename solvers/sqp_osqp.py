@@ -242,7 +242,9 @@ class SqpSolver:
                 status = Status.DEADLINE if timed_out else Status.FAILED
                 message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
                 break
-            d, y = self._into_box(data, result.d), qp.nlp_multipliers(data, result.d, result.y)
+            d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
+            if self.rti:  # the step is the plan: no later QP pulls its inputs back
+                d = self._into_box(data, d)
             if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
                     and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
                 status, message = Status.SUCCESS, "converged to working precision"
@@ -278,7 +280,10 @@ class SqpSolver:
         ``lb - w <= d_w <= ub - w``: a backend meets them only to its tolerance. Measured
         (sqp-rti, circle-centre, a Monte-Carlo start): OSQP's unpolished retry at 1e-8,
         relative to rows of 1e3, left F_r 0.038 N m (2e-5 of its range) outside, which the
-        plant then received as a bound violation."""
+        plant then received as a bound violation. The RTI only: in the iterating SQP the
+        next QP's box pulls the inputs back, and projecting every step broke the
+        linearised dynamics by the QP's box error (about 1e-6, above ``feas_tol``), so
+        that a circle-centre solve ran to the iteration cap."""
         qp = self._qp
         assert qp is not None
         out = d.copy()

@@ -246,10 +246,10 @@ def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
     assert blocks[0, nx + 1, nx + 1] > 1.0
 
 
-def test_qp_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
-    """A backend meets the boxes only to its tolerance: the step's inputs are projected
-    onto ``lb - w <= d_w <= ub - w`` (OSQP's unpolished retry once left F_r 2e-5 of its
-    range outside, which reached the plant as a violation)."""
+def test_rti_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
+    """A backend meets the boxes only to its tolerance: the RTI's step (its plan) has its
+    inputs projected onto ``lb - w <= d_w <= ub - w`` (OSQP's unpolished retry once left
+    F_r 2e-5 of its range outside, which reached the plant as a violation)."""
     solver = make_solver("sqp-rti", paper)
     assert isinstance(solver, SqpSolver) and solver._qp is not None
     qp = solver._qp
