@@ -28,6 +28,9 @@ from solvers.registry import check_solver_name, make_solver
 
 WeightKind = Literal["fixed", "logistic", "stabilizing", "lexicographic"]
 WEIGHT_KINDS = ("fixed", "logistic", "stabilizing", "lexicographic")
+OPTION_ALIASES = {"qp": "qp_solver"}
+"""Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
+stands for; labels spell options the short way, as the configs do."""
 
 STEP_COLUMNS = [
     "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
@@ -105,16 +108,23 @@ class CaseConfig:
         return f"{self.weights}(beta={self.beta:g})"
 
     def solver_label(self) -> str:
-        """``sqp`` or, with options, ``sqp[qp_solver=daqp]``."""
-        if not self.solver_options:
-            return self.solver
-        opts = ",".join(f"{k}={v}" for k, v in sorted(self.solver_options.items()))
-        return f"{self.solver}[{opts}]"
+        """``sqp`` or, with options, ``sqp[qp=daqp]`` (spelt as in the configs)."""
+        return solver_label(self.solver, self.solver_options)
 
     def label(self) -> str:
         """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0)."""
         seed = f"/seed={self.seed}" if self.seed or self.randomized else ""
         return f"{self.solver_label()}/{self.weight_label()}/{self.scenario}{seed}"
+
+
+def solver_label(solver: str, options: dict[str, Any]) -> str:
+    """``solver`` with its options in brackets, short names first (``sqp[qp=daqp]``), as
+    a suite config spells the variant; ``solver`` alone without options."""
+    if not options:
+        return solver
+    short = {long: alias for alias, long in OPTION_ALIASES.items()}
+    items = sorted((short.get(k, k), v) for k, v in options.items())
+    return f"{solver}[{','.join(f'{k}={v}' for k, v in items)}]"
 
 
 def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
@@ -186,6 +196,9 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "solver": case.solver,
         "solver_settings": solver.settings(),
         "solver_peer": spec.peer,
+        "solver_reference": spec.reference,
+        "solver_family": spec.family,
+        "solver_realtime": spec.realtime,
         "speed_target_ms": spec.speed_target_ms,
         "weights": case.weights,
         "alpha": case.alpha if case.weights == "fixed" else None,

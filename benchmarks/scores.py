@@ -122,6 +122,7 @@ def score_run(
         solve_first_ms=float(ms[0]) if ms.size else None,
         solve_median_ms=float(np.median(warm)) if warm.size else None,
         solve_p95_ms=float(np.percentile(warm, 95)) if warm.size else None,
+        solve_p99_ms=float(np.percentile(warm, 99)) if warm.size else None,
         solve_max_ms=float(np.max(warm)) if warm.size else None,
         iterations_median=float(np.median(iterations[1:] if iterations.size > 1 else iterations))
         if iterations.size else None,

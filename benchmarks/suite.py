@@ -12,6 +12,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import json
+import math
 import multiprocessing
 import os
 import signal
@@ -64,6 +65,38 @@ def _row_base(case: CaseConfig, h: str) -> dict[str, Any]:
         "initial_offset_m": case.initial_offset_m, "initial_heading": case.initial_heading,
         "cpu": machine()["cpu"], "cores": machine()["cores"],
     }  # fmt: skip
+
+
+IDENTITY = (
+    "solver",
+    "solver_options",
+    "weights",
+    "alpha",
+    "beta",
+    "eps",
+    "slack",
+    "scenario",
+    "seed",
+    "initial_offset_m",
+    "initial_heading",
+)
+"""The row fields that identify a case apart from its key (which follows the label's
+spelling): a stored row with the same identity under another key is the same case."""
+
+
+def _identity(row: dict[str, Any]) -> tuple[Any, ...]:
+    """The row's :data:`IDENTITY` fields, NaN and missing cells as None."""
+    values = (row.get(f) for f in IDENTITY)
+    return tuple(None if v is None or (isinstance(v, float) and math.isnan(v)) else v
+                 for v in values)  # fmt: skip
+
+
+def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[str]:
+    """Keys of stored rows that hold a planned case under an older key (a renamed label)."""
+    planned = {case.label() for case in cases}
+    identities = {_identity(_row_base(case, "")) for case in cases}
+    return [key for key, row in rows.items()
+            if key not in planned and _identity(row) in identities]  # fmt: skip
 
 
 def execute_case(case: CaseConfig) -> Outcome:
@@ -177,6 +210,8 @@ def run_suite(
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
                                      for r in table.to_dict("records")]  # fmt: skip
     rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
+    for key in _renamed(rows, cases):
+        del rows[key]
     todo = []
     for case in cases:
         done = rows.get(case.label())

@@ -26,14 +26,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cases import WEIGHT_KINDS, CaseConfig
+from benchmarks.cases import OPTION_ALIASES, WEIGHT_KINDS, CaseConfig
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_name
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-OPTION_ALIASES = {"qp": "qp_solver"}
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(.*)\])?$")
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m", "initial_heading"}
 

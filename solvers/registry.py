@@ -34,6 +34,15 @@ class SolverSpec:
     speed_target_ms : float or None
         The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
         the project holds this solver to; None: no target.
+    reference : bool
+        The solver whose closed loop the others are compared with for agreement (the
+        report's "agreement with the reference"); one registered solver declares it.
+    family : str
+        The kind of method: ``"interior-point"``, ``"barrier-pmp"`` (the paper's
+        Pontryagin method and its variants) or ``"sqp"``; the report groups and picks
+        solvers by it, never by name.
+    realtime : bool
+        One iteration (one linearisation) per sampling instant, not solved to tolerance.
     """
 
     name: str
@@ -45,6 +54,9 @@ class SolverSpec:
     peer: bool = False
     qp_backends: str | None = None
     speed_target_ms: float | None = None
+    reference: bool = False
+    family: str = ""
+    realtime: bool = False
 
     def available(self) -> bool:
         """True when every required package can be found (nothing is imported)."""
@@ -77,6 +89,8 @@ register(
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
         peer=True,
         speed_target_ms=4.0,
+        reference=True,
+        family="interior-point",
     )
 )
 register(
@@ -87,6 +101,7 @@ register(
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
         speed_target_ms=0.5,
+        family="barrier-pmp",
     )
 )
 register(
@@ -100,6 +115,8 @@ register(
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
         speed_target_ms=0.2,
+        family="barrier-pmp",
+        realtime=True,
     )
 )
 register(
@@ -109,6 +126,8 @@ register(
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+        family="barrier-pmp",
+        realtime=True,
     )
 )
 register(
@@ -121,6 +140,7 @@ register(
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
         speed_target_ms=1.5,
+        family="sqp",
     )
 )
 register(
@@ -132,6 +152,7 @@ register(
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         qp_backends=SQP_BACKENDS,
+        family="sqp",
     )
 )
 register(SolverSpec(
@@ -139,24 +160,24 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
-    qp_backends=SQP_BACKENDS, speed_target_ms=0.5,
+    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, family="sqp", realtime=True,
 ))  # fmt: skip
 
 
 register(SolverSpec(
     "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
-    peer=True, speed_target_ms=0.5,
+    peer=True, speed_target_ms=0.5, family="interior-point",
 ))  # fmt: skip
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", family="sqp",
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
-    peer=True,
+    peer=True, family="interior-point",
 ))  # fmt: skip
 
 

@@ -37,13 +37,13 @@ def test_solver_specs() -> None:
 
 def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
-    # 11 solver variants and the peer x 5 paper weightings, plus 3 policies x 3 solvers;
-    # x 2 scenarios
-    assert len(default.cases) == (12 * 5 + 3 * 3) * 2
+    # 19 solver variants (peers included) x 5 paper weightings, plus 3 policies x 3
+    # solvers; x 2 scenarios
+    assert len(default.cases) == (19 * 5 + 3 * 3) * 2
     solving = {c.solver_label() for c in default.cases if c.weights != "fixed"
                and c.weights != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
-    assert len(load_suite_config("quick").cases) == 12
+    assert len(load_suite_config("quick").cases) == 8 * 2  # 8 solver variants, 2 scenarios
 
 
 def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
@@ -52,7 +52,7 @@ def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
     out = tmp_path / "out"
     table = run_suite(cases, out, workers=1)
     assert len(table) == 4
-    bad = table[table.solver_label == "sqp[qp_solver=nonexistent]"]
+    bad = table[table.solver_label == "sqp[qp=nonexistent]"]
     assert (bad.status == "error").all()
     assert bad.message.str.contains("nonexistent").all()
     good = table[table.solver == "pmp"]
