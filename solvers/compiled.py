@@ -11,11 +11,14 @@ solver records that in its settings.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +30,20 @@ CACHE = Path(
 FLAGS = ("-O1", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
+
+
+@contextlib.contextmanager
+def _exclusive(library: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``library``'s lock file: of several processes that need
+    the same library at once (the suite's workers), one compiles it and the others wait
+    and load it, instead of all running gcc on the same source."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    with open(library.with_suffix(".lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None, str]:
@@ -51,16 +68,27 @@ def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None
         digest = hashlib.sha256(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
         library = CACHE / f"{tag}-{digest}.so"
         if not library.exists():
-            CACHE.mkdir(parents=True, exist_ok=True)
-            partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
-            try:
-                subprocess.run([compiler, *FLAGS, str(source), "-o", str(partial)],
-                               check=True, capture_output=True)  # fmt: skip
-                os.replace(partial, library)
-            except (OSError, subprocess.CalledProcessError) as exc:
-                partial.unlink(missing_ok=True)
-                return None, f"interpreted (compile failed: {type(exc).__name__})"
+            with _exclusive(library):
+                if not library.exists():
+                    failed = _gcc(compiler, [*FLAGS, str(source)], library)
+                    if failed:
+                        return None, f"interpreted (compile failed: {failed})"
     return library, "gcc " + FLAGS[0]
+
+
+def _gcc(compiler: str, arguments: list[str], library: Path) -> str:
+    """Run ``compiler arguments -o TMP`` and move TMP to ``library`` atomically; returns ""
+    or the name of the error that stopped it."""
+    partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
+    try:
+        subprocess.run([compiler, *arguments, "-o", str(partial)], check=True,
+                       capture_output=True)  # fmt: skip
+        os.replace(partial, library)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        return type(exc).__name__
+    finally:
+        partial.unlink(missing_ok=True)
+    return ""
 
 
 def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Path:
@@ -75,16 +103,18 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
     library = CACHE / f"{tag}-{digest}.so"
     if library.exists():
         return library
-    CACHE.mkdir(parents=True, exist_ok=True)
-    partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
-    try:
-        done = subprocess.run([compiler, str(source), "-o", str(partial), *flags],
-                              capture_output=True, text=True)  # fmt: skip
-        if done.returncode != 0:
-            raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
-        os.replace(partial, library)
-    finally:
-        partial.unlink(missing_ok=True)
+    with _exclusive(library):
+        if library.exists():
+            return library
+        partial = Path(tempfile.mkstemp(dir=CACHE, suffix=".so.tmp")[1])
+        try:
+            done = subprocess.run([compiler, str(source), "-o", str(partial), *flags],
+                                  capture_output=True, text=True)  # fmt: skip
+            if done.returncode != 0:
+                raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
+            os.replace(partial, library)
+        finally:
+            partial.unlink(missing_ok=True)
     return library
 
 
