@@ -95,7 +95,7 @@ examples:
 """,
     "suite": """
 examples:
-  # the quick study (12 runs) -> out/quick/results.csv, out/quick/runs/*.parquet
+  # the quick study (16 runs) -> out/quick/results.csv, out/quick/runs/*.parquet
   python -m benchmarks suite --config quick --out out/quick
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
@@ -111,7 +111,14 @@ examples:
 examples:
   # median solve time at N = 10, 20, 40, 80 -> out/horizon/horizon.csv
   python -m benchmarks horizon --out out/horizon
-  python -m benchmarks horizon --steps 5 --out out/horizon-short
+  python -m benchmarks horizon --steps 5 --workers 1 --out out/horizon-short
+""",
+    "bench": """
+examples:
+  # what make bench runs: every study, then the report -> reports/out/report.html
+  python -m benchmarks bench --out reports/out
+  # with the time since make started counted as the install stage
+  python -m benchmarks bench --out reports/out --since "$(date +%s)"
 """,
     "perf-check": """
 examples:
@@ -205,7 +212,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     horizon = _command(sub, "horizon", "solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=15)
+    horizon.add_argument("--workers", type=_positive_int, default=None,
+                         help="local processes (default: the number of cores)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
+
+    bench = _command(sub, "bench", "every study of make bench, then the report -> DIR")
+    bench.add_argument("--since", type=_finite_float, default=None,
+                       help="epoch seconds when make started (the install stage)")  # fmt: skip
+    bench.add_argument("--out", required=True, type=Path)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -226,13 +240,19 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     from benchmarks.horizon import horizon_study
 
     print("horizon study: N in 10, 20, 40, 80 (a few minutes)", file=sys.stderr)
-    table = horizon_study(args.out, steps=args.steps)
+    table = horizon_study(args.out, steps=args.steps, workers=args.workers)
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())
         print(f"{solver}: {times}; log-log slope {rows.loglog_slope.iloc[0]:.2f}; "
               f"{fails} failed solves", file=sys.stderr)  # fmt: skip
     return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from benchmarks.bench import run_bench
+
+    return run_bench(args.out, since=args.since)
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
@@ -440,7 +460,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
-            "horizon": _cmd_horizon}  # fmt: skip
+            "horizon": _cmd_horizon, "bench": _cmd_bench}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
