@@ -3,7 +3,9 @@
 The interpreted CasADi virtual machine evaluates a large SX graph (e.g. the PMP Newton
 system, ~60k instructions at N = 10) about 4x slower than the same graph compiled with
 ``gcc -O1``. ``-O2`` and ``-O3`` were measured no faster on this graph and take 6x longer to
-compile. Compiled libraries are cached in ``.cache/compiled/`` at the repository root (or
+compile. Each caller picks the level by measurement (:data:`LEVELS`); the level changes
+how fast the code runs, never what it computes (the closed loops were compared bit for
+bit). Compiled libraries are cached in ``.cache/compiled/`` at the repository root (or
 ``$MOMPC_CACHE``), written atomically so that parallel workers can share them. Without a C
 compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted functions are used and the
 solver records that in its settings.
@@ -27,7 +29,15 @@ import casadi as ca
 CACHE = Path(
     os.environ.get("MOMPC_CACHE", Path(__file__).resolve().parents[1] / ".cache" / "compiled")
 )
-FLAGS = ("-O1", "-fPIC", "-shared")
+FLAGS = ("-fPIC", "-shared")
+O1, OG = "-O1", "-Og"
+LEVELS = (O1, OG)
+"""gcc's optimisation levels the callers choose from. ``-Og`` was measured against ``-O1``
+on the generated code of every compiled solver (closed loops identical bit for bit): the
+SQP's linearisations, the condensing functions and the NLP functions of FATROP and
+CasADi's SQP ran as fast (-5 % to +5 % a step, N = 10 to 80) and gcc took 1.3 to 2.7x less
+time (the exact-Hessian SQP at N = 80: 96 s -> 36 s, 1.4 GB); the PMP's Riccati step ran
+10-12 % slower at N = 80, and is cheap to compile, so it keeps ``-O1``."""
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
 
@@ -46,11 +56,16 @@ def _exclusive(library: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None, str]:
-    """A shared library holding ``functions`` compiled with gcc (cached), and a note.
+def compile_library(tag: str, functions: list[ca.Function], level: str = O1
+                    ) -> tuple[Path | None, str]:  # fmt: skip
+    """A shared library holding ``functions`` compiled with gcc at ``level`` (one of
+    :data:`LEVELS`; cached), and a note.
 
     Returns ``(path, "gcc -O1")``, or ``(None, reason)`` when they are to stay interpreted.
     """
+    if level not in LEVELS:
+        raise ValueError(f"level: expected one of {', '.join(LEVELS)}, got {level!r}")
+    flags = (level, *FLAGS)
     if os.environ.get("MOMPC_NO_COMPILE") == "1":
         return None, "interpreted (MOMPC_NO_COMPILE=1)"
     size = sum(f.n_instructions() for f in functions)
@@ -65,15 +80,15 @@ def compile_library(tag: str, functions: list[ca.Function]) -> tuple[Path | None
             gen.add(f)
         gen.generate(tmp + os.sep)
         source = Path(tmp, f"{tag}.c")
-        digest = hashlib.sha256(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:16]
+        digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
         library = CACHE / f"{tag}-{digest}.so"
         if not library.exists():
             with _exclusive(library):
                 if not library.exists():
-                    failed = _gcc(compiler, [*FLAGS, str(source)], library)
+                    failed = _gcc(compiler, [*flags, str(source)], library)
                     if failed:
                         return None, f"interpreted (compile failed: {failed})"
-    return library, "gcc " + FLAGS[0]
+    return library, f"gcc {level}"
 
 
 def _gcc(compiler: str, arguments: list[str], library: Path) -> str:
@@ -118,19 +133,18 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
     return library
 
 
-def compile_functions(tag: str, functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
-    """Compiled equivalents of ``functions`` (same names and signatures) and a note.
-
-    The note is ``"gcc -O1"`` when compiled, otherwise the reason they were not.
-    """
-    library, note = compile_library(tag, functions)
+def compile_functions(tag: str, functions: list[ca.Function], level: str = O1
+                      ) -> tuple[list[ca.Function], str]:  # fmt: skip
+    """Compiled equivalents of ``functions`` (same names and signatures, gcc at ``level``)
+    and a note: ``"gcc -O1"`` when compiled, otherwise the reason they were not."""
+    library, note = compile_library(tag, functions, level)
     if library is None:
         return functions, note
     return [ca.external(f.name(), str(library)) for f in functions], note
 
 
 def compiled_nlpsol(
-    tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any]
+    tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any], level: str = OG
 ) -> tuple[ca.Function, str]:
     """``nlpsol(plugin)`` on ``nlp`` with its derivative functions compiled (cached), and
     the note of :func:`compile_library`. The NLP and the functions the plugin asks for are
@@ -138,7 +152,7 @@ def compiled_nlpsol(
     interpreted = ca.nlpsol(f"{tag}_vm", plugin, nlp, {**options, "expand": True})
     functions = [interpreted.oracle()]  # "nlp": the loader looks for it by that name
     functions += [interpreted.get_function(n) for n in interpreted.get_function()]
-    library, note = compile_library(tag, functions)
+    library, note = compile_library(tag, functions, level)
     if library is None:
         return interpreted, note
     return ca.nlpsol(tag, plugin, str(library), options), note

@@ -44,7 +44,7 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.compiled import compile_functions
+from solvers.compiled import O1, compile_functions
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
 
@@ -228,7 +228,8 @@ class PmpNewtonSolver:
             funcs.append(build_riccati_newton(problem, self.gamma, gauss_newton=True))
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
-            funcs, self._evaluation = compile_functions(tag, funcs)
+            # -O1: 10-12 % faster than -Og at N = 80 (solvers.compiled.LEVELS)
+            funcs, self._evaluation = compile_functions(tag, funcs, O1)
         self._step_fn = BufferedFunction(funcs[0])
         self._residual = BufferedFunction(funcs[1])
         self._merit = BufferedFunction(funcs[2])

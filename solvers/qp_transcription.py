@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import compile_functions
+from solvers.compiled import OG, compile_functions
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
@@ -321,7 +321,8 @@ class QpTranscription:
         self.evaluation = "interpreted"
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
-            funcs, self.evaluation = compile_functions(tag, funcs)
+            # -Og: as fast as -O1 here, 1.3-2.7x less gcc time (solvers.compiled.LEVELS)
+            funcs, self.evaluation = compile_functions(tag, funcs, OG)
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 
