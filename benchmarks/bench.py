@@ -10,6 +10,7 @@ alone on one worker, the conditions of the speed targets.
 
 from __future__ import annotations
 
+import os
 import resource
 import subprocess
 import sys
@@ -80,10 +81,12 @@ def run_stage(stage: Stage) -> tuple[float, float, int]:
     return time.perf_counter() - tic, _children_cpu_s() - cpu, status
 
 
-def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int) -> dict[str, Any]:
-    """The JSON record of one finished stage."""
+def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int, load: float
+                 ) -> dict[str, Any]:  # fmt: skip
+    """The JSON record of one finished stage (``load``: the 1-minute load average when it
+    started, the other processes' share of the machine included)."""
     return {"name": stage.name, "what": stage.what, "seconds": round(seconds, 1),
-            "cpu_s": round(cpu_s, 1), "status": status,
+            "cpu_s": round(cpu_s, 1), "load": round(load, 2), "status": status,
             "commands": [_command_line(a) for a in stage.commands]}  # fmt: skip
 
 
@@ -96,15 +99,16 @@ def run_bench(out: Path, since: float | None = None) -> int:
     if since is not None:
         records.append({"name": "install", "what": "make .venv/.installed: the virtual "
                         "environment, created on first use", "seconds": round(start - since, 1),
-                        "cpu_s": None, "status": 0,
+                        "cpu_s": None, "load": round(os.getloadavg()[0], 2), "status": 0,
                         "commands": ["make .venv/.installed"]})  # fmt: skip
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                            "stages": records}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     for stage in bench_stages(out):
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
+        load = os.getloadavg()[0]
         seconds, cpu_s, status = run_stage(stage)
-        records.append(stage_record(stage, seconds, cpu_s, status))
+        records.append(stage_record(stage, seconds, cpu_s, status, load))
         doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
         write_json(out / STAGES_FILE, doc)
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)

@@ -94,8 +94,12 @@ def convergence_claim(t: pd.DataFrame) -> Claim | None:
     share = len(conv) / len(runs)
     verdict = HOLDS if share == 1.0 else (PARTLY if share >= 0.5 else FAILS)
     spread = f" between {conv.min():.1f} s and {conv.max():.1f} s" if len(conv) else ""
+    never = runs[runs.convergence_time_s.isna()]
+    listed = ", ".join(f"{r.solver_label} on {r.scenario}" for r in never.head(6).itertuples())
+    more = f" and {len(never) - 6} more" if len(never) > 6 else ""
     evidence = (f"{len(conv)} of {len(runs)} logistic runs (every solver and scenario) "
-                f"reach the path for good{spread}.")  # fmt: skip
+                f"reach the path for good{spread}"
+                + (f"; not: {listed}{more}." if len(never) else "."))  # fmt: skip
     return _claim("The vehicle converges to the path.", "Fig. 1", verdict, evidence)
 
 

@@ -215,7 +215,7 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame) -> str:
             f"plant: {_plural(len(t), 'nominal run')}"
             + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
             + (f"The paper's scenarios {', '.join(paper)}" if paper else "Scenarios")
-            + (f" and {_plural(len(others), 'more')} ({', '.join(others)})" if others and paper
+            + (f" and {len(others)} more ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))
             + f"; weightings {', '.join(weightings)}; runs of {_durations(t)}, horizon "
             f"N = {_horizons(t)}.")  # fmt: skip

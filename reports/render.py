@@ -50,6 +50,7 @@ from reports.tables import (
     shifted_geometric_mean,
     speed_target_table,
     stage_table,
+    study_limitations,
     summary_tables,
 )
 
@@ -216,8 +217,10 @@ def report_context(root: Path) -> dict[str, Any]:
         "robustness": robustness_tables(mc), "limit": limit_table(root, t),
         "summaries": summary_tables(t), "more_figures": more_figures(t, mc, root, traces),
         "environment": environment_table(load_environment(root)), "stages": stage_table(root),
-        "limitations": limitations(t),
     }  # fmt: skip
+    context["limitations"] = limitations(t) + study_limitations(
+        context["horizon"], context["stages"]
+    )
     context["toc"] = contents(context)
     return context
 

@@ -425,6 +425,21 @@ def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     return speed_target_table(t)
 
 
+def study_limitations(horizon: dict[str, Any] | None, stages: dict[str, Any] | None
+                      ) -> list[str]:  # fmt: skip
+    """What the horizon study left out and how loaded the machine was during make bench."""
+    out = []
+    if horizon and horizon.get("note"):
+        out.append(f"Horizon study: {horizon['note'][0].lower()}{horizon['note'][1:]}.")
+    loads = [float(r[4]) for r in (stages or {}).get("rows", [])[:-1] if r[4] != "-"]
+    if loads:
+        out.append(f"make bench ran with a 1-minute load average of {min(loads):.1f} to "
+                   f"{max(loads):.1f} at the starts of its stages: where that is above the "
+                   "number of cores, other work shared the machine and its wall times are "
+                   "longer than on an idle one (the CPU times are less affected).")  # fmt: skip
+    return out
+
+
 def stage_table(root: Path) -> dict[str, Any] | None:
     """The wall time of each stage of ``make bench`` (``root``/stages.json), or None."""
     path = root / "stages.json"
@@ -436,15 +451,18 @@ def stage_table(root: Path) -> dict[str, Any] | None:
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
         return None
     rows = [[str(s.get("name", "-")), str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
-             fmt(s.get("cpu_s"), "{:.0f}"), "; ".join(s.get("commands", []))]
+             fmt(s.get("cpu_s"), "{:.0f}"), fmt(s.get("load"), "{:.1f}"),
+             "; ".join(s.get("commands", []))]
             for s in stages]  # fmt: skip
     total = sum(float(s.get("seconds") or 0.0) for s in stages)
     cpu = sum(float(s.get("cpu_s") or 0.0) for s in stages)
-    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", ""])
+    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", "", ""])
     title = (f"make bench, started {doc.get('started', '-')}: wall time and CPU time of each "
-             "stage (s; CPU above wall: the stage kept several cores busy); the report's own "
-             "rendering comes after and is not in it")  # fmt: skip
-    header = ["stage", "what", "wall time (s)", "CPU time (s)", "commands"]
+             "stage (s; CPU above wall: the stage kept several cores busy) and the machine's "
+             "1-minute load average when it started (above the number of cores: other work "
+             "shared the machine and stretched the wall times); the report's own rendering "
+             "comes after and is not in it")  # fmt: skip
+    header = ["stage", "what", "wall time (s)", "CPU time (s)", "load at start", "commands"]
     result = table(title, header, rows, "stages")
     result["total_s"] = total
     return result
