@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import itertools
 import json
 import math
 import multiprocessing
@@ -155,6 +156,18 @@ def _on_signal(signum: int, frame: FrameType | None) -> None:
     raise Terminated()
 
 
+def interleaved(cases: list[CaseConfig]) -> list[CaseConfig]:
+    """``cases`` round robin over the solver variants (the first case of each variant, then
+    the second, ...): the workers start on different solvers, so each compiles a different
+    library at first use instead of one waiting for the other's. The stored table is
+    sorted whatever the order."""
+    groups: dict[str, list[CaseConfig]] = {}
+    for case in cases:
+        groups.setdefault(case.solver_label(), []).append(case)
+    rounds = itertools.zip_longest(*groups.values())
+    return [case for batch in rounds for case in batch if case is not None]
+
+
 def _local_results(cases: list[CaseConfig], workers: int) -> Iterator[Outcome]:
     if workers <= 1:
         for case in cases:
@@ -222,6 +235,7 @@ def run_suite(
     skipped = len(cases) - len(todo)
     if progress is not None and skipped:
         progress(skipped)
+    todo = interleaved(todo)
     results = (_dask_results(todo, scheduler) if scheduler
                else _local_results(todo, workers or os.cpu_count() or 1))  # fmt: skip
     _STOP.clear()

@@ -14,7 +14,7 @@ from benchmarks import bench
 from benchmarks.cases import CaseConfig
 from benchmarks.cli import build_parser
 from benchmarks.horizon import horizon_study
-from benchmarks.suite import _renamed, _row_base
+from benchmarks.suite import _renamed, _row_base, interleaved
 from benchmarks.suite_config import load_suite_config
 from reports.tables import horizon_table, stage_table
 
@@ -77,3 +77,9 @@ def test_a_relabelled_run_replaces_its_stored_row() -> None:
     rows = {old["key"]: old, other["key"]: other}
     assert _renamed(rows, [case]) == [old["key"]]
     assert _renamed(rows, [CaseConfig("pmp")]) == []
+
+
+def test_the_suite_starts_each_worker_on_another_solver() -> None:
+    cases = [CaseConfig(s, weights="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
+    order = [(c.solver, c.alpha) for c in interleaved(cases)]
+    assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
