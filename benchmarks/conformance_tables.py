@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.conformance import Verdict
-from benchmarks.io import write_csv
+from benchmarks.io import format_cell, write_csv
 
 INSTANCES_CSV = "conformance.csv"
 LOOPS_CSV = "conformance_loops.csv"
@@ -46,13 +46,7 @@ LOOP_COLUMNS = [
 ]  # fmt: skip
 
 
-def _fmt(value: Any, pattern: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    try:
-        return pattern.format(value)
-    except (ValueError, TypeError):
-        return str(value)
+_fmt = format_cell
 
 
 def class_table(rows: pd.DataFrame) -> pd.DataFrame:

@@ -91,3 +91,14 @@ def check_output_file(path: Path, field: str = "out") -> None:
     if path.is_dir():
         raise ConfigError(f"{field}: {path} is a folder, not a file")
     check_output_dir(path.parent if str(path.parent) else Path("."), field)
+
+
+def format_cell(value: Any, pattern: str) -> str:
+    """``value`` formatted by ``pattern`` for a table cell: ``-`` for None or a non-finite
+    float, ``str(value)`` where the pattern does not apply."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    try:
+        return pattern.format(value)
+    except (ValueError, TypeError):
+        return str(value)

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from benchmarks.io import format_cell
 from benchmarks.store import (
     StoreError,
     load_environment,
@@ -61,13 +62,7 @@ RANKED = [
 """(column, title, shift, unit) of the shifted-geometric-mean rankings."""
 
 
-def _fmt(value: Any, pattern: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    try:
-        return pattern.format(value)
-    except (ValueError, TypeError):
-        return str(value)
+_fmt = format_cell
 
 
 def shifted_geometric_mean(values: np.ndarray, shift: float) -> float:

@@ -13,18 +13,14 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.io import format_cell
+
 VERDICTS = "conformance_verdicts.csv"
 LOOPS = "conformance_loops.csv"
 PRECISION = "precision.csv"
 
 
-def _fmt(value: Any, pattern: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    try:
-        return pattern.format(value)
-    except (ValueError, TypeError):
-        return str(value)
+_fmt = format_cell
 
 
 def _text(value: Any) -> str:
