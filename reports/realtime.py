@@ -26,6 +26,13 @@ FAILURE_REASONS: dict[str, str] = {
         "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
         "limit, not a defect (sqp with the exact Hessian needs 2-4)"
     ),
+    "pmp": (
+        "measured in the Monte-Carlo sweep (440 runs from 3 m off the path, any heading): "
+        "once the exact and the Gauss-Newton Newton matrices were both not positive "
+        "definite at a far state and the shift reached its cap (circle-centre, residual "
+        "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "
+        "uncompensated); the shifted previous plan was applied and both runs went on"
+    ),
     "sqp-rti": (
         "the real-time iteration takes one full Gauss-Newton QP step per instant without "
         "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "

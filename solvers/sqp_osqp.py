@@ -80,13 +80,17 @@ class SqpSolver:
         iterations a step either way).
     indefinite : {"gauss-newton", "shift"}
         What an exact-Hessian iteration does where the convexification has to shift a
-        ``G_ww`` (the reduced Hessian is not positive definite: far from a strict local
-        minimum): take the Gauss-Newton QP instead (the default, as ``pmp`` does with its
-        Newton matrix), or keep the shifted exact QP. Measured on ``circle-centre``
-        (logistic, beta = 1), where the start is 3 m off the path: with the shift every
-        QP of the first 20 steps was shifted, the steps fell to 1e-5 of the input range
-        with the KKT residual stuck at 1.4e-2, and 13 solves hit the 100-iteration cap
-        (up to 0.5 s a step).
+        ``G_ww`` in an input the last QP did not hold on a bound (the reduced Hessian is
+        not positive definite on the free inputs: far from a strict local minimum; a
+        shift on held inputs alone leaves the QP's solution unchanged and is always
+        taken first, :func:`~solvers.qp_transcription.convexify`): take the Gauss-Newton
+        QP instead (the default, as ``pmp`` does with its Newton matrix), or keep the
+        exact QP shifted on every input. Measured on ``circle-centre`` (logistic, beta =
+        1), where the start is 3 m off the path: with a shift of every input by the
+        identity, every QP of the first 20 steps was shifted, the steps fell to 1e-5 of
+        the input range with the KKT residual stuck at 1.4e-2, and 13 solves hit the
+        100-iteration cap (up to 0.5 s a step); with the held-input shift and this
+        fallback none does.
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
