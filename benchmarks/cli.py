@@ -172,8 +172,10 @@ examples:
   python -m benchmarks perf-check --out out/perf
   # two solvers, without the micro-benchmarks
   python -m benchmarks perf-check --solvers ipopt,pmp --no-micro
-  # accept the current figures as the new baseline
+  # accept HEAD's figures as the new baseline (commit first: HEAD becomes the reference)
   python -m benchmarks perf-check --update-baseline --reason "sqp: faster QP updates"
+  # the gate's own power: detection of 10-50 % slowdowns and false alarms, 10 runs
+  python -m benchmarks perf-check --power --out out/perf-power
 """,
     "conformance": """
 examples:
@@ -323,8 +325,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--calibration-scale",
         type=_finite_float,
         default=1.0,
-        help="multiply the calibration time (to simulate another machine)",
+        help="multiply the calibration time (to simulate another machine; stored ratios)",
     )
+    perf.add_argument("--reference", default=None,
+                      help="commit to pair the timings with (default: the baseline's), or "
+                      "'stored' for the baseline's stored ratios")  # fmt: skip
+    perf.add_argument("--power", action="store_true",
+                      help="run the gate's power study instead (slowdowns of 10-50 %% and "
+                      "unchanged runs; about 2.5 min a run)")  # fmt: skip
+    perf.add_argument("--runs", type=_positive_int, default=10,
+                      help="runs of the power study (default 10)")  # fmt: skip
     return parser
 
 
@@ -379,9 +389,32 @@ def _cmd_perf_check(args: argparse.Namespace) -> int:
         raise ConfigError("--reason: applies only with --update-baseline")
     if args.out is not None:
         check_output_dir(args.out)
+    if args.power:
+        if args.update_baseline or args.reference:
+            raise ConfigError("--power: runs against this tree itself; it takes neither "
+                              "--update-baseline nor --reference")  # fmt: skip
+        return _perf_power(solvers, args.runs, args.out or Path("out/perf-power"))
     return perf_check(solvers=solvers, micro=not args.no_micro,
                       update_baseline=args.update_baseline, reason=args.reason, out=args.out,
-                      calibration_scale=args.calibration_scale)  # fmt: skip
+                      calibration_scale=args.calibration_scale,
+                      reference=args.reference)  # fmt: skip
+
+
+def _perf_power(solvers: list[str] | None, runs: int, out: Path) -> int:
+    import json
+
+    from benchmarks.perf_check import BASELINE
+    from benchmarks.perf_power import power_markdown, power_study
+
+    if not BASELINE.is_file():
+        raise ConfigError(f"perf-check --power: no baseline at {BASELINE} (its tolerances)")
+    baseline = json.loads(BASELINE.read_text())
+    record = power_study(baseline, out, runs, solvers,
+                         lambda s: print(f"perf-check --power: {s}", file=sys.stderr,
+                                         flush=True))  # fmt: skip
+    print(power_markdown(record))
+    print(f"perf-check --power: written to {out}/power.md", file=sys.stderr)
+    return 0
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:

@@ -4,73 +4,60 @@ Two kinds of figures, gated differently:
 
 - deterministic figures of every quick-suite run (median iterations per step, failures,
   convergence time, path RMS, speed RMS, constraint margin) depend on the code, not on the
-  machine: they are gated tightly and one-sidedly (getting better passes);
-- timings depend on the machine: each is divided by a calibration workload timed in the
-  same process (CasADi calls and small dense factorisations, the solvers' own mix; for a
-  micro-benchmark right before and after it), and the ratio may grow by at most
-  ``TIMING_TOLERANCE`` over the baseline's. Micro-benchmarks count their fastest round,
-  suite runs the median step of each run (then the median over runs).
+  machine: they are gated tightly and one-sidedly (getting better passes) against the
+  values stored in the baseline;
+- timings depend on the machine, so they are measured *paired*: the working tree and the
+  baseline's commit (extracted from git into a temporary folder) are sampled alternately
+  on this machine (:mod:`benchmarks.perf_paired`), and each figure's ratio, working tree
+  over reference, may not exceed its own tolerance, found from the measured spread of
+  repeated samples when the baseline was recorded. Without the reference commit (a
+  shallow clone) the timings fall back to the stored ratios to a calibration workload
+  (:func:`benchmarks.perf_sample.calibrate`), tolerance ``STORED_TOLERANCE``.
 
-``--update-baseline --reason TEXT`` accepts the current figures on purpose.
+``--update-baseline --reason TEXT`` accepts HEAD's figures on purpose (a clean tree: the
+commit becomes the reference).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 
 from benchmarks.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.io import atomic_write_text
 from benchmarks.mutations import apply_mutations
+from benchmarks.perf_paired import (
+    DEFAULT_TOLERANCE,
+    Paired,
+    Tree,
+    gate_timings,
+    make_sampler,
+    noise_tolerances,
+    reference_tree,
+)
+from benchmarks.perf_sample import calibrate
 from formulations.errors import ConfigError
 
 BASELINE = ROOT / "benchmarks" / "baselines" / "perf.json"
-TIMING_TOLERANCE = 1.5
+STORED_TOLERANCE = 1.5
+"""Timing tolerance against stored ratios (another machine, other load: coarse)."""
 CONFIRMATIONS = 2
-"""A timing outside its gate is measured again up to this many times and its best value
-kept: on this 2-core machine single measurements spiked to 1.55x their baseline (once in
-five unchanged runs), while a real slowdown is slow on every measurement."""
+"""A stored-ratio timing outside its gate is measured again up to this many times and
+its best value kept (a real slowdown is slow on every measurement)."""
+NOISE_PAIRS = 3
+"""Samples of each tree's figures recorded with a baseline: 2 * NOISE_PAIRS of HEAD."""
 DETERMINISTIC = ("iterations_median", "failures", "convergence_time_s", "path_rms_m",
                  "speed_rms", "constraint_margin")  # fmt: skip
-
-
-def calibrate(repeats: int = 7) -> float:
-    """Fastest of ``repeats`` timings (s) of a fixed workload: 4000 calls of a CasADi
-    function and 400 Cholesky solves of a 40 x 40 matrix, in Python loops like the
-    solvers'. The minimum, like every timing of the gate: noise only ever adds time."""
-    import casadi as ca
-
-    x = ca.SX.sym("x", 7)
-    expr = x
-    for _ in range(20):
-        expr = ca.sin(expr) * 1.01 + ca.cos(expr[::-1]) * 0.5
-    f = ca.Function("calibration", [x], [expr])
-    rng = np.random.default_rng(0)
-    M = rng.normal(size=(40, 40))
-    A = M @ M.T + 40 * np.eye(40)
-    b = rng.normal(size=40)
-    xv = np.linspace(0, 1, 7)
-    times = []
-    for _ in range(repeats):
-        tic = time.perf_counter()
-        for _ in range(4000):
-            f(xv)
-        for _ in range(400):
-            c, _ = lapack.dpotrf(A)
-            lapack.dpotrs(c, b)
-        times.append(time.perf_counter() - tic)
-    return min(times)
 
 
 @dataclass
@@ -190,7 +177,7 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
     return timing
 
 
-def compare(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
+def compare_deterministic(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     gates = []
     for key, figs in sorted(current["deterministic"].items()):
         base = baseline.get("deterministic", {}).get(key)
@@ -198,27 +185,47 @@ def compare(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
             continue
         for fig in DETERMINISTIC:
             gates.append(_deterministic_gate(f"{key} {fig}", fig, figs.get(fig), base.get(fig)))
+    return gates
+
+
+def compare_stored(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
+    """Timing ratios to the calibration against the baseline's stored ones."""
+    gates = []
     for name, ratio in sorted(current["timing"].items()):
         base_ratio = baseline.get("timing", {}).get(name)
         if base_ratio is None:
             continue
-        bound = base_ratio * TIMING_TOLERANCE
+        bound = base_ratio * STORED_TOLERANCE
         gates.append(Gate(f"{name} time / calibration", ratio, base_ratio, f"<= {bound:.4g}",
                           ratio <= bound, "timing"))  # fmt: skip
     return gates
 
 
-def markdown(gates: list[Gate], current: dict[str, Any], baseline: dict[str, Any]) -> str:
+def compare_paired(paired: Paired, tolerances: dict[str, float]) -> list[Gate]:
+    """Working tree's fastest sample over the reference's, per figure, against its tolerance."""
+    gates = []
+    for name in sorted(paired.candidate):
+        ratio = paired.ratio(name)
+        if ratio is None:
+            continue
+        tol = tolerances.get(name, DEFAULT_TOLERANCE)
+        cand, ref = min(paired.candidate[name]), min(paired.reference[name])
+        gates.append(Gate(f"{name} time / reference", ratio, 1.0,
+                          f"<= {tol:.3f} ({cand * 1e3:.4g} / {ref * 1e3:.4g} ms, "
+                          f"{len(paired.candidate[name])} samples each)", ratio <= tol,
+                          "timing"))  # fmt: skip
+    return gates
+
+
+def markdown(gates: list[Gate], mode: str, baseline: dict[str, Any]) -> str:
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.6g}"
 
     lines = [
         "# Performance check", "",
-        f"Calibration workload: {current['calibration_s'] * 1e3:.1f} ms now, "
-        f"{baseline.get('calibration_s', math.nan) * 1e3:.1f} ms in the baseline "
+        f"Baseline: commit {str(baseline.get('commit', '?'))[:12]} "
         f"({baseline.get('machine', {}).get('cpu', '?')}, {baseline.get('date', '?')}: "
-        f"{baseline.get('reason', '')}). Timings are gated as ratios to it, tolerance "
-        f"{TIMING_TOLERANCE}x.", "",
+        f"{baseline.get('reason', '')}).", "", mode, "",
         "Every gated figure: current, baseline and allowed values.", "",
         "| figure | kind | current | baseline | allowed | verdict |", "|---|---|---|---|---|---|",
     ]  # fmt: skip
@@ -230,59 +237,129 @@ def markdown(gates: list[Gate], current: dict[str, Any], baseline: dict[str, Any
     return "\n".join(lines) + "\n"
 
 
-def write_baseline(current: dict[str, Any], reason: str) -> None:
+def write_baseline(current: dict[str, Any], reason: str, path: Path = BASELINE) -> None:
     record = {
         "reason": reason, "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "commit": git_commit(), "machine": machine(), "versions": package_versions(),
-        "calibration_s": current["calibration_s"], "tolerance": TIMING_TOLERANCE,
+        "calibration_s": current["calibration_s"], "tolerance": STORED_TOLERANCE,
+        "noise_samples_s": current["noise_samples_s"], "tolerances": current["tolerances"],
         "deterministic": current["deterministic"], "timing": current["timing"],
     }  # fmt: skip
-    atomic_write_text(BASELINE, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(path, json.dumps(record, indent=2, sort_keys=True) + "\n")
+
+
+def _progress(text: str) -> None:
+    print(f"perf-check: {text}", file=sys.stderr, flush=True)
+
+
+def working_tree() -> Tree:
+    """This checkout, with the process's mutations (if any) passed on to its samples."""
+    mutation = os.environ.get("MOMPC_PERF_MUTATION", "")
+    return Tree(ROOT, "working", {"MOMPC_PERF_MUTATION": mutation} if mutation else {})
+
+
+def record_noise(current: dict[str, Any], solvers: list[str] | None, micro: bool) -> None:
+    """Sample the working tree 2 * NOISE_PAIRS times; store the samples and tolerances."""
+    sample = make_sampler(solvers, micro)
+    here = Tree(ROOT, "working")
+    samples: dict[str, list[float]] = {}
+    for k in range(2 * NOISE_PAIRS):
+        _progress(f"noise sample {k + 1}/{2 * NOISE_PAIRS}")
+        for name, value in sample(here, []).items():
+            samples.setdefault(name, []).append(value)
+    current["noise_samples_s"] = samples
+    current["tolerances"] = noise_tolerances(samples)
+
+
+def _update(current: dict[str, Any], solvers: list[str] | None, micro: bool, reason: str,
+            calibration_scale: float, work: Path, baseline_path: Path) -> int:  # fmt: skip
+    if "+dirty" in git_commit():
+        raise ConfigError("--update-baseline: commit the code first (the baseline's commit "
+                          "becomes the timing reference)")  # fmt: skip
+    # the stored ratios are a best case: measure every timing twice, keep the faster
+    for name, value in remeasure(list(current["timing"]), solvers, calibration_scale,
+                                 work).items():  # fmt: skip
+        current["timing"][name] = min(current["timing"][name], value)
+    record_noise(current, solvers, micro)
+    write_baseline(current, reason, baseline_path)
+    _progress(f"baseline written to {baseline_path}")
+    return 0
+
+
+def _stored_timings(current: dict[str, Any], baseline: dict[str, Any],
+                    solvers: list[str] | None, calibration_scale: float,
+                    work: Path) -> list[Gate]:  # fmt: skip
+    gates = compare_stored(current, baseline)
+    for _ in range(CONFIRMATIONS):  # noise passes on a second look; a regression stays
+        suspects = [g.name.removesuffix(" time / calibration") for g in gates
+                    if g.kind == "timing" and not g.ok]  # fmt: skip
+        if not suspects:
+            break
+        _progress(f"measuring again: {', '.join(suspects)}")
+        for name, value in remeasure(suspects, solvers, calibration_scale, work).items():
+            current["timing"][name] = min(current["timing"][name], value)
+        gates = compare_stored(current, baseline)
+    return gates
 
 
 def perf_check(solvers: list[str] | None = None, micro: bool = True,
                update_baseline: bool = False, reason: str = "", out: Path | None = None,
-               calibration_scale: float = 1.0, baseline_path: Path = BASELINE) -> int:  # fmt: skip
-    """Measure, compare with the baseline, print and write the table; 0 if nothing regressed."""
+               calibration_scale: float = 1.0, baseline_path: Path = BASELINE,
+               reference: str | None = None) -> int:  # fmt: skip
+    """Measure, compare with the baseline, print and write the table; 0 if nothing regressed.
+
+    ``reference``: the commit whose tree the timings are paired with (default: the
+    baseline's), or ``"stored"`` for the stored ratios.
+    """
     mutations = apply_mutations()
     if mutations:
-        print(f"perf-check: mutations active: {', '.join(mutations)}", file=sys.stderr)
+        _progress(f"mutations active: {', '.join(mutations)}")
     if update_baseline and not reason.strip():
         raise ConfigError("--update-baseline needs --reason TEXT (why the change is accepted)")
+    if not update_baseline and not baseline_path.is_file():
+        raise ConfigError(
+            f"perf-check: no baseline at {baseline_path} (run with --update-baseline)"
+        )
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp) if out is None else out
         work.mkdir(parents=True, exist_ok=True)
         current = measure(solvers, micro, calibration_scale, work)
         if update_baseline:
-            # a baseline is a best case: measure every timing twice, keep the faster
-            for name, value in remeasure(list(current["timing"]), solvers, calibration_scale,
-                                         work).items():  # fmt: skip
-                current["timing"][name] = min(current["timing"][name], value)
-            write_baseline(current, reason)
-            print(f"perf-check: baseline written to {baseline_path}", file=sys.stderr)
-            return 0
-        if not baseline_path.is_file():
-            raise ConfigError(
-                f"perf-check: no baseline at {baseline_path} (run with --update-baseline)"
-            )
+            return _update(current, solvers, micro, reason, calibration_scale, work,
+                           baseline_path)  # fmt: skip
         baseline = json.loads(baseline_path.read_text())
-        gates = compare(current, baseline)
-        for _ in range(CONFIRMATIONS):  # noise passes on a second look; a regression stays
-            suspects = [g.name.removesuffix(" time / calibration") for g in gates
-                        if g.kind == "timing" and not g.ok]  # fmt: skip
-            if not suspects:
-                break
-            print(f"perf-check: measuring again: {', '.join(suspects)}", file=sys.stderr)
-            for name, value in remeasure(suspects, solvers, calibration_scale, work).items():
-                current["timing"][name] = min(current["timing"][name], value)
-            gates = compare(current, baseline)
-        table = markdown(gates, current, baseline)
+        gates = compare_deterministic(current, baseline)
+        commit = reference or str(baseline.get("commit", "")).split("+", 1)[0]
+        with contextlib.ExitStack() as stack:
+            tree = None if commit == "stored" else stack.enter_context(reference_tree(commit))
+            if tree is None:
+                mode = (f"Timings: ratios to the calibration workload against the stored "
+                        f"ones, tolerance {STORED_TOLERANCE}x (no reference tree).")  # fmt: skip
+                gates += _stored_timings(current, baseline, solvers, calibration_scale, work)
+            else:
+                mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
+                        f"alternately with the working tree; ratio working / reference, "
+                        f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
+                paired = gate_timings(make_sampler(solvers, micro), working_tree(),
+                                      Tree(tree, "reference"),
+                                      lambda n: baseline.get("tolerances", {}).get(
+                                          n, DEFAULT_TOLERANCE), _progress)  # fmt: skip
+                gates += compare_paired(paired, baseline.get("tolerances", {}))
+                atomic_write_text(
+                    work / "paired.json",
+                    json.dumps(
+                        {"candidate": paired.candidate, "reference": paired.reference}, indent=1
+                    ),
+                )
+        table = markdown(gates, mode, baseline)
         atomic_write_text(work / "perf-check.md", table)
     print(table)
     bad = [g for g in gates if not g.ok]
     if bad:
         for g in bad:
-            print(f"REGRESSION: {g.name}: {g.current} (allowed {g.allowed})", file=sys.stderr)
+            print(f"REGRESSION: {g.name}: {g.current:.6g} (allowed {g.allowed})"
+                  if g.current is not None else f"REGRESSION: {g.name}: undefined",
+                  file=sys.stderr)  # fmt: skip
         return 1
-    print(f"perf-check: {len(gates)} figures within their gates", file=sys.stderr)
+    _progress(f"{len(gates)} figures within their gates")
     return 0

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from benchmarks.mutations import apply_mutations
-from benchmarks.perf_check import calibrate
+from benchmarks.perf_sample import calibrate
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 
