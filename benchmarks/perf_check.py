@@ -320,37 +320,35 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
         raise ConfigError(
             f"perf-check: no baseline at {baseline_path} (run with --update-baseline)"
         )
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         work = Path(tmp) if out is None else out
         work.mkdir(parents=True, exist_ok=True)
-        current = measure(solvers, micro, calibration_scale, work)
         if update_baseline:
+            current = measure(solvers, micro, calibration_scale, work)
             return _update(current, solvers, micro, reason, calibration_scale, work,
                            baseline_path)  # fmt: skip
         baseline = json.loads(baseline_path.read_text())
-        gates = compare_deterministic(current, baseline)
         commit = reference or str(baseline.get("commit", "")).split("+", 1)[0]
-        with contextlib.ExitStack() as stack:
-            tree = None if commit == "stored" else stack.enter_context(reference_tree(commit))
-            if tree is None:
-                mode = (f"Timings: ratios to the calibration workload against the stored "
-                        f"ones, tolerance {STORED_TOLERANCE}x (no reference tree).")  # fmt: skip
-                gates += _stored_timings(current, baseline, solvers, calibration_scale, work)
-            else:
-                mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
-                        f"alternately with the working tree; ratio working / reference, "
-                        f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
-                paired = gate_timings(make_sampler(solvers, micro), working_tree(),
-                                      Tree(tree, "reference"),
-                                      lambda n: baseline.get("tolerances", {}).get(
-                                          n, DEFAULT_TOLERANCE), _progress)  # fmt: skip
-                gates += compare_paired(paired, baseline.get("tolerances", {}))
-                atomic_write_text(
-                    work / "paired.json",
-                    json.dumps(
-                        {"candidate": paired.candidate, "reference": paired.reference}, indent=1
-                    ),
-                )
+        tree = None if commit == "stored" else stack.enter_context(reference_tree(commit))
+        # the in-process micro-benchmarks are needed for the stored ratios only
+        current = measure(solvers, micro and tree is None, calibration_scale, work)
+        gates = compare_deterministic(current, baseline)
+        if tree is None:
+            mode = (f"Timings: ratios to the calibration workload against the stored "
+                    f"ones, tolerance {STORED_TOLERANCE}x (no reference tree).")  # fmt: skip
+            gates += _stored_timings(current, baseline, solvers, calibration_scale, work)
+        else:
+            mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
+                    f"alternately with the working tree; ratio working / reference, "
+                    f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
+            tolerances = baseline.get("tolerances", {})
+            paired = gate_timings(make_sampler(solvers, micro), working_tree(),
+                                  Tree(tree, "reference"),
+                                  lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
+                                  _progress)  # fmt: skip
+            gates += compare_paired(paired, tolerances)
+            record = {"candidate": paired.candidate, "reference": paired.reference}
+            atomic_write_text(work / "paired.json", json.dumps(record, indent=1))
         table = markdown(gates, mode, baseline)
         atomic_write_text(work / "perf-check.md", table)
     print(table)

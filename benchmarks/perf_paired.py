@@ -58,6 +58,7 @@ def _env(tree: Tree) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("MOMPC_PERF_MUTATION", "PYTHONPATH", "MOMPC_PERF_SOLVERS")}  # fmt: skip
     env["MOMPC_CACHE"] = str(CACHE)  # one content-addressed cache for both trees
+    env["MOMPC_PERF_PAIRED"] = "1"  # the micro-benchmarks skip their calibration
     env.update(tree.env)
     return env
 

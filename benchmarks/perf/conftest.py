@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from typing import Any
 
@@ -18,10 +19,14 @@ apply_mutations()
 @pytest.fixture(autouse=True)
 def _calibration(request: pytest.FixtureRequest) -> Iterator[None]:
     """Time the calibration workload right before and after each benchmark, so that the
-    gate divides by the machine's speed at that moment (drift over a run cancels)."""
+    gate's stored ratios divide by the machine's speed at that moment (drift over a run
+    cancels). Not in a paired sample (``MOMPC_PERF_PAIRED``), which compares seconds."""
     bench: Any = (
         request.getfixturevalue("benchmark") if "benchmark" in request.fixturenames else None
     )
+    if os.environ.get("MOMPC_PERF_PAIRED"):
+        yield
+        return
     before = calibrate(repeats=3)
     yield
     after = calibrate(repeats=3)
