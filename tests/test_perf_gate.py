@@ -1,18 +1,26 @@
 """The performance gate catches real regressions and passes an unchanged tree.
 
-Each check runs the real perf-check command in a subprocess, restricted to the pmp solver
-(two quick-suite runs and its micro-benchmarks) to keep the test short; mutations are the
-real defects of :mod:`benchmarks.mutations`, injected through the environment.
+The end-to-end checks run the real perf-check command in a subprocess, restricted to the
+pmp solver to keep them short, with the timings paired against HEAD's tree (on a clean
+clone: the very code under test); mutations are the real defects of
+:mod:`benchmarks.mutations`, injected through the environment. The statistics of the paired
+gate are checked on their own with fixed samples.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
+
+import benchmarks.mutations as mutations
+from benchmarks.perf_paired import CAP, FLOOR, Paired, Tree, gate_timings, noise_tolerances
+from benchmarks.perf_power import power_markdown, rates
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,26 +32,37 @@ def perf_check(*args: str, mutation: str | None = None) -> subprocess.CompletedP
         env["MOMPC_PERF_MUTATION"] = mutation
     return subprocess.run([sys.executable, "-m", "benchmarks", "perf-check", "--solvers", "pmp",
                            *args], cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
+                          timeout=900)  # fmt: skip
+
+
+def flagged(proc: subprocess.CompletedProcess[str]) -> list[str]:
+    return [line for line in proc.stderr.splitlines() if line.startswith("REGRESSION")]
 
 
 def test_unchanged_tree_passes_twice() -> None:
-    for _ in range(2):
-        proc = perf_check()
+    for args in (("--reference", "HEAD"), ("--reference", "HEAD", "--no-micro")):
+        proc = perf_check(*args)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert "| verdict |" in proc.stdout
+        assert "time / reference" in proc.stdout  # the timings were paired, not stored
 
 
-def test_passes_with_a_slower_calibration() -> None:
-    proc = perf_check("--calibration-scale", "1.7", "--no-micro")
+def test_passes_with_a_slower_calibration_against_stored_ratios() -> None:
+    proc = perf_check("--calibration-scale", "1.7", "--no-micro", "--reference", "stored")
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "time / calibration" in proc.stdout
 
 
 def test_slowdown_in_the_solve_path_fails_and_names_the_solver() -> None:
-    proc = perf_check(mutation="slow:pmp")
+    proc = perf_check("--reference", "HEAD", mutation="slow:pmp")
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    flagged = [line for line in proc.stderr.splitlines() if line.startswith("REGRESSION")]
-    assert flagged and all("pmp" in line and "time" in line for line in flagged), proc.stderr
+    assert flagged(proc) and all("pmp" in line and "time" in line for line in flagged(proc))
+
+
+def test_a_30_percent_slowdown_fails() -> None:
+    proc = perf_check("--reference", "HEAD", "--no-micro", mutation="slow=1.3:pmp")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert any(line.startswith("REGRESSION: suite:pmp time") for line in flagged(proc))
 
 
 @pytest.mark.parametrize(("mutation", "figure"), [
@@ -51,10 +70,10 @@ def test_slowdown_in_the_solve_path_fails_and_names_the_solver() -> None:
     ("detune:pmp", "path_rms_m"),
 ])  # fmt: skip
 def test_worse_numbers_fail_the_deterministic_gate(mutation: str, figure: str) -> None:
-    proc = perf_check("--no-micro", mutation=mutation)
+    proc = perf_check("--no-micro", "--reference", "stored", mutation=mutation)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert any(line.startswith("REGRESSION: pmp/") and figure in line
-               for line in proc.stderr.splitlines()), proc.stderr  # fmt: skip
+               for line in flagged(proc)), proc.stderr  # fmt: skip
 
 
 def test_update_needs_a_reason() -> None:
@@ -63,3 +82,107 @@ def test_update_needs_a_reason() -> None:
     assert (
         proc.stderr.strip().splitlines()[-1].startswith("error: --update-baseline needs --reason")
     )
+
+
+def test_a_missing_reference_commit_falls_back_to_the_stored_ratios() -> None:
+    proc = perf_check("--no-micro", "--reference", "0" * 40)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "not in this clone" in proc.stderr and "time / calibration" in proc.stdout
+
+
+@pytest.mark.parametrize("spec", ["slow=1:pmp", "slow=x:pmp", "slow=inf:pmp", "fast=2:pmp",
+                                  "slow=1.2:nope", "slow"])  # fmt: skip
+def test_bad_mutations_are_refused_in_one_line(spec: str) -> None:
+    proc = perf_check("--no-micro", mutation=spec)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().startswith("error: MOMPC_PERF_MUTATION"), proc.stderr
+
+
+class _Clock:
+    """A fake ``time`` module: perf_counter advances 1 ms a call, or as a solve says."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def perf_counter(self) -> float:
+        self.now += 1e-3
+        return self.now
+
+
+def test_slow_factor_stretches_the_solve_to_f_times_its_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    clock = _Clock()
+    monkeypatch.setattr(mutations, "time", clock)
+
+    def solve(self: Any, xi0: Any, alpha: float, warm: Any = None) -> Any:
+        clock.now += 1.0  # the solve takes one second
+        return "result"
+
+    start = clock.perf_counter()
+    result: Any = mutations._slowed(1.25, solve)(None, None, 0.5)
+    assert result == "result"
+    assert 1.25 <= clock.now - start <= 1.26
+
+
+def test_solvers_sharing_a_class_are_each_mutated() -> None:
+    code = ("from benchmarks.mutations import apply_mutations; "
+            "print(apply_mutations('slow=1.5:pmp,coldstart:pmp-rt'))")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "['slow=1.5:pmp', 'coldstart:pmp-rt']"
+
+
+def test_noise_tolerance_is_the_worst_split_within_floor_and_cap() -> None:
+    tol = noise_tolerances({"calm": [1.0] * 6, "mid": [1.0, 1.0, 1.0, 1.0, 1.08, 1.08],
+                            "wild": [1.0, 1.0, 1.0, 1.0, 2.0, 2.0], "few": [1.0, 3.0]})  # fmt: skip
+    assert tol["calm"] == FLOOR and tol["few"] == FLOOR
+    assert tol["mid"] == pytest.approx(1.08)
+    assert tol["wild"] == CAP
+
+
+def test_a_figure_outside_its_tolerance_is_measured_again_and_passes_if_noise() -> None:
+    calls: list[tuple[str, tuple[str, ...]]] = []
+    first = {
+        "working": {"suite:a": 1.3, "suite:b": 1.0},
+        "reference": {"suite:a": 1.0, "suite:b": 1.0},
+    }
+
+    def sample(tree: Tree, names: list[str]) -> dict[str, float]:
+        calls.append((tree.label, tuple(names)))
+        if not names:
+            return dict(first[tree.label])
+        return {n: 1.0 for n in names}  # the second look: as fast as the reference
+
+    paired = gate_timings(sample, Tree(ROOT, "working"), Tree(ROOT, "reference"),
+                          lambda n: 1.1, lambda s: None, pairs=2)  # fmt: skip
+    assert calls[:4] == [("working", ()), ("reference", ()), ("reference", ()), ("working", ())]
+    assert calls[4:] == [("working", ("suite:a",)), ("reference", ("suite:a",))]
+    assert paired.ratio("suite:a") == pytest.approx(1.0)
+
+
+def test_power_rates_count_flagged_runs_per_factor() -> None:
+    run = {"1": {"candidate": {"suite:a": [1.0]}, "flagged": []},
+           "1.2": {"candidate": {"suite:a": [1.2]}, "flagged": ["suite:a"]}}  # fmt: skip
+    record = {"factors": [1.0, 1.2], "runs": [run, {**run, "1.2": {**run["1.2"], "flagged": []}}],
+              "tolerances": {"suite:a": 1.1}}  # fmt: skip
+    table = rates(record)
+    assert table["1"]["suite:a"] == 0.0 and table["1.2"]["suite:a"] == 0.5
+    assert "| suite:a | 1.100 | 0% | 50% |" in power_markdown(record)
+
+
+def test_power_study_runs_as_one_command(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "perf-check", "--power",
+                           "--runs", "1", "--solvers", "pmp-rt", "--out", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads((tmp_path / "power.json").read_text())
+    assert record["solvers"] == ["pmp-rt"] and len(record["runs"]) == 1
+    assert "suite:pmp-rt" in record["runs"][0]["1.5"]["flagged"]  # +50 % is always caught
+    assert (tmp_path / "power.md").read_text().startswith("# The performance gate's power")
+
+
+def test_paired_ratio_needs_both_trees() -> None:
+    paired = Paired(candidate={"x": [2.0, 1.5]}, reference={"x": [1.0, 1.2]})
+    assert paired.ratio("x") == 1.5 and paired.ratio("y") is None
