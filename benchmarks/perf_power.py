@@ -10,8 +10,10 @@ DIR/power.json (every sample) and DIR/power.md. Suite figures only: the micro-be
 time the same solve paths.
 
 Within a run the reference samples are shared by the factors (R C1 C1.1 ... C1.5, then
-R C1.5 ... C1), so one run costs 2 + 2 * len(factors) samples plus confirmations; each
-factor's verdicts are the gate's own, confirmations included.
+R C1.5 ... C1; a second look: one R for the suspects of every factor, then each factor's
+C), so one run costs 2 + 2 * len(factors) samples plus at most CONFIRMATIONS *
+(1 + len(factors)); each factor's verdicts follow the gate's rule: the fastest sample of
+each side, tolerance per figure, up to CONFIRMATIONS second looks.
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ from benchmarks.perf_paired import (
     Paired,
     Tree,
     make_sampler,
-    measure_pair,
 )
 from benchmarks.perf_sample import gated_cases
 
@@ -59,16 +60,23 @@ def one_run(solvers: list[str], tolerance: Callable[[str], float], factors: list
         for f in order:
             progress(f"sample x{f:g}")
             per_factor[f].add(per_factor[f].candidate, sample(slowed_tree(f, solvers), []))
-    for f, paired in per_factor.items():
+    for paired in per_factor.values():
         paired.reference = {k: list(v) for k, v in shared_ref.items()}
-        for _ in range(CONFIRMATIONS):
-            suspects = [n for n in sorted(paired.candidate)
-                        if (r := paired.ratio(n)) is not None and r > tolerance(n)]  # fmt: skip
-            if not suspects:
-                break
-            progress(f"x{f:g}: measuring again {', '.join(suspects)}")
-            measure_pair(sample, slowed_tree(f, solvers), reference, suspects, paired, 1,
-                         progress)  # fmt: skip
+    for _ in range(CONFIRMATIONS):  # the gate's second looks, one reference sample shared
+        suspects = {f: [n for n in sorted(p.candidate)
+                        if (r := p.ratio(n)) is not None and r > tolerance(n)]
+                    for f, p in per_factor.items()}  # fmt: skip
+        suspects = {f: names for f, names in suspects.items() if names}
+        if not suspects:
+            break
+        union = sorted({n for names in suspects.values() for n in names})
+        progress(f"measuring again {', '.join(union)}")
+        again = sample(reference, union)
+        for f, names in suspects.items():
+            paired = per_factor[f]
+            paired.add(paired.reference, {n: again[n] for n in names if n in again})
+            progress(f"sample x{f:g} again")
+            paired.add(paired.candidate, sample(slowed_tree(f, solvers), names))
     return per_factor
 
 
