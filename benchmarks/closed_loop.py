@@ -138,6 +138,82 @@ def _decide(
     return result, alpha, time.perf_counter() - tic, error, {}
 
 
+@dataclass
+class _StepLog:
+    """The per-step logs of a run, appended to once per sampling instant."""
+
+    inputs: list[FloatArray] = field(default_factory=list)
+    alpha: list[float] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+    status: list[str] = field(default_factory=list)
+    j1: list[float] = field(default_factory=list)
+    j2: list[float] = field(default_factory=list)
+    fallback: list[bool] = field(default_factory=list)
+    misses: list[bool] = field(default_factory=list)
+    bounds: list[float] = field(default_factory=list)
+    estimates: list[FloatArray] = field(default_factory=list)
+    info: list[dict[str, float]] = field(default_factory=list)
+
+    def record(self, result: SolveResult | None, alpha: float, elapsed: float,
+               applied: FloatArray, step_status: str, j1: float, j2: float, fell_back: bool,
+               extra: dict[str, float]) -> None:  # fmt: skip
+        """Append one sampling instant (``extra``: the solving policy's own figures)."""
+        self.inputs.append(np.asarray(applied, dtype=float))
+        self.alpha.append(alpha)
+        self.times.append(elapsed)
+        self.iterations.append(result.nit if result is not None else 0)
+        self.status.append(step_status)
+        self.j1.append(j1)
+        self.j2.append(j2)
+        self.fallback.append(fell_back)
+        self.info.append({**(result.info if result is not None else {}), **extra})
+
+
+@dataclass
+class _Recovery:
+    """What a failed or late decision leaves behind: the warm start of the next solve,
+    the last good plan, the failures in a row and the cold restarts so far."""
+
+    problem: Problem
+    max_consecutive_failures: int
+    warm: SolveResult | None = None
+    last_good: SolveResult | None = None
+    consecutive: int = 0
+    restarts: int = 0
+
+    def accept(self, result: SolveResult, late: bool, xi: FloatArray) -> FloatArray:
+        """A usable result: its first input, or the shifted previous plan's if ``late``."""
+        if late:  # too late for this instant: the shifted previous plan applies
+            applied = np.clip(_fallback(self.problem, self.last_good, xi).first_input,
+                              self.problem.lb, self.problem.ub)  # fmt: skip
+        else:
+            applied = result.first_input
+        self.consecutive, self.last_good, self.warm = 0, result, result
+        return applied
+
+    def reject(self, result: SolveResult | None, xi: FloatArray) -> FloatArray:
+        """A failed solve: the shifted previous plan's first input; after
+        ``max_consecutive_failures`` in a row, the next solve starts cold."""
+        self.consecutive += 1
+        fb = _fallback(self.problem, self.last_good, xi)
+        applied = np.clip(fb.first_input, self.problem.lb, self.problem.ub)
+        self.last_good = fb if self.last_good is not None else None
+        if self.consecutive >= self.max_consecutive_failures:
+            self.warm, self.consecutive = None, 0
+            self.restarts += 1
+        else:
+            self.warm = result if result is not None and _finite(result) else fb
+        return applied
+
+
+def _failed_status(result: SolveResult | None) -> str:
+    """The status recorded for an unusable result (None: the solver raised)."""
+    if result is None:
+        return Status.FAILED.value
+    return result.status.value if not result.status.ok else Status.NUMERICAL_ERROR.value
+
+
 def run_closed_loop(
     problem: Problem,
     solver: Solver,
@@ -159,96 +235,60 @@ def run_closed_loop(
     if isinstance(solver, TimeBudgeted):
         solver.set_time_budget(deadline_s)
     solver.reset()
-    states = [plant.state.copy()]
-    inputs: list[FloatArray] = []
-    alpha_log, times, iters, status, j1s, j2s, fallback = [], [], [], [], [], [], []
-    misses: list[bool] = []
-    observer = CurrentObserver(problem.dt) if problem.estimates_current else None
-    estimates: list[FloatArray] = []
-    bounds: list[float] = []
-    info: list[dict[str, float]] = []
-    warm: SolveResult | None = None
-    last_good: SolveResult | None = None
-    consecutive = 0
-    restarts = 0
-    run_status, message = "ok", ""
-
-    def record(result: SolveResult | None, alpha: float, elapsed: float, applied: FloatArray,
-               step_status: str, j1: float, j2: float, fell_back: bool) -> None:  # fmt: skip
-        """Append one sampling instant to every per-step log."""
-        inputs.append(np.asarray(applied, dtype=float))
-        alpha_log.append(alpha)
-        times.append(elapsed)
-        iters.append(result.nit if result is not None else 0)
-        status.append(step_status)
-        j1s.append(j1)
-        j2s.append(j2)
-        fallback.append(fell_back)
-        info.append({**(result.info if result is not None else {}), **extra})
-
     if isinstance(policy, SolvingPolicy):
         policy.reset()
+    observer = CurrentObserver(problem.dt) if problem.estimates_current else None
+    log = _StepLog()
+    recovery = _Recovery(problem, max_consecutive_failures)
+    states = [plant.state.copy()]
+    run_status, message = "ok", ""
     for _ in range(K):
         measured = plant.measure()
         current = observer.update(measured) if observer is not None else None
-        estimates.append(np.full(2, np.nan) if current is None else current)
+        log.estimates.append(np.full(2, np.nan) if current is None else current)
         xi = problem.wrap_heading(problem.augment(measured, current))
+        warm = recovery.warm
         result, alpha, elapsed, error, extra = _decide(problem, solver, policy, xi, warm)
         late = deadline_s is not None and elapsed > deadline_s
-        misses.append(late)
-        bounds.append(_shifted_value(problem, warm, xi, alpha_log[-1] if alpha_log else None))
+        log.misses.append(late)
+        log.bounds.append(_shifted_value(problem, warm, xi, log.alpha[-1] if log.alpha else None))
         if result is not None and not np.all(np.isfinite(result.first_input)):
             nan = float("nan")
-            record(result, alpha, elapsed, result.first_input, Status.NUMERICAL_ERROR.value,
-                   nan, nan, False)  # fmt: skip
+            log.record(result, alpha, elapsed, result.first_input,
+                       Status.NUMERICAL_ERROR.value, nan, nan, False, extra)  # fmt: skip
             run_status, message = "diverged", f"non-finite input from the solver ({result.message})"
             break
         usable = result is not None and result.status.usable and _finite(result)
-        ok = usable and not late
         if usable:
             assert result is not None
-            if late:  # too late for this instant: the shifted previous plan applies
-                fb_input = _fallback(problem, last_good, xi).first_input
-                applied = np.clip(fb_input, problem.lb, problem.ub)
-            else:
-                applied = result.first_input
-            consecutive, last_good, warm = 0, result, result
+            applied = recovery.accept(result, late, xi)
             step_status = result.status.value
         else:
-            consecutive += 1
-            step_status = (result.status.value if result is not None and not result.status.ok
-                           else Status.NUMERICAL_ERROR.value if result is not None
-                           else Status.FAILED.value)  # fmt: skip
+            step_status = _failed_status(result)
             if error and not message:
                 message = error
-            fb = _fallback(problem, last_good, xi)
-            applied = np.clip(fb.first_input, problem.lb, problem.ub)
-            last_good = fb if last_good is not None else None
-            if consecutive >= max_consecutive_failures:
-                warm, consecutive = None, 0
-                restarts += 1
-            else:
-                warm = result if result is not None and _finite(result) else fb
+            applied = recovery.reject(result, xi)
         if result is not None and _finite(result):
             _, j1, j2 = problem.evaluate(xi, result.x, alpha)
         else:
             j1 = j2 = float("nan")
-        record(result, alpha, elapsed, applied, step_status, j1, j2, not ok)
+        log.record(result, alpha, elapsed, applied, step_status, j1, j2,
+                   not (usable and not late), extra)  # fmt: skip
         new_state = plant.step(applied)
         if not np.all(np.isfinite(new_state)):
             run_status, message = "diverged", "non-finite plant state"
             break
         states.append(new_state.copy())
-    n_states = len(states)
     return RunLog(
-        t=np.round(np.arange(n_states) * problem.dt, 10), states=np.array(states),
-        inputs=np.array(inputs).reshape(-1, problem.nu),
-        alpha=np.array(alpha_log), solve_time_s=np.array(times),
-        iterations=np.array(iters, dtype=np.int64), status=status,
-        predicted_J1=np.array(j1s), predicted_J2=np.array(j2s),
-        shifted_value=np.array(bounds[: len(j1s)]),
-        fallback=np.array(fallback, dtype=bool), deadline_miss=np.array(misses, dtype=bool),
-        current_estimate=np.array(estimates).reshape(-1, 2),
+        t=np.round(np.arange(len(states)) * problem.dt, 10), states=np.array(states),
+        inputs=np.array(log.inputs).reshape(-1, problem.nu),
+        alpha=np.array(log.alpha), solve_time_s=np.array(log.times),
+        iterations=np.array(log.iterations, dtype=np.int64), status=log.status,
+        predicted_J1=np.array(log.j1), predicted_J2=np.array(log.j2),
+        shifted_value=np.array(log.bounds[: len(log.j1)]),
+        fallback=np.array(log.fallback, dtype=bool),
+        deadline_miss=np.array(log.misses, dtype=bool),
+        current_estimate=np.array(log.estimates).reshape(-1, 2),
         run_status=run_status, message=message,
-        cold_restarts=restarts, info=info,
+        cold_restarts=recovery.restarts, info=log.info,
     )  # fmt: skip
