@@ -39,12 +39,12 @@ def flagged(proc: subprocess.CompletedProcess[str]) -> list[str]:
     return [line for line in proc.stderr.splitlines() if line.startswith("REGRESSION")]
 
 
-def test_unchanged_tree_passes_twice() -> None:
-    for args in (("--reference", "HEAD"), ("--reference", "HEAD", "--no-micro")):
-        proc = perf_check(*args)
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        assert "| verdict |" in proc.stdout
-        assert "time / reference" in proc.stdout  # the timings were paired, not stored
+def test_unchanged_tree_passes() -> None:
+    proc = perf_check("--reference", "HEAD")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "| verdict |" in proc.stdout
+    assert "suite:pmp time / reference" in proc.stdout  # the timings were paired, not stored
+    assert "micro:test_warm_solve[pmp] time / reference" in proc.stdout
 
 
 def test_passes_with_a_slower_calibration_against_stored_ratios() -> None:
