@@ -136,11 +136,6 @@ class PlantDisturbance:
                                   or not (math.isfinite(limit) and limit > 0)):  # fmt: skip
             raise ConfigError(f"plant.thrust_limit: must be a positive number, got {limit!r}")
 
-    @property
-    def active(self) -> bool:
-        """True when the plant differs from the nominal one in any of these ways."""
-        return any(self.current) or any(self.noise_std) or self.thrust_limit is not None
-
 
 @dataclass(frozen=True)
 class Scenario:
