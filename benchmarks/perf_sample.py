@@ -1,8 +1,9 @@
 """One timing sample of the performance gate, measured by the code of the tree it runs in.
 
 ``python -m benchmarks.perf_sample --out FILE [--solvers A,B] [--passes P]`` runs every
-quick-suite case of the gated solvers and writes, per solver label, its step time divided
-by a calibration workload timed around it (JSON: ``{"timing": {"suite:LABEL": ratio}}``).
+quick-suite case of the gated solvers and writes, per solver label, its step time (s)
+and the fastest calibration of the sample (JSON: ``{"figures": {LABEL: {"step_s": s,
+"calibration_s": s}}}``).
 
 A case's step time: the closed loop of the case (the harness's own
 :func:`benchmarks.closed_loop.run_closed_loop`, so the timed region is the harness's) is
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-PASSES = 5
+PASSES = 3
 """Closed-loop passes per case; the per-step minimum over them is kept."""
 
 
