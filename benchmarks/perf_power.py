@@ -9,11 +9,10 @@ regression: the detection rate (factor > 1) and the false-alarm rate (factor 1).
 DIR/power.json (every sample) and DIR/power.md. Suite figures only: the micro-benchmarks
 time the same solve paths.
 
-Within a run the reference samples are shared by the factors (R C1 C1.1 ... C1.5, then
-R C1.5 ... C1; a second look: one R for the suspects of every factor, then each factor's
-C), so one run costs 2 + 2 * len(factors) samples plus at most CONFIRMATIONS *
-(1 + len(factors)); each factor's verdicts follow the gate's rule: the fastest sample of
-each side, tolerance per figure, up to CONFIRMATIONS second looks.
+Each factor of a run is one call of the gate's own timing procedure (C R R C, then its
+second looks for the suspects), so a run costs about 4 samples a factor plus 2 a second
+look; the factors' order rotates from run to run, so that a drift of the machine's load
+over a run spreads evenly over them.
 """
 
 from __future__ import annotations
@@ -26,10 +25,10 @@ from typing import Any
 from benchmarks.environment import ROOT
 from benchmarks.io import atomic_write_text
 from benchmarks.perf_paired import (
-    CONFIRMATIONS,
     DEFAULT_TOLERANCE,
     Paired,
     Tree,
+    gate_timings,
     make_sampler,
 )
 from benchmarks.perf_sample import gated_cases
@@ -48,35 +47,18 @@ def slowed_tree(factor: float, solvers: list[str]) -> Tree:
 
 def one_run(solvers: list[str], tolerance: Callable[[str], float], factors: list[float],
             progress: Callable[[str], None]) -> dict[float, Paired]:  # fmt: skip
-    """One run of the study: per factor, the gate's samples after its confirmations."""
+    """One run of the study: per factor, the gate's own paired timing against this tree
+    unchanged (C R R C, then its second looks), the factors in the given order."""
     sample = make_sampler(solvers, micro=False)
     reference = Tree(ROOT, "reference")
-    shared_ref: dict[str, list[float]] = {}
-    per_factor = {f: Paired() for f in factors}
-    for order in (factors, factors[::-1]):
-        progress("sample reference")
-        for name, value in sample(reference, []).items():
-            shared_ref.setdefault(name, []).append(value)
-        for f in order:
-            progress(f"sample x{f:g}")
-            per_factor[f].add(per_factor[f].candidate, sample(slowed_tree(f, solvers), []))
-    for paired in per_factor.values():
-        paired.reference = {k: list(v) for k, v in shared_ref.items()}
-    for _ in range(CONFIRMATIONS):  # the gate's second looks, one reference sample shared
-        suspects = {f: [n for n in sorted(p.candidate)
-                        if (r := p.ratio(n)) is not None and r > tolerance(n)]
-                    for f, p in per_factor.items()}  # fmt: skip
-        suspects = {f: names for f, names in suspects.items() if names}
-        if not suspects:
-            break
-        union = sorted({n for names in suspects.values() for n in names})
-        progress(f"measuring again {', '.join(union)}")
-        again = sample(reference, union)
-        for f, names in suspects.items():
-            paired = per_factor[f]
-            paired.add(paired.reference, {n: again[n] for n in names if n in again})
-            progress(f"sample x{f:g} again")
-            paired.add(paired.candidate, sample(slowed_tree(f, solvers), names))
+    per_factor = {}
+    for f in factors:
+
+        def factor_progress(text: str, f: float = f) -> None:
+            progress(f"x{f:g}: {text}")
+
+        per_factor[f] = gate_timings(sample, slowed_tree(f, solvers), reference, tolerance,
+                                     factor_progress)  # fmt: skip
     return per_factor
 
 
@@ -94,16 +76,17 @@ def power_study(baseline: dict[str, Any], out: Path, runs: int = RUNS,
     record: dict[str, Any] = {"solvers": gated, "factors": factors, "runs": [],
                               "tolerances": tolerances}  # fmt: skip
     for k in range(runs):
+        order = factors[k % len(factors) :] + factors[: k % len(factors)]  # drift spread evenly
 
         def run_progress(text: str, k: int = k) -> None:
             progress(f"run {k + 1}/{runs}: {text}")
 
-        result = one_run(gated, tolerance, factors, run_progress)
+        result = one_run(gated, tolerance, order, run_progress)
         record["runs"].append({
             f"{f:g}": {"candidate": p.candidate, "reference": p.reference,
                        "flagged": [n for n in sorted(p.candidate)
                                    if (r := p.ratio(n)) is not None and r > tolerance(n)]}
-            for f, p in result.items()
+            for f, p in sorted(result.items())
         })  # fmt: skip
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "power.json", json.dumps(record, indent=1))
