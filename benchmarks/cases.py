@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -35,6 +36,9 @@ from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
 from solvers.registry import check_solver_name, make_solver
 
 WeightKind = Literal["fixed", "logistic", "stabilizing", "lexicographic"]
+OPTION_ALIASES = {"qp": "qp_solver"}
+"""Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
+stands for; labels spell options the short way, as the configs do."""
 
 STEP_COLUMNS = [
     "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
@@ -43,11 +47,25 @@ STEP_COLUMNS = [
 
 
 def solver_label(solver: str, options: dict[str, Any]) -> str:
-    """``sqp`` or, with options, ``sqp[qp_solver=daqp]`` (options sorted by key)."""
+    """``solver`` with its options in brackets, short names first (``sqp[qp=daqp]``), as
+    a suite config spells the variant; ``solver`` alone without options."""
     if not options:
         return solver
-    opts = ",".join(f"{k}={v}" for k, v in sorted(options.items()))
-    return f"{solver}[{opts}]"
+    short = {long: alias for alias, long in OPTION_ALIASES.items()}
+    items = sorted((short.get(k, k), v) for k, v in options.items())
+    return f"{solver}[{','.join(f'{k}={v}' for k, v in items)}]"
+
+
+def respell_label(key: str) -> str:
+    """A run key or solver label with its bracketed option names spelt as
+    :func:`solver_label` spells them now (``sqp[qp_solver=daqp]/...`` ->
+    ``sqp[qp=daqp]/...``); anything else unchanged."""
+    head, sep, rest = key.partition("/")
+    match = re.fullmatch(r"([^\[\]]+)\[(.*)\]", head)
+    pairs = [item.partition("=") for item in match.group(2).split(",")] if match else []
+    if match is None or not all(eq for _, eq, _ in pairs):
+        return key
+    return f"{solver_label(match.group(1), {k: v for k, _, v in pairs})}{sep}{rest}"
 
 
 @dataclass(frozen=True)
@@ -209,7 +227,7 @@ class CaseConfig:
         return f"{self.weights}(beta={self._option('beta'):g})"
 
     def solver_label(self) -> str:
-        """``sqp`` or, with options, ``sqp[qp_solver=daqp]``."""
+        """``sqp`` or, with options, ``sqp[qp=daqp]`` (spelt as in the configs)."""
         return solver_label(self.solver, self.solver_options)
 
     def label(self) -> str:
@@ -302,6 +320,9 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "solver": case.solver,
         "solver_settings": solver.settings(),
         "solver_peer": spec.peer,
+        "solver_reference": spec.reference,
+        "solver_family": spec.family,
+        "solver_realtime": spec.realtime,
         "speed_target_ms": spec.speed_target_ms,
         "weights": case.weights,
         "alpha": case.alpha,

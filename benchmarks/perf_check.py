@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg.lapack as lapack
 
+from benchmarks.cases import respell_label
 from benchmarks.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.io import atomic_write_text
 from benchmarks.mutations import apply_mutations
@@ -190,16 +191,31 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
     return timing
 
 
+def _respell_figure(name: str) -> str:
+    """A figure's name with its run key or solver label spelt as now."""
+    if name.startswith("suite:"):
+        return "suite:" + respell_label(name.removeprefix("suite:"))
+    return name if name.startswith("micro:") else respell_label(name)
+
+
+def _respelt(figures: dict[str, Any]) -> dict[str, Any]:
+    """``figures`` keyed by labels spelt as now: a baseline recorded under the long option
+    names (``sqp[qp_solver=daqp]``) gates the same runs (``sqp[qp=daqp]``)."""
+    return {_respell_figure(k): v for k, v in figures.items()}
+
+
 def compare(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     gates = []
+    base_deterministic = _respelt(baseline.get("deterministic", {}))
+    base_timing = _respelt(baseline.get("timing", {}))
     for key, figs in sorted(current["deterministic"].items()):
-        base = baseline.get("deterministic", {}).get(key)
+        base = base_deterministic.get(key)
         if base is None:
             continue
         for fig in DETERMINISTIC:
             gates.append(_deterministic_gate(f"{key} {fig}", fig, figs.get(fig), base.get(fig)))
     for name, ratio in sorted(current["timing"].items()):
-        base_ratio = baseline.get("timing", {}).get(name)
+        base_ratio = base_timing.get(name)
         if base_ratio is None:
             continue
         bound = base_ratio * TIMING_TOLERANCE

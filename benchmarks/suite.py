@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, run_case
+from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, respell_label, run_case
 from benchmarks.environment import code_stamp, git_commit, machine, package_versions
 from benchmarks.outcome import error_outcome
 from benchmarks.scores import INPUT_NAMES
@@ -313,6 +313,13 @@ class Plan:
     scenario_files: dict[str, str]
 
 
+def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[str]:
+    """Keys of stored rows that hold a planned case under an older spelling of its label
+    (``sqp[qp_solver=daqp]/...`` for ``sqp[qp=daqp]/...``): the stored row is superseded."""
+    planned = {case.label() for case in cases}
+    return [key for key in rows if key not in planned and respell_label(key) in planned]
+
+
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
                rerun: bool) -> Plan:  # fmt: skip
     """Hash every case; a case whose key is stored with the same hash and no error is
@@ -355,6 +362,8 @@ def run_suite(
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
                                      for r in table.to_dict("records")]  # fmt: skip
     rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
+    for key in _renamed(rows, cases):
+        del rows[key]
     plan = plan_suite(cases, out, rows, rerun)
     if on_plan is not None:
         on_plan(plan)

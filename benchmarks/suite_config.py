@@ -26,14 +26,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cases import POLICY_PARAMETERS, WEIGHT_KINDS, CaseConfig, resolve_policy_options
+from benchmarks.cases import (
+    OPTION_ALIASES,
+    POLICY_PARAMETERS,
+    WEIGHT_KINDS,
+    CaseConfig,
+    resolve_policy_options,
+)
 from formulations.errors import ConfigError, unknown_key
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_options
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-OPTION_ALIASES = {"qp": "qp_solver"}
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m",

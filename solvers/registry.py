@@ -53,6 +53,15 @@ class SolverSpec:
     speed_target_ms : float or None
         The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
         the project holds this solver to; None: no target.
+    reference : bool
+        The solver whose closed loop the others are compared with for agreement (the
+        report's "agreement with the reference"); one registered solver declares it.
+    family : str
+        The kind of method: ``"interior-point"``, ``"barrier-pmp"`` (the paper's
+        Pontryagin method and its variants) or ``"sqp"``; the report groups and picks
+        solvers by it, never by name.
+    realtime : bool
+        One iteration (one linearisation) per sampling instant, not solved to tolerance.
     exportable : bool
         The solver's controller step can be exported as a standalone C library
         (``python -m benchmarks export``): its class implements
@@ -80,6 +89,9 @@ class SolverSpec:
     peer: bool = False
     qp_backends: str | None = None
     speed_target_ms: float | None = None
+    reference: bool = False
+    family: str = ""
+    realtime: bool = False
     exportable: bool = False
     contract: str = "converged"
     accuracy_option: str | None = None
@@ -138,6 +150,8 @@ register(
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
         peer=True,
         speed_target_ms=4.0,
+        reference=True,
+        family="interior-point",
         accuracy_option="tol",
         accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     )
@@ -150,6 +164,7 @@ register(
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
         speed_target_ms=0.5,
+        family="barrier-pmp",
         exportable=True,
         contract="barrier",
         accuracy_option="gamma",
@@ -167,6 +182,8 @@ register(
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
         speed_target_ms=0.2,
+        family="barrier-pmp",
+        realtime=True,
         exportable=True,
         contract="real-time",
     )
@@ -178,6 +195,8 @@ register(
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+        family="barrier-pmp",
+        realtime=True,
         contract="barrier",  # a cold solve is the PMP's Newton solve
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
@@ -193,6 +212,7 @@ register(
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
         speed_target_ms=1.5,
+        family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
     )
@@ -206,6 +226,7 @@ register(
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         qp_backends=SQP_BACKENDS,
+        family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
         nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
@@ -218,20 +239,22 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
-    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time",
+    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time", family="sqp",
+    realtime=True,
 ))  # fmt: skip
 
 
 register(SolverSpec(
     "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
-    peer=True, speed_target_ms=0.5, accuracy_option="tol",
+    peer=True, speed_target_ms=0.5, family="interior-point", accuracy_option="tol",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", accuracy_option="tol_du",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", family="sqp",
+    accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     nonconformance="from cold starts far from the optimum sqpmethod (exact, indefinite "
     "Hessian, no convexification) leaves the certified minimum: measured on 20 certified "
@@ -242,14 +265,15 @@ register(SolverSpec(
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
-    peer=True,
+    peer=True, family="interior-point",
     accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 
 
 def plugin_spec(target: str) -> SolverSpec:
     """A spec for the plugin class named by ``target`` (imported and checked; its class
-    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep`` as declared)."""
+    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep``, ``family`` and
+    ``realtime`` as declared)."""
     cls = plugins.load_plugin(target)
     where, name = plugins.split_target(target)
     doc = (cls.__doc__ or "").strip().splitlines()
@@ -263,6 +287,8 @@ def plugin_spec(target: str) -> SolverSpec:
         raise ConfigError(f"solver: {target!r}: accuracy_option must be a keyword name")
     return SolverSpec(target, where, name, (), doc[0] if doc else "plugin", contract=contract,
                       accuracy_option=option, accuracy_sweep=sweep,
+                      family=str(getattr(cls, "family", "")),
+                      realtime=bool(getattr(cls, "realtime", False)),
                       plugin_source=plugins.source_digest(cls))  # fmt: skip
 
 

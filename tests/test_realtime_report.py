@@ -57,7 +57,7 @@ def test_deadline_runs_are_kept_apart_and_counted_as_misses() -> None:
 
 
 def test_failures_are_explained_where_the_method_explains_them() -> None:
-    rows = _rows().assign(solver_label="sqp-gn[qp_solver=daqp]", failures=5)
+    rows = _rows().assign(solver_label="sqp-gn[qp=daqp]", failures=5)
     notes = realtime_limitations(rows, rows.iloc[0:0])
-    assert len(notes) == 1 and notes[0].startswith("sqp-gn[qp_solver=daqp]: 25 failed solves")
+    assert len(notes) == 1 and notes[0].startswith("sqp-gn[qp=daqp]: 25 failed solves")
     assert "converges linearly" in notes[0]

@@ -130,7 +130,7 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
         ("pmp", "pmp", "paper-ff", "fixed", 0.4, 0.5, False),
         ("sqp", "sqp", "paper", "logistic", 1.9, 1.5, False),
         ("sqp", "sqp", "line", "logistic", 0.1, 1.5, False),
-        ("sqp", "sqp[qp_solver=daqp-condensed]", "paper", "logistic", 1.2, 1.5, False),
+        ("sqp", "sqp[qp=daqp-condensed]", "paper", "logistic", 1.2, 1.5, False),
         ("sqp", "sqp", "paper", "stabilizing", 0.1, 1.5, False),
         ("dompc", "dompc", "paper", "fixed", 6.0, nan, True),
         ("fatrop", "fatrop", "paper", "fixed", 0.6, 0.5, True),
@@ -141,10 +141,10 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
     table = speed_target_table(t)
     assert table is not None
     by = {r[0]: r for r in table["rows"]}
-    assert set(by) == {"pmp", "sqp", "sqp[qp_solver=daqp-condensed]", "fatrop"}  # no dompc
+    assert set(by) == {"pmp", "sqp", "sqp[qp=daqp-condensed]", "fatrop"}  # no dompc
     assert by["pmp"][1:] == ["2", "0.300", "0.5", "met", "0.50"]  # 0.3 ms / fatrop's 0.6
     assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)", "3.17"]
-    assert by["sqp[qp_solver=daqp-condensed]"][4] == "met"
+    assert by["sqp[qp=daqp-condensed]"][4] == "met"
     assert by["fatrop"][4] == "missed (1.20x the target)"
     assert "fastest peer: fatrop, 0.600 ms" in table["title"]
     assert "Speed against the targets" in (report_dir / "report.md").read_text()

@@ -74,3 +74,4 @@ def test_score_run_on_a_known_trajectory() -> None:
     assert scores["constraint_margin"] == pytest.approx(1900.0 / 4000.0)
     assert scores["violations"] == 0
     assert scores["failures"] == 0
+    assert scores["solve_p95_ms"] == scores["solve_p99_ms"] == scores["solve_max_ms"] == 1.0

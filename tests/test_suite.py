@@ -172,3 +172,21 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
     finally:
         REGISTRY.pop("mine", None)
     assert solver_source_stamp(REGISTRY["pmp"]) == "repository"
+
+
+def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
+    from benchmarks.cases import respell_label, solver_label
+    from benchmarks.perf_check import compare
+
+    assert solver_label("sqp", {"qp_solver": "daqp"}) == "sqp[qp=daqp]"
+    old = "sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper"
+    assert respell_label(old) == "sqp-rti[qp=hpipm]/logistic(beta=1)/paper"
+    assert respell_label("micro:test_warm_solve[pmp]") == "micro:test_warm_solve[pmp]"
+    # a baseline recorded under the long spelling still gates the same run
+    current = {"deterministic": {respell_label(old): {"failures": 3.0}},
+               "timing": {"suite:sqp-rti[qp=hpipm]": 2.0}}  # fmt: skip
+    baseline = {"deterministic": {old: {"failures": 0.0}},
+                "timing": {"suite:sqp-rti[qp_solver=hpipm]": 1.0}}  # fmt: skip
+    failed = [g.name for g in compare(current, baseline) if not g.ok]
+    assert failed == [f"{respell_label(old)} failures",
+                      "suite:sqp-rti[qp=hpipm] time / calibration"]  # fmt: skip
