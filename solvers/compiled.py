@@ -15,12 +15,16 @@ The cache is safe to share between processes and to interrupt:
   compile; an interrupted compile removes its own;
 - an entry that is empty, not a shared library, or that fails to load is removed and
   built again;
+- of several processes that need the same library at once, one compiles it (a lock file
+  per library in ``.locks/``) and the others wait and load it;
 - a compile expected to take more than :data:`ANNOUNCE_S` says on stderr what it
   compiles and about how long it takes.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
@@ -28,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +94,21 @@ def sweep_temporaries(cache: Path) -> list[Path]:
             path.unlink(missing_ok=True)
             removed.append(path)
     return removed
+
+
+@contextlib.contextmanager
+def _exclusive(library: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``library``'s lock file: of several processes that need
+    the same library at once (the suite's workers), one compiles it and the others wait
+    and load it, instead of all running gcc on the same source."""
+    locks = library.parent / ".locks"
+    locks.mkdir(parents=True, exist_ok=True)
+    with open(locks / f"{library.stem}.lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _looks_valid(library: Path) -> bool:
@@ -168,13 +188,15 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
         library = CACHE / f"{tag}-{digest}.so"
         if not rebuild and _looks_valid(library):
             return library, "gcc " + optimisation
-        library.unlink(missing_ok=True)  # absent, empty or corrupt: build it (again)
-        try:
-            CACHE.mkdir(parents=True, exist_ok=True)
-            sweep_temporaries(CACHE)
-            _publish(_gcc(compiler, source, tag, flags), library)
-        except (OSError, subprocess.CalledProcessError) as exc:
-            return None, f"interpreted (compile failed: {type(exc).__name__})"
+        with _exclusive(library):
+            if not rebuild and _looks_valid(library):  # another process built it meanwhile
+                return library, "gcc " + optimisation
+            library.unlink(missing_ok=True)  # absent, empty or corrupt: build it (again)
+            try:
+                sweep_temporaries(CACHE)
+                _publish(_gcc(compiler, source, tag, flags), library)
+            except (OSError, subprocess.CalledProcessError) as exc:
+                return None, f"interpreted (compile failed: {type(exc).__name__})"
     return library, "gcc " + optimisation
 
 
@@ -209,13 +231,14 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
     library = CACHE / f"{tag}-{digest}.so"
     if _looks_valid(library):
         return library
-    with tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
+    with _exclusive(library), tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
+        if _looks_valid(library):  # another process built it meanwhile
+            return library
         built = Path(tmp, f"{tag}.so")
         done = subprocess.run([compiler, str(source), "-o", str(built), *flags],
                               capture_output=True, text=True)  # fmt: skip
         if done.returncode != 0:
             raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
-        CACHE.mkdir(parents=True, exist_ok=True)
         _publish(built, library)
     return library
 

@@ -48,7 +48,8 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _entries(cache: Path) -> list[str]:
-    return sorted(p.name for p in cache.iterdir()) if cache.is_dir() else []
+    """The cache's entries, its folder of lock files apart."""
+    return sorted(p.name for p in cache.iterdir() if p.name != ".locks") if cache.is_dir() else []
 
 
 def _compile_elsewhere(cache: Path) -> None:
@@ -154,3 +155,28 @@ def test_an_interrupted_compile_leaves_nothing_in_the_cache(tmp_path: Path, sig:
     assert _entries(cache) == []
     if sig == signal.SIGINT:  # the interrupted process cleaned its own temporary folder
         assert not list(tmp.glob("mompc-compile-*"))
+
+
+def test_two_callers_of_one_library_compile_it_once(
+    cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    calls = []
+    gcc = compiled._gcc
+
+    def counted(*args: object, **kwargs: object) -> Path:
+        calls.append(args[2])
+        time.sleep(0.5)  # hold the lock long enough for the other caller to wait on it
+        return gcc(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(compiled, "_gcc", counted)
+    notes: list[str] = []
+    threads = [threading.Thread(target=lambda: notes.append(
+        compiled.compile_library("probe", [_function()])[1])) for _ in range(2)]  # fmt: skip
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert notes == ["gcc -O1", "gcc -O1"] and calls == ["probe"]
+    assert len(_entries(cache)) == 1
