@@ -14,20 +14,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet '.[qp,dask,dev]'
 	touch $(STAMP)
 
-bench: $(STAMP)
-	$(BIN)/python -m benchmarks suite --config benchmarks/configs/default.toml --out $(OUT)
-	$(BIN)/python -m benchmarks suite --config benchmarks/configs/scenarios.toml --out $(OUT)
-	$(BIN)/python -m benchmarks suite --config benchmarks/configs/realtime.toml --out $(OUT)
-	$(BIN)/python -m benchmarks suite --config benchmarks/configs/robustness.toml --out $(OUT)
-	$(BIN)/python -m benchmarks limit --out $(OUT)
-	$(BIN)/python -m benchmarks horizon --out $(OUT)
-	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper --out $(OUT)/pareto/paper
-	$(BIN)/python -m benchmarks pareto --solvers ipopt,pmp,sqp --scenario paper-ff --out $(OUT)/pareto/paper-ff
-	$(BIN)/python -m benchmarks suite --config benchmarks/configs/speed.toml --workers 1 --out $(OUT)/speed
-	$(BIN)/python -m benchmarks export --solver pmp-rt --measure --out $(OUT)/export
-	$(BIN)/python -m benchmarks conformance --solver registered --out $(OUT) --no-fail
-	$(BIN)/python -m benchmarks precision --solvers registered --out $(OUT)
-	$(BIN)/python -m benchmarks report $(OUT)
+# The install is part of the timed study: make bench records it (0 s when .venv is up to
+# date) with every stage's wall time in $(OUT)/stages.json (benchmarks/bench.py).
+bench:
+	@since=$$(date +%s); $(MAKE) --no-print-directory $(STAMP) && \
+	$(BIN)/python -m benchmarks bench --out $(OUT) --since $$since
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -131,7 +131,7 @@ examples:
 """,
     "suite": """
 examples:
-  # the quick study (12 runs) -> out/quick/results.csv, out/quick/runs/*.parquet
+  # the quick study (a run per solver and scenario) -> out/quick/results.csv, runs/*.parquet
   python -m benchmarks suite --config quick --out out/quick
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
@@ -148,7 +148,14 @@ examples:
   # median solve time at N = 10, 20, 40, 80 -> out/horizon/horizon.csv
   python -m benchmarks horizon --out out/horizon
   python -m benchmarks horizon --horizons 10,20 --solvers pmp,fatrop --out out/h-two
-  python -m benchmarks horizon --steps 5 --out out/horizon-short
+  python -m benchmarks horizon --steps 5 --workers 1 --out out/horizon-short
+""",
+    "bench": """
+examples:
+  # what make bench runs: every study, then the report -> reports/out/report.html
+  python -m benchmarks bench --out reports/out
+  # with the time since make started counted as the install stage
+  python -m benchmarks bench --out reports/out --since "$(date +%s)"
 """,
     "export": """
 examples:
@@ -288,6 +295,8 @@ def _add_study_parsers(sub: Any) -> None:
                          help=f"comma-separated N, each at most {MAX_HORIZON}")  # fmt: skip
     horizon.add_argument("--solvers", default=None,
                          help="comma-separated specs (default: the study's own list)")  # fmt: skip
+    horizon.add_argument("--workers", type=_positive_int, default=None,
+                         help="local processes (default: the number of cores)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
 
@@ -310,6 +319,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also build and run it, run the Python-called solver on the same "
                         "case, write DIR/export_timing.json")  # fmt: skip
     export.add_argument("--out", required=True, type=Path, help="folder for the C sources")
+
+    bench = _command(sub, "bench", "every study of make bench, then the report -> DIR")
+    bench.add_argument("--since", type=_finite_float, default=None,
+                       help="epoch seconds when make started (the install stage)")  # fmt: skip
+    bench.add_argument("--out", required=True, type=Path)
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
 
@@ -356,13 +370,21 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     print(f"horizon study: N in {', '.join(map(str, horizons))} (a few minutes; a long "
           "compile says so)", file=sys.stderr)  # fmt: skip
-    table = horizon_study(args.out, steps=args.steps, horizons=horizons, solvers=chosen)
+    table = horizon_study(
+        args.out, steps=args.steps, horizons=horizons, solvers=chosen, workers=args.workers
+    )
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())
         print(f"{solver}: {times}; log-log slope {rows.loglog_slope.iloc[0]:.2f}; "
               f"{fails} failed solves", file=sys.stderr)  # fmt: skip
     return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from benchmarks.bench import run_bench
+
+    return run_bench(args.out, since=args.since)
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
@@ -647,6 +669,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
+            "bench": _cmd_bench,
             **CHECK_COMMANDS}  # fmt: skip
 
 

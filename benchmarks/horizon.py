@@ -3,15 +3,22 @@
 For each solver and N, the paper scenario (logistic beta = 1) runs ``steps`` sampling
 periods; the median warm-started solve time is recorded with the convergence time (as a
 sanity check that the run still follows the path). The log-log slope of median time
-against N is fitted by least squares over the N measured. The dense PMP step is measured
-only up to N = 20: its SX graph grows as N^2 (measured compile time 25 s at N = 20,
-279 s at N = 40), which is the reason the default PMP uses the O(N) Riccati step.
+against N is fitted by least squares over the N measured.
+
+The points run on a local process pool, the largest N first (their set-up, mostly gcc
+compiling the solver's generated C, is the longest), so that compiles overlap with the
+runs of other points. Some variants stop short of N = 80 because building their generated
+code there costs more than the point tells (:data:`TRIMMED` gives each reason; the report
+prints them).
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import dataclasses
 import math
+import multiprocessing
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,28 +27,39 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.cases import solver_label
 from benchmarks.closed_loop import run_closed_loop
 from benchmarks.io import write_csv
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import LogisticWeight
-from solvers.registry import make_solver
+from solvers.registry import check_solver_name, make_solver
 
 HORIZONS = (10, 20, 40, 80)
-DEFAULT_SOLVERS: tuple[tuple[str, dict[str, Any], int | None], ...] = (
+HorizonSolver = tuple[str, dict[str, Any], int | None]
+"""(registered name or plugin, options, largest N measured or None for every N)."""
+DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
     ("pmp", {}, None),
     ("pmp", {"linear_solver": "dense"}, 20),
     ("pmp-rt", {}, None),
     ("ipopt", {}, None),
     ("sqp", {}, None),
-    ("sqp", {"qp_solver": "daqp-condensed"}, None),
+    ("sqp", {"qp_solver": "daqp-condensed"}, 10),
     ("sqp-rti", {}, None),
     ("sqp", {"qp_solver": "hpipm"}, None),
     ("fatrop", {}, None),
 )
-"""(solver, options, largest N measured or None). The condensed backend is in the study
-because its dense QP grows as (N nu)^2 and its active-set solve faster still, against the
-sparse QP's ~N."""
+"""The study's lines. The condensed backend is in it because its dense QP grows as
+(N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
+
+TRIMMED = {
+    solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
+    "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
+    solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing function "
+    "grows as N^3 (146k instructions at N = 10, 541k at N = 20, where gcc took minutes "
+    "and 2.8 GB)",
+}
+"""Why a default line stops short of the longest horizon (the report prints these)."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -52,32 +70,51 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
+def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dict[str, Any]:
+    """One closed-loop run of the paper scenario at horizon ``N``: its warm-started median
+    and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
+    with the solver's registry declarations."""
+    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    tic = time.perf_counter()
+    solver = make_solver(name, problem, **options)
+    setup_s = time.perf_counter() - tic
+    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
+    warm = log.solve_time_s[1:] * 1e3
+    spec = check_solver_name(name)
+    return {"solver": solver_label(name, options), "solver_name": name, "N": N,
+            "median_ms": float(np.median(warm)), "p95_ms": float(np.percentile(warm, 95)),
+            "setup_s": setup_s, "iterations_median": float(np.median(log.iterations[1:])),
+            "failures": log.failures, "solver_peer": spec.peer,
+            "solver_reference": spec.reference, "solver_family": spec.family,
+            "solver_realtime": spec.realtime}  # fmt: skip
+
+
+def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
+                   steps: int) -> list[tuple[Any, ...]]:  # fmt: skip
+    """Every (name, options, N, steps) of the study, the largest N first (the longest
+    set-ups)."""
+    points = [(name, options, n, steps) for name, options, largest in solvers
+              for n in horizons if largest is None or n <= largest]  # fmt: skip
+    return sorted(points, key=lambda p: -p[2])
+
+
+def _run_points(points: list[tuple[Any, ...]], workers: int) -> list[dict[str, Any]]:
+    if workers <= 1 or len(points) <= 1:
+        return [horizon_point(*p) for p in points]
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        return list(pool.map(horizon_point, *zip(*points, strict=True)))
+
+
 def horizon_study(
     out: Path, steps: int = 15, horizons: tuple[int, ...] = HORIZONS,
-    solvers: Sequence[tuple[str, dict[str, Any], int | None]] | None = None,
+    solvers: Sequence[HorizonSolver] | None = None, workers: int | None = None,
 ) -> pd.DataFrame:  # fmt: skip
-    """Run the study at the ``horizons`` (stages), write ``out``/horizon.csv, return the
-    table (one row per solver, N).
-
-    ``solvers``: (registered name or plugin, options, largest N measured or None) per line
-    of the study (default :data:`DEFAULT_SOLVERS`)."""
-    rows = []
-    base = load_scenario("paper")
-    for name, options, largest in DEFAULT_SOLVERS if solvers is None else solvers:
-        label = (
-            name if not options else f"{name}[{','.join(f'{k}={v}' for k, v in options.items())}]"
-        )
-        for N in (n for n in horizons if largest is None or n <= largest):
-            problem = build_problem(dataclasses.replace(base, horizon=N))
-            tic = time.perf_counter()
-            solver = make_solver(name, problem, **options)
-            setup_s = time.perf_counter() - tic
-            log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
-            warm = log.solve_time_s[1:] * 1e3
-            rows.append({"solver": label, "N": N, "median_ms": float(np.median(warm)),
-                         "p95_ms": float(np.percentile(warm, 95)), "setup_s": setup_s,
-                         "iterations_median": float(np.median(log.iterations[1:])),
-                         "failures": log.failures})  # fmt: skip
+    """Run the study at the ``horizons`` (stages) on ``workers`` processes (default: the
+    number of cores), write ``out``/horizon.csv, return the table (one row per solver
+    line and N). ``solvers``: the lines of the study (default :data:`DEFAULT_SOLVERS`)."""
+    points = horizon_points(DEFAULT_SOLVERS if solvers is None else solvers, horizons, steps)
+    rows = _run_points(points, workers or os.cpu_count() or 1)
     table = pd.DataFrame(rows).sort_values(["solver", "N"], kind="stable")
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
               for s, g in table.groupby("solver")}  # fmt: skip

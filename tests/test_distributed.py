@@ -20,6 +20,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from benchmarks.suite_config import load_suite_config
+
 pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,7 +136,7 @@ def _same_results(local: Path, remote: Path) -> pd.DataFrame:
 
 @pytest.mark.slow
 def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: Path) -> None:
-    """The README's commands, as separate processes: the 12 runs of the quick suite and a
+    """The README's commands, as separate processes: the runs of the quick suite and a
     seeded Monte-Carlo sweep (initial states and noise drawn per seed) give the local
     pool's keys, hashes and scores."""
     mc = tmp_path / "mc.toml"
@@ -151,7 +153,7 @@ def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: 
             assert remote.returncode == 0, remote.stderr
             assert "0 reused (same hash)" in remote.stderr.splitlines()[-1]
     table = _same_results(tmp_path / "local", tmp_path / "dask")
-    assert len(table) == 16 + 8  # the quick suite (8 solvers x 2 scenarios) and the sweep
+    assert len(table) == len(load_suite_config("quick").cases) + 8  # and the sweep's 8
     drawn = table[table.scenario.isin(["noise", "circle-centre"])]
     assert drawn.initial_state.nunique() == 4  # 2 seeds x 2 scenarios, drawn, not the nominal
 

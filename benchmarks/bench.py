@@ -1,0 +1,127 @@
+"""The whole study of ``make bench``: every stage in order, then the report, with the wall
+time of each stage written to ``DIR/stages.json`` (the report shows them).
+
+Each stage runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as
+child processes; the commands of one stage run side by side. Only stages whose numbers
+are not timings share the machine that way (the physical limit and the Pareto fronts):
+the suites and the horizon study run alone on their own worker pools, and the speed runs
+alone on one worker, the conditions of the speed targets.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from benchmarks.io import write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES_FILE = "stages.json"
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the study: a name, what it does (one line) and its commands (argument
+    lists of ``python -m benchmarks``), run side by side when there are several."""
+
+    name: str
+    what: str
+    commands: tuple[tuple[str, ...], ...]
+
+
+def bench_stages(out: Path) -> list[Stage]:
+    """The stages of ``make bench`` writing into ``out``, in order."""
+    d = str(out)
+    suite = ("suite", "--config")
+    pareto = ("pareto", "--solvers", "ipopt,pmp,sqp", "--scenario")
+    return [
+        Stage("default study", "every solver, the paper's weightings, paper and paper-ff",
+              ((*suite, "default", "--out", d),)),
+        Stage("scenarios", "the scenarios beyond the paper, nominal runs",
+              ((*suite, "scenarios", "--out", d),)),
+        Stage("real time", "the deadline mode: every scenario against the 100 ms period",
+              ((*suite, "realtime", "--out", d),)),
+        Stage("robustness", "the Monte-Carlo sweep of seeded initial conditions",
+              ((*suite, "robustness", "--out", d),)),
+        Stage("horizon", "solve time against the horizon N",
+              (("horizon", "--out", d),)),
+        Stage("limit and Pareto fronts", "T_min per scenario; the fronts at the initial "
+              "states of paper and paper-ff (side by side: none of them is a timing)",
+              (("limit", "--out", d), (*pareto, "paper", "--out", f"{d}/pareto/paper"),
+               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"))),
+        Stage("speed runs", "configs/speed.toml on one worker, the speed targets' conditions",
+              ((*suite, "speed", "--workers", "1", "--out", f"{d}/speed"),)),
+        Stage("export", "the real-time PMP as standalone C, timed beside the Python call",
+              (("export", "--solver", "pmp-rt", "--measure", "--out", f"{d}/export"),)),
+        Stage("conformance", "every registered solver's cold solves on the certified set",
+              (("conformance", "--solver", "registered", "--out", d, "--no-fail"),)),
+        Stage("precision", "each solver's accuracy knob swept over the certified set",
+              (("precision", "--solvers", "registered", "--out", d),)),
+        Stage("report", "report.md and report.html", (("report", d),)),
+    ]  # fmt: skip
+
+
+def _command_line(argv: tuple[str, ...]) -> str:
+    return "python -m benchmarks " + " ".join(argv)
+
+
+def _children_cpu_s() -> float:
+    """User and system CPU time (s) of every finished child process and its descendants."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_stage(stage: Stage) -> tuple[float, float, int]:
+    """Run the stage's commands side by side from the repository root; returns (wall time
+    in s, CPU time of its processes in s, the first non-zero exit status or 0)."""
+    tic, cpu = time.perf_counter(), _children_cpu_s()
+    procs = [subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT)
+             for argv in stage.commands]  # fmt: skip
+    codes = [p.wait() for p in procs]
+    status = next((c for c in codes if c != 0), 0)
+    return time.perf_counter() - tic, _children_cpu_s() - cpu, status
+
+
+def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int, load: float
+                 ) -> dict[str, Any]:  # fmt: skip
+    """The JSON record of one finished stage (``load``: the 1-minute load average when it
+    started, the other processes' share of the machine included)."""
+    return {"name": stage.name, "what": stage.what, "seconds": round(seconds, 1),
+            "cpu_s": round(cpu_s, 1), "load": round(load, 2), "status": status,
+            "commands": [_command_line(a) for a in stage.commands]}  # fmt: skip
+
+
+def run_bench(out: Path, since: float | None = None) -> int:
+    """Run every stage into ``out``, writing ``out``/stages.json after each; ``since`` is
+    the epoch time (s) at which ``make bench`` started, so that the install (or the check
+    that nothing needs installing) is a stage too. Returns the exit status."""
+    start = time.time()
+    records: list[dict[str, Any]] = []
+    if since is not None:
+        records.append({"name": "install", "what": "make .venv/.installed: the virtual "
+                        "environment, created on first use", "seconds": round(start - since, 1),
+                        "cpu_s": None, "load": round(os.getloadavg()[0], 2), "status": 0,
+                        "commands": ["make .venv/.installed"]})  # fmt: skip
+    doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                           "stages": records}  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    for stage in bench_stages(out):
+        print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
+        load = os.getloadavg()[0]
+        seconds, cpu_s, status = run_stage(stage)
+        records.append(stage_record(stage, seconds, cpu_s, status, load))
+        doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
+        write_json(out / STAGES_FILE, doc)
+        print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
+        if status != 0:
+            return status
+    print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_FILE}",
+          file=sys.stderr)  # fmt: skip
+    return 0

@@ -1,0 +1,84 @@
+"""make bench's pieces: the stage runner and its stages.json, the horizon study on a
+process pool, labels spelt as in the configs, and stored runs kept across a relabel."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks import bench
+from benchmarks.cases import CaseConfig
+from benchmarks.cli import build_parser
+from benchmarks.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
+from benchmarks.suite import _renamed
+from benchmarks.suite_config import load_suite_config
+
+
+def test_every_stage_command_is_a_valid_command_line() -> None:
+    parser = build_parser()
+    stages = bench.bench_stages(Path("out"))
+    assert [s.name for s in stages][-1] == "report"
+    for stage in stages:
+        for argv in stage.commands:
+            parser.parse_args(list(argv))  # exits on a bad command line
+
+
+def test_bench_records_each_stage_and_stops_at_a_failure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = ("run", "--solver", "pmp", "--weights", "fixed", "--alpha", "0.5", "--steps", "2",
+           "--out", str(tmp_path / "one"))  # fmt: skip
+    stages = [bench.Stage("one run", "a 2-step run", (run,)),
+              bench.Stage("report", "of a folder without results", (("report", str(tmp_path)),)),
+              bench.Stage("never", "not reached", (run,))]  # fmt: skip
+    monkeypatch.setattr(bench, "bench_stages", lambda out: stages)
+    status = bench.run_bench(tmp_path, since=time.time() - 3.0)
+    assert status == 2  # the report's "no results" error
+    doc = json.loads((tmp_path / "stages.json").read_text())
+    names = [s["name"] for s in doc["stages"]]
+    assert names == ["install", "one run", "report"]
+    install, one, report = doc["stages"]
+    assert 3.0 <= install["seconds"] < 10.0 and one["status"] == 0 and report["status"] == 2
+    assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
+    assert all(s["load"] >= 0 for s in doc["stages"])
+    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"]), abs=0.2)
+
+
+def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
+    solvers = (("ipopt", {}, 20), ("pmp", {}, 10))
+    table = horizon_study(tmp_path, steps=3, horizons=(10, 20), workers=2, solvers=solvers)
+    assert list(zip(table.solver, table.N, strict=True)) == [("ipopt", 10), ("ipopt", 20),
+                                                            ("pmp", 10)]  # fmt: skip
+    stored = pd.read_csv(tmp_path / "horizon.csv")
+    assert set(stored.solver_family) == {"interior-point", "barrier-pmp"}
+    assert stored.solver_reference.tolist() == [True, True, False]
+
+
+def test_every_trimmed_horizon_line_says_why() -> None:
+    from benchmarks.cases import solver_label
+
+    trimmed = {solver_label(name, options) for name, options, largest in DEFAULT_SOLVERS
+               if largest is not None and largest < max(HORIZONS)}  # fmt: skip
+    assert trimmed == set(TRIMMED)
+
+
+def test_labels_are_spelt_as_in_the_configs() -> None:
+    config = load_suite_config("default")
+    labels = {case.solver_label() for case in config.cases}
+    doc = Path(config.source).read_text()
+    assert all(f'"{label}"' in doc for label in labels)
+
+
+def test_a_relabelled_run_replaces_its_stored_row() -> None:
+    case = CaseConfig("sqp", solver_options={"qp_solver": "daqp"}, weights="logistic", beta=1.0)
+    assert case.label() == "sqp[qp=daqp]/logistic(beta=1)/paper"
+    old = "sqp[qp_solver=daqp]/logistic(beta=1)/paper"
+    other = "pmp/logistic(beta=1)/paper"
+    rows = {old: {"key": old}, other: {"key": other}}
+    assert _renamed(rows, [case]) == [old]
+    pmp = CaseConfig("pmp", weights="logistic", beta=1.0)
+    assert _renamed(rows, [pmp]) == []
