@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -411,3 +412,67 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     made.append(("Path error (distance to the nearest point of the path)",
                  _save(fig, out / "path_error.png")))  # fmt: skip
     return made
+
+
+FAMILY_COLOURS = {"interior-point": "C0", "barrier-pmp": "C3", "sqp": "C2"}
+ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
+
+
+def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0) -> None:
+    """Move each label up or down in steps of ``step_pt`` points until it overlaps no
+    earlier label (greedy); a moved label keeps a thin line to its marker."""
+    renderer = ax.figure.canvas.get_renderer()  # type: ignore[attr-defined]
+    placed: list[Any] = []
+    for text in texts:
+        x0, y0 = text.get_position()
+        for attempt in range(40):
+            box = text.get_window_extent(renderer).expanded(1.02, 1.15)
+            if not any(box.overlaps(other) for other in placed):
+                break
+            shift = step_pt * (attempt // 2 + 1) * (-1 if attempt % 2 == 0 else 1)
+            text.set_position((x0, y0 + shift))
+        placed.append(text.get_window_extent(renderer))
+        if abs(text.get_position()[1] - y0) > step_pt:
+            text.arrow_patch = None
+            ax.annotate("", text.xy, xytext=text.get_position(), textcoords="offset points",
+                        arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5,
+                                    "shrinkA": 0, "shrinkB": 2})  # fmt: skip
+
+
+def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
+    """Speed against accuracy, one marker per solver: median step time (ms) against the
+    relative path-RMS gap to the reference solver, both log scales; colour the family,
+    shape the role; gaps below ``floor`` (the reference's 0 among them) on the floor."""
+    fig, ax = plt.subplots(figsize=(6.2, 4.7))
+    texts = []
+    for i, p in enumerate(sorted(points, key=lambda q: (q["gap"], q["median_ms"]))):
+        x, gap = p["median_ms"], p["gap"]
+        if not (np.isfinite(x) and x > 0 and np.isfinite(gap)):
+            continue
+        y = max(gap, floor)
+        ax.scatter(x, y, s=110 if p["role"] == "reference" else 40, zorder=3,
+                   marker=ROLE_MARKERS.get(p["role"], "o"),
+                   color=FAMILY_COLOURS.get(p["family"], "C7"), edgecolors="k",
+                   linewidths=0.5)  # fmt: skip
+        offset = (5, 3 if i % 2 else -8)
+        texts.append(ax.annotate(p["label"], (x, y), xytext=offset, textcoords="offset points",
+                                 fontsize=6.5, color="0.1"))  # fmt: skip
+    ax.axhline(floor, color="0.6", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("median step time (ms, log scale): faster to the left")
+    ax.set_ylabel("relative path-RMS gap to the reference (log scale)")
+    ax.set_title("Speed against accuracy, one marker per solver", fontsize=10)
+    for family, colour in FAMILY_COLOURS.items():
+        ax.scatter([], [], color=colour, marker="o", s=25, label=family)
+    for kind, marker in ROLE_MARKERS.items():
+        ax.scatter([], [], color="w", edgecolors="k", marker=marker, s=25, label=kind)
+    ax.legend(fontsize=6.5, loc="center right", ncol=2, framealpha=0.9,
+              title="colour: family, shape: role", title_fontsize=6.5)  # fmt: skip
+    ax.annotate(f"dotted: gap below {floor:.0e} (the reference itself: 0)", (0.01, 0.01),
+                xycoords="axes fraction", fontsize=6.5, color="0.4")  # fmt: skip
+    ax.margins(x=0.3, y=0.25)
+    fig.tight_layout()
+    fig.canvas.draw()
+    _spread_labels(ax, texts)
+    return _save(fig, out / "headline.png")

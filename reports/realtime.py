@@ -14,41 +14,10 @@ from typing import Any
 
 import pandas as pd
 
+from solvers.registry import REGISTRY
+
 PERIOD_MS = 100.0
 """The sampling period of every named scenario (dt = 0.1 s), ms: the real-time bound."""
-
-FAILURE_REASONS: dict[str, str] = {
-    "sqp-gn": (
-        "the Gauss-Newton Hessian ignores the dynamics' curvature weighted by the multipliers "
-        "(which carry the 1e5 position weights), so the SQP converges linearly: measured on "
-        "paper, alpha = 0.5, the KKT residual contracts by 0.94-0.97 per iteration at the "
-        "solves that fail, about 270 iterations from 1e-2 to the 1e-8 tolerance against the "
-        "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
-        "limit, not a defect (sqp with the exact Hessian needs 2-4)"
-    ),
-    "pmp": (
-        "measured in the Monte-Carlo sweep (440 runs from 3 m off the path, any heading): "
-        "once the exact and the Gauss-Newton Newton matrices were both not positive "
-        "definite at a far state and the shift reached its cap (circle-centre, residual "
-        "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "
-        "uncompensated); the shifted previous plan was applied and both runs went on"
-    ),
-    "sqp-rti": (
-        "the real-time iteration takes one full Gauss-Newton QP step per instant without "
-        "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
-        "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
-        "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
-        "scaled QP non-convex (measured: circle-centre, seeds 2 and 12); the shifted previous "
-        "plan is applied and the run converges"
-    ),
-    "pmp-cgmres": (
-        "C/GMRES continues the input sequence instead of iterating to convergence; its "
-        "instants count as stalls where the fraction-to-boundary rule cuts the update at "
-        "an active bound (docs/solvers.md)"
-    ),
-}
-"""Measured reasons for failed solves that the method explains (by solver name; a QP
-variant shares its solver's reason). Shown only where such failures are in the results."""
 
 
 def split_deadline_runs(t: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -161,9 +130,12 @@ def realtime_findings(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
     return out
 
 
-def _reason(label: str) -> str | None:
-    """The declared reason for ``label``'s failures (its solver's, for a QP variant)."""
-    return FAILURE_REASONS.get(label) or FAILURE_REASONS.get(label.split("[")[0])
+def _reason(g: pd.DataFrame) -> str:
+    """The measured reason for the runs' failed solves that their solver's registry entry
+    declares (``failure_reason``; a QP variant shares its solver's), "" without one."""
+    names = g.solver if "solver" in g else g.solver_label.str.split("[").str[0]
+    spec = REGISTRY.get(str(names.iloc[0])) if len(g) else None
+    return spec.failure_reason if spec is not None else ""
 
 
 def realtime_limitations(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
@@ -173,7 +145,7 @@ def realtime_limitations(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
     runs = pd.concat([free, held])
     for label, g in runs.groupby("solver_label", sort=True):
         failed = int(g.failures.fillna(0).sum())
-        reason = _reason(str(label))
+        reason = _reason(g)
         if failed and reason:
             out.append(f"{label}: {failed} failed solves; measured reason: {reason}.")
     if not held.empty:

@@ -76,7 +76,9 @@ class SolverSpec:
     ``accuracy_sweep`` its values for ``precision``, loosest first (a dict entry sets
     several keywords at once, e.g. the barrier weight with a step tolerance to match).
     ``nonconformance`` declares, with the measured reason, that the solver is known not
-    to conform ("": it conforms). ``plugin_source`` is set for plugins only (a digest of
+    to conform ("": it conforms). ``failure_reason`` is the measured reason for the failed
+    solves its method explains, which the report prints where such failures occur ("":
+    none declared). ``plugin_source`` is set for plugins only (a digest of
     their file, part of a run's identity).
     """
 
@@ -97,6 +99,7 @@ class SolverSpec:
     accuracy_option: str | None = None
     accuracy_sweep: tuple[float | dict[str, float], ...] = ()
     nonconformance: str = ""
+    failure_reason: str = ""
     plugin_source: str = ""
 
     def available(self) -> bool:
@@ -136,6 +139,37 @@ tolerance follows it down so that convergence never hides the bias."""
 KKT_SWEEP: tuple[float | dict[str, float], ...] = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 
 
+SQP_GN_FAILURES = (
+    "the Gauss-Newton Hessian ignores the dynamics' curvature weighted by the multipliers "
+    "(which carry the 1e5 position weights), so the SQP converges linearly: measured on "
+    "paper, alpha = 0.5, the KKT residual contracts by 0.94-0.97 per iteration at the "
+    "solves that fail, about 270 iterations from 1e-2 to the 1e-8 tolerance against the "
+    "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
+    "limit, not a defect (sqp with the exact Hessian needs 2-4)"
+)
+PMP_FAILURES = (
+    "measured in the Monte-Carlo sweep (440 runs from 3 m off the path, any heading): "
+    "once the exact and the Gauss-Newton Newton matrices were both not positive "
+    "definite at a far state and the shift reached its cap (circle-centre, residual "
+    "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "
+    "uncompensated); the shifted previous plan was applied and both runs went on"
+)
+SQP_RTI_FAILURES = (
+    "the real-time iteration takes one full Gauss-Newton QP step per instant without "
+    "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
+    "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
+    "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
+    "scaled QP non-convex (measured: circle-centre, seeds 2 and 12); the shifted previous "
+    "plan is applied and the run converges"
+)
+CGMRES_STALLS = (
+    "C/GMRES continues the input sequence instead of iterating to convergence; its "
+    "instants count as stalls where the fraction-to-boundary rule cuts the update at "
+    "an active bound (docs/solvers.md)"
+)
+"""The measured reasons for failed solves that the methods explain (``failure_reason``)."""
+
+
 def register(spec: SolverSpec) -> None:
     """Add ``spec`` under its name (tests register test doubles this way)."""
     REGISTRY[spec.name] = spec
@@ -167,6 +201,7 @@ register(
         family="barrier-pmp",
         exportable=True,
         contract="barrier",
+        failure_reason=PMP_FAILURES,
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )
@@ -198,6 +233,7 @@ register(
         family="barrier-pmp",
         realtime=True,
         contract="barrier",  # a cold solve is the PMP's Newton solve
+        failure_reason=CGMRES_STALLS,
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )
@@ -232,6 +268,7 @@ register(
         nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
         "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
         "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
+        failure_reason=SQP_GN_FAILURES,
     )
 )
 register(SolverSpec(
@@ -240,7 +277,7 @@ register(SolverSpec(
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
     qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time", family="sqp",
-    realtime=True,
+    realtime=True, failure_reason=SQP_RTI_FAILURES,
 ))  # fmt: skip
 
 

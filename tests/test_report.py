@@ -19,9 +19,10 @@ from formulations.scenario import load_scenario
 from reports.render import render_report, shifted_geometric_mean
 from solvers.registry import make_solver
 
-SECTIONS = ["## Environment", "## The problem in brief",
-            "## What the paper claims and what the suite measures", "## Summary tables",
-            "## Rankings", "## Figures", "## Known limitations"]  # fmt: skip
+SECTIONS = ["## Leaderboard", "## The paper's claims checked", "## The paper's figures",
+            "## Details", "### The problem in brief", "### Rankings and speed",
+            "### Every score per run", "### More figures", "## Environment and stage timings",
+            "## Known limitations"]  # fmt: skip
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 
@@ -49,23 +50,28 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_policy_section_and_figures(report_dir: Path) -> None:
     md = (report_dir / "report.md").read_text()
-    assert md.index("## Weight policies and the Pareto front") < md.index("## Figures")
+    assert md.index("### Weight policies and the Pareto front") < md.index("### More figures")
     assert "Scenario paper: weight policies" in md
     assert "| pmp | stabilizing 10 |" in md and "| pmp | lexicographic 0.05 |" in md
     assert "Pareto front at the initial state, paper (relative J1 gap" in md
     assert "figures/pareto_paper.png" in md and "figures/value_paper.png" in md
-    assert "Eq. (22), paper" not in md  # that finding needs ipopt runs, absent here
+    # the stability claim needs the reference solver's stabilizing runs, absent here
+    assert "With the stabilizing weight of eq. (22)" not in md
 
 
 def test_sections_in_fixed_order(report_dir: Path) -> None:
     md = (report_dir / "report.md").read_text()
     positions = [md.index(s) for s in SECTIONS]
     assert positions == sorted(positions)
-    assert "Scenario paper: every score per run." in md
-    # the surge finding is computed from the runs: paper-ff near 1 m/s, paper below 0.9
-    match = re.search(r"half is (\d\.\d+) m/s .*\(paper-ff\) gives (\d\.\d+) m/s", md)
+    assert md.index("Scenario paper: every score per run.") < md.index(
+        "Scenario paper-ff: every score per run."
+    )
+    # the surge claim is computed from the runs: paper-ff near 1 m/s, paper below 0.9
+    match = re.search(r"half \(ipopt, logistic beta = 1\): (\d\.\d+) m/s with the cost as "
+                      r"printed .*?, (\d\.\d+) m/s with the deviation", md)  # fmt: skip
     assert match is not None
     assert float(match.group(1)) < 0.9 < float(match.group(2)) < 1.1
+    assert "| The surge settles at the desired speed u_r. | Fig. 2 | holds in part |" in md
 
 
 def test_report_is_reproducible(report_dir: Path) -> None:
@@ -96,7 +102,18 @@ def test_shifted_geometric_mean() -> None:
     assert shifted_geometric_mean([0.0, 0.0], 1.0) == pytest.approx(0.0)
 
 
+FIRST_SCREEN = {"width": 1280, "height": 800}
+
+
+def _within(box: dict[str, float], screen: dict[str, int]) -> bool:
+    return (box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= screen["width"]
+            and box["y"] + box["height"] <= screen["height"])  # fmt: skip
+
+
 def test_report_in_a_real_browser(report_dir: Path) -> None:
+    """Every image decodes, every table has rows, no script error; the leaderboard and the
+    headline figure are on the first screen (1280 x 800); a click on a column sorts; every
+    link of the table of contents has its target."""
     chromium = shutil.which("chromium")
     if chromium is None:
         if os.environ.get("REQUIRE_BROWSER") == "1":
@@ -107,16 +124,35 @@ def test_report_in_a_real_browser(report_dir: Path) -> None:
     errors: list[str] = []
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_FLAGS)
-        page = browser.new_page()
+        page = browser.new_page(viewport=FIRST_SCREEN)
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto((report_dir / "report.html").as_uri())
         widths = page.eval_on_selector_all("img", "imgs => imgs.map(i => i.naturalWidth)")
         tables = page.eval_on_selector_all("table", "ts => ts.map(t => t.rows.length)")
+        boxes = {sel: page.locator(sel).bounding_box() for sel in ("#leaderboard", "#headline")}
+        targets = page.eval_on_selector_all(
+            "nav a", "as => as.map(a => !!document.getElementById(a.hash.slice(1)))"
+        )
+        median = "#leaderboard th:nth-child(5)"
+        first_cells = "ts => ts[0].tBodies[0].rows[0].cells[0].textContent"
+        page.click(median)  # ascending: the fastest first
+        fastest = page.eval_on_selector_all("#leaderboard", first_cells)
+        page.click(median)  # descending
+        slowest = page.eval_on_selector_all("#leaderboard", first_cells)
+        order = page.eval_on_selector(median, "th => th.dataset.order")
         browser.close()
     assert len(widths) >= 12 and all(w > 0 for w in widths), widths
     assert len(tables) >= 4 and all(n > 1 for n in tables), tables
     assert errors == []
+    for sel, box in boxes.items():
+        assert box is not None and _within(box, FIRST_SCREEN), (sel, box)
+    assert targets and all(targets)
+    md = (report_dir / "report.md").read_text()
+    board = md[md.index("## Leaderboard") : md.index("## The paper's claims checked")]
+    rows = [line.split(" | ")[0].strip("| ") for line in board.splitlines()
+            if line.startswith("| pmp") or line.startswith("| ipopt")]  # fmt: skip
+    assert (fastest, slowest, order) == (rows[0], rows[-1], "desc")
 
 
 def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:

@@ -1,0 +1,155 @@
+"""What the report's sections share: number formats, the derived columns, the common run
+set, the solvers' declarations as the runs stamp them, the scenarios as the store kept
+them, and the order of scenarios.
+
+The report never tests a solver's name: what a solver is (a peer, the reference, its
+family, a real-time variant) comes from its registry entry, stamped into every run row
+(``solver_peer``, ``solver_reference``, ``solver_family``, ``solver_realtime``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.io import format_cell
+from benchmarks.store import stored_scenario
+from formulations.scenario import Scenario
+
+T_FINAL_S = 20.0
+"""Convergence time (s) counted for a run that never converged (the paper's duration)."""
+PAPER_SCENARIOS = ("paper", "paper-ff")
+"""The paper's scenarios: first in every table, and the runs every solver makes."""
+PLAIN_POLICIES = ("fixed", "logistic")
+SOLVING_POLICIES = ("stabilizing", "lexicographic")
+
+
+fmt = format_cell
+"""``pattern.format(value)``, ``-`` for a missing or non-finite value (one formatter for
+every table of the report)."""
+
+
+def scenario_order(names: Any) -> list[str]:
+    """The paper's scenarios first (in their order), then the others alphabetically."""
+    unique = sorted({str(n) for n in names})
+    return [s for s in PAPER_SCENARIOS if s in unique] + [
+        s for s in unique if s not in PAPER_SCENARIOS
+    ]
+
+
+def weighting_label(row: Any) -> str:
+    """``fixed 0.5``, ``logistic 10``, ``stabilizing 10``, ``stabilizing 10 slack 0.05``,
+    ``lexicographic 0.05``."""
+    kind = row.weights
+    if kind == "fixed":
+        return f"fixed {row.alpha:g}"
+    if kind == "lexicographic":
+        return f"lexicographic {getattr(row, 'eps', 0.05):g}"
+    slack = getattr(row, "slack", None)
+    extra = f" slack {slack:g}" if kind == "stabilizing" and slack and slack == slack else ""
+    return f"{kind} {row.beta:g}{extra}"
+
+
+def prepare(table: pd.DataFrame) -> pd.DataFrame:
+    """The results table with the report's derived columns: the weighting label, mm and
+    kN^2 s units, and the Monte-Carlo flag."""
+    t = table.copy()
+    t["weighting"] = [weighting_label(r) for r in t.itertuples()]
+    t["path_rms_mm"] = t.path_rms_m * 1e3
+    t["path_max_mm"] = t.path_max_m * 1e3
+    t["effort_kN2s"] = t.effort / 1e6
+    for column in ("stalls", "solve_p99_ms"):
+        if column not in t:
+            t[column] = np.nan
+    offset = t["initial_offset_m"].fillna(0.0) if "initial_offset_m" in t else 0.0
+    heading = t["initial_heading"].fillna("scenario") if "initial_heading" in t else "scenario"
+    t["monte_carlo"] = (offset > 0) | (heading == "any")
+    t["success"] = run_success(t)
+    t["success_text"] = np.where(t.success, "yes", "no")
+    return t
+
+
+def run_success(t: pd.DataFrame) -> pd.Series:
+    """Each run's ``success`` (docs/outputs.md): the stored field; a table from before the
+    field existed falls back to status ``ok`` (error rows are never a success)."""
+    if "success" not in t:
+        return t.status == "ok"
+    stored = t.success.map(lambda v: str(v).lower() in ("true", "1", "1.0"))
+    return stored & (t.status != "error")
+
+
+def scenarios_of(t: pd.DataFrame, root: Path) -> dict[str, Scenario]:
+    """Each scenario of the table by name, from the resolved scenario the store kept (a
+    file's scenario is labelled by its name, which names no file)."""
+    return {str(name): stored_scenario(root, g.iloc[0]) for name, g in t.groupby("scenario")}
+
+
+def plain_paper_runs(t: pd.DataFrame) -> pd.DataFrame:
+    """The fixed and logistic runs of the paper's scenarios that did not error: the cases
+    every solver runs."""
+    return t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
+             & (t.status != "error")]  # fmt: skip
+
+
+def declared(g: pd.DataFrame, column: str) -> bool:
+    """A boolean declaration stamped into the runs (``solver_peer``, ...); False where the
+    store predates it."""
+    return bool(g[column].fillna(False).astype(bool).any()) if column in g else False
+
+
+def family_of(g: pd.DataFrame) -> str:
+    """The runs' solver family as stamped (empty where the store predates it)."""
+    if "solver_family" not in g:
+        return ""
+    values = g.solver_family.dropna().astype(str)
+    return str(values.iloc[0]) if len(values) else ""
+
+
+def is_peer(g: pd.DataFrame) -> bool:
+    """The runs' solver declares itself a peer."""
+    return declared(g, "solver_peer")
+
+
+def role(g: pd.DataFrame) -> str:
+    """``reference``, ``peer`` or ``ours``, as the runs' solver declares itself."""
+    if declared(g, "solver_reference"):
+        return "reference"
+    return "peer" if is_peer(g) else "ours"
+
+
+def median_step_ms(g: pd.DataFrame) -> float:
+    """Median over the runs of the per-run median step time (ms)."""
+    return float(g.solve_median_ms.astype(float).median()) if len(g) else math.nan
+
+
+def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
+    """(label, median over its runs of the per-run median step time, ms) of the fastest
+    peer on the paper scenarios' plain runs, or None without peers."""
+    plain = plain_paper_runs(t)
+    medians = {str(label): median_step_ms(g)
+               for label, g in plain.groupby("solver_label") if is_peer(g)}  # fmt: skip
+    if not medians:
+        return None
+    label = min(medians, key=lambda k: medians[k])
+    return label, medians[label]
+
+
+def reference_label(t: pd.DataFrame) -> str | None:
+    """The label of the declared reference solver's plain variant (the one without options
+    when it ran), or None when no run declares it."""
+    groups = t.groupby("solver_label")
+    refs = sorted({str(label) for label, g in groups if declared(g, "solver_reference")})
+    if not refs:
+        return None
+    plain = [r for r in refs if "[" not in r]
+    return (plain or refs)[0]
+
+
+def table(title: str, header: list[str], rows: list[list[Any]], ident: str = "",
+          note: str = "") -> dict[str, Any]:  # fmt: skip
+    """A table as the templates render it (``id`` for its anchor, ``note`` under it)."""
+    return {"title": title, "header": header, "rows": rows, "id": ident, "note": note}

@@ -1,0 +1,257 @@
+"""The report's first screen: what was compared, the leaderboard and the data of the
+headline figure, and the description of the study generated from the runs themselves.
+
+Every number is computed here from the stored runs; the templates only render.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from formulations.scenario import Scenario
+from reports import solver_checks
+from reports.common import (
+    PAPER_SCENARIOS,
+    PLAIN_POLICIES,
+    family_of,
+    fastest_peer,
+    fmt,
+    median_step_ms,
+    plain_paper_runs,
+    reference_label,
+    role,
+    scenario_order,
+    table,
+)
+
+CASE_KEYS = ["scenario", "weighting"]
+WEIGHT_ORDER = {"fixed": 0, "logistic": 1, "stabilizing": 2, "lexicographic": 3}
+"""What makes two runs of different solvers the same case in the leaderboard's run set."""
+GAP_FLOOR = 1e-9
+"""Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
+
+
+def agreement(t: pd.DataFrame) -> dict[str, float]:
+    """Per solver label: the median over the common cases of the relative path-RMS gap to
+    the reference solver's run of the same case, ``|rms - rms_ref| / rms_ref`` (inf where
+    one of the two never converged, 0 for the reference). Empty without a reference."""
+    ref = reference_label(t)
+    plain = plain_paper_runs(t)
+    if ref is None or plain.empty:
+        return {}
+    base = plain[plain.solver_label == ref].set_index(CASE_KEYS).path_rms_m.astype(float)
+    out: dict[str, float] = {}
+    for label, g in plain.groupby("solver_label"):
+        mine = g.set_index(CASE_KEYS).path_rms_m.astype(float)
+        theirs = base.reindex(mine.index)
+        gaps = ((mine - theirs).abs() / theirs).to_numpy(float)
+        gaps = np.where(np.isnan(gaps) & theirs.notna().to_numpy(), math.inf, gaps)
+        gaps = gaps[~np.isnan(gaps)]
+        out[str(label)] = float(np.median(gaps)) if gaps.size else math.nan
+    out[ref] = 0.0
+    return out
+
+
+def conformance(root: Path) -> dict[str, str]:
+    """Per solver label, the verdict of ``python -m benchmarks conformance`` stored in
+    ``root`` (``conforms`` or ``does not conform``, ``declared`` when the solver declares
+    it does not); empty when the study holds no conformance results."""
+    path = root / solver_checks.VERDICTS
+    if not path.is_file():
+        return {}
+    verdicts = pd.read_csv(path)
+    out = {}
+    for r in verdicts.itertuples():
+        declared = isinstance(r.declared, str) and bool(r.declared.strip())
+        out[str(r.solver)] = ("conforms" if bool(r.conforms) else
+                              "does not conform" + (" (declared)" if declared else ""))  # fmt: skip
+    return out
+
+
+def _gap_text(gap: float, ref: bool) -> str:
+    if ref:
+        return "reference"
+    if math.isinf(gap):
+        return "never converged"
+    return f"< {GAP_FLOOR:.0e}" if gap < GAP_FLOOR else fmt(gap, "{:.1e}")
+
+
+def _success_rate(g: pd.DataFrame) -> float:
+    """Share of runs that succeeded (converged, no bound violated, never diverged, every
+    solve within dt)."""
+    return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
+
+
+def _max(g: pd.DataFrame, column: str) -> float:
+    values = g[column].astype(float).dropna() if column in g else pd.Series(dtype=float)
+    return float(values.max()) if len(values) else math.nan
+
+
+def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
+    """One record per solver over the common runs, fastest first: label, role, family,
+    runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
+    ratio to the fastest peer, path RMS (mm) and speed RMS (m/s) medians, failed solves,
+    and the agreement gap to the reference."""
+    plain = plain_paper_runs(t)
+    peer = fastest_peer(t)
+    gaps = agreement(t)
+    points = []
+    for label, g in plain.groupby("solver_label"):
+        median = median_step_ms(g)
+        points.append({
+            "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
+            "success": _success_rate(g), "median_ms": median,
+            "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
+            "vs_peer": median / peer[1] if peer else math.nan,
+            "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
+            "speed_rms": float(g.speed_rms.astype(float).median()),
+            "failures": int(g.failures.fillna(0).sum()),
+            "gap": gaps.get(str(label), math.nan),
+        })  # fmt: skip
+    return sorted(points, key=lambda p: (math.isnan(p["median_ms"]), p["median_ms"]))
+
+
+def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
+    """The leaderboard table: one row per solver on the runs every solver makes."""
+    points = leaderboard_points(t)
+    if not points:
+        return None
+    verdicts = conformance(root)
+    header = ["solver", "role", "agreement", "success", "median (ms)", "p99 (ms)", "max (ms)",
+              "x fastest peer", "path RMS (mm)", "speed RMS (m/s)", "failed solves"]  # fmt: skip
+    if verdicts:
+        header.insert(2, "conformance")
+    rows = []
+    for p in points:
+        row = [p["label"], p["role"], _gap_text(p["gap"], p["role"] == "reference"),
+               f"{p['success']:.2f}", fmt(p["median_ms"], "{:.3f}"), fmt(p["p99_ms"], "{:.3f}"),
+               fmt(p["max_ms"], "{:.2f}"), fmt(p["vs_peer"], "{:.2f}"),
+               fmt(p["path_rms_mm"], "{:.2f}"), fmt(p["speed_rms"], "{:.3f}"),
+               str(p["failures"])]  # fmt: skip
+        if verdicts:
+            row.insert(2, verdicts.get(p["label"], "-"))
+        rows.append(row)
+    plain = plain_paper_runs(t)
+    cases = plain.groupby(CASE_KEYS).ngroups
+    scenarios = ", ".join(scenario_order(plain.scenario))
+    peer = fastest_peer(t)
+    title = (
+        f"Every solver on the same {cases} closed-loop cases (scenarios "
+        f"{scenarios}; {', '.join(PLAIN_POLICIES)} weights), fastest first"
+    )
+    note = (
+        "agreement: median over the cases of the relative path-RMS gap to the reference "
+        "solver's run of the same case; "
+        + (
+            "conformance: the verdict on the certified open-loop set (Solver checks below); "
+            if verdicts
+            else ""
+        )
+        + "success: converged, no bound violated, never diverged, every solve within "
+        "the sampling period; median: of the per-run median step times; p99 and max: "
+        "the worst run's; x fastest peer: median step time over the fastest peer's ("
+        + (f"{peer[0]}, {peer[1]:.3f} ms" if peer else "no peer in these runs")
+        + "); path RMS after convergence and speed RMS over the second half, medians "
+        "over the runs; failed solves: summed"
+    )
+    return table(title, header, rows, "leaderboard", note)
+
+
+def weighting_list(t: pd.DataFrame) -> list[str]:
+    """The study's weightings: fixed, logistic, then the weight policies, by value."""
+    order = t.assign(kind=t.weights.map(WEIGHT_ORDER).fillna(len(WEIGHT_ORDER)))
+    ordered = order.sort_values(["kind", "alpha", "beta", "weighting"], kind="stable")
+    return list(dict.fromkeys(ordered.weighting))
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _durations(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
+    """``20 s (200 steps of 0.1 s)`` for the runs' lengths (all of them if they differ)."""
+    parts = []
+    for name in scenario_order(t.scenario):
+        sc = scenarios.get(name)
+        steps = sorted({int(s) for s in t[t.scenario == name].steps.dropna()})
+        if sc is None or not steps:
+            continue
+        parts += [f"{n * sc.dt:g} s ({n} steps of {sc.dt:g} s)" for n in steps]
+    unique = list(dict.fromkeys(parts))
+    return " or ".join(unique) if unique else "-"
+
+
+def _horizons(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
+    values = sorted({scenarios[s].horizon for s in t.scenario.unique() if s in scenarios})
+    return ", ".join(str(v) for v in values) or "-"
+
+
+def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
+                      deadline_runs: int = 0) -> str:  # fmt: skip
+    """One paragraph: the solvers (peers, reference), scenarios, weightings, run length and
+    horizon, and the number of runs (``deadline_runs`` nominal runs in deadline mode
+    besides ``t``), all read from the stored runs (``scenarios`` as the store kept them)."""
+    solvers = sorted(t.solver_label.unique())
+    by_role = {lbl: role(g) for lbl, g in t.groupby("solver_label")}
+    peers = [s for s in solvers if by_role[s] in ("peer", "reference")]
+    ref = reference_label(t)
+    names = scenario_order(t.scenario)
+    paper = [s for s in names if s in PAPER_SCENARIOS]
+    others = [s for s in names if s not in PAPER_SCENARIOS]
+    weightings = weighting_list(t)
+    text = (f"{_plural(len(solvers), 'solver')} ({_plural(len(peers), 'peer')}"
+            + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
+            f"plant: {_plural(len(t), 'nominal run')}"
+            + (f", {_plural(deadline_runs, 'run')} in deadline mode" if deadline_runs else "")
+            + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
+            + (f"The paper's scenarios {', '.join(paper)}" if paper else "Scenarios")
+            + (f" and {len(others)} more ({', '.join(others)})" if others and paper
+               else (", ".join(others) if others else ""))
+            + f"; weightings {', '.join(weightings)}; runs of {_durations(t, scenarios)}, "
+            f"horizon N = {_horizons(t, scenarios)}.")  # fmt: skip
+    return text
+
+
+def _bounds_text(sc: Scenario) -> str:
+    lo, hi = sc.bounds.lower, sc.bounds.upper
+    return (f"F_u in [{lo[0]:g}, {hi[0]:g}] N, F_v in [{lo[1]:g}, {hi[1]:g}] N, F_r in "
+            f"[{lo[2]:g}, {hi[2]:g}] N m, v_s in [{lo[3]:g}, {hi[3]:g}] 1/s")  # fmt: skip
+
+
+def _penalty_text(sc: Scenario) -> str:
+    return ("|w|^2_R as printed" if sc.input_penalty == "absolute"
+            else "the deviation from the feed-forward input")  # fmt: skip
+
+
+def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
+    """Paragraphs on the problem as the stored runs posed it: per scenario its path, start,
+    duration, horizon, bounds and input penalty; then the objectives and the weightings."""
+    lines = []
+    for name in scenario_order(t.scenario):
+        sc = scenarios.get(name)
+        if sc is None:
+            lines.append(f"Scenario {name}: its resolved scenario is not in the store.")
+            continue
+        x0 = ", ".join(f"{v:g}" for v in sc.initial_state[:3])
+        duration = _durations(t[t.scenario == name], scenarios)
+        lines.append(
+            f"Scenario {name}: the {sc.path.describe()}, from (x, y, psi) = ({x0}), for "
+            f"{duration}; horizon N = {sc.horizon} Euler stages of {sc.dt:g} s; inputs "
+            f"{_bounds_text(sc)}; input penalty {_penalty_text(sc)}; desired surge "
+            f"{sc.surge_ref:g} m/s."
+        )
+    weightings = weighting_list(t)
+    lines.append(
+        "The vehicle is the Saab SeaEye Falcon (3 DOF). The controller minimises alpha J1 + "
+        "(1 - alpha) J2: J1 penalises the distance to the zero-path-error manifold (path "
+        "convergence), J2 the distance to a reference moving at the desired surge (speed "
+        f"assignment); alpha per run: {', '.join(weightings)} (fixed alpha, or the paper's "
+        "logistic weight of the path error with slope beta, or a weight policy). Scores come "
+        "from the simulated plant (RK4), never from the controller's predictions."
+    )
+    return lines

@@ -1,0 +1,516 @@
+"""The report's tables of details: every score per run, the rankings, the speed targets,
+the exported controller's timing, the peers, the weight policies, the Pareto fronts,
+robustness, the physical limit, the horizon study, the environment and the stage timings.
+Statistics only; no rendering.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.horizon import TRIMMED
+from benchmarks.store import load_results
+from reports import solver_checks
+from reports.common import (
+    PAPER_SCENARIOS,
+    PLAIN_POLICIES,
+    SOLVING_POLICIES,
+    T_FINAL_S,
+    fastest_peer,
+    fmt,
+    is_peer,
+    plain_paper_runs,
+    prepare,
+    scenario_order,
+    table,
+)
+
+SUMMARY_COLUMNS = [
+    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), ("status", "status", "{}"),
+    ("success_text", "success", "{}"), ("convergence_time_s", "conv. (s)", "{:.1f}"),
+    ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
+    ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
+    ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
+    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.0f}"),
+    ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
+    ("solve_p99_ms", "p99 (ms)", "{:.3f}"), ("solve_max_ms", "max (ms)", "{:.2f}"),
+    ("solve_first_ms", "first (ms)", "{:.2f}"),
+    ("iterations_median", "iter.", "{:.0f}"), ("failures", "failed", "{:.0f}"),
+    ("stalls", "stalls", "{:.0f}"),
+]  # fmt: skip
+
+RANKED = [
+    ("solve_median_ms", "median solve time", 0.1, "ms"),
+    ("path_rms_m", "path RMS after convergence", 1e-3, "m"),
+    ("convergence_time_s", "convergence time", 0.1, "s"),
+    ("speed_rms", "speed RMS (second half)", 0.01, "m/s"),
+    ("effort", "effort", 0.0, "N^2 s"),
+]  # fmt: skip
+"""(column, title, shift, unit) of the shifted-geometric-mean rankings."""
+
+
+def shifted_geometric_mean(values: np.ndarray, shift: float) -> float:
+    """``exp(mean(log(v + shift))) - shift`` (qpbenchmark's aggregate of positive scores)."""
+    v = np.asarray(values, dtype=float)
+    return float(np.exp(np.mean(np.log(v + shift))) - shift) if v.size else math.nan
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % for z = 1.96)."""
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
+    """Success rate with its Wilson 95 % interval and the convergence-time distribution per
+    scenario, solver and weighting, over the seeded initial conditions."""
+    if mc.empty:
+        return []
+    rows = []
+    keys = ["scenario", "solver_label", "weighting"]
+    order = {name: i for i, name in enumerate(scenario_order(mc.scenario))}
+    groups = sorted(mc.groupby(keys, sort=True), key=lambda item: order[str(item[0][0])])
+    for (scenario, solver, weighting), g in groups:
+        ok = g.success
+        n, k = len(g), int(ok.sum())
+        lo, hi = wilson_interval(k, n)
+        conv = g.convergence_time_s.dropna()
+        rt = g.realtime_ok.fillna(False).astype(bool) if "realtime_ok" in g else ok
+        rows.append([scenario, solver, weighting, str(n), str(k), f"{k / n:.2f}",
+                     f"[{lo:.2f}, {hi:.2f}]", fmt(conv.median() if len(conv) else None, "{:.1f}"),
+                     fmt(conv.quantile(0.9) if len(conv) else None, "{:.1f}"),
+                     str(int(n - len(conv))), str(int((~rt).sum())),
+                     str(int(g.failures.fillna(0).sum())),
+                     str(int(g.status.isin(["diverged", "error"]).sum()))])  # fmt: skip
+    offset = float(mc.initial_offset_m.max()) if "initial_offset_m" in mc else 0.0
+    title = (
+        f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
+        f"scenario (within {offset:g} m of the start, any heading); success = converged, "
+        "no bound violated, never diverged, every solve within dt"
+    )
+    header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
+              "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
+              "failed solves", "diverged/error"]  # fmt: skip
+    return [table(title, header, rows, "robustness")]
+
+
+def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
+    """Every solver against the fastest peer on the same runs: median step time, its ratio
+    to the fastest peer's, path RMS, mean surge and failed solves."""
+    best = fastest_peer(t)
+    if best is None:
+        return None
+    plain = plain_paper_runs(t)
+    rows = []
+    for label, g in plain.groupby("solver_label", sort=True):
+        median = float(g.solve_median_ms.median())
+        rows.append([str(label), "peer" if is_peer(g) else "ours", str(len(g)),
+                     fmt(median, "{:.3f}"), fmt(median / best[1], "{:.2f}"),
+                     fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),
+                     fmt(float(g.speed_mean.median()), "{:.3f}"),
+                     fmt(float(g.failures.fillna(0).sum()), "{:.0f}")])  # fmt: skip
+    rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
+    title = (
+        "Peers and the suite's own solvers on the same runs (the paper's two scenarios, "
+        "fixed and logistic weights): median over runs of the per-run median step time, "
+        f"and its multiple of the fastest peer's ({best[0]})"
+    )
+    header = [
+        "solver",
+        "role",
+        "runs",
+        "median step (ms)",
+        "/ fastest peer",
+        "path RMS (mm, median)",
+        "mean surge (m/s, median)",
+        "failed solves",
+    ]
+    return table(title, header, rows, "peers")
+
+
+def peer_findings(t: pd.DataFrame) -> list[str]:
+    """Which peer is fastest and by how much, and where the suite's own solvers stand."""
+    peers_table = peer_table(t)
+    best = fastest_peer(t)
+    if not peers_table or best is None:
+        return []
+    rows = peers_table["rows"]
+    peers = [r for r in rows if r[1] == "peer" and r[0] != best[0] and r[3] != "-"]
+    ours = [r for r in rows if r[1] == "ours" and r[4] != "-"]
+    text = f"Peers. The fastest peer is {best[0]} at {best[1]:.3f} ms a step"
+    if peers:
+        runner = min(peers, key=lambda r: float(r[3]))
+        text += f", {float(runner[3]) / best[1]:.1f}x faster than the next peer ({runner[0]})"
+    if ours:
+        faster = [r[0] for r in ours if float(r[4]) < 1.0]
+        text += f"; of the suite's own solvers {len(faster)} of {len(ours)} are faster than it" + (
+            f" ({', '.join(faster)})" if faster else ""
+        )
+    return [text + "."]
+
+
+def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
+    """T_min per scenario (``python -m benchmarks limit``) and every converged run's
+    convergence time as a multiple of it."""
+    path = root / "limits.csv"
+    if not path.is_file():
+        return None
+    limits: Any = pd.read_csv(path).set_index("scenario")
+    scenarios = [s for s in scenario_order(t.scenario) if s in limits.index]
+    rows = []
+    for scenario in scenarios:
+        T = float(limits.loc[scenario, "time_s"])
+        sc: Any = t[t.scenario == scenario]
+        ratios = (sc.convergence_time_s / T).dropna() if T > 0 else pd.Series(dtype=float)
+        best = sc.loc[sc.convergence_time_s.idxmin()] if sc.convergence_time_s.notna().any() \
+            else None  # fmt: skip
+        rows.append([scenario, fmt(T, "{:.3f}"),
+                     fmt(float(limits.loc[scenario, "verified_error_m"]), "{:.4f}"),
+                     fmt(ratios.min() if len(ratios) else None, "{:.2f}"),
+                     fmt(ratios.median() if len(ratios) else None, "{:.2f}"),
+                     "-" if best is None
+                     else f"{best.solver_label} / {best.weighting}"])  # fmt: skip
+    title = (
+        "The physical limit: least time to reach within 5 cm of the path under the thrust "
+        "bounds (time-optimal OCP, IPOPT), and the controllers' convergence time as a "
+        "multiple of it (nominal runs)"
+    )
+    header = ["scenario", "T_min (s)", "re-simulated error (m)", "best ratio", "median ratio",
+              "fastest run"]  # fmt: skip
+    return table(title, header, rows, "limit")
+
+
+def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
+    """Every score of every run, one table per scenario, the paper's scenarios first."""
+    out = []
+    for scenario in scenario_order(t.scenario):
+        runs = t[t.scenario == scenario]
+        rows = [[fmt(r[c[0]], c[2]) for c in SUMMARY_COLUMNS] for _, r in runs.iterrows()]
+        out.append(
+            table(
+                f"Scenario {scenario}: every score per run",
+                [c[1] for c in SUMMARY_COLUMNS],
+                rows,
+                f"scenario-{scenario}",
+            )
+        )
+    return out
+
+
+def rankings(t: pd.DataFrame) -> dict[str, Any]:
+    """Per solver: shifted geometric mean of each score over all its runs, divided by the
+    best solver's (1.0 is best). A run that never converged counts with T = 20 s of
+    convergence time and its whole-run values elsewhere; errored runs count as missing."""
+    # the same cases for every solver: the paper's scenarios (the others run a subset of the
+    # solvers), plain policies (solving policies solve several times a step)
+    t = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)]
+    solvers = sorted(t.solver_label.unique())
+    header = ["solver", "runs", "success rate"] + [f"{title} (x best)" for _, title, _, _ in RANKED]
+    ok = t[t.status != "error"]
+    means: dict[str, dict[str, float]] = {s: {} for s in solvers}
+    for col, _, shift, _ in RANKED:
+        for s in solvers:
+            vals = ok[ok.solver_label == s][col].astype(float)
+            if col == "convergence_time_s":
+                vals = vals.fillna(T_FINAL_S)
+            means[s][col] = shifted_geometric_mean(vals.dropna().to_numpy(), shift)
+    best = {col: min((means[s][col] for s in solvers if math.isfinite(means[s][col])),
+                     default=math.nan) for col, *_ in RANKED}  # fmt: skip
+    rows = []
+    for s in solvers:
+        runs = t[t.solver_label == s]
+        success = float(np.mean(runs.success.to_numpy(bool))) if len(runs) else math.nan
+        cells = [s, str(len(runs)), f"{success:.2f}"]
+        for col, *_ in RANKED:
+            m, b = means[s][col], best[col]
+            cells.append(fmt(m / b if b and math.isfinite(b) and b > 0 else math.nan, "{:.2f}"))
+        rows.append(cells)
+    rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
+    notes = ", ".join(f"{title} shift {shift:g} {unit}" for _, title, shift, unit in RANKED)
+    title = (
+        "Rankings: per score, the shifted geometric mean over a solver's runs divided by "
+        "the best solver's: ratios (1.00 = the best), not milliseconds or metres; the "
+        "fixed and logistic runs of the paper's two scenarios"
+    )
+    return table(title, header, rows, "rankings", f"shifts: {notes}")
+
+
+SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
+STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
+
+
+def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
+                       accuracy: dict[str, tuple[str, str]] | None = None
+                       ) -> dict[str, Any] | None:  # fmt: skip
+    """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
+    median step time, against the target its registry entry declares (a QP-backend variant
+    is held to its solver's) and as a multiple of the fastest peer in the same runs: met or
+    missed, never hidden. With ``accuracy`` (conformance results: label -> (setting, error
+    reached)) two columns say at which tolerance each solver ran and which error it reached
+    on the certified set."""
+    plain = plain_paper_runs(t)
+    if "speed_target_ms" not in plain:
+        return None
+    best = fastest_peer(t)
+    rows = []
+    for label, g in plain.groupby("solver_label", sort=True):
+        target = float(g.speed_target_ms.astype(float).max())
+        if not math.isfinite(target):
+            continue
+        median = float(g.solve_median_ms.median())
+        verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
+        ratio = fmt(median / best[1], "{:.2f}") if best else "-"
+        row = [str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict, ratio]
+        if accuracy is not None:
+            row += list(accuracy.get(str(label), ("-", "-")))
+        rows.append(row)
+    if not rows:
+        return None
+    scenarios = ", ".join(scenario_order(plain.scenario))
+    peer = f"{best[0]}, {best[1]:.3f} ms" if best else "none in these runs"
+    title = (
+        "Speed against the targets: median over runs of the per-step median solve time "
+        f"(ms), scenario {scenarios}, fixed and logistic weights, N = 10, warm-started "
+        f"({conditions}); fastest peer: {peer}"
+    )
+    header = ["solver", "runs", "median (ms)", "target (ms)", "verdict", "/ fastest peer"]
+    if accuracy is not None:
+        header += ["ran at", "error reached (median / max cost gap, certified set)"]
+    return table(title, header, rows, "speed-targets")
+
+
+def export_timing_table(root: Path) -> dict[str, Any] | None:
+    """The exported C controller's step time beside the Python-called solver's on the same
+    closed loop, from ``root``/export/export_timing.json (``python -m benchmarks export
+    --measure``), if it is there."""
+    path = root / "export" / "export_timing.json"
+    if not path.is_file():
+        return None
+    t = json.loads(path.read_text(encoding="utf-8"))
+    python = t.get("python_median_ms")
+
+    def row(label: str, key: str, failed: str) -> list[str]:
+        median = t.get(f"{key}_median_ms")
+        ratio = median / python if median is not None and python else None
+        return [label, fmt(median, "{:.4f}"), fmt(ratio, "{:.2f}"),
+                fmt(t.get(f"{key}_p95_ms"), "{:.4f}"), fmt(t.get(f"{key}_max_ms"), "{:.3f}"),
+                fmt(t.get(f"{key}_first_ms"), "{:.3f}"),
+                fmt(t.get(failed), "{:.0f}")]  # fmt: skip
+
+    title = (
+        f"The controller as standalone C: {t.get('solver')} on {t.get('scenario')} "
+        f"(logistic beta = {t.get('beta', math.nan):g}, {t.get('steps')} steps), step time "
+        "over the warm-started steps of the exported C library called from its C closed "
+        f"loop ({t.get('compiler', 'gcc')}) and of the same solver called from Python, same "
+        "machine; the two trajectories differ by "
+        f"{fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most (on a shared machine "
+        "the maxima include preemptions)"
+    )
+    header = ["controller", "median step (ms)", "/ Python-called", "p95 step (ms)",
+              "max step (ms)", "first step (ms)", "failed steps"]  # fmt: skip
+    rows = [row("C library (mompc_step)", "c", "c_failed_steps"),
+            row("Python-called (solve)", "python", "python_failed_steps")]  # fmt: skip
+    return table(title, header, rows, "export-timing")
+
+
+def limitations(t: pd.DataFrame) -> list[str]:
+    """Failed solves, stalls and errored runs per solver, and what the timings are."""
+    out = []
+    cores = str(t.cores.dropna().iloc[0]) if "cores" in t and t.cores.notna().any() else "-"
+    for s in sorted(t.solver_label.unique()):
+        runs = t[t.solver_label == s]
+        failed = int(runs.failures.fillna(0).sum())
+        if failed:
+            out.append(f"{s}: {failed} failed solves over {len(runs)} runs (the previous "
+                       f"solution, shifted, was applied at those steps).")  # fmt: skip
+        stalls = runs.stalls.fillna(0).sum() if "stalls" in runs else 0
+        if stalls:
+            out.append(f"{s}: {int(stalls)} stalled continuation steps over {len(runs)} runs "
+                       f"(updates cut at the input bounds, or GMRES not converging).")  # fmt: skip
+        errors = runs[runs.status == "error"]
+        for _, r in errors.iterrows():
+            out.append(f"{r['key']}: run error: {r.get('message', '')}")
+    out.append(
+        f"Timings are wall-clock on this machine ({cores} cores), two runs at a time in the "
+        "study (one in the speed runs), with whatever else ran on it: compare ratios within "
+        "one report, not absolute values across reports."
+    )
+    return out
+
+
+POLICY_COLUMNS = [
+    ("solver_label", "solver", "{}"), ("weighting", "policy", "{}"), ("status", "status", "{}"),
+    ("convergence_time_s", "conv. (s)", "{:.1f}"), ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
+    ("speed_mean", "mean surge (m/s)", "{:.3f}"), ("solve_median_ms", "median (ms)", "{:.3f}"),
+    ("cost_ratio", "x logistic 10", "{:.2f}"), ("solves_per_step", "solves/step", "{:.2f}"),
+    ("value_increases", "V rises", "{:.0f}"), ("value_increase_max", "max rise", "{:.3f}"),
+    ("weight_increases", "V > bound", "{:.0f}"), ("failures", "failed", "{:.0f}"),
+]  # fmt: skip
+
+
+def policy_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
+    """Per scenario: the solving policies next to logistic beta = 10 of the same solver,
+    with the per-step cost as a ratio to that logistic run's median solve time."""
+    out: list[dict[str, Any]] = []
+    if "value_increases" not in t or not t.weights.isin(SOLVING_POLICIES).any():
+        return out
+    for scenario in scenario_order(t.scenario):
+        sc = t[t.scenario == scenario]
+        solvers = sorted(sc[sc.weights.isin(SOLVING_POLICIES)].solver_label.unique())
+        rows = []
+        for solver in solvers:
+            mine = sc[sc.solver_label == solver]
+            base = mine[(mine.weights == "logistic") & np.isclose(mine.beta.astype(float), 10.0)]
+            ref = float(base.solve_median_ms.iloc[0]) if len(base) else math.nan
+            picked = pd.concat([base, mine[mine.weights.isin(SOLVING_POLICIES)]])
+            for _, r in picked.iterrows():
+                r = r.copy()
+                r["cost_ratio"] = r.solve_median_ms / ref if ref > 0 else math.nan
+                if r.weights == "lexicographic":  # no weighted-sum value: see the caption
+                    for col in ("value_increases", "value_increase_max", "weight_increases"):
+                        r[col] = math.nan
+                rows.append([fmt(r.get(c[0]), c[2]) for c in POLICY_COLUMNS])
+        if not rows:
+            continue
+        title = (
+            f"Scenario {scenario}: weight policies (V rises: steps where the value "
+            "V = alpha J1 + (1 - alpha) J2 rose; V > bound: steps where the weight put V "
+            "above eq. (22)'s bound; none for the lexicographic policy, whose equivalent "
+            "weight mu / (1 + mu) sits within 1e-4 of 1 on the path, where V is all "
+            "round-off in it)"
+        )
+        out.append(table(title, [c[1] for c in POLICY_COLUMNS], rows, f"policies-{scenario}"))
+    return out
+
+
+def pareto_tables(root: Path) -> list[dict[str, Any]]:
+    """Per scenario with a stored front: per solver, points, non-dominated, failures, the
+    J1 and J2 ranges, and the largest J1 gap to the first solver at equal alpha."""
+    out = []
+    fronts = {p.parent.name: p for p in (root / "pareto").glob("*/pareto.csv")}
+    for name in scenario_order(fronts):
+        front_path = fronts[name]
+        front = pd.read_csv(front_path)
+        solvers = sorted(front.solver.unique())
+        ref = front[front.solver == solvers[0]].set_index("alpha")
+        rows = []
+        for solver in solvers:
+            g = front[front.solver == solver]
+            mine = g.set_index("alpha")
+            gap = (mine.J1 - ref.J1.reindex(mine.index)).abs() / ref.J1.reindex(mine.index)
+            rows.append([solver, str(len(g)), str(int(g.non_dominated.sum())),
+                         str(int((g.status != "success").sum())),
+                         f"{g.J1.min():.4g} .. {g.J1.max():.4g}",
+                         f"{g.J2.min():.4g} .. {g.J2.max():.4g}",
+                         fmt(float(gap.max()), "{:.1e}")])  # fmt: skip
+        title = (
+            f"Pareto front at the initial state, {name} (relative J1 gap to "
+            f"{solvers[0]} at equal alpha)"
+        )
+        header = ["solver", "points", "non-dominated", "failed", "J1 range", "J2 range",
+                  "max J1 gap"]  # fmt: skip
+        out.append(table(title, header, rows, f"pareto-{name}"))
+    return out
+
+
+def horizon_table(root: Path) -> dict[str, Any] | None:
+    """The horizon study's table (``python -m benchmarks horizon``), if it was run."""
+    path = root / "horizon.csv"
+    if not path.is_file():
+        return None
+    study = pd.read_csv(path)
+    Ns = sorted(study.N.unique())
+    rows = []
+    for solver, g in study.groupby("solver"):
+        by_n = dict(zip(g.N, g.median_ms, strict=True))
+        fails = dict(zip(g.N, g.failures, strict=True))
+        cells = [fmt(by_n.get(n), "{:.3f}") + (f" ({fails[n]} failed)" if fails.get(n) else "")
+                 for n in Ns]  # fmt: skip
+        rows.append([solver, *cells, fmt(g.loglog_slope.iloc[0], "{:.2f}")])
+    short = sorted(set(study.solver) - set(study[max(Ns) == study.N].solver))
+    note = "; ".join(f"{s}: {TRIMMED.get(s, 'not run at every N')}" for s in short)
+    title = (
+        "Median solve time per step (ms) against the horizon N, and the log-log slope "
+        "(paper scenario, logistic beta = 1, two workers in parallel)"
+    )
+    return table(
+        title,
+        ["solver", *(f"N = {n}" for n in Ns), "slope"],
+        rows,
+        "horizon",
+        f"Measured at short horizons only: {note}" if note else "",
+    )
+
+
+def environment_table(env: dict[str, Any]) -> list[list[str]]:
+    rows = [["date", str(env.get("date", "-"))], ["commit", str(env.get("commit", "-"))]]
+    m = env.get("machine", {})
+    rows += [["CPU", str(m.get("cpu", "-"))], ["cores", str(m.get("cores", "-"))],
+             ["platform", str(m.get("platform", "-"))]]  # fmt: skip
+    rows += [[k, v] for k, v in sorted(env.get("versions", {}).items())]
+    return rows
+
+
+def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
+    """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
+    else from the study's own runs; with the conformance results' accuracy columns when
+    ``root`` holds them."""
+    speed_root = root / "speed"
+    accuracy = solver_checks.accuracy_reached(root)
+    if (speed_root / "results.csv").is_file():
+        return speed_target_table(prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
+                                  accuracy)  # fmt: skip
+    return speed_target_table(t, accuracy=accuracy)
+
+
+def study_limitations(horizon: dict[str, Any] | None, stages: dict[str, Any] | None
+                      ) -> list[str]:  # fmt: skip
+    """What the horizon study left out and how loaded the machine was during make bench."""
+    out = []
+    if horizon and horizon.get("note"):
+        out.append(f"Horizon study: {horizon['note'][0].lower()}{horizon['note'][1:]}.")
+    loads = [float(r[4]) for r in (stages or {}).get("rows", [])[:-1] if r[4] != "-"]
+    if loads:
+        out.append(f"make bench ran with a 1-minute load average of {min(loads):.1f} to "
+                   f"{max(loads):.1f} at the starts of its stages: where that is above the "
+                   "number of cores, other work shared the machine and its wall times are "
+                   "longer than on an idle one (the CPU times are less affected).")  # fmt: skip
+    return out
+
+
+def stage_table(root: Path) -> dict[str, Any] | None:
+    """The wall time of each stage of ``make bench`` (``root``/stages.json), or None."""
+    path = root / "stages.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        stages = list(doc["stages"])
+    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
+        return None
+    rows = [[str(s.get("name", "-")), str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
+             fmt(s.get("cpu_s"), "{:.0f}"), fmt(s.get("load"), "{:.1f}"),
+             "; ".join(s.get("commands", []))]
+            for s in stages]  # fmt: skip
+    total = sum(float(s.get("seconds") or 0.0) for s in stages)
+    cpu = sum(float(s.get("cpu_s") or 0.0) for s in stages)
+    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", "", ""])
+    title = (f"make bench, started {doc.get('started', '-')}: wall time and CPU time of each "
+             "stage (s; CPU above wall: the stage kept several cores busy) and the machine's "
+             "1-minute load average when it started (above the number of cores: other work "
+             "shared the machine and stretched the wall times); the report's own rendering "
+             "comes after and is not in it")  # fmt: skip
+    header = ["stage", "what", "wall time (s)", "CPU time (s)", "load at start", "commands"]
+    result = table(title, header, rows, "stages")
+    result["total_s"] = total
+    return result

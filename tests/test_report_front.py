@@ -1,0 +1,123 @@
+"""The report's first screen and claims: the leaderboard's numbers, the agreement with the
+reference, the conformance verdicts, the verdicts of the claims from the numbers, the description
+of the study generated from the runs, and that the report never goes by a solver's name."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks.suite import run_suite
+from benchmarks.suite_config import load_suite_config
+from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
+from reports.common import prepare
+from reports.front import agreement, conformance, leaderboard, leaderboard_points
+from reports.render import render_report
+from reports.solver_checks import VERDICTS
+from solvers.registry import REGISTRY
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMNS = ["solver", "solver_label", "scenario", "weights", "alpha", "beta", "status",
+           "path_rms_m", "solve_median_ms", "iterations_median", "solver_peer",
+           "solver_reference", "solver_family", "solver_realtime"]  # fmt: skip
+# (label, median ms, iterations, peer, reference, family, realtime), one per solver
+SOLVERS = [("slow-ip", 3.4, 5, True, True, "interior-point", False),
+           ("fast-ip", 0.8, 6, True, False, "interior-point", False),
+           ("pontryagin", 0.4, 3, False, False, "barrier-pmp", False),
+           ("one-step", 0.7, 1, False, False, "sqp", True)]  # fmt: skip
+
+
+def study(solvers: list[tuple[object, ...]] = SOLVERS) -> pd.DataFrame:
+    """Two cases (paper, fixed 0.5 and logistic 1) per solver; path RMS 10 mm for the
+    converged solvers, 10.5 mm on the paper case for the real-time one."""
+    rows = []
+    for label, ms, iters, peer, ref, family, rt in solvers:
+        for weights, alpha, beta in (("fixed", 0.5, math.nan), ("logistic", math.nan, 1.0)):
+            rms = 0.0105 if rt and weights == "fixed" else 0.010
+            rows.append([label, label, "paper", weights, alpha, beta, "ok", rms, ms, iters,
+                         peer, ref, family, rt])  # fmt: skip
+    t = pd.DataFrame(rows, columns=COLUMNS)
+    t = t.assign(path_max_m=t.path_rms_m, effort=1.0, speed_rms=0.2, failures=0,
+                 solve_p99_ms=t.solve_median_ms * 2, solve_max_ms=t.solve_median_ms * 3,
+                 success=True, steps=200)  # fmt: skip
+    return prepare(t)
+
+
+def test_leaderboard_rows_ratios_and_agreement(tmp_path: Path) -> None:
+    t = study()
+    points = {p["label"]: p for p in leaderboard_points(t)}
+    assert [p["label"] for p in leaderboard_points(t)] == ["pontryagin", "one-step",
+                                                         "fast-ip", "slow-ip"]  # fmt: skip
+    assert points["pontryagin"]["vs_peer"] == pytest.approx(0.5)  # over fast-ip's 0.8 ms
+    assert points["slow-ip"]["role"] == "reference" and points["fast-ip"]["role"] == "peer"
+    assert points["one-step"]["gap"] == pytest.approx(0.025)  # median of 0.05 and 0
+    assert agreement(t)["slow-ip"] == 0.0
+    board = leaderboard(t, tmp_path)
+    assert board is not None
+    by = {r[0]: r for r in board["rows"]}
+    assert by["slow-ip"][2] == "reference" and by["pontryagin"][2] == "< 1e-09"
+    assert by["one-step"][5] == "1.400" and by["one-step"][6] == "2.10"  # p99, max
+    assert "conformance" not in board["header"]
+
+
+def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:
+    (tmp_path / VERDICTS).write_text("solver,conforms,declared,reason\n"
+                                     "pontryagin,True,,\none-step,False,too slow,\n")  # fmt: skip
+    assert conformance(tmp_path) == {"pontryagin": "conforms",
+                                     "one-step": "does not conform (declared)"}  # fmt: skip
+    board = leaderboard(study(), tmp_path)
+    assert board is not None and board["header"][2] == "conformance"
+    by = {r[0]: r for r in board["rows"]}
+    assert by["pontryagin"][2] == "conforms" and by["slow-ip"][2] == "-"
+
+
+def test_speed_claim_verdicts_follow_the_numbers(tmp_path: Path) -> None:
+    claim = speed_claim(study(), tmp_path)
+    assert claim is not None and claim["verdict"] == PARTLY
+    assert "(8.5x)" in claim["evidence"] and "median 3 Newton steps" in claim["evidence"]
+    assert (
+        "one-step, one linearisation and one QP per step, takes 0.700 ms (1.7x"
+        in (claim["evidence"])
+    )
+    fast_ref = [(*s[:1], 0.1, *s[2:]) if s[0] == "slow-ip" else s for s in SOLVERS]
+    assert speed_claim(study(fast_ref), tmp_path)["verdict"] == FAILS  # type: ignore[index]
+    lone = [s for s in SOLVERS if s[0] != "one-step"]
+    single = [(*s[:2], 1, *s[3:]) if s[0] == "pontryagin" else s for s in lone]
+    assert speed_claim(study(single), tmp_path)["verdict"] == HOLDS  # type: ignore[index]
+    horizon = pd.DataFrame({"solver": ["pontryagin", "slow-ip"] * 2, "N": [10, 10, 80, 80],
+                            "median_ms": [0.4, 3.4, 4.0, 6.4]})  # fmt: skip
+    horizon.to_csv(tmp_path / "horizon.csv", index=False)
+    text = speed_claim(study(), tmp_path)["evidence"]  # type: ignore[index]
+    assert "lead over slow-ip: 8.5x at N = 10, 1.6x at N = 80" in text
+
+
+def test_the_report_never_goes_by_a_solver_name() -> None:
+    """No registered name appears quoted in reports/ (a family may share a name's text)."""
+    families = {spec.family for spec in REGISTRY.values()}
+    names = {n for n in REGISTRY if n not in families}
+    for path in sorted((ROOT / "reports").glob("*.py")):
+        text = path.read_text()
+        quoted = {n for n in names if re.search(rf"[\"']{re.escape(n)}[\"']", text)}
+        assert quoted == set(), (path.name, quoted)
+
+
+def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
+    """A 30-step suite on a circle reads as such, not as the paper's 20 s sinusoid."""
+    scenario = tmp_path / "ring.toml"
+    scenario.write_text('base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n')
+    config = tmp_path / "c.toml"
+    config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = ["{scenario}"]\nsteps = 30\n'
+                      'weights = [{kind = "logistic", beta = 2.0}]\n')  # fmt: skip
+    out = tmp_path / "out"
+    run_suite(list(load_suite_config(config).cases), out, workers=1)
+    md = render_report(out)[0].read_text()
+    brief = md[md.index("### The problem in brief") : md.index("### Rankings and speed")]
+    assert "circle of radius 3 m" in brief and "3 s (30 steps of 0.1 s)" in brief
+    assert "logistic 2" in brief
+    assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
+    lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
+    assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead
