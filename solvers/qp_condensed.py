@@ -14,6 +14,8 @@ QP (same solution, to DAQP's tolerance); the tests compare it with OSQP's.
 
 from __future__ import annotations
 
+import functools
+import os
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -27,6 +29,20 @@ from solvers.base import FloatArray
 from solvers.compiled import compile_functions
 from solvers.qp_result import QpResult
 from solvers.qp_transcription import QpData, QpTranscription
+
+
+def compiled_condensing(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function, str]:
+    """:func:`condensing_functions` compiled and the note, made once per process (and per
+    ``MOMPC_NO_COMPILE`` setting): they depend on the sizes only, and building and
+    generating their 146k-instruction graph (N = 10) took 0.6 s of every run's set-up."""
+    return _condensing(N, nx, nu, os.environ.get("MOMPC_NO_COMPILE", ""))
+
+
+@functools.cache
+def _condensing(N: int, nx: int, nu: int, no_compile: str) -> tuple[ca.Function, ca.Function, str]:
+    """The cache behind :func:`compiled_condensing` (``no_compile``: part of the key)."""
+    funcs, note = compile_functions(f"qp_condensed_N{N}", list(condensing_functions(N, nx, nu)))
+    return funcs[0], funcs[1], note
 
 
 def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function]:
@@ -98,10 +114,8 @@ class CondensedBackend(ABC):
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
         self._qp = qp
-        funcs, self.evaluation = compile_functions(
-            f"qp_condensed_N{qp.N}", list(condensing_functions(qp.N, qp.nx, qp.nu))
-        )
-        self._condense, self._recover = BufferedFunction(funcs[0]), BufferedFunction(funcs[1])
+        condense, recover, self.evaluation = compiled_condensing(qp.N, qp.nx, qp.nu)
+        self._condense, self._recover = BufferedFunction(condense), BufferedFunction(recover)
 
     def solve(self, data: QpData) -> QpResult:
         qp = self._qp
