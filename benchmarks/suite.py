@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import itertools
 import json
 import multiprocessing
 import os
@@ -210,6 +211,18 @@ def _on_signal(signum: int, frame: FrameType | None) -> None:
     raise Terminated()
 
 
+def interleaved(cases: list[CaseConfig]) -> list[CaseConfig]:
+    """``cases`` round robin over the solver variants (the first case of each variant, then
+    the second, ...): the workers start on different solvers, so each compiles a different
+    library at first use instead of one waiting for the other's. The stored table is
+    sorted whatever the order."""
+    groups: dict[str, list[CaseConfig]] = {}
+    for case in cases:
+        groups.setdefault(case.solver_label(), []).append(case)
+    rounds = itertools.zip_longest(*groups.values())
+    return [case for batch in rounds for case in batch if case is not None]
+
+
 def _local_results(tasks: list[Task], workers: int) -> Iterator[Outcome]:
     if workers <= 1:
         for task in tasks:
@@ -323,11 +336,12 @@ def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[s
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
                rerun: bool) -> Plan:  # fmt: skip
     """Hash every case; a case whose key is stored with the same hash and no error is
-    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios."""
+    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios. The
+    runs to compute come :func:`interleaved`."""
     stamp = code_stamp()
     solvers: dict[SolverKey, dict[str, Any]] = {}
     todo, files = [], {}
-    for case in cases:
+    for case in interleaved(cases):
         h = run_hash(case, solvers)
         files[case.label()] = save_scenario(out, case.resolved_scenario)
         done = rows.get(case.label())

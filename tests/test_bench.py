@@ -14,7 +14,7 @@ from benchmarks import bench
 from benchmarks.cases import CaseConfig
 from benchmarks.cli import build_parser
 from benchmarks.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
-from benchmarks.suite import _renamed
+from benchmarks.suite import _renamed, interleaved
 from benchmarks.suite_config import load_suite_config
 
 
@@ -82,3 +82,9 @@ def test_a_relabelled_run_replaces_its_stored_row() -> None:
     assert _renamed(rows, [case]) == [old]
     pmp = CaseConfig("pmp", weights="logistic", beta=1.0)
     assert _renamed(rows, [pmp]) == []
+
+
+def test_the_suite_starts_each_worker_on_another_solver() -> None:
+    cases = [CaseConfig(s, weights="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
+    order = [(c.solver, c.alpha) for c in interleaved(cases)]
+    assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
