@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formulations.numeric import BufferedFunction
 from formulations.scenario import NU, NX, Scenario
 from formulations.vehicle import vehicle_ode
 
@@ -67,7 +68,7 @@ class Plant:
     ``measure()`` is what the controller sees (the true state plus seeded noise)."""
 
     def __init__(self, scenario: Scenario, seed: int = 0) -> None:
-        self._step = rk4_step(scenario)
+        self._step = BufferedFunction(rk4_step(scenario))
         self._dt = scenario.dt
         self._noise = np.asarray(scenario.plant.noise_std, dtype=float)
         self._limit = scenario.plant.thrust_limit
@@ -93,6 +94,6 @@ class Plant:
 
     def step(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
         """Apply ``w`` (4,) for one dt; returns the new true state (7,)."""
-        self.state = np.asarray(self._step(self.state, self.actuate(w), self.t), float).ravel()
+        self.state = self._step(self.state, self.actuate(w), self.t)[0].copy()
         self.t += self._dt
         return self.state

@@ -108,10 +108,19 @@ class Problem:
         estimate = np.zeros(2) if current is None else np.asarray(current, dtype=float)
         return np.concatenate([out[:NX], estimate])
 
+    def _buffered(self, name: str) -> BufferedFunction:
+        """The function ``name`` evaluated on numpy buffers, made on first use: a plain
+        call from Python spends ~0.1-0.2 ms on conversions, the buffered one ~1 us (the
+        closed loop evaluates these at every sampling instant)."""
+        cache: dict[str, BufferedFunction] = self.__dict__.setdefault("_buffers", {})
+        if name not in cache:
+            cache[name] = BufferedFunction(getattr(self, name))
+        return cache[name]
+
     def wrap_heading(self, xi: FloatArray) -> FloatArray:
         """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]."""
         out = np.array(xi, dtype=float)
-        delta = float(self.eta_error(out)[2])
+        delta = float(self._buffered("eta_error")(out)[0][2])
         wrapped = delta - 2.0 * math.pi * math.ceil((delta - math.pi) / (2.0 * math.pi))
         out[2] += wrapped - delta
         return out
@@ -120,17 +129,15 @@ class Problem:
         self, xi0: FloatArray, inputs: FloatArray, alpha: float
     ) -> tuple[float, float, float]:
         """``(alpha J1 + (1 - alpha) J2, J1, J2)`` of ``inputs`` (N, 4) on the Euler rollout."""
-        j1, j2 = self.objectives(np.asarray(xi0, float), np.asarray(inputs, float).T)
-        j1, j2 = float(j1), float(j2)
+        j1, j2 = (float(v[0]) for v in self._buffered("objectives")(
+            np.asarray(xi0, float), np.asarray(inputs, float).T))  # fmt: skip
         return alpha * j1 + (1.0 - alpha) * j2, j1, j2
 
     def euler_step(self, xi: FloatArray, w: FloatArray) -> FloatArray:
         """``step`` evaluated on numpy buffers (~1 us instead of ~30 us of conversions:
         the shift of every warm start calls it once per sampling instant)."""
-        fast = self.__dict__.get("_step_buffered")
-        if fast is None:
-            fast = self.__dict__["_step_buffered"] = BufferedFunction(self.step)
-        out: FloatArray = fast(np.asarray(xi, float), np.asarray(w, float))[0].copy()
+        out: FloatArray = self._buffered("step")(np.asarray(xi, float),
+                                                 np.asarray(w, float))[0].copy()  # fmt: skip
         return out
 
     def rollout(self, xi0: FloatArray, inputs: FloatArray) -> FloatArray:
