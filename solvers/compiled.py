@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -200,13 +200,52 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
     return library, "gcc " + optimisation
 
 
+_LOADED: dict[tuple[str, ...], tuple[list[ca.Function], str]] = {}
+"""Functions this process already compiled or loaded, by :func:`_memo_key`: the next
+solver built on the same graphs (the suite's next run of a solver and scenario) reuses
+them instead of generating their C again to find the cached library (0.5 s for the PMP
+at N = 10)."""
+
+
+def _memo_key(tag: str, functions: list[ca.Function], level: str) -> tuple[str, ...] | None:
+    """What decides the compiled functions: the graphs (their serialisation), the tag, the
+    level, the cache folder and ``MOMPC_NO_COMPILE``; None when a graph cannot be
+    serialised (then nothing is reused)."""
+    digest = hashlib.sha256()
+    try:
+        for f in functions:
+            digest.update(f.serialize().encode())
+    except RuntimeError:
+        return None
+    return (tag, level, str(CACHE), os.environ.get("MOMPC_NO_COMPILE", ""), digest.hexdigest())
+
+
+def _memoised(key: tuple[str, ...] | None, build: Callable[[], tuple[list[ca.Function], str]]
+              ) -> tuple[list[ca.Function], str]:  # fmt: skip
+    """``build()``, or what it returned before for ``key`` in this process."""
+    if key is not None and key in _LOADED:
+        functions, note = _LOADED[key]
+        return list(functions), note
+    functions, note = build()
+    if key is not None:
+        _LOADED[key] = (list(functions), note)
+    return functions, note
+
+
 def compile_functions(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
     """Compiled equivalents of ``functions`` (same names and signatures) and a note.
 
     The note is ``"gcc -O1"`` (the level used) when compiled, otherwise the reason they
-    were not. A cached library that does not load is built again once.
+    were not. A cached library that does not load is built again once. Within one process
+    the same graphs are compiled and loaded once (:data:`_LOADED`).
     """
+    key = _memo_key(tag, functions, optimisation)
+    return _memoised(key, lambda: _compile_functions(tag, functions, optimisation))
+
+
+def _compile_functions(tag: str, functions: list[ca.Function], optimisation: str
+                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
     library, note = compile_library(tag, functions, optimisation)
     if library is None:
         return functions, note
@@ -245,27 +284,49 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
 
 FLAT_MAX_N = 10
 """Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
-SX graph and compiled at -O2 up to this horizon. Measured at N = 10: a PMP Newton
-iteration 10 us flat against 42 us as an MX graph at -O1, an exact-Hessian SQP
-linearisation 12 us against 41 (compile 5-18 s); at N = 20 the flat PMP functions took
-66 s of gcc, so longer horizons keep the MX graph (its loops make its code size
-independent of N)."""
+SX graph up to this horizon. Measured at N = 10: a PMP Newton iteration 10 us flat against
+42 us as an MX graph at -O1, an exact-Hessian SQP linearisation 12 us against 41; at
+N = 20 the flat PMP functions took 66 s of gcc, so longer horizons keep the MX graph (its
+loops make its code size independent of N). Each caller picks gcc's level for the flat and
+the looped graphs by measurement (see :func:`compile_stagewise`)."""
+FLAT_MAX_INSTRUCTIONS = 150_000
+"""Flat graphs larger than this keep the MX graph at any N: the spline path's PMP functions
+expand to 373k instructions, 8.6 MB of C (gcc -O1 took more than 96 s of CPU and 2.1 GB
+before it was stopped), their MX graph is 2.6 MB of C (gcc -O1: 19 s of CPU). The other
+paths' largest flat graph, the figure-eight's PMP, has 111k instructions."""
 
 
 def stagewise_graphs(functions: list[ca.Function], N: int) -> list[ca.Function]:
     """The graphs :func:`compile_stagewise` compiles for horizon ``N``: ``functions``
-    expanded into flat SX up to :data:`FLAT_MAX_N`, the MX graphs as they are beyond (the
-    standalone C export generates the same ones)."""
-    return [f.expand() for f in functions] if N <= FLAT_MAX_N else list(functions)
+    expanded into flat SX up to :data:`FLAT_MAX_N` stages and :data:`FLAT_MAX_INSTRUCTIONS`,
+    the MX graphs as they are otherwise (the standalone C export generates the same
+    ones)."""
+    if N > FLAT_MAX_N:
+        return list(functions)
+    flat = [f.expand() for f in functions]
+    if sum(f.n_instructions() for f in flat) > FLAT_MAX_INSTRUCTIONS:
+        return list(functions)
+    return flat
 
 
-def compile_stagewise(tag: str, functions: list[ca.Function], N: int
-                      ) -> tuple[list[ca.Function], str]:  # fmt: skip
+def compile_stagewise(tag: str, functions: list[ca.Function], N: int, flat_level: str = "-O1",
+                      loop_level: str = "-O1") -> tuple[list[ca.Function], str]:  # fmt: skip
     """:func:`compile_functions` of stage-wise ``functions`` of horizon ``N``: flat SX at
-    -O2 up to :data:`FLAT_MAX_N`, the MX graphs at -O1 beyond."""
-    if N <= FLAT_MAX_N:
-        return compile_functions(f"{tag}_sx", stagewise_graphs(functions, N), "-O2")
-    return compile_functions(tag, stagewise_graphs(functions, N))
+    ``flat_level`` up to :data:`FLAT_MAX_N`, the MX graphs at ``loop_level`` beyond.
+
+    The levels measured on the flat graphs at N = 10 (gcc CPU time; the best of 15 rounds
+    of each function, one process): the PMP's Newton iteration 9.1 us at -O1, 9.0 at -O2,
+    9.6 at -Og, 52 at -O0 (gcc 12, 16, 9.5 and 1.9 s); the SQP's exact linearisation 11.5
+    us at -O1, 8.1 at -O2, 10.1 at -Og (gcc 6.6, 13.2 and 3.3 s)."""
+
+    def build() -> tuple[list[ca.Function], str]:
+        graphs = stagewise_graphs(functions, N)
+        if graphs[0].is_a("SXFunction"):
+            return compile_functions(f"{tag}_sx", graphs, flat_level)
+        return compile_functions(tag, graphs, loop_level)
+
+    # the key before expanding: that costs too
+    return _memoised(_memo_key(f"{tag} from", functions, f"{flat_level} {loop_level}"), build)
 
 
 def compiled_nlpsol(
