@@ -304,20 +304,28 @@ class PmpNewtonSolver:
             if dense:
                 funcs, self._evaluation = compile_functions(tag, funcs)
             else:
+                # -O1: as fast as -O2 for the Newton iteration, a quarter less gcc time
                 funcs, self._evaluation = compile_stagewise(tag, funcs, problem.N)
         self._step_fn = BufferedFunction(funcs[0])
         self._residual = BufferedFunction(funcs[1])
         self._merit = BufferedFunction(funcs[2])
         self._states = BufferedFunction(funcs[3])
-        self._gn_fn = BufferedFunction(funcs[4]) if len(funcs) > 4 else None
+        self._gn_fn = BufferedFunction(funcs[4]) if self._gauss_newton_fallback else None
         self._width = np.tile(problem.ub - problem.lb, problem.N)
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
 
+    @property
+    def _gauss_newton_fallback(self) -> bool:
+        """The Gauss-Newton iteration is the fallback where the exact matrix is indefinite."""
+        return self.linear_solver == "riccati" and self.indefinite == "gauss-newton"
+
     def _functions(self, problem: Problem) -> list[ca.Function]:
-        """``[iteration, residual, merit, states]`` plus the Gauss-Newton iteration where it
-        is the fallback (Riccati; with the dense linear solver the first is the dense
-        Jacobian), as CasADi graphs before compilation."""
+        """``[iteration, residual, merit, states]`` plus, with the Riccati step, the
+        Gauss-Newton iteration (with the dense linear solver the first is the dense
+        Jacobian), as CasADi graphs before compilation. The Gauss-Newton iteration is
+        built whether or not it is the fallback, so that every Riccati variant of one
+        problem (``pmp``, ``pmp-rt``, ``pmp-cgmres``) compiles the same library once."""
         dense = self.linear_solver == "dense"
         sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
         if dense:
@@ -326,7 +334,7 @@ class PmpNewtonSolver:
         else:
             step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
         funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
-        if not dense and self.indefinite == "gauss-newton":
+        if not dense:
             gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
             funcs.append(build_iteration(gn, sweep, problem))
         return funcs
@@ -339,9 +347,8 @@ class PmpNewtonSolver:
             raise ValueError(f"{self.name}: only the Riccati linear algebra is exported, got "
                              f"linear_solver={self.linear_solver!r}")  # fmt: skip
         # the residual's norm comes with the iteration: no residual function
-        iteration, _, merit, states, *gauss_newton = stagewise_graphs(
-            self._functions(problem), problem.N
-        )
+        iteration, _, merit, states, *rest = stagewise_graphs(self._functions(problem), problem.N)
+        gauss_newton = rest if self._gauss_newton_fallback else []
         functions = {"iteration": iteration, "merit": merit, "states": states,
                      "speed_reference": problem.speed_reference}  # fmt: skip
         if gauss_newton:

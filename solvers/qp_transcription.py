@@ -377,7 +377,9 @@ class QpTranscription:
         self.evaluation = "interpreted"
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
-            funcs, self.evaluation = compile_stagewise(tag, funcs, N)
+            # -Og: the linearisation 2 us slower than at -O2 (of a step of 0.3-1.5 ms, the QP
+            # most of it) for a quarter of the gcc time (solvers.compiled.compile_stagewise)
+            funcs, self.evaluation = compile_stagewise(tag, funcs, N, "-Og")
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 
