@@ -180,3 +180,23 @@ def test_two_callers_of_one_library_compile_it_once(
         t.join()
     assert notes == ["gcc -O1", "gcc -O1"] and calls == ["probe"]
     assert len(_entries(cache)) == 1
+
+
+def test_one_process_compiles_and_loads_the_same_graphs_once(
+    cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    generated = []
+    library = compiled.compile_library
+
+    def counted(*args: object, **kwargs: object) -> tuple[Path | None, str]:
+        generated.append(args[0])
+        return library(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(compiled, "compile_library", counted)
+    f = _function(name="memo_probe")
+    first, note = compiled.compile_functions("memo", [f])
+    again, _ = compiled.compile_functions("memo", [_function(name="memo_probe")])
+    other, _ = compiled.compile_functions("memo", [_function(terms=3, name="memo_probe")])
+    assert note == "gcc -O1" and generated == ["memo", "memo"]  # the changed graph only
+    assert float(again[0](0.3)) == float(first[0](0.3)) == pytest.approx(float(f(0.3)))
+    assert float(other[0](0.3)) != float(first[0](0.3))
