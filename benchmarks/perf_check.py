@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.cases import respell_label
 from benchmarks.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.io import atomic_write_text
 from benchmarks.mutations import apply_mutations
@@ -177,10 +178,24 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
     return timing
 
 
+def _respell_figure(name: str) -> str:
+    """A figure's name with its run key or solver label spelt as now."""
+    if name.startswith("suite:"):
+        return "suite:" + respell_label(name.removeprefix("suite:"))
+    return name if name.startswith("micro:") else respell_label(name)
+
+
+def respelt(figures: dict[str, Any]) -> dict[str, Any]:
+    """``figures`` keyed by labels spelt as now: a baseline recorded under the long option
+    names (``sqp[qp_solver=daqp]``) gates the same runs (``sqp[qp=daqp]``)."""
+    return {_respell_figure(k): v for k, v in figures.items()}
+
+
 def compare_deterministic(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     gates = []
+    base_deterministic = respelt(baseline.get("deterministic", {}))
     for key, figs in sorted(current["deterministic"].items()):
-        base = baseline.get("deterministic", {}).get(key)
+        base = base_deterministic.get(key)
         if base is None:
             continue
         for fig in DETERMINISTIC:
@@ -191,8 +206,9 @@ def compare_deterministic(current: dict[str, Any], baseline: dict[str, Any]) -> 
 def compare_stored(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     """Timing ratios to the calibration against the baseline's stored ones."""
     gates = []
+    base_timing = respelt(baseline.get("timing", {}))
     for name, ratio in sorted(current["timing"].items()):
-        base_ratio = baseline.get("timing", {}).get(name)
+        base_ratio = base_timing.get(name)
         if base_ratio is None:
             continue
         bound = base_ratio * STORED_TOLERANCE
@@ -341,8 +357,9 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
             mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
                     f"alternately with the working tree; ratio working / reference, "
                     f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
-            tolerances = baseline.get("tolerances", {})
-            paired = gate_timings(make_sampler(solvers, micro), working_tree(),
+            tolerances = respelt(baseline.get("tolerances", {}))
+            sampler = make_sampler(solvers, micro, respell=_respell_figure)
+            paired = gate_timings(sampler, working_tree(),
                                   Tree(tree, "reference"),
                                   lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
                                   _progress)  # fmt: skip

@@ -108,21 +108,22 @@ Sampler = Callable[[Tree, list[str]], dict[str, float]]
 """Samples the named figures (all when the list is empty) in a tree."""
 
 
-def make_sampler(solvers: list[str] | None, micro: bool, passes: int | None = None) -> Sampler:
-    """The gate's sampler: suite figures, and micro figures if ``micro``."""
+def make_sampler(solvers: list[str] | None, micro: bool, passes: int | None = None,
+                 respell: Callable[[str], str] = lambda name: name) -> Sampler:  # fmt: skip
+    """The gate's sampler: suite figures, and micro figures if ``micro``; figure names
+    pass through ``respell`` (a tree that spells a label differently names the same run)."""
 
     def sample(tree: Tree, names: list[str]) -> dict[str, float]:
         labels = sorted({n.removeprefix("suite:") for n in names if n.startswith("suite:")})
         nodes = [n.removeprefix("micro:") for n in names if n.startswith("micro:")]
         figures: dict[str, float] = {}
-        wanted_suite = not names or labels
-        if wanted_suite:
+        if not names or labels:
             picked = solvers if not names else sorted({_solver_of(lb) for lb in labels})
-            got = suite_sample(tree, picked, passes)
-            figures.update(got if not names else {k: v for k, v in got.items() if k in names})
+            figures.update(suite_sample(tree, picked, passes))
         if micro and (not names or nodes):
             figures.update(micro_sample(tree, nodes or None, solvers))
-        return figures
+        figures = {respell(k): v for k, v in figures.items()}
+        return figures if not names else {k: v for k, v in figures.items() if k in names}
 
     return sample
 

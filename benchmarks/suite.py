@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import itertools
 import json
 import multiprocessing
 import os
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, run_case
+from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, respell_label, run_case
 from benchmarks.environment import code_stamp, git_commit, machine, package_versions
 from benchmarks.outcome import error_outcome
 from benchmarks.scores import INPUT_NAMES
@@ -210,6 +211,18 @@ def _on_signal(signum: int, frame: FrameType | None) -> None:
     raise Terminated()
 
 
+def interleaved(cases: list[CaseConfig]) -> list[CaseConfig]:
+    """``cases`` round robin over the solver variants (the first case of each variant, then
+    the second, ...): the workers start on different solvers, so each compiles a different
+    library at first use instead of one waiting for the other's. The stored table is
+    sorted whatever the order."""
+    groups: dict[str, list[CaseConfig]] = {}
+    for case in cases:
+        groups.setdefault(case.solver_label(), []).append(case)
+    rounds = itertools.zip_longest(*groups.values())
+    return [case for batch in rounds for case in batch if case is not None]
+
+
 def _local_results(tasks: list[Task], workers: int) -> Iterator[Outcome]:
     if workers <= 1:
         for task in tasks:
@@ -313,14 +326,22 @@ class Plan:
     scenario_files: dict[str, str]
 
 
+def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[str]:
+    """Keys of stored rows that hold a planned case under an older spelling of its label
+    (``sqp[qp_solver=daqp]/...`` for ``sqp[qp=daqp]/...``): the stored row is superseded."""
+    planned = {case.label() for case in cases}
+    return [key for key in rows if key not in planned and respell_label(key) in planned]
+
+
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
                rerun: bool) -> Plan:  # fmt: skip
     """Hash every case; a case whose key is stored with the same hash and no error is
-    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios."""
+    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios. The
+    runs to compute come :func:`interleaved`."""
     stamp = code_stamp()
     solvers: dict[SolverKey, dict[str, Any]] = {}
     todo, files = [], {}
-    for case in cases:
+    for case in interleaved(cases):
         h = run_hash(case, solvers)
         files[case.label()] = save_scenario(out, case.resolved_scenario)
         done = rows.get(case.label())
@@ -355,6 +376,8 @@ def run_suite(
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
                                      for r in table.to_dict("records")]  # fmt: skip
     rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
+    for key in _renamed(rows, cases):
+        del rows[key]
     plan = plan_suite(cases, out, rows, rerun)
     if on_plan is not None:
         on_plan(plan)

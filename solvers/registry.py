@@ -53,6 +53,15 @@ class SolverSpec:
     speed_target_ms : float or None
         The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
         the project holds this solver to; None: no target.
+    reference : bool
+        The solver whose closed loop the others are compared with for agreement (the
+        report's "agreement with the reference"); one registered solver declares it.
+    family : str
+        The kind of method: ``"interior-point"``, ``"barrier-pmp"`` (the paper's
+        Pontryagin method and its variants) or ``"sqp"``; the report groups and picks
+        solvers by it, never by name.
+    realtime : bool
+        One iteration (one linearisation) per sampling instant, not solved to tolerance.
     exportable : bool
         The solver's controller step can be exported as a standalone C library
         (``python -m benchmarks export``): its class implements
@@ -67,7 +76,9 @@ class SolverSpec:
     ``accuracy_sweep`` its values for ``precision``, loosest first (a dict entry sets
     several keywords at once, e.g. the barrier weight with a step tolerance to match).
     ``nonconformance`` declares, with the measured reason, that the solver is known not
-    to conform ("": it conforms). ``plugin_source`` is set for plugins only (a digest of
+    to conform ("": it conforms). ``failure_reason`` is the measured reason for the failed
+    solves its method explains, which the report prints where such failures occur ("":
+    none declared). ``plugin_source`` is set for plugins only (a digest of
     their file, part of a run's identity).
     """
 
@@ -80,11 +91,15 @@ class SolverSpec:
     peer: bool = False
     qp_backends: str | None = None
     speed_target_ms: float | None = None
+    reference: bool = False
+    family: str = ""
+    realtime: bool = False
     exportable: bool = False
     contract: str = "converged"
     accuracy_option: str | None = None
     accuracy_sweep: tuple[float | dict[str, float], ...] = ()
     nonconformance: str = ""
+    failure_reason: str = ""
     plugin_source: str = ""
 
     def available(self) -> bool:
@@ -124,6 +139,37 @@ tolerance follows it down so that convergence never hides the bias."""
 KKT_SWEEP: tuple[float | dict[str, float], ...] = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 
 
+SQP_GN_FAILURES = (
+    "the Gauss-Newton Hessian ignores the dynamics' curvature weighted by the multipliers "
+    "(which carry the 1e5 position weights), so the SQP converges linearly: measured on "
+    "paper, alpha = 0.5, the KKT residual contracts by 0.94-0.97 per iteration at the "
+    "solves that fail, about 270 iterations from 1e-2 to the 1e-8 tolerance against the "
+    "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
+    "limit, not a defect (sqp with the exact Hessian needs 2-4)"
+)
+PMP_FAILURES = (
+    "measured in the Monte-Carlo sweep (440 runs from 3 m off the path, any heading): "
+    "once the exact and the Gauss-Newton Newton matrices were both not positive "
+    "definite at a far state and the shift reached its cap (circle-centre, residual "
+    "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "
+    "uncompensated); the shifted previous plan was applied and both runs went on"
+)
+SQP_RTI_FAILURES = (
+    "the real-time iteration takes one full Gauss-Newton QP step per instant without "
+    "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
+    "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
+    "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
+    "scaled QP non-convex (measured: circle-centre, seeds 2 and 12); the shifted previous "
+    "plan is applied and the run converges"
+)
+CGMRES_STALLS = (
+    "C/GMRES continues the input sequence instead of iterating to convergence; its "
+    "instants count as stalls where the fraction-to-boundary rule cuts the update at "
+    "an active bound (docs/solvers.md)"
+)
+"""The measured reasons for failed solves that the methods explain (``failure_reason``)."""
+
+
 def register(spec: SolverSpec) -> None:
     """Add ``spec`` under its name (tests register test doubles this way)."""
     REGISTRY[spec.name] = spec
@@ -138,6 +184,8 @@ register(
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
         peer=True,
         speed_target_ms=4.0,
+        reference=True,
+        family="interior-point",
         accuracy_option="tol",
         accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     )
@@ -150,8 +198,10 @@ register(
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
         speed_target_ms=0.5,
+        family="barrier-pmp",
         exportable=True,
         contract="barrier",
+        failure_reason=PMP_FAILURES,
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )
@@ -167,6 +217,8 @@ register(
         # PmpNewtonSolver.indefinite)
         {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
         speed_target_ms=0.2,
+        family="barrier-pmp",
+        realtime=True,
         exportable=True,
         contract="real-time",
     )
@@ -178,7 +230,10 @@ register(
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",
+        family="barrier-pmp",
+        realtime=True,
         contract="barrier",  # a cold solve is the PMP's Newton solve
+        failure_reason=CGMRES_STALLS,
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )
@@ -193,6 +248,7 @@ register(
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
         speed_target_ms=1.5,
+        family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
     )
@@ -206,11 +262,13 @@ register(
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         qp_backends=SQP_BACKENDS,
+        family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
         nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
         "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
         "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
+        failure_reason=SQP_GN_FAILURES,
     )
 )
 register(SolverSpec(
@@ -218,20 +276,22 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
-    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time",
+    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time", family="sqp",
+    realtime=True, failure_reason=SQP_RTI_FAILURES,
 ))  # fmt: skip
 
 
 register(SolverSpec(
     "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
-    peer=True, speed_target_ms=0.5, accuracy_option="tol",
+    peer=True, speed_target_ms=0.5, family="interior-point", accuracy_option="tol",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", accuracy_option="tol_du",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", family="sqp",
+    accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     nonconformance="from cold starts far from the optimum sqpmethod (exact, indefinite "
     "Hessian, no convexification) leaves the certified minimum: measured on 20 certified "
@@ -242,14 +302,15 @@ register(SolverSpec(
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
-    peer=True,
+    peer=True, family="interior-point",
     accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 
 
 def plugin_spec(target: str) -> SolverSpec:
     """A spec for the plugin class named by ``target`` (imported and checked; its class
-    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep`` as declared)."""
+    attributes ``contract``, ``accuracy_option``, ``accuracy_sweep``, ``family`` and
+    ``realtime`` as declared)."""
     cls = plugins.load_plugin(target)
     where, name = plugins.split_target(target)
     doc = (cls.__doc__ or "").strip().splitlines()
@@ -263,6 +324,8 @@ def plugin_spec(target: str) -> SolverSpec:
         raise ConfigError(f"solver: {target!r}: accuracy_option must be a keyword name")
     return SolverSpec(target, where, name, (), doc[0] if doc else "plugin", contract=contract,
                       accuracy_option=option, accuracy_sweep=sweep,
+                      family=str(getattr(cls, "family", "")),
+                      realtime=bool(getattr(cls, "realtime", False)),
                       plugin_source=plugins.source_digest(cls))  # fmt: skip
 
 
