@@ -17,7 +17,7 @@ inside the bounds, and an Armijo line search on the barrier objective
 
     Phi(U) = alpha J_1 + (1 - alpha) J_2 - gamma sum_k b(w_k).
 
-The Newton step comes from one compiled CasADi function of ``(xi0, U, alpha, mu)``, with no
+The Newton step comes from one compiled CasADi function of ``(xi0, U, alpha, mu, gamma)``, no
 Python loop over stages at solve time. Two equivalent linear algebras are offered:
 ``riccati`` (default; :mod:`solvers.pmp_riccati`, O(N)) and ``dense`` (the 4N x 4N
 Jacobian ``dF/dU`` by AD and a Cholesky solve, O(N^2) to build and O(N^3) to solve; its
@@ -65,9 +65,12 @@ WARM_START_FRACTION = 1e-9
 class BarrierSweep:
     """Compiled functions of the barrier PMP conditions of one problem.
 
-    ``residual(xi0, U (4, N), alpha) -> F (4N,)`` (stage-major: ``F[4k + j] = H_w,k[j]``),
-    ``merit(xi0, U, alpha) -> Phi``, ``states(xi0, U) -> X (7, N+1)`` and, when built,
-    ``jacobian(xi0, U, alpha) -> (F, dF/dU (4N, 4N), Phi)`` for the dense Newton step.
+    ``residual(xi0, U (4, N), alpha, gamma) -> F (4N,)`` (stage-major:
+    ``F[4k + j] = H_w,k[j]``), ``merit(xi0, U, alpha, gamma) -> Phi``,
+    ``states(xi0, U) -> X (7, N+1)`` and, when built,
+    ``jacobian(xi0, U, alpha, gamma) -> (F, dF/dU (4N, 4N), Phi)`` for the dense Newton
+    step. The barrier weight ``gamma`` is an input, not a constant of the graph: one
+    compiled library serves every gamma (the precision sweep's five among them).
     """
 
     residual: ca.Function
@@ -76,11 +79,12 @@ class BarrierSweep:
     jacobian: ca.Function | None = None
 
 
-def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) -> BarrierSweep:
+def build_sweep(problem: Problem, dense_jacobian: bool = False) -> BarrierSweep:
     """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup)."""
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha = ca.SX.sym("s_r"), ca.SX.sym("v_sr"), ca.SX.sym("alpha")
+    gamma = ca.SX.sym("gamma")
     L1, L2 = problem.stage_costs(xi, w, sr, vsr)
     E1, E2 = problem.terminal_costs(xi, w, sr, vsr)
     ell = alpha * L1 + (1 - alpha) * L2
@@ -89,29 +93,30 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
     b = barrier(w, problem.lb, problem.ub)
     # Discrete Hamiltonian H_k = l_k + lam_{k+1}^T h_d(xi_k, w_k) - gamma b(w_k).
     H = ell + ca.dot(lam_next, x_next) - gamma * b
-    stage = ca.Function("pmp_stage", [xi, w, sr, vsr, alpha, lam_next],
+    stage = ca.Function("pmp_stage", [xi, w, sr, vsr, alpha, lam_next, gamma],
                         [ca.gradient(H, xi), ca.gradient(H, w)])  # fmt: skip
     terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha],
                            [ca.gradient(E, xi), ca.gradient(E, w)])  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha], [ell - gamma * b])
+    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha, gamma], [ell - gamma * b])
     terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha], [E])
 
     xi0 = ca.SX.sym("xi0", nx)
     U = ca.SX.sym("U", nu, N)
+    g = ca.SX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X = [xi0]
     for k in range(N):
         X.append(problem.step(X[k], U[:, k]))
     phi = terminal_phi(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha)
     for k in range(N):
-        phi += stage_phi(X[k], U[:, k], s_r[k], v_sr[k], alpha)
+        phi += stage_phi(X[k], U[:, k], s_r[k], v_sr[k], alpha, g)
     lam, E_w = terminal(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha)
     Hw: list[ca.SX] = [ca.SX()] * N
     for k in range(N - 1, -1, -1):
-        lam, Hw[k] = stage(X[k], U[:, k], s_r[k], v_sr[k], alpha, lam)
+        lam, Hw[k] = stage(X[k], U[:, k], s_r[k], v_sr[k], alpha, lam, g)
     Hw[N - 1] = Hw[N - 1] + E_w
     F = ca.vertcat(*Hw)
-    args, names = [xi0, U, alpha], ["xi0", "U", "alpha"]
+    args, names = [xi0, U, alpha, g], ["xi0", "U", "alpha", "gamma"]
     jacobian = None
     if dense_jacobian:
         jacobian = ca.Function("pmp_dense_jacobian", args,
@@ -126,8 +131,8 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
 
 
 def build_iteration(step: ca.Function, sweep: BarrierSweep, problem: Problem) -> ca.Function:
-    """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu) ->
-    (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope)``.
+    """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,
+    gamma) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope)``.
 
     ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`);
     ``t`` the fraction-to-boundary step length of ``d`` (:func:`max_interior_step`),
@@ -139,8 +144,8 @@ def build_iteration(step: ca.Function, sweep: BarrierSweep, problem: Problem) ->
     """
     N, nu = problem.N, problem.nu
     xi0, U = ca.MX.sym("xi0", problem.nx), ca.MX.sym("U", nu, N)
-    a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
-    F, d, phi, pivot = step(xi0, U, a, m)
+    a, m, g = ca.MX.sym("alpha"), ca.MX.sym("mu"), ca.MX.sym("gamma")
+    F, d, phi, pivot = step(xi0, U, a, m, g)
     u = ca.vec(U)
     lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
     safe = ca.if_else(d == 0, 1.0, d)
@@ -150,10 +155,10 @@ def build_iteration(step: ca.Function, sweep: BarrierSweep, problem: Problem) ->
     width = ca.DM(np.tile(problem.ub - problem.lb, N))
     residual = ca.mmax(ca.fabs(F) * width) / ca.fmax(1.0, ca.fabs(phi))
     return ca.Function(
-        f"{step.name()}_iteration", [xi0, U, a, m],
-        [F, d, phi, pivot, t, sweep.merit(xi0, trial, a), sweep.states(xi0, U),
+        f"{step.name()}_iteration", [xi0, U, a, m, g],
+        [F, d, phi, pivot, t, sweep.merit(xi0, trial, a, g), sweep.states(xi0, U),
          sweep.states(xi0, trial), residual, ca.mmax(ca.fabs(d) / width), ca.dot(F, d)],
-        ["xi0", "U", "alpha", "mu"],
+        ["xi0", "U", "alpha", "mu", "gamma"],
         ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
          "slope"],
     )  # fmt: skip
@@ -327,15 +332,15 @@ class PmpNewtonSolver:
         built whether or not it is the fallback, so that every Riccati variant of one
         problem (``pmp``, ``pmp-rt``, ``pmp-cgmres``) compiles the same library once."""
         dense = self.linear_solver == "dense"
-        sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
+        sweep = build_sweep(problem, dense_jacobian=dense)
         if dense:
             assert sweep.jacobian is not None
             step_fn = sweep.jacobian
         else:
-            step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
+            step_fn = build_iteration(build_riccati_newton(problem), sweep, problem)
         funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
         if not dense:
-            gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
+            gn = build_riccati_newton(problem, gauss_newton=True)
             funcs.append(build_iteration(gn, sweep, problem))
         return funcs
 
@@ -387,11 +392,13 @@ class PmpNewtonSolver:
         """The iteration's evaluations at ``u`` with regularisation ``mu`` (its direction
         None if the Newton matrix is not positive definite)."""
         if self.linear_solver == "dense":
-            F, dF, phi_arr = self._step_fn(xi0, u, alpha)
+            F, dF, phi_arr = self._step_fn(xi0, u, alpha, self.gamma)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
         fn = self._gn_fn if gauss_newton and self._gn_fn is not None else self._step_fn
-        F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope = fn(xi0, u, alpha, mu)
+        F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope = fn(
+            xi0, u, alpha, mu, self.gamma
+        )
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
             return NewtonIterate(F.copy(), None, float(phi[0]), mu, X=X.copy())
@@ -468,7 +475,7 @@ class PmpNewtonSolver:
                 if t == t_first and it.phi_trial is not None:
                     phi_trial = it.phi_trial  # evaluated with the direction
                 else:
-                    phi_trial = float(self._merit(xi0, trial, alpha)[0][0])
+                    phi_trial = float(self._merit(xi0, trial, alpha, self.gamma)[0][0])
                 if phi_trial <= phi + ARMIJO * t * slope:
                     break
                 t *= 0.5

@@ -52,21 +52,22 @@ def _cholesky_solve(G: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
     return Z, ca.mmin(ca.vertcat(*pivots))
 
 
-def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = False
-                         ) -> ca.Function:  # fmt: skip
-    """``(xi0, U (4, N), alpha, mu) -> (F (4N), d (4N), phi, min_pivot)``.
+def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Function:
+    """``(xi0, U (4, N), alpha, mu, gamma) -> (F (4N), d (4N), phi, min_pivot)``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
     barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block.
     With ``gauss_newton`` the stage blocks are ``2 J_r^T J_r`` of the weighted residuals
     plus the barrier's Hessian (the costate's curvature ``lam^T d^2 h_d`` and the
     residuals' own curvature dropped, as iLQR drops them from DDP): the subproblem is then
-    convex and ``d`` a descent direction of ``phi`` wherever the exact one is not.
+    convex and ``d`` a descent direction of ``phi`` wherever the exact one is not. The
+    barrier weight ``gamma`` is an input (one compiled library for every gamma).
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     width = ca.DM(problem.ub - problem.lb)
     x, w, lam = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha, mu = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha"), ca.SX.sym("mu")
+    gamma = ca.SX.sym("gamma")
     L1, L2 = problem.stage_costs(x, w, sr, vsr)
     E1, E2 = problem.terminal_costs(x, w, sr, vsr)
     x_next = problem.step(x, w)
@@ -86,8 +87,8 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
         Hww = ca.jacobian(H_w, w)
     A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, w)
     dense = ca.densify
-    costate = ca.Function("pmp_costate_step", [lam, x, w, sr, vsr, alpha], [H_x, H_w])
-    blocks = ca.Function("pmp_stage_blocks", [x, w, sr, vsr, alpha, lam],
+    costate = ca.Function("pmp_costate_step", [lam, x, w, sr, vsr, alpha, gamma], [H_x, H_w])
+    blocks = ca.Function("pmp_stage_blocks", [x, w, sr, vsr, alpha, lam, gamma],
                          [dense(A), dense(B), dense(Hxx), dense(Hxw), dense(Hww)])  # fmt: skip
     E_x, E_w = ca.gradient(E, x), ca.gradient(E, w)
     if gauss_newton:
@@ -100,7 +101,7 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
         "pmp_terminal_blocks", [x, w, sr, vsr, alpha],
         [E_x, E_w, dense(Txx), dense(Txw), dense(Tww)],
     )  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [x, w, sr, vsr, alpha], [ell])
+    stage_phi = ca.Function("pmp_stage_phi", [x, w, sr, vsr, alpha, gamma], [ell])
     step = ca.Function("pmp_step", [x, w], [x_next])
 
     # Riccati kernel: accumulators (P, p), per stage the blocks and H_w.
@@ -125,21 +126,21 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
 
     # Horizon function in MX: every pass is a mapaccum/map over the kernels above.
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
-    a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
+    a, m, g = ca.MX.sym("alpha"), ca.MX.sym("mu"), ca.MX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X_next = step.mapaccum("pmp_rollout", N)(xi0, U)
     X = ca.horzcat(xi0, X_next)
     rev = list(range(N - 1, -1, -1))
     lam_N, E_w_N, E_xx, E_xw, E_ww = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a)
-    a_row = ca.repmat(a, 1, N)
+    a_row, g_row = ca.repmat(a, 1, N), ca.repmat(g, 1, N)
     lam_rev, Hw_rev = costate.mapaccum("pmp_costates", N)(
-        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row[:, rev]
+        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row[:, rev], g_row
     )
     lam_seq = ca.horzcat(lam_rev[:, rev[1:]], lam_N) if N > 1 else lam_N  # lam_1 .. lam_N
     Hw = Hw_rev[:, rev]
     Hw = ca.horzcat(Hw[:, : N - 1], Hw[:, N - 1] + E_w_N)
     A_all, B_all, Qxx_all, Qxw_all, Qww_all = blocks.map("pmp_blocks", "serial", N, [], [])(
-        X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, lam_seq
+        X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, lam_seq, g_row
     )
     # Fold the terminal cost's dependence on w_{N-1} into stage N-1.
     A_l, B_l = A_all[:, -nx:], B_all[:, -nu:]
@@ -162,10 +163,12 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
         X[:, N], U[:, N - 1], s_r[N], v_sr[N], a
     )
     phi = terminal_phi + ca.sum2(
-        stage_phi.map("pmp_phi", "serial", N, [], [])(X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row)
+        stage_phi.map("pmp_phi", "serial", N, [], [])(
+            X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, g_row
+        )
     )
     name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
-        name, [xi0, U, a, m], [ca.vec(Hw), ca.vec(dW), phi, ca.mmin(piv)],
-        ["xi0", "U", "alpha", "mu"], ["F", "d", "phi", "min_pivot"],
+        name, [xi0, U, a, m, g], [ca.vec(Hw), ca.vec(dW), phi, ca.mmin(piv)],
+        ["xi0", "U", "alpha", "mu", "gamma"], ["F", "d", "phi", "min_pivot"],
     )  # fmt: skip

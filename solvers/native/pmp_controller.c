@@ -29,6 +29,7 @@
 
 static const double LB[MOMPC_NU] = MOMPC_LB;
 static const double UB[MOMPC_NU] = MOMPC_UB;
+static const double GAMMA = MOMPC_GAMMA; /* the barrier weight, an input of the functions */
 
 typedef int (*generated_fn)(const casadi_real** arg, casadi_real** res, casadi_int* iw,
                             casadi_real* w, int mem);
@@ -67,6 +68,7 @@ static int iteration(mompc_controller* c, int gauss_newton, const double* xi0, c
     c->arg[1] = u;
     c->arg[2] = &alpha;
     c->arg[3] = &mu;
+    c->arg[4] = &GAMMA;
     /* its outputs: F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope */
     c->res[0] = c->it_F;
     c->res[1] = c->it_d;
@@ -110,6 +112,7 @@ static double merit(mompc_controller* c, const double* xi0, const double* u, dou
     c->arg[0] = xi0;
     c->arg[1] = u;
     c->arg[2] = &alpha;
+    c->arg[3] = &GAMMA;
     c->res[0] = &phi;
     mompc_merit(c->arg, c->res, c->iw, c->w, 0);
     return phi;
