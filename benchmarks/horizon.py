@@ -43,23 +43,30 @@ DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
     ("pmp", {"linear_solver": "dense"}, 20),
     ("pmp-rt", {}, None),
     ("ipopt", {}, None),
-    ("sqp", {}, None),
+    ("sqp", {}, 40),
     ("sqp", {"qp_solver": "daqp-condensed"}, 10),
-    ("sqp-rti", {}, None),
-    ("sqp", {"qp_solver": "hpipm"}, None),
-    ("fatrop", {}, None),
+    ("sqp-rti", {}, 40),
+    ("sqp", {"qp_solver": "hpipm"}, 40),
+    ("fatrop", {}, 40),
 )
 """The study's lines. The condensed backend is in it because its dense QP grows as
 (N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
 
+_AT_80 = "N <= 40: its generated code at N = 80, {}, took gcc {} s of CPU"
 TRIMMED = {
     solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
     "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
     solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing function "
     "grows as N^3 (146k instructions at N = 10, 541k at N = 20, where gcc took minutes "
     "and 2.8 GB)",
+    solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 (-Og; 112 at -O1)"),
+    solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same", 47),
+    solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 (-Og)"),
+    solver_label("fatrop", {}): _AT_80.format("3.2 MB of C", "34 (-O1)"),
 }
-"""Why a default line stops short of the longest horizon (the report prints these)."""
+"""Why a default line stops short of the longest horizon (the report prints these). The
+PMP, the real-time PMP and IPOPT, whose ratio the report follows, go to N = 80; N = 10 to
+40 give the others' slopes."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:

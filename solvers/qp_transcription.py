@@ -377,9 +377,11 @@ class QpTranscription:
         self.evaluation = "interpreted"
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
-            # -Og: the linearisation 2 us slower than at -O2 (of a step of 0.3-1.5 ms, the QP
-            # most of it) for a quarter of the gcc time (solvers.compiled.compile_stagewise)
-            funcs, self.evaluation = compile_stagewise(tag, funcs, N, "-Og")
+            # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
+            # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
+            # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
+            # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
+            funcs, self.evaluation = compile_stagewise(tag, funcs, N, "-Og", "-Og")
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 
