@@ -3,9 +3,10 @@ time of each stage written to ``DIR/stages.json`` (the report shows them).
 
 Each stage runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as
 child processes; the commands of one stage run side by side. Only stages whose numbers
-are not timings share the machine that way (the physical limit and the Pareto fronts):
-the suites and the horizon study run alone on their own worker pools, and the speed runs
-alone on one worker, the conditions of the speed targets.
+are not timings share the machine that way (the physical limit, the Pareto fronts and the
+conformance verdicts): the suites, the horizon study and the precision sweep run alone on
+their own pools of two workers, the speed runs and the export alone on one, the
+conditions of the speed targets.
 """
 
 from __future__ import annotations
@@ -52,18 +53,20 @@ def bench_stages(out: Path) -> list[Stage]:
               ((*suite, "robustness", "--out", d),)),
         Stage("horizon", "solve time against the horizon N",
               (("horizon", "--out", d),)),
-        Stage("limit and Pareto fronts", "T_min per scenario; the fronts at the initial "
-              "states of paper and paper-ff (side by side: none of them is a timing)",
+        Stage("limit, Pareto fronts and conformance", "T_min per scenario; the fronts at "
+              "the initial states of paper and paper-ff; every registered solver's cold "
+              "solves on the certified set (side by side: their results are not timings)",
               (("limit", "--out", d), (*pareto, "paper", "--out", f"{d}/pareto/paper"),
-               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"))),
+               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"),
+               ("conformance", "--solver", "registered", "--out", d, "--no-fail"))),
         Stage("speed runs", "configs/speed.toml on one worker, the speed targets' conditions",
               ((*suite, "speed", "--workers", "1", "--out", f"{d}/speed"),)),
         Stage("export", "the real-time PMP as standalone C, timed beside the Python call",
               (("export", "--solver", "pmp-rt", "--measure", "--out", f"{d}/export"),)),
-        Stage("conformance", "every registered solver's cold solves on the certified set",
-              (("conformance", "--solver", "registered", "--out", d, "--no-fail"),)),
-        Stage("precision", "each solver's accuracy knob swept over the certified set",
-              (("precision", "--solvers", "registered", "--out", d),)),
+        Stage("precision", "each solver's accuracy knob swept over two instances of each "
+              "class of the certified set, two solvers at a time",
+              (("precision", "--solvers", "registered", "--per-class", "2", "--workers", "2",
+                "--out", d),)),
         Stage("report", "report.md and report.html", (("report", d),)),
     ]  # fmt: skip
 

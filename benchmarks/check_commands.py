@@ -7,9 +7,11 @@ and add ``registered``: every available registered solver, in registry order.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
+import multiprocessing
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +41,8 @@ def add_check_parsers(command: Callable[[str, str], Any], spec_help: str,
                       help="store the results in DIR/conformance*.csv for the report")  # fmt: skip
     conf.add_argument("--no-fail", action="store_true",
                       help="exit 0 whatever the verdicts (the report shows them)")  # fmt: skip
+    conf.add_argument("--workers", type=count, default=1,
+                      help="solvers judged side by side, local processes (default 1)")  # fmt: skip
 
     prec = command("precision", "work-precision: each solver's accuracy knob "
                    "swept over the certified set -> DIR/precision.csv")  # fmt: skip
@@ -48,6 +52,8 @@ def add_check_parsers(command: Callable[[str, str], Any], spec_help: str,
     prec.add_argument("--set", type=Path, default=None, help="a certified set (default: shipped)")
     prec.add_argument("--per-class", type=count, default=None,
                       help="only this many instances of each class (default: all)")  # fmt: skip
+    prec.add_argument("--workers", type=count, default=1,
+                      help="solvers swept side by side in local processes (default 1)")  # fmt: skip
     prec.add_argument("--out", required=True, type=Path)
 
     certify = command("certify", "regenerate the certified open-loop problem set")
@@ -57,6 +63,18 @@ def add_check_parsers(command: Callable[[str, str], Any], spec_help: str,
         type=Path,
         help="the file to write (shipped: benchmarks/data/certified.json)",
     )
+
+
+def in_order(fn: Callable[..., Any], items: list[Any], workers: int, *args: Any) -> Iterator[Any]:
+    """``fn(item, *args)`` for each item, in the items' order, on ``workers`` local
+    processes (here, one after the other, with one worker)."""
+    if workers <= 1 or len(items) <= 1:
+        yield from (fn(item, *args) for item in items)
+        return
+    with cf.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+    ) as pool:
+        yield from pool.map(fn, items, *([a] * len(items) for a in args))
 
 
 def candidates(text: str) -> list[Candidate]:
@@ -83,12 +101,12 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
     path = args.set or DATA
     cset = load_set(path)
     unexpected = []
-    for candidate in chosen:
-        n = len(cset.instances) if args.per_class is None else f"{args.per_class} per class of"
+    n = len(cset.instances) if args.per_class is None else f"{args.per_class} per class of"
+    results = in_order(check, chosen, args.workers, cset, args.per_class)
+    for candidate, (rows, loops, verdict) in zip(chosen, results, strict=True):
         print(f"\nconformance of {candidate.label}: {n} instances of {path} (sha256 "
               f"{cset.sha256[:12]}...), {len(cset.closed_loops)} closed loops",
               file=sys.stderr)  # fmt: skip
-        rows, loops, verdict = check(candidate, cset, args.per_class)
         frame, loop_frame = pd.DataFrame(rows), pd.DataFrame(loops)
         print(f"tolerances: {verdict.tolerance_text}", file=sys.stderr)
         print(tables.text_table(tables.class_table(frame), tables.CLASS_COLUMNS), file=sys.stderr)
@@ -120,18 +138,22 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     cset = load_set(args.set or DATA)
     instances = select(cset.instances, args.per_class)
     frames = []
+    swept = []
     for c in chosen:
         spec = check_solver_name(c.name)
         if spec.accuracy_option is None:
             print(f"{c.label}: skipped, it declares no accuracy knob ({spec.contract})",
                   file=sys.stderr)  # fmt: skip
             continue
-        tic = time.perf_counter()
-        rows = precision.sweep(c.name, c.options, cset, instances)
+        swept.append(c)
+    tic = time.perf_counter()
+    results = in_order(_sweep, swept, args.workers, cset, instances)
+    for c, rows in zip(swept, results, strict=True):
+        spec = check_solver_name(c.name)
         frames.append(rows)
         summary = precision.summarise(rows)
         print(f"{c.label}: {len(summary)} settings of {spec.accuracy_option} x "
-              f"{len(instances)} instances ({time.perf_counter() - tic:.0f} s)",
+              f"{len(instances)} instances ({time.perf_counter() - tic:.0f} s since the start)",
               file=sys.stderr)  # fmt: skip
         for r in summary.itertuples():
             print(f"  {r.point}: median {r.time_median_ms:.2f} ms, cost gap median "
@@ -147,6 +169,13 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     figure = work_precision(table, args.out)
     print(f"wrote {args.out / precision.PRECISION_CSV} and {figure}", file=sys.stderr)
     return 0
+
+
+def _sweep(candidate: Candidate, cset: Any, instances: list[Any]) -> Any:
+    """:func:`benchmarks.precision.sweep` of one candidate (a picklable task)."""
+    from benchmarks import precision
+
+    return precision.sweep(candidate.name, candidate.options, cset, instances)
 
 
 def _cmd_certify(args: argparse.Namespace) -> int:

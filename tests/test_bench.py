@@ -88,3 +88,10 @@ def test_the_suite_starts_each_worker_on_another_solver() -> None:
     cases = [CaseConfig(s, weights="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
     order = [(c.solver, c.alpha) for c in interleaved(cases)]
     assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
+
+
+def test_the_check_commands_keep_the_solvers_order_on_several_workers() -> None:
+    from benchmarks.check_commands import in_order
+
+    assert list(in_order(divmod, [7, 9, 11], 2, 4)) == [(1, 3), (2, 1), (2, 3)]
+    assert list(in_order(divmod, [7, 9], 1, 4)) == [(1, 3), (2, 1)]

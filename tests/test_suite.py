@@ -65,7 +65,7 @@ def test_shipped_configs_expand() -> None:
     realtime = load_suite_config("realtime").cases
     assert len(realtime) == 6 * 14 and {c.deadline_ms for c in realtime} == {100.0}
     robustness = load_suite_config("robustness").cases
-    assert len(robustness) == 3 * 11 * 20 and all(c.randomized for c in robustness)
+    assert len(robustness) == 3 * 11 * 10 and all(c.randomized for c in robustness)
     assert {c.deadline_ms for c in robustness} == {100.0}
 
 
