@@ -15,10 +15,13 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The install is part of the timed study: make bench records it (0 s when .venv is up to
-# date) with every stage's wall time in $(OUT)/stages.json (benchmarks/bench.py).
+# date) with every stage's wall and CPU time in $(OUT)/stages.json (benchmarks/bench.py):
+# its start (epoch s) and load, then the shell's `times` (the second line: the install's
+# user and system CPU time) go to $(OUT)/.install for bench to read.
 bench:
-	@since=$$(date +%s); $(MAKE) --no-print-directory $(STAMP) && \
-	$(BIN)/python -m benchmarks bench --out $(OUT) --since $$since
+	@mkdir -p $(OUT) && { date +%s.%N; cut -d ' ' -f 1 /proc/loadavg; } > $(OUT)/.install && \
+	$(MAKE) --no-print-directory $(STAMP) && times >> $(OUT)/.install && \
+	$(BIN)/python -m benchmarks bench --out $(OUT) --install-record $(OUT)/.install
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

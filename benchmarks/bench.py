@@ -101,16 +101,40 @@ def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int, load: 
             "commands": [_command_line(a) for a in stage.commands]}  # fmt: skip
 
 
-def run_bench(out: Path, since: float | None = None) -> int:
-    """Run every stage into ``out``, writing ``out``/stages.json after each; ``since`` is
-    the epoch time (s) at which ``make bench`` started, so that the install (or the check
-    that nothing needs installing) is a stage too. Returns the exit status."""
+def _minutes_seconds(text: str) -> float:
+    """``1m2.5s`` (the shell's ``times``) in seconds."""
+    minutes, _, seconds = text.strip().rstrip("s").partition("m")
+    return float(minutes) * 60.0 + float(seconds)
+
+
+def install_record(path: Path, start: float) -> dict[str, Any]:
+    """The install stage from ``path`` as the Makefile writes it: the epoch time (s) make
+    started, the 1-minute load then, the shell's ``times`` (its own, then its children's
+    user and system time: the install's CPU time); ``start`` is when bench started."""
+    lines = path.read_text(encoding="utf-8").split("\n")
+    since, load = float(lines[0]), float(lines[1])
+    cpu = sum(_minutes_seconds(t) for t in lines[3].split()) if len(lines) > 3 else None
+    return {"name": "install", "what": INSTALL_WHAT, "seconds": round(start - since, 1),
+            "cpu_s": None if cpu is None else round(cpu, 1), "load": round(load, 2),
+            "status": 0, "commands": ["make .venv/.installed"]}  # fmt: skip
+
+
+INSTALL_WHAT = "make .venv/.installed: the virtual environment, created on first use"
+
+
+def run_bench(out: Path, since: float | None = None, install: Path | None = None) -> int:
+    """Run every stage into ``out``, writing ``out``/stages.json after each. The install
+    (or the check that nothing needs installing) is a stage too: from ``install``, the
+    Makefile's record (:func:`install_record`), or from ``since``, the epoch time (s) at
+    which ``make bench`` started (wall time only). Returns the exit status."""
     start = time.time()
     records: list[dict[str, Any]] = []
-    if since is not None:
-        records.append({"name": "install", "what": "make .venv/.installed: the virtual "
-                        "environment, created on first use", "seconds": round(start - since, 1),
-                        "cpu_s": None, "load": round(os.getloadavg()[0], 2), "status": 0,
+    if install is not None:
+        records.append(install_record(install, start))
+    elif since is not None:
+        records.append({"name": "install", "what": INSTALL_WHAT,
+                        "seconds": round(start - since, 1), "cpu_s": None,
+                        "load": round(os.getloadavg()[0], 2), "status": 0,
                         "commands": ["make .venv/.installed"]})  # fmt: skip
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                            "stages": records}  # fmt: skip

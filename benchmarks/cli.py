@@ -323,6 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = _command(sub, "bench", "every study of make bench, then the report -> DIR")
     bench.add_argument("--since", type=_finite_float, default=None,
                        help="epoch seconds when make started (the install stage)")  # fmt: skip
+    bench.add_argument("--install-record", type=Path, default=None,
+                       help="the Makefile's record of the install (start, load, CPU)")  # fmt: skip
     bench.add_argument("--out", required=True, type=Path)
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
@@ -384,7 +386,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from benchmarks.bench import run_bench
 
-    return run_bench(args.out, since=args.since)
+    return run_bench(args.out, since=args.since, install=args.install_record)
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:

@@ -95,3 +95,10 @@ def test_the_check_commands_keep_the_solvers_order_on_several_workers() -> None:
 
     assert list(in_order(divmod, [7, 9, 11], 2, 4)) == [(1, 3), (2, 1), (2, 3)]
     assert list(in_order(divmod, [7, 9], 1, 4)) == [(1, 3), (2, 1)]
+
+
+def test_the_install_stage_from_the_makefiles_record(tmp_path: Path) -> None:
+    record = tmp_path / ".install"
+    record.write_text("1000.5\n2.25\n0m0.01s 0m0.00s\n1m2.50s 0m3.25s\n")
+    stage = bench.install_record(record, start=1060.5)
+    assert stage["seconds"] == 60.0 and stage["cpu_s"] == 65.8 and stage["load"] == 2.25
