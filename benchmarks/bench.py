@@ -3,9 +3,10 @@ time of each stage written to ``DIR/stages.json`` (the report shows them).
 
 Each stage runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as
 child processes; the commands of one stage run side by side. Only stages whose numbers
-are not timings share the machine that way (the physical limit and the Pareto fronts):
-the suites and the horizon study run alone on their own worker pools, and the speed runs
-alone on one worker, the conditions of the speed targets.
+are not timings share the machine that way (the physical limit, the Pareto fronts and the
+conformance verdicts): the suites, the horizon study and the precision sweep run alone on
+their own pools of two workers, the speed runs and the export alone on one, the
+conditions of the speed targets.
 """
 
 from __future__ import annotations
@@ -52,18 +53,20 @@ def bench_stages(out: Path) -> list[Stage]:
               ((*suite, "robustness", "--out", d),)),
         Stage("horizon", "solve time against the horizon N",
               (("horizon", "--out", d),)),
-        Stage("limit and Pareto fronts", "T_min per scenario; the fronts at the initial "
-              "states of paper and paper-ff (side by side: none of them is a timing)",
+        Stage("limit, Pareto fronts and conformance", "T_min per scenario; the fronts at "
+              "the initial states of paper and paper-ff; every registered solver's cold "
+              "solves on the certified set (side by side: their results are not timings)",
               (("limit", "--out", d), (*pareto, "paper", "--out", f"{d}/pareto/paper"),
-               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"))),
+               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"),
+               ("conformance", "--solver", "registered", "--out", d, "--no-fail"))),
         Stage("speed runs", "configs/speed.toml on one worker, the speed targets' conditions",
               ((*suite, "speed", "--workers", "1", "--out", f"{d}/speed"),)),
         Stage("export", "the real-time PMP as standalone C, timed beside the Python call",
               (("export", "--solver", "pmp-rt", "--measure", "--out", f"{d}/export"),)),
-        Stage("conformance", "every registered solver's cold solves on the certified set",
-              (("conformance", "--solver", "registered", "--out", d, "--no-fail"),)),
-        Stage("precision", "each solver's accuracy knob swept over the certified set",
-              (("precision", "--solvers", "registered", "--out", d),)),
+        Stage("precision", "each solver's accuracy knob swept over two instances of each "
+              "class of the certified set, two solvers at a time",
+              (("precision", "--solvers", "registered", "--per-class", "2", "--workers", "2",
+                "--out", d),)),
         Stage("report", "report.md and report.html", (("report", d),)),
     ]  # fmt: skip
 
@@ -98,16 +101,40 @@ def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int, load: 
             "commands": [_command_line(a) for a in stage.commands]}  # fmt: skip
 
 
-def run_bench(out: Path, since: float | None = None) -> int:
-    """Run every stage into ``out``, writing ``out``/stages.json after each; ``since`` is
-    the epoch time (s) at which ``make bench`` started, so that the install (or the check
-    that nothing needs installing) is a stage too. Returns the exit status."""
+def _minutes_seconds(text: str) -> float:
+    """``1m2.5s`` (the shell's ``times``) in seconds."""
+    minutes, _, seconds = text.strip().rstrip("s").partition("m")
+    return float(minutes) * 60.0 + float(seconds)
+
+
+def install_record(path: Path, start: float) -> dict[str, Any]:
+    """The install stage from ``path`` as the Makefile writes it: the epoch time (s) make
+    started, the 1-minute load then, the shell's ``times`` (its own, then its children's
+    user and system time: the install's CPU time); ``start`` is when bench started."""
+    lines = path.read_text(encoding="utf-8").split("\n")
+    since, load = float(lines[0]), float(lines[1])
+    cpu = sum(_minutes_seconds(t) for t in lines[3].split()) if len(lines) > 3 else None
+    return {"name": "install", "what": INSTALL_WHAT, "seconds": round(start - since, 1),
+            "cpu_s": None if cpu is None else round(cpu, 1), "load": round(load, 2),
+            "status": 0, "commands": ["make .venv/.installed"]}  # fmt: skip
+
+
+INSTALL_WHAT = "make .venv/.installed: the virtual environment, created on first use"
+
+
+def run_bench(out: Path, since: float | None = None, install: Path | None = None) -> int:
+    """Run every stage into ``out``, writing ``out``/stages.json after each. The install
+    (or the check that nothing needs installing) is a stage too: from ``install``, the
+    Makefile's record (:func:`install_record`), or from ``since``, the epoch time (s) at
+    which ``make bench`` started (wall time only). Returns the exit status."""
     start = time.time()
     records: list[dict[str, Any]] = []
-    if since is not None:
-        records.append({"name": "install", "what": "make .venv/.installed: the virtual "
-                        "environment, created on first use", "seconds": round(start - since, 1),
-                        "cpu_s": None, "load": round(os.getloadavg()[0], 2), "status": 0,
+    if install is not None:
+        records.append(install_record(install, start))
+    elif since is not None:
+        records.append({"name": "install", "what": INSTALL_WHAT,
+                        "seconds": round(start - since, 1), "cpu_s": None,
+                        "load": round(os.getloadavg()[0], 2), "status": 0,
                         "commands": ["make .venv/.installed"]})  # fmt: skip
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                            "stages": records}  # fmt: skip
