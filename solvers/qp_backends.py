@@ -255,7 +255,7 @@ class QpsolversBackend:
         return QpResult(d, y, True, "solved", 0, mid - tic, toc - mid)
 
 
-OWN_BACKENDS = ("osqp", "daqp-condensed", "hpipm", "qpoases", "cvxpy")
+OWN_BACKENDS = ("osqp", "daqp-condensed", "hpipm", "riccati", "qpoases", "cvxpy")
 
 
 def check_backend_name(name: str) -> str:
@@ -288,6 +288,10 @@ def make_backend(name: str, osqp_max_iter: int | None = None,
         from solvers.qp_hpipm import HpipmBackend
 
         return HpipmBackend()
+    if name == "riccati":
+        from solvers.qp_riccati import RiccatiBackend
+
+        return RiccatiBackend()
     if name == "qpoases":
         from solvers.qp_qpoases import CondensedQpoasesBackend
 

@@ -1,0 +1,451 @@
+/* A primal active-set method for the SQP's stage-wise QP with input boxes, each of its
+ * equality-constrained subproblems solved by a Riccati recursion. Built by
+ * solvers/qp_riccati.py with gcc and called through ctypes, one call per QP.
+ *
+ * The QP (solvers/qp_transcription.py, in its stage blocks): stage k < N has the state step
+ * dx_k (nx) and the input step du_k (nu), cost block H_k over [dx_k; du_k] (column-major,
+ * n = nx + nu) and gradient q_k; the terminal block T acts on [dx_N; du_{N-1}] with the
+ * gradient q_N on dx_N; dynamics dx_{k+1} = A_k dx_k + B_k du_k + c_k, dx_0 = x0, and the
+ * boxes lbu_k <= du_k <= ubu_k. Every matrix is column-major.
+ *
+ * Method (Nocedal and Wright, Numerical Optimization, 2nd ed., algorithm 16.3, on the
+ * inputs; the states follow from the dynamics): a working set W of inputs held at one of
+ * their bounds; each iteration solves the QP with W's inputs fixed (the Riccati recursion
+ * of the free inputs, the fixed ones entering as constants), then either steps to the
+ * nearest bound that blocks the way (adding it to W) or, at the subproblem's solution,
+ * drops the held input whose multiplier has the wrong sign (the most negative multiplier
+ * times the input's range). The subproblem's solution depends on W alone, so after a
+ * change of W at stage j the backward sweep restarts at stage j: the later stages' value
+ * functions are kept. The terminal block is folded into stage N-1 through the last
+ * dynamics row (the value function at N is zero).
+ *
+ * Warm start: W starts as the inputs whose current value is on a bound (du's room to that
+ * bound below tol_bound times the input's range): the shifted previous solution of an MPC
+ * step, or the last QP's solution within an SQP solve, has the previous active set there.
+ *
+ * Multipliers come back in the suite's convention (P d + q + A^T y = 0 for the rows
+ * dx_0 = x0, dx_{k+1} - A_k dx_k - B_k du_k = c_k and the input boxes, positive on an upper
+ * bound), from the gradient of the cost at the solution by the backward costate recursion.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum { RQP_SOLVED = 0, RQP_ITERATION_CAP = 1, RQP_NOT_DEFINITE = 2, RQP_BAD_BOUNDS = 3 };
+
+typedef struct {
+    int N, nx, nu, n;
+    double *Hf, *qf;    /* the last stage's block and gradient with the terminal folded in */
+    double *P, *p;      /* value function at stage k: Hessian (nx nx) and gradient, k <= N */
+    double *K, *kf;     /* feedback (nu nx) and feedforward (nu) of stage k */
+    double *du, *dux;   /* current iterate of the inputs; the subproblem's inputs */
+    double *dx;         /* the subproblem's states (N+1) nx */
+    double *g;          /* cost gradient at the subproblem's solution (N n + nx) */
+    double *PA, *PB, *s, *Qh, *S, *Rh, *qx, *r, *L, *rhs, *tmp; /* stage scratch */
+    int *W;             /* working set: 0 free, -1 held at lbu, +1 held at ubu */
+    int *free_idx;
+} rqp_t;
+
+void *rqp_create(int N, int nx, int nu) {
+    rqp_t *s = calloc(1, sizeof(rqp_t));
+    int n = nx + nu;
+    s->N = N;
+    s->nx = nx;
+    s->nu = nu;
+    s->n = n;
+    s->Hf = calloc(n * n, sizeof(double));
+    s->qf = calloc(n, sizeof(double));
+    s->P = calloc((N + 1) * nx * nx, sizeof(double));
+    s->p = calloc((N + 1) * nx, sizeof(double));
+    s->K = calloc(N * nu * nx, sizeof(double));
+    s->kf = calloc(N * nu, sizeof(double));
+    s->du = calloc(N * nu, sizeof(double));
+    s->dux = calloc(N * nu, sizeof(double));
+    s->dx = calloc((N + 1) * nx, sizeof(double));
+    s->g = calloc(N * n + nx, sizeof(double));
+    s->PA = calloc(nx * nx, sizeof(double));
+    s->PB = calloc(nx * nu, sizeof(double));
+    s->s = calloc(nx, sizeof(double));
+    s->Qh = calloc(nx * nx, sizeof(double));
+    s->S = calloc(nu * nx, sizeof(double));
+    s->Rh = calloc(nu * nu, sizeof(double));
+    s->qx = calloc(nx, sizeof(double));
+    s->r = calloc(nu, sizeof(double));
+    s->L = calloc(nu * nu, sizeof(double));
+    s->rhs = calloc(nu * (nx + 1), sizeof(double));
+    s->tmp = calloc(n * n, sizeof(double));
+    s->W = calloc(N * nu, sizeof(int));
+    s->free_idx = calloc(nu, sizeof(int));
+    return s;
+}
+
+void rqp_free(void *handle) {
+    rqp_t *s = handle;
+    if (!s) return;
+    free(s->Hf); free(s->qf); free(s->P); free(s->p); free(s->K); free(s->kf);
+    free(s->du); free(s->dux); free(s->dx); free(s->g); free(s->PA); free(s->PB);
+    free(s->s); free(s->Qh); free(s->S); free(s->Rh); free(s->qx); free(s->r); free(s->L);
+    free(s->rhs); free(s->tmp); free(s->W); free(s->free_idx);
+    free(s);
+}
+
+/* Fold the terminal cost into stage N-1: [dx_N; du] = E [dx; du] + e with
+ * E = [A B; 0 I], e = [c; 0]; Hf = H + E^T T E, qf = q + E^T (T e + [q_N; 0]). */
+static void fold_terminal(rqp_t *s, const double *H, const double *T, const double *A,
+                          const double *B, const double *q, const double *c) {
+    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, i, j, l;
+    const double *Ak = A + (N - 1) * nx * nx, *Bk = B + (N - 1) * nx * nu;
+    const double *ck = c + (N - 1) * nx, *qN = q + N * n;
+    double *TE = s->tmp, *Te = s->rhs; /* T E (n n), T e + [q_N; 0] (n) */
+    double v;
+    /* E column j: j < nx -> [A(:, j); 0], else [B(:, j - nx); e_{j - nx}] */
+    for (j = 0; j < n; j++)
+        for (i = 0; i < n; i++) {
+            v = 0.0;
+            if (j < nx)
+                for (l = 0; l < nx; l++) v += T[i + l * n] * Ak[l + j * nx];
+            else {
+                for (l = 0; l < nx; l++) v += T[i + l * n] * Bk[l + (j - nx) * nx];
+                v += T[i + j * n];
+            }
+            TE[i + j * n] = v;
+        }
+    for (i = 0; i < n; i++) {
+        v = i < nx ? qN[i] : 0.0;
+        for (l = 0; l < nx; l++) v += T[i + l * n] * ck[l];
+        Te[i] = v;
+    }
+    memcpy(s->Hf, H + (N - 1) * n * n, sizeof(double) * n * n);
+    memcpy(s->qf, q + (N - 1) * n, sizeof(double) * n);
+    for (j = 0; j < n; j++) {
+        for (i = 0; i < n; i++) { /* (E^T TE)(i, j) = E(:, i)^T TE(:, j) */
+            v = 0.0;
+            if (i < nx)
+                for (l = 0; l < nx; l++) v += Ak[l + i * nx] * TE[l + j * n];
+            else {
+                for (l = 0; l < nx; l++) v += Bk[l + (i - nx) * nx] * TE[l + j * n];
+                v += TE[i + j * n];
+            }
+            s->Hf[i + j * n] += v;
+        }
+    }
+    for (i = 0; i < n; i++) {
+        v = 0.0;
+        if (i < nx)
+            for (l = 0; l < nx; l++) v += Ak[l + i * nx] * Te[l];
+        else {
+            for (l = 0; l < nx; l++) v += Bk[l + (i - nx) * nx] * Te[l];
+            v += Te[i];
+        }
+        s->qf[i] += v;
+    }
+}
+
+/* In-place Cholesky of the m x m leading block of L (column-major, leading dimension ld):
+ * lower factor; returns 0 if not positive definite. */
+static int cholesky(double *L, int m, int ld) {
+    int i, j, l;
+    double v;
+    for (j = 0; j < m; j++) {
+        v = L[j + j * ld];
+        for (l = 0; l < j; l++) v -= L[j + l * ld] * L[j + l * ld];
+        if (!(v > 0.0)) return 0;
+        v = sqrt(v);
+        L[j + j * ld] = v;
+        for (i = j + 1; i < m; i++) {
+            double w = L[i + j * ld];
+            for (l = 0; l < j; l++) w -= L[i + l * ld] * L[j + l * ld];
+            L[i + j * ld] = w / v;
+        }
+    }
+    return 1;
+}
+
+/* Solve L L^T x = b in place for ncol columns of b (leading dimension ldb). */
+static void cholesky_solve(const double *L, int m, int ld, double *b, int ncol, int ldb) {
+    int i, l, col;
+    for (col = 0; col < ncol; col++) {
+        double *x = b + col * ldb;
+        for (i = 0; i < m; i++) {
+            double v = x[i];
+            for (l = 0; l < i; l++) v -= L[i + l * ld] * x[l];
+            x[i] = v / L[i + i * ld];
+        }
+        for (i = m - 1; i >= 0; i--) {
+            double v = x[i];
+            for (l = i + 1; l < m; l++) v -= L[l + i * ld] * x[l];
+            x[i] = v / L[i + i * ld];
+        }
+    }
+}
+
+/* Backward Riccati sweep of the subproblem (W's inputs fixed at du) from stage `top` down
+ * to 0; stages above keep their value functions. Returns 0 if a reduced input Hessian is
+ * not positive definite. */
+static int backward(rqp_t *s, int top, const double *H, const double *A, const double *B,
+                    const double *q, const double *c) {
+    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, k, i, j, l, a, b, nf;
+    for (k = top; k >= 0; k--) {
+        const double *Hk = k == N - 1 ? s->Hf : H + k * n * n;
+        const double *qk = k == N - 1 ? s->qf : q + k * n;
+        const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *ck = c + k * nx;
+        const double *Pn = s->P + (k + 1) * nx * nx, *pn = s->p + (k + 1) * nx;
+        double *Pk = s->P + k * nx * nx, *pk = s->p + k * nx;
+        double *Kk = s->K + k * nu * nx, *kk = s->kf + k * nu, *v = s->du + k * nu;
+        const int *Wk = s->W + k * nu;
+        double x;
+        /* PA = Pn A, PB = Pn B, s = Pn c + pn */
+        for (j = 0; j < nx; j++)
+            for (i = 0; i < nx; i++) {
+                x = 0.0;
+                for (l = 0; l < nx; l++) x += Pn[i + l * nx] * Ak[l + j * nx];
+                s->PA[i + j * nx] = x;
+            }
+        for (j = 0; j < nu; j++)
+            for (i = 0; i < nx; i++) {
+                x = 0.0;
+                for (l = 0; l < nx; l++) x += Pn[i + l * nx] * Bk[l + j * nx];
+                s->PB[i + j * nx] = x;
+            }
+        for (i = 0; i < nx; i++) {
+            x = pn[i];
+            for (l = 0; l < nx; l++) x += Pn[i + l * nx] * ck[l];
+            s->s[i] = x;
+        }
+        /* Qh = Hxx + A^T PA, S = Hux + B^T PA, Rh = Huu + B^T PB, qx, r */
+        for (j = 0; j < nx; j++)
+            for (i = 0; i <= j; i++) {
+                x = Hk[i + j * n];
+                for (l = 0; l < nx; l++) x += Ak[l + i * nx] * s->PA[l + j * nx];
+                s->Qh[i + j * nx] = x;
+            }
+        for (j = 0; j < nx; j++)
+            for (a = 0; a < nu; a++) {
+                x = Hk[(nx + a) + j * n];
+                for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->PA[l + j * nx];
+                s->S[a + j * nu] = x;
+            }
+        for (b = 0; b < nu; b++)
+            for (a = 0; a < nu; a++) {
+                x = Hk[(nx + a) + (nx + b) * n];
+                for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->PB[l + b * nx];
+                s->Rh[a + b * nu] = x;
+            }
+        for (i = 0; i < nx; i++) {
+            x = qk[i];
+            for (l = 0; l < nx; l++) x += Ak[l + i * nx] * s->s[l];
+            s->qx[i] = x;
+        }
+        for (a = 0; a < nu; a++) {
+            x = qk[nx + a];
+            for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->s[l];
+            s->r[a] = x;
+        }
+        /* the free inputs' reduced Hessian and right-hand sides [S_F, r_F + Rh_FC v_C] */
+        nf = 0;
+        for (a = 0; a < nu; a++)
+            if (Wk[a] == 0) s->free_idx[nf++] = a;
+        for (j = 0; j < nf; j++)
+            for (i = 0; i < nf; i++) s->L[i + j * nu] = s->Rh[s->free_idx[i] + s->free_idx[j] * nu];
+        if (!cholesky(s->L, nf, nu)) return 0;
+        for (i = 0; i < nf; i++) {
+            a = s->free_idx[i];
+            for (j = 0; j < nx; j++) s->rhs[i + j * nu] = s->S[a + j * nu];
+            x = s->r[a];
+            for (b = 0; b < nu; b++)
+                if (Wk[b] != 0) x += s->Rh[a + b * nu] * v[b];
+            s->rhs[i + nx * nu] = x;
+        }
+        cholesky_solve(s->L, nf, nu, s->rhs, nx + 1, nu);
+        /* K = -Rh_FF^-1 S_F, k = -Rh_FF^-1 (r_F + Rh_FC v_C); fixed rows: K = 0, k = v */
+        for (a = 0; a < nu; a++) {
+            if (Wk[a] != 0) {
+                for (j = 0; j < nx; j++) Kk[a + j * nu] = 0.0;
+                kk[a] = v[a];
+            }
+        }
+        for (i = 0; i < nf; i++) {
+            a = s->free_idx[i];
+            for (j = 0; j < nx; j++) Kk[a + j * nu] = -s->rhs[i + j * nu];
+            kk[a] = -s->rhs[i + nx * nu];
+        }
+        /* P = Qh + S_F^T K_F (symmetric: upper triangle, mirrored), p = qx + S^T k */
+        for (j = 0; j < nx; j++)
+            for (i = 0; i <= j; i++) {
+                x = s->Qh[i + j * nx];
+                for (l = 0; l < nf; l++) {
+                    a = s->free_idx[l];
+                    x += s->S[a + i * nu] * Kk[a + j * nu];
+                }
+                Pk[i + j * nx] = x;
+                Pk[j + i * nx] = x;
+            }
+        for (i = 0; i < nx; i++) {
+            x = s->qx[i];
+            for (a = 0; a < nu; a++) x += s->S[a + i * nu] * kk[a];
+            pk[i] = x;
+        }
+    }
+    return 1;
+}
+
+/* Forward rollout of the subproblem's solution into dx, dux. */
+static void forward(rqp_t *s, const double *A, const double *B, const double *c,
+                    const double *x0) {
+    int N = s->N, nx = s->nx, nu = s->nu, k, i, j;
+    memcpy(s->dx, x0, sizeof(double) * nx);
+    for (k = 0; k < N; k++) {
+        const double *xk = s->dx + k * nx, *Kk = s->K + k * nu * nx, *kk = s->kf + k * nu;
+        const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *ck = c + k * nx;
+        double *uk = s->dux + k * nu, *xn = s->dx + (k + 1) * nx;
+        for (i = 0; i < nu; i++) {
+            double v = kk[i];
+            for (j = 0; j < nx; j++) v += Kk[i + j * nu] * xk[j];
+            uk[i] = v;
+        }
+        for (i = 0; i < nx; i++) {
+            double v = ck[i];
+            for (j = 0; j < nx; j++) v += Ak[i + j * nx] * xk[j];
+            for (j = 0; j < nu; j++) v += Bk[i + j * nx] * uk[j];
+            xn[i] = v;
+        }
+    }
+}
+
+/* Multipliers of the subproblem's solution (dx, dux) from the cost gradient g = P d + q
+ * (original blocks): y_dyn[N-1] = -g_xN, y_dyn[k-1] = -g_xk + A_k^T y_dyn[k],
+ * y0 = -g_x0 + A_0^T y_dyn[0], y_box[k] = -g_uk + B_k^T y_dyn[k]. */
+static void multipliers(rqp_t *s, const double *H, const double *T, const double *A,
+                        const double *B, const double *q, double *y0, double *y_dyn,
+                        double *y_box) {
+    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, k, i, j;
+    double *g = s->g, *z = s->tmp, v;
+    for (k = 0; k < N; k++) {
+        const double *Hk = H + k * n * n;
+        memcpy(z, s->dx + k * nx, sizeof(double) * nx);
+        memcpy(z + nx, s->dux + k * nu, sizeof(double) * nu);
+        for (i = 0; i < n; i++) {
+            v = q[k * n + i];
+            for (j = 0; j < n; j++) v += Hk[i + j * n] * z[j];
+            g[k * n + i] = v;
+        }
+    }
+    memcpy(z, s->dx + N * nx, sizeof(double) * nx);
+    memcpy(z + nx, s->dux + (N - 1) * nu, sizeof(double) * nu);
+    for (i = 0; i < n; i++) {
+        v = 0.0;
+        for (j = 0; j < n; j++) v += T[i + j * n] * z[j];
+        if (i < nx)
+            g[N * n + i] = q[N * n + i] + v;
+        else
+            g[(N - 1) * n + i] += v;
+    }
+    for (i = 0; i < nx; i++) y_dyn[(N - 1) * nx + i] = -g[N * n + i];
+    for (k = N - 1; k >= 0; k--) {
+        const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *yk = y_dyn + k * nx;
+        double *out = k > 0 ? y_dyn + (k - 1) * nx : y0;
+        for (i = 0; i < nx; i++) {
+            v = -g[k * n + i];
+            for (j = 0; j < nx; j++) v += Ak[j + i * nx] * yk[j];
+            out[i] = v;
+        }
+        for (i = 0; i < nu; i++) {
+            v = -g[k * n + nx + i];
+            for (j = 0; j < nx; j++) v += Bk[j + i * nx] * yk[j];
+            y_box[k * nu + i] = v;
+        }
+    }
+}
+
+/* Solve the QP (module comment). scale (nu): the inputs' ranges; tol_bound: warm-start
+ * tolerance (fraction of the range); tol_dual: a held input is released when its
+ * multiplier times its range is below -tol_dual times the largest such product (at least
+ * 1). Writes the step d (N n + nx), the
+ * multipliers y0 (nx), y_dyn (N nx), y_box (N nu), the final working set active (N nu)
+ * and the iterations (subproblems solved); returns RQP_SOLVED, RQP_ITERATION_CAP,
+ * RQP_NOT_DEFINITE or RQP_BAD_BOUNDS. */
+int rqp_solve(void *handle, const double *H, const double *T, const double *A,
+              const double *B, const double *q, const double *c, const double *x0,
+              const double *lbu, const double *ubu, const double *scale, double tol_bound,
+              double tol_dual, int max_iter, double *d, double *y0, double *y_dyn,
+              double *y_box, int *active, int *iterations) {
+    rqp_t *s = handle;
+    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, nw = N * nu, k, i, it, top, status;
+    for (i = 0; i < nw; i++) {
+        double room = tol_bound * scale[i % nu];
+        if (!(lbu[i] <= ubu[i])) return RQP_BAD_BOUNDS;
+        if (ubu[i] <= room) {
+            s->W[i] = 1;
+            s->du[i] = ubu[i];
+        } else if (lbu[i] >= -room) {
+            s->W[i] = -1;
+            s->du[i] = lbu[i];
+        } else {
+            s->W[i] = 0;
+            s->du[i] = 0.0;
+        }
+    }
+    fold_terminal(s, H, T, A, B, q, c);
+    memset(s->P + N * nx * nx, 0, sizeof(double) * nx * nx);
+    memset(s->p + N * nx, 0, sizeof(double) * nx);
+    top = N - 1;
+    status = RQP_ITERATION_CAP;
+    for (it = 1; it <= max_iter; it++) {
+        double alpha = 1.0, worst, worst_size = 1.0;
+        int block = -1, release = -1;
+        if (!backward(s, top, H, A, B, q, c)) {
+            status = RQP_NOT_DEFINITE;
+            break;
+        }
+        forward(s, A, B, c, x0);
+        for (i = 0; i < nw; i++) { /* ratio test on the free inputs */
+            double step = s->dux[i] - s->du[i], to;
+            if (s->W[i] != 0 || step == 0.0) continue;
+            to = step > 0.0 ? (ubu[i] - s->du[i]) / step : (lbu[i] - s->du[i]) / step;
+            if (to < 0.0) to = 0.0; /* round-off outside its bound: block at once */
+            if (to < alpha) {
+                alpha = to;
+                block = i;
+            }
+        }
+        if (block >= 0) {
+            double step_b = s->dux[block] - s->du[block];
+            for (i = 0; i < nw; i++)
+                if (s->W[i] == 0) s->du[i] += alpha * (s->dux[i] - s->du[i]);
+            s->W[block] = step_b > 0.0 ? 1 : -1;
+            s->du[block] = step_b > 0.0 ? ubu[block] : lbu[block];
+            top = block / nu;
+            continue;
+        }
+        memcpy(s->du, s->dux, sizeof(double) * nw);
+        multipliers(s, H, T, A, B, q, y0, y_dyn, y_box);
+        for (i = 0; i < nw; i++) { /* the tolerance, relative to the largest multiplier */
+            double size = fabs(y_box[i]) * scale[i % nu];
+            if (size > worst_size) worst_size = size;
+        }
+        worst = -tol_dual * worst_size;
+        for (i = 0; i < nw; i++) { /* the held input with the most wrong-signed multiplier */
+            double lam;
+            if (s->W[i] == 0) continue;
+            lam = (s->W[i] > 0 ? y_box[i] : -y_box[i]) * scale[i % nu];
+            if (lam < worst) {
+                worst = lam;
+                release = i;
+            }
+        }
+        if (release < 0) {
+            status = RQP_SOLVED;
+            break;
+        }
+        s->W[release] = 0;
+        top = release / nu;
+    }
+    *iterations = it > max_iter ? max_iter : it;
+    for (k = 0; k < N; k++) {
+        memcpy(d + k * n, s->dx + k * nx, sizeof(double) * nx);
+        memcpy(d + k * n + nx, s->du + k * nu, sizeof(double) * nu);
+    }
+    memcpy(d + N * n, s->dx + N * nx, sizeof(double) * nx);
+    memcpy(active, s->W, sizeof(int) * nw);
+    return status;
+}
