@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -178,6 +179,32 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
     return library, "gcc " + optimisation
 
 
+@dataclass(frozen=True)
+class CompiledFunctions:
+    """Functions as :func:`compile_functions` returns them, with the library that holds
+    them (None when they stay interpreted): C code may call them there by name."""
+
+    functions: list[ca.Function]
+    note: str
+    library: Path | None
+
+
+def compile_located(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
+                    ) -> CompiledFunctions:  # fmt: skip
+    """:func:`compile_functions`, with the library's path."""
+    library, note = compile_library(tag, functions, optimisation)
+    if library is None:
+        return CompiledFunctions(functions, note, None)
+    loaded = _load(library, functions)
+    if loaded is None:
+        library, note = compile_library(tag, functions, optimisation, rebuild=True)
+        loaded = _load(library, functions) if library is not None else None
+    if loaded is None or library is None:
+        return CompiledFunctions(functions, "interpreted (the compiled library does not load)",
+                                 None)  # fmt: skip
+    return CompiledFunctions(loaded, note, library)
+
+
 def compile_functions(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
     """Compiled equivalents of ``functions`` (same names and signatures) and a note.
@@ -185,33 +212,29 @@ def compile_functions(tag: str, functions: list[ca.Function], optimisation: str 
     The note is ``"gcc -O1"`` (the level used) when compiled, otherwise the reason they
     were not. A cached library that does not load is built again once.
     """
-    library, note = compile_library(tag, functions, optimisation)
-    if library is None:
-        return functions, note
-    loaded = _load(library, functions)
-    if loaded is None:
-        library, note = compile_library(tag, functions, optimisation, rebuild=True)
-        loaded = _load(library, functions) if library is not None else None
-    if loaded is None:
-        return functions, "interpreted (the compiled library does not load)"
-    return loaded, note
+    compiled = compile_located(tag, functions, optimisation)
+    return compiled.functions, compiled.note
 
 
-def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Path:
+def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
+                     companions: tuple[Path, ...] = ()) -> Path:  # fmt: skip
     """A shared library built from the C file ``source`` with gcc and ``extra`` flags
-    (include paths, libraries), cached by the source's and the flags' hash, published
-    atomically. Raises RuntimeError (with gcc's message) if it does not build."""
+    (include paths, libraries), cached by the hash of the source, its ``companions`` (further
+    C files compiled with it, headers it includes) and the flags, published atomically.
+    Raises RuntimeError (with gcc's message) if it does not build."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
     flags = ("-O2", "-fPIC", "-shared", *extra)
-    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    text = b"".join(f.read_bytes() for f in (source, *companions))
+    digest = hashlib.sha256(text + " ".join(flags).encode()).hexdigest()[:16]
     library = CACHE / f"{tag}-{digest}.so"
     if _looks_valid(library):
         return library
+    units = [str(f) for f in (source, *companions) if f.suffix == ".c"]
     with tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
         built = Path(tmp, f"{tag}.so")
-        done = subprocess.run([compiler, str(source), "-o", str(built), *flags],
+        done = subprocess.run([compiler, *units, "-o", str(built), *flags],
                               capture_output=True, text=True)  # fmt: skip
         if done.returncode != 0:
             raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
@@ -240,9 +263,16 @@ def compile_stagewise(tag: str, functions: list[ca.Function], N: int
                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
     """:func:`compile_functions` of stage-wise ``functions`` of horizon ``N``: flat SX at
     -O2 up to :data:`FLAT_MAX_N`, the MX graphs at -O1 beyond."""
+    compiled = compile_stagewise_located(tag, functions, N)
+    return compiled.functions, compiled.note
+
+
+def compile_stagewise_located(tag: str, functions: list[ca.Function], N: int
+                              ) -> CompiledFunctions:  # fmt: skip
+    """:func:`compile_stagewise`, with the library's path."""
     if N <= FLAT_MAX_N:
-        return compile_functions(f"{tag}_sx", stagewise_graphs(functions, N), "-O2")
-    return compile_functions(tag, stagewise_graphs(functions, N))
+        return compile_located(f"{tag}_sx", stagewise_graphs(functions, N), "-O2")
+    return compile_located(tag, stagewise_graphs(functions, N))
 
 
 def compiled_nlpsol(

@@ -26,6 +26,7 @@ from solvers.qp_result import QpResult
 from solvers.qp_transcription import QpData, QpTranscription
 
 SOURCE = Path(__file__).with_name("native") / "riccati_qp.c"
+HEADER = SOURCE.with_suffix(".h")
 STATUS = {0: "solved", 1: "iteration cap", 2: "reduced Hessian not positive definite",
           3: "empty box"}  # fmt: skip
 """The C solver's return codes."""
@@ -33,7 +34,7 @@ STATUS = {0: "solved", 1: "iteration cap", 2: "reduced Hessian not positive defi
 
 def riccati_library() -> ctypes.CDLL:
     """The C active-set solver, built with gcc (cached) and its prototypes declared."""
-    library = ctypes.CDLL(str(compile_c_source("riccati_qp", SOURCE)))
+    library = ctypes.CDLL(str(compile_c_source("riccati_qp", SOURCE, companions=(HEADER,))))
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.rqp_create.restype = ctypes.c_void_p
     library.rqp_create.argtypes = [ctypes.c_int] * 3

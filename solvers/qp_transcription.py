@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import casadi as ca
@@ -45,7 +46,7 @@ from numpy.typing import NDArray
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import compile_stagewise
+from solvers.compiled import compile_stagewise_located
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
@@ -375,9 +376,14 @@ class QpTranscription:
                             ["J", "defect"])  # fmt: skip
         funcs = [lin, merit]
         self.evaluation = "interpreted"
+        self.library: Path | None = None
+        """The compiled library holding ``sqp_linearise`` and ``sqp_merit`` (None if
+        interpreted)."""
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
-            funcs, self.evaluation = compile_stagewise(tag, funcs, N)
+            built = compile_stagewise_located(tag, funcs, N)
+            funcs, self.evaluation, self.library = built.functions, built.note, built.library
+        self.linearise_function = funcs[0]
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 

@@ -36,10 +36,21 @@ from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.qp_backends import QpBackend, check_backend_name, make_backend
 from solvers.qp_result import TimeLimitedQp
+from solvers.qp_riccati import RiccatiBackend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
+from solvers.sqp_fused import FusedSqp, Outcome, SqpState
 from solvers.warmstart import cold_start, initial_trajectory, within_bounds
 
 Indefinite = Literal["gauss-newton", "shift"]
+
+FUSED_OUTCOMES = {
+    Outcome.CONVERGED: (Status.SUCCESS, "converged"),
+    Outcome.WORKING_PRECISION: (Status.SUCCESS, "converged to working precision"),
+    Outcome.REAL_TIME: (Status.SUCCESS, "real-time iteration"),
+    Outcome.ITERATION_LIMIT: (Status.ITERATION_LIMIT, "iteration limit"),
+    Outcome.DEADLINE: (Status.DEADLINE, "time budget: last accepted iterate"),
+}
+"""The Python loop's status and message for each way the fused engine ends a solve."""
 
 STEP_FLOOR = 1e-7
 """A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
@@ -125,10 +136,12 @@ class SqpSolver:
     feas_tol: float = 1e-7
     max_iter: int = 100
     compiled: bool = True
+    fused: bool = True
     name: str = "sqp"
     _qp: QpTranscription | None = field(default=None, repr=False)
     _backend: QpBackend | None = field(default=None, repr=False)
     _budget: float | None = field(default=None, repr=False)
+    _fused: FusedSqp | None = field(default=None, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
@@ -151,7 +164,9 @@ class SqpSolver:
             "max_iter": self.max_iter,
             "reinit_defect": self.reinit_defect, "qp_max_iter": self.qp_max_iter,
             "globalisation": "none (RTI)" if self.rti else "l1 merit line search",
-            "evaluation": evaluation, **{f"qp_{k}": v for k, v in backend.items()},
+            "evaluation": evaluation,
+            "iterations_in": "C (sqp_engine.c)" if self._fused is not None else "Python",
+            **{f"qp_{k}": v for k, v in backend.items()},
         }  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
@@ -169,6 +184,9 @@ class SqpSolver:
         scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)
         self._scale = scale
         self._rho_vec = np.zeros(self._qp.n_eq)
+        self._fused = None
+        if self.fused and isinstance(self._backend, RiccatiBackend) and self._qp.library:
+            self._fused = FusedSqp(self._qp, self._backend)
 
     def reset(self) -> None:
         """Forget the QP backend's internal warm start (penalties restart every solve)."""
@@ -185,71 +203,87 @@ class SqpSolver:
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
         shift: bool = True,
     ) -> SolveResult:  # fmt: skip
-        qp, backend = self._qp, self._backend
-        if qp is None or backend is None:
+        qp = self._qp
+        if qp is None or self._backend is None:
             raise RuntimeError("SqpSolver.solve called before setup")
-        p = self._problem
         xi0 = np.asarray(xi0, dtype=float)
-        states, inputs = initial_trajectory(p, xi0, warm_start, shift)
-        z = qp.pack(states, inputs)
-        reinit = warm_start is not None
-        y: FloatArray | None = None
+        states, inputs = initial_trajectory(self._problem, xi0, warm_start, shift)
         # only the exact Hessian uses multipliers before the first QP
         y_start = self._start_multipliers(warm_start, shift) if self.hessian == "exact" else None
-        self._rho_vec = np.zeros(qp.n_eq)
-        t_lin = t_build = t_qp = 0.0
-        qp_iters = gn_qps = 0
-        gn_phase = self.hessian == "exact" and warm_start is None  # cold: far from a KKT point
+        state = SqpState(
+            z=qp.pack(states, inputs), rho=np.zeros(qp.n_eq), reinit=warm_start is not None,
+            gn_phase=self.hessian == "exact" and warm_start is None,  # cold: far from a KKT point
+            watch=Stopwatch(self._budget),
+        )  # fmt: skip
+        if self._fused is not None and not state.gn_phase:
+            settings = (self.rti, self.max_iter, self.kkt_tol, self.feas_tol,
+                        self.reinit_defect, STEP_FLOOR)  # fmt: skip
+            outcome = self._fused.run(state, xi0, alpha, y_start, settings)
+            if outcome is not Outcome.HAND_BACK:
+                return self._result(state, *FUSED_OUTCOMES[outcome])
+            state.handed_back = True
+        return self._iterate(state, xi0, alpha, y_start)
+
+    def _iterate(self, state: SqpState, xi0: FloatArray, alpha: float,
+                 y_start: FloatArray | None) -> SolveResult:  # fmt: skip
+        """The SQP loop (module docstring) from ``state``, updated in place."""
+        qp, backend, p = self._qp, self._backend, self._problem
+        assert qp is not None and backend is not None
+        self._rho_vec = state.rho
+        watch = state.watch
         status, message = Status.ITERATION_LIMIT, "iteration limit"
-        kkt = feas = math.nan
-        nit = 0
         accepted: QpData | None = None  # the line search's linearisation at the new z
-        watch = Stopwatch(self._budget)
         while True:
             if accepted is None:
                 tic = time.perf_counter()
-                data = qp.linearise(z, xi0, alpha, y if y is not None else y_start)
-                t_lin += time.perf_counter() - tic
+                data = qp.linearise(state.z, xi0, alpha, state.y if state.y is not None
+                                    else y_start)  # fmt: skip
+                state.t_lin += time.perf_counter() - tic
             else:
                 data, accepted = accepted, None
-            feas = float(np.max(np.abs(data.c)))
-            if reinit and not feas <= self.reinit_defect:  # the warm start's nodes drifted
-                reinit = False
-                z = qp.pack(p.rollout(xi0, inputs), inputs)
-                gn_phase = self.hessian == "exact"
+            state.J = data.J
+            feas = state.feas = float(np.max(np.abs(data.c)))
+            if state.reinit and not feas <= self.reinit_defect:  # the warm start's nodes drifted
+                state.reinit = False
+                inputs = qp.unpack(state.z)[1]
+                state.z = qp.pack(p.rollout(xi0, inputs), inputs)
+                state.gn_phase = self.hessian == "exact"
                 continue
-            reinit = False
+            state.reinit = False
             if not (math.isfinite(data.J) and math.isfinite(feas)):
                 status, message = Status.NUMERICAL_ERROR, "non-finite cost or constraints"
                 break
+            y = state.y
             if y is not None:
-                kkt = self.kkt_residual(data, y)
-                if kkt <= self.kkt_tol and feas <= self.feas_tol:
+                state.kkt = self.kkt_residual(data, y)
+                if state.kkt <= self.kkt_tol and feas <= self.feas_tol:
                     status, message = Status.SUCCESS, "converged"
                     break
-            if nit == self.max_iter:
+            kkt = state.kkt
+            if state.nit == self.max_iter:
                 break
-            if nit and not watch.another():
+            if state.nit and not watch.another():
                 status, message = Status.DEADLINE, "time budget: last accepted iterate"
                 break
             near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
-            if gn_phase and near:  # exact Hessian only once near a KKT point (gn_phase_kkt)
-                gn_phase = False
-            if gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
+            if state.gn_phase and near:  # exact Hessian only once near a KKT point
+                state.gn_phase = False
+            if state.gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
                 data = qp.gauss_newton(data)
-                gn_qps += 1
+                state.gn_qps += 1
             if isinstance(backend, TimeLimitedQp):
                 backend.set_time_limit(watch.remaining())
             result = backend.solve(data)
-            t_build += result.build_s
-            t_qp += result.solve_s
-            qp_iters += result.iterations
+            state.t_build += result.build_s
+            state.t_qp += result.solve_s
+            state.qp_iterations += result.iterations
             if not result.ok:
                 timed_out = result.timed_out and self._budget is not None
                 status = Status.DEADLINE if timed_out else Status.FAILED
                 message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
                 break
-            d, y = result.d, qp.nlp_multipliers(data, result.d, result.y)
+            d = result.d
+            y = state.y = qp.nlp_multipliers(data, result.d, result.y)
             if self.rti:  # the step is the plan: no later QP pulls its inputs back
                 d = self._into_box(data, d)
             if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
@@ -258,29 +292,37 @@ class SqpSolver:
                 break
             t = 1.0
             if not self.rti:
-                outcome = self._line_search(data, z, d, y, xi0, alpha)
+                outcome = self._line_search(data, state.z, d, y, xi0, alpha)
                 if outcome is None:
                     status, message = Status.NUMERICAL_ERROR, "line search failed"
                     break
                 d, t, extra, accepted = outcome
-                t_lin += extra.get("merit_s", 0.0)
-                t_build += extra.get("build_s", 0.0)
-                t_qp += extra.get("solve_s", 0.0)
-                qp_iters += int(extra.get("iterations", 0))
-            z = z + t * d
-            nit += 1
+                state.t_lin += extra.get("merit_s", 0.0)
+                state.t_build += extra.get("build_s", 0.0)
+                state.t_qp += extra.get("solve_s", 0.0)
+                state.qp_iterations += int(extra.get("iterations", 0))
+            state.z = state.z + t * d
+            state.nit += 1
             watch.lap()
             if self.rti:  # the budget is the method: no linearisation after the step
                 status, message = Status.SUCCESS, "real-time iteration"
                 break
-        states, inputs = qp.unpack(z)
+        state.rho = self._rho_vec
+        return self._result(state, status, message)
+
+    def _result(self, state: SqpState, status: Status, message: str) -> SolveResult:
+        """The solve's result from the loop's final ``state``."""
+        assert self._qp is not None
+        states, inputs = self._qp.unpack(state.z)
         # QP solutions meet the boxes to the QP's tolerance: round-off is projected
-        inputs = within_bounds(p, inputs)
-        info = {"kkt": kkt, "feasibility": feas, "linearise_s": t_lin, "qp_build_s": t_build,
-                "qp_solve_s": t_qp, "qp_iterations": float(qp_iters),
-                "gauss_newton_qps": float(gn_qps)}  # fmt: skip
-        return SolveResult(x=inputs, states=states, fun=data.J, status=status, nit=nit,
-                           message=message, info=info, warm=y)  # fmt: skip
+        inputs = within_bounds(self._problem, inputs)
+        info = {"kkt": state.kkt, "feasibility": state.feas, "linearise_s": state.t_lin,
+                "qp_build_s": state.t_build, "qp_solve_s": state.t_qp,
+                "qp_iterations": float(state.qp_iterations),
+                "gauss_newton_qps": float(state.gn_qps),
+                "handed_back": float(state.handed_back)}  # fmt: skip
+        return SolveResult(x=inputs, states=states, fun=state.J, status=status, nit=state.nit,
+                           message=message, info=info, warm=state.y)  # fmt: skip
 
     def _into_box(self, data: QpData, d: FloatArray) -> FloatArray:
         """The QP step with its inputs projected onto the QP's boxes

@@ -31,7 +31,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum { RQP_SOLVED = 0, RQP_ITERATION_CAP = 1, RQP_NOT_DEFINITE = 2, RQP_BAD_BOUNDS = 3 };
+#include "riccati_qp.h"
 
 typedef struct {
     int N, nx, nu, n;

@@ -1,0 +1,157 @@
+"""The SQP's iterations as one C call per solve (``native/sqp_engine.c``), for the Riccati
+active-set QP backend.
+
+The C engine runs :meth:`solvers.sqp_osqp.SqpSolver.solve`'s loop on its regular path: the
+compiled linearisation (``sqp_linearise``, called in the library CasADi generated), the
+convergence tests, the QP assembled from the stage blocks and solved by the active-set
+method of :mod:`solvers.qp_riccati`, the multipliers mapped back through the
+convexification, and the full step's linearisation as the merit's parts. Wherever the
+Python loop does more (re-initialising a drifted warm start, shifting the
+convexification, a failed QP, backtracking), the engine hands back the state at the start
+of that iteration and the Python loop carries on from there: both take the same branches
+on the same numbers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from solvers.base import BUDGET_USE, FloatArray, Stopwatch
+from solvers.compiled import compile_c_source
+from solvers.exportable import NATIVE
+from solvers.qp_riccati import HEADER as RICCATI_HEADER
+from solvers.qp_riccati import SOURCE as RICCATI_SOURCE
+from solvers.qp_riccati import RiccatiBackend
+from solvers.qp_transcription import QpTranscription
+
+SOURCE = NATIVE / "sqp_engine.c"
+
+
+class Outcome(IntEnum):
+    """How a call of the engine ended (its ``ENG_`` codes)."""
+
+    CONVERGED = 0
+    WORKING_PRECISION = 1
+    REAL_TIME = 2
+    ITERATION_LIMIT = 3
+    DEADLINE = 4
+    HAND_BACK = 5
+
+
+@dataclass
+class SqpState:
+    """The SQP loop's state between iterations, shared by the engine and the Python loop.
+
+    ``z`` (n,) the iterate, ``y`` (m,) the last QP's multipliers (None before the first
+    QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
+    measures, ``J`` the cost at the last linearisation, ``reinit`` whether the warm start
+    may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
+    start), and the counters and time split (s) of the solve so far; ``handed_back``
+    whether the C engine handed the solve to the Python loop."""
+
+    z: FloatArray
+    rho: FloatArray
+    y: FloatArray | None = None
+    kkt: float = math.nan
+    feas: float = math.nan
+    J: float = math.nan
+    nit: int = 0
+    reinit: bool = False
+    gn_phase: bool = False
+    qp_iterations: int = 0
+    gn_qps: int = 0
+    t_lin: float = 0.0
+    t_build: float = 0.0
+    t_qp: float = 0.0
+    handed_back: bool = False
+    watch: Stopwatch = field(default_factory=lambda: Stopwatch(None))
+
+
+def _engine_library() -> ctypes.CDLL:
+    library = ctypes.CDLL(str(compile_c_source(
+        "sqp_engine", SOURCE, companions=(RICCATI_SOURCE, RICCATI_HEADER))))  # fmt: skip
+    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    library.sqp_engine_create.restype = ctypes.c_void_p
+    library.sqp_engine_create.argtypes = [
+        *[ctypes.c_int] * 4, ctypes.c_void_p, ctypes.POINTER(ctypes.c_longlong), ctypes.c_int,
+        int_p, double_p, double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
+    ]  # fmt: skip
+    library.sqp_engine_free.argtypes = [ctypes.c_void_p]
+    library.sqp_engine_solve.restype = ctypes.c_int
+    library.sqp_engine_solve.argtypes = [ctypes.c_void_p, double_p, double_p, ctypes.c_double,
+                                         *[double_p] * 4, int_p, double_p]  # fmt: skip
+    return library
+
+
+class FusedSqp:
+    """The engine for one transcription and Riccati backend settings (module docstring)."""
+
+    def __init__(self, qp: QpTranscription, backend: RiccatiBackend) -> None:
+        if qp.library is None:
+            raise ValueError("the fused SQP needs the compiled linearisation")
+        self._lib = _engine_library()
+        self._casadi = ctypes.CDLL(str(qp.library))  # kept loaded with the engine
+        fn = self._casadi["sqp_linearise"]
+        lin = qp.linearise_function
+        work = (ctypes.c_longlong * 4)(lin.sz_arg(), lin.sz_res(), lin.sz_iw(), lin.sz_w())
+        sizes = (ctypes.c_int * lin.n_out())(*(lin.nnz_out(i) for i in range(lin.n_out())))
+        p = qp.problem
+        lb, ub = np.ascontiguousarray(p.lb, float), np.ascontiguousarray(p.ub, float)
+        double_p = ctypes.POINTER(ctypes.c_double)
+        self._handle = self._lib.sqp_engine_create(
+            qp.N, qp.nx, qp.nu, int(qp.hessian == "exact"), ctypes.cast(fn, ctypes.c_void_p),
+            work, lin.n_out(), sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
+            backend.tol_bound, backend.tol_dual, backend.max_iter,
+        )  # fmt: skip
+        self._n, self._m, self._n_eq = qp.n, qp.m, qp.n_eq
+        self._z, self._y = np.zeros(qp.n), np.zeros(qp.m)
+        self._y_first, self._rho = np.zeros(qp.m), np.zeros(qp.n_eq)
+        self._xi0 = np.zeros(qp.nx)
+        self._settings = np.zeros(8)
+        self._counters = np.zeros(4, dtype=np.intc)
+        self._report = np.zeros(8)
+        self._ptrs = [a.ctypes.data_as(double_p) for a in (self._z, self._xi0)]
+        self._tail = [a.ctypes.data_as(double_p) for a in (self._y_first, self._y, self._rho,
+                                                          self._settings)]  # fmt: skip
+        self._counters_ptr = self._counters.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
+        self._report_ptr = self._report.ctypes.data_as(double_p)
+
+    def __del__(self) -> None:
+        if getattr(self, "_handle", None) is not None:
+            self._lib.sqp_engine_free(self._handle)
+            self._handle = None
+
+    def run(self, state: SqpState, xi0: FloatArray, alpha: float, y_first: FloatArray | None,
+            settings: tuple[bool, int, float, float, float, float]) -> Outcome:  # fmt: skip
+        """Iterate from ``state`` (updated in place) in C; ``y_first`` the multipliers of
+        the first linearisation when ``state.y`` is None (zeros if None); ``settings``
+        (rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor)."""
+        watch = state.watch
+        self._z[:] = state.z
+        self._xi0[:] = xi0
+        if state.y is not None:
+            self._y[:] = state.y
+        self._y_first[:] = 0.0 if y_first is None else y_first
+        self._rho[:] = state.rho
+        planned = math.inf if watch.budget is None else BUDGET_USE * watch.budget
+        self._settings[:] = (*settings, watch.start, planned)
+        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations)
+        self._report[:] = (state.kkt, state.feas, state.J, state.t_lin, state.t_build,
+                           state.t_qp, watch.last, watch.slowest)  # fmt: skip
+        code = self._lib.sqp_engine_solve(self._handle, *self._ptrs, alpha, *self._tail,
+                                          self._counters_ptr, self._report_ptr)  # fmt: skip
+        nit, have_y, reinit, qp_iterations = (int(v) for v in self._counters)
+        kkt, feas, J, t_lin, t_build, t_qp, last, slowest = (float(v) for v in self._report)
+        state.z = self._z.copy()
+        state.y = self._y.copy() if have_y else None
+        state.rho = self._rho.copy()
+        state.kkt, state.feas, state.J = kkt, feas, J
+        state.nit, state.reinit, state.qp_iterations = nit, bool(reinit), qp_iterations
+        state.t_lin, state.t_build, state.t_qp = t_lin, t_build, t_qp
+        watch.last, watch.slowest = last, slowest
+        return Outcome(code)
