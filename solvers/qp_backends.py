@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from formulations.errors import ConfigError
+from solvers.osqp_native import NativeOsqp, osqp_library
 from solvers.qp_result import QpBackend, QpResult
 from solvers.qp_transcription import QpData, QpTranscription
 
@@ -55,6 +56,12 @@ class OsqpBackend:
     so it keeps 10. When polishing
     fails, the QP is re-solved once at ``eps_retry``, warm-started, and that solution is
     accepted (polished or not).
+
+    OSQP is called through its C API (:mod:`solvers.osqp_native`: the same library, the same
+    settings and steps) where that builds, else through its Python interface; ``native``
+    False forces the latter. Measured (paper, N = 10, beta = 1, the SQP's QPs): the Python
+    interface's conversions cost about 40 us a QP, and only the C API lets the SQP's C
+    iterations (:mod:`solvers.sqp_fused`) call OSQP.
     """
 
     eps: float = 3e-3
@@ -63,19 +70,22 @@ class OsqpBackend:
     check_termination: int = 5
     polish_refine_iter: int | None = None
     """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
+    native: bool = True
     name: str = "osqp"
     time_limit: float | None = field(default=None, init=False, repr=False)
     """OSQP's ``time_limit`` for the next solves (s; None: none), set by the SQP."""
     _solver: Any = field(default=None, repr=False)
     _refine: int | None = field(default=None, init=False, repr=False)
     _ruiz: int | None = field(default=None, init=False, repr=False)
+    _native: Any = field(default=None, init=False, repr=False)
 
     def settings(self) -> dict[str, Any]:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
                 "polish_refine_iter": self._refine, "ruiz_iterations": self._ruiz,
-                "equilibration": "jacobi variables, max-norm rows"}  # fmt: skip
+                "equilibration": "jacobi variables, max-norm rows",
+                "interface": "C API" if self._native is not None else "Python"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
         import osqp
@@ -103,6 +113,15 @@ class OsqpBackend:
         self._r = 1.0 / np.maximum(row_max, 1e-12)
         self._P_factor = self._s[P_rows] * self._s[P_cols]
         self._A_factor = self._r[A_rows] * self._s[A_cols]
+        self._zero = np.zeros(qp.n)
+        self._native = None
+        library = osqp_library() if self.native else None
+        if library is not None:
+            scaling = (self._s, self._r, self._P_factor, self._A_factor)
+            options = (self.eps, self.eps_retry, self.max_iter, self.check_termination,
+                       self._refine, self._ruiz)  # fmt: skip
+            self._native = NativeOsqp(library, qp, first, scaling, options)
+            return
         P.data = first.P_data * self._P_factor
         A.data = first.A_data * self._A_factor
         self._solver = osqp.OSQP()
@@ -113,11 +132,18 @@ class OsqpBackend:
             max_iter=self.max_iter,
             check_termination=self.check_termination, scaling=self._ruiz,
         )  # fmt: skip
-        self._zero = np.zeros(qp.n)
 
     def reset(self) -> None:
         """Set OSQP up afresh: its warm start and adapted rho both carry over solves."""
+        if self._native is not None:
+            self._native.reset()
+            return
         self.setup(self._qp, self._first)
+
+    def native_solver(self) -> tuple[int, int] | None:
+        """The C API's solver and handle (:class:`~solvers.stage_qp.NativeStageQp`), or None
+        through the Python interface."""
+        return None if self._native is None else self._native.solver()
 
     def set_time_limit(self, seconds: float | None) -> None:
         """OSQP stops its ADMM (and the retry) after ``seconds`` (None: no limit)."""
@@ -129,6 +155,9 @@ class OsqpBackend:
         self._solver.update_settings(time_limit=1e10 if seconds is None else max(seconds, 1e-9))
 
     def solve(self, data: QpData) -> QpResult:
+        if self._native is not None:
+            result: QpResult = self._native.solve(data, self.time_limit)
+            return result
         tic = time.perf_counter()
         if self.time_limit is not None:
             self._limit(self.time_limit)

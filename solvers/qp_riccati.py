@@ -14,35 +14,24 @@ active set is found; the multipliers are in OSQP's convention (``P d + q + A^T y
 from __future__ import annotations
 
 import ctypes
-import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from solvers.compiled import compile_c_source
 from solvers.qp_result import QpResult
 from solvers.qp_transcription import QpData, QpTranscription
-
-SOURCE = Path(__file__).with_name("native") / "riccati_qp.c"
-HEADER = SOURCE.with_suffix(".h")
-STATUS = {0: "solved", 1: "iteration cap", 2: "reduced Hessian not positive definite",
-          3: "empty box"}  # fmt: skip
-"""The C solver's return codes."""
+from solvers.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
 
 
 def riccati_library() -> ctypes.CDLL:
-    """The C active-set solver, built with gcc (cached) and its prototypes declared."""
-    library = ctypes.CDLL(str(compile_c_source("riccati_qp", SOURCE, companions=(HEADER,))))
-    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    """The C active-set solver, built with gcc (cached), its prototypes declared."""
+    library = build_library("riccati_qp", "riccati_qp.c")
     library.rqp_create.restype = ctypes.c_void_p
-    library.rqp_create.argtypes = [ctypes.c_int] * 3
+    library.rqp_create.argtypes = [*[ctypes.c_int] * 3, DOUBLE_P, ctypes.c_double,
+                                   ctypes.c_double, ctypes.c_int]  # fmt: skip
     library.rqp_free.argtypes = [ctypes.c_void_p]
-    library.rqp_solve.restype = ctypes.c_int
-    library.rqp_solve.argtypes = [ctypes.c_void_p, *[double_p] * 10, ctypes.c_double,
-                                  ctypes.c_double, ctypes.c_int, *[double_p] * 4, int_p,
-                                  int_p]  # fmt: skip
+    declare(library.rqp_solve)
     return library
 
 
@@ -75,28 +64,15 @@ class RiccatiBackend:
                 "warm_start": "inputs on a bound at the linearisation point"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
-        self._qp = qp
         self._lib = riccati_library()
         self._free()
-        self._handle = self._lib.rqp_create(qp.N, qp.nx, qp.nu)
-        N, nx, nu = qp.N, qp.nx, qp.nu
-        sizes = {"H": N * (nx + nu) ** 2, "T": (nx + nu) ** 2, "A": N * nx * nx,
-                 "B": N * nx * nu, "q": qp.n, "c": N * nx, "x0": nx, "lbu": N * nu,
-                 "ubu": N * nu, "scale": nu, "d": qp.n, "y": qp.m}  # fmt: skip
-        self._buffers = {k: np.zeros(v) for k, v in sizes.items()}
-        self._buffers["scale"][:] = qp.problem.ub - qp.problem.lb
-        self._active = np.zeros(N * nu, dtype=np.intc)
-        self._iterations = ctypes.c_int(0)
-        double_p = ctypes.POINTER(ctypes.c_double)
-        b = self._buffers
-        y = b["y"]
-        ptr = {k: v.ctypes.data_as(double_p) for k, v in b.items()}
-        views = [y[:nx], y[nx : qp.n_eq], y[qp.n_eq :]]
-        self._y_ptrs = [v.ctypes.data_as(double_p) for v in views]
-        self._in_ptrs = [ptr[k] for k in ("H", "T", "A", "B", "q", "c", "x0", "lbu", "ubu",
-                                          "scale")]  # fmt: skip
-        self._d_ptr = ptr["d"]
-        self._active_ptr = self._active.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
+        scale = np.ascontiguousarray(qp.problem.ub - qp.problem.lb, dtype=float)
+        self._handle = self._lib.rqp_create(
+            qp.N, qp.nx, qp.nu, scale.ctypes.data_as(DOUBLE_P), self.tol_bound, self.tol_dual,
+            self.max_iter,
+        )  # fmt: skip
+        self._address = declare(self._lib.rqp_solve)
+        self._call = StageQpCall(qp, self._lib.rqp_solve, self._handle)
 
     def _free(self) -> None:
         if self._handle is not None:
@@ -110,30 +86,9 @@ class RiccatiBackend:
     def reset(self) -> None:
         """Stateless (the warm start is in the QP's data): nothing to forget."""
 
+    def native_solver(self) -> tuple[int, int] | None:
+        """The C solver's address and handle (:class:`~solvers.stage_qp.NativeStageQp`)."""
+        return None if self._handle is None else (self._address, int(self._handle))
+
     def solve(self, data: QpData) -> QpResult:
-        qp, buf = self._qp, self._buffers
-        if data.blocks is None:
-            raise ValueError("the Riccati backend needs the QP's stage blocks")
-        tic = time.perf_counter()
-        H, HT, A, B = data.blocks
-        nx, n_eq = qp.nx, qp.n_eq
-        buf["H"][:], buf["T"][:], buf["A"][:], buf["B"][:] = H, HT, A, B
-        buf["q"][:] = data.q
-        buf["c"][:] = data.lower[nx:n_eq]  # dynamics rows: lower == upper
-        buf["x0"][:] = data.lower[:nx]
-        buf["lbu"][:] = data.lower[n_eq:]
-        buf["ubu"][:] = data.upper[n_eq:]
-        mid = time.perf_counter()
-        status = self._lib.rqp_solve(self._handle, *self._in_ptrs, self.tol_bound,
-                                     self.tol_dual, self.max_iter, self._d_ptr,
-                                     *self._y_ptrs, self._active_ptr,
-                                     ctypes.byref(self._iterations))  # fmt: skip
-        toc = time.perf_counter()
-        iterations = int(self._iterations.value)
-        d = buf["d"].copy()
-        ok = status == 0 and bool(np.all(np.isfinite(d)))
-        if not ok:
-            return QpResult(np.zeros(qp.n), np.zeros(qp.m), False,
-                            f"riccati: {STATUS.get(status, status)}", iterations,
-                            mid - tic, toc - mid)  # fmt: skip
-        return QpResult(d, buf["y"].copy(), True, "solved", iterations, mid - tic, toc - mid)
+        return self._call(data)

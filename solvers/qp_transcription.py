@@ -290,6 +290,23 @@ def _csc_positions(rows: IntArray, cols: IntArray, shape: tuple[int, int]
     return pattern, order[inverse]
 
 
+@dataclass(frozen=True)
+class CscMaps:
+    """How the CSC values of P (upper triangle) and A are scattered from the stage blocks,
+    for C code that builds them: ``P.data[P_position[j]] += blocks[P_source[j]]`` over the
+    entries of ``[vec H_0, ..., vec H_{N-1}, vec T]`` (duplicates summed, in order), and
+    ``A.data = A_template`` with ``A.data[A_dynamics] = -[vec A_0, ..., vec B_{N-1}]``."""
+
+    P_indptr: IntArray
+    P_indices: IntArray
+    P_source: IntArray
+    P_position: IntArray
+    A_indptr: IntArray
+    A_indices: IntArray
+    A_template: FloatArray
+    A_dynamics: IntArray
+
+
 class QpTranscription:
     """Builds and evaluates the Gauss-Newton QP of ``problem`` (see module docstring)."""
 
@@ -383,7 +400,7 @@ class QpTranscription:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
             built = compile_stagewise_located(tag, funcs, N)
             funcs, self.evaluation, self.library = built.functions, built.note, built.library
-        self.linearise_function = funcs[0]
+        self.linearise_function, self.merit_function = funcs
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 
@@ -441,6 +458,15 @@ class QpTranscription:
         self._lb_tiled = np.tile(self.problem.lb, N)
         self._x_next_index = np.array([(k + 1) * blk + np.arange(nx) for k in range(N)])
         self._ub_tiled = np.tile(self.problem.ub, N)
+
+    def csc_maps(self) -> CscMaps:
+        """The scatter maps of P's and A's values (:class:`CscMaps`)."""
+        return CscMaps(self.P_pattern.indptr.astype(np.int64),
+                       self.P_pattern.indices.astype(np.int64),
+                       np.flatnonzero(self._P_keep).astype(np.int64), self._P_pos.astype(np.int64),
+                       self.A_pattern.indptr.astype(np.int64),
+                       self.A_pattern.indices.astype(np.int64), self._A_template.copy(),
+                       self._A_pos_dynamics.astype(np.int64))  # fmt: skip
 
     # -- numeric part ---------------------------------------------------------------
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:

@@ -1,15 +1,16 @@
-"""The SQP's iterations as one C call per solve (``native/sqp_engine.c``), for the Riccati
-active-set QP backend.
+"""The SQP's iterations as one C call per solve (``native/sqp_engine.c``), for QP backends
+with a C solver (:class:`~solvers.stage_qp.NativeStageQp`: the Riccati active set, OSQP
+through its C API).
 
-The C engine runs :meth:`solvers.sqp_osqp.SqpSolver.solve`'s loop on its regular path: the
-compiled linearisation (``sqp_linearise``, called in the library CasADi generated), the
-convergence tests, the QP assembled from the stage blocks and solved by the active-set
-method of :mod:`solvers.qp_riccati`, the multipliers mapped back through the
-convexification, and the full step's linearisation as the merit's parts. Wherever the
-Python loop does more (re-initialising a drifted warm start, shifting the
-convexification, a failed QP, backtracking), the engine hands back the state at the start
-of that iteration and the Python loop carries on from there: both take the same branches
-on the same numbers.
+The C engine runs :meth:`solvers.sqp_osqp.SqpSolver.solve`'s loop: the compiled
+linearisation and merit (``sqp_linearise``, ``sqp_merit``, called in the library CasADi
+generated), the convergence tests, the QP assembled from the stage blocks and solved by the
+backend's C solver (the same solver object the Python loop calls), the multipliers mapped
+back through the convexification, and the line search (the full step's linearisation as
+the merit's parts, the second-order correction, backtracking). Two cases it hands back to
+the Python loop, with the state at the start of that iteration and before any QP: a warm
+start to re-initialise (a rollout) and a convexification that needs a shift (a numpy
+sweep). Both loops take the same branches on the same numbers.
 """
 
 from __future__ import annotations
@@ -22,14 +23,8 @@ from enum import IntEnum
 import numpy as np
 
 from solvers.base import BUDGET_USE, FloatArray, Stopwatch
-from solvers.compiled import compile_c_source
-from solvers.exportable import NATIVE
-from solvers.qp_riccati import HEADER as RICCATI_HEADER
-from solvers.qp_riccati import SOURCE as RICCATI_SOURCE
-from solvers.qp_riccati import RiccatiBackend
 from solvers.qp_transcription import QpTranscription
-
-SOURCE = NATIVE / "sqp_engine.c"
+from solvers.stage_qp import build_library
 
 
 class Outcome(IntEnum):
@@ -40,7 +35,10 @@ class Outcome(IntEnum):
     REAL_TIME = 2
     ITERATION_LIMIT = 3
     DEADLINE = 4
-    HAND_BACK = 5
+    NON_FINITE = 5
+    QP_FAILED = 6
+    LINE_SEARCH_FAILED = 7
+    HAND_BACK = 8
 
 
 @dataclass
@@ -73,53 +71,62 @@ class SqpState:
 
 
 def _engine_library() -> ctypes.CDLL:
-    library = ctypes.CDLL(str(compile_c_source(
-        "sqp_engine", SOURCE, companions=(RICCATI_SOURCE, RICCATI_HEADER))))  # fmt: skip
+    library = build_library("sqp_engine", "sqp_engine.c")
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
-        *[ctypes.c_int] * 4, ctypes.c_void_p, ctypes.POINTER(ctypes.c_longlong), ctypes.c_int,
-        int_p, double_p, double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
+        *[ctypes.c_int] * 4, ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_longlong),
+        ctypes.c_int, int_p, double_p, double_p, ctypes.c_void_p, ctypes.c_void_p,
     ]  # fmt: skip
     library.sqp_engine_free.argtypes = [ctypes.c_void_p]
     library.sqp_engine_solve.restype = ctypes.c_int
-    library.sqp_engine_solve.argtypes = [ctypes.c_void_p, double_p, double_p, ctypes.c_double,
-                                         *[double_p] * 4, int_p, double_p]  # fmt: skip
+    library.sqp_engine_solve.argtypes = [
+        ctypes.c_void_p, double_p, double_p, ctypes.c_double, *[double_p] * 4, int_p, double_p,
+        ctypes.c_char_p,
+    ]  # fmt: skip
     return library
 
 
 class FusedSqp:
-    """The engine for one transcription and Riccati backend settings (module docstring)."""
+    """The engine for one transcription and one C QP solver (module docstring)."""
 
-    def __init__(self, qp: QpTranscription, backend: RiccatiBackend) -> None:
+    def __init__(self, qp: QpTranscription, solver: tuple[int, int]) -> None:
         if qp.library is None:
             raise ValueError("the fused SQP needs the compiled linearisation")
         self._lib = _engine_library()
         self._casadi = ctypes.CDLL(str(qp.library))  # kept loaded with the engine
-        fn = self._casadi["sqp_linearise"]
-        lin = qp.linearise_function
-        work = (ctypes.c_longlong * 4)(lin.sz_arg(), lin.sz_res(), lin.sz_iw(), lin.sz_w())
+        lin, merit = qp.linearise_function, qp.merit_function
+        work = (ctypes.c_longlong * 4)(max(lin.sz_arg(), merit.sz_arg()),
+                                       max(lin.sz_res(), merit.sz_res()),
+                                       max(lin.sz_iw(), merit.sz_iw()),
+                                       max(lin.sz_w(), merit.sz_w()))  # fmt: skip
         sizes = (ctypes.c_int * lin.n_out())(*(lin.nnz_out(i) for i in range(lin.n_out())))
         p = qp.problem
         lb, ub = np.ascontiguousarray(p.lb, float), np.ascontiguousarray(p.ub, float)
         double_p = ctypes.POINTER(ctypes.c_double)
+        address = [ctypes.cast(self._casadi[name], ctypes.c_void_p)
+                   for name in ("sqp_linearise", "sqp_merit")]  # fmt: skip
         self._handle = self._lib.sqp_engine_create(
-            qp.N, qp.nx, qp.nu, int(qp.hessian == "exact"), ctypes.cast(fn, ctypes.c_void_p),
-            work, lin.n_out(), sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
-            backend.tol_bound, backend.tol_dual, backend.max_iter,
+            qp.N, qp.nx, qp.nu, int(qp.hessian == "exact"), *address, work, lin.n_out(),
+            sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
+            ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip
-        self._n, self._m, self._n_eq = qp.n, qp.m, qp.n_eq
         self._z, self._y = np.zeros(qp.n), np.zeros(qp.m)
         self._y_first, self._rho = np.zeros(qp.m), np.zeros(qp.n_eq)
         self._xi0 = np.zeros(qp.nx)
         self._settings = np.zeros(8)
-        self._counters = np.zeros(4, dtype=np.intc)
+        self._counters = np.zeros(5, dtype=np.intc)
         self._report = np.zeros(8)
+        self._status = ctypes.create_string_buffer(64)
         self._ptrs = [a.ctypes.data_as(double_p) for a in (self._z, self._xi0)]
         self._tail = [a.ctypes.data_as(double_p) for a in (self._y_first, self._y, self._rho,
                                                           self._settings)]  # fmt: skip
         self._counters_ptr = self._counters.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
         self._report_ptr = self._report.ctypes.data_as(double_p)
+        self.qp_status = ""
+        """The QP solver's status text after a call that ended in a failed QP."""
+        self.qp_timed_out = False
+        """Whether that QP stopped at its time limit."""
 
     def __del__(self) -> None:
         if getattr(self, "_handle", None) is not None:
@@ -140,12 +147,13 @@ class FusedSqp:
         self._rho[:] = state.rho
         planned = math.inf if watch.budget is None else BUDGET_USE * watch.budget
         self._settings[:] = (*settings, watch.start, planned)
-        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations)
+        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations, 0)
         self._report[:] = (state.kkt, state.feas, state.J, state.t_lin, state.t_build,
                            state.t_qp, watch.last, watch.slowest)  # fmt: skip
         code = self._lib.sqp_engine_solve(self._handle, *self._ptrs, alpha, *self._tail,
-                                          self._counters_ptr, self._report_ptr)  # fmt: skip
-        nit, have_y, reinit, qp_iterations = (int(v) for v in self._counters)
+                                          self._counters_ptr, self._report_ptr,
+                                          self._status)  # fmt: skip
+        nit, have_y, reinit, qp_iterations, timed_out = (int(v) for v in self._counters)
         kkt, feas, J, t_lin, t_build, t_qp, last, slowest = (float(v) for v in self._report)
         state.z = self._z.copy()
         state.y = self._y.copy() if have_y else None
@@ -154,4 +162,7 @@ class FusedSqp:
         state.nit, state.reinit, state.qp_iterations = nit, bool(reinit), qp_iterations
         state.t_lin, state.t_build, state.t_qp = t_lin, t_build, t_qp
         watch.last, watch.slowest = last, slowest
-        return Outcome(code)
+        outcome = Outcome(code)
+        if outcome is Outcome.QP_FAILED:
+            self.qp_status, self.qp_timed_out = self._status.value.decode(), bool(timed_out)
+        return outcome

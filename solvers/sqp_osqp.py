@@ -36,9 +36,9 @@ from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.qp_backends import QpBackend, check_backend_name, make_backend
 from solvers.qp_result import TimeLimitedQp
-from solvers.qp_riccati import RiccatiBackend
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.sqp_fused import FusedSqp, Outcome, SqpState
+from solvers.stage_qp import NativeStageQp
 from solvers.warmstart import cold_start, initial_trajectory, within_bounds
 
 Indefinite = Literal["gauss-newton", "shift"]
@@ -49,6 +49,8 @@ FUSED_OUTCOMES = {
     Outcome.REAL_TIME: (Status.SUCCESS, "real-time iteration"),
     Outcome.ITERATION_LIMIT: (Status.ITERATION_LIMIT, "iteration limit"),
     Outcome.DEADLINE: (Status.DEADLINE, "time budget: last accepted iterate"),
+    Outcome.NON_FINITE: (Status.NUMERICAL_ERROR, "non-finite cost or constraints"),
+    Outcome.LINE_SEARCH_FAILED: (Status.NUMERICAL_ERROR, "line search failed"),
 }
 """The Python loop's status and message for each way the fused engine ends a solve."""
 
@@ -185,8 +187,10 @@ class SqpSolver:
         self._scale = scale
         self._rho_vec = np.zeros(self._qp.n_eq)
         self._fused = None
-        if self.fused and isinstance(self._backend, RiccatiBackend) and self._qp.library:
-            self._fused = FusedSqp(self._qp, self._backend)
+        native = (self._backend.native_solver()
+                  if isinstance(self._backend, NativeStageQp) else None)  # fmt: skip
+        if self.fused and native is not None and self._qp.library is not None:
+            self._fused = FusedSqp(self._qp, native)
 
     def reset(self) -> None:
         """Forget the QP backend's internal warm start (penalties restart every solve)."""
@@ -219,6 +223,11 @@ class SqpSolver:
             settings = (self.rti, self.max_iter, self.kkt_tol, self.feas_tol,
                         self.reinit_defect, STEP_FLOOR)  # fmt: skip
             outcome = self._fused.run(state, xi0, alpha, y_start, settings)
+            if outcome is Outcome.QP_FAILED:
+                timed_out = self._fused.qp_timed_out and self._budget is not None
+                return self._result(state, Status.DEADLINE if timed_out else Status.FAILED,
+                                    f"QP {self._fused.qp_status}"
+                                    + (": last accepted iterate" if timed_out else ""))  # fmt: skip
             if outcome is not Outcome.HAND_BACK:
                 return self._result(state, *FUSED_OUTCOMES[outcome])
             state.handed_back = True

@@ -23,15 +23,21 @@
  * bound below tol_bound times the input's range): the shifted previous solution of an MPC
  * step, or the last QP's solution within an SQP solve, has the previous active set there.
  *
- * Multipliers come back in the suite's convention (P d + q + A^T y = 0 for the rows
- * dx_0 = x0, dx_{k+1} - A_k dx_k - B_k du_k = c_k and the input boxes, positive on an upper
- * bound), from the gradient of the cost at the solution by the backward costate recursion.
+ * The multipliers come from the gradient of the cost at the solution by the backward
+ * costate recursion.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "riccati_qp.h"
+#include <stdio.h>
+
+#include "stage_qp.h"
+
+enum { RQP_SOLVED, RQP_ITERATION_CAP, RQP_NOT_DEFINITE, RQP_BAD_BOUNDS, RQP_NON_FINITE };
+static const char *RQP_STATUS[] = {"solved", "iteration cap",
+                                   "reduced Hessian not positive definite", "empty box",
+                                   "non-finite step"};
 
 typedef struct {
     int N, nx, nu, n;
@@ -44,11 +50,23 @@ typedef struct {
     double *PA, *PB, *s, *Qh, *S, *Rh, *qx, *r, *L, *rhs, *tmp; /* stage scratch */
     int *W;             /* working set: 0 free, -1 held at lbu, +1 held at ubu */
     int *free_idx;
+    double *scale;      /* the inputs' ranges (nu) */
+    double tol_bound, tol_dual;
+    int max_iter;
 } rqp_t;
 
-void *rqp_create(int N, int nx, int nu) {
+/* scale (nu): the inputs' ranges; tol_bound: warm-start tolerance (fraction of the range);
+ * tol_dual: a held input is released when its multiplier times its range is below
+ * -tol_dual times the largest such product (at least 1); max_iter: subproblems a QP. */
+void *rqp_create(int N, int nx, int nu, const double *scale, double tol_bound,
+                 double tol_dual, int max_iter) {
     rqp_t *s = calloc(1, sizeof(rqp_t));
-    int n = nx + nu;
+    int n = nx + nu, i;
+    s->scale = calloc(nu, sizeof(double));
+    for (i = 0; i < nu; i++) s->scale[i] = scale[i];
+    s->tol_bound = tol_bound;
+    s->tol_dual = tol_dual;
+    s->max_iter = max_iter;
     s->N = N;
     s->nx = nx;
     s->nu = nu;
@@ -85,7 +103,7 @@ void rqp_free(void *handle) {
     free(s->Hf); free(s->qf); free(s->P); free(s->p); free(s->K); free(s->kf);
     free(s->du); free(s->dux); free(s->dx); free(s->g); free(s->PA); free(s->PB);
     free(s->s); free(s->Qh); free(s->S); free(s->Rh); free(s->qx); free(s->r); free(s->L);
-    free(s->rhs); free(s->tmp); free(s->W); free(s->free_idx);
+    free(s->rhs); free(s->tmp); free(s->W); free(s->free_idx); free(s->scale);
     free(s);
 }
 
@@ -357,23 +375,30 @@ static void multipliers(rqp_t *s, const double *H, const double *T, const double
     }
 }
 
-/* Solve the QP (module comment). scale (nu): the inputs' ranges; tol_bound: warm-start
- * tolerance (fraction of the range); tol_dual: a held input is released when its
- * multiplier times its range is below -tol_dual times the largest such product (at least
- * 1). Writes the step d (N n + nx), the
- * multipliers y0 (nx), y_dyn (N nx), y_box (N nu), the final working set active (N nu)
- * and the iterations (subproblems solved); returns RQP_SOLVED, RQP_ITERATION_CAP,
- * RQP_NOT_DEFINITE or RQP_BAD_BOUNDS. */
+/* The QP's solution (stage_qp_solve; the module comment states the method): the working
+ * set is left in the handle for inspection. */
 int rqp_solve(void *handle, const double *H, const double *T, const double *A,
               const double *B, const double *q, const double *c, const double *x0,
-              const double *lbu, const double *ubu, const double *scale, double tol_bound,
-              double tol_dual, int max_iter, double *d, double *y0, double *y_dyn,
-              double *y_box, int *active, int *iterations) {
+              const double *lbu, const double *ubu, double time_limit, double *d, double *y,
+              stage_qp_report *report) {
     rqp_t *s = handle;
     int N = s->N, nx = s->nx, nu = s->nu, n = s->n, nw = N * nu, k, i, it, top, status;
+    const double *scale = s->scale;
+    double *y0 = y, *y_dyn = y + nx, *y_box = y + nx * (N + 1);
+    double tic = stage_qp_now(), tol_dual = s->tol_dual;
+    int max_iter = s->max_iter;
+    (void)time_limit; /* a few Riccati sweeps: no time limit */
+    report->timed_out = 0;
+    report->build_s = 0.0;
     for (i = 0; i < nw; i++) {
-        double room = tol_bound * scale[i % nu];
-        if (!(lbu[i] <= ubu[i])) return RQP_BAD_BOUNDS;
+        double room = s->tol_bound * scale[i % nu];
+        if (!(lbu[i] <= ubu[i])) {
+            report->iterations = 0;
+            report->solve_s = stage_qp_now() - tic;
+            snprintf(report->status, sizeof(report->status), "riccati: %s",
+                     RQP_STATUS[RQP_BAD_BOUNDS]);
+            return RQP_BAD_BOUNDS;
+        }
         if (ubu[i] <= room) {
             s->W[i] = 1;
             s->du[i] = ubu[i];
@@ -440,12 +465,16 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
         s->W[release] = 0;
         top = release / nu;
     }
-    *iterations = it > max_iter ? max_iter : it;
+    report->iterations = it > max_iter ? max_iter : it;
     for (k = 0; k < N; k++) {
         memcpy(d + k * n, s->dx + k * nx, sizeof(double) * nx);
         memcpy(d + k * n + nx, s->du + k * nu, sizeof(double) * nu);
     }
     memcpy(d + N * n, s->dx + N * nx, sizeof(double) * nx);
-    memcpy(active, s->W, sizeof(int) * nw);
+    for (i = 0; i < N * n + nx && status == RQP_SOLVED; i++)
+        if (!isfinite(d[i])) status = RQP_NON_FINITE;
+    snprintf(report->status, sizeof(report->status), "%s%s", status ? "riccati: " : "",
+             RQP_STATUS[status]);
+    report->solve_s = stage_qp_now() - tic;
     return status;
 }

@@ -1,0 +1,117 @@
+"""OSQP through its C API (``native/osqp_qp.c``), linked against the C library inside the
+osqp wheel, for :class:`~solvers.qp_backends.OsqpBackend`.
+
+The wheel ships OSQP's public headers and exports its C API from its extension module; the
+C file includes those headers and links that module, so it runs the very solver that
+``import osqp`` loads, called without the Python interface's conversions and, from the C
+iterations of :mod:`solvers.sqp_fused`, without Python at all. Unavailable (None) when
+compilation is off (``MOMPC_NO_COMPILE=1``), without a C compiler, with a wheel built for
+other number types, or if the library's defaults do not match its headers: the backend
+then uses OSQP's Python interface.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from solvers.base import FloatArray
+from solvers.qp_result import QpResult
+from solvers.qp_transcription import QpData, QpTranscription
+from solvers.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+
+INT_P = ctypes.POINTER(ctypes.c_int)
+
+
+@cache
+def osqp_library() -> ctypes.CDLL | None:
+    """The C wrapper linked against the wheel's OSQP (cached), or None (module docstring)."""
+    if os.environ.get("MOMPC_NO_COMPILE") == "1":
+        return None
+    try:
+        import osqp.ext_builtin as ext
+    except ImportError:
+        return None
+    if ext.OSQP_USE_LONG or ext.OSQP_USE_FLOAT:  # the headers below assume int, double
+        return None
+    module = Path(ext.__file__).resolve()
+    public = module.parent / "codegen" / "codegen_src" / "inc" / "public"
+    native = Path(__file__).resolve().parent / "native"
+    flags = (f"-I{public}", f"-I{native}", str(module))
+    try:
+        library = build_library("osqp_qp", "osqp_qp.c", flags, ("osqp_configure.h",))
+    except (RuntimeError, OSError):
+        return None
+    library.oqp_create.restype = ctypes.c_void_p
+    library.oqp_create.argtypes = [
+        *[ctypes.c_int] * 4, INT_P, INT_P, ctypes.c_int, INT_P, INT_P, ctypes.c_int, INT_P,
+        INT_P, DOUBLE_P, INT_P, *[DOUBLE_P] * 10,
+    ]  # fmt: skip
+    library.oqp_reset.restype = ctypes.c_int
+    library.oqp_reset.argtypes = [ctypes.c_void_p]
+    library.oqp_free.argtypes = [ctypes.c_void_p]
+    declare(library.oqp_solve)
+    return library
+
+
+def _ints(values: Any) -> Any:
+    return np.ascontiguousarray(values, dtype=np.intc)
+
+
+def _doubles(values: Any) -> Any:
+    return np.ascontiguousarray(values, dtype=float)
+
+
+class NativeOsqp:
+    """One OSQP solver set up in C on the first QP, updated by value every QP."""
+
+    def __init__(self, library: ctypes.CDLL, qp: QpTranscription, first: QpData,
+                 scaling: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+                 options: tuple[float, float, int, int, int, int]) -> None:  # fmt: skip
+        """``scaling``: (variable scaling s (n), row scaling r (m), P's and A's value
+        factors); ``options``: (eps, eps_retry, max_iter, check_termination,
+        polish_refine_iter, OSQP's Ruiz iterations). Raises RuntimeError if OSQP's set-up
+        fails or the library does not match its headers."""
+        maps = qp.csc_maps()
+        s, r, P_factor, A_factor = (_doubles(a) for a in scaling)
+        ints = [_ints(a) for a in (maps.P_indptr, maps.P_indices, maps.P_source,
+                                   maps.P_position, maps.A_indptr, maps.A_indices,
+                                   maps.A_dynamics)]  # fmt: skip
+        doubles = [_doubles(a) for a in (maps.A_template, s, r, P_factor, A_factor,
+                                         first.P_data, first.A_data, first.q, first.lower,
+                                         first.upper, options)]  # fmt: skip
+        self._keep = (ints, doubles)
+        Pp, Pi, P_src, P_dst, Ap, Ai, A_dyn = (a.ctypes.data_as(INT_P) for a in ints)
+        A_template, *rest = (a.ctypes.data_as(DOUBLE_P) for a in doubles)
+        self._lib = library
+        self._handle = library.oqp_create(
+            qp.N, qp.nx, qp.nu, int(maps.P_indices.size), Pp, Pi, int(maps.P_source.size),
+            P_src, P_dst, int(maps.A_indices.size), Ap, Ai, A_template, A_dyn, *rest,
+        )  # fmt: skip
+        if not self._handle:
+            raise RuntimeError("OSQP's C set-up failed (or its library does not match its "
+                               "headers)")  # fmt: skip
+        self._address = declare(library.oqp_solve)
+        self._call = StageQpCall(qp, library.oqp_solve, self._handle)
+
+    def __del__(self) -> None:
+        if getattr(self, "_handle", None):
+            self._lib.oqp_free(self._handle)
+            self._handle = None
+
+    def reset(self) -> None:
+        """Set OSQP up afresh from the first QP."""
+        if self._lib.oqp_reset(self._handle) != 0:
+            raise RuntimeError("OSQP's C set-up failed on reset")
+
+    def solver(self) -> tuple[int, int]:
+        """The C solver's address and handle."""
+        return self._address, int(self._handle)
+
+    def solve(self, data: QpData, time_limit: float | None) -> QpResult:
+        return self._call(data, time_limit)
