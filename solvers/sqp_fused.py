@@ -9,8 +9,9 @@ backend's C solver (the same solver object the Python loop calls), the multiplie
 back through the convexification, and the line search (the full step's linearisation as
 the merit's parts, the second-order correction, backtracking). Two cases it hands back to
 the Python loop, with the state at the start of that iteration and before any QP: a warm
-start to re-initialise (a rollout) and a convexification that needs a shift (a numpy
-sweep). Both loops take the same branches on the same numbers.
+start to re-initialise (a rollout) and an exact-Hessian convexification that needs a shift
+(a numpy sweep). The cold start's Gauss-Newton phase runs in C too. Both loops take the
+same branches on the same numbers.
 """
 
 from __future__ import annotations
@@ -114,8 +115,8 @@ class FusedSqp:
         self._z, self._y = np.zeros(qp.n), np.zeros(qp.m)
         self._y_first, self._rho = np.zeros(qp.m), np.zeros(qp.n_eq)
         self._xi0 = np.zeros(qp.nx)
-        self._settings = np.zeros(8)
-        self._counters = np.zeros(5, dtype=np.intc)
+        self._settings = np.zeros(10)
+        self._counters = np.zeros(7, dtype=np.intc)
         self._report = np.zeros(8)
         self._status = ctypes.create_string_buffer(64)
         self._ptrs = [a.ctypes.data_as(double_p) for a in (self._z, self._xi0)]
@@ -134,10 +135,12 @@ class FusedSqp:
             self._handle = None
 
     def run(self, state: SqpState, xi0: FloatArray, alpha: float, y_first: FloatArray | None,
-            settings: tuple[bool, int, float, float, float, float]) -> Outcome:  # fmt: skip
+            settings: tuple[bool, int, float, float, float, float, float, float]
+            ) -> Outcome:  # fmt: skip
         """Iterate from ``state`` (updated in place) in C; ``y_first`` the multipliers of
         the first linearisation when ``state.y`` is None (zeros if None); ``settings``
-        (rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor)."""
+        (rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor, gn_phase_kkt,
+        gn_phase_feas)."""
         watch = state.watch
         self._z[:] = state.z
         self._xi0[:] = xi0
@@ -146,20 +149,22 @@ class FusedSqp:
         self._y_first[:] = 0.0 if y_first is None else y_first
         self._rho[:] = state.rho
         planned = math.inf if watch.budget is None else BUDGET_USE * watch.budget
-        self._settings[:] = (*settings, watch.start, planned)
-        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations, 0)
+        self._settings[:] = (*settings[:6], watch.start, planned, *settings[6:])
+        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations,
+                             0, state.gn_phase, state.gn_qps)  # fmt: skip
         self._report[:] = (state.kkt, state.feas, state.J, state.t_lin, state.t_build,
                            state.t_qp, watch.last, watch.slowest)  # fmt: skip
         code = self._lib.sqp_engine_solve(self._handle, *self._ptrs, alpha, *self._tail,
                                           self._counters_ptr, self._report_ptr,
                                           self._status)  # fmt: skip
-        nit, have_y, reinit, qp_iterations, timed_out = (int(v) for v in self._counters)
-        kkt, feas, J, t_lin, t_build, t_qp, last, slowest = (float(v) for v in self._report)
+        nit, have_y, reinit, qp_iterations, timed_out, gn_phase, gn_qps = self._counters.tolist()
+        kkt, feas, J, t_lin, t_build, t_qp, last, slowest = self._report.tolist()
         state.z = self._z.copy()
         state.y = self._y.copy() if have_y else None
         state.rho = self._rho.copy()
         state.kkt, state.feas, state.J = kkt, feas, J
         state.nit, state.reinit, state.qp_iterations = nit, bool(reinit), qp_iterations
+        state.gn_phase, state.gn_qps = bool(gn_phase), gn_qps
         state.t_lin, state.t_build, state.t_qp = t_lin, t_build, t_qp
         watch.last, watch.slowest = last, slowest
         outcome = Outcome(code)

@@ -219,9 +219,10 @@ class SqpSolver:
             gn_phase=self.hessian == "exact" and warm_start is None,  # cold: far from a KKT point
             watch=Stopwatch(self._budget),
         )  # fmt: skip
-        if self._fused is not None and not state.gn_phase:
+        if self._fused is not None:
             settings = (self.rti, self.max_iter, self.kkt_tol, self.feas_tol,
-                        self.reinit_defect, STEP_FLOOR)  # fmt: skip
+                        self.reinit_defect, STEP_FLOOR, self.gn_phase_kkt,
+                        self.gn_phase_feas)  # fmt: skip
             outcome = self._fused.run(state, xi0, alpha, y_start, settings)
             if outcome is Outcome.QP_FAILED:
                 timed_out = self._fused.qp_timed_out and self._budget is not None

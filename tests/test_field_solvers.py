@@ -1,5 +1,5 @@
-"""The field's structure-exploiting solvers: FATROP, CasADi's SQP, the suite's SQP on HPIPM
-and on qpOASES. Each must pass what ``pmp`` and ``sqp`` pass: IPOPT's optimum from the
+"""The field's structure-exploiting solvers: FATROP, CasADi's SQP, the suite's SQP on HPIPM,
+on qpOASES and on its own Riccati active set. Each must pass what ``pmp`` and ``sqp`` pass: IPOPT's optimum from the
 seeded states, and IPOPT's closed-loop scores (the real-time variants: converged, no
 failures, path RMS within 10 %). Plugins that cannot solve this problem class are declared
 expected failures with the measured reason, and tried all the same."""
@@ -32,10 +32,12 @@ CONVERGED: dict[str, tuple[str, dict[str, Any]]] = {
     "casadi-sqp[qp=qpoases]": ("casadi-sqp", {"qp_solver": "qpoases"}),
     "sqp[qp=hpipm]": ("sqp", {"qp_solver": "hpipm"}),
     "sqp[qp=qpoases]": ("sqp", {"qp_solver": "qpoases"}),
+    "sqp[qp=riccati]": ("sqp", {"qp_solver": "riccati"}),
 }
 REAL_TIME: dict[str, tuple[str, dict[str, Any]]] = {
     "sqp-rti[qp=hpipm]": ("sqp-rti", {"qp_solver": "hpipm"}),
     "sqp-rti[qp=qpoases]": ("sqp-rti", {"qp_solver": "qpoases"}),
+    "sqp-rti[qp=riccati]": ("sqp-rti", {"qp_solver": "riccati"}),
 }
 
 
@@ -117,13 +119,14 @@ def test_casadi_sqp_qp_plugins_that_cannot_solve_this_problem(paper: Problem, qp
 
 
 @pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
-@pytest.mark.parametrize("backend", ["hpipm", "qpoases"])
+@pytest.mark.parametrize("backend", ["hpipm", "qpoases", "riccati"])
 @pytest.mark.parametrize("seed", range(3))
 def test_structured_qp_backends_equal_the_sparse_qp(
     paper: Problem, ipopt: Solver, seed: int, backend: str, hessian: str
 ) -> None:
-    """HPIPM on the stage-wise QP (last state augmented) and qpOASES on the condensed QP
-    give the multiple-shooting QP's step and multipliers (proxqp at 1e-10 on the sparse
+    """HPIPM on the stage-wise QP (last state augmented), qpOASES on the condensed QP and
+    the Riccati active set on the stage-wise QP give the multiple-shooting QP's step and
+    multipliers (proxqp at 1e-10 on the sparse
     QP), at perturbed optima with inputs on their bounds."""
     from solvers.qp_backends import QpsolversBackend, make_backend
     from tests.test_sqp import _perturbed_qp, _same_qp_solution

@@ -56,3 +56,15 @@ EXPORT_TRAJECTORY_ABS = 1e-6
 # The C driver's path error against benchmarks/scores.py on the same states, m (measured
 # 1e-16: the same grid and Newton steps; only numpy's and libm's sin may differ by an ulp).
 EXPORT_PATH_ERROR_ABS = 1e-9
+# An exact QP solution (the Riccati active set, once its working set is the active set):
+# KKT residuals (stationarity relative to the largest range-scaled gradient entry, rows
+# and boxes in m and range fractions, wrong-signed multipliers) at round-off.
+QP_KKT_REL = 1e-10
+# The same solver through two interfaces (OSQP's C API and its Python interface): step
+# (fraction of range) and multipliers (relative to the largest).
+SAME_SOLVER_REL = 1e-12
+# Plant trajectories of the SQP's C iterations against its Python loop (m): the same
+# branches on the same numbers, summation order aside.
+FUSED_VS_PYTHON_M = 1e-9
+# A converged solver's closed-loop plant trajectory against IPOPT's (m).
+CLOSED_LOOP_VS_IPOPT_M = 1e-6

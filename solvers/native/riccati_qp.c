@@ -39,11 +39,21 @@ static const char *RQP_STATUS[] = {"solved", "iteration cap",
                                    "reduced Hessian not positive definite", "empty box",
                                    "non-finite step"};
 
+/* The state and input sizes as compile-time constants (-DRQP_NX=7 -DRQP_NU=4: fixed trip
+ * counts let gcc unroll and vectorise the small products), else the handle's. */
+#ifdef RQP_NX
+#define NX_OF(s) RQP_NX
+#define NU_OF(s) RQP_NU
+#else
+#define NX_OF(s) ((s)->nx)
+#define NU_OF(s) ((s)->nu)
+#endif
+
 typedef struct {
     int N, nx, nu, n;
     double *Hf, *qf;    /* the last stage's block and gradient with the terminal folded in */
     double *P, *p;      /* value function at stage k: Hessian (nx nx) and gradient, k <= N */
-    double *K, *kf;     /* feedback (nu nx) and feedforward (nu) of stage k */
+    double *K, *kf;     /* feedback (nu nx; rows of held inputs zero) and feedforward (nu) */
     double *du, *dux;   /* current iterate of the inputs; the subproblem's inputs */
     double *dx;         /* the subproblem's states (N+1) nx */
     double *g;          /* cost gradient at the subproblem's solution (N n + nx) */
@@ -57,11 +67,16 @@ typedef struct {
 
 /* scale (nu): the inputs' ranges; tol_bound: warm-start tolerance (fraction of the range);
  * tol_dual: a held input is released when its multiplier times its range is below
- * -tol_dual times the largest such product (at least 1); max_iter: subproblems a QP. */
+ * -tol_dual times the largest such product (at least 1); max_iter: subproblems a QP.
+ * NULL if the sizes differ from those compiled in. */
 void *rqp_create(int N, int nx, int nu, const double *scale, double tol_bound,
                  double tol_dual, int max_iter) {
-    rqp_t *s = calloc(1, sizeof(rqp_t));
+    rqp_t *s;
     int n = nx + nu, i;
+#ifdef RQP_NX
+    if (nx != RQP_NX || nu != RQP_NU) return NULL;
+#endif
+    s = calloc(1, sizeof(rqp_t));
     s->scale = calloc(nu, sizeof(double));
     for (i = 0; i < nu; i++) s->scale[i] = scale[i];
     s->tol_bound = tol_bound;
@@ -90,7 +105,7 @@ void *rqp_create(int N, int nx, int nu, const double *scale, double tol_bound,
     s->qx = calloc(nx, sizeof(double));
     s->r = calloc(nu, sizeof(double));
     s->L = calloc(nu * nu, sizeof(double));
-    s->rhs = calloc(nu * (nx + 1), sizeof(double));
+    s->rhs = calloc(nu * (nx + 1) + n, sizeof(double));
     s->tmp = calloc(n * n, sizeof(double));
     s->W = calloc(N * nu, sizeof(int));
     s->free_idx = calloc(nu, sizeof(int));
@@ -107,55 +122,41 @@ void rqp_free(void *handle) {
     free(s);
 }
 
+/* sum_l a[l] b[l] over m entries (both contiguous). */
+static inline double dot(const double *restrict a, const double *restrict b, int m) {
+    double v = 0.0;
+    int l;
+    for (l = 0; l < m; l++) v += a[l] * b[l];
+    return v;
+}
+
 /* Fold the terminal cost into stage N-1: [dx_N; du] = E [dx; du] + e with
- * E = [A B; 0 I], e = [c; 0]; Hf = H + E^T T E, qf = q + E^T (T e + [q_N; 0]). */
+ * E = [A B; 0 I], e = [c; 0]; Hf = H + E^T T E, qf = q + E^T (T e + [q_N; 0]). T is
+ * symmetric, so its rows are read as its columns. */
 static void fold_terminal(rqp_t *s, const double *H, const double *T, const double *A,
                           const double *B, const double *q, const double *c) {
-    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, i, j, l;
+    const int nx = NX_OF(s), nu = NU_OF(s), n = nx + nu;
+    int N = s->N, i, j;
     const double *Ak = A + (N - 1) * nx * nx, *Bk = B + (N - 1) * nx * nu;
     const double *ck = c + (N - 1) * nx, *qN = q + N * n;
-    double *TE = s->tmp, *Te = s->rhs; /* T E (n n), T e + [q_N; 0] (n) */
-    double v;
+    double *restrict TE = s->tmp, *restrict Te = s->rhs; /* T E (n n), T e + [q_N; 0] (n) */
     /* E column j: j < nx -> [A(:, j); 0], else [B(:, j - nx); e_{j - nx}] */
-    for (j = 0; j < n; j++)
-        for (i = 0; i < n; i++) {
-            v = 0.0;
-            if (j < nx)
-                for (l = 0; l < nx; l++) v += T[i + l * n] * Ak[l + j * nx];
-            else {
-                for (l = 0; l < nx; l++) v += T[i + l * n] * Bk[l + (j - nx) * nx];
-                v += T[i + j * n];
-            }
-            TE[i + j * n] = v;
-        }
-    for (i = 0; i < n; i++) {
-        v = i < nx ? qN[i] : 0.0;
-        for (l = 0; l < nx; l++) v += T[i + l * n] * ck[l];
-        Te[i] = v;
+    for (j = 0; j < n; j++) {
+        const double *Ej = j < nx ? Ak + j * nx : Bk + (j - nx) * nx;
+        for (i = 0; i < n; i++)
+            TE[i + j * n] = dot(T + i * n, Ej, nx) + (j < nx ? 0.0 : T[i + j * n]);
     }
+    for (i = 0; i < n; i++) Te[i] = (i < nx ? qN[i] : 0.0) + dot(T + i * n, ck, nx);
     memcpy(s->Hf, H + (N - 1) * n * n, sizeof(double) * n * n);
     memcpy(s->qf, q + (N - 1) * n, sizeof(double) * n);
-    for (j = 0; j < n; j++) {
+    for (j = 0; j < n; j++)
         for (i = 0; i < n; i++) { /* (E^T TE)(i, j) = E(:, i)^T TE(:, j) */
-            v = 0.0;
-            if (i < nx)
-                for (l = 0; l < nx; l++) v += Ak[l + i * nx] * TE[l + j * n];
-            else {
-                for (l = 0; l < nx; l++) v += Bk[l + (i - nx) * nx] * TE[l + j * n];
-                v += TE[i + j * n];
-            }
-            s->Hf[i + j * n] += v;
+            const double *Ei = i < nx ? Ak + i * nx : Bk + (i - nx) * nx;
+            s->Hf[i + j * n] += dot(Ei, TE + j * n, nx) + (i < nx ? 0.0 : TE[i + j * n]);
         }
-    }
     for (i = 0; i < n; i++) {
-        v = 0.0;
-        if (i < nx)
-            for (l = 0; l < nx; l++) v += Ak[l + i * nx] * Te[l];
-        else {
-            for (l = 0; l < nx; l++) v += Bk[l + (i - nx) * nx] * Te[l];
-            v += Te[i];
-        }
-        s->qf[i] += v;
+        const double *Ei = i < nx ? Ak + i * nx : Bk + (i - nx) * nx;
+        s->qf[i] += dot(Ei, Te, nx) + (i < nx ? 0.0 : Te[i]);
     }
 }
 
@@ -198,161 +199,121 @@ static void cholesky_solve(const double *L, int m, int ld, double *b, int ncol, 
 }
 
 /* Backward Riccati sweep of the subproblem (W's inputs fixed at du) from stage `top` down
- * to 0; stages above keep their value functions. Returns 0 if a reduced input Hessian is
- * not positive definite. */
+ * to 0; stages above keep their value functions. Every product is a dot product of
+ * contiguous columns (P symmetric: its rows are its columns). Returns 0 if a reduced input
+ * Hessian is not positive definite. */
 static int backward(rqp_t *s, int top, const double *H, const double *A, const double *B,
                     const double *q, const double *c) {
-    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, k, i, j, l, a, b, nf;
+    const int nx = NX_OF(s), nu = NU_OF(s), n = nx + nu;
+    int N = s->N, k, i, j, a, b, nf;
+    double *restrict PA = s->PA, *restrict PB = s->PB, *restrict sv = s->s;
+    double *restrict Qh = s->Qh, *restrict S = s->S, *restrict Rh = s->Rh;
     for (k = top; k >= 0; k--) {
         const double *Hk = k == N - 1 ? s->Hf : H + k * n * n;
         const double *qk = k == N - 1 ? s->qf : q + k * n;
         const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *ck = c + k * nx;
         const double *Pn = s->P + (k + 1) * nx * nx, *pn = s->p + (k + 1) * nx;
-        double *Pk = s->P + k * nx * nx, *pk = s->p + k * nx;
-        double *Kk = s->K + k * nu * nx, *kk = s->kf + k * nu, *v = s->du + k * nu;
+        double *restrict Pk = s->P + k * nx * nx, *restrict pk = s->p + k * nx;
+        double *restrict Kk = s->K + k * nu * nx, *restrict kk = s->kf + k * nu;
+        const double *v = s->du + k * nu;
         const int *Wk = s->W + k * nu;
         double x;
         /* PA = Pn A, PB = Pn B, s = Pn c + pn */
         for (j = 0; j < nx; j++)
-            for (i = 0; i < nx; i++) {
-                x = 0.0;
-                for (l = 0; l < nx; l++) x += Pn[i + l * nx] * Ak[l + j * nx];
-                s->PA[i + j * nx] = x;
-            }
+            for (i = 0; i < nx; i++) PA[i + j * nx] = dot(Pn + i * nx, Ak + j * nx, nx);
         for (j = 0; j < nu; j++)
-            for (i = 0; i < nx; i++) {
-                x = 0.0;
-                for (l = 0; l < nx; l++) x += Pn[i + l * nx] * Bk[l + j * nx];
-                s->PB[i + j * nx] = x;
-            }
-        for (i = 0; i < nx; i++) {
-            x = pn[i];
-            for (l = 0; l < nx; l++) x += Pn[i + l * nx] * ck[l];
-            s->s[i] = x;
-        }
-        /* Qh = Hxx + A^T PA, S = Hux + B^T PA, Rh = Huu + B^T PB, qx, r */
+            for (i = 0; i < nx; i++) PB[i + j * nx] = dot(Pn + i * nx, Bk + j * nx, nx);
+        for (i = 0; i < nx; i++) sv[i] = pn[i] + dot(Pn + i * nx, ck, nx);
+        /* Qh = Hxx + A^T PA (upper triangle), S = Hux + B^T PA, Rh = Huu + B^T PB, qx, r */
         for (j = 0; j < nx; j++)
-            for (i = 0; i <= j; i++) {
-                x = Hk[i + j * n];
-                for (l = 0; l < nx; l++) x += Ak[l + i * nx] * s->PA[l + j * nx];
-                s->Qh[i + j * nx] = x;
-            }
+            for (i = 0; i <= j; i++) Qh[i + j * nx] = Hk[i + j * n] + dot(Ak + i * nx, PA + j * nx, nx);
         for (j = 0; j < nx; j++)
-            for (a = 0; a < nu; a++) {
-                x = Hk[(nx + a) + j * n];
-                for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->PA[l + j * nx];
-                s->S[a + j * nu] = x;
-            }
+            for (a = 0; a < nu; a++)
+                S[a + j * nu] = Hk[(nx + a) + j * n] + dot(Bk + a * nx, PA + j * nx, nx);
         for (b = 0; b < nu; b++)
-            for (a = 0; a < nu; a++) {
-                x = Hk[(nx + a) + (nx + b) * n];
-                for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->PB[l + b * nx];
-                s->Rh[a + b * nu] = x;
-            }
-        for (i = 0; i < nx; i++) {
-            x = qk[i];
-            for (l = 0; l < nx; l++) x += Ak[l + i * nx] * s->s[l];
-            s->qx[i] = x;
-        }
-        for (a = 0; a < nu; a++) {
-            x = qk[nx + a];
-            for (l = 0; l < nx; l++) x += Bk[l + a * nx] * s->s[l];
-            s->r[a] = x;
-        }
+            for (a = 0; a < nu; a++)
+                Rh[a + b * nu] = Hk[(nx + a) + (nx + b) * n] + dot(Bk + a * nx, PB + b * nx, nx);
+        for (i = 0; i < nx; i++) s->qx[i] = qk[i] + dot(Ak + i * nx, sv, nx);
+        for (a = 0; a < nu; a++) s->r[a] = qk[nx + a] + dot(Bk + a * nx, sv, nx);
         /* the free inputs' reduced Hessian and right-hand sides [S_F, r_F + Rh_FC v_C] */
         nf = 0;
         for (a = 0; a < nu; a++)
             if (Wk[a] == 0) s->free_idx[nf++] = a;
         for (j = 0; j < nf; j++)
-            for (i = 0; i < nf; i++) s->L[i + j * nu] = s->Rh[s->free_idx[i] + s->free_idx[j] * nu];
+            for (i = 0; i < nf; i++) s->L[i + j * nu] = Rh[s->free_idx[i] + s->free_idx[j] * nu];
         if (!cholesky(s->L, nf, nu)) return 0;
         for (i = 0; i < nf; i++) {
             a = s->free_idx[i];
-            for (j = 0; j < nx; j++) s->rhs[i + j * nu] = s->S[a + j * nu];
+            for (j = 0; j < nx; j++) s->rhs[i + j * nu] = S[a + j * nu];
             x = s->r[a];
             for (b = 0; b < nu; b++)
-                if (Wk[b] != 0) x += s->Rh[a + b * nu] * v[b];
+                if (Wk[b] != 0) x += Rh[a + b * nu] * v[b];
             s->rhs[i + nx * nu] = x;
         }
         cholesky_solve(s->L, nf, nu, s->rhs, nx + 1, nu);
-        /* K = -Rh_FF^-1 S_F, k = -Rh_FF^-1 (r_F + Rh_FC v_C); fixed rows: K = 0, k = v */
-        for (a = 0; a < nu; a++) {
+        /* K = -Rh_FF^-1 S_F, k = -Rh_FF^-1 (r_F + Rh_FC v_C); held rows: K = 0, k = v */
+        for (a = 0; a < nu; a++)
             if (Wk[a] != 0) {
                 for (j = 0; j < nx; j++) Kk[a + j * nu] = 0.0;
                 kk[a] = v[a];
             }
-        }
         for (i = 0; i < nf; i++) {
             a = s->free_idx[i];
             for (j = 0; j < nx; j++) Kk[a + j * nu] = -s->rhs[i + j * nu];
             kk[a] = -s->rhs[i + nx * nu];
         }
-        /* P = Qh + S_F^T K_F (symmetric: upper triangle, mirrored), p = qx + S^T k */
+        /* P = Qh + S^T K (K's held rows are zero; upper triangle, mirrored), p = qx + S^T k */
         for (j = 0; j < nx; j++)
             for (i = 0; i <= j; i++) {
-                x = s->Qh[i + j * nx];
-                for (l = 0; l < nf; l++) {
-                    a = s->free_idx[l];
-                    x += s->S[a + i * nu] * Kk[a + j * nu];
-                }
+                x = Qh[i + j * nx] + dot(S + i * nu, Kk + j * nu, nu);
                 Pk[i + j * nx] = x;
                 Pk[j + i * nx] = x;
             }
-        for (i = 0; i < nx; i++) {
-            x = s->qx[i];
-            for (a = 0; a < nu; a++) x += s->S[a + i * nu] * kk[a];
-            pk[i] = x;
-        }
+        for (i = 0; i < nx; i++) pk[i] = s->qx[i] + dot(S + i * nu, kk, nu);
     }
     return 1;
 }
 
-/* Forward rollout of the subproblem's solution into dx, dux. */
+/* Forward rollout of the subproblem's solution into dx, dux (column by column: axpy). */
 static void forward(rqp_t *s, const double *A, const double *B, const double *c,
                     const double *x0) {
-    int N = s->N, nx = s->nx, nu = s->nu, k, i, j;
+    const int nx = NX_OF(s), nu = NU_OF(s);
+    int N = s->N, k, i, j;
     memcpy(s->dx, x0, sizeof(double) * nx);
     for (k = 0; k < N; k++) {
-        const double *xk = s->dx + k * nx, *Kk = s->K + k * nu * nx, *kk = s->kf + k * nu;
+        const double *restrict xk = s->dx + k * nx, *Kk = s->K + k * nu * nx;
         const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *ck = c + k * nx;
-        double *uk = s->dux + k * nu, *xn = s->dx + (k + 1) * nx;
-        for (i = 0; i < nu; i++) {
-            double v = kk[i];
-            for (j = 0; j < nx; j++) v += Kk[i + j * nu] * xk[j];
-            uk[i] = v;
-        }
-        for (i = 0; i < nx; i++) {
-            double v = ck[i];
-            for (j = 0; j < nx; j++) v += Ak[i + j * nx] * xk[j];
-            for (j = 0; j < nu; j++) v += Bk[i + j * nx] * uk[j];
-            xn[i] = v;
-        }
+        double *restrict uk = s->dux + k * nu, *restrict xn = s->dx + (k + 1) * nx;
+        for (i = 0; i < nu; i++) uk[i] = s->kf[k * nu + i];
+        for (j = 0; j < nx; j++)
+            for (i = 0; i < nu; i++) uk[i] += Kk[i + j * nu] * xk[j];
+        for (i = 0; i < nx; i++) xn[i] = ck[i];
+        for (j = 0; j < nx; j++)
+            for (i = 0; i < nx; i++) xn[i] += Ak[i + j * nx] * xk[j];
+        for (j = 0; j < nu; j++)
+            for (i = 0; i < nx; i++) xn[i] += Bk[i + j * nx] * uk[j];
     }
 }
 
 /* Multipliers of the subproblem's solution (dx, dux) from the cost gradient g = P d + q
- * (original blocks): y_dyn[N-1] = -g_xN, y_dyn[k-1] = -g_xk + A_k^T y_dyn[k],
+ * (original, symmetric blocks): y_dyn[N-1] = -g_xN, y_dyn[k-1] = -g_xk + A_k^T y_dyn[k],
  * y0 = -g_x0 + A_0^T y_dyn[0], y_box[k] = -g_uk + B_k^T y_dyn[k]. */
 static void multipliers(rqp_t *s, const double *H, const double *T, const double *A,
                         const double *B, const double *q, double *y0, double *y_dyn,
                         double *y_box) {
-    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, k, i, j;
-    double *g = s->g, *z = s->tmp, v;
+    const int nx = NX_OF(s), nu = NU_OF(s), n = nx + nu;
+    int N = s->N, k, i;
+    double *restrict g = s->g, *restrict z = s->tmp, v;
     for (k = 0; k < N; k++) {
         const double *Hk = H + k * n * n;
         memcpy(z, s->dx + k * nx, sizeof(double) * nx);
         memcpy(z + nx, s->dux + k * nu, sizeof(double) * nu);
-        for (i = 0; i < n; i++) {
-            v = q[k * n + i];
-            for (j = 0; j < n; j++) v += Hk[i + j * n] * z[j];
-            g[k * n + i] = v;
-        }
+        for (i = 0; i < n; i++) g[k * n + i] = q[k * n + i] + dot(Hk + i * n, z, n);
     }
     memcpy(z, s->dx + N * nx, sizeof(double) * nx);
     memcpy(z + nx, s->dux + (N - 1) * nu, sizeof(double) * nu);
     for (i = 0; i < n; i++) {
-        v = 0.0;
-        for (j = 0; j < n; j++) v += T[i + j * n] * z[j];
+        v = dot(T + i * n, z, n);
         if (i < nx)
             g[N * n + i] = q[N * n + i] + v;
         else
@@ -362,16 +323,8 @@ static void multipliers(rqp_t *s, const double *H, const double *T, const double
     for (k = N - 1; k >= 0; k--) {
         const double *Ak = A + k * nx * nx, *Bk = B + k * nx * nu, *yk = y_dyn + k * nx;
         double *out = k > 0 ? y_dyn + (k - 1) * nx : y0;
-        for (i = 0; i < nx; i++) {
-            v = -g[k * n + i];
-            for (j = 0; j < nx; j++) v += Ak[j + i * nx] * yk[j];
-            out[i] = v;
-        }
-        for (i = 0; i < nu; i++) {
-            v = -g[k * n + nx + i];
-            for (j = 0; j < nx; j++) v += Bk[j + i * nx] * yk[j];
-            y_box[k * nu + i] = v;
-        }
+        for (i = 0; i < nx; i++) out[i] = -g[k * n + i] + dot(Ak + i * nx, yk, nx);
+        for (i = 0; i < nu; i++) y_box[k * nu + i] = -g[k * n + nx + i] + dot(Bk + i * nx, yk, nx);
     }
 }
 

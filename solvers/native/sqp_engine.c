@@ -238,8 +238,10 @@ static void equality_rows(const engine_t *e, const lin_t *L, const double *d, do
 }
 
 /* settings: [rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor, watch_start,
- * planned end of the budget (s after watch_start; +inf: none)].
- * counters (in/out): [nit, have_y, reinit, qp_iterations, timed_out (out)].
+ * planned end of the budget (s after watch_start; +inf: none), gn_phase_kkt,
+ * gn_phase_feas].
+ * counters (in/out): [nit, have_y, reinit, qp_iterations, timed_out (out), gn_phase,
+ * gauss_newton_qps].
  * report (in/out): [kkt, feas, J, t_lin, t_build, t_qp, watch_last, watch_slowest].
  * z (n), y (m), rho (n_eq) in/out; y_first (m): multipliers of the first linearisation;
  * status (64 chars, out): the QP's status text of a failed QP.
@@ -253,7 +255,9 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
     int rti = settings[0] != 0.0, max_iter = (int)settings[1];
     double kkt_tol = settings[2], feas_tol = settings[3], reinit_defect = settings[4];
     double step_floor = settings[5], start = settings[6], planned = settings[7];
+    double gn_kkt = settings[8], gn_feas = settings[9];
     int nit = counters[0], have_y = counters[1], reinit = counters[2], qp_iters = counters[3];
+    int gn_phase = counters[5], gn_qps = counters[6];
     double kkt = report[0], t_lin = report[3], t_build = report[4], t_qp = report[5];
     double last = report[6], slowest = report[7], tic, time_limit;
     int cur = 0, code = ENG_HAND_BACK, timed_out = 0;
@@ -266,7 +270,7 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
     for (;;) {
         const double *H, *T;
         double t;
-        int accepted = 0;
+        int accepted = 0, convexified;
         L = &e->slot[cur];
         if (reinit && !(L->feas <= reinit_defect)) break; /* the warm start's nodes drifted */
         reinit = 0;
@@ -290,12 +294,17 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
             code = ENG_DEADLINE;
             break;
         }
-        if (e->exact && !(L->out[OUT_CVX_PIVOT][0] > 0.0)) break; /* needs a shift */
-        /* the QP: convexified blocks and linear terms, or the Gauss-Newton ones */
-        H = e->exact ? L->out[OUT_CVX_H] : L->out[OUT_H];
-        T = e->exact ? e->Hzero : L->out[OUT_HT];
+        if (gn_phase && have_y && kkt <= gn_kkt && L->feas <= gn_feas) gn_phase = 0;
+        if (!gn_phase && e->exact && !(L->out[OUT_CVX_PIVOT][0] > 0.0)) break; /* a shift */
+        /* the QP: convexified blocks and linear terms, or the Gauss-Newton ones (of the
+         * Gauss-Newton transcription, or of the exact one in its cold-start phase) */
+        convexified = e->exact && !gn_phase;
+        gn_qps += e->exact && gn_phase;
+        H = convexified ? L->out[OUT_CVX_H]
+                        : (e->exact ? L->out[OUT_H_GN] : L->out[OUT_H]);
+        T = convexified ? e->Hzero : (e->exact ? L->out[OUT_HT_GN] : L->out[OUT_HT]);
         memcpy(e->q, e->grad, sizeof(double) * n);
-        if (e->exact)
+        if (convexified)
             for (i = 0; i < N * nb; i++) e->q[i] += L->out[OUT_CVX_LIN][i];
         for (i = 0; i < nx; i++) e->x0[i] = -L->c[i];
         for (i = 0; i < N * nx; i++) e->c_qp[i] = -L->c[nx + i];
@@ -321,7 +330,7 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
         t_build += qp_report.build_s;
         t_qp += qp_report.solve_s;
         qp_iters += qp_report.iterations;
-        if (e->exact) { /* multipliers of the original QP (nlp_multipliers) */
+        if (convexified) { /* multipliers of the original QP (nlp_multipliers) */
             const double *P = L->out[OUT_CVX_P], *Txw = L->out[OUT_CVX_TXW];
             for (k = 0; k < N; k++) {
                 const double *dxn = e->d + (k + 1) * nb, *Pk = P + k * nx * nx;
@@ -372,7 +381,7 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
             if (merit(e, trial->out[OUT_J][0], trial->c, rho) <= m0 + 1e-4 * slope ||
                 -slope <= tiny) {
                 found = accepted = 1;
-            } else if (!e->exact) { /* second-order correction: A d_soc = A d - c(z + d) */
+            } else if (!convexified) { /* second-order correction: A d_soc = A d - c(z + d) */
                 equality_rows(e, L, e->d, e->y_soc);
                 for (i = 0; i < nx; i++) e->x0[i] = e->y_soc[i] - trial->c[i];
                 for (i = 0; i < N * nx; i++) e->c_qp[i] = e->y_soc[nx + i] - trial->c[nx + i];
@@ -434,6 +443,8 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
     counters[2] = reinit;
     counters[3] = qp_iters;
     counters[4] = timed_out;
+    counters[5] = gn_phase;
+    counters[6] = gn_qps;
     report[0] = kkt;
     report[1] = L->feas;
     report[2] = L->out[OUT_J][0];

@@ -1,0 +1,193 @@
+"""The SQP's C parts: the Riccati active-set QP solver, OSQP through its C API, and the C
+iterations (``sqp_fused``) against the Python loop and against IPOPT."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks.closed_loop import run_closed_loop
+from formulations.problem import Problem
+from formulations.weights import FixedWeight, LogisticWeight
+from solvers.base import Solver, Status
+from solvers.qp_backends import OsqpBackend
+from solvers.qp_riccati import RiccatiBackend
+from solvers.qp_transcription import QpData, QpTranscription
+from solvers.registry import make_solver
+from solvers.sqp_osqp import SqpSolver
+from tests.conftest import seeded_states
+from tests.test_sqp import _perturbed_qp
+from tests.tolerances import (
+    CLOSED_LOOP_VS_IPOPT_M,
+    FUSED_VS_PYTHON_M,
+    QP_KKT_REL,
+    SAME_SOLVER_REL,
+    SQP_COST_REL,
+    SQP_FIRST_INPUT_FRAC,
+)
+
+STATES = seeded_states(20)
+
+
+def _width(qp: QpTranscription) -> np.ndarray:
+    width = np.ones(qp.n)
+    width[qp.w_index] = np.tile(qp.problem.ub - qp.problem.lb, qp.N)
+    return width
+
+
+def _kkt(qp: QpTranscription, data: QpData, d: np.ndarray, y: np.ndarray) -> tuple[float, ...]:
+    """(stationarity of P d + q + A^T y, equality rows, box violation, wrong-signed box
+    multipliers) of a QP solution; states in m, inputs as a fraction of their range."""
+    P_upper, A_sparse = qp.matrices(data)
+    full = (P_upper + P_upper.T).toarray() - np.diag(P_upper.diagonal())
+    A = A_sparse.toarray()
+    width = _width(qp)
+    stat = (full @ d + data.q + A.T @ y) * width
+    rows = A @ d
+    eq = np.max(np.abs(rows[: qp.n_eq] - data.lower[: qp.n_eq]))
+    box = np.maximum(data.lower[qp.n_eq :] - rows[qp.n_eq :], rows[qp.n_eq :] - data.upper[qp.n_eq :])
+    y_box = y[qp.n_eq :]
+    at_upper = np.isclose(rows[qp.n_eq :], data.upper[qp.n_eq :], rtol=0, atol=1e-9)
+    at_lower = np.isclose(rows[qp.n_eq :], data.lower[qp.n_eq :], rtol=0, atol=1e-9)
+    wrong = np.where(at_upper, np.minimum(y_box, 0), np.where(at_lower, np.maximum(y_box, 0),
+                                                               y_box))  # fmt: skip
+    scale = max(1.0, float(np.max(np.abs(data.q * width))))
+    return (float(np.max(np.abs(stat))) / scale, float(eq), float(np.max(box)),
+            float(np.max(np.abs(wrong * np.tile(qp.problem.ub - qp.problem.lb, qp.N)))) / scale)
+
+
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+@pytest.mark.parametrize("seed", range(4))
+def test_riccati_solution_is_a_kkt_point(paper: Problem, ipopt: Solver, seed: int,
+                                         hessian: str) -> None:  # fmt: skip
+    """At perturbed optima (inputs pushed onto and off their bounds) the active-set solution
+    meets the QP's KKT conditions to round-off: stationarity, rows, boxes, signs."""
+    qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
+    backend = RiccatiBackend()
+    backend.setup(qp, data)
+    result = backend.solve(data)
+    assert result.ok, result.status
+    stat, eq, box, wrong = _kkt(qp, data, result.d, result.y)
+    assert max(stat, eq, box, wrong) < QP_KKT_REL
+
+
+def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(paper: Problem,
+                                                                  ipopt: Solver) -> None:  # fmt: skip
+    """Every input starting on its upper bound (the warm start then holds them all there)
+    and the cold QP of the paper's start (none held, several active): both solved to the
+    KKT conditions, with as many subproblems as bounds added or released."""
+    qp = QpTranscription(paper, hessian="gauss-newton")
+    xi0 = STATES[1]
+    ref = ipopt.solve(xi0, 0.5)
+    inputs = np.tile(paper.ub, (paper.N, 1))
+    data = qp.linearise(qp.pack(ref.states, inputs), xi0, 0.5)
+    backend = RiccatiBackend()
+    backend.setup(qp, data)
+    result = backend.solve(data)
+    assert result.ok and result.iterations > 1
+    assert max(_kkt(qp, data, result.d, result.y)) < QP_KKT_REL
+    xi0 = np.array(paper.scenario.initial_state)
+    from solvers.warmstart import cold_start
+
+    data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
+    result = backend.solve(data)
+    assert result.ok and max(_kkt(qp, data, result.d, result.y)) < QP_KKT_REL
+
+
+def test_riccati_reports_an_indefinite_reduced_hessian(paper: Problem) -> None:
+    """A QP whose input block is negative definite is not solved: the status says why."""
+    qp = QpTranscription(paper, hessian="gauss-newton")
+    xi0 = np.array(paper.scenario.initial_state)
+    from solvers.warmstart import cold_start
+
+    data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
+    H, HT, A, B = data.blocks  # type: ignore[misc]
+    bad = -np.abs(H)
+    import dataclasses
+
+    data = dataclasses.replace(data, blocks=(bad, HT, A, B))
+    backend = RiccatiBackend()
+    backend.setup(qp, data)
+    result = backend.solve(data)
+    assert not result.ok and "not positive definite" in result.status
+
+
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+@pytest.mark.parametrize("seed", range(3))
+def test_osqp_c_api_equals_its_python_interface(paper: Problem, ipopt: Solver, seed: int,
+                                               hessian: str) -> None:  # fmt: skip
+    """The same OSQP, settings and scaling through the C API and through the Python
+    interface: the same ADMM iterations, the same step and multipliers to 1e-12."""
+    qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
+    native, python = OsqpBackend(), OsqpBackend(native=False)
+    native.setup(qp, data)
+    python.setup(qp, data)
+    assert native.native_solver() is not None and python.native_solver() is None
+    for _ in range(2):  # the second QP warm-starts from the first's multipliers
+        a, b = native.solve(data), python.solve(data)
+        assert a.ok and b.ok and a.iterations == b.iterations
+        assert np.max(np.abs(a.d - b.d) / _width(qp)) < SAME_SOLVER_REL
+        assert np.max(np.abs(a.y - b.y)) < SAME_SOLVER_REL * np.max(np.abs(b.y))
+
+
+def test_riccati_sqp_reaches_ipopt_optimum_from_seeded_states(paper: Problem,
+                                                              ipopt: Solver) -> None:  # fmt: skip
+    """Open loop from the 20 seeded states: IPOPT's cost to 1e-6 relative and its first
+    input to 1e-4 of the range, wherever both find the same local minimum."""
+    solver = make_solver("sqp", paper, qp_solver="riccati")
+    width = paper.ub - paper.lb
+    distinct = []
+    for i, xi0 in enumerate(STATES):
+        ours, ref = solver.solve(xi0, 0.5), ipopt.solve(xi0, 0.5)
+        assert ours.status is Status.SUCCESS, (i, ours.message)
+        j_ours, j_ref = paper.evaluate(xi0, ours.x, 0.5)[0], paper.evaluate(xi0, ref.x, 0.5)[0]
+        if abs(j_ours - j_ref) > 1e-3 * j_ref:
+            distinct.append(i)
+            continue
+        assert abs(j_ours - j_ref) <= SQP_COST_REL * j_ref, i
+        assert np.max(np.abs(ours.x[0] - ref.x[0]) / width) < SQP_FIRST_INPUT_FRAC, i
+    assert len(distinct) <= 2, distinct
+
+
+@pytest.fixture(scope="module")
+def ipopt_loop(paper: Problem) -> np.ndarray:
+    log = run_closed_loop(paper, make_solver("ipopt", paper), LogisticWeight(1.0))
+    return np.asarray(log.states)
+
+
+@pytest.mark.parametrize("backend", ["riccati", "osqp"])
+def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarray,
+                                            backend: str) -> None:  # fmt: skip
+    """Paper, logistic beta = 1: the C iterations' plant trajectory is IPOPT's to 1e-6 m,
+    every solve in C."""
+    solver = make_solver("sqp", paper, qp_solver=backend)
+    assert isinstance(solver, SqpSolver) and solver.settings()["iterations_in"].startswith("C")
+    log = run_closed_loop(paper, solver, LogisticWeight(1.0))
+    assert log.failures == 0
+    assert not any(i["handed_back"] for i in log.info)
+    assert np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2])) < CLOSED_LOOP_VS_IPOPT_M
+
+
+@pytest.mark.parametrize("backend", ["riccati", "osqp"])
+@pytest.mark.parametrize("name", ["sqp", "sqp-rti"])
+@pytest.mark.parametrize(("scenario", "alpha"), [("paper-ff", 0.99), ("circle-centre", None)])
+def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenario: str,
+                                                alpha: float | None) -> None:  # fmt: skip
+    """The C iterations and the Python loop take the same branches on the same numbers:
+    closed-loop plant trajectories equal to 1e-9 m, the same failures, also where the C
+    iterations hand solves back (circle-centre starts 3 m off the path: drifted warm
+    starts re-initialised, shifted convexifications) and where line searches backtrack."""
+    from formulations.problem import build_problem
+    from formulations.scenario import load_scenario
+
+    problem = build_problem(load_scenario(scenario))
+    policy = FixedWeight(alpha) if alpha is not None else LogisticWeight(1.0)
+    logs = [run_closed_loop(problem, make_solver(name, problem, qp_solver=backend, fused=f),
+                            policy, steps=60) for f in (True, False)]  # fmt: skip
+    fused, python = logs
+    assert fused.failures == python.failures
+    gap = np.max(np.abs(np.asarray(fused.states)[:, :2] - np.asarray(python.states)[:, :2]))
+    assert gap < FUSED_VS_PYTHON_M
+    assert list(fused.iterations) == list(python.iterations)
+    if scenario == "circle-centre":
+        assert any(i["handed_back"] for i in fused.info)
