@@ -72,10 +72,10 @@ class NativeOsqp:
 
     def __init__(self, library: ctypes.CDLL, qp: QpTranscription, first: QpData,
                  scaling: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
-                 options: tuple[float, float, int, int, int, int]) -> None:  # fmt: skip
+                 options: tuple[float, float, int, int, int, int, float]) -> None:  # fmt: skip
         """``scaling``: (variable scaling s (n), row scaling r (m), P's and A's value
         factors); ``options``: (eps, eps_retry, max_iter, check_termination,
-        polish_refine_iter, OSQP's Ruiz iterations). Raises RuntimeError if OSQP's set-up
+        polish_refine_iter, OSQP's Ruiz iterations, rho). Raises RuntimeError if OSQP's set-up
         fails or the library does not match its headers."""
         maps = qp.csc_maps()
         s, r, P_factor, A_factor = (_doubles(a) for a in scaling)

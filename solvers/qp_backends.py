@@ -70,6 +70,11 @@ class OsqpBackend:
     check_termination: int = 5
     polish_refine_iter: int | None = None
     """None: 3 on the convexified exact-Hessian QP, 10 on the Gauss-Newton QP (see above)."""
+    ruiz_iterations: int | None = None
+    """OSQP's own equilibration iterations, redone at every update (None: 4 on the
+    convexified exact-Hessian QP, 10 on the Gauss-Newton QP; see above)."""
+    rho: float = 0.1
+    """OSQP's initial ADMM penalty (its default)."""
     native: bool = True
     name: str = "osqp"
     time_limit: float | None = field(default=None, init=False, repr=False)
@@ -83,6 +88,7 @@ class OsqpBackend:
         return {"backend": "osqp", "eps_abs": self.eps, "eps_rel": self.eps,
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
+                "rho": self.rho,
                 "polish_refine_iter": self._refine, "ruiz_iterations": self._ruiz,
                 "equilibration": "jacobi variables, max-norm rows",
                 "interface": "C API" if self._native is not None else "Python"}  # fmt: skip
@@ -95,7 +101,9 @@ class OsqpBackend:
         # per QP kind (see the class docstring): polish refinements, OSQP's own scaling
         # iterations (redone at every update), the variable scaling below
         self._refine = self.polish_refine_iter or (3 if exact else 10)
-        self._ruiz = 4 if exact else 10
+        self._ruiz = (
+            self.ruiz_iterations if self.ruiz_iterations is not None else (4 if exact else 10)
+        )
         P, A = qp.matrices(first)
         diag = np.zeros(qp.n)
         P_rows, P_cols = P.indices, np.repeat(np.arange(qp.n), np.diff(P.indptr))
@@ -119,7 +127,7 @@ class OsqpBackend:
         if library is not None:
             scaling = (self._s, self._r, self._P_factor, self._A_factor)
             options = (self.eps, self.eps_retry, self.max_iter, self.check_termination,
-                       self._refine, self._ruiz)  # fmt: skip
+                       self._refine, self._ruiz, self.rho)  # fmt: skip
             self._native = NativeOsqp(library, qp, first, scaling, options)
             return
         P.data = first.P_data * self._P_factor
@@ -130,7 +138,7 @@ class OsqpBackend:
             verbose=False, eps_abs=self.eps, eps_rel=self.eps, polishing=True,
             polish_refine_iter=self._refine, warm_starting=True,
             max_iter=self.max_iter,
-            check_termination=self.check_termination, scaling=self._ruiz,
+            check_termination=self.check_termination, scaling=self._ruiz, rho=self.rho,
         )  # fmt: skip
 
     def reset(self) -> None:

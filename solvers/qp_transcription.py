@@ -391,16 +391,19 @@ class QpTranscription:
         ell_m, d_m = merit_stage.map(N)(*args)
         merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
                             ["J", "defect"])  # fmt: skip
-        funcs = [lin, merit]
+        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+        step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
+        funcs = [lin, merit, step]
         self.evaluation = "interpreted"
         self.library: Path | None = None
-        """The compiled library holding ``sqp_linearise`` and ``sqp_merit`` (None if
-        interpreted)."""
+        """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
+        ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
+        start; None if interpreted)."""
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
             built = compile_stagewise_located(tag, funcs, N)
             funcs, self.evaluation, self.library = built.functions, built.note, built.library
-        self.linearise_function, self.merit_function = funcs
+        self.linearise_function, self.merit_function, self.step_function = funcs
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 

@@ -42,6 +42,10 @@ class Outcome(IntEnum):
     HAND_BACK = 8
 
 
+OUTCOMES: list[Outcome] = list(Outcome)
+"""The outcomes by code (faster than constructing the enum)."""
+
+
 @dataclass
 class SqpState:
     """The SQP loop's state between iterations, shared by the engine and the Python loop.
@@ -76,9 +80,13 @@ def _engine_library() -> ctypes.CDLL:
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
-        *[ctypes.c_int] * 4, ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_longlong),
+        *[ctypes.c_int] * 4, *[ctypes.c_void_p] * 3, ctypes.POINTER(ctypes.c_longlong),
         ctypes.c_int, int_p, double_p, double_p, ctypes.c_void_p, ctypes.c_void_p,
     ]  # fmt: skip
+    library.sqp_engine_warm_start.argtypes = [ctypes.c_void_p, *[double_p] * 3, ctypes.c_int,
+                                              double_p]  # fmt: skip
+    library.sqp_engine_unpack.argtypes = [ctypes.c_void_p, double_p, ctypes.c_double,
+                                          double_p, double_p]  # fmt: skip
     library.sqp_engine_free.argtypes = [ctypes.c_void_p]
     library.sqp_engine_solve.restype = ctypes.c_int
     library.sqp_engine_solve.argtypes = [
@@ -96,22 +104,25 @@ class FusedSqp:
             raise ValueError("the fused SQP needs the compiled linearisation")
         self._lib = _engine_library()
         self._casadi = ctypes.CDLL(str(qp.library))  # kept loaded with the engine
-        lin, merit = qp.linearise_function, qp.merit_function
-        work = (ctypes.c_longlong * 4)(max(lin.sz_arg(), merit.sz_arg()),
-                                       max(lin.sz_res(), merit.sz_res()),
-                                       max(lin.sz_iw(), merit.sz_iw()),
-                                       max(lin.sz_w(), merit.sz_w()))  # fmt: skip
+        lin, merit, step = qp.linearise_function, qp.merit_function, qp.step_function
+        fns = (lin, merit, step)
+        work = (ctypes.c_longlong * 4)(
+            max(f.sz_arg() for f in fns),
+            max(f.sz_res() for f in fns),
+            max(f.sz_iw() for f in fns),
+            max(f.sz_w() for f in fns),
+        )
         sizes = (ctypes.c_int * lin.n_out())(*(lin.nnz_out(i) for i in range(lin.n_out())))
         p = qp.problem
         lb, ub = np.ascontiguousarray(p.lb, float), np.ascontiguousarray(p.ub, float)
         double_p = ctypes.POINTER(ctypes.c_double)
-        address = [ctypes.cast(self._casadi[name], ctypes.c_void_p)
-                   for name in ("sqp_linearise", "sqp_merit")]  # fmt: skip
+        address = [ctypes.cast(self._casadi[f.name()], ctypes.c_void_p) for f in fns]
         self._handle = self._lib.sqp_engine_create(
             qp.N, qp.nx, qp.nu, int(qp.hessian == "exact"), *address, work, lin.n_out(),
             sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
             ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip
+        self._N, self._nx, self._nu = qp.N, qp.nx, qp.nu
         self._z, self._y = np.zeros(qp.n), np.zeros(qp.m)
         self._y_first, self._rho = np.zeros(qp.m), np.zeros(qp.n_eq)
         self._xi0 = np.zeros(qp.nx)
@@ -122,12 +133,34 @@ class FusedSqp:
         self._ptrs = [a.ctypes.data_as(double_p) for a in (self._z, self._xi0)]
         self._tail = [a.ctypes.data_as(double_p) for a in (self._y_first, self._y, self._rho,
                                                           self._settings)]  # fmt: skip
+        self._states, self._inputs = np.zeros((qp.N + 1, qp.nx)), np.zeros((qp.N, qp.nu))
+        self._shift_ptrs = [a.ctypes.data_as(double_p) for a in (self._states, self._inputs,
+                                                                self._xi0)]  # fmt: skip
         self._counters_ptr = self._counters.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
         self._report_ptr = self._report.ctypes.data_as(double_p)
         self.qp_status = ""
         """The QP solver's status text after a call that ended in a failed QP."""
         self.qp_timed_out = False
         """Whether that QP stopped at its time limit."""
+
+    def warm_start(self, states: FloatArray, inputs: FloatArray, xi0: FloatArray,
+                   shift: bool) -> FloatArray:  # fmt: skip
+        """The starting ``z`` of :func:`solvers.warmstart.initial_trajectory` (and
+        :meth:`~solvers.qp_transcription.QpTranscription.pack`) from a warm start's
+        states (N+1, nx) and inputs (N, nu), in C."""
+        self._states[:] = states
+        self._inputs[:] = inputs
+        self._xi0[:] = xi0
+        self._lib.sqp_engine_warm_start(self._handle, *self._shift_ptrs, int(shift),
+                                        self._ptrs[0])  # fmt: skip
+        return self._z.copy()
+
+    def unpack(self, z: FloatArray, box_tol: float) -> tuple[FloatArray, FloatArray]:
+        """(states (N+1, nx), inputs (N, nu)) of ``z``, the inputs as
+        :func:`solvers.warmstart.within_bounds` returns them, in C."""
+        self._z[:] = z
+        self._lib.sqp_engine_unpack(self._handle, self._ptrs[0], box_tol, *self._shift_ptrs[:2])
+        return self._states.copy(), self._inputs.copy()
 
     def __del__(self) -> None:
         if getattr(self, "_handle", None) is not None:
@@ -167,7 +200,7 @@ class FusedSqp:
         state.gn_phase, state.gn_qps = bool(gn_phase), gn_qps
         state.t_lin, state.t_build, state.t_qp = t_lin, t_build, t_qp
         watch.last, watch.slowest = last, slowest
-        outcome = Outcome(code)
+        outcome: Outcome = OUTCOMES[int(code)]
         if outcome is Outcome.QP_FAILED:
             self.qp_status, self.qp_timed_out = self._status.value.decode(), bool(timed_out)
         return outcome

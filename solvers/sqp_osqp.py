@@ -39,7 +39,7 @@ from solvers.qp_result import TimeLimitedQp
 from solvers.qp_transcription import Hessian, QpData, QpTranscription
 from solvers.sqp_fused import FusedSqp, Outcome, SqpState
 from solvers.stage_qp import NativeStageQp
-from solvers.warmstart import cold_start, initial_trajectory, within_bounds
+from solvers.warmstart import BOX_TOL, cold_start, initial_trajectory, within_bounds
 
 Indefinite = Literal["gauss-newton", "shift"]
 
@@ -69,11 +69,13 @@ class SqpSolver:
     Parameters
     ----------
     qp_solver : str
-        ``osqp`` (default; matrices updated in place) or any installed qpsolvers backend
-        (``daqp``, ``proxqp``, ``clarabel``, ``piqp``, ``quadprog``, ``highs``, ``scs``),
-        ``daqp-condensed`` (the states eliminated, DAQP on the dense input QP:
-        :mod:`solvers.qp_condensed`), or ``cvxpy`` (a slow reference stated from the
-        problem definition).
+        ``osqp`` (default; matrices updated in place, through OSQP's C API where it
+        builds), ``riccati`` (the Riccati-based active set in C: :mod:`solvers.qp_riccati`),
+        ``hpipm``, ``qpoases`` (on the condensed QP), ``daqp-condensed`` (the states
+        eliminated, DAQP on the dense input QP: :mod:`solvers.qp_condensed`), any installed
+        qpsolvers backend (``daqp``, ``proxqp``, ``clarabel``, ``piqp``, ``quadprog``,
+        ``highs``, ``scs``), or ``cvxpy`` (a slow reference stated from the problem
+        definition).
     hessian : {"exact", "gauss-newton"}
         ``gauss-newton`` ignores the dynamics' curvature ``y^T d^2 h_d``, which is large
         here (the multipliers carry the 1e5 position weights): measured from the paper's
@@ -124,6 +126,13 @@ class SqpSolver:
     qp_max_iter : int or None
         Cap on OSQP's ADMM iterations (None: the backend's 100000). A real-time step cannot
         wait: measured, failing RTI QPs ran 100000 iterations (340-750 ms).
+    fused : bool
+        Run the iterations in C (:mod:`solvers.sqp_fused`: one call a solve, the same
+        branches on the same numbers) when the QP backend has a C solver (``osqp`` through
+        its C API, ``riccati``) and the functions are compiled; False keeps the Python loop.
+        Measured with ``qp=riccati`` (paper, N = 10, beta = 1, one process): a median
+        step of 0.144 ms in C against 0.484 ms in the Python loop, the same trajectory to
+        1e-14 m.
     """
 
     qp_solver: str = "osqp"
@@ -211,11 +220,17 @@ class SqpSolver:
         if qp is None or self._backend is None:
             raise RuntimeError("SqpSolver.solve called before setup")
         xi0 = np.asarray(xi0, dtype=float)
-        states, inputs = initial_trajectory(self._problem, xi0, warm_start, shift)
+        p = self._problem
+        if (self._fused is not None and warm_start is not None
+                and np.shape(warm_start.states) == (p.N + 1, p.nx)
+                and np.shape(warm_start.x) == (p.N, p.nu)):  # fmt: skip
+            z = self._fused.warm_start(warm_start.states, warm_start.x, xi0, shift)
+        else:
+            z = qp.pack(*initial_trajectory(p, xi0, warm_start, shift))
         # only the exact Hessian uses multipliers before the first QP
         y_start = self._start_multipliers(warm_start, shift) if self.hessian == "exact" else None
         state = SqpState(
-            z=qp.pack(states, inputs), rho=np.zeros(qp.n_eq), reinit=warm_start is not None,
+            z=z, rho=np.zeros(qp.n_eq), reinit=warm_start is not None,
             gn_phase=self.hessian == "exact" and warm_start is None,  # cold: far from a KKT point
             watch=Stopwatch(self._budget),
         )  # fmt: skip
@@ -323,9 +338,12 @@ class SqpSolver:
     def _result(self, state: SqpState, status: Status, message: str) -> SolveResult:
         """The solve's result from the loop's final ``state``."""
         assert self._qp is not None
-        states, inputs = self._qp.unpack(state.z)
         # QP solutions meet the boxes to the QP's tolerance: round-off is projected
-        inputs = within_bounds(self._problem, inputs)
+        if self._fused is not None:
+            states, inputs = self._fused.unpack(state.z, BOX_TOL)
+        else:
+            states, inputs = self._qp.unpack(state.z)
+            inputs = within_bounds(self._problem, inputs)
         info = {"kkt": state.kkt, "feasibility": state.feas, "linearise_s": state.t_lin,
                 "qp_build_s": state.t_build, "qp_solve_s": state.t_qp,
                 "qp_iterations": float(state.qp_iterations),

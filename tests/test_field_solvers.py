@@ -1,8 +1,9 @@
 """The field's structure-exploiting solvers: FATROP, CasADi's SQP, the suite's SQP on HPIPM,
-on qpOASES and on its own Riccati active set. Each must pass what ``pmp`` and ``sqp`` pass: IPOPT's optimum from the
-seeded states, and IPOPT's closed-loop scores (the real-time variants: converged, no
-failures, path RMS within 10 %). Plugins that cannot solve this problem class are declared
-expected failures with the measured reason, and tried all the same."""
+on qpOASES and on its own Riccati active set. Each must pass what ``pmp`` and ``sqp`` pass:
+IPOPT's optimum from the seeded states, and IPOPT's closed-loop scores (the real-time
+variants: converged, no failures, path RMS within 10 %). Plugins that cannot solve this
+problem class are declared expected failures with the measured reason, and tried all the
+same."""
 
 from __future__ import annotations
 

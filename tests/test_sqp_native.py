@@ -45,15 +45,20 @@ def _kkt(qp: QpTranscription, data: QpData, d: np.ndarray, y: np.ndarray) -> tup
     stat = (full @ d + data.q + A.T @ y) * width
     rows = A @ d
     eq = np.max(np.abs(rows[: qp.n_eq] - data.lower[: qp.n_eq]))
-    box = np.maximum(data.lower[qp.n_eq :] - rows[qp.n_eq :], rows[qp.n_eq :] - data.upper[qp.n_eq :])
+    lower, upper = data.lower[qp.n_eq :], data.upper[qp.n_eq :]
+    box = np.maximum(lower - rows[qp.n_eq :], rows[qp.n_eq :] - upper)
     y_box = y[qp.n_eq :]
     at_upper = np.isclose(rows[qp.n_eq :], data.upper[qp.n_eq :], rtol=0, atol=1e-9)
     at_lower = np.isclose(rows[qp.n_eq :], data.lower[qp.n_eq :], rtol=0, atol=1e-9)
     wrong = np.where(at_upper, np.minimum(y_box, 0), np.where(at_lower, np.maximum(y_box, 0),
                                                                y_box))  # fmt: skip
     scale = max(1.0, float(np.max(np.abs(data.q * width))))
-    return (float(np.max(np.abs(stat))) / scale, float(eq), float(np.max(box)),
-            float(np.max(np.abs(wrong * np.tile(qp.problem.ub - qp.problem.lb, qp.N)))) / scale)
+    return (
+        float(np.max(np.abs(stat))) / scale,
+        float(eq),
+        float(np.max(box)),
+        float(np.max(np.abs(wrong * np.tile(qp.problem.ub - qp.problem.lb, qp.N)))) / scale,
+    )
 
 
 @pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
@@ -71,8 +76,9 @@ def test_riccati_solution_is_a_kkt_point(paper: Problem, ipopt: Solver, seed: in
     assert max(stat, eq, box, wrong) < QP_KKT_REL
 
 
-def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(paper: Problem,
-                                                                  ipopt: Solver) -> None:  # fmt: skip
+def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
+    paper: Problem, ipopt: Solver
+) -> None:
     """Every input starting on its upper bound (the warm start then holds them all there)
     and the cold QP of the paper's start (none held, several active): both solved to the
     KKT conditions, with as many subproblems as bounds added or released."""
@@ -165,7 +171,8 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
     log = run_closed_loop(paper, solver, LogisticWeight(1.0))
     assert log.failures == 0
     assert not any(i["handed_back"] for i in log.info)
-    assert np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2])) < CLOSED_LOOP_VS_IPOPT_M
+    gap = np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2]))
+    assert gap < CLOSED_LOOP_VS_IPOPT_M
 
 
 @pytest.mark.parametrize("backend", ["riccati", "osqp"])

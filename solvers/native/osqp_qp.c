@@ -72,8 +72,8 @@ static int setup(oqp_t *e) {
 }
 
 /* Px, Ax, q, l, u: the first QP, unscaled; options: [eps, eps_retry, max_iter,
- * check_termination, polish_refine_iter, scaling (OSQP's Ruiz iterations)]. Returns NULL if
- * the library does not match its headers or OSQP's set-up fails. */
+ * check_termination, polish_refine_iter, scaling (OSQP's Ruiz iterations), rho]. Returns
+ * NULL if the library does not match its headers or OSQP's set-up fails. */
 void *oqp_create(int N, int nx, int nu, int nnzP, const int *Pp, const int *Pi, int n_src,
                  const int *P_src, const int *P_dst, int nnzA, const int *Ap, const int *Ai,
                  const double *A_template, const int *A_dyn, const double *s,
@@ -107,6 +107,7 @@ void *oqp_create(int N, int nx, int nu, int nnzP, const int *Pp, const int *Pi, 
     e->settings.max_iter = (OSQPInt)options[2];
     e->settings.check_termination = (OSQPInt)options[3];
     e->settings.scaling = (OSQPInt)options[5];
+    e->settings.rho = options[6];
     e->Pp = copy_osqp_int(Pp, e->n + 1);
     e->Pi = copy_osqp_int(Pi, nnzP);
     e->Ap = copy_osqp_int(Ap, e->n + 1);

@@ -43,7 +43,7 @@ typedef struct {
 
 typedef struct {
     int N, nx, nu, nb, n, n_eq, m, exact, n_out;
-    casadi_fn lin_fn, merit_fn;
+    casadi_fn lin_fn, merit_fn, step_fn;
     const double **arg;
     double **res;
     casadi_int *iw;
@@ -58,11 +58,12 @@ typedef struct {
 
 static void *zeros(int count, size_t size) { return calloc(count > 1 ? count : 1, size); }
 
-/* fns: sqp_linearise, sqp_merit; work: the larger of their sz_arg, sz_res, sz_iw, sz_w;
- * sizes: the n_out output sizes of the linearisation; qp: a stage_qp_solve and its handle. */
+/* fns: sqp_linearise, sqp_merit, sqp_euler_step; work: the largest of their sz_arg, sz_res,
+ * sz_iw, sz_w; sizes: the n_out output sizes of the linearisation; qp: a stage_qp_solve and
+ * its handle. */
 void *sqp_engine_create(int N, int nx, int nu, int exact, void *lin_fn, void *merit_fn,
-                        const long long *work, int n_out, const int *sizes, const double *lb,
-                        const double *ub, void *qp_solve, void *qp) {
+                        void *step_fn, const long long *work, int n_out, const int *sizes,
+                        const double *lb, const double *ub, void *qp_solve, void *qp) {
     engine_t *e = calloc(1, sizeof(engine_t));
     int i, s, k;
     e->N = N;
@@ -76,6 +77,7 @@ void *sqp_engine_create(int N, int nx, int nu, int exact, void *lin_fn, void *me
     e->n_out = n_out;
     e->lin_fn = (casadi_fn)lin_fn;
     e->merit_fn = (casadi_fn)merit_fn;
+    e->step_fn = (casadi_fn)step_fn;
     e->arg = zeros((int)(work[0] > 5 ? work[0] : 5), sizeof(double *));
     e->res = zeros((int)(work[1] > MAX_OUT ? work[1] : MAX_OUT), sizeof(double *));
     e->iw = zeros((int)work[2], sizeof(casadi_int));
@@ -235,6 +237,62 @@ static void equality_rows(const engine_t *e, const lin_t *L, const double *d, do
             for (j = 0; j < nu; j++) v += -B[k * nx * nu + i + j * nx] * d[k * nb + nx + j];
             out[nx * (k + 1) + i] = v + 1.0 * d[(k + 1) * nb + i];
         }
+}
+
+/* The starting z of a warm-started solve (solvers.warmstart.initial_trajectory): with
+ * shift, the previous states (N+1, nx) and inputs (N, nu) (row-major) advanced by one
+ * stage, the last input repeated and the last state its Euler step, headings moved by the
+ * multiple of 2 pi that the measurement's re-wrapping introduced (rounded half to even, as
+ * Python's round); without, as they are; the first state replaced by xi0. */
+void sqp_engine_warm_start(void *handle, const double *states, const double *inputs,
+                           const double *xi0, int shift, double *z) {
+    engine_t *e = handle;
+    int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, k, i, off = shift ? 1 : 0;
+    double *last = z + N * nb, turn = 0.0;
+    for (k = 0; k < N; k++) {
+        int from = k + off < N ? k + off : N - 1; /* the last input repeated */
+        memcpy(z + k * nb, states + (k + off) * nx, sizeof(double) * nx);
+        memcpy(z + k * nb + nx, inputs + from * nu, sizeof(double) * nu);
+    }
+    if (shift) {
+        e->arg[0] = states + N * nx;
+        e->arg[1] = inputs + (N - 1) * nu;
+        e->res[0] = last;
+        e->step_fn(e->arg, e->res, e->iw, e->w, 0);
+        turn = 2.0 * M_PI * nearbyint((xi0[2] - z[2]) / (2.0 * M_PI));
+        for (k = 0; k < N; k++) z[k * nb + 2] += turn;
+        last[2] += turn;
+    } else {
+        memcpy(last, states + N * nx, sizeof(double) * nx);
+    }
+    for (i = 0; i < nx; i++) z[i] = xi0[i];
+}
+
+/* The states (N+1, nx) and inputs (N, nu) (row-major) of z, the inputs clipped onto their
+ * bounds when none lies outside by more than box_tol of its range (round-off), else left
+ * (solvers.warmstart.within_bounds). */
+void sqp_engine_unpack(void *handle, const double *z, double box_tol, double *states,
+                       double *inputs) {
+    engine_t *e = handle;
+    int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, k, i, out = 0, nan = 0;
+    double worst = 0.0;
+    for (k = 0; k < N; k++) {
+        memcpy(states + k * nx, z + k * nb, sizeof(double) * nx);
+        memcpy(inputs + k * nu, z + k * nb + nx, sizeof(double) * nu);
+    }
+    memcpy(states + N * nx, z + N * nb, sizeof(double) * nx);
+    for (k = 0; k < N * nu; k++) {
+        double below = e->lb[k % nu] - inputs[k], above = inputs[k] - e->ub[k % nu];
+        double rel = fmax(below, above) / e->range[k % nu];
+        if (below > 0.0 || above > 0.0) out = 1;
+        if (isnan(below) || isnan(above)) nan = 1;
+        if (rel > worst) worst = rel;
+    }
+    if (!out || nan || !(worst <= box_tol)) return;
+    for (k = 0; k < N * nu; k++) {
+        i = k % nu;
+        inputs[k] = inputs[k] < e->lb[i] ? e->lb[i] : (inputs[k] > e->ub[i] ? e->ub[i] : inputs[k]);
+    }
 }
 
 /* settings: [rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor, watch_start,
