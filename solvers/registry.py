@@ -192,7 +192,7 @@ register(
         "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
-        speed_target_ms=1.5,
+        speed_target_ms=0.8,
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
     )

@@ -99,7 +99,10 @@ def _engine_library() -> ctypes.CDLL:
 class FusedSqp:
     """The engine for one transcription and one C QP solver (module docstring)."""
 
-    def __init__(self, qp: QpTranscription, solver: tuple[int, int]) -> None:
+    def __init__(self, qp: QpTranscription, solver: tuple[int, int], owner: object) -> None:
+        """``solver``: the C QP solver's (function address, handle address), owned by
+        ``owner`` (kept alive with the engine)."""
+        self._owner = owner
         if qp.library is None:
             raise ValueError("the fused SQP needs the compiled linearisation")
         self._lib = _engine_library()

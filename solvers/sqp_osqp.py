@@ -199,7 +199,7 @@ class SqpSolver:
         native = (self._backend.native_solver()
                   if isinstance(self._backend, NativeStageQp) else None)  # fmt: skip
         if self.fused and native is not None and self._qp.library is not None:
-            self._fused = FusedSqp(self._qp, native)
+            self._fused = FusedSqp(self._qp, native, self._backend)
 
     def reset(self) -> None:
         """Forget the QP backend's internal warm start (penalties restart every solve)."""
