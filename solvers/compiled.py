@@ -33,6 +33,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -200,7 +201,17 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
     return library, "gcc " + optimisation
 
 
-_LOADED: dict[tuple[str, ...], tuple[list[ca.Function], str]] = {}
+@dataclass(frozen=True)
+class CompiledFunctions:
+    """Functions as :func:`compile_functions` returns them, with the library that holds
+    them (None when they stay interpreted): C code may call them there by name."""
+
+    functions: list[ca.Function]
+    note: str
+    library: Path | None
+
+
+_LOADED: dict[tuple[str, ...], CompiledFunctions] = {}
 """Functions this process already compiled or loaded, by :func:`_memo_key`: the next
 solver built on the same graphs (the suite's next run of a solver and scenario) reuses
 them instead of generating their C again to find the cached library (0.5 s for the PMP
@@ -220,16 +231,38 @@ def _memo_key(tag: str, functions: list[ca.Function], level: str) -> tuple[str, 
     return (tag, level, str(CACHE), os.environ.get("MOMPC_NO_COMPILE", ""), digest.hexdigest())
 
 
-def _memoised(key: tuple[str, ...] | None, build: Callable[[], tuple[list[ca.Function], str]]
-              ) -> tuple[list[ca.Function], str]:  # fmt: skip
+def _memoised(key: tuple[str, ...] | None, build: Callable[[], CompiledFunctions]
+              ) -> CompiledFunctions:  # fmt: skip
     """``build()``, or what it returned before for ``key`` in this process."""
     if key is not None and key in _LOADED:
-        functions, note = _LOADED[key]
-        return list(functions), note
-    functions, note = build()
+        found = _LOADED[key]
+        return CompiledFunctions(list(found.functions), found.note, found.library)
+    built = build()
     if key is not None:
-        _LOADED[key] = (list(functions), note)
-    return functions, note
+        _LOADED[key] = CompiledFunctions(list(built.functions), built.note, built.library)
+    return built
+
+
+def compile_located(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
+                    ) -> CompiledFunctions:  # fmt: skip
+    """:func:`compile_functions`, with the library's path."""
+    key = _memo_key(tag, functions, optimisation)
+    return _memoised(key, lambda: _compile_located(tag, functions, optimisation))
+
+
+def _compile_located(tag: str, functions: list[ca.Function], optimisation: str
+                     ) -> CompiledFunctions:  # fmt: skip
+    library, note = compile_library(tag, functions, optimisation)
+    if library is None:
+        return CompiledFunctions(functions, note, None)
+    loaded = _load(library, functions)
+    if loaded is None:
+        library, note = compile_library(tag, functions, optimisation, rebuild=True)
+        loaded = _load(library, functions) if library is not None else None
+    if loaded is None or library is None:
+        return CompiledFunctions(functions, "interpreted (the compiled library does not load)",
+                                 None)  # fmt: skip
+    return CompiledFunctions(loaded, note, library)
 
 
 def compile_functions(tag: str, functions: list[ca.Function], optimisation: str = "-O1"
@@ -240,41 +273,31 @@ def compile_functions(tag: str, functions: list[ca.Function], optimisation: str 
     were not. A cached library that does not load is built again once. Within one process
     the same graphs are compiled and loaded once (:data:`_LOADED`).
     """
-    key = _memo_key(tag, functions, optimisation)
-    return _memoised(key, lambda: _compile_functions(tag, functions, optimisation))
+    compiled = compile_located(tag, functions, optimisation)
+    return compiled.functions, compiled.note
 
 
-def _compile_functions(tag: str, functions: list[ca.Function], optimisation: str
-                       ) -> tuple[list[ca.Function], str]:  # fmt: skip
-    library, note = compile_library(tag, functions, optimisation)
-    if library is None:
-        return functions, note
-    loaded = _load(library, functions)
-    if loaded is None:
-        library, note = compile_library(tag, functions, optimisation, rebuild=True)
-        loaded = _load(library, functions) if library is not None else None
-    if loaded is None:
-        return functions, "interpreted (the compiled library does not load)"
-    return loaded, note
-
-
-def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Path:
+def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
+                     companions: tuple[Path, ...] = ()) -> Path:  # fmt: skip
     """A shared library built from the C file ``source`` with gcc and ``extra`` flags
-    (include paths, libraries), cached by the source's and the flags' hash, published
-    atomically. Raises RuntimeError (with gcc's message) if it does not build."""
+    (include paths, libraries), cached by the hash of the source, its ``companions`` (further
+    C files compiled with it, headers it includes) and the flags, published atomically.
+    Raises RuntimeError (with gcc's message) if it does not build."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
     flags = ("-O2", "-fPIC", "-shared", *extra)
-    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    text = b"".join(f.read_bytes() for f in (source, *companions))
+    digest = hashlib.sha256(text + " ".join(flags).encode()).hexdigest()[:16]
     library = CACHE / f"{tag}-{digest}.so"
     if _looks_valid(library):
         return library
+    units = [str(f) for f in (source, *companions) if f.suffix == ".c"]
     with _exclusive(library), tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
         if _looks_valid(library):  # another process built it meanwhile
             return library
         built = Path(tmp, f"{tag}.so")
-        done = subprocess.run([compiler, str(source), "-o", str(built), *flags],
+        done = subprocess.run([compiler, *units, "-o", str(built), *flags],
                               capture_output=True, text=True)  # fmt: skip
         if done.returncode != 0:
             raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
@@ -318,12 +341,20 @@ def compile_stagewise(tag: str, functions: list[ca.Function], N: int, flat_level
     of each function, one process): the PMP's Newton iteration 9.1 us at -O1, 9.0 at -O2,
     9.6 at -Og, 52 at -O0 (gcc 12, 16, 9.5 and 1.9 s); the SQP's exact linearisation 11.5
     us at -O1, 8.1 at -O2, 10.1 at -Og (gcc 6.6, 13.2 and 3.3 s)."""
+    compiled = compile_stagewise_located(tag, functions, N, flat_level, loop_level)
+    return compiled.functions, compiled.note
 
-    def build() -> tuple[list[ca.Function], str]:
+
+def compile_stagewise_located(tag: str, functions: list[ca.Function], N: int,
+                              flat_level: str = "-O1", loop_level: str = "-O1"
+                              ) -> CompiledFunctions:  # fmt: skip
+    """:func:`compile_stagewise`, with the library's path."""
+
+    def build() -> CompiledFunctions:
         graphs = stagewise_graphs(functions, N)
         if graphs[0].is_a("SXFunction"):
-            return compile_functions(f"{tag}_sx", graphs, flat_level)
-        return compile_functions(tag, graphs, loop_level)
+            return compile_located(f"{tag}_sx", graphs, flat_level)
+        return compile_located(tag, graphs, loop_level)
 
     # the key before expanding: that costs too
     return _memoised(_memo_key(f"{tag} from", functions, f"{flat_level} {loop_level}"), build)

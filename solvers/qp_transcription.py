@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import casadi as ca
@@ -45,7 +46,7 @@ from numpy.typing import NDArray
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import compile_stagewise
+from solvers.compiled import compile_stagewise_located
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
@@ -289,6 +290,23 @@ def _csc_positions(rows: IntArray, cols: IntArray, shape: tuple[int, int]
     return pattern, order[inverse]
 
 
+@dataclass(frozen=True)
+class CscMaps:
+    """How the CSC values of P (upper triangle) and A are scattered from the stage blocks,
+    for C code that builds them: ``P.data[P_position[j]] += blocks[P_source[j]]`` over the
+    entries of ``[vec H_0, ..., vec H_{N-1}, vec T]`` (duplicates summed, in order), and
+    ``A.data = A_template`` with ``A.data[A_dynamics] = -[vec A_0, ..., vec B_{N-1}]``."""
+
+    P_indptr: IntArray
+    P_indices: IntArray
+    P_source: IntArray
+    P_position: IntArray
+    A_indptr: IntArray
+    A_indices: IntArray
+    A_template: FloatArray
+    A_dynamics: IntArray
+
+
 class QpTranscription:
     """Builds and evaluates the Gauss-Newton QP of ``problem`` (see module docstring)."""
 
@@ -373,15 +391,23 @@ class QpTranscription:
         ell_m, d_m = merit_stage.map(N)(*args)
         merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
                             ["J", "defect"])  # fmt: skip
-        funcs = [lin, merit]
+        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+        step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
+        funcs = [lin, merit, step]
         self.evaluation = "interpreted"
+        self.library: Path | None = None
+        """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
+        ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
+        start; None if interpreted)."""
         if compiled:
             tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
             # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
             # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
             # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
             # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
-            funcs, self.evaluation = compile_stagewise(tag, funcs, N, "-Og", "-Og")
+            built = compile_stagewise_located(tag, funcs, N, "-Og", "-Og")
+            funcs, self.evaluation, self.library = built.functions, built.note, built.library
+        self.linearise_function, self.merit_function, self.step_function = funcs
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
 
@@ -439,6 +465,15 @@ class QpTranscription:
         self._lb_tiled = np.tile(self.problem.lb, N)
         self._x_next_index = np.array([(k + 1) * blk + np.arange(nx) for k in range(N)])
         self._ub_tiled = np.tile(self.problem.ub, N)
+
+    def csc_maps(self) -> CscMaps:
+        """The scatter maps of P's and A's values (:class:`CscMaps`)."""
+        return CscMaps(self.P_pattern.indptr.astype(np.int64),
+                       self.P_pattern.indices.astype(np.int64),
+                       np.flatnonzero(self._P_keep).astype(np.int64), self._P_pos.astype(np.int64),
+                       self.A_pattern.indptr.astype(np.int64),
+                       self.A_pattern.indices.astype(np.int64), self._A_template.copy(),
+                       self._A_pos_dynamics.astype(np.int64))  # fmt: skip
 
     # -- numeric part ---------------------------------------------------------------
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
