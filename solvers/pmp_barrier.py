@@ -18,7 +18,7 @@ inside the bounds, and an Armijo line search on the barrier objective
     Phi(U) = alpha J_1 + (1 - alpha) J_2 - gamma sum_k b(w_k).
 
 The Newton step comes from one compiled CasADi function of ``(xi0, U, alpha, mu)``, with no
-Python loop over stages at solve time. Two equivalent linear algebras are offered:
+Python loop over stages at solve time. Two linear algebras are offered:
 ``riccati`` (default; :mod:`solvers.pmp_riccati`, O(N)) and ``dense`` (the 4N x 4N
 Jacobian ``dF/dU`` by AD and a Cholesky solve, O(N^2) to build and O(N^3) to solve; its
 SX graph grows as N^2 and takes minutes to compile beyond N = 20).
@@ -28,6 +28,21 @@ and the costates' curvature), the Riccati solver takes the Gauss-Newton step ins
 (:func:`solvers.pmp_riccati.build_riccati_newton` with ``gauss_newton``), a descent
 direction of ``Phi`` by construction; the dense one, and ``indefinite="shift"``, shift the
 exact matrix by ``mu`` until it is positive definite (IPOPT's inertia correction).
+
+The lifted iteration (``lifted``, the default with the Riccati step). The single-shooting
+costates of an iterate carry its rollout's errors back through the dynamics, and over a
+long horizon they are far from the optimal ones: at N = 80 (paper scenario) they were
+~1e6 off at every warm start and the exact Newton matrix built with them indefinite at 14
+of 14, so that the solve crawled by Gauss-Newton steps. The costate curvature
+``lam^T d^2 h_d`` of the Newton matrix takes instead the costates that the previous
+step's subproblem predicts (``lam + t dlam``, the multipliers a multiple-shooting SQP
+carries), and at a warm start the previous solve's, advanced by one stage (~1e3 off; the
+matrix positive definite at 14 of 14). The residual ``F`` stays the exact gradient of
+``Phi``: the solution and the convergence test are those of the plain iteration. The line
+search's trial points and the warm start are closed-loop rollouts under the step's
+Riccati gains (:mod:`solvers.pmp_feedback`), which keep the states near the predicted
+ones. ``lifted=False`` is the plain single-shooting Newton step (the rollout's costates,
+trial points ``U + t d``, the shifted warm start).
 """
 
 from __future__ import annotations
@@ -44,13 +59,12 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
-from solvers.compiled import compile_functions, compile_stagewise, stagewise_graphs
+from solvers.compiled import compile_functions
 from solvers.exportable import NATIVE, NativeController
+from solvers.pmp_feedback import FRACTION_TO_BOUNDARY, build_trial, build_warm_start
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.warmstart import cold_start, initial_inputs, strictly_inside
 
-FRACTION_TO_BOUNDARY = 0.995
-"""Largest fraction of the distance to a bound that one step may cover (IPOPT's tau_min)."""
 ARMIJO = 1e-4
 """Sufficient-decrease constant of the backtracking line search."""
 LINE_SEARCH_TRIALS = 40
@@ -59,6 +73,8 @@ COLD_START_FRACTION = 1e-3
 """The cold start's inputs are moved this fraction of each range inside the bounds."""
 WARM_START_FRACTION = 1e-9
 """The shifted warm start's inputs are kept this fraction of each range inside the bounds."""
+RICCATI_OPTIMISATION = "-O2"
+"""gcc level of the Riccati step's functions (MX graphs over stage kernels at every N)."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +93,9 @@ class BarrierSweep:
 
 
 def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) -> BarrierSweep:
-    """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup)."""
+    """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup): each
+    pass a CasADi ``mapaccum``/``map`` over one stage kernel (the compiled code holds each
+    kernel once), the dense Jacobian by AD of their flat SX expansion."""
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha = ca.SX.sym("s_r"), ca.SX.sym("v_sr"), ca.SX.sym("alpha")
@@ -89,73 +107,85 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
     b = barrier(w, problem.lb, problem.ub)
     # Discrete Hamiltonian H_k = l_k + lam_{k+1}^T h_d(xi_k, w_k) - gamma b(w_k).
     H = ell + ca.dot(lam_next, x_next) - gamma * b
-    stage = ca.Function("pmp_stage", [xi, w, sr, vsr, alpha, lam_next],
+    stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha],
                         [ca.gradient(H, xi), ca.gradient(H, w)])  # fmt: skip
     terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha],
                            [ca.gradient(E, xi), ca.gradient(E, w)])  # fmt: skip
     stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha], [ell - gamma * b])
     terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha], [E])
 
-    xi0 = ca.SX.sym("xi0", nx)
-    U = ca.SX.sym("U", nu, N)
+    xi0, U, a = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("alpha")
     s_r, v_sr = problem.speed_reference(xi0[6])
-    X = [xi0]
-    for k in range(N):
-        X.append(problem.step(X[k], U[:, k]))
-    phi = terminal_phi(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha)
-    for k in range(N):
-        phi += stage_phi(X[k], U[:, k], s_r[k], v_sr[k], alpha)
-    lam, E_w = terminal(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha)
-    Hw: list[ca.SX] = [ca.SX()] * N
-    for k in range(N - 1, -1, -1):
-        lam, Hw[k] = stage(X[k], U[:, k], s_r[k], v_sr[k], alpha, lam)
-    Hw[N - 1] = Hw[N - 1] + E_w
-    F = ca.vertcat(*Hw)
-    args, names = [xi0, U, alpha], ["xi0", "U", "alpha"]
+    X = ca.horzcat(xi0, problem.step.mapaccum("pmp_rollout", N)(xi0, U))
+    a_row = ca.repmat(a, 1, N)
+    phi = terminal_phi(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a) + ca.sum2(
+        stage_phi.map("pmp_phi", "serial", N, [], [])(X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row)
+    )
+    lam_N, E_w = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a)
+    rev = list(range(N - 1, -1, -1))
+    _, Hw_rev = stage.mapaccum("pmp_costates", N)(
+        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row
+    )
+    Hw = Hw_rev[:, rev]
+    F = ca.vec(ca.horzcat(Hw[:, : N - 1], Hw[:, N - 1] + E_w))
+    args, names = [xi0, U, a], ["xi0", "U", "alpha"]
+    residual = ca.Function("pmp_residual", args, [F], names, ["F"])
+    merit = ca.Function("pmp_merit", args, [phi], names, ["phi"])
     jacobian = None
     if dense_jacobian:
-        jacobian = ca.Function("pmp_dense_jacobian", args,
-                               [F, ca.densify(ca.jacobian(F, ca.vec(U))), phi], names,
-                               ["F", "dF", "phi"], {"cse": True})  # fmt: skip
+        xs, Us, As = ca.SX.sym("xi0", nx), ca.SX.sym("U", nu, N), ca.SX.sym("alpha")
+        F_sx, phi_sx = residual.expand()(xs, Us, As), merit.expand()(xs, Us, As)
+        jacobian = ca.Function("pmp_dense_jacobian", [xs, Us, As],
+                               [F_sx, ca.densify(ca.jacobian(F_sx, ca.vec(Us))), phi_sx],
+                               names, ["F", "dF", "phi"], {"cse": True})  # fmt: skip
     return BarrierSweep(
-        residual=ca.Function("pmp_residual", args, [F], names, ["F"]),
-        merit=ca.Function("pmp_merit", args, [phi], names, ["phi"]),
-        states=ca.Function("pmp_states", [xi0, U], [ca.horzcat(*X)], ["xi0", "U"], ["X"]),
+        residual=residual, merit=merit,
+        states=ca.Function("pmp_states", [xi0, U], [X], ["xi0", "U"], ["X"]),
         jacobian=jacobian,
     )  # fmt: skip
 
 
-def build_iteration(step: ca.Function, sweep: BarrierSweep, problem: Problem) -> ca.Function:
-    """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu) ->
-    (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope)``.
+def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: BarrierSweep,
+                    problem: Problem) -> ca.Function:  # fmt: skip
+    """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,
+    Lam_h (7, N-1), lifted) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual,
+    step, slope, U_trial, K, kff, Lam, dLam)``.
 
-    ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`);
-    ``t`` the fraction-to-boundary step length of ``d`` (:func:`max_interior_step`),
-    ``phi_trial`` the barrier objective at ``U + t d`` (the line search's first trial,
-    accepted at almost every iteration), ``X`` and ``X_trial`` the predicted states
-    (7, N+1) at ``U`` and at the trial point: a converged or accepted iterate needs no
-    further call. ``residual`` is :meth:`PmpNewtonSolver.residual_norm` of ``F``, ``step``
-    the largest ``|d|`` as a fraction of its input's range, ``slope`` ``F^T d``.
+    ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`,
+    whose arguments ``Lam_h``, ``lifted`` and outputs ``K``, ``kff``, ``Lam``, ``dLam`` are
+    passed through), ``trial`` the closed-loop trial point
+    (:func:`solvers.pmp_feedback.build_trial`) or None for ``U + t d``; ``t`` is the
+    fraction-to-boundary step length of ``d`` (:func:`max_interior_step`), ``U_trial``
+    (4, N), ``phi_trial`` and ``X_trial`` (7, N+1) the trial point of step length ``t``, its
+    barrier objective and states (the line search's first trial, accepted at almost every
+    iteration), ``X`` the predicted states at ``U``: a converged or accepted iterate needs
+    no further call. ``residual`` is :meth:`PmpNewtonSolver.residual_norm` of ``F``,
+    ``step`` the largest ``|d|`` as a fraction of its input's range, ``slope`` ``F^T d``.
     """
-    N, nu = problem.N, problem.nu
-    xi0, U = ca.MX.sym("xi0", problem.nx), ca.MX.sym("U", nu, N)
+    N, nx, nu = problem.N, problem.nx, problem.nu
+    xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
-    F, d, phi, pivot = step(xi0, U, a, m)
+    Lam_h, lifted = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted")
+    F, d, phi, pivot, X, K, kff, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted)
     u = ca.vec(U)
     lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
     safe = ca.if_else(d == 0, 1.0, d)
     to_bound = ca.if_else(d > 0, (ub - u) / safe, ca.if_else(d < 0, (lb - u) / safe, ca.inf))
     t = ca.fmin(1.0, FRACTION_TO_BOUNDARY * ca.mmin(to_bound))
-    trial = ca.reshape(u + t * d, nu, N)
+    if trial is not None:
+        U_trial, phi_trial, X_trial = trial(xi0, U, X, K, kff, t, a)
+    else:
+        U_trial = ca.reshape(u + t * d, nu, N)
+        phi_trial, X_trial = sweep.merit(xi0, U_trial, a), sweep.states(xi0, U_trial)
     width = ca.DM(np.tile(problem.ub - problem.lb, N))
     residual = ca.mmax(ca.fabs(F) * width) / ca.fmax(1.0, ca.fabs(phi))
     return ca.Function(
-        f"{step.name()}_iteration", [xi0, U, a, m],
-        [F, d, phi, pivot, t, sweep.merit(xi0, trial, a), sweep.states(xi0, U),
-         sweep.states(xi0, trial), residual, ca.mmax(ca.fabs(d) / width), ca.dot(F, d)],
-        ["xi0", "U", "alpha", "mu"],
+        f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted],
+        [F, d, phi, pivot, t, phi_trial, X, X_trial, residual, ca.mmax(ca.fabs(d) / width),
+         ca.dot(F, d), U_trial, K, kff, Lam, dLam],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
         ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
-         "slope"],
+         "slope", "U_trial", "K", "kff", "Lam", "dLam"],
     )  # fmt: skip
 
 
@@ -184,8 +214,9 @@ def dense_direction(
 
 MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14
 """Inertia correction in range-scaled units (the scaled Hessian's diagonal is ~1e2-1e10
-here): when the Newton matrix is not positive definite, mu starts at a third of the last
-successful value (or MU_FIRST) and grows by MU_GROWTH until it is (after IPOPT's rule)."""
+here): when the Newton matrix is not positive definite, mu is the smallest of
+``mu_0 MU_GROWTH^j`` (j = 0, 1, ...; at most MU_MAX) that makes it positive definite, with
+``mu_0`` a third of the last successful value or MU_FIRST (after IPOPT's rule)."""
 
 GAUSS_NEWTON = -1.0
 """The ``mu`` that :meth:`PmpNewtonSolver.newton_step` reports for a Gauss-Newton direction."""
@@ -196,9 +227,12 @@ class NewtonIterate:
     """One Newton iteration's evaluations at the current inputs: residual ``F`` (4N,),
     direction ``d`` (None if no positive definite matrix was found), barrier objective
     ``phi``, the regularisation ``mu`` used, and (Riccati) the fraction-to-boundary step
-    ``t``, the objective at ``U + t d``, the predicted states (flat, column-major
-    (7, N+1)) at ``U`` and at ``U + t d``, and the residual norm, step norm and slope
-    ``F^T d`` (see :func:`build_iteration`)."""
+    ``t``, the predicted states (flat, column-major (7, N+1)) at ``U``, the trial point of
+    step length ``t`` (its inputs, flat stage-major, objective and states), the residual
+    norm, step norm and slope ``F^T d``, the stage gains ``K`` (flat column-major (4, 7N))
+    and ``kff`` (flat column-major (4, N)), and the costates ``Lam`` of the rollout and
+    their predicted changes ``dLam`` (flat column-major (7, N-1)) (see
+    :func:`build_iteration`); ``grid`` is the exponent j of a shift ``mu_0 MU_GROWTH^j``."""
 
     F: FloatArray
     d: FloatArray | None
@@ -211,6 +245,25 @@ class NewtonIterate:
     residual: float | None = None
     step: float | None = None
     slope: float | None = None
+    U_trial: FloatArray | None = None
+    K: FloatArray | None = None
+    kff: FloatArray | None = None
+    Lam: FloatArray | None = None
+    dLam: FloatArray | None = None
+    grid: int = -1
+
+
+@dataclass(frozen=True)
+class RiccatiWarmStart:
+    """What a Riccati solve leaves for the next one (:attr:`SolveResult.warm`): the stage
+    gains ``K`` (flat column-major (4, 7N)) of its last direction, the costate estimates
+    ``costates`` (flat column-major (7, N-1), ``lam_1 .. lam_{N-1}``) at the returned
+    inputs, and the exponent ``grid`` of its first iteration's shift (-1: none), where the
+    next solve's search for it starts."""
+
+    K: FloatArray
+    costates: FloatArray
+    grid: int
 
 
 LinearSolver = Literal["riccati", "dense"]
@@ -244,9 +297,10 @@ class PmpNewtonSolver:
         How the Newton system is solved (see the module docstring).
     indefinite : {"gauss-newton", "shift"}
         What replaces a Newton matrix that is not positive definite (Riccati only). Measured
-        from the paper's initial state: at N = 80 the shift (mu up to 1e8-1e12, gradient-like
-        steps) hit the 100-iteration cap at 1.7x IPOPT's cost and every closed-loop step of
-        the horizon study did too (15 of 15 failed); the Gauss-Newton step converges to
+        with the plain iteration (``lifted=False``) from the paper's initial state: at
+        N = 80 the shift (mu up to 1e8-1e12, gradient-like steps) hit the 100-iteration cap
+        at 1.7x IPOPT's cost and every closed-loop step of the horizon study did too (15 of
+        15 failed); the Gauss-Newton step converges to
         IPOPT's optimum in 36 iterations, and the horizon study's N = 80 steps in a median
         of 16 with no failure. At N = 10 the two give identical closed-loop scores and
         times (Gauss-Newton steps only in the first solves: 11 over a 200-step run), and
@@ -255,6 +309,12 @@ class PmpNewtonSolver:
         instant, taken in full from where the exact matrix is indefinite, ran its thrusts
         onto their bounds (margin 0.18 -> 5e-7) and slowed convergence at beta = 10
         (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
+    lifted : bool
+        Riccati only: the lifted Newton iteration of the module docstring (the Hessian's
+        costates carried over, closed-loop trial points and warm start). False: the plain
+        single-shooting Newton step (the rollout's costates, trial points ``U + t d``, the
+        shifted warm start). ``pmp-rt`` is plain: its one step per instant is the plain
+        Newton step of the paper.
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
 
@@ -270,6 +330,7 @@ class PmpNewtonSolver:
     realtime: bool = False
     linear_solver: LinearSolver = "riccati"
     indefinite: Indefinite = "gauss-newton"
+    lifted: bool = True
     compiled: bool = True
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
@@ -280,12 +341,17 @@ class PmpNewtonSolver:
         """Wall time (s) a solve may take (None: no budget); see the class docstring."""
         self._budget = check_time_budget(seconds)
 
+    @property
+    def _lifting(self) -> bool:
+        """The lifted iteration is in use (Riccati with ``lifted``)."""
+        return self.lifted and self.linear_solver == "riccati"
+
     def settings(self) -> dict[str, Any]:
         return {
             "gamma": self.gamma, "step_tol": self.step_tol, "max_iter": self.max_iter,
             "realtime": self.realtime, "linear_solver": self.linear_solver,
             "indefinite": self.indefinite if self.linear_solver == "riccati" else "shift",
-            "evaluation": self._evaluation, "jacobian": "exact",
+            "lifted": self._lifting, "evaluation": self._evaluation, "jacobian": "exact",
             "fraction_to_boundary": FRACTION_TO_BOUNDARY,
         }  # fmt: skip
 
@@ -297,58 +363,66 @@ class PmpNewtonSolver:
         if self.indefinite not in ("gauss-newton", "shift"):
             raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
-        dense = self.linear_solver == "dense"
-        funcs = self._functions(problem)
+        roles = self._functions(problem)
+        funcs = list(roles.values())
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
-            if dense:
-                funcs, self._evaluation = compile_functions(tag, funcs)
-            else:
-                funcs, self._evaluation = compile_stagewise(tag, funcs, problem.N)
-        self._step_fn = BufferedFunction(funcs[0])
-        self._residual = BufferedFunction(funcs[1])
-        self._merit = BufferedFunction(funcs[2])
-        self._states = BufferedFunction(funcs[3])
-        self._gn_fn = BufferedFunction(funcs[4]) if len(funcs) > 4 else None
+            level = "-O1" if self.linear_solver == "dense" else RICCATI_OPTIMISATION
+            funcs, self._evaluation = compile_functions(tag, funcs, level)
+        fn = {role: BufferedFunction(f) for role, f in zip(roles, funcs, strict=True)}
+        self._step_fn = fn["iteration"]
+        self._residual, self._merit, self._states = fn["residual"], fn["merit"], fn["states"]
+        self._trial = fn.get("trial")
+        self._warm_fn = fn.get("warm_start")
+        self._gn_fn = fn.get("gauss_newton_iteration")
         self._width = np.tile(problem.ub - problem.lb, problem.N)
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
+        self._no_costates = np.zeros(problem.nx * (problem.N - 1))
 
-    def _functions(self, problem: Problem) -> list[ca.Function]:
-        """``[iteration, residual, merit, states]`` plus the Gauss-Newton iteration where it
-        is the fallback (Riccati; with the dense linear solver the first is the dense
-        Jacobian), as CasADi graphs before compilation."""
+    def _functions(self, problem: Problem) -> dict[str, ca.Function]:
+        """The CasADi graphs before compilation by role: ``iteration`` (Riccati:
+        :func:`build_iteration`; dense: the dense Jacobian), ``residual``, ``merit`` and
+        ``states`` (:func:`build_sweep`), with the lifted iteration ``trial``
+        (:func:`solvers.pmp_feedback.build_trial`) and ``warm_start``
+        (:func:`solvers.pmp_feedback.build_warm_start`), and where it is the fallback
+        ``gauss_newton_iteration``."""
         dense = self.linear_solver == "dense"
         sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
+        funcs: dict[str, ca.Function] = {}
+        trial = build_trial(problem, self.gamma) if self._lifting else None
         if dense:
             assert sweep.jacobian is not None
-            step_fn = sweep.jacobian
+            funcs["iteration"] = sweep.jacobian
         else:
-            step_fn = build_iteration(build_riccati_newton(problem, self.gamma), sweep, problem)
-        funcs = [step_fn, sweep.residual, sweep.merit, sweep.states]
+            newton = build_riccati_newton(problem, self.gamma)
+            funcs["iteration"] = build_iteration(newton, trial, sweep, problem)
+        funcs.update(residual=sweep.residual, merit=sweep.merit, states=sweep.states)
+        if trial is not None:
+            funcs["trial"] = trial
+            funcs["warm_start"] = build_warm_start(problem)
         if not dense and self.indefinite == "gauss-newton":
             gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
-            funcs.append(build_iteration(gn, sweep, problem))
+            funcs["gauss_newton_iteration"] = build_iteration(gn, trial, sweep, problem)
         return funcs
 
     def native_controller(self, problem: Problem) -> NativeController:
-        """This solver's step as C (:mod:`solvers.exportable`): the iteration, merit and
-        states functions as :meth:`setup` compiles them, the speed reference (cold start),
-        and ``native/pmp_controller.c``, the logic of :meth:`solve` in C."""
+        """This solver's step as C (:mod:`solvers.exportable`): the iteration, merit,
+        states and (lifted) trial and warm-start functions as :meth:`setup` compiles them,
+        the speed reference (cold start), and ``native/pmp_controller.c``, the logic of
+        :meth:`solve` in C."""
         if self.linear_solver != "riccati":
             raise ValueError(f"{self.name}: only the Riccati linear algebra is exported, got "
                              f"linear_solver={self.linear_solver!r}")  # fmt: skip
+        graphs = self._functions(problem)
         # the residual's norm comes with the iteration: no residual function
-        iteration, _, merit, states, *gauss_newton = stagewise_graphs(
-            self._functions(problem), problem.N
-        )
-        functions = {"iteration": iteration, "merit": merit, "states": states,
-                     "speed_reference": problem.speed_reference}  # fmt: skip
-        if gauss_newton:
-            functions["gauss_newton_iteration"] = gauss_newton[0]
+        wanted = ("iteration", "merit", "states", "trial", "warm_start", "gauss_newton_iteration")
+        functions = {role: graphs[role] for role in wanted if role in graphs}
+        functions["speed_reference"] = problem.speed_reference
         constants: dict[str, float | int | bool] = {
             "GAMMA": self.gamma, "STEP_TOL": self.step_tol, "MAX_ITER": self.max_iter,
-            "REALTIME": self.realtime, "GAUSS_NEWTON_FALLBACK": bool(gauss_newton),
+            "REALTIME": self.realtime, "LIFTED": self._lifting,
+            "GAUSS_NEWTON_FALLBACK": "gauss_newton_iteration" in graphs,
             "ARMIJO": ARMIJO, "LINE_SEARCH_TRIALS": LINE_SEARCH_TRIALS,
             "FRACTION_TO_BOUNDARY": FRACTION_TO_BOUNDARY, "MU_FIRST": MU_FIRST,
             "MU_GROWTH": MU_GROWTH, "MU_MAX": MU_MAX, "GAUSS_NEWTON_MU": GAUSS_NEWTON,
@@ -370,49 +444,116 @@ class PmpNewtonSolver:
             return strictly_inside(p, cold_start(p, xi0)[1], fraction=COLD_START_FRACTION)
         return strictly_inside(p, initial_inputs(warm_start, shift), fraction=WARM_START_FRACTION)
 
+    def _previous(self, warm_start: SolveResult | None) -> RiccatiWarmStart | None:
+        """What the previous solve of this solver left, if ``warm_start`` is one."""
+        previous = warm_start.warm if warm_start is not None else None
+        return previous if isinstance(previous, RiccatiWarmStart) else None
+
+    def starting_inputs(self, xi0: FloatArray, warm_start: SolveResult | None,
+                        shift: bool = True) -> FloatArray:  # fmt: skip
+        """Where :meth:`solve` starts, flat stage-major (4N,): lifted and after a solve of
+        this solver, the feedback warm start (:func:`solvers.pmp_feedback.build_warm_start`)
+        from ``xi0``; otherwise :meth:`initial_guess`."""
+        previous = self._previous(warm_start)
+        if shift and previous is not None and self._warm_fn is not None:
+            assert warm_start is not None
+            U0: FloatArray = self._warm_fn(xi0, warm_start.x.T, warm_start.states.T, previous.K)[0]
+            return U0.copy()
+        return self.initial_guess(xi0, warm_start, shift).ravel()
+
+    def starting_costates(self, warm_start: SolveResult | None, shift: bool = True
+                          ) -> FloatArray | None:  # fmt: skip
+        """The Hessian's costate estimates (flat column-major (7, N-1)) at the first
+        iteration: lifted and after a solve of this solver, its estimates advanced by one
+        stage if ``shift`` (the last repeated); otherwise None (the rollout's)."""
+        previous = self._previous(warm_start)
+        if previous is None or not self._lifting:
+            return None
+        assert self._problem is not None
+        if not shift:
+            return previous.costates.copy()
+        L = previous.costates.reshape(self._problem.nx, -1, order="F")
+        return np.hstack([L[:, 1:], L[:, -1:]]).ravel(order="F")
+
     def residual_norm(self, F: FloatArray, phi: float) -> float:
         """``max_i |F_i| (ub_i - lb_i) / max(1, |Phi|)``: the relative stationarity measure."""
         return float(np.max(np.abs(F) * self._width)) / max(1.0, abs(phi))
 
     def _direction(
-        self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float, gauss_newton: bool = False
-    ) -> NewtonIterate:
-        """The iteration's evaluations at ``u`` with regularisation ``mu`` (its direction
-        None if the Newton matrix is not positive definite)."""
+        self, xi0: FloatArray, u: FloatArray, alpha: float, mu: float, gauss_newton: bool = False,
+        costates: FloatArray | None = None,
+    ) -> NewtonIterate:  # fmt: skip
+        """The iteration's evaluations at ``u`` with regularisation ``mu`` and (Riccati)
+        the Hessian's costate estimates ``costates`` (None: the rollout's); its direction
+        None if the Newton matrix is not positive definite."""
         if self.linear_solver == "dense":
             F, dF, phi_arr = self._step_fn(xi0, u, alpha)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
         fn = self._gn_fn if gauss_newton and self._gn_fn is not None else self._step_fn
-        F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope = fn(xi0, u, alpha, mu)
+        lam_h = self._no_costates if costates is None else costates
+        (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, kff, Lam,
+         dLam) = fn(xi0, u, alpha, mu, lam_h, float(costates is not None))  # fmt: skip
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
-            return NewtonIterate(F.copy(), None, float(phi[0]), mu, X=X.copy())
+            return NewtonIterate(F.copy(), None, float(phi[0]), mu, X=X.copy(), Lam=Lam.copy())
         return NewtonIterate(F.copy(), d.copy(), float(phi[0]), mu, float(t[0]),
                              float(phi_trial[0]), X.copy(), X_trial.copy(), float(res[0]),
-                             float(step[0]), float(slope[0]))  # fmt: skip
+                             float(step[0]), float(slope[0]), U_trial.copy(), K.copy(),
+                             kff.copy(), Lam.copy(), dLam.copy())  # fmt: skip
 
     def newton_step(
-        self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0
-    ) -> NewtonIterate:
-        """The Newton iteration at ``u`` with inertia correction: the exact direction, else
-        the Gauss-Newton one (``mu`` reported as :data:`GAUSS_NEWTON`) or, failing that or
-        with ``indefinite="shift"``, the exact matrix shifted by mu."""
-        it = self._direction(xi0, u, alpha, 0.0)
+        self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0,
+        costates: FloatArray | None = None, grid: int = 0,
+    ) -> NewtonIterate:  # fmt: skip
+        """The Newton iteration at ``u`` with inertia correction: the exact direction (its
+        Hessian with the costate estimates ``costates``; None: the rollout's), else the
+        Gauss-Newton one (``mu`` reported as :data:`GAUSS_NEWTON`) or, failing that or with
+        ``indefinite="shift"``, the exact matrix shifted by the smallest mu of
+        :data:`MU_FIRST` (its search starts at the exponent ``grid``, which leaves the
+        result unchanged: a larger shift of a positive definite matrix is positive
+        definite)."""
+        it = self._direction(xi0, u, alpha, 0.0, costates=costates)
         if it.d is not None:
             return it
         if self._gn_fn is not None:
-            it = self._direction(xi0, u, alpha, 0.0, gauss_newton=True)
-            if it.d is not None:
-                it.mu = GAUSS_NEWTON
-                return it
-        mu = max(MU_FIRST, mu_last / 3.0)
-        while mu <= MU_MAX and np.all(np.isfinite(it.F)):
-            it = self._direction(xi0, u, alpha, mu)
-            if it.d is not None:
-                return it
-            mu *= MU_GROWTH
-        return it
+            gn = self._direction(xi0, u, alpha, 0.0, gauss_newton=True)
+            if gn.d is not None:
+                gn.mu = GAUSS_NEWTON
+                return gn
+            it = gn
+        if not np.all(np.isfinite(it.F)):
+            return it
+        mu0 = max(MU_FIRST, mu_last / 3.0)
+        found: NewtonIterate | None = None
+        descending: bool | None = None
+        j = max(0, grid)
+        while math.ldexp(mu0, 3 * j) <= MU_MAX:  # mu0 MU_GROWTH^j, exactly
+            trial = self._direction(xi0, u, alpha, math.ldexp(mu0, 3 * j), costates=costates)
+            if trial.d is not None:
+                trial.grid, found = j, trial
+                if j == 0 or descending is False:
+                    break
+                descending, j = True, j - 1  # a smaller shift may do
+            elif descending:
+                break  # the one above is the smallest
+            else:
+                descending, it, j = False, trial, j + 1
+        return found if found is not None else it
+
+    def _trial_point(self, xi0: FloatArray, u: FloatArray, it: NewtonIterate, t: float,
+                     alpha: float) -> tuple[FloatArray, float, FloatArray | None]:  # fmt: skip
+        """The line search's point of step length ``t`` along ``it``: its inputs (flat
+        stage-major), barrier objective and predicted states (None where not evaluated).
+        Lifted: the closed-loop rollout (:mod:`solvers.pmp_feedback`); otherwise ``u + t d``."""
+        assert it.d is not None
+        if t == it.t and it.U_trial is not None and it.phi_trial is not None:
+            return it.U_trial, it.phi_trial, it.X_trial  # evaluated with the direction
+        if self._trial is not None and it.X is not None and it.K is not None and it.kff is not None:
+            U_t, phi_t, X_t = self._trial(xi0, u, it.X, it.K, it.kff, t, alpha)
+            return U_t.copy(), float(phi_t[0]), X_t.copy()
+        trial = u + t * it.d
+        return trial, float(self._merit(xi0, trial, alpha)[0][0]), None
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -421,20 +562,28 @@ class PmpNewtonSolver:
         if self._problem is None:
             raise RuntimeError("PmpNewtonSolver.solve called before setup")
         xi0 = np.asarray(xi0, dtype=float)
-        u = self.initial_guess(xi0, warm_start, shift).ravel()
+        u = self.starting_inputs(xi0, warm_start, shift)
+        costates = self.starting_costates(warm_start, shift)
+        previous = self._previous(warm_start)
+        grid = previous.grid if previous is not None else 0  # where the first shift search starts
+        first_grid = -1
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         res = step = phi = math.nan
         nit = 0
         mu = 0.0
         gn_steps = 0
         states: FloatArray | None = None  # predicted states at the returned u, if known
+        it: NewtonIterate | None = None
         watch = Stopwatch(self._budget)
         while True:
             if nit and not watch.another():
                 status, message = Status.DEADLINE, "time budget: last accepted iterate"
                 break
-            it = self.newton_step(xi0, u, alpha, mu)
+            it = self.newton_step(xi0, u, alpha, mu, costates, grid if nit == 0 else 0)
+            if nit == 0:
+                first_grid = it.grid
             F, d, phi, mu = it.F, it.d, it.phi, it.mu
+            costates = it.Lam if self._lifting else None  # the rollout's, until a step
             states = it.X
             gn_steps += mu == GAUSS_NEWTON
             res = self.residual_norm(F, phi) if it.residual is None else it.residual
@@ -450,43 +599,46 @@ class PmpNewtonSolver:
                 break
             if nit == self.max_iter:
                 break
-            t_first = it.t if it.t is not None else max_interior_step(u, d, self._lb, self._ub)
-            t = t_first
+            t = it.t if it.t is not None else max_interior_step(u, d, self._lb, self._ub)
             slope = float(F @ d) if it.slope is None else it.slope
             resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(phi))
             for _ in range(LINE_SEARCH_TRIALS):
-                trial = u + t * d
+                trial, phi_trial, trial_states = self._trial_point(xi0, u, it, t, alpha)
                 if not resolvable:
                     break  # the decrease is below the merit's round-off: take the step
-                if t == t_first and it.phi_trial is not None:
-                    phi_trial = it.phi_trial  # evaluated with the direction
-                else:
-                    phi_trial = float(self._merit(xi0, trial, alpha)[0][0])
                 if phi_trial <= phi + ARMIJO * t * slope:
                     break
                 t *= 0.5
             else:
                 status, message = Status.NUMERICAL_ERROR, "line search failed"
                 break
-            states = it.X_trial if t == t_first else None
+            states = trial_states
             u = trial
+            if self._lifting and it.Lam is not None and it.dLam is not None:
+                costates = it.Lam + t * it.dLam  # as the step's subproblem predicts them
             nit += 1
             watch.lap()
             if self.realtime and nit == self.max_iter:
                 status, message = Status.SUCCESS, "step budget used (residual before last step)"
                 break
+        warm = None
+        if it is not None and it.K is not None and it.Lam is not None:
+            lam = costates if costates is not None else it.Lam
+            if np.all(np.isfinite(it.K)) and np.all(np.isfinite(lam)):
+                warm = RiccatiWarmStart(it.K, lam, first_grid)
         return self._result(xi0, u, phi, status, message, nit,
                             {"residual": res, "newton_step": step,
-                             "gauss_newton_steps": float(gn_steps)}, states)  # fmt: skip
+                             "gauss_newton_steps": float(gn_steps)}, states, warm)  # fmt: skip
 
     def _result(self, xi0: FloatArray, u: FloatArray, phi: float, status: Status, message: str,
-                nit: int, info: dict[str, float], states: FloatArray | None = None
-                ) -> SolveResult:  # fmt: skip
+                nit: int, info: dict[str, float], states: FloatArray | None = None,
+                warm: RiccatiWarmStart | None = None) -> SolveResult:  # fmt: skip
         """Package ``u`` (flat, stage-major) with its predicted states (``states``, flat
-        column-major (7, N+1), when the iteration already evaluated them at ``u``)."""
+        column-major (7, N+1), when the iteration already evaluated them at ``u``) and what
+        the next solve starts from (``warm``)."""
         assert self._problem is not None
         nx, nu = self._problem.nx, self._problem.nu
         flat = self._states(xi0, u)[0] if states is None else states
         X = flat.reshape(-1, nx)  # column-major (7, N+1) -> (N+1, 7)
         return SolveResult(x=u.reshape(-1, nu).copy(), states=X.copy(), fun=phi, status=status,
-                           nit=nit, message=message, info=info)  # fmt: skip
+                           nit=nit, message=message, info=info, warm=warm)  # fmt: skip

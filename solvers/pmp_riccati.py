@@ -5,19 +5,25 @@ linear-quadratic subproblem in the stage deviations (D. Dunn and D. Bertsekas, "
 dynamic programming implementations of Newton's method for unconstrained optimal control
 problems", JOTA 63, 1989)::
 
-    min  sum_k 1/2 [dx; dw]^T [Qxx Qxw; Qwx Qww]_k [dx; dw] + H_w,k^T dw_k + 1/2 dx_N^T E_xx dx_N
+    min  sum_k 1/2 [dx; dw]^T [Qxx Qxw; Qwx Qww]_k [dx; dw] + H_w,k^T dw_k
     s.t. dx_{k+1} = A_k dx_k + B_k dw_k,  dx_0 = 0
 
 with ``Q = d^2 H_k`` (the discrete Hamiltonian with the costate ``lam_{k+1}``, barrier
-included), ``A, B`` the Euler Jacobians, and the terminal cost's dependence on
-``w_{N-1}`` folded into stage N-1. A backward Riccati recursion and a forward pass solve
-it in O(N (nx^3 + nu^3)); when the reduced Hessian is positive definite the step equals the
+included) and ``A, B`` the Euler Jacobians. The last stage carries the terminal cost:
+its blocks are the second derivatives of ``l_{N-1}(x, w) + E(h_d(x, w), w)`` in
+``(x, w)``. A backward Riccati recursion and a forward pass solve the subproblem in
+O(N (nx^3 + nu^3)); when the reduced Hessian is positive definite the step equals the
 dense Newton step. Every stage pivot block ``G_ww`` is factorised by an explicit Cholesky,
 whose smallest pivot is returned so that the caller can regularise (``mu``, added in
 range-scaled inputs as in the dense solver) when it is not positive.
 
-All passes are CasADi ``mapaccum``/``map`` over compiled stage kernels, so the function's
-size does not grow with N.
+One backward kernel per stage computes the costate, the Hamiltonian's gradient and
+second derivatives and the Riccati step together, from the model's expressions, so that
+CasADi keeps the structural zeros of ``A`` and ``B`` (``B`` is a constant diagonal here)
+and of the Hessian blocks; the cost-to-go matrix travels as its lower triangle. The
+passes are CasADi ``mapaccum`` over these kernels: the compiled code holds each kernel
+once and its size does not grow with N. Besides the direction ``d = dW`` the step returns
+the stage gains ``dw_k = K_k dx_k + kff_k`` (:mod:`solvers.pmp_feedback` uses them).
 """
 
 from __future__ import annotations
@@ -26,6 +32,24 @@ import casadi as ca
 
 from formulations.problem import Problem
 from solvers.barrier import barrier
+
+
+def lower_triangle(M: ca.SX) -> ca.SX:
+    """The lower triangle of the square ``M`` as a column-major vector (n (n+1) / 2,)."""
+    n = M.shape[0]
+    return ca.vertcat(*[M[i, j] for j in range(n) for i in range(j, n)])
+
+
+def symmetric(v: ca.SX, n: int) -> ca.SX:
+    """The symmetric n x n matrix whose lower triangle is ``v`` (:func:`lower_triangle`)."""
+    M = ca.SX(n, n)
+    index = 0
+    for j in range(n):
+        for i in range(j, n):
+            M[i, j] = v[index]
+            M[j, i] = v[index]
+            index += 1
+    return M
 
 
 def _cholesky_solve(G: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -52,120 +76,178 @@ def _cholesky_solve(G: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
     return Z, ca.mmin(ca.vertcat(*pivots))
 
 
+class _Stage:
+    """Symbols and expressions of one stage: state ``x``, input ``w``, speed reference
+    ``(sr, vsr)`` of this stage and ``(sr_N, vsr_N)`` of the terminal one, weight
+    ``alpha``, costate ``lam`` of the next stage, cost-to-go ``(P, p)`` of the next stage
+    (``P`` as its lower triangle), regularisation ``mu``, and the estimate ``lam_h`` of
+    the next costate that the Hessian uses where ``lifted`` is 1."""
+
+    def __init__(self, problem: Problem, gamma: float) -> None:
+        nx, nu = problem.nx, problem.nu
+        self.problem, self.gamma = problem, gamma
+        self.x, self.w = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+        self.sr, self.vsr = ca.SX.sym("sr"), ca.SX.sym("vsr")
+        self.sr_N, self.vsr_N = ca.SX.sym("sr_N"), ca.SX.sym("vsr_N")
+        self.alpha, self.mu = ca.SX.sym("alpha"), ca.SX.sym("mu")
+        self.lam = ca.SX.sym("lam", nx)
+        self.P_low = ca.SX.sym("P", nx * (nx + 1) // 2)
+        self.p = ca.SX.sym("p", nx)
+        self.lam_h, self.lifted = ca.SX.sym("lam_h", nx), ca.SX.sym("lifted")
+        self.z = ca.vertcat(self.x, self.w)
+        self.x_next = problem.step(self.x, self.w)
+        L1, L2 = problem.stage_costs(self.x, self.w, self.sr, self.vsr)
+        self.b = barrier(self.w, problem.lb, problem.ub)
+        self.ell = self.alpha * L1 + (1 - self.alpha) * L2 - gamma * self.b
+        E1, E2 = problem.terminal_costs(self.x_next, self.w, self.sr_N, self.vsr_N)
+        self.E = self.alpha * E1 + (1 - self.alpha) * E2
+        self.A = ca.jacobian(self.x_next, self.x)
+        self.B = ca.jacobian(self.x_next, self.w)
+
+    def residual(self, last: bool) -> ca.SX:
+        """The weighted residuals whose squared norm is the stage's cost (with the
+        terminal cost at the last stage), for the Gauss-Newton blocks."""
+        p, args = self.problem, (self.sr, self.vsr, self.alpha)
+        R = p.stage_residual(self.x, self.w, *args)
+        if last:
+            RT = p.terminal_residual(self.x_next, self.w, self.sr_N, self.vsr_N, self.alpha)
+            R = ca.vertcat(R, RT)
+        return R
+
+
+def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -> ca.Function:
+    """One stage of the backward pass.
+
+    General stage: ``(lam', P', p', x, w, sr, vsr, alpha, mu, lam_h, lifted) -> (lam, P,
+    p, H_w, K, kff, pivot, phi_k)`` with the primed accumulators of the next stage (the
+    exact Hessian takes the costate ``lam_h`` instead of ``lam'`` where ``lifted`` is 1);
+    the last stage: ``(x, w, sr, vsr, sr_N, vsr_N, alpha, mu) -> (the same)``, its
+    next-stage terms being the terminal cost's. ``phi_k`` is the stage's share of the
+    barrier objective.
+    """
+    s, nx = stage, stage.problem.nx
+    width = ca.DM(s.problem.ub - s.problem.lb)
+    if last:
+        H = s.ell + s.E
+        phi = H
+    else:
+        H = s.ell + ca.dot(s.lam, s.x_next)
+        phi = s.ell
+    grad = ca.gradient(H, s.z)
+    H_x, H_w = grad[:nx], grad[nx:]
+    if gauss_newton:
+        J = ca.jacobian(s.residual(last), s.z)
+        Hzz = 2 * J.T @ J
+        Hzz[nx:, nx:] = Hzz[nx:, nx:] + ca.hessian(-s.gamma * s.b, s.w)[0]
+    elif last:
+        Hzz = ca.hessian(H, s.z)[0]
+    else:
+        costate = ca.if_else(s.lifted, s.lam_h, s.lam)
+        Hzz = ca.hessian(s.ell + ca.dot(costate, s.x_next), s.z)[0]
+    Hxx, Hxw, Hww = Hzz[:nx, :nx], Hzz[:nx, nx:], Hzz[nx:, nx:]
+    Guu = Hww + ca.diag(s.mu / width**2)
+    Gux, Gxx, rhs = Hxw.T, Hxx, H_w
+    if not last:  # the next stage's cost-to-go through the dynamics
+        P = symmetric(s.P_low, nx)
+        PA, PB = P @ s.A, P @ s.B
+        Guu = Guu + s.B.T @ PB
+        Gux = Gux + s.B.T @ PA
+        Gxx = Gxx + s.A.T @ PA
+        rhs = rhs + s.B.T @ s.p
+    sol, pivot = _cholesky_solve(Guu, ca.horzcat(Gux, rhs))
+    K, kff = -sol[:, :nx], -sol[:, nx]
+    P_prev = lower_triangle(Gxx + Gux.T @ K)
+    p_prev = Gux.T @ kff if last else s.A.T @ s.p + Gux.T @ kff
+    outputs = [H_x, P_prev, p_prev, H_w, K, kff, pivot, phi]
+    if last:
+        inputs = [s.x, s.w, s.sr, s.vsr, s.sr_N, s.vsr_N, s.alpha, s.mu]
+    else:
+        inputs = [s.lam, s.P_low, s.p, s.x, s.w, s.sr, s.vsr, s.alpha, s.mu, s.lam_h, s.lifted]
+    return ca.Function(name, inputs, [ca.densify(o) for o in outputs])
+
+
+def _forward_kernel(stage: _Stage) -> ca.Function:
+    """``(dx, x, w, K, kff, P, p) -> (dx_next, dw, dlam)``: one stage of the linearised
+    rollout under ``dw = K dx + kff``, and the change ``dlam = P dx + p`` of this stage's
+    costate that the subproblem predicts (``(P, p)`` this stage's cost-to-go)."""
+    s, nx, nu = stage, stage.problem.nx, stage.problem.nu
+    dx, K, kff = ca.SX.sym("dx", nx), ca.SX.sym("K", nu, nx), ca.SX.sym("kff", nu)
+    dw = K @ dx + kff
+    dlam = symmetric(s.P_low, nx) @ dx + s.p
+    return ca.Function("pmp_forward_step", [dx, s.x, s.w, K, kff, s.P_low, s.p],
+                       [ca.densify(s.A @ dx + s.B @ dw), dw, dlam])  # fmt: skip
+
+
+def columns(M: ca.MX, size: int, order: list[int]) -> ca.MX:
+    """The column blocks of width ``size`` of ``M`` in ``order`` (one nonzero copy)."""
+    index = [k * size + j for k in order for j in range(size)]
+    return M[:, index]
+
+
 def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = False
                          ) -> ca.Function:  # fmt: skip
-    """``(xi0, U (4, N), alpha, mu) -> (F (4N), d (4N), phi, min_pivot)``.
+    """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted) -> (F (4N), d (4N), phi,
+    min_pivot, X (7, N+1), K (4, 7N), kff (4, N), Lam (7, N-1), dLam (7, N-1))``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
-    barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block.
-    With ``gauss_newton`` the stage blocks are ``2 J_r^T J_r`` of the weighted residuals
-    plus the barrier's Hessian (the costate's curvature ``lam^T d^2 h_d`` and the
-    residuals' own curvature dropped, as iLQR drops them from DDP): the subproblem is then
-    convex and ``d`` a descent direction of ``phi`` wherever the exact one is not.
+    barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block,
+    ``X`` the Euler rollout of ``U`` from ``xi0``, and ``K = [K_0 ... K_{N-1}]``, ``kff``
+    the stage gains of the direction (``d_k = K_k dx_k + kff_k`` along the linearised
+    rollout). ``Lam = [lam_1 ... lam_{N-1}]`` are the costates of the rollout and ``dLam``
+    their changes that the subproblem predicts for the step ``d``. With ``lifted`` = 1 the
+    exact blocks of stage k take the costate ``Lam_h[:, k]`` for ``lam_{k+1}`` (an
+    estimate carried over from the previous step) in the costate curvature
+    ``lam^T d^2 h_d``; the residual ``F`` is always the exact gradient. With
+    ``gauss_newton`` the stage blocks are ``2 J_r^T J_r`` of the weighted residuals plus
+    the barrier's Hessian (the costate's curvature and the residuals' own curvature
+    dropped, as iLQR drops them from DDP): the subproblem is then convex and ``d`` a
+    descent direction of ``phi`` wherever the exact one is not.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    width = ca.DM(problem.ub - problem.lb)
-    x, w, lam = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
-    sr, vsr, alpha, mu = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha"), ca.SX.sym("mu")
-    L1, L2 = problem.stage_costs(x, w, sr, vsr)
-    E1, E2 = problem.terminal_costs(x, w, sr, vsr)
-    x_next = problem.step(x, w)
-    b = barrier(w, problem.lb, problem.ub)
-    ell = alpha * L1 + (1 - alpha) * L2 - gamma * b
-    E = alpha * E1 + (1 - alpha) * E2
-    H = ell + ca.dot(lam, x_next)
-    H_x, H_w = ca.gradient(H, x), ca.gradient(H, w)
-    if gauss_newton:
-        R = problem.stage_residual(x, w, sr, vsr, alpha)
-        Jx, Jw = ca.jacobian(R, x), ca.jacobian(R, w)
-        Hxx, Hxw = 2 * Jx.T @ Jx, 2 * Jx.T @ Jw
-        Hww = 2 * Jw.T @ Jw + ca.hessian(-gamma * b, w)[0]
-    else:
-        Hxx = ca.jacobian(H_x, x)
-        Hxw = ca.jacobian(H_x, w)
-        Hww = ca.jacobian(H_w, w)
-    A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, w)
-    dense = ca.densify
-    costate = ca.Function("pmp_costate_step", [lam, x, w, sr, vsr, alpha], [H_x, H_w])
-    blocks = ca.Function("pmp_stage_blocks", [x, w, sr, vsr, alpha, lam],
-                         [dense(A), dense(B), dense(Hxx), dense(Hxw), dense(Hww)])  # fmt: skip
-    E_x, E_w = ca.gradient(E, x), ca.gradient(E, w)
-    if gauss_newton:
-        RT = problem.terminal_residual(x, w, sr, vsr, alpha)
-        JTx, JTw = ca.jacobian(RT, x), ca.jacobian(RT, w)
-        Txx, Txw, Tww = 2 * JTx.T @ JTx, 2 * JTx.T @ JTw, 2 * JTw.T @ JTw
-    else:
-        Txx, Txw, Tww = ca.jacobian(E_x, x), ca.jacobian(E_x, w), ca.jacobian(E_w, w)
-    terminal = ca.Function(
-        "pmp_terminal_blocks", [x, w, sr, vsr, alpha],
-        [E_x, E_w, dense(Txx), dense(Txw), dense(Tww)],
-    )  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [x, w, sr, vsr, alpha], [ell])
-    step = ca.Function("pmp_step", [x, w], [x_next])
+    stage = _Stage(problem, gamma)
+    tag = "pmp_gn" if gauss_newton else "pmp"
+    general = _backward_kernel(stage, False, gauss_newton, f"{tag}_backward_step")
+    last = _backward_kernel(stage, True, gauss_newton, f"{tag}_last_backward_step")
+    forward = _forward_kernel(stage)
+    step = ca.Function("pmp_step", [stage.x, stage.w], [stage.x_next])
 
-    # Riccati kernel: accumulators (P, p), per stage the blocks and H_w.
-    P, p = ca.SX.sym("P", nx, nx), ca.SX.sym("p", nx)
-    As, Bs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu)
-    Qxx, Qxw, Qww = ca.SX.sym("Qxx", nx, nx), ca.SX.sym("Qxw", nx, nu), ca.SX.sym("Qww", nu, nu)
-    hw = ca.SX.sym("hw", nu)
-    Guu = Qww + ca.diag(mu / width**2) + Bs.T @ P @ Bs
-    Gux = Qxw.T + Bs.T @ P @ As
-    Gxx = Qxx + As.T @ P @ As
-    sol, pivot = _cholesky_solve(Guu, ca.horzcat(Gux, hw + Bs.T @ p))
-    K, kff = -sol[:, :nx], -sol[:, nx]
-    P_prev = Gxx + Gux.T @ K
-    riccati = ca.Function(
-        "pmp_riccati_step", [P, p, As, Bs, Qxx, Qxw, Qww, hw, mu],
-        [0.5 * (P_prev + P_prev.T), As.T @ p + Gux.T @ kff, K, kff, pivot],
-    )  # fmt: skip
-    dx = ca.SX.sym("dx", nx)
-    Ks, kffs = ca.SX.sym("K", nu, nx), ca.SX.sym("kff", nu)
-    dw = Ks @ dx + kffs
-    forward = ca.Function("pmp_forward_step", [dx, Ks, kffs, As, Bs], [As @ dx + Bs @ dw, dw])
-
-    # Horizon function in MX: every pass is a mapaccum/map over the kernels above.
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
+    Lam_h, lifted = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted")
     s_r, v_sr = problem.speed_reference(xi0[6])
-    X_next = step.mapaccum("pmp_rollout", N)(xi0, U)
-    X = ca.horzcat(xi0, X_next)
-    rev = list(range(N - 1, -1, -1))
-    lam_N, E_w_N, E_xx, E_xw, E_ww = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a)
-    a_row = ca.repmat(a, 1, N)
-    lam_rev, Hw_rev = costate.mapaccum("pmp_costates", N)(
-        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row[:, rev]
+    X = ca.horzcat(xi0, step.mapaccum("pmp_rollout", N)(xi0, U))
+    lam, P, p, Hw_l, K_l, kff_l, piv_l, phi_l = last(
+        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m
     )
-    lam_seq = ca.horzcat(lam_rev[:, rev[1:]], lam_N) if N > 1 else lam_N  # lam_1 .. lam_N
-    Hw = Hw_rev[:, rev]
-    Hw = ca.horzcat(Hw[:, : N - 1], Hw[:, N - 1] + E_w_N)
-    A_all, B_all, Qxx_all, Qxw_all, Qww_all = blocks.map("pmp_blocks", "serial", N, [], [])(
-        X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, lam_seq
+    if N > 1:
+        rev = list(range(N - 2, -1, -1))  # stages N-2 .. 0
+        sweep = general.mapaccum(f"{tag}_backward", N - 1, 3, {})
+        lam_r, P_r, p_r, Hw_r, K_r, kff_r, piv_r, phi_r = sweep(
+            lam, P, p, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev],
+            ca.repmat(a, 1, N - 1), ca.repmat(m, 1, N - 1), Lam_h[:, rev],
+            ca.repmat(lifted, 1, N - 1),
+        )  # fmt: skip
+        back = list(range(N - 2, -1, -1))  # the sweep's outputs back into stage order
+        Hw = ca.horzcat(Hw_r[:, back], Hw_l)
+        K = ca.horzcat(columns(K_r, nx, back), K_l)
+        kff = ca.horzcat(kff_r[:, back], kff_l)
+        min_pivot = ca.fmin(ca.mmin(piv_r), piv_l)
+        phi = ca.sum2(phi_r) + phi_l
+        # cost-to-go (P_k, p_k) and costate lam_k of stages 0 .. N-1
+        P_all = ca.horzcat(P_r[:, back], P)
+        p_all = ca.horzcat(p_r[:, back], p)
+        Lam = ca.horzcat(lam_r[:, back[1:]], lam)  # lam_1 .. lam_{N-1}
+    else:
+        Hw, K, kff, min_pivot, phi = Hw_l, K_l, kff_l, piv_l, phi_l
+        P_all, p_all, Lam = P, p, ca.MX(nx, 0)
+    _, dW, dlam = forward.mapaccum("pmp_forward", N)(
+        ca.MX.zeros(nx), X[:, :N], U, K, kff, P_all, p_all
     )
-    # Fold the terminal cost's dependence on w_{N-1} into stage N-1.
-    A_l, B_l = A_all[:, -nx:], B_all[:, -nu:]
-    Qxw_all = ca.horzcat(Qxw_all[:, : (N - 1) * nu], Qxw_all[:, -nu:] + A_l.T @ E_xw)
-    Qww_l = Qww_all[:, -nu:] + B_l.T @ E_xw + E_xw.T @ B_l + E_ww
-    Qww_all = ca.horzcat(Qww_all[:, : (N - 1) * nu], Qww_l)
-
-    def cols(M: ca.MX, size: int, order: list[int]) -> ca.MX:
-        return ca.horzcat(*[M[:, k * size : (k + 1) * size] for k in order])
-
-    _, _, K_rev, kff_rev, piv = riccati.mapaccum("pmp_riccati", N, 2, {})(
-        E_xx, ca.MX.zeros(nx), cols(A_all, nx, rev), cols(B_all, nu, rev),
-        cols(Qxx_all, nx, rev), cols(Qxw_all, nu, rev), cols(Qww_all, nu, rev), Hw[:, rev],
-        ca.repmat(m, 1, N),
-    )  # fmt: skip
-    _, dW = forward.mapaccum("pmp_forward", N)(
-        ca.MX.zeros(nx), cols(K_rev, nx, rev), kff_rev[:, rev], A_all, B_all
-    )
-    terminal_phi = ca.Function("pmp_terminal_phi", [x, w, sr, vsr, alpha], [E])(
-        X[:, N], U[:, N - 1], s_r[N], v_sr[N], a
-    )
-    phi = terminal_phi + ca.sum2(
-        stage_phi.map("pmp_phi", "serial", N, [], [])(X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row)
-    )
+    dLam = dlam[:, 1:]  # stages 1 .. N-1
     name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
-        name, [xi0, U, a, m], [ca.vec(Hw), ca.vec(dW), phi, ca.mmin(piv)],
-        ["xi0", "U", "alpha", "mu"], ["F", "d", "phi", "min_pivot"],
+        name, [xi0, U, a, m, Lam_h, lifted],
+        [ca.vec(Hw), ca.vec(dW), phi, min_pivot, X, K, kff, Lam, dLam],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
+        ["F", "d", "phi", "min_pivot", "X", "K", "kff", "Lam", "dLam"],
     )  # fmt: skip

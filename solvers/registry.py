@@ -163,9 +163,9 @@ register(
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP, real-time: one Newton step per sampling instant",
-        # one step an instant: the shifted exact step, not the Gauss-Newton one (see
-        # PmpNewtonSolver.indefinite)
-        {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift"},
+        # one step an instant: the plain shifted exact step, not the Gauss-Newton one nor the
+        # lifted iteration (see PmpNewtonSolver.indefinite and .lifted)
+        {"realtime": True, "max_iter": 1, "name": "pmp-rt", "indefinite": "shift", "lifted": False},
         speed_target_ms=0.2,
         exportable=True,
         contract="real-time",

@@ -24,8 +24,9 @@
  *     status = mompc_step(&c, xi, alpha, w);        apply w (4) for one period
  *
  * A step warm-starts from the previous step's inputs (shifted by one stage, the last
- * repeated); the first step after mompc_init or mompc_reset cold-starts. Not thread-safe
- * per struct; separate structs are independent.
+ * repeated; with MOMPC_LIFTED corrected by the previous step's feedback gains, and the
+ * Hessian's costate estimates carried over); the first step after mompc_init or
+ * mompc_reset cold-starts. Not thread-safe per struct; separate structs are independent.
  */
 #ifndef MOMPC_CONTROLLER_H
 #define MOMPC_CONTROLLER_H
@@ -45,20 +46,35 @@ enum mompc_status {
 
 /* The controller: its warm start, the last step's result and all work memory. Read the
  * result through the accessors below; the other fields are private. */
+/* One Newton iteration's evaluations (the outputs of mompc_iteration): residual F,
+ * direction d, objective, smallest pivot, fraction-to-boundary step, the trial point of
+ * that step length (objective, states, inputs), the states at u, residual norm, step norm,
+ * slope F^T d, the stage gains K, kff, the rollout's costates and their predicted changes. */
+typedef struct mompc_iterate {
+    double F[MOMPC_N * MOMPC_NU], d[MOMPC_N * MOMPC_NU];
+    double phi, pivot, t, phi_trial;
+    double X[(MOMPC_N + 1) * MOMPC_NX], X_trial[(MOMPC_N + 1) * MOMPC_NX];
+    double residual, step, slope;
+    double U_trial[MOMPC_N * MOMPC_NU];
+    double K[MOMPC_N * MOMPC_NU * MOMPC_NX], kff[MOMPC_N * MOMPC_NU];
+    double Lam[MOMPC_N * MOMPC_NX], dLam[MOMPC_N * MOMPC_NX]; /* (N-1) stages used */
+    int grid; /* the exponent of its shift mu_0 MU_GROWTH^j, -1 without one */
+} mompc_iterate;
+
 typedef struct mompc_controller {
     double u[MOMPC_N * MOMPC_NU];           /* inputs of the last step (the warm start) */
     double states[(MOMPC_N + 1) * MOMPC_NX]; /* their predicted states, stage-major */
     int warm;                               /* u holds a warm start */
+    int carried;                            /* K, costates and grid hold the last step's */
+    double K[MOMPC_N * MOMPC_NU * MOMPC_NX]; /* its last direction's stage gains */
+    double costates[MOMPC_N * MOMPC_NX];    /* its costate estimates lam_1 .. lam_{N-1} */
+    int grid;                               /* its first iteration's shift exponent */
     int status, iterations, gauss_newton_steps;
     double objective, residual, newton_step;
-    /* one iteration's evaluations: residual F, direction d, objective, smallest pivot,
-     * fraction-to-boundary step, objective at the full step, states at u and at the full
-     * step, residual norm, step norm, slope F^T d */
-    double it_F[MOMPC_N * MOMPC_NU], it_d[MOMPC_N * MOMPC_NU];
-    double it_phi, it_pivot, it_t, it_phi_trial;
-    double it_X[(MOMPC_N + 1) * MOMPC_NX], it_X_trial[(MOMPC_N + 1) * MOMPC_NX];
-    double it_residual, it_step, it_slope;
-    double trial[MOMPC_N * MOMPC_NU];
+    mompc_iterate slots[2]; /* the current iterate and a spare (the shift search) */
+    int current;
+    double lam_h[MOMPC_N * MOMPC_NX]; /* the Hessian's costate estimates of this step */
+    double trial[MOMPC_N * MOMPC_NU], trial_phi, trial_X[(MOMPC_N + 1) * MOMPC_NX];
     const double* arg[MOMPC_SZ_ARG];
     double* res[MOMPC_SZ_RES];
     long long int iw[MOMPC_SZ_IW];

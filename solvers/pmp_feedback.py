@@ -1,0 +1,102 @@
+"""The barrier PMP's closed-loop rollouts: the line search's trial points and the warm start.
+
+A Newton direction of the single-shooting objective moves the inputs open loop, and its
+effect on the states grows along the horizon with the model's sensitivity. Its Riccati
+gains (:func:`solvers.pmp_riccati.build_riccati_newton`, ``d_k = K_k dx_k + kff_k`` along
+the linearised rollout) give the same first-order step as a feedback policy instead, as in
+differential dynamic programming (D. Mayne, "A second-order gradient method for
+determining optimal trajectories of non-linear discrete-time systems", Int. J. Control 3,
+1966): the trial point at step length ``t`` is the nonlinear rollout
+
+    x^_0 = xi_0,   w^_k = w_k + t kff_k + K_k (x^_k - x_k),   x^_{k+1} = h_d(x^_k, w^_k)
+
+whose derivative in ``t`` at 0 is the direction ``d`` (so that the Armijo test on
+``F^T d`` still applies) and whose states stay near the predicted ones. Each ``w^_k`` is
+kept within :data:`FRACTION_TO_BOUNDARY` of its distance to the bounds, so every trial is
+strictly inside.
+
+The warm start at the next sampling instant is the same policy applied to the measured
+state: the previous solution advanced by one stage, each input corrected by its stage's
+gain for the deviation of the new rollout from the previous prediction, the last input
+repeated; each correction keeps at least :data:`WARM_START_KEEP` of the distance to the
+bounds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from formulations.problem import Problem
+from solvers.barrier import barrier
+from solvers.pmp_riccati import columns
+
+FRACTION_TO_BOUNDARY = 0.995
+"""Largest fraction of the distance to a bound that one step may cover (IPOPT's tau_min)."""
+WARM_START_KEEP = 0.5
+"""Fraction of each input's distance to its bounds that the warm start's correction keeps."""
+
+
+def _within(w: ca.SX, centre: ca.SX, lb: ca.DM, ub: ca.DM, keep: float) -> ca.SX:
+    """``w`` clipped to the box that keeps ``keep`` of ``centre``'s distance to the bounds."""
+    low, high = centre - (1 - keep) * (centre - lb), centre + (1 - keep) * (ub - centre)
+    return ca.fmin(ca.fmax(w, low), high)
+
+
+def build_trial(problem: Problem, gamma: float) -> ca.Function:
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), kff (4, N), t, alpha) -> (U_trial (4, N),
+    phi_trial, X_trial (7, N+1))``: the closed-loop trial point of step length ``t`` from
+    ``U`` (with its rollout ``X``) and its barrier objective."""
+    N, nx, nu = problem.N, problem.nx, problem.nu
+    lb, ub = ca.DM(problem.lb), ca.DM(problem.ub)
+    xh, x, w = ca.SX.sym("x_hat", nx), ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+    K, kff, t = ca.SX.sym("K", nu, nx), ca.SX.sym("kff", nu), ca.SX.sym("t")
+    sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+    wh = _within(w + t * kff + K @ (xh - x), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
+    L1, L2 = problem.stage_costs(xh, wh, sr, vsr)
+    ell = alpha * L1 + (1 - alpha) * L2 - gamma * barrier(wh, problem.lb, problem.ub)
+    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, kff, t, sr, vsr, alpha],
+                         [problem.step(xh, wh), wh, ell])  # fmt: skip
+    E1, E2 = problem.terminal_costs(xh, w, sr, vsr)
+    terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha],
+                           [alpha * E1 + (1 - alpha) * E2])  # fmt: skip
+
+    xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
+    Ks, kffs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("kff", nu, N)
+    ts, a = ca.MX.sym("t"), ca.MX.sym("alpha")
+    s_r, v_sr = problem.speed_reference(xi0[6])
+    X_hat, W_hat, ells = kernel.mapaccum("pmp_trial", N)(
+        xi0, X[:, :N], U, Ks, kffs, ca.repmat(ts, 1, N), s_r[:, :N], v_sr[:, :N],
+        ca.repmat(a, 1, N),
+    )  # fmt: skip
+    phi = ca.sum2(ells) + terminal(X_hat[:, N - 1], W_hat[:, N - 1], s_r[N], v_sr[N], a)
+    return ca.Function(
+        "pmp_trial", [xi0, U, X, Ks, kffs, ts, a], [W_hat, phi, ca.horzcat(xi0, X_hat)],
+        ["xi0", "U", "X", "K", "kff", "t", "alpha"], ["U_trial", "phi_trial", "X_trial"],
+    )  # fmt: skip
+
+
+def build_warm_start(problem: Problem) -> ca.Function:
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N)) -> U0 (4, N)``: the feedback warm start
+    (module docstring) from the previous solution ``U``, its predicted states ``X`` and its
+    gains ``K``. The previous headings are shifted by the multiple of 2 pi that brings
+    ``X[2, 1]`` nearest to the measured one (the measurement's re-wrapping)."""
+    N, nx, nu = problem.N, problem.nx, problem.nu
+    lb, ub = ca.DM(problem.lb), ca.DM(problem.ub)
+    x, w, x_ref = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_ref", nx)
+    K = ca.SX.sym("K", nu, nx)
+    wc = _within(w + K @ (x - x_ref), w, lb, ub, WARM_START_KEEP)
+    kernel = ca.Function("pmp_warm_start_step", [x, w, x_ref, K], [problem.step(x, wc), wc])
+
+    xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
+    Ks = ca.MX.sym("K", nu, nx * N)
+    two_pi = 2.0 * math.pi
+    turn = two_pi * ca.floor((xi0[2] - X[2, 1]) / two_pi + 0.5)
+    heading = ca.DM.zeros(nx)
+    heading[2] = 1.0
+    refs = X[:, 1:] + heading @ ca.repmat(turn, 1, N)
+    order = [*range(1, N), N - 1]  # stage k starts from the previous stage k+1, the last repeated
+    gains = ca.horzcat(columns(Ks, nx, list(range(1, N))), ca.MX.zeros(nu, nx))
+    _, U0 = kernel.mapaccum("pmp_warm_start", N)(xi0, U[:, order], refs, gains)
+    return ca.Function("pmp_warm_start", [xi0, U, X, Ks], [U0], ["xi0", "U", "X", "K"], ["U0"])
