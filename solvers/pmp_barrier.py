@@ -232,7 +232,9 @@ class NewtonIterate:
     norm, step norm and slope ``F^T d``, the stage gains ``K`` (flat column-major (4, 7N))
     and ``kff`` (flat column-major (4, N)), and the costates ``Lam`` of the rollout and
     their predicted changes ``dLam`` (flat column-major (7, N-1)) (see
-    :func:`build_iteration`); ``grid`` is the exponent j of a shift ``mu_0 MU_GROWTH^j``."""
+    :func:`build_iteration`); ``grid`` is the exponent j of a shift ``mu_0 MU_GROWTH^j``.
+    With the Riccati step the arrays are views of a compiled function's output buffers:
+    valid until the next-but-one evaluation of the same function."""
 
     F: FloatArray
     d: FloatArray | None
@@ -369,12 +371,20 @@ class PmpNewtonSolver:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
             level = "-O1" if self.linear_solver == "dense" else RICCATI_OPTIMISATION
             funcs, self._evaluation = compile_functions(tag, funcs, level)
-        fn = {role: BufferedFunction(f) for role, f in zip(roles, funcs, strict=True)}
+        compiled = dict(zip(roles, funcs, strict=True))
+        fn = {role: BufferedFunction(f) for role, f in compiled.items()}
         self._step_fn = fn["iteration"]
         self._residual, self._merit, self._states = fn["residual"], fn["merit"], fn["states"]
         self._trial = fn.get("trial")
         self._warm_fn = fn.get("warm_start")
         self._gn_fn = fn.get("gauss_newton_iteration")
+        # a second buffer per iteration function: an iterate's arrays are views of the
+        # buffer's outputs and stay valid while the other buffer is evaluated
+        self._spare = {role: BufferedFunction(compiled[role]) for role in
+                       ("iteration", "gauss_newton_iteration") if role in compiled}  # fmt: skip
+        self._buffers: dict[str, list[BufferedFunction]] = {
+            role: [fn[role], spare] for role, spare in self._spare.items()
+        }
         self._width = np.tile(problem.ub - problem.lb, problem.N)
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
@@ -490,17 +500,18 @@ class PmpNewtonSolver:
             F, dF, phi_arr = self._step_fn(xi0, u, alpha)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
-        fn = self._gn_fn if gauss_newton and self._gn_fn is not None else self._step_fn
+        role = "gauss_newton_iteration" if gauss_newton and self._gn_fn is not None else "iteration"
+        pair = self._buffers[role]
+        pair.reverse()  # alternate: the other buffer's iterate stays valid
         lam_h = self._no_costates if costates is None else costates
         (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, kff, Lam,
-         dLam) = fn(xi0, u, alpha, mu, lam_h, float(costates is not None))  # fmt: skip
+         dLam) = pair[0](xi0, u, alpha, mu, lam_h, float(costates is not None))  # fmt: skip
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
-            return NewtonIterate(F.copy(), None, float(phi[0]), mu, X=X.copy(), Lam=Lam.copy())
-        return NewtonIterate(F.copy(), d.copy(), float(phi[0]), mu, float(t[0]),
-                             float(phi_trial[0]), X.copy(), X_trial.copy(), float(res[0]),
-                             float(step[0]), float(slope[0]), U_trial.copy(), K.copy(),
-                             kff.copy(), Lam.copy(), dLam.copy())  # fmt: skip
+            return NewtonIterate(F, None, float(phi[0]), mu, X=X, Lam=Lam)
+        return NewtonIterate(F, d, float(phi[0]), mu, float(t[0]), float(phi_trial[0]), X,
+                             X_trial, float(res[0]), float(step[0]), float(slope[0]), U_trial,
+                             K, kff, Lam, dLam)  # fmt: skip
 
     def newton_step(
         self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0,
@@ -613,7 +624,7 @@ class PmpNewtonSolver:
                 status, message = Status.NUMERICAL_ERROR, "line search failed"
                 break
             states = trial_states
-            u = trial
+            u = trial.copy()  # not a view of an iteration buffer: the next call overwrites it
             if self._lifting and it.Lam is not None and it.dLam is not None:
                 costates = it.Lam + t * it.dLam  # as the step's subproblem predicts them
             nit += 1
@@ -625,7 +636,7 @@ class PmpNewtonSolver:
         if it is not None and it.K is not None and it.Lam is not None:
             lam = costates if costates is not None else it.Lam
             if np.all(np.isfinite(it.K)) and np.all(np.isfinite(lam)):
-                warm = RiccatiWarmStart(it.K, lam, first_grid)
+                warm = RiccatiWarmStart(it.K.copy(), lam.copy(), first_grid)
         return self._result(xi0, u, phi, status, message, nit,
                             {"residual": res, "newton_step": step,
                              "gauss_newton_steps": float(gn_steps)}, states, warm)  # fmt: skip
