@@ -56,3 +56,9 @@ EXPORT_TRAJECTORY_ABS = 1e-6
 # The C driver's path error against benchmarks/scores.py on the same states, m (measured
 # 1e-16: the same grid and Newton steps; only numpy's and libm's sin may differ by an ulp).
 EXPORT_PATH_ERROR_ABS = 1e-9
+# The lifted and the plain PMP iteration converge to the same solutions (step_tol 1e-9 of
+# each input's range): closed-loop positions, m (measured 1e-10 at N = 40, 15 steps).
+LIFTED_VS_PLAIN_POSITION_ABS = 1e-8
+# The feedback warm start without a deviation against the plain shift, fraction of each
+# input's range (the same Euler step in two compiled kernels: round-off only).
+WARM_START_SHIFT_FRAC = 1e-9
