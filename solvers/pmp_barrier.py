@@ -29,7 +29,9 @@ and the costates' curvature), the Riccati solver takes the Gauss-Newton step ins
 direction of ``Phi`` by construction; the dense one, and ``indefinite="shift"``, shift the
 exact matrix by ``mu`` until it is positive definite (IPOPT's inertia correction).
 
-The lifted iteration (``lifted``, the default with the Riccati step). The single-shooting
+The lifted iteration (``lifted``, the default with the Riccati step; in the solves
+warm-started from the previous sampling instant's, a cold solve runs the plain iteration:
+from far starts the two reach different local minima). The single-shooting
 costates of an iterate carry its rollout's errors back through the dynamics, and over a
 long horizon they are far from the optimal ones: at N = 80 (paper scenario) they were
 ~1e6 off at every warm start and the exact Newton matrix built with them indefinite at 14
@@ -149,12 +151,13 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
                     problem: Problem) -> ca.Function:  # fmt: skip
     """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,
     Lam_h (7, N-1), lifted) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual,
-    step, slope, U_trial, K, kff, Lam, dLam)``.
+    step, slope, U_trial, K, dX, Lam, dLam)``.
 
     ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`,
-    whose arguments ``Lam_h``, ``lifted`` and outputs ``K``, ``kff``, ``Lam``, ``dLam`` are
-    passed through), ``trial`` the closed-loop trial point
-    (:func:`solvers.pmp_feedback.build_trial`) or None for ``U + t d``; ``t`` is the
+    whose arguments ``Lam_h``, ``lifted`` and outputs ``K``, ``dX``, ``Lam``, ``dLam`` are
+    passed through), ``trial`` the trial point (:func:`solvers.pmp_feedback.build_trial`:
+    closed loop where ``lifted`` is 1, ``U + t d`` otherwise) or None for ``U + t d`` by the
+    merit and states functions of ``sweep``; ``t`` is the
     fraction-to-boundary step length of ``d`` (:func:`max_interior_step`), ``U_trial``
     (4, N), ``phi_trial`` and ``X_trial`` (7, N+1) the trial point of step length ``t``, its
     barrier objective and states (the line search's first trial, accepted at almost every
@@ -166,14 +169,15 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
     Lam_h, lifted = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted")
-    F, d, phi, pivot, X, K, kff, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted)
+    F, d, phi, pivot, X, K, _, dX, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted)
     u = ca.vec(U)
     lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
     safe = ca.if_else(d == 0, 1.0, d)
     to_bound = ca.if_else(d > 0, (ub - u) / safe, ca.if_else(d < 0, (lb - u) / safe, ca.inf))
     t = ca.fmin(1.0, FRACTION_TO_BOUNDARY * ca.mmin(to_bound))
     if trial is not None:
-        U_trial, phi_trial, X_trial = trial(xi0, U, X, K, kff, t, a)
+        # closed loop where lifted, U + t d otherwise
+        U_trial, phi_trial, X_trial = trial(xi0, U, X, lifted * K, ca.reshape(d, nu, N), dX, t, a)
     else:
         U_trial = ca.reshape(u + t * d, nu, N)
         phi_trial, X_trial = sweep.merit(xi0, U_trial, a), sweep.states(xi0, U_trial)
@@ -182,10 +186,10 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
     return ca.Function(
         f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted],
         [F, d, phi, pivot, t, phi_trial, X, X_trial, residual, ca.mmax(ca.fabs(d) / width),
-         ca.dot(F, d), U_trial, K, kff, Lam, dLam],
+         ca.dot(F, d), U_trial, K, dX, Lam, dLam],
         ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
         ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
-         "slope", "U_trial", "K", "kff", "Lam", "dLam"],
+         "slope", "U_trial", "K", "dX", "Lam", "dLam"],
     )  # fmt: skip
 
 
@@ -229,8 +233,9 @@ class NewtonIterate:
     ``phi``, the regularisation ``mu`` used, and (Riccati) the fraction-to-boundary step
     ``t``, the predicted states (flat, column-major (7, N+1)) at ``U``, the trial point of
     step length ``t`` (its inputs, flat stage-major, objective and states), the residual
-    norm, step norm and slope ``F^T d``, the stage gains ``K`` (flat column-major (4, 7N))
-    and ``kff`` (flat column-major (4, N)), and the costates ``Lam`` of the rollout and
+    norm, step norm and slope ``F^T d``, the stage gains ``K`` (flat column-major (4, 7N)),
+    the linearised state changes ``dX`` (flat column-major (7, N)), the costates ``Lam`` of
+    the rollout and
     their predicted changes ``dLam`` (flat column-major (7, N-1)) (see
     :func:`build_iteration`); ``grid`` is the exponent j of a shift ``mu_0 MU_GROWTH^j``.
     With the Riccati step the arrays are views of a compiled function's output buffers:
@@ -249,7 +254,7 @@ class NewtonIterate:
     slope: float | None = None
     U_trial: FloatArray | None = None
     K: FloatArray | None = None
-    kff: FloatArray | None = None
+    dX: FloatArray | None = None
     Lam: FloatArray | None = None
     dLam: FloatArray | None = None
     grid: int = -1
@@ -313,10 +318,12 @@ class PmpNewtonSolver:
         (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
     lifted : bool
         Riccati only: the lifted Newton iteration of the module docstring (the Hessian's
-        costates carried over, closed-loop trial points and warm start). False: the plain
-        single-shooting Newton step (the rollout's costates, trial points ``U + t d``, the
-        shifted warm start). ``pmp-rt`` is plain: its one step per instant is the plain
-        Newton step of the paper.
+        costates carried over, closed-loop trial points and warm start) in the solves
+        warm-started from the previous sampling instant's solve of this solver; a cold
+        solve, or one from another starting point, runs the plain iteration. False: the
+        plain single-shooting Newton step throughout (the rollout's costates, trial points
+        ``U + t d``, the shifted warm start). ``pmp-rt`` is plain: its one step per instant
+        is the plain Newton step of the paper.
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
 
@@ -389,6 +396,7 @@ class PmpNewtonSolver:
         self._lb = np.tile(problem.lb, problem.N)
         self._ub = np.tile(problem.ub, problem.N)
         self._no_costates = np.zeros(problem.nx * (problem.N - 1))
+        self._no_gains = np.zeros(problem.nu * problem.nx * problem.N)
 
     def _functions(self, problem: Problem) -> dict[str, ca.Function]:
         """The CasADi graphs before compilation by role: ``iteration`` (Riccati:
@@ -474,14 +482,13 @@ class PmpNewtonSolver:
     def starting_costates(self, warm_start: SolveResult | None, shift: bool = True
                           ) -> FloatArray | None:  # fmt: skip
         """The Hessian's costate estimates (flat column-major (7, N-1)) at the first
-        iteration: lifted and after a solve of this solver, its estimates advanced by one
-        stage if ``shift`` (the last repeated); otherwise None (the rollout's)."""
+        iteration: lifted and shifted from a solve of this solver, its estimates advanced by
+        one stage (the last repeated); otherwise None (the rollout's, and the solve runs
+        the plain iteration)."""
         previous = self._previous(warm_start)
-        if previous is None or not self._lifting:
+        if previous is None or not self._lifting or not shift:
             return None
         assert self._problem is not None
-        if not shift:
-            return previous.costates.copy()
         L = previous.costates.reshape(self._problem.nx, -1, order="F")
         return np.hstack([L[:, 1:], L[:, -1:]]).ravel(order="F")
 
@@ -504,14 +511,14 @@ class PmpNewtonSolver:
         pair = self._buffers[role]
         pair.reverse()  # alternate: the other buffer's iterate stays valid
         lam_h = self._no_costates if costates is None else costates
-        (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, kff, Lam,
+        (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, dX, Lam,
          dLam) = pair[0](xi0, u, alpha, mu, lam_h, float(costates is not None))  # fmt: skip
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
             return NewtonIterate(F, None, float(phi[0]), mu, X=X, Lam=Lam)
         return NewtonIterate(F, d, float(phi[0]), mu, float(t[0]), float(phi_trial[0]), X,
                              X_trial, float(res[0]), float(step[0]), float(slope[0]), U_trial,
-                             K, kff, Lam, dLam)  # fmt: skip
+                             K, dX, Lam, dLam)  # fmt: skip
 
     def newton_step(
         self, xi0: FloatArray, u: FloatArray, alpha: float, mu_last: float = 0.0,
@@ -552,16 +559,25 @@ class PmpNewtonSolver:
                 descending, it, j = False, trial, j + 1
         return found if found is not None else it
 
-    def _trial_point(self, xi0: FloatArray, u: FloatArray, it: NewtonIterate, t: float,
-                     alpha: float) -> tuple[FloatArray, float, FloatArray | None]:  # fmt: skip
+    def _trial_point(
+        self,
+        xi0: FloatArray,
+        u: FloatArray,
+        it: NewtonIterate,
+        t: float,
+        alpha: float,
+        lifted: bool,
+    ) -> tuple[FloatArray, float, FloatArray | None]:
         """The line search's point of step length ``t`` along ``it``: its inputs (flat
         stage-major), barrier objective and predicted states (None where not evaluated).
-        Lifted: the closed-loop rollout (:mod:`solvers.pmp_feedback`); otherwise ``u + t d``."""
+        ``lifted``: the closed-loop rollout (:mod:`solvers.pmp_feedback`); otherwise
+        ``u + t d``."""
         assert it.d is not None
         if t == it.t and it.U_trial is not None and it.phi_trial is not None:
             return it.U_trial, it.phi_trial, it.X_trial  # evaluated with the direction
-        if self._trial is not None and it.X is not None and it.K is not None and it.kff is not None:
-            U_t, phi_t, X_t = self._trial(xi0, u, it.X, it.K, it.kff, t, alpha)
+        if self._trial is not None and it.X is not None and it.K is not None and it.dX is not None:
+            K = it.K if lifted else self._no_gains
+            U_t, phi_t, X_t = self._trial(xi0, u, it.X, K, it.d, it.dX, t, alpha)
             return U_t.copy(), float(phi_t[0]), X_t.copy()
         trial = u + t * it.d
         return trial, float(self._merit(xi0, trial, alpha)[0][0]), None
@@ -575,6 +591,7 @@ class PmpNewtonSolver:
         xi0 = np.asarray(xi0, dtype=float)
         u = self.starting_inputs(xi0, warm_start, shift)
         costates = self.starting_costates(warm_start, shift)
+        lifted = costates is not None  # the lifted iteration: a warm start of this solver
         previous = self._previous(warm_start)
         grid = previous.grid if previous is not None else 0  # where the first shift search starts
         first_grid = -1
@@ -594,7 +611,7 @@ class PmpNewtonSolver:
             if nit == 0:
                 first_grid = it.grid
             F, d, phi, mu = it.F, it.d, it.phi, it.mu
-            costates = it.Lam if self._lifting else None  # the rollout's, until a step
+            costates = it.Lam if lifted else None  # the rollout's, until a step is taken
             states = it.X
             gn_steps += mu == GAUSS_NEWTON
             res = self.residual_norm(F, phi) if it.residual is None else it.residual
@@ -614,7 +631,7 @@ class PmpNewtonSolver:
             slope = float(F @ d) if it.slope is None else it.slope
             resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(phi))
             for _ in range(LINE_SEARCH_TRIALS):
-                trial, phi_trial, trial_states = self._trial_point(xi0, u, it, t, alpha)
+                trial, phi_trial, trial_states = self._trial_point(xi0, u, it, t, alpha, lifted)
                 if not resolvable:
                     break  # the decrease is below the merit's round-off: take the step
                 if phi_trial <= phi + ARMIJO * t * slope:
@@ -625,7 +642,7 @@ class PmpNewtonSolver:
                 break
             states = trial_states
             u = trial.copy()  # not a view of an iteration buffer: the next call overwrites it
-            if self._lifting and it.Lam is not None and it.dLam is not None:
+            if lifted and it.Lam is not None and it.dLam is not None:
                 costates = it.Lam + t * it.dLam  # as the step's subproblem predicts them
             nit += 1
             watch.lap()

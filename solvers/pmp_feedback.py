@@ -45,35 +45,40 @@ def _within(w: ca.SX, centre: ca.SX, lb: ca.DM, ub: ca.DM, keep: float) -> ca.SX
 
 
 def build_trial(problem: Problem, gamma: float) -> ca.Function:
-    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), kff (4, N), t, alpha) -> (U_trial (4, N),
-    phi_trial, X_trial (7, N+1))``: the closed-loop trial point of step length ``t`` from
-    ``U`` (with its rollout ``X``) and its barrier objective."""
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha) -> (U_trial
+    (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length ``t`` from ``U``
+    (with its rollout ``X``) along the direction ``d`` (``dX``: its linearised state
+    changes at stages 0 .. N-1), and its barrier objective.
+
+    The rollout ``w^_k = w_k + t d_k + K_k (x^_k - x_k - t dx_k)`` is the closed-loop one
+    of the module docstring (``t d_k - t K_k dx_k = t kff_k``); ``K = 0`` gives the plain
+    trial point ``U + t d`` (within the same fraction to the bounds)."""
     N, nx, nu = problem.N, problem.nx, problem.nu
     lb, ub = ca.DM(problem.lb), ca.DM(problem.ub)
     xh, x, w = ca.SX.sym("x_hat", nx), ca.SX.sym("x", nx), ca.SX.sym("w", nu)
-    K, kff, t = ca.SX.sym("K", nu, nx), ca.SX.sym("kff", nu), ca.SX.sym("t")
+    K, d, dx, t = ca.SX.sym("K", nu, nx), ca.SX.sym("d", nu), ca.SX.sym("dx", nx), ca.SX.sym("t")
     sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
-    wh = _within(w + t * kff + K @ (xh - x), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
+    wh = _within(w + t * d + K @ (xh - x - t * dx), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
     L1, L2 = problem.stage_costs(xh, wh, sr, vsr)
     ell = alpha * L1 + (1 - alpha) * L2 - gamma * barrier(wh, problem.lb, problem.ub)
-    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, kff, t, sr, vsr, alpha],
+    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, d, dx, t, sr, vsr, alpha],
                          [problem.step(xh, wh), wh, ell])  # fmt: skip
     E1, E2 = problem.terminal_costs(xh, w, sr, vsr)
     terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha],
                            [alpha * E1 + (1 - alpha) * E2])  # fmt: skip
 
     xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
-    Ks, kffs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("kff", nu, N)
+    Ks, ds, dXs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("d", nu, N), ca.MX.sym("dX", nx, N)
     ts, a = ca.MX.sym("t"), ca.MX.sym("alpha")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X_hat, W_hat, ells = kernel.mapaccum("pmp_trial", N)(
-        xi0, X[:, :N], U, Ks, kffs, ca.repmat(ts, 1, N), s_r[:, :N], v_sr[:, :N],
+        xi0, X[:, :N], U, Ks, ds, dXs, ca.repmat(ts, 1, N), s_r[:, :N], v_sr[:, :N],
         ca.repmat(a, 1, N),
     )  # fmt: skip
     phi = ca.sum2(ells) + terminal(X_hat[:, N - 1], W_hat[:, N - 1], s_r[N], v_sr[N], a)
     return ca.Function(
-        "pmp_trial", [xi0, U, X, Ks, kffs, ts, a], [W_hat, phi, ca.horzcat(xi0, X_hat)],
-        ["xi0", "U", "X", "K", "kff", "t", "alpha"], ["U_trial", "phi_trial", "X_trial"],
+        "pmp_trial", [xi0, U, X, Ks, ds, dXs, ts, a], [W_hat, phi, ca.horzcat(xi0, X_hat)],
+        ["xi0", "U", "X", "K", "d", "dX", "t", "alpha"], ["U_trial", "phi_trial", "X_trial"],
     )  # fmt: skip
 
 

@@ -21,9 +21,12 @@ One backward kernel per stage computes the costate, the Hamiltonian's gradient a
 second derivatives and the Riccati step together, from the model's expressions, so that
 CasADi keeps the structural zeros of ``A`` and ``B`` (``B`` is a constant diagonal here)
 and of the Hessian blocks; the cost-to-go matrix travels as its lower triangle. The
-passes are CasADi ``mapaccum`` over these kernels: the compiled code holds each kernel
-once and its size does not grow with N. Besides the direction ``d = dW`` the step returns
-the stage gains ``dw_k = K_k dx_k + kff_k`` (:mod:`solvers.pmp_feedback` uses them).
+passes are CasADi ``mapaccum`` over these kernels: the generated C holds each kernel once
+(its size grows with N only by the calls' argument set-up: 180 kB at N = 10, 310 kB at
+N = 80) and gcc compiles it in seconds at any N. Besides the direction ``d = dW`` the step
+returns the stage gains ``dw_k = K_k dx_k + kff_k`` (:mod:`solvers.pmp_feedback` uses
+them) and the costates with the changes the subproblem predicts for them (the lifted
+iteration of :mod:`solvers.pmp_barrier`).
 """
 
 from __future__ import annotations
@@ -187,14 +190,15 @@ def columns(M: ca.MX, size: int, order: list[int]) -> ca.MX:
 def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = False
                          ) -> ca.Function:  # fmt: skip
     """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted) -> (F (4N), d (4N), phi,
-    min_pivot, X (7, N+1), K (4, 7N), kff (4, N), Lam (7, N-1), dLam (7, N-1))``.
+    min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7, N-1))``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
     barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block,
     ``X`` the Euler rollout of ``U`` from ``xi0``, and ``K = [K_0 ... K_{N-1}]``, ``kff``
     the stage gains of the direction (``d_k = K_k dx_k + kff_k`` along the linearised
-    rollout). ``Lam = [lam_1 ... lam_{N-1}]`` are the costates of the rollout and ``dLam``
-    their changes that the subproblem predicts for the step ``d``. With ``lifted`` = 1 the
+    rollout, whose states ``dX = [dx_0 ... dx_{N-1}]``). ``Lam = [lam_1 ... lam_{N-1}]``
+    are the costates of the rollout and ``dLam`` their changes that the subproblem
+    predicts for the step ``d``. With ``lifted`` = 1 the
     exact blocks of stage k take the costate ``Lam_h[:, k]`` for ``lam_{k+1}`` (an
     estimate carried over from the previous step) in the costate curvature
     ``lam^T d^2 h_d``; the residual ``F`` is always the exact gradient. With
@@ -240,14 +244,15 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
     else:
         Hw, K, kff, min_pivot, phi = Hw_l, K_l, kff_l, piv_l, phi_l
         P_all, p_all, Lam = P, p, ca.MX(nx, 0)
-    _, dW, dlam = forward.mapaccum("pmp_forward", N)(
+    dX_next, dW, dlam = forward.mapaccum("pmp_forward", N)(
         ca.MX.zeros(nx), X[:, :N], U, K, kff, P_all, p_all
     )
+    dX = ca.horzcat(ca.MX.zeros(nx), dX_next[:, : N - 1])  # dx_0 .. dx_{N-1}
     dLam = dlam[:, 1:]  # stages 1 .. N-1
     name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
         name, [xi0, U, a, m, Lam_h, lifted],
-        [ca.vec(Hw), ca.vec(dW), phi, min_pivot, X, K, kff, Lam, dLam],
+        [ca.vec(Hw), ca.vec(dW), phi, min_pivot, X, K, kff, dX, Lam, dLam],
         ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
-        ["F", "d", "phi", "min_pivot", "X", "K", "kff", "Lam", "dLam"],
+        ["F", "d", "phi", "min_pivot", "X", "K", "kff", "dX", "Lam", "dLam"],
     )  # fmt: skip

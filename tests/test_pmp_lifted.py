@@ -41,11 +41,12 @@ def test_closed_loop_trial_is_tangent_to_the_newton_direction(paper: Problem) ->
     xi0 = np.array(paper.scenario.initial_state)
     u = solver.solve(xi0, 0.5).x.ravel() * 0.9 + 0.1 * np.tile([0, 0, 0, 1.0], paper.N)
     it = solver.newton_step(xi0, u, 0.5)
-    assert it.d is not None and it.X is not None and it.K is not None and solver._trial
+    assert it.d is not None and it.X is not None and it.K is not None and it.dX is not None
+    assert solver._trial is not None
     width = np.tile(paper.ub - paper.lb, paper.N)
     errors = []
     for t in (1e-3, 1e-4):
-        U_t = solver._trial(xi0, u, it.X, it.K, it.kff, t, 0.5)[0].copy()
+        U_t = solver._trial(xi0, u, it.X, it.K, it.d, it.dX, t, 0.5)[0].copy()
         errors.append(np.max(np.abs((U_t - u) / t - it.d) / width))
     assert errors[1] < 0.2 * errors[0] + 1e-12  # the gap shrinks with t (second order)
     assert errors[1] < 1e-3 * max(1.0, np.max(np.abs(it.d) / width))

@@ -38,6 +38,9 @@
 static const double LB[MOMPC_NU] = MOMPC_LB;
 static const double UB[MOMPC_NU] = MOMPC_UB;
 static const double NO_COSTATES[MOMPC_N * MOMPC_NX] = {0};
+#if MOMPC_LIFTED
+static const double NO_GAINS[NK] = {0};
+#endif
 
 typedef int (*generated_fn)(const casadi_real** arg, casadi_real** res, casadi_int* iw,
                             casadi_real* w, int mem);
@@ -82,10 +85,10 @@ static int iteration(mompc_controller* c, mompc_iterate* it, int gauss_newton,
     c->arg[4] = lam_h != NULL ? lam_h : NO_COSTATES;
     c->arg[5] = &lifted;
     /* F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope, U_trial, K,
-     * kff, Lam, dLam */
+     * dX, Lam, dLam */
     double* outputs[16] = {it->F, it->d, &it->phi, &it->pivot, &it->t, &it->phi_trial,
                            it->X, it->X_trial, &it->residual, &it->step, &it->slope,
-                           it->U_trial, it->K, it->kff, it->Lam, it->dLam};
+                           it->U_trial, it->K, it->dX, it->Lam, it->dLam};
     for (int i = 0; i < 16; ++i) c->res[i] = outputs[i];
     fn(c->arg, c->res, c->iw, c->w, 0);
     it->grid = -1;
@@ -151,26 +154,29 @@ static void predicted_states(mompc_controller* c, const double* xi0, const doubl
     mompc_states(c->arg, c->res, c->iw, c->w, 0);
 }
 
-/* PmpNewtonSolver._trial_point away from the iteration's own step length: the closed-loop
- * rollout (MOMPC_LIFTED) or u + t d, into c->trial, c->trial_phi (and c->trial_X);
- * returns 1 when the trial's states are known. */
+/* PmpNewtonSolver._trial_point away from the iteration's own step length, into c->trial,
+ * c->trial_phi (and c->trial_X): with MOMPC_LIFTED the trial function, closed loop where
+ * lifted (u + t d without the gains); otherwise u + t d by the merit function. Returns 1
+ * when the trial's states are known. */
 static int trial_point(mompc_controller* c, const double* xi0, const double* u, double t,
-                       double alpha) {
+                       double alpha, int lifted) {
     const mompc_iterate* it = current(c);
 #if MOMPC_LIFTED
     c->arg[0] = xi0;
     c->arg[1] = u;
     c->arg[2] = it->X;
-    c->arg[3] = it->K;
-    c->arg[4] = it->kff;
-    c->arg[5] = &t;
-    c->arg[6] = &alpha;
+    c->arg[3] = lifted ? it->K : NO_GAINS;
+    c->arg[4] = it->d;
+    c->arg[5] = it->dX;
+    c->arg[6] = &t;
+    c->arg[7] = &alpha;
     c->res[0] = c->trial;
     c->res[1] = &c->trial_phi;
     c->res[2] = c->trial_X;
     mompc_trial(c->arg, c->res, c->iw, c->w, 0);
     return 1;
 #else
+    (void)lifted;
     for (int i = 0; i < NW; ++i) c->trial[i] = u[i] + t * it->d[i];
     c->trial_phi = merit(c, xi0, c->trial, alpha);
     return 0;
@@ -221,9 +227,9 @@ void mompc_cold_start_inputs(const double xi[MOMPC_NX], double U[NW]) {
 
 /* PmpNewtonSolver.starting_inputs and .starting_costates: with MOMPC_LIFTED after a step,
  * the feedback warm start from xi0 and the costate estimates advanced by one stage (the
- * last repeated; returns 1); otherwise the warm start shifted by one stage (last input
- * repeated) kept WARM_START_FRACTION inside the bounds, or the cold start
- * COLD_START_FRACTION inside (returns 0: the rollout's costates). */
+ * last repeated; returns 1: the step runs the lifted iteration); otherwise the warm start
+ * shifted by one stage (last input repeated) kept WARM_START_FRACTION inside the bounds,
+ * or the cold start COLD_START_FRACTION inside (returns 0: the plain iteration). */
 static int initial_guess(mompc_controller* c, const double* xi0) {
     if (!c->warm) {
         mompc_cold_start_inputs(xi0, c->u);
@@ -257,21 +263,19 @@ int mompc_step(mompc_controller* c, const double xi[MOMPC_NX], double alpha,
     double xi0[MOMPC_NX];
     memcpy(xi0, xi, sizeof xi0);
     const int grid = c->warm && c->carried ? c->grid : 0; /* where the first shift search starts */
-    int have_costates = initial_guess(c, xi0);
+    const int lifted = initial_guess(c, xi0);
     double* u = c->u;
     int status = MOMPC_ITERATION_LIMIT;
     int nit = 0, gn_steps = 0, states_known = 0, first_grid = -1, found = 0;
     double mu = 0.0, res = NAN, step = NAN, phi = NAN;
     for (;;) {
-        found = newton_step(c, xi0, u, alpha, mu, have_costates ? c->lam_h : NULL,
+        found = newton_step(c, xi0, u, alpha, mu, lifted ? c->lam_h : NULL,
                             nit == 0 ? grid : 0, &mu);
         const mompc_iterate* it = current(c);
         if (nit == 0) first_grid = it->grid;
         phi = it->phi;
-        if (MOMPC_LIFTED) { /* the rollout's costates, until a step is taken */
+        if (lifted) /* the rollout's costates, until a step is taken */
             memcpy(c->lam_h, it->Lam, sizeof(double) * NL);
-            have_costates = 1;
-        }
         memcpy(c->states, it->X, sizeof c->states); /* the states at u */
         states_known = 1;
         gn_steps += mu == MOMPC_GAUSS_NEWTON_MU;
@@ -300,7 +304,7 @@ int mompc_step(mompc_controller* c, const double xi[MOMPC_NX], double alpha,
                 phi_trial = it->phi_trial;
                 trial_states = 1;
             } else {
-                trial_states = trial_point(c, xi0, u, t, alpha);
+                trial_states = trial_point(c, xi0, u, t, alpha, lifted);
                 phi_trial = c->trial_phi;
             }
             if (!resolvable) { /* the decrease is below the merit's round-off */
@@ -322,7 +326,7 @@ int mompc_step(mompc_controller* c, const double xi[MOMPC_NX], double alpha,
         else
             states_known = 0;
         memcpy(u, c->trial, sizeof c->trial);
-        if (MOMPC_LIFTED) /* the costates as the step's subproblem predicts them */
+        if (lifted) /* the costates as the step's subproblem predicts them */
             for (int i = 0; i < NL; ++i) c->lam_h[i] = it->Lam[i] + t * it->dLam[i];
         nit += 1;
         if (MOMPC_REALTIME && nit == MOMPC_MAX_ITER) {
@@ -333,7 +337,7 @@ int mompc_step(mompc_controller* c, const double xi[MOMPC_NX], double alpha,
     if (!states_known) predicted_states(c, xi0, u);
     /* what the next step starts from: the last direction's gains and the costate estimates */
     const mompc_iterate* last = current(c);
-    const double* lam = MOMPC_LIFTED ? c->lam_h : last->Lam;
+    const double* lam = lifted ? c->lam_h : last->Lam;
     c->carried = found && all_finite(last->K, NK) && all_finite(lam, NL);
     if (c->carried) {
         memcpy(c->K, last->K, sizeof c->K);

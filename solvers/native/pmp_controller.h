@@ -49,14 +49,15 @@ enum mompc_status {
 /* One Newton iteration's evaluations (the outputs of mompc_iteration): residual F,
  * direction d, objective, smallest pivot, fraction-to-boundary step, the trial point of
  * that step length (objective, states, inputs), the states at u, residual norm, step norm,
- * slope F^T d, the stage gains K, kff, the rollout's costates and their predicted changes. */
+ * slope F^T d, the stage gains K, the linearised state changes dX, the rollout's costates
+ * and their predicted changes. */
 typedef struct mompc_iterate {
     double F[MOMPC_N * MOMPC_NU], d[MOMPC_N * MOMPC_NU];
     double phi, pivot, t, phi_trial;
     double X[(MOMPC_N + 1) * MOMPC_NX], X_trial[(MOMPC_N + 1) * MOMPC_NX];
     double residual, step, slope;
     double U_trial[MOMPC_N * MOMPC_NU];
-    double K[MOMPC_N * MOMPC_NU * MOMPC_NX], kff[MOMPC_N * MOMPC_NU];
+    double K[MOMPC_N * MOMPC_NU * MOMPC_NX], dX[MOMPC_N * MOMPC_NX];
     double Lam[MOMPC_N * MOMPC_NX], dLam[MOMPC_N * MOMPC_NX]; /* (N-1) stages used */
     int grid; /* the exponent of its shift mu_0 MU_GROWTH^j, -1 without one */
 } mompc_iterate;
