@@ -68,3 +68,9 @@ SAME_SOLVER_REL = 1e-12
 FUSED_VS_PYTHON_M = 1e-9
 # A converged solver's closed-loop plant trajectory against IPOPT's (m).
 CLOSED_LOOP_VS_IPOPT_M = 1e-6
+# The lifted and the plain PMP iteration converge to the same solutions (step_tol 1e-9 of
+# each input's range): closed-loop positions, m (measured 1e-10 at N = 40, 15 steps).
+LIFTED_VS_PLAIN_POSITION_ABS = 1e-8
+# The feedback warm start without a deviation against the plain shift, fraction of each
+# input's range (the same Euler step in two compiled kernels: round-off only).
+WARM_START_SHIFT_FRAC = 1e-9
