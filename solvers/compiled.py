@@ -222,11 +222,12 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = ()) -> Pat
 
 FLAT_MAX_N = 10
 """Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
-SX graph and compiled at -O2 up to this horizon. Measured at N = 10: a PMP Newton
-iteration 10 us flat against 42 us as an MX graph at -O1, an exact-Hessian SQP
-linearisation 12 us against 41 (compile 5-18 s); at N = 20 the flat PMP functions took
-66 s of gcc, so longer horizons keep the MX graph (its loops make its code size
-independent of N)."""
+SX graph and compiled at -O2 up to this horizon. Measured at N = 10: an exact-Hessian SQP
+linearisation 12 us flat against 41 us as an MX graph at -O1 (compile 5-18 s); at N = 20
+a flat PMP iteration took 66 s of gcc, so longer horizons keep the MX graph (its loops
+make its code size independent of N). The PMP's Riccati step does not use this: its fused
+stage kernels are as fast as MX graphs (16 us against 14 us flat at N = 10, 31 s of gcc
+flat) and compile at -O2 at every N (:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`)."""
 
 
 def stagewise_graphs(functions: list[ca.Function], N: int) -> list[ca.Function]:
