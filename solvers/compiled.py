@@ -307,16 +307,17 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
 
 FLAT_MAX_N = 10
 """Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
-SX graph up to this horizon. Measured at N = 10: a PMP Newton iteration 10 us flat against
-42 us as an MX graph at -O1, an exact-Hessian SQP linearisation 12 us against 41; at
-N = 20 the flat PMP functions took 66 s of gcc, so longer horizons keep the MX graph (its
-loops make its code size independent of N). Each caller picks gcc's level for the flat and
-the looped graphs by measurement (see :func:`compile_stagewise`)."""
+SX graph up to this horizon. Measured at N = 10: an exact-Hessian SQP linearisation 12 us
+flat against 41 us as an MX graph at -O1 (compile 5-18 s); at N = 20 a flat PMP iteration
+took 66 s of gcc, so longer horizons keep the MX graph (its loops make its code size
+independent of N). Each caller picks gcc's level for the flat and the looped graphs by
+measurement (see :func:`compile_stagewise`). The PMP's Riccati step does not use this: its
+fused stage kernels are as fast as MX graphs (16 us against 14 us flat at N = 10, 31 s of
+gcc flat) and compile at -O2 at every N (:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`)."""
 FLAT_MAX_INSTRUCTIONS = 150_000
-"""Flat graphs larger than this keep the MX graph at any N: the spline path's PMP functions
-expand to 373k instructions, 8.6 MB of C (gcc -O1 took more than 96 s of CPU and 2.1 GB
-before it was stopped), their MX graph is 2.6 MB of C (gcc -O1: 19 s of CPU). The other
-paths' largest flat graph, the figure-eight's PMP, has 111k instructions."""
+"""Flat graphs larger than this keep the MX graph at any N (the spline path's PMP functions
+expanded to 373k instructions, 8.6 MB of C: gcc -O1 took more than 96 s of CPU and 2.1 GB
+before it was stopped)."""
 
 
 def stagewise_graphs(functions: list[ca.Function], N: int) -> list[ca.Function]:
