@@ -176,7 +176,7 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
 
 def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
     from benchmarks.cases import respell_label, solver_label
-    from benchmarks.perf_check import compare
+    from benchmarks.perf_check import compare_deterministic, compare_stored, respelt
 
     assert solver_label("sqp", {"qp_solver": "daqp"}) == "sqp[qp=daqp]"
     old = "sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper"
@@ -187,6 +187,11 @@ def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
                "timing": {"suite:sqp-rti[qp=hpipm]": 2.0}}  # fmt: skip
     baseline = {"deterministic": {old: {"failures": 0.0}},
                 "timing": {"suite:sqp-rti[qp_solver=hpipm]": 1.0}}  # fmt: skip
-    failed = [g.name for g in compare(current, baseline) if not g.ok]
+    gates = compare_deterministic(current, baseline) + compare_stored(current, baseline)
+    failed = [g.name for g in gates if not g.ok]
     assert failed == [f"{respell_label(old)} failures",
                       "suite:sqp-rti[qp=hpipm] time / calibration"]  # fmt: skip
+    # and the paired gate's recorded tolerances and reference samples likewise
+    assert respelt({"suite:sqp[qp_solver=daqp-condensed]": 1.1}) == {
+        "suite:sqp[qp=daqp-condensed]": 1.1
+    }
