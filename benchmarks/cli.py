@@ -351,7 +351,21 @@ def build_parser() -> argparse.ArgumentParser:
                       "unchanged runs; about 2.5 min a run)")  # fmt: skip
     perf.add_argument("--runs", type=_positive_int, default=10,
                       help="runs of the power study (default 10)")  # fmt: skip
+    perf.add_argument("--factors", default="1.1,1.2,1.3,1.5",
+                      help="the power study's slowdown factors, each > 1 (default "
+                      "1.1,1.2,1.3,1.5)")  # fmt: skip
     return parser
+
+
+def _factors(text: str) -> tuple[float, ...]:
+    """``--factors 1.1,1.5``: finite numbers above 1."""
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(f"factors: expected comma-separated numbers, got {text!r}") from None
+    if not values or not all(1.0 < v < math.inf for v in values):
+        raise ConfigError(f"factors: expected numbers above 1, got {text!r}")
+    return values
 
 
 def _horizons(text: str) -> tuple[int, ...]:
@@ -417,14 +431,16 @@ def _cmd_perf_check(args: argparse.Namespace) -> int:
         if args.update_baseline or args.reference:
             raise ConfigError("--power: runs against this tree itself; it takes neither "
                               "--update-baseline nor --reference")  # fmt: skip
-        return _perf_power(solvers, args.runs, args.out or Path("out/perf-power"))
+        return _perf_power(solvers, args.runs, args.out or Path("out/perf-power"),
+                           _factors(args.factors))  # fmt: skip
     return perf_check(solvers=solvers, micro=not args.no_micro,
                       update_baseline=args.update_baseline, reason=args.reason, out=args.out,
                       calibration_scale=args.calibration_scale,
                       reference=args.reference)  # fmt: skip
 
 
-def _perf_power(solvers: list[str] | None, runs: int, out: Path) -> int:
+def _perf_power(solvers: list[str] | None, runs: int, out: Path,
+                factors: tuple[float, ...]) -> int:  # fmt: skip
     import json
 
     from benchmarks.perf_check import BASELINE, respelt
@@ -436,7 +452,7 @@ def _perf_power(solvers: list[str] | None, runs: int, out: Path) -> int:
     baseline["tolerances"] = respelt(baseline.get("tolerances", {}))
     record = power_study(baseline, out, runs, solvers,
                          lambda s: print(f"perf-check --power: {s}", file=sys.stderr,
-                                         flush=True))  # fmt: skip
+                                         flush=True), factors)  # fmt: skip
     print(power_markdown(record))
     print(f"perf-check --power: written to {out}/power.md", file=sys.stderr)
     return 0

@@ -64,15 +64,17 @@ def one_run(solvers: list[str], tolerance: Callable[[str], float], factors: list
 
 def power_study(baseline: dict[str, Any], out: Path, runs: int = RUNS,
                 solvers: list[str] | None = None,
-                progress: Callable[[str], None] = lambda s: None) -> dict[str, Any]:  # fmt: skip
-    """Run the study; return and write its record (see the module docstring)."""
+                progress: Callable[[str], None] = lambda s: None,
+                levels: tuple[float, ...] = LEVELS) -> dict[str, Any]:  # fmt: skip
+    """Run the study with the slowdown factors ``levels`` (each > 1) and the unchanged
+    tree; return and write its record (see the module docstring)."""
     gated = sorted({c.solver for c in gated_cases(solvers)})
     tolerances: dict[str, float] = baseline.get("tolerances", {})
 
     def tolerance(name: str) -> float:
         return float(tolerances.get(name, DEFAULT_TOLERANCE))
 
-    factors = [1.0, *LEVELS]
+    factors = [1.0, *levels]
     record: dict[str, Any] = {"solvers": gated, "factors": factors, "runs": [],
                               "tolerances": tolerances}  # fmt: skip
     for k in range(runs):

@@ -174,13 +174,22 @@ def test_power_rates_count_flagged_runs_per_factor() -> None:
 
 def test_power_study_runs_as_one_command(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "perf-check", "--power",
-                           "--runs", "1", "--solvers", "pmp-rt", "--out", str(tmp_path)],
+                           "--runs", "1", "--factors", "1.5", "--solvers", "pmp-rt", "--out",
+                           str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=900)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     record = json.loads((tmp_path / "power.json").read_text())
     assert record["solvers"] == ["pmp-rt"] and len(record["runs"]) == 1
     assert "suite:pmp-rt" in record["runs"][0]["1.5"]["flagged"]  # +50 % is always caught
     assert (tmp_path / "power.md").read_text().startswith("# The performance gate's power")
+
+
+@pytest.mark.parametrize("factors", ["1", "0.5,1.2", "x", "inf"])
+def test_power_study_refuses_factors_not_above_one(factors: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "perf-check", "--power",
+                           "--factors", factors], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 2 and proc.stderr.strip().startswith("error: factors:"), proc.stderr
 
 
 def test_paired_ratio_needs_both_trees() -> None:
