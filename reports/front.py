@@ -59,8 +59,8 @@ def agreement(t: pd.DataFrame) -> dict[str, float]:
 
 def conformance(root: Path) -> dict[str, str]:
     """Per solver label, the verdict of ``python -m benchmarks conformance`` stored in
-    ``root`` (``conforms`` or ``does not conform``, ``declared`` when the solver declares
-    it does not); empty when the study holds no conformance results."""
+    ``root`` (``conforms``, ``no``, or ``no (declared)`` when the solver's registry entry
+    declares that it does not); empty when the study holds no conformance results."""
     path = root / solver_checks.VERDICTS
     if not path.is_file():
         return {}
@@ -69,7 +69,7 @@ def conformance(root: Path) -> dict[str, str]:
     for r in verdicts.itertuples():
         declared = isinstance(r.declared, str) and bool(r.declared.strip())
         out[str(r.solver)] = ("conforms" if bool(r.conforms) else
-                              "does not conform" + (" (declared)" if declared else ""))  # fmt: skip
+                              "no (declared)" if declared else "no")  # fmt: skip
     return out
 
 
@@ -148,7 +148,8 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         "agreement: median over the cases of the relative path-RMS gap to the reference "
         "solver's run of the same case; "
         + (
-            "conformance: the verdict on the certified open-loop set (Solver checks below); "
+            "conformance: the verdict on the certified open-loop set (Solver checks below; "
+            "declared: its registry entry says so, with the measured reason); "
             if verdicts
             else ""
         )

@@ -68,7 +68,7 @@ def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:
     (tmp_path / VERDICTS).write_text("solver,conforms,declared,reason\n"
                                      "pontryagin,True,,\none-step,False,too slow,\n")  # fmt: skip
     assert conformance(tmp_path) == {"pontryagin": "conforms",
-                                     "one-step": "does not conform (declared)"}  # fmt: skip
+                                     "one-step": "no (declared)"}  # fmt: skip
     board = leaderboard(study(), tmp_path)
     assert board is not None and board["header"][2] == "conformance"
     by = {r[0]: r for r in board["rows"]}
