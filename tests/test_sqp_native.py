@@ -198,3 +198,32 @@ def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenari
     assert list(fused.iterations) == list(python.iterations)
     if scenario == "circle-centre":
         assert any(i["handed_back"] for i in fused.info)
+
+
+def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> None:
+    """The C shift of a warm start equals initial_trajectory + pack exactly (with and
+    without the stage shift, and across a heading re-wrap of 2 pi), and the C unpacking
+    equals unpack + within_bounds (round-off outside a bound clipped, a real violation
+    left for the scorer to see)."""
+    from solvers.warmstart import BOX_TOL, initial_trajectory, within_bounds
+
+    solver = make_solver("sqp-rti", paper, qp_solver="riccati")
+    assert isinstance(solver, SqpSolver) and solver._fused is not None
+    qp, fused = solver._qp, solver._fused
+    assert qp is not None
+    xi0 = STATES[2]
+    warm = solver.solve(xi0, 0.5)
+    for shift in (True, False):
+        for turn in (0.0, 2.0 * np.pi):
+            measured = xi0 + np.eye(paper.nx)[2] * turn
+            ref = qp.pack(*initial_trajectory(paper, measured, warm, shift))
+            assert np.array_equal(fused.warm_start(warm.states, warm.x, measured, shift), ref)
+    z = qp.pack(warm.states, warm.x)
+    width = paper.ub - paper.lb
+    for excess in (0.5 * BOX_TOL, 10.0 * BOX_TOL):
+        z_out = z.copy()
+        z_out[qp.w_index[0]] = paper.ub[0] + excess * width[0]
+        states, inputs = fused.unpack(z_out, BOX_TOL)
+        ref_states, ref_inputs = qp.unpack(z_out)
+        assert np.array_equal(states, ref_states)
+        assert np.array_equal(inputs, within_bounds(paper, ref_inputs))
