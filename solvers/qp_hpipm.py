@@ -128,14 +128,7 @@ class HpipmBackend:
         if data.blocks is None:
             raise ValueError("the HPIPM backend needs the QP's stage blocks")
         tic = time.perf_counter()
-        H, HT, A, B = data.blocks
-        nx, n_eq = qp.nx, qp.n_eq
-        buf["H"][:], buf["T"][:], buf["A"][:], buf["B"][:] = H, HT, A, B
-        buf["q"][:] = data.q
-        buf["c"][:] = data.lower[nx:n_eq]  # dynamics rows: lower == upper
-        buf["x0"][:] = data.lower[:nx]
-        buf["lbu"][:] = data.lower[n_eq:]
-        buf["ubu"][:] = data.upper[n_eq:]
+        data.fill_stage_buffers(buf, qp.nx, qp.n_eq)
         mid = time.perf_counter()
         status = self._lib.hpipm_ocp_qp_solve(self._handle, *self._pointers,
                                               ctypes.byref(self._iterations))  # fmt: skip

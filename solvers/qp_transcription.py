@@ -103,6 +103,19 @@ class QpData:
         """The NLP cost's gradient at the linearisation point."""
         return self.q if self.gradient is None else self.gradient
 
+    def fill_stage_buffers(self, buf: dict[str, FloatArray], nx: int, n_eq: int) -> None:
+        """Copy the QP by stages into a C stage-QP solver's buffers: ``H``, ``T`` (stage and
+        terminal blocks), ``A``, ``B``, ``q``, ``c`` (the dynamics rows' right-hand side),
+        ``x0`` (the initial-state row) and the input boxes ``lbu``, ``ubu``."""
+        if self.blocks is None:
+            raise ValueError("a C stage QP solver needs the QP's stage blocks")
+        buf["H"][:], buf["T"][:], buf["A"][:], buf["B"][:] = self.blocks
+        buf["q"][:] = self.q
+        buf["c"][:] = self.lower[nx:n_eq]  # dynamics rows: lower == upper
+        buf["x0"][:] = self.lower[:nx]
+        buf["lbu"][:] = self.lower[n_eq:]
+        buf["ubu"][:] = self.upper[n_eq:]
+
 
 def _shift_until_definite(Gww: FloatArray, scale: FloatArray, which: FloatArray
                           ) -> tuple[FloatArray, float] | None:  # fmt: skip

@@ -88,14 +88,7 @@ class StageQpCall:
         if data.blocks is None:
             raise ValueError("a C stage QP solver needs the QP's stage blocks")
         tic = time.perf_counter()
-        H, HT, A, B = data.blocks
-        nx, n_eq = qp.nx, qp.n_eq
-        buf["H"][:], buf["T"][:], buf["A"][:], buf["B"][:] = H, HT, A, B
-        buf["q"][:] = data.q
-        buf["c"][:] = data.lower[nx:n_eq]  # dynamics rows: lower == upper
-        buf["x0"][:] = data.lower[:nx]
-        buf["lbu"][:] = data.lower[n_eq:]
-        buf["ubu"][:] = data.upper[n_eq:]
+        data.fill_stage_buffers(buf, qp.nx, qp.n_eq)
         filled = time.perf_counter() - tic
         limit = -1.0 if time_limit is None else float(time_limit)
         code = self._function(self._handle, *self._inputs, limit, *self._outputs,
