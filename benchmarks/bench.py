@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.io import write_json
+from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 STAGES_FILE = "stages.json"
@@ -81,15 +82,35 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_stage(stage: Stage) -> tuple[float, float, int]:
+def run_stage(stage: Stage, compile_log: Path | None = None) -> tuple[float, float, int]:
     """Run the stage's commands side by side from the repository root; returns (wall time
-    in s, CPU time of its processes in s, the first non-zero exit status or 0)."""
+    in s, CPU time of its processes in s, the first non-zero exit status or 0). Their gcc
+    runs are appended to ``compile_log`` (see :func:`compile_totals`)."""
+    env = dict(os.environ)
+    if compile_log is not None:
+        compile_log.parent.mkdir(parents=True, exist_ok=True)
+        compile_log.write_text("", encoding="utf-8")
+        env[COMPILE_LOG_ENV] = str(compile_log)
     tic, cpu = time.perf_counter(), _children_cpu_s()
-    procs = [subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT)
+    procs = [subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT, env=env)
              for argv in stage.commands]  # fmt: skip
     codes = [p.wait() for p in procs]
     status = next((c for c in codes if c != 0), 0)
     return time.perf_counter() - tic, _children_cpu_s() - cpu, status
+
+
+def compile_totals(compile_log: Path) -> dict[str, Any]:
+    """From a compile log (tag, bytes, level, seconds a line): the number of gcc runs, their
+    summed wall time (s; runs side by side overlap) and the three longest."""
+    runs = []
+    if compile_log.exists():
+        for line in compile_log.read_text(encoding="utf-8").splitlines():
+            fields = line.split("\t")
+            if len(fields) == 4:
+                runs.append((fields[0], float(fields[3])))
+    runs.sort(key=lambda r: -r[1])
+    return {"compiles": len(runs), "compile_s": round(sum(s for _, s in runs), 1),
+            "longest_compiles": [f"{tag} {s:.1f} s" for tag, s in runs[:3]]}  # fmt: skip
 
 
 def stage_record(stage: Stage, seconds: float, cpu_s: float, status: int, load: float
@@ -142,8 +163,10 @@ def run_bench(out: Path, since: float | None = None, install: Path | None = None
     for stage in bench_stages(out):
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
-        seconds, cpu_s, status = run_stage(stage)
-        records.append(stage_record(stage, seconds, cpu_s, status, load))
+        compile_log = out / ".compiles" / f"{len(records)}.log"
+        seconds, cpu_s, status = run_stage(stage, compile_log)
+        records.append({**stage_record(stage, seconds, cpu_s, status, load),
+                        **compile_totals(compile_log)})  # fmt: skip
         doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
         write_json(out / STAGES_FILE, doc)
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)

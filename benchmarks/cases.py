@@ -337,7 +337,10 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "alpha_final": float(log.alpha[-1]) if log.alpha.size else None,
         "cold_restarts": log.cold_restarts,
         "initial_state": list(scenario.initial_state),
-        "stalls": int(sum(step.get("stalled", 0.0) for step in log.info)),
+        **{
+            column: int(sum(step.get(key, 0.0) for step in log.info))
+            for column, key in spec.counters.items()
+        },
         "solves_per_step": float(np.mean([s.get("policy_solves", 1.0) for s in log.info]))
         if log.info
         else None,

@@ -44,7 +44,7 @@ import numpy as np
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
-from solvers.base import FloatArray, Solver, SolveResult
+from solvers.base import J1_MULTIPLIER, FloatArray, J1Bounded, Solver, SolveResult
 from solvers.warmstart import shift as shift_solution
 
 
@@ -319,12 +319,12 @@ class LexicographicWeight:
             return Decision(1.0, solves.raw.get(1.0), solves.solves,
                             {"policy_solves": solves.solves})  # fmt: skip
         j1_max = first.J1 * (1.0 + self.eps_rel) + self.slack(problem)
-        bounded = getattr(solver, "solve_bounded", None)
-        if self.method == "constraint" and bounded is None:
+        bounded = isinstance(solver, J1Bounded)
+        if self.method == "constraint" and not bounded:
             raise ConfigError(f"lexicographic: solver {solver.name!r} has no J1 constraint; "
                               "use method = weight")  # fmt: skip
-        if bounded is not None and self.method != "weight":
-            alpha, result, extra = self._constrained(solves, bounded, first, j1_max)
+        if isinstance(solver, J1Bounded) and self.method != "weight":
+            alpha, result, extra = self._constrained(solves, solver, first, j1_max)
         else:
             alpha, point, extra = self._by_weight(solves, j1_max)
             result = point.result if point is not None else solves.raw.get(alpha)
@@ -344,18 +344,19 @@ class LexicographicWeight:
         q = problem.scenario.weights.Q1
         return problem.N * 0.5 * (q[0] + q[1]) * self.tolerance_m**2
 
-    def _constrained(self, solves: InstantSolves, bounded: Any, first: _Point, j1_max: float
+    def _constrained(self, solves: InstantSolves, solver: J1Bounded, first: _Point,
+                     j1_max: float
                      ) -> tuple[float, SolveResult | None, dict[str, float]]:  # fmt: skip
         """The epsilon-constraint solve from the J1 optimum; alpha = mu / (1 + mu)."""
         try:
-            result = bounded(solves.xi, 0.0, j1_max, first.result, shift=False)
+            result = solver.solve_bounded(solves.xi, 0.0, j1_max, first.result, shift=False)
         except Exception as exc:
             solves.errors.append(f"{type(exc).__name__}: {exc}")
             return 1.0, None, {}
         solves.other_solves += 1
         solves.iterations += result.nit
-        mu = max(float(result.info.get("j1_multiplier", 0.0)), 0.0)
-        return mu / (1.0 + mu), result, {"j1_multiplier": mu}
+        mu = max(float(result.info.get(J1_MULTIPLIER, 0.0)), 0.0)
+        return mu / (1.0 + mu), result, {J1_MULTIPLIER: mu}
 
     def _by_weight(self, solves: InstantSolves, j1_max: float
                    ) -> tuple[float, _Point | None, dict[str, float]]:  # fmt: skip

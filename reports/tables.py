@@ -335,8 +335,8 @@ def limitations(t: pd.DataFrame) -> list[str]:
                        f"solution, shifted, was applied at those steps).")  # fmt: skip
         stalls = runs.stalls.fillna(0).sum() if "stalls" in runs else 0
         if stalls:
-            out.append(f"{s}: {int(stalls)} stalled continuation steps over {len(runs)} runs "
-                       f"(updates cut at the input bounds, or GMRES not converging).")  # fmt: skip
+            out.append(f"{s}: {int(stalls)} steps over {len(runs)} runs that the solver "
+                       "counted as stalled.")  # fmt: skip
         errors = runs[runs.status == "error"]
         for _, r in errors.iterrows():
             out.append(f"{r['key']}: run error: {r.get('message', '')}")
@@ -479,13 +479,20 @@ def study_limitations(horizon: dict[str, Any] | None, stages: dict[str, Any] | N
     out = []
     if horizon and horizon.get("note"):
         out.append(f"Horizon study: {horizon['note'][0].lower()}{horizon['note'][1:]}.")
-    loads = [float(r[4]) for r in (stages or {}).get("rows", [])[:-1] if r[4] != "-"]
+    loads = [float(r[5]) for r in (stages or {}).get("rows", [])[:-1] if r[5] != "-"]
     if loads:
         out.append(f"make bench ran with a 1-minute load average of {min(loads):.1f} to "
                    f"{max(loads):.1f} at the starts of its stages: where that is above the "
                    "number of cores, other work shared the machine and its wall times are "
                    "longer than on an idle one (the CPU times are less affected).")  # fmt: skip
     return out
+
+
+def _compiles(stage: dict[str, Any]) -> str:
+    """A stage's gcc time (s) and number of runs, "-" when it was not recorded."""
+    if stage.get("compile_s") is None:
+        return "-"
+    return f"{float(stage['compile_s']):.0f} ({int(stage.get('compiles', 0))})"
 
 
 def stage_table(root: Path) -> dict[str, Any] | None:
@@ -499,18 +506,23 @@ def stage_table(root: Path) -> dict[str, Any] | None:
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
         return None
     rows = [[str(s.get("name", "-")), str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
-             fmt(s.get("cpu_s"), "{:.0f}"), fmt(s.get("load"), "{:.1f}"),
+             fmt(s.get("cpu_s"), "{:.0f}"), _compiles(s), fmt(s.get("load"), "{:.1f}"),
              "; ".join(s.get("commands", []))]
             for s in stages]  # fmt: skip
     total = sum(float(s.get("seconds") or 0.0) for s in stages)
     cpu = sum(float(s.get("cpu_s") or 0.0) for s in stages)
-    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", "", ""])
+    gcc = sum(float(s.get("compile_s") or 0.0) for s in stages)
+    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", f"{gcc:.0f}", "",
+                 ""])  # fmt: skip
     title = (f"make bench, started {doc.get('started', '-')}: wall time and CPU time of each "
-             "stage (s; CPU above wall: the stage kept several cores busy) and the machine's "
+             "stage (s; CPU above wall: the stage kept several cores busy), the time its processes "
+             "spent in gcc compiling generated code (s, summed over its gcc runs; 0 with a warm "
+             "compile cache) and the machine's "
              "1-minute load average when it started (above the number of cores: other work "
              "shared the machine and stretched the wall times); the report's own rendering "
              "comes after and is not in it")  # fmt: skip
-    header = ["stage", "what", "wall time (s)", "CPU time (s)", "load at start", "commands"]
+    header = ["stage", "what", "wall time (s)", "CPU time (s)", "gcc (s, runs)", "load at start",
+              "commands"]  # fmt: skip
     result = table(title, header, rows, "stages")
     result["total_s"] = total
     return result

@@ -133,6 +133,25 @@ class TimeBudgeted(Protocol):
     def set_time_budget(self, seconds: float | None) -> None: ...
 
 
+J1_MULTIPLIER = "j1_multiplier"
+"""The ``info`` key of a :class:`J1Bounded` solve: the multiplier of ``J1 <= j1_max``."""
+
+
+@runtime_checkable
+class J1Bounded(Protocol):
+    """An optional capability: the epsilon-constraint problem of lexicographic MO-MPC.
+
+    ``solve_bounded(xi0, alpha, j1_max, warm_start, shift)`` minimises
+    ``alpha J1 + (1 - alpha) J2`` subject to ``J1 <= j1_max`` and reports the constraint's
+    multiplier (>= 0) as ``info[J1_MULTIPLIER]``. The lexicographic policy asks
+    ``isinstance(solver, J1Bounded)``; without it, it searches the equivalent weight.
+    """
+
+    def solve_bounded(self, xi0: FloatArray, alpha: float, j1_max: float,
+                      warm_start: SolveResult | None = None, shift: bool = True
+                      ) -> SolveResult: ...  # fmt: skip
+
+
 BUDGET_USE = 0.8
 """The fraction of a time budget that a solver's own stopping rule plans to use; the rest
 is the margin for an iteration slower than those before it, and the return. Measured in

@@ -160,9 +160,26 @@ def _gcc(compiler: str, source: Path, tag: str, flags: tuple[str, ...]) -> Path:
     built = source.with_suffix(".so")
     subprocess.run([compiler, *flags, str(source), "-o", str(built)],
                    check=True, capture_output=True)  # fmt: skip
+    seconds = time.perf_counter() - tic
     if expected > ANNOUNCE_S:
-        print(f"compiled {tag} in {time.perf_counter() - tic:.0f} s", file=sys.stderr, flush=True)
+        print(f"compiled {tag} in {seconds:.0f} s", file=sys.stderr, flush=True)
+    log_compile(tag, size, flags[0], seconds)
     return built
+
+
+COMPILE_LOG_ENV = "MOMPC_COMPILE_LOG"
+"""When set, a file to which every gcc run of this module appends one line: tag, bytes of
+C, optimisation level, wall seconds (tab-separated). ``make bench`` reads it to report the
+compile time of each stage."""
+
+
+def log_compile(tag: str, size: int, level: str, seconds: float) -> None:
+    """Append one gcc run to the file :data:`COMPILE_LOG_ENV` names (nothing when unset)."""
+    path = os.environ.get(COMPILE_LOG_ENV)
+    if not path:
+        return
+    with open(path, "a", encoding="utf-8") as fh:  # one short line: appends do not interleave
+        fh.write(f"{tag}\t{size}\t{level}\t{seconds:.3f}\n")
 
 
 def compile_library(tag: str, functions: list[ca.Function], optimisation: str = "-O1",
@@ -297,8 +314,10 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
         if _looks_valid(library):  # another process built it meanwhile
             return library
         built = Path(tmp, f"{tag}.so")
+        tic = time.perf_counter()
         done = subprocess.run([compiler, *units, "-o", str(built), *flags],
                               capture_output=True, text=True)  # fmt: skip
+        log_compile(tag, len(text), flags[0], time.perf_counter() - tic)
         if done.returncode != 0:
             raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
         _publish(built, library)

@@ -18,6 +18,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import (
+    J1_MULTIPLIER,
     FloatArray,
     SolveResult,
     Status,
@@ -257,7 +258,7 @@ class IpoptSolver:
         if status is Status.SUCCESS and not np.all(np.isfinite(z)):
             status = Status.NUMERICAL_ERROR
         lam_g = np.asarray(sol["lam_g"]).ravel()
-        info = {"j1_multiplier": float(lam_g[-1])} if bounded else {}
+        info = {J1_MULTIPLIER: float(lam_g[-1])} if bounded else {}
         return SolveResult(
             x=inputs, states=states, fun=float(sol["f"]), status=status,
             nit=int(stats["iter_count"]), message=str(stats["return_status"]), info=info,

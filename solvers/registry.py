@@ -78,8 +78,10 @@ class SolverSpec:
     ``nonconformance`` declares, with the measured reason, that the solver is known not
     to conform ("": it conforms). ``failure_reason`` is the measured reason for the failed
     solves its method explains, which the report prints where such failures occur ("":
-    none declared). ``plugin_source`` is set for plugins only (a digest of
-    their file, part of a run's identity).
+    none declared). ``counters`` maps a summary column to the per-step ``info`` key whose
+    sum over a run the harness stores there (a count the solver reports, e.g. its stalled
+    steps). ``plugin_source`` is set for plugins only (a digest of their file, part of a
+    run's identity).
     """
 
     name: str
@@ -100,6 +102,7 @@ class SolverSpec:
     accuracy_sweep: tuple[float | dict[str, float], ...] = ()
     nonconformance: str = ""
     failure_reason: str = ""
+    counters: dict[str, str] = field(default_factory=dict)
     plugin_source: str = ""
 
     def available(self) -> bool:
@@ -234,6 +237,7 @@ register(
         realtime=True,
         contract="barrier",  # a cold solve is the PMP's Newton solve
         failure_reason=CGMRES_STALLS,
+        counters={"stalls": "stalled"},
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )

@@ -102,3 +102,25 @@ def test_the_install_stage_from_the_makefiles_record(tmp_path: Path) -> None:
     record.write_text("1000.5\n2.25\n0m0.01s 0m0.00s\n1m2.50s 0m3.25s\n")
     stage = bench.install_record(record, start=1060.5)
     assert stage["seconds"] == 60.0 and stage["cpu_s"] == 65.8 and stage["load"] == 2.25
+
+
+def test_gcc_runs_are_logged_for_the_stage_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import casadi as ca
+
+    from solvers import compiled
+
+    monkeypatch.setattr(compiled, "CACHE", tmp_path / "cache")
+    log = tmp_path / "compiles.log"
+    monkeypatch.setenv(compiled.COMPILE_LOG_ENV, str(log))
+    x = ca.SX.sym("x")
+    f = ca.Function("bench_log_probe", [x], [ca.sin(x) * x])
+    first = compiled.compile_located("bench_log_probe", [f])
+    assert first.library is not None
+    compiled._LOADED.clear()
+    compiled.compile_located("bench_log_probe", [f])  # cached: no second gcc run
+    totals = bench.compile_totals(log)
+    assert totals["compiles"] == 1 and totals["compile_s"] >= 0.0
+    assert totals["longest_compiles"][0].startswith("bench_log_probe ")
+    assert bench.compile_totals(tmp_path / "absent.log")["compiles"] == 0
