@@ -11,7 +11,6 @@ import dataclasses
 import math
 import re
 import time
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -20,8 +19,8 @@ import pandas as pd
 
 from benchmarks.closed_loop import RunLog, run_closed_loop
 from benchmarks.outcome import run_outcome
+from benchmarks.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
 from benchmarks.scores import path_distance, score_run
-from benchmarks.solving_policies import LexicographicWeight, SolvingPolicy, StabilizingWeight
 from benchmarks.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
@@ -32,10 +31,8 @@ from formulations.scenario import (
     scenario_from_mapping,
     scenario_to_mapping,
 )
-from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
 from solvers.registry import check_solver_name, make_solver
 
-WeightKind = Literal["fixed", "logistic", "stabilizing", "lexicographic"]
 OPTION_ALIASES = {"qp": "qp_solver"}
 """Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
 stands for; labels spell options the short way, as the configs do."""
@@ -69,90 +66,26 @@ def respell_label(key: str) -> str:
 
 
 @dataclass(frozen=True)
-class PolicyOptions:
-    """The options one weight policy takes: ``required`` ones (no neutral default exists)
-    and optional ones with their ``defaults``. Every other policy option is refused."""
-
-    required: tuple[str, ...] = ()
-    defaults: Mapping[str, float] = field(default_factory=dict)
-
-    @property
-    def takes(self) -> tuple[str, ...]:
-        return (*self.required, *self.defaults)
-
-
-POLICY_OPTIONS: dict[str, PolicyOptions] = {
-    "fixed": PolicyOptions(required=("alpha",)),
-    "logistic": PolicyOptions(required=("beta",)),
-    "stabilizing": PolicyOptions(required=("beta",), defaults={"slack": 0.0}),
-    "lexicographic": PolicyOptions(defaults={"eps": 0.05}),
-}
-"""Per weight policy, the options it takes: the rule behind the command line's and the
-configs' checks (an option another policy takes is an error, not ignored)."""
-WEIGHT_KINDS = tuple(POLICY_OPTIONS)
-POLICY_PARAMETERS = ("alpha", "beta", "eps", "slack")
-PARAMETER_MEANING = {
-    "alpha": "the fixed weight on J1, in (0, 1)",
-    "beta": "the logistic slope, > 0",
-    "eps": "the relative relaxation of J1*, > 0",
-    "slack": "the relative relaxation of the value bound, in [0, 1)",
-}
-
-
-def resolve_policy_options(
-    kind: str, given: Mapping[str, float | None], name: Callable[[str], str] = str,
-    policy: str | None = None, spell: Callable[[str], str] | None = None,
-) -> dict[str, float]:  # fmt: skip
-    """The options of weight policy ``kind`` from ``given`` (None: not given): every
-    required one present, the optional ones defaulted, no option another policy takes.
-
-    ``name`` names the field of a message (``--alpha``, ``config: weights[0].alpha``),
-    ``spell`` an option in the list of those the policy takes (default: ``name``), and
-    ``policy`` the policy (default ``weights KIND``). Raises ConfigError.
-    """
-    if kind not in POLICY_OPTIONS:
-        raise ConfigError(f"weights: expected one of {', '.join(WEIGHT_KINDS)}, got {kind!r}")
-    spec = POLICY_OPTIONS[kind]
-    where = policy or f"weights {kind}"
-    takes = ", ".join((spell or name)(o) for o in spec.takes) or "no options"
-    for option, value in given.items():
-        if value is not None and option not in spec.takes:
-            raise ConfigError(f"{name(option)}: does not apply to {where} (it takes {takes})")
-    out: dict[str, float] = {}
-    for option in spec.required:
-        value = given.get(option)
-        if value is None:
-            raise ConfigError(
-                f"{name(option)}: required with {where} ({PARAMETER_MEANING[option]})"
-            )
-        out[option] = value
-    for option, default in spec.defaults.items():
-        value = given.get(option)
-        out[option] = default if value is None else value
-    return out
-
-
-@dataclass(frozen=True)
 class CaseConfig:
     """Identity of one closed-loop run.
 
-    The policy options follow :data:`POLICY_OPTIONS`: ``alpha`` (fixed), ``beta``
-    (logistic; the stabilizing policy's target), ``slack`` (stabilizing: relaxes its value
-    bound), ``eps`` (lexicographic: relative relaxation of J1*). The ones the policy takes
-    hold their values (defaults filled in); the others are None, and giving one is an
-    error. ``scenario`` is a name or a file as the user gave it; ``resolved_scenario`` is
-    every value of that scenario (read once, here: what the run and its hash use, so a
-    worker never reads the file). ``steps`` None means the scenario's own duration.
-    ``initial_offset_m`` > 0 or ``initial_heading`` "any" make a Monte-Carlo case: the seed
-    draws the initial position uniformly from the disc of that radius about the scenario's
-    initial position, and the heading uniformly from (-pi, pi] (see
-    :func:`initial_state`). The seed also draws the measurement noise.
-    ``deadline_ms`` (ms, None: the scenario's, itself off by default) turns on the deadline
-    mode of :func:`~benchmarks.closed_loop.run_closed_loop`.
+    ``weights`` names a policy of :data:`benchmarks.policies.POLICIES`; its options:
+    ``alpha`` (fixed), ``beta`` (logistic; the stabilizing policy's target), ``slack``
+    (stabilizing: relaxes its value bound), ``eps`` (lexicographic: relative relaxation of
+    J1*). The ones the policy takes hold their values (defaults filled in); the others are
+    None, and giving one is an error. ``scenario`` is a name or a file as the user gave it;
+    ``resolved_scenario`` is every value of that scenario (read once, here: what the run and
+    its hash use, so a worker never reads the file). ``steps`` None means the scenario's own
+    duration. ``initial_offset_m`` > 0 or ``initial_heading`` "any" make a Monte-Carlo case:
+    the seed draws the initial position uniformly from the disc of that radius about the
+    scenario's initial position, and the heading uniformly from (-pi, pi] (see
+    :func:`initial_state`). The seed also draws the measurement noise. ``deadline_ms`` (ms,
+    None: the scenario's, itself off by default) turns on the deadline mode of
+    :func:`~benchmarks.closed_loop.run_closed_loop`.
     """
 
     solver: str
-    weights: WeightKind = "logistic"
+    weights: str = "logistic"
     alpha: float | None = None
     beta: float | None = None
     scenario: str = "paper"
@@ -199,32 +132,14 @@ class CaseConfig:
         """The policy options of this case, e.g. ``{"beta": 10.0, "slack": 0.0}``."""
         return {p: v for p in POLICY_PARAMETERS if (v := getattr(self, p)) is not None}
 
-    def _option(self, name: str) -> float:
-        value = getattr(self, name)
-        assert value is not None, name  # resolve_policy_options filled it
-        return float(value)
-
-    def policy(self) -> WeightPolicy | SolvingPolicy:
+    def policy(self) -> Policy:
         """The weight policy this case names (a fresh one: solving policies keep state)."""
-        if self.weights == "fixed":
-            return FixedWeight(self._option("alpha"))
-        if self.weights == "stabilizing":
-            LogisticWeight(self._option("beta"))  # validates beta
-            return StabilizingWeight(self._option("beta"), slack=self._option("slack"))
-        if self.weights == "lexicographic":
-            return LexicographicWeight(eps_rel=self._option("eps"))
-        return LogisticWeight(self._option("beta"))
+        return POLICIES[self.weights].build(self.parameters())
 
     def weight_label(self) -> str:
         """``fixed(alpha=0.5)``, ``logistic(beta=1)``, ``stabilizing(beta=10)`` or
-        ``lexicographic(eps=0.05)``."""
-        if self.weights == "fixed":
-            return f"fixed(alpha={self._option('alpha'):g})"
-        if self.weights == "lexicographic":
-            return f"lexicographic(eps={self._option('eps'):g})"
-        if self.weights == "stabilizing" and self.slack:
-            return f"stabilizing(beta={self._option('beta'):g},slack={self.slack:g})"
-        return f"{self.weights}(beta={self._option('beta'):g})"
+        ``lexicographic(eps=0.05)`` (:meth:`benchmarks.policies.PolicyKind.label`)."""
+        return POLICIES[self.weights].label(self.parameters())
 
     def solver_label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp=daqp]`` (spelt as in the configs)."""

@@ -21,17 +21,16 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from benchmarks.cases import (
-    PARAMETER_MEANING,
-    POLICY_OPTIONS,
-    POLICY_PARAMETERS,
-    WEIGHT_KINDS,
-    CaseConfig,
-    resolve_policy_options,
-    run_case,
-)
+from benchmarks.cases import CaseConfig, run_case
 from benchmarks.check_commands import CHECK_COMMANDS, add_check_parsers
 from benchmarks.io import check_output_dir, check_output_file, write_csv, write_json
+from benchmarks.policies import (
+    PARAMETER_MEANING,
+    POLICIES,
+    POLICY_PARAMETERS,
+    WEIGHT_KINDS,
+    resolve_policy_options,
+)
 from benchmarks.store import StoreError
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
@@ -81,13 +80,13 @@ def _option_help(option: str) -> str:
     """``--beta``'s help from the policies' declarations: what it is, who takes it."""
     uses = [f"required with --weights {kind}" if option in spec.required
             else f"taken by --weights {kind} (default {spec.defaults[option]:g})"
-            for kind, spec in POLICY_OPTIONS.items() if option in spec.takes]  # fmt: skip
+            for kind, spec in POLICIES.items() if option in spec.takes]  # fmt: skip
     return f"{PARAMETER_MEANING[option]}; {', '.join(uses)}; refused by the other policies"
 
 
 def _policy_help() -> str:
     takes = "; ".join(f"{kind}: {', '.join('--' + o for o in spec.takes) or 'no options'}"
-                      for kind, spec in POLICY_OPTIONS.items())  # fmt: skip
+                      for kind, spec in POLICIES.items())  # fmt: skip
     return f"weight policy (options it takes: {takes})"
 
 

@@ -35,9 +35,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import POLICY_PARAMETERS, CaseConfig, respell_label, run_case
+from benchmarks.cases import CaseConfig, respell_label, run_case
 from benchmarks.environment import code_stamp, git_commit, machine, package_versions
 from benchmarks.outcome import error_outcome
+from benchmarks.policies import POLICY_PARAMETERS
 from benchmarks.scores import INPUT_NAMES
 from benchmarks.store import (
     load_results,

@@ -26,13 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cases import (
-    OPTION_ALIASES,
-    POLICY_PARAMETERS,
-    WEIGHT_KINDS,
-    CaseConfig,
-    resolve_policy_options,
-)
+from benchmarks.cases import OPTION_ALIASES, CaseConfig
+from benchmarks.policies import POLICY_PARAMETERS, WEIGHT_KINDS, resolve_policy_options
 from formulations.errors import ConfigError, unknown_key
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml

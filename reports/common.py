@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.io import format_cell
+from benchmarks.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from benchmarks.store import stored_scenario
 from formulations.scenario import Scenario
 
@@ -24,8 +25,6 @@ T_FINAL_S = 20.0
 """Convergence time (s) counted for a run that never converged (the paper's duration)."""
 PAPER_SCENARIOS = ("paper", "paper-ff")
 """The paper's scenarios: first in every table, and the runs every solver makes."""
-PLAIN_POLICIES = ("fixed", "logistic")
-SOLVING_POLICIES = ("stabilizing", "lexicographic")
 
 
 fmt = format_cell
@@ -43,15 +42,9 @@ def scenario_order(names: Any) -> list[str]:
 
 def weighting_label(row: Any) -> str:
     """``fixed 0.5``, ``logistic 10``, ``stabilizing 10``, ``stabilizing 10 slack 0.05``,
-    ``lexicographic 0.05``."""
-    kind = row.weights
-    if kind == "fixed":
-        return f"fixed {row.alpha:g}"
-    if kind == "lexicographic":
-        return f"lexicographic {getattr(row, 'eps', 0.05):g}"
-    slack = getattr(row, "slack", None)
-    extra = f" slack {slack:g}" if kind == "stabilizing" and slack and slack == slack else ""
-    return f"{kind} {row.beta:g}{extra}"
+    ``lexicographic 0.05`` (:meth:`benchmarks.policies.PolicyKind.short_label`)."""
+    options = {p: getattr(row, p, None) for p in POLICY_PARAMETERS}
+    return POLICIES[row.weights].short_label(options)
 
 
 def prepare(table: pd.DataFrame) -> pd.DataFrame:

@@ -17,6 +17,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
+from benchmarks.policies import SOLVING_POLICIES
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]
@@ -282,7 +283,7 @@ def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) 
     """The value V(t) = alpha J1 + (1 - alpha) J2 per weight policy (beta = 10 and the
     solving policies), one panel per solver that ran a solving policy."""
     sel = table[(table.scenario == scenario)]
-    solving = sel[sel.weights.isin(["stabilizing", "lexicographic"])]
+    solving = sel[sel.weights.isin(SOLVING_POLICIES)]
     solvers = sorted(solving.solver_label.unique())
     fig, axes = plt.subplots(1, max(len(solvers), 1), figsize=(4.5 * max(len(solvers), 1), 3.2),
                              squeeze=False)  # fmt: skip
@@ -290,7 +291,7 @@ def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) 
         runs = sel[
             (sel.solver_label == solver)
             & (
-                sel.weights.isin(["stabilizing", "lexicographic"])
+                sel.weights.isin(SOLVING_POLICIES)
                 | ((sel.weights == "logistic") & np.isclose(sel.beta.astype(float), 10.0))
             )
         ]

@@ -13,11 +13,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.policies import PLAIN_POLICIES, POLICIES
 from formulations.scenario import Scenario
 from reports import solver_checks
 from reports.common import (
     PAPER_SCENARIOS,
-    PLAIN_POLICIES,
     family_of,
     fastest_peer,
     fmt,
@@ -30,7 +30,7 @@ from reports.common import (
 )
 
 CASE_KEYS = ["scenario", "weighting"]
-WEIGHT_ORDER = {"fixed": 0, "logistic": 1, "stabilizing": 2, "lexicographic": 3}
+WEIGHT_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """What makes two runs of different solvers the same case in the leaderboard's run set."""
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""

@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.policies import SOLVING_POLICIES
 from solvers.registry import REGISTRY
 
 PERIOD_MS = 100.0
@@ -58,9 +59,6 @@ def verdict(g: pd.DataFrame, deadline: bool) -> str:
     word = "missed deadlines" if deadline else "steps over 100 ms"
     return (f"not real-time: {over} {word} in {runs} of {len(g)} runs, worst "
             f"{g.solve_max_ms.astype(float).max():.0f} ms")  # fmt: skip
-
-
-SOLVING_POLICIES = ("stabilizing", "lexicographic")
 
 
 def _by_solver_and_policy(runs: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:

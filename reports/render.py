@@ -23,13 +23,13 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.io import atomic_write_text
+from benchmarks.policies import SOLVING_POLICIES
 from benchmarks.store import StoreError, load_environment, load_results, load_trace
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
-    SOLVING_POLICIES,
     prepare,
     scenario_order,
     scenarios_of,

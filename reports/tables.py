@@ -15,12 +15,11 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.horizon import TRIMMED
+from benchmarks.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.store import load_results
 from reports import solver_checks
 from reports.common import (
     PAPER_SCENARIOS,
-    PLAIN_POLICIES,
-    SOLVING_POLICIES,
     T_FINAL_S,
     fastest_peer,
     fmt,

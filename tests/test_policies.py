@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import POLICY_OPTIONS, POLICY_PARAMETERS, CaseConfig, run_case
+from benchmarks.cases import CaseConfig, run_case
 from benchmarks.closed_loop import run_closed_loop
+from benchmarks.policies import POLICIES, POLICY_PARAMETERS
 from benchmarks.solving_policies import InstantSolves, LexicographicWeight, StabilizingWeight
 from formulations.errors import ConfigError
 from formulations.problem import Problem
@@ -152,14 +153,14 @@ def test_bad_policy_parameters(kwargs: dict[str, object], message: str) -> None:
         CaseConfig(solver="pmp", **kwargs).policy()  # type: ignore[arg-type]
 
 
-RULES = [(kind, option) for kind in POLICY_OPTIONS for option in POLICY_PARAMETERS]
+RULES = [(kind, option) for kind in POLICIES for option in POLICY_PARAMETERS]
 
 
 @pytest.mark.parametrize(("kind", "option"), RULES, ids=[f"{k}-{o}" for k, o in RULES])
 def test_each_policy_takes_its_options_and_refuses_the_others(kind: str, option: str) -> None:
     """The rule every entry point applies (command line, configs, cases): an option the
     policy takes is used (a required one must be given), any other is an error."""
-    spec = POLICY_OPTIONS[kind]
+    spec = POLICIES[kind]
     needed = {o: 0.5 for o in spec.required}
     value = {"alpha": 0.3, "beta": 3.0, "eps": 0.1, "slack": 0.02}[option]
     if option in spec.takes:
