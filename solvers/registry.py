@@ -131,7 +131,7 @@ class SolverSpec:
 
 
 REGISTRY: dict[str, SolverSpec] = {}
-SQP_BACKENDS = "solvers.qp_backends:check_backend_name"
+SQP_BACKENDS = "solvers.sqp.backends:check_backend_name"
 
 BARRIER_SWEEP: tuple[float | dict[str, float], ...] = tuple(
     {"gamma": g, "step_tol": s} for g, s in ((1e-1, 1e-6), (1e-2, 1e-7), (1e-3, 1e-8),
@@ -245,7 +245,7 @@ register(
 register(
     SolverSpec(
         "sqp",
-        "solvers.sqp_osqp",
+        "solvers.sqp.solver",
         "SqpSolver",
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
@@ -260,7 +260,7 @@ register(
 register(
     SolverSpec(
         "sqp-gn",
-        "solvers.sqp_osqp",
+        "solvers.sqp.solver",
         "SqpSolver",
         ("casadi", "osqp", "qpsolvers"),
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
@@ -276,7 +276,7 @@ register(
     )
 )
 register(SolverSpec(
-    "sqp-rti", "solvers.sqp_osqp", "SqpSolver", ("casadi", "osqp", "qpsolvers"),
+    "sqp-rti", "solvers.sqp.solver", "SqpSolver", ("casadi", "osqp", "qpsolvers"),
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},

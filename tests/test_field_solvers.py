@@ -129,8 +129,9 @@ def test_structured_qp_backends_equal_the_sparse_qp(
     the Riccati active set on the stage-wise QP give the multiple-shooting QP's step and
     multipliers (proxqp at 1e-10 on the sparse
     QP), at perturbed optima with inputs on their bounds."""
-    from solvers.qp_backends import QpsolversBackend, make_backend
+    from solvers.sqp.backends import make_backend
+    from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
     from tests.test_sqp import _perturbed_qp, _same_qp_solution
 
     qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
-    _same_qp_solution(qp, data, QpsolversBackend(solver="proxqp"), make_backend(backend))
+    _same_qp_solution(qp, data, QpsolversBackend(solver="proxqp"), make_backend(backend, False, {}))

@@ -2,7 +2,7 @@
 
 On the straight line p(s) = (s, 0) at 1 m/s with the feed-forward input, every residual of
 both objectives vanishes and the Euler dynamics linearise to the same (A, B) at every stage,
-so the Gauss-Newton QP of :mod:`solvers.qp_transcription` is a finite-horizon LQ problem
+so the Gauss-Newton QP of :mod:`solvers.sqp.transcription` is a finite-horizon LQ problem
 with stage cost dz^T J^T J dz. With the terminal cost replaced by the DARE solution of
 python-control (terminal weights P1 = P2 = 0 in the scenario, 2 S added to the x_N block),
 its first input must equal the LQR law u = -K x0 of ``control.dlqr`` with the same
@@ -21,7 +21,7 @@ import pytest
 from formulations.paths import StraightLine
 from formulations.problem import build_problem
 from formulations.scenario import CostWeights, Scenario
-from solvers.qp_transcription import QpTranscription
+from solvers.sqp.transcription import QpTranscription
 
 LQR_FIRST_INPUT_REL = 1e-8
 """|u_QP - u_LQR| / |u_LQR|: both are exact linear algebra on the same matrices."""

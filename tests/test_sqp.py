@@ -10,11 +10,12 @@ import pytest
 from benchmarks.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.base import Solver, Status
-from solvers.qp_backends import OsqpBackend, QpsolversBackend
-from solvers.qp_transcription import QpTranscription, convexify
 from solvers.registry import make_solver
-from solvers.sqp_cvxpy import CvxpyBackend
-from solvers.sqp_osqp import SqpSolver
+from solvers.sqp.backends.cvxpy_backend import CvxpyBackend
+from solvers.sqp.backends.osqp_backend import OsqpBackend
+from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
+from solvers.sqp.solver import SqpSolver
+from solvers.sqp.transcription import QpTranscription, convexify
 from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
@@ -70,7 +71,7 @@ def test_condensed_qp_equals_the_sparse_qp(
     """Eliminating the states (DAQP on the condensed QP) gives the step and multipliers of
     the multiple-shooting QP (solved sparse by proxqp at 1e-10), at perturbed optima with
     inputs on their bounds."""
-    from solvers.qp_condensed import CondensedDaqpBackend
+    from solvers.sqp.backends.daqp_condensed import CondensedDaqpBackend
 
     qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
     b = _same_qp_solution(qp, data, QpsolversBackend(solver="proxqp"), CondensedDaqpBackend())
@@ -262,3 +263,18 @@ def test_rti_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
     stepped = solver._into_box(data, d)
     assert np.all(stepped[qp.w_index] == 0.0)
     assert np.array_equal(stepped[qp.x_index], d[qp.x_index])
+
+
+def test_backends_get_only_the_options_they_read_and_refuse_other_hessians() -> None:
+    """A backend's declared options reach it and its settings; an undeclared one does not
+    (sqp-rti's ADMM cap is OSQP's alone); a Hessian a backend does not take is refused at
+    construction, before any run."""
+    from formulations.errors import ConfigError
+
+    rti = SqpSolver(rti=True, hessian="gauss-newton", qp_max_iter=4000)
+    daqp = SqpSolver(rti=True, hessian="gauss-newton", qp_max_iter=4000, qp_solver="daqp")
+    assert rti.settings()["qp_max_iter"] == 4000
+    assert "qp_max_iter" not in daqp.settings()
+    assert SqpSolver(qp_solver="cvxpy", hessian="gauss-newton").qp_solver == "cvxpy"
+    with pytest.raises(ConfigError, match="qp_solver 'cvxpy' takes gauss-newton, not 'exact'"):
+        SqpSolver(qp_solver="cvxpy")

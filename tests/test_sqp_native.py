@@ -10,11 +10,11 @@ from benchmarks.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import FixedWeight, LogisticWeight
 from solvers.base import Solver, Status
-from solvers.qp_backends import OsqpBackend
-from solvers.qp_riccati import RiccatiBackend
-from solvers.qp_transcription import QpData, QpTranscription
 from solvers.registry import make_solver
-from solvers.sqp_osqp import SqpSolver
+from solvers.sqp.backends.osqp_backend import OsqpBackend
+from solvers.sqp.backends.riccati_backend import RiccatiBackend
+from solvers.sqp.solver import SqpSolver
+from solvers.sqp.transcription import QpData, QpTranscription
 from tests.conftest import seeded_states
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (

@@ -1,9 +1,9 @@
 /* One OCP-structured QP solve by HPIPM's interior-point method, with every HPIPM object
  * (dimensions, QP, solution, options, workspace) made once and reused: the way acados calls
- * HPIPM. Built by solvers/qp_hpipm.py with gcc against the HPIPM shipped in the casadi wheel,
+ * HPIPM. Built by solvers/sqp/backends/hpipm_backend.py with gcc against the HPIPM shipped in the casadi wheel,
  * and called through ctypes, one call per QP.
  *
- * The QP is the SQP's multiple-shooting QP (solvers/qp_transcription.py) in its stage blocks:
+ * The QP is the SQP's multiple-shooting QP (solvers/sqp/transcription.py) in its stage blocks:
  * stage k < N has state dx_k (nx) and input dw_k (nu), cost block H_k over [dx_k; dw_k]
  * (column-major, (nx+nu)^2) and gradient q_k, dynamics dx_{k+1} = A_k dx_k + B_k dw_k + c_k.
  * The terminal cost couples dx_N with dw_{N-1}, so the last stage's state is augmented with

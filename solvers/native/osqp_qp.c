@@ -1,9 +1,9 @@
 /* OSQP on the SQP's sparse QP through OSQP's C API (the library inside the osqp wheel), set
- * up once and updated by value every QP: OsqpBackend of solvers/qp_backends.py in C, with
+ * up once and updated by value every QP: OsqpBackend of solvers/sqp/backends/__init__.py in C, with
  * the stage_qp.h signature, so that the C iterations of sqp_engine.c call it directly.
  *
  * The QP is OSQP's form min 1/2 d^T P d + q^T d, l <= A d <= u of
- * solvers/qp_transcription.py: P (upper triangle) and A on fixed CSC patterns, whose values
+ * solvers/sqp/transcription.py: P (upper triangle) and A on fixed CSC patterns, whose values
  * are scattered from the stage blocks by index maps made in Python (P: the upper entries of
  * [H_0 .. H_{N-1}, T], duplicates summed; A: the entries -A_k, -B_k into a template holding
  * the unit entries); rows [initial state; dynamics; input boxes]. The equilibration of

@@ -1,8 +1,8 @@
 /* A primal active-set method for the SQP's stage-wise QP with input boxes, each of its
  * equality-constrained subproblems solved by a Riccati recursion. Built by
- * solvers/qp_riccati.py with gcc and called through ctypes, one call per QP.
+ * solvers/sqp/backends/riccati_backend.py with gcc and called through ctypes, one call per QP.
  *
- * The QP (solvers/qp_transcription.py, in its stage blocks): stage k < N has the state step
+ * The QP (solvers/sqp/transcription.py, in its stage blocks): stage k < N has the state step
  * dx_k (nx) and the input step du_k (nu), cost block H_k over [dx_k; du_k] (column-major,
  * n = nx + nu) and gradient q_k; the terminal block T acts on [dx_N; du_{N-1}] with the
  * gradient q_N on dx_N; dynamics dx_{k+1} = A_k dx_k + B_k du_k + c_k, dx_0 = x0, and the

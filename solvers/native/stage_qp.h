@@ -1,7 +1,7 @@
 /* The one C signature of the SQP's stage-wise QP solvers (riccati_qp.c, osqp_qp.c), which
  * the C iterations (sqp_engine.c) call through a function pointer.
  *
- * The QP (solvers/qp_transcription.py, by stages): stage k < N has the state step dx_k
+ * The QP (solvers/sqp/transcription.py, by stages): stage k < N has the state step dx_k
  * (nx) and the input step du_k (nu), cost block H_k over [dx_k; du_k] (column-major,
  * nb = nx + nu) and gradient q_k; the terminal block T acts on [dx_N; du_{N-1}] with the
  * gradient q_N on dx_N (q has N nb + nx entries); dynamics dx_{k+1} = A_k dx_k + B_k du_k

@@ -1,7 +1,7 @@
 """The contract between the SQP and its QP backends: the result and the backend protocol.
 
 Every backend solves ``min 1/2 d^T P d + q^T d  s.t.  l <= A d <= u`` on the fixed sparsity
-of :class:`~solvers.qp_transcription.QpTranscription` and returns the primal step and the
+of :class:`~solvers.sqp.transcription.QpTranscription` and returns the primal step and the
 row multipliers ``y`` in OSQP's convention (``P d + q + A^T y = 0``).
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 from solvers.base import FloatArray
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.sqp.transcription import QpData, QpTranscription
 
 
 @dataclass

@@ -1,8 +1,8 @@
 """The SQP's iterations as one C call per solve (``native/sqp_engine.c``), for QP backends
-with a C solver (:class:`~solvers.stage_qp.NativeStageQp`: the Riccati active set, OSQP
+with a C solver (:class:`~solvers.sqp.backends.stage_qp.NativeStageQp`: the Riccati active set, OSQP
 through its C API).
 
-The C engine runs :meth:`solvers.sqp_osqp.SqpSolver.solve`'s loop: the compiled
+The C engine runs :meth:`solvers.sqp.solver.SqpSolver.solve`'s loop: the compiled
 linearisation and merit (``sqp_linearise``, ``sqp_merit``, called in the library CasADi
 generated), the convergence tests, the QP assembled from the stage blocks and solved by the
 backend's C solver (the same solver object the Python loop calls), the multipliers mapped
@@ -24,8 +24,8 @@ from enum import IntEnum
 import numpy as np
 
 from solvers.base import BUDGET_USE, FloatArray, Stopwatch
-from solvers.qp_transcription import QpTranscription
-from solvers.stage_qp import build_library
+from solvers.sqp.backends.stage_qp import build_library
+from solvers.sqp.transcription import QpTranscription
 
 
 class Outcome(IntEnum):
@@ -149,7 +149,7 @@ class FusedSqp:
     def warm_start(self, states: FloatArray, inputs: FloatArray, xi0: FloatArray,
                    shift: bool) -> FloatArray:  # fmt: skip
         """The starting ``z`` of :func:`solvers.warmstart.initial_trajectory` (and
-        :meth:`~solvers.qp_transcription.QpTranscription.pack`) from a warm start's
+        :meth:`~solvers.sqp.transcription.QpTranscription.pack`) from a warm start's
         states (N+1, nx) and inputs (N, nu), in C."""
         self._states[:] = states
         self._inputs[:] = inputs

@@ -1,10 +1,10 @@
 """SQP on successive linearisations (multiple shooting) with OSQP or any QP solver.
 
 Method: sequential quadratic programming on the multiple-shooting transcription; every
-iteration solves the sparse QP of :mod:`solvers.qp_transcription`, with either the
+iteration solves the sparse QP of :mod:`solvers.sqp.transcription`, with either the
 Gauss-Newton Hessian of the least-squares costs (Bock, "Recent advances in parameter
 identification techniques for ODE", 1983) or the exact Lagrangian Hessian made convex by
-the sparsity-preserving Riccati sweep of :func:`solvers.qp_transcription.convexify`
+the sparsity-preserving Riccati sweep of :func:`solvers.sqp.transcription.convexify`
 (the QP's solution is unchanged where the reduced Hessian is positive definite).
 Globalisation: backtracking line search on the weighted
 exact-penalty merit ``M(z) = J(z) + sum_i rho_i |c_i(z)|`` with ``rho_i >= 1.1 |y_i|``
@@ -32,13 +32,14 @@ from typing import Any, Literal
 
 import numpy as np
 
+from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
-from solvers.qp_backends import QpBackend, check_backend_name, make_backend
-from solvers.qp_result import TimeLimitedQp
-from solvers.qp_transcription import Hessian, QpData, QpTranscription
-from solvers.sqp_fused import FusedSqp, Outcome, SqpState
-from solvers.stage_qp import NativeStageQp
+from solvers.sqp.backends import QpBackend, backend_entry, make_backend
+from solvers.sqp.backends.base import TimeLimitedQp
+from solvers.sqp.backends.stage_qp import NativeStageQp
+from solvers.sqp.fused import FusedSqp, Outcome, SqpState
+from solvers.sqp.transcription import Hessian, QpData, QpTranscription
 from solvers.warmstart import BOX_TOL, cold_start, initial_trajectory, within_bounds
 
 Indefinite = Literal["gauss-newton", "shift"]
@@ -70,18 +71,18 @@ class SqpSolver:
     ----------
     qp_solver : str
         ``osqp`` (default; matrices updated in place, through OSQP's C API where it
-        builds), ``riccati`` (the Riccati-based active set in C: :mod:`solvers.qp_riccati`),
-        ``hpipm``, ``qpoases`` (on the condensed QP), ``daqp-condensed`` (the states
-        eliminated, DAQP on the dense input QP: :mod:`solvers.qp_condensed`), any installed
-        qpsolvers backend (``daqp``, ``proxqp``, ``clarabel``, ``piqp``, ``quadprog``,
-        ``highs``, ``scs``), or ``cvxpy`` (a slow reference stated from the problem
-        definition).
+        builds), ``riccati`` (the Riccati-based active set in C:
+        :mod:`solvers.sqp.backends.riccati_backend`), ``hpipm``, ``qpoases`` (on the condensed QP),
+        ``daqp-condensed`` (the states eliminated, DAQP on the dense input QP:
+        :mod:`solvers.sqp.backends.daqp_condensed`), any installed qpsolvers backend (``daqp``,
+        ``proxqp``, ``clarabel``, ``piqp``, ``quadprog``, ``highs``, ``scs``), or ``cvxpy`` (a slow
+        reference stated from the problem definition).
     hessian : {"exact", "gauss-newton"}
         ``gauss-newton`` ignores the dynamics' curvature ``y^T d^2 h_d``, which is large
         here (the multipliers carry the 1e5 position weights): measured from the paper's
         initial state, the Gauss-Newton SQP contracts the KKT residual by only ~0.7 per
         iteration and needs ~60 iterations per closed-loop step. ``exact`` keeps that
-        curvature (convexified, see :mod:`solvers.qp_transcription`): 3-4 iterations.
+        curvature (convexified, see :mod:`solvers.sqp.transcription`): 3-4 iterations.
     gn_phase_kkt, gn_phase_feas : float
         With ``hessian="exact"``, a cold start (no warm start, or nodes re-initialised)
         takes Gauss-Newton QPs until the KKT residual and the largest defect are both below
@@ -98,7 +99,7 @@ class SqpSolver:
         ``G_ww`` in an input the last QP did not hold on a bound (the reduced Hessian is
         not positive definite on the free inputs: far from a strict local minimum; a
         shift on held inputs alone leaves the QP's solution unchanged and is always
-        taken first, :func:`~solvers.qp_transcription.convexify`): take the Gauss-Newton
+        taken first, :func:`~solvers.sqp.transcription.convexify`): take the Gauss-Newton
         QP instead (the default, as ``pmp`` does with its Newton matrix), or keep the
         exact QP shifted on every input. Measured on ``circle-centre`` (logistic, beta =
         1), where the start is 3 m off the path: with a shift of every input by the
@@ -127,7 +128,7 @@ class SqpSolver:
         Cap on OSQP's ADMM iterations (None: the backend's 100000). A real-time step cannot
         wait: measured, failing RTI QPs ran 100000 iterations (340-750 ms).
     fused : bool
-        Run the iterations in C (:mod:`solvers.sqp_fused`: one call a solve, the same
+        Run the iterations in C (:mod:`solvers.sqp.fused`: one call a solve, the same
         branches on the same numbers) when the QP backend has a C solver (``osqp`` through
         its C API, ``riccati``) and the functions are compiled; False keeps the Python loop.
         Measured with ``qp=riccati`` (paper, N = 10, beta = 1, one process): a median
@@ -162,7 +163,15 @@ class SqpSolver:
         self._budget = check_time_budget(seconds)
 
     def __post_init__(self) -> None:
-        check_backend_name(self.qp_solver)  # a bad backend fails here, before any run
+        entry = backend_entry(self.qp_solver)  # a bad backend fails here, before any run
+        if self.hessian not in entry.hessians:
+            raise ConfigError(f"hessian: qp_solver {self.qp_solver!r} takes "
+                              f"{' or '.join(entry.hessians)}, not {self.hessian!r}")  # fmt: skip
+
+    def _backend_options(self) -> dict[str, Any]:
+        """The backend options of this SQP that its QP backend reads."""
+        given = {"qp_max_iter": self.qp_max_iter}
+        return {k: v for k, v in given.items() if k in backend_entry(self.qp_solver).reads}
 
     def settings(self) -> dict[str, Any]:
         backend = self._backend.settings() if self._backend is not None else {}
@@ -173,7 +182,7 @@ class SqpSolver:
             "kkt_tol": self.kkt_tol, "gn_phase_kkt": self.gn_phase_kkt,
             "gn_phase_feas": self.gn_phase_feas, "feas_tol": self.feas_tol,
             "max_iter": self.max_iter,
-            "reinit_defect": self.reinit_defect, "qp_max_iter": self.qp_max_iter,
+            "reinit_defect": self.reinit_defect, **self._backend_options(),
             "globalisation": "none (RTI)" if self.rti else "l1 merit line search",
             "evaluation": evaluation,
             "iterations_in": "C (sqp_engine.c)" if self._fused is not None else "Python",
@@ -188,8 +197,7 @@ class SqpSolver:
         xi0 = problem.augment(np.array(problem.scenario.initial_state))
         states, inputs = cold_start(problem, xi0)
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
-        # the RTI applies its one QP step: 3 polish refinements (see OsqpBackend)
-        self._backend = make_backend(self.qp_solver, self.qp_max_iter, 3 if self.rti else None)
+        self._backend = make_backend(self.qp_solver, self.rti, self._backend_options())
         self._backend.setup(self._qp, first)
         scale = np.ones(self._qp.n)
         scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)

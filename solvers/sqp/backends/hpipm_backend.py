@@ -4,7 +4,7 @@ solver inside acados, called as acados calls it.
 
 HPIPM takes an OCP-structured QP: stage variables ``[dx_k; dw_k]``, gap rows linking stage
 k to stage k+1 only, a cost block per stage. The multiple-shooting QP of
-:mod:`solvers.qp_transcription` is that, except that its terminal cost couples ``dx_N``
+:mod:`solvers.sqp.transcription` is that, except that its terminal cost couples ``dx_N``
 with the last input ``dw_{N-1}`` (the path-convergence terminal cost depends on the last
 path speed). The last stage's state is therefore augmented with a copy of that input,
 ``[dx_N; c]`` with the gap rows ``c = dw_{N-1}``, and the terminal block acts on
@@ -32,13 +32,14 @@ import casadi as ca
 import numpy as np
 
 from solvers.compiled import compile_c_source
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.exportable import NATIVE
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.transcription import QpData, QpTranscription
 
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 """HPIPM's presets (its ``enum hpipm_mode``)."""
 
-SOURCE = Path(__file__).with_name("native") / "hpipm_ocp_qp.c"
+SOURCE = NATIVE / "hpipm_ocp_qp.c"
 
 
 def _library() -> ctypes.CDLL:
@@ -145,3 +146,8 @@ class HpipmBackend:
         y = np.concatenate([buf["y0"], buf["y_dyn"], buf["y_box"]])
         text = "solved" if status == 0 else "iteration cap, residuals within accept_tol"
         return QpResult(d, y, True, text, iterations, mid - tic, toc - mid)
+
+
+def for_sqp(rti: bool) -> HpipmBackend:
+    """HPIPM for an SQP (the same for the real-time iteration)."""
+    return HpipmBackend()

@@ -1,10 +1,10 @@
 """OSQP through its C API (``native/osqp_qp.c``), linked against the C library inside the
-osqp wheel, for :class:`~solvers.qp_backends.OsqpBackend`.
+osqp wheel, for :class:`~solvers.sqp.backends.osqp_backend.OsqpBackend`.
 
 The wheel ships OSQP's public headers and exports its C API from its extension module; the
 C file includes those headers and links that module, so it runs the very solver that
 ``import osqp`` loads, called without the Python interface's conversions and, from the C
-iterations of :mod:`solvers.sqp_fused`, without Python at all. Unavailable (None) when
+iterations of :mod:`solvers.sqp.fused`, without Python at all. Unavailable (None) when
 compilation is off (``MOMPC_NO_COMPILE=1``), without a C compiler, with a wheel built for
 other number types, or if the library's defaults do not match its headers: the backend
 then uses OSQP's Python interface.
@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from solvers.base import FloatArray
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
-from solvers.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+from solvers.exportable import NATIVE
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.backends.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+from solvers.sqp.transcription import QpData, QpTranscription
 
 INT_P = ctypes.POINTER(ctypes.c_int)
 
@@ -41,8 +42,7 @@ def osqp_library() -> ctypes.CDLL | None:
         return None
     module = Path(ext.__file__).resolve()
     public = module.parent / "codegen" / "codegen_src" / "inc" / "public"
-    native = Path(__file__).resolve().parent / "native"
-    flags = (f"-I{public}", f"-I{native}", str(module))
+    flags = (f"-I{public}", f"-I{NATIVE}", str(module))
     try:
         library = build_library("osqp_qp", "osqp_qp.c", flags, ("osqp_configure.h",))
     except (RuntimeError, OSError):

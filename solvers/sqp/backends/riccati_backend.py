@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
-from solvers.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.backends.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+from solvers.sqp.transcription import QpData, QpTranscription
 
 
 def riccati_library(nx: int, nu: int) -> ctypes.CDLL:
@@ -93,8 +93,14 @@ class RiccatiBackend:
         """Stateless (the warm start is in the QP's data): nothing to forget."""
 
     def native_solver(self) -> tuple[int, int] | None:
-        """The C solver's address and handle (:class:`~solvers.stage_qp.NativeStageQp`)."""
+        """The C solver's address and handle
+        (:class:`~solvers.sqp.backends.stage_qp.NativeStageQp`)."""
         return None if self._handle is None else (self._address, int(self._handle))
 
     def solve(self, data: QpData) -> QpResult:
         return self._call(data)
+
+
+def for_sqp(rti: bool) -> RiccatiBackend:
+    """The Riccati active set for an SQP (the same for the real-time iteration)."""
+    return RiccatiBackend()

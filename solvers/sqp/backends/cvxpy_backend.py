@@ -1,7 +1,7 @@
 """The SQP's Gauss-Newton QP stated in cvxpy from the problem definition (a slow reference).
 
 Written from :mod:`formulations.problem` directly, not from the hand-built matrices of
-:mod:`solvers.qp_transcription`: per-stage residuals and Euler steps are linearised by
+:mod:`solvers.sqp.transcription`: per-stage residuals and Euler steps are linearised by
 CasADi at the linearisation point and the QP is stated stage by stage::
 
     min  sum_k |R_k + J_k [dx_k; dw_k]|^2 + |R_N + J_N [dx_N; dw_{N-1}]|^2
@@ -21,8 +21,8 @@ import casadi as ca
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.transcription import QpData, QpTranscription
 
 
 @dataclass
@@ -102,3 +102,8 @@ class CvxpyBackend:
             upper = np.asarray(cons[3 + 3 * k].dual_value).ravel()
             y[qp.n_eq + p.nu * k : qp.n_eq + p.nu * (k + 1)] = upper - lower
         return QpResult(d, y, True, "solved", 0, mid - tic, toc - mid)
+
+
+def for_sqp(rti: bool) -> CvxpyBackend:
+    """The cvxpy reference for an SQP (the same for the real-time iteration)."""
+    return CvxpyBackend()

@@ -1,11 +1,11 @@
 """Calling the C stage-wise QP solvers (``native/stage_qp.h``: one signature for
 ``riccati_qp.c`` and ``osqp_qp.c``) from Python through ctypes.
 
-A C solver takes the QP by stages, as :attr:`~solvers.qp_transcription.QpData.blocks`
+A C solver takes the QP by stages, as :attr:`~solvers.sqp.transcription.QpData.blocks`
 holds it (stage and terminal cost blocks, ``A_k``, ``B_k``), the gradient, the dynamics'
 right-hand sides, the initial step and the input boxes, and returns the step and the
 multipliers in OSQP's convention (``P d + q + A^T y = 0``). Backends that wrap one declare
-:class:`NativeStageQp`, so that the C iterations of :mod:`solvers.sqp_fused` call the same
+:class:`NativeStageQp`, so that the C iterations of :mod:`solvers.sqp.fused` call the same
 solver, with the same state, directly.
 """
 
@@ -19,8 +19,8 @@ import numpy as np
 
 from solvers.compiled import compile_c_source
 from solvers.exportable import NATIVE
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.transcription import QpData, QpTranscription
 
 HEADER = NATIVE / "stage_qp.h"
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)

@@ -1,6 +1,6 @@
 """The SQP's QP condensed onto the inputs and solved by DAQP (a dense active-set method).
 
-The multiple-shooting QP of :mod:`solvers.qp_transcription` has only the dynamics as
+The multiple-shooting QP of :mod:`solvers.sqp.transcription` has only the dynamics as
 equality rows and boxes on the inputs, so its states can be eliminated exactly:
 ``dx = Gamma dw + gamma`` (``dx_0 = b_0``, ``dx_{k+1} = A_k dx_k + B_k dw_k + b_{k+1}``).
 What is left is a dense QP in the N nu input steps with box constraints only, of the kind
@@ -27,8 +27,8 @@ import numpy as np
 from formulations.numeric import BufferedFunction
 from solvers.base import FloatArray
 from solvers.compiled import compile_functions
-from solvers.qp_result import QpResult
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.sqp.backends.base import QpResult
+from solvers.sqp.transcription import QpData, QpTranscription
 
 
 def compiled_condensing(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function, str]:
@@ -47,7 +47,7 @@ def _condensing(N: int, nx: int, nu: int, no_compile: str) -> tuple[ca.Function,
 
 def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function]:
     """``condense(H, HT, A, B, q, b) -> (Hc, hc)`` and ``recover(dw, H, HT, A, B, q, b) ->
-    (d, y)`` on the flat layouts of :class:`~solvers.qp_transcription.QpData.blocks`."""
+    (d, y)`` on the flat layouts of :class:`~solvers.sqp.transcription.QpData.blocks`."""
     n = nx + nu
     H = ca.SX.sym("H", n * n * N)
     HT = ca.SX.sym("HT", n * n)
@@ -168,3 +168,8 @@ class CondensedDaqpBackend(CondensedBackend):
         if flag != 1:
             return None, f"daqp exit flag {flag}", iterations
         return np.asarray(x, float), "solved", iterations
+
+
+def for_sqp(rti: bool) -> CondensedDaqpBackend:
+    """DAQP on the condensed QP for an SQP (the same for the real-time iteration)."""
+    return CondensedDaqpBackend()

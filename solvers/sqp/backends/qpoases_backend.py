@@ -2,13 +2,12 @@
 active-set algorithm for quadratic programming", Math. Prog. Comp. 6, 2014), the classic
 online active-set MPC solver, through CasADi's ``conic("qpoases")``.
 
-qpOASES is a dense solver; it is used here as acados and the MPC literature use it, on the
-condensed QP (:mod:`solvers.qp_condensed`: the states eliminated, N nu input steps with box
-bounds only). Handed the multiple-shooting QP instead (11 N + 7 variables, as many rows),
-it took 6 ms a QP here. CasADi keeps one qpOASES object across calls and hot-starts it from
-the last QP's active set, which changes little along a closed loop; the matrices are new at
-every QP. Its licence banner (printed to the C standard output when the object is made) is
-kept out of the suite's output.
+qpOASES is a dense solver; it is used here as acados and the MPC literature use it, on the condensed
+QP (:mod:`solvers.sqp.backends.daqp_condensed`: the states eliminated, N nu input steps with box
+bounds only). Handed the multiple-shooting QP instead (11 N + 7 variables, as many rows), it took 6
+ms a QP here. CasADi keeps one qpOASES object across calls and hot-starts it from the last QP's
+active set, which changes little along a closed loop; the matrices are new at every QP. Its licence
+banner (printed to the C standard output when the object is made) is kept out of the suite's output.
 """
 
 from __future__ import annotations
@@ -24,8 +23,8 @@ import casadi as ca
 import numpy as np
 
 from solvers.base import FloatArray
-from solvers.qp_condensed import CondensedBackend
-from solvers.qp_transcription import QpData, QpTranscription
+from solvers.sqp.backends.daqp_condensed import CondensedBackend
+from solvers.sqp.transcription import QpData, QpTranscription
 
 
 @contextlib.contextmanager
@@ -91,3 +90,8 @@ class CondensedQpoasesBackend(CondensedBackend):
         if not stats.get("success", False):
             return None, f"qpoases {stats.get('return_status', '?')}", iterations
         return np.asarray(sol["x"]).ravel(), "solved", iterations
+
+
+def for_sqp(rti: bool) -> CondensedQpoasesBackend:
+    """qpOASES on the condensed QP for an SQP (the same for the real-time iteration)."""
+    return CondensedQpoasesBackend()
