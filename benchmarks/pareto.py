@@ -98,17 +98,29 @@ def monotonicity_breaks(front: pd.DataFrame, rtol: float = 1e-6) -> int:
     return int(np.sum(up | down))
 
 
-MARKED_FIXED = (0.5, 0.99)
-MARKED_BETAS = (0.1, 1.0, 10.0)
+MARKED_CONFIG = "default"
+"""The suite config whose fixed and logistic weightings the fronts mark."""
+
+
+def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[float]]:
+    """(the fixed alphas, the logistic betas) of the suite config ``config``, ascending."""
+    from benchmarks.suite_config import load_suite_config
+
+    cases = load_suite_config(config).cases
+    alphas = sorted({float(c.alpha) for c in cases if c.weights == "fixed" and c.alpha})
+    betas = sorted({float(c.beta) for c in cases if c.weights == "logistic" and c.beta})
+    return alphas, betas
 
 
 def marked_weights(problem: Problem, xi: FloatArray) -> list[tuple[str, float]]:
-    """(label, alpha) of the study's fixed weights and of the logistic choice at ``xi``."""
+    """(label, alpha) of the default study's fixed weights and of its logistic choices at
+    ``xi``."""
     from formulations.weights import LogisticWeight
 
+    alphas, betas = marked_parameters()
     xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))
-    marks = [(f"fixed {a:g}", a) for a in MARKED_FIXED]
-    marks += [(f"logistic beta={b:g}", LogisticWeight(b).alpha(problem, xi)) for b in MARKED_BETAS]
+    marks = [(f"fixed {a:g}", a) for a in alphas]
+    marks += [(f"logistic beta={b:g}", LogisticWeight(b).alpha(problem, xi)) for b in betas]
     return marks
 
 

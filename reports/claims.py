@@ -29,7 +29,8 @@ from reports.common import (
 )
 
 HOLDS, PARTLY, FAILS = "holds", "holds in part", "does not hold"
-BETAS = (0.1, 1.0, 10.0)
+PAPER_BETAS = (0.1, 1.0, 10.0)
+"""The logistic slopes the paper compares (its Fig. 3), which its claims are about."""
 SURGE_TOLERANCE = 0.05
 """|mean surge - u_r| (m/s) within which the surge counts as holding the desired speed."""
 LINEARISATION_RATIO = 2.0
@@ -78,9 +79,17 @@ def surge_claim(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> Claim | None
     evidence = (f"Mean surge over the second half ({ref}, logistic beta = 1): "
                 f"{a.speed_mean:.3f} m/s with the cost as printed (paper, |w|^2_R), "
                 f"{b.speed_mean:.3f} m/s with the deviation from the feed-forward input "
-                f"penalised (paper-ff), against u_r = {u_r:g} m/s. Holding 1 m/s takes about "
-                "268 N of surge thrust, which the printed R weight outbids.")  # fmt: skip
+                f"penalised (paper-ff), against u_r = {u_r:g} m/s. Holding {u_r:g} m/s takes "
+                f"about {_holding_thrust(scenarios['paper'], u_r):.0f} N of surge thrust, which "
+                "the printed R weight outbids.")  # fmt: skip
     return _claim("The surge settles at the desired speed u_r.", "Fig. 2", verdict, evidence)
+
+
+def _holding_thrust(scenario: Scenario, surge: float) -> float:
+    """The surge force (N) that holds ``surge`` (m/s) straight ahead in still water:
+    the vehicle's drag ``X_u u + D_u u |u|``."""
+    v = scenario.vehicle
+    return v.X_u * surge + v.D_u * surge * abs(surge)
 
 
 def _converged(runs: pd.DataFrame, what: str) -> str:
@@ -119,14 +128,14 @@ def convergence_claim(t: pd.DataFrame) -> Claim | None:
 def beta_claim(t: pd.DataFrame) -> Claim | None:
     """IV-C: a larger beta converges faster (the reference solver, scenario paper)."""
     ref = reference_label(t)
-    rows = [_pick(t, ref, "paper", beta) for beta in BETAS] if ref else []
+    rows = [_pick(t, ref, "paper", beta) for beta in PAPER_BETAS] if ref else []
     if not rows or any(r is None for r in rows):
         return None
     times = [float(r.convergence_time_s) if r is not None else math.nan for r in rows]
     finite = [x if math.isfinite(x) else math.inf for x in times]
     falling = all(b < a for a, b in itertools.pairwise(finite))
     verdict = HOLDS if falling else (PARTLY if finite[-1] < finite[0] else FAILS)
-    pairs = zip(BETAS, times, strict=True)
+    pairs = zip(PAPER_BETAS, times, strict=True)
     listed = ", ".join(f"beta = {b:g}: {fmt(x, '{:.1f}')} s" for b, x in pairs)
     return _claim("A larger beta gives faster convergence.", "section IV-C", verdict,
                   f"Convergence time ({ref}, paper): {listed}.")  # fmt: skip

@@ -21,8 +21,6 @@ from benchmarks.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from benchmarks.store import stored_scenario
 from formulations.scenario import Scenario
 
-T_FINAL_S = 20.0
-"""Convergence time (s) counted for a run that never converged (the paper's duration)."""
 PAPER_SCENARIOS = ("paper", "paper-ff")
 """The paper's scenarios: first in every table, and the runs every solver makes."""
 
@@ -146,3 +144,10 @@ def table(title: str, header: list[str], rows: list[list[Any]], ident: str = "",
           note: str = "") -> dict[str, Any]:  # fmt: skip
     """A table as the templates render it (``id`` for its anchor, ``note`` under it)."""
     return {"title": title, "header": header, "rows": rows, "id": ident, "note": note}
+
+
+def with_durations(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> pd.DataFrame:
+    """``t`` with ``duration_s``: each run's simulated time (its steps times its scenario's
+    sampling period), which counts as the convergence time of a run that never converged."""
+    dt = t.scenario.map({name: sc.dt for name, sc in scenarios.items()}).astype(float)
+    return t.assign(duration_s=t.steps.astype(float) * dt)

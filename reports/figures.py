@@ -21,8 +21,16 @@ from benchmarks.policies import SOLVING_POLICIES
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]
-BETAS = (0.1, 1.0, 10.0)
 DT_BUDGET_MS = 100.0
+
+
+def logistic_betas(table: pd.DataFrame, scenario: str | None = None) -> list[float]:
+    """The logistic slopes the runs of ``table`` (of ``scenario``, if given) used, ascending:
+    the figures show the weightings the study ran, not a fixed list."""
+    sel = table[table.weights == "logistic"]
+    if scenario is not None:
+        sel = sel[sel.scenario == scenario]
+    return sorted({float(b) for b in sel.beta.dropna()})
 
 
 def _legend(ax: Axes, **kwargs: object) -> None:
@@ -59,7 +67,7 @@ def trajectories(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -
     p = path_points(sc)
     for ax, solver in zip(axes.ravel(), solvers, strict=False):
         ax.plot(p[0], p[1], "k--", lw=1, label="path")
-        for beta in BETAS:
+        for beta in logistic_betas(table, scenario):
             for _, row in (
                 _logistic(table, scenario, beta).query("solver_label == @solver").iterrows()
             ):
@@ -121,8 +129,11 @@ def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path
 
 def weights(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
     """Paper Fig. 4: the logistic weight alpha over time, one panel per beta."""
-    fig, axes = plt.subplots(1, len(BETAS), figsize=(12, 3), sharey=True)
-    for ax, beta in zip(axes, BETAS, strict=True):
+    betas = logistic_betas(table, scenario) or [1.0]
+    fig, axes = plt.subplots(1, len(betas), figsize=(4 * len(betas), 3), sharey=True,
+                             squeeze=False)  # fmt: skip
+    axes = axes[0]
+    for ax, beta in zip(axes, betas, strict=True):
         _per_solver_lines(ax, _logistic(table, scenario, beta), traces, "alpha")
         ax.set_title(f"beta = {beta:g}", fontsize=9)
         ax.set_xlabel("t (s)")
@@ -232,7 +243,8 @@ def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path,
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False)
     for ax, scenario in zip(axes.ravel(), names, strict=False):
         sel = _logistic(table, scenario, 1.0)
-        s_end = 20.0
+        sc = scenarios[scenario]
+        s_end = sc.steps * sc.dt * sc.surge_ref  # the path length at the reference speed
         for i, (_, row) in enumerate(sel.sort_values("solver_label").iterrows()):
             tr = traces(row["hash"])
             if tr is not None:
@@ -251,7 +263,7 @@ def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path,
 
 def convergence_distribution(mc: pd.DataFrame, out: Path) -> Path:
     """Box plots of the Monte-Carlo convergence times, one group per scenario, one box per
-    solver; runs that never converged are drawn at T = 20 s (red crosses)."""
+    solver; runs that never converged are drawn at their duration (red crosses)."""
     scenarios = sorted(mc.scenario.unique())
     solvers = sorted(mc.solver_label.unique())
     fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(scenarios) * len(solvers) / 2), 4))
@@ -260,12 +272,13 @@ def convergence_distribution(mc: pd.DataFrame, out: Path) -> Path:
         data, pos = [], []
         for i, scenario in enumerate(scenarios):
             g = mc[(mc.scenario == scenario) & (mc.solver_label == solver)]
-            conv = g.convergence_time_s.fillna(20.0).to_numpy(float)
-            data.append(conv)
+            duration = g.duration_s if "duration_s" in g else pd.Series(np.nan, g.index)
+            conv = g.convergence_time_s.fillna(duration).to_numpy(float)
+            data.append(conv[np.isfinite(conv)])
             pos.append(i + (j - (len(solvers) - 1) / 2) * width)
-            never = g.convergence_time_s.isna().sum()
-            if never:
-                ax.plot([pos[-1]] * int(never), [20.0] * int(never), "rx", ms=5)
+            never = g.convergence_time_s.isna()
+            if never.any():
+                ax.plot([pos[-1]] * int(never.sum()), duration[never], "rx", ms=5)
         box = ax.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True,
                          manage_ticks=False)  # fmt: skip
         for patch in box["boxes"]:

@@ -33,6 +33,7 @@ from reports.common import (
     prepare,
     scenario_order,
     scenarios_of,
+    with_durations,
 )
 from reports.front import (
     GAP_FLOOR,
@@ -228,6 +229,8 @@ def report_context(root: Path) -> dict[str, Any]:
     if table.empty:
         raise StoreError(f"{root}: no results to report (run the suite first)")
     prepared = prepare(table)
+    scenarios = scenarios_of(prepared, root)
+    prepared = with_durations(prepared, scenarios)
     t, mc = prepared[~prepared.monte_carlo], prepared[prepared.monte_carlo]
     if t.empty:
         raise StoreError(f"{root}: only Monte-Carlo runs; the report needs the nominal study")
@@ -237,7 +240,6 @@ def report_context(root: Path) -> dict[str, Any]:
     t = free if not free.empty else t
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = cache(lambda h: load_trace(root, h))
-    scenarios = scenarios_of(pd.concat([t, mc]), root)
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, 0 if free.empty else len(held))
     context: dict[str, Any] = {

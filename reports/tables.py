@@ -20,7 +20,6 @@ from benchmarks.store import load_results
 from reports import solver_checks
 from reports.common import (
     PAPER_SCENARIOS,
-    T_FINAL_S,
     fastest_peer,
     fmt,
     is_peer,
@@ -219,9 +218,10 @@ def rankings(t: pd.DataFrame) -> dict[str, Any]:
     means: dict[str, dict[str, float]] = {s: {} for s in solvers}
     for col, _, shift, _ in RANKED:
         for s in solvers:
-            vals = ok[ok.solver_label == s][col].astype(float)
-            if col == "convergence_time_s":
-                vals = vals.fillna(T_FINAL_S)
+            runs = ok[ok.solver_label == s]
+            vals = runs[col].astype(float)
+            if col == "convergence_time_s" and "duration_s" in runs:
+                vals = vals.fillna(runs.duration_s)
             means[s][col] = shifted_geometric_mean(vals.dropna().to_numpy(), shift)
     best = {col: min((means[s][col] for s in solvers if math.isfinite(means[s][col])),
                      default=math.nan) for col, *_ in RANKED}  # fmt: skip
