@@ -59,7 +59,7 @@ import scipy.linalg.lapack as lapack
 
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
-from solvers.barrier import barrier
+from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.compiled import compile_functions
 from solvers.exportable import NATIVE, NativeController
@@ -101,19 +101,16 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha = ca.SX.sym("s_r"), ca.SX.sym("v_sr"), ca.SX.sym("alpha")
-    L1, L2 = problem.stage_costs(xi, w, sr, vsr)
-    E1, E2 = problem.terminal_costs(xi, w, sr, vsr)
-    ell = alpha * L1 + (1 - alpha) * L2
-    E = alpha * E1 + (1 - alpha) * E2
+    ell = barrier_stage_cost(problem, xi, w, sr, vsr, alpha, gamma)  # l_k - gamma b(w_k)
+    E = weighted_terminal_cost(problem, xi, w, sr, vsr, alpha)
     x_next = problem.step(xi, w)
-    b = barrier(w, problem.lb, problem.ub)
-    # Discrete Hamiltonian H_k = l_k + lam_{k+1}^T h_d(xi_k, w_k) - gamma b(w_k).
-    H = ell + ca.dot(lam_next, x_next) - gamma * b
+    # Discrete Hamiltonian H_k = l_k - gamma b(w_k) + lam_{k+1}^T h_d(xi_k, w_k).
+    H = ell + ca.dot(lam_next, x_next)
     stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha],
                         [ca.gradient(H, xi), ca.gradient(H, w)])  # fmt: skip
     terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha],
                            [ca.gradient(E, xi), ca.gradient(E, w)])  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha], [ell - gamma * b])
+    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha], [ell])
     terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha], [E])
 
     xi0, U, a = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("alpha")

@@ -29,7 +29,7 @@ import math
 import casadi as ca
 
 from formulations.problem import Problem
-from solvers.barrier import barrier
+from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
 from solvers.pmp_riccati import columns
 
 FRACTION_TO_BOUNDARY = 0.995
@@ -59,13 +59,11 @@ def build_trial(problem: Problem, gamma: float) -> ca.Function:
     K, d, dx, t = ca.SX.sym("K", nu, nx), ca.SX.sym("d", nu), ca.SX.sym("dx", nx), ca.SX.sym("t")
     sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
     wh = _within(w + t * d + K @ (xh - x - t * dx), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
-    L1, L2 = problem.stage_costs(xh, wh, sr, vsr)
-    ell = alpha * L1 + (1 - alpha) * L2 - gamma * barrier(wh, problem.lb, problem.ub)
+    ell = barrier_stage_cost(problem, xh, wh, sr, vsr, alpha, gamma)
     kernel = ca.Function("pmp_trial_step", [xh, x, w, K, d, dx, t, sr, vsr, alpha],
                          [problem.step(xh, wh), wh, ell])  # fmt: skip
-    E1, E2 = problem.terminal_costs(xh, w, sr, vsr)
     terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha],
-                           [alpha * E1 + (1 - alpha) * E2])  # fmt: skip
+                           [weighted_terminal_cost(problem, xh, w, sr, vsr, alpha)])  # fmt: skip
 
     xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
     Ks, ds, dXs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("d", nu, N), ca.MX.sym("dX", nx, N)

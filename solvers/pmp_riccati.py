@@ -34,7 +34,8 @@ from __future__ import annotations
 import casadi as ca
 
 from formulations.problem import Problem
-from solvers.barrier import barrier
+from solvers.barrier import barrier, barrier_stage_cost, weighted_terminal_cost
+from solvers.symbolic_linalg import cholesky_solve
 
 
 def lower_triangle(M: ca.SX) -> ca.SX:
@@ -53,30 +54,6 @@ def symmetric(v: ca.SX, n: int) -> ca.SX:
             M[j, i] = v[index]
             index += 1
     return M
-
-
-def _cholesky_solve(G: ca.SX, R: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``G^-1 R`` for a small symmetric ``G`` by an unrolled Cholesky; also the min pivot."""
-    n = G.shape[0]
-    L = ca.SX.zeros(n, n)
-    pivots = []
-    for j in range(n):
-        d = G[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
-        pivots.append(d)
-        L[j, j] = ca.sqrt(d)
-        for i in range(j + 1, n):
-            L[i, j] = (G[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))) / L[j, j]
-    Y = ca.SX.zeros(*R.shape)  # forward substitution L Y = R
-    for i in range(n):
-        Y[i, :] = (
-            R[i, :] - sum((L[i, k] * Y[k, :] for k in range(i)), ca.SX.zeros(1, R.shape[1]))
-        ) / L[i, i]
-    Z = ca.SX.zeros(*R.shape)  # back substitution L^T Z = Y
-    for i in range(n - 1, -1, -1):
-        Z[i, :] = (
-            Y[i, :] - sum((L[k, i] * Z[k, :] for k in range(i + 1, n)), ca.SX.zeros(1, R.shape[1]))
-        ) / L[i, i]
-    return Z, ca.mmin(ca.vertcat(*pivots))
 
 
 class _Stage:
@@ -99,11 +76,11 @@ class _Stage:
         self.lam_h, self.lifted = ca.SX.sym("lam_h", nx), ca.SX.sym("lifted")
         self.z = ca.vertcat(self.x, self.w)
         self.x_next = problem.step(self.x, self.w)
-        L1, L2 = problem.stage_costs(self.x, self.w, self.sr, self.vsr)
         self.b = barrier(self.w, problem.lb, problem.ub)
-        self.ell = self.alpha * L1 + (1 - self.alpha) * L2 - gamma * self.b
-        E1, E2 = problem.terminal_costs(self.x_next, self.w, self.sr_N, self.vsr_N)
-        self.E = self.alpha * E1 + (1 - self.alpha) * E2
+        self.ell = barrier_stage_cost(problem, self.x, self.w, self.sr, self.vsr, self.alpha,
+                                      gamma)  # fmt: skip
+        self.E = weighted_terminal_cost(problem, self.x_next, self.w, self.sr_N, self.vsr_N,
+                                        self.alpha)  # fmt: skip
         self.A = ca.jacobian(self.x_next, self.x)
         self.B = ca.jacobian(self.x_next, self.w)
 
@@ -157,7 +134,7 @@ def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -
         Gux = Gux + s.B.T @ PA
         Gxx = Gxx + s.A.T @ PA
         rhs = rhs + s.B.T @ s.p
-    sol, pivot = _cholesky_solve(Guu, ca.horzcat(Gux, rhs))
+    sol, pivot = cholesky_solve(Guu, ca.horzcat(Gux, rhs))
     K, kff = -sol[:, :nx], -sol[:, nx]
     P_prev = lower_triangle(Gxx + Gux.T @ K)
     p_prev = Gux.T @ kff if last else s.A.T @ s.p + Gux.T @ kff

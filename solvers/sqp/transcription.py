@@ -47,6 +47,7 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
 from solvers.compiled import compile_stagewise_located
+from solvers.symbolic_linalg import cholesky_solve
 
 IntArray = NDArray[np.int64]
 Hessian = Literal["gauss-newton", "exact"]
@@ -204,33 +205,6 @@ def convexify(
     return out, terminal, lin, P_next, Txw.copy(), indefinite
 
 
-def _sym_cholesky_solve(G: ca.SX, rhs: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``(G^-1 rhs, smallest Cholesky pivot)`` for a small symmetric ``G``, unrolled in SX
-    (a non-positive pivot means ``G`` is not positive definite and the result is invalid)."""
-    n = G.shape[0]
-    L = [[ca.SX(0.0)] * n for _ in range(n)]
-    pivots = []
-    for j in range(n):
-        s = G[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0.0))
-        pivots.append(s)
-        L[j][j] = ca.sqrt(ca.fmax(s, 1e-300))
-        for i in range(j + 1, n):
-            L[i][j] = (G[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0.0))) / L[j][j]
-    cols = []
-    for c in range(rhs.shape[1]):
-        y: list[ca.SX] = []
-        for i in range(n):  # L y = b
-            y.append((rhs[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0.0))) / L[i][i])
-        x = [ca.SX(0.0)] * n
-        for i in range(n - 1, -1, -1):  # L^T x = y
-            x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0.0))) / L[i][i]
-        cols.append(ca.vertcat(*x))
-    smallest = pivots[0]
-    for v in pivots[1:]:
-        smallest = ca.fmin(smallest, v)
-    return ca.horzcat(*cols), smallest
-
-
 def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
     """:func:`convexify` as one CasADi function (a backward ``mapaccum`` over the stages),
     for the case where every ``G_ww`` is positive definite; its last output is the smallest
@@ -246,7 +220,7 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
     M = ca.horzcat(Ak, Bk)
     G = Hk + M.T @ P @ M
     G = 0.5 * (G + G.T)
-    K, pivot = _sym_cholesky_solve(G[nx:, nx:], G[nx:, :nx])
+    K, pivot = cholesky_solve(G[nx:, nx:], G[nx:, :nx])
     P_k = G[:nx, :nx] - G[:nx, nx:] @ K
     out = G - ca.diagcat(P_k, ca.SX(nu, nu))
     stage = ca.Function("cvx_stage", [P, Hk, Ak, Bk, ck],
