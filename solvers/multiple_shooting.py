@@ -22,6 +22,21 @@ from solvers.barrier import barrier
 from solvers.base import FloatArray
 
 
+def pack_stagewise(states: FloatArray, inputs: FloatArray) -> FloatArray:
+    """The stage-interleaved decision vector ``z = (x_0, w_0, x_1, w_1, ..., x_N)`` from
+    states (N+1, nx) and inputs (N, nu)."""
+    body = np.hstack([states[:-1], inputs]).ravel()
+    return np.concatenate([body, states[-1]])
+
+
+def unpack_stagewise(z: FloatArray, N: int, nx: int) -> tuple[FloatArray, FloatArray]:
+    """(states (N+1, nx), inputs (N, nu)) from a stage-interleaved ``z``
+    (:func:`pack_stagewise`)."""
+    block = (z.size - nx) // N
+    body = z[: N * block].reshape(N, block)
+    return np.vstack([body[:, :nx], z[N * block :][None, :]]), body[:, nx:].copy()
+
+
 @dataclass
 class Duals:
     """Multipliers of one NLP solution: simple bounds ``lam_x`` (n,), rows ``lam_g``."""
@@ -77,14 +92,11 @@ class MultipleShootingNlp:
 
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
         """``z`` (n,) from states (N+1, 7) and inputs (N, 4)."""
-        body = np.hstack([states[:-1], inputs]).ravel()
-        return np.concatenate([body, states[-1]])
+        return pack_stagewise(states, inputs)
 
     def unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(states (N+1, 7), inputs (N, 4)) from ``z``."""
-        body = z[: self.N * self.block].reshape(self.N, self.block)
-        states = np.vstack([body[:, : self.nx], z[self.N * self.block :][None, :]])
-        return states, body[:, self.nx :].copy()
+        return unpack_stagewise(z, self.N, self.nx)
 
     def shift_duals(self, duals: Duals) -> Duals:
         """Multipliers advanced by one stage: the dynamics rows' with the last stage's

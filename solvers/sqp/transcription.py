@@ -47,6 +47,7 @@ from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
 from solvers.compiled import compile_stagewise_located
+from solvers.multiple_shooting import pack_stagewise, unpack_stagewise
 from solvers.symbolic_linalg import cholesky_solve
 
 IntArray = NDArray[np.int64]
@@ -465,12 +466,11 @@ class QpTranscription:
     # -- numeric part ---------------------------------------------------------------
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
         """``z`` from states (N+1, 7) and inputs (N, 4)."""
-        body = np.hstack([states[:-1], inputs]).ravel()
-        return np.concatenate([body, states[-1]])
+        return pack_stagewise(states, inputs)
 
     def unpack(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
-        body = z[: self.N * self.block].reshape(self.N, self.block)
-        return np.vstack([body[:, : self.nx], z[-self.nx :]]), body[:, self.nx :].copy()
+        """(states (N+1, 7), inputs (N, 4)) from ``z``."""
+        return unpack_stagewise(z, self.N, self.nx)
 
     def _args(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
         XW = z[: self.N * self.block]  # column-major (11, N): stage blocks in order
