@@ -63,7 +63,6 @@ from reports.tables import (
     policy_tables,
     rankings,
     robustness_tables,
-    shifted_geometric_mean,
     speed_target_table,
     stage_table,
     study_limitations,
@@ -71,8 +70,7 @@ from reports.tables import (
 )
 
 __all__ = ["SPEED_RUN_CONDITIONS", "STUDY_RUN_CONDITIONS", "_speed_targets",
-           "export_timing_table", "peer_table", "render_report", "shifted_geometric_mean",
-           "speed_target_table"]  # fmt: skip
+           "export_timing_table", "peer_table", "render_report", "speed_target_table"]  # fmt: skip
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 Traces = Callable[[str], pd.DataFrame | None]

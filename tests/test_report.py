@@ -16,7 +16,8 @@ from benchmarks.suite import run_suite
 from benchmarks.suite_config import load_suite_config
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
-from reports.render import render_report, shifted_geometric_mean
+from reports.analysis import shifted_geometric_mean
+from reports.render import render_report
 from solvers.registry import make_solver
 
 SECTIONS = ["## Leaderboard", "## The paper's claims checked", "## The paper's figures",
