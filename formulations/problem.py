@@ -156,7 +156,7 @@ def build_problem(scenario: Scenario) -> Problem:
     """Build every CasADi function of ``scenario``'s optimal control problem (untimed, ~0.1 s)."""
     path, veh = scenario.path, scenario.vehicle
     N, dt = scenario.horizon, scenario.dt
-    W = scenario.weights
+    W = scenario.cost_weights
     W1 = ca.DM(list(W.Q1) + list(W.R1))
     W2 = ca.DM(list(W.Q2) + list(W.R2))
     P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))

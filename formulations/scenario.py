@@ -73,10 +73,10 @@ class CostWeights:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             size = NU if f.name.startswith("R") else NX
-            values = _vector(f"weights.{f.name}", list(getattr(self, f.name)), size)
+            values = _vector(f"cost_weights.{f.name}", list(getattr(self, f.name)), size)
             for i, v in enumerate(values):
                 if v < 0.0:
-                    raise ConfigError(f"weights.{f.name}[{i}]: must be >= 0, got {v!r}")
+                    raise ConfigError(f"cost_weights.{f.name}[{i}]: must be >= 0, got {v!r}")
             object.__setattr__(self, f.name, values)
 
 
@@ -186,7 +186,7 @@ class Scenario:
     duration_s: float = 20.0
     surge_ref: float = 1.0
     initial_state: tuple[float, ...] = (0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    weights: CostWeights = field(default_factory=CostWeights)
+    cost_weights: CostWeights = field(default_factory=CostWeights)
     bounds: InputBounds = field(default_factory=InputBounds)
     plant_substeps: int = 10
     plant: PlantDisturbance = field(default_factory=PlantDisturbance)
@@ -294,9 +294,11 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
 
 _TOP_KEYS = {
     "name", "base", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
-    "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "weights", "bounds",
-    "plant", "deadline_ms", "estimate_current",
+    "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "cost_weights",
+    "bounds", "plant", "deadline_ms", "estimate_current",
 }  # fmt: skip
+LEGACY_WEIGHTS = "weights"
+"""The old name of ``[cost_weights]``, still read (scenario files stored before the rename)."""
 
 
 def _table(doc: Mapping[str, Any], key: str) -> dict[str, Any]:
@@ -321,7 +323,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     other key overrides one field. Unknown keys are rejected.
     """
     for key in doc:
-        if key not in _TOP_KEYS:
+        if key not in _TOP_KEYS | {LEGACY_WEIGHTS}:
             raise unknown_key("", key, _TOP_KEYS, source)
     base_name = doc.get("base", "paper")
     if not isinstance(base_name, str) or base_name not in NAMED_SCENARIOS:
@@ -344,11 +346,14 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     # The plant follows the model unless it is given on its own.
     plant_base = vehicle if "plant_vehicle" not in doc else base.plant_vehicle
     changes["plant_vehicle"] = _vehicle(plant_base, _table(doc, "plant_vehicle"), "plant_vehicle")
-    weights = _table(doc, "weights")
+    if "cost_weights" in doc and LEGACY_WEIGHTS in doc:
+        raise ConfigError("scenario: give [cost_weights] only ([weights] is its old name)")
+    key = LEGACY_WEIGHTS if LEGACY_WEIGHTS in doc else "cost_weights"
+    weights = _table(doc, key)
     for name in weights:
         if name not in {f.name for f in dataclasses.fields(CostWeights)}:
-            raise unknown_key("weights", name, [f.name for f in dataclasses.fields(CostWeights)])
-    changes["weights"] = dataclasses.replace(base.weights, **weights)
+            raise unknown_key(key, name, [f.name for f in dataclasses.fields(CostWeights)])
+    changes["cost_weights"] = dataclasses.replace(base.cost_weights, **weights)
     bounds = _table(doc, "bounds")
     for name in bounds:
         if name not in ("lower", "upper"):

@@ -129,7 +129,7 @@ def test_every_named_scenario_is_documented_as_the_code_defines_it() -> None:
         assert vector(state) == list(scenario.initial_state), name
         # "All have the paper's vehicle, weights, bounds, dt, N, T, u_r and plant substeps."
         paper = NAMED_SCENARIOS["paper"]()
-        for key in ("vehicle", "weights", "bounds", "dt", "horizon", "duration_s", "surge_ref",
+        for key in ("vehicle", "cost_weights", "bounds", "dt", "horizon", "duration_s", "surge_ref",
                     "plant_substeps"):  # fmt: skip
             assert getattr(scenario, key) == getattr(paper, key), (name, key)
 
@@ -137,7 +137,7 @@ def test_every_named_scenario_is_documented_as_the_code_defines_it() -> None:
 def test_scenario_file_keys_and_defaults() -> None:
     text = page("scenarios.md")
     top = table_rows(section(text, "Top-level keys"))
-    tables = {"path", "vehicle", "plant_vehicle", "weights", "bounds", "plant"}
+    tables = {"path", "vehicle", "plant_vehicle", "cost_weights", "bounds", "plant"}
     assert set(top) | tables == set(_TOP_KEYS)
     default = Scenario()
     for key in ("dt", "horizon", "duration_s", "surge_ref", "plant_substeps"):
@@ -145,12 +145,12 @@ def test_scenario_file_keys_and_defaults() -> None:
     assert top["input_penalty"][2] == f"`{default.input_penalty}`"
     assert vector(top["initial_state"][2]) == list(default.initial_state)
     assert top["base"][2] == "`paper`"
-    for heading in ("`[path]`", "`[vehicle]` and `[plant_vehicle]`", "`[weights]`",
+    for heading in ("`[path]`", "`[vehicle]` and `[plant_vehicle]`", "`[cost_weights]`",
                     "`[bounds]`", "`[plant]`"):  # fmt: skip
         section(text, heading)
     spans = code_spans(section(text, "`[vehicle]` and `[plant_vehicle]`"))
     assert {f.name for f in dataclasses.fields(VehicleParams)} <= spans
-    weights = table_rows(section(text, "`[weights]`"))
+    weights = table_rows(section(text, "`[cost_weights]`"))
     for f in dataclasses.fields(CostWeights):
         assert vector(weights[f.name][1]) == list(getattr(CostWeights(), f.name)), f.name
     bounds = table_rows(section(text, "`[bounds]`"))

@@ -45,7 +45,7 @@ def test_objectives_vanish_on_the_manifold(paper_ff: Problem, s: float, sdot: fl
     xi, w = on_manifold(sdot)
     l1, _ = paper_ff.stage_costs(xi, w, s, vsr)
     e1, _ = paper_ff.terminal_costs(xi, w, s, vsr)
-    assert abs(float(l1) - sc.weights.R1[3] * (sdot - vsr) ** 2) <= 1e-9
+    assert abs(float(l1) - sc.cost_weights.R1[3] * (sdot - vsr) ** 2) <= 1e-9
     assert float(e1) <= 1e-18
     xi, w = on_manifold(vsr)
     l1, l2 = paper_ff.stage_costs(xi, w, s, vsr)
@@ -92,7 +92,7 @@ def test_any_document_is_a_scenario_or_a_config_error(doc: dict[str, object]) ->
           suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
 @given(text=st.text(alphabet=st.characters(codec="utf-8"), max_size=200) | st.sampled_from([
     "[path]\nkind = 3\n", "initial_state = 'x'\n", "horizon = 1e400\n",
-    "[vehicle]\nm = -1e308\n", "dt = inf\n", "[weights]\nQ1 = [[1]]\n",
+    "[vehicle]\nm = -1e308\n", "dt = inf\n", "[cost_weights]\nQ1 = [[1]]\n",
 ]))  # fmt: skip
 def test_any_toml_text_loads_or_fails_in_one_line(tmp_path_factory: object, text: str) -> None:
     from formulations.scenario import load_scenario

@@ -38,8 +38,8 @@ def test_file_overrides_base(tmp_path: Path) -> None:
     ("horizon = 0\n", "horizon: must be an integer >= 1, got 0"),
     ("dt = -0.1\n", "dt: must be a positive finite number, got -0.1"),
     ("colour = 1\n", "colour: unknown key"),
-    ("[weights]\nQ1 = [1, 2]\n", "weights.Q1: expected 7 entries, got 2"),
-    ("[weights]\nR1 = [1, 1, 1, -1]\n", "weights.R1[3]: must be >= 0, got -1.0"),
+    ("[cost_weights]\nQ1 = [1, 2]\n", "cost_weights.Q1: expected 7 entries, got 2"),
+    ("[cost_weights]\nR1 = [1, 1, 1, -1]\n", "cost_weights.R1[3]: must be >= 0, got -1.0"),
     ("[bounds]\nlower = [0, -1, -1, 0]\nupper = [0, 1, 1, 2]\n",
      "bounds: lower[0] = 0.0 must be below upper[0] = 0.0"),
     ("[vehicle]\nmass = 3\n", "vehicle.mass: unknown key"),
@@ -82,10 +82,11 @@ def test_a_file_resolves_base_and_overrides(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("text", "hint"), [
-    ("horizn = 20\n", "bad.toml (known: base, bounds, deadline_ms, dt, duration_s, "),
+    ("horizn = 20\n", "bad.toml (known: base, bounds, cost_weights, deadline_ms, dt, duration_s, "),
     ("horizn = 20\n", "did you mean 'horizon'?"),
     ("[vehicle]\nI_Z = 13\n", "did you mean 'I_z'?"),
-    ("[weights]\nq1 = [1, 1, 1, 1, 1, 1, 1]\n", "did you mean 'Q1'?"),
+    ("[cost_weights]\nq1 = [1, 1, 1, 1, 1, 1, 1]\n", "did you mean 'Q1'?"),
+    ("[weights]\nQ1 = [1, 1, 1, 1, 1, 1, 1]\n[cost_weights]\n", "give [cost_weights] only"),
     ("[bounds]\nlowr = [0, 0, 0, 0]\n", "did you mean 'lower'?"),
     ("[plant]\ncurent = [0, 0.2]\n", "did you mean 'current'?"),
     ("[path]\namplitud = 2\n", "path.amplitud: unknown key for path kind 'sinusoid' (known: "
@@ -106,3 +107,12 @@ def test_absurd_horizons_are_bounded() -> None:
     assert dataclasses.replace(base, horizon=MAX_HORIZON).horizon == MAX_HORIZON
     with pytest.raises(ConfigError, match=f"horizon: at most {MAX_HORIZON} stages, got 2000"):
         dataclasses.replace(base, horizon=2000)
+
+
+def test_a_file_of_the_old_weights_table_reads_as_cost_weights() -> None:
+    """Stored scenario files written before the rename call the cost matrices [weights]."""
+    from formulations.scenario import scenario_from_mapping
+
+    old = scenario_from_mapping({"weights": {"Q1": [1.0] * 7}})
+    new = scenario_from_mapping({"cost_weights": {"Q1": [1.0] * 7}})
+    assert old.cost_weights == new.cost_weights and old.cost_weights.Q1 == (1.0,) * 7
