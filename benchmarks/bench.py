@@ -46,9 +46,8 @@ def bench_stages(out: Path) -> list[Stage]:
     return [
         Stage("default study", "every solver, the paper's weightings, paper and paper-ff",
               ((*suite, "default", "--out", d),)),
-        Stage("scenarios", "the scenarios beyond the paper, nominal runs",
-              ((*suite, "scenarios", "--out", d),)),
-        Stage("real time", "the deadline mode: every scenario against the 100 ms period",
+        Stage("real time", "the deadline mode: every scenario against the 100 ms period; "
+              "the runs whose deadline never acted are also the scenarios' nominal results",
               ((*suite, "realtime", "--out", d),)),
         Stage("robustness", "the Monte-Carlo sweep of seeded initial conditions",
               ((*suite, "robustness", "--out", d),)),

@@ -192,11 +192,26 @@ def _horizons(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     return ", ".join(str(v) for v in values) or "-"
 
 
+def _deadline_text(t: pd.DataFrame) -> str:
+    """How many of the nominal runs ``t`` are deadline runs whose deadline never acted."""
+    n = int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
+    return (
+        (
+            f"{n} of them deadline runs whose deadline never acted: no step late, no solve "
+            "stopped, so the nominal run's decisions"
+        )
+        if n
+        else ""
+    )
+
+
 def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
-                      deadline_runs: int = 0) -> str:  # fmt: skip
+                      deadline_runs: int = 0, acted: int = 0) -> str:  # fmt: skip
     """One paragraph: the solvers (peers, reference), scenarios, weightings, run length and
-    horizon, and the number of runs (``deadline_runs`` nominal runs in deadline mode
-    besides ``t``), all read from the stored runs (``scenarios`` as the store kept them)."""
+    horizon, and the number of runs (``deadline_runs`` nominal runs in deadline mode, some
+    of which may stand in ``t`` for cases without a free run; ``acted`` of those could
+    not, their deadline having acted), all read from the stored runs (``scenarios`` as the
+    store kept them)."""
     solvers = sorted(t.solver_label.unique())
     by_role = {lbl: role(g) for lbl, g in t.groupby("solver_label")}
     peers = [s for s in solvers if by_role[s] in ("peer", "reference")]
@@ -208,7 +223,10 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
     text = (f"{_plural(len(solvers), 'solver')} ({_plural(len(peers), 'peer')}"
             + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
             f"plant: {_plural(len(t), 'nominal run')}"
+            + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
             + (f", {_plural(deadline_runs, 'run')} in deadline mode" if deadline_runs else "")
+            + (f" ({acted} of them, their deadline having acted, in the real-time section "
+               "only)" if acted else "")
             + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
             + (f"The paper's scenarios {', '.join(paper)}" if paper else "Scenarios")
             + (f" and {len(others)} more ({', '.join(others)})" if others and paper

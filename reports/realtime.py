@@ -21,6 +21,36 @@ PERIOD_MS = 100.0
 """The sampling period of every named scenario (dt = 0.1 s), ms: the real-time bound."""
 
 
+RUN_IDENTITY = ("solver_label", "weighting", "scenario", "seed")
+"""What makes two runs the same case apart from the deadline."""
+
+
+def clean_deadline_runs(held: pd.DataFrame) -> pd.DataFrame:
+    """The runs in deadline mode whose deadline never acted: no step over it and no solver
+    stopped by its time budget. Their decisions, hence their trajectories and scores, are
+    the nominal run's (the deadline only replaces late results and ends budgeted solves)."""
+    if held.empty:
+        return held
+    if "deadline_misses" not in held or "deadline_stops" not in held:
+        return held.iloc[0:0]
+    acted = (held.deadline_misses.fillna(1) != 0) | (held.deadline_stops.fillna(1) != 0)
+    return held.loc[~acted]
+
+
+def nominal_runs(free: pd.DataFrame, held: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """The free-running study: the runs without a deadline, and for each case that has no
+    such run, its deadline run where the deadline never acted (:func:`clean_deadline_runs`);
+    returns them with the number of cases whose only run the deadline did act on (those
+    are left to the real-time section)."""
+    cases = set(free[list(RUN_IDENTITY)].itertuples(index=False, name=None)) if len(free) else set()
+    if held.empty:
+        return free, 0
+    own = [tuple(r) not in cases for r in held[list(RUN_IDENTITY)].itertuples(index=False)]
+    candidates = held[own]
+    clean = clean_deadline_runs(candidates)
+    return pd.concat([free, clean]), len(candidates) - len(clean)
+
+
 def split_deadline_runs(t: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(runs without a deadline, runs in deadline mode); older stores have no deadline."""
     if "deadline_ms" not in t:

@@ -43,6 +43,7 @@ from reports.front import (
     what_was_compared,
 )
 from reports.realtime import (
+    nominal_runs,
     realtime_findings,
     realtime_limitations,
     realtime_tables,
@@ -232,14 +233,15 @@ def report_context(root: Path) -> dict[str, Any]:
     t, mc = prepared[~prepared.monte_carlo], prepared[prepared.monte_carlo]
     if t.empty:
         raise StoreError(f"{root}: only Monte-Carlo runs; the report needs the nominal study")
-    # runs in deadline mode go to the real-time section only (unless there are no others)
+    # runs in deadline mode go to the real-time section; where a case has no free run, its
+    # deadline run stands in for it in the free-running study if the deadline never acted
     free, held = split_deadline_runs(t)
     mc_free, mc_held = split_deadline_runs(mc)
-    t = free if not free.empty else t
+    t, acted = nominal_runs(free, held)
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = cache(lambda h: load_trace(root, h))
     claims = paper_claims(t, root, scenarios)
-    compared = what_was_compared(t, mc, scenarios, 0 if free.empty else len(held))
+    compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
         "n_runs": len(t), "compared": compared,
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),

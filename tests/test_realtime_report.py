@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from reports.realtime import (
+    nominal_runs,
     realtime_findings,
     realtime_limitations,
     split_deadline_runs,
@@ -61,3 +62,18 @@ def test_failures_are_explained_where_the_method_explains_them() -> None:
     notes = realtime_limitations(rows, rows.iloc[0:0])
     assert len(notes) == 1 and notes[0].startswith("sqp-gn[qp=daqp]: 25 failed solves")
     assert "converges linearly" in notes[0]
+
+
+def test_a_deadline_run_stands_for_its_missing_free_run_only_if_the_deadline_never_acted(
+) -> None:  # fmt: skip
+    free = _rows().assign(weighting="logistic 1", seed=0)
+    paper = free[free.scenario == "paper"]  # the free runs of paper only
+    held = free.assign(deadline_ms=100.0)  # pmp line: clean; sqp line: 1 step late
+    held.loc[(held.solver_label == "pmp") & (held.scenario == "paper"), "deadline_stops"] = 2
+    nominal, acted = nominal_runs(paper, held)
+    line = nominal[nominal.scenario == "line"]
+    assert list(line.solver_label) == ["pmp"] and line.deadline_ms.notna().all()
+    assert acted == 1  # sqp on line: its deadline acted, so no nominal run stands for it
+    # a case with a free run keeps it, whatever its deadline twin did
+    assert len(nominal[nominal.scenario == "paper"]) == len(paper)
+    assert nominal[nominal.scenario == "paper"].deadline_ms.isna().all()
