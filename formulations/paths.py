@@ -279,19 +279,22 @@ class Spline(Path):
         return float(self._pieces[0][-1])
 
     def position(self, s: ca.SX) -> ca.SX:
+        """The piece that ``s`` lies in, evaluated: its knot and coefficients are selected
+        first (piecewise constants), then one cubic is evaluated, so the graph (and its
+        derivatives) holds one polynomial instead of one per piece. Beyond the last
+        waypoint the piece is the end tangent line (a cubic with zero leading terms)."""
         knots, coef = self._pieces
         end = knots[-1]
         last = coef[-1]
         h = end - knots[-2]
         p_end = sum(last[j] * h ** (3 - j) for j in range(4))
         dp_end = sum((3 - j) * last[j] * h ** (2 - j) for j in range(3))
-        # beyond the end: the tangent line
-        out = ca.vertcat(*(float(p_end[c]) + float(dp_end[c]) * (s - end) for c in range(2)))
-        for i in range(len(knots) - 2, -1, -1):
-            d = s - knots[i]
-            piece = ca.vertcat(*(sum(float(coef[i][j][c]) * d ** (3 - j) for j in range(4))
-                                 for c in range(2)))  # fmt: skip
-            out = ca.if_else(s < knots[i + 1], piece, out)
+        tangent = np.array([[0.0, 0.0], [0.0, 0.0], dp_end, p_end])  # (4, 2), about `end`
+        rows = [np.r_[knots[i], coef[i].ravel()] for i in range(len(knots) - 1)]
+        chosen = _piecewise(s, knots[1:], [*rows, np.r_[end, tangent.ravel()]])
+        d = s - chosen[0]
+        c = ca.reshape(chosen[1:], 2, 4).T  # (4, 2): row j multiplies d^(3 - j)
+        out = ca.vertcat(*(sum(c[j, k] * d ** (3 - j) for j in range(4)) for k in range(2)))
         result: ca.SX = out
         return result
 
@@ -310,9 +313,10 @@ class Spline(Path):
         pi either side of its middle, as a cubic between nearby waypoints does)."""
         knots, _ = self._pieces
         centres = self._piece_headings
-        out = heading_about(float(centres[-1]), dp)
-        for i in range(len(knots) - 2, -1, -1):
-            out = ca.if_else(s < knots[i + 1], heading_about(float(centres[i]), dp), out)
+        # the piece's centre, cosine and sine selected first, then one angle evaluated
+        chosen = _piecewise(s, knots[1:], [np.r_[c, math.cos(c), math.sin(c)] for c in centres])
+        centre, cos_c, sin_c = chosen[0], chosen[1], chosen[2]
+        out = centre + ca.atan2(cos_c * dp[1] - sin_c * dp[0], cos_c * dp[0] + sin_c * dp[1])
         result: ca.SX = out
         return result
 
@@ -323,6 +327,16 @@ class Spline(Path):
 
     def describe(self) -> str:
         return f"natural cubic spline through {len(self.waypoints)} waypoints"
+
+
+def _piecewise(s: ca.SX, breaks: FloatArray, values: list[FloatArray]) -> ca.SX:
+    """``values[i]`` (constant vectors) for ``breaks[i-1] <= s < breaks[i]``, ``values[0]``
+    below ``breaks[0]`` and ``values[-1]`` from ``breaks[-1]`` on (``len(values) ==
+    len(breaks) + 1``), as nested ``if_else`` over constants: its derivative in s is 0."""
+    out = ca.SX(ca.DM(values[-1]))
+    for i in range(len(breaks) - 1, -1, -1):
+        out = ca.if_else(s < breaks[i], ca.DM(values[i]), out)
+    return out
 
 
 def _finite(obj: object, names: tuple[str, ...]) -> None:
