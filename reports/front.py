@@ -195,14 +195,7 @@ def _horizons(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
 def _deadline_text(t: pd.DataFrame) -> str:
     """How many of the nominal runs ``t`` are deadline runs whose deadline never acted."""
     n = int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
-    return (
-        (
-            f"{n} of them deadline runs whose deadline never acted: no step late, no solve "
-            "stopped, so the nominal run's decisions"
-        )
-        if n
-        else ""
-    )
+    return f"{n} of them from the deadline study, whose deadline never acted" if n else ""
 
 
 def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
