@@ -99,7 +99,7 @@ examples:
   python -m benchmarks run --solver sqp --qp-solver daqp-condensed --weights fixed \\
       --alpha 0.99 --scenario paper-ff --steps 60 --out out/sqp-daqp
   # the deadline mode: every decision within the 100 ms sampling period
-  python -m benchmarks run --solver sqp --weights logistic --scenario circle-centre \
+  python -m benchmarks run --solver sqp --weights logistic --beta 1 --scenario circle-centre \\
       --deadline 100 --out out/sqp-rt
   # the stabilizing weight of eq. (22), a scenario file (docs/scenarios.md)
   python -m benchmarks run --solver pmp --weights stabilizing --beta 10 \\
@@ -578,7 +578,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{'never' if conv is None else f'{conv:.1f} s'}, "
         f"mean surge {summary['speed_mean']:.3f} m/s, "
         f"median solve {summary['solve_median_ms']:.2f} ms, worst "
-        f"{summary['solve_max_ms']:.1f} ms, {summary['deadline_misses']} over the deadline "
+        f"{summary['solve_max_ms']:.1f} ms, {summary['deadline_misses']} over "
+        f"{'the deadline' if summary.get('deadline_ms') is not None else 'the sampling period'} "
         f"-> {args.out}",
         file=sys.stderr,
     )

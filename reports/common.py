@@ -119,12 +119,15 @@ def median_step_ms(g: pd.DataFrame) -> float:
 
 def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
     """(label, median over its runs of the per-run median step time, ms) of the fastest
-    peer on the paper scenarios' plain runs, or None without peers."""
+    peer on the paper scenarios' plain runs, or None without peers. The yardstick is a
+    peer that succeeded in every one of those runs (one that fails some is fast at a
+    problem it does not solve); only when none did, the fastest of all peers."""
     plain = plain_paper_runs(t)
-    medians = {str(label): median_step_ms(g)
-               for label, g in plain.groupby("solver_label") if is_peer(g)}  # fmt: skip
-    if not medians:
+    peers = {str(label): g for label, g in plain.groupby("solver_label") if is_peer(g)}
+    if not peers:
         return None
+    solved = {k: g for k, g in peers.items() if bool(run_success(g).all())}
+    medians = {k: median_step_ms(g) for k, g in (solved or peers).items()}
     label = min(medians, key=lambda k: medians[k])
     return label, medians[label]
 

@@ -31,7 +31,7 @@ LQR_FIRST_INPUT_REL = 1e-8
 def test_linearised_qp_first_input_is_the_lqr_law(alpha: float) -> None:
     weights = dataclasses.replace(CostWeights(), P1=(0.0,) * 7, P2=(0.0,) * 7)
     scenario = Scenario(name="line-ff", path=StraightLine(), input_penalty="deviation",
-                        weights=weights)  # fmt: skip
+                        cost_weights=weights)  # fmt: skip
     problem = build_problem(scenario)
     veh, N, dt = scenario.vehicle, problem.N, problem.dt
     s0 = 2.0

@@ -53,9 +53,9 @@ def test_solver_specs() -> None:
 
 def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
-    # 15 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
+    # 17 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
-    assert len(default.cases) == (19 * 5 + 3 * 3) * 2
+    assert len(default.cases) == (21 * 5 + 3 * 3) * 2
     solving = {c.solver_label() for c in default.cases if c.weights != "fixed"
                and c.weights != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
