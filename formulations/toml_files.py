@@ -23,7 +23,8 @@ def read_toml(path: Path, field: str, spec: str) -> dict[str, Any]:
     """The document at ``path``; ``field`` (e.g. ``scenario``) and ``spec`` (the name the
     user gave) make the error messages: file not found, or not valid TOML."""
     if not path.is_file():
-        raise ConfigError(f"{field}: file not found: {spec}")
+        where = "" if path.is_absolute() else f" (relative paths are read from {Path.cwd()})"
+        raise ConfigError(f"{field}: file not found: {spec}{where}")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
