@@ -268,3 +268,38 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
         "from the simulated plant (RK4), never from the controller's predictions."
     )
     return lines
+
+
+SURGE_BAND = 0.1
+"""A weighting "holds the speed" when its mean surge is within this fraction of u_r."""
+
+
+def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
+    """One sentence on which weighting follows the path best, from the reference solver's
+    runs of the paper's scenarios (medians over them): the lowest path RMS, with the mean
+    surge it costs, and the lowest among the weightings whose mean surge stays within
+    :data:`SURGE_BAND` of the reference speed; "" without those runs."""
+    ref = reference_label(t)
+    runs = t[(t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (t.status != "error")]
+    paper = [s for s in PAPER_SCENARIOS if s in scenarios]
+    if ref is None or runs.empty or not paper:
+        return ""
+    u_r = scenarios[paper[0]].surge_ref
+    per = runs.groupby("weighting").agg(rms=("path_rms_mm", "median"),
+                                        surge=("speed_mean", "median"))  # fmt: skip
+    per = per.dropna()
+    if per.empty:
+        return ""
+    best = str(per.rms.idxmin())
+    text = (f"Which weighting ({ref}, the reference, on {' and '.join(paper)}, medians): the "
+            f"lowest path RMS is {best}'s, {per.rms[best]:.2f} mm, at a mean surge of "
+            f"{per.surge[best]:.2f} m/s against u_r = {u_r:g} m/s")  # fmt: skip
+    holding = per[(per.surge - u_r).abs() <= SURGE_BAND * u_r]
+    if best in holding.index:
+        return text + ", within 10 % of u_r."
+    if holding.empty:
+        return text + "; no weighting holds the surge within 10 % of u_r."
+    fair = str(holding.rms.idxmin())
+    return (text + f": path accuracy bought with speed. Of the weightings that hold the surge "
+            f"within 10 % of u_r, {fair}'s is lowest, {holding.rms[fair]:.2f} mm at "
+            f"{holding.surge[fair]:.2f} m/s.")  # fmt: skip

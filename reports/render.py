@@ -40,6 +40,7 @@ from reports.front import (
     leaderboard,
     leaderboard_points,
     problem_brief,
+    weighting_answer,
     what_was_compared,
 )
 from reports.realtime import (
@@ -243,7 +244,7 @@ def report_context(root: Path) -> dict[str, Any]:
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
-        "n_runs": len(t), "compared": compared,
+        "n_runs": len(t), "compared": compared, "weighting_answer": weighting_answer(t, scenarios),
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
         "paper_figures": paper_figures(t, root, traces, scenarios),

@@ -121,3 +121,20 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
     assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead
+
+
+def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None:
+    """The reference's lowest path RMS comes with the mean surge it costs; where that
+    surge is far from u_r, the best weighting that holds the speed is named too."""
+    from formulations.scenario import load_scenario
+    from reports.front import weighting_answer
+
+    rows = [("fixed 0.99", 3.0, 0.30), ("logistic 1", 11.0, 0.95), ("logistic 10", 10.0, 0.85)]
+    t = pd.DataFrame([{"solver_label": "ref", "scenario": sc, "status": "ok",
+                       "weighting": w, "path_rms_mm": rms, "speed_mean": surge,
+                       "solver_reference": True}
+                      for sc in ("paper", "paper-ff") for w, rms, surge in rows])  # fmt: skip
+    text = weighting_answer(t, {"paper": load_scenario("paper")})
+    assert "the lowest path RMS is fixed 0.99's, 3.00 mm, at a mean surge of 0.30 m/s" in text
+    assert "logistic 1's is lowest, 11.00 mm at 0.95 m/s" in text  # 0.85 is outside 10 %
+    assert weighting_answer(t.iloc[0:0], {"paper": load_scenario("paper")}) == ""
