@@ -181,13 +181,16 @@ def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
     return out
 
 
-def rankings(t: pd.DataFrame) -> dict[str, Any]:
+def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     """Per solver: shifted geometric mean of each score over all its runs, divided by the
-    best solver's (1.0 is best). A run that never converged counts with T = 20 s of
-    convergence time and its whole-run values elsewhere; errored runs count as missing."""
+    best solver's (1.0 is best); None without runs of the paper's scenarios. A run that
+    never converged counts its duration as convergence time and its whole-run values
+    elsewhere; errored runs count as missing."""
     # the same cases for every solver: the paper's scenarios (the others run a subset of the
     # solvers), plain policies (solving policies solve several times a step)
     t = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)]
+    if t.empty:
+        return None
     solvers = sorted(t.solver_label.unique())
     header = ["solver", "runs", "success rate"] + [f"{title} (x best)" for _, title, _, _ in RANKED]
     means, best = ranking_means(t)

@@ -121,6 +121,10 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
     assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead
+    assert "Scenarios ring;" in lead
+    # no paper scenario ran: the leaderboard and the rankings say why they are empty
+    assert "No leaderboard: it compares every solver on the fixed and logistic runs" in md
+    assert "No rankings: they are over the fixed and logistic runs" in md
 
 
 def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None:
