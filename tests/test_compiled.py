@@ -105,6 +105,8 @@ def test_a_long_compile_says_what_and_how_long(
 
 
 SCRIPT = """
+import signal
+signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the runner ignores SIGINT
 import solvers.compiled as c
 from tests.test_compiled import _big_function
 c.compile_functions("slow_probe", [_big_function()])
