@@ -33,6 +33,8 @@ from solvers.warmstart import initial_trajectory, within_bounds
 
 CASADI_QP_SOLVERS = ("qrqp", "osqp", "qpoases", "hpipm")
 """QP plugins of CasADi that ``casadi-sqp`` accepts (``qp_solver``)."""
+QRQP_MAX_ITER = 200
+"""Active-set iterations a qrqp subproblem may take (qrqp's default: 1000)."""
 
 
 def check_casadi_qp(name: str) -> str:
@@ -174,6 +176,10 @@ class CasadiSqpSolver(_NlpsolBase):
     tol_pr, tol_du : float
         ``sqpmethod``'s primal (constraint violation) and dual (stationarity) tolerances.
     max_iter : int
+    qrqp_max_iter : int
+        Active-set iterations a qrqp subproblem may take (qrqp's own default: 1000). A QP
+        of this problem that needs more does not converge: the cap shortens failing
+        solves only (docs/solvers.md).
     """
 
     qp_solver: str = "qrqp"
@@ -181,6 +187,7 @@ class CasadiSqpSolver(_NlpsolBase):
     tol_pr: float = 1e-8
     tol_du: float = 1e-8
     max_iter: int = 100
+    qrqp_max_iter: int = QRQP_MAX_ITER
     name: str = "casadi-sqp"
 
     plugin = "sqpmethod"
@@ -190,7 +197,12 @@ class CasadiSqpSolver(_NlpsolBase):
 
     def plugin_options(self, ms: MultipleShootingNlp) -> dict[str, Any]:
         quiet_by_plugin: dict[str, dict[str, Any]] = {
-            "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
+            "qrqp": {
+                "print_iter": False,
+                "print_header": False,
+                "print_info": False,
+                "max_iter": self.qrqp_max_iter,
+            },
             # OSQP's defaults (eps 1e-3, no polishing) leave steps too coarse for the SQP
             "osqp": {
                 "osqp": {

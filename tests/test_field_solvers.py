@@ -13,8 +13,11 @@ import numpy as np
 import pytest
 
 from benchmarks.cases import CaseConfig, run_case
+from benchmarks.closed_loop import run_closed_loop
 from formulations.problem import Problem
+from formulations.weights import FixedWeight
 from solvers.base import Solver, Status
+from solvers.casadi_nlp import QRQP_MAX_ITER
 from solvers.registry import make_solver
 from tests.conftest import seeded_states
 from tests.tolerances import (
@@ -117,6 +120,19 @@ def test_casadi_sqp_qp_plugins_that_cannot_solve_this_problem(paper: Problem, qp
     result = solver.solve(xi0, 0.5)
     assert result.status is Status.SUCCESS, result.message
     assert result.nit <= 20, result.nit
+
+
+def test_casadi_sqp_qrqp_cap_changes_no_trajectory(paper_ff: Problem) -> None:
+    """qrqp capped at QRQP_MAX_ITER against its own default of 1000, on the closed loop where
+    sqpmethod fails some solves (paper-ff, alpha 0.99): the same decisions, the same
+    failed solves."""
+    logs = [run_closed_loop(paper_ff, make_solver("casadi-sqp", paper_ff, qrqp_max_iter=cap),
+                            FixedWeight(0.99))
+            for cap in (QRQP_MAX_ITER, 1000)]  # fmt: skip
+    capped, uncapped = logs
+    assert list(capped.status) == list(uncapped.status)
+    assert any(s != "success" for s in capped.status), "no failing solve: the cap untested"
+    np.testing.assert_array_equal(capped.states, uncapped.states)
 
 
 @pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])

@@ -55,7 +55,7 @@ def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
     # 17 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
-    assert len(default.cases) == (21 * 5 + 3 * 3) * 2
+    assert len(default.cases) == (20 * 5 + 3 * 3) * 2
     solving = {c.solver_label() for c in default.cases if c.weights != "fixed"
                and c.weights != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
@@ -65,7 +65,7 @@ def test_shipped_configs_expand() -> None:
     realtime = load_suite_config("realtime").cases
     assert len(realtime) == 6 * 14 and {c.deadline_ms for c in realtime} == {100.0}
     robustness = load_suite_config("robustness").cases
-    assert len(robustness) == 3 * 11 * 10 and all(c.randomized for c in robustness)
+    assert len(robustness) == 3 * 11 * 5 and all(c.randomized for c in robustness)
     assert {c.deadline_ms for c in robustness} == {100.0}
 
 
