@@ -16,7 +16,7 @@ def barrier(w: ca.SX, lb: FloatArray, ub: FloatArray) -> ca.SX:
 
 
 def barrier_stage_cost(problem: Problem, x: ca.SX, w: ca.SX, sr: ca.SX, vsr: ca.SX,
-                       alpha: ca.SX, gamma: float) -> ca.SX:  # fmt: skip
+                       alpha: ca.SX, gamma: ca.SX | float) -> ca.SX:  # fmt: skip
     """The PMP's stage cost: ``alpha L1 + (1 - alpha) L2 - gamma b(w)``, the scalarised
     stage cost of :meth:`formulations.problem.Problem.stage_costs` with the input barrier."""
     L1, L2 = problem.stage_costs(x, w, sr, vsr)

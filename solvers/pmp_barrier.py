@@ -94,47 +94,53 @@ class BarrierSweep:
     jacobian: ca.Function | None = None
 
 
-def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) -> BarrierSweep:
+def build_sweep(problem: Problem, dense_jacobian: bool = False) -> BarrierSweep:
     """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup): each
     pass a CasADi ``mapaccum``/``map`` over one stage kernel (the compiled code holds each
-    kernel once), the dense Jacobian by AD of their flat SX expansion."""
+    kernel once), the dense Jacobian by AD of their flat SX expansion. The barrier weight
+    ``gamma`` is the last input of the functions that need it."""
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha = ca.SX.sym("s_r"), ca.SX.sym("v_sr"), ca.SX.sym("alpha")
+    gamma = ca.SX.sym("gamma")
     ell = barrier_stage_cost(problem, xi, w, sr, vsr, alpha, gamma)  # l_k - gamma b(w_k)
     E = weighted_terminal_cost(problem, xi, w, sr, vsr, alpha)
     x_next = problem.step(xi, w)
     # Discrete Hamiltonian H_k = l_k - gamma b(w_k) + lam_{k+1}^T h_d(xi_k, w_k).
     H = ell + ca.dot(lam_next, x_next)
-    stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha],
+    stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha, gamma],
                         [ca.gradient(H, xi), ca.gradient(H, w)])  # fmt: skip
     terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha],
                            [ca.gradient(E, xi), ca.gradient(E, w)])  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha], [ell])
+    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha, gamma], [ell])
     terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha], [E])
 
     xi0, U, a = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("alpha")
+    g = ca.MX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X = ca.horzcat(xi0, problem.step.mapaccum("pmp_rollout", N)(xi0, U))
-    a_row = ca.repmat(a, 1, N)
+    a_row, g_row = ca.repmat(a, 1, N), ca.repmat(g, 1, N)
     phi = terminal_phi(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a) + ca.sum2(
-        stage_phi.map("pmp_phi", "serial", N, [], [])(X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row)
+        stage_phi.map("pmp_phi", "serial", N, [], [])(
+            X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, g_row
+        )
     )
     lam_N, E_w = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a)
     rev = list(range(N - 1, -1, -1))
     _, Hw_rev = stage.mapaccum("pmp_costates", N)(
-        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row
+        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row, g_row
     )
     Hw = Hw_rev[:, rev]
     F = ca.vec(ca.horzcat(Hw[:, : N - 1], Hw[:, N - 1] + E_w))
-    args, names = [xi0, U, a], ["xi0", "U", "alpha"]
+    args, names = [xi0, U, a, g], ["xi0", "U", "alpha", "gamma"]
     residual = ca.Function("pmp_residual", args, [F], names, ["F"])
     merit = ca.Function("pmp_merit", args, [phi], names, ["phi"])
     jacobian = None
     if dense_jacobian:
         xs, Us, As = ca.SX.sym("xi0", nx), ca.SX.sym("U", nu, N), ca.SX.sym("alpha")
-        F_sx, phi_sx = residual.expand()(xs, Us, As), merit.expand()(xs, Us, As)
-        jacobian = ca.Function("pmp_dense_jacobian", [xs, Us, As],
+        Gs = ca.SX.sym("gamma")
+        F_sx, phi_sx = residual.expand()(xs, Us, As, Gs), merit.expand()(xs, Us, As, Gs)
+        jacobian = ca.Function("pmp_dense_jacobian", [xs, Us, As, Gs],
                                [F_sx, ca.densify(ca.jacobian(F_sx, ca.vec(Us))), phi_sx],
                                names, ["F", "dF", "phi"], {"cse": True})  # fmt: skip
     return BarrierSweep(
@@ -147,8 +153,8 @@ def build_sweep(problem: Problem, gamma: float, dense_jacobian: bool = False) ->
 def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: BarrierSweep,
                     problem: Problem) -> ca.Function:  # fmt: skip
     """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,
-    Lam_h (7, N-1), lifted) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual,
-    step, slope, U_trial, K, dX, Lam, dLam)``.
+    Lam_h (7, N-1), lifted, gamma) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial,
+    residual, step, slope, U_trial, K, dX, Lam, dLam)``.
 
     ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`,
     whose arguments ``Lam_h``, ``lifted`` and outputs ``K``, ``dX``, ``Lam``, ``dLam`` are
@@ -165,8 +171,8 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
     N, nx, nu = problem.N, problem.nx, problem.nu
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
-    Lam_h, lifted = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted")
-    F, d, phi, pivot, X, K, _, dX, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted)
+    Lam_h, lifted, g = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted"), ca.MX.sym("gamma")
+    F, d, phi, pivot, X, K, _, dX, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted, g)
     u = ca.vec(U)
     lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
     safe = ca.if_else(d == 0, 1.0, d)
@@ -174,17 +180,19 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
     t = ca.fmin(1.0, FRACTION_TO_BOUNDARY * ca.mmin(to_bound))
     if trial is not None:
         # closed loop where lifted, U + t d otherwise
-        U_trial, phi_trial, X_trial = trial(xi0, U, X, lifted * K, ca.reshape(d, nu, N), dX, t, a)
+        U_trial, phi_trial, X_trial = trial(
+            xi0, U, X, lifted * K, ca.reshape(d, nu, N), dX, t, a, g
+        )
     else:
         U_trial = ca.reshape(u + t * d, nu, N)
-        phi_trial, X_trial = sweep.merit(xi0, U_trial, a), sweep.states(xi0, U_trial)
+        phi_trial, X_trial = sweep.merit(xi0, U_trial, a, g), sweep.states(xi0, U_trial)
     width = ca.DM(np.tile(problem.ub - problem.lb, N))
     residual = ca.mmax(ca.fabs(F) * width) / ca.fmax(1.0, ca.fabs(phi))
     return ca.Function(
-        f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted],
+        f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted, g],
         [F, d, phi, pivot, t, phi_trial, X, X_trial, residual, ca.mmax(ca.fabs(d) / width),
          ca.dot(F, d), U_trial, K, dX, Lam, dLam],
-        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma"],
         ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
          "slope", "U_trial", "K", "dX", "Lam", "dLam"],
     )  # fmt: skip
@@ -403,21 +411,21 @@ class PmpNewtonSolver:
         (:func:`solvers.pmp_feedback.build_warm_start`), and where it is the fallback
         ``gauss_newton_iteration``."""
         dense = self.linear_solver == "dense"
-        sweep = build_sweep(problem, self.gamma, dense_jacobian=dense)
+        sweep = build_sweep(problem, dense_jacobian=dense)
         funcs: dict[str, ca.Function] = {}
-        trial = build_trial(problem, self.gamma) if self._lifting else None
+        trial = build_trial(problem) if self._lifting else None
         if dense:
             assert sweep.jacobian is not None
             funcs["iteration"] = sweep.jacobian
         else:
-            newton = build_riccati_newton(problem, self.gamma)
+            newton = build_riccati_newton(problem)
             funcs["iteration"] = build_iteration(newton, trial, sweep, problem)
         funcs.update(residual=sweep.residual, merit=sweep.merit, states=sweep.states)
         if trial is not None:
             funcs["trial"] = trial
             funcs["warm_start"] = build_warm_start(problem)
         if not dense and self.indefinite == "gauss-newton":
-            gn = build_riccati_newton(problem, self.gamma, gauss_newton=True)
+            gn = build_riccati_newton(problem, gauss_newton=True)
             funcs["gauss_newton_iteration"] = build_iteration(gn, trial, sweep, problem)
         return funcs
 
@@ -501,7 +509,7 @@ class PmpNewtonSolver:
         the Hessian's costate estimates ``costates`` (None: the rollout's); its direction
         None if the Newton matrix is not positive definite."""
         if self.linear_solver == "dense":
-            F, dF, phi_arr = self._step_fn(xi0, u, alpha)
+            F, dF, phi_arr = self._step_fn(xi0, u, alpha, self.gamma)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
         role = "gauss_newton_iteration" if gauss_newton and self._gn_fn is not None else "iteration"
@@ -509,7 +517,8 @@ class PmpNewtonSolver:
         pair.reverse()  # alternate: the other buffer's iterate stays valid
         lam_h = self._no_costates if costates is None else costates
         (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, dX, Lam,
-         dLam) = pair[0](xi0, u, alpha, mu, lam_h, float(costates is not None))  # fmt: skip
+         dLam) = pair[0](xi0, u, alpha, mu, lam_h, float(costates is not None),
+                         self.gamma)  # fmt: skip
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
             return NewtonIterate(F, None, float(phi[0]), mu, X=X, Lam=Lam)
@@ -574,10 +583,10 @@ class PmpNewtonSolver:
             return it.U_trial, it.phi_trial, it.X_trial  # evaluated with the direction
         if self._trial is not None and it.X is not None and it.K is not None and it.dX is not None:
             K = it.K if lifted else self._no_gains
-            U_t, phi_t, X_t = self._trial(xi0, u, it.X, K, it.d, it.dX, t, alpha)
+            U_t, phi_t, X_t = self._trial(xi0, u, it.X, K, it.d, it.dX, t, alpha, self.gamma)
             return U_t.copy(), float(phi_t[0]), X_t.copy()
         trial = u + t * it.d
-        return trial, float(self._merit(xi0, trial, alpha)[0][0]), None
+        return trial, float(self._merit(xi0, trial, alpha, self.gamma)[0][0]), None
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,

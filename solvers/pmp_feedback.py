@@ -44,9 +44,9 @@ def _within(w: ca.SX, centre: ca.SX, lb: ca.DM, ub: ca.DM, keep: float) -> ca.SX
     return ca.fmin(ca.fmax(w, low), high)
 
 
-def build_trial(problem: Problem, gamma: float) -> ca.Function:
-    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha) -> (U_trial
-    (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length ``t`` from ``U``
+def build_trial(problem: Problem) -> ca.Function:
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha, gamma) ->
+    (U_trial (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length ``t`` from ``U``
     (with its rollout ``X``) along the direction ``d`` (``dX``: its linearised state
     changes at stages 0 .. N-1), and its barrier objective.
 
@@ -58,25 +58,27 @@ def build_trial(problem: Problem, gamma: float) -> ca.Function:
     xh, x, w = ca.SX.sym("x_hat", nx), ca.SX.sym("x", nx), ca.SX.sym("w", nu)
     K, d, dx, t = ca.SX.sym("K", nu, nx), ca.SX.sym("d", nu), ca.SX.sym("dx", nx), ca.SX.sym("t")
     sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+    gamma = ca.SX.sym("gamma")
     wh = _within(w + t * d + K @ (xh - x - t * dx), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
     ell = barrier_stage_cost(problem, xh, wh, sr, vsr, alpha, gamma)
-    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, d, dx, t, sr, vsr, alpha],
+    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, d, dx, t, sr, vsr, alpha, gamma],
                          [problem.step(xh, wh), wh, ell])  # fmt: skip
     terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha],
                            [weighted_terminal_cost(problem, xh, w, sr, vsr, alpha)])  # fmt: skip
 
     xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
     Ks, ds, dXs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("d", nu, N), ca.MX.sym("dX", nx, N)
-    ts, a = ca.MX.sym("t"), ca.MX.sym("alpha")
+    ts, a, g = ca.MX.sym("t"), ca.MX.sym("alpha"), ca.MX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X_hat, W_hat, ells = kernel.mapaccum("pmp_trial", N)(
         xi0, X[:, :N], U, Ks, ds, dXs, ca.repmat(ts, 1, N), s_r[:, :N], v_sr[:, :N],
-        ca.repmat(a, 1, N),
+        ca.repmat(a, 1, N), ca.repmat(g, 1, N),
     )  # fmt: skip
     phi = ca.sum2(ells) + terminal(X_hat[:, N - 1], W_hat[:, N - 1], s_r[N], v_sr[N], a)
     return ca.Function(
-        "pmp_trial", [xi0, U, X, Ks, ds, dXs, ts, a], [W_hat, phi, ca.horzcat(xi0, X_hat)],
-        ["xi0", "U", "X", "K", "d", "dX", "t", "alpha"], ["U_trial", "phi_trial", "X_trial"],
+        "pmp_trial", [xi0, U, X, Ks, ds, dXs, ts, a, g], [W_hat, phi, ca.horzcat(xi0, X_hat)],
+        ["xi0", "U", "X", "K", "d", "dX", "t", "alpha", "gamma"],
+        ["U_trial", "phi_trial", "X_trial"],
     )  # fmt: skip
 
 

@@ -59,13 +59,13 @@ def symmetric(v: ca.SX, n: int) -> ca.SX:
 class _Stage:
     """Symbols and expressions of one stage: state ``x``, input ``w``, speed reference
     ``(sr, vsr)`` of this stage and ``(sr_N, vsr_N)`` of the terminal one, weight
-    ``alpha``, costate ``lam`` of the next stage, cost-to-go ``(P, p)`` of the next stage
-    (``P`` as its lower triangle), regularisation ``mu``, and the estimate ``lam_h`` of
-    the next costate that the Hessian uses where ``lifted`` is 1."""
+    ``alpha``, barrier weight ``gamma``, costate ``lam`` of the next stage, cost-to-go
+    ``(P, p)`` of the next stage (``P`` as its lower triangle), regularisation ``mu``, and
+    the estimate ``lam_h`` of the next costate that the Hessian uses where ``lifted`` is 1."""
 
-    def __init__(self, problem: Problem, gamma: float) -> None:
+    def __init__(self, problem: Problem) -> None:
         nx, nu = problem.nx, problem.nu
-        self.problem, self.gamma = problem, gamma
+        self.problem, self.gamma = problem, ca.SX.sym("gamma")
         self.x, self.w = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
         self.sr, self.vsr = ca.SX.sym("sr"), ca.SX.sym("vsr")
         self.sr_N, self.vsr_N = ca.SX.sym("sr_N"), ca.SX.sym("vsr_N")
@@ -78,7 +78,7 @@ class _Stage:
         self.x_next = problem.step(self.x, self.w)
         self.b = barrier(self.w, problem.lb, problem.ub)
         self.ell = barrier_stage_cost(problem, self.x, self.w, self.sr, self.vsr, self.alpha,
-                                      gamma)  # fmt: skip
+                                      self.gamma)  # fmt: skip
         self.E = weighted_terminal_cost(problem, self.x_next, self.w, self.sr_N, self.vsr_N,
                                         self.alpha)  # fmt: skip
         self.A = ca.jacobian(self.x_next, self.x)
@@ -98,10 +98,10 @@ class _Stage:
 def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -> ca.Function:
     """One stage of the backward pass.
 
-    General stage: ``(lam', P', p', x, w, sr, vsr, alpha, mu, lam_h, lifted) -> (lam, P,
+    General stage: ``(lam', P', p', x, w, sr, vsr, alpha, mu, lam_h, lifted, gamma) -> (lam, P,
     p, H_w, K, kff, pivot, phi_k)`` with the primed accumulators of the next stage (the
     exact Hessian takes the costate ``lam_h`` instead of ``lam'`` where ``lifted`` is 1);
-    the last stage: ``(x, w, sr, vsr, sr_N, vsr_N, alpha, mu) -> (the same)``, its
+    the last stage: ``(x, w, sr, vsr, sr_N, vsr_N, alpha, mu, gamma) -> (the same)``, its
     next-stage terms being the terminal cost's. ``phi_k`` is the stage's share of the
     barrier objective.
     """
@@ -140,9 +140,10 @@ def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -
     p_prev = Gux.T @ kff if last else s.A.T @ s.p + Gux.T @ kff
     outputs = [H_x, P_prev, p_prev, H_w, K, kff, pivot, phi]
     if last:
-        inputs = [s.x, s.w, s.sr, s.vsr, s.sr_N, s.vsr_N, s.alpha, s.mu]
+        inputs = [s.x, s.w, s.sr, s.vsr, s.sr_N, s.vsr_N, s.alpha, s.mu, s.gamma]
     else:
-        inputs = [s.lam, s.P_low, s.p, s.x, s.w, s.sr, s.vsr, s.alpha, s.mu, s.lam_h, s.lifted]
+        inputs = [s.lam, s.P_low, s.p, s.x, s.w, s.sr, s.vsr, s.alpha, s.mu, s.lam_h, s.lifted,
+                  s.gamma]  # fmt: skip
     return ca.Function(name, inputs, [ca.densify(o) for o in outputs])
 
 
@@ -164,9 +165,8 @@ def columns(M: ca.MX, size: int, order: list[int]) -> ca.MX:
     return M[:, index]
 
 
-def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = False
-                         ) -> ca.Function:  # fmt: skip
-    """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted) -> (F (4N), d (4N), phi,
+def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Function:
+    """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted, gamma) -> (F (4N), d (4N), phi,
     min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7, N-1))``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
@@ -185,7 +185,7 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
     descent direction of ``phi`` wherever the exact one is not.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    stage = _Stage(problem, gamma)
+    stage = _Stage(problem)
     tag = "pmp_gn" if gauss_newton else "pmp"
     general = _backward_kernel(stage, False, gauss_newton, f"{tag}_backward_step")
     last = _backward_kernel(stage, True, gauss_newton, f"{tag}_last_backward_step")
@@ -194,11 +194,11 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
 
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
-    Lam_h, lifted = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted")
+    Lam_h, lifted, g = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted"), ca.MX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X = ca.horzcat(xi0, step.mapaccum("pmp_rollout", N)(xi0, U))
     lam, P, p, Hw_l, K_l, kff_l, piv_l, phi_l = last(
-        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m
+        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m, g
     )
     if N > 1:
         rev = list(range(N - 2, -1, -1))  # stages N-2 .. 0
@@ -206,7 +206,7 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
         lam_r, P_r, p_r, Hw_r, K_r, kff_r, piv_r, phi_r = sweep(
             lam, P, p, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev],
             ca.repmat(a, 1, N - 1), ca.repmat(m, 1, N - 1), Lam_h[:, rev],
-            ca.repmat(lifted, 1, N - 1),
+            ca.repmat(lifted, 1, N - 1), ca.repmat(g, 1, N - 1),
         )  # fmt: skip
         back = list(range(N - 2, -1, -1))  # the sweep's outputs back into stage order
         Hw = ca.horzcat(Hw_r[:, back], Hw_l)
@@ -228,8 +228,8 @@ def build_riccati_newton(problem: Problem, gamma: float, gauss_newton: bool = Fa
     dLam = dlam[:, 1:]  # stages 1 .. N-1
     name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
-        name, [xi0, U, a, m, Lam_h, lifted],
+        name, [xi0, U, a, m, Lam_h, lifted, g],
         [ca.vec(Hw), ca.vec(dW), phi, min_pivot, X, K, kff, dX, Lam, dLam],
-        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted"],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma"],
         ["F", "d", "phi", "min_pivot", "X", "K", "kff", "dX", "Lam", "dLam"],
     )  # fmt: skip

@@ -38,6 +38,7 @@
 static const double LB[MOMPC_NU] = MOMPC_LB;
 static const double UB[MOMPC_NU] = MOMPC_UB;
 static const double NO_COSTATES[MOMPC_N * MOMPC_NX] = {0};
+static const double GAMMA = MOMPC_GAMMA; /* the barrier weight, every function's last input */
 #if MOMPC_LIFTED
 static const double NO_GAINS[NK] = {0};
 #endif
@@ -84,6 +85,7 @@ static int iteration(mompc_controller* c, mompc_iterate* it, int gauss_newton,
     c->arg[3] = &mu;
     c->arg[4] = lam_h != NULL ? lam_h : NO_COSTATES;
     c->arg[5] = &lifted;
+    c->arg[6] = &GAMMA;
     /* F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope, U_trial, K,
      * dX, Lam, dLam */
     double* outputs[16] = {it->F, it->d, &it->phi, &it->pivot, &it->t, &it->phi_trial,
@@ -142,6 +144,7 @@ static double merit(mompc_controller* c, const double* xi0, const double* u, dou
     c->arg[0] = xi0;
     c->arg[1] = u;
     c->arg[2] = &alpha;
+    c->arg[3] = &GAMMA;
     c->res[0] = &phi;
     mompc_merit(c->arg, c->res, c->iw, c->w, 0);
     return phi;
@@ -170,6 +173,7 @@ static int trial_point(mompc_controller* c, const double* xi0, const double* u, 
     c->arg[5] = it->dX;
     c->arg[6] = &t;
     c->arg[7] = &alpha;
+    c->arg[8] = &GAMMA;
     c->res[0] = c->trial;
     c->res[1] = &c->trial_phi;
     c->res[2] = c->trial_X;
