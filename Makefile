@@ -14,14 +14,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet '.[qp,dask,dev]'
 	touch $(STAMP)
 
-# The install is part of the timed study: make bench records it (0 s when .venv is up to
+# ONLY=name,name runs those studies of benchmarks/studies.py (python -m benchmarks bench
+# --list prints them). The install is part of the timed study: make bench records it (0 s when .venv is up to
 # date) with every stage's wall and CPU time in $(OUT)/stages.json (benchmarks/bench.py):
 # its start (epoch s) and load, then the shell's `times` (the second line: the install's
 # user and system CPU time) go to $(OUT)/.install for bench to read.
 bench:
 	@mkdir -p $(OUT) && { date +%s.%N; cut -d ' ' -f 1 /proc/loadavg; } > $(OUT)/.install && \
 	$(MAKE) --no-print-directory $(STAMP) && times >> $(OUT)/.install && \
-	$(BIN)/python -m benchmarks bench --out $(OUT) --install-record $(OUT)/.install
+	$(BIN)/python -m benchmarks bench --out $(OUT) --install-record $(OUT)/.install \
+	    $(if $(ONLY),--only $(ONLY))
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -1,12 +1,13 @@
-"""The whole study of ``make bench``: every stage in order, then the report, with the wall
-time of each stage written to ``DIR/stages.json`` (the report shows them).
+"""The whole study of ``make bench``: the studies of :data:`benchmarks.studies.STUDIES` in
+order, then the report, with the wall time of each stage written to ``DIR/stages.json``
+(the report shows them).
 
-Each stage runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as
-child processes; the commands of one stage run side by side. Only stages whose numbers
-are not timings share the machine that way (the physical limit, the Pareto fronts and the
-conformance verdicts): the suites, the horizon study and the precision sweep run alone on
-their own pools of two workers, the speed runs and the export alone on one, the
-conditions of the speed targets.
+A stage is one study, or several consecutive ones whose numbers are not timings (the
+physical limit, the Pareto fronts and the conformance verdicts), run side by side. Each
+runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as child
+processes: the suites, the horizon study and the precision sweep alone on their own pools
+of two workers, the speed runs and the export alone on one, the conditions of the speed
+targets.
 """
 
 from __future__ import annotations
@@ -22,15 +23,16 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.io import write_json
+from benchmarks.studies import STAGES_JSON, Study, grouped, select_studies
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES_FILE = "stages.json"
+STAGES_FILE = STAGES_JSON
 
 
 @dataclass(frozen=True)
 class Stage:
-    """One step of the study: a name, what it does (one line) and its commands (argument
+    """One step of ``bench``: a name, what it does (one line) and its commands (argument
     lists of ``python -m benchmarks``), run side by side when there are several."""
 
     name: str
@@ -38,37 +40,21 @@ class Stage:
     commands: tuple[tuple[str, ...], ...]
 
 
-def bench_stages(out: Path) -> list[Stage]:
-    """The stages of ``make bench`` writing into ``out``, in order."""
-    d = str(out)
-    suite = ("suite", "--config")
-    pareto = ("pareto", "--solvers", "ipopt,pmp,sqp", "--scenario")
-    return [
-        Stage("default study", "every solver, the paper's weightings, paper and paper-ff",
-              ((*suite, "default", "--out", d),)),
-        Stage("real time", "the deadline mode: every scenario against the 100 ms period; "
-              "the runs whose deadline never acted are also the scenarios' nominal results",
-              ((*suite, "realtime", "--out", d),)),
-        Stage("robustness", "the Monte-Carlo sweep of seeded initial conditions",
-              ((*suite, "robustness", "--out", d),)),
-        Stage("horizon", "solve time against the horizon N",
-              (("horizon", "--out", d),)),
-        Stage("limit, Pareto fronts and conformance", "T_min per scenario; the fronts at "
-              "the initial states of paper and paper-ff; every registered solver's cold "
-              "solves on the certified set (side by side: their results are not timings)",
-              (("limit", "--out", d), (*pareto, "paper", "--out", f"{d}/pareto/paper"),
-               (*pareto, "paper-ff", "--out", f"{d}/pareto/paper-ff"),
-               ("conformance", "--solver", "registered", "--out", d, "--no-fail"))),
-        Stage("speed runs", "configs/speed.toml on one worker, the speed targets' conditions",
-              ((*suite, "speed", "--workers", "1", "--out", f"{d}/speed"),)),
-        Stage("export", "the real-time PMP as standalone C, timed beside the Python call",
-              (("export", "--solver", "pmp-rt", "--measure", "--out", f"{d}/export"),)),
-        Stage("precision", "each solver's accuracy knob swept over two instances of each "
-              "class of the certified set, two solvers at a time",
-              (("precision", "--solvers", "registered", "--per-class", "2", "--workers", "2",
-                "--out", d),)),
-        Stage("report", "report.md and report.html", (("report", d),)),
-    ]  # fmt: skip
+def stage_of(studies: list[Study], out: Path) -> Stage:
+    """The stage that runs ``studies`` (one, or several side by side) into ``out``."""
+    if len(studies) == 1:
+        s = studies[0]
+        return Stage(s.title, s.what, s.commands(str(out)))
+    return Stage(", ".join(s.title for s in studies),
+                 "; ".join(s.what for s in studies)
+                 + " (side by side: their results are not timings)",
+                 tuple(argv for s in studies for argv in s.commands(str(out))))  # fmt: skip
+
+
+def bench_stages(out: Path, only: str | None = None) -> list[Stage]:
+    """The stages of ``make bench`` writing into ``out``, in order (``only``: the
+    comma-separated names of the studies to run, see ``bench --list``)."""
+    return [stage_of(group, out) for group in grouped(select_studies(only))]
 
 
 def _command_line(argv: tuple[str, ...]) -> str:
@@ -142,11 +128,15 @@ def install_record(path: Path, start: float) -> dict[str, Any]:
 INSTALL_WHAT = "make .venv/.installed: the virtual environment, created on first use"
 
 
-def run_bench(out: Path, since: float | None = None, install: Path | None = None) -> int:
-    """Run every stage into ``out``, writing ``out``/stages.json after each. The install
-    (or the check that nothing needs installing) is a stage too: from ``install``, the
-    Makefile's record (:func:`install_record`), or from ``since``, the epoch time (s) at
-    which ``make bench`` started (wall time only). Returns the exit status."""
+def run_bench(
+    out: Path, since: float | None = None, install: Path | None = None, only: str | None = None
+) -> int:
+    """Run every stage into ``out`` (``only``: those of the named studies), writing
+    ``out``/stages.json after each. The install (or the check that nothing needs
+    installing) is a stage too: from ``install``, the Makefile's record
+    (:func:`install_record`), or from ``since``, the epoch time (s) at which ``make
+    bench`` started (wall time only). Returns the exit status."""
+    stages = bench_stages(out, only)
     start = time.time()
     records: list[dict[str, Any]] = []
     if install is not None:
@@ -159,7 +149,7 @@ def run_bench(out: Path, since: float | None = None, install: Path | None = None
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                            "stages": records}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    for stage in bench_stages(out):
+    for stage in stages:
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
         compile_log = out / ".compiles" / f"{len(records)}.log"

@@ -132,6 +132,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     from benchmarks import precision
     from benchmarks.certified_set import DATA, load_set
     from benchmarks.conformance import select
+    from benchmarks.studies import PRECISION_CSV, PRECISION_INSTANCES_CSV
     from reports.figures import work_precision
 
     chosen = candidates(args.solvers)
@@ -163,11 +164,11 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     if not frames:
         raise ConfigError("solvers: none of them declares an accuracy knob")
     rows = pd.concat(frames, ignore_index=True)
-    write_csv(args.out / precision.PRECISION_INSTANCES_CSV, rows)
+    write_csv(args.out / PRECISION_INSTANCES_CSV, rows)
     table = precision.summarise(rows)
-    write_csv(args.out / precision.PRECISION_CSV, table)
+    write_csv(args.out / PRECISION_CSV, table)
     figure = work_precision(table, args.out)
-    print(f"wrote {args.out / precision.PRECISION_CSV} and {figure}", file=sys.stderr)
+    print(f"wrote {args.out / PRECISION_CSV} and {figure}", file=sys.stderr)
     return 0
 
 

@@ -32,6 +32,7 @@ from benchmarks.policies import (
     resolve_policy_options,
 )
 from benchmarks.store import StoreError
+from benchmarks.studies import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
@@ -155,6 +156,9 @@ examples:
   python -m benchmarks bench --out reports/out
   # with the time since make started counted as the install stage
   python -m benchmarks bench --out reports/out --since "$(date +%s)"
+  # the studies, their commands and the files they write; then two of them again
+  python -m benchmarks bench --list
+  python -m benchmarks bench --only horizon,report --out reports/out
 """,
     "export": """
 examples:
@@ -326,7 +330,16 @@ def build_parser() -> argparse.ArgumentParser:
                        help="epoch seconds when make started (the install stage)")  # fmt: skip
     bench.add_argument("--install-record", type=Path, default=None,
                        help="the Makefile's record of the install (start, load, CPU)")  # fmt: skip
-    bench.add_argument("--out", required=True, type=Path)
+    bench.add_argument(
+        "--only",
+        default=None,
+        metavar="STUDIES",
+        help="comma-separated names of the studies to run (see --list)",
+    )
+    bench.add_argument(
+        "--list", action="store_true", help="print the studies, their commands and files, and exit"
+    )
+    bench.add_argument("--out", type=Path, default=None, help="the output folder")
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
 
@@ -408,8 +421,15 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from benchmarks.bench import run_bench
+    from benchmarks.studies import describe, select_studies
 
-    return run_bench(args.out, since=args.since, install=args.install_record)
+    studies = select_studies(args.only)
+    if args.list:
+        print(describe(studies))
+        return 0
+    if args.out is None:
+        raise ConfigError("bench: --out DIR is required (or --list)")
+    return run_bench(args.out, since=args.since, install=args.install_record, only=args.only)
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
@@ -509,7 +529,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"{args.solver} step time, C: median {t['c_median_ms']:.4f} ms, max "
               f"{t['c_max_ms']:.3f} ms; Python-called: median {t['python_median_ms']:.4f} ms, "
               f"max {t['python_max_ms']:.3f} ms; largest position difference "
-              f"{t['max_position_difference_m']:.1e} m -> {args.out / 'export_timing.json'}",
+              f"{t['max_position_difference_m']:.1e} m -> {args.out / EXPORT_TIMING_JSON}",
               file=sys.stderr)  # fmt: skip
     return 0
 
@@ -684,8 +704,8 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     print(f"Pareto front at {np.round(xi, 3).tolist()}: {len(names)} solvers x "
           f"{args.points} weights", file=sys.stderr)  # fmt: skip
     front, marks = pareto_study(problem, solvers, xi, args.points)
-    write_csv(args.out / "pareto.csv", front)
-    write_csv(args.out / "marks.csv", marks)
+    write_csv(args.out / PARETO_CSV, front)
+    write_csv(args.out / PARETO_MARKS_CSV, marks)
     write_json(args.out / "pareto.json", {"scenario": scenario.name, "state": xi.tolist(),
                                           "solvers": names, "points": args.points})  # fmt: skip
     figure = pareto_figure(front, marks, scenario.name, args.out / "pareto.png")
@@ -693,7 +713,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
         print(f"{name}: {int(g.non_dominated.sum())}/{len(g)} non-dominated, "
               f"{int((g.status != 'success').sum())} failed, {monotonicity_breaks(g)} "
               "monotonicity breaks", file=sys.stderr)  # fmt: skip
-    print(f"wrote {args.out / 'pareto.csv'} and {figure}", file=sys.stderr)
+    print(f"wrote {args.out / PARETO_CSV} and {figure}", file=sys.stderr)
     return 0
 
 
@@ -714,7 +734,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
         print(f"{scenario.name}: T_min = {limit.time_s:.3f} s ({limit.successes}/{limit.starts} "
               f"starts solved; re-simulated error {limit.verified_error_m:.4f} m)",
               file=sys.stderr)  # fmt: skip
-    write_csv(args.out / "limits.csv", pd.DataFrame(rows))
+    write_csv(args.out / LIMITS_CSV, pd.DataFrame(rows))
     return 0
 
 

@@ -20,10 +20,11 @@ import pandas as pd
 
 from benchmarks.conformance import Verdict
 from benchmarks.io import format_cell, write_csv
-
-INSTANCES_CSV = "conformance.csv"
-LOOPS_CSV = "conformance_loops.csv"
-VERDICTS_CSV = "conformance_verdicts.csv"
+from benchmarks.studies import (
+    CONFORMANCE_INSTANCES_CSV,
+    CONFORMANCE_LOOPS_CSV,
+    CONFORMANCE_VERDICTS_CSV,
+)
 
 CLASS_COLUMNS = [
     ("class", "class", "{}"), ("n", "n", "{:.0f}"), ("passed", "passed", "{:.0f}"),
@@ -109,7 +110,7 @@ def _merge(path: Path, new: pd.DataFrame) -> None:
 
 def store(out: Path, rows: pd.DataFrame, loops: pd.DataFrame, verdicts: pd.DataFrame) -> None:
     """Write (merge) the three conformance files into the results folder ``out``."""
-    _merge(out / INSTANCES_CSV, rows)
+    _merge(out / CONFORMANCE_INSTANCES_CSV, rows)
     if not loops.empty:
-        _merge(out / LOOPS_CSV, loops)
-    _merge(out / VERDICTS_CSV, verdicts)
+        _merge(out / CONFORMANCE_LOOPS_CSV, loops)
+    _merge(out / CONFORMANCE_VERDICTS_CSV, verdicts)

@@ -38,6 +38,7 @@ from benchmarks.closed_loop import MAX_CONSECUTIVE_FAILURES
 from benchmarks.io import atomic_write_text, write_json
 from benchmarks.plant import rk4_step
 from benchmarks.scores import NEAREST_NEWTON_STEPS
+from benchmarks.studies import EXPORT_TIMING_JSON
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -279,7 +280,7 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
         "python_failed_steps": int(summary["failures"]),
         "compiler": _compiler(out), "c_output": printed.strip(),
     }  # fmt: skip
-    write_json(out / "export_timing.json", timing)
+    write_json(out / EXPORT_TIMING_JSON, timing)
     return timing
 
 

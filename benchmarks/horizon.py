@@ -30,6 +30,7 @@ import pandas as pd
 from benchmarks.cases import solver_label
 from benchmarks.closed_loop import run_closed_loop
 from benchmarks.io import write_csv
+from benchmarks.studies import HORIZON_CSV
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import LogisticWeight
@@ -126,5 +127,5 @@ def horizon_study(
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
               for s, g in table.groupby("solver")}  # fmt: skip
     table["loglog_slope"] = table.solver.map(slopes)
-    write_csv(out / "horizon.csv", table)
+    write_csv(out / HORIZON_CSV, table)
     return table

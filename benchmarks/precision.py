@@ -26,9 +26,6 @@ from formulations.problem import Problem
 from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver
 
-PRECISION_CSV = "precision.csv"
-PRECISION_INSTANCES_CSV = "precision_instances.csv"
-
 
 def nearest_minimum_errors(problem: Problem, inst: Instance, x: np.ndarray
                            ) -> tuple[float, float, int]:  # fmt: skip

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.studies import HORIZON_CSV
 from formulations.scenario import Scenario
 from reports.common import (
     PAPER_SCENARIOS,
@@ -163,7 +164,7 @@ def constraint_claim(t: pd.DataFrame) -> Claim | None:
 
 def _horizon_lead(root: Path, pmp: str, ref: str) -> str:
     """``the lead ... from Ax at N = 10 to Bx at N = 80`` from horizon.csv, or ""."""
-    path = root / "horizon.csv"
+    path = root / HORIZON_CSV
     if not path.is_file():
         return ""
     h = pd.read_csv(path)

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.policies import PLAIN_POLICIES, POLICIES
+from benchmarks.studies import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
-from reports import solver_checks
 from reports.common import (
     PAPER_SCENARIOS,
     family_of,
@@ -61,7 +61,7 @@ def conformance(root: Path) -> dict[str, str]:
     """Per solver label, the verdict of ``python -m benchmarks conformance`` stored in
     ``root`` (``conforms``, ``no``, or ``no (declared)`` when the solver's registry entry
     declares that it does not); empty when the study holds no conformance results."""
-    path = root / solver_checks.VERDICTS
+    path = root / CONFORMANCE_VERDICTS_CSV
     if not path.is_file():
         return {}
     verdicts = pd.read_csv(path)

@@ -25,6 +25,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from benchmarks.io import atomic_write_text
 from benchmarks.policies import SOLVING_POLICIES
 from benchmarks.store import StoreError, load_environment, load_results, load_trace
+from benchmarks.studies import HORIZON_CSV, PARETO_CSV, PARETO_DIR, PARETO_MARKS_CSV, PRECISION_CSV
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
 from reports.claims import paper_claims, verdict_counts
@@ -175,22 +176,22 @@ def more_figures(t: pd.DataFrame, mc: pd.DataFrame, root: Path, traces: Traces,
         )
     made.append(_figure(root, "Solve time per step", CAPTIONS["solve_times"],
                         figures.solve_times(t, traces, out_dir)))  # fmt: skip
-    precision = root / solver_checks.PRECISION
+    precision = root / PRECISION_CSV
     if precision.is_file():
         made.append(_figure(root, "Work-precision over the certified set (median solve time "
                             "against the median and maximum error per accuracy setting)",
                             CAPTIONS["precision"],
                             figures.work_precision(pd.read_csv(precision), out_dir)))  # fmt: skip
-    horizon = root / "horizon.csv"
+    horizon = root / HORIZON_CSV
     if horizon.is_file():
         made.append(_figure(root, "Solve time against the horizon N", CAPTIONS["horizon"],
                             figures.horizon(pd.read_csv(horizon), out_dir)))  # fmt: skip
     made.append(_figure(root, "J1 against J2", CAPTIONS["objectives"],
                         figures.objectives(t, traces, out_dir)))  # fmt: skip
     for scenario in scenario_order(t.scenario):
-        front = root / "pareto" / scenario / "pareto.csv"
+        front = root / PARETO_DIR / scenario / PARETO_CSV
         if front.is_file():
-            marks = pd.read_csv(front.with_name("marks.csv"))
+            marks = pd.read_csv(front.with_name(PARETO_MARKS_CSV))
             path = figures.pareto_figure(pd.read_csv(front), marks, scenario,
                                          out_dir / f"pareto_{scenario}.png")  # fmt: skip
             made.append(_figure(root, f"Pareto front at the initial state, {scenario}",

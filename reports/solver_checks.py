@@ -14,11 +14,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.io import format_cell
-
-VERDICTS = "conformance_verdicts.csv"
-LOOPS = "conformance_loops.csv"
-PRECISION = "precision.csv"
-
+from benchmarks.studies import CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV, PRECISION_CSV
 
 _fmt = format_cell
 
@@ -35,7 +31,7 @@ def _read(root: Path, name: str) -> pd.DataFrame | None:
 def conformance_table(root: Path) -> dict[str, Any] | None:
     """One row per solver: contract, verdict (with the declared or measured reason), the
     instances passed and at the global minimum, the worst errors and the median time."""
-    verdicts = _read(root, VERDICTS)
+    verdicts = _read(root, CONFORMANCE_VERDICTS_CSV)
     if verdicts is None or verdicts.empty:
         return None
     rows = []
@@ -64,7 +60,7 @@ def conformance_table(root: Path) -> dict[str, Any] | None:
 
 def conformance_loops_table(root: Path) -> dict[str, Any] | None:
     """The closed loops of conformance against IPOPT's reference."""
-    loops = _read(root, LOOPS)
+    loops = _read(root, CONFORMANCE_LOOPS_CSV)
     if loops is None or loops.empty:
         return None
     rows = []
@@ -91,7 +87,7 @@ def conformance_loops_table(root: Path) -> dict[str, Any] | None:
 
 def precision_table(root: Path) -> dict[str, Any] | None:
     """Per solver and accuracy setting: median time and the median and maximum errors."""
-    table = _read(root, PRECISION)
+    table = _read(root, PRECISION_CSV)
     if table is None or table.empty:
         return None
     rows = []
@@ -119,7 +115,7 @@ def precision_table(root: Path) -> dict[str, Any] | None:
 def accuracy_reached(root: Path) -> dict[str, tuple[str, str]] | None:
     """Per solver label: (the accuracy setting it ran at, the error it reached on the
     certified set as median / max cost gap), from the conformance verdicts."""
-    verdicts = _read(root, VERDICTS)
+    verdicts = _read(root, CONFORMANCE_VERDICTS_CSV)
     if verdicts is None or verdicts.empty:
         return None
     return {str(r.solver): (_text(r.accuracy) or "-",

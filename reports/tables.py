@@ -17,6 +17,17 @@ import pandas as pd
 from benchmarks.horizon import TRIMMED
 from benchmarks.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.store import load_results
+from benchmarks.studies import (
+    EXPORT_DIR,
+    EXPORT_TIMING_JSON,
+    HORIZON_CSV,
+    LIMITS_CSV,
+    PARETO_CSV,
+    PARETO_DIR,
+    RESULTS_CSV,
+    SPEED_DIR,
+    STAGES_JSON,
+)
 from reports import solver_checks
 from reports.analysis import RANKED, ranking_means, wilson_interval
 from reports.common import (
@@ -136,7 +147,7 @@ def peer_findings(t: pd.DataFrame) -> list[str]:
 def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     """T_min per scenario (``python -m benchmarks limit``) and every converged run's
     convergence time as a multiple of it."""
-    path = root / "limits.csv"
+    path = root / LIMITS_CSV
     if not path.is_file():
         return None
     limits: Any = pd.read_csv(path).set_index("scenario")
@@ -261,7 +272,7 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
     """The exported C controller's step time beside the Python-called solver's on the same
     closed loop, from ``root``/export/export_timing.json (``python -m benchmarks export
     --measure``), if it is there."""
-    path = root / "export" / "export_timing.json"
+    path = root / EXPORT_DIR / EXPORT_TIMING_JSON
     if not path.is_file():
         return None
     t = json.loads(path.read_text(encoding="utf-8"))
@@ -365,7 +376,7 @@ def pareto_tables(root: Path) -> list[dict[str, Any]]:
     """Per scenario with a stored front: per solver, points, non-dominated, failures, the
     J1 and J2 ranges, and the largest J1 gap to the first solver at equal alpha."""
     out = []
-    fronts = {p.parent.name: p for p in (root / "pareto").glob("*/pareto.csv")}
+    fronts = {p.parent.name: p for p in (root / PARETO_DIR).glob(f"*/{PARETO_CSV}")}
     for name in scenario_order(fronts):
         front_path = fronts[name]
         front = pd.read_csv(front_path)
@@ -393,7 +404,7 @@ def pareto_tables(root: Path) -> list[dict[str, Any]]:
 
 def horizon_table(root: Path) -> dict[str, Any] | None:
     """The horizon study's table (``python -m benchmarks horizon``), if it was run."""
-    path = root / "horizon.csv"
+    path = root / HORIZON_CSV
     if not path.is_file():
         return None
     study = pd.read_csv(path)
@@ -433,9 +444,9 @@ def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
     else from the study's own runs; with the conformance results' accuracy columns when
     ``root`` holds them."""
-    speed_root = root / "speed"
+    speed_root = root / SPEED_DIR
     accuracy = solver_checks.accuracy_reached(root)
-    if (speed_root / "results.csv").is_file():
+    if (speed_root / RESULTS_CSV).is_file():
         return speed_target_table(prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
                                   accuracy)  # fmt: skip
     return speed_target_table(t, accuracy=accuracy)
@@ -465,7 +476,7 @@ def _compiles(stage: dict[str, Any]) -> str:
 
 def stage_table(root: Path) -> dict[str, Any] | None:
     """The wall time of each stage of ``make bench`` (``root``/stages.json), or None."""
-    path = root / "stages.json"
+    path = root / STAGES_JSON
     if not path.is_file():
         return None
     try:

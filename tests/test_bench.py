@@ -14,8 +14,10 @@ from benchmarks import bench
 from benchmarks.cases import CaseConfig
 from benchmarks.cli import build_parser
 from benchmarks.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
+from benchmarks.studies import STUDIES, describe
 from benchmarks.suite import _renamed, interleaved
 from benchmarks.suite_config import load_suite_config
+from formulations.errors import ConfigError
 
 
 def test_every_stage_command_is_a_valid_command_line() -> None:
@@ -27,6 +29,26 @@ def test_every_stage_command_is_a_valid_command_line() -> None:
             parser.parse_args(list(argv))  # exits on a bad command line
 
 
+def test_studies_run_as_registered_and_by_name() -> None:
+    """The registry's order; studies that need not run alone share a stage; --only keeps
+    the order and refuses an unknown name."""
+    names = [s.name for s in STUDIES]
+    assert names[-1] == "report" and len(set(names)) == len(names)
+    stages = bench.bench_stages(Path("out"))
+    shared = [s for s in stages if len(s.commands) > 1 and "pareto" in " ".join(s.commands[1])]
+    assert len(shared) == 1 and {a[0] for a in shared[0].commands} == {
+        "limit",
+        "pareto",
+        "conformance",
+    }
+    only = bench.bench_stages(Path("out"), "report,horizon")
+    assert [s.commands for s in only] == [(("horizon", "--out", "out"),), (("report", "out"),)]
+    with pytest.raises(ConfigError, match="unknown study nope; expected some of default"):
+        bench.bench_stages(Path("out"), "horizon,nope")
+    listing = describe(list(STUDIES))
+    assert "python -m benchmarks horizon --out DIR" in listing and "DIR/horizon.csv" in listing
+
+
 def test_bench_records_each_stage_and_stops_at_a_failure(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -35,7 +57,7 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     stages = [bench.Stage("one run", "a 2-step run", (run,)),
               bench.Stage("report", "of a folder without results", (("report", str(tmp_path)),)),
               bench.Stage("never", "not reached", (run,))]  # fmt: skip
-    monkeypatch.setattr(bench, "bench_stages", lambda out: stages)
+    monkeypatch.setattr(bench, "bench_stages", lambda out, only=None: stages)
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
     assert status == 2  # the report's "no results" error
     doc = json.loads((tmp_path / "stages.json").read_text())

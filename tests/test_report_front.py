@@ -11,13 +11,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from benchmarks.studies import CONFORMANCE_VERDICTS_CSV
 from benchmarks.suite import run_suite
 from benchmarks.suite_config import load_suite_config
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
 from reports.common import prepare
 from reports.front import agreement, conformance, leaderboard, leaderboard_points
 from reports.render import render_report
-from reports.solver_checks import VERDICTS
 from solvers.registry import REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,7 +65,7 @@ def test_leaderboard_rows_ratios_and_agreement(tmp_path: Path) -> None:
 
 
 def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:
-    (tmp_path / VERDICTS).write_text("solver,conforms,declared,reason\n"
+    (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text("solver,conforms,declared,reason\n"
                                      "pontryagin,True,,\none-step,False,too slow,\n")  # fmt: skip
     assert conformance(tmp_path) == {"pontryagin": "conforms",
                                      "one-step": "no (declared)"}  # fmt: skip
