@@ -38,6 +38,7 @@ from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
 from formulations.weights import FixedWeight
 from solvers.registry import REGISTRY, check_solver_name, check_solver_options, make_solver
+from solvers.sqp.backends import BACKENDS
 
 EXIT_USAGE = 2
 
@@ -232,7 +233,7 @@ def _add_run_parsers(sub: Any) -> None:
     run.add_argument(
         "--qp-solver",
         default=None,
-        help="SQP only: osqp (default), daqp-condensed, a qpsolvers backend",
+        help=f"SQP only: {', '.join(BACKENDS)} (default: osqp) or a qpsolvers backend",
     )
     run.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     run.add_argument("--steps", type=_positive_int, default=None,
@@ -414,7 +415,10 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
         fails = int(rows.failures.sum())
-        print(f"{solver}: {times}; log-log slope {rows.loglog_slope.iloc[0]:.2f}; "
+        slope = rows.loglog_slope.iloc[0]
+        slope_text = (f"{slope:.2f}" if math.isfinite(slope)
+                      else "-" + (" (one N only)" if len(rows) == 1 else ""))  # fmt: skip
+        print(f"{solver}: {times}; log-log slope {slope_text}; "
               f"{fails} failed solves", file=sys.stderr)  # fmt: skip
     return 0
 

@@ -86,6 +86,16 @@ def plain_paper_runs(t: pd.DataFrame) -> pd.DataFrame:
              & (t.status != "error")]  # fmt: skip
 
 
+def common_runs(t: pd.DataFrame) -> pd.DataFrame:
+    """The cases every solver runs, on which solvers are ranked: the paper scenarios' fixed
+    and logistic runs, or, in a study that ran none of the paper's scenarios, the fixed
+    and logistic runs of every scenario it ran."""
+    plain = plain_paper_runs(t)
+    if not plain.empty:
+        return plain
+    return t[t.weights.isin(PLAIN_POLICIES) & (t.status != "error")]
+
+
 def declared(g: pd.DataFrame, column: str) -> bool:
     """A boolean declaration stamped into the runs (``solver_peer``, ...); False where the
     store predates it."""
@@ -121,8 +131,9 @@ def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
     """(label, median over its runs of the per-run median step time, ms) of the fastest
     peer on the paper scenarios' plain runs, or None without peers. The yardstick is a
     peer that succeeded in every one of those runs (one that fails some is fast at a
-    problem it does not solve); only when none did, the fastest of all peers."""
-    plain = plain_paper_runs(t)
+    problem it does not solve); only when none did, the fastest of all peers. Without the
+    paper's scenarios, on :func:`common_runs`."""
+    plain = common_runs(t)
     peers = {str(label): g for label, g in plain.groupby("solver_label") if is_peer(g)}
     if not peers:
         return None

@@ -7,6 +7,7 @@ Every number is computed here from the stored runs; the templates only render.
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -16,13 +17,14 @@ import pandas as pd
 from benchmarks.policies import PLAIN_POLICIES, POLICIES
 from benchmarks.studies import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
+from formulations.vehicle import VehicleParams
 from reports.common import (
     PAPER_SCENARIOS,
+    common_runs,
     family_of,
     fastest_peer,
     fmt,
     median_step_ms,
-    plain_paper_runs,
     reference_label,
     role,
     scenario_order,
@@ -41,7 +43,7 @@ def agreement(t: pd.DataFrame) -> dict[str, float]:
     the reference solver's run of the same case, ``|rms - rms_ref| / rms_ref`` (inf where
     one of the two never converged, 0 for the reference). Empty without a reference."""
     ref = reference_label(t)
-    plain = plain_paper_runs(t)
+    plain = common_runs(t)
     if ref is None or plain.empty:
         return {}
     base = plain[plain.solver_label == ref].set_index(CASE_KEYS).path_rms_m.astype(float)
@@ -97,7 +99,7 @@ def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
     runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
     ratio to the fastest peer, path RMS (mm) and speed RMS (m/s) medians, failed solves,
     and the agreement gap to the reference."""
-    plain = plain_paper_runs(t)
+    plain = common_runs(t)
     peer = fastest_peer(t)
     gaps = agreement(t)
     points = []
@@ -136,7 +138,7 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         if verdicts:
             row.insert(2, verdicts.get(p["label"], "-"))
         rows.append(row)
-    plain = plain_paper_runs(t)
+    plain = common_runs(t)
     cases = plain.groupby(CASE_KEYS).ngroups
     scenarios = ", ".join(scenario_order(plain.scenario))
     peer = fastest_peer(t)
@@ -149,7 +151,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         "solver's run of the same case; "
         + (
             "conformance: the verdict on the certified open-loop set (Solver checks below; "
-            "declared: its registry entry says so, with the measured reason); "
+            "declared: its registry entry says so, with the measured reason; -: not "
+            "checked, the conformance command runs each registered name at its default "
+            "options, not its QP-backend variants); "
             if verdicts
             else ""
         )
@@ -241,6 +245,25 @@ def _penalty_text(sc: Scenario) -> str:
             else "the deviation from the feed-forward input")  # fmt: skip
 
 
+def _changed(vehicle: VehicleParams) -> str:
+    """The coefficients that differ from the Falcon's, ``m 139.2, I_z 15.72``; "" if none."""
+    falcon = VehicleParams()
+    return ", ".join(f"{f.name} {getattr(vehicle, f.name):g}" for f in fields(vehicle)
+                     if getattr(vehicle, f.name) != getattr(falcon, f.name))  # fmt: skip
+
+
+def _vehicle_text(sc: Scenario) -> str:
+    """What the scenario changes of the vehicle (SI units, docs/problem.md), "" if nothing."""
+    model, plant = _changed(sc.vehicle), _changed(sc.plant_vehicle)
+    parts = []
+    if model:
+        parts.append(f"vehicle coefficients {model} (the Falcon's otherwise)")
+    if plant != model:
+        parts.append(f"the simulated plant's {plant or 'the Falcon'} (the controller's model "
+                     f"{'as above' if model else 'the Falcon'})")  # fmt: skip
+    return f"; {'; '.join(parts)}" if parts else ""
+
+
 def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
     """Paragraphs on the problem as the stored runs posed it: per scenario its path, start,
     duration, horizon, bounds and input penalty; then the objectives and the weightings."""
@@ -256,11 +279,12 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
             f"Scenario {name}: the {sc.path.describe()}, from (x, y, psi) = ({x0}), for "
             f"{duration}; horizon N = {sc.horizon} Euler stages of {sc.dt:g} s; inputs "
             f"{_bounds_text(sc)}; input penalty {_penalty_text(sc)}; desired surge "
-            f"{sc.surge_ref:g} m/s."
+            f"{sc.surge_ref:g} m/s{_vehicle_text(sc)}."
         )
     weightings = weighting_list(t)
     lines.append(
-        "The vehicle is the Saab SeaEye Falcon (3 DOF). The controller minimises alpha J1 + "
+        "The vehicle is the Saab SeaEye Falcon (3 DOF) where a scenario does not say "
+        "otherwise. The controller minimises alpha J1 + "
         "(1 - alpha) J2: J1 penalises the distance to the zero-path-error manifold (path "
         "convergence), J2 the distance to a reference moving at the desired surge (speed "
         f"assignment); alpha per run: {', '.join(weightings)} (fixed alpha, or the paper's "

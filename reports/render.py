@@ -83,7 +83,8 @@ CAPTIONS = {
     "(median step time), lower is closer to the reference solver's closed loop (relative "
     "gap of the path RMS). Markers on the dotted floor agree to better than {floor:.0e}; the "
     "real-time variants, one iteration per sampling instant, sit higher: they trade that "
-    "agreement for speed.",
+    "agreement for speed. The gap has no sign: a path RMS below the reference's counts "
+    "as far as one above it (the leaderboard gives both path RMS values).",
     "fig1": "Look at how soon each beta's track meets the dashed path: a larger beta should "
     "meet it sooner (section IV-C); one panel per solver.",
     "fig2": "The surge against the dashed desired speed u_r: whether it settles on it (with "

@@ -32,10 +32,10 @@ from reports import solver_checks
 from reports.analysis import RANKED, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,
+    common_runs,
     fastest_peer,
     fmt,
     is_peer,
-    plain_paper_runs,
     prepare,
     scenario_order,
     table,
@@ -95,7 +95,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     best = fastest_peer(t)
     if best is None:
         return None
-    plain = plain_paper_runs(t)
+    plain = common_runs(t)
     rows = []
     for label, g in plain.groupby("solver_label", sort=True):
         median = float(g.solve_median_ms.median())
@@ -237,7 +237,7 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
     missed, never hidden. With ``accuracy`` (conformance results: label -> (setting, error
     reached)) two columns say at which tolerance each solver ran and which error it reached
     on the certified set."""
-    plain = plain_paper_runs(t)
+    plain = common_runs(t)
     if "speed_target_ms" not in plain:
         return None
     best = fastest_peer(t)
@@ -260,7 +260,8 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
     title = (
         "Speed against the targets: median over runs of the per-step median solve time "
         f"(ms), scenario {scenarios}, fixed and logistic weights, N = 10, warm-started "
-        f"({conditions}); fastest peer: {peer}"
+        f"({conditions}); fastest peer in these runs (of the peers that solved all of "
+        f"them): {peer}"
     )
     header = ["solver", "runs", "median (ms)", "target (ms)", "verdict", "/ fastest peer"]
     if accuracy is not None:

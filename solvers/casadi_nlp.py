@@ -17,7 +17,7 @@ Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import casadi as ca
@@ -71,9 +71,12 @@ class _NlpsolBase(ABC):
         return str(stats.get("return_status", ""))
 
     def settings(self) -> dict[str, Any]:
+        """The constructor's options (``tol``, ...), then the plugin's as passed to it."""
         options = self.plugin_options(self._ms) if self._ms is not None else {}
         shown = {k: v for k, v in options.items() if k != "equality" and "print" not in k}
-        return {"plugin": self.plugin, **shown, "evaluation": self._evaluation,
+        own = {f.name: getattr(self, f.name) for f in fields(self)
+               if not f.name.startswith("_") and f.name != "name"}  # fmt: skip
+        return {**own, "plugin": self.plugin, **shown, "evaluation": self._evaluation,
                 "transcription": "multiple_shooting",
                 "warm_start": "shifted previous solution (primal and dual)"}  # fmt: skip
 

@@ -151,7 +151,8 @@ SQP_GN_FAILURES = (
     "limit, not a defect (sqp with the exact Hessian needs 2-4)"
 )
 PMP_FAILURES = (
-    "measured in the Monte-Carlo sweep (440 runs from 3 m off the path, any heading): "
+    "measured over 440 Monte-Carlo runs from 3 m off the path, any heading (a larger "
+    "sweep than make bench's): "
     "once the exact and the Gauss-Newton Newton matrices were both not positive "
     "definite at a far state and the shift reached its cap (circle-centre, residual "
     "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "

@@ -183,7 +183,10 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
     assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)", "3.17"]
     assert by["sqp[qp=daqp-condensed]"][4] == "met"
     assert by["fatrop"][4] == "missed (1.20x the target)"
-    assert "fastest peer: fatrop, 0.600 ms" in table["title"]
+    assert (
+        "fastest peer in these runs (of the peers that solved all of them): fatrop, 0.600 ms"
+        in table["title"]
+    )
     assert "Speed against the targets" in (report_dir / "report.md").read_text()
 
 

@@ -108,7 +108,9 @@ def test_the_report_never_goes_by_a_solver_name() -> None:
 def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     """A 30-step suite on a circle reads as such, not as the paper's 20 s sinusoid."""
     scenario = tmp_path / "ring.toml"
-    scenario.write_text('base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n')
+    scenario.write_text(
+        'base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n[vehicle]\nm = 139.2\n'
+    )
     config = tmp_path / "c.toml"
     config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = ["{scenario}"]\nsteps = 30\n'
                       'weights = [{kind = "logistic", beta = 2.0}]\n')  # fmt: skip
@@ -117,13 +119,18 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     md = render_report(out)[0].read_text()
     brief = md[md.index("### The problem in brief") : md.index("### Rankings and speed")]
     assert "circle of radius 3 m" in brief and "3 s (30 steps of 0.1 s)" in brief
-    assert "logistic 2" in brief
+    assert (
+        "logistic 2" in brief and "vehicle coefficients m 139.2 (the Falcon's otherwise)" in brief
+    )
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
     assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead
     assert "Scenarios ring;" in lead
-    # no paper scenario ran: the leaderboard and the rankings say why they are empty
-    assert "No leaderboard: it compares every solver on the fixed and logistic runs" in md
+    # no paper scenario ran: the leaderboard ranks on the study's own scenario, the
+    # rankings (over the paper's scenarios) say why they are empty
+    board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
+    assert "Every solver on the same 1 closed-loop cases (scenarios ring;" in board
+    assert "| pmp |" in board and "| ipopt |" in board
     assert "No rankings: they are over the fixed and logistic runs" in md
 
 
