@@ -14,9 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet '.[qp,dask,dev]'
 	touch $(STAMP)
 
-# ONLY=name,name runs those studies of benchmarks/studies.py (python -m benchmarks bench
+# ONLY=name,name runs those studies of benchmarks/studies/registry.py (python -m benchmarks bench
 # --list prints them). The install is part of the timed study: make bench records it (0 s when .venv is up to
-# date) with every stage's wall and CPU time in $(OUT)/stages.json (benchmarks/bench.py):
+# date) with every stage's wall and CPU time in $(OUT)/stages.json (benchmarks/studies/bench.py):
 # its start (epoch s) and load, then the shell's `times` (the second line: the install's
 # user and system CPU time) go to $(OUT)/.install for bench to read.
 bench:

@@ -12,6 +12,6 @@ import sys
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from benchmarks.cli import main  # noqa: E402  (after the thread limits)
+from benchmarks.cli.main import main  # noqa: E402  (after the thread limits)
 
 sys.exit(main())

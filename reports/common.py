@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.io import format_cell
-from benchmarks.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
-from benchmarks.store import stored_scenario
+from benchmarks.harness.io import format_cell
+from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
+from benchmarks.harness.store import stored_scenario
 from formulations.scenario import Scenario
 
 PAPER_SCENARIOS = ("paper", "paper-ff")
@@ -40,7 +40,7 @@ def scenario_order(names: Any) -> list[str]:
 
 def weighting_label(row: Any) -> str:
     """``fixed 0.5``, ``logistic 10``, ``stabilizing 10``, ``stabilizing 10 slack 0.05``,
-    ``lexicographic 0.05`` (:meth:`benchmarks.policies.PolicyKind.short_label`)."""
+    ``lexicographic 0.05`` (:meth:`benchmarks.harness.policies.PolicyKind.short_label`)."""
     options = {p: getattr(row, p, None) for p in POLICY_PARAMETERS}
     return POLICIES[row.weights].short_label(options)
 

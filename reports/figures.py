@@ -17,7 +17,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
-from benchmarks.policies import SOLVING_POLICIES
+from benchmarks.harness.policies import SOLVING_POLICIES
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.policies import PLAIN_POLICIES, POLICIES
-from benchmarks.studies import CONFORMANCE_VERDICTS_CSV
+from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
+from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
 from reports.common import (

@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.policies import SOLVING_POLICIES
+from benchmarks.harness.policies import SOLVING_POLICIES
 from solvers.registry import REGISTRY
 
 PERIOD_MS = 100.0

@@ -22,10 +22,16 @@ from typing import Any
 import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from benchmarks.io import atomic_write_text
-from benchmarks.policies import SOLVING_POLICIES
-from benchmarks.store import StoreError, load_environment, load_results, load_trace
-from benchmarks.studies import HORIZON_CSV, PARETO_CSV, PARETO_DIR, PARETO_MARKS_CSV, PRECISION_CSV
+from benchmarks.harness.io import atomic_write_text
+from benchmarks.harness.policies import SOLVING_POLICIES
+from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
+from benchmarks.studies.registry import (
+    HORIZON_CSV,
+    PARETO_CSV,
+    PARETO_DIR,
+    PARETO_MARKS_CSV,
+    PRECISION_CSV,
+)
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
 from reports.claims import paper_claims, verdict_counts

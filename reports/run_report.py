@@ -12,8 +12,8 @@ from typing import Any
 import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from benchmarks.io import atomic_write_text
-from benchmarks.store import StoreError, results_path
+from benchmarks.harness.io import atomic_write_text
+from benchmarks.harness.store import StoreError, results_path
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping
 from reports import figures

@@ -14,10 +14,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.horizon import TRIMMED
-from benchmarks.policies import PLAIN_POLICIES, SOLVING_POLICIES
-from benchmarks.store import load_results
-from benchmarks.studies import (
+from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
+from benchmarks.harness.store import load_results
+from benchmarks.studies.horizon import TRIMMED
+from benchmarks.studies.registry import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,
     HORIZON_CSV,

@@ -1,6 +1,6 @@
 """The contract of a solver whose controller step can be exported as standalone C.
 
-``python -m benchmarks export`` (:mod:`benchmarks.export_c`) writes a dependency-free C
+``python -m benchmarks export`` (:mod:`benchmarks.studies.export_c`) writes a dependency-free C
 library of one controller step. A solver takes part by declaring ``exportable`` in its
 registry entry and implementing :class:`ExportableSolver`: it hands over its CasADi
 functions (generated to C by CasADi, from the one problem definition) and the hand-written

@@ -10,10 +10,10 @@ Optional class attributes declare what the solver promises, as the registry's
 
 ``contract``
     ``"converged"`` (default), ``"barrier"`` or ``"real-time"`` (see
-    :mod:`benchmarks.contracts`).
+    :mod:`benchmarks.studies.contracts`).
 ``accuracy_option``, ``accuracy_sweep``
     The constructor keyword of its accuracy knob and the values to sweep, loosest first
-    (see :mod:`benchmarks.precision`).
+    (see :mod:`benchmarks.studies.precision`).
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ from solvers import plugins
 from solvers.base import Solver
 
 CONTRACTS = ("converged", "barrier", "real-time")
-"""What one cold ``solve`` promises (the tolerance classes of :mod:`benchmarks.contracts`)."""
+"""What one cold ``solve`` promises (the tolerance classes of
+:mod:`benchmarks.studies.contracts`)."""
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks import bench
-from benchmarks.cases import CaseConfig
-from benchmarks.cli import build_parser
-from benchmarks.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
-from benchmarks.studies import STUDIES, describe
-from benchmarks.suite import _renamed, interleaved
-from benchmarks.suite_config import load_suite_config
+from benchmarks.cli.main import build_parser
+from benchmarks.harness.cases import CaseConfig
+from benchmarks.harness.suite import _renamed, interleaved
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies import bench
+from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
+from benchmarks.studies.registry import STUDIES, describe
 from formulations.errors import ConfigError
 
 
@@ -81,7 +81,7 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
 
 
 def test_every_trimmed_horizon_line_says_why() -> None:
-    from benchmarks.cases import solver_label
+    from benchmarks.harness.cases import solver_label
 
     trimmed = {solver_label(name, options) for name, options, largest in DEFAULT_SOLVERS
                if largest is not None and largest < max(HORIZONS)}  # fmt: skip
@@ -113,7 +113,7 @@ def test_the_suite_starts_each_worker_on_another_solver() -> None:
 
 
 def test_the_check_commands_keep_the_solvers_order_on_several_workers() -> None:
-    from benchmarks.check_commands import in_order
+    from benchmarks.cli.checks import in_order
 
     assert list(in_order(divmod, [7, 9, 11], 2, 4)) == [(1, 3), (2, 1), (2, 3)]
     assert list(in_order(divmod, [7, 9], 1, 4)) == [(1, 3), (2, 1)]

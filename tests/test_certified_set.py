@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.certificates import KKT_TOL, MULTIPLIER_FLOOR, Certifier
-from benchmarks.certified_set import (
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.studies.certificates import KKT_TOL, MULTIPLIER_FLOOR, Certifier
+from benchmarks.studies.certified_set import (
     DATA,
     SAME_POINT_FRAC,
     CertifiedSet,

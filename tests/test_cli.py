@@ -16,8 +16,8 @@ import pandas as pd
 import pytest
 import tomllib
 
-from benchmarks.cases import STEP_COLUMNS
-from benchmarks.cli import COMMANDS, main
+from benchmarks.cli.main import COMMANDS, main
+from benchmarks.harness.cases import STEP_COLUMNS
 from formulations.scenario import (
     NAMED_SCENARIOS,
     load_scenario,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from tests.tolerances import (
     ABSOLUTE_SURGE_MAX,
     ALPHA_FINAL_MAX,
@@ -52,7 +52,7 @@ def test_paper_ff_tracks_the_desired_surge(ff_run: tuple) -> None:
 def test_scores_come_from_the_plant(paper_run: tuple) -> None:
     """The logged path error is recomputed from plant (x, y), independent of the controller's s."""
     _, steps, log = paper_run
-    from benchmarks.scores import path_distance
+    from benchmarks.harness.scores import path_distance
     from formulations.paths import Sinusoid
 
     dist, s_near = path_distance(Sinusoid(), log.states[:, :2])

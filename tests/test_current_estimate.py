@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.current_observer import CurrentObserver
-from benchmarks.plant import Plant
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.current_observer import CurrentObserver
+from benchmarks.harness.plant import Plant
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import PlantDisturbance, load_scenario, scenario_from_mapping

@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from benchmarks.closed_loop import run_closed_loop
-from benchmarks.scores import solve_time_scores
+from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.harness.scores import solve_time_scores
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.base import Status, TimeBudgeted

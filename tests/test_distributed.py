@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks.suite_config import load_suite_config
+from benchmarks.harness.suite_config import load_suite_config
 
 pytest.importorskip("distributed")
 

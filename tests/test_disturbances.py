@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, initial_state, run_case
-from benchmarks.plant import Plant
+from benchmarks.harness.cases import CaseConfig, initial_state, run_case
+from benchmarks.harness.plant import Plant
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import (

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.cases import STEP_COLUMNS, CaseConfig
-from benchmarks.cli import COMMANDS, build_parser
-from benchmarks.environment import code_stamp
-from benchmarks.suite import Task, execute_case, run_hash
-from benchmarks.suite_config import _KEYS, CONFIG_DIR, load_suite_config
+from benchmarks.cli.main import COMMANDS, build_parser
+from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig
+from benchmarks.harness.environment import code_stamp
+from benchmarks.harness.suite import Task, execute_case, run_hash
+from benchmarks.harness.suite_config import _KEYS, CONFIG_DIR, load_suite_config
 from formulations.paths import PATH_KINDS
 from formulations.scenario import (
     _TOP_KEYS,

@@ -14,9 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.cases import STEP_COLUMNS, CaseConfig, run_case
-from benchmarks.io import write_json
-from benchmarks.scores import path_distance
+from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig, run_case
+from benchmarks.harness.io import write_json
+from benchmarks.harness.scores import path_distance
 from formulations.scenario import load_scenario
 from reports.render import export_timing_table
 from solvers.registry import REGISTRY, solver_instance

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.closed_loop import run_closed_loop
+from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.registry import REGISTRY, SolverSpec, register
@@ -91,7 +91,7 @@ def test_nan_inputs_stop_the_run_as_diverged(paper: Problem) -> None:
 
 
 def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: None) -> None:
-    from benchmarks.cases import CaseConfig, run_case
+    from benchmarks.harness.cases import CaseConfig, run_case
 
     summary, steps, _ = run_case(CaseConfig(solver="faulty", beta=1.0, steps=10,
                                             solver_options={"nan_on": 3}))  # fmt: skip
@@ -143,7 +143,7 @@ def test_outcomes_read_consistently(faulty_registered: None) -> None:
     """status, success, failures and message of the same vocabulary (docs/outputs.md):
     failed solves make status ``failures`` and are counted and named in the message; a
     diverged run is never a success and says where it stopped."""
-    from benchmarks.cases import CaseConfig, run_case
+    from benchmarks.harness.cases import CaseConfig, run_case
 
     def outcome(**options: object) -> dict[str, object]:
         case = CaseConfig(solver="faulty", beta=1.0, steps=30, solver_options=options)

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.closed_loop import run_closed_loop
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import FixedWeight
 from solvers.base import Solver, Status

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.scores import path_distance
+from benchmarks.harness.scores import path_distance
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.problem import Problem
 from formulations.scenario import Scenario

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.plant import rk4_step
+from benchmarks.harness.plant import rk4_step
 from formulations.problem import Problem
 from formulations.scenario import Scenario
 from tests.tolerances import FD_REL

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.pareto import alpha_grid, monotonicity_breaks, non_dominated, pareto_front
+from benchmarks.studies.pareto import alpha_grid, monotonicity_breaks, non_dominated, pareto_front
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.registry import make_solver

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.scores import path_distance
+from benchmarks.harness.scores import path_distance
 from formulations.errors import ConfigError
 from formulations.manifold import manifold_state
 from formulations.paths import Circle, Lemniscate, Path, Sinusoid, Spline, StraightLine, make_path

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.registry import make_solver
 from tests.conftest import seeded_states

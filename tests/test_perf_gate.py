@@ -3,7 +3,7 @@
 The end-to-end checks run the real perf-check command in a subprocess, restricted to the
 pmp solver to keep them short, with the timings paired against HEAD's tree (on a clean
 clone: the very code under test); mutations are the real defects of
-:mod:`benchmarks.mutations`, injected through the environment. The statistics of the paired
+:mod:`benchmarks.gate.mutations`, injected through the environment. The statistics of the paired
 gate are checked on their own with fixed samples.
 """
 
@@ -18,9 +18,9 @@ from typing import Any
 
 import pytest
 
-import benchmarks.mutations as mutations
-from benchmarks.perf_paired import CAP, FLOOR, Paired, Tree, gate_timings, noise_tolerances
-from benchmarks.perf_power import power_markdown, rates
+import benchmarks.gate.mutations as mutations
+from benchmarks.gate.perf_paired import CAP, FLOOR, Paired, Tree, gate_timings, noise_tolerances
+from benchmarks.gate.perf_power import power_markdown, rates
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_slow_factor_stretches_the_solve_to_f_times_its_time(
 
 
 def test_solvers_sharing_a_class_are_each_mutated() -> None:
-    code = ("from benchmarks.mutations import apply_mutations; "
+    code = ("from benchmarks.gate.mutations import apply_mutations; "
             "print(apply_mutations('slow=1.5:pmp,coldstart:pmp-rt'))")  # fmt: skip
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                           text=True, timeout=120)  # fmt: skip

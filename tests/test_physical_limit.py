@@ -7,8 +7,8 @@ import dataclasses
 
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.physical_limit import minimum_time
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.studies.physical_limit import minimum_time
 from formulations.scenario import PlantDisturbance, load_scenario
 
 

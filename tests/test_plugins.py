@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.cases import CaseConfig
-from benchmarks.suite import run_hash, run_suite
-from benchmarks.suite_config import load_suite_config, parse_solver, split_specs
+from benchmarks.harness.cases import CaseConfig
+from benchmarks.harness.suite import run_hash, run_suite
+from benchmarks.harness.suite_config import load_suite_config, parse_solver, split_specs
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.registry import check_solver_name, make_solver

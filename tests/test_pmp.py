@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.ipopt_casadi import IpoptSolver

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.closed_loop import run_closed_loop
+from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.pmp_barrier import PmpNewtonSolver

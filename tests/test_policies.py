@@ -5,10 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.closed_loop import run_closed_loop
-from benchmarks.policies import POLICIES, POLICY_PARAMETERS
-from benchmarks.solving_policies import InstantSolves, LexicographicWeight, StabilizingWeight
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS
+from benchmarks.harness.solving_policies import (
+    InstantSolves,
+    LexicographicWeight,
+    StabilizingWeight,
+)
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight

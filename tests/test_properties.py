@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from benchmarks.scores import path_distance
+from benchmarks.harness.scores import path_distance
 from formulations.errors import ConfigError
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.problem import Problem

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.io import write_csv
-from benchmarks.pareto import pareto_study
-from benchmarks.suite import run_suite
-from benchmarks.suite_config import load_suite_config
+from benchmarks.harness.io import write_csv
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.pareto import pareto_study
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
 from reports.analysis import shifted_geometric_mean
@@ -84,7 +84,7 @@ def test_report_is_reproducible(report_dir: Path) -> None:
 def test_html_escapes_user_strings(report_dir: Path, tmp_path: Path) -> None:
     import pandas as pd
 
-    from benchmarks.store import save_results
+    from benchmarks.harness.store import save_results
 
     table = pd.read_csv(report_dir / "results.csv", dtype={"message": object})
     copy = tmp_path / "copy"

@@ -11,9 +11,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks.studies import CONFORMANCE_VERDICTS_CSV
-from benchmarks.suite import run_suite
-from benchmarks.suite_config import load_suite_config
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
 from reports.common import prepare
 from reports.front import agreement, conformance, leaderboard, leaderboard_points

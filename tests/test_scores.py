@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.scores import convergence_index, input_margins, path_distance, score_run
+from benchmarks.harness.scores import convergence_index, input_margins, path_distance, score_run
 from formulations.paths import Sinusoid
 
 

@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.certified_set import CertifiedSet, load_set
-from benchmarks.conformance import Candidate, check, select
-from benchmarks.contracts import CONTRACT_TOLERANCES
-from benchmarks.precision import summarise, sweep
-from benchmarks.suite import run_suite
-from benchmarks.suite_config import load_suite_config
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.certified_set import CertifiedSet, load_set
+from benchmarks.studies.conformance import Candidate, check, select
+from benchmarks.studies.contracts import CONTRACT_TOLERANCES
+from benchmarks.studies.precision import summarise, sweep
 from reports.render import render_report
 from solvers.registry import CONTRACTS, REGISTRY
 

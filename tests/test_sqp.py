@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from benchmarks.cases import CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
@@ -170,7 +170,7 @@ def test_rti_reinitialises_drifted_shooting_nodes() -> None:
     """From a far start (3 m, any heading) the RTI iterates' defects explode without the
     single-shooting re-initialisation (measured: yaw-rate defects 7 -> 8000 rad/s in four
     steps, then QPs declared infeasible); with it few QPs fail and the run succeeds."""
-    from benchmarks.cases import CaseConfig, run_case
+    from benchmarks.harness.cases import CaseConfig, run_case
 
     far = {"scenario": "circle-centre", "beta": 1.0, "seed": 0, "initial_offset_m": 3.0,
            "initial_heading": "any"}  # fmt: skip

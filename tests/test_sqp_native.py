@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.closed_loop import run_closed_loop
+from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import FixedWeight, LogisticWeight
 from solvers.base import Solver, Status

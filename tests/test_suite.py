@@ -12,9 +12,9 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from benchmarks.cases import CaseConfig
-from benchmarks.suite import Plan, run_hash, run_suite
-from benchmarks.suite_config import load_suite_config, parse_solver
+from benchmarks.harness.cases import CaseConfig
+from benchmarks.harness.suite import Plan, run_hash, run_suite
+from benchmarks.harness.suite_config import load_suite_config, parse_solver
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario, scenario_to_toml
 from solvers.registry import REGISTRY, SolverSpec, register, solver_source_stamp
@@ -175,8 +175,8 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
 
 
 def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
-    from benchmarks.cases import respell_label, solver_label
-    from benchmarks.perf_check import compare_deterministic, compare_stored, respelt
+    from benchmarks.gate.perf_check import compare_deterministic, compare_stored, respelt
+    from benchmarks.harness.cases import respell_label, solver_label
 
     assert solver_label("sqp", {"qp_solver": "daqp"}) == "sqp[qp=daqp]"
     old = "sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper"

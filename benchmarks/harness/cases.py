@@ -17,11 +17,11 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from benchmarks.closed_loop import RunLog, run_closed_loop
-from benchmarks.outcome import run_outcome
-from benchmarks.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
-from benchmarks.scores import path_distance, score_run
-from benchmarks.value_trace import value_trace_scores
+from benchmarks.harness.closed_loop import RunLog, run_closed_loop
+from benchmarks.harness.outcome import run_outcome
+from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
+from benchmarks.harness.scores import path_distance, score_run
+from benchmarks.harness.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import (
@@ -69,7 +69,7 @@ def respell_label(key: str) -> str:
 class CaseConfig:
     """Identity of one closed-loop run.
 
-    ``weights`` names a policy of :data:`benchmarks.policies.POLICIES`; its options:
+    ``weights`` names a policy of :data:`benchmarks.harness.policies.POLICIES`; its options:
     ``alpha`` (fixed), ``beta`` (logistic; the stabilizing policy's target), ``slack``
     (stabilizing: relaxes its value bound), ``eps`` (lexicographic: relative relaxation of
     J1*). The ones the policy takes hold their values (defaults filled in); the others are
@@ -81,7 +81,7 @@ class CaseConfig:
     scenario's initial position, and the heading uniformly from (-pi, pi] (see
     :func:`initial_state`). The seed also draws the measurement noise. ``deadline_ms`` (ms,
     None: the scenario's, itself off by default) turns on the deadline mode of
-    :func:`~benchmarks.closed_loop.run_closed_loop`.
+    :func:`~benchmarks.harness.closed_loop.run_closed_loop`.
     """
 
     solver: str
@@ -138,7 +138,7 @@ class CaseConfig:
 
     def weight_label(self) -> str:
         """``fixed(alpha=0.5)``, ``logistic(beta=1)``, ``stabilizing(beta=10)`` or
-        ``lexicographic(eps=0.05)`` (:meth:`benchmarks.policies.PolicyKind.label`)."""
+        ``lexicographic(eps=0.05)`` (:meth:`benchmarks.harness.policies.PolicyKind.label`)."""
         return POLICIES[self.weights].label(self.parameters())
 
     def solver_label(self) -> str:

@@ -3,7 +3,7 @@
 At each sampling instant k (t = k dt): measure the plant state, re-wrap its heading
 (docs/problem.md, Headings), evaluate the weight policy once, solve (only this call is
 timed), apply the first input for one dt. A solving policy
-(:mod:`benchmarks.solving_policies`) replaces the last two: it solves as often as it needs
+(:mod:`benchmarks.harness.solving_policies`) replaces the last two: it solves as often as it needs
 and is timed as a whole. A failed solve (a non-success status or an exception) is recorded
 and the previous solution shifted by one stage (clipped to the bounds) is applied instead;
 after ``max_consecutive_failures`` failures in a row the next solve is cold-started (a
@@ -19,7 +19,7 @@ so the shifted previous plan is applied instead, and the late result warm-starts
 solve (it was computed from this instant's state). A solve is never stopped from outside.
 
 When the prediction model carries a current estimate (the scenario's ``estimate_current``),
-the observer of :mod:`benchmarks.current_observer` updates it from each measurement and it
+the observer of :mod:`benchmarks.harness.current_observer` updates it from each measurement and it
 is appended to the measured state that every solver and the weight policy see.
 """
 
@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from benchmarks.current_observer import CurrentObserver
-from benchmarks.plant import Plant
-from benchmarks.solving_policies import SolvingPolicy, shifted_cost
+from benchmarks.harness.current_observer import CurrentObserver
+from benchmarks.harness.plant import Plant
+from benchmarks.harness.solving_policies import SolvingPolicy, shifted_cost
 from formulations.problem import Problem
 from formulations.weights import WeightPolicy
 from solvers.base import Solver, SolveResult, Status, TimeBudgeted

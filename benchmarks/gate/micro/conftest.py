@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
-from benchmarks.mutations import apply_mutations
-from benchmarks.perf_sample import calibrate
+from benchmarks.gate.mutations import apply_mutations
+from benchmarks.gate.perf_sample import calibrate
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 

@@ -6,7 +6,7 @@ is its value at that state). Its reference optimum comes from a multi-start: IPO
 ``tol = 1e-10`` from the cold start every solver gets, from that start moved inside the
 bounds (the barrier solvers' start) and from seeded random input sequences; every
 converged answer is polished (:meth:`Certifier.polish`) and certified
-(:mod:`benchmarks.certificates`); distinct certified points are the instance's local
+(:mod:`benchmarks.studies.certificates`); distinct certified points are the instance's local
 minima, the cheapest is marked global (global among those found: a multi-start claim, not
 a proof). Saddle points and failed starts are counted, not kept.
 
@@ -30,11 +30,17 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.certificates import ACTIVE_FRAC, CURVATURE_REL, KKT_TOL, Certificate, Certifier
-from benchmarks.closed_loop import run_closed_loop
-from benchmarks.environment import git_commit, package_versions
-from benchmarks.io import atomic_write_text
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.harness.environment import git_commit, package_versions
+from benchmarks.harness.io import atomic_write_text
+from benchmarks.studies.certificates import (
+    ACTIVE_FRAC,
+    CURVATURE_REL,
+    KKT_TOL,
+    Certificate,
+    Certifier,
+)
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
@@ -43,7 +49,7 @@ from solvers.base import FloatArray, SolveResult, Status
 from solvers.ipopt_casadi import IpoptSolver
 from solvers.warmstart import cold_start, strictly_inside
 
-DATA = Path(__file__).resolve().parent / "data" / "certified.json"
+DATA = Path(__file__).resolve().parents[1] / "data" / "certified.json"
 FORMAT = "mompc-certified-set/1"
 SAME_POINT_FRAC = 1e-6
 """Two polished minima are the same point when no input differs by more than this

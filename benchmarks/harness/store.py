@@ -27,7 +27,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.io import atomic_write_bytes, atomic_write_text
+from benchmarks.harness.io import atomic_write_bytes, atomic_write_text
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping, scenario_to_toml
 
 SORT_KEYS = ["scenario", "solver_label", "weights", "alpha", "beta", "seed"]

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from benchmarks.plant import rk4, rk4_step, vehicle_dynamics
-from benchmarks.scores import CONVERGENCE_RADIUS_M, path_distance
+from benchmarks.harness.plant import rk4, rk4_step, vehicle_dynamics
+from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, path_distance
 from formulations.scenario import Scenario
 
 

@@ -1,17 +1,17 @@
 """One timing sample of the performance gate, measured by the code of the tree it runs in.
 
-``python -m benchmarks.perf_sample --out FILE [--solvers A,B] [--passes P]`` runs every
+``python -m benchmarks.gate.perf_sample --out FILE [--solvers A,B] [--passes P]`` runs every
 quick-suite case of the gated solvers and writes, per solver label, its step time (s)
 and the fastest calibration of the sample (JSON: ``{"figures": {LABEL: {"step_s": s,
 "calibration_s": s}}}``).
 
 A case's step time: the closed loop of the case (the harness's own
-:func:`benchmarks.closed_loop.run_closed_loop`, so the timed region is the harness's) is
+:func:`benchmarks.harness.closed_loop.run_closed_loop`, so the timed region is the harness's) is
 run ``passes`` times with the same solver object, reset in between; the solves are
 deterministic, so pass k repeats pass 1's sequence of states and warm starts. Each step
 keeps its fastest pass (noise on a shared machine only ever adds time), and the case's
 figure is the median over steps of those minima. A solver's figure is the median over its
-cases. The perf gate (:mod:`benchmarks.perf_check`) runs this module alternately in the
+cases. The perf gate (:mod:`benchmarks.gate.perf_check`) runs this module alternately in the
 working tree and in the reference commit's tree, so both are measured on the same machine
 under the same load; this module's command line is that contract, kept stable.
 """
@@ -63,7 +63,7 @@ def calibrate(repeats: int = 7) -> float:
 
 def gated_cases(solvers: list[str] | None) -> list[Any]:
     """The quick suite's cases, restricted to ``solvers`` (registered names) if given."""
-    from benchmarks.suite_config import load_suite_config
+    from benchmarks.harness.suite_config import load_suite_config
 
     return [c for c in load_suite_config("quick").cases if solvers is None or c.solver in solvers]
 
@@ -80,7 +80,7 @@ class _Case:
 
 
 def _set_up(case: Any) -> _Case:
-    from benchmarks.cases import initial_state
+    from benchmarks.harness.cases import initial_state
     from formulations.problem import build_problem
     from formulations.scenario import scenario_from_mapping
     from solvers.registry import make_solver
@@ -94,7 +94,7 @@ def _set_up(case: Any) -> _Case:
 
 def _one_pass(c: _Case) -> None:
     """Run the case's closed loop once more and keep each step's fastest solve (s)."""
-    from benchmarks.closed_loop import run_closed_loop
+    from benchmarks.harness.closed_loop import run_closed_loop
 
     c.solver.reset()
     log = run_closed_loop(c.problem, c.solver, c.case.policy(), steps=c.case.steps,
@@ -123,13 +123,13 @@ def sample(solvers: list[str] | None, passes: int = PASSES) -> dict[str, dict[st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.perf_sample",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.gate.perf_sample",
                                      description=__doc__.splitlines()[0])  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     parser.add_argument("--solvers", default="", help="comma-separated registered names")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed loops per case")
     args = parser.parse_args(argv)
-    from benchmarks.mutations import apply_mutations
+    from benchmarks.gate.mutations import apply_mutations
 
     apply_mutations()
     solvers = [s for s in args.solvers.split(",") if s] or None

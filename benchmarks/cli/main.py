@@ -21,18 +21,18 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.check_commands import CHECK_COMMANDS, add_check_parsers
-from benchmarks.io import check_output_dir, check_output_file, write_csv, write_json
-from benchmarks.policies import (
+from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
+from benchmarks.harness.policies import (
     PARAMETER_MEANING,
     POLICIES,
     POLICY_PARAMETERS,
     WEIGHT_KINDS,
     resolve_policy_options,
 )
-from benchmarks.store import StoreError
-from benchmarks.studies import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
+from benchmarks.harness.store import StoreError
+from benchmarks.studies.registry import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
@@ -397,8 +397,8 @@ def _horizons(text: str) -> tuple[int, ...]:
 
 
 def _cmd_horizon(args: argparse.Namespace) -> int:
-    from benchmarks.horizon import horizon_study
-    from benchmarks.suite_config import parse_solver, split_specs
+    from benchmarks.harness.suite_config import parse_solver, split_specs
+    from benchmarks.studies.horizon import horizon_study
 
     horizons = _horizons(args.horizons)
     chosen = None
@@ -424,8 +424,8 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from benchmarks.bench import run_bench
-    from benchmarks.studies import describe, select_studies
+    from benchmarks.studies.bench import run_bench
+    from benchmarks.studies.registry import describe, select_studies
 
     studies = select_studies(args.only)
     if args.list:
@@ -437,7 +437,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
-    from benchmarks.perf_check import perf_check
+    from benchmarks.gate.perf_check import perf_check
 
     solvers = None
     if args.solvers:
@@ -466,8 +466,8 @@ def _perf_power(solvers: list[str] | None, runs: int, out: Path,
                 factors: tuple[float, ...]) -> int:  # fmt: skip
     import json
 
-    from benchmarks.perf_check import BASELINE, respelt
-    from benchmarks.perf_power import power_markdown, power_study
+    from benchmarks.gate.perf_check import BASELINE, respelt
+    from benchmarks.gate.perf_power import power_markdown, power_study
 
     if not BASELINE.is_file():
         raise ConfigError(f"perf-check --power: no baseline at {BASELINE} (its tolerances)")
@@ -482,16 +482,16 @@ def _perf_power(solvers: list[str] | None, runs: int, out: Path,
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
-    from benchmarks.store import load_results
-    from benchmarks.suite import Plan, Terminated, progress_bar, run_suite
-    from benchmarks.suite_config import load_suite_config
+    from benchmarks.harness.store import load_results
+    from benchmarks.harness.suite import Plan, Terminated, progress_bar, run_suite
+    from benchmarks.harness.suite_config import load_suite_config
 
     config = load_suite_config(args.config)
     check_output_dir(args.out)
     if args.out.is_dir():
         load_results(args.out)  # a folder that holds something else fails here, before any run
     if args.scheduler:
-        from benchmarks.suite import connect
+        from benchmarks.harness.suite import connect
 
         connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)
@@ -521,7 +521,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from benchmarks.export_c import export_controller, measure_export
+    from benchmarks.studies.export_c import export_controller, measure_export
 
     files = export_controller(args.solver, args.out, scenario=args.scenario, beta=args.beta,
                               steps=args.steps)  # fmt: skip
@@ -561,7 +561,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any]]:
     """``--solver NAME`` or ``NAME[key=value,...]`` and ``--qp-solver``, validated: the
     name, every option and the backend (an error for a solver that solves no QP)."""
-    from benchmarks.suite_config import parse_solver
+    from benchmarks.harness.suite_config import parse_solver
 
     name, options = parse_solver(solver)
     if qp_solver is not None:
@@ -688,8 +688,8 @@ def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
 
 
 def _cmd_pareto(args: argparse.Namespace) -> int:
-    from benchmarks.pareto import monotonicity_breaks, pareto_study
-    from benchmarks.suite_config import parse_solver, split_specs
+    from benchmarks.harness.suite_config import parse_solver, split_specs
+    from benchmarks.studies.pareto import monotonicity_breaks, pareto_study
     from reports.figures import pareto_figure
 
     names = split_specs(args.solvers)
@@ -724,7 +724,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
 def _cmd_limit(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmarks.physical_limit import minimum_time
+    from benchmarks.studies.physical_limit import minimum_time
     from formulations.scenario import NAMED_SCENARIOS
 
     names = ([s.strip() for s in args.scenarios.split(",") if s.strip()] if args.scenarios

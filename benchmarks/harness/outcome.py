@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.closed_loop import RunLog
-from benchmarks.scores import CONVERGENCE_RADIUS_M
+from benchmarks.harness.closed_loop import RunLog
+from benchmarks.harness.scores import CONVERGENCE_RADIUS_M
 from solvers.base import Status
 
 STATUSES = ("ok", "failures", "diverged", "error")

@@ -8,11 +8,11 @@ Two kinds of figures, gated differently:
   values stored in the baseline;
 - timings depend on the machine, so they are measured *paired*: the working tree and the
   baseline's commit (extracted from git into a temporary folder) are sampled alternately
-  on this machine (:mod:`benchmarks.perf_paired`), and each figure's ratio, working tree
+  on this machine (:mod:`benchmarks.gate.perf_paired`), and each figure's ratio, working tree
   over reference, may not exceed its own tolerance, found from the measured spread of
   repeated samples when the baseline was recorded. Without the reference commit (a
   shallow clone) the timings fall back to the stored ratios to a calibration workload
-  (:func:`benchmarks.perf_sample.calibrate`), tolerance ``STORED_TOLERANCE``.
+  (:func:`benchmarks.gate.perf_sample.calibrate`), tolerance ``STORED_TOLERANCE``.
 
 ``--update-baseline --reason TEXT`` accepts HEAD's figures on purpose (a clean tree: the
 commit becomes the reference).
@@ -33,12 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.cases import respell_label
-from benchmarks.environment import ROOT, git_commit, machine, package_versions
-from benchmarks.io import atomic_write_text
-from benchmarks.mutations import apply_mutations
-from benchmarks.perf_paired import (
+from benchmarks.gate.mutations import apply_mutations
+from benchmarks.gate.perf_paired import (
     DEFAULT_TOLERANCE,
+    MICRO_BENCHMARKS,
     Paired,
     Tree,
     gate_timings,
@@ -46,7 +44,10 @@ from benchmarks.perf_paired import (
     noise_tolerances,
     reference_tree,
 )
-from benchmarks.perf_sample import calibrate
+from benchmarks.gate.perf_sample import calibrate
+from benchmarks.harness.cases import respell_label
+from benchmarks.harness.environment import ROOT, git_commit, machine, package_versions
+from benchmarks.harness.io import atomic_write_text
 from formulations.errors import ConfigError
 
 BASELINE = ROOT / "benchmarks" / "baselines" / "perf.json"
@@ -103,7 +104,7 @@ def measure_suite(cases: list[Any], calibration_scale: float, out: Path
                   ) -> tuple[dict[str, dict[str, float | None]], dict[str, float]]:  # fmt: skip
     """Run ``cases`` one at a time, each between two calibrations: (deterministic figures
     per run key, median over runs of each solver's median step time / calibration)."""
-    from benchmarks.suite import run_suite
+    from benchmarks.harness.suite import run_suite
 
     ratios: dict[str, list[float]] = {}
     deterministic: dict[str, dict[str, float | None]] = {}
@@ -124,7 +125,7 @@ def measure_micro(nodes: list[str] | None, solvers: list[str] | None, calibratio
     import pytest
 
     json_path = out / "micro.json"
-    targets = [str(ROOT / "benchmarks" / "perf" / "test_micro.py")]
+    targets = [str(ROOT / MICRO_BENCHMARKS)]
     if nodes:
         targets = [f"{targets[0]}::{n}" for n in nodes]
     env = os.environ.copy()
@@ -159,7 +160,7 @@ def measure(solvers: list[str] | None, micro: bool, calibration_scale: float,
 
 
 def quick_cases(solvers: list[str] | None) -> list[Any]:
-    from benchmarks.suite_config import load_suite_config
+    from benchmarks.harness.suite_config import load_suite_config
 
     return [c for c in load_suite_config("quick").cases if solvers is None or c.solver in solvers]
 

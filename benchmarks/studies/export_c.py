@@ -11,7 +11,7 @@ Written into the output folder:
 - ``mompc_weights.c/.h``: the heading re-wrap and the logistic weight;
 - ``mompc_config.h``: sizes, bounds and the solver's settings;
 - ``closed_loop.c``, ``closed_loop_config.h``, ``sim_fn_<role>.c/.h``: the driver, the RK4
-  plant (:func:`benchmarks.plant.rk4_step`) and the path functions of its path error;
+  plant (:func:`benchmarks.harness.plant.rk4_step`) and the path functions of its path error;
 - ``Makefile``: ``make -C DIR`` builds ``DIR/closed_loop`` with gcc.
 
 Nothing of the model is written by hand: every evaluation is generated from the one
@@ -33,12 +33,12 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import CaseConfig, run_case
-from benchmarks.closed_loop import MAX_CONSECUTIVE_FAILURES
-from benchmarks.io import atomic_write_text, write_json
-from benchmarks.plant import rk4_step
-from benchmarks.scores import NEAREST_NEWTON_STEPS
-from benchmarks.studies import EXPORT_TIMING_JSON
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.closed_loop import MAX_CONSECUTIVE_FAILURES
+from benchmarks.harness.io import atomic_write_text, write_json
+from benchmarks.harness.plant import rk4_step
+from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
+from benchmarks.studies.registry import EXPORT_TIMING_JSON
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -46,7 +46,7 @@ from formulations.weights import LogisticWeight
 from solvers.exportable import ExportableSolver, NativeController
 from solvers.registry import REGISTRY, check_solver_name, solver_instance
 
-TEMPLATES = Path(__file__).resolve().parent / "export_templates"
+TEMPLATES = Path(__file__).resolve().parents[1] / "export_templates"
 """The solver-independent C sources: the weights, the driver and the Makefile."""
 STATE_COLUMNS = ["x", "y", "psi", "u", "v", "r", "s"]
 Value = float | int | bool | str | tuple[float, ...]

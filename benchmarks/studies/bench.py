@@ -1,4 +1,4 @@
-"""The whole study of ``make bench``: the studies of :data:`benchmarks.studies.STUDIES` in
+"""The whole study of ``make bench``: the studies of :data:`benchmarks.studies.registry.STUDIES` in
 order, then the report, with the wall time of each stage written to ``DIR/stages.json``
 (the report shows them).
 
@@ -22,11 +22,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from benchmarks.io import write_json
-from benchmarks.studies import STAGES_JSON, Study, grouped, select_studies
+from benchmarks.harness.io import write_json
+from benchmarks.studies.registry import STAGES_JSON, Study, grouped, select_studies
 from solvers.compiled import COMPILE_LOG_ENV
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 STAGES_FILE = STAGES_JSON
 
 

@@ -1,6 +1,6 @@
 """Paired timing of two source trees on one machine: the working tree against a reference.
 
-A *sample* is one process of :mod:`benchmarks.perf_sample` (step time of every gated
+A *sample* is one process of :mod:`benchmarks.gate.perf_sample` (step time of every gated
 solver) or of the pytest-benchmark micro-benchmarks (fastest round of each), run in one
 tree. Samples of the candidate and of the reference alternate (C R R C ...), so both
 meet the same load; a figure's statistic is the candidate's fastest sample over the
@@ -28,7 +28,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from benchmarks.environment import ROOT
+from benchmarks.harness.environment import ROOT
 from solvers.compiled import CACHE
 
 PAIRS = 2
@@ -71,12 +71,25 @@ def _run(tree: Tree, argv: list[str], what: str) -> None:
         raise RuntimeError(f"{what} in the {tree.label} tree failed: {tail}")
 
 
+SAMPLE_MODULE = "benchmarks.gate.perf_sample"
+MICRO_BENCHMARKS = "benchmarks/gate/micro/test_micro.py"
+_FLAT_LAYOUT = {SAMPLE_MODULE: "benchmarks.perf_sample",
+                MICRO_BENCHMARKS: "benchmarks/perf/test_micro.py"}  # fmt: skip
+"""Where a reference commit from before benchmarks/ had sub-packages keeps the same two."""
+
+
+def in_tree(tree: Tree, name: str) -> str:
+    """The sample module or the micro-benchmark file ``name`` as ``tree`` lays it out."""
+    as_path = name if name.endswith(".py") else name.replace(".", "/") + ".py"
+    return name if (tree.path / as_path).is_file() else _FLAT_LAYOUT[name]
+
+
 def suite_sample(tree: Tree, solvers: list[str] | None, passes: int | None = None
                  ) -> dict[str, float]:  # fmt: skip
-    """``suite:LABEL`` -> step time (s) of one :mod:`benchmarks.perf_sample` process."""
+    """``suite:LABEL`` -> step time (s) of one :mod:`benchmarks.gate.perf_sample` process."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "sample.json"
-        argv = ["-m", "benchmarks.perf_sample", "--out", str(out)]
+        argv = ["-m", in_tree(tree, SAMPLE_MODULE), "--out", str(out)]
         if solvers:
             argv += ["--solvers", ",".join(solvers)]
         if passes:
@@ -89,7 +102,7 @@ def suite_sample(tree: Tree, solvers: list[str] | None, passes: int | None = Non
 def micro_sample(tree: Tree, nodes: list[str] | None, solvers: list[str] | None
                  ) -> dict[str, float]:  # fmt: skip
     """``micro:NAME`` -> fastest round (s) of the tree's own micro-benchmarks."""
-    target = "benchmarks/perf/test_micro.py"
+    target = in_tree(tree, MICRO_BENCHMARKS)
     targets = [f"{target}::{n}" for n in nodes] if nodes else [target]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "micro.json"

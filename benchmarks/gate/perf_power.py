@@ -1,7 +1,7 @@
 """The performance gate's power study: how often it catches a slowdown, how often it cries wolf.
 
 ``python -m benchmarks perf-check --power [--runs R] [--out DIR]`` repeats the gate's
-paired timing procedure (:func:`benchmarks.perf_paired.gate_timings`, the baseline's
+paired timing procedure (:func:`benchmarks.gate.perf_paired.gate_timings`, the baseline's
 tolerances) ``R`` times on this tree against itself, with every gated solver slowed by
 each factor of ``LEVELS`` in turn (``MOMPC_PERF_MUTATION=slow=F:SOLVER``), and without a
 change (factor 1). Per factor it counts, per gated figure, the runs whose verdict was a
@@ -22,16 +22,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from benchmarks.environment import ROOT
-from benchmarks.io import atomic_write_text
-from benchmarks.perf_paired import (
+from benchmarks.gate.perf_paired import (
     DEFAULT_TOLERANCE,
     Paired,
     Tree,
     gate_timings,
     make_sampler,
 )
-from benchmarks.perf_sample import gated_cases
+from benchmarks.gate.perf_sample import gated_cases
+from benchmarks.harness.environment import ROOT
+from benchmarks.harness.io import atomic_write_text
 
 LEVELS = (1.1, 1.2, 1.3, 1.5)
 RUNS = 10

@@ -1,7 +1,7 @@
 """Conformance of one solver: the certified open-loop set and two closed loops.
 
 Each certified instance is solved once from a cold start (``reset`` first, no warm
-start), timed, and judged by the solver's contract (:mod:`benchmarks.contracts`) against
+start), timed, and judged by the solver's contract (:mod:`benchmarks.studies.contracts`) against
 every certified local minimum of the instance: the answer *matches* a minimum when its
 cost gap and first-input error are within the tolerances (the global minimum is tried
 first). Then the closed loops (paper and paper-ff, logistic beta = 1) are run as
@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.cases import CaseConfig, run_case, solver_label
-from benchmarks.certified_set import CertifiedSet, Instance
-from benchmarks.contracts import Tolerances, tolerances
+from benchmarks.harness.cases import CaseConfig, run_case, solver_label
+from benchmarks.studies.certified_set import CertifiedSet, Instance
+from benchmarks.studies.contracts import Tolerances, tolerances
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult, Status

@@ -35,12 +35,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import CaseConfig, respell_label, run_case
-from benchmarks.environment import code_stamp, git_commit, machine, package_versions
-from benchmarks.outcome import error_outcome
-from benchmarks.policies import POLICY_PARAMETERS
-from benchmarks.scores import INPUT_NAMES
-from benchmarks.store import (
+from benchmarks.harness.cases import CaseConfig, respell_label, run_case
+from benchmarks.harness.environment import code_stamp, git_commit, machine, package_versions
+from benchmarks.harness.outcome import error_outcome
+from benchmarks.harness.policies import POLICY_PARAMETERS
+from benchmarks.harness.scores import INPUT_NAMES
+from benchmarks.harness.store import (
     load_results,
     save_environment,
     save_results,

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.plant import rk4_step
+from benchmarks.harness.plant import rk4_step
 from formulations.problem import Problem
 from solvers.base import SolveResult
 from solvers.registry import REGISTRY, make_solver
@@ -59,7 +59,7 @@ def test_model_jacobian(benchmark: Any, paper: Problem) -> None:
 @pytest.mark.parametrize("name", ["pmp"])
 def test_closed_loop_step(benchmark: Any, paper: Problem, name: str) -> None:
     """Measure, wrap, weight, solve, plant step: one sampling instant of the harness."""
-    from benchmarks.plant import Plant
+    from benchmarks.harness.plant import Plant
     from formulations.weights import LogisticWeight
 
     solver, xi1, warm = _warm_pair(paper, name)

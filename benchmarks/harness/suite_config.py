@@ -26,14 +26,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cases import OPTION_ALIASES, CaseConfig
-from benchmarks.policies import POLICY_PARAMETERS, WEIGHT_KINDS, resolve_policy_options
+from benchmarks.harness.cases import OPTION_ALIASES, CaseConfig
+from benchmarks.harness.policies import POLICY_PARAMETERS, WEIGHT_KINDS, resolve_policy_options
 from formulations.errors import ConfigError, unknown_key
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_options
 
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m",

@@ -104,7 +104,7 @@ MARKED_CONFIG = "default"
 
 def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[float]]:
     """(the fixed alphas, the logistic betas) of the suite config ``config``, ascending."""
-    from benchmarks.suite_config import load_suite_config
+    from benchmarks.harness.suite_config import load_suite_config
 
     cases = load_suite_config(config).cases
     alphas = sorted({float(c.alpha) for c in cases if c.weights == "fixed" and c.alpha})

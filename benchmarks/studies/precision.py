@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import solver_label
-from benchmarks.certified_set import CertifiedSet, Instance
+from benchmarks.harness.cases import solver_label
+from benchmarks.studies.certified_set import CertifiedSet, Instance
 from formulations.problem import Problem
 from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver

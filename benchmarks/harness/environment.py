@@ -11,7 +11,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("casadi", "numpy", "scipy", "osqp", "qpsolvers", "cvxpy", "control", "pandas",
             "daqp", "clarabel", "piqp", "proxsuite", "quadprog", "highspy")  # fmt: skip
 

@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.cases import solver_label
-from benchmarks.closed_loop import run_closed_loop
-from benchmarks.io import write_csv
-from benchmarks.studies import HORIZON_CSV
+from benchmarks.harness.cases import solver_label
+from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.harness.io import write_csv
+from benchmarks.studies.registry import HORIZON_CSV
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import LogisticWeight

@@ -1,5 +1,5 @@
 """The MO-MPC value function along a closed loop: a controller quantity, kept apart from
-the plant-only scores of :mod:`benchmarks.scores`.
+the plant-only scores of :mod:`benchmarks.harness.scores`.
 
 ``V(t) = alpha_t J1(t) + (1 - alpha_t) J2(t)`` with the objectives of the applied solution
 recomputed on the Euler rollout from the measured state (the run log's predicted J1, J2).

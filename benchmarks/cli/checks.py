@@ -15,9 +15,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from benchmarks.conformance import Candidate
-from benchmarks.io import write_csv
-from benchmarks.suite_config import parse_solver, split_specs
+from benchmarks.harness.io import write_csv
+from benchmarks.harness.suite_config import parse_solver, split_specs
+from benchmarks.studies.conformance import Candidate
 from formulations.errors import ConfigError
 from solvers.registry import REGISTRY, check_solver_name
 
@@ -93,9 +93,9 @@ def candidates(text: str) -> list[Candidate]:
 def _cmd_conformance(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmarks import conformance_tables as tables
-    from benchmarks.certified_set import DATA, load_set
-    from benchmarks.conformance import check
+    from benchmarks.studies import conformance_tables as tables
+    from benchmarks.studies.certified_set import DATA, load_set
+    from benchmarks.studies.conformance import check
 
     chosen = candidates(args.solver)  # validates every spec first
     path = args.set or DATA
@@ -129,10 +129,10 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
 def _cmd_precision(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmarks import precision
-    from benchmarks.certified_set import DATA, load_set
-    from benchmarks.conformance import select
-    from benchmarks.studies import PRECISION_CSV, PRECISION_INSTANCES_CSV
+    from benchmarks.studies import precision
+    from benchmarks.studies.certified_set import DATA, load_set
+    from benchmarks.studies.conformance import select
+    from benchmarks.studies.registry import PRECISION_CSV, PRECISION_INSTANCES_CSV
     from reports.figures import work_precision
 
     chosen = candidates(args.solvers)
@@ -173,14 +173,14 @@ def _cmd_precision(args: argparse.Namespace) -> int:
 
 
 def _sweep(candidate: Candidate, cset: Any, instances: list[Any]) -> Any:
-    """:func:`benchmarks.precision.sweep` of one candidate (a picklable task)."""
-    from benchmarks import precision
+    """:func:`benchmarks.studies.precision.sweep` of one candidate (a picklable task)."""
+    from benchmarks.studies import precision
 
     return precision.sweep(candidate.name, candidate.options, cset, instances)
 
 
 def _cmd_certify(args: argparse.Namespace) -> int:
-    from benchmarks.certified_set import (
+    from benchmarks.studies.certified_set import (
         Plan,
         build_document,
         certify_instances,

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.conformance import Verdict
-from benchmarks.io import format_cell, write_csv
-from benchmarks.studies import (
+from benchmarks.harness.io import format_cell, write_csv
+from benchmarks.studies.conformance import Verdict
+from benchmarks.studies.registry import (
     CONFORMANCE_INSTANCES_CSV,
     CONFORMANCE_LOOPS_CSV,
     CONFORMANCE_VERDICTS_CSV,

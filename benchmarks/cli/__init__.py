@@ -1,0 +1,1 @@
+"""The command line, ``python -m benchmarks COMMAND`` (docs/cli.md)."""

@@ -1,0 +1,2 @@
+"""The studies of make bench, registered in registry.py, and the commands behind
+them (horizon, pareto, physical limit, conformance, precision, export)."""
