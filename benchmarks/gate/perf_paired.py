@@ -226,7 +226,8 @@ def reference_tree(commit: str) -> Iterator[Path | None]:
         with tarfile.open(archive) as tar:
             safe = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
             tar.extractall(dest, **safe)  # type: ignore[arg-type]
-        if not (dest / "benchmarks" / "perf_sample.py").is_file():
+        module = in_tree(Tree(dest, "reference"), SAMPLE_MODULE)
+        if not (dest / (module.replace(".", "/") + ".py")).is_file():
             print(f"perf-check: reference commit {commit[:12]} predates paired sampling",
                   file=sys.stderr)  # fmt: skip
             yield None
