@@ -152,43 +152,33 @@ class Problem:
         return states
 
 
-def build_problem(scenario: Scenario) -> Problem:
-    """Build every CasADi function of ``scenario``'s optimal control problem (untimed, ~0.1 s)."""
-    path, veh = scenario.path, scenario.vehicle
-    N, dt = scenario.horizon, scenario.dt
-    W = scenario.cost_weights
-    W1 = ca.DM(list(W.Q1) + list(W.R1))
-    W2 = ca.DM(list(W.Q2) + list(W.R2))
-    P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
-
-    nx = NX + 2 if scenario.estimate_current else NX
-    xi = ca.SX.sym("xi", nx)
-    w = ca.SX.sym("w", NU)
-    s_r = ca.SX.sym("s_r")
-    v_sr = ca.SX.sym("v_sr")
-    alpha = ca.SX.sym("alpha")
-
-    xi_dot = ca.vertcat(vehicle_ode(veh, xi[:6], w[:3]), w[3])
-    if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
-        xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
-    state = xi if nx == NX else xi[:NX]  # what the costs weigh
-    ode = ca.Function("ode", [xi, w], [xi_dot], ["xi", "w"], ["xi_dot"])
-    step = ca.Function("step", [xi, w], [xi + dt * xi_dot], ["xi", "w"], ["xi_next"])
-
-    # Speed-assignment reference s_r,k+1 = s_r,k + dt v_sr(s_r,k), s_r,0 = s0 (k = 0..N).
+def _speed_reference(scenario: Scenario) -> ca.Function:
+    """``s0 -> (s_r (1, N+1), v_sr (1, N+1))``: the speed-assignment reference
+    ``s_r,k+1 = s_r,k + dt v_sr(s_r,k)``, ``s_r,0 = s0`` (k = 0..N)."""
+    N, dt, path = scenario.horizon, scenario.dt, scenario.path
     s0 = ca.SX.sym("s0")
     sr_seq, vsr_seq = [s0], []
     for k in range(N + 1):
         vsr_seq.append(desired_path_speed(path, sr_seq[k], scenario.surge_ref))
         if k < N:
             sr_seq.append(sr_seq[k] + dt * vsr_seq[k])
-    speed_reference = ca.Function(
+    return ca.Function(
         "speed_reference",
         [s0],
         [ca.horzcat(*sr_seq), ca.horzcat(*vsr_seq)],
         ["s0"],
         ["s_r", "v_sr"],
     )
+
+
+def _stage_functions(scenario: Scenario, xi: ca.SX, w: ca.SX, s_r: ca.SX, v_sr: ca.SX,
+                     alpha: ca.SX, state: ca.SX) -> dict[str, ca.Function]:  # fmt: skip
+    """The two objectives' stage and terminal costs and their weighted residuals, in the
+    symbols given (``state``: the part of ``xi`` the costs weigh)."""
+    path, veh, W = scenario.path, scenario.vehicle, scenario.cost_weights
+    W1 = ca.DM(list(W.Q1) + list(W.R1))
+    W2 = ca.DM(list(W.Q2) + list(W.R2))
+    P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
 
     def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
         if scenario.input_penalty == "absolute":
@@ -206,25 +196,33 @@ def build_problem(scenario: Scenario) -> Problem:
     e2 = state - manifold_state(path, s_r, v_sr)
 
     args, names = [xi, w, s_r, v_sr], ["xi", "w", "s_r", "v_sr"]
-    stage_costs = ca.Function(
-        "stage_costs", args, [ca.sumsqr(ca.sqrt(W1) * r1), ca.sumsqr(ca.sqrt(W2) * r2)],
-        names, ["L1", "L2"],
-    )  # fmt: skip
-    terminal_costs = ca.Function(
-        "terminal_costs", args, [ca.sumsqr(ca.sqrt(P1) * e1), ca.sumsqr(ca.sqrt(P2) * e2)],
-        [*names[:1], "w_last", *names[2:]], ["E1", "E2"],
-    )  # fmt: skip
-    stage_residual = ca.Function(
-        "stage_residual", [*args, alpha],
-        [ca.vertcat(ca.sqrt(alpha * W1) * r1, ca.sqrt((1 - alpha) * W2) * r2)],
-        [*names, "alpha"], ["R"],
-    )  # fmt: skip
-    terminal_residual = ca.Function(
-        "terminal_residual", [*args, alpha],
-        [ca.vertcat(ca.sqrt(alpha * P1) * e1, ca.sqrt((1 - alpha) * P2) * e2)],
-        ["xi", "w_last", "s_r", "v_sr", "alpha"], ["R"],
-    )  # fmt: skip
+    return {
+        "stage_costs": ca.Function(
+            "stage_costs", args, [ca.sumsqr(ca.sqrt(W1) * r1), ca.sumsqr(ca.sqrt(W2) * r2)],
+            names, ["L1", "L2"],
+        ),
+        "terminal_costs": ca.Function(
+            "terminal_costs", args, [ca.sumsqr(ca.sqrt(P1) * e1), ca.sumsqr(ca.sqrt(P2) * e2)],
+            [*names[:1], "w_last", *names[2:]], ["E1", "E2"],
+        ),
+        "stage_residual": ca.Function(
+            "stage_residual", [*args, alpha],
+            [ca.vertcat(ca.sqrt(alpha * W1) * r1, ca.sqrt((1 - alpha) * W2) * r2)],
+            [*names, "alpha"], ["R"],
+        ),
+        "terminal_residual": ca.Function(
+            "terminal_residual", [*args, alpha],
+            [ca.vertcat(ca.sqrt(alpha * P1) * e1, ca.sqrt((1 - alpha) * P2) * e2)],
+            ["xi", "w_last", "s_r", "v_sr", "alpha"], ["R"],
+        ),
+    }  # fmt: skip
 
+
+def _horizon_functions(nx: int, N: int, step: ca.Function, speed_reference: ca.Function,
+                       stage_costs: ca.Function, terminal_costs: ca.Function
+                       ) -> dict[str, ca.Function]:  # fmt: skip
+    """Both objectives over a horizon, in multiple-shooting (``horizon_costs``) and
+    single-shooting form (``objectives``), and the Euler rollout (``trajectory``)."""
     X = ca.SX.sym("X", nx, N + 1)
     U = ca.SX.sym("U", NU, N)
     s0_seq = ca.SX.sym("s0")
@@ -246,6 +244,31 @@ def build_problem(scenario: Scenario) -> Problem:
         ["xi0", "U"], ["J1", "J2"],
     )  # fmt: skip
     trajectory = ca.Function("trajectory", [xi0, U], [ca.horzcat(*states)], ["xi0", "U"], ["X"])
+    return {"horizon_costs": horizon_costs, "objectives": objectives, "trajectory": trajectory}
+
+
+def build_problem(scenario: Scenario) -> Problem:
+    """Build every CasADi function of ``scenario``'s optimal control problem (untimed, ~0.1 s)."""
+    path, veh = scenario.path, scenario.vehicle
+    N, dt = scenario.horizon, scenario.dt
+
+    nx = NX + 2 if scenario.estimate_current else NX
+    xi = ca.SX.sym("xi", nx)
+    w = ca.SX.sym("w", NU)
+    s_r = ca.SX.sym("s_r")
+    v_sr = ca.SX.sym("v_sr")
+    alpha = ca.SX.sym("alpha")
+
+    xi_dot = ca.vertcat(vehicle_ode(veh, xi[:6], w[:3]), w[3])
+    if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
+        xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
+    state = xi if nx == NX else xi[:NX]  # what the costs weigh
+    ode = ca.Function("ode", [xi, w], [xi_dot], ["xi", "w"], ["xi_dot"])
+    step = ca.Function("step", [xi, w], [xi + dt * xi_dot], ["xi", "w"], ["xi_next"])
+    speed_reference = _speed_reference(scenario)
+    costs = _stage_functions(scenario, xi, w, s_r, v_sr, alpha, state)
+    horizon = _horizon_functions(nx, N, step, speed_reference, costs["stage_costs"],
+                                 costs["terminal_costs"])  # fmt: skip
 
     ref0 = manifold_state(path, xi[6], ca.SX(0.0))
     eta_error = ca.Function("eta_error", [xi], [xi[:3] - ref0[:3]], ["xi"], ["e"])
@@ -253,9 +276,6 @@ def build_problem(scenario: Scenario) -> Problem:
     return Problem(
         scenario=scenario, nx=nx, nu=NU, N=N, dt=dt,
         lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper),
-        ode=ode, step=step, speed_reference=speed_reference,
-        stage_residual=stage_residual, terminal_residual=terminal_residual,
-        stage_costs=stage_costs, terminal_costs=terminal_costs,
-        horizon_costs=horizon_costs, objectives=objectives, trajectory=trajectory,
+        ode=ode, step=step, speed_reference=speed_reference, **costs, **horizon,
         eta_error=eta_error,
     )  # fmt: skip

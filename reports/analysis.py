@@ -1,13 +1,18 @@
 """The statistics the report renders, computed from the results table: the shifted
-geometric means of the rankings, binomial intervals of success rates. Rendering (titles,
-formats, order) stays in the report's table modules."""
+geometric means of the rankings, binomial intervals of success rates, the median step
+times and their ratios to the fastest peer, the agreement with the reference and the
+leaderboard's records. Rendering (titles, formats, order) stays in the report's table
+modules."""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from reports.common import common_runs, family_of, is_peer, reference_label, role, run_success
 
 RANKED = [
     ("solve_median_ms", "median solve time", 0.1, "ms"),
@@ -53,3 +58,84 @@ def ranking_means(t: pd.DataFrame) -> tuple[dict[str, dict[str, float]], dict[st
     best = {col: min((means[s][col] for s in solvers if math.isfinite(means[s][col])),
                      default=math.nan) for col, *_ in RANKED}  # fmt: skip
     return means, best
+
+
+CASE_KEYS = ["scenario", "weighting"]
+"""What makes two runs of different solvers the same case in the leaderboard's run set."""
+
+
+def median_step_ms(g: pd.DataFrame) -> float:
+    """Median over the runs of the per-run median step time (ms)."""
+    return float(g.solve_median_ms.astype(float).median()) if len(g) else math.nan
+
+
+def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
+    """(label, median over its runs of the per-run median step time, ms) of the fastest
+    peer on the paper scenarios' plain runs, or None without peers. The yardstick is a
+    peer that succeeded in every one of those runs (one that fails some is fast at a
+    problem it does not solve); only when none did, the fastest of all peers. Without the
+    paper's scenarios, on :func:`common_runs`."""
+    plain = common_runs(t)
+    peers = {str(label): g for label, g in plain.groupby("solver_label") if is_peer(g)}
+    if not peers:
+        return None
+    solved = {k: g for k, g in peers.items() if bool(run_success(g).all())}
+    medians = {k: median_step_ms(g) for k, g in (solved or peers).items()}
+    label = min(medians, key=lambda k: medians[k])
+    return label, medians[label]
+
+
+def agreement(t: pd.DataFrame) -> dict[str, float]:
+    """Per solver label: the median over the common cases of the relative path-RMS gap to
+    the reference solver's run of the same case, ``|rms - rms_ref| / rms_ref`` (inf where
+    one of the two never converged, 0 for the reference). Empty without a reference."""
+    ref = reference_label(t)
+    plain = common_runs(t)
+    if ref is None or plain.empty:
+        return {}
+    base = plain[plain.solver_label == ref].set_index(CASE_KEYS).path_rms_m.astype(float)
+    out: dict[str, float] = {}
+    for label, g in plain.groupby("solver_label"):
+        mine = g.set_index(CASE_KEYS).path_rms_m.astype(float)
+        theirs = base.reindex(mine.index)
+        gaps = ((mine - theirs).abs() / theirs).to_numpy(float)
+        gaps = np.where(np.isnan(gaps) & theirs.notna().to_numpy(), math.inf, gaps)
+        gaps = gaps[~np.isnan(gaps)]
+        out[str(label)] = float(np.median(gaps)) if gaps.size else math.nan
+    out[ref] = 0.0
+    return out
+
+
+def _success_rate(g: pd.DataFrame) -> float:
+    """Share of runs that succeeded (converged, no bound violated, never diverged, every
+    solve within dt)."""
+    return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
+
+
+def _max(g: pd.DataFrame, column: str) -> float:
+    values = g[column].astype(float).dropna() if column in g else pd.Series(dtype=float)
+    return float(values.max()) if len(values) else math.nan
+
+
+def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
+    """One record per solver over the common runs, fastest first: label, role, family,
+    runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
+    ratio to the fastest peer, path RMS (mm) and speed RMS (m/s) medians, failed solves,
+    and the agreement gap to the reference."""
+    plain = common_runs(t)
+    peer = fastest_peer(t)
+    gaps = agreement(t)
+    points = []
+    for label, g in plain.groupby("solver_label"):
+        median = median_step_ms(g)
+        points.append({
+            "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
+            "success": _success_rate(g), "median_ms": median,
+            "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
+            "vs_peer": median / peer[1] if peer else math.nan,
+            "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
+            "speed_rms": float(g.speed_rms.astype(float).median()),
+            "failures": int(g.failures.fillna(0).sum()),
+            "gap": gaps.get(str(label), math.nan),
+        })  # fmt: skip
+    return sorted(points, key=lambda p: (math.isnan(p["median_ms"]), p["median_ms"]))

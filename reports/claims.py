@@ -19,12 +19,12 @@ import pandas as pd
 
 from benchmarks.studies.registry import HORIZON_CSV
 from formulations.scenario import Scenario
+from reports.analysis import median_step_ms
 from reports.common import (
     PAPER_SCENARIOS,
     declared,
     family_of,
     fmt,
-    median_step_ms,
     plain_paper_runs,
     reference_label,
 )

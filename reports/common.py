@@ -9,7 +9,6 @@ family, a real-time variant) comes from its registry entry, stamped into every r
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -120,27 +119,6 @@ def role(g: pd.DataFrame) -> str:
     if declared(g, "solver_reference"):
         return "reference"
     return "peer" if is_peer(g) else "ours"
-
-
-def median_step_ms(g: pd.DataFrame) -> float:
-    """Median over the runs of the per-run median step time (ms)."""
-    return float(g.solve_median_ms.astype(float).median()) if len(g) else math.nan
-
-
-def fastest_peer(t: pd.DataFrame) -> tuple[str, float] | None:
-    """(label, median over its runs of the per-run median step time, ms) of the fastest
-    peer on the paper scenarios' plain runs, or None without peers. The yardstick is a
-    peer that succeeded in every one of those runs (one that fails some is fast at a
-    problem it does not solve); only when none did, the fastest of all peers. Without the
-    paper's scenarios, on :func:`common_runs`."""
-    plain = common_runs(t)
-    peers = {str(label): g for label, g in plain.groupby("solver_label") if is_peer(g)}
-    if not peers:
-        return None
-    solved = {k: g for k, g in peers.items() if bool(run_success(g).all())}
-    medians = {k: median_step_ms(g) for k, g in (solved or peers).items()}
-    label = min(medians, key=lambda k: medians[k])
-    return label, medians[label]
 
 
 def reference_label(t: pd.DataFrame) -> str | None:

@@ -11,52 +11,27 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
+from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points
 from reports.common import (
     PAPER_SCENARIOS,
     common_runs,
-    family_of,
-    fastest_peer,
     fmt,
-    median_step_ms,
     reference_label,
     role,
     scenario_order,
     table,
 )
 
-CASE_KEYS = ["scenario", "weighting"]
 WEIGHT_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
-"""What makes two runs of different solvers the same case in the leaderboard's run set."""
+"""The order in which the study's weightings are listed (the policy registry's)."""
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
-
-
-def agreement(t: pd.DataFrame) -> dict[str, float]:
-    """Per solver label: the median over the common cases of the relative path-RMS gap to
-    the reference solver's run of the same case, ``|rms - rms_ref| / rms_ref`` (inf where
-    one of the two never converged, 0 for the reference). Empty without a reference."""
-    ref = reference_label(t)
-    plain = common_runs(t)
-    if ref is None or plain.empty:
-        return {}
-    base = plain[plain.solver_label == ref].set_index(CASE_KEYS).path_rms_m.astype(float)
-    out: dict[str, float] = {}
-    for label, g in plain.groupby("solver_label"):
-        mine = g.set_index(CASE_KEYS).path_rms_m.astype(float)
-        theirs = base.reindex(mine.index)
-        gaps = ((mine - theirs).abs() / theirs).to_numpy(float)
-        gaps = np.where(np.isnan(gaps) & theirs.notna().to_numpy(), math.inf, gaps)
-        gaps = gaps[~np.isnan(gaps)]
-        out[str(label)] = float(np.median(gaps)) if gaps.size else math.nan
-    out[ref] = 0.0
-    return out
 
 
 def conformance(root: Path) -> dict[str, str]:
@@ -81,41 +56,6 @@ def _gap_text(gap: float, ref: bool) -> str:
     if math.isinf(gap):
         return "never converged"
     return f"< {GAP_FLOOR:.0e}" if gap < GAP_FLOOR else fmt(gap, "{:.1e}")
-
-
-def _success_rate(g: pd.DataFrame) -> float:
-    """Share of runs that succeeded (converged, no bound violated, never diverged, every
-    solve within dt)."""
-    return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
-
-
-def _max(g: pd.DataFrame, column: str) -> float:
-    values = g[column].astype(float).dropna() if column in g else pd.Series(dtype=float)
-    return float(values.max()) if len(values) else math.nan
-
-
-def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
-    """One record per solver over the common runs, fastest first: label, role, family,
-    runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
-    ratio to the fastest peer, path RMS (mm) and speed RMS (m/s) medians, failed solves,
-    and the agreement gap to the reference."""
-    plain = common_runs(t)
-    peer = fastest_peer(t)
-    gaps = agreement(t)
-    points = []
-    for label, g in plain.groupby("solver_label"):
-        median = median_step_ms(g)
-        points.append({
-            "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
-            "success": _success_rate(g), "median_ms": median,
-            "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
-            "vs_peer": median / peer[1] if peer else math.nan,
-            "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
-            "speed_rms": float(g.speed_rms.astype(float).median()),
-            "failures": int(g.failures.fillna(0).sum()),
-            "gap": gaps.get(str(label), math.nan),
-        })  # fmt: skip
-    return sorted(points, key=lambda p: (math.isnan(p["median_ms"]), p["median_ms"]))
 
 
 def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:

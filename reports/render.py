@@ -34,6 +34,7 @@ from benchmarks.studies.registry import (
 )
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
+from reports.analysis import leaderboard_points
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -45,7 +46,6 @@ from reports.common import (
 from reports.front import (
     GAP_FLOOR,
     leaderboard,
-    leaderboard_points,
     problem_brief,
     weighting_answer,
     what_was_compared,

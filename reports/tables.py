@@ -29,11 +29,10 @@ from benchmarks.studies.registry import (
     STAGES_JSON,
 )
 from reports import solver_checks
-from reports.analysis import RANKED, ranking_means, wilson_interval
+from reports.analysis import RANKED, fastest_peer, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,
     common_runs,
-    fastest_peer,
     fmt,
     is_peer,
     prepare,

@@ -14,9 +14,10 @@ import pytest
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
+from reports.analysis import agreement, leaderboard_points
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
 from reports.common import prepare
-from reports.front import agreement, conformance, leaderboard, leaderboard_points
+from reports.front import conformance, leaderboard
 from reports.render import render_report
 from solvers.registry import REGISTRY
 
