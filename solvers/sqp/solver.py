@@ -260,88 +260,116 @@ class SqpSolver:
     def _iterate(self, state: SqpState, xi0: FloatArray, alpha: float,
                  y_start: FloatArray | None) -> SolveResult:  # fmt: skip
         """The SQP loop (module docstring) from ``state``, updated in place."""
-        qp, backend, p = self._qp, self._backend, self._problem
-        assert qp is not None and backend is not None
         self._rho_vec = state.rho
-        watch = state.watch
         status, message = Status.ITERATION_LIMIT, "iteration limit"
         accepted: QpData | None = None  # the line search's linearisation at the new z
         while True:
-            if accepted is None:
-                tic = time.perf_counter()
-                data = qp.linearise(state.z, xi0, alpha, state.y if state.y is not None
-                                    else y_start)  # fmt: skip
-                state.t_lin += time.perf_counter() - tic
-            else:
-                data, accepted = accepted, None
-            state.J = data.J
-            feas = state.feas = float(np.max(np.abs(data.c)))
-            if state.reinit and not feas <= self.reinit_defect:  # the warm start's nodes drifted
-                state.reinit = False
-                inputs = qp.unpack(state.z)[1]
-                state.z = qp.pack(p.rollout(xi0, inputs), inputs)
-                state.gn_phase = self.hessian == "exact"
+            data = accepted if accepted is not None else self._linearise(state, xi0, alpha,
+                                                                          y_start)  # fmt: skip
+            accepted = None
+            if self._reinitialised(state, data, xi0):
                 continue
-            state.reinit = False
-            if not (math.isfinite(data.J) and math.isfinite(feas)):
-                status, message = Status.NUMERICAL_ERROR, "non-finite cost or constraints"
+            stop = self._stop_before_step(state, data)
+            if stop is not None:
+                status, message = stop
                 break
-            y = state.y
-            if y is not None:
-                state.kkt = self.kkt_residual(data, y)
-                if state.kkt <= self.kkt_tol and feas <= self.feas_tol:
-                    status, message = Status.SUCCESS, "converged"
-                    break
-            kkt = state.kkt
-            if state.nit == self.max_iter:
+            step = self._step(state, data, xi0, alpha)
+            if isinstance(step, tuple) and isinstance(step[0], Status):
+                status, message = step
                 break
-            if state.nit and not watch.another():
-                status, message = Status.DEADLINE, "time budget: last accepted iterate"
-                break
-            near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
-            if state.gn_phase and near:  # exact Hessian only once near a KKT point
-                state.gn_phase = False
-            if state.gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
-                data = qp.gauss_newton(data)
-                state.gn_qps += 1
-            if isinstance(backend, TimeLimitedQp):
-                backend.set_time_limit(watch.remaining())
-            result = backend.solve(data)
-            state.t_build += result.build_s
-            state.t_qp += result.solve_s
-            state.qp_iterations += result.iterations
-            if not result.ok:
-                timed_out = result.timed_out and self._budget is not None
-                status = Status.DEADLINE if timed_out else Status.FAILED
-                message = f"QP {result.status}" + (": last accepted iterate" if timed_out else "")
-                break
-            d = result.d
-            y = state.y = qp.nlp_multipliers(data, result.d, result.y)
-            if self.rti:  # the step is the plan: no later QP pulls its inputs back
-                d = self._into_box(data, d)
-            if (not self.rti and kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
-                    and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
-                status, message = Status.SUCCESS, "converged to working precision"
-                break
-            t = 1.0
-            if not self.rti:
-                outcome = self._line_search(data, state.z, d, y, xi0, alpha)
-                if outcome is None:
-                    status, message = Status.NUMERICAL_ERROR, "line search failed"
-                    break
-                d, t, extra, accepted = outcome
-                state.t_lin += extra.get("merit_s", 0.0)
-                state.t_build += extra.get("build_s", 0.0)
-                state.t_qp += extra.get("solve_s", 0.0)
-                state.qp_iterations += int(extra.get("iterations", 0))
+            d, t, accepted = step
             state.z = state.z + t * d
             state.nit += 1
-            watch.lap()
+            state.watch.lap()
             if self.rti:  # the budget is the method: no linearisation after the step
                 status, message = Status.SUCCESS, "real-time iteration"
                 break
         state.rho = self._rho_vec
         return self._result(state, status, message)
+
+    def _linearise(self, state: SqpState, xi0: FloatArray, alpha: float,
+                   y_start: FloatArray | None) -> QpData:  # fmt: skip
+        """The QP data at ``state.z`` (multipliers: the last QP's, else ``y_start``)."""
+        assert self._qp is not None
+        tic = time.perf_counter()
+        data = self._qp.linearise(state.z, xi0, alpha,
+                                  state.y if state.y is not None else y_start)  # fmt: skip
+        state.t_lin += time.perf_counter() - tic
+        return data
+
+    def _reinitialised(self, state: SqpState, data: QpData, xi0: FloatArray) -> bool:
+        """Record the cost and defect of ``data``; True when a warm start's nodes drifted
+        beyond ``reinit_defect`` and ``state.z`` was replaced by the rollout of its inputs
+        (to be linearised again)."""
+        assert self._qp is not None
+        state.J = data.J
+        feas = state.feas = float(np.max(np.abs(data.c)))
+        reinit, state.reinit = state.reinit, False
+        if reinit and not feas <= self.reinit_defect:
+            inputs = self._qp.unpack(state.z)[1]
+            state.z = self._qp.pack(self._problem.rollout(xi0, inputs), inputs)
+            state.gn_phase = self.hessian == "exact"
+            return True
+        return False
+
+    def _stop_before_step(self, state: SqpState, data: QpData) -> tuple[Status, str] | None:
+        """The status at which the loop stops before another QP (non-finite data,
+        converged, iteration cap, time budget), or None to go on."""
+        if not (math.isfinite(data.J) and math.isfinite(state.feas)):
+            return Status.NUMERICAL_ERROR, "non-finite cost or constraints"
+        if state.y is not None:
+            state.kkt = self.kkt_residual(data, state.y)
+            if state.kkt <= self.kkt_tol and state.feas <= self.feas_tol:
+                return Status.SUCCESS, "converged"
+        if state.nit == self.max_iter:
+            return Status.ITERATION_LIMIT, "iteration limit"
+        if state.nit and not state.watch.another():
+            return Status.DEADLINE, "time budget: last accepted iterate"
+        return None
+
+    def _step(self, state: SqpState, data: QpData, xi0: FloatArray, alpha: float
+              ) -> tuple[Status, str] | tuple[FloatArray, float, QpData | None]:  # fmt: skip
+        """One QP and its globalisation: ``(d, t, accepted)`` (the step, its length and the
+        line search's linearisation at the new point, None without one), or the status at
+        which the loop stops (a failed QP or line search, converged to working
+        precision)."""
+        qp, backend = self._qp, self._backend
+        assert qp is not None and backend is not None
+        y, kkt, feas = state.y, state.kkt, state.feas
+        near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
+        if state.gn_phase and near:  # exact Hessian only once near a KKT point
+            state.gn_phase = False
+        if state.gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
+            data = qp.gauss_newton(data)
+            state.gn_qps += 1
+        if isinstance(backend, TimeLimitedQp):
+            backend.set_time_limit(state.watch.remaining())
+        result = backend.solve(data)
+        state.t_build += result.build_s
+        state.t_qp += result.solve_s
+        state.qp_iterations += result.iterations
+        if not result.ok:
+            timed_out = result.timed_out and self._budget is not None
+            return (
+                Status.DEADLINE if timed_out else Status.FAILED,
+                f"QP {result.status}" + (": last accepted iterate" if timed_out else ""),
+            )
+        d = result.d
+        y = state.y = qp.nlp_multipliers(data, result.d, result.y)
+        if self.rti:  # the step is the plan: no later QP pulls its inputs back
+            return self._into_box(data, d), 1.0, None
+        if (kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
+                and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
+            return Status.SUCCESS, "converged to working precision"
+        outcome = self._line_search(data, state.z, d, y, xi0, alpha)
+        if outcome is None:
+            return Status.NUMERICAL_ERROR, "line search failed"
+        d, t, extra, accepted = outcome
+        state.t_lin += extra.get("merit_s", 0.0)
+        state.t_build += extra.get("build_s", 0.0)
+        state.t_qp += extra.get("solve_s", 0.0)
+        state.qp_iterations += int(extra.get("iterations", 0))
+        return d, t, accepted
 
     def _result(self, state: SqpState, status: Status, message: str) -> SolveResult:
         """The solve's result from the loop's final ``state``."""
