@@ -18,7 +18,7 @@ Run it as a plugin, without editing the suite::
 
     python -m benchmarks conformance --solver examples/single_shooting.py:SingleShootingSolver
     python -m benchmarks run --solver "examples.single_shooting:SingleShootingSolver[tol=1e-9]" \\
-        --weights logistic --out out/ss
+        --policy logistic --out out/ss
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Every command checks all its inputs and its output location before any work; every bad
 input ends in one line ``error: ...`` on stderr and exit status 2. An option that does not
-apply (``--beta`` with ``--weights fixed``, ``--step`` without ``--run``) is an error too.
+apply (``--beta`` with ``--policy fixed``, ``--step`` without ``--run``) is an error too.
 ``python -m benchmarks COMMAND --help`` lists a command's options with examples.
 """
 
@@ -80,8 +80,8 @@ SCENARIO_HELP = f"a named scenario ({', '.join(NAMED_SCENARIOS)}) or FILE.toml"
 
 def _option_help(option: str) -> str:
     """``--beta``'s help from the policies' declarations: what it is, who takes it."""
-    uses = [f"required with --weights {kind}" if option in spec.required
-            else f"taken by --weights {kind} (default {spec.defaults[option]:g})"
+    uses = [f"required with --policy {kind}" if option in spec.required
+            else f"taken by --policy {kind} (default {spec.defaults[option]:g})"
             for kind, spec in POLICIES.items() if option in spec.takes]  # fmt: skip
     return f"{PARAMETER_MEANING[option]}; {', '.join(uses)}; refused by the other policies"
 
@@ -96,15 +96,15 @@ EXAMPLES = {
     "run": """
 examples:
   # the paper's logistic weight (beta = 1), IPOPT, 20 s -> out/ipopt-b1/summary.json, steps.csv
-  python -m benchmarks run --solver ipopt --weights logistic --beta 1 --out out/ipopt-b1
+  python -m benchmarks run --solver ipopt --policy logistic --beta 1 --out out/ipopt-b1
   # a fixed weight on the feed-forward scenario, the SQP on condensed DAQP, the first 6 s
-  python -m benchmarks run --solver sqp --qp-solver daqp-condensed --weights fixed \\
+  python -m benchmarks run --solver sqp --qp-solver daqp-condensed --policy fixed \\
       --alpha 0.99 --scenario paper-ff --steps 60 --out out/sqp-daqp
   # the deadline mode: every decision within the 100 ms sampling period
-  python -m benchmarks run --solver sqp --weights logistic --beta 1 --scenario circle-centre \\
+  python -m benchmarks run --solver sqp --policy logistic --beta 1 --scenario circle-centre \\
       --deadline 100 --out out/sqp-rt
   # the stabilizing weight of eq. (22), a scenario file (docs/scenarios.md)
-  python -m benchmarks run --solver pmp --weights stabilizing --beta 10 \\
+  python -m benchmarks run --solver pmp --policy stabilizing --beta 10 \\
       --scenario my-scenario.toml --out out/pmp-stab
 """,
     "solve": """
@@ -226,7 +226,14 @@ def _command(sub: Any, name: str, help_text: str) -> argparse.ArgumentParser:
 def _add_run_parsers(sub: Any) -> None:
     run = _command(sub, "run", "one closed-loop run -> summary.json, steps.csv")
     run.add_argument("--solver", required=True, help=_spec_help())
-    run.add_argument("--weights", required=True, choices=list(WEIGHT_KINDS), help=_policy_help())
+    run.add_argument(
+        "--policy",
+        "--weights",
+        dest="weights",
+        required=True,
+        choices=list(WEIGHT_KINDS),
+        help=_policy_help(),
+    )  # --weights: its old name
     for option in POLICY_PARAMETERS:
         run.add_argument(f"--{option}", type=_finite_float, default=None,
                          help=_option_help(option))  # fmt: skip
@@ -578,7 +585,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     name, options = _solver_spec(args.solver, args.qp_solver)
     params = resolve_policy_options(
         args.weights, {p: getattr(args, p) for p in POLICY_PARAMETERS},
-        name=lambda o: f"--{o}", policy=f"--weights {args.weights}",
+        name=lambda o: f"--{o}", policy=f"--policy {args.weights}",
     )  # fmt: skip
     case = CaseConfig(solver=name, weights=args.weights, scenario=args.scenario,
                       steps=args.steps, solver_options=options, alpha=params.get("alpha"),

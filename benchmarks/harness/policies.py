@@ -36,7 +36,7 @@ POLICY_PARAMETERS = tuple(PARAMETER_MEANING)
 
 @dataclass(frozen=True)
 class PolicyKind:
-    """One weight policy: its ``name`` (the ``kind`` of a config, ``--weights`` of the
+    """One weight policy: its ``name`` (the ``kind`` of a config, ``--policy`` of the
     command line), the options it takes (``required`` ones have no neutral default; the
     optional ones have their ``defaults``; every other option is refused), how it is
     built from them and whether it decides the instant itself (``solving``).

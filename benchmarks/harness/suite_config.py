@@ -36,8 +36,9 @@ from solvers.registry import check_solver_options
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
-_KEYS = {"solvers", "scenarios", "seeds", "steps", "weights", "initial_offset_m",
+_KEYS = {"solvers", "scenarios", "seeds", "steps", "policies", "weights", "initial_offset_m",
          "initial_heading", "deadline_ms"}  # fmt: skip
+"""A config's keys; ``weights`` is the old name of ``policies``."""
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
 
@@ -113,34 +114,47 @@ def _seeds(doc: dict[str, Any]) -> list[int]:
     return seeds
 
 
+def policy_key(doc: dict[str, Any]) -> str:
+    """``policies``, or ``weights`` (its old name) where a config uses that; both is an
+    error."""
+    if "policies" in doc and "weights" in doc:
+        raise ConfigError("config: give policies or weights (its old name), not both")
+    return "weights" if "weights" in doc else "policies"
+
+
 def _weights(doc: dict[str, Any]) -> list[dict[str, Any]]:
-    """The weightings, each with its policy options resolved (required given, defaults
+    """The weight policies, each with its options resolved (required given, defaults
     filled, options of other policies refused)."""
     known = {s for s in doc["solvers"] if isinstance(s, str)}
+    key_name = policy_key(doc)
     out = []
-    for i, entry in enumerate(doc["weights"]):
+    for i, entry in enumerate(doc[key_name]):
         if not isinstance(entry, dict) or entry.get("kind") not in WEIGHT_KINDS:
-            raise ConfigError(f"config: weights[{i}] needs kind = one of {', '.join(WEIGHT_KINDS)}")
+            raise ConfigError(
+                f"config: {key_name}[{i}] needs kind = one of {', '.join(WEIGHT_KINDS)}"
+            )
         for key in entry:
             if key not in _WEIGHT_KEYS:
-                raise unknown_key(f"config: weights[{i}]", key, _WEIGHT_KEYS)
+                raise unknown_key(f"config: {key_name}[{i}]", key, _WEIGHT_KEYS)
         for key in POLICY_PARAMETERS:
             value = entry.get(key)
             if value is not None and (not isinstance(value, (int, float))
                                       or isinstance(value, bool)):  # fmt: skip
-                raise ConfigError(f"config: weights[{i}].{key}: expected a number, got {value!r}")
+                raise ConfigError(
+                    f"config: {key_name}[{i}].{key}: expected a number, got {value!r}"
+                )
         kind = entry["kind"]
-        prefix = f"config: weights[{i}]."
+        prefix = f"config: {key_name}[{i}]."
         options = resolve_policy_options(kind, {k: entry.get(k) for k in POLICY_PARAMETERS},
                                          name=prefix.__add__, policy=f"kind {kind}",
                                          spell=str)  # fmt: skip
         only = entry.get("solvers")
         if only is not None and (not isinstance(only, list) or not only
                                  or not all(isinstance(x, str) for x in only)):  # fmt: skip
-            raise ConfigError(f"config: weights[{i}].solvers must be a non-empty list of names")
+            raise ConfigError(f"config: {key_name}[{i}].solvers must be a non-empty list of names")
         for name in only or []:
             if name not in known:
-                raise ConfigError(f"config: weights[{i}].solvers: {name!r} is not in solvers")
+                raise ConfigError(f"config: {key_name}[{i}].solvers: {name!r} is not in solvers")
         out.append({"kind": kind, "solvers": only, **options})
     return out
 
@@ -168,7 +182,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     for key in doc:
         if key not in _KEYS:
             raise ConfigError(f"config: {unknown_key('', key, _KEYS)}")
-    for key in ("solvers", "scenarios", "weights"):
+    for key in ("solvers", "scenarios", policy_key(doc)):
         if not isinstance(doc.get(key), list) or not doc[key]:
             raise ConfigError(f"config: {key} must be a non-empty list")
     seeds = _seeds(doc)
