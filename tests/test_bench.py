@@ -49,6 +49,19 @@ def test_studies_run_as_registered_and_by_name() -> None:
     assert "python -m benchmarks horizon --out DIR" in listing and "DIR/horizon.csv" in listing
 
 
+def test_commands_side_by_side_write_a_log_each(tmp_path: Path) -> None:
+    """Two commands of one stage: each one's output in its own file under .logs, not
+    interleaved on the terminal."""
+    runs = tuple(("run", "--solver", "pmp", "--policy", "fixed", "--alpha", "0.5", "--steps",
+                  "2", "--out", str(tmp_path / name)) for name in ("one", "two"))  # fmt: skip
+    stage = bench.Stage("two runs", "side by side", runs)
+    _, _, status = bench.run_stage(stage, logs=tmp_path / ".logs")
+    assert status == 0
+    for name in ("one", "two"):
+        text = (tmp_path / ".logs" / f"run-{name}.log").read_text()
+        assert f"-> {tmp_path / name}" in text and text.count("status ok") == 1
+
+
 def test_bench_records_each_stage_and_stops_at_a_failure(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -712,7 +712,7 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
     solvers = {n: make_solver(name, problem, **opts)
                for n, (name, opts) in zip(names, specs, strict=True)}  # fmt: skip
     xi = np.array(scenario.initial_state) if state is None else state
-    print(f"Pareto front at {np.round(xi, 3).tolist()}: {len(names)} solvers x "
+    print(f"Pareto front of {scenario.name} at {np.round(xi, 3).tolist()}: {len(names)} solvers x "
           f"{args.points} weights", file=sys.stderr)  # fmt: skip
     front, marks = pareto_study(problem, solvers, xi, args.points)
     write_csv(args.out / PARETO_CSV, front)

@@ -12,6 +12,7 @@ targets.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import subprocess
@@ -67,21 +68,47 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_stage(stage: Stage, compile_log: Path | None = None) -> tuple[float, float, int]:
+def run_stage(stage: Stage, compile_log: Path | None = None, logs: Path | None = None
+              ) -> tuple[float, float, int]:  # fmt: skip
     """Run the stage's commands side by side from the repository root; returns (wall time
     in s, CPU time of its processes in s, the first non-zero exit status or 0). Their gcc
-    runs are appended to ``compile_log`` (see :func:`compile_totals`)."""
+    runs are appended to ``compile_log`` (see :func:`compile_totals`). Several commands
+    write their output into ``logs``/NAME.log each (one command: to this terminal), and
+    the last line of each is printed when they are done."""
     env = dict(os.environ)
     if compile_log is not None:
         compile_log.parent.mkdir(parents=True, exist_ok=True)
         compile_log.write_text("", encoding="utf-8")
         env[COMPILE_LOG_ENV] = str(compile_log)
+    files = _log_files(stage, logs) if len(stage.commands) > 1 and logs is not None else []
     tic, cpu = time.perf_counter(), _children_cpu_s()
-    procs = [subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT, env=env)
-             for argv in stage.commands]  # fmt: skip
-    codes = [p.wait() for p in procs]
+    with contextlib.ExitStack() as stack:
+        sinks = [stack.enter_context(f.open("w", encoding="utf-8")) for f in files]
+        procs = [subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT, env=env,
+                                  stdout=sinks[i] if sinks else None,
+                                  stderr=subprocess.STDOUT if sinks else None)
+                 for i, argv in enumerate(stage.commands)]  # fmt: skip
+        codes = [p.wait() for p in procs]
+    for path, code in zip(files, codes, strict=False):
+        lines = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+        print(
+            f"bench:   {path.stem}: {lines[-1] if lines else '(no output)'}"
+            f"{'' if code == 0 else f' (exit {code})'}; all of it in {path}",
+            file=sys.stderr,
+        )
     status = next((c for c in codes if c != 0), 0)
     return time.perf_counter() - tic, _children_cpu_s() - cpu, status
+
+
+def _log_files(stage: Stage, logs: Path) -> list[Path]:
+    """One log file per command of ``stage``, named by its command and its last argument
+    that is a folder name (``pareto-paper-ff``)."""
+    logs.mkdir(parents=True, exist_ok=True)
+    names = []
+    for argv in stage.commands:
+        tail = Path(argv[argv.index("--out") + 1]).name if "--out" in argv else ""
+        names.append(argv[0] if tail in ("", logs.parent.name) else f"{argv[0]}-{tail}")
+    return [logs / f"{name}.log" for name in names]
 
 
 def compile_totals(compile_log: Path) -> dict[str, Any]:
@@ -153,7 +180,7 @@ def run_bench(
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
         compile_log = out / ".compiles" / f"{len(records)}.log"
-        seconds, cpu_s, status = run_stage(stage, compile_log)
+        seconds, cpu_s, status = run_stage(stage, compile_log, out / ".logs")
         records.append({**stage_record(stage, seconds, cpu_s, status, load),
                         **compile_totals(compile_log)})  # fmt: skip
         doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
