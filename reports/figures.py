@@ -16,6 +16,7 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
+from matplotlib.transforms import Bbox
 
 from benchmarks.harness.policies import SOLVING_POLICIES
 from formulations.scenario import Scenario
@@ -432,11 +433,17 @@ FAMILY_COLOURS = {"interior-point": "C0", "barrier-pmp": "C3", "sqp": "C2"}
 ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
 
 
-def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0) -> None:
+def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
+                   marker_pt: float = 5.0) -> None:  # fmt: skip
     """Move each label up or down in steps of ``step_pt`` points until it overlaps no
-    earlier label (greedy); a moved label keeps a thin line to its marker."""
+    earlier label and no marker (a square of ``marker_pt`` points about each labelled
+    point; greedy); a moved label keeps a thin line to its marker."""
     renderer = ax.figure.canvas.get_renderer()  # type: ignore[attr-defined]
+    half = marker_pt * ax.figure.dpi / 72.0
     placed: list[Any] = []
+    for text in texts:
+        px, py = ax.transData.transform(text.xy)
+        placed.append(Bbox.from_extents(px - half, py - half, px + half, py + half))
     for text in texts:
         x0, y0 = text.get_position()
         for attempt in range(40):
