@@ -39,6 +39,7 @@ from benchmarks.gate.perf_paired import (
     MICRO_BENCHMARKS,
     Paired,
     Tree,
+    floor_for,
     gate_timings,
     make_sampler,
     noise_tolerances,
@@ -358,7 +359,10 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
             mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
                     f"alternately with the working tree; ratio working / reference, "
                     f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
-            tolerances = respelt(baseline.get("tolerances", {}))
+            tolerances = {
+                n: max(t, floor_for(n))  # a floor raised since the recording
+                for n, t in respelt(baseline.get("tolerances", {})).items()
+            }
             sampler = make_sampler(solvers, micro, respell=_respell_figure)
             paired = gate_timings(sampler, working_tree(),
                                   Tree(tree, "reference"),

@@ -38,8 +38,19 @@ CONFIRMATIONS = 2
 FLOOR = 1.05
 """No tolerance below this: the statistic's spread over the recorded samples can be
 smaller than what a later run on a busier machine meets."""
+MICRO_FLOOR = 1.10
+"""The floor of a micro-benchmark's tolerance: the fastest round of one warm solve (0.04-0.7
+ms) moves with the machine more than a suite figure's run medians (at a 1.06 tolerance a
+quiet unchanged tree measured 1.064 for micro:test_warm_solve[pmp] after confirmation)."""
 CAP = 1.15
 """No tolerance above this, so that a 20 % slowdown is outside every gate."""
+
+
+def floor_for(name: str) -> float:
+    """The smallest tolerance of the figure ``name`` (:data:`MICRO_FLOOR` for ``micro:``)."""
+    return MICRO_FLOOR if name.startswith("micro:") else FLOOR
+
+
 DEFAULT_TOLERANCE = 1.10
 """For a figure without a recorded noise (new since the baseline)."""
 SAMPLE_TIMEOUT_S = 900
@@ -194,7 +205,7 @@ def gate_timings(sample: Sampler, candidate: Tree, reference: Tree,
 def noise_tolerances(samples: dict[str, list[float]], group: int = PAIRS) -> dict[str, float]:
     """Per figure, the largest statistic (fastest of ``group`` samples over the fastest of
     ``group`` others) over every split of the repeated samples of one tree, within
-    [FLOOR, CAP]; FLOOR when there are fewer than 2 * ``group`` samples."""
+    [:func:`floor_for`, CAP]; the floor when there are fewer than 2 * ``group`` samples."""
     out = {}
     for name, values in samples.items():
         worst = 1.0
@@ -204,7 +215,7 @@ def noise_tolerances(samples: dict[str, list[float]], group: int = PAIRS) -> dic
                 rest = [i for i in idx if i not in cand]
                 for ref in itertools.combinations(rest, group):
                     worst = max(worst, min(values[i] for i in cand) / min(values[i] for i in ref))
-        out[name] = min(CAP, max(FLOOR, worst))
+        out[name] = min(CAP, max(floor_for(name), worst))
     return out
 
 
