@@ -28,7 +28,6 @@ from benchmarks.studies.registry import STAGES_JSON, Study, grouped, select_stud
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
-STAGES_FILE = STAGES_JSON
 
 
 @dataclass(frozen=True)
@@ -184,10 +183,10 @@ def run_bench(
         records.append({**stage_record(stage, seconds, cpu_s, status, load),
                         **compile_totals(compile_log)})  # fmt: skip
         doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
-        write_json(out / STAGES_FILE, doc)
+        write_json(out / STAGES_JSON, doc)
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
         if status != 0:
             return status
-    print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_FILE}",
+    print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_JSON}",
           file=sys.stderr)  # fmt: skip
     return 0
