@@ -305,7 +305,8 @@ class Spline(Path):
         knots, _ = self._pieces
         mids = np.r_[0.5 * (knots[:-1] + knots[1:]), knots[-1] + 1.0]
         dp = np.asarray(self.geometry(mids.reshape(1, -1))[1]).reshape(2, -1)
-        return np.unwrap(np.arctan2(dp[1], dp[0]))
+        headings: FloatArray = np.unwrap(np.arctan2(dp[1], dp[0]))
+        return headings
 
     def heading(self, s: ca.SX, dp: ca.SX) -> ca.SX:
         """Per piece, the tangent's angle on the branch about that piece's unwrapped middle

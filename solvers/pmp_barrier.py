@@ -218,7 +218,8 @@ def dense_direction(
     if info != 0:
         return None
     d, _ = lapack.dpotrs(factor, -F * width)
-    return np.asarray(d) * width
+    step: FloatArray = np.asarray(d, dtype=float) * width
+    return step
 
 
 MU_FIRST, MU_GROWTH, MU_MAX = 1e-2, 8.0, 1e14

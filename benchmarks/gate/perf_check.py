@@ -36,7 +36,6 @@ import numpy as np
 from benchmarks.gate.mutations import apply_mutations
 from benchmarks.gate.perf_paired import (
     DEFAULT_TOLERANCE,
-    MICRO_BENCHMARKS,
     Paired,
     Tree,
     floor_for,
@@ -119,34 +118,16 @@ def measure_suite(cases: list[Any], calibration_scale: float, out: Path
     return deterministic, {f"suite:{k}": float(np.median(v)) for k, v in ratios.items()}
 
 
-def measure_micro(nodes: list[str] | None, solvers: list[str] | None, calibration_scale: float,
-                  out: Path) -> dict[str, float]:  # fmt: skip
-    """Run the micro-benchmarks (all, or the given test names): fastest round divided by
-    the calibration timed around each benchmark."""
-    import pytest
+def measure_micro(nodes: list[str] | None, solvers: list[str] | None, calibration_scale: float
+                  ) -> dict[str, float]:  # fmt: skip
+    """Time the micro-benchmarks (all, or the given case names) in this process, round robin
+    (:func:`benchmarks.gate.micro_sample.sample`): fastest round over the sample's fastest
+    calibration."""
+    from benchmarks.gate.micro_sample import sample
 
-    json_path = out / "micro.json"
-    targets = [str(ROOT / MICRO_BENCHMARKS)]
-    if nodes:
-        targets = [f"{targets[0]}::{n}" for n in nodes]
-    env = os.environ.copy()
-    if solvers is not None:
-        os.environ["MOMPC_PERF_SOLVERS"] = ",".join(solvers)
-    try:
-        code = pytest.main([
-            *targets, "-q", "-p", "no:cacheprovider", "-o", "addopts=", "--benchmark-only",
-            f"--benchmark-json={json_path}", "-W", "ignore",
-        ])  # fmt: skip
-    finally:
-        os.environ.clear()
-        os.environ.update(env)
-    if code != 0:
-        raise RuntimeError(f"micro-benchmarks failed (pytest exit {int(code)})")
-    timing = {}
-    for bench in json.loads(json_path.read_text())["benchmarks"]:
-        local = bench.get("extra_info", {}).get("calibration_s")
-        timing[f"micro:{bench['name']}"] = bench["stats"]["min"] / (local * calibration_scale)
-    return timing
+    figures, calibration = sample(solvers, nodes)
+    local = calibration * calibration_scale
+    return {f"micro:{name}": value / local for name, value in figures.items()}
 
 
 def measure(solvers: list[str] | None, micro: bool, calibration_scale: float,
@@ -155,7 +136,7 @@ def measure(solvers: list[str] | None, micro: bool, calibration_scale: float,
     cases = quick_cases(solvers)
     deterministic, timing = measure_suite(cases, calibration_scale, out)
     if micro:
-        timing.update(measure_micro(None, solvers, calibration_scale, out))
+        timing.update(measure_micro(None, solvers, calibration_scale))
     return {"calibration_s": calibrate() * calibration_scale, "deterministic": deterministic,
             "timing": timing}  # fmt: skip
 
@@ -176,7 +157,7 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
         cases = [c for c in quick_cases(solvers) if c.solver_label() in labels]
         timing.update(measure_suite(cases, calibration_scale, out)[1])
     if nodes:
-        timing.update(measure_micro(nodes, solvers, calibration_scale, out))
+        timing.update(measure_micro(nodes, solvers, calibration_scale))
     return timing
 
 

@@ -1,8 +1,8 @@
 """Paired timing of two source trees on one machine: the working tree against a reference.
 
 A *sample* is one process of :mod:`benchmarks.gate.perf_sample` (step time of every gated
-solver) or of the pytest-benchmark micro-benchmarks (fastest round of each), run in one
-tree. Samples of the candidate and of the reference alternate (C R R C ...), so both
+solver) or of :mod:`benchmarks.gate.micro_sample` (fastest round of each micro-benchmark),
+run in one tree. Samples of the candidate and of the reference alternate (C R R C ...), so both
 meet the same load; a figure's statistic is the candidate's fastest sample over the
 reference's fastest (noise on a shared machine only ever adds time). A figure whose
 statistic exceeds its tolerance is measured again, both trees, up to ``CONFIRMATIONS``
@@ -83,6 +83,7 @@ def _run(tree: Tree, argv: list[str], what: str) -> None:
 
 
 SAMPLE_MODULE = "benchmarks.gate.perf_sample"
+MICRO_SAMPLE_MODULE = "benchmarks.gate.micro_sample"
 MICRO_BENCHMARKS = "benchmarks/gate/micro/test_micro.py"
 _FLAT_LAYOUT = {SAMPLE_MODULE: "benchmarks.perf_sample",
                 MICRO_BENCHMARKS: "benchmarks/perf/test_micro.py"}  # fmt: skip
@@ -112,7 +113,25 @@ def suite_sample(tree: Tree, solvers: list[str] | None, passes: int | None = Non
 
 def micro_sample(tree: Tree, nodes: list[str] | None, solvers: list[str] | None
                  ) -> dict[str, float]:  # fmt: skip
-    """``micro:NAME`` -> fastest round (s) of the tree's own micro-benchmarks."""
+    """``micro:NAME`` -> fastest round (s) of the tree's own micro-benchmarks: its
+    round-robin :mod:`benchmarks.gate.micro_sample`, or in a reference commit from before
+    that module, its pytest-benchmark file (each case's rounds back to back)."""
+    if not (tree.path / (MICRO_SAMPLE_MODULE.replace(".", "/") + ".py")).is_file():
+        return _pytest_micro_sample(tree, nodes, solvers)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "micro.json"
+        argv = ["-m", MICRO_SAMPLE_MODULE, "--out", str(out)]
+        if solvers is not None:
+            argv += ["--solvers", ",".join(solvers)]
+        if nodes:
+            argv += ["--names", ",".join(nodes)]
+        _run(tree, argv, "the micro-benchmarks")
+        figures = json.loads(out.read_text())["figures"]
+    return {f"micro:{name}": float(v) for name, v in figures.items()}
+
+
+def _pytest_micro_sample(tree: Tree, nodes: list[str] | None, solvers: list[str] | None
+                         ) -> dict[str, float]:  # fmt: skip
     target = in_tree(tree, MICRO_BENCHMARKS)
     targets = [f"{target}::{n}" for n in nodes] if nodes else [target]
     with tempfile.TemporaryDirectory() as tmp:

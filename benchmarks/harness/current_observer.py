@@ -63,4 +63,5 @@ class CurrentObserver:
         raw = moved - 0.5 * (earth_velocity(previous) + earth_velocity(state))
         gain = 1.0 - math.exp(-self.dt / self.time_constant_s)
         self.estimate = self.estimate + gain * (raw - self.estimate)
-        return self.estimate.copy()
+        estimate: FloatArray = self.estimate.copy()
+        return estimate
