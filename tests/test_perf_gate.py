@@ -19,7 +19,14 @@ from typing import Any
 import pytest
 
 import benchmarks.gate.mutations as mutations
-from benchmarks.gate.perf_paired import CAP, FLOOR, Paired, Tree, gate_timings, noise_tolerances
+from benchmarks.gate.perf_paired import (
+    CAP,
+    FLOOR,
+    MICRO_FLOOR,
+    Paired,
+    gate_timings,
+    noise_tolerances,
+)
 from benchmarks.gate.perf_power import power_markdown, rates
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,32 +145,49 @@ def test_solvers_sharing_a_class_are_each_mutated() -> None:
     assert proc.stdout.strip() == "['slow=1.5:pmp', 'coldstart:pmp-rt']"
 
 
-def test_noise_tolerance_is_the_worst_split_within_floor_and_cap() -> None:
-    tol = noise_tolerances({"calm": [1.0] * 6, "mid": [1.0, 1.0, 1.0, 1.0, 1.08, 1.08],
-                            "wild": [1.0, 1.0, 1.0, 1.0, 2.0, 2.0], "few": [1.0, 3.0]})  # fmt: skip
-    assert tol["calm"] == FLOOR and tol["few"] == FLOOR
-    assert tol["mid"] == pytest.approx(1.08)
+def test_noise_tolerance_is_the_worst_deviation_either_way_within_floor_and_cap() -> None:
+    tol = noise_tolerances({"calm": [1.0, 1.01, 0.99], "mid": [1.02, 1.0 / 1.08, 1.0],
+                            "wild": [1.0, 2.0, 1.0], "micro:calm": [1.0, 1.0, 1.0]})  # fmt: skip
+    assert tol["calm"] == FLOOR and tol["micro:calm"] == MICRO_FLOOR
+    assert tol["mid"] == pytest.approx(1.08)  # a reference slower by 8 % counts too
     assert tol["wild"] == CAP
 
 
+class _Sides:
+    """Two fake trees: the candidate's first pass of ``suite:a`` is slow, then it is not."""
+
+    def __init__(self) -> None:
+        self.names = ["suite:a", "suite:b"]
+        self.calls: list[tuple[str, str]] = []
+
+    def one_pass(self, side: str, names: list[str]) -> dict[str, float]:
+        (name,) = names
+        self.calls.append((side, name))
+        first = sum(c == ("candidate", name) for c in self.calls) == 1
+        return {name: 1.3 if (side, name, first) == ("candidate", "suite:a", True) else 1.0}
+
+
 def test_a_figure_outside_its_tolerance_is_measured_again_and_passes_if_noise() -> None:
-    calls: list[tuple[str, tuple[str, ...]]] = []
-    first = {
-        "working": {"suite:a": 1.3, "suite:b": 1.0},
-        "reference": {"suite:a": 1.0, "suite:b": 1.0},
-    }
-
-    def sample(tree: Tree, names: list[str]) -> dict[str, float]:
-        calls.append((tree.label, tuple(names)))
-        if not names:
-            return dict(first[tree.label])
-        return {n: 1.0 for n in names}  # the second look: as fast as the reference
-
-    paired = gate_timings(sample, Tree(ROOT, "working"), Tree(ROOT, "reference"),
-                          lambda n: 1.1, lambda s: None, pairs=2)  # fmt: skip
-    assert calls[:4] == [("working", ()), ("reference", ()), ("reference", ()), ("working", ())]
-    assert calls[4:] == [("working", ("suite:a",)), ("reference", ("suite:a",))]
+    sides = _Sides()
+    paired = gate_timings(sides, lambda n: 1.1, lambda s: None, passes=1)
+    # one pass of each figure, the first tree alternating, then a second look at suite:a
+    assert sides.calls == [("candidate", "suite:a"), ("reference", "suite:a"),
+                           ("reference", "suite:b"), ("candidate", "suite:b"),
+                           ("candidate", "suite:a"), ("reference", "suite:a")]  # fmt: skip
     assert paired.ratio("suite:a") == pytest.approx(1.0)
+    assert paired.ratio("suite:b") == pytest.approx(1.0)
+
+
+def test_a_slowdown_stays_flagged_after_its_second_looks() -> None:
+    class Slow(_Sides):
+        def one_pass(self, side: str, names: list[str]) -> dict[str, float]:
+            self.calls.append((side, names[0]))
+            return {names[0]: 1.2 if side == "candidate" else 1.0}
+
+    sides = Slow()
+    paired = gate_timings(sides, lambda n: 1.1, lambda s: None, passes=2, confirmations=2)
+    assert len(paired.candidate["suite:a"]) == 6 and len(paired.candidate["suite:b"]) == 6
+    assert paired.ratio("suite:a") == pytest.approx(1.2)
 
 
 def test_power_rates_count_flagged_runs_per_factor() -> None:

@@ -1,2 +1,2 @@
-"""The performance gate: paired samples of the baseline and the working tree,
-per-figure tolerances from measured noise, and the gate's own power study."""
+"""The performance gate: timing workers of the baseline and the working tree taking turns,
+per-figure tolerances from A/A noise, and the gate's own power study."""

@@ -7,12 +7,13 @@ Two kinds of figures, gated differently:
   machine: they are gated tightly and one-sidedly (getting better passes) against the
   values stored in the baseline;
 - timings depend on the machine, so they are measured *paired*: the working tree and the
-  baseline's commit (extracted from git into a temporary folder) are sampled alternately
-  on this machine (:mod:`benchmarks.gate.perf_paired`), and each figure's ratio, working tree
-  over reference, may not exceed its own tolerance, found from the measured spread of
-  repeated samples when the baseline was recorded. Without the reference commit (a
-  shallow clone) the timings fall back to the stored ratios to a calibration workload
-  (:func:`benchmarks.gate.perf_sample.calibrate`), tolerance ``STORED_TOLERANCE``.
+  baseline's commit (extracted from git into a temporary folder) each run a timing worker,
+  and the two take turns pass by pass on this machine (:mod:`benchmarks.gate.perf_paired`);
+  each figure's ratio, working tree over reference, may not exceed its own tolerance,
+  found from A/A sessions (HEAD against itself) when the baseline was recorded. Without
+  the reference commit (a shallow clone) the timings fall back to the stored ratios to a
+  calibration workload (:func:`benchmarks.gate.timing.calibrate`), tolerance
+  ``STORED_TOLERANCE``.
 
 ``--update-baseline --reason TEXT`` accepts HEAD's figures on purpose (a clean tree: the
 commit becomes the reference).
@@ -36,15 +37,18 @@ import numpy as np
 from benchmarks.gate.mutations import apply_mutations
 from benchmarks.gate.perf_paired import (
     DEFAULT_TOLERANCE,
+    PASSES,
     Paired,
     Tree,
+    Worker,
+    WorkerPair,
     floor_for,
     gate_timings,
-    make_sampler,
     noise_tolerances,
     reference_tree,
+    run_passes,
 )
-from benchmarks.gate.perf_sample import calibrate
+from benchmarks.gate.timing import calibrate, fastest_passes, micro_units
 from benchmarks.harness.cases import respell_label
 from benchmarks.harness.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.harness.io import atomic_write_text
@@ -56,8 +60,8 @@ STORED_TOLERANCE = 1.5
 CONFIRMATIONS = 2
 """A stored-ratio timing outside its gate is measured again up to this many times and
 its best value kept (a real slowdown is slow on every measurement)."""
-NOISE_PAIRS = 3
-"""Samples of each tree's figures recorded with a baseline: 2 * NOISE_PAIRS of HEAD."""
+NOISE_SESSIONS = 3
+"""A/A sessions (HEAD's tree against itself) recorded with a baseline."""
 DETERMINISTIC = ("iterations_median", "failures", "convergence_time_s", "path_rms_m",
                  "speed_rms", "constraint_margin")  # fmt: skip
 
@@ -120,14 +124,14 @@ def measure_suite(cases: list[Any], calibration_scale: float, out: Path
 
 def measure_micro(nodes: list[str] | None, solvers: list[str] | None, calibration_scale: float
                   ) -> dict[str, float]:  # fmt: skip
-    """Time the micro-benchmarks (all, or the given case names) in this process, round robin
-    (:func:`benchmarks.gate.micro_sample.sample`): fastest round over the sample's fastest
-    calibration."""
-    from benchmarks.gate.micro_sample import sample
-
-    figures, calibration = sample(solvers, nodes)
-    local = calibration * calibration_scale
-    return {f"micro:{name}": value / local for name, value in figures.items()}
+    """Time the micro-benchmarks (all, or the named ones) in this process, round robin:
+    fastest pass over the fastest calibration timed before and after."""
+    units = [u for u in micro_units(solvers)
+             if not nodes or u.name.removeprefix("micro:") in nodes]  # fmt: skip
+    before = calibrate(repeats=3)
+    figures = fastest_passes(list(units), PASSES)
+    local = min(before, calibrate(repeats=3)) * calibration_scale
+    return {name: value / local for name, value in figures.items()}
 
 
 def measure(solvers: list[str] | None, micro: bool, calibration_scale: float,
@@ -201,7 +205,7 @@ def compare_stored(current: dict[str, Any], baseline: dict[str, Any]) -> list[Ga
 
 
 def compare_paired(paired: Paired, tolerances: dict[str, float]) -> list[Gate]:
-    """Working tree's fastest sample over the reference's, per figure, against its tolerance."""
+    """Working tree's fastest pass over the reference's, per figure, against its tolerance."""
     gates = []
     for name in sorted(paired.candidate):
         ratio = paired.ratio(name)
@@ -211,7 +215,7 @@ def compare_paired(paired: Paired, tolerances: dict[str, float]) -> list[Gate]:
         cand, ref = min(paired.candidate[name]), min(paired.reference[name])
         gates.append(Gate(f"{name} time / reference", ratio, 1.0,
                           f"<= {tol:.3f} ({cand * 1e3:.4g} / {ref * 1e3:.4g} ms, "
-                          f"{len(paired.candidate[name])} samples each)", ratio <= tol,
+                          f"{len(paired.candidate[name])} passes each)", ratio <= tol,
                           "timing"))  # fmt: skip
     return gates
 
@@ -241,7 +245,7 @@ def write_baseline(current: dict[str, Any], reason: str, path: Path = BASELINE) 
         "reason": reason, "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "commit": git_commit(), "machine": machine(), "versions": package_versions(),
         "calibration_s": current["calibration_s"], "tolerance": STORED_TOLERANCE,
-        "noise_samples_s": current["noise_samples_s"], "tolerances": current["tolerances"],
+        "noise_ratios": current["noise_ratios"], "tolerances": current["tolerances"],
         "deterministic": current["deterministic"], "timing": current["timing"],
     }  # fmt: skip
     atomic_write_text(path, json.dumps(record, indent=2, sort_keys=True) + "\n")
@@ -252,22 +256,28 @@ def _progress(text: str) -> None:
 
 
 def working_tree() -> Tree:
-    """This checkout, with the process's mutations (if any) passed on to its samples."""
+    """This checkout, with the process's mutations (if any) passed on to its worker."""
     mutation = os.environ.get("MOMPC_PERF_MUTATION", "")
     return Tree(ROOT, "working", {"MOMPC_PERF_MUTATION": mutation} if mutation else {})
 
 
 def record_noise(current: dict[str, Any], solvers: list[str] | None, micro: bool) -> None:
-    """Sample the working tree 2 * NOISE_PAIRS times; store the samples and tolerances."""
-    sample = make_sampler(solvers, micro)
+    """Time NOISE_SESSIONS A/A sessions of the working tree; store their statistics and the
+    tolerances they give."""
     here = Tree(ROOT, "working")
-    samples: dict[str, list[float]] = {}
-    for k in range(2 * NOISE_PAIRS):
-        _progress(f"noise sample {k + 1}/{2 * NOISE_PAIRS}")
-        for name, value in sample(here, []).items():
-            samples.setdefault(name, []).append(value)
-    current["noise_samples_s"] = samples
-    current["tolerances"] = noise_tolerances(samples)
+    ratios: dict[str, list[float]] = {}
+    for k in range(NOISE_SESSIONS):
+        _progress(f"A/A session {k + 1}/{NOISE_SESSIONS}")
+        with Worker(here, solvers, micro) as a, Worker(here, solvers, micro) as b:
+            pair = WorkerPair(a, b)
+            paired = Paired()
+            run_passes(pair, pair.names, paired, PASSES, _progress)
+        for name in pair.names:
+            ratio = paired.ratio(name)
+            if ratio is not None:
+                ratios.setdefault(name, []).append(ratio)
+    current["noise_ratios"] = ratios
+    current["tolerances"] = noise_tolerances(ratios)
 
 
 def _update(current: dict[str, Any], solvers: list[str] | None, micro: bool, reason: str,
@@ -337,18 +347,19 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
                     f"ones, tolerance {STORED_TOLERANCE}x (no reference tree).")  # fmt: skip
             gates += _stored_timings(current, baseline, solvers, calibration_scale, work)
         else:
-            mode = (f"Timings: paired with commit {commit[:12]} sampled on this machine "
-                    f"alternately with the working tree; ratio working / reference, "
-                    f"tolerance per figure from the baseline's recorded noise.")  # fmt: skip
+            mode = (f"Timings: paired with commit {commit[:12]}, its timing worker and the "
+                    f"working tree's taking turns pass by pass on this machine; ratio working / "
+                    f"reference of the fastest passes, tolerance per figure from the "
+                    f"baseline's recorded A/A noise.")  # fmt: skip
             tolerances = {
                 n: max(t, floor_for(n))  # a floor raised since the recording
                 for n, t in respelt(baseline.get("tolerances", {})).items()
             }
-            sampler = make_sampler(solvers, micro, respell=_respell_figure)
-            paired = gate_timings(sampler, working_tree(),
-                                  Tree(tree, "reference"),
-                                  lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
-                                  _progress)  # fmt: skip
+            with (Worker(working_tree(), solvers, micro) as cand,
+                  Worker(Tree(tree, "reference"), solvers, micro) as ref):  # fmt: skip
+                paired = gate_timings(WorkerPair(cand, ref, respell=_respell_figure),
+                                      lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
+                                      _progress)  # fmt: skip
             gates += compare_paired(paired, tolerances)
             record = {"candidate": paired.candidate, "reference": paired.reference}
             atomic_write_text(work / "paired.json", json.dumps(record, indent=1))

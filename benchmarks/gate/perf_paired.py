@@ -1,22 +1,23 @@
 """Paired timing of two source trees on one machine: the working tree against a reference.
 
-A *sample* is one process of :mod:`benchmarks.gate.perf_sample` (step time of every gated
-solver) or of :mod:`benchmarks.gate.micro_sample` (fastest round of each micro-benchmark),
-run in one tree. Samples of the candidate and of the reference alternate (C R R C ...), so both
-meet the same load; a figure's statistic is the candidate's fastest sample over the
-reference's fastest (noise on a shared machine only ever adds time). A figure whose
-statistic exceeds its tolerance is measured again, both trees, up to ``CONFIRMATIONS``
-times, the new samples joining the old: noise passes on a closer look, a slowdown stays.
+Each tree runs one timing worker (:mod:`benchmarks.gate.perf_worker`, the units of
+:mod:`benchmarks.gate.timing` as the tree's own code measures them), both alive at once.
+The gate asks them for passes in turn, unit by unit, the first of each pair alternating
+(C R, R C, ...), so both trees meet the same moments of the machine's load: a shared
+machine's speed changes within a second, far faster than one process a tree could follow.
+A figure's statistic is the candidate's fastest pass over the reference's fastest (noise
+only ever adds time). A figure whose statistic exceeds its tolerance gets ``PASSES`` more
+passes of both trees, up to ``CONFIRMATIONS`` times, the new passes joining the old: noise
+passes on a closer look, a slowdown stays.
 
-Tolerances come from measured noise: :func:`noise_tolerances` takes repeated samples of
-one tree and finds, per figure, the largest statistic any split of them into a
-candidate and a reference group gives (the statistic's spread with no change at all),
-bounded to [``FLOOR``, ``CAP``].
+Tolerances come from measured noise: :func:`noise_tolerances` takes the statistics of
+sessions of one tree against itself (an A/A comparison: the statistic's spread with no
+change at all) and keeps, per figure, the largest deviation from 1 either way, bounded to
+[:func:`floor_for`, ``CAP``].
 """
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import subprocess
@@ -27,23 +28,28 @@ from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO, Protocol
 
 from benchmarks.harness.environment import ROOT
 from solvers.compiled import CACHE
 
-PAIRS = 2
-"""Candidate and reference samples per figure before any confirmation."""
+PASSES = 8
+"""Passes of each tree per figure before any confirmation."""
 CONFIRMATIONS = 2
-"""Extra sample pairs for a figure outside its tolerance, at most."""
+"""Rounds of ``PASSES`` more passes for a figure outside its tolerance, at most."""
 FLOOR = 1.05
-"""No tolerance below this: the statistic's spread over the recorded samples can be
-smaller than what a later run on a busier machine meets."""
+"""No tolerance below this: the spread recorded with the baseline can be smaller than
+what a later run on a busier machine meets."""
 MICRO_FLOOR = 1.10
-"""The floor of a micro-benchmark's tolerance: the fastest round of one warm solve (0.04-0.7
-ms) moves with the machine more than a suite figure's run medians (at a 1.06 tolerance a
-quiet unchanged tree measured 1.064 for micro:test_warm_solve[pmp] after confirmation)."""
+"""The floor of a micro-benchmark's tolerance: the fastest round of one warm solve (0.03-0.7
+ms) moves with the machine more than a suite figure's medians over closed loops."""
 CAP = 1.15
 """No tolerance above this, so that a 20 % slowdown is outside every gate."""
+DEFAULT_TOLERANCE = 1.10
+"""For a figure without a recorded noise (new since the baseline)."""
+WORKER_MODULE = "benchmarks.gate.perf_worker"
+WORKER_TIMEOUT_S = 900
+"""Longest wait for a worker's set-up or for one pass."""
 
 
 def floor_for(name: str) -> float:
@@ -51,14 +57,9 @@ def floor_for(name: str) -> float:
     return MICRO_FLOOR if name.startswith("micro:") else FLOOR
 
 
-DEFAULT_TOLERANCE = 1.10
-"""For a figure without a recorded noise (new since the baseline)."""
-SAMPLE_TIMEOUT_S = 900
-
-
 @dataclass(frozen=True)
 class Tree:
-    """A source tree to sample: its folder and extra environment (e.g. a mutation)."""
+    """A source tree to time: its folder and extra environment (e.g. a mutation)."""
 
     path: Path
     label: str
@@ -69,121 +70,97 @@ def _env(tree: Tree) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("MOMPC_PERF_MUTATION", "PYTHONPATH", "MOMPC_PERF_SOLVERS")}  # fmt: skip
     env["MOMPC_CACHE"] = str(CACHE)  # one content-addressed cache for both trees
-    env["MOMPC_PERF_PAIRED"] = "1"  # the micro-benchmarks skip their calibration
     env.update(tree.env)
     return env
 
 
-def _run(tree: Tree, argv: list[str], what: str) -> None:
-    proc = subprocess.run([sys.executable, *argv], cwd=tree.path, env=_env(tree), text=True,
-                          capture_output=True, timeout=SAMPLE_TIMEOUT_S)  # fmt: skip
-    if proc.returncode != 0:
-        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-        raise RuntimeError(f"{what} in the {tree.label} tree failed: {tail}")
+class Worker:
+    """A running :mod:`benchmarks.gate.perf_worker` in ``tree`` (a context manager)."""
 
-
-SAMPLE_MODULE = "benchmarks.gate.perf_sample"
-MICRO_SAMPLE_MODULE = "benchmarks.gate.micro_sample"
-MICRO_BENCHMARKS = "benchmarks/gate/micro/test_micro.py"
-_FLAT_LAYOUT = {SAMPLE_MODULE: "benchmarks.perf_sample",
-                MICRO_BENCHMARKS: "benchmarks/perf/test_micro.py"}  # fmt: skip
-"""Where a reference commit from before benchmarks/ had sub-packages keeps the same two."""
-
-
-def in_tree(tree: Tree, name: str) -> str:
-    """The sample module or the micro-benchmark file ``name`` as ``tree`` lays it out."""
-    as_path = name if name.endswith(".py") else name.replace(".", "/") + ".py"
-    return name if (tree.path / as_path).is_file() else _FLAT_LAYOUT[name]
-
-
-def suite_sample(tree: Tree, solvers: list[str] | None, passes: int | None = None
-                 ) -> dict[str, float]:  # fmt: skip
-    """``suite:LABEL`` -> step time (s) of one :mod:`benchmarks.gate.perf_sample` process."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "sample.json"
-        argv = ["-m", in_tree(tree, SAMPLE_MODULE), "--out", str(out)]
+    def __init__(self, tree: Tree, solvers: list[str] | None, micro: bool) -> None:
+        self.tree = tree
+        argv = [sys.executable, "-m", WORKER_MODULE]
         if solvers:
             argv += ["--solvers", ",".join(solvers)]
-        if passes:
-            argv += ["--passes", str(passes)]
-        _run(tree, argv, "the suite sample")
-        figures = json.loads(out.read_text())["figures"]
-    return {f"suite:{label}": float(v["step_s"]) for label, v in figures.items()}
+        if not micro:
+            argv.append("--no-micro")
+        self._log = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 (closed in close())
+        self._proc = subprocess.Popen(argv, cwd=tree.path, env=_env(tree), text=True,
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      stderr=self._log)  # fmt: skip
+        self.figures: list[str] = self._read("setting up")["figures"]
+
+    def _read(self, what: str) -> dict:  # type: ignore[type-arg]
+        stdout: IO[str] | None = self._proc.stdout
+        line = stdout.readline() if stdout is not None else ""
+        if not line:
+            self._proc.wait(timeout=WORKER_TIMEOUT_S)
+            self._log.seek(0)
+            lines = self._log.read().strip().splitlines() or ["(no output)"]
+            raise RuntimeError(f"the timing worker in the {self.tree.label} tree stopped while "
+                               f"{what} (exit {self._proc.returncode}): {lines[-1]}")  # fmt: skip
+        reply: dict = json.loads(line)  # type: ignore[type-arg]
+        return reply
+
+    def one_pass(self, names: list[str]) -> dict[str, float]:
+        """One pass of each named unit: this pass's values (s)."""
+        assert self._proc.stdin is not None
+        self._proc.stdin.write(json.dumps({"pass": names}) + "\n")
+        self._proc.stdin.flush()
+        return {k: float(v) for k, v in self._read(f"timing {', '.join(names)}").items()}
+
+    def close(self) -> None:
+        if self._proc.stdin is not None and not self._proc.stdin.closed:
+            self._proc.stdin.close()
+        try:
+            self._proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._log.close()
+
+    def __enter__(self) -> Worker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
-def micro_sample(tree: Tree, nodes: list[str] | None, solvers: list[str] | None
-                 ) -> dict[str, float]:  # fmt: skip
-    """``micro:NAME`` -> fastest round (s) of the tree's own micro-benchmarks: its
-    round-robin :mod:`benchmarks.gate.micro_sample`, or in a reference commit from before
-    that module, its pytest-benchmark file (each case's rounds back to back)."""
-    if not (tree.path / (MICRO_SAMPLE_MODULE.replace(".", "/") + ".py")).is_file():
-        return _pytest_micro_sample(tree, nodes, solvers)
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "micro.json"
-        argv = ["-m", MICRO_SAMPLE_MODULE, "--out", str(out)]
-        if solvers is not None:
-            argv += ["--solvers", ",".join(solvers)]
-        if nodes:
-            argv += ["--names", ",".join(nodes)]
-        _run(tree, argv, "the micro-benchmarks")
-        figures = json.loads(out.read_text())["figures"]
-    return {f"micro:{name}": float(v) for name, v in figures.items()}
+class Sides(Protocol):
+    """What the paired timing needs: the figures both trees have, and one pass of a tree."""
+
+    names: list[str]
+
+    def one_pass(self, side: str, names: list[str]) -> dict[str, float]: ...
 
 
-def _pytest_micro_sample(tree: Tree, nodes: list[str] | None, solvers: list[str] | None
-                         ) -> dict[str, float]:  # fmt: skip
-    target = in_tree(tree, MICRO_BENCHMARKS)
-    targets = [f"{target}::{n}" for n in nodes] if nodes else [target]
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "micro.json"
-        argv = ["-m", "pytest", *targets, "-q", "-p", "no:cacheprovider", "-o", "addopts=",
-                "--benchmark-only", f"--benchmark-json={out}", "-W", "ignore"]  # fmt: skip
-        env_tree = tree
-        if solvers is not None:
-            env_tree = Tree(tree.path, tree.label,
-                            {**tree.env, "MOMPC_PERF_SOLVERS": ",".join(solvers)})  # fmt: skip
-        _run(env_tree, argv, "the micro-benchmarks")
-        benches = json.loads(out.read_text())["benchmarks"]
-    return {f"micro:{b['name']}": float(b["stats"]["min"]) for b in benches}
+class WorkerPair:
+    """The candidate's and the reference's workers; figure names pass through ``respell``
+    (a tree that spells a label differently names the same run)."""
 
+    def __init__(self, candidate: Worker, reference: Worker,
+                 respell: Callable[[str], str] = lambda name: name) -> None:  # fmt: skip
+        self._workers = {"candidate": candidate, "reference": reference}
+        self._spelt = {side: {respell(n): n for n in w.figures}
+                       for side, w in self._workers.items()}  # fmt: skip
+        self.names = [n for n in self._spelt["candidate"] if n in self._spelt["reference"]]
 
-Sampler = Callable[[Tree, list[str]], dict[str, float]]
-"""Samples the named figures (all when the list is empty) in a tree."""
-
-
-def make_sampler(solvers: list[str] | None, micro: bool, passes: int | None = None,
-                 respell: Callable[[str], str] = lambda name: name) -> Sampler:  # fmt: skip
-    """The gate's sampler: suite figures, and micro figures if ``micro``; figure names
-    pass through ``respell`` (a tree that spells a label differently names the same run)."""
-
-    def sample(tree: Tree, names: list[str]) -> dict[str, float]:
-        labels = sorted({n.removeprefix("suite:") for n in names if n.startswith("suite:")})
-        nodes = [n.removeprefix("micro:") for n in names if n.startswith("micro:")]
-        figures: dict[str, float] = {}
-        if not names or labels:
-            picked = solvers if not names else sorted({_solver_of(lb) for lb in labels})
-            figures.update(suite_sample(tree, picked, passes))
-        if micro and (not names or nodes):
-            figures.update(micro_sample(tree, nodes or None, solvers))
-        figures = {respell(k): v for k, v in figures.items()}
-        return figures if not names else {k: v for k, v in figures.items() if k in names}
-
-    return sample
-
-
-def _solver_of(label: str) -> str:
-    """The registered name of a solver label (``sqp[qp=hpipm]`` -> ``sqp``)."""
-    return label.split("[", 1)[0]
+    def one_pass(self, side: str, names: list[str]) -> dict[str, float]:
+        spelt = self._spelt[side]
+        values = self._workers[side].one_pass([spelt[n] for n in names])
+        back = {v: k for k, v in spelt.items()}
+        return {back[k]: v for k, v in values.items()}
 
 
 @dataclass
 class Paired:
-    """Every sample of each figure so far, per tree (s)."""
+    """Every pass of each figure so far, per tree (s)."""
 
     candidate: dict[str, list[float]] = field(default_factory=dict)
     reference: dict[str, list[float]] = field(default_factory=dict)
 
-    def add(self, into: dict[str, list[float]], figures: dict[str, float]) -> None:
+    def add(self, side: str, figures: dict[str, float]) -> None:
+        into = self.candidate if side == "candidate" else self.reference
         for name, value in figures.items():
             into.setdefault(name, []).append(value)
 
@@ -195,45 +172,41 @@ class Paired:
         return min(c) / min(r)
 
 
-def measure_pair(sample: Sampler, candidate: Tree, reference: Tree, names: list[str],
-                 paired: Paired, pairs: int, progress: Callable[[str], None]) -> None:  # fmt: skip
-    """``pairs`` rounds of samples, alternating which tree goes first (C R, R C, ...)."""
-    for k in range(pairs):
-        order = [(candidate, paired.candidate), (reference, paired.reference)]
-        for tree, into in order if k % 2 == 0 else order[::-1]:
-            progress(f"sample {tree.label} ({k + 1}/{pairs})")
-            paired.add(into, sample(tree, names))
+def run_passes(sides: Sides, names: list[str], paired: Paired, passes: int,
+               progress: Callable[[str], None]) -> None:  # fmt: skip
+    """``passes`` passes of each named figure in both trees, in turn, unit by unit; which
+    tree goes first alternates from unit to unit and from pass to pass."""
+    for k in range(passes):
+        progress(f"pass {k + 1}/{passes} of {len(names)} figures, both trees in turn")
+        for i, name in enumerate(names):
+            order = ("candidate", "reference") if (k + i) % 2 == 0 else ("reference", "candidate")
+            for side in order:
+                paired.add(side, sides.one_pass(side, [name]))
 
 
-def gate_timings(sample: Sampler, candidate: Tree, reference: Tree,
-                 tolerance: Callable[[str], float], progress: Callable[[str], None],
-                 pairs: int = PAIRS, confirmations: int = CONFIRMATIONS) -> Paired:  # fmt: skip
-    """Measure both trees, then measure again the figures outside their tolerance."""
+def gate_timings(sides: Sides, tolerance: Callable[[str], float],
+                 progress: Callable[[str], None], passes: int = PASSES,
+                 confirmations: int = CONFIRMATIONS) -> Paired:  # fmt: skip
+    """Time both trees, then time again the figures outside their tolerance."""
     paired = Paired()
-    measure_pair(sample, candidate, reference, [], paired, pairs, progress)
+    run_passes(sides, sides.names, paired, passes, progress)
     for _ in range(confirmations):
-        suspects = [n for n in sorted(paired.candidate)
+        suspects = [n for n in sides.names
                     if (r := paired.ratio(n)) is not None and r > tolerance(n)]  # fmt: skip
         if not suspects:
             break
         progress(f"measuring again: {', '.join(suspects)}")
-        measure_pair(sample, candidate, reference, suspects, paired, 1, progress)
+        run_passes(sides, suspects, paired, passes, progress)
     return paired
 
 
-def noise_tolerances(samples: dict[str, list[float]], group: int = PAIRS) -> dict[str, float]:
-    """Per figure, the largest statistic (fastest of ``group`` samples over the fastest of
-    ``group`` others) over every split of the repeated samples of one tree, within
-    [:func:`floor_for`, CAP]; the floor when there are fewer than 2 * ``group`` samples."""
+def noise_tolerances(ratios: dict[str, list[float]]) -> dict[str, float]:
+    """Per figure, the largest deviation from 1 either way (``max(r, 1 / r)``) of its
+    statistics over A/A sessions (one tree against itself), within [:func:`floor_for`,
+    CAP]."""
     out = {}
-    for name, values in samples.items():
-        worst = 1.0
-        if len(values) >= 2 * group:
-            idx = range(len(values))
-            for cand in itertools.combinations(idx, group):
-                rest = [i for i in idx if i not in cand]
-                for ref in itertools.combinations(rest, group):
-                    worst = max(worst, min(values[i] for i in cand) / min(values[i] for i in ref))
+    for name, values in ratios.items():
+        worst = max([1.0, *(max(r, 1.0 / r) for r in values if r > 0)])
         out[name] = min(CAP, max(floor_for(name), worst))
     return out
 
@@ -256,10 +229,9 @@ def reference_tree(commit: str) -> Iterator[Path | None]:
         with tarfile.open(archive) as tar:
             safe = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
             tar.extractall(dest, **safe)  # type: ignore[arg-type]
-        module = in_tree(Tree(dest, "reference"), SAMPLE_MODULE)
-        if not (dest / (module.replace(".", "/") + ".py")).is_file():
-            print(f"perf-check: reference commit {commit[:12]} predates paired sampling",
-                  file=sys.stderr)  # fmt: skip
+        if not (dest / (WORKER_MODULE.replace(".", "/") + ".py")).is_file():
+            print(f"perf-check: reference commit {commit[:12]} predates the paired timing "
+                  f"workers", file=sys.stderr)  # fmt: skip
             yield None
             return
         yield dest

@@ -6,13 +6,13 @@ tolerances) ``R`` times on this tree against itself, with every gated solver slo
 each factor of ``LEVELS`` in turn (``MOMPC_PERF_MUTATION=slow=F:SOLVER``), and without a
 change (factor 1). Per factor it counts, per gated figure, the runs whose verdict was a
 regression: the detection rate (factor > 1) and the false-alarm rate (factor 1). Writes
-DIR/power.json (every sample) and DIR/power.md. Suite figures only: the micro-benchmarks
+DIR/power.json (every pass) and DIR/power.md. Suite figures only: the micro-benchmarks
 time the same solve paths.
 
-Each factor of a run is one call of the gate's own timing procedure (C R R C, then its
-second looks for the suspects), so a run costs about 4 samples a factor plus 2 a second
-look; the factors' order rotates from run to run, so that a drift of the machine's load
-over a run spreads evenly over them.
+Each factor of a run is one call of the gate's own timing procedure (its passes of both
+trees in turn, then its second looks for the suspects), a slowed worker against one
+unchanged reference worker kept for the whole run; the factors' order rotates from run to
+run, so that a drift of the machine's load over a run spreads evenly over them.
 """
 
 from __future__ import annotations
@@ -26,10 +26,11 @@ from benchmarks.gate.perf_paired import (
     DEFAULT_TOLERANCE,
     Paired,
     Tree,
+    Worker,
+    WorkerPair,
     gate_timings,
-    make_sampler,
 )
-from benchmarks.gate.perf_sample import gated_cases
+from benchmarks.gate.timing import gated_cases
 from benchmarks.harness.environment import ROOT
 from benchmarks.harness.io import atomic_write_text
 
@@ -47,18 +48,19 @@ def slowed_tree(factor: float, solvers: list[str]) -> Tree:
 
 def one_run(solvers: list[str], tolerance: Callable[[str], float], factors: list[float],
             progress: Callable[[str], None]) -> dict[float, Paired]:  # fmt: skip
-    """One run of the study: per factor, the gate's own paired timing against this tree
-    unchanged (C R R C, then its second looks), the factors in the given order."""
-    sample = make_sampler(solvers, micro=False)
-    reference = Tree(ROOT, "reference")
+    """One run of the study: per factor, the gate's own paired timing (its passes, then
+    its second looks) of this tree slowed by the factor against a worker of this tree
+    unchanged, the factors in the given order."""
     per_factor = {}
-    for f in factors:
+    with Worker(Tree(ROOT, "reference"), solvers, micro=False) as reference:
+        for f in factors:
 
-        def factor_progress(text: str, f: float = f) -> None:
-            progress(f"x{f:g}: {text}")
+            def factor_progress(text: str, f: float = f) -> None:
+                progress(f"x{f:g}: {text}")
 
-        per_factor[f] = gate_timings(sample, slowed_tree(f, solvers), reference, tolerance,
-                                     factor_progress)  # fmt: skip
+            with Worker(slowed_tree(f, solvers), solvers, micro=False) as candidate:
+                per_factor[f] = gate_timings(WorkerPair(candidate, reference), tolerance,
+                                             factor_progress)  # fmt: skip
     return per_factor
 
 

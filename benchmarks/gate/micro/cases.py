@@ -2,9 +2,10 @@
 
 A :class:`MicroCase` is one timed call (``call(*args)``) with an untimed ``setup`` run
 before every round that returns the call's arguments. Two drivers time them:
-``test_micro.py`` (pytest-benchmark, each case's rounds back to back) and
-:mod:`benchmarks.gate.micro_sample` (the perf gate, the rounds of all cases round robin, so
-that a burst of load on a shared machine spoils one pass of a case, not all of its rounds).
+``test_micro.py`` (pytest-benchmark, each case's rounds back to back) and the perf gate
+(:class:`benchmarks.gate.timing.MicroUnit`, a share of the rounds a pass, the passes of
+all units round robin, so that a burst of load on a shared machine spoils one pass of a
+case, not all of its rounds).
 Case names are pytest's test ids (``test_warm_solve[pmp]``), so both drivers name the same
 figure alike.
 """
