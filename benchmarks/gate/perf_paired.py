@@ -1,7 +1,8 @@
 """Paired timing of two source trees on one machine: the working tree against a reference.
 
 Each tree runs one timing worker (:mod:`benchmarks.gate.perf_worker`, the units of
-:mod:`benchmarks.gate.timing` as the tree's own code measures them), both alive at once.
+:mod:`benchmarks.gate.timing` as the tree's own code measures them), both alive at once and
+pinned to the same CPU (:func:`worker_cpu`).
 The gate asks them for passes in turn, unit by unit, the first of each pair alternating
 (C R, R C, ...), so both trees meet the same moments of the machine's load: a shared
 machine's speed changes within a second, far faster than one process a tree could follow.
@@ -48,6 +49,18 @@ CAP = 1.15
 DEFAULT_TOLERANCE = 1.10
 """For a figure without a recorded noise (new since the baseline)."""
 WORKER_MODULE = "benchmarks.gate.perf_worker"
+
+
+def worker_cpu() -> int | None:
+    """The one CPU every timing worker is pinned to (None where affinity is not supported).
+    Only one worker computes at a time, so sharing costs nothing; on a virtual machine each
+    CPU meets its own contention on the host, and two workers left on different CPUs
+    measured the same code up to 20 % apart."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    return max(os.sched_getaffinity(0))
+
+
 WORKER_TIMEOUT_S = 900
 """Longest wait for a worker's set-up or for one pass."""
 
@@ -88,6 +101,9 @@ class Worker:
         self._proc = subprocess.Popen(argv, cwd=tree.path, env=_env(tree), text=True,
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       stderr=self._log)  # fmt: skip
+        cpu = worker_cpu()
+        if cpu is not None:
+            os.sched_setaffinity(self._proc.pid, {cpu})
         self.figures: list[str] = self._read("setting up")["figures"]
 
     def _read(self, what: str) -> dict:  # type: ignore[type-arg]
