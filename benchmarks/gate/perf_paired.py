@@ -42,8 +42,9 @@ FLOOR = 1.05
 """No tolerance below this: the spread recorded with the baseline can be smaller than
 what a later run on a busier machine meets."""
 MICRO_FLOOR = 1.10
-"""The floor of a micro-benchmark's tolerance: the fastest round of one warm solve (0.03-0.7
-ms) moves with the machine more than a suite figure's medians over closed loops."""
+"""The floor of a micro-benchmark's tolerance: the micro-benchmarks are outside the power
+study (:mod:`benchmarks.gate.perf_power`, suite figures only), so their gate keeps a margin
+over the A/A spread recorded with the baseline."""
 CAP = 1.15
 """No tolerance above this, so that a 20 % slowdown is outside every gate."""
 DEFAULT_TOLERANCE = 1.10
