@@ -47,7 +47,7 @@ def _claim(claim: str, source: str, verdict: str, evidence: str) -> Claim:
 
 
 def _pick(t: pd.DataFrame, label: str, scenario: str, beta: float = 1.0) -> pd.Series | None:
-    sel = t[(t.solver_label == label) & (t.scenario == scenario) & (t.weights == "logistic")]
+    sel = t[(t.solver_label == label) & (t.scenario == scenario) & (t.policy == "logistic")]
     sel = sel[np.isclose(sel.beta.astype(float), beta)]
     return sel.iloc[0] if len(sel) else None
 
@@ -110,7 +110,7 @@ def convergence_claim(t: pd.DataFrame) -> Claim | None:
     as posed, solved to tolerance); every solver's runs and the scenarios beyond the paper
     are the evidence around it."""
     ref = reference_label(t)
-    runs = t[(t.weights == "logistic") & (t.status != "error")]
+    runs = t[(t.policy == "logistic") & (t.status != "error")]
     paper = runs[runs.scenario.isin(PAPER_SCENARIOS)]
     mine = paper[paper.solver_label == ref]
     if ref is None or mine.empty:
@@ -213,9 +213,9 @@ def stability_claim(t: pd.DataFrame) -> Claim | None:
         return None
     for scenario in PAPER_SCENARIOS:
         sc = t[(t.scenario == scenario) & (t.solver_label == ref)]
-        stab = sc[(sc.weights == "stabilizing") & (sc.slack.fillna(0) == 0)] if "slack" in sc \
-            else sc[sc.weights == "stabilizing"]  # fmt: skip
-        log = sc[(sc.weights == "logistic") & np.isclose(sc.beta.astype(float), 10.0)]
+        stab = sc[(sc.policy == "stabilizing") & (sc.slack.fillna(0) == 0)] if "slack" in sc \
+            else sc[sc.policy == "stabilizing"]  # fmt: skip
+        log = sc[(sc.policy == "logistic") & np.isclose(sc.beta.astype(float), 10.0)]
         if len(stab) and len(log):
             a, b = log.iloc[0], stab.iloc[0]
             rises, bound = int(b.value_increases), int(b.weight_increases)

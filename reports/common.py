@@ -41,7 +41,7 @@ def weighting_label(row: Any) -> str:
     """``fixed 0.5``, ``logistic 10``, ``stabilizing 10``, ``stabilizing 10 slack 0.05``,
     ``lexicographic 0.05`` (:meth:`benchmarks.harness.policies.PolicyKind.short_label`)."""
     options = {p: getattr(row, p, None) for p in POLICY_PARAMETERS}
-    return POLICIES[row.weights].short_label(options)
+    return POLICIES[row.policy].short_label(options)
 
 
 def prepare(table: pd.DataFrame) -> pd.DataFrame:
@@ -81,7 +81,7 @@ def scenarios_of(t: pd.DataFrame, root: Path) -> dict[str, Scenario]:
 def plain_paper_runs(t: pd.DataFrame) -> pd.DataFrame:
     """The fixed and logistic runs of the paper's scenarios that did not error: the cases
     every solver runs."""
-    return t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
+    return t[t.policy.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
              & (t.status != "error")]  # fmt: skip
 
 
@@ -92,7 +92,7 @@ def common_runs(t: pd.DataFrame) -> pd.DataFrame:
     plain = plain_paper_runs(t)
     if not plain.empty:
         return plain
-    return t[t.weights.isin(PLAIN_POLICIES) & (t.status != "error")]
+    return t[t.policy.isin(PLAIN_POLICIES) & (t.status != "error")]
 
 
 def declared(g: pd.DataFrame, column: str) -> bool:

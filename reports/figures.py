@@ -28,7 +28,7 @@ DT_BUDGET_MS = 100.0
 def logistic_betas(table: pd.DataFrame, scenario: str | None = None) -> list[float]:
     """The logistic slopes the runs of ``table`` (of ``scenario``, if given) used, ascending:
     the figures show the weightings the study ran, not a fixed list."""
-    sel = table[table.weights == "logistic"]
+    sel = table[table.policy == "logistic"]
     if scenario is not None:
         sel = sel[sel.scenario == scenario]
     return sorted({float(b) for b in sel.beta.dropna()})
@@ -48,7 +48,7 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _logistic(table: pd.DataFrame, scenario: str, beta: float) -> pd.DataFrame:
-    sel = table[(table.scenario == scenario) & (table.weights == "logistic")]
+    sel = table[(table.scenario == scenario) & (table.policy == "logistic")]
     return sel[np.isclose(sel.beta.astype(float), beta)]
 
 
@@ -297,7 +297,7 @@ def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) 
     """The value V(t) = alpha J1 + (1 - alpha) J2 per weight policy (beta = 10 and the
     solving policies), one panel per solver that ran a solving policy."""
     sel = table[(table.scenario == scenario)]
-    solving = sel[sel.weights.isin(SOLVING_POLICIES)]
+    solving = sel[sel.policy.isin(SOLVING_POLICIES)]
     solvers = sorted(solving.solver_label.unique())
     fig, axes = plt.subplots(1, max(len(solvers), 1), figsize=(4.5 * max(len(solvers), 1), 3.2),
                              squeeze=False)  # fmt: skip
@@ -305,8 +305,8 @@ def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) 
         runs = sel[
             (sel.solver_label == solver)
             & (
-                sel.weights.isin(SOLVING_POLICIES)
-                | ((sel.weights == "logistic") & np.isclose(sel.beta.astype(float), 10.0))
+                sel.policy.isin(SOLVING_POLICIES)
+                | ((sel.policy == "logistic") & np.isclose(sel.beta.astype(float), 10.0))
             )
         ]
         for _, row in runs.sort_values("weighting").iterrows():

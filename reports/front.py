@@ -28,7 +28,7 @@ from reports.common import (
     table,
 )
 
-WEIGHT_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
+POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
@@ -110,7 +110,7 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
 
 def weighting_list(t: pd.DataFrame) -> list[str]:
     """The study's weightings: fixed, logistic, then the weight policies, by value."""
-    order = t.assign(kind=t.weights.map(WEIGHT_ORDER).fillna(len(WEIGHT_ORDER)))
+    order = t.assign(kind=t.policy.map(POLICY_ORDER).fillna(len(POLICY_ORDER)))
     ordered = order.sort_values(["kind", "alpha", "beta", "weighting"], kind="stable")
     return list(dict.fromkeys(ordered.weighting))
 

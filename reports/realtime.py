@@ -94,7 +94,7 @@ def verdict(g: pd.DataFrame, deadline: bool) -> str:
 def _by_solver_and_policy(runs: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     """(row label, runs) per solver: its fixed and logistic runs under its name, and each
     solving policy's apart (``ipopt (lexicographic)``): those solve several times a step."""
-    kind = runs.weights.where(runs.weights.isin(SOLVING_POLICIES), "")
+    kind = runs.policy.where(runs.policy.isin(SOLVING_POLICIES), "")
     out = []
     for (label, policy), g in runs.groupby([runs.solver_label, kind], sort=True):
         out.append((f"{label} ({policy})" if policy else str(label), g))

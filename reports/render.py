@@ -116,7 +116,7 @@ CAPTIONS = {
     "value": "The value V(t) per weight policy: the stabilizing weight should keep it from "
     "rising; compare with logistic beta = 10.",
     "monte_carlo": "Convergence times over the seeded initial conditions per scenario and "
-    "solver; red crosses at 20 s never converged.",
+    "solver; red crosses at the run's duration ({duration}) never converged.",
     "precision": "Per solver, one line through its accuracy settings: further left is more "
     "accurate, lower is faster; a line that turns up without moving left buys time for no "
     "accuracy, and the dashed worst case shows whether the median hides outliers.",
@@ -165,6 +165,14 @@ def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[s
     return made
 
 
+def _durations(runs: pd.DataFrame) -> str:
+    """The runs' durations for a caption: ``20 s``, ``6 s or 20 s``."""
+    if "duration_s" not in runs:
+        return "its end"
+    values = sorted({float(v) for v in runs.duration_s.dropna()})
+    return " or ".join(f"{v:g} s" for v in values) or "its end"
+
+
 def more_figures(t: pd.DataFrame, mc: pd.DataFrame, root: Path, traces: Traces,
                  scenarios: dict[str, Scenario]) -> list[dict[str, str]]:  # fmt: skip
     """The study's other figures: scenarios beyond the paper, step times, work-precision,
@@ -203,13 +211,13 @@ def more_figures(t: pd.DataFrame, mc: pd.DataFrame, root: Path, traces: Traces,
                                          out_dir / f"pareto_{scenario}.png")  # fmt: skip
             made.append(_figure(root, f"Pareto front at the initial state, {scenario}",
                                 CAPTIONS["pareto"], path))  # fmt: skip
-        if t[(t.scenario == scenario) & t.weights.isin(SOLVING_POLICIES)].size:
+        if t[(t.scenario == scenario) & t.policy.isin(SOLVING_POLICIES)].size:
             made.append(_figure(root, f"Value function per weight policy, {scenario}",
                                 CAPTIONS["value"], figures.value_traces(t, traces, scenario,
                                                                         out_dir)))  # fmt: skip
     if not mc.empty:
         made.append(_figure(root, "Monte-Carlo convergence times per scenario and solver",
-                            CAPTIONS["monte_carlo"],
+                            CAPTIONS["monte_carlo"].format(duration=_durations(mc)),
                             figures.convergence_distribution(mc, out_dir)))  # fmt: skip
     return made
 

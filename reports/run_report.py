@@ -72,7 +72,7 @@ def run_label(summary: dict[str, Any]) -> str:
     """``ipopt, logistic beta = 1, paper``: solver, weighting and scenario of the run."""
     options = ", ".join(f"{k} = {summary[k]:g}" for k in ("alpha", "beta", "eps", "slack")
                         if isinstance(summary.get(k), (int, float)))  # fmt: skip
-    return f"{summary.get('solver', '?')}, {summary.get('weights', '?')} {options}, " \
+    return f"{summary.get('solver', '?')}, {summary.get('policy', '?')} {options}, " \
            f"{summary['scenario']}"  # fmt: skip
 
 

@@ -198,7 +198,7 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     elsewhere; errored runs count as missing."""
     # the same cases for every solver: the paper's scenarios (the others run a subset of the
     # solvers), plain policies (solving policies solve several times a step)
-    t = t[t.weights.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)]
+    t = t[t.policy.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)]
     if t.empty:
         return None
     solvers = sorted(t.solver_label.unique())
@@ -341,21 +341,21 @@ def policy_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
     """Per scenario: the solving policies next to logistic beta = 10 of the same solver,
     with the per-step cost as a ratio to that logistic run's median solve time."""
     out: list[dict[str, Any]] = []
-    if "value_increases" not in t or not t.weights.isin(SOLVING_POLICIES).any():
+    if "value_increases" not in t or not t.policy.isin(SOLVING_POLICIES).any():
         return out
     for scenario in scenario_order(t.scenario):
         sc = t[t.scenario == scenario]
-        solvers = sorted(sc[sc.weights.isin(SOLVING_POLICIES)].solver_label.unique())
+        solvers = sorted(sc[sc.policy.isin(SOLVING_POLICIES)].solver_label.unique())
         rows = []
         for solver in solvers:
             mine = sc[sc.solver_label == solver]
-            base = mine[(mine.weights == "logistic") & np.isclose(mine.beta.astype(float), 10.0)]
+            base = mine[(mine.policy == "logistic") & np.isclose(mine.beta.astype(float), 10.0)]
             ref = float(base.solve_median_ms.iloc[0]) if len(base) else math.nan
-            picked = pd.concat([base, mine[mine.weights.isin(SOLVING_POLICIES)]])
+            picked = pd.concat([base, mine[mine.policy.isin(SOLVING_POLICIES)]])
             for _, r in picked.iterrows():
                 r = r.copy()
                 r["cost_ratio"] = r.solve_median_ms / ref if ref > 0 else math.nan
-                if r.weights == "lexicographic":  # no weighted-sum value: see the caption
+                if r.policy == "lexicographic":  # no weighted-sum value: see the caption
                     for col in ("value_increases", "value_increase_max", "weight_increases"):
                         r[col] = math.nan
                 rows.append([fmt(r.get(c[0]), c[2]) for c in POLICY_COLUMNS])

@@ -24,6 +24,7 @@ The cache is safe to share between processes and to interrupt:
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import fcntl
 import hashlib
 import os
@@ -144,14 +145,29 @@ def _publish(built: Path, library: Path) -> None:
         raise
 
 
+_PURPOSE: contextvars.ContextVar[str] = contextvars.ContextVar("compile_purpose", default="")
+"""What the functions compiled now are for (``pmp on scenario heavy``), for the messages."""
+
+
+@contextlib.contextmanager
+def compiling_for(purpose: str) -> Iterator[None]:
+    """Within the block, announcements of a long compile say what it is for."""
+    token = _PURPOSE.set(purpose)
+    try:
+        yield
+    finally:
+        _PURPOSE.reset(token)
+
+
 def _gcc(compiler: str, source: Path, tag: str, flags: tuple[str, ...]) -> Path:
     """Compile ``source`` next to it with ``flags``; announce it first if it will take a
     while."""
     size = source.stat().st_size
     expected = estimate_s(size)
+    what = f"{tag} for {_PURPOSE.get()}" if _PURPOSE.get() else tag
     if expected > ANNOUNCE_S:
         print(
-            f"compiling {tag} ({size / 1e6:.1f} MB of C) with gcc {flags[0]}: about "
+            f"compiling {what} ({size / 1e6:.1f} MB of C) with gcc {flags[0]}: about "
             f"{expected:.0f} s, once (cached in {CACHE})",
             file=sys.stderr,
             flush=True,
@@ -162,7 +178,7 @@ def _gcc(compiler: str, source: Path, tag: str, flags: tuple[str, ...]) -> Path:
                    check=True, capture_output=True)  # fmt: skip
     seconds = time.perf_counter() - tic
     if expected > ANNOUNCE_S:
-        print(f"compiled {tag} in {seconds:.0f} s", file=sys.stderr, flush=True)
+        print(f"compiled {what} in {seconds:.0f} s", file=sys.stderr, flush=True)
     log_compile(tag, size, flags[0], seconds)
     return built
 

@@ -109,18 +109,18 @@ def test_labels_are_spelt_as_in_the_configs() -> None:
 
 
 def test_a_relabelled_run_replaces_its_stored_row() -> None:
-    case = CaseConfig("sqp", solver_options={"qp_solver": "daqp"}, weights="logistic", beta=1.0)
+    case = CaseConfig("sqp", solver_options={"qp_solver": "daqp"}, policy="logistic", beta=1.0)
     assert case.label() == "sqp[qp=daqp]/logistic(beta=1)/paper"
     old = "sqp[qp_solver=daqp]/logistic(beta=1)/paper"
     other = "pmp/logistic(beta=1)/paper"
     rows = {old: {"key": old}, other: {"key": other}}
     assert _renamed(rows, [case]) == [old]
-    pmp = CaseConfig("pmp", weights="logistic", beta=1.0)
+    pmp = CaseConfig("pmp", policy="logistic", beta=1.0)
     assert _renamed(rows, [pmp]) == []
 
 
 def test_the_suite_starts_each_worker_on_another_solver() -> None:
-    cases = [CaseConfig(s, weights="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
+    cases = [CaseConfig(s, policy="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
     order = [(c.solver, c.alpha) for c in interleaved(cases)]
     assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
 

@@ -126,7 +126,7 @@ def _stored_plan(cset: CertifiedSet) -> Plan:
 
 def test_the_reference_closed_loop_reproduces(cset: CertifiedSet) -> None:
     ref = cset.closed_loops["paper"]
-    summary, _, _ = run_case(CaseConfig(solver="ipopt", weights="logistic", beta=ref["beta"],
+    summary, _, _ = run_case(CaseConfig(solver="ipopt", policy="logistic", beta=ref["beta"],
                                         scenario="paper"))  # fmt: skip
     assert summary["path_rms_m"] == pytest.approx(ref["path_rms_m"], rel=1e-9)
     assert summary["speed_mean"] == pytest.approx(ref["speed_mean"], rel=1e-9)

@@ -27,7 +27,7 @@ from formulations.scenario import (
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {
-    "solver", "weights", "alpha", "beta", "scenario", "steps", "convergence_time_s",
+    "solver", "policy", "alpha", "beta", "scenario", "steps", "convergence_time_s",
     "path_rms_m", "path_max_m", "speed_rms", "speed_mean", "constraint_margin", "violations",
     "effort", "solve_median_ms", "solve_p95_ms", "solve_max_ms", "solve_first_ms",
     "iterations_median", "failures", "status", "success", "message", "scenario_resolved",
@@ -203,3 +203,20 @@ def test_help_lists_every_named_scenario() -> None:
         "fixed: --alpha; logistic: --beta; stabilizing: --beta, --slack; lexicographic: --eps"
         in text
     )
+
+
+def test_a_scenario_that_starts_on_its_path_is_warned_about(tmp_path: Path) -> None:
+    """A custom scenario whose vehicle starts on the path has nothing to converge: the run
+    says so (one warning line), runs, and a named scenario (0.35 m off) gets no warning."""
+    on_path = tmp_path / "on-path.toml"
+    on_path.write_text("initial_state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n")
+    proc = cli("run", "--solver", "pmp", "--policy", "logistic", "--beta", "1", "--steps", "2",
+               "--scenario", str(on_path), "--out", str(tmp_path / "a"))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    warnings = [ln for ln in proc.stderr.splitlines() if ln.startswith("warning:")]
+    assert (
+        warnings == [warnings[0]] and "scenario on-path starts 0.000 m from its path" in warnings[0]
+    )
+    proc = cli("run", "--solver", "pmp", "--policy", "logistic", "--beta", "1", "--steps", "2",
+               "--out", str(tmp_path / "b"))  # fmt: skip
+    assert proc.returncode == 0 and "warning:" not in proc.stderr, proc.stderr

@@ -16,12 +16,12 @@ from tests.tolerances import (
 
 @pytest.fixture(scope="module")
 def paper_run() -> tuple[dict, object, object]:
-    return run_case(CaseConfig(solver="ipopt", weights="logistic", beta=1.0, scenario="paper"))
+    return run_case(CaseConfig(solver="ipopt", policy="logistic", beta=1.0, scenario="paper"))
 
 
 @pytest.fixture(scope="module")
 def ff_run() -> tuple[dict, object, object]:
-    return run_case(CaseConfig(solver="ipopt", weights="logistic", beta=1.0, scenario="paper-ff"))
+    return run_case(CaseConfig(solver="ipopt", policy="logistic", beta=1.0, scenario="paper-ff"))
 
 
 def test_paper_converges_and_stays(paper_run: tuple) -> None:

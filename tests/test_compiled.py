@@ -102,6 +102,11 @@ def test_a_long_compile_says_what_and_how_long(
     assert err[1].startswith("compiled probe in ")
     compiled.compile_functions("probe", [_function()])  # cached: silent
     assert capsys.readouterr().err == ""
+    with compiled.compiling_for("pmp on scenario heavy"):  # what a solver's set-up says
+        compiled.compile_functions("probe", [_function(terms=3)])
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("compiling probe for pmp on scenario heavy (0.0 MB of C)")
+    assert err[1].startswith("compiled probe for pmp on scenario heavy in ")
 
 
 SCRIPT = """

@@ -54,7 +54,7 @@ def test_exported_closed_loop_equals_the_python_one(tmp_path: Path, solver: str)
     assert "median" in run.stdout and "max" in run.stdout
     c = pd.read_csv(out / "steps.csv")
     assert list(c.columns) == STEP_COLUMNS
-    _, py, _ = run_case(CaseConfig(solver=solver, weights="logistic", beta=1.0))
+    _, py, _ = run_case(CaseConfig(solver=solver, policy="logistic", beta=1.0))
     assert len(c) == len(py) == 201
     np.testing.assert_allclose(c[STATES].to_numpy(), py[STATES].to_numpy(), rtol=0,
                                atol=EXPORT_TRAJECTORY_ABS)  # fmt: skip

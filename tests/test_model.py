@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -113,3 +116,30 @@ def test_reduced_gradient_matches_finite_differences(paper: Problem) -> None:
             Um[k, i] -= h
             fd[k, i] = (paper.evaluate(xi0, Up, 0.3)[0] - paper.evaluate(xi0, Um, 0.3)[0]) / (2 * h)
     assert np.allclose(ad, fd, rtol=FD_REL * 1e2, atol=1e-6 * np.max(np.abs(ad)))
+
+
+def test_a_vehicle_scaled_k_times_with_its_thrust_follows_the_same_path(tmp_path: Any) -> None:
+    """The model is linear in its coefficients and the forces: every coefficient and the
+    force bounds times k, the force entries of R1 and R2 over k^2, is the same optimal
+    control problem in scaled forces. The closed loop (the PMP, the paper's scenario, 40
+    steps) follows the same path, and every force is k times as large."""
+    from benchmarks.harness.cases import CaseConfig, run_case
+    from formulations.vehicle import VehicleParams
+
+    k = 2.0
+    veh = {f.name: getattr(VehicleParams(), f.name) * k for f in dataclasses.fields(VehicleParams)}
+    lines = ['name = "double"', "[vehicle]", *(f"{n} = {v!r}" for n, v in veh.items()),
+             "[bounds]", f"lower = [{-2000 * k}, {-2000 * k}, {-900 * k}, 0.0]",
+             f"upper = [{2000 * k}, {2000 * k}, {900 * k}, 2.0]", "[cost_weights]",
+             f"R1 = [{1e-3 / k**2}, {1e-3 / k**2}, {1e-3 / k**2}, 1e-3]",
+             f"R2 = [{1e-3 / k**2}, {1e-3 / k**2}, {1e-3 / k**2}, 1e-3]"]  # fmt: skip
+    scaled = tmp_path / "double.toml"
+    scaled.write_text("\n".join(lines) + "\n")
+    runs = [run_case(CaseConfig(solver="pmp", beta=1.0, scenario=sc, steps=40))[1]
+            for sc in ("paper", str(scaled))]  # fmt: skip
+    base, big = runs
+    assert np.max(np.abs(base[["x", "y", "psi", "u"]].to_numpy()
+                         - big[["x", "y", "psi", "u"]].to_numpy())) < 1e-6  # fmt: skip
+    forces = base[["Fu", "Fv", "Fr"]].dropna().to_numpy()
+    np.testing.assert_allclose(big[["Fu", "Fv", "Fr"]].dropna().to_numpy(), k * forces,
+                               rtol=1e-6, atol=1e-6 * np.abs(forces).max())  # fmt: skip

@@ -170,9 +170,11 @@ class _Sides:
 def test_a_figure_outside_its_tolerance_is_measured_again_and_passes_if_noise() -> None:
     sides = _Sides()
     paired = gate_timings(sides, lambda n: 1.1, lambda s: None, passes=1)
-    # one pass of each figure, the first tree alternating, then a second look at suite:a
+    # one pass of each figure, the first tree alternating, then second looks at suite:a
+    # until the median of its pairs' ratios is back within the tolerance (1.3, 1, 1)
     assert sides.calls == [("candidate", "suite:a"), ("reference", "suite:a"),
                            ("reference", "suite:b"), ("candidate", "suite:b"),
+                           ("candidate", "suite:a"), ("reference", "suite:a"),
                            ("candidate", "suite:a"), ("reference", "suite:a")]  # fmt: skip
     assert paired.ratio("suite:a") == pytest.approx(1.0)
     assert paired.ratio("suite:b") == pytest.approx(1.0)
@@ -221,5 +223,6 @@ def test_power_study_refuses_factors_not_above_one(factors: str) -> None:
 
 
 def test_paired_ratio_needs_both_trees() -> None:
-    paired = Paired(candidate={"x": [2.0, 1.5]}, reference={"x": [1.0, 1.2]})
-    assert paired.ratio("x") == 1.5 and paired.ratio("y") is None
+    paired = Paired(candidate={"x": [2.0, 1.5, 1.1]}, reference={"x": [1.0, 1.2, 1.0]})
+    # the median of the pairs' ratios (2, 1.25, 1.1), each pair timed back to back
+    assert paired.ratio("x") == pytest.approx(1.25) and paired.ratio("y") is None

@@ -132,7 +132,7 @@ def test_returned_inputs_strictly_inside_and_stationary(paper: Problem, name: st
 def closed_loops() -> dict[str, dict]:
     out = {}
     for solver in ("ipopt", "pmp", "pmp-rt", "pmp-cgmres"):
-        out[solver] = run_case(CaseConfig(solver=solver, weights="logistic", beta=1.0))[0]
+        out[solver] = run_case(CaseConfig(solver=solver, policy="logistic", beta=1.0))[0]
     return out
 
 

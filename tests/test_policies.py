@@ -137,24 +137,24 @@ def test_pmp_has_no_constraint_row(paper: Problem, pmp) -> None:  # type: ignore
 
 def test_policies_through_a_case() -> None:
     """The case layer: labels, summary fields, several solves per step recorded."""
-    case = CaseConfig(solver="pmp", weights="stabilizing", beta=10.0, slack=0.05, steps=5)
+    case = CaseConfig(solver="pmp", policy="stabilizing", beta=10.0, slack=0.05, steps=5)
     assert case.label() == "pmp/stabilizing(beta=10,slack=0.05)/paper"
     summary, _, _ = run_case(case)
     assert summary["beta"] == 10.0 and summary["slack"] == 0.05
     assert summary["solves_per_step"] >= 1.0
     assert {"value_increases", "weight_increases", "value_increase_max"} <= set(summary)
-    lex, _, _ = run_case(CaseConfig(solver="ipopt", weights="lexicographic", eps=0.1, steps=3))
+    lex, _, _ = run_case(CaseConfig(solver="ipopt", policy="lexicographic", eps=0.1, steps=3))
     assert lex["eps"] == 0.1 and lex["solves_per_step"] == 2.0
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"weights": "stabilizing", "beta": -1.0}, "beta"),
-    ({"weights": "stabilizing", "beta": 10.0, "slack": 1.5}, "slack"),
-    ({"weights": "lexicographic", "eps": 0.0}, "eps"),
+    ({"policy": "stabilizing", "beta": -1.0}, "beta"),
+    ({"policy": "stabilizing", "beta": 10.0, "slack": 1.5}, "slack"),
+    ({"policy": "lexicographic", "eps": 0.0}, "eps"),
 ])  # fmt: skip
 def test_bad_policy_parameters(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
-        CaseConfig(solver="pmp", **kwargs).policy()  # type: ignore[arg-type]
+        CaseConfig(solver="pmp", **kwargs).build_policy()  # type: ignore[arg-type]
 
 
 RULES = [(kind, option) for kind in POLICIES for option in POLICY_PARAMETERS]
@@ -168,15 +168,15 @@ def test_each_policy_takes_its_options_and_refuses_the_others(kind: str, option:
     needed = {o: 0.5 for o in spec.required}
     value = {"alpha": 0.3, "beta": 3.0, "eps": 0.1, "slack": 0.02}[option]
     if option in spec.takes:
-        case = CaseConfig(solver="pmp", weights=kind, **{**needed, option: value})  # type: ignore[arg-type]
+        case = CaseConfig(solver="pmp", policy=kind, **{**needed, option: value})  # type: ignore[arg-type]
         assert getattr(case, option) == value and case.parameters()[option] == value
         for other in set(POLICY_PARAMETERS) - set(spec.takes):
             assert getattr(case, other) is None and other not in case.identity()
     else:
-        with pytest.raises(ConfigError, match=f"^{option}: does not apply to weights {kind}"):
-            CaseConfig(solver="pmp", weights=kind, **{**needed, option: value})  # type: ignore[arg-type]
+        with pytest.raises(ConfigError, match=f"^{option}: does not apply to policy {kind}"):
+            CaseConfig(solver="pmp", policy=kind, **{**needed, option: value})  # type: ignore[arg-type]
     for required in spec.required:
-        with pytest.raises(ConfigError, match=f"^{required}: required with weights {kind}"):
-            CaseConfig(solver="pmp", weights=kind)  # type: ignore[arg-type]
+        with pytest.raises(ConfigError, match=f"^{required}: required with policy {kind}"):
+            CaseConfig(solver="pmp", policy=kind)  # type: ignore[arg-type]
     for optional, default in spec.defaults.items():
-        assert getattr(CaseConfig(solver="pmp", weights=kind, **needed), optional) == default  # type: ignore[arg-type]
+        assert getattr(CaseConfig(solver="pmp", policy=kind, **needed), optional) == default  # type: ignore[arg-type]

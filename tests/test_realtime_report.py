@@ -20,12 +20,12 @@ def _rows() -> pd.DataFrame:
     for solver, first, worst, misses in (("pmp", 5.0, 9.0, 0), ("sqp", 120.0, 120.0, 1)):
         for scenario in ("paper", "line"):
             late = misses if scenario == "line" else 0
-            rows.append({"solver_label": solver, "scenario": scenario, "weights": "logistic",
+            rows.append({"solver_label": solver, "scenario": scenario, "policy": "logistic",
                          "status": "ok", "solve_p99_ms": worst / 2, "solve_max_ms":
                          worst if late else worst / 3, "solve_first_ms": first if late else 2.0,
                          "deadline_misses": late, "deadline_stops": 0, "failures": 0,
                          "deadline_ms": np.nan})  # fmt: skip
-    rows.append({**rows[0], "weights": "lexicographic", "solve_max_ms": 150.0,
+    rows.append({**rows[0], "policy": "lexicographic", "solve_max_ms": 150.0,
                  "deadline_misses": 2})  # fmt: skip
     return pd.DataFrame(rows)
 

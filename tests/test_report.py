@@ -172,7 +172,7 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
         ("dompc", "dompc", "paper", "fixed", 6.0, nan, True),
         ("fatrop", "fatrop", "paper", "fixed", 0.6, 0.5, True),
     ]
-    t = pd.DataFrame(rows, columns=["solver", "solver_label", "scenario", "weights",
+    t = pd.DataFrame(rows, columns=["solver", "solver_label", "scenario", "policy",
                                     "solve_median_ms", "speed_target_ms",
                                     "solver_peer"]).assign(status="ok")  # fmt: skip
     table = speed_target_table(t)
@@ -199,7 +199,7 @@ def test_speed_targets_come_from_the_one_worker_runs_when_present(tmp_path: Path
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 10\n'
                       'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     run_suite(list(load_suite_config(config).cases), tmp_path / "speed", workers=1)
-    columns = ["solver", "solver_label", "scenario", "weights", "solve_median_ms",
+    columns = ["solver", "solver_label", "scenario", "policy", "solve_median_ms",
                "speed_target_ms"]  # fmt: skip
     study = pd.DataFrame([("pmp", "pmp", "paper", "logistic", 9.0, 0.5)], columns=columns)
     study = study.assign(status="ok")

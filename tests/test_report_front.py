@@ -22,7 +22,7 @@ from reports.render import render_report
 from solvers.registry import REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
-COLUMNS = ["solver", "solver_label", "scenario", "weights", "alpha", "beta", "status",
+COLUMNS = ["solver", "solver_label", "scenario", "policy", "alpha", "beta", "status",
            "path_rms_m", "solve_median_ms", "iterations_median", "solver_peer",
            "solver_reference", "solver_family", "solver_realtime"]  # fmt: skip
 # (label, median ms, iterations, peer, reference, family, realtime), one per solver

@@ -139,7 +139,7 @@ def test_daqp_on_the_sparse_qp_converges_in_closed_loop() -> None:
     """DAQP on the unscaled sparse QP stalled (steps of 1e-8 of the input range, 181 of 200
     solves at the iteration cap on paper-ff, alpha = 0.99); with the inputs scaled, the
     first 10 steps converge as with OSQP."""
-    case = CaseConfig(solver="sqp", weights="fixed", alpha=0.99, scenario="paper-ff", steps=10,
+    case = CaseConfig(solver="sqp", policy="fixed", alpha=0.99, scenario="paper-ff", steps=10,
                       solver_options={"qp_solver": "daqp"})  # fmt: skip
     summary = run_case(case)[0]
     assert summary["failures"] == 0 and summary["iterations_median"] <= 8
@@ -147,7 +147,7 @@ def test_daqp_on_the_sparse_qp_converges_in_closed_loop() -> None:
 
 @pytest.fixture(scope="module")
 def closed_loops() -> dict[str, dict]:
-    return {s: run_case(CaseConfig(solver=s, weights="logistic", beta=1.0))[0]
+    return {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0))[0]
             for s in ("ipopt", "sqp", "sqp-rti")}  # fmt: skip
 
 

@@ -56,8 +56,8 @@ def test_shipped_configs_expand() -> None:
     # 17 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
     assert len(default.cases) == (20 * 5 + 3 * 3) * 2
-    solving = {c.solver_label() for c in default.cases if c.weights != "fixed"
-               and c.weights != "logistic"}  # fmt: skip
+    solving = {c.solver_label() for c in default.cases if c.policy != "fixed"
+               and c.policy != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
     assert len(load_suite_config("quick").cases) == 16  # 8 solvers x 2 scenarios
     for name in ("scenarios", "robustness", "speed"):
@@ -106,6 +106,28 @@ def _suite_cli(config: Path, out: Path) -> str:
     return proc.stderr.strip().splitlines()[-1]
 
 
+def test_a_relative_scenario_file_is_found_next_to_its_config(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A config and its scenario files travel together: a relative file name is looked for
+    next to the config first, then in the working directory."""
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "heavy.toml").write_text('base = "paper"\n[vehicle]\nm = 400\n')
+    (study / "c.toml").write_text('solvers = ["pmp"]\nscenarios = ["heavy.toml", "paper"]\n'
+                                  'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "light.toml").write_text('base = "paper"\n[vehicle]\nm = 50\n')
+    monkeypatch.chdir(elsewhere)
+    cases = load_suite_config(study / "c.toml").cases
+    assert [c.resolved_scenario["vehicle"]["m"] for c in cases] == [400, 116]
+    (study / "c.toml").write_text('solvers = ["pmp"]\nscenarios = ["light.toml"]\n'
+                                  'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+    (light,) = load_suite_config(study / "c.toml").cases  # not next to it: the working dir
+    assert light.resolved_scenario["vehicle"]["m"] == 50
+
+
 def test_editing_a_scenario_file_recomputes_its_runs(tmp_path: Path) -> None:
     """The hash covers the scenario's values, not its file's path: changing the vehicle's
     mass in the file makes the next suite call compute the run again (and say so)."""
@@ -138,12 +160,12 @@ def test_the_hash_covers_values_not_paths(tmp_path: Path) -> None:
     spelt.write_text(scenario_to_toml(load_scenario("paper")))
 
     def h(**kw: Any) -> str:
-        beta = {"beta": 1.0} if kw.get("weights", "logistic") == "logistic" else {}
+        beta = {"beta": 1.0} if kw.get("policy", "logistic") == "logistic" else {}
         return run_hash(CaseConfig(**{"solver": "pmp", **beta, **kw}))
 
     assert h(scenario=str(first)) == h(scenario=str(second))
     assert h(scenario=str(spelt)) == h(scenario="paper")
-    variants = [h(), h(beta=2.0), h(weights="fixed", alpha=0.5), h(seed=1), h(steps=5),
+    variants = [h(), h(beta=2.0), h(policy="fixed", alpha=0.5), h(seed=1), h(steps=5),
                 h(solver_options={"max_iter": 50}), h(solver="pmp-rt"),
                 h(scenario="paper-ff"), h(scenario=str(first))]  # fmt: skip
     assert len(set(variants)) == len(variants)

@@ -27,8 +27,8 @@ from benchmarks.harness.io import check_output_dir, check_output_file, write_csv
 from benchmarks.harness.policies import (
     PARAMETER_MEANING,
     POLICIES,
+    POLICY_KINDS,
     POLICY_PARAMETERS,
-    WEIGHT_KINDS,
     resolve_policy_options,
 )
 from benchmarks.harness.store import StoreError
@@ -229,9 +229,9 @@ def _add_run_parsers(sub: Any) -> None:
     run.add_argument(
         "--policy",
         "--weights",
-        dest="weights",
+        dest="policy",
         required=True,
-        choices=list(WEIGHT_KINDS),
+        choices=list(POLICY_KINDS),
         help=_policy_help(),
     )  # --weights: its old name
     for option in POLICY_PARAMETERS:
@@ -488,6 +488,26 @@ def _perf_power(solvers: list[str] | None, runs: int, out: Path,
     return 0
 
 
+def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
+    """A warning on stderr for each scenario (of a case that starts where the scenario does)
+    whose vehicle starts on its path: its convergence time is 0 and its path scores measure
+    tracking only."""
+    from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, starting_error_m
+    from formulations.scenario import scenario_from_mapping
+
+    seen = set()
+    for case in cases:
+        if case.randomized or case.scenario_name in seen:
+            continue
+        seen.add(case.scenario_name)
+        error = starting_error_m(scenario_from_mapping(case.resolved_scenario))
+        if error < CONVERGENCE_RADIUS_M:
+            print(f"warning: scenario {case.scenario_name} starts {error:.3f} m from its path "
+                  f"(converged: within {CONVERGENCE_RADIUS_M} m): its convergence time is 0 "
+                  f"and its path scores measure tracking only; move initial_state off the "
+                  f"path to study convergence", file=sys.stderr)  # fmt: skip
+
+
 def _cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.harness.store import load_results
     from benchmarks.harness.suite import Plan, Terminated, progress_bar, run_suite
@@ -502,6 +522,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
 
         connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)
+    _warn_if_on_the_path(cases)
     where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
     print(f"suite {config.source}: {len(cases)} runs on {where} -> {args.out}", file=sys.stderr)
     planned: list[Plan] = []
@@ -584,14 +605,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"deadline: must be a positive number of ms, got {args.deadline:g}")
     name, options = _solver_spec(args.solver, args.qp_solver)
     params = resolve_policy_options(
-        args.weights, {p: getattr(args, p) for p in POLICY_PARAMETERS},
-        name=lambda o: f"--{o}", policy=f"--policy {args.weights}",
+        args.policy, {p: getattr(args, p) for p in POLICY_PARAMETERS},
+        name=lambda o: f"--{o}", policy=f"--policy {args.policy}",
     )  # fmt: skip
-    case = CaseConfig(solver=name, weights=args.weights, scenario=args.scenario,
+    case = CaseConfig(solver=name, policy=args.policy, scenario=args.scenario,
                       steps=args.steps, solver_options=options, alpha=params.get("alpha"),
                       beta=params.get("beta"), eps=params.get("eps"),
                       slack=params.get("slack"), deadline_ms=args.deadline)  # fmt: skip
     check_output_dir(args.out)
+    _warn_if_on_the_path([case])
     print(f"running {case.label()} ...", file=sys.stderr)
     try:
         summary, steps, _ = run_case(case)

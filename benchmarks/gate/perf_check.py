@@ -25,6 +25,7 @@ import contextlib
 import json
 import math
 import os
+import statistics
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -205,17 +206,19 @@ def compare_stored(current: dict[str, Any], baseline: dict[str, Any]) -> list[Ga
 
 
 def compare_paired(paired: Paired, tolerances: dict[str, float]) -> list[Gate]:
-    """Working tree's fastest pass over the reference's, per figure, against its tolerance."""
+    """Per figure, the median ratio of the working tree's pass to the reference's, against
+    its tolerance."""
     gates = []
     for name in sorted(paired.candidate):
         ratio = paired.ratio(name)
         if ratio is None:
             continue
         tol = tolerances.get(name, DEFAULT_TOLERANCE)
-        cand, ref = min(paired.candidate[name]), min(paired.reference[name])
+        cand = statistics.median(paired.candidate[name])
+        ref = statistics.median(paired.reference[name])
         gates.append(Gate(f"{name} time / reference", ratio, 1.0,
-                          f"<= {tol:.3f} ({cand * 1e3:.4g} / {ref * 1e3:.4g} ms, "
-                          f"{len(paired.candidate[name])} passes each)", ratio <= tol,
+                          f"<= {tol:.3f} (median pass {cand * 1e3:.4g} / {ref * 1e3:.4g} ms, "
+                          f"{len(paired.candidate[name])} pairs)", ratio <= tol,
                           "timing"))  # fmt: skip
     return gates
 
@@ -348,9 +351,9 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
             gates += _stored_timings(current, baseline, solvers, calibration_scale, work)
         else:
             mode = (f"Timings: paired with commit {commit[:12]}, its timing worker and the "
-                    f"working tree's taking turns pass by pass on this machine; ratio working / "
-                    f"reference of the fastest passes, tolerance per figure from the "
-                    f"baseline's recorded A/A noise.")  # fmt: skip
+                    f"working tree's taking turns pass by pass on this machine; the median "
+                    f"ratio working / reference of back-to-back passes, tolerance per figure "
+                    f"from the baseline's recorded A/A noise.")  # fmt: skip
             tolerances = {
                 n: max(t, floor_for(n))  # a floor raised since the recording
                 for n, t in respelt(baseline.get("tolerances", {})).items()

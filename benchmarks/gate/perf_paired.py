@@ -6,10 +6,12 @@ pinned to the same CPU (:func:`worker_cpu`).
 The gate asks them for passes in turn, unit by unit, the first of each pair alternating
 (C R, R C, ...), so both trees meet the same moments of the machine's load: a shared
 machine's speed changes within a second, far faster than one process a tree could follow.
-A figure's statistic is the candidate's fastest pass over the reference's fastest (noise
-only ever adds time). A figure whose statistic exceeds its tolerance gets ``PASSES`` more
-passes of both trees, up to ``CONFIRMATIONS`` times, the new passes joining the old: noise
-passes on a closer look, a slowdown stays.
+A figure's statistic is the median over its pass pairs of the candidate's pass over the
+reference's: the two passes of a pair ran back to back, so the load they met is nearly the
+same and cancels in their ratio, and the median ignores the pairs a change of load split.
+A figure whose statistic exceeds its tolerance gets ``PASSES`` more pass pairs, up to
+``CONFIRMATIONS`` times, the new pairs joining the old: noise passes on a closer look, a
+slowdown stays.
 
 Tolerances come from measured noise: :func:`noise_tolerances` takes the statistics of
 sessions of one tree against itself (an A/A comparison: the statistic's spread with no
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tarfile
@@ -171,7 +174,8 @@ class WorkerPair:
 
 @dataclass
 class Paired:
-    """Every pass of each figure so far, per tree (s)."""
+    """Every pass of each figure so far, per tree (s), in order: the k-th entries of a figure
+    are a pair, timed back to back."""
 
     candidate: dict[str, list[float]] = field(default_factory=dict)
     reference: dict[str, list[float]] = field(default_factory=dict)
@@ -182,11 +186,12 @@ class Paired:
             into.setdefault(name, []).append(value)
 
     def ratio(self, name: str) -> float | None:
-        """Candidate's fastest over reference's fastest (None unless both were measured)."""
+        """The median over pass pairs of the candidate's pass over the reference's (the
+        k-th passes of both trees ran back to back); None unless both were measured."""
         c, r = self.candidate.get(name), self.reference.get(name)
         if not c or not r:
             return None
-        return min(c) / min(r)
+        return float(statistics.median(a / b for a, b in zip(c, r, strict=False)))
 
 
 def run_passes(sides: Sides, names: list[str], paired: Paired, passes: int,

@@ -13,9 +13,10 @@ returns this pass's value (s):
   micro-benchmark NAME of :mod:`benchmarks.gate.micro.cases`; the pass's value is its
   fastest round.
 
-A figure's statistic is the fastest of its passes (noise on a shared machine only ever
-adds time). The paired gate (:mod:`benchmarks.gate.perf_paired`) runs the units of two
-trees in two worker processes (:mod:`benchmarks.gate.perf_worker`), pass for pass in turn.
+The paired gate (:mod:`benchmarks.gate.perf_paired`) runs the units of two trees in two
+worker processes (:mod:`benchmarks.gate.perf_worker`), pass for pass in turn, and compares
+back-to-back passes; the stored-ratio fallback keeps a unit's fastest pass
+(:func:`fastest_passes`).
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ class SuiteUnit:
         medians = []
         for c in self.cases:
             c.solver.reset()
-            log = run_closed_loop(c.problem, c.solver, c.case.policy(), steps=c.case.steps,
+            log = run_closed_loop(c.problem, c.solver, c.case.build_policy(), steps=c.case.steps,
                                   seed=c.case.seed)  # fmt: skip
             medians.append(float(np.median(np.asarray(log.solve_time_s, dtype=float))))
         return float(np.median(medians))

@@ -69,7 +69,7 @@ def respell_label(key: str) -> str:
 class CaseConfig:
     """Identity of one closed-loop run.
 
-    ``weights`` names a policy of :data:`benchmarks.harness.policies.POLICIES`; its options:
+    ``policy`` names a policy of :data:`benchmarks.harness.policies.POLICIES`; its options:
     ``alpha`` (fixed), ``beta`` (logistic; the stabilizing policy's target), ``slack``
     (stabilizing: relaxes its value bound), ``eps`` (lexicographic: relative relaxation of
     J1*). The ones the policy takes hold their values (defaults filled in); the others are
@@ -85,7 +85,7 @@ class CaseConfig:
     """
 
     solver: str
-    weights: str = "logistic"
+    policy: str = "logistic"
     alpha: float | None = None
     beta: float | None = None
     scenario: str = "paper"
@@ -102,11 +102,11 @@ class CaseConfig:
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
         given = {p: getattr(self, p) for p in POLICY_PARAMETERS}
-        options = resolve_policy_options(self.weights, given)
+        options = resolve_policy_options(self.policy, given)
         for p in POLICY_PARAMETERS:
             value = options.get(p)
             object.__setattr__(self, p, None if value is None else float(value))
-        self.policy()  # validates the values
+        self.build_policy()  # validates the values
         resolved = scenario_to_mapping(load_scenario(self.scenario))  # validates the spec
         object.__setattr__(self, "resolved_scenario", resolved)
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
@@ -132,14 +132,14 @@ class CaseConfig:
         """The policy options of this case, e.g. ``{"beta": 10.0, "slack": 0.0}``."""
         return {p: v for p in POLICY_PARAMETERS if (v := getattr(self, p)) is not None}
 
-    def policy(self) -> Policy:
+    def build_policy(self) -> Policy:
         """The weight policy this case names (a fresh one: solving policies keep state)."""
-        return POLICIES[self.weights].build(self.parameters())
+        return POLICIES[self.policy].build(self.parameters())
 
-    def weight_label(self) -> str:
+    def policy_label(self) -> str:
         """``fixed(alpha=0.5)``, ``logistic(beta=1)``, ``stabilizing(beta=10)`` or
         ``lexicographic(eps=0.05)`` (:meth:`benchmarks.harness.policies.PolicyKind.label`)."""
-        return POLICIES[self.weights].label(self.parameters())
+        return POLICIES[self.policy].label(self.parameters())
 
     def solver_label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp=daqp]`` (spelt as in the configs)."""
@@ -151,7 +151,7 @@ class CaseConfig:
         holds it."""
         seed = f"/seed={self.seed}" if self.seed or self.randomized else ""
         deadline = f"/deadline={self.deadline_ms:g}ms" if self.deadline_ms is not None else ""
-        return f"{self.solver_label()}/{self.weight_label()}/{self.scenario_name}{seed}{deadline}"
+        return f"{self.solver_label()}/{self.policy_label()}/{self.scenario_name}{seed}{deadline}"
 
     def identity(self) -> dict[str, Any]:
         """The case as plain data, only the policy options that apply (summary.json's
@@ -217,7 +217,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     scenario = scenario_from_mapping(case.resolved_scenario)
     scenario = dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
     problem = build_problem(scenario)
-    policy = case.policy()
+    policy = case.build_policy()
     tic = time.perf_counter()
     solver = make_solver(case.solver, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
@@ -239,7 +239,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "solver_family": spec.family,
         "solver_realtime": spec.realtime,
         "speed_target_ms": spec.speed_target_ms,
-        "weights": case.weights,
+        "policy": case.policy,
         "alpha": case.alpha,
         "beta": case.beta,
         "eps": case.eps,

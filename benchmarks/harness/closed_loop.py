@@ -214,6 +214,49 @@ def _failed_status(result: SolveResult | None) -> str:
     return result.status.value if not result.status.ok else Status.NUMERICAL_ERROR.value
 
 
+def _observe(problem: Problem, plant: Plant, observer: CurrentObserver | None,
+             log: _StepLog) -> FloatArray:  # fmt: skip
+    """The controller's state at this instant: the measurement, the current estimate (if
+    the scenario estimates it; logged), the heading wrapped."""
+    measured = plant.measure()
+    current = observer.update(measured) if observer is not None else None
+    log.estimates.append(np.full(2, np.nan) if current is None else current)
+    return problem.wrap_heading(problem.augment(measured, current))
+
+
+def _decide_instant(problem: Problem, solver: Solver, policy: WeightPolicy | SolvingPolicy,
+                    xi: FloatArray, recovery: _Recovery, log: _StepLog,
+                    deadline_s: float | None) -> tuple[FloatArray | None, str]:  # fmt: skip
+    """Decide one sampling instant from ``xi`` and record it in ``log``: the input applied
+    and the solver's error message of a failed solve (""), or (None, why) when the solver
+    returned a non-finite input (the run has diverged)."""
+    warm = recovery.warm
+    result, alpha, elapsed, error, extra = _decide(problem, solver, policy, xi, warm)
+    late = deadline_s is not None and elapsed > deadline_s
+    log.misses.append(late)
+    log.bounds.append(_shifted_value(problem, warm, xi, log.alpha[-1] if log.alpha else None))
+    if result is not None and not np.all(np.isfinite(result.first_input)):
+        nan = float("nan")
+        log.record(result, alpha, elapsed, result.first_input,
+                   Status.NUMERICAL_ERROR.value, nan, nan, False, extra)  # fmt: skip
+        return None, f"non-finite input from the solver ({result.message})"
+    usable = result is not None and result.status.usable and _finite(result)
+    if usable:
+        assert result is not None
+        applied = recovery.accept(result, late, xi)
+        step_status, note = result.status.value, ""
+    else:
+        step_status, note = _failed_status(result), error
+        applied = recovery.reject(result, xi)
+    if result is not None and _finite(result):
+        _, j1, j2 = problem.evaluate(xi, result.x, alpha)
+    else:
+        j1 = j2 = float("nan")
+    log.record(result, alpha, elapsed, applied, step_status, j1, j2,
+               not (usable and not late), extra)  # fmt: skip
+    return applied, note
+
+
 def run_closed_loop(
     problem: Problem,
     solver: Solver,
@@ -243,42 +286,24 @@ def run_closed_loop(
     states = [plant.state.copy()]
     run_status, message = "ok", ""
     for _ in range(K):
-        measured = plant.measure()
-        current = observer.update(measured) if observer is not None else None
-        log.estimates.append(np.full(2, np.nan) if current is None else current)
-        xi = problem.wrap_heading(problem.augment(measured, current))
-        warm = recovery.warm
-        result, alpha, elapsed, error, extra = _decide(problem, solver, policy, xi, warm)
-        late = deadline_s is not None and elapsed > deadline_s
-        log.misses.append(late)
-        log.bounds.append(_shifted_value(problem, warm, xi, log.alpha[-1] if log.alpha else None))
-        if result is not None and not np.all(np.isfinite(result.first_input)):
-            nan = float("nan")
-            log.record(result, alpha, elapsed, result.first_input,
-                       Status.NUMERICAL_ERROR.value, nan, nan, False, extra)  # fmt: skip
-            run_status, message = "diverged", f"non-finite input from the solver ({result.message})"
+        xi = _observe(problem, plant, observer, log)
+        applied, note = _decide_instant(problem, solver, policy, xi, recovery, log, deadline_s)
+        if applied is None:
+            run_status, message = "diverged", note
             break
-        usable = result is not None and result.status.usable and _finite(result)
-        if usable:
-            assert result is not None
-            applied = recovery.accept(result, late, xi)
-            step_status = result.status.value
-        else:
-            step_status = _failed_status(result)
-            if error and not message:
-                message = error
-            applied = recovery.reject(result, xi)
-        if result is not None and _finite(result):
-            _, j1, j2 = problem.evaluate(xi, result.x, alpha)
-        else:
-            j1 = j2 = float("nan")
-        log.record(result, alpha, elapsed, applied, step_status, j1, j2,
-                   not (usable and not late), extra)  # fmt: skip
+        if note and not message:
+            message = note
         new_state = plant.step(applied)
         if not np.all(np.isfinite(new_state)):
             run_status, message = "diverged", "non-finite plant state"
             break
         states.append(new_state.copy())
+    return _run_log(problem, states, log, run_status, message, recovery.restarts)
+
+
+def _run_log(problem: Problem, states: list[FloatArray], log: _StepLog, run_status: str,
+             message: str, restarts: int) -> RunLog:  # fmt: skip
+    """The run's :class:`RunLog` from its states and its per-step log."""
     return RunLog(
         t=np.round(np.arange(len(states)) * problem.dt, 10), states=np.array(states),
         inputs=np.array(log.inputs).reshape(-1, problem.nu),
@@ -290,5 +315,5 @@ def run_closed_loop(
         deadline_miss=np.array(log.misses, dtype=bool),
         current_estimate=np.array(log.estimates).reshape(-1, 2),
         run_status=run_status, message=message,
-        cold_restarts=recovery.restarts, info=log.info,
+        cold_restarts=restarts, info=log.info,
     )  # fmt: skip

@@ -96,7 +96,7 @@ POLICIES: dict[str, PolicyKind] = {
     )
 }  # fmt: skip
 """Every weight policy by name, in the order the command line and the report list them."""
-WEIGHT_KINDS = tuple(POLICIES)
+POLICY_KINDS = tuple(POLICIES)
 PLAIN_POLICIES = tuple(k for k, p in POLICIES.items() if not p.solving)
 SOLVING_POLICIES = tuple(k for k, p in POLICIES.items() if p.solving)
 
@@ -104,7 +104,7 @@ SOLVING_POLICIES = tuple(k for k, p in POLICIES.items() if p.solving)
 def policy_kind(kind: str) -> PolicyKind:
     """The registered policy ``kind``, or a ConfigError naming the known ones."""
     if kind not in POLICIES:
-        raise ConfigError(f"weights: expected one of {', '.join(WEIGHT_KINDS)}, got {kind!r}")
+        raise ConfigError(f"policy: expected one of {', '.join(POLICY_KINDS)}, got {kind!r}")
     return POLICIES[kind]
 
 
@@ -115,12 +115,12 @@ def resolve_policy_options(
     """The options of weight policy ``kind`` from ``given`` (None: not given): every
     required one present, the optional ones defaulted, no option another policy takes.
 
-    ``name`` names the field of a message (``--alpha``, ``config: weights[0].alpha``),
+    ``name`` names the field of a message (``--alpha``, ``config: policies[0].alpha``),
     ``spell`` an option in the list of those the policy takes (default: ``name``), and
-    ``policy`` the policy (default ``weights KIND``). Raises ConfigError.
+    ``policy`` the policy (default ``policy KIND``). Raises ConfigError.
     """
     spec = policy_kind(kind)
-    where = policy or f"weights {kind}"
+    where = policy or f"policy {kind}"
     takes = ", ".join((spell or name)(o) for o in spec.takes) or "no options"
     for option, value in given.items():
         if value is not None and option not in spec.takes:

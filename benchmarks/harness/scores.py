@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formulations.paths import Path
+from formulations.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
@@ -22,6 +23,12 @@ NEAREST_NEWTON_STEPS = 12
 """Newton refinements of the nearest path point after the grid bracket."""
 INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
 """The inputs ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]`` as the scores and traces name them."""
+
+
+def starting_error_m(scenario: Scenario) -> float:
+    """Distance (m) of the scenario's initial position from its path."""
+    error, _ = path_distance(scenario.path, np.asarray(scenario.initial_state[:2])[None, :])
+    return float(error[0])
 
 
 def path_distance(

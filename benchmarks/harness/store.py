@@ -30,9 +30,9 @@ import pandas as pd
 from benchmarks.harness.io import atomic_write_bytes, atomic_write_text
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping, scenario_to_toml
 
-SORT_KEYS = ["scenario", "solver_label", "weights", "alpha", "beta", "seed"]
+SORT_KEYS = ["scenario", "solver_label", "policy", "alpha", "beta", "seed"]
 REQUIRED = {
-    "key", "hash", "solver", "solver_label", "weights", "alpha", "beta", "scenario", "seed",
+    "key", "hash", "solver", "solver_label", "policy", "alpha", "beta", "scenario", "seed",
     "status", "convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_mean",
     "constraint_margin", "violations", "effort", "solve_median_ms", "solve_p95_ms",
     "solve_max_ms", "solve_first_ms", "iterations_median", "failures",
@@ -60,6 +60,8 @@ def load_results(root: Path) -> pd.DataFrame:
         table = pd.read_csv(path, dtype={"hash": str, "key": str, "status": str, "message": str})
     except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
         raise StoreError(f"{path}: unreadable results table ({exc})") from None
+    if "weights" in table.columns and "policy" not in table.columns:
+        table = table.rename(columns={"weights": "policy"})  # the column's first name
     missing = REQUIRED - set(table.columns)
     if missing:
         raise StoreError(f"{path}: missing columns {', '.join(sorted(missing))}")

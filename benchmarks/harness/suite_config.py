@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.cases import OPTION_ALIASES, CaseConfig
-from benchmarks.harness.policies import POLICY_PARAMETERS, WEIGHT_KINDS, resolve_policy_options
+from benchmarks.harness.policies import POLICY_KINDS, POLICY_PARAMETERS, resolve_policy_options
 from formulations.errors import ConfigError, unknown_key
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
@@ -122,16 +122,16 @@ def policy_key(doc: dict[str, Any]) -> str:
     return "weights" if "weights" in doc else "policies"
 
 
-def _weights(doc: dict[str, Any]) -> list[dict[str, Any]]:
+def _policies(doc: dict[str, Any]) -> list[dict[str, Any]]:
     """The weight policies, each with its options resolved (required given, defaults
     filled, options of other policies refused)."""
     known = {s for s in doc["solvers"] if isinstance(s, str)}
     key_name = policy_key(doc)
     out = []
     for i, entry in enumerate(doc[key_name]):
-        if not isinstance(entry, dict) or entry.get("kind") not in WEIGHT_KINDS:
+        if not isinstance(entry, dict) or entry.get("kind") not in POLICY_KINDS:
             raise ConfigError(
-                f"config: {key_name}[{i}] needs kind = one of {', '.join(WEIGHT_KINDS)}"
+                f"config: {key_name}[{i}] needs kind = one of {', '.join(POLICY_KINDS)}"
             )
         for key in entry:
             if key not in _WEIGHT_KEYS:
@@ -171,6 +171,17 @@ def _check_unique(cases: list[CaseConfig]) -> None:
             raise ConfigError(f"config: two runs would be {case.label()!r}: {same}")
 
 
+def beside_config(config: Path, scenario: str) -> str:
+    """A relative scenario file of the config ``config`` as the path of the file next to the
+    config, where there is one (a config and its scenarios travel together); else as given
+    (relative to the working directory). Names and other paths pass unchanged."""
+    file = Path(scenario)
+    if file.suffix != ".toml" or file.is_absolute():
+        return scenario
+    beside = config.parent / file
+    return str(beside) if beside.is_file() else scenario
+
+
 def load_suite_config(spec: str | Path) -> SuiteConfig:
     """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
     validated whole (every solver spec, option, backend, weighting, scenario) before any
@@ -196,18 +207,20 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     for scenario in doc["scenarios"]:
         if not isinstance(scenario, str):
             raise ConfigError(f"config: scenarios entries must be strings, got {scenario!r}")
+    doc["scenarios"] = [beside_config(path, scenario) for scenario in doc["scenarios"]]
+    for scenario in doc["scenarios"]:
         load_scenario(scenario)
-    weights = _weights(doc)
+    policies = _policies(doc)
     cases = []
     for scenario in doc["scenarios"]:
         for spec_text, (name, options) in zip(doc["solvers"], solvers, strict=True):
-            for entry in weights:
+            for entry in policies:
                 if entry["solvers"] is not None and spec_text not in entry["solvers"]:
                     continue
                 params = {k: entry.get(k) for k in POLICY_PARAMETERS}
                 for seed in seeds:
                     cases.append(CaseConfig(
-                        solver=name, weights=entry["kind"], scenario=scenario, steps=steps,
+                        solver=name, policy=entry["kind"], scenario=scenario, steps=steps,
                         solver_options=options, seed=seed, initial_offset_m=float(offset),
                         initial_heading=heading, deadline_ms=deadline, **params,
                     ))  # fmt: skip

@@ -249,7 +249,7 @@ def reference_closed_loops(plan: Plan) -> dict[str, dict[str, Any]]:
     for scenario in plan.closed_loops:
         summary, _, _ = run_case(
             CaseConfig(
-                solver="ipopt", weights="logistic", beta=plan.closed_loop_beta, scenario=scenario
+                solver="ipopt", policy="logistic", beta=plan.closed_loop_beta, scenario=scenario
             )
         )
         out[scenario] = {"solver": "ipopt", "beta": plan.closed_loop_beta,

@@ -220,7 +220,7 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
     tol = tolerances(candidate.contract)
     rows = []
     for scenario, ref in sorted(cset.closed_loops.items()):
-        case = CaseConfig(solver=candidate.name, weights="logistic", beta=float(ref["beta"]),
+        case = CaseConfig(solver=candidate.name, policy="logistic", beta=float(ref["beta"]),
                           scenario=scenario, solver_options=candidate.options)  # fmt: skip
         summary, _, _ = run_case(case)
         rms, ref_rms = summary["path_rms_m"], float(ref["path_rms_m"])

@@ -260,7 +260,7 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
     warm-started steps, ms) and the largest state difference between the trajectories."""
     build_export(out)
     c_steps, printed = run_export(out)
-    summary, py_steps, _ = run_case(CaseConfig(solver=solver, weights="logistic", beta=beta,
+    summary, py_steps, _ = run_case(CaseConfig(solver=solver, policy="logistic", beta=beta,
                                                scenario=scenario, steps=steps))  # fmt: skip
     c_median, c_p95, c_max = _warm_ms(c_steps.solve_time_s)
     n = min(len(c_steps), len(py_steps))

@@ -107,8 +107,8 @@ def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[fl
     from benchmarks.harness.suite_config import load_suite_config
 
     cases = load_suite_config(config).cases
-    alphas = sorted({float(c.alpha) for c in cases if c.weights == "fixed" and c.alpha})
-    betas = sorted({float(c.beta) for c in cases if c.weights == "logistic" and c.beta})
+    alphas = sorted({float(c.alpha) for c in cases if c.policy == "fixed" and c.alpha})
+    betas = sorted({float(c.beta) for c in cases if c.policy == "logistic" and c.beta})
     return alphas, betas
 
 

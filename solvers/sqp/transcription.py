@@ -315,6 +315,28 @@ class QpTranscription:
 
     # -- symbolic part --------------------------------------------------------------
     def _build_kernels(self, compiled: bool) -> None:
+        funcs = self._horizon_functions(*self._stage_functions())
+        self.evaluation = "interpreted"
+        self.library: Path | None = None
+        """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
+        ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
+        start; None if interpreted)."""
+        if compiled:
+            tag = f"sqp_{self.hessian.replace('-', '_')}_N{self.N}"
+            # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
+            # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
+            # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
+            # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
+            built = compile_stagewise_located(tag, funcs, self.N, "-Og", "-Og")
+            funcs, self.evaluation, self.library = built.functions, built.note, built.library
+        self.linearise_function, self.merit_function, self.step_function = funcs
+        self._lin = BufferedFunction(funcs[0])
+        self._merit = BufferedFunction(funcs[1])
+
+    def _stage_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        """One stage's ``sqp_stage`` (Hessian block, gradient, A, B, defect, cost; the
+        Gauss-Newton block too with the exact Hessian), ``sqp_terminal`` and
+        ``sqp_merit_stage`` (cost and defect)."""
         p, nx, nu = self.problem, self.nx, self.nu
         x, w, x1 = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_next", nx)
         sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
@@ -346,8 +368,14 @@ class QpTranscription:
         )  # fmt: skip
         merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
                                   [ca.sumsqr(R), f - x1])  # fmt: skip
-        # Horizon wrappers: Z holds columns [x_k; w_k] for k < N; x_N apart.
-        N = self.N
+        return stage, terminal, merit_stage
+
+    def _horizon_functions(self, stage: ca.Function, terminal: ca.Function,
+                           merit_stage: ca.Function) -> list[ca.Function]:  # fmt: skip
+        """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
+        stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart."""
+        p, nx, nu, N = self.problem, self.nx, self.nu, self.N
+        exact = self.hessian == "exact"
         XW = ca.SX.sym("XW", nx + nu, N)
         xN = ca.SX.sym("xN", nx)
         xi0 = ca.SX.sym("xi0", nx)
@@ -381,23 +409,7 @@ class QpTranscription:
                             ["J", "defect"])  # fmt: skip
         xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
         step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
-        funcs = [lin, merit, step]
-        self.evaluation = "interpreted"
-        self.library: Path | None = None
-        """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
-        ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
-        start; None if interpreted)."""
-        if compiled:
-            tag = f"sqp_{self.hessian.replace('-', '_')}_N{N}"
-            # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
-            # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
-            # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
-            # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
-            built = compile_stagewise_located(tag, funcs, N, "-Og", "-Og")
-            funcs, self.evaluation, self.library = built.functions, built.note, built.library
-        self.linearise_function, self.merit_function, self.step_function = funcs
-        self._lin = BufferedFunction(funcs[0])
-        self._merit = BufferedFunction(funcs[1])
+        return [lin, merit, step]
 
     # -- sparsity -------------------------------------------------------------------
     def _build_patterns(self) -> None:
