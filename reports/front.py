@@ -82,9 +82,11 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     cases = plain.groupby(CASE_KEYS).ngroups
     scenarios = ", ".join(scenario_order(plain.scenario))
     peer = fastest_peer(t)
+    policies = [p for p in PLAIN_POLICIES if p in set(plain.policy)]
     title = (
-        f"Every solver on the same {cases} closed-loop cases (scenarios "
-        f"{scenarios}; {', '.join(PLAIN_POLICIES)} weights), fastest first"
+        f"Every solver on the same {cases} closed-loop case{'s' if cases != 1 else ''} "
+        f"(scenario{'s' if plain.scenario.nunique() != 1 else ''} {scenarios}; "
+        f"{', '.join(policies)} weight{'s' if len(policies) != 1 else ''}), fastest first"
     )
     note = (
         "agreement: median over the cases of the relative path-RMS gap to the reference "

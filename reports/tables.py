@@ -46,7 +46,7 @@ SUMMARY_COLUMNS = [
     ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
     ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
     ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
-    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.0f}"),
+    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"),
     ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
     ("solve_p99_ms", "p99 (ms)", "{:.3f}"), ("solve_max_ms", "max (ms)", "{:.2f}"),
     ("solve_first_ms", "first (ms)", "{:.2f}"),

@@ -51,6 +51,7 @@ FILES = {
     "suite_seeds.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nseeds = [0, 0]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_scenario.toml": 'solvers = ["pmp"]\nscenarios = ["horizn.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "named_paper.toml": 'name = "paper"\n',
+    "suite_missing_scenario.toml": 'solvers = ["pmp"]\nscenarios = ["nowhere.toml"]\npolicies = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_same_name.toml": 'solvers = ["pmp"]\nscenarios = ["paper", "named_paper.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "spline_bad.toml": '[path]\nkind = "spline"\nwaypoints = [[0, 0], [1, 1]]\n',
     "plant_bad.toml": '[plant]\ncurrent = [0.1, 0.2, 0.3]\n',
@@ -188,6 +189,8 @@ CASES = [
      "error: config: two runs would be 'pmp/fixed(alpha=0.5)/paper': scenarios 'paper' and 'named_paper.toml' are both named 'paper'"),
     (("suite", "--config", "suite_seeds.toml", "--out", "OUT"), "error: config: seeds: repeated seed in [0, 0]"),
     (("suite", "--config", "suite_scenario.toml", "--out", "OUT"), "error: horizn: unknown key in horizn.toml"),
+    (("suite", "--config", "suite_missing_scenario.toml", "--out", "OUT"),
+     "error: config: scenario file nowhere.toml not found next to the config ("),
     (("run", "--solver", "pmp[max_iter=0.5]", "--weights", "logistic", "--beta", "1", "--out", "OUT"),
      "error: solvers: 'pmp[max_iter=0.5]': option max_iter of solver 'pmp': expected int, got 0.5"),
     # unknown keys suggest the closest valid one

@@ -130,7 +130,7 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     # no paper scenario ran: the leaderboard ranks on the study's own scenario, the
     # rankings (over the paper's scenarios) say why they are empty
     board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
-    assert "Every solver on the same 1 closed-loop cases (scenarios ring;" in board
+    assert "Every solver on the same 1 closed-loop case (scenario ring; logistic weight)" in board
     assert "| pmp |" in board and "| ipopt |" in board
     assert "No rankings: they are over the fixed and logistic runs" in md
 

@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -23,6 +22,7 @@ import numpy as np
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
 from benchmarks.harness.policies import (
     PARAMETER_MEANING,
@@ -523,8 +523,9 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)
     _warn_if_on_the_path(cases)
-    where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
-    print(f"suite {config.source}: {len(cases)} runs on {where} -> {args.out}", file=sys.stderr)
+    where = args.scheduler or f"{args.workers or usable_cores()} local workers"
+    runs = f"{len(cases)} run{'s' if len(cases) != 1 else ''}"
+    print(f"suite {config.source}: {runs} on {where} -> {args.out}", file=sys.stderr)
     planned: list[Plan] = []
     update, close = progress_bar(len(cases))
     tic = time.perf_counter()
@@ -540,7 +541,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         close()
     reused = planned[0].reused if planned else 0
     bad = table[table.status.isin(["error", "diverged"])]
-    print(f"{len(cases)} runs stored in {time.perf_counter() - tic:.0f} s: {reused} reused "
+    print(f"{runs} stored in {time.perf_counter() - tic:.0f} s: {reused} reused "
           f"(same hash), {len(cases) - reused} computed; {len(bad)} errored or diverged",
           file=sys.stderr)  # fmt: skip
     for _, row in bad.iterrows():

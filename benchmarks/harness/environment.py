@@ -83,3 +83,11 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count() or 1, "platform": platform.platform()}
+
+
+def usable_cores() -> int:
+    """The CPUs this process may run on (its affinity, e.g. under ``taskset``): the default
+    number of parallel workers."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1

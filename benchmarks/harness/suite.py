@@ -36,7 +36,13 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.cases import CaseConfig, respell_label, run_case
-from benchmarks.harness.environment import code_stamp, git_commit, machine, package_versions
+from benchmarks.harness.environment import (
+    code_stamp,
+    git_commit,
+    machine,
+    package_versions,
+    usable_cores,
+)
 from benchmarks.harness.outcome import error_outcome
 from benchmarks.harness.policies import POLICY_PARAMETERS
 from benchmarks.harness.scores import INPUT_NAMES
@@ -385,7 +391,7 @@ def run_suite(
     if progress is not None and plan.reused:
         progress(plan.reused)
     results = (_dask_results(plan.todo, scheduler) if scheduler
-               else _local_results(plan.todo, workers or os.cpu_count() or 1))  # fmt: skip
+               else _local_results(plan.todo, workers or usable_cores()))  # fmt: skip
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
                 if _main_thread() else {})  # fmt: skip

@@ -179,7 +179,13 @@ def beside_config(config: Path, scenario: str) -> str:
     if file.suffix != ".toml" or file.is_absolute():
         return scenario
     beside = config.parent / file
-    return str(beside) if beside.is_file() else scenario
+    if beside.is_file():
+        return str(beside)
+    if not file.is_file():
+        raise ConfigError(f"config: scenario file {scenario} not found next to the config "
+                          f"({config.parent.resolve()}) or in the working directory "
+                          f"({Path.cwd()})")  # fmt: skip
+    return scenario
 
 
 def load_suite_config(spec: str | Path) -> SuiteConfig:

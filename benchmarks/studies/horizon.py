@@ -18,7 +18,6 @@ import concurrent.futures as cf
 import dataclasses
 import math
 import multiprocessing
-import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,6 +28,7 @@ import pandas as pd
 
 from benchmarks.harness.cases import solver_label
 from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
 from benchmarks.studies.registry import HORIZON_CSV
 from formulations.problem import build_problem
@@ -122,7 +122,7 @@ def horizon_study(
     number of cores), write ``out``/horizon.csv, return the table (one row per solver
     line and N). ``solvers``: the lines of the study (default :data:`DEFAULT_SOLVERS`)."""
     points = horizon_points(DEFAULT_SOLVERS if solvers is None else solvers, horizons, steps)
-    rows = _run_points(points, workers or os.cpu_count() or 1)
+    rows = _run_points(points, workers or usable_cores())
     table = pd.DataFrame(rows).sort_values(["solver", "N"], kind="stable")
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
               for s, g in table.groupby("solver")}  # fmt: skip
