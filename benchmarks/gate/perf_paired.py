@@ -58,15 +58,15 @@ WORKER_MODULE = "benchmarks.gate.perf_worker"
 def worker_cpu() -> int | None:
     """The one CPU every timing worker is pinned to (None where affinity is not supported).
     Only one worker computes at a time, so sharing costs nothing; on a virtual machine each
-    CPU meets its own contention on the host, and two workers left on different CPUs
-    measured the same code up to 20 % apart."""
+    CPU meets its own contention on the host, and two workers left on different CPUs can
+    time the same code tens of per cent apart."""
     if not hasattr(os, "sched_getaffinity"):
         return None
     return max(os.sched_getaffinity(0))
 
 
 WORKER_TIMEOUT_S = 900
-"""Longest wait for a worker's set-up or for one pass."""
+"""Longest wait for a worker to exit once its output has ended (it stopped or failed)."""
 
 
 def floor_for(name: str) -> float:
