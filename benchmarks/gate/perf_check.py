@@ -49,7 +49,7 @@ from benchmarks.gate.perf_paired import (
     reference_tree,
     run_passes,
 )
-from benchmarks.gate.timing import calibrate, fastest_passes, micro_units
+from benchmarks.gate.timing import calibrate, fastest_passes, gated_cases, micro_units
 from benchmarks.harness.cases import respell_label
 from benchmarks.harness.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.harness.io import atomic_write_text
@@ -138,18 +138,12 @@ def measure_micro(nodes: list[str] | None, solvers: list[str] | None, calibratio
 def measure(solvers: list[str] | None, micro: bool, calibration_scale: float,
             out: Path) -> dict[str, Any]:  # fmt: skip
     """Run the quick suite and the micro-benchmarks; return the figures to gate."""
-    cases = quick_cases(solvers)
+    cases = gated_cases(solvers)
     deterministic, timing = measure_suite(cases, calibration_scale, out)
     if micro:
         timing.update(measure_micro(None, solvers, calibration_scale))
     return {"calibration_s": calibrate() * calibration_scale, "deterministic": deterministic,
             "timing": timing}  # fmt: skip
-
-
-def quick_cases(solvers: list[str] | None) -> list[Any]:
-    from benchmarks.harness.suite_config import load_suite_config
-
-    return [c for c in load_suite_config("quick").cases if solvers is None or c.solver in solvers]
 
 
 def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: float,
@@ -159,7 +153,7 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
     nodes = [n.removeprefix("micro:") for n in names if n.startswith("micro:")]
     timing: dict[str, float] = {}
     if labels:
-        cases = [c for c in quick_cases(solvers) if c.solver_label() in labels]
+        cases = [c for c in gated_cases(solvers) if c.solver_label() in labels]
         timing.update(measure_suite(cases, calibration_scale, out)[1])
     if nodes:
         timing.update(measure_micro(nodes, solvers, calibration_scale))

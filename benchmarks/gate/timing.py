@@ -86,14 +86,11 @@ class _SuiteCase:
 
 
 def _set_up(case: Any) -> _SuiteCase:
-    from benchmarks.harness.cases import initial_state
+    from benchmarks.harness.cases import case_scenario
     from formulations.problem import build_problem
-    from formulations.scenario import scenario_from_mapping
     from solvers.registry import make_solver
 
-    scenario = scenario_from_mapping(case.resolved_scenario)
-    scenario = dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
-    problem = build_problem(scenario)
+    problem = build_problem(case_scenario(case))
     return _SuiteCase(problem, make_solver(case.solver, problem, **case.solver_options), case)
 
 

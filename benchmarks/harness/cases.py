@@ -210,12 +210,18 @@ def initial_state(case: CaseConfig, scenario: Scenario) -> tuple[float, ...]:
     return tuple(float(v) for v in state)
 
 
+def case_scenario(case: CaseConfig) -> Scenario:
+    """The case's resolved scenario (never re-read from its file), starting from the case's
+    initial state (:func:`initial_state`)."""
+    scenario = scenario_from_mapping(case.resolved_scenario)
+    return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
+
+
 def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError.
 
     The scenario is the case's resolved one (never re-read from its file)."""
-    scenario = scenario_from_mapping(case.resolved_scenario)
-    scenario = dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
+    scenario = case_scenario(case)
     problem = build_problem(scenario)
     policy = case.build_policy()
     tic = time.perf_counter()
