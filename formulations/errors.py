@@ -18,9 +18,12 @@ def field_name(key: object) -> str:
 
 def did_you_mean(word: object, choices: Iterable[str]) -> str:
     """``"; did you mean 'horizon'?"`` for the closest of ``choices`` (letter case ignored),
-    or ``""``."""
+    else for the longest choice that begins the word (``mass`` -> ``m``), or ``""``."""
     by_lower = {c.lower(): c for c in choices}
-    hint = difflib.get_close_matches(str(word).lower(), list(by_lower), n=1)
+    text = str(word).lower()
+    hint = difflib.get_close_matches(text, list(by_lower), n=1)
+    if not hint:
+        hint = sorted((c for c in by_lower if c and text.startswith(c)), key=len)[-1:]
     return f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
 
 

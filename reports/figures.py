@@ -123,8 +123,11 @@ def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
         ax.set_xlim(0, 5)
-    _legend(axes[0, 0], fontsize=6, ncol=2)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:  # beside the panels: inside one it would cover its neighbour's axis label
+        fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     fig.suptitle(f"Fig. 3 ({scenario}): inputs (first 5 s) and bounds (dotted), beta = 1")
+    fig.tight_layout()
     return _save(fig, out / f"fig3_inputs_{scenario}.png")
 
 

@@ -93,6 +93,9 @@ CAPTIONS = {
     "as far as one above it (the leaderboard gives both path RMS values).",
     "fig1": "Look at how soon each beta's track meets the dashed path: a larger beta should "
     "meet it sooner (section IV-C); one panel per solver.",
+    "fig1_one_beta": "Look at how soon the track (logistic beta = {beta:g}) meets the dashed "
+    "path, one panel per solver; a study of several betas shows whether a larger one meets "
+    "it sooner (section IV-C).",
     "fig2": "The surge against the dashed desired speed u_r: whether it settles on it (with "
     "the cost as printed it stays below; paper-ff removes that bias).",
     "fig3": "The inputs against their dotted bounds over the first 5 s: a line along a bound "
@@ -151,7 +154,7 @@ def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[s
     for name in [s for s in scenario_order(t.scenario) if s in PAPER_SCENARIOS]:
         sub, sc = t[t.scenario == name], scenarios[name]
         made += [
-            _figure(root, f"Fig. 1, {name}: trajectories", CAPTIONS["fig1"],
+            _figure(root, f"Fig. 1, {name}: trajectories", _fig1_caption(sub, name),
                     figures.trajectories(sub, traces, sc, out_dir)),
             _figure(root, f"Fig. 2, {name}: surge velocity", CAPTIONS["fig2"],
                     figures.surge(sub, traces, sc, out_dir)),
@@ -163,6 +166,11 @@ def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[s
                     figures.path_error(sub, traces, name, out_dir)),
         ]  # fmt: skip
     return made
+
+
+def _fig1_caption(runs: pd.DataFrame, scenario: str) -> str:
+    betas = figures.logistic_betas(runs, scenario)
+    return CAPTIONS["fig1_one_beta"].format(beta=betas[0]) if len(betas) == 1 else CAPTIONS["fig1"]
 
 
 def _durations(runs: pd.DataFrame) -> str:

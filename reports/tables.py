@@ -320,11 +320,21 @@ def limitations(t: pd.DataFrame) -> list[str]:
         for _, r in errors.iterrows():
             out.append(f"{r['key']}: run error: {r.get('message', '')}")
     out.append(
-        f"Timings are wall-clock on this machine ({cores} cores), two runs at a time in the "
+        f"Timings are wall-clock on this machine ({cores} cores), {_side_by_side(t)} in the "
         "study (one in the speed runs), with whatever else ran on it: compare ratios within "
         "one report, not absolute values across reports."
     )
     return out
+
+
+def _side_by_side(t: pd.DataFrame) -> str:
+    """How many runs the suites computed at a time, from the stored rows."""
+    counts = (sorted({int(n) for n in t.runs_side_by_side.dropna()})
+              if "runs_side_by_side" in t else [])  # fmt: skip
+    if not counts:
+        return "an unrecorded number of runs at a time"
+    span = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
+    return f"{span} run{'' if counts == [1] else 's'} at a time"
 
 
 POLICY_COLUMNS = [

@@ -20,6 +20,7 @@ FILES = {
     "horizon2000.toml": "horizon = 2000\n",
     "horizn.toml": "horizn = 20\n",
     "iz.toml": "[vehicle]\nI_Z = 13\n",
+    "mass_key.toml": "[vehicle]\nmass = 100\n",
     "afile": "not a folder\n",
     "bounds.toml": "[bounds]\nlower = [0, -1, -1, 0]\nupper = [0, 1, 1, 2]\n",
     "q1.toml": "[cost_weights]\nQ1 = [1, 2]\n",
@@ -111,7 +112,7 @@ CASES = [
      "error: config: solvers must be a non-empty list"),
     (("suite", "--config", "suite_key.toml", "--out", "OUT"), "error: config: foo: unknown key (known: "),
     (("suite", "--config", "suite_option.toml", "--out", "OUT"),
-     "error: solvers: 'pmp[speed=fast]': unknown option 'speed' for solver 'pmp' (known: "),
+     "error: config: solvers: 'pmp[speed=fast]': unknown option 'speed' for solver 'pmp' (known: "),
     (("suite", "--config", "suite_weight.toml", "--out", "OUT"),
      "error: config: weights[0] needs kind = one of fixed, logistic, stabilizing, lexicographic"),
     (("suite", "--config", "suite_only.toml", "--out", "OUT"),
@@ -174,11 +175,11 @@ CASES = [
     (("report", "afile"), "error: report: afile is not a folder"),
     # a suite config is validated whole before the first run
     (("suite", "--config", "suite_daqpp.toml", "--out", "OUT"),
-     "error: solvers: 'sqp[qp=daqpp]': qp_solver: unknown or not installed 'daqpp' (available: osqp, "),
+     "error: config: solvers: 'sqp[qp=daqpp]': qp_solver: unknown or not installed 'daqpp' (available: osqp, "),
     (("suite", "--config", "suite_type.toml", "--out", "OUT"),
-     "error: solvers: 'pmp[max_iter=many]': option max_iter of solver 'pmp': expected int, got 'many'"),
+     "error: config: solvers: 'pmp[max_iter=many]': option max_iter of solver 'pmp': expected int, got 'many'"),
     (("suite", "--config", "suite_literal.toml", "--out", "OUT"),
-     "error: solvers: 'pmp[linear_solver=lu]': option linear_solver of solver 'pmp': expected one of riccati, dense, got 'lu'"),
+     "error: config: solvers: 'pmp[linear_solver=lu]': option linear_solver of solver 'pmp': expected one of riccati, dense, got 'lu'"),
     (("suite", "--config", "suite_no_alpha.toml", "--out", "OUT"),
      "error: config: weights[0].alpha: required with kind fixed"),
     (("suite", "--config", "suite_alpha_logistic.toml", "--out", "OUT"),
@@ -188,7 +189,8 @@ CASES = [
     (("suite", "--config", "suite_same_name.toml", "--out", "OUT"),
      "error: config: two runs would be 'pmp/fixed(alpha=0.5)/paper': scenarios 'paper' and 'named_paper.toml' are both named 'paper'"),
     (("suite", "--config", "suite_seeds.toml", "--out", "OUT"), "error: config: seeds: repeated seed in [0, 0]"),
-    (("suite", "--config", "suite_scenario.toml", "--out", "OUT"), "error: horizn: unknown key in horizn.toml"),
+    (("suite", "--config", "suite_scenario.toml", "--out", "OUT"),
+     "error: config: scenarios: horizn: unknown key in horizn.toml"),
     (("suite", "--config", "suite_missing_scenario.toml", "--out", "OUT"),
      "error: config: scenario file nowhere.toml not found next to the config ("),
     (("run", "--solver", "pmp[max_iter=0.5]", "--weights", "logistic", "--beta", "1", "--out", "OUT"),
@@ -200,6 +202,7 @@ CASES = [
      "error: config: solver: unknown key (known: "),
     ((*RUN, "--scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml (known: "),
     ((*RUN, "--scenario", "iz.toml"), "error: vehicle.I_Z: unknown key (known: "),
+    ((*RUN, "--scenario", "mass_key.toml"), "error: vehicle.mass: unknown key (known: "),
     # absurd horizons
     ((*RUN, "--scenario", "horizon2000.toml"), "error: horizon: at most 400 stages, got 2000"),
     (("horizon", "--horizons", "10,2000", "--out", "OUT"), "error: horizons: at most 400 stages, got 2000"),
@@ -209,7 +212,7 @@ CASES = [
     (("scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml"),
 ]  # fmt: skip
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
-         "iz.toml": "did you mean 'I_z'?"}  # fmt: skip
+         "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?"}  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "message"), CASES, ids=[" ".join(a)[:60] for a, _ in CASES])

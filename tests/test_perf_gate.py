@@ -192,6 +192,21 @@ def test_a_slowdown_stays_flagged_after_its_second_looks() -> None:
     assert paired.ratio("suite:a") == pytest.approx(1.2)
 
 
+def test_an_a_a_session_looks_again_at_a_figure_deviating_either_way() -> None:
+    class Fast(_Sides):
+        def one_pass(self, side: str, names: list[str]) -> dict[str, float]:
+            self.calls.append((side, names[0]))
+            return {names[0]: 0.8 if (side, names[0]) == ("candidate", "suite:b") else 1.0}
+
+    one_sided = gate_timings(Fast(), lambda n: 1.1, lambda s: None, passes=1)
+    assert len(one_sided.candidate["suite:b"]) == 1  # faster is no alarm for the gate
+    two_sided = gate_timings(Fast(), lambda n: 1.1, lambda s: None, passes=1, two_sided=True)
+    assert len(two_sided.candidate["suite:b"]) == 3  # an A/A session confirms it as noise
+    assert len(two_sided.candidate["suite:a"]) == 1
+    assert noise_tolerances({"suite:b": [two_sided.ratio("suite:b") or 0.0]}) == {
+        "suite:b": pytest.approx(1.15)}  # fmt: skip
+
+
 def test_power_rates_count_flagged_runs_per_factor() -> None:
     run = {"1": {"candidate": {"suite:a": [1.0]}, "flagged": []},
            "1.2": {"candidate": {"suite:a": [1.2]}, "flagged": ["suite:a"]}}  # fmt: skip

@@ -73,6 +73,7 @@ def test_sections_in_fixed_order(report_dir: Path) -> None:
     assert match is not None
     assert float(match.group(1)) < 0.9 < float(match.group(2)) < 1.1
     assert "| The surge settles at the desired speed u_r. | Fig. 2 | holds in part |" in md
+    assert re.search(r"\(\d+ cores\), 2 runs at a time in the study", md)  # workers recorded
 
 
 def test_report_is_reproducible(report_dir: Path) -> None:

@@ -87,6 +87,7 @@ def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path, broken_register
     assert bad.message.str.contains("RuntimeError: injected set-up failure").all()
     good = table[table.solver == "pmp"]
     assert (good.status == "ok").all()
+    assert (table.runs_side_by_side == 1).all()
     assert all((out / "runs" / f"{h}.parquet").is_file() for h in good.hash)
     before = (out / "results.csv").read_text()
     calls: list[int] = []

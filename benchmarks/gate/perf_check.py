@@ -47,7 +47,6 @@ from benchmarks.gate.perf_paired import (
     gate_timings,
     noise_tolerances,
     reference_tree,
-    run_passes,
 )
 from benchmarks.gate.timing import calibrate, fastest_passes, gated_cases, micro_units
 from benchmarks.harness.cases import respell_label
@@ -259,7 +258,8 @@ def working_tree() -> Tree:
 
 
 def record_noise(current: dict[str, Any], solvers: list[str] | None, micro: bool) -> None:
-    """Time NOISE_SESSIONS A/A sessions of the working tree; store their statistics and the
+    """Time NOISE_SESSIONS A/A sessions of the working tree as the gate times (a figure
+    deviating beyond its floor either way is timed again); store their statistics and the
     tolerances they give."""
     here = Tree(ROOT, "working")
     ratios: dict[str, list[float]] = {}
@@ -267,8 +267,7 @@ def record_noise(current: dict[str, Any], solvers: list[str] | None, micro: bool
         _progress(f"A/A session {k + 1}/{NOISE_SESSIONS}")
         with Worker(here, solvers, micro) as a, Worker(here, solvers, micro) as b:
             pair = WorkerPair(a, b)
-            paired = Paired()
-            run_passes(pair, pair.names, paired, PASSES, _progress)
+            paired = gate_timings(pair, floor_for, _progress, two_sided=True)
         for name in pair.names:
             ratio = paired.ratio(name)
             if ratio is not None:

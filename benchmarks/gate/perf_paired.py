@@ -15,8 +15,10 @@ slowdown stays.
 
 Tolerances come from measured noise: :func:`noise_tolerances` takes the statistics of
 sessions of one tree against itself (an A/A comparison: the statistic's spread with no
-change at all) and keeps, per figure, the largest deviation from 1 either way, bounded to
-[:func:`floor_for`, ``CAP``].
+change at all), each timed as the gate times, with the floor as tolerance and its
+confirmations, and keeps, per figure, the largest deviation from 1 either way, bounded to
+[:func:`floor_for`, ``CAP``]. A figure's tolerance thus rises above the floor only when an
+A/A session's deviation outlasted the confirmations, as a false alarm of the gate would.
 """
 
 from __future__ import annotations
@@ -206,15 +208,23 @@ def run_passes(sides: Sides, names: list[str], paired: Paired, passes: int,
                 paired.add(side, sides.one_pass(side, [name]))
 
 
+def deviation(ratio: float) -> float:
+    """How far a ratio is from 1 either way: ``max(r, 1 / r)``."""
+    return max(ratio, 1.0 / ratio) if ratio > 0 else float("inf")
+
+
 def gate_timings(sides: Sides, tolerance: Callable[[str], float],
                  progress: Callable[[str], None], passes: int = PASSES,
-                 confirmations: int = CONFIRMATIONS) -> Paired:  # fmt: skip
-    """Time both trees, then time again the figures outside their tolerance."""
+                 confirmations: int = CONFIRMATIONS, two_sided: bool = False
+                 ) -> Paired:  # fmt: skip
+    """Time both trees, then time again the figures outside their tolerance: above it, or
+    with ``two_sided`` (an A/A session, whose two sides are alike) below its inverse too."""
     paired = Paired()
     run_passes(sides, sides.names, paired, passes, progress)
     for _ in range(confirmations):
         suspects = [n for n in sides.names
-                    if (r := paired.ratio(n)) is not None and r > tolerance(n)]  # fmt: skip
+                    if (r := paired.ratio(n)) is not None
+                    and (deviation(r) if two_sided else r) > tolerance(n)]  # fmt: skip
         if not suspects:
             break
         progress(f"measuring again: {', '.join(suspects)}")
@@ -223,12 +233,12 @@ def gate_timings(sides: Sides, tolerance: Callable[[str], float],
 
 
 def noise_tolerances(ratios: dict[str, list[float]]) -> dict[str, float]:
-    """Per figure, the largest deviation from 1 either way (``max(r, 1 / r)``) of its
-    statistics over A/A sessions (one tree against itself), within [:func:`floor_for`,
-    CAP]."""
+    """Per figure, the largest :func:`deviation` of its statistics over A/A sessions (one
+    tree against itself, each timed as the gate times, confirmations included), within
+    [:func:`floor_for`, CAP]."""
     out = {}
     for name, values in ratios.items():
-        worst = max([1.0, *(max(r, 1.0 / r) for r in values if r > 0)])
+        worst = max([1.0, *(deviation(r) for r in values if r > 0)])
         out[name] = min(CAP, max(floor_for(name), worst))
     return out
 

@@ -390,8 +390,10 @@ def run_suite(
         on_plan(plan)
     if progress is not None and plan.reused:
         progress(plan.reused)
+    local = workers or usable_cores()
     results = (_dask_results(plan.todo, scheduler) if scheduler
-               else _local_results(plan.todo, workers or usable_cores()))  # fmt: skip
+               else _local_results(plan.todo, local))  # fmt: skip
+    side_by_side = np.nan if scheduler else max(1, min(local, len(plan.todo)))
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
                 if _main_thread() else {})  # fmt: skip
@@ -402,6 +404,7 @@ def run_suite(
             if outcome.trace is not None:
                 save_trace(out, outcome.row["hash"], outcome.trace)
             outcome.row["scenario_file"] = plan.scenario_files[outcome.row["key"]]
+            outcome.row["runs_side_by_side"] = side_by_side
             rows[outcome.row["key"]] = outcome.row
             save_results(out, list(rows.values()))
             if progress is not None:

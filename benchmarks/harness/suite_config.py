@@ -22,6 +22,8 @@ they draw the measurement noise of scenarios that have some and, with
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,6 +190,19 @@ def beside_config(config: Path, scenario: str) -> str:
     return scenario
 
 
+@contextmanager
+def _config_entry(key: str) -> Iterator[None]:
+    """Errors about an entry of the config's list ``key`` read ``config: KEY: ...``, whatever
+    prefix the checker used (``solver:`` or ``solvers:``)."""
+    try:
+        yield
+    except ConfigError as exc:
+        text = str(exc)
+        for prefix in (f"{key}: ", f"{key.removesuffix('s')}: "):
+            text = text.removeprefix(prefix)
+        raise ConfigError(f"config: {key}: {text}") from None
+
+
 def load_suite_config(spec: str | Path) -> SuiteConfig:
     """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
     validated whole (every solver spec, option, backend, weighting, scenario) before any
@@ -209,13 +224,15 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     heading = doc.get("initial_heading", "scenario")
     deadline = check_deadline_ms(doc.get("deadline_ms"))
     steps = doc.get("steps")
-    solvers = [parse_solver(s) for s in doc["solvers"]]
+    with _config_entry("solvers"):
+        solvers = [parse_solver(s) for s in doc["solvers"]]
     for scenario in doc["scenarios"]:
         if not isinstance(scenario, str):
             raise ConfigError(f"config: scenarios entries must be strings, got {scenario!r}")
     doc["scenarios"] = [beside_config(path, scenario) for scenario in doc["scenarios"]]
-    for scenario in doc["scenarios"]:
-        load_scenario(scenario)
+    with _config_entry("scenarios"):
+        for scenario in doc["scenarios"]:
+            load_scenario(scenario)
     policies = _policies(doc)
     cases = []
     for scenario in doc["scenarios"]:
