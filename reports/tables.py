@@ -494,14 +494,16 @@ def stage_table(root: Path) -> dict[str, Any] | None:
         stages = list(doc["stages"])
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
         return None
-    rows = [[str(s.get("name", "-")), str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
+    rows = [[str(s.get("name", "-")) + (" (background)" if s.get("background") else ""),
+             str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
              fmt(s.get("cpu_s"), "{:.0f}"), _compiles(s), fmt(s.get("load"), "{:.1f}"),
              "; ".join(s.get("commands", []))]
             for s in stages]  # fmt: skip
-    total = sum(float(s.get("seconds") or 0.0) for s in stages)
+    total = sum(float(s.get("seconds") or 0.0) for s in stages if not s.get("background"))
     cpu = sum(float(s.get("cpu_s") or 0.0) for s in stages)
     gcc = sum(float(s.get("compile_s") or 0.0) for s in stages)
-    rows.append(["total", "every stage above", f"{total:.0f}", f"{cpu:.0f}", f"{gcc:.0f}", "",
+    rows.append(["total", "every stage above (the wall time of those in order; a background "
+                 "one overlapped them)", f"{total:.0f}", f"{cpu:.0f}", f"{gcc:.0f}", "",
                  ""])  # fmt: skip
     title = (f"make bench, started {doc.get('started', '-')}: wall time and CPU time of each "
              "stage (s; CPU above wall: the stage kept several cores busy), the time its processes "

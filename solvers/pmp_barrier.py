@@ -617,38 +617,23 @@ class PmpNewtonSolver:
             it = self.newton_step(xi0, u, alpha, mu, costates, grid if nit == 0 else 0)
             if nit == 0:
                 first_grid = it.grid
-            F, d, phi, mu = it.F, it.d, it.phi, it.mu
+            phi, mu = it.phi, it.mu
             costates = it.Lam if lifted else None  # the rollout's, until a step is taken
             states = it.X
             gn_steps += mu == GAUSS_NEWTON
-            res = self.residual_norm(F, phi) if it.residual is None else it.residual
-            if not (math.isfinite(res) and math.isfinite(phi)):
-                status, message = Status.NUMERICAL_ERROR, "non-finite residual"
-                break
-            if d is None:
-                status, message = Status.NUMERICAL_ERROR, "Newton matrix not positive definite"
-                break
-            step = float(np.max(np.abs(d) / self._width)) if it.step is None else it.step
-            if step <= self.step_tol:
-                status, message = Status.SUCCESS, "converged"
+            res = self.residual_norm(it.F, phi) if it.residual is None else it.residual
+            stop, scaled = self._stop(it, res)
+            step = step if scaled is None else scaled  # a failed iteration keeps the last one's
+            if stop is not None:
+                status, message = stop
                 break
             if nit == self.max_iter:
                 break
-            t = it.t if it.t is not None else max_interior_step(u, d, self._lb, self._ub)
-            slope = float(F @ d) if it.slope is None else it.slope
-            resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(phi))
-            for _ in range(LINE_SEARCH_TRIALS):
-                trial, phi_trial, trial_states = self._trial_point(xi0, u, it, t, alpha, lifted)
-                if not resolvable:
-                    break  # the decrease is below the merit's round-off: take the step
-                if phi_trial <= phi + ARMIJO * t * slope:
-                    break
-                t *= 0.5
-            else:
+            accepted = self._line_search(xi0, u, it, alpha, lifted)
+            if accepted is None:
                 status, message = Status.NUMERICAL_ERROR, "line search failed"
                 break
-            states = trial_states
-            u = trial.copy()  # not a view of an iteration buffer: the next call overwrites it
+            u, states, t = accepted
             if lifted and it.Lam is not None and it.dLam is not None:
                 costates = it.Lam + t * it.dLam  # as the step's subproblem predicts them
             nit += 1
@@ -656,14 +641,55 @@ class PmpNewtonSolver:
             if self.realtime and nit == self.max_iter:
                 status, message = Status.SUCCESS, "step budget used (residual before last step)"
                 break
-        warm = None
-        if it is not None and it.K is not None and it.Lam is not None:
-            lam = costates if costates is not None else it.Lam
-            if np.all(np.isfinite(it.K)) and np.all(np.isfinite(lam)):
-                warm = RiccatiWarmStart(it.K.copy(), lam.copy(), first_grid)
         return self._result(xi0, u, phi, status, message, nit,
                             {"residual": res, "newton_step": step,
-                             "gauss_newton_steps": float(gn_steps)}, states, warm)  # fmt: skip
+                             "gauss_newton_steps": float(gn_steps)}, states,
+                            self._warm_start_after(it, costates, first_grid))  # fmt: skip
+
+    def _stop(self, it: NewtonIterate, res: float
+              ) -> tuple[tuple[Status, str] | None, float | None]:  # fmt: skip
+        """Whether the iteration stops at ``it`` (residual ``res``): (status and message,
+        or None to go on; the Newton step's scaled size, None without a direction)."""
+        if not (math.isfinite(res) and math.isfinite(it.phi)):
+            return (Status.NUMERICAL_ERROR, "non-finite residual"), None
+        if it.d is None:
+            return (Status.NUMERICAL_ERROR, "Newton matrix not positive definite"), None
+        step = float(np.max(np.abs(it.d) / self._width)) if it.step is None else it.step
+        if step <= self.step_tol:
+            return (Status.SUCCESS, "converged"), step
+        return None, step
+
+    def _line_search(
+        self, xi0: FloatArray, u: FloatArray, it: NewtonIterate, alpha: float, lifted: bool
+    ) -> tuple[FloatArray, FloatArray | None, float] | None:
+        """Backtracking along ``it``'s direction from its fraction-to-boundary step until
+        the barrier objective decreases by the Armijo fraction of the slope (at once when
+        the decrease would be below the objective's round-off): (the accepted inputs, a
+        copy; their predicted states or None; the step length), or None after
+        ``LINE_SEARCH_TRIALS`` halvings."""
+        assert it.d is not None
+        t = it.t if it.t is not None else max_interior_step(u, it.d, self._lb, self._ub)
+        slope = float(it.F @ it.d) if it.slope is None else it.slope
+        resolvable = -slope > 1e3 * np.finfo(float).eps * max(1.0, abs(it.phi))
+        for _ in range(LINE_SEARCH_TRIALS):
+            trial, phi_trial, trial_states = self._trial_point(xi0, u, it, t, alpha, lifted)
+            if not resolvable or phi_trial <= it.phi + ARMIJO * t * slope:
+                # a copy, not a view of an iteration buffer: the next call overwrites it
+                return trial.copy(), trial_states, t
+            t *= 0.5
+        return None
+
+    @staticmethod
+    def _warm_start_after(it: NewtonIterate | None, costates: FloatArray | None,
+                          first_grid: int) -> RiccatiWarmStart | None:  # fmt: skip
+        """What the next solve starts from: the last iteration's feedback gains and the
+        costates (``costates`` where known, else the iteration's), None if not finite."""
+        if it is None or it.K is None or it.Lam is None:
+            return None
+        lam = costates if costates is not None else it.Lam
+        if np.all(np.isfinite(it.K)) and np.all(np.isfinite(lam)):
+            return RiccatiWarmStart(it.K.copy(), lam.copy(), first_grid)
+        return None
 
     def _result(self, xi0: FloatArray, u: FloatArray, phi: float, status: Status, message: str,
                 nit: int, info: dict[str, float], states: FloatArray | None = None,

@@ -165,6 +165,36 @@ def columns(M: ca.MX, size: int, order: list[int]) -> ca.MX:
     return M[:, index]
 
 
+def _backward_sweep(
+    general: ca.Function, last: ca.Function, name: str, X: ca.MX, U: ca.MX, s_r: ca.MX,
+    v_sr: ca.MX, scalars: tuple[ca.MX, ca.MX, ca.MX], Lam_h: ca.MX, lifted: ca.MX,
+) -> tuple[ca.MX, ...]:  # fmt: skip
+    """The backward Riccati recursion over stages N-1 .. 0 of the rollout ``X`` under
+    ``U``: ``last`` on stage N-1 (with the terminal cost), then ``general`` mapped over
+    N-2 .. 0 (``scalars`` = (alpha, mu, gamma)). Returns, in stage order, (H_w (4, N),
+    K (4, 7N), kff (4, N), the smallest pivot, phi, the cost-to-go P_k (7, 7N) and p_k
+    (7, N) of stages 0 .. N-1, the costates lam_1 .. lam_{N-1} (7, N-1))."""
+    nx, N = X.shape[0], U.shape[1]
+    a, m, g = scalars
+    lam, P, p, Hw_l, K_l, kff_l, piv_l, phi_l = last(
+        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m, g
+    )
+    if N == 1:
+        return Hw_l, K_l, kff_l, piv_l, phi_l, P, p, ca.MX(nx, 0)
+    rev = list(range(N - 2, -1, -1))  # stages N-2 .. 0
+    sweep = general.mapaccum(name, N - 1, 3, {})
+    lam_r, P_r, p_r, Hw_r, K_r, kff_r, piv_r, phi_r = sweep(
+        lam, P, p, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev],
+        ca.repmat(a, 1, N - 1), ca.repmat(m, 1, N - 1), Lam_h[:, rev],
+        ca.repmat(lifted, 1, N - 1), ca.repmat(g, 1, N - 1),
+    )  # fmt: skip
+    back = list(range(N - 2, -1, -1))  # the sweep's outputs back into stage order
+    return (ca.horzcat(Hw_r[:, back], Hw_l), ca.horzcat(columns(K_r, nx, back), K_l),
+            ca.horzcat(kff_r[:, back], kff_l), ca.fmin(ca.mmin(piv_r), piv_l),
+            ca.sum2(phi_r) + phi_l, ca.horzcat(P_r[:, back], P), ca.horzcat(p_r[:, back], p),
+            ca.horzcat(lam_r[:, back[1:]], lam))  # fmt: skip
+
+
 def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Function:
     """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted, gamma) -> (F (4N), d (4N), phi,
     min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7, N-1))``.
@@ -197,30 +227,9 @@ def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Fun
     Lam_h, lifted, g = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted"), ca.MX.sym("gamma")
     s_r, v_sr = problem.speed_reference(xi0[6])
     X = ca.horzcat(xi0, step.mapaccum("pmp_rollout", N)(xi0, U))
-    lam, P, p, Hw_l, K_l, kff_l, piv_l, phi_l = last(
-        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m, g
+    Hw, K, kff, min_pivot, phi, P_all, p_all, Lam = _backward_sweep(
+        general, last, f"{tag}_backward", X, U, s_r, v_sr, (a, m, g), Lam_h, lifted
     )
-    if N > 1:
-        rev = list(range(N - 2, -1, -1))  # stages N-2 .. 0
-        sweep = general.mapaccum(f"{tag}_backward", N - 1, 3, {})
-        lam_r, P_r, p_r, Hw_r, K_r, kff_r, piv_r, phi_r = sweep(
-            lam, P, p, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev],
-            ca.repmat(a, 1, N - 1), ca.repmat(m, 1, N - 1), Lam_h[:, rev],
-            ca.repmat(lifted, 1, N - 1), ca.repmat(g, 1, N - 1),
-        )  # fmt: skip
-        back = list(range(N - 2, -1, -1))  # the sweep's outputs back into stage order
-        Hw = ca.horzcat(Hw_r[:, back], Hw_l)
-        K = ca.horzcat(columns(K_r, nx, back), K_l)
-        kff = ca.horzcat(kff_r[:, back], kff_l)
-        min_pivot = ca.fmin(ca.mmin(piv_r), piv_l)
-        phi = ca.sum2(phi_r) + phi_l
-        # cost-to-go (P_k, p_k) and costate lam_k of stages 0 .. N-1
-        P_all = ca.horzcat(P_r[:, back], P)
-        p_all = ca.horzcat(p_r[:, back], p)
-        Lam = ca.horzcat(lam_r[:, back[1:]], lam)  # lam_1 .. lam_{N-1}
-    else:
-        Hw, K, kff, min_pivot, phi = Hw_l, K_l, kff_l, piv_l, phi_l
-        P_all, p_all, Lam = P, p, ca.MX(nx, 0)
     dX_next, dW, dlam = forward.mapaccum("pmp_forward", N)(
         ca.MX.zeros(nx), X[:, :N], U, K, kff, P_all, p_all
     )

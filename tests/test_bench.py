@@ -16,7 +16,8 @@ from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies import bench
 from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
-from benchmarks.studies.registry import STUDIES, describe
+from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
+from benchmarks.studies.registry import STUDIES, ahead_of_time, describe, select_studies
 from formulations.errors import ConfigError
 
 
@@ -71,16 +72,43 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
               bench.Stage("report", "of a folder without results", (("report", str(tmp_path)),)),
               bench.Stage("never", "not reached", (run,))]  # fmt: skip
     monkeypatch.setattr(bench, "bench_stages", lambda out, only=None: stages)
+    config = tmp_path / "ahead.toml"
+    config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\n'
+                      'policies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
+    monkeypatch.setattr(bench, "ahead_argv", lambda only: ("compile-ahead", "--config", str(config)))
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
     assert status == 2  # the report's "no results" error
     doc = json.loads((tmp_path / "stages.json").read_text())
     names = [s["name"] for s in doc["stages"]]
-    assert names == ["install", "one run", "report"]
-    install, one, report = doc["stages"]
+    assert names == ["install", "one run", "report", "compile ahead"]
+    install, one, report, ahead = doc["stages"]
     assert 3.0 <= install["seconds"] < 10.0 and one["status"] == 0 and report["status"] == 2
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
-    assert all(s["load"] >= 0 for s in doc["stages"])
-    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"]), abs=0.2)
+    assert all(s["load"] >= 0 for s in doc["stages"][:3])
+    # the background process ran beside the stages: recorded, not in the total wall time
+    assert ahead["background"] and ahead["commands"] == [
+        f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
+    log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
+    assert ahead["status"] == 0 and "1 set-ups" in log or "stopped" in ahead["what"], log
+    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"][:3]), abs=0.2)
+
+
+def test_compile_ahead_sets_up_each_later_solver_once() -> None:
+    """A Monte-Carlo sweep's draws share their solver set-ups; the first stage's studies
+    are not compiled ahead (they start at once), the later ones with set-ups are."""
+    setups = suite_setups("robustness")
+    assert len(setups) == 165
+    once = distinct(setups)
+    assert len(once) == 33  # 3 solvers x 11 scenarios
+    assert len({s.scenario.initial_state for s in setups}) >= 5  # the seeded draws
+    names = [s.name for s in ahead_of_time(list(STUDIES))]
+    assert names == ["realtime", "robustness", "horizon"]
+    assert [s.name for s in ahead_of_time(select_studies("default,realtime"))] == ["realtime"]
+    assert ahead_of_time(select_studies("default")) == []
+    failures: list[str] = []
+    bad = SolverSetup("nope", (), once[0].scenario)
+    assert compile_ahead([bad], failures.append) == 1 and "1 failed" in failures[-1]
+    assert failures[0].startswith("compile-ahead: nope on paper-ff: ConfigError: ")
 
 
 def test_horizon_study_on_two_workers(tmp_path: Path) -> None:

@@ -161,6 +161,13 @@ examples:
   python -m benchmarks bench --list
   python -m benchmarks bench --only horizon,report --out reports/out
 """,
+    "compile-ahead": """
+examples:
+  # what make bench starts in the background: the solvers of the later studies compiled
+  python -m benchmarks compile-ahead --only realtime,robustness,horizon
+  # the solvers of your own suite, before running it
+  python -m benchmarks compile-ahead --config my_suite.toml
+""",
     "export": """
 examples:
   # the real-time PMP controller as C for the paper scenario; build and run its closed loop
@@ -333,6 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "case, write DIR/export_timing.json")  # fmt: skip
     export.add_argument("--out", required=True, type=Path, help="folder for the C sources")
 
+    ahead = _command(sub, "compile-ahead", "set up the solvers of studies of make bench, so "
+                     "that their generated C is compiled into the cache")  # fmt: skip
+    which = ahead.add_mutually_exclusive_group(required=True)
+    which.add_argument("--only", metavar="STUDIES",
+                       help="comma-separated names of the studies (see bench --list)")  # fmt: skip
+    which.add_argument("--config", metavar="CONFIG",
+                       help="a suite config (as suite --config takes): its solvers")  # fmt: skip
+
     bench = _command(sub, "bench", "every study of make bench, then the report -> DIR")
     bench.add_argument("--since", type=_finite_float, default=None,
                        help="epoch seconds when make started (the install stage)")  # fmt: skip
@@ -441,6 +456,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.out is None:
         raise ConfigError("bench: --out DIR is required (or --list)")
     return run_bench(args.out, since=args.since, install=args.install_record, only=args.only)
+
+
+def _cmd_compile_ahead(args: argparse.Namespace) -> int:
+    from benchmarks.studies.compile_ahead import compile_ahead, distinct, suite_setups
+    from benchmarks.studies.registry import select_studies
+
+    if args.config is not None:
+        setups = distinct(suite_setups(args.config))
+    else:
+        studies = select_studies(args.only)
+        setups = distinct(x for s in studies if s.setups is not None for x in s.setups())
+    return 1 if compile_ahead(setups) else 0
 
 
 def _cmd_perf_check(args: argparse.Namespace) -> int:
@@ -775,7 +802,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
-            "bench": _cmd_bench,
+            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead,
             **CHECK_COMMANDS}  # fmt: skip
 
 

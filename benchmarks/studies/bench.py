@@ -7,7 +7,9 @@ physical limit, the Pareto fronts and the conformance verdicts), run side by sid
 runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as child
 processes: the suites, the horizon study and the precision sweep alone on their own pools
 of two workers, the speed runs and the export alone on one, the conditions of the speed
-targets.
+targets. Beside the stages, from the start, ``compile-ahead`` sets up the later studies'
+solvers at the lowest CPU priority (:mod:`benchmarks.studies.compile_ahead`), so that gcc
+uses the cores the stages leave idle; its record in stages.json is marked ``background``.
 """
 
 from __future__ import annotations
@@ -24,7 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.io import write_json
-from benchmarks.studies.registry import STAGES_JSON, Study, grouped, select_studies
+from benchmarks.studies.registry import (
+    STAGES_JSON,
+    Study,
+    ahead_of_time,
+    grouped,
+    select_studies,
+)
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -154,6 +162,61 @@ def install_record(path: Path, start: float) -> dict[str, Any]:
 INSTALL_WHAT = "make .venv/.installed: the virtual environment, created on first use"
 
 
+AHEAD_NICE = 19
+"""The compile-ahead process's niceness: the lowest priority, idle cores only."""
+
+
+@dataclass(frozen=True)
+class Background:
+    """A command of ``python -m benchmarks`` running beside the stages."""
+
+    proc: subprocess.Popen[bytes]
+    argv: tuple[str, ...]
+
+
+def ahead_argv(only: str | None) -> tuple[str, ...] | None:
+    """The ``compile-ahead`` command for the selected studies after the first stage
+    (:func:`benchmarks.studies.registry.ahead_of_time`); None when none has set-ups."""
+    studies = ahead_of_time(select_studies(only))
+    return ("compile-ahead", "--only", ",".join(s.name for s in studies)) if studies else None
+
+
+def start_compile_ahead(argv: tuple[str, ...], out: Path) -> Background:
+    """Start ``argv`` (a ``compile-ahead`` command) in the background, at niceness
+    :data:`AHEAD_NICE`, its output in ``out``/.logs/compile-ahead.log and its gcc runs in
+    ``out``/.compiles/ahead.log."""
+    (out / ".logs").mkdir(parents=True, exist_ok=True)
+    (out / ".compiles").mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, COMPILE_LOG_ENV: str(out / ".compiles" / "ahead.log")}
+    (out / ".compiles" / "ahead.log").write_text("", encoding="utf-8")
+    with (out / ".logs" / "compile-ahead.log").open("w", encoding="utf-8") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT, env=env,
+                                stdout=log, stderr=subprocess.STDOUT,
+                                preexec_fn=lambda: os.nice(AHEAD_NICE))  # fmt: skip
+    return Background(proc, argv)
+
+
+def finish_compile_ahead(ahead: Background, started: float, out: Path) -> dict[str, Any]:
+    """Stop the compile-ahead process if it still runs (the studies compile what it had
+    not); its record for stages.json, marked ``background`` (its wall time overlapped
+    the stages')."""
+    proc = ahead.proc
+    running = proc.poll() is None
+    if running:
+        proc.terminate()
+    cpu = _children_cpu_s()
+    proc.wait()
+    record = {"name": "compile ahead", "background": True,
+              "what": "the later studies' solvers set up (gcc compiling their generated C) "
+              "beside the stages, at the lowest CPU priority"
+              + (" (stopped when the stages were done)" if running else ""),
+              "seconds": round(time.time() - started, 1),
+              "cpu_s": round(_children_cpu_s() - cpu, 1),
+              "load": None, "status": 0 if running else proc.returncode,
+              "commands": [_command_line(ahead.argv)]}  # fmt: skip
+    return {**record, **compile_totals(out / ".compiles" / "ahead.log")}
+
+
 def run_bench(
     out: Path, since: float | None = None, install: Path | None = None, only: str | None = None
 ) -> int:
@@ -175,6 +238,24 @@ def run_bench(
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                            "stages": records}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
+    argv = ahead_argv(only)
+    ahead = start_compile_ahead(argv, out) if argv is not None else None
+    try:
+        status = _run_stages(stages, records, doc, out)
+    finally:
+        if ahead is not None:
+            records.append(finish_compile_ahead(ahead, start, out))
+            write_json(out / STAGES_JSON, doc)
+    if status == 0:
+        print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_JSON}",
+              file=sys.stderr)  # fmt: skip
+    return status
+
+
+def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[str, Any],
+                out: Path) -> int:  # fmt: skip
+    """Run ``stages`` in order, appending each one's record to ``records`` and writing
+    ``doc`` (which holds them) after each; the first non-zero exit status stops them."""
     for stage in stages:
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
@@ -182,11 +263,9 @@ def run_bench(
         seconds, cpu_s, status = run_stage(stage, compile_log, out / ".logs")
         records.append({**stage_record(stage, seconds, cpu_s, status, load),
                         **compile_totals(compile_log)})  # fmt: skip
-        doc["total_s"] = round(sum(r["seconds"] for r in records), 1)
+        doc["total_s"] = round(sum(r["seconds"] for r in records if not r.get("background")), 1)
         write_json(out / STAGES_JSON, doc)
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
         if status != 0:
             return status
-    print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_JSON}",
-          file=sys.stderr)  # fmt: skip
     return 0

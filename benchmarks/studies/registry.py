@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from formulations.errors import ConfigError
 
@@ -50,6 +51,10 @@ class Study:
     argv: Callable[[str], tuple[tuple[str, ...], ...]]
     files: tuple[str, ...] = field(default_factory=tuple)
     alone: bool = True
+    setups: Callable[[], list[Any]] | None = None
+    """The solver set-ups its commands build (``SolverSetup`` of
+    :mod:`benchmarks.studies.compile_ahead`), for ``bench`` to compile ahead; None: none
+    worth it."""
 
     def commands(self, out: str) -> tuple[tuple[str, ...], ...]:
         """Its argument lists of ``python -m benchmarks`` writing into ``out``."""
@@ -58,6 +63,21 @@ class Study:
 
 def _suite(config: str, *extra: str, sub: str = "") -> Callable[[str], tuple[tuple[str, ...], ...]]:
     return lambda d: (("suite", "--config", config, *extra, "--out", f"{d}{sub}"),)
+
+
+def _suite_setups(config: str) -> Callable[[], list[Any]]:
+    def setups() -> list[Any]:
+        from benchmarks.studies.compile_ahead import suite_setups
+
+        return suite_setups(config)
+
+    return setups
+
+
+def _horizon_setups() -> list[Any]:
+    from benchmarks.studies.compile_ahead import horizon_setups
+
+    return horizon_setups()
 
 
 def _pareto(d: str) -> tuple[tuple[str, ...], ...]:
@@ -75,11 +95,11 @@ STUDIES: tuple[Study, ...] = (
     Study("realtime", "real time",
           "the deadline mode: every scenario against the 100 ms period; the runs whose "
           "deadline never acted are also the scenarios' nominal results",
-          _suite("realtime"), (RESULTS_CSV,)),
+          _suite("realtime"), (RESULTS_CSV,), setups=_suite_setups("realtime")),
     Study("robustness", "robustness", "the Monte-Carlo sweep of seeded initial conditions",
-          _suite("robustness"), (RESULTS_CSV,)),
+          _suite("robustness"), (RESULTS_CSV,), setups=_suite_setups("robustness")),
     Study("horizon", "horizon", "solve time against the horizon N",
-          lambda d: (("horizon", "--out", d),), (HORIZON_CSV,)),
+          lambda d: (("horizon", "--out", d),), (HORIZON_CSV,), setups=_horizon_setups),
     Study("limit", "limit", "T_min per scenario",
           lambda d: (("limit", "--out", d),), (LIMITS_CSV,), alone=False),
     Study("pareto", "Pareto fronts", "the fronts at the initial states of paper and paper-ff",
@@ -123,6 +143,13 @@ def select_studies(only: str | None) -> list[Study]:
         raise ConfigError(f"--only: unknown study {', '.join(unknown) or repr(only)}; "
                           f"expected some of {', '.join(study_names())}")  # fmt: skip
     return [s for s in STUDIES if s.name in wanted]
+
+
+def ahead_of_time(studies: list[Study]) -> list[Study]:
+    """The studies of ``studies`` whose solvers ``bench`` compiles ahead: those with set-ups
+    after its first stage (the first stage's own start at once)."""
+    groups = grouped(studies)
+    return [s for group in groups[1:] for s in group if s.setups is not None]
 
 
 def grouped(studies: list[Study]) -> list[list[Study]]:

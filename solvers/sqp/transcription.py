@@ -136,6 +136,44 @@ def _shift_until_definite(Gww: FloatArray, scale: FloatArray, which: FloatArray
     return None
 
 
+def _terminal_into_last_stage(
+    H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The terminal block's cross term over ``[x_N; w_{N-1}]`` moved into stage N-1 through
+    ``dx_N = A dx + B dw + c``: (the stage blocks, a copy; the linear terms it adds (N, n);
+    the terminal P_N = sym(T_xx); T_xw)."""
+    N, n, _ = H.shape
+    H = H.copy()
+    Txx, Txw, Tww = T[:nx, :nx], T[:nx, nx:], T[nx:, nx:]
+    H[-1, :nx, nx:] += A[-1].T @ Txw
+    H[-1, nx:, :nx] += (A[-1].T @ Txw).T
+    H[-1, nx:, nx:] += B[-1].T @ Txw + Txw.T @ B[-1] + Tww
+    lin = np.zeros((N, n))
+    lin[-1, nx:] += Txw.T @ c[-1]
+    return H, lin, 0.5 * (Txx + Txx.T), Txw
+
+
+def _definite_input_block(G: FloatArray, nx: int, scale: FloatArray, held: NDArray[np.bool_]
+                          ) -> tuple[FloatArray, bool]:  # fmt: skip
+    """The Cholesky factor of ``G``'s input block ``G_ww``, shifted in place (see
+    :func:`convexify`) when it is not positive definite: on the ``held`` inputs alone when
+    that suffices, else on every input. Returns (the factor, whether a free input was
+    shifted)."""
+    factor, info = lapack.dpotrf(G[nx:, nx:], lower=0)
+    if info == 0:
+        return factor, False
+    which = held.astype(float)
+    found = _shift_until_definite(G[nx:, nx:], scale, which) if held.any() else None
+    touched_free = found is None
+    if found is None:
+        which = np.ones(held.size)
+        found = _shift_until_definite(G[nx:, nx:], scale, which)
+        assert found is not None  # a large enough shift of every input always does
+    factor, shift = found
+    G[nx:, nx:] += shift * np.diag(which / scale**2)
+    return factor, touched_free
+
+
 def convexify(
     H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int,
     input_scale: FloatArray | None = None, fixed: NDArray[np.bool_] | None = None,
@@ -165,14 +203,7 @@ def convexify(
     """
     N, n, _ = H.shape
     nu = n - nx
-    H = H.copy()
-    Txx, Txw, Tww = T[:nx, :nx], T[:nx, nx:], T[nx:, nx:]
-    H[-1, :nx, nx:] += A[-1].T @ Txw
-    H[-1, nx:, :nx] += (A[-1].T @ Txw).T
-    H[-1, nx:, nx:] += B[-1].T @ Txw + Txw.T @ B[-1] + Tww
-    lin = np.zeros((N, n))
-    lin[-1, nx:] += Txw.T @ c[-1]
-    P = 0.5 * (Txx + Txx.T)
+    H, lin, P, Txw = _terminal_into_last_stage(H, T, A, B, c, nx)
     P_next = np.empty((N, nx, nx))
     out = np.empty_like(H)
     Ms = np.concatenate([A, B], axis=2)  # (N, nx, n)
@@ -183,18 +214,8 @@ def convexify(
         M = Ms[k]
         G = H[k] + M.T @ P @ M
         G = 0.5 * (G + G.T)
-        factor, info = lapack.dpotrf(G[nx:, nx:], lower=0)
-        if info != 0:
-            found = (_shift_until_definite(G[nx:, nx:], scale, held[k].astype(float))
-                     if held[k].any() else None)  # fmt: skip
-            which = held[k].astype(float)
-            if found is None:
-                indefinite = True
-                which = np.ones(nu)
-                found = _shift_until_definite(G[nx:, nx:], scale, which)
-                assert found is not None  # a large enough shift of every input always does
-            factor, shift = found
-            G[nx:, nx:] += shift * np.diag(which / scale**2)
+        factor, touched_free = _definite_input_block(G, nx, scale, held[k])
+        indefinite = indefinite or touched_free
         K, _ = lapack.dpotrs(factor, G[nx:, :nx])
         P_k = G[:nx, :nx] - G[:nx, nx:] @ K
         P_next[k] = P
