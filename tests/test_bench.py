@@ -15,8 +15,8 @@ from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies import bench
-from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
+from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
 from benchmarks.studies.registry import STUDIES, ahead_of_time, describe, select_studies
 from formulations.errors import ConfigError
 
@@ -75,7 +75,8 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     config = tmp_path / "ahead.toml"
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\n'
                       'policies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
-    monkeypatch.setattr(bench, "ahead_argv", lambda only: ("compile-ahead", "--config", str(config)))
+    ahead_argv = ("compile-ahead", "--config", str(config))
+    monkeypatch.setattr(bench, "ahead_argv", lambda only: ahead_argv)
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
     assert status == 2  # the report's "no results" error
     doc = json.loads((tmp_path / "stages.json").read_text())
@@ -89,7 +90,7 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     assert ahead["background"] and ahead["commands"] == [
         f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
-    assert ahead["status"] == 0 and "1 set-ups" in log or "stopped" in ahead["what"], log
+    assert (ahead["status"] == 0 and "1 set-ups" in log) or "stopped" in ahead["what"], log
     assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"][:3]), abs=0.2)
 
 
