@@ -43,6 +43,11 @@ class BufferedFunction:
 
     def __call__(self, *args: FloatArray | float) -> list[FloatArray]:
         for buf, arg in zip(self.inputs, args, strict=True):
-            buf[:] = np.ravel(arg, order="F") if np.ndim(arg) > 1 else arg
+            # arrays and floats without np.ndim's dispatch (a real-time step calls this)
+            if isinstance(arg, np.ndarray):
+                ndim = arg.ndim
+            else:
+                ndim = 0 if type(arg) is float else np.ndim(arg)
+            buf[:] = np.ravel(arg, order="F") if ndim > 1 else arg
         self._eval()
         return self.outputs

@@ -687,7 +687,7 @@ class PmpNewtonSolver:
         if it is None or it.K is None or it.Lam is None:
             return None
         lam = costates if costates is not None else it.Lam
-        if np.all(np.isfinite(it.K)) and np.all(np.isfinite(lam)):
+        if np.isfinite(it.K).all() and np.isfinite(lam).all():
             return RiccatiWarmStart(it.K.copy(), lam.copy(), first_grid)
         return None
 

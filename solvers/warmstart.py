@@ -39,7 +39,7 @@ def shift(
 
 def shifted_inputs(previous: SolveResult) -> FloatArray:
     """The previous input sequence advanced by one stage, last input repeated (N, 4)."""
-    return np.vstack([previous.x[1:], previous.x[-1:]])
+    return np.concatenate((previous.x[1:], previous.x[-1:]))
 
 
 def initial_inputs(warm_start: SolveResult, shift_stage: bool = True) -> FloatArray:
@@ -70,7 +70,9 @@ def initial_trajectory(
 def strictly_inside(problem: Problem, inputs: FloatArray, fraction: float = 1e-3) -> FloatArray:
     """Inputs moved into the bounds by at least ``fraction`` of each input's range."""
     margin = fraction * (problem.ub - problem.lb)
-    return np.clip(inputs, problem.lb + margin, problem.ub - margin)
+    # np.clip's result, without its Python-level dispatch (a real-time solver calls this
+    # every step)
+    return np.minimum(np.maximum(inputs, problem.lb + margin), problem.ub - margin)
 
 
 BOX_TOL = 1e-6
