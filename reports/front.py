@@ -88,6 +88,12 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         f"(scenario{'s' if plain.scenario.nunique() != 1 else ''} {scenarios}; "
         f"{', '.join(policies)} weight{'s' if len(policies) != 1 else ''}), fastest first"
     )
+    unranked = [s for s in scenario_order(t.scenario) if s not in set(plain.scenario)]
+    if unranked:
+        named = ", ".join(unranked) if len(unranked) <= 3 else f"{len(unranked)} more scenarios"
+        title += (f"; the runs of {named} are in the per-scenario tables, not "
+                  "ranked here (the leaderboard ranks the paper's scenarios when the study "
+                  "ran them)")  # fmt: skip
     note = (
         "agreement: median over the cases of the relative path-RMS gap to the reference "
         "solver's run of the same case; "

@@ -135,6 +135,22 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     assert "No rankings: they are over the fixed and logistic runs" in md
 
 
+def test_the_leaderboard_says_which_scenarios_it_does_not_rank(tmp_path: Path) -> None:
+    """With the paper's scenario in the study, the leaderboard ranks it alone and names
+    the study's other scenarios, whose runs are in the details."""
+    scenario = tmp_path / "ring.toml"
+    scenario.write_text('base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n')
+    config = tmp_path / "c.toml"
+    config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = ["paper", "{scenario}"]\n'
+                      'steps = 10\nweights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+    out = tmp_path / "out"
+    run_suite(list(load_suite_config(config).cases), out, workers=1)
+    md = render_report(out)[0].read_text()
+    board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
+    assert "Every solver on the same 1 closed-loop case (scenario paper; logistic weight)" in board
+    assert "the runs of ring are in the per-scenario tables, not ranked here" in board
+
+
 def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None:
     """The reference's lowest path RMS comes with the mean surge it costs; where that
     surge is far from u_r, the best weighting that holds the speed is named too."""
