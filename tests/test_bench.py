@@ -87,7 +87,7 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
     assert all(s["load"] >= 0 for s in doc["stages"][:3])
     # the background process ran beside the stages: recorded, not in the total wall time
-    assert ahead["background"] and ahead["commands"] == [
+    assert ahead["background"] and ahead["cpu_s"] > 0 and ahead["commands"] == [
         f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
     assert (ahead["status"] == 0 and "1 set-ups" in log) or "stopped" in ahead["what"], log

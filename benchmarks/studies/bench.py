@@ -20,6 +20,7 @@ import resource
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -166,12 +167,24 @@ AHEAD_NICE = 19
 """The compile-ahead process's niceness: the lowest priority, idle cores only."""
 
 
-@dataclass(frozen=True)
+@dataclass
 class Background:
-    """A command of ``python -m benchmarks`` running beside the stages."""
+    """A command of ``python -m benchmarks`` running beside the stages, since ``started``
+    (epoch s); ``ended`` is set by :meth:`note_if_done` at the end of the stage during
+    which it finished."""
 
     proc: subprocess.Popen[bytes]
     argv: tuple[str, ...]
+    started: float
+    ended: float | None = None
+
+    def note_if_done(self) -> None:
+        """Record the time now if the process has exited (it is left unreaped, so that its
+        CPU time is not counted in the running stage's)."""
+        if self.ended is None and hasattr(os, "waitid"):
+            done = os.waitid(os.P_PID, self.proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
+            if done is not None:
+                self.ended = time.time()
 
 
 def ahead_argv(only: str | None) -> tuple[str, ...] | None:
@@ -193,24 +206,24 @@ def start_compile_ahead(argv: tuple[str, ...], out: Path) -> Background:
         proc = subprocess.Popen([sys.executable, "-m", "benchmarks", *argv], cwd=ROOT, env=env,
                                 stdout=log, stderr=subprocess.STDOUT,
                                 preexec_fn=lambda: os.nice(AHEAD_NICE))  # fmt: skip
-    return Background(proc, argv)
+    return Background(proc, argv, time.time())
 
 
-def finish_compile_ahead(ahead: Background, started: float, out: Path) -> dict[str, Any]:
+def finish_compile_ahead(ahead: Background, out: Path) -> dict[str, Any]:
     """Stop the compile-ahead process if it still runs (the studies compile what it had
-    not); its record for stages.json, marked ``background`` (its wall time overlapped
-    the stages')."""
+    not); its record for stages.json, marked ``background`` (its wall time, to the end of
+    the stage during which it finished, overlapped the stages')."""
     proc = ahead.proc
+    cpu = _children_cpu_s()  # before poll(), which reaps a finished process
     running = proc.poll() is None
     if running:
         proc.terminate()
-    cpu = _children_cpu_s()
     proc.wait()
     record = {"name": "compile ahead", "background": True,
               "what": "the later studies' solvers set up (gcc compiling their generated C) "
               "beside the stages, at the lowest CPU priority"
               + (" (stopped when the stages were done)" if running else ""),
-              "seconds": round(time.time() - started, 1),
+              "seconds": round((ahead.ended or time.time()) - ahead.started, 1),
               "cpu_s": round(_children_cpu_s() - cpu, 1),
               "load": None, "status": 0 if running else proc.returncode,
               "commands": [_command_line(ahead.argv)]}  # fmt: skip
@@ -241,10 +254,12 @@ def run_bench(
     argv = ahead_argv(only)
     ahead = start_compile_ahead(argv, out) if argv is not None else None
     try:
-        status = _run_stages(stages, records, doc, out)
+        status = _run_stages(
+            stages, records, doc, out, ahead.note_if_done if ahead is not None else lambda: None
+        )
     finally:
         if ahead is not None:
-            records.append(finish_compile_ahead(ahead, start, out))
+            records.append(finish_compile_ahead(ahead, out))
             write_json(out / STAGES_JSON, doc)
     if status == 0:
         print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_JSON}",
@@ -253,9 +268,10 @@ def run_bench(
 
 
 def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[str, Any],
-                out: Path) -> int:  # fmt: skip
-    """Run ``stages`` in order, appending each one's record to ``records`` and writing
-    ``doc`` (which holds them) after each; the first non-zero exit status stops them."""
+                out: Path, after_stage: Callable[[], None]) -> int:  # fmt: skip
+    """Run ``stages`` in order, appending each one's record to ``records``, writing
+    ``doc`` (which holds them) and calling ``after_stage`` after each; the first non-zero
+    exit status stops them."""
     for stage in stages:
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
@@ -265,6 +281,7 @@ def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[st
                         **compile_totals(compile_log)})  # fmt: skip
         doc["total_s"] = round(sum(r["seconds"] for r in records if not r.get("background")), 1)
         write_json(out / STAGES_JSON, doc)
+        after_stage()
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
         if status != 0:
             return status
