@@ -106,18 +106,24 @@ def test_the_report_never_goes_by_a_solver_name() -> None:
         assert quoted == set(), (path.name, quoted)
 
 
-def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
-    """A 30-step suite on a circle reads as such, not as the paper's 20 s sinusoid."""
+def _ring_study_report(tmp_path: Path, extra: str, scenarios: list[str], steps: int,
+                       beta: float) -> str:  # fmt: skip
+    """The report (Markdown) of pmp and ipopt on ``scenarios`` and a 3 m circle ("ring",
+    paper-ff otherwise, plus the TOML ``extra``), logistic ``beta``, ``steps`` steps."""
     scenario = tmp_path / "ring.toml"
-    scenario.write_text(
-        'base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n[vehicle]\nm = 139.2\n'
-    )
+    scenario.write_text(f'base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n{extra}')
+    names = ", ".join(f'"{n}"' for n in [*scenarios, str(scenario)])
     config = tmp_path / "c.toml"
-    config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = ["{scenario}"]\nsteps = 30\n'
-                      'weights = [{kind = "logistic", beta = 2.0}]\n')  # fmt: skip
+    config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = [{names}]\nsteps = {steps}\n'
+                      f'weights = [{{kind = "logistic", beta = {beta}}}]\n')  # fmt: skip
     out = tmp_path / "out"
     run_suite(list(load_suite_config(config).cases), out, workers=1)
-    md = render_report(out)[0].read_text()
+    return render_report(out)[0].read_text()
+
+
+def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
+    """A 30-step suite on a circle reads as such, not as the paper's 20 s sinusoid."""
+    md = _ring_study_report(tmp_path, "[vehicle]\nm = 139.2\n", [], steps=30, beta=2.0)
     brief = md[md.index("### The problem in brief") : md.index("### Rankings and speed")]
     assert "circle of radius 3 m" in brief and "3 s (30 steps of 0.1 s)" in brief
     assert (
@@ -138,14 +144,7 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
 def test_the_leaderboard_says_which_scenarios_it_does_not_rank(tmp_path: Path) -> None:
     """With the paper's scenario in the study, the leaderboard ranks it alone and names
     the study's other scenarios, whose runs are in the details."""
-    scenario = tmp_path / "ring.toml"
-    scenario.write_text('base = "paper-ff"\n[path]\nkind = "circle"\nradius = 3.0\n')
-    config = tmp_path / "c.toml"
-    config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = ["paper", "{scenario}"]\n'
-                      'steps = 10\nweights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
-    out = tmp_path / "out"
-    run_suite(list(load_suite_config(config).cases), out, workers=1)
-    md = render_report(out)[0].read_text()
+    md = _ring_study_report(tmp_path, "", ["paper"], steps=10, beta=1.0)
     board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
     assert "Every solver on the same 1 closed-loop case (scenario paper; logistic weight)" in board
     assert "the runs of ring are in the per-scenario tables, not ranked here" in board
