@@ -87,11 +87,30 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
     assert all(s["load"] >= 0 for s in doc["stages"][:3])
     # the background process ran beside the stages: recorded, not in the total wall time
-    assert ahead["background"] and ahead["cpu_s"] > 0 and ahead["commands"] == [
+    # (at the lowest priority beside the stages it may not have finished: then it is stopped)
+    assert ahead["background"] and ahead["commands"] == [
         f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
     assert (ahead["status"] == 0 and "1 set-ups" in log) or "stopped" in ahead["what"], log
     assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"][:3]), abs=0.2)
+
+
+def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: Path) -> None:
+    """Its end is noted without reaping it (so that a stage's CPU time does not take its
+    share); its record has its exit status, its CPU time and the time it ended."""
+    absent = tmp_path / "absent.toml"
+    ahead = bench.start_compile_ahead(("compile-ahead", "--config", str(absent)), tmp_path)
+    deadline = time.time() + 120
+    while ahead.ended is None and time.time() < deadline:
+        time.sleep(0.05)
+        ahead.note_if_done()
+    assert ahead.ended is not None
+    time.sleep(0.5)
+    record = bench.finish_compile_ahead(ahead, tmp_path)
+    assert record["status"] == 2 and record["cpu_s"] > 0 and "stopped" not in record["what"]
+    assert record["seconds"] == pytest.approx(ahead.ended - ahead.started, abs=0.1)
+    log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
+    assert "error: config: file not found" in log
 
 
 def test_compile_ahead_sets_up_each_later_solver_once() -> None:
