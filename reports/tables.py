@@ -134,7 +134,10 @@ def peer_findings(t: pd.DataFrame) -> list[str]:
     text = f"Peers. The fastest peer is {best[0]} at {best[1]:.3f} ms a step"
     if peers:
         runner = min(peers, key=lambda r: float(r[3]))
-        text += f", {float(runner[3]) / best[1]:.1f}x faster than the next peer ({runner[0]})"
+        ratio = float(runner[3]) / best[1]
+        text += (f", {ratio:.1f}x faster than the next peer ({runner[0]})" if ratio >= 1.0
+                 else f" of the peers that succeeded in every run ({runner[0]}, at "
+                 f"{float(runner[3]):.3f} ms, is faster but did not)")  # fmt: skip
     if ours:
         faster = [r[0] for r in ours if float(r[4]) < 1.0]
         text += f"; of the suite's own solvers {len(faster)} of {len(ours)} are faster than it" + (

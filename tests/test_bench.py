@@ -77,22 +77,25 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
                       'policies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     ahead_argv = ("compile-ahead", "--config", str(config))
     monkeypatch.setattr(bench, "ahead_argv", lambda only: ahead_argv)
+    monkeypatch.setattr(bench, "ahead_last_stage", lambda only: 0)  # needed by "one run" only
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
     assert status == 2  # the report's "no results" error
     doc = json.loads((tmp_path / "stages.json").read_text())
     names = [s["name"] for s in doc["stages"]]
-    assert names == ["install", "one run", "report", "compile ahead"]
-    install, one, report, ahead = doc["stages"]
+    # stopped and recorded once the last stage that needed it was done: the report sees it
+    assert names == ["install", "one run", "compile ahead", "report"]
+    install, one, ahead, report = doc["stages"]
     assert 3.0 <= install["seconds"] < 10.0 and one["status"] == 0 and report["status"] == 2
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
-    assert all(s["load"] >= 0 for s in doc["stages"][:3])
+    assert all(s["load"] >= 0 for s in (install, one, report))
     # the background process ran beside the stages: recorded, not in the total wall time
     # (at the lowest priority beside the stages it may not have finished: then it is stopped)
     assert ahead["background"] and ahead["commands"] == [
         f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
     assert (ahead["status"] == 0 and "1 set-ups" in log) or "stopped" in ahead["what"], log
-    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in doc["stages"][:3]), abs=0.2)
+    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in (install, one, report)),
+                                           abs=0.2)  # fmt: skip
 
 
 def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: Path) -> None:
@@ -111,6 +114,12 @@ def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: P
     assert record["seconds"] == pytest.approx(ahead.ended - ahead.started, abs=0.1)
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
     assert "error: config: file not found" in log
+
+
+def test_compile_ahead_stops_after_the_last_stage_that_sets_up_solvers() -> None:
+    stages = [s.name for s in bench.bench_stages(Path("out"))]
+    assert stages[bench.ahead_last_stage(None)] == "horizon"
+    assert bench.ahead_last_stage("default") == -1
 
 
 def test_compile_ahead_sets_up_each_later_solver_once() -> None:

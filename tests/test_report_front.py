@@ -19,6 +19,7 @@ from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
 from reports.common import prepare
 from reports.front import conformance, leaderboard
 from reports.render import render_report
+from reports.tables import peer_findings
 from solvers.registry import REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,3 +166,21 @@ def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None
     assert "the lowest path RMS is fixed 0.99's, 3.00 mm, at a mean surge of 0.30 m/s" in text
     assert "logistic 1's is lowest, 11.00 mm at 0.95 m/s" in text  # 0.85 is outside 10 %
     assert weighting_answer(t.iloc[0:0], {"paper": load_scenario("paper")}) == ""
+
+
+def test_a_faster_peer_that_failed_runs_is_not_called_slower() -> None:
+    """The yardstick is the fastest peer that succeeded in every run; a peer faster than
+    it that did not is named as such, not as "0.9x faster"."""
+    rows = []
+    for label, ms, ok in (("alpha", 1.0, True), ("beta", 0.8, False), ("ours", 0.1, True)):
+        for scenario in ("paper", "paper-ff"):
+            rows.append({"solver_label": label, "scenario": scenario, "policy": "logistic",
+                         "beta": 1.0, "weighting": "logistic 1", "status": "ok",
+                         "success": ok or scenario == "paper", "solve_median_ms": ms,
+                         "path_rms_m": 0.01, "speed_mean": 0.9, "failures": 0,
+                         "solver_peer": label != "ours"})  # fmt: skip
+    (text,) = peer_findings(pd.DataFrame(rows))
+    assert text.startswith("Peers. The fastest peer is alpha at 1.000 ms a step of the peers "
+                           "that succeeded in every run (beta, at 0.800 ms, is faster but did "
+                           "not)")  # fmt: skip
+    assert "1 of 1 are faster than it (ours)" in text

@@ -194,6 +194,14 @@ def ahead_argv(only: str | None) -> tuple[str, ...] | None:
     return ("compile-ahead", "--only", ",".join(s.name for s in studies)) if studies else None
 
 
+def ahead_last_stage(only: str | None) -> int:
+    """The index of the last stage of ``bench`` with a study whose solvers are compiled
+    ahead (-1 when none): nothing later needs the compile-ahead process."""
+    later = {s.name for s in ahead_of_time(select_studies(only))}
+    groups = grouped(select_studies(only))
+    return max((i for i, g in enumerate(groups) if any(s.name in later for s in g)), default=-1)
+
+
 def start_compile_ahead(argv: tuple[str, ...], out: Path) -> Background:
     """Start ``argv`` (a ``compile-ahead`` command) in the background, at niceness
     :data:`AHEAD_NICE`, its output in ``out``/.logs/compile-ahead.log and its gcc runs in
@@ -211,7 +219,8 @@ def start_compile_ahead(argv: tuple[str, ...], out: Path) -> Background:
 
 def finish_compile_ahead(ahead: Background, out: Path) -> dict[str, Any]:
     """Stop the compile-ahead process if it still runs (the studies compile what it had
-    not); its record for stages.json, marked ``background`` (its wall time, to the end of
+    not; :func:`run_bench` calls this after the last stage that needed it); its record for
+    stages.json, marked ``background`` (its wall time, to the end of
     the stage during which it finished, overlapped the stages')."""
     proc = ahead.proc
     cpu = _children_cpu_s()  # before poll(), which reaps a finished process
@@ -253,10 +262,21 @@ def run_bench(
     out.mkdir(parents=True, exist_ok=True)
     argv = ahead_argv(only)
     ahead = start_compile_ahead(argv, out) if argv is not None else None
+    last = ahead_last_stage(only)
+
+    def after_stage(index: int) -> None:
+        """Note the background process's end; stop and record it after the last stage
+        that sets up solvers, so that the report (a later stage) shows it."""
+        nonlocal ahead
+        if ahead is None:
+            return
+        ahead.note_if_done()
+        if index >= last:
+            records.append(finish_compile_ahead(ahead, out))
+            ahead = None
+
     try:
-        status = _run_stages(
-            stages, records, doc, out, ahead.note_if_done if ahead is not None else lambda: None
-        )
+        status = _run_stages(stages, records, doc, out, after_stage)
     finally:
         if ahead is not None:
             records.append(finish_compile_ahead(ahead, out))
@@ -268,20 +288,20 @@ def run_bench(
 
 
 def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[str, Any],
-                out: Path, after_stage: Callable[[], None]) -> int:  # fmt: skip
-    """Run ``stages`` in order, appending each one's record to ``records``, writing
-    ``doc`` (which holds them) and calling ``after_stage`` after each; the first non-zero
-    exit status stops them."""
-    for stage in stages:
+                out: Path, after_stage: Callable[[int], None]) -> int:  # fmt: skip
+    """Run ``stages`` in order, appending each one's record to ``records``, calling
+    ``after_stage`` with its index and writing ``doc`` (which holds the records) after
+    each; the first non-zero exit status stops them."""
+    for index, stage in enumerate(stages):
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
         compile_log = out / ".compiles" / f"{len(records)}.log"
         seconds, cpu_s, status = run_stage(stage, compile_log, out / ".logs")
         records.append({**stage_record(stage, seconds, cpu_s, status, load),
                         **compile_totals(compile_log)})  # fmt: skip
+        after_stage(index)
         doc["total_s"] = round(sum(r["seconds"] for r in records if not r.get("background")), 1)
         write_json(out / STAGES_JSON, doc)
-        after_stage()
         print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
         if status != 0:
             return status
