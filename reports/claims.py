@@ -96,7 +96,8 @@ def _holding_thrust(scenario: Scenario, surge: float) -> float:
 def _converged(runs: pd.DataFrame, what: str) -> str:
     """``k of n WHAT reach the path for good between a s and b s; not: ...``."""
     conv = runs.convergence_time_s.dropna()
-    spread = f" between {conv.min():.1f} s and {conv.max():.1f} s" if len(conv) else ""
+    lo, hi = (f"{conv.min():.1f}", f"{conv.max():.1f}") if len(conv) else ("", "")
+    spread = (f" between {lo} s and {hi} s" if lo != hi else f" at {lo} s") if len(conv) else ""
     never = runs[runs.convergence_time_s.isna()]
     listed = ", ".join(f"{r.solver_label} on {r.scenario}" for r in never.head(6).itertuples())
     more = f" and {len(never) - 6} more" if len(never) > 6 else ""
@@ -250,5 +251,15 @@ def paper_claims(t: pd.DataFrame, root: Path, scenarios: dict[str, Scenario]) ->
 
 
 def verdict_counts(claims: list[Claim]) -> dict[str, Any]:
-    """How many claims hold, hold in part and do not hold (for the summary line)."""
-    return {v: sum(c["verdict"] == v for c in claims) for v in (HOLDS, PARTLY, FAILS)}
+    """How many claims hold, hold in part and do not hold, and ``text``, the summary line's
+    words for them (``1 holds, 2 hold in part, 0 do not``)."""
+    counts: dict[str, Any] = {v: sum(c["verdict"] == v for c in claims)
+                              for v in (HOLDS, PARTLY, FAILS)}  # fmt: skip
+
+    def verb(n: int, one: str, several: str) -> str:
+        return f"{n} {one if n == 1 else several}"
+
+    counts["text"] = ", ".join([verb(counts[HOLDS], "holds", "hold"),
+                                verb(counts[PARTLY], "holds in part", "hold in part"),
+                                verb(counts[FAILS], "does not", "do not")])  # fmt: skip
+    return counts

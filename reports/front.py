@@ -174,7 +174,8 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
             + (f" ({acted} of them, their deadline having acted, in the real-time section "
                "only)" if acted else "")
             + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
-            + (f"The paper's scenarios {', '.join(paper)}" if paper else "Scenarios ")
+            + (f"The paper's scenario{'s' if len(paper) != 1 else ''} {', '.join(paper)}"
+               if paper else "Scenarios ")
             + (f" and {len(others)} more ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))
             + f"; weightings {', '.join(weightings)}; runs of {_durations(t, scenarios)}, "

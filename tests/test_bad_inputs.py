@@ -212,7 +212,8 @@ CASES = [
     (("scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml"),
 ]  # fmt: skip
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
-         "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?"}  # fmt: skip
+         "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
+         "suite_daqpp.toml": "did you mean 'daqp'?"}  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "message"), CASES, ids=[" ".join(a)[:60] for a, _ in CASES])

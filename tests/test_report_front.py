@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -15,7 +16,7 @@ from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from reports.analysis import agreement, leaderboard_points
-from reports.claims import FAILS, HOLDS, PARTLY, speed_claim
+from reports.claims import FAILS, HOLDS, PARTLY, speed_claim, verdict_counts
 from reports.common import prepare
 from reports.front import conformance, leaderboard
 from reports.render import render_report
@@ -149,6 +150,12 @@ def test_the_leaderboard_says_which_scenarios_it_does_not_rank(tmp_path: Path) -
     board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
     assert "Every solver on the same 1 closed-loop case (scenario paper; logistic weight)" in board
     assert "the runs of ring are in the per-scenario tables, not ranked here" in board
+    assert "The paper's scenario paper and 1 more (ring)" in md
+
+
+def test_the_claims_summary_counts_in_words() -> None:
+    claims: list[Any] = [{"verdict": HOLDS}, {"verdict": PARTLY}, {"verdict": PARTLY}]
+    assert verdict_counts(claims)["text"] == "1 holds, 2 hold in part, 0 do not"
 
 
 def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None:

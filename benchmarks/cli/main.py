@@ -550,7 +550,8 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)
     _warn_if_on_the_path(cases)
-    where = args.scheduler or f"{args.workers or usable_cores()} local workers"
+    local = args.workers or usable_cores()
+    where = args.scheduler or f"{local} local worker{'s' if local != 1 else ''}"
     runs = f"{len(cases)} run{'s' if len(cases) != 1 else ''}"
     print(f"suite {config.source}: {runs} on {where} -> {args.out}", file=sys.stderr)
     planned: list[Plan] = []

@@ -53,17 +53,17 @@ DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
 """The study's lines. The condensed backend is in it because its dense QP grows as
 (N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
 
-_AT_80 = "N <= 40: its generated code at N = 80, {}, took gcc {} s of CPU"
+_AT_80 = "N <= 40: at N = 80, gcc took {1} of CPU time on its generated code ({0})"
 TRIMMED = {
     solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
     "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
     solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing function "
     "grows as N^3 (146k instructions at N = 10, 541k at N = 20, where gcc took minutes "
     "and 2.8 GB)",
-    solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 (-Og; 112 at -O1)"),
-    solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same", 47),
-    solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 (-Og)"),
-    solver_label("fatrop", {}): _AT_80.format("3.2 MB of C", "34 (-O1)"),
+    solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 s (at -Og; 112 s at -O1)"),
+    solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same 3.0 MB of C", "47 s"),
+    solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 s (at -Og)"),
+    solver_label("fatrop", {}): _AT_80.format("3.2 MB of C", "34 s (at -O1)"),
 }
 """Why a default line stops short of the longest horizon (the report prints these). The
 PMP, the real-time PMP and IPOPT, whose ratio the report follows, go to N = 80; N = 10 to

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, did_you_mean
 from solvers.sqp.backends.base import QpBackend, QpResult
 
 __all__ = ["BACKENDS", "QpBackend", "QpResult", "backend_entry", "make_backend"]
@@ -65,8 +65,9 @@ def check_backend_name(name: str) -> str:
     """``name`` if it is a QP backend this machine has, else a ConfigError listing them."""
     known = [*BACKENDS, *_qpsolvers_names()]
     if name not in known:
+        hint = did_you_mean(name, known)
         raise ConfigError(f"qp_solver: unknown or not installed {name!r} "
-                          f"(available: {', '.join(known)})")  # fmt: skip
+                          f"(available: {', '.join(known)}){hint}")  # fmt: skip
     return name
 
 
