@@ -108,7 +108,7 @@ def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: P
         time.sleep(0.05)
         ahead.note_if_done()
     assert ahead.ended is not None
-    time.sleep(0.5)
+    time.sleep(0.5)  # the record keeps the time it ended, not the time it was read
     record = bench.finish_compile_ahead(ahead, tmp_path)
     assert record["status"] == 2 and record["cpu_s"] > 0 and "stopped" not in record["what"]
     assert record["seconds"] == pytest.approx(ahead.ended - ahead.started, abs=0.1)

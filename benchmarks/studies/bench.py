@@ -231,7 +231,7 @@ def finish_compile_ahead(ahead: Background, out: Path) -> dict[str, Any]:
     record = {"name": "compile ahead", "background": True,
               "what": "the later studies' solvers set up (gcc compiling their generated C) "
               "beside the stages, at the lowest CPU priority"
-              + (" (stopped when the stages were done)" if running else ""),
+              + (" (stopped once the studies that need it were done)" if running else ""),
               "seconds": round((ahead.ended or time.time()) - ahead.started, 1),
               "cpu_s": round(_children_cpu_s() - cpu, 1),
               "load": None, "status": 0 if running else proc.returncode,
