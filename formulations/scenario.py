@@ -381,7 +381,12 @@ def load_scenario(spec: str) -> Scenario:
         )
     doc = read_toml(file, "scenario", spec)
     doc.setdefault("name", file.stem)
-    return scenario_from_mapping(doc, source=spec)
+    try:
+        return scenario_from_mapping(doc, source=spec)
+    except ConfigError as exc:  # say which file, as a top-level key's message does
+        if spec in str(exc):
+            raise
+        raise ConfigError(f"{exc} (in {spec})") from None
 
 
 def _plain(value: Any) -> Any:

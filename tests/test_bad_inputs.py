@@ -211,6 +211,7 @@ CASES = [
     (("scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
     (("scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml"),
 ]  # fmt: skip
+NAMED_IN_MESSAGE = ("iz.toml", "mass_key.toml", "mass.toml", "horizn.toml")
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
          "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
          "suite_daqpp.toml": "did you mean 'daqp'?"}  # fmt: skip
@@ -235,4 +236,7 @@ def test_bad_input(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
     assert sorted(tmp_path.rglob("*")) == before  # nothing created, nothing half-written
     for file, hint in HINTS.items():
         if file in args:
-            assert lines[0].endswith(hint), lines[0]
+            assert hint in lines[0], lines[0]
+    for file in NAMED_IN_MESSAGE:  # an error inside a scenario file names the file
+        if file in args:
+            assert f"(in {file})" in lines[0] or f"in {file} (" in lines[0], lines[0]
