@@ -248,31 +248,35 @@ SURGE_BAND = 0.1
 
 
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
-    """One sentence on which weighting follows the path best, from the reference solver's
-    runs of the paper's scenarios (medians over them): the lowest path RMS, with the mean
-    surge it costs, and the lowest among the weightings whose mean surge stays within
-    :data:`SURGE_BAND` of the reference speed; "" without those runs."""
+    """Which weighting follows the path best, from the reference solver's runs, one clause
+    per paper scenario (their costs differ, so are their answers): the lowest path RMS,
+    with the mean surge it costs, and the lowest among the weightings whose mean surge
+    stays within :data:`SURGE_BAND` of the reference speed; "" without those runs."""
     ref = reference_label(t)
     runs = t[(t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (t.status != "error")]
-    paper = [s for s in PAPER_SCENARIOS if s in scenarios]
-    if ref is None or runs.empty or not paper:
+    clauses = [c for name in PAPER_SCENARIOS if name in scenarios
+               and (c := _weighting_clause(runs[runs.scenario == name], name,
+                                           scenarios[name].surge_ref))]  # fmt: skip
+    if ref is None or not clauses:
         return ""
-    u_r = scenarios[paper[0]].surge_ref
+    return f"Which weighting ({ref}, the reference, medians per weighting)? " + " ".join(clauses)
+
+
+def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
+    """The answer on one scenario's runs (medians per weighting), or ""."""
     per = runs.groupby("weighting").agg(rms=("path_rms_mm", "median"),
-                                        surge=("speed_mean", "median"))  # fmt: skip
-    per = per.dropna()
+                                        surge=("speed_mean", "median")).dropna()  # fmt: skip
     if per.empty:
         return ""
     best = str(per.rms.idxmin())
-    text = (f"Which weighting ({ref}, the reference, on {' and '.join(paper)}, medians): the "
-            f"lowest path RMS is {best}'s, {per.rms[best]:.2f} mm, at a mean surge of "
-            f"{per.surge[best]:.2f} m/s against u_r = {u_r:g} m/s")  # fmt: skip
+    text = (f"On {name}, the lowest path RMS is {best}'s, {per.rms[best]:.2f} mm, at a mean "
+            f"surge of {per.surge[best]:.2f} m/s against u_r = {u_r:g} m/s")  # fmt: skip
     holding = per[(per.surge - u_r).abs() <= SURGE_BAND * u_r]
     if best in holding.index:
         return text + ", within 10 % of u_r."
     if holding.empty:
         return text + "; no weighting holds the surge within 10 % of u_r."
     fair = str(holding.rms.idxmin())
-    return (text + f": path accuracy bought with speed. Of the weightings that hold the surge "
+    return (text + f": path accuracy bought with speed; of the weightings that hold the surge "
             f"within 10 % of u_r, {fair}'s is lowest, {holding.rms[fair]:.2f} mm at "
             f"{holding.surge[fair]:.2f} m/s.")  # fmt: skip

@@ -173,6 +173,13 @@ def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None
     assert "the lowest path RMS is fixed 0.99's, 3.00 mm, at a mean surge of 0.30 m/s" in text
     assert "logistic 1's is lowest, 11.00 mm at 0.95 m/s" in text  # 0.85 is outside 10 %
     assert weighting_answer(t.iloc[0:0], {"paper": load_scenario("paper")}) == ""
+    # one clause per paper scenario: their answers differ
+    t.loc[(t.scenario == "paper-ff") & (t.weighting == "logistic 10"), "speed_mean"] = 0.99
+    both = weighting_answer(t, {s: load_scenario(s) for s in ("paper", "paper-ff")})
+    assert both.startswith("Which weighting (ref, the reference, medians per weighting)? On "
+                           "paper, the lowest path RMS is fixed 0.99's")  # fmt: skip
+    assert "On paper-ff, the lowest path RMS is fixed 0.99's" in both
+    assert "logistic 10's is lowest, 10.00 mm at 0.99 m/s." in both
 
 
 def test_a_faster_peer_that_failed_runs_is_not_called_slower() -> None:
