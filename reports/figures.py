@@ -3,6 +3,7 @@ solve-time distributions and J1 against J2. Each function returns a saved PNG pa
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -474,12 +475,17 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
         if not (np.isfinite(x) and x > 0 and np.isfinite(gap)):
             continue
         y = max(gap, floor)
+        colour = FAMILY_COLOURS.get(p["family"], "C7")
+        success = p.get("success", math.nan)
+        partial = math.isfinite(success) and success < 1.0  # hollow: some runs not a success
         ax.scatter(x, y, s=110 if p["role"] == "reference" else 40, zorder=3,
                    marker=ROLE_MARKERS.get(p["role"], "o"),
-                   color=FAMILY_COLOURS.get(p["family"], "C7"), edgecolors="k",
-                   linewidths=0.5)  # fmt: skip
+                   facecolors="none" if partial else colour,
+                   edgecolors=colour if partial else "k",
+                   linewidths=1.4 if partial else 0.5)  # fmt: skip
         offset = (5, 3 if i % 2 else -8)
-        texts.append(ax.annotate(p["label"], (x, y), xytext=offset, textcoords="offset points",
+        label = f"{p['label']} ({success:.0%} success)" if partial else p["label"]
+        texts.append(ax.annotate(label, (x, y), xytext=offset, textcoords="offset points",
                                  fontsize=6.5, color="0.1"))  # fmt: skip
     ax.axhline(floor, color="0.6", lw=0.8, ls=":")
     ax.set_xscale("log")
@@ -491,6 +497,9 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
         ax.scatter([], [], color=colour, marker="o", s=25, label=family)
     for kind, marker in ROLE_MARKERS.items():
         ax.scatter([], [], color="w", edgecolors="k", marker=marker, s=25, label=kind)
+    if any(0.0 <= p.get("success", math.nan) < 1.0 for p in points):
+        ax.scatter([], [], facecolors="none", edgecolors="0.3", linewidths=1.4, marker="o",
+                   s=25, label="hollow: not every run a success")  # fmt: skip
     ax.legend(fontsize=6.5, loc="center right", ncol=2, framealpha=0.9,
               title="colour: family, shape: role", title_fontsize=6.5)  # fmt: skip
     ax.annotate(f"dotted: gap below {floor:.0e} (the reference itself: 0)", (0.01, 0.01),

@@ -90,7 +90,8 @@ CAPTIONS = {
     "gap of the path RMS). Markers on the dotted floor agree to better than {floor:.0e}; the "
     "real-time variants, one iteration per sampling instant, sit higher: they trade that "
     "agreement for speed. The gap has no sign: a path RMS below the reference's counts "
-    "as far as one above it (the leaderboard gives both path RMS values).",
+    "as far as one above it (the leaderboard gives both path RMS values). A hollow marker is "
+    "a solver some of whose runs were not a success; its label gives its success rate.",
     "fig1": "Look at how soon each beta's track meets the dashed path: a larger beta should "
     "meet it sooner (section IV-C); one panel per solver.",
     "fig1_one_beta": "Look at how soon the track (logistic beta = {beta:g}) meets the dashed "

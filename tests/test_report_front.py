@@ -198,3 +198,25 @@ def test_a_faster_peer_that_failed_runs_is_not_called_slower() -> None:
                            "that succeeded in every run (beta, at 0.800 ms, is faster but did "
                            "not)")  # fmt: skip
     assert "1 of 1 are faster than it (ours)" in text
+
+
+def test_the_headline_marks_a_solver_whose_runs_did_not_all_succeed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A solver with failed runs is hollow and its label gives its success rate."""
+    from reports import figures
+
+    saved: list[Any] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: saved.append(fig) or path)
+    points = [{"label": "ref", "role": "reference", "family": "ipopt", "median_ms": 2.0,
+               "gap": 0.0, "success": 1.0},
+              {"label": "shaky", "role": "ours", "family": "sqp", "median_ms": 0.5,
+               "gap": 0.01, "success": 0.2}]  # fmt: skip
+    figures.headline(points, 1e-6, tmp_path)
+    (ax,) = saved[0].axes
+    labels = [t.get_text() for t in ax.texts]
+    assert "shaky (20% success)" in labels and "ref" in labels
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "hollow: not every run a success" in legend
+    faces = [c.get_facecolors() for c in ax.collections if len(c.get_offsets())]
+    assert sum(len(f) == 0 or f[0][3] == 0.0 for f in faces) == 1  # one hollow marker
