@@ -23,7 +23,7 @@ from benchmarks.harness.cases import case_scenario, solver_label
 from benchmarks.harness.suite_config import load_suite_config
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
-from formulations.scenario import Scenario, load_scenario, scenario_to_toml
+from formulations.scenario import Scenario, scenario_to_toml
 from solvers.registry import make_solver
 
 
@@ -42,7 +42,8 @@ class SolverSetup:
     def key(self) -> tuple[str, str]:
         """Equal for set-ups that build the same solver: the initial state (a Monte-Carlo
         draw) is not part of the controller."""
-        base = dataclasses.replace(self.scenario, initial_state=(0.0,) * 7)
+        start = (0.0,) * len(self.scenario.initial_state)
+        base = dataclasses.replace(self.scenario, initial_state=start)
         return solver_label(self.solver, dict(self.options)), scenario_to_toml(base)
 
     def build(self) -> None:
@@ -58,11 +59,14 @@ def suite_setups(config: str) -> list[SolverSetup]:
 
 def horizon_setups() -> list[SolverSetup]:
     """The set-ups of the horizon study's points (its default lines)."""
-    from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, horizon_points
+    from benchmarks.studies.horizon import (
+        DEFAULT_SOLVERS,
+        HORIZONS,
+        horizon_points,
+        horizon_scenario,
+    )
 
-    paper = load_scenario("paper")
-    return [SolverSetup(name, tuple(sorted(options.items())),
-                        dataclasses.replace(paper, horizon=n))
+    return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
             for name, options, n, _ in horizon_points(DEFAULT_SOLVERS, HORIZONS, 1)]  # fmt: skip
 
 

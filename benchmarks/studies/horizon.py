@@ -32,7 +32,7 @@ from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
 from benchmarks.studies.registry import HORIZON_CSV
 from formulations.problem import build_problem
-from formulations.scenario import load_scenario
+from formulations.scenario import Scenario, load_scenario
 from formulations.weights import LogisticWeight
 from solvers.registry import check_solver_name, make_solver
 
@@ -78,11 +78,16 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
+def horizon_scenario(N: int) -> Scenario:
+    """The study's scenario at horizon ``N``: the paper's, ``N`` stages."""
+    return dataclasses.replace(load_scenario("paper"), horizon=N)
+
+
 def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dict[str, Any]:
     """One closed-loop run of the paper scenario at horizon ``N``: its warm-started median
     and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
     with the solver's registry declarations."""
-    problem = build_problem(dataclasses.replace(load_scenario("paper"), horizon=N))
+    problem = build_problem(horizon_scenario(N))
     tic = time.perf_counter()
     solver = make_solver(name, problem, **options)
     setup_s = time.perf_counter() - tic
