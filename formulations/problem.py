@@ -22,8 +22,9 @@ squared residuals, which the Gauss-Newton solvers exploit through :attr:`Problem
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -72,6 +73,10 @@ class Problem:
         That Euler rollout.
     eta_error : Function ``xi -> (3,)``
         ``[x - p_x(s), y - p_y(s), psi - p_psi(s)]``, heading not wrapped.
+    graph_key : tuple
+        What the functions above are built from (:func:`graph_scenario`): problems with the
+        same key have the same functions, and solvers build their own graphs from them once
+        per process (:mod:`formulations.graph_memo`).
     """
 
     scenario: Scenario
@@ -92,6 +97,7 @@ class Problem:
     objectives: ca.Function
     trajectory: ca.Function
     eta_error: ca.Function
+    graph_key: tuple[object, ...] = field(default=(), compare=False, repr=False)
 
     @property
     def estimates_current(self) -> bool:
@@ -116,6 +122,11 @@ class Problem:
         if name not in cache:
             cache[name] = BufferedFunction(getattr(self, name))
         return cache[name]
+
+    def pose_error(self, xi: FloatArray) -> FloatArray:
+        """:attr:`eta_error` at ``xi`` (3,), evaluated on numpy buffers (a copy)."""
+        out: FloatArray = self._buffered("eta_error")(np.asarray(xi, float))[0].copy()
+        return out
 
     def wrap_heading(self, xi: FloatArray) -> FloatArray:
         """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]."""
@@ -247,8 +258,33 @@ def _horizon_functions(nx: int, N: int, step: ca.Function, speed_reference: ca.F
     return {"horizon_costs": horizon_costs, "objectives": objectives, "trajectory": trajectory}
 
 
+def graph_scenario(scenario: Scenario) -> tuple[object, ...]:
+    """The fields of ``scenario`` that its problem's functions are built from: not its
+    name, initial state, duration, deadline or plant (disturbances, substeps, the plant's
+    vehicle), which only the closed loop reads."""
+    return (scenario.path, scenario.vehicle, scenario.input_penalty, scenario.dt,
+            scenario.horizon, scenario.surge_ref, scenario.cost_weights, scenario.bounds,
+            scenario.estimate_current)  # fmt: skip
+
+
+_BUILT: dict[tuple[object, ...], Problem] = {}
+"""The problems built in this process, by :func:`graph_scenario` (a few dozen at most)."""
+
+
 def build_problem(scenario: Scenario) -> Problem:
-    """Build every CasADi function of ``scenario``'s optimal control problem (untimed, ~0.1 s)."""
+    """Every CasADi function of ``scenario``'s optimal control problem (untimed, ~15 ms;
+    built once per process for each :func:`graph_scenario`, the functions shared)."""
+    key = graph_scenario(scenario)
+    try:
+        built = _BUILT.get(key)
+    except TypeError:  # a path with unhashable fields (a plugin's): built every time
+        return _build_problem(scenario, ())
+    if built is None:
+        built = _BUILT[key] = _build_problem(scenario, key)
+    return dataclasses.replace(built, scenario=scenario)
+
+
+def _build_problem(scenario: Scenario, key: tuple[object, ...]) -> Problem:
     path, veh = scenario.path, scenario.vehicle
     N, dt = scenario.horizon, scenario.dt
 
@@ -277,5 +313,5 @@ def build_problem(scenario: Scenario) -> Problem:
         scenario=scenario, nx=nx, nu=NU, N=N, dt=dt,
         lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper),
         ode=ode, step=step, speed_reference=speed_reference, **costs, **horizon,
-        eta_error=eta_error,
+        eta_error=eta_error, graph_key=key,
     )  # fmt: skip

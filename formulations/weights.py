@@ -61,7 +61,7 @@ class LogisticWeight:
 
     def error(self, problem: Problem, xi: NDArray[np.float64]) -> float:
         """The path-convergence indicator Er (dimensionless mix of m and rad)."""
-        e = np.asarray(problem.eta_error(xi)).ravel()
+        e = problem.pose_error(xi)
         e[2] = math.remainder(e[2], 2.0 * math.pi)
         return float(np.sqrt(np.sum(np.asarray(self.A) * e**2)))
 

@@ -12,7 +12,9 @@ the environment section.
 from __future__ import annotations
 
 import base64
+import concurrent.futures as cf
 import math
+import multiprocessing
 import re
 from collections.abc import Callable
 from functools import cache
@@ -169,6 +171,18 @@ def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[s
     return made
 
 
+def _paper_figures_from_store(t: pd.DataFrame, root: Path, scenarios: dict[str, Scenario]
+                              ) -> list[dict[str, str]]:  # fmt: skip
+    """:func:`paper_figures` with the traces read from ``root`` (what the report's second
+    process runs)."""
+    return paper_figures(t, root, _traces(root), scenarios)
+
+
+def _traces(root: Path) -> Traces:
+    """The runs' traces of ``root`` by hash, each read once."""
+    return cache(lambda h: load_trace(root, h))
+
+
 def _fig1_caption(runs: pd.DataFrame, scenario: str) -> str:
     betas = figures.logistic_betas(runs, scenario)
     return CAPTIONS["fig1_one_beta"].format(beta=betas[0]) if len(betas) == 1 else CAPTIONS["fig1"]
@@ -265,14 +279,32 @@ def report_context(root: Path) -> dict[str, Any]:
     mc_free, mc_held = split_deadline_runs(mc)
     t, acted = nominal_runs(free, held)
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
-    traces = cache(lambda h: load_trace(root, h))
+    traces = _traces(root)
+    # the paper's figures (about half of the report's time, all of it matplotlib) are drawn
+    # in a second process meanwhile; an error there is raised here
+    with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        drawn = pool.submit(_paper_figures_from_store, t, root, scenarios)
+        context = _context(root, t, mc, timing, acted, held, traces, scenarios)
+        context["paper_figures"] = drawn.result()
+    context["limitations"] = (
+        limitations(t)
+        + realtime_limitations(*timing)
+        + study_limitations(context["horizon"], context["stages"])
+    )
+    context["toc"] = contents(context)
+    return context
+
+
+def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
+             timing: tuple[pd.DataFrame, pd.DataFrame], acted: Any, held: pd.DataFrame,
+             traces: Traces, scenarios: dict[str, Scenario]) -> dict[str, Any]:  # fmt: skip
+    """The report's context but the paper's figures and the limitations."""
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
         "n_runs": len(t), "compared": compared, "weighting_answer": weighting_answer(t, scenarios),
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
-        "paper_figures": paper_figures(t, root, traces, scenarios),
         "problem": problem_brief(t, scenarios),
         "ranking": rankings(t), "speed_targets": _speed_targets(root, t),
         "export_timing": export_timing_table(root),
@@ -287,12 +319,6 @@ def report_context(root: Path) -> dict[str, Any]:
         "more_figures": more_figures(t, mc, root, traces, scenarios),
         "environment": environment_table(load_environment(root)), "stages": stage_table(root),
     }  # fmt: skip
-    context["limitations"] = (
-        limitations(t)
-        + realtime_limitations(*timing)
-        + study_limitations(context["horizon"], context["stages"])
-    )
-    context["toc"] = contents(context)
     return context
 
 

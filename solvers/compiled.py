@@ -33,6 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -251,10 +252,35 @@ them instead of generating their C again to find the cached library (0.5 s for t
 at N = 10)."""
 
 
+_KEYS: OrderedDict[tuple[object, ...], tuple[list[ca.Function], tuple[str, ...] | None]] = (
+    OrderedDict()
+)
+""":func:`_memo_key` of the very function objects it was computed for (kept alive here,
+so that their ids stay theirs): the graphs a builder memoised per process
+(:mod:`formulations.graph_memo`) returns again are not serialised again (20-40 ms)."""
+MAX_KEYS = 64
+
+
 def _memo_key(tag: str, functions: list[ca.Function], level: str) -> tuple[str, ...] | None:
     """What decides the compiled functions: the graphs (their serialisation), the tag, the
     level, the cache folder and ``MOMPC_NO_COMPILE``; None when a graph cannot be
     serialised (then nothing is reused)."""
+    identity = (tag, level, str(CACHE), os.environ.get("MOMPC_NO_COMPILE", ""),
+                *(id(f) for f in functions))  # fmt: skip
+    known = _KEYS.get(identity)
+    if known is not None and all(a is b for a, b in zip(known[0], functions, strict=True)):
+        _KEYS.move_to_end(identity)
+        return known[1]
+    key = _serialised_key(tag, functions, level)
+    _KEYS[identity] = (list(functions), key)
+    while len(_KEYS) > MAX_KEYS:
+        _KEYS.popitem(last=False)
+    return key
+
+
+def _serialised_key(tag: str, functions: list[ca.Function], level: str
+                    ) -> tuple[str, ...] | None:  # fmt: skip
+    """:func:`_memo_key` from the graphs' serialisation."""
     digest = hashlib.sha256()
     try:
         for f in functions:

@@ -57,6 +57,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg.lapack as lapack
 
+from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
@@ -94,6 +95,7 @@ class BarrierSweep:
     jacobian: ca.Function | None = None
 
 
+@per_process
 def build_sweep(problem: Problem, dense_jacobian: bool = False) -> BarrierSweep:
     """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup): each
     pass a CasADi ``mapaccum``/``map`` over one stage kernel (the compiled code holds each
@@ -150,6 +152,7 @@ def build_sweep(problem: Problem, dense_jacobian: bool = False) -> BarrierSweep:
     )  # fmt: skip
 
 
+@per_process
 def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: BarrierSweep,
                     problem: Problem) -> ca.Function:  # fmt: skip
     """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,

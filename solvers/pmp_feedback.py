@@ -28,6 +28,7 @@ import math
 
 import casadi as ca
 
+from formulations.graph_memo import per_process
 from formulations.problem import Problem
 from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
 from solvers.pmp_riccati import columns
@@ -44,6 +45,7 @@ def _within(w: ca.SX, centre: ca.SX, lb: ca.DM, ub: ca.DM, keep: float) -> ca.SX
     return ca.fmin(ca.fmax(w, low), high)
 
 
+@per_process
 def build_trial(problem: Problem) -> ca.Function:
     """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha, gamma) ->
     (U_trial (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length ``t`` from ``U``
@@ -82,6 +84,7 @@ def build_trial(problem: Problem) -> ca.Function:
     )  # fmt: skip
 
 
+@per_process
 def build_warm_start(problem: Problem) -> ca.Function:
     """``(xi0, U (4, N), X (7, N+1), K (4, 7N)) -> U0 (4, N)``: the feedback warm start
     (module docstring) from the previous solution ``U``, its predicted states ``X`` and its

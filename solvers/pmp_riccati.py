@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from formulations.graph_memo import per_process
 from formulations.problem import Problem
 from solvers.barrier import barrier, barrier_stage_cost, weighted_terminal_cost
 from solvers.symbolic_linalg import cholesky_solve
@@ -195,6 +196,7 @@ def _backward_sweep(
             ca.horzcat(lam_r[:, back[1:]], lam))  # fmt: skip
 
 
+@per_process
 def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Function:
     """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted, gamma) -> (F (4N), d (4N), phi,
     min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7, N-1))``.

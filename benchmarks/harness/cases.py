@@ -20,7 +20,7 @@ import pandas as pd
 from benchmarks.harness.closed_loop import RunLog, run_closed_loop
 from benchmarks.harness.outcome import run_outcome
 from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
-from benchmarks.harness.scores import path_distance, score_run
+from benchmarks.harness.scores import FloatArray, path_distance, score_run
 from benchmarks.harness.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
@@ -161,8 +161,10 @@ class CaseConfig:
         return {**out, **self.parameters(), "solver_options": dict(self.solver_options)}
 
 
-def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
-    """Per sampling instant: plant state, applied input (empty on the last row), log columns."""
+def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = None
+                ) -> pd.DataFrame:  # fmt: skip
+    """Per sampling instant: plant state, applied input (empty on the last row), log columns
+    (``path_error``: :func:`path_distance` of the states if the caller has it)."""
     n = log.states.shape[0]
     pad = n - log.inputs.shape[0]
 
@@ -170,7 +172,8 @@ def steps_table(problem: Problem, log: RunLog) -> pd.DataFrame:
         values = np.asarray(values, dtype=float)
         return np.concatenate([values, np.full(max(pad, 0), fill)])[:n]
 
-    error, _ = path_distance(problem.scenario.path, log.states[:, :2])
+    error = (path_distance(problem.scenario.path, log.states[:, :2])[0]
+             if path_error is None else path_error)  # fmt: skip
     data: dict[str, Any] = {"t": log.t}
     for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
         data[name] = log.states[:, i]
@@ -231,9 +234,11 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
     log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
                           deadline_s=deadline_s)  # fmt: skip
+    path_error, _ = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(
         scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
         scenario.surge_ref, log.solve_time_s, log.iterations, log.status, deadline_ms,
+        path_error=path_error,
     )  # fmt: skip
     spec = check_solver_name(case.solver)
     outcome = run_outcome(log, scores, problem.dt)
@@ -272,4 +277,4 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "case": case.identity(),
         "scenario_resolved": case.resolved_scenario,
     }
-    return summary, steps_table(problem, log), log
+    return summary, steps_table(problem, log, path_error), log

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,6 +111,18 @@ def _shifted_value(problem: Problem, warm: SolveResult | None, xi: FloatArray,
     return shifted_cost(problem, warm, xi, alpha)
 
 
+_SOLVING: dict[type, bool] = {}
+
+
+def _solving(policy: WeightPolicy | SolvingPolicy) -> bool:
+    """``policy`` is a :class:`SolvingPolicy` (checked once per class: a protocol's
+    isinstance costs ~30 us, once per sampling instant)."""
+    kind = type(policy)
+    if kind not in _SOLVING:
+        _SOLVING[kind] = isinstance(policy, SolvingPolicy)
+    return _SOLVING[kind]
+
+
 def _decide(
     problem: Problem, solver: Solver, policy: WeightPolicy | SolvingPolicy, xi: FloatArray,
     warm: SolveResult | None,
@@ -119,16 +132,17 @@ def _decide(
     A plain policy's alpha is evaluated outside the timed region and the solver call alone
     is timed; a solving policy is timed as a whole (its weight search is controller work).
     """
-    if isinstance(policy, SolvingPolicy):
+    if _solving(policy):
+        solving = cast(SolvingPolicy, policy)
         tic = time.perf_counter()
         try:
-            decision = policy.decide(problem, solver, xi, warm)
+            decision = solving.decide(problem, solver, xi, warm)
         except Exception as exc:  # a crashing backend is a recorded failure, not a crash
             elapsed = time.perf_counter() - tic
-            return None, policy.target(problem, xi), elapsed, f"{type(exc).__name__}: {exc}", {}
+            return None, solving.target(problem, xi), elapsed, f"{type(exc).__name__}: {exc}", {}
         elapsed = time.perf_counter() - tic
         return decision.result, decision.alpha, elapsed, "", decision.info
-    alpha = policy.alpha(problem, xi)
+    alpha = cast(WeightPolicy, policy).alpha(problem, xi)
     tic = time.perf_counter()
     try:
         result: SolveResult | None = solver.solve(xi, alpha, warm)

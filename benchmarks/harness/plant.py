@@ -16,22 +16,27 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
-from formulations.scenario import NU, NX, Scenario
-from formulations.vehicle import vehicle_ode
+from formulations.scenario import NU, NX, PlantDisturbance, Scenario
+from formulations.vehicle import VehicleParams, vehicle_ode
 
 
 def vehicle_dynamics(scenario: Scenario) -> ca.Function:
     """The plant's vehicle ``(x (6,), tau (3,), t) -> x_dot``: the scenario's
     ``plant_vehicle`` plus its ocean current (earth frame, turning at its rate) in the
     kinematics."""
+    return _vehicle_dynamics(scenario.plant, scenario.plant_vehicle)
+
+
+def _vehicle_dynamics(plant: PlantDisturbance, vehicle: VehicleParams) -> ca.Function:
     x, tau, t = ca.SX.sym("x", 6), ca.SX.sym("tau", 3), ca.SX.sym("t")
-    cx, cy = scenario.plant.current
-    turn = scenario.plant.current_turn_rate * t
+    cx, cy = plant.current
+    turn = plant.current_turn_rate * t
     current = ca.vertcat(cx * ca.cos(turn) - cy * ca.sin(turn),
                          cx * ca.sin(turn) + cy * ca.cos(turn), ca.SX.zeros(4))  # fmt: skip
     return ca.Function("plant_vehicle", [x, tau, t],
-                       [vehicle_ode(scenario.plant_vehicle, x, tau) + current])  # fmt: skip
+                       [vehicle_ode(vehicle, x, tau) + current])  # fmt: skip
 
 
 def rk4(rhs: ca.Function, x: Any, u: Any, t: Any, h: Any) -> Any:
@@ -47,13 +52,20 @@ def rk4_step(
     scenario: Scenario, duration: float | None = None, substeps: int | None = None
 ) -> ca.Function:
     """Compiled ``(xi (7,), w (4,), t) -> xi after duration`` (default dt) under a held
-    input, from time ``t`` (s; it matters only with a turning current)."""
+    input, from time ``t`` (s; it matters only with a turning current). Built once per
+    process for each plant, duration and substep count."""
     h_total = scenario.dt if duration is None else duration
     n = scenario.plant_substeps if substeps is None else substeps
+    return _rk4_step(scenario.plant, scenario.plant_vehicle, float(h_total), int(n))
+
+
+@per_process
+def _rk4_step(plant: PlantDisturbance, vehicle_params: VehicleParams, h_total: float, n: int
+              ) -> ca.Function:  # fmt: skip
     xi = ca.SX.sym("xi", NX)
     w = ca.SX.sym("w", NU)
     t = ca.SX.sym("t")
-    vehicle = vehicle_dynamics(scenario)
+    vehicle = _vehicle_dynamics(plant, vehicle_params)
     ode = ca.Function("plant_ode", [xi, w, t],
                       [ca.vertcat(vehicle(xi[:6], w[:3], t), w[3])])  # fmt: skip
     h = h_total / n

@@ -101,14 +101,16 @@ def score_run(
     iterations: NDArray[np.int64],
     statuses: list[str],
     deadline_ms: float | None = None,
+    path_error: FloatArray | None = None,
 ) -> dict[str, Any]:
     """The scores of docs/scores.md from the sampled plant trajectory and applied inputs.
 
     ``deadline_ms`` is the run's deadline (None: the sampling period ``dt`` counts as it,
-    for the miss count). Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined
-    values are None.
+    for the miss count). ``path_error``: :func:`path_distance` of ``states`` if the caller
+    has it (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve times).
+    Undefined values are None.
     """
-    error, _ = path_distance(path, states[:, :2])
+    error = path_distance(path, states[:, :2])[0] if path_error is None else path_error
     k_conv = convergence_index(error)
     T = float(t[-1]) if t.size else 0.0
     scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1]))}

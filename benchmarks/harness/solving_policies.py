@@ -45,7 +45,7 @@ from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.base import J1_MULTIPLIER, FloatArray, J1Bounded, Solver, SolveResult
-from solvers.warmstart import shift as shift_solution
+from solvers.warmstart import shifted_inputs
 
 
 @dataclass
@@ -150,7 +150,7 @@ class InstantSolves:
 def shifted_cost(problem: Problem, previous: SolveResult, xi: FloatArray, alpha: float) -> float:
     """``alpha J1 + (1 - alpha) J2`` of ``previous`` shifted by one stage, from ``xi`` on the
     Euler model: the bound J_alpha of eq. (22) for the previous weight ``alpha``."""
-    return problem.evaluate(xi, shift_solution(problem, previous, xi)[1], alpha)[0]
+    return problem.evaluate(xi, shifted_inputs(previous), alpha)[0]
 
 
 def _check_unit(name: str, value: float, low: float = 0.0) -> None:

@@ -43,10 +43,11 @@ import scipy.linalg.lapack as lapack
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import compile_stagewise_located
+from solvers.compiled import CompiledFunctions, compile_stagewise_located
 from solvers.multiple_shooting import pack_stagewise, unpack_stagewise
 from solvers.symbolic_linalg import cholesky_solve
 
@@ -316,6 +317,105 @@ class CscMaps:
     A_dynamics: IntArray
 
 
+@per_process
+def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool
+                            ) -> CompiledFunctions:  # fmt: skip
+    """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` of ``problem`` (compiled
+    when ``compiled``, else interpreted, with the note and the library: see
+    :class:`~solvers.compiled.CompiledFunctions`); built once per process."""
+    funcs = _horizon_functions(problem, hessian, *_stage_functions(problem, hessian))
+    if not compiled:
+        return CompiledFunctions(funcs, "interpreted", None)
+    tag = f"sqp_{hessian.replace('-', '_')}_N{problem.N}"
+    # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
+    # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
+    # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
+    # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
+    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-Og")
+
+
+def _stage_functions(problem: Problem, hessian: Hessian
+                     ) -> tuple[ca.Function, ca.Function, ca.Function]:  # fmt: skip
+    """One stage's ``sqp_stage`` (Hessian block, gradient, A, B, defect, cost; the
+    Gauss-Newton block too with the exact Hessian), ``sqp_terminal`` and
+    ``sqp_merit_stage`` (cost and defect)."""
+    p, nx, nu = problem, problem.nx, problem.nu
+    x, w, x1 = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_next", nx)
+    sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+    xw = ca.vertcat(x, w)
+    R = p.stage_residual(x, w, sr, vsr, alpha)
+    Jr = ca.jacobian(R, xw)
+    f = p.step(x, w)
+    dense = ca.densify
+    mult = ca.SX.sym("y", nx)
+    RT = p.terminal_residual(x, w, sr, vsr, alpha)
+    JT = ca.jacobian(RT, xw)
+    exact = hessian == "exact"
+    gn_stage, gn_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
+    if exact:  # the Gauss-Newton blocks too, for the globalisation phase
+        H_stage = ca.hessian(ca.sumsqr(R) - ca.dot(mult, f), xw)[0]
+        H_term = ca.hessian(ca.sumsqr(RT), xw)[0]
+    else:
+        H_stage, H_term = gn_stage, gn_term
+    stage = ca.Function(
+        "sqp_stage", [x, w, x1, sr, vsr, alpha, mult],
+        [dense(H_stage), dense(2 * Jr.T @ R), dense(ca.jacobian(f, x)),
+         dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R),
+         *([dense(gn_stage)] if exact else [])],
+    )  # fmt: skip
+    terminal = ca.Function(
+        "sqp_terminal", [x, w, sr, vsr, alpha],
+        [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT),
+         *([dense(gn_term)] if exact else [])],
+    )  # fmt: skip
+    merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
+                              [ca.sumsqr(R), f - x1])  # fmt: skip
+    return stage, terminal, merit_stage
+
+
+def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
+                   terminal: ca.Function, merit_stage: ca.Function
+                   ) -> list[ca.Function]:  # fmt: skip
+    """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
+    stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart."""
+    p, nx, nu, N = problem, problem.nx, problem.nu, problem.N
+    exact = hessian == "exact"
+    XW = ca.SX.sym("XW", nx + nu, N)
+    xN = ca.SX.sym("xN", nx)
+    xi0 = ca.SX.sym("xi0", nx)
+    a = ca.SX.sym("alpha")
+    s_r, v_sr = p.speed_reference(xi0[6])
+    X_next = ca.horzcat(XW[:nx, 1:], xN)
+    Y = ca.SX.sym("Y", nx, N)
+    args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
+    H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y)
+    HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
+    ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
+    lin_ins, lin_names = [*ins, Y], [*names, "Y"]
+    out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
+    lin = ca.Function(
+        "sqp_linearise", lin_ins,
+        [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
+         ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)],
+        lin_names, out_names + (["H_gn", "HT_gn"] if exact else []),
+    )  # fmt: skip
+    if exact:  # the convexification, chained into the same call
+        mx_ins = [ca.MX.sym(nm, f.sparsity()) for nm, f in zip(lin_names, lin_ins, strict=True)]
+        outs = lin(*mx_ins)
+        cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
+        lin = ca.Function(
+            "sqp_linearise", mx_ins, [*outs, *(ca.densify(o) for o in cvx)], lin_names,
+            [*out_names, "H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
+             "cvx_min_pivot"],
+        )  # fmt: skip
+    ell_m, d_m = merit_stage.map(N)(*args)
+    merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
+                        ["J", "defect"])  # fmt: skip
+    xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+    step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
+    return [lin, merit, step]
+
+
 class QpTranscription:
     """Builds and evaluates the Gauss-Newton QP of ``problem`` (see module docstring)."""
 
@@ -336,101 +436,15 @@ class QpTranscription:
 
     # -- symbolic part --------------------------------------------------------------
     def _build_kernels(self, compiled: bool) -> None:
-        funcs = self._horizon_functions(*self._stage_functions())
-        self.evaluation = "interpreted"
-        self.library: Path | None = None
+        built = linearisation_functions(self.problem, self.hessian, compiled)
+        funcs, self.evaluation = built.functions, built.note
+        self.library: Path | None = built.library
         """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
         ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
         start; None if interpreted)."""
-        if compiled:
-            tag = f"sqp_{self.hessian.replace('-', '_')}_N{self.N}"
-            # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
-            # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
-            # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
-            # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
-            built = compile_stagewise_located(tag, funcs, self.N, "-Og", "-Og")
-            funcs, self.evaluation, self.library = built.functions, built.note, built.library
         self.linearise_function, self.merit_function, self.step_function = funcs
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
-
-    def _stage_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
-        """One stage's ``sqp_stage`` (Hessian block, gradient, A, B, defect, cost; the
-        Gauss-Newton block too with the exact Hessian), ``sqp_terminal`` and
-        ``sqp_merit_stage`` (cost and defect)."""
-        p, nx, nu = self.problem, self.nx, self.nu
-        x, w, x1 = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_next", nx)
-        sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
-        xw = ca.vertcat(x, w)
-        R = p.stage_residual(x, w, sr, vsr, alpha)
-        Jr = ca.jacobian(R, xw)
-        f = p.step(x, w)
-        dense = ca.densify
-        mult = ca.SX.sym("y", nx)
-        RT = p.terminal_residual(x, w, sr, vsr, alpha)
-        JT = ca.jacobian(RT, xw)
-        exact = self.hessian == "exact"
-        gn_stage, gn_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
-        if exact:  # the Gauss-Newton blocks too, for the globalisation phase
-            H_stage = ca.hessian(ca.sumsqr(R) - ca.dot(mult, f), xw)[0]
-            H_term = ca.hessian(ca.sumsqr(RT), xw)[0]
-        else:
-            H_stage, H_term = gn_stage, gn_term
-        stage = ca.Function(
-            "sqp_stage", [x, w, x1, sr, vsr, alpha, mult],
-            [dense(H_stage), dense(2 * Jr.T @ R), dense(ca.jacobian(f, x)),
-             dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R),
-             *([dense(gn_stage)] if exact else [])],
-        )  # fmt: skip
-        terminal = ca.Function(
-            "sqp_terminal", [x, w, sr, vsr, alpha],
-            [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT),
-             *([dense(gn_term)] if exact else [])],
-        )  # fmt: skip
-        merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
-                                  [ca.sumsqr(R), f - x1])  # fmt: skip
-        return stage, terminal, merit_stage
-
-    def _horizon_functions(self, stage: ca.Function, terminal: ca.Function,
-                           merit_stage: ca.Function) -> list[ca.Function]:  # fmt: skip
-        """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
-        stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart."""
-        p, nx, nu, N = self.problem, self.nx, self.nu, self.N
-        exact = self.hessian == "exact"
-        XW = ca.SX.sym("XW", nx + nu, N)
-        xN = ca.SX.sym("xN", nx)
-        xi0 = ca.SX.sym("xi0", nx)
-        a = ca.SX.sym("alpha")
-        s_r, v_sr = p.speed_reference(xi0[6])
-        X_next = ca.horzcat(XW[:nx, 1:], xN)
-        Y = ca.SX.sym("Y", nx, N)
-        args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
-        H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y)
-        HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
-        ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
-        lin_ins, lin_names = [*ins, Y], [*names, "Y"]
-        out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
-        lin = ca.Function(
-            "sqp_linearise", lin_ins,
-            [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
-             ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)],
-            lin_names, out_names + (["H_gn", "HT_gn"] if exact else []),
-        )  # fmt: skip
-        if exact:  # the convexification, chained into the same call
-            mx_ins = [ca.MX.sym(nm, f.sparsity()) for nm, f in zip(lin_names, lin_ins, strict=True)]
-            outs = lin(*mx_ins)
-            cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
-            lin = ca.Function(
-                "sqp_linearise", mx_ins, [*outs, *(ca.densify(o) for o in cvx)], lin_names,
-                [*out_names, "H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
-                 "cvx_min_pivot"],
-            )  # fmt: skip
-        ell_m, d_m = merit_stage.map(N)(*args)
-        merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
-                            ["J", "defect"])  # fmt: skip
-        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
-        step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
-        return [lin, merit, step]
 
     # -- sparsity -------------------------------------------------------------------
     def _build_patterns(self) -> None:
