@@ -147,8 +147,9 @@ def peer_findings(t: pd.DataFrame) -> list[str]:
 
 
 def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
-    """T_min per scenario (``python -m benchmarks limit``) and every converged run's
-    convergence time as a multiple of it."""
+    """T_min per scenario (``python -m benchmarks limit``) and every successful run's
+    convergence time as a multiple of it (a run that reaches the path and stands still on
+    it converges fast and follows nothing)."""
     path = root / LIMITS_CSV
     if not path.is_file():
         return None
@@ -158,6 +159,8 @@ def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     for scenario in scenarios:
         T = float(limits.loc[scenario, "time_s"])
         sc: Any = t[t.scenario == scenario]
+        if "success" in sc:
+            sc = sc[sc.success.fillna(False).astype(bool)]
         ratios = (sc.convergence_time_s / T).dropna() if T > 0 else pd.Series(dtype=float)
         best = sc.loc[sc.convergence_time_s.idxmin()] if sc.convergence_time_s.notna().any() \
             else None  # fmt: skip
@@ -170,7 +173,7 @@ def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     title = (
         "The physical limit: least time to reach within 5 cm of the path under the thrust "
         "bounds (time-optimal OCP, IPOPT), and the controllers' convergence time as a "
-        "multiple of it (nominal runs)"
+        "multiple of it (the nominal runs that are a success)"
     )
     header = ["scenario", "T_min (s)", "re-simulated error (m)", "best ratio", "median ratio",
               "fastest run"]  # fmt: skip

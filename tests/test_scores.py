@@ -1,4 +1,4 @@
-"""The scorer: nearest-point distance, convergence instant, input margins."""
+"""The scorer: nearest-point distance, convergence instant, input margins, progress."""
 
 from __future__ import annotations
 
@@ -6,8 +6,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from benchmarks.harness.scores import convergence_index, input_margins, path_distance, score_run
-from formulations.paths import Sinusoid
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.scores import (
+    convergence_index,
+    input_margins,
+    path_distance,
+    path_progress,
+    score_run,
+)
+from formulations.paths import Circle, Sinusoid
 
 
 @pytest.mark.parametrize("offset", [-0.5, -0.1, 0.0, 0.02, 0.3, 0.5])
@@ -75,3 +82,33 @@ def test_score_run_on_a_known_trajectory() -> None:
     assert scores["violations"] == 0
     assert scores["failures"] == 0
     assert scores["solve_p95_ms"] == scores["solve_p99_ms"] == scores["solve_max_ms"] == 1.0
+
+
+@pytest.mark.parametrize("speed", [1.0, 0.5, 0.0, -0.8])
+def test_path_progress_is_the_speed_along_the_path_over_the_desired(speed: float) -> None:
+    """On a circle of radius 3 m, arc-length parametrised: positions sampled every 0.1 s at
+    ``speed`` m/s along it (negative: backwards) give ``speed / u_r``; the first half of the
+    run, here a leap onto the path, does not count."""
+    path, u_r = Circle(radius=3.0, cy=3.0), 0.8
+    t = np.round(np.arange(201) * 0.1, 10)
+    s = 2.0 + speed * t
+    s[:100] = 0.0  # standing elsewhere until mid-run
+    states = np.zeros((201, 7))
+    states[:, :2] = np.asarray(path.geometry(s.reshape(1, -1))[0]).T
+    states[:100, :2] = [9.0, -4.0]
+    expected = speed / u_r
+    got = path_progress(path, t, states, u_r)
+    assert got == pytest.approx(expected, abs=2e-3)
+
+
+def test_a_run_that_reaches_its_path_and_stands_still_is_not_a_success() -> None:
+    """The case that motivated the criterion: C/GMRES at alpha = 0.99 on paper reaches the
+    path within a second and then stays put (its continuation step is cut to nothing by the
+    fraction-to-boundary rule at every step); IPOPT on the same weighting moves on."""
+    stalled, _, _ = run_case(CaseConfig("pmp-cgmres", policy="fixed", alpha=0.99))
+    assert stalled["convergence_time_s"] is not None and stalled["violations"] == 0
+    assert abs(stalled["path_progress"]) < 0.05
+    assert not stalled["success"]
+    assert "of the desired speed" in stalled["message"]
+    moving, _, _ = run_case(CaseConfig("ipopt", policy="fixed", alpha=0.99))
+    assert moving["path_progress"] > 0.2 and moving["success"]

@@ -7,7 +7,10 @@ Four fields (docs/outputs.md describes them for the user):
   ``diverged`` (stopped early on a non-finite input or plant state), ``error`` (the run
   raised before it had scores; suite rows only).
 - ``success``: whether the run met the benchmark's criteria: converged (path error below
-  5 cm to the end), no input bound violated, not diverged, every solve within dt. A run
+  5 cm to the end), moving along the path (``path_progress`` at least
+  :data:`~benchmarks.harness.scores.MIN_PATH_PROGRESS`: a vehicle that reaches its path
+  and stands still on it follows nothing), no input bound violated, not diverged, every
+  solve within dt. A run
   with status ``failures`` can be a success; a run with status ``ok`` can miss one.
 - ``failures``: the number of failed solves (empty for ``error``).
 - ``message``: one line that says both, e.g. ``success: converged at 3.4 s; all 60 solves
@@ -22,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.harness.closed_loop import RunLog
-from benchmarks.harness.scores import CONVERGENCE_RADIUS_M
+from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, MIN_PATH_PROGRESS
 from solvers.base import Status
 
 STATUSES = ("ok", "failures", "diverged", "error")
@@ -52,8 +55,10 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
     slowest = float(np.max(log.solve_time_s)) if log.solve_time_s.size else None
     realtime_ok = slowest is not None and slowest <= dt
     converged = scores["convergence_time_s"]
-    success = (converged is not None and scores["violations"] == 0 and status != "diverged"
-               and realtime_ok)  # fmt: skip
+    progress = scores.get("path_progress")
+    moving = progress is not None and progress >= MIN_PATH_PROGRESS
+    success = (converged is not None and moving and scores["violations"] == 0
+               and status != "diverged" and realtime_ok)  # fmt: skip
     parts = []
     if status == "diverged":
         parts.append(f"diverged at t = {(len(log.status) - 1) * dt:.1f} s ({log.message})")
@@ -61,6 +66,10 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
         f"converged at {converged:.1f} s" if converged is not None
         else f"never converged (path error below {CONVERGENCE_RADIUS_M * 100:g} cm to the end)"
     )  # fmt: skip
+    if not moving:
+        parts.append("no progress along the path to judge" if progress is None else
+                     f"along the path at {progress:.0%} of the desired speed over the second "
+                     f"half (a success needs {MIN_PATH_PROGRESS:.0%})")  # fmt: skip
     if scores["violations"]:
         parts.append(f"{scores['violations']} input-bound violations")
     parts.append(_solves_part(log, dt))

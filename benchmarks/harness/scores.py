@@ -19,6 +19,10 @@ FloatArray = NDArray[np.float64]
 
 CONVERGENCE_RADIUS_M = 0.05
 """Path error (m) below which the vehicle counts as converged."""
+MIN_PATH_PROGRESS = 0.1
+"""The least :func:`path_progress` of a successful run: moving along the path at a tenth
+of the desired speed (a run that converges and then stands still on the path scores 0;
+the slowest weighting of the default study, stabilizing beta = 10 on paper, 0.12)."""
 NEAREST_NEWTON_STEPS = 12
 """Newton refinements of the nearest path point after the grid bracket."""
 INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
@@ -124,6 +128,7 @@ def score_run(
             path_max_m=float(np.max(tail)),
         )
     late = t >= T / 2.0 - 1e-9
+    scores["path_progress"] = _nan_to_none(path_progress(path, t, states, surge_ref))
     surge = states[late, 3]
     scores["speed_rms"] = _nan_to_none(float(np.sqrt(np.mean((surge - surge_ref) ** 2))))
     scores["speed_mean"] = _nan_to_none(float(np.mean(surge)))
@@ -144,6 +149,24 @@ def score_run(
         deadline_stops=int(sum(s == "deadline" for s in statuses)),
     )  # fmt: skip
     return scores
+
+
+def path_progress(path: Path, t: FloatArray, states: FloatArray, surge_ref: float) -> float:
+    """How fast the vehicle moves along its path over the run's second half, as a fraction
+    of the desired surge ``surge_ref`` (m/s): the mean of the plant's ground velocity (by
+    differences of its sampled positions) along the path's forward tangent at the nearest
+    point. About 1 for a vehicle that follows the path at the desired speed, 0 for one
+    that stands still on it, negative for one that goes back along it; nan with fewer than
+    two samples in the window."""
+    late = np.flatnonzero(t >= t[-1] / 2.0 - 1e-9) if t.size else np.zeros(0, dtype=int)
+    if late.size < 2:
+        return math.nan
+    xy = states[late, :2]
+    _, s_near = path_distance(path, xy[:-1])
+    _, dp, _ = (np.asarray(a).reshape(2, -1) for a in path.geometry(s_near.reshape(1, -1)))
+    tangent = dp / np.maximum(np.linalg.norm(dp, axis=0), 1e-12)
+    velocity = np.diff(xy, axis=0).T / np.diff(t[late])
+    return float(np.mean(np.sum(velocity * tangent, axis=0)) / surge_ref)
 
 
 def solve_time_scores(solve_time_s: FloatArray, dt: float, deadline_ms: float | None
