@@ -428,10 +428,36 @@ def compiled_nlpsol(
     """``nlpsol(plugin)`` on ``nlp`` with its derivative functions compiled (cached), and
     the note of :func:`compile_library`. The NLP and the functions the plugin asks for are
     generated from an interpreted instance and loaded back from the library by name."""
+    key = _nlp_key(tag, plugin, nlp, options)
+    known = _NLP_LIBRARIES.get(key) if key is not None else None
+    if known is not None and known[0].is_file():
+        return ca.nlpsol(tag, plugin, str(known[0]), options), known[1]
     interpreted = ca.nlpsol(f"{tag}_vm", plugin, nlp, {**options, "expand": True})
     functions = [interpreted.oracle()]  # "nlp": the loader looks for it by that name
     functions += [interpreted.get_function(n) for n in interpreted.get_function()]
     library, note = compile_library(tag, functions)
     if library is None:
         return interpreted, note
+    if key is not None:
+        _NLP_LIBRARIES[key] = (library, note)
     return ca.nlpsol(tag, plugin, str(library), options), note
+
+
+_NLP_LIBRARIES: dict[tuple[str, ...], tuple[Path, str]] = {}
+""":func:`compiled_nlpsol`'s libraries in this process, by :func:`_nlp_key`: the next set-up
+of the same NLP loads its library at once, without generating the plugin's functions and
+their C again (about 0.1 s)."""
+
+
+def _nlp_key(tag: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]
+             ) -> tuple[str, ...] | None:  # fmt: skip
+    """What decides :func:`compiled_nlpsol`'s library: the NLP's expressions (serialised),
+    the plugin, its options, the tag, the cache folder and ``MOMPC_NO_COMPILE``; None when
+    the NLP cannot be serialised."""
+    try:
+        graph = ca.Function("nlp_key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).serialize()
+    except (RuntimeError, KeyError):
+        return None
+    digest = hashlib.sha256(graph.encode()).hexdigest()
+    return (tag, plugin, repr(sorted(options.items())), str(CACHE),
+            os.environ.get("MOMPC_NO_COMPILE", ""), digest)  # fmt: skip

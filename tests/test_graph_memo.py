@@ -26,6 +26,7 @@ def _forget() -> None:
     problem_module._BUILT.clear()
     compiled._LOADED.clear()
     compiled._KEYS.clear()
+    compiled._NLP_LIBRARIES.clear()
 
 
 def test_problems_that_differ_only_where_the_plant_reads_share_their_functions() -> None:
@@ -77,7 +78,7 @@ def test_the_same_graphs_are_not_serialised_again(monkeypatch: pytest.MonkeyPatc
     assert compiled._memo_key("t", [twin], "-O1") == first and len(serialised) == 2
 
 
-@pytest.mark.parametrize("solver", ["pmp", "pmp-rt", "sqp", "sqp-rti[qp=riccati]"])
+@pytest.mark.parametrize("solver", ["pmp", "pmp-rt", "sqp", "sqp-rti[qp=riccati]", "fatrop"])
 def test_a_run_set_up_from_memoised_graphs_equals_one_set_up_afresh(solver: str) -> None:
     name, options = solver, {}
     if "[" in solver:
@@ -98,3 +99,21 @@ def test_a_run_set_up_from_memoised_graphs_equals_one_set_up_afresh(solver: str)
     afresh = run()
     memoised = run()
     np.testing.assert_array_equal(memoised, afresh)
+
+
+def test_the_same_nlp_loads_its_library_without_generating_it_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    problem = build_problem(load_scenario("paper"))
+    _forget()
+    make_solver("fatrop", problem)  # generates the plugin's functions, finds the library
+    generated: list[str] = []
+    real = compiled.compile_library
+
+    def counting(tag: str, *args: object, **kwargs: object) -> object:
+        generated.append(tag)
+        return real(tag, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(compiled, "compile_library", counting)
+    again = make_solver("fatrop", problem)
+    assert generated == [] and "gcc" in again.settings()["evaluation"]
