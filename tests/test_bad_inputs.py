@@ -49,6 +49,8 @@ FILES = {
     "suite_twice.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "logistic", beta = 1.0}, {kind = "logistic", beta = 1.0}]\n',
     "suite_aplha.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", aplha = 0.5}]\n',
     "suite_solver_key.toml": 'solver = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_two_mistakes.toml": 'solvers = ["pmpx", "sqp"]\nscenarios = ["paper", "nope"]\n'
+                               'weights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_seeds.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nseeds = [0, 0]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_scenario.toml": 'solvers = ["pmp"]\nscenarios = ["horizn.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "named_paper.toml": 'name = "paper"\n',
@@ -75,7 +77,7 @@ CASES = [
     ((*RUN, "--deadline", "soon"), "error: argument --deadline: expected a number, got 'soon'"),
     ((*RUN, "--scenario", "deadline.toml"), "error: deadline_ms: must be a positive number of ms, got -1"),
     (("suite", "--config", "suite_deadline.toml", "--out", "OUT"),
-     "error: deadline_ms: expected a number of ms, got 'soon'"),
+     "error: config: deadline_ms: expected a number of ms, got 'soon'"),
     ((*RUN, "--scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
     (("run", "--solver", "pmp", "--qp-solver", "osqp", "--weights", "fixed", "--out", "OUT"),
      "error: qp-solver: solver 'pmp' solves no QP subproblem"),
@@ -199,7 +201,9 @@ CASES = [
     (("suite", "--config", "suite_aplha.toml", "--out", "OUT"),
      "error: config: weights[0].aplha: unknown key (known: alpha, beta, eps, kind, slack, solvers); did you mean 'alpha'?"),
     (("suite", "--config", "suite_solver_key.toml", "--out", "OUT"),
-     "error: config: solver: unknown key (known: "),
+     "error: config: 2 problems: solver: unknown key (known: "),
+    (("suite", "--config", "suite_two_mistakes.toml", "--out", "OUT"),
+     "error: config: 2 problems: solvers: unknown solver 'pmpx' (known: "),
     ((*RUN, "--scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml (known: "),
     ((*RUN, "--scenario", "iz.toml"), "error: vehicle.I_Z: unknown key (known: "),
     ((*RUN, "--scenario", "mass_key.toml"), "error: vehicle.mass: unknown key (known: "),
@@ -214,7 +218,8 @@ CASES = [
 NAMED_IN_MESSAGE = ("iz.toml", "mass_key.toml", "mass.toml", "horizn.toml")
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
          "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
-         "suite_daqpp.toml": "did you mean 'daqp'?"}  # fmt: skip
+         "suite_daqpp.toml": "did you mean 'daqp'?",
+         "suite_two_mistakes.toml": "; scenarios: unknown name 'nope' (known: "}  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "message"), CASES, ids=[" ".join(a)[:60] for a, _ in CASES])

@@ -77,12 +77,13 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
                       'policies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     ahead_argv = ("compile-ahead", "--config", str(config))
     monkeypatch.setattr(bench, "ahead_argv", lambda only: ahead_argv)
-    monkeypatch.setattr(bench, "ahead_last_stage", lambda only: 0)  # needed by "one run" only
+    # the last stage it sets solvers up for is the second: stopped before that one starts
+    monkeypatch.setattr(bench, "ahead_last_stage", lambda only: 1)
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
     assert status == 2  # the report's "no results" error
     doc = json.loads((tmp_path / "stages.json").read_text())
     names = [s["name"] for s in doc["stages"]]
-    # stopped and recorded once the last stage that needed it was done: the report sees it
+    # stopped and recorded before that stage: the report sees it
     assert names == ["install", "one run", "compile ahead", "report"]
     install, one, ahead, report = doc["stages"]
     assert 3.0 <= install["seconds"] < 10.0 and one["status"] == 0 and report["status"] == 2
@@ -116,7 +117,7 @@ def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: P
     assert "error: config: file not found" in log
 
 
-def test_compile_ahead_stops_after_the_last_stage_that_sets_up_solvers() -> None:
+def test_compile_ahead_stops_before_the_last_stage_that_sets_up_solvers() -> None:
     stages = [s.name for s in bench.bench_stages(Path("out"))]
     assert stages[bench.ahead_last_stage(None)] == "horizon"
     assert bench.ahead_last_stage("default") == -1

@@ -203,37 +203,66 @@ def _config_entry(key: str) -> Iterator[None]:
         raise ConfigError(f"config: {key}: {text}") from None
 
 
+class _Problems:
+    """The config's problems found so far: each check runs under :meth:`check`, and
+    :meth:`raise_any` raises them all in one line (``config: 2 problems: ...; ...``)."""
+
+    def __init__(self) -> None:
+        self.found: list[str] = []
+
+    @contextmanager
+    def check(self) -> Iterator[None]:
+        try:
+            yield
+        except ConfigError as exc:
+            self.found.append(str(exc).removeprefix("config: "))
+
+    def raise_any(self) -> None:
+        if len(self.found) == 1:
+            raise ConfigError(f"config: {self.found[0]}")
+        if self.found:
+            raise ConfigError(f"config: {len(self.found)} problems: " + "; ".join(self.found))
+
+
 def load_suite_config(spec: str | Path) -> SuiteConfig:
     """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
     validated whole (every solver spec, option, backend, weighting, scenario) before any
-    run."""
+    run; every problem found is reported at once."""
     path = Path(spec)
     if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
         path = CONFIG_DIR / f"{spec}.toml"
     doc = read_toml(path, "config", str(spec))
+    problems = _Problems()
     for key in doc:
         if key not in _KEYS:
-            raise ConfigError(f"config: {unknown_key('', key, _KEYS)}")
+            problems.found.append(str(unknown_key("", key, _KEYS)))
     for key in ("solvers", "scenarios", policy_key(doc)):
         if not isinstance(doc.get(key), list) or not doc[key]:
-            raise ConfigError(f"config: {key} must be a non-empty list")
-    seeds = _seeds(doc)
+            problems.found.append(f"{key} must be a non-empty list")
+    problems.raise_any()
+    with problems.check():
+        seeds = _seeds(doc)
     offset = doc.get("initial_offset_m", 0.0)
     if not isinstance(offset, (int, float)) or isinstance(offset, bool):
-        raise ConfigError(f"config: initial_offset_m must be a number, got {offset!r}")
+        problems.found.append(f"initial_offset_m must be a number, got {offset!r}")
     heading = doc.get("initial_heading", "scenario")
-    deadline = check_deadline_ms(doc.get("deadline_ms"))
+    with problems.check():
+        deadline = check_deadline_ms(doc.get("deadline_ms"))
     steps = doc.get("steps")
-    with _config_entry("solvers"):
-        solvers = [parse_solver(s) for s in doc["solvers"]]
-    for scenario in doc["scenarios"]:
-        if not isinstance(scenario, str):
-            raise ConfigError(f"config: scenarios entries must be strings, got {scenario!r}")
-    doc["scenarios"] = [beside_config(path, scenario) for scenario in doc["scenarios"]]
-    with _config_entry("scenarios"):
-        for scenario in doc["scenarios"]:
-            load_scenario(scenario)
-    policies = _policies(doc)
+    solvers = []
+    for entry in doc["solvers"]:
+        with problems.check(), _config_entry("solvers"):
+            solvers.append(parse_solver(entry))
+    for i, scenario in enumerate(doc["scenarios"]):
+        with problems.check():
+            if not isinstance(scenario, str):
+                raise ConfigError(f"scenarios entries must be strings, got {scenario!r}")
+            doc["scenarios"][i] = beside_config(path, scenario)
+            with _config_entry("scenarios"):
+                load_scenario(doc["scenarios"][i])
+    with problems.check():
+        policies = _policies(doc)
+    problems.raise_any()
     cases = []
     for scenario in doc["scenarios"]:
         for spec_text, (name, options) in zip(doc["solvers"], solvers, strict=True):

@@ -219,7 +219,7 @@ def start_compile_ahead(argv: tuple[str, ...], out: Path) -> Background:
 
 def finish_compile_ahead(ahead: Background, out: Path) -> dict[str, Any]:
     """Stop the compile-ahead process if it still runs (the studies compile what it had
-    not; :func:`run_bench` calls this after the last stage that needed it); its record for
+    not; :func:`run_bench` calls this before the last stage that needs it); its record for
     stages.json, marked ``background`` (its wall time, to the end of
     the stage during which it finished, overlapped the stages')."""
     proc = ahead.proc
@@ -265,13 +265,14 @@ def run_bench(
     last = ahead_last_stage(only)
 
     def after_stage(index: int) -> None:
-        """Note the background process's end; stop and record it after the last stage
-        that sets up solvers, so that the report (a later stage) shows it."""
+        """Note the background process's end; stop and record it before the last stage
+        whose solvers it sets up: that stage sets them up itself (the horizon study, every
+        point before it times any), and nothing compiles beside its timed runs."""
         nonlocal ahead
         if ahead is None:
             return
         ahead.note_if_done()
-        if index >= last:
+        if index >= last - 1:
             records.append(finish_compile_ahead(ahead, out))
             ahead = None
 

@@ -6,10 +6,10 @@ sanity check that the run still follows the path). The log-log slope of median t
 against N is fitted by least squares over the N measured.
 
 The points run on a local process pool, the largest N first (their set-up, mostly gcc
-compiling the solver's generated C, is the longest), so that compiles overlap with the
-runs of other points. Some variants stop short of N = 80 because building their generated
-code there costs more than the point tells (:data:`TRIMMED` gives each reason; the report
-prints them).
+compiling the solver's generated C, is the longest): every point is set up first, so that
+compiles overlap with each other and no point is timed while gcc runs beside it. Some
+variants stop short of N = 80 because building their generated code there costs more than
+the point tells (:data:`TRIMMED` gives each reason; the report prints them).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
     ("sqp", {"qp_solver": "daqp-condensed"}, 10),
     ("sqp-rti", {}, 40),
     ("sqp", {"qp_solver": "hpipm"}, 40),
-    ("fatrop", {}, 40),
+    ("fatrop", {}, None),
 )
 """The study's lines. The condensed backend is in it because its dense QP grows as
 (N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
@@ -63,11 +63,10 @@ TRIMMED = {
     solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 s (at -Og; 112 s at -O1)"),
     solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same 3.0 MB of C", "47 s"),
     solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 s (at -Og)"),
-    solver_label("fatrop", {}): _AT_80.format("3.2 MB of C", "34 s (at -O1)"),
 }
 """Why a default line stops short of the longest horizon (the report prints these). The
-PMP, the real-time PMP and IPOPT, whose ratio the report follows, go to N = 80; N = 10 to
-40 give the others' slopes."""
+PMP, the real-time PMP, IPOPT and FATROP (the fastest peer, whose ratio to the PMP the
+report follows) go to N = 80; N = 10 to 40 give the others' slopes."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -111,12 +110,26 @@ def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
     return sorted(points, key=lambda p: -p[2])
 
 
+def set_up_point(name: str, options: dict[str, Any], N: int, steps: int) -> float:
+    """Set the point's solver up once, untimed (gcc compiles what it needs into the
+    cache); its set-up time, s."""
+    problem = build_problem(horizon_scenario(N))
+    tic = time.perf_counter()
+    make_solver(name, problem, **options)
+    return time.perf_counter() - tic
+
+
 def _run_points(points: list[tuple[Any, ...]], workers: int) -> list[dict[str, Any]]:
+    """The points' rows; on several workers every point is set up before any is timed, so
+    that no run is timed beside a compile (their ``setup_s`` is that first set-up's)."""
     if workers <= 1 or len(points) <= 1:
         return [horizon_point(*p) for p in points]
     ctx = multiprocessing.get_context("spawn")
+    columns = list(zip(*points, strict=True))
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(pool.map(horizon_point, *zip(*points, strict=True)))
+        setups = list(pool.map(set_up_point, *columns))
+        rows = list(pool.map(horizon_point, *columns))
+    return [{**row, "setup_s": setup} for row, setup in zip(rows, setups, strict=True)]
 
 
 def horizon_study(
