@@ -107,8 +107,8 @@ def agreement(t: pd.DataFrame) -> dict[str, float]:
 
 
 def _success_rate(g: pd.DataFrame) -> float:
-    """Share of runs that succeeded (converged, no bound violated, never diverged, every
-    solve within dt)."""
+    """Share of runs that succeeded (converged and moving along the path, no bound
+    violated, never diverged, every solve within dt)."""
     return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
 
 

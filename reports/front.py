@@ -105,8 +105,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
             if verdicts
             else ""
         )
-        + "success: converged, no bound violated, never diverged, every solve within "
-        "the sampling period; median: of the per-run median step times; p99 and max: "
+        + "success: converged, then moving along the path (at least a tenth of the "
+        "desired speed), no bound violated, never diverged, every solve within the "
+        "sampling period; median: of the per-run median step times; p99 and max: "
         "the worst run's; x fastest peer: median step time over that of the fastest peer "
         "that succeeded in all these runs ("
         + (f"{peer[0]}, {peer[1]:.3f} ms" if peer else "no peer in these runs")

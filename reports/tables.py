@@ -79,8 +79,8 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     offset = float(mc.initial_offset_m.max()) if "initial_offset_m" in mc else 0.0
     title = (
         f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
-        f"scenario (within {offset:g} m of the start, any heading); success = converged, "
-        "no bound violated, never diverged, every solve within dt"
+        f"scenario (within {offset:g} m of the start, any heading); success = converged "
+        "and moving along the path, no bound violated, never diverged, every solve within dt"
     )
     header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
               "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
