@@ -25,11 +25,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formulations.graph_memo import per_process
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.numeric import BufferedFunction
 from formulations.scenario import NU, NX, Scenario
@@ -258,30 +260,30 @@ def _horizon_functions(nx: int, N: int, step: ca.Function, speed_reference: ca.F
     return {"horizon_costs": horizon_costs, "objectives": objectives, "trajectory": trajectory}
 
 
+GRAPH_FIELDS = ("path", "vehicle", "input_penalty", "dt", "horizon", "surge_ref",
+                "cost_weights", "bounds", "estimate_current")  # fmt: skip
+"""The fields of a scenario that its problem's functions are built from: not its name,
+initial state, duration, deadline or plant (disturbances, substeps, the plant's vehicle),
+which only the closed loop reads."""
+
+
 def graph_scenario(scenario: Scenario) -> tuple[object, ...]:
-    """The fields of ``scenario`` that its problem's functions are built from: not its
-    name, initial state, duration, deadline or plant (disturbances, substeps, the plant's
-    vehicle), which only the closed loop reads."""
-    return (scenario.path, scenario.vehicle, scenario.input_penalty, scenario.dt,
-            scenario.horizon, scenario.surge_ref, scenario.cost_weights, scenario.bounds,
-            scenario.estimate_current)  # fmt: skip
-
-
-_BUILT: dict[tuple[object, ...], Problem] = {}
-"""The problems built in this process, by :func:`graph_scenario` (a few dozen at most)."""
+    """``scenario``'s :data:`GRAPH_FIELDS`, in that order."""
+    return tuple(getattr(scenario, name) for name in GRAPH_FIELDS)
 
 
 def build_problem(scenario: Scenario) -> Problem:
     """Every CasADi function of ``scenario``'s optimal control problem (untimed, ~15 ms;
     built once per process for each :func:`graph_scenario`, the functions shared)."""
-    key = graph_scenario(scenario)
-    try:
-        built = _BUILT.get(key)
-    except TypeError:  # a path with unhashable fields (a plugin's): built every time
-        return _build_problem(scenario, ())
-    if built is None:
-        built = _BUILT[key] = _build_problem(scenario, key)
-    return dataclasses.replace(built, scenario=scenario)
+    return dataclasses.replace(_problem_of(*graph_scenario(scenario)), scenario=scenario)
+
+
+@per_process
+def _problem_of(*key: object) -> Problem:
+    """The problem of the values of :data:`GRAPH_FIELDS`, built on a scenario with those
+    and the defaults elsewhere."""
+    fields: dict[str, Any] = dict(zip(GRAPH_FIELDS, key, strict=True))
+    return _build_problem(Scenario(**fields), key)
 
 
 def _build_problem(scenario: Scenario, key: tuple[object, ...]) -> Problem:

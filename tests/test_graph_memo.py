@@ -9,7 +9,6 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import formulations.problem as problem_module
 import solvers.compiled as compiled
 from benchmarks.harness.closed_loop import run_closed_loop
 from formulations import graph_memo
@@ -23,7 +22,6 @@ from solvers.registry import make_solver
 
 def _forget() -> None:
     graph_memo.clear()
-    problem_module._BUILT.clear()
     compiled._LOADED.clear()
     compiled._KEYS.clear()
     compiled._NLP_LIBRARIES.clear()
