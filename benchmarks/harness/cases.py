@@ -234,11 +234,11 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
     log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
                           deadline_s=deadline_s)  # fmt: skip
-    path_error, _ = path_distance(scenario.path, log.states[:, :2])
+    nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(
         scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
         scenario.surge_ref, log.solve_time_s, log.iterations, log.status, deadline_ms,
-        path_error=path_error,
+        nearest=nearest,
     )  # fmt: skip
     spec = check_solver_name(case.solver)
     outcome = run_outcome(log, scores, problem.dt)
@@ -277,4 +277,4 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
         "case": case.identity(),
         "scenario_resolved": case.resolved_scenario,
     }
-    return summary, steps_table(problem, log, path_error), log
+    return summary, steps_table(problem, log, nearest[0]), log

@@ -105,16 +105,16 @@ def score_run(
     iterations: NDArray[np.int64],
     statuses: list[str],
     deadline_ms: float | None = None,
-    path_error: FloatArray | None = None,
+    nearest: tuple[FloatArray, FloatArray] | None = None,
 ) -> dict[str, Any]:
     """The scores of docs/scores.md from the sampled plant trajectory and applied inputs.
 
     ``deadline_ms`` is the run's deadline (None: the sampling period ``dt`` counts as it,
-    for the miss count). ``path_error``: :func:`path_distance` of ``states`` if the caller
+    for the miss count). ``nearest``: :func:`path_distance` of ``states`` if the caller
     has it (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve times).
     Undefined values are None.
     """
-    error = path_distance(path, states[:, :2])[0] if path_error is None else path_error
+    error, s_near = path_distance(path, states[:, :2]) if nearest is None else nearest
     k_conv = convergence_index(error)
     T = float(t[-1]) if t.size else 0.0
     scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1]))}
@@ -128,7 +128,7 @@ def score_run(
             path_max_m=float(np.max(tail)),
         )
     late = t >= T / 2.0 - 1e-9
-    scores["path_progress"] = _nan_to_none(path_progress(path, t, states, surge_ref))
+    scores["path_progress"] = _nan_to_none(path_progress(path, t, states, surge_ref, s_near))
     surge = states[late, 3]
     scores["speed_rms"] = _nan_to_none(float(np.sqrt(np.mean((surge - surge_ref) ** 2))))
     scores["speed_mean"] = _nan_to_none(float(np.mean(surge)))
@@ -151,19 +151,21 @@ def score_run(
     return scores
 
 
-def path_progress(path: Path, t: FloatArray, states: FloatArray, surge_ref: float) -> float:
+def path_progress(path: Path, t: FloatArray, states: FloatArray, surge_ref: float,
+                  s_near: FloatArray | None = None) -> float:  # fmt: skip
     """How fast the vehicle moves along its path over the run's second half, as a fraction
     of the desired surge ``surge_ref`` (m/s): the mean of the plant's ground velocity (by
     differences of its sampled positions) along the path's forward tangent at the nearest
-    point. About 1 for a vehicle that follows the path at the desired speed, 0 for one
-    that stands still on it, negative for one that goes back along it; nan with fewer than
-    two samples in the window."""
+    point (``s_near``: the nearest path parameter of every state, if the caller has it).
+    About 1 for a vehicle that follows the path at the desired speed, 0 for one that stands
+    still on it, negative for one that goes back along it; nan with fewer than two samples
+    in the window."""
     late = np.flatnonzero(t >= t[-1] / 2.0 - 1e-9) if t.size else np.zeros(0, dtype=int)
     if late.size < 2:
         return math.nan
     xy = states[late, :2]
-    _, s_near = path_distance(path, xy[:-1])
-    _, dp, _ = (np.asarray(a).reshape(2, -1) for a in path.geometry(s_near.reshape(1, -1)))
+    near = path_distance(path, xy[:-1])[1] if s_near is None else np.asarray(s_near)[late[:-1]]
+    _, dp, _ = (np.asarray(a).reshape(2, -1) for a in path.geometry(near.reshape(1, -1)))
     tangent = dp / np.maximum(np.linalg.norm(dp, axis=0), 1e-12)
     velocity = np.diff(xy, axis=0).T / np.diff(t[late])
     return float(np.mean(np.sum(velocity * tangent, axis=0)) / surge_ref)
