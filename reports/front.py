@@ -214,6 +214,24 @@ def _vehicle_text(sc: Scenario) -> str:
     return f"; {'; '.join(parts)}" if parts else ""
 
 
+def _plant_text(sc: Scenario) -> str:
+    """What only the simulated plant has (current, measurement noise, thrust saturation,
+    the controller's current estimate), "" if nothing."""
+    p, parts = sc.plant, []
+    if any(p.current):
+        turn = f", turning at {p.current_turn_rate:g} rad/s" if p.current_turn_rate else ""
+        parts.append(f"an ocean current of ({p.current[0]:g}, {p.current[1]:g}) m/s{turn} in "
+                     "the plant only")  # fmt: skip
+    if any(p.noise_std):
+        parts.append("measurement noise (std " + ", ".join(f"{v:g}" for v in p.noise_std[:6])
+                     + " on x, y, psi, u, v, r)")  # fmt: skip
+    if p.thrust_limit is not None:
+        parts.append(f"the plant's thrusters saturating at {p.thrust_limit:g} N")
+    if sc.estimate_current:
+        parts.append("the controller estimating the current from its measurements")
+    return f"; {'; '.join(parts)}" if parts else ""
+
+
 def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
     """Paragraphs on the problem as the stored runs posed it: per scenario its path, start,
     duration, horizon, bounds and input penalty; then the objectives and the weightings."""
@@ -229,7 +247,7 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
             f"Scenario {name}: the {sc.path.describe()}, from (x, y, psi) = ({x0}), for "
             f"{duration}; horizon N = {sc.horizon} Euler stages of {sc.dt:g} s; inputs "
             f"{_bounds_text(sc)}; input penalty {_penalty_text(sc)}; desired surge "
-            f"{sc.surge_ref:g} m/s{_vehicle_text(sc)}."
+            f"{sc.surge_ref:g} m/s{_vehicle_text(sc)}{_plant_text(sc)}."
         )
     weightings = weighting_list(t)
     lines.append(

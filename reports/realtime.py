@@ -83,7 +83,8 @@ def verdict(g: pd.DataFrame, deadline: bool) -> str:
     over = _over(g)
     if over == 0:
         stops = int(g.deadline_stops.fillna(0).sum()) if "deadline_stops" in g else 0
-        extra = f" ({stops} solves stopped at the budget)" if deadline and stops else ""
+        extra = (f" ({stops} solve{'s' if stops != 1 else ''} stopped at the budget)"
+                 if deadline and stops else "")  # fmt: skip
         return "real-time" + extra
     runs = int((g.deadline_misses.fillna(0) > 0).sum()) if "deadline_misses" in g else over
     word = "missed deadlines" if deadline else "steps over 100 ms"

@@ -33,6 +33,7 @@ from benchmarks.studies.registry import (
     PARETO_DIR,
     PARETO_MARKS_CSV,
     PRECISION_CSV,
+    SPEED_DIR,
 )
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
@@ -287,7 +288,7 @@ def report_context(root: Path) -> dict[str, Any]:
         context = _context(root, t, mc, timing, acted, held, traces, scenarios)
         context["paper_figures"] = drawn.result()
     context["limitations"] = (
-        limitations(t)
+        limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
         + study_limitations(context["horizon"], context["stages"])
     )

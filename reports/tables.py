@@ -262,6 +262,8 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
         return None
     scenarios = ", ".join(scenario_order(plain.scenario))
     peer = f"{best[0]}, {best[1]:.3f} ms" if best else "none in these runs"
+    if best and best[0] not in {r[0] for r in rows}:
+        peer += " (it declares no target of its own, so it has no row)"
     title = (
         "Speed against the targets: median over runs of the per-step median solve time "
         f"(ms), scenario {scenarios}, fixed and logistic weights, N = 10, warm-started "
@@ -308,8 +310,9 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
     return table(title, header, rows, "export-timing")
 
 
-def limitations(t: pd.DataFrame) -> list[str]:
-    """Failed solves, stalls and errored runs per solver, and what the timings are."""
+def limitations(t: pd.DataFrame, speed_runs: bool = False) -> list[str]:
+    """Failed solves, stalls and errored runs per solver, and what the timings are
+    (``speed_runs``: the study has the one-worker speed runs)."""
     out = []
     cores = str(t.cores.dropna().iloc[0]) if "cores" in t and t.cores.notna().any() else "-"
     for s in sorted(t.solver_label.unique()):
@@ -327,8 +330,8 @@ def limitations(t: pd.DataFrame) -> list[str]:
             out.append(f"{r['key']}: run error: {r.get('message', '')}")
     out.append(
         f"Timings are wall-clock on this machine ({cores} cores), {_side_by_side(t)} in the "
-        "study (one in the speed runs), with whatever else ran on it: compare ratios within "
-        "one report, not absolute values across reports."
+        f"study{' (one in the speed runs)' if speed_runs else ''}, with whatever else ran on "
+        "it: compare ratios within one report, not absolute values across reports."
     )
     return out
 
@@ -477,9 +480,11 @@ def study_limitations(horizon: dict[str, Any] | None, stages: dict[str, Any] | N
     loads = [float(r[5]) for r in (stages or {}).get("rows", [])[:-1] if r[5] != "-"]
     if loads:
         out.append(f"make bench ran with a 1-minute load average of {min(loads):.1f} to "
-                   f"{max(loads):.1f} at the starts of its stages: where that is above the "
-                   "number of cores, other work shared the machine and its wall times are "
-                   "longer than on an idle one (the CPU times are less affected).")  # fmt: skip
+                   f"{max(loads):.1f} at the starts of its stages (the previous stage's "
+                   "processes and bench's own background compiles count in it): where that "
+                   "is well above the number of cores, other work shared the machine and its "
+                   "wall times are longer than on an idle one (the CPU times are less "
+                   "affected).")  # fmt: skip
     return out
 
 

@@ -47,12 +47,13 @@ CACHE = Path(
 FLAGS = ("-O1", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
-SECONDS_PER_MB = 15.0
-"""gcc -O1 time per MB of generated C, s. Measured on this repository's functions on a
-shared 2-core machine: 8-36 s/MB (pmp_riccati_N80 1.7 MB in 18 s, sqp_exact_N80 3.0 MB
-in 106 s, qp_condensed_N10 3.4 MB in 29 s); the C size predicts it better than the
-instruction count (sqp_exact: 18k instructions, the largest source). A guide for the
-announcement, not a promise."""
+SECONDS_PER_MB = 8.0
+"""gcc -O1 time per MB of generated C, s. Measured on this repository's functions, one
+compile alone on a core: 5-12 s/MB (qp_condensed_N10 3.4 MB in 19 s, pmp_dense_N20 4.6 MB
+in 23 s, fatrop_fatrop_N10 on the spline 2.6 MB in 22 s, fatrop_fatrop_N80 3.2 MB in
+37 s, sqp_exact_N40 1.6 MB in 11.5 s at -Og); up to twice that beside other work. The C
+size predicts it better than the instruction count. A guide for the announcement, not a
+promise."""
 ANNOUNCE_S = 10.0
 """Compiles expected to take longer than this (s) are announced on stderr."""
 STALE_TEMP_AGE_S = 60.0

@@ -164,8 +164,9 @@ SQP_RTI_FAILURES = (
     "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
     "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
     "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
-    "scaled QP non-convex (measured: circle-centre, seeds 2 and 12); the shifted previous "
-    "plan is applied and the run converges"
+    "scaled QP non-convex (measured on circle-centre, seed 2 of the robustness sweep; the "
+    "1-2 failed solves of current, spline and turning-current at seed 1 were not "
+    "examined); the shifted previous plan is applied"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "

@@ -51,6 +51,8 @@ FILES = {
     "suite_solver_key.toml": 'solver = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_two_mistakes.toml": 'solvers = ["pmpx", "sqp"]\nscenarios = ["paper", "nope"]\n'
                                'weights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_two_policies.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = '
+                               '"logistc", beta = 1.0}, {kind = "fixed", alpha = 1.5}]\n',
     "suite_seeds.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nseeds = [0, 0]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_scenario.toml": 'solvers = ["pmp"]\nscenarios = ["horizn.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "named_paper.toml": 'name = "paper"\n',
@@ -124,7 +126,7 @@ CASES = [
     (("suite", "--config", "suite_policy.toml", "--out", "OUT"),
      "error: config: policies[0] needs kind = one of fixed, logistic, stabilizing, lexicographic"),
     (("suite", "--config", "suite_slack.toml", "--out", "OUT"),
-     "error: slack: must be in [0, 1), got -0.1"),
+     "error: config: weights[0].slack: must be in [0, 1), got -0.1"),
     (("pareto", "--state", "1,2,3", "--out", "OUT"),
      "error: state: expected 7 finite numbers, got '1,2,3'"),
     (("pareto", "--state", "a,b", "--out", "OUT"),
@@ -136,7 +138,7 @@ CASES = [
     ((*BARE, "--weights", "lexicographic", "--eps", "-1"),
      "error: eps: must be a finite number > 0, got -1.0"),
     (("suite", "--config", "suite_alpha.toml", "--out", "OUT"),
-     "error: alpha: must be in (0, 1), got 2.0"),
+     "error: config: weights[0].alpha: must be in (0, 1), got 2.0"),
     (("suite", "--config", "quick", "--workers", "0", "--out", "OUT"),
      "error: argument --workers: expected an integer >= 1, got '0'"),
     (("report", "empty_dir"), "error: empty_dir: no results to report (run the suite first"),
@@ -204,6 +206,10 @@ CASES = [
      "error: config: 2 problems: solver: unknown key (known: "),
     (("suite", "--config", "suite_two_mistakes.toml", "--out", "OUT"),
      "error: config: 2 problems: solvers: unknown solver 'pmpx' (known: "),
+    (("suite", "--config", "suite_two_policies.toml", "--out", "OUT"),
+     "error: config: 2 problems: weights[0] needs kind = one of fixed, logistic, stabilizing, "
+     "lexicographic, got 'logistc'; did you mean 'logistic'?; weights[1].alpha: must be in "
+     "(0, 1), got 1.5"),
     ((*RUN, "--scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml (known: "),
     ((*RUN, "--scenario", "iz.toml"), "error: vehicle.I_Z: unknown key (known: "),
     ((*RUN, "--scenario", "mass_key.toml"), "error: vehicle.mass: unknown key (known: "),

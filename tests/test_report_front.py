@@ -220,3 +220,19 @@ def test_the_headline_marks_a_solver_whose_runs_did_not_all_succeed(
     assert "hollow: not every run a success" in legend
     faces = [c.get_facecolors() for c in ax.collections if len(c.get_offsets())]
     assert sum(len(f) == 0 or f[0][3] == 0.0 for f in faces) == 1  # one hollow marker
+
+
+def test_the_problem_brief_names_what_only_the_plant_has() -> None:
+    """A scenario beyond the paper that differs in its plant says how (it used to read
+    word for word like paper-ff)."""
+    from formulations.scenario import load_scenario
+    from reports.front import _plant_text
+
+    assert _plant_text(load_scenario("paper")) == ""
+    assert "ocean current of (0, 0.2) m/s in the plant only" in _plant_text(
+        load_scenario("current")
+    )
+    assert "turning at 0.1 rad/s" in _plant_text(load_scenario("turning-current"))
+    assert "estimating the current" in _plant_text(load_scenario("current-ofs"))
+    assert "measurement noise" in _plant_text(load_scenario("noise"))
+    assert "saturating at 500 N" in _plant_text(load_scenario("thrust-500N"))

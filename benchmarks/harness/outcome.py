@@ -64,7 +64,8 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
         parts.append(f"diverged at t = {(len(log.status) - 1) * dt:.1f} s ({log.message})")
     parts.append(
         f"converged at {converged:.1f} s" if converged is not None
-        else f"never converged (path error below {CONVERGENCE_RADIUS_M * 100:g} cm to the end)"
+        else f"never converged (the path error never stayed below "
+        f"{CONVERGENCE_RADIUS_M * 100:g} cm to the end)"
     )  # fmt: skip
     if not moving:
         parts.append("no progress along the path to judge" if progress is None else

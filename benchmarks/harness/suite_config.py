@@ -29,8 +29,13 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.cases import OPTION_ALIASES, CaseConfig
-from benchmarks.harness.policies import POLICY_KINDS, POLICY_PARAMETERS, resolve_policy_options
-from formulations.errors import ConfigError, unknown_key
+from benchmarks.harness.policies import (
+    POLICIES,
+    POLICY_KINDS,
+    POLICY_PARAMETERS,
+    resolve_policy_options,
+)
+from formulations.errors import ConfigError, did_you_mean, unknown_key
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_options
@@ -124,41 +129,53 @@ def policy_key(doc: dict[str, Any]) -> str:
     return "weights" if "weights" in doc else "policies"
 
 
-def _policies(doc: dict[str, Any]) -> list[dict[str, Any]]:
+def _policies(doc: dict[str, Any], problems: _Problems) -> list[dict[str, Any]]:
     """The weight policies, each with its options resolved (required given, defaults
-    filled, options of other policies refused)."""
-    known = {s for s in doc["solvers"] if isinstance(s, str)}
+    filled, options of other policies refused); an entry's problem goes to ``problems``
+    and the next entry is checked."""
     key_name = policy_key(doc)
     out = []
     for i, entry in enumerate(doc[key_name]):
-        if not isinstance(entry, dict) or entry.get("kind") not in POLICY_KINDS:
-            raise ConfigError(
-                f"config: {key_name}[{i}] needs kind = one of {', '.join(POLICY_KINDS)}"
-            )
-        for key in entry:
-            if key not in _WEIGHT_KEYS:
-                raise unknown_key(f"config: {key_name}[{i}]", key, _WEIGHT_KEYS)
-        for key in POLICY_PARAMETERS:
-            value = entry.get(key)
-            if value is not None and (not isinstance(value, (int, float))
-                                      or isinstance(value, bool)):  # fmt: skip
-                raise ConfigError(
-                    f"config: {key_name}[{i}].{key}: expected a number, got {value!r}"
-                )
-        kind = entry["kind"]
-        prefix = f"config: {key_name}[{i}]."
-        options = resolve_policy_options(kind, {k: entry.get(k) for k in POLICY_PARAMETERS},
-                                         name=prefix.__add__, policy=f"kind {kind}",
-                                         spell=str)  # fmt: skip
-        only = entry.get("solvers")
-        if only is not None and (not isinstance(only, list) or not only
-                                 or not all(isinstance(x, str) for x in only)):  # fmt: skip
-            raise ConfigError(f"config: {key_name}[{i}].solvers must be a non-empty list of names")
-        for name in only or []:
-            if name not in known:
-                raise ConfigError(f"config: {key_name}[{i}].solvers: {name!r} is not in solvers")
-        out.append({"kind": kind, "solvers": only, **options})
+        with problems.check():
+            out.append(_policy(doc, key_name, i, entry))
     return out
+
+
+def _policy(doc: dict[str, Any], key_name: str, i: int, entry: Any) -> dict[str, Any]:
+    """Entry ``i`` of the config's policies, checked and resolved."""
+    known = {s for s in doc["solvers"] if isinstance(s, str)}
+    if not isinstance(entry, dict) or entry.get("kind") not in POLICY_KINDS:
+        kind = entry.get("kind") if isinstance(entry, dict) else None
+        hint = did_you_mean(kind, POLICY_KINDS) if isinstance(kind, str) else ""
+        raise ConfigError(
+            f"config: {key_name}[{i}] needs kind = one of {', '.join(POLICY_KINDS)}"
+            + (f", got {kind!r}{hint}" if kind is not None else "")
+        )
+    for key in entry:
+        if key not in _WEIGHT_KEYS:
+            raise unknown_key(f"config: {key_name}[{i}]", key, _WEIGHT_KEYS)
+    for key in POLICY_PARAMETERS:
+        value = entry.get(key)
+        if value is not None and (not isinstance(value, (int, float))
+                                  or isinstance(value, bool)):  # fmt: skip
+            raise ConfigError(f"config: {key_name}[{i}].{key}: expected a number, got {value!r}")
+    kind = entry["kind"]
+    prefix = f"config: {key_name}[{i}]."
+    options = resolve_policy_options(kind, {k: entry.get(k) for k in POLICY_PARAMETERS},
+                                     name=prefix.__add__, policy=f"kind {kind}",
+                                     spell=str)  # fmt: skip
+    try:  # the values' ranges, as the run will build the policy
+        POLICIES[kind].build(options)
+    except ConfigError as exc:
+        raise ConfigError(f"config: {key_name}[{i}].{exc}") from None
+    only = entry.get("solvers")
+    if only is not None and (not isinstance(only, list) or not only
+                             or not all(isinstance(x, str) for x in only)):  # fmt: skip
+        raise ConfigError(f"config: {key_name}[{i}].solvers must be a non-empty list of names")
+    for name in only or []:
+        if name not in known:
+            raise ConfigError(f"config: {key_name}[{i}].solvers: {name!r} is not in solvers")
+    return {"kind": kind, "solvers": only, **options}
 
 
 def _check_unique(cases: list[CaseConfig]) -> None:
@@ -260,8 +277,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
             doc["scenarios"][i] = beside_config(path, scenario)
             with _config_entry("scenarios"):
                 load_scenario(doc["scenarios"][i])
-    with problems.check():
-        policies = _policies(doc)
+    policies = _policies(doc, problems)
     problems.raise_any()
     cases = []
     for scenario in doc["scenarios"]:
