@@ -45,6 +45,7 @@ SUMMARY_COLUMNS = [
     ("success_text", "success", "{}"), ("convergence_time_s", "conv. (s)", "{:.1f}"),
     ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
     ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
+    ("path_progress", "progress", "{:.2f}"),
     ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
     ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"),
     ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
@@ -185,7 +186,7 @@ def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
     out = []
     for scenario in scenario_order(t.scenario):
         runs = t[t.scenario == scenario]
-        rows = [[fmt(r[c[0]], c[2]) for c in SUMMARY_COLUMNS] for _, r in runs.iterrows()]
+        rows = [[fmt(r.get(c[0]), c[2]) for c in SUMMARY_COLUMNS] for _, r in runs.iterrows()]
         out.append(
             table(
                 f"Scenario {scenario}: every score per run",

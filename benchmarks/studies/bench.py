@@ -262,6 +262,10 @@ def run_bench(
     out.mkdir(parents=True, exist_ok=True)
     argv = ahead_argv(only)
     ahead = start_compile_ahead(argv, out) if argv is not None else None
+    if ahead is not None:
+        print(f"bench: compile ahead: the later studies' solvers set up in the background at "
+              f"the lowest CPU priority ({out / '.logs' / 'compile-ahead.log'})",
+              file=sys.stderr)  # fmt: skip
     last = ahead_last_stage(only)
 
     def after_stage(index: int) -> None:
