@@ -96,7 +96,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
                   "ran them)")  # fmt: skip
     note = (
         "agreement: median over the cases of the relative path-RMS gap to the reference "
-        "solver's run of the same case; "
+        "solver's run of the same case (the solvers at the floor are tied: their closed "
+        "loops are the reference's to that precision; the certified set's cost gaps under "
+        "Solver checks tell their open-loop accuracy apart); "
         + (
             "conformance: the verdict on the certified open-loop set (Solver checks below; "
             "declared: its registry entry says so, with the measured reason; -: not "
@@ -152,6 +154,20 @@ def _deadline_text(t: pd.DataFrame) -> str:
     return f"{n} of them from the deadline study, whose deadline never acted" if n else ""
 
 
+def _deadline_runs_text(t: pd.DataFrame, deadline_runs: int, acted: int) -> str:
+    """Where the ``deadline_runs`` runs in deadline mode went: the real-time section has
+    them all; some stand among the nominal runs ``t``, some repeat a case that ran free
+    too, and ``acted`` are there only, their deadline having acted."""
+    standing = int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
+    repeats = deadline_runs - standing - acted
+    parts = [f"those {standing}"] if standing else []
+    if repeats > 0:
+        parts.append(f"{repeats} that repeat cases run without a deadline too")
+    if acted:
+        parts.append(f"{acted} whose deadline acted")
+    return "all in the real-time section" + (f": {', '.join(parts)}" if parts else "")
+
+
 def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
                       deadline_runs: int = 0, acted: int = 0) -> str:  # fmt: skip
     """One paragraph: the solvers (peers, reference), scenarios, weightings, run length and
@@ -171,9 +187,8 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
             + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
             f"plant: {_plural(len(t), 'nominal run')}"
             + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
-            + (f", {_plural(deadline_runs, 'run')} in deadline mode" if deadline_runs else "")
-            + (f" ({acted} of them, their deadline having acted, in the real-time section "
-               "only)" if acted else "")
+            + (f", {_plural(deadline_runs, 'run')} in deadline mode"
+               f" ({_deadline_runs_text(t, deadline_runs, acted)})" if deadline_runs else "")
             + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
             + (f"The paper's scenario{'s' if len(paper) != 1 else ''} {', '.join(paper)}"
                if paper else "Scenarios ")
