@@ -478,7 +478,10 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
         colour = FAMILY_COLOURS.get(p["family"], "C7")
         success = p.get("success", math.nan)
         partial = math.isfinite(success) and success < 1.0  # hollow: some runs not a success
-        ax.scatter(x, y, s=110 if p["role"] == "reference" else 40, zorder=3,
+        # the reference and the peers drawn over the suite's own solvers: at the floor
+        # the markers of a dozen solvers overlap, and the reference must stay visible
+        ax.scatter(x, y, s=110 if p["role"] == "reference" else 40,
+                   zorder={"reference": 5, "peer": 4}.get(p["role"], 3),
                    marker=ROLE_MARKERS.get(p["role"], "o"),
                    facecolors="none" if partial else colour,
                    edgecolors=colour if partial else "k",
