@@ -148,9 +148,14 @@ def _horizons(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     return ", ".join(str(v) for v in values) or "-"
 
 
-def _deadline_text(t: pd.DataFrame) -> str:
+def _standing(t: pd.DataFrame) -> int:
     """How many of the nominal runs ``t`` are deadline runs whose deadline never acted."""
-    n = int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
+    return int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
+
+
+def _deadline_text(t: pd.DataFrame) -> str:
+    """:func:`_standing` in words ("" for none)."""
+    n = _standing(t)
     return f"{n} of them from the deadline study, whose deadline never acted" if n else ""
 
 
@@ -158,7 +163,7 @@ def _deadline_runs_text(t: pd.DataFrame, deadline_runs: int, acted: int) -> str:
     """Where the ``deadline_runs`` runs in deadline mode went: the real-time section has
     them all; some stand among the nominal runs ``t``, some repeat a case that ran free
     too, and ``acted`` are there only, their deadline having acted."""
-    standing = int(t.deadline_ms.notna().sum()) if "deadline_ms" in t else 0
+    standing = _standing(t)
     repeats = deadline_runs - standing - acted
     parts = [f"those {standing}"] if standing else []
     if repeats > 0:

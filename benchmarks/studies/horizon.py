@@ -31,9 +31,10 @@ from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
 from benchmarks.studies.registry import HORIZON_CSV
-from formulations.problem import build_problem
+from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.weights import LogisticWeight
+from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver
 
 HORIZONS = (10, 20, 40, 80)
@@ -82,14 +83,20 @@ def horizon_scenario(N: int) -> Scenario:
     return dataclasses.replace(load_scenario("paper"), horizon=N)
 
 
+def _set_up(name: str, options: dict[str, Any], N: int) -> tuple[Problem, Solver, float]:
+    """The study's problem at horizon ``N``, the solver set up on it, and its set-up time (s,
+    compiles included)."""
+    problem = build_problem(horizon_scenario(N))
+    tic = time.perf_counter()
+    solver = make_solver(name, problem, **options)
+    return problem, solver, time.perf_counter() - tic
+
+
 def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dict[str, Any]:
     """One closed-loop run of the paper scenario at horizon ``N``: its warm-started median
     and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
     with the solver's registry declarations."""
-    problem = build_problem(horizon_scenario(N))
-    tic = time.perf_counter()
-    solver = make_solver(name, problem, **options)
-    setup_s = time.perf_counter() - tic
+    problem, solver, setup_s = _set_up(name, options, N)
     log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
     warm = log.solve_time_s[1:] * 1e3
     spec = check_solver_name(name)
@@ -113,10 +120,7 @@ def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
 def set_up_point(name: str, options: dict[str, Any], N: int, steps: int) -> float:
     """Set the point's solver up once, untimed (gcc compiles what it needs into the
     cache); its set-up time, s."""
-    problem = build_problem(horizon_scenario(N))
-    tic = time.perf_counter()
-    make_solver(name, problem, **options)
-    return time.perf_counter() - tic
+    return _set_up(name, options, N)[2]
 
 
 def _run_points(points: list[tuple[Any, ...]], workers: int) -> list[dict[str, Any]]:
