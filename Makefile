@@ -8,10 +8,15 @@ OUT ?= reports/out
 
 .PHONY: bench test lint perf-check report clean-out
 
+# The install goes through uv (installed into .venv by pip first), which resolves as pip does
+# and installs and byte-compiles in parallel (README, "How long"); where uv cannot be had,
+# pip installs the packages itself.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet '.[qp,dask,dev]'
+	{ $(BIN)/python -m pip install --quiet uv && \
+	  $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python '.[qp,dask,dev]'; } || \
+	{ $(BIN)/python -m pip install --quiet --upgrade pip && \
+	  $(BIN)/python -m pip install --quiet '.[qp,dask,dev]'; }
 	touch $(STAMP)
 
 # ONLY=name,name runs those studies of benchmarks/studies/registry.py (python -m benchmarks bench
