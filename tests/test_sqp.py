@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -77,6 +78,41 @@ def test_condensed_qp_equals_the_sparse_qp(
     b = _same_qp_solution(qp, data, QpsolversBackend(solver="proxqp"), CondensedDaqpBackend())
     # and the recovered step satisfies the QP's rows
     assert np.max(np.abs(qp.A_times(data, b.d)[: qp.n_eq] - data.lower[: qp.n_eq])) < 1e-9
+
+
+@pytest.mark.parametrize("N", [1, 3, 10])
+def test_condensing_recursion_equals_the_hessian_of_the_rolled_out_cost(N: int) -> None:
+    """The condensed Hessian and gradient (the cost-to-go recursion) equal, on random
+    unsymmetric stage blocks, the Hessian and gradient at dw = 0 of the cost with the states
+    rolled out, by CasADi's AD."""
+    from solvers.sqp.backends.daqp_condensed import condensing_functions
+
+    nx, nu = 7, 4
+    n = nx + nu
+    condense, _ = condensing_functions(N, nx, nu)
+    H, HT = ca.SX.sym("H", n * n * N), ca.SX.sym("HT", n * n)
+    A, B = ca.SX.sym("A", nx * nx * N), ca.SX.sym("B", nx * nu * N)
+    q, b, dw = ca.SX.sym("q", N * n + nx), ca.SX.sym("b", nx * (N + 1)), ca.SX.sym("dw", N * nu)
+    x, cost = b[:nx], ca.SX(0.0)
+    for k in range(N):
+        z = ca.vertcat(x, dw[k * nu : (k + 1) * nu])
+        Hk = ca.reshape(H[k * n * n : (k + 1) * n * n], n, n)
+        cost += 0.5 * ca.bilin(Hk, z, z) + ca.dot(q[k * n : (k + 1) * n], z)
+        Ak = ca.reshape(A[k * nx * nx : (k + 1) * nx * nx], nx, nx)
+        Bk = ca.reshape(B[k * nx * nu : (k + 1) * nx * nu], nx, nu)
+        x = Ak @ x + Bk @ dw[k * nu : (k + 1) * nu] + b[(k + 1) * nx : (k + 2) * nx]
+    zT = ca.vertcat(x, dw[(N - 1) * nu :])
+    cost += 0.5 * ca.bilin(ca.reshape(HT, n, n), zT, zT) + ca.dot(q[N * n :], x)
+    hess, grad = ca.hessian(cost, dw)
+    reference = ca.Function("rolled_out", [H, HT, A, B, q, b, dw], [hess, grad])
+    rng = np.random.default_rng(N)
+    args = [rng.standard_normal(n * n * N), rng.standard_normal(n * n),
+            0.4 * rng.standard_normal(nx * nx * N), rng.standard_normal(nx * nu * N),
+            rng.standard_normal(N * n + nx), rng.standard_normal(nx * (N + 1))]  # fmt: skip
+    Hc, hc = (np.asarray(v) for v in condense(*args))
+    H_ref, g_ref = (np.asarray(ca.densify(v)) for v in reference(*args, np.zeros(N * nu)))
+    assert np.max(np.abs(Hc - H_ref)) <= 1e-12 * max(1.0, np.max(np.abs(H_ref)))
+    assert np.max(np.abs(hc - g_ref)) <= 1e-12 * max(1.0, np.max(np.abs(g_ref)))
 
 
 @pytest.fixture(scope="module")

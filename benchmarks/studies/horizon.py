@@ -58,9 +58,8 @@ _AT_80 = "N <= 40: at N = 80, gcc took {1} of CPU time on its generated code ({0
 TRIMMED = {
     solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
     "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
-    solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing function "
-    "grows as N^3 (146k instructions at N = 10, 541k at N = 20, where gcc took minutes "
-    "and 2.8 GB)",
+    solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing functions "
+    "grow as N^2 blocks (68k instructions at N = 10, 198k at N = 20)",
     solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 s (at -Og; 112 s at -O1)"),
     solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same 3.0 MB of C", "47 s"),
     solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 s (at -Og)"),

@@ -34,7 +34,7 @@ from solvers.sqp.transcription import QpData, QpTranscription
 def compiled_condensing(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function, str]:
     """:func:`condensing_functions` compiled and the note, made once per process (and per
     ``MOMPC_NO_COMPILE`` setting): they depend on the sizes only, and building and
-    generating their 146k-instruction graph (N = 10) took 0.6 s of every run's set-up."""
+    generating their graphs (N = 10) took 0.6 s of every run's set-up."""
     return _condensing(N, nx, nu, os.environ.get("MOMPC_NO_COMPILE", ""))
 
 
@@ -47,7 +47,17 @@ def _condensing(N: int, nx: int, nu: int, no_compile: str) -> tuple[ca.Function,
 
 def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function]:
     """``condense(H, HT, A, B, q, b) -> (Hc, hc)`` and ``recover(dw, H, HT, A, B, q, b) ->
-    (d, y)`` on the flat layouts of :class:`~solvers.sqp.transcription.QpData.blocks`."""
+    (d, y)`` on the flat layouts of :class:`~solvers.sqp.transcription.QpData.blocks`.
+
+    Condensing by the backward recursion of the cost-to-go (the states' blocks symmetrised,
+    ``H_k = [Q_k S_k; S_k^T R_k]``, the terminal block's input terms folded into stage N-1
+    through ``dx_N = A dx_{N-1} + B dw_{N-1} + b_N``): ``P_N = T_xx``, ``P_k = Q_k + A_k^T
+    P_{k+1} A_k``; ``Hc_jj = R_j + B_j^T P_{j+1} B_j``; for ``i < j`` ``Hc_ij = B_i^T
+    A_{i+1}^T .. A_{j-1}^T L_j`` with ``L_j = S_j + A_j^T P_{j+1} B_j``; ``hc_j = S_j^T
+    xbar_j + q_wj + B_j^T lam_{j+1}`` on the rollout ``xbar`` of ``dw = 0`` with the costates
+    ``lam_N = T_xx xbar_N + q_N``, ``lam_k = Q_k xbar_k + q_xk + A_k^T lam_{k+1}``. O(N^2)
+    blocks: 60k instructions at N = 10 (nx = 7, nu = 4), where the Hessian of the rolled-out
+    cost by AD took 137k; the two agree to 1e-14."""
     n = nx + nu
     H = ca.SX.sym("H", n * n * N)
     HT = ca.SX.sym("HT", n * n)
@@ -61,23 +71,17 @@ def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Func
     T = ca.reshape(HT, n, n)
     bs = [b[k * nx : (k + 1) * nx] for k in range(N + 1)]
     nw = N * nu
+    Hc, hc = _condensed(Hs, T, As, Bs, q, bs, nx)
+    ins = [H, HT, A, B, q, b]
+    names = ["H", "HT", "A", "B", "q", "b"]
+    condense = ca.Function("qp_condense", ins, [ca.densify(Hc), ca.densify(hc)], names,
+                           ["Hc", "hc"])  # fmt: skip
     dw = ca.SX.sym("dw", nw)
     # dx_k as an affine expression of dw (exact, sparse in the later inputs)
     xs = [bs[0]]
     for k in range(N):
         xs.append(As[k] @ xs[k] + Bs[k] @ dw[k * nu : (k + 1) * nu] + bs[k + 1])
-    cost = ca.SX(0.0)
-    for k in range(N):
-        z = ca.vertcat(xs[k], dw[k * nu : (k + 1) * nu])
-        cost += 0.5 * ca.bilin(Hs[k], z, z) + ca.dot(q[k * n : (k + 1) * n], z)
     zT = ca.vertcat(xs[N], dw[(N - 1) * nu :])
-    cost += 0.5 * ca.bilin(T, zT, zT) + ca.dot(q[N * n :], xs[N])
-    Hc, hc = ca.hessian(cost, dw)  # exact: the cost is quadratic in dw
-    hc = ca.substitute(hc, dw, ca.SX.zeros(nw))
-    ins = [H, HT, A, B, q, b]
-    names = ["H", "HT", "A", "B", "q", "b"]
-    condense = ca.Function("qp_condense", ins, [ca.densify(Hc), ca.densify(hc)], names,
-                           ["Hc", "hc"])  # fmt: skip
     # recovery: the full step and OSQP-convention multipliers
     d = ca.vertcat(*[ca.vertcat(xs[k], dw[k * nu : (k + 1) * nu]) for k in range(N)], xs[N])
     grad = [Hs[k] @ ca.vertcat(xs[k], dw[k * nu : (k + 1) * nu]) + q[k * n : (k + 1) * n]
@@ -95,6 +99,40 @@ def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Func
                           [ca.densify(d), ca.densify(ca.vertcat(*y, *box))],
                           ["dw", *names], ["d", "y"])  # fmt: skip
     return condense, recover
+
+
+def _condensed(Hs: list[ca.SX], T: ca.SX, As: list[ca.SX], Bs: list[ca.SX], q: ca.SX,
+               bs: list[ca.SX], nx: int) -> tuple[ca.SX, ca.SX]:  # fmt: skip
+    """(Hc, hc) of :func:`condensing_functions` from the stage blocks (its docstring)."""
+    N, n = len(Hs), Hs[0].shape[0]
+    sym = [0.5 * (h + h.T) for h in Hs]
+    Q, S, R = [h[:nx, :nx] for h in sym], [h[:nx, nx:] for h in sym], [h[nx:, nx:] for h in sym]
+    q_x = [q[k * n : k * n + nx] for k in range(N)]
+    q_w = [q[k * n + nx : (k + 1) * n] for k in range(N)]
+    Ts = 0.5 * (T + T.T)
+    T_xx, T_xw, T_ww = Ts[:nx, :nx], Ts[:nx, nx:], Ts[nx:, nx:]
+    A_l, B_l = As[N - 1], Bs[N - 1]  # the terminal block's dw_{N-1} terms, into stage N-1
+    S[N - 1] = S[N - 1] + A_l.T @ T_xw
+    R[N - 1] = R[N - 1] + T_ww + B_l.T @ T_xw + T_xw.T @ B_l
+    q_w[N - 1] = q_w[N - 1] + T_xw.T @ bs[N]
+    xbar = [bs[0]]
+    for k in range(N):
+        xbar.append(As[k] @ xbar[k] + bs[k + 1])
+    P, lam = [T_xx] * (N + 1), [T_xx @ xbar[N] + q[N * n :]] * (N + 1)
+    for k in range(N - 1, 0, -1):
+        P[k] = Q[k] + As[k].T @ P[k + 1] @ As[k]
+        lam[k] = Q[k] @ xbar[k] + q_x[k] + As[k].T @ lam[k + 1]
+    blocks: list[list[ca.SX]] = [[ca.SX()] * N for _ in range(N)]
+    hc = []
+    for j in range(N):
+        blocks[j][j] = R[j] + Bs[j].T @ P[j + 1] @ Bs[j]
+        W = S[j] + As[j].T @ P[j + 1] @ Bs[j]
+        for i in range(j - 1, -1, -1):
+            blocks[i][j] = Bs[i].T @ W
+            blocks[j][i] = blocks[i][j].T
+            W = As[i].T @ W
+        hc.append(S[j].T @ xbar[j] + q_w[j] + Bs[j].T @ lam[j + 1])
+    return ca.blockcat(blocks), ca.vertcat(*hc)
 
 
 @dataclass
