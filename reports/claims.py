@@ -26,6 +26,7 @@ from reports.common import (
     family_of,
     fmt,
     plain_paper_runs,
+    plural,
     reference_label,
 )
 
@@ -256,10 +257,7 @@ def verdict_counts(claims: list[Claim]) -> dict[str, Any]:
     counts: dict[str, Any] = {v: sum(c["verdict"] == v for c in claims)
                               for v in (HOLDS, PARTLY, FAILS)}  # fmt: skip
 
-    def verb(n: int, one: str, several: str) -> str:
-        return f"{n} {one if n == 1 else several}"
-
-    counts["text"] = ", ".join([verb(counts[HOLDS], "holds", "hold"),
-                                verb(counts[PARTLY], "holds in part", "hold in part"),
-                                verb(counts[FAILS], "does not", "do not")])  # fmt: skip
+    counts["text"] = ", ".join([plural(counts[HOLDS], "holds", "hold"),
+                                plural(counts[PARTLY], "holds in part", "hold in part"),
+                                plural(counts[FAILS], "does not", "do not")])  # fmt: skip
     return counts

@@ -29,6 +29,16 @@ fmt = format_cell
 every table of the report)."""
 
 
+def noun(n: int, word: str, several: str | None = None) -> str:
+    """``word`` for one, else ``several`` (default ``word + "s"``)."""
+    return word if n == 1 else (several if several is not None else word + "s")
+
+
+def plural(n: int, word: str, several: str | None = None) -> str:
+    """``1 run``, ``3 runs``: the count and :func:`noun`."""
+    return f"{n} {noun(n, word, several)}"
+
+
 def scenario_order(names: Any) -> list[str]:
     """The paper's scenarios first (in their order), then the others alphabetically."""
     unique = sorted({str(n) for n in names})

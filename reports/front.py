@@ -22,6 +22,8 @@ from reports.common import (
     PAPER_SCENARIOS,
     common_runs,
     fmt,
+    noun,
+    plural,
     reference_label,
     role,
     scenario_order,
@@ -84,9 +86,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     peer = fastest_peer(t)
     policies = [p for p in PLAIN_POLICIES if p in set(plain.policy)]
     title = (
-        f"Every solver on the same {cases} closed-loop case{'s' if cases != 1 else ''} "
-        f"(scenario{'s' if plain.scenario.nunique() != 1 else ''} {scenarios}; "
-        f"{', '.join(policies)} weight{'s' if len(policies) != 1 else ''}), fastest first"
+        f"Every solver on the same {plural(cases, 'closed-loop case')} "
+        f"({noun(plain.scenario.nunique(), 'scenario')} {scenarios}; "
+        f"{', '.join(policies)} {noun(len(policies), 'weight')}), fastest first"
     )
     unranked = [s for s in scenario_order(t.scenario) if s not in set(plain.scenario)]
     if unranked:
@@ -124,10 +126,6 @@ def weighting_list(t: pd.DataFrame) -> list[str]:
     order = t.assign(kind=t.policy.map(POLICY_ORDER).fillna(len(POLICY_ORDER)))
     ordered = order.sort_values(["kind", "alpha", "beta", "weighting"], kind="stable")
     return list(dict.fromkeys(ordered.weighting))
-
-
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 def _durations(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
@@ -188,14 +186,14 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
     paper = [s for s in names if s in PAPER_SCENARIOS]
     others = [s for s in names if s not in PAPER_SCENARIOS]
     weightings = weighting_list(t)
-    text = (f"{_plural(len(solvers), 'solver')} ({_plural(len(peers), 'peer')}"
+    text = (f"{plural(len(solvers), 'solver')} ({plural(len(peers), 'peer')}"
             + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
-            f"plant: {_plural(len(t), 'nominal run')}"
+            f"plant: {plural(len(t), 'nominal run')}"
             + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
-            + (f", {_plural(deadline_runs, 'run')} in deadline mode"
+            + (f", {plural(deadline_runs, 'run')} in deadline mode"
                f" ({_deadline_runs_text(t, deadline_runs, acted)})" if deadline_runs else "")
-            + (f" and {_plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
-            + (f"The paper's scenario{'s' if len(paper) != 1 else ''} {', '.join(paper)}"
+            + (f" and {plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
+            + (f"The paper's {noun(len(paper), 'scenario')} {', '.join(paper)}"
                if paper else "Scenarios ")
             + (f" and {len(others)} more ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))

@@ -15,6 +15,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.policies import SOLVING_POLICIES
+from reports.common import plural
 from solvers.registry import REGISTRY
 
 PERIOD_MS = 100.0
@@ -83,7 +84,7 @@ def verdict(g: pd.DataFrame, deadline: bool) -> str:
     over = _over(g)
     if over == 0:
         stops = int(g.deadline_stops.fillna(0).sum()) if "deadline_stops" in g else 0
-        extra = (f" ({stops} solve{'s' if stops != 1 else ''} stopped at the budget)"
+        extra = (f" ({plural(stops, 'solve')} stopped at the budget)"
                  if deadline and stops else "")  # fmt: skip
         return "real-time" + extra
     runs = int((g.deadline_misses.fillna(0) > 0).sum()) if "deadline_misses" in g else over

@@ -35,6 +35,7 @@ from reports.common import (
     common_runs,
     fmt,
     is_peer,
+    noun,
     prepare,
     scenario_order,
     table,
@@ -344,7 +345,7 @@ def _side_by_side(t: pd.DataFrame) -> str:
     if not counts:
         return "an unrecorded number of runs at a time"
     span = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
-    return f"{span} run{'' if counts == [1] else 's'} at a time"
+    return f"{span} {noun(counts[-1], 'run')} at a time"
 
 
 POLICY_COLUMNS = [
