@@ -172,26 +172,11 @@ def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[s
     return made
 
 
-def gallery_figures(t: pd.DataFrame, root: Path, traces: Traces,
-                    scenarios: dict[str, Scenario]) -> list[dict[str, str]]:  # fmt: skip
-    """The trajectories of the scenarios beyond the paper (none if the study has none)."""
-    beyond = t[~t.scenario.isin(PAPER_SCENARIOS)]
-    if beyond.empty:
-        return []
-    path = figures.scenario_gallery(beyond, traces, root / "figures", scenarios)
-    return [_figure(root, "Scenarios beyond the paper: trajectories (logistic beta = 1)",
-                    CAPTIONS["gallery"], path)]  # fmt: skip
-
-
-Figures = list[dict[str, str]]
-
-
-def _trajectory_figures_from_store(t: pd.DataFrame, root: Path, scenarios: dict[str, Scenario]
-                                   ) -> tuple[Figures, Figures]:  # fmt: skip
-    """:func:`paper_figures` and :func:`gallery_figures` with the traces read from ``root``
-    (what the report's second process runs)."""
-    traces = _traces(root)
-    return paper_figures(t, root, traces, scenarios), gallery_figures(t, root, traces, scenarios)
+def _paper_figures_from_store(t: pd.DataFrame, root: Path, scenarios: dict[str, Scenario]
+                              ) -> list[dict[str, str]]:  # fmt: skip
+    """:func:`paper_figures` with the traces read from ``root`` (what the report's second
+    process runs)."""
+    return paper_figures(t, root, _traces(root), scenarios)
 
 
 def _traces(root: Path) -> Traces:
@@ -214,10 +199,20 @@ def _durations(runs: pd.DataFrame) -> str:
 
 def more_figures(t: pd.DataFrame, mc: pd.DataFrame, root: Path, traces: Traces,
                  scenarios: dict[str, Scenario]) -> list[dict[str, str]]:  # fmt: skip
-    """The study's other figures but the gallery (:func:`gallery_figures`): step times,
-    work-precision, horizon, J1 and J2, the Pareto fronts, the value per policy and the
-    Monte-Carlo convergence times."""
+    """The study's other figures: scenarios beyond the paper, step times, work-precision,
+    horizon, J1 and J2, the Pareto fronts, the value per policy and the Monte-Carlo
+    convergence times."""
     out_dir, made = root / "figures", []
+    beyond = t[~t.scenario.isin(PAPER_SCENARIOS)]
+    if not beyond.empty:
+        made.append(
+            _figure(
+                root,
+                "Scenarios beyond the paper: trajectories (logistic beta = 1)",
+                CAPTIONS["gallery"],
+                figures.scenario_gallery(beyond, traces, out_dir, scenarios),
+            )
+        )
     made.append(_figure(root, "Solve time per step", CAPTIONS["solve_times"],
                         figures.solve_times(t, traces, out_dir)))  # fmt: skip
     precision = root / PRECISION_CSV
@@ -286,14 +281,12 @@ def report_context(root: Path) -> dict[str, Any]:
     t, acted = nominal_runs(free, held)
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = _traces(root)
-    # the figures of trajectories (the paper's and the gallery, about half of the report's
-    # time, all of it matplotlib) are drawn in a second process meanwhile; an error there is
-    # raised here
+    # the paper's figures (about half of the report's time, all of it matplotlib) are drawn
+    # in a second process meanwhile; an error there is raised here
     with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        drawn = pool.submit(_trajectory_figures_from_store, t, root, scenarios)
+        drawn = pool.submit(_paper_figures_from_store, t, root, scenarios)
         context = _context(root, t, mc, timing, acted, held, traces, scenarios)
-        context["paper_figures"], gallery = drawn.result()
-    context["more_figures"] = gallery + context["more_figures"]
+        context["paper_figures"] = drawn.result()
     context["limitations"] = (
         limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
