@@ -121,6 +121,52 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     return table(title, header, rows, "leaderboard", note)
 
 
+AGREEMENT = 1e-6
+"""A relative path-RMS gap below this counts as the reference's closed loop in the answer
+sentence (:func:`solver_answer`): the suite's solvers agree with IPOPT to 1e-6 m."""
+
+
+def solver_answer(t: pd.DataFrame, root: Path) -> str:
+    """The answer to "which solver?", from the leaderboard's runs: the fastest whose closed
+    loops match the reference's (agreement below :data:`AGREEMENT`) with every run a
+    success, the fastest of those that passed the conformance check if that is another, and
+    the fastest of all with its agreement if it is not among them; "" without leaderboard
+    runs."""
+    points = [p for p in leaderboard_points(t) if math.isfinite(p["median_ms"])]
+    if not points:
+        return ""
+    peer = fastest_peer(t)
+    verdicts = conformance(root)
+
+    def step(p: dict[str, Any]) -> str:
+        ratio = ""
+        if peer and p["label"] != peer[0] and math.isfinite(p["vs_peer"]) and p["vs_peer"] > 0:
+            faster = p["vs_peer"] < 1.0
+            times = 1.0 / p["vs_peer"] if faster else p["vs_peer"]
+            ratio = (f", {times:.1f}x {'faster' if faster else 'slower'} than {peer[0]}, the "
+                     "fastest peer")  # fmt: skip
+        return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}"
+
+    exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
+             and p["success"] >= 1.0]  # fmt: skip
+    parts = []
+    if exact:
+        parts.append(f"The fastest whose closed loops match the reference's (relative path-RMS "
+                     f"gap below {AGREEMENT:.0e}) with every run a success: "
+                     f"{step(exact[0])}")  # fmt: skip
+        checked = [p for p in exact if verdicts.get(p["label"]) == "conforms"]
+        if verdicts and checked and checked[0] is not exact[0]:
+            parts.append(f"of those that passed the conformance check, {step(checked[0])}")
+    if not exact or points[0] is not exact[0]:
+        p = points[0]
+        parts.append(f"the fastest of all, {p['label']} ({p['median_ms']:.3f} ms), "
+                     + ("is the reference" if p["role"] == "reference" else
+                        f"has a relative path-RMS gap of {_gap_text(p['gap'], False)} to the "
+                        "reference's closed loop"))  # fmt: skip
+    text = "; ".join(parts)
+    return f"{text[0].upper()}{text[1:]}."
+
+
 def weighting_list(t: pd.DataFrame) -> list[str]:
     """The study's weightings: fixed, logistic, then the weight policies, by value."""
     order = t.assign(kind=t.policy.map(POLICY_ORDER).fillna(len(POLICY_ORDER)))
@@ -186,7 +232,10 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
     paper = [s for s in names if s in PAPER_SCENARIOS]
     others = [s for s in names if s not in PAPER_SCENARIOS]
     weightings = weighting_list(t)
-    text = (f"{plural(len(solvers), 'solver')} ({plural(len(peers), 'peer')}"
+    registered = t.solver.nunique() if "solver" in t else len(solvers)
+    variants = (f"{registered} registered and their QP-backend variants; "
+                if registered < len(solvers) else "")  # fmt: skip
+    text = (f"{plural(len(solvers), 'solver')} ({variants}{plural(len(peers), 'peer')}"
             + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
             f"plant: {plural(len(t), 'nominal run')}"
             + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
@@ -195,7 +244,7 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
             + (f" and {plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
             + (f"The paper's {noun(len(paper), 'scenario')} {', '.join(paper)}"
                if paper else "Scenarios ")
-            + (f" and {len(others)} more ({', '.join(others)})" if others and paper
+            + (f" and {len(others)} beyond the paper ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))
             + f"; weightings {', '.join(weightings)}; runs of {_durations(t, scenarios)}, "
             f"horizon N = {_horizons(t, scenarios)}.")  # fmt: skip
@@ -285,10 +334,11 @@ SURGE_BAND = 0.1
 
 
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
-    """Which weighting follows the path best, from the reference solver's runs, one clause
-    per paper scenario (their costs differ, so are their answers): the lowest path RMS,
-    with the mean surge it costs, and the lowest among the weightings whose mean surge
-    stays within :data:`SURGE_BAND` of the reference speed; "" without those runs."""
+    """The answer to "which weighting?" (which follows the path best), from the reference
+    solver's runs, one clause per paper scenario (their costs differ, so are their
+    answers): the lowest path RMS, with the mean surge it costs, and the lowest among the
+    weightings whose mean surge stays within :data:`SURGE_BAND` of the reference speed; ""
+    without those runs."""
     ref = reference_label(t)
     runs = t[(t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (t.status != "error")]
     clauses = [c for name in PAPER_SCENARIOS if name in scenarios
@@ -296,7 +346,7 @@ def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
                                            scenarios[name].surge_ref))]  # fmt: skip
     if ref is None or not clauses:
         return ""
-    return f"Which weighting ({ref}, the reference, medians per weighting)? " + " ".join(clauses)
+    return f"From {ref}'s runs (the reference; medians per weighting): " + " ".join(clauses)
 
 
 def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:

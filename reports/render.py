@@ -50,6 +50,7 @@ from reports.front import (
     GAP_FLOOR,
     leaderboard,
     problem_brief,
+    solver_answer,
     weighting_answer,
     what_was_compared,
 )
@@ -303,7 +304,8 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
-        "n_runs": len(t), "compared": compared, "weighting_answer": weighting_answer(t, scenarios),
+        "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(t, root),
+        "weighting_answer": weighting_answer(t, scenarios),
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
         "problem": problem_brief(t, scenarios),

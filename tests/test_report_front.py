@@ -18,7 +18,7 @@ from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from reports.analysis import agreement, leaderboard_points
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim, verdict_counts
 from reports.common import prepare
-from reports.front import conformance, leaderboard
+from reports.front import conformance, leaderboard, solver_answer
 from reports.render import render_report
 from reports.tables import peer_findings
 from solvers.registry import REGISTRY
@@ -65,6 +65,27 @@ def test_leaderboard_rows_ratios_and_agreement(tmp_path: Path) -> None:
     assert by["slow-ip"][2] == "reference" and by["pontryagin"][2] == "< 1e-09"
     assert by["one-step"][5] == "1.400" and by["one-step"][6] == "2.10"  # p99, max
     assert "conformance" not in board["header"]
+
+
+def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path: Path) -> None:
+    """The fastest solver whose closed loops are the reference's, its ratio to the fastest
+    peer, then the fastest conforming one if another, and the fastest of all (the real-time
+    one here: slower than the PMP, so not named) only when it is not the first."""
+    t = study()
+    text = solver_answer(t, tmp_path)
+    assert text.startswith("The fastest whose closed loops match the reference's")
+    assert "pontryagin, 0.400 ms a step, 2.0x faster than fast-ip, the fastest peer" in text
+    assert "one-step" not in text and "conformance" not in text
+    (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
+        "solver,conforms,declared,reason\npontryagin,False,,\nfast-ip,True,,\n"
+    )
+    checked = solver_answer(t, tmp_path)
+    assert "of those that passed the conformance check, fast-ip, 0.800 ms a step" in checked
+    faster_rt = t.assign(solve_median_ms=t.solve_median_ms.where(t.solver_label != "one-step",
+                                                                 0.1))  # fmt: skip
+    last = solver_answer(faster_rt, tmp_path)
+    assert "the fastest of all, one-step (0.100 ms), has a relative path-RMS gap of 2.5e-02" in last
+    assert solver_answer(t.iloc[0:0], tmp_path) == ""
 
 
 def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:
@@ -150,7 +171,7 @@ def test_the_leaderboard_says_which_scenarios_it_does_not_rank(tmp_path: Path) -
     board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
     assert "Every solver on the same 1 closed-loop case (scenario paper; logistic weight)" in board
     assert "the runs of ring are in the per-scenario tables, not ranked here" in board
-    assert "The paper's scenario paper and 1 more (ring)" in md
+    assert "The paper's scenario paper and 1 beyond the paper (ring)" in md
 
 
 def test_the_claims_summary_counts_in_words() -> None:
@@ -176,7 +197,7 @@ def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None
     # one clause per paper scenario: their answers differ
     t.loc[(t.scenario == "paper-ff") & (t.weighting == "logistic 10"), "speed_mean"] = 0.99
     both = weighting_answer(t, {s: load_scenario(s) for s in ("paper", "paper-ff")})
-    assert both.startswith("Which weighting (ref, the reference, medians per weighting)? On "
+    assert both.startswith("From ref's runs (the reference; medians per weighting): On "
                            "paper, the lowest path RMS is fixed 0.99's")  # fmt: skip
     assert "On paper-ff, the lowest path RMS is fixed 0.99's" in both
     assert "logistic 10's is lowest, 10.00 mm at 0.99 m/s." in both
