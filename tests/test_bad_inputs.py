@@ -198,7 +198,7 @@ CASES = [
     (("suite", "--config", "suite_missing_scenario.toml", "--out", "OUT"),
      "error: config: scenario file nowhere.toml not found next to the config ("),
     (("run", "--solver", "pmp[max_iter=0.5]", "--weights", "logistic", "--beta", "1", "--out", "OUT"),
-     "error: solvers: 'pmp[max_iter=0.5]': option max_iter of solver 'pmp': expected int, got 0.5"),
+     "error: --solver: 'pmp[max_iter=0.5]': option max_iter of solver 'pmp': expected int, got 0.5"),
     # unknown keys suggest the closest valid one
     (("suite", "--config", "suite_aplha.toml", "--out", "OUT"),
      "error: config: weights[0].aplha: unknown key (known: alpha, beta, eps, kind, slack, solvers); did you mean 'alpha'?"),

@@ -77,16 +77,17 @@ def in_order(fn: Callable[..., Any], items: list[Any], workers: int, *args: Any)
         yield from pool.map(fn, items, *([a] * len(items) for a in args))
 
 
-def candidates(text: str) -> list[Candidate]:
-    """The solvers named by a comma-separated list of specs (``registered`` expands)."""
+def candidates(text: str, where: str) -> list[Candidate]:
+    """The solvers named by a comma-separated list of specs (``registered`` expands);
+    ``where``: the option the errors name."""
     out = []
     for item in split_specs(text):
         if item == "registered":
             out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
         else:
-            out.append(Candidate(*parse_solver(item)))
+            out.append(Candidate(*parse_solver(item, where)))
     if not out:
-        raise ConfigError("solver: give at least one solver")
+        raise ConfigError(f"{where}: give at least one solver")
     return out
 
 
@@ -97,7 +98,7 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
     from benchmarks.studies.certified_set import DATA, load_set
     from benchmarks.studies.conformance import check
 
-    chosen = candidates(args.solver)  # validates every spec first
+    chosen = candidates(args.solver, "--solver")  # validates every spec first
     path = args.set or DATA
     cset = load_set(path)
     unexpected = []
@@ -135,7 +136,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     from benchmarks.studies.registry import PRECISION_CSV, PRECISION_INSTANCES_CSV
     from reports.figures import work_precision
 
-    chosen = candidates(args.solvers)
+    chosen = candidates(args.solvers, "--solvers")
     cset = load_set(args.set or DATA)
     instances = select(cset.instances, args.per_class)
     frames = []

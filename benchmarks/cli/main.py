@@ -425,9 +425,9 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     horizons = _horizons(args.horizons)
     chosen = None
     if args.solvers is not None:
-        chosen = [(*parse_solver(s), None) for s in split_specs(args.solvers)]
+        chosen = [(*parse_solver(s, "--solvers"), None) for s in split_specs(args.solvers)]
         if not chosen:
-            raise ConfigError("solvers: give at least one solver")
+            raise ConfigError("--solvers: give at least one solver")
     check_output_dir(args.out)
     print(f"horizon study: N in {', '.join(map(str, horizons))} (a few minutes; a long "
           "compile says so)", file=sys.stderr)  # fmt: skip
@@ -620,7 +620,7 @@ def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any
     name, every option and the backend (an error for a solver that solves no QP)."""
     from benchmarks.harness.suite_config import parse_solver
 
-    name, options = parse_solver(solver)
+    name, options = parse_solver(solver, "--solver")
     if qp_solver is not None:
         backend = check_solver_name(name).check_qp_backend(qp_solver)
         if "qp_solver" in options:
@@ -752,8 +752,8 @@ def _cmd_pareto(args: argparse.Namespace) -> int:
 
     names = split_specs(args.solvers)
     if not names:
-        raise ConfigError("solvers: give at least one solver")
-    specs = [parse_solver(n) for n in names]  # validates every spec before any setup
+        raise ConfigError("--solvers: give at least one solver")
+    specs = [parse_solver(n, "--solvers") for n in names]  # validates every spec before any setup
     if args.points < 2:
         raise ConfigError(f"points: need at least 2, got {args.points}")
     scenario = load_scenario(args.scenario)

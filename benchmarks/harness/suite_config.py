@@ -64,23 +64,24 @@ def _value(text: str) -> Any:
     return text
 
 
-def parse_solver(spec: str) -> tuple[str, dict[str, Any]]:
+def parse_solver(spec: str, where: str = "solvers") -> tuple[str, dict[str, Any]]:
     """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated: every option a
     constructor field of the solver, of its type, and the solver constructible with them
-    (its QP backend installed, ...); a plugin ``"pkg.mod:Class[tol=1e-6]"`` likewise."""
+    (its QP backend installed, ...); a plugin ``"pkg.mod:Class[tol=1e-6]"`` likewise.
+    ``where``: what the errors name (the config key, or the command-line option)."""
     match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
     if match is None:
-        raise ConfigError(f"solvers: malformed solver entry {spec!r} (expected name[key=value], "
+        raise ConfigError(f"{where}: malformed solver entry {spec!r} (expected name[key=value], "
                           "package.module:Class[...] or path/file.py:Class[...])")  # fmt: skip
     name, body = match.group(1), match.group(2)
     options: dict[str, Any] = {}
     for item in body.split(",") if body else []:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
-            raise ConfigError(f"solvers: {spec!r}: malformed option {item.strip()!r} "
+            raise ConfigError(f"{where}: {spec!r}: malformed option {item.strip()!r} "
                               "(expected key=value)")  # fmt: skip
         options[OPTION_ALIASES.get(key.strip(), key.strip())] = _value(raw.strip())
-    return name, check_solver_options(name, options, where=f"solvers: {spec!r}")
+    return name, check_solver_options(name, options, where=f"{where}: {spec!r}")
 
 
 def split_specs(text: str) -> list[str]:
