@@ -218,3 +218,20 @@ def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
     assert respelt({"suite:sqp[qp_solver=daqp-condensed]": 1.1}) == {
         "suite:sqp[qp=daqp-condensed]": 1.1
     }
+
+
+def test_progress_goes_to_a_log_as_plain_lines(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Where stderr is not a terminal, progress is a plain line at most every
+    PROGRESS_EVERY_S (here: at every update but the last), no bar."""
+    import benchmarks.harness.suite as suite
+
+    monkeypatch.setattr(suite, "PROGRESS_EVERY_S", 0.0)
+    update, close = suite.progress_bar(3)
+    for _ in range(3):
+        update(1)
+    close()
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split(" (")[0] for line in lines] == ["suite: 1 of 3 runs done",
+                                                        "suite: 2 of 3 runs done"]  # fmt: skip

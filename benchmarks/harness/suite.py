@@ -419,9 +419,27 @@ def _main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def progress_bar(total: int) -> tuple[Callable[[int], Any], Callable[[], None]]:
-    """(update, close) of a tqdm bar on stderr, silent when stderr is not a terminal."""
-    from tqdm import tqdm
+PROGRESS_EVERY_S = 30.0
+"""Where stderr is not a terminal (a log file), a line of progress at most this often, s."""
 
-    bar = tqdm(total=total, unit="run", disable=not sys.stderr.isatty(), file=sys.stderr)
-    return bar.update, bar.close
+
+def progress_bar(total: int) -> tuple[Callable[[int], Any], Callable[[], None]]:
+    """(update, close) of a tqdm bar on stderr; where stderr is not a terminal, a plain line
+    ``suite: 120 of 218 runs done (55 s)`` at most every :data:`PROGRESS_EVERY_S`."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", file=sys.stderr)
+        return bar.update, bar.close
+    start = time.perf_counter()
+    state: dict[str, float] = {"done": 0.0, "said": start}
+
+    def update(n: int) -> None:
+        state["done"] += n
+        now = time.perf_counter()
+        if now - state["said"] >= PROGRESS_EVERY_S and state["done"] < total:
+            state["said"] = now
+            print(f"suite: {state['done']:.0f} of {total} runs done ({now - start:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+
+    return update, lambda: None
