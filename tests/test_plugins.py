@@ -104,7 +104,7 @@ BROKEN = "import numpy\nraise RuntimeError('boom at import')\n"
          "protocol (solvers.base): missing reset, settings"),
         (f"{FILE_SPEC}[colour=red]",
          f"error: solver: '{FILE_SPEC}' takes no option 'colour' (known: "),
-        ("examples/single_shooting.py:", "error: solvers: malformed solver entry "
+        ("examples/single_shooting.py:", "error: --solver: malformed solver entry "
          "'examples/single_shooting.py:' (expected name[key=value], package.module:Class[...] "
          "or path/file.py:Class[...])"),
         ("no-dots.txt:Solver", "error: solver: 'no-dots.txt:Solver': 'no-dots.txt' is neither "
