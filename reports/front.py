@@ -122,8 +122,8 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
 
 
 AGREEMENT = 1e-6
-"""A relative path-RMS gap below this counts as the reference's closed loop in the answer
-sentence (:func:`solver_answer`): the suite's solvers agree with IPOPT to 1e-6 m."""
+"""A relative path-RMS gap below this counts as matching the reference's closed loop in the
+answer sentence (:func:`solver_answer`); on the paper's ~11 mm path RMS it is ~1e-8 m."""
 
 
 def solver_answer(t: pd.DataFrame, root: Path) -> str:
