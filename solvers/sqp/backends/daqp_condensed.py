@@ -55,9 +55,9 @@ def condensing_functions(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Func
     P_{k+1} A_k``; ``Hc_jj = R_j + B_j^T P_{j+1} B_j``; for ``i < j`` ``Hc_ij = B_i^T
     A_{i+1}^T .. A_{j-1}^T L_j`` with ``L_j = S_j + A_j^T P_{j+1} B_j``; ``hc_j = S_j^T
     xbar_j + q_wj + B_j^T lam_{j+1}`` on the rollout ``xbar`` of ``dw = 0`` with the costates
-    ``lam_N = T_xx xbar_N + q_N``, ``lam_k = Q_k xbar_k + q_xk + A_k^T lam_{k+1}``. O(N^2)
-    blocks: 60k instructions at N = 10 (nx = 7, nu = 4), where the Hessian of the rolled-out
-    cost by AD took 137k; the two agree to 1e-14."""
+    ``lam_N = T_xx xbar_N + q_N``, ``lam_k = Q_k xbar_k + q_xk + A_k^T lam_{k+1}``: O(N^2)
+    blocks, the Hessian and gradient at ``dw = 0`` of the cost with the states rolled out
+    (docs/solvers.md gives the graph sizes)."""
     n = nx + nu
     H = ca.SX.sym("H", n * n * N)
     HT = ca.SX.sym("HT", n * n)
