@@ -136,6 +136,57 @@ def test_osqp_c_api_equals_its_python_interface(paper: Problem, ipopt: Solver, s
         assert np.max(np.abs(a.y - b.y)) < SAME_SOLVER_REL * np.max(np.abs(b.y))
 
 
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+@pytest.mark.parametrize("seed", range(3))
+def test_osqp_riccati_polish_is_the_qps_kkt_point(paper: Problem, ipopt: Solver, seed: int,
+                                                  hessian: str) -> None:  # fmt: skip
+    """OSQP's ADMM to eps 0.1 and the Riccati polish on its active set (the iterating SQP's
+    OSQP): the QP's KKT point to round-off, as the Riccati active set's solution, on every
+    QP by the Riccati polish; OSQP's own polish reaches the same step to its accuracy (up
+    to 3e-7 of the range or m here: its reduced system is regularised and refined 3
+    times)."""
+    qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
+    ours, own, exact = OsqpBackend(polish="riccati", eps=0.1), OsqpBackend(), RiccatiBackend()
+    for backend in (ours, own, exact):
+        backend.setup(qp, data)
+    assert "riccati" in ours.settings()["polish"] and own.settings()["polish"] == "osqp"
+    for _ in range(2):  # the second QP warm-starts from the first's multipliers
+        a, b, c = ours.solve(data), own.solve(data), exact.solve(data)
+        assert a.ok and b.ok and c.ok
+        assert max(_kkt(qp, data, a.d, a.y)) < QP_KKT_REL
+        assert np.max(np.abs(a.d - c.d) / _width(qp)) < 1e3 * SAME_SOLVER_REL
+        assert np.max(np.abs(a.d - b.d) / _width(qp)) < 1e-5
+    assert ours._native.polish_counts() == (2, 0)
+
+
+def test_osqp_polishes_where_the_riccati_polish_fails_its_test(paper: Problem,
+                                                               ipopt: Solver) -> None:  # fmt: skip
+    """ADMM stopped at its first check (eps 1e3: 5 iterations), warm-started with the
+    multipliers of a QP whose boxes held every input, leaves an active set that the Riccati
+    polish's optimality test refuses; OSQP's own polish (or, where that fails too, its
+    retry at eps_retry) then solves the QP: a KKT point."""
+    import dataclasses
+
+    refused = 0
+    for seed in range(4):
+        qp, data = _perturbed_qp(paper, ipopt, seed, "exact", 1e-3)
+        lower, upper = data.lower.copy(), data.upper.copy()
+        box = slice(qp.n_eq, None)
+        upper[box] = lower[box] + 1e-3 * (upper[box] - lower[box])  # every input held
+        tight = dataclasses.replace(data, lower=lower, upper=upper)
+        backend = OsqpBackend(polish="riccati", eps=1e3)
+        backend.setup(qp, data)
+        assert backend.solve(tight).ok
+        before = backend._native.polish_counts()
+        result = backend.solve(data)
+        assert result.ok, result.status
+        assert max(_kkt(qp, data, result.d, result.y)) < 1e-7
+        by_riccati, by_osqp = np.subtract(backend._native.polish_counts(), before)
+        assert by_riccati + by_osqp <= 1  # neither: OSQP's retry at eps_retry solved it
+        refused += 1 - by_riccati
+    assert refused >= 2  # 3 of the 4 with osqp 1.1.3
+
+
 def test_riccati_sqp_reaches_ipopt_optimum_from_seeded_states(paper: Problem,
                                                               ipopt: Solver) -> None:  # fmt: skip
     """Open loop from the 20 seeded states: IPOPT's cost to 1e-6 relative and its first

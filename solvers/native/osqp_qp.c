@@ -11,6 +11,14 @@
  * applied here; the solution is unscaled. Each QP: values updated, ADMM started from d = 0
  * with the last multipliers, polished; if polishing fails, re-solved once at eps_retry
  * (warm) and accepted polished or not, as OsqpBackend does.
+ *
+ * The polish, by default OSQP's (the reduced KKT system of its active set, factorised by
+ * QDLDL), can be the Riccati recursion of riccati_qp.c instead (oqp_polish_by_riccati): the
+ * inputs that OSQP's ADMM iterate holds on a bound (OSQP's own test: lower when
+ * z - l < -y, upper when u - z < y, in its scaled rows) are fixed there and the QP solved
+ * with them by one backward and forward sweep; that is the QP's solution when the free
+ * inputs stay in their boxes and the held ones' multipliers have the right sign (checked),
+ * else OSQP polishes as without it.
  */
 #include <math.h>
 #include <stdio.h>
@@ -21,6 +29,7 @@
 #include "osqp_api_functions.h"
 #include "osqp_api_types.h"
 #include "stage_qp.h"
+#include "riccati_qp.h"
 
 typedef struct {
     int N, nx, nu, nb, n, m, nnzP, nnzA, n_src, n_dyn;
@@ -32,6 +41,9 @@ typedef struct {
     double *A_template, *s, *r, *P_factor, *A_factor;
     double *Px, *Ax, *q, *l, *u, *zero;          /* this QP's scaled data */
     double *Px0, *Ax0, *q0, *l0, *u0;            /* the first QP's, for a reset */
+    void *rqp;                                   /* the Riccati polish, NULL: OSQP's */
+    int *held;                                   /* its active set (N nu: -1, 0, +1) */
+    long long polished_by[2];                    /* QPs polished by Riccati, by OSQP */
 } oqp_t;
 
 static int *copy_int(const int *from, int count) {
@@ -156,7 +168,52 @@ void oqp_free(void *handle) {
     free(e->A_dyn); free(e->A_template); free(e->s); free(e->r); free(e->P_factor);
     free(e->A_factor); free(e->Px); free(e->Ax); free(e->q); free(e->l); free(e->u);
     free(e->zero); free(e->Px0); free(e->Ax0); free(e->q0); free(e->l0); free(e->u0);
+    rqp_free(e->rqp); free(e->held);
     free(e);
+}
+
+/* Polish by the Riccati recursion from now on (the file's comment): ranges (nu) the inputs'
+ * ranges, tol_bound and tol_dual the optimality test's tolerances (riccati_qp.c's
+ * rqp_create). Returns 0, or 1 if the recursion could not be set up. */
+int oqp_polish_by_riccati(void *handle, const double *ranges, double tol_bound,
+                          double tol_dual) {
+    oqp_t *e = handle;
+    rqp_free(e->rqp);
+    e->rqp = rqp_create(e->N, e->nx, e->nu, ranges, tol_bound, tol_dual, 1);
+    if (!e->rqp) return 1;
+    if (!e->held) e->held = calloc(e->N * e->nu, sizeof(int));
+    e->settings.polishing = 0;
+    osqp_update_settings(e->solver, &e->settings);
+    return 0;
+}
+
+/* counts (2, out): the QPs polished so far by the Riccati recursion and by OSQP. */
+void oqp_polish_counts(void *handle, long long *counts) {
+    oqp_t *e = handle;
+    counts[0] = e->polished_by[0];
+    counts[1] = e->polished_by[1];
+}
+
+static void polishing_to(oqp_t *e, int on) {
+    e->settings.polishing = on;
+    osqp_update_settings(e->solver, &e->settings);
+}
+
+/* The Riccati polish of OSQP's solved ADMM iterate into d, y (unscaled): 0 when it is the
+ * QP's solution. */
+static int riccati_polish(oqp_t *e, const double *H, const double *T, const double *A,
+                          const double *B, const double *q, const double *c,
+                          const double *x0, const double *lbu, const double *ubu, double *d,
+                          double *y) {
+    int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, n_eq = nx * (N + 1), k, i;
+    const double *x = e->solver->solution->x, *ys = e->solver->solution->y;
+    for (k = 0; k < N; k++)
+        for (i = 0; i < nu; i++) {
+            int row = n_eq + k * nu + i, var = k * nb + nx + i;
+            double z = e->r[row] * e->s[var] * x[var]; /* the scaled box row of A d */
+            e->held[k * nu + i] = z - e->l[row] < -ys[row] ? -1 : (e->u[row] - z < ys[row] ? 1 : 0);
+        }
+    return rqp_solve_on(e->rqp, e->held, H, T, A, B, q, c, x0, lbu, ubu, d, y);
 }
 
 /* OSQP's time limit for the next solves (s; negative: OSQP's default 1e10, i.e. none). */
@@ -209,6 +266,23 @@ int oqp_solve(void *handle, const double *H, const double *T, const double *A,
     info = e->solver->info;
     iterations = (int)info->iter;
     timed_out = info->status_val == OSQP_TIME_LIMIT_REACHED;
+    if (e->rqp && info->status_val == OSQP_SOLVED) {
+        if (riccati_polish(e, H, T, A, B, q, c, x0, lbu, ubu, d, y) == 0) {
+            e->polished_by[0]++;
+            snprintf(report->status, sizeof(report->status), "%s", info->status);
+            report->iterations = iterations;
+            report->timed_out = 0;
+            report->build_s = mid - tic;
+            if (time_limit >= 0.0) time_limit_to(e, -1.0);
+            report->solve_s = stage_qp_now() - mid;
+            return 0;
+        }
+        polishing_to(e, 1); /* OSQP polishes from its iterate (and in the retry) */
+        osqp_solve(e->solver);
+        iterations += (int)info->iter;
+        timed_out = info->status_val == OSQP_TIME_LIMIT_REACHED;
+    }
+    e->polished_by[1] += info->status_polish == 1;
     retried = info->status_polish != 1 && !timed_out;
     if (retried) {
         if (time_limit >= 0.0) time_limit_to(e, time_limit - (stage_qp_now() - tic));
@@ -218,6 +292,7 @@ int oqp_solve(void *handle, const double *H, const double *T, const double *A,
         tolerance_to(e, e->eps);
         timed_out = info->status_val == OSQP_TIME_LIMIT_REACHED;
     }
+    if (e->rqp && e->settings.polishing) polishing_to(e, 0);
     if (time_limit >= 0.0) time_limit_to(e, -1.0);
     toc = stage_qp_now();
     polished = info->status_polish == 1;

@@ -33,6 +33,7 @@
 #include <stdio.h>
 
 #include "stage_qp.h"
+#include "riccati_qp.h"
 
 enum { RQP_SOLVED, RQP_ITERATION_CAP, RQP_NOT_DEFINITE, RQP_BAD_BOUNDS, RQP_NON_FINITE };
 static const char *RQP_STATUS[] = {"solved", "iteration cap",
@@ -328,6 +329,43 @@ static void multipliers(rqp_t *s, const double *H, const double *T, const double
     }
 }
 
+/* The held input whose multiplier has the most wrong sign beyond the tolerance (the
+ * multiplier times the input's range below -tol_dual times the largest such product, at
+ * least 1), or -1 if none. */
+static int most_wrong_sign(const rqp_t *s, const double *y_box) {
+    int nw = s->N * s->nu, nu = s->nu, i, release = -1;
+    double worst, worst_size = 1.0;
+    for (i = 0; i < nw; i++) {
+        double size = fabs(y_box[i]) * s->scale[i % nu];
+        if (size > worst_size) worst_size = size;
+    }
+    worst = -s->tol_dual * worst_size;
+    for (i = 0; i < nw; i++) {
+        double lam;
+        if (s->W[i] == 0) continue;
+        lam = (s->W[i] > 0 ? y_box[i] : -y_box[i]) * s->scale[i % nu];
+        if (lam < worst) {
+            worst = lam;
+            release = i;
+        }
+    }
+    return release;
+}
+
+/* The subproblem's solution as the step d (stage_qp.h's layout); RQP_NON_FINITE if an entry
+ * is not finite, else `status`. */
+static int pack_step(const rqp_t *s, int status, double *d) {
+    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, k, i;
+    for (k = 0; k < N; k++) {
+        memcpy(d + k * n, s->dx + k * nx, sizeof(double) * nx);
+        memcpy(d + k * n + nx, s->du + k * nu, sizeof(double) * nu);
+    }
+    memcpy(d + N * n, s->dx + N * nx, sizeof(double) * nx);
+    for (i = 0; i < N * n + nx && status == RQP_SOLVED; i++)
+        if (!isfinite(d[i])) status = RQP_NON_FINITE;
+    return status;
+}
+
 /* The QP's solution (stage_qp_solve; the module comment states the method): the working
  * set is left in the handle for inspection. */
 int rqp_solve(void *handle, const double *H, const double *T, const double *A,
@@ -335,10 +373,10 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
               const double *lbu, const double *ubu, double time_limit, double *d, double *y,
               stage_qp_report *report) {
     rqp_t *s = handle;
-    int N = s->N, nx = s->nx, nu = s->nu, n = s->n, nw = N * nu, k, i, it, top, status;
+    int N = s->N, nx = s->nx, nu = s->nu, nw = N * nu, i, it, top, status;
     const double *scale = s->scale;
     double *y0 = y, *y_dyn = y + nx, *y_box = y + nx * (N + 1);
-    double tic = stage_qp_now(), tol_dual = s->tol_dual;
+    double tic = stage_qp_now();
     int max_iter = s->max_iter;
     (void)time_limit; /* a few Riccati sweeps: no time limit */
     report->timed_out = 0;
@@ -369,8 +407,8 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
     top = N - 1;
     status = RQP_ITERATION_CAP;
     for (it = 1; it <= max_iter; it++) {
-        double alpha = 1.0, worst, worst_size = 1.0;
-        int block = -1, release = -1;
+        double alpha = 1.0;
+        int block = -1, release;
         if (!backward(s, top, H, A, B, q, c)) {
             status = RQP_NOT_DEFINITE;
             break;
@@ -397,20 +435,7 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
         }
         memcpy(s->du, s->dux, sizeof(double) * nw);
         multipliers(s, H, T, A, B, q, y0, y_dyn, y_box);
-        for (i = 0; i < nw; i++) { /* the tolerance, relative to the largest multiplier */
-            double size = fabs(y_box[i]) * scale[i % nu];
-            if (size > worst_size) worst_size = size;
-        }
-        worst = -tol_dual * worst_size;
-        for (i = 0; i < nw; i++) { /* the held input with the most wrong-signed multiplier */
-            double lam;
-            if (s->W[i] == 0) continue;
-            lam = (s->W[i] > 0 ? y_box[i] : -y_box[i]) * scale[i % nu];
-            if (lam < worst) {
-                worst = lam;
-                release = i;
-            }
-        }
+        release = most_wrong_sign(s, y_box);
         if (release < 0) {
             status = RQP_SOLVED;
             break;
@@ -419,15 +444,41 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
         top = release / nu;
     }
     report->iterations = it > max_iter ? max_iter : it;
-    for (k = 0; k < N; k++) {
-        memcpy(d + k * n, s->dx + k * nx, sizeof(double) * nx);
-        memcpy(d + k * n + nx, s->du + k * nu, sizeof(double) * nu);
-    }
-    memcpy(d + N * n, s->dx + N * nx, sizeof(double) * nx);
-    for (i = 0; i < N * n + nx && status == RQP_SOLVED; i++)
-        if (!isfinite(d[i])) status = RQP_NON_FINITE;
+    status = pack_step(s, status, d);
     snprintf(report->status, sizeof(report->status), "%s%s", status ? "riccati: " : "",
              RQP_STATUS[status]);
     report->solve_s = stage_qp_now() - tic;
     return status;
+}
+
+/* The QP with the inputs of `held` (N nu entries: 0 free, -1 on lbu, +1 on ubu) fixed on
+ * those bounds, by one Riccati recursion: the step d and the multipliers y as rqp_solve
+ * gives them. Returns 0 when that is the QP's solution (every free input within its box to
+ * tol_bound of its range, every held one's multiplier of the right sign to tol_dual, as
+ * rqp_solve's optimality test), 1 when it is not, 2 when a reduced Hessian is not positive
+ * definite or the step not finite. A polish: the QP's exact solution on an active set that
+ * another solver estimated. */
+int rqp_solve_on(void *handle, const int *held, const double *H, const double *T,
+                 const double *A, const double *B, const double *q, const double *c,
+                 const double *x0, const double *lbu, const double *ubu, double *d,
+                 double *y) {
+    rqp_t *s = handle;
+    int N = s->N, nx = s->nx, nu = s->nu, nw = N * nu, i;
+    for (i = 0; i < nw; i++) {
+        s->W[i] = held[i];
+        s->du[i] = held[i] > 0 ? ubu[i] : (held[i] < 0 ? lbu[i] : 0.0);
+    }
+    fold_terminal(s, H, T, A, B, q, c);
+    memset(s->P + N * nx * nx, 0, sizeof(double) * nx * nx);
+    memset(s->p + N * nx, 0, sizeof(double) * nx);
+    if (!backward(s, N - 1, H, A, B, q, c)) return 2;
+    forward(s, A, B, c, x0);
+    memcpy(s->du, s->dux, sizeof(double) * nw);
+    if (pack_step(s, RQP_SOLVED, d) != RQP_SOLVED) return 2;
+    for (i = 0; i < nw; i++) {
+        double room = s->tol_bound * s->scale[i % nu];
+        if (held[i] == 0 && !(s->du[i] >= lbu[i] - room && s->du[i] <= ubu[i] + room)) return 1;
+    }
+    multipliers(s, H, T, A, B, q, y, y + nx, y + nx * (N + 1));
+    return most_wrong_sign(s, y + nx * (N + 1)) < 0 ? 0 : 1;
 }

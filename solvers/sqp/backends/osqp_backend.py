@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.backends.osqp_native import NativeOsqp, osqp_library
+from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.transcription import QpData, QpTranscription
 
 
@@ -26,7 +27,12 @@ class OsqpBackend:
     ``polish_refine_iter`` says otherwise); OSQP's own Ruiz equilibration, redone at every
     update, runs 4 iterations on the exact-Hessian QP and 10 on the Gauss-Newton QP. When
     polishing fails, the QP is re-solved once at ``eps_retry``, warm-started, and that
-    solution is accepted. OSQP is called through its C API
+    solution is accepted. With ``polish="riccati"`` (the iterating SQP's choice, with
+    ``eps`` 0.1: :func:`for_sqp`) the polish is the Riccati recursion on the stage blocks
+    with the inputs that ADMM holds on a bound fixed there, accepted when its optimality
+    test passes (free inputs in their boxes, held ones' multipliers of the right sign:
+    then it is the QP's exact solution), else OSQP polishes as above
+    (``native/osqp_qp.c``; the C API only). OSQP is called through its C API
     (:mod:`solvers.sqp.backends.osqp_native`) where that builds, else through its Python
     interface (``native`` False forces the latter). Why these settings, as measured:
     docs/solvers.md, "OSQP's settings".
@@ -43,6 +49,8 @@ class OsqpBackend:
     convexified exact-Hessian QP, 10 on the Gauss-Newton QP; see above)."""
     rho: float = 0.1
     """OSQP's initial ADMM penalty (its default)."""
+    polish: Literal["osqp", "riccati"] = "osqp"
+    """Whose polish: OSQP's (its reduced KKT system) or the Riccati recursion's (above)."""
     native: bool = True
     name: str = "osqp"
     time_limit: float | None = field(default=None, init=False, repr=False)
@@ -57,9 +65,16 @@ class OsqpBackend:
                 "eps_retry": self.eps_retry, "polishing": True, "max_iter": self.max_iter,
                 "check_termination": self.check_termination, "warm_start": "x = 0, last y",
                 "rho": self.rho,
-                "polish_refine_iter": self._refine, "ruiz_iterations": self._ruiz,
+                "polish": self._polish(), "polish_refine_iter": self._refine,
+                "ruiz_iterations": self._ruiz,
                 "equilibration": "jacobi variables, max-norm rows",
                 "interface": "C API" if self._native is not None else "Python"}  # fmt: skip
+
+    def _polish(self) -> str:
+        """Whose polish this solver runs (the Riccati polish needs the C API)."""
+        if self.polish == "riccati" and self._native is not None:
+            return "riccati on OSQP's active set, else OSQP's"
+        return "osqp"
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
         import osqp
@@ -97,6 +112,10 @@ class OsqpBackend:
             options = (self.eps, self.eps_retry, self.max_iter, self.check_termination,
                        self._refine, self._ruiz, self.rho)  # fmt: skip
             self._native = NativeOsqp(library, qp, first, scaling, options)
+            if self.polish == "riccati":
+                test = RiccatiBackend()  # its optimality test's tolerances
+                ranges = qp.problem.ub - qp.problem.lb
+                self._native.polish_by_riccati(ranges, test.tol_bound, test.tol_dual)
             return
         P.data = first.P_data * self._P_factor
         A.data = first.A_data * self._A_factor
@@ -173,10 +192,14 @@ class OsqpBackend:
 
 
 def for_sqp(rti: bool, qp_max_iter: int | None = None) -> OsqpBackend:
-    """OSQP for an SQP: the real-time iteration, which applies its one QP step without a
-    line search, polishes with 3 refinements (see the docs' OSQP settings);
-    ``qp_max_iter`` caps ADMM (None: OSQP's 100000 here)."""
-    backend = OsqpBackend(polish_refine_iter=3 if rti else None)
+    """OSQP for an SQP: the iterating SQP polishes by the Riccati recursion after ADMM to
+    eps 0.1, the real-time iteration, which applies its one QP step without a line search,
+    by OSQP with 3 refinements (docs/solvers.md, "OSQP's settings"); ``qp_max_iter`` caps
+    ADMM (None: OSQP's 100000 here)."""
+    if not rti:
+        backend = OsqpBackend(polish="riccati", eps=0.1)
+    else:
+        backend = OsqpBackend(polish_refine_iter=3)
     if qp_max_iter is not None:
         backend.max_iter = qp_max_iter
     return backend

@@ -44,7 +44,8 @@ def osqp_library() -> ctypes.CDLL | None:
     public = module.parent / "codegen" / "codegen_src" / "inc" / "public"
     flags = (f"-I{public}", f"-I{NATIVE}", str(module))
     try:
-        library = build_library("osqp_qp", "osqp_qp.c", flags, ("osqp_configure.h",))
+        library = build_library("osqp_qp", "osqp_qp.c", flags,
+                                ("osqp_configure.h", "riccati_qp.h", "riccati_qp.c"))  # fmt: skip
     except (RuntimeError, OSError):
         return None
     library.oqp_create.restype = ctypes.c_void_p
@@ -55,6 +56,10 @@ def osqp_library() -> ctypes.CDLL | None:
     library.oqp_reset.restype = ctypes.c_int
     library.oqp_reset.argtypes = [ctypes.c_void_p]
     library.oqp_free.argtypes = [ctypes.c_void_p]
+    library.oqp_polish_by_riccati.restype = ctypes.c_int
+    library.oqp_polish_by_riccati.argtypes = [ctypes.c_void_p, DOUBLE_P, ctypes.c_double,
+                                              ctypes.c_double]  # fmt: skip
+    library.oqp_polish_counts.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_longlong)]
     declare(library.oqp_solve)
     return library
 
@@ -98,6 +103,21 @@ class NativeOsqp:
                                "headers)")  # fmt: skip
         self._address = declare(library.oqp_solve)
         self._call = StageQpCall(qp, library.oqp_solve, self._handle)
+
+    def polish_by_riccati(self, ranges: FloatArray, tol_bound: float, tol_dual: float) -> None:
+        """Polish by the Riccati recursion on OSQP's active set from now on (``osqp_qp.c``):
+        ``ranges`` the inputs' ranges, the tolerances of its optimality test as
+        :class:`~solvers.sqp.backends.riccati_backend.RiccatiBackend`'s."""
+        keep = _doubles(ranges)
+        if self._lib.oqp_polish_by_riccati(self._handle, keep.ctypes.data_as(DOUBLE_P),
+                                           tol_bound, tol_dual) != 0:  # fmt: skip
+            raise RuntimeError("osqp_qp: the Riccati polish could not be set up")
+
+    def polish_counts(self) -> tuple[int, int]:
+        """The QPs polished so far by the Riccati recursion and by OSQP's own polish."""
+        counts = (ctypes.c_longlong * 2)()
+        self._lib.oqp_polish_counts(self._handle, counts)
+        return int(counts[0]), int(counts[1])
 
     def __del__(self) -> None:
         if getattr(self, "_handle", None):

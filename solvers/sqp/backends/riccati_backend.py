@@ -30,7 +30,8 @@ def riccati_library(nx: int, nu: int) -> ctypes.CDLL:
     closed-loop QP (paper, N = 10): 93k instructions a subproblem against 187k at -O2 with
     the sizes as variables."""
     library = build_library("riccati_qp", "riccati_qp.c",
-                            ("-O3", f"-DRQP_NX={nx}", f"-DRQP_NU={nu}"))  # fmt: skip
+                            ("-O3", f"-DRQP_NX={nx}", f"-DRQP_NU={nu}"),
+                            ("riccati_qp.h",))  # fmt: skip
     library.rqp_create.restype = ctypes.c_void_p
     library.rqp_create.argtypes = [*[ctypes.c_int] * 3, DOUBLE_P, ctypes.c_double,
                                    ctypes.c_double, ctypes.c_int]  # fmt: skip
