@@ -423,12 +423,18 @@ def compile_stagewise_located(tag: str, functions: list[ca.Function], N: int,
     return _memoised(_memo_key(f"{tag} from", functions, f"{flat_level} {loop_level}"), build)
 
 
+NLP_OPTIMISATION = "-Og"
+"""gcc's level for :func:`compiled_nlpsol` (FATROP, CasADi's SQP, IPOPT where compiled): as
+fast a step as -O1 for much less gcc time (docs/solvers.md, "The peers' generated code")."""
+
+
 def compiled_nlpsol(
     tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any]
 ) -> tuple[ca.Function, str]:
-    """``nlpsol(plugin)`` on ``nlp`` with its derivative functions compiled (cached), and
-    the note of :func:`compile_library`. The NLP and the functions the plugin asks for are
-    generated from an interpreted instance and loaded back from the library by name."""
+    """``nlpsol(plugin)`` on ``nlp`` with its derivative functions compiled (cached, at
+    :data:`NLP_OPTIMISATION`), and the note of :func:`compile_library`. The NLP and the
+    functions the plugin asks for are generated from an interpreted instance and loaded back
+    from the library by name."""
     key = _nlp_key(tag, plugin, nlp, options)
     known = _NLP_LIBRARIES.get(key) if key is not None else None
     if known is not None and known[0].is_file():
@@ -436,7 +442,7 @@ def compiled_nlpsol(
     interpreted = ca.nlpsol(f"{tag}_vm", plugin, nlp, {**options, "expand": True})
     functions = [interpreted.oracle()]  # "nlp": the loader looks for it by that name
     functions += [interpreted.get_function(n) for n in interpreted.get_function()]
-    library, note = compile_library(tag, functions)
+    library, note = compile_library(tag, functions, NLP_OPTIMISATION)
     if library is None:
         return interpreted, note
     if key is not None:

@@ -45,28 +45,23 @@ DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
     ("pmp", {"linear_solver": "dense"}, 20),
     ("pmp-rt", {}, None),
     ("ipopt", {}, None),
-    ("sqp", {}, 40),
+    ("sqp", {}, None),
     ("sqp", {"qp_solver": "daqp-condensed"}, 10),
-    ("sqp-rti", {}, 40),
-    ("sqp", {"qp_solver": "hpipm"}, 40),
+    ("sqp-rti", {}, None),
+    ("sqp", {"qp_solver": "hpipm"}, None),
     ("fatrop", {}, None),
 )
 """The study's lines. The condensed backend is in it because its dense QP grows as
 (N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
 
-_AT_80 = "N <= 40: at N = 80, gcc took {1} of CPU time on its generated code ({0})"
 TRIMMED = {
     solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
     "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
     solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing functions "
     "grow as N^2 blocks (68k instructions at N = 10, 198k at N = 20)",
-    solver_label("sqp", {}): _AT_80.format("3.0 MB of C", "47 s (at -Og; 112 s at -O1)"),
-    solver_label("sqp", {"qp_solver": "hpipm"}): _AT_80.format("the same 3.0 MB of C", "47 s"),
-    solver_label("sqp-rti", {}): _AT_80.format("1.9 MB of C", "21 s (at -Og)"),
 }
-"""Why a default line stops short of the longest horizon (the report prints these). The
-PMP, the real-time PMP, IPOPT and FATROP (the fastest peer, whose ratio to the PMP the
-report follows) go to N = 80; N = 10 to 40 give the others' slopes."""
+"""Why a default line stops short of the longest horizon (the report prints these); the
+others go to N = 80."""
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:

@@ -47,7 +47,7 @@ from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import CompiledFunctions, compile_stagewise_located
+from solvers.compiled import CompiledFunctions, compile_stagewise_located, stagewise_graphs
 from solvers.multiple_shooting import pack_stagewise, unpack_stagewise
 from solvers.symbolic_linalg import cholesky_solve
 
@@ -325,7 +325,7 @@ def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool
     :class:`~solvers.compiled.CompiledFunctions`); built once per process."""
     funcs = _horizon_functions(problem, hessian, *_stage_functions(problem, hessian))
     if not compiled:
-        return CompiledFunctions(funcs, "interpreted", None)
+        return CompiledFunctions(stagewise_graphs(funcs, problem.N), "interpreted", None)
     tag = f"sqp_{hessian.replace('-', '_')}_N{problem.N}"
     # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
     # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
@@ -377,37 +377,32 @@ def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
                    terminal: ca.Function, merit_stage: ca.Function
                    ) -> list[ca.Function]:  # fmt: skip
     """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
-    stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart."""
+    stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart. MX
+    graphs, in which the map is one call (a loop in C): :func:`~solvers.compiled.compile_stagewise`
+    expands them into flat SX at short horizons."""
     p, nx, nu, N = problem, problem.nx, problem.nu, problem.N
     exact = hessian == "exact"
-    XW = ca.SX.sym("XW", nx + nu, N)
-    xN = ca.SX.sym("xN", nx)
-    xi0 = ca.SX.sym("xi0", nx)
-    a = ca.SX.sym("alpha")
+    XW = ca.MX.sym("XW", nx + nu, N)
+    xN = ca.MX.sym("xN", nx)
+    xi0 = ca.MX.sym("xi0", nx)
+    a = ca.MX.sym("alpha")
     s_r, v_sr = p.speed_reference(xi0[6])
     X_next = ca.horzcat(XW[:nx, 1:], xN)
-    Y = ca.SX.sym("Y", nx, N)
+    Y = ca.MX.sym("Y", nx, N)
     args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
     H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y)
     HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
     ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
     lin_ins, lin_names = [*ins, Y], [*names, "Y"]
     out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
-    lin = ca.Function(
-        "sqp_linearise", lin_ins,
-        [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
-         ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)],
-        lin_names, out_names + (["H_gn", "HT_gn"] if exact else []),
-    )  # fmt: skip
-    if exact:  # the convexification, chained into the same call
-        mx_ins = [ca.MX.sym(nm, f.sparsity()) for nm, f in zip(lin_names, lin_ins, strict=True)]
-        outs = lin(*mx_ins)
+    outs = [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
+            ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)]  # fmt: skip
+    if exact:  # the Gauss-Newton blocks, then the convexification in the same call
+        out_names += ["H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
+                      "cvx_min_pivot"]  # fmt: skip
         cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
-        lin = ca.Function(
-            "sqp_linearise", mx_ins, [*outs, *(ca.densify(o) for o in cvx)], lin_names,
-            [*out_names, "H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
-             "cvx_min_pivot"],
-        )  # fmt: skip
+        outs += [ca.densify(o) for o in cvx]
+    lin = ca.Function("sqp_linearise", lin_ins, outs, lin_names, out_names)
     ell_m, d_m = merit_stage.map(N)(*args)
     merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
                         ["J", "defect"])  # fmt: skip
