@@ -16,7 +16,7 @@ import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.store import load_results
-from benchmarks.studies.horizon import TRIMMED
+from benchmarks.studies.horizon import TRIMMED, loglog_slope
 from benchmarks.studies.registry import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,
@@ -436,16 +436,29 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         fails = dict(zip(g.N, g.failures, strict=True))
         cells = [fmt(by_n.get(n), "{:.3f}") + (f" ({fails[n]} failed)" if fails.get(n) else "")
                  for n in Ns]  # fmt: skip
-        rows.append([solver, *cells, fmt(g.loglog_slope.iloc[0], "{:.2f}")])
+        g = g.sort_values("N")
+        iterations = g.iterations_median.to_numpy(float)
+        per_iteration = loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy() / iterations)
+        rows.append(
+            [
+                solver,
+                *cells,
+                fmt(g.loglog_slope.iloc[0], "{:.2f}"),
+                ", ".join(f"{i:g}" for i in iterations),
+                fmt(per_iteration, "{:.2f}"),
+            ]
+        )
     short = sorted(set(study.solver) - set(study[max(Ns) == study.N].solver))
     note = "; ".join(f"{s}: {TRIMMED.get(s, 'not run at every N')}" for s in short)
     title = (
-        "Median solve time per step (ms) against the horizon N, and the log-log slope "
+        "Median solve time per step (ms) against the horizon N, and the log-log slope; the "
+        "median iterations a step at each N and the slope of the time per iteration (their "
+        "ratio), which separates the work an iteration from the iterations' growth "
         "(paper scenario, logistic beta = 1, two workers in parallel)"
     )
     return table(
         title,
-        ["solver", *(f"N = {n}" for n in Ns), "slope"],
+        ["solver", *(f"N = {n}" for n in Ns), "slope", "iterations", "slope per iteration"],
         rows,
         "horizon",
         f"Measured at short horizons only: {note}" if note else "",

@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -257,3 +258,24 @@ def test_the_problem_brief_names_what_only_the_plant_has() -> None:
     assert "estimating the current" in _plant_text(load_scenario("current-ofs"))
     assert "measurement noise" in _plant_text(load_scenario("noise"))
     assert "saturating at 500 N" in _plant_text(load_scenario("thrust-500N"))
+
+
+def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
+    tmp_path: Path,
+) -> None:
+    """Time linear in N an iteration, iterations doubling from N = 10 to 80: the slope is
+    above 1, the slope per iteration 1."""
+    from benchmarks.studies.horizon import loglog_slope
+    from reports.tables import horizon_table
+
+    N = [10, 20, 40, 80]
+    iterations = [3, 3, 3, 6]
+    median_ms = [0.01 * n * i for n, i in zip(N, iterations, strict=True)]
+    slope = loglog_slope(np.array(N, float), np.array(median_ms))
+    pd.DataFrame({"solver": "linear", "N": N, "median_ms": median_ms, "failures": 0,
+                  "iterations_median": iterations, "loglog_slope": slope}).to_csv(
+        tmp_path / "horizon.csv", index=False)  # fmt: skip
+    board = horizon_table(tmp_path)
+    assert board is not None and board["header"][-2:] == ["iterations", "slope per iteration"]
+    row = board["rows"][0]
+    assert row[-2] == "3, 3, 3, 6" and row[-1] == "1.00" and float(row[-3]) > 1.2

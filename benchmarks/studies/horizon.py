@@ -49,10 +49,12 @@ DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
     ("sqp", {"qp_solver": "daqp-condensed"}, 10),
     ("sqp-rti", {}, None),
     ("sqp", {"qp_solver": "hpipm"}, None),
+    ("sqp", {"qp_solver": "riccati"}, None),
     ("fatrop", {}, None),
 )
 """The study's lines. The condensed backend is in it because its dense QP grows as
-(N nu)^2 and its active-set solve faster still, against the sparse QP's ~N."""
+(N nu)^2 and its active-set solve faster still, against the sparse QP's ~N; the Riccati
+backend because it is the fastest SQP at N = 10."""
 
 TRIMMED = {
     solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
