@@ -78,6 +78,9 @@ WARM_START_FRACTION = 1e-9
 """The shifted warm start's inputs are kept this fraction of each range inside the bounds."""
 RICCATI_OPTIMISATION = "-O2"
 """gcc level of the Riccati step's functions (MX graphs over stage kernels at every N)."""
+DENSE_OPTIMISATION = "-Og"
+"""gcc level of the dense Newton step's functions (its Jacobian a flat SX graph): as fast
+as -O1 for less gcc time (docs/solvers.md, pmp)."""
 
 
 @dataclass(frozen=True)
@@ -385,7 +388,7 @@ class PmpNewtonSolver:
         funcs = list(roles.values())
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
-            level = "-O1" if self.linear_solver == "dense" else RICCATI_OPTIMISATION
+            level = DENSE_OPTIMISATION if self.linear_solver == "dense" else RICCATI_OPTIMISATION
             funcs, self._evaluation = compile_functions(tag, funcs, level)
         compiled = dict(zip(roles, funcs, strict=True))
         fn = {role: BufferedFunction(f) for role, f in compiled.items()}
