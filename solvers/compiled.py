@@ -382,12 +382,13 @@ expanded to 373k instructions, 8.6 MB of C: gcc -O1 took more than 96 s of CPU a
 before it was stopped)."""
 
 
-def stagewise_graphs(functions: list[ca.Function], N: int) -> list[ca.Function]:
+def stagewise_graphs(functions: list[ca.Function], N: int, flat_max_n: int = FLAT_MAX_N
+                     ) -> list[ca.Function]:  # fmt: skip
     """The graphs :func:`compile_stagewise` compiles for horizon ``N``: ``functions``
-    expanded into flat SX up to :data:`FLAT_MAX_N` stages and :data:`FLAT_MAX_INSTRUCTIONS`,
+    expanded into flat SX up to ``flat_max_n`` stages and :data:`FLAT_MAX_INSTRUCTIONS`,
     the MX graphs as they are otherwise (the standalone C export generates the same
     ones)."""
-    if N > FLAT_MAX_N:
+    if flat_max_n < N:
         return list(functions)
     flat = [f.expand() for f in functions]
     if sum(f.n_instructions() for f in flat) > FLAT_MAX_INSTRUCTIONS:
@@ -409,18 +410,20 @@ def compile_stagewise(tag: str, functions: list[ca.Function], N: int, flat_level
 
 
 def compile_stagewise_located(tag: str, functions: list[ca.Function], N: int,
-                              flat_level: str = "-O1", loop_level: str = "-O1"
-                              ) -> CompiledFunctions:  # fmt: skip
-    """:func:`compile_stagewise`, with the library's path."""
+                              flat_level: str = "-O1", loop_level: str = "-O1",
+                              flat_max_n: int = FLAT_MAX_N) -> CompiledFunctions:  # fmt: skip
+    """:func:`compile_stagewise`, with the library's path (flat up to ``flat_max_n``
+    stages)."""
 
     def build() -> CompiledFunctions:
-        graphs = stagewise_graphs(functions, N)
+        graphs = stagewise_graphs(functions, N, flat_max_n)
         if graphs[0].is_a("SXFunction"):
             return compile_located(f"{tag}_sx", graphs, flat_level)
         return compile_located(tag, graphs, loop_level)
 
     # the key before expanding: that costs too
-    return _memoised(_memo_key(f"{tag} from", functions, f"{flat_level} {loop_level}"), build)
+    options = f"{flat_level} {loop_level} {flat_max_n}"
+    return _memoised(_memo_key(f"{tag} from", functions, options), build)
 
 
 NLP_OPTIMISATION = "-Og"

@@ -222,7 +222,8 @@ def test_gauss_newton_phase_qp_is_the_gauss_newton_transcription(
     paper: Problem, ipopt: Solver, seed: int
 ) -> None:
     """The Gauss-Newton QP an exact transcription switches to (cold-start phase) equals the
-    QP of the separate Gauss-Newton transcription at the same point."""
+    QP of the separate Gauss-Newton transcription at the same point (to round-off: the
+    exact transcription's graph is flat at N = 10, the Gauss-Newton one looped)."""
     exact, data = _perturbed_qp(paper, ipopt, seed, "exact", 1e-2)
     gn = QpTranscription(paper, hessian="gauss-newton")
     assert data.z is not None and data.xi0 is not None
@@ -230,8 +231,9 @@ def test_gauss_newton_phase_qp_is_the_gauss_newton_transcription(
     ours = exact.gauss_newton(data)
     scale = np.max(np.abs(ref.P_data))
     assert np.max(np.abs(ours.P_data - ref.P_data)) <= 1e-12 * scale
-    assert np.array_equal(ours.q, ref.q) and ours.correction is None
-    assert np.array_equal(ours.A_data, ref.A_data)
+    assert np.max(np.abs(ours.q - ref.q)) <= 1e-12 * np.max(np.abs(ref.q))
+    assert ours.correction is None
+    assert np.max(np.abs(ours.A_data - ref.A_data)) <= 1e-12 * np.max(np.abs(ref.A_data))
 
 
 @pytest.mark.parametrize("N", [40, 80])

@@ -47,7 +47,12 @@ from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 from solvers.base import FloatArray
-from solvers.compiled import CompiledFunctions, compile_stagewise_located, stagewise_graphs
+from solvers.compiled import (
+    FLAT_MAX_N,
+    CompiledFunctions,
+    compile_stagewise_located,
+    stagewise_graphs,
+)
 from solvers.multiple_shooting import pack_stagewise, unpack_stagewise
 from solvers.symbolic_linalg import cholesky_solve
 
@@ -329,9 +334,11 @@ def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool
     tag = f"sqp_{hessian.replace('-', '_')}_N{problem.N}"
     # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
     # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
-    # (solvers.compiled.compile_stagewise); at N = 80 (MX) 1041 us against 861 at
-    # -O1 (a few % of the step) for gcc 47 s against 112 s of CPU
-    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-Og")
+    # (solvers.compiled.compile_stagewise). The exact Hessian's is flat up to N = 10 (its
+    # looped graph took 1.6-2.5x as long a linearisation); the Gauss-Newton one is looped
+    # at every N (as fast, a sixth of the gcc time): docs/solvers.md, "Compiled code".
+    flat_max_n = FLAT_MAX_N if hessian == "exact" else 0
+    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-Og", flat_max_n)
 
 
 def _stage_functions(problem: Problem, hessian: Hessian
