@@ -113,9 +113,9 @@ class OsqpBackend:
                        self._refine, self._ruiz, self.rho)  # fmt: skip
             self._native = NativeOsqp(library, qp, first, scaling, options)
             if self.polish == "riccati":
-                test = RiccatiBackend()  # its optimality test's tolerances
-                ranges = qp.problem.ub - qp.problem.lb
-                self._native.polish_by_riccati(ranges, test.tol_bound, test.tol_dual)
+                ranges = qp.problem.ub - qp.problem.lb  # the Riccati active set's tolerances:
+                self._native.polish_by_riccati(ranges, RiccatiBackend.tol_bound,
+                                               RiccatiBackend.tol_dual)  # fmt: skip
             return
         P.data = first.P_data * self._P_factor
         A.data = first.A_data * self._A_factor
