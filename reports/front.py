@@ -127,11 +127,12 @@ answer sentence (:func:`solver_answer`); on the paper's ~11 mm path RMS it is ~1
 
 
 def solver_answer(t: pd.DataFrame, root: Path) -> str:
-    """The answer to "which solver?", from the leaderboard's runs: the fastest whose closed
-    loops match the reference's (agreement below :data:`AGREEMENT`) with every run a
-    success, the fastest of those that passed the conformance check if that is another, and
-    the fastest of all with its agreement if it is not among them; "" without leaderboard
-    runs."""
+    """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
+    whose closed loops match the reference's (agreement below :data:`AGREEMENT`) with every
+    run a success and that passed the conformance check (without conformance results: the
+    fastest that matches); then the fastest that matches if it is another (with why it was
+    not picked), and the fastest of all with its agreement if it does not match; "" without
+    leaderboard runs."""
     points = [p for p in leaderboard_points(t) if math.isfinite(p["median_ms"])]
     if not points:
         return ""
@@ -149,22 +150,26 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
 
     exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
              and p["success"] >= 1.0]  # fmt: skip
-    parts = []
-    if exact:
-        parts.append(f"The fastest whose closed loops match the reference's (relative path-RMS "
-                     f"gap below {AGREEMENT:.0e}) with every run a success: "
-                     f"{step(exact[0])}")  # fmt: skip
-        checked = [p for p in exact if verdicts.get(p["label"]) == "conforms"]
-        if verdicts and checked and checked[0] is not exact[0]:
-            parts.append(f"of those that passed the conformance check, {step(checked[0])}")
+    checked = [p for p in exact if verdicts.get(p["label"]) == "conforms"]
+    pick = checked[0] if checked else (exact[0] if exact else None)
+    sentences = []
+    if pick is not None:
+        sentences.append(f"{step(pick)}: its closed loops match the reference's (relative "
+                         f"path-RMS gap below {AGREEMENT:.0e}) with every run a success"
+                         + (" and it passed the conformance check" if checked else ""))  # fmt: skip
+        if exact[0] is not pick:
+            verdict = verdicts.get(exact[0]["label"])
+            why = ("it was not conformance-checked (the check runs the registered solvers "
+                   "at their default options)" if verdict is None
+                   else f"it did not pass the conformance check ({verdict})")  # fmt: skip
+            sentences.append(f"Faster, its closed loops matching too: {step(exact[0])}; {why}")
     if not exact or points[0] is not exact[0]:
         p = points[0]
-        parts.append(f"the fastest of all, {p['label']} ({p['median_ms']:.3f} ms), "
-                     + ("is the reference" if p["role"] == "reference" else
-                        f"has a relative path-RMS gap of {_gap_text(p['gap'], False)} to the "
-                        "reference's closed loop"))  # fmt: skip
-    text = "; ".join(parts)
-    return f"{text[0].upper()}{text[1:]}."
+        sentences.append(f"The fastest of all, {p['label']} ({p['median_ms']:.3f} ms), "
+                         + ("is the reference" if p["role"] == "reference" else
+                            f"has a relative path-RMS gap of {_gap_text(p['gap'], False)} to "
+                            "the reference's closed loop"))  # fmt: skip
+    return " ".join(f"{x}." for x in sentences)
 
 
 def weighting_list(t: pd.DataFrame) -> list[str]:

@@ -451,14 +451,21 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
     short = sorted(set(study.solver) - set(study[max(Ns) == study.N].solver))
     note = "; ".join(f"{s}: {TRIMMED.get(s, 'not run at every N')}" for s in short)
     title = (
-        "Median solve time per step (ms) against the horizon N, and the log-log slope; the "
-        "median iterations a step at each N and the slope of the time per iteration (their "
-        "ratio), which separates the work an iteration from the iterations' growth "
+        'Median solve time per step (ms) against the horizon N ("(k failed)": failed solves '
+        "at that N) and its log-log slope; the median iterations a step at each N, in the "
+        "order of the N columns, and the log-log slope of the time divided by the "
+        "iterations, which separates the work an iteration from the iterations' growth "
         "(paper scenario, logistic beta = 1, two workers in parallel)"
     )
     return table(
         title,
-        ["solver", *(f"N = {n}" for n in Ns), "slope", "iterations", "slope per iteration"],
+        [
+            "solver",
+            *(f"N = {n}" for n in Ns),
+            "slope",
+            "iterations at each N",
+            "slope of time / iteration",
+        ],
         rows,
         "horizon",
         f"Measured at short horizons only: {note}" if note else "",

@@ -69,23 +69,34 @@ def test_leaderboard_rows_ratios_and_agreement(tmp_path: Path) -> None:
 
 
 def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path: Path) -> None:
-    """The fastest solver whose closed loops are the reference's, its ratio to the fastest
-    peer, then the fastest conforming one if another, and the fastest of all (the real-time
-    one here: slower than the PMP, so not named) only when it is not the first."""
+    """One pick: the fastest solver whose closed loops are the reference's and that passed
+    the conformance check (without conformance results, the fastest that matches), its
+    ratio to the fastest peer; then a faster matching one with why it was not picked, and
+    the fastest of all (the real-time one here: slower than the PMP, so not named) only when
+    it does not match."""
     t = study()
     text = solver_answer(t, tmp_path)
-    assert text.startswith("The fastest whose closed loops match the reference's")
-    assert "pontryagin, 0.400 ms a step, 2.0x faster than fast-ip, the fastest peer" in text
+    assert text.startswith("pontryagin, 0.400 ms a step, 2.0x faster than fast-ip, the "
+                           "fastest peer: its closed loops match the reference's")  # fmt: skip
     assert "one-step" not in text and "conformance" not in text
     (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
         "solver,conforms,declared,reason\npontryagin,False,,\nfast-ip,True,,\n"
     )
     checked = solver_answer(t, tmp_path)
-    assert "of those that passed the conformance check, fast-ip, 0.800 ms a step" in checked
+    assert checked.startswith("fast-ip, 0.800 ms a step: its closed loops match")
+    assert "and it passed the conformance check." in checked
+    assert ("Faster, its closed loops matching too: pontryagin, 0.400 ms a step, 2.0x "
+            "faster than fast-ip, the fastest peer; it did not pass the conformance check "
+            "(no).") in checked  # fmt: skip
+    (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
+        "solver,conforms,declared,reason\nfast-ip,True,,\n"
+    )
+    unchecked = solver_answer(t, tmp_path)
+    assert "the fastest peer; it was not conformance-checked (the check runs" in unchecked
     faster_rt = t.assign(solve_median_ms=t.solve_median_ms.where(t.solver_label != "one-step",
                                                                  0.1))  # fmt: skip
     last = solver_answer(faster_rt, tmp_path)
-    assert "the fastest of all, one-step (0.100 ms), has a relative path-RMS gap of 2.5e-02" in last
+    assert "The fastest of all, one-step (0.100 ms), has a relative path-RMS gap of 2.5e-02" in last
     assert solver_answer(t.iloc[0:0], tmp_path) == ""
 
 
@@ -264,7 +275,7 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
     tmp_path: Path,
 ) -> None:
     """Time linear in N an iteration, iterations doubling from N = 10 to 80: the slope is
-    above 1, the slope per iteration 1."""
+    above 1, the slope of the time per iteration 1."""
     from benchmarks.studies.horizon import loglog_slope
     from reports.tables import horizon_table
 
@@ -276,6 +287,9 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
                   "iterations_median": iterations, "loglog_slope": slope}).to_csv(
         tmp_path / "horizon.csv", index=False)  # fmt: skip
     board = horizon_table(tmp_path)
-    assert board is not None and board["header"][-2:] == ["iterations", "slope per iteration"]
+    assert board is not None and board["header"][-2:] == [
+        "iterations at each N",
+        "slope of time / iteration",
+    ]
     row = board["rows"][0]
     assert row[-2] == "3, 3, 3, 6" and row[-1] == "1.00" and float(row[-3]) > 1.2
