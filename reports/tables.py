@@ -542,8 +542,10 @@ def stage_table(root: Path) -> dict[str, Any] | None:
              "stage (s; CPU above wall: the stage kept several cores busy), the time its processes "
              "spent in gcc compiling generated code (s, summed over its gcc runs; 0 with a warm "
              "compile cache) and the machine's "
-             "1-minute load average when it started (above the number of cores: other work "
-             "shared the machine and stretched the wall times); the report's own rendering "
+             "1-minute load average when it started (the previous stage's processes and "
+             "bench's own background compiles count in it; well above the number of cores, "
+             "other work shared the machine and stretched the wall times); the report's own "
+             "rendering "
              "comes after and is not in it")  # fmt: skip
     header = ["stage", "what", "wall time (s)", "CPU time (s)", "gcc (s, runs)", "load at start",
               "commands"]  # fmt: skip
