@@ -376,10 +376,10 @@ independent of N). Each caller picks gcc's level for the flat and the looped gra
 measurement (see :func:`compile_stagewise`). The PMP's Riccati step does not use this: its
 fused stage kernels are as fast as MX graphs (16 us against 14 us flat at N = 10, 31 s of
 gcc flat) and compile at -O2 at every N (:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`)."""
-FLAT_MAX_INSTRUCTIONS = 150_000
-"""Flat graphs larger than this keep the MX graph at any N (the spline path's PMP functions
-expanded to 373k instructions, 8.6 MB of C: gcc -O1 took more than 96 s of CPU and 2.1 GB
-before it was stopped)."""
+FLAT_MAX_INSTRUCTIONS = 70_000
+"""Flat graphs larger than this keep the MX graph at any N: the spline path's exact SQP
+linearisation (77k instructions flat; the other scenarios' 32-57k) linearises as fast
+looped, for an eighth of the gcc time (docs/solvers.md, "Compiled code")."""
 
 
 def stagewise_graphs(functions: list[ca.Function], N: int, flat_max_n: int = FLAT_MAX_N
