@@ -329,6 +329,16 @@ static void multipliers(rqp_t *s, const double *H, const double *T, const double
     }
 }
 
+/* Before a backward sweep from stage N-1: the terminal block folded into the last stage,
+ * the value function at N zero. */
+static void terminal_value(rqp_t *s, const double *H, const double *T, const double *A,
+                           const double *B, const double *q, const double *c) {
+    int N = s->N, nx = s->nx;
+    fold_terminal(s, H, T, A, B, q, c);
+    memset(s->P + N * nx * nx, 0, sizeof(double) * nx * nx);
+    memset(s->p + N * nx, 0, sizeof(double) * nx);
+}
+
 /* The held input whose multiplier has the most wrong sign beyond the tolerance (the
  * multiplier times the input's range below -tol_dual times the largest such product, at
  * least 1), or -1 if none. */
@@ -401,9 +411,7 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
             s->du[i] = 0.0;
         }
     }
-    fold_terminal(s, H, T, A, B, q, c);
-    memset(s->P + N * nx * nx, 0, sizeof(double) * nx * nx);
-    memset(s->p + N * nx, 0, sizeof(double) * nx);
+    terminal_value(s, H, T, A, B, q, c);
     top = N - 1;
     status = RQP_ITERATION_CAP;
     for (it = 1; it <= max_iter; it++) {
@@ -468,9 +476,7 @@ int rqp_solve_on(void *handle, const int *held, const double *H, const double *T
         s->W[i] = held[i];
         s->du[i] = held[i] > 0 ? ubu[i] : (held[i] < 0 ? lbu[i] : 0.0);
     }
-    fold_terminal(s, H, T, A, B, q, c);
-    memset(s->P + N * nx * nx, 0, sizeof(double) * nx * nx);
-    memset(s->p + N * nx, 0, sizeof(double) * nx);
+    terminal_value(s, H, T, A, B, q, c);
     if (!backward(s, N - 1, H, A, B, q, c)) return 2;
     forward(s, A, B, c, x0);
     memcpy(s->du, s->dux, sizeof(double) * nw);
