@@ -423,6 +423,14 @@ def pareto_tables(root: Path) -> list[dict[str, Any]]:
     return out
 
 
+def _steps(study: pd.DataFrame) -> str:
+    """``"60 closed-loop steps, "`` from the study's steps column ("" without one)."""
+    if "steps" not in study or study.steps.isna().all():
+        return ""
+    counts = sorted({int(n) for n in study.steps.dropna()})
+    return f"{'/'.join(str(n) for n in counts)} closed-loop steps, "
+
+
 def horizon_table(root: Path) -> dict[str, Any] | None:
     """The horizon study's table (``python -m benchmarks horizon``), if it was run."""
     path = root / HORIZON_CSV
@@ -455,7 +463,8 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         "at that N) and its log-log slope; the median iterations a step at each N, in the "
         "order of the N columns, and the log-log slope of the time divided by the "
         "iterations, which separates the work an iteration from the iterations' growth "
-        "(paper scenario, logistic beta = 1, two workers in parallel)"
+        f"(paper scenario from its start, {_steps(study)}logistic beta = 1, two workers in "
+        "parallel)"
     )
     return table(
         title,

@@ -283,13 +283,15 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
     iterations = [3, 3, 3, 6]
     median_ms = [0.01 * n * i for n, i in zip(N, iterations, strict=True)]
     slope = loglog_slope(np.array(N, float), np.array(median_ms))
-    pd.DataFrame({"solver": "linear", "N": N, "median_ms": median_ms, "failures": 0,
-                  "iterations_median": iterations, "loglog_slope": slope}).to_csv(
+    pd.DataFrame({"solver": "linear", "N": N, "steps": 60, "median_ms": median_ms,
+                  "failures": 0, "iterations_median": iterations,
+                  "loglog_slope": slope}).to_csv(
         tmp_path / "horizon.csv", index=False)  # fmt: skip
     board = horizon_table(tmp_path)
     assert board is not None and board["header"][-2:] == [
         "iterations at each N",
         "slope of time / iteration",
     ]
+    assert "from its start, 60 closed-loop steps, logistic" in board["title"]
     row = board["rows"][0]
     assert row[-2] == "3, 3, 3, 6" and row[-1] == "1.00" and float(row[-3]) > 1.2

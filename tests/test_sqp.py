@@ -16,7 +16,7 @@ from solvers.sqp.backends.cvxpy_backend import CvxpyBackend
 from solvers.sqp.backends.osqp_backend import OsqpBackend
 from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
 from solvers.sqp.solver import SqpSolver
-from solvers.sqp.transcription import QpTranscription, convexify
+from solvers.sqp.transcription import QpTranscription, convexify, convexify_function
 from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
@@ -283,6 +283,33 @@ def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
     blocks, *_, indefinite = convexify(H, T, A, B, c, nx, np.ones(nu))
     assert indefinite
     assert blocks[0, nx + 1, nx + 1] > 1.0
+
+
+@pytest.mark.parametrize("N", [1, 2, 7])
+def test_compiled_convexification_is_the_numpy_sweep(N: int) -> None:
+    """The CasADi sweep (stages reordered by index gathers, the terminal cross term moved
+    into the last stage) gives :func:`convexify`'s blocks, linear terms, P_{k+1} and T_xw on
+    random stages whose input blocks stay definite, in the flat layouts of the
+    linearisation."""
+    nx, nu = 3, 2
+    n = nx + nu
+    rng = np.random.default_rng(N)
+    root = rng.standard_normal((N, n, n))
+    H = root @ root.transpose(0, 2, 1) + 0.1 * np.eye(n)
+    T = (lambda r: r @ r.T)(rng.standard_normal((n, n)))
+    A = rng.standard_normal((N, nx, nx))
+    B = rng.standard_normal((N, nx, nu))
+    c = rng.standard_normal((N, nx))
+    blocks, terminal, lin, P_next, T_xw, indefinite = convexify(H, T, A, B, c, nx)
+    assert not indefinite and not terminal.any()
+    col = lambda X: np.ascontiguousarray(X.transpose(0, 2, 1)).ravel()  # noqa: E731
+    out = convexify_function(N, nx, nu)(col(H), T.T.ravel(), col(A), col(B), c.ravel())
+    got_blocks, got_lin, got_P, got_Txw, pivot = (np.asarray(o).ravel() for o in out)
+    scale = np.max(np.abs(blocks))
+    assert np.max(np.abs(got_blocks - col(blocks))) <= 1e-12 * scale
+    assert np.max(np.abs(got_lin - lin.ravel())) <= 1e-12 * np.max(np.abs(lin))
+    assert np.max(np.abs(got_P - col(P_next))) <= 1e-12 * np.max(np.abs(P_next))
+    assert np.array_equal(got_Txw, T_xw.T.ravel()) and float(pivot[0]) > 0.0
 
 
 def test_rti_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:

@@ -32,6 +32,7 @@ from benchmarks.harness.policies import (
     resolve_policy_options,
 )
 from benchmarks.harness.store import StoreError
+from benchmarks.studies.horizon import STEPS
 from benchmarks.studies.registry import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
@@ -310,7 +311,8 @@ def _add_study_parsers(sub: Any) -> None:
     report.add_argument("dir", type=Path)
 
     horizon = _command(sub, "horizon", "solve time against N -> DIR/horizon.csv")
-    horizon.add_argument("--steps", type=_positive_int, default=15)
+    horizon.add_argument("--steps", type=_positive_int, default=STEPS,
+                         help=f"closed-loop steps per point (default {STEPS})")  # fmt: skip
     horizon.add_argument("--horizons", default="10,20,40,80",
                          help=f"comma-separated N, each at most {MAX_HORIZON}")  # fmt: skip
     horizon.add_argument("--solvers", default=None,

@@ -1,9 +1,9 @@
 """Solve time against the horizon N: closed-loop runs at N in {10, 20, 40, 80} per solver.
 
 For each solver and N, the paper scenario (logistic beta = 1) runs ``steps`` sampling
-periods; the median warm-started solve time is recorded with the convergence time (as a
-sanity check that the run still follows the path). The log-log slope of median time
-against N is fitted by least squares over the N measured.
+periods (:data:`STEPS` by default); the median warm-started solve time is recorded with the
+iterations and failures. The log-log slope of median time against N is fitted by least
+squares over the N measured.
 
 The points run on a local process pool, the largest N first (their set-up, mostly gcc
 compiling the solver's generated C, is the longest): every point is set up first, so that
@@ -38,6 +38,13 @@ from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver
 
 HORIZONS = (10, 20, 40, 80)
+STEPS = 60
+"""Closed-loop steps per point: 6 s from the paper's start, the approach to the path and
+the first metres along it. The first 15 steps alone are the approach, where the weight and
+the prediction change most from one step to the next; there every Newton-type solver
+needs more iterations at N = 80 than at N <= 40 (measured, medians over steps 1-14: FATROP
+6 -> 7.5, IPOPT 5 -> 6, pmp 3 -> 5, sqp 3 -> 4), over 60 steps none does (docs/scores.md,
+Horizon study)."""
 HorizonSolver = tuple[str, dict[str, Any], int | None]
 """(registered name or plugin, options, largest N measured or None for every N)."""
 DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
@@ -97,7 +104,8 @@ def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dic
     warm = log.solve_time_s[1:] * 1e3
     spec = check_solver_name(name)
     return {"solver": solver_label(name, options), "solver_name": name, "N": N,
-            "median_ms": float(np.median(warm)), "p95_ms": float(np.percentile(warm, 95)),
+            "steps": steps, "median_ms": float(np.median(warm)),
+            "p95_ms": float(np.percentile(warm, 95)),
             "setup_s": setup_s, "iterations_median": float(np.median(log.iterations[1:])),
             "failures": log.failures, "solver_peer": spec.peer,
             "solver_reference": spec.reference, "solver_family": spec.family,
@@ -133,7 +141,7 @@ def _run_points(points: list[tuple[Any, ...]], workers: int) -> list[dict[str, A
 
 
 def horizon_study(
-    out: Path, steps: int = 15, horizons: tuple[int, ...] = HORIZONS,
+    out: Path, steps: int = STEPS, horizons: tuple[int, ...] = HORIZONS,
     solvers: Sequence[HorizonSolver] | None = None, workers: int | None = None,
 ) -> pd.DataFrame:  # fmt: skip
     """Run the study at the ``horizons`` (stages) on ``workers`` processes (default: the

@@ -233,6 +233,15 @@ def convexify(
     return out, terminal, lin, P_next, Txw.copy(), indefinite
 
 
+def _stages_reversed(size: int, N: int, first: int | None = None) -> list[int]:
+    """Indices that take a flat array of ``N`` stage blocks of ``size`` entries to the
+    blocks in reverse stage order; ``first``: where the (replaced) last stage's block
+    starts instead."""
+    start = (N - 1) * size if first is None else first
+    head = list(range(start, start + size))
+    return head + [k * size + i for k in range(N - 2, -1, -1) for i in range(size)]
+
+
 def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
     """:func:`convexify` as one CasADi function (a backward ``mapaccum`` over the stages),
     for the case where every ``G_ww`` is positive definite; its last output is the smallest
@@ -240,7 +249,9 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
 
     Inputs and outputs use :meth:`QpTranscription.linearise`'s flat layouts:
     ``(H (n n N), HT (n n), A (nx nx N), B (nx nu N), c (nx N)) ->
-    (blocks (n n N), lin (n N), P_next (nx nx N), T_xw (nx nu), min pivot)``.
+    (blocks (n n N), lin (n N), P_next (nx nx N), T_xw (nx nu), min pivot)``. The stages
+    are reordered by one index gather per array (no per-stage slices), so the graph's size
+    does not grow with N beyond its index tables.
     """
     n = nx + nu
     P, Hk = ca.SX.sym("P", nx, nx), ca.SX.sym("H", n, n)
@@ -256,30 +267,30 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
     sweep = stage.mapaccum("cvx_sweep", N)
     H, HT = ca.MX.sym("H", n * n * N), ca.MX.sym("HT", n * n)
     A, B, c = ca.MX.sym("A", nx * nx * N), ca.MX.sym("B", nx * nu * N), ca.MX.sym("c", nx * N)
-    Hs = [ca.reshape(H[k * n * n : (k + 1) * n * n], n, n) for k in range(N)]
-    As = [ca.reshape(A[k * nx * nx : (k + 1) * nx * nx], nx, nx) for k in range(N)]
-    Bs = [ca.reshape(B[k * nx * nu : (k + 1) * nx * nu], nx, nu) for k in range(N)]
-    cs = [c[k * nx : (k + 1) * nx] for k in range(N)]
+    A_last = ca.reshape(A[(N - 1) * nx * nx :], nx, nx)
+    B_last = ca.reshape(B[(N - 1) * nx * nu :], nx, nu)
+    c_last = c[(N - 1) * nx :]
     T = ca.reshape(HT, n, n)
     Txx, Txw, Tww = T[:nx, :nx], T[:nx, nx:], T[nx:, nx:]
-    cross = As[-1].T @ Txw
-    last = Hs[-1] + ca.blockcat([[ca.MX(nx, nx), cross], [cross.T,
-                                 Bs[-1].T @ Txw + Txw.T @ Bs[-1] + Tww]])  # fmt: skip
-    Hs[-1] = last
-    rev = list(range(N - 1, -1, -1))
+    cross = A_last.T @ Txw
+    last = ca.reshape(H[(N - 1) * n * n :], n, n) + ca.blockcat(
+        [[ca.MX(nx, nx), cross], [cross.T, B_last.T @ Txw + Txw.T @ B_last + Tww]])  # fmt: skip
+    H_rev = ca.vertcat(H, ca.vec(last))[_stages_reversed(n * n, N, N * n * n)]
     swept: Any = sweep(
-        0.5 * (Txx + Txx.T), ca.horzcat(*[Hs[k] for k in rev]), ca.horzcat(*[As[k] for k in rev]),
-        ca.horzcat(*[Bs[k] for k in rev]), ca.horzcat(*[cs[k] for k in rev]),
+        0.5 * (Txx + Txx.T), ca.reshape(H_rev, n, n * N),
+        ca.reshape(A[_stages_reversed(nx * nx, N)], nx, nx * N),
+        ca.reshape(B[_stages_reversed(nx * nu, N)], nx, nu * N),
+        ca.reshape(c[_stages_reversed(nx, N)], nx, N),
     )  # fmt: skip
     _, blocks, lin, P_next, piv = swept
-    lin_k: list[Any] = [lin[:, j] for j in range(N)][::-1]
-    lin_k[-1] = lin_k[-1] + ca.vertcat(ca.MX(nx, 1), Txw.T @ cs[-1])
-    blocks_k: list[Any] = [blocks[:, j * n : (j + 1) * n] for j in range(N)][::-1]
-    P_list: list[Any] = [P_next[:, j * nx : (j + 1) * nx] for j in range(N)][::-1]
+    # the reverse of a reversal is itself: the same gathers put the stages back in order
+    lin_fwd = ca.vec(lin)[_stages_reversed(n, N)]
+    last_lin = lin_fwd[n * (N - 1) :] + ca.vertcat(ca.MX(nx, 1), Txw.T @ c_last)
+    lin_out = ca.vertcat(lin_fwd[: n * (N - 1)], last_lin)
     outputs: list[Any] = [
-        ca.vertcat(*[ca.vec(b) for b in blocks_k]),
-        ca.vertcat(*lin_k),
-        ca.vertcat(*[ca.vec(pk) for pk in P_list]),
+        ca.vec(blocks)[_stages_reversed(n * n, N)],
+        lin_out,
+        ca.vec(P_next)[_stages_reversed(nx * nx, N)],
         ca.vec(Txw),
         ca.mmin(piv),
     ]
@@ -332,13 +343,16 @@ def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool
     if not compiled:
         return CompiledFunctions(stagewise_graphs(funcs, problem.N), "interpreted", None)
     tag = f"sqp_{hessian.replace('-', '_')}_N{problem.N}"
-    # -Og, flat and looped: at N = 10 the linearisation 2 us slower than at -O2 (of a
-    # step of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
+    # Flat graphs at -Og: at N = 10 the linearisation 2 us slower than at -O2 (of a step
+    # of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
     # (solvers.compiled.compile_stagewise). The exact Hessian's is flat up to N = 10 (its
-    # looped graph took 1.6-2.5x as long a linearisation); the Gauss-Newton one is looped
-    # at every N (as fast, a sixth of the gcc time): docs/solvers.md, "Compiled code".
-    flat_max_n = FLAT_MAX_N if hessian == "exact" else 0
-    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-Og", flat_max_n)
+    # looped graph took 1.6-2.5x as long a linearisation) and looped beyond at -O3 (steps
+    # 15-20 % shorter than at -Og for about 1 s more of gcc); the Gauss-Newton one is
+    # looped at every N at -Og (-O3 gained 3 %): docs/solvers.md, "Compiled code".
+    exact = hessian == "exact"
+    flat_max_n = FLAT_MAX_N if exact else 0
+    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-O3" if exact else "-Og",
+                                     flat_max_n)  # fmt: skip
 
 
 def _stage_functions(problem: Problem, hessian: Hessian
