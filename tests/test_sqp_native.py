@@ -136,6 +136,43 @@ def test_osqp_c_api_equals_its_python_interface(paper: Problem, ipopt: Solver, s
         assert np.max(np.abs(a.y - b.y)) < SAME_SOLVER_REL * np.max(np.abs(b.y))
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_riccati_on_the_unconvexified_qp_takes_the_convexified_step(
+    paper: Problem, ipopt: Solver, seed: int
+) -> None:
+    """The exact Hessian's blocks as they are (``convexified=False``, indefinite stage
+    blocks) and convexified give the Riccati active set the same step, and its multipliers
+    are the convexified QP's mapped back (``nlp_multipliers``); a stage whose reduced input
+    Hessian is not definite comes back ``not_definite``, not as a step."""
+    import dataclasses
+
+    qp, first = _perturbed_qp(paper, ipopt, seed, "exact", 1e-3)
+    convexified, as_is = RiccatiBackend(), RiccatiBackend()
+    convexified.setup(qp, first)
+    step = convexified.solve(first)  # multipliers, for the dynamics' curvature
+    assert step.ok and first.z is not None and first.xi0 is not None
+    y_first = qp.nlp_multipliers(first, step.d, step.y)
+    z = first.z.copy()
+    z[: paper.nx] = first.xi0  # as every SQP iterate: nlp_multipliers' initial rows exact
+    data = qp.linearise(z, first.xi0, 0.5, y_first)
+    raw_qp = QpTranscription(paper, hessian="exact", convexified=False)
+    raw = raw_qp.linearise(z, first.xi0, 0.5, y_first)
+    assert raw.correction is None and data.correction is not None and raw.blocks is not None
+    stages = raw.blocks[0].reshape(paper.N, 11, 11)
+    assert min(np.min(np.linalg.eigvalsh(h)) for h in stages) < 0.0  # indefinite blocks
+    as_is.setup(raw_qp, raw)
+    a, b = convexified.solve(data), as_is.solve(raw)
+    assert a.ok and b.ok and not b.not_definite
+    assert np.max(np.abs(a.d - b.d) / _width(qp)) < 1e3 * SAME_SOLVER_REL
+    y = qp.nlp_multipliers(data, a.d, a.y)
+    assert np.max(np.abs(y - b.y)) < 1e3 * SAME_SOLVER_REL * np.max(np.abs(y))
+    assert max(_kkt(raw_qp, raw, b.d, b.y)) < QP_KKT_REL
+    H = raw.blocks[0].copy()
+    H.reshape(paper.N, 11, 11)[0, 7:, 7:] -= 1e9 * np.eye(4)  # stage 0's input block
+    bad = as_is.solve(dataclasses.replace(raw, blocks=(H, *raw.blocks[1:])))
+    assert not bad.ok and bad.not_definite
+
+
 @pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
 @pytest.mark.parametrize("seed", range(3))
 def test_osqp_riccati_polish_is_the_qps_kkt_point(paper: Problem, ipopt: Solver, seed: int,
@@ -247,8 +284,12 @@ def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenari
     gap = np.max(np.abs(np.asarray(fused.states)[:, :2] - np.asarray(python.states)[:, :2]))
     assert gap < FUSED_VS_PYTHON_M
     assert list(fused.iterations) == list(python.iterations)
-    if scenario == "circle-centre":
+    if scenario == "circle-centre" and (backend == "osqp" or name == "sqp-rti"):
         assert any(i["handed_back"] for i in fused.info)
+    elif scenario == "circle-centre":  # the exact blocks unconvexified: no shift to hand back
+        # warm-started solves where the Riccati recursion found a reduced Hessian not
+        # definite and took the Gauss-Newton QP in C (and in Python: the same iterations)
+        assert any(i["gauss_newton_qps"] for i in fused.info[2:])
 
 
 def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> None:

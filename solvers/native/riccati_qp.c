@@ -35,7 +35,8 @@
 #include "stage_qp.h"
 #include "riccati_qp.h"
 
-enum { RQP_SOLVED, RQP_ITERATION_CAP, RQP_NOT_DEFINITE, RQP_BAD_BOUNDS, RQP_NON_FINITE };
+enum { RQP_SOLVED, RQP_ITERATION_CAP, RQP_NOT_DEFINITE = STAGE_QP_NOT_DEFINITE,
+       RQP_BAD_BOUNDS, RQP_NON_FINITE };
 static const char *RQP_STATUS[] = {"solved", "iteration cap",
                                    "reduced Hessian not positive definite", "empty box",
                                    "non-finite step"};

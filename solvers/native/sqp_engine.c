@@ -12,7 +12,10 @@
  * backtracking. The comparisons and the arithmetic are those of the Python loop, in its
  * order. Two cases go back to that loop ("hand back", with the state at the start of the
  * iteration, before any QP): a warm start to re-initialise, and a convexification that
- * needs a shift (the compiled sweep's smallest pivot not positive).
+ * needs a shift (the compiled sweep's smallest pivot not positive). With a QP solver that
+ * takes the exact blocks unconvexified (hessian 2 at creation), there is no sweep: where the
+ * solver finds a reduced Hessian not positive definite (STAGE_QP_NOT_DEFINITE), the
+ * iteration takes the Gauss-Newton QP instead.
  *
  * Layouts: z = [x_0, w_0, ..., x_{N-1}, w_{N-1}, x_N] (n = N (nx + nu) + nx); multipliers
  * y = [initial rows (nx), dynamics rows (N nx), input boxes (N nu)] in OSQP's convention.
@@ -27,7 +30,8 @@
 typedef long long int casadi_int;
 typedef int (*casadi_fn)(const double **arg, double **res, casadi_int *iw, double *w, int mem);
 
-/* the outputs of sqp_linearise (the exact-Hessian transcription has all, Gauss-Newton 8) */
+/* the outputs of sqp_linearise (the exact-Hessian transcription has all, or the first 10
+ * unconvexified; the Gauss-Newton one the first 8) */
 enum { OUT_H, OUT_G, OUT_A, OUT_B, OUT_DEFECT, OUT_HT, OUT_GT, OUT_J, OUT_H_GN, OUT_HT_GN,
        OUT_CVX_H, OUT_CVX_LIN, OUT_CVX_P, OUT_CVX_TXW, OUT_CVX_PIVOT, MAX_OUT };
 
@@ -42,7 +46,7 @@ typedef struct {
 } lin_t;
 
 typedef struct {
-    int N, nx, nu, nb, n, n_eq, m, exact, n_out;
+    int N, nx, nu, nb, n, n_eq, m, exact, convexified, n_out;
     casadi_fn lin_fn, merit_fn, step_fn;
     const double **arg;
     double **res;
@@ -58,10 +62,11 @@ typedef struct {
 
 static void *zeros(int count, size_t size) { return calloc(count > 1 ? count : 1, size); }
 
-/* fns: sqp_linearise, sqp_merit, sqp_euler_step; work: the largest of their sz_arg, sz_res,
+/* hessian: 0 Gauss-Newton, 1 exact and convexified, 2 exact, unconvexified; fns:
+ * sqp_linearise, sqp_merit, sqp_euler_step; work: the largest of their sz_arg, sz_res,
  * sz_iw, sz_w; sizes: the n_out output sizes of the linearisation; qp: a stage_qp_solve and
  * its handle. */
-void *sqp_engine_create(int N, int nx, int nu, int exact, void *lin_fn, void *merit_fn,
+void *sqp_engine_create(int N, int nx, int nu, int hessian, void *lin_fn, void *merit_fn,
                         void *step_fn, const long long *work, int n_out, const int *sizes,
                         const double *lb, const double *ub, void *qp_solve, void *qp) {
     engine_t *e = calloc(1, sizeof(engine_t));
@@ -73,7 +78,8 @@ void *sqp_engine_create(int N, int nx, int nu, int exact, void *lin_fn, void *me
     e->n = N * e->nb + nx;
     e->n_eq = nx * (N + 1);
     e->m = e->n_eq + nu * N;
-    e->exact = exact;
+    e->exact = hessian != 0;
+    e->convexified = hessian == 1;
     e->n_out = n_out;
     e->lin_fn = (casadi_fn)lin_fn;
     e->merit_fn = (casadi_fn)merit_fn;
@@ -328,7 +334,7 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
     for (;;) {
         const double *H, *T;
         double t;
-        int accepted = 0, convexified;
+        int accepted = 0, convexified, gauss_newton, qp_code;
         L = &e->slot[cur];
         if (reinit && !(L->feas <= reinit_defect)) break; /* the warm start's nodes drifted */
         reinit = 0;
@@ -353,14 +359,14 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
             break;
         }
         if (gn_phase && have_y && kkt <= gn_kkt && L->feas <= gn_feas) gn_phase = 0;
-        if (!gn_phase && e->exact && !(L->out[OUT_CVX_PIVOT][0] > 0.0)) break; /* a shift */
-        /* the QP: convexified blocks and linear terms, or the Gauss-Newton ones (of the
-         * Gauss-Newton transcription, or of the exact one in its cold-start phase) */
-        convexified = e->exact && !gn_phase;
-        gn_qps += e->exact && gn_phase;
-        H = convexified ? L->out[OUT_CVX_H]
-                        : (e->exact ? L->out[OUT_H_GN] : L->out[OUT_H]);
-        T = convexified ? e->Hzero : (e->exact ? L->out[OUT_HT_GN] : L->out[OUT_HT]);
+        if (!gn_phase && e->convexified && !(L->out[OUT_CVX_PIVOT][0] > 0.0))
+            break; /* a shift */
+        /* the QP: convexified blocks and linear terms, the exact blocks unconvexified, or
+         * the Gauss-Newton ones (of the Gauss-Newton transcription, or of the exact one in
+         * its cold-start phase) */
+        convexified = e->convexified && !gn_phase;
+        gauss_newton = e->exact && gn_phase;
+        gn_qps += gauss_newton;
         memcpy(e->q, e->grad, sizeof(double) * n);
         if (convexified)
             for (i = 0; i < N * nb; i++) e->q[i] += L->out[OUT_CVX_LIN][i];
@@ -374,8 +380,22 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
             }
         memcpy(e->y_prev, y, sizeof(double) * e->m);
         time_limit = isfinite(planned) ? fmax(0.0, planned - (stage_qp_now() - start)) : -1.0;
-        if (e->qp_solve(e->qp, H, T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp, e->x0,
-                        e->lbu, e->ubu, time_limit, e->d, y, &qp_report) != 0) {
+        for (;;) {
+            H = convexified ? L->out[OUT_CVX_H]
+                            : (gauss_newton ? L->out[OUT_H_GN] : L->out[OUT_H]);
+            T = convexified ? e->Hzero : (gauss_newton ? L->out[OUT_HT_GN] : L->out[OUT_HT]);
+            qp_code = e->qp_solve(e->qp, H, T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp,
+                                  e->x0, e->lbu, e->ubu, time_limit, e->d, y, &qp_report);
+            if (qp_code != STAGE_QP_NOT_DEFINITE || !e->exact || convexified || gauss_newton)
+                break;
+            /* the exact blocks' reduced Hessian is not definite: the Gauss-Newton QP */
+            t_build += qp_report.build_s;
+            t_qp += qp_report.solve_s;
+            qp_iters += qp_report.iterations;
+            gauss_newton = 1;
+            gn_qps++;
+        }
+        if (qp_code != 0) {
             t_build += qp_report.build_s;
             t_qp += qp_report.solve_s;
             qp_iters += qp_report.iterations;

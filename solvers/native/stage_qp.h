@@ -23,8 +23,13 @@ typedef struct {
     char status[64];  /* the solver's status text */
 } stage_qp_report;
 
-/* Returns 0 when d and y hold the QP's solution. time_limit: s, negative for none (solvers
- * without a time limit ignore it). */
+/* The return code of a solver that takes unconvexified stage blocks (riccati_qp.c) when a
+ * stage's reduced input Hessian is not positive definite. */
+#define STAGE_QP_NOT_DEFINITE 2
+
+/* Returns 0 when d and y hold the QP's solution, STAGE_QP_NOT_DEFINITE (see above), other
+ * codes for other failures. time_limit: s, negative for none (solvers without a time limit
+ * ignore it). */
 typedef int (*stage_qp_solve)(void *handle, const double *H, const double *T, const double *A,
                               const double *B, const double *q, const double *c,
                               const double *x0, const double *lbu, const double *ubu,

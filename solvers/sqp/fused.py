@@ -10,8 +10,9 @@ back through the convexification, and the line search (the full step's linearisa
 the merit's parts, the second-order correction, backtracking). Two cases it hands back to
 the Python loop, with the state at the start of that iteration and before any QP: a warm
 start to re-initialise (a rollout) and an exact-Hessian convexification that needs a shift
-(a numpy sweep). The cold start's Gauss-Newton phase runs in C too. Both loops take the
-same branches on the same numbers.
+(a numpy sweep). The cold start's Gauss-Newton phase runs in C too, and so does the
+Gauss-Newton QP that replaces an unconvexified exact one whose reduced Hessian the QP
+solver finds not definite. Both loops take the same branches on the same numbers.
 """
 
 from __future__ import annotations
@@ -96,6 +97,13 @@ def _engine_library() -> ctypes.CDLL:
     return library
 
 
+def _hessian_code(qp: QpTranscription) -> int:
+    """The engine's ``hessian``: 0 Gauss-Newton, 1 exact and convexified, 2 exact as it is."""
+    if qp.hessian != "exact":
+        return 0
+    return 1 if qp.convexified else 2
+
+
 class FusedSqp:
     """The engine for one transcription and one C QP solver (module docstring)."""
 
@@ -121,7 +129,7 @@ class FusedSqp:
         double_p = ctypes.POINTER(ctypes.c_double)
         address = [ctypes.cast(self._casadi[f.name()], ctypes.c_void_p) for f in fns]
         self._handle = self._lib.sqp_engine_create(
-            qp.N, qp.nx, qp.nu, int(qp.hessian == "exact"), *address, work, lin.n_out(),
+            qp.N, qp.nx, qp.nu, _hessian_code(qp), *address, work, lin.n_out(),
             sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
             ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip

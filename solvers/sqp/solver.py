@@ -185,15 +185,28 @@ class SqpSolver:
             "reinit_defect": self.reinit_defect, **self._backend_options(),
             "globalisation": "none (RTI)" if self.rti else "l1 merit line search",
             "evaluation": evaluation,
+            "convexification": self._convexification(),
             "iterations_in": "C (sqp_engine.c)" if self._fused is not None else "Python",
             **{f"qp_{k}": v for k, v in backend.items()},
         }  # fmt: skip
+
+    def _convexification(self) -> str:
+        """How the exact Hessian reaches the QP (see :mod:`solvers.sqp.transcription`)."""
+        if self.hessian != "exact":
+            return "none (Gauss-Newton)"
+        if self._qp is not None and not self._qp.convexified:
+            return "none: the backend's Riccati recursion takes the exact blocks"
+        return "Riccati sweep (compiled; numpy where a G_ww needs a shift)"
 
     def setup(self, problem: Problem) -> None:
         if self.indefinite not in ("gauss-newton", "shift"):
             raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
-        self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian)
+        # a Riccati backend takes the exact blocks unconvexified; the "shift" fallback
+        # needs the convexification's shift of every input
+        convexified = backend_entry(self.qp_solver).convex or self.indefinite == "shift"
+        self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian,
+                                   convexified=convexified)  # fmt: skip
         xi0 = problem.augment(np.array(problem.scenario.initial_state))
         states, inputs = cold_start(problem, xi0)
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
@@ -339,12 +352,22 @@ class SqpSolver:
         near = y is not None and kkt <= self.gn_phase_kkt and feas <= self.gn_phase_feas
         if state.gn_phase and near:  # exact Hessian only once near a KKT point
             state.gn_phase = False
-        if state.gn_phase or (data.shifted and self.indefinite == "gauss-newton"):
+        gauss_newton = state.gn_phase or (data.shifted and self.indefinite == "gauss-newton")
+        if gauss_newton:
             data = qp.gauss_newton(data)
             state.gn_qps += 1
         if isinstance(backend, TimeLimitedQp):
             backend.set_time_limit(state.watch.remaining())
         result = backend.solve(data)
+        if result.not_definite and self.hessian == "exact" and not gauss_newton:
+            # unconvexified exact blocks whose reduced Hessian is not definite: the
+            # Gauss-Newton QP instead (``indefinite``), as sqp_engine.c does
+            state.t_build += result.build_s
+            state.t_qp += result.solve_s
+            state.qp_iterations += result.iterations
+            data = qp.gauss_newton(data)
+            state.gn_qps += 1
+            result = backend.solve(data)
         state.t_build += result.build_s
         state.t_qp += result.solve_s
         state.qp_iterations += result.iterations

@@ -16,7 +16,11 @@ indefinite quadratic programs arising in direct optimal control", SIAM J. Optim.
 2017). Measured on this problem: the stage blocks have eigenvalues down to -6e3 at the
 optimum (the dynamics' curvature weighted by multipliers that carry the 1e5 position
 weights) while the reduced Hessian is positive definite, so a blockwise projection (tried
-first) slowed the SQP to 15-30 iterations per warm-started solve;
+first) slowed the SQP to 15-30 iterations per warm-started solve. A Riccati-based QP
+solver needs no convex QP, only each stage's reduced input Hessian positive definite, the
+condition the convexification checks: such a backend gets the exact blocks as they are
+(``convexified=False``; the same solution, without the sweep, which took 3/4 of the
+linearisation's time at N = 80 and half at N = 10);
 and rows ``[initial state; linearised Euler dynamics; input boxes]``::
 
     d_x0                             = xi0 - x_0
@@ -334,23 +338,27 @@ class CscMaps:
 
 
 @per_process
-def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool
-                            ) -> CompiledFunctions:  # fmt: skip
+def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool,
+                            convexified: bool = True) -> CompiledFunctions:  # fmt: skip
     """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` of ``problem`` (compiled
     when ``compiled``, else interpreted, with the note and the library: see
-    :class:`~solvers.compiled.CompiledFunctions`); built once per process."""
-    funcs = _horizon_functions(problem, hessian, *_stage_functions(problem, hessian))
+    :class:`~solvers.compiled.CompiledFunctions`); built once per process. ``convexified``
+    False: the exact Hessian's linearisation without the convexification's outputs."""
+    stages = _stage_functions(problem, hessian)
+    funcs = _horizon_functions(problem, hessian, *stages, convexified=convexified)
     if not compiled:
         return CompiledFunctions(stagewise_graphs(funcs, problem.N), "interpreted", None)
-    tag = f"sqp_{hessian.replace('-', '_')}_N{problem.N}"
+    exact = hessian == "exact"
+    raw = "_raw" if exact and not convexified else ""
+    tag = f"sqp_{hessian.replace('-', '_')}{raw}_N{problem.N}"
     # Flat graphs at -Og: at N = 10 the linearisation 2 us slower than at -O2 (of a step
     # of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
-    # (solvers.compiled.compile_stagewise). The exact Hessian's is flat up to N = 10 (its
-    # looped graph took 1.6-2.5x as long a linearisation) and looped beyond at -O3 (steps
-    # 15-20 % shorter than at -Og for about 1 s more of gcc); the Gauss-Newton one is
-    # looped at every N at -Og (-O3 gained 3 %): docs/solvers.md, "Compiled code".
-    exact = hessian == "exact"
-    flat_max_n = FLAT_MAX_N if exact else 0
+    # (solvers.compiled.compile_stagewise). The convexified exact one is flat up to N = 10
+    # (its looped graph took 1.6-2.5x as long a linearisation) and looped beyond at -O3
+    # (steps 15-20 % shorter than at -Og for about 1 s more of gcc); the unconvexified one
+    # is looped at every N at -O3 (at N = 10 steps 6-10 % shorter than flat at -Og); the
+    # Gauss-Newton one at every N at -Og (-O3 gained 3 %): docs/solvers.md, "Compiled code".
+    flat_max_n = FLAT_MAX_N if exact and convexified else 0
     return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-O3" if exact else "-Og",
                                      flat_max_n)  # fmt: skip
 
@@ -395,12 +403,13 @@ def _stage_functions(problem: Problem, hessian: Hessian
 
 
 def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
-                   terminal: ca.Function, merit_stage: ca.Function
+                   terminal: ca.Function, merit_stage: ca.Function, convexified: bool = True
                    ) -> list[ca.Function]:  # fmt: skip
     """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
     stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart. MX
     graphs, in which the map is one call (a loop in C): :func:`~solvers.compiled.compile_stagewise`
-    expands them into flat SX at short horizons."""
+    expands them into flat SX at short horizons. The exact Hessian's linearisation has the
+    Gauss-Newton blocks too and, when ``convexified``, the convexification's outputs."""
     p, nx, nu, N = problem, problem.nx, problem.nu, problem.N
     exact = hessian == "exact"
     XW = ca.MX.sym("XW", nx + nu, N)
@@ -418,9 +427,10 @@ def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
     out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
     outs = [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
             ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)]  # fmt: skip
-    if exact:  # the Gauss-Newton blocks, then the convexification in the same call
-        out_names += ["H_gn", "HT_gn", "cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw",
-                      "cvx_min_pivot"]  # fmt: skip
+    if exact:
+        out_names += ["H_gn", "HT_gn"]
+    if exact and convexified:  # the convexification in the same call
+        out_names += ["cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw", "cvx_min_pivot"]
         cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
         outs += [ca.densify(o) for o in cvx]
     lin = ca.Function("sqp_linearise", lin_ins, outs, lin_names, out_names)
@@ -436,10 +446,14 @@ class QpTranscription:
     """Builds and evaluates the Gauss-Newton QP of ``problem`` (see module docstring)."""
 
     def __init__(self, problem: Problem, compiled: bool = True,
-                 hessian: Hessian = "gauss-newton") -> None:  # fmt: skip
+                 hessian: Hessian = "gauss-newton", convexified: bool = True) -> None:  # fmt: skip
+        """``convexified`` False (exact Hessian only): the QP keeps the exact Hessian's
+        stage blocks as they are, for a QP solver that needs only each stage's reduced
+        input Hessian positive definite (a Riccati recursion), not a convex QP."""
         if hessian not in ("gauss-newton", "exact"):
             raise ValueError(f"hessian: expected gauss-newton or exact, got {hessian!r}")
         self.hessian = hessian
+        self.convexified = convexified or hessian != "exact"
         self.problem = problem
         N, nx, nu = problem.N, problem.nx, problem.nu
         self.N, self.nx, self.nu = N, nx, nu
@@ -452,7 +466,7 @@ class QpTranscription:
 
     # -- symbolic part --------------------------------------------------------------
     def _build_kernels(self, compiled: bool) -> None:
-        built = linearisation_functions(self.problem, self.hessian, compiled)
+        built = linearisation_functions(self.problem, self.hessian, compiled, self.convexified)
         funcs, self.evaluation = built.functions, built.note
         self.library: Path | None = built.library
         """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
@@ -554,7 +568,8 @@ class QpTranscription:
         q[N * blk :] = 0.0
         q[self._term_idx] += gT  # distinct indices: x_N and w_{N-1}
         q_qp, correction, shifted = q, None, False
-        if self.hessian == "exact" and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
+        convexifying = self.hessian == "exact" and self.convexified
+        if convexifying and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
             H, HT = cvx[0].copy(), np.zeros(blk * blk)
             q_stage = cvx[1]
             P_next = cvx[2].reshape(N, nx, nx)  # symmetric: row/column order is moot
@@ -562,7 +577,7 @@ class QpTranscription:
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage
             correction = (P_next.copy(), T_xw)
-        elif self.hessian == "exact":  # a G_ww needs a shift: the numpy sweep does that
+        elif convexifying:  # a G_ww needs a shift: the numpy sweep does that
             A_k = A.reshape(N, nx, nx).transpose(0, 2, 1)  # column-major blocks
             B_k = B.reshape(N, nu, nx).transpose(0, 2, 1)
             H_k, HT_b, q_stage, P_next, T_xw, shifted = convexify(
@@ -628,7 +643,10 @@ class QpTranscription:
         The convexification adds ``sum_k 1/2 r_k^T P_{k+1} r_k - 1/2 dx_{k+1}^T P_{k+1} dx_{k+1}``
         (zero on the feasible set) and moves the terminal cross term; at the solution that
         shifts dynamics row k's multiplier by ``-P_{k+1} dx_{k+1}`` (and row N-1's by
-        ``-T_xw dw_{N-1}``).
+        ``-T_xw dw_{N-1}``). The initial rows' would shift by ``-P_0 dx_0``, which is not
+        kept: they are returned as they are, exact where ``dx_0 = 0``, as at every SQP
+        iterate here (``x_0 = xi0`` from the first on; measured with ``dx_0`` of 1e-3:
+        stationarity off by 2e-3 at ``x_0``, every other row the same to 1e-16 relative).
         """
         if data.correction is None:
             return y

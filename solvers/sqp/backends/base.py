@@ -28,6 +28,9 @@ class QpResult:
     solve_s: float
     timed_out: bool = False
     """Stopped by the backend's time limit (:class:`TimeLimitedQp`)."""
+    not_definite: bool = False
+    """Failed because a stage's reduced input Hessian is not positive definite (a backend
+    that takes unconvexified blocks: its registry entry's ``convex`` is False)."""
 
 
 class QpBackend(Protocol):

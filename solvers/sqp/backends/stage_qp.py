@@ -34,6 +34,10 @@ class StageQpReport(ctypes.Structure):
                 ("status", ctypes.c_char * 64)]  # fmt: skip
 
 
+NOT_DEFINITE = 2
+"""``STAGE_QP_NOT_DEFINITE``: the return code of a solver that found a stage's reduced input
+Hessian not positive definite."""
+
 ARGTYPES = [ctypes.c_void_p, *[DOUBLE_P] * 9, ctypes.c_double, DOUBLE_P, DOUBLE_P,
             ctypes.POINTER(StageQpReport)]  # fmt: skip
 """ctypes argument types of ``stage_qp_solve``."""
@@ -97,6 +101,7 @@ class StageQpCall:
         status = r.status.decode()
         if code != 0:
             return QpResult(np.zeros(qp.n), np.zeros(qp.m), False, status, r.iterations,
-                            filled + r.build_s, r.solve_s, bool(r.timed_out))  # fmt: skip
+                            filled + r.build_s, r.solve_s, bool(r.timed_out),
+                            code == NOT_DEFINITE)  # fmt: skip
         return QpResult(buf["d"].copy(), buf["y"].copy(), True, status, r.iterations,
                         filled + r.build_s, r.solve_s, bool(r.timed_out))  # fmt: skip
