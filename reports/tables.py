@@ -463,8 +463,9 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         "at that N) and its log-log slope; the median iterations a step at each N, in the "
         "order of the N columns, and the log-log slope of the time divided by the "
         "iterations, which separates the work an iteration from the iterations' growth "
-        f"(paper scenario from its start, {_steps(study)}logistic beta = 1, two workers in "
-        "parallel)"
+        "(equal to the slope where the iterations do not change). Paper scenario from its "
+        f"start, {_steps(study)}logistic beta = 1, two workers in parallel; docs/scores.md "
+        "(Horizon study) says why the study runs the steps it does"
     )
     return table(
         title,

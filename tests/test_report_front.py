@@ -293,5 +293,6 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
         "slope of time / iteration",
     ]
     assert "from its start, 60 closed-loop steps, logistic" in board["title"]
+    assert "docs/scores.md (Horizon study)" in board["title"]
     row = board["rows"][0]
     assert row[-2] == "3, 3, 3, 6" and row[-1] == "1.00" and float(row[-3]) > 1.2

@@ -431,8 +431,9 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
         if not chosen:
             raise ConfigError("--solvers: give at least one solver")
     check_output_dir(args.out)
-    print(f"horizon study: N in {', '.join(map(str, horizons))} (a few minutes; a long "
-          "compile says so)", file=sys.stderr)  # fmt: skip
+    print(f"horizon study: N in {', '.join(map(str, horizons))}, {args.steps} closed-loop "
+          "steps a point (a first run compiles each solver at each N first: a long compile "
+          "says so)", file=sys.stderr)  # fmt: skip
     table = horizon_study(
         args.out, steps=args.steps, horizons=horizons, solvers=chosen, workers=args.workers
     )

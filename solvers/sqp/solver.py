@@ -204,7 +204,7 @@ class SqpSolver:
         self._problem = problem
         # a Riccati backend takes the exact blocks unconvexified; the "shift" fallback
         # needs the convexification's shift of every input
-        convexified = backend_entry(self.qp_solver).convex or self.indefinite == "shift"
+        convexified = backend_entry(self.qp_solver).needs_convex or self.indefinite == "shift"
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian,
                                    convexified=convexified)  # fmt: skip
         xi0 = problem.augment(np.array(problem.scenario.initial_state))

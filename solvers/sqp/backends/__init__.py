@@ -29,7 +29,7 @@ HESSIANS = ("exact", "gauss-newton")
 class BackendEntry:
     """Where a backend lives (``factory``: ``module:function`` taking ``rti`` and the
     options it ``reads``, returning the backend), the SQP options it reads, the Hessians it
-    takes, and whether it needs a convex QP (``convex``; False: a stage-wise Riccati
+    takes, and whether it needs a convex QP (``needs_convex``; False: a stage-wise Riccati
     recursion, which needs only each stage's reduced input Hessian positive definite, takes
     the exact Hessian's blocks unconvexified and reports a QP where one is not with
     :attr:`~solvers.sqp.backends.base.QpResult.not_definite`)."""
@@ -37,7 +37,7 @@ class BackendEntry:
     factory: str
     reads: tuple[str, ...] = ()
     hessians: tuple[str, ...] = HESSIANS
-    convex: bool = True
+    needs_convex: bool = True
 
     def make(self, rti: bool, options: Mapping[str, Any]) -> QpBackend:
         module, function = self.factory.split(":")
@@ -52,7 +52,7 @@ BACKENDS: dict[str, BackendEntry] = {
     "osqp": BackendEntry(f"{_HERE}.osqp_backend:for_sqp", reads=("qp_max_iter",)),
     "daqp-condensed": BackendEntry(f"{_HERE}.daqp_condensed:for_sqp"),
     "hpipm": BackendEntry(f"{_HERE}.hpipm_backend:for_sqp"),
-    "riccati": BackendEntry(f"{_HERE}.riccati_backend:for_sqp", convex=False),
+    "riccati": BackendEntry(f"{_HERE}.riccati_backend:for_sqp", needs_convex=False),
     "qpoases": BackendEntry(f"{_HERE}.qpoases_backend:for_sqp"),
     "cvxpy": BackendEntry(f"{_HERE}.cvxpy_backend:for_sqp", hessians=("gauss-newton",)),
 }

@@ -30,7 +30,7 @@ class QpResult:
     """Stopped by the backend's time limit (:class:`TimeLimitedQp`)."""
     not_definite: bool = False
     """Failed because a stage's reduced input Hessian is not positive definite (a backend
-    that takes unconvexified blocks: its registry entry's ``convex`` is False)."""
+    that takes unconvexified blocks: its registry entry's ``needs_convex`` is False)."""
 
 
 class QpBackend(Protocol):
