@@ -39,12 +39,9 @@ from solvers.registry import check_solver_name, make_solver
 
 HORIZONS = (10, 20, 40, 80)
 STEPS = 60
-"""Closed-loop steps per point: 6 s from the paper's start, the approach to the path and
-the first metres along it. The first 15 steps alone are the approach, where the weight and
-the prediction change most from one step to the next; there every Newton-type solver
-needs more iterations at N = 80 than at N <= 40 (measured, medians over steps 1-14: FATROP
-6 -> 7.5, IPOPT 5 -> 6, pmp 3 -> 5, sqp 3 -> 4), over 60 steps none does (docs/scores.md,
-Horizon study)."""
+"""Closed-loop steps per point: 6 s from the paper's start, the approach to the path and 5 s
+of following it, so that the median is a step of path following and the approach's steps
+are in the p95 (docs/scores.md, Horizon study, says why and what fewer steps measure)."""
 HorizonSolver = tuple[str, dict[str, Any], int | None]
 """(registered name or plugin, options, largest N measured or None for every N)."""
 DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
