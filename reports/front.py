@@ -104,8 +104,8 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         + (
             "conformance: the verdict on the certified open-loop set (Solver checks below; "
             "declared: its registry entry says so, with the measured reason; -: not "
-            "checked, the conformance command runs each registered name at its default "
-            "options, not its QP-backend variants); "
+            "checked: make bench checks each registered name at its default options and "
+            "the QP-backend variants of the speed runs, configs/speed.toml); "
             if verdicts
             else ""
         )
@@ -159,8 +159,9 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
                          + (" and it passed the conformance check" if checked else ""))  # fmt: skip
         if exact[0] is not pick:
             verdict = verdicts.get(exact[0]["label"])
-            why = ("it was not conformance-checked (the check runs the registered solvers "
-                   "at their default options)" if verdict is None
+            why = ("it was not conformance-checked (make bench checks the registered "
+                   "solvers at their default options and the speed runs' variants)"
+                   if verdict is None
                    else f"it did not pass the conformance check ({verdict})")  # fmt: skip
             sentences.append(f"Faster, its closed loops matching too: {step(exact[0])}; {why}")
     if not exact or points[0] is not exact[0]:

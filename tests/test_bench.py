@@ -50,6 +50,20 @@ def test_studies_run_as_registered_and_by_name() -> None:
     assert "python -m benchmarks horizon --out DIR" in listing and "DIR/horizon.csv" in listing
 
 
+def test_bench_checks_the_speed_runs_variants_for_conformance() -> None:
+    """make bench's conformance stage judges every registered solver and each QP-backend
+    variant the speed runs time, so that every speed verdict has a conformance verdict."""
+    from benchmarks.cli.checks import candidates
+    from benchmarks.harness.suite_config import load_suite_config
+    from benchmarks.studies.registry import speed_variants
+
+    (command,) = next(s for s in STUDIES if s.name == "conformance").commands("out")
+    spec = command[command.index("--solver") + 1]
+    labels = {c.label for c in candidates(spec, "--solver")}
+    timed = {c.solver_label() for c in load_suite_config("speed").cases}
+    assert timed <= labels and "sqp[qp=riccati]" in speed_variants()
+
+
 def test_commands_side_by_side_write_a_log_each(tmp_path: Path) -> None:
     """Two commands of one stage: each one's output in its own file under .logs, not
     interleaved on the terminal."""

@@ -92,7 +92,7 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
         "solver,conforms,declared,reason\nfast-ip,True,,\n"
     )
     unchecked = solver_answer(t, tmp_path)
-    assert "the fastest peer; it was not conformance-checked (the check runs" in unchecked
+    assert "the fastest peer; it was not conformance-checked (make bench checks" in unchecked
     faster_rt = t.assign(solve_median_ms=t.solve_median_ms.where(t.solver_label != "one-step",
                                                                  0.1))  # fmt: skip
     last = solver_answer(faster_rt, tmp_path)

@@ -80,6 +80,23 @@ def _horizon_setups() -> list[Any]:
     return horizon_setups()
 
 
+def speed_variants() -> list[str]:
+    """The solver specs with options (the QP-backend variants) that the speed runs time
+    (``configs/speed.toml``)."""
+    from benchmarks.harness.suite_config import CONFIG_DIR
+    from formulations.toml_files import read_toml
+
+    doc = read_toml(CONFIG_DIR / "speed.toml", "config", "speed")
+    return [s for s in doc.get("solvers", []) if isinstance(s, str) and "[" in s]
+
+
+def _conformance(d: str) -> tuple[tuple[str, ...], ...]:
+    """Every registered solver at its default options and the speed runs' QP-backend
+    variants: each solver the report gives a speed verdict has a conformance verdict."""
+    solvers = ",".join(["registered", *speed_variants()])
+    return (("conformance", "--solver", solvers, "--workers", "2", "--out", d, "--no-fail"),)
+
+
 def _pareto(d: str) -> tuple[tuple[str, ...], ...]:
     return tuple(
         ("pareto", "--solvers", "ipopt,pmp,sqp", "--scenario", scenario, "--out",
@@ -105,9 +122,8 @@ STUDIES: tuple[Study, ...] = (
     Study("pareto", "Pareto fronts", "the fronts at the initial states of paper and paper-ff",
           _pareto, (f"{PARETO_DIR}/",), alone=False),
     Study("conformance", "conformance",
-          "every registered solver's cold solves on the certified set",
-          lambda d: (("conformance", "--solver", "registered", "--workers", "2", "--out", d,
-                      "--no-fail"),),
+          "every registered solver's and the speed runs' QP-backend variants' cold solves "
+          "on the certified set", _conformance,
           (CONFORMANCE_INSTANCES_CSV, CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV),
           alone=False),
     Study("speed", "speed runs",
