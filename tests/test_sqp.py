@@ -288,8 +288,8 @@ def test_convexification_shifts_only_the_inputs_held_on_a_bound() -> None:
 @pytest.mark.parametrize("N", [1, 2, 7])
 def test_compiled_convexification_is_the_numpy_sweep(N: int) -> None:
     """The CasADi sweep (stages reordered by index gathers, the terminal cross term moved
-    into the last stage) gives :func:`convexify`'s blocks, linear terms, P_{k+1} and T_xw on
-    random stages whose input blocks stay definite, in the flat layouts of the
+    into the last stage) gives :func:`convexify`'s blocks, linear terms, P_{k+1}, P_0 and
+    T_xw on random stages whose input blocks stay definite, in the flat layouts of the
     linearisation."""
     nx, nu = 3, 2
     n = nx + nu
@@ -300,11 +300,12 @@ def test_compiled_convexification_is_the_numpy_sweep(N: int) -> None:
     A = rng.standard_normal((N, nx, nx))
     B = rng.standard_normal((N, nx, nu))
     c = rng.standard_normal((N, nx))
-    blocks, terminal, lin, P_next, T_xw, indefinite = convexify(H, T, A, B, c, nx)
+    blocks, terminal, lin, P_next, T_xw, P_0, indefinite = convexify(H, T, A, B, c, nx)
     assert not indefinite and not terminal.any()
     col = lambda X: np.ascontiguousarray(X.transpose(0, 2, 1)).ravel()  # noqa: E731
     out = convexify_function(N, nx, nu)(col(H), T.T.ravel(), col(A), col(B), c.ravel())
-    got_blocks, got_lin, got_P, got_Txw, pivot = (np.asarray(o).ravel() for o in out)
+    got_blocks, got_lin, got_P, got_Txw, pivot, got_P0 = (np.asarray(o).ravel() for o in out)
+    assert np.max(np.abs(got_P0 - P_0.T.ravel())) <= 1e-12 * np.max(np.abs(P_0))
     scale = np.max(np.abs(blocks))
     assert np.max(np.abs(got_blocks - col(blocks))) <= 1e-12 * scale
     assert np.max(np.abs(got_lin - lin.ravel())) <= 1e-12 * np.max(np.abs(lin))

@@ -152,8 +152,8 @@ def test_riccati_on_the_unconvexified_qp_takes_the_convexified_step(
     step = convexified.solve(first)  # multipliers, for the dynamics' curvature
     assert step.ok and first.z is not None and first.xi0 is not None
     y_first = qp.nlp_multipliers(first, step.d, step.y)
-    z = first.z.copy()
-    z[: paper.nx] = first.xi0  # as every SQP iterate: nlp_multipliers' initial rows exact
+    z = first.z  # x_0 off xi0 (perturbed): the initial rows' mapping counts too
+    assert np.max(np.abs(z[: paper.nx] - first.xi0)) > 1e-4
     data = qp.linearise(z, first.xi0, 0.5, y_first)
     raw_qp = QpTranscription(paper, hessian="exact", convexified=False)
     raw = raw_qp.linearise(z, first.xi0, 0.5, y_first)

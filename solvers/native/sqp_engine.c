@@ -33,7 +33,7 @@ typedef int (*casadi_fn)(const double **arg, double **res, casadi_int *iw, doubl
 /* the outputs of sqp_linearise (the exact-Hessian transcription has all, or the first 10
  * unconvexified; the Gauss-Newton one the first 8) */
 enum { OUT_H, OUT_G, OUT_A, OUT_B, OUT_DEFECT, OUT_HT, OUT_GT, OUT_J, OUT_H_GN, OUT_HT_GN,
-       OUT_CVX_H, OUT_CVX_LIN, OUT_CVX_P, OUT_CVX_TXW, OUT_CVX_PIVOT, MAX_OUT };
+       OUT_CVX_H, OUT_CVX_LIN, OUT_CVX_P, OUT_CVX_TXW, OUT_CVX_PIVOT, OUT_CVX_P0, MAX_OUT };
 
 /* return codes of sqp_engine_solve */
 enum { ENG_CONVERGED, ENG_WORKING_PRECISION, ENG_REAL_TIME, ENG_ITERATION_LIMIT,
@@ -410,6 +410,12 @@ int sqp_engine_solve(void *handle, double *z, const double *xi0, double alpha,
         qp_iters += qp_report.iterations;
         if (convexified) { /* multipliers of the original QP (nlp_multipliers) */
             const double *P = L->out[OUT_CVX_P], *Txw = L->out[OUT_CVX_TXW];
+            const double *P0 = L->out[OUT_CVX_P0];
+            for (i = 0; i < nx; i++) {
+                double v = 0.0;
+                for (j = 0; j < nx; j++) v += P0[i * nx + j] * e->d[j];
+                y[i] -= v;
+            }
             for (k = 0; k < N; k++) {
                 const double *dxn = e->d + (k + 1) * nb, *Pk = P + k * nx * nx;
                 double *yk = y + nx * (k + 1);

@@ -79,7 +79,7 @@ class QpData:
     c: FloatArray
     gradient: FloatArray | None = None
     """The NLP cost's gradient at the point (equal to q unless the QP was convexified)."""
-    correction: tuple[FloatArray, FloatArray] | None = None
+    correction: tuple[FloatArray, FloatArray, FloatArray] | None = None
     """Convexification data to map the QP's multipliers back (see :meth:`nlp_multipliers`)."""
     z: FloatArray | None = None
     xi0: FloatArray | None = None
@@ -184,10 +184,14 @@ def _definite_input_block(G: FloatArray, nx: int, scale: FloatArray, held: NDArr
     return factor, touched_free
 
 
+Convexified = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, bool]
+"""What :func:`convexify` returns (see there)."""
+
+
 def convexify(
     H: FloatArray, T: FloatArray, A: FloatArray, B: FloatArray, c: FloatArray, nx: int,
     input_scale: FloatArray | None = None, fixed: NDArray[np.bool_] | None = None,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, bool]:  # fmt: skip
+) -> Convexified:  # fmt: skip
     """Sparsity-preserving convexification of the stage Hessians (module docstring).
 
     ``H`` (N, n, n) stage blocks over ``[x_k; w_k]``, ``T`` (n, n) the terminal block over
@@ -209,7 +213,8 @@ def convexify(
     uniform shift froze the applied input (steps of 1e-5 of its range, 100 iterations).
 
     Returns (blocks, terminal block, added linear terms (N, n), P_{k+1} per dynamics row
-    (N, nx, nx), terminal cross block T_xw, whether a shift had to touch a free input).
+    (N, nx, nx), terminal cross block T_xw, P_0 (nx, nx), whether a shift had to touch a
+    free input).
     """
     N, n, _ = H.shape
     nu = n - nx
@@ -234,7 +239,7 @@ def convexify(
         out[k] = G
         P = 0.5 * (P_k + P_k.T)
     terminal = np.zeros_like(T)
-    return out, terminal, lin, P_next, Txw.copy(), indefinite
+    return out, terminal, lin, P_next, Txw.copy(), P, indefinite
 
 
 def _stages_reversed(size: int, N: int, first: int | None = None) -> list[int]:
@@ -253,7 +258,8 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
 
     Inputs and outputs use :meth:`QpTranscription.linearise`'s flat layouts:
     ``(H (n n N), HT (n n), A (nx nx N), B (nx nu N), c (nx N)) ->
-    (blocks (n n N), lin (n N), P_next (nx nx N), T_xw (nx nu), min pivot)``. The stages
+    (blocks (n n N), lin (n N), P_next (nx nx N), T_xw (nx nu), min pivot, P_0 (nx nx))``.
+    The stages
     are reordered by one index gather per array (no per-stage slices), so the graph's size
     does not grow with N beyond its index tables.
     """
@@ -286,7 +292,7 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
         ca.reshape(B[_stages_reversed(nx * nu, N)], nx, nu * N),
         ca.reshape(c[_stages_reversed(nx, N)], nx, N),
     )  # fmt: skip
-    _, blocks, lin, P_next, piv = swept
+    P_acc, blocks, lin, P_next, piv = swept
     # the reverse of a reversal is itself: the same gathers put the stages back in order
     lin_fwd = ca.vec(lin)[_stages_reversed(n, N)]
     last_lin = lin_fwd[n * (N - 1) :] + ca.vertcat(ca.MX(nx, 1), Txw.T @ c_last)
@@ -297,10 +303,11 @@ def convexify_function(N: int, nx: int, nu: int) -> ca.Function:
         ca.vec(P_next)[_stages_reversed(nx * nx, N)],
         ca.vec(Txw),
         ca.mmin(piv),
+        ca.vec(P_acc[:, (N - 1) * nx :]),  # the accumulator after stage 0
     ]
     return ca.Function(
         "sqp_convexify", [H, HT, A, B, c], outputs,
-        ["H", "HT", "A", "B", "c"], ["blocks", "lin", "P_next", "T_xw", "min_pivot"],
+        ["H", "HT", "A", "B", "c"], ["blocks", "lin", "P_next", "T_xw", "min_pivot", "P_0"],
     )  # fmt: skip
 
 
@@ -430,7 +437,7 @@ def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
     if exact:
         out_names += ["H_gn", "HT_gn"]
     if exact and convexified:  # the convexification in the same call
-        out_names += ["cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw", "cvx_min_pivot"]
+        out_names += ["cvx_H", "cvx_lin", "cvx_P_next", "cvx_T_xw", "cvx_min_pivot", "cvx_P_0"]
         cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
         outs += [ca.densify(o) for o in cvx]
     lin = ca.Function("sqp_linearise", lin_ins, outs, lin_names, out_names)
@@ -576,11 +583,11 @@ class QpTranscription:
             T_xw = cvx[3].reshape(nu, nx).T.copy()
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage
-            correction = (P_next.copy(), T_xw)
+            correction = (P_next.copy(), T_xw, cvx[5].reshape(nx, nx).copy())
         elif convexifying:  # a G_ww needs a shift: the numpy sweep does that
             A_k = A.reshape(N, nx, nx).transpose(0, 2, 1)  # column-major blocks
             B_k = B.reshape(N, nu, nx).transpose(0, 2, 1)
-            H_k, HT_b, q_stage, P_next, T_xw, shifted = convexify(
+            H_k, HT_b, q_stage, P_next, T_xw, P_0, shifted = convexify(
                 H.reshape(N, blk, blk),
                 HT.reshape(blk, blk),
                 A_k,
@@ -593,7 +600,7 @@ class QpTranscription:
             H, HT = H_k, HT_b
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage.ravel()
-            correction = (P_next, T_xw)
+            correction = (P_next, T_xw, P_0)
         A_data = self._A_template.copy()  # the unit entries; A's entries are distinct
         A_data[self._A_pos_dynamics] = -np.concatenate([A, B])
         c = np.concatenate([z[:nx] - xi0, -d])  # equality residuals (x_0 - xi0, x_{k+1} - f)
@@ -643,16 +650,15 @@ class QpTranscription:
         The convexification adds ``sum_k 1/2 r_k^T P_{k+1} r_k - 1/2 dx_{k+1}^T P_{k+1} dx_{k+1}``
         (zero on the feasible set) and moves the terminal cross term; at the solution that
         shifts dynamics row k's multiplier by ``-P_{k+1} dx_{k+1}`` (and row N-1's by
-        ``-T_xw dw_{N-1}``). The initial rows' would shift by ``-P_0 dx_0``, which is not
-        kept: they are returned as they are, exact where ``dx_0 = 0``, as at every SQP
-        iterate here (``x_0 = xi0`` from the first on; measured with ``dx_0`` of 1e-3:
-        stationarity off by 2e-3 at ``x_0``, every other row the same to 1e-16 relative).
+        ``-T_xw dw_{N-1}``), and the initial rows' by ``-P_0 dx_0`` (zero at every SQP
+        iterate here, whose ``x_0`` is ``xi0``).
         """
         if data.correction is None:
             return y
-        P_next, T_xw = data.correction
+        P_next, T_xw, P_0 = data.correction
         nx, N = self.nx, self.N
         out = y.copy()
+        out[:nx] -= P_0 @ d[:nx]
         dyn = out[nx : self.n_eq].reshape(N, nx)  # a view: updated in place
         dyn -= np.matmul(P_next, d[self._x_next_index][:, :, None])[:, :, 0]
         dyn[N - 1] -= T_xw @ d[self.w_index[-self.nu :]]
