@@ -65,7 +65,13 @@ class HpipmBackend:
     Parameters
     ----------
     mode : str
-        HPIPM's preset, one of :data:`MODES`.
+        HPIPM's preset, one of :data:`MODES`. Measured (the exact-Hessian SQP; failed QPs
+        on paper N = 10 logistic 1 / paper-ff N = 10 fixed 0.99, 200 steps / paper N = 40 /
+        N = 80, 60 steps / circle-centre, 200 steps): ``robust`` 0 / 0 / 1 / 0 / 3,
+        ``speed`` 1 / 0 / 0 / 0 / 3 (steps 5-20 % shorter at N >= 40), ``balance``
+        0 / 0 / 0 / 3 / 3 (1.3-1.8x longer), ``speed_abs`` every solve; ``robust`` with
+        ``iter_max`` 400 0 / 0 / 0 / 1 / 3. No preset fails nowhere; ``robust`` is the one
+        without a failure on the paper's scenarios at their horizon.
     tol : float
         HPIPM's stationarity, equality, inequality and complementarity tolerances.
         Measured in closed loop (paper-ff, fixed alpha 0.99, the exact-Hessian SQP): at
