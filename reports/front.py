@@ -34,6 +34,10 @@ POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
+AGREEMENT = 1e-6
+"""A relative path-RMS gap below this counts as matching the reference's closed loop in the
+answer sentence (:func:`solver_answer`) and the leaderboard's note; on the paper's ~11 mm
+path RMS it is ~1e-8 m."""
 
 
 def conformance(root: Path) -> dict[str, str]:
@@ -99,13 +103,18 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     note = (
         "agreement: median over the cases of the relative path-RMS gap to the reference "
         "solver's run of the same case (the solvers at the floor are tied: their closed "
-        "loops are the reference's to that precision; the certified set's cost gaps under "
-        "Solver checks tell their open-loop accuracy apart); "
+        f"loops are the reference's to that precision; below {AGREEMENT:.0e} a solver's "
+        "closed loops count as matching the reference's, the opening answer's criterion; "
+        "the certified set's cost gaps under Solver checks tell their open-loop accuracy "
+        "apart); "
         + (
-            "conformance: the verdict on the certified open-loop set (Solver checks below; "
-            "declared: its registry entry says so, with the measured reason; -: not "
-            "checked: make bench checks each registered name at its default options and "
-            "the QP-backend variants of the speed runs, configs/speed.toml); "
+            "conformance: the verdict on the certified open-loop set and two closed loops, "
+            "judged by the contract the solver declares (Solver checks below: a converged "
+            "solver by its cost gap to the certified optimum, a real-time one by feasible "
+            "inputs and its closed loops, so that a real-time solver conforms far from the "
+            "optimum; declared: its registry entry says it does not, with the measured "
+            "reason; -: not checked: make bench checks each registered name at its default "
+            "options and the QP-backend variants of the speed runs, configs/speed.toml); "
             if verdicts
             else ""
         )
@@ -119,11 +128,6 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         "over the runs; failed solves: summed"
     )
     return table(title, header, rows, "leaderboard", note)
-
-
-AGREEMENT = 1e-6
-"""A relative path-RMS gap below this counts as matching the reference's closed loop in the
-answer sentence (:func:`solver_answer`); on the paper's ~11 mm path RMS it is ~1e-8 m."""
 
 
 def solver_answer(t: pd.DataFrame, root: Path) -> str:
@@ -242,7 +246,8 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
     variants = (f"{registered} registered and their QP-backend variants; "
                 if registered < len(solvers) else "")  # fmt: skip
     text = (f"{plural(len(solvers), 'solver')} ({variants}{plural(len(peers), 'peer')}"
-            + (f", the reference {ref}" if ref else "") + ") in closed loop against a simulated "
+            + (f", the reference {ref} among them" if ref else "") + ") in closed loop "
+            "against a simulated "
             f"plant: {plural(len(t), 'nominal run')}"
             + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
             + (f", {plural(deadline_runs, 'run')} in deadline mode"

@@ -137,7 +137,9 @@ def peer_findings(t: pd.DataFrame) -> list[str]:
     if peers:
         runner = min(peers, key=lambda r: float(r[3]))
         ratio = float(runner[3]) / best[1]
-        text += (f", {ratio:.1f}x faster than the next peer ({runner[0]})" if ratio >= 1.0
+        text += ((f", {ratio:.1f}x faster than the next peer ({runner[0]})" if ratio >= 1.05
+                  else f", about as fast as the next peer ({runner[0]}, "
+                  f"{float(runner[3]):.3f} ms)") if ratio >= 1.0
                  else f" of the peers that succeeded in every run ({runner[0]}, at "
                  f"{float(runner[3]):.3f} ms, is faster but did not)")  # fmt: skip
     if ours:
