@@ -436,9 +436,9 @@ class SqpSolver:
         y = warm_start.warm.copy()
         if not shift:
             return y
-        nx = qp.nx
-        dyn = y[nx : qp.n_eq].reshape(qp.N, nx)
-        y[nx : qp.n_eq] = np.vstack([dyn[1:], dyn[-1:]]).ravel()
+        nx, n_eq = qp.nx, qp.n_eq
+        # the dynamics rows one stage on, the last one kept (as a slice copy: no vstack)
+        y[nx : n_eq - nx] = warm_start.warm[2 * nx : n_eq]
         return y
 
     def _merit(self, J: float, c: FloatArray) -> float:
