@@ -108,7 +108,7 @@ def agreement(t: pd.DataFrame) -> dict[str, float]:
 
 def _success_rate(g: pd.DataFrame) -> float:
     """Share of runs that succeeded (converged and moving along the path, no bound
-    violated, never diverged, every solve within dt)."""
+    violated, never diverged; no timing in it)."""
     return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
 
 
@@ -117,13 +117,22 @@ def _max(g: pd.DataFrame, column: str) -> float:
     return float(values.max()) if len(values) else math.nan
 
 
-def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
+def yardstick(t: pd.DataFrame) -> str | None:
+    """The label of :func:`fastest_peer` (None without peers)."""
+    peer = fastest_peer(t)
+    return peer[0] if peer else None
+
+
+def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
+                       ) -> list[dict[str, Any]]:  # fmt: skip
     """One record per solver over the common runs, fastest first: label, role, family,
     runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
-    ratio to the fastest peer, path RMS (mm) and speed RMS (m/s) medians, failed solves,
-    and the agreement gap to the reference."""
+    ratio to the fastest peer (``ratios``' where given: the timing protocol's median of
+    per-pass ratios), path RMS (mm) and speed RMS (m/s) medians, failed solves, and the
+    agreement gap to the reference."""
     plain = common_runs(t)
     peer = fastest_peer(t)
+    ratios = ratios or {}
     gaps = agreement(t)
     points = []
     for label, g in plain.groupby("solver_label"):
@@ -132,7 +141,7 @@ def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
             "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
             "success": _success_rate(g), "median_ms": median,
             "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
-            "vs_peer": median / peer[1] if peer else math.nan,
+            "vs_peer": ratios.get(str(label), median / peer[1] if peer else math.nan),
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),
             "failures": int(g.failures.fillna(0).sum()),

@@ -17,7 +17,7 @@ from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
-from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points
+from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
 from reports.common import (
     PAPER_SCENARIOS,
     common_runs,
@@ -29,6 +29,7 @@ from reports.common import (
     scenario_order,
     table,
 )
+from reports.timing import protocol_ratios
 
 POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
@@ -64,9 +65,37 @@ def _gap_text(gap: float, ref: bool) -> str:
     return f"< {GAP_FLOOR:.0e}" if gap < GAP_FLOOR else fmt(gap, "{:.1e}")
 
 
+def _yardstick_text(peer: tuple[str, float] | None, points: list[dict[str, Any]]) -> str:
+    """Which peer the "x fastest peer" column divides by, worded as the data has it: the
+    fastest peer that succeeded in every run, or, when none did, the fastest of all."""
+    if peer is None:
+        return "the fastest peer (no peer in these runs)"
+    rate = next((p["success"] for p in points if p["label"] == peer[0]), math.nan)
+    which = ("the fastest peer that succeeded in all these runs" if rate >= 1.0
+             else "the fastest peer (no peer succeeded in all these runs)")  # fmt: skip
+    return f"{which} ({peer[0]}, {peer[1]:.3f} ms)"
+
+
+def timed_points(t: pd.DataFrame, root: Path) -> list[dict[str, Any]]:
+    """:func:`leaderboard_points` with the timing protocol's per-pass ratios where
+    ``root`` holds them."""
+    return leaderboard_points(t, protocol_ratios(root, yardstick(t)))
+
+
+def _timed_by_text(t: pd.DataFrame) -> str:
+    """Where the leaderboard's step times come from."""
+    plain = common_runs(t)
+    if "timed_by" in plain and bool((plain.timed_by == "protocol").all()):
+        return ("step times from the timing protocol (one pinned CPU, solvers interleaved "
+                "pass by pass: how, under Rankings and speed), ")  # fmt: skip
+    return ("step times as measured inside the study's own runs (side by side with other "
+            "runs and compiles: rough; `python -m benchmarks timing` takes them under the "
+            "protocol), ")  # fmt: skip
+
+
 def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     """The leaderboard table: one row per solver on the runs every solver makes."""
-    points = leaderboard_points(t)
+    points = timed_points(t, root)
     if not points:
         return None
     verdicts = conformance(root)
@@ -119,12 +148,13 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
             else ""
         )
         + "success: converged, then moving along the path (at least a tenth of the "
-        "desired speed), no bound violated, never diverged, every solve within the "
-        "sampling period; median: of the per-run median step times; p99 and max: "
-        "the worst run's; x fastest peer: median step time over that of the fastest peer "
-        "that succeeded in all these runs ("
-        + (f"{peer[0]}, {peer[1]:.3f} ms" if peer else "no peer in these runs")
-        + "); path RMS after convergence and speed RMS over the second half, medians "
+        "desired speed), no bound violated, never diverged (no timing in it: the code and "
+        "the inputs decide it); "
+        + _timed_by_text(t)
+        + "median: of the per-run median step times; p99 and max: "
+        "the worst run's; x fastest peer: median step time over that of "
+        + _yardstick_text(peer, points)
+        + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )
     return table(title, header, rows, "leaderboard", note)
@@ -137,7 +167,7 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
     fastest that matches); then the fastest that matches if it is another (with why it was
     not picked), and the fastest of all with its agreement if it does not match; "" without
     leaderboard runs."""
-    points = [p for p in leaderboard_points(t) if math.isfinite(p["median_ms"])]
+    points = [p for p in timed_points(t, root) if math.isfinite(p["median_ms"])]
     if not points:
         return ""
     peer = fastest_peer(t)

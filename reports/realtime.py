@@ -117,11 +117,14 @@ def worst_case_table(runs: pd.DataFrame, deadline: bool) -> dict[str, Any] | Non
         rows.append([str(label), str(len(g)), *cells, f"{first:.1f}", str(_over(g)),
                      verdict(g, deadline)])  # fmt: skip
     mode = ("under the 100 ms deadline (deadline mode: a budgeted solver stops itself, a late "
-            "decision is a miss and the shifted previous plan is applied)" if deadline
-            else "without a deadline")  # fmt: skip
+            "decision is a miss and the shifted previous plan is applied, so these runs' "
+            "decisions and scores depend on the machine's load, unlike every other run's)"
+            if deadline else "without a deadline")  # fmt: skip
     return {"title": f"Worst-case step time {mode}: per scenario the largest per-run p99 and "
                      "the worst step, the cold first solve included (ms, p99 / max over the "
-                     f"runs), against the {PERIOD_MS:.0f} ms sampling period",
+                     f"runs), against the {PERIOD_MS:.0f} ms sampling period; timed inside "
+                     "the study's own runs, side by side with others: worst cases include "
+                     "the machine's preemptions",
             "header": ["solver", "runs", *scenarios, "worst first solve (ms)",
                        "missed deadlines" if deadline else "steps over 100 ms", "verdict"],
             "rows": rows}  # fmt: skip

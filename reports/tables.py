@@ -82,7 +82,8 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     title = (
         f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
         f"scenario (within {offset:g} m of the start, any heading); success = converged "
-        "and moving along the path, no bound violated, never diverged, every solve within dt"
+        "and moving along the path, no bound violated, never diverged (the code and the inputs "
+        "decide it; 'over budget' counts the runs with a solve longer than dt, a timing figure)"
     )
     header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
               "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
@@ -234,6 +235,7 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
 
 
 SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
+PROTOCOL_CONDITIONS = "the timing protocol: one pinned CPU, solvers interleaved pass by pass"
 STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
 
 
@@ -494,11 +496,14 @@ def environment_table(env: dict[str, Any]) -> list[list[str]]:
 
 
 def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
-    """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
-    else from the study's own runs; with the conformance results' accuracy columns when
+    """From the study's runs when the timing protocol timed them all, else from
+    ``root``/speed (``configs/speed.toml`` run with one worker) when it is there, else from
+    the study's own runs as they were timed; with the conformance results' accuracy columns when
     ``root`` holds them."""
     speed_root = root / SPEED_DIR
     accuracy = solver_checks.accuracy_reached(root)
+    if "timed_by" in t and bool((common_runs(t).timed_by == "protocol").all()):
+        return speed_target_table(t, PROTOCOL_CONDITIONS, accuracy)
     if (speed_root / RESULTS_CSV).is_file():
         return speed_target_table(prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
                                   accuracy)  # fmt: skip

@@ -133,6 +133,10 @@ class TimeBudgeted(Protocol):
     def set_time_budget(self, seconds: float | None) -> None: ...
 
 
+CORE_TIME = "core_time_s"
+"""The ``info`` key of a solve's own core time (s), from the solver's own clock (e.g. its
+C code's timer), where it reports one: the step time less the call from Python."""
+
 J1_MULTIPLIER = "j1_multiplier"
 """The ``info`` key of a :class:`J1Bounded` solve: the multiplier of ``J1 <= j1_max``."""
 

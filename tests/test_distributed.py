@@ -129,7 +129,7 @@ def _same_results(local: Path, remote: Path) -> pd.DataFrame:
     a = pd.read_csv(local / "results.csv").sort_values("key").reset_index(drop=True)
     b = pd.read_csv(remote / "results.csv").sort_values("key").reset_index(drop=True)
     assert list(a.key) == list(b.key)
-    key = ["key", "hash", "status"]  # not success: its every-solve-within-dt part is timing
+    key = ["key", "hash", "status", "success", "message"]  # the outcome has no timing in it
     pd.testing.assert_frame_equal(a[key + SCORES], b[key + SCORES], check_exact=False, rtol=1e-9)
     return a
 

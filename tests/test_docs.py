@@ -37,7 +37,7 @@ from solvers.registry import REGISTRY
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = ("README.md", "problem.md", "solvers.md", "scores.md", "scenarios.md", "outputs.md",
-         "cli.md")  # fmt: skip
+         "cli.md", "timing.md")  # fmt: skip
 
 
 def page(name: str) -> str:

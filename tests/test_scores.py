@@ -112,3 +112,18 @@ def test_a_run_that_reaches_its_path_and_stands_still_is_not_a_success() -> None
     assert "of the desired speed" in stalled["message"]
     moving, _, _ = run_case(CaseConfig("ipopt", policy="fixed", alpha=0.99))
     assert moving["path_progress"] > 0.2 and moving["success"]
+
+
+def test_a_late_solve_is_a_timing_figure_not_a_failure() -> None:
+    """A correct solver that sleeps 150 ms in one solve (dt = 100 ms): the run is a
+    success with the same scores as the solver without the sleep; only its timing figures
+    (the worst step, the late decision, ``realtime_ok``) show the late step."""
+    slow_spec = "tests.plugins.slow_solvers:OneSlowSolve"
+    slow, _, _ = run_case(CaseConfig(slow_spec, policy="logistic", beta=1.0, steps=30))
+    plain, _, _ = run_case(CaseConfig("pmp", policy="logistic", beta=1.0, steps=30))
+    assert slow["success"] and slow["status"] == "ok"
+    assert slow["solve_max_ms"] >= 150.0
+    assert slow["deadline_misses"] >= 1 and slow["realtime_ok"] is False
+    assert "ms" not in slow["message"]
+    for score in ("convergence_time_s", "path_rms_m", "speed_mean", "constraint_margin"):
+        assert slow[score] == plain[score], score

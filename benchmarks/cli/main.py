@@ -21,6 +21,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
+from benchmarks.cli.timing_command import EXAMPLES as TIMING_EXAMPLES
+from benchmarks.cli.timing_command import add_timing_parser, cmd_timing
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
@@ -222,6 +224,9 @@ examples:
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
 
 
+EXAMPLES["timing"] = TIMING_EXAMPLES
+
+
 def _command(sub: Any, name: str, help_text: str) -> argparse.ArgumentParser:
     """A sub-command parser whose help ends with the command's examples."""
     parser: argparse.ArgumentParser = sub.add_parser(
@@ -367,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=None, help="the output folder")
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
+    add_timing_parser(lambda name, text: _command(sub, name, text), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -806,7 +812,7 @@ def _cmd_limit(args: argparse.Namespace) -> int:
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
-            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead,
+            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, "timing": cmd_timing,
             **CHECK_COMMANDS}  # fmt: skip
 
 

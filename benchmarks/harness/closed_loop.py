@@ -88,6 +88,13 @@ class RunLog:
         return sum(s not in (Status.SUCCESS.value, Status.DEADLINE.value) for s in self.status)
 
 
+CPU_TIME = "cpu_time_s"
+"""The per-step info key of the decision's CPU time (s): the process's user and system
+time over the timed region (every thread of the process; not the time it waited while
+other work ran). Its two reads add a small cost of their own, which the timing protocol
+measures and takes off."""
+
+
 def _finite(result: SolveResult) -> bool:
     return bool(np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.states)))
 
@@ -131,25 +138,32 @@ def _decide(
 
     A plain policy's alpha is evaluated outside the timed region and the solver call alone
     is timed; a solving policy is timed as a whole (its weight search is controller work).
+    The same region's CPU time of the process goes to the info as :data:`CPU_TIME`.
     """
     if _solving(policy):
         solving = cast(SolvingPolicy, policy)
+        cpu = time.process_time()
         tic = time.perf_counter()
         try:
             decision = solving.decide(problem, solver, xi, warm)
         except Exception as exc:  # a crashing backend is a recorded failure, not a crash
             elapsed = time.perf_counter() - tic
-            return None, solving.target(problem, xi), elapsed, f"{type(exc).__name__}: {exc}", {}
+            used = {CPU_TIME: time.process_time() - cpu}
+            error = f"{type(exc).__name__}: {exc}"
+            return None, solving.target(problem, xi), elapsed, error, used
         elapsed = time.perf_counter() - tic
-        return decision.result, decision.alpha, elapsed, "", decision.info
+        used = {CPU_TIME: time.process_time() - cpu}
+        return decision.result, decision.alpha, elapsed, "", {**decision.info, **used}
     alpha = cast(WeightPolicy, policy).alpha(problem, xi)
+    cpu = time.process_time()
     tic = time.perf_counter()
     try:
         result: SolveResult | None = solver.solve(xi, alpha, warm)
         error = ""
     except Exception as exc:  # a crashing backend is a recorded failure, not a crash
         result, error = None, f"{type(exc).__name__}: {exc}"
-    return result, alpha, time.perf_counter() - tic, error, {}
+    elapsed = time.perf_counter() - tic
+    return result, alpha, elapsed, error, {CPU_TIME: time.process_time() - cpu}
 
 
 @dataclass
@@ -172,7 +186,8 @@ class _StepLog:
     def record(self, result: SolveResult | None, alpha: float, elapsed: float,
                applied: FloatArray, step_status: str, j1: float, j2: float, fell_back: bool,
                extra: dict[str, float]) -> None:  # fmt: skip
-        """Append one sampling instant (``extra``: the solving policy's own figures)."""
+        """Append one sampling instant (``extra``: the solving policy's own figures and the
+        decision's CPU time)."""
         self.inputs.append(np.asarray(applied, dtype=float))
         self.alpha.append(alpha)
         self.times.append(elapsed)

@@ -9,13 +9,15 @@ Four fields (docs/outputs.md describes them for the user):
 - ``success``: whether the run met the benchmark's criteria: converged (path error below
   5 cm to the end), moving along the path (``path_progress`` at least
   :data:`~benchmarks.harness.scores.MIN_PATH_PROGRESS`: a vehicle that reaches its path
-  and stands still on it follows nothing), no input bound violated, not diverged, every
-  solve within dt. A run
+  and stands still on it follows nothing), no input bound violated, not diverged. A run
   with status ``failures`` can be a success; a run with status ``ok`` can miss one.
+  ``success`` depends on the code and the inputs only, never on the wall clock: whether
+  the solves kept up with the sampling period is ``realtime_ok``, a timing figure stored
+  beside the outcome and never folded into it.
 - ``failures``: the number of failed solves (empty for ``error``).
-- ``message``: one line that says both, e.g. ``success: converged at 3.4 s; all 60 solves
-  succeeded`` or ``not a success: never converged; 2 of 60 solves failed (first at
-  t = 1.2 s: iteration_limit)``; for ``error`` the exception.
+- ``message``: one line that says both (no timing in it), e.g. ``success: converged at
+  3.4 s; all 60 solves succeeded`` or ``not a success: never converged; 2 of 60 solves
+  failed (first at t = 1.2 s: iteration_limit)``; for ``error`` the exception.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ def _solves_part(log: RunLog, dt: float) -> str:
 
 def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any]:
     """``status``, ``success``, ``realtime_ok``, ``failures`` and ``message`` of one run
-    from its log and its scores; ``dt`` is the sampling period, s."""
+    from its log and its scores; ``dt`` is the sampling period, s. Only ``realtime_ok``
+    (every solve, the first included, took at most ``dt``) reads the wall clock."""
     status = run_status(log)
     slowest = float(np.max(log.solve_time_s)) if log.solve_time_s.size else None
     realtime_ok = slowest is not None and slowest <= dt
@@ -58,7 +61,7 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
     progress = scores.get("path_progress")
     moving = progress is not None and progress >= MIN_PATH_PROGRESS
     success = (converged is not None and moving and scores["violations"] == 0
-               and status != "diverged" and realtime_ok)  # fmt: skip
+               and status != "diverged")  # fmt: skip
     parts = []
     if status == "diverged":
         parts.append(f"diverged at t = {(len(log.status) - 1) * dt:.1f} s ({log.message})")
@@ -74,8 +77,6 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
     if scores["violations"]:
         parts.append(f"{scores['violations']} input-bound violations")
     parts.append(_solves_part(log, dt))
-    if slowest is not None and not realtime_ok:
-        parts.append(f"slowest solve {slowest * 1e3:.1f} ms > dt = {dt * 1e3:g} ms")
     verdict = "success" if success else "not a success"
     message = f"{verdict}: " + "; ".join(parts)
     return {"status": status, "success": bool(success), "realtime_ok": bool(realtime_ok),

@@ -27,7 +27,11 @@ CONFORMANCE_INSTANCES_CSV = "conformance.csv"
 CONFORMANCE_LOOPS_CSV = "conformance_loops.csv"
 CONFORMANCE_VERDICTS_CSV = "conformance_verdicts.csv"
 SPEED_DIR = "speed"
-"""The speed runs' own store (its ``results.csv``)."""
+"""Where a store of ``configs/speed.toml``'s runs is read from, if a user made one
+(``make bench`` times those solvers under the timing protocol instead)."""
+TIMING_CSV = "timing.csv"
+"""The timing protocol's rows (:mod:`benchmarks.studies.timing`)."""
+TIMING_CONDITIONS_JSON = "timing_conditions.json"
 EXPORT_DIR = "export"
 EXPORT_TIMING_JSON = "export_timing.json"
 """Written by ``export --measure`` into its folder."""
@@ -126,9 +130,6 @@ STUDIES: tuple[Study, ...] = (
           "on the certified set", _conformance,
           (CONFORMANCE_INSTANCES_CSV, CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV),
           alone=False),
-    Study("speed", "speed runs",
-          "configs/speed.toml on one worker, the speed targets' conditions",
-          _suite("speed", "--workers", "1", sub=f"/{SPEED_DIR}"), (f"{SPEED_DIR}/",)),
     Study("export", "export", "the real-time PMP as standalone C, timed beside the Python call",
           lambda d: (("export", "--solver", "pmp-rt", "--measure", "--out",
                       f"{d}/{EXPORT_DIR}"),),
@@ -139,6 +140,10 @@ STUDIES: tuple[Study, ...] = (
           lambda d: (("precision", "--solvers", "registered", "--per-class", "2",
                       "--workers", "2", "--out", d),),
           (PRECISION_CSV, PRECISION_INSTANCES_CSV)),
+    Study("timing", "timing protocol",
+          "the default study's fixed and logistic runs timed again on one pinned CPU, every "
+          "solver set up first, the solvers interleaved pass by pass (the report's step times)",
+          lambda d: (("timing", "--out", d),), (TIMING_CSV, TIMING_CONDITIONS_JSON)),
     Study("report", "report", "report.md and report.html",
           lambda d: (("report", d),), ("report.md", "report.html")),
 )  # fmt: skip

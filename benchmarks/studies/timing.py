@@ -1,0 +1,345 @@
+"""The timing protocol: the report's step times, taken in one controlled procedure.
+
+The closed-loop studies store their runs first (their scores and outcomes do not depend
+on time). Then one process, pinned to one CPU, with every solver set up beforehand (every
+library compiled, nothing else of ``make bench`` running), runs each stored case's closed
+loop again through the harness's own :func:`~benchmarks.harness.closed_loop.run_closed_loop`
+for every solver, warm-started as in the study: the same states, warm starts and
+decisions, which is checked (the applied inputs against the stored trace), not assumed.
+
+The grain is a whole closed loop: a *pass* runs every case once for every solver, the
+solvers interleaved case by case and their order rotated from pass to pass, so that every
+solver meets the same moments of the machine's load. Warm-up passes (each solver's first
+case once) are discarded: a solver's first run in a process is slower. Every timed run
+gives its median warm step, p99, worst step and first (cold-start) solve, each in CPU
+time (the process's, over the harness's timed region: what the solve computed, not the
+time it waited while other work had the CPU) and in wall time, and the median of the
+solver's own core time where it reports one. CPU time is the protocol's figure: on a
+shared machine a preemption lands in a long solve more often than in a short one, so
+wall-time ratios grow with the load, while CPU time stays what the solve costs a CPU of
+its own.
+
+:func:`summarise` turns the passes into one figure per solver: the median over passes of
+the pass's median over cases, the interval over the passes, and the ratio to a yardstick
+as the median of the per-pass ratios (a load that slows one pass cancels in its ratio).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.harness.cases import CaseConfig, case_scenario
+from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
+from benchmarks.harness.policies import PLAIN_POLICIES
+from benchmarks.harness.store import load_results, load_trace
+from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
+from formulations.errors import ConfigError
+from formulations.problem import Problem, build_problem
+from solvers.base import CORE_TIME, Solver
+from solvers.registry import make_solver
+
+PASSES = 3
+"""Timed passes; each figure's interval is over them."""
+WARMUP_PASSES = 1
+STEPS = 100
+"""Steps of each timed closed loop (10 s of the 20 s run: the approach, about 1 s, and
+path following): the first steps of the stored run, replayed exactly."""
+REPLAY_TOLERANCE = 1e-9
+"""Largest difference of an applied input to the stored run's, relative to the input's
+range, for the timed run to count as the same run."""
+INPUT_COLUMNS = ("Fu", "Fv", "Fr", "vs")
+
+
+@dataclass
+class TimedCase:
+    """One stored run to time again: its case, the stored inputs (steps, 4) and the
+    solver set up for its problem (shared by the cases of one label and scenario)."""
+
+    label: str
+    key: str
+    case: CaseConfig
+    problem: Problem
+    solver: Solver
+    recorded: np.ndarray
+    hash: str
+
+    @property
+    def run(self) -> str:
+        """The case without its solver (``logistic(beta=1)/paper``)."""
+        return self.key[len(self.label) + 1 :]
+
+
+def timed_cases(config: Any) -> list[CaseConfig]:
+    """The cases of suite config ``config`` that the protocol times: the plain weightings'
+    runs (one solve a step, the runs every solver makes) without a deadline."""
+    return [c for c in config.cases if c.policy in PLAIN_POLICIES and c.deadline_ms is None]
+
+
+def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConfig,
+                     steps: int) -> tuple[np.ndarray, str]:  # fmt: skip
+    from benchmarks.harness.suite import run_hash
+
+    row = rows.get(case.label())
+    if row is None or row.get("status") == "error":
+        raise ConfigError(f"timing: no stored run of {case.label()} in {root}; run the study "
+                          "first (python -m benchmarks suite --config ... --out DIR)")  # fmt: skip
+    if row.get("hash") != run_hash(case):
+        raise ConfigError(f"timing: the stored run of {case.label()} in {root} was made by "
+                          "other code or inputs; run the study again first")  # fmt: skip
+    trace = load_trace(root, str(row["hash"]))
+    if trace is None:
+        raise ConfigError(f"timing: the stored run of {case.label()} has no trace in {root}")
+    inputs = trace.loc[:, list(INPUT_COLUMNS)].to_numpy(float)
+    return inputs[: min(steps, len(inputs) - 1)], str(row["hash"])
+
+
+def set_up(cases: list[CaseConfig], root: Path, steps: int,
+           progress: Callable[[str], Any] | None = None) -> list[TimedCase]:  # fmt: skip
+    """Every case with its stored inputs and its solver, set up (untimed, compiled) once
+    per solver label and scenario."""
+    table = load_results(root)
+    rows = {str(r["key"]): {str(k): v for k, v in r.items()} for r in table.to_dict("records")}
+    solvers: dict[tuple[str, str], tuple[Problem, Solver]] = {}
+    out = []
+    for case in cases:
+        recorded, run_hash = _recorded_inputs(root, rows, case, steps)
+        key = (case.solver_label(), json.dumps(case.resolved_scenario, sort_keys=True, default=str))
+        if key not in solvers:
+            if progress is not None:
+                progress(f"timing: setting up {case.solver_label()} ({case.scenario_name})")
+            problem = build_problem(case_scenario(case))
+            solvers[key] = (problem, make_solver(case.solver, problem, **case.solver_options))
+        problem, solver = solvers[key]
+        out.append(
+            TimedCase(case.solver_label(), case.label(), case, problem, solver, recorded, run_hash)
+        )
+    return out
+
+
+def _figures(ms: np.ndarray, prefix: str) -> dict[str, float]:
+    """Median and p99 of the warm steps, the worst step and the first (cold) solve, ms."""
+    warm = ms[1:] if ms.size > 1 else ms
+    return {f"{prefix}median_ms": float(np.median(warm)),
+            f"{prefix}p99_ms": float(np.quantile(warm, 0.99)),
+            f"{prefix}max_ms": float(ms.max()), f"{prefix}first_ms": float(ms[0])}  # fmt: skip
+
+
+def clock_cost_s(samples: int = 2000) -> float:
+    """The CPU time an empty timed region reads (s, median of ``samples``): the cost of
+    the clock reads themselves, taken off every step's CPU time."""
+    reads = np.empty(samples)
+    for i in range(samples):
+        cpu = time.process_time()
+        tic = time.perf_counter()
+        time.perf_counter() - tic
+        reads[i] = time.process_time() - cpu
+    return float(np.median(reads))
+
+
+def time_run(tc: TimedCase, clock_cost: float = 0.0) -> dict[str, Any]:
+    """One closed loop of ``tc`` (its stored length): the run's step-time figures in ms,
+    CPU time (``median_ms``, ..., less ``clock_cost`` s a step) and wall time
+    (``wall_median_ms``, ...), the solver's own core time where it reports one, and how
+    far its applied inputs are from the stored ones."""
+    steps = len(tc.recorded)
+    log = run_closed_loop(tc.problem, tc.solver, tc.case.build_policy(), steps=steps,
+                          seed=tc.case.seed)  # fmt: skip
+    wall = np.asarray(log.solve_time_s, dtype=float) * 1e3
+    cpu = np.array([step.get(CPU_TIME, math.nan) for step in log.info], dtype=float)
+    cpu = np.maximum(cpu - clock_cost, 0.0) * 1e3
+    core = np.array([step.get(CORE_TIME, math.nan) for step in log.info[1:]], dtype=float)
+    span = np.maximum(tc.problem.ub - tc.problem.lb, 1e-12)
+    applied = np.asarray(log.inputs, dtype=float)
+    n = min(len(applied), len(tc.recorded))
+    diff = (float(np.max(np.abs(applied[:n] - tc.recorded[:n]) / span)) if n == steps
+            else math.inf)  # fmt: skip
+    return {
+        **_figures(cpu, ""), **_figures(wall, "wall_"),
+        "core_median_ms": (float(np.nanmedian(core)) * 1e3
+                           if core.size and np.isfinite(core).any() else math.nan),
+        "steps": steps, "replay_max_diff": diff, "replay_equal": bool(diff <= REPLAY_TOLERANCE),
+    }  # fmt: skip
+
+
+def pin(cpu: int | None) -> int | None:
+    """Pin this process to ``cpu`` (default: the last CPU it may run on, as the perf
+    gate's workers); the CPU, or None where affinity is not supported. :func:`run_timing`
+    restores the process's CPUs afterwards."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    chosen = max(os.sched_getaffinity(0)) if cpu is None else cpu
+    if chosen not in os.sched_getaffinity(0):
+        raise ConfigError(f"timing: --cpu {chosen} is not one this process may run on "
+                          f"({sorted(os.sched_getaffinity(0))})")  # fmt: skip
+    os.sched_setaffinity(0, {chosen})
+    return chosen
+
+
+def cpu_mhz(cpu: int | None) -> float | None:
+    """The CPU's current clock from /proc/cpuinfo (MHz), None where the machine does not
+    say."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    blocks = [b for b in text.split("\n\n") if b.strip()]
+    for block in blocks:
+        fields = dict(line.split(":", 1) for line in block.splitlines() if ":" in line)
+        fields = {k.strip(): v.strip() for k, v in fields.items()}
+        if cpu is None or fields.get("processor") == str(cpu):
+            mhz = fields.get("cpu MHz")
+            return float(mhz) if mhz else None
+    return None
+
+
+def _moment(cpu: int | None) -> dict[str, Any]:
+    from benchmarks.gate.timing import calibrate
+
+    return {"time": time.time(), "load_1min": round(os.getloadavg()[0], 2),
+            "cpu_mhz": cpu_mhz(cpu), "calibration_s": calibrate(repeats=3)}  # fmt: skip
+
+
+def _pass_order(cases: list[TimedCase], k: int) -> list[TimedCase]:
+    """Case by case; within a case, the solvers rotated by ``k`` places."""
+    by_case: dict[str, list[TimedCase]] = {}
+    for tc in cases:
+        by_case.setdefault(tc.run, []).append(tc)
+    order = []
+    for group in by_case.values():
+        shift = k % len(group)
+        order += group[shift:] + group[:shift]
+    return order
+
+
+def run_timing(cases: list[TimedCase], passes: int = PASSES, warmup: int = WARMUP_PASSES,
+               cpu: int | None = None, progress: Callable[[str], Any] | None = None
+               ) -> tuple[pd.DataFrame, dict[str, Any]]:  # fmt: skip
+    """Time ``cases`` (already set up): ``warmup`` discarded passes of each solver's first
+    case, then ``passes`` passes of every case. Returns the rows (label, key, pass and
+    :func:`time_run`'s figures) and the conditions (CPU, passes, load, clock, the gate's
+    calibration workload before and after)."""
+    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    pinned = pin(cpu)
+    try:
+        return _timed_passes(cases, passes, warmup, pinned, progress)
+    finally:
+        if allowed is not None:
+            os.sched_setaffinity(0, allowed)
+
+
+def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int | None,
+                  progress: Callable[[str], Any] | None
+                  ) -> tuple[pd.DataFrame, dict[str, Any]]:  # fmt: skip
+    start = _moment(pinned)
+    cost = clock_cost_s()
+    firsts: dict[str, TimedCase] = {}
+    for tc in cases:
+        firsts.setdefault(tc.label, tc)
+    for _ in range(warmup):
+        for tc in firsts.values():
+            time_run(tc, cost)
+    rows = []
+    moments = []
+    for k in range(passes):
+        tic = time.perf_counter()
+        for tc in _pass_order(cases, k):
+            rows.append(
+                {
+                    "solver_label": tc.label,
+                    "key": tc.key,
+                    "hash": tc.hash,
+                    "run": tc.run,
+                    "pass": k,
+                    **time_run(tc, cost),
+                }
+            )
+        wall = round(time.perf_counter() - tic, 2)
+        load = round(os.getloadavg()[0], 2)
+        moments.append({"pass": k, "wall_s": wall, "load_1min": load, "cpu_mhz": cpu_mhz(pinned)})
+        if progress is not None:
+            progress(f"timing: pass {k + 1} of {passes} done ({moments[-1]['wall_s']:.0f} s)")
+    end = _moment(pinned)
+    conditions = {"cpu": pinned, "passes": passes, "warmup_passes": warmup,
+                  "steps": max((len(tc.recorded) for tc in cases), default=0),
+                  "cases": len({tc.run for tc in cases}),
+                  "solvers": len(firsts), "start": start, "end": end, "per_pass": moments,
+                  "replay_tolerance": REPLAY_TOLERANCE, "grain": "closed loop",
+                  "clock": "cpu", "clock_cost_us": round(cost * 1e6, 3)}  # fmt: skip
+    return pd.DataFrame(rows), conditions
+
+
+def timing_study(root: Path, config: str = "default", passes: int = PASSES,
+                 warmup: int = WARMUP_PASSES, steps: int = STEPS, cpu: int | None = None,
+                 progress: Callable[[str], Any] | None = None) -> pd.DataFrame:  # fmt: skip
+    """Time the stored runs of suite ``config`` in ``root``; writes :data:`TIMING_CSV` and
+    :data:`TIMING_CONDITIONS_JSON` there and returns the rows."""
+    from benchmarks.harness.suite_config import load_suite_config
+
+    chosen = timed_cases(load_suite_config(config))
+    if not chosen:
+        raise ConfigError(f"timing: config {config!r} has no plain-weighting case to time")
+    cases = set_up(chosen, root, steps, progress)
+    tic = time.perf_counter()
+    rows, conditions = run_timing(cases, passes, warmup, cpu, progress)
+    conditions["wall_s"] = round(time.perf_counter() - tic, 1)
+    conditions["config"] = config
+    rows.to_csv(root / TIMING_CSV, index=False)
+    (root / TIMING_CONDITIONS_JSON).write_text(json.dumps(conditions, indent=2) + "\n")
+    return rows
+
+
+def _per_pass(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per solver label and pass: the median over its cases of the per-run medians (both
+    clocks), the worst case's p99 and worst step, the median first solve and core time."""
+    if "wall_median_ms" not in rows:  # rows of one clock only
+        rows = rows.assign(wall_median_ms=rows.median_ms, wall_max_ms=rows.max_ms)
+    return rows.groupby(["solver_label", "pass"]).agg(
+        median_ms=("median_ms", "median"), wall_median_ms=("wall_median_ms", "median"),
+        p99_ms=("p99_ms", "max"), max_ms=("max_ms", "max"),
+        wall_max_ms=("wall_max_ms", "max"), first_ms=("first_ms", "median"),
+        core_median_ms=("core_median_ms", "median"), replay_equal=("replay_equal", "all"),
+    ).reset_index()  # fmt: skip
+
+
+def _ratio(g: pd.DataFrame, ref: pd.DataFrame | None, column: str) -> float:
+    """The median over passes of ``g``'s ``column`` over ``ref``'s in the same pass."""
+    if ref is None:
+        return math.nan
+    ratios = (g.set_index("pass")[column] / ref.set_index("pass")[column]).dropna()
+    return float(ratios.median()) if len(ratios) else math.nan
+
+
+def summarise(rows: pd.DataFrame, yardstick: str | None) -> pd.DataFrame:
+    """One row per solver label: the median over passes of the pass's median (over
+    cases) of the per-run median CPU time (``median_ms``) with the passes' range
+    (``median_lo_ms``, ``median_hi_ms``) and the same of wall time (``wall_median_ms``),
+    the median over passes of the worst case's p99, the worst step of all passes (CPU and
+    wall), the median first solve, the core median, the ratios to ``yardstick``'s as the
+    median of per-pass ratios (``vs_yardstick``, ``wall_vs_yardstick``) and whether
+    every timed run was the stored one (``replay_equal``)."""
+    per_pass = _per_pass(rows)
+    ref = per_pass[per_pass.solver_label == yardstick] if yardstick is not None else None
+    out = []
+    for label, g in per_pass.groupby("solver_label"):
+        out.append({
+            "solver_label": str(label), "median_ms": float(g.median_ms.median()),
+            "median_lo_ms": float(g.median_ms.min()), "median_hi_ms": float(g.median_ms.max()),
+            "wall_median_ms": float(g.wall_median_ms.median()),
+            "p99_ms": float(g.p99_ms.median()), "max_ms": float(g.max_ms.max()),
+            "wall_max_ms": float(g.wall_max_ms.max()), "first_ms": float(g.first_ms.median()),
+            "core_median_ms": float(g.core_median_ms.median()),
+            "vs_yardstick": _ratio(g, ref, "median_ms"),
+            "wall_vs_yardstick": _ratio(g, ref, "wall_median_ms"),
+            "replay_equal": bool(g.replay_equal.all()), "passes": len(g),
+        })  # fmt: skip
+    return pd.DataFrame(out)

@@ -1,0 +1,131 @@
+"""The timing protocol: stored runs timed again on one pinned CPU, the decisions checked
+against the stored ones, the figures in the report; and outcomes that do not move with
+the machine's load."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
+from benchmarks.studies.timing import run_timing, set_up, summarise, time_run, timed_cases
+from reports.render import render_report
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS = 20
+OUTCOME = ["key", "hash", "status", "success", "failures", "message", "convergence_time_s",
+           "path_rms_m", "speed_mean", "constraint_margin", "effort"]  # fmt: skip
+
+
+def _config(tmp_path: Path) -> Path:
+    path = tmp_path / "small.toml"
+    path.write_text('solvers = ["ipopt", "pmp", "pmp-rt"]\nscenarios = ["paper"]\n'
+                    f'seeds = [0]\nsteps = {STEPS}\n'
+                    'policies = [{ kind = "logistic", beta = 1.0 }, '
+                    '{ kind = "fixed", alpha = 0.5 }]\n')  # fmt: skip
+    return path
+
+
+def _study(tmp_path: Path, name: str) -> tuple[Path, Path]:
+    config = _config(tmp_path)
+    out = tmp_path / name
+    run_suite(list(load_suite_config(config).cases), out, workers=1)
+    return config, out
+
+
+def test_the_protocol_times_every_stored_run_again_and_checks_its_decisions(
+    tmp_path: Path,
+) -> None:
+    """Through the command line: every solver's every case timed in every pass, the same
+    decisions as the stored runs, the conditions written; the process's CPUs are the
+    pinned one's only while it times."""
+    config, out = _study(tmp_path, "study")
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "timing", "--config", str(config), "--passes",
+         "2", "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = pd.read_csv(out / TIMING_CSV)
+    assert len(rows) == 3 * 2 * 2  # solvers x cases x passes
+    assert rows.replay_equal.all() and (rows.replay_max_diff == 0.0).all()
+    assert (rows.median_ms > 0).all() and (rows.steps == STEPS).all()
+    conditions = json.loads((out / TIMING_CONDITIONS_JSON).read_text())
+    assert conditions["passes"] == 2 and conditions["warmup_passes"] == 1
+    if hasattr(os, "sched_getaffinity"):
+        assert conditions["cpu"] in os.sched_getaffinity(0)
+    summary = summarise(rows, "ipopt").set_index("solver_label")
+    assert summary.loc["ipopt", "vs_yardstick"] == 1.0
+    assert 0 < summary.loc["pmp", "vs_yardstick"] < 1.0  # pmp is the faster one here
+
+
+def test_a_timed_run_that_is_not_the_stored_one_is_flagged(tmp_path: Path) -> None:
+    """The replay check can fail: one stored input moved by 1 N makes the timed run
+    differ from it, and the row says so."""
+    config, out = _study(tmp_path, "study")
+    cases = [c for c in timed_cases(load_suite_config(config)) if c.solver == "pmp"]
+    timed = set_up(cases[:1], out, STEPS)
+    assert time_run(timed[0])["replay_equal"]
+    timed[0].recorded = timed[0].recorded.copy()
+    timed[0].recorded[3, 0] += 1.0
+    figures = time_run(timed[0])
+    assert not figures["replay_equal"] and figures["replay_max_diff"] > 1e-4
+
+
+def test_run_timing_restores_the_processs_cpus(tmp_path: Path) -> None:
+    config, out = _study(tmp_path, "study")
+    before = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    cases = set_up(timed_cases(load_suite_config(config))[:2], out, 5)
+    rows, _ = run_timing(cases, passes=1, warmup=0)
+    assert len(rows) == 2
+    if before is not None:
+        assert os.sched_getaffinity(0) == before
+
+
+def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> None:
+    """The leaderboard's medians are the protocol's (median over its passes), its note and
+    the timing section say how they were taken."""
+    config, out = _study(tmp_path, "study")
+    cases = set_up(timed_cases(load_suite_config(config)), out, STEPS)
+    rows, conditions = run_timing(cases, passes=2, warmup=1)
+    rows.to_csv(out / TIMING_CSV, index=False)
+    (out / TIMING_CONDITIONS_JSON).write_text(json.dumps(conditions))
+    md, _ = render_report(out)
+    text = md.read_text()
+    assert "How the timings were taken: one process pinned to CPU" in text
+    assert "step times from the timing protocol" in text
+    pmp = rows[rows.solver_label == "pmp"].groupby("key").median_ms.median().median()
+    line = next(r for r in text.splitlines() if r.startswith("| pmp |"))
+    assert f"| {pmp:.3f} |" in line
+
+
+@contextmanager
+def _cpu_burners(n: int) -> Iterator[None]:
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=10)
+
+
+@pytest.mark.slow
+def test_outcomes_are_the_same_on_a_quiet_and_a_loaded_machine(tmp_path: Path) -> None:
+    """The same small study, once as it comes and once beside a CPU-bound process on each
+    core: identical outcomes and scores (only the timing columns may differ)."""
+    _, quiet = _study(tmp_path, "quiet")
+    with _cpu_burners(2):
+        _, loaded = _study(tmp_path, "loaded")
+    a = pd.read_csv(quiet / "results.csv").sort_values("key").reset_index(drop=True)
+    b = pd.read_csv(loaded / "results.csv").sort_values("key").reset_index(drop=True)
+    pd.testing.assert_frame_equal(a[OUTCOME], b[OUTCOME], check_exact=True)
