@@ -468,9 +468,12 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         "order of the N columns, and the log-log slope of the time divided by the "
         "iterations, which separates the work an iteration from the iterations' growth "
         "(equal to the slope where the iterations do not change). Paper scenario from its "
-        f"start, {_steps(study)}logistic beta = 1, two workers in parallel; docs/scores.md "
-        "(Horizon study) says why the study runs the steps it does"
-    )
+        f"start, {_steps(study)}logistic beta = 1; "
+        + (f"timed under the timing protocol (CPU time, one pinned CPU, median over "
+           f"{int(study.passes.max())} passes, the solvers interleaved)"
+           if "passes" in study else "timed on two workers in parallel")
+        + "; docs/scores.md (Horizon study) says why the study runs the steps it does"
+    )  # fmt: skip
     return table(
         title,
         [

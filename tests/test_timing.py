@@ -75,6 +75,7 @@ def test_a_timed_run_that_is_not_the_stored_one_is_flagged(tmp_path: Path) -> No
     cases = [c for c in timed_cases(load_suite_config(config)) if c.solver == "pmp"]
     timed = set_up(cases[:1], out, STEPS)
     assert time_run(timed[0])["replay_equal"]
+    assert timed[0].recorded is not None
     timed[0].recorded = timed[0].recorded.copy()
     timed[0].recorded[3, 0] += 1.0
     figures = time_run(timed[0])

@@ -36,6 +36,7 @@ from benchmarks.harness.policies import (
 from benchmarks.harness.store import StoreError
 from benchmarks.studies.horizon import STEPS
 from benchmarks.studies.registry import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
+from benchmarks.studies.timing import PASSES
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
@@ -323,7 +324,10 @@ def _add_study_parsers(sub: Any) -> None:
     horizon.add_argument("--solvers", default=None,
                          help="comma-separated specs (default: the study's own list)")  # fmt: skip
     horizon.add_argument("--workers", type=_positive_int, default=None,
-                         help="local processes (default: the number of cores)")  # fmt: skip
+                         help="local processes that compile the points first (default: the "
+                         "number of cores)")  # fmt: skip
+    horizon.add_argument("--passes", type=_positive_int, default=PASSES,
+                         help=f"timed passes (default {PASSES})")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
 
@@ -441,7 +445,12 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
           "steps a point (a first run compiles each solver at each N first: a long compile "
           "says so)", file=sys.stderr)  # fmt: skip
     table = horizon_study(
-        args.out, steps=args.steps, horizons=horizons, solvers=chosen, workers=args.workers
+        args.out,
+        steps=args.steps,
+        horizons=horizons,
+        solvers=chosen,
+        workers=args.workers,
+        passes=args.passes,
     )
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())

@@ -5,9 +5,14 @@ periods (:data:`STEPS` by default); the median warm-started solve time is record
 iterations and failures. The log-log slope of median time against N is fitted by least
 squares over the N measured.
 
-The points run on a local process pool, the largest N first (their set-up, mostly gcc
-compiling the solver's generated C, is the longest): every point is set up first, so that
-compiles overlap with each other and no point is timed while gcc runs beside it. Some
+Every point is set up first on a local process pool, the largest N first (their set-up,
+mostly gcc compiling the solver's generated C, is the longest), so that compiles overlap
+with each other. Then the points are timed under the timing protocol
+(:mod:`benchmarks.studies.timing`): one process pinned to one CPU sets every point up
+again (from the compile cache), runs a discarded warm-up, then passes of every point's
+closed loop, the solvers interleaved; the figures are CPU time, medians over the passes,
+with the wall time beside them, and each pass's decisions are checked against the first
+run's. Some
 variants stop short of N = 80 because building their generated code there costs more than
 the point tells (:data:`TRIMMED` gives each reason; the report prints them).
 """
@@ -31,6 +36,7 @@ from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
 from benchmarks.studies.registry import HORIZON_CSV
+from benchmarks.studies.timing import PASSES, TimedCase, run_timing
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.weights import LogisticWeight
@@ -92,6 +98,12 @@ def _set_up(name: str, options: dict[str, Any], N: int) -> tuple[Problem, Solver
     return problem, solver, time.perf_counter() - tic
 
 
+def _declarations(name: str) -> dict[str, Any]:
+    spec = check_solver_name(name)
+    return {"solver_peer": spec.peer, "solver_reference": spec.reference,
+            "solver_family": spec.family, "solver_realtime": spec.realtime}  # fmt: skip
+
+
 def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dict[str, Any]:
     """One closed-loop run of the paper scenario at horizon ``N``: its warm-started median
     and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
@@ -99,14 +111,11 @@ def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dic
     problem, solver, setup_s = _set_up(name, options, N)
     log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
     warm = log.solve_time_s[1:] * 1e3
-    spec = check_solver_name(name)
     return {"solver": solver_label(name, options), "solver_name": name, "N": N,
             "steps": steps, "median_ms": float(np.median(warm)),
             "p95_ms": float(np.percentile(warm, 95)),
             "setup_s": setup_s, "iterations_median": float(np.median(log.iterations[1:])),
-            "failures": log.failures, "solver_peer": spec.peer,
-            "solver_reference": spec.reference, "solver_family": spec.family,
-            "solver_realtime": spec.realtime}  # fmt: skip
+            "failures": log.failures, **_declarations(name)}  # fmt: skip
 
 
 def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
@@ -124,28 +133,58 @@ def set_up_point(name: str, options: dict[str, Any], N: int, steps: int) -> floa
     return _set_up(name, options, N)[2]
 
 
-def _run_points(points: list[tuple[Any, ...]], workers: int) -> list[dict[str, Any]]:
-    """The points' rows; on several workers every point is set up before any is timed, so
-    that no run is timed beside a compile (their ``setup_s`` is that first set-up's)."""
+def _compile_points(points: list[tuple[Any, ...]], workers: int) -> list[float]:
+    """Set every point up once (gcc fills the compile cache), on ``workers`` processes;
+    their set-up times, s."""
     if workers <= 1 or len(points) <= 1:
-        return [horizon_point(*p) for p in points]
+        return [set_up_point(*p) for p in points]
     ctx = multiprocessing.get_context("spawn")
     columns = list(zip(*points, strict=True))
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        setups = list(pool.map(set_up_point, *columns))
-        rows = list(pool.map(horizon_point, *columns))
-    return [{**row, "setup_s": setup} for row, setup in zip(rows, setups, strict=True)]
+        return list(pool.map(set_up_point, *columns))
+
+
+def _timed_point(name: str, options: dict[str, Any], N: int, steps: int) -> TimedCase:
+    problem, solver, _ = _set_up(name, options, N)
+    return TimedCase(solver_label(name, options), f"{solver_label(name, options)}/N={N}",
+                     problem, solver, lambda: LogisticWeight(1.0), 0, steps)  # fmt: skip
+
+
+def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,
+                cpu: int | None) -> list[dict[str, Any]]:  # fmt: skip
+    """The points' rows: compiled on ``workers`` processes, then timed under the timing
+    protocol in this process (pinned to ``cpu`` while it times), ``passes`` passes."""
+    setups = _compile_points(points, workers)
+    cases = [_timed_point(*p) for p in points]
+    rows, _ = run_timing(cases, passes=passes, cpu=cpu)
+    out = []
+    for (name, _, N, steps), case, setup in zip(points, cases, setups, strict=True):
+        mine = rows[rows.key == case.key]
+        out.append({
+            "solver": case.label, "solver_name": name, "N": N, "steps": steps,
+            "median_ms": float(mine.median_ms.median()),
+            "median_lo_ms": float(mine.median_ms.min()),
+            "median_hi_ms": float(mine.median_ms.max()),
+            "p95_ms": float(mine.p95_ms.median()),
+            "wall_median_ms": float(mine.wall_median_ms.median()),
+            "setup_s": setup, "iterations_median": float(mine.iterations_median.iloc[0]),
+            "failures": int(mine.failures.iloc[0]), "passes": len(mine),
+            "replay_equal": bool(mine.replay_equal.all()), **_declarations(name),
+        })  # fmt: skip
+    return out
 
 
 def horizon_study(
     out: Path, steps: int = STEPS, horizons: tuple[int, ...] = HORIZONS,
     solvers: Sequence[HorizonSolver] | None = None, workers: int | None = None,
+    passes: int = PASSES, cpu: int | None = None,
 ) -> pd.DataFrame:  # fmt: skip
-    """Run the study at the ``horizons`` (stages) on ``workers`` processes (default: the
-    number of cores), write ``out``/horizon.csv, return the table (one row per solver
-    line and N). ``solvers``: the lines of the study (default :data:`DEFAULT_SOLVERS`)."""
+    """Run the study at the ``horizons`` (stages), compiling on ``workers`` processes
+    (default: the number of cores) and timing ``passes`` passes on ``cpu``, write
+    ``out``/horizon.csv, return the table (one row per solver line and N). ``solvers``:
+    the lines of the study (default :data:`DEFAULT_SOLVERS`)."""
     points = horizon_points(DEFAULT_SOLVERS if solvers is None else solvers, horizons, steps)
-    rows = _run_points(points, workers or usable_cores())
+    rows = _run_points(points, workers or usable_cores(), passes, cpu)
     table = pd.DataFrame(rows).sort_values(["solver", "N"], kind="stable")
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
               for s, g in table.groupby("solver")}  # fmt: skip

@@ -40,7 +40,7 @@ import pandas as pd
 
 from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
-from benchmarks.harness.policies import PLAIN_POLICIES
+from benchmarks.harness.policies import PLAIN_POLICIES, Policy
 from benchmarks.harness.store import load_results, load_trace
 from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
 from formulations.errors import ConfigError
@@ -62,16 +62,20 @@ INPUT_COLUMNS = ("Fu", "Fv", "Fr", "vs")
 
 @dataclass
 class TimedCase:
-    """One stored run to time again: its case, the stored inputs (steps, 4) and the
-    solver set up for its problem (shared by the cases of one label and scenario)."""
+    """One closed loop to time: its solver label and run key, the problem and the solver
+    set up for it (shared by the cases of one label and problem), a fresh weight policy
+    per run, the noise seed, the steps, and the inputs it must apply (steps, 4): a stored
+    run's, or None to take the first run's (every later run is checked against them)."""
 
     label: str
     key: str
-    case: CaseConfig
     problem: Problem
     solver: Solver
-    recorded: np.ndarray
-    hash: str
+    policy: Callable[[], Policy]
+    seed: int
+    steps: int
+    recorded: np.ndarray | None = None
+    hash: str = ""
 
     @property
     def run(self) -> str:
@@ -120,16 +124,18 @@ def set_up(cases: list[CaseConfig], root: Path, steps: int,
             problem = build_problem(case_scenario(case))
             solvers[key] = (problem, make_solver(case.solver, problem, **case.solver_options))
         problem, solver = solvers[key]
-        out.append(
-            TimedCase(case.solver_label(), case.label(), case, problem, solver, recorded, run_hash)
-        )
+        timed = TimedCase(case.solver_label(), case.label(), problem, solver, case.build_policy,
+                          case.seed, len(recorded), recorded, run_hash)  # fmt: skip
+        out.append(timed)
     return out
 
 
 def _figures(ms: np.ndarray, prefix: str) -> dict[str, float]:
-    """Median and p99 of the warm steps, the worst step and the first (cold) solve, ms."""
+    """Median, p95 and p99 of the warm steps, the worst step and the first (cold) solve,
+    ms."""
     warm = ms[1:] if ms.size > 1 else ms
     return {f"{prefix}median_ms": float(np.median(warm)),
+            f"{prefix}p95_ms": float(np.quantile(warm, 0.95)),
             f"{prefix}p99_ms": float(np.quantile(warm, 0.99)),
             f"{prefix}max_ms": float(ms.max()), f"{prefix}first_ms": float(ms[0])}  # fmt: skip
 
@@ -151,23 +157,26 @@ def time_run(tc: TimedCase, clock_cost: float = 0.0) -> dict[str, Any]:
     CPU time (``median_ms``, ..., less ``clock_cost`` s a step) and wall time
     (``wall_median_ms``, ...), the solver's own core time where it reports one, and how
     far its applied inputs are from the stored ones."""
-    steps = len(tc.recorded)
-    log = run_closed_loop(tc.problem, tc.solver, tc.case.build_policy(), steps=steps,
-                          seed=tc.case.seed)  # fmt: skip
+    log = run_closed_loop(tc.problem, tc.solver, tc.policy(), steps=tc.steps, seed=tc.seed)
     wall = np.asarray(log.solve_time_s, dtype=float) * 1e3
     cpu = np.array([step.get(CPU_TIME, math.nan) for step in log.info], dtype=float)
     cpu = np.maximum(cpu - clock_cost, 0.0) * 1e3
     core = np.array([step.get(CORE_TIME, math.nan) for step in log.info[1:]], dtype=float)
     span = np.maximum(tc.problem.ub - tc.problem.lb, 1e-12)
     applied = np.asarray(log.inputs, dtype=float)
+    if tc.recorded is None:
+        tc.recorded = applied.copy()
     n = min(len(applied), len(tc.recorded))
-    diff = (float(np.max(np.abs(applied[:n] - tc.recorded[:n]) / span)) if n == steps
+    diff = (float(np.max(np.abs(applied[:n] - tc.recorded[:n]) / span)) if n == tc.steps
             else math.inf)  # fmt: skip
     return {
         **_figures(cpu, ""), **_figures(wall, "wall_"),
         "core_median_ms": (float(np.nanmedian(core)) * 1e3
                            if core.size and np.isfinite(core).any() else math.nan),
-        "steps": steps, "replay_max_diff": diff, "replay_equal": bool(diff <= REPLAY_TOLERANCE),
+        "iterations_median": float(np.median(log.iterations[1:] if tc.steps > 1
+                                             else log.iterations)),
+        "failures": log.failures, "steps": tc.steps, "replay_max_diff": diff,
+        "replay_equal": bool(diff <= REPLAY_TOLERANCE),
     }  # fmt: skip
 
 
@@ -270,7 +279,7 @@ def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int 
             progress(f"timing: pass {k + 1} of {passes} done ({moments[-1]['wall_s']:.0f} s)")
     end = _moment(pinned)
     conditions = {"cpu": pinned, "passes": passes, "warmup_passes": warmup,
-                  "steps": max((len(tc.recorded) for tc in cases), default=0),
+                  "steps": max((tc.steps for tc in cases), default=0),
                   "cases": len({tc.run for tc in cases}),
                   "solvers": len(firsts), "start": start, "end": end, "per_pass": moments,
                   "replay_tolerance": REPLAY_TOLERANCE, "grain": "closed loop",
