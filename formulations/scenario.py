@@ -27,7 +27,7 @@ from formulations.paths import (
     path_to_mapping,
 )
 from formulations.toml_files import dumps_toml, read_toml
-from formulations.vehicle import VehicleParams
+from formulations.vehicle import VehicleParams, check_vehicle
 
 InputPenalty = Literal["absolute", "deviation"]
 """``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
@@ -313,6 +313,7 @@ def _vehicle(base: VehicleParams, table: dict[str, Any], key: str) -> VehiclePar
     for name in table:
         if name not in known:
             raise unknown_key(key, name, known)
+    check_vehicle({**dataclasses.asdict(base), **table}, key)  # the table's name in errors
     return dataclasses.replace(base, **table)
 
 

@@ -14,7 +14,10 @@ the plant and the feed-forward thrust.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 import casadi as ca
 
@@ -52,15 +55,7 @@ class VehicleParams:
     D_r: float = 76.9
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ConfigError(f"vehicle.{f.name}: expected a number, got {value!r}")
-            if value != value or abs(value) == float("inf"):
-                raise ConfigError(f"vehicle.{f.name}: must be finite, got {value!r}")
-        for name in ("M_x", "M_y", "M_psi"):
-            if getattr(self, name) <= 0.0:
-                raise ConfigError(f"vehicle: inertia {name} must be positive")
+        check_vehicle({f.name: getattr(self, f.name) for f in fields(self)}, "vehicle")
 
     @property
     def M_x(self) -> float:
@@ -76,6 +71,42 @@ class VehicleParams:
     def M_psi(self) -> float:
         """Yaw inertia I_z - N_rdot, kg m^2."""
         return self.I_z - self.N_rdot
+
+
+RANGES: dict[str, tuple[str, str]] = {
+    "m": ("> 0", "kg"), "I_z": ("> 0", "kg m^2"),
+    "X_udot": ("any, with M_x = m - X_udot > 0", "kg"),
+    "Y_vdot": ("any, with M_y = m - Y_vdot > 0", "kg"),
+    "N_rdot": ("any, with M_psi = I_z - N_rdot > 0", "kg m^2"),
+    "X_u": (">= 0", "N s/m"), "Y_v": (">= 0", "N s/m"), "N_r": (">= 0", "N m s/rad"),
+    "D_u": (">= 0", "N s^2/m^2"), "D_v": (">= 0", "N s^2/m^2"), "D_r": (">= 0", "N m s^2/rad^2"),
+}  # fmt: skip
+"""Each coefficient's physical range and unit: a body's mass and inertia are positive,
+damping dissipates energy (a negative one feeds it in), and the rigid-body plus added mass
+of each axis is positive (else the accelerations of eq. 1-3 are undefined or reversed)."""
+_TOTALS = (("M_x", "m", "X_udot", "kg"), ("M_y", "m", "Y_vdot", "kg"),
+           ("M_psi", "I_z", "N_rdot", "kg m^2"))  # fmt: skip
+
+
+def check_vehicle(values: Mapping[str, Any], where: str) -> None:
+    """A ConfigError (``where`` names the table, e.g. ``plant_vehicle``) for the first
+    coefficient of ``values`` (every field of :class:`VehicleParams`) that is not a finite
+    number in its physical range (:data:`RANGES`)."""
+    for name, value in values.items():
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ConfigError(f"{where}.{name}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}.{name}: must be finite, got {value!r}")
+    for name, (bound, unit) in RANGES.items():
+        value = values[name]
+        if (bound == "> 0" and not value > 0) or (bound == ">= 0" and not value >= 0):
+            raise ConfigError(f"{where}.{name}: must be {bound} ({unit}), got {value!r}")
+    for total, body, added, unit in _TOTALS:
+        if not values[body] - values[added] > 0:
+            raise ConfigError(
+                f"{where}.{added}: {total} = {body} - {added} must be > 0 ({unit}), got "
+                f"{values[body]!r} - {values[added]!r} = {values[body] - values[added]:g}"
+            )
 
 
 def hydrodynamic_load(p: VehicleParams, nu: ca.SX) -> ca.SX:

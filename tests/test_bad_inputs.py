@@ -60,6 +60,12 @@ FILES = {
     "suite_same_name.toml": 'solvers = ["pmp"]\nscenarios = ["paper", "named_paper.toml"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "spline_bad.toml": '[path]\nkind = "spline"\nwaypoints = [[0, 0], [1, 1]]\n',
     "plant_bad.toml": '[plant]\ncurrent = [0.1, 0.2, 0.3]\n',
+    "damping.toml": "[vehicle]\nD_u = -100\n",
+    "negative_mass.toml": "[vehicle]\nm = -5\n",
+    "added_mass.toml": "[vehicle]\nY_vdot = 600\n",
+    "plant_damping.toml": 'base = "mismatch+20"\n[plant_vehicle]\nN_r = -3.5\n',
+    "plant_inertia.toml": "[vehicle]\nI_z = 0\n",
+    "inf_mass.toml": "[vehicle]\nm = inf\n",
     "states_short.json": '{"states": [[0, 0, 0, 0, 0, 0]]}',
     "states_nan.json": '{"states": [[NaN, 0, 0, 0, 0, 0, 0]]}',
     "states_text.json": "states: 1",
@@ -100,6 +106,19 @@ CASES = [
     ((*RUN, "--scenario", "negative_r.toml"), "error: cost_weights.R1[3]: must be >= 0, got -1.0"),
     ((*RUN, "--scenario", "nan_state.toml"), "error: initial_state[0]: must be finite, got nan"),
     ((*RUN, "--scenario", "mass.toml"), "error: vehicle.m: expected a number, got 'heavy'"),
+    # coefficients outside their physical range, in the model's and in the plant's table
+    ((*RUN, "--scenario", "damping.toml"), "error: vehicle.D_u: must be >= 0 (N s^2/m^2), got -100"),
+    ((*RUN, "--scenario", "negative_mass.toml"), "error: vehicle.m: must be > 0 (kg), got -5"),
+    ((*RUN, "--scenario", "added_mass.toml"),
+     "error: vehicle.Y_vdot: M_y = m - Y_vdot must be > 0 (kg), got 116.0 - 600 = -484"),
+    ((*RUN, "--scenario", "plant_damping.toml"),
+     "error: plant_vehicle.N_r: must be >= 0 (N m s/rad), got -3.5"),
+    ((*RUN, "--scenario", "plant_inertia.toml"), "error: vehicle.I_z: must be > 0 (kg m^2), got 0"),
+    ((*RUN, "--scenario", "inf_mass.toml"), "error: vehicle.m: must be finite, got inf"),
+    (("scenario", "damping.toml"), "error: vehicle.D_u: must be >= 0 (N s^2/m^2), got -100"),
+    (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "
+     "default, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
+    (("compile-ahead", "--config", "robustnes"), "error: config: unknown name 'robustnes' (known: "),
     ((*RUN, "--scenario", "dt.toml"), "error: dt: must be a positive finite number, got 0"),
     (("run", "--solver", "pmp", "--weights", "often", "--out", "OUT"),
      "error: argument --policy/--weights: invalid choice: 'often'"),
@@ -221,10 +240,11 @@ CASES = [
     (("scenario", "papr"), "error: scenario: unknown name 'papr' (known: paper, paper-ff, "),
     (("scenario", "horizn.toml"), "error: horizn: unknown key in horizn.toml"),
 ]  # fmt: skip
-NAMED_IN_MESSAGE = ("iz.toml", "mass_key.toml", "mass.toml", "horizn.toml")
+NAMED_IN_MESSAGE = ("iz.toml", "mass_key.toml", "mass.toml", "horizn.toml", "damping.toml",
+                    "plant_damping.toml")  # fmt: skip
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
          "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
-         "suite_daqpp.toml": "did you mean 'daqp'?",
+         "suite_daqpp.toml": "did you mean 'daqp'?", "robustnes": "did you mean 'robustness'?",
          "suite_two_mistakes.toml": "; scenarios: unknown name 'nope' (known: "}  # fmt: skip
 
 

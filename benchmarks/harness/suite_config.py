@@ -242,6 +242,13 @@ class _Problems:
             raise ConfigError(f"config: {len(self.found)} problems: " + "; ".join(self.found))
 
 
+def named_configs() -> list[str]:
+    """The names ``suite --config`` takes besides files: the configs shipped in
+    ``benchmarks/configs``, ``default`` first."""
+    names = sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
+    return sorted(names, key=lambda n: n != "default")
+
+
 def load_suite_config(spec: str | Path) -> SuiteConfig:
     """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
     validated whole (every solver spec, option, backend, weighting, scenario) before any
@@ -249,6 +256,10 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     path = Path(spec)
     if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
         path = CONFIG_DIR / f"{spec}.toml"
+    elif not path.suffix and not path.is_file():
+        names = named_configs()
+        raise ConfigError(f"config: unknown name {str(spec)!r} (known: {', '.join(names)}, or "
+                          f"a .toml file){did_you_mean(spec, names)}")  # fmt: skip
     doc = read_toml(path, "config", str(spec))
     problems = _Problems()
     for key in doc:
