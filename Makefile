@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= reports/out
 
-.PHONY: bench test lint perf-check report clean-out
+.PHONY: bench test lint perf-check report clean-out tls-certs
 
 # The install goes through uv (installed into .venv by pip first), which resolves as pip does
 # and installs and byte-compiles in parallel (README, "How long"); where uv cannot be had,
@@ -40,6 +40,11 @@ lint: $(STAMP)
 
 perf-check: $(STAMP)
 	$(BIN)/python -m benchmarks perf-check --out $(OUT)/perf
+
+# A private CA and the certificates of a TLS Dask cluster (README: Run a study) -> $(TLS)/
+TLS ?= tls
+tls-certs: $(STAMP)
+	$(BIN)/python -m benchmarks tls-certs --out $(TLS)
 
 clean-out:
 	rm -rf $(OUT)

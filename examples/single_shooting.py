@@ -24,7 +24,7 @@ Run it as a plugin, without editing the suite::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -52,6 +52,12 @@ class SingleShootingSolver:
     memory : int
         Correction pairs kept by L-BFGS-B.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "tol": "dimensionless", "max_iter": "iterations", "restarts": "L-BFGS-B runs",
+        "memory": "correction pairs",
+    }  # fmt: skip
+    """Each option's unit, as ``python -m benchmarks solvers`` prints it."""
 
     tol: float = 1e-12
     max_iter: int = 5000

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -45,10 +45,31 @@ def check_casadi_qp(name: str) -> str:
     return name
 
 
+def describe_casadi_qps() -> list[tuple[str, str]]:
+    """The CasADi QP plugins ``casadi-sqp`` takes that this CasADi build has, the default
+    (``qrqp``) first."""
+    notes = {"qrqp": "default; solves the indefinite QPs of this problem",
+             "qpoases": "solves the indefinite QPs of this problem",
+             "osqp": "needs a convex QP: set convexify",
+             "hpipm": "needs a convex QP: set convexify"}  # fmt: skip
+    return [(name, notes[name]) for name in CASADI_QP_SOLVERS if ca.has_conic(name)]
+
+
 @dataclass
 class _NlpsolBase(ABC):
     """One CasADi ``nlpsol`` plugin on the multiple-shooting NLP, warm-started by the
-    suite's shifted primal-dual guess; subclasses give the plugin and its options."""
+    suite's shifted primal-dual guess; subclasses give the plugin and its options.
+
+    Parameters
+    ----------
+    compiled : bool
+        The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
+    """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "compiled": "-",
+    }
+    """Each option's unit (solvers.describe)."""
 
     compiled: bool = True
     name: str = ""
@@ -139,7 +160,15 @@ class FatropSolver(_NlpsolBase):
         alpha = 0.5 / 0.62 / 0.9): 12 / 14 / 17 iterations at 1e-5, 12 / 16 / 26 at 1e-1,
         the same optimum.
     max_iter : int
+        FATROP iterations per solve.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "tol": "dimensionless",
+        "mu_init": "cost",
+        "max_iter": "iterations",
+    }
+    """Each option's unit (solvers.describe)."""
 
     tol: float = 1e-8
     mu_init: float = 1e-5
@@ -179,11 +208,22 @@ class CasadiSqpSolver(_NlpsolBase):
     tol_pr, tol_du : float
         ``sqpmethod``'s primal (constraint violation) and dual (stationarity) tolerances.
     max_iter : int
+        SQP iterations per solve.
     qrqp_max_iter : int
         Active-set iterations a qrqp subproblem may take (qrqp's own default: 1000). A QP
         of this problem that needs more does not converge: the cap shortens failing
         solves only (docs/solvers.md).
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "qp_solver": "-",
+        "convexify": "-",
+        "tol_pr": "m, rad, m/s, rad/s (constraint violation)",
+        "tol_du": "cost per unit of the variables (stationarity)",
+        "max_iter": "SQP iterations",
+        "qrqp_max_iter": "active-set iterations per QP",
+    }
+    """Each option's unit (solvers.describe)."""
 
     qp_solver: str = "qrqp"
     convexify: str | None = None

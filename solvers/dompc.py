@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -49,7 +49,21 @@ def _import_do_mpc() -> Any:
 
 @dataclass
 class DoMpcSolver:
-    """do-mpc's MPC controller on the suite's problem (see module docstring)."""
+    """do-mpc's MPC controller on the suite's problem (see module docstring).
+
+    Parameters
+    ----------
+    tol : float
+        IPOPT's ``tol`` (scaled NLP error) inside do-mpc.
+    max_iter : int
+        IPOPT iterations per solve.
+    """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "tol": "dimensionless",
+        "max_iter": "iterations",
+    }
+    """Each option's unit (solvers.describe)."""
 
     tol: float = 1e-8
     max_iter: int = 200

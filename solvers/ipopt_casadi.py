@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -109,6 +109,14 @@ class IpoptSolver:
     budget as ``max_wall_time``; stopped, it returns its current iterate (inside the
     bounds, as every interior-point iterate): status DEADLINE.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "tol": "dimensionless",
+        "max_iter": "iterations",
+        "barrier_gamma": "cost",
+        "compiled": "-",
+    }
+    """Each option's unit (solvers.describe)."""
 
     tol: float = 1e-8
     max_iter: int = 200

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
@@ -344,6 +344,18 @@ class PmpNewtonSolver:
     returns the last accepted iterate (strictly inside the bounds, as every iterate) with
     status DEADLINE. ``realtime`` takes its one step regardless.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "gamma": "cost",
+        "step_tol": "fraction of each input's range",
+        "max_iter": "Newton iterations",
+        "realtime": "-",
+        "linear_solver": "-",
+        "indefinite": "-",
+        "lifted": "-",
+        "compiled": "-",
+    }
+    """Each option's unit (solvers.describe)."""
 
     gamma: float = 1e-4
     step_tol: float = 1e-9

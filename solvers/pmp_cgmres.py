@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.linalg
@@ -87,6 +87,14 @@ class PmpCgmresSolver(PmpNewtonSolver):
     gmres_tol : float
         Relative linear residual above which the instant counts as a stall.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "zeta_dt": "fraction of the residual per sampling instant",
+        "k_max": "Krylov vectors per instant",
+        "fd_step": "fraction of each input's range",
+        "gmres_tol": "dimensionless",
+    }
+    """Each option's unit (solvers.describe)."""
 
     zeta_dt: float = 1.0
     k_max: int = 10

@@ -51,6 +51,10 @@ class SolverSpec:
         ``"module:function"`` that checks a QP backend name for the solver's ``qp_solver``
         option and returns it (raising ConfigError otherwise); None: the solver takes no QP
         backend.
+    qp_backend_names : str or None
+        ``"module:function"`` that lists the QP backends this machine has for the solver, as
+        ``(name, what it reads and takes)`` pairs, the default first (``solvers`` prints
+        them).
     speed_target_ms : float or None
         The per-step median time (ms, paper scenario, N = 10, warm-started, one worker)
         the project holds this solver to; None: no target.
@@ -93,6 +97,7 @@ class SolverSpec:
     options: dict[str, Any] = field(default_factory=dict)
     peer: bool = False
     qp_backends: str | None = None
+    qp_backend_names: str | None = None
     speed_target_ms: float | None = None
     reference: bool = False
     family: str = ""
@@ -118,6 +123,15 @@ class SolverSpec:
         checked: str = getattr(importlib.import_module(module), function)(backend)
         return checked
 
+    def qp_backend_choices(self) -> list[tuple[str, str]]:
+        """The QP backends of ``qp_backend_names`` with what each reads and takes (empty for
+        a solver that declares none)."""
+        if self.qp_backend_names is None:
+            return []
+        module, function = self.qp_backend_names.split(":")
+        listed: list[tuple[str, str]] = getattr(importlib.import_module(module), function)()
+        return listed
+
     @property
     def plugin(self) -> bool:
         """True for a solver named by where it lives (``module:Class``, ``file.py:Class``)."""
@@ -133,6 +147,7 @@ class SolverSpec:
 
 REGISTRY: dict[str, SolverSpec] = {}
 SQP_BACKENDS = "solvers.sqp.backends:check_backend_name"
+SQP_BACKEND_NAMES = "solvers.sqp.backends:describe_backends"
 
 BARRIER_SWEEP: tuple[float | dict[str, float], ...] = tuple(
     {"gamma": g, "step_tol": s} for g, s in ((1e-1, 1e-6), (1e-2, 1e-7), (1e-3, 1e-8),
@@ -254,6 +269,7 @@ register(
         "SQP, multiple shooting, exact Hessian (sparsity-preserving convexification), OSQP",
         {"hessian": "exact"},
         qp_backends=SQP_BACKENDS,
+        qp_backend_names=SQP_BACKEND_NAMES,
         speed_target_ms=0.8,
         family="sqp",
         accuracy_option="kkt_tol",
@@ -269,6 +285,7 @@ register(
         "SQP, multiple shooting, Gauss-Newton Hessian, OSQP, l1 merit (converges linearly here)",
         {"hessian": "gauss-newton", "name": "sqp-gn"},
         qp_backends=SQP_BACKENDS,
+        qp_backend_names=SQP_BACKEND_NAMES,
         family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
@@ -283,8 +300,8 @@ register(SolverSpec(
     "Gauss-Newton SQP real-time iteration: one QP per sampling instant",
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
-    qp_backends=SQP_BACKENDS, speed_target_ms=0.5, contract="real-time", family="sqp",
-    realtime=True, failure_reason=SQP_RTI_FAILURES,
+    qp_backends=SQP_BACKENDS, qp_backend_names=SQP_BACKEND_NAMES, speed_target_ms=0.5,
+    contract="real-time", family="sqp", realtime=True, failure_reason=SQP_RTI_FAILURES,
 ))  # fmt: skip
 
 
@@ -297,7 +314,8 @@ register(SolverSpec(
 register(SolverSpec(
     "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp", family="sqp",
+    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp",
+    qp_backend_names="solvers.casadi_nlp:describe_casadi_qps", family="sqp",
     accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     nonconformance="from cold starts far from the optimum sqpmethod (exact, indefinite "
@@ -420,13 +438,14 @@ def _matches(hint: Any, value: Any) -> bool:
     return True
 
 
-def _describe(hint: Any) -> str:
+def describe_type(hint: Any) -> str:
+    """An option's annotation as the messages and ``solvers`` show it."""
     if typing.get_origin(hint) is Literal:
         return "one of " + ", ".join(map(str, typing.get_args(hint)))
     if isinstance(hint, type):
         return "none" if hint is type(None) else hint.__name__
     if typing.get_origin(hint) in (Union, types.UnionType):
-        return " or ".join(_describe(arg) for arg in typing.get_args(hint))
+        return " or ".join(describe_type(arg) for arg in typing.get_args(hint))
     return str(hint)
 
 
@@ -453,7 +472,7 @@ def check_solver_options(name: str, options: dict[str, Any], where: str = "") ->
             )
         if not _matches(hints[key], value):
             raise ConfigError(f"{prefix}option {key} of solver {name!r}: expected "
-                              f"{_describe(hints[key])}, got {value!r}")  # fmt: skip
+                              f"{describe_type(hints[key])}, got {value!r}")  # fmt: skip
         is_float = hints[key] is float and isinstance(value, int)
         out[key] = float(value) if is_float else value
     try:

@@ -119,6 +119,15 @@ CASES = [
     (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "
      "default, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
     (("compile-ahead", "--config", "robustnes"), "error: config: unknown name 'robustnes' (known: "),
+    (("solvers", "ipopt", "sqpp"), "error: solver: unknown solver 'sqpp' (known: ipopt, "),
+    ((*QUICK, "--scheduler", "tcp://127.0.0.1:1", "--tls-dir", "empty_dir", "--out", "OUT"),
+     "error: --tls-dir: applies only with --scheduler tls://HOST:PORT"),
+    ((*QUICK, "--scheduler", "tls://127.0.0.1:1", "--tls-dir", "empty_dir", "--out", "OUT"),
+     "error: tls-dir: empty_dir/ca.pem not found (a folder written by `python -m benchmarks tls-certs`)"),
+    ((*QUICK, "--scheduler", "tls://127.0.0.1:1", "--out", "OUT"),
+     "error: scheduler: tls://127.0.0.1:1 takes only clients with a certificate of its CA: give --tls-dir"),
+    (("tls-certs", "--out", "afile"), "error: out: afile is a file, not a folder"),
+    (("tls-certs", "--out", "OUT", "--days", "0"), "error: argument --days: expected an integer >= 1, got '0'"),
     ((*RUN, "--scenario", "dt.toml"), "error: dt: must be a positive finite number, got 0"),
     (("run", "--solver", "pmp", "--weights", "often", "--out", "OUT"),
      "error: argument --policy/--weights: invalid choice: 'often'"),
@@ -245,6 +254,7 @@ NAMED_IN_MESSAGE = ("iz.toml", "mass_key.toml", "mass.toml", "horizn.toml", "dam
 HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did you mean 'horizon'?",
          "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
          "suite_daqpp.toml": "did you mean 'daqp'?", "robustnes": "did you mean 'robustness'?",
+         "sqpp": "did you mean 'sqp'?",
          "suite_two_mistakes.toml": "; scenarios: unknown name 'nope' (known: "}  # fmt: skip
 
 

@@ -21,6 +21,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
+from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
+from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
@@ -137,8 +139,10 @@ examples:
   python -m benchmarks suite --config quick --out out/quick
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
-  # on a Dask cluster (start the workers from the repository root)
-  python -m benchmarks suite --config my-study.toml --scheduler tcp://10.0.0.1:8786 --out out/s
+  # on a Dask cluster over TLS (certificates: tls-certs; start the workers from the
+  # repository root, README: Run a study)
+  python -m benchmarks suite --config my-study.toml --scheduler tls://10.0.0.1:8786 \
+      --tls-dir tls --out out/s
 """,
     "report": """
 examples:
@@ -218,6 +222,7 @@ examples:
   # regenerate the certified open-loop problem set (a minute or two; reproducible)
   python -m benchmarks certify --out benchmarks/data/certified.json
 """,
+    **INFO_EXAMPLES,
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
 
@@ -302,7 +307,11 @@ def _add_study_parsers(sub: Any) -> None:
         help="local processes (default: the number of cores)",
     )
     where_run.add_argument("--scheduler", default=None,
-                           help="Dask scheduler address (tcp://HOST:PORT)")  # fmt: skip
+                           help="Dask scheduler address (tls://HOST:PORT with --tls-dir; "
+                           "tcp://HOST:PORT on loopback)")  # fmt: skip
+    suite.add_argument("--tls-dir", type=Path, default=None, metavar="DIR",
+                       help="with --scheduler tls://...: the folder tls-certs wrote (its "
+                       "ca.pem, client.pem, client-key.pem)")  # fmt: skip
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
     suite.add_argument("--out", required=True, type=Path)
 
@@ -367,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=None, help="the output folder")
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
+    add_info_parsers(lambda name, text: _command(sub, name, text), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -538,6 +548,21 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
                   f"path to study convergence", file=sys.stderr)  # fmt: skip
 
 
+def _use_tls(scheduler: str | None, tls_dir: Path | None) -> None:
+    """``--tls-dir``'s client certificate made this process's Dask TLS configuration; a
+    warning for a plain ``tcp://`` scheduler off loopback (anyone who reaches its port can
+    run code there)."""
+    from benchmarks.harness.tls import plain_tcp_warning, use_client_certificate
+
+    if tls_dir is not None:
+        if not (scheduler or "").startswith("tls://"):
+            raise ConfigError("--tls-dir: applies only with --scheduler tls://HOST:PORT")
+        use_client_certificate(tls_dir)
+    warning = plain_tcp_warning(scheduler or "")
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+
+
 def _cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.harness.store import load_results
     from benchmarks.harness.suite import Plan, Terminated, progress_bar, run_suite
@@ -547,6 +572,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     if args.out.is_dir():
         load_results(args.out)  # a folder that holds something else fails here, before any run
+    _use_tls(args.scheduler, args.tls_dir)
     if args.scheduler:
         from benchmarks.harness.suite import connect
 
@@ -807,7 +833,7 @@ COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve"
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
             "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead,
-            **CHECK_COMMANDS}  # fmt: skip
+            **CHECK_COMMANDS, **INFO_COMMANDS}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -296,12 +296,18 @@ def connect(address: str) -> Any:
     (:func:`check_cluster`); raises :class:`ClusterError` if it cannot run the suite."""
     import distributed
 
+    from benchmarks.harness.tls import client_has_certificate, handshake_refusal
+
     dask: Any = distributed  # untyped
+    if address.startswith("tls://") and not client_has_certificate():
+        raise ClusterError(f"scheduler: {address} takes only clients with a certificate of its "
+                           "CA: give --tls-dir DIR, the folder `python -m benchmarks tls-certs` "
+                           "wrote (README: Run a study)")  # fmt: skip
     try:
         client = dask.Client(address, timeout="30s")
     except (OSError, TimeoutError, ValueError) as exc:
-        raise ClusterError(f"scheduler: cannot connect to {address} ({_first_line(exc)})"
-                           ) from None  # fmt: skip
+        raise ClusterError(handshake_refusal(address, exc) or f"scheduler: cannot connect to "
+                           f"{address} ({_first_line(exc)})") from None  # fmt: skip
     try:
         check_cluster(client, address, code_stamp())
     except BaseException:

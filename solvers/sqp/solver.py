@@ -28,7 +28,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -127,6 +127,8 @@ class SqpSolver:
     qp_max_iter : int or None
         Cap on OSQP's ADMM iterations (None: the backend's 100000). A real-time step cannot
         wait: measured, failing RTI QPs ran 100000 iterations (340-750 ms).
+    compiled : bool
+        Compile the functions to C (see :mod:`solvers.compiled`).
     fused : bool
         Run the iterations in C (:mod:`solvers.sqp.fused`: one call a solve, the same
         branches on the same numbers) when the QP backend has a C solver (``osqp`` through
@@ -135,6 +137,23 @@ class SqpSolver:
         step of 0.144 ms in C against 0.484 ms in the Python loop, the same trajectory to
         1e-14 m.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "qp_solver": "-",
+        "hessian": "-",
+        "indefinite": "-",
+        "rti": "-",
+        "reinit_defect": "m, rad, m/s, rad/s (largest defect)",
+        "qp_max_iter": "ADMM iterations",
+        "gn_phase_kkt": "dimensionless (scaled KKT residual)",
+        "gn_phase_feas": "m, rad, m/s, rad/s (largest defect)",
+        "kkt_tol": "dimensionless (scaled KKT residual)",
+        "feas_tol": "m, rad, m/s, rad/s (largest defect)",
+        "max_iter": "SQP iterations",
+        "compiled": "-",
+        "fused": "-",
+    }
+    """Each option's unit (solvers.describe)."""
 
     qp_solver: str = "osqp"
     hessian: Hessian = "exact"

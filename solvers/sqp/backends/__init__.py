@@ -65,6 +65,22 @@ def _qpsolvers_names() -> list[str]:
     return [s for s in qpsolvers.available_solvers if s not in BACKENDS]
 
 
+def describe_backends() -> list[tuple[str, str]]:
+    """Every backend this machine has, the default first, with the SQP options it reads,
+    the Hessians it takes and whether it needs a convex QP."""
+    rows = []
+    for name, entry in BACKENDS.items():
+        notes = ["default" if name == "osqp" else ""]
+        notes.append(f"reads {', '.join(entry.reads)}" if entry.reads else "")
+        if entry.hessians != HESSIANS:
+            notes.append(f"hessian {' or '.join(entry.hessians)} only")
+        if not entry.needs_convex:
+            notes.append("takes the exact Hessian's stage blocks unconvexified")
+        rows.append((name, "; ".join(n for n in notes if n)))
+    rows += [(name, "through qpsolvers") for name in _qpsolvers_names()]
+    return rows
+
+
 def check_backend_name(name: str) -> str:
     """``name`` if it is a QP backend this machine has, else a ConfigError listing them."""
     known = [*BACKENDS, *_qpsolvers_names()]
