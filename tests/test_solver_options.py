@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from solvers.describe import solver_options, text_default, undeclared_units
-from solvers.registry import REGISTRY, solver_class
+from solvers.registry import REGISTRY, SolverSpec, solver_class
 from solvers.sqp.backends import BACKENDS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,13 +21,13 @@ AVAILABLE = [spec for spec in REGISTRY.values() if spec.available()]
 
 
 @pytest.mark.parametrize("spec", AVAILABLE, ids=[s.name for s in AVAILABLE])
-def test_every_option_declares_its_unit_and_meaning(spec: object) -> None:
+def test_every_option_declares_its_unit_and_meaning(spec: SolverSpec) -> None:
     """A new numeric option without a unit, or without a docstring entry, fails here;
     a unit declared for an option that no longer exists does too."""
-    assert undeclared_units(spec) == []  # type: ignore[arg-type]
-    options = solver_options(spec)  # type: ignore[arg-type]
+    assert undeclared_units(spec) == []
+    options = solver_options(spec)
     assert all(o.meaning for o in options), [o.name for o in options if not o.meaning]
-    cls = solver_class(spec)  # type: ignore[arg-type]
+    cls = solver_class(spec)
     declared = {k for klass in cls.__mro__ for k in vars(klass).get("option_units", {})}
     assert declared <= {o.name for o in options}
 
