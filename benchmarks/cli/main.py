@@ -21,6 +21,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
+from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
+from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
 from benchmarks.cli.timing_command import EXAMPLES as TIMING_EXAMPLES
 from benchmarks.cli.timing_command import add_timing_parser, cmd_timing
 from benchmarks.harness.cases import CaseConfig, run_case
@@ -140,8 +142,10 @@ examples:
   python -m benchmarks suite --config quick --out out/quick
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
-  # on a Dask cluster (start the workers from the repository root)
-  python -m benchmarks suite --config my-study.toml --scheduler tcp://10.0.0.1:8786 --out out/s
+  # on a Dask cluster over TLS (certificates: tls-certs; start the workers from the
+  # repository root, README: Run a study)
+  python -m benchmarks suite --config my-study.toml --scheduler tls://10.0.0.1:8786 \
+      --tls-dir tls --out out/s
 """,
     "report": """
 examples:
@@ -221,11 +225,10 @@ examples:
   # regenerate the certified open-loop problem set (a minute or two; reproducible)
   python -m benchmarks certify --out benchmarks/data/certified.json
 """,
+    **INFO_EXAMPLES,
+    "timing": TIMING_EXAMPLES,
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
-
-
-EXAMPLES["timing"] = TIMING_EXAMPLES
 
 
 def _command(sub: Any, name: str, help_text: str) -> argparse.ArgumentParser:
@@ -308,7 +311,11 @@ def _add_study_parsers(sub: Any) -> None:
         help="local processes (default: the number of cores)",
     )
     where_run.add_argument("--scheduler", default=None,
-                           help="Dask scheduler address (tcp://HOST:PORT)")  # fmt: skip
+                           help="Dask scheduler address (tls://HOST:PORT with --tls-dir; "
+                           "tcp://HOST:PORT on loopback)")  # fmt: skip
+    suite.add_argument("--tls-dir", type=Path, default=None, metavar="DIR",
+                       help="with --scheduler tls://...: the folder tls-certs wrote (its "
+                       "ca.pem, client.pem, client-key.pem)")  # fmt: skip
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
     suite.add_argument("--out", required=True, type=Path)
 
@@ -377,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
     add_timing_parser(lambda name, text: _command(sub, name, text), _positive_int)
+    add_info_parsers(lambda name, text: _command(sub, name, text), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -553,6 +561,21 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
                   f"path to study convergence", file=sys.stderr)  # fmt: skip
 
 
+def _use_tls(scheduler: str | None, tls_dir: Path | None) -> None:
+    """``--tls-dir``'s client certificate made this process's Dask TLS configuration; a
+    warning for a plain ``tcp://`` scheduler off loopback (anyone who reaches its port can
+    run code there)."""
+    from benchmarks.harness.tls import plain_tcp_warning, use_client_certificate
+
+    if tls_dir is not None:
+        if not (scheduler or "").startswith("tls://"):
+            raise ConfigError("--tls-dir: applies only with --scheduler tls://HOST:PORT")
+        use_client_certificate(tls_dir)
+    warning = plain_tcp_warning(scheduler or "")
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+
+
 def _cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.harness.store import load_results
     from benchmarks.harness.suite import Plan, Terminated, progress_bar, run_suite
@@ -562,6 +585,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     if args.out.is_dir():
         load_results(args.out)  # a folder that holds something else fails here, before any run
+    _use_tls(args.scheduler, args.tls_dir)
     if args.scheduler:
         from benchmarks.harness.suite import connect
 
@@ -822,7 +846,7 @@ COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve"
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
             "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, "timing": cmd_timing,
-            **CHECK_COMMANDS}  # fmt: skip
+            **CHECK_COMMANDS, **INFO_COMMANDS}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
