@@ -23,6 +23,8 @@ import numpy as np
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
 from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
 from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
+from benchmarks.cli.parity_command import EXAMPLES as PARITY_EXAMPLES
+from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
 from benchmarks.cli.timing_command import EXAMPLES as TIMING_EXAMPLES
 from benchmarks.cli.timing_command import add_timing_parser, cmd_timing
 from benchmarks.harness.cases import CaseConfig, run_case
@@ -227,6 +229,7 @@ examples:
 """,
     **INFO_EXAMPLES,
     "timing": TIMING_EXAMPLES,
+    "parity": PARITY_EXAMPLES,
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
 
@@ -384,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
     add_timing_parser(lambda name, text: _command(sub, name, text), _positive_int)
+    add_parity_parser(lambda name, text: _command(sub, name, text), _positive_int)
     add_info_parsers(lambda name, text: _command(sub, name, text), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
@@ -846,6 +850,7 @@ COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve"
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
             "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, "timing": cmd_timing,
+            "parity": cmd_parity,
             **CHECK_COMMANDS, **INFO_COMMANDS}  # fmt: skip
 
 

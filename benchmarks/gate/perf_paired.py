@@ -28,7 +28,6 @@ import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -36,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Protocol
 
-from benchmarks.harness.environment import ROOT
+from benchmarks.gate.trees import commit_tree
 from solvers.compiled import CACHE
 
 PASSES = 8
@@ -247,20 +246,11 @@ def noise_tolerances(ratios: dict[str, list[float]]) -> dict[str, float]:
 def reference_tree(commit: str) -> Iterator[Path | None]:
     """The source of ``commit`` extracted into a temporary folder (None, with the reason
     on stderr, if this clone does not have it or it predates the paired gate)."""
-    with tempfile.TemporaryDirectory(prefix="mompc-ref-") as tmp:
-        archive = Path(tmp) / "ref.tar"
-        proc = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", "-o",
-                               str(archive), commit], capture_output=True, text=True)  # fmt: skip
-        if proc.returncode != 0:
-            print(f"perf-check: reference commit {commit[:12]} not in this clone "
-                  f"({proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else 'git'})",
-                  file=sys.stderr)  # fmt: skip
+    with commit_tree(commit) as (dest, why):
+        if dest is None:
+            print(f"perf-check: reference {why}", file=sys.stderr)
             yield None
             return
-        dest = Path(tmp) / "tree"
-        with tarfile.open(archive) as tar:
-            safe = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
-            tar.extractall(dest, **safe)  # type: ignore[arg-type]
         if not (dest / (WORKER_MODULE.replace(".", "/") + ".py")).is_file():
             print(f"perf-check: reference commit {commit[:12]} predates the paired timing "
                   f"workers", file=sys.stderr)  # fmt: skip

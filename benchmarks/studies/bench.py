@@ -5,11 +5,12 @@ order, then the report, with the wall time of each stage written to ``DIR/stages
 A stage is one study, or several consecutive ones whose numbers are not timings (the
 physical limit, the Pareto fronts and the conformance verdicts), run side by side. Each
 runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as child
-processes: the suites, the horizon study and the precision sweep alone on their own pools
-of two workers, the speed runs and the export alone on one, the conditions of the speed
-targets. Beside the stages, from the start, ``compile-ahead`` sets up the later studies'
-solvers at the lowest CPU priority (:mod:`benchmarks.studies.compile_ahead`), so that gcc
-uses the cores the stages leave idle; its record in stages.json is marked ``background``.
+processes: the suites and the precision sweep alone on their own pools of two workers, the
+horizon study and the timing protocol alone on one pinned CPU once their solvers are set
+up, the export alone. Beside the stages, from the start, ``compile-ahead`` sets up the
+later studies' solvers at the lowest CPU priority (:mod:`benchmarks.studies.compile_ahead`),
+so that gcc uses the cores the stages leave idle; its record in stages.json is marked
+``background``.
 """
 
 from __future__ import annotations
