@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.studies.registry import HORIZON_CSV
+from benchmarks.studies.files import HORIZON_CSV
 from formulations.scenario import Scenario
 from reports.analysis import median_step_ms
 from reports.common import (

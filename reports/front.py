@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
-from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
 from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
@@ -29,7 +29,7 @@ from reports.common import (
     scenario_order,
     table,
 )
-from reports.timing import protocol_ratios
+from reports.sections.timing import protocol_ratios
 
 POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""

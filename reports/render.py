@@ -27,7 +27,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from benchmarks.harness.io import atomic_write_text
 from benchmarks.harness.policies import SOLVING_POLICIES
 from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
-from benchmarks.studies.registry import (
+from benchmarks.studies.files import (
     HORIZON_CSV,
     PARETO_CSV,
     PARETO_DIR,
@@ -37,7 +37,7 @@ from benchmarks.studies.registry import (
 )
 from formulations.scenario import Scenario
 from reports import figures, solver_checks
-from reports.analysis import leaderboard_points, yardstick
+from reports.analysis import leaderboard_points
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -61,6 +61,7 @@ from reports.realtime import (
     realtime_tables,
     split_deadline_runs,
 )
+from reports.sections import adjusted, placed
 from reports.tables import (
     SPEED_RUN_CONDITIONS,
     STUDY_RUN_CONDITIONS,
@@ -81,7 +82,6 @@ from reports.tables import (
     study_limitations,
     summary_tables,
 )
-from reports.timing import apply_protocol, protocol_table
 
 __all__ = ["SPEED_RUN_CONDITIONS", "STUDY_RUN_CONDITIONS", "_speed_targets",
            "export_timing_table", "peer_table", "render_report", "speed_target_table"]  # fmt: skip
@@ -281,7 +281,7 @@ def report_context(root: Path) -> dict[str, Any]:
     free, held = split_deadline_runs(t)
     mc_free, mc_held = split_deadline_runs(mc)
     t, acted = nominal_runs(free, held)
-    t = apply_protocol(t, root)
+    t = adjusted(t, root)
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = _traces(root)
     # the paper's figures (about half of the report's time, all of it matplotlib) are drawn
@@ -314,7 +314,7 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
         "ranking": rankings(t), "speed_targets": _speed_targets(root, t),
         "export_timing": export_timing_table(root),
         "peer_findings": peer_findings(t), "horizon": horizon_table(root),
-        "timing_protocol": protocol_table(root, yardstick(t)),
+        "sections": placed(root, t),
         "realtime": realtime_tables(*timing), "realtime_findings": realtime_findings(*timing),
         "conformance": solver_checks.conformance_table(root),
         "conformance_loops": solver_checks.conformance_loops_table(root),

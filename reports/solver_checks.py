@@ -14,11 +14,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.io import format_cell
-from benchmarks.studies.registry import (
-    CONFORMANCE_LOOPS_CSV,
-    CONFORMANCE_VERDICTS_CSV,
-    PRECISION_CSV,
-)
+from benchmarks.studies.files import CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV, PRECISION_CSV
 
 _fmt = format_cell
 

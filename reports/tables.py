@@ -16,8 +16,7 @@ import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.store import load_results
-from benchmarks.studies.horizon import TRIMMED, loglog_slope
-from benchmarks.studies.registry import (
+from benchmarks.studies.files import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,
     HORIZON_CSV,
@@ -28,6 +27,7 @@ from benchmarks.studies.registry import (
     SPEED_DIR,
     STAGES_JSON,
 )
+from benchmarks.studies.horizon import TRIMMED, loglog_slope
 from reports import solver_checks
 from reports.analysis import RANKED, fastest_peer, ranking_means, wilson_interval
 from reports.common import (

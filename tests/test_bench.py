@@ -17,7 +17,7 @@ from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies import bench
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
 from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
-from benchmarks.studies.registry import STUDIES, ahead_of_time, describe, select_studies
+from benchmarks.studies.registry import ahead_of_time, describe, select_studies, studies
 from formulations.errors import ConfigError
 
 
@@ -33,7 +33,7 @@ def test_every_stage_command_is_a_valid_command_line() -> None:
 def test_studies_run_as_registered_and_by_name() -> None:
     """The registry's order; studies that need not run alone share a stage; --only keeps
     the order and refuses an unknown name."""
-    names = [s.name for s in STUDIES]
+    names = [s.name for s in studies()]
     assert names[-1] == "report" and len(set(names)) == len(names)
     stages = bench.bench_stages(Path("out"))
     shared = [s for s in stages if len(s.commands) > 1 and "pareto" in " ".join(s.commands[1])]
@@ -46,7 +46,7 @@ def test_studies_run_as_registered_and_by_name() -> None:
     assert [s.commands for s in only] == [(("horizon", "--out", "out"),), (("report", "out"),)]
     with pytest.raises(ConfigError, match="unknown study nope; expected some of default"):
         bench.bench_stages(Path("out"), "horizon,nope")
-    listing = describe(list(STUDIES))
+    listing = describe(list(studies()))
     assert "python -m benchmarks horizon --out DIR" in listing and "DIR/horizon.csv" in listing
 
 
@@ -55,9 +55,9 @@ def test_bench_checks_the_speed_runs_variants_for_conformance() -> None:
     variant the speed runs time, so that every speed verdict has a conformance verdict."""
     from benchmarks.cli.checks import candidates
     from benchmarks.harness.suite_config import load_suite_config
-    from benchmarks.studies.registry import speed_variants
+    from benchmarks.studies.conformance import speed_variants
 
-    (command,) = next(s for s in STUDIES if s.name == "conformance").commands("out")
+    (command,) = next(s for s in studies() if s.name == "conformance").commands("out")
     spec = command[command.index("--solver") + 1]
     labels = {c.label for c in candidates(spec, "--solver")}
     timed = {c.solver_label() for c in load_suite_config("speed").cases}
@@ -145,7 +145,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
     once = distinct(setups)
     assert len(once) == 33  # 3 solvers x 11 scenarios
     assert len({s.scenario.initial_state for s in setups}) >= 5  # the seeded draws
-    names = [s.name for s in ahead_of_time(list(STUDIES))]
+    names = [s.name for s in ahead_of_time(list(studies()))]
     assert names == ["realtime", "robustness", "horizon"]
     assert [s.name for s in ahead_of_time(select_studies("default,realtime"))] == ["realtime"]
     assert ahead_of_time(select_studies("default")) == []

@@ -17,7 +17,7 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
+from benchmarks.studies.files import TIMING_CONDITIONS_JSON, TIMING_CSV
 from benchmarks.studies.timing import run_timing, set_up, summarise, time_run, timed_cases
 from reports.render import render_report
 

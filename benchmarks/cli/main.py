@@ -25,8 +25,6 @@ from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
 from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
 from benchmarks.cli.parity_command import EXAMPLES as PARITY_EXAMPLES
 from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
-from benchmarks.cli.timing_command import EXAMPLES as TIMING_EXAMPLES
-from benchmarks.cli.timing_command import add_timing_parser, cmd_timing
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
@@ -38,8 +36,10 @@ from benchmarks.harness.policies import (
     resolve_policy_options,
 )
 from benchmarks.harness.store import StoreError
+from benchmarks.studies.contract import positive_int
+from benchmarks.studies.files import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from benchmarks.studies.horizon import STEPS
-from benchmarks.studies.registry import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
+from benchmarks.studies.registry import studies
 from benchmarks.studies.timing import PASSES
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
@@ -73,14 +73,7 @@ def _finite_float(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+_positive_int = positive_int
 
 
 SCENARIO_HELP = f"a named scenario ({', '.join(NAMED_SCENARIOS)}) or FILE.toml"
@@ -228,7 +221,6 @@ examples:
   python -m benchmarks certify --out benchmarks/data/certified.json
 """,
     **INFO_EXAMPLES,
-    "timing": TIMING_EXAMPLES,
     "parity": PARITY_EXAMPLES,
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
@@ -386,7 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=None, help="the output folder")
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
-    add_timing_parser(lambda name, text: _command(sub, name, text), _positive_int)
+    for study in studies():  # the studies' own sub-commands
+        if study.command is not None:
+            EXAMPLES[study.name] = study.command.examples
+            study.command.add_arguments(_command(sub, study.name, study.command.help))
     add_parity_parser(lambda name, text: _command(sub, name, text), _positive_int)
     add_info_parsers(lambda name, text: _command(sub, name, text), _positive_int)
 
@@ -846,10 +841,13 @@ def _cmd_limit(args: argparse.Namespace) -> int:
     return 0
 
 
+STUDY_COMMANDS = {s.name: s.command.main for s in studies() if s.command is not None}
+"""The sub-commands the studies declare."""
+
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
-            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, "timing": cmd_timing,
+            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, **STUDY_COMMANDS,
             "parity": cmd_parity,
             **CHECK_COMMANDS, **INFO_COMMANDS}  # fmt: skip
 

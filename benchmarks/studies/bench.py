@@ -1,4 +1,4 @@
-"""The whole study of ``make bench``: the studies of :data:`benchmarks.studies.registry.STUDIES` in
+"""The whole study of ``make bench``: the studies of :func:`benchmarks.studies.registry.studies` in
 order, then the report, with the wall time of each stage written to ``DIR/stages.json``
 (the report shows them).
 
@@ -28,13 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.io import write_json
-from benchmarks.studies.registry import (
-    STAGES_JSON,
-    Study,
-    ahead_of_time,
-    grouped,
-    select_studies,
-)
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import STAGES_JSON
+from benchmarks.studies.registry import ahead_of_time, grouped, select_studies
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]

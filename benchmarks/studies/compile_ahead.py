@@ -57,19 +57,6 @@ def suite_setups(config: str) -> list[SolverSetup]:
             for case in load_suite_config(config).cases]  # fmt: skip
 
 
-def horizon_setups() -> list[SolverSetup]:
-    """The set-ups of the horizon study's points (its default lines)."""
-    from benchmarks.studies.horizon import (
-        DEFAULT_SOLVERS,
-        HORIZONS,
-        horizon_points,
-        horizon_scenario,
-    )
-
-    return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
-            for name, options, n, _ in horizon_points(DEFAULT_SOLVERS, HORIZONS, 1)]  # fmt: skip
-
-
 def distinct(setups: Iterable[SolverSetup]) -> list[SolverSetup]:
     """``setups`` without repeats (:meth:`SolverSetup.key`), in their first order."""
     seen: dict[tuple[str, str], SolverSetup] = {}

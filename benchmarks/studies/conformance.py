@@ -24,7 +24,13 @@ import numpy as np
 
 from benchmarks.harness.cases import CaseConfig, run_case, solver_label
 from benchmarks.studies.certified_set import CertifiedSet, Instance
+from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.contracts import Tolerances, tolerances
+from benchmarks.studies.files import (
+    CONFORMANCE_INSTANCES_CSV,
+    CONFORMANCE_LOOPS_CSV,
+    CONFORMANCE_VERDICTS_CSV,
+)
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult, Status
@@ -320,3 +326,28 @@ def check(
     rows, gamma, settings = run_instances(candidate, cset, instances, problems)
     loops = run_closed_loops(candidate, cset) if closed_loops else []
     return rows, loops, verdict(candidate, rows, loops, gamma, accuracy_text(candidate, settings))
+
+
+def speed_variants() -> list[str]:
+    """The solver specs with options (the QP-backend variants) of ``configs/speed.toml``."""
+    from benchmarks.harness.suite_config import CONFIG_DIR
+    from formulations.toml_files import read_toml
+
+    doc = read_toml(CONFIG_DIR / "speed.toml", "config", "speed")
+    return [s for s in doc.get("solvers", []) if isinstance(s, str) and "[" in s]
+
+
+def _conformance_argv(d: str) -> Argv:
+    """Every registered solver at its default options and the speed config's QP-backend
+    variants: each solver the report gives a speed verdict has a conformance verdict."""
+    solvers = ",".join(["registered", *speed_variants()])
+    return (("conformance", "--solver", solvers, "--workers", "2", "--out", d, "--no-fail"),)
+
+
+STUDIES = (
+    Study("conformance", "conformance",
+          "every registered solver's and the speed runs' QP-backend variants' cold solves "
+          "on the certified set", _conformance_argv,
+          (CONFORMANCE_INSTANCES_CSV, CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV),
+          alone=False, order=70),
+)  # fmt: skip

@@ -20,7 +20,7 @@ import pandas as pd
 
 from benchmarks.harness.io import format_cell, write_csv
 from benchmarks.studies.conformance import Verdict
-from benchmarks.studies.registry import (
+from benchmarks.studies.files import (
     CONFORMANCE_INSTANCES_CSV,
     CONFORMANCE_LOOPS_CSV,
     CONFORMANCE_VERDICTS_CSV,

@@ -38,7 +38,8 @@ from benchmarks.harness.closed_loop import MAX_CONSECUTIVE_FAILURES
 from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
 from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
-from benchmarks.studies.registry import EXPORT_TIMING_JSON
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -289,3 +290,11 @@ def _compiler(out: Path) -> str:
     flags = re.search(r"^CFLAGS = (.*)$", (out / "Makefile").read_text(), re.M)
     version = subprocess.run(["gcc", "-dumpfullversion"], capture_output=True, text=True)
     return f"gcc {version.stdout.strip()} {flags.group(1) if flags else ''}".strip()
+
+
+STUDIES = (
+    Study("export", "export", "the real-time PMP as standalone C, timed beside the Python call",
+          lambda d: (("export", "--solver", "pmp-rt", "--measure", "--out",
+                      f"{d}/{EXPORT_DIR}"),),
+          (f"{EXPORT_DIR}/{EXPORT_TIMING_JSON}",), order=80),
+)  # fmt: skip

@@ -35,7 +35,8 @@ from benchmarks.harness.cases import solver_label
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
-from benchmarks.studies.registry import HORIZON_CSV
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import HORIZON_CSV
 from benchmarks.studies.timing import PASSES, TimedCase, run_timing
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -191,3 +192,19 @@ def horizon_study(
     table["loglog_slope"] = table.solver.map(slopes)
     write_csv(out / HORIZON_CSV, table)
     return table
+
+
+def horizon_setups() -> list[Any]:
+    """The set-ups of the study's points (its default lines), for ``bench`` to compile
+    ahead."""
+    from benchmarks.studies.compile_ahead import SolverSetup
+
+    return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
+            for name, options, n, _ in horizon_points(DEFAULT_SOLVERS, HORIZONS, 1)]  # fmt: skip
+
+
+STUDIES = (
+    Study("horizon", "horizon", "solve time against the horizon N",
+          lambda d: (("horizon", "--out", d),), (HORIZON_CSV,), order=40,
+          setups=horizon_setups),
+)  # fmt: skip

@@ -16,6 +16,8 @@ import time
 import numpy as np
 import pandas as pd
 
+from benchmarks.studies.contract import Argv, Study
+from benchmarks.studies.files import PARETO_DIR
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult
@@ -144,3 +146,17 @@ def pareto_study(
             marks.append({"solver": name, "label": label, "alpha": alpha, "J1": j1, "J2": j2,
                           "status": result.status.value})  # fmt: skip
     return pd.concat(fronts, ignore_index=True), pd.DataFrame(marks)
+
+
+def _pareto_argv(d: str) -> Argv:
+    return tuple(
+        ("pareto", "--solvers", "ipopt,pmp,sqp", "--scenario", scenario, "--out",
+         f"{d}/{PARETO_DIR}/{scenario}")
+        for scenario in ("paper", "paper-ff")
+    )  # fmt: skip
+
+
+STUDIES = (
+    Study("pareto", "Pareto fronts", "the fronts at the initial states of paper and paper-ff",
+          _pareto_argv, (f"{PARETO_DIR}/",), alone=False, order=60),
+)  # fmt: skip

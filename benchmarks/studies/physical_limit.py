@@ -21,6 +21,8 @@ import numpy as np
 
 from benchmarks.harness.plant import rk4, rk4_step, vehicle_dynamics
 from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, path_distance
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import LIMITS_CSV
 from formulations.scenario import Scenario
 
 
@@ -114,3 +116,9 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVER
         xi = np.asarray(plant(xi, w, k * T_min / K)).ravel()
     err = float(path_distance(scenario.path, xi[None, :2])[0][0])
     return PhysicalLimit(scenario.name, T_min, s_best, err, len(starts), successes)
+
+
+STUDIES = (
+    Study("limit", "limit", "T_min per scenario", lambda d: (("limit", "--out", d),),
+          (LIMITS_CSV,), alone=False, order=50),
+)  # fmt: skip

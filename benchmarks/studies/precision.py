@@ -22,6 +22,8 @@ import pandas as pd
 
 from benchmarks.harness.cases import solver_label
 from benchmarks.studies.certified_set import CertifiedSet, Instance
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import PRECISION_CSV, PRECISION_INSTANCES_CSV
 from formulations.problem import Problem
 from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver
@@ -117,3 +119,13 @@ def summarise(rows: pd.DataFrame) -> pd.DataFrame:
             "iterations_median": float(g.iterations.median()),
         })  # fmt: skip
     return pd.DataFrame(out)
+
+
+STUDIES = (
+    Study("precision", "precision",
+          "each solver's accuracy knob swept over two instances of each class of the "
+          "certified set, two solvers at a time",
+          lambda d: (("precision", "--solvers", "registered", "--per-class", "2",
+                      "--workers", "2", "--out", d),),
+          (PRECISION_CSV, PRECISION_INSTANCES_CSV), order=90),
+)  # fmt: skip

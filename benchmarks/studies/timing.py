@@ -26,9 +26,11 @@ as the median of the per-pass ratios (a load that slows one pass cancels in its 
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,7 +44,8 @@ from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
 from benchmarks.harness.policies import PLAIN_POLICIES, Policy
 from benchmarks.harness.store import load_results, load_trace
-from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
+from benchmarks.studies.contract import Command, Study, positive_int
+from benchmarks.studies.files import RESULTS_CSV, TIMING_CONDITIONS_JSON, TIMING_CSV
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from solvers.base import CORE_TIME, Solver
@@ -352,3 +355,67 @@ def summarise(rows: pd.DataFrame, yardstick: str | None) -> pd.DataFrame:
             "replay_equal": bool(g.replay_equal.all()), "passes": len(g),
         })  # fmt: skip
     return pd.DataFrame(out)
+
+
+EXAMPLES = """
+examples:
+  # after `python -m benchmarks suite --config default --out reports/out`
+  python -m benchmarks timing --out reports/out
+  # more passes, on CPU 0
+  python -m benchmarks timing --passes 5 --cpu 0 --out reports/out
+"""
+
+
+def _add_arguments(timing: argparse.ArgumentParser) -> None:
+    timing.add_argument("--config", default="default",
+                        help="the config whose runs DIR holds (default: default)")  # fmt: skip
+    timing.add_argument("--passes", type=positive_int, default=PASSES,
+                        help=f"timed passes (default {PASSES})")  # fmt: skip
+    timing.add_argument("--warmup", type=int, default=WARMUP_PASSES,
+                        help=f"discarded passes first (default {WARMUP_PASSES})")  # fmt: skip
+    timing.add_argument("--steps", type=positive_int, default=STEPS,
+                        help=f"steps of each timed closed loop (default {STEPS})")  # fmt: skip
+    timing.add_argument("--cpu", type=int, default=None,
+                        help="the CPU to pin to (default: the last one allowed)")  # fmt: skip
+    timing.add_argument("--out", required=True, type=Path,
+                        help="the study's folder (its results.csv and runs/)")  # fmt: skip
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.warmup < 0:
+        raise ConfigError(f"--warmup: expected an integer >= 0, got {args.warmup}")
+    if not (args.out / RESULTS_CSV).is_file():
+        raise ConfigError(f"--out: {args.out} holds no study (no {RESULTS_CSV}); run "
+                          f"`python -m benchmarks suite --config {args.config} --out "
+                          f"{args.out}` first")  # fmt: skip
+
+    def say(text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
+
+    rows = timing_study(args.out, args.config, args.passes, args.warmup, args.steps, args.cpu,
+                        progress=say)  # fmt: skip
+    summary = summarise(rows, None).sort_values("median_ms")
+    for r in summary.to_dict("records"):
+        replay = "" if r["replay_equal"] else "; NOT the stored run"
+        say(
+            f"{r['solver_label']}: {r['median_ms']:.3f} ms [{r['median_lo_ms']:.3f}, "
+            f"{r['median_hi_ms']:.3f}] over {r['passes']} passes{replay}"
+        )
+    unequal = int((~summary.replay_equal).sum())
+    if unequal:
+        say(
+            f"timing: {unequal} solvers did not repeat their stored runs (their decisions "
+            "depend on something the inputs do not fix)"
+        )
+    return 0
+
+
+STUDIES = (
+    Study("timing", "timing protocol",
+          "the default study's fixed and logistic runs timed again on one pinned CPU, every "
+          "solver set up first, the solvers interleaved pass by pass (the report's step times)",
+          lambda d: (("timing", "--out", d),), (TIMING_CSV, TIMING_CONDITIONS_JSON), order=100,
+          command=Command("time a stored study's runs again on one pinned CPU, solvers "
+                          "interleaved pass by pass -> DIR/timing.csv", EXAMPLES,
+                          _add_arguments, _main)),
+)  # fmt: skip

@@ -1,5 +1,5 @@
-"""The timing protocol's figures in the report: they replace the step times the study's
-runs measured under their own contention, and a section says how they were taken.
+"""The timing protocol's section: its figures replace the step times the study's runs
+measured under their own contention, and its table says how they were taken.
 
 Reads ``timing.csv`` and ``timing_conditions.json`` (``python -m benchmarks timing``); a
 figure is used only for the stored run it timed (same key and hash).
@@ -14,9 +14,10 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.studies.registry import TIMING_CONDITIONS_JSON, TIMING_CSV
+from benchmarks.studies.files import TIMING_CONDITIONS_JSON, TIMING_CSV
 from benchmarks.studies.timing import summarise
 from reports.common import fmt, table
+from reports.sections import Section
 
 TIMED_COLUMNS = {"median_ms": ("solve_median_ms", "median"), "p99_ms": ("solve_p99_ms", "median"),
                  "max_ms": ("solve_max_ms", "max"), "first_ms": ("solve_first_ms", "median"),
@@ -160,3 +161,13 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
             "ratios grow with the machine's load); core: the solver's own clock, where it "
             "reports one (the rest of the step is the call from Python)")  # fmt: skip
     return table(title, header, body, "timing-protocol", note)
+
+
+def _build(root: Path, runs: pd.DataFrame) -> list[dict[str, Any]]:
+    from reports.analysis import yardstick
+
+    found = protocol_table(root, yardstick(runs))
+    return [found] if found is not None else []
+
+
+SECTION = Section("timing", "How the timings were taken", "rankings", _build, apply_protocol)
