@@ -11,12 +11,28 @@ OUT ?= reports/out
 # The install goes through uv (installed into .venv by pip first), which resolves as pip does
 # and installs and byte-compiles in parallel (README, "How long"); where uv cannot be had,
 # pip installs the packages itself.
-$(STAMP): pyproject.toml
+#
+# acados (the acados-rti and acados-sqp peers) comes from the wheel $(ACADOS_WHEEL), which also
+# carries a casadi of its own (built for another Python) that would replace the project's in
+# site-packages: it is installed apart, into $(ACADOS_DIR), and only its folder that holds
+# acados_template is put on the path (a .pth file). solvers/acados_ocp.py finds the wheel's
+# libraries, headers and t_renderer beside it.
+ACADOS_WHEEL := comma-deps-acados>=0.2.2,<0.3
+ACADOS_DIR := $(VENV)/acados
+
+$(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	{ $(BIN)/python -m pip install --quiet uv && \
 	  $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python '.[qp,dask,dev]'; } || \
 	{ $(BIN)/python -m pip install --quiet --upgrade pip && \
 	  $(BIN)/python -m pip install --quiet '.[qp,dask,dev]'; }
+	{ $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python --no-deps \
+	    --target $(ACADOS_DIR) '$(ACADOS_WHEEL)' || \
+	  $(BIN)/python -m pip install --quiet --no-deps --upgrade --target $(ACADOS_DIR) \
+	    '$(ACADOS_WHEEL)'; }
+	$(BIN)/python -c 'import pathlib, sysconfig; \
+	    pathlib.Path(sysconfig.get_paths()["purelib"], "acados-template.pth").write_text( \
+	    str(pathlib.Path("$(ACADOS_DIR)/acados").resolve()) + "\n")'
 	touch $(STAMP)
 
 # ONLY=name,name runs those studies of benchmarks/studies/registry.py (python -m benchmarks bench

@@ -338,11 +338,15 @@ def compile_functions(tag: str, functions: list[ca.Function], optimisation: str 
 
 
 def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
-                     companions: tuple[Path, ...] = ()) -> Path:  # fmt: skip
+                     companions: tuple[Path, ...] = (), includes: tuple[Path, ...] = (),
+                     what: str = "") -> Path:  # fmt: skip
     """A shared library built from the C file ``source`` with gcc and ``extra`` flags
     (include paths, libraries), cached by the hash of the source, its ``companions`` (further
     C files compiled with it, headers it includes) and the flags, published atomically.
-    Raises RuntimeError (with gcc's message) if it does not build."""
+    ``includes`` are folders passed as ``-I`` that do not enter the hash (a temporary folder
+    of generated code, whose files are ``companions``). A build expected to take more than
+    :data:`ANNOUNCE_S` is announced on stderr, as ``what`` when given. Raises RuntimeError
+    (with gcc's message) if it does not build."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
@@ -357,8 +361,13 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
         if _looks_valid(library):  # another process built it meanwhile
             return library
         built = Path(tmp, f"{tag}.so")
+        expected = estimate_s(len(text))
+        if expected > ANNOUNCE_S:
+            print(f"compiling {what or tag} with gcc {flags[0]}: about {expected:.0f} s, "
+                  f"once (cached in {CACHE})", file=sys.stderr, flush=True)  # fmt: skip
         tic = time.perf_counter()
-        done = subprocess.run([compiler, *units, "-o", str(built), *flags],
+        done = subprocess.run([compiler, *units, "-o", str(built), *flags,
+                               *(f"-I{d}" for d in includes)],
                               capture_output=True, text=True)  # fmt: skip
         log_compile(tag, len(text), flags[0], time.perf_counter() - tic)
         if done.returncode != 0:

@@ -307,6 +307,20 @@ register(SolverSpec(
     "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures)",
 ))  # fmt: skip
 register(SolverSpec(
+    "acados-rti", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
+    "peer: acados SQP-RTI, Gauss-Newton (NONLINEAR_LS), partial condensing HPIPM",
+    {"rti": True, "hessian": "gauss-newton", "name": "acados-rti"},
+    peer=True, family="sqp", realtime=True, contract="real-time",
+))  # fmt: skip
+register(SolverSpec(
+    "acados-sqp", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
+    "peer: acados SQP, exact Hessian (qpOASES on the condensed QP up to N = 10, HPIPM beyond); "
+    "cold solves start with PROJECT",
+    {"hessian": "exact", "name": "acados-sqp"},
+    peer=True, family="sqp", accuracy_option="tol",
+    accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
+))  # fmt: skip
+register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
     peer=True, family="interior-point",

@@ -35,7 +35,9 @@ def test_contract(paper: Problem, solvers: dict[str, Solver], name: str) -> None
     assert np.all(np.isfinite(first.x)) and np.all(np.isfinite(first.states))
     assert np.all(first.x >= paper.lb) and np.all(first.x <= paper.ub)
     assert np.allclose(first.states[0], xi0)
-    if name != "sqp-rti":  # one multiple-shooting QP step leaves the dynamics' defects
+    spec = REGISTRY[name]
+    if not (spec.realtime and spec.family == "sqp"):  # one multiple-shooting QP step leaves
+        # the dynamics' defects (sqp-rti, acados-rti)
         assert np.allclose(first.states, paper.rollout(xi0, first.x), atol=1e-6, rtol=1e-6)
     xi1 = np.asarray(paper.step(xi0, first.first_input)).ravel()
     solver.reset()

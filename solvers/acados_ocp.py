@@ -1,0 +1,549 @@
+"""acados (Verschueren et al., "acados - a modular open-source framework for fast embedded
+optimal control", Math. Prog. Comp. 2022) on the suite's problem: the peers ``acados-rti``
+(SQP real-time iteration) and ``acados-sqp`` (SQP to tolerance).
+
+The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, never re-derived:
+
+- the state is the problem's ``xi`` with one more entry ``z``, ``z+ = v_s`` (the last path
+  speed, which the terminal cost depends on: the HPIPM backend of the suite's SQP augments its
+  last stage the same way); ``z`` enters no stage cost;
+- the dynamics are DISCRETE: ``[problem.step(xi, w); w[3]]``, the Euler step as the problem
+  writes it;
+- the stage parameters are ``p_k = [s_r,k, v_sr,k, alpha]`` (``problem.speed_reference`` from
+  the measured ``s0``, stages 0..N);
+- the costs are the problem's residuals ``stage_residual`` and ``terminal_residual`` (with
+  ``w_last = [0, 0, 0, z]``): a NONLINEAR_LS cost with weight ``2 I`` (acados's least squares
+  carry a factor 1/2) for the Gauss-Newton Hessian, an EXTERNAL cost ``|R|^2`` for the exact
+  one. acados multiplies each stage cost by its time step ``tf / N``: ``tf = N`` keeps the
+  problem's plain sum (the dynamics are discrete, so ``tf`` enters nothing else);
+- the input boxes are the problem's; the initial state (``z_0`` included, set to the first
+  input's ``v_s`` guess: it enters nothing) is fixed by a bound.
+
+The code that acados_template generates, with ``native/acados_step.c`` (one controller step
+in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.compiled`).
+The wheel's shared libraries are loaded by full path from a private copy in the cache in
+which HPIPM's library name is changed (``libhpipm.so`` -> ``libhpipa.so``): the casadi wheel
+ships an HPIPM of the same name (another build), which the dynamic linker would otherwise
+hand to whichever of the two loads second.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import dataclasses
+import hashlib
+import importlib.util
+import io
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+
+from formulations.errors import ConfigError
+from formulations.numeric import BufferedFunction
+from formulations.problem import Problem
+from solvers.base import FloatArray, SolveResult, Status
+from solvers.compiled import CACHE, compile_c_source
+from solvers.exportable import NATIVE
+from solvers.warmstart import initial_trajectory, within_bounds
+
+MODEL = "mompc_acados"
+"""The model name of every generated solver (the glue calls its functions by it)."""
+GLUE = NATIVE / "acados_step.c"
+NSTATS = 7
+LIBRARIES = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so.3.1", "libacados.so")
+"""The wheel's libraries, in load order (each needs only those before it)."""
+RENAMED = {b"libhpipm.so\0": b"libhpipa.so\0"}
+"""Library names changed in the private copy (same length: the ELF string tables keep their
+layout)."""
+QP_SOLVERS = ("PARTIAL_CONDENSING_HPIPM", "FULL_CONDENSING_HPIPM", "FULL_CONDENSING_QPOASES")
+REGULARIZATIONS = ("NO_REGULARIZE", "MIRROR", "PROJECT", "PROJECT_REDUC_HESS", "CONVEXIFY")
+HPIPM_MODES = ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST")
+GLOBALIZATIONS = ("FIXED_STEP", "MERIT_BACKTRACKING")
+QPOASES_MAX_N = 10
+"""The longest horizon at which ``acados-sqp`` takes qpOASES on the fully condensed exact
+Hessian: measured, it converges at N = 10 and fails from N = 20 (docs/solvers.md)."""
+REDUCED_PROJECTION_MAX_N = 40
+"""The longest horizon at which ``acados-sqp`` projects the reduced Hessian
+(PROJECT_REDUC_HESS); beyond it, the stage blocks (PROJECT): measured, the first QP from the
+paper's initial state fails with PROJECT_REDUC_HESS at N = 80 (docs/solvers.md)."""
+
+
+def acados_folder() -> Path:
+    """The folder that holds ``acados_template`` and the wheel's ``install/`` (ConfigError
+    when acados_template cannot be found)."""
+    found = importlib.util.find_spec("acados_template")
+    if found is None or found.origin is None:
+        raise ConfigError("acados: acados_template not found (make installs it, see README)")
+    return Path(found.origin).resolve().parents[1]
+
+
+def _environment() -> Path:
+    """Point acados_template at the wheel's install folder (lib/, include/, bin/t_renderer)
+    and at itself; returns the install folder."""
+    root = acados_folder()
+    install = root / "install"
+    os.environ["ACADOS_SOURCE_DIR"] = str(install)
+    os.environ["ACADOS_PYTHON_INTERFACE_PATH"] = str(root / "acados_template")
+    os.environ["TERA_PATH"] = str(install / "bin" / "t_renderer")
+    return install
+
+
+_PRIVATE: list[ctypes.CDLL] = []
+
+
+def private_libraries() -> Path:
+    """The wheel's libraries copied into the cache with the names of :data:`RENAMED`
+    changed, and loaded (by full path, in :data:`LIBRARIES` order); returns their folder."""
+    source = _environment() / "lib"
+    digest = hashlib.sha256()
+    for name in LIBRARIES:
+        digest.update((source / name).read_bytes())
+    folder = CACHE / f"acados-lib-{digest.hexdigest()[:16]}"
+    if not all((folder / _renamed(n)).is_file() for n in LIBRARIES):
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="acados-lib-", dir=folder.parent) as tmp:
+            for name in LIBRARIES:
+                data = (source / name).read_bytes()
+                for old, new in RENAMED.items():
+                    data = data.replace(old, new)
+                Path(tmp, _renamed(name)).write_bytes(data)
+            with contextlib.suppress(OSError):  # another process published it first
+                Path(tmp).rename(folder)
+                Path(tmp).mkdir()  # for the context manager's clean-up
+    if not _PRIVATE:
+        _PRIVATE.extend(ctypes.CDLL(str(folder / _renamed(n))) for n in LIBRARIES)
+    return folder
+
+
+def _renamed(name: str) -> str:
+    data = (name + "\0").encode()
+    for old, new in RENAMED.items():
+        data = data.replace(old, new)
+    return data[:-1].decode()
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Standard output and error pointed at /dev/null: Python's (acados_template prints)
+    and the process's file descriptors (C code and child processes, t_renderer)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    sink = io.StringIO()
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+            yield
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
+@dataclass(frozen=True)
+class AcadosConfig:
+    """What decides the generated solver (see :class:`AcadosSolver` for the meanings)."""
+
+    rti: bool
+    hessian: str
+    qp_solver: str
+    cond_n: int
+    regularize: str
+    hpipm_mode: str
+    max_iter: int
+    tol: float
+    qp_warm_start: int
+    globalization: str
+    levenberg_marquardt: float
+    qp_iter_max: int
+    ric_alg: int
+    cost: str
+
+
+def build_ocp(problem: Problem, config: AcadosConfig) -> Any:
+    """The AcadosOcp of ``problem`` (module docstring) with ``config``'s options."""
+    _environment()
+    from acados_template import AcadosModel, AcadosOcp
+
+    nx, N = problem.nx, problem.N
+    xi = ca.SX.sym("xi", nx)
+    z = ca.SX.sym("z")
+    w = ca.SX.sym("w", problem.nu)
+    p = ca.SX.sym("p", 3)
+    residual = problem.stage_residual(xi, w, p[0], p[1], p[2])
+    terminal = problem.terminal_residual(xi, ca.vertcat(0, 0, 0, z), p[0], p[1], p[2])
+    if ca.depends_on(problem.terminal_residual(xi, w, p[0], p[1], p[2]), w[:3]):
+        raise ConfigError("acados: the terminal cost depends on inputs other than v_s")
+
+    model = AcadosModel()
+    model.name = MODEL
+    model.x = ca.vertcat(xi, z)
+    model.u = w
+    model.p = p
+    model.disc_dyn_expr = ca.vertcat(problem.step(xi, w), w[3])
+    ocp = AcadosOcp()
+    ocp.model = model
+    ocp.dims.N = N
+    ocp.parameter_values = np.zeros(3)
+    if config.cost == "NONLINEAR_LS":
+        ocp.cost.cost_type = ocp.cost.cost_type_e = "NONLINEAR_LS"
+        model.cost_y_expr, model.cost_y_expr_e = residual, terminal
+        ocp.cost.W = 2.0 * np.eye(residual.shape[0])
+        ocp.cost.W_e = 2.0 * np.eye(terminal.shape[0])
+        ocp.cost.yref = np.zeros(residual.shape[0])
+        ocp.cost.yref_e = np.zeros(terminal.shape[0])
+    else:
+        ocp.cost.cost_type = ocp.cost.cost_type_e = "EXTERNAL"
+        model.cost_expr_ext_cost = ca.sumsqr(residual)
+        model.cost_expr_ext_cost_e = ca.sumsqr(terminal)
+    ocp.constraints.idxbu = np.arange(problem.nu)
+    ocp.constraints.lbu = np.asarray(problem.lb, float)
+    ocp.constraints.ubu = np.asarray(problem.ub, float)
+    ocp.constraints.x0 = np.zeros(nx + 1)
+
+    opts = ocp.solver_options
+    opts.tf = float(N)  # unit time steps: acados's stage costs times tf / N = 1
+    opts.integrator_type = "DISCRETE"
+    opts.nlp_solver_type = "SQP_RTI" if config.rti else "SQP"
+    opts.hessian_approx = "GAUSS_NEWTON" if config.hessian == "gauss-newton" else "EXACT"
+    opts.qp_solver = config.qp_solver
+    if config.qp_solver.startswith("PARTIAL"):
+        opts.qp_solver_cond_N = config.cond_n
+    opts.regularize_method = config.regularize
+    opts.hpipm_mode = config.hpipm_mode
+    opts.nlp_solver_max_iter = config.max_iter
+    opts.tol = config.tol
+    opts.qp_solver_warm_start = config.qp_warm_start
+    opts.qp_solver_iter_max = config.qp_iter_max
+    opts.globalization = config.globalization
+    opts.levenberg_marquardt = config.levenberg_marquardt
+    opts.qp_solver_ric_alg = opts.qp_solver_cond_ric_alg = config.ric_alg
+    opts.print_level = 0
+    return ocp
+
+
+def _generated_units(folder: Path) -> list[Path]:
+    """The generated C and header files that make the solver (not the examples' mains nor
+    the simulator)."""
+    files = [f for f in sorted(folder.rglob("*")) if f.suffix in (".c", ".h")]
+    return [f for f in files if not f.name.startswith(("main_", "acados_sim_solver"))]
+
+
+_BUILT: dict[tuple[str, ...], Path] = {}
+"""Libraries built or found in this process, by problem graph and configuration."""
+
+
+def build_library(problem: Problem, config: AcadosConfig) -> Path:
+    """The generated solver with the step glue as a shared library (cached)."""
+    key = (repr(problem.graph_key), repr(config), str(CACHE))
+    if key in _BUILT and _BUILT[key].is_file():
+        return _BUILT[key]
+    install = _environment()
+    libs = private_libraries()
+    from acados_template import AcadosOcpSolver
+
+    ocp = build_ocp(problem, config)
+    with tempfile.TemporaryDirectory(prefix="mompc-acados-") as tmp:
+        ocp.code_export_directory = str(Path(tmp, "c_generated_code"))
+        cwd = os.getcwd()
+        try:
+            with _quiet():
+                AcadosOcpSolver.generate(ocp, json_file=str(Path(tmp, f"{MODEL}.json")))
+        finally:
+            os.chdir(cwd)
+        generated = Path(ocp.code_export_directory)
+        inc = install / "include"
+        includes = (generated, inc, inc / "acados", inc / "blasfeo" / "include",
+                    inc / "hpipm" / "include", inc / "qpOASES_e")  # fmt: skip
+        defines = ("-DACADOS_WITH_QPOASES",) if "QPOASES" in config.qp_solver else ()
+        links = tuple(str(libs / _renamed(n)) for n in LIBRARIES)
+        extra = (*defines, "-std=c99", *links, "-lm", f"-Wl,--disable-new-dtags,-rpath,{libs}")
+        solver = "acados-rti" if config.rti else "acados-sqp"
+        library = compile_c_source(f"acados_{solver[7:]}_N{problem.N}", GLUE, extra,
+                                   tuple(_generated_units(generated)), includes,
+                                   what=f"the {solver} solver generated by acados")  # fmt: skip
+    _BUILT[key] = library
+    return library
+
+
+@dataclass
+class AcadosSolver:
+    """acados's SQP on the transcribed OCP (module docstring), one C call per solve.
+
+    Parameters
+    ----------
+    rti : bool
+        SQP_RTI: one QP per sampling instant (preparation and feedback in one call), reported
+        as converged (the real-time contract); False: SQP to ``tol``.
+    hessian : str
+        ``"gauss-newton"`` (NONLINEAR_LS cost of the problem's residuals) or ``"exact"``
+        (EXTERNAL cost, the Hessian of the Lagrangian with the dynamics' curvature).
+    qp_solver : str
+        One of :data:`QP_SOLVERS`, or ``auto`` (:meth:`config`).
+    cond_n : int
+        The horizon after HPIPM's partial condensing (``qp_solver_cond_N``); 0: the problem's
+        horizon (no condensing). Ignored by the full-condensing solvers.
+    regularize : str
+        acados's ``regularize_method``, one of :data:`REGULARIZATIONS`, or ``auto``.
+    hpipm_mode : str
+        HPIPM's preset, one of :data:`HPIPM_MODES`.
+    max_iter, tol : int, float
+        SQP iterations and acados's ``tol`` (stationarity, equality, inequality,
+        complementarity); the RTI takes one iteration.
+    qp_warm_start : int
+        acados's ``qp_solver_warm_start`` (0 cold, 1 warm primal, 2 warm primal-dual).
+    globalization : str
+        ``FIXED_STEP``, ``MERIT_BACKTRACKING`` or ``auto``.
+    levenberg_marquardt : float
+        A multiple of the identity added to the Hessian.
+    qp_iter_max : int
+        Iterations a QP may take.
+    ric_alg : int
+        HPIPM's Riccati recursion (``qp_solver_ric_alg``, also for the partial condensing):
+        1 the square-root form, which factorises the cost-to-go and needs it positive
+        definite; 0 the classical form, which needs only the reduced Hessians positive
+        definite; -1: 0 for the exact Hessian, 1 for Gauss-Newton.
+    cost : str
+        ``NONLINEAR_LS`` (the residuals, weight 2 I) or ``EXTERNAL`` (``|R|^2``, its exact
+        Hessian; with the Gauss-Newton option acados then leaves out the dynamics'
+        curvature only); "": NONLINEAR_LS for the Gauss-Newton Hessian, EXTERNAL for the
+        exact one.
+    cold_phase : str
+        A cold solve (no warm start) first runs a second generated solver, at most
+        ``cold_phase_iter`` iterations, on partial condensing HPIPM with this
+        regularisation (one of :data:`REGULARIZATIONS`), and the solver above continues
+        from where it stopped unless it converged; "auto": PROJECT for the SQP (robust from
+        far, converges linearly), none for the RTI; "none": no first phase.
+    cold_phase_iter : int
+    """
+
+    rti: bool = False
+    hessian: Literal["gauss-newton", "exact"] = "exact"
+    qp_solver: str = "auto"
+    cond_n: int = 0
+    regularize: str = "auto"
+    hpipm_mode: str = "SPEED"
+    max_iter: int = 100
+    tol: float = 1e-8
+    qp_warm_start: int = 0
+    globalization: str = "auto"
+    levenberg_marquardt: float = 0.0
+    qp_iter_max: int = 50
+    ric_alg: int = -1
+    cost: str = ""
+    cold_phase: str = "auto"
+    cold_phase_iter: int = 100
+    name: str = "acados-sqp"
+    _problem: Problem | None = field(default=None, repr=False)
+    _main: _Generated | None = field(default=None, repr=False)
+    _cold: _Generated | None = field(default=None, repr=False)
+    _config: AcadosConfig | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        checks = (("hessian", self.hessian, ("gauss-newton", "exact")),
+                  ("qp_solver", self.qp_solver, ("auto", *QP_SOLVERS)),
+                  ("regularize", self.regularize, ("auto", *REGULARIZATIONS)),
+                  ("hpipm_mode", self.hpipm_mode, HPIPM_MODES),
+                  ("globalization", self.globalization, ("auto", *GLOBALIZATIONS)),
+                  ("cost", self.cost, ("", "NONLINEAR_LS", "EXTERNAL")),
+                  ("ric_alg", self.ric_alg, (-1, 0, 1)),
+                  ("cold_phase", self.cold_phase, ("auto", "none", *REGULARIZATIONS)),
+                  ("qp_warm_start", self.qp_warm_start, (0, 1, 2)))  # fmt: skip
+        for option, value, allowed in checks:
+            if value not in allowed:
+                raise ConfigError(f"acados: {option} must be one of "
+                                  f"{', '.join(map(repr, allowed))}, got {value!r}")  # fmt: skip
+
+    def config(self, N: int) -> AcadosConfig:
+        """The generated solver's options at horizon ``N``, "auto" resolved (docs/solvers.md,
+        "acados-rti and acados-sqp"): the exact Hessian on qpOASES (full condensing, no
+        regularisation) up to :data:`QPOASES_MAX_N` stages, beyond that on HPIPM (partial
+        condensing) with PROJECT_REDUC_HESS, the classical Riccati recursion and a merit
+        line search, and beyond :data:`REDUCED_PROJECTION_MAX_N` with PROJECT; the
+        Gauss-Newton Hessian on HPIPM without regularisation."""
+        exact = self.hessian == "exact"
+        qp = self.qp_solver
+        if qp == "auto":
+            qp = QP_SOLVERS[2] if exact and N <= QPOASES_MAX_N else QP_SOLVERS[0]
+        regularize = self.regularize
+        if regularize == "auto" and exact and "HPIPM" in qp:
+            regularize = "PROJECT_REDUC_HESS" if N <= REDUCED_PROJECTION_MAX_N else "PROJECT"
+        elif regularize == "auto":
+            regularize = "NO_REGULARIZE"
+        globalization = self.globalization
+        if globalization == "auto":
+            merit = regularize == "PROJECT_REDUC_HESS"
+            globalization = GLOBALIZATIONS[1] if merit else GLOBALIZATIONS[0]
+        ric_alg = self.ric_alg if self.ric_alg >= 0 else (0 if exact else 1)
+        cond_n = N if self.cond_n <= 0 else min(self.cond_n, N)
+        return AcadosConfig(self.rti, self.hessian, qp, cond_n, regularize, self.hpipm_mode,
+                            1 if self.rti else self.max_iter, self.tol, self.qp_warm_start,
+                            globalization, self.levenberg_marquardt, self.qp_iter_max, ric_alg,
+                            self.cost_type())  # fmt: skip
+
+    def cost_type(self) -> str:
+        """acados's cost module: :attr:`cost`, or by default NONLINEAR_LS for the
+        Gauss-Newton Hessian and EXTERNAL for the exact one."""
+        if self.cost:
+            return self.cost
+        return "NONLINEAR_LS" if self.hessian == "gauss-newton" else "EXTERNAL"
+
+    def settings(self) -> dict[str, Any]:
+        own = {f.name: getattr(self, f.name) for f in fields(self)
+               if not f.name.startswith("_") and f.name != "name"}  # fmt: skip
+        if self._config is not None:  # set up: "auto" resolved
+            own.update({"qp_solver": self._config.qp_solver, "cond_n": self._config.cond_n,
+                        "regularize": self._config.regularize, "ric_alg": self._config.ric_alg,
+                        "globalization": self._config.globalization})  # fmt: skip
+        own["cost"] = self.cost_type()
+        return {**own, "transcription": "multiple shooting (acados), discrete Euler dynamics, "
+                "last state augmented with the last v_s", "tf": "N (unit stage weights)",
+                "interface": "generated C API, one ctypes call per solve",
+                "warm_start": "shifted previous solution (x, u, dynamics multipliers)"}  # fmt: skip
+
+    def cold_config(self, N: int) -> AcadosConfig | None:
+        """The first phase of a cold solve at horizon ``N`` (:attr:`cold_phase`), or None."""
+        if self.cold_phase == "none" or (self.cold_phase == "auto" and self.rti):
+            return None
+        regularize = "PROJECT" if self.cold_phase == "auto" else self.cold_phase
+        main = self.config(N)
+        return dataclasses.replace(main, qp_solver=QP_SOLVERS[0], regularize=regularize,
+                                   ric_alg=1, globalization=GLOBALIZATIONS[0],
+                                   max_iter=self.cold_phase_iter)  # fmt: skip
+
+    def setup(self, problem: Problem) -> None:
+        self._close()
+        self._problem = problem
+        self._config = self.config(problem.N)
+        self._main = _Generated(build_library(problem, self._config), self.name)
+        cold = self.cold_config(problem.N)
+        self._cold = None if cold is None else _Generated(build_library(problem, cold), self.name)
+        N, nx = problem.N, problem.nx + 1
+        self._buf = {"x0": np.zeros(nx), "p": np.zeros((N + 1, 3)), "x": np.zeros((N + 1, nx)),
+                     "u": np.zeros((N, problem.nu)), "pi": np.zeros((N, nx)),
+                     "stats": np.zeros(NSTATS)}  # fmt: skip
+        double_p = ctypes.POINTER(ctypes.c_double)
+        self._ptr = [self._buf[k].ctypes.data_as(double_p) for k in ("x0", "p", "x", "u", "pi")]
+        self._stats = self._buf["stats"].ctypes.data_as(double_p)
+        self._reference = BufferedFunction(problem.speed_reference)
+
+    def _close(self) -> None:
+        self._main = self._cold = None
+
+    def reset(self) -> None:
+        """Nothing is kept between solves but the QP solver's memory, which a cold solve
+        resets."""
+
+    def _step(self, solver: _Generated) -> tuple[int, float, int]:
+        """One call of ``solver`` on the buffers: (acados status, time_tot s, iterations)."""
+        status = solver.step(self._ptr, self._stats)
+        stats = self._buf["stats"]
+        return status, float(stats[0]), int(stats[1])
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
+        shift: bool = True,
+    ) -> SolveResult:  # fmt: skip
+        problem, main = self._problem, self._main
+        if problem is None or main is None:
+            raise RuntimeError(f"{self.name}: solve called before setup")
+        buf, nx = self._buf, problem.nx
+        xi0 = np.asarray(xi0, dtype=float)
+        states, inputs = initial_trajectory(problem, xi0, warm_start, shift)
+        sr, vsr = self._reference(xi0[6:7])
+        buf["p"][:, 0], buf["p"][:, 1], buf["p"][:, 2] = sr.ravel(), vsr.ravel(), alpha
+        x = buf["x"]
+        x[:, :nx] = states
+        x[0, nx] = inputs[0, 3]
+        x[1:, nx] = inputs[:, 3]
+        buf["u"][:] = inputs
+        buf["x0"][:] = x[0]
+        warm = warm_start is not None and isinstance(warm_start.warm, np.ndarray)
+        core, iterations = 0.0, 0
+        if warm_start is not None and isinstance(warm_start.warm, np.ndarray):
+            pi = warm_start.warm
+            buf["pi"][:] = np.concatenate((pi[1:], pi[-1:])) if shift else pi
+        else:
+            buf["pi"][:] = 0.0
+            main.reset()
+        status = -1
+        if not warm and self._cold is not None:  # the robust first phase
+            self._cold.reset()
+            status, core, iterations = self._step(self._cold)
+            if status not in (0, 2):  # failed: the second phase starts from the guess again
+                x[:, :nx], buf["u"][:], buf["pi"][:] = states, inputs, 0.0
+        if status != 0:
+            status, seconds, more = self._step(main)
+            core, iterations = core + seconds, iterations + more
+        stats = buf["stats"]
+        out_x = x[:, :nx].copy()
+        out_u = within_bounds(problem, buf["u"].copy())
+        ours = _status(status)
+        finite = bool(np.all(np.isfinite(out_u)) and np.all(np.isfinite(out_x)))
+        if ours is Status.SUCCESS and not finite:
+            ours = Status.NUMERICAL_ERROR
+        return SolveResult(
+            x=out_u, states=out_x, fun=float(stats[2]), status=ours, nit=iterations,
+            message=f"acados status {status}",
+            info={"core_time_s": core, "res_stat": float(stats[3]),
+                  "res_eq": float(stats[4]), "res_ineq": float(stats[5]),
+                  "res_comp": float(stats[6])},
+            warm=buf["pi"].copy() if ours is Status.SUCCESS else None,
+        )  # fmt: skip
+
+
+class _Generated:
+    """One generated solver library and its acados solver, made and freed with it."""
+
+    def __init__(self, library: Path, name: str) -> None:
+        lib = ctypes.CDLL(str(library))
+        double_p = ctypes.POINTER(ctypes.c_double)
+        lib.mompc_acados_open.restype = ctypes.c_void_p
+        lib.mompc_acados_open.argtypes = [ctypes.c_int]
+        lib.mompc_acados_close.argtypes = [ctypes.c_void_p]
+        lib.mompc_acados_reset.argtypes = [ctypes.c_void_p]
+        lib.mompc_acados_step.restype = ctypes.c_int
+        lib.mompc_acados_step.argtypes = [ctypes.c_void_p, *[double_p] * 5, ctypes.c_int,
+                                          double_p]  # fmt: skip
+        self._lib = lib
+        self._handle = lib.mompc_acados_open(1)
+        if not self._handle:
+            raise RuntimeError(f"{name}: acados could not create the solver")
+
+    def step(self, buffers: list[Any], stats: Any) -> int:
+        """acados's status of one step on ``buffers`` (x0, p, x, u, pi), stats in ``stats``;
+        its C output is pointed at /dev/null."""
+        status: int = self._lib.mompc_acados_step(self._handle, *buffers, 1, stats)
+        return status
+
+    def reset(self) -> None:
+        """Forget the QP solver's memory."""
+        self._lib.mompc_acados_reset(self._handle)
+
+    def __del__(self) -> None:
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._lib.mompc_acados_close(handle)
+
+
+ACADOS_STATUS = {0: Status.SUCCESS, 1: Status.NUMERICAL_ERROR, 2: Status.ITERATION_LIMIT,
+                 3: Status.NUMERICAL_ERROR, 4: Status.FAILED}  # fmt: skip
+"""acados's return codes (ACADOS_SUCCESS, ACADOS_NAN_DETECTED, ACADOS_MAXITER,
+ACADOS_MINSTEP, ACADOS_QP_FAILURE) as the suite's statuses."""
+
+
+def _status(code: int) -> Status:
+    return ACADOS_STATUS.get(code, Status.FAILED)
