@@ -67,6 +67,10 @@ QP_SOLVERS = ("PARTIAL_CONDENSING_HPIPM", "FULL_CONDENSING_HPIPM", "FULL_CONDENS
 REGULARIZATIONS = ("NO_REGULARIZE", "MIRROR", "PROJECT", "PROJECT_REDUC_HESS", "CONVEXIFY")
 HPIPM_MODES = ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST")
 GLOBALIZATIONS = ("FIXED_STEP", "MERIT_BACKTRACKING")
+STAT_TOL_FACTOR = 100.0
+"""The stationarity tolerance in units of ``tol`` (absolute, like acados's): measured at
+N = 40 (paper, 60 steps), with 1e-8 one warm solve stalled at 1.5e-8 and ran to the
+100-iteration cap; 1e-6 is about 1e-11 of the largest gradient entries."""
 QPOASES_MAX_N = 10
 """The longest horizon at which ``acados-sqp`` takes qpOASES on the fully condensed exact
 Hessian: measured, it converges at N = 10 and fails from N = 20 (docs/solvers.md)."""
@@ -165,6 +169,7 @@ class AcadosConfig:
     hpipm_mode: str
     max_iter: int
     tol: float
+    tol_stat: float
     qp_warm_start: int
     globalization: str
     levenberg_marquardt: float
@@ -226,6 +231,7 @@ def build_ocp(problem: Problem, config: AcadosConfig) -> Any:
     opts.hpipm_mode = config.hpipm_mode
     opts.nlp_solver_max_iter = config.max_iter
     opts.tol = config.tol
+    opts.nlp_solver_tol_stat = config.tol_stat
     opts.qp_solver_warm_start = config.qp_warm_start
     opts.qp_solver_iter_max = config.qp_iter_max
     opts.globalization = config.globalization
@@ -301,8 +307,12 @@ class AcadosSolver:
     hpipm_mode : str
         HPIPM's preset, one of :data:`HPIPM_MODES`.
     max_iter, tol : int, float
-        SQP iterations and acados's ``tol`` (stationarity, equality, inequality,
-        complementarity); the RTI takes one iteration.
+        SQP iterations and acados's ``tol`` (equality, inequality, complementarity); the
+        RTI takes one iteration.
+    tol_stat : float or None
+        acados's stationarity tolerance, on the max-norm of the Lagrangian's gradient
+        (absolute: its entries reach 1e5 here, the position weights); None:
+        :data:`STAT_TOL_FACTOR` times ``tol``.
     qp_warm_start : int
         acados's ``qp_solver_warm_start`` (0 cold, 1 warm primal, 2 warm primal-dual).
     globalization : str
@@ -338,6 +348,7 @@ class AcadosSolver:
     hpipm_mode: str = "SPEED"
     max_iter: int = 100
     tol: float = 1e-8
+    tol_stat: float | None = None
     qp_warm_start: int = 0
     globalization: str = "auto"
     levenberg_marquardt: float = 0.0
@@ -390,7 +401,9 @@ class AcadosSolver:
         ric_alg = self.ric_alg if self.ric_alg >= 0 else (0 if exact else 1)
         cond_n = N if self.cond_n <= 0 else min(self.cond_n, N)
         return AcadosConfig(self.rti, self.hessian, qp, cond_n, regularize, self.hpipm_mode,
-                            1 if self.rti else self.max_iter, self.tol, self.qp_warm_start,
+                            1 if self.rti else self.max_iter, self.tol,
+                            STAT_TOL_FACTOR * self.tol if self.tol_stat is None else self.tol_stat,
+                            self.qp_warm_start,
                             globalization, self.levenberg_marquardt, self.qp_iter_max, ric_alg,
                             self.cost_type())  # fmt: skip
 
