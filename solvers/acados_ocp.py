@@ -57,7 +57,7 @@ from solvers.warmstart import initial_trajectory, within_bounds
 MODEL = "mompc_acados"
 """The model name of every generated solver (the glue calls its functions by it)."""
 GLUE = NATIVE / "acados_step.c"
-NSTATS = 7
+NSTATS = 8
 LIBRARIES = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so.3.1", "libacados.so")
 """The wheel's libraries, in load order (each needs only those before it)."""
 RENAMED = {b"libhpipm.so\0": b"libhpipa.so\0"}
@@ -460,11 +460,12 @@ class AcadosSolver:
         """Nothing is kept between solves but the QP solver's memory, which a cold solve
         resets."""
 
-    def _step(self, solver: _Generated) -> tuple[int, float, int]:
-        """One call of ``solver`` on the buffers: (acados status, time_tot s, iterations)."""
+    def _step(self, solver: _Generated) -> tuple[int, float, float, int]:
+        """One call of ``solver`` on the buffers: (acados status, time_tot s, the C call's
+        time s, iterations)."""
         status = solver.step(self._ptr, self._stats)
         stats = self._buf["stats"]
-        return status, float(stats[0]), int(stats[1])
+        return status, float(stats[0]), float(stats[7]), int(stats[1])
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -485,7 +486,7 @@ class AcadosSolver:
         buf["u"][:] = inputs
         buf["x0"][:] = x[0]
         warm = warm_start is not None and isinstance(warm_start.warm, np.ndarray)
-        core, iterations = 0.0, 0
+        core, call, iterations = 0.0, 0.0, 0
         if warm_start is not None and isinstance(warm_start.warm, np.ndarray):
             pi = warm_start.warm
             buf["pi"][:] = np.concatenate((pi[1:], pi[-1:])) if shift else pi
@@ -495,12 +496,12 @@ class AcadosSolver:
         status = -1
         if not warm and self._cold is not None:  # the robust first phase
             self._cold.reset()
-            status, core, iterations = self._step(self._cold)
+            status, core, call, iterations = self._step(self._cold)
             if status not in (0, 2):  # failed: the second phase starts from the guess again
                 x[:, :nx], buf["u"][:], buf["pi"][:] = states, inputs, 0.0
         if status != 0:
-            status, seconds, more = self._step(main)
-            core, iterations = core + seconds, iterations + more
+            status, seconds, c_seconds, more = self._step(main)
+            core, call, iterations = core + seconds, call + c_seconds, iterations + more
         stats = buf["stats"]
         out_x = x[:, :nx].copy()
         out_u = within_bounds(problem, buf["u"].copy())
@@ -511,7 +512,7 @@ class AcadosSolver:
         return SolveResult(
             x=out_u, states=out_x, fun=float(stats[2]), status=ours, nit=iterations,
             message=f"acados status {status}",
-            info={"core_time_s": core, "res_stat": float(stats[3]),
+            info={"core_time_s": core, "c_call_s": call, "res_stat": float(stats[3]),
                   "res_eq": float(stats[4]), "res_ineq": float(stats[5]),
                   "res_comp": float(stats[6])},
             warm=buf["pi"].copy() if ours is Status.SUCCESS else None,

@@ -6,14 +6,17 @@
  *
  * Layouts (row-major, stage after stage): x (N+1) x nx, u N x nu, pi N x nx (the dynamics
  * multipliers), p (N+1) x np. Stats out: [time_tot (s, acados's own clock), SQP iterations,
- * cost at the solution, res_stat, res_eq, res_ineq, res_comp].
+ * cost at the solution, res_stat, res_eq, res_ineq, res_comp, the whole call (s, this
+ * function's own monotonic clock)].
  *
  * With quiet != 0 the process's standard output is pointed at /dev/null around acados's
  * calls (acados prints warnings and failures with printf), and restored after.
  */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime, dup under -std=c99 */
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "acados_c/ocp_nlp_interface.h"
@@ -102,6 +105,8 @@ int mompc_acados_step(void *handle, const double *x0, double *p, double *x, doub
                       int quiet, double *stats) {
     handle_t *h = handle;
     int k, status, iterations = 0, saved;
+    struct timespec start, end;
+    clock_gettime(CLOCK_MONOTONIC, &start);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "lbx", (void *)x0);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "ubx", (void *)x0);
     for (k = 0; k <= NSTAGES; k++) mompc_acados_acados_update_params(h->capsule, k, p + k * NP, NP);
@@ -127,5 +132,7 @@ int mompc_acados_step(void *handle, const double *x0, double *p, double *x, doub
     ocp_nlp_get(h->config, h->solver, "res_eq", &stats[4]);
     ocp_nlp_get(h->config, h->solver, "res_ineq", &stats[5]);
     ocp_nlp_get(h->config, h->solver, "res_comp", &stats[6]);
+    clock_gettime(CLOCK_MONOTONIC, &end);
+    stats[7] = (double)(end.tv_sec - start.tv_sec) + 1e-9 * (double)(end.tv_nsec - start.tv_nsec);
     return status;
 }
