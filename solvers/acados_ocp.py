@@ -332,11 +332,13 @@ class AcadosSolver:
         curvature only); "": NONLINEAR_LS for the Gauss-Newton Hessian, EXTERNAL for the
         exact one.
     cold_phase : str
-        A cold solve (no warm start) first runs a second generated solver, at most
-        ``cold_phase_iter`` iterations, on partial condensing HPIPM with this
-        regularisation (one of :data:`REGULARIZATIONS`), and the solver above continues
-        from where it stopped unless it converged; "auto": PROJECT for the SQP (robust from
-        far, converges linearly), none for the RTI; "none": no first phase.
+        A cold solve (no warm start), and a warm one that fails, run a second generated
+        solver first, at most ``cold_phase_iter`` iterations, on partial condensing HPIPM
+        with this regularisation (one of :data:`REGULARIZATIONS`), from the initial guess;
+        the solver above continues from where it stopped unless it converged (after a
+        failed warm solve: only if it stopped at its iteration cap). "auto": PROJECT for
+        the SQP (robust from far, converges linearly), none for the RTI; "none": no first
+        phase.
     cold_phase_iter : int
     """
 
@@ -486,22 +488,29 @@ class AcadosSolver:
         buf["u"][:] = inputs
         buf["x0"][:] = x[0]
         warm = warm_start is not None and isinstance(warm_start.warm, np.ndarray)
-        core, call, iterations = 0.0, 0.0, 0
         if warm_start is not None and isinstance(warm_start.warm, np.ndarray):
             pi = warm_start.warm
             buf["pi"][:] = np.concatenate((pi[1:], pi[-1:])) if shift else pi
         else:
             buf["pi"][:] = 0.0
             main.reset()
-        status = -1
-        if not warm and self._cold is not None:  # the robust first phase
-            self._cold.reset()
-            status, core, call, iterations = self._step(self._cold)
-            if status not in (0, 2):  # failed: the second phase starts from the guess again
+        status, core, call, iterations = -1, 0.0, 0.0, 0
+        if warm or self._cold is None:
+            status, core, call, iterations = self._step(main)
+        if status != 0 and self._cold is not None:  # cold, or the warm solve failed
+            if warm:
                 x[:, :nx], buf["u"][:], buf["pi"][:] = states, inputs, 0.0
-        if status != 0:
-            status, seconds, c_seconds, more = self._step(main)
-            core, call, iterations = core + seconds, call + c_seconds, iterations + more
+            self._cold.reset()
+            first = self._step(self._cold)
+            status, core, call = first[0], core + first[1], call + first[2]
+            iterations += first[3]
+            if status not in (0, 2) and not warm:  # failed: the exact one from the guess
+                x[:, :nx], buf["u"][:], buf["pi"][:] = states, inputs, 0.0
+            if status != 0 and not (warm and status != 2):
+                main.reset()
+                second = self._step(main)
+                status, core, call = second[0], core + second[1], call + second[2]
+                iterations += second[3]
         stats = buf["stats"]
         out_x = x[:, :nx].copy()
         out_u = within_bounds(problem, buf["u"].copy())

@@ -311,14 +311,20 @@ register(SolverSpec(
     "peer: acados SQP-RTI, Gauss-Newton (NONLINEAR_LS), partial condensing HPIPM",
     {"rti": True, "hessian": "gauss-newton", "name": "acados-rti"},
     peer=True, family="sqp", realtime=True, contract="real-time",
+    failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): HPIPM fails "
+    "the Gauss-Newton QPs of steps 7-9 of the transient (acados status 4; no "
+    "globalisation in a real-time iteration); the shifted previous plan is applied",
 ))  # fmt: skip
 register(SolverSpec(
     "acados-sqp", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
     "peer: acados SQP, exact Hessian (qpOASES on the condensed QP up to N = 10, HPIPM beyond); "
-    "cold solves start with PROJECT",
+    "cold and failed solves start with PROJECT",
     {"hessian": "exact", "name": "acados-sqp"},
     peer=True, family="sqp", accuracy_option="tol",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
+    failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): at steps 1 "
+    "and 13 the exact Hessian's QP fails on qpOASES and the PROJECT fallback stops at its "
+    "100-iteration cap (it converges linearly); the shifted previous plan is applied",
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
