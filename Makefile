@@ -30,6 +30,7 @@ $(STAMP): pyproject.toml Makefile
 	    --target $(ACADOS_DIR) '$(ACADOS_WHEEL)' || \
 	  $(BIN)/python -m pip install --quiet --no-deps --upgrade --target $(ACADOS_DIR) \
 	    '$(ACADOS_WHEEL)'; }
+	$(BIN)/python -W ignore -m compileall -q $(ACADOS_DIR)/acados/acados_template
 	$(BIN)/python -c 'import pathlib, sysconfig; \
 	    pathlib.Path(sysconfig.get_paths()["purelib"], "acados-template.pth").write_text( \
 	    str(pathlib.Path("$(ACADOS_DIR)/acados").resolve()) + "\n")'
