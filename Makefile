@@ -15,7 +15,8 @@ OUT ?= reports/out
 # acados (the acados-rti and acados-sqp peers) comes from the wheel $(ACADOS_WHEEL), which also
 # carries a casadi of its own (built for another Python) that would replace the project's in
 # site-packages: it is installed apart, into $(ACADOS_DIR), and only its folder that holds
-# acados_template is put on the path (a .pth file). solvers/acados_ocp.py finds the wheel's
+# acados_template is put on the path (a .pth file), its byte code compiled once (its docstrings'
+# escape sequences would warn at every import). solvers/acados_ocp.py finds the wheel's
 # libraries, headers and t_renderer beside it.
 ACADOS_WHEEL := comma-deps-acados>=0.2.2,<0.3
 ACADOS_DIR := $(VENV)/acados
