@@ -113,7 +113,7 @@ def private_libraries() -> Path:
     folder = CACHE / f"acados-lib-{digest.hexdigest()[:16]}"
     if not all((folder / _renamed(n)).is_file() for n in LIBRARIES):
         folder.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix="acados-lib-", dir=folder.parent) as tmp:
+        with tempfile.TemporaryDirectory(prefix=".acados-lib-tmp-", dir=folder.parent) as tmp:
             for name in LIBRARIES:
                 data = (source / name).read_bytes()
                 for old, new in RENAMED.items():
