@@ -27,7 +27,7 @@ from benchmarks.studies.files import (
     SPEED_DIR,
     STAGES_JSON,
 )
-from benchmarks.studies.horizon import TRIMMED, loglog_slope
+from benchmarks.studies.horizon import horizon_lines, loglog_slope
 from reports import solver_checks
 from reports.analysis import RANKED, fastest_peer, ranking_means, wilson_interval
 from reports.common import (
@@ -461,7 +461,7 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
             ]
         )
     short = sorted(set(study.solver) - set(study[max(Ns) == study.N].solver))
-    note = "; ".join(f"{s}: {TRIMMED.get(s, 'not run at every N')}" for s in short)
+    note = "; ".join(f"{s}: {horizon_lines().trimmed.get(s, 'not run at every N')}" for s in short)
     title = (
         'Median solve time per step (ms) against the horizon N ("(k failed)": failed solves '
         "at that N) and its log-log slope; the median iterations a step at each N, in the "

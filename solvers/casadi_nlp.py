@@ -27,7 +27,7 @@ from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.compiled import compiled_nlpsol
-from solvers.ipopt_casadi import IPOPT_STATUS
+from solvers.ipopt_casadi import IPOPT_STATUS, core_time
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory, within_bounds
 
@@ -103,7 +103,12 @@ class _NlpsolBase(ABC):
 
     def setup(self, problem: Problem) -> None:
         self._ms = ms = MultipleShootingNlp(problem)
-        warm = {"print_time": False, "error_on_fail": False, **self.plugin_options(ms)}
+        warm = {
+            "print_time": False,
+            "record_time": True,
+            "error_on_fail": False,
+            **self.plugin_options(ms),
+        }
         if self.compiled:
             tag = f"{self.plugin}_{self.name.replace('-', '_')}_N{problem.N}"
             self._solver, self._evaluation = compiled_nlpsol(tag, self.plugin, ms.nlp, warm)
@@ -141,6 +146,7 @@ class _NlpsolBase(ABC):
         return SolveResult(
             x=inputs, states=states, fun=float(sol["f"]), status=status,
             nit=int(stats.get("iter_count", 0)), message=self.message_of(stats),
+            info=core_time(stats),
             warm=Duals(np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()),
         )  # fmt: skip
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import (
+    CORE_TIME,
     J1_MULTIPLIER,
     FloatArray,
     SolveResult,
@@ -46,6 +47,14 @@ IPOPT_STATUS = {
     "Error_In_Step_Computation": Status.NUMERICAL_ERROR,
     "Invalid_Number_Detected": Status.NUMERICAL_ERROR,
 }
+
+
+def core_time(stats: dict[str, Any]) -> dict[str, float]:
+    """``{CORE_TIME: s}`` from a CasADi solver's ``stats()`` recorded with
+    ``record_time``: CasADi's own wall clock around the whole solve (the plugin and the
+    functions it calls, not the call from Python); empty without it."""
+    total = stats.get("t_wall_total")
+    return {CORE_TIME: float(total)} if total is not None else {}
 
 
 class BudgetCallback(ca.Callback):
@@ -151,7 +160,7 @@ class IpoptSolver:
         self._problem = problem
         self._ms = MultipleShootingNlp(problem, self.barrier_gamma)
         common: dict[str, Any] = {
-            "expand": True, "print_time": False, "error_on_fail": False,
+            "expand": True, "print_time": False, "record_time": True, "error_on_fail": False,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": self.tol,
             "ipopt.max_iter": self.max_iter, "ipopt.honor_original_bounds": "yes",
         }  # fmt: skip
@@ -267,6 +276,7 @@ class IpoptSolver:
             status = Status.NUMERICAL_ERROR
         lam_g = np.asarray(sol["lam_g"]).ravel()
         info = {J1_MULTIPLIER: float(lam_g[-1])} if bounded else {}
+        info.update(core_time(stats))
         return SolveResult(
             x=inputs, states=states, fun=float(sol["f"]), status=status,
             nit=int(stats["iter_count"]), message=str(stats["return_status"]), info=info,

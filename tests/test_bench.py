@@ -16,7 +16,7 @@ from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies import bench
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
-from benchmarks.studies.horizon import DEFAULT_SOLVERS, HORIZONS, TRIMMED, horizon_study
+from benchmarks.studies.horizon import horizon_lines, horizon_study
 from benchmarks.studies.registry import ahead_of_time, describe, select_studies, studies
 from formulations.errors import ConfigError
 
@@ -173,9 +173,10 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
 def test_every_trimmed_horizon_line_says_why() -> None:
     from benchmarks.harness.cases import solver_label
 
-    trimmed = {solver_label(name, options) for name, options, largest in DEFAULT_SOLVERS
-               if largest is not None and largest < max(HORIZONS)}  # fmt: skip
-    assert trimmed == set(TRIMMED)
+    lines = horizon_lines()
+    trimmed = {solver_label(name, options) for name, options, largest in lines.solvers
+               if largest is not None and largest < max(lines.horizons)}  # fmt: skip
+    assert trimmed == set(lines.trimmed) and all(lines.trimmed.values())
 
 
 def test_labels_are_spelt_as_in_the_configs() -> None:

@@ -38,7 +38,7 @@ from benchmarks.harness.policies import (
 from benchmarks.harness.store import StoreError
 from benchmarks.studies.contract import positive_int
 from benchmarks.studies.files import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
-from benchmarks.studies.horizon import STEPS
+from benchmarks.studies.horizon import STEPS, horizon_lines
 from benchmarks.studies.registry import studies
 from benchmarks.studies.timing import PASSES
 from formulations.errors import ConfigError
@@ -321,8 +321,9 @@ def _add_study_parsers(sub: Any) -> None:
     horizon = _command(sub, "horizon", "solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=STEPS,
                          help=f"closed-loop steps per point (default {STEPS})")  # fmt: skip
-    horizon.add_argument("--horizons", default="10,20,40,80",
-                         help=f"comma-separated N, each at most {MAX_HORIZON}")  # fmt: skip
+    horizon.add_argument("--horizons", default=None,
+                         help=f"comma-separated N, each at most {MAX_HORIZON} (default: "
+                         "configs/studies/horizon.toml's, 10,20,40,80)")  # fmt: skip
     horizon.add_argument("--solvers", default=None,
                          help="comma-separated specs (default: the study's own list)")  # fmt: skip
     horizon.add_argument("--workers", type=_positive_int, default=None,
@@ -441,7 +442,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     from benchmarks.harness.suite_config import parse_solver, split_specs
     from benchmarks.studies.horizon import horizon_study
 
-    horizons = _horizons(args.horizons)
+    horizons = _horizons(args.horizons) if args.horizons is not None else horizon_lines().horizons
     chosen = None
     if args.solvers is not None:
         chosen = [(*parse_solver(s, "--solvers"), None) for s in split_specs(args.solvers)]

@@ -14,7 +14,8 @@ closed loop, the solvers interleaved; the figures are CPU time, medians over the
 with the wall time beside them, and each pass's decisions are checked against the first
 run's. Some
 variants stop short of N = 80 because building their generated code there costs more than
-the point tells (:data:`TRIMMED` gives each reason; the report prints them).
+the point tells (``configs/studies/horizon.toml`` gives the lines and each reason; the report
+prints them).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ import math
 import multiprocessing
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -35,46 +38,49 @@ from benchmarks.harness.cases import solver_label
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
+from benchmarks.harness.suite_config import CONFIG_DIR, parse_solver
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import HORIZON_CSV
 from benchmarks.studies.timing import PASSES, TimedCase, run_timing
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
+from formulations.toml_files import read_toml
 from formulations.weights import LogisticWeight
 from solvers.base import Solver
 from solvers.registry import check_solver_name, make_solver
 
-HORIZONS = (10, 20, 40, 80)
 STEPS = 60
 """Closed-loop steps per point: 6 s from the paper's start, the approach to the path and 5 s
 of following it, so that the median is a step of path following and the approach's steps
 are in the p95 (docs/scores.md, Horizon study, says why and what fewer steps measure)."""
 HorizonSolver = tuple[str, dict[str, Any], int | None]
 """(registered name or plugin, options, largest N measured or None for every N)."""
-DEFAULT_SOLVERS: tuple[HorizonSolver, ...] = (
-    ("pmp", {}, None),
-    ("pmp", {"linear_solver": "dense"}, 20),
-    ("pmp-rt", {}, None),
-    ("ipopt", {}, None),
-    ("sqp", {}, None),
-    ("sqp", {"qp_solver": "daqp-condensed"}, 10),
-    ("sqp-rti", {}, None),
-    ("sqp", {"qp_solver": "hpipm"}, None),
-    ("sqp", {"qp_solver": "riccati"}, None),
-    ("fatrop", {}, None),
-)
-"""The study's lines. The condensed backend is in it because its dense QP grows as
-(N nu)^2 and its active-set solve faster still, against the sparse QP's ~N; the Riccati
-backend because it is the fastest SQP at N = 10."""
+LINES = CONFIG_DIR / "studies" / "horizon.toml"
+"""The study's lines: each solver spec with the largest N it runs at and why."""
 
-TRIMMED = {
-    solver_label("pmp", {"linear_solver": "dense"}): "N <= 20: its SX graph grows as N^2 "
-    "(52k instructions at N = 10, 206k at N = 20; gcc took 279 s at N = 40)",
-    solver_label("sqp", {"qp_solver": "daqp-condensed"}): "N = 10: its condensing functions "
-    "grow as N^2 blocks (68k instructions at N = 10, 198k at N = 20)",
-}
-"""Why a default line stops short of the longest horizon (the report prints these); the
-others go to N = 80."""
+
+@dataclass(frozen=True)
+class HorizonLines:
+    """The study's horizons and lines, and why a line stops short of the longest N (by
+    solver label: the report prints these)."""
+
+    horizons: tuple[int, ...]
+    solvers: tuple[HorizonSolver, ...]
+    trimmed: dict[str, str]
+
+
+@cache
+def horizon_lines(path: Path = LINES) -> HorizonLines:
+    """The lines of the study's config file, every solver spec validated."""
+    doc = read_toml(path, "horizon config", path.name)
+    solvers, trimmed = [], {}
+    for entry in doc.get("lines", []):
+        name, options = parse_solver(str(entry.get("solver", "")), f"{path.name}: lines")
+        largest = entry.get("largest_n")
+        solvers.append((name, options, None if largest is None else int(largest)))
+        if largest is not None:
+            trimmed[solver_label(name, options)] = str(entry.get("why", ""))
+    return HorizonLines(tuple(int(n) for n in doc["horizons"]), tuple(solvers), trimmed)
 
 
 def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
@@ -176,15 +182,17 @@ def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,
 
 
 def horizon_study(
-    out: Path, steps: int = STEPS, horizons: tuple[int, ...] = HORIZONS,
+    out: Path, steps: int = STEPS, horizons: tuple[int, ...] | None = None,
     solvers: Sequence[HorizonSolver] | None = None, workers: int | None = None,
     passes: int = PASSES, cpu: int | None = None,
 ) -> pd.DataFrame:  # fmt: skip
     """Run the study at the ``horizons`` (stages), compiling on ``workers`` processes
     (default: the number of cores) and timing ``passes`` passes on ``cpu``, write
     ``out``/horizon.csv, return the table (one row per solver line and N). ``solvers``:
-    the lines of the study (default :data:`DEFAULT_SOLVERS`)."""
-    points = horizon_points(DEFAULT_SOLVERS if solvers is None else solvers, horizons, steps)
+    the lines of the study; both default to :func:`horizon_lines`'s."""
+    lines = horizon_lines()
+    points = horizon_points(lines.solvers if solvers is None else solvers,
+                            lines.horizons if horizons is None else horizons, steps)  # fmt: skip
     rows = _run_points(points, workers or usable_cores(), passes, cpu)
     table = pd.DataFrame(rows).sort_values(["solver", "N"], kind="stable")
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
@@ -199,8 +207,10 @@ def horizon_setups() -> list[Any]:
     ahead."""
     from benchmarks.studies.compile_ahead import SolverSetup
 
+    lines = horizon_lines()
+    points = horizon_points(lines.solvers, lines.horizons, 1)
     return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
-            for name, options, n, _ in horizon_points(DEFAULT_SOLVERS, HORIZONS, 1)]  # fmt: skip
+            for name, options, n, _ in points]  # fmt: skip
 
 
 STUDIES = (

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import time
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -55,7 +56,8 @@ class SqpState:
     QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
     measures, ``J`` the cost at the last linearisation, ``reinit`` whether the warm start
     may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
-    start), and the counters and time split (s) of the solve so far; ``handed_back``
+    start), and the counters and time split (s) of the solve so far (``t_engine``: the
+    C engine's calls, timed around each, None without the engine); ``handed_back``
     whether the C engine handed the solve to the Python loop."""
 
     z: FloatArray
@@ -72,6 +74,7 @@ class SqpState:
     t_lin: float = 0.0
     t_build: float = 0.0
     t_qp: float = 0.0
+    t_engine: float | None = None
     handed_back: bool = False
     watch: Stopwatch = field(default_factory=lambda: Stopwatch(None))
 
@@ -198,9 +201,11 @@ class FusedSqp:
                              0, state.gn_phase, state.gn_qps)  # fmt: skip
         self._report[:] = (state.kkt, state.feas, state.J, state.t_lin, state.t_build,
                            state.t_qp, watch.last, watch.slowest)  # fmt: skip
+        tic = time.perf_counter()
         code = self._lib.sqp_engine_solve(self._handle, *self._ptrs, alpha, *self._tail,
                                           self._counters_ptr, self._report_ptr,
                                           self._status)  # fmt: skip
+        state.t_engine = (state.t_engine or 0.0) + time.perf_counter() - tic
         nit, have_y, reinit, qp_iterations, timed_out, gn_phase, gn_qps = self._counters.tolist()
         kkt, feas, J, t_lin, t_build, t_qp, last, slowest = self._report.tolist()
         state.z = self._z.copy()

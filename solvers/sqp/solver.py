@@ -34,7 +34,14 @@ import numpy as np
 
 from formulations.errors import ConfigError
 from formulations.problem import Problem
-from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
+from solvers.base import (
+    CORE_TIME,
+    FloatArray,
+    SolveResult,
+    Status,
+    Stopwatch,
+    check_time_budget,
+)
 from solvers.sqp.backends import QpBackend, backend_entry, make_backend
 from solvers.sqp.backends.base import TimeLimitedQp
 from solvers.sqp.backends.stage_qp import NativeStageQp
@@ -427,6 +434,8 @@ class SqpSolver:
                 "qp_iterations": float(state.qp_iterations),
                 "gauss_newton_qps": float(state.gn_qps),
                 "handed_back": float(state.handed_back)}  # fmt: skip
+        if state.t_engine is not None:
+            info[CORE_TIME] = state.t_engine
         return SolveResult(x=inputs, states=states, fun=state.J, status=status, nit=state.nit,
                            message=message, info=info, warm=state.y)  # fmt: skip
 
