@@ -100,7 +100,8 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         return None
     verdicts = conformance(root)
     header = ["solver", "role", "agreement", "success", "median (ms)", "p99 (ms)", "max (ms)",
-              "x fastest peer", "path RMS (mm)", "speed RMS (m/s)", "failed solves"]  # fmt: skip
+              "x fastest peer", "core (ms)", "core x fastest peer", "path RMS (mm)",
+              "speed RMS (m/s)", "failed solves"]  # fmt: skip
     if verdicts:
         header.insert(2, "conformance")
     rows = []
@@ -108,6 +109,7 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         row = [p["label"], p["role"], _gap_text(p["gap"], p["role"] == "reference"),
                f"{p['success']:.2f}", fmt(p["median_ms"], "{:.3f}"), fmt(p["p99_ms"], "{:.3f}"),
                fmt(p["max_ms"], "{:.2f}"), fmt(p["vs_peer"], "{:.2f}"),
+               fmt(p["core_ms"], "{:.3f}"), fmt(p["core_vs_peer"], "{:.2f}"),
                fmt(p["path_rms_mm"], "{:.2f}"), fmt(p["speed_rms"], "{:.3f}"),
                str(p["failures"])]  # fmt: skip
         if verdicts:
@@ -154,6 +156,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         + "median: of the per-run median step times; p99 and max: "
         "the worst run's; x fastest peer: median step time over that of "
         + _yardstick_text(peer, points)
+        + "; core: the solver's own clock for the solve where it reports one (its C code's "
+        "timer, or CasADi's around the plugin), the rest of the step being the call from "
+        "Python (-: not reported; x fastest peer: against that peer's core)"
         + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )
