@@ -13,26 +13,15 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.harness.io import atomic_write_text
+from benchmarks.harness.score_catalogue import SCORES
 from benchmarks.harness.store import StoreError, results_path
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping
 from reports import figures
 from reports.render import TEMPLATES, _image_data
 
-SCORE_ROWS = [
-    ("status", "status", "{}"), ("success", "success", "{}"), ("failures", "failed solves", "{}"),
-    ("message", "message", "{}"), ("convergence_time_s", "convergence time (s)", "{:.1f}"),
-    ("path_rms_m", "path RMS after convergence (m)", "{:.4f}"),
-    ("path_max_m", "path max after convergence (m)", "{:.4f}"),
-    ("speed_mean", "mean surge, second half (m/s)", "{:.3f}"),
-    ("speed_rms", "surge RMS error, second half (m/s)", "{:.3f}"),
-    ("constraint_margin", "constraint margin (fraction of range)", "{:.2e}"),
-    ("violations", "bound violations", "{}"), ("effort", "effort (N^2 s)", "{:.0f}"),
-    ("solve_first_ms", "first solve (ms)", "{:.2f}"),
-    ("solve_median_ms", "median solve (ms)", "{:.3f}"),
-    ("solve_p95_ms", "p95 solve (ms)", "{:.3f}"), ("solve_max_ms", "max solve (ms)", "{:.2f}"),
-    ("iterations_median", "median iterations", "{:g}"),
-]  # fmt: skip
+SCORE_ROWS = [(s.name, s.label(), s.format) for s in SCORES]
+"""The single-run report's score table: the whole catalogue, in its order."""
 
 
 def is_run_dir(root: Path) -> bool:

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
+from benchmarks.harness.score_catalogue import column
 from benchmarks.harness.store import load_results
 from benchmarks.studies.files import (
     EXPORT_DIR,
@@ -42,19 +43,18 @@ from reports.common import (
 )
 
 SUMMARY_COLUMNS = [
-    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), ("status", "status", "{}"),
-    ("success_text", "success", "{}"), ("convergence_time_s", "conv. (s)", "{:.1f}"),
-    ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
-    ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
-    ("path_progress", "progress", "{:.2f}"),
-    ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
-    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"),
-    ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
-    ("solve_p99_ms", "p99 (ms)", "{:.3f}"), ("solve_max_ms", "max (ms)", "{:.2f}"),
-    ("solve_first_ms", "first (ms)", "{:.2f}"),
-    ("iterations_median", "iter.", "{:.0f}"), ("failures", "failed", "{:.0f}"),
+    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), column("status"),
+    ("success_text", "success", "{}"), column("convergence_time_s"),
+    ("path_rms_mm", "path RMS (mm)", "{:.2f}"), ("path_max_mm", "path max (mm)", "{:.1f}"),
+    column("speed_mean"), column("path_progress"), column("speed_rms"),
+    column("constraint_margin"), column("violations"),
+    ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"), column("solve_median_ms"),
+    column("solve_p95_ms"), column("solve_p99_ms"), column("solve_max_ms"),
+    column("solve_first_ms"), column("iterations_median"), column("failures"),
     ("stalls", "stalls", "{:.0f}"),
 ]  # fmt: skip
+"""The per-scenario tables' columns: the catalogue's scores (benchmarks/harness/
+score_catalogue.py) and the report's derived ones (mm, kN^2 s, the weighting)."""
 
 
 def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:

@@ -294,3 +294,16 @@ def test_numbers_quoted_in_the_problem_page() -> None:
     eps_abs = Scenario().horizon * (q[0] + q[1]) / 2 * 0.01**2
     assert math.isclose(eps_abs, 100.0)
     assert "(100 with the default weights" in page("problem.md")
+
+
+def test_every_score_of_the_catalogue_is_documented_with_its_unit() -> None:
+    """Each score of benchmarks/harness/score_catalogue.py has a row in docs/scores.md (or
+    the outcome's in docs/outputs.md); where scores.md gives a unit, it is the catalogue's."""
+    from benchmarks.harness.score_catalogue import SCORES
+
+    scores = table_rows(page("scores.md"))
+    outputs = table_rows(page("outputs.md"))
+    for s in SCORES:
+        assert s.name in scores or s.name in outputs, s.name
+        if s.name in scores and s.unit:
+            assert scores[s.name][-1] == s.unit, (s.name, scores[s.name][-1], s.unit)

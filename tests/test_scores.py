@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.closed_loop import RunLog
 from benchmarks.harness.scores import (
     convergence_index,
     input_margins,
@@ -15,6 +16,8 @@ from benchmarks.harness.scores import (
     score_run,
 )
 from formulations.paths import Circle, Sinusoid
+from formulations.problem import build_problem
+from formulations.scenario import load_scenario
 
 
 @pytest.mark.parametrize("offset", [-0.5, -0.1, 0.0, 0.02, 0.3, 0.5])
@@ -71,9 +74,13 @@ def test_score_run_on_a_known_trajectory() -> None:
     states[:, 0], states[:, 1] = p[:, 0], p[:, 1] + off
     states[:, 3] = 1.0
     inputs = np.tile([100.0, 0.0, 0.0, 1.0], (10, 1))
-    scores = score_run(path, t, states, inputs, np.array([-2000.0, -2000, -900, 0]),
-                       np.array([2000.0, 2000, 900, 2]), 0.1, 1.0, np.full(10, 1e-3),
-                       np.full(10, 3), ["success"] * 10)  # fmt: skip
+    nan = np.full(10, np.nan)
+    log = RunLog(t=t, states=states, inputs=inputs, alpha=nan, solve_time_s=np.full(10, 1e-3),
+                 iterations=np.full(10, 3), status=["success"] * 10, predicted_J1=nan,
+                 predicted_J2=nan, shifted_value=nan, fallback=np.zeros(10, bool))  # fmt: skip
+    problem = build_problem(load_scenario("paper"))  # the sinusoid; bounds 2000, 2000, 900, 2
+    assert isinstance(problem.scenario.path, Sinusoid) and problem.scenario.surge_ref == 1.0
+    scores = score_run(log, problem)
     assert scores["convergence_time_s"] == pytest.approx(0.3)
     assert scores["path_rms_m"] == pytest.approx(0.0, abs=1e-9)
     assert scores["speed_rms"] == pytest.approx(0.0, abs=1e-12)

@@ -53,14 +53,14 @@ def test_solver_specs() -> None:
 
 def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
-    # 17 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
+    # 16 variants of the suite's own solvers and 6 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
-    assert len(default.cases) == (20 * 5 + 3 * 3) * 2
+    assert len(default.cases) == (22 * 5 + 3 * 3) * 2
     solving = {c.solver_label() for c in default.cases if c.policy != "fixed"
                and c.policy != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
     assert len(load_suite_config("quick").cases) == 16  # 8 solvers x 2 scenarios
-    for name in ("scenarios", "robustness", "speed"):
+    for name in ("scenarios", "robustness", "speed", "parity"):
         assert load_suite_config(name).cases
     realtime = load_suite_config("realtime").cases
     assert len(realtime) == 6 * 14 and {c.deadline_ms for c in realtime} == {100.0}

@@ -23,6 +23,7 @@ import pandas as pd
 
 from benchmarks.gate.trees import commit_tree
 from benchmarks.harness.environment import ROOT
+from benchmarks.harness.score_catalogue import DETERMINISTIC
 from benchmarks.harness.store import load_results, load_trace
 from formulations.errors import ConfigError
 from solvers.compiled import CACHE
@@ -32,10 +33,8 @@ CONFIG = "parity"
 on paper and paper-ff, 60 steps."""
 TIMING = ("solve_time_s",)
 """Trace columns that measure time, never compared."""
-SCORES = ("status", "success", "failures", "message", "convergence_time_s", "path_rms_m",
-          "path_max_m", "speed_rms", "speed_mean", "constraint_margin", "violations",
-          "effort", "iterations_median", "path_progress")  # fmt: skip
-"""The results.csv columns compared (the outcome and the deterministic scores)."""
+SCORES = DETERMINISTIC
+"""The results.csv columns compared: the outcome and the deterministic scores."""
 
 
 @dataclass(frozen=True)

@@ -235,11 +235,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
                           deadline_s=deadline_s)  # fmt: skip
     nearest = path_distance(scenario.path, log.states[:, :2])
-    scores = score_run(
-        scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,
-        scenario.surge_ref, log.solve_time_s, log.iterations, log.status, deadline_ms,
-        nearest=nearest,
-    )  # fmt: skip
+    scores = score_run(log, problem, deadline_ms, nearest=nearest)
     spec = check_solver_name(case.solver)
     outcome = run_outcome(log, scores, problem.dt)
     summary: dict[str, Any] = {

@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from benchmarks.harness.closed_loop import RunLog
 from formulations.paths import Path
+from formulations.problem import Problem
 from formulations.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -92,28 +94,21 @@ def _nan_to_none(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def score_run(
-    path: Path,
-    t: FloatArray,
-    states: FloatArray,
-    inputs: FloatArray,
-    lb: FloatArray,
-    ub: FloatArray,
-    dt: float,
-    surge_ref: float,
-    solve_time_s: FloatArray,
-    iterations: NDArray[np.int64],
-    statuses: list[str],
-    deadline_ms: float | None = None,
-    nearest: tuple[FloatArray, FloatArray] | None = None,
-) -> dict[str, Any]:
-    """The scores of docs/scores.md from the sampled plant trajectory and applied inputs.
+def score_run(log: RunLog, problem: Problem, deadline_ms: float | None = None,
+              nearest: tuple[FloatArray, FloatArray] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The scores of docs/scores.md from the run's sampled plant trajectory and applied
+    inputs (``log``), against the path, bounds, sampling period and desired surge of
+    ``problem``.
 
-    ``deadline_ms`` is the run's deadline (None: the sampling period ``dt`` counts as it,
-    for the miss count). ``nearest``: :func:`path_distance` of ``states`` if the caller
-    has it (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve times).
-    Undefined values are None.
+    ``deadline_ms`` is the run's deadline (None: the sampling period counts as it, for the
+    miss count). ``nearest``: :func:`path_distance` of the states if the caller has it
+    (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined
+    values are None.
     """
+    path, surge_ref = problem.scenario.path, problem.scenario.surge_ref
+    lb, ub, dt = problem.lb, problem.ub, problem.dt
+    t, states, inputs = log.t, log.states, log.inputs
+    iterations, statuses = log.iterations, log.status
     error, s_near = path_distance(path, states[:, :2]) if nearest is None else nearest
     k_conv = convergence_index(error)
     T = float(t[-1]) if t.size else 0.0
@@ -141,7 +136,7 @@ def score_run(
         else {}
     )
     scores["effort"] = float(np.sum(inputs[:, :3] ** 2) * dt)
-    scores.update(solve_time_scores(solve_time_s, dt, deadline_ms))
+    scores.update(solve_time_scores(log.solve_time_s, dt, deadline_ms))
     scores.update(
         iterations_median=float(np.median(iterations[1:] if iterations.size > 1 else iterations))
         if iterations.size else None,

@@ -28,15 +28,15 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.io import atomic_write_bytes, atomic_write_text
+from benchmarks.harness.score_catalogue import SCORES
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping, scenario_to_toml
 
 SORT_KEYS = ["scenario", "solver_label", "policy", "alpha", "beta", "seed"]
-REQUIRED = {
-    "key", "hash", "solver", "solver_label", "policy", "alpha", "beta", "scenario", "seed",
-    "status", "convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_mean",
-    "constraint_margin", "violations", "effort", "solve_median_ms", "solve_p95_ms",
-    "solve_max_ms", "solve_first_ms", "iterations_median", "failures",
-}  # fmt: skip
+IDENTITY = {"key", "hash", "solver", "solver_label", "policy", "alpha", "beta", "scenario",
+            "seed"}  # fmt: skip
+"""The columns that say which run a row is."""
+REQUIRED = IDENTITY | {s.name for s in SCORES if s.required}
+"""The columns every results table holds: the identity and the required scores."""
 
 
 class StoreError(ValueError):
