@@ -282,10 +282,31 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
     return table(title, header, rows, "speed-targets")
 
 
-def export_timing_table(root: Path) -> dict[str, Any] | None:
+def _realtime_peer_cores(t: pd.DataFrame | None, scenario: str, beta: float
+                         ) -> list[tuple[str, float]]:  # fmt: skip
+    """(label, median core time in ms) of every real-time peer's runs of ``scenario`` at
+    logistic ``beta`` that report a core time."""
+    if t is None or "solver_realtime" not in t or "solver_peer" not in t:
+        return []
+    column = "core_median_ms" if "core_median_ms" in t else "core_time_median_ms"
+    if column not in t:
+        return []
+    runs = t[(t.scenario == scenario) & (t.policy == "logistic") & (t.beta == beta)
+             & t.solver_peer.fillna(False).astype(bool)
+             & t.solver_realtime.fillna(False).astype(bool)]  # fmt: skip
+    out = []
+    for label, g in runs.groupby("solver_label", sort=True):
+        core = g[column].astype(float).dropna()
+        if len(core):
+            out.append((str(label), float(core.median())))
+    return out
+
+
+def export_timing_table(root: Path, runs: pd.DataFrame | None = None) -> dict[str, Any] | None:
     """The exported C controller's step time beside the Python-called solver's on the same
     closed loop, from ``root``/export/export_timing.json (``python -m benchmarks export
-    --measure``), if it is there."""
+    --measure``), if it is there; and beside the core time of every real-time peer on the
+    same case in ``runs``."""
     path = root / EXPORT_DIR / EXPORT_TIMING_JSON
     if not path.is_file():
         return None
@@ -313,6 +334,12 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
               "max step (ms)", "first step (ms)", "failed steps"]  # fmt: skip
     rows = [row("C library (mompc_step)", "c", "c_failed_steps"),
             row("Python-called (solve)", "python", "python_failed_steps")]  # fmt: skip
+    c_median = t.get("c_median_ms")
+    for label, core in _realtime_peer_cores(runs, str(t.get("scenario")),
+                                            float(t.get("beta", math.nan))):  # fmt: skip
+        ratio = fmt(c_median / core if c_median else None, "{:.2f}")
+        rows.append([f"{label}: its own core time (peer, real-time)", fmt(core, "{:.4f}"),
+                     f"C library / this: {ratio}", "-", "-", "-", "-"])  # fmt: skip
     return table(title, header, rows, "export-timing")
 
 

@@ -120,6 +120,16 @@ def test_report_table_of_the_export_timing(tmp_path: Path) -> None:
     assert table["rows"][0][:3] == ["C library (mompc_step)", "0.0100", "0.17"]
     assert table["rows"][1][:3] == ["Python-called (solve)", "0.0600", "1.00"]
     assert "pmp-rt on paper" in table["title"] and "0.0e+00 m" in table["title"]
+    # beside the real-time peers' own core time on the same case (the others are left out)
+    runs = pd.DataFrame({"solver_label": ["rt-peer", "rt-peer", "exact-peer", "ours"],
+                         "scenario": ["paper", "paper", "paper", "paper"],
+                         "policy": ["logistic"] * 4, "beta": [1.0, 1.0, 1.0, 1.0],
+                         "solver_peer": [True, True, True, False],
+                         "solver_realtime": [True, True, False, True],
+                         "core_time_median_ms": [0.04, 0.06, 0.1, 0.01]})  # fmt: skip
+    rows = export_timing_table(tmp_path, runs)["rows"]  # type: ignore[index]
+    assert len(rows) == 3 and rows[2][:3] == ["rt-peer: its own core time (peer, real-time)",
+                                              "0.0500", "C library / this: 0.20"]  # fmt: skip
 
 
 def test_exportable_solvers_implement_the_contract() -> None:
