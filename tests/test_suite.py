@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -69,20 +68,14 @@ def test_shipped_configs_expand() -> None:
     assert {c.deadline_ms for c in robustness} == {100.0}
 
 
-@pytest.fixture
-def broken_registered() -> Iterator[None]:
-    register(SolverSpec("broken", "tests.doubles", "BrokenSetupSolver", ("casadi",), "double"))
-    yield
-    REGISTRY.pop("broken", None)
-
-
-def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path, broken_registered: None) -> None:
-    config = _config(tmp_path, '"pmp", "broken"')
+def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
+    # a plugin (a solver registered in this process would not reach the run's worker)
+    config = _config(tmp_path, '"pmp", "tests.doubles:BrokenSetupSolver"')
     cases = list(load_suite_config(config).cases)
     out = tmp_path / "out"
     table = run_suite(cases, out, workers=1)
     assert len(table) == 4
-    bad = table[table.solver_label == "broken"]
+    bad = table[table.solver != "pmp"]
     assert (bad.status == "error").all() and (~bad.success.astype(bool)).all()
     assert bad.message.str.contains("RuntimeError: injected set-up failure").all()
     good = table[table.solver == "pmp"]

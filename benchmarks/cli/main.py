@@ -66,6 +66,13 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -304,6 +311,15 @@ def _add_study_parsers(sub: Any) -> None:
     where_run.add_argument("--scheduler", default=None,
                            help="Dask scheduler address (tcp://HOST:PORT)")  # fmt: skip
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
+    suite.add_argument("--rerun-failed", action="store_true",
+                       help="redo the stored runs that crashed, timed out or ran out of "
+                       "memory (reused otherwise: they are results)")  # fmt: skip
+    suite.add_argument("--run-timeout", type=_positive_float, default=None, metavar="S",
+                       help="a local run's wall-time limit, s (default: the config's "
+                       "run_timeout_s, else 900 s + 30 x the run's simulated time)")  # fmt: skip
+    suite.add_argument("--memory-limit", type=_positive_float, default=None, metavar="MB",
+                       help="a local run's memory limit (its process's resident set), MB "
+                       "(default: the config's memory_limit_mb, else 4096)")  # fmt: skip
     suite.add_argument("--out", required=True, type=Path)
 
     report = _command(sub, "report", "DIR/report.md and DIR/report.html from a suite's "
@@ -539,8 +555,9 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
+    from benchmarks.harness.outcome import STOPPED
     from benchmarks.harness.store import load_results
-    from benchmarks.harness.suite import Plan, Terminated, progress_bar, run_suite
+    from benchmarks.harness.suite import Plan, RunLimits, Terminated, progress_bar, run_suite
     from benchmarks.harness.suite_config import load_suite_config
 
     config = load_suite_config(args.config)
@@ -559,10 +576,15 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     print(f"suite {config.source}: {runs} on {where} -> {args.out}", file=sys.stderr)
     planned: list[Plan] = []
     update, close = progress_bar(len(cases))
+    limits = RunLimits(
+        args.run_timeout if args.run_timeout is not None else config.run_timeout_s,
+        args.memory_limit if args.memory_limit is not None else config.memory_limit_mb,
+    )
     tic = time.perf_counter()
     try:
         table = run_suite(cases, args.out, workers=args.workers, scheduler=args.scheduler,
-                          rerun=args.rerun, progress=update, on_plan=planned.append)  # fmt: skip
+                          rerun=args.rerun, progress=update, on_plan=planned.append,
+                          rerun_failed=args.rerun_failed, limits=limits)  # fmt: skip
     except (KeyboardInterrupt, Terminated):
         done = len(load_results(args.out))
         print(f"error: interrupted; {done} runs are stored in {args.out}, run the same "
@@ -571,13 +593,17 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     finally:
         close()
     reused = planned[0].reused if planned else 0
-    bad = table[table.status.isin(["error", "diverged"])]
+    mine = table[table.key.isin([case.label() for case in cases])]
+    bad = mine[mine.status.isin(["error", "diverged", *STOPPED])]
+    stopped = {s: int((mine.status == s).sum()) for s in STOPPED}
     print(f"{runs} stored in {time.perf_counter() - tic:.0f} s: {reused} reused "
-          f"(same hash), {len(cases) - reused} computed; {len(bad)} errored or diverged",
-          file=sys.stderr)  # fmt: skip
+          f"(same hash), {len(cases) - reused} computed; "
+          f"{int(mine.status.isin(['error', 'diverged']).sum())} errored or diverged, "
+          f"{stopped['crashed']} crashed, {stopped['timeout']} timed out, "
+          f"{stopped['out-of-memory']} out of memory", file=sys.stderr)  # fmt: skip
     for _, row in bad.iterrows():
         print(f"  {row['key']}: {row['status']}: {row.get('message', '')}", file=sys.stderr)
-    return 0
+    return 1 if sum(stopped.values()) else 0
 
 
 def _cmd_export(args: argparse.Namespace) -> int:

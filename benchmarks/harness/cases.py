@@ -11,6 +11,7 @@ import dataclasses
 import math
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -220,10 +221,12 @@ def case_scenario(case: CaseConfig) -> Scenario:
     return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
 
 
-def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
+def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
+             ) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:  # fmt: skip
     """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError.
 
-    The scenario is the case's resolved one (never re-read from its file)."""
+    The scenario is the case's resolved one (never re-read from its file); ``on_step``
+    hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
     scenario = case_scenario(case)
     problem = build_problem(scenario)
     policy = case.build_policy()
@@ -233,7 +236,7 @@ def run_case(case: CaseConfig) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:
     deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
     log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
-                          deadline_s=deadline_s)  # fmt: skip
+                          deadline_s=deadline_s, on_step=on_step)  # fmt: skip
     nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(
         scenario.path, log.t, log.states, log.inputs, problem.lb, problem.ub, problem.dt,

@@ -26,6 +26,7 @@ is appended to the measured state that every solver and the weight policy see.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import cast
 
@@ -279,12 +280,15 @@ def run_closed_loop(
     max_consecutive_failures: int = MAX_CONSECUTIVE_FAILURES,
     seed: int = 0,
     deadline_s: float | None = None,
+    on_step: Callable[[int], object] | None = None,
 ) -> RunLog:
     """Simulate ``steps`` sampling periods (default: the scenario's T / dt).
 
     ``max_consecutive_failures`` failed solves in a row trigger a cold start of the next;
     ``seed`` draws the plant's measurement noise (if the scenario has any); ``deadline_s``
-    (s, None: off) is the deadline mode of the module docstring.
+    (s, None: off) is the deadline mode of the module docstring. ``on_step`` hears the
+    number (1-based) of each sampling instant as it starts, outside the timed region: the
+    suite's supervisor knows from it how far a run got when its process died.
     """
     scenario = problem.scenario
     K = scenario.steps if steps is None else steps
@@ -299,7 +303,9 @@ def run_closed_loop(
     recovery = _Recovery(problem, max_consecutive_failures)
     states = [plant.state.copy()]
     run_status, message = "ok", ""
-    for _ in range(K):
+    for k in range(K):
+        if on_step is not None:
+            on_step(k + 1)
         xi = _observe(problem, plant, observer, log)
         applied, note = _decide_instant(problem, solver, policy, xi, recovery, log, deadline_s)
         if applied is None:

@@ -5,7 +5,10 @@ Four fields (docs/outputs.md describes them for the user):
 - ``status``: how the run went mechanically. ``ok`` (every solve succeeded), ``failures``
   (some solves failed and the shifted previous solution was applied; the run completed),
   ``diverged`` (stopped early on a non-finite input or plant state), ``error`` (the run
-  raised before it had scores; suite rows only).
+  raised before it had scores; suite rows only); suite rows only too, the run's process
+  ended by the suite's supervisor (:data:`STOPPED`): ``crashed`` (the process died: a
+  signal or an exit), ``timeout`` (past the run's wall-time limit), ``out-of-memory``
+  (past the run's memory limit).
 - ``success``: whether the run met the benchmark's criteria: converged (path error below
   5 cm to the end), moving along the path (``path_progress`` at least
   :data:`~benchmarks.harness.scores.MIN_PATH_PROGRESS`: a vehicle that reaches its path
@@ -15,7 +18,8 @@ Four fields (docs/outputs.md describes them for the user):
 - ``failures``: the number of failed solves (empty for ``error``).
 - ``message``: one line that says both, e.g. ``success: converged at 3.4 s; all 60 solves
   succeeded`` or ``not a success: never converged; 2 of 60 solves failed (first at
-  t = 1.2 s: iteration_limit)``; for ``error`` the exception.
+  t = 1.2 s: iteration_limit)``; for ``error`` the exception; for a stopped run what
+  stopped it and at which step.
 """
 
 from __future__ import annotations
@@ -28,7 +32,13 @@ from benchmarks.harness.closed_loop import RunLog
 from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, MIN_PATH_PROGRESS
 from solvers.base import Status
 
-STATUSES = ("ok", "failures", "diverged", "error")
+STATUSES = ("ok", "failures", "diverged", "error", "crashed", "timeout", "out-of-memory")
+
+STOPPED = ("crashed", "timeout", "out-of-memory")
+"""Statuses of a run whose process the suite's supervisor saw die or stopped: no scores."""
+
+NO_SCORES = ("error", *STOPPED)
+"""Statuses of a run that ended without scores."""
 
 
 def run_status(log: RunLog) -> str:
@@ -87,3 +97,12 @@ def error_outcome(exc: BaseException) -> dict[str, Any]:
     text = f"{type(exc).__name__}: {exc}".splitlines()[0]
     return {"status": "error", "success": False, "realtime_ok": None, "failures": None,
             "message": text}  # fmt: skip
+
+
+def stopped_outcome(status: str, message: str) -> dict[str, Any]:
+    """The outcome of a run whose process died or was stopped (``status`` one of
+    :data:`STOPPED`): no scores, ``message`` what happened."""
+    if status not in STOPPED:
+        raise ValueError(f"not a stopped run's status: {status!r}")
+    return {"status": status, "success": False, "realtime_ok": None, "failures": None,
+            "message": message}  # fmt: skip

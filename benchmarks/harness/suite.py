@@ -8,24 +8,26 @@ Dask cluster is checked (scheduler importing the suite, workers on the client's 
 before the first run.
 
 Each run is isolated: an exception inside a run becomes a row with status ``error`` and
-its message; the other runs go on. The table is rewritten atomically after every run, so
-an interrupted suite (SIGINT, SIGTERM, a killed worker) leaves every completed run on disk,
-and the same command later completes the rest.
+its message; locally, every run executes in a supervised worker process
+(:mod:`benchmarks.harness.isolation`, also with one worker), so a run whose process dies
+(``crashed``), runs past its wall-time limit (``timeout``) or past its memory limit
+(``out-of-memory``) becomes a row of its own, with the last step it reached; the other
+runs go on. Such a row is a result: a later call reuses it unless asked to rerun failed
+runs. The table is rewritten atomically after every run, so an interrupted suite (SIGINT,
+SIGTERM) leaves every completed run on disk, and the same command later completes the rest.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import hashlib
 import itertools
 import json
-import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -43,7 +45,8 @@ from benchmarks.harness.environment import (
     package_versions,
     usable_cores,
 )
-from benchmarks.harness.outcome import error_outcome
+from benchmarks.harness.isolation import JobLimits, StepCounter, Stopped, supervise
+from benchmarks.harness.outcome import STOPPED, error_outcome, stopped_outcome
 from benchmarks.harness.policies import POLICY_PARAMETERS
 from benchmarks.harness.scores import INPUT_NAMES
 from benchmarks.harness.store import (
@@ -179,15 +182,15 @@ def check_worker(stamp: dict[str, Any]) -> None:
         )
 
 
-def execute_case(task: Task) -> Outcome:
+def execute_case(task: Task, on_step: StepCounter | None = None) -> Outcome:
     """Run one case in this process. Refuses (raises :class:`WorkerMismatch`) if this
     process's code is not the client's; otherwise never raises: an exception inside the
-    run becomes an error row."""
+    run becomes an error row. ``on_step`` hears each sampling instant's number."""
     check_worker(task.stamp)
     base = _row_base(task)
     tic = time.perf_counter()
     try:
-        summary, steps, log = run_case(task.case)
+        summary, steps, log = run_case(task.case, on_step=on_step)
     except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
         return Outcome({**base, **error_outcome(exc), "wall_s": time.perf_counter() - tic})
     row = _summary_row(base, summary)
@@ -230,27 +233,75 @@ def interleaved(cases: list[CaseConfig]) -> list[CaseConfig]:
     return [case for batch in rounds for case in batch if case is not None]
 
 
-def _local_results(tasks: list[Task], workers: int) -> Iterator[Outcome]:
-    if workers <= 1:
-        for task in tasks:
-            yield execute_case(task)
-        return
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(execute_case, task): task for task in tasks}
-        try:
-            for future in cf.as_completed(futures):
-                try:
-                    yield future.result()
-                except (cf.process.BrokenProcessPool, WorkerMismatch):
-                    raise
-                except Exception as exc:  # pickling or transport trouble for one run
-                    task = futures[future]
-                    yield Outcome({**_row_base(task), **error_outcome(exc)})
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+SETUP_ALLOWANCE_S = 900.0
+"""The default wall-time limit's allowance for a run's set-up (building and compiling
+its solver, the first use of a compiled library), s."""
+
+REALTIME_FACTOR = 30.0
+"""The default wall-time limit's allowance per simulated second of the run."""
+
+DEFAULT_MEMORY_LIMIT_MB = 4096.0
+"""The default limit on a worker's resident memory, MB."""
+
+
+def run_steps(case: CaseConfig) -> int:
+    """The sampling periods the case simulates (its ``steps`` or its scenario's T / dt)."""
+    scenario = case.resolved_scenario
+    return case.steps or round(float(scenario["duration_s"]) / float(scenario["dt"]))
+
+
+def default_run_timeout_s(case: CaseConfig) -> float:
+    """The default wall-time limit of a run, s: :data:`SETUP_ALLOWANCE_S` plus
+    :data:`REALTIME_FACTOR` times its simulated duration (steps x dt)."""
+    duration_s = run_steps(case) * float(case.resolved_scenario["dt"])
+    return SETUP_ALLOWANCE_S + REALTIME_FACTOR * duration_s
+
+
+@dataclass(frozen=True)
+class RunLimits:
+    """A suite's per-run limits: wall time, s, and the worker's resident memory, MB; None
+    takes the default (:func:`default_run_timeout_s`, :data:`DEFAULT_MEMORY_LIMIT_MB`)."""
+
+    run_timeout_s: float | None = None
+    memory_limit_mb: float | None = None
+
+    def timeout_s(self, task: Task) -> float:
+        given = self.run_timeout_s
+        return default_run_timeout_s(task.case) if given is None else given
+
+    @property
+    def memory_mb(self) -> float:
+        given = self.memory_limit_mb
+        return DEFAULT_MEMORY_LIMIT_MB if given is None else given
+
+
+def _stopped_row(task: Task, stop: Stopped) -> dict[str, Any]:
+    """The row of a run whose process died or was stopped: what happened, and where."""
+    total = run_steps(task.case)
+    where = (f"at step {stop.step} of {total}" if stop.step
+             else f"during set-up (before step 1 of {total})")  # fmt: skip
+    if stop.status == "crashed":
+        text = f"the run's process {stop.how()} {where}, {stop.elapsed_s:.1f} s into the run"
+    elif stop.status == "timeout":
+        text = (f"stopped {where}: past the run's wall-time limit of {stop.limit:g} s "
+                "(run_timeout_s, --run-timeout)")  # fmt: skip
+    else:
+        held = f"held {stop.rss_mb:.0f} MB, " if stop.rss_mb is not None else ""
+        text = (f"stopped {where}: the run's process {held}past the run's memory limit of "
+                f"{stop.limit:g} MB (memory_limit_mb, --memory-limit)")  # fmt: skip
+    return {**_row_base(task), **stopped_outcome(stop.status, text), "wall_s": stop.elapsed_s,
+            "last_step": stop.step, "exit_signal": stop.exit_signal,
+            "exit_code": stop.exit_code}  # fmt: skip
+
+
+def _local_results(tasks: list[Task], workers: int, limits: RunLimits | None = None
+                   ) -> Generator[Outcome, None, None]:  # fmt: skip
+    """Every task's outcome from ``workers`` supervised worker processes (one at least):
+    a run that crashes or passes a limit is a stopped row, the other runs go on."""
+    limits = limits or RunLimits()
+    guard = JobLimits(limits.timeout_s, limits.memory_mb)
+    for task, result in supervise(tasks, execute_case, max(1, workers), guard):
+        yield Outcome(_stopped_row(task, result)) if isinstance(result, Stopped) else result
 
 
 SETUP_HINT = ("start the scheduler and the workers from the repository root with "
@@ -310,15 +361,20 @@ def connect(address: str) -> Any:
     return client
 
 
-def _dask_results(tasks: list[Task], address: str) -> Iterator[Outcome]:
+def _dask_results(tasks: list[Task], address: str) -> Generator[Outcome, None, None]:
     import distributed
 
     dask: Any = distributed  # untyped
     with connect(address) as client:
         futures = client.map(execute_case, tasks, pure=False)
+        of = dict(zip(futures, tasks, strict=True))
         try:
             for future in dask.as_completed(futures):
-                yield future.result()
+                try:
+                    yield future.result()
+                except dask.KilledWorker as exc:  # the run killed every worker it was given
+                    why = f"the Dask workers that ran it died ({_first_line(exc)})"
+                    yield Outcome({**_row_base(of[future]), **stopped_outcome("crashed", why)})
         except BaseException:
             client.cancel(futures)
             raise
@@ -341,9 +397,10 @@ def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[s
 
 
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
-               rerun: bool) -> Plan:  # fmt: skip
+               rerun: bool, rerun_failed: bool = False) -> Plan:  # fmt: skip
     """Hash every case; a case whose key is stored with the same hash and no error is
-    reused (unless ``rerun``); every resolved scenario is written to ``out``/scenarios. The
+    reused (unless ``rerun``; a crashed, timed-out or out-of-memory run unless
+    ``rerun_failed`` too); every resolved scenario is written to ``out``/scenarios. The
     runs to compute come :func:`interleaved`."""
     stamp = code_stamp()
     solvers: dict[SolverKey, dict[str, Any]] = {}
@@ -352,8 +409,9 @@ def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any
         h = run_hash(case, solvers)
         files[case.label()] = save_scenario(out, case.resolved_scenario)
         done = rows.get(case.label())
-        if not rerun and done is not None and done.get("hash") == h \
-                and done.get("status") != "error":  # fmt: skip
+        status = done.get("status") if done is not None else None
+        if not rerun and done is not None and done.get("hash") == h and status != "error" \
+                and not (rerun_failed and status in STOPPED):  # fmt: skip
             continue
         todo.append(Task(case, h, stamp))
     return Plan(todo, len(cases) - len(todo), files)
@@ -367,11 +425,15 @@ def run_suite(
     rerun: bool = False,
     progress: Callable[[int], Any] | None = None,
     on_plan: Callable[[Plan], Any] | None = None,
+    rerun_failed: bool = False,
+    limits: RunLimits | None = None,
 ) -> pd.DataFrame:
-    """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``); returns the table.
+    """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``; with
+    ``rerun_failed``, the crashed, timed-out and out-of-memory ones too); returns the table.
 
     ``on_plan`` hears the plan (runs reused and to compute) before the first run;
-    ``progress`` hears every finished or reused run."""
+    ``progress`` hears every finished or reused run; ``limits`` are the local runs'
+    wall-time and memory limits."""
     labels = [case.label() for case in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("suite: two cases have the same key (their rows would collide)")
@@ -385,14 +447,14 @@ def run_suite(
     rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
     for key in _renamed(rows, cases):
         del rows[key]
-    plan = plan_suite(cases, out, rows, rerun)
+    plan = plan_suite(cases, out, rows, rerun, rerun_failed)
     if on_plan is not None:
         on_plan(plan)
     if progress is not None and plan.reused:
         progress(plan.reused)
     local = workers or usable_cores()
     results = (_dask_results(plan.todo, scheduler) if scheduler
-               else _local_results(plan.todo, local))  # fmt: skip
+               else _local_results(plan.todo, local, limits))  # fmt: skip
     side_by_side = np.nan if scheduler else max(1, min(local, len(plan.todo)))
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -410,6 +472,7 @@ def run_suite(
             if progress is not None:
                 progress(1)
     finally:
+        results.close()  # stops the workers now, not when the generator is collected
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return save_results(out, list(rows.values()))

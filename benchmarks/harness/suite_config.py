@@ -10,6 +10,8 @@ A config is TOML::
     initial_offset_m = 3.0                           # optional Monte Carlo: the seed draws
     initial_heading = "any"                          # the start (see CaseConfig)
     deadline_ms = 100                                # optional: the deadline mode
+    run_timeout_s = 600                              # optional: per-run wall-time and
+    memory_limit_mb = 4096                           # memory limits (default: generous)
     weights = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0},
                {kind = "stabilizing", beta = 10.0, slack = 0.0, solvers = ["ipopt"]},
                {kind = "lexicographic", eps = 0.05}]
@@ -21,6 +23,7 @@ they draw the measurement noise of scenarios that have some and, with
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -44,7 +47,7 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
 _KEYS = {"solvers", "scenarios", "seeds", "steps", "policies", "weights", "initial_offset_m",
-         "initial_heading", "deadline_ms"}  # fmt: skip
+         "initial_heading", "deadline_ms", "run_timeout_s", "memory_limit_mb"}  # fmt: skip
 """A config's keys; ``weights`` is the old name of ``policies``."""
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
@@ -105,6 +108,19 @@ class SuiteConfig:
 
     cases: tuple[CaseConfig, ...]
     source: str
+    run_timeout_s: float | None = None
+    memory_limit_mb: float | None = None
+
+
+def check_limit(value: Any, name: str) -> float | None:
+    """A per-run limit (``run_timeout_s``, s, or ``memory_limit_mb``, MB): None or a
+    finite number > 0."""
+    if value is None:
+        return None
+    if (not isinstance(value, (int, float)) or isinstance(value, bool)
+            or not math.isfinite(value) or value <= 0):  # fmt: skip
+        raise ConfigError(f"{name} must be a number > 0, got {value!r}")
+    return float(value)
 
 
 def _seeds(doc: dict[str, Any]) -> list[int]:
@@ -267,6 +283,10 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     with problems.check():
         deadline = check_deadline_ms(doc.get("deadline_ms"))
     steps = doc.get("steps")
+    limits = {}
+    for key in ("run_timeout_s", "memory_limit_mb"):
+        with problems.check():
+            limits[key] = check_limit(doc.get(key), f"config: {key}")
     solvers = []
     for entry in doc["solvers"]:
         with problems.check(), _config_entry("solvers"):
@@ -294,4 +314,4 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
                         initial_heading=heading, deadline_ms=deadline, **params,
                     ))  # fmt: skip
     _check_unique(cases)
-    return SuiteConfig(cases=tuple(cases), source=str(path))
+    return SuiteConfig(cases=tuple(cases), source=str(path), **limits)
