@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from reports.common import common_runs, family_of, is_peer, reference_label, role, run_success
 
 RANKED = [
@@ -45,7 +46,7 @@ def ranking_means(t: pd.DataFrame) -> tuple[dict[str, dict[str, float]], dict[st
     runs of ``t`` that did not error (a run that never converged counts its duration as
     convergence time when ``t`` has ``duration_s``); and per score the best (smallest)
     solver's mean."""
-    ok = t[t.status != "error"]
+    ok = t[~t.status.isin(NO_SCORES)]
     solvers = sorted(t.solver_label.unique())
     means: dict[str, dict[str, float]] = {s: {} for s in solvers}
     for col, _, shift, _ in RANKED:

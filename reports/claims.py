@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.studies.registry import HORIZON_CSV
 from formulations.scenario import Scenario
 from reports.analysis import median_step_ms
@@ -112,7 +113,7 @@ def convergence_claim(t: pd.DataFrame) -> Claim | None:
     as posed, solved to tolerance); every solver's runs and the scenarios beyond the paper
     are the evidence around it."""
     ref = reference_label(t)
-    runs = t[(t.policy == "logistic") & (t.status != "error")]
+    runs = t[(t.policy == "logistic") & (~t.status.isin(NO_SCORES))]
     paper = runs[runs.scenario.isin(PAPER_SCENARIOS)]
     mine = paper[paper.solver_label == ref]
     if ref is None or mine.empty:
@@ -146,7 +147,7 @@ def beta_claim(t: pd.DataFrame) -> Claim | None:
 
 def constraint_claim(t: pd.DataFrame) -> Claim | None:
     """Fig. 3: the applied inputs stay within their bounds."""
-    ok = t[t.status != "error"]
+    ok = t[~t.status.isin(NO_SCORES)]
     if ok.empty:
         return None
     violations = int(ok.violations.fillna(0).sum())

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.io import format_cell
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from benchmarks.harness.store import stored_scenario
 from formulations.scenario import Scenario
@@ -79,7 +80,7 @@ def run_success(t: pd.DataFrame) -> pd.Series:
     if "success" not in t:
         return t.status == "ok"
     stored = t.success.map(lambda v: str(v).lower() in ("true", "1", "1.0"))
-    return stored & (t.status != "error")
+    return stored & (~t.status.isin(NO_SCORES))
 
 
 def scenarios_of(t: pd.DataFrame, root: Path) -> dict[str, Scenario]:
@@ -92,7 +93,7 @@ def plain_paper_runs(t: pd.DataFrame) -> pd.DataFrame:
     """The fixed and logistic runs of the paper's scenarios that did not error: the cases
     every solver runs."""
     return t[t.policy.isin(PLAIN_POLICIES) & t.scenario.isin(PAPER_SCENARIOS)
-             & (t.status != "error")]  # fmt: skip
+             & (~t.status.isin(NO_SCORES))]  # fmt: skip
 
 
 def common_runs(t: pd.DataFrame) -> pd.DataFrame:
@@ -102,7 +103,7 @@ def common_runs(t: pd.DataFrame) -> pd.DataFrame:
     plain = plain_paper_runs(t)
     if not plain.empty:
         return plain
-    return t[t.policy.isin(PLAIN_POLICIES) & (t.status != "error")]
+    return t[t.policy.isin(PLAIN_POLICIES) & (~t.status.isin(NO_SCORES))]
 
 
 def declared(g: pd.DataFrame, column: str) -> bool:

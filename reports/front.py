@@ -13,6 +13,7 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
@@ -351,7 +352,9 @@ def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     weightings whose mean surge stays within :data:`SURGE_BAND` of the reference speed; ""
     without those runs."""
     ref = reference_label(t)
-    runs = t[(t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (t.status != "error")]
+    runs = t[
+        (t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (~t.status.isin(NO_SCORES))
+    ]
     clauses = [c for name in PAPER_SCENARIOS if name in scenarios
                and (c := _weighting_clause(runs[runs.scenario == name], name,
                                            scenarios[name].surge_ref))]  # fmt: skip

@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import SOLVING_POLICIES
 from reports.common import plural
 from solvers.registry import REGISTRY
@@ -106,7 +107,7 @@ def _by_solver_and_policy(runs: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
 def worst_case_table(runs: pd.DataFrame, deadline: bool) -> dict[str, Any] | None:
     """Per solver: ``p99 / max`` step time (ms) per scenario, the worst cold first solve,
     the steps over the period (or the deadline) and the real-time verdict."""
-    runs = runs[runs.status != "error"]
+    runs = runs[~runs.status.isin(NO_SCORES)]
     if runs.empty:
         return None
     scenarios = sorted(runs.scenario.unique())
@@ -139,7 +140,7 @@ def realtime_findings(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
     the period."""
     out = []
     for runs, deadline in ((free, False), (held, True)):
-        runs = runs[runs.status != "error"]
+        runs = runs[~runs.status.isin(NO_SCORES)]
         if runs.empty:
             continue
         groups = dict(_by_solver_and_policy(runs))

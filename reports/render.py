@@ -61,6 +61,7 @@ from reports.realtime import (
     realtime_tables,
     split_deadline_runs,
 )
+from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
 from reports.tables import (
     SPEED_RUN_CONDITIONS,
     STUDY_RUN_CONDITIONS,
@@ -250,8 +251,10 @@ def more_figures(t: pd.DataFrame, mc: pd.DataFrame, root: Path, traces: Traces,
 def contents(context: dict[str, Any]) -> list[tuple[str, str]]:
     """(anchor, title) of the sections the report holds, in order (its table of contents)."""
     entries = [("leaderboard", "Leaderboard"), ("claims", "The paper's claims checked"),
-               ("paper-figures", "The paper's figures"), ("details", "Details")]  # fmt: skip
-    present = {"claims": context["claims"], "paper-figures": context["paper_figures"]}
+               ("paper-figures", "The paper's figures"),
+               ("stopped-runs", "Runs that did not finish"), ("details", "Details")]  # fmt: skip
+    present = {"claims": context["claims"], "paper-figures": context["paper_figures"],
+               "stopped-runs": context.get("stopped")}  # fmt: skip
     out = [(a, t) for a, t in entries if present.get(a, True)]
     return [*out, ("environment", "Environment and stage timings"),
             ("limitations", "Known limitations")]  # fmt: skip
@@ -292,7 +295,10 @@ def report_context(root: Path) -> dict[str, Any]:
         limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
         + study_limitations(context["horizon"], context["stages"])
+        + stopped_limitations(prepared)
     )
+    mark_tables(context, solver_marks(prepared))
+    context["stopped"] = stopped_table(prepared)
     context["toc"] = contents(context)
     return context
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.store import load_results
 from benchmarks.studies.horizon import TRIMMED, loglog_slope
@@ -77,7 +78,7 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
                      fmt(conv.quantile(0.9) if len(conv) else None, "{:.1f}"),
                      str(int(n - len(conv))), str(int((~rt).sum())),
                      str(int(g.failures.fillna(0).sum())),
-                     str(int(g.status.isin(["diverged", "error"]).sum()))])  # fmt: skip
+                     str(int(g.status.isin(["diverged", *NO_SCORES]).sum()))])  # fmt: skip
     offset = float(mc.initial_offset_m.max()) if "initial_offset_m" in mc else 0.0
     title = (
         f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
@@ -86,7 +87,7 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     )
     header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
               "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
-              "failed solves", "diverged/error"]  # fmt: skip
+              "failed solves", "diverged/error/stopped"]  # fmt: skip
     return [table(title, header, rows, "robustness")]
 
 

@@ -18,6 +18,7 @@ from benchmarks.harness.store import load_results, load_trace
 from benchmarks.harness.suite import RunLimits, run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from formulations.errors import ConfigError
+from reports.render import render_report
 
 PLUGINS = Path(__file__).resolve().parent / "plugins" / "misbehaving.py"
 STEPS = 8
@@ -81,6 +82,13 @@ def test_a_segfault_costs_its_run_alone(tmp_path: Path, reference: Path,
     assert f"killed by signal 11 (SIGSEGV) at step 5 of {STEPS}" in crashed.message
     assert not (out / "runs" / f"{crashed.hash}.parquet").exists()
     _same_rows(out, reference, ["pmp", "WellBehaved"])
+
+    # the report: a section of its own with the reason, the solver marked in its tables
+    md = render_report(out)[0].read_text()
+    assert "## Runs that did not finish" in md
+    assert "| crashed | 5 | the run's process was killed by signal 11 (SIGSEGV) at step 5" in md
+    assert md.count("SegfaultAtFifth (1 crashed) |") >= 2  # rankings, every score per run
+    assert "1 run did not finish (1 crashed)" in md
 
     # a second call: the crash is a result, reused; --rerun-failed computes it again
     assert main(["suite", "--config", str(config), "--workers", "1", "--out", str(out)]) == 1
