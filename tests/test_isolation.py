@@ -7,6 +7,11 @@ stopped rows, ``--rerun-failed`` computes them again."""
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -20,7 +25,8 @@ from benchmarks.harness.suite_config import load_suite_config
 from formulations.errors import ConfigError
 from reports.render import render_report
 
-PLUGINS = Path(__file__).resolve().parent / "plugins" / "misbehaving.py"
+ROOT = Path(__file__).resolve().parents[1]
+PLUGINS = ROOT / "tests" / "plugins" / "misbehaving.py"
 STEPS = 8
 
 # the deterministic part of a row and of its trace (timings and what depends on them left out)
@@ -138,3 +144,74 @@ def test_limits_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
             main(["suite", "--config", str(config), option, value, "--out", str(tmp_path / "o")])
         assert exc.value.code != 0
         assert f"argument {option}" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait(condition: Callable[[], bool], timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _suite_in_flight(tmp_path: Path) -> tuple[subprocess.Popen[str], Path, list[int]]:
+    """``suite`` (its own session) with two good runs and an endless one, once the good
+    ones are stored and the endless one runs; returns the process, its out folder and the
+    pids of its workers."""
+    config = _config(tmp_path, ["pmp", plugin("WellBehaved"), plugin("EndlessLoop")])
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks", "suite", "--config",
+                             str(config), "--workers", "2", "--out", str(out)], cwd=ROOT,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    assert _wait(lambda: len(load_results(out)) == 2, 120.0), "the good runs were not stored"
+    workers = [p for p in _children(proc.pid) if _alive(p)]
+    assert workers
+    return proc, out, workers
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_to_the_session_stops_the_suite_and_its_workers(tmp_path: Path,
+                                                                 sig: int) -> None:  # fmt: skip
+    """Ctrl-C (SIGINT to the whole process group) or SIGTERM: the suite stops, says how
+    many runs are stored, and stores no run as crashed (its workers ignore the signal and
+    are stopped by the suite)."""
+    proc, out, workers = _suite_in_flight(tmp_path)
+    os.killpg(proc.pid, sig)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "error: interrupted; 2 runs are stored" in err
+    assert sorted(load_results(out).status) == ["ok", "ok"]
+    assert _wait(lambda: not any(_alive(p) for p in workers), 10.0)
+
+
+def test_the_workers_die_with_the_suite(tmp_path: Path) -> None:
+    """The suite killed outright (SIGKILL, no clean-up): its workers, the endless run's
+    too, die with it."""
+    proc, out, workers = _suite_in_flight(tmp_path)
+    proc.kill()
+    proc.communicate(timeout=30)
+    assert _wait(lambda: not any(_alive(p) for p in workers), 10.0)
+    assert sorted(load_results(out).status) == ["ok", "ok"]
