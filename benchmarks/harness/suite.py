@@ -22,12 +22,14 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import logging
 import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Generator
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -362,22 +364,43 @@ def connect(address: str) -> Any:
 
 
 def _dask_results(tasks: list[Task], address: str) -> Generator[Outcome, None, None]:
+    """Every task's outcome from the Dask cluster at ``address``: a worker lost in a run
+    has Dask compute the run again elsewhere; a run that kills every worker it is given
+    (Dask's KilledWorker) is a crashed row; a lost scheduler is a :class:`ClusterError`."""
     import distributed
 
     dask: Any = distributed  # untyped
-    with connect(address) as client:
+    client = connect(address)
+    futures: list[Any] = []
+    lost = False
+    try:
         futures = client.map(execute_case, tasks, pure=False)
         of = dict(zip(futures, tasks, strict=True))
-        try:
-            for future in dask.as_completed(futures):
-                try:
-                    yield future.result()
-                except dask.KilledWorker as exc:  # the run killed every worker it was given
-                    why = f"the Dask workers that ran it died ({_first_line(exc)})"
-                    yield Outcome({**_row_base(of[future]), **stopped_outcome("crashed", why)})
-        except BaseException:
+        for future in dask.as_completed(futures):
+            try:
+                yield future.result()
+            except CancelledError as exc:  # the scheduler is gone: so is every future
+                lost = True
+                raise ClusterError(
+                    f"scheduler: lost the connection to {address} ({_first_line(exc)}); "
+                    "the runs completed so far are stored: start the scheduler and the "
+                    "workers again and run the same command to complete the rest"
+                ) from None
+            except dask.KilledWorker as exc:  # the run killed every worker it was given
+                why = f"the Dask workers that ran it died ({_first_line(exc)})"
+                yield Outcome({**_row_base(of[future]), **stopped_outcome("crashed", why)})
+    except BaseException:
+        if not lost:
             client.cancel(futures)
-            raise
+        raise
+    finally:
+        if lost:  # the client's reconnection, cancelled on close, would log tracebacks
+            logging.disable(logging.ERROR)
+        try:
+            client.close()
+        finally:
+            if lost:
+                logging.disable(logging.NOTSET)
 
 
 @dataclass

@@ -98,3 +98,19 @@ class MemoryHog(WellBehaved):
         for _ in range(self.cap_mb // HOG_CHUNK_MB):
             self._held.append(b"\x01" * (HOG_CHUNK_MB * 2**20))  # written: resident
             time.sleep(0.01)
+
+
+@dataclass
+class Slow(WellBehaved):
+    """``pmp`` that takes ``delay_s`` longer at every solve (a run long enough to be
+    caught in the middle)."""
+
+    delay_s: float = 0.25
+    name: str = "slow"
+
+    def solve(
+        self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
+        shift: bool = True,
+    ) -> SolveResult:  # fmt: skip
+        time.sleep(self.delay_s)
+        return super().solve(xi0, alpha, warm_start, shift)
