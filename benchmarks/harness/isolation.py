@@ -51,9 +51,18 @@ POLL_S = 0.05
 STOP_WAIT_S = 5.0
 """How long a worker asked to stop may take before it is killed, s."""
 
-MAX_IDLE_DEATHS = 3
-"""Worker deaths outside any job (at start-up) tolerated per worker slot before the pool
-gives up: a worker that cannot start would be replaced for ever."""
+MAX_UNSTARTED = 3
+"""Workers that die before they start their job (at start-up), per worker slot, before
+the pool gives up: a worker that cannot start would be replaced for ever. Their jobs are
+given to the next worker."""
+
+
+class WorkerStartError(RuntimeError):
+    """The workers die before they start any job (``exit_code``: the last one's)."""
+
+    def __init__(self, exit_code: int | None) -> None:
+        super().__init__(f"the worker processes die as they start (exit code {exit_code})")
+        self.exit_code = exit_code
 
 
 class StepCounter:
@@ -166,6 +175,7 @@ class _Worker:
         self.process.start()
         theirs.close()
         self.job: Any = None
+        self.acked = False
         self.started = 0.0
         self.rss: float | None = None
 
@@ -175,7 +185,7 @@ class _Worker:
             self.conn.send(job)
         except (BrokenPipeError, ConnectionResetError, EOFError, OSError):
             return False
-        self.job, self.started, self.rss = job, time.monotonic(), None
+        self.job, self.started, self.rss, self.acked = job, time.monotonic(), None, False
         return True
 
     def kill(self) -> None:
@@ -213,30 +223,29 @@ def supervise(jobs: list[J], work: Callable[[J, StepCounter], R], workers: int,
     ctx = multiprocessing.get_context("spawn")
     pending: deque[J] = deque(jobs)
     pool: list[_Worker] = []
-    idle_deaths = 0
+    unstarted = 0
     try:
         while pending or any(w.job is not None for w in pool):
             while pending and len(pool) < workers:
                 pool.append(_Worker(ctx, work))
-            for w in pool:
-                while w.job is None and pending:
-                    if w.give(pending[0]):
-                        pending.popleft()
-                        continue
-                    idle_deaths += 1
-                    if idle_deaths > MAX_IDLE_DEATHS * workers:
-                        raise RuntimeError(f"suite: local workers keep dying before any run "
-                                           f"(exit code {w.process.exitcode})")  # fmt: skip
-                    w.kill()
-                    pool[pool.index(w)] = w = _Worker(ctx, work)
+            for w in [w for w in pool if w.job is None and pending]:
+                if w.give(pending[0]):
+                    pending.popleft()
             busy = [w for w in pool if w.job is not None]
             ready = set(mpc.wait([s for w in busy for s in (w.conn, w.process.sentinel)],
                                  timeout=POLL_S))  # fmt: skip
+            for w in [w for w in pool if w.job is None and not w.process.is_alive()]:
+                pool.remove(w)  # died idle: replaced at the top of the loop if jobs remain
             for w in busy:
                 job, result = w.job, _check(w, ready, limits)
-                if isinstance(result, Stopped):
+                if result is _UNSTARTED:  # the worker died before it started the job
+                    unstarted += 1
+                    if unstarted > MAX_UNSTARTED * workers:
+                        raise WorkerStartError(w.process.exitcode)
+                    pending.appendleft(job)
+                if isinstance(result, Stopped) or result is _UNSTARTED:
                     pool.remove(w)  # replaced at the top of the loop if jobs remain
-                if result is not _RUNNING:
+                if result is not _RUNNING and result is not _UNSTARTED:
                     yield job, result
     finally:
         for w in pool:
@@ -246,26 +255,35 @@ def supervise(jobs: list[J], work: Callable[[J, StepCounter], R], workers: int,
 _RUNNING = object()
 """What :func:`_check` says of a job still running."""
 
+_UNSTARTED = object()
+"""What :func:`_check` says of a job whose worker died before it started the job."""
+
+
+def _unstarted(w: _Worker) -> object:
+    w.process.join(STOP_WAIT_S)
+    w.kill()
+    return _UNSTARTED
+
 
 def _check(w: _Worker, ready: set[Any], limits: JobLimits[Any]) -> Any:
     """What became of busy worker ``w``'s job: :data:`_RUNNING`, its result (the
-    worker idle again) or :class:`Stopped` (the worker ended). A job's exception is
-    raised."""
+    worker idle again), :class:`Stopped` or :data:`_UNSTARTED` (the worker ended). A job's
+    exception is raised."""
     job = w.job
     while w.conn in ready or w.conn.poll():
         try:
             kind, payload = w.conn.recv()
         except (EOFError, OSError):
-            return w.stopped("crashed")
+            return w.stopped("crashed") if w.acked else _unstarted(w)
         if kind == "started":  # the job's clock starts now (the worker's start-up excluded)
-            w.started, ready = time.monotonic(), set()
+            w.started, w.acked, ready = time.monotonic(), True, set()
             continue
         w.job = None
         if kind == "raised":
             raise payload
         return payload
     if w.process.sentinel in ready or not w.process.is_alive():
-        return w.stopped("crashed")
+        return w.stopped("crashed") if w.acked else _unstarted(w)
     limit = limits.timeout_s(job)
     if time.monotonic() - w.started > limit:
         return w.stopped("timeout", limit)

@@ -47,7 +47,13 @@ from benchmarks.harness.environment import (
     package_versions,
     usable_cores,
 )
-from benchmarks.harness.isolation import JobLimits, StepCounter, Stopped, supervise
+from benchmarks.harness.isolation import (
+    JobLimits,
+    StepCounter,
+    Stopped,
+    WorkerStartError,
+    supervise,
+)
 from benchmarks.harness.outcome import STOPPED, error_outcome, stopped_outcome
 from benchmarks.harness.policies import POLICY_PARAMETERS
 from benchmarks.harness.scores import INPUT_NAMES
@@ -302,8 +308,11 @@ def _local_results(tasks: list[Task], workers: int, limits: RunLimits | None = N
     a run that crashes or passes a limit is a stopped row, the other runs go on."""
     limits = limits or RunLimits()
     guard = JobLimits(limits.timeout_s, limits.memory_mb)
-    for task, result in supervise(tasks, execute_case, max(1, workers), guard):
-        yield Outcome(_stopped_row(task, result)) if isinstance(result, Stopped) else result
+    try:
+        for task, result in supervise(tasks, execute_case, max(1, workers), guard):
+            yield Outcome(_stopped_row(task, result)) if isinstance(result, Stopped) else result
+    except WorkerStartError as exc:
+        raise ConfigError(f"suite: {exc}; their error is above on stderr") from None
 
 
 SETUP_HINT = ("start the scheduler and the workers from the repository root with "
