@@ -114,7 +114,9 @@ def measure_suite(cases: list[Any], calibration_scale: float, out: Path
     deterministic: dict[str, dict[str, float | None]] = {}
     for case in cases:
         before = calibrate(repeats=3)
-        table = run_suite([case], out / "quick", workers=1, rerun=True)
+        # the run's worker applies the mutations too
+        table = run_suite([case], out / "quick", workers=1, rerun=True,
+                          worker_setup=apply_mutations)  # fmt: skip
         local = min(before, calibrate(repeats=3)) * calibration_scale
         row = table[table.key == case.label()].iloc[0]
         deterministic[case.label()] = {fig: _num(row[fig]) for fig in DETERMINISTIC}

@@ -128,13 +128,16 @@ def _die_with_parent() -> None:
         pass
 
 
-def _serve(conn: Any, cell: Any, work: Callable[[Any, StepCounter], Any]) -> None:
-    """A worker: receive a job, send ``("started", None)``, run ``work(job, counter)``,
-    send ``("done", result)`` or ``("raised", exception)``; ``None`` or a closed pipe ends
-    it."""
+def _serve(conn: Any, cell: Any, work: Callable[[Any, StepCounter], Any],
+           setup: Callable[[], object] | None) -> None:  # fmt: skip
+    """A worker: ``setup()`` once, then receive a job, send ``("started", None)``, run
+    ``work(job, counter)``, send ``("done", result)`` or ``("raised", exception)``;
+    ``None`` or a closed pipe ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _die_with_parent()
+    if setup is not None:
+        setup()
     counter = StepCounter(cell)
     while True:
         try:
@@ -168,10 +171,12 @@ def resident_mb(pid: int) -> float | None:
 class _Worker:
     """One worker process, its pipe, its progress cell and the job it runs (if any)."""
 
-    def __init__(self, ctx: Any, work: Callable[[Any, StepCounter], Any]) -> None:
+    def __init__(self, ctx: Any, work: Callable[[Any, StepCounter], Any],
+                 setup: Callable[[], object] | None = None) -> None:  # fmt: skip
         self.cell = ctx.RawValue("i", 0)
         self.conn, theirs = ctx.Pipe()
-        self.process = ctx.Process(target=_serve, args=(theirs, self.cell, work), daemon=True)
+        self.process = ctx.Process(target=_serve, args=(theirs, self.cell, work, setup),
+                                   daemon=True)  # fmt: skip
         self.process.start()
         theirs.close()
         self.job: Any = None
@@ -215,11 +220,13 @@ class _Worker:
 
 
 def supervise(jobs: list[J], work: Callable[[J, StepCounter], R], workers: int,
-              limits: JobLimits[J]) -> Iterator[tuple[J, R | Stopped]]:  # fmt: skip
+              limits: JobLimits[J], setup: Callable[[], object] | None = None
+              ) -> Iterator[tuple[J, R | Stopped]]:  # fmt: skip
     """Run ``work(job, counter)`` for every job on ``workers`` supervised processes (spawn
-    context; ``work`` must be importable by name); yields ``(job, result)`` as each ends,
-    the result a :class:`Stopped` for a job that crashed or passed a limit. An exception
-    ``work`` raises is raised here (after the workers are stopped)."""
+    context; ``work`` and ``setup``, which each worker calls once before its first job,
+    must be importable by name); yields ``(job, result)`` as each ends, the result a
+    :class:`Stopped` for a job that crashed or passed a limit. An exception ``work``
+    raises is raised here (after the workers are stopped)."""
     ctx = multiprocessing.get_context("spawn")
     pending: deque[J] = deque(jobs)
     pool: list[_Worker] = []
@@ -227,7 +234,7 @@ def supervise(jobs: list[J], work: Callable[[J, StepCounter], R], workers: int,
     try:
         while pending or any(w.job is not None for w in pool):
             while pending and len(pool) < workers:
-                pool.append(_Worker(ctx, work))
+                pool.append(_Worker(ctx, work, setup))
             for w in [w for w in pool if w.job is None and pending]:
                 if w.give(pending[0]):
                     pending.popleft()

@@ -302,14 +302,16 @@ def _stopped_row(task: Task, stop: Stopped) -> dict[str, Any]:
             "exit_code": stop.exit_code}  # fmt: skip
 
 
-def _local_results(tasks: list[Task], workers: int, limits: RunLimits | None = None
+def _local_results(tasks: list[Task], workers: int, limits: RunLimits | None = None,
+                   setup: Callable[[], object] | None = None
                    ) -> Generator[Outcome, None, None]:  # fmt: skip
-    """Every task's outcome from ``workers`` supervised worker processes (one at least):
-    a run that crashes or passes a limit is a stopped row, the other runs go on."""
+    """Every task's outcome from ``workers`` supervised worker processes (one at least;
+    each calls ``setup()`` first): a run that crashes or passes a limit is a stopped row,
+    the other runs go on."""
     limits = limits or RunLimits()
     guard = JobLimits(limits.timeout_s, limits.memory_mb)
     try:
-        for task, result in supervise(tasks, execute_case, max(1, workers), guard):
+        for task, result in supervise(tasks, execute_case, max(1, workers), guard, setup):
             yield Outcome(_stopped_row(task, result)) if isinstance(result, Stopped) else result
     except WorkerStartError as exc:
         raise ConfigError(f"suite: {exc}; their error is above on stderr") from None
@@ -459,13 +461,15 @@ def run_suite(
     on_plan: Callable[[Plan], Any] | None = None,
     rerun_failed: bool = False,
     limits: RunLimits | None = None,
+    worker_setup: Callable[[], object] | None = None,
 ) -> pd.DataFrame:
     """Run the ``cases`` not yet stored in ``out`` (all with ``rerun``; with
     ``rerun_failed``, the crashed, timed-out and out-of-memory ones too); returns the table.
 
     ``on_plan`` hears the plan (runs reused and to compute) before the first run;
     ``progress`` hears every finished or reused run; ``limits`` are the local runs'
-    wall-time and memory limits."""
+    wall-time and memory limits; ``worker_setup`` (importable by name) runs in each local
+    worker before its first run."""
     labels = [case.label() for case in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("suite: two cases have the same key (their rows would collide)")
@@ -486,7 +490,7 @@ def run_suite(
         progress(plan.reused)
     local = workers or usable_cores()
     results = (_dask_results(plan.todo, scheduler) if scheduler
-               else _local_results(plan.todo, local, limits))  # fmt: skip
+               else _local_results(plan.todo, local, limits, worker_setup))  # fmt: skip
     side_by_side = np.nan if scheduler else max(1, min(local, len(plan.todo)))
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
