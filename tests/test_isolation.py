@@ -215,3 +215,25 @@ def test_the_workers_die_with_the_suite(tmp_path: Path) -> None:
     proc.communicate(timeout=30)
     assert _wait(lambda: not any(_alive(p) for p in workers), 10.0)
     assert sorted(load_results(out).status) == ["ok", "ok"]
+
+
+def test_a_crash_in_conformance_is_a_non_conformance_with_its_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``conformance`` judges each solver in a supervised worker: the segfaulting plugin
+    does not conform, for that reason; pmp, judged beside it, conforms as alone."""
+    out = tmp_path / "out"
+    code = main(["conformance", "--solver", f"pmp,{plugin('SegfaultAtFifth')}",
+                 "--per-class", "1", "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert "verdict: pmp conforms" in err
+    assert (
+        f"verdict: {plugin('SegfaultAtFifth')} does not conform (contract converged): the "
+        "check did not finish: its process was killed by signal 11 (SIGSEGV)"
+    ) in err
+    verdicts = pd.read_csv(out / "conformance_verdicts.csv").set_index("solver")
+    crashed = verdicts.loc[plugin("SegfaultAtFifth")]
+    assert not crashed.conforms and crashed.instances == 0
+    assert "killed by signal 11 (SIGSEGV)" in crashed.reason
+    assert bool(verdicts.loc["pmp"].conforms)

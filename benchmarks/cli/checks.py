@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import math
 import multiprocessing
 import sys
 import time
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.io import write_csv
+from benchmarks.harness.isolation import JobLimits, StepCounter, Stopped, supervise
 from benchmarks.harness.suite_config import parse_solver, split_specs
 from benchmarks.studies.conformance import Candidate
 from formulations.errors import ConfigError
@@ -77,6 +79,40 @@ def in_order(fn: Callable[..., Any], items: list[Any], workers: int, *args: Any)
         yield from pool.map(fn, items, *([a] * len(items) for a in args))
 
 
+def _call(job: tuple[Callable[..., Any], Any, tuple[Any, ...]], _: StepCounter) -> Any:
+    fn, item, args = job
+    return fn(item, *args)
+
+
+def isolated_in_order(fn: Callable[..., Any], items: list[Any], workers: int, *args: Any
+                      ) -> Iterator[Any]:  # fmt: skip
+    """``fn(item, *args)`` for each item, in the items' order, each in a supervised worker
+    process (``workers`` of them, one at least, :mod:`benchmarks.harness.isolation`): an
+    item whose process dies or passes the memory limit
+    (:data:`~benchmarks.harness.suite.DEFAULT_MEMORY_LIMIT_MB`) is a
+    :class:`~benchmarks.harness.isolation.Stopped`, the others go on."""
+    from benchmarks.harness.suite import DEFAULT_MEMORY_LIMIT_MB
+
+    jobs = [(fn, item, args) for item in items]
+    index = {id(job): i for i, job in enumerate(jobs)}
+    done: dict[int, Any] = {}
+    limits: JobLimits[Any] = JobLimits(lambda _: math.inf, DEFAULT_MEMORY_LIMIT_MB)
+    following = 0
+    for job, result in supervise(jobs, _call, min(max(1, workers), len(jobs)), limits):
+        done[index[id(job)]] = result
+        while following in done:
+            yield done.pop(following)
+            following += 1
+
+
+def stopped_text(stop: Stopped) -> str:
+    """What became of a check whose process ended: ``its process was killed by signal 11
+    (SIGSEGV) after 3.2 s``."""
+    if stop.status == "crashed":
+        return f"its process {stop.how()} after {stop.elapsed_s:.1f} s"
+    return f"its process passed the memory limit of {stop.limit:g} MB after {stop.elapsed_s:.1f} s"
+
+
 def candidates(text: str, where: str) -> list[Candidate]:
     """The solvers named by a comma-separated list of specs (``registered`` expands);
     ``where``: the option the errors name."""
@@ -96,21 +132,25 @@ def _cmd_conformance(args: argparse.Namespace) -> int:
 
     from benchmarks.studies import conformance_tables as tables
     from benchmarks.studies.certified_set import DATA, load_set
-    from benchmarks.studies.conformance import check
+    from benchmarks.studies.conformance import check, stopped_verdict
 
     chosen = candidates(args.solver, "--solver")  # validates every spec first
     path = args.set or DATA
     cset = load_set(path)
     unexpected = []
     n = len(cset.instances) if args.per_class is None else f"{args.per_class} per class of"
-    results = in_order(check, chosen, args.workers, cset, args.per_class)
-    for candidate, (rows, loops, verdict) in zip(chosen, results, strict=True):
+    results = isolated_in_order(check, chosen, args.workers, cset, args.per_class)
+    for candidate, result in zip(chosen, results, strict=True):
         print(f"\nconformance of {candidate.label}: {n} instances of {path} (sha256 "
               f"{cset.sha256[:12]}...), {len(cset.closed_loops)} closed loops",
               file=sys.stderr)  # fmt: skip
+        rows, loops, verdict = (([], [], stopped_verdict(candidate, stopped_text(result)))
+                                if isinstance(result, Stopped) else result)  # fmt: skip
         frame, loop_frame = pd.DataFrame(rows), pd.DataFrame(loops)
         print(f"tolerances: {verdict.tolerance_text}", file=sys.stderr)
-        print(tables.text_table(tables.class_table(frame), tables.CLASS_COLUMNS), file=sys.stderr)
+        if rows:
+            print(tables.text_table(tables.class_table(frame), tables.CLASS_COLUMNS),
+                  file=sys.stderr)  # fmt: skip
         if loops:
             print(tables.text_table(tables.loop_table(loop_frame), tables.LOOP_COLUMNS),
                   file=sys.stderr)  # fmt: skip

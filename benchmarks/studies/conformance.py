@@ -308,6 +308,15 @@ def verdict(candidate: Candidate, rows: list[dict[str, Any]], loops: list[dict[s
                    notes, accuracy)  # fmt: skip
 
 
+def stopped_verdict(candidate: Candidate, how: str) -> Verdict:
+    """The verdict on a solver whose conformance run did not finish (its process crashed
+    or passed a limit; ``how`` says what happened): it does not conform, for that reason."""
+    tol = tolerances(candidate.contract)
+    return Verdict(candidate.label, candidate.contract, False,
+                   [f"the check did not finish: {how}"], tol.describe(None),
+                   candidate.declared)  # fmt: skip
+
+
 def check(
     candidate: Candidate,
     cset: CertifiedSet,

@@ -87,12 +87,16 @@ def text_table(frame: pd.DataFrame, columns: list[tuple[str, str, str]]) -> str:
 
 
 def verdict_row(v: Verdict, rows: pd.DataFrame, sha256: str) -> dict[str, Any]:
-    """The stored summary of one verdict."""
+    """The stored summary of one verdict (``rows`` empty: no instance was judged)."""
+    if rows.empty:
+        rows = pd.DataFrame(columns=["passed", "matched", "match_gap_rel", "first_input_err",
+                                     "time_ms"], dtype=float)  # fmt: skip
     return {
         "solver": v.solver, "contract": v.contract, "conforms": v.conforms,
         "declared": v.declared, "reason": "; ".join(v.reasons), "notes": "; ".join(v.notes),
         "tolerances": v.tolerance_text, "accuracy": v.accuracy, "instances": len(rows),
-        "passed": int(rows.passed.sum()), "at_global": int((rows.matched == "global").sum()),
+        "passed": int(rows.passed.astype(bool).sum()),
+        "at_global": int((rows.matched == "global").sum()),
         "gap_median": float(rows.match_gap_rel.median()),
         "gap_max": float(rows.match_gap_rel.max()),
         "first_input_max": float(rows.first_input_err.max()),
@@ -100,17 +104,20 @@ def verdict_row(v: Verdict, rows: pd.DataFrame, sha256: str) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _merge(path: Path, new: pd.DataFrame) -> None:
-    """Replace the rows of ``new``'s solvers in ``path`` (kept sorted by solver)."""
+def _merge(path: Path, new: pd.DataFrame, solvers: set[str]) -> None:
+    """Replace the rows of ``solvers`` in ``path`` by ``new`` (kept sorted by solver; a
+    solver whose check did not finish has no new rows, and loses its old ones)."""
     if path.is_file():
         old = pd.read_csv(path)
-        new = pd.concat([old[~old.solver.isin(set(new.solver))], new], ignore_index=True)
-    write_csv(path, new.sort_values("solver", kind="stable"))
+        new = pd.concat([old[~old.solver.isin(solvers)], new], ignore_index=True)
+    if "solver" in new:
+        write_csv(path, new.sort_values("solver", kind="stable"))
 
 
 def store(out: Path, rows: pd.DataFrame, loops: pd.DataFrame, verdicts: pd.DataFrame) -> None:
     """Write (merge) the three conformance files into the results folder ``out``."""
-    _merge(out / CONFORMANCE_INSTANCES_CSV, rows)
-    if not loops.empty:
-        _merge(out / CONFORMANCE_LOOPS_CSV, loops)
-    _merge(out / CONFORMANCE_VERDICTS_CSV, verdicts)
+    solvers = set(verdicts.solver)
+    _merge(out / CONFORMANCE_INSTANCES_CSV, rows, solvers)
+    if not loops.empty or (out / CONFORMANCE_LOOPS_CSV).is_file():
+        _merge(out / CONFORMANCE_LOOPS_CSV, loops, solvers)
+    _merge(out / CONFORMANCE_VERDICTS_CSV, verdicts, solvers)
