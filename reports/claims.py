@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.studies.registry import HORIZON_CSV
+from benchmarks.studies.files import HORIZON_CSV
 from formulations.scenario import Scenario
 from reports.analysis import median_step_ms
 from reports.common import (

@@ -17,8 +17,7 @@ import pandas as pd
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.store import load_results
-from benchmarks.studies.horizon import TRIMMED, loglog_slope
-from benchmarks.studies.registry import (
+from benchmarks.studies.files import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,
     HORIZON_CSV,
@@ -29,6 +28,7 @@ from benchmarks.studies.registry import (
     SPEED_DIR,
     STAGES_JSON,
 )
+from benchmarks.studies.horizon import TRIMMED, loglog_slope
 from reports import solver_checks
 from reports.analysis import RANKED, fastest_peer, ranking_means, wilson_interval
 from reports.common import (
@@ -83,7 +83,8 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     title = (
         f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
         f"scenario (within {offset:g} m of the start, any heading); success = converged "
-        "and moving along the path, no bound violated, never diverged, every solve within dt"
+        "and moving along the path, no bound violated, never diverged (the code and the inputs "
+        "decide it; 'over budget' counts the runs with a solve longer than dt, a timing figure)"
     )
     header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
               "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
@@ -235,6 +236,7 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
 
 
 SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
+PROTOCOL_CONDITIONS = "the timing protocol: one pinned CPU, solvers interleaved pass by pass"
 STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
 
 
@@ -467,9 +469,12 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         "order of the N columns, and the log-log slope of the time divided by the "
         "iterations, which separates the work an iteration from the iterations' growth "
         "(equal to the slope where the iterations do not change). Paper scenario from its "
-        f"start, {_steps(study)}logistic beta = 1, two workers in parallel; docs/scores.md "
-        "(Horizon study) says why the study runs the steps it does"
-    )
+        f"start, {_steps(study)}logistic beta = 1; "
+        + (f"timed under the timing protocol (CPU time, one pinned CPU, median over "
+           f"{int(study.passes.max())} passes, the solvers interleaved)"
+           if "passes" in study else "timed on two workers in parallel")
+        + "; docs/scores.md (Horizon study) says why the study runs the steps it does"
+    )  # fmt: skip
     return table(
         title,
         [
@@ -495,11 +500,14 @@ def environment_table(env: dict[str, Any]) -> list[list[str]]:
 
 
 def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
-    """From ``root``/speed (``configs/speed.toml`` run with one worker) when it is there,
-    else from the study's own runs; with the conformance results' accuracy columns when
+    """From the study's runs when the timing protocol timed them all, else from
+    ``root``/speed (``configs/speed.toml`` run with one worker) when it is there, else from
+    the study's own runs as they were timed; with the conformance results' accuracy columns when
     ``root`` holds them."""
     speed_root = root / SPEED_DIR
     accuracy = solver_checks.accuracy_reached(root)
+    if "timed_by" in t and bool((common_runs(t).timed_by == "protocol").all()):
+        return speed_target_table(t, PROTOCOL_CONDITIONS, accuracy)
     if (speed_root / RESULTS_CSV).is_file():
         return speed_target_table(prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
                                   accuracy)  # fmt: skip

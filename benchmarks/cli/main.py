@@ -21,6 +21,10 @@ from typing import Any, NoReturn
 import numpy as np
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
+from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
+from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
+from benchmarks.cli.parity_command import EXAMPLES as PARITY_EXAMPLES
+from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
@@ -32,8 +36,11 @@ from benchmarks.harness.policies import (
     resolve_policy_options,
 )
 from benchmarks.harness.store import StoreError
+from benchmarks.studies.contract import positive_int
+from benchmarks.studies.files import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from benchmarks.studies.horizon import STEPS
-from benchmarks.studies.registry import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
+from benchmarks.studies.registry import studies
+from benchmarks.studies.timing import PASSES
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
@@ -73,14 +80,7 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+_positive_int = positive_int
 
 
 SCENARIO_HELP = f"a named scenario ({', '.join(NAMED_SCENARIOS)}) or FILE.toml"
@@ -144,8 +144,10 @@ examples:
   python -m benchmarks suite --config quick --out out/quick
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
-  # on a Dask cluster (start the workers from the repository root)
-  python -m benchmarks suite --config my-study.toml --scheduler tcp://10.0.0.1:8786 --out out/s
+  # on a Dask cluster over TLS (certificates: tls-certs; start the workers from the
+  # repository root, README: Run a study)
+  python -m benchmarks suite --config my-study.toml --scheduler tls://10.0.0.1:8786 \
+      --tls-dir tls --out out/s
 """,
     "report": """
 examples:
@@ -225,6 +227,8 @@ examples:
   # regenerate the certified open-loop problem set (a minute or two; reproducible)
   python -m benchmarks certify --out benchmarks/data/certified.json
 """,
+    **INFO_EXAMPLES,
+    "parity": PARITY_EXAMPLES,
 }
 """One epilog per command: ``python -m benchmarks COMMAND --help`` shows these examples."""
 
@@ -309,7 +313,11 @@ def _add_study_parsers(sub: Any) -> None:
         help="local processes (default: the number of cores)",
     )
     where_run.add_argument("--scheduler", default=None,
-                           help="Dask scheduler address (tcp://HOST:PORT)")  # fmt: skip
+                           help="Dask scheduler address (tls://HOST:PORT with --tls-dir; "
+                           "tcp://HOST:PORT on loopback)")  # fmt: skip
+    suite.add_argument("--tls-dir", type=Path, default=None, metavar="DIR",
+                       help="with --scheduler tls://...: the folder tls-certs wrote (its "
+                       "ca.pem, client.pem, client-key.pem)")  # fmt: skip
     suite.add_argument("--rerun", action="store_true", help="redo runs already stored")
     suite.add_argument("--rerun-failed", action="store_true",
                        help="redo the stored runs that crashed, timed out or ran out of "
@@ -334,7 +342,10 @@ def _add_study_parsers(sub: Any) -> None:
     horizon.add_argument("--solvers", default=None,
                          help="comma-separated specs (default: the study's own list)")  # fmt: skip
     horizon.add_argument("--workers", type=_positive_int, default=None,
-                         help="local processes (default: the number of cores)")  # fmt: skip
+                         help="local processes that compile the points first (default: the "
+                         "number of cores)")  # fmt: skip
+    horizon.add_argument("--passes", type=_positive_int, default=PASSES,
+                         help=f"timed passes (default {PASSES})")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
 
@@ -383,6 +394,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=None, help="the output folder")
 
     add_check_parsers(lambda name, text: _command(sub, name, text), _spec_help(), _positive_int)
+    for study in studies():  # the studies' own sub-commands
+        if study.command is not None:
+            EXAMPLES[study.name] = study.command.examples
+            study.command.add_arguments(_command(sub, study.name, study.command.help))
+    add_parity_parser(lambda name, text: _command(sub, name, text), _positive_int)
+    add_info_parsers(lambda name, text: _command(sub, name, text), _positive_int)
 
     perf = _command(sub, "perf-check", "gate the quick suite and micro-benchmarks")
     perf.add_argument("--solvers", default=None, help="comma-separated subset (default: all)")
@@ -451,7 +468,12 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
           "steps a point (a first run compiles each solver at each N first: a long compile "
           "says so)", file=sys.stderr)  # fmt: skip
     table = horizon_study(
-        args.out, steps=args.steps, horizons=horizons, solvers=chosen, workers=args.workers
+        args.out,
+        steps=args.steps,
+        horizons=horizons,
+        solvers=chosen,
+        workers=args.workers,
+        passes=args.passes,
     )
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())
@@ -554,6 +576,21 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
                   f"path to study convergence", file=sys.stderr)  # fmt: skip
 
 
+def _use_tls(scheduler: str | None, tls_dir: Path | None) -> None:
+    """``--tls-dir``'s client certificate made this process's Dask TLS configuration; a
+    warning for a plain ``tcp://`` scheduler off loopback (anyone who reaches its port can
+    run code there)."""
+    from benchmarks.harness.tls import plain_tcp_warning, use_client_certificate
+
+    if tls_dir is not None:
+        if not (scheduler or "").startswith("tls://"):
+            raise ConfigError("--tls-dir: applies only with --scheduler tls://HOST:PORT")
+        use_client_certificate(tls_dir)
+    warning = plain_tcp_warning(scheduler or "")
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+
+
 def _cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.harness.outcome import STOPPED
     from benchmarks.harness.store import load_results
@@ -564,6 +601,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     if args.out.is_dir():
         load_results(args.out)  # a folder that holds something else fails here, before any run
+    _use_tls(args.scheduler, args.tls_dir)
     if args.scheduler:
         from benchmarks.harness.suite import connect
 
@@ -829,11 +867,15 @@ def _cmd_limit(args: argparse.Namespace) -> int:
     return 0
 
 
+STUDY_COMMANDS = {s.name: s.command.main for s in studies() if s.command is not None}
+"""The sub-commands the studies declare."""
+
 COMMANDS = {"run": _cmd_run, "pareto": _cmd_pareto, "limit": _cmd_limit, "solve": _cmd_solve,
             "suite": _cmd_suite, "report": _cmd_report, "perf-check": _cmd_perf_check,
             "horizon": _cmd_horizon, "scenario": _cmd_scenario, "export": _cmd_export,
-            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead,
-            **CHECK_COMMANDS}  # fmt: skip
+            "bench": _cmd_bench, "compile-ahead": _cmd_compile_ahead, **STUDY_COMMANDS,
+            "parity": cmd_parity,
+            **CHECK_COMMANDS, **INFO_COMMANDS}  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
