@@ -117,7 +117,7 @@ CASES = [
     ((*RUN, "--scenario", "inf_mass.toml"), "error: vehicle.m: must be finite, got inf"),
     (("scenario", "damping.toml"), "error: vehicle.D_u: must be >= 0 (N s^2/m^2), got -100"),
     (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "
-     "default, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
+     "default, parity, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
     (("compile-ahead", "--config", "robustnes"), "error: config: unknown name 'robustnes' (known: "),
     (("solvers", "ipopt", "sqpp"), "error: solver: unknown solver 'sqpp' (known: ipopt, "),
     ((*QUICK, "--scheduler", "tcp://127.0.0.1:1", "--tls-dir", "empty_dir", "--out", "OUT"),
