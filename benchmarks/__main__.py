@@ -1,9 +1,8 @@
 """``python -m benchmarks``: the suite's command line.
 
 Solves are timed single-threaded: the BLAS thread pools are limited to one thread before
-numpy loads (inherited by the suite's worker processes). Measured: SciPy's L-BFGS-B in the
-example plugin ran 2-7x slower with OpenBLAS's default of one thread per core on this
-shared 2-core machine; the registered solvers' times are unchanged.
+numpy loads (inherited by the suite's worker processes), since a thread per core slows
+small solves on a shared machine (docs/timing.md, "Single-threaded BLAS").
 """
 
 import os

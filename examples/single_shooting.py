@@ -8,10 +8,9 @@ its gradient come from one CasADi function (reverse-mode AD of
 objective by its value at the starting point, so that one tolerance fits every instance.
 
 L-BFGS-B stops when its line search can no longer reduce f, which on this ill-conditioned
-problem can happen far from a minimum (measured on the certified set: one instance 2e-3
-above the optimum with a projected gradient of 4e-3, reported as converged). So the solve
-restarts L-BFGS-B from its own answer, with a fresh curvature memory, until a restart no
-longer lowers f by more than ``tol`` (relative): only then is the status SUCCESS; out of
+problem can happen far from a minimum, reported as converged (docs/adding-a-solver.md).
+So the solve restarts L-BFGS-B from its own answer, with a fresh curvature memory, until a
+restart no longer lowers f by more than ``tol`` (relative): only then is the status SUCCESS; out of
 restarts it is ITERATION_LIMIT. Conformance checks exactly this honesty.
 
 Run it as a plugin, without editing the suite::

@@ -2,12 +2,12 @@
 objects it built before.
 
 A suite sets the same solver up on the same scenario once per weighting and seed, and a
-solver's set-up spends most of its time building CasADi graphs from the problem (the PMP's
-Riccati iteration ~0.1 s, the SQP's linearisation ~0.05 s) and then serialising them to
-find their compiled library. The graphs depend on the problem's functions and on the
-builder's options only, never on the initial state or the run, and CasADi functions are
-immutable: a builder decorated with :func:`per_process` builds them once per process and
-returns the very same objects afterwards. Solvers still create their own state (buffers,
+solver's set-up spends most of its time building CasADi graphs from the problem and then
+serialising them to find their compiled library (docs/solvers.md, "Compiled code"). The
+graphs depend on the problem's functions and on the builder's options only, never on the
+initial state or the run, and CasADi functions are immutable: a builder decorated with
+:func:`per_process` builds them once per process and returns the very same objects
+afterwards. Solvers still create their own state (buffers,
 QP solvers, warm starts) at every set-up.
 
 A :class:`~formulations.problem.Problem` argument is keyed by its ``graph_key`` (the scenario

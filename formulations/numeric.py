@@ -1,8 +1,9 @@
 """Low-overhead numeric evaluation of CasADi functions on preallocated numpy buffers.
 
-A plain ``Function.__call__`` from Python costs ~16 us of conversions per call; through
-``Function.buffer()`` the same evaluation costs ~0.2 us plus the function itself. Solvers
-that call small functions many times per sampling instant use this wrapper.
+A plain ``Function.__call__`` from Python converts its arguments and results at every
+call, which costs far more than a small function's own evaluation; ``Function.buffer()``
+evaluates on fixed buffers instead (docs/solvers.md, "Compiled code"). Solvers that call
+small functions many times per sampling instant use this wrapper.
 """
 
 from __future__ import annotations

@@ -117,9 +117,9 @@ class Problem:
         return np.concatenate([out[:NX], estimate])
 
     def _buffered(self, name: str) -> BufferedFunction:
-        """The function ``name`` evaluated on numpy buffers, made on first use: a plain
-        call from Python spends ~0.1-0.2 ms on conversions, the buffered one ~1 us (the
-        closed loop evaluates these at every sampling instant)."""
+        """The function ``name`` evaluated on numpy buffers, made on first use, without a
+        plain call's conversions (the closed loop evaluates these at every sampling
+        instant)."""
         cache: dict[str, BufferedFunction] = self.__dict__.setdefault("_buffers", {})
         if name not in cache:
             cache[name] = BufferedFunction(getattr(self, name))
@@ -147,8 +147,8 @@ class Problem:
         return alpha * j1 + (1.0 - alpha) * j2, j1, j2
 
     def euler_step(self, xi: FloatArray, w: FloatArray) -> FloatArray:
-        """``step`` evaluated on numpy buffers (~1 us instead of ~30 us of conversions:
-        the shift of every warm start calls it once per sampling instant)."""
+        """``step`` evaluated on numpy buffers, without a plain call's conversions (the
+        shift of every warm start calls it once per sampling instant)."""
         out: FloatArray = self._buffered("step")(np.asarray(xi, float),
                                                  np.asarray(w, float))[0].copy()  # fmt: skip
         return out
@@ -273,8 +273,8 @@ def graph_scenario(scenario: Scenario) -> tuple[object, ...]:
 
 
 def build_problem(scenario: Scenario) -> Problem:
-    """Every CasADi function of ``scenario``'s optimal control problem (untimed, ~15 ms;
-    built once per process for each :func:`graph_scenario`, the functions shared)."""
+    """Every CasADi function of ``scenario``'s optimal control problem (untimed; built
+    once per process for each :func:`graph_scenario`, the functions shared)."""
     return dataclasses.replace(_problem_of(*graph_scenario(scenario)), scenario=scenario)
 
 

@@ -68,16 +68,16 @@ REGULARIZATIONS = ("NO_REGULARIZE", "MIRROR", "PROJECT", "PROJECT_REDUC_HESS", "
 HPIPM_MODES = ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST")
 GLOBALIZATIONS = ("FIXED_STEP", "MERIT_BACKTRACKING")
 STAT_TOL_FACTOR = 100.0
-"""The stationarity tolerance in units of ``tol`` (absolute, like acados's): measured at
-N = 40 (paper, 60 steps), with 1e-8 one warm solve stalled at 1.5e-8 and ran to the
-100-iteration cap; 1e-6 is about 1e-11 of the largest gradient entries."""
+"""The stationarity tolerance in units of ``tol`` (absolute, like acados's, on gradient
+entries up to 1e5, where ``tol`` itself stalls solves; docs/solvers.md, "acados-rti and
+acados-sqp")."""
 QPOASES_MAX_N = 10
 """The longest horizon at which ``acados-sqp`` takes qpOASES on the fully condensed exact
-Hessian: measured, it converges at N = 10 and fails from N = 20 (docs/solvers.md)."""
+Hessian: it converges at N = 10 and fails from N = 20 (docs/solvers.md)."""
 REDUCED_PROJECTION_MAX_N = 40
 """The longest horizon at which ``acados-sqp`` projects the reduced Hessian
-(PROJECT_REDUC_HESS); beyond it, the stage blocks (PROJECT): measured, the first QP from the
-paper's initial state fails with PROJECT_REDUC_HESS at N = 80 (docs/solvers.md)."""
+(PROJECT_REDUC_HESS); beyond it, the stage blocks (PROJECT): at N = 80 the first QP from the
+paper's initial state fails with PROJECT_REDUC_HESS (docs/solvers.md)."""
 
 
 def acados_folder() -> Path:

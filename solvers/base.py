@@ -158,10 +158,8 @@ class J1Bounded(Protocol):
 
 BUDGET_USE = 0.8
 """The fraction of a time budget that a solver's own stopping rule plans to use; the rest
-is the margin for an iteration slower than those before it, and the return. Measured in
-deadline mode on this loaded 2-core machine: planning to the whole 100 ms budget, an SQP
-iteration at circle-centre (8.7 ms on average) overran the slowest one before it and
-the decision took 113 ms."""
+is the margin for an iteration slower than those before it, and the return (planning to
+the whole budget overran it: docs/solvers.md, "Deadlines")."""
 
 
 @dataclass

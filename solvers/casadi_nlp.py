@@ -162,9 +162,8 @@ class FatropSolver(_NlpsolBase):
     mu_init : float
         Initial barrier parameter. A warm start sits near the optimum, where a small
         barrier keeps the iterates there; FATROP's default (1e-1) pushes them back towards
-        the middle of the bounds first. Measured from the paper's initial state (cold,
-        alpha = 0.5 / 0.62 / 0.9): 12 / 14 / 17 iterations at 1e-5, 12 / 16 / 26 at 1e-1,
-        the same optimum.
+        the middle of the bounds first (fewer iterations, the same optimum:
+        docs/solvers.md, "fatrop and casadi-sqp").
     max_iter : int
         FATROP iterations per solve.
     """

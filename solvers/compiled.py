@@ -1,11 +1,11 @@
 """Compile CasADi functions to C once and load them back (a cache keyed by the C source).
 
-The interpreted CasADi virtual machine evaluates a large SX graph (e.g. the PMP Newton
-system, ~60k instructions at N = 10) about 4x slower than the same graph compiled with
-``gcc -O1``. ``-O2`` and ``-O3`` were measured no faster on this graph and take 6x longer to
-compile. Compiled libraries are cached in ``.cache/compiled/`` at the repository root (or
-``$MOMPC_CACHE``). Without a C compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted
-functions are used and the solver records that in its settings.
+The interpreted CasADi virtual machine evaluates a large SX graph several times slower
+than the same graph compiled with gcc; ``-O1`` is the default level, and callers choose
+another per function where it is faster (docs/solvers.md, "Compiled code"). Compiled
+libraries are cached in ``.cache/compiled/`` at the repository root (or ``$MOMPC_CACHE``).
+Without a C compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted functions are used
+and the solver records that in its settings.
 
 The cache is safe to share between processes and to interrupt:
 
@@ -48,12 +48,9 @@ FLAGS = ("-O1", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
 SECONDS_PER_MB = 8.0
-"""gcc -O1 time per MB of generated C, s. Measured on this repository's functions, one
-compile alone on a core: 5-12 s/MB (qp_condensed_N10 3.4 MB in 19 s, pmp_dense_N20 4.6 MB
-in 23 s, fatrop_fatrop_N10 on the spline 2.6 MB in 22 s, fatrop_fatrop_N80 3.2 MB in
-37 s, sqp_exact_N40 1.6 MB in 11.5 s at -Og); up to twice that beside other work. The C
-size predicts it better than the instruction count. A guide for the announcement, not a
-promise."""
+"""gcc -O1 time per MB of generated C, s, from this repository's functions (the C size
+predicts it better than the instruction count; docs/solvers.md, "Compiled code"). A guide
+for the announcement, not a promise."""
 ANNOUNCE_S = 10.0
 """Compiles expected to take longer than this (s) are announced on stderr."""
 STALE_TEMP_AGE_S = 60.0
@@ -249,8 +246,7 @@ class CompiledFunctions:
 _LOADED: dict[tuple[str, ...], CompiledFunctions] = {}
 """Functions this process already compiled or loaded, by :func:`_memo_key`: the next
 solver built on the same graphs (the suite's next run of a solver and scenario) reuses
-them instead of generating their C again to find the cached library (0.5 s for the PMP
-at N = 10)."""
+them instead of generating their C again to find the cached library."""
 
 
 _KEYS: OrderedDict[tuple[object, ...], tuple[list[ca.Function], tuple[str, ...] | None]] = (
@@ -258,7 +254,7 @@ _KEYS: OrderedDict[tuple[object, ...], tuple[list[ca.Function], tuple[str, ...] 
 )
 """:func:`_memo_key` of the very function objects it was computed for (kept alive here,
 so that their ids stay theirs): the graphs a builder memoised per process
-(:mod:`formulations.graph_memo`) returns again are not serialised again (20-40 ms)."""
+(:mod:`formulations.graph_memo`) returns again are not serialised again."""
 MAX_KEYS = 64
 
 
@@ -378,13 +374,13 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
 
 FLAT_MAX_N = 10
 """Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
-SX graph up to this horizon. Measured at N = 10: an exact-Hessian SQP linearisation 12 us
-flat against 41 us as an MX graph at -O1 (compile 5-18 s); at N = 20 a flat PMP iteration
-took 66 s of gcc, so longer horizons keep the MX graph (its loops make its code size
-independent of N). Each caller picks gcc's level for the flat and the looped graphs by
-measurement (see :func:`compile_stagewise`). The PMP's Riccati step does not use this: its
-fused stage kernels are as fast as MX graphs (16 us against 14 us flat at N = 10, 31 s of
-gcc flat) and compile at -O2 at every N (:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`)."""
+SX graph up to this horizon, where the flat graph evaluates faster; longer horizons keep
+the MX graph, whose loops make its code size, and gcc's time, independent of N. Each
+caller picks gcc's level for the flat and the looped graphs (see
+:func:`compile_stagewise`). The PMP's Riccati step does not use this: its fused stage
+kernels are as fast as MX graphs and compile at -O2 at every N
+(:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`; figures in docs/solvers.md, "Compiled
+code")."""
 FLAT_MAX_INSTRUCTIONS = 70_000
 """Flat graphs larger than this keep the MX graph at any N: the spline path's exact SQP
 linearisation (77k instructions flat; the other scenarios' 32-57k) linearises as fast
@@ -408,12 +404,8 @@ def stagewise_graphs(functions: list[ca.Function], N: int, flat_max_n: int = FLA
 def compile_stagewise(tag: str, functions: list[ca.Function], N: int, flat_level: str = "-O1",
                       loop_level: str = "-O1") -> tuple[list[ca.Function], str]:  # fmt: skip
     """:func:`compile_functions` of stage-wise ``functions`` of horizon ``N``: flat SX at
-    ``flat_level`` up to :data:`FLAT_MAX_N`, the MX graphs at ``loop_level`` beyond.
-
-    The levels measured on the flat graphs at N = 10 (gcc CPU time; the best of 15 rounds
-    of each function, one process): the PMP's Newton iteration 9.1 us at -O1, 9.0 at -O2,
-    9.6 at -Og, 52 at -O0 (gcc 12, 16, 9.5 and 1.9 s); the SQP's exact linearisation 11.5
-    us at -O1, 8.1 at -O2, 10.1 at -Og (gcc 6.6, 13.2 and 3.3 s)."""
+    ``flat_level`` up to :data:`FLAT_MAX_N`, the MX graphs at ``loop_level`` beyond (the
+    levels' timings: docs/solvers.md, "Compiled code")."""
     compiled = compile_stagewise_located(tag, functions, N, flat_level, loop_level)
     return compiled.functions, compiled.note
 
@@ -465,7 +457,7 @@ def compiled_nlpsol(
 _NLP_LIBRARIES: dict[tuple[str, ...], tuple[Path, str]] = {}
 """:func:`compiled_nlpsol`'s libraries in this process, by :func:`_nlp_key`: the next set-up
 of the same NLP loads its library at once, without generating the plugin's functions and
-their C again (about 0.1 s)."""
+their C again."""
 
 
 def _nlp_key(tag: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]

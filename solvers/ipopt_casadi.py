@@ -62,10 +62,8 @@ class BudgetCallback(ca.Callback):
     solve's :class:`~solvers.base.Stopwatch` whether another fits (time so far plus the
     longest iteration so far within 0.8 of the budget) and otherwise stops IPOPT
     (``User_Requested_Stop``). ``max_wall_time`` alone is checked only after an iteration
-    has overrun: measured in the Monte-Carlo runs of ``current`` (loaded machine), IPOPT
-    stopped by it at 80 ms took 103-105 ms. The Python callback costs about 0.4 ms a step
-    (paper, beta = 1: median 2.5-2.7 ms without a budget, 2.9-3.1 ms with one); it is
-    installed only under a budget."""
+    has overrun. The Python callback costs time at every iteration, so it is installed only
+    under a budget (docs/solvers.md, "Deadlines")."""
 
     def __init__(self, name: str, sizes: dict[str, int]) -> None:
         ca.Callback.__init__(self)
@@ -106,8 +104,8 @@ class IpoptSolver:
     compiled : bool
         The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
         Off by default: IPOPT's time goes into its own iterations and MUMPS, not into the
-        function evaluations (measured in closed loop, paper, beta = 1: 2.99 ms a step
-        compiled, 2.59 ms interpreted).
+        function evaluations, and compiling them did not make it faster (docs/solvers.md,
+        "fatrop and casadi-sqp").
     barrier_gamma : float or None
         If set, add the PMP solver's log barrier ``-gamma sum_k b(w_k)`` to the objective:
         IPOPT then solves exactly the barrier-augmented problem of ``pmp`` (a reference

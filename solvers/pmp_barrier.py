@@ -33,13 +33,12 @@ The lifted iteration (``lifted``, the default with the Riccati step; in the solv
 warm-started from the previous sampling instant's, a cold solve runs the plain iteration:
 from far starts the two reach different local minima). The single-shooting
 costates of an iterate carry its rollout's errors back through the dynamics, and over a
-long horizon they are far from the optimal ones: at N = 80 (paper scenario) they were
-~1e6 off at every warm start and the exact Newton matrix built with them indefinite at 14
-of 14, so that the solve crawled by Gauss-Newton steps. The costate curvature
-``lam^T d^2 h_d`` of the Newton matrix takes instead the costates that the previous
-step's subproblem predicts (``lam + t dlam``, the multipliers a multiple-shooting SQP
-carries), and at a warm start the previous solve's, advanced by one stage (~1e3 off; the
-matrix positive definite at 14 of 14). The residual ``F`` stays the exact gradient of
+long horizon they are far from the optimal ones, so that the exact Newton matrix built
+with them is indefinite and the solve crawls by Gauss-Newton steps (docs/solvers.md,
+"pmp"). The costate curvature ``lam^T d^2 h_d`` of the Newton matrix takes instead the
+costates that the previous step's subproblem predicts (``lam + t dlam``, the multipliers
+a multiple-shooting SQP carries), and at a warm start the previous solve's, advanced by
+one stage, which are much nearer the optimal ones. The residual ``F`` stays the exact gradient of
 ``Phi``: the solution and the convergence test are those of the plain iteration. The line
 search's trial points and the warm start are closed-loop rollouts under the step's
 Riccati gains (:mod:`solvers.pmp_feedback`), which keep the states near the predicted
@@ -302,11 +301,8 @@ class PmpNewtonSolver:
         solution the step is the distance to it (quadratic convergence), and it remains
         resolvable where the residual has reached its round-off floor (~1e-10 relative).
     max_iter : int
-        Newton iterations per solve (cold solves took 7-34 at N = 10 and 77 at N = 40 from
-        the paper's start; from the Monte-Carlo starts, 3 m off with any heading, 102-112,
-        80-99 of them Gauss-Newton steps: with a cap of 100 the first solve failed in 34 of
-        100 such runs over five scenarios; 300 leaves room and costs nothing where it
-        converges sooner).
+        Newton iterations per solve: room for the cold solves from far starts, at no cost
+        where a solve converges sooner (docs/solvers.md, "pmp").
         With ``realtime`` the budget is the method: the solve returns after ``max_iter``
         steps with status SUCCESS and ``info`` holds the residual measured before the last
         step (no extra evaluation is spent after it).
@@ -315,19 +311,12 @@ class PmpNewtonSolver:
     linear_solver : {"riccati", "dense"}
         How the Newton system is solved (see the module docstring).
     indefinite : {"gauss-newton", "shift"}
-        What replaces a Newton matrix that is not positive definite (Riccati only). Measured
-        with the plain iteration (``lifted=False``) from the paper's initial state: at
-        N = 80 the shift (mu up to 1e8-1e12, gradient-like steps) hit the 100-iteration cap
-        at 1.7x IPOPT's cost and every closed-loop step of the horizon study did too (15 of
-        15 failed); the Gauss-Newton step converges to
-        IPOPT's optimum in 36 iterations, and the horizon study's N = 80 steps in a median
-        of 16 with no failure. At N = 10 the two give identical closed-loop scores and
-        times (Gauss-Newton steps only in the first solves: 11 over a 200-step run), and
-        over 10 seeded far starts per scenario 4 failed solves instead of 10 (circle-centre)
-        and 14 instead of 15 (figure-eight). ``pmp-rt`` keeps the shift: its one step per
-        instant, taken in full from where the exact matrix is indefinite, ran its thrusts
-        onto their bounds (margin 0.18 -> 5e-7) and slowed convergence at beta = 10
-        (1.0 -> 1.6 s, paper; 2.4 s, paper-ff).
+        What replaces a Newton matrix that is not positive definite (Riccati only): the
+        Gauss-Newton step, a descent direction that converges over long horizons where the
+        shift's gradient-like steps stall, or the shift. ``pmp-rt`` keeps the shift: its
+        one step per instant, taken in full from where the exact matrix is indefinite,
+        runs its thrusts onto their bounds with the Gauss-Newton step (docs/solvers.md,
+        "pmp").
     lifted : bool
         Riccati only: the lifted Newton iteration of the module docstring (the Hessian's
         costates carried over, closed-loop trial points and warm start) in the solves

@@ -22,8 +22,8 @@ second derivatives and the Riccati step together, from the model's expressions, 
 CasADi keeps the structural zeros of ``A`` and ``B`` (``B`` is a constant diagonal here)
 and of the Hessian blocks; the cost-to-go matrix travels as its lower triangle. The
 passes are CasADi ``mapaccum`` over these kernels: the generated C holds each kernel once
-(its size grows with N only by the calls' argument set-up: 180 kB at N = 10, 310 kB at
-N = 80) and gcc compiles it in seconds at any N. Besides the direction ``d = dW`` the step
+(its size grows with N only by the calls' argument set-up; docs/solvers.md, "Compiled
+code") and gcc compiles it in seconds at any N. Besides the direction ``d = dW`` the step
 returns the stage gains ``dw_k = K_k dx_k + kff_k`` (:mod:`solvers.pmp_feedback` uses
 them) and the costates with the changes the subproblem predicts for them (the lifted
 iteration of :mod:`solvers.pmp_barrier`).

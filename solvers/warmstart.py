@@ -76,10 +76,9 @@ def strictly_inside(problem: Problem, inputs: FloatArray, fraction: float = 1e-3
 
 
 BOX_TOL = 1e-6
-"""Box excess (fraction of each input's range) that counts as a solver's round-off.
-Measured: an SQP-RTI step accepted at OSQP's ``eps_retry`` = 1e-8 (unpolished) left v_s
-9.4e-9 of its range above its bound; FATROP returns v_s up to 1e-8 above its bound (its
-bound relaxation), which the scorer would count as violations."""
+"""Box excess (fraction of each input's range) that counts as a solver's round-off and is
+clipped, so that the scorer does not count it as a violation (inexact QP solutions and
+FATROP's bound relaxation: docs/solvers.md, "The SQP's settings")."""
 
 
 def within_bounds(problem: Problem, inputs: FloatArray) -> FloatArray:

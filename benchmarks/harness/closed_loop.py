@@ -123,7 +123,7 @@ _SOLVING: dict[type, bool] = {}
 
 def _solving(policy: WeightPolicy | SolvingPolicy) -> bool:
     """``policy`` is a :class:`SolvingPolicy` (checked once per class: a protocol's
-    isinstance costs ~30 us, once per sampling instant)."""
+    isinstance is slow to run at every sampling instant)."""
     kind = type(policy)
     if kind not in _SOLVING:
         _SOLVING[kind] = isinstance(policy, SolvingPolicy)

@@ -24,8 +24,8 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 TIME_CONSTANT_S = 0.5
-"""Filter time constant of the estimate, s. Measured on ``turning-current-ofs`` (a 0.2 m/s
-current turning at 0.1 rad/s: the estimate lags by about ``tau`` times 0.02 m/s^2)."""
+"""Filter time constant of the estimate, s: the lag behind a turning current against the
+smoothing of the raw estimate (docs/problem.md, "Current estimate")."""
 
 
 def earth_velocity(state: FloatArray) -> FloatArray:

@@ -1,4 +1,4 @@
-"""What a result was measured on: package versions, git commit, machine."""
+"""What a result ran on: package versions, git commit, machine."""
 
 from __future__ import annotations
 

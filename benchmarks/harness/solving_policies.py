@@ -272,8 +272,7 @@ LexMethod = Literal["auto", "constraint", "weight"]
 
 ALPHA_FLOOR = 0.01
 """The low end of the weights the searches try before alpha = 0 (the pure speed objective,
-whose QP OSQP solves slowest: measured 112 ms and 32000 ADMM iterations from a closed-loop
-state, against 5 ms at alpha = 1)."""
+whose QP OSQP solves slowest: docs/problem.md, "Weight policies")."""
 
 
 @dataclass
@@ -281,9 +280,8 @@ class LexicographicWeight:
     """Minimise J1, then J2 subject to ``J1 <= J1* (1 + eps_rel) + eps_abs``.
 
     ``eps_abs`` (:meth:`slack`) is the J1 cost of holding a position error of ``tolerance_m``
-    over the horizon: a purely relative eps vanishes with J1* on the path (measured: J1* of
-    5e-4 at t = 15 s), which pins the speed objective (mean surge 0.04 m/s in scenario
-    paper with eps_abs = 1e-6).
+    over the horizon: a purely relative eps vanishes with J1* on the path, which pins the
+    speed objective (docs/problem.md, "Weight policies").
 
     ``method``: ``constraint`` (the solver's ``solve_bounded``), ``weight`` (the equivalent
     weighted sum, found by a bracketed root search on alpha), ``auto`` (constraint where the

@@ -100,8 +100,8 @@ BARRIER = Tolerances(
     first_input_frac=1e-3, strictly_inside=True, path_rms_rel=0.05, surge_abs=0.005,
 )  # fmt: skip
 """Theory: about 1 gamma of cost per active bound; 3 leaves room for the curvature of
-weakly active ones. The first input moves by up to 1e-3 of its range (measured 2e-4 at
-gamma = 1e-4 on the seeded states of the PMP tests)."""
+weakly active ones. The first input moves by up to 1e-3 of its range (docs/adding-a-solver.md,
+"Conformance")."""
 
 REAL_TIME = Tolerances(
     "real-time", judge_optimum=False, cost_rel=0.0, gammas_per_bound=0.0,

@@ -73,7 +73,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVER
     miss = ca.sumsqr(X[:2, K] - p_sigma)
     z = ca.vertcat(ca.vec(X), ca.vec(F), T, sigma)
     nlp = {"x": z, "f": T, "g": ca.vertcat(*g, miss)}
-    # expanded to SX: the MX graph's virtual machine took 37 s over the 14 scenarios, SX 17 s
+    # expanded to SX: about twice as fast as the MX graph's virtual machine (docs/scores.md)
     solver = ca.nlpsol("time_optimal", "ipopt", nlp, {
         "expand": True, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
         "ipopt.tol": 1e-8, "ipopt.max_iter": 500,

@@ -55,8 +55,8 @@ PASSES = 3
 """Timed passes; each figure's interval is over them."""
 WARMUP_PASSES = 1
 STEPS = 100
-"""Steps of each timed closed loop (10 s of the 20 s run: the approach, about 1 s, and
-path following): the first steps of the stored run, replayed exactly."""
+"""Steps of each timed closed loop (10 s of the 20 s run: the approach and path
+following): the first steps of the stored run, replayed exactly."""
 REPLAY_TOLERANCE = 1e-9
 """Largest difference of an applied input to the stored run's, relative to the input's
 range, for the timed run to count as the same run."""

@@ -1,6 +1,7 @@
 /* OSQP on the SQP's sparse QP through OSQP's C API (the library inside the osqp wheel), set
- * up once and updated by value every QP: OsqpBackend of solvers/sqp/backends/__init__.py in C, with
- * the stage_qp.h signature, so that the C iterations of sqp_engine.c call it directly.
+ * up once and updated by value every QP: OsqpBackend of solvers/sqp/backends/osqp_backend.py
+ * in C, with the stage_qp.h signature, so that the C iterations of sqp_engine.c call it
+ * directly.
  *
  * The QP is OSQP's form min 1/2 d^T P d + q^T d, l <= A d <= u of
  * solvers/sqp/transcription.py: P (upper triangle) and A on fixed CSC patterns, whose values

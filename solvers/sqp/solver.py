@@ -9,10 +9,9 @@ the sparsity-preserving Riccati sweep of :func:`solvers.sqp.transcription.convex
 Globalisation: backtracking line search on the weighted
 exact-penalty merit ``M(z) = J(z) + sum_i rho_i |c_i(z)|`` with ``rho_i >= 1.1 |y_i|``
 (Han 1977; Nocedal and Wright, Numerical Optimization, ch. 18.3), and one second-order
-correction before the first cut. Measured here: with a single penalty ``rho = 1.1 max|y|``
-the line search cut warm-started steps to 1/64 for 20 iterations (the multipliers of the
-position rows are ~1e4, those of the velocity rows far smaller); per-row weights accept
-full steps. ``sqp`` iterates to a KKT tolerance; ``sqp-rti`` is the real-time iteration
+correction before the first cut. The weights are per row because the rows' multipliers
+differ by orders of magnitude, and a single penalty cuts the full steps (docs/solvers.md,
+"The SQP's settings"). ``sqp`` iterates to a KKT tolerance; ``sqp-rti`` is the real-time iteration
 (Diehl, Bock, Schloeder, SIAM J. Control Optim. 43, 2005): one full Gauss-Newton QP step
 per sampling instant from the shifted previous solution.
 
@@ -64,15 +63,15 @@ FUSED_OUTCOMES = {
 
 STEP_FLOOR = 1e-7
 """A QP step below this (fraction of each input's range; m, rad, m/s for states) with a
-KKT residual within 100x of the tolerance counts as converged to working precision.
-Measured: DAQP on the convexified QP (paper-ff, alpha = 0.99, cold start) stalls with
-steps of 1e-8 and the KKT residual creeping from 5.5e-8 to 4.4e-8 over a dozen
-iterations, the cost constant to 1e-12."""
+KKT residual within 100x of the tolerance counts as converged to working precision: an
+inexact QP solver can otherwise stall just above ``kkt_tol`` (docs/solvers.md, "The SQP's
+settings")."""
 
 
 @dataclass
 class SqpSolver:
-    """Gauss-Newton SQP (see module docstring).
+    """Gauss-Newton SQP (see module docstring; the measurements behind its defaults are in
+    docs/solvers.md, "The SQP's settings").
 
     Parameters
     ----------
@@ -86,63 +85,47 @@ class SqpSolver:
         reference stated from the problem definition).
     hessian : {"exact", "gauss-newton"}
         ``gauss-newton`` ignores the dynamics' curvature ``y^T d^2 h_d``, which is large
-        here (the multipliers carry the 1e5 position weights): measured from the paper's
-        initial state, the Gauss-Newton SQP contracts the KKT residual by only ~0.7 per
-        iteration and needs ~60 iterations per closed-loop step. ``exact`` keeps that
-        curvature (convexified, see :mod:`solvers.sqp.transcription`): 3-4 iterations.
+        here (the multipliers carry the 1e5 position weights), so it converges only
+        linearly; ``exact`` keeps that curvature (convexified, see
+        :mod:`solvers.sqp.transcription`) and converges in a few iterations.
     gn_phase_kkt, gn_phase_feas : float
         With ``hessian="exact"``, a cold start (no warm start, or nodes re-initialised)
         takes Gauss-Newton QPs until the KKT residual and the largest defect are both below
-        these, then exact ones. Far from a KKT point the exact Hessian carries the
-        residuals' own curvature (residuals of metres times sqrt(1e5)) and is strongly
-        indefinite: measured from the paper's initial state at N = 80, the exact-Hessian
-        SQP was still at 20x IPOPT's cost after 100 iterations, while this phase converges
-        in 13 (N = 40: 13, N = 20: 12, N = 10: 8; the 20 seeded test states: 8-30).
-        Gauss-Newton alone needs 43 at N = 80 (it is linear near the solution). A warm
-        start is near a KKT point and goes exact at once (measured in closed loop: 3
-        iterations a step either way).
+        these, then exact ones: far from a KKT point the exact Hessian carries the
+        residuals' own curvature and is strongly indefinite. A warm start is near a KKT
+        point and goes exact at once.
     indefinite : {"gauss-newton", "shift"}
         What an exact-Hessian iteration does where the convexification has to shift a
         ``G_ww`` in an input the last QP did not hold on a bound (the reduced Hessian is
         not positive definite on the free inputs: far from a strict local minimum; a
         shift on held inputs alone leaves the QP's solution unchanged and is always
         taken first, :func:`~solvers.sqp.transcription.convexify`): take the Gauss-Newton
-        QP instead (the default, as ``pmp`` does with its Newton matrix), or keep the
-        exact QP shifted on every input. Measured on ``circle-centre`` (logistic, beta =
-        1), where the start is 3 m off the path: with a shift of every input by the
-        identity, every QP of the first 20 steps was shifted, the steps fell to 1e-5 of
-        the input range with the KKT residual stuck at 1.4e-2, and 13 solves hit the
-        100-iteration cap (up to 0.5 s a step); with the held-input shift and this
-        fallback none does.
+        QP instead (the default, as ``pmp`` does with its Newton matrix, since a shift of
+        every input can freeze the applied input), or keep the exact QP shifted on every
+        input.
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
         Convergence tolerances (see module docstring). The defect tolerance is 1e-7 (m, rad,
-        m/s, rad/s of the prediction model's nodes), not 1e-9: measured in closed loop
-        (paper, beta = 1), 126 of 200 warm-started solves then stopped one QP earlier
-        (scaled KKT residual ~3e-10 with defects ~2e-8), the median step fell from 2.55 to
-        2.28 ms, and every score stayed equal to 9 digits.
+        m/s, rad/s of the prediction model's nodes), not 1e-9: a QP fewer in many solves,
+        the scores unchanged.
     max_iter : int
         SQP iterations per solve.
     reinit_defect : float
         If the warm start's largest dynamics defect (m, rad, m/s, rad/s) exceeds this, its
         states are replaced by the Euler rollout of its inputs from the measured state
-        (single-shooting re-initialisation). Measured with ``sqp-rti`` from seeded starts
-        within 3 m, any heading: without it the RTI iterates' yaw-rate defects grew
-        7 -> 175 -> 8000 rad/s in four steps (Euler is unstable for |r| > 3.8 rad/s here)
-        until OSQP declared the QP infeasible; 5 of 10 circle-centre runs succeeded.
+        (single-shooting re-initialisation): Euler is unstable for large yaw rates, and
+        the RTI's defects otherwise grow until the QP is infeasible.
     qp_max_iter : int or None
-        Cap on OSQP's ADMM iterations (None: the backend's 100000). A real-time step cannot
-        wait: measured, failing RTI QPs ran 100000 iterations (340-750 ms).
+        Cap on OSQP's ADMM iterations (None: the backend's 100000): a real-time step
+        cannot wait for a failing QP.
     compiled : bool
         Compile the functions to C (see :mod:`solvers.compiled`).
     fused : bool
         Run the iterations in C (:mod:`solvers.sqp.fused`: one call a solve, the same
-        branches on the same numbers) when the QP backend has a C solver (``osqp`` through
-        its C API, ``riccati``) and the functions are compiled; False keeps the Python loop.
-        Measured with ``qp=riccati`` (paper, N = 10, beta = 1, one process): a median
-        step of 0.144 ms in C against 0.484 ms in the Python loop, the same trajectory to
-        1e-14 m.
+        branches on the same numbers, a fraction of the Python loop's time) when the QP
+        backend has a C solver (``osqp`` through its C API, ``riccati``) and the functions
+        are compiled; False keeps the Python loop.
     """
 
     option_units: ClassVar[dict[str, str]] = {
@@ -441,13 +424,11 @@ class SqpSolver:
 
     def _into_box(self, data: QpData, d: FloatArray) -> FloatArray:
         """The QP step with its inputs projected onto the QP's boxes
-        ``lb - w <= d_w <= ub - w``: a backend meets them only to its tolerance. Measured
-        (sqp-rti, circle-centre, a Monte-Carlo start): OSQP's unpolished retry at 1e-8,
-        relative to rows of 1e3, left F_r 0.038 N m (2e-5 of its range) outside, which the
-        plant then received as a bound violation. The RTI only: in the iterating SQP the
-        next QP's box pulls the inputs back, and projecting every step broke the
-        linearised dynamics by the QP's box error (about 1e-6, above ``feas_tol``), so
-        that a circle-centre solve ran to the iteration cap."""
+        ``lb - w <= d_w <= ub - w``: a backend meets them only to its tolerance, and the
+        RTI's one step goes to the plant as it is. The RTI only: in the iterating SQP the
+        next QP's box pulls the inputs back, while projecting every step would break the
+        linearised dynamics by the QP's box error (docs/solvers.md, "The SQP's
+        settings")."""
         qp = self._qp
         assert qp is not None
         out = d.copy()

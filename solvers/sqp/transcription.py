@@ -13,14 +13,13 @@ or, with ``hessian="exact"``, the stage blocks of the exact Lagrangian Hessian
 made convex without changing the QP's solution by :func:`convexify` (a backward Riccati
 sweep; Verschueren, Zanelli, Diehl, "A sparsity preserving convexification procedure for
 indefinite quadratic programs arising in direct optimal control", SIAM J. Optim. 27,
-2017). Measured on this problem: the stage blocks have eigenvalues down to -6e3 at the
-optimum (the dynamics' curvature weighted by multipliers that carry the 1e5 position
-weights) while the reduced Hessian is positive definite, so a blockwise projection (tried
-first) slowed the SQP to 15-30 iterations per warm-started solve. A Riccati-based QP
-solver needs no convex QP, only each stage's reduced input Hessian positive definite, the
-condition the convexification checks: such a backend gets the exact blocks as they are
-(``convexified=False``; the same solution, without the sweep, which took 3/4 of the
-linearisation's time at N = 80 and half at N = 10);
+2017): on this problem the stage blocks are indefinite at the optimum (the dynamics'
+curvature weighted by multipliers that carry the 1e5 position weights) while the reduced
+Hessian is positive definite, and a blockwise projection would change the QP and slow the
+SQP (docs/solvers.md, "The SQP's settings"). A Riccati-based QP solver needs no convex
+QP, only each stage's reduced input Hessian positive definite, the condition the
+convexification checks: such a backend gets the exact blocks as they are
+(``convexified=False``; the same solution, without the cost of the sweep);
 and rows ``[initial state; linearised Euler dynamics; input boxes]``::
 
     d_x0                             = xi0 - x_0
@@ -207,10 +206,8 @@ def convexify(
     thrusts' 1e-3 per N^2). ``fixed`` (N, nu) marks the inputs held at a bound by the last
     QP: the shift goes on those alone when that makes ``G_ww`` definite, which leaves the
     QP's solution unchanged as long as they stay at their bounds (their step is zero
-    there); only otherwise on every input, which changes the QP. Measured on
-    ``circle-centre`` 3 m off the path, thrusts and path speed on their bounds in the
-    first stages: the stage-0 block had a scaled eigenvalue of -1e9 against +7e4, the
-    uniform shift froze the applied input (steps of 1e-5 of its range, 100 iterations).
+    there); only otherwise on every input, which changes the QP (and can freeze the
+    applied input: docs/solvers.md, "sqp").
 
     Returns (blocks, terminal block, added linear terms (N, n), P_{k+1} per dynamics row
     (N, nx, nx), terminal cross block T_xw, P_0 (nx, nx), whether a shift had to touch a
@@ -358,13 +355,10 @@ def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool,
     exact = hessian == "exact"
     raw = "_raw" if exact and not convexified else ""
     tag = f"sqp_{hessian.replace('-', '_')}{raw}_N{problem.N}"
-    # Flat graphs at -Og: at N = 10 the linearisation 2 us slower than at -O2 (of a step
-    # of 0.3-1.5 ms, the QP most of it) for a quarter of the gcc time
-    # (solvers.compiled.compile_stagewise). The convexified exact one is flat up to N = 10
-    # (its looped graph took 1.6-2.5x as long a linearisation) and looped beyond at -O3
-    # (steps 15-20 % shorter than at -Og for about 1 s more of gcc); the unconvexified one
-    # is looped at every N at -O3 (at N = 10 steps 6-10 % shorter than flat at -Og); the
-    # Gauss-Newton one at every N at -Og (-O3 gained 3 %): docs/solvers.md, "Compiled code".
+    # Flat graphs at -Og (about as fast as -O2 for a quarter of the gcc time). The
+    # convexified exact one is flat up to N = 10 and looped beyond at -O3; the
+    # unconvexified one looped at every N at -O3; the Gauss-Newton one looped at every N
+    # at -Og: the levels that made the shortest steps (docs/solvers.md, "Compiled code").
     flat_max_n = FLAT_MAX_N if exact and convexified else 0
     return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-O3" if exact else "-Og",
                                      flat_max_n)  # fmt: skip

@@ -34,7 +34,7 @@ from solvers.sqp.transcription import QpData, QpTranscription
 def compiled_condensing(N: int, nx: int, nu: int) -> tuple[ca.Function, ca.Function, str]:
     """:func:`condensing_functions` compiled and the note, made once per process (and per
     ``MOMPC_NO_COMPILE`` setting): they depend on the sizes only, and building and
-    generating their graphs (N = 10) took 0.6 s of every run's set-up."""
+    generating their graphs was a large part of every run's set-up."""
     return _condensing(N, nx, nu, os.environ.get("MOMPC_NO_COMPILE", ""))
 
 

@@ -14,10 +14,10 @@ states are free.
 
 The HPIPM shipped in the casadi wheel is called through a small C file
 (``native/hpipm_ocp_qp.c``, built with gcc on first use and cached) that makes HPIPM's
-dimensions, QP, solution, options and workspace once and reuses them: one C call per QP.
-Measured against CasADi's ``conic("hpipm")`` on the same QPs (paper, N = 10): that
-interface allocates HPIPM's workspace at every call and bounds every free state by +-1e8,
-about 0.25-0.35 ms a QP; the RTI step took 0.67-0.88 ms with it.
+dimensions, QP, solution, options and workspace once and reuses them: one C call per QP,
+where CasADi's ``conic("hpipm")`` allocates HPIPM's workspace at every call and bounds
+every free state by +-1e8 (its timings: docs/solvers.md, "QP backends of the SQP
+family").
 """
 
 from __future__ import annotations
@@ -65,25 +65,17 @@ class HpipmBackend:
     Parameters
     ----------
     mode : str
-        HPIPM's preset, one of :data:`MODES`. Measured (the exact-Hessian SQP; failed QPs
-        on paper N = 10 logistic 1 / paper-ff N = 10 fixed 0.99, 200 steps / paper N = 40 /
-        N = 80, 60 steps / circle-centre, 200 steps): ``robust`` 0 / 0 / 1 / 0 / 3,
-        ``speed`` 1 / 0 / 0 / 0 / 3 (steps 5-20 % shorter at N >= 40), ``balance``
-        0 / 0 / 0 / 3 / 3 (1.3-1.8x longer), ``speed_abs`` every solve; ``robust`` with
-        ``iter_max`` 400 0 / 0 / 0 / 1 / 3. No preset fails nowhere; ``robust`` is the one
-        without a failure on the paper's scenarios at their horizon.
+        HPIPM's preset, one of :data:`MODES`. ``robust``: the one preset without a failed
+        QP on the paper's scenarios at their horizon (docs/solvers.md, "The backends'
+        settings").
     tol : float
-        HPIPM's stationarity, equality, inequality and complementarity tolerances.
-        Measured in closed loop (paper-ff, fixed alpha 0.99, the exact-Hessian SQP): at
-        1e-8 and 1e-9 the SQP's line search failed or hit its cap at 2-3 of 200 steps
-        (steps too inexact near convergence), at 1e-10 at none, in the same time.
+        HPIPM's stationarity, equality, inequality and complementarity tolerances; looser
+        ones leave the SQP's steps too inexact near convergence for its line search.
     accept_tol : float
         A QP stopped at ``iter_max`` is accepted when its residuals are below this
-        (stationarity relative to the largest gradient entry, the others absolute).
-        Measured in closed loop (paper, fixed alpha 0.99): the exact-Hessian QPs near an
-        SQP solution sometimes stall at a stationarity residual of 5e-7 against gradients
-        of 250 (2e-9 relative), with equality, inequality and complementarity residuals
-        below 1e-12, and reach HPIPM's cap.
+        (stationarity relative to the largest gradient entry, the others absolute): the
+        exact-Hessian QPs near an SQP solution can stall just above ``tol`` in
+        stationarity alone.
     iter_max : int
     """
 

@@ -34,8 +34,8 @@ class OsqpBackend:
     then it is the QP's exact solution), else OSQP polishes as above
     (``native/osqp_qp.c``; the C API only). OSQP is called through its C API
     (:mod:`solvers.sqp.backends.osqp_native`) where that builds, else through its Python
-    interface (``native`` False forces the latter). Why these settings, as measured:
-    docs/solvers.md, "OSQP's settings".
+    interface (``native`` False forces the latter). The measurements behind these
+    settings: docs/solvers.md, "OSQP's settings".
     """
 
     eps: float = 3e-3

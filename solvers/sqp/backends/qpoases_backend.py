@@ -4,10 +4,11 @@ online active-set MPC solver, through CasADi's ``conic("qpoases")``.
 
 qpOASES is a dense solver; it is used here as acados and the MPC literature use it, on the condensed
 QP (:mod:`solvers.sqp.backends.daqp_condensed`: the states eliminated, N nu input steps with box
-bounds only). Handed the multiple-shooting QP instead (11 N + 7 variables, as many rows), it took 6
-ms a QP here. CasADi keeps one qpOASES object across calls and hot-starts it from the last QP's
-active set, which changes little along a closed loop; the matrices are new at every QP. Its licence
-banner (printed to the C standard output when the object is made) is kept out of the suite's output.
+bounds only), which is far smaller than the multiple-shooting QP (11 N + 7 variables, as many rows;
+docs/solvers.md, "QP backends of the SQP family"). CasADi keeps one qpOASES object across calls
+and hot-starts it from the last QP's active set, which changes little along a closed loop; the
+matrices are new at every QP. Its licence banner (printed to the C standard output when the
+object is made) is kept out of the suite's output.
 """
 
 from __future__ import annotations

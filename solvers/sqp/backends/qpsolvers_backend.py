@@ -18,8 +18,8 @@ HIGH_ACCURACY: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200_000, "polishing": True},
 }
 """Settings for first-order backends whose defaults (~1e-4..1e-6) leave steps too
-inaccurate for the SQP line search near convergence (measured: proxqp and scs at their
-defaults reached the optimum's cost to 1e-10 and then failed the line search)."""
+inaccurate for the SQP line search near convergence (docs/solvers.md, "The backends'
+settings")."""
 
 
 @dataclass
@@ -30,12 +30,8 @@ class QpsolversBackend:
     :data:`HIGH_ACCURACY`.
 
     The inputs are passed scaled by their ranges (``d_w = range * d~_w``), as OSQP's are:
-    measured on the convexified QP of ``sqp[qp=daqp]`` (paper-ff, alpha = 0.99, step 4),
-    DAQP on the unscaled QP (P's diagonal from 1e-3 per N^2 to 6e5 per m^2, 77 of its 117
-    eigenvalues zero) stopped with a stationarity residual of 1e-6 and a step of 1.4e-8 of
-    the input range where the QP's solution (Clarabel, ProxQP, PIQP) is 3.5e-5: the SQP
-    crawled to its 100-iteration cap at 181 of 200 steps. Scaled, DAQP's residual is 2e-12
-    and its step Clarabel's."""
+    unscaled, the convexified QP's curvatures span many orders of magnitude and DAQP stops
+    far from its solution (docs/solvers.md, "The backends' settings")."""
 
     solver: str = "daqp"
     name: str = ""

@@ -26,9 +26,8 @@ from solvers.sqp.transcription import QpData, QpTranscription
 
 def riccati_library(nx: int, nu: int) -> ctypes.CDLL:
     """The C active-set solver for ``nx`` states and ``nu`` inputs, built with gcc -O3 and
-    the sizes compiled in (cached), its prototypes declared. Measured with callgrind on a
-    closed-loop QP (paper, N = 10): 93k instructions a subproblem against 187k at -O2 with
-    the sizes as variables."""
+    the sizes compiled in (cached), its prototypes declared: half the instructions of -O2
+    with the sizes as variables (docs/solvers.md, "The backends' settings")."""
     library = build_library("riccati_qp", "riccati_qp.c",
                             ("-O3", f"-DRQP_NX={nx}", f"-DRQP_NU={nu}"),
                             ("riccati_qp.h",))  # fmt: skip
