@@ -433,6 +433,9 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     return made
 
 
+README_FIGURES = ("headline.png", "fig1_trajectories_paper.png")
+"""The report's figures the README shows (``report DIR --figures-to docs/figures``): the
+headline figure and the paper's Fig. 1 on its scenario ``paper``."""
 FAMILY_COLOURS = {"interior-point": "C0", "barrier-pmp": "C3", "sqp": "C2"}
 ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
 
@@ -465,9 +468,12 @@ def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
 
 
 def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
-    """Speed against accuracy, one marker per solver: median step time (ms) against the
-    relative path-RMS gap to the reference solver, both log scales; colour the family,
-    shape the role; gaps below ``floor`` (the reference's 0 among them) on the floor."""
+    """Speed against agreement with the reference's closed loop, one marker per solver:
+    median step time (ms) against the relative path-RMS gap to the reference solver's
+    closed loop, both log scales; colour the family, shape the role; gaps below ``floor``
+    (the reference's 0 among them) on the floor. Each label gives the solver's path RMS
+    (median, mm; ``path_rms_mm`` of the point), the path accuracy itself, which the gap is
+    not: a solver may follow the path closer than the reference and agree less."""
     fig, ax = plt.subplots(figsize=(6.2, 4.7))
     texts = []
     for i, p in enumerate(sorted(points, key=lambda q: (q["gap"], q["median_ms"]))):
@@ -487,15 +493,25 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
                    edgecolors=colour if partial else "k",
                    linewidths=1.4 if partial else 0.5)  # fmt: skip
         offset = (5, 3 if i % 2 else -8)
-        label = f"{p['label']} ({success:.0%} success)" if partial else p["label"]
+        rms = p.get("path_rms_mm", math.nan)
+        label = p["label"] + (f", {rms:.2f} mm" if math.isfinite(rms) else "")
+        label += f" ({success:.0%} success)" if partial else ""
         texts.append(ax.annotate(label, (x, y), xytext=offset, textcoords="offset points",
                                  fontsize=6.5, color="0.1"))  # fmt: skip
     ax.axhline(floor, color="0.6", lw=0.8, ls=":")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("median step time (ms, log scale): faster to the left")
-    ax.set_ylabel("relative path-RMS gap to the reference (log scale)")
-    ax.set_title("Speed against accuracy, one marker per solver", fontsize=10)
+    ax.set_ylabel(
+        "agreement with the reference's closed loop:\n"
+        "relative path-RMS gap (log scale), lower agrees more",
+        fontsize=9,
+    )
+    ax.set_title(
+        "Speed against agreement with the reference's closed loop\n"
+        "(label: solver, its path RMS after convergence)",
+        fontsize=10,
+    )
     for family, colour in FAMILY_COLOURS.items():
         ax.scatter([], [], color=colour, marker="o", s=25, label=family)
     for kind, marker in ROLE_MARKERS.items():

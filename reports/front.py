@@ -26,6 +26,7 @@ from reports.common import (
     plural,
     reference_label,
     role,
+    run_success,
     scenario_order,
     table,
 )
@@ -35,6 +36,8 @@ POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
+GAP_HEADER = "gap to ref. closed loop"
+"""The leaderboard's column of the agreement with the reference's closed loop."""
 AGREEMENT = 1e-6
 """A relative path-RMS gap below this counts as matching the reference's closed loop in the
 answer sentence (:func:`solver_answer`) and the leaderboard's note; on the paper's ~11 mm
@@ -43,8 +46,10 @@ path RMS it is ~1e-8 m."""
 
 def conformance(root: Path) -> dict[str, str]:
     """Per solver label, the verdict of ``python -m benchmarks conformance`` stored in
-    ``root`` (``conforms``, ``no``, or ``no (declared)`` when the solver's registry entry
-    declares that it does not); empty when the study holds no conformance results."""
+    ``root`` with the contract it was judged by: ``conforms (real-time)``, ``no
+    (converged)``, or ``no (barrier, declared)`` when the solver's registry entry declares
+    that it does not (without a stored contract, the verdict alone); empty when the study
+    holds no conformance results."""
     path = root / CONFORMANCE_VERDICTS_CSV
     if not path.is_file():
         return {}
@@ -52,9 +57,18 @@ def conformance(root: Path) -> dict[str, str]:
     out = {}
     for r in verdicts.itertuples():
         declared = isinstance(r.declared, str) and bool(r.declared.strip())
-        out[str(r.solver)] = ("conforms" if bool(r.conforms) else
-                              "no (declared)" if declared else "no")  # fmt: skip
+        contract = getattr(r, "contract", None)
+        within = [str(contract)] if isinstance(contract, str) and contract.strip() else []
+        if not bool(r.conforms) and declared:
+            within.append("declared")
+        verdict = "conforms" if bool(r.conforms) else "no"
+        out[str(r.solver)] = f"{verdict} ({', '.join(within)})" if within else verdict
     return out
+
+
+def conforms(verdict: str | None) -> bool:
+    """Whether a verdict of :func:`conformance` is a pass."""
+    return verdict is not None and verdict.startswith("conforms")
 
 
 def _gap_text(gap: float, ref: bool) -> str:
@@ -99,7 +113,7 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     if not points:
         return None
     verdicts = conformance(root)
-    header = ["solver", "role", "agreement", "success", "median (ms)", "p99 (ms)", "max (ms)",
+    header = ["solver", "role", GAP_HEADER, "success", "median (ms)", "p99 (ms)", "max (ms)",
               "x fastest peer", "path RMS (mm)", "speed RMS (m/s)", "failed solves"]  # fmt: skip
     if verdicts:
         header.insert(2, "conformance")
@@ -130,19 +144,22 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
                   "ranked here (the leaderboard ranks the paper's scenarios when the study "
                   "ran them)")  # fmt: skip
     note = (
-        "agreement: median over the cases of the relative path-RMS gap to the reference "
-        "solver's run of the same case (the solvers at the floor are tied: their closed "
+        f"{GAP_HEADER}: agreement with the reference's closed loop, the median over the "
+        "cases of the relative path-RMS gap to the reference solver's run of the same case "
+        "(how close a solver's closed loop is to the reference's, not how close it follows "
+        "the path: that is the path RMS column; the solvers at the floor are tied: their closed "
         f"loops are the reference's to that precision; below {AGREEMENT:.0e} a solver's "
         "closed loops count as matching the reference's, the opening answer's criterion; "
         "the certified set's cost gaps under Solver checks tell their open-loop accuracy "
         "apart); "
         + (
             "conformance: the verdict on the certified open-loop set and two closed loops, "
-            "judged by the contract the solver declares (Solver checks below: a converged "
-            "solver by its cost gap to the certified optimum, a real-time one by feasible "
-            "inputs and its closed loops, so that a real-time solver conforms far from the "
+            "with the contract the solver declares and was judged by, in brackets (Solver "
+            "checks below): converged, its cost gap to the certified optimum; barrier, the "
+            "same up to the log barrier's bias; real-time, only finite inputs within their "
+            "bounds and its closed loops, so that a real-time solver conforms far from the "
             "optimum; declared: its registry entry says it does not, with the measured "
-            "reason; -: not checked: make bench checks each registered name at its default "
+            "reason; -: not checked (make bench checks each registered name at its default "
             "options and the QP-backend variants of the speed runs, configs/speed.toml); "
             if verdicts
             else ""
@@ -184,7 +201,7 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
 
     exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
              and p["success"] >= 1.0]  # fmt: skip
-    checked = [p for p in exact if verdicts.get(p["label"]) == "conforms"]
+    checked = [p for p in exact if conforms(verdicts.get(p["label"]))]
     pick = checked[0] if checked else (exact[0] if exact else None)
     sentences = []
     if pick is not None:
@@ -370,16 +387,13 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
     return lines
 
 
-SURGE_BAND = 0.1
-"""A weighting "holds the speed" when its mean surge is within this fraction of u_r."""
-
-
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     """The answer to "which weighting?" (which follows the path best), from the reference
-    solver's runs, one clause per paper scenario (their costs differ, so are their
-    answers): the lowest path RMS, with the mean surge it costs, and the lowest among the
-    weightings whose mean surge stays within :data:`SURGE_BAND` of the reference speed; ""
-    without those runs."""
+    solver's runs, one clause per paper scenario (their costs differ, so do their
+    answers): among the weightings whose runs are all a success (converged and moving
+    along the path, docs/outputs.md), the lowest path RMS with the mean surge it costs,
+    and the trade-off in one line (the weighting whose surge is closest to u_r, with its
+    path RMS); the weightings left out are named; "" without those runs."""
     ref = reference_label(t)
     runs = t[(t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (t.status != "error")]
     clauses = [c for name in PAPER_SCENARIOS if name in scenarios
@@ -392,19 +406,38 @@ def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
 
 def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     """The answer on one scenario's runs (medians per weighting), or ""."""
-    per = runs.groupby("weighting").agg(rms=("path_rms_mm", "median"),
-                                        surge=("speed_mean", "median")).dropna()  # fmt: skip
+    per = (
+        runs.assign(ok=run_success(runs))
+        .groupby("weighting")
+        .agg(rms=("path_rms_mm", "median"), surge=("speed_mean", "median"), ok=("ok", "all"))
+    )
+    per = per.dropna(subset=["surge"])
     if per.empty:
         return ""
-    best = str(per.rms.idxmin())
-    text = (f"On {name}, the lowest path RMS is {best}'s, {per.rms[best]:.2f} mm, at a mean "
-            f"surge of {per.surge[best]:.2f} m/s against u_r = {u_r:g} m/s")  # fmt: skip
-    holding = per[(per.surge - u_r).abs() <= SURGE_BAND * u_r]
-    if best in holding.index:
-        return text + ", within 10 % of u_r."
-    if holding.empty:
-        return text + "; no weighting holds the surge within 10 % of u_r."
-    fair = str(holding.rms.idxmin())
-    return (text + f": path accuracy bought with speed; of the weightings that hold the surge "
-            f"within 10 % of u_r, {fair}'s is lowest, {holding.rms[fair]:.2f} mm at "
-            f"{holding.surge[fair]:.2f} m/s.")  # fmt: skip
+    if {"policy", "alpha", "beta"} <= set(runs.columns):  # the study's order of weightings
+        order = {w: i for i, w in enumerate(weighting_list(runs))}
+        per = per.sort_index(key=lambda idx: idx.map(order))
+    good = per[per.ok & per.rms.notna()]
+    left_out = [str(w) for w in per.index if w not in good.index]
+    out = (f" Left out, their runs not all a success: {', '.join(left_out)}."
+           if left_out else "")  # fmt: skip
+    if good.empty:
+        return (f"On {name}, no weighting's runs are all a success (converged and moving "
+                f"along the path), so none is recommended.{out}")  # fmt: skip
+    best = str(good.rms.idxmin())
+    closest = str((good.surge - u_r).abs().idxmin())
+    among = (
+        f"of the {plural(len(good), 'weighting')} whose runs are a success (converged, "
+        "moving along the path), "
+        if len(per) > 1
+        else ""
+    )
+    text = (f"On {name}, {among}{best} follows the path closest: "
+            f"{good.rms[best]:.2f} mm path RMS at a mean surge of {good.surge[best]:.2f} m/s "
+            f"(u_r = {u_r:g} m/s)")  # fmt: skip
+    if len(per) == 1:
+        return text + f", the study's only weighting.{out}"
+    if closest == best:
+        return text + f", and none of them holds the surge closer to u_r: no trade-off.{out}"
+    return (text + f"; the trade-off: {closest} holds the surge closest to u_r, "
+            f"{good.surge[closest]:.2f} m/s, at {good.rms[closest]:.2f} mm.{out}")  # fmt: skip

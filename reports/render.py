@@ -46,6 +46,7 @@ from reports.common import (
     scenarios_of,
     with_durations,
 )
+from reports.first_state import disagreement_answer
 from reports.front import (
     GAP_FLOOR,
     leaderboard,
@@ -91,12 +92,15 @@ Traces = Callable[[str], pd.DataFrame | None]
 
 CAPTIONS = {
     "headline": "Each marker is one solver on the leaderboard's runs: further left is faster "
-    "(median step time), lower is closer to the reference solver's closed loop (relative "
-    "gap of the path RMS). Markers on the dotted floor agree to better than {floor:.0e}; the "
-    "real-time variants, one iteration per sampling instant, sit higher: they trade that "
-    "agreement for speed. The gap has no sign: a path RMS below the reference's counts "
-    "as far as one above it (the leaderboard gives both path RMS values). A hollow marker is "
-    "a solver some of whose runs were not a success; its label gives its success rate.",
+    "(median step time), lower agrees more with the reference solver's closed loop (the "
+    "relative gap of the path RMS: agreement, not accuracy). The label gives the solver's "
+    "path RMS after convergence (median over the runs, mm): how closely it follows the "
+    "path, which a solver that agrees less may do better than the reference. Markers on "
+    "the dotted floor agree to better than {floor:.0e}; the real-time variants, one "
+    "iteration per sampling instant, sit higher: they trade that agreement for speed. The "
+    "gap has no sign: a path RMS below the reference's counts as far as one above it. A "
+    "hollow marker is a solver some of whose runs were not a success; its label gives its "
+    "success rate.",
     "fig1": "Look at how soon each beta's track meets the dashed path: a larger beta should "
     "meet it sooner (section IV-C); one panel per solver.",
     "fig1_one_beta": "Look at how soon the track (logistic beta = {beta:g}) meets the dashed "
@@ -131,6 +135,7 @@ CAPTIONS = {
     "accuracy, and the dashed worst case shows whether the median hides outliers.",
 }
 """What to look at in each figure (the figure's caption)."""
+HEADLINE_TITLE = "Speed against agreement with the reference's closed loop"
 
 
 @cache
@@ -149,8 +154,8 @@ def headline_figure(t: pd.DataFrame, root: Path) -> dict[str, str] | None:
     if not any(math.isfinite(p["gap"]) for p in points):  # no reference solver among the runs
         return None
     path = figures.headline(points, GAP_FLOOR, root / "figures")
-    return _figure(root, "Speed against accuracy", CAPTIONS["headline"].format(floor=GAP_FLOOR),
-                   path, "headline")  # fmt: skip
+    return _figure(root, HEADLINE_TITLE, CAPTIONS["headline"].format(floor=GAP_FLOOR), path,
+                   "headline")  # fmt: skip
 
 
 def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[str, Scenario]
@@ -308,6 +313,7 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     context: dict[str, Any] = {
         "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(t, root),
         "weighting_answer": weighting_answer(t, scenarios),
+        "first_state": disagreement_answer(t, traces, scenarios),
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
         "problem": problem_brief(t, scenarios),

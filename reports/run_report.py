@@ -15,7 +15,12 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from benchmarks.harness.io import atomic_write_text
 from benchmarks.harness.store import StoreError, results_path
 from formulations.errors import ConfigError
-from formulations.scenario import Scenario, load_scenario, scenario_from_mapping
+from formulations.scenario import (
+    Scenario,
+    load_scenario,
+    scenario_from_mapping,
+    scenario_to_mapping,
+)
 from reports import figures
 from reports.render import TEMPLATES, _image_data
 
@@ -68,6 +73,41 @@ def _scenario(summary: dict[str, Any]) -> Scenario:
         raise StoreError(f"summary.json: its scenario cannot be rebuilt ({exc})") from None
 
 
+def _flat(doc: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"vehicle": {"m": 116.0}}`` -> ``{"vehicle.m": 116.0}``."""
+    out: dict[str, Any] = {}
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _value(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_value(v) for v in value) + "]"
+    return str(value)
+
+
+def scenario_rows(scenario: Scenario) -> list[list[str]]:
+    """Every value of the run's resolved scenario (its file's keys, ``[table]`` keys as
+    ``table.key``; SI units, docs/scenarios.md), with the paper's value where it differs
+    ("" where it is the same)."""
+    paper = _flat(scenario_to_mapping(Scenario()))
+    rows = []
+    for key, value in _flat(scenario_to_mapping(scenario)).items():
+        default = paper.get(key)
+        same = key == "name" or (default is not None and _value(default) == _value(value))
+        rows.append([key, _value(value), "" if same else _value(default) if default is not None
+                     else "-"])  # fmt: skip
+    return rows
+
+
 def run_label(summary: dict[str, Any]) -> str:
     """``ipopt, logistic beta = 1, paper``: solver, weighting and scenario of the run."""
     options = ", ".join(f"{k} = {summary[k]:g}" for k in ("alpha", "beta", "eps", "slack")
@@ -86,6 +126,7 @@ def render_run_report(root: Path) -> tuple[Path, Path]:
     context = {
         "label": label,
         "scores": [[title, _fmt(summary.get(key), pattern)] for key, title, pattern in SCORE_ROWS],
+        "scenario": scenario_rows(scenario),
         "settings": sorted((str(k), str(v)) for k, v in summary.get("solver_settings", {}).items()),
         "figures": [
             {"title": t, "file": str(p.relative_to(root)), "data": _image_data(p)} for t, p in made

@@ -191,30 +191,6 @@ def test_the_claims_summary_counts_in_words() -> None:
     assert verdict_counts(claims)["text"] == "1 holds, 2 hold in part, 0 do not"
 
 
-def test_the_weighting_answer_names_the_price_of_the_lowest_path_error() -> None:
-    """The reference's lowest path RMS comes with the mean surge it costs; where that
-    surge is far from u_r, the best weighting that holds the speed is named too."""
-    from formulations.scenario import load_scenario
-    from reports.front import weighting_answer
-
-    rows = [("fixed 0.99", 3.0, 0.30), ("logistic 1", 11.0, 0.95), ("logistic 10", 10.0, 0.85)]
-    t = pd.DataFrame([{"solver_label": "ref", "scenario": sc, "status": "ok",
-                       "weighting": w, "path_rms_mm": rms, "speed_mean": surge,
-                       "solver_reference": True}
-                      for sc in ("paper", "paper-ff") for w, rms, surge in rows])  # fmt: skip
-    text = weighting_answer(t, {"paper": load_scenario("paper")})
-    assert "the lowest path RMS is fixed 0.99's, 3.00 mm, at a mean surge of 0.30 m/s" in text
-    assert "logistic 1's is lowest, 11.00 mm at 0.95 m/s" in text  # 0.85 is outside 10 %
-    assert weighting_answer(t.iloc[0:0], {"paper": load_scenario("paper")}) == ""
-    # one clause per paper scenario: their answers differ
-    t.loc[(t.scenario == "paper-ff") & (t.weighting == "logistic 10"), "speed_mean"] = 0.99
-    both = weighting_answer(t, {s: load_scenario(s) for s in ("paper", "paper-ff")})
-    assert both.startswith("From ref's runs (the reference; medians per weighting): On "
-                           "paper, the lowest path RMS is fixed 0.99's")  # fmt: skip
-    assert "On paper-ff, the lowest path RMS is fixed 0.99's" in both
-    assert "logistic 10's is lowest, 10.00 mm at 0.99 m/s." in both
-
-
 def test_a_faster_peer_that_failed_runs_is_not_called_slower() -> None:
     """The yardstick is the fastest peer that succeeded in every run; a peer faster than
     it that did not is named as such, not as "0.9x faster"."""

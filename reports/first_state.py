@@ -1,0 +1,146 @@
+"""Whether the converged solvers found the same optimum at the study's first state.
+
+At t = 0 every solver of a case (scenario, weighting, seed) solves the same open-loop
+problem from the same measured state with the same alpha (a fixed weight, or the logistic
+weight of that state); later states differ with the closed loops. The trace's first row
+holds each solver's predicted objectives J1 and J2 of its returned inputs (recomputed on
+the Euler rollout, docs/outputs.md), so its cost ``alpha J1 + (1 - alpha) J2`` compares
+directly. A solver whose declared contract promises an optimum (``converged`` or
+``barrier``, :mod:`benchmarks.studies.contracts`) and whose first solve returned
+``success`` counts; a real-time one (one iteration an instant) promises none and is left
+out. Two of them with costs further apart than the contract allows (its ``allowed_gap``:
+1e-6 relative, plus the barrier's bias for a barrier solver) stopped at different
+stationary points of one problem: different local minima, as far as the stored data
+tells (a multi-start with certificates, as the certified set's, would tell which is the
+cheapest minimum found and that each is one; the report does not run solvers).
+
+Never names a solver: the contract comes from each solver's declaration.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from typing import Any
+
+import pandas as pd
+
+from benchmarks.harness.policies import PLAIN_POLICIES
+from benchmarks.studies.contracts import tolerances
+from formulations.errors import ConfigError
+from formulations.scenario import Scenario
+from reports.common import declared, scenario_order
+from solvers.registry import check_solver_name
+
+Traces = Callable[[str], pd.DataFrame | None]
+OPTIMUM_CONTRACTS = ("converged", "barrier")
+"""The contracts whose solve promises an optimum (the others are not compared)."""
+N_INPUTS = 4
+"""Inputs per stage (F_u, F_v, F_r, v_s): a barrier's bias is counted per bound of each."""
+
+
+def _contract(runs: pd.DataFrame) -> str:
+    """The contract the runs' solver declares; where its name no longer resolves (a
+    plugin gone from the path), ``real-time`` if it declared itself real-time, else
+    ``converged``."""
+    name = str(runs.solver.iloc[0]) if "solver" in runs else str(runs.solver_label.iloc[0])
+    try:
+        return check_solver_name(name).contract
+    except ConfigError:
+        return "real-time" if declared(runs, "solver_realtime") else "converged"
+
+
+def _gamma(settings: Any) -> float:
+    """The barrier weight in a run's stored settings (0 where there is none)."""
+    if isinstance(settings, str):
+        try:
+            settings = json.loads(settings)
+        except json.JSONDecodeError:
+            return 0.0
+    value = settings.get("gamma") if isinstance(settings, dict) else None
+    return float(value) if isinstance(value, (int, float)) else 0.0
+
+
+def first_costs(t: pd.DataFrame, traces: Traces) -> pd.DataFrame:
+    """One row per fixed or logistic run whose first solve promised and claimed an optimum:
+    scenario, weighting, seed, solver label, contract, alpha, cost at t = 0 and the
+    barrier weight gamma."""
+    rows = []
+    plain = t[t.policy.isin(PLAIN_POLICIES) & (t.status != "error")]
+    for label, g in plain.groupby("solver_label"):
+        contract = _contract(g)
+        if contract not in OPTIMUM_CONTRACTS:
+            continue
+        for r in g.itertuples():
+            trace = traces(str(r.hash))
+            if trace is None or trace.empty or "predicted_J1" not in trace:
+                continue
+            first = trace.iloc[0]
+            cost = first.alpha * first.predicted_J1 + (1 - first.alpha) * first.predicted_J2
+            if str(first.status) != "success" or not math.isfinite(cost):
+                continue
+            rows.append({"scenario": r.scenario, "weighting": r.weighting,
+                         "seed": getattr(r, "seed", 0), "solver_label": str(label),
+                         "contract": contract, "alpha": float(first.alpha), "cost": float(cost),
+                         "gamma": _gamma(getattr(r, "solver_settings", None))})  # fmt: skip
+    return pd.DataFrame(rows, columns=["scenario", "weighting", "seed", "solver_label",
+                                       "contract", "alpha", "cost", "gamma"])  # fmt: skip
+
+
+def disagreements(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario]
+                  ) -> list[dict[str, Any]]:  # fmt: skip
+    """Per case where the converged solvers' first costs differ by more than a contract
+    allows: scenario, weighting, the cheapest solver(s) and their cost, and the others
+    above it (label, relative excess), largest first; cases in the study's order."""
+    costs = first_costs(t, traces)
+    out = []
+    order = {s: i for i, s in enumerate(scenario_order(t.scenario))}
+    for (scenario, weighting, _), g in costs.groupby(["scenario", "weighting", "seed"]):
+        if g.solver_label.nunique() < 2:
+            continue
+        low = float(g.cost.min())
+        sc = scenarios.get(str(scenario))
+        bounds = (sc.horizon if sc else 1) * N_INPUTS
+        above: list[tuple[str, float]] = []
+        for label, contract, cost, gamma in zip(g.solver_label, g.contract, g.cost, g.gamma,
+                                                strict=True):  # fmt: skip
+            allowed = tolerances(str(contract)).allowed_gap(low, bounds, float(gamma))
+            if float(cost) - low > allowed:
+                above.append((str(label), (float(cost) - low) / max(abs(low), 1.0)))
+        if above:
+            lowest = sorted(set(g.solver_label) - {a for a, _ in above})
+            out.append({"scenario": str(scenario), "weighting": str(weighting), "cost": low,
+                        "lowest": lowest, "above": sorted(above, key=lambda a: -a[1]),
+                        "order": order.get(str(scenario), len(order))})  # fmt: skip
+    return sorted(out, key=lambda d: (d["order"], d["weighting"]))
+
+
+def disagreement_answer(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario]) -> str:
+    """The report's sentence on the first states: where converged solvers stopped at
+    different costs, which and by how much, read as different local minima; else that
+    they agree (and on how many cases); "" when no case had two such solvers."""
+    costs = first_costs(t, traces)
+    cases = costs.groupby(["scenario", "weighting", "seed"]).solver_label.nunique()
+    compared = int((cases >= 2).sum())
+    if not compared:
+        return ""
+    found = disagreements(t, traces, scenarios)
+    if not found:
+        return (f"At the first state (t = 0) of each of the {compared} cases with two or more "
+                "solvers that promise an optimum, they reached the same cost (within their "
+                "contracts' tolerance: 1e-6 relative, plus a barrier's bias).")  # fmt: skip
+    parts = []
+    for d in found[:4]:
+        others = ", ".join(f"{label} {gap:.1e} above" for label, gap in d["above"])
+        parts.append(f"on {d['scenario']} ({d['weighting']}) {', '.join(d['lowest'])} reached "
+                     f"cost {d['cost']:.6g}; {others}")  # fmt: skip
+    more = f"; and {len(found) - 4} more cases" if len(found) > 4 else ""
+    return (f"At the first state (t = 0), converged solvers disagree in {len(found)} of "
+            f"{compared} cases: " + "; ".join(parts) + more + " (relative cost). Each "
+            "solve returned success on the same problem from the same state, so they "
+            "stopped at different stationary points, most likely different local minima "
+            "(the cheaper one the better answer); the closed loops differ from there on, "
+            "which their path-RMS gap to the reference includes. Not certified here: the "
+            "report runs no multi-start on the study's states (the certified set's instances "
+            "have one, Solver checks).")  # fmt: skip

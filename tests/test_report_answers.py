@@ -1,0 +1,169 @@
+"""The report's answers hold where the data is thin: "Which weighting?" only among the
+weightings whose runs are a success, the headline figure's axis named for what it
+measures, the conformance verdict with its contract, the converged solvers' disagreement
+at the first state (on real runs that disagree), and the single-run report's resolved
+scenario."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
+from formulations.scenario import load_scenario
+from reports import figures
+from reports.common import prepare, scenarios_of
+from reports.first_state import disagreement_answer, disagreements
+from reports.front import GAP_HEADER, conformance, leaderboard, solver_answer, weighting_answer
+from reports.render import _traces, render_report
+from tests.test_report_front import study
+
+ROOT = Path(__file__).resolve().parents[1]
+# a 5 m circle, a heavier vehicle with every damping coefficient x1.5: at t = 0 IPOPT and
+# the SQP both return success at costs 3e-3 (relative) apart (two local minima)
+RING = """base = "paper-ff"
+name = "ring5"
+[path]
+kind = "circle"
+radius = 5.0
+[vehicle]
+m = 150.0
+X_u = 40.35
+Y_v = 53.7
+N_r = 5.25
+D_u = 361.95
+D_v = 755.7
+D_r = 115.35
+"""
+
+
+def _weighting_study(rows: list[tuple[str, float, float, bool]]) -> pd.DataFrame:
+    return pd.DataFrame([{"solver_label": "ref", "scenario": sc, "status": "ok",
+                          "weighting": w, "path_rms_mm": rms, "speed_mean": surge,
+                          "success": ok, "solver_reference": True}
+                         for sc in ("paper", "paper-ff")
+                         for w, rms, surge, ok in rows])  # fmt: skip
+
+
+def test_which_weighting_chooses_among_the_successful_ones_and_names_the_trade_off() -> None:
+    """A weighting whose runs are not a success (here: barely moving) is left out, however
+    low its path RMS; the pick comes with the weighting closest to u_r and its price."""
+    rows = [("stabilizing 10", 3.35, 0.12, False), ("fixed 0.99", 9.0, 0.80, True),
+            ("logistic 1", 11.0, 0.97, True)]  # fmt: skip
+    text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
+    assert "stabilizing 10 follows" not in text and "3.35" not in text
+    assert ("On paper, of the 2 weightings whose runs are a success (converged, moving along "
+            "the path), fixed 0.99 follows the path closest: 9.00 mm path RMS at a mean surge "
+            "of 0.80 m/s (u_r = 1 m/s); the trade-off: logistic 1 holds the surge closest to "
+            "u_r, 0.97 m/s, at 11.00 mm. Left out, their runs not all a success: "
+            "stabilizing 10.") in text  # fmt: skip
+    # one clause per paper scenario
+    both = weighting_answer(_weighting_study(rows),
+                            {s: load_scenario(s) for s in ("paper", "paper-ff")})  # fmt: skip
+    assert "On paper-ff, of the 2 weightings" in both
+    # the best is also the closest to u_r: no trade-off
+    rows[2] = ("logistic 1", 11.0, 0.70, True)
+    text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
+    assert "fixed 0.99 follows the path closest" in text and "no trade-off" in text
+    # nothing a success: nothing recommended
+    none = [(w, rms, surge, False) for w, rms, surge, _ in rows]
+    text = weighting_answer(_weighting_study(none), {"paper": load_scenario("paper")})
+    assert "no weighting's runs are all a success" in text and "follows" not in text
+    assert weighting_answer(_weighting_study(rows).iloc[0:0], {}) == ""
+
+
+def test_the_conformance_column_gives_the_contract_with_the_verdict(tmp_path: Path) -> None:
+    (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
+        "solver,contract,conforms,declared,reason\npontryagin,barrier,True,,\n"
+        "one-step,real-time,True,,\nfast-ip,converged,False,,\nslow-ip,converged,False,slow,\n"
+    )  # fmt: skip
+    assert conformance(tmp_path) == {"pontryagin": "conforms (barrier)",
+                                     "one-step": "conforms (real-time)",
+                                     "fast-ip": "no (converged)",
+                                     "slow-ip": "no (converged, declared)"}  # fmt: skip
+    board = leaderboard(study(), tmp_path)
+    assert board is not None and board["header"][2] == "conformance"
+    assert board["header"][3] == GAP_HEADER
+    by = {r[0]: r for r in board["rows"]}
+    assert by["one-step"][2] == "conforms (real-time)"
+    assert "real-time, only finite inputs within their bounds" in board["note"]
+    # a verdict with its contract still counts as a pass for the answer
+    assert "and it passed the conformance check" in solver_answer(study(), tmp_path)
+
+
+def test_the_headline_axis_says_agreement_and_the_labels_the_path_rms(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    saved: list[Any] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: saved.append(fig) or path)
+    points = [{"label": "ref", "role": "reference", "family": "interior-point",
+               "median_ms": 2.0, "gap": 0.0, "success": 1.0, "path_rms_mm": 11.33},
+              {"label": "quick", "role": "ours", "family": "sqp", "median_ms": 0.5,
+               "gap": 0.003, "success": 1.0, "path_rms_mm": 11.30}]  # fmt: skip
+    figures.headline(points, 1e-9, tmp_path)
+    (ax,) = saved[0].axes
+    assert "agreement with the reference's closed loop" in ax.get_ylabel()
+    assert "accura" not in ax.get_ylabel() + ax.get_title()
+    labels = [t.get_text() for t in ax.texts]
+    assert "quick, 11.30 mm" in labels and "ref, 11.33 mm" in labels
+
+
+@pytest.fixture(scope="module")
+def two_minima(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ipopt, sqp and sqp-rti, fixed 0.5, 2 steps, on paper (they agree at t = 0) and the
+    ring (IPOPT and the SQP stop at different local minima)."""
+    root = tmp_path_factory.mktemp("minima")
+    (root / "ring5.toml").write_text(RING)
+    (root / "c.toml").write_text('solvers = ["ipopt", "sqp", "sqp-rti"]\n'
+                                 'scenarios = ["paper", "ring5.toml"]\nsteps = 2\n'
+                                 'weights = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
+    out = root / "out"
+    run_suite(list(load_suite_config(root / "c.toml").cases), out, workers=1)
+    return out
+
+
+def test_converged_solvers_that_stop_at_different_minima_are_named(two_minima: Path) -> None:
+    table = prepare(pd.read_csv(two_minima / "results.csv"))
+    scenarios = scenarios_of(table, two_minima)
+    found = disagreements(table, _traces(two_minima), scenarios)
+    assert [d["scenario"] for d in found] == ["ring5"]  # paper: the same cost
+    (ring,) = found
+    labels = set(ring["lowest"]) | {label for label, _ in ring["above"]}
+    assert labels == {"ipopt", "sqp"}  # the real-time solver promises no optimum
+    assert all(gap > 1e-4 for _, gap in ring["above"])
+    text = disagreement_answer(table, _traces(two_minima), scenarios)
+    assert text.startswith("At the first state (t = 0), converged solvers disagree in 1 of 2 "
+                           "cases: on ring5 (fixed 0.5)")  # fmt: skip
+    assert "most likely different local minima" in text
+    md = render_report(two_minima)[0].read_text()
+    assert "**Do the converged solvers agree?** At the first state (t = 0), converged" in md
+    # without the ring, they agree
+    paper = table[table.scenario == "paper"]
+    assert "they reached the same cost" in disagreement_answer(paper, _traces(two_minima),
+                                                               scenarios)  # fmt: skip
+
+
+def test_the_run_report_shows_the_resolved_scenario(tmp_path: Path) -> None:
+    scenario = tmp_path / "heavy.toml"
+    scenario.write_text('base = "paper-ff"\n[vehicle]\nm = 150.0\n')
+    out = tmp_path / "run"
+    for args in (["run", "--solver", "ipopt", "--policy", "fixed", "--alpha", "0.5",
+                  "--scenario", str(scenario), "--steps", "3", "--out", str(out)],
+                 ["report", str(out)]):  # fmt: skip
+        proc = subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=ROOT,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    md = (out / "report.md").read_text()
+    section = md[md.index("## Scenario, resolved") : md.index("## Solver settings")]
+    assert "| vehicle.m | 150 | 116 |" in section  # changed: the paper's value beside it
+    assert "| plant_vehicle.m | 150 | 116 |" in section
+    assert "| input_penalty | deviation | absolute |" in section
+    assert "| horizon | 10 |  |" in section and "| path.kind | sinusoid |  |" in section
+    assert 'id="scenario"' in (out / "report.html").read_text()
