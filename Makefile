@@ -6,10 +6,10 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= reports/out
 
-.PHONY: bench test lint perf-check report clean-out tls-certs
+.PHONY: bench test lint perf-check report clean-out tls-certs figures
 
 # The install goes through uv (installed into .venv by pip first), which resolves as pip does
-# and installs and byte-compiles in parallel (README, "How long"); where uv cannot be had,
+# and installs and byte-compiles in parallel (docs/bench.md, "How long"); where uv cannot be had,
 # pip installs the packages itself.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -38,10 +38,14 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The README's pictures (docs/figures/) from the report of $(OUT), after make bench
+figures: $(STAMP)
+	$(BIN)/python -m benchmarks report $(OUT) --figures-to docs/figures
+
 perf-check: $(STAMP)
 	$(BIN)/python -m benchmarks perf-check --out $(OUT)/perf
 
-# A private CA and the certificates of a TLS Dask cluster (README: Run a study) -> $(TLS)/
+# A private CA and the certificates of a TLS Dask cluster (docs/cli.md: A Dask cluster) -> $(TLS)/
 TLS ?= tls
 tls-certs: $(STAMP)
 	$(BIN)/python -m benchmarks tls-certs --out $(TLS)

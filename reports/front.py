@@ -434,7 +434,7 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     )
     text = (f"On {name}, {among}{best} follows the path closest: "
             f"{good.rms[best]:.2f} mm path RMS at a mean surge of {good.surge[best]:.2f} m/s "
-            f"(u_r = {u_r:g} m/s)")  # fmt: skip
+            f"({good.surge[best] / u_r:.0%} of u_r = {u_r:g} m/s)")  # fmt: skip
     if len(per) == 1:
         return text + f", the study's only weighting.{out}"
     if closest == best:

@@ -1,4 +1,4 @@
-"""The distributed path as the README gives it: ``dask scheduler`` and ``dask worker`` started
+"""The distributed path as docs/cli.md gives it: ``dask scheduler`` and ``dask worker`` started
 as separate processes (from the repository root, PYTHONPATH set, loopback only), the suite
 run through them from the command line, the numbers equal to the local pool's; and the
 cluster set up wrong (a scheduler that cannot import the suite, a worker on other code)
@@ -32,17 +32,17 @@ SCORES = ["convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_
 
 
 def scheduler_args(port: int) -> list[str]:
-    """The README's scheduler command, on ``port``."""
+    """docs/cli.md's scheduler command, on ``port``."""
     return ["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"]
 
 
 def worker_args(address: str, n: int) -> list[str]:
-    """The README's worker command: ``n`` processes of one thread each."""
+    """docs/cli.md's worker command: ``n`` processes of one thread each."""
     return ["worker", address, "--nworkers", str(n), "--nthreads", "1", "--no-dashboard"]
 
 
-def test_the_readme_gives_these_commands() -> None:
-    readme = (ROOT / "README.md").read_text()
+def test_the_docs_give_these_commands() -> None:
+    readme = (ROOT / "docs" / "cli.md").read_text()
     assert "export PYTHONPATH=$PWD" in readme
     for args in (scheduler_args(8786), worker_args("tcp://127.0.0.1:8786", 2)):
         assert " ".join([".venv/bin/dask", *args]) in readme
@@ -90,7 +90,7 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
 def cluster(logs: Path, workers: dict[Path, int], scheduler_path: bool = True) -> Iterator[str]:
     """A scheduler on a free loopback port and ``dask worker`` processes, ``workers`` maps
     the checkout each worker process group is started from (cwd and PYTHONPATH, as the
-    README says) to its number of processes. ``scheduler_path`` False starts the scheduler
+    docs/cli.md says) to its number of processes. ``scheduler_path`` False starts the scheduler
     without PYTHONPATH, away from the repository. Yields the address; stops them all."""
     logs.mkdir(parents=True, exist_ok=True)
     port = _free_port()
@@ -136,7 +136,7 @@ def _same_results(local: Path, remote: Path) -> pd.DataFrame:
 
 @pytest.mark.slow
 def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: Path) -> None:
-    """The README's commands, as separate processes: the runs of the quick suite and a
+    """docs/cli.md's commands, as separate processes: the runs of the quick suite and a
     seeded Monte-Carlo sweep (initial states and noise drawn per seed) give the local
     pool's keys, hashes and scores."""
     mc = tmp_path / "mc.toml"
@@ -187,7 +187,7 @@ def test_a_worker_on_other_code_is_refused_before_any_run(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_a_scheduler_that_cannot_import_the_suite_is_named(tmp_path: Path) -> None:
-    """The README's old trap: a scheduler started away from the repository without
+    """The old trap: a scheduler started away from the repository without
     PYTHONPATH cannot deserialise the suite's tasks. One line says what to do."""
     with cluster(tmp_path / "logs", {ROOT: 1}, scheduler_path=False) as address:
         proc = _suite("--config", "quick", "--scheduler", address, "--out", str(tmp_path / "o"))

@@ -1,4 +1,4 @@
-"""The README's TLS cluster, as separate processes on loopback: ``tls-certs`` makes a private
+"""docs/cli.md's TLS cluster, as separate processes on loopback: ``tls-certs`` makes a private
 CA and the certificates, ``dask scheduler`` and ``dask worker`` start with them, and the
 suite given ``--tls-dir`` runs through them with the local pool's numbers; a client or a
 worker without a certificate of that CA is refused by the scheduler."""
@@ -28,25 +28,25 @@ TINY = ('solvers = ["pmp", "ipopt"]\nscenarios = ["paper"]\nsteps = 5\n'
 
 
 def tls_args(tls: str, role: str) -> list[str]:
-    """The README's certificate options of ``role`` (scheduler or worker), folder ``tls``."""
+    """docs/cli.md's certificate options of ``role`` (scheduler or worker), folder ``tls``."""
     return ["--tls-ca-file", f"{tls}/ca.pem", "--tls-cert", f"{tls}/{role}.pem",
             "--tls-key", f"{tls}/{role}-key.pem"]  # fmt: skip
 
 
 def scheduler_args(port: int, tls: str) -> list[str]:
-    """The README's TLS scheduler command, on ``port``."""
+    """docs/cli.md's TLS scheduler command, on ``port``."""
     return ["scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", str(port),
             "--no-dashboard", *tls_args(tls, "scheduler")]  # fmt: skip
 
 
 def worker_args(address: str, tls: str, n: int = 1) -> list[str]:
-    """The README's TLS worker command: ``n`` processes of one thread each."""
+    """docs/cli.md's TLS worker command: ``n`` processes of one thread each."""
     return ["worker", address, "--nworkers", str(n), "--nthreads", "1", "--no-dashboard",
             *tls_args(tls, "worker")]  # fmt: skip
 
 
-def test_the_readme_gives_these_commands() -> None:
-    readme = (ROOT / "README.md").read_text()
+def test_the_docs_give_these_commands() -> None:
+    readme = (ROOT / "docs" / "cli.md").read_text()
     assert "python -m benchmarks tls-certs --out tls" in readme
     assert " ".join([".venv/bin/dask", *scheduler_args(8786, "tls")]) in readme
     assert " ".join([".venv/bin/dask", *worker_args("tls://127.0.0.1:8786", "tls", 2)]) in readme

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -37,7 +38,12 @@ from solvers.registry import REGISTRY
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = ("README.md", "problem.md", "solvers.md", "scores.md", "scenarios.md", "outputs.md",
-         "cli.md", "timing.md")  # fmt: skip
+         "cli.md", "timing.md", "bench.md", "perf-gate.md", "adding-a-solver.md")  # fmt: skip
+README = ROOT / "README.md"
+README_LINES = 150
+"""The README's length at most (the details are in docs/)."""
+FIGURE_BYTES = 300_000
+"""The README's pictures at most (each)."""
 
 
 def page(name: str) -> str:
@@ -88,11 +94,55 @@ def code_spans(text: str) -> set[str]:
 
 def test_every_page_exists_and_the_readme_links_them() -> None:
     index = page("README.md")
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    readme = README.read_text(encoding="utf-8")
     for name in PAGES[1:]:
         assert (DOCS / name).is_file()
         assert f"]({name}" in index
         assert f"](docs/{name}" in readme
+
+
+def test_the_readme_is_short_and_opens_with_the_two_commands() -> None:
+    text = README.read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= README_LINES
+    first = re.search(r"```sh\n(.*?)```", text, re.S)
+    assert first is not None
+    commands = [line.split()[:2] for line in first.group(1).splitlines()]
+    assert commands == [["make", "bench"], ["make", "test"]]
+    # the timing protocol in one line, with its link
+    assert "timing protocol" in text and "](docs/timing.md)" in text
+
+
+def test_the_readme_shows_the_report_figures_it_can_regenerate() -> None:
+    """The headline figure and Fig. 1 are committed under docs/figures/, small, shown in the
+    README, and the ones `report --figures-to` copies (make figures)."""
+    from reports.figures import README_FIGURES
+
+    text = README.read_text(encoding="utf-8")
+    shown = re.findall(r"!\[[^\]]*\]\((docs/figures/[^)]+)\)", text)
+    assert sorted(shown) == sorted(f"docs/figures/{name}" for name in README_FIGURES)
+    for rel in shown:
+        path = ROOT / rel
+        assert path.is_file(), rel
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", rel
+        assert path.stat().st_size < FIGURE_BYTES, rel
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    assert "--figures-to docs/figures" in makefile and "make figures" in text
+
+
+def test_every_readme_command_parses() -> None:
+    """Each ``python -m benchmarks`` line of the README's shell blocks is a command line the
+    parser takes as written (its options and their values)."""
+    parser = build_parser()
+    lines = [line for block in re.findall(r"```sh\n(.*?)```", README.read_text(), re.S)
+             for line in block.splitlines() if "-m benchmarks " in line]  # fmt: skip
+    assert len(lines) >= 6
+    for line in lines:
+        words = shlex.split(line, comments=True)
+        args = words[words.index("benchmarks") + 1 :]
+        try:
+            parser.parse_args(args)
+        except SystemExit as exc:  # argparse's exit on a bad command line
+            raise AssertionError(f"README: {line}") from exc
 
 
 def _slug(heading: str) -> str:

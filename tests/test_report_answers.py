@@ -61,8 +61,8 @@ def test_which_weighting_chooses_among_the_successful_ones_and_names_the_trade_o
     assert "stabilizing 10 follows" not in text and "3.35" not in text
     assert ("On paper, of the 2 weightings whose runs are a success (converged, moving along "
             "the path), fixed 0.99 follows the path closest: 9.00 mm path RMS at a mean surge "
-            "of 0.80 m/s (u_r = 1 m/s); the trade-off: logistic 1 holds the surge closest to "
-            "u_r, 0.97 m/s, at 11.00 mm. Left out, their runs not all a success: "
+            "of 0.80 m/s (80% of u_r = 1 m/s); the trade-off: logistic 1 holds the surge "
+            "closest to u_r, 0.97 m/s, at 11.00 mm. Left out, their runs not all a success: "
             "stabilizing 10.") in text  # fmt: skip
     # one clause per paper scenario
     both = weighting_answer(_weighting_study(rows),
@@ -167,3 +167,27 @@ def test_the_run_report_shows_the_resolved_scenario(tmp_path: Path) -> None:
     assert "| input_penalty | deviation | absolute |" in section
     assert "| horizon | 10 |  |" in section and "| path.kind | sinusoid |  |" in section
     assert 'id="scenario"' in (out / "report.html").read_text()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "benchmarks", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+def test_figures_to_copies_the_readme_figures(two_minima: Path, tmp_path: Path) -> None:
+    """``report DIR --figures-to FOLDER`` (make figures) copies the headline figure and
+    Fig. 1 as the report drew them; on one run's folder it is refused, writing nothing."""
+    from reports.figures import README_FIGURES
+
+    dest = tmp_path / "figures"
+    proc = _cli("report", str(two_minima), "--figures-to", str(dest))
+    assert proc.returncode == 0, proc.stderr
+    for name in README_FIGURES:
+        assert (dest / name).read_bytes() == (two_minima / "figures" / name).read_bytes()
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "summary.json").write_text('{"scenario": "paper", "status": "ok"}')
+    (run / "steps.csv").write_text("t\n0\n")
+    proc = _cli("report", str(run), "--figures-to", str(tmp_path / "nowhere"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: figures-to: ")
+    assert not (tmp_path / "nowhere").exists() and not (run / "report.md").exists()

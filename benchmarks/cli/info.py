@@ -123,7 +123,7 @@ def _cmd_tls_certs(args: argparse.Namespace) -> int:
     print(f"wrote {len(files)} files to {d} (valid {args.days} days): ca.pem, and a certificate "
           f"and key for the scheduler, the workers and the client; keep {d}/ca-key.pem on "
           "this machine only (it signs new certificates); give each machine ca.pem and its "
-          "own pair. Start them as README: Run a study says:\n"
+          "own pair. Start them as docs/cli.md (A Dask cluster with TLS) says:\n"
           f"  dask scheduler --protocol tls --tls-ca-file {d}/ca.pem --tls-cert "
           f"{d}/scheduler.pem --tls-key {d}/scheduler-key.pem ...\n"
           f"  dask worker tls://HOST:PORT --tls-ca-file {d}/ca.pem --tls-cert {d}/worker.pem "

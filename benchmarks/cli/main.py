@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import json
 import math
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -143,7 +144,7 @@ examples:
   # the Monte-Carlo robustness sweep on two local workers; a second call resumes
   python -m benchmarks suite --config robustness --workers 2 --out reports/out
   # on a Dask cluster over TLS (certificates: tls-certs; start the workers from the
-  # repository root, README: Run a study)
+  # repository root, docs/cli.md: A Dask cluster)
   python -m benchmarks suite --config my-study.toml --scheduler tls://10.0.0.1:8786 \
       --tls-dir tls --out out/s
 """,
@@ -151,6 +152,8 @@ examples:
 examples:
   # report.md and report.html from what `suite` stored in out/quick
   python -m benchmarks report out/quick
+  # after make bench: the README's pictures regenerated (= make figures)
+  python -m benchmarks report reports/out --figures-to docs/figures
 """,
     "horizon": """
 examples:
@@ -322,6 +325,9 @@ def _add_study_parsers(sub: Any) -> None:
     report = _command(sub, "report", "DIR/report.md and DIR/report.html from a suite's "
                             "folder or a run's (summary.json, steps.csv)")  # fmt: skip
     report.add_argument("dir", type=Path)
+    report.add_argument("--figures-to", type=Path, metavar="DIR",
+                        help="also copy the headline figure and Fig. 1 (scenario paper) "
+                             "into DIR, e.g. docs/figures (a suite's folder only)")  # fmt: skip
 
     horizon = _command(sub, "horizon", "solve time against N -> DIR/horizon.csv")
     horizon.add_argument("--steps", type=_positive_int, default=STEPS,
@@ -638,15 +644,32 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from reports.figures import README_FIGURES
     from reports.render import render_report
     from reports.run_report import is_run_dir, render_run_report
 
     if not args.dir.is_dir():
         raise ConfigError(f"report: {args.dir} is not a folder (a suite's --out or a run's)")
     check_output_dir(args.dir, "report")
-    render = render_run_report if is_run_dir(args.dir) else render_report
-    md, html = render(args.dir)
+    one_run = is_run_dir(args.dir)
+    if args.figures_to is not None:
+        if one_run:
+            raise ConfigError(f"figures-to: {args.dir} is one run's folder; the README's "
+                              "figures come from a suite's (make bench: reports/out)")  # fmt: skip
+        check_output_dir(args.figures_to, "figures-to")
+    md, html = (render_run_report if one_run else render_report)(args.dir)
     print(f"wrote {md} and {html}", file=sys.stderr)
+    if args.figures_to is not None:
+        made = [args.dir / "figures" / name for name in README_FIGURES]
+        missing = [p.name for p in made if not p.is_file()]
+        if missing:
+            raise ConfigError(f"figures-to: the report of {args.dir} has no {', '.join(missing)} "
+                              "(the headline needs a reference solver's runs, Fig. 1 the "
+                              "scenario paper)")  # fmt: skip
+        args.figures_to.mkdir(parents=True, exist_ok=True)
+        for path in made:
+            shutil.copyfile(path, args.figures_to / path.name)
+        print(f"copied {', '.join(README_FIGURES)} to {args.figures_to}", file=sys.stderr)
     return 0
 
 

@@ -152,6 +152,6 @@ def plain_tcp_warning(address: str) -> str | None:
         return None
     return (
         f"{address} is plain tcp: anyone who reaches its port can run code on the "
-        "cluster and read the traffic; use tls:// with certificates (tls-certs, README: "
-        "Run a study)"
+        "cluster and read the traffic; use tls:// with certificates (tls-certs, docs/cli.md: "
+        "A Dask cluster)"
     )
