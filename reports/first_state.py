@@ -10,9 +10,10 @@ directly. A solver whose declared contract promises an optimum (``converged`` or
 ``success`` counts; a real-time one (one iteration an instant) promises none and is left
 out. Two of them with costs further apart than the contract allows (its ``allowed_gap``:
 1e-6 relative, plus the barrier's bias for a barrier solver) stopped at different
-stationary points of one problem: different local minima, as far as the stored data
-tells (a multi-start with certificates, as the certified set's, would tell which is the
-cheapest minimum found and that each is one; the report does not run solvers).
+stationary points of one problem. Where the study's folder holds the certified
+multi-start at those states (``python -m benchmarks minima``,
+:mod:`benchmarks.studies.first_minima`), each cost is matched to the certified minima
+found; the report itself runs no solver.
 
 Never names a solver: the contract comes from each solver's declaration.
 """
@@ -22,15 +23,17 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES
 from benchmarks.studies.contracts import tolerances
+from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario
-from reports.common import declared, scenario_order
+from reports.common import declared, plural, scenario_order
 from solvers.registry import check_solver_name
 
 Traces = Callable[[str], pd.DataFrame | None]
@@ -92,7 +95,8 @@ def disagreements(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario
                   ) -> list[dict[str, Any]]:  # fmt: skip
     """Per case where the converged solvers' first costs differ by more than a contract
     allows: scenario, weighting, the cheapest solver(s) and their cost, and the others
-    above it (label, relative excess), largest first; cases in the study's order."""
+    above it (label, relative excess), largest first, and ``each`` solver's (cost,
+    allowed gap); cases in the study's order."""
     costs = first_costs(t, traces)
     out = []
     order = {s: i for i, s in enumerate(scenario_order(t.scenario))}
@@ -103,22 +107,63 @@ def disagreements(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario
         sc = scenarios.get(str(scenario))
         bounds = (sc.horizon if sc else 1) * N_INPUTS
         above: list[tuple[str, float]] = []
+        each: dict[str, tuple[float, float]] = {}
         for label, contract, cost, gamma in zip(g.solver_label, g.contract, g.cost, g.gamma,
                                                 strict=True):  # fmt: skip
             allowed = tolerances(str(contract)).allowed_gap(low, bounds, float(gamma))
+            each[str(label)] = (float(cost), allowed)
             if float(cost) - low > allowed:
                 above.append((str(label), (float(cost) - low) / max(abs(low), 1.0)))
         if above:
             lowest = sorted(set(g.solver_label) - {a for a, _ in above})
             out.append({"scenario": str(scenario), "weighting": str(weighting), "cost": low,
                         "lowest": lowest, "above": sorted(above, key=lambda a: -a[1]),
-                        "order": order.get(str(scenario), len(order))})  # fmt: skip
+                        "each": each, "order": order.get(str(scenario), len(order))})  # fmt: skip
     return sorted(out, key=lambda d: (d["order"], d["weighting"]))
 
 
-def disagreement_answer(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario]) -> str:
+def stored_minima(root: Path | None) -> dict[tuple[str, str], list[float]]:
+    """Per (scenario, weighting), the costs of the certified minima the multi-start found at
+    the first state (``python -m benchmarks minima``), cheapest first; empty without its
+    file in ``root``."""
+    path = root / FIRST_MINIMA_CSV if root is not None else None
+    if path is None or not path.is_file():
+        return {}
+    found = pd.read_csv(path)
+    found = found[found.cost.notna()].sort_values("minimum")
+    return {(str(s), str(w)): [float(c) for c in g.cost]
+            for (s, w), g in found.groupby(["scenario", "weighting"])}  # fmt: skip
+
+
+def _where(cost: float, allowed: float, minima: list[float]) -> str:
+    """Which of the certified ``minima`` (cheapest first) a first cost is, in words."""
+    for k, m in enumerate(minima):
+        if abs(cost - m) <= allowed:
+            return "at the cheapest" if k == 0 else f"at the {_ordinal(k + 1)} cheapest"
+    if cost < minima[0] - allowed:
+        return "below all of them (a point the starts did not reach, not certified)"
+    return "at none of them"
+
+
+def _ordinal(n: int) -> str:
+    return {2: "2nd", 3: "3rd"}.get(n, f"{n}th")
+
+
+def _certified_text(d: dict[str, Any], minima: list[float]) -> str:
+    """``; the multi-start found 6 certified minima, ipopt and pmp at the cheapest, ...``."""
+    groups: dict[str, list[str]] = {}
+    for label, (cost, allowed) in sorted(d["each"].items()):
+        groups.setdefault(_where(cost, allowed, minima), []).append(label)
+    where = ", ".join(f"{' and '.join(labels)} {text}" for text, labels in groups.items())
+    found = plural(len(minima), "certified minimum", "certified minima")
+    return f"; the multi-start found {found}, {where}"
+
+
+def disagreement_answer(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario],
+                        root: Path | None = None) -> str:  # fmt: skip
     """The report's sentence on the first states: where converged solvers stopped at
-    different costs, which and by how much, read as different local minima; else that
+    different costs, which and by how much, and, where ``root`` holds the multi-start at
+    those states (:func:`stored_minima`), which certified minimum each reached; else that
     they agree (and on how many cases); "" when no case had two such solvers."""
     costs = first_costs(t, traces)
     cases = costs.groupby(["scenario", "weighting", "seed"]).solver_label.nunique()
@@ -130,17 +175,25 @@ def disagreement_answer(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Sc
         return (f"At the first state (t = 0) of each of the {compared} cases with two or more "
                 "solvers that promise an optimum, they reached the same cost (within their "
                 "contracts' tolerance: 1e-6 relative, plus a barrier's bias).")  # fmt: skip
+    minima = stored_minima(root)
     parts = []
     for d in found[:4]:
-        others = ", ".join(f"{label} {gap:.1e} above" for label, gap in d["above"])
+        others = ", ".join(f"{label} {gap:.1e} higher" for label, gap in d["above"])
+        known = minima.get((d["scenario"], d["weighting"]))
         parts.append(f"on {d['scenario']} ({d['weighting']}) {', '.join(d['lowest'])} reached "
-                     f"cost {d['cost']:.6g}; {others}")  # fmt: skip
+                     f"cost {d['cost']:.6g}, {others} (relative)"
+                     + (_certified_text(d, known) if known else ""))  # fmt: skip
     more = f"; and {len(found) - 4} more cases" if len(found) > 4 else ""
+    checked = all((d["scenario"], d["weighting"]) in minima for d in found)
     return (f"At the first state (t = 0), converged solvers disagree in {len(found)} of "
-            f"{compared} cases: " + "; ".join(parts) + more + " (relative cost). Each "
-            "solve returned success on the same problem from the same state, so they "
-            "stopped at different stationary points, most likely different local minima "
-            "(the cheaper one the better answer); the closed loops differ from there on, "
-            "which their path-RMS gap to the reference includes. Not certified here: the "
-            "report runs no multi-start on the study's states (the certified set's instances "
-            "have one, Solver checks).")  # fmt: skip
+            f"{compared} cases: " + "; ".join(parts) + more + ". Each "
+            "solve returned success on the same problem from the same state: they stopped "
+            "at different local minima (the cheaper the better answer), and the closed "
+            "loops differ from there on, which their path-RMS gap to the reference "
+            "includes. "
+            + ("The minima are the certified multi-start's at these states (`python -m "
+               "benchmarks minima`: the certified set's starts and certificates)."
+               if checked else
+               "Not certified here: `python -m benchmarks minima --out DIR` runs the "
+               "certified set's multi-start at these states, and the report then names "
+               "each solver's minimum."))  # fmt: skip

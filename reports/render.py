@@ -313,7 +313,7 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     context: dict[str, Any] = {
         "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(t, root),
         "weighting_answer": weighting_answer(t, scenarios),
-        "first_state": disagreement_answer(t, traces, scenarios),
+        "first_state": disagreement_answer(t, traces, scenarios, root),
         "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
         "problem": problem_brief(t, scenarios),

@@ -6,6 +6,7 @@ scenario."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +17,7 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import load_scenario
 from reports import figures
@@ -141,7 +143,8 @@ def test_converged_solvers_that_stop_at_different_minima_are_named(two_minima: P
     text = disagreement_answer(table, _traces(two_minima), scenarios)
     assert text.startswith("At the first state (t = 0), converged solvers disagree in 1 of 2 "
                            "cases: on ring5 (fixed 0.5)")  # fmt: skip
-    assert "most likely different local minima" in text
+    assert "they stopped at different local minima" in text
+    assert "Not certified here: `python -m benchmarks minima --out DIR`" in text
     md = render_report(two_minima)[0].read_text()
     assert "**Do the converged solvers agree?** At the first state (t = 0), converged" in md
     # without the ring, they agree
@@ -191,3 +194,33 @@ def test_figures_to_copies_the_readme_figures(two_minima: Path, tmp_path: Path) 
     proc = _cli("report", str(run), "--figures-to", str(tmp_path / "nowhere"))
     assert proc.returncode == 2 and proc.stderr.startswith("error: figures-to: ")
     assert not (tmp_path / "nowhere").exists() and not (run / "report.md").exists()
+
+
+def test_the_multi_start_at_the_first_states_names_each_solvers_minimum(
+    two_minima: Path, tmp_path: Path
+) -> None:
+    """``minima --out DIR`` certifies the local minima at every case's first state; the
+    report then says which of them each disagreeing solver reached. Cheaper minima first;
+    one of them is the cheapest; every cost is a certified one (KKT, second order)."""
+    study = tmp_path / "study"
+    shutil.copytree(two_minima, study)  # the other tests read the folder without minima
+    proc = _cli("minima", "--out", str(study), "--starts", "8")
+    assert proc.returncode == 0, proc.stderr
+    found = pd.read_csv(study / FIRST_MINIMA_CSV)
+    assert set(found.scenario) == {"paper", "ring5"} and set(found.weighting) == {"fixed 0.5"}
+    ring = found[found.scenario == "ring5"].sort_values("minimum")
+    assert len(ring) >= 2 and ring.cost.is_monotonic_increasing
+    assert ring.is_global.tolist() == [True] + [False] * (len(ring) - 1)
+    assert (ring.starts == 10).all() and (ring.reached.sum() <= ring.converged.iloc[0])
+    table = prepare(pd.read_csv(study / "results.csv"))
+    scenarios = scenarios_of(table, study)
+    text = disagreement_answer(table, _traces(study), scenarios, study)
+    assert f"the multi-start found {len(ring)} certified minima, " in text
+    assert "The minima are the certified multi-start's at these states" in text
+    (case,) = disagreements(table, _traces(study), scenarios)
+    placed = [label for label, _ in case["above"]] + case["lowest"]
+    assert all(f"{label} at the" in text or f"{label} below" in text or
+               f"and {label}" in text for label in placed)  # fmt: skip
+    # a folder without a suite's results is refused in one line
+    proc = _cli("minima", "--out", str(tmp_path / "nothing"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: out: ")

@@ -1,4 +1,5 @@
-"""The solver-check commands of the command line: ``conformance``, ``precision``, ``certify``.
+"""The solver-check commands of the command line: ``conformance``, ``precision``, ``certify``,
+``minima``.
 
 They share the solver specs of the other commands (registered names, plugins, options)
 and add ``registered``: every available registered solver, in registry order.
@@ -63,6 +64,15 @@ def add_check_parsers(command: Callable[[str, str], Any], spec_help: str,
         type=Path,
         help="the file to write (shipped: benchmarks/data/certified.json)",
     )
+
+    minima = command("minima", "the certified multi-start at a stored study's first states "
+                     "-> DIR/first_state_minima.csv")  # fmt: skip
+    minima.add_argument("--out", required=True, type=Path,
+                        help="a suite's results folder: its cases are read, the minima "
+                        "written there for the report")  # fmt: skip
+    minima.add_argument("--starts", type=count, default=30,
+                        help="seeded random starts per case, beside the two cold starts "
+                        "(default 30, the certified set's)")  # fmt: skip
 
 
 def in_order(fn: Callable[..., Any], items: list[Any], workers: int, *args: Any) -> Iterator[Any]:
@@ -212,6 +222,25 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_minima(args: argparse.Namespace) -> int:
+    from benchmarks.harness.store import StoreError, results_path
+    from benchmarks.studies.first_minima import FIRST_MINIMA_CSV, first_state_minima
+
+    if not results_path(args.out).is_file():
+        raise StoreError(f"out: {args.out} holds no suite results (results.csv): run the "
+                         "suite there first")  # fmt: skip
+    tic = time.perf_counter()
+    found = first_state_minima(args.out, args.starts,
+                               lambda line: print(f"  {line}", file=sys.stderr))  # fmt: skip
+    write_csv(args.out / FIRST_MINIMA_CSV, found)
+    cases = found.groupby(["scenario", "weighting"])
+    several = int((cases.minimum.max() > 0).sum())
+    print(f"wrote {args.out / FIRST_MINIMA_CSV}: {cases.ngroups} cases ({several} with several "
+          f"local minima), {time.perf_counter() - tic:.0f} s", file=sys.stderr)  # fmt: skip
+    return 0
+
+
 CHECK_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "conformance": _cmd_conformance, "precision": _cmd_precision, "certify": _cmd_certify,
+    "minima": _cmd_minima,
 }  # fmt: skip

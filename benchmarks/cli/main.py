@@ -228,6 +228,12 @@ examples:
   # regenerate the certified open-loop problem set (a minute or two; reproducible)
   python -m benchmarks certify --out benchmarks/data/certified.json
 """,
+    "minima": """
+examples:
+  # the local minima at the first state of every case the suite in reports/out ran
+  python -m benchmarks minima --out reports/out
+  python -m benchmarks report reports/out   # names each solver's minimum where they disagree
+""",
     **INFO_EXAMPLES,
     "timing": TIMING_EXAMPLES,
 }
