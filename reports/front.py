@@ -219,6 +219,8 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
         p = points[0]
         sentences.append(f"The fastest of all, {p['label']} ({p['median_ms']:.3f} ms), "
                          + ("is the reference" if p["role"] == "reference" else
+                            "has no path-RMS gap to compare (the reference's runs never "
+                            "converged)" if math.isnan(p["gap"]) else
                             f"has a relative path-RMS gap of {_gap_text(p['gap'], False)} to "
                             "the reference's closed loop"))  # fmt: skip
     return " ".join(f"{x}." for x in sentences)
