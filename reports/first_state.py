@@ -30,7 +30,7 @@ import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES
 from benchmarks.studies.contracts import tolerances
-from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
+from benchmarks.studies.files import FIRST_MINIMA_CSV
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario
 from reports.common import declared, plural, scenario_order

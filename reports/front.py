@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
-from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
 from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
@@ -30,7 +30,7 @@ from reports.common import (
     scenario_order,
     table,
 )
-from reports.timing import protocol_ratios
+from reports.sections.timing import protocol_ratios
 
 POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
@@ -114,7 +114,8 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         return None
     verdicts = conformance(root)
     header = ["solver", "role", GAP_HEADER, "success", "median (ms)", "p99 (ms)", "max (ms)",
-              "x fastest peer", "path RMS (mm)", "speed RMS (m/s)", "failed solves"]  # fmt: skip
+              "x fastest peer", "core (ms)", "core x fastest peer", "path RMS (mm)",
+              "speed RMS (m/s)", "failed solves"]  # fmt: skip
     if verdicts:
         header.insert(2, "conformance")
     rows = []
@@ -122,6 +123,7 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         row = [p["label"], p["role"], _gap_text(p["gap"], p["role"] == "reference"),
                f"{p['success']:.2f}", fmt(p["median_ms"], "{:.3f}"), fmt(p["p99_ms"], "{:.3f}"),
                fmt(p["max_ms"], "{:.2f}"), fmt(p["vs_peer"], "{:.2f}"),
+               fmt(p["core_ms"], "{:.3f}"), fmt(p["core_vs_peer"], "{:.2f}"),
                fmt(p["path_rms_mm"], "{:.2f}"), fmt(p["speed_rms"], "{:.3f}"),
                str(p["failures"])]  # fmt: skip
         if verdicts:
@@ -171,6 +173,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         + "median: of the per-run median step times; p99 and max: "
         "the worst run's; x fastest peer: median step time over that of "
         + _yardstick_text(peer, points)
+        + "; core: the solver's own clock for the solve where it reports one (its C code's "
+        "timer, or CasADi's around the plugin), the rest of the step being the call from "
+        "Python (-: not reported; x fastest peer: against that peer's core)"
         + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )

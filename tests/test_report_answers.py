@@ -17,8 +17,7 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
-from benchmarks.studies.registry import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV, FIRST_MINIMA_CSV
 from formulations.scenario import load_scenario
 from reports import figures
 from reports.common import prepare, scenarios_of

@@ -1,15 +1,16 @@
-"""The whole study of ``make bench``: the studies of :data:`benchmarks.studies.registry.STUDIES` in
+"""The whole study of ``make bench``: the studies of :func:`benchmarks.studies.registry.studies` in
 order, then the report, with the wall time of each stage written to ``DIR/stages.json``
 (the report shows them).
 
 A stage is one study, or several consecutive ones whose numbers are not timings (the
 physical limit, the Pareto fronts and the conformance verdicts), run side by side. Each
 runs its commands (``python -m benchmarks ...``, the ones docs/cli.md lists) as child
-processes: the suites, the horizon study and the precision sweep alone on their own pools
-of two workers, the speed runs and the export alone on one, the conditions of the speed
-targets. Beside the stages, from the start, ``compile-ahead`` sets up the later studies'
-solvers at the lowest CPU priority (:mod:`benchmarks.studies.compile_ahead`), so that gcc
-uses the cores the stages leave idle; its record in stages.json is marked ``background``.
+processes: the suites and the precision sweep alone on their own pools of two workers, the
+horizon study and the timing protocol alone on one pinned CPU once their solvers are set
+up, the export alone. Beside the stages, from the start, ``compile-ahead`` sets up the
+later studies' solvers at the lowest CPU priority (:mod:`benchmarks.studies.compile_ahead`),
+so that gcc uses the cores the stages leave idle; its record in stages.json is marked
+``background``.
 """
 
 from __future__ import annotations
@@ -27,13 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.io import write_json
-from benchmarks.studies.registry import (
-    STAGES_JSON,
-    Study,
-    ahead_of_time,
-    grouped,
-    select_studies,
-)
+from benchmarks.studies.contract import Study
+from benchmarks.studies.files import STAGES_JSON
+from benchmarks.studies.registry import ahead_of_time, grouped, select_studies
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -13,11 +13,14 @@ points are the minima, the cheapest marked global (among those found).
 Left out, and named in the result: scenarios with measurement noise (the measured first
 state is the seed's draw, not stored) and with the controller's current estimate (its
 model carries the estimate as a parameter). Writes ``DIR/first_state_minima.csv``, one
-row per minimum found; the report reads it beside the runs' first costs.
+row per minimum found; the report reads it beside the runs' first costs. A study of
+``make bench`` (after the suites) with its own sub-command, ``python -m benchmarks minima``.
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -27,15 +30,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.io import write_csv
 from benchmarks.harness.store import load_results, stored_scenario
 from benchmarks.studies.certificates import Certifier
 from benchmarks.studies.certified_set import Plan, reference_minima, starting_points
+from benchmarks.studies.contract import Command, Study, positive_int
+from benchmarks.studies.files import FIRST_MINIMA_CSV, RESULTS_CSV
+from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import Scenario
 from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
 from solvers.ipopt_casadi import IpoptSolver
 
-FIRST_MINIMA_CSV = "first_state_minima.csv"
 COLUMNS = ["scenario", "weighting", "alpha", "minimum", "cost", "is_global", "reached",
            "starts", "converged", "saddles", "skipped"]  # fmt: skip
 SEED = 20261224
@@ -118,3 +124,46 @@ def first_state_minima(root: Path, random_starts: int = 30,
                      f"{converged}/{len(starts)} starts converged "
                      f"({time.perf_counter() - tic:.1f} s)")  # fmt: skip
     return pd.DataFrame(rows, columns=COLUMNS)
+
+
+EXAMPLES = """
+examples:
+  # the local minima at the first state of every case the suites in reports/out ran
+  python -m benchmarks minima --out reports/out
+  # fewer random starts per case (the certified set's 30 by default)
+  python -m benchmarks minima --starts 8 --out out/quick
+"""
+
+
+def _add_arguments(minima: argparse.ArgumentParser) -> None:
+    minima.add_argument("--starts", type=positive_int, default=30,
+                        help="seeded random starts per case, beside the two cold starts "
+                        "(default 30, the certified set's)")  # fmt: skip
+    minima.add_argument("--out", required=True, type=Path,
+                        help="a suite's results folder: its cases are read, the minima "
+                        "written there for the report")  # fmt: skip
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not (args.out / RESULTS_CSV).is_file():
+        raise ConfigError(f"out: {args.out} holds no suite results (no {RESULTS_CSV}): run "
+                          "the suite there first")  # fmt: skip
+    tic = time.perf_counter()
+    found = first_state_minima(args.out, args.starts,
+                               lambda line: print(f"  {line}", file=sys.stderr))  # fmt: skip
+    write_csv(args.out / FIRST_MINIMA_CSV, found)
+    cases = found.groupby(["scenario", "weighting"])
+    several = int((cases.minimum.max() > 0).sum())
+    print(f"wrote {args.out / FIRST_MINIMA_CSV}: {cases.ngroups} cases ({several} with several "
+          f"local minima), {time.perf_counter() - tic:.0f} s", file=sys.stderr)  # fmt: skip
+    return 0
+
+
+STUDIES = (
+    Study("minima", "local minima at the first states",
+          "the certified multi-start at the first state of every fixed and logistic case of "
+          "the suites (which local minimum each converged solver reached, in the report)",
+          lambda d: (("minima", "--out", d),), (FIRST_MINIMA_CSV,), alone=False, order=55,
+          command=Command("the certified multi-start at a stored study's first states -> "
+                          "DIR/first_state_minima.csv", EXAMPLES, _add_arguments, _main)),
+)  # fmt: skip
