@@ -36,9 +36,11 @@ def test_studies_run_as_registered_and_by_name() -> None:
     names = [s.name for s in studies()]
     assert names[-1] == "report" and len(set(names)) == len(names)
     stages = bench.bench_stages(Path("out"))
-    shared = [s for s in stages if len(s.commands) > 1 and "pareto" in " ".join(s.commands[1])]
+    shared = [s for s in stages if len(s.commands) > 1 and any(a[0] == "pareto"
+                                                               for a in s.commands)]  # fmt: skip
     assert len(shared) == 1 and {a[0] for a in shared[0].commands} == {
         "limit",
+        "minima",
         "pareto",
         "conformance",
     }
