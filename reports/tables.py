@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
+from benchmarks.harness.score_catalogue import column
 from benchmarks.harness.store import load_results
 from benchmarks.studies.files import (
     EXPORT_DIR,
@@ -42,19 +44,18 @@ from reports.common import (
 )
 
 SUMMARY_COLUMNS = [
-    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), ("status", "status", "{}"),
-    ("success_text", "success", "{}"), ("convergence_time_s", "conv. (s)", "{:.1f}"),
-    ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
-    ("path_max_mm", "path max (mm)", "{:.1f}"), ("speed_mean", "mean surge (m/s)", "{:.3f}"),
-    ("path_progress", "progress", "{:.2f}"),
-    ("speed_rms", "speed RMS (m/s)", "{:.3f}"), ("constraint_margin", "margin", "{:.1e}"),
-    ("violations", "viol.", "{:.0f}"), ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"),
-    ("solve_median_ms", "median (ms)", "{:.3f}"), ("solve_p95_ms", "p95 (ms)", "{:.3f}"),
-    ("solve_p99_ms", "p99 (ms)", "{:.3f}"), ("solve_max_ms", "max (ms)", "{:.2f}"),
-    ("solve_first_ms", "first (ms)", "{:.2f}"),
-    ("iterations_median", "iter.", "{:.0f}"), ("failures", "failed", "{:.0f}"),
+    ("solver_label", "solver", "{}"), ("weighting", "weighting", "{}"), column("status"),
+    ("success_text", "success", "{}"), column("convergence_time_s"),
+    ("path_rms_mm", "path RMS (mm)", "{:.2f}"), ("path_max_mm", "path max (mm)", "{:.1f}"),
+    column("speed_mean"), column("path_progress"), column("speed_rms"),
+    column("constraint_margin"), column("violations"),
+    ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"), column("solve_median_ms"),
+    column("solve_p95_ms"), column("solve_p99_ms"), column("solve_max_ms"),
+    column("solve_first_ms"), column("iterations_median"), column("failures"),
     ("stalls", "stalls", "{:.0f}"),
 ]  # fmt: skip
+"""The per-scenario tables' columns: the catalogue's scores (benchmarks/harness/
+score_catalogue.py) and the report's derived ones (mm, kN^2 s, the weighting)."""
 
 
 def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
@@ -77,7 +78,7 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
                      fmt(conv.quantile(0.9) if len(conv) else None, "{:.1f}"),
                      str(int(n - len(conv))), str(int((~rt).sum())),
                      str(int(g.failures.fillna(0).sum())),
-                     str(int(g.status.isin(["diverged", "error"]).sum()))])  # fmt: skip
+                     str(int(g.status.isin(["diverged", *NO_SCORES]).sum()))])  # fmt: skip
     offset = float(mc.initial_offset_m.max()) if "initial_offset_m" in mc else 0.0
     title = (
         f"Monte-Carlo robustness: {mc.seed.nunique()} seeded initial conditions per "
@@ -87,7 +88,7 @@ def robustness_tables(mc: pd.DataFrame) -> list[dict[str, Any]]:
     )
     header = ["scenario", "solver", "weighting", "runs", "successes", "rate", "95 % CI (Wilson)",
               "median conv. (s)", "p90 conv. (s)", "never conv.", "over budget",
-              "failed solves", "diverged/error"]  # fmt: skip
+              "failed solves", "diverged/error/stopped"]  # fmt: skip
     return [table(title, header, rows, "robustness")]
 
 
@@ -282,10 +283,31 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
     return table(title, header, rows, "speed-targets")
 
 
-def export_timing_table(root: Path) -> dict[str, Any] | None:
+def _realtime_peer_cores(t: pd.DataFrame | None, scenario: str, beta: float
+                         ) -> list[tuple[str, float]]:  # fmt: skip
+    """(label, median core time in ms) of every real-time peer's runs of ``scenario`` at
+    logistic ``beta`` that report a core time."""
+    if t is None or "solver_realtime" not in t or "solver_peer" not in t:
+        return []
+    column = "core_median_ms" if "core_median_ms" in t else "core_time_median_ms"
+    if column not in t:
+        return []
+    runs = t[(t.scenario == scenario) & (t.policy == "logistic") & (t.beta == beta)
+             & t.solver_peer.fillna(False).astype(bool)
+             & t.solver_realtime.fillna(False).astype(bool)]  # fmt: skip
+    out = []
+    for label, g in runs.groupby("solver_label", sort=True):
+        core = g[column].astype(float).dropna()
+        if len(core):
+            out.append((str(label), float(core.median())))
+    return out
+
+
+def export_timing_table(root: Path, runs: pd.DataFrame | None = None) -> dict[str, Any] | None:
     """The exported C controller's step time beside the Python-called solver's on the same
     closed loop, from ``root``/export/export_timing.json (``python -m benchmarks export
-    --measure``), if it is there."""
+    --measure``), if it is there; and beside the core time of every real-time peer on the
+    same case in ``runs``."""
     path = root / EXPORT_DIR / EXPORT_TIMING_JSON
     if not path.is_file():
         return None
@@ -313,6 +335,12 @@ def export_timing_table(root: Path) -> dict[str, Any] | None:
               "max step (ms)", "first step (ms)", "failed steps"]  # fmt: skip
     rows = [row("C library (mompc_step)", "c", "c_failed_steps"),
             row("Python-called (solve)", "python", "python_failed_steps")]  # fmt: skip
+    c_median = t.get("c_median_ms")
+    for label, core in _realtime_peer_cores(runs, str(t.get("scenario")),
+                                            float(t.get("beta", math.nan))):  # fmt: skip
+        ratio = fmt(c_median / core if c_median else None, "{:.2f}")
+        rows.append([f"{label}: its own core time (peer, real-time)", fmt(core, "{:.4f}"),
+                     f"C library / this: {ratio}", "-", "-", "-", "-"])  # fmt: skip
     return table(title, header, rows, "export-timing")
 
 

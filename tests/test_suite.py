@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -53,14 +52,14 @@ def test_solver_specs() -> None:
 
 def test_shipped_configs_expand() -> None:
     default = load_suite_config("default")
-    # 17 variants of the suite's own solvers and 4 peers x 5 paper weightings, plus
+    # 16 variants of the suite's own solvers and 6 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
-    assert len(default.cases) == (20 * 5 + 3 * 3) * 2
+    assert len(default.cases) == (22 * 5 + 3 * 3) * 2
     solving = {c.solver_label() for c in default.cases if c.policy != "fixed"
                and c.policy != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
     assert len(load_suite_config("quick").cases) == 16  # 8 solvers x 2 scenarios
-    for name in ("scenarios", "robustness", "speed"):
+    for name in ("scenarios", "robustness", "speed", "parity"):
         assert load_suite_config(name).cases
     realtime = load_suite_config("realtime").cases
     assert len(realtime) == 6 * 14 and {c.deadline_ms for c in realtime} == {100.0}
@@ -69,20 +68,14 @@ def test_shipped_configs_expand() -> None:
     assert {c.deadline_ms for c in robustness} == {100.0}
 
 
-@pytest.fixture
-def broken_registered() -> Iterator[None]:
-    register(SolverSpec("broken", "tests.doubles", "BrokenSetupSolver", ("casadi",), "double"))
-    yield
-    REGISTRY.pop("broken", None)
-
-
-def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path, broken_registered: None) -> None:
-    config = _config(tmp_path, '"pmp", "broken"')
+def test_failing_run_is_isolated_and_rerun_skips(tmp_path: Path) -> None:
+    # a plugin (a solver registered in this process would not reach the run's worker)
+    config = _config(tmp_path, '"pmp", "tests.doubles:BrokenSetupSolver"')
     cases = list(load_suite_config(config).cases)
     out = tmp_path / "out"
     table = run_suite(cases, out, workers=1)
     assert len(table) == 4
-    bad = table[table.solver_label == "broken"]
+    bad = table[table.solver != "pmp"]
     assert (bad.status == "error").all() and (~bad.success.astype(bool)).all()
     assert bad.message.str.contains("RuntimeError: injected set-up failure").all()
     good = table[table.solver == "pmp"]
