@@ -1,0 +1,51 @@
+"""No failed solve for ipopt, pmp, sqp and sqp-rti on any named scenario (logistic beta = 1):
+the transients, where every failure seen so far occurred, over the first STEPS periods.
+
+A declared exception is an expected failure (strict: it fails once the solves succeed) with
+its solver's measured ``failure_reason``.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmarks.harness.closed_loop import run_closed_loop
+from formulations.problem import build_problem
+from formulations.scenario import NAMED_SCENARIOS, load_scenario
+from formulations.weights import LogisticWeight
+from solvers.registry import REGISTRY, make_solver
+
+SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
+STEPS = 20
+"""Sampling periods a run: the far starts' transients (circle-centre's failed solves are at
+steps 2 and 3; the full 200 steps add none on any scenario)."""
+DECLARED = {("sqp", "circle-centre")}
+"""(solver, scenario) whose failed solves the solver's registry entry explains."""
+
+
+def _cases() -> list[object]:
+    cases: list[object] = []
+    for scenario in NAMED_SCENARIOS:
+        for solver in SOLVERS:
+            marks = []
+            if (solver, scenario) in DECLARED:
+                reason = REGISTRY[solver].failure_reason
+                marks.append(pytest.mark.xfail(strict=True, reason=reason))
+            cases.append(pytest.param(solver, scenario, marks=marks, id=f"{solver}-{scenario}"))
+    return cases
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("solver_name", "scenario_name"), _cases())
+def test_no_failed_solve_on_a_named_scenario(solver_name: str, scenario_name: str) -> None:
+    problem = build_problem(load_scenario(scenario_name))
+    solver = make_solver(solver_name, problem)
+    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=STEPS)
+    failed = [(k, s) for k, s in enumerate(log.status) if s != "success"]
+    assert log.failures == 0, f"failed solves (step, status): {failed}"
+
+
+def test_every_declared_exception_has_a_measured_reason() -> None:
+    for solver, scenario in DECLARED:
+        assert scenario in NAMED_SCENARIOS
+        assert REGISTRY[solver].failure_reason
