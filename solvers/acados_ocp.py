@@ -41,7 +41,7 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
@@ -340,7 +340,19 @@ class AcadosSolver:
         the SQP (robust from far, converges linearly), none for the RTI; "none": no first
         phase.
     cold_phase_iter : int
+        The first phase's iteration cap.
     """
+
+    option_units: ClassVar[dict[str, str]] = {
+        "rti": "-", "hessian": "-", "qp_solver": "-", "cond_n": "stages",
+        "regularize": "-", "hpipm_mode": "-", "max_iter": "SQP iterations",
+        "tol": "dimensionless (acados's residuals)",
+        "tol_stat": "cost per unit of the variables (gradient max-norm)",
+        "qp_warm_start": "-", "globalization": "-", "levenberg_marquardt": "cost",
+        "qp_iter_max": "QP iterations", "ric_alg": "-", "cost": "-", "cold_phase": "-",
+        "cold_phase_iter": "SQP iterations",
+    }  # fmt: skip
+    """Each option's unit (solvers.describe)."""
 
     rti: bool = False
     hessian: Literal["gauss-newton", "exact"] = "exact"
