@@ -13,7 +13,15 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from reports.common import common_runs, family_of, is_peer, reference_label, role, run_success
+from reports.common import (
+    common_runs,
+    declared,
+    family_of,
+    is_peer,
+    reference_label,
+    role,
+    run_success,
+)
 
 RANKED = [
     ("solve_median_ms", "median solve time", 0.1, "ms"),
@@ -156,6 +164,6 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),
             "failures": int(g.failures.fillna(0).sum()),
-            "gap": gaps.get(str(label), math.nan),
+            "gap": gaps.get(str(label), math.nan), "realtime": declared(g, "solver_realtime"),
         })  # fmt: skip
     return sorted(points, key=lambda p: (math.isnan(p["median_ms"]), p["median_ms"]))

@@ -183,6 +183,39 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
     return table(title, header, rows, "leaderboard", note)
 
 
+def _times(mine: float, theirs: float) -> str:
+    """``2.1x faster`` / ``1.3x slower`` / ``as fast`` (within 5 %)."""
+    if not (math.isfinite(mine) and math.isfinite(theirs)) or mine <= 0 or theirs <= 0:
+        return ""
+    ratio = theirs / mine
+    if abs(ratio - 1.0) < 0.05:
+        return "about as fast as"
+    return f"{ratio:.1f}x faster than" if ratio > 1 else f"{1 / ratio:.1f}x slower than"
+
+
+def _kin(p: dict[str, Any], points: list[dict[str, Any]], fastest: str | None) -> str:
+    """The pick against the fastest peer of its own kind (real-time or converged) that
+    succeeded in every run (unless that is ``fastest``, the one already named), and on the
+    solvers' own clocks where both report one."""
+    if p["role"] in ("peer", "reference"):
+        return ""
+    kin = [q for q in points if q["role"] in ("peer", "reference") and q["label"] != p["label"]
+           and q["realtime"] == p["realtime"] and q["success"] >= 1.0
+           and math.isfinite(q["median_ms"])]  # fmt: skip
+    if not kin:
+        return ""
+    q = min(kin, key=lambda q: q["median_ms"])
+    kind = "real-time" if p["realtime"] else "converged"
+    text = ("" if q["label"] == fastest else
+            f"; {_times(p['median_ms'], q['median_ms'])} {q['label']}, the fastest {kind} "
+            f"peer ({q['median_ms']:.3f} ms)")  # fmt: skip
+    core = _times(p["core_ms"], q["core_ms"])
+    if core:
+        text += (f"; on the solvers' own clocks (the call from Python left out) "
+                 f"{p['core_ms']:.3f} ms against {q['core_ms']:.3f} ms, {core} it")  # fmt: skip
+    return text
+
+
 def solver_answer(t: pd.DataFrame, root: Path) -> str:
     """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
     whose closed loops match the reference's (agreement below :data:`AGREEMENT`) with every
@@ -203,7 +236,8 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
             times = 1.0 / p["vs_peer"] if faster else p["vs_peer"]
             ratio = (f", {times:.1f}x {'faster' if faster else 'slower'} than {peer[0]}, the "
                      "fastest peer")  # fmt: skip
-        return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}"
+        fastest = peer[0] if peer else None
+        return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}{_kin(p, points, fastest)}"
 
     exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
              and p["success"] >= 1.0]  # fmt: skip
@@ -395,11 +429,19 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
     return lines
 
 
+RECOMMEND_SURGE_SHARE = 0.5
+"""The answer to "which weighting?" recommends only weightings whose mean surge over the
+second half is at least this share of u_r: below it the speed-assignment objective is
+lost, whatever the path error (such runs can still be a success, which asks only that
+the vehicle moves along the path)."""
+
+
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     """The answer to "which weighting?" (which follows the path best), from the reference
     solver's runs, one clause per paper scenario (their costs differ, so do their
     answers): among the weightings whose runs are all a success (converged and moving
-    along the path, docs/outputs.md), the lowest path RMS with the mean surge it costs,
+    along the path, docs/outputs.md) and that hold at least :data:`RECOMMEND_SURGE_SHARE`
+    of u_r (when any does), the lowest path RMS with the mean surge it costs,
     and the trade-off in one line (the weighting whose surge is closest to u_r, with its
     path RMS); the weightings left out are named; "" without those runs."""
     ref = reference_label(t)
@@ -431,6 +473,18 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     left_out = [str(w) for w in per.index if w not in good.index]
     out = (f" Left out, their runs not all a success: {', '.join(left_out)}."
            if left_out else "")  # fmt: skip
+    brisk = good[good.surge >= RECOMMEND_SURGE_SHARE * u_r]
+    slow = [str(w) for w in good.index if w not in brisk.index]
+    holding = ""
+    if slow and not brisk.empty:
+        holding = f" and hold at least {RECOMMEND_SURGE_SHARE:.0%} of u_r"
+        out += (
+            f" Also left out, slower than {RECOMMEND_SURGE_SHARE:.0%} of u_r (they "
+            f"follow the path by barely moving along it): "
+            + ", ".join(f"{w} ({good.surge[w]:.2f} m/s)" for w in slow)
+            + "."
+        )
+        good = brisk
     if good.empty:
         return (f"On {name}, no weighting's runs are all a success (converged and moving "
                 f"along the path), so none is recommended.{out}")  # fmt: skip
@@ -438,7 +492,7 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     closest = str((good.surge - u_r).abs().idxmin())
     among = (
         f"of the {plural(len(good), 'weighting')} whose runs are a success (converged, "
-        "moving along the path), "
+        f"moving along the path){holding}, "
         if len(per) > 1
         else ""
     )

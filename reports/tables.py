@@ -362,11 +362,17 @@ def limitations(t: pd.DataFrame, speed_runs: bool = False) -> list[str]:
         errors = runs[runs.status == "error"]
         for _, r in errors.iterrows():
             out.append(f"{r['key']}: run error: {r.get('message', '')}")
+    protocol = "timed_by" in t and bool((t.timed_by == "protocol").any())
     out.append(
-        f"Timings are wall-clock on this machine ({cores} cores), {_side_by_side(t)} in the "
+        ("The leaderboard's, the speed table's and the peers' step times are the timing "
+         "protocol's (CPU time on one pinned CPU, Rankings and speed says how); the other "
+         "step times (the solving policies, the scenarios beyond the paper, the real-time "
+         "and Monte-Carlo runs, the precision sweep) are wall-clock inside the study, "
+         if protocol else "Timings are wall-clock ")
+        + f"on this machine ({cores} cores), {_side_by_side(t)} in the "
         f"study{' (one in the speed runs)' if speed_runs else ''}, with whatever else ran on "
         "it: compare ratios within one report, not absolute values across reports."
-    )
+    )  # fmt: skip
     return out
 
 

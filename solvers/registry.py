@@ -357,6 +357,10 @@ register(SolverSpec(
     failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): at steps 1 "
     "and 13 the exact Hessian's QP fails on qpOASES and the PROJECT fallback stops at its "
     "100-iteration cap (it converges linearly); the shifted previous plan is applied",
+    nonconformance="measured on the certified set's cold starts: 1 of the 80 instances "
+    "(circle-centre, fixed 0.99, k05, the vehicle 3 m off the path) fails, status failed, "
+    "at a cost 3.1e-3 (relative) above the certified optimum: qpOASES on the condensed "
+    "exact-Hessian QP fails there and the PROJECT first phase stops at its iteration cap",
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),

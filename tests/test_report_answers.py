@@ -80,6 +80,23 @@ def test_which_weighting_chooses_among_the_successful_ones_and_names_the_trade_o
     assert weighting_answer(_weighting_study(rows).iloc[0:0], {}) == ""
 
 
+def test_which_weighting_does_not_recommend_a_crawl() -> None:
+    """A weighting that is a success but holds less than half of u_r (the speed
+    assignment lost) is named and not recommended while a brisker one is a success; when
+    every successful one crawls, the lowest path RMS among them is still the answer."""
+    rows = [("stabilizing 10", 3.35, 0.12, True), ("fixed 0.99", 5.0, 0.24, True),
+            ("logistic 1", 11.0, 0.97, True)]  # fmt: skip
+    text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
+    assert "logistic 1 follows the path closest: 11.00 mm" in text
+    assert ("Also left out, slower than 50% of u_r (they follow the path by barely moving "
+            "along it): fixed 0.99 (0.24 m/s), stabilizing 10 (0.12 m/s).") in text
+    assert "of the 1 weighting whose runs are a success (converged, moving along the " \
+        "path) and hold at least 50% of u_r, logistic 1" in text
+    crawl = rows[:2]
+    text = weighting_answer(_weighting_study(crawl), {"paper": load_scenario("paper")})
+    assert "stabilizing 10 follows the path closest: 3.35 mm" in text
+
+
 def test_the_conformance_column_gives_the_contract_with_the_verdict(tmp_path: Path) -> None:
     (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
         "solver,contract,conforms,declared,reason\npontryagin,barrier,True,,\n"

@@ -55,6 +55,8 @@ def test_every_registered_solver_conforms_or_is_declared_not_to(
     rows, loops, verdict = check(Candidate(name, {}), cset, per_class=PER_CLASS)
     assert len(rows) == 20 and len(loops) == 2
     declared = REGISTRY[name].nonconformance
+    if declared and verdict.conforms:  # the subset may miss the declared instances
+        verdict = check(Candidate(name, {}), cset)[2]
     if declared:
         assert not verdict.conforms, f"{name} conforms now: remove its declaration"
     else:

@@ -471,7 +471,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
         if not chosen:
             raise ConfigError("--solvers: give at least one solver")
     check_output_dir(args.out)
-    print(f"horizon study: N in {', '.join(map(str, horizons))}, {args.steps} closed-loop "
+    print(f"horizon study: N in {', '.join(map(str, horizons))}; {args.steps} closed-loop "
           "steps a point (a first run compiles each solver at each N first: a long compile "
           "says so)", file=sys.stderr)  # fmt: skip
     table = horizon_study(
