@@ -58,7 +58,7 @@ def test_shipped_configs_expand() -> None:
     solving = {c.solver_label() for c in default.cases if c.policy != "fixed"
                and c.policy != "logistic"}  # fmt: skip
     assert solving == {"ipopt", "pmp", "sqp"}
-    assert len(load_suite_config("quick").cases) == 16  # 8 solvers x 2 scenarios
+    assert len(load_suite_config("quick").cases) == 20  # 10 solvers x 2 scenarios
     for name in ("scenarios", "robustness", "speed", "parity"):
         assert load_suite_config(name).cases
     realtime = load_suite_config("realtime").cases
