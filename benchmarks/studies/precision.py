@@ -12,6 +12,7 @@ axes of a work-precision diagram (e.g. Hairer and Wanner's for ODE solvers).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -49,28 +50,47 @@ def point_label(option: str, point: dict[str, float]) -> str:
     return ",".join(f"{k}={point[k]:g}" for k in keys if k in point)
 
 
+def _warm_up(solvers: dict[str, Solver], instances: list[Instance]) -> None:
+    """One discarded cold solve per solver (its first in the process is slower: lazy
+    loading, cold caches), as the timing protocol's warm-up."""
+    for scenario, solver in solvers.items():
+        first = next((i for i in instances if i.scenario == scenario), None)
+        if first is not None:
+            solver.reset()
+            with contextlib.suppress(Exception):  # the timed solve records any failure
+                solver.solve(first.state, first.alpha, None)
+
+
 def _solve_all(solvers: dict[str, Solver], instances: list[Instance],
                problems: dict[str, Problem]) -> list[dict[str, Any]]:  # fmt: skip
+    """Every instance solved once from a cold start, after a warm-up; ``time_ms`` is the
+    solve's CPU time (the process's: robust to the other worker beside it, as the timing
+    protocol's), ``wall_ms`` its wall time."""
+    _warm_up(solvers, instances)
     rows = []
     for inst in instances:
         solver = solvers[inst.scenario]
         solver.reset()
+        cpu = time.process_time()
         tic = time.perf_counter()
         try:
             result = solver.solve(inst.state, inst.alpha, None)
         except Exception:  # a crash is a failed point, measured as such
-            rows.append({"id": inst.id, "time_ms": (time.perf_counter() - tic) * 1e3,
+            rows.append({"id": inst.id, "time_ms": (time.process_time() - cpu) * 1e3,
+                         "wall_ms": (time.perf_counter() - tic) * 1e3,
                          "status": "failed", "iterations": 0, "cost_gap": math.nan,
                          "first_input_err": math.nan, "minimum": -1})  # fmt: skip
             continue
-        elapsed = time.perf_counter() - tic
+        wall = time.perf_counter() - tic
+        elapsed = time.process_time() - cpu
         x = np.asarray(result.x, dtype=float)
         problem = problems[inst.scenario]
         if x.shape == (problem.N, problem.nu) and np.all(np.isfinite(x)):
             gap, first, i = nearest_minimum_errors(problem, inst, x)
         else:
             gap, first, i = math.nan, math.nan, -1
-        rows.append({"id": inst.id, "time_ms": elapsed * 1e3, "status": result.status.value,
+        rows.append({"id": inst.id, "time_ms": elapsed * 1e3, "wall_ms": wall * 1e3,
+                     "status": result.status.value,
                      "iterations": result.nit, "cost_gap": gap, "first_input_err": first,
                      "minimum": i})  # fmt: skip
     return rows
