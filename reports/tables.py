@@ -317,6 +317,8 @@ def export_timing_table(root: Path, runs: pd.DataFrame | None = None) -> dict[st
     def row(label: str, key: str, failed: str) -> list[str]:
         median = t.get(f"{key}_median_ms")
         ratio = median / python if median is not None and python else None
+        if key == "c" and t.get("c_over_python") is not None:
+            ratio = t["c_over_python"]
         return [label, fmt(median, "{:.4f}"), fmt(ratio, "{:.2f}"),
                 fmt(t.get(f"{key}_p95_ms"), "{:.4f}"), fmt(t.get(f"{key}_max_ms"), "{:.3f}"),
                 fmt(t.get(f"{key}_first_ms"), "{:.3f}"),
@@ -327,7 +329,10 @@ def export_timing_table(root: Path, runs: pd.DataFrame | None = None) -> dict[st
         f"(logistic beta = {t.get('beta', math.nan):g}, {t.get('steps')} steps), step time "
         "over the warm-started steps of the exported C library called from its C closed "
         f"loop ({t.get('compiler', 'gcc')}) and of the same solver called from Python, same "
-        "machine; the two trajectories differ by "
+        + (f"machine, timed on one pinned CPU after a discarded run of each, the two in turn "
+           f"for {t['passes']} passes (medians over the passes, the ratio the median of "
+           "per-pass ratios, wall clock); " if t.get("passes") else "machine; ")
+        + "the two trajectories differ by "
         f"{fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most (on a shared machine "
         "the maxima include preemptions)"
     )

@@ -4,6 +4,7 @@ solver does, and only solvers that declare it can be exported."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -139,3 +140,20 @@ def test_exportable_solvers_implement_the_contract() -> None:
     assert {"pmp", "pmp-rt"} <= set(exportable)
     for name in exportable:
         assert callable(getattr(solver_instance(name), "native_controller", None)), name
+
+
+def test_measure_times_both_controllers_under_the_protocol(tmp_path: Path) -> None:
+    """``export --measure``: both controllers timed in passes on one pinned CPU after a
+    discarded run of each; the C step's ratio to the Python-called one per pass, the
+    same trajectory; this process's CPUs restored."""
+    from benchmarks.studies.export_c import export_controller, measure_export
+
+    before = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    export_controller("pmp-rt", tmp_path, steps=20)
+    timing = measure_export(tmp_path, "pmp-rt", steps=20, passes=2)
+    assert timing["passes"] == 2 and timing["c_steps"] == 20
+    lo, hi = timing["c_median_range_ms"]
+    assert 0 < lo <= timing["c_median_ms"] <= hi
+    assert timing["c_over_python"] > 0 and timing["max_position_difference_m"] < 1e-6
+    if before is not None:
+        assert os.sched_getaffinity(0) == before

@@ -40,6 +40,7 @@ from benchmarks.harness.plant import rk4_step
 from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
+from benchmarks.studies.timing import PASSES, pin
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -254,16 +255,45 @@ def _warm_ms(solve_time_s: pd.Series) -> tuple[float, float, float]:
     return float(np.median(warm)), float(np.percentile(warm, 95)), float(np.max(warm))
 
 
+def _timed_passes(out: Path, case: CaseConfig, passes: int
+                  ) -> tuple[list[tuple[pd.DataFrame, str]], list[Any]]:  # fmt: skip
+    """The timing protocol's passes of both controllers, pinned to one CPU (the C program
+    inherits it): one discarded run of each, then ``passes`` of the C closed loop and the
+    Python-called solver in turn."""
+    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    pin(None)
+    try:
+        run_export(out)
+        run_case(case)
+        c_runs, py_runs = [], []
+        for _ in range(passes):
+            c_runs.append(run_export(out))
+            py_runs.append(run_case(case))
+    finally:
+        if allowed is not None:
+            os.sched_setaffinity(0, allowed)
+    return c_runs, py_runs
+
+
 def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float = 1.0,
-                   steps: int | None = None) -> dict[str, Any]:  # fmt: skip
+                   steps: int | None = None, passes: int = PASSES) -> dict[str, Any]:  # fmt: skip
     """Build and run the export in ``out``, run the Python-called solver on the same case,
-    and write ``out``/export_timing.json: both step times (median and max over the
-    warm-started steps, ms) and the largest state difference between the trajectories."""
+    and write ``out``/export_timing.json: both step times (medians over ``passes`` timed
+    passes of the per-pass median over the warm-started steps, p95 and max, ms, wall clock
+    on one pinned CPU after a warm-up), the C step over the Python-called one as the
+    median of per-pass ratios, and the largest state difference between the
+    trajectories."""
     build_export(out)
-    c_steps, printed = run_export(out)
-    summary, py_steps, _ = run_case(CaseConfig(solver=solver, policy="logistic", beta=beta,
-                                               scenario=scenario, steps=steps))  # fmt: skip
-    c_median, c_p95, c_max = _warm_ms(c_steps.solve_time_s)
+    case = CaseConfig(solver=solver, policy="logistic", beta=beta, scenario=scenario,
+                      steps=steps)  # fmt: skip
+    c_runs, py_runs = _timed_passes(out, case, passes)
+    c_steps, printed = c_runs[-1]
+    summary, py_steps, _ = py_runs[-1]
+    c_figures = [_warm_ms(c.solve_time_s) for c, _ in c_runs]
+    py_medians = [float(s["solve_median_ms"]) for s, _, _ in py_runs]
+    c_median = float(np.median([f[0] for f in c_figures]))
+    c_p95 = float(np.median([f[1] for f in c_figures]))
+    c_max = float(max(f[2] for f in c_figures))
     n = min(len(c_steps), len(py_steps))
     diff = np.abs(c_steps[STATE_COLUMNS].to_numpy(float)[:n]
                   - py_steps[STATE_COLUMNS].to_numpy(float)[:n])  # fmt: skip
@@ -272,8 +302,13 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
         "steps": int(summary["steps"]), "c_steps": int(len(c_steps) - 1),
         "c_median_ms": c_median, "c_p95_ms": c_p95, "c_max_ms": c_max,
         "c_first_ms": float(c_steps.solve_time_s.iloc[0]) * 1e3,
-        "python_median_ms": summary["solve_median_ms"], "python_p95_ms": summary["solve_p95_ms"],
-        "python_max_ms": summary["solve_max_ms"],
+        "python_median_ms": float(np.median(py_medians)),
+        "python_p95_ms": float(np.median([s["solve_p95_ms"] for s, _, _ in py_runs])),
+        "python_max_ms": float(max(s["solve_max_ms"] for s, _, _ in py_runs)),
+        "c_over_python": float(np.median([f[0] / p for f, p in zip(c_figures, py_medians,
+                                                                   strict=True)])),
+        "passes": passes, "c_median_range_ms": [min(f[0] for f in c_figures),
+                                                max(f[0] for f in c_figures)],
         "python_first_ms": summary["solve_first_ms"],
         "max_position_difference_m": float(np.max(np.hypot(diff[:, 0], diff[:, 1]))),
         "max_state_difference": float(np.max(diff)),
