@@ -329,9 +329,13 @@ def export_timing_table(root: Path, runs: pd.DataFrame | None = None) -> dict[st
         f"(logistic beta = {t.get('beta', math.nan):g}, {t.get('steps')} steps), step time "
         "over the warm-started steps of the exported C library called from its C closed "
         f"loop ({t.get('compiler', 'gcc')}) and of the same solver called from Python, same "
-        + (f"machine, timed on one pinned CPU after a discarded run of each, the two in turn "
-           f"for {t['passes']} passes (medians over the passes, the ratio the median of "
-           "per-pass ratios, wall clock); " if t.get("passes") else "machine; ")
+        + (
+            f"machine, timed on one pinned CPU after a discarded run of each, the two in turn "
+            f"for {t['passes']} passes (medians over the passes, the ratio the median of "
+            "per-pass ratios, wall clock); "
+            if t.get("passes")
+            else "machine; "
+        )
         + "the two trajectories differ by "
         f"{fmt(t.get('max_position_difference_m'), '{:.1e}')} m at most (on a shared machine "
         "the maxima include preemptions)"
