@@ -121,7 +121,7 @@ def _success_rate(g: pd.DataFrame) -> float:
     return float(g.success.to_numpy(bool).mean()) if len(g) else math.nan
 
 
-def _core_ms(g: pd.DataFrame) -> float:
+def core_ms(g: pd.DataFrame) -> float:
     """Median over the runs of the solver's own core time per step (ms; nan where the
     solver reports none): the timing protocol's where it timed the runs."""
     column = "core_median_ms" if "core_median_ms" in g else "core_time_median_ms"
@@ -150,7 +150,7 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
     plain = common_runs(t)
     peer = fastest_peer(t)
     ratios = ratios or {}
-    peer_core = _core_ms(plain[plain.solver_label == peer[0]]) if peer else math.nan
+    peer_core = core_ms(plain[plain.solver_label == peer[0]]) if peer else math.nan
     gaps = agreement(t)
     points = []
     for label, g in plain.groupby("solver_label"):
@@ -160,7 +160,7 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
             "success": _success_rate(g), "median_ms": median,
             "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
             "vs_peer": ratios.get(str(label), median / peer[1] if peer else math.nan),
-            "core_ms": _core_ms(g), "core_vs_peer": _core_ms(g) / peer_core,
+            "core_ms": core_ms(g), "core_vs_peer": core_ms(g) / peer_core,
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),
             "failures": int(g.failures.fillna(0).sum()),

@@ -31,7 +31,7 @@ from benchmarks.studies.files import (
 )
 from benchmarks.studies.horizon import horizon_lines, loglog_slope
 from reports import solver_checks
-from reports.analysis import RANKED, fastest_peer, ranking_means, wilson_interval
+from reports.analysis import RANKED, core_ms, fastest_peer, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,
     common_runs,
@@ -99,11 +99,14 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     if best is None:
         return None
     plain = common_runs(t)
+    best_core = core_ms(plain[plain.solver_label == best[0]])
     rows = []
     for label, g in plain.groupby("solver_label", sort=True):
         median = float(g.solve_median_ms.median())
+        core = core_ms(g)
         rows.append([str(label), "peer" if is_peer(g) else "ours", str(len(g)),
                      fmt(median, "{:.3f}"), fmt(median / best[1], "{:.2f}"),
+                     fmt(core, "{:.3f}"), fmt(core / best_core, "{:.2f}"),
                      fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),
                      fmt(float(g.speed_mean.median()), "{:.3f}"),
                      fmt(float(g.failures.fillna(0).sum()), "{:.0f}")])  # fmt: skip
@@ -111,7 +114,8 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     title = (
         "Peers and the suite's own solvers on the same runs (the paper's two scenarios, "
         "fixed and logistic weights): median over runs of the per-run median step time, "
-        f"and its multiple of the fastest peer's ({best[0]})"
+        f"and its multiple of the fastest peer's ({best[0]}); core: the same on the "
+        "solver's own clock where it reports one (the step less the call from Python)"
     )
     header = [
         "solver",
@@ -119,6 +123,8 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
         "runs",
         "median step (ms)",
         "/ fastest peer",
+        "core (ms)",
+        "core / fastest peer's",
         "path RMS (mm, median)",
         "mean surge (m/s, median)",
         "failed solves",
@@ -261,7 +267,15 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
         median = float(g.solve_median_ms.median())
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
         ratio = fmt(median / best[1], "{:.2f}") if best else "-"
-        row = [str(label), str(len(g)), f"{median:.3f}", f"{target:g}", verdict, ratio]
+        row = [
+            str(label),
+            str(len(g)),
+            f"{median:.3f}",
+            fmt(core_ms(g), "{:.3f}"),
+            f"{target:g}",
+            verdict,
+            ratio,
+        ]
         if accuracy is not None:
             row += list(accuracy.get(str(label), ("-", "-")))
         rows.append(row)
@@ -277,7 +291,15 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
         f"({conditions}); fastest peer in these runs (of the peers that solved all of "
         f"them): {peer}"
     )
-    header = ["solver", "runs", "median (ms)", "target (ms)", "verdict", "/ fastest peer"]
+    header = [
+        "solver",
+        "runs",
+        "median (ms)",
+        "core (ms)",
+        "target (ms)",
+        "verdict",
+        "/ fastest peer",
+    ]
     if accuracy is not None:
         header += ["ran at", "error reached (median / max cost gap, certified set)"]
     return table(title, header, rows, "speed-targets")

@@ -180,10 +180,11 @@ def test_speed_targets_table_says_met_or_missed(report_dir: Path) -> None:
     assert table is not None
     by = {r[0]: r for r in table["rows"]}
     assert set(by) == {"pmp", "sqp", "sqp[qp=daqp-condensed]", "fatrop"}  # no dompc
-    assert by["pmp"][1:] == ["2", "0.300", "0.5", "met", "0.50"]  # 0.3 ms / fatrop's 0.6
-    assert by["sqp"][1:] == ["1", "1.900", "1.5", "missed (1.27x the target)", "3.17"]
-    assert by["sqp[qp=daqp-condensed]"][4] == "met"
-    assert by["fatrop"][4] == "missed (1.20x the target)"
+    # no core time in these runs: "-" (the solver reports none)
+    assert by["pmp"][1:] == ["2", "0.300", "-", "0.5", "met", "0.50"]  # 0.3 ms / fatrop's 0.6
+    assert by["sqp"][1:] == ["1", "1.900", "-", "1.5", "missed (1.27x the target)", "3.17"]
+    assert by["sqp[qp=daqp-condensed]"][5] == "met"
+    assert by["fatrop"][5] == "missed (1.20x the target)"
     assert (
         "fastest peer in these runs (of the peers that solved all of them): fatrop, 0.600 ms"
         in table["title"]
