@@ -63,6 +63,7 @@ from reports.realtime import (
     split_deadline_runs,
 )
 from reports.sections import adjusted, placed
+from reports.sections.horizon import horizon_table
 from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
 from reports.tables import (
     SPEED_RUN_CONDITIONS,
@@ -70,7 +71,6 @@ from reports.tables import (
     _speed_targets,
     environment_table,
     export_timing_table,
-    horizon_table,
     limit_table,
     limitations,
     pareto_tables,
@@ -301,7 +301,7 @@ def report_context(root: Path) -> dict[str, Any]:
     context["limitations"] = (
         limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
-        + study_limitations(context["horizon"], context["stages"])
+        + study_limitations(horizon_table(root), context["stages"])
         + stopped_limitations(prepared)
     )
     mark_tables(context, solver_marks(prepared))
@@ -325,7 +325,7 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
         "problem": problem_brief(t, scenarios),
         "ranking": rankings(t), "speed_targets": _speed_targets(root, t),
         "export_timing": export_timing_table(root, t),
-        "peer_findings": peer_findings(t), "horizon": horizon_table(root),
+        "peer_findings": peer_findings(t),
         "sections": placed(root, t),
         "realtime": realtime_tables(*timing), "realtime_findings": realtime_findings(*timing),
         "conformance": solver_checks.conformance_table(root),

@@ -253,7 +253,7 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
     """Time linear in N an iteration, iterations doubling from N = 10 to 80: the slope is
     above 1, the slope of the time per iteration 1."""
     from benchmarks.studies.horizon import loglog_slope
-    from reports.tables import horizon_table
+    from reports.sections.horizon import horizon_table
 
     N = [10, 20, 40, 80]
     iterations = [3, 3, 3, 6]
