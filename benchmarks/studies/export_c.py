@@ -40,7 +40,7 @@ from benchmarks.harness.plant import rk4_step
 from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
-from benchmarks.studies.timing import PASSES, pin
+from benchmarks.studies.timing import PASSES, pinned
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -260,18 +260,13 @@ def _timed_passes(out: Path, case: CaseConfig, passes: int
     """The timing protocol's passes of both controllers, pinned to one CPU (the C program
     inherits it): one discarded run of each, then ``passes`` of the C closed loop and the
     Python-called solver in turn."""
-    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    pin(None)
-    try:
+    with pinned(None):
         run_export(out)
         run_case(case)
         c_runs, py_runs = [], []
         for _ in range(passes):
             c_runs.append(run_export(out))
             py_runs.append(run_case(case))
-    finally:
-        if allowed is not None:
-            os.sched_setaffinity(0, allowed)
     return c_runs, py_runs
 
 

@@ -32,7 +32,8 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.gate.perf_paired import worker_cpu
 from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
 from benchmarks.harness.policies import PLAIN_POLICIES, Policy
@@ -183,18 +185,24 @@ def time_run(tc: TimedCase, clock_cost: float = 0.0) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def pin(cpu: int | None) -> int | None:
-    """Pin this process to ``cpu`` (default: the last CPU it may run on, as the perf
-    gate's workers); the CPU, or None where affinity is not supported. :func:`run_timing`
-    restores the process's CPUs afterwards."""
+@contextmanager
+def pinned(cpu: int | None) -> Iterator[int | None]:
+    """This process (and the children it starts) pinned to ``cpu`` while the context
+    lasts (default: the perf gate's timing CPU, :func:`worker_cpu`), its CPUs restored
+    after; yields the CPU, or None where affinity is not supported."""
     if not hasattr(os, "sched_setaffinity"):
-        return None
-    chosen = max(os.sched_getaffinity(0)) if cpu is None else cpu
-    if chosen not in os.sched_getaffinity(0):
+        yield None
+        return
+    allowed = os.sched_getaffinity(0)
+    chosen = worker_cpu() if cpu is None else cpu
+    if chosen not in allowed:
         raise ConfigError(f"timing: --cpu {chosen} is not one this process may run on "
-                          f"({sorted(os.sched_getaffinity(0))})")  # fmt: skip
+                          f"({sorted(allowed)})")  # fmt: skip
     os.sched_setaffinity(0, {chosen})
-    return chosen
+    try:
+        yield chosen
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 def cpu_mhz(cpu: int | None) -> float | None:
@@ -240,13 +248,8 @@ def run_timing(cases: list[TimedCase], passes: int = PASSES, warmup: int = WARMU
     case, then ``passes`` passes of every case. Returns the rows (label, key, pass and
     :func:`time_run`'s figures) and the conditions (CPU, passes, load, clock, the gate's
     calibration workload before and after)."""
-    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    pinned = pin(cpu)
-    try:
-        return _timed_passes(cases, passes, warmup, pinned, progress)
-    finally:
-        if allowed is not None:
-            os.sched_setaffinity(0, allowed)
+    with pinned(cpu) as chosen:
+        return _timed_passes(cases, passes, warmup, chosen, progress)
 
 
 def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int | None,
