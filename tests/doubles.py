@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,3 +108,10 @@ class LateSolver:
         result = self._inner.solve(xi0, alpha, warm_start, shift)
         self.plans.append(result)
         return result
+
+
+def nap(job: float, counter: object) -> float:
+    """A job for :func:`benchmarks.harness.isolation.supervise`: sleep ``job`` seconds and
+    return it."""
+    time.sleep(job)
+    return job

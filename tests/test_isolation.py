@@ -237,3 +237,18 @@ def test_a_crash_in_conformance_is_a_non_conformance_with_its_reason(
     assert not crashed.conforms and crashed.instances == 0
     assert "killed by signal 11 (SIGSEGV)" in crashed.reason
     assert bool(verdicts.loc["pmp"].conforms)
+
+
+def test_workers_that_end_together_with_fewer_jobs_left_than_idle_workers() -> None:
+    """Both workers end their jobs while the consumer is busy, one job is left: the
+    supervisor gives it to one idle worker and yields every job exactly once."""
+    from benchmarks.harness.isolation import JobLimits, supervise
+    from tests.doubles import nap
+
+    jobs = [0.05, 0.05, 0.01]
+    seen = []
+    for job, result in supervise(jobs, nap, 2, JobLimits(lambda _: 60.0, None)):
+        assert result == job
+        seen.append(result)
+        time.sleep(0.5)  # both running jobs end before the supervisor looks again
+    assert sorted(seen) == sorted(jobs)

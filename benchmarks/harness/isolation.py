@@ -235,7 +235,9 @@ def supervise(jobs: list[J], work: Callable[[J, StepCounter], R], workers: int,
         while pending or any(w.job is not None for w in pool):
             while pending and len(pool) < workers:
                 pool.append(_Worker(ctx, work, setup))
-            for w in [w for w in pool if w.job is None and pending]:
+            for w in [w for w in pool if w.job is None]:
+                if not pending:
+                    break
                 if w.give(pending[0]):
                     pending.popleft()
             busy = [w for w in pool if w.job is not None]
