@@ -18,15 +18,15 @@ def manifold_state(path: Path, s: ca.SX, sdot: ca.SX) -> ca.SX:
     ``p_u = |p'| sdot`` (m/s) and ``p_r = (p_x' p_y'' - p_y' p_x'') / |p'|^2 sdot`` (rad/s);
     the seventh entry is ``s`` itself, so the path-parameter error against it is zero.
     """
-    p, dp, ddp = path.geometry(s)
+    p, dp, ddp = path.frame(s)
     speed = ca.norm_2(dp)
     curvature_rate = (dp[0] * ddp[1] - dp[1] * ddp[0]) / (speed**2)
     return ca.vertcat(p, path.heading(s, dp), speed * sdot, 0, curvature_rate * sdot, s)
 
 
-def desired_path_speed(path: Path, s: ca.SX, surge: float) -> ca.SX:
+def desired_path_speed(path: Path, s: ca.SX, surge: float | ca.SX) -> ca.SX:
     """``v_sr(s) = u_r / |p'(s)|`` (1/s): the path speed that gives surge ``u_r`` (m/s)."""
-    _, dp, _ = path.geometry(s)
+    _, dp, _ = path.frame(s)
     return surge / ca.norm_2(dp)
 
 
@@ -42,4 +42,4 @@ def feedforward_thrust(vehicle: VehicleParams, path: Path, s: ca.SX, sdot: ca.SX
     nu_ref = ca.vertcat(ref[3], ref[4], ref[5])
     dnu_ds = ca.jacobian(nu_ref, s_sym)
     tau = inverse_dynamics(vehicle, nu_ref, dnu_ds * sd_sym)
-    return ca.Function("tau_ff", [s_sym, sd_sym], [tau])(s, sdot)
+    return ca.substitute([tau], [s_sym, sd_sym], [s, sdot])[0]

@@ -7,12 +7,13 @@ taken by CasADi AD from that one expression, so a new path is one method long.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,9 @@ class Path(ABC):
     s_min: float = 0.0
     search_grid: ClassVar[int] = 64
     """Grid points of the nearest-point bracket over each search interval."""
+    parameters: ClassVar[tuple[str, ...]] = ()
+    """The fields (floats) that are runtime parameters of the problem's functions
+    (:mod:`formulations.parameters`); the others shape the graphs."""
 
     @abstractmethod
     def position(self, s: ca.SX) -> ca.SX:
@@ -69,6 +73,38 @@ class Path(ABC):
         """One line for reports."""
         return self.kind
 
+    def with_symbols(self, q: ca.SX) -> Path:
+        """A copy whose :attr:`parameters` are the entries of ``q``, for building the
+        problem's parametric graphs only (not validated, no numeric method works on it)."""
+        twin = copy.copy(self)
+        for i, name in enumerate(self.parameters):
+            object.__setattr__(twin, name, q[i])
+        object.__setattr__(twin, "_symbolic", True)
+        twin.__dict__.pop("geometry", None)
+        return twin
+
+    def structure(self) -> Path:
+        """This path with its :attr:`parameters` set to 0: equal for two paths whose
+        parametric graphs are the same (a key, not a path to use)."""
+        twin = copy.copy(self)
+        for name in self.parameters:
+            object.__setattr__(twin, name, 0.0)
+        twin.__dict__.pop("geometry", None)
+        return twin
+
+    def frame(self, s: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """``(p, p', p'')`` (each (2,)) at the expression ``s``; on a :meth:`with_symbols`
+        copy, expressions of its parameters' symbols too."""
+        if not self.__dict__.get("_symbolic", False):
+            p, dp, ddp = self.geometry(s)
+            return p, dp, ddp
+        t = ca.SX.sym("s")
+        p = self.position(t)
+        dp = ca.jacobian(p, t)
+        ddp = ca.jacobian(dp, t)
+        p, dp, ddp = ca.substitute([p, dp, ddp], [t], [s])
+        return p, dp, ddp
+
     @cached_property
     def geometry(self) -> ca.Function:
         """Compiled ``s -> (p, p', p'')``, each (2,); call with a (1, M) row to map."""
@@ -92,6 +128,7 @@ class Sinusoid(Path):
     """The paper's path ``p(s) = (s, A sin(k s))``, s >= 0 (A in m, k in rad/m)."""
 
     kind: ClassVar[str] = "sinusoid"
+    parameters: ClassVar[tuple[str, ...]] = ("amplitude", "wavenumber")
     amplitude: float = 1.0
     wavenumber: float = 1.0
 
@@ -127,6 +164,7 @@ class StraightLine(Path):
     """``p(s) = (x0 + s cos(theta), y0 + s sin(theta))``, s >= 0 (m, m, rad)."""
 
     kind: ClassVar[str] = "line"
+    parameters: ClassVar[tuple[str, ...]] = ("x0", "y0", "theta")
     x0: float = 0.0
     y0: float = 0.0
     theta: float = 0.0
@@ -138,7 +176,7 @@ class StraightLine(Path):
                 raise ConfigError(f"path.{name}: must be finite, got {value!r}")
 
     def position(self, s: ca.SX) -> ca.SX:
-        return ca.vertcat(self.x0 + s * math.cos(self.theta), self.y0 + s * math.sin(self.theta))
+        return ca.vertcat(self.x0 + s * ca.cos(self.theta), self.y0 + s * ca.sin(self.theta))
 
     def search_interval(self, xy: FloatArray) -> tuple[FloatArray, FloatArray]:
         # the nearest point is the projection onto the line, clamped to s >= s_min
@@ -164,6 +202,7 @@ class Circle(Path):
     the path is nearest: the singular case of closest-point guidance."""
 
     kind: ClassVar[str] = "circle"
+    parameters: ClassVar[tuple[str, ...]] = ("radius", "cx", "cy")
     radius: float = 3.0
     cx: float = 0.0
     cy: float = 3.0
@@ -205,6 +244,7 @@ class Lemniscate(Path):
     origin, where the nearest point jumps between branches."""
 
     kind: ClassVar[str] = "lemniscate"
+    parameters: ClassVar[tuple[str, ...]] = ("a", "k")
     a: float = 4.0
     k: float = 0.25
     search_grid: ClassVar[int] = 256
@@ -362,7 +402,7 @@ def make_path(spec: dict[str, Any]) -> Path:
             f"path.kind: unknown path {kind!r} (known: {known}){did_you_mean(kind, PATH_KINDS)}"
         )
     cls = PATH_KINDS[kind]
-    allowed = sorted({"kind", *getattr(cls, "__dataclass_fields__", {})})
+    allowed = sorted({"kind", *(f.name for f in dataclasses.fields(cast(Any, cls)))})
     values: dict[str, Any] = {}
     for key, value in spec.items():
         if key not in allowed:

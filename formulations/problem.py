@@ -34,10 +34,50 @@ from numpy.typing import NDArray
 from formulations.graph_memo import per_process
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.numeric import BufferedFunction
+from formulations.parameters import (
+    STRUCTURE_FIELDS,
+    SymbolicParts,
+    bind,
+    parameter_names,
+    parameter_values,
+    structure_key,
+    symbolic_parts,
+)
 from formulations.scenario import NU, NX, Scenario
 from formulations.vehicle import vehicle_ode
 
 FloatArray = NDArray[np.float64]
+
+
+FUNCTIONS = ("ode", "step", "speed_reference", "stage_residual", "terminal_residual",
+             "stage_costs", "terminal_costs", "horizon_costs", "objectives", "trajectory",
+             "eta_error")  # fmt: skip
+"""The problem's functions, each in :class:`Problem` and (``theta`` last) in
+:class:`ParametricFunctions`."""
+
+
+@dataclass(frozen=True)
+class ParametricFunctions:
+    """The problem's functions (:data:`FUNCTIONS`, documented on :class:`Problem`) with the
+    runtime parameters ``theta`` (:mod:`formulations.parameters`) as their last input: the
+    one definition the functions of :class:`Problem` are bound from. Problems whose
+    scenarios differ only in ``theta`` (the path's coefficients, the vehicle's, the desired
+    surge, the feed-forward switch) share these very objects, and a solver that compiles
+    them with ``theta`` as an input builds one library for all of them."""
+
+    theta_names: tuple[str, ...]
+    nx: int
+    ode: ca.Function
+    step: ca.Function
+    speed_reference: ca.Function
+    stage_residual: ca.Function
+    terminal_residual: ca.Function
+    stage_costs: ca.Function
+    terminal_costs: ca.Function
+    horizon_costs: ca.Function
+    objectives: ca.Function
+    trajectory: ca.Function
+    eta_error: ca.Function
 
 
 @dataclass(frozen=True)
@@ -75,6 +115,11 @@ class Problem:
         That Euler rollout.
     eta_error : Function ``xi -> (3,)``
         ``[x - p_x(s), y - p_y(s), psi - p_psi(s)]``, heading not wrapped.
+    theta : ndarray
+        The runtime parameters' values (``parametric.theta_names``), bound in the
+        functions above.
+    parametric : ParametricFunctions
+        The same functions with ``theta`` as their last input.
     graph_key : tuple
         What the functions above are built from (:func:`graph_scenario`): problems with the
         same key have the same functions, and solvers build their own graphs from them once
@@ -99,6 +144,8 @@ class Problem:
     objectives: ca.Function
     trajectory: ca.Function
     eta_error: ca.Function
+    theta: FloatArray = field(compare=False, repr=False)
+    parametric: ParametricFunctions = field(compare=False, repr=False)
     graph_key: tuple[object, ...] = field(default=(), compare=False, repr=False)
 
     @property
@@ -165,98 +212,103 @@ class Problem:
         return states
 
 
-def _speed_reference(scenario: Scenario) -> ca.Function:
-    """``s0 -> (s_r (1, N+1), v_sr (1, N+1))``: the speed-assignment reference
+def _speed_reference(scenario: Scenario, parts: SymbolicParts) -> ca.Function:
+    """``(s0, theta) -> (s_r (1, N+1), v_sr (1, N+1))``: the speed-assignment reference
     ``s_r,k+1 = s_r,k + dt v_sr(s_r,k)``, ``s_r,0 = s0`` (k = 0..N)."""
-    N, dt, path = scenario.horizon, scenario.dt, scenario.path
+    N, dt = scenario.horizon, scenario.dt
     s0 = ca.SX.sym("s0")
     sr_seq, vsr_seq = [s0], []
     for k in range(N + 1):
-        vsr_seq.append(desired_path_speed(path, sr_seq[k], scenario.surge_ref))
+        vsr_seq.append(desired_path_speed(parts.path, sr_seq[k], parts.surge_ref))
         if k < N:
             sr_seq.append(sr_seq[k] + dt * vsr_seq[k])
     return ca.Function(
         "speed_reference",
-        [s0],
+        [s0, parts.theta],
         [ca.horzcat(*sr_seq), ca.horzcat(*vsr_seq)],
-        ["s0"],
+        ["s0", "theta"],
         ["s_r", "v_sr"],
     )
 
 
-def _stage_functions(scenario: Scenario, xi: ca.SX, w: ca.SX, s_r: ca.SX, v_sr: ca.SX,
-                     alpha: ca.SX, state: ca.SX) -> dict[str, ca.Function]:  # fmt: skip
+def _stage_functions(scenario: Scenario, parts: SymbolicParts, xi: ca.SX, w: ca.SX,
+                     s_r: ca.SX, v_sr: ca.SX, alpha: ca.SX, state: ca.SX
+                     ) -> dict[str, ca.Function]:  # fmt: skip
     """The two objectives' stage and terminal costs and their weighted residuals, in the
-    symbols given (``state``: the part of ``xi`` the costs weigh)."""
-    path, veh, W = scenario.path, scenario.vehicle, scenario.cost_weights
+    symbols given (``state``: the part of ``xi`` the costs weigh; ``theta`` last)."""
+    path, veh, W = parts.path, parts.vehicle, scenario.cost_weights
     W1 = ca.DM(list(W.Q1) + list(W.R1))
     W2 = ca.DM(list(W.Q2) + list(W.R2))
     P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
 
     def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
-        if scenario.input_penalty == "absolute":
-            return ca.SX.zeros(NU)
-        return ca.vertcat(feedforward_thrust(veh, path, s, sdot), path_speed_ref)
+        # the feed-forward switch: 1 for the deviation penalty, 0 for the absolute one
+        return parts.feedforward * ca.vertcat(feedforward_thrust(veh, path, s, sdot),
+                                              path_speed_ref)  # fmt: skip
 
     s_k, vs_k = xi[6], w[3]
     r1 = ca.vertcat(
         state - manifold_state(path, s_k, vs_k),
-        w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, scenario.surge_ref)),
+        w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, parts.surge_ref)),
     )
     r2 = ca.vertcat(state - manifold_state(path, s_r, v_sr),
                     w - input_reference(s_r, v_sr, v_sr))  # fmt: skip
     e1 = state - manifold_state(path, s_k, vs_k)  # at stage N, vs_k is the last stage's v_s
     e2 = state - manifold_state(path, s_r, v_sr)
 
+    theta = parts.theta
     args, names = [xi, w, s_r, v_sr], ["xi", "w", "s_r", "v_sr"]
     return {
         "stage_costs": ca.Function(
-            "stage_costs", args, [ca.sumsqr(ca.sqrt(W1) * r1), ca.sumsqr(ca.sqrt(W2) * r2)],
-            names, ["L1", "L2"],
+            "stage_costs", [*args, theta],
+            [ca.sumsqr(ca.sqrt(W1) * r1), ca.sumsqr(ca.sqrt(W2) * r2)],
+            [*names, "theta"], ["L1", "L2"],
         ),
         "terminal_costs": ca.Function(
-            "terminal_costs", args, [ca.sumsqr(ca.sqrt(P1) * e1), ca.sumsqr(ca.sqrt(P2) * e2)],
-            [*names[:1], "w_last", *names[2:]], ["E1", "E2"],
+            "terminal_costs", [*args, theta],
+            [ca.sumsqr(ca.sqrt(P1) * e1), ca.sumsqr(ca.sqrt(P2) * e2)],
+            [*names[:1], "w_last", *names[2:], "theta"], ["E1", "E2"],
         ),
         "stage_residual": ca.Function(
-            "stage_residual", [*args, alpha],
+            "stage_residual", [*args, alpha, theta],
             [ca.vertcat(ca.sqrt(alpha * W1) * r1, ca.sqrt((1 - alpha) * W2) * r2)],
-            [*names, "alpha"], ["R"],
+            [*names, "alpha", "theta"], ["R"],
         ),
         "terminal_residual": ca.Function(
-            "terminal_residual", [*args, alpha],
+            "terminal_residual", [*args, alpha, theta],
             [ca.vertcat(ca.sqrt(alpha * P1) * e1, ca.sqrt((1 - alpha) * P2) * e2)],
-            ["xi", "w_last", "s_r", "v_sr", "alpha"], ["R"],
+            ["xi", "w_last", "s_r", "v_sr", "alpha", "theta"], ["R"],
         ),
     }  # fmt: skip
 
 
-def _horizon_functions(nx: int, N: int, step: ca.Function, speed_reference: ca.Function,
-                       stage_costs: ca.Function, terminal_costs: ca.Function
-                       ) -> dict[str, ca.Function]:  # fmt: skip
+def _horizon_functions(nx: int, N: int, theta: ca.SX, step: ca.Function,
+                       speed_reference: ca.Function, stage_costs: ca.Function,
+                       terminal_costs: ca.Function) -> dict[str, ca.Function]:  # fmt: skip
     """Both objectives over a horizon, in multiple-shooting (``horizon_costs``) and
-    single-shooting form (``objectives``), and the Euler rollout (``trajectory``)."""
+    single-shooting form (``objectives``), and the Euler rollout (``trajectory``), each
+    with ``theta`` last."""
     X = ca.SX.sym("X", nx, N + 1)
     U = ca.SX.sym("U", NU, N)
     s0_seq = ca.SX.sym("s0")
-    sr, vsr = speed_reference(s0_seq)
+    sr, vsr = speed_reference(s0_seq, theta)
     J1, J2 = ca.SX(0), ca.SX(0)
     for k in range(N):
-        l1, l2 = stage_costs(X[:, k], U[:, k], sr[k], vsr[k])
+        l1, l2 = stage_costs(X[:, k], U[:, k], sr[k], vsr[k], theta)
         J1, J2 = J1 + l1, J2 + l2
-    e1_N, e2_N = terminal_costs(X[:, N], U[:, N - 1], sr[N], vsr[N])
-    horizon_costs = ca.Function(
-        "horizon_costs", [X, U, s0_seq], [J1 + e1_N, J2 + e2_N], ["X", "U", "s0"], ["J1", "J2"]
-    )
+    e1_N, e2_N = terminal_costs(X[:, N], U[:, N - 1], sr[N], vsr[N], theta)
+    horizon_costs = ca.Function("horizon_costs", [X, U, s0_seq, theta], [J1 + e1_N, J2 + e2_N],
+                                ["X", "U", "s0", "theta"], ["J1", "J2"])  # fmt: skip
     xi0 = ca.SX.sym("xi0", nx)
     states = [xi0]
     for k in range(N):
-        states.append(step(states[k], U[:, k]))
+        states.append(step(states[k], U[:, k], theta))
     objectives = ca.Function(
-        "objectives", [xi0, U], list(horizon_costs(ca.horzcat(*states), U, xi0[6])),
-        ["xi0", "U"], ["J1", "J2"],
+        "objectives", [xi0, U, theta], list(horizon_costs(ca.horzcat(*states), U, xi0[6], theta)),
+        ["xi0", "U", "theta"], ["J1", "J2"],
     )  # fmt: skip
-    trajectory = ca.Function("trajectory", [xi0, U], [ca.horzcat(*states)], ["xi0", "U"], ["X"])
+    trajectory = ca.Function("trajectory", [xi0, U, theta], [ca.horzcat(*states)],
+                             ["xi0", "U", "theta"], ["X"])  # fmt: skip
     return {"horizon_costs": horizon_costs, "objectives": objectives, "trajectory": trajectory}
 
 
@@ -274,20 +326,38 @@ def graph_scenario(scenario: Scenario) -> tuple[object, ...]:
 
 def build_problem(scenario: Scenario) -> Problem:
     """Every CasADi function of ``scenario``'s optimal control problem (untimed; built
-    once per process for each :func:`graph_scenario`, the functions shared)."""
+    once per process for each :func:`graph_scenario`, the functions shared; the parametric
+    ones once for each :func:`~formulations.parameters.structure_key`)."""
     return dataclasses.replace(_problem_of(*graph_scenario(scenario)), scenario=scenario)
 
 
 @per_process
 def _problem_of(*key: object) -> Problem:
-    """The problem of the values of :data:`GRAPH_FIELDS`, built on a scenario with those
-    and the defaults elsewhere."""
+    """The problem of the values of :data:`GRAPH_FIELDS`: the parametric functions of
+    their structure with their ``theta`` bound."""
     fields: dict[str, Any] = dict(zip(GRAPH_FIELDS, key, strict=True))
-    return _build_problem(Scenario(**fields), key)
+    scenario = Scenario(**fields)
+    parametric = _parametric_of(*structure_key(scenario))
+    theta = parameter_values(scenario)
+    bound = {name: bind(getattr(parametric, name), theta) for name in FUNCTIONS}
+    return Problem(
+        scenario=scenario, nx=parametric.nx, nu=NU, N=scenario.horizon, dt=scenario.dt,
+        lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper), **bound,
+        theta=theta, parametric=parametric, graph_key=key,
+    )  # fmt: skip
 
 
-def _build_problem(scenario: Scenario, key: tuple[object, ...]) -> Problem:
-    path, veh = scenario.path, scenario.vehicle
+@per_process
+def _parametric_of(path: object, *key: object) -> ParametricFunctions:
+    """The parametric functions of a :func:`~formulations.parameters.structure_key`."""
+    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key, strict=True))
+    return _build_parametric(Scenario(path=path, **fields))  # type: ignore[arg-type]
+
+
+def _build_parametric(scenario: Scenario) -> ParametricFunctions:
+    """The problem's functions with the runtime parameters ``theta`` as their last input."""
+    parts = symbolic_parts(scenario)
+    theta = parts.theta
     N, dt = scenario.horizon, scenario.dt
 
     nx = NX + 2 if scenario.estimate_current else NX
@@ -297,23 +367,22 @@ def _build_problem(scenario: Scenario, key: tuple[object, ...]) -> Problem:
     v_sr = ca.SX.sym("v_sr")
     alpha = ca.SX.sym("alpha")
 
-    xi_dot = ca.vertcat(vehicle_ode(veh, xi[:6], w[:3]), w[3])
+    xi_dot = ca.vertcat(vehicle_ode(parts.vehicle, xi[:6], w[:3]), w[3])
     if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
         xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
     state = xi if nx == NX else xi[:NX]  # what the costs weigh
-    ode = ca.Function("ode", [xi, w], [xi_dot], ["xi", "w"], ["xi_dot"])
-    step = ca.Function("step", [xi, w], [xi + dt * xi_dot], ["xi", "w"], ["xi_next"])
-    speed_reference = _speed_reference(scenario)
-    costs = _stage_functions(scenario, xi, w, s_r, v_sr, alpha, state)
-    horizon = _horizon_functions(nx, N, step, speed_reference, costs["stage_costs"],
+    ode = ca.Function("ode", [xi, w, theta], [xi_dot], ["xi", "w", "theta"], ["xi_dot"])
+    step = ca.Function("step", [xi, w, theta], [xi + dt * xi_dot], ["xi", "w", "theta"],
+                       ["xi_next"])  # fmt: skip
+    speed_reference = _speed_reference(scenario, parts)
+    costs = _stage_functions(scenario, parts, xi, w, s_r, v_sr, alpha, state)
+    horizon = _horizon_functions(nx, N, theta, step, speed_reference, costs["stage_costs"],
                                  costs["terminal_costs"])  # fmt: skip
 
-    ref0 = manifold_state(path, xi[6], ca.SX(0.0))
-    eta_error = ca.Function("eta_error", [xi], [xi[:3] - ref0[:3]], ["xi"], ["e"])
-
-    return Problem(
-        scenario=scenario, nx=nx, nu=NU, N=N, dt=dt,
-        lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper),
-        ode=ode, step=step, speed_reference=speed_reference, **costs, **horizon,
-        eta_error=eta_error, graph_key=key,
+    ref0 = manifold_state(parts.path, xi[6], ca.SX(0.0))
+    eta_error = ca.Function("eta_error", [xi, theta], [xi[:3] - ref0[:3]], ["xi", "theta"],
+                            ["e"])  # fmt: skip
+    return ParametricFunctions(
+        theta_names=parameter_names(scenario), nx=nx, ode=ode, step=step,
+        speed_reference=speed_reference, **costs, **horizon, eta_error=eta_error,
     )  # fmt: skip

@@ -119,9 +119,10 @@ def hydrodynamic_load(p: VehicleParams, nu: ca.SX) -> ca.SX:
     )
 
 
-def inertia(p: VehicleParams) -> ca.DM:
-    """Diagonal of the (diagonal) inertia matrix, [M_x, M_y, M_psi]."""
-    return ca.DM([p.M_x, p.M_y, p.M_psi])
+def inertia(p: VehicleParams) -> ca.DM | ca.SX:
+    """Diagonal of the (diagonal) inertia matrix, [M_x, M_y, M_psi] (symbolic where the
+    coefficients are)."""
+    return ca.vertcat(p.M_x, p.M_y, p.M_psi)
 
 
 def vehicle_ode(p: VehicleParams, x: ca.SX, tau: ca.SX) -> ca.SX:

@@ -1,0 +1,101 @@
+"""The problem's runtime parameters ``theta``: the numbers of a scenario that its problem's
+functions take as their last input instead of holding them as constants.
+
+``theta`` (docs/problem.md, Runtime parameters) is, in this order: the path's parameters
+(its kind's :attr:`~formulations.paths.Path.parameters`, e.g. a sinusoid's amplitude and
+wavenumber), the prediction vehicle's coefficients (every field of
+:class:`~formulations.vehicle.VehicleParams`), the desired surge ``surge_ref`` (m/s) and the
+feed-forward switch ``feedforward`` (1 for the ``deviation`` input penalty, 0 for
+``absolute``). What stays in the graphs' structure is :func:`structure_key`: the path's kind
+(and a spline's waypoints), the horizon, dt, the cost weights, the bounds and the current
+estimate. Two scenarios with the same structure key have the same parametric functions, so
+a solver that compiles them with ``theta`` as an input builds one library for both.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import TypeVar
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from formulations.paths import Path
+from formulations.scenario import Scenario
+from formulations.vehicle import VehicleParams
+
+FloatArray = NDArray[np.float64]
+T = TypeVar("T")
+
+VEHICLE_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleParams))
+"""The vehicle's coefficients, in ``theta``'s order."""
+
+STRUCTURE_FIELDS = ("horizon", "dt", "cost_weights", "bounds", "estimate_current")
+"""The scenario fields (beside the path's structure) that shape the problem's graphs."""
+
+
+def parameter_names(scenario: Scenario) -> tuple[str, ...]:
+    """The names of ``theta``'s entries: ``path.<field>``, ``vehicle.<field>``,
+    ``surge_ref``, ``feedforward``."""
+    return (*(f"path.{n}" for n in scenario.path.parameters),
+            *(f"vehicle.{n}" for n in VEHICLE_FIELDS), "surge_ref", "feedforward")  # fmt: skip
+
+
+def parameter_values(scenario: Scenario) -> FloatArray:
+    """``theta`` of ``scenario`` (see :func:`parameter_names`)."""
+    path = scenario.path
+    return np.array([*(float(getattr(path, n)) for n in path.parameters),
+                     *(float(getattr(scenario.vehicle, n)) for n in VEHICLE_FIELDS),
+                     float(scenario.surge_ref),
+                     1.0 if scenario.input_penalty == "deviation" else 0.0])  # fmt: skip
+
+
+def structure_key(scenario: Scenario) -> tuple[object, ...]:
+    """What the parametric functions of ``scenario``'s problem are built from: the path
+    with its parameters set to zero (its kind and structure), and :data:`STRUCTURE_FIELDS`."""
+    return (scenario.path.structure(), *(getattr(scenario, n) for n in STRUCTURE_FIELDS))
+
+
+@dataclasses.dataclass(frozen=True)
+class SymbolicParts:
+    """The parts of a scenario that ``theta`` holds, as expressions of the symbol ``theta``:
+    the path and vehicle (copies whose parameter fields are entries of ``theta``), the
+    desired surge (m/s) and the feed-forward switch."""
+
+    theta: ca.SX
+    path: Path
+    vehicle: VehicleParams
+    surge_ref: ca.SX
+    feedforward: ca.SX
+
+
+def symbolic_parts(scenario: Scenario) -> SymbolicParts:
+    """A fresh symbol ``theta`` (:func:`parameter_names` long) and the parts of
+    ``scenario`` written in it."""
+    names = parameter_names(scenario)
+    theta = ca.SX.sym("theta", len(names))
+    n_path = len(scenario.path.parameters)
+    path = scenario.path.with_symbols(theta[:n_path])
+    vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS,
+                            theta[n_path:n_path + len(VEHICLE_FIELDS)])  # fmt: skip
+    return SymbolicParts(theta, path, vehicle, theta[-2], theta[-1])
+
+
+def _with_entries(value: T, names: tuple[str, ...], entries: ca.SX) -> T:
+    """A copy of the frozen dataclass ``value`` whose fields ``names`` are ``entries``
+    (not validated: for building graphs only)."""
+    twin = copy.copy(value)
+    for i, name in enumerate(names):
+        object.__setattr__(twin, name, entries[i])
+    return twin
+
+
+def bind(f: ca.Function, theta: FloatArray) -> ca.Function:
+    """``f`` (SX, ``theta`` its last input) with ``theta`` fixed: the same name, inputs and
+    outputs but the last, the parameters folded into the graph as constants."""
+    n = f.n_in() - 1
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(n)]
+    out = f.call([*args, ca.DM(theta)])
+    return ca.Function(f.name(), args, out, f.name_in()[:n], f.name_out())
