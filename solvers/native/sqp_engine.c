@@ -56,6 +56,7 @@ typedef struct {
     stage_qp_solve qp_solve;
     void *qp;
     double *lb, *ub, *scale, *range;                 /* nu, nu, n, nu */
+    double *theta; /* the runtime parameters, the last input of every generated function */
     double *grad, *q, *x0, *c_qp, *lbu, *ubu, *Hzero; /* the QP's data */
     double *d, *d_soc, *y_prev, *y_soc, *z_trial, *merit_c, *merit_defect;
 } engine_t;
@@ -64,11 +65,13 @@ static void *zeros(int count, size_t size) { return calloc(count > 1 ? count : 1
 
 /* hessian: 0 Gauss-Newton, 1 exact and convexified, 2 exact, unconvexified; fns:
  * sqp_linearise, sqp_merit, sqp_euler_step; work: the largest of their sz_arg, sz_res,
- * sz_iw, sz_w; sizes: the n_out output sizes of the linearisation; qp: a stage_qp_solve and
- * its handle. */
+ * sz_iw, sz_w; sizes: the n_out output sizes of the linearisation; theta (n_theta): the
+ * runtime parameters the functions take as their last input (copied); qp: a
+ * stage_qp_solve and its handle. */
 void *sqp_engine_create(int N, int nx, int nu, int hessian, void *lin_fn, void *merit_fn,
                         void *step_fn, const long long *work, int n_out, const int *sizes,
-                        const double *lb, const double *ub, void *qp_solve, void *qp) {
+                        const double *lb, const double *ub, int n_theta, const double *theta,
+                        void *qp_solve, void *qp) {
     engine_t *e = calloc(1, sizeof(engine_t));
     int i, s, k;
     e->N = N;
@@ -84,7 +87,7 @@ void *sqp_engine_create(int N, int nx, int nu, int hessian, void *lin_fn, void *
     e->lin_fn = (casadi_fn)lin_fn;
     e->merit_fn = (casadi_fn)merit_fn;
     e->step_fn = (casadi_fn)step_fn;
-    e->arg = zeros((int)(work[0] > 5 ? work[0] : 5), sizeof(double *));
+    e->arg = zeros((int)(work[0] > 6 ? work[0] : 6), sizeof(double *));
     e->res = zeros((int)(work[1] > MAX_OUT ? work[1] : MAX_OUT), sizeof(double *));
     e->iw = zeros((int)work[2], sizeof(casadi_int));
     e->w = zeros((int)work[3], sizeof(double));
@@ -103,6 +106,8 @@ void *sqp_engine_create(int N, int nx, int nu, int hessian, void *lin_fn, void *
         e->ub[i] = ub[i];
         e->range[i] = ub[i] - lb[i];
     }
+    e->theta = zeros(n_theta, sizeof(double));
+    for (i = 0; i < n_theta; i++) e->theta[i] = theta[i];
     for (i = 0; i < e->n; i++) e->scale[i] = 1.0;
     for (k = 0; k < N; k++)
         for (i = 0; i < nu; i++) e->scale[k * e->nb + nx + i] = e->range[i];
@@ -132,7 +137,7 @@ void sqp_engine_free(void *handle) {
         free(e->slot[s].c);
     }
     free(e->arg); free(e->res); free(e->iw); free(e->w);
-    free(e->lb); free(e->ub); free(e->range); free(e->scale); free(e->grad); free(e->q);
+    free(e->lb); free(e->ub); free(e->range); free(e->theta); free(e->scale); free(e->grad); free(e->q);
     free(e->x0); free(e->c_qp); free(e->lbu); free(e->ubu); free(e->Hzero); free(e->d);
     free(e->d_soc); free(e->y_prev); free(e->y_soc); free(e->z_trial); free(e->merit_c);
     free(e->merit_defect);
@@ -163,6 +168,7 @@ static void linearise(engine_t *e, lin_t *slot, const double *z, const double *x
     e->arg[2] = xi0;
     e->arg[3] = &alpha;
     e->arg[4] = y + e->nx;
+    e->arg[5] = e->theta;
     for (i = 0; i < e->n_out; i++) e->res[i] = slot->out[i];
     e->lin_fn(e->arg, e->res, e->iw, e->w, 0);
     slot->feas = residual(e, z, xi0, slot->out[OUT_DEFECT], slot->c);
@@ -175,6 +181,7 @@ static double merit_parts(engine_t *e, const double *z, const double *xi0, doubl
     e->arg[1] = z + e->N * e->nb;
     e->arg[2] = xi0;
     e->arg[3] = &alpha;
+    e->arg[4] = e->theta;
     e->res[0] = &J;
     e->res[1] = e->merit_defect;
     e->merit_fn(e->arg, e->res, e->iw, e->w, 0);
@@ -263,6 +270,7 @@ void sqp_engine_warm_start(void *handle, const double *states, const double *inp
     if (shift) {
         e->arg[0] = states + N * nx;
         e->arg[1] = inputs + (N - 1) * nu;
+        e->arg[2] = e->theta;
         e->res[0] = last;
         e->step_fn(e->arg, e->res, e->iw, e->w, 0);
         turn = 2.0 * M_PI * nearbyint((xi0[2] - z[2]) / (2.0 * M_PI));

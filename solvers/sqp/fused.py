@@ -4,10 +4,11 @@ through its C API).
 
 The C engine runs :meth:`solvers.sqp.solver.SqpSolver.solve`'s loop: the compiled
 linearisation and merit (``sqp_linearise``, ``sqp_merit``, called in the library CasADi
-generated), the convergence tests, the QP assembled from the stage blocks and solved by the
+generated, with the problem's runtime parameters ``theta`` that the engine holds a copy
+of), the convergence tests, the QP assembled from the stage blocks and solved by the
 backend's C solver (the same solver object the Python loop calls), the multipliers mapped
-back through the convexification, and the line search (the full step's linearisation as
-the merit's parts, the second-order correction, backtracking). Two cases it hands back to
+back through the convexification, and the line search (the full step's linearisation as the
+merit's parts, the second-order correction, backtracking). Two cases it hands back to
 the Python loop, with the state at the start of that iteration and before any QP: a warm
 start to re-initialise (a rollout) and an exact-Hessian convexification that needs a shift
 (a numpy sweep). The cold start's Gauss-Newton phase runs in C too, and so does the
@@ -85,7 +86,8 @@ def _engine_library() -> ctypes.CDLL:
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
         *[ctypes.c_int] * 4, *[ctypes.c_void_p] * 3, ctypes.POINTER(ctypes.c_longlong),
-        ctypes.c_int, int_p, double_p, double_p, ctypes.c_void_p, ctypes.c_void_p,
+        ctypes.c_int, int_p, double_p, double_p, ctypes.c_int, double_p, ctypes.c_void_p,
+        ctypes.c_void_p,
     ]  # fmt: skip
     library.sqp_engine_warm_start.argtypes = [ctypes.c_void_p, *[double_p] * 3, ctypes.c_int,
                                               double_p]  # fmt: skip
@@ -134,6 +136,7 @@ class FusedSqp:
         self._handle = self._lib.sqp_engine_create(
             qp.N, qp.nx, qp.nu, _hessian_code(qp), *address, work, lin.n_out(),
             sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
+            qp.theta.size, qp.theta.ctypes.data_as(double_p),
             ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip
         self._N, self._nx, self._nu = qp.N, qp.nx, qp.nu

@@ -27,6 +27,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -198,6 +199,13 @@ class SqpSolver:
             "iterations_in": "C (sqp_engine.c)" if self._fused is not None else "Python",
             **{f"qp_{k}": v for k, v in backend.items()},
         }  # fmt: skip
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled library of the linearisation, merit and Euler step (one per
+        structure: problems that differ only in their runtime parameters ``theta`` share
+        it), None when interpreted or before :meth:`setup`."""
+        return self._qp.library if self._qp is not None else None
 
     def _convexification(self) -> str:
         """How the exact Hessian reaches the QP (see :mod:`solvers.sqp.transcription`)."""

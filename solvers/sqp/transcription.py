@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
-from formulations.problem import Problem
+from formulations.problem import ParametricFunctions, Problem
 from solvers.base import FloatArray
 from solvers.compiled import (
     FLAT_MAX_N,
@@ -341,44 +341,58 @@ class CscMaps:
     A_dynamics: IntArray
 
 
-@per_process
 def linearisation_functions(problem: Problem, hessian: Hessian, compiled: bool,
                             convexified: bool = True) -> CompiledFunctions:  # fmt: skip
     """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` of ``problem`` (compiled
     when ``compiled``, else interpreted, with the note and the library: see
-    :class:`~solvers.compiled.CompiledFunctions`); built once per process. ``convexified``
-    False: the exact Hessian's linearisation without the convexification's outputs."""
-    stages = _stage_functions(problem, hessian)
-    funcs = _horizon_functions(problem, hessian, *stages, convexified=convexified)
+    :class:`~solvers.compiled.CompiledFunctions`), each with the runtime parameters
+    ``theta`` (``problem.theta``) as its last input; built once per process for each
+    structure (problems that differ only in ``theta`` share them and their library).
+    ``convexified`` False: the exact Hessian's linearisation without the convexification's
+    outputs."""
+    return _linearisation_functions(problem.parametric, problem.N, problem.nx, problem.nu,
+                                    hessian, compiled, convexified)  # fmt: skip
+
+
+@per_process
+def _linearisation_functions(parametric: ParametricFunctions, N: int, nx: int, nu: int,
+                             hessian: Hessian, compiled: bool, convexified: bool
+                             ) -> CompiledFunctions:  # fmt: skip
+    """:func:`linearisation_functions` from what its graphs are built of: the parametric
+    functions and the sizes (no scenario value)."""
+    stages = _stage_functions(parametric, nx, nu, hessian)
+    funcs = _horizon_functions(parametric, N, nx, nu, hessian, *stages,
+                               convexified=convexified)  # fmt: skip
     if not compiled:
-        return CompiledFunctions(stagewise_graphs(funcs, problem.N), "interpreted", None)
+        return CompiledFunctions(stagewise_graphs(funcs, N), "interpreted", None)
     exact = hessian == "exact"
     raw = "_raw" if exact and not convexified else ""
-    tag = f"sqp_{hessian.replace('-', '_')}{raw}_N{problem.N}"
+    tag = f"sqp_{hessian.replace('-', '_')}{raw}_N{N}"
     # Flat graphs at -Og (about as fast as -O2 for a quarter of the gcc time). The
     # convexified exact one is flat up to N = 10 and looped beyond at -O3; the
     # unconvexified one looped at every N at -O3; the Gauss-Newton one looped at every N
     # at -Og: the levels that made the shortest steps (docs/solvers.md, "Compiled code").
     flat_max_n = FLAT_MAX_N if exact and convexified else 0
-    return compile_stagewise_located(tag, funcs, problem.N, "-Og", "-O3" if exact else "-Og",
+    return compile_stagewise_located(tag, funcs, N, "-Og", "-O3" if exact else "-Og",
                                      flat_max_n)  # fmt: skip
 
 
-def _stage_functions(problem: Problem, hessian: Hessian
+def _stage_functions(parametric: ParametricFunctions, nx: int, nu: int, hessian: Hessian
                      ) -> tuple[ca.Function, ca.Function, ca.Function]:  # fmt: skip
     """One stage's ``sqp_stage`` (Hessian block, gradient, A, B, defect, cost; the
     Gauss-Newton block too with the exact Hessian), ``sqp_terminal`` and
-    ``sqp_merit_stage`` (cost and defect)."""
-    p, nx, nu = problem, problem.nx, problem.nu
+    ``sqp_merit_stage`` (cost and defect), each with ``theta`` last."""
+    p = parametric
     x, w, x1 = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_next", nx)
     sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+    theta = ca.SX.sym("theta", len(p.theta_names))
     xw = ca.vertcat(x, w)
-    R = p.stage_residual(x, w, sr, vsr, alpha)
+    R = p.stage_residual(x, w, sr, vsr, alpha, theta)
     Jr = ca.jacobian(R, xw)
-    f = p.step(x, w)
+    f = p.step(x, w, theta)
     dense = ca.densify
     mult = ca.SX.sym("y", nx)
-    RT = p.terminal_residual(x, w, sr, vsr, alpha)
+    RT = p.terminal_residual(x, w, sr, vsr, alpha, theta)
     JT = ca.jacobian(RT, xw)
     exact = hessian == "exact"
     gn_stage, gn_term = 2 * Jr.T @ Jr, 2 * JT.T @ JT
@@ -388,43 +402,47 @@ def _stage_functions(problem: Problem, hessian: Hessian
     else:
         H_stage, H_term = gn_stage, gn_term
     stage = ca.Function(
-        "sqp_stage", [x, w, x1, sr, vsr, alpha, mult],
+        "sqp_stage", [x, w, x1, sr, vsr, alpha, mult, theta],
         [dense(H_stage), dense(2 * Jr.T @ R), dense(ca.jacobian(f, x)),
          dense(ca.jacobian(f, w)), f - x1, ca.sumsqr(R),
          *([dense(gn_stage)] if exact else [])],
     )  # fmt: skip
     terminal = ca.Function(
-        "sqp_terminal", [x, w, sr, vsr, alpha],
+        "sqp_terminal", [x, w, sr, vsr, alpha, theta],
         [dense(H_term), dense(2 * JT.T @ RT), ca.sumsqr(RT),
          *([dense(gn_term)] if exact else [])],
     )  # fmt: skip
-    merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha],
+    merit_stage = ca.Function("sqp_merit_stage", [x, w, x1, sr, vsr, alpha, theta],
                               [ca.sumsqr(R), f - x1])  # fmt: skip
     return stage, terminal, merit_stage
 
 
-def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
-                   terminal: ca.Function, merit_stage: ca.Function, convexified: bool = True
-                   ) -> list[ca.Function]:  # fmt: skip
+def _horizon_functions(parametric: ParametricFunctions, N: int, nx: int, nu: int,
+                       hessian: Hessian, stage: ca.Function, terminal: ca.Function,
+                       merit_stage: ca.Function, convexified: bool = True
+                       ) -> list[ca.Function]:  # fmt: skip
     """``sqp_linearise``, ``sqp_merit`` and ``sqp_euler_step`` over the horizon: the
-    stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart. MX
-    graphs, in which the map is one call (a loop in C): :func:`~solvers.compiled.compile_stagewise`
-    expands them into flat SX at short horizons. The exact Hessian's linearisation has the
-    Gauss-Newton blocks too and, when ``convexified``, the convexification's outputs."""
-    p, nx, nu, N = problem, problem.nx, problem.nu, problem.N
+    stage functions mapped over the columns [x_k; w_k] (k < N) of ``XW``, x_N apart, with
+    ``theta`` the last input of each. MX graphs, in which the map is one call (a loop in
+    C): :func:`~solvers.compiled.compile_stagewise` expands them into flat SX at short
+    horizons. The exact Hessian's linearisation has the Gauss-Newton blocks too and, when
+    ``convexified``, the convexification's outputs."""
+    p = parametric
     exact = hessian == "exact"
     XW = ca.MX.sym("XW", nx + nu, N)
     xN = ca.MX.sym("xN", nx)
     xi0 = ca.MX.sym("xi0", nx)
     a = ca.MX.sym("alpha")
-    s_r, v_sr = p.speed_reference(xi0[6])
+    theta = ca.MX.sym("theta", len(p.theta_names))
+    s_r, v_sr = p.speed_reference(xi0[6], theta)
     X_next = ca.horzcat(XW[:nx, 1:], xN)
     Y = ca.MX.sym("Y", nx, N)
     args = [XW[:nx, :], XW[nx:, :], X_next, s_r[:, :N], v_sr[:, :N], ca.repmat(a, 1, N)]
-    H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y)
-    HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a)
+    thetas = ca.repmat(theta, 1, N)
+    H, g, A, B, d, ell, *H_gn = stage.map(N)(*args, Y, thetas)
+    HT, gT, ET, *HT_gn = terminal(xN, XW[nx:, N - 1], s_r[N], v_sr[N], a, theta)
     ins, names = [XW, xN, xi0, a], ["XW", "xN", "xi0", "alpha"]
-    lin_ins, lin_names = [*ins, Y], [*names, "Y"]
+    lin_ins, lin_names = [*ins, Y, theta], [*names, "Y", "theta"]
     out_names = ["H", "g", "A", "B", "defect", "HT", "gT", "J"]
     outs = [ca.vec(H), ca.vec(g), ca.vec(A), ca.vec(B), ca.vec(d), ca.vec(HT), gT,
             ca.sum2(ell) + ET, *(ca.vec(h) for h in H_gn + HT_gn)]  # fmt: skip
@@ -435,11 +453,13 @@ def _horizon_functions(problem: Problem, hessian: Hessian, stage: ca.Function,
         cvx = convexify_function(N, nx, nu)(outs[0], outs[5], outs[2], outs[3], outs[4])
         outs += [ca.densify(o) for o in cvx]
     lin = ca.Function("sqp_linearise", lin_ins, outs, lin_names, out_names)
-    ell_m, d_m = merit_stage.map(N)(*args)
-    merit = ca.Function("sqp_merit", ins, [ca.sum2(ell_m) + ET, ca.vec(d_m)], names,
-                        ["J", "defect"])  # fmt: skip
+    ell_m, d_m = merit_stage.map(N)(*args, thetas)
+    merit = ca.Function("sqp_merit", [*ins, theta], [ca.sum2(ell_m) + ET, ca.vec(d_m)],
+                        [*names, "theta"], ["J", "defect"])  # fmt: skip
     xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
-    step = ca.Function("sqp_euler_step", [xs, ws], [p.step(xs, ws)], ["x", "w"], ["x_next"])
+    ts = ca.SX.sym("theta", len(p.theta_names))
+    step = ca.Function("sqp_euler_step", [xs, ws, ts], [p.step(xs, ws, ts)],
+                       ["x", "w", "theta"], ["x_next"])  # fmt: skip
     return [lin, merit, step]
 
 
@@ -456,6 +476,8 @@ class QpTranscription:
         self.hessian = hessian
         self.convexified = convexified or hessian != "exact"
         self.problem = problem
+        self.theta = np.ascontiguousarray(problem.theta, dtype=float)
+        """The runtime parameters (``problem.theta``) every call of the functions takes."""
         N, nx, nu = problem.N, problem.nx, problem.nu
         self.N, self.nx, self.nu = N, nx, nu
         self.block = nx + nu
@@ -472,7 +494,8 @@ class QpTranscription:
         self.library: Path | None = built.library
         """The compiled library holding ``sqp_linearise``, ``sqp_merit`` and
         ``sqp_euler_step`` (the prediction model's step, for C code that shifts a warm
-        start; None if interpreted)."""
+        start; None if interpreted), each with :attr:`theta` as its last input: one library
+        for every problem of the same structure."""
         self.linearise_function, self.merit_function, self.step_function = funcs
         self._lin = BufferedFunction(funcs[0])
         self._merit = BufferedFunction(funcs[1])
@@ -561,7 +584,7 @@ class QpTranscription:
         N, nx, nu, blk = self.N, self.nx, self.nu, self.block
         XW, xN = self._args(z)
         Y = np.zeros(nx * N) if y is None else y[nx : self.n_eq]
-        H, g, A, B, d, HT, gT, J, *rest = self._lin(XW, xN, xi0, alpha, Y)
+        H, g, A, B, d, HT, gT, J, *rest = self._lin(XW, xN, xi0, alpha, Y, self.theta)
         gn_blocks = (rest[0].copy(), rest[1].copy()) if self.hessian == "exact" else None
         cvx = rest[2:]
         q = np.empty(self.n)
@@ -661,7 +684,7 @@ class QpTranscription:
     def merit_parts(self, z: FloatArray, xi0: FloatArray, alpha: float) -> tuple[float, FloatArray]:
         """(cost J, equality residual c) at ``z``."""
         XW, xN = self._args(z)
-        J, d = self._merit(XW, xN, xi0, alpha)
+        J, d = self._merit(XW, xN, xi0, alpha, self.theta)
         return float(J[0]), np.concatenate([z[: self.nx] - xi0, -d])
 
     def A_times(self, data: QpData, d: FloatArray) -> FloatArray:
