@@ -9,8 +9,12 @@ The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, neve
   last stage the same way); ``z`` enters no stage cost;
 - the dynamics are DISCRETE: ``[problem.step(xi, w); w[3]]``, the Euler step as the problem
   writes it;
-- the stage parameters are ``p_k = [s_r,k, v_sr,k, alpha]`` (``problem.speed_reference`` from
-  the measured ``s0``, stages 0..N);
+- the stage parameters are ``p_k = [s_r,k, v_sr,k, alpha, theta]`` (``problem.speed_reference``
+  from the measured ``s0``, stages 0..N; ``theta``, the problem's runtime parameters, the same
+  at every stage);
+- the functions are ``problem.parametric``'s (``theta`` an input), so scenarios that differ
+  only in ``theta`` (paper and paper-ff, another vehicle or sinusoid) generate the same C and
+  share one library;
 - the costs are the problem's residuals ``stage_residual`` and ``terminal_residual`` (with
   ``w_last = [0, 0, 0, z]``): a NONLINEAR_LS cost with weight ``2 I`` (acados's least squares
   carry a factor 1/2) for the Gauss-Newton Hessian, an EXTERNAL cost ``|R|^2`` for the exact
@@ -21,6 +25,10 @@ The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, neve
 
 The code that acados_template generates, with ``native/acados_step.c`` (one controller step
 in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.compiled`).
+The options acados reads from its options at every solve (:class:`AcadosRuntime`: the
+tolerances, the line search, the Levenberg-Marquardt term, the QP warm start) and the
+partial condensing horizon (the solver is made again for it) are set on the created solver,
+not generated: one library per horizon and :class:`AcadosConfig` serves every value.
 The wheel's shared libraries are loaded by full path from a private copy in the cache in
 which HPIPM's library name is changed (``libhpipm.so`` -> ``libhpipa.so``): the casadi wheel
 ships an HPIPM of the same name (another build), which the dynamic linker would otherwise
@@ -48,6 +56,7 @@ import numpy as np
 
 from formulations.errors import ConfigError
 from formulations.numeric import BufferedFunction
+from formulations.parameters import structure_key
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.compiled import CACHE, compile_c_source
@@ -159,38 +168,68 @@ def _quiet() -> Iterator[None]:
 
 @dataclass(frozen=True)
 class AcadosConfig:
-    """What decides the generated solver (see :class:`AcadosSolver` for the meanings)."""
+    """What decides the generated solver's code (see :class:`AcadosSolver` for the
+    meanings): acados's plan (the NLP and QP solvers, the regularisation, the cost module),
+    the Hessian's functions, HPIPM's preset and Riccati recursion (set before the solver's
+    memory is sized) and the iteration caps (acados's SQP and HPIPM size their per-iteration
+    statistics by them when the solver is made)."""
 
     rti: bool
     hessian: str
     qp_solver: str
-    cond_n: int
     regularize: str
     hpipm_mode: str
     max_iter: int
-    tol: float
-    tol_stat: float
-    qp_warm_start: int
-    globalization: str
-    levenberg_marquardt: float
     qp_iter_max: int
     ric_alg: int
     cost: str
 
 
-def build_ocp(problem: Problem, config: AcadosConfig) -> Any:
-    """The AcadosOcp of ``problem`` (module docstring) with ``config``'s options."""
+@dataclass(frozen=True)
+class AcadosRuntime:
+    """The options set on the created solver (``ocp_nlp_solver_opts_set``, and for
+    ``cond_n`` acados's ``update_qp_solver_cond_N``), so that they are no part of the
+    generated code; see :class:`AcadosSolver` for the meanings. ``cond_n`` is the partial
+    condensing horizon (stages), ``tol`` and ``tol_stat`` the SQP's tolerances (the RTI takes
+    none)."""
+
+    cond_n: int
+    tol: float
+    tol_stat: float
+    qp_warm_start: int
+    globalization: str
+    levenberg_marquardt: float
+
+
+GENERATED = AcadosRuntime(cond_n=0, tol=1e-8, tol_stat=STAT_TOL_FACTOR * 1e-8, qp_warm_start=0,
+                          globalization=GLOBALIZATIONS[0], levenberg_marquardt=0.0)  # fmt: skip
+"""The runtime options' values written into every generated solver (``cond_n`` 0: the
+horizon), which :class:`AcadosRuntime` then overrides."""
+
+LINE_SEARCH: tuple[tuple[str, type[int] | type[float]], ...] = (
+    ("alpha_min", float), ("alpha_reduction", float),
+    ("line_search_use_sufficient_descent", int), ("globalization_use_SOC", int),
+    ("eps_sufficient_descent", float))  # fmt: skip
+"""The merit line search's settings that acados_template writes with MERIT_BACKTRACKING
+(its defaults, in its order) and their C types, set with it at run time."""
+
+
+def build_ocp(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GENERATED) -> Any:
+    """The AcadosOcp of ``problem`` (module docstring) with ``config``'s options and
+    ``folded``'s runtime options written in (:data:`GENERATED`: the same code for all)."""
     _environment()
     from acados_template import AcadosModel, AcadosOcp
 
-    nx, N = problem.nx, problem.N
+    fn = problem.parametric
+    nx, N, ntheta = problem.nx, problem.N, len(fn.theta_names)
     xi = ca.SX.sym("xi", nx)
     z = ca.SX.sym("z")
     w = ca.SX.sym("w", problem.nu)
-    p = ca.SX.sym("p", 3)
-    residual = problem.stage_residual(xi, w, p[0], p[1], p[2])
-    terminal = problem.terminal_residual(xi, ca.vertcat(0, 0, 0, z), p[0], p[1], p[2])
-    if ca.depends_on(problem.terminal_residual(xi, w, p[0], p[1], p[2]), w[:3]):
+    p = ca.SX.sym("p", 3 + ntheta)
+    s_r, v_sr, alpha, theta = p[0], p[1], p[2], p[3:]
+    residual = fn.stage_residual(xi, w, s_r, v_sr, alpha, theta)
+    terminal = fn.terminal_residual(xi, ca.vertcat(0, 0, 0, z), s_r, v_sr, alpha, theta)
+    if ca.depends_on(fn.terminal_residual(xi, w, s_r, v_sr, alpha, theta), w[:3]):
         raise ConfigError("acados: the terminal cost depends on inputs other than v_s")
 
     model = AcadosModel()
@@ -198,11 +237,11 @@ def build_ocp(problem: Problem, config: AcadosConfig) -> Any:
     model.x = ca.vertcat(xi, z)
     model.u = w
     model.p = p
-    model.disc_dyn_expr = ca.vertcat(problem.step(xi, w), w[3])
+    model.disc_dyn_expr = ca.vertcat(fn.step(xi, w, theta), w[3])
     ocp = AcadosOcp()
     ocp.model = model
     ocp.dims.N = N
-    ocp.parameter_values = np.zeros(3)
+    ocp.parameter_values = np.zeros(3 + ntheta)
     if config.cost == "NONLINEAR_LS":
         ocp.cost.cost_type = ocp.cost.cost_type_e = "NONLINEAR_LS"
         model.cost_y_expr, model.cost_y_expr_e = residual, terminal
@@ -226,16 +265,16 @@ def build_ocp(problem: Problem, config: AcadosConfig) -> Any:
     opts.hessian_approx = "GAUSS_NEWTON" if config.hessian == "gauss-newton" else "EXACT"
     opts.qp_solver = config.qp_solver
     if config.qp_solver.startswith("PARTIAL"):
-        opts.qp_solver_cond_N = config.cond_n
+        opts.qp_solver_cond_N = N if folded.cond_n <= 0 else min(folded.cond_n, N)
     opts.regularize_method = config.regularize
     opts.hpipm_mode = config.hpipm_mode
     opts.nlp_solver_max_iter = config.max_iter
-    opts.tol = config.tol
-    opts.nlp_solver_tol_stat = config.tol_stat
-    opts.qp_solver_warm_start = config.qp_warm_start
+    opts.tol = folded.tol
+    opts.nlp_solver_tol_stat = folded.tol_stat
+    opts.qp_solver_warm_start = folded.qp_warm_start
     opts.qp_solver_iter_max = config.qp_iter_max
-    opts.globalization = config.globalization
-    opts.levenberg_marquardt = config.levenberg_marquardt
+    opts.globalization = folded.globalization
+    opts.levenberg_marquardt = folded.levenberg_marquardt
     opts.qp_solver_ric_alg = opts.qp_solver_cond_ric_alg = config.ric_alg
     opts.print_level = 0
     return ocp
@@ -249,19 +288,23 @@ def _generated_units(folder: Path) -> list[Path]:
 
 
 _BUILT: dict[tuple[str, ...], Path] = {}
-"""Libraries built or found in this process, by problem graph and configuration."""
+"""Libraries built or found in this process, by the problem's structure and configuration."""
 
 
-def build_library(problem: Problem, config: AcadosConfig) -> Path:
-    """The generated solver with the step glue as a shared library (cached)."""
-    key = (repr(problem.graph_key), repr(config), str(CACHE))
+def build_library(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GENERATED
+                  ) -> Path:  # fmt: skip
+    """The generated solver with the step glue as a shared library (cached). The code
+    depends on the problem's structure only (``problem.parametric``, horizon, bounds, the
+    state's size), never on ``theta``; ``folded`` writes runtime options into it too (the
+    tests' reference: the same solver with its options generated, not set)."""
+    key = (repr(structure_key(problem.scenario)), repr(config), repr(folded), str(CACHE))
     if key in _BUILT and _BUILT[key].is_file():
         return _BUILT[key]
     install = _environment()
     libs = private_libraries()
     from acados_template import AcadosOcpSolver
 
-    ocp = build_ocp(problem, config)
+    ocp = build_ocp(problem, config, folded)
     with tempfile.TemporaryDirectory(prefix="mompc-acados-") as tmp:
         ocp.code_export_directory = str(Path(tmp, "c_generated_code"))
         cwd = os.getcwd()
@@ -376,6 +419,7 @@ class AcadosSolver:
     _main: _Generated | None = field(default=None, repr=False)
     _cold: _Generated | None = field(default=None, repr=False)
     _config: AcadosConfig | None = field(default=None, repr=False)
+    _runtime: AcadosRuntime | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         checks = (("hessian", self.hessian, ("gauss-newton", "exact")),
@@ -396,9 +440,9 @@ class AcadosSolver:
         """The generated solver's options at horizon ``N``, "auto" resolved (docs/solvers.md,
         "acados-rti and acados-sqp"): the exact Hessian on qpOASES (full condensing, no
         regularisation) up to :data:`QPOASES_MAX_N` stages, beyond that on HPIPM (partial
-        condensing) with PROJECT_REDUC_HESS, the classical Riccati recursion and a merit
-        line search, and beyond :data:`REDUCED_PROJECTION_MAX_N` with PROJECT; the
-        Gauss-Newton Hessian on HPIPM without regularisation."""
+        condensing) with PROJECT_REDUC_HESS and the classical Riccati recursion, and beyond
+        :data:`REDUCED_PROJECTION_MAX_N` with PROJECT; the Gauss-Newton Hessian on HPIPM
+        without regularisation."""
         exact = self.hessian == "exact"
         qp = self.qp_solver
         if qp == "auto":
@@ -408,18 +452,22 @@ class AcadosSolver:
             regularize = "PROJECT_REDUC_HESS" if N <= REDUCED_PROJECTION_MAX_N else "PROJECT"
         elif regularize == "auto":
             regularize = "NO_REGULARIZE"
+        ric_alg = self.ric_alg if self.ric_alg >= 0 else (0 if exact else 1)
+        return AcadosConfig(self.rti, self.hessian, qp, regularize, self.hpipm_mode,
+                            1 if self.rti else self.max_iter, self.qp_iter_max, ric_alg,
+                            self.cost_type())  # fmt: skip
+
+    def runtime(self, N: int) -> AcadosRuntime:
+        """The options set on the created solver at horizon ``N``, "auto" resolved: a merit
+        line search with PROJECT_REDUC_HESS (:meth:`config`), the fixed step otherwise."""
         globalization = self.globalization
         if globalization == "auto":
-            merit = regularize == "PROJECT_REDUC_HESS"
+            merit = self.config(N).regularize == "PROJECT_REDUC_HESS"
             globalization = GLOBALIZATIONS[1] if merit else GLOBALIZATIONS[0]
-        ric_alg = self.ric_alg if self.ric_alg >= 0 else (0 if exact else 1)
         cond_n = N if self.cond_n <= 0 else min(self.cond_n, N)
-        return AcadosConfig(self.rti, self.hessian, qp, cond_n, regularize, self.hpipm_mode,
-                            1 if self.rti else self.max_iter, self.tol,
-                            STAT_TOL_FACTOR * self.tol if self.tol_stat is None else self.tol_stat,
-                            self.qp_warm_start,
-                            globalization, self.levenberg_marquardt, self.qp_iter_max, ric_alg,
-                            self.cost_type())  # fmt: skip
+        tol_stat = STAT_TOL_FACTOR * self.tol if self.tol_stat is None else self.tol_stat
+        return AcadosRuntime(cond_n, self.tol, tol_stat, self.qp_warm_start, globalization,
+                             self.levenberg_marquardt)  # fmt: skip
 
     def cost_type(self) -> str:
         """acados's cost module: :attr:`cost`, or by default NONLINEAR_LS for the
@@ -431,10 +479,10 @@ class AcadosSolver:
     def settings(self) -> dict[str, Any]:
         own = {f.name: getattr(self, f.name) for f in fields(self)
                if not f.name.startswith("_") and f.name != "name"}  # fmt: skip
-        if self._config is not None:  # set up: "auto" resolved
-            own.update({"qp_solver": self._config.qp_solver, "cond_n": self._config.cond_n,
+        if self._config is not None and self._runtime is not None:  # set up: "auto" resolved
+            own.update({"qp_solver": self._config.qp_solver, "cond_n": self._runtime.cond_n,
                         "regularize": self._config.regularize, "ric_alg": self._config.ric_alg,
-                        "globalization": self._config.globalization})  # fmt: skip
+                        "globalization": self._runtime.globalization})  # fmt: skip
         own["cost"] = self.cost_type()
         return {**own, "transcription": "multiple shooting (acados), discrete Euler dynamics, "
                 "last state augmented with the last v_s", "tf": "N (unit stage weights)",
@@ -442,26 +490,32 @@ class AcadosSolver:
                 "warm_start": "shifted previous solution (x, u, dynamics multipliers)"}  # fmt: skip
 
     def cold_config(self, N: int) -> AcadosConfig | None:
-        """The first phase of a cold solve at horizon ``N`` (:attr:`cold_phase`), or None."""
+        """The first phase of a cold solve at horizon ``N`` (:attr:`cold_phase`), or None;
+        its runtime options are :meth:`runtime`'s with the fixed step."""
         if self.cold_phase == "none" or (self.cold_phase == "auto" and self.rti):
             return None
         regularize = "PROJECT" if self.cold_phase == "auto" else self.cold_phase
         main = self.config(N)
         return dataclasses.replace(main, qp_solver=QP_SOLVERS[0], regularize=regularize,
-                                   ric_alg=1, globalization=GLOBALIZATIONS[0],
-                                   max_iter=self.cold_phase_iter)  # fmt: skip
+                                   ric_alg=1, max_iter=self.cold_phase_iter)  # fmt: skip
 
     def setup(self, problem: Problem) -> None:
         self._close()
         self._problem = problem
         self._config = self.config(problem.N)
-        self._main = _Generated(build_library(problem, self._config), self.name)
+        self._runtime = self.runtime(problem.N)
+        self._main = _Generated(build_library(problem, self._config), self.name,
+                                self._config, self._runtime, problem.N)  # fmt: skip
         cold = self.cold_config(problem.N)
-        self._cold = None if cold is None else _Generated(build_library(problem, cold), self.name)
-        N, nx = problem.N, problem.nx + 1
-        self._buf = {"x0": np.zeros(nx), "p": np.zeros((N + 1, 3)), "x": np.zeros((N + 1, nx)),
-                     "u": np.zeros((N, problem.nu)), "pi": np.zeros((N, nx)),
-                     "stats": np.zeros(NSTATS)}  # fmt: skip
+        if cold is not None:
+            fixed = dataclasses.replace(self._runtime, globalization=GLOBALIZATIONS[0])
+            self._cold = _Generated(build_library(problem, cold), self.name, cold, fixed,
+                                    problem.N)  # fmt: skip
+        N, nx, ntheta = problem.N, problem.nx + 1, len(problem.theta)
+        self._buf = {"x0": np.zeros(nx), "p": np.zeros((N + 1, 3 + ntheta)),
+                     "x": np.zeros((N + 1, nx)), "u": np.zeros((N, problem.nu)),
+                     "pi": np.zeros((N, nx)), "stats": np.zeros(NSTATS)}  # fmt: skip
+        self._buf["p"][:, 3:] = problem.theta  # constant over a run
         double_p = ctypes.POINTER(ctypes.c_double)
         self._ptr = [self._buf[k].ctypes.data_as(double_p) for k in ("x0", "p", "x", "u", "pi")]
         self._stats = self._buf["stats"].ctypes.data_as(double_p)
@@ -541,22 +595,49 @@ class AcadosSolver:
 
 
 class _Generated:
-    """One generated solver library and its acados solver, made and freed with it."""
+    """One generated solver library and its acados solver, made and freed with it, and
+    ``runtime``'s options set on it (``config`` is the library's, ``N`` its horizon; None:
+    the options as generated)."""
 
-    def __init__(self, library: Path, name: str) -> None:
+    def __init__(self, library: Path, name: str, config: AcadosConfig,
+                 runtime: AcadosRuntime | None, N: int) -> None:  # fmt: skip
         lib = ctypes.CDLL(str(library))
         double_p = ctypes.POINTER(ctypes.c_double)
         lib.mompc_acados_open.restype = ctypes.c_void_p
         lib.mompc_acados_open.argtypes = [ctypes.c_int]
         lib.mompc_acados_close.argtypes = [ctypes.c_void_p]
         lib.mompc_acados_reset.argtypes = [ctypes.c_void_p]
+        lib.mompc_acados_set_cond_n.restype = ctypes.c_int
+        lib.mompc_acados_set_cond_n.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
+        lib.mompc_acados_set_option.argtypes = [ctypes.c_void_p, ctypes.c_char_p,
+                                                ctypes.c_void_p]  # fmt: skip
         lib.mompc_acados_step.restype = ctypes.c_int
         lib.mompc_acados_step.argtypes = [ctypes.c_void_p, *[double_p] * 5, ctypes.c_int,
                                           double_p]  # fmt: skip
         self._lib = lib
+        self.library = library
         self._handle = lib.mompc_acados_open(1)
         if not self._handle:
             raise RuntimeError(f"{name}: acados could not create the solver")
+        if runtime is None:
+            return
+        cond_n = N if runtime.cond_n <= 0 else min(runtime.cond_n, N)
+        partial = config.qp_solver.startswith("PARTIAL") and cond_n != N
+        if partial and lib.mompc_acados_set_cond_n(self._handle, cond_n, 1) != 0:
+            raise RuntimeError(f"{name}: acados could not condense to {cond_n} stages")
+        for option, value in runtime_options(config, runtime):
+            self.set_option(option, value)
+
+    def set_option(self, option: str, value: int | float | str) -> None:
+        """Set one of acados's solver options (``ocp_nlp_solver_opts_set``); an int, a float
+        (C double) or a string, as acados takes ``option``."""
+        if isinstance(value, str):
+            ref: Any = ctypes.c_char_p(value.encode())
+            pointer = ctypes.cast(ref, ctypes.c_void_p)
+        else:
+            ref = ctypes.c_int(value) if isinstance(value, int) else ctypes.c_double(value)
+            pointer = ctypes.cast(ctypes.byref(ref), ctypes.c_void_p)
+        self._lib.mompc_acados_set_option(self._handle, option.encode(), pointer)
 
     def step(self, buffers: list[Any], stats: Any) -> int:
         """acados's status of one step on ``buffers`` (x0, p, x, u, pi), stats in ``stats``;
@@ -572,6 +653,29 @@ class _Generated:
         handle, self._handle = getattr(self, "_handle", None), None
         if handle:
             self._lib.mompc_acados_close(handle)
+
+
+def runtime_options(config: AcadosConfig, runtime: AcadosRuntime
+                    ) -> list[tuple[str, int | float | str]]:  # fmt: skip
+    """The (option, value) pairs that give a solver generated with :data:`GENERATED` the
+    options ``runtime``, in the order acados_template's generated code sets them: the
+    globalisation (with the merit line search's acados_template defaults), the
+    Levenberg-Marquardt term, the SQP's tolerances (each also sets the QP solver's, as at
+    creation; the RTI has none) and a nonzero QP warm start."""
+    from acados_template.acados_ocp import AcadosOcpOptions
+
+    Option = tuple[str, int | float | str]
+    options: list[Option] = [("globalization", runtime.globalization.lower())]
+    if runtime.globalization == "MERIT_BACKTRACKING":
+        defaults = AcadosOcpOptions()
+        options += [(n, kind(getattr(defaults, n))) for n, kind in LINE_SEARCH]
+    options.append(("levenberg_marquardt", float(runtime.levenberg_marquardt)))
+    if not config.rti:
+        options.append(("tol_stat", float(runtime.tol_stat)))
+        options += [(n, float(runtime.tol)) for n in ("tol_eq", "tol_ineq", "tol_comp")]
+    if runtime.qp_warm_start:
+        options.append(("qp_warm_start", int(runtime.qp_warm_start)))
+    return options
 
 
 ACADOS_STATUS = {0: Status.SUCCESS, 1: Status.NUMERICAL_ERROR, 2: Status.ITERATION_LIMIT,

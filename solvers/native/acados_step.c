@@ -5,9 +5,14 @@
  * per-stage set/get of acados's Python interface (a ctypes call each) happen here, in C.
  *
  * Layouts (row-major, stage after stage): x (N+1) x nx, u N x nu, pi N x nx (the dynamics
- * multipliers), p (N+1) x np. Stats out: [time_tot (s, acados's own clock), SQP iterations,
- * cost at the solution, res_stat, res_eq, res_ineq, res_comp, the whole call (s, this
- * function's own monotonic clock)].
+ * multipliers), p (N+1) x np with p_k = [s_r,k, v_sr,k, alpha, theta] (theta: the problem's
+ * runtime parameters, the same at every stage). Stats out: [time_tot (s, acados's own
+ * clock), SQP iterations, cost at the solution, res_stat, res_eq, res_ineq, res_comp, the
+ * whole call (s, this function's own monotonic clock)].
+ *
+ * The options that acados reads at every solve are set once after creation
+ * (mompc_acados_set_option), the partial condensing horizon by making the solver again
+ * (mompc_acados_set_cond_n): the generated code does not depend on them.
  *
  * With quiet != 0 the process's standard output is pointed at /dev/null around acados's
  * calls (acados prints warnings and failures with printf), and restored after.
@@ -93,6 +98,24 @@ void mompc_acados_close(void *handle) {
     mompc_acados_acados_free(h->capsule);
     mompc_acados_acados_free_capsule(h->capsule);
     free(h);
+}
+
+/* Set one of acados's solver options on the created solver (ocp_nlp_solver_opts_set):
+ * value points to an int, a double or a string, as acados takes field. */
+void mompc_acados_set_option(void *handle, const char *field, void *value) {
+    handle_t *h = handle;
+    ocp_nlp_solver_opts_set(h->config, mompc_acados_acados_get_nlp_opts(h->capsule), field, value);
+}
+
+/* Make the solver again with the partial condensing horizon cond_n (a partial condensing
+ * QP solver only); returns acados's status (0: done). */
+int mompc_acados_set_cond_n(void *handle, int cond_n, int quiet) {
+    handle_t *h = handle;
+    int saved = quiet_begin(quiet), status;
+    status = mompc_acados_acados_update_qp_solver_cond_N(h->capsule, cond_n);
+    quiet_end(saved);
+    h->solver = mompc_acados_acados_get_nlp_solver(h->capsule);
+    return status;
 }
 
 /* Forget the QP solver's memory (its warm start), as a cold start. */
