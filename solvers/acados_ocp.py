@@ -25,10 +25,10 @@ The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, neve
 
 The code that acados_template generates, with ``native/acados_step.c`` (one controller step
 in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.compiled`).
-The options acados reads from its options at every solve (:class:`AcadosRuntime`: the
-tolerances, the line search, the Levenberg-Marquardt term, the QP warm start) and the
-partial condensing horizon (the solver is made again for it) are set on the created solver,
-not generated: one library per horizon and :class:`AcadosConfig` serves every value.
+The options that acados reads at every solve (:class:`AcadosRuntime`: the tolerances, the
+line search, the Levenberg-Marquardt term, the QP warm start) and the partial condensing
+horizon (the solver is made again for it) are set on the created solver, not generated: one
+library per problem structure, horizon and :class:`AcadosConfig` serves every value.
 The wheel's shared libraries are loaded by full path from a private copy in the cache in
 which HPIPM's library name is changed (``libhpipm.so`` -> ``libhpipa.so``): the casadi wheel
 ships an HPIPM of the same name (another build), which the dynamic linker would otherwise
@@ -330,7 +330,10 @@ def build_library(problem: Problem, config: AcadosConfig, folded: AcadosRuntime 
 
 @dataclass
 class AcadosSolver:
-    """acados's SQP on the transcribed OCP (module docstring), one C call per solve.
+    """acados's SQP on the transcribed OCP (module docstring), one C call per solve. The
+    options of :class:`AcadosRuntime` (``cond_n``, ``tol``, ``tol_stat``, ``qp_warm_start``,
+    ``globalization``, ``levenberg_marquardt``) are set on the created solver and share one
+    generated library; the others generate their own (:class:`AcadosConfig`).
 
     Parameters
     ----------
