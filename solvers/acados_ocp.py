@@ -521,6 +521,9 @@ class AcadosSolver:
         self._buf["p"][:, 3:] = problem.theta  # constant over a run
         double_p = ctypes.POINTER(ctypes.c_double)
         self._ptr = [self._buf[k].ctypes.data_as(double_p) for k in ("x0", "p", "x", "u", "pi")]
+        for generated in (self._main, self._cold):
+            if generated is not None:
+                generated.set_parameters(self._ptr[1])
         self._stats = self._buf["stats"].ctypes.data_as(double_p)
         self._reference = BufferedFunction(problem.speed_reference)
 
@@ -614,6 +617,7 @@ class _Generated:
         lib.mompc_acados_set_cond_n.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
         lib.mompc_acados_set_option.argtypes = [ctypes.c_void_p, ctypes.c_char_p,
                                                 ctypes.c_void_p]  # fmt: skip
+        lib.mompc_acados_set_parameters.argtypes = [ctypes.c_void_p, double_p]
         lib.mompc_acados_step.restype = ctypes.c_int
         lib.mompc_acados_step.argtypes = [ctypes.c_void_p, *[double_p] * 5, ctypes.c_int,
                                           double_p]  # fmt: skip
@@ -641,6 +645,11 @@ class _Generated:
             ref = ctypes.c_int(value) if isinstance(value, int) else ctypes.c_double(value)
             pointer = ctypes.cast(ctypes.byref(ref), ctypes.c_void_p)
         self._lib.mompc_acados_set_option(self._handle, option.encode(), pointer)
+
+    def set_parameters(self, p: Any) -> None:
+        """Set every stage's whole parameter vector from ``p`` ((N+1) x np doubles, theta
+        included); a step updates only ``[s_r,k, v_sr,k, alpha]``."""
+        self._lib.mompc_acados_set_parameters(self._handle, p)
 
     def step(self, buffers: list[Any], stats: Any) -> int:
         """acados's status of one step on ``buffers`` (x0, p, x, u, pi), stats in ``stats``;

@@ -93,6 +93,7 @@ def test_options_set_at_run_time_act_as_generated_ones(paper: Problem, options: 
     folded = build_library(paper, config, runtime)
     assert shared._main is not None and folded != shared._main.library
     reference._main = acados_ocp._Generated(folded, "reference", config, None, paper.N)
+    reference._main.set_parameters(reference._ptr[1])
     warm: dict[str, SolveResult] = {}
     for state in (XI0, XI0 + 0.05):
         ours = shared.solve(state, ALPHA, warm.get("ours"))

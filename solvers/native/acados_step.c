@@ -10,6 +10,9 @@
  * clock), SQP iterations, cost at the solution, res_stat, res_eq, res_ineq, res_comp, the
  * whole call (s, this function's own monotonic clock)].
  *
+ * A step updates the first STEP_NP entries of each p_k (s_r,k, v_sr,k, alpha); the whole
+ * vectors, theta with them, are set once (mompc_acados_set_parameters).
+ *
  * The options that acados reads at every solve are set once after creation
  * (mompc_acados_set_option), the partial condensing horizon by making the solver again
  * (mompc_acados_set_cond_n): the generated code does not depend on them.
@@ -31,6 +34,9 @@
 #define NU MOMPC_ACADOS_NU
 #define NP MOMPC_ACADOS_NP
 #define NSTAGES MOMPC_ACADOS_N
+#define STEP_NP 3 /* the entries of p_k that change from step to step: s_r,k, v_sr,k, alpha */
+
+static int STEP_INDEX[STEP_NP] = {0, 1, 2};
 
 typedef struct {
     mompc_acados_solver_capsule *capsule;
@@ -118,6 +124,14 @@ int mompc_acados_set_cond_n(void *handle, int cond_n, int quiet) {
     return status;
 }
 
+/* Set every stage's whole parameter vector p (N+1) x np (theta included: it is the same over
+ * a run); the steps then update the stage-varying entries only (STEP_NP). */
+void mompc_acados_set_parameters(void *handle, double *p) {
+    handle_t *h = handle;
+    int k;
+    for (k = 0; k <= NSTAGES; k++) mompc_acados_acados_update_params(h->capsule, k, p + k * NP, NP);
+}
+
 /* Forget the QP solver's memory (its warm start), as a cold start. */
 void mompc_acados_reset(void *handle) {
     handle_t *h = handle;
@@ -132,7 +146,8 @@ int mompc_acados_step(void *handle, const double *x0, double *p, double *x, doub
     clock_gettime(CLOCK_MONOTONIC, &start);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "lbx", (void *)x0);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "ubx", (void *)x0);
-    for (k = 0; k <= NSTAGES; k++) mompc_acados_acados_update_params(h->capsule, k, p + k * NP, NP);
+    for (k = 0; k <= NSTAGES; k++)
+        mompc_acados_acados_update_params_sparse(h->capsule, k, STEP_INDEX, p + k * NP, STEP_NP);
     for (k = 0; k <= NSTAGES; k++) ocp_nlp_out_set(h->config, h->dims, h->out, k, "x", x + k * NX);
     for (k = 0; k < NSTAGES; k++) {
         ocp_nlp_out_set(h->config, h->dims, h->out, k, "u", u + k * NU);
