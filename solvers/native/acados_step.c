@@ -5,9 +5,17 @@
  * per-stage set/get of acados's Python interface (a ctypes call each) happen here, in C.
  *
  * Layouts (row-major, stage after stage): x (N+1) x nx, u N x nu, pi N x nx (the dynamics
- * multipliers), p (N+1) x np. Stats out: [time_tot (s, acados's own clock), SQP iterations,
- * cost at the solution, res_stat, res_eq, res_ineq, res_comp, the whole call (s, this
- * function's own monotonic clock)].
+ * multipliers), p (N+1) x np with p_k = [s_r,k, v_sr,k, alpha, theta] (theta: the problem's
+ * runtime parameters, the same at every stage). Stats out: [time_tot (s, acados's own
+ * clock), SQP iterations, cost at the solution, res_stat, res_eq, res_ineq, res_comp, the
+ * whole call (s, this function's own monotonic clock)].
+ *
+ * A step updates the first STEP_NP entries of each p_k (s_r,k, v_sr,k, alpha); the whole
+ * vectors, theta with them, are set once (mompc_acados_set_parameters).
+ *
+ * The options that acados reads at every solve are set once after creation
+ * (mompc_acados_set_option), the partial condensing horizon by making the solver again
+ * (mompc_acados_set_cond_n): the generated code does not depend on them.
  *
  * With quiet != 0 the process's standard output is pointed at /dev/null around acados's
  * calls (acados prints warnings and failures with printf), and restored after.
@@ -26,6 +34,9 @@
 #define NU MOMPC_ACADOS_NU
 #define NP MOMPC_ACADOS_NP
 #define NSTAGES MOMPC_ACADOS_N
+#define STEP_NP 3 /* the entries of p_k that change from step to step: s_r,k, v_sr,k, alpha */
+
+static int STEP_INDEX[STEP_NP] = {0, 1, 2};
 
 typedef struct {
     mompc_acados_solver_capsule *capsule;
@@ -95,6 +106,32 @@ void mompc_acados_close(void *handle) {
     free(h);
 }
 
+/* Set one of acados's solver options on the created solver (ocp_nlp_solver_opts_set):
+ * value points to an int, a double or a string, as acados takes field. */
+void mompc_acados_set_option(void *handle, const char *field, void *value) {
+    handle_t *h = handle;
+    ocp_nlp_solver_opts_set(h->config, mompc_acados_acados_get_nlp_opts(h->capsule), field, value);
+}
+
+/* Make the solver again with the partial condensing horizon cond_n (a partial condensing
+ * QP solver only); returns acados's status (0: done). */
+int mompc_acados_set_cond_n(void *handle, int cond_n, int quiet) {
+    handle_t *h = handle;
+    int saved = quiet_begin(quiet), status;
+    status = mompc_acados_acados_update_qp_solver_cond_N(h->capsule, cond_n);
+    quiet_end(saved);
+    h->solver = mompc_acados_acados_get_nlp_solver(h->capsule);
+    return status;
+}
+
+/* Set every stage's whole parameter vector p (N+1) x np (theta included: it is the same over
+ * a run); the steps then update the stage-varying entries only (STEP_NP). */
+void mompc_acados_set_parameters(void *handle, double *p) {
+    handle_t *h = handle;
+    int k;
+    for (k = 0; k <= NSTAGES; k++) mompc_acados_acados_update_params(h->capsule, k, p + k * NP, NP);
+}
+
 /* Forget the QP solver's memory (its warm start), as a cold start. */
 void mompc_acados_reset(void *handle) {
     handle_t *h = handle;
@@ -109,7 +146,8 @@ int mompc_acados_step(void *handle, const double *x0, double *p, double *x, doub
     clock_gettime(CLOCK_MONOTONIC, &start);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "lbx", (void *)x0);
     ocp_nlp_constraints_model_set(h->config, h->dims, h->in, 0, "ubx", (void *)x0);
-    for (k = 0; k <= NSTAGES; k++) mompc_acados_acados_update_params(h->capsule, k, p + k * NP, NP);
+    for (k = 0; k <= NSTAGES; k++)
+        mompc_acados_acados_update_params_sparse(h->capsule, k, STEP_INDEX, p + k * NP, STEP_NP);
     for (k = 0; k <= NSTAGES; k++) ocp_nlp_out_set(h->config, h->dims, h->out, k, "x", x + k * NX);
     for (k = 0; k < NSTAGES; k++) {
         ocp_nlp_out_set(h->config, h->dims, h->out, k, "u", u + k * NU);
