@@ -36,14 +36,16 @@ class NativeController:
         Role -> function; each is generated as ``mompc_<role>`` (``mompc_<role>.c`` and
         ``.h``) with the graph the Python solver compiles, so that both evaluate the same
         instructions.
-    constants : dict of str to float, int or bool
+    constants : dict of str to float, int, bool or tuple of float
         The solver's settings the step logic is compiled with, written as
-        ``#define MOMPC_<NAME> value`` into ``mompc_config.h``.
+        ``#define MOMPC_<NAME> value`` into ``mompc_config.h`` (a tuple as an array
+        initialiser ``{...}``, e.g. the runtime parameters ``theta`` that the generated
+        functions take as their last input).
     """
 
     source: Path
     functions: dict[str, ca.Function]
-    constants: dict[str, float | int | bool]
+    constants: dict[str, float | int | bool | tuple[float, ...]]
 
 
 class ExportableSolver(Protocol):

@@ -44,12 +44,19 @@ search's trial points and the warm start are closed-loop rollouts under the step
 Riccati gains (:mod:`solvers.pmp_feedback`), which keep the states near the predicted
 ones. ``lifted=False`` is the plain single-shooting Newton step (the rollout's costates,
 trial points ``U + t d``, the shifted warm start).
+
+Every function is built from the problem's parametric functions
+(:class:`solvers.barrier.BarrierModel`) with the runtime parameters ``theta`` (the path's
+and the vehicle's coefficients, the desired surge, the feed-forward switch) as its last
+input, and the solver passes ``problem.theta`` at every call: scenarios that differ only in
+``theta`` share the graphs and the compiled library (docs/solvers.md, "Compiled code").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import casadi as ca
@@ -59,9 +66,9 @@ import scipy.linalg.lapack as lapack
 from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
-from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
+from solvers.barrier import BarrierModel, barrier_model, barrier_stage_cost, weighted_terminal_cost
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
-from solvers.compiled import compile_functions
+from solvers.compiled import compile_located
 from solvers.exportable import NATIVE, NativeController
 from solvers.pmp_feedback import FRACTION_TO_BOUNDARY, build_trial, build_warm_start
 from solvers.pmp_riccati import build_riccati_newton
@@ -86,9 +93,11 @@ as -O1 for less gcc time (docs/solvers.md, pmp)."""
 class BarrierSweep:
     """Compiled functions of the barrier PMP conditions of one problem.
 
-    ``residual(xi0, U (4, N), alpha) -> F (4N,)`` (stage-major: ``F[4k + j] = H_w,k[j]``),
-    ``merit(xi0, U, alpha) -> Phi``, ``states(xi0, U) -> X (7, N+1)`` and, when built,
-    ``jacobian(xi0, U, alpha) -> (F, dF/dU (4N, 4N), Phi)`` for the dense Newton step.
+    ``residual(xi0, U (4, N), alpha, gamma, theta) -> F (4N,)`` (stage-major:
+    ``F[4k + j] = H_w,k[j]``), ``merit(xi0, U, alpha, gamma, theta) -> Phi``,
+    ``states(xi0, U, theta) -> X (7, N+1)`` and, when built, ``jacobian(xi0, U, alpha,
+    gamma, theta) -> (F, dF/dU (4N, 4N), Phi)`` for the dense Newton step (``gamma`` the
+    barrier weight, ``theta`` the runtime parameters).
     """
 
     residual: ca.Function
@@ -98,74 +107,78 @@ class BarrierSweep:
 
 
 @per_process
-def build_sweep(problem: Problem, dense_jacobian: bool = False) -> BarrierSweep:
-    """Transcribe ``problem`` into the PMP sweep functions (untimed, part of setup): each
+def build_sweep(model: BarrierModel, dense_jacobian: bool = False) -> BarrierSweep:
+    """Transcribe ``model`` into the PMP sweep functions (untimed, part of setup): each
     pass a CasADi ``mapaccum``/``map`` over one stage kernel (the compiled code holds each
     kernel once), the dense Jacobian by AD of their flat SX expansion. The barrier weight
-    ``gamma`` is the last input of the functions that need it."""
-    N, nx, nu = problem.N, problem.nx, problem.nu
+    ``gamma`` and the runtime parameters ``theta`` are the last inputs of the functions
+    that need them."""
+    N, nx, nu = model.N, model.nx, model.nu
+    f = model.functions
     xi, w, lam_next = ca.SX.sym("xi", nx), ca.SX.sym("w", nu), ca.SX.sym("lam", nx)
     sr, vsr, alpha = ca.SX.sym("s_r"), ca.SX.sym("v_sr"), ca.SX.sym("alpha")
-    gamma = ca.SX.sym("gamma")
-    ell = barrier_stage_cost(problem, xi, w, sr, vsr, alpha, gamma)  # l_k - gamma b(w_k)
-    E = weighted_terminal_cost(problem, xi, w, sr, vsr, alpha)
-    x_next = problem.step(xi, w)
+    gamma, theta = ca.SX.sym("gamma"), ca.SX.sym("theta", model.n_theta)
+    ell = barrier_stage_cost(model, xi, w, sr, vsr, alpha, gamma, theta)  # l_k - gamma b(w_k)
+    E = weighted_terminal_cost(model, xi, w, sr, vsr, alpha, theta)
+    x_next = f.step(xi, w, theta)
     # Discrete Hamiltonian H_k = l_k - gamma b(w_k) + lam_{k+1}^T h_d(xi_k, w_k).
     H = ell + ca.dot(lam_next, x_next)
-    stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha, gamma],
+    stage = ca.Function("pmp_stage", [lam_next, xi, w, sr, vsr, alpha, gamma, theta],
                         [ca.gradient(H, xi), ca.gradient(H, w)])  # fmt: skip
-    terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha],
+    terminal = ca.Function("pmp_terminal", [xi, w, sr, vsr, alpha, theta],
                            [ca.gradient(E, xi), ca.gradient(E, w)])  # fmt: skip
-    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha, gamma], [ell])
-    terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha], [E])
+    stage_phi = ca.Function("pmp_stage_phi", [xi, w, sr, vsr, alpha, gamma, theta], [ell])
+    terminal_phi = ca.Function("pmp_terminal_phi", [xi, w, sr, vsr, alpha, theta], [E])
 
     xi0, U, a = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("alpha")
-    g = ca.MX.sym("gamma")
-    s_r, v_sr = problem.speed_reference(xi0[6])
-    X = ca.horzcat(xi0, problem.step.mapaccum("pmp_rollout", N)(xi0, U))
-    a_row, g_row = ca.repmat(a, 1, N), ca.repmat(g, 1, N)
-    phi = terminal_phi(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a) + ca.sum2(
+    g, th = ca.MX.sym("gamma"), ca.MX.sym("theta", model.n_theta)
+    s_r, v_sr = f.speed_reference(xi0[6], th)
+    a_row, g_row, th_row = ca.repmat(a, 1, N), ca.repmat(g, 1, N), ca.repmat(th, 1, N)
+    X = ca.horzcat(xi0, f.step.mapaccum("pmp_rollout", N)(xi0, U, th_row))
+    phi = terminal_phi(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a, th) + ca.sum2(
         stage_phi.map("pmp_phi", "serial", N, [], [])(
-            X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, g_row
+            X[:, :N], U, s_r[:, :N], v_sr[:, :N], a_row, g_row, th_row
         )
     )
-    lam_N, E_w = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a)
+    lam_N, E_w = terminal(X[:, N], U[:, N - 1], s_r[N], v_sr[N], a, th)
     rev = list(range(N - 1, -1, -1))
     _, Hw_rev = stage.mapaccum("pmp_costates", N)(
-        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row, g_row
+        lam_N, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev], a_row, g_row, th_row
     )
     Hw = Hw_rev[:, rev]
     F = ca.vec(ca.horzcat(Hw[:, : N - 1], Hw[:, N - 1] + E_w))
-    args, names = [xi0, U, a, g], ["xi0", "U", "alpha", "gamma"]
+    args, names = [xi0, U, a, g, th], ["xi0", "U", "alpha", "gamma", "theta"]
     residual = ca.Function("pmp_residual", args, [F], names, ["F"])
     merit = ca.Function("pmp_merit", args, [phi], names, ["phi"])
     jacobian = None
     if dense_jacobian:
         xs, Us, As = ca.SX.sym("xi0", nx), ca.SX.sym("U", nu, N), ca.SX.sym("alpha")
-        Gs = ca.SX.sym("gamma")
-        F_sx, phi_sx = residual.expand()(xs, Us, As, Gs), merit.expand()(xs, Us, As, Gs)
-        jacobian = ca.Function("pmp_dense_jacobian", [xs, Us, As, Gs],
+        Gs, Ts = ca.SX.sym("gamma"), ca.SX.sym("theta", model.n_theta)
+        F_sx = residual.expand()(xs, Us, As, Gs, Ts)
+        phi_sx = merit.expand()(xs, Us, As, Gs, Ts)
+        jacobian = ca.Function("pmp_dense_jacobian", [xs, Us, As, Gs, Ts],
                                [F_sx, ca.densify(ca.jacobian(F_sx, ca.vec(Us))), phi_sx],
                                names, ["F", "dF", "phi"], {"cse": True})  # fmt: skip
     return BarrierSweep(
         residual=residual, merit=merit,
-        states=ca.Function("pmp_states", [xi0, U], [X], ["xi0", "U"], ["X"]),
+        states=ca.Function("pmp_states", [xi0, U, th], [X], ["xi0", "U", "theta"], ["X"]),
         jacobian=jacobian,
     )  # fmt: skip
 
 
 @per_process
 def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: BarrierSweep,
-                    problem: Problem) -> ca.Function:  # fmt: skip
+                    model: BarrierModel) -> ca.Function:  # fmt: skip
     """One Newton iteration's evaluations as one function: ``(xi0, U (4, N), alpha, mu,
-    Lam_h (7, N-1), lifted, gamma) -> (F, d, phi, min_pivot, t, phi_trial, X, X_trial,
-    residual, step, slope, U_trial, K, dX, Lam, dLam)``.
+    Lam_h (7, N-1), lifted, gamma, theta) -> (F, d, phi, min_pivot, t, phi_trial, X,
+    X_trial, residual, step, slope, U_trial, K, dX, Lam, dLam)``.
 
     ``step`` is a Riccati Newton step (:func:`solvers.pmp_riccati.build_riccati_newton`,
     whose arguments ``Lam_h``, ``lifted`` and outputs ``K``, ``dX``, ``Lam``, ``dLam`` are
-    passed through), ``trial`` the trial point (:func:`solvers.pmp_feedback.build_trial`:
-    closed loop where ``lifted`` is 1, ``U + t d`` otherwise) or None for ``U + t d`` by the
-    merit and states functions of ``sweep``; ``t`` is the
+    passed through; ``theta`` the runtime parameters), ``trial`` the trial point
+    (:func:`solvers.pmp_feedback.build_trial`: closed loop where ``lifted`` is 1,
+    ``U + t d`` otherwise) or None for ``U + t d`` by the merit and states functions of
+    ``sweep``; ``t`` is the
     fraction-to-boundary step length of ``d`` (:func:`max_interior_step`), ``U_trial``
     (4, N), ``phi_trial`` and ``X_trial`` (7, N+1) the trial point of step length ``t``, its
     barrier objective and states (the line search's first trial, accepted at almost every
@@ -173,31 +186,34 @@ def build_iteration(step: ca.Function, trial: ca.Function | None, sweep: Barrier
     no further call. ``residual`` is :meth:`PmpNewtonSolver.residual_norm` of ``F``,
     ``step`` the largest ``|d|`` as a fraction of its input's range, ``slope`` ``F^T d``.
     """
-    N, nx, nu = problem.N, problem.nx, problem.nu
+    N, nx, nu = model.N, model.nx, model.nu
+    lb_stage, ub_stage = model.bounds()
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
     Lam_h, lifted, g = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted"), ca.MX.sym("gamma")
-    F, d, phi, pivot, X, K, _, dX, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted, g)
+    th = ca.MX.sym("theta", model.n_theta)
+    F, d, phi, pivot, X, K, _, dX, Lam, dLam = step(xi0, U, a, m, Lam_h, lifted, g, th)
     u = ca.vec(U)
-    lb, ub = ca.DM(np.tile(problem.lb, N)), ca.DM(np.tile(problem.ub, N))
+    lb, ub = ca.DM(np.tile(lb_stage, N)), ca.DM(np.tile(ub_stage, N))
     safe = ca.if_else(d == 0, 1.0, d)
     to_bound = ca.if_else(d > 0, (ub - u) / safe, ca.if_else(d < 0, (lb - u) / safe, ca.inf))
     t = ca.fmin(1.0, FRACTION_TO_BOUNDARY * ca.mmin(to_bound))
     if trial is not None:
         # closed loop where lifted, U + t d otherwise
         U_trial, phi_trial, X_trial = trial(
-            xi0, U, X, lifted * K, ca.reshape(d, nu, N), dX, t, a, g
+            xi0, U, X, lifted * K, ca.reshape(d, nu, N), dX, t, a, g, th
         )
     else:
         U_trial = ca.reshape(u + t * d, nu, N)
-        phi_trial, X_trial = sweep.merit(xi0, U_trial, a, g), sweep.states(xi0, U_trial)
-    width = ca.DM(np.tile(problem.ub - problem.lb, N))
+        phi_trial = sweep.merit(xi0, U_trial, a, g, th)
+        X_trial = sweep.states(xi0, U_trial, th)
+    width = ca.DM(np.tile(ub_stage - lb_stage, N))
     residual = ca.mmax(ca.fabs(F) * width) / ca.fmax(1.0, ca.fabs(phi))
     return ca.Function(
-        f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted, g],
+        f"{step.name()}_iteration", [xi0, U, a, m, Lam_h, lifted, g, th],
         [F, d, phi, pivot, t, phi_trial, X, X_trial, residual, ca.mmax(ca.fabs(d) / width),
          ca.dot(F, d), U_trial, K, dX, Lam, dLam],
-        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma"],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma", "theta"],
         ["F", "d", "phi", "min_pivot", "t", "phi_trial", "X", "X_trial", "residual", "step",
          "slope", "U_trial", "K", "dX", "Lam", "dLam"],
     )  # fmt: skip
@@ -357,11 +373,19 @@ class PmpNewtonSolver:
     name: str = "pmp"
     _problem: Problem | None = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted", repr=False)
+    _library: Path | None = field(default=None, repr=False)
     _budget: float | None = field(default=None, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: no budget); see the class docstring."""
         self._budget = check_time_budget(seconds)
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled library that holds this solver's functions
+        after :meth:`setup`, None when they are interpreted: one per linear algebra, option
+        set and problem structure, whatever the runtime parameters ``theta``."""
+        return self._library
 
     @property
     def _lifting(self) -> bool:
@@ -385,12 +409,16 @@ class PmpNewtonSolver:
         if self.indefinite not in ("gauss-newton", "shift"):
             raise ValueError(f"indefinite: expected gauss-newton or shift, got {self.indefinite!r}")
         self._problem = problem
+        self._theta = np.array(problem.theta, dtype=float)
         roles = self._functions(problem)
         funcs = list(roles.values())
+        self._library = None
         if self.compiled:
             tag = f"pmp_{self.linear_solver}_N{problem.N}"
             level = DENSE_OPTIMISATION if self.linear_solver == "dense" else RICCATI_OPTIMISATION
-            funcs, self._evaluation = compile_functions(tag, funcs, level)
+            located = compile_located(tag, funcs, level)
+            funcs, self._evaluation, self._library = (located.functions, located.note,
+                                                      located.library)  # fmt: skip
         compiled = dict(zip(roles, funcs, strict=True))
         fn = {role: BufferedFunction(f) for role, f in compiled.items()}
         self._step_fn = fn["iteration"]
@@ -417,31 +445,35 @@ class PmpNewtonSolver:
         ``states`` (:func:`build_sweep`), with the lifted iteration ``trial``
         (:func:`solvers.pmp_feedback.build_trial`) and ``warm_start``
         (:func:`solvers.pmp_feedback.build_warm_start`), and where it is the fallback
-        ``gauss_newton_iteration``."""
+        ``gauss_newton_iteration``; each with the runtime parameters ``theta`` as its last
+        input (built from :func:`solvers.barrier.barrier_model`, shared by the problems
+        that differ only in ``theta``)."""
+        model = barrier_model(problem)
         dense = self.linear_solver == "dense"
-        sweep = build_sweep(problem, dense_jacobian=dense)
+        sweep = build_sweep(model, dense_jacobian=dense)
         funcs: dict[str, ca.Function] = {}
-        trial = build_trial(problem) if self._lifting else None
+        trial = build_trial(model) if self._lifting else None
         if dense:
             assert sweep.jacobian is not None
             funcs["iteration"] = sweep.jacobian
         else:
-            newton = build_riccati_newton(problem)
-            funcs["iteration"] = build_iteration(newton, trial, sweep, problem)
+            newton = build_riccati_newton(model)
+            funcs["iteration"] = build_iteration(newton, trial, sweep, model)
         funcs.update(residual=sweep.residual, merit=sweep.merit, states=sweep.states)
         if trial is not None:
             funcs["trial"] = trial
-            funcs["warm_start"] = build_warm_start(problem)
+            funcs["warm_start"] = build_warm_start(model)
         if not dense and self.indefinite == "gauss-newton":
-            gn = build_riccati_newton(problem, gauss_newton=True)
-            funcs["gauss_newton_iteration"] = build_iteration(gn, trial, sweep, problem)
+            gn = build_riccati_newton(model, gauss_newton=True)
+            funcs["gauss_newton_iteration"] = build_iteration(gn, trial, sweep, model)
         return funcs
 
     def native_controller(self, problem: Problem) -> NativeController:
         """This solver's step as C (:mod:`solvers.exportable`): the iteration, merit,
         states and (lifted) trial and warm-start functions as :meth:`setup` compiles them,
-        the speed reference (cold start), and ``native/pmp_controller.c``, the logic of
-        :meth:`solve` in C."""
+        the speed reference (cold start), each with the runtime parameters ``theta`` as its
+        last input, ``problem.theta`` as the constant ``THETA`` the C passes them, and
+        ``native/pmp_controller.c``, the logic of :meth:`solve` in C."""
         if self.linear_solver != "riccati":
             raise ValueError(f"{self.name}: only the Riccati linear algebra is exported, got "
                              f"linear_solver={self.linear_solver!r}")  # fmt: skip
@@ -449,8 +481,9 @@ class PmpNewtonSolver:
         # the residual's norm comes with the iteration: no residual function
         wanted = ("iteration", "merit", "states", "trial", "warm_start", "gauss_newton_iteration")
         functions = {role: graphs[role] for role in wanted if role in graphs}
-        functions["speed_reference"] = problem.speed_reference
-        constants: dict[str, float | int | bool] = {
+        functions["speed_reference"] = problem.parametric.speed_reference
+        constants: dict[str, float | int | bool | tuple[float, ...]] = {
+            "N_THETA": len(problem.theta), "THETA": tuple(float(v) for v in problem.theta),
             "GAMMA": self.gamma, "STEP_TOL": self.step_tol, "MAX_ITER": self.max_iter,
             "REALTIME": self.realtime, "LIFTED": self._lifting,
             "GAUSS_NEWTON_FALLBACK": "gauss_newton_iteration" in graphs,
@@ -488,7 +521,8 @@ class PmpNewtonSolver:
         previous = self._previous(warm_start)
         if shift and previous is not None and self._warm_fn is not None:
             assert warm_start is not None
-            U0: FloatArray = self._warm_fn(xi0, warm_start.x.T, warm_start.states.T, previous.K)[0]
+            U0: FloatArray = self._warm_fn(xi0, warm_start.x.T, warm_start.states.T, previous.K,
+                                           self._theta)[0]  # fmt: skip
             return U0.copy()
         return self.initial_guess(xi0, warm_start, shift).ravel()
 
@@ -517,7 +551,7 @@ class PmpNewtonSolver:
         the Hessian's costate estimates ``costates`` (None: the rollout's); its direction
         None if the Newton matrix is not positive definite."""
         if self.linear_solver == "dense":
-            F, dF, phi_arr = self._step_fn(xi0, u, alpha, self.gamma)
+            F, dF, phi_arr = self._step_fn(xi0, u, alpha, self.gamma, self._theta)
             d = dense_direction(dF.reshape(F.size, F.size, order="F"), F, self._width, mu)
             return NewtonIterate(F.copy(), d, float(phi_arr[0]), mu)
         role = "gauss_newton_iteration" if gauss_newton and self._gn_fn is not None else "iteration"
@@ -526,7 +560,7 @@ class PmpNewtonSolver:
         lam_h = self._no_costates if costates is None else costates
         (F, d, phi, pivot, t, phi_trial, X, X_trial, res, step, slope, U_trial, K, dX, Lam,
          dLam) = pair[0](xi0, u, alpha, mu, lam_h, float(costates is not None),
-                         self.gamma)  # fmt: skip
+                         self.gamma, self._theta)  # fmt: skip
         ok = pivot[0] > 0.0 and math.isfinite(step[0])
         if not ok:
             return NewtonIterate(F, None, float(phi[0]), mu, X=X, Lam=Lam)
@@ -591,10 +625,11 @@ class PmpNewtonSolver:
             return it.U_trial, it.phi_trial, it.X_trial  # evaluated with the direction
         if self._trial is not None and it.X is not None and it.K is not None and it.dX is not None:
             K = it.K if lifted else self._no_gains
-            U_t, phi_t, X_t = self._trial(xi0, u, it.X, K, it.d, it.dX, t, alpha, self.gamma)
+            U_t, phi_t, X_t = self._trial(xi0, u, it.X, K, it.d, it.dX, t, alpha, self.gamma,
+                                          self._theta)  # fmt: skip
             return U_t.copy(), float(phi_t[0]), X_t.copy()
         trial = u + t * it.d
-        return trial, float(self._merit(xi0, trial, alpha, self.gamma)[0][0]), None
+        return trial, float(self._merit(xi0, trial, alpha, self.gamma, self._theta)[0][0]), None
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -706,7 +741,7 @@ class PmpNewtonSolver:
         the next solve starts from (``warm``)."""
         assert self._problem is not None
         nx, nu = self._problem.nx, self._problem.nu
-        flat = self._states(xi0, u)[0] if states is None else states
+        flat = self._states(xi0, u, self._theta)[0] if states is None else states
         X = flat.reshape(-1, nx)  # column-major (7, N+1) -> (N+1, 7)
         return SolveResult(x=u.reshape(-1, nu).copy(), states=X.copy(), fun=phi, status=status,
                            nit=nit, message=message, info=info, warm=warm)  # fmt: skip

@@ -109,7 +109,7 @@ class PmpCgmresSolver(PmpNewtonSolver):
         }  # fmt: skip
 
     def _F(self, xi0: FloatArray, u: FloatArray, alpha: float) -> FloatArray:
-        return self._residual(xi0, u, alpha, self.gamma)[0].copy()
+        return self._residual(xi0, u, alpha, self.gamma, self._theta)[0].copy()
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -138,7 +138,7 @@ class PmpCgmresSolver(PmpNewtonSolver):
         F1 = self._F(xi0, u_new, alpha)
         finite = bool(np.all(np.isfinite(F1)) and np.all(np.isfinite(lin_res)))
         stalled = t < 1.0 or not lin_res <= self.gmres_tol
-        phi = float(self._merit(xi0, u_new, alpha, self.gamma)[0][0])
+        phi = float(self._merit(xi0, u_new, alpha, self.gamma, self._theta)[0][0])
         info = {"stalled": float(stalled), "step_fraction": t, "gmres_residual": lin_res,
                 "residual_before": self.residual_norm(F0, phi),
                 "residual": self.residual_norm(F1, phi)}  # fmt: skip

@@ -20,6 +20,9 @@ state: the previous solution advanced by one stage, each input corrected by its 
 gain for the deviation of the new rollout from the previous prediction, the last input
 repeated; each correction keeps at least :data:`WARM_START_KEEP` of the distance to the
 bounds.
+
+Both take the runtime parameters ``theta`` (:mod:`formulations.parameters`) as their last
+input, as every PMP function does.
 """
 
 from __future__ import annotations
@@ -29,8 +32,7 @@ import math
 import casadi as ca
 
 from formulations.graph_memo import per_process
-from formulations.problem import Problem
-from solvers.barrier import barrier_stage_cost, weighted_terminal_cost
+from solvers.barrier import BarrierModel, barrier_stage_cost, weighted_terminal_cost
 from solvers.pmp_riccati import columns
 
 FRACTION_TO_BOUNDARY = 0.995
@@ -46,59 +48,63 @@ def _within(w: ca.SX, centre: ca.SX, lb: ca.DM, ub: ca.DM, keep: float) -> ca.SX
 
 
 @per_process
-def build_trial(problem: Problem) -> ca.Function:
-    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha, gamma) ->
-    (U_trial (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length ``t`` from ``U``
-    (with its rollout ``X``) along the direction ``d`` (``dX``: its linearised state
-    changes at stages 0 .. N-1), and its barrier objective.
+def build_trial(model: BarrierModel) -> ca.Function:
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), d (4, N), dX (7, N), t, alpha, gamma, theta)
+    -> (U_trial (4, N), phi_trial, X_trial (7, N+1))``: the trial point of step length
+    ``t`` from ``U`` (with its rollout ``X``) along the direction ``d`` (``dX``: its
+    linearised state changes at stages 0 .. N-1), and its barrier objective.
 
     The rollout ``w^_k = w_k + t d_k + K_k (x^_k - x_k - t dx_k)`` is the closed-loop one
     of the module docstring (``t d_k - t K_k dx_k = t kff_k``); ``K = 0`` gives the plain
     trial point ``U + t d`` (within the same fraction to the bounds)."""
-    N, nx, nu = problem.N, problem.nx, problem.nu
-    lb, ub = ca.DM(problem.lb), ca.DM(problem.ub)
+    N, nx, nu = model.N, model.nx, model.nu
+    lb, ub = (ca.DM(b) for b in model.bounds())
     xh, x, w = ca.SX.sym("x_hat", nx), ca.SX.sym("x", nx), ca.SX.sym("w", nu)
     K, d, dx, t = ca.SX.sym("K", nu, nx), ca.SX.sym("d", nu), ca.SX.sym("dx", nx), ca.SX.sym("t")
     sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
-    gamma = ca.SX.sym("gamma")
+    gamma, theta = ca.SX.sym("gamma"), ca.SX.sym("theta", model.n_theta)
     wh = _within(w + t * d + K @ (xh - x - t * dx), w, lb, ub, 1 - FRACTION_TO_BOUNDARY)
-    ell = barrier_stage_cost(problem, xh, wh, sr, vsr, alpha, gamma)
-    kernel = ca.Function("pmp_trial_step", [xh, x, w, K, d, dx, t, sr, vsr, alpha, gamma],
-                         [problem.step(xh, wh), wh, ell])  # fmt: skip
-    terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha],
-                           [weighted_terminal_cost(problem, xh, w, sr, vsr, alpha)])  # fmt: skip
+    ell = barrier_stage_cost(model, xh, wh, sr, vsr, alpha, gamma, theta)
+    kernel = ca.Function("pmp_trial_step",
+                         [xh, x, w, K, d, dx, t, sr, vsr, alpha, gamma, theta],
+                         [model.functions.step(xh, wh, theta), wh, ell])  # fmt: skip
+    E = weighted_terminal_cost(model, xh, w, sr, vsr, alpha, theta)
+    terminal = ca.Function("pmp_trial_terminal", [xh, w, sr, vsr, alpha, theta], [E])
 
     xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
     Ks, ds, dXs = ca.MX.sym("K", nu, nx * N), ca.MX.sym("d", nu, N), ca.MX.sym("dX", nx, N)
     ts, a, g = ca.MX.sym("t"), ca.MX.sym("alpha"), ca.MX.sym("gamma")
-    s_r, v_sr = problem.speed_reference(xi0[6])
+    th = ca.MX.sym("theta", model.n_theta)
+    s_r, v_sr = model.functions.speed_reference(xi0[6], th)
     X_hat, W_hat, ells = kernel.mapaccum("pmp_trial", N)(
         xi0, X[:, :N], U, Ks, ds, dXs, ca.repmat(ts, 1, N), s_r[:, :N], v_sr[:, :N],
-        ca.repmat(a, 1, N), ca.repmat(g, 1, N),
+        ca.repmat(a, 1, N), ca.repmat(g, 1, N), ca.repmat(th, 1, N),
     )  # fmt: skip
-    phi = ca.sum2(ells) + terminal(X_hat[:, N - 1], W_hat[:, N - 1], s_r[N], v_sr[N], a)
+    phi = ca.sum2(ells) + terminal(X_hat[:, N - 1], W_hat[:, N - 1], s_r[N], v_sr[N], a, th)
     return ca.Function(
-        "pmp_trial", [xi0, U, X, Ks, ds, dXs, ts, a, g], [W_hat, phi, ca.horzcat(xi0, X_hat)],
-        ["xi0", "U", "X", "K", "d", "dX", "t", "alpha", "gamma"],
+        "pmp_trial", [xi0, U, X, Ks, ds, dXs, ts, a, g, th],
+        [W_hat, phi, ca.horzcat(xi0, X_hat)],
+        ["xi0", "U", "X", "K", "d", "dX", "t", "alpha", "gamma", "theta"],
         ["U_trial", "phi_trial", "X_trial"],
     )  # fmt: skip
 
 
 @per_process
-def build_warm_start(problem: Problem) -> ca.Function:
-    """``(xi0, U (4, N), X (7, N+1), K (4, 7N)) -> U0 (4, N)``: the feedback warm start
+def build_warm_start(model: BarrierModel) -> ca.Function:
+    """``(xi0, U (4, N), X (7, N+1), K (4, 7N), theta) -> U0 (4, N)``: the feedback warm start
     (module docstring) from the previous solution ``U``, its predicted states ``X`` and its
     gains ``K``. The previous headings are shifted by the multiple of 2 pi that brings
     ``X[2, 1]`` nearest to the measured one (the measurement's re-wrapping)."""
-    N, nx, nu = problem.N, problem.nx, problem.nu
-    lb, ub = ca.DM(problem.lb), ca.DM(problem.ub)
+    N, nx, nu = model.N, model.nx, model.nu
+    lb, ub = (ca.DM(b) for b in model.bounds())
     x, w, x_ref = ca.SX.sym("x", nx), ca.SX.sym("w", nu), ca.SX.sym("x_ref", nx)
-    K = ca.SX.sym("K", nu, nx)
+    K, theta = ca.SX.sym("K", nu, nx), ca.SX.sym("theta", model.n_theta)
     wc = _within(w + K @ (x - x_ref), w, lb, ub, WARM_START_KEEP)
-    kernel = ca.Function("pmp_warm_start_step", [x, w, x_ref, K], [problem.step(x, wc), wc])
+    kernel = ca.Function("pmp_warm_start_step", [x, w, x_ref, K, theta],
+                         [model.functions.step(x, wc, theta), wc])  # fmt: skip
 
     xi0, U, X = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N), ca.MX.sym("X", nx, N + 1)
-    Ks = ca.MX.sym("K", nu, nx * N)
+    Ks, th = ca.MX.sym("K", nu, nx * N), ca.MX.sym("theta", model.n_theta)
     two_pi = 2.0 * math.pi
     turn = two_pi * ca.floor((xi0[2] - X[2, 1]) / two_pi + 0.5)
     heading = ca.DM.zeros(nx)
@@ -106,5 +112,7 @@ def build_warm_start(problem: Problem) -> ca.Function:
     refs = X[:, 1:] + heading @ ca.repmat(turn, 1, N)
     order = [*range(1, N), N - 1]  # stage k starts from the previous stage k+1, the last repeated
     gains = ca.horzcat(columns(Ks, nx, list(range(1, N))), ca.MX.zeros(nu, nx))
-    _, U0 = kernel.mapaccum("pmp_warm_start", N)(xi0, U[:, order], refs, gains)
-    return ca.Function("pmp_warm_start", [xi0, U, X, Ks], [U0], ["xi0", "U", "X", "K"], ["U0"])
+    _, U0 = kernel.mapaccum("pmp_warm_start", N)(xi0, U[:, order], refs, gains,
+                                                 ca.repmat(th, 1, N))  # fmt: skip
+    return ca.Function("pmp_warm_start", [xi0, U, X, Ks, th], [U0],
+                       ["xi0", "U", "X", "K", "theta"], ["U0"])  # fmt: skip

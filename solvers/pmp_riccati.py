@@ -23,10 +23,12 @@ CasADi keeps the structural zeros of ``A`` and ``B`` (``B`` is a constant diagon
 and of the Hessian blocks; the cost-to-go matrix travels as its lower triangle. The
 passes are CasADi ``mapaccum`` over these kernels: the generated C holds each kernel once
 (its size grows with N only by the calls' argument set-up; docs/solvers.md, "Compiled
-code") and gcc compiles it in seconds at any N. Besides the direction ``d = dW`` the step
-returns the stage gains ``dw_k = K_k dx_k + kff_k`` (:mod:`solvers.pmp_feedback` uses
-them) and the costates with the changes the subproblem predicts for them (the lifted
-iteration of :mod:`solvers.pmp_barrier`).
+code") and gcc compiles it in seconds at any N. The runtime parameters ``theta`` (the
+path's and the vehicle's coefficients, the desired surge, the feed-forward switch) are an
+input of every kernel and of the step, never constants of the graph. Besides the direction
+``d = dW`` the step returns the stage gains ``dw_k = K_k dx_k + kff_k``
+(:mod:`solvers.pmp_feedback` uses them) and the costates with the changes the subproblem
+predicts for them (the lifted iteration of :mod:`solvers.pmp_barrier`).
 """
 
 from __future__ import annotations
@@ -34,8 +36,7 @@ from __future__ import annotations
 import casadi as ca
 
 from formulations.graph_memo import per_process
-from formulations.problem import Problem
-from solvers.barrier import barrier, barrier_stage_cost, weighted_terminal_cost
+from solvers.barrier import BarrierModel, barrier, barrier_stage_cost, weighted_terminal_cost
 from solvers.symbolic_linalg import cholesky_solve
 
 
@@ -61,12 +62,14 @@ class _Stage:
     """Symbols and expressions of one stage: state ``x``, input ``w``, speed reference
     ``(sr, vsr)`` of this stage and ``(sr_N, vsr_N)`` of the terminal one, weight
     ``alpha``, barrier weight ``gamma``, costate ``lam`` of the next stage, cost-to-go
-    ``(P, p)`` of the next stage (``P`` as its lower triangle), regularisation ``mu``, and
-    the estimate ``lam_h`` of the next costate that the Hessian uses where ``lifted`` is 1."""
+    ``(P, p)`` of the next stage (``P`` as its lower triangle), regularisation ``mu``, the
+    estimate ``lam_h`` of the next costate that the Hessian uses where ``lifted`` is 1, and
+    the runtime parameters ``theta``."""
 
-    def __init__(self, problem: Problem) -> None:
-        nx, nu = problem.nx, problem.nu
-        self.problem, self.gamma = problem, ca.SX.sym("gamma")
+    def __init__(self, model: BarrierModel) -> None:
+        nx, nu = model.nx, model.nu
+        self.model, self.gamma = model, ca.SX.sym("gamma")
+        self.theta = ca.SX.sym("theta", model.n_theta)
         self.x, self.w = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
         self.sr, self.vsr = ca.SX.sym("sr"), ca.SX.sym("vsr")
         self.sr_N, self.vsr_N = ca.SX.sym("sr_N"), ca.SX.sym("vsr_N")
@@ -76,22 +79,23 @@ class _Stage:
         self.p = ca.SX.sym("p", nx)
         self.lam_h, self.lifted = ca.SX.sym("lam_h", nx), ca.SX.sym("lifted")
         self.z = ca.vertcat(self.x, self.w)
-        self.x_next = problem.step(self.x, self.w)
-        self.b = barrier(self.w, problem.lb, problem.ub)
-        self.ell = barrier_stage_cost(problem, self.x, self.w, self.sr, self.vsr, self.alpha,
-                                      self.gamma)  # fmt: skip
-        self.E = weighted_terminal_cost(problem, self.x_next, self.w, self.sr_N, self.vsr_N,
-                                        self.alpha)  # fmt: skip
+        self.x_next = model.functions.step(self.x, self.w, self.theta)
+        self.b = barrier(self.w, *model.bounds())
+        self.ell = barrier_stage_cost(model, self.x, self.w, self.sr, self.vsr, self.alpha,
+                                      self.gamma, self.theta)  # fmt: skip
+        self.E = weighted_terminal_cost(model, self.x_next, self.w, self.sr_N, self.vsr_N,
+                                        self.alpha, self.theta)  # fmt: skip
         self.A = ca.jacobian(self.x_next, self.x)
         self.B = ca.jacobian(self.x_next, self.w)
 
     def residual(self, last: bool) -> ca.SX:
         """The weighted residuals whose squared norm is the stage's cost (with the
         terminal cost at the last stage), for the Gauss-Newton blocks."""
-        p, args = self.problem, (self.sr, self.vsr, self.alpha)
-        R = p.stage_residual(self.x, self.w, *args)
+        f, args = self.model.functions, (self.sr, self.vsr, self.alpha, self.theta)
+        R = f.stage_residual(self.x, self.w, *args)
         if last:
-            RT = p.terminal_residual(self.x_next, self.w, self.sr_N, self.vsr_N, self.alpha)
+            RT = f.terminal_residual(self.x_next, self.w, self.sr_N, self.vsr_N, self.alpha,
+                                     self.theta)  # fmt: skip
             R = ca.vertcat(R, RT)
         return R
 
@@ -99,15 +103,17 @@ class _Stage:
 def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -> ca.Function:
     """One stage of the backward pass.
 
-    General stage: ``(lam', P', p', x, w, sr, vsr, alpha, mu, lam_h, lifted, gamma) -> (lam, P,
-    p, H_w, K, kff, pivot, phi_k)`` with the primed accumulators of the next stage (the
-    exact Hessian takes the costate ``lam_h`` instead of ``lam'`` where ``lifted`` is 1);
-    the last stage: ``(x, w, sr, vsr, sr_N, vsr_N, alpha, mu, gamma) -> (the same)``, its
+    General stage: ``(lam', P', p', x, w, sr, vsr, alpha, mu, lam_h, lifted, gamma, theta) ->
+    (lam, P, p, H_w, K, kff, pivot, phi_k)`` with the primed accumulators of the next stage
+    (the exact Hessian takes the costate ``lam_h`` instead of ``lam'`` where ``lifted`` is
+    1); the last stage: ``(x, w, sr, vsr, sr_N, vsr_N, alpha, mu, gamma, theta) -> (the
+    same)``, its
     next-stage terms being the terminal cost's. ``phi_k`` is the stage's share of the
     barrier objective.
     """
-    s, nx = stage, stage.problem.nx
-    width = ca.DM(s.problem.ub - s.problem.lb)
+    s, nx = stage, stage.model.nx
+    lb, ub = s.model.bounds()
+    width = ca.DM(ub - lb)
     if last:
         H = s.ell + s.E
         phi = H
@@ -141,22 +147,22 @@ def _backward_kernel(stage: _Stage, last: bool, gauss_newton: bool, name: str) -
     p_prev = Gux.T @ kff if last else s.A.T @ s.p + Gux.T @ kff
     outputs = [H_x, P_prev, p_prev, H_w, K, kff, pivot, phi]
     if last:
-        inputs = [s.x, s.w, s.sr, s.vsr, s.sr_N, s.vsr_N, s.alpha, s.mu, s.gamma]
+        inputs = [s.x, s.w, s.sr, s.vsr, s.sr_N, s.vsr_N, s.alpha, s.mu, s.gamma, s.theta]
     else:
         inputs = [s.lam, s.P_low, s.p, s.x, s.w, s.sr, s.vsr, s.alpha, s.mu, s.lam_h, s.lifted,
-                  s.gamma]  # fmt: skip
+                  s.gamma, s.theta]  # fmt: skip
     return ca.Function(name, inputs, [ca.densify(o) for o in outputs])
 
 
 def _forward_kernel(stage: _Stage) -> ca.Function:
-    """``(dx, x, w, K, kff, P, p) -> (dx_next, dw, dlam)``: one stage of the linearised
-    rollout under ``dw = K dx + kff``, and the change ``dlam = P dx + p`` of this stage's
-    costate that the subproblem predicts (``(P, p)`` this stage's cost-to-go)."""
-    s, nx, nu = stage, stage.problem.nx, stage.problem.nu
+    """``(dx, x, w, K, kff, P, p, theta) -> (dx_next, dw, dlam)``: one stage of the
+    linearised rollout under ``dw = K dx + kff``, and the change ``dlam = P dx + p`` of this
+    stage's costate that the subproblem predicts (``(P, p)`` this stage's cost-to-go)."""
+    s, nx, nu = stage, stage.model.nx, stage.model.nu
     dx, K, kff = ca.SX.sym("dx", nx), ca.SX.sym("K", nu, nx), ca.SX.sym("kff", nu)
     dw = K @ dx + kff
     dlam = symmetric(s.P_low, nx) @ dx + s.p
-    return ca.Function("pmp_forward_step", [dx, s.x, s.w, K, kff, s.P_low, s.p],
+    return ca.Function("pmp_forward_step", [dx, s.x, s.w, K, kff, s.P_low, s.p, s.theta],
                        [ca.densify(s.A @ dx + s.B @ dw), dw, dlam])  # fmt: skip
 
 
@@ -169,16 +175,18 @@ def columns(M: ca.MX, size: int, order: list[int]) -> ca.MX:
 def _backward_sweep(
     general: ca.Function, last: ca.Function, name: str, X: ca.MX, U: ca.MX, s_r: ca.MX,
     v_sr: ca.MX, scalars: tuple[ca.MX, ca.MX, ca.MX], Lam_h: ca.MX, lifted: ca.MX,
+    theta: ca.MX,
 ) -> tuple[ca.MX, ...]:  # fmt: skip
     """The backward Riccati recursion over stages N-1 .. 0 of the rollout ``X`` under
     ``U``: ``last`` on stage N-1 (with the terminal cost), then ``general`` mapped over
-    N-2 .. 0 (``scalars`` = (alpha, mu, gamma)). Returns, in stage order, (H_w (4, N),
-    K (4, 7N), kff (4, N), the smallest pivot, phi, the cost-to-go P_k (7, 7N) and p_k
-    (7, N) of stages 0 .. N-1, the costates lam_1 .. lam_{N-1} (7, N-1))."""
+    N-2 .. 0 (``scalars`` = (alpha, mu, gamma); ``theta`` the runtime parameters).
+    Returns, in stage order, (H_w (4, N), K (4, 7N), kff (4, N), the smallest pivot, phi,
+    the cost-to-go P_k (7, 7N) and p_k (7, N) of stages 0 .. N-1, the costates
+    lam_1 .. lam_{N-1} (7, N-1))."""
     nx, N = X.shape[0], U.shape[1]
     a, m, g = scalars
     lam, P, p, Hw_l, K_l, kff_l, piv_l, phi_l = last(
-        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m, g
+        X[:, N - 1], U[:, N - 1], s_r[N - 1], v_sr[N - 1], s_r[N], v_sr[N], a, m, g, theta
     )
     if N == 1:
         return Hw_l, K_l, kff_l, piv_l, phi_l, P, p, ca.MX(nx, 0)
@@ -187,7 +195,7 @@ def _backward_sweep(
     lam_r, P_r, p_r, Hw_r, K_r, kff_r, piv_r, phi_r = sweep(
         lam, P, p, X[:, rev], U[:, rev], s_r[:, rev], v_sr[:, rev],
         ca.repmat(a, 1, N - 1), ca.repmat(m, 1, N - 1), Lam_h[:, rev],
-        ca.repmat(lifted, 1, N - 1), ca.repmat(g, 1, N - 1),
+        ca.repmat(lifted, 1, N - 1), ca.repmat(g, 1, N - 1), ca.repmat(theta, 1, N - 1),
     )  # fmt: skip
     back = list(range(N - 2, -1, -1))  # the sweep's outputs back into stage order
     return (ca.horzcat(Hw_r[:, back], Hw_l), ca.horzcat(columns(K_r, nx, back), K_l),
@@ -197,9 +205,10 @@ def _backward_sweep(
 
 
 @per_process
-def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Function:
-    """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted, gamma) -> (F (4N), d (4N), phi,
-    min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7, N-1))``.
+def build_riccati_newton(model: BarrierModel, gauss_newton: bool = False) -> ca.Function:
+    """``(xi0, U (4, N), alpha, mu, Lam_h (7, N-1), lifted, gamma, theta) -> (F (4N), d (4N),
+    phi, min_pivot, X (7, N+1), K (4, 7N), kff (4, N), dX (7, N), Lam (7, N-1), dLam (7,
+    N-1))`` of ``model`` with the runtime parameters ``theta``.
 
     ``F`` is the PMP residual ``H_w`` (stage-major), ``d`` the Newton direction of the
     barrier objective ``phi`` with ``mu`` (range-scaled) added to every ``G_ww`` block,
@@ -216,31 +225,33 @@ def build_riccati_newton(problem: Problem, gauss_newton: bool = False) -> ca.Fun
     dropped, as iLQR drops them from DDP): the subproblem is then convex and ``d`` a
     descent direction of ``phi`` wherever the exact one is not.
     """
-    N, nx, nu = problem.N, problem.nx, problem.nu
-    stage = _Stage(problem)
+    N, nx, nu = model.N, model.nx, model.nu
+    stage = _Stage(model)
     tag = "pmp_gn" if gauss_newton else "pmp"
     general = _backward_kernel(stage, False, gauss_newton, f"{tag}_backward_step")
     last = _backward_kernel(stage, True, gauss_newton, f"{tag}_last_backward_step")
     forward = _forward_kernel(stage)
-    step = ca.Function("pmp_step", [stage.x, stage.w], [stage.x_next])
+    step = ca.Function("pmp_step", [stage.x, stage.w, stage.theta], [stage.x_next])
 
     xi0, U = ca.MX.sym("xi0", nx), ca.MX.sym("U", nu, N)
     a, m = ca.MX.sym("alpha"), ca.MX.sym("mu")
     Lam_h, lifted, g = ca.MX.sym("Lam_h", nx, N - 1), ca.MX.sym("lifted"), ca.MX.sym("gamma")
-    s_r, v_sr = problem.speed_reference(xi0[6])
-    X = ca.horzcat(xi0, step.mapaccum("pmp_rollout", N)(xi0, U))
+    theta = ca.MX.sym("theta", model.n_theta)
+    thetas = ca.repmat(theta, 1, N)
+    s_r, v_sr = model.functions.speed_reference(xi0[6], theta)
+    X = ca.horzcat(xi0, step.mapaccum("pmp_rollout", N)(xi0, U, thetas))
     Hw, K, kff, min_pivot, phi, P_all, p_all, Lam = _backward_sweep(
-        general, last, f"{tag}_backward", X, U, s_r, v_sr, (a, m, g), Lam_h, lifted
+        general, last, f"{tag}_backward", X, U, s_r, v_sr, (a, m, g), Lam_h, lifted, theta
     )
     dX_next, dW, dlam = forward.mapaccum("pmp_forward", N)(
-        ca.MX.zeros(nx), X[:, :N], U, K, kff, P_all, p_all
+        ca.MX.zeros(nx), X[:, :N], U, K, kff, P_all, p_all, thetas
     )
     dX = ca.horzcat(ca.MX.zeros(nx), dX_next[:, : N - 1])  # dx_0 .. dx_{N-1}
     dLam = dlam[:, 1:]  # stages 1 .. N-1
     name = "pmp_riccati_gauss_newton" if gauss_newton else "pmp_riccati_newton"
     return ca.Function(
-        name, [xi0, U, a, m, Lam_h, lifted, g],
+        name, [xi0, U, a, m, Lam_h, lifted, g, theta],
         [ca.vec(Hw), ca.vec(dW), phi, min_pivot, X, K, kff, dX, Lam, dLam],
-        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma"],
+        ["xi0", "U", "alpha", "mu", "Lam_h", "lifted", "gamma", "theta"],
         ["F", "d", "phi", "min_pivot", "X", "K", "kff", "dX", "Lam", "dLam"],
     )  # fmt: skip

@@ -16,6 +16,7 @@ from formulations.paths import StraightLine
 from formulations.problem import build_problem
 from formulations.scenario import PlantDisturbance, load_scenario
 from formulations.weights import LogisticWeight
+from solvers.barrier import barrier_model
 from solvers.pmp_riccati import build_riccati_newton
 from solvers.registry import make_solver
 
@@ -36,10 +37,12 @@ def test_problems_that_differ_only_where_the_plant_reads_share_their_functions()
     a, b = build_problem(paper), build_problem(elsewhere)
     assert a.step is b.step and a.objectives is b.objectives and a.graph_key == b.graph_key
     assert b.scenario is elsewhere  # the problem still carries its own scenario
-    assert build_riccati_newton(a) is build_riccati_newton(b)
+    assert build_riccati_newton(barrier_model(a)) is build_riccati_newton(barrier_model(b))
     other_path = build_problem(dataclasses.replace(paper, path=StraightLine()))
     assert other_path.objectives is not a.objectives
-    assert build_riccati_newton(other_path) is not build_riccati_newton(a)
+    assert build_riccati_newton(barrier_model(other_path)) is not build_riccati_newton(
+        barrier_model(a)
+    )
     longer = build_problem(dataclasses.replace(paper, horizon=12))
     assert longer.objectives is not a.objectives and longer.N == 12
 

@@ -8,6 +8,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from formulations.problem import Problem
+from solvers.barrier import barrier_model
 from solvers.base import Solver, Status
 from solvers.ipopt_casadi import IpoptSolver
 from solvers.pmp_barrier import PmpNewtonSolver, build_sweep
@@ -50,14 +51,15 @@ def ipopt_barrier(paper: Problem) -> IpoptSolver:
 
 def test_costate_sweep_is_the_gradient_of_the_barrier_objective(paper: Problem) -> None:
     """H_w from the explicit costate recursion equals dPhi/dU by reverse-mode AD."""
-    sweep = build_sweep(paper)
+    sweep, theta = build_sweep(barrier_model(paper)), paper.theta
     U = ca.SX.sym("U", 4, paper.N)
     rng = np.random.default_rng(7)
     for xi0 in STATES[:5]:
-        grad = ca.Function("grad", [U], [ca.gradient(sweep.merit(xi0, U, 0.7, GAMMA), ca.vec(U))])
+        phi = sweep.merit(xi0, U, 0.7, GAMMA, theta)
+        grad = ca.Function("grad", [U], [ca.gradient(phi, ca.vec(U))])
         Uv = np.column_stack([rng.uniform(-1500, 1500, (10, 2)), rng.uniform(-800, 800, 10),
                               rng.uniform(0.05, 1.95, 10)]).T  # fmt: skip
-        F = np.asarray(sweep.residual(xi0, Uv, 0.7, GAMMA)).ravel()
+        F = np.asarray(sweep.residual(xi0, Uv, 0.7, GAMMA, theta)).ravel()
         G = np.asarray(grad(Uv)).ravel()
         assert np.allclose(F, G, rtol=1e-10, atol=1e-10 * np.max(np.abs(G)))
 
@@ -84,9 +86,9 @@ def _assert_strict_local_minimum(problem: Problem, xi0: np.ndarray, U: np.ndarra
                                  alpha: float) -> None:  # fmt: skip
     """Certificate for a different local minimum: H_w ~ 0 and a positive definite Hessian
     (the dense AD Hessian, independent of the Riccati step the solver uses)."""
-    jacobian = build_sweep(problem, dense_jacobian=True).jacobian
+    jacobian = build_sweep(barrier_model(problem), dense_jacobian=True).jacobian
     assert jacobian is not None
-    F, dF, _ = jacobian(xi0, U.T, alpha, GAMMA)
+    F, dF, _ = jacobian(xi0, U.T, alpha, GAMMA, problem.theta)
     width = np.tile(problem.ub - problem.lb, problem.N)
     Hs = np.asarray(dF) * width[:, None] * width[None, :]
     assert np.min(np.linalg.eigvalsh(0.5 * (Hs + Hs.T))) > 0.0

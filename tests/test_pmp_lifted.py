@@ -46,7 +46,9 @@ def test_closed_loop_trial_is_tangent_to_the_newton_direction(paper: Problem) ->
     width = np.tile(paper.ub - paper.lb, paper.N)
     errors = []
     for t in (1e-3, 1e-4):
-        U_t = solver._trial(xi0, u, it.X, it.K, it.d, it.dX, t, 0.5, solver.gamma)[0].copy()
+        U_t, _, _ = solver._trial(xi0, u, it.X, it.K, it.d, it.dX, t, 0.5, solver.gamma,
+                                  paper.theta)  # fmt: skip
+        U_t = U_t.copy()
         errors.append(np.max(np.abs((U_t - u) / t - it.d) / width))
     assert errors[1] < 0.2 * errors[0] + 1e-12  # the gap shrinks with t (second order)
     assert errors[1] < 1e-3 * max(1.0, np.max(np.abs(it.d) / width))

@@ -8,7 +8,9 @@
  * with the Gauss-Newton matrix, where configured), mompc_merit (the barrier objective),
  * mompc_states (the Euler rollout), with MOMPC_LIFTED mompc_trial (a closed-loop trial
  * point) and mompc_warm_start (the feedback warm start), and mompc_speed_reference (the
- * cold start's path speed). What is written here is the loop around them: the warm or cold
+ * cold start's path speed), each taking the runtime parameters MOMPC_THETA (the path's and
+ * the vehicle's coefficients, the desired surge, the feed-forward switch: mompc_config.h)
+ * as its last argument. What is written here is the loop around them: the warm or cold
  * start, the inertia correction, the Armijo line search and the status, with the
  * comparisons and the arithmetic in the order of the Python solver, so that both take the
  * same accept/reject branches.
@@ -38,7 +40,9 @@
 static const double LB[MOMPC_NU] = MOMPC_LB;
 static const double UB[MOMPC_NU] = MOMPC_UB;
 static const double NO_COSTATES[MOMPC_N * MOMPC_NX] = {0};
-static const double GAMMA = MOMPC_GAMMA; /* the barrier weight, every function's last input */
+static const double GAMMA = MOMPC_GAMMA; /* the barrier weight */
+/* the runtime parameters, every generated function's last input */
+static const double THETA[MOMPC_N_THETA] = MOMPC_THETA;
 #if MOMPC_LIFTED
 static const double NO_GAINS[NK] = {0};
 #endif
@@ -86,6 +90,7 @@ static int iteration(mompc_controller* c, mompc_iterate* it, int gauss_newton,
     c->arg[4] = lam_h != NULL ? lam_h : NO_COSTATES;
     c->arg[5] = &lifted;
     c->arg[6] = &GAMMA;
+    c->arg[7] = THETA;
     /* F, d, phi, min_pivot, t, phi_trial, X, X_trial, residual, step, slope, U_trial, K,
      * dX, Lam, dLam */
     double* outputs[16] = {it->F, it->d, &it->phi, &it->pivot, &it->t, &it->phi_trial,
@@ -145,6 +150,7 @@ static double merit(mompc_controller* c, const double* xi0, const double* u, dou
     c->arg[1] = u;
     c->arg[2] = &alpha;
     c->arg[3] = &GAMMA;
+    c->arg[4] = THETA;
     c->res[0] = &phi;
     mompc_merit(c->arg, c->res, c->iw, c->w, 0);
     return phi;
@@ -153,6 +159,7 @@ static double merit(mompc_controller* c, const double* xi0, const double* u, dou
 static void predicted_states(mompc_controller* c, const double* xi0, const double* u) {
     c->arg[0] = xi0;
     c->arg[1] = u;
+    c->arg[2] = THETA;
     c->res[0] = c->states;
     mompc_states(c->arg, c->res, c->iw, c->w, 0);
 }
@@ -174,6 +181,7 @@ static int trial_point(mompc_controller* c, const double* xi0, const double* u, 
     c->arg[6] = &t;
     c->arg[7] = &alpha;
     c->arg[8] = &GAMMA;
+    c->arg[9] = THETA;
     c->res[0] = c->trial;
     c->res[1] = &c->trial_phi;
     c->res[2] = c->trial_X;
@@ -217,7 +225,7 @@ void mompc_set_warm_start(mompc_controller* c, const double U[NW]) {
 
 void mompc_cold_start_inputs(const double xi[MOMPC_NX], double U[NW]) {
     double s_r[MOMPC_N + 1], v_sr[MOMPC_N + 1];
-    const casadi_real* arg[mompc_speed_reference_SZ_ARG + 1] = {&xi[6]};
+    const casadi_real* arg[mompc_speed_reference_SZ_ARG + 1] = {&xi[6], THETA};
     casadi_real* res[mompc_speed_reference_SZ_RES + 1] = {s_r, v_sr};
     casadi_int iw[mompc_speed_reference_SZ_IW + 1];
     casadi_real w[mompc_speed_reference_SZ_W + 1];
@@ -246,6 +254,7 @@ static int initial_guess(mompc_controller* c, const double* xi0) {
         c->arg[1] = c->u;
         c->arg[2] = c->states;
         c->arg[3] = c->K;
+        c->arg[4] = THETA;
         c->res[0] = c->trial;
         mompc_warm_start(c->arg, c->res, c->iw, c->w, 0);
         memcpy(c->u, c->trial, sizeof c->u);
