@@ -382,9 +382,9 @@ class PmpNewtonSolver:
 
     @property
     def library(self) -> Path | None:
-        """The compiled library that holds this solver's functions
-        after :meth:`setup`, None when they are interpreted: one per linear algebra, option
-        set and problem structure, whatever the runtime parameters ``theta``."""
+        """The compiled library that holds this solver's functions after :meth:`setup`, None
+        when they are interpreted: one per linear algebra, option set and problem
+        structure, whatever the runtime parameters ``theta``."""
         return self._library
 
     @property
