@@ -4,11 +4,10 @@ functions take as their last input instead of holding them as constants.
 ``theta`` (docs/problem.md, Runtime parameters) is, in this order: the path's parameters
 (its kind's :attr:`~formulations.paths.Path.parameters`, e.g. a sinusoid's amplitude and
 wavenumber), the prediction vehicle's coefficients (every field of
-:class:`~formulations.vehicle.VehicleParams`), the desired surge ``surge_ref`` (m/s) and the
-feed-forward switch ``feedforward`` (1 for the ``deviation`` input penalty, 0 for
-``absolute``). What stays in the graphs' structure is :func:`structure_key`: the path's kind
-(and a spline's waypoints), the horizon, dt, the cost weights, the bounds and the current
-estimate. Two scenarios with the same structure key have the same parametric functions, so
+:class:`~formulations.vehicle.VehicleParams`) and the desired surge ``surge_ref`` (m/s).
+What stays in the graphs' structure is :func:`structure_key`: the path's kind (and a
+spline's waypoints), the input penalty (the absolute one folds the feed-forward terms
+away), the horizon, dt, the cost weights, the bounds and the current estimate. Two scenarios with the same structure key have the same parametric functions, so
 a solver that compiles them with ``theta`` as an input builds one library for both.
 """
 
@@ -32,15 +31,16 @@ T = TypeVar("T")
 VEHICLE_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleParams))
 """The vehicle's coefficients, in ``theta``'s order."""
 
-STRUCTURE_FIELDS = ("horizon", "dt", "cost_weights", "bounds", "estimate_current")
+STRUCTURE_FIELDS = ("input_penalty", "horizon", "dt", "cost_weights", "bounds",
+                    "estimate_current")  # fmt: skip
 """The scenario fields (beside the path's structure) that shape the problem's graphs."""
 
 
 def parameter_names(scenario: Scenario) -> tuple[str, ...]:
     """The names of ``theta``'s entries: ``path.<field>``, ``vehicle.<field>``,
-    ``surge_ref``, ``feedforward``."""
+    ``surge_ref``."""
     return (*(f"path.{n}" for n in scenario.path.parameters),
-            *(f"vehicle.{n}" for n in VEHICLE_FIELDS), "surge_ref", "feedforward")  # fmt: skip
+            *(f"vehicle.{n}" for n in VEHICLE_FIELDS), "surge_ref")  # fmt: skip
 
 
 def parameter_values(scenario: Scenario) -> FloatArray:
@@ -48,8 +48,7 @@ def parameter_values(scenario: Scenario) -> FloatArray:
     path = scenario.path
     return np.array([*(float(getattr(path, n)) for n in path.parameters),
                      *(float(getattr(scenario.vehicle, n)) for n in VEHICLE_FIELDS),
-                     float(scenario.surge_ref),
-                     1.0 if scenario.input_penalty == "deviation" else 0.0])  # fmt: skip
+                     float(scenario.surge_ref)])  # fmt: skip
 
 
 def structure_key(scenario: Scenario) -> tuple[object, ...]:
@@ -61,14 +60,13 @@ def structure_key(scenario: Scenario) -> tuple[object, ...]:
 @dataclasses.dataclass(frozen=True)
 class SymbolicParts:
     """The parts of a scenario that ``theta`` holds, as expressions of the symbol ``theta``:
-    the path and vehicle (copies whose parameter fields are entries of ``theta``), the
-    desired surge (m/s) and the feed-forward switch."""
+    the path and vehicle (copies whose parameter fields are entries of ``theta``) and the
+    desired surge (m/s)."""
 
     theta: ca.SX
     path: Path
     vehicle: VehicleParams
     surge_ref: ca.SX
-    feedforward: ca.SX
 
 
 def symbolic_parts(scenario: Scenario) -> SymbolicParts:
@@ -80,7 +78,7 @@ def symbolic_parts(scenario: Scenario) -> SymbolicParts:
     path = scenario.path.with_symbols(theta[:n_path])
     vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS,
                             theta[n_path:n_path + len(VEHICLE_FIELDS)])  # fmt: skip
-    return SymbolicParts(theta, path, vehicle, theta[-2], theta[-1])
+    return SymbolicParts(theta, path, vehicle, theta[-1])
 
 
 def _with_entries(value: T, names: tuple[str, ...], entries: ca.SX) -> T:

@@ -62,7 +62,7 @@ class ParametricFunctions:
     runtime parameters ``theta`` (:mod:`formulations.parameters`) as their last input: the
     one definition the functions of :class:`Problem` are bound from. Problems whose
     scenarios differ only in ``theta`` (the path's coefficients, the vehicle's, the desired
-    surge, the feed-forward switch) share these very objects, and a solver that compiles
+    surge) share these very objects, and a solver that compiles
     them with ``theta`` as an input builds one library for all of them."""
 
     theta_names: tuple[str, ...]
@@ -242,9 +242,9 @@ def _stage_functions(scenario: Scenario, parts: SymbolicParts, xi: ca.SX, w: ca.
     P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
 
     def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
-        # the feed-forward switch: 1 for the deviation penalty, 0 for the absolute one
-        return parts.feedforward * ca.vertcat(feedforward_thrust(veh, path, s, sdot),
-                                              path_speed_ref)  # fmt: skip
+        if scenario.input_penalty == "absolute":
+            return ca.SX.zeros(NU)
+        return ca.vertcat(feedforward_thrust(veh, path, s, sdot), path_speed_ref)
 
     s_k, vs_k = xi[6], w[3]
     r1 = ca.vertcat(

@@ -47,7 +47,7 @@ trial points ``U + t d``, the shifted warm start).
 
 Every function is built from the problem's parametric functions
 (:class:`solvers.barrier.BarrierModel`) with the runtime parameters ``theta`` (the path's
-and the vehicle's coefficients, the desired surge, the feed-forward switch) as its last
+and the vehicle's coefficients, the desired surge) as its last
 input, and the solver passes ``problem.theta`` at every call: scenarios that differ only in
 ``theta`` share the graphs and the compiled library (docs/solvers.md, "Compiled code").
 """

@@ -24,7 +24,7 @@ and of the Hessian blocks; the cost-to-go matrix travels as its lower triangle. 
 passes are CasADi ``mapaccum`` over these kernels: the generated C holds each kernel once
 (its size grows with N only by the calls' argument set-up; docs/solvers.md, "Compiled
 code") and gcc compiles it in seconds at any N. The runtime parameters ``theta`` (the
-path's and the vehicle's coefficients, the desired surge, the feed-forward switch) are an
+path's and the vehicle's coefficients, the desired surge) are an
 input of every kernel and of the step, never constants of the graph. Besides the direction
 ``d = dW`` the step returns the stage gains ``dw_k = K_k dx_k + kff_k``
 (:mod:`solvers.pmp_feedback` uses them) and the costates with the changes the subproblem

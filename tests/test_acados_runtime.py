@@ -1,5 +1,5 @@
 """One generated acados solver per structure and configuration: the runtime parameters
-``theta`` are stage parameters (paper, paper-ff and another vehicle share one library and
+``theta`` are stage parameters (paper, another sinusoid and another vehicle share one library and
 each solves its own problem), and the options set on the created solver (tolerances, line
 search, Levenberg-Marquardt, partial condensing horizon) act as the same options generated
 into the code."""
@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip("acados_template")
 
 from formulations.problem import Problem, build_problem
+from formulations.paths import Sinusoid
 from formulations.scenario import load_scenario
 from formulations.vehicle import VehicleParams
 from solvers import acados_ocp
@@ -29,7 +30,8 @@ ALPHA = 0.5
 def _variants() -> list[Problem]:
     paper = load_scenario("paper")
     heavier = dataclasses.replace(paper, name="paper-m150", vehicle=VehicleParams(m=150.0))
-    return [build_problem(s) for s in (paper, load_scenario("paper-ff"), heavier)]
+    other = dataclasses.replace(paper, name="sinusoid", path=Sinusoid(amplitude=1.5, wavenumber=0.8))
+    return [build_problem(s) for s in (paper, other, heavier)]
 
 
 def _libraries(solver: Solver) -> tuple[str, ...]:
@@ -41,7 +43,7 @@ def _libraries(solver: Solver) -> tuple[str, ...]:
 
 @pytest.mark.parametrize("name", ["acados-rti", "acados-sqp"])
 def test_scenarios_that_differ_in_theta_share_one_library(name: str) -> None:
-    """paper, paper-ff and paper with a 150 kg vehicle: the same libraries; each solve is
+    """paper, another sinusoid and paper with a 150 kg vehicle: the same libraries; each solve is
     its own problem's (acados's cost is the problem's own at acados's answer), the answers
     differ, and a fresh set-up (the process's memo of built libraries emptied) solves the
     same to the last bit."""

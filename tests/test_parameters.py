@@ -26,18 +26,16 @@ def test_theta_names_and_values_of_the_paper() -> None:
     paper = NAMED_SCENARIOS["paper"]()
     names = parameter_names(paper)
     assert names[:3] == ("path.amplitude", "path.wavenumber", "vehicle.m")
-    assert names[-2:] == ("surge_ref", "feedforward")
+    assert names[-1] == "surge_ref" and "feedforward" not in names
     values = parameter_values(paper)
     assert values.shape == (len(names),)
-    assert values[names.index("vehicle.m")] == 116.0 and values[-1] == 0.0
-    assert parameter_values(NAMED_SCENARIOS["paper-ff"]())[-1] == 1.0
+    assert values[names.index("vehicle.m")] == 116.0 and values[-1] == 1.0
 
 
 @pytest.mark.parametrize("other", [
     _own("paper", name="x", path=Sinusoid(amplitude=2.0, wavenumber=0.5)),
     _own("paper", vehicle=VehicleParams(m=150.0, D_u=300.0)),
     _own("paper", surge_ref=0.8),
-    NAMED_SCENARIOS["paper-ff"](),
 ])  # fmt: skip
 def test_scenarios_that_differ_in_theta_share_the_parametric_functions(other: Scenario) -> None:
     paper = build_problem(NAMED_SCENARIOS["paper"]())
@@ -49,7 +47,9 @@ def test_scenarios_that_differ_in_theta_share_the_parametric_functions(other: Sc
 def test_a_different_structure_has_its_own_functions() -> None:
     paper = build_problem(NAMED_SCENARIOS["paper"]())
     assert build_problem(_own("paper", horizon=12)).parametric is not paper.parametric
-    circle = build_problem(_own("paper", path=Circle(radius=5.0)))
+    # the input penalty is structural: the absolute one folds the feed-forward terms away
+    assert build_problem(NAMED_SCENARIOS["paper-ff"]()).parametric is not paper.parametric
+    circle = build_problem(_own("paper-ff", path=Circle(radius=5.0)))
     assert circle.parametric is build_problem(NAMED_SCENARIOS["circle-centre"]()).parametric
     assert circle.parametric is not paper.parametric
 

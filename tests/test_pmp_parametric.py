@@ -14,6 +14,7 @@ import pytest
 import solvers.compiled as compiled
 from formulations import graph_memo
 from formulations.problem import Problem, build_problem
+from formulations.paths import Sinusoid
 from formulations.scenario import Scenario, load_scenario
 from formulations.vehicle import VehicleParams
 from solvers.barrier import barrier_model
@@ -30,7 +31,8 @@ STEPS = 3
 
 def _variants() -> dict[str, Scenario]:
     paper = load_scenario("paper")
-    return {"paper": paper, "paper-ff": load_scenario("paper-ff"),
+    return {"paper": paper, "sinusoid": dataclasses.replace(paper, name="sinusoid",
+                                                         path=Sinusoid(amplitude=1.5, wavenumber=0.8)),
             "heavier": dataclasses.replace(paper, name="heavier",
                                            vehicle=VehicleParams(m=150.0))}  # fmt: skip
 
@@ -63,17 +65,17 @@ def test_theta_variants_share_the_graphs() -> None:
     """The graphs are memoised on the structure, not on theta's values."""
     problems = {k: build_problem(s) for k, s in _variants().items()}
     models = {k: barrier_model(p) for k, p in problems.items()}
-    assert models["paper"] == models["paper-ff"] == models["heavier"]
+    assert models["paper"] == models["sinusoid"] == models["heavier"]
     newton = {k: build_riccati_newton(m) for k, m in models.items()}
-    assert newton["paper"] is newton["paper-ff"] is newton["heavier"]
-    assert not np.array_equal(problems["paper"].theta, problems["paper-ff"].theta)
+    assert newton["paper"] is newton["sinusoid"] is newton["heavier"]
+    assert not np.array_equal(problems["paper"].theta, problems["sinusoid"].theta)
     assert not np.array_equal(problems["paper"].theta, problems["heavier"].theta)
 
 
 @needs_gcc
 @pytest.mark.parametrize("name", ["pmp", "pmp-rt"])
 def test_theta_variants_share_one_library_and_solve_as_afresh(name: str) -> None:
-    """pmp set up on paper, then paper-ff and a heavier vehicle: one library for all three;
+    """pmp set up on paper, then another sinusoid and a heavier vehicle: one library for all three;
     each solves exactly as a set-up in a fresh process state does, and differently from
     the others (theta reaches the compiled code)."""
     _forget()
@@ -82,7 +84,7 @@ def test_theta_variants_share_one_library_and_solve_as_afresh(name: str) -> None
     libraries = {s.library for s in shared.values()}
     assert len(libraries) == 1 and None not in libraries, libraries
     runs = {k: _solves(s, problems[k]) for k, s in shared.items()}
-    for key in ("paper-ff", "heavier"):
+    for key in ("sinusoid", "heavier"):
         assert not np.allclose(runs[key], runs["paper"], rtol=0, atol=1e-6), key
         _forget()
         fresh = build_problem(_variants()[key])

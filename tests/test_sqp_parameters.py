@@ -12,16 +12,18 @@ import pytest
 import solvers.compiled as compiled
 from formulations import graph_memo
 from formulations.problem import Problem, build_problem
+from formulations.paths import Sinusoid
 from formulations.scenario import load_scenario
 from solvers.registry import make_solver
 from solvers.sqp.solver import SqpSolver
 
 
 def _variants() -> list[Problem]:
-    """paper, paper-ff and paper with a heavier prediction vehicle (m = 150 kg)."""
+    """paper, paper on another sinusoid and paper with a heavier prediction vehicle (m = 150 kg)."""
     paper = load_scenario("paper")
     heavy = dataclasses.replace(paper, vehicle=dataclasses.replace(paper.vehicle, m=150.0))
-    return [build_problem(s) for s in (paper, load_scenario("paper-ff"), heavy)]
+    other = dataclasses.replace(paper, path=Sinusoid(amplitude=1.5, wavenumber=0.8))
+    return [build_problem(s) for s in (paper, other, heavy)]
 
 
 def _forget() -> None:
