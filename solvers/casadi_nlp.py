@@ -10,7 +10,9 @@
   active-set method; ``osqp``, ``qpoases``, ``hpipm`` selectable).
 
 Both get the NLP's functions compiled with gcc (:func:`solvers.compiled.compiled_nlpsol`),
-and the suite's warm start: the previous solution shifted by one stage, primal and dual.
+the runtime parameters ``theta`` an input of the NLP (passed at every solve), so that one
+library per plugin and horizon serves every scenario of the same structure; and the suite's
+warm start: the previous solution shifted by one stage, primal and dual.
 Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
 """
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -26,7 +29,7 @@ import numpy as np
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.compiled import compiled_nlpsol
+from solvers.compiled import compiled_nlpsol_located
 from solvers.ipopt_casadi import IPOPT_STATUS, core_time
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory, within_bounds
@@ -64,6 +67,8 @@ class _NlpsolBase(ABC):
     ----------
     compiled : bool
         The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
+
+    After :meth:`setup`, ``library`` is the compiled library's path (None: interpreted).
     """
 
     option_units: ClassVar[dict[str, str]] = {
@@ -76,6 +81,7 @@ class _NlpsolBase(ABC):
     _ms: MultipleShootingNlp | None = field(default=None, repr=False)
     _solver: Any = field(default=None, repr=False)
     _evaluation: str = field(default="", repr=False)
+    library: Path | None = field(default=None, init=False, repr=False)
 
     plugin = ""
 
@@ -111,10 +117,11 @@ class _NlpsolBase(ABC):
         }
         if self.compiled:
             tag = f"{self.plugin}_{self.name.replace('-', '_')}_N{problem.N}"
-            self._solver, self._evaluation = compiled_nlpsol(tag, self.plugin, ms.nlp, warm)
+            self._solver, self._evaluation, self.library = compiled_nlpsol_located(
+                tag, self.plugin, ms.nlp, warm)  # fmt: skip
         else:
             self._solver = ca.nlpsol(self.name, self.plugin, ms.nlp, {**warm, "expand": True})
-            self._evaluation = "interpreted"
+            self._evaluation, self.library = "interpreted", None
 
     def reset(self) -> None:  # noqa: B027 (a no-op for every plugin, not a hook)
         """Nothing is kept between solves; warm starts come in as arguments."""
@@ -129,7 +136,7 @@ class _NlpsolBase(ABC):
         xi0 = np.asarray(xi0, dtype=float)
         states, inputs = initial_trajectory(ms.problem, xi0, warm_start, shift)
         args: dict[str, Any] = {
-            "x0": ms.pack(states, inputs), "p": np.r_[xi0, alpha],
+            "x0": ms.pack(states, inputs), "p": ms.parameters(xi0, alpha),
             "lbx": ms.lbz, "ubx": ms.ubz, "lbg": ms.lbg, "ubg": ms.ubg,
         }  # fmt: skip
         if warm_start is not None and isinstance(warm_start.warm, Duals):

@@ -439,19 +439,27 @@ def compiled_nlpsol(
     :data:`NLP_OPTIMISATION`), and the note of :func:`compile_library`. The NLP and the
     functions the plugin asks for are generated from an interpreted instance and loaded back
     from the library by name."""
+    solver, note, _ = compiled_nlpsol_located(tag, plugin, nlp, options)
+    return solver, note
+
+
+def compiled_nlpsol_located(
+    tag: str, plugin: str, nlp: dict[str, ca.SX], options: dict[str, Any]
+) -> tuple[ca.Function, str, Path | None]:
+    """:func:`compiled_nlpsol`, with the library's path (None when interpreted)."""
     key = _nlp_key(tag, plugin, nlp, options)
     known = _NLP_LIBRARIES.get(key) if key is not None else None
     if known is not None and known[0].is_file():
-        return ca.nlpsol(tag, plugin, str(known[0]), options), known[1]
+        return ca.nlpsol(tag, plugin, str(known[0]), options), known[1], known[0]
     interpreted = ca.nlpsol(f"{tag}_vm", plugin, nlp, {**options, "expand": True})
     functions = [interpreted.oracle()]  # "nlp": the loader looks for it by that name
     functions += [interpreted.get_function(n) for n in interpreted.get_function()]
     library, note = compile_library(tag, functions, NLP_OPTIMISATION)
     if library is None:
-        return interpreted, note
+        return interpreted, note, None
     if key is not None:
         _NLP_LIBRARIES[key] = (library, note)
-    return ca.nlpsol(tag, plugin, str(library), options), note
+    return ca.nlpsol(tag, plugin, str(library), options), note, library
 
 
 _NLP_LIBRARIES: dict[tuple[str, ...], tuple[Path, str]] = {}

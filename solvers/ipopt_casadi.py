@@ -3,6 +3,9 @@
 Method: interior-point NLP solver IPOPT (Wachter and Biegler, Math. Program. 106, 2006) on
 the multiple-shooting NLP of :mod:`solvers.multiple_shooting`.
 
+The runtime parameters ``theta`` are an input of the NLP, passed at every solve: compiled,
+one library per horizon serves every scenario of the same structure.
+
 Warm start: the previous primal and dual solution shifted by one stage (IPOPT's
 ``warm_start_init_point``). Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -26,7 +30,7 @@ from solvers.base import (
     Stopwatch,
     check_time_budget,
 )
-from solvers.compiled import compiled_nlpsol
+from solvers.compiled import compiled_nlpsol_located
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
@@ -115,6 +119,8 @@ class IpoptSolver:
     stops it before an iteration that would not fit (:class:`BudgetCallback`) and the
     budget as ``max_wall_time``; stopped, it returns its current iterate (inside the
     bounds, as every interior-point iterate): status DEADLINE.
+
+    After :meth:`setup`, ``library`` is the compiled library's path (None: interpreted).
     """
 
     option_units: ClassVar[dict[str, str]] = {
@@ -135,6 +141,7 @@ class IpoptSolver:
     _warm: Any = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted (CasADi VM)", repr=False)
     _budget: float | None = field(default=None, repr=False)
+    library: Path | None = field(default=None, init=False, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: none); rebuilds the IPOPT instances with
@@ -181,6 +188,7 @@ class IpoptSolver:
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-5,
         }
+        self.library = None
         self._cold, self._warm = self._nlpsol("ipopt", self._ms, common, warm)
         # The epsilon-constraint variant (J1 <= j1_max as one extra row), built on first use.
         self._bounded_opts = (common, warm)
@@ -236,7 +244,9 @@ class IpoptSolver:
         built = []
         for options in (cold, warm):
             plain = {k: v for k, v in options.items() if k != "expand"}
-            solver, self._evaluation = compiled_nlpsol(name, "ipopt", ms.nlp, plain)
+            solver, self._evaluation, library = compiled_nlpsol_located(name, "ipopt", ms.nlp,
+                                                                        plain)  # fmt: skip
+            self.library = self.library or library  # the plain NLP's (set up first)
             built.append(solver)
         return built[0], built[1]
 
@@ -248,9 +258,8 @@ class IpoptSolver:
         xi0 = np.asarray(xi0, dtype=float)
         bounded = j1_max is not None
         ms, cold, warm = self._solvers(bounded)
-        params = np.r_[xi0, alpha, [j1_max] if j1_max is not None else []]
-        args: dict[str, Any] = {"p": params, "lbx": ms.lbz, "ubx": ms.ubz, "lbg": ms.lbg,
-                                "ubg": ms.ubg}  # fmt: skip
+        args: dict[str, Any] = {"p": ms.parameters(xi0, alpha, j1_max), "lbx": ms.lbz,
+                                "ubx": ms.ubz, "lbg": ms.lbg, "ubg": ms.ubg}  # fmt: skip
         states, inputs = initial_trajectory(p, xi0, warm_start, shift)
         if warm_start is None or not isinstance(warm_start.warm, Duals):
             solver = cold

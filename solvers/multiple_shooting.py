@@ -3,10 +3,18 @@
 One transcription of :func:`formulations.problem.build_problem` that IPOPT, FATROP and
 CasADi's SQP all consume (Bock and Plitt, IFAC 1984). Decision vector, stage-interleaved:
 ``z = [xi_0, w_0, xi_1, w_1, ..., w_{N-1}, xi_N]`` (n = 11 N + 7); parameters
-``p = [xi0 (7), alpha]`` (plus ``j1_max`` for the J1-bounded variant); constraints in stage
-order ``g = [xi_0 - xi0, xi_1 - h_d(xi_0, w_0), ..., xi_N - h_d(xi_{N-1}, w_{N-1})] = 0``
+``p = [xi0 (nx), alpha, theta]`` (``[xi0, alpha, j1_max, theta]`` for the J1-bounded
+variant), ``theta`` the problem's runtime parameters (:mod:`formulations.parameters`);
+constraints in stage order
+``g = [xi_0 - xi0, xi_1 - h_d(xi_0, w_0), ..., xi_N - h_d(xi_{N-1}, w_{N-1})] = 0``
 (the order FATROP's structure detection reads: stage k's path rows, then its gap).
 Input bounds are simple bounds on ``z``; states are free.
+
+The NLP is built from the problem's parametric functions (``problem.parametric``) with
+``theta`` a symbol, so that scenarios that differ only in ``theta`` (paper and paper-ff, another
+vehicle or sinusoid) have the very same NLP (built once per process,
+:mod:`formulations.graph_memo`) and the same compiled library; the solvers pass
+``problem.theta`` with every solve (:meth:`MultipleShootingNlp.parameters`).
 """
 
 from __future__ import annotations
@@ -17,7 +25,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from formulations.problem import Problem
+from formulations.graph_memo import per_process
+from formulations.problem import ParametricFunctions, Problem
 from solvers.barrier import barrier
 from solvers.base import FloatArray
 
@@ -64,31 +73,29 @@ class MultipleShootingNlp:
         N, nx, nu = problem.N, problem.nx, problem.nu
         self.N, self.nx, self.nu = N, nx, nu
         self.block = nx + nu
-        X = ca.SX.sym("X", nx, N + 1)
-        U = ca.SX.sym("U", nu, N)
-        xi0 = ca.SX.sym("xi0", nx)
-        alpha = ca.SX.sym("alpha")
-        J1, J2 = problem.horizon_costs(X, U, xi0[6])
-        g = [X[:, 0] - xi0] + [X[:, k + 1] - problem.step(X[:, k], U[:, k]) for k in range(N)]
-        z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
-        f = alpha * J1 + (1 - alpha) * J2
-        if barrier_gamma is not None:
-            f -= barrier_gamma * sum(barrier(U[:, k], problem.lb, problem.ub) for k in range(N))
-        params = [xi0, alpha]
+        self.theta: FloatArray = np.asarray(problem.theta, dtype=float)
+        """The runtime parameters' values, the last entries of every solve's ``p``."""
+        self.j1_bounded = j1_bounded
+        self.nlp: dict[str, Any] = dict(_nlp_of(
+            problem.parametric, N, tuple(problem.lb), tuple(problem.ub), barrier_gamma,
+            j1_bounded))  # fmt: skip
         self.n_dynamics = nx * (N + 1)
         """Rows of the initial-state and dynamics constraints (all equalities)."""
-        if j1_bounded:
-            j1_max = ca.SX.sym("j1_max")
-            params.append(j1_max)
-            g.append(J1 - j1_max)
-        self.nlp: dict[str, Any] = {"x": z, "p": ca.vertcat(*params), "f": f,
-                                    "g": ca.vertcat(*g)}  # fmt: skip
         self.ng = self.n_dynamics + int(j1_bounded)
         inf = np.full(nx, np.inf)
         self.lbz = np.concatenate([np.concatenate([-inf, problem.lb])] * N + [-inf])
         self.ubz = np.concatenate([np.concatenate([inf, problem.ub])] * N + [inf])
         self.lbg = np.r_[np.zeros(self.n_dynamics), [-np.inf] * int(j1_bounded)]
         self.ubg = np.zeros(self.ng)
+
+    def parameters(self, xi0: FloatArray, alpha: float, j1_max: float | None = None
+                   ) -> FloatArray:  # fmt: skip
+        """The NLP's ``p`` of one solve: ``[xi0, alpha, theta]``, with ``j1_max`` before
+        ``theta`` for the J1-bounded NLP (required there, refused otherwise)."""
+        if (j1_max is not None) != self.j1_bounded:
+            raise ValueError("j1_max: given exactly when the NLP is J1-bounded")
+        bound = [] if j1_max is None else [float(j1_max)]
+        return np.concatenate([np.asarray(xi0, dtype=float), [float(alpha)], bound, self.theta])
 
     def pack(self, states: FloatArray, inputs: FloatArray) -> FloatArray:
         """``z`` (n,) from states (N+1, 7) and inputs (N, 4)."""
@@ -108,3 +115,33 @@ class MultipleShootingNlp:
         dyn = duals.lam_g[: self.n_dynamics]
         lam_g = np.concatenate([dyn[nx:], dyn[-nx:], duals.lam_g[self.n_dynamics :]])
         return Duals(lam_x[: duals.lam_x.size], lam_g)
+
+
+@per_process
+def _nlp_of(parametric: ParametricFunctions, N: int, lb: tuple[float, ...],
+            ub: tuple[float, ...], barrier_gamma: float | None, j1_bounded: bool
+            ) -> tuple[tuple[str, ca.SX], ...]:  # fmt: skip
+    """The NLP's ``x``, ``p``, ``f`` and ``g`` (module docstring) from the parametric
+    functions of horizon ``N`` with input bounds ``lb``, ``ub``: a graph free of ``theta``'s
+    values, shared by every scenario of the same structure."""
+    nx, nu = parametric.nx, len(lb)
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", nu, N)
+    xi0 = ca.SX.sym("xi0", nx)
+    alpha = ca.SX.sym("alpha")
+    theta = ca.SX.sym("theta", len(parametric.theta_names))
+    J1, J2 = parametric.horizon_costs(X, U, xi0[6], theta)
+    step = parametric.step
+    g = [X[:, 0] - xi0] + [X[:, k + 1] - step(X[:, k], U[:, k], theta) for k in range(N)]
+    z = ca.vertcat(*[ca.vertcat(X[:, k], U[:, k]) for k in range(N)], X[:, N])
+    f = alpha * J1 + (1 - alpha) * J2
+    if barrier_gamma is not None:
+        lower, upper = np.array(lb), np.array(ub)
+        f -= barrier_gamma * sum(barrier(U[:, k], lower, upper) for k in range(N))
+    params = [xi0, alpha]
+    if j1_bounded:
+        j1_max = ca.SX.sym("j1_max")
+        params.append(j1_max)
+        g.append(J1 - j1_max)
+    params.append(theta)
+    return (("x", z), ("p", ca.vertcat(*params)), ("f", f), ("g", ca.vertcat(*g)))
