@@ -68,7 +68,6 @@ class _NlpsolBase(ABC):
     compiled : bool
         The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
 
-    After :meth:`setup`, ``library`` is the compiled library's path (None: interpreted).
     """
 
     option_units: ClassVar[dict[str, str]] = {
@@ -81,7 +80,7 @@ class _NlpsolBase(ABC):
     _ms: MultipleShootingNlp | None = field(default=None, repr=False)
     _solver: Any = field(default=None, repr=False)
     _evaluation: str = field(default="", repr=False)
-    library: Path | None = field(default=None, init=False, repr=False)
+    _library: Path | None = field(default=None, repr=False)
 
     plugin = ""
 
@@ -117,11 +116,17 @@ class _NlpsolBase(ABC):
         }
         if self.compiled:
             tag = f"{self.plugin}_{self.name.replace('-', '_')}_N{problem.N}"
-            self._solver, self._evaluation, self.library = compiled_nlpsol_located(
+            self._solver, self._evaluation, self._library = compiled_nlpsol_located(
                 tag, self.plugin, ms.nlp, warm)  # fmt: skip
         else:
             self._solver = ca.nlpsol(self.name, self.plugin, ms.nlp, {**warm, "expand": True})
-            self._evaluation, self.library = "interpreted", None
+            self._evaluation, self._library = "interpreted", None
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled NLP's library (set up; None: interpreted), shared by every scenario
+        of the same structure."""
+        return self._library
 
     def reset(self) -> None:  # noqa: B027 (a no-op for every plugin, not a hook)
         """Nothing is kept between solves; warm starts come in as arguments."""

@@ -120,7 +120,6 @@ class IpoptSolver:
     budget as ``max_wall_time``; stopped, it returns its current iterate (inside the
     bounds, as every interior-point iterate): status DEADLINE.
 
-    After :meth:`setup`, ``library`` is the compiled library's path (None: interpreted).
     """
 
     option_units: ClassVar[dict[str, str]] = {
@@ -141,7 +140,7 @@ class IpoptSolver:
     _warm: Any = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted (CasADi VM)", repr=False)
     _budget: float | None = field(default=None, repr=False)
-    library: Path | None = field(default=None, init=False, repr=False)
+    _library: Path | None = field(default=None, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: none); rebuilds the IPOPT instances with
@@ -188,11 +187,16 @@ class IpoptSolver:
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-5,
         }
-        self.library = None
-        self._cold, self._warm = self._nlpsol("ipopt", self._ms, common, warm)
+        self._cold, self._warm, self._library = self._nlpsol("ipopt", self._ms, common, warm)
         # The epsilon-constraint variant (J1 <= j1_max as one extra row), built on first use.
         self._bounded_opts = (common, warm)
         self._bounded: tuple[MultipleShootingNlp, Any, Any] | None = None
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled NLP's library (set up; None: interpreted), shared by every scenario
+        of the same structure."""
+        return self._library
 
     def reset(self) -> None:
         """Nothing is kept between solves; warm starts come in as arguments."""
@@ -231,24 +235,24 @@ class IpoptSolver:
                 self._bounded_callback = callback
                 common = {**common, "iteration_callback": callback}
                 warm = {**warm, "iteration_callback": callback}
-            self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm))
+            self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm)[:2])
         return self._bounded
 
     def _nlpsol(self, tag: str, ms: MultipleShootingNlp, cold: dict[str, Any],
-                warm: dict[str, Any]) -> tuple[Any, Any]:  # fmt: skip
-        """(cold, warm) IPOPT instances on ``ms``'s NLP, compiled if ``self.compiled``."""
+                warm: dict[str, Any]) -> tuple[Any, Any, Path | None]:  # fmt: skip
+        """(cold, warm) IPOPT instances on ``ms``'s NLP, compiled if ``self.compiled``, and
+        their library (None: interpreted)."""
         if not self.compiled:
             return (ca.nlpsol(f"{tag}_cold", "ipopt", ms.nlp, cold),
-                    ca.nlpsol(f"{tag}_warm", "ipopt", ms.nlp, warm))  # fmt: skip
+                    ca.nlpsol(f"{tag}_warm", "ipopt", ms.nlp, warm), None)  # fmt: skip
         name = f"{tag}_N{ms.N}{'' if self.barrier_gamma is None else '_barrier'}"
         built = []
         for options in (cold, warm):
             plain = {k: v for k, v in options.items() if k != "expand"}
             solver, self._evaluation, library = compiled_nlpsol_located(name, "ipopt", ms.nlp,
                                                                         plain)  # fmt: skip
-            self.library = self.library or library  # the plain NLP's (set up first)
             built.append(solver)
-        return built[0], built[1]
+        return built[0], built[1], library  # one library: the options do not change the C
 
     def _solve(self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None,
                shift: bool, j1_max: float | None) -> SolveResult:  # fmt: skip
