@@ -67,7 +67,6 @@ class _NlpsolBase(ABC):
     ----------
     compiled : bool
         The NLP's functions compiled with gcc (cached) instead of CasADi's virtual machine.
-
     """
 
     option_units: ClassVar[dict[str, str]] = {

@@ -119,7 +119,6 @@ class IpoptSolver:
     stops it before an iteration that would not fit (:class:`BudgetCallback`) and the
     budget as ``max_wall_time``; stopped, it returns its current iterate (inside the
     bounds, as every interior-point iterate): status DEADLINE.
-
     """
 
     option_units: ClassVar[dict[str, str]] = {
