@@ -3,6 +3,9 @@
 Method: interior-point NLP solver IPOPT (Wachter and Biegler, Math. Program. 106, 2006) on
 the multiple-shooting NLP of :mod:`solvers.multiple_shooting`.
 
+The runtime parameters ``theta`` are an input of the NLP, passed at every solve: compiled,
+one library per horizon serves every scenario of the same structure.
+
 Warm start: the previous primal and dual solution shifted by one stage (IPOPT's
 ``warm_start_init_point``). Cold start: the Euler rollout of ``[0, 0, 0, v_sr(s0)]``.
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -26,7 +30,7 @@ from solvers.base import (
     Stopwatch,
     check_time_budget,
 )
-from solvers.compiled import compiled_nlpsol
+from solvers.compiled import compiled_nlpsol_located
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
 from solvers.warmstart import initial_trajectory
 
@@ -135,6 +139,7 @@ class IpoptSolver:
     _warm: Any = field(default=None, repr=False)
     _evaluation: str = field(default="interpreted (CasADi VM)", repr=False)
     _budget: float | None = field(default=None, repr=False)
+    _library: Path | None = field(default=None, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: none); rebuilds the IPOPT instances with
@@ -181,10 +186,16 @@ class IpoptSolver:
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.mu_init": 1e-5,
         }
-        self._cold, self._warm = self._nlpsol("ipopt", self._ms, common, warm)
+        self._cold, self._warm, self._library = self._nlpsol("ipopt", self._ms, common, warm)
         # The epsilon-constraint variant (J1 <= j1_max as one extra row), built on first use.
         self._bounded_opts = (common, warm)
         self._bounded: tuple[MultipleShootingNlp, Any, Any] | None = None
+
+    @property
+    def library(self) -> Path | None:
+        """The compiled NLP's library (set up; None: interpreted), shared by every scenario
+        of the same structure."""
+        return self._library
 
     def reset(self) -> None:
         """Nothing is kept between solves; warm starts come in as arguments."""
@@ -223,22 +234,24 @@ class IpoptSolver:
                 self._bounded_callback = callback
                 common = {**common, "iteration_callback": callback}
                 warm = {**warm, "iteration_callback": callback}
-            self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm))
+            self._bounded = (ms, *self._nlpsol("ipopt_bounded", ms, common, warm)[:2])
         return self._bounded
 
     def _nlpsol(self, tag: str, ms: MultipleShootingNlp, cold: dict[str, Any],
-                warm: dict[str, Any]) -> tuple[Any, Any]:  # fmt: skip
-        """(cold, warm) IPOPT instances on ``ms``'s NLP, compiled if ``self.compiled``."""
+                warm: dict[str, Any]) -> tuple[Any, Any, Path | None]:  # fmt: skip
+        """(cold, warm) IPOPT instances on ``ms``'s NLP, compiled if ``self.compiled``, and
+        their library (None: interpreted)."""
         if not self.compiled:
             return (ca.nlpsol(f"{tag}_cold", "ipopt", ms.nlp, cold),
-                    ca.nlpsol(f"{tag}_warm", "ipopt", ms.nlp, warm))  # fmt: skip
+                    ca.nlpsol(f"{tag}_warm", "ipopt", ms.nlp, warm), None)  # fmt: skip
         name = f"{tag}_N{ms.N}{'' if self.barrier_gamma is None else '_barrier'}"
         built = []
         for options in (cold, warm):
             plain = {k: v for k, v in options.items() if k != "expand"}
-            solver, self._evaluation = compiled_nlpsol(name, "ipopt", ms.nlp, plain)
+            solver, self._evaluation, library = compiled_nlpsol_located(name, "ipopt", ms.nlp,
+                                                                        plain)  # fmt: skip
             built.append(solver)
-        return built[0], built[1]
+        return built[0], built[1], library  # one library: the options do not change the C
 
     def _solve(self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None,
                shift: bool, j1_max: float | None) -> SolveResult:  # fmt: skip
@@ -248,9 +261,8 @@ class IpoptSolver:
         xi0 = np.asarray(xi0, dtype=float)
         bounded = j1_max is not None
         ms, cold, warm = self._solvers(bounded)
-        params = np.r_[xi0, alpha, [j1_max] if j1_max is not None else []]
-        args: dict[str, Any] = {"p": params, "lbx": ms.lbz, "ubx": ms.ubz, "lbg": ms.lbg,
-                                "ubg": ms.ubg}  # fmt: skip
+        args: dict[str, Any] = {"p": ms.parameters(xi0, alpha, j1_max), "lbx": ms.lbz,
+                                "ubx": ms.ubz, "lbg": ms.lbg, "ubg": ms.ubg}  # fmt: skip
         states, inputs = initial_trajectory(p, xi0, warm_start, shift)
         if warm_start is None or not isinstance(warm_start.warm, Duals):
             solver = cold
