@@ -7,8 +7,9 @@ wavenumber), the prediction vehicle's coefficients (every field of
 :class:`~formulations.vehicle.VehicleParams`) and the desired surge ``surge_ref`` (m/s).
 What stays in the graphs' structure is :func:`structure_key`: the path's kind (and a
 spline's waypoints), the input penalty (the absolute one folds the feed-forward terms
-away), the horizon, dt, the cost weights, the bounds and the current estimate. Two scenarios with the same structure key have the same parametric functions, so
-a solver that compiles them with ``theta`` as an input builds one library for both.
+away), the horizon, dt, the cost weights, the bounds and the current estimate. Two
+scenarios with the same structure key have the same parametric functions, so a solver
+that compiles them with ``theta`` as an input builds one library for both.
 """
 
 from __future__ import annotations

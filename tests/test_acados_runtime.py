@@ -14,8 +14,8 @@ import pytest
 
 pytest.importorskip("acados_template")
 
-from formulations.problem import Problem, build_problem
 from formulations.paths import Sinusoid
+from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from formulations.vehicle import VehicleParams
 from solvers import acados_ocp
@@ -30,7 +30,9 @@ ALPHA = 0.5
 def _variants() -> list[Problem]:
     paper = load_scenario("paper")
     heavier = dataclasses.replace(paper, name="paper-m150", vehicle=VehicleParams(m=150.0))
-    other = dataclasses.replace(paper, name="sinusoid", path=Sinusoid(amplitude=1.5, wavenumber=0.8))
+    other = dataclasses.replace(
+        paper, name="sinusoid", path=Sinusoid(amplitude=1.5, wavenumber=0.8)
+    )
     return [build_problem(s) for s in (paper, other, heavier)]
 
 

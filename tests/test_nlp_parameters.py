@@ -1,5 +1,5 @@
 """The CasADi NLP solvers take the runtime parameters theta as an NLP parameter: scenarios
-that differ only in theta (paper, paper-ff, another vehicle) share one compiled library, and
+that differ only in theta (paper, another sinusoid, another vehicle) share one compiled library, and
 each solve still uses its own scenario's numbers."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import pytest
 
 import solvers.compiled as compiled
 from formulations import graph_memo
+from formulations.paths import Sinusoid
 from formulations.problem import build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.vehicle import VehicleParams
@@ -30,7 +31,8 @@ XI0 = np.array([0.3, 0.5, 0.2, 0.1, 0.0, 0.0, 0.0])
 
 def _variants() -> dict[str, Scenario]:
     paper = load_scenario("paper")
-    return {"paper": paper, "paper-ff": load_scenario("paper-ff"),
+    return {"paper": paper, "sinusoid": dataclasses.replace(
+                paper, path=Sinusoid(amplitude=1.5, wavenumber=0.8)),
             "heavier": dataclasses.replace(paper, vehicle=VehicleParams(m=150.0))}  # fmt: skip
 
 
@@ -56,8 +58,8 @@ def test_one_library_serves_every_theta_and_each_solve_uses_its_own(name: str) -
         fun = problem.evaluate(XI0, results[label].x, 0.5)[0]
         assert results[label].fun == pytest.approx(fun, rel=1e-7)
     assert libraries["paper"] is not None
-    assert libraries["paper"] == libraries["paper-ff"] == libraries["heavier"]
-    assert not np.allclose(results["paper"].x, results["paper-ff"].x, atol=1e-6)
+    assert libraries["paper"] == libraries["sinusoid"] == libraries["heavier"]
+    assert not np.allclose(results["paper"].x, results["sinusoid"].x, atol=1e-6)
     assert not np.allclose(results["paper"].x, results["heavier"].x, atol=1e-6)
 
     _forget()  # a fresh set-up on the heavier vehicle alone gives the same solve

@@ -13,8 +13,8 @@ import pytest
 
 import solvers.compiled as compiled
 from formulations import graph_memo
-from formulations.problem import Problem, build_problem
 from formulations.paths import Sinusoid
+from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.vehicle import VehicleParams
 from solvers.barrier import barrier_model
@@ -31,8 +31,8 @@ STEPS = 3
 
 def _variants() -> dict[str, Scenario]:
     paper = load_scenario("paper")
-    return {"paper": paper, "sinusoid": dataclasses.replace(paper, name="sinusoid",
-                                                         path=Sinusoid(amplitude=1.5, wavenumber=0.8)),
+    other = Sinusoid(amplitude=1.5, wavenumber=0.8)
+    return {"paper": paper, "sinusoid": dataclasses.replace(paper, name="sinusoid", path=other),
             "heavier": dataclasses.replace(paper, name="heavier",
                                            vehicle=VehicleParams(m=150.0))}  # fmt: skip
 

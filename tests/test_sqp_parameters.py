@@ -11,8 +11,8 @@ import pytest
 
 import solvers.compiled as compiled
 from formulations import graph_memo
-from formulations.problem import Problem, build_problem
 from formulations.paths import Sinusoid
+from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from solvers.registry import make_solver
 from solvers.sqp.solver import SqpSolver
