@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= reports/out
 
-.PHONY: bench test lint perf-check report clean-out tls-certs figures
+.PHONY: bench bench-full test lint perf-check report clean-out tls-certs figures
 
 # The install goes through uv (installed into .venv by pip first), which resolves as pip does
 # and installs and byte-compiles in parallel (docs/bench.md, "How long"); where uv cannot be had,
@@ -37,16 +37,18 @@ $(STAMP): pyproject.toml Makefile
 	    str(pathlib.Path("$(ACADOS_DIR)/acados").resolve()) + "\n")'
 	touch $(STAMP)
 
-# ONLY=name,name runs those studies of benchmarks/studies/registry.py (python -m benchmarks bench
-# --list prints them). The install is part of the timed study: make bench records it (0 s when .venv is up to
+# make bench runs the core studies (the default study, the timing protocol, the report),
+# make bench-full every study; ONLY=name,name runs those studies of
+# benchmarks/studies/registry.py (python -m benchmarks bench --full --list prints them all).
+# The install is part of the timed study: make bench records it (0 s when .venv is up to
 # date) with every stage's wall and CPU time in $(OUT)/stages.json (benchmarks/studies/bench.py):
 # its start (epoch s) and load, then the shell's `times` (the second line: the install's
 # user and system CPU time) go to $(OUT)/.install for bench to read.
-bench:
+bench bench-full:
 	@mkdir -p $(OUT) && { date +%s.%N; cut -d ' ' -f 1 /proc/loadavg; } > $(OUT)/.install && \
 	$(MAKE) --no-print-directory $(STAMP) && times >> $(OUT)/.install && \
 	$(BIN)/python -m benchmarks bench --out $(OUT) --install-record $(OUT)/.install \
-	    $(if $(ONLY),--only $(ONLY))
+	    $(if $(ONLY),--only $(ONLY),$(if $(filter bench-full,$@),--full))
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -572,4 +572,5 @@ def stage_table(root: Path) -> dict[str, Any] | None:
               "commands"]  # fmt: skip
     result = table(title, header, rows, "stages")
     result["total_s"] = total
+    result["not_run"] = ", ".join(str(t) for t in doc.get("not_run", []))
     return result

@@ -239,3 +239,30 @@ def test_gcc_runs_are_logged_for_the_stage_table(
     assert totals["compiles"] == 1 and totals["compile_s"] >= 0.0
     assert totals["longest_compiles"][0].startswith("bench_log_probe ")
     assert bench.compile_totals(tmp_path / "absent.log")["compiles"] == 0
+
+
+def test_make_bench_runs_the_core_studies_and_bench_full_every_one(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """``bench`` lists (and runs) the default study, the timing protocol and the report;
+    ``--full`` every study; ``--only`` with ``--full`` is refused; the report names what a
+    core run left out."""
+    from benchmarks.cli.main import main
+    from benchmarks.studies.registry import core_names, not_run
+    from reports.tables import stage_table
+
+    assert core_names() == "default,timing,report"
+    assert main(["bench", "--list"]) == 0
+    core = [line for line in capsys.readouterr().out.splitlines() if not line.startswith(" ")]
+    assert [line.split(":")[0] for line in core] == ["default", "timing", "report"]
+    assert main(["bench", "--full", "--list"]) == 0
+    full = [line for line in capsys.readouterr().out.splitlines() if not line.startswith(" ")]
+    assert len(full) == len(studies()) > 3
+    assert main(["bench", "--full", "--only", "horizon", "--list"]) == 2
+    assert "--only and --full exclude each other" in capsys.readouterr().err
+    left = [s.title for s in not_run(core_names().split(","))]
+    assert "real time" in left and "horizon" in left and "report" not in left
+    (tmp_path / "stages.json").write_text(json.dumps(
+        {"started": "-", "not_run": left, "stages": [{"name": "default study", "seconds": 1}]}))
+    table = stage_table(tmp_path)
+    assert table is not None and table["not_run"].startswith("real time, robustness")

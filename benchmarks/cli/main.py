@@ -384,7 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--config", metavar="CONFIG",
                        help="a suite config (as suite --config takes): its solvers")  # fmt: skip
 
-    bench = _command(sub, "bench", "every study of make bench, then the report -> DIR")
+    bench = _command(sub, "bench", "the studies of make bench (--full: of make bench-full), "
+                     "then the report -> DIR")  # fmt: skip
     bench.add_argument("--since", type=_finite_float, default=None,
                        help="epoch seconds when make started (the install stage)")  # fmt: skip
     bench.add_argument("--install-record", type=Path, default=None,
@@ -395,6 +396,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="STUDIES",
         help="comma-separated names of the studies to run (see --list)",
     )
+    bench.add_argument(
+        "--full", action="store_true",
+        help="every study (make bench-full); without it the core ones (make bench)",
+    )  # fmt: skip
     bench.add_argument(
         "--list", action="store_true", help="print the studies, their commands and files, and exit"
     )
@@ -495,15 +500,18 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from benchmarks.studies.bench import run_bench
-    from benchmarks.studies.registry import describe, select_studies
+    from benchmarks.studies.registry import core_names, describe, select_studies
 
-    studies = select_studies(args.only)
+    if args.only is not None and args.full:
+        raise ConfigError("bench: --only and --full exclude each other")
+    only = args.only if args.only is not None else (None if args.full else core_names())
+    studies = select_studies(only)
     if args.list:
         print(describe(studies))
         return 0
     if args.out is None:
         raise ConfigError("bench: --out DIR is required (or --list)")
-    return run_bench(args.out, since=args.since, install=args.install_record, only=args.only)
+    return run_bench(args.out, since=args.since, install=args.install_record, only=only)
 
 
 def _cmd_compile_ahead(args: argparse.Namespace) -> int:

@@ -30,7 +30,7 @@ from typing import Any
 from benchmarks.harness.io import write_json
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import STAGES_JSON
-from benchmarks.studies.registry import ahead_of_time, grouped, select_studies
+from benchmarks.studies.registry import ahead_of_time, grouped, not_run, select_studies
 from solvers.compiled import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -254,7 +254,9 @@ def run_bench(
                         "seconds": round(start - since, 1), "cpu_s": None,
                         "load": round(os.getloadavg()[0], 2), "status": 0,
                         "commands": ["make .venv/.installed"]})  # fmt: skip
+    ran = [s.name for s in select_studies(only)]
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                           "studies": ran, "not_run": [s.title for s in not_run(ran)],
                            "stages": records}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     argv = ahead_argv(only)

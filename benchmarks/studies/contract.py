@@ -35,8 +35,10 @@ class Study:
     paths), ``alone`` (whether it runs with the machine to itself, its numbers being
     timings, or may share it with its neighbours that need not run alone), ``order`` (its
     place in ``make bench``, smallest first), the solver set-ups it builds (``setups``, for
-    ``bench`` to compile ahead; None: none worth it) and its own sub-command, if it has one
-    (``command``; the name is the study's)."""
+    ``bench`` to compile ahead; None: none worth it), its own sub-command, if it has one
+    (``command``; the name is the study's), and ``core``: whether ``make bench`` runs it
+    (the studies that answer the report's questions: which solver, which weighting, at what
+    cost); ``make bench-full`` runs every study."""
 
     name: str
     title: str
@@ -47,6 +49,7 @@ class Study:
     order: float = 0.0
     setups: Callable[[], list[Any]] | None = None
     command: Command | None = None
+    core: bool = False
 
     def commands(self, out: str) -> Argv:
         """Its argument lists of ``python -m benchmarks`` writing into ``out``."""

@@ -20,7 +20,7 @@ from formulations.errors import ConfigError
 
 REPORT = Study("report", "report", "report.md and report.html",
                lambda d: (("report", d),), ("report.md", "report.html"),
-               order=float("inf"))  # fmt: skip
+               order=float("inf"), core=True)  # fmt: skip
 """The last stage: the report, reading every other study's results."""
 
 
@@ -40,6 +40,17 @@ def studies() -> tuple[Study, ...]:
 
 def study_names() -> list[str]:
     return [s.name for s in studies()]
+
+
+def core_names() -> str:
+    """The studies ``make bench`` runs (the core ones and the report), comma-separated as
+    ``--only`` takes them; ``make bench-full`` runs every study."""
+    return ",".join(s.name for s in studies() if s.core)
+
+
+def not_run(names: list[str]) -> list[Study]:
+    """The studies of the registry (the report aside) whose names are not in ``names``."""
+    return [s for s in studies() if s.name not in names and s is not REPORT]
 
 
 def select_studies(only: str | None) -> list[Study]:

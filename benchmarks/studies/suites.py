@@ -28,7 +28,7 @@ def _setups(config: str) -> Callable[[], list[Any]]:
 STUDIES = (
     Study("default", "default study",
           "every solver, the paper's weightings, paper and paper-ff",
-          suite_argv("default"), (RESULTS_CSV,), order=10),
+          suite_argv("default"), (RESULTS_CSV,), order=10, core=True),
     Study("realtime", "real time",
           "the deadline mode: every scenario against the 100 ms period; the runs whose "
           "deadline never acted are also the scenarios' nominal results",

@@ -56,8 +56,8 @@ from solvers.registry import make_solver
 PASSES = 3
 """Timed passes; each figure's interval is over them."""
 WARMUP_PASSES = 1
-STEPS = 100
-"""Steps of each timed closed loop (10 s of the 20 s run: the approach and path
+STEPS = 60
+"""Steps of each timed closed loop (6 s of the 20 s run: the approach and path
 following): the first steps of the stored run, replayed exactly."""
 REPLAY_TOLERANCE = 1e-9
 """Largest difference of an applied input to the stored run's, relative to the input's
@@ -418,6 +418,7 @@ STUDIES = (
           "the default study's fixed and logistic runs timed again on one pinned CPU, every "
           "solver set up first, the solvers interleaved pass by pass (the report's step times)",
           lambda d: (("timing", "--out", d),), (TIMING_CSV, TIMING_CONDITIONS_JSON), order=100,
+          core=True,
           command=Command("time a stored study's runs again on one pinned CPU, solvers "
                           "interleaved pass by pass -> DIR/timing.csv", EXAMPLES,
                           _add_arguments, _main)),
