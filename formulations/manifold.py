@@ -9,7 +9,7 @@ from __future__ import annotations
 import casadi as ca
 
 from formulations.paths import Path
-from formulations.vehicle import VehicleParams, inverse_dynamics
+from formulations.vehicle import ModelTerms, inverse_dynamics
 
 
 def manifold_state(path: Path, s: ca.SX, sdot: ca.SX) -> ca.SX:
@@ -30,8 +30,9 @@ def desired_path_speed(path: Path, s: ca.SX, surge: float | ca.SX) -> ca.SX:
     return surge / ca.norm_2(dp)
 
 
-def feedforward_thrust(vehicle: VehicleParams, path: Path, s: ca.SX, sdot: ca.SX) -> ca.SX:
-    """Thrust (3,) that holds the vehicle on the manifold at constant path speed ``sdot``.
+def feedforward_thrust(vehicle: ModelTerms, path: Path, s: ca.SX, sdot: ca.SX) -> ca.SX:
+    """Inputs (3,) that hold the vehicle on the manifold at constant path speed ``sdot``
+    (the thrust; a matrix vehicle's inputs ``B^-1 tau``).
 
     Inverse dynamics at ``v = 0, u = p_u, r = p_r`` with ``u' = dp_u/ds sdot`` and
     ``r' = dp_r/ds sdot`` (docs/problem.md, the ``deviation`` input penalty).

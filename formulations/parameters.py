@@ -3,11 +3,13 @@ functions take as their last input instead of holding them as constants.
 
 ``theta`` (docs/problem.md, Runtime parameters) is, in this order: the path's parameters
 (its kind's :attr:`~formulations.paths.Path.parameters`, e.g. a sinusoid's amplitude and
-wavenumber), the prediction vehicle's coefficients (every field of
-:class:`~formulations.vehicle.VehicleParams`), the desired surge ``surge_ref`` (m/s) and the
-feed-forward switch ``feedforward`` (1 for the ``deviation`` input penalty, 0 for
-``absolute``). What stays in the graphs' structure is :func:`structure_key`: the path's kind
-(and a spline's waypoints), the horizon, dt, the cost weights, the bounds and the current
+wavenumber), the prediction vehicle's coefficients (a diagonal vehicle: every field of
+:class:`~formulations.vehicle.VehicleParams`; a matrix vehicle: the 3x3 matrices of
+:data:`~formulations.matrix_vehicle.TERMS`, row by row, ``M^-1``, ``M^-1 B`` and ``B^-1``
+computed at set-up), the desired surge ``surge_ref`` (m/s) and the feed-forward switch
+``feedforward`` (1 for the ``deviation`` input penalty, 0 for ``absolute``). What stays in
+the graphs' structure is :func:`structure_key`: the path's kind (and a spline's waypoints),
+the vehicle's model kind, the horizon, dt, the cost weights, the bounds and the current
 estimate. Two scenarios with the same structure key have the same parametric functions, so
 a solver that compiles them with ``theta`` as an input builds one library for both.
 """
@@ -22,9 +24,10 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formulations.matrix_vehicle import MatrixTerms, MatrixVehicle, term_names
 from formulations.paths import Path
 from formulations.scenario import Scenario
-from formulations.vehicle import VehicleParams
+from formulations.vehicle import VehicleParams, model_kind
 
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
@@ -36,37 +39,50 @@ STRUCTURE_FIELDS = ("horizon", "dt", "cost_weights", "bounds", "estimate_current
 """The scenario fields (beside the path's structure) that shape the problem's graphs."""
 
 
+def _vehicle_names(scenario: Scenario) -> tuple[str, ...]:
+    if isinstance(scenario.vehicle, VehicleParams):
+        return VEHICLE_FIELDS
+    return term_names()
+
+
 def parameter_names(scenario: Scenario) -> tuple[str, ...]:
-    """The names of ``theta``'s entries: ``path.<field>``, ``vehicle.<field>``,
-    ``surge_ref``, ``feedforward``."""
+    """The names of ``theta``'s entries: ``path.<field>``, ``vehicle.<field>`` (a matrix
+    vehicle's ``vehicle.<term>.<i><j>``), ``surge_ref``, ``feedforward``."""
     return (*(f"path.{n}" for n in scenario.path.parameters),
-            *(f"vehicle.{n}" for n in VEHICLE_FIELDS), "surge_ref", "feedforward")  # fmt: skip
+            *(f"vehicle.{n}" for n in _vehicle_names(scenario)), "surge_ref",
+            "feedforward")  # fmt: skip
 
 
 def parameter_values(scenario: Scenario) -> FloatArray:
     """``theta`` of ``scenario`` (see :func:`parameter_names`)."""
-    path = scenario.path
-    return np.array([*(float(getattr(path, n)) for n in path.parameters),
-                     *(float(getattr(scenario.vehicle, n)) for n in VEHICLE_FIELDS),
+    path, vehicle = scenario.path, scenario.vehicle
+    if isinstance(vehicle, VehicleParams):
+        coefficients = [float(getattr(vehicle, n)) for n in VEHICLE_FIELDS]
+    else:
+        coefficients = [float(v) for v in vehicle.term_values()]
+    return np.array([*(float(getattr(path, n)) for n in path.parameters), *coefficients,
                      float(scenario.surge_ref),
                      1.0 if scenario.input_penalty == "deviation" else 0.0])  # fmt: skip
 
 
 def structure_key(scenario: Scenario) -> tuple[object, ...]:
     """What the parametric functions of ``scenario``'s problem are built from: the path
-    with its parameters set to zero (its kind and structure), and :data:`STRUCTURE_FIELDS`."""
-    return (scenario.path.structure(), *(getattr(scenario, n) for n in STRUCTURE_FIELDS))
+    with its parameters set to zero (its kind and structure), the vehicle's model kind
+    (``diagonal`` or ``matrix``), and :data:`STRUCTURE_FIELDS`."""
+    return (scenario.path.structure(), model_kind(scenario.vehicle),
+            *(getattr(scenario, n) for n in STRUCTURE_FIELDS))  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
 class SymbolicParts:
     """The parts of a scenario that ``theta`` holds, as expressions of the symbol ``theta``:
     the path and vehicle (copies whose parameter fields are entries of ``theta``), the
-    desired surge (m/s) and the feed-forward switch."""
+    desired surge (m/s) and the feed-forward switch. A matrix vehicle is its
+    :class:`~formulations.matrix_vehicle.MatrixTerms` of ``theta``'s entries."""
 
     theta: ca.SX
     path: Path
-    vehicle: VehicleParams
+    vehicle: VehicleParams | MatrixTerms
     surge_ref: ca.SX
     feedforward: ca.SX
 
@@ -78,8 +94,12 @@ def symbolic_parts(scenario: Scenario) -> SymbolicParts:
     theta = ca.SX.sym("theta", len(names))
     n_path = len(scenario.path.parameters)
     path = scenario.path.with_symbols(theta[:n_path])
-    vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS,
-                            theta[n_path:n_path + len(VEHICLE_FIELDS)])  # fmt: skip
+    entries = theta[n_path : len(names) - 2]
+    vehicle: VehicleParams | MatrixTerms
+    if isinstance(scenario.vehicle, MatrixVehicle):
+        vehicle = MatrixTerms.of_entries(entries)
+    else:
+        vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS, entries)
     return SymbolicParts(theta, path, vehicle, theta[-2], theta[-1])
 
 

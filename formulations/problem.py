@@ -44,7 +44,7 @@ from formulations.parameters import (
     symbolic_parts,
 )
 from formulations.scenario import NU, NX, Scenario
-from formulations.vehicle import vehicle_ode
+from formulations.vehicle import VehicleParams, as_matrix_vehicle, vehicle_ode
 
 FloatArray = NDArray[np.float64]
 
@@ -348,10 +348,12 @@ def _problem_of(*key: object) -> Problem:
 
 
 @per_process
-def _parametric_of(path: object, *key: object) -> ParametricFunctions:
-    """The parametric functions of a :func:`~formulations.parameters.structure_key`."""
+def _parametric_of(path: object, kind: object, *key: object) -> ParametricFunctions:
+    """The parametric functions of a :func:`~formulations.parameters.structure_key` (the
+    vehicle a template of its model kind: ``theta`` holds every coefficient)."""
     fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key, strict=True))
-    return _build_parametric(Scenario(path=path, **fields))  # type: ignore[arg-type]
+    vehicle = VehicleParams() if kind == "diagonal" else as_matrix_vehicle(VehicleParams())
+    return _build_parametric(Scenario(path=path, vehicle=vehicle, **fields))  # type: ignore[arg-type]
 
 
 def _build_parametric(scenario: Scenario) -> ParametricFunctions:

@@ -16,6 +16,8 @@ from pathlib import Path as FsPath
 from typing import Any, Literal, get_args
 
 from formulations.errors import ConfigError, did_you_mean, unknown_key
+from formulations.matrix_vehicle import MATRIX_FIELDS, MatrixVehicle, matrix_vehicle_from_mapping
+from formulations.named_vehicles import NAMED_VEHICLES, NamedVehicle
 from formulations.paths import (
     Circle,
     Lemniscate,
@@ -27,7 +29,7 @@ from formulations.paths import (
     path_to_mapping,
 )
 from formulations.toml_files import dumps_toml, read_toml
-from formulations.vehicle import VehicleParams, check_vehicle
+from formulations.vehicle import Vehicle, VehicleParams, check_vehicle
 
 InputPenalty = Literal["absolute", "deviation"]
 """``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
@@ -147,9 +149,10 @@ class Scenario:
         Identifier used in results.
     path : Path
         The geometric path.
-    vehicle : VehicleParams
-        Coefficients of the prediction model.
-    plant_vehicle : VehicleParams
+    vehicle : VehicleParams or MatrixVehicle
+        Coefficients of the prediction model (the Falcon's diagonal kind or a matrix
+        vehicle; the inputs ``w[:3]`` are the vehicle's own).
+    plant_vehicle : VehicleParams or MatrixVehicle
         Coefficients of the simulated truth (equal to ``vehicle`` unless mismatch is studied).
     input_penalty : {"absolute", "deviation"}
         Input reference in the cost.
@@ -178,8 +181,8 @@ class Scenario:
 
     name: str = "paper"
     path: Path = field(default_factory=Sinusoid)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    plant_vehicle: VehicleParams = field(default_factory=VehicleParams)
+    vehicle: Vehicle = field(default_factory=VehicleParams)
+    plant_vehicle: Vehicle = field(default_factory=VehicleParams)
     input_penalty: InputPenalty = "absolute"
     dt: float = 0.1
     horizon: int = 10
@@ -292,6 +295,37 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "thrust-500N": _beyond("thrust-500N", plant=PlantDisturbance(thrust_limit=500.0)),
 }  # fmt: skip
 
+
+def vehicle_scenario(named: NamedVehicle) -> Scenario:
+    """``vehicle-NAME``: paper-ff (the sinusoid, the deviation input penalty, the paper's
+    weights) on the named vehicle, the path, initial position and sampling period scaled
+    by its :attr:`~formulations.named_vehicles.NamedVehicle.path_scale` and ``dt``, its
+    input bounds, the input weights scaled by its ``input_weight_scale``."""
+    base, k = _paper_ff(), named.path_scale
+    w = base.cost_weights
+    scale = (*named.input_weight_scale, 1.0)
+    weights = dataclasses.replace(
+        w,
+        R1=tuple(r * c for r, c in zip(w.R1, scale, strict=True)),
+        R2=tuple(r * c for r, c in zip(w.R2, scale, strict=True)),
+    )
+    hi = named.thrust_bounds
+    return dataclasses.replace(
+        base, name=f"vehicle-{named.name}", vehicle=named.vehicle, plant_vehicle=named.vehicle,
+        path=Sinusoid(amplitude=k, wavenumber=1.0 / k), dt=named.dt,
+        duration_s=named.duration_s, cost_weights=weights,
+        initial_state=tuple(v * k if i < 2 else v for i, v in enumerate(base.initial_state)),
+        bounds=InputBounds(lower=(-hi[0], -hi[1], -hi[2], base.bounds.lower[3]),
+                           upper=(hi[0], hi[1], hi[2], base.bounds.upper[3])),
+    )  # fmt: skip
+
+
+def _of_vehicle(named: NamedVehicle) -> Callable[[], Scenario]:
+    return lambda: vehicle_scenario(named)
+
+
+NAMED_SCENARIOS.update({f"vehicle-{v.name}": _of_vehicle(v) for v in NAMED_VEHICLES.values()})
+
 _TOP_KEYS = {
     "name", "base", "input_penalty", "dt", "horizon", "duration_s", "surge_ref",
     "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "cost_weights",
@@ -308,13 +342,39 @@ def _table(doc: Mapping[str, Any], key: str) -> dict[str, Any]:
     return dict(value)
 
 
-def _vehicle(base: VehicleParams, table: dict[str, Any], key: str) -> VehicleParams:
-    known = {f.name for f in dataclasses.fields(VehicleParams)}
+MODELS = ("diagonal", "matrix")
+"""The vehicle model kinds of a ``[vehicle]`` table's ``model``."""
+_MATRIX_KEYS = {*MATRIX_FIELDS, "inputs", "units", "model", "base"}
+
+
+def _vehicle(base: Vehicle, table: dict[str, Any], key: str) -> Vehicle:
+    """The vehicle of a ``[vehicle]`` (or ``[plant_vehicle]``) table over ``base``: its
+    ``base`` (a named vehicle) and ``model`` (``diagonal`` or ``matrix``) choose what the
+    other keys override; without them the table overrides ``base``'s fields."""
+    if "base" in table:
+        name = table.pop("base")
+        if not isinstance(name, str) or name not in NAMED_VEHICLES:
+            raise ConfigError(f"{key}.base: unknown vehicle {name!r} (known: "
+                              f"{', '.join(NAMED_VEHICLES)})"
+                              + did_you_mean(name, NAMED_VEHICLES))  # fmt: skip
+        base = NAMED_VEHICLES[name].vehicle
+    model = table.get("model", "matrix" if isinstance(base, MatrixVehicle) else "diagonal")
+    if model not in MODELS:
+        raise ConfigError(f"{key}.model: expected one of {', '.join(MODELS)}, got {model!r}")
+    if model == "matrix":
+        for name in table:
+            if name not in _MATRIX_KEYS:
+                raise unknown_key(key, name, _MATRIX_KEYS)
+        start = base if isinstance(base, MatrixVehicle) else None
+        return matrix_vehicle_from_mapping(table, key, start)
+    table.pop("model", None)
+    diagonal = base if isinstance(base, VehicleParams) else VehicleParams()
+    known = {f.name for f in dataclasses.fields(VehicleParams)} | {"model", "base"}
     for name in table:
         if name not in known:
             raise unknown_key(key, name, known)
-    check_vehicle({**dataclasses.asdict(base), **table}, key)  # the table's name in errors
-    return dataclasses.replace(base, **table)
+    check_vehicle({**dataclasses.asdict(diagonal), **table}, key)  # the table's name in errors
+    return dataclasses.replace(diagonal, **table)
 
 
 def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> Scenario:

@@ -9,7 +9,9 @@ docs/problem.md)::
     M_psi r' - (M_x - M_y) u v + N_r r + D_r r|r| = F_r
 
 The functions accept CasADi symbols or numbers, so the same lines serve the prediction model,
-the plant and the feed-forward thrust.
+the plant and the feed-forward thrust. :func:`vehicle_ode` and :func:`inverse_dynamics` also
+take a matrix vehicle (:mod:`formulations.matrix_vehicle`), of which the Falcon is the
+diagonal case.
 """
 
 from __future__ import annotations
@@ -22,6 +24,13 @@ from typing import Any
 import casadi as ca
 
 from formulations.errors import ConfigError
+from formulations.matrix_vehicle import (
+    MatrixTerms,
+    MatrixVehicle,
+    diagonal_matrix,
+    matrix_acceleration,
+    matrix_inverse_dynamics,
+)
 
 
 @dataclass(frozen=True)
@@ -125,15 +134,50 @@ def inertia(p: VehicleParams) -> ca.DM | ca.SX:
     return ca.vertcat(p.M_x, p.M_y, p.M_psi)
 
 
-def vehicle_ode(p: VehicleParams, x: ca.SX, tau: ca.SX) -> ca.SX:
-    """Time derivative of the 6-state ``x`` under thrust ``tau`` (continuous model, eq. 4)."""
+Vehicle = VehicleParams | MatrixVehicle
+"""A vehicle of either model kind: the Falcon's diagonal one or the matrix one."""
+ModelTerms = VehicleParams | MatrixVehicle | MatrixTerms
+"""What the model's functions take: a vehicle, or a matrix vehicle's (symbolic) terms."""
+
+
+def model_kind(vehicle: Vehicle) -> str:
+    """``"diagonal"`` (:class:`VehicleParams`) or ``"matrix"`` (:class:`MatrixVehicle`)."""
+    return "diagonal" if isinstance(vehicle, VehicleParams) else "matrix"
+
+
+def _terms(p: MatrixVehicle | MatrixTerms) -> MatrixTerms:
+    return p.terms() if isinstance(p, MatrixVehicle) else p
+
+
+def vehicle_ode(p: ModelTerms, x: ca.SX, tau: ca.SX) -> ca.SX:
+    """Time derivative of the 6-state ``x`` under the inputs ``tau`` (continuous model,
+    eq. 4; for a matrix vehicle ``tau`` is its inputs ``f``)."""
     psi = x[2]
     u, v, r = x[3], x[4], x[5]
     eta_dot = ca.vertcat(u * ca.cos(psi) - v * ca.sin(psi), u * ca.sin(psi) + v * ca.cos(psi), r)
-    nu_dot = (tau - hydrodynamic_load(p, x[3:6])) / inertia(p)
+    if isinstance(p, VehicleParams):
+        nu_dot = (tau - hydrodynamic_load(p, x[3:6])) / inertia(p)
+    else:
+        nu_dot = matrix_acceleration(_terms(p), x[3:6], tau)
     return ca.vertcat(eta_dot, nu_dot)
 
 
-def inverse_dynamics(p: VehicleParams, nu: ca.SX, nu_dot: ca.SX) -> ca.SX:
-    """Thrust that produces the body acceleration ``nu_dot`` at velocity ``nu`` (3,)."""
-    return inertia(p) * nu_dot + hydrodynamic_load(p, nu)
+def inverse_dynamics(p: ModelTerms, nu: ca.SX, nu_dot: ca.SX) -> ca.SX:
+    """Inputs that produce the body acceleration ``nu_dot`` at velocity ``nu`` (3,): the
+    thrust, or for a matrix vehicle its inputs ``f = B^-1 tau``."""
+    if isinstance(p, VehicleParams):
+        return inertia(p) * nu_dot + hydrodynamic_load(p, nu)
+    out: ca.SX = matrix_inverse_dynamics(_terms(p), nu, nu_dot)
+    return out
+
+
+def as_matrix_vehicle(p: VehicleParams) -> MatrixVehicle:
+    """The diagonal vehicle ``p`` written as a matrix vehicle: ``M = diag(M_x, M_y, M_psi)``,
+    ``D_linear = diag(X_u, Y_v, N_r)``, ``D_quadratic = diag(D_u, D_v, D_r)``, ``B = I``."""
+    return MatrixVehicle(
+        M=diagonal_matrix((p.M_x, p.M_y, p.M_psi)),
+        D_linear=diagonal_matrix((p.X_u, p.Y_v, p.N_r)),
+        D_quadratic=diagonal_matrix((p.D_u, p.D_v, p.D_r)),
+        B=diagonal_matrix((1.0, 1.0, 1.0)),
+        inputs=("F_u", "F_v", "F_r"), units=("N", "N", "N m"),
+    )  # fmt: skip

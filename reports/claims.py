@@ -20,6 +20,7 @@ import pandas as pd
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.studies.files import HORIZON_CSV
 from formulations.scenario import Scenario
+from formulations.vehicle import VehicleParams
 from reports.analysis import median_step_ms
 from reports.common import (
     PAPER_SCENARIOS,
@@ -90,8 +91,9 @@ def surge_claim(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> Claim | None
 
 def _holding_thrust(scenario: Scenario, surge: float) -> float:
     """The surge force (N) that holds ``surge`` (m/s) straight ahead in still water:
-    the vehicle's drag ``X_u u + D_u u |u|``."""
+    the vehicle's drag ``X_u u + D_u u |u|`` (the paper's scenarios: a diagonal vehicle)."""
     v = scenario.vehicle
+    assert isinstance(v, VehicleParams), "the paper's scenarios have the Falcon"
     return v.X_u * surge + v.D_u * surge * abs(surge)
 
 

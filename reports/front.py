@@ -17,7 +17,7 @@ from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
-from formulations.vehicle import VehicleParams
+from formulations.vehicle import Vehicle, VehicleParams
 from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
 from reports.common import (
     PAPER_SCENARIOS,
@@ -362,8 +362,11 @@ def _penalty_text(sc: Scenario) -> str:
             else "the deviation from the feed-forward input")  # fmt: skip
 
 
-def _changed(vehicle: VehicleParams) -> str:
-    """The coefficients that differ from the Falcon's, ``m 139.2, I_z 15.72``; "" if none."""
+def _changed(vehicle: Vehicle) -> str:
+    """The coefficients that differ from the Falcon's, ``m 139.2, I_z 15.72``; "" if none
+    (a matrix vehicle: ``a matrix vehicle with inputs ...``)."""
+    if not isinstance(vehicle, VehicleParams):
+        return f"a matrix vehicle with inputs {', '.join(vehicle.inputs)}"
     falcon = VehicleParams()
     return ", ".join(f"{f.name} {getattr(vehicle, f.name):g}" for f in fields(vehicle)
                      if getattr(vehicle, f.name) != getattr(falcon, f.name))  # fmt: skip

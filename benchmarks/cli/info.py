@@ -1,5 +1,6 @@
 """Commands that describe or prepare rather than measure: ``solvers`` (every solver, its
-options with defaults and units, its QP backends) and ``tls-certs`` (a private CA and the
+options with defaults and units, its QP backends), ``vehicles`` (the named vehicles) and
+``tls-certs`` (a private CA and the
 certificates of a TLS Dask cluster)."""
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ examples:
   python -m benchmarks solvers sqp pmp-rt
   python -m benchmarks solvers examples/single_shooting.py:SingleShootingSolver
 """,
+    "vehicles": """
+examples:
+  # the named vehicles (the Falcon first): model kind, mass, inputs, source
+  python -m benchmarks vehicles
+  # one of them on its scenario (the sinusoid at the vehicle's scale, paper-ff's cost)
+  python -m benchmarks run --solver pmp --scenario vehicle-supply --out runs/supply
+""",
     "tls-certs": """
 examples:
   # a private CA and the scheduler's, workers' and client's certificates -> tls/
@@ -42,6 +50,11 @@ def add_info_parsers(command: Callable[[str, str], Any], count: Callable[[str], 
     solvers.add_argument("names", nargs="*", metavar="SOLVER",
                          help="registered names or plugins (default: every registered "
                          "solver)")  # fmt: skip
+    command(
+        "vehicles",
+        "list the named vehicles (model kind, mass, inputs, source); "
+        "each NAME has the scenario vehicle-NAME",
+    )
     certs = command("tls-certs", "a private CA and TLS certificates for a Dask cluster -> DIR")
     certs.add_argument("--out", required=True, type=Path, help="the folder (must not hold a CA)")
     certs.add_argument("--days", type=count, default=365,
@@ -109,6 +122,30 @@ def _cmd_solvers(args: argparse.Namespace) -> int:
     return 0
 
 
+def vehicle_lines() -> list[str]:
+    """One line per named vehicle, the Falcon first: name, model kind, mass, inputs
+    (units) and source."""
+    from formulations.named_vehicles import NAMED_VEHICLES
+    from formulations.vehicle import VehicleParams
+
+    rows = [("name", "model", "mass (kg)", "inputs", "source")]
+    for v in NAMED_VEHICLES.values():
+        if isinstance(v.vehicle, VehicleParams):
+            inputs = "F_u (N), F_v (N), F_r (N m)"
+        else:
+            inputs = ", ".join(f"{n} ({u})" for n, u in zip(v.vehicle.inputs, v.vehicle.units,
+                                                            strict=True))  # fmt: skip
+        rows.append((v.name, v.model, f"{v.mass:g}", inputs, v.source))
+    return _table(rows)
+
+
+def _cmd_vehicles(args: argparse.Namespace) -> int:
+    print("\n".join([*vehicle_lines(), "",
+                     "each NAME has the scenario vehicle-NAME (docs/problem.md, Named "
+                     "vehicles; docs/scenarios.md)"]))  # fmt: skip
+    return 0
+
+
 def _cmd_tls_certs(args: argparse.Namespace) -> int:
     from benchmarks.harness.io import check_output_dir
     from benchmarks.harness.tls import check_certificate_dir, make_certificates
@@ -134,5 +171,5 @@ def _cmd_tls_certs(args: argparse.Namespace) -> int:
 
 
 INFO_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
-    "solvers": _cmd_solvers, "tls-certs": _cmd_tls_certs,
+    "solvers": _cmd_solvers, "vehicles": _cmd_vehicles, "tls-certs": _cmd_tls_certs,
 }  # fmt: skip

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
 from formulations.scenario import NU, NX, PlantDisturbance, Scenario
-from formulations.vehicle import VehicleParams, vehicle_ode
+from formulations.vehicle import Vehicle, vehicle_ode
 
 
 def vehicle_dynamics(scenario: Scenario) -> ca.Function:
@@ -29,7 +29,7 @@ def vehicle_dynamics(scenario: Scenario) -> ca.Function:
     return _vehicle_dynamics(scenario.plant, scenario.plant_vehicle)
 
 
-def _vehicle_dynamics(plant: PlantDisturbance, vehicle: VehicleParams) -> ca.Function:
+def _vehicle_dynamics(plant: PlantDisturbance, vehicle: Vehicle) -> ca.Function:
     x, tau, t = ca.SX.sym("x", 6), ca.SX.sym("tau", 3), ca.SX.sym("t")
     cx, cy = plant.current
     turn = plant.current_turn_rate * t
@@ -60,7 +60,7 @@ def rk4_step(
 
 
 @per_process
-def _rk4_step(plant: PlantDisturbance, vehicle_params: VehicleParams, h_total: float, n: int
+def _rk4_step(plant: PlantDisturbance, vehicle_params: Vehicle, h_total: float, n: int
               ) -> ca.Function:  # fmt: skip
     xi = ca.SX.sym("xi", NX)
     w = ca.SX.sym("w", NU)

@@ -1,0 +1,151 @@
+"""The matrix vehicle: the Falcon as its diagonal case, the refusals of bad matrices, the
+supply vessel against its published linear model, and the named vehicles' scenarios."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from benchmarks.harness.plant import rk4_step
+from formulations.errors import ConfigError
+from formulations.named_vehicles import (
+    GRAVITY,
+    NAMED_VEHICLES,
+    SUPPLY_BOUNDS,
+    SUPPLY_D_BIS,
+    SUPPLY_LENGTH,
+    SUPPLY_M_BIS,
+    SUPPLY_MASS,
+)
+from formulations.problem import FUNCTIONS, build_problem
+from formulations.scenario import NAMED_SCENARIOS, scenario_from_mapping
+from formulations.vehicle import VehicleParams, as_matrix_vehicle
+
+FALCON_TABLE: dict[str, Any] = {
+    "model": "matrix", "M": [[283.6, 0, 0], [0, 593.2, 0], [0, 0, 29.0]],
+    "D_linear": [[26.9, 0, 0], [0, 35.8, 0], [0, 0, 3.5]],
+    "D_quadratic": [[241.3, 0, 0], [0, 503.8, 0], [0, 0, 76.9]],
+    "B": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "inputs": ["F_u", "F_v", "F_r"],
+    "units": ["N", "N", "N m"],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["paper", "paper-ff", "current-ofs"])
+def test_the_falcon_as_a_matrix_vehicle_has_the_same_functions(name: str) -> None:
+    diagonal = NAMED_SCENARIOS[name]()
+    assert isinstance(diagonal.vehicle, VehicleParams)
+    matrix = as_matrix_vehicle(diagonal.vehicle)
+    a = build_problem(diagonal)
+    b = build_problem(dataclasses.replace(diagonal, vehicle=matrix, plant_vehicle=matrix))
+    assert b.parametric is not a.parametric  # its own graphs, not the diagonal ones
+    rng = np.random.default_rng(7)
+    for fn in FUNCTIONS:
+        fa, fb = getattr(a, fn), getattr(b, fn)
+        for _ in range(3):
+            args = [ca.DM(rng.uniform(-1.0, 1.0, fa.sparsity_in(i).shape))
+                    for i in range(fa.n_in())]  # fmt: skip
+            for x, y in zip(fa.call(args), fb.call(args), strict=True):
+                np.testing.assert_allclose(np.array(y), np.array(x), rtol=1e-12, atol=1e-12,
+                                           err_msg=fn)  # fmt: skip
+
+
+def test_the_falcons_named_scenarios_keep_the_diagonal_model() -> None:
+    paper = build_problem(NAMED_SCENARIOS["paper"]())
+    assert "vehicle.m" in paper.parametric.theta_names
+    assert build_problem(NAMED_SCENARIOS["vehicle-falcon"]()).parametric is paper.parametric
+
+
+def test_a_non_identity_b_maps_the_inputs() -> None:
+    """The same vehicle with its inputs halved in B gives the same motion under twice the
+    inputs, and its feed-forward input is twice as large."""
+    sc = NAMED_SCENARIOS["paper-ff"]()
+    assert isinstance(sc.vehicle, VehicleParams)
+    base = as_matrix_vehicle(sc.vehicle)
+    half = dataclasses.replace(base, B=((0.5, 0, 0), (0, 0.5, 0), (0, 0, 0.5)))
+    a = build_problem(dataclasses.replace(sc, vehicle=base))
+    b = build_problem(dataclasses.replace(sc, vehicle=half))
+    xi = np.array([0.3, 0.1, 0.2, 0.8, 0.05, 0.1, 0.4])
+    w = np.array([100.0, -50.0, 20.0, 1.0])
+    np.testing.assert_allclose(np.array(b.ode(xi, [*(2 * w[:3]), w[3]])),
+                               np.array(a.ode(xi, w)), rtol=1e-13)  # fmt: skip
+    # the residual's input part: w - w_ff; zero w shows -w_ff
+    ra = np.array(a.stage_residual(xi, np.zeros(4), 0.4, 1.0, 1.0)).ravel()
+    rb = np.array(b.stage_residual(xi, np.zeros(4), 0.4, 1.0, 1.0)).ravel()
+    np.testing.assert_allclose(rb[7:10], 2 * ra[7:10], rtol=1e-12)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"M": [[283.6, 1, 0], [0, 593.2, 0], [0, 0, 29.0]]}, "vehicle.M: must be symmetric"),
+    ({"M": [[283.6, 0, 0], [0, -593.2, 0], [0, 0, 29.0]]}, "vehicle.M: must be positive definite"),
+    ({"D_linear": [[26.9, 0, 0], [0, 35.8, 80], [0, 0, 3.5]]}, "vehicle.D_linear: adds energy"),
+    ({"D_quadratic": [[241.3, 0, 0], [0, -1, 0], [0, 0, 76.9]]},
+     "vehicle.D_quadratic[1][1]: adds energy"),
+    ({"D_cubic": [[0, 0, 0], [0, 0, 0], [0, 0, -2]]}, "vehicle.D_cubic[2][2]: adds energy"),
+    ({"B": [[1, 0, 0], [0, 1, 0], [1, 1, 0]]}, "vehicle.B: must be invertible"),
+    ({"B": [[1, 0], [0, 1]]}, "vehicle.B: expected a 3x3 matrix"),
+    ({"M": [[283.6, 0, 0], [0, 593.2], [0, 0, 29.0]]}, "vehicle.M[1]: expected a row of 3"),
+    ({"D_linear": [[26.9, 0, 0], [0, math.nan, 0], [0, 0, 3.5]]},
+     "vehicle.D_linear[1][1]: must be finite"),
+    ({"units": ["N", "N"]}, "vehicle.units: expected 3 non-empty strings"),
+    ({"units": None}, "vehicle.units: required"),
+    ({"model": "tensor"}, "vehicle.model: expected one of diagonal, matrix"),
+    ({"X_u": 3.0}, "vehicle.X_u: unknown key"),
+])  # fmt: skip
+def test_a_bad_matrix_vehicle_is_refused_naming_the_field(change: dict[str, Any],
+                                                          message: str) -> None:  # fmt: skip
+    table = {**FALCON_TABLE, **change}
+    table = {k: v for k, v in table.items() if v is not None}
+    with pytest.raises(ConfigError, match=f"^{message}".replace("[", r"\[").replace("]", r"\]")):
+        scenario_from_mapping({"vehicle": table})
+
+
+def test_a_plant_table_names_itself_and_a_named_vehicle_is_a_base() -> None:
+    with pytest.raises(ConfigError, match=r"^plant_vehicle\.M: must be positive definite"):
+        scenario_from_mapping({"plant_vehicle": {**FALCON_TABLE, "M": [[1, 0, 0], [0, 1, 0],
+                                                                       [0, 0, -1]]}})  # fmt: skip
+    sc = scenario_from_mapping({"vehicle": {"base": "supply", "D_cubic": [[1, 0, 0], [0, 0, 0],
+                                                                         [0, 0, 0]]}})  # fmt: skip
+    assert sc.vehicle.M == NAMED_VEHICLES["supply"].vehicle.M  # type: ignore[union-attr]
+    assert sc.plant_vehicle == sc.vehicle
+
+
+def test_the_supply_vessel_is_its_published_model() -> None:
+    """M and D_linear are the bis matrices of Fossen, Sagatun and Sorensen (1996)
+    dimensionalised; from rest under a constant surge force the plant follows the
+    published linear model's u(t) = X/d11 (1 - exp(-d11 t / m11)), and under a constant
+    force in every axis it settles at the linear model's nu = D^-1 tau."""
+    v = NAMED_VEHICLES["supply"].vehicle
+    t_inv = np.diag([1.0, 1.0, SUPPLY_LENGTH])
+    M = SUPPLY_MASS * t_inv @ np.array(SUPPLY_M_BIS) @ t_inv
+    D = SUPPLY_MASS * math.sqrt(GRAVITY / SUPPLY_LENGTH) * t_inv @ np.array(SUPPLY_D_BIS) @ t_inv
+    np.testing.assert_allclose(np.array(v.M), M, rtol=1e-15)  # type: ignore[union-attr]
+    np.testing.assert_allclose(np.array(v.D_linear), D, rtol=1e-15)  # type: ignore[union-attr]
+    sc = NAMED_SCENARIOS["vehicle-supply"]()
+    f = 0.3  # of X_max
+    step = rk4_step(sc, duration=60.0, substeps=600)
+    xi = np.array(step(np.zeros(7), [f, 0.0, 0.0, 0.0], 0.0)).ravel()
+    m11, d11 = M[0, 0], D[0, 0]
+    expected = f * SUPPLY_BOUNDS[0] / d11 * (1.0 - math.exp(-d11 * 60.0 / m11))
+    assert xi[3] == pytest.approx(expected, rel=1e-9)
+    assert xi[4] == 0.0 and xi[5] == 0.0  # no sway or yaw from a surge force
+    # a force in every axis: the turn's C(nu) is second order in the small speeds
+    tiny = np.array([1e-5, 1e-5, 1e-5])  # of the bounds: speeds ~1e-4 m/s
+    settle = rk4_step(sc, duration=3000.0, substeps=3000)
+    xi = np.array(settle(np.zeros(7), [*tiny, 0.0], 0.0)).ravel()
+    linear = np.linalg.solve(D, np.array(SUPPLY_BOUNDS) * tiny)
+    np.testing.assert_allclose(xi[3:6], linear, rtol=2e-4)
+
+
+def test_every_named_vehicle_has_its_scenario() -> None:
+    assert next(iter(NAMED_VEHICLES)) == "falcon"
+    for name, named in NAMED_VEHICLES.items():
+        sc = NAMED_SCENARIOS[f"vehicle-{name}"]()
+        assert sc.vehicle == named.vehicle and sc.input_penalty == "deviation"
+        assert sc.path.amplitude == named.path_scale  # type: ignore[attr-defined]
+    falcon = NAMED_SCENARIOS["vehicle-falcon"]()
+    assert dataclasses.replace(falcon, name="paper-ff") == NAMED_SCENARIOS["paper-ff"]()
