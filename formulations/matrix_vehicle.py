@@ -150,7 +150,7 @@ def check_matrix_vehicle(vehicle: MatrixVehicle, where: str) -> None:
         if np.any(diag < 0.0):
             i = int(np.argmin(diag))
             raise ConfigError(f"{where}.{name}[{i}][{i}]: adds energy: a diagonal entry must "
-                              f"be >= 0, got {diag[i]!r}")  # fmt: skip
+                              f"be >= 0, got {float(diag[i])!r}")  # fmt: skip
     sv = np.linalg.svd(np.array(vehicle.B), compute_uv=False)
     if not sv[-1] > _SINGULAR_RCOND * sv[0]:
         raise ConfigError(f"{where}.B: must be invertible (singular values "

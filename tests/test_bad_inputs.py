@@ -66,6 +66,16 @@ FILES = {
     "plant_damping.toml": 'base = "mismatch+20"\n[plant_vehicle]\nN_r = -3.5\n',
     "plant_inertia.toml": "[vehicle]\nI_z = 0\n",
     "inf_mass.toml": "[vehicle]\nm = inf\n",
+    "matrix_m.toml": '[vehicle]\nbase = "supply"\nM = [[1, 0, 0], [0, 1, 2], [0, 2, 1]]\n',
+    "matrix_m_asym.toml": '[vehicle]\nbase = "supply"\nM = [[1, 0, 0], [0, 1, 0.5], [0, 0, 1]]\n',
+    "matrix_d.toml": '[vehicle]\nbase = "supply"\nD_linear = [[1, 0, 0], [0, 1, 9], [0, -9, -1]]\n',
+    "matrix_quad.toml": '[vehicle]\nbase = "supply"\nD_quadratic = [[-1, 0, 0], [0, 0, 0], [0, 0, 0]]\n',
+    "matrix_b.toml": '[plant_vehicle]\nbase = "supply"\nB = [[1, 0, 0], [0, 1, 0], [0, 0, 0]]\n',
+    "matrix_shape.toml": '[vehicle]\nbase = "supply"\nB = [[1, 0, 0], [0, 1, 0]]\n',
+    "matrix_nan.toml": '[vehicle]\nbase = "supply"\nD_cubic = [[0, 0, 0], [0, nan, 0], [0, 0, 0]]\n',
+    "matrix_units.toml": '[vehicle]\nmodel = "matrix"\nM = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n'
+                         'D_linear = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nB = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n'
+                         'inputs = ["a", "b", "c"]\n',
     "states_short.json": '{"states": [[0, 0, 0, 0, 0, 0]]}',
     "states_nan.json": '{"states": [[NaN, 0, 0, 0, 0, 0, 0]]}',
     "states_text.json": "states: 1",
@@ -116,6 +126,15 @@ CASES = [
     ((*RUN, "--scenario", "plant_inertia.toml"), "error: vehicle.I_z: must be > 0 (kg m^2), got 0"),
     ((*RUN, "--scenario", "inf_mass.toml"), "error: vehicle.m: must be finite, got inf"),
     (("scenario", "damping.toml"), "error: vehicle.D_u: must be >= 0 (N s^2/m^2), got -100"),
+    # a matrix vehicle's refusals (docs/scenarios.md, [vehicle])
+    (("scenario", "matrix_m.toml"), "error: vehicle.M: must be positive definite (smallest eigenvalue -1)"),
+    (("scenario", "matrix_m_asym.toml"), "error: vehicle.M: must be symmetric (M[i][j] = M[j][i])"),
+    ((*RUN, "--scenario", "matrix_d.toml"), "error: vehicle.D_linear: adds energy: the symmetric part"),
+    (("scenario", "matrix_quad.toml"), "error: vehicle.D_quadratic[0][0]: adds energy: a diagonal entry must be >= 0, got -1.0"),
+    (("scenario", "matrix_b.toml"), "error: plant_vehicle.B: must be invertible (singular values 1, 1, 0)"),
+    (("scenario", "matrix_shape.toml"), "error: vehicle.B: expected a 3x3 matrix"),
+    (("scenario", "matrix_nan.toml"), "error: vehicle.D_cubic[1][1]: must be finite, got nan"),
+    (("scenario", "matrix_units.toml"), 'error: vehicle.units: required for model = "matrix"'),
     (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "
      "default, parity, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
     (("compile-ahead", "--config", "robustnes"), "error: config: unknown name 'robustnes' (known: "),

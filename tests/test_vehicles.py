@@ -11,6 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from benchmarks.cli.main import main
+from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.plant import rk4_step
 from formulations.errors import ConfigError
 from formulations.named_vehicles import (
@@ -149,3 +151,24 @@ def test_every_named_vehicle_has_its_scenario() -> None:
         assert sc.path.amplitude == named.path_scale  # type: ignore[attr-defined]
     falcon = NAMED_SCENARIOS["vehicle-falcon"]()
     assert dataclasses.replace(falcon, name="paper-ff") == NAMED_SCENARIOS["paper-ff"]()
+
+
+def test_pmp_and_ipopt_agree_in_closed_loop_on_the_supply_vessel() -> None:
+    """The converged solvers' closed loops on vehicle-supply: path RMS within 1e-6 relative
+    over 60 steps (the paper scenarios' tolerance), every solve a success."""
+    runs = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
+                                   scenario="vehicle-supply", steps=60))[0]
+            for s in ("pmp", "ipopt")}  # fmt: skip
+    for summary in runs.values():
+        assert summary["failures"] == 0 and summary["success"], summary["message"]
+    a, b = runs["pmp"]["path_rms_m"], runs["ipopt"]["path_rms_m"]
+    assert abs(a - b) <= 1e-6 * b, (a, b)
+
+
+def test_the_vehicles_command_lists_the_falcon_first(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["vehicles"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:3] == ["name", "model", "mass"]
+    assert lines[1].split()[:3] == ["falcon", "diagonal", "116"]
+    assert lines[2].split()[:3] == ["supply", "matrix", "6e+06"]
+    assert "Fossen, Sagatun & Sorensen (1996)" in lines[2]
