@@ -71,8 +71,12 @@ class NamedVehicle:
         The inputs' symmetric bounds (units of the vehicle's inputs).
     path_scale : float
         The sinusoid's amplitude (m) and wavelength / 2 pi (m): the paper's path times this.
+    start_x : float
+        The initial position's x, m (at rest, y = 0, heading 0; the paper's is 0.5 m).
     dt : float
         Sampling period of its scenario, s.
+    horizon : int
+        Prediction horizon of its scenario, stages.
     duration_s : float
         Simulated time of its scenario, s.
     input_weight_scale : 3 floats
@@ -87,7 +91,9 @@ class NamedVehicle:
     source: str
     thrust_bounds: tuple[float, float, float]
     path_scale: float = 1.0
+    start_x: float = 0.5
     dt: float = 0.1
+    horizon: int = 10
     duration_s: float = 20.0
     input_weight_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
@@ -109,7 +115,8 @@ NAMED_VEHICLES: dict[str, NamedVehicle] = {
         "supply", supply_vessel(), mass=SUPPLY_MASS,
         source="offshore supply vessel, linear DP model of Fossen, Sagatun & Sorensen "
                "(1996), Control Eng. Practice 4(3)",
-        thrust_bounds=(1.0, 1.0, 1.0), path_scale=SUPPLY_LENGTH, dt=2.0, duration_s=600.0,
+        thrust_bounds=(1.0, 1.0, 1.0), path_scale=SUPPLY_LENGTH, start_x=7.62,
+        dt=2.0, horizon=20, duration_s=600.0,
         input_weight_scale=tuple((f / s) ** 2 for f, s in zip(FALCON_BOUNDS, (1.0, 1.0, 1.0),
                                                               strict=True))),  # type: ignore[arg-type]
 }  # fmt: skip

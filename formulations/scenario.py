@@ -298,8 +298,9 @@ NAMED_SCENARIOS: dict[str, Callable[[], Scenario]] = {
 
 def vehicle_scenario(named: NamedVehicle) -> Scenario:
     """``vehicle-NAME``: paper-ff (the sinusoid, the deviation input penalty, the paper's
-    weights) on the named vehicle, the path, initial position and sampling period scaled
-    by its :attr:`~formulations.named_vehicles.NamedVehicle.path_scale` and ``dt``, its
+    weights) on the named vehicle, the path scaled by its
+    :attr:`~formulations.named_vehicles.NamedVehicle.path_scale`, its start, ``dt`` and
+    ``horizon``, its
     input bounds, the input weights scaled by its ``input_weight_scale``."""
     base, k = _paper_ff(), named.path_scale
     w = base.cost_weights
@@ -312,9 +313,9 @@ def vehicle_scenario(named: NamedVehicle) -> Scenario:
     hi = named.thrust_bounds
     return dataclasses.replace(
         base, name=f"vehicle-{named.name}", vehicle=named.vehicle, plant_vehicle=named.vehicle,
-        path=Sinusoid(amplitude=k, wavenumber=1.0 / k), dt=named.dt,
+        path=Sinusoid(amplitude=k, wavenumber=1.0 / k), dt=named.dt, horizon=named.horizon,
         duration_s=named.duration_s, cost_weights=weights,
-        initial_state=tuple(v * k if i < 2 else v for i, v in enumerate(base.initial_state)),
+        initial_state=(named.start_x, *base.initial_state[1:]),
         bounds=InputBounds(lower=(-hi[0], -hi[1], -hi[2], base.bounds.lower[3]),
                            upper=(hi[0], hi[1], hi[2], base.bounds.upper[3])),
     )  # fmt: skip

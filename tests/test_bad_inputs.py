@@ -103,7 +103,7 @@ CASES = [
      "error: qp_solver: unknown or not installed 'nope' (available: osqp, daqp-condensed, "),
     ((*RUN, "--scenario", "circle"), "error: scenario: unknown name 'circle' (known: paper, "
      "paper-ff, line, circle-centre, figure-eight, spline, current, turning-current, "
-     "current-ofs, turning-current-ofs, mismatch+20, mismatch-20, noise, thrust-500N, or a .toml file); did you mean "
+     "current-ofs, turning-current-ofs, mismatch+20, mismatch-20, noise, thrust-500N, vehicle-falcon, vehicle-supply, or a .toml file); did you mean "
      "'circle-centre'?"),
     ((*RUN, "--scenario", "spline_bad.toml"), "error: path.waypoints: need at least 3 [x, y] pairs"),
     ((*RUN, "--scenario", "plant_bad.toml"), "error: plant.current: expected 2 entries, got 3"),
