@@ -67,10 +67,11 @@ def parameter_values(scenario: Scenario) -> FloatArray:
 
 def structure_key(scenario: Scenario) -> tuple[object, ...]:
     """What the parametric functions of ``scenario``'s problem are built from: the path
-    with its parameters set to zero (its kind and structure), the vehicle's model kind
-    (``diagonal`` or ``matrix``), and :data:`STRUCTURE_FIELDS`."""
-    return (scenario.path.structure(), model_kind(scenario.vehicle),
-            *(getattr(scenario, n) for n in STRUCTURE_FIELDS))  # fmt: skip
+    with its parameters set to zero (its kind and structure), :data:`STRUCTURE_FIELDS`,
+    and for a matrix vehicle its model kind (``"matrix"`` last; a diagonal vehicle's key
+    is the one it had before matrix vehicles existed, so caches keyed on it stay valid)."""
+    key = (scenario.path.structure(), *(getattr(scenario, n) for n in STRUCTURE_FIELDS))
+    return key if model_kind(scenario.vehicle) == "diagonal" else (*key, "matrix")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -348,11 +348,13 @@ def _problem_of(*key: object) -> Problem:
 
 
 @per_process
-def _parametric_of(path: object, kind: object, *key: object) -> ParametricFunctions:
+def _parametric_of(path: object, *key: object) -> ParametricFunctions:
     """The parametric functions of a :func:`~formulations.parameters.structure_key` (the
     vehicle a template of its model kind: ``theta`` holds every coefficient)."""
-    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key, strict=True))
-    vehicle = VehicleParams() if kind == "diagonal" else as_matrix_vehicle(VehicleParams())
+    matrix = len(key) > len(STRUCTURE_FIELDS)  # the key ends with "matrix"
+    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key[:len(STRUCTURE_FIELDS)],
+                                      strict=True))  # fmt: skip
+    vehicle = as_matrix_vehicle(VehicleParams()) if matrix else VehicleParams()
     return _build_parametric(Scenario(path=path, vehicle=vehicle, **fields))  # type: ignore[arg-type]
 
 
