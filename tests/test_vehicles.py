@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -172,3 +173,15 @@ def test_the_vehicles_command_lists_the_falcon_first(capsys: pytest.CaptureFixtu
     assert lines[1].split()[:3] == ["falcon", "diagonal", "116"]
     assert lines[2].split()[:3] == ["supply", "matrix", "6e+06"]
     assert "Fossen, Sagatun & Sorensen (1996)" in lines[2]
+
+
+def test_the_falcon_as_a_matrix_vehicle_has_the_same_closed_loop(tmp_path: Path) -> None:
+    """pmp's closed loop on paper-ff and on the Falcon written as a matrix vehicle: the
+    same trajectory to 1e-12 m over 60 steps."""
+    file = tmp_path / "falcon-matrix.toml"
+    rows = "\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in FALCON_TABLE.items())
+    file.write_text(f'base = "paper-ff"\n[vehicle]\n{rows}\n')
+    tracks = [run_case(CaseConfig(solver="pmp", policy="logistic", beta=1.0, scenario=sc,
+                                  steps=60))[1][["x", "y"]].to_numpy()
+              for sc in ("paper-ff", str(file))]  # fmt: skip
+    assert np.abs(tracks[0] - tracks[1]).max() <= 1e-12
