@@ -364,9 +364,9 @@ def _penalty_text(sc: Scenario) -> str:
 
 def _changed(vehicle: Vehicle) -> str:
     """The coefficients that differ from the Falcon's, ``m 139.2, I_z 15.72``; "" if none
-    (a matrix vehicle: ``a matrix vehicle with inputs ...``)."""
+    (a matrix vehicle: ``matrix model, inputs ...``)."""
     if not isinstance(vehicle, VehicleParams):
-        return f"a matrix vehicle with inputs {', '.join(vehicle.inputs)}"
+        return f"matrix model, inputs {', '.join(vehicle.inputs)}"
     falcon = VehicleParams()
     return ", ".join(f"{f.name} {getattr(vehicle, f.name):g}" for f in fields(vehicle)
                      if getattr(vehicle, f.name) != getattr(falcon, f.name))  # fmt: skip
@@ -376,7 +376,9 @@ def _vehicle_text(sc: Scenario) -> str:
     """What the scenario changes of the vehicle (SI units, docs/problem.md), "" if nothing."""
     model, plant = _changed(sc.vehicle), _changed(sc.plant_vehicle)
     parts = []
-    if model:
+    if model.startswith("matrix"):
+        parts.append(f"a matrix vehicle ({model})")
+    elif model:
         parts.append(f"vehicle coefficients {model} (the Falcon's otherwise)")
     if plant != model:
         parts.append(f"the simulated plant's {plant or 'the Falcon'} (the controller's model "

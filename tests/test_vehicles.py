@@ -28,6 +28,7 @@ from formulations.named_vehicles import (
 from formulations.problem import FUNCTIONS, build_problem
 from formulations.scenario import NAMED_SCENARIOS, scenario_from_mapping
 from formulations.vehicle import VehicleParams, as_matrix_vehicle
+from reports.front import _vehicle_text
 
 FALCON_TABLE: dict[str, Any] = {
     "model": "matrix", "M": [[283.6, 0, 0], [0, 593.2, 0], [0, 0, 29.0]],
@@ -185,3 +186,8 @@ def test_the_falcon_as_a_matrix_vehicle_has_the_same_closed_loop(tmp_path: Path)
                                   steps=60))[1][["x", "y"]].to_numpy()
               for sc in ("paper-ff", str(file))]  # fmt: skip
     assert np.abs(tracks[0] - tracks[1]).max() <= 1e-12
+
+
+def test_the_report_names_a_matrix_vehicle() -> None:
+    text = _vehicle_text(NAMED_SCENARIOS["vehicle-supply"]())
+    assert text == "; a matrix vehicle (matrix model, inputs X/X_max, Y/Y_max, N/N_max)"
