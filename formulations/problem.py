@@ -44,7 +44,7 @@ from formulations.parameters import (
     symbolic_parts,
 )
 from formulations.scenario import NU, NX, Scenario
-from formulations.vehicle import vehicle_ode
+from formulations.vehicle import VehicleParams, as_matrix_vehicle, vehicle_ode
 
 FloatArray = NDArray[np.float64]
 
@@ -349,9 +349,13 @@ def _problem_of(*key: object) -> Problem:
 
 @per_process
 def _parametric_of(path: object, *key: object) -> ParametricFunctions:
-    """The parametric functions of a :func:`~formulations.parameters.structure_key`."""
-    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key, strict=True))
-    return _build_parametric(Scenario(path=path, **fields))  # type: ignore[arg-type]
+    """The parametric functions of a :func:`~formulations.parameters.structure_key` (the
+    vehicle a template of its model kind: ``theta`` holds every coefficient)."""
+    matrix = len(key) > len(STRUCTURE_FIELDS)  # the key ends with "matrix"
+    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key[:len(STRUCTURE_FIELDS)],
+                                      strict=True))  # fmt: skip
+    vehicle = as_matrix_vehicle(VehicleParams()) if matrix else VehicleParams()
+    return _build_parametric(Scenario(path=path, vehicle=vehicle, **fields))  # type: ignore[arg-type]
 
 
 def _build_parametric(scenario: Scenario) -> ParametricFunctions:
