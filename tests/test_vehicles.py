@@ -59,9 +59,9 @@ def test_the_falcon_as_a_matrix_vehicle_has_the_same_functions(name: str) -> Non
 
 
 def test_the_falcons_named_scenarios_keep_the_diagonal_model() -> None:
-    paper = build_problem(NAMED_SCENARIOS["paper"]())
-    assert "vehicle.m" in paper.parametric.theta_names
-    assert build_problem(NAMED_SCENARIOS["vehicle-falcon"]()).parametric is paper.parametric
+    paper_ff = build_problem(NAMED_SCENARIOS["paper-ff"]())
+    assert "vehicle.m" in paper_ff.parametric.theta_names
+    assert build_problem(NAMED_SCENARIOS["vehicle-falcon"]()).parametric is paper_ff.parametric
 
 
 def test_a_non_identity_b_maps_the_inputs() -> None:
