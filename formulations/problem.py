@@ -49,24 +49,11 @@ from formulations.vehicle import VehicleParams, as_matrix_vehicle, vehicle_ode
 FloatArray = NDArray[np.float64]
 
 
-FUNCTIONS = ("ode", "step", "speed_reference", "stage_residual", "terminal_residual",
-             "stage_costs", "terminal_costs", "horizon_costs", "objectives", "trajectory",
-             "eta_error")  # fmt: skip
-"""The problem's functions, each in :class:`Problem` and (``theta`` last) in
-:class:`ParametricFunctions`."""
-
-
 @dataclass(frozen=True)
-class ParametricFunctions:
-    """The problem's functions (:data:`FUNCTIONS`, documented on :class:`Problem`) with the
-    runtime parameters ``theta`` (:mod:`formulations.parameters`) as their last input: the
-    one definition the functions of :class:`Problem` are bound from. Problems whose
-    scenarios differ only in ``theta`` (the path's coefficients, the vehicle's, the desired
-    surge) share these very objects, and a solver that compiles
-    them with ``theta`` as an input builds one library for all of them."""
+class ProblemFunctions:
+    """The problem's functions, documented on :class:`Problem` (and, with ``theta`` last,
+    in :class:`ParametricFunctions`)."""
 
-    theta_names: tuple[str, ...]
-    nx: int
     ode: ca.Function
     step: ca.Function
     speed_reference: ca.Function
@@ -80,8 +67,26 @@ class ParametricFunctions:
     eta_error: ca.Function
 
 
+FUNCTIONS = tuple(f.name for f in dataclasses.fields(ProblemFunctions))
+"""The names of the problem's functions, each in :class:`Problem` and (``theta`` last) in
+:class:`ParametricFunctions`."""
+
+
 @dataclass(frozen=True)
-class Problem:
+class ParametricFunctions(ProblemFunctions):
+    """The problem's functions (:data:`FUNCTIONS`, documented on :class:`Problem`) with the
+    runtime parameters ``theta`` (:mod:`formulations.parameters`) as their last input: the
+    one definition the functions of :class:`Problem` are bound from. Problems whose
+    scenarios differ only in ``theta`` (the path's coefficients, the vehicle's, the desired
+    surge) share these very objects, and a solver that compiles
+    them with ``theta`` as an input builds one library for all of them."""
+
+    theta_names: tuple[str, ...]
+    nx: int
+
+
+@dataclass(frozen=True)
+class Problem(ProblemFunctions):
     """Compiled problem functions of one scenario; every solver consumes these.
 
     Attributes
@@ -133,17 +138,6 @@ class Problem:
     dt: float
     lb: FloatArray
     ub: FloatArray
-    ode: ca.Function
-    step: ca.Function
-    speed_reference: ca.Function
-    stage_residual: ca.Function
-    terminal_residual: ca.Function
-    stage_costs: ca.Function
-    terminal_costs: ca.Function
-    horizon_costs: ca.Function
-    objectives: ca.Function
-    trajectory: ca.Function
-    eta_error: ca.Function
     theta: FloatArray = field(compare=False, repr=False)
     parametric: ParametricFunctions = field(compare=False, repr=False)
     graph_key: tuple[object, ...] = field(default=(), compare=False, repr=False)
