@@ -172,8 +172,11 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
         "the inputs decide it); "
         + _timed_by_text(t)
         + "median: of the per-run median step times; p99 and max: "
-        "the worst run's; x fastest peer: median step time over that of "
+        "the worst run's; x fastest peer: the step time over that of "
         + _yardstick_text(peer, points)
+        + " (where the timing protocol timed the runs, the median of its per-pass ratios, "
+        "each pass's solvers timed side by side, so not always the ratio of the medians "
+        "shown)"
         + "; core: the solver's own clock for the solve where it reports one (its C code's "
         "timer, or CasADi's around the plugin), the rest of the step being the call from "
         "Python (-: not reported; x fastest peer: against that peer's core)"
