@@ -262,7 +262,10 @@ def test_make_bench_runs_the_core_studies_and_bench_full_every_one(
     assert "--only and --full exclude each other" in capsys.readouterr().err
     left = [s.title for s in not_run(core_names().split(","))]
     assert "real time" in left and "horizon" in left and "report" not in left
-    (tmp_path / "stages.json").write_text(json.dumps(
-        {"started": "-", "not_run": left, "stages": [{"name": "default study", "seconds": 1}]}))
+    (tmp_path / "stages.json").write_text(
+        json.dumps(
+            {"started": "-", "not_run": left, "stages": [{"name": "default study", "seconds": 1}]}
+        )
+    )
     table = stage_table(tmp_path)
     assert table is not None and table["not_run"].startswith("real time, robustness")
