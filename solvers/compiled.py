@@ -188,8 +188,21 @@ C, optimisation level, wall seconds (tab-separated). ``make bench`` reads it to 
 compile time of each stage."""
 
 
+_TALLY: list[float] = [0, 0.0]
+"""gcc runs of this process: their number and summed wall time (s)."""
+
+
+def gcc_tally() -> tuple[int, float]:
+    """How many gcc runs this process made and their summed wall time, s (0 when every
+    library it needed was cached)."""
+    return int(_TALLY[0]), float(_TALLY[1])
+
+
 def log_compile(tag: str, size: int, level: str, seconds: float) -> None:
-    """Append one gcc run to the file :data:`COMPILE_LOG_ENV` names (nothing when unset)."""
+    """Count one gcc run (:func:`gcc_tally`) and append it to the file
+    :data:`COMPILE_LOG_ENV` names (nothing when unset)."""
+    _TALLY[0] += 1
+    _TALLY[1] += seconds
     path = os.environ.get(COMPILE_LOG_ENV)
     if not path:
         return

@@ -220,3 +220,23 @@ def test_a_scenario_that_starts_on_its_path_is_warned_about(tmp_path: Path) -> N
     proc = cli("run", "--solver", "pmp", "--policy", "logistic", "--beta", "1", "--steps", "2",
                "--out", str(tmp_path / "b"))  # fmt: skip
     assert proc.returncode == 0 and "warning:" not in proc.stderr, proc.stderr
+
+
+def test_run_says_what_it_compiled_and_another_vehicle_compiles_nothing(tmp_path: Path) -> None:
+    """On an empty compile cache ``run --solver pmp`` compiles and says so; the same on
+    the paper with another vehicle (a runtime parameter) compiles nothing and says so."""
+    env = {**os.environ, "MOMPC_CACHE": str(tmp_path / "cache")}
+    env.pop("MOMPC_NO_COMPILE", None)
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text('base = "paper"\n[vehicle]\nm = 150.0\nD_u = 300.0\n')
+
+    def run(scenario: str, out: str) -> str:
+        proc = subprocess.run([sys.executable, "-m", "benchmarks", "run", "--solver", "pmp",
+                               "--policy", "logistic", "--beta", "1", "--steps", "2",
+                               "--scenario", scenario, "--out", str(tmp_path / out)],
+                              cwd=ROOT, env=env, capture_output=True, text=True)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        return proc.stderr.strip().splitlines()[-1]
+
+    assert "gcc compiled" in run("paper", "a")
+    assert "nothing compiled (cached or interpreted)" in run(str(heavy), "b")

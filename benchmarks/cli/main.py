@@ -46,6 +46,7 @@ from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
 from formulations.weights import FixedWeight
+from solvers.compiled import gcc_tally
 from solvers.registry import REGISTRY, check_solver_name, check_solver_options, make_solver
 from solvers.sqp.backends import BACKENDS
 
@@ -754,14 +755,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     write_json(args.out / "summary.json", summary)
     write_csv(args.out / "steps.csv", steps)
     conv = summary["convergence_time_s"]
+    runs, gcc_s = gcc_tally()
+    compiled = "nothing compiled (cached or interpreted)"
+    if runs:
+        compiled = f"gcc compiled {runs} {'library' if runs == 1 else 'libraries'} in {gcc_s:.1f} s"
     print(
         f"{case.label()}: status {summary['status']}, convergence "
         f"{'never' if conv is None else f'{conv:.1f} s'}, "
         f"mean surge {summary['speed_mean']:.3f} m/s, "
         f"median solve {summary['solve_median_ms']:.2f} ms, worst "
         f"{summary['solve_max_ms']:.1f} ms, {summary['deadline_misses']} over "
-        f"{'the deadline' if summary.get('deadline_ms') is not None else 'the sampling period'} "
-        f"-> {args.out}",
+        f"{'the deadline' if summary.get('deadline_ms') is not None else 'the sampling period'}; "
+        f"{compiled} -> {args.out}",
         file=sys.stderr,
     )
     return 0 if summary["status"] in ("ok", "failures") else 1
