@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable
+from typing import Any
 
 
 class ConfigError(ValueError):
@@ -36,3 +38,13 @@ def unknown_key(where: str, key: object, known: Iterable[str], source: str = "")
     return ConfigError(
         f"{field}: unknown key{place} (known: {', '.join(names)}){did_you_mean(key, names)}"
     )
+
+
+def finite_number(name: str, value: Any) -> float:
+    """``value`` as a float, or a ConfigError naming ``name``: not a number (a bool is
+    not one), or not finite."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    return float(value)

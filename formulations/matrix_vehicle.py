@@ -21,7 +21,6 @@ nu)``, so no symbolic inverse is formed per stage.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -30,7 +29,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, finite_number
 
 FloatArray = NDArray[np.float64]
 Matrix = tuple[tuple[float, float, float], tuple[float, float, float],
@@ -56,13 +55,7 @@ def as_matrix(where: str, value: Any) -> Matrix:
     for i, row in enumerate(value):
         if not isinstance(row, (list, tuple)) or len(row) != 3:
             raise ConfigError(f"{where}[{i}]: expected a row of 3 numbers, got {row!r}")
-        out = []
-        for j, item in enumerate(row):
-            if not isinstance(item, (int, float)) or isinstance(item, bool):
-                raise ConfigError(f"{where}[{i}][{j}]: expected a number, got {item!r}")
-            if not math.isfinite(item):
-                raise ConfigError(f"{where}[{i}][{j}]: must be finite, got {item!r}")
-            out.append(float(item))
+        out = [finite_number(f"{where}[{i}][{j}]", item) for j, item in enumerate(row)]
         rows.append((out[0], out[1], out[2]))
     return (rows[0], rows[1], rows[2])
 

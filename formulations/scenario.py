@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Literal, get_args
 
-from formulations.errors import ConfigError, did_you_mean, unknown_key
+from formulations.errors import ConfigError, did_you_mean, finite_number, unknown_key
 from formulations.matrix_vehicle import MATRIX_FIELDS, MatrixVehicle, matrix_vehicle_from_mapping
 from formulations.named_vehicles import NAMED_VEHICLES, NamedVehicle
 from formulations.paths import (
@@ -47,14 +47,7 @@ def _vector(name: str, value: Any, size: int) -> tuple[float, ...]:
         raise ConfigError(f"{name}: expected a list of {size} numbers, got {value!r}")
     if len(value) != size:
         raise ConfigError(f"{name}: expected {size} entries, got {len(value)}")
-    out = []
-    for i, item in enumerate(value):
-        if not isinstance(item, (int, float)) or isinstance(item, bool):
-            raise ConfigError(f"{name}[{i}]: expected a number, got {item!r}")
-        if not math.isfinite(item):
-            raise ConfigError(f"{name}[{i}]: must be finite, got {item!r}")
-        out.append(float(item))
-    return tuple(out)
+    return tuple(finite_number(f"{name}[{i}]", item) for i, item in enumerate(value))
 
 
 @dataclass(frozen=True)
