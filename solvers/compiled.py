@@ -385,6 +385,28 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
     return library
 
 
+def recipe_library(tag: str, recipe: str) -> Path | None:
+    """The cached library that :func:`remember_recipe` recorded for ``tag`` and the digest
+    ``recipe`` of everything its generated sources follow from (a small ``.recipe`` file
+    in the cache naming it), or None. Lets a caller whose
+    sources come from a slow generator skip generating them when it has built them before."""
+    index = CACHE / f"{tag}-{recipe}.recipe"
+    try:
+        library = CACHE / index.read_text(encoding="utf-8").strip()
+    except OSError:
+        return None
+    return library if library.parent == CACHE and _looks_valid(library) else None
+
+
+def remember_recipe(tag: str, recipe: str, library: Path) -> None:
+    """Record that ``library`` (in the cache) is what ``recipe`` builds (atomically)."""
+    index = CACHE / f"{tag}-{recipe}.recipe"
+    index.parent.mkdir(parents=True, exist_ok=True)
+    partial = index.with_name(f".{index.name}.{os.getpid()}.tmp")
+    partial.write_text(library.name, encoding="utf-8")
+    os.replace(partial, index)
+
+
 FLAT_MAX_N = 10
 """Stage-wise functions (``map``/``mapaccum`` over stage kernels) are expanded into one flat
 SX graph up to this horizon, where the flat graph evaluates faster; longer horizons keep

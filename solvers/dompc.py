@@ -18,6 +18,12 @@ stage) written into do-mpc's ``opt_x_num``; do-mpc passes its own last multiplie
 its IPOPT (without ``warm_start_init_point``) does not use. ``warm_start=None`` is do-mpc's
 cold start, ``[xi0, w = (0, 0, 0, v_sr(s0))]`` at every stage. The timed call is
 ``make_step``, do-mpc's whole step.
+
+At its fastest, as a user who times it would set it up: the warm start, the time-varying
+parameters and the solution go through the structures' flat indices (computed once at set-up)
+in one vector each, since an entry-by-entry structure access costs more than IPOPT's solve
+here; do-mpc stores no multipliers or solver statistics of its own (the result takes them
+from the solver).
 """
 
 from __future__ import annotations
@@ -71,6 +77,8 @@ class DoMpcSolver:
     _problem: Problem | None = field(default=None, repr=False)
     _mpc: Any = field(default=None, repr=False)
     _tvp: dict[str, Any] = field(default_factory=dict, repr=False)
+    _x_index: Any = field(default=None, repr=False)
+    _u_index: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
         do_mpc = _import_do_mpc()
@@ -99,6 +107,8 @@ class DoMpcSolver:
         mpc.settings.n_horizon = problem.N
         mpc.settings.t_step = problem.dt
         mpc.settings.store_full_solution = False
+        mpc.settings.store_lagr_multiplier = False
+        mpc.settings.store_solver_stats = []
         mpc.settings.nlpsol_opts = {
             "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
             "ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter,
@@ -109,19 +119,24 @@ class DoMpcSolver:
         mpc.bounds["lower", "_u", "w"] = problem.lb
         mpc.bounds["upper", "_u", "w"] = problem.ub
         template = mpc.get_tvp_template()
+        tvp_index = {name: np.ravel([template.f["_tvp", k, name] for k in range(problem.N + 1)])
+                     for name in ("alpha", "s_r", "v_sr")}  # fmt: skip
+        values = np.zeros(template.master.shape[0])
         self._tvp = {"alpha": 0.5, "s0": 0.0}
 
         def tvp_fun(_t: float) -> Any:
             s_ref, v_ref = problem.speed_reference(self._tvp["s0"])
-            for k in range(problem.N + 1):
-                template["_tvp", k, "alpha"] = self._tvp["alpha"]
-                template["_tvp", k, "s_r"] = float(s_ref[k])
-                template["_tvp", k, "v_sr"] = float(v_ref[k])
+            values[tvp_index["alpha"]] = self._tvp["alpha"]
+            values[tvp_index["s_r"]] = s_ref
+            values[tvp_index["v_sr"]] = v_ref
+            template.master = ca.DM(values)
             return template
 
         mpc.set_tvp_fun(tvp_fun)
         mpc.setup()
         self._mpc = mpc
+        self._x_index = np.array([mpc.opt_x.f["_x", k, 0] for k in range(problem.N + 1)])
+        self._u_index = np.array([mpc.opt_x.f["_u", k, 0] for k in range(problem.N)])
 
     def reset(self) -> None:
         """Forget do-mpc's stored solution (the next solve is cold)."""
@@ -146,14 +161,14 @@ class DoMpcSolver:
             mpc.flags["initial_run"] = False  # no multipliers from an earlier solve
         else:  # the same primal guess every solver gets: shifted, or as it is (continuation)
             states, inputs = initial_trajectory(p, xi0, warm_start, shift)
-            for k in range(p.N + 1):
-                last = inputs[max(k - 1, 0), 3]
-                mpc.opt_x_num["_x", k, 0, 0] = np.concatenate([states[k], [last]])
-            for k in range(p.N):
-                mpc.opt_x_num["_u", k, 0] = inputs[k]
+            last = inputs[np.maximum(np.arange(p.N + 1) - 1, 0), 3]
+            guess = np.asarray(mpc.opt_x_num.master, dtype=float).ravel()
+            guess[self._x_index] = np.column_stack([states, last])
+            guess[self._u_index] = inputs
+            mpc.opt_x_num.master = ca.DM(guess)
         mpc.make_step(x0)
         stats = mpc.solver_stats
-        inputs = np.array([np.asarray(mpc.opt_x_num["_u", k, 0]).ravel() for k in range(p.N)])
+        inputs = np.asarray(mpc.opt_x_num.master, dtype=float).ravel()[self._u_index]
         status = IPOPT_STATUS.get(stats["return_status"], Status.FAILED)
         if status is Status.SUCCESS and not np.all(np.isfinite(inputs)):
             status = Status.NUMERICAL_ERROR
