@@ -196,36 +196,50 @@ def _times(mine: float, theirs: float) -> str:
     return f"{ratio:.1f}x faster than" if ratio > 1 else f"{1 / ratio:.1f}x slower than"
 
 
-def _kin(p: dict[str, Any], points: list[dict[str, Any]], fastest: str | None) -> str:
-    """The pick against the fastest peer of its own kind (real-time or converged) that
-    succeeded in every run (unless that is ``fastest``, the one already named), and on the
-    solvers' own clocks where both report one."""
+def _kin(p: dict[str, Any], points: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The fastest peer of ``p``'s own kind (real-time or converged) that succeeded in
+    every run, or None (also when ``p`` is a peer or the reference)."""
     if p["role"] in ("peer", "reference"):
-        return ""
+        return None
     kin = [q for q in points if q["role"] in ("peer", "reference") and q["label"] != p["label"]
            and q["realtime"] == p["realtime"] and q["success"] >= 1.0
            and math.isfinite(q["median_ms"])]  # fmt: skip
-    if not kin:
-        return ""
-    q = min(kin, key=lambda q: q["median_ms"])
-    kind = "real-time" if p["realtime"] else "converged"
-    text = ("" if q["label"] == fastest else
-            f"; {_times(p['median_ms'], q['median_ms'])} {q['label']}, the fastest {kind} "
-            f"peer ({q['median_ms']:.3f} ms)")  # fmt: skip
-    core = _times(p["core_ms"], q["core_ms"])
-    if core:
-        text += (f"; on the solvers' own clocks (the call from Python left out) "
-                 f"{p['core_ms']:.3f} ms against {q['core_ms']:.3f} ms, {core} it")  # fmt: skip
-    return text
+    return min(kin, key=lambda q: q["median_ms"]) if kin else None
+
+
+def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) -> str:
+    """The pick's step time from Python and in its own core, against the fastest peer and
+    the fastest peer of its own kind (each with its own two figures)."""
+    core = p["core_ms"]
+    own = f", {core:.3f} ms in the solver's own core" if math.isfinite(core) else ""
+    by_label = {q["label"]: q for q in points}
+    named = (
+        [(by_label[peer], "the fastest peer")] if peer in by_label and peer != p["label"] else []
+    )
+    kin = _kin(p, points)
+    if kin is not None and kin["label"] != peer:
+        kind = "real-time" if p["realtime"] else "converged"
+        named.append((kin, f"the fastest {kind} peer"))
+    parts = []
+    for q, what in named:
+        theirs = f"{q['median_ms']:.3f} ms"
+        core_ratio = _times(core, q["core_ms"])
+        if core_ratio:
+            theirs += f"; core {q['core_ms']:.3f} ms, {core_ratio.removesuffix(' than')}"
+        parts.append(f"{_times(p['median_ms'], q['median_ms'])} {q['label']}, {what} ({theirs})")
+    return f"A step takes {p['median_ms']:.3f} ms from Python{own}" + (
+        ": " + "; ".join(parts) if parts else ""
+    )
 
 
 def solver_answer(t: pd.DataFrame, root: Path) -> str:
     """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
     whose closed loops match the reference's (agreement below :data:`AGREEMENT`) with every
     run a success and that passed the conformance check (without conformance results: the
-    fastest that matches); then the fastest that matches if it is another (with why it was
-    not picked), and the fastest of all with its agreement if it does not match; "" without
-    leaderboard runs."""
+    fastest that matches), with its step time from Python and in its own core against the
+    fastest peer's and the fastest peer's of its kind; then the fastest that matches if it
+    is another (with why it was not picked), and the fastest of all with its agreement if it
+    does not match; "" without leaderboard runs."""
     points = [p for p in timed_points(t, root) if math.isfinite(p["median_ms"])]
     if not points:
         return ""
@@ -239,8 +253,7 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
             times = 1.0 / p["vs_peer"] if faster else p["vs_peer"]
             ratio = (f", {times:.1f}x {'faster' if faster else 'slower'} than {peer[0]}, the "
                      "fastest peer")  # fmt: skip
-        fastest = peer[0] if peer else None
-        return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}{_kin(p, points, fastest)}"
+        return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}"
 
     exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
              and p["success"] >= 1.0]  # fmt: skip
@@ -248,9 +261,10 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
     pick = checked[0] if checked else (exact[0] if exact else None)
     sentences = []
     if pick is not None:
-        sentences.append(f"{step(pick)}: its closed loops match the reference's (relative "
+        sentences.append(f"{pick['label']}: its closed loops match the reference's (relative "
                          f"path-RMS gap below {AGREEMENT:.0e}) with every run a success"
                          + (" and it passed the conformance check" if checked else ""))  # fmt: skip
+        sentences.append(_speed(pick, points, peer[0] if peer else None))
         if exact[0] is not pick:
             verdict = verdicts.get(exact[0]["label"])
             why = ("it was not conformance-checked (make bench checks the registered "

@@ -76,14 +76,15 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
     it does not match."""
     t = study()
     text = solver_answer(t, tmp_path)
-    assert text.startswith("pontryagin, 0.400 ms a step, 2.0x faster than fast-ip, the "
-                           "fastest peer: its closed loops match the reference's")  # fmt: skip
+    assert text.startswith("pontryagin: its closed loops match the reference's")
+    assert "A step takes 0.400 ms from Python: 2.0x faster than fast-ip, the fastest peer" in text
     assert "one-step" not in text and "conformance" not in text
     (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
         "solver,conforms,declared,reason\npontryagin,False,,\nfast-ip,True,,\n"
     )
     checked = solver_answer(t, tmp_path)
-    assert checked.startswith("fast-ip, 0.800 ms a step: its closed loops match")
+    assert checked.startswith("fast-ip: its closed loops match")
+    assert "A step takes 0.800 ms from Python." in checked
     assert "and it passed the conformance check." in checked
     assert ("Faster, its closed loops matching too: pontryagin, 0.400 ms a step, 2.0x "
             "faster than fast-ip, the fastest peer; it did not pass the conformance check "
@@ -98,6 +99,17 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
     last = solver_answer(faster_rt, tmp_path)
     assert "The fastest of all, one-step (0.100 ms), has a relative path-RMS gap of 2.5e-02" in last
     assert solver_answer(t.iloc[0:0], tmp_path) == ""
+
+
+def test_the_solver_answer_gives_both_clocks_for_the_pick_and_each_peer(tmp_path: Path) -> None:
+    """The pick's step from Python and in its own core, each compared peer with its own two
+    figures: a pick faster from Python may be slower on the cores."""
+    core = {"fast-ip": 0.25, "pontryagin": 0.3}
+    t = study().assign(core_time_median_ms=lambda d: d.solver_label.map(core))
+    text = solver_answer(t, tmp_path)
+    assert ("A step takes 0.400 ms from Python, 0.300 ms in the solver's own core: 2.0x "
+            "faster than fast-ip, the fastest peer (0.800 ms; core 0.250 ms, 1.2x "
+            "slower).") in text  # fmt: skip
 
 
 def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:
