@@ -79,17 +79,6 @@ def protocol_ratios(root: Path, yardstick: str | None) -> dict[str, float]:
     return {str(r["solver_label"]): float(r["vs_yardstick"]) for r in summary.to_dict("records")}
 
 
-def unstable_labels(root: Path) -> set[str]:
-    """Solver labels whose protocol median ranged over more than :data:`UNSTABLE_SPREAD`
-    of itself across the passes."""
-    rows = protocol_rows(root)
-    if rows is None:
-        return set()
-    s = summarise(rows, None)
-    spread = (s.median_hi_ms - s.median_lo_ms) / s.median_ms
-    return {str(label) for label in s.solver_label[spread > UNSTABLE_SPREAD]}
-
-
 def busy(conditions: dict[str, Any]) -> bool:
     """Whether the machine was busy with other work while the protocol timed."""
     moments = [conditions.get("start", {}), conditions.get("end", {}),
