@@ -443,11 +443,16 @@ ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
 def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
                    marker_pt: float = 5.0) -> None:  # fmt: skip
     """Move each label up or down in steps of ``step_pt`` points until it overlaps no
-    earlier label and no marker (a square of ``marker_pt`` points about each labelled
-    point; greedy); a moved label keeps a thin line to its marker."""
+    earlier label, no marker (a square of ``marker_pt`` points about each labelled point)
+    and not the legend, and stays inside the axes (greedy; a label with no such place keeps
+    its own); a moved label keeps a thin line to its marker."""
     renderer = ax.figure.canvas.get_renderer()  # type: ignore[attr-defined]
     half = marker_pt * ax.figure.dpi / 72.0
+    frame = ax.get_window_extent(renderer)
     placed: list[Any] = []
+    legend = ax.get_legend()
+    if legend is not None:
+        placed.append(legend.get_window_extent(renderer))
     for text in texts:
         px, py = ax.transData.transform(text.xy)
         placed.append(Bbox.from_extents(px - half, py - half, px + half, py + half))
@@ -455,10 +460,13 @@ def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
         x0, y0 = text.get_position()
         for attempt in range(40):
             box = text.get_window_extent(renderer).expanded(1.02, 1.15)
-            if not any(box.overlaps(other) for other in placed):
+            inside = frame.y0 <= box.y0 and box.y1 <= frame.y1
+            if inside and not any(box.overlaps(other) for other in placed):
                 break
             shift = step_pt * (attempt // 2 + 1) * (-1 if attempt % 2 == 0 else 1)
             text.set_position((x0, y0 + shift))
+        else:
+            text.set_position((x0, y0))
         placed.append(text.get_window_extent(renderer))
         if abs(text.get_position()[1] - y0) > step_pt:
             text.arrow_patch = None
@@ -474,7 +482,7 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
     (the reference's 0 among them) on the floor. Each label gives the solver's path RMS
     (median, mm; ``path_rms_mm`` of the point), the path accuracy itself, which the gap is
     not: a solver may follow the path closer than the reference and agree less."""
-    fig, ax = plt.subplots(figsize=(6.2, 4.7))
+    fig, ax = plt.subplots(figsize=(6.2, 5.2))
     texts = []
     for i, p in enumerate(sorted(points, key=lambda q: (q["gap"], q["median_ms"]))):
         x, gap = p["median_ms"], p["gap"]
@@ -519,8 +527,8 @@ def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
     if any(0.0 <= p.get("success", math.nan) < 1.0 for p in points):
         ax.scatter([], [], facecolors="none", edgecolors="0.3", linewidths=1.4, marker="o",
                    s=25, label="hollow: not every run a success")  # fmt: skip
-    ax.legend(fontsize=6.5, loc="center right", ncol=2, framealpha=0.9,
-              title="colour: family, shape: role", title_fontsize=6.5)  # fmt: skip
+    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=4,
+              frameon=False, title="colour: family, shape: role", title_fontsize=6.5)  # fmt: skip
     ax.annotate(f"dotted: gap below {floor:.0e} (the reference itself: 0)", (0.01, 0.01),
                 xycoords="axes fraction", fontsize=6.5, color="0.4")  # fmt: skip
     ax.margins(x=0.3, y=0.25)
