@@ -66,14 +66,19 @@ class QpsolversBackend:
         tic = time.perf_counter()
         P, A = qp.matrices(data)
         S, scale = self._S, self._scale  # the QP in d~ = d / scale (see the class docstring)
-        P_full = (S @ (P + sp.triu(P, k=1).T) @ S).tocsc()
-        A_eq = (A[: qp.n_eq] @ S).tocsc()
+        P_full: Any
+        A_eq: Any
+        if self._dense:  # the same products entry by entry, without sparse-matrix overhead
+            upper = P.toarray()
+            P_full = scale[:, None] * (upper + np.triu(upper, k=1).T) * scale
+            A_eq = A[: qp.n_eq].toarray() * scale
+        else:
+            P_full = (S @ (P + sp.triu(P, k=1).T) @ S).tocsc()
+            A_eq = (A[: qp.n_eq] @ S).tocsc()
         lb = np.full(qp.n, -np.inf)
         ub = np.full(qp.n, np.inf)
         lb[qp.w_index] = data.lower[qp.n_eq :]
         ub[qp.w_index] = data.upper[qp.n_eq :]
-        if self._dense:
-            P_full, A_eq = P_full.toarray(), A_eq.toarray()
         problem = qpsolvers.Problem(P_full, scale * data.q, A=A_eq, b=data.lower[: qp.n_eq],
                                     lb=lb / scale, ub=ub / scale)  # fmt: skip
         mid = time.perf_counter()
