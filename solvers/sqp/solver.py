@@ -164,6 +164,9 @@ class SqpSolver:
     _backend: QpBackend | None = field(default=None, repr=False)
     _budget: float | None = field(default=None, repr=False)
     _fused: FusedSqp | None = field(default=None, repr=False)
+    _time_limited: TimeLimitedQp | None = field(default=None, repr=False)
+    """The backend where it takes a time limit (found once at set-up: a Protocol check
+    costs 4-8 us of CPU, a QP of the Python loop's backends as little as 0.1 ms)."""
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
@@ -229,6 +232,7 @@ class SqpSolver:
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
         self._backend = make_backend(self.qp_solver, self.rti, self._backend_options())
         self._backend.setup(self._qp, first)
+        self._time_limited = self._backend if isinstance(self._backend, TimeLimitedQp) else None
         scale = np.ones(self._qp.n)
         scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)
         self._scale = scale
@@ -373,8 +377,8 @@ class SqpSolver:
         if gauss_newton:
             data = qp.gauss_newton(data)
             state.gn_qps += 1
-        if isinstance(backend, TimeLimitedQp):
-            backend.set_time_limit(state.watch.remaining())
+        if self._time_limited is not None:
+            self._time_limited.set_time_limit(state.watch.remaining())
         result = backend.solve(data)
         if result.not_definite and self.hessian == "exact" and not gauss_newton:
             # unconvexified exact blocks whose reduced Hessian is not definite: the
