@@ -18,7 +18,14 @@ import pytest
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies.files import TIMING_CONDITIONS_JSON, TIMING_CSV
-from benchmarks.studies.timing import run_timing, set_up, summarise, time_run, timed_cases
+from benchmarks.studies.timing import (
+    disagreeing,
+    run_timing,
+    set_up,
+    summarise,
+    time_run,
+    timed_cases,
+)
 from reports.render import render_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +97,34 @@ def test_run_timing_restores_the_processs_cpus(tmp_path: Path) -> None:
     assert len(rows) == 2
     if before is not None:
         assert os.sched_getaffinity(0) == before
+
+
+def test_passes_disagree_where_a_solvers_pass_medians_range_beyond_the_agreement() -> None:
+    """Per solver, the pass medians are the medians over its cases; their range over
+    their median against the agreement."""
+    rows = pd.DataFrame(
+        [("a", k, p, ms) for p, (one, two) in enumerate([(1.0, 3.0), (1.04, 3.0)])
+         for k, ms in (("x", one), ("y", one), ("z", two))]  # a: medians 1.0 and 1.04
+        + [("b", k, p, ms) for p, m in enumerate([1.0, 1.2]) for k, ms in (("x", m), ("y", m))],
+        columns=["solver_label", "key", "pass", "median_ms"],
+    )  # fmt: skip
+    assert disagreeing(rows, 0.05) == ["b"]
+    assert disagreeing(rows, 0.03) == ["a", "b"]
+    assert disagreeing(rows, 0.25) == []
+
+
+def test_a_third_pass_runs_only_while_the_passes_disagree(tmp_path: Path) -> None:
+    """At least ``min_passes``; more, up to ``passes``, while some solver disagrees: an
+    agreement nothing meets gives every pass, one everything meets the least."""
+    config, out = _study(tmp_path, "study")
+    cases = set_up(timed_cases(load_suite_config(config))[:2], out, 5)
+    rows, conditions = run_timing(cases, passes=3, warmup=0, min_passes=1,
+                                  agreement=float("inf"))  # fmt: skip
+    assert conditions["passes"] == 1 and set(rows["pass"]) == {0}
+    assert conditions["disagreeing"] == [] and conditions["max_passes"] == 3
+    rows, conditions = run_timing(cases, passes=3, warmup=0, min_passes=1, agreement=-1.0)
+    assert conditions["passes"] == 3 and set(rows["pass"]) == {0, 1, 2}
+    assert conditions["disagreeing"] == sorted({tc.label for tc in cases})
 
 
 def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> None:

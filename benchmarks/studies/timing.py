@@ -10,7 +10,10 @@ decisions, which is checked (the applied inputs against the stored trace), not a
 The grain is a whole closed loop: a *pass* runs every case once for every solver, the
 solvers interleaved case by case and their order rotated from pass to pass, so that every
 solver meets the same moments of the machine's load. Warm-up passes (each solver's first
-case once) are discarded: a solver's first run in a process is slower. Every timed run
+case once) are discarded: a solver's first run in a process is slower. :data:`MIN_PASSES`
+passes always run; another, up to :data:`PASSES`, while some solver's pass medians
+disagree by more than :data:`AGREEMENT` (:func:`disagreeing`): a quiet machine's passes
+agree, and a load that slowed one pass is outvoted by the median of three. Every timed run
 gives its median warm step, p99, worst step and first (cold-start) solve, each in CPU
 time (the process's, over the harness's timed region: what the solve computed, not the
 time it waited while other work had the CPU) and in wall time, and the median of the
@@ -54,7 +57,13 @@ from solvers.base import CORE_TIME, Solver
 from solvers.registry import make_solver
 
 PASSES = 3
-"""Timed passes; each figure's interval is over them."""
+"""Most timed passes; each figure's interval is over the passes run."""
+MIN_PASSES = 2
+"""Timed passes always run; more (up to :data:`PASSES`) only while the passes disagree."""
+AGREEMENT = 0.05
+"""Passes agree when every solver's pass medians (CPU, median over its cases) range over at
+most this share of their median; where they do not, another pass follows, and the median of
+three then discards an outlying pass."""
 WARMUP_PASSES = 1
 STEPS = 60
 """Steps of each timed closed loop (6 s of the 20 s run: the approach and path
@@ -241,19 +250,34 @@ def _pass_order(cases: list[TimedCase], k: int) -> list[TimedCase]:
     return order
 
 
+def disagreeing(rows: pd.DataFrame, agreement: float = AGREEMENT) -> list[str]:
+    """The solver labels of ``rows`` whose pass medians (CPU, the median over each pass's
+    cases of the per-run medians) range over more than ``agreement`` of their median."""
+    per_pass = rows.groupby(["solver_label", "pass"]).median_ms.median()
+    out = []
+    for label, medians in per_pass.groupby(level="solver_label"):
+        middle = float(medians.median())
+        if middle > 0 and (float(medians.max()) - float(medians.min())) / middle > agreement:
+            out.append(str(label))
+    return out
+
+
 def run_timing(cases: list[TimedCase], passes: int = PASSES, warmup: int = WARMUP_PASSES,
-               cpu: int | None = None, progress: Callable[[str], Any] | None = None
+               cpu: int | None = None, progress: Callable[[str], Any] | None = None,
+               min_passes: int = MIN_PASSES, agreement: float = AGREEMENT
                ) -> tuple[pd.DataFrame, dict[str, Any]]:  # fmt: skip
     """Time ``cases`` (already set up): ``warmup`` discarded passes of each solver's first
-    case, then ``passes`` passes of every case. Returns the rows (label, key, pass and
+    case, then ``min_passes`` passes of every case and more, up to ``passes``, while
+    :func:`disagreeing` names a solver. Returns the rows (label, key, pass and
     :func:`time_run`'s figures) and the conditions (CPU, passes, load, clock, the gate's
     calibration workload before and after)."""
     with pinned(cpu) as chosen:
-        return _timed_passes(cases, passes, warmup, chosen, progress)
+        return _timed_passes(cases, passes, warmup, chosen, progress,
+                             min(min_passes, passes), agreement)  # fmt: skip
 
 
 def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int | None,
-                  progress: Callable[[str], Any] | None
+                  progress: Callable[[str], Any] | None, min_passes: int, agreement: float
                   ) -> tuple[pd.DataFrame, dict[str, Any]]:  # fmt: skip
     start = _moment(pinned)
     cost = clock_cost_s()
@@ -282,9 +306,19 @@ def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int 
         load = round(os.getloadavg()[0], 2)
         moments.append({"pass": k, "wall_s": wall, "load_1min": load, "cpu_mhz": cpu_mhz(pinned)})
         if progress is not None:
-            progress(f"timing: pass {k + 1} of {passes} done ({moments[-1]['wall_s']:.0f} s)")
+            progress(f"timing: pass {k + 1} done ({moments[-1]['wall_s']:.0f} s)")
+        if k + 1 >= min_passes:
+            apart = disagreeing(pd.DataFrame(rows), agreement)
+            if not apart:
+                break
+            if progress is not None and k + 1 < passes:
+                progress(f"timing: the passes disagree by more than {agreement:.0%} for "
+                         f"{', '.join(apart)}: another pass")  # fmt: skip
     end = _moment(pinned)
-    conditions = {"cpu": pinned, "passes": passes, "warmup_passes": warmup,
+    conditions = {"cpu": pinned, "passes": len(moments), "max_passes": passes,
+                  "min_passes": min_passes, "agreement": agreement,
+                  "disagreeing": disagreeing(pd.DataFrame(rows), agreement) if rows else [],
+                  "warmup_passes": warmup,
                   "steps": max((tc.steps for tc in cases), default=0),
                   "cases": len({tc.run for tc in cases}),
                   "solvers": len(firsts), "start": start, "end": end, "per_pass": moments,
@@ -295,7 +329,8 @@ def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int 
 
 def timing_study(root: Path, config: str = "default", passes: int = PASSES,
                  warmup: int = WARMUP_PASSES, steps: int = STEPS, cpu: int | None = None,
-                 progress: Callable[[str], Any] | None = None) -> pd.DataFrame:  # fmt: skip
+                 progress: Callable[[str], Any] | None = None,
+                 min_passes: int = MIN_PASSES) -> pd.DataFrame:  # fmt: skip
     """Time the stored runs of suite ``config`` in ``root``; writes :data:`TIMING_CSV` and
     :data:`TIMING_CONDITIONS_JSON` there and returns the rows."""
     from benchmarks.harness.suite_config import load_suite_config
@@ -305,7 +340,7 @@ def timing_study(root: Path, config: str = "default", passes: int = PASSES,
         raise ConfigError(f"timing: config {config!r} has no plain-weighting case to time")
     cases = set_up(chosen, root, steps, progress)
     tic = time.perf_counter()
-    rows, conditions = run_timing(cases, passes, warmup, cpu, progress)
+    rows, conditions = run_timing(cases, passes, warmup, cpu, progress, min_passes)
     conditions["wall_s"] = round(time.perf_counter() - tic, 1)
     conditions["config"] = config
     rows.to_csv(root / TIMING_CSV, index=False)
@@ -364,8 +399,8 @@ EXAMPLES = """
 examples:
   # after `python -m benchmarks suite --config default --out reports/out`
   python -m benchmarks timing --out reports/out
-  # more passes, on CPU 0
-  python -m benchmarks timing --passes 5 --cpu 0 --out reports/out
+  # five passes always, on CPU 0
+  python -m benchmarks timing --passes 5 --min-passes 5 --cpu 0 --out reports/out
 """
 
 
@@ -373,7 +408,11 @@ def _add_arguments(timing: argparse.ArgumentParser) -> None:
     timing.add_argument("--config", default="default",
                         help="the config whose runs DIR holds (default: default)")  # fmt: skip
     timing.add_argument("--passes", type=positive_int, default=PASSES,
-                        help=f"timed passes (default {PASSES})")  # fmt: skip
+                        help=f"most timed passes (default {PASSES})")  # fmt: skip
+    timing.add_argument("--min-passes", type=positive_int, default=MIN_PASSES,
+                        help=f"timed passes always run (default {MIN_PASSES}); more, up to "
+                             f"--passes, while a solver's pass medians range over more "
+                             f"than {AGREEMENT:.0%} of their median")  # fmt: skip
     timing.add_argument("--warmup", type=int, default=WARMUP_PASSES,
                         help=f"discarded passes first (default {WARMUP_PASSES})")  # fmt: skip
     timing.add_argument("--steps", type=positive_int, default=STEPS,
@@ -396,7 +435,7 @@ def _main(args: argparse.Namespace) -> int:
         print(text, file=sys.stderr, flush=True)
 
     rows = timing_study(args.out, args.config, args.passes, args.warmup, args.steps, args.cpu,
-                        progress=say)  # fmt: skip
+                        progress=say, min_passes=args.min_passes)  # fmt: skip
     summary = summarise(rows, None).sort_values("median_ms")
     for r in summary.to_dict("records"):
         replay = "" if r["replay_equal"] else "; NOT the stored run"

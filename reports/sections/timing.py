@@ -103,7 +103,7 @@ def conditions_text(conditions: dict[str, Any]) -> str:
         "running; step times are the process's CPU time over the harness's timed region "
         "(what the solve computed, not the time other work held the CPU; the clock reads' "
         f"own {fmt(conditions.get('clock_cost_us'), '{:.2f}')} us taken off), wall time "
-        f"beside it; {conditions.get('passes')} timed passes after "
+        f"beside it; {conditions.get('passes')} timed passes{_pass_rule(conditions)} after "
         f"{conditions.get('warmup_passes')} discarded warm-up pass(es), each pass every "
         f"solver's closed loop of each of the {conditions.get('cases')} cases "
         f"({conditions.get('steps')} steps, the stored run repeated and checked), the "
@@ -113,6 +113,22 @@ def conditions_text(conditions: dict[str, Any]) -> str:
         f"{fmt(end.get('load_1min'), '{:.2f}')} at the end"
         + (f"; CPU clock {mhz:.0f} MHz" if mhz else "")
         + speed
+    )
+
+
+def _pass_rule(conditions: dict[str, Any]) -> str:
+    """`` (at least 2, up to 3 while ... disagree by more than 5 %)`` where the protocol's
+    passes followed its agreement rule, "" for a fixed number of passes."""
+    low, high = conditions.get("min_passes"), conditions.get("max_passes")
+    agreement = conditions.get("agreement")
+    if low is None or high is None or agreement is None or low >= high:
+        return ""
+    apart = conditions.get("disagreeing") or []
+    after = (f"; the last still disagreed for {', '.join(apart)}" if apart else
+             "; they agreed")  # fmt: skip
+    return (
+        f" (at least {low}, up to {high} while some solver's pass medians disagree by "
+        f"more than {agreement:.0%}{after})"
     )
 
 
