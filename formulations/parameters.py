@@ -5,13 +5,14 @@ functions take as their last input instead of holding them as constants.
 (its kind's :attr:`~formulations.paths.Path.parameters`, e.g. a sinusoid's amplitude and
 wavenumber), the prediction vehicle's coefficients (a diagonal vehicle: every field of
 :class:`~formulations.vehicle.VehicleParams`; a matrix vehicle: the 3x3 matrices of
-:data:`~formulations.matrix_vehicle.TERMS`, row by row, ``M^-1``, ``M^-1 B`` and ``B^-1``
-computed at set-up) and the desired surge ``surge_ref`` (m/s). What stays in the graphs'
-structure is :func:`structure_key`: the path's kind (and a spline's waypoints), the
-vehicle's model kind, the input penalty (the absolute one folds the feed-forward terms
-away), the horizon, dt, the cost weights, the bounds and the current estimate. Two
-scenarios with the same structure key have the same parametric functions, so a solver
-that compiles them with ``theta`` as an input builds one library for both.
+:data:`~formulations.matrix_vehicle.TERMS`, row by row, ``M^-1``, ``M^-1 B`` and the
+pseudo-inverse ``B^+`` computed at set-up) and the desired surge ``surge_ref`` (m/s). What
+stays in the graphs' structure is :func:`structure_key`: the path's kind (and a spline's
+waypoints), the vehicle's model kind (a matrix vehicle's number of inputs), the input
+penalty (the absolute one folds the feed-forward terms away), the horizon, dt, the cost
+weights, the bounds and the current estimate. Two scenarios with the same structure key have
+the same parametric functions, so a solver that compiles them with ``theta`` as an input
+builds one library for both.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 from formulations.matrix_vehicle import MatrixTerms, MatrixVehicle, term_names
 from formulations.paths import Path
 from formulations.scenario import Scenario
-from formulations.vehicle import VehicleParams, model_kind
+from formulations.vehicle import VehicleParams, model_kind, n_inputs
 
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
@@ -43,7 +44,7 @@ STRUCTURE_FIELDS = ("input_penalty", "horizon", "dt", "cost_weights", "bounds",
 def _vehicle_names(scenario: Scenario) -> tuple[str, ...]:
     if isinstance(scenario.vehicle, VehicleParams):
         return VEHICLE_FIELDS
-    return term_names()
+    return term_names(n_inputs(scenario.vehicle))
 
 
 def parameter_names(scenario: Scenario) -> tuple[str, ...]:
@@ -67,10 +68,15 @@ def parameter_values(scenario: Scenario) -> FloatArray:
 def structure_key(scenario: Scenario) -> tuple[object, ...]:
     """What the parametric functions of ``scenario``'s problem are built from: the path
     with its parameters set to zero (its kind and structure), :data:`STRUCTURE_FIELDS`,
-    and for a matrix vehicle its model kind (``"matrix"`` last; a diagonal vehicle's key
-    is the one it had before matrix vehicles existed, so caches keyed on it stay valid)."""
+    and for a matrix vehicle its model kind (``"matrix"``) and, with fewer than 3 inputs,
+    their number ``k`` last (a diagonal vehicle's key is the one it had before matrix
+    vehicles existed, a 3-input matrix vehicle's the one before ``k`` could differ, so
+    caches keyed on them stay valid)."""
     key = (scenario.path.structure(), *(getattr(scenario, n) for n in STRUCTURE_FIELDS))
-    return key if model_kind(scenario.vehicle) == "diagonal" else (*key, "matrix")
+    if model_kind(scenario.vehicle) == "diagonal":
+        return key
+    k = n_inputs(scenario.vehicle)
+    return (*key, "matrix") if k == 3 else (*key, "matrix", k)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,7 +102,7 @@ def symbolic_parts(scenario: Scenario) -> SymbolicParts:
     entries = theta[n_path : len(names) - 1]
     vehicle: VehicleParams | MatrixTerms
     if isinstance(scenario.vehicle, MatrixVehicle):
-        vehicle = MatrixTerms.of_entries(entries)
+        vehicle = MatrixTerms.of_entries(entries, n_inputs(scenario.vehicle))
     else:
         vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS, entries)
     return SymbolicParts(theta, path, vehicle, theta[-1])

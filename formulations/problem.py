@@ -2,7 +2,9 @@
 
 This is the single transcription-free statement of the problem (docs/problem.md). Shapes
 follow CasADi's column convention: a state ``xi`` is (7, 1) ``[x, y, psi, u, v, r, s]``, an
-input ``w`` is (4, 1) ``[F_u, F_v, F_r, v_s]``; horizon sequences are (7, N+1) and (4, N).
+input ``w`` is (nu, 1): the vehicle's ``k`` force inputs and the path speed ``v_s`` (the
+Falcon's ``[F_u, F_v, F_r, v_s]``, nu = 4; ``nu = k + 1``); horizon sequences are (7, N+1)
+and (nu, N).
 
 With the scenario's ``estimate_current`` (off in the paper's scenarios) the prediction model
 carries an estimate of the ocean current, ``xi = [x, y, psi, u, v, r, s, c_x, c_y]`` (9,):
@@ -33,6 +35,7 @@ from numpy.typing import NDArray
 
 from formulations.graph_memo import per_process
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
+from formulations.matrix_vehicle import MatrixVehicle
 from formulations.numeric import BufferedFunction
 from formulations.parameters import (
     STRUCTURE_FIELDS,
@@ -43,8 +46,8 @@ from formulations.parameters import (
     structure_key,
     symbolic_parts,
 )
-from formulations.scenario import NU, NX, Scenario
-from formulations.vehicle import VehicleParams, as_matrix_vehicle, vehicle_ode
+from formulations.scenario import NX, Scenario
+from formulations.vehicle import VehicleParams, as_matrix_vehicle, n_inputs, vehicle_ode
 
 FloatArray = NDArray[np.float64]
 
@@ -94,10 +97,11 @@ class Problem(ProblemFunctions):
     scenario : Scenario
         The definition this was built from.
     nx, nu, N : int
-        State size (7; 9 with the current estimate), input size (4), horizon (stages).
+        State size (7; 9 with the current estimate), input size (the vehicle's inputs and
+        ``v_s``: 4 for the Falcon), horizon (stages).
     dt : float
         Sampling period, s.
-    lb, ub : ndarray (4,)
+    lb, ub : ndarray (nu,)
         Input bounds.
     ode : Function ``(xi, w) -> xi_dot``
         Augmented continuous model (prediction vehicle).
@@ -105,18 +109,18 @@ class Problem(ProblemFunctions):
         Explicit Euler prediction model ``xi + dt * ode(xi, w)``.
     speed_reference : Function ``s0 -> (s_r (1, N+1), v_sr (1, N+1))``
         The speed-assignment reference, restarted from the measured ``s0``.
-    stage_residual : Function ``(xi, w, s_r, v_sr, alpha) -> R (22,)``
+    stage_residual : Function ``(xi, w, s_r, v_sr, alpha) -> R (2 (7 + nu),)``
         Weighted residual with ``alpha L_1 + (1 - alpha) L_2 = |R|^2``.
     terminal_residual : Function ``(xi_N, w_last, s_r, v_sr, alpha) -> R (14,)``
         Weighted terminal residual with ``alpha E_1 + (1 - alpha) E_2 = |R|^2``.
     stage_costs : Function ``(xi, w, s_r, v_sr) -> (L_1, L_2)``
     terminal_costs : Function ``(xi_N, w_last, s_r, v_sr) -> (E_1, E_2)``
-    horizon_costs : Function ``(X (7, N+1), U (4, N), s0) -> (J_1, J_2)``
+    horizon_costs : Function ``(X (7, N+1), U (nu, N), s0) -> (J_1, J_2)``
         Both objectives of given state and input sequences (multiple-shooting form); the
         speed reference restarts from ``s0``, the measured path parameter.
-    objectives : Function ``(xi0, U (4, N)) -> (J_1, J_2)``
+    objectives : Function ``(xi0, U (nu, N)) -> (J_1, J_2)``
         Both objectives on the Euler rollout from ``xi0`` (single-shooting form).
-    trajectory : Function ``(xi0, U (4, N)) -> X (7, N+1)``
+    trajectory : Function ``(xi0, U (nu, N)) -> X (7, N+1)``
         That Euler rollout.
     eta_error : Function ``xi -> (3,)``
         ``[x - p_x(s), y - p_y(s), psi - p_psi(s)]``, heading not wrapped.
@@ -182,7 +186,7 @@ class Problem(ProblemFunctions):
     def evaluate(
         self, xi0: FloatArray, inputs: FloatArray, alpha: float
     ) -> tuple[float, float, float]:
-        """``(alpha J1 + (1 - alpha) J2, J1, J2)`` of ``inputs`` (N, 4) on the Euler rollout."""
+        """``(alpha J1 + (1 - alpha) J2, J1, J2)`` of ``inputs`` (N, nu) on the Euler rollout."""
         j1, j2 = (float(v[0]) for v in self._buffered("objectives")(
             np.asarray(xi0, float), np.asarray(inputs, float).T))  # fmt: skip
         return alpha * j1 + (1.0 - alpha) * j2, j1, j2
@@ -195,7 +199,7 @@ class Problem(ProblemFunctions):
         return out
 
     def rollout(self, xi0: FloatArray, inputs: FloatArray) -> FloatArray:
-        """States (N+1, 7) of the Euler model from ``xi0`` under ``inputs`` (N, 4)."""
+        """States (N+1, 7) of the Euler model from ``xi0`` under ``inputs`` (N, nu)."""
         inputs = np.asarray(inputs, dtype=float)
         if inputs.shape[0] == self.N:  # one call of the expanded N-step map
             return np.asarray(self.trajectory(np.asarray(xi0, float), inputs.T)).T.copy()
@@ -237,10 +241,10 @@ def _stage_functions(scenario: Scenario, parts: SymbolicParts, xi: ca.SX, w: ca.
 
     def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
         if scenario.input_penalty == "absolute":
-            return ca.SX.zeros(NU)
+            return ca.SX.zeros(scenario.nu)
         return ca.vertcat(feedforward_thrust(veh, path, s, sdot), path_speed_ref)
 
-    s_k, vs_k = xi[6], w[3]
+    s_k, vs_k = xi[6], w[scenario.nu - 1]
     r1 = ca.vertcat(
         state - manifold_state(path, s_k, vs_k),
         w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, parts.surge_ref)),
@@ -276,14 +280,14 @@ def _stage_functions(scenario: Scenario, parts: SymbolicParts, xi: ca.SX, w: ca.
     }  # fmt: skip
 
 
-def _horizon_functions(nx: int, N: int, theta: ca.SX, step: ca.Function,
+def _horizon_functions(nx: int, nu: int, N: int, theta: ca.SX, step: ca.Function,
                        speed_reference: ca.Function, stage_costs: ca.Function,
                        terminal_costs: ca.Function) -> dict[str, ca.Function]:  # fmt: skip
     """Both objectives over a horizon, in multiple-shooting (``horizon_costs``) and
     single-shooting form (``objectives``), and the Euler rollout (``trajectory``), each
     with ``theta`` last."""
     X = ca.SX.sym("X", nx, N + 1)
-    U = ca.SX.sym("U", NU, N)
+    U = ca.SX.sym("U", nu, N)
     s0_seq = ca.SX.sym("s0")
     sr, vsr = speed_reference(s0_seq, theta)
     J1, J2 = ca.SX(0), ca.SX(0)
@@ -330,12 +334,12 @@ def _problem_of(*key: object) -> Problem:
     """The problem of the values of :data:`GRAPH_FIELDS`: the parametric functions of
     their structure with their ``theta`` bound."""
     fields: dict[str, Any] = dict(zip(GRAPH_FIELDS, key, strict=True))
-    scenario = Scenario(**fields)
+    scenario = Scenario(plant_vehicle=fields["vehicle"], **fields)
     parametric = _parametric_of(*structure_key(scenario))
     theta = parameter_values(scenario)
     bound = {name: bind(getattr(parametric, name), theta) for name in FUNCTIONS}
     return Problem(
-        scenario=scenario, nx=parametric.nx, nu=NU, N=scenario.horizon, dt=scenario.dt,
+        scenario=scenario, nx=parametric.nx, nu=scenario.nu, N=scenario.horizon, dt=scenario.dt,
         lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper), **bound,
         theta=theta, parametric=parametric, graph_key=key,
     )  # fmt: skip
@@ -345,11 +349,23 @@ def _problem_of(*key: object) -> Problem:
 def _parametric_of(path: object, *key: object) -> ParametricFunctions:
     """The parametric functions of a :func:`~formulations.parameters.structure_key` (the
     vehicle a template of its model kind: ``theta`` holds every coefficient)."""
-    matrix = len(key) > len(STRUCTURE_FIELDS)  # the key ends with "matrix"
-    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key[:len(STRUCTURE_FIELDS)],
-                                      strict=True))  # fmt: skip
-    vehicle = as_matrix_vehicle(VehicleParams()) if matrix else VehicleParams()
-    return _build_parametric(Scenario(path=path, vehicle=vehicle, **fields))  # type: ignore[arg-type]
+    n = len(STRUCTURE_FIELDS)
+    matrix = len(key) > n  # the key ends with "matrix" (and k if below 3)
+    fields: dict[str, Any] = dict(zip(STRUCTURE_FIELDS, key[:n], strict=True))
+    vehicle: VehicleParams | MatrixVehicle = VehicleParams()
+    if matrix:
+        vehicle = as_matrix_vehicle(VehicleParams())
+        if len(key) > n + 1:
+            vehicle = _template_inputs(vehicle, int(key[n + 1]))  # type: ignore[call-overload]
+    template = Scenario(path=path, vehicle=vehicle, plant_vehicle=vehicle, **fields)  # type: ignore[arg-type]
+    return _build_parametric(template)
+
+
+def _template_inputs(vehicle: MatrixVehicle, k: int) -> MatrixVehicle:
+    """``vehicle`` with the first ``k`` columns of its ``B`` (a template: ``theta`` holds
+    every coefficient)."""
+    return dataclasses.replace(vehicle, B=tuple(row[:k] for row in vehicle.B),
+                               inputs=vehicle.inputs[:k], units=vehicle.units[:k])  # fmt: skip
 
 
 def _build_parametric(scenario: Scenario) -> ParametricFunctions:
@@ -359,13 +375,14 @@ def _build_parametric(scenario: Scenario) -> ParametricFunctions:
     N, dt = scenario.horizon, scenario.dt
 
     nx = NX + 2 if scenario.estimate_current else NX
+    k = n_inputs(scenario.vehicle)
     xi = ca.SX.sym("xi", nx)
-    w = ca.SX.sym("w", NU)
+    w = ca.SX.sym("w", k + 1)
     s_r = ca.SX.sym("s_r")
     v_sr = ca.SX.sym("v_sr")
     alpha = ca.SX.sym("alpha")
 
-    xi_dot = ca.vertcat(vehicle_ode(parts.vehicle, xi[:6], w[:3]), w[3])
+    xi_dot = ca.vertcat(vehicle_ode(parts.vehicle, xi[:6], w[:k]), w[k])
     if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
         xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
     state = xi if nx == NX else xi[:NX]  # what the costs weigh
@@ -374,7 +391,7 @@ def _build_parametric(scenario: Scenario) -> ParametricFunctions:
                        ["xi_next"])  # fmt: skip
     speed_reference = _speed_reference(scenario, parts)
     costs = _stage_functions(scenario, parts, xi, w, s_r, v_sr, alpha, state)
-    horizon = _horizon_functions(nx, N, theta, step, speed_reference, costs["stage_costs"],
+    horizon = _horizon_functions(nx, k + 1, N, theta, step, speed_reference, costs["stage_costs"],
                                  costs["terminal_costs"])  # fmt: skip
 
     ref0 = manifold_state(parts.path, xi[6], ca.SX(0.0))

@@ -29,24 +29,34 @@ from formulations.paths import (
     path_to_mapping,
 )
 from formulations.toml_files import dumps_toml, read_toml
-from formulations.vehicle import Vehicle, VehicleParams, check_vehicle
+from formulations.vehicle import Vehicle, VehicleParams, check_vehicle, n_inputs
 
 InputPenalty = Literal["absolute", "deviation"]
 """``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
 
 NX = 7
 NU = 4
+"""The input size of a vehicle with a force in every degree of freedom (the Falcon's
+``[F_u, F_v, F_r, v_s]``); a scenario's own is :attr:`Scenario.nu`, its vehicle's inputs
+and ``v_s``."""
+MIN_NU = 2
+"""The smallest input size: one force input and ``v_s``."""
 MAX_HORIZON = 400
 """The longest prediction horizon a scenario may ask for, stages (40 s at dt = 0.1 s, twice
 the paper's run). The solvers' set-up grows with N (CasADi graphs, compiled C, factorised
 KKT patterns) and beyond this it takes minutes to hours for no study of this suite."""
 
 
-def _vector(name: str, value: Any, size: int) -> tuple[float, ...]:
+def _vector(name: str, value: Any, size: int | None) -> tuple[float, ...]:
+    """``value`` as a tuple of ``size`` finite floats (None: between :data:`MIN_NU` and
+    :data:`NU`, an input vector of some vehicle, checked against it by the scenario)."""
     if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name}: expected a list of {size} numbers, got {value!r}")
-    if len(value) != size:
+        raise ConfigError(f"{name}: expected a list of {size or NU} numbers, got {value!r}")
+    if size is not None and len(value) != size:
         raise ConfigError(f"{name}: expected {size} entries, got {len(value)}")
+    if size is None and not MIN_NU <= len(value) <= NU:
+        raise ConfigError(f"{name}: expected {MIN_NU} to {NU} entries (the vehicle's inputs "
+                          f"and v_s), got {len(value)}")  # fmt: skip
     return tuple(finite_number(f"{name}[{i}]", item) for i, item in enumerate(value))
 
 
@@ -55,7 +65,8 @@ class CostWeights:
     """Diagonals of the paper's weighting matrices (IV-B).
 
     Q1, Q2, P1, P2 weight the 7 augmented-state errors ``[x, y, psi, u, v, r, s]``;
-    R1, R2 weight the 4 inputs ``[F_u, F_v, F_r, v_s]``.
+    R1, R2 weight the inputs ``w``: the vehicle's own and ``v_s`` (the Falcon's 4,
+    ``[F_u, F_v, F_r, v_s]``; :attr:`Scenario.nu` entries, checked by the scenario).
     """
 
     Q1: tuple[float, ...] = (1e5, 1e5, 1e2, 0.1, 0.1, 0.1, 0.1)
@@ -67,7 +78,7 @@ class CostWeights:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            size = NU if f.name.startswith("R") else NX
+            size = None if f.name.startswith("R") else NX
             values = _vector(f"cost_weights.{f.name}", list(getattr(self, f.name)), size)
             for i, v in enumerate(values):
                 if v < 0.0:
@@ -77,14 +88,16 @@ class CostWeights:
 
 @dataclass(frozen=True)
 class InputBounds:
-    """Box on ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]``; strictly lower < upper."""
+    """Box on the inputs ``w`` (the Falcon's ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]``;
+    a vehicle's own inputs and ``v_s``, :attr:`Scenario.nu` entries, checked by the
+    scenario); strictly lower < upper."""
 
     lower: tuple[float, ...] = (-2000.0, -2000.0, -900.0, 0.0)
     upper: tuple[float, ...] = (2000.0, 2000.0, 900.0, 2.0)
 
     def __post_init__(self) -> None:
-        lower = _vector("bounds.lower", list(self.lower), NU)
-        upper = _vector("bounds.upper", list(self.upper), NU)
+        lower = _vector("bounds.lower", list(self.lower), None)
+        upper = _vector("bounds.upper", list(self.upper), len(lower))
         for i, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
             if not lo < hi:
                 raise ConfigError(f"bounds: lower[{i}] = {lo!r} must be below upper[{i}] = {hi!r}")
@@ -144,9 +157,10 @@ class Scenario:
         The geometric path.
     vehicle : VehicleParams or MatrixVehicle
         Coefficients of the prediction model (the Falcon's diagonal kind or a matrix
-        vehicle; the inputs ``w[:3]`` are the vehicle's own).
+        vehicle; the inputs ``w[:k]`` are the vehicle's own ``k``, ``w[k]`` is ``v_s``).
     plant_vehicle : VehicleParams or MatrixVehicle
-        Coefficients of the simulated truth (equal to ``vehicle`` unless mismatch is studied).
+        Coefficients of the simulated truth (equal to ``vehicle`` unless mismatch is studied;
+        the same inputs).
     input_penalty : {"absolute", "deviation"}
         Input reference in the cost.
     dt : float
@@ -213,6 +227,7 @@ class Scenario:
                 "set-up grows with N: compiled functions and KKT patterns of that size take "
                 "minutes to hours to build)"
             )
+        self._check_input_sizes()
         state = _vector("initial_state", list(self.initial_state), NX)
         object.__setattr__(self, "initial_state", state)
         object.__setattr__(self, "deadline_ms", check_deadline_ms(self.deadline_ms))
@@ -221,6 +236,25 @@ class Scenario:
                               f"{self.estimate_current!r}")  # fmt: skip
         if self.steps < 1:
             raise ConfigError(f"duration_s: shorter than one sampling period dt = {self.dt!r}")
+
+    def _check_input_sizes(self) -> None:
+        """The bounds, input weights and plant vehicle sized for the vehicle's inputs."""
+        k, nu = n_inputs(self.vehicle), self.nu
+        if n_inputs(self.plant_vehicle) != k:
+            raise ConfigError(f"plant_vehicle: has {n_inputs(self.plant_vehicle)} inputs, the "
+                              f"vehicle {k} (the plant takes the controller's inputs)")  # fmt: skip
+        for name, value in (("bounds.lower", self.bounds.lower),
+                            ("bounds.upper", self.bounds.upper),
+                            ("cost_weights.R1", self.cost_weights.R1),
+                            ("cost_weights.R2", self.cost_weights.R2)):  # fmt: skip
+            if len(value) != nu:
+                raise ConfigError(f"{name}: expected {nu} entries (the vehicle's {k} inputs "
+                                  f"and v_s), got {len(value)}")  # fmt: skip
+
+    @property
+    def nu(self) -> int:
+        """Input size: the vehicle's ``k`` force inputs and the path speed ``v_s``."""
+        return n_inputs(self.vehicle) + 1
 
     @property
     def steps(self) -> int:
@@ -297,20 +331,21 @@ def vehicle_scenario(named: NamedVehicle) -> Scenario:
     input bounds, the input weights scaled by its ``input_weight_scale``."""
     base, k = _paper_ff(), named.path_scale
     w = base.cost_weights
+    n = n_inputs(named.vehicle)
     scale = (*named.input_weight_scale, 1.0)
     weights = dataclasses.replace(
         w,
-        R1=tuple(r * c for r, c in zip(w.R1, scale, strict=True)),
-        R2=tuple(r * c for r, c in zip(w.R2, scale, strict=True)),
+        R1=tuple(r * c for r, c in zip((*w.R1[:n], w.R1[-1]), scale, strict=True)),
+        R2=tuple(r * c for r, c in zip((*w.R2[:n], w.R2[-1]), scale, strict=True)),
     )
     hi = named.thrust_bounds
+    lo = tuple(-h for h in hi) if named.lower_bounds is None else named.lower_bounds
     return dataclasses.replace(
         base, name=f"vehicle-{named.name}", vehicle=named.vehicle, plant_vehicle=named.vehicle,
         path=Sinusoid(amplitude=k, wavenumber=1.0 / k), dt=named.dt, horizon=named.horizon,
         duration_s=named.duration_s, cost_weights=weights,
         initial_state=(named.start_x, *base.initial_state[1:]),
-        bounds=InputBounds(lower=(-hi[0], -hi[1], -hi[2], base.bounds.lower[3]),
-                           upper=(hi[0], hi[1], hi[2], base.bounds.upper[3])),
+        bounds=InputBounds(lower=(*lo, base.bounds.lower[-1]), upper=(*hi, base.bounds.upper[-1])),
     )  # fmt: skip
 
 

@@ -145,6 +145,13 @@ def model_kind(vehicle: Vehicle) -> str:
     return "diagonal" if isinstance(vehicle, VehicleParams) else "matrix"
 
 
+def n_inputs(vehicle: ModelTerms) -> int:
+    """The vehicle's number of force inputs ``k``: 3 for the diagonal model (``[F_u, F_v,
+    F_r]``), a matrix vehicle's columns of ``B``. A problem's input ``w`` is these and the
+    path speed ``v_s``, ``k + 1`` entries."""
+    return 3 if isinstance(vehicle, VehicleParams) else vehicle.n_inputs
+
+
 def _terms(p: MatrixVehicle | MatrixTerms) -> MatrixTerms:
     return p.terms() if isinstance(p, MatrixVehicle) else p
 
@@ -164,7 +171,8 @@ def vehicle_ode(p: ModelTerms, x: ca.SX, tau: ca.SX) -> ca.SX:
 
 def inverse_dynamics(p: ModelTerms, nu: ca.SX, nu_dot: ca.SX) -> ca.SX:
     """Inputs that produce the body acceleration ``nu_dot`` at velocity ``nu`` (3,): the
-    thrust, or for a matrix vehicle its inputs ``f = B^-1 tau``."""
+    thrust, or for a matrix vehicle its inputs ``f = B^+ tau`` (k,; the least-squares
+    input when ``B`` has fewer columns than rows)."""
     if isinstance(p, VehicleParams):
         return inertia(p) * nu_dot + hydrodynamic_load(p, nu)
     out: ca.SX = matrix_inverse_dynamics(_terms(p), nu, nu_dot)

@@ -228,8 +228,9 @@ def build_ocp(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GE
     p = ca.SX.sym("p", 3 + ntheta)
     s_r, v_sr, alpha, theta = p[0], p[1], p[2], p[3:]
     residual = fn.stage_residual(xi, w, s_r, v_sr, alpha, theta)
-    terminal = fn.terminal_residual(xi, ca.vertcat(0, 0, 0, z), s_r, v_sr, alpha, theta)
-    if ca.depends_on(fn.terminal_residual(xi, w, s_r, v_sr, alpha, theta), w[:3]):
+    k = problem.nu - 1
+    terminal = fn.terminal_residual(xi, ca.vertcat(ca.SX.zeros(k), z), s_r, v_sr, alpha, theta)
+    if ca.depends_on(fn.terminal_residual(xi, w, s_r, v_sr, alpha, theta), w[:k]):
         raise ConfigError("acados: the terminal cost depends on inputs other than v_s")
 
     model = AcadosModel()
@@ -237,7 +238,7 @@ def build_ocp(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GE
     model.x = ca.vertcat(xi, z)
     model.u = w
     model.p = p
-    model.disc_dyn_expr = ca.vertcat(fn.step(xi, w, theta), w[3])
+    model.disc_dyn_expr = ca.vertcat(fn.step(xi, w, theta), w[k])
     ocp = AcadosOcp()
     ocp.model = model
     ocp.dims.N = N
@@ -555,8 +556,8 @@ class AcadosSolver:
         buf["p"][:, 0], buf["p"][:, 1], buf["p"][:, 2] = sr.ravel(), vsr.ravel(), alpha
         x = buf["x"]
         x[:, :nx] = states
-        x[0, nx] = inputs[0, 3]
-        x[1:, nx] = inputs[:, 3]
+        x[0, nx] = inputs[0, -1]
+        x[1:, nx] = inputs[:, -1]
         buf["u"][:] = inputs
         buf["x0"][:] = x[0]
         warm = warm_start is not None and isinstance(warm_start.warm, np.ndarray)

@@ -89,12 +89,13 @@ class DoMpcSolver:
             model.set_variable("_tvp", name)
         xi, w = model.x["xi"], model.u["w"]
         model.set_rhs("xi", problem.step(xi, w))
-        model.set_rhs("vs_last", w[3])
+        model.set_rhs("vs_last", w[problem.nu - 1])
         model.setup()
         xi, vs_last, w = model.x["xi"], model.x["vs_last"], model.u["w"]
         alpha, s_r, v_sr = model.tvp["alpha"], model.tvp["s_r"], model.tvp["v_sr"]
         L1, L2 = problem.stage_costs(xi, w, s_r, v_sr)
-        E1, E2 = problem.terminal_costs(xi, ca.vertcat(0, 0, 0, vs_last), s_r, v_sr)
+        E1, E2 = problem.terminal_costs(xi, ca.vertcat(ca.SX.zeros(problem.nu - 1), vs_last),
+                                        s_r, v_sr)  # fmt: skip
         mpc = do_mpc.controller.MPC(model)
         mpc.settings.n_horizon = problem.N
         mpc.settings.t_step = problem.dt
@@ -141,13 +142,13 @@ class DoMpcSolver:
         if warm_start is None:
             _, v_ref = p.speed_reference(float(xi0[6]))
             mpc.x0 = x0
-            mpc.u0 = np.array([0.0, 0.0, 0.0, np.clip(float(v_ref[0]), p.lb[3], p.ub[3])])
+            mpc.u0 = np.array([*np.zeros(p.nu - 1), np.clip(float(v_ref[0]), p.lb[-1], p.ub[-1])])
             mpc.set_initial_guess()
             mpc.flags["initial_run"] = False  # no multipliers from an earlier solve
         else:  # the same primal guess every solver gets: shifted, or as it is (continuation)
             states, inputs = initial_trajectory(p, xi0, warm_start, shift)
             for k in range(p.N + 1):
-                last = inputs[max(k - 1, 0), 3]
+                last = inputs[max(k - 1, 0), -1]
                 mpc.opt_x_num["_x", k, 0, 0] = np.concatenate([states[k], [last]])
             for k in range(p.N):
                 mpc.opt_x_num["_u", k, 0] = inputs[k]

@@ -15,7 +15,7 @@ def cold_start(problem: Problem, xi0: FloatArray) -> tuple[FloatArray, FloatArra
     """Euler rollout of ``w = [0, 0, 0, v_sr(s0)]``: (states (N+1, 7), inputs (N, 4))."""
     _, vsr = problem.speed_reference(float(xi0[6]))
     w = np.zeros((problem.N, problem.nu))
-    w[:, 3] = np.clip(float(vsr[0]), problem.lb[3], problem.ub[3])
+    w[:, -1] = np.clip(float(vsr[0]), problem.lb[-1], problem.ub[-1])
     return problem.rollout(np.asarray(xi0, float), w), w
 
 

@@ -103,7 +103,7 @@ CASES = [
      "error: qp_solver: unknown or not installed 'nope' (available: osqp, daqp-condensed, "),
     ((*RUN, "--scenario", "circle"), "error: scenario: unknown name 'circle' (known: paper, "
      "paper-ff, line, circle-centre, figure-eight, spline, current, turning-current, "
-     "current-ofs, turning-current-ofs, mismatch+20, mismatch-20, noise, thrust-500N, vehicle-falcon, vehicle-supply, or a .toml file); did you mean "
+     "current-ofs, turning-current-ofs, mismatch+20, mismatch-20, noise, thrust-500N, vehicle-falcon, vehicle-supply, vehicle-otter, or a .toml file); did you mean "
      "'circle-centre'?"),
     ((*RUN, "--scenario", "spline_bad.toml"), "error: path.waypoints: need at least 3 [x, y] pairs"),
     ((*RUN, "--scenario", "plant_bad.toml"), "error: plant.current: expected 2 entries, got 3"),
@@ -131,8 +131,8 @@ CASES = [
     (("scenario", "matrix_m_asym.toml"), "error: vehicle.M: must be symmetric (M[i][j] = M[j][i])"),
     ((*RUN, "--scenario", "matrix_d.toml"), "error: vehicle.D_linear: adds energy: the symmetric part"),
     (("scenario", "matrix_quad.toml"), "error: vehicle.D_quadratic[0][0]: adds energy: a diagonal entry must be >= 0, got -1.0"),
-    (("scenario", "matrix_b.toml"), "error: plant_vehicle.B: must be invertible (singular values 1, 1, 0)"),
-    (("scenario", "matrix_shape.toml"), "error: vehicle.B: expected a 3x3 matrix"),
+    (("scenario", "matrix_b.toml"), "error: plant_vehicle.B: must be of full column rank (singular values 1, 1, 0)"),
+    (("scenario", "matrix_shape.toml"), "error: vehicle.B: expected a 3 x k matrix"),
     (("scenario", "matrix_nan.toml"), "error: vehicle.D_cubic[1][1]: must be finite, got nan"),
     (("scenario", "matrix_units.toml"), 'error: vehicle.units: required for model = "matrix"'),
     (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "

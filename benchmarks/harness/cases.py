@@ -21,7 +21,7 @@ import pandas as pd
 from benchmarks.harness.closed_loop import RunLog, run_closed_loop
 from benchmarks.harness.outcome import run_outcome
 from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
-from benchmarks.harness.scores import FloatArray, path_distance, score_run
+from benchmarks.harness.scores import INPUT_NAMES, FloatArray, input_slots, path_distance, score_run
 from benchmarks.harness.value_trace import value_trace_scores
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
@@ -178,8 +178,9 @@ def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = N
     data: dict[str, Any] = {"t": log.t}
     for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
         data[name] = log.states[:, i]
-    for i, name in enumerate(["Fu", "Fv", "Fr", "vs"]):
-        data[name] = col(log.inputs[:, i])
+    slots = input_slots(log.inputs.reshape(-1, problem.nu))
+    for i, name in enumerate(INPUT_NAMES):
+        data[name] = col(slots[:, i])
     data["alpha"] = col(log.alpha)
     data["path_error"] = error
     data["solve_time_s"] = col(log.solve_time_s)

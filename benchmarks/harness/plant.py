@@ -18,19 +18,19 @@ from numpy.typing import NDArray
 
 from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
-from formulations.scenario import NU, NX, PlantDisturbance, Scenario
-from formulations.vehicle import Vehicle, vehicle_ode
+from formulations.scenario import NX, PlantDisturbance, Scenario
+from formulations.vehicle import Vehicle, n_inputs, vehicle_ode
 
 
 def vehicle_dynamics(scenario: Scenario) -> ca.Function:
-    """The plant's vehicle ``(x (6,), tau (3,), t) -> x_dot``: the scenario's
+    """The plant's vehicle ``(x (6,), f (k,), t) -> x_dot`` (``f`` its ``k`` inputs): the scenario's
     ``plant_vehicle`` plus its ocean current (earth frame, turning at its rate) in the
     kinematics."""
     return _vehicle_dynamics(scenario.plant, scenario.plant_vehicle)
 
 
 def _vehicle_dynamics(plant: PlantDisturbance, vehicle: Vehicle) -> ca.Function:
-    x, tau, t = ca.SX.sym("x", 6), ca.SX.sym("tau", 3), ca.SX.sym("t")
+    x, tau, t = ca.SX.sym("x", 6), ca.SX.sym("tau", n_inputs(vehicle)), ca.SX.sym("t")
     cx, cy = plant.current
     turn = plant.current_turn_rate * t
     current = ca.vertcat(cx * ca.cos(turn) - cy * ca.sin(turn),
@@ -51,7 +51,7 @@ def rk4(rhs: ca.Function, x: Any, u: Any, t: Any, h: Any) -> Any:
 def rk4_step(
     scenario: Scenario, duration: float | None = None, substeps: int | None = None
 ) -> ca.Function:
-    """Compiled ``(xi (7,), w (4,), t) -> xi after duration`` (default dt) under a held
+    """Compiled ``(xi (7,), w (nu,), t) -> xi after duration`` (default dt) under a held
     input, from time ``t`` (s; it matters only with a turning current). Built once per
     process for each plant, duration and substep count."""
     h_total = scenario.dt if duration is None else duration
@@ -62,12 +62,13 @@ def rk4_step(
 @per_process
 def _rk4_step(plant: PlantDisturbance, vehicle_params: Vehicle, h_total: float, n: int
               ) -> ca.Function:  # fmt: skip
+    k = n_inputs(vehicle_params)
     xi = ca.SX.sym("xi", NX)
-    w = ca.SX.sym("w", NU)
+    w = ca.SX.sym("w", k + 1)
     t = ca.SX.sym("t")
     vehicle = _vehicle_dynamics(plant, vehicle_params)
     ode = ca.Function("plant_ode", [xi, w, t],
-                      [ca.vertcat(vehicle(xi[:6], w[:3], t), w[3])])  # fmt: skip
+                      [ca.vertcat(vehicle(xi[:6], w[:k], t), w[k])])  # fmt: skip
     h = h_total / n
     x = xi
     for i in range(n):
@@ -89,12 +90,13 @@ class Plant:
         self.state = np.array(scenario.initial_state, dtype=float)
 
     def actuate(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The input the actuators deliver: thrusts clipped at the plant's limit, if any."""
+        """The input the actuators deliver: the vehicle's inputs (all but the last, ``v_s``)
+        clipped at the plant's limit, if any."""
         w = np.asarray(w, dtype=float)
         if self._limit is None:
             return w
         out = w.copy()
-        out[:3] = np.clip(out[:3], -self._limit, self._limit)
+        out[:-1] = np.clip(out[:-1], -self._limit, self._limit)
         return out
 
     def measure(self) -> NDArray[np.float64]:
@@ -105,7 +107,7 @@ class Plant:
         return measured
 
     def step(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Apply ``w`` (4,) for one dt; returns the new true state (7,)."""
+        """Apply ``w`` (nu,) for one dt; returns the new true state (7,)."""
         self.state = self._step(self.state, self.actuate(w), self.t)[0].copy()
         self.t += self._dt
         return self.state

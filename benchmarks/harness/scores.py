@@ -28,7 +28,25 @@ the slowest weighting of the default study, stabilizing beta = 10 on paper, 0.12
 NEAREST_NEWTON_STEPS = 12
 """Newton refinements of the nearest path point after the grid bracket."""
 INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
-"""The inputs ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]`` as the scores and traces name them."""
+"""The input slots as the scores and traces name them: the vehicle's force inputs in order
+(the Falcon's ``[F_u (N), F_v (N), F_r (N m)]``, a matrix vehicle's own ``f_1 .. f_k``; a
+vehicle with fewer than three leaves the last slots empty) and ``v_s`` (1/s)."""
+
+
+def input_slots(inputs: FloatArray) -> FloatArray:
+    """``inputs`` (n, k + 1) in the four slots of :data:`INPUT_NAMES` (n, 4): the ``k``
+    force inputs first, NaN in the slots a vehicle does not have, ``v_s`` last."""
+    inputs = np.asarray(inputs, dtype=float)
+    out = np.full((inputs.shape[0], len(INPUT_NAMES)), np.nan)
+    k = inputs.shape[1] - 1
+    out[:, :k] = inputs[:, :k]
+    out[:, -1] = inputs[:, k]
+    return out
+
+
+def slot_names(nu: int) -> tuple[str, ...]:
+    """The names of :data:`INPUT_NAMES` that an input of ``nu`` entries fills, in order."""
+    return (*INPUT_NAMES[: nu - 1], INPUT_NAMES[-1])
 
 
 def starting_error_m(scenario: Scenario) -> float:
@@ -130,12 +148,10 @@ def score_run(log: RunLog, problem: Problem, deadline_ms: float | None = None,
     margins = input_margins(inputs, lb, ub)
     scores["constraint_margin"] = _nan_to_none(float(np.min(margins))) if margins.size else None
     scores["violations"] = int(np.sum(margins < 0.0))
-    scores["margin_per_input"] = (
-        {name: float(m) for name, m in zip(INPUT_NAMES, np.min(margins, axis=0), strict=True)}
-        if margins.size
-        else {}
-    )
-    scores["effort"] = float(np.sum(inputs[:, :3] ** 2) * dt)
+    names = slot_names(problem.nu)
+    lowest = np.min(margins, axis=0) if margins.size else []
+    scores["margin_per_input"] = {n: float(m) for n, m in zip(names, lowest, strict=False)}
+    scores["effort"] = float(np.sum(inputs[:, :-1] ** 2) * dt)
     scores.update(solve_time_scores(log.solve_time_s, dt, deadline_ms))
     scores.update(
         iterations_median=float(np.median(iterations[1:] if iterations.size > 1 else iterations))

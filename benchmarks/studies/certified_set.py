@@ -164,11 +164,13 @@ def starting_points(problem: Problem, xi: FloatArray, rng: np.random.Generator, 
     ``plan.random_starts`` seeded random input sequences (with their rollouts)."""
     inside = strictly_inside(problem, cold_start(problem, xi)[1])
     inputs = [inside]
-    half = (problem.ub[:3] - problem.lb[:3]) / 2
+    k = problem.nu - 1  # the vehicle's inputs, v_s last
+    half = (problem.ub[:k] - problem.lb[:k]) / 2
+    centre = (problem.ub[:k] + problem.lb[:k]) / 2
     for i in range(plan.random_starts):
         scale = plan.start_scales[i % len(plan.start_scales)]
-        thrust = rng.uniform(-scale, scale, (problem.N, 3)) * half
-        vs = rng.uniform(problem.lb[3], problem.ub[3], (problem.N, 1))
+        thrust = centre + rng.uniform(-scale, scale, (problem.N, k)) * half
+        vs = rng.uniform(problem.lb[k], problem.ub[k], (problem.N, 1))
         inputs.append(np.hstack([thrust, vs]))
     starts: list[SolveResult | None] = [None]
     for U in inputs:

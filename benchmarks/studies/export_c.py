@@ -158,7 +158,8 @@ def _library(out: Path, problem: Problem, native: NativeController, solver: str)
         **_largest(sizes, "MOMPC"),
     }  # fmt: skip
     doc = (f"the exported problem (scenario {problem.scenario.name}, N = {problem.N}, "
-           f"dt = {problem.dt:g} s; inputs [F_u N, F_v N, F_r N m, v_s 1/s]) and the settings "
+           f"dt = {problem.dt:g} s; inputs: the vehicle's {problem.nu - 1}, v_s 1/s) and the "
+           "settings "
            f"of solver {solver} (docs/solvers.md)")  # fmt: skip
     atomic_write_text(out / "mompc_config.h", _header("mompc_config.h", doc, defines))
 

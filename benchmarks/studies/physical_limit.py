@@ -44,8 +44,8 @@ class PhysicalLimit:
 
 
 def _thrust_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    lb = np.array(scenario.bounds.lower[:3])
-    ub = np.array(scenario.bounds.upper[:3])
+    lb = np.array(scenario.bounds.lower[:-1])
+    ub = np.array(scenario.bounds.upper[:-1])
     limit = scenario.plant.thrust_limit
     if limit is not None:
         lb, ub = np.maximum(lb, -limit), np.minimum(ub, limit)
@@ -59,9 +59,9 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVER
     dist, s_near = path_distance(scenario.path, x0[None, :2])
     if dist[0] <= radius:
         return PhysicalLimit(scenario.name, 0.0, float(s_near[0]), float(dist[0]), 0, 0)
-    K = intervals
+    K, k_in = intervals, scenario.nu - 1  # the vehicle's inputs
     X = ca.MX.sym("X", 6, K + 1)
-    F = ca.MX.sym("F", 3, K)
+    F = ca.MX.sym("F", k_in, K)
     T = ca.MX.sym("T")
     sigma = ca.MX.sym("sigma")
     rhs = vehicle_dynamics(scenario)
@@ -97,14 +97,14 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVER
         X0 = np.tile(x0[:, None], (1, K + 1))
         X0[0] = x0[0] + frac * (goal[0] - x0[0])
         X0[1] = x0[1] + frac * (goal[1] - x0[1])
-        guess = np.concatenate([X0.ravel(order="F"), np.zeros(3 * K), [T0], [s0]])
+        guess = np.concatenate([X0.ravel(order="F"), np.zeros(k_in * K), [T0], [s0]])
         sol = solver(x0=guess, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if solver.stats()["return_status"] != "Solve_Succeeded":
             continue
         successes += 1
         zs = np.asarray(sol["x"]).ravel()
         if zs[-2] < best[0]:
-            best = (float(zs[-2]), float(zs[-1]), zs[6 * (K + 1) : 6 * (K + 1) + 3 * K])
+            best = (float(zs[-2]), float(zs[-1]), zs[6 * (K + 1) : 6 * (K + 1) + k_in * K])
     if best[2] is None:
         return PhysicalLimit(scenario.name, math.nan, math.nan, math.nan, len(starts), 0)
     T_min, s_best, thrusts = best
@@ -112,7 +112,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVER
     plant = rk4_step(scenario, duration=T_min / K, substeps=10)
     xi = np.concatenate([x0, [0.0]])
     for k in range(K):
-        w = np.concatenate([thrusts[3 * k : 3 * k + 3], [0.0]])
+        w = np.concatenate([thrusts[k_in * k : k_in * k + k_in], [0.0]])
         xi = np.asarray(plant(xi, w, k * T_min / K)).ravel()
     err = float(path_distance(scenario.path, xi[None, :2])[0][0])
     return PhysicalLimit(scenario.name, T_min, s_best, err, len(starts), successes)

@@ -109,6 +109,7 @@ def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConf
     if trace is None:
         raise ConfigError(f"timing: the stored run of {case.label()} has no trace in {root}")
     inputs = trace.loc[:, list(INPUT_COLUMNS)].to_numpy(float)
+    inputs = inputs[:, ~np.all(np.isnan(inputs), axis=0)]  # the slots the vehicle fills
     return inputs[: min(steps, len(inputs) - 1)], str(row["hash"])
 
 

@@ -230,10 +230,10 @@ void mompc_cold_start_inputs(const double xi[MOMPC_NX], double U[NW]) {
     casadi_int iw[mompc_speed_reference_SZ_IW + 1];
     casadi_real w[mompc_speed_reference_SZ_W + 1];
     mompc_speed_reference(arg, res, iw, w, 0);
-    const double v0 = clip(v_sr[0], LB[3], UB[3]);
-    for (int k = 0; k < MOMPC_N; ++k) {
-        for (int j = 0; j < 3; ++j) U[MOMPC_NU * k + j] = 0.0;
-        U[MOMPC_NU * k + 3] = v0;
+    const double v0 = clip(v_sr[0], LB[MOMPC_NU - 1], UB[MOMPC_NU - 1]);
+    for (int k = 0; k < MOMPC_N; ++k) { /* the vehicle's inputs zero, v_s last */
+        for (int j = 0; j < MOMPC_NU - 1; ++j) U[MOMPC_NU * k + j] = 0.0;
+        U[MOMPC_NU * k + MOMPC_NU - 1] = v0;
     }
 }
 
