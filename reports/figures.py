@@ -20,6 +20,7 @@ from matplotlib.ticker import NullFormatter
 from matplotlib.transforms import Bbox
 
 from benchmarks.harness.policies import SOLVING_POLICIES
+from benchmarks.harness.scores import input_labels
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]
@@ -114,11 +115,13 @@ def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path
     """Paper Fig. 3: the inputs and the path speed against their bounds (beta = 1)."""
     scenario = sc.name
     fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
-    names = [("Fu", "F_u (N)"), ("Fv", "F_v (N)"), ("Fr", "F_r (N m)"), ("vs", "v_s (1/s)")]
     rows = _logistic(table, scenario, 1.0)
-    for i, (ax, (col, label)) in enumerate(zip(axes.ravel(), names, strict=True)):
+    labels = input_labels(sc)  # the vehicle's inputs, v_s last; spare panels left blank
+    for ax in axes.ravel()[len(labels) :]:
+        ax.set_axis_off()
+    for ax, (col, label, lo, hi) in zip(axes.ravel(), labels, strict=False):
         _per_solver_lines(ax, rows, traces, col)
-        for bound in (sc.bounds.lower[i], sc.bounds.upper[i]):
+        for bound in (lo, hi):
             ax.axhline(bound, color="r", ls=":", lw=1)
         ax.set_ylabel(label)
     for ax in axes[1]:
@@ -410,10 +413,12 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     _legend(ax, fontsize=7)
     made.append(("Fig. 2: surge velocity", _save(fig, out / "fig2_surge.png")))
     fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
-    names = [("Fu", "F_u (N)"), ("Fv", "F_v (N)"), ("Fr", "F_r (N m)"), ("vs", "v_s (1/s)")]
-    for i, (ax, (col, ylabel)) in enumerate(zip(axes.ravel(), names, strict=True)):
+    labels = input_labels(sc)  # the vehicle's inputs, v_s last; spare panels left blank
+    for ax in axes.ravel()[len(labels) :]:
+        ax.set_axis_off()
+    for ax, (col, ylabel, lo, hi) in zip(axes.ravel(), labels, strict=False):
         ax.plot(steps.t, steps[col], lw=1)
-        for bound in (sc.bounds.lower[i], sc.bounds.upper[i]):
+        for bound in (lo, hi):
             ax.axhline(bound, color="r", ls=":", lw=1)
         ax.set_ylabel(ylabel)
     for ax in axes[1]:

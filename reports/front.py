@@ -15,6 +15,7 @@ import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
+from benchmarks.harness.scores import input_labels
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import Vehicle, VehicleParams
@@ -355,9 +356,11 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
 
 
 def _bounds_text(sc: Scenario) -> str:
-    lo, hi = sc.bounds.lower, sc.bounds.upper
-    return (f"F_u in [{lo[0]:g}, {hi[0]:g}] N, F_v in [{lo[1]:g}, {hi[1]:g}] N, F_r in "
-            f"[{lo[2]:g}, {hi[2]:g}] N m, v_s in [{lo[3]:g}, {hi[3]:g}] 1/s")  # fmt: skip
+    parts = []
+    for _, label, lo, hi in input_labels(sc):  # "F_u (N)" -> "F_u in [lo, hi] N"
+        name, unit = label[:-1].split(" (", 1)
+        parts.append(f"{name} in [{lo:g}, {hi:g}]" + ("" if unit == "1" else f" {unit}"))
+    return ", ".join(parts)
 
 
 def _penalty_text(sc: Scenario) -> str:

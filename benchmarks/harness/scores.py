@@ -16,6 +16,7 @@ from benchmarks.harness.closed_loop import RunLog
 from formulations.paths import Path
 from formulations.problem import Problem
 from formulations.scenario import Scenario
+from formulations.vehicle import VehicleParams
 
 FloatArray = NDArray[np.float64]
 
@@ -42,6 +43,22 @@ def input_slots(inputs: FloatArray) -> FloatArray:
     out[:, :k] = inputs[:, :k]
     out[:, -1] = inputs[:, k]
     return out
+
+
+def input_labels(scenario: Scenario) -> list[tuple[str, str, float, float]]:
+    """Per input of ``scenario``'s vehicle and ``v_s``: its slot column (:data:`INPUT_NAMES`),
+    its label ``name (unit)`` and its bounds (the Falcon's ``F_u (N)``, ...)."""
+    vehicle = scenario.vehicle
+    if isinstance(vehicle, VehicleParams):
+        names = [("F_u", "N"), ("F_v", "N"), ("F_r", "N m")]
+    else:
+        names = list(zip(vehicle.inputs, vehicle.units, strict=True))
+    labels = [f"{n} ({u})" for n, u in names] + ["v_s (1/s)"]
+    lo, hi = scenario.bounds.lower, scenario.bounds.upper
+    return [
+        (col, label, lo[i], hi[i])
+        for i, (col, label) in enumerate(zip(slot_names(scenario.nu), labels, strict=True))
+    ]
 
 
 def slot_names(nu: int) -> tuple[str, ...]:
