@@ -16,6 +16,8 @@ from benchmarks.cli.main import main
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.plant import rk4_step
 from formulations.errors import ConfigError
+from formulations.manifold import feedforward_thrust
+from formulations.matrix_vehicle import IDENTITY, MatrixVehicle
 from formulations.named_vehicles import (
     GRAVITY,
     NAMED_VEHICLES,
@@ -25,6 +27,7 @@ from formulations.named_vehicles import (
     SUPPLY_M_BIS,
     SUPPLY_MASS,
 )
+from formulations.parameters import structure_key
 from formulations.problem import FUNCTIONS, build_problem
 from formulations.scenario import NAMED_SCENARIOS, scenario_from_mapping
 from formulations.vehicle import VehicleParams, as_matrix_vehicle
@@ -191,3 +194,99 @@ def test_the_falcon_as_a_matrix_vehicle_has_the_same_closed_loop(tmp_path: Path)
 def test_the_report_names_a_matrix_vehicle() -> None:
     text = _vehicle_text(NAMED_SCENARIOS["vehicle-supply"]())
     assert text == "; a matrix vehicle (matrix model, inputs X/X_max, Y/Y_max, N/N_max)"
+
+
+OTTER_TABLE: dict[str, Any] = {
+    "base": "otter", "B": [[1, 1], [0, 0], [0.395, -0.395]], "inputs": ["T_port", "T_stbd"],
+    "units": ["N", "N"],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"inputs": ["a", "b", "c"]}, "vehicle.inputs: expected 2 non-empty strings"),
+    ({"B": [[1, 2], [0, 0], [1, 2]]}, "vehicle.B: must be of full column rank"),
+    ({"B": [[1, 1], [0, 0, 1], [1, -1]]}, "vehicle.B[1]: expected a row of 2 numbers"),
+    ({"B": [[1, 1, 1, 1], [0, 0, 0, 0], [1, -1, 1, -1]]}, "vehicle.B: expected a 3 x k matrix"),
+])  # fmt: skip
+def test_an_underactuated_vehicle_is_refused_naming_the_field(change: dict[str, Any],
+                                                              message: str) -> None:  # fmt: skip
+    doc = {"base": "vehicle-otter", "vehicle": {**OTTER_TABLE, **change}}
+    with pytest.raises(ConfigError, match=f"^{message}".replace("[", r"\[").replace("]", r"\]")):
+        scenario_from_mapping(doc)
+
+
+def test_the_bounds_and_weights_follow_the_vehicles_inputs() -> None:
+    with pytest.raises(ConfigError, match=r"^bounds.lower: expected 3 entries \(the vehicle's 2 "
+                                          r"inputs and v_s\), got 4"):  # fmt: skip
+        scenario_from_mapping({"base": "paper-ff", "vehicle": {"base": "otter"}})
+    with pytest.raises(ConfigError, match=r"^cost_weights.R1: expected 3 entries"):
+        scenario_from_mapping({"base": "vehicle-otter", "cost_weights": {"R1": [1, 1, 1, 1]}})
+    with pytest.raises(ConfigError, match=r"^plant_vehicle: has 3 inputs, the vehicle 2"):
+        scenario_from_mapping({"base": "vehicle-otter", "plant_vehicle": {"base": "falcon"}})
+
+
+def test_the_input_size_follows_the_vehicle() -> None:
+    """NU = k + 1 everywhere: the problem's bounds and functions, theta's B^+ (k x 3) and
+    M^-1 B (3 x k), the plant; the Falcon's structure key is unchanged."""
+    sc = NAMED_SCENARIOS["vehicle-otter"]()
+    p = build_problem(sc)
+    assert (p.nu, p.lb.shape, p.ub.shape) == (3, (3,), (3,))
+    assert p.step.size1_in(1) == 3 and p.stage_residual.size1_out(0) == 2 * (7 + 3)
+    names = p.parametric.theta_names
+    assert [n for n in names if "B_pinv" in n][-1] == "vehicle.B_pinv.12"
+    assert [n for n in names if "M_inv_B" in n][-1] == "vehicle.M_inv_B.21"
+    assert structure_key(sc)[-2:] == ("matrix", 2)
+    assert structure_key(NAMED_SCENARIOS["vehicle-supply"]())[-1] == "matrix"
+    state = np.asarray(rk4_step(sc)(np.zeros(7), [50.0, 50.0, 0.5], 0.0)).ravel()
+    assert state[3] > 0 and state[4] == 0 and state[5] == 0  # equal thrusts: straight ahead
+
+
+def test_the_feedforward_of_an_underactuated_vehicle_is_the_least_squares_input() -> None:
+    """paper-ff's input reference on the Otter: ``f_ff = B^+ tau_ff``, the input whose
+    generalised force is nearest the manifold's (the sway force it cannot give left out)."""
+    sc = NAMED_SCENARIOS["vehicle-otter"]()
+    vehicle = sc.vehicle
+    assert isinstance(vehicle, MatrixVehicle)
+    s, sdot = ca.SX.sym("s"), ca.SX.sym("sdot")
+    f_ff = ca.Function("f", [s, sdot], [feedforward_thrust(vehicle, sc.path, s, sdot)])
+    tau_ff = ca.Function("t", [s, sdot], [feedforward_thrust(
+        dataclasses.replace(vehicle, B=IDENTITY, inputs=("X", "Y", "N"), units=("N",) * 3),
+        sc.path, s, sdot)])  # fmt: skip
+    B = np.array(vehicle.B)
+    for point in ((0.3, 0.8), (4.0, 1.1), (11.0, 0.6)):
+        tau = np.asarray(tau_ff(*point)).ravel()
+        expected = np.linalg.lstsq(B, tau, rcond=None)[0]
+        np.testing.assert_allclose(np.asarray(f_ff(*point)).ravel(), expected, rtol=1e-10)
+        assert abs(tau[1]) > 0.1  # a turn asks for a sway force the vehicle has not
+
+
+def test_the_otter_is_its_published_model() -> None:
+    """The source (Fossen's Otter model, docs/problem.md) states the maximum speed, 6 knots,
+    which both propellers' bollard pull ahead holds (its X_u is set so), and the yaw inertia
+    with added mass, 41.4 kg m^2 (3 figures). From rest under full thrust the plant's surge
+    settles at 6 knots (1 knot = 1852/3600 m/s), with no sway or yaw."""
+    named = NAMED_VEHICLES["otter"]
+    assert isinstance(named.vehicle, MatrixVehicle)
+    assert round(named.vehicle.M[2][2], 1) == 41.4
+    sc = NAMED_SCENARIOS["vehicle-otter"]()
+    full = [*sc.bounds.upper[:2], 0.0]
+    step = rk4_step(sc, duration=10.0, substeps=100)
+    xi = np.zeros(7)
+    for k in range(12):
+        xi = np.asarray(step(xi, full, 10.0 * k)).ravel()
+    assert xi[3] == pytest.approx(6.0 * 1852.0 / 3600.0, rel=1e-9)
+    assert xi[4] == 0.0 and xi[5] == 0.0
+
+
+def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
+    """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s): every solve
+    a success; sqp within 1e-6 relative of ipopt's path RMS (both converge the same NLP),
+    pmp within its barrier's bias (1e-2 relative: gamma = 1e-4 on inputs of 10-100 N)."""
+    runs = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
+                                   scenario="vehicle-otter", steps=80))[0]
+            for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
+    for summary in runs.values():
+        assert summary["failures"] == 0 and summary["success"], summary["message"]
+    ref = runs["ipopt"]["path_rms_m"]
+    assert abs(runs["sqp"]["path_rms_m"] - ref) <= 1e-6 * ref, (runs["sqp"]["path_rms_m"], ref)
+    assert abs(runs["pmp"]["path_rms_m"] - ref) <= 1e-2 * ref, (runs["pmp"]["path_rms_m"], ref)
