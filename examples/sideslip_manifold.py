@@ -1,6 +1,6 @@
 """A measurement, not part of the problem definition: vehicle-otter's closed loop with the
 zero-path-error manifold replaced by one with the vehicle's own steady sideslip
-(docs/problem.md, "What the manifold means without a sway actuator").
+(docs/problem.md, Named vehicles: the Otter's manifold paragraph).
 
 The sideslip manifold keeps the path's position, speed ``U = |p'| sdot`` and turn rate
 ``p_r``, and asks for the sway ``v_ref`` at which the Otter's sway equation balances in a

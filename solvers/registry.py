@@ -164,7 +164,10 @@ SQP_GN_FAILURES = (
     "paper, alpha = 0.5, the KKT residual contracts by 0.94-0.97 per iteration at the "
     "solves that fail, about 270 iterations from 1e-2 to the 1e-8 tolerance against the "
     "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
-    "limit, not a defect (sqp with the exact Hessian needs 2-4)"
+    "limit, not a defect (sqp with the exact Hessian needs 2-4). On vehicle-otter (no "
+    "sway input; logistic beta = 1, 240 steps) OSQP adds to it: 90 of 240 solves fail and "
+    "the loop converges only at 26.8 s; with qp=hpipm 7 fail (6 at the iteration cap, 1 "
+    "numerical error) and it follows as sqp does (path RMS 18.6 mm against IPOPT's 18.1)"
 )
 SQP_FAILURES = (
     "measured on circle-centre (logistic beta = 1): at steps 2 and 3, 0.16-0.35 m from "
@@ -194,7 +197,12 @@ SQP_RTI_FAILURES = (
     "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
     "scaled QP non-convex (measured on circle-centre, seed 2 of the robustness sweep; the "
     "1-2 failed solves of current, spline and turning-current at seed 1 were not "
-    "examined); the shifted previous plan is applied"
+    "examined); the shifted previous plan is applied. On vehicle-otter (no sway input; "
+    "logistic beta = 1) OSQP does not converge on the first QPs (835 to 8000 iterations, "
+    "the cap reached): 20 of 240 solves fail, all in the first 5 s, and the loop settles "
+    "at the path's start with v_s = 0 (mean surge -0.001 m/s); with qp=hpipm or "
+    "qp=riccati every solve succeeds and it follows the path (path RMS 16.7 mm, speed RMS "
+    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s)"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "
@@ -336,7 +344,10 @@ register(SolverSpec(
     "Hessian, no convexification) leaves the certified minimum: measured on 20 certified "
     "instances (one per class), paper-ff and current at alpha 0.99 end 'failed' with inputs "
     "4e3 ranges outside their bounds, alpha 0.5 5 % above the certified cost, and "
-    "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures)",
+    "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures); "
+    "on vehicle-otter (no sway input, logistic beta = 1) 26 of 240 warm-started solves "
+    "fail (19 at the iteration cap, 7 'failed', the first at 2.5 s) and the loop "
+    "converges at 54.8 s against IPOPT's 2.5 s",
 ))  # fmt: skip
 register(SolverSpec(
     "acados-rti", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),

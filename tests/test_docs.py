@@ -177,9 +177,9 @@ def test_every_named_scenario_is_documented_as_the_code_defines_it() -> None:
         penalty, _, state, _ = rows[name]
         assert penalty == f"`{scenario.input_penalty}`", name
         assert vector(state) == list(scenario.initial_state), name
-        # "All but vehicle-supply have the paper's vehicle, weights, bounds, dt, N, T, u_r
-        # and plant substeps."
-        if name == "vehicle-supply":
+        # "All but vehicle-supply and vehicle-otter have the paper's vehicle, weights,
+        # bounds, dt, N, T, u_r and plant substeps."
+        if name in ("vehicle-supply", "vehicle-otter"):
             continue
         paper = NAMED_SCENARIOS["paper"]()
         for key in ("vehicle", "cost_weights", "bounds", "dt", "horizon", "duration_s", "surge_ref",
