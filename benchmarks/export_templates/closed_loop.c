@@ -78,7 +78,8 @@ static void plant_step(const double x[MOMPC_NX], const double w[MOMPC_NU], doubl
     double actuated[MOMPC_NU];
     memcpy(actuated, w, sizeof actuated);
 #if SIM_HAS_THRUST_LIMIT
-    for (int j = 0; j < 3; ++j) actuated[j] = clip(actuated[j], -SIM_THRUST_LIMIT, SIM_THRUST_LIMIT);
+    for (int j = 0; j < MOMPC_NU - 1; ++j) /* the vehicle's inputs, not v_s */
+        actuated[j] = clip(actuated[j], -SIM_THRUST_LIMIT, SIM_THRUST_LIMIT);
 #endif
     sim_arg[0] = x;
     sim_arg[1] = actuated;
@@ -171,9 +172,10 @@ static int write_steps(const char* path, int n_states, int n_inputs) {
             fputc(',', f);
             write_number(f, states[MOMPC_NX * k + i]);
         }
-        for (int j = 0; j < MOMPC_NU; ++j) {
+        for (int j = 0; j < 4; ++j) { /* slots Fu, Fv, Fr: the vehicle's inputs, empty beyond them; vs */
+            const int from = j == 3 ? MOMPC_NU - 1 : (j < MOMPC_NU - 1 ? j : -1);
             fputc(',', f);
-            if (k < n_inputs) write_number(f, inputs[MOMPC_NU * k + j]);
+            if (k < n_inputs && from >= 0) write_number(f, inputs[MOMPC_NU * k + from]);
         }
         fputc(',', f);
         if (k < n_inputs) write_number(f, alphas[k]);
