@@ -40,7 +40,8 @@ Traces = Callable[[str], pd.DataFrame | None]
 OPTIMUM_CONTRACTS = ("converged", "barrier")
 """The contracts whose solve promises an optimum (the others are not compared)."""
 N_INPUTS = 4
-"""Inputs per stage (F_u, F_v, F_r, v_s): a barrier's bias is counted per bound of each."""
+"""Inputs per stage of a scenario that is not known (the Falcon's F_u, F_v, F_r, v_s): a
+barrier's bias is counted per bound of each; a known scenario's is its ``nu``."""
 
 
 def _contract(runs: pd.DataFrame) -> str:
@@ -105,7 +106,7 @@ def disagreements(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario
             continue
         low = float(g.cost.min())
         sc = scenarios.get(str(scenario))
-        bounds = (sc.horizon if sc else 1) * N_INPUTS
+        bounds = sc.horizon * sc.nu if sc else N_INPUTS
         above: list[tuple[str, float]] = []
         each: dict[str, tuple[float, float]] = {}
         for label, contract, cost, gamma in zip(g.solver_label, g.contract, g.cost, g.gamma,
