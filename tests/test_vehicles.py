@@ -282,11 +282,16 @@ def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
     """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s): every solve
     a success; sqp within 1e-6 relative of ipopt's path RMS (both converge the same NLP),
     pmp within its barrier's bias (1e-2 relative: gamma = 1e-4 on inputs of 10-100 N)."""
-    runs = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
-                                   scenario="vehicle-otter", steps=80))[0]
-            for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
+    cases = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
+                                    scenario="vehicle-otter", steps=80))
+             for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
+    runs = {s: case[0] for s, case in cases.items()}
     for summary in runs.values():
         assert summary["failures"] == 0 and summary["success"], summary["message"]
+    # the trace's input slots: the two thrusts, no third input, v_s last
+    steps = cases["pmp"][1]
+    assert steps.Fu.iloc[:-1].notna().all() and steps.Fr.isna().all() and steps.vs.iloc[0] > 0
+    assert set(runs["pmp"]["margin_per_input"]) == {"Fu", "Fv", "vs"}
     ref = runs["ipopt"]["path_rms_m"]
     assert abs(runs["sqp"]["path_rms_m"] - ref) <= 1e-6 * ref, (runs["sqp"]["path_rms_m"], ref)
     assert abs(runs["pmp"]["path_rms_m"] - ref) <= 1e-2 * ref, (runs["pmp"]["path_rms_m"], ref)
