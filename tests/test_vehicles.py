@@ -279,9 +279,9 @@ def test_the_otter_is_its_published_model() -> None:
 
 
 def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
-    """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s): every solve
-    a success; sqp within 1e-6 relative of ipopt's path RMS (both converge the same NLP),
-    pmp within its barrier's bias (1e-2 relative: gamma = 1e-4 on inputs of 10-100 N)."""
+    """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s, before the
+    first solve with two local minima, docs/problem.md): every solve a success; sqp and pmp
+    within 1e-6 relative of ipopt's path RMS (the paper scenarios' tolerance)."""
     cases = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
                                     scenario="vehicle-otter", steps=80))
              for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
@@ -294,4 +294,4 @@ def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
     assert set(runs["pmp"]["margin_per_input"]) == {"Fu", "Fv", "vs"}
     ref = runs["ipopt"]["path_rms_m"]
     assert abs(runs["sqp"]["path_rms_m"] - ref) <= 1e-6 * ref, (runs["sqp"]["path_rms_m"], ref)
-    assert abs(runs["pmp"]["path_rms_m"] - ref) <= 1e-2 * ref, (runs["pmp"]["path_rms_m"], ref)
+    assert abs(runs["pmp"]["path_rms_m"] - ref) <= 1e-6 * ref, (runs["pmp"]["path_rms_m"], ref)
