@@ -279,9 +279,10 @@ def test_the_otter_is_its_published_model() -> None:
 
 
 def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
-    """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s, before the
-    first solve with two local minima, docs/problem.md): every solve a success; sqp and pmp
-    within 1e-6 relative of ipopt's path RMS (the paper scenarios' tolerance)."""
+    """The converged solvers' closed loops on vehicle-otter over 80 steps (20 s; pmp parts
+    from ipopt later, at step 153's two local minima, docs/problem.md): every solve a
+    success; sqp and pmp within 1e-6 relative of ipopt's path RMS (the paper scenarios'
+    tolerance)."""
     cases = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
                                     scenario="vehicle-otter", steps=80))
              for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
