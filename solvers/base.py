@@ -1,7 +1,8 @@
 """The solver contract: a Protocol, one status vocabulary and a SciPy-style result.
 
 Conventions: numpy arrays, stage-major. ``states`` is (N+1, 7) ``[x, y, psi, u, v, r, s]``;
-``x`` (the decision, SciPy's name) is the input sequence (N, 4) ``[F_u, F_v, F_r, v_s]``.
+``x`` (the decision, SciPy's name) is the input sequence (N, nu): the vehicle's inputs and
+``v_s`` (``problem.nu``; the Falcon's ``[F_u, F_v, F_r, v_s]``).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ class SolveResult:
 
     Attributes
     ----------
-    x : ndarray (N, 4)
+    x : ndarray (N, nu)
         Optimal input sequence.
     states : ndarray (N+1, 7)
         Predicted states (Euler model) under ``x`` as the solver has them.
