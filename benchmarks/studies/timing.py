@@ -118,6 +118,7 @@ def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConf
     if trace is None:
         raise ConfigError(f"timing: the stored run of {case.label()} has no trace in {root}")
     inputs = trace.loc[:, list(INPUT_COLUMNS)].to_numpy(float)
+    inputs = inputs[:, ~np.all(np.isnan(inputs), axis=0)]  # the slots the vehicle fills
     return inputs[: min(steps, len(inputs) - 1)], str(row["hash"])
 
 
@@ -412,7 +413,7 @@ def _add_arguments(timing: argparse.ArgumentParser) -> None:
     timing.add_argument("--min-passes", type=positive_int, default=MIN_PASSES,
                         help=f"timed passes always run (default {MIN_PASSES}); more, up to "
                              f"--passes, while a solver's pass medians range over more "
-                             f"than {AGREEMENT:.0%} of their median")  # fmt: skip
+                             f"than {AGREEMENT * 100:g} %% of their median")  # fmt: skip
     timing.add_argument("--warmup", type=int, default=WARMUP_PASSES,
                         help=f"discarded passes first (default {WARMUP_PASSES})")  # fmt: skip
     timing.add_argument("--steps", type=positive_int, default=STEPS,
