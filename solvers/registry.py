@@ -166,19 +166,6 @@ SQP_GN_FAILURES = (
     "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
     "limit, not a defect (sqp with the exact Hessian needs 2-4)"
 )
-SQP_FAILURES = (
-    "measured on circle-centre (logistic beta = 1): at steps 2 and 3, 0.16-0.35 m from "
-    "the circle's centre, the warm-started solves run to the 100-iteration cap: the "
-    "convexification sweep finds a stage's block indefinite on its free inputs (at "
-    "step 2 stage 4's path speed, scaled curvature -4.5e3, also at the converged point), "
-    "so 100 and 99 of the iterations take the Gauss-Newton QP, which converges linearly "
-    "(KKT residual 1.3e-7 and 1.1e-7 at the cap against the 1e-8 tolerance), to the "
-    "point IPOPT reaches from the same start (step 2: within 8.5e-7 of the input ranges); "
-    "whether some iterates pass the definiteness test and the exact QP takes over "
-    "depends on the QP solutions' last digits: with OSQP's own polish in place of the "
-    "Riccati recursion on OSQP's active set the solves succeed at ADMM tolerances 3e-3, "
-    "1e-3 and 1e-4 and fail the same way at 1e-2; the shifted previous plan is applied"
-)
 PMP_FAILURES = (
     "measured over 440 Monte-Carlo runs from 3 m off the path, any heading (a larger "
     "sweep than make bench's): "
@@ -287,7 +274,6 @@ register(
         family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
-        failure_reason=SQP_FAILURES,
     )
 )
 register(

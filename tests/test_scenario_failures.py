@@ -17,9 +17,9 @@ from solvers.registry import REGISTRY, make_solver
 
 SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
 STEPS = 20
-"""Sampling periods a run: the far starts' transients (circle-centre's failed solves are at
+"""Sampling periods a run: the far starts' transients (circle-centre's failed solves were at
 steps 2 and 3; the full 200 steps add none on any scenario)."""
-DECLARED = {("sqp", "circle-centre")}
+DECLARED: set[tuple[str, str]] = set()
 """(solver, scenario) whose failed solves the solver's registry entry explains."""
 MEASURED_HERE = {
     ("sqp-rti", "vehicle-supply"): "OSQP ends 'solved inaccurate' at its 4000-iteration "

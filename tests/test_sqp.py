@@ -344,3 +344,53 @@ def test_backends_get_only_the_options_they_read_and_refuse_other_hessians() -> 
     assert SqpSolver(qp_solver="cvxpy", hessian="gauss-newton").qp_solver == "cvxpy"
     with pytest.raises(ConfigError, match="qp_solver 'cvxpy' takes gauss-newton, not 'exact'"):
         SqpSolver(qp_solver="cvxpy")
+
+
+def _circle_centre_transient(exact_by_riccati: bool) -> tuple[list[str], float]:
+    """circle-centre (3 m off the path), logistic beta = 1, the first 4 steps of ``sqp``:
+    (the solves' statuses, the exact QPs taken by the Riccati active set)."""
+    from benchmarks.harness.closed_loop import run_closed_loop
+    from formulations.problem import build_problem
+    from formulations.scenario import load_scenario
+    from formulations.weights import LogisticWeight
+
+    problem = build_problem(load_scenario("circle-centre"))
+    solver = make_solver("sqp", problem)
+    assert isinstance(solver, SqpSolver) and solver._exact_qp is not None
+    if not exact_by_riccati:
+        solver._exact_qp = None
+    exact: list[float] = []
+    solve = solver.solve
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        result = solve(*args, **kwargs)
+        exact.append(result.info["exact_riccati_qps"])
+        return result
+
+    solver.solve = counted  # type: ignore[method-assign]
+    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=4)
+    return list(log.status), sum(exact)
+
+
+def test_the_exact_qp_by_riccati_where_the_sweep_fails_on_a_free_input() -> None:
+    """Where the convexification sweep finds a block indefinite on the inputs the last QP
+    left free (circle-centre's steps 2 and 3), the exact QP by the Riccati active set,
+    whose test is the reduced Hessian of the inputs its own solution leaves free, converges
+    in a few iterations; with the Gauss-Newton QP there instead the two solves run to the
+    100-iteration cap (KKT residual about 1e-7 against 1e-8)."""
+    statuses, exact = _circle_centre_transient(True)
+    assert statuses == ["success"] * 4 and exact > 0
+    statuses, exact = _circle_centre_transient(False)
+    assert statuses[2:] == ["iteration_limit"] * 2 and exact == 0
+
+
+def test_unconvexified_needs_a_shifted_linearisation(paper: Problem, sqp: SqpSolver) -> None:
+    """At a converged point of the paper's start no block needs a shift: no exact blocks kept,
+    and no unconvexified QP."""
+    xi0 = np.array(paper.scenario.initial_state)
+    result = sqp.solve(xi0, 0.5)
+    assert sqp._qp is not None and isinstance(result.warm, np.ndarray)
+    data = sqp._qp.linearise(sqp._qp.pack(result.states, result.x), xi0, 0.5, result.warm)
+    assert not data.shifted and data.exact_blocks is None
+    with pytest.raises(ValueError, match="not shifted"):
+        sqp._qp.unconvexified(data)

@@ -193,18 +193,19 @@ def test_osqp_riccati_polish_is_the_qps_kkt_point(paper: Problem, ipopt: Solver,
         assert max(_kkt(qp, data, a.d, a.y)) < QP_KKT_REL
         assert np.max(np.abs(a.d - c.d) / _width(qp)) < 1e3 * SAME_SOLVER_REL
         assert np.max(np.abs(a.d - b.d) / _width(qp)) < 1e-5
-    assert ours._native.polish_counts() == (2, 0)
+    assert ours._native.polish_counts() == (2, 0, 0)
 
 
-def test_osqp_polishes_where_the_riccati_polish_fails_its_test(paper: Problem,
-                                                               ipopt: Solver) -> None:  # fmt: skip
+def test_the_active_set_goes_on_where_the_riccati_polish_fails_its_test(
+        paper: Problem, ipopt: Solver) -> None:  # fmt: skip
     """ADMM stopped at its first check (eps 1e3: 5 iterations), warm-started with the
     multipliers of a QP whose boxes held every input, leaves an active set that the Riccati
-    polish's optimality test refuses; OSQP's own polish (or, where that fails too, its
-    retry at eps_retry) then solves the QP: a KKT point."""
+    polish's optimality test refuses; the Riccati active-set iterations from that set then
+    solve the QP (or, where they do not, OSQP's own polish or its retry at eps_retry): a
+    KKT point, the Riccati active set's own solution from its own warm start."""
     import dataclasses
 
-    refused = 0
+    refused = continued = 0
     for seed in range(4):
         qp, data = _perturbed_qp(paper, ipopt, seed, "exact", 1e-3)
         lower, upper = data.lower.copy(), data.upper.copy()
@@ -218,10 +219,17 @@ def test_osqp_polishes_where_the_riccati_polish_fails_its_test(paper: Problem,
         result = backend.solve(data)
         assert result.ok, result.status
         assert max(_kkt(qp, data, result.d, result.y)) < 1e-7
-        by_riccati, by_osqp = np.subtract(backend._native.polish_counts(), before)
-        assert by_riccati + by_osqp <= 1  # neither: OSQP's retry at eps_retry solved it
-        refused += 1 - by_riccati
-    assert refused >= 2  # 3 of the 4 with osqp 1.1.3
+        by_recursion, by_osqp, by_iterations = np.subtract(backend._native.polish_counts(),
+                                                           before)  # fmt: skip
+        assert by_recursion + by_osqp + by_iterations == 1
+        refused += 1 - by_recursion
+        if by_iterations:
+            exact = RiccatiBackend()
+            exact.setup(qp, data)
+            reference = exact.solve(data)
+            assert np.max(np.abs(result.d - reference.d) / _width(qp)) < 1e3 * SAME_SOLVER_REL
+            continued += 1
+    assert refused >= 2 and continued == refused  # 3 of the 4 with osqp 1.1.3
 
 
 def test_riccati_sqp_reaches_ipopt_optimum_from_seeded_states(paper: Problem,

@@ -32,6 +32,10 @@
 #include "stage_qp.h"
 #include "riccati_qp.h"
 
+/* The active-set iterations' cap (Riccati recursions) where the polish goes on from
+ * OSQP's active set. */
+#define RICCATI_MAX_ITER 100
+
 typedef struct {
     int N, nx, nu, nb, n, m, nnzP, nnzA, n_src, n_dyn;
     OSQPSolver *solver;
@@ -44,7 +48,7 @@ typedef struct {
     double *Px0, *Ax0, *q0, *l0, *u0;            /* the first QP's, for a reset */
     void *rqp;                                   /* the Riccati polish, NULL: OSQP's */
     int *held;                                   /* its active set (N nu: -1, 0, +1) */
-    long long polished_by[2];                    /* QPs polished by Riccati, by OSQP */
+    long long polished_by[3];  /* QPs polished by Riccati, by OSQP, by the active set */
 } oqp_t;
 
 static int *copy_int(const int *from, int count) {
@@ -180,7 +184,7 @@ int oqp_polish_by_riccati(void *handle, const double *ranges, double tol_bound,
                           double tol_dual) {
     oqp_t *e = handle;
     rqp_free(e->rqp);
-    e->rqp = rqp_create(e->N, e->nx, e->nu, ranges, tol_bound, tol_dual, 1);
+    e->rqp = rqp_create(e->N, e->nx, e->nu, ranges, tol_bound, tol_dual, RICCATI_MAX_ITER);
     if (!e->rqp) return 1;
     if (!e->held) e->held = calloc(e->N * e->nu, sizeof(int));
     e->settings.polishing = 0;
@@ -188,11 +192,13 @@ int oqp_polish_by_riccati(void *handle, const double *ranges, double tol_bound,
     return 0;
 }
 
-/* counts (2, out): the QPs polished so far by the Riccati recursion and by OSQP. */
+/* counts (3, out): the QPs polished so far by the Riccati recursion on OSQP's active set,
+ * by OSQP, and by the active-set iterations from OSQP's active set. */
 void oqp_polish_counts(void *handle, long long *counts) {
     oqp_t *e = handle;
     counts[0] = e->polished_by[0];
     counts[1] = e->polished_by[1];
+    counts[2] = e->polished_by[2];
 }
 
 static void polishing_to(oqp_t *e, int on) {
@@ -201,11 +207,13 @@ static void polishing_to(oqp_t *e, int on) {
 }
 
 /* The Riccati polish of OSQP's solved ADMM iterate into d, y (unscaled): 0 when it is the
- * QP's solution. */
+ * QP's solution (by one recursion on ADMM's active set; where that fails the optimality
+ * test, by the active-set iterations from that set: *by_iterations set), else not 0;
+ * *sweeps: the recursions of the iterations. */
 static int riccati_polish(oqp_t *e, const double *H, const double *T, const double *A,
                           const double *B, const double *q, const double *c,
                           const double *x0, const double *lbu, const double *ubu, double *d,
-                          double *y) {
+                          double *y, int *by_iterations, int *sweeps) {
     int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, n_eq = nx * (N + 1), k, i;
     const double *x = e->solver->solution->x, *ys = e->solver->solution->y;
     for (k = 0; k < N; k++)
@@ -214,7 +222,15 @@ static int riccati_polish(oqp_t *e, const double *H, const double *T, const doub
             double z = e->r[row] * e->s[var] * x[var]; /* the scaled box row of A d */
             e->held[k * nu + i] = z - e->l[row] < -ys[row] ? -1 : (e->u[row] - z < ys[row] ? 1 : 0);
         }
-    return rqp_solve_on(e->rqp, e->held, H, T, A, B, q, c, x0, lbu, ubu, d, y);
+    *by_iterations = 0;
+    *sweeps = 0;
+    switch (rqp_solve_on(e->rqp, e->held, H, T, A, B, q, c, x0, lbu, ubu, d, y)) {
+    case 0: return 0;
+    case 1: break; /* not the QP's active set: iterate from it */
+    default: return 2;
+    }
+    *by_iterations = 1;
+    return rqp_solve_from(e->rqp, e->held, H, T, A, B, q, c, x0, lbu, ubu, d, y, sweeps);
 }
 
 /* OSQP's time limit for the next solves (s; negative: OSQP's default 1e10, i.e. none). */
@@ -235,7 +251,7 @@ int oqp_solve(void *handle, const double *H, const double *T, const double *A,
     oqp_t *e = handle;
     int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, n = e->n, m = e->m, i, j;
     int n_eq = nx * (N + 1), n_H = N * nb * nb, n_A = N * nx * nx;
-    int iterations, timed_out, retried, polished, ok;
+    int iterations, timed_out, retried, polished, ok, by_iterations, sweeps;
     OSQPInfo *info;
     double tic = stage_qp_now(), mid, toc;
     if (time_limit >= 0.0) time_limit_to(e, time_limit);
@@ -268,8 +284,10 @@ int oqp_solve(void *handle, const double *H, const double *T, const double *A,
     iterations = (int)info->iter;
     timed_out = info->status_val == OSQP_TIME_LIMIT_REACHED;
     if (e->rqp && info->status_val == OSQP_SOLVED) {
-        if (riccati_polish(e, H, T, A, B, q, c, x0, lbu, ubu, d, y) == 0) {
-            e->polished_by[0]++;
+        int polish = riccati_polish(e, H, T, A, B, q, c, x0, lbu, ubu, d, y, &by_iterations,
+                                    &sweeps);
+        if (polish == 0) {
+            e->polished_by[by_iterations ? 2 : 0]++;
             snprintf(report->status, sizeof(report->status), "%s", info->status);
             report->iterations = iterations;
             report->timed_out = 0;

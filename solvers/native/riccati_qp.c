@@ -377,41 +377,16 @@ static int pack_step(const rqp_t *s, int status, double *d) {
     return status;
 }
 
-/* The QP's solution (stage_qp_solve; the module comment states the method): the working
- * set is left in the handle for inspection. */
-int rqp_solve(void *handle, const double *H, const double *T, const double *A,
-              const double *B, const double *q, const double *c, const double *x0,
-              const double *lbu, const double *ubu, double time_limit, double *d, double *y,
-              stage_qp_report *report) {
-    rqp_t *s = handle;
+/* The active-set iterations from the working set and inputs in the handle (W, du: held
+ * inputs on their bounds, free ones within their boxes) to the QP's solution into d and y;
+ * the subproblems solved into *iterations. */
+static int iterate(rqp_t *s, const double *H, const double *T, const double *A,
+                   const double *B, const double *q, const double *c, const double *x0,
+                   const double *lbu, const double *ubu, double *d, double *y,
+                   int *iterations) {
     int N = s->N, nx = s->nx, nu = s->nu, nw = N * nu, i, it, top, status;
-    const double *scale = s->scale;
     double *y0 = y, *y_dyn = y + nx, *y_box = y + nx * (N + 1);
-    double tic = stage_qp_now();
     int max_iter = s->max_iter;
-    (void)time_limit; /* a few Riccati sweeps: no time limit */
-    report->timed_out = 0;
-    report->build_s = 0.0;
-    for (i = 0; i < nw; i++) {
-        double room = s->tol_bound * scale[i % nu];
-        if (!(lbu[i] <= ubu[i])) {
-            report->iterations = 0;
-            report->solve_s = stage_qp_now() - tic;
-            snprintf(report->status, sizeof(report->status), "riccati: %s",
-                     RQP_STATUS[RQP_BAD_BOUNDS]);
-            return RQP_BAD_BOUNDS;
-        }
-        if (ubu[i] <= room) {
-            s->W[i] = 1;
-            s->du[i] = ubu[i];
-        } else if (lbu[i] >= -room) {
-            s->W[i] = -1;
-            s->du[i] = lbu[i];
-        } else {
-            s->W[i] = 0;
-            s->du[i] = 0.0;
-        }
-    }
     terminal_value(s, H, T, A, B, q, c);
     top = N - 1;
     status = RQP_ITERATION_CAP;
@@ -452,12 +427,70 @@ int rqp_solve(void *handle, const double *H, const double *T, const double *A,
         s->W[release] = 0;
         top = release / nu;
     }
-    report->iterations = it > max_iter ? max_iter : it;
-    status = pack_step(s, status, d);
+    *iterations = it > max_iter ? max_iter : it;
+    return pack_step(s, status, d);
+}
+
+/* The QP's solution (stage_qp_solve; the module comment states the method): the working
+ * set is left in the handle for inspection. */
+int rqp_solve(void *handle, const double *H, const double *T, const double *A,
+              const double *B, const double *q, const double *c, const double *x0,
+              const double *lbu, const double *ubu, double time_limit, double *d, double *y,
+              stage_qp_report *report) {
+    rqp_t *s = handle;
+    int N = s->N, nu = s->nu, nw = N * nu, i, status;
+    const double *scale = s->scale;
+    double tic = stage_qp_now();
+    (void)time_limit; /* a few Riccati sweeps: no time limit */
+    report->timed_out = 0;
+    report->build_s = 0.0;
+    for (i = 0; i < nw; i++) {
+        double room = s->tol_bound * scale[i % nu];
+        if (!(lbu[i] <= ubu[i])) {
+            report->iterations = 0;
+            report->solve_s = stage_qp_now() - tic;
+            snprintf(report->status, sizeof(report->status), "riccati: %s",
+                     RQP_STATUS[RQP_BAD_BOUNDS]);
+            return RQP_BAD_BOUNDS;
+        }
+        if (ubu[i] <= room) {
+            s->W[i] = 1;
+            s->du[i] = ubu[i];
+        } else if (lbu[i] >= -room) {
+            s->W[i] = -1;
+            s->du[i] = lbu[i];
+        } else {
+            s->W[i] = 0;
+            s->du[i] = 0.0;
+        }
+    }
+    status = iterate(s, H, T, A, B, q, c, x0, lbu, ubu, d, y, &report->iterations);
     snprintf(report->status, sizeof(report->status), "%s%s", status ? "riccati: " : "",
              RQP_STATUS[status]);
     report->solve_s = stage_qp_now() - tic;
     return status;
+}
+
+/* The QP's solution by the active-set iterations from the working set `held` (as
+ * rqp_solve_on takes it; the free inputs start at du = 0, inside their boxes when the
+ * linearisation point is inside its bounds): 0 when found, else rqp_solve's failure codes;
+ * the subproblems solved into *iterations. A polish that goes on where the held set was not
+ * the QP's active set. */
+int rqp_solve_from(void *handle, const int *held, const double *H, const double *T,
+                   const double *A, const double *B, const double *q, const double *c,
+                   const double *x0, const double *lbu, const double *ubu, double *d,
+                   double *y, int *iterations) {
+    rqp_t *s = handle;
+    int nw = s->N * s->nu, i;
+    for (i = 0; i < nw; i++) {
+        if (!(lbu[i] <= 0.0 && 0.0 <= ubu[i])) {
+            *iterations = 0;
+            return RQP_BAD_BOUNDS;
+        }
+        s->W[i] = held[i];
+        s->du[i] = held[i] > 0 ? ubu[i] : (held[i] < 0 ? lbu[i] : 0.0);
+    }
+    return iterate(s, H, T, A, B, q, c, x0, lbu, ubu, d, y, iterations);
 }
 
 /* The QP with the inputs of `held` (N nu entries: 0 free, -1 on lbu, +1 on ubu) fixed on

@@ -9,5 +9,9 @@ int rqp_solve_on(void *handle, const int *held, const double *H, const double *T
                  const double *A, const double *B, const double *q, const double *c,
                  const double *x0, const double *lbu, const double *ubu, double *d,
                  double *y);
+int rqp_solve_from(void *handle, const int *held, const double *H, const double *T,
+                   const double *A, const double *B, const double *q, const double *c,
+                   const double *x0, const double *lbu, const double *ubu, double *d,
+                   double *y, int *iterations);
 
 #endif

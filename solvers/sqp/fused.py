@@ -57,8 +57,10 @@ class SqpState:
     QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
     measures, ``J`` the cost at the last linearisation, ``reinit`` whether the warm start
     may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
-    start), and the counters and time split (s) of the solve so far (``t_engine``: the
-    C engine's calls, timed around each, None without the engine); ``handed_back``
+    start), and the counters (``exact_qps``: the Python loop's exact QPs by the Riccati
+    active set where the convexification had to shift a free input) and time split (s)
+    of the solve so far (``t_engine``: the C engine's calls, timed around each, None
+    without the engine); ``handed_back``
     whether the C engine handed the solve to the Python loop."""
 
     z: FloatArray
@@ -72,6 +74,7 @@ class SqpState:
     gn_phase: bool = False
     qp_iterations: int = 0
     gn_qps: int = 0
+    exact_qps: int = 0
     t_lin: float = 0.0
     t_build: float = 0.0
     t_qp: float = 0.0

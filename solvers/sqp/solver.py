@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +44,8 @@ from solvers.base import (
     check_time_budget,
 )
 from solvers.sqp.backends import QpBackend, backend_entry, make_backend
-from solvers.sqp.backends.base import TimeLimitedQp
+from solvers.sqp.backends.base import QpResult, TimeLimitedQp
+from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.backends.stage_qp import NativeStageQp
 from solvers.sqp.fused import FusedSqp, Outcome, SqpState
 from solvers.sqp.transcription import Hessian, QpData, QpTranscription
@@ -164,6 +166,7 @@ class SqpSolver:
     _backend: QpBackend | None = field(default=None, repr=False)
     _budget: float | None = field(default=None, repr=False)
     _fused: FusedSqp | None = field(default=None, repr=False)
+    _exact_qp: RiccatiBackend | None = field(default=None, repr=False)
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
@@ -233,11 +236,27 @@ class SqpSolver:
         scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)
         self._scale = scale
         self._rho_vec = np.zeros(self._qp.n_eq)
+        self._exact_qp = self._exact_qp_solver(first)
         self._fused = None
         native = (self._backend.native_solver()
                   if isinstance(self._backend, NativeStageQp) else None)  # fmt: skip
         if self.fused and native is not None and self._qp.library is not None:
             self._fused = FusedSqp(self._qp, native, self._backend)
+
+    def _exact_qp_solver(self, first: QpData) -> RiccatiBackend | None:
+        """The Riccati active set for the exact QPs whose convexification had to shift a
+        free input (``indefinite``), or None: not convexified, or it does not build."""
+        qp = self._qp
+        assert qp is not None
+        wanted = qp.convexified and self.hessian == "exact" and self.indefinite == "gauss-newton"
+        if not wanted or os.environ.get("MOMPC_NO_COMPILE") == "1":
+            return None
+        solver = RiccatiBackend()
+        try:
+            solver.setup(qp, first)
+        except (RuntimeError, OSError):
+            return None
+        return solver
 
     def reset(self) -> None:
         """Forget the QP backend's internal warm start (penalties restart every solve)."""
@@ -370,12 +389,20 @@ class SqpSolver:
         if state.gn_phase and near:  # exact Hessian only once near a KKT point
             state.gn_phase = False
         gauss_newton = state.gn_phase or (data.shifted and self.indefinite == "gauss-newton")
+        solver: QpBackend = backend
+        result: QpResult | None = None
+        if gauss_newton and not state.gn_phase and self._exact_qp is not None:
+            found = self._by_riccati(state, data)
+            if found is not None:
+                data, result = found
+                solver, gauss_newton = self._exact_qp, False
         if gauss_newton:
             data = qp.gauss_newton(data)
             state.gn_qps += 1
-        if isinstance(backend, TimeLimitedQp):
-            backend.set_time_limit(state.watch.remaining())
-        result = backend.solve(data)
+        if result is None:
+            if isinstance(backend, TimeLimitedQp):
+                backend.set_time_limit(state.watch.remaining())
+            result = backend.solve(data)
         if result.not_definite and self.hessian == "exact" and not gauss_newton:
             # unconvexified exact blocks whose reduced Hessian is not definite: the
             # Gauss-Newton QP instead (``indefinite``), as sqp_engine.c does
@@ -401,7 +428,7 @@ class SqpSolver:
         if (kkt <= 100 * self.kkt_tol and feas <= self.feas_tol
                 and float(np.max(np.abs(d) / self._scale)) <= STEP_FLOOR):  # fmt: skip
             return Status.SUCCESS, "converged to working precision"
-        outcome = self._line_search(data, state.z, d, y, xi0, alpha)
+        outcome = self._line_search(data, state.z, d, y, xi0, alpha, solver)
         if outcome is None:
             return Status.NUMERICAL_ERROR, "line search failed"
         d, t, extra, accepted = outcome
@@ -410,6 +437,27 @@ class SqpSolver:
         state.t_qp += extra.get("solve_s", 0.0)
         state.qp_iterations += int(extra.get("iterations", 0))
         return d, t, accepted
+
+    def _by_riccati(self, state: SqpState, data: QpData) -> tuple[QpData, QpResult] | None:
+        """Where the convexification had to shift a free input (``data.shifted``): the QP
+        and its solution by the Riccati active set: the exact QP unconvexified (its test is
+        the reduced Hessian of the inputs its own solution leaves free, where the sweep's
+        is that of the inputs the last QP held), else the Gauss-Newton QP; None if it
+        solves neither (the backend then takes the Gauss-Newton QP)."""
+        qp, solver = self._qp, self._exact_qp
+        assert qp is not None and solver is not None
+        for kind in ("exact", "gauss-newton"):
+            attempt = qp.unconvexified(data) if kind == "exact" else qp.gauss_newton(data)
+            result = solver.solve(attempt)
+            if kind == "gauss-newton":
+                state.gn_qps += 1
+            if result.ok:
+                state.exact_qps += kind == "exact"
+                return attempt, result
+            state.t_build += result.build_s
+            state.t_qp += result.solve_s
+            state.qp_iterations += result.iterations
+        return None
 
     def _result(self, state: SqpState, status: Status, message: str) -> SolveResult:
         """The solve's result from the loop's final ``state``."""
@@ -424,6 +472,7 @@ class SqpSolver:
                 "qp_build_s": state.t_build, "qp_solve_s": state.t_qp,
                 "qp_iterations": float(state.qp_iterations),
                 "gauss_newton_qps": float(state.gn_qps),
+                "exact_riccati_qps": float(state.exact_qps),
                 "handed_back": float(state.handed_back)}  # fmt: skip
         if state.t_engine is not None:
             info[CORE_TIME] = state.t_engine
@@ -469,17 +518,18 @@ class SqpSolver:
         y: FloatArray,
         xi0: FloatArray,
         alpha: float,
+        solver: QpBackend,
     ) -> tuple[FloatArray, float, dict[str, float], QpData | None] | None:
         """(direction, step length, time split, linearisation at the full step if that was
         accepted) by Armijo backtracking on the merit, trying a second-order correction
-        before the first cut; None if it fails.
+        before the first cut (by ``solver``, the step's QP solver); None if it fails.
 
         The full step is tried by linearising there (its cost and defects are the merit's
         parts): it is accepted at almost every warm-started iteration, and then the next
         iteration reuses that linearisation instead of evaluating the merit and then
         linearising at the same point."""
-        qp, backend = self._qp, self._backend
-        assert qp is not None and backend is not None
+        qp = self._qp
+        assert qp is not None
         n_eq = qp.n_eq
         self._rho_vec = np.maximum(self._rho_vec, 1.1 * np.abs(y[:n_eq]) + 1e-8)
         merit = self._merit(data.J, data.c)
@@ -501,7 +551,7 @@ class SqpSolver:
             soc = dataclasses.replace(data, lower=data.lower.copy(), upper=data.upper.copy())
             soc.lower[:n_eq] = soc.upper[:n_eq] = A_d[:n_eq] - c_t
             extra["merit_s"] = time.perf_counter() - tic
-            result = backend.solve(soc)
+            result = solver.solve(soc)
             extra.update(build_s=result.build_s, solve_s=result.solve_s,
                          iterations=float(result.iterations))  # fmt: skip
             tic = time.perf_counter()

@@ -109,6 +109,9 @@ class QpData:
     """The convexification had to shift a ``G_ww`` in a free input (the exact Hessian's
     reduced Hessian is not positive definite on the inputs off their bounds: far from a
     strict local minimum); see :func:`convexify`."""
+    exact_blocks: tuple[FloatArray, FloatArray] | None = None
+    """The exact stage and terminal blocks as they were before the convexification, where
+    it had to shift a ``G_ww`` (see :meth:`QpTranscription.unconvexified`)."""
 
     def gradient_or_q(self) -> FloatArray:
         """The NLP cost's gradient at the linearisation point."""
@@ -172,7 +175,12 @@ def _definite_input_block(G: FloatArray, nx: int, scale: FloatArray, held: NDArr
     if info == 0:
         return factor, False
     which = held.astype(float)
-    found = _shift_until_definite(G[nx:, nx:], scale, which) if held.any() else None
+    free = ~held
+    # a shift of the held inputs alone makes G_ww definite only if the free inputs' block
+    # is: where it is not, the search below would try every shift in vain
+    free_definite = not free.any() or lapack.dpotrf(G[nx:, nx:][np.ix_(free, free)])[1] == 0
+    found = (_shift_until_definite(G[nx:, nx:], scale, which)
+             if held.any() and free_definite else None)  # fmt: skip
     touched_free = found is None
     if found is None:
         which = np.ones(held.size)
@@ -591,7 +599,7 @@ class QpTranscription:
         q[: N * blk] = g
         q[N * blk :] = 0.0
         q[self._term_idx] += gT  # distinct indices: x_N and w_{N-1}
-        q_qp, correction, shifted = q, None, False
+        q_qp, correction, shifted, exact_blocks = q, None, False, None
         convexifying = self.hessian == "exact" and self.convexified
         if convexifying and cvx[4][0] > 0.0:  # compiled sweep, every G_ww PD
             H, HT = cvx[0].copy(), np.zeros(blk * blk)
@@ -604,7 +612,7 @@ class QpTranscription:
         elif convexifying:  # a G_ww needs a shift: the numpy sweep does that
             A_k = A.reshape(N, nx, nx).transpose(0, 2, 1)  # column-major blocks
             B_k = B.reshape(N, nu, nx).transpose(0, 2, 1)
-            H_k, HT_b, q_stage, P_next, T_xw, P_0, shifted = convexify(
+            swept = convexify(
                 H.reshape(N, blk, blk),
                 HT.reshape(blk, blk),
                 A_k,
@@ -614,7 +622,9 @@ class QpTranscription:
                 self.problem.ub - self.problem.lb,
                 self.held_inputs(z, y),
             )
-            H, HT = H_k, HT_b
+            if swept[-1]:  # kept for the exact QP of another solver (unconvexified)
+                exact_blocks = (np.ravel(H).copy(), np.ravel(HT).copy())
+            H, HT, q_stage, P_next, T_xw, P_0, shifted = swept
             q_qp = q.copy()
             q_qp[: N * blk] += q_stage.ravel()
             correction = (P_next, T_xw, P_0)
@@ -627,7 +637,7 @@ class QpTranscription:
         blocks = (np.ravel(H).copy(), np.ravel(HT).copy(), A.copy(), B.copy())
         return QpData(q_qp, A_data, lower, upper, float(J[0]), c, q, correction, z.copy(),
                       np.asarray(xi0, float).copy(), alpha, blocks, gn_blocks,
-                      self._P_values, shifted=shifted)  # fmt: skip
+                      self._P_values, shifted=shifted, exact_blocks=exact_blocks)  # fmt: skip
 
     def held_inputs(self, z: FloatArray, y: FloatArray | None) -> NDArray[np.bool_]:
         """(N, nu): the inputs of ``z`` on a bound (to 1e-9 of their range) whose box row
@@ -660,6 +670,19 @@ class QpTranscription:
         blocks = (H, HT, data.blocks[2], data.blocks[3])
         return dataclasses.replace(data, q=data.gradient_or_q(), correction=None,
                                    blocks=blocks, _P=None, shifted=False)  # fmt: skip
+
+    def unconvexified(self, data: QpData) -> QpData:
+        """The same linearisation with the exact blocks as they were before the
+        convexification shifted them (a QP for a solver that needs only the reduced Hessian
+        of the inputs it leaves free positive definite: the Riccati active set); only where
+        the convexification had to shift (``data.exact_blocks``)."""
+        if data.exact_blocks is None or data.blocks is None:
+            raise ValueError("unconvexified: this linearisation was not shifted")
+        H, HT = data.exact_blocks
+        blocks = (H, HT, data.blocks[2], data.blocks[3])
+        return dataclasses.replace(data, q=data.gradient_or_q(), correction=None,
+                                   blocks=blocks, _P=None, shifted=False,
+                                   exact_blocks=None)  # fmt: skip
 
     def nlp_multipliers(self, data: QpData, d: FloatArray, y: FloatArray) -> FloatArray:
         """Multipliers of the original QP from those of the convexified one.

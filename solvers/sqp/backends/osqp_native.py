@@ -113,11 +113,13 @@ class NativeOsqp:
                                            tol_bound, tol_dual) != 0:  # fmt: skip
             raise RuntimeError("osqp_qp: the Riccati polish could not be set up")
 
-    def polish_counts(self) -> tuple[int, int]:
-        """The QPs polished so far by the Riccati recursion and by OSQP's own polish."""
-        counts = (ctypes.c_longlong * 2)()
+    def polish_counts(self) -> tuple[int, int, int]:
+        """The QPs polished so far by the Riccati recursion on OSQP's active set, by OSQP's
+        own polish, and by the Riccati active-set iterations from OSQP's active set (where
+        the one recursion failed its optimality test)."""
+        counts = (ctypes.c_longlong * 3)()
         self._lib.oqp_polish_counts(self._handle, counts)
-        return int(counts[0]), int(counts[1])
+        return int(counts[0]), int(counts[1]), int(counts[2])
 
     def __del__(self) -> None:
         if getattr(self, "_handle", None):
