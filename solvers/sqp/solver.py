@@ -102,10 +102,12 @@ class SqpSolver:
         ``G_ww`` in an input the last QP did not hold on a bound (the reduced Hessian is
         not positive definite on the free inputs: far from a strict local minimum; a
         shift on held inputs alone leaves the QP's solution unchanged and is always
-        taken first, :func:`~solvers.sqp.transcription.convexify`): take the Gauss-Newton
-        QP instead (the default, as ``pmp`` does with its Newton matrix, since a shift of
-        every input can freeze the applied input), or keep the exact QP shifted on every
-        input.
+        taken first, :func:`~solvers.sqp.transcription.convexify`): take the exact QP
+        unconvexified by the Riccati active set where the reduced Hessian of the inputs
+        its solution leaves free is positive definite, else the Gauss-Newton QP (by the
+        Riccati active set, else by the backend; the default, as ``pmp`` takes the
+        Gauss-Newton matrix where its Newton matrix is indefinite, since a shift of every
+        input can freeze the applied input), or keep the exact QP shifted on every input.
     rti : bool
         Real-time iteration: one QP per sampling instant, full step.
     kkt_tol, feas_tol : float
