@@ -2,7 +2,7 @@
 
 ``AcadosOcpSolver.generate`` writes the CasADi functions' C code and the OCP's JSON
 description, then renders acados's C templates from the JSON with its ``t_renderer``
-binary, one process per template (about 1.5 s for a solver). The rendered code follows
+binary, one process per template. The rendered code follows
 from the JSON, the templates and nothing else, so :func:`generate_unrendered` runs
 acados's generation with the rendering held back and returns the digest of what the code
 follows from (the *recipe*: the JSON with the temporary folder's name taken out, the
