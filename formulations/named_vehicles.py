@@ -83,6 +83,10 @@ class NamedVehicle:
         The paper's input weights R1, R2 of each input times these: the Falcon's bounds over
         the vehicle's, squared, so a fraction of an input's range costs what it costs the
         Falcon.
+    length : float or None
+        Length overall, m: the scores' convergence radius on this vehicle is a fixed
+        fraction of it (:func:`formulations.vehicle_identity.convergence_radius_m`). None:
+        ``path_scale`` times the Falcon's length (its scenario is scaled so).
     """
 
     name: str
@@ -96,6 +100,13 @@ class NamedVehicle:
     horizon: int = 10
     duration_s: float = 20.0
     input_weight_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    length: float | None = None
+
+    @property
+    def length_m(self) -> float:
+        """The vehicle's length, m: its declared ``length``, else ``path_scale`` times the
+        Falcon's :data:`FALCON_LENGTH`."""
+        return self.length if self.length is not None else self.path_scale * FALCON_LENGTH
 
     @property
     def model(self) -> str:
@@ -105,18 +116,20 @@ class NamedVehicle:
 
 FALCON_BOUNDS = (2000.0, 2000.0, 900.0)
 """The Falcon's thrust bounds (N, N, N m), the paper's."""
+FALCON_LENGTH = 1.0
+"""The Falcon's length overall (m), Saab Seaeye's specification of the Falcon ROV."""
 
 NAMED_VEHICLES: dict[str, NamedVehicle] = {
     "falcon": NamedVehicle(
         "falcon", VehicleParams(), mass=116.0,
         source="Saab SeaEye Falcon ROV, identified coefficients of the paper (IV-B)",
-        thrust_bounds=FALCON_BOUNDS),
+        thrust_bounds=FALCON_BOUNDS, length=FALCON_LENGTH),
     "supply": NamedVehicle(
         "supply", supply_vessel(), mass=SUPPLY_MASS,
         source="offshore supply vessel, linear DP model of Fossen, Sagatun & Sorensen "
                "(1996), Control Eng. Practice 4(3)",
         thrust_bounds=(1.0, 1.0, 1.0), path_scale=SUPPLY_LENGTH, start_x=7.62,
-        dt=2.0, horizon=20, duration_s=600.0,
+        dt=2.0, horizon=20, duration_s=600.0, length=SUPPLY_LENGTH,
         input_weight_scale=tuple((f / s) ** 2 for f, s in zip(FALCON_BOUNDS, (1.0, 1.0, 1.0),
                                                               strict=True))),  # type: ignore[arg-type]
 }  # fmt: skip

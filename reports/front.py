@@ -108,9 +108,11 @@ def _timed_by_text(t: pd.DataFrame) -> str:
             "protocol), ")  # fmt: skip
 
 
-def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
-    """The leaderboard table: one row per solver on the runs every solver makes."""
-    points = timed_points(t, root)
+def leaderboard(t: pd.DataFrame, root: Path, protocol: bool = True) -> dict[str, Any] | None:
+    """The leaderboard table: one row per solver on the runs every solver makes
+    (``protocol``: with the timing protocol's ratios where ``root`` holds them; else the
+    ratios of the runs' own medians)."""
+    points = timed_points(t, root) if protocol else leaderboard_points(t)
     if not points:
         return None
     verdicts = conformance(root)

@@ -84,6 +84,7 @@ from reports.tables import (
     study_limitations,
     summary_tables,
 )
+from reports.vehicles import vehicle_leaderboards, with_vehicles
 
 __all__ = ["SPEED_RUN_CONDITIONS", "STUDY_RUN_CONDITIONS", "_speed_targets",
            "export_timing_table", "peer_table", "render_report", "speed_target_table"]  # fmt: skip
@@ -280,7 +281,7 @@ def report_context(root: Path) -> dict[str, Any]:
         raise StoreError(f"{root}: no results to report (run the suite first)")
     prepared = prepare(table)
     scenarios = scenarios_of(prepared, root)
-    prepared = with_durations(prepared, scenarios)
+    prepared = with_vehicles(with_durations(prepared, scenarios), scenarios)
     t, mc = prepared[~prepared.monte_carlo], prepared[prepared.monte_carlo]
     if t.empty:
         raise StoreError(f"{root}: only Monte-Carlo runs; the report needs the nominal study")
@@ -320,7 +321,7 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
         "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(t, root),
         "weighting_answer": weighting_answer(t, scenarios),
         "first_state": disagreement_answer(t, traces, scenarios, root),
-        "leaderboard": leaderboard(t, root), "headline": headline_figure(t, root),
+        "headline": headline_figure(t, root),
         "claims": claims, "verdicts": verdict_counts(claims),
         "problem": problem_brief(t, scenarios),
         "ranking": rankings(t), "speed_targets": _speed_targets(root, t),
@@ -337,6 +338,9 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
         "more_figures": more_figures(t, mc, root, traces, scenarios),
         "environment": environment_table(load_environment(root)), "stages": stage_table(root),
     }  # fmt: skip
+    boards = vehicle_leaderboards(t, root)
+    context["leaderboard"] = boards[0] if boards else leaderboard(t, root)
+    context["more_leaderboards"] = boards[1:] if boards else []
     return context
 
 

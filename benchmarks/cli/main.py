@@ -307,7 +307,7 @@ def _add_study_parsers(sub: Any) -> None:
     suite.add_argument(
         "--config",
         default="default",
-        help="default, quick, scenarios, realtime, robustness, speed or FILE.toml",
+        help="default, quick, scenarios, vehicles, realtime, robustness, speed or FILE.toml",
     )
     where_run = suite.add_mutually_exclusive_group()
     where_run.add_argument(
@@ -576,7 +576,7 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
     """A warning on stderr for each scenario (of a case that starts where the scenario does)
     whose vehicle starts on its path: its convergence time is 0 and its path scores measure
     tracking only."""
-    from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, starting_error_m
+    from benchmarks.harness.scores import scenario_radius_m, starting_error_m
     from formulations.scenario import scenario_from_mapping
 
     seen = set()
@@ -584,10 +584,11 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
         if case.randomized or case.scenario_name in seen:
             continue
         seen.add(case.scenario_name)
-        error = starting_error_m(scenario_from_mapping(case.resolved_scenario))
-        if error < CONVERGENCE_RADIUS_M:
+        scenario = scenario_from_mapping(case.resolved_scenario)
+        error, radius = starting_error_m(scenario), scenario_radius_m(scenario)
+        if error < radius:
             print(f"warning: scenario {case.scenario_name} starts {error:.3f} m from its path "
-                  f"(converged: within {CONVERGENCE_RADIUS_M} m): its convergence time is 0 "
+                  f"(converged: within {radius:g} m): its convergence time is 0 "
                   f"and its path scores measure tracking only; move initial_state off the "
                   f"path to study convergence", file=sys.stderr)  # fmt: skip
 

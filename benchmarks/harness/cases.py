@@ -32,6 +32,7 @@ from formulations.scenario import (
     scenario_from_mapping,
     scenario_to_mapping,
 )
+from formulations.vehicle_identity import vehicle_name
 from solvers.registry import check_solver_name, make_solver
 
 OPTION_ALIASES = {"qp": "qp_solver"}
@@ -123,6 +124,13 @@ class CaseConfig:
     def randomized(self) -> bool:
         """True when the seed draws the initial state (a Monte-Carlo case)."""
         return self.initial_offset_m > 0.0 or self.initial_heading == "any"
+
+    @property
+    def vehicle(self) -> str:
+        """The name of the scenario's prediction vehicle (``falcon`` for the paper's
+        scenarios, ``custom`` for a scenario file's own coefficients:
+        :func:`formulations.vehicle_identity.vehicle_name`)."""
+        return vehicle_name(scenario_from_mapping(self.resolved_scenario).vehicle)
 
     @property
     def scenario_name(self) -> str:
@@ -256,6 +264,7 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
         "slack": case.slack,
         "scenario": scenario.name,
         "scenario_source": case.scenario,
+        "vehicle": vehicle_name(scenario.vehicle),
         "input_penalty": scenario.input_penalty,
         "steps": int(log.inputs.shape[0]),
         **scores,

@@ -9,14 +9,15 @@ Four fields (docs/outputs.md describes them for the user):
   ended by the suite's supervisor (:data:`STOPPED`): ``crashed`` (the process died: a
   signal or an exit), ``timeout`` (past the run's wall-time limit), ``out-of-memory``
   (past the run's memory limit).
-- ``success``: whether the run met the benchmark's criteria: converged (path error below
-  5 cm to the end), moving along the path (``path_progress`` at least
-  :data:`~benchmarks.harness.scores.MIN_PATH_PROGRESS`: a vehicle that reaches its path
-  and stands still on it follows nothing), no input bound violated, not diverged. A run
-  with status ``failures`` can be a success; a run with status ``ok`` can miss one.
-  ``success`` depends on the code and the inputs only, never on the wall clock: whether
-  the solves kept up with the sampling period is ``realtime_ok``, a timing figure stored
-  beside the outcome and never folded into it.
+- ``success``: whether the run met the benchmark's criteria: converged (path error below the
+  convergence radius to the end: 5 cm on the Falcon, 5 % of the vehicle's length), moving
+  along the path (``path_progress`` at least
+  :data:`~benchmarks.harness.scores.MIN_PATH_PROGRESS`: a vehicle that reaches its path and
+  stands still on it follows nothing), no input bound violated, not diverged. A run with
+  status ``failures`` can be a success; a run with status ``ok`` can miss one. ``success``
+  depends on the code and the inputs only, never on the wall clock: whether the solves kept
+  up with the sampling period is ``realtime_ok``, a timing figure stored beside the outcome
+  and never folded into it.
 - ``failures``: the number of failed solves (empty for ``error``).
 - ``message``: one line that says both (no timing in it), e.g. ``success: converged at
   3.4 s; all 60 solves succeeded`` or ``not a success: never converged; 2 of 60 solves
@@ -31,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.harness.closed_loop import RunLog
-from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, MIN_PATH_PROGRESS
+from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, MIN_PATH_PROGRESS, radius_text
 from solvers.base import Status
 
 STATUSES = ("ok", "failures", "diverged", "error", "crashed", "timeout", "out-of-memory")
@@ -78,7 +79,7 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
     parts.append(
         f"converged at {converged:.1f} s" if converged is not None
         else f"never converged (the path error never stayed below "
-        f"{CONVERGENCE_RADIUS_M * 100:g} cm to the end)"
+        f"{radius_text(scores.get('convergence_radius_m', CONVERGENCE_RADIUS_M))} to the end)"
     )  # fmt: skip
     if not moving:
         parts.append("no progress along the path to judge" if progress is None else

@@ -51,7 +51,11 @@ SCORES: tuple[Score, ...] = (
     Score("message", "message", "message", "", "{}", "neither", "outcome",
           "the outcome in one line", required=False),
     Score("convergence_time_s", "convergence time", "conv.", "s", "{:.1f}", "lower", "score",
-          "the first instant after which the path error stays below 5 cm"),
+          "the first instant after which the path error stays below the convergence radius "
+          "(5 cm on the Falcon, 5 % of the vehicle's length)"),
+    Score("convergence_radius_m", "convergence radius", "radius", "m", "{:g}", "neither",
+          "score", "the path error below which a run counts as converged: 5 % of its "
+          "prediction vehicle's length", required=False),
     Score("path_rms_m", "path RMS after convergence", "path RMS", "m", "{:.4f}", "lower",
           "score", "RMS of the path error from the convergence time on"),
     Score("path_max_m", "path max after convergence", "path max", "m", "{:.4f}", "lower",

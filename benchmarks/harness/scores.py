@@ -16,11 +16,13 @@ from benchmarks.harness.closed_loop import RunLog
 from formulations.paths import Path
 from formulations.problem import Problem
 from formulations.scenario import Scenario
+from formulations.vehicle_identity import convergence_radius_m
 
 FloatArray = NDArray[np.float64]
 
 CONVERGENCE_RADIUS_M = 0.05
-"""Path error (m) below which the vehicle counts as converged."""
+"""Path error (m) below which the Falcon counts as converged; on any vehicle the radius is
+the same fraction of its length (:func:`scenario_radius_m`)."""
 MIN_PATH_PROGRESS = 0.1
 """The least :func:`path_progress` of a successful run: moving along the path at a tenth
 of the desired speed (a run that converges and then stands still on the path scores 0;
@@ -29,6 +31,18 @@ NEAREST_NEWTON_STEPS = 12
 """Newton refinements of the nearest path point after the grid bracket."""
 INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
 """The inputs ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]`` as the scores and traces name them."""
+
+
+def scenario_radius_m(scenario: Scenario) -> float:
+    """The convergence radius (m) of runs of ``scenario``: a fixed fraction of its
+    prediction vehicle's length (:func:`formulations.vehicle_identity.convergence_radius_m`;
+    :data:`CONVERGENCE_RADIUS_M` on the Falcon)."""
+    return convergence_radius_m(scenario.vehicle)
+
+
+def radius_text(radius: float) -> str:
+    """A convergence radius for messages: ``5 cm`` below a metre, else ``3.81 m``."""
+    return f"{radius * 100:.3g} cm" if radius < 1.0 else f"{radius:.3g} m"
 
 
 def starting_error_m(scenario: Scenario) -> float:
@@ -101,18 +115,21 @@ def score_run(log: RunLog, problem: Problem, deadline_ms: float | None = None,
     ``problem``.
 
     ``deadline_ms`` is the run's deadline (None: the sampling period counts as it, for the
-    miss count). ``nearest``: :func:`path_distance` of the states if the caller has it
-    (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve times). Undefined
-    values are None.
+    miss count). Convergence is within the scenario's radius (:func:`scenario_radius_m`),
+    stored as ``convergence_radius_m``. ``nearest``: :func:`path_distance` of the states if
+    the caller has it (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve
+    times). Undefined values are None.
     """
     path, surge_ref = problem.scenario.path, problem.scenario.surge_ref
     lb, ub, dt = problem.lb, problem.ub, problem.dt
     t, states, inputs = log.t, log.states, log.inputs
     iterations, statuses = log.iterations, log.status
     error, s_near = path_distance(path, states[:, :2]) if nearest is None else nearest
-    k_conv = convergence_index(error)
+    radius = scenario_radius_m(problem.scenario)
+    k_conv = convergence_index(error, radius)
     T = float(t[-1]) if t.size else 0.0
-    scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1]))}
+    scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1])),
+                              "convergence_radius_m": radius}  # fmt: skip
     if k_conv is None:
         scores.update(convergence_time_s=None, path_rms_m=None, path_max_m=None)
     else:

@@ -135,13 +135,14 @@ def _row_base(task: Task) -> dict[str, Any]:
         "solver_label": case.solver_label(),
         "solver_options": json.dumps(case.solver_options, sort_keys=True),
         "policy": case.policy, **params, "scenario": case.scenario_name,
+        "vehicle": case.vehicle,
         "scenario_source": case.scenario, "seed": case.seed, "commit": task.stamp["commit"],
         "initial_offset_m": case.initial_offset_m, "initial_heading": case.initial_heading,
         "cpu": machine()["cpu"], "cores": machine()["cores"],
     }  # fmt: skip
 
 
-_IDENTITY_KEYS = {"case", "solver", "policy", "scenario", "scenario_source",
+_IDENTITY_KEYS = {"case", "solver", "policy", "scenario", "scenario_source", "vehicle",
                   "scenario_resolved", *POLICY_PARAMETERS}  # fmt: skip
 """Summary fields the row already holds (from the case) or the store keeps elsewhere."""
 

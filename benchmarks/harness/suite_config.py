@@ -5,6 +5,8 @@ A config is TOML::
     solvers = ["ipopt", "pmp", "sqp[qp=daqp]"]     # name[option=value,...], or a plugin:
                                                      # "pkg.module:Class[...]", "file.py:Class"
     scenarios = ["paper", "paper-ff"]                # names or scenario files
+    vehicles = ["supply"]                            # named vehicles (or "all",
+                                                     # "all-but-falcon"): vehicle-NAME each
     seeds = [0]                                      # or a count: seeds = 20
     steps = 200                                      # optional, default: the scenario's
     initial_offset_m = 3.0                           # optional Monte Carlo: the seed draws
@@ -16,9 +18,12 @@ A config is TOML::
                {kind = "stabilizing", beta = 10.0, slack = 0.0, solvers = ["ipopt"]},
                {kind = "lexicographic", eps = 0.05}]
 
-``qp`` is short for the SQP's ``qp_solver`` option. Seeds are part of every run's identity;
-they draw the measurement noise of scenarios that have some and, with
-``initial_offset_m`` or ``initial_heading``, the initial state.
+``vehicles`` adds, for every solver and policy, each named vehicle's own ``vehicle-NAME``
+scenario (the paper's sinusoid scaled to the vehicle, paper-ff's cost) to the
+``scenarios``, which run as they are (each on its own vehicle); a config needs
+``scenarios`` or ``vehicles``. ``qp`` is short for the SQP's ``qp_solver`` option. Seeds
+are part of every run's identity; they draw the measurement noise of scenarios that have
+some and, with ``initial_offset_m`` or ``initial_heading``, the initial state.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from benchmarks.harness.policies import (
     resolve_policy_options,
 )
 from formulations.errors import ConfigError, did_you_mean, unknown_key
+from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
 from solvers.registry import check_solver_options
@@ -46,8 +52,9 @@ from solvers.registry import check_solver_options
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 _SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
-_KEYS = {"solvers", "scenarios", "seeds", "steps", "policies", "weights", "initial_offset_m",
-         "initial_heading", "deadline_ms", "run_timeout_s", "memory_limit_mb"}  # fmt: skip
+_KEYS = {"solvers", "scenarios", "vehicles", "seeds", "steps", "policies", "weights",
+         "initial_offset_m", "initial_heading", "deadline_ms", "run_timeout_s",
+         "memory_limit_mb"}  # fmt: skip
 """A config's keys; ``weights`` is the old name of ``policies``."""
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
@@ -136,6 +143,33 @@ def _seeds(doc: dict[str, Any]) -> list[int]:
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"config: seeds: repeated seed in {seeds!r} (a run would be done twice)")
     return seeds
+
+
+VEHICLE_SETS = {"all": "every named vehicle, the Falcon first",
+                "all-but-falcon": "every named vehicle but the Falcon"}  # fmt: skip
+"""The words ``vehicles`` takes besides a list of names."""
+
+
+def vehicle_scenarios(value: Any) -> list[str]:
+    """The ``vehicle-NAME`` scenarios of a config's ``vehicles``: a list of named vehicles
+    (:data:`~formulations.named_vehicles.NAMED_VEHICLES`) or a word of
+    :data:`VEHICLE_SETS`; an unknown name is an error with the known ones."""
+    known = list(NAMED_VEHICLES)
+    if isinstance(value, str) and value in VEHICLE_SETS:
+        names = known if value == "all" else [n for n in known if n != "falcon"]
+    elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+        names = value
+    else:
+        raise ConfigError(f"config: vehicles must be a non-empty list of vehicle names or one "
+                          f"of {', '.join(repr(w) for w in VEHICLE_SETS)}, got "
+                          f"{value!r}")  # fmt: skip
+    for name in names:
+        if name not in NAMED_VEHICLES:
+            raise ConfigError(f"config: vehicles: unknown vehicle {name!r} (known: "
+                              f"{', '.join(known)}){did_you_mean(name, known)}")  # fmt: skip
+    if len(set(names)) != len(names):
+        raise ConfigError(f"config: vehicles: repeated vehicle in {names!r}")
+    return [f"vehicle-{name}" for name in names]
 
 
 def policy_key(doc: dict[str, Any]) -> str:
@@ -258,6 +292,20 @@ class _Problems:
             raise ConfigError(f"config: {len(self.found)} problems: " + "; ".join(self.found))
 
 
+def _vehicle_entries(doc: dict[str, Any]) -> list[str]:
+    """The scenarios the config's ``vehicles`` adds (none without the key); one already in
+    its ``scenarios`` is an error (the run would be made twice)."""
+    if "vehicles" not in doc:
+        return []
+    added = vehicle_scenarios(doc["vehicles"])
+    given = doc.get("scenarios")
+    twice = [s for s in added if isinstance(given, list) and s in given]
+    if twice:
+        raise ConfigError(f"config: vehicles: {', '.join(twice)} is also in scenarios (its "
+                          "runs would be made twice)")  # fmt: skip
+    return added
+
+
 def named_configs() -> list[str]:
     """The names ``suite --config`` takes besides files: the configs shipped in
     ``benchmarks/configs``, ``default`` first."""
@@ -281,9 +329,14 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     for key in doc:
         if key not in _KEYS:
             problems.found.append(str(unknown_key("", key, _KEYS)))
-    for key in ("solvers", "scenarios", policy_key(doc)):
+    required = ["solvers", policy_key(doc)]
+    if "vehicles" not in doc or "scenarios" in doc:
+        required.insert(1, "scenarios")
+    for key in required:
         if not isinstance(doc.get(key), list) or not doc[key]:
             problems.found.append(f"{key} must be a non-empty list")
+    with problems.check():
+        doc["scenarios"] = list(doc.get("scenarios", [])) + _vehicle_entries(doc)
     problems.raise_any()
     with problems.check():
         seeds = _seeds(doc)

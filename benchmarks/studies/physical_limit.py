@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import rk4, rk4_step, vehicle_dynamics
-from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, path_distance
+from benchmarks.harness.scores import path_distance, scenario_radius_m
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import LIMITS_CSV
 from formulations.scenario import Scenario
@@ -52,9 +52,12 @@ def _thrust_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return lb, ub
 
 
-def minimum_time(scenario: Scenario, intervals: int = 40, radius: float = CONVERGENCE_RADIUS_M
+def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None = None
                  ) -> PhysicalLimit:  # fmt: skip
-    """Solve the time-optimal reaching problem of ``scenario`` (see module docstring)."""
+    """Solve the time-optimal reaching problem of ``scenario`` (see module docstring);
+    ``radius`` (m) None: the scenario's convergence radius (:func:`scenario_radius_m`)."""
+    if radius is None:
+        radius = scenario_radius_m(scenario)
     x0 = np.array(scenario.initial_state[:6])
     dist, s_near = path_distance(scenario.path, x0[None, :2])
     if dist[0] <= radius:

@@ -1,5 +1,6 @@
 """The studies that are suites of closed loops (``python -m benchmarks suite --config``):
-the default study, the real-time study and the Monte-Carlo robustness sweep."""
+the default study, the vehicle axis, the real-time study and the Monte-Carlo robustness
+sweep."""
 
 from __future__ import annotations
 
@@ -29,6 +30,10 @@ STUDIES = (
     Study("default", "default study",
           "every solver, the paper's weightings, paper and paper-ff",
           suite_argv("default"), (RESULTS_CSV,), order=10, core=True),
+    Study("vehicles", "vehicles",
+          "every solver, the paper's five weightings, on each named vehicle but the Falcon "
+          "(its vehicle-NAME scenario); the report ranks the solvers per vehicle",
+          suite_argv("vehicles"), (RESULTS_CSV,), order=15, setups=_setups("vehicles")),
     Study("realtime", "real time",
           "the deadline mode: every scenario against the 100 ms period; the runs whose "
           "deadline never acted are also the scenarios' nominal results",
