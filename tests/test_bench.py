@@ -148,7 +148,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
     assert len(once) == 33  # 3 solvers x 11 scenarios
     assert len({s.scenario.initial_state for s in setups}) >= 5  # the seeded draws
     names = [s.name for s in ahead_of_time(list(studies()))]
-    assert names == ["realtime", "robustness", "horizon"]
+    assert names == ["vehicles", "realtime", "robustness", "horizon"]
     assert [s.name for s in ahead_of_time(select_studies("default,realtime"))] == ["realtime"]
     assert ahead_of_time(select_studies("default")) == []
     failures: list[str] = []
@@ -268,4 +268,4 @@ def test_make_bench_runs_the_core_studies_and_bench_full_every_one(
         )
     )
     table = stage_table(tmp_path)
-    assert table is not None and table["not_run"].startswith("real time, robustness")
+    assert table is not None and table["not_run"].startswith("vehicles, real time, robustness")
