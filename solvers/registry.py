@@ -194,7 +194,10 @@ SQP_RTI_FAILURES = (
     "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
     "scaled QP non-convex (measured on circle-centre, seed 2 of the robustness sweep; the "
     "1-2 failed solves of current, spline and turning-current at seed 1 were not "
-    "examined); the shifted previous plan is applied"
+    "examined); the shifted previous plan is applied. On vehicle-supply (logistic beta = "
+    "1) OSQP ends 'solved inaccurate' at the 4000-iteration cap at step 2 of 20 (primal "
+    "feasibility 0.25 at return); sqp, whose OSQP runs to its tolerance, has no failed "
+    "solve there"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "

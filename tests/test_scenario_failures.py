@@ -19,15 +19,9 @@ SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
 STEPS = 20
 """Sampling periods a run: the far starts' transients (circle-centre's failed solves are at
 steps 2 and 3; the full 200 steps add none on any scenario)."""
-DECLARED = {("sqp", "circle-centre")}
-"""(solver, scenario) whose failed solves the solver's registry entry explains."""
-MEASURED_HERE = {
-    ("sqp-rti", "vehicle-supply"): "OSQP ends 'solved inaccurate' at its 4000-iteration "
-    "limit at step 2 of 20 (primal feasibility 0.25 at return); sqp, whose OSQP runs to "
-    "its tolerance, has no failed solve there",
-}
-"""(solver, scenario) whose failed solves are measured here, for a solver whose registry
-entry does not (yet) declare them: the reason as measured."""
+DECLARED = {("sqp", "circle-centre"), ("sqp-rti", "vehicle-supply")}
+"""(solver, scenario) whose failed solves the solver's registry entry explains (its
+``failure_reason`` names the scenario)."""
 
 
 def _cases() -> list[object]:
@@ -37,9 +31,6 @@ def _cases() -> list[object]:
             marks = []
             if (solver, scenario) in DECLARED:
                 reason = REGISTRY[solver].failure_reason
-                marks.append(pytest.mark.xfail(strict=True, reason=reason))
-            elif (solver, scenario) in MEASURED_HERE:
-                reason = MEASURED_HERE[solver, scenario]
                 marks.append(pytest.mark.xfail(strict=True, reason=reason))
             cases.append(pytest.param(solver, scenario, marks=marks, id=f"{solver}-{scenario}"))
     return cases
@@ -56,8 +47,7 @@ def test_no_failed_solve_on_a_named_scenario(solver_name: str, scenario_name: st
 
 
 def test_every_declared_exception_has_a_measured_reason() -> None:
+    """Each declared exception's solver states its measured reason, naming the scenario."""
     for solver, scenario in DECLARED:
         assert scenario in NAMED_SCENARIOS
-        assert REGISTRY[solver].failure_reason
-    for solver, scenario in MEASURED_HERE:
-        assert scenario in NAMED_SCENARIOS and solver in REGISTRY
+        assert scenario in REGISTRY[solver].failure_reason
