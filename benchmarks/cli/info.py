@@ -123,19 +123,21 @@ def _cmd_solvers(args: argparse.Namespace) -> int:
 
 
 def vehicle_lines() -> list[str]:
-    """One line per named vehicle, the Falcon first: name, model kind, mass, inputs
-    (units) and source."""
+    """One line per named vehicle, the Falcon first: name, model kind, mass, length, the
+    scores' convergence radius, inputs (units) and source."""
     from formulations.named_vehicles import NAMED_VEHICLES
     from formulations.vehicle import VehicleParams
+    from formulations.vehicle_identity import CONVERGENCE_FRACTION
 
-    rows = [("name", "model", "mass (kg)", "inputs", "source")]
+    rows = [("name", "model", "mass (kg)", "length (m)", "conv. radius (m)", "inputs", "source")]
     for v in NAMED_VEHICLES.values():
         if isinstance(v.vehicle, VehicleParams):
             inputs = "F_u (N), F_v (N), F_r (N m)"
         else:
             inputs = ", ".join(f"{n} ({u})" for n, u in zip(v.vehicle.inputs, v.vehicle.units,
                                                             strict=True))  # fmt: skip
-        rows.append((v.name, v.model, f"{v.mass:g}", inputs, v.source))
+        rows.append((v.name, v.model, f"{v.mass:g}", f"{v.length_m:g}",
+                     f"{CONVERGENCE_FRACTION * v.length_m:g}", inputs, v.source))  # fmt: skip
     return _table(rows)
 
 
