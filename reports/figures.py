@@ -20,6 +20,7 @@ from matplotlib.ticker import NullFormatter
 from matplotlib.transforms import Bbox
 
 from benchmarks.harness.policies import SOLVING_POLICIES
+from benchmarks.harness.scores import radius_text, scenario_radius_m
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]
@@ -393,7 +394,8 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
                 ) -> list[tuple[str, Path]]:  # fmt: skip
     """One run's figures from its steps table (``run``'s steps.csv): the paper's Fig. 1-4
     (trajectory against the path, surge against u_r, inputs against their bounds, alpha)
-    and the path error with the 5 cm radius; (title, PNG path) each."""
+    and the path error with the scenario's convergence radius (5 cm on the Falcon); (title,
+    PNG path) each."""
     made = []
     fig, ax = plt.subplots(figsize=(7, 4))
     p = path_points(sc, float(np.nanmax(steps.s)) + 1.0, 800)
@@ -425,7 +427,8 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     made.append(("Fig. 4: weight alpha", _save(fig, out / "fig4_alpha.png")))
     fig, ax = _run_axes(f"Path error, {label}", "path error (m)")
     ax.plot(steps.t, steps.path_error.clip(lower=1e-9), lw=1, label="path error")
-    ax.axhline(0.05, color="k", ls="--", lw=1, label="5 cm")
+    radius = scenario_radius_m(sc)
+    ax.axhline(radius, color="k", ls="--", lw=1, label=radius_text(radius))
     ax.set_yscale("log")
     _legend(ax, fontsize=7)
     made.append(("Path error (distance to the nearest point of the path)",
