@@ -136,7 +136,8 @@ CASES = [
     (("scenario", "matrix_nan.toml"), "error: vehicle.D_cubic[1][1]: must be finite, got nan"),
     (("scenario", "matrix_units.toml"), 'error: vehicle.units: required for model = "matrix"'),
     (("suite", "--config", "quik", "--out", "OUT"), "error: config: unknown name 'quik' (known: "
-     "default, parity, quick, realtime, robustness, scenarios, speed, or a .toml file); did you mean 'quick'?"),
+     "default, parity, quick, realtime, robustness, scenarios, speed, vehicles, or a .toml "
+     "file); did you mean 'quick'?"),
     (("compile-ahead", "--config", "robustnes"), "error: config: unknown name 'robustnes' (known: "),
     (("solvers", "ipopt", "sqpp"), "error: solver: unknown solver 'sqpp' (known: ipopt, "),
     ((*QUICK, "--scheduler", "tcp://127.0.0.1:1", "--tls-dir", "empty_dir", "--out", "OUT"),
