@@ -181,7 +181,8 @@ def limit_table(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
                      "-" if best is None
                      else f"{best.solver_label} / {best.weighting}"])  # fmt: skip
     title = (
-        "The physical limit: least time to reach within 5 cm of the path under the thrust "
+        "The physical limit: least time to reach within the convergence radius of the path "
+        "(5 cm on the Falcon, 5 % of the vehicle's length) under the thrust "
         "bounds (time-optimal OCP, IPOPT), and the controllers' convergence time as a "
         "multiple of it (the nominal runs that are a success)"
     )
