@@ -196,8 +196,8 @@ SQP_RTI_FAILURES = (
     "1-2 failed solves of current, spline and turning-current at seed 1 were not "
     "examined); the shifted previous plan is applied. On vehicle-supply (logistic beta = "
     "1) OSQP ends 'solved inaccurate' at the 4000-iteration cap at step 2 of 20 (primal "
-    "feasibility 0.25 at return); sqp, whose OSQP runs to its tolerance, has no failed "
-    "solve there"
+    "feasibility 0.25 at return), over its full 600 s 87 of 300 solves (the vehicles "
+    "study); sqp, whose OSQP runs to its tolerance, has no failed solve there"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "
