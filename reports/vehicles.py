@@ -88,10 +88,15 @@ def ranking_change(base: list[dict[str, Any]], mine: list[dict[str, Any]], name:
                      f"{plural(still, 'solver')} in the same place; Kendall's tau "
                      f"{kendall_tau(theirs, both):.2f}")  # fmt: skip
     on_base = {p["label"]: p["success"] for p in base}
-    worse = [f"{p['label']} ({p['success']:.2f})" for p in mine
-             if p["success"] < 1.0 and on_base.get(p["label"], 0.0) >= 1.0]  # fmt: skip
+    worse = sorted((p for p in mine if p["success"] < 1.0 and on_base.get(p["label"], 0.0) >= 1.0),
+                   key=lambda p: p["success"])  # fmt: skip
     if worse:
-        parts.append(f"every run a success on {base_name} but not here: {', '.join(worse)}")
+        named = ", ".join(f"{p['label']} ({p['success']:.2f})" for p in worse[:MOVES_SHOWN])
+        more = f" and {len(worse) - MOVES_SHOWN} more" if len(worse) > MOVES_SHOWN else ""
+        parts.append(
+            f"every run a success on {base_name} but not here (success rate, lowest "
+            f"first): {named}{more}"
+        )
     missing = [p["label"] for p in base if p["label"] not in {q["label"] for q in mine}]
     if missing:
         parts.append(f"ranked on {base_name}, not here: {', '.join(missing)}")

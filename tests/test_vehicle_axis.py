@@ -133,7 +133,9 @@ def test_the_ranking_change_is_computed_from_the_two_orders() -> None:
     moved = ranking_change(base, _points(["c", "a", "b"], {"b": 0.4}), "supply", "falcon")
     assert "c the fastest here, a on falcon" in moved
     assert "largest moves c 3rd -> 1st, a 1st -> 2nd, b 2nd -> 3rd" in moved
-    assert "every run a success on falcon but not here: b (0.40)" in moved
+    assert (
+        "every run a success on falcon but not here (success rate, lowest first): b (0.40)" in moved
+    )
     assert "ranked on falcon, not here: d" in moved
     assert kendall_tau(["a", "b", "c"], ["c", "b", "a"]) == -1.0
     assert kendall_tau(["a", "b", "c"], ["c", "a", "b"]) == pytest.approx(-1 / 3)
