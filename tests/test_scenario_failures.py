@@ -19,7 +19,7 @@ SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
 STEPS = 20
 """Sampling periods a run: the far starts' transients (circle-centre's failed solves are at
 steps 2 and 3; the full 200 steps add none on any scenario)."""
-DECLARED = {("sqp", "circle-centre"), ("sqp-rti", "vehicle-supply")}
+DECLARED = {("sqp", "circle-centre"), ("sqp-rti", "vehicle-supply"), ("sqp-rti", "vehicle-otter")}
 """(solver, scenario) whose failed solves the solver's registry entry explains (its
 ``failure_reason`` names the scenario)."""
 
