@@ -206,7 +206,7 @@ SQP_RTI_FAILURES = (
     "the cap reached): 20 of 240 solves fail, all in the first 5 s, and the loop settles "
     "at the path's start with v_s = 0 (mean surge -0.001 m/s); with qp=hpipm or "
     "qp=riccati every solve succeeds and it follows the path (path RMS 16.7 mm, speed RMS "
-    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s)"
+    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s; path RMS after convergence within 5 cm)"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "
