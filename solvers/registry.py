@@ -184,12 +184,16 @@ SQP_RTI_FAILURES = (
     "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
     "scaled QP non-convex (measured on circle-centre, seed 2 of the robustness sweep; the "
     "1-2 failed solves of current, spline and turning-current at seed 1 were not "
-    "examined); the shifted previous plan is applied. On vehicle-otter (no sway input; "
+    "examined); the shifted previous plan is applied. On vehicle-supply (logistic beta = "
+    "1) OSQP ends 'solved inaccurate' at the 4000-iteration cap at step 2 of 20 (primal "
+    "feasibility 0.25 at return), over its full 600 s 87 of 300 solves (the vehicles "
+    "study); sqp, whose OSQP runs to its tolerance, has no failed solve there. On "
+    "vehicle-otter (no sway input; "
     "logistic beta = 1) OSQP does not converge on the first QPs (835 to 8000 iterations, "
     "the cap reached): 20 of 240 solves fail, all in the first 5 s, and the loop settles "
     "at the path's start with v_s = 0 (mean surge -0.001 m/s); with qp=hpipm or "
     "qp=riccati every solve succeeds and it follows the path (path RMS 16.7 mm, speed RMS "
-    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s)"
+    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s; path RMS after convergence within 5 cm)"
 )
 CGMRES_STALLS = (
     "C/GMRES continues the input sequence instead of iterating to convergence; its "
