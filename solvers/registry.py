@@ -337,7 +337,14 @@ register(SolverSpec(
     "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures); "
     "on vehicle-otter (no sway input, logistic beta = 1) 26 of 240 warm-started solves "
     "fail (19 at the iteration cap, 7 'failed', the first at 2.5 s) and the loop "
-    "converges at 54.8 s against IPOPT's 2.5 s",
+    "converges at 54.8 s against IPOPT's 2.5 s; on vehicle-supply every solve fails "
+    "(1500 of 1500 over the five weightings, Search_Direction_Becomes_Too_Small from the "
+    "cold start half a ship length off the path, and the loop never gets moving: mean surge "
+    "about 0 m/s over the second half)",
+    failure_reason="on vehicle-supply every solve fails (1500 of 1500 over the five "
+    "weightings of the vehicles study): from the cold start half a ship length off the "
+    "path sqpmethod ends Search_Direction_Becomes_Too_Small, and each later warm start is "
+    "the shifted failed plan",
 ))  # fmt: skip
 register(SolverSpec(
     "acados-rti", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),

@@ -118,7 +118,8 @@ def test_a_supply_run_converges_within_its_own_radius() -> None:
 def test_the_vehicles_study_runs_every_registered_solver_on_the_other_vehicles() -> None:
     doc = tomllib.loads((CONFIG_DIR / "vehicles.toml").read_text())
     assert doc["solvers"] == list(REGISTRY)
-    assert doc["vehicles"] == "all-but-falcon" and len(doc["policies"]) == 5
+    assert doc["vehicles"] == "all-but-falcon" and len(doc["policies"]) == 2
+    assert doc["run_timeout_s"] == 120
     assert "vehicles" in study_names() and "vehicles" not in core_names().split(",")
 
 
