@@ -115,11 +115,11 @@ def test_a_supply_run_converges_within_its_own_radius() -> None:
     assert error[-1] > CONVERGENCE_RADIUS_M
 
 
-def test_the_vehicles_study_runs_every_registered_solver_on_the_other_vehicles() -> None:
+def test_the_vehicles_study_runs_the_registered_solvers_but_sqp_gn_on_the_other_vehicles() -> None:
     doc = tomllib.loads((CONFIG_DIR / "vehicles.toml").read_text())
-    assert doc["solvers"] == list(REGISTRY)
+    assert doc["solvers"] == [s for s in REGISTRY if s != "sqp-gn"]
     assert doc["vehicles"] == "all-but-falcon" and len(doc["policies"]) == 2
-    assert doc["run_timeout_s"] == 120
+    assert "run_timeout_s" not in doc
     assert "vehicles" in study_names() and "vehicles" not in core_names().split(",")
 
 
