@@ -387,9 +387,9 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
 
 def recipe_library(tag: str, recipe: str) -> Path | None:
     """The cached library that :func:`remember_recipe` recorded for ``tag`` and the digest
-    ``recipe`` of everything its generated sources follow from (a small ``.recipe`` file
-    in the cache naming it), or None. Lets a caller whose
-    sources come from a slow generator skip generating them when it has built them before."""
+    ``recipe`` of everything its generated sources follow from (a small ``.recipe`` file in
+    the cache naming it), or None: a caller whose sources come from a slow generator skips
+    the generator for a library it has built before."""
     index = CACHE / f"{tag}-{recipe}.recipe"
     try:
         library = CACHE / index.read_text(encoding="utf-8").strip()

@@ -16,7 +16,7 @@ Its IPOPT gets the suite's settings (tol 1e-8, exact Hessian, ``honor_original_b
 Warm start: the primal guess every solver here gets (the previous solution shifted by one
 stage) written into do-mpc's ``opt_x_num``; do-mpc passes its own last multipliers, which
 its IPOPT (without ``warm_start_init_point``) does not use. ``warm_start=None`` is do-mpc's
-cold start, ``[xi0, w = (0, 0, 0, v_sr(s0))]`` at every stage. The timed call is
+cold start, ``[xi0, w = (0, ..., 0, v_sr(s0))]`` (every force 0) at every stage. The timed call is
 ``make_step``, do-mpc's whole step.
 
 At its fastest, as a user who times it would set it up: the warm start, the time-varying

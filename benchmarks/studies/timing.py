@@ -12,8 +12,8 @@ solvers interleaved case by case and their order rotated from pass to pass, so t
 solver meets the same moments of the machine's load. Warm-up passes (each solver's first
 case once) are discarded: a solver's first run in a process is slower. :data:`MIN_PASSES`
 passes always run; another, up to :data:`PASSES`, while some solver's pass medians
-disagree by more than :data:`AGREEMENT` (:func:`disagreeing`): a quiet machine's passes
-agree, and a load that slowed one pass is outvoted by the median of three. Every timed run
+disagree by more than :data:`AGREEMENT` (:func:`disagreeing`): where two passes agree a
+third adds nothing, and where one was slowed the median of three outvotes it. Every timed run
 gives its median warm step, p99, worst step and first (cold-start) solve, each in CPU
 time (the process's, over the harness's timed region: what the solve computed, not the
 time it waited while other work had the CPU) and in wall time, and the median of the
