@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmarks.exit_codes import meaning
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.score_catalogue import column
@@ -539,6 +540,14 @@ def _compiles(stage: dict[str, Any]) -> str:
     return f"{float(stage['compile_s']):.0f} ({int(stage.get('compiles', 0))})"
 
 
+def _stage_status(stage: dict[str, Any]) -> str:
+    """`` (exit N: what it means)`` for a stage that did not exit 0, else nothing."""
+    status = stage.get("status")
+    if not isinstance(status, int) or status == 0:
+        return ""
+    return f" (exit {status}: {meaning(status)})"
+
+
 def stage_table(root: Path) -> dict[str, Any] | None:
     """The wall time of each stage of ``make bench`` (``root``/stages.json), or None."""
     path = root / STAGES_JSON
@@ -549,7 +558,8 @@ def stage_table(root: Path) -> dict[str, Any] | None:
         stages = list(doc["stages"])
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
         return None
-    rows = [[str(s.get("name", "-")) + (" (background)" if s.get("background") else ""),
+    rows = [[str(s.get("name", "-")) + (" (background)" if s.get("background") else "")
+             + _stage_status(s),
              str(s.get("what", "")), fmt(s.get("seconds"), "{:.0f}"),
              fmt(s.get("cpu_s"), "{:.0f}"), _compiles(s), fmt(s.get("load"), "{:.1f}"),
              "; ".join(s.get("commands", []))]

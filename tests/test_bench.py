@@ -4,6 +4,8 @@ process pool, labels spelt as in the configs, and stored runs kept across a rela
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -11,6 +13,7 @@ import pandas as pd
 import pytest
 
 from benchmarks.cli.main import build_parser
+from benchmarks.exit_codes import EXIT_INTERNAL
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
@@ -19,6 +22,10 @@ from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinc
 from benchmarks.studies.horizon import horizon_lines, horizon_study
 from benchmarks.studies.registry import ahead_of_time, describe, select_studies, studies
 from formulations.errors import ConfigError
+from reports.tables import stage_table
+
+ROOT = Path(__file__).resolve().parents[1]
+PLUGINS = ROOT / "tests" / "plugins" / "misbehaving.py"
 
 
 def test_every_stage_command_is_a_valid_command_line() -> None:
@@ -79,14 +86,21 @@ def test_commands_side_by_side_write_a_log_each(tmp_path: Path) -> None:
         assert f"-> {tmp_path / name}" in text and text.count("status ok") == 1
 
 
-def test_bench_records_each_stage_and_stops_at_a_failure(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+def test_bench_records_each_stage_and_goes_on_past_a_failing_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """A suite with a crashed run (exit 1: results stored, one run stopped) and a report of
+    a folder without results (exit 2) are recorded with their status; the stages after
+    them run; the status is the first that is not a negative result's."""
+    crash = tmp_path / "crash.toml"
+    crash.write_text(f'solvers = ["{PLUGINS}:SegfaultAtFifth"]\nscenarios = ["paper"]\n'
+                     'steps = 6\npolicies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
+    suite = ("suite", "--config", str(crash), "--workers", "1", "--out", str(tmp_path / "s"))
     run = ("run", "--solver", "pmp", "--weights", "fixed", "--alpha", "0.5", "--steps", "2",
            "--out", str(tmp_path / "one"))  # fmt: skip
-    stages = [bench.Stage("one run", "a 2-step run", (run,)),
+    stages = [bench.Stage("crashing suite", "a suite whose one run segfaults", (suite,)),
               bench.Stage("report", "of a folder without results", (("report", str(tmp_path)),)),
-              bench.Stage("never", "not reached", (run,))]  # fmt: skip
+              bench.Stage("one run", "a 2-step run, after the failures", (run,))]  # fmt: skip
     monkeypatch.setattr(bench, "bench_stages", lambda out, only=None: stages)
     config = tmp_path / "ahead.toml"
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\n'
@@ -96,13 +110,18 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
     # the last stage it sets solvers up for is the second: stopped before that one starts
     monkeypatch.setattr(bench, "ahead_last_stage", lambda only: 1)
     status = bench.run_bench(tmp_path, since=time.time() - 3.0)
-    assert status == 2  # the report's "no results" error
+    assert status == 2  # the report's "no results" error; the crash alone would give 1
+    err = capsys.readouterr().err
+    assert "crashing suite (its results stored, some negative" in err
+    assert "report (bad input)" in err
     doc = json.loads((tmp_path / "stages.json").read_text())
     names = [s["name"] for s in doc["stages"]]
-    # stopped and recorded before that stage: the report sees it
-    assert names == ["install", "one run", "compile ahead", "report"]
-    install, one, ahead, report = doc["stages"]
-    assert 3.0 <= install["seconds"] < 10.0 and one["status"] == 0 and report["status"] == 2
+    assert names == ["install", "crashing suite", "compile ahead", "report", "one run"]
+    install, suite_stage, ahead, report, one = doc["stages"]
+    assert suite_stage["status"] == 1 and report["status"] == 2 and one["status"] == 0
+    assert (tmp_path / "s" / "results.csv").is_file()
+    assert (tmp_path / "one" / "summary.json").is_file()
+    assert 3.0 <= install["seconds"] < 10.0
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
     assert all(s["load"] >= 0 for s in (install, one, report))
     # the background process ran beside the stages: recorded, not in the total wall time
@@ -111,8 +130,29 @@ def test_bench_records_each_stage_and_stops_at_a_failure(
         f"python -m benchmarks compile-ahead --config {config}"]  # fmt: skip
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
     assert (ahead["status"] == 0 and "1 set-ups" in log) or "stopped" in ahead["what"], log
-    assert doc["total_s"] == pytest.approx(sum(s["seconds"] for s in (install, one, report)),
-                                           abs=0.2)  # fmt: skip
+    assert doc["total_s"] == pytest.approx(
+        sum(s["seconds"] for s in (install, suite_stage, report, one)), abs=0.2
+    )
+    # the report's stage table says which stages failed and what their status means
+    cells = [row[0] for row in stage_table(tmp_path)["rows"]]
+    assert "crashing suite (exit 1: its results stored, some negative" in cells[1]
+    assert cells[3] == "report (exit 2: bad input)" and cells[4] == "one run"
+
+
+def test_an_unhandled_error_is_not_the_status_of_a_negative_result(tmp_path: Path) -> None:
+    """Status 1 means results with negative findings only: a bug's traceback exits 70."""
+    done = subprocess.run([sys.executable, "-c", "import sys; sys.argv = ['b', 'report', "
+                           "'--help']; import benchmarks.__main__"], capture_output=True,
+                          text=True, cwd=ROOT)  # fmt: skip
+    assert done.returncode == 0, done.stderr  # the entry point itself, on a command that works
+    code = (
+        "import sys, benchmarks.cli.main as m\n"
+        "def boom(argv=None): raise ValueError('a bug')\n"
+        "m.main = boom\nsys.argv = ['b']\nimport benchmarks.__main__\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == EXIT_INTERNAL == 70
+    assert "Traceback" in done.stderr and "ValueError: a bug" in done.stderr
 
 
 def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: Path) -> None:

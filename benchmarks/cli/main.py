@@ -26,6 +26,7 @@ from benchmarks.cli.info import EXAMPLES as INFO_EXAMPLES
 from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
 from benchmarks.cli.parity_command import EXAMPLES as PARITY_EXAMPLES
 from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
+from benchmarks.exit_codes import EXIT_FAILED, EXIT_USAGE
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
@@ -49,8 +50,6 @@ from formulations.weights import FixedWeight
 from solvers.compiled import gcc_tally
 from solvers.registry import REGISTRY, check_solver_name, check_solver_options, make_solver
 from solvers.sqp.backends import BACKENDS
-
-EXIT_USAGE = 2
 
 
 def _spec_help() -> str:
@@ -928,9 +927,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
-    except RuntimeError as exc:  # a measurement that could not be made (perf-check)
+    except RuntimeError as exc:  # work that could not be done (a measurement, a build)
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

@@ -27,6 +27,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from benchmarks.exit_codes import EXIT_FINDINGS, EXIT_INTERRUPTED, meaning
 from benchmarks.harness.io import write_json
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import STAGES_JSON
@@ -285,7 +286,7 @@ def run_bench(
         if ahead is not None:
             records.append(finish_compile_ahead(ahead, out))
             write_json(out / STAGES_JSON, doc)
-    if status == 0:
+    if status != EXIT_INTERRUPTED and status >= 0:
         print(f"bench: {doc['total_s']:.0f} s in all; stage times in {out / STAGES_JSON}",
               file=sys.stderr)  # fmt: skip
     return status
@@ -295,7 +296,11 @@ def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[st
                 out: Path, after_stage: Callable[[int], None]) -> int:  # fmt: skip
     """Run ``stages`` in order, appending each one's record to ``records``, calling
     ``after_stage`` with its index and writing ``doc`` (which holds the records) after
-    each; the first non-zero exit status stops them."""
+    each. A stage that exits non-zero is recorded with its status and the next one runs
+    (a study that fails costs its own results, not the others'); only an interruption
+    stops them. Returns 0, :data:`~benchmarks.exit_codes.EXIT_FINDINGS` when every
+    failing stage only found negative results, else the first other non-zero status."""
+    failed: list[tuple[str, int]] = []
     for index, stage in enumerate(stages):
         print(f"bench: {stage.name}: {stage.what}", file=sys.stderr)
         load = os.getloadavg()[0]
@@ -306,7 +311,16 @@ def _run_stages(stages: list[Stage], records: list[dict[str, Any]], doc: dict[st
         after_stage(index)
         doc["total_s"] = round(sum(r["seconds"] for r in records if not r.get("background")), 1)
         write_json(out / STAGES_JSON, doc)
-        print(f"bench: {stage.name}: {seconds:.0f} s", file=sys.stderr)
-        if status != 0:
+        print(f"bench: {stage.name}: {seconds:.0f} s"
+              + ("" if status == 0 else f", exit {status}: {meaning(status)}"),
+              file=sys.stderr)  # fmt: skip
+        if status == EXIT_INTERRUPTED or status < 0:
             return status
-    return 0
+        if status != 0:
+            failed.append((stage.name, status))
+    if not failed:
+        return 0
+    print("bench: stages that exited non-zero (the others ran; see their logs above): "
+          + "; ".join(f"{name} ({meaning(code)})" for name, code in failed),
+          file=sys.stderr)  # fmt: skip
+    return next((c for _, c in failed if c != EXIT_FINDINGS), EXIT_FINDINGS)
