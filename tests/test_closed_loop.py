@@ -65,3 +65,29 @@ def test_inputs_applied_are_solver_first_inputs(paper_run: tuple) -> None:
     _, steps, log = paper_run
     assert not np.any(log.fallback)
     assert steps.Fu.iloc[:-1].notna().all() and np.isnan(steps.Fu.iloc[-1])
+
+
+def test_a_fallback_plan_that_overflows_gives_way_to_the_cold_start() -> None:
+    """The shifted plan of a failed solve extrapolates its last state one Euler step: a
+    plan whose last state overflows there is replaced by the cold start, so that no
+    non-finite state reaches the next fallback (whose shift would then raise)."""
+    from benchmarks.harness.closed_loop import _fallback
+    from formulations.problem import build_problem
+    from formulations.scenario import load_scenario
+    from solvers.base import SolveResult, Status
+    from solvers.warmstart import cold_start
+
+    problem = build_problem(load_scenario("paper"))
+    xi = np.array(problem.scenario.initial_state, dtype=float)
+    states, inputs = cold_start(problem, xi)
+    sane = SolveResult(x=inputs, states=states, fun=0.0, status=Status.SUCCESS, nit=1, warm=None)
+    shifted = _fallback(problem, sane, xi)
+    assert np.array_equal(shifted.states[:-1][1:], states[2:])  # the shift, not a cold start
+    blown = states.copy()
+    blown[-1, 3:6] = 1e300  # surge, sway, yaw rate: the quadratic damping overflows
+    wild = SolveResult(x=inputs, states=blown, fun=0.0, status=Status.SUCCESS, nit=1, warm=None)
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert not np.all(np.isfinite(problem.euler_step(blown[-1], inputs[-1])))
+        fb = _fallback(problem, wild, xi)
+    cold_states, cold_inputs = cold_start(problem, xi)
+    assert np.array_equal(fb.states, cold_states) and np.array_equal(fb.x, cold_inputs)

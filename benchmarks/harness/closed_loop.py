@@ -102,10 +102,12 @@ def _finite(result: SolveResult) -> bool:
 
 def _fallback(problem: Problem, last_good: SolveResult | None, xi: FloatArray) -> SolveResult:
     """The plan applied when a solve fails or comes too late: the last good solution
-    shifted by one stage from the measured ``xi`` (before any: the cold start)."""
+    shifted by one stage from the measured ``xi``; the cold start before any, or where the
+    shifted plan is not finite (its extrapolated last state overflowed): a plan that is
+    shifted at every failure in a row must not carry a non-finite state into the next."""
     if last_good is not None:
         fb_states, fb_inputs = shift(problem, last_good, xi)
-    else:
+    if last_good is None or not (np.all(np.isfinite(fb_states)) and np.all(np.isfinite(fb_inputs))):
         fb_states, fb_inputs = cold_start(problem, xi)
     return SolveResult(x=fb_inputs, states=fb_states, fun=float("nan"), status=Status.FAILED,
                        nit=0, warm=None)  # fmt: skip
