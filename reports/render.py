@@ -188,6 +188,13 @@ def _paper_figures_from_store(t: pd.DataFrame, root: Path, scenarios: dict[str, 
     return paper_figures(t, root, _traces(root), scenarios)
 
 
+def _more_figures_from_store(t: pd.DataFrame, mc: pd.DataFrame, root: Path,
+                             scenarios: dict[str, Scenario]) -> list[dict[str, str]]:  # fmt: skip
+    """:func:`more_figures` with the traces read from ``root`` (what the report's third
+    process runs)."""
+    return more_figures(t, mc, root, _traces(root), scenarios)
+
+
 def _traces(root: Path) -> Traces:
     """The runs' traces of ``root`` by hash, each read once."""
     return cache(lambda h: load_trace(root, h))
@@ -293,12 +300,14 @@ def report_context(root: Path) -> dict[str, Any]:
     t = adjusted(t, root)
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = _traces(root)
-    # the paper's figures (about half of the report's time, all of it matplotlib) are drawn
-    # in a second process meanwhile; an error there is raised here
-    with cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        drawn = pool.submit(_paper_figures_from_store, t, root, scenarios)
+    # the figures (most of the report's time, all of it matplotlib) are drawn in two more
+    # processes meanwhile, the paper's in one and the others in the other; an error there
+    # is raised here
+    with cf.ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        paper = pool.submit(_paper_figures_from_store, t, root, scenarios)
+        more = pool.submit(_more_figures_from_store, t, mc, root, scenarios)
         context = _context(root, t, mc, timing, acted, held, traces, scenarios)
-        context["paper_figures"] = drawn.result()
+        context["paper_figures"], context["more_figures"] = paper.result(), more.result()
     context["limitations"] = (
         limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
@@ -314,7 +323,7 @@ def report_context(root: Path) -> dict[str, Any]:
 def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
              timing: tuple[pd.DataFrame, pd.DataFrame], acted: Any, held: pd.DataFrame,
              traces: Traces, scenarios: dict[str, Scenario]) -> dict[str, Any]:  # fmt: skip
-    """The report's context but the paper's figures and the limitations."""
+    """The report's context but the figures and the limitations."""
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
@@ -335,7 +344,6 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
         "policies": policy_tables(t), "pareto": pareto_tables(root),
         "robustness": robustness_tables(mc), "limit": limit_table(root, t),
         "summaries": summary_tables(t),
-        "more_figures": more_figures(t, mc, root, traces, scenarios),
         "environment": environment_table(load_environment(root)), "stages": stage_table(root),
     }  # fmt: skip
     boards = vehicle_leaderboards(t, root)
