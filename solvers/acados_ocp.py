@@ -110,6 +110,11 @@ def _environment() -> Path:
     return install
 
 
+def acados_include() -> Path:
+    """The wheel's header folder (acados, HPIPM, BLASFEO, qpOASES_e)."""
+    return _environment() / "include"
+
+
 _PRIVATE: list[ctypes.CDLL] = []
 
 

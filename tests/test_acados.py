@@ -18,6 +18,7 @@ from solvers import compiled
 from solvers.acados_ocp import AcadosSolver, build_library
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
+from solvers.sqp.backends import hpipm_backend
 from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_VS_IPOPT_M,
@@ -122,6 +123,37 @@ def test_acados_hpipm_is_not_the_casadi_wheels(paper: Problem) -> None:
         maps = fh.read()
     assert "libhpipa.so" in maps
     assert "casadi/libhpipm.so" in maps
+
+
+def test_the_rti_on_hpipm_takes_acados_build_and_both_builds_agree(
+    paper: Problem, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``sqp-rti[qp=hpipm]`` links acados's HPIPM (the X64_INTEL_HASWELL build) in mode
+    ``speed``, ``sqp[qp=hpipm]`` the casadi wheel's in mode ``robust``, as their settings
+    say; on the same real-time step both builds reach the same QP solution (their BLASFEO
+    kernels round differently), loaded in one process each from its own file."""
+    if not hpipm_backend.haswell_available():
+        pytest.skip("this CPU lacks AVX2 or FMA: the generic build serves both")
+    rti = make_solver("sqp-rti", paper, qp_solver="hpipm")
+    exact = make_solver("sqp", paper, qp_solver="hpipm")
+    rti_qp, exact_qp = rti.settings(), exact.settings()
+    assert (rti_qp["qp_build"], rti_qp["qp_mode"]) == ("haswell", "speed")
+    assert (exact_qp["qp_build"], exact_qp["qp_mode"]) == ("generic", "robust")
+    steps = {}
+    for build in hpipm_backend.BUILDS:
+        monkeypatch.setattr(
+            hpipm_backend,
+            "for_sqp",
+            lambda rti, b=build: hpipm_backend.HpipmBackend(mode="speed", build=b),
+        )
+        solver = make_solver("sqp-rti", paper, qp_solver="hpipm")
+        result = solver.solve(STATES[0], 0.5)
+        assert result.status is Status.SUCCESS, (build, result.message)
+        steps[build] = result.x
+    assert np.max(np.abs(steps["generic"] - steps["haswell"])) < 1e-10
+    with open("/proc/self/maps") as fh:
+        maps = fh.read()
+    assert "hpipm_ocp_qp_haswell" in maps and "hpipm_ocp_qp_generic" in maps
 
 
 QPOASES_AT_N20 = (

@@ -1,7 +1,10 @@
 /* One OCP-structured QP solve by HPIPM's interior-point method, with every HPIPM object
  * (dimensions, QP, solution, options, workspace) made once and reused: the way acados calls
- * HPIPM. Built by solvers/sqp/backends/hpipm_backend.py with gcc against the HPIPM shipped in the casadi wheel,
- * and called through ctypes, one call per QP.
+ * HPIPM. Built by solvers/sqp/backends/hpipm_backend.py with gcc against one of two HPIPM
+ * builds (the casadi wheel's, BLASFEO's generic target; acados's, its X64_INTEL_HASWELL
+ * target: a newer HPIPM whose dimensions count the soft constraints of the state boxes,
+ * input boxes and general rows apart, MOMPC_HPIPM_SOFT_SPLIT) and called through ctypes,
+ * one call per QP.
  *
  * The QP is the SQP's multiple-shooting QP (solvers/sqp/transcription.py) in its stage blocks:
  * stage k < N has state dx_k (nx) and input dw_k (nu), cost block H_k over [dx_k; dw_k]
@@ -53,7 +56,11 @@ void *hpipm_ocp_qp_create(int N, int nx, int nu, int mode, int iter_max, double 
     s->dim = malloc(d_ocp_qp_dim_strsize());
     s->mem[0] = malloc(d_ocp_qp_dim_memsize(N));
     d_ocp_qp_dim_create(N, s->dim, s->mem[0]);
+#ifdef MOMPC_HPIPM_SOFT_SPLIT
+    d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ng, ns, ns, ns, s->dim);
+#else
     d_ocp_qp_dim_set_all(nxs, nus, nbx, nbu, ng, ns, s->dim);
+#endif
     s->qp = malloc(d_ocp_qp_strsize());
     s->mem[1] = malloc(d_ocp_qp_memsize(s->dim));
     d_ocp_qp_create(s->dim, s->qp, s->mem[1]);

@@ -12,17 +12,19 @@ path speed). The last stage's state is therefore augmented with a copy of that i
 state for the same reason). ``dx_0`` is fixed by a bound, the inputs are boxed, the other
 states are free.
 
-The HPIPM shipped in the casadi wheel is called through a small C file
-(``native/hpipm_ocp_qp.c``, built with gcc on first use and cached) that makes HPIPM's
-dimensions, QP, solution, options and workspace once and reuses them: one C call per QP,
-where CasADi's ``conic("hpipm")`` allocates HPIPM's workspace at every call and bounds
-every free state by +-1e8 (its timings: docs/solvers.md, "QP backends of the SQP
-family").
+HPIPM is called through a small C file (``native/hpipm_ocp_qp.c``, built with gcc on first
+use and cached) that makes HPIPM's dimensions, QP, solution, options and workspace once and
+reuses them: one C call per QP, where CasADi's ``conic("hpipm")`` allocates HPIPM's
+workspace at every call and bounds every free state by +-1e8 (docs/solvers.md, "QP
+backends of the SQP family"). It links one of two HPIPM builds (:data:`BUILDS`): the
+casadi wheel's, or acados's, built for AVX2 and FMA (:func:`for_sqp` says which serves
+which SQP).
 """
 
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,12 +44,44 @@ MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 SOURCE = NATIVE / "hpipm_ocp_qp.c"
 
 
-def _library() -> ctypes.CDLL:
-    """The C file built against the casadi wheel's HPIPM and BLASFEO (cached)."""
-    root = Path(ca.__file__).parent
-    extra = (f"-I{root / 'include'}", f"-L{root}", "-lhpipm", "-lblasfeo",
-             f"-Wl,-rpath,{root}")  # fmt: skip
-    library = ctypes.CDLL(str(compile_c_source("hpipm_ocp_qp", SOURCE, extra)))
+BUILDS = ("generic", "haswell")
+"""The HPIPM builds it can link: ``generic``, the casadi wheel's (BLASFEO's generic target);
+``haswell``, acados's (BLASFEO's X64_INTEL_HASWELL target, AVX2 and FMA), where acados is
+installed and the CPU has those instructions."""
+
+
+def _cpu_has(*flags: str) -> bool:
+    """Whether /proc/cpuinfo lists every one of ``flags`` (False where it cannot be read)."""
+    try:
+        words = set(Path("/proc/cpuinfo").read_text(encoding="utf-8").split())
+    except OSError:
+        return False
+    return all(f in words for f in flags)
+
+
+def haswell_available() -> bool:
+    """Whether the ``haswell`` build can run here: acados installed, AVX2 and FMA."""
+    return importlib.util.find_spec("acados_template") is not None and _cpu_has("avx2", "fma")
+
+
+def _link_flags(build: str) -> tuple[str, ...]:
+    """gcc's flags to build against HPIPM's ``build`` (:data:`BUILDS`)."""
+    if build == "generic":
+        root = Path(ca.__file__).parent
+        return (f"-I{root / 'include'}", f"-L{root}", "-lhpipm", "-lblasfeo",
+                f"-Wl,-rpath,{root}")  # fmt: skip
+    from solvers.acados_ocp import acados_include, private_libraries
+
+    libs, include = private_libraries(), acados_include()
+    return (f"-I{include / 'hpipm' / 'include'}", f"-I{include / 'blasfeo' / 'include'}",
+            "-DMOMPC_HPIPM_SOFT_SPLIT", str(libs / "libhpipa.so"), str(libs / "libblasfeo.so"),
+            f"-Wl,--disable-new-dtags,-rpath,{libs}")  # fmt: skip
+
+
+def _library(build: str) -> ctypes.CDLL:
+    """The C file built against HPIPM's ``build`` and its BLASFEO (cached)."""
+    library = ctypes.CDLL(str(compile_c_source(f"hpipm_ocp_qp_{build}", SOURCE,
+                                               _link_flags(build))))  # fmt: skip
     double_p = ctypes.POINTER(ctypes.c_double)
     library.hpipm_ocp_qp_create.restype = ctypes.c_void_p
     library.hpipm_ocp_qp_create.argtypes = [ctypes.c_int] * 5 + [ctypes.c_double]
@@ -77,26 +111,33 @@ class HpipmBackend:
         exact-Hessian QPs near an SQP solution can stall just above ``tol`` in
         stationarity alone.
     iter_max : int
+    build : str
+        The HPIPM build linked, one of :data:`BUILDS`.
     """
 
     mode: str = "robust"
     tol: float = 1e-10
     accept_tol: float = 1e-6
     iter_max: int = 100
+    build: str = "generic"
     name: str = "hpipm"
     _handle: Any = field(default=None, repr=False)
 
     def settings(self) -> dict[str, Any]:
-        return {"backend": "hpipm (C API, workspace reused)", "mode": self.mode,
+        return {"backend": "hpipm (C API, workspace reused)", "build": self.build,
+                "mode": self.mode,
                 "tol": self.tol, "accept_tol": self.accept_tol, "iter_max": self.iter_max,
                 "structure": "stage-wise, last state augmented with the last input"}  # fmt: skip
 
     def setup(self, qp: QpTranscription, first: QpData) -> None:
         if self.mode not in MODES:
             raise ValueError(f"hpipm mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.build not in BUILDS:
+            raise ValueError(f"hpipm build: expected one of {', '.join(BUILDS)}, "
+                             f"got {self.build!r}")  # fmt: skip
         N, nx, nu = qp.N, qp.nx, qp.nu
         self._qp = qp
-        self._lib = _library()
+        self._lib = _library(self.build)
         self._free()
         self._handle = self._lib.hpipm_ocp_qp_create(N, nx, nu, MODES[self.mode],
                                                      self.iter_max, self.tol)  # fmt: skip
@@ -147,5 +188,11 @@ class HpipmBackend:
 
 
 def for_sqp(rti: bool) -> HpipmBackend:
-    """HPIPM for an SQP (the same for the real-time iteration)."""
+    """HPIPM for an SQP. The real-time iteration's Gauss-Newton QPs: the ``haswell`` build
+    in mode ``speed`` where it runs (the faster, without a failed QP on the named scenarios;
+    its ``robust`` preset fails on them), else the ``generic`` one in mode ``robust``. The
+    exact-Hessian SQP's: ``generic``, ``robust`` (the ``haswell`` build fails QPs there in
+    every mode). The measurements: docs/solvers.md, "HPIPM's build"."""
+    if rti and haswell_available():
+        return HpipmBackend(mode="speed", build="haswell")
     return HpipmBackend()
