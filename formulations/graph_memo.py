@@ -11,7 +11,7 @@ afterwards. Solvers still create their own state (buffers,
 QP solvers, warm starts) at every set-up.
 
 A :class:`~formulations.problem.Problem` argument is keyed by its ``graph_key`` (the scenario
-without what only the plant and the run read, see :func:`formulations.problem.graph_scenario`;
+without what only the plant and the run read, see :func:`formulations.problem.graph_key_of`;
 a problem without one is keyed by itself, which its arrays make unhashable);
 every other argument by itself (CasADi functions hash by identity, frozen dataclasses of
 them by their fields). A call with an argument that cannot be hashed is not memoised.

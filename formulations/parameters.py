@@ -1,4 +1,4 @@
-"""The problem's runtime parameters ``theta``: the numbers of a scenario that its problem's
+"""The problem's runtime parameters ``theta``: the numbers of a problem spec that its problem's
 functions take as their last input instead of holding them as constants.
 
 ``theta`` (docs/problem.md, Runtime parameters) is, in this order: the path's parameters
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from formulations.matrix_vehicle import MatrixTerms, MatrixVehicle, term_names
 from formulations.paths import Path
-from formulations.scenario import Scenario
+from formulations.spec import ProblemSpec
 from formulations.vehicle import VehicleParams, model_kind, n_inputs
 
 FloatArray = NDArray[np.float64]
@@ -38,50 +38,50 @@ VEHICLE_FIELDS = tuple(f.name for f in dataclasses.fields(VehicleParams))
 
 STRUCTURE_FIELDS = ("input_penalty", "horizon", "dt", "cost_weights", "bounds",
                     "estimate_current")  # fmt: skip
-"""The scenario fields (beside the path's structure) that shape the problem's graphs."""
+"""The spec fields (beside the path's structure) that shape the problem's graphs."""
 
 
-def _vehicle_names(scenario: Scenario) -> tuple[str, ...]:
-    if isinstance(scenario.vehicle, VehicleParams):
+def _vehicle_names(spec: ProblemSpec) -> tuple[str, ...]:
+    if isinstance(spec.vehicle, VehicleParams):
         return VEHICLE_FIELDS
-    return term_names(n_inputs(scenario.vehicle))
+    return term_names(n_inputs(spec.vehicle))
 
 
-def parameter_names(scenario: Scenario) -> tuple[str, ...]:
+def parameter_names(spec: ProblemSpec) -> tuple[str, ...]:
     """The names of ``theta``'s entries: ``path.<field>``, ``vehicle.<field>`` (a matrix
     vehicle's ``vehicle.<term>.<i><j>``), ``surge_ref``."""
-    return (*(f"path.{n}" for n in scenario.path.parameters),
-            *(f"vehicle.{n}" for n in _vehicle_names(scenario)), "surge_ref")  # fmt: skip
+    return (*(f"path.{n}" for n in spec.path.parameters),
+            *(f"vehicle.{n}" for n in _vehicle_names(spec)), "surge_ref")  # fmt: skip
 
 
-def parameter_values(scenario: Scenario) -> FloatArray:
-    """``theta`` of ``scenario`` (see :func:`parameter_names`)."""
-    path, vehicle = scenario.path, scenario.vehicle
+def parameter_values(spec: ProblemSpec) -> FloatArray:
+    """``theta`` of ``spec`` (see :func:`parameter_names`)."""
+    path, vehicle = spec.path, spec.vehicle
     if isinstance(vehicle, VehicleParams):
         coefficients = [float(getattr(vehicle, n)) for n in VEHICLE_FIELDS]
     else:
         coefficients = [float(v) for v in vehicle.term_values()]
     return np.array([*(float(getattr(path, n)) for n in path.parameters), *coefficients,
-                     float(scenario.surge_ref)])  # fmt: skip
+                     float(spec.surge_ref)])  # fmt: skip
 
 
-def structure_key(scenario: Scenario) -> tuple[object, ...]:
-    """What the parametric functions of ``scenario``'s problem are built from: the path
+def structure_key(spec: ProblemSpec) -> tuple[object, ...]:
+    """What the parametric functions of ``spec``'s problem are built from: the path
     with its parameters set to zero (its kind and structure), :data:`STRUCTURE_FIELDS`,
     and for a matrix vehicle its model kind (``"matrix"``) and, with fewer than 3 inputs,
     their number ``k`` last (a diagonal vehicle's key is the one it had before matrix
     vehicles existed, a 3-input matrix vehicle's the one before ``k`` could differ, so
     caches keyed on them stay valid)."""
-    key = (scenario.path.structure(), *(getattr(scenario, n) for n in STRUCTURE_FIELDS))
-    if model_kind(scenario.vehicle) == "diagonal":
+    key = (spec.path.structure(), *(getattr(spec, n) for n in STRUCTURE_FIELDS))
+    if model_kind(spec.vehicle) == "diagonal":
         return key
-    k = n_inputs(scenario.vehicle)
+    k = n_inputs(spec.vehicle)
     return (*key, "matrix") if k == 3 else (*key, "matrix", k)
 
 
 @dataclasses.dataclass(frozen=True)
 class SymbolicParts:
-    """The parts of a scenario that ``theta`` holds, as expressions of the symbol ``theta``:
+    """The parts of a spec that ``theta`` holds, as expressions of the symbol ``theta``:
     the path and vehicle (copies whose parameter fields are entries of ``theta``) and the
     desired surge (m/s). A matrix vehicle is its
     :class:`~formulations.matrix_vehicle.MatrixTerms` of ``theta``'s entries."""
@@ -92,19 +92,19 @@ class SymbolicParts:
     surge_ref: ca.SX
 
 
-def symbolic_parts(scenario: Scenario) -> SymbolicParts:
+def symbolic_parts(spec: ProblemSpec) -> SymbolicParts:
     """A fresh symbol ``theta`` (:func:`parameter_names` long) and the parts of
-    ``scenario`` written in it."""
-    names = parameter_names(scenario)
+    ``spec`` written in it."""
+    names = parameter_names(spec)
     theta = ca.SX.sym("theta", len(names))
-    n_path = len(scenario.path.parameters)
-    path = scenario.path.with_symbols(theta[:n_path])
+    n_path = len(spec.path.parameters)
+    path = spec.path.with_symbols(theta[:n_path])
     entries = theta[n_path : len(names) - 1]
     vehicle: VehicleParams | MatrixTerms
-    if isinstance(scenario.vehicle, MatrixVehicle):
-        vehicle = MatrixTerms.of_entries(entries, n_inputs(scenario.vehicle))
+    if isinstance(spec.vehicle, MatrixVehicle):
+        vehicle = MatrixTerms.of_entries(entries, n_inputs(spec.vehicle))
     else:
-        vehicle = _with_entries(scenario.vehicle, VEHICLE_FIELDS, entries)
+        vehicle = _with_entries(spec.vehicle, VEHICLE_FIELDS, entries)
     return SymbolicParts(theta, path, vehicle, theta[-1])
 
 

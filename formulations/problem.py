@@ -1,4 +1,4 @@
-"""Build the MO-MPC optimal control problem of a scenario as CasADi functions.
+"""Build the MO-MPC optimal control problem of a problem spec as CasADi functions.
 
 This is the single transcription-free statement of the problem (docs/problem.md). Shapes
 follow CasADi's column convention: a state ``xi`` is (7, 1) ``[x, y, psi, u, v, r, s]``, an
@@ -6,7 +6,7 @@ input ``w`` is (nu, 1): the vehicle's ``k`` force inputs and the path speed ``v_
 Falcon's ``[F_u, F_v, F_r, v_s]``, nu = 4; ``nu = k + 1``); horizon sequences are (7, N+1)
 and (nu, N).
 
-With the scenario's ``estimate_current`` (off in the paper's scenarios) the prediction model
+With the spec's ``estimate_current`` (off in the paper's scenarios) the prediction model
 carries an estimate of the ocean current, ``xi = [x, y, psi, u, v, r, s, c_x, c_y]`` (9,):
 ``x' = u cos psi - v sin psi + c_x``, ``y' = u sin psi + v cos psi + c_y``, ``c' = 0``, a
 current constant over the horizon that the closed loop's observer sets at each sampling
@@ -46,7 +46,8 @@ from formulations.parameters import (
     structure_key,
     symbolic_parts,
 )
-from formulations.scenario import NX, Scenario
+from formulations.scenario import Scenario
+from formulations.spec import NX, ProblemSpec
 from formulations.vehicle import VehicleParams, as_matrix_vehicle, n_inputs, vehicle_ode
 
 FloatArray = NDArray[np.float64]
@@ -90,12 +91,14 @@ class ParametricFunctions(ProblemFunctions):
 
 @dataclass(frozen=True)
 class Problem(ProblemFunctions):
-    """Compiled problem functions of one scenario; every solver consumes these.
+    """Compiled problem functions of one problem spec; every solver consumes these, and
+    nothing of the experiment (the plant, its disturbances, the duration) reaches a solver
+    through them.
 
     Attributes
     ----------
-    scenario : Scenario
-        The definition this was built from.
+    spec : ProblemSpec
+        The definition this was built from (no plant: :mod:`formulations.spec`).
     nx, nu, N : int
         State size (7; 9 with the current estimate), input size (the vehicle's inputs and
         ``v_s``: 4 for the Falcon), horizon (stages).
@@ -130,12 +133,12 @@ class Problem(ProblemFunctions):
     parametric : ParametricFunctions
         The same functions with ``theta`` as their last input.
     graph_key : tuple
-        What the functions above are built from (:func:`graph_scenario`): problems with the
+        What the functions above are built from (:func:`graph_key_of`): problems with the
         same key have the same functions, and solvers build their own graphs from them once
         per process (:mod:`formulations.graph_memo`).
     """
 
-    scenario: Scenario
+    spec: ProblemSpec
     nx: int
     nu: int
     N: int
@@ -210,10 +213,10 @@ class Problem(ProblemFunctions):
         return states
 
 
-def _speed_reference(scenario: Scenario, parts: SymbolicParts) -> ca.Function:
+def _speed_reference(spec: ProblemSpec, parts: SymbolicParts) -> ca.Function:
     """``(s0, theta) -> (s_r (1, N+1), v_sr (1, N+1))``: the speed-assignment reference
     ``s_r,k+1 = s_r,k + dt v_sr(s_r,k)``, ``s_r,0 = s0`` (k = 0..N)."""
-    N, dt = scenario.horizon, scenario.dt
+    N, dt = spec.horizon, spec.dt
     s0 = ca.SX.sym("s0")
     sr_seq, vsr_seq = [s0], []
     for k in range(N + 1):
@@ -229,22 +232,22 @@ def _speed_reference(scenario: Scenario, parts: SymbolicParts) -> ca.Function:
     )
 
 
-def _stage_functions(scenario: Scenario, parts: SymbolicParts, xi: ca.SX, w: ca.SX,
+def _stage_functions(spec: ProblemSpec, parts: SymbolicParts, xi: ca.SX, w: ca.SX,
                      s_r: ca.SX, v_sr: ca.SX, alpha: ca.SX, state: ca.SX
                      ) -> dict[str, ca.Function]:  # fmt: skip
     """The two objectives' stage and terminal costs and their weighted residuals, in the
     symbols given (``state``: the part of ``xi`` the costs weigh; ``theta`` last)."""
-    path, veh, W = parts.path, parts.vehicle, scenario.cost_weights
+    path, veh, W = parts.path, parts.vehicle, spec.cost_weights
     W1 = ca.DM(list(W.Q1) + list(W.R1))
     W2 = ca.DM(list(W.Q2) + list(W.R2))
     P1, P2 = ca.DM(list(W.P1)), ca.DM(list(W.P2))
 
     def input_reference(s: ca.SX, sdot: ca.SX, path_speed_ref: ca.SX) -> ca.SX:
-        if scenario.input_penalty == "absolute":
-            return ca.SX.zeros(scenario.nu)
+        if spec.input_penalty == "absolute":
+            return ca.SX.zeros(spec.nu)
         return ca.vertcat(feedforward_thrust(veh, path, s, sdot), path_speed_ref)
 
-    s_k, vs_k = xi[6], w[scenario.nu - 1]
+    s_k, vs_k = xi[6], w[spec.nu - 1]
     r1 = ca.vertcat(
         state - manifold_state(path, s_k, vs_k),
         w - input_reference(s_k, vs_k, desired_path_speed(path, s_k, parts.surge_ref)),
@@ -312,21 +315,23 @@ def _horizon_functions(nx: int, nu: int, N: int, theta: ca.SX, step: ca.Function
 
 GRAPH_FIELDS = ("path", "vehicle", "input_penalty", "dt", "horizon", "surge_ref",
                 "cost_weights", "bounds", "estimate_current")  # fmt: skip
-"""The fields of a scenario that its problem's functions are built from: not its name,
-initial state, duration, deadline or plant (disturbances, substeps, the plant's vehicle),
-which only the closed loop reads."""
+"""The fields of a problem spec that its functions are built from: all but its name and
+its expected start."""
 
 
-def graph_scenario(scenario: Scenario) -> tuple[object, ...]:
-    """``scenario``'s :data:`GRAPH_FIELDS`, in that order."""
-    return tuple(getattr(scenario, name) for name in GRAPH_FIELDS)
+def graph_key_of(spec: ProblemSpec) -> tuple[object, ...]:
+    """``spec``'s :data:`GRAPH_FIELDS`, in that order."""
+    return tuple(getattr(spec, name) for name in GRAPH_FIELDS)
 
 
-def build_problem(scenario: Scenario) -> Problem:
-    """Every CasADi function of ``scenario``'s optimal control problem (untimed; built
-    once per process for each :func:`graph_scenario`, the functions shared; the parametric
-    ones once for each :func:`~formulations.parameters.structure_key`)."""
-    return dataclasses.replace(_problem_of(*graph_scenario(scenario)), scenario=scenario)
+def build_problem(source: ProblemSpec | Scenario) -> Problem:
+    """Every CasADi function of the optimal control problem of ``source`` (a spec, or a
+    scenario's :attr:`~formulations.scenario.Scenario.spec`: its experiment stays out);
+    untimed; built once per process for each :func:`graph_key_of`, the functions
+    shared; the parametric ones once for each
+    :func:`~formulations.parameters.structure_key`."""
+    spec = source.spec if isinstance(source, Scenario) else source
+    return dataclasses.replace(_problem_of(*graph_key_of(spec)), spec=spec)
 
 
 @per_process
@@ -334,13 +339,13 @@ def _problem_of(*key: object) -> Problem:
     """The problem of the values of :data:`GRAPH_FIELDS`: the parametric functions of
     their structure with their ``theta`` bound."""
     fields: dict[str, Any] = dict(zip(GRAPH_FIELDS, key, strict=True))
-    scenario = Scenario(plant_vehicle=fields["vehicle"], **fields)
-    parametric = _parametric_of(*structure_key(scenario))
-    theta = parameter_values(scenario)
+    spec = ProblemSpec(**fields)
+    parametric = _parametric_of(*structure_key(spec))
+    theta = parameter_values(spec)
     bound = {name: bind(getattr(parametric, name), theta) for name in FUNCTIONS}
     return Problem(
-        scenario=scenario, nx=parametric.nx, nu=scenario.nu, N=scenario.horizon, dt=scenario.dt,
-        lb=np.array(scenario.bounds.lower), ub=np.array(scenario.bounds.upper), **bound,
+        spec=spec, nx=parametric.nx, nu=spec.nu, N=spec.horizon, dt=spec.dt,
+        lb=np.array(spec.bounds.lower), ub=np.array(spec.bounds.upper), **bound,
         theta=theta, parametric=parametric, graph_key=key,
     )  # fmt: skip
 
@@ -357,7 +362,7 @@ def _parametric_of(path: object, *key: object) -> ParametricFunctions:
         vehicle = as_matrix_vehicle(VehicleParams())
         if len(key) > n + 1:
             vehicle = _template_inputs(vehicle, int(key[n + 1]))  # type: ignore[call-overload]
-    template = Scenario(path=path, vehicle=vehicle, plant_vehicle=vehicle, **fields)  # type: ignore[arg-type]
+    template = ProblemSpec(path=path, vehicle=vehicle, **fields)  # type: ignore[arg-type]
     return _build_parametric(template)
 
 
@@ -368,14 +373,14 @@ def _template_inputs(vehicle: MatrixVehicle, k: int) -> MatrixVehicle:
                                inputs=vehicle.inputs[:k], units=vehicle.units[:k])  # fmt: skip
 
 
-def _build_parametric(scenario: Scenario) -> ParametricFunctions:
+def _build_parametric(spec: ProblemSpec) -> ParametricFunctions:
     """The problem's functions with the runtime parameters ``theta`` as their last input."""
-    parts = symbolic_parts(scenario)
+    parts = symbolic_parts(spec)
     theta = parts.theta
-    N, dt = scenario.horizon, scenario.dt
+    N, dt = spec.horizon, spec.dt
 
-    nx = NX + 2 if scenario.estimate_current else NX
-    k = n_inputs(scenario.vehicle)
+    nx = NX + 2 if spec.estimate_current else NX
+    k = n_inputs(spec.vehicle)
     xi = ca.SX.sym("xi", nx)
     w = ca.SX.sym("w", k + 1)
     s_r = ca.SX.sym("s_r")
@@ -383,14 +388,14 @@ def _build_parametric(scenario: Scenario) -> ParametricFunctions:
     alpha = ca.SX.sym("alpha")
 
     xi_dot = ca.vertcat(vehicle_ode(parts.vehicle, xi[:6], w[:k]), w[k])
-    if scenario.estimate_current:  # the current moves the vehicle over ground, stays constant
+    if spec.estimate_current:  # the current moves the vehicle over ground, stays constant
         xi_dot = ca.vertcat(xi_dot[:2] + xi[NX:], xi_dot[2:], ca.SX.zeros(2))
     state = xi if nx == NX else xi[:NX]  # what the costs weigh
     ode = ca.Function("ode", [xi, w, theta], [xi_dot], ["xi", "w", "theta"], ["xi_dot"])
     step = ca.Function("step", [xi, w, theta], [xi + dt * xi_dot], ["xi", "w", "theta"],
                        ["xi_next"])  # fmt: skip
-    speed_reference = _speed_reference(scenario, parts)
-    costs = _stage_functions(scenario, parts, xi, w, s_r, v_sr, alpha, state)
+    speed_reference = _speed_reference(spec, parts)
+    costs = _stage_functions(spec, parts, xi, w, s_r, v_sr, alpha, state)
     horizon = _horizon_functions(nx, k + 1, N, theta, step, speed_reference, costs["stage_costs"],
                                  costs["terminal_costs"])  # fmt: skip
 
@@ -398,6 +403,6 @@ def _build_parametric(scenario: Scenario) -> ParametricFunctions:
     eta_error = ca.Function("eta_error", [xi, theta], [xi[:3] - ref0[:3]], ["xi", "theta"],
                             ["e"])  # fmt: skip
     return ParametricFunctions(
-        theta_names=parameter_names(scenario), nx=nx, ode=ode, step=step,
+        theta_names=parameter_names(spec), nx=nx, ode=ode, step=step,
         speed_reference=speed_reference, **costs, **horizon, eta_error=eta_error,
     )  # fmt: skip

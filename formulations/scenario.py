@@ -1,8 +1,12 @@
 """Scenarios: the named set-ups and TOML scenario files (both in docs/scenarios.md).
 
 A scenario is everything that defines one closed-loop experiment apart from the solver and
-the weight policy: path, vehicle (prediction model and plant), horizon, weights, bounds,
-input penalty, initial state and duration. Files are validated on load; any problem raises
+the weight policy, as a scenario file spells it: path, vehicle (prediction model and plant),
+horizon, weights, bounds, input penalty, initial state and duration. It is the pair of a
+:class:`~formulations.spec.ProblemSpec` (what enters the optimal control problem, all a
+solver is given: :attr:`Scenario.spec`) and an :class:`~formulations.experiment.Experiment`
+(the plant, its disturbances, the initial state, the duration and the deadline:
+:attr:`Scenario.experiment`). Files are validated on load; any problem raises
 :class:`~formulations.errors.ConfigError` with one line naming the field.
 """
 
@@ -13,9 +17,10 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Any, Literal, get_args
+from typing import Any
 
-from formulations.errors import ConfigError, did_you_mean, finite_number, unknown_key
+from formulations.errors import ConfigError, did_you_mean, unknown_key
+from formulations.experiment import Experiment, PlantDisturbance, check_deadline_ms
 from formulations.matrix_vehicle import MATRIX_FIELDS, MatrixVehicle, matrix_vehicle_from_mapping
 from formulations.named_vehicles import NAMED_VEHICLES, NamedVehicle
 from formulations.paths import (
@@ -28,162 +33,55 @@ from formulations.paths import (
     make_path,
     path_to_mapping,
 )
+from formulations.spec import (
+    MAX_HORIZON,
+    MIN_NU,
+    NU,
+    NX,
+    CostWeights,
+    InputBounds,
+    InputPenalty,
+    ProblemSpec,
+    vector,
+)
 from formulations.toml_files import dumps_toml, read_toml
 from formulations.vehicle import Vehicle, VehicleParams, check_vehicle, n_inputs
 
-InputPenalty = Literal["absolute", "deviation"]
-"""``absolute``: w_ref = 0 (paper as printed); ``deviation``: w_ref = [tau_ff, v_sr]."""
+__all__ = [
+    "MAX_HORIZON",
+    "MIN_NU",
+    "NAMED_SCENARIOS",
+    "NU",
+    "NX",
+    "CostWeights",
+    "Experiment",
+    "InputBounds",
+    "InputPenalty",
+    "PlantDisturbance",
+    "ProblemSpec",
+    "Scenario",
+    "check_deadline_ms",
+    "load_scenario",
+    "scaled_vehicle",
+    "scenario_from_mapping",
+    "scenario_to_mapping",
+    "scenario_to_toml",
+    "vehicle_scenario",
+]  # fmt: skip
 
-NX = 7
-NU = 4
-"""The input size of a vehicle with a force in every degree of freedom (the Falcon's
-``[F_u, F_v, F_r, v_s]``); a scenario's own is :attr:`Scenario.nu`, its vehicle's inputs
-and ``v_s``."""
-MIN_NU = 2
-"""The smallest input size: one force input and ``v_s``."""
-MAX_HORIZON = 400
-"""The longest prediction horizon a scenario may ask for, stages (40 s at dt = 0.1 s, twice
-the paper's run). The solvers' set-up grows with N (CasADi graphs, compiled C, factorised
-KKT patterns) and beyond this it takes minutes to hours for no study of this suite."""
-
-
-def _vector(name: str, value: Any, size: int | None) -> tuple[float, ...]:
-    """``value`` as a tuple of ``size`` finite floats (None: between :data:`MIN_NU` and
-    :data:`NU`, an input vector of some vehicle, checked against it by the scenario)."""
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name}: expected a list of {size or NU} numbers, got {value!r}")
-    if size is not None and len(value) != size:
-        raise ConfigError(f"{name}: expected {size} entries, got {len(value)}")
-    if size is None and not MIN_NU <= len(value) <= NU:
-        raise ConfigError(f"{name}: expected {MIN_NU} to {NU} entries (the vehicle's inputs "
-                          f"and v_s), got {len(value)}")  # fmt: skip
-    return tuple(finite_number(f"{name}[{i}]", item) for i, item in enumerate(value))
-
-
-@dataclass(frozen=True)
-class CostWeights:
-    """Diagonals of the paper's weighting matrices (IV-B).
-
-    Q1, Q2, P1, P2 weight the 7 augmented-state errors ``[x, y, psi, u, v, r, s]``;
-    R1, R2 weight the inputs ``w``: the vehicle's own and ``v_s`` (the Falcon's 4,
-    ``[F_u, F_v, F_r, v_s]``; :attr:`Scenario.nu` entries, checked by the scenario).
-    """
-
-    Q1: tuple[float, ...] = (1e5, 1e5, 1e2, 0.1, 0.1, 0.1, 0.1)
-    Q2: tuple[float, ...] = (1.0, 1.0, 1.0, 1e3, 0.1, 0.1, 0.1)
-    P1: tuple[float, ...] = (100.0, 100.0, 10.0, 1e-3, 1e-3, 1e-3, 1e-3)
-    P2: tuple[float, ...] = (0.1, 0.1, 0.1, 100.0, 1e-3, 1e-3, 1e-3)
-    R1: tuple[float, ...] = (1e-3, 1e-3, 1e-3, 1e-3)
-    R2: tuple[float, ...] = (1e-3, 1e-3, 1e-3, 1e-3)
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            size = None if f.name.startswith("R") else NX
-            values = _vector(f"cost_weights.{f.name}", list(getattr(self, f.name)), size)
-            for i, v in enumerate(values):
-                if v < 0.0:
-                    raise ConfigError(f"cost_weights.{f.name}[{i}]: must be >= 0, got {v!r}")
-            object.__setattr__(self, f.name, values)
-
-
-@dataclass(frozen=True)
-class InputBounds:
-    """Box on the inputs ``w`` (the Falcon's ``[F_u (N), F_v (N), F_r (N m), v_s (1/s)]``;
-    a vehicle's own inputs and ``v_s``, :attr:`Scenario.nu` entries, checked by the
-    scenario); strictly lower < upper."""
-
-    lower: tuple[float, ...] = (-2000.0, -2000.0, -900.0, 0.0)
-    upper: tuple[float, ...] = (2000.0, 2000.0, 900.0, 2.0)
-
-    def __post_init__(self) -> None:
-        lower = _vector("bounds.lower", list(self.lower), None)
-        upper = _vector("bounds.upper", list(self.upper), len(lower))
-        for i, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
-            if not lo < hi:
-                raise ConfigError(f"bounds: lower[{i}] = {lo!r} must be below upper[{i}] = {hi!r}")
-        object.__setattr__(self, "lower", lower)
-        object.__setattr__(self, "upper", upper)
-
-
-@dataclass(frozen=True)
-class PlantDisturbance:
-    """What only the simulated plant sees (the controller never models it).
-
-    Attributes
-    ----------
-    current : (float, float)
-        Ocean current over ground at t = 0, m/s, earth frame; added to the kinematics
-        (``x' = u cos psi - v sin psi + V_x``), the body velocities being relative to water.
-    current_turn_rate : float
-        The current's direction turns at this rate, rad/s (0: constant current).
-    noise_std : 7 floats
-        Standard deviations of zero-mean Gaussian noise on the measured
-        ``[x, y, psi, u, v, r, s]`` (m, rad, m/s, rad/s; s is the controller's own: 0),
-        drawn from the run's seed. Scores use the true state.
-    thrust_limit : float or None
-        The actuators saturate at this magnitude, N (N m for F_r), per axis, whatever the
-        controller asks (its own bounds are unchanged).
-    """
-
-    current: tuple[float, ...] = (0.0, 0.0)
-    current_turn_rate: float = 0.0
-    noise_std: tuple[float, ...] = (0.0,) * NX
-    thrust_limit: float | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "current", _vector("plant.current", list(self.current), 2))
-        noise = _vector("plant.noise_std", list(self.noise_std), NX)
-        if any(v < 0.0 for v in noise):
-            raise ConfigError(f"plant.noise_std: must be >= 0, got {list(noise)!r}")
-        object.__setattr__(self, "noise_std", noise)
-        rate = self.current_turn_rate
-        if not isinstance(rate, (int, float)) or isinstance(rate, bool) or not math.isfinite(rate):
-            raise ConfigError(f"plant.current_turn_rate: expected a finite number, got {rate!r}")
-        limit = self.thrust_limit
-        if limit is not None and (not isinstance(limit, (int, float)) or isinstance(limit, bool)
-                                  or not (math.isfinite(limit) and limit > 0)):  # fmt: skip
-            raise ConfigError(f"plant.thrust_limit: must be a positive number, got {limit!r}")
+SPEC_FIELDS = tuple(f.name for f in dataclasses.fields(ProblemSpec) if f.name != "start")
+"""The scenario's fields that are its spec's (the spec's ``start`` is the initial state)."""
+EXPERIMENT_FIELDS = tuple(f.name for f in dataclasses.fields(Experiment))
+"""The scenario's fields that are its experiment's (``dt`` is both's)."""
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One closed-loop experiment set-up (docs/scenarios.md, docs/problem.md).
-
-    Attributes
-    ----------
-    name : str
-        Identifier used in results.
-    path : Path
-        The geometric path.
-    vehicle : VehicleParams or MatrixVehicle
-        Coefficients of the prediction model (the Falcon's diagonal kind or a matrix
-        vehicle; the inputs ``w[:k]`` are the vehicle's own ``k``, ``w[k]`` is ``v_s``).
-    plant_vehicle : VehicleParams or MatrixVehicle
-        Coefficients of the simulated truth (equal to ``vehicle`` unless mismatch is studied;
-        the same inputs).
-    input_penalty : {"absolute", "deviation"}
-        Input reference in the cost.
-    dt : float
-        Sampling period, s.
-    horizon : int
-        Prediction horizon N, stages.
-    duration_s : float
-        Simulated time T, s.
-    surge_ref : float
-        Desired surge u_r, m/s.
-    initial_state : tuple of 7 floats
-        ``[x, y, psi, u, v, r, s]`` at t = 0.
-    plant_substeps : int
-        RK4 substeps of the plant per sampling period.
-    plant : PlantDisturbance
-        Current, measurement noise and actuator saturation of the plant only.
-    deadline_ms : float or None
-        The closed loop's deadline mode: each decision must take at most this, ms (None:
-        off); see docs/solvers.md, Deadlines.
-    estimate_current : bool
-        Offset-free path following under current: the controller estimates the ocean
-        current from the measured states (a disturbance observer) and predicts with it
-        (docs/problem.md, Current estimate). Off in the paper's scenarios.
+    """One closed-loop experiment set-up (docs/scenarios.md, docs/problem.md), the fields
+    of a scenario file: those of its :attr:`spec` (documented on
+    :class:`~formulations.spec.ProblemSpec`) and of its :attr:`experiment` (on
+    :class:`~formulations.experiment.Experiment`), ``dt`` shared. The plant's vehicle has
+    the prediction vehicle's inputs (the plant takes the controller's inputs).
     """
 
     name: str = "paper"
@@ -204,73 +102,38 @@ class Scenario:
     estimate_current: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ConfigError(f"name: expected a non-empty string, got {self.name!r}")
-        if self.input_penalty not in get_args(InputPenalty):
-            choices = ", ".join(get_args(InputPenalty))
-            raise ConfigError(
-                f"input_penalty: expected one of {choices}, got {self.input_penalty!r}"
-            )
-        for key in ("dt", "duration_s", "surge_ref"):
-            value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ConfigError(f"{key}: expected a number, got {value!r}")
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"{key}: must be a positive finite number, got {value!r}")
-        for key in ("horizon", "plant_substeps"):
-            value = getattr(self, key)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ConfigError(f"{key}: must be an integer >= 1, got {value!r}")
-        if self.horizon > MAX_HORIZON:
-            raise ConfigError(
-                f"horizon: at most {MAX_HORIZON} stages, got {self.horizon} (the solvers' "
-                "set-up grows with N: compiled functions and KKT patterns of that size take "
-                "minutes to hours to build)"
-            )
-        self._check_input_sizes()
-        state = _vector("initial_state", list(self.initial_state), NX)
-        object.__setattr__(self, "initial_state", state)
-        object.__setattr__(self, "deadline_ms", check_deadline_ms(self.deadline_ms))
-        if not isinstance(self.estimate_current, bool):
-            raise ConfigError(f"estimate_current: expected true or false, got "
-                              f"{self.estimate_current!r}")  # fmt: skip
-        if self.steps < 1:
-            raise ConfigError(f"duration_s: shorter than one sampling period dt = {self.dt!r}")
-
-    def _check_input_sizes(self) -> None:
-        """The bounds, input weights and plant vehicle sized for the vehicle's inputs."""
-        k, nu = n_inputs(self.vehicle), self.nu
+        spec = ProblemSpec(**{k: getattr(self, k) for k in SPEC_FIELDS},
+                           start=self.initial_state)  # fmt: skip
+        k = n_inputs(self.vehicle)
         if n_inputs(self.plant_vehicle) != k:
             raise ConfigError(f"plant_vehicle: has {n_inputs(self.plant_vehicle)} inputs, the "
                               f"vehicle {k} (the plant takes the controller's inputs)")  # fmt: skip
-        for name, value in (("bounds.lower", self.bounds.lower),
-                            ("bounds.upper", self.bounds.upper),
-                            ("cost_weights.R1", self.cost_weights.R1),
-                            ("cost_weights.R2", self.cost_weights.R2)):  # fmt: skip
-            if len(value) != nu:
-                raise ConfigError(f"{name}: expected {nu} entries (the vehicle's {k} inputs "
-                                  f"and v_s), got {len(value)}")  # fmt: skip
+        experiment = Experiment(**{k: getattr(self, k) for k in EXPERIMENT_FIELDS})
+        object.__setattr__(self, "initial_state", experiment.initial_state)
+        object.__setattr__(self, "deadline_ms", experiment.deadline_ms)
+        object.__setattr__(self, "_parts", (spec, experiment))
+
+    @property
+    def spec(self) -> ProblemSpec:
+        """What enters the optimal control problem: all a solver is given."""
+        spec: ProblemSpec = self.__dict__["_parts"][0]
+        return spec
+
+    @property
+    def experiment(self) -> Experiment:
+        """What only the plant and the harness use."""
+        experiment: Experiment = self.__dict__["_parts"][1]
+        return experiment
 
     @property
     def nu(self) -> int:
         """Input size: the vehicle's ``k`` force inputs and the path speed ``v_s``."""
-        return n_inputs(self.vehicle) + 1
+        return self.spec.nu
 
     @property
     def steps(self) -> int:
         """Number of sampling instants with an applied input, round(T / dt)."""
-        return round(self.duration_s / self.dt)
-
-
-def check_deadline_ms(value: Any) -> float | None:
-    """A deadline (ms): None (off) or a positive finite number, else a ConfigError."""
-    if value is None:
-        return None
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ConfigError(f"deadline_ms: expected a number of ms, got {value!r}")
-    if not (math.isfinite(value) and value > 0.0):
-        raise ConfigError(f"deadline_ms: must be a positive number of ms, got {value!r}")
-    return float(value)
+        return self.experiment.steps
 
 
 HYDRODYNAMIC = ("X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "D_u", "D_v", "D_r")
@@ -428,7 +291,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
         if key in doc:
             changes[key] = doc[key]
     if "initial_state" in doc:
-        changes["initial_state"] = _vector("initial_state", doc["initial_state"], NX)
+        changes["initial_state"] = vector("initial_state", doc["initial_state"], NX)
     if "path" in doc:
         changes["path"] = make_path(_table(doc, "path"))
     vehicle = _vehicle(base.vehicle, _table(doc, "vehicle"), "vehicle")

@@ -301,7 +301,7 @@ def build_library(problem: Problem, config: AcadosConfig, folded: AcadosRuntime 
     depends on the problem's structure only (``problem.parametric``, horizon, bounds, the
     state's size), never on ``theta``; ``folded`` writes runtime options into it too (the
     tests' reference: the same solver with its options generated, not set)."""
-    key = (repr(structure_key(problem.scenario)), repr(config), repr(folded), str(CACHE))
+    key = (repr(structure_key(problem.spec)), repr(config), repr(folded), str(CACHE))
     if key in _BUILT and _BUILT[key].is_file():
         return _BUILT[key]
     install = _environment()

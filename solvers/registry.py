@@ -455,7 +455,7 @@ def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
     from solvers.compiled import compiling_for
 
     solver: Solver = solver_instance(name, **options)
-    with compiling_for(f"{name} on scenario {problem.scenario.name}"):
+    with compiling_for(f"{name} on scenario {problem.spec.name}"):
         solver.setup(problem)
     return solver
 

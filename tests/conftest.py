@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from formulations.experiment import Experiment
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from solvers.base import Solver
@@ -45,3 +46,9 @@ def seeded_states(n: int, seed: int = 20261213) -> list[np.ndarray]:
             rng.uniform(0.2, 1.0), rng.normal(0, 0.1), rng.normal(0, 0.1), s,
         ]))  # fmt: skip
     return out
+
+
+def experiment_of(problem: Problem) -> Experiment:
+    """The experiment of the named scenario whose spec ``problem`` holds (by its name): the
+    plant a test runs a closed loop of ``problem`` on."""
+    return load_scenario(problem.spec.name).experiment

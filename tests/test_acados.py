@@ -18,7 +18,7 @@ from solvers import compiled
 from solvers.acados_ocp import AcadosSolver, build_library
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
-from tests.conftest import paper_with_horizon, seeded_states
+from tests.conftest import experiment_of, paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_VS_IPOPT_M,
     DISTINCT_MINIMA_MAX,
@@ -71,8 +71,9 @@ def test_rti_step_is_the_gauss_newton_qp_from_the_guess(paper: Problem) -> None:
 
 
 def _loop(problem: Problem, name: str, **options: Any) -> Any:
-    policy = CaseConfig(solver="ipopt", scenario=problem.scenario.name, beta=1.0).build_policy()
-    return run_closed_loop(problem, make_solver(name, problem, **options), policy,
+    policy = CaseConfig(solver="ipopt", scenario=problem.spec.name, beta=1.0).build_policy()
+    return run_closed_loop(problem, experiment_of(problem),
+                           make_solver(name, problem, **options), policy,
                            steps=LOOP_STEPS)  # fmt: skip
 
 

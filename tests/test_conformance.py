@@ -27,7 +27,7 @@ def solvers(paper: Problem) -> dict[str, Solver]:
 def test_contract(paper: Problem, solvers: dict[str, Solver], name: str) -> None:
     """Shapes, bounds, finiteness, status, warm start and determinism."""
     solver = solvers[name]
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     first = solver.solve(xi0, 0.5)
     assert first.status is Status.SUCCESS
     assert first.x.shape == (paper.N, paper.nu)
@@ -55,7 +55,7 @@ def test_cold_solve_reaches_ipopt_optimum(
 ) -> None:
     """From the paper's initial state every converged solver finds IPOPT's cost (1e-6 rel.,
     with room for the barrier's ~gamma per active bound)."""
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     ref = paper.evaluate(xi0, solvers["ipopt"].solve(xi0, 0.5).x, 0.5)[0]
     ours = solvers[name].solve(xi0, 0.5)
     cost = paper.evaluate(xi0, ours.x, 0.5)[0]

@@ -23,7 +23,7 @@ def _estimates(plant: PlantDisturbance, steps: int) -> tuple[np.ndarray, float]:
     """The observer's estimates over ``steps`` periods of a vehicle under a constant, turning
     thrust (surge, sway and yaw all moving), and the current at the end (earth frame)."""
     scenario = dataclasses.replace(load_scenario("paper-ff"), plant=plant)
-    truth = Plant(scenario)
+    truth = Plant(scenario.experiment)
     observer = CurrentObserver(scenario.dt)
     out = []
     for _ in range(steps):

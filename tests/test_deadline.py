@@ -16,6 +16,7 @@ from formulations.weights import LogisticWeight
 from solvers.base import Status, TimeBudgeted
 from solvers.registry import make_solver
 from solvers.warmstart import shift
+from tests.conftest import experiment_of
 from tests.doubles import LateSolver
 
 XI0 = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -34,7 +35,9 @@ def late(monkeypatch: pytest.MonkeyPatch, paper: Problem) -> LateSolver:
 def test_a_late_decision_is_a_miss_and_the_shifted_previous_plan_applies(
     paper: Problem, late: LateSolver
 ) -> None:
-    log = run_closed_loop(paper, late, LogisticWeight(1.0), steps=8, deadline_s=0.1)
+    log = run_closed_loop(
+        paper, experiment_of(paper), late, LogisticWeight(1.0), steps=8, deadline_s=0.1
+    )
     assert log.deadline_miss.tolist() == [False] * 4 + [True] + [False] * 3
     assert log.fallback.tolist() == log.deadline_miss.tolist()
     assert log.status[4] == "success" and log.failures == 0
@@ -46,7 +49,7 @@ def test_a_late_decision_is_a_miss_and_the_shifted_previous_plan_applies(
 
 
 def test_without_a_deadline_a_late_solve_is_applied(paper: Problem, late: LateSolver) -> None:
-    log = run_closed_loop(paper, late, LogisticWeight(1.0), steps=8)
+    log = run_closed_loop(paper, experiment_of(paper), late, LogisticWeight(1.0), steps=8)
     assert not log.deadline_miss.any() and not log.fallback.any()
     assert np.allclose(log.inputs[4], late.plans[4].x[0])
 

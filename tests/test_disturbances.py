@@ -26,7 +26,7 @@ AT_REST = (0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0)
 
 def _drift(plant: PlantDisturbance, steps: int) -> np.ndarray:
     scenario = Scenario(initial_state=AT_REST, plant=plant)
-    p = Plant(scenario)
+    p = Plant(scenario.experiment)
     for _ in range(steps):
         p.step(np.zeros(4))
     return p.state
@@ -48,7 +48,11 @@ def test_turning_current_follows_its_arc() -> None:
 
 def test_noise_is_seeded_and_never_touches_the_truth() -> None:
     scenario = load_scenario("noise")
-    a, b, c = Plant(scenario, seed=1), Plant(scenario, seed=1), Plant(scenario, seed=2)
+    a, b, c = (
+        Plant(scenario.experiment, seed=1),
+        Plant(scenario.experiment, seed=1),
+        Plant(scenario.experiment, seed=2),
+    )
     ma, mb, mc = a.measure(), b.measure(), c.measure()
     assert np.array_equal(ma, mb) and not np.array_equal(ma, mc)
     assert np.array_equal(a.state, np.array(scenario.initial_state))
@@ -68,7 +72,7 @@ def test_noisy_runs_reproduce_by_seed() -> None:
 
 def test_thrust_saturates_in_the_plant_only() -> None:
     scenario = load_scenario("thrust-500N")
-    plant = Plant(scenario)
+    plant = Plant(scenario.experiment)
     assert plant.actuate(np.array([2000.0, -900.0, 300.0, 1.5])) == pytest.approx(
         [500.0, -500.0, 300.0, 1.5]
     )

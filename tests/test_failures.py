@@ -19,6 +19,7 @@ from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.registry import REGISTRY, SolverSpec, register
 from solvers.warmstart import shift
+from tests.conftest import experiment_of
 from tests.doubles import FaultySolver
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,7 +34,9 @@ def faulty_registered() -> Iterator[None]:
 
 def _run(problem: Problem, solver: FaultySolver, steps: int = 20) -> object:
     solver.setup(problem)
-    return run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
+    return run_closed_loop(
+        problem, experiment_of(problem), solver, LogisticWeight(1.0), steps=steps
+    )
 
 
 def test_failed_solves_fall_back_to_the_shifted_previous_solution(paper: Problem) -> None:
@@ -61,7 +64,7 @@ def test_fallback_input_is_the_plan_of_the_last_good_solve(paper: Problem) -> No
         return result
 
     solver._inner.solve = spy  # type: ignore[method-assign]
-    log = run_closed_loop(paper, solver, LogisticWeight(1.0), steps=5)
+    log = run_closed_loop(paper, experiment_of(paper), solver, LogisticWeight(1.0), steps=5)
     xi3 = paper.wrap_heading(log.states[3])
     _, expected = shift(paper, plans[2], xi3)
     assert np.allclose(log.inputs[3], np.clip(expected[0], paper.lb, paper.ub))

@@ -19,7 +19,7 @@ from formulations.weights import FixedWeight
 from solvers.base import Solver, Status
 from solvers.casadi_nlp import QRQP_MAX_ITER
 from solvers.registry import make_solver
-from tests.conftest import seeded_states
+from tests.conftest import experiment_of, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
     CLOSED_LOOP_SURGE_ABS,
@@ -126,7 +126,8 @@ def test_casadi_sqp_qrqp_cap_changes_no_trajectory(paper_ff: Problem) -> None:
     """qrqp capped at QRQP_MAX_ITER against its own default of 1000, on the closed loop where
     sqpmethod fails some solves (paper-ff, alpha 0.99): the same decisions, the same
     failed solves."""
-    logs = [run_closed_loop(paper_ff, make_solver("casadi-sqp", paper_ff, qrqp_max_iter=cap),
+    logs = [run_closed_loop(paper_ff, experiment_of(paper_ff),
+                            make_solver("casadi-sqp", paper_ff, qrqp_max_iter=cap),
                             FixedWeight(0.99))
             for cap in (QRQP_MAX_ITER, 1000)]  # fmt: skip
     capped, uncapped = logs

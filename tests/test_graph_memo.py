@@ -36,7 +36,7 @@ def test_problems_that_differ_only_where_the_plant_reads_share_their_functions()
     )  # fmt: skip
     a, b = build_problem(paper), build_problem(elsewhere)
     assert a.step is b.step and a.objectives is b.objectives and a.graph_key == b.graph_key
-    assert b.scenario is elsewhere  # the problem still carries its own scenario
+    assert b.spec is elsewhere.spec  # the problem carries its scenario's spec, no plant
     assert build_riccati_newton(barrier_model(a)) is build_riccati_newton(barrier_model(b))
     other_path = build_problem(dataclasses.replace(paper, path=StraightLine()))
     assert other_path.objectives is not a.objectives
@@ -92,7 +92,7 @@ def test_a_run_set_up_from_memoised_graphs_equals_one_set_up_afresh(solver: str)
 
     def run() -> np.ndarray:
         problem = build_problem(scenario)
-        log = run_closed_loop(problem, make_solver(name, problem, **options),
+        log = run_closed_loop(problem, scenario.experiment, make_solver(name, problem, **options),
                               LogisticWeight(1.0), steps=25)  # fmt: skip
         return np.hstack([log.states[1:], log.inputs, log.iterations[:, None]])
 

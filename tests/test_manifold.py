@@ -9,11 +9,11 @@ import pytest
 from benchmarks.harness.scores import path_distance
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.problem import Problem
-from formulations.scenario import Scenario
+from formulations.scenario import ProblemSpec, Scenario
 from formulations.vehicle import vehicle_ode
 
 
-def _on_manifold(scenario: Scenario, s: float, sdot: float) -> np.ndarray:
+def _on_manifold(scenario: Scenario | ProblemSpec, s: float, sdot: float) -> np.ndarray:
     return np.asarray(ca.evalf(manifold_state(scenario.path, ca.DM(s), ca.DM(sdot)))).ravel()
 
 
@@ -47,7 +47,7 @@ def test_feedforward_holds_vehicle_on_path(sdot: float) -> None:
 
 def test_objective_references_vanish_on_manifold(paper_ff: Problem) -> None:
     """On the manifold at the reference speed, both residuals of ``paper-ff`` are zero."""
-    sc = paper_ff.scenario
+    sc = paper_ff.spec
     s = 1.3
     vsr = float(ca.evalf(desired_path_speed(sc.path, ca.DM(s), sc.surge_ref)))
     xi = _on_manifold(sc, s, vsr)
@@ -63,14 +63,14 @@ def test_objective_references_vanish_on_manifold(paper_ff: Problem) -> None:
 def test_absolute_penalty_state_errors_vanish(paper: Problem) -> None:
     """With w_ref = 0 only the input term remains on the manifold: L = |w|^2_R."""
     s, vs = 2.0, 0.6
-    xi = _on_manifold(paper.scenario, s, vs)
+    xi = _on_manifold(paper.spec, s, vs)
     w = np.array([10.0, -20.0, 3.0, vs])
     l1, _ = paper.stage_costs(xi, w, s, vs)
     assert float(l1) == pytest.approx(1e-3 * float(np.sum(w**2)), rel=1e-12)
 
 
 def test_surge_reference_is_desired_surge(paper: Problem) -> None:
-    sc = paper.scenario
+    sc = paper.spec
     for s in (0.0, 0.7, 2.5):
         vsr = float(ca.evalf(desired_path_speed(sc.path, ca.DM(s), sc.surge_ref)))
         assert _on_manifold(sc, s, vsr)[3] == pytest.approx(sc.surge_ref, rel=1e-12)

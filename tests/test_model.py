@@ -11,19 +11,19 @@ import pytest
 
 from benchmarks.harness.plant import rk4_step
 from formulations.problem import Problem
-from formulations.scenario import Scenario
+from formulations.scenario import Scenario, load_scenario
 from tests.tolerances import FD_REL
 
 MOVING = np.array([0.0, 0.0, 0.3, 1.2, -0.4, 0.6, 0.0])
 
 
 def _kinetic(p: Problem, xi: np.ndarray) -> float:
-    veh = p.scenario.vehicle
+    veh = p.spec.vehicle
     return 0.5 * (veh.M_x * xi[3] ** 2 + veh.M_y * xi[4] ** 2 + veh.M_psi * xi[5] ** 2)
 
 
 def test_zero_thrust_decays_kinetic_energy(paper: Problem) -> None:
-    step = rk4_step(paper.scenario)
+    step = rk4_step(load_scenario("paper").experiment)
     xi, w = MOVING.copy(), np.zeros(4)
     energies = [_kinetic(paper, xi)]
     for _ in range(100):
@@ -35,7 +35,7 @@ def test_zero_thrust_decays_kinetic_energy(paper: Problem) -> None:
 
 def _error_at(dt: float, integrator: str, horizon_s: float = 0.4) -> float:
     scenario = Scenario(dt=dt)
-    exact = rk4_step(scenario, duration=horizon_s, substeps=400)
+    exact = rk4_step(scenario.experiment, duration=horizon_s, substeps=400)
     w = np.array([300.0, -200.0, 50.0, 0.7])
     truth = np.asarray(exact(MOVING, w, 0.0)).ravel()
     n = round(horizon_s / dt)
@@ -44,7 +44,7 @@ def _error_at(dt: float, integrator: str, horizon_s: float = 0.4) -> float:
 
         step = build_problem(scenario).step
     else:
-        rk4 = rk4_step(scenario, substeps=1)
+        rk4 = rk4_step(scenario.experiment, substeps=1)
         step = lambda xi, w: rk4(xi, w, 0.0)  # noqa: E731
     xi = MOVING.copy()
     for _ in range(n):

@@ -36,7 +36,7 @@ def test_alpha_grid_is_logit_spaced_and_checked() -> None:
 
 @pytest.fixture(scope="module")
 def fronts(paper: Problem) -> dict[str, object]:
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     grid = alpha_grid(9)
     return {name: pareto_front(paper, make_solver(name, paper), xi0, grid)
             for name in ("ipopt", "pmp", "sqp")}  # fmt: skip

@@ -119,7 +119,7 @@ def test_barrier_bias_against_the_constrained_optimum(
 def test_returned_inputs_strictly_inside_and_stationary(paper: Problem, name: str) -> None:
     solver = make_solver(name, paper)
     previous = None
-    xi = np.array(paper.scenario.initial_state)
+    xi = np.array(paper.spec.start)
     for _ in range(15):
         result = solver.solve(xi, 0.5, previous)
         assert result.status is Status.SUCCESS
@@ -213,7 +213,7 @@ def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
     the shifted Newton hit its 100-iteration cap at 1.7x IPOPT's cost; the Gauss-Newton
     fallback converges (36 iterations; N = 40: 23)."""
     problem = paper_with_horizon(N)
-    xi0 = np.array(problem.scenario.initial_state)
+    xi0 = np.array(problem.spec.start)
     ours = make_solver("pmp", problem, compiled=False).solve(xi0, 0.5)
     ref = make_solver("ipopt", problem).solve(xi0, 0.5)
     assert ours.status is Status.SUCCESS, ours.message

@@ -52,7 +52,7 @@ def _solver(name: str, problem: Problem) -> PmpNewtonSolver:
 def _solves(solver: PmpNewtonSolver, problem: Problem) -> np.ndarray:
     """A cold solve and STEPS warm-started ones from the scenario's initial state, each
     from the previous solution's predicted next state: their inputs and states."""
-    xi0 = np.array(problem.scenario.initial_state)
+    xi0 = np.array(problem.spec.start)
     result = solver.solve(xi0, 0.5)
     rows = [np.hstack([result.x.ravel(), result.states.ravel()])]
     for _ in range(STEPS):

@@ -34,7 +34,7 @@ def test_objectives_vanish_on_the_manifold(paper_ff: Problem, s: float, sdot: fl
     """On the manifold at path speed sdot with the feed-forward input: the state errors of
     L1 and E1 are zero, so L1 is just R1[v_s] (sdot - v_sr(s))^2; at sdot = v_sr(s) both
     objectives vanish (L2 with its reference point at s)."""
-    sc = paper_ff.scenario
+    sc = paper_ff.spec
 
     def on_manifold(speed: float) -> tuple[np.ndarray, np.ndarray]:
         xi = np.asarray(ca.evalf(manifold_state(sc.path, ca.DM(s), ca.DM(speed)))).ravel()

@@ -42,7 +42,7 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_suite(list(load_suite_config(config).cases), out, workers=2)
     problem = build_problem(load_scenario("paper"))
     front, marks = pareto_study(problem, {"pmp": make_solver("pmp", problem)},
-                                np.array(problem.scenario.initial_state), points=5)  # fmt: skip
+                                np.array(problem.spec.start), points=5)  # fmt: skip
     write_csv(out / "pareto" / "paper" / "pareto.csv", front)
     write_csv(out / "pareto" / "paper" / "marks.csv", marks)
     render_report(out)

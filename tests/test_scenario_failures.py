@@ -14,6 +14,7 @@ from formulations.problem import build_problem
 from formulations.scenario import NAMED_SCENARIOS, load_scenario
 from formulations.weights import LogisticWeight
 from solvers.registry import REGISTRY, make_solver
+from tests.conftest import experiment_of
 
 SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
 STEPS = 20
@@ -41,7 +42,7 @@ def _cases() -> list[object]:
 def test_no_failed_solve_on_a_named_scenario(solver_name: str, scenario_name: str) -> None:
     problem = build_problem(load_scenario(scenario_name))
     solver = make_solver(solver_name, problem)
-    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=STEPS)
+    log = run_closed_loop(problem, experiment_of(problem), solver, LogisticWeight(1.0), steps=STEPS)
     failed = [(k, s) for k, s in enumerate(log.status) if s != "success"]
     assert log.failures == 0, f"failed solves (step, status): {failed}"
 

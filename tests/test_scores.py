@@ -79,7 +79,7 @@ def test_score_run_on_a_known_trajectory() -> None:
                  iterations=np.full(10, 3), status=["success"] * 10, predicted_J1=nan,
                  predicted_J2=nan, shifted_value=nan, fallback=np.zeros(10, bool))  # fmt: skip
     problem = build_problem(load_scenario("paper"))  # the sinusoid; bounds 2000, 2000, 900, 2
-    assert isinstance(problem.scenario.path, Sinusoid) and problem.scenario.surge_ref == 1.0
+    assert isinstance(problem.spec.path, Sinusoid) and problem.spec.surge_ref == 1.0
     scores = score_run(log, problem)
     assert scores["convergence_time_s"] == pytest.approx(0.3)
     assert scores["path_rms_m"] == pytest.approx(0.0, abs=1e-9)

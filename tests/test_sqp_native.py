@@ -15,7 +15,7 @@ from solvers.sqp.backends.osqp_backend import OsqpBackend
 from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.solver import SqpSolver
 from solvers.sqp.transcription import QpData, QpTranscription
-from tests.conftest import seeded_states
+from tests.conftest import experiment_of, seeded_states
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (
     CLOSED_LOOP_VS_IPOPT_M,
@@ -92,7 +92,7 @@ def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
     result = backend.solve(data)
     assert result.ok and result.iterations > 1
     assert max(_kkt(qp, data, result.d, result.y)) < QP_KKT_REL
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     from solvers.warmstart import cold_start
 
     data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
@@ -103,7 +103,7 @@ def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
 def test_riccati_reports_an_indefinite_reduced_hessian(paper: Problem) -> None:
     """A QP whose input block is negative definite is not solved: the status says why."""
     qp = QpTranscription(paper, hessian="gauss-newton")
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     from solvers.warmstart import cold_start
 
     data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
@@ -253,7 +253,9 @@ def test_riccati_sqp_reaches_ipopt_optimum_from_seeded_states(paper: Problem,
 
 @pytest.fixture(scope="module")
 def ipopt_loop(paper: Problem) -> np.ndarray:
-    log = run_closed_loop(paper, make_solver("ipopt", paper), LogisticWeight(1.0))
+    log = run_closed_loop(
+        paper, experiment_of(paper), make_solver("ipopt", paper), LogisticWeight(1.0)
+    )
     return np.asarray(log.states)
 
 
@@ -264,7 +266,7 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
     every solve in C."""
     solver = make_solver("sqp", paper, qp_solver=backend)
     assert isinstance(solver, SqpSolver) and solver.settings()["iterations_in"].startswith("C")
-    log = run_closed_loop(paper, solver, LogisticWeight(1.0))
+    log = run_closed_loop(paper, experiment_of(paper), solver, LogisticWeight(1.0))
     assert log.failures == 0
     assert not any(i["handed_back"] for i in log.info)
     gap = np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2]))
@@ -285,7 +287,8 @@ def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenari
 
     problem = build_problem(load_scenario(scenario))
     policy = FixedWeight(alpha) if alpha is not None else LogisticWeight(1.0)
-    logs = [run_closed_loop(problem, make_solver(name, problem, qp_solver=backend, fused=f),
+    logs = [run_closed_loop(problem, experiment_of(problem),
+                            make_solver(name, problem, qp_solver=backend, fused=f),
                             policy, steps=60) for f in (True, False)]  # fmt: skip
     fused, python = logs
     assert fused.failures == python.failures

@@ -134,7 +134,7 @@ def test_the_supply_vessel_is_its_published_model() -> None:
     np.testing.assert_allclose(np.array(v.D_linear), D, rtol=1e-15)  # type: ignore[union-attr]
     sc = NAMED_SCENARIOS["vehicle-supply"]()
     f = 0.3  # of X_max
-    step = rk4_step(sc, duration=60.0, substeps=600)
+    step = rk4_step(sc.experiment, duration=60.0, substeps=600)
     xi = np.array(step(np.zeros(7), [f, 0.0, 0.0, 0.0], 0.0)).ravel()
     m11, d11 = M[0, 0], D[0, 0]
     expected = f * SUPPLY_BOUNDS[0] / d11 * (1.0 - math.exp(-d11 * 60.0 / m11))
@@ -142,7 +142,7 @@ def test_the_supply_vessel_is_its_published_model() -> None:
     assert xi[4] == 0.0 and xi[5] == 0.0  # no sway or yaw from a surge force
     # a force in every axis: the turn's C(nu) is second order in the small speeds
     tiny = np.array([1e-5, 1e-5, 1e-5])  # of the bounds: speeds ~1e-4 m/s
-    settle = rk4_step(sc, duration=3000.0, substeps=3000)
+    settle = rk4_step(sc.experiment, duration=3000.0, substeps=3000)
     xi = np.array(settle(np.zeros(7), [*tiny, 0.0], 0.0)).ravel()
     linear = np.linalg.solve(D, np.array(SUPPLY_BOUNDS) * tiny)
     np.testing.assert_allclose(xi[3:6], linear, rtol=2e-4)
@@ -237,7 +237,7 @@ def test_the_input_size_follows_the_vehicle() -> None:
     assert [n for n in names if "M_inv_B" in n][-1] == "vehicle.M_inv_B.21"
     assert structure_key(sc)[-2:] == ("matrix", 2)
     assert structure_key(NAMED_SCENARIOS["vehicle-supply"]())[-1] == "matrix"
-    state = np.asarray(rk4_step(sc)(np.zeros(7), [50.0, 50.0, 0.5], 0.0)).ravel()
+    state = np.asarray(rk4_step(sc.experiment)(np.zeros(7), [50.0, 50.0, 0.5], 0.0)).ravel()
     assert state[3] > 0 and state[4] == 0 and state[5] == 0  # equal thrusts: straight ahead
 
 
@@ -270,7 +270,7 @@ def test_the_otter_is_its_published_model() -> None:
     assert round(named.vehicle.M[2][2], 1) == 41.4
     sc = NAMED_SCENARIOS["vehicle-otter"]()
     full = [*sc.bounds.upper[:2], 0.0]
-    step = rk4_step(sc, duration=10.0, substeps=100)
+    step = rk4_step(sc.experiment, duration=10.0, substeps=100)
     xi = np.zeros(7)
     for k in range(12):
         xi = np.asarray(step(xi, full, 10.0 * k)).ravel()

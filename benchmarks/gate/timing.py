@@ -81,6 +81,7 @@ class Unit(Protocol):
 @dataclasses.dataclass
 class _SuiteCase:
     problem: Any
+    experiment: Any
     solver: Any
     case: Any
 
@@ -90,8 +91,10 @@ def _set_up(case: Any) -> _SuiteCase:
     from formulations.problem import build_problem
     from solvers.registry import make_solver
 
-    problem = build_problem(case_scenario(case))
-    return _SuiteCase(problem, make_solver(case.solver, problem, **case.solver_options), case)
+    scenario = case_scenario(case)
+    problem = build_problem(scenario.spec)
+    solver = make_solver(case.solver, problem, **case.solver_options)
+    return _SuiteCase(problem, scenario.experiment, solver, case)
 
 
 @dataclasses.dataclass
@@ -107,8 +110,8 @@ class SuiteUnit:
         medians = []
         for c in self.cases:
             c.solver.reset()
-            log = run_closed_loop(c.problem, c.solver, c.case.build_policy(), steps=c.case.steps,
-                                  seed=c.case.seed)  # fmt: skip
+            log = run_closed_loop(c.problem, c.experiment, c.solver, c.case.build_policy(),
+                                  steps=c.case.steps, seed=c.case.seed)  # fmt: skip
             medians.append(float(np.median(np.asarray(log.solve_time_s, dtype=float))))
         return float(np.median(medians))
 

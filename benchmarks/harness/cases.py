@@ -29,7 +29,6 @@ from formulations.scenario import (
     Scenario,
     check_deadline_ms,
     load_scenario,
-    scenario_from_mapping,
     scenario_to_mapping,
 )
 from formulations.vehicle_identity import vehicle_name
@@ -100,6 +99,7 @@ class CaseConfig:
     initial_heading: Literal["scenario", "any"] = "scenario"
     deadline_ms: float | None = None
     resolved_scenario: dict[str, Any] = field(init=False, repr=False, compare=False)
+    loaded_scenario: Scenario = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
@@ -109,8 +109,9 @@ class CaseConfig:
             value = options.get(p)
             object.__setattr__(self, p, None if value is None else float(value))
         self.build_policy()  # validates the values
-        resolved = scenario_to_mapping(load_scenario(self.scenario))  # validates the spec
-        object.__setattr__(self, "resolved_scenario", resolved)
+        loaded = load_scenario(self.scenario)  # validates it: read once, converted once
+        object.__setattr__(self, "loaded_scenario", loaded)
+        object.__setattr__(self, "resolved_scenario", scenario_to_mapping(loaded))
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
             raise ConfigError(f"steps: must be an integer >= 1, got {self.steps!r}")
         if not (math.isfinite(self.initial_offset_m) and self.initial_offset_m >= 0.0):
@@ -130,7 +131,7 @@ class CaseConfig:
         """The name of the scenario's prediction vehicle (``falcon`` for the paper's
         scenarios, ``custom`` for a scenario file's own coefficients:
         :func:`formulations.vehicle_identity.vehicle_name`)."""
-        return vehicle_name(scenario_from_mapping(self.resolved_scenario).vehicle)
+        return vehicle_name(self.loaded_scenario.vehicle)
 
     @property
     def scenario_name(self) -> str:
@@ -181,7 +182,7 @@ def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = N
         values = np.asarray(values, dtype=float)
         return np.concatenate([values, np.full(max(pad, 0), fill)])[:n]
 
-    error = (path_distance(problem.scenario.path, log.states[:, :2])[0]
+    error = (path_distance(problem.spec.path, log.states[:, :2])[0]
              if path_error is None else path_error)  # fmt: skip
     data: dict[str, Any] = {"t": log.t}
     for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
@@ -224,9 +225,11 @@ def initial_state(case: CaseConfig, scenario: Scenario) -> tuple[float, ...]:
 
 
 def case_scenario(case: CaseConfig) -> Scenario:
-    """The case's resolved scenario (never re-read from its file), starting from the case's
-    initial state (:func:`initial_state`)."""
-    scenario = scenario_from_mapping(case.resolved_scenario)
+    """The case's scenario as loaded (never re-read from its file), starting from the
+    case's initial state (:func:`initial_state`)."""
+    scenario = case.loaded_scenario
+    if not case.randomized:
+        return scenario
     return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
 
 
@@ -237,14 +240,15 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
     The scenario is the case's resolved one (never re-read from its file); ``on_step``
     hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
     scenario = case_scenario(case)
-    problem = build_problem(scenario)
+    problem = build_problem(scenario.spec)  # the solver sees the spec, never the experiment
     policy = case.build_policy()
     tic = time.perf_counter()
     solver = make_solver(case.solver, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
     deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
-    log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
+    log = run_closed_loop(problem, scenario.experiment, solver, policy, steps=case.steps,
+                          seed=case.seed,
                           deadline_s=deadline_s, on_step=on_step)  # fmt: skip
     nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(log, problem, deadline_ms, nearest=nearest)

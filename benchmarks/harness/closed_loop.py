@@ -18,7 +18,11 @@ longer than the deadline is a miss: its result comes too late for this sampling 
 so the shifted previous plan is applied instead, and the late result warm-starts the next
 solve (it was computed from this instant's state). A solve is never stopped from outside.
 
-When the prediction model carries a current estimate (the scenario's ``estimate_current``),
+The plant (:mod:`benchmarks.harness.plant`) simulates the run's
+:class:`~formulations.experiment.Experiment`; the solver and the weight policy see the
+:class:`~formulations.problem.Problem` only, never the experiment.
+
+When the prediction model carries a current estimate (the spec's ``estimate_current``),
 the observer of :mod:`benchmarks.harness.current_observer` updates it from each measurement and it
 is appended to the measured state that every solver and the weight policy see.
 """
@@ -36,6 +40,7 @@ from numpy.typing import NDArray
 from benchmarks.harness.current_observer import CurrentObserver
 from benchmarks.harness.plant import Plant
 from benchmarks.harness.solving_policies import SolvingPolicy, shifted_cost
+from formulations.experiment import Experiment
 from formulations.problem import Problem
 from formulations.weights import WeightPolicy
 from solvers.base import Solver, SolveResult, Status, TimeBudgeted
@@ -247,7 +252,7 @@ def _failed_status(result: SolveResult | None) -> str:
 def _observe(problem: Problem, plant: Plant, observer: CurrentObserver | None,
              log: _StepLog) -> FloatArray:  # fmt: skip
     """The controller's state at this instant: the measurement, the current estimate (if
-    the scenario estimates it; logged), the heading wrapped."""
+    the prediction model carries one; logged), the heading wrapped."""
     measured = plant.measure()
     current = observer.update(measured) if observer is not None else None
     log.estimates.append(np.full(2, np.nan) if current is None else current)
@@ -289,6 +294,7 @@ def _decide_instant(problem: Problem, solver: Solver, policy: WeightPolicy | Sol
 
 def run_closed_loop(
     problem: Problem,
+    experiment: Experiment,
     solver: Solver,
     policy: WeightPolicy | SolvingPolicy,
     steps: int | None = None,
@@ -297,17 +303,22 @@ def run_closed_loop(
     deadline_s: float | None = None,
     on_step: Callable[[int], object] | None = None,
 ) -> RunLog:
-    """Simulate ``steps`` sampling periods (default: the scenario's T / dt).
+    """Simulate ``experiment`` for ``steps`` sampling periods (default: its T / dt), the
+    controller ``solver`` solving ``problem``.
 
     ``max_consecutive_failures`` failed solves in a row trigger a cold start of the next;
-    ``seed`` draws the plant's measurement noise (if the scenario has any); ``deadline_s``
+    ``seed`` draws the plant's measurement noise (if the experiment has any); ``deadline_s``
     (s, None: off) is the deadline mode of the module docstring. ``on_step`` hears the
     number (1-based) of each sampling instant as it starts, outside the timed region: the
     suite's supervisor knows from it how far a run got when its process died.
     """
-    scenario = problem.scenario
-    K = scenario.steps if steps is None else steps
-    plant = Plant(scenario, seed=seed)
+    if experiment.dt != problem.dt:
+        raise ValueError(
+            f"the experiment's dt {experiment.dt!r} s is not the problem's "
+            f"{problem.dt!r} s (the plant holds each input one sampling period)"
+        )
+    K = experiment.steps if steps is None else steps
+    plant = Plant(experiment, seed=seed)
     if isinstance(solver, TimeBudgeted):
         solver.set_time_budget(deadline_s)
     solver.reset()

@@ -1,9 +1,10 @@
 """The simulated truth: the continuous augmented model integrated by RK4, input held over dt.
 
 The plant is not the prediction model: it integrates the continuous dynamics of the
-scenario's ``plant_vehicle`` with classic RK4 and ``plant_substeps`` substeps per sampling
-period (zero-order hold), and keeps the heading unwrapped. What only the plant knows
-(:class:`~formulations.scenario.PlantDisturbance`): an ocean current added to the
+experiment's ``plant_vehicle`` (:class:`~formulations.experiment.Experiment`) with classic
+RK4 and ``plant_substeps`` substeps per sampling period (zero-order hold), and keeps the
+heading unwrapped. What only the plant knows
+(:class:`~formulations.experiment.PlantDisturbance`): an ocean current added to the
 kinematics (optionally turning at a constant rate), actuator saturation, and seeded
 measurement noise on what the controller is given.
 """
@@ -16,17 +17,18 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from formulations.experiment import Experiment, PlantDisturbance
 from formulations.graph_memo import per_process
 from formulations.numeric import BufferedFunction
-from formulations.scenario import NX, PlantDisturbance, Scenario
+from formulations.spec import NX
 from formulations.vehicle import Vehicle, n_inputs, vehicle_ode
 
 
-def vehicle_dynamics(scenario: Scenario) -> ca.Function:
-    """The plant's vehicle ``(x (6,), f (k,), t) -> x_dot`` (``f`` its ``k`` inputs): the scenario's
-    ``plant_vehicle`` plus its ocean current (earth frame, turning at its rate) in the
-    kinematics."""
-    return _vehicle_dynamics(scenario.plant, scenario.plant_vehicle)
+def vehicle_dynamics(experiment: Experiment) -> ca.Function:
+    """The plant's vehicle ``(x (6,), f (k,), t) -> x_dot`` (``f`` its ``k`` inputs): the
+    experiment's ``plant_vehicle`` plus its ocean current (earth frame, turning at its
+    rate) in the kinematics."""
+    return _vehicle_dynamics(experiment.plant, experiment.plant_vehicle)
 
 
 def _vehicle_dynamics(plant: PlantDisturbance, vehicle: Vehicle) -> ca.Function:
@@ -49,14 +51,14 @@ def rk4(rhs: ca.Function, x: Any, u: Any, t: Any, h: Any) -> Any:
 
 
 def rk4_step(
-    scenario: Scenario, duration: float | None = None, substeps: int | None = None
+    experiment: Experiment, duration: float | None = None, substeps: int | None = None
 ) -> ca.Function:
     """Compiled ``(xi (7,), w (nu,), t) -> xi after duration`` (default dt) under a held
     input, from time ``t`` (s; it matters only with a turning current). Built once per
     process for each plant, duration and substep count."""
-    h_total = scenario.dt if duration is None else duration
-    n = scenario.plant_substeps if substeps is None else substeps
-    return _rk4_step(scenario.plant, scenario.plant_vehicle, float(h_total), int(n))
+    h_total = experiment.dt if duration is None else duration
+    n = experiment.plant_substeps if substeps is None else substeps
+    return _rk4_step(experiment.plant, experiment.plant_vehicle, float(h_total), int(n))
 
 
 @per_process
@@ -78,16 +80,17 @@ def _rk4_step(plant: PlantDisturbance, vehicle_params: Vehicle, h_total: float, 
 
 class Plant:
     """Stateful wrapper: ``step(w)`` advances the true state by one sampling period;
-    ``measure()`` is what the controller sees (the true state plus seeded noise)."""
+    ``measure()`` is what the controller sees (the true state plus seeded noise). It
+    starts at the experiment's initial state, t = 0."""
 
-    def __init__(self, scenario: Scenario, seed: int = 0) -> None:
-        self._step = BufferedFunction(rk4_step(scenario))
-        self._dt = scenario.dt
-        self._noise = np.asarray(scenario.plant.noise_std, dtype=float)
-        self._limit = scenario.plant.thrust_limit
+    def __init__(self, experiment: Experiment, seed: int = 0) -> None:
+        self._step = BufferedFunction(rk4_step(experiment))
+        self._dt = experiment.dt
+        self._noise = np.asarray(experiment.plant.noise_std, dtype=float)
+        self._limit = experiment.plant.thrust_limit
         self._rng = np.random.default_rng(seed)
         self.t = 0.0
-        self.state = np.array(scenario.initial_state, dtype=float)
+        self.state = np.array(experiment.initial_state, dtype=float)
 
     def actuate(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
         """The input the actuators deliver: the vehicle's inputs (all but the last, ``v_s``)

@@ -16,6 +16,7 @@ from benchmarks.harness.closed_loop import RunLog
 from formulations.paths import Path
 from formulations.problem import Problem
 from formulations.scenario import Scenario
+from formulations.spec import ProblemSpec
 from formulations.vehicle import VehicleParams
 from formulations.vehicle_identity import convergence_radius_m
 
@@ -47,7 +48,7 @@ def input_slots(inputs: FloatArray) -> FloatArray:
     return out
 
 
-def input_labels(scenario: Scenario) -> list[tuple[str, str, float, float]]:
+def input_labels(scenario: ProblemSpec | Scenario) -> list[tuple[str, str, float, float]]:
     """Per input of ``scenario``'s vehicle and ``v_s``: its slot column (:data:`INPUT_NAMES`),
     its label ``name (unit)`` and its bounds (the Falcon's ``F_u (N)``, ...)."""
     vehicle = scenario.vehicle
@@ -68,7 +69,7 @@ def slot_names(nu: int) -> tuple[str, ...]:
     return (*INPUT_NAMES[: nu - 1], INPUT_NAMES[-1])
 
 
-def scenario_radius_m(scenario: Scenario) -> float:
+def scenario_radius_m(scenario: ProblemSpec | Scenario) -> float:
     """The convergence radius (m) of runs of ``scenario``: a fixed fraction of its
     prediction vehicle's length (:func:`formulations.vehicle_identity.convergence_radius_m`;
     :data:`CONVERGENCE_RADIUS_M` on the Falcon)."""
@@ -155,12 +156,12 @@ def score_run(log: RunLog, problem: Problem, deadline_ms: float | None = None,
     the caller has it (None: computed here). Units: m, s, m/s, N^2 s (effort), ms (solve
     times). Undefined values are None.
     """
-    path, surge_ref = problem.scenario.path, problem.scenario.surge_ref
+    path, surge_ref = problem.spec.path, problem.spec.surge_ref
     lb, ub, dt = problem.lb, problem.ub, problem.dt
     t, states, inputs = log.t, log.states, log.inputs
     iterations, statuses = log.iterations, log.status
     error, s_near = path_distance(path, states[:, :2]) if nearest is None else nearest
-    radius = scenario_radius_m(problem.scenario)
+    radius = scenario_radius_m(problem.spec)
     k_conv = convergence_index(error, radius)
     T = float(t[-1]) if t.size else 0.0
     scores: dict[str, Any] = {"path_error_final_m": _nan_to_none(float(error[-1])),

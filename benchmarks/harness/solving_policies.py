@@ -339,7 +339,7 @@ class LexicographicWeight:
     def slack(self, problem: Problem) -> float:
         """The absolute part of eps: the J1 cost of a position error of ``tolerance_m`` at
         every stage of the horizon, ``N (Q1_x + Q1_y) / 2 tolerance_m^2``."""
-        q = problem.scenario.cost_weights.Q1
+        q = problem.spec.cost_weights.Q1
         return problem.N * 0.5 * (q[0] + q[1]) * self.tolerance_m**2
 
     def _constrained(self, solves: InstantSolves, solver: J1Bounded, first: _Point,

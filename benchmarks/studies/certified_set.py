@@ -42,6 +42,7 @@ from benchmarks.studies.certificates import (
     Certifier,
 )
 from formulations.errors import ConfigError
+from formulations.experiment import Experiment
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
@@ -141,15 +142,16 @@ def _policy(kind: str, value: float) -> WeightPolicy:
     return FixedWeight(value) if kind == "fixed" else LogisticWeight(value)
 
 
-def draw_states(problem: Problem, kind: str, value: float, steps: tuple[int, ...]
-                ) -> list[tuple[int, FloatArray, float]]:  # fmt: skip
-    """(step, measured heading-wrapped state, alpha) at ``steps`` of an IPOPT closed loop."""
+def draw_states(problem: Problem, experiment: Experiment, kind: str, value: float,
+                steps: tuple[int, ...]) -> list[tuple[int, FloatArray, float]]:  # fmt: skip
+    """(step, measured heading-wrapped state, alpha) at ``steps`` of an IPOPT closed loop
+    of ``experiment``."""
     policy = _policy(kind, value)
     solver = IpoptSolver()
     solver.setup(problem)
-    log = run_closed_loop(problem, solver, policy, steps=max(steps) + 1)
+    log = run_closed_loop(problem, experiment, solver, policy, steps=max(steps) + 1)
     if log.run_status != "ok" or log.failures:
-        raise RuntimeError(f"certify: the IPOPT closed loop of {problem.scenario.name} "
+        raise RuntimeError(f"certify: the IPOPT closed loop of {problem.spec.name} "
                            f"({kind} {value:g}) failed: {log.message}")  # fmt: skip
     out = []
     for k in steps:
@@ -214,6 +216,7 @@ def certify_instances(plan: Plan, progress: Callable[[str], None] | None = None,
     reproducibility test; the closed loops still run up to their last step)."""
     out = []
     for i_scenario, scenario in enumerate(plan.scenarios):
+        experiment = load_scenario(scenario).experiment
         problem = build_problem(load_scenario(scenario))
         certifier = Certifier(problem)
         reference = IpoptSolver(tol=plan.reference_tol, max_iter=1000)
@@ -222,7 +225,7 @@ def certify_instances(plan: Plan, progress: Callable[[str], None] | None = None,
             label = weighting_label(kind, value)
             wanted = [k for k in plan.steps
                       if only is None or f"{scenario}/{label}/k{k:02d}" in only]  # fmt: skip
-            drawn = draw_states(problem, kind, value, plan.steps) if wanted else []
+            drawn = draw_states(problem, experiment, kind, value, plan.steps) if wanted else []
             for i_step, (step, xi, alpha) in enumerate(drawn):
                 ident = f"{scenario}/{label}/k{step:02d}"
                 if step not in wanted:

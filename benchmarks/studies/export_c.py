@@ -150,14 +150,14 @@ def _library(out: Path, problem: Problem, native: NativeController, solver: str)
     for name in ("mompc_weights.c", "mompc_weights.h"):
         shutil.copyfile(TEMPLATES / name, out / name)
     defines: dict[str, Value] = {
-        "MOMPC_SOLVER": solver, "MOMPC_SCENARIO": problem.scenario.name,
+        "MOMPC_SOLVER": solver, "MOMPC_SCENARIO": problem.spec.name,
         "MOMPC_NX": problem.nx, "MOMPC_NU": problem.nu, "MOMPC_N": problem.N,
         "MOMPC_DT": problem.dt, "MOMPC_LB": tuple(problem.lb), "MOMPC_UB": tuple(problem.ub),
         "MOMPC_LOGISTIC_A": LogisticWeight(1.0).A,
         **{f"MOMPC_{k}": v for k, v in native.constants.items()},
         **_largest(sizes, "MOMPC"),
     }  # fmt: skip
-    doc = (f"the exported problem (scenario {problem.scenario.name}, N = {problem.N}, "
+    doc = (f"the exported problem (scenario {problem.spec.name}, N = {problem.N}, "
            f"dt = {problem.dt:g} s; inputs: the vehicle's {problem.nu - 1}, v_s 1/s) and the "
            "settings "
            f"of solver {solver} (docs/solvers.md)")  # fmt: skip
@@ -169,7 +169,7 @@ def _driver(out: Path, scenario: Scenario, solver: str, beta: float, steps: int)
     x, y = ca.SX.sym("x"), ca.SX.sym("y")
     path = scenario.path
     exact = path.nearest_exact_expr(x, y)
-    functions = {"plant_step": rk4_step(scenario), "path_geometry": path.geometry}
+    functions = {"plant_step": rk4_step(scenario.experiment), "path_geometry": path.geometry}
     if exact is not None:
         functions["path_exact"] = ca.Function("path_exact", [x, y], [exact])
     else:

@@ -99,7 +99,7 @@ def horizon_scenario(N: int) -> Scenario:
 def _set_up(name: str, options: dict[str, Any], N: int) -> tuple[Problem, Solver, float]:
     """The study's problem at horizon ``N``, the solver set up on it, and its set-up time (s,
     compiles included)."""
-    problem = build_problem(horizon_scenario(N))
+    problem = build_problem(horizon_scenario(N).spec)
     tic = time.perf_counter()
     solver = make_solver(name, problem, **options)
     return problem, solver, time.perf_counter() - tic
@@ -116,7 +116,8 @@ def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dic
     and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
     with the solver's registry declarations."""
     problem, solver, setup_s = _set_up(name, options, N)
-    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
+    log = run_closed_loop(problem, horizon_scenario(N).experiment, solver, LogisticWeight(1.0),
+                          steps=steps)  # fmt: skip
     warm = log.solve_time_s[1:] * 1e3
     return {"solver": solver_label(name, options), "solver_name": name, "N": N,
             "steps": steps, "median_ms": float(np.median(warm)),
@@ -154,7 +155,8 @@ def _compile_points(points: list[tuple[Any, ...]], workers: int) -> list[float]:
 def _timed_point(name: str, options: dict[str, Any], N: int, steps: int) -> TimedCase:
     problem, solver, _ = _set_up(name, options, N)
     return TimedCase(solver_label(name, options), f"{solver_label(name, options)}/N={N}",
-                     problem, solver, lambda: LogisticWeight(1.0), 0, steps)  # fmt: skip
+                     problem, horizon_scenario(N).experiment, solver,
+                     lambda: LogisticWeight(1.0), 0, steps)  # fmt: skip
 
 
 def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,

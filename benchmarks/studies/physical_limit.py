@@ -67,7 +67,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None =
     F = ca.MX.sym("F", k_in, K)
     T = ca.MX.sym("T")
     sigma = ca.MX.sym("sigma")
-    rhs = vehicle_dynamics(scenario)
+    rhs = vehicle_dynamics(scenario.experiment)
     h = T / K
     g = [X[:, 0] - x0]
     for k in range(K):
@@ -112,7 +112,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None =
         return PhysicalLimit(scenario.name, math.nan, math.nan, math.nan, len(starts), 0)
     T_min, s_best, thrusts = best
     assert thrusts is not None
-    plant = rk4_step(scenario, duration=T_min / K, substeps=10)
+    plant = rk4_step(scenario.experiment, duration=T_min / K, substeps=10)
     xi = np.concatenate([x0, [0.0]])
     for k in range(K):
         w = np.concatenate([thrusts[k_in * k : k_in * k + k_in], [0.0]])

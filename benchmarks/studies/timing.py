@@ -52,6 +52,7 @@ from benchmarks.harness.store import load_results, load_trace
 from benchmarks.studies.contract import Command, Study, positive_int
 from benchmarks.studies.files import RESULTS_CSV, TIMING_CONDITIONS_JSON, TIMING_CSV
 from formulations.errors import ConfigError
+from formulations.experiment import Experiment
 from formulations.problem import Problem, build_problem
 from solvers.base import CORE_TIME, Solver
 from solvers.registry import make_solver
@@ -77,13 +78,15 @@ INPUT_COLUMNS = ("Fu", "Fv", "Fr", "vs")
 @dataclass
 class TimedCase:
     """One closed loop to time: its solver label and run key, the problem and the solver
-    set up for it (shared by the cases of one label and problem), a fresh weight policy
+    set up for it (shared by the cases of one label and problem), the run's own experiment
+    (its plant, its initial state), a fresh weight policy
     per run, the noise seed, the steps, and the inputs it must apply (steps, 4): a stored
     run's, or None to take the first run's (every later run is checked against them)."""
 
     label: str
     key: str
     problem: Problem
+    experiment: Experiment
     solver: Solver
     policy: Callable[[], Policy]
     seed: int
@@ -136,11 +139,13 @@ def set_up(cases: list[CaseConfig], root: Path, steps: int,
         if key not in solvers:
             if progress is not None:
                 progress(f"timing: setting up {case.solver_label()} ({case.scenario_name})")
-            problem = build_problem(case_scenario(case))
+            problem = build_problem(case_scenario(case).spec)
             solvers[key] = (problem, make_solver(case.solver, problem, **case.solver_options))
         problem, solver = solvers[key]
-        timed = TimedCase(case.solver_label(), case.label(), problem, solver, case.build_policy,
-                          case.seed, len(recorded), recorded, run_hash)  # fmt: skip
+        experiment = case_scenario(case).experiment
+        timed = TimedCase(case.solver_label(), case.label(), problem, experiment, solver,
+                          case.build_policy, case.seed, len(recorded), recorded,
+                          run_hash)  # fmt: skip
         out.append(timed)
     return out
 
@@ -172,7 +177,8 @@ def time_run(tc: TimedCase, clock_cost: float = 0.0) -> dict[str, Any]:
     CPU time (``median_ms``, ..., less ``clock_cost`` s a step) and wall time
     (``wall_median_ms``, ...), the solver's own core time where it reports one, and how
     far its applied inputs are from the stored ones."""
-    log = run_closed_loop(tc.problem, tc.solver, tc.policy(), steps=tc.steps, seed=tc.seed)
+    log = run_closed_loop(tc.problem, tc.experiment, tc.solver, tc.policy(), steps=tc.steps,
+                          seed=tc.seed)  # fmt: skip
     wall = np.asarray(log.solve_time_s, dtype=float) * 1e3
     cpu = np.array([step.get(CPU_TIME, math.nan) for step in log.info], dtype=float)
     cpu = np.maximum(cpu - clock_cost, 0.0) * 1e3

@@ -231,7 +231,7 @@ class SqpSolver:
         convexified = backend_entry(self.qp_solver).needs_convex or self.indefinite == "shift"
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian,
                                    convexified=convexified)  # fmt: skip
-        xi0 = problem.augment(np.array(problem.scenario.initial_state))
+        xi0 = problem.augment(np.array(problem.spec.start))
         states, inputs = cold_start(problem, xi0)
         first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
         self._backend = make_backend(self.qp_solver, self.rti, self._backend_options())

@@ -21,7 +21,9 @@ import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import Plant, rk4_step
+from formulations.experiment import Experiment
 from formulations.problem import Problem
+from formulations.scenario import load_scenario
 from formulations.weights import LogisticWeight
 from solvers.base import SolveResult
 from solvers.registry import REGISTRY, make_solver
@@ -48,12 +50,17 @@ class MicroCase:
     info: Callable[[Any], dict[str, Any]] = field(default=lambda result: {})
 
 
+def _paper() -> Experiment:
+    """The paper's experiment: the plant and the start of every micro-benchmark."""
+    return load_scenario("paper").experiment
+
+
 def _warm_pair(problem: Problem, name: str) -> tuple[Any, np.ndarray, SolveResult]:
     """A set-up solver, the state one step after the paper's start, and the warm start."""
     solver = make_solver(name, problem)
-    xi0 = np.array(problem.scenario.initial_state)
+    xi0 = np.array(_paper().initial_state)
     first = solver.solve(xi0, ALPHA)
-    xi1 = np.asarray(rk4_step(problem.scenario)(xi0, first.first_input, 0.0)).ravel()
+    xi1 = np.asarray(rk4_step(_paper())(xi0, first.first_input, 0.0)).ravel()
     return solver, problem.wrap_heading(xi1), first
 
 
@@ -93,7 +100,7 @@ def closed_loop_step(problem: Problem, name: str) -> MicroCase:
     """One sampling instant of the harness: measure, wrap, weight, solve, plant step."""
     solver, xi1, warm = _warm_pair(problem, name)
     policy = LogisticWeight(1.0)
-    plant = Plant(problem.scenario)
+    plant = Plant(_paper())
 
     def instant() -> None:
         xi = problem.wrap_heading(plant.state)
