@@ -434,10 +434,11 @@ def check_options(spec: SolverSpec, options: dict[str, Any]) -> None:
                               f"(known: {', '.join(sorted(known)) or 'none'})")  # fmt: skip
 
 
-def solver_instance(name: str, **options: Any) -> Any:
-    """The solver ``name`` (registered, with its registered options, or a plugin) with the
-    given options, not set up."""
-    spec = check_solver_name(name)
+def solver_instance(name: str | SolverSpec, **options: Any) -> Any:
+    """The solver ``name`` (registered, with its registered options, or a plugin; or its
+    entry, already looked up) with the given options, not set up."""
+    spec = name if isinstance(name, SolverSpec) else check_solver_name(name)
+    name = spec.name
     check_options(spec, options)
     if not spec.plugin:
         return solver_class(spec)(**{**spec.options, **options})
@@ -449,13 +450,15 @@ def solver_instance(name: str, **options: Any) -> Any:
     return solver
 
 
-def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
-    """Instantiate and set up the solver ``name`` (registered, or a plugin; setup is not
-    timed). Plugin authors may call it to wrap a registered solver."""
+def make_solver(name: str | SolverSpec, problem: Problem, **options: Any) -> Solver:
+    """Instantiate and set up the solver ``name`` (registered, or a plugin; or its entry,
+    already looked up; setup is not timed). Plugin authors may call it to wrap a
+    registered solver."""
     from solvers.compiled import compiling_for
 
     solver: Solver = solver_instance(name, **options)
-    with compiling_for(f"{name} on scenario {problem.spec.name}"):
+    label = name.name if isinstance(name, SolverSpec) else name
+    with compiling_for(f"{label} on scenario {problem.spec.name}"):
         solver.setup(problem)
     return solver
 

@@ -577,14 +577,13 @@ def _warn_if_on_the_path(cases: Sequence[CaseConfig]) -> None:
     whose vehicle starts on its path: its convergence time is 0 and its path scores measure
     tracking only."""
     from benchmarks.harness.scores import scenario_radius_m, starting_error_m
-    from formulations.scenario import scenario_from_mapping
 
     seen = set()
     for case in cases:
         if case.randomized or case.scenario_name in seen:
             continue
         seen.add(case.scenario_name)
-        scenario = scenario_from_mapping(case.resolved_scenario)
+        scenario = case.loaded_scenario
         error, radius = starting_error_m(scenario), scenario_radius_m(scenario)
         if error < radius:
             print(f"warning: scenario {case.scenario_name} starts {error:.3f} m from its path "

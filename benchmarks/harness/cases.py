@@ -32,7 +32,7 @@ from formulations.scenario import (
     scenario_to_mapping,
 )
 from formulations.vehicle_identity import vehicle_name
-from solvers.registry import check_solver_name, make_solver
+from solvers.registry import SolverSpec, check_solver_name, make_solver
 
 OPTION_ALIASES = {"qp": "qp_solver"}
 """Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
@@ -99,10 +99,10 @@ class CaseConfig:
     initial_heading: Literal["scenario", "any"] = "scenario"
     deadline_ms: float | None = None
     resolved_scenario: dict[str, Any] = field(init=False, repr=False, compare=False)
-    loaded_scenario: Scenario = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        check_solver_name(self.solver)
+        # the one look-up of the solver's name: the run sets up and labels from the entry
+        object.__setattr__(self, "_entry", check_solver_name(self.solver))
         given = {p: getattr(self, p) for p in POLICY_PARAMETERS}
         options = resolve_policy_options(self.policy, given)
         for p in POLICY_PARAMETERS:
@@ -110,7 +110,7 @@ class CaseConfig:
             object.__setattr__(self, p, None if value is None else float(value))
         self.build_policy()  # validates the values
         loaded = load_scenario(self.scenario)  # validates it: read once, converted once
-        object.__setattr__(self, "loaded_scenario", loaded)
+        object.__setattr__(self, "_loaded", loaded)
         object.__setattr__(self, "resolved_scenario", scenario_to_mapping(loaded))
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
             raise ConfigError(f"steps: must be an integer >= 1, got {self.steps!r}")
@@ -120,6 +120,18 @@ class CaseConfig:
             raise ConfigError(f"initial_heading: expected scenario or any, got "
                               f"{self.initial_heading!r}")  # fmt: skip
         check_deadline_ms(self.deadline_ms)
+
+    @property
+    def loaded_scenario(self) -> Scenario:
+        """The scenario as loaded once (``resolved_scenario`` is its record)."""
+        loaded: Scenario = self.__dict__["_loaded"]
+        return loaded
+
+    @property
+    def solver_entry(self) -> SolverSpec:
+        """The solver's registry entry (or its plugin's), looked up once."""
+        entry: SolverSpec = self.__dict__["_entry"]
+        return entry
 
     @property
     def randomized(self) -> bool:
@@ -243,7 +255,8 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
     problem = build_problem(scenario.spec)  # the solver sees the spec, never the experiment
     policy = case.build_policy()
     tic = time.perf_counter()
-    solver = make_solver(case.solver, problem, **case.solver_options)
+    spec = case.solver_entry
+    solver = make_solver(spec, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
     deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
@@ -252,7 +265,6 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
                           deadline_s=deadline_s, on_step=on_step)  # fmt: skip
     nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(log, problem, deadline_ms, nearest=nearest)
-    spec = check_solver_name(case.solver)
     outcome = run_outcome(log, scores, problem.dt)
     summary: dict[str, Any] = {
         "solver": case.solver,
