@@ -77,8 +77,9 @@ def test_a_fallback_plan_that_overflows_gives_way_to_the_cold_start() -> None:
     from solvers.base import SolveResult, Status
     from solvers.warmstart import cold_start
 
-    problem = build_problem(load_scenario("paper"))
-    xi = np.array(problem.scenario.initial_state, dtype=float)
+    scenario = load_scenario("paper")
+    problem = build_problem(scenario)
+    xi = np.array(scenario.initial_state, dtype=float)
     states, inputs = cold_start(problem, xi)
     sane = SolveResult(x=inputs, states=states, fun=0.0, status=Status.SUCCESS, nit=1, warm=None)
     shifted = _fallback(problem, sane, xi)

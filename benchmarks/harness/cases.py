@@ -29,11 +29,10 @@ from formulations.scenario import (
     Scenario,
     check_deadline_ms,
     load_scenario,
-    scenario_from_mapping,
     scenario_to_mapping,
 )
 from formulations.vehicle_identity import vehicle_name
-from solvers.registry import check_solver_name, make_solver
+from solvers.registry import SolverSpec, check_solver_name, make_solver
 
 OPTION_ALIASES = {"qp": "qp_solver"}
 """Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
@@ -102,15 +101,17 @@ class CaseConfig:
     resolved_scenario: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        check_solver_name(self.solver)
+        # the one look-up of the solver's name: the run sets up and labels from the entry
+        object.__setattr__(self, "_entry", check_solver_name(self.solver))
         given = {p: getattr(self, p) for p in POLICY_PARAMETERS}
         options = resolve_policy_options(self.policy, given)
         for p in POLICY_PARAMETERS:
             value = options.get(p)
             object.__setattr__(self, p, None if value is None else float(value))
         self.build_policy()  # validates the values
-        resolved = scenario_to_mapping(load_scenario(self.scenario))  # validates the spec
-        object.__setattr__(self, "resolved_scenario", resolved)
+        loaded = load_scenario(self.scenario)  # validates it: read once, converted once
+        object.__setattr__(self, "_loaded", loaded)
+        object.__setattr__(self, "resolved_scenario", scenario_to_mapping(loaded))
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
             raise ConfigError(f"steps: must be an integer >= 1, got {self.steps!r}")
         if not (math.isfinite(self.initial_offset_m) and self.initial_offset_m >= 0.0):
@@ -119,6 +120,18 @@ class CaseConfig:
             raise ConfigError(f"initial_heading: expected scenario or any, got "
                               f"{self.initial_heading!r}")  # fmt: skip
         check_deadline_ms(self.deadline_ms)
+
+    @property
+    def loaded_scenario(self) -> Scenario:
+        """The scenario as loaded once (``resolved_scenario`` is its record)."""
+        loaded: Scenario = self.__dict__["_loaded"]
+        return loaded
+
+    @property
+    def solver_entry(self) -> SolverSpec:
+        """The solver's registry entry (or its plugin's), looked up once."""
+        entry: SolverSpec = self.__dict__["_entry"]
+        return entry
 
     @property
     def randomized(self) -> bool:
@@ -130,7 +143,7 @@ class CaseConfig:
         """The name of the scenario's prediction vehicle (``falcon`` for the paper's
         scenarios, ``custom`` for a scenario file's own coefficients:
         :func:`formulations.vehicle_identity.vehicle_name`)."""
-        return vehicle_name(scenario_from_mapping(self.resolved_scenario).vehicle)
+        return vehicle_name(self.loaded_scenario.vehicle)
 
     @property
     def scenario_name(self) -> str:
@@ -181,7 +194,7 @@ def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = N
         values = np.asarray(values, dtype=float)
         return np.concatenate([values, np.full(max(pad, 0), fill)])[:n]
 
-    error = (path_distance(problem.scenario.path, log.states[:, :2])[0]
+    error = (path_distance(problem.spec.path, log.states[:, :2])[0]
              if path_error is None else path_error)  # fmt: skip
     data: dict[str, Any] = {"t": log.t}
     for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
@@ -224,9 +237,11 @@ def initial_state(case: CaseConfig, scenario: Scenario) -> tuple[float, ...]:
 
 
 def case_scenario(case: CaseConfig) -> Scenario:
-    """The case's resolved scenario (never re-read from its file), starting from the case's
-    initial state (:func:`initial_state`)."""
-    scenario = scenario_from_mapping(case.resolved_scenario)
+    """The case's scenario as loaded (never re-read from its file), starting from the
+    case's initial state (:func:`initial_state`)."""
+    scenario = case.loaded_scenario
+    if not case.randomized:
+        return scenario
     return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
 
 
@@ -237,18 +252,19 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
     The scenario is the case's resolved one (never re-read from its file); ``on_step``
     hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
     scenario = case_scenario(case)
-    problem = build_problem(scenario)
+    problem = build_problem(scenario.spec)  # the solver sees the spec, never the experiment
     policy = case.build_policy()
     tic = time.perf_counter()
-    solver = make_solver(case.solver, problem, **case.solver_options)
+    spec = case.solver_entry
+    solver = make_solver(spec, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
     deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
-    log = run_closed_loop(problem, solver, policy, steps=case.steps, seed=case.seed,
+    log = run_closed_loop(problem, scenario.experiment, solver, policy, steps=case.steps,
+                          seed=case.seed,
                           deadline_s=deadline_s, on_step=on_step)  # fmt: skip
     nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(log, problem, deadline_ms, nearest=nearest)
-    spec = check_solver_name(case.solver)
     outcome = run_outcome(log, scores, problem.dt)
     summary: dict[str, Any] = {
         "solver": case.solver,
