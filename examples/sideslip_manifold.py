@@ -63,9 +63,11 @@ def main(solvers: list[str]) -> None:
     manifold.manifold_state = sideslip_state  # the feed-forward's manifold
     setattr(problem, "manifold_state", sideslip_state)  # noqa: B010 (the costs' manifold)
     from benchmarks.harness.cases import CaseConfig, run_case
+    from benchmarks.policies.spec import PolicySpec
 
     for name in solvers:
-        case = CaseConfig(solver=name, policy="logistic", beta=1.0, scenario="vehicle-otter")
+        case = CaseConfig(solver=name, policy=PolicySpec.of_value("logistic", 1.0),
+                          scenario="vehicle-otter")  # fmt: skip
         summary = run_case(case)[0]
         print(f"{name}: path RMS {summary['path_rms_m']:.4g} m, speed RMS "
               f"{summary['speed_rms']:.4g} m/s, failed solves {summary['failures']}")  # fmt: skip

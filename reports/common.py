@@ -17,7 +17,7 @@ import pandas as pd
 
 from benchmarks.harness.io import format_cell
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
+from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from benchmarks.harness.store import stored_scenario
 from formulations.scenario import Scenario
 
@@ -50,7 +50,7 @@ def scenario_order(names: Any) -> list[str]:
 
 def weighting_label(row: Any) -> str:
     """``fixed 0.5``, ``logistic 10``, ``stabilizing 10``, ``stabilizing 10 slack 0.05``,
-    ``lexicographic 0.05`` (:meth:`benchmarks.harness.policies.PolicyKind.short_label`)."""
+    ``lexicographic 0.05`` (:meth:`benchmarks.policies.kinds.PolicyKind.short_label`)."""
     options = {p: getattr(row, p, None) for p in POLICY_PARAMETERS}
     return POLICIES[row.policy].short_label(options)
 

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 from matplotlib.transforms import Bbox
 
-from benchmarks.harness.policies import SOLVING_POLICIES
+from benchmarks.policies.kinds import SOLVING_POLICIES
 from benchmarks.harness.scores import input_labels, radius_text, scenario_radius_m
 from formulations.scenario import Scenario
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.harness.policies import PLAIN_POLICIES
+from benchmarks.policies.kinds import PLAIN_POLICIES
 from benchmarks.studies.contracts import tolerances
 from benchmarks.studies.files import FIRST_MINIMA_CSV
 from formulations.errors import ConfigError

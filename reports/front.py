@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.harness.policies import PLAIN_POLICIES, POLICIES
+from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES
 from benchmarks.harness.scores import input_labels
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario

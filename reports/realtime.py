@@ -15,7 +15,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.harness.policies import SOLVING_POLICIES
+from benchmarks.policies.kinds import SOLVING_POLICIES
 from reports.common import plural
 from solvers.registry import REGISTRY
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
+from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.score_catalogue import column
 from benchmarks.harness.store import load_results
 from benchmarks.studies.files import (

@@ -19,7 +19,8 @@ import typing
 from dataclasses import dataclass
 from typing import Any
 
-from solvers.registry import SolverSpec, describe_type, solver_class
+from solvers.option_types import describe_type
+from solvers.registry import SolverSpec, solver_class
 
 NO_UNIT = "-"
 """The unit of an option that is not a quantity (a switch, a name) or declares none."""

@@ -2,29 +2,23 @@
 
 Wherever a registered name is accepted, so is a plugin (``package.module:ClassName`` or
 ``path/to/file.py:ClassName``, see :mod:`solvers.plugins`): :func:`check_solver_name` and
-:func:`make_solver` take both.
-
-Besides making solvers, the registry says what a solver *is* for the run hash
-(:func:`solver_identity`): its spec, its resolved settings and, for code outside this
-repository, a stamp of that code (:func:`solver_source_stamp`).
+:func:`make_solver` take both. What each solver declares about its known failures is data
+(:data:`DECLARED_FAILURES`); its options' types are checked by :mod:`solvers.option_types`
+and its identity for the run hash is :mod:`solvers.provenance`'s.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import importlib
-import importlib.metadata
 import importlib.util
-import types
-import typing
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, TypedDict
 
 from formulations.errors import ConfigError, did_you_mean
 from formulations.problem import Problem
+from formulations.toml_files import read_toml
 from solvers import plugins
 from solvers.base import Solver
 
@@ -158,49 +152,34 @@ tolerance follows it down so that convergence never hides the bias."""
 KKT_SWEEP: tuple[float | dict[str, float], ...] = (1e-2, 1e-4, 1e-6, 1e-8, 1e-10)
 
 
-SQP_GN_FAILURES = (
-    "the Gauss-Newton Hessian ignores the dynamics' curvature weighted by the multipliers "
-    "(which carry the 1e5 position weights), so the SQP converges linearly: measured on "
-    "paper, alpha = 0.5, the KKT residual contracts by 0.94-0.97 per iteration at the "
-    "solves that fail, about 270 iterations from 1e-2 to the 1e-8 tolerance against the "
-    "cap of 100 (45 of 200 solves at the cap, KKT residual there 6e-5 median); a method "
-    "limit, not a defect (sqp with the exact Hessian needs 2-4). On vehicle-otter (no "
-    "sway input; logistic beta = 1, 240 steps) OSQP adds to it: 90 of 240 solves fail and "
-    "the loop converges only at 26.8 s; with qp=hpipm 7 fail (6 at the iteration cap, 1 "
-    "numerical error) and it follows as sqp does (path RMS 18.6 mm against IPOPT's 18.1)"
-)
-PMP_FAILURES = (
-    "measured over 440 Monte-Carlo runs from 3 m off the path, any heading (a larger "
-    "sweep than make bench's): "
-    "once the exact and the Gauss-Newton Newton matrices were both not positive "
-    "definite at a far state and the shift reached its cap (circle-centre, residual "
-    "1.6e3), once a Gauss-Newton phase of 285 steps met the 300-iteration cap (current, "
-    "uncompensated); the shifted previous plan was applied and both runs went on"
-)
-SQP_RTI_FAILURES = (
-    "the real-time iteration takes one full Gauss-Newton QP step per instant without "
-    "globalisation; from the Monte-Carlo starts (3 m off, any heading) its first plans "
-    "predict yaw rates beyond the Euler model's stability limit (3.8 rad/s), the QP's "
-    "gradient reaches 1e9-1e20 and OSQP stops at its 4000-iteration cap or declares the "
-    "scaled QP non-convex (measured on circle-centre, seed 2 of the robustness sweep; the "
-    "1-2 failed solves of current, spline and turning-current at seed 1 were not "
-    "examined); the shifted previous plan is applied. On vehicle-supply (logistic beta = "
-    "1) OSQP ends 'solved inaccurate' at the 4000-iteration cap at step 2 of 20 (primal "
-    "feasibility 0.25 at return), over its full 600 s 87 of 300 solves (the vehicles "
-    "study); sqp, whose OSQP runs to its tolerance, has no failed solve there. On "
-    "vehicle-otter (no sway input; "
-    "logistic beta = 1) OSQP does not converge on the first QPs (835 to 8000 iterations, "
-    "the cap reached): 20 of 240 solves fail, all in the first 5 s, and the loop settles "
-    "at the path's start with v_s = 0 (mean surge -0.001 m/s); with qp=hpipm or "
-    "qp=riccati every solve succeeds and it follows the path (path RMS 16.7 mm, speed RMS "
-    "0.114 m/s; IPOPT 18.1 mm, 0.141 m/s; path RMS after convergence within 5 cm)"
-)
-CGMRES_STALLS = (
-    "C/GMRES continues the input sequence instead of iterating to convergence; its "
-    "instants count as stalls where the fraction-to-boundary rule cuts the update at "
-    "an active bound (docs/solvers.md)"
-)
-"""The measured reasons for failed solves that the methods explain (``failure_reason``)."""
+DECLARED_FAILURES = Path(__file__).with_name("declared_failures.toml")
+"""Each solver's declared ``failure_reason`` and ``nonconformance`` (data, by solver name)."""
+
+
+class Declared(TypedDict, total=False):
+    """A solver's entry of :data:`DECLARED_FAILURES` (the :class:`SolverSpec` fields)."""
+
+    failure_reason: str
+    nonconformance: str
+
+
+@cache
+def _declared_failures() -> dict[str, Declared]:
+    doc = read_toml(DECLARED_FAILURES, "solvers", DECLARED_FAILURES.name)
+    for name, entry in doc.items():
+        keys = set(Declared.__annotations__)
+        if not isinstance(entry, dict) or set(entry) - keys \
+                or not all(isinstance(v, str) for v in entry.values()):  # fmt: skip
+            raise ConfigError(f"solvers: {DECLARED_FAILURES.name}: [{name}] takes only "
+                              f"{' and '.join(sorted(keys))} strings")  # fmt: skip
+    return doc
+
+
+def declared(name: str) -> Declared:
+    """The ``failure_reason`` and ``nonconformance`` that :data:`DECLARED_FAILURES` holds
+    for solver ``name`` (empty: it declares neither)."""
+    entry = _declared_failures().get(name, Declared())
+    return Declared(**entry)
 
 
 def register(spec: SolverSpec) -> None:
@@ -234,7 +213,7 @@ register(
         family="barrier-pmp",
         exportable=True,
         contract="barrier",
-        failure_reason=PMP_FAILURES,
+        **declared("pmp"),
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
     )
@@ -266,7 +245,7 @@ register(
         family="barrier-pmp",
         realtime=True,
         contract="barrier",  # a cold solve is the PMP's Newton solve
-        failure_reason=CGMRES_STALLS,
+        **declared("pmp-cgmres"),
         counters={"stalls": "stalled"},
         accuracy_option="gamma",
         accuracy_sweep=BARRIER_SWEEP,
@@ -301,10 +280,7 @@ register(
         family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
-        nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
-        "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
-        "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
-        failure_reason=SQP_GN_FAILURES,
+        **declared("sqp-gn"),
     )
 )
 register(SolverSpec(
@@ -313,7 +289,7 @@ register(SolverSpec(
     {"rti": True, "hessian": "gauss-newton", "name": "sqp-rti", "reinit_defect": 1.0,
      "qp_max_iter": 4000},
     qp_backends=SQP_BACKENDS, qp_backend_names=SQP_BACKEND_NAMES, speed_target_ms=0.5,
-    contract="real-time", family="sqp", realtime=True, failure_reason=SQP_RTI_FAILURES,
+    contract="real-time", family="sqp", realtime=True, **declared("sqp-rti"),
 ))  # fmt: skip
 
 
@@ -330,30 +306,14 @@ register(SolverSpec(
     qp_backend_names="solvers.casadi_nlp:describe_casadi_qps", family="sqp",
     accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
-    nonconformance="from cold starts far from the optimum sqpmethod (exact, indefinite "
-    "Hessian, no convexification) leaves the certified minimum: measured on 20 certified "
-    "instances (one per class), paper-ff and current at alpha 0.99 end 'failed' with inputs "
-    "4e3 ranges outside their bounds, alpha 0.5 5 % above the certified cost, and "
-    "circle-centre 28 % above; warm-started in closed loop it matches IPOPT (0 failures); "
-    "on vehicle-otter (no sway input, logistic beta = 1) 26 of 240 warm-started solves "
-    "fail (19 at the iteration cap, 7 'failed', the first at 2.5 s) and the loop "
-    "converges at 54.8 s against IPOPT's 2.5 s; on vehicle-supply every solve fails "
-    "(1500 of 1500 over the five weightings, Search_Direction_Becomes_Too_Small from the "
-    "cold start half a ship length off the path, and the loop never gets moving: mean surge "
-    "about 0 m/s over the second half)",
-    failure_reason="on vehicle-supply every solve fails (1500 of 1500 over the five "
-    "weightings of the vehicles study): from the cold start half a ship length off the "
-    "path sqpmethod ends Search_Direction_Becomes_Too_Small, and each later warm start is "
-    "the shifted failed plan",
+    **declared("casadi-sqp"),
 ))  # fmt: skip
 register(SolverSpec(
     "acados-rti", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
     "peer: acados SQP-RTI, Gauss-Newton (NONLINEAR_LS), partial condensing HPIPM",
     {"rti": True, "hessian": "gauss-newton", "name": "acados-rti"},
     peer=True, family="sqp", realtime=True, contract="real-time",
-    failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): HPIPM fails "
-    "the Gauss-Newton QPs of steps 7-9 of the transient (acados status 4; no "
-    "globalisation in a real-time iteration); the shifted previous plan is applied",
+    **declared("acados-rti"),
 ))  # fmt: skip
 register(SolverSpec(
     "acados-sqp", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
@@ -362,13 +322,7 @@ register(SolverSpec(
     {"hessian": "exact", "name": "acados-sqp"},
     peer=True, family="sqp", accuracy_option="tol",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
-    failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): at steps 1 "
-    "and 13 the exact Hessian's QP fails on qpOASES and the PROJECT fallback stops at its "
-    "100-iteration cap (it converges linearly); the shifted previous plan is applied",
-    nonconformance="measured on the certified set's cold starts: 1 of the 80 instances "
-    "(circle-centre, fixed 0.99, k05, the vehicle 3 m off the path) fails, status failed, "
-    "at a cost 3.1e-3 (relative) above the certified optimum: qpOASES on the condensed "
-    "exact-Hessian QP fails there and the PROJECT first phase stops at its iteration cap",
+    **declared("acados-sqp"),
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
@@ -376,6 +330,15 @@ register(SolverSpec(
     peer=True, family="interior-point",
     accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
+
+
+def reference_solver() -> str:
+    """The name of the registered solver that declares itself the ``reference`` (the one
+    the others are compared with); a ConfigError unless exactly one does."""
+    names = [name for name, spec in REGISTRY.items() if spec.reference]
+    if len(names) != 1:
+        raise ConfigError(f"solvers: one registered solver must declare reference, got {names}")
+    return names[0]
 
 
 def plugin_spec(target: str) -> SolverSpec:
@@ -458,109 +421,3 @@ def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
     with compiling_for(f"{name} on scenario {problem.scenario.name}"):
         solver.setup(problem)
     return solver
-
-
-REPOSITORY = Path(__file__).resolve().parents[1]
-
-
-def _matches(hint: Any, value: Any) -> bool:
-    """Whether ``value`` fits the annotation ``hint`` (types this checker does not know
-    pass: the solver's own set-up has the last word on them)."""
-    origin = typing.get_origin(hint)
-    if origin is Literal:
-        return value in typing.get_args(hint)
-    if origin in (Union, types.UnionType):
-        return any(_matches(arg, value) for arg in typing.get_args(hint))
-    if hint is type(None):
-        return value is None
-    if hint is bool:
-        return isinstance(value, bool)
-    if hint is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if hint is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if hint is str:
-        return isinstance(value, str)
-    return True
-
-
-def describe_type(hint: Any) -> str:
-    """An option's annotation as the messages and ``solvers`` show it."""
-    if typing.get_origin(hint) is Literal:
-        return "one of " + ", ".join(map(str, typing.get_args(hint)))
-    if isinstance(hint, type):
-        return "none" if hint is type(None) else hint.__name__
-    if typing.get_origin(hint) in (Union, types.UnionType):
-        return " or ".join(describe_type(arg) for arg in typing.get_args(hint))
-    return str(hint)
-
-
-def check_solver_options(name: str, options: dict[str, Any], where: str = "") -> dict[str, Any]:
-    """``options`` checked against the constructor fields of solver ``name``: every key a
-    public field (the registered name excepted), every value of the field's type (an int
-    where a float is expected becomes a float). Then the solver is constructed (not set up),
-    which runs its own checks (e.g. the SQP's QP backend). ``where`` prefixes messages."""
-    spec = check_solver_name(name)
-    cls = solver_class(spec)
-    if spec.plugin or not dataclasses.is_dataclass(cls):  # keywords only: its own checks
-        check_options(spec, options)
-        return dict(options)
-    hints = typing.get_type_hints(cls)
-    fields = sorted(f.name for f in dataclasses.fields(cls)
-                    if not f.name.startswith("_") and f.name != "name")  # fmt: skip
-    prefix = f"{where}: " if where else ""
-    out: dict[str, Any] = {}
-    for key, value in options.items():
-        if key not in fields:
-            raise ConfigError(
-                f"{prefix}unknown option {key!r} for solver {name!r} "
-                f"(known: {', '.join(fields)}){did_you_mean(key, fields)}"
-            )
-        if not _matches(hints[key], value):
-            raise ConfigError(f"{prefix}option {key} of solver {name!r}: expected "
-                              f"{describe_type(hints[key])}, got {value!r}")  # fmt: skip
-        is_float = hints[key] is float and isinstance(value, int)
-        out[key] = float(value) if is_float else value
-    try:
-        cls(**{**spec.options, **out})  # its own checks (values, backends)
-    except ConfigError as exc:
-        raise ConfigError(f"{prefix}{exc}") from None
-    return out
-
-
-@cache
-def _distributions() -> dict[str, list[str]]:
-    return dict(importlib.metadata.packages_distributions())
-
-
-def solver_source_stamp(spec: SolverSpec) -> str:
-    """What stamps a solver's code in the run hash beyond the repository's commit and diff.
-
-    ``repository`` for a module inside this repository (the commit and the diff cover it);
-    for a plugin module outside it, ``DIST VERSION`` when it belongs to an installed
-    distribution, else ``sha256:...`` of its source file. The one place where plugin
-    solvers (``module:Class`` specs) get their code into the hash.
-    """
-    if spec.plugin:  # its digest was taken when it was loaded
-        return f"sha256:{spec.plugin_source}"
-    found = importlib.util.find_spec(spec.module)
-    origin = Path(found.origin).resolve() if found is not None and found.origin else None
-    if origin is None or not origin.is_file():
-        return "unknown"
-    if origin.is_relative_to(REPOSITORY):
-        return "repository"
-    dists = _distributions().get(spec.module.split(".")[0])
-    if dists:
-        return f"{dists[0]} {importlib.metadata.version(dists[0])}"
-    return "sha256:" + hashlib.sha256(origin.read_bytes()).hexdigest()
-
-
-def solver_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
-    """What decides solver ``name`` with ``options``, as plain data for the run hash: its
-    spec, the options given, its resolved ``settings()`` (constructed, not set up) and the
-    stamp of its code."""
-    spec = check_solver_name(name)
-    solver = solver_class(spec)(**{**spec.options, **options})
-    return {"name": name, "module": spec.module, "class": spec.cls,
-            "registered_options": spec.options, "options": options,
-            "settings": solver.settings(), "source": solver_source_stamp(spec)}  # fmt: skip

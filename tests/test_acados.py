@@ -13,6 +13,7 @@ pytest.importorskip("acados_template")
 
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers import compiled
 from solvers.acados_ocp import AcadosSolver, build_library
@@ -71,7 +72,9 @@ def test_rti_step_is_the_gauss_newton_qp_from_the_guess(paper: Problem) -> None:
 
 
 def _loop(problem: Problem, name: str, **options: Any) -> Any:
-    policy = CaseConfig(solver="ipopt", scenario=problem.scenario.name, beta=1.0).build_policy()
+    policy = CaseConfig(
+        solver="ipopt", policy=logistic(1.0), scenario=problem.scenario.name
+    ).policy.build()
     return run_closed_loop(problem, make_solver(name, problem, **options), policy,
                            steps=LOOP_STEPS)  # fmt: skip
 

@@ -14,11 +14,13 @@ from benchmarks.cli.main import build_parser
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.policies.spec import fixed, logistic
 from benchmarks.studies import bench
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
 from benchmarks.studies.horizon import horizon_lines, horizon_study
 from benchmarks.studies.registry import ahead_of_time, describe, select_studies, studies
 from formulations.errors import ConfigError
+from solvers.reference import SolverRef
 
 
 def test_every_stage_command_is_a_valid_command_line() -> None:
@@ -173,10 +175,8 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
 
 
 def test_every_trimmed_horizon_line_says_why() -> None:
-    from benchmarks.harness.cases import solver_label
-
     lines = horizon_lines()
-    trimmed = {solver_label(name, options) for name, options, largest in lines.solvers
+    trimmed = {SolverRef(name, options).label for name, options, largest in lines.solvers
                if largest is not None and largest < max(lines.horizons)}  # fmt: skip
     assert trimmed == set(lines.trimmed) and all(lines.trimmed.values())
 
@@ -189,19 +189,19 @@ def test_labels_are_spelt_as_in_the_configs() -> None:
 
 
 def test_a_relabelled_run_replaces_its_stored_row() -> None:
-    case = CaseConfig("sqp", solver_options={"qp_solver": "daqp"}, policy="logistic", beta=1.0)
+    case = CaseConfig("sqp", policy=logistic(1.0), solver_options={"qp_solver": "daqp"})
     assert case.label() == "sqp[qp=daqp]/logistic(beta=1)/paper"
     old = "sqp[qp_solver=daqp]/logistic(beta=1)/paper"
     other = "pmp/logistic(beta=1)/paper"
     rows = {old: {"key": old}, other: {"key": other}}
     assert _renamed(rows, [case]) == [old]
-    pmp = CaseConfig("pmp", policy="logistic", beta=1.0)
+    pmp = CaseConfig("pmp", policy=logistic(1.0))
     assert _renamed(rows, [pmp]) == []
 
 
 def test_the_suite_starts_each_worker_on_another_solver() -> None:
-    cases = [CaseConfig(s, policy="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
-    order = [(c.solver, c.alpha) for c in interleaved(cases)]
+    cases = [CaseConfig(s, policy=fixed(a)) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
+    order = [(c.solver, c.policy.get("alpha")) for c in interleaved(cases)]
     assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from benchmarks.studies.certificates import KKT_TOL, MULTIPLIER_FLOOR, Certifier
 from benchmarks.studies.certified_set import (
     DATA,
@@ -126,8 +127,9 @@ def _stored_plan(cset: CertifiedSet) -> Plan:
 
 def test_the_reference_closed_loop_reproduces(cset: CertifiedSet) -> None:
     ref = cset.closed_loops["paper"]
-    summary, _, _ = run_case(CaseConfig(solver="ipopt", policy="logistic", beta=ref["beta"],
-                                        scenario="paper"))  # fmt: skip
+    summary, _, _ = run_case(
+        CaseConfig(solver="ipopt", policy=logistic(ref["beta"]), scenario="paper")
+    )
     assert summary["path_rms_m"] == pytest.approx(ref["path_rms_m"], rel=1e-9)
     assert summary["speed_mean"] == pytest.approx(ref["speed_mean"], rel=1e-9)
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from tests.tolerances import (
     ABSOLUTE_SURGE_MAX,
     ALPHA_FINAL_MAX,
@@ -16,12 +17,12 @@ from tests.tolerances import (
 
 @pytest.fixture(scope="module")
 def paper_run() -> tuple[dict, object, object]:
-    return run_case(CaseConfig(solver="ipopt", policy="logistic", beta=1.0, scenario="paper"))
+    return run_case(CaseConfig(solver="ipopt", policy=logistic(1.0), scenario="paper"))
 
 
 @pytest.fixture(scope="module")
 def ff_run() -> tuple[dict, object, object]:
-    return run_case(CaseConfig(solver="ipopt", policy="logistic", beta=1.0, scenario="paper-ff"))
+    return run_case(CaseConfig(solver="ipopt", policy=logistic(1.0), scenario="paper-ff"))
 
 
 def test_paper_converges_and_stays(paper_run: tuple) -> None:

@@ -12,6 +12,7 @@ import pytest
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.current_observer import CurrentObserver
 from benchmarks.harness.plant import Plant
+from benchmarks.policies.spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import PlantDisturbance, load_scenario, scenario_from_mapping
@@ -72,7 +73,7 @@ def test_estimate_current_is_validated() -> None:
 def test_with_the_estimate_the_vehicle_converges_under_current() -> None:
     """Without the estimate the 0.2 m/s current leaves a steady offset above 5 cm; with it
     pmp converges as fast as on the undisturbed paper-ff, to a path RMS within twice it."""
-    runs = {s: run_case(CaseConfig(solver="pmp", scenario=s, steps=100, beta=1.0))[0]
+    runs = {s: run_case(CaseConfig(solver="pmp", policy=logistic(1.0), scenario=s, steps=100))[0]
             for s in ("paper-ff", "current", "current-ofs", "turning-current-ofs")}  # fmt: skip
     assert runs["current"]["convergence_time_s"] is None
     nominal = runs["paper-ff"]

@@ -11,6 +11,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, initial_state, run_case
 from benchmarks.harness.plant import Plant
+from benchmarks.policies.spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import (
@@ -58,9 +59,15 @@ def test_noise_is_seeded_and_never_touches_the_truth() -> None:
 
 
 def test_noisy_runs_reproduce_by_seed() -> None:
-    one = run_case(CaseConfig(solver="pmp", beta=1.0, scenario="noise", steps=20, seed=3))[1]
-    two = run_case(CaseConfig(solver="pmp", beta=1.0, scenario="noise", steps=20, seed=3))[1]
-    other = run_case(CaseConfig(solver="pmp", beta=1.0, scenario="noise", steps=20, seed=4))[1]
+    one = run_case(
+        CaseConfig(solver="pmp", policy=logistic(1.0), scenario="noise", steps=20, seed=3)
+    )[1]
+    two = run_case(
+        CaseConfig(solver="pmp", policy=logistic(1.0), scenario="noise", steps=20, seed=3)
+    )[1]
+    other = run_case(
+        CaseConfig(solver="pmp", policy=logistic(1.0), scenario="noise", steps=20, seed=4)
+    )[1]
     timing = ["solve_time_s"]  # wall time is the only thing allowed to differ
     assert one.drop(columns=timing).equals(two.drop(columns=timing))
     assert not np.allclose(one.x.to_numpy(), other.x.to_numpy())
@@ -98,8 +105,9 @@ def test_plant_table_in_a_scenario_file() -> None:
 
 def test_monte_carlo_initial_states_are_seeded_draws() -> None:
     scenario = load_scenario("paper-ff")
-    cases = [CaseConfig(solver="pmp", beta=1.0, scenario="paper-ff", seed=k, initial_offset_m=3.0,
-                        initial_heading="any") for k in range(200)]  # fmt: skip
+    cases = [CaseConfig(solver="pmp", policy=logistic(1.0), scenario="paper-ff", seed=k,
+                        initial_offset_m=3.0, initial_heading="any")
+             for k in range(200)]  # fmt: skip
     states = np.array([initial_state(c, scenario) for c in cases])
     offsets = np.hypot(states[:, 0] - 0.5, states[:, 1])
     assert offsets.max() <= 3.0 and offsets.max() > 2.8  # fills the disc
@@ -107,8 +115,8 @@ def test_monte_carlo_initial_states_are_seeded_draws() -> None:
     assert len({tuple(s) for s in states}) == 200
     again = dataclasses.replace(cases[5])
     assert initial_state(cases[5], scenario) == initial_state(again, scenario)
-    nominal = CaseConfig(solver="pmp", beta=1.0, scenario="paper-ff", seed=5)
+    nominal = CaseConfig(solver="pmp", policy=logistic(1.0), scenario="paper-ff", seed=5)
     assert initial_state(nominal, scenario) == scenario.initial_state
     assert cases[0].label().endswith("/seed=0")
     with pytest.raises(ConfigError, match="initial_offset_m"):
-        CaseConfig(solver="pmp", beta=1.0, initial_offset_m=-1.0)
+        CaseConfig(solver="pmp", policy=logistic(1.0), initial_offset_m=-1.0)

@@ -22,6 +22,7 @@ from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig
 from benchmarks.harness.environment import code_stamp
 from benchmarks.harness.suite import Task, execute_case, run_hash
 from benchmarks.harness.suite_config import _KEYS, CONFIG_DIR, load_suite_config
+from benchmarks.policies.spec import logistic
 from formulations.paths import PATH_KINDS
 from formulations.scenario import (
     _TOP_KEYS,
@@ -311,7 +312,7 @@ def test_every_summary_key_and_step_column_is_documented(tmp_path: Path) -> None
 
 def test_every_results_column_is_documented() -> None:
     """The row and the trace that a suite stores for one run (3 steps)."""
-    case = CaseConfig(solver="ipopt", steps=3, beta=1.0)
+    case = CaseConfig(solver="ipopt", policy=logistic(1.0), steps=3)
     outcome = execute_case(Task(case, run_hash(case), code_stamp()))
     spans = code_spans(page("outputs.md"))
     assert set(outcome.row) - spans == set()

@@ -18,6 +18,7 @@ import pytest
 from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig, run_case
 from benchmarks.harness.io import write_json
 from benchmarks.harness.scores import path_distance
+from benchmarks.policies.spec import logistic
 from formulations.scenario import load_scenario
 from reports.render import export_timing_table
 from solvers.registry import REGISTRY, solver_instance
@@ -55,7 +56,7 @@ def test_exported_closed_loop_equals_the_python_one(tmp_path: Path, solver: str)
     assert "median" in run.stdout and "max" in run.stdout
     c = pd.read_csv(out / "steps.csv")
     assert list(c.columns) == STEP_COLUMNS
-    _, py, _ = run_case(CaseConfig(solver=solver, policy="logistic", beta=1.0))
+    _, py, _ = run_case(CaseConfig(solver=solver, policy=logistic(1.0)))
     assert len(c) == len(py) == 201
     np.testing.assert_allclose(c[STATES].to_numpy(), py[STATES].to_numpy(), rtol=0,
                                atol=EXPORT_TRAJECTORY_ABS)  # fmt: skip

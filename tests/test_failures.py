@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.registry import REGISTRY, SolverSpec, register
@@ -93,8 +94,9 @@ def test_nan_inputs_stop_the_run_as_diverged(paper: Problem) -> None:
 def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: None) -> None:
     from benchmarks.harness.cases import CaseConfig, run_case
 
-    summary, steps, _ = run_case(CaseConfig(solver="faulty", beta=1.0, steps=10,
-                                            solver_options={"nan_on": 3}))  # fmt: skip
+    summary, steps, _ = run_case(
+        CaseConfig(solver="faulty", policy=logistic(1.0), steps=10, solver_options={"nan_on": 3})
+    )
     assert summary["status"] == "diverged"
     assert len(steps) == 4
 
@@ -146,7 +148,7 @@ def test_outcomes_read_consistently(faulty_registered: None) -> None:
     from benchmarks.harness.cases import CaseConfig, run_case
 
     def outcome(**options: object) -> dict[str, object]:
-        case = CaseConfig(solver="faulty", beta=1.0, steps=30, solver_options=options)
+        case = CaseConfig(solver="faulty", policy=logistic(1.0), steps=30, solver_options=options)
         summary = run_case(case)[0]
         return {k: summary[k] for k in ("status", "success", "failures", "message",
                                         "convergence_time_s")}  # fmt: skip

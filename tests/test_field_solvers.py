@@ -14,6 +14,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from formulations.weights import FixedWeight
 from solvers.base import Solver, Status
@@ -75,7 +76,7 @@ def test_reaches_ipopt_optimum_from_seeded_states(paper: Problem, references: li
 
 @pytest.fixture(scope="module")
 def ipopt_loops() -> dict[str, dict[str, Any]]:
-    return {s: run_case(CaseConfig(solver="ipopt", scenario=s, beta=1.0))[0]
+    return {s: run_case(CaseConfig(solver="ipopt", policy=logistic(1.0), scenario=s))[0]
             for s in ("paper", "paper-ff")}  # fmt: skip
 
 
@@ -87,7 +88,9 @@ def test_closed_loop_scores(ipopt_loops: dict[str, dict[str, Any]], label: str,
     """Logistic beta = 1, 20 s: IPOPT's scores (the real-time variants: converged, no
     failed solve, path RMS within 10 % of IPOPT's)."""
     name, options = {**CONVERGED, **REAL_TIME}[label]
-    ours = run_case(CaseConfig(solver=name, scenario=scenario, solver_options=options, beta=1.0))[0]
+    ours = run_case(
+        CaseConfig(solver=name, policy=logistic(1.0), scenario=scenario, solver_options=options)
+    )[0]
     ref = ipopt_loops[scenario]
     assert ours["failures"] == 0 and ours["violations"] == 0
     assert ours["convergence_time_s"] is not None

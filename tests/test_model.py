@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.plant import rk4_step
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from formulations.scenario import Scenario
 from tests.tolerances import FD_REL
@@ -135,7 +136,7 @@ def test_a_vehicle_scaled_k_times_with_its_thrust_follows_the_same_path(tmp_path
              f"R2 = [{1e-3 / k**2}, {1e-3 / k**2}, {1e-3 / k**2}, 1e-3]"]  # fmt: skip
     scaled = tmp_path / "double.toml"
     scaled.write_text("\n".join(lines) + "\n")
-    runs = [run_case(CaseConfig(solver="pmp", beta=1.0, scenario=sc, steps=40))[1]
+    runs = [run_case(CaseConfig(solver="pmp", policy=logistic(1.0), scenario=sc, steps=40))[1]
             for sc in ("paper", str(scaled))]  # fmt: skip
     base, big = runs
     assert np.max(np.abs(base[["x", "y", "psi", "u"]].to_numpy()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers.registry import make_solver
 from tests.conftest import seeded_states
@@ -45,8 +46,12 @@ def test_peer_cold_start_forgets_the_previous_solve(paper: Problem, dompc) -> No
 
 @pytest.mark.parametrize("scenario", ["paper", "paper-ff"])
 def test_peer_closed_loop_scores_equal_ipopts(scenario: str) -> None:
-    ours = run_case(CaseConfig(solver="ipopt", beta=1.0, scenario=scenario, steps=60))[0]
-    peer = run_case(CaseConfig(solver="dompc", beta=1.0, scenario=scenario, steps=60))[0]
+    ours = run_case(CaseConfig(solver="ipopt", policy=logistic(1.0), scenario=scenario, steps=60))[
+        0
+    ]
+    peer = run_case(CaseConfig(solver="dompc", policy=logistic(1.0), scenario=scenario, steps=60))[
+        0
+    ]
     assert peer["failures"] == 0 and peer["violations"] == 0
     assert peer["convergence_time_s"] == ours["convergence_time_s"]
     assert peer["path_rms_m"] == pytest.approx(ours["path_rms_m"], rel=1e-4)

@@ -8,6 +8,7 @@ import dataclasses
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from benchmarks.studies.physical_limit import minimum_time
 from formulations.scenario import PlantDisturbance, load_scenario
 
@@ -26,7 +27,7 @@ def test_limit_is_reached_by_the_plant(paper_limit) -> None:  # type: ignore[no-
 
 def test_no_controller_beats_the_limit(paper_limit) -> None:  # type: ignore[no-untyped-def]
     for solver in ("ipopt", "pmp"):
-        summary = run_case(CaseConfig(solver=solver, beta=1.0, steps=30))[0]
+        summary = run_case(CaseConfig(solver=solver, policy=logistic(1.0), steps=30))[0]
         assert summary["convergence_time_s"] >= paper_limit.time_s
 
 

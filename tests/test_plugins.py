@@ -12,9 +12,11 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import run_hash, run_suite
-from benchmarks.harness.suite_config import load_suite_config, parse_solver, split_specs
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.policies.spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import Problem
+from solvers.reference import SolverRef, split_refs
 from solvers.registry import check_solver_name, make_solver
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +60,7 @@ def test_editing_a_plugin_changes_its_runs_identity(tmp_path: Path) -> None:
     """A stored run of a plugin is redone when the plugin's file changes."""
     copy = tmp_path / "mine.py"
     shutil.copy(ROOT / "examples" / "single_shooting.py", copy)
-    case = CaseConfig(solver=f"{copy}:SingleShootingSolver", steps=5, beta=1.0)
+    case = CaseConfig(solver=f"{copy}:SingleShootingSolver", policy=logistic(1.0), steps=5)
     before = run_hash(case)
     copy.write_text(copy.read_text() + "\n# edited\n")
     assert run_hash(case) != before
@@ -70,10 +72,10 @@ def test_make_solver_takes_plugins_and_checks_their_options(paper: Problem) -> N
     assert solver.name == "single-shooting" and solver.settings()["tol"] == 1e-9
     with pytest.raises(ConfigError, match="takes no option 'colour'"):
         make_solver(MODULE_SPEC, paper, colour="red")
-    assert parse_solver(f"{FILE_SPEC}[tol=1e-6,restarts=2]") == (
+    assert SolverRef.parse(f"{FILE_SPEC}[tol=1e-6,restarts=2]") == SolverRef(
         FILE_SPEC, {"tol": 1e-6, "restarts": 2},
     )  # fmt: skip
-    assert split_specs(f"ipopt, sqp[qp=daqp,kkt_tol=1e-6],{MODULE_SPEC}") == [
+    assert split_refs(f"ipopt, sqp[qp=daqp,kkt_tol=1e-6],{MODULE_SPEC}") == [
         "ipopt", "sqp[qp=daqp,kkt_tol=1e-6]", MODULE_SPEC,
     ]  # fmt: skip
 

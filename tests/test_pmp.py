@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers.barrier import barrier_model
 from solvers.base import Solver, Status
@@ -134,7 +135,7 @@ def test_returned_inputs_strictly_inside_and_stationary(paper: Problem, name: st
 def closed_loops() -> dict[str, dict]:
     out = {}
     for solver in ("ipopt", "pmp", "pmp-rt", "pmp-cgmres"):
-        out[solver] = run_case(CaseConfig(solver=solver, policy="logistic", beta=1.0))[0]
+        out[solver] = run_case(CaseConfig(solver=solver, policy=logistic(1.0)))[0]
     return out
 
 

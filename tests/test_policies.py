@@ -7,12 +7,13 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
-from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS
-from benchmarks.harness.solving_policies import (
+from benchmarks.policies.kinds import POLICIES, POLICY_PARAMETERS
+from benchmarks.policies.solving import (
     InstantSolves,
     LexicographicWeight,
     StabilizingWeight,
 )
+from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
@@ -137,24 +138,29 @@ def test_pmp_has_no_constraint_row(paper: Problem, pmp) -> None:  # type: ignore
 
 def test_policies_through_a_case() -> None:
     """The case layer: labels, summary fields, several solves per step recorded."""
-    case = CaseConfig(solver="pmp", policy="stabilizing", beta=10.0, slack=0.05, steps=5)
+    case = CaseConfig(
+        solver="pmp", policy=PolicySpec.of("stabilizing", beta=10.0, slack=0.05), steps=5
+    )
     assert case.label() == "pmp/stabilizing(beta=10,slack=0.05)/paper"
     summary, _, _ = run_case(case)
     assert summary["beta"] == 10.0 and summary["slack"] == 0.05
     assert summary["solves_per_step"] >= 1.0
     assert {"value_increases", "weight_increases", "value_increase_max"} <= set(summary)
-    lex, _, _ = run_case(CaseConfig(solver="ipopt", policy="lexicographic", eps=0.1, steps=3))
+    lex, _, _ = run_case(
+        CaseConfig(solver="ipopt", policy=PolicySpec.of("lexicographic", eps=0.1), steps=3)
+    )
     assert lex["eps"] == 0.1 and lex["solves_per_step"] == 2.0
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"policy": "stabilizing", "beta": -1.0}, "beta"),
-    ({"policy": "stabilizing", "beta": 10.0, "slack": 1.5}, "slack"),
-    ({"policy": "lexicographic", "eps": 0.0}, "eps"),
+@pytest.mark.parametrize(("kind", "params", "message"), [
+    ("stabilizing", {"beta": -1.0}, "beta"),
+    ("stabilizing", {"beta": 10.0, "slack": 1.5}, "slack"),
+    ("lexicographic", {"eps": 0.0}, "eps"),
+    ("logistic", {"beta": 1.0, "colour": 2.0}, "colour: not a policy option"),
 ])  # fmt: skip
-def test_bad_policy_parameters(kwargs: dict[str, object], message: str) -> None:
+def test_bad_policy_parameters(kind: str, params: dict[str, float], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
-        CaseConfig(solver="pmp", **kwargs).build_policy()  # type: ignore[arg-type]
+        PolicySpec(kind, params)
 
 
 RULES = [(kind, option) for kind in POLICIES for option in POLICY_PARAMETERS]
@@ -168,15 +174,16 @@ def test_each_policy_takes_its_options_and_refuses_the_others(kind: str, option:
     needed = {o: 0.5 for o in spec.required}
     value = {"alpha": 0.3, "beta": 3.0, "eps": 0.1, "slack": 0.02}[option]
     if option in spec.takes:
-        case = CaseConfig(solver="pmp", policy=kind, **{**needed, option: value})  # type: ignore[arg-type]
-        assert getattr(case, option) == value and case.parameters()[option] == value
+        case = CaseConfig(solver="pmp", policy=PolicySpec(kind, {**needed, option: value}))
+        assert case.policy.get(option) == value and case.identity()[option] == value
         for other in set(POLICY_PARAMETERS) - set(spec.takes):
-            assert getattr(case, other) is None and other not in case.identity()
+            assert case.policy.get(other) is None and other not in case.identity()
+            assert case.policy.columns()[other] is None
     else:
         with pytest.raises(ConfigError, match=f"^{option}: does not apply to policy {kind}"):
-            CaseConfig(solver="pmp", policy=kind, **{**needed, option: value})  # type: ignore[arg-type]
+            PolicySpec(kind, {**needed, option: value})
     for required in spec.required:
         with pytest.raises(ConfigError, match=f"^{required}: required with policy {kind}"):
-            CaseConfig(solver="pmp", policy=kind)  # type: ignore[arg-type]
+            PolicySpec(kind)
     for optional, default in spec.defaults.items():
-        assert getattr(CaseConfig(solver="pmp", policy=kind, **needed), optional) == default  # type: ignore[arg-type]
+        assert PolicySpec(kind, needed).get(optional) == default

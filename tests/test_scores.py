@@ -15,6 +15,7 @@ from benchmarks.harness.scores import (
     path_progress,
     score_run,
 )
+from benchmarks.policies.spec import fixed, logistic
 from formulations.paths import Circle, Sinusoid
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
@@ -112,12 +113,12 @@ def test_a_run_that_reaches_its_path_and_stands_still_is_not_a_success() -> None
     """The case that motivated the criterion: C/GMRES at alpha = 0.99 on paper reaches the
     path within a second and then stays put (its continuation step is cut to nothing by the
     fraction-to-boundary rule at every step); IPOPT on the same weighting moves on."""
-    stalled, _, _ = run_case(CaseConfig("pmp-cgmres", policy="fixed", alpha=0.99))
+    stalled, _, _ = run_case(CaseConfig("pmp-cgmres", policy=fixed(0.99)))
     assert stalled["convergence_time_s"] is not None and stalled["violations"] == 0
     assert abs(stalled["path_progress"]) < 0.05
     assert not stalled["success"]
     assert "of the desired speed" in stalled["message"]
-    moving, _, _ = run_case(CaseConfig("ipopt", policy="fixed", alpha=0.99))
+    moving, _, _ = run_case(CaseConfig("ipopt", policy=fixed(0.99)))
     assert moving["path_progress"] > 0.2 and moving["success"]
 
 
@@ -126,8 +127,8 @@ def test_a_late_solve_is_a_timing_figure_not_a_failure() -> None:
     success with the same scores as the solver without the sleep; only its timing figures
     (the worst step, the late decision, ``realtime_ok``) show the late step."""
     slow_spec = "tests.plugins.slow_solvers:OneSlowSolve"
-    slow, _, _ = run_case(CaseConfig(slow_spec, policy="logistic", beta=1.0, steps=30))
-    plain, _, _ = run_case(CaseConfig("pmp", policy="logistic", beta=1.0, steps=30))
+    slow, _, _ = run_case(CaseConfig(slow_spec, policy=logistic(1.0), steps=30))
+    plain, _, _ = run_case(CaseConfig("pmp", policy=logistic(1.0), steps=30))
     assert slow["success"] and slow["status"] == "ok"
     assert slow["solve_max_ms"] >= 150.0
     assert slow["deadline_misses"] >= 1 and slow["realtime_ok"] is False

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import fixed, logistic
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
@@ -175,15 +176,20 @@ def test_daqp_on_the_sparse_qp_converges_in_closed_loop() -> None:
     """DAQP on the unscaled sparse QP stalled (steps of 1e-8 of the input range, 181 of 200
     solves at the iteration cap on paper-ff, alpha = 0.99); with the inputs scaled, the
     first 10 steps converge as with OSQP."""
-    case = CaseConfig(solver="sqp", policy="fixed", alpha=0.99, scenario="paper-ff", steps=10,
-                      solver_options={"qp_solver": "daqp"})  # fmt: skip
+    case = CaseConfig(
+        solver="sqp",
+        policy=fixed(0.99),
+        scenario="paper-ff",
+        steps=10,
+        solver_options={"qp_solver": "daqp"},
+    )
     summary = run_case(case)[0]
     assert summary["failures"] == 0 and summary["iterations_median"] <= 8
 
 
 @pytest.fixture(scope="module")
 def closed_loops() -> dict[str, dict]:
-    return {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0))[0]
+    return {s: run_case(CaseConfig(solver=s, policy=logistic(1.0)))[0]
             for s in ("ipopt", "sqp", "sqp-rti")}  # fmt: skip
 
 
@@ -208,8 +214,8 @@ def test_rti_reinitialises_drifted_shooting_nodes() -> None:
     steps, then QPs declared infeasible); with it few QPs fail and the run succeeds."""
     from benchmarks.harness.cases import CaseConfig, run_case
 
-    far = {"scenario": "circle-centre", "beta": 1.0, "seed": 0, "initial_offset_m": 3.0,
-           "initial_heading": "any"}  # fmt: skip
+    far = {"scenario": "circle-centre", "policy": logistic(1.0), "seed": 0,
+           "initial_offset_m": 3.0, "initial_heading": "any"}  # fmt: skip
     safe = run_case(CaseConfig(solver="sqp-rti", **far))[0]  # type: ignore[arg-type]
     assert safe["success"] and safe["failures"] <= 3 and safe["violations"] == 0
     raw = run_case(CaseConfig(solver="sqp-rti", solver_options={"reinit_defect": float("inf")},

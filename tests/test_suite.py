@@ -13,10 +13,13 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import Plan, run_hash, run_suite
-from benchmarks.harness.suite_config import load_suite_config, parse_solver
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.policies.spec import fixed, logistic
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario, scenario_to_toml
-from solvers.registry import REGISTRY, SolverSpec, register, solver_source_stamp
+from solvers.provenance import solver_source_stamp
+from solvers.reference import SolverRef, respell
+from solvers.registry import REGISTRY, SolverSpec, register
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,22 +35,30 @@ def _config(tmp_path: Path, solvers: str, steps: int = 15, name: str = "c.toml")
     return f
 
 
-def test_solver_specs() -> None:
-    assert parse_solver("sqp[qp=daqp]") == ("sqp", {"qp_solver": "daqp"})
-    assert parse_solver("pmp[max_iter=3,realtime=true]") == (
-        "pmp",
-        {"max_iter": 3, "realtime": True},
+def test_solver_references() -> None:
+    assert SolverRef.parse("sqp[qp=daqp]") == SolverRef("sqp", {"qp_solver": "daqp"})
+    assert SolverRef.parse("pmp[max_iter=3,realtime=true]") == SolverRef(
+        "pmp", {"max_iter": 3, "realtime": True}
     )
-    assert parse_solver("sqp-rti[reinit_defect=2]") == ("sqp-rti", {"reinit_defect": 2.0})
-    assert parse_solver("sqp[qp_max_iter=none]") == ("sqp", {"qp_max_iter": None})
+    assert SolverRef.parse("sqp-rti[reinit_defect=2]").options == {"reinit_defect": 2.0}
+    assert SolverRef.parse("sqp[qp_max_iter=none]").options == {"qp_max_iter": None}
+    assert (
+        SolverRef.parse(" sqp[qp_solver=daqp,kkt_tol=1e-6] ").label == "sqp[kkt_tol=1e-06,qp=daqp]"
+    )
+    assert SolverRef("sqp", {"qp_solver": "daqp"}) != SolverRef("sqp")
+    assert len({SolverRef("pmp"), SolverRef("pmp", {})}) == 1
     with pytest.raises(ConfigError, match="unknown option 'colour' for solver 'pmp'"):
-        parse_solver("pmp[colour=red]")
+        SolverRef.parse("pmp[colour=red]")
     with pytest.raises(ConfigError, match="unknown solver 'pmq'"):
-        parse_solver("pmq")
+        SolverRef.parse("pmq")
     with pytest.raises(ConfigError, match="qp_solver: unknown or not installed 'daqpp'"):
-        parse_solver("sqp[qp=daqpp]")
+        SolverRef.parse("sqp[qp=daqpp]")
     with pytest.raises(ConfigError, match="expected one of gauss-newton, exact, got 'newton'"):
-        parse_solver("sqp[hessian=newton]")
+        SolverRef.parse("sqp[hessian=newton]")
+    with pytest.raises(ConfigError, match=r"^--solver: malformed solver entry"):
+        SolverRef.parse("sqp[qp=daqp", "--solver")
+    with pytest.raises(ConfigError, match="malformed option 'qp'"):
+        SolverRef.parse("sqp[qp]")
 
 
 def test_shipped_configs_expand() -> None:
@@ -55,8 +66,7 @@ def test_shipped_configs_expand() -> None:
     # 16 variants of the suite's own solvers and 6 peers x 5 paper weightings, plus
     # 3 policies x 3 solvers; x 2 scenarios
     assert len(default.cases) == (22 * 5 + 3 * 3) * 2
-    solving = {c.solver_label() for c in default.cases if c.policy != "fixed"
-               and c.policy != "logistic"}  # fmt: skip
+    solving = {c.solver_label() for c in default.cases if c.policy.solving}
     assert solving == {"ipopt", "pmp", "sqp"}
     assert len(load_suite_config("quick").cases) == 20  # 10 solvers x 2 scenarios
     for name in ("scenarios", "robustness", "speed", "parity"):
@@ -154,12 +164,11 @@ def test_the_hash_covers_values_not_paths(tmp_path: Path) -> None:
     spelt.write_text(scenario_to_toml(load_scenario("paper")))
 
     def h(**kw: Any) -> str:
-        beta = {"beta": 1.0} if kw.get("policy", "logistic") == "logistic" else {}
-        return run_hash(CaseConfig(**{"solver": "pmp", **beta, **kw}))
+        return run_hash(CaseConfig(**{"solver": "pmp", "policy": logistic(1.0), **kw}))
 
     assert h(scenario=str(first)) == h(scenario=str(second))
     assert h(scenario=str(spelt)) == h(scenario="paper")
-    variants = [h(), h(beta=2.0), h(policy="fixed", alpha=0.5), h(seed=1), h(steps=5),
+    variants = [h(), h(policy=logistic(2.0)), h(policy=fixed(0.5)), h(seed=1), h(steps=5),
                 h(solver_options={"max_iter": 50}), h(solver="pmp-rt"),
                 h(scenario="paper-ff"), h(scenario=str(first))]  # fmt: skip
     assert len(set(variants)) == len(variants)
@@ -181,10 +190,10 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
     try:
         stamp = solver_source_stamp(spec)
         assert stamp.startswith("sha256:")
-        before = run_hash(CaseConfig(solver="mine", beta=1.0))
+        before = run_hash(CaseConfig(solver="mine", policy=logistic(1.0)))
         plugin.write_text(source + "# tuned\n")
         assert solver_source_stamp(spec) != stamp
-        assert run_hash(CaseConfig(solver="mine", beta=1.0)) != before
+        assert run_hash(CaseConfig(solver="mine", policy=logistic(1.0))) != before
     finally:
         REGISTRY.pop("mine", None)
     assert solver_source_stamp(REGISTRY["pmp"]) == "repository"
@@ -192,20 +201,19 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
 
 def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
     from benchmarks.gate.perf_check import compare_deterministic, compare_stored, respelt
-    from benchmarks.harness.cases import respell_label, solver_label
 
-    assert solver_label("sqp", {"qp_solver": "daqp"}) == "sqp[qp=daqp]"
+    assert SolverRef("sqp", {"qp_solver": "daqp"}).label == "sqp[qp=daqp]"
     old = "sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper"
-    assert respell_label(old) == "sqp-rti[qp=hpipm]/logistic(beta=1)/paper"
-    assert respell_label("micro:test_warm_solve[pmp]") == "micro:test_warm_solve[pmp]"
+    assert respell(old) == "sqp-rti[qp=hpipm]/logistic(beta=1)/paper"
+    assert respell("micro:test_warm_solve[pmp]") == "micro:test_warm_solve[pmp]"
     # a baseline recorded under the long spelling still gates the same run
-    current = {"deterministic": {respell_label(old): {"failures": 3.0}},
+    current = {"deterministic": {respell(old): {"failures": 3.0}},
                "timing": {"suite:sqp-rti[qp=hpipm]": 2.0}}  # fmt: skip
     baseline = {"deterministic": {old: {"failures": 0.0}},
                 "timing": {"suite:sqp-rti[qp_solver=hpipm]": 1.0}}  # fmt: skip
     gates = compare_deterministic(current, baseline) + compare_stored(current, baseline)
     failed = [g.name for g in gates if not g.ok]
-    assert failed == [f"{respell_label(old)} failures",
+    assert failed == [f"{respell(old)} failures",
                       "suite:sqp-rti[qp=hpipm] time / calibration"]  # fmt: skip
     # and the paired gate's recorded tolerances and reference samples likewise
     assert respelt({"suite:sqp[qp_solver=daqp-condensed]": 1.1}) == {

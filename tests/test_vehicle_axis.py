@@ -17,6 +17,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, scenario_radius_m
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import CONFIG_DIR, load_suite_config
+from benchmarks.policies.spec import logistic
 from benchmarks.studies.registry import core_names, study_names
 from formulations.errors import ConfigError
 from formulations.named_vehicles import NAMED_VEHICLES, SUPPLY_LENGTH
@@ -82,7 +83,7 @@ def test_a_scenarios_vehicle_is_its_prediction_vehicle(tmp_path: Path) -> None:
     assert vehicle_name(load_scenario("vehicle-supply").vehicle) == "supply"
     file = tmp_path / "heavy.toml"
     file.write_text('base = "paper"\n[vehicle]\nm = 139.2\n')
-    assert CaseConfig("ipopt", beta=1.0, scenario=str(file)).vehicle == CUSTOM
+    assert CaseConfig("ipopt", policy=logistic(1.0), scenario=str(file)).vehicle == CUSTOM
 
 
 def test_the_convergence_radius_is_five_percent_of_the_vehicles_length() -> None:
@@ -104,8 +105,9 @@ def test_a_supply_run_converges_within_its_own_radius() -> None:
     """The same run scored against the supply vessel's 3.81 m radius: converged at the
     instant from which its path error stays below 3.81 m (the Falcon's 5 cm would not
     do: its path error is larger than that at the end of 6 steps)."""
-    summary, steps, _ = run_case(CaseConfig("ipopt", beta=1.0, scenario="vehicle-supply",
-                                            steps=6))  # fmt: skip
+    summary, steps, _ = run_case(
+        CaseConfig("ipopt", policy=logistic(1.0), scenario="vehicle-supply", steps=6)
+    )
     assert summary["vehicle"] == "supply"
     assert summary["convergence_radius_m"] == pytest.approx(3.81)
     error = steps.path_error.to_numpy(float)

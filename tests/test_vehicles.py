@@ -15,6 +15,7 @@ import pytest
 from benchmarks.cli.main import main
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.plant import rk4_step
+from benchmarks.policies.spec import logistic
 from formulations.errors import ConfigError
 from formulations.manifold import feedforward_thrust
 from formulations.matrix_vehicle import IDENTITY, MatrixVehicle
@@ -161,8 +162,8 @@ def test_every_named_vehicle_has_its_scenario() -> None:
 def test_pmp_and_ipopt_agree_in_closed_loop_on_the_supply_vessel() -> None:
     """The converged solvers' closed loops on vehicle-supply: path RMS within 1e-6 relative
     over 60 steps (the paper scenarios' tolerance), every solve a success."""
-    runs = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
-                                   scenario="vehicle-supply", steps=60))[0]
+    runs = {s: run_case(CaseConfig(solver=s, policy=logistic(1.0), scenario="vehicle-supply",
+                                   steps=60))[0]
             for s in ("pmp", "ipopt")}  # fmt: skip
     for summary in runs.values():
         assert summary["failures"] == 0 and summary["success"], summary["message"]
@@ -185,7 +186,7 @@ def test_the_falcon_as_a_matrix_vehicle_has_the_same_closed_loop(tmp_path: Path)
     file = tmp_path / "falcon-matrix.toml"
     rows = "\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in FALCON_TABLE.items())
     file.write_text(f'base = "paper-ff"\n[vehicle]\n{rows}\n')
-    tracks = [run_case(CaseConfig(solver="pmp", policy="logistic", beta=1.0, scenario=sc,
+    tracks = [run_case(CaseConfig(solver="pmp", policy=logistic(1.0), scenario=sc,
                                   steps=60))[1][["x", "y"]].to_numpy()
               for sc in ("paper-ff", str(file))]  # fmt: skip
     assert np.abs(tracks[0] - tracks[1]).max() <= 1e-12
@@ -283,9 +284,10 @@ def test_pmp_sqp_and_ipopt_agree_in_closed_loop_on_the_otter() -> None:
     from ipopt later, at step 153's two local minima, docs/problem.md): every solve a
     success; sqp and pmp within 1e-6 relative of ipopt's path RMS (the paper scenarios'
     tolerance)."""
-    cases = {s: run_case(CaseConfig(solver=s, policy="logistic", beta=1.0,
-                                    scenario="vehicle-otter", steps=80))
-             for s in ("ipopt", "sqp", "pmp")}  # fmt: skip
+    cases = {
+        s: run_case(CaseConfig(solver=s, policy=logistic(1.0), scenario="vehicle-otter", steps=80))
+        for s in ("ipopt", "sqp", "pmp")
+    }
     runs = {s: case[0] for s, case in cases.items()}
     for summary in runs.values():
         assert summary["failures"] == 0 and summary["success"], summary["message"]

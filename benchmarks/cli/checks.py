@@ -18,9 +18,9 @@ from typing import Any
 
 from benchmarks.harness.io import write_csv
 from benchmarks.harness.isolation import JobLimits, StepCounter, Stopped, supervise
-from benchmarks.harness.suite_config import parse_solver, split_specs
 from benchmarks.studies.conformance import Candidate
 from formulations.errors import ConfigError
+from solvers.reference import SolverRef, split_refs
 from solvers.registry import REGISTRY, check_solver_name
 
 EXIT_NONCONFORMING = 1
@@ -117,11 +117,12 @@ def candidates(text: str, where: str) -> list[Candidate]:
     """The solvers named by a comma-separated list of specs (``registered`` expands);
     ``where``: the option the errors name."""
     out = []
-    for item in split_specs(text):
+    for item in split_refs(text):
         if item == "registered":
             out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
         else:
-            out.append(Candidate(*parse_solver(item, where)))
+            ref = SolverRef.parse(item, where)
+            out.append(Candidate(ref.name, dict(ref.options)))
     if not out:
         raise ConfigError(f"{where}: give at least one solver")
     return out

@@ -29,14 +29,15 @@ from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
-from benchmarks.harness.policies import (
+from benchmarks.harness.store import StoreError
+from benchmarks.policies.kinds import (
     PARAMETER_MEANING,
     POLICIES,
     POLICY_KINDS,
     POLICY_PARAMETERS,
     resolve_policy_options,
 )
-from benchmarks.harness.store import StoreError
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.contract import positive_int
 from benchmarks.studies.files import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from benchmarks.studies.horizon import STEPS, horizon_lines
@@ -47,7 +48,9 @@ from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
 from formulations.weights import FixedWeight
 from solvers.compiled import gcc_tally
-from solvers.registry import REGISTRY, check_solver_name, check_solver_options, make_solver
+from solvers.option_types import check_solver_options
+from solvers.reference import SolverRef, split_refs
+from solvers.registry import REGISTRY, check_solver_name, make_solver
 from solvers.sqp.backends import BACKENDS
 
 EXIT_USAGE = 2
@@ -467,13 +470,13 @@ def _horizons(text: str) -> tuple[int, ...]:
 
 
 def _cmd_horizon(args: argparse.Namespace) -> int:
-    from benchmarks.harness.suite_config import parse_solver, split_specs
     from benchmarks.studies.horizon import horizon_study
 
     horizons = _horizons(args.horizons) if args.horizons is not None else horizon_lines().horizons
     chosen = None
     if args.solvers is not None:
-        chosen = [(*parse_solver(s, "--solvers"), None) for s in split_specs(args.solvers)]
+        refs = [SolverRef.parse(s, "--solvers") for s in split_refs(args.solvers)]
+        chosen = [(ref.name, dict(ref.options), None) for ref in refs]
         if not chosen:
             raise ConfigError("--solvers: give at least one solver")
     check_output_dir(args.out)
@@ -719,9 +722,8 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any]]:
     """``--solver NAME`` or ``NAME[key=value,...]`` and ``--qp-solver``, validated: the
     name, every option and the backend (an error for a solver that solves no QP)."""
-    from benchmarks.harness.suite_config import parse_solver
-
-    name, options = parse_solver(solver, "--solver")
+    ref = SolverRef.parse(solver, "--solver")
+    name, options = ref.name, dict(ref.options)
     if qp_solver is not None:
         backend = check_solver_name(name).check_qp_backend(qp_solver)
         if "qp_solver" in options:
@@ -738,10 +740,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.policy, {p: getattr(args, p) for p in POLICY_PARAMETERS},
         name=lambda o: f"--{o}", policy=f"--policy {args.policy}",
     )  # fmt: skip
-    case = CaseConfig(solver=name, policy=args.policy, scenario=args.scenario,
-                      steps=args.steps, solver_options=options, alpha=params.get("alpha"),
-                      beta=params.get("beta"), eps=params.get("eps"),
-                      slack=params.get("slack"), deadline_ms=args.deadline)  # fmt: skip
+    case = CaseConfig(solver=name, policy=PolicySpec(args.policy, params),
+                      scenario=args.scenario, steps=args.steps, solver_options=options,
+                      deadline_ms=args.deadline)  # fmt: skip
     check_output_dir(args.out)
     _warn_if_on_the_path([case])
     print(f"running {case.label()} ...", file=sys.stderr)
@@ -851,22 +852,21 @@ def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
 
 
 def _cmd_pareto(args: argparse.Namespace) -> int:
-    from benchmarks.harness.suite_config import parse_solver, split_specs
     from benchmarks.studies.pareto import monotonicity_breaks, pareto_study
     from reports.figures import pareto_figure
 
-    names = split_specs(args.solvers)
+    names = split_refs(args.solvers)
     if not names:
         raise ConfigError("--solvers: give at least one solver")
-    specs = [parse_solver(n, "--solvers") for n in names]  # validates every spec before any setup
+    refs = [SolverRef.parse(n, "--solvers") for n in names]  # all validated before any setup
     if args.points < 2:
         raise ConfigError(f"points: need at least 2, got {args.points}")
     scenario = load_scenario(args.scenario)
     state = _pareto_state(args)
     check_output_dir(args.out)
     problem = build_problem(scenario)
-    solvers = {n: make_solver(name, problem, **opts)
-               for n, (name, opts) in zip(names, specs, strict=True)}  # fmt: skip
+    solvers = {n: make_solver(ref.name, problem, **ref.options)
+               for n, ref in zip(names, refs, strict=True)}  # fmt: skip
     xi = np.array(scenario.initial_state) if state is None else state
     print(f"Pareto front of {scenario.name} at {np.round(xi, 3).tolist()}: {len(names)} solvers x "
           f"{args.points} weights", file=sys.stderr)  # fmt: skip

@@ -49,10 +49,10 @@ from benchmarks.gate.perf_paired import (
     reference_tree,
 )
 from benchmarks.gate.timing import calibrate, fastest_passes, gated_cases, micro_units
-from benchmarks.harness.cases import respell_label
 from benchmarks.harness.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.harness.io import atomic_write_text
 from formulations.errors import ConfigError
+from solvers.reference import respell
 
 BASELINE = ROOT / "benchmarks" / "baselines" / "perf.json"
 STORED_TOLERANCE = 1.5
@@ -164,8 +164,8 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
 def _respell_figure(name: str) -> str:
     """A figure's name with its run key or solver label spelt as now."""
     if name.startswith("suite:"):
-        return "suite:" + respell_label(name.removeprefix("suite:"))
-    return name if name.startswith("micro:") else respell_label(name)
+        return "suite:" + respell(name.removeprefix("suite:"))
+    return name if name.startswith("micro:") else respell(name)
 
 
 def respelt(figures: dict[str, Any]) -> dict[str, Any]:

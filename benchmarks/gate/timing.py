@@ -107,7 +107,7 @@ class SuiteUnit:
         medians = []
         for c in self.cases:
             c.solver.reset()
-            log = run_closed_loop(c.problem, c.solver, c.case.build_policy(), steps=c.case.steps,
+            log = run_closed_loop(c.problem, c.solver, c.case.policy.build(), steps=c.case.steps,
                                   seed=c.case.seed)  # fmt: skip
             medians.append(float(np.median(np.asarray(log.solve_time_s, dtype=float))))
         return float(np.median(medians))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,9 +19,9 @@ import pandas as pd
 
 from benchmarks.harness.closed_loop import RunLog, run_closed_loop
 from benchmarks.harness.outcome import run_outcome
-from benchmarks.harness.policies import POLICIES, POLICY_PARAMETERS, Policy, resolve_policy_options
 from benchmarks.harness.scores import INPUT_NAMES, FloatArray, input_slots, path_distance, score_run
 from benchmarks.harness.value_trace import value_trace_scores
+from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import (
@@ -33,11 +32,8 @@ from formulations.scenario import (
     scenario_to_mapping,
 )
 from formulations.vehicle_identity import vehicle_name
+from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
-
-OPTION_ALIASES = {"qp": "qp_solver"}
-"""Short option names of the suite configs (``sqp[qp=daqp]``) and the solver field each
-stands for; labels spell options the short way, as the configs do."""
 
 STEP_COLUMNS = [
     "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
@@ -45,37 +41,13 @@ STEP_COLUMNS = [
 ]  # fmt: skip
 
 
-def solver_label(solver: str, options: dict[str, Any]) -> str:
-    """``solver`` with its options in brackets, short names first (``sqp[qp=daqp]``), as
-    a suite config spells the variant; ``solver`` alone without options."""
-    if not options:
-        return solver
-    short = {long: alias for alias, long in OPTION_ALIASES.items()}
-    items = sorted((short.get(k, k), v) for k, v in options.items())
-    return f"{solver}[{','.join(f'{k}={v}' for k, v in items)}]"
-
-
-def respell_label(key: str) -> str:
-    """A run key or solver label with its bracketed option names spelt as
-    :func:`solver_label` spells them now (``sqp[qp_solver=daqp]/...`` ->
-    ``sqp[qp=daqp]/...``); anything else unchanged."""
-    head, sep, rest = key.partition("/")
-    match = re.fullmatch(r"([^\[\]]+)\[(.*)\]", head)
-    pairs = [item.partition("=") for item in match.group(2).split(",")] if match else []
-    if match is None or not all(eq for _, eq, _ in pairs):
-        return key
-    return f"{solver_label(match.group(1), {k: v for k, _, v in pairs})}{sep}{rest}"
-
-
 @dataclass(frozen=True)
 class CaseConfig:
     """Identity of one closed-loop run.
 
-    ``policy`` names a policy of :data:`benchmarks.harness.policies.POLICIES`; its options:
-    ``alpha`` (fixed), ``beta`` (logistic; the stabilizing policy's target), ``slack``
-    (stabilizing: relaxes its value bound), ``eps`` (lexicographic: relative relaxation of
-    J1*). The ones the policy takes hold their values (defaults filled in); the others are
-    None, and giving one is an error. ``scenario`` is a name or a file as the user gave it;
+    ``solver`` is a registered name or a plugin, ``solver_options`` its constructor options
+    (:attr:`ref` is the two as a :class:`~solvers.reference.SolverRef`); ``policy`` the
+    weight policy with its options. ``scenario`` is a name or a file as the user gave it;
     ``resolved_scenario`` is every value of that scenario (read once, here: what the run and
     its hash use, so a worker never reads the file). ``steps`` None means the scenario's own
     duration. ``initial_offset_m`` > 0 or ``initial_heading`` "any" make a Monte-Carlo case:
@@ -87,15 +59,11 @@ class CaseConfig:
     """
 
     solver: str
-    policy: str = "logistic"
-    alpha: float | None = None
-    beta: float | None = None
+    policy: PolicySpec
     scenario: str = "paper"
     steps: int | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
-    eps: float | None = None
-    slack: float | None = None
     initial_offset_m: float = 0.0
     initial_heading: Literal["scenario", "any"] = "scenario"
     deadline_ms: float | None = None
@@ -103,12 +71,8 @@ class CaseConfig:
 
     def __post_init__(self) -> None:
         check_solver_name(self.solver)
-        given = {p: getattr(self, p) for p in POLICY_PARAMETERS}
-        options = resolve_policy_options(self.policy, given)
-        for p in POLICY_PARAMETERS:
-            value = options.get(p)
-            object.__setattr__(self, p, None if value is None else float(value))
-        self.build_policy()  # validates the values
+        if not isinstance(self.policy, PolicySpec):
+            raise ConfigError(f"policy: expected a PolicySpec, got {self.policy!r}")
         resolved = scenario_to_mapping(load_scenario(self.scenario))  # validates the spec
         object.__setattr__(self, "resolved_scenario", resolved)
         if self.steps is not None and (not isinstance(self.steps, int) or self.steps < 1):
@@ -137,22 +101,14 @@ class CaseConfig:
         """The scenario's ``name`` (a file's own, or its stem), as runs are labelled."""
         return str(self.resolved_scenario["name"])
 
-    def parameters(self) -> dict[str, float]:
-        """The policy options of this case, e.g. ``{"beta": 10.0, "slack": 0.0}``."""
-        return {p: v for p in POLICY_PARAMETERS if (v := getattr(self, p)) is not None}
-
-    def build_policy(self) -> Policy:
-        """The weight policy this case names (a fresh one: solving policies keep state)."""
-        return POLICIES[self.policy].build(self.parameters())
-
-    def policy_label(self) -> str:
-        """``fixed(alpha=0.5)``, ``logistic(beta=1)``, ``stabilizing(beta=10)`` or
-        ``lexicographic(eps=0.05)`` (:meth:`benchmarks.harness.policies.PolicyKind.label`)."""
-        return POLICIES[self.policy].label(self.parameters())
+    @property
+    def ref(self) -> SolverRef:
+        """The solver with its options, as one reference."""
+        return SolverRef(self.solver, self.solver_options)
 
     def solver_label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp=daqp]`` (spelt as in the configs)."""
-        return solver_label(self.solver, self.solver_options)
+        return self.ref.label
 
     def label(self) -> str:
         """Short human name, e.g. ``ipopt/logistic(beta=1)/paper`` (seed appended if not 0,
@@ -160,14 +116,15 @@ class CaseConfig:
         holds it."""
         seed = f"/seed={self.seed}" if self.seed or self.randomized else ""
         deadline = f"/deadline={self.deadline_ms:g}ms" if self.deadline_ms is not None else ""
-        return f"{self.solver_label()}/{self.policy_label()}/{self.scenario_name}{seed}{deadline}"
+        return f"{self.solver_label()}/{self.policy.label}/{self.scenario_name}{seed}{deadline}"
 
     def identity(self) -> dict[str, Any]:
-        """The case as plain data, only the policy options that apply (summary.json's
-        ``case``; the resolved scenario is recorded beside it)."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-               if f.init and f.name not in POLICY_PARAMETERS}  # fmt: skip
-        return {**out, **self.parameters(), "solver_options": dict(self.solver_options)}
+        """The case as plain data (summary.json's ``case``; the resolved scenario is
+        recorded beside it): the policy by its kind, then the options it takes, each by
+        name."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
+        out["policy"] = self.policy.kind
+        return {**out, **self.policy.params, "solver_options": dict(self.solver_options)}
 
 
 def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = None
@@ -238,7 +195,7 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
     hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
     scenario = case_scenario(case)
     problem = build_problem(scenario)
-    policy = case.build_policy()
+    policy = case.policy.build()
     tic = time.perf_counter()
     solver = make_solver(case.solver, problem, **case.solver_options)
     setup_s = time.perf_counter() - tic
@@ -258,11 +215,8 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
         "solver_family": spec.family,
         "solver_realtime": spec.realtime,
         "speed_target_ms": spec.speed_target_ms,
-        "policy": case.policy,
-        "alpha": case.alpha,
-        "beta": case.beta,
-        "eps": case.eps,
-        "slack": case.slack,
+        "policy": case.policy.kind,
+        **case.policy.columns(),
         "scenario": scenario.name,
         "scenario_source": case.scenario,
         "vehicle": vehicle_name(scenario.vehicle),

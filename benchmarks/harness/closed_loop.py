@@ -3,7 +3,7 @@
 At each sampling instant k (t = k dt): measure the plant state, re-wrap its heading
 (docs/problem.md, Headings), evaluate the weight policy once, solve (only this call is
 timed), apply the first input for one dt. A solving policy
-(:mod:`benchmarks.harness.solving_policies`) replaces the last two: it solves as often as it needs
+(:mod:`benchmarks.policies.solving`) replaces the last two: it solves as often as it needs
 and is timed as a whole. A failed solve (a non-success status or an exception) is recorded
 and the previous solution shifted by one stage (clipped to the bounds) is applied instead;
 after ``max_consecutive_failures`` failures in a row the next solve is cold-started (a
@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from benchmarks.harness.current_observer import CurrentObserver
 from benchmarks.harness.plant import Plant
-from benchmarks.harness.solving_policies import SolvingPolicy, shifted_cost
+from benchmarks.policies.solving import SolvingPolicy, shifted_cost
 from formulations.problem import Problem
 from formulations.weights import WeightPolicy
 from solvers.base import Solver, SolveResult, Status, TimeBudgeted

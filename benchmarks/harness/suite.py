@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.harness.cases import CaseConfig, respell_label, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.environment import (
     code_stamp,
     git_commit,
@@ -55,7 +55,6 @@ from benchmarks.harness.isolation import (
     supervise,
 )
 from benchmarks.harness.outcome import STOPPED, error_outcome, stopped_outcome
-from benchmarks.harness.policies import POLICY_PARAMETERS
 from benchmarks.harness.scores import INPUT_NAMES
 from benchmarks.harness.store import (
     load_results,
@@ -64,8 +63,10 @@ from benchmarks.harness.store import (
     save_scenario,
     save_trace,
 )
+from benchmarks.policies.kinds import POLICY_PARAMETERS
 from formulations.errors import ConfigError
-from solvers.registry import solver_identity
+from solvers.provenance import solver_identity
+from solvers.reference import respell
 
 SolverKey = tuple[str, str]
 
@@ -128,13 +129,12 @@ class Outcome:
 
 def _row_base(task: Task) -> dict[str, Any]:
     case = task.case
-    params = {p: np.nan if getattr(case, p) is None else getattr(case, p)
-              for p in POLICY_PARAMETERS}  # fmt: skip
+    params = {p: np.nan if v is None else v for p, v in case.policy.columns().items()}
     return {
         "key": case.label(), "hash": task.hash, "solver": case.solver,
         "solver_label": case.solver_label(),
         "solver_options": json.dumps(case.solver_options, sort_keys=True),
-        "policy": case.policy, **params, "scenario": case.scenario_name,
+        "policy": case.policy.kind, **params, "scenario": case.scenario_name,
         "vehicle": case.vehicle,
         "scenario_source": case.scenario, "seed": case.seed, "commit": task.stamp["commit"],
         "initial_offset_m": case.initial_offset_m, "initial_heading": case.initial_heading,
@@ -434,7 +434,7 @@ def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[s
     """Keys of stored rows that hold a planned case under an older spelling of its label
     (``sqp[qp_solver=daqp]/...`` for ``sqp[qp=daqp]/...``): the stored row is superseded."""
     planned = {case.label() for case in cases}
-    return [key for key in rows if key not in planned and respell_label(key) in planned]
+    return [key for key in rows if key not in planned and respell(key) in planned]
 
 
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],

@@ -21,92 +21,40 @@ A config is TOML::
 ``vehicles`` adds, for every solver and policy, each named vehicle's own ``vehicle-NAME``
 scenario (the paper's sinusoid scaled to the vehicle, paper-ff's cost) to the
 ``scenarios``, which run as they are (each on its own vehicle); a config needs
-``scenarios`` or ``vehicles``. ``qp`` is short for the SQP's ``qp_solver`` option. Seeds
-are part of every run's identity; they draw the measurement noise of scenarios that have
-some and, with ``initial_offset_m`` or ``initial_heading``, the initial state.
+``scenarios`` or ``vehicles``. A solver entry is a :class:`solvers.reference.SolverRef`
+(``qp`` is short for the SQP's ``qp_solver`` option). Seeds are part of every run's
+identity; they draw the measurement noise of scenarios that have some and, with
+``initial_offset_m`` or ``initial_heading``, the initial state.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.harness.cases import OPTION_ALIASES, CaseConfig
-from benchmarks.harness.policies import (
-    POLICIES,
+from benchmarks.harness.cases import CaseConfig
+from benchmarks.policies.kinds import (
     POLICY_KINDS,
     POLICY_PARAMETERS,
     resolve_policy_options,
 )
+from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError, did_you_mean, unknown_key
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
-from solvers.registry import check_solver_options
+from solvers.reference import SolverRef
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-_SPEC = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
-"""A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
 _KEYS = {"solvers", "scenarios", "vehicles", "seeds", "steps", "policies", "weights",
          "initial_offset_m", "initial_heading", "deadline_ms", "run_timeout_s",
          "memory_limit_mb"}  # fmt: skip
 """A config's keys; ``weights`` is the old name of ``policies``."""
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
-
-
-def _value(text: str) -> Any:
-    """A solver option's value from its text: bool, none, int, float or the text itself."""
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    if low == "none":
-        return None
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            continue
-    return text
-
-
-def parse_solver(spec: str, where: str = "solvers") -> tuple[str, dict[str, Any]]:
-    """``"sqp[qp=daqp]"`` -> ``("sqp", {"qp_solver": "daqp"})``, validated: every option a
-    constructor field of the solver, of its type, and the solver constructible with them
-    (its QP backend installed, ...); a plugin ``"pkg.mod:Class[tol=1e-6]"`` likewise.
-    ``where``: what the errors name (the config key, or the command-line option)."""
-    match = _SPEC.match(spec.strip()) if isinstance(spec, str) else None
-    if match is None:
-        raise ConfigError(f"{where}: malformed solver entry {spec!r} (expected name[key=value], "
-                          "package.module:Class[...] or path/file.py:Class[...])")  # fmt: skip
-    name, body = match.group(1), match.group(2)
-    options: dict[str, Any] = {}
-    for item in body.split(",") if body else []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"{where}: {spec!r}: malformed option {item.strip()!r} "
-                              "(expected key=value)")  # fmt: skip
-        options[OPTION_ALIASES.get(key.strip(), key.strip())] = _value(raw.strip())
-    return name, check_solver_options(name, options, where=f"{where}: {spec!r}")
-
-
-def split_specs(text: str) -> list[str]:
-    """A comma-separated list of solver specs, commas inside ``[...]`` kept:
-    ``"ipopt,sqp[qp=daqp,kkt_tol=1e-6]"`` -> ``["ipopt", "sqp[qp=daqp,kkt_tol=1e-6]"]``."""
-    out, depth, current = [], 0, ""
-    for char in text:
-        depth += {"[": 1, "]": -1}.get(char, 0)
-        if char == "," and depth == 0:
-            out.append(current)
-            current = ""
-        else:
-            current += char
-    out.append(current)
-    return [s.strip() for s in out if s.strip()]
 
 
 @dataclass(frozen=True)
@@ -180,7 +128,7 @@ def policy_key(doc: dict[str, Any]) -> str:
     return "weights" if "weights" in doc else "policies"
 
 
-def _policies(doc: dict[str, Any], problems: _Problems) -> list[dict[str, Any]]:
+def _policies(doc: dict[str, Any], problems: _Problems) -> list[_PolicyEntry]:
     """The weight policies, each with its options resolved (required given, defaults
     filled, options of other policies refused); an entry's problem goes to ``problems``
     and the next entry is checked."""
@@ -192,7 +140,11 @@ def _policies(doc: dict[str, Any], problems: _Problems) -> list[dict[str, Any]]:
     return out
 
 
-def _policy(doc: dict[str, Any], key_name: str, i: int, entry: Any) -> dict[str, Any]:
+_PolicyEntry = tuple[PolicySpec, list[str] | None]
+"""A config's policy and the solver entries it is limited to (None: every one)."""
+
+
+def _policy(doc: dict[str, Any], key_name: str, i: int, entry: Any) -> _PolicyEntry:
     """Entry ``i`` of the config's policies, checked and resolved."""
     known = {s for s in doc["solvers"] if isinstance(s, str)}
     if not isinstance(entry, dict) or entry.get("kind") not in POLICY_KINDS:
@@ -216,7 +168,7 @@ def _policy(doc: dict[str, Any], key_name: str, i: int, entry: Any) -> dict[str,
                                      name=prefix.__add__, policy=f"kind {kind}",
                                      spell=str)  # fmt: skip
     try:  # the values' ranges, as the run will build the policy
-        POLICIES[kind].build(options)
+        policy = PolicySpec(kind, options)
     except ConfigError as exc:
         raise ConfigError(f"config: {key_name}[{i}].{exc}") from None
     only = entry.get("solvers")
@@ -226,7 +178,7 @@ def _policy(doc: dict[str, Any], key_name: str, i: int, entry: Any) -> dict[str,
     for name in only or []:
         if name not in known:
             raise ConfigError(f"config: {key_name}[{i}].solvers: {name!r} is not in solvers")
-    return {"kind": kind, "solvers": only, **options}
+    return policy, only
 
 
 def _check_unique(cases: list[CaseConfig]) -> None:
@@ -354,7 +306,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     solvers = []
     for entry in doc["solvers"]:
         with problems.check(), _config_entry("solvers"):
-            solvers.append(parse_solver(entry))
+            solvers.append(SolverRef.parse(entry))
     for i, scenario in enumerate(doc["scenarios"]):
         with problems.check():
             if not isinstance(scenario, str):
@@ -366,16 +318,16 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     problems.raise_any()
     cases = []
     for scenario in doc["scenarios"]:
-        for spec_text, (name, options) in zip(doc["solvers"], solvers, strict=True):
-            for entry in policies:
-                if entry["solvers"] is not None and spec_text not in entry["solvers"]:
+        for spec_text, ref in zip(doc["solvers"], solvers, strict=True):
+            for policy, only in policies:
+                if only is not None and spec_text not in only:
                     continue
-                params = {k: entry.get(k) for k in POLICY_PARAMETERS}
                 for seed in seeds:
                     cases.append(CaseConfig(
-                        solver=name, policy=entry["kind"], scenario=scenario, steps=steps,
-                        solver_options=options, seed=seed, initial_offset_m=float(offset),
-                        initial_heading=heading, deadline_ms=deadline, **params,
+                        solver=ref.name, policy=policy, scenario=scenario, steps=steps,
+                        solver_options=dict(ref.options), seed=seed,
+                        initial_offset_m=float(offset),
+                        initial_heading=heading, deadline_ms=deadline,
                     ))  # fmt: skip
     _check_unique(cases)
     return SuiteConfig(cases=tuple(cases), source=str(path), **limits)

@@ -34,6 +34,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import git_commit, package_versions
 from benchmarks.harness.io import atomic_write_text
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.certificates import (
     ACTIVE_FRAC,
     CURVATURE_REL,
@@ -44,9 +45,10 @@ from benchmarks.studies.certificates import (
 from formulations.errors import ConfigError
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
-from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
+from formulations.weights import WeightPolicy
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.ipopt_casadi import IpoptSolver
+from solvers.registry import reference_solver
 from solvers.warmstart import cold_start, strictly_inside
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "certified.json"
@@ -138,7 +140,7 @@ def weighting_label(kind: str, value: float) -> str:
 
 
 def _policy(kind: str, value: float) -> WeightPolicy:
-    return FixedWeight(value) if kind == "fixed" else LogisticWeight(value)
+    return PolicySpec.of_value(kind, value).build_weight()
 
 
 def draw_states(problem: Problem, kind: str, value: float, steps: tuple[int, ...]
@@ -246,15 +248,19 @@ def certify_instances(plan: Plan, progress: Callable[[str], None] | None = None,
 
 
 def reference_closed_loops(plan: Plan) -> dict[str, dict[str, Any]]:
-    """IPOPT's closed-loop scores (logistic beta, whole scenario) per scenario."""
+    """The reference solver's closed-loop scores (logistic beta, whole scenario) per
+    scenario (the registered solver that declares itself the ``reference``)."""
+    reference = reference_solver()
     out = {}
     for scenario in plan.closed_loops:
         summary, _, _ = run_case(
             CaseConfig(
-                solver="ipopt", policy="logistic", beta=plan.closed_loop_beta, scenario=scenario
+                solver=reference,
+                policy=PolicySpec.of_value("logistic", plan.closed_loop_beta),
+                scenario=scenario,
             )
         )
-        out[scenario] = {"solver": "ipopt", "beta": plan.closed_loop_beta,
+        out[scenario] = {"solver": reference, "beta": plan.closed_loop_beta,
                          "steps": summary["steps"],
                          **{k: summary[k] for k in CLOSED_LOOP_SCORES}}  # fmt: skip
     return out

@@ -19,11 +19,12 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from benchmarks.harness.cases import case_scenario, solver_label
+from benchmarks.harness.cases import case_scenario
 from benchmarks.harness.suite_config import load_suite_config
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import Scenario, scenario_to_toml
+from solvers.reference import SolverRef
 from solvers.registry import make_solver
 
 
@@ -37,14 +38,14 @@ class SolverSetup:
     scenario: Scenario
 
     def label(self) -> str:
-        return f"{solver_label(self.solver, dict(self.options))} on {self.scenario.name}"
+        return f"{SolverRef(self.solver, dict(self.options)).label} on {self.scenario.name}"
 
     def key(self) -> tuple[str, str]:
         """Equal for set-ups that build the same solver: the initial state (a Monte-Carlo
         draw) is not part of the controller."""
         start = (0.0,) * len(self.scenario.initial_state)
         base = dataclasses.replace(self.scenario, initial_state=start)
-        return solver_label(self.solver, dict(self.options)), scenario_to_toml(base)
+        return SolverRef(self.solver, dict(self.options)).label, scenario_to_toml(base)
 
     def build(self) -> None:
         make_solver(self.solver, build_problem(self.scenario), **dict(self.options))

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.harness.cases import CaseConfig, run_case, solver_label
+from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.contracts import Tolerances, tolerances
@@ -34,6 +35,7 @@ from benchmarks.studies.files import (
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult, Status
+from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
 
 CLAIMS_SUCCESS = "claims success where the answer is wrong"
@@ -50,7 +52,7 @@ class Candidate:
 
     @property
     def label(self) -> str:
-        return solver_label(self.name, self.options)
+        return SolverRef(self.name, self.options).label
 
     @property
     def contract(self) -> str:
@@ -226,8 +228,9 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
     tol = tolerances(candidate.contract)
     rows = []
     for scenario, ref in sorted(cset.closed_loops.items()):
-        case = CaseConfig(solver=candidate.name, policy="logistic", beta=float(ref["beta"]),
-                          scenario=scenario, solver_options=candidate.options)  # fmt: skip
+        policy = PolicySpec.of_value("logistic", float(ref["beta"]))
+        case = CaseConfig(solver=candidate.name, policy=policy, scenario=scenario,
+                          solver_options=candidate.options)  # fmt: skip
         summary, _, _ = run_case(case)
         rms, ref_rms = summary["path_rms_m"], float(ref["path_rms_m"])
         wrong = []

@@ -38,6 +38,7 @@ from benchmarks.harness.closed_loop import MAX_CONSECUTIVE_FAILURES
 from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
 from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
 from benchmarks.studies.timing import PASSES, pinned
@@ -213,7 +214,7 @@ def export_controller(solver: str, out: Path, scenario: str = "paper", beta: flo
     """Write the C library of ``solver``'s controller step on ``scenario`` and its
     closed-loop driver (logistic weight ``beta``, ``steps`` sampling periods, default the
     scenario's) into ``out``; returns the files written. Bad input raises ConfigError."""
-    LogisticWeight(beta)  # validates beta
+    PolicySpec.of_value("logistic", beta)  # validates beta
     if steps is not None and (not isinstance(steps, int) or steps < 1):
         raise ConfigError(f"steps: must be an integer >= 1, got {steps!r}")
     check_solver_name(solver)
@@ -280,8 +281,8 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
     median of per-pass ratios, and the largest state difference between the
     trajectories."""
     build_export(out)
-    case = CaseConfig(solver=solver, policy="logistic", beta=beta, scenario=scenario,
-                      steps=steps)  # fmt: skip
+    case = CaseConfig(solver=solver, policy=PolicySpec.of_value("logistic", beta),
+                      scenario=scenario, steps=steps)  # fmt: skip
     c_runs, py_runs = _timed_passes(out, case, passes)
     c_steps, printed = c_runs[-1]
     summary, py_steps, _ = py_runs[-1]

@@ -32,6 +32,7 @@ import pandas as pd
 
 from benchmarks.harness.io import write_csv
 from benchmarks.harness.store import load_results, stored_scenario
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.certificates import Certifier
 from benchmarks.studies.certified_set import Plan, reference_minima, starting_points
 from benchmarks.studies.contract import Command, Study, positive_int
@@ -39,7 +40,7 @@ from benchmarks.studies.files import FIRST_MINIMA_CSV, RESULTS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import Scenario
-from formulations.weights import FixedWeight, LogisticWeight, WeightPolicy
+from formulations.weights import WeightPolicy
 from solvers.ipopt_casadi import IpoptSolver
 
 COLUMNS = ["scenario", "weighting", "alpha", "minimum", "cost", "is_global", "reached",
@@ -50,10 +51,10 @@ SEED = 20261224
 
 def _weighting(row: Any) -> tuple[str, WeightPolicy] | None:
     """(label as the report writes it, policy) of a fixed or logistic run, else None."""
-    if row.policy == "fixed" and np.isfinite(float(row.alpha)):
-        return f"fixed {float(row.alpha):g}", FixedWeight(float(row.alpha))
-    if row.policy == "logistic" and np.isfinite(float(row.beta)):
-        return f"logistic {float(row.beta):g}", LogisticWeight(float(row.beta))
+    for kind, option in (("fixed", "alpha"), ("logistic", "beta")):
+        value = float(getattr(row, option))
+        if row.policy == kind and np.isfinite(value):
+            return f"{kind} {value:g}", PolicySpec.of_value(kind, value).build_weight()
     return None
 
 

@@ -34,19 +34,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.harness.cases import solver_label
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
-from benchmarks.harness.suite_config import CONFIG_DIR, parse_solver
+from benchmarks.harness.suite_config import CONFIG_DIR
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import HORIZON_CSV
 from benchmarks.studies.timing import PASSES, TimedCase, run_timing
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.toml_files import read_toml
-from formulations.weights import LogisticWeight
 from solvers.base import Solver
+from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
 
 STEPS = 60
@@ -56,6 +56,8 @@ are in the p95 (docs/scores.md, Horizon study, says why and what fewer steps mea
 HorizonSolver = tuple[str, dict[str, Any], int | None]
 """(registered name or plugin, options, largest N measured or None for every N)."""
 LINES = CONFIG_DIR / "studies" / "horizon.toml"
+POLICY = PolicySpec.of_value("logistic", 1.0)
+"""The weight policy of every point."""
 """The study's lines: each solver spec with the largest N it runs at and why."""
 
 
@@ -75,11 +77,11 @@ def horizon_lines(path: Path = LINES) -> HorizonLines:
     doc = read_toml(path, "horizon config", path.name)
     solvers, trimmed = [], {}
     for entry in doc.get("lines", []):
-        name, options = parse_solver(str(entry.get("solver", "")), f"{path.name}: lines")
+        ref = SolverRef.parse(str(entry.get("solver", "")), f"{path.name}: lines")
         largest = entry.get("largest_n")
-        solvers.append((name, options, None if largest is None else int(largest)))
+        solvers.append((ref.name, dict(ref.options), None if largest is None else int(largest)))
         if largest is not None:
-            trimmed[solver_label(name, options)] = str(entry.get("why", ""))
+            trimmed[ref.label] = str(entry.get("why", ""))
     return HorizonLines(tuple(int(n) for n in doc["horizons"]), tuple(solvers), trimmed)
 
 
@@ -116,9 +118,9 @@ def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dic
     and p95 solve time (ms), set-up time (s, compiles included), iterations and failures,
     with the solver's registry declarations."""
     problem, solver, setup_s = _set_up(name, options, N)
-    log = run_closed_loop(problem, solver, LogisticWeight(1.0), steps=steps)
+    log = run_closed_loop(problem, solver, POLICY.build(), steps=steps)
     warm = log.solve_time_s[1:] * 1e3
-    return {"solver": solver_label(name, options), "solver_name": name, "N": N,
+    return {"solver": SolverRef(name, options).label, "solver_name": name, "N": N,
             "steps": steps, "median_ms": float(np.median(warm)),
             "p95_ms": float(np.percentile(warm, 95)),
             "setup_s": setup_s, "iterations_median": float(np.median(log.iterations[1:])),
@@ -153,8 +155,9 @@ def _compile_points(points: list[tuple[Any, ...]], workers: int) -> list[float]:
 
 def _timed_point(name: str, options: dict[str, Any], N: int, steps: int) -> TimedCase:
     problem, solver, _ = _set_up(name, options, N)
-    return TimedCase(solver_label(name, options), f"{solver_label(name, options)}/N={N}",
-                     problem, solver, lambda: LogisticWeight(1.0), 0, steps)  # fmt: skip
+    label = SolverRef(name, options).label
+    return TimedCase(label, f"{label}/N={N}",
+                     problem, solver, POLICY.build, 0, steps)  # fmt: skip
 
 
 def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,

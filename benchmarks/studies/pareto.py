@@ -109,20 +109,23 @@ def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[fl
     from benchmarks.harness.suite_config import load_suite_config
 
     cases = load_suite_config(config).cases
-    alphas = sorted({float(c.alpha) for c in cases if c.policy == "fixed" and c.alpha})
-    betas = sorted({float(c.beta) for c in cases if c.policy == "logistic" and c.beta})
-    return alphas, betas
+
+    def values(kind: str, option: str) -> list[float]:
+        return sorted({v for c in cases if c.policy.kind == kind and (v := c.policy.get(option))})
+
+    return values("fixed", "alpha"), values("logistic", "beta")
 
 
 def marked_weights(problem: Problem, xi: FloatArray) -> list[tuple[str, float]]:
     """(label, alpha) of the default study's fixed weights and of its logistic choices at
     ``xi``."""
-    from formulations.weights import LogisticWeight
+    from benchmarks.policies.spec import PolicySpec
 
     alphas, betas = marked_parameters()
     xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))
     marks = [(f"fixed {a:g}", a) for a in alphas]
-    marks += [(f"logistic beta={b:g}", LogisticWeight(b).alpha(problem, xi)) for b in betas]
+    marks += [(f"logistic beta={b:g}", PolicySpec.of_value("logistic", b).build_weight()
+               .alpha(problem, xi)) for b in betas]  # fmt: skip
     return marks
 
 

@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.harness.cases import solver_label
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import PRECISION_CSV, PRECISION_INSTANCES_CSV
 from formulations.problem import Problem
 from solvers.base import Solver
+from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
 
 
@@ -105,7 +105,7 @@ def sweep(name: str, options: dict[str, Any], cset: CertifiedSet, instances: lis
     if not points or spec.accuracy_option is None:
         return pd.DataFrame()
     problems = cset.problems()
-    label = solver_label(name, options)
+    label = SolverRef(name, options).label
     frames = []
     for order, point in enumerate(points):
         opts = {**options, **point}

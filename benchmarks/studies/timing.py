@@ -47,8 +47,8 @@ import pandas as pd
 from benchmarks.gate.perf_paired import worker_cpu
 from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
-from benchmarks.harness.policies import PLAIN_POLICIES, Policy
 from benchmarks.harness.store import load_results, load_trace
+from benchmarks.policies.kinds import PLAIN_POLICIES, Policy
 from benchmarks.studies.contract import Command, Study, positive_int
 from benchmarks.studies.files import RESULTS_CSV, TIMING_CONDITIONS_JSON, TIMING_CSV
 from formulations.errors import ConfigError
@@ -100,7 +100,7 @@ class TimedCase:
 def timed_cases(config: Any) -> list[CaseConfig]:
     """The cases of suite config ``config`` that the protocol times: the plain weightings'
     runs (one solve a step, the runs every solver makes) without a deadline."""
-    return [c for c in config.cases if c.policy in PLAIN_POLICIES and c.deadline_ms is None]
+    return [c for c in config.cases if c.policy.kind in PLAIN_POLICIES and c.deadline_ms is None]
 
 
 def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConfig,
@@ -139,7 +139,7 @@ def set_up(cases: list[CaseConfig], root: Path, steps: int,
             problem = build_problem(case_scenario(case))
             solvers[key] = (problem, make_solver(case.solver, problem, **case.solver_options))
         problem, solver = solvers[key]
-        timed = TimedCase(case.solver_label(), case.label(), problem, solver, case.build_policy,
+        timed = TimedCase(case.solver_label(), case.label(), problem, solver, case.policy.build,
                           case.seed, len(recorded), recorded, run_hash)  # fmt: skip
         out.append(timed)
     return out

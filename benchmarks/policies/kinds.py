@@ -2,7 +2,7 @@
 
 A weight policy turns the state into the weight alpha on J1 of the scalarised cost
 ``alpha J1 + (1 - alpha) J2`` (the plain ones of :mod:`formulations.weights`) or decides
-a sampling instant itself (the solving ones of :mod:`benchmarks.harness.solving_policies`). Every
+a sampling instant itself (the solving ones of :mod:`benchmarks.policies.solving`). Every
 place that accepts, checks, builds or names a policy (the command line, the suite configs,
 the case, the stored results, the report) reads :data:`POLICIES`; none lists the kinds or
 their options itself. A new policy is one :class:`PolicyKind` added here.
@@ -14,7 +14,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from benchmarks.harness.solving_policies import (
+from benchmarks.policies.solving import (
     LexicographicWeight,
     SolvingPolicy,
     StabilizingWeight,

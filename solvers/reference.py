@@ -1,0 +1,114 @@
+"""Solver references: a solver by name with the options that make a variant.
+
+A reference is written ``name[key=value,...]`` (``sqp[qp=daqp]``, ``pmp[max_iter=3]``) or,
+for a plugin, ``package.module:Class[...]`` / ``path/file.py:Class[...]``. This module is
+the one place that parses such a text, validates its options against the solver's
+constructor, spells its label (short option names, sorted) and maps the short names of
+:data:`OPTION_ALIASES` to the constructor fields they stand for.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from formulations.errors import ConfigError
+from solvers.option_types import check_solver_options
+
+OPTION_ALIASES = {"qp": "qp_solver"}
+"""Short option names (``sqp[qp=daqp]``) and the constructor field each stands for; labels
+spell options the short way."""
+
+_SHORT = {long: alias for alias, long in OPTION_ALIASES.items()}
+_TEXT = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
+"""A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
+_LABEL = re.compile(r"([^\[\]]+)\[(.*)\]")
+
+
+def option_value(text: str) -> Any:
+    """An option's value from its text: bool, none, int, float or the text itself."""
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low == "none":
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            continue
+    return text
+
+
+@dataclass(frozen=True)
+class SolverRef:
+    """A solver ``name`` (registered or plugin) with its constructor ``options`` (the long
+    field names, ``qp_solver`` not ``qp``). Two references are equal when their names and
+    options are; :attr:`label` is the spelling configs, run keys and tables use."""
+
+    name: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __hash__(self) -> int:
+        return hash(self.label)
+
+    @property
+    def label(self) -> str:
+        """``sqp`` or, with options, ``sqp[qp=daqp]``: short names, sorted by them."""
+        if not self.options:
+            return self.name
+        items = sorted((_SHORT.get(k, k), v) for k, v in self.options.items())
+        return f"{self.name}[{','.join(f'{k}={v}' for k, v in items)}]"
+
+    def __str__(self) -> str:
+        return self.label
+
+    @classmethod
+    def parse(cls, text: str, where: str = "solvers") -> SolverRef:
+        """``"sqp[qp=daqp]"`` -> ``SolverRef("sqp", {"qp_solver": "daqp"})``, validated:
+        every option a constructor field of the solver, of its type, and the solver
+        constructible with them (its QP backend installed, ...); a plugin likewise.
+        ``where``: what the errors name (the config key, or the command-line option)."""
+        match = _TEXT.match(text.strip()) if isinstance(text, str) else None
+        if match is None:
+            raise ConfigError(f"{where}: malformed solver entry {text!r} (expected "
+                              "name[key=value], package.module:Class[...] or "
+                              "path/file.py:Class[...])")  # fmt: skip
+        name, body = match.group(1), match.group(2)
+        options: dict[str, Any] = {}
+        for item in body.split(",") if body else []:
+            key, sep, raw = item.partition("=")
+            if not sep or not key.strip():
+                raise ConfigError(f"{where}: {text!r}: malformed option {item.strip()!r} "
+                                  "(expected key=value)")  # fmt: skip
+            options[OPTION_ALIASES.get(key.strip(), key.strip())] = option_value(raw.strip())
+        return cls(name, check_solver_options(name, options, where=f"{where}: {text!r}"))
+
+
+def split_refs(text: str) -> list[str]:
+    """A comma-separated list of solver references, commas inside ``[...]`` kept:
+    ``"ipopt,sqp[qp=daqp,kkt_tol=1e-6]"`` -> ``["ipopt", "sqp[qp=daqp,kkt_tol=1e-6]"]``."""
+    out, depth, current = [], 0, ""
+    for char in text:
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            out.append(current)
+            current = ""
+        else:
+            current += char
+    out.append(current)
+    return [s.strip() for s in out if s.strip()]
+
+
+def respell(key: str) -> str:
+    """A run key or solver label with its bracketed option names spelt as
+    :attr:`SolverRef.label` spells them (``sqp[qp_solver=daqp]/...`` ->
+    ``sqp[qp=daqp]/...``); anything else unchanged (nothing is validated)."""
+    head, sep, rest = key.partition("/")
+    match = _LABEL.fullmatch(head)
+    pairs = [item.partition("=") for item in match.group(2).split(",")] if match else []
+    if match is None or not all(eq for _, eq, _ in pairs):
+        return key
+    return f"{SolverRef(match.group(1), {k: v for k, _, v in pairs}).label}{sep}{rest}"
