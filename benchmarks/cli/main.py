@@ -50,7 +50,7 @@ from formulations.weights import FixedWeight
 from solvers.compiled import gcc_tally
 from solvers.option_types import check_solver_options
 from solvers.reference import SolverRef, split_refs
-from solvers.registry import REGISTRY, check_solver_name, make_solver
+from solvers.registry import REGISTRY, check_solver_name, make_solver, reference_solver
 from solvers.sqp.backends import BACKENDS
 
 EXIT_USAGE = 2
@@ -290,7 +290,7 @@ def _add_run_parsers(sub: Any) -> None:
 
 def _add_study_parsers(sub: Any) -> None:
     pareto = _command(sub, "pareto", "Pareto front J1 against J2 at one state -> DIR")
-    pareto.add_argument("--solvers", default="ipopt",
+    pareto.add_argument("--solvers", default=reference_solver(),
                         help="comma-separated specs, e.g. ipopt,pmp,sqp[qp=daqp]")  # fmt: skip
     pareto.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     where = pareto.add_mutually_exclusive_group()

@@ -60,6 +60,15 @@ def exportable_solvers() -> list[str]:
     return [name for name, spec in REGISTRY.items() if spec.exportable]
 
 
+def study_solver() -> str:
+    """The export study's solver: the first registered one declared both exportable and
+    real-time (one step a sampling instant, the controller a C deployment runs)."""
+    found = [n for n in exportable_solvers() if REGISTRY[n].realtime]
+    if not found:
+        raise ConfigError("export: no registered solver is declared exportable and real-time")
+    return found[0]
+
+
 def _c_value(value: Value) -> str:
     """``value`` as a C literal: doubles in their shortest round-trip form."""
     if isinstance(value, bool):
@@ -326,7 +335,7 @@ def _compiler(out: Path) -> str:
 
 STUDIES = (
     Study("export", "export", "the real-time PMP as standalone C, timed beside the Python call",
-          lambda d: (("export", "--solver", "pmp-rt", "--measure", "--out",
+          lambda d: (("export", "--solver", study_solver(), "--measure", "--out",
                       f"{d}/{EXPORT_DIR}"),),
           (f"{EXPORT_DIR}/{EXPORT_TIMING_JSON}",), order=80),
 )  # fmt: skip

@@ -15,21 +15,38 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import Plant, rk4_step
+from formulations.errors import ConfigError
 from formulations.problem import Problem
+from formulations.toml_files import read_toml
 from formulations.weights import LogisticWeight
 from solvers.base import SolveResult
-from solvers.registry import REGISTRY, make_solver
+from solvers.registry import REGISTRY, check_solver_name, make_solver
 
 ROUNDS = 50
 """Rounds of a solver-level case (a model evaluation gets ``10 * ROUNDS``)."""
 ALPHA = 0.5
 """The primary-objective weight of the warm solves."""
+
+
+CHOICES = Path(__file__).with_name("micro.toml")
+"""The solvers of the cases that do not time every gated solver."""
+
+
+def closed_loop_solvers() -> list[str]:
+    """The solvers of ``test_closed_loop_step`` (:data:`CHOICES`), each checked."""
+    names = read_toml(CHOICES, "micro-benchmarks", CHOICES.name).get("closed_loop_step", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{CHOICES.name}: closed_loop_step must be a list of solver names")
+    for name in names:
+        check_solver_name(name)
+    return names
 
 
 def gated_solvers() -> list[str]:
@@ -110,4 +127,5 @@ def closed_loop_step(problem: Problem, name: str) -> MicroCase:
 def micro_cases(problem: Problem, solvers: list[str]) -> list[MicroCase]:
     """Every micro-benchmark, in test_micro.py's order (warm solves of ``solvers`` first)."""
     return [*(warm_solve(problem, s) for s in solvers), model_step(problem),
-            model_jacobian(problem), closed_loop_step(problem, "pmp")]  # fmt: skip
+            model_jacobian(problem),
+            *(closed_loop_step(problem, s) for s in closed_loop_solvers())]  # fmt: skip

@@ -34,6 +34,6 @@ def test_model_jacobian(benchmark: Any, paper: Problem) -> None:
     _time(benchmark, cases.model_jacobian(paper))
 
 
-@pytest.mark.parametrize("name", ["pmp"])
+@pytest.mark.parametrize("name", cases.closed_loop_solvers())
 def test_closed_loop_step(benchmark: Any, paper: Problem, name: str) -> None:
     _time(benchmark, cases.closed_loop_step(paper, name))
