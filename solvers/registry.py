@@ -163,16 +163,22 @@ class Declared(TypedDict, total=False):
     nonconformance: str
 
 
-@cache
-def _declared_failures() -> dict[str, Declared]:
-    doc = read_toml(DECLARED_FAILURES, "solvers", DECLARED_FAILURES.name)
+def read_declared_failures(path: Path) -> dict[str, Declared]:
+    """The declarations of the file ``path`` by solver name, each checked: a table of
+    ``failure_reason`` and ``nonconformance`` strings (a ConfigError otherwise)."""
+    doc = read_toml(path, "solvers", path.name)
+    keys = set(Declared.__annotations__)
     for name, entry in doc.items():
-        keys = set(Declared.__annotations__)
         if not isinstance(entry, dict) or set(entry) - keys \
                 or not all(isinstance(v, str) for v in entry.values()):  # fmt: skip
-            raise ConfigError(f"solvers: {DECLARED_FAILURES.name}: [{name}] takes only "
+            raise ConfigError(f"solvers: {path.name}: [{name}] takes only "
                               f"{' and '.join(sorted(keys))} strings")  # fmt: skip
     return doc
+
+
+@cache
+def _declared_failures() -> dict[str, Declared]:
+    return read_declared_failures(DECLARED_FAILURES)
 
 
 def declared(name: str) -> Declared:

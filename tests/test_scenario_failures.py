@@ -7,13 +7,16 @@ its solver's measured ``failure_reason``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from benchmarks.harness.closed_loop import run_closed_loop
+from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import NAMED_SCENARIOS, load_scenario
 from formulations.weights import LogisticWeight
-from solvers.registry import REGISTRY, make_solver
+from solvers.registry import DECLARED_FAILURES, REGISTRY, make_solver, read_declared_failures
 
 SOLVERS = ("ipopt", "pmp", "sqp", "sqp-rti")
 STEPS = 20
@@ -51,3 +54,19 @@ def test_every_declared_exception_has_a_measured_reason() -> None:
     for solver, scenario in DECLARED:
         assert scenario in NAMED_SCENARIOS
         assert scenario in REGISTRY[solver].failure_reason
+
+
+def test_the_declared_failures_are_data_of_registered_solvers(tmp_path: Path) -> None:
+    """Every table of the declarations file names a registered solver, whose entry carries
+    the file's text; a table with another key is refused."""
+    doc = read_declared_failures(DECLARED_FAILURES)
+    assert set(doc) <= set(REGISTRY) and doc
+    for name, entry in doc.items():
+        for key, text in entry.items():
+            assert getattr(REGISTRY[name], key) == text and text
+    for name in set(REGISTRY) - set(doc):
+        assert REGISTRY[name].failure_reason == REGISTRY[name].nonconformance == ""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[pmp]\nreason = "typo of failure_reason"\n')
+    with pytest.raises(ConfigError, match=r"\[pmp\] takes only failure_reason and nonconformance"):
+        read_declared_failures(bad)
