@@ -17,8 +17,8 @@ import pandas as pd
 
 from benchmarks.harness.io import format_cell
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from benchmarks.harness.store import stored_scenario
+from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from formulations.scenario import Scenario
 
 PAPER_SCENARIOS = ("paper", "paper-ff")

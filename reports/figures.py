@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 from matplotlib.transforms import Bbox
 
-from benchmarks.policies.kinds import SOLVING_POLICIES
 from benchmarks.harness.scores import input_labels, radius_text, scenario_radius_m
+from benchmarks.policies.kinds import SOLVING_POLICIES
 from formulations.scenario import Scenario
 
 Traces = Callable[[str], pd.DataFrame | None]

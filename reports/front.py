@@ -14,8 +14,8 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES
 from benchmarks.harness.scores import input_labels
+from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import Vehicle, VehicleParams

@@ -17,6 +17,7 @@ import pandas as pd
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.policies.kinds import SOLVING_POLICIES
 from reports.common import plural
+from solvers.reference import name_of
 from solvers.registry import REGISTRY
 
 PERIOD_MS = 100.0
@@ -167,7 +168,7 @@ def realtime_findings(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
 def _reason(g: pd.DataFrame) -> str:
     """The measured reason for the runs' failed solves that their solver's registry entry
     declares (``failure_reason``; a QP variant shares its solver's), "" without one."""
-    names = g.solver if "solver" in g else g.solver_label.str.split("[").str[0]
+    names = g.solver if "solver" in g else g.solver_label.map(name_of)
     spec = REGISTRY.get(str(names.iloc[0])) if len(g) else None
     return spec.failure_reason if spec is not None else ""
 

@@ -25,8 +25,8 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.harness.io import atomic_write_text
-from benchmarks.policies.kinds import SOLVING_POLICIES
 from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
+from benchmarks.policies.kinds import SOLVING_POLICIES
 from benchmarks.studies.files import (
     HORIZON_CSV,
     PARETO_CSV,

@@ -15,6 +15,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from benchmarks.harness.io import atomic_write_text
 from benchmarks.harness.score_catalogue import SCORES
 from benchmarks.harness.store import StoreError, results_path
+from benchmarks.policies.kinds import POLICY_PARAMETERS
 from formulations.errors import ConfigError
 from formulations.scenario import (
     Scenario,
@@ -99,7 +100,7 @@ def scenario_rows(scenario: Scenario) -> list[list[str]]:
 
 def run_label(summary: dict[str, Any]) -> str:
     """``ipopt, logistic beta = 1, paper``: solver, weighting and scenario of the run."""
-    options = ", ".join(f"{k} = {summary[k]:g}" for k in ("alpha", "beta", "eps", "slack")
+    options = ", ".join(f"{k} = {summary[k]:g}" for k in POLICY_PARAMETERS
                         if isinstance(summary.get(k), (int, float)))  # fmt: skip
     return f"{summary.get('solver', '?')}, {summary.get('policy', '?')} {options}, " \
            f"{summary['scenario']}"  # fmt: skip

@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.score_catalogue import column
 from benchmarks.harness.store import load_results
+from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.studies.files import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,

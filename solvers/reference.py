@@ -87,6 +87,12 @@ class SolverRef:
         return cls(name, check_solver_options(name, options, where=f"{where}: {text!r}"))
 
 
+def name_of(label: str) -> str:
+    """The solver name of a label or reference text (``sqp[qp=daqp]`` -> ``sqp``; a
+    plugin's ``where:Class`` whole), nothing validated."""
+    return label.strip().partition("[")[0]
+
+
 def split_refs(text: str) -> list[str]:
     """A comma-separated list of solver references, commas inside ``[...]`` kept:
     ``"ipopt,sqp[qp=daqp,kkt_tol=1e-6]"`` -> ``["ipopt", "sqp[qp=daqp,kkt_tol=1e-6]"]``."""

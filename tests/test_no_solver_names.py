@@ -14,7 +14,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from solvers.reference import SolverRef
+from solvers.reference import SolverRef, name_of
 from solvers.registry import REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,7 +44,7 @@ def _nlpsol_plugins(tree: ast.AST) -> set[int]:
 
 
 def _names_a_solver(text: str) -> bool:
-    name = text.strip().partition("[")[0]
+    name = name_of(text)
     return name in REGISTRY and (name not in FAMILIES or "[" in text)
 
 
