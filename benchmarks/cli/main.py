@@ -37,7 +37,7 @@ from benchmarks.policies.kinds import (
     POLICY_PARAMETERS,
     resolve_policy_options,
 )
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.spec import PolicySpec, fixed
 from benchmarks.studies.contract import positive_int
 from benchmarks.studies.files import EXPORT_TIMING_JSON, LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from benchmarks.studies.horizon import STEPS, horizon_lines
@@ -46,7 +46,6 @@ from benchmarks.studies.timing import PASSES
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NAMED_SCENARIOS, NX, load_scenario
-from formulations.weights import FixedWeight
 from solvers.compiled import gcc_tally
 from solvers.option_types import check_solver_options
 from solvers.reference import SolverRef, split_refs
@@ -797,7 +796,7 @@ def _read_states(path: Path) -> list[np.ndarray]:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    FixedWeight(args.alpha)  # validates alpha in (0, 1)
+    fixed(args.alpha)  # validates alpha in (0, 1)
     states = _read_states(args.states)
     name, options = _solver_spec(args.solver, args.qp_solver)
     scenario = load_scenario(args.scenario)

@@ -22,10 +22,10 @@ import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import Plant, rk4_step
+from benchmarks.policies.spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.toml_files import read_toml
-from formulations.weights import LogisticWeight
 from solvers.base import SolveResult
 from solvers.registry import REGISTRY, check_solver_name, make_solver
 
@@ -109,7 +109,7 @@ def model_jacobian(problem: Problem) -> MicroCase:
 def closed_loop_step(problem: Problem, name: str) -> MicroCase:
     """One sampling instant of the harness: measure, wrap, weight, solve, plant step."""
     solver, xi1, warm = _warm_pair(problem, name)
-    policy = LogisticWeight(1.0)
+    policy = logistic(1.0).build_weight()
     plant = Plant(problem.scenario)
 
     def instant() -> None:
