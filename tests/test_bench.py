@@ -160,7 +160,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
 
 
 def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
-    solvers = (("ipopt", {}, 20), ("pmp", {}, 10))
+    solvers = ((SolverRef("ipopt"), 20), (SolverRef("pmp"), 10))
     table = horizon_study(tmp_path, steps=3, horizons=(10, 20), workers=2, solvers=solvers)
     assert list(zip(table.solver, table.N, strict=True)) == [("ipopt", 10), ("ipopt", 20),
                                                             ("pmp", 10)]  # fmt: skip
@@ -176,7 +176,7 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
 
 def test_every_trimmed_horizon_line_says_why() -> None:
     lines = horizon_lines()
-    trimmed = {SolverRef(name, options).label for name, options, largest in lines.solvers
+    trimmed = {ref.label for ref, largest in lines.solvers
                if largest is not None and largest < max(lines.horizons)}  # fmt: skip
     assert trimmed == set(lines.trimmed) and all(lines.trimmed.values())
 

@@ -474,8 +474,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
     horizons = _horizons(args.horizons) if args.horizons is not None else horizon_lines().horizons
     chosen = None
     if args.solvers is not None:
-        refs = [SolverRef.parse(s, "--solvers") for s in split_refs(args.solvers)]
-        chosen = [(ref.name, dict(ref.options), None) for ref in refs]
+        chosen = [(SolverRef.parse(s, "--solvers"), None) for s in split_refs(args.solvers)]
         if not chosen:
             raise ConfigError("--solvers: give at least one solver")
     check_output_dir(args.out)

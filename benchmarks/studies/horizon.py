@@ -53,8 +53,8 @@ STEPS = 60
 """Closed-loop steps per point: 6 s from the paper's start, the approach to the path and 5 s
 of following it, so that the median is a step of path following and the approach's steps
 are in the p95 (docs/scores.md, Horizon study, says why and what fewer steps measure)."""
-HorizonSolver = tuple[str, dict[str, Any], int | None]
-"""(registered name or plugin, options, largest N measured or None for every N)."""
+HorizonSolver = tuple[SolverRef, int | None]
+"""(the solver with its options, largest N measured or None for every N)."""
 LINES = CONFIG_DIR / "studies" / "horizon.toml"
 POLICY = PolicySpec.of_value("logistic", 1.0)
 """The weight policy of every point."""
@@ -79,7 +79,7 @@ def horizon_lines(path: Path = LINES) -> HorizonLines:
     for entry in doc.get("lines", []):
         ref = SolverRef.parse(str(entry.get("solver", "")), f"{path.name}: lines")
         largest = entry.get("largest_n")
-        solvers.append((ref.name, dict(ref.options), None if largest is None else int(largest)))
+        solvers.append((ref, None if largest is None else int(largest)))
         if largest is not None:
             trimmed[ref.label] = str(entry.get("why", ""))
     return HorizonLines(tuple(int(n) for n in doc["horizons"]), tuple(solvers), trimmed)
@@ -131,7 +131,7 @@ def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
                    steps: int) -> list[tuple[Any, ...]]:  # fmt: skip
     """Every (name, options, N, steps) of the study, the largest N first (the longest
     set-ups)."""
-    points = [(name, options, n, steps) for name, options, largest in solvers
+    points = [(ref.name, dict(ref.options), n, steps) for ref, largest in solvers
               for n in horizons if largest is None or n <= largest]  # fmt: skip
     return sorted(points, key=lambda p: -p[2])
 
