@@ -16,9 +16,9 @@ import pandas as pd
 
 from benchmarks.exit_codes import meaning
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.harness.policies import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.harness.score_catalogue import column
 from benchmarks.harness.store import load_results
+from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.studies.files import (
     EXPORT_DIR,
     EXPORT_TIMING_JSON,

@@ -17,12 +17,14 @@ from benchmarks.exit_codes import EXIT_INTERNAL
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.policies.spec import fixed, logistic
 from benchmarks.studies import bench
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
 from benchmarks.studies.horizon import horizon_lines, horizon_study
 from benchmarks.studies.registry import ahead_of_time, describe, select_studies, studies
 from formulations.errors import ConfigError
 from reports.tables import stage_table
+from solvers.reference import SolverRef
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGINS = ROOT / "tests" / "plugins" / "misbehaving.py"
@@ -198,7 +200,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
 
 
 def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
-    solvers = (("ipopt", {}, 20), ("pmp", {}, 10))
+    solvers = ((SolverRef("ipopt"), 20), (SolverRef("pmp"), 10))
     table = horizon_study(tmp_path, steps=3, horizons=(10, 20), workers=2, solvers=solvers)
     assert list(zip(table.solver, table.N, strict=True)) == [("ipopt", 10), ("ipopt", 20),
                                                             ("pmp", 10)]  # fmt: skip
@@ -213,10 +215,8 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
 
 
 def test_every_trimmed_horizon_line_says_why() -> None:
-    from benchmarks.harness.cases import solver_label
-
     lines = horizon_lines()
-    trimmed = {solver_label(name, options) for name, options, largest in lines.solvers
+    trimmed = {ref.label for ref, largest in lines.solvers
                if largest is not None and largest < max(lines.horizons)}  # fmt: skip
     assert trimmed == set(lines.trimmed) and all(lines.trimmed.values())
 
@@ -229,19 +229,19 @@ def test_labels_are_spelt_as_in_the_configs() -> None:
 
 
 def test_a_relabelled_run_replaces_its_stored_row() -> None:
-    case = CaseConfig("sqp", solver_options={"qp_solver": "daqp"}, policy="logistic", beta=1.0)
+    case = CaseConfig("sqp", policy=logistic(1.0), solver_options={"qp_solver": "daqp"})
     assert case.label() == "sqp[qp=daqp]/logistic(beta=1)/paper"
     old = "sqp[qp_solver=daqp]/logistic(beta=1)/paper"
     other = "pmp/logistic(beta=1)/paper"
     rows = {old: {"key": old}, other: {"key": other}}
     assert _renamed(rows, [case]) == [old]
-    pmp = CaseConfig("pmp", policy="logistic", beta=1.0)
+    pmp = CaseConfig("pmp", policy=logistic(1.0))
     assert _renamed(rows, [pmp]) == []
 
 
 def test_the_suite_starts_each_worker_on_another_solver() -> None:
-    cases = [CaseConfig(s, policy="fixed", alpha=a) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
-    order = [(c.solver, c.alpha) for c in interleaved(cases)]
+    cases = [CaseConfig(s, policy=fixed(a)) for s in ("pmp", "ipopt") for a in (0.5, 0.9)]
+    order = [(c.solver, c.policy.get("alpha")) for c in interleaved(cases)]
     assert order == [("pmp", 0.5), ("ipopt", 0.5), ("pmp", 0.9), ("ipopt", 0.9)]
 
 

@@ -38,6 +38,7 @@ from benchmarks.harness.closed_loop import MAX_CONSECUTIVE_FAILURES
 from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
 from benchmarks.harness.scores import NEAREST_NEWTON_STEPS
+from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
 from benchmarks.studies.timing import PASSES, pinned
@@ -57,6 +58,15 @@ Value = float | int | bool | str | tuple[float, ...]
 def exportable_solvers() -> list[str]:
     """The registered solvers whose registry entry declares them exportable."""
     return [name for name, spec in REGISTRY.items() if spec.exportable]
+
+
+def study_solver() -> str:
+    """The export study's solver: the first registered one declared both exportable and
+    real-time (one step a sampling instant, the controller a C deployment runs)."""
+    found = [n for n in exportable_solvers() if REGISTRY[n].realtime]
+    if not found:
+        raise ConfigError("export: no registered solver is declared exportable and real-time")
+    return found[0]
 
 
 def _c_value(value: Value) -> str:
@@ -213,7 +223,7 @@ def export_controller(solver: str, out: Path, scenario: str = "paper", beta: flo
     """Write the C library of ``solver``'s controller step on ``scenario`` and its
     closed-loop driver (logistic weight ``beta``, ``steps`` sampling periods, default the
     scenario's) into ``out``; returns the files written. Bad input raises ConfigError."""
-    LogisticWeight(beta)  # validates beta
+    PolicySpec.of_value("logistic", beta)  # validates beta
     if steps is not None and (not isinstance(steps, int) or steps < 1):
         raise ConfigError(f"steps: must be an integer >= 1, got {steps!r}")
     check_solver_name(solver)
@@ -280,8 +290,8 @@ def measure_export(out: Path, solver: str, scenario: str = "paper", beta: float 
     median of per-pass ratios, and the largest state difference between the
     trajectories."""
     build_export(out)
-    case = CaseConfig(solver=solver, policy="logistic", beta=beta, scenario=scenario,
-                      steps=steps)  # fmt: skip
+    case = CaseConfig(solver=solver, policy=PolicySpec.of_value("logistic", beta),
+                      scenario=scenario, steps=steps)  # fmt: skip
     c_runs, py_runs = _timed_passes(out, case, passes)
     c_steps, printed = c_runs[-1]
     summary, py_steps, _ = py_runs[-1]
@@ -325,7 +335,7 @@ def _compiler(out: Path) -> str:
 
 STUDIES = (
     Study("export", "export", "the real-time PMP as standalone C, timed beside the Python call",
-          lambda d: (("export", "--solver", "pmp-rt", "--measure", "--out",
+          lambda d: (("export", "--solver", study_solver(), "--measure", "--out",
                       f"{d}/{EXPORT_DIR}"),),
           (f"{EXPORT_DIR}/{EXPORT_TIMING_JSON}",), order=80),
 )  # fmt: skip

@@ -15,23 +15,40 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import Plant, rk4_step
+from benchmarks.policies.spec import logistic
+from formulations.errors import ConfigError
 from formulations.experiment import Experiment
 from formulations.problem import Problem
 from formulations.scenario import load_scenario
-from formulations.weights import LogisticWeight
+from formulations.toml_files import read_toml
 from solvers.base import SolveResult
-from solvers.registry import REGISTRY, make_solver
+from solvers.registry import REGISTRY, check_solver_name, make_solver
 
 ROUNDS = 50
 """Rounds of a solver-level case (a model evaluation gets ``10 * ROUNDS``)."""
 ALPHA = 0.5
 """The primary-objective weight of the warm solves."""
+
+
+CHOICES = Path(__file__).with_name("micro.toml")
+"""The solvers of the cases that do not time every gated solver."""
+
+
+def closed_loop_solvers() -> list[str]:
+    """The solvers of ``test_closed_loop_step`` (:data:`CHOICES`), each checked."""
+    names = read_toml(CHOICES, "micro-benchmarks", CHOICES.name).get("closed_loop_step", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{CHOICES.name}: closed_loop_step must be a list of solver names")
+    for name in names:
+        check_solver_name(name)
+    return names
 
 
 def gated_solvers() -> list[str]:
@@ -99,7 +116,7 @@ def model_jacobian(problem: Problem) -> MicroCase:
 def closed_loop_step(problem: Problem, name: str) -> MicroCase:
     """One sampling instant of the harness: measure, wrap, weight, solve, plant step."""
     solver, xi1, warm = _warm_pair(problem, name)
-    policy = LogisticWeight(1.0)
+    policy = logistic(1.0).build_weight()
     plant = Plant(_paper())
 
     def instant() -> None:
@@ -117,4 +134,5 @@ def closed_loop_step(problem: Problem, name: str) -> MicroCase:
 def micro_cases(problem: Problem, solvers: list[str]) -> list[MicroCase]:
     """Every micro-benchmark, in test_micro.py's order (warm solves of ``solvers`` first)."""
     return [*(warm_solve(problem, s) for s in solvers), model_step(problem),
-            model_jacobian(problem), closed_loop_step(problem, "pmp")]  # fmt: skip
+            model_jacobian(problem),
+            *(closed_loop_step(problem, s) for s in closed_loop_solvers())]  # fmt: skip
