@@ -3,10 +3,8 @@ solve-time distributions and J1 against J2. Each function returns a saved PNG pa
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -17,7 +15,6 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
-from matplotlib.transforms import Bbox
 
 from benchmarks.harness.policies import SOLVING_POLICIES
 from benchmarks.harness.scores import input_labels, radius_text, scenario_radius_m
@@ -36,13 +33,13 @@ def logistic_betas(table: pd.DataFrame, scenario: str | None = None) -> list[flo
     return sorted({float(b) for b in sel.beta.dropna()})
 
 
-def _legend(ax: Axes, **kwargs: object) -> None:
+def legend(ax: Axes, **kwargs: object) -> None:
     """A legend only when something is labelled (a study may lack a weighting)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(**kwargs)
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save(fig: Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
@@ -85,10 +82,10 @@ def trajectories(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -
         ax.set_ylabel("y (m)")
     for ax in axes.ravel()[len(solvers) :]:
         ax.axis("off")
-    _legend(axes[0, 0], fontsize=7)
+    legend(axes[0, 0], fontsize=7)
     fig.suptitle(f"Fig. 1 ({scenario}): trajectories over the first 4 m, logistic weight")
     fig.tight_layout()
-    return _save(fig, out / f"fig1_trajectories_{scenario}.png")
+    return save(fig, out / f"fig1_trajectories_{scenario}.png")
 
 
 def _per_solver_lines(ax: Axes, rows: pd.DataFrame, traces: Traces, column: str) -> None:
@@ -106,9 +103,9 @@ def surge(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path:
     ax.axhline(sc.surge_ref, color="k", ls="--", lw=1, label="u_r")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("u (m/s)")
-    _legend(ax, fontsize=7, ncol=3)
+    legend(ax, fontsize=7, ncol=3)
     ax.set_title(f"Fig. 2 ({scenario}): surge velocity, logistic beta = 1")
-    return _save(fig, out / f"fig2_surge_{scenario}.png")
+    return save(fig, out / f"fig2_surge_{scenario}.png")
 
 
 def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path:
@@ -132,7 +129,7 @@ def inputs(table: pd.DataFrame, traces: Traces, sc: Scenario, out: Path) -> Path
         fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     fig.suptitle(f"Fig. 3 ({scenario}): inputs (first 5 s) and bounds (dotted), beta = 1")
     fig.tight_layout()
-    return _save(fig, out / f"fig3_inputs_{scenario}.png")
+    return save(fig, out / f"fig3_inputs_{scenario}.png")
 
 
 def weights(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
@@ -146,9 +143,9 @@ def weights(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Pa
         ax.set_title(f"beta = {beta:g}", fontsize=9)
         ax.set_xlabel("t (s)")
     axes[0].set_ylabel("alpha")
-    _legend(axes[0], fontsize=6)
+    legend(axes[0], fontsize=6)
     fig.suptitle(f"Fig. 4 ({scenario}): weight alpha of the logistic policy")
-    return _save(fig, out / f"fig4_alpha_{scenario}.png")
+    return save(fig, out / f"fig4_alpha_{scenario}.png")
 
 
 def path_error(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
@@ -159,9 +156,9 @@ def path_error(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) ->
     ax.set_yscale("log")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("path error (m)")
-    _legend(ax, fontsize=7, ncol=3)
+    legend(ax, fontsize=7, ncol=3)
     ax.set_title(f"Path error ({scenario}), logistic beta = 1")
-    return _save(fig, out / f"path_error_{scenario}.png")
+    return save(fig, out / f"path_error_{scenario}.png")
 
 
 def solve_times(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
@@ -183,9 +180,9 @@ def solve_times(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
     ax.axhline(DT_BUDGET_MS, color="r", ls="--", lw=1, label="real-time budget dt = 100 ms")
     ax.set_yscale("log")
     ax.set_ylabel("solve time per step (ms)")
-    _legend(ax, fontsize=7)
+    legend(ax, fontsize=7)
     ax.set_title("Solve time per warm-started step (whiskers 5-95 %)")
-    return _save(fig, out / "solve_times.png")
+    return save(fig, out / "solve_times.png")
 
 
 def objectives(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
@@ -209,7 +206,7 @@ def objectives(table: pd.DataFrame, traces: Traces, out: Path) -> Path:
     ax.set_xlabel("mean predicted J1 (path convergence)")
     ax.set_ylabel("mean predicted J2 (speed assignment)")
     ax.set_title("J1 against J2 per run (o paper, s paper-ff)")
-    return _save(fig, out / "j1_j2.png")
+    return save(fig, out / "j1_j2.png")
 
 
 def pareto_figure(front: pd.DataFrame, marks: pd.DataFrame, scenario: str, path: Path) -> Path:
@@ -237,8 +234,8 @@ def pareto_figure(front: pd.DataFrame, marks: pd.DataFrame, scenario: str, path:
     ax.set_xlabel("J1 (path convergence)")
     ax.set_ylabel("J2 (speed assignment)")
     ax.set_title(f"Pareto front at one state, {scenario}")
-    _legend(ax, fontsize=7)
-    return _save(fig, path)
+    legend(ax, fontsize=7)
+    return save(fig, path)
 
 
 def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path,
@@ -263,10 +260,10 @@ def scenario_gallery(table: pd.DataFrame, traces: Traces, out: Path,
         ax.plot(p[0], p[1], "k--", lw=0.8, label="path")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(scenario, fontsize=9)
-        _legend(ax, fontsize=6)
+        legend(ax, fontsize=6)
     for ax in axes.ravel()[len(names) :]:
         ax.axis("off")
-    return _save(fig, out / "scenarios.png")
+    return save(fig, out / "scenarios.png")
 
 
 def convergence_distribution(mc: pd.DataFrame, out: Path) -> Path:
@@ -296,8 +293,8 @@ def convergence_distribution(mc: pd.DataFrame, out: Path) -> Path:
     ax.set_xticks(range(len(scenarios)), scenarios, rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("convergence time (s)")
     ax.set_title("Monte-Carlo convergence times")
-    _legend(ax, fontsize=7)
-    return _save(fig, out / "monte_carlo.png")
+    legend(ax, fontsize=7)
+    return save(fig, out / "monte_carlo.png")
 
 
 def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) -> Path:
@@ -325,10 +322,10 @@ def value_traces(table: pd.DataFrame, traces: Traces, scenario: str, out: Path) 
         ax.set_yscale("log")
         ax.set_xlabel("t (s)")
         ax.set_title(solver, fontsize=9)
-        _legend(ax, fontsize=7)
+        legend(ax, fontsize=7)
     axes[0, 0].set_ylabel("V(t) (predicted, Euler)")
     fig.suptitle(f"Value function along the closed loop, {scenario}", fontsize=10)
-    return _save(fig, out / f"value_{scenario}.png")
+    return save(fig, out / f"value_{scenario}.png")
 
 
 def horizon(table: pd.DataFrame, out: Path) -> Path:
@@ -343,9 +340,9 @@ def horizon(table: pd.DataFrame, out: Path) -> Path:
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("horizon N (stages)")
     ax.set_ylabel("median solve time per step (ms)")
-    _legend(ax, fontsize=7)
+    legend(ax, fontsize=7)
     ax.set_title("Solve time against the horizon (paper, logistic beta = 1)")
-    return _save(fig, out / "horizon.png")
+    return save(fig, out / "horizon.png")
 
 
 ERROR_FLOOR = 1e-16
@@ -381,7 +378,7 @@ def work_precision(table: pd.DataFrame, out: Path) -> Path:
                    fontsize=7)  # fmt: skip
     fig.suptitle("Work-precision over the certified set: median (o, solid) and maximum "
                  "(x, dashed) error per accuracy setting", fontsize=10)  # fmt: skip
-    return _save(fig, out / "precision.png")
+    return save(fig, out / "precision.png")
 
 
 def _run_axes(title: str, ylabel: str, size: tuple[float, float] = (7, 3)) -> tuple[Figure, Axes]:
@@ -406,13 +403,13 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     ax.plot(steps.x.iloc[0], steps.y.iloc[0], "o", ms=4, label="start")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set(xlabel="x (m)", ylabel="y (m)", title=f"Fig. 1: trajectory, {label}")
-    _legend(ax, fontsize=7)
-    made.append(("Fig. 1: trajectory against the path", _save(fig, out / "fig1_trajectory.png")))
+    legend(ax, fontsize=7)
+    made.append(("Fig. 1: trajectory against the path", save(fig, out / "fig1_trajectory.png")))
     fig, ax = _run_axes(f"Fig. 2: surge velocity, {label}", "u (m/s)")
     ax.plot(steps.t, steps.u, lw=1, label="u")
     ax.axhline(sc.surge_ref, color="k", ls="--", lw=1, label="u_r")
-    _legend(ax, fontsize=7)
-    made.append(("Fig. 2: surge velocity", _save(fig, out / "fig2_surge.png")))
+    legend(ax, fontsize=7)
+    made.append(("Fig. 2: surge velocity", save(fig, out / "fig2_surge.png")))
     fig, axes = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
     labels = input_labels(sc)  # the vehicle's inputs, v_s last; spare panels left blank
     for ax in axes.ravel()[len(labels) :]:
@@ -425,121 +422,21 @@ def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(f"Fig. 3: inputs and bounds (dotted), {label}", fontsize=10)
-    made.append(("Fig. 3: inputs and their bounds", _save(fig, out / "fig3_inputs.png")))
+    made.append(("Fig. 3: inputs and their bounds", save(fig, out / "fig3_inputs.png")))
     fig, ax = _run_axes(f"Fig. 4: weight alpha, {label}", "alpha")
     ax.plot(steps.t, steps.alpha, lw=1)
-    made.append(("Fig. 4: weight alpha", _save(fig, out / "fig4_alpha.png")))
+    made.append(("Fig. 4: weight alpha", save(fig, out / "fig4_alpha.png")))
     fig, ax = _run_axes(f"Path error, {label}", "path error (m)")
     ax.plot(steps.t, steps.path_error.clip(lower=1e-9), lw=1, label="path error")
     radius = scenario_radius_m(sc)
     ax.axhline(radius, color="k", ls="--", lw=1, label=radius_text(radius))
     ax.set_yscale("log")
-    _legend(ax, fontsize=7)
+    legend(ax, fontsize=7)
     made.append(("Path error (distance to the nearest point of the path)",
-                 _save(fig, out / "path_error.png")))  # fmt: skip
+                 save(fig, out / "path_error.png")))  # fmt: skip
     return made
 
 
 README_FIGURES = ("headline.png", "fig1_trajectories_paper.png")
 """The report's figures the README shows (``report DIR --figures-to docs/figures``): the
 headline figure and the paper's Fig. 1 on its scenario ``paper``."""
-FAMILY_COLOURS = {"interior-point": "C0", "barrier-pmp": "C3", "sqp": "C2"}
-ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
-
-
-def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
-                   marker_pt: float = 5.0) -> None:  # fmt: skip
-    """Move each label up or down in steps of ``step_pt`` points until it overlaps no
-    earlier label, no marker (a square of ``marker_pt`` points about each labelled point)
-    and not the legend, and stays inside the axes (greedy; a label with no such place keeps
-    its own); a moved label keeps a thin line to its marker."""
-    renderer = ax.figure.canvas.get_renderer()  # type: ignore[attr-defined]
-    half = marker_pt * ax.figure.dpi / 72.0
-    frame = ax.get_window_extent(renderer)
-    placed: list[Any] = []
-    legend = ax.get_legend()
-    if legend is not None:
-        placed.append(legend.get_window_extent(renderer))
-    for text in texts:
-        px, py = ax.transData.transform(text.xy)
-        placed.append(Bbox.from_extents(px - half, py - half, px + half, py + half))
-    for text in texts:
-        x0, y0 = text.get_position()
-        for attempt in range(40):
-            box = text.get_window_extent(renderer).expanded(1.02, 1.15)
-            inside = frame.y0 <= box.y0 and box.y1 <= frame.y1
-            if inside and not any(box.overlaps(other) for other in placed):
-                break
-            shift = step_pt * (attempt // 2 + 1) * (-1 if attempt % 2 == 0 else 1)
-            text.set_position((x0, y0 + shift))
-        else:
-            text.set_position((x0, y0))
-        placed.append(text.get_window_extent(renderer))
-        if abs(text.get_position()[1] - y0) > step_pt:
-            text.arrow_patch = None
-            ax.annotate("", text.xy, xytext=text.get_position(), textcoords="offset points",
-                        arrowprops={"arrowstyle": "-", "color": "0.6", "lw": 0.5,
-                                    "shrinkA": 0, "shrinkB": 2})  # fmt: skip
-
-
-def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
-    """Speed against agreement with the reference's closed loop, one marker per solver:
-    median step time (ms) against the relative path-RMS gap to the reference solver's
-    closed loop, both log scales; colour the family, shape the role; gaps below ``floor``
-    (the reference's 0 among them) on the floor. Each label gives the solver's path RMS
-    (median, mm; ``path_rms_mm`` of the point), the path accuracy itself, which the gap is
-    not: a solver may follow the path closer than the reference and agree less."""
-    fig, ax = plt.subplots(figsize=(6.2, 5.2))
-    texts = []
-    for i, p in enumerate(sorted(points, key=lambda q: (q["gap"], q["median_ms"]))):
-        x, gap = p["median_ms"], p["gap"]
-        if not (np.isfinite(x) and x > 0 and np.isfinite(gap)):
-            continue
-        y = max(gap, floor)
-        colour = FAMILY_COLOURS.get(p["family"], "C7")
-        success = p.get("success", math.nan)
-        partial = math.isfinite(success) and success < 1.0  # hollow: some runs not a success
-        # the reference and the peers drawn over the suite's own solvers: at the floor
-        # the markers of a dozen solvers overlap, and the reference must stay visible
-        ax.scatter(x, y, s=110 if p["role"] == "reference" else 40,
-                   zorder={"reference": 5, "peer": 4}.get(p["role"], 3),
-                   marker=ROLE_MARKERS.get(p["role"], "o"),
-                   facecolors="none" if partial else colour,
-                   edgecolors=colour if partial else "k",
-                   linewidths=1.4 if partial else 0.5)  # fmt: skip
-        offset = (5, 3 if i % 2 else -8)
-        rms = p.get("path_rms_mm", math.nan)
-        label = p["label"] + (f", {rms:.2f} mm" if math.isfinite(rms) else "")
-        label += f" ({success:.0%} success)" if partial else ""
-        texts.append(ax.annotate(label, (x, y), xytext=offset, textcoords="offset points",
-                                 fontsize=6.5, color="0.1"))  # fmt: skip
-    ax.axhline(floor, color="0.6", lw=0.8, ls=":")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("median step time (ms, log scale): faster to the left")
-    ax.set_ylabel(
-        "agreement with the reference's closed loop:\n"
-        "relative path-RMS gap (log scale), lower agrees more",
-        fontsize=9,
-    )
-    ax.set_title(
-        "Speed against agreement with the reference's closed loop\n"
-        "(label: solver, its path RMS after convergence)",
-        fontsize=10,
-    )
-    for family, colour in FAMILY_COLOURS.items():
-        ax.scatter([], [], color=colour, marker="o", s=25, label=family)
-    for kind, marker in ROLE_MARKERS.items():
-        ax.scatter([], [], color="w", edgecolors="k", marker=marker, s=25, label=kind)
-    if any(0.0 <= p.get("success", math.nan) < 1.0 for p in points):
-        ax.scatter([], [], facecolors="none", edgecolors="0.3", linewidths=1.4, marker="o",
-                   s=25, label="hollow: not every run a success")  # fmt: skip
-    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=4,
-              frameon=False, title="colour: family, shape: role", title_fontsize=6.5)  # fmt: skip
-    ax.annotate(f"dotted: gap below {floor:.0e} (the reference itself: 0)", (0.01, 0.01),
-                xycoords="axes fraction", fontsize=6.5, color="0.4")  # fmt: skip
-    ax.margins(x=0.3, y=0.25)
-    fig.tight_layout()
-    fig.canvas.draw()
-    _spread_labels(ax, texts)
-    return _save(fig, out / "headline.png")

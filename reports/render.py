@@ -36,8 +36,9 @@ from benchmarks.studies.files import (
     SPEED_DIR,
 )
 from formulations.scenario import Scenario
-from reports import figures, solver_checks
+from reports import figures, headline, solver_checks
 from reports.analysis import leaderboard_points
+from reports.brief import problem_brief, weighting_answer, what_was_compared
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -47,14 +48,7 @@ from reports.common import (
     with_durations,
 )
 from reports.first_state import disagreement_answer
-from reports.front import (
-    GAP_FLOOR,
-    leaderboard,
-    problem_brief,
-    solver_answer,
-    weighting_answer,
-    what_was_compared,
-)
+from reports.front import GAP_FLOOR, leaderboard, solver_answer
 from reports.realtime import (
     nominal_runs,
     realtime_findings,
@@ -64,22 +58,24 @@ from reports.realtime import (
 )
 from reports.sections import adjusted, placed
 from reports.sections.horizon import horizon_table
-from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
-from reports.tables import (
+from reports.speed_tables import (
     SPEED_RUN_CONDITIONS,
     STUDY_RUN_CONDITIONS,
     _speed_targets,
-    environment_table,
     export_timing_table,
+    peer_findings,
+    peer_table,
+    speed_target_table,
+)
+from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
+from reports.tables import (
+    environment_table,
     limit_table,
     limitations,
     pareto_tables,
-    peer_findings,
-    peer_table,
     policy_tables,
     rankings,
     robustness_tables,
-    speed_target_table,
     stage_table,
     study_limitations,
     summary_tables,
@@ -155,7 +151,7 @@ def headline_figure(t: pd.DataFrame, root: Path) -> dict[str, str] | None:
     points = leaderboard_points(t)
     if not any(math.isfinite(p["gap"]) for p in points):  # no reference solver among the runs
         return None
-    path = figures.headline(points, GAP_FLOOR, root / "figures")
+    path = headline.headline(points, GAP_FLOOR, root / "figures")
     return _figure(root, HEADLINE_TITLE, CAPTIONS["headline"].format(floor=GAP_FLOOR), path,
                    "headline")  # fmt: skip
 

@@ -19,10 +19,11 @@ from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV, FIRST_MINIMA_CSV
 from formulations.scenario import load_scenario
-from reports import figures
+from reports import headline
+from reports.brief import weighting_answer
 from reports.common import prepare, scenarios_of
 from reports.first_state import disagreement_answer, disagreements
-from reports.front import GAP_HEADER, conformance, leaderboard, solver_answer, weighting_answer
+from reports.front import GAP_HEADER, conformance, leaderboard, solver_answer
 from reports.render import _traces, render_report
 from tests.test_report_front import study
 
@@ -124,12 +125,12 @@ def test_the_headline_axis_says_agreement_and_the_labels_the_path_rms(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     saved: list[Any] = []
-    monkeypatch.setattr(figures, "_save", lambda fig, path: saved.append(fig) or path)
+    monkeypatch.setattr(headline, "save", lambda fig, path: saved.append(fig) or path)
     points = [{"label": "ref", "role": "reference", "family": "interior-point",
                "median_ms": 2.0, "gap": 0.0, "success": 1.0, "path_rms_mm": 11.33},
               {"label": "quick", "role": "ours", "family": "sqp", "median_ms": 0.5,
                "gap": 0.003, "success": 1.0, "path_rms_mm": 11.30}]  # fmt: skip
-    figures.headline(points, 1e-9, tmp_path)
+    headline.headline(points, 1e-9, tmp_path)
     (ax,) = saved[0].axes
     assert "agreement with the reference's closed loop" in ax.get_ylabel()
     assert "accura" not in ax.get_ylabel() + ax.get_title()

@@ -21,7 +21,7 @@ from reports.claims import FAILS, HOLDS, PARTLY, speed_claim, verdict_counts
 from reports.common import prepare
 from reports.front import conformance, leaderboard, solver_answer
 from reports.render import render_report
-from reports.tables import peer_findings
+from reports.speed_tables import peer_findings
 from solvers.registry import REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -225,15 +225,15 @@ def test_the_headline_marks_a_solver_whose_runs_did_not_all_succeed(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A solver with failed runs is hollow and its label gives its success rate."""
-    from reports import figures
+    from reports import headline
 
     saved: list[Any] = []
-    monkeypatch.setattr(figures, "_save", lambda fig, path: saved.append(fig) or path)
+    monkeypatch.setattr(headline, "save", lambda fig, path: saved.append(fig) or path)
     points = [{"label": "ref", "role": "reference", "family": "ipopt", "median_ms": 2.0,
                "gap": 0.0, "success": 1.0},
               {"label": "shaky", "role": "ours", "family": "sqp", "median_ms": 0.5,
                "gap": 0.01, "success": 0.2}]  # fmt: skip
-    figures.headline(points, 1e-6, tmp_path)
+    headline.headline(points, 1e-6, tmp_path)
     (ax,) = saved[0].axes
     labels = [t.get_text() for t in ax.texts]
     assert "shaky (20% success)" in labels and "ref" in labels
@@ -247,7 +247,7 @@ def test_the_problem_brief_names_what_only_the_plant_has() -> None:
     """A scenario beyond the paper that differs in its plant says how (it used to read
     word for word like paper-ff)."""
     from formulations.scenario import load_scenario
-    from reports.front import _plant_text
+    from reports.brief import _plant_text
 
     assert _plant_text(load_scenario("paper")) == ""
     assert "ocean current of (0, 0.2) m/s in the plant only" in _plant_text(

@@ -31,7 +31,7 @@ from formulations.parameters import structure_key
 from formulations.problem import FUNCTIONS, build_problem
 from formulations.scenario import NAMED_SCENARIOS, scenario_from_mapping
 from formulations.vehicle import VehicleParams, as_matrix_vehicle
-from reports.front import _vehicle_text
+from reports.brief import _vehicle_text
 
 FALCON_TABLE: dict[str, Any] = {
     "model": "matrix", "M": [[283.6, 0, 0], [0, 593.2, 0], [0, 0, 29.0]],
