@@ -20,7 +20,7 @@ import pytest
 from benchmarks.cli.main import COMMANDS, build_parser
 from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig
 from benchmarks.harness.environment import code_stamp
-from benchmarks.harness.suite import Task, execute_case, run_hash
+from benchmarks.harness.run_task import Task, execute_case, run_hash
 from benchmarks.harness.suite_config import _KEYS, CONFIG_DIR, load_suite_config
 from formulations.paths import PATH_KINDS
 from formulations.scenario import (

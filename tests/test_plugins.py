@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from benchmarks.harness.cases import CaseConfig
-from benchmarks.harness.suite import run_hash, run_suite
+from benchmarks.harness.run_task import run_hash
+from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config, parse_solver, split_specs
 from formulations.errors import ConfigError
 from formulations.problem import Problem

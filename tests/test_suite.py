@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.cases import CaseConfig
-from benchmarks.harness.suite import Plan, run_hash, run_suite
+from benchmarks.harness.run_task import run_hash
+from benchmarks.harness.suite import Plan, run_suite
 from benchmarks.harness.suite_config import load_suite_config, parse_solver
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario, scenario_to_toml

@@ -75,7 +75,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
         load_results(args.out)  # a folder that holds something else fails here, before any run
     _use_tls(args.scheduler, args.tls_dir)
     if args.scheduler:
-        from benchmarks.harness.suite import connect
+        from benchmarks.harness.dask_cluster import connect
 
         connect(args.scheduler).close()  # unreachable, no workers or other code: refused now
     cases = list(config.cases)

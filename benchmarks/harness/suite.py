@@ -2,10 +2,10 @@
 local process pool or a Dask cluster, and store every outcome as soon as it arrives.
 
 A stored run is reused only when its key and its hash match; the hash
-(:func:`run_identity`) covers every input that decides the numbers. The client stamps
-every task with its code; a worker whose code or package versions differ refuses it, and a
-Dask cluster is checked (scheduler importing the suite, workers on the client's code)
-before the first run.
+(:func:`benchmarks.harness.run_task.run_identity`) covers every input that decides the
+numbers. The client stamps every task with its code; a worker whose code or package
+versions differ refuses it, and a Dask cluster is checked (scheduler importing the suite,
+workers on the client's code) before the first run (:mod:`benchmarks.harness.dask_cluster`).
 
 Each run is isolated: an exception inside a run becomes a row with status ``error`` and
 its message; locally, every run executes in a supervised worker process
@@ -19,19 +19,13 @@ SIGTERM) leaves every completed run on disk, and the same command later complete
 
 from __future__ import annotations
 
-import hashlib
 import itertools
-import json
-import logging
-import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Generator
-from concurrent.futures import CancelledError
-from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -39,24 +33,28 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.harness.cases import CaseConfig, respell_label, run_case
+from benchmarks.harness.cases import CaseConfig, respell_label
+from benchmarks.harness.dask_cluster import dask_results
 from benchmarks.harness.environment import (
     code_stamp,
-    git_commit,
-    machine,
-    package_versions,
     usable_cores,
 )
 from benchmarks.harness.isolation import (
     JobLimits,
-    StepCounter,
     Stopped,
     WorkerStartError,
     supervise,
 )
-from benchmarks.harness.outcome import STOPPED, error_outcome, stopped_outcome
-from benchmarks.harness.policies import POLICY_PARAMETERS
-from benchmarks.harness.scores import INPUT_NAMES
+from benchmarks.harness.outcome import STOPPED, stopped_outcome
+from benchmarks.harness.run_task import (
+    Outcome,
+    SolverKey,
+    Task,
+    environment_record,
+    execute_case,
+    row_base,
+    run_hash,
+)
 from benchmarks.harness.store import (
     load_results,
     save_environment,
@@ -65,151 +63,6 @@ from benchmarks.harness.store import (
     save_trace,
 )
 from formulations.errors import ConfigError
-from solvers.registry import solver_identity
-
-SolverKey = tuple[str, str]
-
-
-def run_identity(case: CaseConfig, solvers: dict[SolverKey, dict[str, Any]] | None = None
-                 ) -> dict[str, Any]:  # fmt: skip
-    """Everything that decides a run's numbers, as plain data: the case (policy options
-    that apply, seed, steps, Monte-Carlo draw), the resolved scenario (every value, not
-    the file's path), the solver's identity (spec, options, resolved settings, plugin
-    code stamp), the code (commit and changes), package versions and the machine.
-    ``solvers`` caches solver identities between cases."""
-    case_part = {k: v for k, v in case.identity().items() if k != "scenario"}
-    key = (case.solver, json.dumps(case.solver_options, sort_keys=True, default=str))
-    cached = solvers.get(key) if solvers is not None else None
-    solver = cached or solver_identity(case.solver, case.solver_options)
-    if solvers is not None:
-        solvers[key] = solver
-    return {"case": case_part, "scenario": case.resolved_scenario, "solver": solver,
-            **code_stamp(), "machine": machine()}  # fmt: skip
-
-
-def run_hash(case: CaseConfig, solvers: dict[SolverKey, dict[str, Any]] | None = None) -> str:
-    """Hash of :func:`run_identity` (16 hex digits)."""
-    blob = json.dumps(run_identity(case, solvers), sort_keys=True, default=str).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
-
-
-class WorkerMismatch(ConfigError):
-    """A worker's code or package versions differ from the client's: its numbers would be
-    stored under the client's stamp, so the run is refused."""
-
-
-def stamp_difference(mine: dict[str, Any], theirs: dict[str, Any]) -> str:
-    """What differs between two :func:`code_stamp` records ("" if nothing)."""
-    if mine["commit"] != theirs["commit"]:
-        return f"code {theirs['commit']} (the client's: {mine['commit']})"
-    ours, other = mine["versions"], theirs["versions"]
-    changed = [f"{k} {other.get(k, '-')} (the client's: {ours.get(k, '-')})"
-               for k in sorted(set(ours) | set(other)) if ours.get(k) != other.get(k)]  # fmt: skip
-    return ", ".join(changed)
-
-
-@dataclass(frozen=True)
-class Task:
-    """One run as a worker receives it: the case, the hash the client stamped it with and
-    the client's :func:`code_stamp`, which the worker checks against its own."""
-
-    case: CaseConfig
-    hash: str
-    stamp: dict[str, Any]
-
-
-@dataclass
-class Outcome:
-    """What a worker sends back: the summary row and the per-step trace (None on error)."""
-
-    row: dict[str, Any]
-    trace: pd.DataFrame | None = field(default=None)
-
-
-def _row_base(task: Task) -> dict[str, Any]:
-    case = task.case
-    params = {p: np.nan if getattr(case, p) is None else getattr(case, p)
-              for p in POLICY_PARAMETERS}  # fmt: skip
-    return {
-        "key": case.label(), "hash": task.hash, "solver": case.solver,
-        "solver_label": case.solver_label(),
-        "solver_options": json.dumps(case.solver_options, sort_keys=True),
-        "policy": case.policy, **params, "scenario": case.scenario_name,
-        "vehicle": case.vehicle,
-        "scenario_source": case.scenario, "seed": case.seed, "commit": task.stamp["commit"],
-        "initial_offset_m": case.initial_offset_m, "initial_heading": case.initial_heading,
-        "cpu": machine()["cpu"], "cores": machine()["cores"],
-    }  # fmt: skip
-
-
-_IDENTITY_KEYS = {"case", "solver", "policy", "scenario", "scenario_source", "vehicle",
-                  "scenario_resolved", *POLICY_PARAMETERS}  # fmt: skip
-"""Summary fields the row already holds (from the case) or the store keeps elsewhere."""
-
-
-def _summary_row(base: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any]:
-    row = dict(base)
-    for key, value in summary.items():
-        if key in _IDENTITY_KEYS:
-            continue
-        if key == "margin_per_input":
-            for name in INPUT_NAMES:
-                row[f"margin_{name}"] = value.get(name, np.nan)
-        elif isinstance(value, (dict, list)):
-            row[key] = json.dumps(value, sort_keys=True)
-        else:
-            row[key] = np.nan if value is None else value
-    return row
-
-
-def _trace(steps: pd.DataFrame, log: Any) -> pd.DataFrame:
-    """The steps table with the predicted objectives, eq. (22)'s bound and the fallback
-    flag (NaN / False on the last row, which has no decision)."""
-    trace = steps.copy()
-    pad = len(trace) - len(log.predicted_J1)
-    for name in ("predicted_J1", "predicted_J2", "shifted_value"):
-        values = getattr(log, name)
-        trace[name] = np.concatenate([values, np.full(pad, np.nan)])[: len(trace)]
-    trace["fallback"] = np.concatenate([log.fallback, np.zeros(pad, bool)])[: len(trace)]
-    miss = np.concatenate([log.deadline_miss, np.zeros(pad, bool)])[: len(trace)]
-    trace["deadline_miss"] = miss
-    for i, axis in enumerate("xy"):
-        estimate = np.concatenate([log.current_estimate[:, i], np.full(pad, np.nan)])
-        trace[f"current_est_{axis}"] = estimate[: len(trace)]
-    return trace
-
-
-def check_worker(stamp: dict[str, Any]) -> None:
-    """Raise :class:`WorkerMismatch` unless this process runs the code (and package
-    versions) of the client's ``stamp``."""
-    difference = stamp_difference(stamp, code_stamp())
-    if difference:
-        raise WorkerMismatch(
-            f"worker {os.uname().nodename} pid {os.getpid()} runs {difference}: its numbers "
-            "would be stored under the client's stamp; start the workers from the client's "
-            "checkout (same commit, same changes) and environment"
-        )
-
-
-def execute_case(task: Task, on_step: StepCounter | None = None) -> Outcome:
-    """Run one case in this process. Refuses (raises :class:`WorkerMismatch`) if this
-    process's code is not the client's; otherwise never raises: an exception inside the
-    run becomes an error row. ``on_step`` hears each sampling instant's number."""
-    check_worker(task.stamp)
-    base = _row_base(task)
-    tic = time.perf_counter()
-    try:
-        summary, steps, log = run_case(task.case, on_step=on_step)
-    except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
-        return Outcome({**base, **error_outcome(exc), "wall_s": time.perf_counter() - tic})
-    row = _summary_row(base, summary)
-    row["wall_s"] = time.perf_counter() - tic
-    return Outcome(row, _trace(steps, log))
-
-
-def environment_record() -> dict[str, Any]:
-    return {"versions": package_versions(), "machine": machine(), "commit": git_commit(),
-            "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}  # fmt: skip
 
 
 class Terminated(BaseException):
@@ -298,7 +151,7 @@ def _stopped_row(task: Task, stop: Stopped) -> dict[str, Any]:
         held = f"held {stop.rss_mb:.0f} MB, " if stop.rss_mb is not None else ""
         text = (f"stopped {where}: the run's process {held}past the run's memory limit of "
                 f"{stop.limit:g} MB (memory_limit_mb, --memory-limit)")  # fmt: skip
-    return {**_row_base(task), **stopped_outcome(stop.status, text), "wall_s": stop.elapsed_s,
+    return {**row_base(task), **stopped_outcome(stop.status, text), "wall_s": stop.elapsed_s,
             "last_step": stop.step, "exit_signal": stop.exit_signal,
             "exit_code": stop.exit_code}  # fmt: skip
 
@@ -316,109 +169,6 @@ def _local_results(tasks: list[Task], workers: int, limits: RunLimits | None = N
             yield Outcome(_stopped_row(task, result)) if isinstance(result, Stopped) else result
     except WorkerStartError as exc:
         raise ConfigError(f"suite: {exc}; their error is above on stderr") from None
-
-
-SETUP_HINT = ("start the scheduler and the workers from the repository root with "
-              "PYTHONPATH=$PWD (README: Run a study)")  # fmt: skip
-
-
-class ClusterError(ConfigError):
-    """The Dask cluster cannot run the suite (unreachable, no workers, wrong code)."""
-
-
-def _first_line(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}".splitlines()[0]
-
-
-def check_cluster(client: Any, address: str, stamp: dict[str, Any], wait_s: float = 30.0) -> int:
-    """Before any run: the scheduler can import the suite's modules, at least one worker is
-    connected and every worker runs the client's code (``stamp``). Returns the number of
-    workers; raises :class:`ClusterError` or :class:`WorkerMismatch`."""
-    try:
-        client.wait_for_workers(1, timeout=wait_s)
-    except Exception:  # distributed raises its own TimeoutError
-        raise ClusterError(f"scheduler: no worker connected to {address} within "
-                           f"{wait_s:g} s; {SETUP_HINT}") from None  # fmt: skip
-    try:
-        client.run_on_scheduler(code_stamp)
-        stamps: dict[str, dict[str, Any]] = client.run(code_stamp)
-    except Exception as exc:  # the scheduler or a worker could not load the function
-        raise ClusterError(f"scheduler: the cluster at {address} cannot load the suite's "
-                           f"code ({_first_line(exc)}); {SETUP_HINT}") from None  # fmt: skip
-    for worker, theirs in sorted(stamps.items()):
-        difference = stamp_difference(stamp, theirs)
-        if difference:
-            raise WorkerMismatch(
-                f"scheduler: worker {worker} runs {difference}: its numbers would be stored "
-                "under this client's stamp; start the workers from this checkout (same "
-                "commit, same changes) and environment"
-            )
-    return len(stamps)
-
-
-def connect(address: str) -> Any:
-    """A Dask client of the scheduler at ``address``, the cluster checked
-    (:func:`check_cluster`); raises :class:`ClusterError` if it cannot run the suite."""
-    import distributed
-
-    from benchmarks.harness.tls import client_has_certificate, handshake_refusal
-
-    dask: Any = distributed  # untyped
-    if address.startswith("tls://") and not client_has_certificate():
-        raise ClusterError(f"scheduler: {address} takes only clients with a certificate of its "
-                           "CA: give --tls-dir DIR, the folder `python -m benchmarks tls-certs` "
-                           "wrote (README: Run a study)")  # fmt: skip
-    try:
-        client = dask.Client(address, timeout="30s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ClusterError(handshake_refusal(address, exc) or f"scheduler: cannot connect to "
-                           f"{address} ({_first_line(exc)})") from None  # fmt: skip
-    try:
-        check_cluster(client, address, code_stamp())
-    except BaseException:
-        client.close()
-        raise
-    return client
-
-
-def _dask_results(tasks: list[Task], address: str) -> Generator[Outcome, None, None]:
-    """Every task's outcome from the Dask cluster at ``address``: a worker lost in a run
-    has Dask compute the run again elsewhere; a run that kills every worker it is given
-    (Dask's KilledWorker) is a crashed row; a lost scheduler is a :class:`ClusterError`."""
-    import distributed
-
-    dask: Any = distributed  # untyped
-    client = connect(address)
-    futures: list[Any] = []
-    lost = False
-    try:
-        futures = client.map(execute_case, tasks, pure=False)
-        of = dict(zip(futures, tasks, strict=True))
-        for future in dask.as_completed(futures):
-            try:
-                yield future.result()
-            except CancelledError as exc:  # the scheduler is gone: so is every future
-                lost = True
-                raise ClusterError(
-                    f"scheduler: lost the connection to {address} ({_first_line(exc)}); "
-                    "the runs completed so far are stored: start the scheduler and the "
-                    "workers again and run the same command to complete the rest"
-                ) from None
-            except dask.KilledWorker as exc:  # the run killed every worker it was given
-                why = f"the Dask workers that ran it died ({_first_line(exc)})"
-                yield Outcome({**_row_base(of[future]), **stopped_outcome("crashed", why)})
-    except BaseException:
-        if not lost:
-            client.cancel(futures)
-        raise
-    finally:
-        if lost:  # the client's reconnection, cancelled on close, would log tracebacks
-            logging.disable(logging.ERROR)
-        try:
-            client.close()
-        finally:
-            if lost:
-                logging.disable(logging.NOTSET)
 
 
 @dataclass
@@ -458,6 +208,23 @@ def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any
     return Plan(todo, len(cases) - len(todo), files)
 
 
+def _open_store(out: Path, cases: list[CaseConfig]) -> dict[str, dict[str, Any]]:
+    """The store ``out`` made ready for a suite: created, the temporary files of a killed
+    process removed, this machine's environment recorded; its rows by key, less those of
+    the ``cases`` stored under an older spelling of their key (:func:`_renamed`)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp"), *out.glob("scenarios/.*.tmp")]:
+        stale.unlink(missing_ok=True)  # left by a process killed mid-write; never read
+    save_environment(out, environment_record())
+    table = load_results(out)
+    records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
+                                     for r in table.to_dict("records")]  # fmt: skip
+    rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
+    for key in _renamed(rows, cases):
+        del rows[key]
+    return rows
+
+
 def run_suite(
     cases: list[CaseConfig],
     out: Path,
@@ -480,23 +247,14 @@ def run_suite(
     labels = [case.label() for case in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("suite: two cases have the same key (their rows would collide)")
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp"), *out.glob("scenarios/.*.tmp")]:
-        stale.unlink(missing_ok=True)  # left by a process killed mid-write; never read
-    save_environment(out, environment_record())
-    table = load_results(out)
-    records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
-                                     for r in table.to_dict("records")]  # fmt: skip
-    rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
-    for key in _renamed(rows, cases):
-        del rows[key]
+    rows = _open_store(out, cases)
     plan = plan_suite(cases, out, rows, rerun, rerun_failed)
     if on_plan is not None:
         on_plan(plan)
     if progress is not None and plan.reused:
         progress(plan.reused)
     local = workers or usable_cores()
-    results = (_dask_results(plan.todo, scheduler) if scheduler
+    results = (dask_results(plan.todo, scheduler) if scheduler
                else _local_results(plan.todo, local, limits, worker_setup))  # fmt: skip
     side_by_side = np.nan if scheduler else max(1, min(local, len(plan.todo)))
     _STOP.clear()

@@ -105,7 +105,7 @@ def timed_cases(config: Any) -> list[CaseConfig]:
 
 def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConfig,
                      steps: int) -> tuple[np.ndarray, str]:  # fmt: skip
-    from benchmarks.harness.suite import run_hash
+    from benchmarks.harness.run_task import run_hash
 
     row = rows.get(case.label())
     if row is None or row.get("status") == "error":
