@@ -309,6 +309,25 @@ def _stored_timings(current: dict[str, Any], baseline: dict[str, Any],
     return gates
 
 
+def _paired_timings(tree: Path, baseline: dict[str, Any], solvers: list[str] | None,
+                    micro: bool, work: Path) -> list[Gate]:  # fmt: skip
+    """The timing gates of the working tree paired with the reference ``tree`` pass by
+    pass, each within the baseline's recorded tolerance (raised to its floor); the paired
+    figures are kept in ``work``/paired.json."""
+    tolerances = {
+        n: max(t, floor_for(n))  # a floor raised since the recording
+        for n, t in respelt(baseline.get("tolerances", {})).items()
+    }
+    with (Worker(working_tree(), solvers, micro) as cand,
+          Worker(Tree(tree, "reference"), solvers, micro) as ref):  # fmt: skip
+        paired = gate_timings(WorkerPair(cand, ref, respell=_respell_figure),
+                              lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
+                              _progress)  # fmt: skip
+    record = {"candidate": paired.candidate, "reference": paired.reference}
+    atomic_write_text(work / "paired.json", json.dumps(record, indent=1))
+    return compare_paired(paired, tolerances)
+
+
 def perf_check(solvers: list[str] | None = None, micro: bool = True,
                update_baseline: bool = False, reason: str = "", out: Path | None = None,
                calibration_scale: float = 1.0, baseline_path: Path = BASELINE,
@@ -349,18 +368,7 @@ def perf_check(solvers: list[str] | None = None, micro: bool = True,
                     f"working tree's taking turns pass by pass on this machine; the median "
                     f"ratio working / reference of back-to-back passes, tolerance per figure "
                     f"from the baseline's recorded A/A noise.")  # fmt: skip
-            tolerances = {
-                n: max(t, floor_for(n))  # a floor raised since the recording
-                for n, t in respelt(baseline.get("tolerances", {})).items()
-            }
-            with (Worker(working_tree(), solvers, micro) as cand,
-                  Worker(Tree(tree, "reference"), solvers, micro) as ref):  # fmt: skip
-                paired = gate_timings(WorkerPair(cand, ref, respell=_respell_figure),
-                                      lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
-                                      _progress)  # fmt: skip
-            gates += compare_paired(paired, tolerances)
-            record = {"candidate": paired.candidate, "reference": paired.reference}
-            atomic_write_text(work / "paired.json", json.dumps(record, indent=1))
+            gates += _paired_timings(tree, baseline, solvers, micro, work)
         table = markdown(gates, mode, baseline)
         atomic_write_text(work / "perf-check.md", table)
     print(table)

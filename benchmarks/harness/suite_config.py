@@ -313,10 +313,8 @@ def named_configs() -> list[str]:
     return sorted(names, key=lambda n: n != "default")
 
 
-def load_suite_config(spec: str | Path) -> SuiteConfig:
-    """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
-    validated whole (every solver spec, option, backend, weighting, scenario) before any
-    run; every problem found is reported at once."""
+def _config_path(spec: str | Path) -> Path:
+    """The file of a named config (``default``) or the TOML file ``spec`` itself."""
     path = Path(spec)
     if not path.suffix and (CONFIG_DIR / f"{spec}.toml").is_file():
         path = CONFIG_DIR / f"{spec}.toml"
@@ -324,8 +322,11 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
         names = named_configs()
         raise ConfigError(f"config: unknown name {str(spec)!r} (known: {', '.join(names)}, or "
                           f"a .toml file){did_you_mean(spec, names)}")  # fmt: skip
-    doc = read_toml(path, "config", str(spec))
-    problems = _Problems()
+    return path
+
+
+def _check_keys(doc: dict[str, Any], problems: _Problems) -> None:
+    """Every key of the config known, the required lists given and non-empty."""
     for key in doc:
         if key not in _KEYS:
             problems.found.append(str(unknown_key("", key, _KEYS)))
@@ -335,6 +336,16 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     for key in required:
         if not isinstance(doc.get(key), list) or not doc[key]:
             problems.found.append(f"{key} must be a non-empty list")
+
+
+def load_suite_config(spec: str | Path) -> SuiteConfig:
+    """A named config (``default``, ``quick``) or a TOML file, expanded into cases and
+    validated whole (every solver spec, option, backend, weighting, scenario) before any
+    run; every problem found is reported at once."""
+    path = _config_path(spec)
+    doc = read_toml(path, "config", str(spec))
+    problems = _Problems()
+    _check_keys(doc, problems)
     with problems.check():
         doc["scenarios"] = list(doc.get("scenarios", [])) + _vehicle_entries(doc)
     problems.raise_any()

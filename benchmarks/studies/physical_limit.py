@@ -52,17 +52,14 @@ def _thrust_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return lb, ub
 
 
-def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None = None
-                 ) -> PhysicalLimit:  # fmt: skip
-    """Solve the time-optimal reaching problem of ``scenario`` (see module docstring);
-    ``radius`` (m) None: the scenario's convergence radius (:func:`scenario_radius_m`)."""
-    if radius is None:
-        radius = scenario_radius_m(scenario)
-    x0 = np.array(scenario.initial_state[:6])
-    dist, s_near = path_distance(scenario.path, x0[None, :2])
-    if dist[0] <= radius:
-        return PhysicalLimit(scenario.name, 0.0, float(s_near[0]), float(dist[0]), 0, 0)
-    K, k_in = intervals, scenario.nu - 1  # the vehicle's inputs
+Bounds = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _time_optimal_nlp(scenario: Scenario, x0: np.ndarray, K: int, radius: float
+                      ) -> tuple[ca.Function, Bounds]:  # fmt: skip
+    """IPOPT on the time-optimal reaching problem from ``x0`` with ``K`` RK4 intervals:
+    the solver and its bounds ``(lbx, ubx, lbg, ubg)`` on z = (X, F, T, sigma)."""
+    k_in = scenario.nu - 1  # the vehicle's inputs
     X = ca.MX.sym("X", 6, K + 1)
     F = ca.MX.sym("F", k_in, K)
     T = ca.MX.sym("T")
@@ -76,7 +73,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None =
     miss = ca.sumsqr(X[:2, K] - p_sigma)
     z = ca.vertcat(ca.vec(X), ca.vec(F), T, sigma)
     nlp = {"x": z, "f": T, "g": ca.vertcat(*g, miss)}
-    # expanded to SX: about twice as fast as the MX graph's virtual machine (docs/scores.md)
+    # expanded to SX: faster than the MX graph's virtual machine (docs/scores.md)
     solver = ca.nlpsol("time_optimal", "ipopt", nlp, {
         "expand": True, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
         "ipopt.tol": 1e-8, "ipopt.max_iter": 500,
@@ -89,6 +86,35 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None =
     ng = 6 * (K + 1)
     lbg = np.concatenate([np.zeros(ng), [0.0]])
     ubg = np.concatenate([np.zeros(ng), [radius**2]])
+    return solver, (lbx, ubx, lbg, ubg)
+
+
+def _reached_error(scenario: Scenario, x0: np.ndarray, thrusts: np.ndarray, T_min: float,
+                   K: int) -> float:  # fmt: skip
+    """The path distance (m) reached by the plant's own integrator (RK4, 10 substeps an
+    interval) under the optimal ``thrusts`` over ``T_min``."""
+    k_in = scenario.nu - 1
+    plant = rk4_step(scenario, duration=T_min / K, substeps=10)
+    xi = np.concatenate([x0, [0.0]])
+    for k in range(K):
+        w = np.concatenate([thrusts[k_in * k : k_in * k + k_in], [0.0]])
+        xi = np.asarray(plant(xi, w, k * T_min / K)).ravel()
+    return float(path_distance(scenario.path, xi[None, :2])[0][0])
+
+
+def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None = None
+                 ) -> PhysicalLimit:  # fmt: skip
+    """Solve the time-optimal reaching problem of ``scenario`` (see module docstring);
+    ``radius`` (m) None: the scenario's convergence radius (:func:`scenario_radius_m`)."""
+    if radius is None:
+        radius = scenario_radius_m(scenario)
+    x0 = np.array(scenario.initial_state[:6])
+    dist, s_near = path_distance(scenario.path, x0[None, :2])
+    if dist[0] <= radius:
+        return PhysicalLimit(scenario.name, 0.0, float(s_near[0]), float(dist[0]), 0, 0)
+    K, k_in = intervals, scenario.nu - 1  # the vehicle's inputs
+    solver, bounds = _time_optimal_nlp(scenario, x0, K, radius)
+    lbx, ubx, lbg, ubg = bounds
     best: tuple[float, float, np.ndarray | None] = (math.inf, math.nan, None)
     starts = [float(s_near[0]) + d for d in (0.0, -1.0, 1.0, 2.0)]
     starts = [s for s in starts if s >= scenario.path.s_min]
@@ -112,12 +138,7 @@ def minimum_time(scenario: Scenario, intervals: int = 40, radius: float | None =
         return PhysicalLimit(scenario.name, math.nan, math.nan, math.nan, len(starts), 0)
     T_min, s_best, thrusts = best
     assert thrusts is not None
-    plant = rk4_step(scenario, duration=T_min / K, substeps=10)
-    xi = np.concatenate([x0, [0.0]])
-    for k in range(K):
-        w = np.concatenate([thrusts[k_in * k : k_in * k + k_in], [0.0]])
-        xi = np.asarray(plant(xi, w, k * T_min / K)).ravel()
-    err = float(path_distance(scenario.path, xi[None, :2])[0][0])
+    err = _reached_error(scenario, x0, thrusts, T_min, K)
     return PhysicalLimit(scenario.name, T_min, s_best, err, len(starts), successes)
 
 
