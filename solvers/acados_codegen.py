@@ -7,7 +7,7 @@ from the JSON, the templates and nothing else, so :func:`generate_unrendered` ru
 acados's generation with the rendering held back and returns the digest of what the code
 follows from (the *recipe*: the JSON with the temporary folder's name taken out, the
 CasADi-generated files, the templates) and the held-back rendering, to be run only when no
-library of that recipe is cached (:func:`solvers.compiled.recipe_library`).
+library of that recipe is cached (:func:`solvers.compile_cache.recipe_library`).
 """
 
 from __future__ import annotations

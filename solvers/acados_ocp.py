@@ -24,322 +24,50 @@ The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, neve
   input's ``v_s`` guess: it enters nothing) is fixed by a bound.
 
 The code that acados_template generates, with ``native/acados_step.c`` (one controller step
-in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.compiled`).
+in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.acados_build`).
 The options that acados reads at every solve (:class:`AcadosRuntime`: the tolerances, the
 line search, the Levenberg-Marquardt term, the QP warm start) and the partial condensing
 horizon (the solver is made again for it) are set on the created solver, not generated: one
 library per problem structure, horizon and :class:`AcadosConfig` serves every value.
-The wheel's shared libraries are loaded by full path from a private copy in the cache in
-which HPIPM's library name is changed (``libhpipm.so`` -> ``libhpipa.so``): the casadi wheel
-ships an HPIPM of the same name (another build), which the dynamic linker would otherwise
-hand to whichever of the two loads second.
+The wheel's shared libraries are loaded from a private copy (:mod:`solvers.acados_install`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import dataclasses
-import hashlib
-import importlib.util
-import io
-import os
-import sys
-import tempfile
-from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 
 from formulations.errors import ConfigError
 from formulations.numeric import BufferedFunction
-from formulations.parameters import structure_key
 from formulations.problem import Problem
-from solvers.acados_codegen import generate_unrendered
+from solvers.acados_build import (
+    GLOBALIZATIONS,
+    HPIPM_MODES,
+    QP_SOLVERS,
+    REGULARIZATIONS,
+    STAT_TOL_FACTOR,
+    AcadosConfig,
+    AcadosRuntime,
+    build_library,
+    runtime_options,
+)
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.compiled import CACHE, compile_c_source, recipe_library, remember_recipe
-from solvers.exportable import NATIVE
 from solvers.warmstart import initial_trajectory, within_bounds
 
-MODEL = "mompc_acados"
-"""The model name of every generated solver (the glue calls its functions by it)."""
-GLUE = NATIVE / "acados_step.c"
 NSTATS = 8
-LIBRARIES = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so.3.1", "libacados.so")
-"""The wheel's libraries, in load order (each needs only those before it)."""
-RENAMED = {b"libhpipm.so\0": b"libhpipa.so\0"}
-"""Library names changed in the private copy (same length: the ELF string tables keep their
-layout)."""
-QP_SOLVERS = ("PARTIAL_CONDENSING_HPIPM", "FULL_CONDENSING_HPIPM", "FULL_CONDENSING_QPOASES")
-REGULARIZATIONS = ("NO_REGULARIZE", "MIRROR", "PROJECT", "PROJECT_REDUC_HESS", "CONVEXIFY")
-HPIPM_MODES = ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST")
-GLOBALIZATIONS = ("FIXED_STEP", "MERIT_BACKTRACKING")
-STAT_TOL_FACTOR = 100.0
-"""The stationarity tolerance in units of ``tol`` (absolute, like acados's, on gradient
-entries up to 1e5, where ``tol`` itself stalls solves; docs/solvers.md, "acados-rti and
-acados-sqp")."""
 QPOASES_MAX_N = 10
 """The longest horizon at which ``acados-sqp`` takes qpOASES on the fully condensed exact
-Hessian: it converges at N = 10 and fails from N = 20 (docs/solvers.md)."""
+Hessian; beyond it the condensed QP fails and HPIPM takes over (docs/solvers.md, "acados-rti
+and acados-sqp")."""
 REDUCED_PROJECTION_MAX_N = 40
 """The longest horizon at which ``acados-sqp`` projects the reduced Hessian
-(PROJECT_REDUC_HESS); beyond it, the stage blocks (PROJECT): at N = 80 the first QP from the
-paper's initial state fails with PROJECT_REDUC_HESS (docs/solvers.md)."""
-
-
-def acados_folder() -> Path:
-    """The folder that holds ``acados_template`` and the wheel's ``install/`` (ConfigError
-    when acados_template cannot be found)."""
-    found = importlib.util.find_spec("acados_template")
-    if found is None or found.origin is None:
-        raise ConfigError("acados: acados_template not found (make installs it, see README)")
-    return Path(found.origin).resolve().parents[1]
-
-
-def _environment() -> Path:
-    """Point acados_template at the wheel's install folder (lib/, include/, bin/t_renderer)
-    and at itself; returns the install folder."""
-    root = acados_folder()
-    install = root / "install"
-    os.environ["ACADOS_SOURCE_DIR"] = str(install)
-    os.environ["ACADOS_PYTHON_INTERFACE_PATH"] = str(root / "acados_template")
-    os.environ["TERA_PATH"] = str(install / "bin" / "t_renderer")
-    return install
-
-
-_PRIVATE: list[ctypes.CDLL] = []
-
-
-def private_libraries() -> Path:
-    """The wheel's libraries copied into the cache with the names of :data:`RENAMED`
-    changed, and loaded (by full path, in :data:`LIBRARIES` order); returns their folder."""
-    source = _environment() / "lib"
-    digest = hashlib.sha256()
-    for name in LIBRARIES:
-        digest.update((source / name).read_bytes())
-    folder = CACHE / f"acados-lib-{digest.hexdigest()[:16]}"
-    if not all((folder / _renamed(n)).is_file() for n in LIBRARIES):
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=".acados-lib-tmp-", dir=folder.parent) as tmp:
-            for name in LIBRARIES:
-                data = (source / name).read_bytes()
-                for old, new in RENAMED.items():
-                    data = data.replace(old, new)
-                Path(tmp, _renamed(name)).write_bytes(data)
-            with contextlib.suppress(OSError):  # another process published it first
-                Path(tmp).rename(folder)
-                Path(tmp).mkdir()  # for the context manager's clean-up
-    if not _PRIVATE:
-        _PRIVATE.extend(ctypes.CDLL(str(folder / _renamed(n))) for n in LIBRARIES)
-    return folder
-
-
-def _renamed(name: str) -> str:
-    data = (name + "\0").encode()
-    for old, new in RENAMED.items():
-        data = data.replace(old, new)
-    return data[:-1].decode()
-
-
-@contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """Standard output and error pointed at /dev/null: Python's (acados_template prints)
-    and the process's file descriptors (C code and child processes, t_renderer)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    sink = io.StringIO()
-    try:
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
-        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-            yield
-    finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in (*saved, devnull):
-            os.close(fd)
-
-
-@dataclass(frozen=True)
-class AcadosConfig:
-    """What decides the generated solver's code (see :class:`AcadosSolver` for the
-    meanings): acados's plan (the NLP and QP solvers, the regularisation, the cost module),
-    the Hessian's functions, HPIPM's preset and Riccati recursion (set before the solver's
-    memory is sized) and the iteration caps (acados's SQP and HPIPM size their per-iteration
-    statistics by them when the solver is made)."""
-
-    rti: bool
-    hessian: str
-    qp_solver: str
-    regularize: str
-    hpipm_mode: str
-    max_iter: int
-    qp_iter_max: int
-    ric_alg: int
-    cost: str
-
-
-@dataclass(frozen=True)
-class AcadosRuntime:
-    """The options set on the created solver (``ocp_nlp_solver_opts_set``, and for
-    ``cond_n`` acados's ``update_qp_solver_cond_N``), so that they are no part of the
-    generated code; see :class:`AcadosSolver` for the meanings. ``cond_n`` is the partial
-    condensing horizon (stages), ``tol`` and ``tol_stat`` the SQP's tolerances (the RTI takes
-    none)."""
-
-    cond_n: int
-    tol: float
-    tol_stat: float
-    qp_warm_start: int
-    globalization: str
-    levenberg_marquardt: float
-
-
-GENERATED = AcadosRuntime(cond_n=0, tol=1e-8, tol_stat=STAT_TOL_FACTOR * 1e-8, qp_warm_start=0,
-                          globalization=GLOBALIZATIONS[0], levenberg_marquardt=0.0)  # fmt: skip
-"""The runtime options' values written into every generated solver (``cond_n`` 0: the
-horizon), which :class:`AcadosRuntime` then overrides."""
-
-LINE_SEARCH: tuple[tuple[str, type[int] | type[float]], ...] = (
-    ("alpha_min", float), ("alpha_reduction", float),
-    ("line_search_use_sufficient_descent", int), ("globalization_use_SOC", int),
-    ("eps_sufficient_descent", float))  # fmt: skip
-"""The merit line search's settings that acados_template writes with MERIT_BACKTRACKING
-(its defaults, in its order) and their C types, set with it at run time."""
-
-
-def build_ocp(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GENERATED) -> Any:
-    """The AcadosOcp of ``problem`` (module docstring) with ``config``'s options and
-    ``folded``'s runtime options written in (:data:`GENERATED`: the same code for all)."""
-    _environment()
-    from acados_template import AcadosModel, AcadosOcp
-
-    fn = problem.parametric
-    nx, N, ntheta = problem.nx, problem.N, len(fn.theta_names)
-    xi = ca.SX.sym("xi", nx)
-    z = ca.SX.sym("z")
-    w = ca.SX.sym("w", problem.nu)
-    p = ca.SX.sym("p", 3 + ntheta)
-    s_r, v_sr, alpha, theta = p[0], p[1], p[2], p[3:]
-    residual = fn.stage_residual(xi, w, s_r, v_sr, alpha, theta)
-    k = problem.nu - 1
-    terminal = fn.terminal_residual(xi, ca.vertcat(ca.SX.zeros(k), z), s_r, v_sr, alpha, theta)
-    if ca.depends_on(fn.terminal_residual(xi, w, s_r, v_sr, alpha, theta), w[:k]):
-        raise ConfigError("acados: the terminal cost depends on inputs other than v_s")
-
-    model = AcadosModel()
-    model.name = MODEL
-    model.x = ca.vertcat(xi, z)
-    model.u = w
-    model.p = p
-    model.disc_dyn_expr = ca.vertcat(fn.step(xi, w, theta), w[k])
-    ocp = AcadosOcp()
-    ocp.model = model
-    ocp.dims.N = N
-    ocp.parameter_values = np.zeros(3 + ntheta)
-    if config.cost == "NONLINEAR_LS":
-        ocp.cost.cost_type = ocp.cost.cost_type_e = "NONLINEAR_LS"
-        model.cost_y_expr, model.cost_y_expr_e = residual, terminal
-        ocp.cost.W = 2.0 * np.eye(residual.shape[0])
-        ocp.cost.W_e = 2.0 * np.eye(terminal.shape[0])
-        ocp.cost.yref = np.zeros(residual.shape[0])
-        ocp.cost.yref_e = np.zeros(terminal.shape[0])
-    else:
-        ocp.cost.cost_type = ocp.cost.cost_type_e = "EXTERNAL"
-        model.cost_expr_ext_cost = ca.sumsqr(residual)
-        model.cost_expr_ext_cost_e = ca.sumsqr(terminal)
-    ocp.constraints.idxbu = np.arange(problem.nu)
-    ocp.constraints.lbu = np.asarray(problem.lb, float)
-    ocp.constraints.ubu = np.asarray(problem.ub, float)
-    ocp.constraints.x0 = np.zeros(nx + 1)
-
-    opts = ocp.solver_options
-    opts.tf = float(N)  # unit time steps: acados's stage costs times tf / N = 1
-    opts.integrator_type = "DISCRETE"
-    opts.nlp_solver_type = "SQP_RTI" if config.rti else "SQP"
-    opts.hessian_approx = "GAUSS_NEWTON" if config.hessian == "gauss-newton" else "EXACT"
-    opts.qp_solver = config.qp_solver
-    if config.qp_solver.startswith("PARTIAL"):
-        opts.qp_solver_cond_N = N if folded.cond_n <= 0 else min(folded.cond_n, N)
-    opts.regularize_method = config.regularize
-    opts.hpipm_mode = config.hpipm_mode
-    opts.nlp_solver_max_iter = config.max_iter
-    opts.tol = folded.tol
-    opts.nlp_solver_tol_stat = folded.tol_stat
-    opts.qp_solver_warm_start = folded.qp_warm_start
-    opts.qp_solver_iter_max = config.qp_iter_max
-    opts.globalization = folded.globalization
-    opts.levenberg_marquardt = folded.levenberg_marquardt
-    opts.qp_solver_ric_alg = opts.qp_solver_cond_ric_alg = config.ric_alg
-    opts.print_level = 0
-    return ocp
-
-
-def _generated_units(folder: Path) -> list[Path]:
-    """The generated C and header files that make the solver (not the examples' mains nor
-    the simulator)."""
-    files = [f for f in sorted(folder.rglob("*")) if f.suffix in (".c", ".h")]
-    return [f for f in files if not f.name.startswith(("main_", "acados_sim_solver"))]
-
-
-_BUILT: dict[tuple[str, ...], Path] = {}
-"""Libraries built or found in this process, by the problem's structure and configuration."""
-
-
-def build_library(problem: Problem, config: AcadosConfig, folded: AcadosRuntime = GENERATED
-                  ) -> Path:  # fmt: skip
-    """The generated solver with the step glue as a shared library (cached; one built
-    before is found by its recipe, without rendering acados's templates again:
-    :mod:`solvers.acados_codegen`). The code
-    depends on the problem's structure only (``problem.parametric``, horizon, bounds, the
-    state's size), never on ``theta``; ``folded`` writes runtime options into it too (the
-    tests' reference: the same solver with its options generated, not set)."""
-    key = (repr(structure_key(problem.scenario)), repr(config), repr(folded), str(CACHE))
-    if key in _BUILT and _BUILT[key].is_file():
-        return _BUILT[key]
-    install = _environment()
-    libs = private_libraries()
-
-    ocp = build_ocp(problem, config, folded)
-    solver = "acados-rti" if config.rti else "acados-sqp"
-    tag = f"acados_{solver[7:]}_N{problem.N}"
-    defines = ("-DACADOS_WITH_QPOASES",) if "QPOASES" in config.qp_solver else ()
-    links = tuple(str(libs / _renamed(n)) for n in LIBRARIES)
-    extra = (*defines, "-std=c99", *links, "-lm", f"-Wl,--disable-new-dtags,-rpath,{libs}")
-    with tempfile.TemporaryDirectory(prefix="mompc-acados-") as tmp:
-        ocp.code_export_directory = str(Path(tmp, "c_generated_code"))
-        cwd = os.getcwd()
-        try:
-            with _quiet():
-                generated_from, render = generate_unrendered(ocp, Path(tmp, f"{MODEL}.json"))
-            recipe = hashlib.sha256(
-                (generated_from + " ".join(extra)).encode() + GLUE.read_bytes()
-            ).hexdigest()[:16]
-            known = recipe_library(tag, recipe)
-            if known is not None:
-                _BUILT[key] = known
-                return known
-            with _quiet():
-                render()
-        finally:
-            os.chdir(cwd)
-        generated = Path(ocp.code_export_directory)
-        inc = install / "include"
-        includes = (generated, inc, inc / "acados", inc / "blasfeo" / "include",
-                    inc / "hpipm" / "include", inc / "qpOASES_e")  # fmt: skip
-        what = f"the {solver} solver generated by acados"
-        library = compile_c_source(tag, GLUE, extra, tuple(_generated_units(generated)),
-                                   includes, what=what)  # fmt: skip
-        remember_recipe(tag, recipe, library)
-    _BUILT[key] = library
-    return library
+(PROJECT_REDUC_HESS); beyond it, the stage blocks (PROJECT), on which the first QP from the
+paper's initial state does not fail (docs/solvers.md, "acados-rti and acados-sqp")."""
 
 
 @dataclass
@@ -679,29 +407,6 @@ class _Generated:
         handle, self._handle = getattr(self, "_handle", None), None
         if handle:
             self._lib.mompc_acados_close(handle)
-
-
-def runtime_options(config: AcadosConfig, runtime: AcadosRuntime
-                    ) -> list[tuple[str, int | float | str]]:  # fmt: skip
-    """The (option, value) pairs that give a solver generated with :data:`GENERATED` the
-    options ``runtime``, in the order acados_template's generated code sets them: the
-    globalisation (with the merit line search's acados_template defaults), the
-    Levenberg-Marquardt term, the SQP's tolerances (each also sets the QP solver's, as at
-    creation; the RTI has none) and a nonzero QP warm start."""
-    from acados_template.acados_ocp import AcadosOcpOptions
-
-    Option = tuple[str, int | float | str]
-    options: list[Option] = [("globalization", runtime.globalization.lower())]
-    if runtime.globalization == "MERIT_BACKTRACKING":
-        defaults = AcadosOcpOptions()
-        options += [(n, kind(getattr(defaults, n))) for n, kind in LINE_SEARCH]
-    options.append(("levenberg_marquardt", float(runtime.levenberg_marquardt)))
-    if not config.rti:
-        options.append(("tol_stat", float(runtime.tol_stat)))
-        options += [(n, float(runtime.tol)) for n in ("tol_eq", "tol_ineq", "tol_comp")]
-    if runtime.qp_warm_start:
-        options.append(("qp_warm_start", int(runtime.qp_warm_start)))
-    return options
 
 
 ACADOS_STATUS = {0: Status.SUCCESS, 1: Status.NUMERICAL_ERROR, 2: Status.ITERATION_LIMIT,

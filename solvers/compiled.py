@@ -17,197 +17,43 @@ The cache is safe to share between processes and to interrupt:
   built again;
 - of several processes that need the same library at once, one compiles it (a lock file
   per library in ``.locks/``) and the others wait and load it;
-- a compile expected to take more than :data:`ANNOUNCE_S` says on stderr what it
-  compiles and about how long it takes.
+- a compile expected to take more than :data:`solvers.gcc_compile.ANNOUNCE_S` says on
+  stderr what it compiles and about how long it takes.
+
+The cache's folder, locks and publishing are :mod:`solvers.compile_cache`'s; gcc's runs,
+their announcements and log, and libraries from C sources :mod:`solvers.gcc_compile`'s.
 """
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
-import fcntl
 import hashlib
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
-import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 
-CACHE = Path(
-    os.environ.get("MOMPC_CACHE", Path(__file__).resolve().parents[1] / ".cache" / "compiled")
-)
+from solvers import compile_cache, gcc_compile
+
 FLAGS = ("-O1", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 1_500_000
 """Graphs larger than this are left interpreted: gcc time grows faster than the gain."""
-SECONDS_PER_MB = 8.0
-"""gcc -O1 time per MB of generated C, s, from this repository's functions (the C size
-predicts it better than the instruction count; docs/solvers.md, "Compiled code"). A guide
-for the announcement, not a promise."""
-ANNOUNCE_S = 10.0
-"""Compiles expected to take longer than this (s) are announced on stderr."""
-STALE_TEMP_AGE_S = 60.0
-"""A temporary cache file lives for one copy (milliseconds): one older than this whose
-process is gone is debris (the age also protects a process of another PID namespace)."""
-LEGACY_TEMP_AGE_S = 6 * 3600.0
-"""``tmp*.so.tmp`` files of an older naming (no process id) older than this are debris."""
-ELF_MAGIC = b"\x7fELF"
-
-
-def estimate_s(source_bytes: int) -> float:
-    """About how long gcc -O1 takes on ``source_bytes`` of generated C, s."""
-    return source_bytes / 1e6 * SECONDS_PER_MB
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def sweep_temporaries(cache: Path) -> list[Path]:
-    """Remove temporary files left in ``cache`` by processes that no longer run (and old
-    ones of the previous naming); returns what was removed."""
-    removed = []
-    now = time.time()
-    candidates = [(p, STALE_TEMP_AGE_S) for p in cache.glob(".*.tmp")]
-    candidates += [(p, LEGACY_TEMP_AGE_S) for p in cache.glob("tmp*.so.tmp")]
-    for path, age in candidates:
-        pid_text = path.name.rsplit(".", 2)[-2] if path.name.startswith(".") else ""
-        if pid_text.isdigit() and _alive(int(pid_text)):
-            continue
-        try:
-            old = now - path.stat().st_mtime > age
-        except OSError:
-            continue
-        if old:
-            path.unlink(missing_ok=True)
-            removed.append(path)
-    return removed
-
-
-@contextlib.contextmanager
-def _exclusive(library: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``library``'s lock file: of several processes that need
-    the same library at once (the suite's workers), one compiles it and the others wait
-    and load it, instead of all running gcc on the same source."""
-    locks = library.parent / ".locks"
-    locks.mkdir(parents=True, exist_ok=True)
-    with open(locks / f"{library.stem}.lock", "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def _looks_valid(library: Path) -> bool:
-    """A non-empty file that starts like a shared library."""
-    try:
-        with library.open("rb") as fh:
-            return fh.read(4) == ELF_MAGIC
-    except OSError:
-        return False
 
 
 def _load(library: Path, functions: list[ca.Function]) -> list[ca.Function] | None:
     """The functions from ``library``, or None if it is not a loadable library holding them."""
-    if not _looks_valid(library):
+    if not compile_cache.looks_valid(library):
         return None
     try:
         return [ca.external(f.name(), str(library)) for f in functions]
     except RuntimeError:
         return None
-
-
-def _publish(built: Path, library: Path) -> None:
-    """Copy ``built`` into the cache as ``library``: a temporary name with this process's
-    id, then an atomic rename (readers see the old entry or the whole new one)."""
-    library.parent.mkdir(parents=True, exist_ok=True)
-    partial = library.with_name(f".{library.name}.{os.getpid()}.tmp")
-    try:
-        shutil.copyfile(built, partial)
-        os.replace(partial, library)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
-
-
-_PURPOSE: contextvars.ContextVar[str] = contextvars.ContextVar("compile_purpose", default="")
-"""What the functions compiled now are for (``pmp on scenario heavy``), for the messages."""
-
-
-@contextlib.contextmanager
-def compiling_for(purpose: str) -> Iterator[None]:
-    """Within the block, announcements of a long compile say what it is for."""
-    token = _PURPOSE.set(purpose)
-    try:
-        yield
-    finally:
-        _PURPOSE.reset(token)
-
-
-def _gcc(compiler: str, source: Path, tag: str, flags: tuple[str, ...]) -> Path:
-    """Compile ``source`` next to it with ``flags``; announce it first if it will take a
-    while."""
-    size = source.stat().st_size
-    expected = estimate_s(size)
-    what = f"{tag} for {_PURPOSE.get()}" if _PURPOSE.get() else tag
-    if expected > ANNOUNCE_S:
-        print(
-            f"compiling {what} ({size / 1e6:.1f} MB of C) with gcc {flags[0]}: about "
-            f"{expected:.0f} s, once (cached in {CACHE})",
-            file=sys.stderr,
-            flush=True,
-        )
-    tic = time.perf_counter()
-    built = source.with_suffix(".so")
-    subprocess.run([compiler, *flags, str(source), "-o", str(built)],
-                   check=True, capture_output=True)  # fmt: skip
-    seconds = time.perf_counter() - tic
-    if expected > ANNOUNCE_S:
-        print(f"compiled {what} in {seconds:.0f} s", file=sys.stderr, flush=True)
-    log_compile(tag, size, flags[0], seconds)
-    return built
-
-
-COMPILE_LOG_ENV = "MOMPC_COMPILE_LOG"
-"""When set, a file to which every gcc run of this module appends one line: tag, bytes of
-C, optimisation level, wall seconds (tab-separated). ``make bench`` reads it to report the
-compile time of each stage."""
-
-
-_TALLY: list[float] = [0, 0.0]
-"""gcc runs of this process: their number and summed wall time (s)."""
-
-
-def gcc_tally() -> tuple[int, float]:
-    """How many gcc runs this process made and their summed wall time, s (0 when every
-    library it needed was cached)."""
-    return int(_TALLY[0]), float(_TALLY[1])
-
-
-def log_compile(tag: str, size: int, level: str, seconds: float) -> None:
-    """Count one gcc run (:func:`gcc_tally`) and append it to the file
-    :data:`COMPILE_LOG_ENV` names (nothing when unset)."""
-    _TALLY[0] += 1
-    _TALLY[1] += seconds
-    path = os.environ.get(COMPILE_LOG_ENV)
-    if not path:
-        return
-    with open(path, "a", encoding="utf-8") as fh:  # one short line: appends do not interleave
-        fh.write(f"{tag}\t{size}\t{level}\t{seconds:.3f}\n")
 
 
 def compile_library(tag: str, functions: list[ca.Function], optimisation: str = "-O1",
@@ -231,16 +77,16 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
         gen.generate(tmp + os.sep)
         source = Path(tmp, f"{tag}.c")
         digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
-        library = CACHE / f"{tag}-{digest}.so"
-        if not rebuild and _looks_valid(library):
+        library = compile_cache.CACHE / f"{tag}-{digest}.so"
+        if not rebuild and compile_cache.looks_valid(library):
             return library, "gcc " + optimisation
-        with _exclusive(library):
-            if not rebuild and _looks_valid(library):  # another process built it meanwhile
+        with compile_cache.exclusive(library):
+            if not rebuild and compile_cache.looks_valid(library):  # built meanwhile
                 return library, "gcc " + optimisation
             library.unlink(missing_ok=True)  # absent, empty or corrupt: build it (again)
             try:
-                sweep_temporaries(CACHE)
-                _publish(_gcc(compiler, source, tag, flags), library)
+                compile_cache.sweep_temporaries(compile_cache.CACHE)
+                compile_cache.publish(gcc_compile.run_gcc(compiler, source, tag, flags), library)
             except (OSError, subprocess.CalledProcessError) as exc:
                 return None, f"interpreted (compile failed: {type(exc).__name__})"
     return library, "gcc " + optimisation
@@ -275,7 +121,7 @@ def _memo_key(tag: str, functions: list[ca.Function], level: str) -> tuple[str, 
     """What decides the compiled functions: the graphs (their serialisation), the tag, the
     level, the cache folder and ``MOMPC_NO_COMPILE``; None when a graph cannot be
     serialised (then nothing is reused)."""
-    identity = (tag, level, str(CACHE), os.environ.get("MOMPC_NO_COMPILE", ""),
+    identity = (tag, level, str(compile_cache.CACHE), os.environ.get("MOMPC_NO_COMPILE", ""),
                 *(id(f) for f in functions))  # fmt: skip
     known = _KEYS.get(identity)
     if known is not None and all(a is b for a, b in zip(known[0], functions, strict=True)):
@@ -297,7 +143,8 @@ def _serialised_key(tag: str, functions: list[ca.Function], level: str
             digest.update(f.serialize().encode())
     except RuntimeError:
         return None
-    return (tag, level, str(CACHE), os.environ.get("MOMPC_NO_COMPILE", ""), digest.hexdigest())
+    return (tag, level, str(compile_cache.CACHE), os.environ.get("MOMPC_NO_COMPILE", ""),
+            digest.hexdigest())  # fmt: skip
 
 
 def _memoised(key: tuple[str, ...] | None, build: Callable[[], CompiledFunctions]
@@ -344,67 +191,6 @@ def compile_functions(tag: str, functions: list[ca.Function], optimisation: str 
     """
     compiled = compile_located(tag, functions, optimisation)
     return compiled.functions, compiled.note
-
-
-def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
-                     companions: tuple[Path, ...] = (), includes: tuple[Path, ...] = (),
-                     what: str = "") -> Path:  # fmt: skip
-    """A shared library built from the C file ``source`` with gcc and ``extra`` flags
-    (include paths, libraries), cached by the hash of the source, its ``companions`` (further
-    C files compiled with it, headers it includes) and the flags, published atomically.
-    ``includes`` are folders passed as ``-I`` that do not enter the hash (a temporary folder
-    of generated code, whose files are ``companions``). A build expected to take more than
-    :data:`ANNOUNCE_S` is announced on stderr, as ``what`` when given. Raises RuntimeError
-    (with gcc's message) if it does not build."""
-    compiler = shutil.which(os.environ.get("CC", "gcc"))
-    if compiler is None:
-        raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
-    flags = ("-O2", "-fPIC", "-shared", *extra)
-    text = b"".join(f.read_bytes() for f in (source, *companions))
-    digest = hashlib.sha256(text + " ".join(flags).encode()).hexdigest()[:16]
-    library = CACHE / f"{tag}-{digest}.so"
-    if _looks_valid(library):
-        return library
-    units = [str(f) for f in (source, *companions) if f.suffix == ".c"]
-    with _exclusive(library), tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
-        if _looks_valid(library):  # another process built it meanwhile
-            return library
-        built = Path(tmp, f"{tag}.so")
-        expected = estimate_s(len(text))
-        if expected > ANNOUNCE_S:
-            print(f"compiling {what or tag} with gcc {flags[0]}: about {expected:.0f} s, "
-                  f"once (cached in {CACHE})", file=sys.stderr, flush=True)  # fmt: skip
-        tic = time.perf_counter()
-        done = subprocess.run([compiler, *units, "-o", str(built), *flags,
-                               *(f"-I{d}" for d in includes)],
-                              capture_output=True, text=True)  # fmt: skip
-        log_compile(tag, len(text), flags[0], time.perf_counter() - tic)
-        if done.returncode != 0:
-            raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
-        _publish(built, library)
-    return library
-
-
-def recipe_library(tag: str, recipe: str) -> Path | None:
-    """The cached library that :func:`remember_recipe` recorded for ``tag`` and the digest
-    ``recipe`` of everything its generated sources follow from (a small ``.recipe`` file in
-    the cache naming it), or None: a caller whose sources come from a slow generator skips
-    the generator for a library it has built before."""
-    index = CACHE / f"{tag}-{recipe}.recipe"
-    try:
-        library = CACHE / index.read_text(encoding="utf-8").strip()
-    except OSError:
-        return None
-    return library if library.parent == CACHE and _looks_valid(library) else None
-
-
-def remember_recipe(tag: str, recipe: str, library: Path) -> None:
-    """Record that ``library`` (in the cache) is what ``recipe`` builds (atomically)."""
-    index = CACHE / f"{tag}-{recipe}.recipe"
-    index.parent.mkdir(parents=True, exist_ok=True)
-    partial = index.with_name(f".{index.name}.{os.getpid()}.tmp")
-    partial.write_text(library.name, encoding="utf-8")
-    os.replace(partial, index)
 
 
 FLAT_MAX_N = 10
@@ -513,5 +299,5 @@ def _nlp_key(tag: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]
     except (RuntimeError, KeyError):
         return None
     digest = hashlib.sha256(graph.encode()).hexdigest()
-    return (tag, plugin, repr(sorted(options.items())), str(CACHE),
+    return (tag, plugin, repr(sorted(options.items())), str(compile_cache.CACHE),
             os.environ.get("MOMPC_NO_COMPILE", ""), digest)  # fmt: skip

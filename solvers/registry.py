@@ -452,7 +452,7 @@ def solver_instance(name: str, **options: Any) -> Any:
 def make_solver(name: str, problem: Problem, **options: Any) -> Solver:
     """Instantiate and set up the solver ``name`` (registered, or a plugin; setup is not
     timed). Plugin authors may call it to wrap a registered solver."""
-    from solvers.compiled import compiling_for
+    from solvers.gcc_compile import compiling_for
 
     solver: Solver = solver_instance(name, **options)
     with compiling_for(f"{name} on scenario {problem.scenario.name}"):

@@ -14,8 +14,9 @@ pytest.importorskip("acados_template")
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
-from solvers import compiled
-from solvers.acados_ocp import AcadosSolver, build_library
+from solvers import compile_cache
+from solvers.acados_build import build_library
+from solvers.acados_ocp import AcadosSolver
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
 from tests.conftest import paper_with_horizon, seeded_states
@@ -99,7 +100,7 @@ def test_rti_closed_loop_has_no_failed_solve(paper: Problem, ipopt_loop: Any) ->
 def test_generated_solver_is_built_into_the_compile_cache(paper: Problem) -> None:
     solver = AcadosSolver(rti=True, hessian="gauss-newton", regularize="NO_REGULARIZE")
     library = build_library(paper, solver.config(paper.N))
-    assert library.parent == compiled.CACHE and library.is_file()
+    assert library.parent == compile_cache.CACHE and library.is_file()
 
 
 def test_acados_prints_nothing(paper: Problem, capfd: pytest.CaptureFixture[str]) -> None:

@@ -14,9 +14,10 @@ pytest.importorskip("acados_template")
 
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
-from solvers import acados_codegen, acados_ocp
-from solvers.acados_ocp import AcadosSolver, build_library, build_ocp
-from solvers.compiled import CACHE
+from solvers import acados_build, acados_codegen, acados_install
+from solvers.acados_build import build_library, build_ocp
+from solvers.acados_ocp import AcadosSolver
+from solvers.compile_cache import CACHE
 
 
 def _recipe(problem: Problem, solver: AcadosSolver) -> tuple[str, Any, Path]:
@@ -25,7 +26,7 @@ def _recipe(problem: Problem, solver: AcadosSolver) -> tuple[str, Any, Path]:
     ocp = build_ocp(problem, solver.config(problem.N))
     folder = Path(tempfile.mkdtemp(prefix="mompc-test-acados-"))
     ocp.code_export_directory = str(folder / "c_generated_code")
-    with acados_ocp._quiet():
+    with acados_install.quiet():
         digest, render = acados_codegen.generate_unrendered(ocp, folder / "ocp.json")
     return digest, render, folder / "c_generated_code"
 
@@ -39,7 +40,7 @@ def test_the_recipe_follows_the_problem_not_the_folder() -> None:
     assert first == again, "the same problem in another folder has another recipe"
     assert other != first, "paper-ff's cost generated the same recipe as paper's"
     assert not list(export.glob("acados_solver_*.c")), "rendered before render() was called"
-    with acados_ocp._quiet():
+    with acados_install.quiet():
         render()
     assert list(export.glob("acados_solver_*.c")), "render() wrote no solver source"
 
@@ -47,7 +48,7 @@ def test_the_recipe_follows_the_problem_not_the_folder() -> None:
 def test_a_solver_built_before_is_found_without_rendering(monkeypatch: Any) -> None:
     problem = build_problem(load_scenario("paper"))
     config = AcadosSolver(rti=True).config(problem.N)
-    monkeypatch.setattr(acados_ocp, "_BUILT", {})
+    monkeypatch.setattr(acados_build, "_BUILT", {})
     built = build_library(problem, config)
     renders: list[int] = []
     generate = acados_codegen.generate_unrendered
@@ -61,15 +62,15 @@ def test_a_solver_built_before_is_found_without_rendering(monkeypatch: Any) -> N
 
         return digest, counting
 
-    monkeypatch.setattr(acados_ocp, "generate_unrendered", counted)
-    monkeypatch.setattr(acados_ocp, "_BUILT", {})
+    monkeypatch.setattr(acados_build, "generate_unrendered", counted)
+    monkeypatch.setattr(acados_build, "_BUILT", {})
     assert build_library(problem, config) == built
     assert renders == [], "a solver built before rendered its templates again"
     recipes = list(CACHE.glob("acados_rti_N10-*.recipe"))
     assert recipes, "no recipe recorded"
     for recipe in recipes:
         recipe.unlink()
-    monkeypatch.setattr(acados_ocp, "_BUILT", {})
+    monkeypatch.setattr(acados_build, "_BUILT", {})
     assert build_library(problem, config) == built, "rendered again, another library"
     assert renders == [1]
     assert list(CACHE.glob("acados_rti_N10-*.recipe")), "the recipe was not recorded again"

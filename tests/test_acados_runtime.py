@@ -18,8 +18,9 @@ from formulations.paths import Sinusoid
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from formulations.vehicle import VehicleParams
-from solvers import acados_ocp
-from solvers.acados_ocp import AcadosSolver, build_library
+from solvers import acados_build, acados_ocp
+from solvers.acados_build import build_library
+from solvers.acados_ocp import AcadosSolver
 from solvers.base import Solver, SolveResult, Status
 from solvers.registry import check_solver_name, make_solver
 
@@ -61,7 +62,7 @@ def test_scenarios_that_differ_in_theta_share_one_library(name: str) -> None:
         assert result.fun == pytest.approx(own, rel=1e-9)
     assert np.max(np.abs(results[0].x - results[1].x)) > 1.0
     assert np.max(np.abs(results[0].x - results[2].x)) > 1.0
-    acados_ocp._BUILT.clear()
+    acados_build._BUILT.clear()
     fresh = make_solver(name, problems[2])
     assert _libraries(fresh) in libraries
     again = fresh.solve(XI0, ALPHA)

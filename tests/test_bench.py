@@ -224,11 +224,11 @@ def test_gcc_runs_are_logged_for_the_stage_table(
 ) -> None:
     import casadi as ca
 
-    from solvers import compiled
+    from solvers import compile_cache, compiled, gcc_compile
 
-    monkeypatch.setattr(compiled, "CACHE", tmp_path / "cache")
+    monkeypatch.setattr(compile_cache, "CACHE", tmp_path / "cache")
     log = tmp_path / "compiles.log"
-    monkeypatch.setenv(compiled.COMPILE_LOG_ENV, str(log))
+    monkeypatch.setenv(gcc_compile.COMPILE_LOG_ENV, str(log))
     x = ca.SX.sym("x")
     f = ca.Function("bench_log_probe", [x], [ca.sin(x) * x])
     first = compiled.compile_located("bench_log_probe", [f])

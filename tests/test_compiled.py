@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import solvers.compiled as compiled
+from solvers import compile_cache, gcc_compile
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
@@ -42,7 +43,7 @@ def _big_function(width: int = 200, depth: int = 40) -> ca.Function:
 @pytest.fixture
 def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     folder = tmp_path / "cache"
-    monkeypatch.setattr(compiled, "CACHE", folder)
+    monkeypatch.setattr(compile_cache, "CACHE", folder)
     monkeypatch.delenv("MOMPC_NO_COMPILE", raising=False)
     return folder
 
@@ -76,7 +77,7 @@ def test_an_empty_or_corrupt_entry_is_rebuilt(cache: Path, content: bytes) -> No
 
 def test_debris_of_killed_processes_is_swept(cache: Path) -> None:
     cache.mkdir()
-    old = time.time() - 2 * compiled.LEGACY_TEMP_AGE_S
+    old = time.time() - 2 * compile_cache.LEGACY_TEMP_AGE_S
     dead = cache / ".probe-0123.so.99999999.tmp"  # no such process
     legacy = cache / "tmpabcd1234.so.tmp"  # the 0-byte partial of the previous naming
     mine = cache / f".probe-4567.so.{os.getpid()}.tmp"  # a copy in progress: kept
@@ -94,7 +95,7 @@ def test_debris_of_killed_processes_is_swept(cache: Path) -> None:
 def test_a_long_compile_says_what_and_how_long(
     cache: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setattr(compiled, "ANNOUNCE_S", 0.0)
+    monkeypatch.setattr(gcc_compile, "ANNOUNCE_S", 0.0)
     compiled.compile_functions("probe", [_function()])
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("compiling probe (0.0 MB of C) with gcc -O1: about 0 s, once "
@@ -102,7 +103,7 @@ def test_a_long_compile_says_what_and_how_long(
     assert err[1].startswith("compiled probe in ")
     compiled.compile_functions("probe", [_function()])  # cached: silent
     assert capsys.readouterr().err == ""
-    with compiled.compiling_for("pmp on scenario heavy"):  # what a solver's set-up says
+    with gcc_compile.compiling_for("pmp on scenario heavy"):  # what a solver's set-up says
         compiled.compile_functions("probe", [_function(terms=3)])
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("compiling probe for pmp on scenario heavy (0.0 MB of C)")
@@ -170,14 +171,14 @@ def test_two_callers_of_one_library_compile_it_once(
     import threading
 
     calls = []
-    gcc = compiled._gcc
+    gcc = gcc_compile.run_gcc
 
     def counted(*args: object, **kwargs: object) -> Path:
         calls.append(args[2])
         time.sleep(0.5)  # hold the lock long enough for the other caller to wait on it
         return gcc(*args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(compiled, "_gcc", counted)
+    monkeypatch.setattr(gcc_compile, "run_gcc", counted)
     notes: list[str] = []
     threads = [threading.Thread(target=lambda: notes.append(
         compiled.compile_library("probe", [_function()])[1])) for _ in range(2)]  # fmt: skip

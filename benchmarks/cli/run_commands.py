@@ -23,7 +23,7 @@ from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import NX, load_scenario
 from formulations.weights import FixedWeight
-from solvers.compiled import gcc_tally
+from solvers.gcc_compile import gcc_tally
 from solvers.registry import check_solver_name, check_solver_options, make_solver
 
 

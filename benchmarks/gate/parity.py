@@ -26,7 +26,7 @@ from benchmarks.harness.environment import ROOT
 from benchmarks.harness.score_catalogue import DETERMINISTIC
 from benchmarks.harness.store import load_results, load_trace
 from formulations.errors import ConfigError
-from solvers.compiled import CACHE
+from solvers.compile_cache import CACHE
 
 CONFIG = "parity"
 """The named suite config of the check: every registered solver and QP-backend variant

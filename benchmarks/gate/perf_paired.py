@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import IO, Protocol
 
 from benchmarks.gate.trees import commit_tree
-from solvers.compiled import CACHE
+from solvers.compile_cache import CACHE
 
 PASSES = 8
 """Passes of each tree per figure before any confirmation."""

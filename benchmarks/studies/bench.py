@@ -31,7 +31,7 @@ from benchmarks.harness.io import write_json
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import STAGES_JSON
 from benchmarks.studies.registry import ahead_of_time, grouped, not_run, select_studies
-from solvers.compiled import COMPILE_LOG_ENV
+from solvers.gcc_compile import COMPILE_LOG_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
 
