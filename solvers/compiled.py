@@ -1,8 +1,8 @@
 """Compile CasADi functions to C once and load them back (a cache keyed by the C source).
 
-The interpreted CasADi virtual machine evaluates a large SX graph several times slower
-than the same graph compiled with gcc; ``-O1`` is the default level, and callers choose
-another per function where it is faster (docs/solvers.md, "Compiled code"). Compiled
+The interpreted CasADi virtual machine evaluates a large SX graph slower than the same
+graph compiled with gcc; ``-O1`` is the default level, and callers choose another per
+function where it is faster (docs/solvers.md, "Compiled code"). Compiled
 libraries are cached in ``.cache/compiled/`` at the repository root (or ``$MOMPC_CACHE``).
 Without a C compiler, or with ``MOMPC_NO_COMPILE=1``, the interpreted functions are used
 and the solver records that in its settings.

@@ -19,8 +19,8 @@ formats. A passage holds a measured figure when it has any of:
   (``180 kB``, ``1.6 MB``);
 - ``took`` followed by a figure (``took 279 s``, ``took 7-34``), or seconds of gcc
   (``31 s of gcc``, ``gcc 12 s``);
-- a speed ratio or change: ``2x faster``, ``1.6-2.5x as long``, ``15-20 % shorter``,
-  ``-O3 gained 3 %``;
+- a speed ratio or change: ``2x faster``, ``1.6-2.5x as long``, ``twice as fast``,
+  ``several times slower``, ``15-20 % shorter``, ``-O3 gained 3 %``;
 - a before-and-after figure: ``fell from 2.55 to 2.28``, ``7 -> 175``;
 - a count from an experiment: ``in 34 of 100 runs``, ``N iterations a step``.
 
@@ -61,6 +61,8 @@ RULES: dict[str, re.Pattern[str]] = {
     ),
     "a speed ratio or change": re.compile(
         rf"\b{SPAN} ?x (?:faster|slower|longer|shorter|as long|as fast)\b"
+        r"|\b(?:twice|half|(?:several|two|three|four|ten) times) as (?:fast|long|slow)\b"
+        r"|\b(?:several|two|three|four|ten) times (?:faster|slower|longer|shorter)\b"
         rf"|\b{SPAN} ?% (?:shorter|longer|faster|slower|less|more)\b"
         rf"|\b(?:gained|saved|cut|lost) (?:about |~)?{SPAN} ?%"
     ),
@@ -135,6 +137,8 @@ MEASUREMENTS = [
     "Measured (sqp-rti, circle-centre, a Monte-Carlo start): OSQP's unpolished retry",
     "Hessian: measured, it converges at N = 10 and fails from N = 20",
     "without generating the plugin's functions and their C again (about 0.1 s)",
+    "expanded to SX: about twice as fast as the MX graph's virtual machine",
+    "the interpreted graph runs several times slower than the compiled one",
     "the calls' argument set-up: 180 kB at N = 10, 310 kB at N = 80",
 ]
 KEPT = [
@@ -154,6 +158,7 @@ KEPT = [
     "No tolerance above this, so that a 20 % slowdown is outside every gate.",
     "The Wilson score interval of a binomial proportion (95 % for z = 1.96).",
     "Newton iterations per solve.",
+    "``slow=F``: every solve runs F times as long",
     "Compiles expected to take longer than this (s) are announced on stderr.",
     "the last good solution shifted by one stage from the measured ``xi`` (before any)",
     "One controller step from the measured, heading-wrapped state xi",

@@ -1,10 +1,12 @@
 """The layout's rules that a machine can check: no import cycle between the project's
-modules, and every study found by the registry from its own module."""
+modules, every study found by the registry from its own module, and the sizes: no module
+over 500 lines, no Python function over 60, no C function over 80."""
 
 from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 from benchmarks.cli.main import COMMANDS, build_parser
@@ -103,3 +105,147 @@ def test_every_study_module_is_found_and_its_command_is_the_clis() -> None:
             assert study.name in sub.choices and COMMANDS[study.name] is study.command.main
     assert select_studies("timing,horizon") == [s for s in found if s.name in
                                                 ("horizon", "timing")]  # fmt: skip
+
+
+# Sizes: no module over MAX_MODULE_LINES lines, no Python function over MAX_FUNCTION_LINES,
+# no C function over MAX_C_FUNCTION_LINES.
+MAX_MODULE_LINES = 500
+MAX_FUNCTION_LINES = 60
+MAX_C_FUNCTION_LINES = 80
+C_FOLDERS = ("solvers/native", "benchmarks/export_templates")
+
+# What other branches of issue 35 are splitting right now: remove an entry when its branch
+# merges (test_every_size_exclusion_still_applies names the ones that no longer apply).
+LONG_MODULES = {
+    "formulations/scenario.py",  # spec: ProblemSpec and Experiment
+    "solvers/pmp_barrier.py",  # pmp-one: the PMP family
+    "solvers/registry.py",  # ref: solver references, a thinner registry
+    "solvers/sqp/solver.py",  # sqp-one: the SQP family
+    "solvers/sqp/transcription.py",  # sqp-one
+}
+LONG_FUNCTIONS = {
+    "solvers/sqp/solver.py::_step",  # sqp-one
+    "solvers/sqp/solver.py::_line_search",  # sqp-one
+}
+LONG_C_FUNCTIONS = {
+    "solvers/native/osqp_qp.c::oqp_solve",  # sqp-one
+    "solvers/native/sqp_engine.c::sqp_engine_solve",  # sqp-one
+    "solvers/native/pmp_controller.c::mompc_step",  # pmp-one
+}
+
+
+def python_files() -> list[Path]:
+    """The product's Python files (the packages and the examples)."""
+    return sorted(p for package in (*PACKAGES, "examples") for p in (ROOT / package).rglob("*.py")
+                  if "__pycache__" not in p.parts)  # fmt: skip
+
+
+def long_python_functions(source: str) -> list[tuple[str, int]]:
+    """(name, lines) of every function or method of ``source`` longer than
+    :data:`MAX_FUNCTION_LINES` (from its ``def`` to its last line)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            lines = (node.end_lineno or node.lineno) - node.lineno + 1
+            if lines > MAX_FUNCTION_LINES:
+                out.append((node.name, lines))
+    return out
+
+
+C_NOISE = re.compile(r"/\*.*?\*/|//[^\n]*|\"(?:\\.|[^\"\\\n])*\"|'(?:\\.|[^'\\\n])*'"
+                     r"|^[ \t]*#(?:[^\n]*\\\n)*[^\n]*", re.DOTALL | re.MULTILINE)  # fmt: skip
+"""Comments, string and character literals and preprocessor lines (with continuations)."""
+C_HEAD = re.compile(r"\b([A-Za-z_]\w*)\s*\([^;{}]*\)\s*$")
+
+
+def c_functions(source: str) -> list[tuple[str, int]]:
+    """(name, lines) of every function definition of the C ``source``, from the line of its
+    name to that of its closing brace: a brace at file level right after ``name(...)`` opens
+    one (an initialiser, a struct or an enum at file level is none), the brace that matches
+    it closes it. Comments, literals and preprocessor lines are blanked first."""
+    code = C_NOISE.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), source)
+    out: list[tuple[str, int]] = []
+    depth, name, first = 0, "", 0
+    for i, char in enumerate(code):
+        if char == "{":
+            if depth == 0:
+                begin = max(code.rfind(";", 0, i), code.rfind("}", 0, i)) + 1
+                head = C_HEAD.search(code, begin, i)
+                name = head.group(1) if head else ""
+                first = code.count("\n", 0, head.start(1)) if head else 0
+            depth += 1
+        elif char == "}":
+            depth -= 1
+            if depth == 0 and name:
+                out.append((name, code.count("\n", 0, i) - first + 1))
+                name = ""
+    return out
+
+
+def c_files() -> list[Path]:
+    return sorted(p for folder in C_FOLDERS for p in (ROOT / folder).rglob("*")
+                  if p.suffix in (".c", ".h"))  # fmt: skip
+
+
+def _rel(path: Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
+def oversized() -> tuple[set[str], set[str], set[str]]:
+    """The modules, Python functions and C functions over their limits, as the exclusion
+    lists name them."""
+    modules, functions, c = set(), set(), set()
+    for path in python_files():
+        source = path.read_text(encoding="utf-8")
+        if len(source.splitlines()) > MAX_MODULE_LINES:
+            modules.add(_rel(path))
+        functions |= {f"{_rel(path)}::{name}" for name, _ in long_python_functions(source)}
+    for path in c_files():
+        found = c_functions(path.read_text(encoding="utf-8"))
+        c |= {f"{_rel(path)}::{name}" for name, n in found if n > MAX_C_FUNCTION_LINES}
+    return modules, functions, c
+
+
+def test_no_module_or_function_over_its_size() -> None:
+    modules, functions, c = oversized()
+    assert modules <= LONG_MODULES, (f"modules over {MAX_MODULE_LINES} lines: "
+                                     f"{modules - LONG_MODULES}")  # fmt: skip
+    assert functions <= LONG_FUNCTIONS, (f"Python functions over {MAX_FUNCTION_LINES} lines: "
+                                         f"{functions - LONG_FUNCTIONS}")  # fmt: skip
+    assert c <= LONG_C_FUNCTIONS, (f"C functions over {MAX_C_FUNCTION_LINES} lines: "
+                                   f"{c - LONG_C_FUNCTIONS}")  # fmt: skip
+
+
+def test_every_size_exclusion_still_applies() -> None:
+    """An excluded module or function that is now within its limit (its branch merged)
+    leaves the exclusion lists."""
+    modules, functions, c = oversized()
+    stale = (LONG_MODULES - modules) | (LONG_FUNCTIONS - functions) | (LONG_C_FUNCTIONS - c)
+    assert not stale, f"within their limits now, remove from the exclusions: {sorted(stale)}"
+
+
+C_SAMPLE = """#include <stdio.h>
+#define BLOCK(x) { (x); }
+static const double TABLE[2] = {1.0, 2.0};  /* an initialiser, no function */
+struct pair { int a; int b; };
+static int
+twice(int x)
+{
+    const char *text = "{ not a brace";
+    if (x > 0) {  // '}' in a comment
+        return 2 * x;
+    }
+    return 0;
+}
+int main(void) { return twice('{'); }
+"""
+
+
+def test_the_c_parser_finds_functions_and_their_lengths() -> None:
+    assert c_functions(C_SAMPLE) == [("twice", 8), ("main", 1)]
+
+
+def test_the_python_walk_finds_a_long_function() -> None:
+    body = "".join(f"        x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))
+    source = f"def short():\n    pass\n\n\nclass A:\n    def long(self):\n{body}"
+    assert long_python_functions(source) == [("long", MAX_FUNCTION_LINES + 1)]

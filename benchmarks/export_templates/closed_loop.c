@@ -190,6 +190,53 @@ static int write_steps(const char* path, int n_states, int n_inputs) {
     return fclose(f) == 0;
 }
 
+/* What the loop keeps between steps to handle a failed one. */
+struct fallback {
+    double last_good[NW]; /* the last good input sequence, advanced a stage per failure */
+    int have_last_good, consecutive, restarts, failures;
+};
+
+/* After a failed step from xi: applied gets the last good sequence advanced by one stage
+ * (or the cold start's inputs without one), clipped to the bounds; after
+ * SIM_MAX_CONSECUTIVE_FAILURES failures in a row the controller is reset (the next step
+ * cold-starts), else a non-finite solution is replaced by that sequence as warm start. */
+static void on_failure(struct fallback* fb, const double xi[MOMPC_NX], double applied[MOMPC_NU]) {
+    fb->consecutive += 1;
+    fb->failures += 1;
+    double fallback[NW];
+    if (fb->have_last_good) { /* the last good sequence advanced by one stage */
+        memcpy(fallback, fb->last_good + MOMPC_NU, sizeof(double) * MOMPC_NU * (MOMPC_N - 1));
+        memcpy(fallback + MOMPC_NU * (MOMPC_N - 1), fb->last_good + MOMPC_NU * (MOMPC_N - 1),
+               sizeof(double) * MOMPC_NU);
+        memcpy(fb->last_good, fallback, sizeof fb->last_good);
+    } else {
+        mompc_cold_start_inputs(xi, fallback);
+    }
+    for (int j = 0; j < MOMPC_NU; ++j) applied[j] = clip(fallback[j], LB[j], UB[j]);
+    if (fb->consecutive >= SIM_MAX_CONSECUTIVE_FAILURES) {
+        mompc_reset(&controller);
+        fb->consecutive = 0;
+        fb->restarts += 1;
+    } else if (!mompc_solution_finite(&controller)) {
+        mompc_set_warm_start(&controller, fallback);
+    }
+}
+
+/* The median and maximum step time over the warm-started steps, all but the first (the
+ * suite's solve_median_ms, solve_max_ms), and the first step's, in ms. */
+static void print_step_times(int n_inputs) {
+    static double warm[SIM_STEPS];
+    const int first = n_inputs > 1 ? 1 : 0, n_warm = n_inputs - first;
+    double max_s = 0.0;
+    for (int k = 0; k < n_warm; ++k) {
+        warm[k] = times[first + k];
+        if (warm[k] > max_s) max_s = warm[k];
+    }
+    const double median_s = n_warm ? median(warm, n_warm) : NAN;
+    printf("step time: median %.4f ms, max %.4f ms (warm-started steps; first step %.4f ms)\n",
+           1e3 * median_s, 1e3 * max_s, n_inputs ? 1e3 * times[0] : NAN);
+}
+
 int main(int argc, char** argv) {
     char path[4096];
     if (argc > 1) {
@@ -204,9 +251,8 @@ int main(int argc, char** argv) {
     memcpy(x, x0, sizeof x);
     memcpy(states, x, sizeof x);
     mompc_init(&controller);
-    double last_good[NW];
-    int have_last_good = 0, consecutive = 0, restarts = 0, failures = 0, n_inputs = 0;
-    int n_states = 1;
+    struct fallback fb = {{0.0}, 0, 0, 0, 0};
+    int n_inputs = 0, n_states = 1;
     const char* outcome = "ok";
     for (int k = 0; k < SIM_STEPS; ++k) {
         double xi[MOMPC_NX], w[MOMPC_NU], applied[MOMPC_NU];
@@ -229,31 +275,13 @@ int main(int argc, char** argv) {
         }
         if (status == MOMPC_SUCCESS && mompc_solution_finite(&controller)) {
             memcpy(applied, w, sizeof applied);
-            consecutive = 0;
-            memcpy(last_good, mompc_inputs(&controller), sizeof last_good);
-            have_last_good = 1;
+            fb.consecutive = 0;
+            memcpy(fb.last_good, mompc_inputs(&controller), sizeof fb.last_good);
+            fb.have_last_good = 1;
             statuses[k] = "success";
         } else {
-            consecutive += 1;
-            failures += 1;
             statuses[k] = status_name(status == MOMPC_SUCCESS ? MOMPC_NUMERICAL_ERROR : status);
-            double fallback[NW];
-            if (have_last_good) { /* the last good sequence advanced by one stage */
-                memcpy(fallback, last_good + MOMPC_NU, sizeof(double) * MOMPC_NU * (MOMPC_N - 1));
-                memcpy(fallback + MOMPC_NU * (MOMPC_N - 1), last_good + MOMPC_NU * (MOMPC_N - 1),
-                       sizeof(double) * MOMPC_NU);
-                memcpy(last_good, fallback, sizeof last_good);
-            } else {
-                mompc_cold_start_inputs(xi, fallback);
-            }
-            for (int j = 0; j < MOMPC_NU; ++j) applied[j] = clip(fallback[j], LB[j], UB[j]);
-            if (consecutive >= SIM_MAX_CONSECUTIVE_FAILURES) {
-                mompc_reset(&controller);
-                consecutive = 0;
-                restarts += 1;
-            } else if (!mompc_solution_finite(&controller)) {
-                mompc_set_warm_start(&controller, fallback);
-            }
+            on_failure(&fb, xi, applied);
         }
         memcpy(inputs + MOMPC_NU * k, applied, sizeof applied);
         double x_next[MOMPC_NX];
@@ -273,18 +301,8 @@ int main(int argc, char** argv) {
         fprintf(stderr, "error: cannot write %s\n", path);
         return 1;
     }
-    /* warm-started steps: all but the first (the suite's solve_median_ms, solve_max_ms) */
-    static double warm[SIM_STEPS];
-    const int first = n_inputs > 1 ? 1 : 0, n_warm = n_inputs - first;
-    double max_s = 0.0;
-    for (int k = 0; k < n_warm; ++k) {
-        warm[k] = times[first + k];
-        if (warm[k] > max_s) max_s = warm[k];
-    }
-    const double median_s = n_warm ? median(warm, n_warm) : NAN;
     printf("%s %s: %d steps, %s, %d failed steps, %d cold restarts -> %s\n", SIM_SOLVER,
-           SIM_SCENARIO, n_inputs, outcome, failures, restarts, path);
-    printf("step time: median %.4f ms, max %.4f ms (warm-started steps; first step %.4f ms)\n",
-           1e3 * median_s, 1e3 * max_s, n_inputs ? 1e3 * times[0] : NAN);
+           SIM_SCENARIO, n_inputs, outcome, fb.failures, fb.restarts, path);
+    print_step_times(n_inputs);
     return strcmp(outcome, "ok") == 0 ? 0 : 1;
 }
