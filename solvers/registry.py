@@ -423,7 +423,7 @@ def make_solver(name: str | SolverSpec, problem: Problem, **options: Any) -> Sol
     """Instantiate and set up the solver ``name`` (registered, or a plugin; or its entry,
     already looked up; setup is not timed). Plugin authors may call it to wrap a
     registered solver."""
-    from solvers.compiled import compiling_for
+    from solvers.gcc_compile import compiling_for
 
     solver: Solver = solver_instance(name, **options)
     label = name.name if isinstance(name, SolverSpec) else name

@@ -33,8 +33,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from solvers.compiled import compile_c_source
 from solvers.exportable import NATIVE
+from solvers.gcc_compile import compile_c_source
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.transcription import QpData, QpTranscription
 
@@ -70,7 +70,7 @@ def _link_flags(build: str) -> tuple[str, ...]:
         root = Path(ca.__file__).parent
         return (f"-I{root / 'include'}", f"-L{root}", "-lhpipm", "-lblasfeo",
                 f"-Wl,-rpath,{root}")  # fmt: skip
-    from solvers.acados_ocp import acados_include, private_libraries
+    from solvers.acados_install import acados_include, private_libraries
 
     libs, include = private_libraries(), acados_include()
     return (f"-I{include / 'hpipm' / 'include'}", f"-I{include / 'blasfeo' / 'include'}",
@@ -192,7 +192,7 @@ def for_sqp(rti: bool) -> HpipmBackend:
     in mode ``speed`` where it runs (the faster, without a failed QP on the named scenarios;
     its ``robust`` preset fails on them), else the ``generic`` one in mode ``robust``. The
     exact-Hessian SQP's: ``generic``, ``robust`` (the ``haswell`` build fails QPs there in
-    every mode). The measurements: docs/solvers.md, "HPIPM's build"."""
+    every mode). The measurements: docs/solvers.md, "The backends' settings" (HPIPM's build)."""
     if rti and haswell_available():
         return HpipmBackend(mode="speed", build="haswell")
     return HpipmBackend()
