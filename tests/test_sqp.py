@@ -15,8 +15,9 @@ from solvers.registry import make_solver
 from solvers.sqp.backends.cvxpy_backend import CvxpyBackend
 from solvers.sqp.backends.osqp_backend import OsqpBackend
 from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
+from solvers.sqp.convexify import convexify, convexify_function
 from solvers.sqp.solver import SqpSolver
-from solvers.sqp.transcription import QpTranscription, convexify, convexify_function
+from solvers.sqp.transcription import QpTranscription
 from tests.conftest import paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,

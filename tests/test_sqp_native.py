@@ -16,6 +16,7 @@ from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.solver import SqpSolver
 from solvers.sqp.transcription import QpData, QpTranscription
 from tests.conftest import seeded_states
+from tests.sqp_oracle import python_loop
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (
     CLOSED_LOOP_VS_IPOPT_M,
@@ -277,22 +278,27 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
 def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenario: str,
                                                 alpha: float | None) -> None:  # fmt: skip
     """The C iterations and the Python loop take the same branches on the same numbers:
-    closed-loop plant trajectories equal to 1e-9 m, the same failures, also where the C
-    iterations hand solves back (circle-centre starts 3 m off the path: drifted warm
-    starts re-initialised, shifted convexifications) and where line searches backtrack."""
+    closed-loop plant trajectories equal to 1e-9 m, the same failures, also where drifted
+    warm starts are re-initialised (in C; circle-centre starts 3 m off the path), where the
+    C iterations hand solves back (shifted convexifications) and where line searches
+    backtrack."""
     from formulations.problem import build_problem
     from formulations.scenario import load_scenario
 
     problem = build_problem(load_scenario(scenario))
     policy = FixedWeight(alpha) if alpha is not None else LogisticWeight(1.0)
-    logs = [run_closed_loop(problem, make_solver(name, problem, qp_solver=backend, fused=f),
-                            policy, steps=60) for f in (True, False)]  # fmt: skip
-    fused, python = logs
+    solvers = (make_solver(name, problem, qp_solver=backend),
+               python_loop(name, problem, qp_solver=backend))  # fmt: skip
+    fused, python = (run_closed_loop(problem, s, policy, steps=60) for s in solvers)
     assert fused.failures == python.failures
     gap = np.max(np.abs(np.asarray(fused.states)[:, :2] - np.asarray(python.states)[:, :2]))
     assert gap < FUSED_VS_PYTHON_M
     assert list(fused.iterations) == list(python.iterations)
-    if scenario == "circle-centre" and (backend == "osqp" or name == "sqp-rti"):
+    assert [i["reinitialised"] for i in fused.info] == [i["reinitialised"] for i in python.info]
+    if scenario == "circle-centre" and name == "sqp-rti":  # no convexification to hand back
+        assert any(i["reinitialised"] for i in fused.info)
+        assert not any(i["handed_back"] for i in fused.info)
+    elif scenario == "circle-centre" and backend == "osqp":
         assert any(i["handed_back"] for i in fused.info)
     elif scenario == "circle-centre":  # the exact blocks unconvexified: no shift to hand back
         # warm-started solves where the Riccati recursion found a reduced Hessian not
@@ -327,3 +333,60 @@ def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> Non
         ref_states, ref_inputs = qp.unpack(z_out)
         assert np.array_equal(states, ref_states)
         assert np.array_equal(inputs, within_bounds(paper, ref_inputs))
+
+
+C_SIZES = {"int": 4, "double": 8, "double *": 8, "char": 1}
+"""Size and alignment (bytes) of the header's C types on x86-64 Linux."""
+
+
+def _header_structures() -> dict[str, list[tuple[str, str, int]]]:
+    """Each ``typedef struct { ... } name;`` of sqp_engine.h: its fields as (C type, name,
+    array length or 0), parsed from the header's text."""
+    import re
+
+    from solvers.sqp.fused import HEADER
+
+    text = re.sub(r"/\*.*?\*/", "", HEADER.read_text(), flags=re.S)
+    found = {}
+    for body, name in re.findall(r"typedef struct \{(.*?)\}\s*(\w+);", text, flags=re.S):
+        fields = []
+        for declaration in filter(None, (d.strip() for d in body.split(";"))):
+            match = re.fullmatch(r"(int|double|char)\s*(\*?)\s*(\w+)(?:\[(\d+)\])?", declaration)
+            assert match, declaration
+            kind = match[1] + (" *" if match[2] else "")
+            fields.append((kind, match[3], int(match[4] or 0)))
+        found[name] = fields
+    return found
+
+
+def _c_offsets(fields: list[tuple[str, str, int]]) -> tuple[list[int], int]:
+    """The fields' offsets and the structure's size by the C ABI's natural alignment."""
+    offsets, end, widest = [], 0, 1
+    for kind, _, length in fields:
+        size = C_SIZES[kind]
+        end = -(-end // size) * size
+        offsets.append(end)
+        end += size * max(length, 1)
+        widest = max(widest, size)
+    return offsets, -(-end // widest) * widest
+
+
+def test_the_python_structures_mirror_the_engine_header() -> None:
+    """Every structure of sqp_engine.h has its ctypes mirror with the same field names in
+    the same order, each at the offset and of the size the header's declaration gives it,
+    and the compiled engine's sizeof of each equals the mirror's."""
+    import ctypes
+
+    from solvers.sqp.fused import STRUCTURES, layout_sizes
+
+    header = _header_structures()
+    assert set(header) == set(STRUCTURES)
+    for name, mirror in STRUCTURES.items():
+        fields = header[name]
+        assert [f[0] for f in mirror._fields_] == [f[1] for f in fields], name
+        offsets, size = _c_offsets(fields)
+        assert [getattr(mirror, f[1]).offset for f in fields] == offsets, name
+        assert [getattr(mirror, f[1]).size for f in fields] == [
+            C_SIZES[kind] * max(length, 1) for kind, _, length in fields], name  # fmt: skip
+        assert ctypes.sizeof(mirror) == size, name
+    assert layout_sizes() == {name: ctypes.sizeof(m) for name, m in STRUCTURES.items()}

@@ -244,17 +244,13 @@ static void tolerance_to(oqp_t *e, double eps) {
     osqp_update_settings(e->solver, &e->settings);
 }
 
-int oqp_solve(void *handle, const double *H, const double *T, const double *A,
-              const double *B, const double *q, const double *c, const double *x0,
-              const double *lbu, const double *ubu, double time_limit, double *d, double *y,
-              stage_qp_report *report) {
-    oqp_t *e = handle;
-    int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, n = e->n, m = e->m, i, j;
-    int n_eq = nx * (N + 1), n_H = N * nb * nb, n_A = N * nx * nx;
-    int iterations, timed_out, retried, polished, ok, by_iterations, sweeps;
-    OSQPInfo *info;
-    double tic = stage_qp_now(), mid, toc;
-    if (time_limit >= 0.0) time_limit_to(e, time_limit);
+/* The QP's data into OSQP, scaled by the equilibration: P's and A's CSC values from the
+ * stage blocks, q, and the row bounds within OSQP's infinity. */
+static void load_data(oqp_t *e, const double *H, const double *T, const double *A,
+                      const double *B, const double *q, const double *c, const double *x0,
+                      const double *lbu, const double *ubu) {
+    int N = e->N, nx = e->nx, nu = e->nu, n = e->n, m = e->m, i, j;
+    int n_eq = nx * (N + 1), n_H = N * e->nb * e->nb, n_A = N * nx * nx;
     memset(e->Px, 0, sizeof(double) * e->nnzP);
     for (j = 0; j < e->n_src; j++) { /* stage blocks, then the terminal block */
         int from = e->P_src[j];
@@ -277,6 +273,19 @@ int oqp_solve(void *handle, const double *H, const double *T, const double *A,
     }
     osqp_update_data_vec(e->solver, e->q, e->l, e->u);
     osqp_update_data_mat(e->solver, e->Px, NULL, e->nnzP, e->Ax, NULL, e->nnzA);
+}
+
+int oqp_solve(void *handle, const double *H, const double *T, const double *A,
+              const double *B, const double *q, const double *c, const double *x0,
+              const double *lbu, const double *ubu, double time_limit, double *d, double *y,
+              stage_qp_report *report) {
+    oqp_t *e = handle;
+    int n = e->n, m = e->m, i;
+    int iterations, timed_out, retried, polished, ok, by_iterations, sweeps;
+    OSQPInfo *info;
+    double tic = stage_qp_now(), mid, toc;
+    if (time_limit >= 0.0) time_limit_to(e, time_limit);
+    load_data(e, H, T, A, B, q, c, x0, lbu, ubu);
     osqp_warm_start(e->solver, e->zero, NULL); /* ADMM from d = 0 and the last y */
     mid = stage_qp_now();
     osqp_solve(e->solver);

@@ -1,19 +1,23 @@
-"""The SQP's iterations as one C call per solve (``native/sqp_engine.c``), for QP backends
-with a C solver (:class:`~solvers.sqp.backends.stage_qp.NativeStageQp`: the Riccati active set, OSQP
+"""The SQP's solve as one C call (``native/sqp_engine.c``), for QP backends with a C solver
+(:class:`~solvers.sqp.backends.stage_qp.NativeStageQp`: the Riccati active set, OSQP
 through its C API).
 
-The C engine runs :meth:`solvers.sqp.solver.SqpSolver.solve`'s loop: the compiled
-linearisation and merit (``sqp_linearise``, ``sqp_merit``, called in the library CasADi
+The C engine is the implementation of the SQP for those backends: the warm start (shifted,
+headings re-wrapped), the compiled linearisation and merit (called in the library CasADi
 generated, with the problem's runtime parameters ``theta`` that the engine holds a copy
-of), the convergence tests, the QP assembled from the stage blocks and solved by the
-backend's C solver (the same solver object the Python loop calls), the multipliers mapped
-back through the convexification, and the line search (the full step's linearisation as the
-merit's parts, the second-order correction, backtracking). Two cases it hands back to
-the Python loop, with the state at the start of that iteration and before any QP: a warm
-start to re-initialise (a rollout) and an exact-Hessian convexification that needs a shift
-(a numpy sweep). The cold start's Gauss-Newton phase runs in C too, and so does the
-Gauss-Newton QP that replaces an unconvexified exact one whose reduced Hessian the QP
-solver finds not definite. Both loops take the same branches on the same numbers.
+of), the re-initialisation of a drifted warm start by the rollout of its inputs, the
+convergence tests, the QP assembled from the stage blocks and solved by the backend's C
+solver (the same solver object the backend's Python calls use), the multipliers mapped
+back through the convexification, the line search (the full step's linearisation as the
+merit's parts, the second-order correction, backtracking) and the unpacking of the
+solution. One case goes back to the Python loop of :mod:`solvers.sqp.loop`, with the state
+at the start of that iteration and before any QP (:attr:`Outcome.HAND_BACK`): an
+exact-Hessian convexification that needs a shift (the numpy sweep of
+:mod:`solvers.sqp.convexify`).
+
+The boundary is the structures of ``native/sqp_engine.h``, mirrored here field for field
+(:class:`Settings`, :class:`Counters`, :class:`Report`, :class:`Io`); the arrays are
+numpy buffers bound once, so that a solve is one ctypes call on preallocated memory.
 """
 
 from __future__ import annotations
@@ -23,12 +27,17 @@ import math
 import time
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
-from solvers.base import BUDGET_USE, FloatArray, Stopwatch
+from solvers.base import BUDGET_USE, CORE_TIME, FloatArray, SolveResult, Status, Stopwatch
+from solvers.exportable import NATIVE
 from solvers.sqp.backends.stage_qp import build_library
 from solvers.sqp.transcription import QpTranscription
+
+HEADER = NATIVE / "sqp_engine.h"
+"""The C declaration of the boundary that the structures below mirror."""
 
 
 class Outcome(IntEnum):
@@ -48,10 +57,53 @@ class Outcome(IntEnum):
 OUTCOMES: list[Outcome] = list(Outcome)
 """The outcomes by code (faster than constructing the enum)."""
 
+_C_INT, _C_DOUBLE = ctypes.c_int, ctypes.c_double
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+class Settings(ctypes.Structure):
+    """``sqp_settings``: what one solve is asked (sqp_engine.h documents each field)."""
+
+    _fields_ = [(name, _C_INT) for name in ("rti", "max_iter", "warm", "shift", "warm_y",
+                                            "reinit", "gn_phase")] + [
+        (name, _C_DOUBLE) for name in ("alpha", "kkt_tol", "feas_tol", "reinit_defect",
+                                       "step_floor", "gn_phase_kkt", "gn_phase_feas",
+                                       "box_tol", "watch_start", "planned")]  # fmt: skip
+
+
+class Counters(ctypes.Structure):
+    """``sqp_counters``: what a solve counted."""
+
+    _fields_ = [(name, _C_INT) for name in ("nit", "have_y", "reinit", "reinitialised",
+                                            "qp_iterations", "timed_out", "gn_phase",
+                                            "gauss_newton_qps")]  # fmt: skip
+
+
+class Report(ctypes.Structure):
+    """``sqp_report``: the solve's residuals, cost and time split (s)."""
+
+    _fields_ = [*[(name, _C_DOUBLE) for name in ("kkt", "feas", "J", "t_lin", "t_build",
+                                                 "t_qp", "watch_last", "watch_slowest")],
+                ("status", ctypes.c_char * 64)]  # fmt: skip
+
+
+class Io(ctypes.Structure):
+    """``sqp_io``: the arrays a solve reads and writes (bound once)."""
+
+    _fields_ = [(name, _DOUBLE_P) for name in ("z", "y", "rho", "xi0", "warm_states",
+                                               "warm_inputs", "warm_y", "states",
+                                               "inputs")]  # fmt: skip
+
+
+STRUCTURES: dict[str, type[ctypes.Structure]] = {
+    "sqp_settings": Settings, "sqp_counters": Counters, "sqp_report": Report, "sqp_io": Io,
+}  # fmt: skip
+"""Each C structure of the header and its mirror, in ``sqp_engine_layout``'s order."""
+
 
 @dataclass
 class SqpState:
-    """The SQP loop's state between iterations, shared by the engine and the Python loop.
+    """The Python loop's state between iterations (also the engine's at a hand-back).
 
     ``z`` (n,) the iterate, ``y`` (m,) the last QP's multipliers (None before the first
     QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
@@ -59,9 +111,9 @@ class SqpState:
     may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
     start), and the counters (``exact_qps``: the Python loop's exact QPs by the Riccati
     active set where the convexification had to shift a free input) and time split (s)
-    of the solve so far (``t_engine``: the C engine's calls, timed around each, None
-    without the engine); ``handed_back``
-    whether the C engine handed the solve to the Python loop."""
+    of the solve so far (``t_engine``: the C engine's call, None without the engine);
+    ``handed_back`` whether the C engine handed the solve to the Python loop,
+    ``reinitialised`` whether the warm start was re-initialised."""
 
     z: FloatArray
     rho: FloatArray
@@ -80,29 +132,39 @@ class SqpState:
     t_qp: float = 0.0
     t_engine: float | None = None
     handed_back: bool = False
+    reinitialised: bool = False
     watch: Stopwatch = field(default_factory=lambda: Stopwatch(None))
 
 
 def _engine_library() -> ctypes.CDLL:
-    library = build_library("sqp_engine", "sqp_engine.c")
-    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    library = build_library("sqp_engine", "sqp_engine.c", companions=("sqp_engine.h",))
+    int_p = ctypes.POINTER(ctypes.c_int)
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
         *[ctypes.c_int] * 4, *[ctypes.c_void_p] * 3, ctypes.POINTER(ctypes.c_longlong),
-        ctypes.c_int, int_p, double_p, double_p, ctypes.c_int, double_p, ctypes.c_void_p,
+        ctypes.c_int, int_p, _DOUBLE_P, _DOUBLE_P, ctypes.c_int, _DOUBLE_P, ctypes.c_void_p,
         ctypes.c_void_p,
     ]  # fmt: skip
-    library.sqp_engine_warm_start.argtypes = [ctypes.c_void_p, *[double_p] * 3, ctypes.c_int,
-                                              double_p]  # fmt: skip
-    library.sqp_engine_unpack.argtypes = [ctypes.c_void_p, double_p, ctypes.c_double,
-                                          double_p, double_p]  # fmt: skip
+    library.sqp_engine_warm_start.argtypes = [ctypes.c_void_p, *[_DOUBLE_P] * 3, ctypes.c_int,
+                                              _DOUBLE_P]  # fmt: skip
+    library.sqp_engine_unpack.argtypes = [ctypes.c_void_p, _DOUBLE_P, ctypes.c_double,
+                                          _DOUBLE_P, _DOUBLE_P]  # fmt: skip
     library.sqp_engine_free.argtypes = [ctypes.c_void_p]
+    library.sqp_engine_bind.argtypes = [ctypes.c_void_p, ctypes.POINTER(Io)]
+    library.sqp_engine_layout.restype = ctypes.c_int
+    library.sqp_engine_layout.argtypes = [ctypes.c_int]
     library.sqp_engine_solve.restype = ctypes.c_int
     library.sqp_engine_solve.argtypes = [
-        ctypes.c_void_p, double_p, double_p, ctypes.c_double, *[double_p] * 4, int_p, double_p,
-        ctypes.c_char_p,
+        ctypes.c_void_p, ctypes.POINTER(Settings), ctypes.POINTER(Counters),
+        ctypes.POINTER(Report),
     ]  # fmt: skip
     return library
+
+
+def layout_sizes() -> dict[str, int]:
+    """``sizeof`` of each structure of the header, as the compiled engine has it."""
+    library = _engine_library()
+    return {name: library.sqp_engine_layout(i) for i, name in enumerate(STRUCTURES)}
 
 
 def _hessian_code(qp: QpTranscription) -> int:
@@ -112,12 +174,18 @@ def _hessian_code(qp: QpTranscription) -> int:
     return 1 if qp.convexified else 2
 
 
+def _pointer(array: FloatArray) -> Any:
+    return array.ctypes.data_as(_DOUBLE_P)
+
+
 class FusedSqp:
     """The engine for one transcription and one C QP solver (module docstring)."""
 
-    def __init__(self, qp: QpTranscription, solver: tuple[int, int], owner: object) -> None:
+    def __init__(self, qp: QpTranscription, solver: tuple[int, int], owner: object,
+                 settings: Settings) -> None:  # fmt: skip
         """``solver``: the C QP solver's (function address, handle address), owned by
-        ``owner`` (kept alive with the engine)."""
+        ``owner`` (kept alive with the engine); ``settings``: the solver's constant
+        settings (the per-solve fields are set by :meth:`solve`)."""
         self._owner = owner
         if qp.library is None:
             raise ValueError("the fused SQP needs the compiled linearisation")
@@ -134,95 +202,117 @@ class FusedSqp:
         sizes = (ctypes.c_int * lin.n_out())(*(lin.nnz_out(i) for i in range(lin.n_out())))
         p = qp.problem
         lb, ub = np.ascontiguousarray(p.lb, float), np.ascontiguousarray(p.ub, float)
-        double_p = ctypes.POINTER(ctypes.c_double)
         address = [ctypes.cast(self._casadi[f.name()], ctypes.c_void_p) for f in fns]
         self._handle = self._lib.sqp_engine_create(
             qp.N, qp.nx, qp.nu, _hessian_code(qp), *address, work, lin.n_out(),
-            sizes, lb.ctypes.data_as(double_p), ub.ctypes.data_as(double_p),
-            qp.theta.size, qp.theta.ctypes.data_as(double_p),
+            sizes, _pointer(lb), _pointer(ub), qp.theta.size, _pointer(qp.theta),
             ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip
-        self._N, self._nx, self._nu = qp.N, qp.nx, qp.nu
-        self._z, self._y = np.zeros(qp.n), np.zeros(qp.m)
-        self._y_first, self._rho = np.zeros(qp.m), np.zeros(qp.n_eq)
-        self._xi0 = np.zeros(qp.nx)
-        self._settings = np.zeros(10)
-        self._counters = np.zeros(7, dtype=np.intc)
-        self._report = np.zeros(8)
-        self._status = ctypes.create_string_buffer(64)
-        self._ptrs = [a.ctypes.data_as(double_p) for a in (self._z, self._xi0)]
-        self._tail = [a.ctypes.data_as(double_p) for a in (self._y_first, self._y, self._rho,
-                                                          self._settings)]  # fmt: skip
-        self._states, self._inputs = np.zeros((qp.N + 1, qp.nx)), np.zeros((qp.N, qp.nu))
-        self._shift_ptrs = [a.ctypes.data_as(double_p) for a in (self._states, self._inputs,
-                                                                self._xi0)]  # fmt: skip
-        self._counters_ptr = self._counters.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
-        self._report_ptr = self._report.ctypes.data_as(double_p)
-        self.qp_status = ""
-        """The QP solver's status text after a call that ended in a failed QP."""
-        self.qp_timed_out = False
-        """Whether that QP stopped at its time limit."""
+        self._bind(qp)
+        self.settings = settings
+        self.counters, self.report = Counters(), Report()
+        self._args = (self._handle, ctypes.byref(settings), ctypes.byref(self.counters),
+                      ctypes.byref(self.report))  # fmt: skip
+
+    def _bind(self, qp: QpTranscription) -> None:
+        N, nx, nu = qp.N, qp.nx, qp.nu
+        self._z, self._y, self._rho, self._xi0 = (np.zeros(qp.n), np.zeros(qp.m),
+                                                  np.zeros(qp.n_eq), np.zeros(nx))  # fmt: skip
+        self._warm_states, self._warm_inputs = np.zeros((N + 1, nx)), np.zeros((N, nu))
+        self._warm_y = np.zeros(qp.m)
+        self._states, self._inputs = np.zeros((N + 1, nx)), np.zeros((N, nu))
+        self._shape = ((N + 1, nx), (N, nu))
+        self.y_shape = (qp.m,)
+        """The shape of the multipliers a warm start carries."""
+        arrays = (self._z, self._y, self._rho, self._xi0, self._warm_states, self._warm_inputs,
+                  self._warm_y, self._states, self._inputs)  # fmt: skip
+        self._io = Io(*(_pointer(a) for a in arrays))
+        self._lib.sqp_engine_bind(self._handle, ctypes.byref(self._io))
+
+    def usable(self, warm: SolveResult) -> bool:
+        """Whether ``warm``'s states and inputs have this problem's shapes."""
+        return np.shape(warm.states) == self._shape[0] and np.shape(warm.x) == self._shape[1]
+
+    def solve(self, xi0: FloatArray, warm: SolveResult | None, z: FloatArray | None,
+              warm_y: FloatArray | None) -> tuple[Outcome, float]:  # fmt: skip
+        """One solve from ``warm`` (usable, see :meth:`usable`) or, if None, from ``z``;
+        ``warm_y`` the first linearisation's multipliers (None: zeros). The per-solve
+        settings other than these (alpha, shift, reinit, gn_phase, watch_start, planned)
+        are the caller's to set in :attr:`settings` before. Returns (the outcome, the
+        call's wall time in s)."""
+        s = self.settings
+        self._xi0[:] = xi0
+        if warm is not None:
+            self._warm_states[:] = warm.states
+            self._warm_inputs[:] = warm.x
+            s.warm = 1
+        else:
+            self._z[:] = z
+            s.warm = 0
+        if warm_y is not None:
+            self._warm_y[:] = warm_y
+        s.warm_y = warm_y is not None
+        tic = time.perf_counter()
+        code = self._lib.sqp_engine_solve(*self._args)
+        return OUTCOMES[code], time.perf_counter() - tic
+
+    def result(self, status: Status, message: str, t_engine: float) -> SolveResult:
+        """The finished solve's result (copies of the engine's buffers)."""
+        c, r = self.counters, self.report
+        info = {"kkt": r.kkt, "feasibility": r.feas, "linearise_s": r.t_lin,
+                "qp_build_s": r.t_build, "qp_solve_s": r.t_qp,
+                "qp_iterations": float(c.qp_iterations),
+                "gauss_newton_qps": float(c.gauss_newton_qps), "exact_riccati_qps": 0.0,
+                "handed_back": 0.0, "reinitialised": float(c.reinitialised),
+                CORE_TIME: t_engine}  # fmt: skip
+        return SolveResult(x=self._inputs.copy(), states=self._states.copy(), fun=r.J,
+                           status=status, nit=c.nit, message=message, info=info,
+                           warm=self._y.copy() if c.have_y else None)  # fmt: skip
+
+    def state(self, budget: float | None, t_engine: float) -> SqpState:
+        """The state the engine handed back (:attr:`Outcome.HAND_BACK`), for the Python loop."""
+        c, r = self.counters, self.report
+        watch = Stopwatch(budget, start=self.settings.watch_start)
+        watch.last, watch.slowest = r.watch_last, r.watch_slowest
+        return SqpState(z=self._z.copy(), rho=self._rho.copy(),
+                        y=self._y.copy() if c.have_y else None, kkt=r.kkt, feas=r.feas, J=r.J,
+                        nit=c.nit, reinit=bool(c.reinit), gn_phase=bool(c.gn_phase),
+                        qp_iterations=c.qp_iterations, gn_qps=c.gauss_newton_qps,
+                        t_lin=r.t_lin, t_build=r.t_build, t_qp=r.t_qp, t_engine=t_engine,
+                        handed_back=True, reinitialised=bool(c.reinitialised),
+                        watch=watch)  # fmt: skip
+
+    def qp_failure(self) -> tuple[str, bool]:
+        """(the QP solver's status text, whether it stopped at its time limit) after a call
+        that ended in a failed QP."""
+        return self.report.status.decode(), bool(self.counters.timed_out)
 
     def warm_start(self, states: FloatArray, inputs: FloatArray, xi0: FloatArray,
                    shift: bool) -> FloatArray:  # fmt: skip
-        """The starting ``z`` of :func:`solvers.warmstart.initial_trajectory` (and
-        :meth:`~solvers.sqp.transcription.QpTranscription.pack`) from a warm start's
-        states (N+1, nx) and inputs (N, nu), in C."""
-        self._states[:] = states
-        self._inputs[:] = inputs
-        self._xi0[:] = xi0
-        self._lib.sqp_engine_warm_start(self._handle, *self._shift_ptrs, int(shift),
-                                        self._ptrs[0])  # fmt: skip
-        return self._z.copy()
+        """The starting ``z`` that a solve from this warm start's states (N+1, nx) and
+        inputs (N, nu) iterates from (:func:`solvers.warmstart.initial_trajectory` and
+        :meth:`~solvers.sqp.transcription.QpTranscription.pack`, in C)."""
+        states, inputs = np.ascontiguousarray(states, float), np.ascontiguousarray(inputs, float)
+        xi0, z = np.ascontiguousarray(xi0, float), np.zeros(self._z.size)
+        self._lib.sqp_engine_warm_start(self._handle, _pointer(states), _pointer(inputs),
+                                        _pointer(xi0), int(shift), _pointer(z))  # fmt: skip
+        return z
 
     def unpack(self, z: FloatArray, box_tol: float) -> tuple[FloatArray, FloatArray]:
         """(states (N+1, nx), inputs (N, nu)) of ``z``, the inputs as
         :func:`solvers.warmstart.within_bounds` returns them, in C."""
-        self._z[:] = z
-        self._lib.sqp_engine_unpack(self._handle, self._ptrs[0], box_tol, *self._shift_ptrs[:2])
-        return self._states.copy(), self._inputs.copy()
+        z = np.ascontiguousarray(z, float)
+        states, inputs = np.zeros(self._shape[0]), np.zeros(self._shape[1])
+        self._lib.sqp_engine_unpack(self._handle, _pointer(z), box_tol, _pointer(states),
+                                    _pointer(inputs))  # fmt: skip
+        return states, inputs
 
     def __del__(self) -> None:
         if getattr(self, "_handle", None) is not None:
             self._lib.sqp_engine_free(self._handle)
             self._handle = None
 
-    def run(self, state: SqpState, xi0: FloatArray, alpha: float, y_first: FloatArray | None,
-            settings: tuple[bool, int, float, float, float, float, float, float]
-            ) -> Outcome:  # fmt: skip
-        """Iterate from ``state`` (updated in place) in C; ``y_first`` the multipliers of
-        the first linearisation when ``state.y`` is None (zeros if None); ``settings``
-        (rti, max_iter, kkt_tol, feas_tol, reinit_defect, step_floor, gn_phase_kkt,
-        gn_phase_feas)."""
-        watch = state.watch
-        self._z[:] = state.z
-        self._xi0[:] = xi0
-        if state.y is not None:
-            self._y[:] = state.y
-        self._y_first[:] = 0.0 if y_first is None else y_first
-        self._rho[:] = state.rho
-        planned = math.inf if watch.budget is None else BUDGET_USE * watch.budget
-        self._settings[:] = (*settings[:6], watch.start, planned, *settings[6:])
-        self._counters[:] = (state.nit, state.y is not None, state.reinit, state.qp_iterations,
-                             0, state.gn_phase, state.gn_qps)  # fmt: skip
-        self._report[:] = (state.kkt, state.feas, state.J, state.t_lin, state.t_build,
-                           state.t_qp, watch.last, watch.slowest)  # fmt: skip
-        tic = time.perf_counter()
-        code = self._lib.sqp_engine_solve(self._handle, *self._ptrs, alpha, *self._tail,
-                                          self._counters_ptr, self._report_ptr,
-                                          self._status)  # fmt: skip
-        state.t_engine = (state.t_engine or 0.0) + time.perf_counter() - tic
-        nit, have_y, reinit, qp_iterations, timed_out, gn_phase, gn_qps = self._counters.tolist()
-        kkt, feas, J, t_lin, t_build, t_qp, last, slowest = self._report.tolist()
-        state.z = self._z.copy()
-        state.y = self._y.copy() if have_y else None
-        state.rho = self._rho.copy()
-        state.kkt, state.feas, state.J = kkt, feas, J
-        state.nit, state.reinit, state.qp_iterations = nit, bool(reinit), qp_iterations
-        state.gn_phase, state.gn_qps = bool(gn_phase), gn_qps
-        state.t_lin, state.t_build, state.t_qp = t_lin, t_build, t_qp
-        watch.last, watch.slowest = last, slowest
-        outcome: Outcome = OUTCOMES[int(code)]
-        if outcome is Outcome.QP_FAILED:
-            self.qp_status, self.qp_timed_out = self._status.value.decode(), bool(timed_out)
-        return outcome
+
+def planned(budget: float | None) -> float:
+    """The seconds after the start a solve's iterations may use (inf without a budget)."""
+    return math.inf if budget is None else BUDGET_USE * budget
