@@ -267,7 +267,6 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
     assert isinstance(solver, SqpSolver) and solver.settings()["iterations_in"].startswith("C")
     log = run_closed_loop(paper, solver, LogisticWeight(1.0))
     assert log.failures == 0
-    assert not any(i["handed_back"] for i in log.info)
     gap = np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2]))
     assert gap < CLOSED_LOOP_VS_IPOPT_M
 
@@ -279,9 +278,9 @@ def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenari
                                                 alpha: float | None) -> None:  # fmt: skip
     """The C iterations and the Python loop take the same branches on the same numbers:
     closed-loop plant trajectories equal to 1e-9 m, the same failures, also where drifted
-    warm starts are re-initialised (in C; circle-centre starts 3 m off the path), where the
-    C iterations hand solves back (shifted convexifications) and where line searches
-    backtrack."""
+    warm starts are re-initialised (circle-centre starts 3 m off the path), where the
+    convexification shifts a G_ww (and, shifting a free input, takes the exact QP by the
+    Riccati active set) and where line searches backtrack."""
     from formulations.problem import build_problem
     from formulations.scenario import load_scenario
 
@@ -294,12 +293,12 @@ def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenari
     gap = np.max(np.abs(np.asarray(fused.states)[:, :2] - np.asarray(python.states)[:, :2]))
     assert gap < FUSED_VS_PYTHON_M
     assert list(fused.iterations) == list(python.iterations)
-    assert [i["reinitialised"] for i in fused.info] == [i["reinitialised"] for i in python.info]
-    if scenario == "circle-centre" and name == "sqp-rti":  # no convexification to hand back
+    for key in ("reinitialised", "gauss_newton_qps", "exact_riccati_qps"):
+        assert [i[key] for i in fused.info] == [i[key] for i in python.info], key
+    if scenario == "circle-centre" and name == "sqp-rti":
         assert any(i["reinitialised"] for i in fused.info)
-        assert not any(i["handed_back"] for i in fused.info)
-    elif scenario == "circle-centre" and backend == "osqp":
-        assert any(i["handed_back"] for i in fused.info)
+    elif scenario == "circle-centre" and backend == "osqp":  # free inputs shifted
+        assert any(i["exact_riccati_qps"] for i in fused.info)
     elif scenario == "circle-centre":  # the exact blocks unconvexified: no shift to hand back
         # warm-started solves where the Riccati recursion found a reduced Hessian not
         # definite and took the Gauss-Newton QP in C (and in Python: the same iterations)
@@ -390,3 +389,61 @@ def test_the_python_structures_mirror_the_engine_header() -> None:
             C_SIZES[kind] * max(length, 1) for kind, _, length in fields], name  # fmt: skip
         assert ctypes.sizeof(mirror) == size, name
     assert layout_sizes() == {name: ctypes.sizeof(m) for name, m in STRUCTURES.items()}
+
+
+def _c_sweep(H: np.ndarray, T: np.ndarray, A: np.ndarray, B: np.ndarray, c: np.ndarray,
+             scale: np.ndarray, held: np.ndarray) -> tuple[int, list[np.ndarray]]:  # fmt: skip
+    """sqp_sweep.c on :func:`convexify`'s arguments: (its code, [blocks, terminal block,
+    linear terms, P_{k+1}, T_xw, P_0] in convexify's shapes)."""
+    import ctypes
+
+    from solvers.sqp.fused import _engine_library
+
+    N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+    nb = nx + nu
+    inputs = [np.ascontiguousarray(a, dtype=float).ravel() for a in
+              (H, T, A.transpose(0, 2, 1), B.transpose(0, 2, 1), c, scale)]  # fmt: skip
+    flags = np.ascontiguousarray(held, dtype=np.intc).ravel()
+    outputs = [np.zeros(size) for size in (N * nb * nb, N * nb, N * nx * nx, nx * nu, nx * nx,
+                                           6 * nb * nb + 3 * nx * nx + 4 * nu * nu
+                                           + 2 * nu * nx + 4 * nu)]  # fmt: skip
+    double_p = ctypes.POINTER(ctypes.c_double)
+    lib = _engine_library()
+    lib.sqp_sweep.restype = ctypes.c_int
+    code = lib.sqp_sweep(ctypes.c_int(N), ctypes.c_int(nx), ctypes.c_int(nu),
+                         *(a.ctypes.data_as(double_p) for a in inputs),
+                         flags.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                         *(a.ctypes.data_as(double_p) for a in outputs))  # fmt: skip
+    blocks, lin, P_next, Txw, P0 = outputs[:5]
+    return int(code), [
+        blocks.reshape(N, nb, nb),
+        np.zeros((nb, nb)),
+        lin.reshape(N, nb),
+        P_next.reshape(N, nx, nx),
+        Txw.reshape(nu, nx).T,
+        P0.reshape(nx, nx),
+    ]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_c_sweep_with_shifts_is_the_numpy_convexification(seed: int) -> None:
+    """sqp_sweep.c gives convexify's blocks, linear terms, P_{k+1}, T_xw and P_0 (to
+    round-off: the numpy sweep's products go through BLAS) and the same verdict on whether
+    a free input had to be shifted, on random stages with negative curvature in their input
+    blocks, some inputs held on a bound."""
+    from solvers.sqp.convexify import convexify
+
+    rng = np.random.default_rng(seed)
+    N, nx, nu = 4, 3, 2
+    nb = nx + nu
+    H = np.stack([(lambda m: m @ m.T)(rng.normal(size=(nb, nb))) for _ in range(N)])
+    H[:, nx:, nx:] -= np.diag(rng.uniform(0.0, 8.0, nu))  # indefinite input blocks
+    T = (lambda m: m @ m.T)(rng.normal(size=(nb, nb)))
+    A, B = rng.normal(size=(N, nx, nx)) * 0.5, rng.normal(size=(N, nx, nu))
+    c, scale = rng.normal(size=(N, nx)), rng.uniform(0.5, 3.0, nu)
+    held = rng.random((N, nu)) < 0.5
+    *ours, shifted = convexify(H, T, A, B, c, nx, scale, held)
+    code, theirs = _c_sweep(H, T, A, B, c, scale, held)
+    assert code == int(shifted)
+    for mine, c_out in zip(ours, theirs, strict=True):
+        assert np.allclose(mine, c_out, rtol=1e-11, atol=1e-11 * max(1.0, np.max(np.abs(mine))))

@@ -12,12 +12,14 @@
  * linearisation), then a second-order correction (unconvexified QPs only) and
  * backtracking. The comparisons and the arithmetic are those of the Python loop of
  * solvers/sqp/loop.py, in its order. A warm start whose nodes drifted beyond reinit_defect
- * is re-initialised here by the Euler rollout of its inputs. One case goes back to the
- * caller (ENG_HAND_BACK, with the state at the start of the iteration, before any QP): a
- * convexification that needs a shift (the compiled sweep's smallest pivot not positive).
- * With a QP solver that takes the exact blocks unconvexified (hessian 2 at creation), there
- * is no sweep: where the solver finds a reduced Hessian not positive definite
- * (STAGE_QP_NOT_DEFINITE), the iteration takes the Gauss-Newton QP instead.
+ * is re-initialised by the Euler rollout of its inputs. Where the compiled convexification
+ * finds a G_ww not positive definite (its smallest pivot not positive), the sweep with
+ * shifts of sqp_sweep.c; where that has to shift an input the last QP left free, the exact
+ * QP unconvexified by the Riccati active set (a second stage_qp solver,
+ * sqp_engine_exact_solver), else the Gauss-Newton QP. With a QP solver that takes the exact
+ * blocks unconvexified (hessian 2 at creation), there is no sweep: where the solver finds a
+ * reduced Hessian not positive definite (STAGE_QP_NOT_DEFINITE), the iteration takes the
+ * Gauss-Newton QP instead.
  */
 #include <float.h>
 #include <math.h>
@@ -25,6 +27,7 @@
 #include <string.h>
 
 #include "sqp_engine.h"
+#include "sqp_sweep.h"
 #include "stage_qp.h"
 
 typedef long long int casadi_int;
@@ -49,13 +52,15 @@ typedef struct {
     casadi_int *iw;
     double *w;
     lin_t slot[2];
-    stage_qp_solve qp_solve;
-    void *qp;
+    stage_qp_solve qp_solve, exact_solve; /* the backend's QP solver; the Riccati active set */
+    void *qp, *exact_qp;
     sqp_io io;
     double *lb, *ub, *scale, *range;                 /* nu, nu, n, nu */
     double *theta; /* the runtime parameters, the last input of every generated function */
     double *grad, *q, *x0, *c_qp, *lbu, *ubu, *Hzero; /* the QP's data */
     double *d, *d_soc, *y_prev, *y_soc, *y_first, *z_trial, *merit_c, *merit_defect;
+    double *sw_H, *sw_lin, *sw_P, *sw_Txw, *sw_P0, *sw_work; /* the sweep with shifts */
+    int *held; /* N nu: the inputs the last QP held on a bound */
 } engine_t;
 
 static void *zeros(int count, size_t size) { return calloc(count > 1 ? count : 1, size); }
@@ -77,6 +82,13 @@ static void engine_buffers(engine_t *e) {
     e->z_trial = zeros(n, sizeof(double));
     e->merit_c = zeros(e->n_eq, sizeof(double));
     e->merit_defect = zeros(N * nx, sizeof(double));
+    e->sw_H = zeros(N * e->nb * e->nb, sizeof(double));
+    e->sw_lin = zeros(N * e->nb, sizeof(double));
+    e->sw_P = zeros(N * nx * nx, sizeof(double));
+    e->sw_Txw = zeros(nx * nu, sizeof(double));
+    e->sw_P0 = zeros(nx * nx, sizeof(double));
+    e->sw_work = zeros(SQP_SWEEP_WORK(nx, nu), sizeof(double));
+    e->held = zeros(N * nu, sizeof(int));
 }
 
 /* hessian: 0 Gauss-Newton, 1 exact and convexified, 2 exact, unconvexified; fns:
@@ -133,6 +145,14 @@ void *sqp_engine_create(int N, int nx, int nu, int hessian, void *lin_fn, void *
 
 void sqp_engine_bind(void *handle, const sqp_io *io) { ((engine_t *)handle)->io = *io; }
 
+/* The Riccati active set (a stage_qp_solve and its handle) for the exact QP where the
+ * convexification has to shift a free input (SqpLoop._by_riccati); none by default. */
+void sqp_engine_exact_solver(void *handle, void *solve, void *qp) {
+    engine_t *e = handle;
+    e->exact_solve = (stage_qp_solve)solve;
+    e->exact_qp = qp;
+}
+
 void sqp_engine_free(void *handle) {
     engine_t *e = handle;
     int i, s;
@@ -146,6 +166,8 @@ void sqp_engine_free(void *handle) {
     free(e->x0); free(e->c_qp); free(e->lbu); free(e->ubu); free(e->Hzero); free(e->d);
     free(e->d_soc); free(e->y_prev); free(e->y_soc); free(e->y_first); free(e->z_trial);
     free(e->merit_c); free(e->merit_defect);
+    free(e->sw_H); free(e->sw_lin); free(e->sw_P); free(e->sw_Txw); free(e->sw_P0);
+    free(e->sw_work); free(e->held);
     free(e);
 }
 
@@ -335,17 +357,21 @@ typedef struct {
     double *z, *y, *rho;
     const double *xi0;
     int cur;          /* the slot of the current linearisation */
-    int convexified;  /* this iteration's QP is the convexified one */
+    int convexified;  /* this iteration's QP is a convexified one */
     int gauss_newton; /* this iteration's QP has the Gauss-Newton blocks */
+    int by_riccati;   /* the exact QP by the Riccati active set first (a free input shifted) */
     double time_limit;
-    const double *H, *T; /* this iteration's QP blocks */
-    stage_qp_report qp;
+    const double *H, *T, *lin; /* this iteration's QP blocks; the convexification's q terms */
+    const double *cvx_P, *cvx_Txw, *cvx_P0; /* the convexification's multiplier map */
+    stage_qp_solve solve; /* the QP solver of this iteration's QP and its correction */
+    void *qp;
+    stage_qp_report qp_report;
 } run_t;
 
 static void count_qp(run_t *u) {
-    u->r->t_build += u->qp.build_s;
-    u->r->t_qp += u->qp.solve_s;
-    u->c->qp_iterations += u->qp.iterations;
+    u->r->t_build += u->qp_report.build_s;
+    u->r->t_qp += u->qp_report.solve_s;
+    u->c->qp_iterations += u->qp_report.iterations;
 }
 
 static void timed_linearise(run_t *u, lin_t *slot, const double *z, const double *y) {
@@ -399,7 +425,7 @@ static void reinitialise(run_t *u) {
 }
 
 /* The code at which the solve stops before another QP (non-finite data, converged,
- * iteration cap, time budget, a convexification to hand back), -1 to go on. */
+ * iteration cap, time budget), -1 to go on. */
 static int before_step(run_t *u) {
     engine_t *e = u->e;
     const sqp_settings *s = u->s;
@@ -421,23 +447,73 @@ static int before_step(run_t *u) {
         return ENG_DEADLINE;
     if (c->gn_phase && c->have_y && u->r->kkt <= s->gn_phase_kkt && L->feas <= s->gn_phase_feas)
         c->gn_phase = 0;
-    if (!c->gn_phase && e->convexified && !(L->out[OUT_CVX_PIVOT][0] > 0.0))
-        return ENG_HAND_BACK; /* a shift */
     return -1;
 }
 
-/* The QP's vectors: the convexified blocks' linear terms, the equality rows' right-hand
- * sides, the input boxes around z; the QP's kind and its time limit. */
+/* The inputs of z on a bound (to 1e-9 of their range) whose box row's multiplier in y
+ * holds them there (QpTranscription.held_inputs), into e->held. */
+static void held_inputs(engine_t *e, const double *z, const double *y) {
+    int k, i;
+    for (k = 0; k < e->N; k++)
+        for (i = 0; i < e->nu; i++) {
+            double w = z[k * e->nb + e->nx + i], tol = 1e-9 * (e->ub[i] - e->lb[i]);
+            double box = y[e->n_eq + k * e->nu + i];
+            e->held[k * e->nu + i] = (e->ub[i] - w <= tol && box > 0.0) ||
+                                     (w - e->lb[i] <= tol && box < 0.0);
+        }
+}
+
+/* The iteration's QP blocks (SqpLoop._solve_qp): Gauss-Newton in the cold start's phase;
+ * the compiled sweep's convexified blocks where every G_ww is definite, else the sweep with
+ * shifts (sqp_sweep.c): its blocks where no free input was shifted (or indefinite_shift),
+ * else the exact QP by the Riccati active set first; the exact blocks unconvexified; -1,
+ * or ENG_NON_FINITE where no shift makes a G_ww definite. */
+static int choose_qp(run_t *u, const lin_t *L) {
+    engine_t *e = u->e;
+    int swept = 0, shifted = 0;
+    u->solve = e->qp_solve;
+    u->qp = e->qp;
+    u->convexified = e->convexified && !u->c->gn_phase;
+    u->gauss_newton = e->exact && u->c->gn_phase;
+    u->c->gauss_newton_qps += u->gauss_newton;
+    u->by_riccati = 0;
+    u->lin = u->cvx_P = u->cvx_Txw = u->cvx_P0 = NULL;
+    if (u->convexified && !(L->out[OUT_CVX_PIVOT][0] > 0.0)) {
+        held_inputs(e, u->z, u->c->have_y ? u->y : e->y_first);
+        shifted = sqp_sweep(e->N, e->nx, e->nu, L->out[OUT_H], L->out[OUT_HT], L->out[OUT_A],
+                            L->out[OUT_B], L->out[OUT_DEFECT], e->range, e->held, e->sw_H,
+                            e->sw_lin, e->sw_P, e->sw_Txw, e->sw_P0, e->sw_work);
+        if (shifted < 0) return ENG_NON_FINITE;
+        swept = 1;
+    }
+    if (shifted && !u->s->indefinite_shift) { /* the exact QP, else the Gauss-Newton one */
+        u->convexified = 0;
+        u->by_riccati = e->exact_solve != NULL;
+        if (!u->by_riccati) u->gauss_newton = 1, u->c->gauss_newton_qps++;
+    }
+    if (u->convexified) {
+        u->H = swept ? e->sw_H : L->out[OUT_CVX_H];
+        u->T = e->Hzero;
+        u->lin = swept ? e->sw_lin : L->out[OUT_CVX_LIN];
+        u->cvx_P = swept ? e->sw_P : L->out[OUT_CVX_P];
+        u->cvx_Txw = swept ? e->sw_Txw : L->out[OUT_CVX_TXW];
+        u->cvx_P0 = swept ? e->sw_P0 : L->out[OUT_CVX_P0];
+    } else {
+        u->H = u->gauss_newton ? L->out[OUT_H_GN] : L->out[OUT_H];
+        u->T = u->gauss_newton ? L->out[OUT_HT_GN] : L->out[OUT_HT];
+    }
+    return -1;
+}
+
+/* The QP's vectors: the gradient with the convexification's linear terms, the equality
+ * rows' right-hand sides, the input boxes around z; the QP's time limit. */
 static void assemble(run_t *u, const lin_t *L) {
     engine_t *e = u->e;
     int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, k, i;
     double planned = u->s->planned;
-    u->convexified = e->convexified && !u->c->gn_phase;
-    u->gauss_newton = e->exact && u->c->gn_phase;
-    u->c->gauss_newton_qps += u->gauss_newton;
     memcpy(e->q, e->grad, sizeof(double) * e->n);
-    if (u->convexified)
-        for (i = 0; i < N * nb; i++) e->q[i] += L->out[OUT_CVX_LIN][i];
+    if (u->lin)
+        for (i = 0; i < N * nb; i++) e->q[i] += u->lin[i];
     for (i = 0; i < nx; i++) e->x0[i] = -L->c[i];
     for (i = 0; i < N * nx; i++) e->c_qp[i] = -L->c[nx + i];
     for (k = 0; k < N; k++)
@@ -451,38 +527,68 @@ static void assemble(run_t *u, const lin_t *L) {
                         ? fmax(0.0, planned - (stage_qp_now() - u->s->watch_start)) : -1.0;
 }
 
-/* The step's QP: the convexified blocks, the exact ones unconvexified, or the Gauss-Newton
- * ones (of the Gauss-Newton transcription, or of the exact one in its cold-start phase, or
- * where the exact blocks' reduced Hessian is not definite); -1 when solved, else
- * ENG_QP_FAILED with the multipliers as they were. */
+/* The exact QP, then the Gauss-Newton one, by the Riccati active set (SqpLoop._by_riccati);
+ * 0 when one is solved (then the iteration's QP), else the Gauss-Newton QP for the backend. */
+static int by_riccati(run_t *u, const lin_t *L) {
+    engine_t *e = u->e;
+    int gn, code;
+    for (gn = 0; gn < 2; gn++) {
+        const double *H = gn ? L->out[OUT_H_GN] : L->out[OUT_H];
+        const double *T = gn ? L->out[OUT_HT_GN] : L->out[OUT_HT];
+        code = e->exact_solve(e->exact_qp, H, T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp,
+                              e->x0, e->lbu, e->ubu, -1.0, e->d, u->y, &u->qp_report);
+        u->c->gauss_newton_qps += gn;
+        if (code == 0) {
+            u->c->exact_qps += !gn;
+            u->H = H;
+            u->T = T;
+            u->solve = e->exact_solve;
+            u->qp = e->exact_qp;
+            return 0;
+        }
+        count_qp(u);
+    }
+    u->gauss_newton = 1;
+    u->c->gauss_newton_qps++;
+    u->H = L->out[OUT_H_GN];
+    u->T = L->out[OUT_HT_GN];
+    return 1;
+}
+
+/* The step's QP by the iteration's solver (the Gauss-Newton one where unconvexified exact
+ * blocks' reduced Hessian is not definite); -1 when solved, else ENG_QP_FAILED with the
+ * multipliers as they were. */
 static int step_qp(run_t *u, const lin_t *L) {
     engine_t *e = u->e;
     int code;
+    if (u->by_riccati && by_riccati(u, L) == 0) {
+        count_qp(u);
+        return -1;
+    }
     for (;;) {
-        u->H = u->convexified ? L->out[OUT_CVX_H]
-                              : (u->gauss_newton ? L->out[OUT_H_GN] : L->out[OUT_H]);
-        u->T = u->convexified ? e->Hzero : (u->gauss_newton ? L->out[OUT_HT_GN] : L->out[OUT_HT]);
-        code = e->qp_solve(e->qp, u->H, u->T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp,
-                           e->x0, e->lbu, e->ubu, u->time_limit, e->d, u->y, &u->qp);
+        code = u->solve(u->qp, u->H, u->T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp, e->x0,
+                        e->lbu, e->ubu, u->time_limit, e->d, u->y, &u->qp_report);
         if (code != STAGE_QP_NOT_DEFINITE || !e->exact || u->convexified || u->gauss_newton)
             break;
         count_qp(u); /* not definite: the Gauss-Newton QP */
         u->gauss_newton = 1;
         u->c->gauss_newton_qps++;
+        u->H = L->out[OUT_H_GN];
+        u->T = L->out[OUT_HT_GN];
     }
     count_qp(u);
     if (code == 0) return -1;
-    u->c->timed_out = u->qp.timed_out;
-    memcpy(u->r->status, u->qp.status, sizeof(u->qp.status));
+    u->c->timed_out = u->qp_report.timed_out;
+    memcpy(u->r->status, u->qp_report.status, sizeof(u->qp_report.status));
     memcpy(u->y, e->y_prev, sizeof(double) * e->m);
     return ENG_QP_FAILED;
 }
 
 /* The multipliers of the original QP from those of the convexified one (nlp_multipliers):
  * y_0 -= P_0 d_x0, dynamics row k's -= P_{k+1} d_x{k+1}, row N-1's -= T_xw d_w{N-1}. */
-static void map_multipliers(const engine_t *e, const lin_t *L, const double *d, double *y) {
+static void map_multipliers(const engine_t *e, const run_t *u, const double *d, double *y) {
     int N = e->N, nx = e->nx, nu = e->nu, nb = e->nb, k, i, j;
-    const double *P = L->out[OUT_CVX_P], *Txw = L->out[OUT_CVX_TXW], *P0 = L->out[OUT_CVX_P0];
+    const double *P = u->cvx_P, *Txw = u->cvx_Txw, *P0 = u->cvx_P0;
     for (i = 0; i < nx; i++) {
         double v = 0.0;
         for (j = 0; j < nx; j++) v += P0[i * nx + j] * d[j];
@@ -526,8 +632,8 @@ static int correction(run_t *u, const lin_t *L, const lin_t *trial, double m0, d
     for (i = 0; i < nx; i++) e->x0[i] = e->y_soc[i] - trial->c[i];
     for (i = 0; i < N * nx; i++) e->c_qp[i] = e->y_soc[nx + i] - trial->c[nx + i];
     u->r->t_lin += stage_qp_now() - *tic;
-    code = e->qp_solve(e->qp, u->H, u->T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp, e->x0,
-                       e->lbu, e->ubu, u->time_limit, e->d_soc, e->y_soc, &u->qp);
+    code = u->solve(u->qp, u->H, u->T, L->out[OUT_A], L->out[OUT_B], e->q, e->c_qp, e->x0,
+                    e->lbu, e->ubu, u->time_limit, e->d_soc, e->y_soc, &u->qp_report);
     count_qp(u);
     *tic = stage_qp_now();
     if (code != 0) return 0;
@@ -582,9 +688,10 @@ static int iterate(run_t *u) {
     const double *step = e->d;
     double t = 1.0, tic, size = 0.0;
     int accepted = 0, code, i;
+    if ((code = choose_qp(u, L)) >= 0) return code;
     assemble(u, L);
     if ((code = step_qp(u, L)) >= 0) return code;
-    if (u->convexified) map_multipliers(e, L, e->d, u->y);
+    if (u->convexified) map_multipliers(e, u, e->d, u->y);
     u->c->have_y = 1;
     if (s->rti) {
         into_box(e);
@@ -607,7 +714,7 @@ static int iterate(run_t *u) {
 }
 
 /* One solve (sqp_engine.h): from the warm start (or io.z), iterations until one of the ENG_
- * codes, the solution unpacked into io.states and io.inputs (not at ENG_HAND_BACK). */
+ * codes, the solution unpacked into io.states and io.inputs. */
 int sqp_engine_solve(void *handle, const sqp_settings *s, sqp_counters *c, sqp_report *r) {
     engine_t *e = handle;
     run_t u;
@@ -629,7 +736,6 @@ int sqp_engine_solve(void *handle, const sqp_settings *s, sqp_counters *c, sqp_r
     } while (code < 0);
     r->feas = e->slot[u.cur].feas;
     r->J = e->slot[u.cur].out[OUT_J][0];
-    if (code != ENG_HAND_BACK)
-        sqp_engine_unpack(e, u.z, s->box_tol, e->io.states, e->io.inputs);
+    sqp_engine_unpack(e, u.z, s->box_tol, e->io.states, e->io.inputs);
     return code;
 }

@@ -11,12 +11,9 @@
 #ifndef SQP_ENGINE_H
 #define SQP_ENGINE_H
 
-/* How a solve ended (sqp_engine_solve's return). ENG_HAND_BACK: the iteration needs what the
- * engine does not do (a convexification that shifts a G_ww: the numpy sweep of
- * solvers/sqp/convexify.py); the state is that at the start of that iteration, before any
- * QP. */
+/* How a solve ended (sqp_engine_solve's return). */
 enum { ENG_CONVERGED, ENG_WORKING_PRECISION, ENG_REAL_TIME, ENG_ITERATION_LIMIT,
-       ENG_DEADLINE, ENG_NON_FINITE, ENG_QP_FAILED, ENG_LINE_SEARCH_FAILED, ENG_HAND_BACK };
+       ENG_DEADLINE, ENG_NON_FINITE, ENG_QP_FAILED, ENG_LINE_SEARCH_FAILED };
 
 /* What one solve is asked (read only). */
 typedef struct {
@@ -27,6 +24,8 @@ typedef struct {
     int warm_y; /* 1: the first linearisation's multipliers from warm_y (else zeros) */
     int reinit; /* a drifted warm start may be re-initialised by the rollout of its inputs */
     int gn_phase; /* Gauss-Newton QPs until near a KKT point (exact Hessian, cold start) */
+    int indefinite_shift; /* where a free input's G_ww is shifted, keep that QP (else the exact
+                             QP by the Riccati active set, else the Gauss-Newton QP) */
     double alpha; /* the objective weighting */
     double kkt_tol; /* scaled KKT residual to converge */
     double feas_tol; /* largest defect to converge (m, rad, m/s, rad/s) */
@@ -43,12 +42,13 @@ typedef struct {
 typedef struct {
     int nit; /* SQP iterations */
     int have_y; /* y holds a QP's multipliers */
-    int reinit; /* the warm start may still be re-initialised (at a hand-back) */
+    int reinit; /* the warm start may still be re-initialised */
     int reinitialised; /* the warm start was re-initialised */
     int qp_iterations; /* the QP solver's own iterations, summed */
     int timed_out; /* the failed QP stopped at its time limit */
     int gn_phase; /* still in the Gauss-Newton phase */
     int gauss_newton_qps; /* QPs with the Gauss-Newton Hessian */
+    int exact_qps; /* exact QPs by the Riccati active set where a free input was shifted */
 } sqp_counters;
 
 /* The solve's residuals, cost and time split (written). */
@@ -78,6 +78,7 @@ typedef struct {
 } sqp_io;
 
 void sqp_engine_bind(void *handle, const sqp_io *io);
+void sqp_engine_exact_solver(void *handle, void *solve, void *qp);
 int sqp_engine_solve(void *handle, const sqp_settings *s, sqp_counters *c, sqp_report *r);
 int sqp_engine_layout(int which);
 

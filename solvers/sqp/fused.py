@@ -10,10 +10,11 @@ convergence tests, the QP assembled from the stage blocks and solved by the back
 solver (the same solver object the backend's Python calls use), the multipliers mapped
 back through the convexification, the line search (the full step's linearisation as the
 merit's parts, the second-order correction, backtracking) and the unpacking of the
-solution. One case goes back to the Python loop of :mod:`solvers.sqp.loop`, with the state
-at the start of that iteration and before any QP (:attr:`Outcome.HAND_BACK`): an
-exact-Hessian convexification that needs a shift (the numpy sweep of
-:mod:`solvers.sqp.convexify`).
+solution. Where the compiled convexification finds a ``G_ww`` not positive definite, the
+sweep with shifts in C (``native/sqp_sweep.c``, :func:`solvers.sqp.convexify.convexify`'s),
+and where that has to shift an input the last QP left free, the exact QP by the Riccati
+active set (the solver's second C QP solver, :meth:`FusedSqp.__init__`), else the
+Gauss-Newton QP, as :meth:`solvers.sqp.loop.SqpLoop._by_riccati` does.
 
 The boundary is the structures of ``native/sqp_engine.h``, mirrored here field for field
 (:class:`Settings`, :class:`Counters`, :class:`Report`, :class:`Io`); the arrays are
@@ -25,13 +26,12 @@ from __future__ import annotations
 import ctypes
 import math
 import time
-from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
 
 import numpy as np
 
-from solvers.base import BUDGET_USE, CORE_TIME, FloatArray, SolveResult, Status, Stopwatch
+from solvers.base import BUDGET_USE, CORE_TIME, FloatArray, SolveResult, Status
 from solvers.exportable import NATIVE
 from solvers.sqp.backends.stage_qp import build_library
 from solvers.sqp.transcription import QpTranscription
@@ -51,7 +51,6 @@ class Outcome(IntEnum):
     NON_FINITE = 5
     QP_FAILED = 6
     LINE_SEARCH_FAILED = 7
-    HAND_BACK = 8
 
 
 OUTCOMES: list[Outcome] = list(Outcome)
@@ -65,7 +64,7 @@ class Settings(ctypes.Structure):
     """``sqp_settings``: what one solve is asked (sqp_engine.h documents each field)."""
 
     _fields_ = [(name, _C_INT) for name in ("rti", "max_iter", "warm", "shift", "warm_y",
-                                            "reinit", "gn_phase")] + [
+                                            "reinit", "gn_phase", "indefinite_shift")] + [
         (name, _C_DOUBLE) for name in ("alpha", "kkt_tol", "feas_tol", "reinit_defect",
                                        "step_floor", "gn_phase_kkt", "gn_phase_feas",
                                        "box_tol", "watch_start", "planned")]  # fmt: skip
@@ -76,7 +75,7 @@ class Counters(ctypes.Structure):
 
     _fields_ = [(name, _C_INT) for name in ("nit", "have_y", "reinit", "reinitialised",
                                             "qp_iterations", "timed_out", "gn_phase",
-                                            "gauss_newton_qps")]  # fmt: skip
+                                            "gauss_newton_qps", "exact_qps")]  # fmt: skip
 
 
 class Report(ctypes.Structure):
@@ -101,43 +100,9 @@ STRUCTURES: dict[str, type[ctypes.Structure]] = {
 """Each C structure of the header and its mirror, in ``sqp_engine_layout``'s order."""
 
 
-@dataclass
-class SqpState:
-    """The Python loop's state between iterations (also the engine's at a hand-back).
-
-    ``z`` (n,) the iterate, ``y`` (m,) the last QP's multipliers (None before the first
-    QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
-    measures, ``J`` the cost at the last linearisation, ``reinit`` whether the warm start
-    may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
-    start), and the counters (``exact_qps``: the Python loop's exact QPs by the Riccati
-    active set where the convexification had to shift a free input) and time split (s)
-    of the solve so far (``t_engine``: the C engine's call, None without the engine);
-    ``handed_back`` whether the C engine handed the solve to the Python loop,
-    ``reinitialised`` whether the warm start was re-initialised."""
-
-    z: FloatArray
-    rho: FloatArray
-    y: FloatArray | None = None
-    kkt: float = math.nan
-    feas: float = math.nan
-    J: float = math.nan
-    nit: int = 0
-    reinit: bool = False
-    gn_phase: bool = False
-    qp_iterations: int = 0
-    gn_qps: int = 0
-    exact_qps: int = 0
-    t_lin: float = 0.0
-    t_build: float = 0.0
-    t_qp: float = 0.0
-    t_engine: float | None = None
-    handed_back: bool = False
-    reinitialised: bool = False
-    watch: Stopwatch = field(default_factory=lambda: Stopwatch(None))
-
-
 def _engine_library() -> ctypes.CDLL:
-    library = build_library("sqp_engine", "sqp_engine.c", companions=("sqp_engine.h",))
+    library = build_library("sqp_engine", "sqp_engine.c",
+                            companions=("sqp_engine.h", "sqp_sweep.h", "sqp_sweep.c"))  # fmt: skip
     int_p = ctypes.POINTER(ctypes.c_int)
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
@@ -151,6 +116,7 @@ def _engine_library() -> ctypes.CDLL:
                                           _DOUBLE_P, _DOUBLE_P]  # fmt: skip
     library.sqp_engine_free.argtypes = [ctypes.c_void_p]
     library.sqp_engine_bind.argtypes = [ctypes.c_void_p, ctypes.POINTER(Io)]
+    library.sqp_engine_exact_solver.argtypes = [ctypes.c_void_p] * 3
     library.sqp_engine_layout.restype = ctypes.c_int
     library.sqp_engine_layout.argtypes = [ctypes.c_int]
     library.sqp_engine_solve.restype = ctypes.c_int
@@ -182,11 +148,14 @@ class FusedSqp:
     """The engine for one transcription and one C QP solver (module docstring)."""
 
     def __init__(self, qp: QpTranscription, solver: tuple[int, int], owner: object,
-                 settings: Settings) -> None:  # fmt: skip
+                 settings: Settings, exact: tuple[tuple[int, int], object] | None = None
+                 ) -> None:  # fmt: skip
         """``solver``: the C QP solver's (function address, handle address), owned by
         ``owner`` (kept alive with the engine); ``settings``: the solver's constant
-        settings (the per-solve fields are set by :meth:`solve`)."""
-        self._owner = owner
+        settings (the per-solve fields are set by :meth:`solve`); ``exact``: the Riccati
+        active set's (address, handle) and its owner, for the exact QPs where the
+        convexification has to shift a free input (None: the Gauss-Newton QP there)."""
+        self._owner = owner, exact
         if qp.library is None:
             raise ValueError("the fused SQP needs the compiled linearisation")
         self._lib = _engine_library()
@@ -209,6 +178,9 @@ class FusedSqp:
             ctypes.c_void_p(solver[0]), ctypes.c_void_p(solver[1]),
         )  # fmt: skip
         self._bind(qp)
+        if exact is not None:
+            self._lib.sqp_engine_exact_solver(self._handle, ctypes.c_void_p(exact[0][0]),
+                                              ctypes.c_void_p(exact[0][1]))  # fmt: skip
         self.settings = settings
         self.counters, self.report = Counters(), Report()
         self._args = (self._handle, ctypes.byref(settings), ctypes.byref(self.counters),
@@ -262,25 +234,12 @@ class FusedSqp:
         info = {"kkt": r.kkt, "feasibility": r.feas, "linearise_s": r.t_lin,
                 "qp_build_s": r.t_build, "qp_solve_s": r.t_qp,
                 "qp_iterations": float(c.qp_iterations),
-                "gauss_newton_qps": float(c.gauss_newton_qps), "exact_riccati_qps": 0.0,
-                "handed_back": 0.0, "reinitialised": float(c.reinitialised),
+                "gauss_newton_qps": float(c.gauss_newton_qps),
+                "exact_riccati_qps": float(c.exact_qps), "reinitialised": float(c.reinitialised),
                 CORE_TIME: t_engine}  # fmt: skip
         return SolveResult(x=self._inputs.copy(), states=self._states.copy(), fun=r.J,
                            status=status, nit=c.nit, message=message, info=info,
                            warm=self._y.copy() if c.have_y else None)  # fmt: skip
-
-    def state(self, budget: float | None, t_engine: float) -> SqpState:
-        """The state the engine handed back (:attr:`Outcome.HAND_BACK`), for the Python loop."""
-        c, r = self.counters, self.report
-        watch = Stopwatch(budget, start=self.settings.watch_start)
-        watch.last, watch.slowest = r.watch_last, r.watch_slowest
-        return SqpState(z=self._z.copy(), rho=self._rho.copy(),
-                        y=self._y.copy() if c.have_y else None, kkt=r.kkt, feas=r.feas, J=r.J,
-                        nit=c.nit, reinit=bool(c.reinit), gn_phase=bool(c.gn_phase),
-                        qp_iterations=c.qp_iterations, gn_qps=c.gauss_newton_qps,
-                        t_lin=r.t_lin, t_build=r.t_build, t_qp=r.t_qp, t_engine=t_engine,
-                        handed_back=True, reinitialised=bool(c.reinitialised),
-                        watch=watch)  # fmt: skip
 
     def qp_failure(self) -> tuple[str, bool]:
         """(the QP solver's status text, whether it stopped at its time limit) after a call

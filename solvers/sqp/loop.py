@@ -1,7 +1,8 @@
 """The SQP's iterations in Python (the module docstring of :mod:`solvers.sqp.solver`
 states the method): the loop for the QP backends without a C solver (qpsolvers' backends,
-DAQP, HPIPM, qpOASES, cvxpy), and for the backends with one where the C engine
-(:mod:`solvers.sqp.fused`) hands a solve back (a convexification that shifts a ``G_ww``).
+DAQP, HPIPM, qpOASES, cvxpy) and where the functions are not compiled; the backends with
+one (``riccati``, ``osqp``) run the same iterations in the C engine of
+:mod:`solvers.sqp.fused`.
 
 :class:`SqpLoop` holds the loop's methods; :class:`~solvers.sqp.solver.SqpSolver` is the
 solver that has them, with its options and set-up.
@@ -12,15 +13,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from formulations.problem import Problem
-from solvers.base import CORE_TIME, FloatArray, SolveResult, Status
+from solvers.base import FloatArray, SolveResult, Status, Stopwatch
 from solvers.sqp.backends import QpBackend
 from solvers.sqp.backends.base import QpResult, TimeLimitedQp
 from solvers.sqp.backends.riccati_backend import RiccatiBackend
-from solvers.sqp.fused import SqpState
 from solvers.sqp.transcription import QpData, QpTranscription
 from solvers.warmstart import within_bounds
 
@@ -36,6 +37,37 @@ Stop = tuple[Status, str]
 """Where the loop stops: (status, message)."""
 LineSearch = tuple[FloatArray, float, dict[str, float], QpData | None]
 """What the line search found: (direction, length, time split, linearisation or None)."""
+
+
+@dataclass
+class SqpState:
+    """The Python loop's state between iterations.
+
+    ``z`` (n,) the iterate, ``y`` (m,) the last QP's multipliers (None before the first
+    QP), ``rho`` (n_eq,) the merit's penalties, ``kkt`` and ``feas`` the last convergence
+    measures, ``J`` the cost at the last linearisation, ``reinit`` whether the warm start
+    may still be re-initialised, ``gn_phase`` whether Gauss-Newton QPs are taken (cold
+    start), and the counters (``exact_qps``: the Python loop's exact QPs by the Riccati
+    active set where the convexification had to shift a free input) and time split (s)
+    of the solve so far; ``reinitialised`` whether the warm start was re-initialised."""
+
+    z: FloatArray
+    rho: FloatArray
+    y: FloatArray | None = None
+    kkt: float = math.nan
+    feas: float = math.nan
+    J: float = math.nan
+    nit: int = 0
+    reinit: bool = False
+    gn_phase: bool = False
+    qp_iterations: int = 0
+    gn_qps: int = 0
+    exact_qps: int = 0
+    t_lin: float = 0.0
+    t_build: float = 0.0
+    t_qp: float = 0.0
+    reinitialised: bool = False
+    watch: Stopwatch = field(default_factory=lambda: Stopwatch(None))
 
 
 class SqpLoop:
@@ -243,10 +275,7 @@ class SqpLoop:
                 "qp_iterations": float(state.qp_iterations),
                 "gauss_newton_qps": float(state.gn_qps),
                 "exact_riccati_qps": float(state.exact_qps),
-                "handed_back": float(state.handed_back),
                 "reinitialised": float(state.reinitialised)}  # fmt: skip
-        if state.t_engine is not None:
-            info[CORE_TIME] = state.t_engine
         return SolveResult(x=inputs, states=states, fun=state.J, status=status, nit=state.nit,
                            message=message, info=info, warm=state.y)  # fmt: skip
 

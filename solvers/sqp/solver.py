@@ -22,8 +22,7 @@ the scaled stationarity ``max_i |q + A^T y|_i s_i / max(1, J)`` is below ``kkt_t
 
 Where the QP backend has a C solver (``osqp`` through its C API, ``riccati``) and the
 functions are compiled, a solve is one call of the C engine (:mod:`solvers.sqp.fused`);
-otherwise, and where the engine hands a solve back, the Python loop of
-:mod:`solvers.sqp.loop`.
+otherwise the Python loop of :mod:`solvers.sqp.loop`.
 """
 
 from __future__ import annotations
@@ -44,9 +43,9 @@ from solvers.sqp.backends import QpBackend, backend_entry, make_backend
 from solvers.sqp.backends.base import TimeLimitedQp
 from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.backends.stage_qp import NativeStageQp
-from solvers.sqp.fused import FusedSqp, Outcome, Settings, SqpState, planned
+from solvers.sqp.fused import FusedSqp, Outcome, Settings, planned
 from solvers.sqp.linearisation import Hessian
-from solvers.sqp.loop import STEP_FLOOR, SqpLoop
+from solvers.sqp.loop import STEP_FLOOR, SqpLoop, SqpState
 from solvers.sqp.transcription import QpData, QpTranscription
 from solvers.warmstart import BOX_TOL, cold_start, initial_trajectory
 
@@ -253,8 +252,12 @@ class SqpSolver(SqpLoop):
         settings = Settings(rti=self.rti, max_iter=self.max_iter, kkt_tol=self.kkt_tol,
                             feas_tol=self.feas_tol, reinit_defect=self.reinit_defect,
                             step_floor=STEP_FLOOR, gn_phase_kkt=self.gn_phase_kkt,
-                            gn_phase_feas=self.gn_phase_feas, box_tol=BOX_TOL)  # fmt: skip
-        return FusedSqp(qp, native, backend, settings)
+                            gn_phase_feas=self.gn_phase_feas, box_tol=BOX_TOL,
+                            indefinite_shift=self.indefinite == "shift")  # fmt: skip
+        exact_qp = self._exact_qp
+        exact = exact_qp.native_solver() if exact_qp is not None else None
+        return FusedSqp(qp, native, backend, settings,
+                        None if exact is None else (exact, exact_qp))  # fmt: skip
 
     def _exact_qp_solver(self, first: QpData) -> RiccatiBackend | None:
         """The Riccati active set for the exact QPs whose convexification had to shift a
@@ -298,7 +301,7 @@ class SqpSolver(SqpLoop):
 
     def _solve_fused(self, fused: FusedSqp, xi0: FloatArray, alpha: float,
                      warm_start: SolveResult | None, shift: bool) -> SolveResult:  # fmt: skip
-        """:meth:`solve` by the C engine (one call; the Python loop where it hands back)."""
+        """:meth:`solve` by the C engine (one call)."""
         s = fused.settings
         s.watch_start = time.perf_counter()
         s.planned = planned(self._budget)
@@ -320,11 +323,7 @@ class SqpSolver(SqpLoop):
             return fused.result(Status.DEADLINE if timed_out else Status.FAILED,
                                 f"QP {status}" + (": last accepted iterate" if timed_out else ""),
                                 t_engine)  # fmt: skip
-        if outcome is not Outcome.HAND_BACK:
-            return fused.result(*FUSED_OUTCOMES[outcome], t_engine)
-        y_start = self._start_multipliers(warm_start, shift) if self.hessian == "exact" else None
-        return self._iterate(fused.state(self._budget, t_engine), np.asarray(xi0, float), alpha,
-                             y_start)  # fmt: skip
+        return fused.result(*FUSED_OUTCOMES[outcome], t_engine)
 
     def _qp_pack(self, xi0: FloatArray, warm_start: SolveResult | None, shift: bool
                  ) -> FloatArray:  # fmt: skip
