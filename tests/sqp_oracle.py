@@ -9,7 +9,7 @@ from typing import Any
 
 from formulations.problem import Problem
 from solvers.registry import solver_instance
-from solvers.sqp.fused import FusedSqp
+from solvers.sqp.engine import SqpEngine
 from solvers.sqp.solver import SqpSolver
 
 
@@ -17,7 +17,7 @@ from solvers.sqp.solver import SqpSolver
 class PythonLoopSqp(SqpSolver):
     """:class:`SqpSolver` without its C engine: every solve in the Python loop."""
 
-    def _engine(self) -> FusedSqp | None:
+    def _make_engine(self) -> SqpEngine | None:
         return None
 
 

@@ -360,8 +360,8 @@ def _circle_centre_transient(exact_by_riccati: bool) -> tuple[list[str], float]:
     assert isinstance(solver, SqpSolver) and solver._exact_qp is not None
     if not exact_by_riccati:  # the Python loop's and the C engine's Riccati active set gone
         solver._exact_qp = None
-        solver._fused = solver._engine()
-        assert solver._fused is not None
+        solver._engine = solver._make_engine()
+        assert solver._engine is not None
         assert "Gauss-Newton QP by the backend" in solver.settings()["shifted_convexification"]
     else:
         assert solver.settings()["shifted_convexification"].startswith("the exact QP by the")

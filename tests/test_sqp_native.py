@@ -19,6 +19,7 @@ from tests.conftest import seeded_states
 from tests.sqp_oracle import python_loop
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (
+    C_SWEEP_REL,
     CLOSED_LOOP_VS_IPOPT_M,
     FUSED_VS_PYTHON_M,
     QP_KKT_REL,
@@ -313,8 +314,8 @@ def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> Non
     from solvers.warmstart import BOX_TOL, initial_trajectory, within_bounds
 
     solver = make_solver("sqp-rti", paper, qp_solver="riccati")
-    assert isinstance(solver, SqpSolver) and solver._fused is not None
-    qp, fused = solver._qp, solver._fused
+    assert isinstance(solver, SqpSolver) and solver._engine is not None
+    qp, fused = solver._qp, solver._engine
     assert qp is not None
     xi0 = STATES[2]
     warm = solver.solve(xi0, 0.5)
@@ -343,7 +344,7 @@ def _header_structures() -> dict[str, list[tuple[str, str, int]]]:
     array length or 0), parsed from the header's text."""
     import re
 
-    from solvers.sqp.fused import HEADER
+    from solvers.sqp.engine import HEADER
 
     text = re.sub(r"/\*.*?\*/", "", HEADER.read_text(), flags=re.S)
     found = {}
@@ -376,7 +377,7 @@ def test_the_python_structures_mirror_the_engine_header() -> None:
     and the compiled engine's sizeof of each equals the mirror's."""
     import ctypes
 
-    from solvers.sqp.fused import STRUCTURES, layout_sizes
+    from solvers.sqp.engine import STRUCTURES, layout_sizes
 
     header = _header_structures()
     assert set(header) == set(STRUCTURES)
@@ -397,7 +398,7 @@ def _c_sweep(H: np.ndarray, T: np.ndarray, A: np.ndarray, B: np.ndarray, c: np.n
     linear terms, P_{k+1}, T_xw, P_0] in convexify's shapes)."""
     import ctypes
 
-    from solvers.sqp.fused import _engine_library
+    from solvers.sqp.engine import _engine_library
 
     N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
     nb = nx + nu
@@ -446,4 +447,5 @@ def test_the_c_sweep_with_shifts_is_the_numpy_convexification(seed: int) -> None
     code, theirs = _c_sweep(H, T, A, B, c, scale, held)
     assert code == int(shifted)
     for mine, c_out in zip(ours, theirs, strict=True):
-        assert np.allclose(mine, c_out, rtol=1e-11, atol=1e-11 * max(1.0, np.max(np.abs(mine))))
+        size = max(1.0, float(np.max(np.abs(mine))))
+        assert np.allclose(mine, c_out, rtol=C_SWEEP_REL, atol=C_SWEEP_REL * size)

@@ -66,6 +66,9 @@ SAME_SOLVER_REL = 1e-12
 # Plant trajectories of the SQP's C iterations against its Python loop (m): the same
 # branches on the same numbers, summation order aside.
 FUSED_VS_PYTHON_M = 1e-9
+# The C convexification sweep against numpy's (relative to the largest entry): the same
+# operations, numpy's products summed by BLAS in its own order.
+C_SWEEP_REL = 1e-11
 # A converged solver's closed-loop plant trajectory against IPOPT's (m).
 CLOSED_LOOP_VS_IPOPT_M = 1e-6
 # The lifted and the plain PMP iteration converge to the same solutions (step_tol 1e-9 of

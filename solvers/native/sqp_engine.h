@@ -1,4 +1,4 @@
-/* The boundary of the SQP's C iterations (sqp_engine.c) with Python: solvers/sqp/fused.py
+/* The boundary of the SQP's C iterations (sqp_engine.c) with Python: solvers/sqp/engine.py
  * mirrors each structure below as a ctypes.Structure, field for field (a test parses this
  * header and compares). One declaration per line: "type name; comment".
  *

@@ -2,7 +2,7 @@
 states the method): the loop for the QP backends without a C solver (qpsolvers' backends,
 DAQP, HPIPM, qpOASES, cvxpy) and where the functions are not compiled; the backends with
 one (``riccati``, ``osqp``) run the same iterations in the C engine of
-:mod:`solvers.sqp.fused`.
+:mod:`solvers.sqp.engine`.
 
 :class:`SqpLoop` holds the loop's methods; :class:`~solvers.sqp.solver.SqpSolver` is the
 solver that has them, with its options and set-up.

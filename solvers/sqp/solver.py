@@ -21,7 +21,7 @@ the scaled stationarity ``max_i |q + A^T y|_i s_i / max(1, J)`` is below ``kkt_t
 ``feas_tol``.
 
 Where the QP backend has a C solver (``osqp`` through its C API, ``riccati``) and the
-functions are compiled, a solve is one call of the C engine (:mod:`solvers.sqp.fused`);
+functions are compiled, a solve is one call of the C engine (:mod:`solvers.sqp.engine`);
 otherwise the Python loop of :mod:`solvers.sqp.loop`.
 """
 
@@ -43,7 +43,7 @@ from solvers.sqp.backends import QpBackend, backend_entry, make_backend
 from solvers.sqp.backends.base import TimeLimitedQp
 from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.backends.stage_qp import NativeStageQp
-from solvers.sqp.fused import FusedSqp, Outcome, Settings, planned
+from solvers.sqp.engine import EngineOutcome, Settings, SqpEngine, planned
 from solvers.sqp.linearisation import Hessian
 from solvers.sqp.loop import STEP_FLOOR, SqpLoop, SqpState
 from solvers.sqp.transcription import QpData, QpTranscription
@@ -51,14 +51,14 @@ from solvers.warmstart import BOX_TOL, cold_start, initial_trajectory
 
 Indefinite = Literal["gauss-newton", "shift"]
 
-FUSED_OUTCOMES = {
-    Outcome.CONVERGED: (Status.SUCCESS, "converged"),
-    Outcome.WORKING_PRECISION: (Status.SUCCESS, "converged to working precision"),
-    Outcome.REAL_TIME: (Status.SUCCESS, "real-time iteration"),
-    Outcome.ITERATION_LIMIT: (Status.ITERATION_LIMIT, "iteration limit"),
-    Outcome.DEADLINE: (Status.DEADLINE, "time budget: last accepted iterate"),
-    Outcome.NON_FINITE: (Status.NUMERICAL_ERROR, "non-finite cost or constraints"),
-    Outcome.LINE_SEARCH_FAILED: (Status.NUMERICAL_ERROR, "line search failed"),
+ENGINE_OUTCOMES = {
+    EngineOutcome.CONVERGED: (Status.SUCCESS, "converged"),
+    EngineOutcome.WORKING_PRECISION: (Status.SUCCESS, "converged to working precision"),
+    EngineOutcome.REAL_TIME: (Status.SUCCESS, "real-time iteration"),
+    EngineOutcome.ITERATION_LIMIT: (Status.ITERATION_LIMIT, "iteration limit"),
+    EngineOutcome.DEADLINE: (Status.DEADLINE, "time budget: last accepted iterate"),
+    EngineOutcome.NON_FINITE: (Status.NUMERICAL_ERROR, "non-finite cost or constraints"),
+    EngineOutcome.LINE_SEARCH_FAILED: (Status.NUMERICAL_ERROR, "line search failed"),
 }
 """The status and message for each way the C engine ends a solve (the Python loop's)."""
 
@@ -152,7 +152,7 @@ class SqpSolver(SqpLoop):
     _qp: QpTranscription | None = field(default=None, repr=False)
     _backend: QpBackend | None = field(default=None, repr=False)
     _budget: float | None = field(default=None, repr=False)
-    _fused: FusedSqp | None = field(default=None, repr=False)
+    _engine: SqpEngine | None = field(default=None, repr=False)
     _time_limited: TimeLimitedQp | None = field(default=None, repr=False)
     """The backend where it takes a time limit (found once at set-up, not per QP)."""
     _exact_qp: RiccatiBackend | None = field(default=None, repr=False)
@@ -189,7 +189,7 @@ class SqpSolver(SqpLoop):
             "evaluation": evaluation,
             "convexification": self._convexification(),
             "shifted_convexification": self._shifted_convexification(),
-            "iterations_in": "C (sqp_engine.c)" if self._fused is not None else "Python",
+            "iterations_in": "C (sqp_engine.c)" if self._engine is not None else "Python",
             **{f"qp_{k}": v for k, v in backend.items()},
         }  # fmt: skip
 
@@ -240,9 +240,9 @@ class SqpSolver(SqpLoop):
         self._scale = scale
         self._rho_vec = np.zeros(self._qp.n_eq)
         self._exact_qp = self._exact_qp_solver(first)
-        self._fused = self._engine()
+        self._engine = self._make_engine()
 
-    def _engine(self) -> FusedSqp | None:
+    def _make_engine(self) -> SqpEngine | None:
         """The C engine where the backend has a C solver and the functions are compiled."""
         qp, backend = self._qp, self._backend
         assert qp is not None and backend is not None
@@ -256,7 +256,7 @@ class SqpSolver(SqpLoop):
                             indefinite_shift=self.indefinite == "shift")  # fmt: skip
         exact_qp = self._exact_qp
         exact = exact_qp.native_solver() if exact_qp is not None else None
-        return FusedSqp(qp, native, backend, settings,
+        return SqpEngine(qp, native, backend, settings,
                         None if exact is None else (exact, exact_qp))  # fmt: skip
 
     def _exact_qp_solver(self, first: QpData) -> RiccatiBackend | None:
@@ -286,8 +286,8 @@ class SqpSolver(SqpLoop):
         qp = self._qp
         if qp is None or self._backend is None:
             raise RuntimeError("SqpSolver.solve called before setup")
-        if self._fused is not None:
-            return self._solve_fused(self._fused, xi0, alpha, warm_start, shift)
+        if self._engine is not None:
+            return self._solve_in_c(self._engine, xi0, alpha, warm_start, shift)
         xi0 = np.asarray(xi0, dtype=float)
         z = qp.pack(*initial_trajectory(self._problem, xi0, warm_start, shift))
         # only the exact Hessian uses multipliers before the first QP
@@ -299,31 +299,31 @@ class SqpSolver(SqpLoop):
         )  # fmt: skip
         return self._iterate(state, xi0, alpha, y_start)
 
-    def _solve_fused(self, fused: FusedSqp, xi0: FloatArray, alpha: float,
+    def _solve_in_c(self, engine: SqpEngine, xi0: FloatArray, alpha: float,
                      warm_start: SolveResult | None, shift: bool) -> SolveResult:  # fmt: skip
         """:meth:`solve` by the C engine (one call)."""
-        s = fused.settings
+        s = engine.settings
         s.watch_start = time.perf_counter()
         s.planned = planned(self._budget)
         s.alpha, s.shift = alpha, shift
         s.reinit = warm_start is not None
         s.gn_phase = self.hessian == "exact" and warm_start is None
-        usable = warm_start is not None and fused.usable(warm_start)
+        usable = warm_start is not None and engine.usable(warm_start)
         z = None
         if not usable:
             z = self._qp_pack(xi0, warm_start, shift)
         warm_y = None
         if self.hessian == "exact" and warm_start is not None:
             y = warm_start.warm
-            warm_y = y if isinstance(y, np.ndarray) and y.shape == fused.y_shape else None
-        outcome, t_engine = fused.solve(xi0, warm_start if usable else None, z, warm_y)
-        if outcome is Outcome.QP_FAILED:
-            status, timed_out = fused.qp_failure()
+            warm_y = y if isinstance(y, np.ndarray) and y.shape == engine.y_shape else None
+        outcome, t_engine = engine.solve(xi0, warm_start if usable else None, z, warm_y)
+        if outcome is EngineOutcome.QP_FAILED:
+            status, timed_out = engine.qp_failure()
             timed_out = timed_out and self._budget is not None
-            return fused.result(Status.DEADLINE if timed_out else Status.FAILED,
+            return engine.result(Status.DEADLINE if timed_out else Status.FAILED,
                                 f"QP {status}" + (": last accepted iterate" if timed_out else ""),
                                 t_engine)  # fmt: skip
-        return fused.result(*FUSED_OUTCOMES[outcome], t_engine)
+        return engine.result(*ENGINE_OUTCOMES[outcome], t_engine)
 
     def _qp_pack(self, xi0: FloatArray, warm_start: SolveResult | None, shift: bool
                  ) -> FloatArray:  # fmt: skip

@@ -4,7 +4,7 @@ osqp wheel, for :class:`~solvers.sqp.backends.osqp_backend.OsqpBackend`.
 The wheel ships OSQP's public headers and exports its C API from its extension module; the
 C file includes those headers and links that module, so it runs the very solver that
 ``import osqp`` loads, called without the Python interface's conversions and, from the C
-iterations of :mod:`solvers.sqp.fused`, without Python at all. Unavailable (None) when
+iterations of :mod:`solvers.sqp.engine`, without Python at all. Unavailable (None) when
 compilation is off (``MOMPC_NO_COMPILE=1``), without a C compiler, with a wheel built for
 other number types, or if the library's defaults do not match its headers: the backend
 then uses OSQP's Python interface.

@@ -5,7 +5,7 @@ A C solver takes the QP by stages, as :attr:`~solvers.sqp.transcription.QpData.b
 holds it (stage and terminal cost blocks, ``A_k``, ``B_k``), the gradient, the dynamics'
 right-hand sides, the initial step and the input boxes, and returns the step and the
 multipliers in OSQP's convention (``P d + q + A^T y = 0``). Backends that wrap one declare
-:class:`NativeStageQp`, so that the C iterations of :mod:`solvers.sqp.fused` call the same
+:class:`NativeStageQp`, so that the C iterations of :mod:`solvers.sqp.engine` call the same
 solver, with the same state, directly.
 """
 

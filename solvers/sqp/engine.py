@@ -13,7 +13,7 @@ merit's parts, the second-order correction, backtracking) and the unpacking of t
 solution. Where the compiled convexification finds a ``G_ww`` not positive definite, the
 sweep with shifts in C (``native/sqp_sweep.c``, :func:`solvers.sqp.convexify.convexify`'s),
 and where that has to shift an input the last QP left free, the exact QP by the Riccati
-active set (the solver's second C QP solver, :meth:`FusedSqp.__init__`), else the
+active set (the solver's second C QP solver, :meth:`SqpEngine.__init__`), else the
 Gauss-Newton QP, as :meth:`solvers.sqp.loop.SqpLoop._by_riccati` does.
 
 The boundary is the structures of ``native/sqp_engine.h``, mirrored here field for field
@@ -40,7 +40,7 @@ HEADER = NATIVE / "sqp_engine.h"
 """The C declaration of the boundary that the structures below mirror."""
 
 
-class Outcome(IntEnum):
+class EngineOutcome(IntEnum):
     """How a call of the engine ended (its ``ENG_`` codes)."""
 
     CONVERGED = 0
@@ -53,7 +53,7 @@ class Outcome(IntEnum):
     LINE_SEARCH_FAILED = 7
 
 
-OUTCOMES: list[Outcome] = list(Outcome)
+OUTCOMES: list[EngineOutcome] = list(EngineOutcome)
 """The outcomes by code (faster than constructing the enum)."""
 
 _C_INT, _C_DOUBLE = ctypes.c_int, ctypes.c_double
@@ -144,7 +144,7 @@ def _pointer(array: FloatArray) -> Any:
     return array.ctypes.data_as(_DOUBLE_P)
 
 
-class FusedSqp:
+class SqpEngine:
     """The engine for one transcription and one C QP solver (module docstring)."""
 
     def __init__(self, qp: QpTranscription, solver: tuple[int, int], owner: object,
@@ -157,7 +157,7 @@ class FusedSqp:
         convexification has to shift a free input (None: the Gauss-Newton QP there)."""
         self._owner = owner, exact
         if qp.library is None:
-            raise ValueError("the fused SQP needs the compiled linearisation")
+            raise ValueError("the C engine needs the compiled linearisation")
         self._lib = _engine_library()
         self._casadi = ctypes.CDLL(str(qp.library))  # kept loaded with the engine
         lin, merit, step = qp.linearise_function, qp.merit_function, qp.step_function
@@ -206,7 +206,7 @@ class FusedSqp:
         return np.shape(warm.states) == self._shape[0] and np.shape(warm.x) == self._shape[1]
 
     def solve(self, xi0: FloatArray, warm: SolveResult | None, z: FloatArray | None,
-              warm_y: FloatArray | None) -> tuple[Outcome, float]:  # fmt: skip
+              warm_y: FloatArray | None) -> tuple[EngineOutcome, float]:  # fmt: skip
         """One solve from ``warm`` (usable, see :meth:`usable`) or, if None, from ``z``;
         ``warm_y`` the first linearisation's multipliers (None: zeros). The per-solve
         settings other than these (alpha, shift, reinit, gn_phase, watch_start, planned)
