@@ -102,7 +102,8 @@ STRUCTURES: dict[str, type[ctypes.Structure]] = {
 
 def _engine_library() -> ctypes.CDLL:
     library = build_library("sqp_engine", "sqp_engine.c",
-                            companions=("sqp_engine.h", "sqp_sweep.h", "sqp_sweep.c"))  # fmt: skip
+                            companions=("sqp_engine.h", "sqp_engine_internal.h", "sqp_merit.c",
+                                        "sqp_sweep.h", "sqp_sweep.c"))  # fmt: skip
     int_p = ctypes.POINTER(ctypes.c_int)
     library.sqp_engine_create.restype = ctypes.c_void_p
     library.sqp_engine_create.argtypes = [
