@@ -1,5 +1,5 @@
 """The SQP's C parts: the Riccati active-set QP solver, OSQP through its C API, and the C
-iterations (``sqp_fused``) against the Python loop and against IPOPT."""
+engine (``solvers.sqp.engine``) against the Python loop (its oracle) and against IPOPT."""
 
 from __future__ import annotations
 
