@@ -16,8 +16,9 @@ from solvers.registry import make_solver
 from solvers.sqp.backends.cvxpy_backend import CvxpyBackend
 from solvers.sqp.backends.osqp_backend import OsqpBackend
 from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
+from solvers.sqp.convexify import convexify, convexify_function
 from solvers.sqp.solver import SqpSolver
-from solvers.sqp.transcription import QpTranscription, convexify, convexify_function
+from solvers.sqp.transcription import QpTranscription
 from tests.conftest import experiment_of, paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
@@ -363,8 +364,13 @@ def _circle_centre_transient(exact_by_riccati: bool) -> tuple[list[str], float]:
     problem = build_problem(load_scenario("circle-centre"))
     solver = make_solver("sqp", problem)
     assert isinstance(solver, SqpSolver) and solver._exact_qp is not None
-    if not exact_by_riccati:
+    if not exact_by_riccati:  # the Python loop's and the C engine's Riccati active set gone
         solver._exact_qp = None
+        solver._engine = solver._make_engine()
+        assert solver._engine is not None
+        assert "Gauss-Newton QP by the backend" in solver.settings()["shifted_convexification"]
+    else:
+        assert solver.settings()["shifted_convexification"].startswith("the exact QP by the")
     exact: list[float] = []
     solve = solver.solve
 

@@ -1,5 +1,5 @@
 """The SQP's C parts: the Riccati active-set QP solver, OSQP through its C API, and the C
-iterations (``sqp_fused``) against the Python loop and against IPOPT."""
+engine (``solvers.sqp.engine``) against the Python loop (its oracle) and against IPOPT."""
 
 from __future__ import annotations
 
@@ -16,8 +16,10 @@ from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.solver import SqpSolver
 from solvers.sqp.transcription import QpData, QpTranscription
 from tests.conftest import experiment_of, seeded_states
+from tests.sqp_oracle import python_loop
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (
+    C_SWEEP_REL,
     CLOSED_LOOP_VS_IPOPT_M,
     FUSED_VS_PYTHON_M,
     QP_KKT_REL,
@@ -268,7 +270,6 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
     assert isinstance(solver, SqpSolver) and solver.settings()["iterations_in"].startswith("C")
     log = run_closed_loop(paper, experiment_of(paper), solver, LogisticWeight(1.0))
     assert log.failures == 0
-    assert not any(i["handed_back"] for i in log.info)
     gap = np.max(np.abs(np.asarray(log.states)[:, :2] - ipopt_loop[:, :2]))
     assert gap < CLOSED_LOOP_VS_IPOPT_M
 
@@ -279,24 +280,29 @@ def test_fused_sqp_closed_loop_equals_ipopt(paper: Problem, ipopt_loop: np.ndarr
 def test_fused_iterations_equal_the_python_loop(name: str, backend: str, scenario: str,
                                                 alpha: float | None) -> None:  # fmt: skip
     """The C iterations and the Python loop take the same branches on the same numbers:
-    closed-loop plant trajectories equal to 1e-9 m, the same failures, also where the C
-    iterations hand solves back (circle-centre starts 3 m off the path: drifted warm
-    starts re-initialised, shifted convexifications) and where line searches backtrack."""
+    closed-loop plant trajectories equal to 1e-9 m, the same failures, also where drifted
+    warm starts are re-initialised (circle-centre starts 3 m off the path), where the
+    convexification shifts a G_ww (and, shifting a free input, takes the exact QP by the
+    Riccati active set) and where line searches backtrack."""
     from formulations.problem import build_problem
     from formulations.scenario import load_scenario
 
     problem = build_problem(load_scenario(scenario))
     policy = FixedWeight(alpha) if alpha is not None else LogisticWeight(1.0)
-    logs = [run_closed_loop(problem, experiment_of(problem),
-                            make_solver(name, problem, qp_solver=backend, fused=f),
-                            policy, steps=60) for f in (True, False)]  # fmt: skip
-    fused, python = logs
+    solvers = (make_solver(name, problem, qp_solver=backend),
+               python_loop(name, problem, qp_solver=backend))  # fmt: skip
+    fused, python = (run_closed_loop(problem, experiment_of(problem), s, policy, steps=60)
+                     for s in solvers)  # fmt: skip
     assert fused.failures == python.failures
     gap = np.max(np.abs(np.asarray(fused.states)[:, :2] - np.asarray(python.states)[:, :2]))
     assert gap < FUSED_VS_PYTHON_M
     assert list(fused.iterations) == list(python.iterations)
-    if scenario == "circle-centre" and (backend == "osqp" or name == "sqp-rti"):
-        assert any(i["handed_back"] for i in fused.info)
+    for key in ("reinitialised", "gauss_newton_qps", "exact_riccati_qps"):
+        assert [i[key] for i in fused.info] == [i[key] for i in python.info], key
+    if scenario == "circle-centre" and name == "sqp-rti":
+        assert any(i["reinitialised"] for i in fused.info)
+    elif scenario == "circle-centre" and backend == "osqp":  # free inputs shifted
+        assert any(i["exact_riccati_qps"] for i in fused.info)
     elif scenario == "circle-centre":  # the exact blocks unconvexified: no shift to hand back
         # warm-started solves where the Riccati recursion found a reduced Hessian not
         # definite and took the Gauss-Newton QP in C (and in Python: the same iterations)
@@ -311,8 +317,8 @@ def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> Non
     from solvers.warmstart import BOX_TOL, initial_trajectory, within_bounds
 
     solver = make_solver("sqp-rti", paper, qp_solver="riccati")
-    assert isinstance(solver, SqpSolver) and solver._fused is not None
-    qp, fused = solver._qp, solver._fused
+    assert isinstance(solver, SqpSolver) and solver._engine is not None
+    qp, fused = solver._qp, solver._engine
     assert qp is not None
     xi0 = STATES[2]
     warm = solver.solve(xi0, 0.5)
@@ -330,3 +336,119 @@ def test_c_warm_start_and_unpacking_equal_the_python_ones(paper: Problem) -> Non
         ref_states, ref_inputs = qp.unpack(z_out)
         assert np.array_equal(states, ref_states)
         assert np.array_equal(inputs, within_bounds(paper, ref_inputs))
+
+
+C_SIZES = {"int": 4, "double": 8, "double *": 8, "char": 1}
+"""Size and alignment (bytes) of the header's C types on x86-64 Linux."""
+
+
+def _header_structures() -> dict[str, list[tuple[str, str, int]]]:
+    """Each ``typedef struct { ... } name;`` of sqp_engine.h: its fields as (C type, name,
+    array length or 0), parsed from the header's text."""
+    import re
+
+    from solvers.sqp.engine import HEADER
+
+    text = re.sub(r"/\*.*?\*/", "", HEADER.read_text(), flags=re.S)
+    found = {}
+    for body, name in re.findall(r"typedef struct \{(.*?)\}\s*(\w+);", text, flags=re.S):
+        fields = []
+        for declaration in filter(None, (d.strip() for d in body.split(";"))):
+            match = re.fullmatch(r"(int|double|char)\s*(\*?)\s*(\w+)(?:\[(\d+)\])?", declaration)
+            assert match, declaration
+            kind = match[1] + (" *" if match[2] else "")
+            fields.append((kind, match[3], int(match[4] or 0)))
+        found[name] = fields
+    return found
+
+
+def _c_offsets(fields: list[tuple[str, str, int]]) -> tuple[list[int], int]:
+    """The fields' offsets and the structure's size by the C ABI's natural alignment."""
+    offsets, end, widest = [], 0, 1
+    for kind, _, length in fields:
+        size = C_SIZES[kind]
+        end = -(-end // size) * size
+        offsets.append(end)
+        end += size * max(length, 1)
+        widest = max(widest, size)
+    return offsets, -(-end // widest) * widest
+
+
+def test_the_python_structures_mirror_the_engine_header() -> None:
+    """Every structure of sqp_engine.h has its ctypes mirror with the same field names in
+    the same order, each at the offset and of the size the header's declaration gives it,
+    and the compiled engine's sizeof of each equals the mirror's."""
+    import ctypes
+
+    from solvers.sqp.engine import STRUCTURES, layout_sizes
+
+    header = _header_structures()
+    assert set(header) == set(STRUCTURES)
+    for name, mirror in STRUCTURES.items():
+        fields = header[name]
+        assert [f[0] for f in mirror._fields_] == [f[1] for f in fields], name
+        offsets, size = _c_offsets(fields)
+        assert [getattr(mirror, f[1]).offset for f in fields] == offsets, name
+        assert [getattr(mirror, f[1]).size for f in fields] == [
+            C_SIZES[kind] * max(length, 1) for kind, _, length in fields], name  # fmt: skip
+        assert ctypes.sizeof(mirror) == size, name
+    assert layout_sizes() == {name: ctypes.sizeof(m) for name, m in STRUCTURES.items()}
+
+
+def _c_sweep(H: np.ndarray, T: np.ndarray, A: np.ndarray, B: np.ndarray, c: np.ndarray,
+             scale: np.ndarray, held: np.ndarray) -> tuple[int, list[np.ndarray]]:  # fmt: skip
+    """sqp_sweep.c on :func:`convexify`'s arguments: (its code, [blocks, terminal block,
+    linear terms, P_{k+1}, T_xw, P_0] in convexify's shapes)."""
+    import ctypes
+
+    from solvers.sqp.engine import _engine_library
+
+    N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+    nb = nx + nu
+    inputs = [np.ascontiguousarray(a, dtype=float).ravel() for a in
+              (H, T, A.transpose(0, 2, 1), B.transpose(0, 2, 1), c, scale)]  # fmt: skip
+    flags = np.ascontiguousarray(held, dtype=np.intc).ravel()
+    outputs = [np.zeros(size) for size in (N * nb * nb, N * nb, N * nx * nx, nx * nu, nx * nx,
+                                           6 * nb * nb + 3 * nx * nx + 4 * nu * nu
+                                           + 2 * nu * nx + 4 * nu)]  # fmt: skip
+    double_p = ctypes.POINTER(ctypes.c_double)
+    lib = _engine_library()
+    lib.sqp_sweep.restype = ctypes.c_int
+    code = lib.sqp_sweep(ctypes.c_int(N), ctypes.c_int(nx), ctypes.c_int(nu),
+                         *(a.ctypes.data_as(double_p) for a in inputs),
+                         flags.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                         *(a.ctypes.data_as(double_p) for a in outputs))  # fmt: skip
+    blocks, lin, P_next, Txw, P0 = outputs[:5]
+    return int(code), [
+        blocks.reshape(N, nb, nb),
+        np.zeros((nb, nb)),
+        lin.reshape(N, nb),
+        P_next.reshape(N, nx, nx),
+        Txw.reshape(nu, nx).T,
+        P0.reshape(nx, nx),
+    ]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_c_sweep_with_shifts_is_the_numpy_convexification(seed: int) -> None:
+    """sqp_sweep.c gives convexify's blocks, linear terms, P_{k+1}, T_xw and P_0 (to
+    round-off: the numpy sweep's products go through BLAS) and the same verdict on whether
+    a free input had to be shifted, on random stages with negative curvature in their input
+    blocks, some inputs held on a bound."""
+    from solvers.sqp.convexify import convexify
+
+    rng = np.random.default_rng(seed)
+    N, nx, nu = 4, 3, 2
+    nb = nx + nu
+    H = np.stack([(lambda m: m @ m.T)(rng.normal(size=(nb, nb))) for _ in range(N)])
+    H[:, nx:, nx:] -= np.diag(rng.uniform(0.0, 8.0, nu))  # indefinite input blocks
+    T = (lambda m: m @ m.T)(rng.normal(size=(nb, nb)))
+    A, B = rng.normal(size=(N, nx, nx)) * 0.5, rng.normal(size=(N, nx, nu))
+    c, scale = rng.normal(size=(N, nx)), rng.uniform(0.5, 3.0, nu)
+    held = rng.random((N, nu)) < 0.5
+    *ours, shifted = convexify(H, T, A, B, c, nx, scale, held)
+    code, theirs = _c_sweep(H, T, A, B, c, scale, held)
+    assert code == int(shifted)
+    for mine, c_out in zip(ours, theirs, strict=True):
+        size = max(1.0, float(np.max(np.abs(mine))))
+        assert np.allclose(mine, c_out, rtol=C_SWEEP_REL, atol=C_SWEEP_REL * size)
