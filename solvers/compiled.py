@@ -414,7 +414,7 @@ the MX graph, whose loops make its code size, and gcc's time, independent of N. 
 caller picks gcc's level for the flat and the looped graphs (see
 :func:`compile_stagewise`). The PMP's Riccati step does not use this: its fused stage
 kernels are as fast as MX graphs and compile at -O2 at every N
-(:data:`solvers.pmp_barrier.RICCATI_OPTIMISATION`; figures in docs/solvers.md, "Compiled
+(:data:`solvers.pmp.graphs.RICCATI_OPTIMISATION`; figures in docs/solvers.md, "Compiled
 code")."""
 FLAT_MAX_INSTRUCTIONS = 70_000
 """Flat graphs larger than this keep the MX graph at any N: the spline path's exact SQP

@@ -27,8 +27,8 @@ import numpy as np
 
 from formulations.graph_memo import per_process
 from formulations.problem import ParametricFunctions, Problem
-from solvers.barrier import barrier
 from solvers.base import FloatArray
+from solvers.pmp.barrier import barrier
 
 
 def pack_stagewise(states: FloatArray, inputs: FloatArray) -> FloatArray:

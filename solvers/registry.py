@@ -226,7 +226,7 @@ register(
 register(
     SolverSpec(
         "pmp",
-        "solvers.pmp_barrier",
+        "solvers.pmp.newton",
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP (paper IV-A), Newton on H_w = 0 with the exact Jacobian, to tolerance",
@@ -242,7 +242,7 @@ register(
 register(
     SolverSpec(
         "pmp-rt",
-        "solvers.pmp_barrier",
+        "solvers.pmp.newton",
         "PmpNewtonSolver",
         ("casadi", "scipy"),
         "barrier PMP, real-time: one Newton step per sampling instant",
@@ -259,7 +259,7 @@ register(
 register(
     SolverSpec(
         "pmp-cgmres",
-        "solvers.pmp_cgmres",
+        "solvers.pmp.cgmres",
         "PmpCgmresSolver",
         ("casadi", "scipy"),
         "barrier PMP by Ohtsuka's continuation/GMRES (matrix-free, forward differences)",

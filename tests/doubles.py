@@ -10,7 +10,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.pmp_barrier import PmpNewtonSolver
+from solvers.pmp.newton import PmpNewtonSolver
 
 
 @dataclass

@@ -16,8 +16,8 @@ from formulations.paths import StraightLine
 from formulations.problem import build_problem
 from formulations.scenario import PlantDisturbance, load_scenario
 from formulations.weights import LogisticWeight
-from solvers.barrier import barrier_model
-from solvers.pmp_riccati import build_riccati_newton
+from solvers.pmp.barrier import barrier_model
+from solvers.pmp.riccati import build_riccati_newton
 from solvers.registry import make_solver
 
 

@@ -8,12 +8,14 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from formulations.problem import Problem
-from solvers.barrier import barrier_model
 from solvers.base import Solver, Status
 from solvers.ipopt_casadi import IpoptSolver
-from solvers.pmp_barrier import PmpNewtonSolver, build_sweep
+from solvers.pmp.barrier import barrier_model
+from solvers.pmp.graphs import build_sweep
+from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
 from tests.conftest import paper_with_horizon, seeded_states
+from tests.oracles.pmp_newton import python_twin
 from tests.tolerances import (
     ACTIVE_BOUND_FRAC,
     BARRIER_COST_GAMMAS_PER_BOUND,
@@ -33,6 +35,11 @@ GAMMA = 1e-4
 REFERENCE_STATUSES = (
     "Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small",
 )  # fmt: skip
+
+
+def _pmp(solver: object) -> PmpNewtonSolver:
+    assert isinstance(solver, PmpNewtonSolver)
+    return solver
 
 
 @pytest.fixture(scope="module")
@@ -162,9 +169,9 @@ def test_closed_loop_cgmres_converges_and_counts_stalls(closed_loops: dict[str, 
 
 def test_riccati_step_equals_dense_step(paper: Problem) -> None:
     """Where the reduced Hessian is positive definite, the O(N) step is the dense one."""
-    riccati = make_solver("pmp", paper, compiled=False)
-    dense = make_solver("pmp", paper, compiled=False, linear_solver="dense")
-    assert isinstance(riccati, PmpNewtonSolver) and isinstance(dense, PmpNewtonSolver)
+    riccati = python_twin(_pmp(make_solver("pmp", paper, compiled=False)), paper)
+    dense = python_twin(_pmp(make_solver("pmp", paper, compiled=False, linear_solver="dense")),
+                        paper)  # fmt: skip
     width = np.tile(paper.ub - paper.lb, paper.N)
     for xi0 in STATES[:6]:
         u = riccati.solve(xi0, 0.5).x.ravel() * (1 - 1e-3) + 1e-3 * np.tile([0, 0, 0, 1.0], 10)
@@ -180,8 +187,7 @@ def test_gauss_newton_riccati_step_equals_the_dense_gauss_newton_step(paper: Pro
     """The Gauss-Newton Riccati step solves ``(2 J^T J + gamma d^2 b) d = -F`` with J the
     Jacobian of every weighted residual of the rollout with respect to U (stated here
     from the problem's residual functions, independently of the stage blocks)."""
-    solver = make_solver("pmp", paper, compiled=False)
-    assert isinstance(solver, PmpNewtonSolver)
+    solver = python_twin(_pmp(make_solver("pmp", paper, compiled=False)), paper)
     N, nu = paper.N, paper.nu
     U = ca.SX.sym("U", nu, N)
     xi0_sym, alpha = ca.SX.sym("xi0", paper.nx), 0.5
@@ -191,7 +197,7 @@ def test_gauss_newton_riccati_step_equals_the_dense_gauss_newton_step(paper: Pro
         R.append(paper.stage_residual(X[k], U[:, k], s_r[k], v_sr[k], alpha))
         X.append(paper.step(X[k], U[:, k]))
     R.append(paper.terminal_residual(X[N], U[:, N - 1], s_r[N], v_sr[N], alpha))
-    from solvers.barrier import barrier
+    from solvers.pmp.barrier import barrier
 
     b = sum(barrier(U[:, k], paper.lb, paper.ub) for k in range(N))
     J = ca.jacobian(ca.vertcat(*R), ca.vec(U))

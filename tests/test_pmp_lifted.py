@@ -8,10 +8,11 @@ import pytest
 from benchmarks.harness.closed_loop import run_closed_loop
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
-from solvers.pmp_barrier import PmpNewtonSolver
+from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
 from solvers.warmstart import shifted_inputs
 from tests.conftest import paper_with_horizon
+from tests.oracles.pmp_newton import PythonPmpNewton, python_twin
 from tests.tolerances import LIFTED_VS_PLAIN_POSITION_ABS, WARM_START_SHIFT_FRAC
 
 
@@ -19,6 +20,11 @@ def _solver(problem: Problem, name: str = "pmp", **options: object) -> PmpNewton
     solver = make_solver(name, problem, **options)
     assert isinstance(solver, PmpNewtonSolver)
     return solver
+
+
+def _twin(problem: Problem, name: str = "pmp") -> PythonPmpNewton:
+    """The Python loop with the settings of ``name`` (its evaluations exposed)."""
+    return python_twin(_solver(problem, name), problem)
 
 
 @pytest.mark.slow
@@ -37,7 +43,7 @@ def test_lifted_and_plain_iterations_give_the_same_closed_loop() -> None:
 
 def test_closed_loop_trial_is_tangent_to_the_newton_direction(paper: Problem) -> None:
     """The closed-loop trial point of step length t is U + t d to first order in t."""
-    solver = _solver(paper)
+    solver = _twin(paper)
     xi0 = np.array(paper.scenario.initial_state)
     u = solver.solve(xi0, 0.5).x.ravel() * 0.9 + 0.1 * np.tile([0, 0, 0, 1.0], paper.N)
     it = solver.newton_step(xi0, u, 0.5)
@@ -57,7 +63,7 @@ def test_closed_loop_trial_is_tangent_to_the_newton_direction(paper: Problem) ->
 def test_feedback_warm_start_is_the_shift_where_the_prediction_holds(paper: Problem) -> None:
     """Started from the state that the previous solution predicted, the feedback warm start
     has no deviation to correct: it is the previous inputs advanced by one stage."""
-    solver = _solver(paper)
+    solver = _twin(paper)
     xi0 = np.array(paper.scenario.initial_state)
     previous = solver.solve(xi0, 0.5)
     U0 = solver.starting_inputs(previous.states[1], previous)
@@ -68,7 +74,7 @@ def test_feedback_warm_start_is_the_shift_where_the_prediction_holds(paper: Prob
 def test_shift_search_from_any_exponent_finds_the_same_shift(paper: Problem) -> None:
     """pmp-rt's search for the smallest shift 1e-2 8^j starts at the previous instant's j:
     from any start it finds the shift (and direction) of the search from j = 0."""
-    solver = _solver(paper, "pmp-rt")
+    solver = _twin(paper, "pmp-rt")
     xi0 = np.array(paper.scenario.initial_state)
     u = solver.starting_inputs(xi0, None)
     reference = solver.newton_step(xi0, u, 0.5)

@@ -17,9 +17,9 @@ from formulations.paths import Sinusoid
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.vehicle import VehicleParams
-from solvers.barrier import barrier_model
-from solvers.pmp_barrier import PmpNewtonSolver
-from solvers.pmp_riccati import build_riccati_newton
+from solvers.pmp.barrier import barrier_model
+from solvers.pmp.newton import PmpNewtonSolver
+from solvers.pmp.riccati import build_riccati_newton
 from solvers.registry import make_solver
 
 needs_gcc = pytest.mark.skipif(

@@ -171,7 +171,7 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
     """A solver module outside the repository is stamped by its source file's hash: an
     edit to it changes the run hash (the repository's own code is stamped by git)."""
     plugin = tmp_path / "my_plugin_solver.py"
-    source = ("from dataclasses import dataclass\nfrom solvers.pmp_barrier import "
+    source = ("from dataclasses import dataclass\nfrom solvers.pmp.newton import "
               "PmpNewtonSolver\n\n\n@dataclass\nclass Mine(PmpNewtonSolver):\n"
               '    name: str = "mine"\n')  # fmt: skip
     plugin.write_text(source)

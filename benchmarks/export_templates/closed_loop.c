@@ -244,7 +244,7 @@ int main(int argc, char** argv) {
                        sizeof(double) * MOMPC_NU);
                 memcpy(last_good, fallback, sizeof last_good);
             } else {
-                mompc_cold_start_inputs(xi, fallback);
+                mompc_cold_start_inputs(&controller, xi, fallback);
             }
             for (int j = 0; j < MOMPC_NU; ++j) applied[j] = clip(fallback[j], LB[j], UB[j]);
             if (consecutive >= SIM_MAX_CONSECUTIVE_FAILURES) {

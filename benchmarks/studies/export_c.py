@@ -21,8 +21,6 @@ controller on the same case and writes ``export_timing.json``.
 
 from __future__ import annotations
 
-import math
-import os
 import re
 import shutil
 import subprocess
@@ -46,71 +44,17 @@ from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.weights import LogisticWeight
 from solvers.exportable import ExportableSolver, NativeController
+from solvers.generated_c import Value, c_header, generate, largest
 from solvers.registry import REGISTRY, check_solver_name, solver_instance
 
 TEMPLATES = Path(__file__).resolve().parents[1] / "export_templates"
 """The solver-independent C sources: the weights, the driver and the Makefile."""
 STATE_COLUMNS = ["x", "y", "psi", "u", "v", "r", "s"]
-Value = float | int | bool | str | tuple[float, ...]
 
 
 def exportable_solvers() -> list[str]:
     """The registered solvers whose registry entry declares them exportable."""
     return [name for name, spec in REGISTRY.items() if spec.exportable]
-
-
-def _c_value(value: Value) -> str:
-    """``value`` as a C literal: doubles in their shortest round-trip form."""
-    if isinstance(value, bool):
-        return "1" if value else "0"
-    if isinstance(value, int):
-        return f"({value})" if value < 0 else str(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, tuple):
-        return "{" + ", ".join(repr(float(v)) for v in value) + "}"
-    if not math.isfinite(value):
-        raise ValueError(f"{value!r} has no C literal here")
-    text = repr(float(value))
-    return f"({text})" if text.startswith("-") else text
-
-
-def _header(name: str, doc: str, defines: dict[str, Value]) -> str:
-    """A C header of ``#define`` lines with an include guard."""
-    guard = name.upper().replace(".", "_")
-    lines = [f"/* {name}: {doc} */", f"#ifndef {guard}", f"#define {guard}", ""]
-    lines += [f"#define {key} {_c_value(value)}" for key, value in defines.items()]
-    return "\n".join([*lines, "", f"#endif /* {guard} */", ""])
-
-
-def _renamed(f: ca.Function, name: str) -> ca.Function:
-    """``f`` under ``name`` with the same instructions: an SX graph is copied as it is, an
-    MX graph (horizons beyond the flat-SX limit) is called from a wrapper."""
-    if f.is_a("SXFunction"):
-        return f.expand(name, {})
-    args = f.mx_in()
-    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
-
-
-def _generate(out: Path, stem: str, name: str, f: ca.Function) -> dict[str, int]:
-    """``stem``.c and ``stem``.h holding ``f`` as the C function ``name``; returns its work
-    sizes (arg, res, iw, w) as the generated header declares them."""
-    gen = ca.CodeGenerator(f"{stem}.c", {"with_header": True})
-    gen.add(_renamed(f, name))
-    gen.generate(str(out) + os.sep)
-    header = (out / f"{stem}.h").read_text(encoding="utf-8")
-    sizes = {}
-    for key in ("ARG", "RES", "IW", "W"):
-        found = re.search(rf"#define {name}_SZ_{key} (\d+)", header)
-        if found is None:
-            raise RuntimeError(f"export: {stem}.h declares no {name}_SZ_{key}")
-        sizes[key] = int(found.group(1))
-    return sizes
-
-
-def _largest(sizes: list[dict[str, int]], prefix: str) -> dict[str, Value]:
-    """``PREFIX_SZ_*``: the work memory that serves every function (at least one entry)."""
-    return {f"{prefix}_SZ_{k}": max(1, *(s[k] for s in sizes)) for k in ("ARG", "RES", "IW", "W")}
 
 
 def check_driver_scenario(scenario: Scenario) -> None:
@@ -143,7 +87,7 @@ def _native(solver: str, problem: Problem) -> NativeController:
 def _library(out: Path, problem: Problem, native: NativeController, solver: str) -> None:
     """The controller library: its generated functions, step logic, weights and config."""
     functions = {**native.functions, "eta_error": problem.eta_error}
-    sizes = [_generate(out, f"mompc_fn_{role}", f"mompc_{role}", f)
+    sizes = [generate(out, f"mompc_fn_{role}", f"mompc_{role}", f)
              for role, f in functions.items()]  # fmt: skip
     shutil.copyfile(native.source, out / "mompc_controller.c")
     shutil.copyfile(native.source.with_suffix(".h"), out / "mompc_controller.h")
@@ -155,13 +99,13 @@ def _library(out: Path, problem: Problem, native: NativeController, solver: str)
         "MOMPC_DT": problem.dt, "MOMPC_LB": tuple(problem.lb), "MOMPC_UB": tuple(problem.ub),
         "MOMPC_LOGISTIC_A": LogisticWeight(1.0).A,
         **{f"MOMPC_{k}": v for k, v in native.constants.items()},
-        **_largest(sizes, "MOMPC"),
+        **largest(sizes, "MOMPC"),
     }  # fmt: skip
     doc = (f"the exported problem (scenario {problem.scenario.name}, N = {problem.N}, "
            f"dt = {problem.dt:g} s; inputs: the vehicle's {problem.nu - 1}, v_s 1/s) and the "
            "settings "
            f"of solver {solver} (docs/solvers.md)")  # fmt: skip
-    atomic_write_text(out / "mompc_config.h", _header("mompc_config.h", doc, defines))
+    atomic_write_text(out / "mompc_config.h", c_header("mompc_config.h", doc, defines))
 
 
 def _driver(out: Path, scenario: Scenario, solver: str, beta: float, steps: int) -> None:
@@ -176,7 +120,7 @@ def _driver(out: Path, scenario: Scenario, solver: str, beta: float, steps: int)
         interval = path.search_interval_expr(x, y)
         assert interval is not None  # check_driver_scenario
         functions["path_interval"] = ca.Function("path_interval", [x, y], list(interval))
-    sizes = [_generate(out, f"sim_fn_{role}", f"sim_{role}", f) for role, f in functions.items()]
+    sizes = [generate(out, f"sim_fn_{role}", f"sim_{role}", f) for role, f in functions.items()]
     limit = scenario.plant.thrust_limit
     defines: dict[str, Value] = {
         "SIM_SOLVER": solver, "SIM_SCENARIO": scenario.name, "SIM_STEPS": steps,
@@ -186,12 +130,12 @@ def _driver(out: Path, scenario: Scenario, solver: str, beta: float, steps: int)
         "SIM_HAS_THRUST_LIMIT": limit is not None,
         "SIM_THRUST_LIMIT": 0.0 if limit is None else float(limit),
         "SIM_PATH_EXACT": exact is not None, "SIM_PATH_GRID": path.search_grid,
-        "SIM_PATH_NEWTON": NEAREST_NEWTON_STEPS, **_largest(sizes, "SIM"),
+        "SIM_PATH_NEWTON": NEAREST_NEWTON_STEPS, **largest(sizes, "SIM"),
     }  # fmt: skip
     doc = (f"the closed loop of scenario {scenario.name} (logistic weight, beta = {beta:g}, "
            f"{steps} steps of {scenario.dt:g} s)")  # fmt: skip
     atomic_write_text(out / "closed_loop_config.h",
-                      _header("closed_loop_config.h", doc, defines))  # fmt: skip
+                      c_header("closed_loop_config.h", doc, defines))  # fmt: skip
     for name in ("closed_loop.c", "Makefile"):
         shutil.copyfile(TEMPLATES / name, out / name)
 

@@ -2,7 +2,7 @@
 
 A Newton direction of the single-shooting objective moves the inputs open loop, and its
 effect on the states grows along the horizon with the model's sensitivity. Its Riccati
-gains (:func:`solvers.pmp_riccati.build_riccati_newton`, ``d_k = K_k dx_k + kff_k`` along
+gains (:func:`solvers.pmp.riccati.build_riccati_newton`, ``d_k = K_k dx_k + kff_k`` along
 the linearised rollout) give the same first-order step as a feedback policy instead, as in
 differential dynamic programming (D. Mayne, "A second-order gradient method for
 determining optimal trajectories of non-linear discrete-time systems", Int. J. Control 3,
@@ -32,8 +32,8 @@ import math
 import casadi as ca
 
 from formulations.graph_memo import per_process
-from solvers.barrier import BarrierModel, barrier_stage_cost, weighted_terminal_cost
-from solvers.pmp_riccati import columns
+from solvers.pmp.barrier import BarrierModel, barrier_stage_cost, weighted_terminal_cost
+from solvers.pmp.riccati import columns
 
 FRACTION_TO_BOUNDARY = 0.995
 """Largest fraction of the distance to a bound that one step may cover (IPOPT's tau_min)."""

@@ -27,7 +27,8 @@ import numpy as np
 import scipy.linalg
 
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.pmp_barrier import PmpNewtonSolver, max_interior_step
+from solvers.pmp.graphs import max_interior_step
+from solvers.pmp.newton import PmpNewtonSolver
 
 
 def gmres(matvec: Any, b: FloatArray, k_max: int) -> tuple[FloatArray, float, int]:
@@ -95,6 +96,8 @@ class PmpCgmresSolver(PmpNewtonSolver):
         "gmres_tol": "dimensionless",
     }
     """Each option's unit (solvers.describe)."""
+    python_functions: ClassVar[bool] = True
+    """The residual, merit and states functions are evaluated here."""
 
     zeta_dt: float = 1.0
     k_max: int = 10

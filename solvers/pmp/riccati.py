@@ -27,8 +27,8 @@ code") and gcc compiles it in seconds at any N. The runtime parameters ``theta``
 path's and the vehicle's coefficients, the desired surge) are an
 input of every kernel and of the step, never constants of the graph. Besides the direction
 ``d = dW`` the step returns the stage gains ``dw_k = K_k dx_k + kff_k``
-(:mod:`solvers.pmp_feedback` uses them) and the costates with the changes the subproblem
-predicts for them (the lifted iteration of :mod:`solvers.pmp_barrier`).
+(:mod:`solvers.pmp.feedback` uses them) and the costates with the changes the subproblem
+predicts for them (the lifted iteration of :mod:`solvers.pmp.newton`).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from __future__ import annotations
 import casadi as ca
 
 from formulations.graph_memo import per_process
-from solvers.barrier import BarrierModel, barrier, barrier_stage_cost, weighted_terminal_cost
+from solvers.pmp.barrier import BarrierModel, barrier, barrier_stage_cost, weighted_terminal_cost
 from solvers.symbolic_linalg import cholesky_solve
 
 

@@ -1,0 +1,1 @@
+"""Python references the suite's C implementations are tested against."""
