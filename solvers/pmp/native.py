@@ -33,8 +33,8 @@ CONTROLLER_SOURCE = HERE / "pmp_controller.c"
 CLOCK_SOURCE = HERE / "clock.c"
 FLAGS = ("-std=c99", "-ffp-contract=off", "-DMOMPC_CLOCK=mompc_monotonic_s", "-lm")
 DENSE_FLAGS = ("-Og",)
-"""Appended for the dense linear algebra: its flat Jacobian graph compiles at -Og (as its
-Python-called library did, docs/solvers.md, "pmp") rather than at -O2."""
+"""Appended for the dense linear algebra: its flat Jacobian graph compiles at -Og rather
+than -O2, as fast a step for less gcc time (:data:`solvers.pmp.graphs.DENSE_OPTIMISATION`)."""
 """gcc's flags beside compile_c_source's ``-O2``: the export's C standard and contraction
 rule (a*b+c rounded twice, as the generated functions' own library computes it)."""
 
