@@ -34,7 +34,7 @@ class NativeController:
         It calls the generated functions as ``mompc_<role>``.
     functions : dict of str to casadi.Function
         Role -> function; each is generated as ``mompc_<role>`` (``mompc_<role>.c`` and
-        ``.h``) with the graph the Python solver compiles, so that both evaluate the same
+        ``.h``) with the graph the suite's solver builds, so that both evaluate the same
         instructions.
     constants : dict of str to float, int, bool or tuple of float
         The solver's settings the step logic is compiled with, written as

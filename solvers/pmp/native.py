@@ -31,6 +31,8 @@ HERE = Path(__file__).resolve().parent
 CONTROLLER_SOURCE = HERE / "pmp_controller.c"
 """The controller's step logic; its API is the header of the same name with ``.h``."""
 CLOCK_SOURCE = HERE / "clock.c"
+DENSE_SOURCE = HERE / "pmp_dense.c"
+"""The dense Newton step, compiled in where the linear algebra is dense."""
 FLAGS = ("-std=c99", "-ffp-contract=off", "-DMOMPC_CLOCK=mompc_monotonic_s", "-lm")
 DENSE_FLAGS = ("-Og",)
 """Appended for the dense linear algebra: its flat Jacobian graph compiles at -Og rather
@@ -89,12 +91,14 @@ def structure(
 
 def _write_sources(out: Path, native: NativeController, problem: Problem) -> list[Path]:
     """The library's C in ``out``: the controller, its header, the generated functions,
-    the config and the clock; returns the files (the cache key's companions)."""
+    the config, the clock (and the dense step); returns the files (the cache key's companions)."""
     sizes = [generate(out, f"mompc_fn_{role}", f"mompc_{role}", f)
              for role, f in native.functions.items()]  # fmt: skip
     shutil.copyfile(native.source, out / "mompc_controller.c")
     shutil.copyfile(native.source.with_suffix(".h"), out / "mompc_controller.h")
     shutil.copyfile(CLOCK_SOURCE, out / "mompc_clock.c")
+    if native.constants.get("DENSE"):
+        shutil.copyfile(DENSE_SOURCE, out / "mompc_dense.c")
     defines: dict[str, Value] = {
         "MOMPC_NX": problem.nx, "MOMPC_NU": problem.nu, "MOMPC_N": problem.N,
         "MOMPC_LB": tuple(problem.lb), "MOMPC_UB": tuple(problem.ub),

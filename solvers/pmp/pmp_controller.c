@@ -17,6 +17,8 @@
  * loop it replaced is the test oracle tests/oracles/pmp_newton.py, which takes the same
  * accept/reject branches.
  *
+ * With MOMPC_DENSE (the suite's dense linear algebra) the iteration is pmp_dense.c's.
+ *
  * With MOMPC_CLOCK defined (the suite's build: a function returning monotonic seconds),
  * a step under a time budget starts another iteration only while the time so far plus
  * its longest iteration fits in MOMPC_BUDGET_USE of the budget (solvers/base.py
@@ -80,7 +82,7 @@ static void strictly_inside(double* U, double fraction) {
 }
 
 /* max_i |F_i| (ub_i - lb_i) / max(1, |phi|), NaN-propagating like numpy's max. */
-static double residual_norm(const double* F, double phi) {
+double mompc_residual_norm(const double* F, double phi) {
     double m = -INFINITY;
     for (int k = 0; k < MOMPC_N; ++k)
         for (int j = 0; j < MOMPC_NU; ++j) {
@@ -91,69 +93,6 @@ static double residual_norm(const double* F, double phi) {
     return m / (fabs(phi) > 1.0 ? fabs(phi) : 1.0);
 }
 
-#if MOMPC_DENSE
-static double width(int i) { return UB[i % MOMPC_NU] - LB[i % MOMPC_NU]; }
-
-/* The largest t <= 1 with u + t d keeping MOMPC_FRACTION_TO_BOUNDARY of every bound gap
- * (NaN-propagating like numpy's min, then Python's min(1.0, x)). */
-static double max_interior_step(const double* u, const double* d) {
-    double m = INFINITY;
-    for (int i = 0; i < NW && !isnan(m); ++i) {
-        const int j = i % MOMPC_NU;
-        const double v = d[i] > 0 ? (UB[j] - u[i]) / d[i]
-                                  : (d[i] < 0 ? (LB[j] - u[i]) / d[i] : INFINITY);
-        if (isnan(v) || v < m) m = v;
-    }
-    const double t = MOMPC_FRACTION_TO_BOUNDARY * m;
-    return t < 1.0 ? t : 1.0;
-}
-
-/* The dense Newton step at u with shift mu: d from (D H D + mu I) D^-1 d = -D F with
- * D = diag(width) by LAPACK's Cholesky (upper), then its step length, size, slope and
- * residual; returns 0 when the matrix is not positive definite. */
-static int dense_iteration(mompc_controller* c, mompc_iterate* it, const double* xi0,
-                           const double* u, double alpha, double mu) {
-    c->arg[0] = xi0;
-    c->arg[1] = u;
-    c->arg[2] = &alpha;
-    c->arg[3] = &GAMMA;
-    c->arg[4] = c->theta;
-    c->res[0] = it->F;
-    c->res[1] = c->H;
-    c->res[2] = &it->phi;
-    mompc_iteration(c->arg, c->res, c->iw, c->w, 0);
-    it->grid = -1;
-    int n = NW, one = 1, info = 0;
-    char upper = 'U';
-    for (int j = 0; j < NW; ++j)
-        for (int i = 0; i < NW; ++i) c->H[i + NW * j] = c->H[i + NW * j] * width(i) * width(j);
-    if (mu != 0.0)
-        for (int i = 0; i < NW; ++i) c->H[i + NW * i] += mu;
-    c->potrf(&upper, &n, c->H, &n, &info);
-    if (info != 0) return 0;
-    for (int i = 0; i < NW; ++i) it->d[i] = -it->F[i] * width(i);
-    c->potrs(&upper, &n, &one, c->H, &n, it->d, &n, &info);
-    double step = -INFINITY;
-    for (int i = 0; i < NW; ++i) {
-        it->d[i] = it->d[i] * width(i);
-        const double v = fabs(it->d[i]) / width(i);
-        if (isnan(v) || isnan(step)) step = NAN;
-        else if (v > step) step = v;
-    }
-    it->step = step;
-    it->t = max_interior_step(u, it->d);
-    it->slope = c->dot(&n, it->F, &one, it->d, &one);
-    it->residual = residual_norm(it->F, it->phi);
-    return 1;
-}
-
-void mompc_set_lapack(mompc_controller* c, mompc_potrf_fn potrf, mompc_potrs_fn potrs,
-                      mompc_dot_fn dot) {
-    c->potrf = potrf;
-    c->potrs = potrs;
-    c->dot = dot;
-}
-#endif
 
 /* One Newton iteration's evaluations at u with regularisation mu and the Hessian's costate
  * estimates lam_h (NULL: the rollout's) into *it; returns 1 when the direction is usable
@@ -164,7 +103,7 @@ static int iteration(mompc_controller* c, mompc_iterate* it, int gauss_newton,
 #if MOMPC_DENSE
     (void)gauss_newton;
     (void)lam_h;
-    return dense_iteration(c, it, xi0, u, alpha, mu);
+    return mompc_dense_iteration(c, it, xi0, u, alpha, mu);
 #else
     generated_fn fn = mompc_iteration;
 #if MOMPC_GAUSS_NEWTON_FALLBACK
@@ -443,7 +382,7 @@ static int iterate_once(mompc_controller* c, progress* p, const double* xi0, dou
     p->states_known = !MOMPC_DENSE; /* the dense step evaluates no states */
     if (p->states_known) memcpy(c->start.states, it->X, sizeof c->start.states);
     p->gn_steps += p->mu == MOMPC_GAUSS_NEWTON_MU;
-    p->res = p->found ? it->residual : residual_norm(it->F, p->phi);
+    p->res = p->found ? it->residual : mompc_residual_norm(it->F, p->phi);
     if (!(isfinite(p->res) && isfinite(p->phi)) || !p->found) {
         p->status = MOMPC_NUMERICAL_ERROR;
         p->reason = !(isfinite(p->res) && isfinite(p->phi)) ? MOMPC_NON_FINITE

@@ -148,7 +148,15 @@ void mompc_set_theta(mompc_controller* c, const double theta[MOMPC_N_THETA]);
 /* The dense step's LAPACK and BLAS routines (required before the first step). */
 void mompc_set_lapack(mompc_controller* c, mompc_potrf_fn potrf, mompc_potrs_fn potrs,
                       mompc_dot_fn dot);
+
+/* Private (pmp_dense.c): the dense Newton iteration at u with shift mu into *it; 1 with a
+ * direction (the matrix positive definite). */
+int mompc_dense_iteration(mompc_controller* c, mompc_iterate* it, const double* xi0,
+                          const double* u, double alpha, double mu);
 #endif
+
+/* Private: max_i |F_i| (ub_i - lb_i) / max(1, |phi|), NaN-propagating like numpy's max. */
+double mompc_residual_norm(const double* F, double phi);
 
 /* One step as mompc_step, from c's start (mompc_start_of: write it to start elsewhere)
  * under options o: a cold start where start.warm is 0; otherwise start.u, shifted by one
