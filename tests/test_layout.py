@@ -112,24 +112,13 @@ def test_every_study_module_is_found_and_its_command_is_the_clis() -> None:
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
 MAX_C_FUNCTION_LINES = 80
-C_FOLDERS = ("solvers/native", "benchmarks/export_templates")
+C_FOLDERS = ("solvers/native", "solvers/pmp", "benchmarks/export_templates")
 
-# What other branches of issue 35 are splitting right now: remove an entry when its branch
-# merges (test_every_size_exclusion_still_applies names the ones that no longer apply).
-LONG_MODULES = {
-    "solvers/pmp_barrier.py",  # pmp-one: the PMP family
-    "solvers/sqp/solver.py",  # sqp-one: the SQP family
-    "solvers/sqp/transcription.py",  # sqp-one
-}
-LONG_FUNCTIONS = {
-    "solvers/sqp/solver.py::_step",  # sqp-one
-    "solvers/sqp/solver.py::_line_search",  # sqp-one
-}
-LONG_C_FUNCTIONS = {
-    "solvers/native/osqp_qp.c::oqp_solve",  # sqp-one
-    "solvers/native/sqp_engine.c::sqp_engine_solve",  # sqp-one
-    "solvers/native/pmp_controller.c::mompc_step",  # pmp-one
-}
+# Exclusions while a module or function is being split on another branch: remove an entry
+# when its branch merges (test_every_size_exclusion_still_applies names the stale ones).
+LONG_MODULES: set[str] = set()
+LONG_FUNCTIONS: set[str] = set()
+LONG_C_FUNCTIONS: set[str] = set()
 
 
 def python_files() -> list[Path]:

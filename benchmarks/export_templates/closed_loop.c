@@ -210,7 +210,7 @@ static void on_failure(struct fallback* fb, const double xi[MOMPC_NX], double ap
                sizeof(double) * MOMPC_NU);
         memcpy(fb->last_good, fallback, sizeof fb->last_good);
     } else {
-        mompc_cold_start_inputs(xi, fallback);
+        mompc_cold_start_inputs(&controller, xi, fallback);
     }
     for (int j = 0; j < MOMPC_NU; ++j) applied[j] = clip(fallback[j], LB[j], UB[j]);
     if (fb->consecutive >= SIM_MAX_CONSECUTIVE_FAILURES) {
