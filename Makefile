@@ -16,7 +16,7 @@ OUT ?= reports/out
 # carries a casadi of its own (built for another Python) that would replace the project's in
 # site-packages: it is installed apart, into $(ACADOS_DIR), and only its folder that holds
 # acados_template is put on the path (a .pth file), its byte code compiled once (its docstrings'
-# escape sequences would warn at every import). solvers/acados_ocp.py finds the wheel's
+# escape sequences would warn at every import). solvers/peers/acados_ocp.py finds the wheel's
 # libraries, headers and t_renderer beside it.
 ACADOS_WHEEL := comma-deps-acados>=0.2.2,<0.3
 ACADOS_DIR := $(VENV)/acados

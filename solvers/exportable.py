@@ -18,9 +18,6 @@ import casadi as ca
 
 from formulations.problem import Problem
 
-NATIVE = Path(__file__).resolve().parent / "native"
-"""Folder of the solvers' hand-written C sources."""
-
 
 @dataclass(frozen=True)
 class NativeController:

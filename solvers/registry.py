@@ -196,7 +196,7 @@ def register(spec: SolverSpec) -> None:
 register(
     SolverSpec(
         "ipopt",
-        "solvers.ipopt_casadi",
+        "solvers.peers.ipopt_casadi",
         "IpoptSolver",
         ("casadi",),
         "CasADi/IPOPT, multiple shooting over the Euler model, exact Hessian",
@@ -300,29 +300,29 @@ register(SolverSpec(
 
 
 register(SolverSpec(
-    "fatrop", "solvers.casadi_nlp", "FatropSolver", ("casadi",),
+    "fatrop", "solvers.peers.casadi_nlp", "FatropSolver", ("casadi",),
     "peer: CasADi/FATROP, structure-exploiting interior point on the stage-ordered NLP",
     peer=True, speed_target_ms=0.5, family="interior-point", accuracy_option="tol",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
 ))  # fmt: skip
 register(SolverSpec(
-    "casadi-sqp", "solvers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
+    "casadi-sqp", "solvers.peers.casadi_nlp", "CasadiSqpSolver", ("casadi",),
     "peer: CasADi's sqpmethod, exact Hessian, qrqp QPs (qp=qpoases, osqp, hpipm)",
-    peer=True, qp_backends="solvers.casadi_nlp:check_casadi_qp",
-    qp_backend_names="solvers.casadi_nlp:describe_casadi_qps", family="sqp",
+    peer=True, qp_backends="solvers.peers.casadi_nlp:check_casadi_qp",
+    qp_backend_names="solvers.peers.casadi_nlp:describe_casadi_qps", family="sqp",
     accuracy_option="tol_du",
     accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),
     **declared("casadi-sqp"),
 ))  # fmt: skip
 register(SolverSpec(
-    "acados-rti", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
+    "acados-rti", "solvers.peers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
     "peer: acados SQP-RTI, Gauss-Newton (NONLINEAR_LS), partial condensing HPIPM",
     {"rti": True, "hessian": "gauss-newton", "name": "acados-rti"},
     peer=True, family="sqp", realtime=True, contract="real-time",
     **declared("acados-rti"),
 ))  # fmt: skip
 register(SolverSpec(
-    "acados-sqp", "solvers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
+    "acados-sqp", "solvers.peers.acados_ocp", "AcadosSolver", ("casadi", "acados_template"),
     "peer: acados SQP, exact Hessian (qpOASES on the condensed QP up to N = 10, HPIPM beyond); "
     "cold and failed solves start with PROJECT",
     {"hessian": "exact", "name": "acados-sqp"},
@@ -331,7 +331,7 @@ register(SolverSpec(
     **declared("acados-sqp"),
 ))  # fmt: skip
 register(SolverSpec(
-    "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
+    "dompc", "solvers.peers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),
     "peer: do-mpc's MPC (discrete Euler model, IPOPT) on the same problem",
     peer=True, family="interior-point",
     accuracy_option="tol", accuracy_sweep=(1e-2, 1e-4, 1e-6, 1e-8, 1e-10),

@@ -16,9 +16,9 @@ from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers import compile_cache
-from solvers.acados_build import build_library
-from solvers.acados_ocp import AcadosSolver
 from solvers.base import Solver, Status
+from solvers.peers.acados_build import build_library
+from solvers.peers.acados_ocp import AcadosSolver
 from solvers.registry import make_solver
 from solvers.sqp.backends import hpipm_backend
 from tests.conftest import experiment_of, paper_with_horizon, seeded_states

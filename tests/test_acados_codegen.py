@@ -14,10 +14,10 @@ pytest.importorskip("acados_template")
 
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
-from solvers import acados_build, acados_codegen, acados_install
-from solvers.acados_build import build_library, build_ocp
-from solvers.acados_ocp import AcadosSolver
 from solvers.compile_cache import CACHE
+from solvers.peers import acados_build, acados_codegen, acados_install
+from solvers.peers.acados_build import build_library, build_ocp
+from solvers.peers.acados_ocp import AcadosSolver
 
 
 def _recipe(problem: Problem, solver: AcadosSolver) -> tuple[str, Any, Path]:

@@ -18,10 +18,10 @@ from formulations.paths import Sinusoid
 from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from formulations.vehicle import VehicleParams
-from solvers import acados_build, acados_ocp
-from solvers.acados_build import build_library
-from solvers.acados_ocp import AcadosSolver
 from solvers.base import Solver, SolveResult, Status
+from solvers.peers import acados_build, acados_ocp
+from solvers.peers.acados_build import build_library
+from solvers.peers.acados_ocp import AcadosSolver
 from solvers.registry import check_solver_name, make_solver
 
 XI0 = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])

@@ -18,7 +18,7 @@ from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from formulations.weights import FixedWeight
 from solvers.base import Solver, Status
-from solvers.casadi_nlp import QRQP_MAX_ITER
+from solvers.peers.casadi_nlp import QRQP_MAX_ITER
 from solvers.registry import make_solver
 from tests.conftest import experiment_of, seeded_states
 from tests.tolerances import (

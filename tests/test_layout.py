@@ -112,7 +112,7 @@ def test_every_study_module_is_found_and_its_command_is_the_clis() -> None:
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
 MAX_C_FUNCTION_LINES = 80
-C_FOLDERS = ("solvers/native", "solvers/pmp", "benchmarks/export_templates")
+C_FOLDERS = ("solvers/sqp/native", "solvers/pmp", "solvers/peers", "benchmarks/export_templates")
 
 # Exclusions while a module or function is being split on another branch: remove an entry
 # when its branch merges (test_every_size_exclusion_still_applies names the stale ones).

@@ -16,8 +16,8 @@ from formulations.paths import Sinusoid
 from formulations.problem import build_problem
 from formulations.scenario import Scenario, load_scenario
 from formulations.vehicle import VehicleParams
-from solvers.casadi_nlp import CasadiSqpSolver, FatropSolver
-from solvers.ipopt_casadi import IpoptSolver
+from solvers.peers.casadi_nlp import CasadiSqpSolver, FatropSolver
+from solvers.peers.ipopt_casadi import IpoptSolver
 from solvers.registry import make_solver
 
 SOLVERS: dict[str, dict[str, Any]] = {

@@ -10,7 +10,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers.base import Solver, Status
-from solvers.ipopt_casadi import IpoptSolver
+from solvers.peers.ipopt_casadi import IpoptSolver
 from solvers.pmp.barrier import barrier_model
 from solvers.pmp.graphs import build_sweep
 from solvers.pmp.newton import PmpNewtonSolver

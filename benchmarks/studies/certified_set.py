@@ -48,7 +48,7 @@ from formulations.problem import Problem, build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import WeightPolicy
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.ipopt_casadi import IpoptSolver
+from solvers.peers.ipopt_casadi import IpoptSolver
 from solvers.registry import reference_solver
 from solvers.warmstart import cold_start, strictly_inside
 

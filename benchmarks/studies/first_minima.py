@@ -41,7 +41,7 @@ from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import Scenario
 from formulations.weights import WeightPolicy
-from solvers.ipopt_casadi import IpoptSolver
+from solvers.peers.ipopt_casadi import IpoptSolver
 
 COLUMNS = ["scenario", "weighting", "alpha", "minimum", "cost", "is_global", "reached",
            "starts", "converged", "saddles", "skipped"]  # fmt: skip

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from solvers.base import BUDGET_USE, CORE_TIME, FloatArray, SolveResult, Status
-from solvers.exportable import NATIVE
+from solvers.sqp import NATIVE
 from solvers.sqp.backends.stage_qp import build_library
 from solvers.sqp.transcription import QpTranscription
 

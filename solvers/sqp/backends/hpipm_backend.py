@@ -33,8 +33,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from solvers.exportable import NATIVE
 from solvers.gcc_compile import compile_c_source
+from solvers.sqp import NATIVE
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.transcription import QpData, QpTranscription
 
@@ -70,7 +70,7 @@ def _link_flags(build: str) -> tuple[str, ...]:
         root = Path(ca.__file__).parent
         return (f"-I{root / 'include'}", f"-L{root}", "-lhpipm", "-lblasfeo",
                 f"-Wl,-rpath,{root}")  # fmt: skip
-    from solvers.acados_install import acados_include, private_libraries
+    from solvers.peers.acados_install import acados_include, private_libraries
 
     libs, include = private_libraries(), acados_include()
     return (f"-I{include / 'hpipm' / 'include'}", f"-I{include / 'blasfeo' / 'include'}",

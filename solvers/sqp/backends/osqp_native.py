@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from solvers.base import FloatArray
-from solvers.exportable import NATIVE
+from solvers.sqp import NATIVE
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.backends.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
 from solvers.sqp.transcription import QpData, QpTranscription

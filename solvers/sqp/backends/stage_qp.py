@@ -17,8 +17,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from solvers.exportable import NATIVE
 from solvers.gcc_compile import compile_c_source
+from solvers.sqp import NATIVE
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.transcription import QpData, QpTranscription
 

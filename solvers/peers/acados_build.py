@@ -1,8 +1,8 @@
 """The acados solver's generated code: the options that decide it
 (:class:`AcadosConfig`) apart from those set on the created solver
 (:class:`AcadosRuntime`), the AcadosOcp transcribed from the problem (the transcription:
-:mod:`solvers.acados_ocp`), and its library built with the step glue
-``native/acados_step.c`` into the suite's compile cache."""
+:mod:`solvers.peers.acados_ocp`), and its library built with the step glue
+``acados_step.c`` (beside it) into the suite's compile cache."""
 
 from __future__ import annotations
 
@@ -19,15 +19,14 @@ import numpy as np
 from formulations.errors import ConfigError
 from formulations.parameters import structure_key
 from formulations.problem import Problem
-from solvers.acados_codegen import generate_unrendered
-from solvers.acados_install import LIBRARIES, environment, private_libraries, quiet, renamed
 from solvers.compile_cache import CACHE, recipe_library, remember_recipe
-from solvers.exportable import NATIVE
 from solvers.gcc_compile import compile_c_source
+from solvers.peers.acados_codegen import generate_unrendered
+from solvers.peers.acados_install import LIBRARIES, environment, private_libraries, quiet, renamed
 
 MODEL = "mompc_acados"
 """The model name of every generated solver (the glue calls its functions by it)."""
-GLUE = NATIVE / "acados_step.c"
+GLUE = Path(__file__).resolve().parent / "acados_step.c"
 QP_SOLVERS = ("PARTIAL_CONDENSING_HPIPM", "FULL_CONDENSING_HPIPM", "FULL_CONDENSING_QPOASES")
 REGULARIZATIONS = ("NO_REGULARIZE", "MIRROR", "PROJECT", "PROJECT_REDUC_HESS", "CONVEXIFY")
 HPIPM_MODES = ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST")
@@ -174,7 +173,7 @@ def build_library(problem: Problem, config: AcadosConfig, folded: AcadosRuntime 
                   ) -> Path:  # fmt: skip
     """The generated solver with the step glue as a shared library (cached; one built
     before is found by its recipe, without rendering acados's templates again:
-    :mod:`solvers.acados_codegen`). The code
+    :mod:`solvers.peers.acados_codegen`). The code
     depends on the problem's structure only (``problem.parametric``, horizon, bounds, the
     state's size), never on ``theta``; ``folded`` writes runtime options into it too (the
     tests' reference: the same solver with its options generated, not set)."""

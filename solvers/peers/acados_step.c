@@ -1,6 +1,6 @@
 /* One controller step of an acados OCP solver in one C call: the measured state, the stage
  * parameters and the primal-dual initial guess in, the solution and acados's own statistics
- * out. Built by solvers/acados_ocp.py with gcc together with the solver that acados_template
+ * out. Built by solvers/peers/acados_ocp.py with gcc together with the solver that acados_template
  * generated for this problem (model name mompc_acados), and called through ctypes: the
  * per-stage set/get of acados's Python interface (a ctypes call each) happen here, in C.
  *

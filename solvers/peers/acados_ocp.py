@@ -23,13 +23,14 @@ The OCP is transcribed from :mod:`formulations.problem`'s CasADi functions, neve
 - the input boxes are the problem's; the initial state (``z_0`` included, set to the first
   input's ``v_s`` guess: it enters nothing) is fixed by a bound.
 
-The code that acados_template generates, with ``native/acados_step.c`` (one controller step
-in one C call), is built with gcc into the suite's compile cache (:mod:`solvers.acados_build`).
+The code that acados_template generates, with ``acados_step.c`` beside this module (one
+controller step in one C call), is built with gcc into the suite's compile cache
+(:mod:`solvers.peers.acados_build`).
 The options that acados reads at every solve (:class:`AcadosRuntime`: the tolerances, the
 line search, the Levenberg-Marquardt term, the QP warm start) and the partial condensing
 horizon (the solver is made again for it) are set on the created solver, not generated: one
 library per problem structure, horizon and :class:`AcadosConfig` serves every value.
-The wheel's shared libraries are loaded from a private copy (:mod:`solvers.acados_install`).
+The wheel's shared libraries are loaded from a private copy (:mod:`solvers.peers.acados_install`).
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ import numpy as np
 from formulations.errors import ConfigError
 from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
-from solvers.acados_build import (
+from solvers.base import FloatArray, SolveResult, Status
+from solvers.peers.acados_build import (
     GLOBALIZATIONS,
     HPIPM_MODES,
     QP_SOLVERS,
@@ -56,7 +58,6 @@ from solvers.acados_build import (
     build_library,
     runtime_options,
 )
-from solvers.base import FloatArray, SolveResult, Status
 from solvers.warmstart import initial_trajectory, within_bounds
 
 NSTATS = 8

@@ -37,7 +37,7 @@ import numpy as np
 
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
-from solvers.ipopt_casadi import IPOPT_STATUS
+from solvers.peers.ipopt_casadi import IPOPT_STATUS
 from solvers.warmstart import initial_trajectory
 
 

@@ -30,8 +30,8 @@ from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, SolveResult, Status
 from solvers.compiled import compiled_nlpsol_located
-from solvers.ipopt_casadi import IPOPT_STATUS, core_time
 from solvers.multiple_shooting import Duals, MultipleShootingNlp
+from solvers.peers.ipopt_casadi import IPOPT_STATUS, core_time
 from solvers.warmstart import initial_trajectory, within_bounds
 
 CASADI_QP_SOLVERS = ("qrqp", "osqp", "qpoases", "hpipm")
