@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig
-from benchmarks.harness.suite import Task, _row_base
+from benchmarks.harness.run_task import Task, row_base
 from benchmarks.policies.spec import PolicySpec, fixed, logistic
 
 CASES = {
@@ -54,7 +54,7 @@ def test_a_case_s_identity_and_key_are_as_before(name: str) -> None:
 @pytest.mark.parametrize("name", list(COLUMNS))
 def test_a_case_s_stored_columns_are_as_before(name: str) -> None:
     label, kind, params = COLUMNS[name]
-    row: dict[str, Any] = _row_base(Task(CASES[name][0], "h", {"commit": "c"}))
+    row: dict[str, Any] = row_base(Task(CASES[name][0], "h", {"commit": "c"}))
     assert (row["solver_label"], row["policy"]) == (label, kind)
     for option in ("alpha", "beta", "eps", "slack"):
         value = row[option]
