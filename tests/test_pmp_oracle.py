@@ -17,6 +17,7 @@ from solvers.base import CORE_TIME, Status
 from solvers.pmp.native import CONTROLLER_SOURCE, STRUCTS
 from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
+from tests.conftest import experiment_of
 from tests.oracles.pmp_newton import python_twin
 
 STEPS = 12
@@ -30,7 +31,9 @@ def _pair(problem: Problem, name: str, **options: object
 
 
 def _loop(problem: Problem, solver: PmpNewtonSolver) -> RunLog:
-    return run_closed_loop(problem, solver, LogisticWeight(1.0), steps=STEPS)
+    return run_closed_loop(
+        problem, experiment_of(problem), solver, LogisticWeight(1.0), steps=STEPS
+    )
 
 
 @pytest.mark.parametrize(
@@ -51,7 +54,7 @@ def test_a_solve_reports_what_the_python_solve_did(paper: Problem) -> None:
     """Cold, warm (shifted and not), and from a foreign warm start: the same inputs,
     states, objective, status, message, iterations, info and carried warm start."""
     c, py = _pair(paper, "pmp")
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     first = c.solve(xi0, 0.5)
     foreign = type(first)(first.x, first.states, first.fun, first.status, first.nit)
     for args in ((xi0, 0.5), (first.states[1], 0.5, first), (xi0, 0.7, first, False),
@@ -73,7 +76,7 @@ def test_a_time_budget_stops_at_the_last_accepted_iterate(paper: Problem) -> Non
     returns it with status DEADLINE; without one it converges in more."""
     solver = make_solver("pmp", paper)
     assert isinstance(solver, PmpNewtonSolver)
-    xi0 = np.array(paper.scenario.initial_state)
+    xi0 = np.array(paper.spec.start)
     free = solver.solve(xi0, 0.5)
     solver.set_time_budget(1e-7)
     bounded = solver.solve(xi0, 0.5)
