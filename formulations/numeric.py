@@ -52,3 +52,12 @@ class BufferedFunction:
             buf[:] = np.ravel(arg, order="F") if ndim > 1 else arg
         self._eval()
         return self.outputs
+
+
+def called(f: ca.Function) -> ca.Function:
+    """``f`` (an SX function) as a call node of the graphs it is called in, not inlined: the
+    instructions of ``f`` itself, where inlining would let CasADi simplify them into others
+    (not always to the same bits)."""
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    return ca.Function(f.name(), args, f.call(args), f.name_in(), f.name_out(),
+                       {"never_inline": True})  # fmt: skip

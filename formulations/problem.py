@@ -25,7 +25,7 @@ squared residuals, which the Gauss-Newton solvers exploit through :attr:`Problem
 from __future__ import annotations
 
 import dataclasses
-import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from formulations.graph_memo import per_process
 from formulations.manifold import desired_path_speed, feedforward_thrust, manifold_state
 from formulations.matrix_vehicle import MatrixVehicle
+from formulations.measured import wrap_heading_function
 from formulations.numeric import BufferedFunction
 from formulations.parameters import (
     STRUCTURE_FIELDS,
@@ -178,12 +179,20 @@ class Problem(ProblemFunctions):
         out: FloatArray = self._buffered("eta_error")(np.asarray(xi, float))[0].copy()
         return out
 
+    def measured_function(self, key: str, build: Callable[[ca.Function], ca.Function]
+                          ) -> BufferedFunction:  # fmt: skip
+        """``build(eta_error)`` (:mod:`formulations.measured`) on numpy buffers, made on
+        first use and kept under ``key``."""
+        cache: dict[str, BufferedFunction] = self.__dict__.setdefault("_measured", {})
+        if key not in cache:
+            cache[key] = BufferedFunction(build(self.eta_error))
+        return cache[key]
+
     def wrap_heading(self, xi: FloatArray) -> FloatArray:
-        """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]."""
-        out = np.array(xi, dtype=float)
-        delta = float(self._buffered("eta_error")(out)[0][2])
-        wrapped = delta - 2.0 * math.pi * math.ceil((delta - math.pi) / (2.0 * math.pi))
-        out[2] += wrapped - delta
+        """Shift the measured ``psi`` by 2 pi k so that ``psi - p_psi(s)`` is in (-pi, pi]
+        (:func:`formulations.measured.wrap_heading_function`)."""
+        wrap = self.measured_function("wrap_heading", wrap_heading_function)
+        out: FloatArray = wrap(np.asarray(xi, dtype=float))[0].copy()
         return out
 
     def evaluate(

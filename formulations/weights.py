@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from formulations.errors import ConfigError
+from formulations.measured import logistic_weight_function
+from formulations.numeric import BufferedFunction
 from formulations.problem import Problem
 
 
@@ -45,8 +48,9 @@ class FixedWeight:
 class LogisticWeight:
     """Paper eq. (18): ``alpha = 1 / (1 + exp(-beta Er))``, ``Er = |eta - eta_p(s)|_A``.
 
-    ``eta = [x, y, psi]`` with the heading difference wrapped to (-pi, pi], evaluated at the
+    ``eta = [x, y, psi]`` with the heading difference wrapped to [-pi, pi], evaluated at the
     controller's own path parameter s. ``A`` holds the diagonal of the weighting matrix.
+    Evaluated by :func:`formulations.measured.logistic_weight_function`.
     """
 
     beta: float
@@ -59,11 +63,11 @@ class LogisticWeight:
         if len(self.A) != 3 or any(not (math.isfinite(a) and a > 0) for a in self.A):
             raise ConfigError(f"A: expected 3 positive finite numbers, got {self.A!r}")
 
-    def error(self, problem: Problem, xi: NDArray[np.float64]) -> float:
-        """The path-convergence indicator Er (dimensionless mix of m and rad)."""
-        e = problem.pose_error(xi)
-        e[2] = math.remainder(e[2], 2.0 * math.pi)
-        return float(np.sqrt(np.sum(np.asarray(self.A) * e**2)))
+    def function(self, problem: Problem) -> BufferedFunction:
+        """``(xi, beta) -> alpha`` of this policy's ``A`` on ``problem``
+        (:func:`formulations.measured.logistic_weight_function`), on numpy buffers."""
+        return problem.measured_function(f"logistic_weight{self.A!r}",
+                                         partial(logistic_weight_function, A=self.A))  # fmt: skip
 
     def alpha(self, problem: Problem, xi: NDArray[np.float64]) -> float:
-        return 1.0 / (1.0 + math.exp(-self.beta * self.error(problem, xi)))
+        return float(self.function(problem)(np.asarray(xi, dtype=float), float(self.beta))[0][0])

@@ -19,10 +19,12 @@ from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig, run_case
 from benchmarks.harness.io import write_json
 from benchmarks.harness.scores import path_distance
 from benchmarks.policies.spec import logistic
+from formulations.problem import build_problem
 from formulations.scenario import load_scenario
+from formulations.weights import LogisticWeight
 from reports.render import export_timing_table
 from solvers.registry import REGISTRY, solver_instance
-from tests.tolerances import EXPORT_PATH_ERROR_ABS, EXPORT_TRAJECTORY_ABS
+from tests.tolerances import EXPORT_TRAJECTORY_ABS
 
 ROOT = Path(__file__).resolve().parents[1]
 STATES = ["x", "y", "psi", "u", "v", "r", "s"]
@@ -42,8 +44,8 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("solver", ["pmp-rt", "pmp"])
 def test_exported_closed_loop_equals_the_python_one(tmp_path: Path, solver: str) -> None:
     """export, ``make -C DIR``, ``DIR/closed_loop``: its steps.csv has the columns of
-    ``run`` and the trajectory of ``run --solver SOLVER`` (paper, beta = 1); its path
-    error is the scorer's."""
+    ``run`` and the trajectory of ``run --solver SOLVER`` (paper, beta = 1); its weight
+    and path error are the Python functions' to the last bit."""
     out = tmp_path / solver
     done = cli("export", "--solver", solver, "--out", str(out))
     assert done.returncode == 0, done.stderr
@@ -62,11 +64,40 @@ def test_exported_closed_loop_equals_the_python_one(tmp_path: Path, solver: str)
                                atol=EXPORT_TRAJECTORY_ABS)  # fmt: skip
     assert list(c.status.fillna("")) == list(py.status.fillna(""))
     assert list(c.iterations.dropna()) == list(py.iterations.dropna())
-    np.testing.assert_allclose(c.alpha.dropna(), py.alpha.dropna(), rtol=0, atol=1e-9)
-    error, _ = path_distance(load_scenario("paper").path, c[["x", "y"]].to_numpy())
-    assert np.max(np.abs(error - c.path_error.to_numpy())) <= EXPORT_PATH_ERROR_ABS
+    # the generated weight and path distance on the C run's own states: the Python
+    # functions' bits (the same CasADi instructions, libm, no fused multiply-add)
+    problem = build_problem(load_scenario("paper"))
+    states = c[STATES].to_numpy()
+    alpha = [LogisticWeight(1.0).alpha(problem, problem.wrap_heading(x)) for x in states[:-1]]
+    np.testing.assert_array_equal(c.alpha.to_numpy()[:-1], alpha)
+    error, _ = path_distance(load_scenario("paper").path, states[:, :2])
+    np.testing.assert_array_equal(c.path_error.to_numpy(), error)
     times = c.solve_time_s.to_numpy()[:-1]
     assert np.all(np.isfinite(times)) and np.all(times > 0)
+
+
+@needs_gcc
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["figure-eight", "circle-centre", "line"])
+def test_generated_weight_and_distance_on_other_paths(tmp_path: Path, scenario: str) -> None:
+    """On the figure-eight (the grid search), the circle (its closed form) and the line,
+    the exported weight and path error equal the Python functions' on the C run's states
+    to the last bit."""
+    out = tmp_path / scenario
+    done = cli("export", "--solver", "pmp-rt", "--scenario", scenario, "--steps", "5",
+               "--out", str(out))  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    build = subprocess.run(["make", "-C", str(out), "-j2"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    subprocess.run([str(out / "closed_loop")], capture_output=True, timeout=60)
+    c = pd.read_csv(out / "steps.csv")
+    definition = load_scenario(scenario)
+    problem = build_problem(definition)
+    states = c[STATES].to_numpy()
+    alpha = [LogisticWeight(1.0).alpha(problem, problem.wrap_heading(x)) for x in states[:-1]]
+    np.testing.assert_array_equal(c.alpha.to_numpy()[:-1], alpha)
+    error, _ = path_distance(definition.path, states[:, :2])
+    np.testing.assert_array_equal(c.path_error.to_numpy(), error)
 
 
 def test_the_library_is_self_contained(tmp_path: Path) -> None:

@@ -53,9 +53,6 @@ LEX_J2_REL = 2e-3
 # order and the CasADi functions are generated from the same graphs (measured: 0, equal
 # bit for bit, pmp and pmp-rt on the paper scenario).
 EXPORT_TRAJECTORY_ABS = 1e-6
-# The C driver's path error against benchmarks/harness/scores.py on the same states, m (measured
-# 1e-16: the same grid and Newton steps; only numpy's and libm's sin may differ by an ulp).
-EXPORT_PATH_ERROR_ABS = 1e-9
 # An exact QP solution (the Riccati active set, once its working set is the active set):
 # KKT residuals (stationarity relative to the largest range-scaled gradient entry, rows
 # and boxes in m and range fractions, wrong-signed multipliers) at round-off.

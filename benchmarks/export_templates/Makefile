@@ -5,8 +5,9 @@
 #   ./closed_loop             runs the scenario's closed loop, writes ./steps.csv
 #   make CC=arm-none-eabi-gcc CFLAGS="-O2 -mcpu=cortex-m7 ..." libmompc.a   (a target)
 #
-# The library is mompc_controller.c, mompc_weights.c and the CasADi-generated mompc_fn_*.c;
-# the driver adds closed_loop.c and the generated plant and path functions sim_fn_*.c.
+# The library is mompc_controller.c and the CasADi-generated mompc_fn_*.c (the solver's
+# functions, the heading re-wrap and the logistic weight); the driver adds closed_loop.c
+# and the generated plant and path distance sim_fn_*.c.
 # -ffp-contract=off keeps a*b+c as two roundings (no fused multiply-add), as the suite's
 # Python-called controller computes it: the trajectories then agree to round-off.
 CC = gcc
@@ -15,7 +16,7 @@ WARNINGS = -Wall -Wextra
 LDLIBS = -lm
 AR = ar
 
-LIB_SRC = mompc_controller.c mompc_weights.c $(sort $(wildcard mompc_fn_*.c))
+LIB_SRC = mompc_controller.c $(sort $(wildcard mompc_fn_*.c))
 SIM_SRC = closed_loop.c $(sort $(wildcard sim_fn_*.c))
 HEADERS = $(wildcard *.h)
 

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from benchmarks.harness.closed_loop import RunLog
+from formulations.nearest import NEAREST_NEWTON_STEPS, nearest_function
 from formulations.paths import Path
 from formulations.problem import Problem
 from formulations.scenario import Scenario
@@ -29,8 +30,6 @@ MIN_PATH_PROGRESS = 0.1
 """The least :func:`path_progress` of a successful run: moving along the path at a tenth
 of the desired speed (a run that converges and then stands still on the path scores 0;
 the slowest weighting of the default study, stabilizing beta = 10 on paper, 0.12)."""
-NEAREST_NEWTON_STEPS = 12
-"""Newton refinements of the nearest path point after the grid bracket."""
 INPUT_NAMES = ("Fu", "Fv", "Fr", "vs")
 """The input slots as the scores and traces name them: the vehicle's force inputs in order
 (the Falcon's ``[F_u (N), F_v (N), F_r (N m)]``, a matrix vehicle's own ``f_1 .. f_k``; a
@@ -92,10 +91,9 @@ def path_distance(
 ) -> tuple[FloatArray, FloatArray]:
     """Distance (m) from each point of ``xy`` (M, 2) to the path, and the nearest s.
 
-    The path's closed form where it has one (:meth:`Path.nearest_exact`); otherwise bracket
-    on a uniform grid of ``grid`` points (default: the path's ``search_grid``) over its
-    per-point search interval, then refine by Newton on ``d/ds |p(s) - q|^2 / 2 = 0``,
-    keeping a step only when it lowers the distance and stays inside the interval.
+    The path's closed form where it has one (:meth:`Path.nearest_exact`); otherwise
+    :func:`formulations.nearest.nearest_function` (a grid of ``grid`` points, default the
+    path's ``search_grid``, then ``newton`` Newton steps) over each point's search interval.
     """
     xy = np.atleast_2d(np.asarray(xy, dtype=float))
     if grid is None:
@@ -104,26 +102,9 @@ def path_distance(
             return exact
         grid = path.search_grid
     lo, hi = path.search_interval(xy)
-    frac = np.linspace(0.0, 1.0, grid)
-    s_grid = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
-    p = np.asarray(path.geometry(s_grid.reshape(1, -1))[0]).reshape(2, *s_grid.shape)
-    d2 = (p[0] - xy[:, 0:1]) ** 2 + (p[1] - xy[:, 1:2]) ** 2
-    best = np.argmin(d2, axis=1)
-    s = s_grid[np.arange(len(xy)), best]
-    dist2 = d2[np.arange(len(xy)), best]
-    for _ in range(newton):
-        pos, dp, ddp = (np.asarray(a).reshape(2, -1) for a in path.geometry(s.reshape(1, -1)))
-        diff = pos - xy.T
-        grad = np.sum(diff * dp, axis=0)
-        curv = np.sum(dp * dp, axis=0) + np.sum(diff * ddp, axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            trial = np.clip(np.where(curv > 0, s - grad / curv, s), lo, hi)
-        tp = np.asarray(path.geometry(trial.reshape(1, -1))[0]).reshape(2, -1)
-        trial_d2 = np.sum((tp - xy.T) ** 2, axis=0)
-        better = trial_d2 < dist2
-        s = np.where(better, trial, s)
-        dist2 = np.where(better, trial_d2, dist2)
-    return np.sqrt(dist2), s
+    rows = (xy[:, 0], xy[:, 1], lo, hi)
+    distance, s = nearest_function(path, grid, newton)(*(np.reshape(r, (1, -1)) for r in rows))
+    return np.asarray(distance).reshape(-1), np.asarray(s).reshape(-1)
 
 
 def convergence_index(error: FloatArray, radius: float = CONVERGENCE_RADIUS_M) -> int | None:

@@ -11,8 +11,9 @@
  * scenario's numbers (path and vehicle coefficients, desired surge, feed-forward switch)
  * passed to them as the runtime parameters MOMPC_THETA of mompc_config.h; the step
  * logic around them (mompc_controller.c) is the implementation of PmpNewtonSolver.solve
- * (solvers/pmp/newton.py). Sizes, bounds and settings of the exported problem are in mompc_config.h; the
- * heading wrap and the logistic weight are in mompc_weights.h.
+ * (solvers/pmp/newton.py). Sizes, bounds and settings of the exported problem are in
+ * mompc_config.h; the heading wrap and the logistic weight are the generated
+ * mompc_fn_wrap_heading.h and mompc_fn_logistic_weight.h (formulations/measured.py).
  *
  * Units: state xi = [x (m), y (m), psi (rad), u (m/s), v (m/s), r (rad/s), s (m)], the
  * controller's own path parameter s included; input w = [F_u (N), F_v (N), F_r (N m),
