@@ -19,17 +19,21 @@ NEAREST_NEWTON_STEPS = 12
 
 def nearest_function(path: Path, grid: int, newton: int = NEAREST_NEWTON_STEPS) -> ca.Function:
     """``(x, y, lo, hi) -> (distance (m), s)``: the nearest point of ``path`` to ``(x, y)``
-    (m) with s in ``[lo, hi]``, made on first use per (grid, newton) and kept on the path.
+    (m) with s in ``[lo, hi]``, made on first use per equal path, grid and newton and kept
+    for the process (a run's scenario builds its path anew).
 
     The nearest of ``grid`` uniformly spaced s over ``[lo, hi]`` (numpy's ``linspace(0, 1,
     grid)``, the first of equal distances), then ``newton`` Newton steps on
     ``d/ds |p(s) - q|^2 / 2 = 0`` (the plain step where the curvature term is not positive),
     each clipped to ``[lo, hi]`` and kept only when it lowers the distance.
     """
-    cache: dict[tuple[int, int], ca.Function] = path.__dict__.setdefault("_nearest", {})
-    if (grid, newton) not in cache:
-        cache[(grid, newton)] = _build(path, grid, newton)
-    return cache[(grid, newton)]
+    key = (path, grid, newton)
+    if key not in _BUILT:
+        _BUILT[key] = _build(path, grid, newton)
+    return _BUILT[key]
+
+
+_BUILT: dict[tuple[Path, int, int], ca.Function] = {}
 
 
 def _build(path: Path, grid: int, newton: int) -> ca.Function:
