@@ -348,16 +348,30 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     return context
 
 
-def render_report(root: Path) -> tuple[Path, Path]:
-    """Write ``root``/report.md and ``root``/report.html; returns their paths."""
-    context = report_context(root)
+@cache
+def environments() -> tuple[Environment, Environment]:
+    """The reports' one Jinja set-up over reports/templates: (Markdown, HTML); Markdown
+    as written, with the ``slug`` filter (:func:`markdown_anchor`), HTML autoescaped."""
     md_env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=False,
                          keep_trailing_newline=True)  # fmt: skip
     md_env.filters["slug"] = markdown_anchor
     # autoescape every HTML template (".html.j2" would escape select_autoescape's check)
     html_env = Environment(loader=FileSystemLoader(TEMPLATES),
                            autoescape=select_autoescape(default=True))  # fmt: skip
+    return md_env, html_env
+
+
+def write_documents(root: Path, stem: str, context: dict[str, Any]) -> tuple[Path, Path]:
+    """Render templates ``stem``.md.j2 and ``stem``.html.j2 with ``context`` into
+    ``root``/report.md and ``root``/report.html; returns their paths."""
+    md_env, html_env = environments()
     md_path, html_path = root / "report.md", root / "report.html"
-    atomic_write_text(md_path, md_env.get_template("report.md.j2").render(**context))
-    atomic_write_text(html_path, html_env.get_template("report.html.j2").render(**context))
+    atomic_write_text(md_path, md_env.get_template(f"{stem}.md.j2").render(**context))
+    atomic_write_text(html_path, html_env.get_template(f"{stem}.html.j2").render(**context))
     return md_path, html_path
+
+
+def render_report(root: Path) -> tuple[Path, Path]:
+    """Write ``root``/report.md and ``root``/report.html for the suite's results in
+    ``root``; returns their paths."""
+    return write_documents(root, "report", report_context(root))

@@ -1,6 +1,8 @@
 """The report of one run's folder (``python -m benchmarks run --out DIR``): its outcome,
-scores and figures (the paper's Fig. 1-4 and the path error) from summary.json and
-steps.csv, written as DIR/report.md and DIR/report.html. Never runs a solver."""
+scores and figures (the paper's Fig. 1-4 and the path error) from the folder's one-row
+store (:mod:`benchmarks.harness.run_folder`), written as DIR/report.md and DIR/report.html
+through the reports' one Jinja set-up (:func:`reports.render.write_documents`). Never runs
+a solver."""
 
 from __future__ import annotations
 
@@ -9,58 +11,32 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
-from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from benchmarks.harness.io import atomic_write_text
+from benchmarks.harness.run_folder import load_run_dir
 from benchmarks.harness.score_catalogue import SCORES
-from benchmarks.harness.store import StoreError, results_path
 from benchmarks.policies.kinds import POLICY_PARAMETERS
-from formulations.errors import ConfigError
-from formulations.scenario import (
-    Scenario,
-    load_scenario,
-    scenario_from_mapping,
-    scenario_to_mapping,
-)
+from formulations.scenario import Scenario, scenario_to_mapping
 from reports import figures
-from reports.render import TEMPLATES, _image_data
+from reports.common import fmt, table
+from reports.render import _image_data, write_documents
 
 SCORE_ROWS = [(s.name, s.label(), s.format) for s in SCORES]
 """The single-run report's score table: the whole catalogue, in its order."""
 
 
-def is_run_dir(root: Path) -> bool:
-    """A folder written by ``run`` (summary.json and steps.csv, no suite table)."""
-    return ((root / "summary.json").is_file() and (root / "steps.csv").is_file()
-            and not results_path(root).is_file())  # fmt: skip
+def _cell(value: Any, pattern: str) -> str:
+    """A score's cell: ``yes``/``no`` for a flag, else :func:`reports.common.fmt`."""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    return fmt(value.item() if isinstance(value, np.generic) else value, pattern)
 
 
-def _fmt(value: Any, pattern: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    return pattern.format(value) if not isinstance(value, bool) else ("yes" if value else "no")
-
-
-def _summary(root: Path) -> dict[str, Any]:
-    try:
-        summary = json.loads((root / "summary.json").read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise StoreError(f"{root / 'summary.json'}: not a run's summary ({exc})") from None
-    if not isinstance(summary, dict) or "scenario" not in summary or "status" not in summary:
-        raise StoreError(f"{root / 'summary.json'}: not a run's summary (no scenario, status)")
-    return summary
-
-
-def _scenario(summary: dict[str, Any]) -> Scenario:
-    """The run's resolved scenario (kept in its summary), else the named one."""
-    resolved = summary.get("scenario_resolved")
-    try:
-        if isinstance(resolved, dict):
-            return scenario_from_mapping(resolved)
-        return load_scenario(str(summary["scenario"]))
-    except ConfigError as exc:
-        raise StoreError(f"summary.json: its scenario cannot be rebuilt ({exc})") from None
+def score_table(row: pd.Series) -> dict[str, Any]:
+    """Every score of the catalogue with the run's value (``-`` where it has none)."""
+    rows = [[title, _cell(row.get(key), pattern)] for key, title, pattern in SCORE_ROWS]
+    return table("Outcome and scores", ["score", "value"], rows, "scores")
 
 
 def _flat(doc: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -98,35 +74,42 @@ def scenario_rows(scenario: Scenario) -> list[list[str]]:
     return rows
 
 
-def run_label(summary: dict[str, Any]) -> str:
+def run_label(row: pd.Series) -> str:
     """``ipopt, logistic beta = 1, paper``: solver, weighting and scenario of the run."""
-    options = ", ".join(f"{k} = {summary[k]:g}" for k in POLICY_PARAMETERS
-                        if isinstance(summary.get(k), (int, float)))  # fmt: skip
-    return f"{summary.get('solver', '?')}, {summary.get('policy', '?')} {options}, " \
-           f"{summary['scenario']}"  # fmt: skip
+    options = ", ".join(f"{k} = {float(row[k]):g}" for k in POLICY_PARAMETERS
+                        if _number(row.get(k)))  # fmt: skip
+    return f"{row['solver']}, {row['policy']} {options}, {row['scenario']}"
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, (bool, np.bool_)) \
+        and math.isfinite(float(value))  # fmt: skip
+
+
+def _settings(row: pd.Series) -> list[list[str]]:
+    """The solver's resolved settings (the row keeps them as JSON)."""
+    text = row.get("solver_settings")
+    settings = json.loads(text) if isinstance(text, str) else {}
+    return [[str(k), str(v)] for k, v in sorted(settings.items())]
 
 
 def render_run_report(root: Path) -> tuple[Path, Path]:
     """Write ``root``/report.md and ``root``/report.html for the run in ``root``."""
-    summary = _summary(root)
-    steps = pd.read_csv(root / "steps.csv")
-    scenario = _scenario(summary)
-    label = run_label(summary)
-    made = figures.run_figures(steps, scenario, label, root / "figures")
+    row, trace, scenario = load_run_dir(root)
+    label = run_label(row)
+    made = figures.run_figures(trace, scenario, label, root / "figures")
     context = {
         "label": label,
-        "scores": [[title, _fmt(summary.get(key), pattern)] for key, title, pattern in SCORE_ROWS],
-        "scenario": scenario_rows(scenario),
-        "settings": sorted((str(k), str(v)) for k, v in summary.get("solver_settings", {}).items()),
+        "scores": score_table(row),
+        "scenario": table(
+            "Scenario, resolved",
+            ["key", "value", "the paper's"],
+            scenario_rows(scenario),
+            "scenario",
+        ),
+        "settings": table("Solver settings", ["setting", "value"], _settings(row), "settings"),
         "figures": [
             {"title": t, "file": str(p.relative_to(root)), "data": _image_data(p)} for t, p in made
         ],
     }
-    md_env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=False,
-                         keep_trailing_newline=True)  # fmt: skip
-    html_env = Environment(loader=FileSystemLoader(TEMPLATES),
-                           autoescape=select_autoescape(default=True))  # fmt: skip
-    md_path, html_path = root / "report.md", root / "report.html"
-    atomic_write_text(md_path, md_env.get_template("run_report.md.j2").render(**context))
-    atomic_write_text(html_path, html_env.get_template("run_report.html.j2").render(**context))
-    return md_path, html_path
+    return write_documents(root, "run_report", context)

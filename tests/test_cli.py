@@ -12,12 +12,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import tomllib
 
 from benchmarks.cli.main import COMMANDS, main
-from benchmarks.harness.cases import STEP_COLUMNS
+from benchmarks.harness.score_catalogue import DETERMINISTIC, SCORES
+from benchmarks.harness.store import load_results, load_trace, stored_scenario
+from benchmarks.harness.trace import STEP_COLUMNS, TRACE_COLUMNS
 from formulations.scenario import (
     NAMED_SCENARIOS,
     load_scenario,
@@ -165,12 +168,90 @@ def test_every_output_field_is_documented(outputs: tuple[Path, Path]) -> None:
     assert not missing, f"not in docs/outputs.md: {missing}"
 
 
+def test_run_stores_the_row_and_trace_a_suite_stores(outputs: tuple[Path, Path]) -> None:
+    """``run`` and a suite of the same case store one record: the same hash, every
+    column equal but those the machine's clock decides, the same trace but its solve
+    times; summary.json and steps.csv are that record's."""
+    run_dir, suite_dir = outputs
+    mine, theirs = load_results(run_dir), load_results(suite_dir)
+    assert len(mine) == len(theirs) == 1 and set(mine.columns) == set(theirs.columns)
+    a, b = mine.iloc[0], theirs.iloc[0]
+    assert a["hash"] == b["hash"] and a["key"] == "pmp/logistic(beta=1)/paper"
+    for name in DETERMINISTIC:
+        assert a[name] == b[name] or (pd.isna(a[name]) and pd.isna(b[name])), name
+    clock = {s.name for s in SCORES if s.kind == "timing"} | {"setup_s", "wall_s"}
+    differ = {c for c in mine.columns if not (a[c] == b[c] or (pd.isna(a[c]) and pd.isna(b[c])))}
+    assert {c for c in differ if not c.endswith("_median_ms")} <= clock, differ
+    trace = load_trace(run_dir, str(a["hash"]))
+    assert trace is not None and list(trace.columns) == TRACE_COLUMNS
+    other = load_trace(suite_dir, str(b["hash"]))
+    assert other is not None
+    pd.testing.assert_frame_equal(trace.drop(columns="solve_time_s"),
+                                  other.drop(columns="solve_time_s"))  # fmt: skip
+    assert (trace.solve_time_s.iloc[:-1] > 0).all()
+    steps = pd.read_csv(run_dir / "steps.csv")
+    numbers = [c for c in STEP_COLUMNS if c != "status"]
+    np.testing.assert_allclose(steps[numbers].to_numpy(float), trace[numbers].to_numpy(float),
+                               rtol=1e-9, atol=0)  # fmt: skip
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for s in SCORES:
+        value = summary.get(s.name)
+        assert value == a[s.name] or (value is None and pd.isna(a[s.name])) \
+            or value == pytest.approx(a[s.name], rel=1e-9), s.name  # fmt: skip
+    assert stored_scenario(run_dir, a) == load_scenario("paper")
+
+
+def test_a_run_folder_holds_one_run(tmp_path: Path) -> None:
+    """A second ``run`` into a run's folder replaces its record; ``run`` refuses a suite's
+    folder; a run folder from before the store (summary.json and steps.csv only) gets a
+    one-line error saying to re-run it."""
+    out = tmp_path / "run"
+    for alpha in ("0.5", "0.7"):
+        proc = cli("run", "--solver", "pmp", "--policy", "fixed", "--alpha", alpha,
+                   "--steps", "3", "--out", str(out))  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    table = load_results(out)
+    assert table.key.tolist() == ["pmp/fixed(alpha=0.7)/paper"]
+    assert [p.stem for p in (out / "runs").glob("*.parquet")] == [table.hash.iloc[0]]
+    assert len(list((out / "scenarios").glob("*.toml"))) == 1
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    (suite / "results.csv").write_bytes((out / "results.csv").read_bytes())
+    proc = cli("run", "--solver", "pmp", "--policy", "fixed", "--alpha", "0.5", "--steps", "3",
+               "--out", str(suite))  # fmt: skip
+    assert proc.returncode == 2 and proc.stderr.startswith(f"error: out: {suite} holds a suite's")
+    old = tmp_path / "old"
+    old.mkdir()
+    for name in ("summary.json", "steps.csv"):
+        (old / name).write_bytes((out / name).read_bytes())
+    proc = cli("report", str(old))
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1
+    assert proc.stderr.startswith(f"error: {old}: a run's folder from before") \
+        and "re-run it" in proc.stderr  # fmt: skip
+    assert not (old / "report.md").exists()
+
+
 def test_report_of_a_run_folder(outputs: tuple[Path, Path]) -> None:
-    """``report RUN_DIR`` draws the run's Fig. 1-4 and path error into a small report."""
+    """``report RUN_DIR`` draws the run's Fig. 1-4 and path error into a small report: its
+    outcome and every score of the catalogue from the stored row, the resolved scenario,
+    the solver's settings, the figures."""
     run_dir, _ = outputs
     proc = cli("report", str(run_dir))
     assert proc.returncode == 0, proc.stderr
     md = (run_dir / "report.md").read_text()
+    assert md.startswith("# One closed-loop run: pmp, logistic beta = 1, paper\n")
+    headings = [line for line in md.splitlines() if line.startswith("## ")]
+    assert headings == ["## Outcome and scores", "## Scenario, resolved", "## Solver settings",
+                        "## Figures"]  # fmt: skip
+    row = load_results(run_dir).iloc[0]
+    scores = md[md.index("| score | value |") : md.index("## Scenario, resolved")]
+    assert len(scores.strip().splitlines()) == 2 + len(SCORES)
+    assert "| status | ok |\n| success | yes |\n| failed solves | 0 |" in scores
+    assert f"| path RMS after convergence (m) | {row['path_rms_m']:.4f} |" in scores
+    assert f"| median solve (ms) | {row['solve_median_ms']:.3f} |" in scores
+    assert "| horizon | 10 |  |" in md
+    html = (run_dir / "report.html").read_text()
+    assert all(f'<table id="{t}" class="text">' in html for t in ("scores", "scenario", "settings"))
     for title in ("Fig. 1: trajectory", "Fig. 2: surge", "Fig. 3: inputs", "Fig. 4: weight alpha",
                   "Path error"):  # fmt: skip
         assert title in md

@@ -15,9 +15,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.harness.cases import STEP_COLUMNS, CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.io import write_json
 from benchmarks.harness.scores import path_distance
+from benchmarks.harness.trace import STEP_COLUMNS
 from benchmarks.policies.spec import logistic
 from formulations.scenario import load_scenario
 from reports.render import export_timing_table

@@ -61,6 +61,8 @@ examples:
 examples:
   # report.md and report.html from what `suite` stored in out/quick
   python -m benchmarks report out/quick
+  # one run's report: its scores, scenario, settings and figures
+  python -m benchmarks report out/ipopt-b1
   # after make bench: the README's pictures regenerated (= make figures)
   python -m benchmarks report reports/out --figures-to docs/figures
 """,

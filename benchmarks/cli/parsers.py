@@ -25,7 +25,8 @@ from solvers.sqp.backends import BACKENDS
 
 
 def add_run_parsers(sub: Any) -> None:
-    run = command(sub, "run", "one closed-loop run -> summary.json, steps.csv")
+    run = command(sub, "run", "one closed-loop run -> a one-run store (results.csv, "
+                  "runs/HASH.parquet), summary.json, steps.csv")  # fmt: skip
     run.add_argument("--solver", required=True, help=spec_help())
     run.add_argument(
         "--policy",
@@ -122,7 +123,7 @@ def _add_suite_report(sub: Any) -> None:
     suite.add_argument("--out", required=True, type=Path)
 
     report = command(sub, "report", "DIR/report.md and DIR/report.html from a suite's "
-                            "folder or a run's (summary.json, steps.csv)")  # fmt: skip
+                            "folder or a run's")  # fmt: skip
     report.add_argument("dir", type=Path)
     report.add_argument("--figures-to", type=Path, metavar="DIR",
                         help="also copy the headline figure and Fig. 1 (scenario paper) "

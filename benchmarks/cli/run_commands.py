@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.environment import usable_cores
-from benchmarks.harness.io import check_output_dir, check_output_file, write_csv, write_json
+from benchmarks.harness.io import check_output_dir, check_output_file, write_json
 from benchmarks.policies.kinds import POLICY_PARAMETERS, resolve_policy_options
 from benchmarks.policies.spec import PolicySpec, fixed
 from benchmarks.studies.files import EXPORT_TIMING_JSON
@@ -136,9 +136,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from benchmarks.harness.run_folder import is_run_dir
     from reports.figures import README_FIGURES
     from reports.render import render_report
-    from reports.run_report import is_run_dir, render_run_report
+    from reports.run_report import render_run_report
 
     if not args.dir.is_dir():
         raise ConfigError(f"report: {args.dir} is not a folder (a suite's --out or a run's)")
@@ -186,6 +187,8 @@ def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from benchmarks.harness.run_folder import check_run_out, record_run, write_run_dir
+
     if args.deadline is not None and not args.deadline > 0:
         raise ConfigError(f"deadline: must be a positive number of ms, got {args.deadline:g}")
     name, options = _solver_spec(args.solver, args.qp_solver)
@@ -197,18 +200,18 @@ def cmd_run(args: argparse.Namespace) -> int:
                       scenario=args.scenario, steps=args.steps, solver_options=options,
                       deadline_ms=args.deadline)  # fmt: skip
     check_output_dir(args.out)
+    check_run_out(args.out)
     warn_if_on_the_path([case])
     print(f"running {case.label()} ...", file=sys.stderr)
     try:
-        summary, steps, _ = run_case(case)
+        outcome, summary = record_run(case)
     except ConfigError:
         raise
     except Exception as exc:  # the run itself raised (a solver's set-up, a backend)
         print(f"error: the run raised {type(exc).__name__}: {str(exc).splitlines()[0]}",
               file=sys.stderr)  # fmt: skip
         return 1
-    write_json(args.out / "summary.json", summary)
-    write_csv(args.out / "steps.csv", steps)
+    write_run_dir(args.out, case, outcome, summary)
     conv = summary["convergence_time_s"]
     runs, gcc_s = gcc_tally()
     compiled = "nothing compiled (cached or interpreted)"

@@ -1,8 +1,9 @@
 """One benchmark case end to end: scenario -> problem -> solver -> closed loop -> scores.
 
 :func:`run_case` is the single entry point used by the ``run`` command and by the suite;
-what crosses it is plain data (a :class:`CaseConfig` in, a summary dict and a per-step
-table out).
+what crosses it is plain data (a :class:`CaseConfig` in, a summary dict and the per-step
+trace out: the run's one record, which the store keeps as a row and a trace file and
+``run`` also as summary.json and steps.csv).
 """
 
 from __future__ import annotations
@@ -19,11 +20,12 @@ import pandas as pd
 
 from benchmarks.harness.closed_loop import RunLog, run_closed_loop
 from benchmarks.harness.outcome import run_outcome
-from benchmarks.harness.scores import INPUT_NAMES, FloatArray, input_slots, path_distance, score_run
+from benchmarks.harness.scores import path_distance, score_run
+from benchmarks.harness.trace import run_trace
 from benchmarks.harness.value_trace import value_trace_scores
 from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError
-from formulations.problem import Problem, build_problem
+from formulations.problem import build_problem
 from formulations.scenario import (
     Scenario,
     check_deadline_ms,
@@ -33,11 +35,6 @@ from formulations.scenario import (
 from formulations.vehicle_identity import vehicle_name
 from solvers.reference import SolverRef
 from solvers.registry import SolverSpec, check_solver_name, make_solver
-
-STEP_COLUMNS = [
-    "t", "x", "y", "psi", "u", "v", "r", "s", "Fu", "Fv", "Fr", "vs", "alpha",
-    "path_error", "solve_time_s", "iterations", "status",
-]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -140,35 +137,6 @@ class CaseConfig:
         return {**out, **self.policy.params, "solver_options": dict(self.solver_options)}
 
 
-def steps_table(problem: Problem, log: RunLog, path_error: FloatArray | None = None
-                ) -> pd.DataFrame:  # fmt: skip
-    """Per sampling instant: plant state, applied input (empty on the last row), log columns
-    (``path_error``: :func:`path_distance` of the states if the caller has it)."""
-    n = log.states.shape[0]
-    pad = n - log.inputs.shape[0]
-
-    def col(values: np.ndarray, fill: float = math.nan) -> np.ndarray:
-        values = np.asarray(values, dtype=float)
-        return np.concatenate([values, np.full(max(pad, 0), fill)])[:n]
-
-    error = (path_distance(problem.spec.path, log.states[:, :2])[0]
-             if path_error is None else path_error)  # fmt: skip
-    data: dict[str, Any] = {"t": log.t}
-    for i, name in enumerate(["x", "y", "psi", "u", "v", "r", "s"]):
-        data[name] = log.states[:, i]
-    slots = input_slots(log.inputs.reshape(-1, problem.nu))
-    for i, name in enumerate(INPUT_NAMES):
-        data[name] = col(slots[:, i])
-    data["alpha"] = col(log.alpha)
-    data["path_error"] = error
-    data["solve_time_s"] = col(log.solve_time_s)
-    data["iterations"] = pd.array(
-        list(log.iterations[:n]) + [None] * max(n - len(log.iterations), 0), dtype="Int64"
-    )
-    data["status"] = (list(log.status) + [""] * n)[:n]
-    return pd.DataFrame(data, columns=STEP_COLUMNS)
-
-
 def time_split(log: RunLog) -> dict[str, float]:
     """Median per warm-started step of every time a solver reports in its ``info`` (keys
     ending in ``_s``, e.g. the SQP's linearise/QP build/QP solve split), in ms."""
@@ -204,7 +172,8 @@ def case_scenario(case: CaseConfig) -> Scenario:
 
 def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
              ) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:  # fmt: skip
-    """Run ``case``; returns (summary, steps table, raw log). Bad input raises ConfigError.
+    """Run ``case``; returns (summary, trace, raw log): the trace is
+    :func:`~benchmarks.harness.trace.run_trace`'s. Bad input raises ConfigError.
 
     The scenario is the case's resolved one (never re-read from its file); ``on_step``
     hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
@@ -256,4 +225,4 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
         "case": case.identity(),
         "scenario_resolved": case.resolved_scenario,
     }
-    return summary, steps_table(problem, log, nearest[0]), log
+    return summary, run_trace(log, problem.nu, nearest[0]), log

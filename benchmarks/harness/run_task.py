@@ -125,23 +125,6 @@ def _summary_row(base: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any
     return row
 
 
-def _trace(steps: pd.DataFrame, log: Any) -> pd.DataFrame:
-    """The steps table with the predicted objectives, eq. (22)'s bound and the fallback
-    flag (NaN / False on the last row, which has no decision)."""
-    trace = steps.copy()
-    pad = len(trace) - len(log.predicted_J1)
-    for name in ("predicted_J1", "predicted_J2", "shifted_value"):
-        values = getattr(log, name)
-        trace[name] = np.concatenate([values, np.full(pad, np.nan)])[: len(trace)]
-    trace["fallback"] = np.concatenate([log.fallback, np.zeros(pad, bool)])[: len(trace)]
-    miss = np.concatenate([log.deadline_miss, np.zeros(pad, bool)])[: len(trace)]
-    trace["deadline_miss"] = miss
-    for i, axis in enumerate("xy"):
-        estimate = np.concatenate([log.current_estimate[:, i], np.full(pad, np.nan)])
-        trace[f"current_est_{axis}"] = estimate[: len(trace)]
-    return trace
-
-
 def check_worker(stamp: dict[str, Any]) -> None:
     """Raise :class:`WorkerMismatch` unless this process runs the code (and package
     versions) of the client's ``stamp``."""
@@ -154,20 +137,31 @@ def check_worker(stamp: dict[str, Any]) -> None:
         )
 
 
-def execute_case(task: Task, on_step: StepCounter | None = None) -> Outcome:
-    """Run one case in this process. Refuses (raises :class:`WorkerMismatch`) if this
-    process's code is not the client's; otherwise never raises: an exception inside the
-    run becomes an error row. ``on_step`` hears each sampling instant's number."""
-    check_worker(task.stamp)
+def record_case(task: Task, on_step: StepCounter | None = None
+                ) -> tuple[Outcome, dict[str, Any]]:  # fmt: skip
+    """Run ``task``'s case in this process into its one record: the row and trace the store
+    keeps (:class:`Outcome`) and the summary the row is flattened from (``run``'s
+    summary.json). Raises what the run raises."""
     base = row_base(task)
     tic = time.perf_counter()
-    try:
-        summary, steps, log = run_case(task.case, on_step=on_step)
-    except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
-        return Outcome({**base, **error_outcome(exc), "wall_s": time.perf_counter() - tic})
+    summary, trace, _ = run_case(task.case, on_step=on_step)
     row = _summary_row(base, summary)
     row["wall_s"] = time.perf_counter() - tic
-    return Outcome(row, _trace(steps, log))
+    return Outcome(row, trace), summary
+
+
+def execute_case(task: Task, on_step: StepCounter | None = None) -> Outcome:
+    """Run one case in this process (:func:`record_case`). Refuses (raises
+    :class:`WorkerMismatch`) if this process's code is not the client's; otherwise never
+    raises: an exception inside the run becomes an error row. ``on_step`` hears each
+    sampling instant's number."""
+    check_worker(task.stamp)
+    tic = time.perf_counter()
+    try:
+        return record_case(task, on_step)[0]
+    except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
+        row = {**row_base(task), **error_outcome(exc), "wall_s": time.perf_counter() - tic}
+        return Outcome(row)
 
 
 def environment_record() -> dict[str, Any]:

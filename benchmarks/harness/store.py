@@ -1,4 +1,5 @@
-"""The results store of a suite: one tidy summary table plus one trace file per run.
+"""The results store of a suite (and of one ``run``, holding its one run:
+:mod:`benchmarks.harness.run_folder`): one tidy summary table plus one trace file per run.
 
 Layout of a results folder::
 

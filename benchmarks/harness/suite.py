@@ -226,6 +226,19 @@ def _open_store(out: Path, cases: list[CaseConfig]) -> dict[str, dict[str, Any]]
     return rows
 
 
+def store_outcome(out: Path, rows: dict[str, dict[str, Any]], outcome: Outcome,
+                  scenario_file: str, side_by_side: float) -> None:  # fmt: skip
+    """Store one run in ``out``: its trace (if it has one), then its row, stamped with its
+    scenario's file and the number of runs that ran side by side with it (NaN: unknown),
+    into ``rows`` (by key), the table rewritten."""
+    if outcome.trace is not None:
+        save_trace(out, outcome.row["hash"], outcome.trace)
+    outcome.row["scenario_file"] = scenario_file
+    outcome.row["runs_side_by_side"] = side_by_side
+    rows[outcome.row["key"]] = outcome.row
+    save_results(out, list(rows.values()))
+
+
 def run_suite(
     cases: list[CaseConfig],
     out: Path,
@@ -265,12 +278,8 @@ def run_suite(
         for outcome in results:
             if _STOP.is_set():
                 raise Terminated()
-            if outcome.trace is not None:
-                save_trace(out, outcome.row["hash"], outcome.trace)
-            outcome.row["scenario_file"] = plan.scenario_files[outcome.row["key"]]
-            outcome.row["runs_side_by_side"] = side_by_side
-            rows[outcome.row["key"]] = outcome.row
-            save_results(out, list(rows.values()))
+            scenario_file = plan.scenario_files[outcome.row["key"]]
+            store_outcome(out, rows, outcome, scenario_file, side_by_side)
             if progress is not None:
                 progress(1)
     finally:
