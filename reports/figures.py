@@ -391,7 +391,7 @@ def _run_axes(title: str, ylabel: str, size: tuple[float, float] = (7, 3)) -> tu
 
 def run_figures(steps: pd.DataFrame, sc: Scenario, label: str, out: Path
                 ) -> list[tuple[str, Path]]:  # fmt: skip
-    """One run's figures from its steps table (``run``'s steps.csv): the paper's Fig. 1-4
+    """One run's figures from its trace (the steps columns): the paper's Fig. 1-4
     (trajectory against the path, surge against u_r, inputs against their bounds, alpha)
     and the path error with the scenario's convergence radius (5 cm on the Falcon); (title,
     PNG path) each."""
