@@ -353,6 +353,8 @@ def _add_study_parsers(sub: Any) -> None:
                          "number of cores)")  # fmt: skip
     horizon.add_argument("--passes", type=_positive_int, default=PASSES,
                          help=f"timed passes (default {PASSES})")  # fmt: skip
+    horizon.add_argument("--scenario", default="paper",
+                         help="the named scenario run at each N (default paper)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
 
@@ -475,10 +477,11 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
         chosen = [(*parse_solver(s, "--solvers"), None) for s in split_specs(args.solvers)]
         if not chosen:
             raise ConfigError("--solvers: give at least one solver")
+    load_scenario(args.scenario)  # an unknown name: its one-line error before any work
     check_output_dir(args.out)
-    print(f"horizon study: N in {', '.join(map(str, horizons))}; {args.steps} closed-loop "
-          "steps a point (a first run compiles each solver at each N first: a long compile "
-          "says so)", file=sys.stderr)  # fmt: skip
+    print(f"horizon study: {args.scenario}, N in {', '.join(map(str, horizons))}; "
+          f"{args.steps} closed-loop steps a point (a first run compiles each solver at "
+          "each N first: a long compile says so)", file=sys.stderr)  # fmt: skip
     table = horizon_study(
         args.out,
         steps=args.steps,
@@ -486,6 +489,7 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
         solvers=chosen,
         workers=args.workers,
         passes=args.passes,
+        scenario=args.scenario,
     )
     for solver, rows in table.groupby("solver"):
         times = ", ".join(f"N={r.N}: {r.median_ms:.3f} ms" for r in rows.itertuples())

@@ -1,6 +1,7 @@
 """Solve time against the horizon N: closed-loop runs at N in {10, 20, 40, 80} per solver.
 
-For each solver and N, the paper scenario (logistic beta = 1) runs ``steps`` sampling
+For each solver and N, one scenario (the paper's by default; ``--scenario`` another, e.g.
+a named vehicle's ``vehicle-NAME``; logistic beta = 1) runs ``steps`` sampling
 periods (:data:`STEPS` by default); the median warm-started solve time is recorded with the
 iterations and failures. The log-log slope of median time against N is fitted by least
 squares over the N measured.
@@ -91,15 +92,16 @@ def loglog_slope(n: np.ndarray, t: np.ndarray) -> float:
     return float(np.polyfit(np.log(n[ok]), np.log(t[ok]), 1)[0])
 
 
-def horizon_scenario(N: int) -> Scenario:
-    """The study's scenario at horizon ``N``: the paper's, ``N`` stages."""
-    return dataclasses.replace(load_scenario("paper"), horizon=N)
+def horizon_scenario(N: int, scenario: str = "paper") -> Scenario:
+    """The study's scenario at horizon ``N``: the named ``scenario``, ``N`` stages."""
+    return dataclasses.replace(load_scenario(scenario), horizon=N)
 
 
-def _set_up(name: str, options: dict[str, Any], N: int) -> tuple[Problem, Solver, float]:
+def _set_up(name: str, options: dict[str, Any], N: int, scenario: str = "paper"
+            ) -> tuple[Problem, Solver, float]:  # fmt: skip
     """The study's problem at horizon ``N``, the solver set up on it, and its set-up time (s,
     compiles included)."""
-    problem = build_problem(horizon_scenario(N))
+    problem = build_problem(horizon_scenario(N, scenario))
     tic = time.perf_counter()
     solver = make_solver(name, problem, **options)
     return problem, solver, time.perf_counter() - tic
@@ -126,18 +128,19 @@ def horizon_point(name: str, options: dict[str, Any], N: int, steps: int) -> dic
 
 
 def horizon_points(solvers: Sequence[HorizonSolver], horizons: tuple[int, ...],
-                   steps: int) -> list[tuple[Any, ...]]:  # fmt: skip
-    """Every (name, options, N, steps) of the study, the largest N first (the longest
-    set-ups)."""
-    points = [(name, options, n, steps) for name, options, largest in solvers
+                   steps: int, scenario: str = "paper") -> list[tuple[Any, ...]]:  # fmt: skip
+    """Every (name, options, N, steps, scenario) of the study, the largest N first (the
+    longest set-ups)."""
+    points = [(name, options, n, steps, scenario) for name, options, largest in solvers
               for n in horizons if largest is None or n <= largest]  # fmt: skip
     return sorted(points, key=lambda p: -p[2])
 
 
-def set_up_point(name: str, options: dict[str, Any], N: int, steps: int) -> float:
+def set_up_point(name: str, options: dict[str, Any], N: int, steps: int,
+                 scenario: str = "paper") -> float:  # fmt: skip
     """Set the point's solver up once, untimed (gcc compiles what it needs into the
     cache); its set-up time, s."""
-    return _set_up(name, options, N)[2]
+    return _set_up(name, options, N, scenario)[2]
 
 
 def _compile_points(points: list[tuple[Any, ...]], workers: int) -> list[float]:
@@ -151,8 +154,9 @@ def _compile_points(points: list[tuple[Any, ...]], workers: int) -> list[float]:
         return list(pool.map(set_up_point, *columns))
 
 
-def _timed_point(name: str, options: dict[str, Any], N: int, steps: int) -> TimedCase:
-    problem, solver, _ = _set_up(name, options, N)
+def _timed_point(name: str, options: dict[str, Any], N: int, steps: int,
+                 scenario: str = "paper") -> TimedCase:  # fmt: skip
+    problem, solver, _ = _set_up(name, options, N, scenario)
     return TimedCase(solver_label(name, options), f"{solver_label(name, options)}/N={N}",
                      problem, solver, lambda: LogisticWeight(1.0), 0, steps)  # fmt: skip
 
@@ -165,10 +169,11 @@ def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,
     cases = [_timed_point(*p) for p in points]
     rows, _ = run_timing(cases, passes=passes, cpu=cpu)
     out = []
-    for (name, _, N, steps), case, setup in zip(points, cases, setups, strict=True):
+    for (name, _, N, steps, scenario), case, setup in zip(points, cases, setups, strict=True):
         mine = rows[rows.key == case.key]
         out.append({
-            "solver": case.label, "solver_name": name, "N": N, "steps": steps,
+            "solver": case.label, "solver_name": name, "scenario": scenario, "N": N,
+            "steps": steps,
             "median_ms": float(mine.median_ms.median()),
             "median_lo_ms": float(mine.median_ms.min()),
             "median_hi_ms": float(mine.median_ms.max()),
@@ -185,15 +190,16 @@ def _run_points(points: list[tuple[Any, ...]], workers: int, passes: int,
 def horizon_study(
     out: Path, steps: int = STEPS, horizons: tuple[int, ...] | None = None,
     solvers: Sequence[HorizonSolver] | None = None, workers: int | None = None,
-    passes: int = PASSES, cpu: int | None = None,
+    passes: int = PASSES, cpu: int | None = None, scenario: str = "paper",
 ) -> pd.DataFrame:  # fmt: skip
-    """Run the study at the ``horizons`` (stages), compiling on ``workers`` processes
-    (default: the number of cores) and timing ``passes`` passes on ``cpu``, write
-    ``out``/horizon.csv, return the table (one row per solver line and N). ``solvers``:
-    the lines of the study; both default to :func:`horizon_lines`'s."""
+    """Run the study on the named ``scenario`` at the ``horizons`` (stages), compiling on
+    ``workers`` processes (default: the number of cores) and timing ``passes`` passes on
+    ``cpu``, write ``out``/horizon.csv, return the table (one row per solver line and N).
+    ``solvers``: the lines of the study; both default to :func:`horizon_lines`'s."""
     lines = horizon_lines()
     points = horizon_points(lines.solvers if solvers is None else solvers,
-                            lines.horizons if horizons is None else horizons, steps)  # fmt: skip
+                            lines.horizons if horizons is None else horizons, steps,
+                            scenario)  # fmt: skip
     rows = _run_points(points, workers or usable_cores(), passes, cpu)
     table = pd.DataFrame(rows).sort_values(["solver", "N"], kind="stable")
     slopes = {s: loglog_slope(g.N.to_numpy(float), g.median_ms.to_numpy())
@@ -211,7 +217,7 @@ def horizon_setups() -> list[Any]:
     lines = horizon_lines()
     points = horizon_points(lines.solvers, lines.horizons, 1)
     return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
-            for name, options, n, _ in points]  # fmt: skip
+            for name, options, n, _, _ in points]  # fmt: skip
 
 
 STUDIES = (

@@ -22,6 +22,14 @@ def _steps(study: pd.DataFrame) -> str:
     return f"{'/'.join(str(n) for n in counts)} closed-loop steps, "
 
 
+def _scenario(study: pd.DataFrame) -> str:
+    """``Paper scenario`` or ``Scenario vehicle-otter`` (the study's ``scenario`` column)."""
+    if "scenario" not in study or study.scenario.isna().all() or \
+            set(study.scenario.dropna()) == {"paper"}:  # fmt: skip
+        return "Paper scenario"
+    return f"Scenario {', '.join(sorted(set(study.scenario.dropna())))}"
+
+
 def horizon_table(root: Path) -> dict[str, Any] | None:
     """The horizon study's table (``python -m benchmarks horizon``), if it was run."""
     path = root / HORIZON_CSV
@@ -54,8 +62,8 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
         "at that N) and its log-log slope; the median iterations a step at each N, in the "
         "order of the N columns, and the log-log slope of the time divided by the "
         "iterations, which separates the work an iteration from the iterations' growth "
-        "(equal to the slope where the iterations do not change). Paper scenario from its "
-        f"start, {_steps(study)}logistic beta = 1; "
+        "(equal to the slope where the iterations do not change). "
+        f"{_scenario(study)} from its start, {_steps(study)}logistic beta = 1; "
         + (f"timed under the timing protocol (CPU time, one pinned CPU, median over "
            f"{int(study.passes.max())} passes, the solvers interleaved)"
            if "passes" in study else "timed on two workers in parallel")
