@@ -19,13 +19,16 @@ from benchmarks.studies.certified_set import (
     load_set,
 )
 from formulations.errors import ConfigError
+from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.problem import Problem
 from tests.tolerances import PERTURBATION_COST_REL, PERTURBATION_FRAC
 
 MAX_BYTES = 400_000
 """A few hundred kB at most (shipped in the repository)."""
-REGENERATED = ("circle-centre/fixed 0.9/k05", "paper-ff/logistic 1/k15")
-"""One instance with several local minima, one with the logistic weight."""
+REGENERATED = ("circle-centre/fixed 0.9/k05", "paper-ff/logistic 1/k15",
+               "vehicle-otter/logistic 1/k00")  # fmt: skip
+"""One instance with several local minima, two with the logistic weight, one of them of a
+vehicle without a sway input (the Otter, three inputs a stage)."""
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +46,10 @@ def test_the_shipped_file_is_intact_and_says_how_it_was_made(cset: CertifiedSet)
     assert len(cset.instances) >= 60
     assert {i.scenario for i in cset.instances} == {
         "paper", "paper-ff", "circle-centre", "figure-eight", "current",
+        *(f"vehicle-{v}" for v in NAMED_VEHICLES if v != "falcon"),
     }  # fmt: skip
+    per_scenario = {s: sum(i.scenario == s for i in cset.instances) for s in cset.problems()}
+    assert len(set(per_scenario.values())) == 1, per_scenario  # each vehicle as many
     fixed = {i.alpha for i in cset.instances if i.weighting.startswith("fixed")}
     assert fixed == {0.5, 0.9, 0.99}
     logistic = {round(i.alpha, 6) for i in cset.instances if i.weighting.startswith("logistic")}
@@ -141,3 +147,25 @@ def test_an_edited_file_is_rejected(tmp_path: Path) -> None:
         load_set(edited)
     with pytest.raises(ConfigError, match="file not found"):
         load_set(tmp_path / "none.json")
+
+
+def test_the_certificates_tell_a_minimum_from_a_near_miss_on_each_vehicle(
+    cset: CertifiedSet, problems: dict[str, Problem]
+) -> None:
+    """In range-scaled, cost-relative units the KKT test separates each vehicle's certified
+    minimum from the same point with one free input moved by 1e-7 of its range, whatever
+    the vehicle's force scale (the supply ship's normalised thrusts, the Otter's newtons)."""
+    for v in (n for n in NAMED_VEHICLES if n != "falcon"):
+        scenario = f"vehicle-{v}"
+        certifier = Certifier(problems[scenario])
+        for inst in (i for i in cset.instances if i.scenario == scenario):
+            best = inst.best
+            free = sorted(set(range(best.x.size)) - set(best.certificate.active_lower)
+                          - set(best.certificate.active_upper))  # fmt: skip
+            assert free, inst.id
+            assert certifier.certify(inst.state, best.x, inst.alpha).holds(), inst.id
+            near = best.x.copy().ravel()
+            width = np.tile(problems[scenario].ub - problems[scenario].lb, problems[scenario].N)
+            near[free[0]] += 1e-7 * width[free[0]]
+            missed = certifier.certify(inst.state, near.reshape(best.x.shape), inst.alpha)
+            assert missed.kkt_residual > 10 * KKT_TOL, (inst.id, missed.kkt_residual)

@@ -32,9 +32,11 @@ from solvers.base import FloatArray
 ACTIVE_FRAC = 1e-7
 """An input within this fraction of its range from a bound counts as at the bound."""
 KKT_TOL = 1e-9
-"""Largest scaled projected gradient of a certified minimum (after polishing: 1e-19 to
-8e-11 over the shipped set, the round-off floor of the gradient; IPOPT at tol 1e-10
-alone leaves up to ~1e-8)."""
+"""Largest scaled projected gradient of a certified minimum, relative to the cost. Polishing
+reaches the gradient's round-off floor, about machine epsilon times the scaled reduced
+Hessian's largest eigenvalue over the cost (the floor grows with that ratio, the largest
+on the supply ship; docs/adding-a-solver.md gives the shipped set's); IPOPT at tol 1e-10
+alone leaves up to ~1e-8."""
 CURVATURE_REL = 1e-12
 """Smallest eigenvalue of the scaled reduced Hessian that counts as positive, relative to
 its largest (the AD Hessian is exact to ~1e-15 of its norm)."""
@@ -53,7 +55,8 @@ class Certificate:
     kkt_residual : float
         Scaled projected gradient (see module docstring); dimensionless.
     active_lower, active_upper : list of int
-        Stage-major flat indices ``4 k + j`` of the inputs at their lower / upper bound.
+        Stage-major flat indices ``nu k + j`` (nu inputs a stage) of the inputs at their
+        lower / upper bound.
     multiplier_min : float or None
         Smallest bound multiplier on the active set, scaled by the range, relative to the
         cost (None: no active bound); > 0 is strict complementarity.
@@ -97,7 +100,7 @@ class Certifier:
         alpha = ca.SX.sym("alpha")
         j1, j2 = problem.objectives(xi0, U)
         f = alpha * j1 + (1 - alpha) * j2
-        H, g = ca.hessian(f, ca.vec(U))  # vec is column-major: index 4 k + j, stage-major
+        H, g = ca.hessian(f, ca.vec(U))  # vec is column-major: index nu k + j, stage-major
         self._fgh = ca.Function("certify_fgh", [xi0, U, alpha], [f, g, H])
         self._fg = ca.Function("certify_fg", [xi0, U, alpha], [f, g])
         self.lb = np.tile(problem.lb, problem.N)
@@ -106,13 +109,13 @@ class Certifier:
 
     def value_gradient(self, xi0: FloatArray, U: FloatArray, alpha: float
                        ) -> tuple[float, FloatArray]:  # fmt: skip
-        """(f, gradient (4N,)) at ``U`` (N, 4)."""
+        """(f, gradient (nu N,)) at ``U`` (N, nu)."""
         f, g = self._fg(np.asarray(xi0, float), np.asarray(U, float).T, alpha)
         return float(f), np.asarray(g).ravel()
 
     def derivatives(self, xi0: FloatArray, U: FloatArray, alpha: float
                     ) -> tuple[float, FloatArray, FloatArray]:  # fmt: skip
-        """(f, gradient (4N,), Hessian (4N, 4N)) at ``U`` (N, 4), stage-major."""
+        """(f, gradient (nu N,), Hessian (nu N, nu N)) at ``U`` (N, nu), stage-major."""
         f, g, H = self._fgh(np.asarray(xi0, float), np.asarray(U, float).T, alpha)
         return float(f), np.asarray(g).ravel(), np.asarray(H)
 
@@ -122,7 +125,7 @@ class Certifier:
 
     def polish(self, xi0: FloatArray, U: FloatArray, alpha: float, max_iter: int = 30
                ) -> FloatArray:  # fmt: skip
-        """Projected Newton from ``U`` (N, 4): inputs at a bound with a multiplier of the
+        """Projected Newton from ``U`` (N, nu): inputs at a bound with a multiplier of the
         right sign are fixed there, Newton on the others (a step that would leave the box
         is cut at the boundary, which makes that input active), Armijo backtracking on f.
         Returns the refined inputs (``U`` clipped onto the box if no step helps)."""
@@ -167,7 +170,7 @@ class Certifier:
         return out
 
     def certify(self, xi0: FloatArray, U: FloatArray, alpha: float) -> Certificate:
-        """The :class:`Certificate` of ``U`` (N, 4) at the state ``xi0`` and weight ``alpha``."""
+        """The :class:`Certificate` of ``U`` (N, nu) at the state ``xi0`` and weight ``alpha``."""
         u = np.asarray(U, float).ravel()
         f, g, H = self.derivatives(xi0, U, alpha)
         _, j1, j2 = self.problem.evaluate(xi0, U, alpha)

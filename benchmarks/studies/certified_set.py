@@ -69,7 +69,7 @@ class Plan:
     """
 
     scenarios: tuple[str, ...] = ("paper", "paper-ff", "circle-centre", "figure-eight",
-                                  "current")  # fmt: skip
+                                  "current", "vehicle-supply", "vehicle-otter")  # fmt: skip
     weightings: tuple[tuple[str, float], ...] = (("fixed", 0.5), ("fixed", 0.9),
                                                  ("fixed", 0.99), ("logistic", 1.0))  # fmt: skip
     steps: tuple[int, ...] = (0, 5, 15, 40)
@@ -83,7 +83,7 @@ class Plan:
 
 @dataclass(frozen=True)
 class Minimum:
-    """One certified local minimum: inputs (N, 4), certificate, starts that reached it."""
+    """One certified local minimum: inputs (N, nu), certificate, starts that reached it."""
 
     x: FloatArray
     certificate: Certificate

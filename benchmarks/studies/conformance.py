@@ -113,7 +113,7 @@ def barrier_gamma(solver: Solver, tol: Tolerances) -> float:
 
 def judge(problem: Problem, inst: Instance, x: FloatArray, status: Status, tol: Tolerances,
           gamma: float) -> dict[str, Any]:  # fmt: skip
-    """The judged figures of one answer ``x`` (N, 4) and its ``passed`` flag and reason."""
+    """The judged figures of one answer ``x`` (N, nu) and its ``passed`` flag and reason."""
     width = problem.ub - problem.lb
     best = inst.best
     row: dict[str, Any] = {"status": status.value, "matched": "none"}
