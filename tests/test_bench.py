@@ -188,7 +188,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
     assert len(once) == 33  # 3 solvers x 11 scenarios
     assert len({s.scenario.initial_state for s in setups}) >= 5  # the seeded draws
     names = [s.name for s in ahead_of_time(list(studies()))]
-    assert names == ["vehicles", "realtime", "robustness", "horizon", "horizon-vehicles"]
+    assert names == ["vehicles", "realtime", "robustness", "horizon"]
     assert [s.name for s in ahead_of_time(select_studies("default,realtime"))] == ["realtime"]
     assert ahead_of_time(select_studies("default")) == []
     failures: list[str] = []

@@ -45,6 +45,7 @@ def test_the_vehicle_studies_run_in_bench_full_on_every_vehicle_but_the_falcon()
         assert [a[a.index("--scenario") + 1] for a in argv] == [f"vehicle-{v}" for v in vehicles()]
         assert all(f"OUT/{PER_VEHICLE_DIR}/" in a[-1] for a in argv)
         assert len(study.files) == len(vehicles())
+        assert study.setups is None  # compile-ahead stops before the paper horizon study
     assert found["horizon-vehicles"].order > found["horizon"].order
     assert found["export-vehicles"].order > found["export"].order
 

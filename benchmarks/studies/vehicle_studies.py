@@ -5,12 +5,12 @@ bench-full``): the Falcon's are the paper scenario's own studies (:mod:`.horizon
 Each vehicle NAME gets ``DIR/per-vehicle/NAME/``: ``horizon.csv`` (``horizon --scenario
 vehicle-NAME`` with :data:`HORIZON_SOLVERS`) and ``export/export_timing.json`` (``export
 --solver pmp-rt --scenario vehicle-NAME --measure``); ``reports/sections/per_vehicle.py``
-shows both per vehicle.
+shows both per vehicle. The horizon study sets its points up itself before it times any,
+so neither declares set-ups for ``compile-ahead`` (which ``bench`` stops before the last
+stage that has some: nothing compiles beside the paper horizon study's timed runs).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, HORIZON_CSV, PER_VEHICLE_DIR
@@ -42,22 +42,11 @@ def _export_argv(d: str) -> Argv:
                  for v in vehicles())  # fmt: skip
 
 
-def horizon_setups() -> list[Any]:
-    """The set-ups of the vehicles' horizon points, for ``bench`` to compile ahead."""
-    from benchmarks.studies.compile_ahead import SolverSetup
-    from benchmarks.studies.horizon import horizon_lines, horizon_scenario
-
-    horizons = sorted(horizon_lines().horizons, reverse=True)
-    return [SolverSetup(name, (), horizon_scenario(n, f"vehicle-{v}")) for v in vehicles()
-            for name in HORIZON_SOLVERS for n in horizons]  # fmt: skip
-
-
 STUDIES = (
     Study("horizon-vehicles", "horizon per vehicle",
           "solve time against the horizon N on each named vehicle but the Falcon",
           _horizon_argv,
-          tuple(f"{PER_VEHICLE_DIR}/{v}/{HORIZON_CSV}" for v in vehicles()), order=41,
-          setups=horizon_setups),
+          tuple(f"{PER_VEHICLE_DIR}/{v}/{HORIZON_CSV}" for v in vehicles()), order=41),
     Study("export-vehicles", "export per vehicle",
           "the real-time PMP as standalone C on each named vehicle but the Falcon, timed "
           "beside the Python call", _export_argv,
