@@ -5,7 +5,8 @@ problem's own model (``Problem.objectives`` and ``Problem.rollout``), so the dyn
 exactly and only the input box remains: L-BFGS-B's bound constraints. The objective and
 its gradient come from one CasADi function (reverse-mode AD of
 ``alpha J1 + (1 - alpha) J2``); the inputs are scaled to [0, 1] by their ranges and the
-objective by its value at the starting point, so that one tolerance fits every instance.
+objective by its value where each L-BFGS-B run starts, so that one tolerance fits every
+instance.
 
 L-BFGS-B stops when its line search can no longer reduce f, which on this ill-conditioned
 problem can happen far from a minimum, reported as converged (docs/adding-a-solver.md).
@@ -100,7 +101,7 @@ class SingleShootingSolver:
         xi0 = np.asarray(xi0, dtype=float)
         start = cold_start(p, xi0)[1] if warm_start is None else initial_inputs(warm_start, shift)
         z0 = ((np.clip(start, p.lb, p.ub) - p.lb) / self._width).ravel()
-        scale = max(1.0, float(self._fg(xi0, self._inputs(z0).T, alpha)[0]))
+        scale = 1.0
 
         def fun(z: FloatArray) -> tuple[float, FloatArray]:
             f, g = self._fg(xi0, self._inputs(z).T, alpha)
@@ -111,14 +112,18 @@ class SingleShootingSolver:
                    "maxcor": self.memory}  # fmt: skip
         z, f_last, nit, confirmed, message = z0, np.inf, 0, False, ""
         for _ in range(self.restarts):
+            # each run scaled by the cost where it starts: the tolerances stay relative to
+            # the cost even where it falls by orders of magnitude (a far start)
+            scale = max(1.0, float(self._fg(xi0, self._inputs(z).T, alpha)[0]))
             out = minimize(fun, z, jac=True, method="L-BFGS-B",
                            bounds=[(0.0, 1.0)] * z0.size, options=options)  # fmt: skip
             nit += int(out.nit)
             message = str(out.message)
             if not np.all(np.isfinite(out.x)):
                 break
-            confirmed = bool(out.success) and f_last - out.fun <= self.tol * max(1.0, out.fun)
-            z, f_last = out.x, float(out.fun)
+            f_new = float(out.fun) * scale
+            confirmed = bool(out.success) and f_last - f_new <= self.tol * max(1.0, f_new)
+            z, f_last = out.x, f_new
             if confirmed:
                 break
         inputs = self._inputs(z)
@@ -128,7 +133,7 @@ class SingleShootingSolver:
             status = Status.ITERATION_LIMIT
         else:
             status = Status.NUMERICAL_ERROR
-        return SolveResult(x=inputs, states=p.rollout(xi0, inputs), fun=f_last * scale,
+        return SolveResult(x=inputs, states=p.rollout(xi0, inputs), fun=f_last,
                            status=status, nit=nit, message=message)  # fmt: skip
 
     def _inputs(self, z: FloatArray) -> FloatArray:

@@ -302,8 +302,10 @@ register(
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
         nonconformance="Gauss-Newton converges linearly here: 16 of the 80 certified cold "
-        "solves stop at the 100-iteration limit, one off the optimum (cost 2.5e-6 above); "
-        "closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 m/s",
+        "solves of the Falcon stop at the 100-iteration limit, one off the optimum (cost "
+        "2.5e-6 above); closed loop paper: 45 failed solves, mean surge 0.785 against 0.795 "
+        "m/s; of the vehicles' 32, two of the Otter (fixed 0.5 k05, logistic 1 k00) end "
+        "'failed' 0.40 and 0.03 (relative) above the certified cost",
         failure_reason=SQP_GN_FAILURES,
     )
 )
@@ -340,7 +342,11 @@ register(SolverSpec(
     "converges at 54.8 s against IPOPT's 2.5 s; on vehicle-supply every solve fails "
     "(1500 of 1500 over the five weightings, Search_Direction_Becomes_Too_Small from the "
     "cold start half a ship length off the path, and the loop never gets moving: mean surge "
-    "about 0 m/s over the second half)",
+    "about 0 m/s over the second half); of the vehicles' 32 certified instances 20 fail: 17 "
+    "'failed' or at the iteration cap with inputs outside their bounds (5 of the supply "
+    "ship's 16, 12 of the Otter's), 2 of the Otter's at the cap off the optimum, and at "
+    "vehicle-otter/logistic 1/k00 'success' at a saddle point (reduced Hessian eigenvalue "
+    "-6.2e4, cost 16 % above the certified minimum)",
     failure_reason="on vehicle-supply every solve fails (1500 of 1500 over the five "
     "weightings of the vehicles study): from the cold start half a ship length off the "
     "path sqpmethod ends Search_Direction_Becomes_Too_Small, and each later warm start is "
@@ -365,10 +371,13 @@ register(SolverSpec(
     failure_reason="measured on circle-centre (logistic beta = 1, 200 steps): at steps 1 "
     "and 13 the exact Hessian's QP fails on qpOASES and the PROJECT fallback stops at its "
     "100-iteration cap (it converges linearly); the shifted previous plan is applied",
-    nonconformance="measured on the certified set's cold starts: 1 of the 80 instances "
-    "(circle-centre, fixed 0.99, k05, the vehicle 3 m off the path) fails, status failed, "
-    "at a cost 3.1e-3 (relative) above the certified optimum: qpOASES on the condensed "
-    "exact-Hessian QP fails there and the PROJECT first phase stops at its iteration cap",
+    nonconformance="measured on the certified set's cold starts: 1 of the 80 instances of "
+    "the Falcon (circle-centre, fixed 0.99, k05, the vehicle 3 m off the path) fails, status "
+    "failed, at a cost 3.1e-3 (relative) above the certified optimum: qpOASES on the "
+    "condensed exact-Hessian QP fails there and the PROJECT first phase stops at its "
+    "iteration cap; 2 of the supply ship's 16 (fixed 0.9 and 0.99, k40, the ship on the "
+    "path; N = 20: HPIPM) fail at iteration 2, acados status 4 (the QP solver failed), "
+    "returning zero thrusts (cost 2e5-9e5 relative above the optimum)",
 ))  # fmt: skip
 register(SolverSpec(
     "dompc", "solvers.dompc", "DoMpcSolver", ("casadi", "do_mpc"),

@@ -14,7 +14,13 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.certified_set import CertifiedSet, load_set
+from benchmarks.studies.certified_set import (
+    CertifiedSet,
+    Instance,
+    content_hash,
+    load_set,
+    write_set,
+)
 from benchmarks.studies.conformance import Candidate, check, select
 from benchmarks.studies.contracts import CONTRACT_TOLERANCES
 from benchmarks.studies.precision import summarise, sweep
@@ -25,9 +31,21 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = "examples/single_shooting.py:SingleShootingSolver"
 WRONG = "tests.plugins.wrong_solvers"
 PER_CLASS = 1
-"""Instances per class in the every-solver test: 20 of the 80 (one of each scenario and
-weighting, at the first sampling instant: the far starts, where the bounds are active and
-the local minima are), to keep the test suite fast; ``make bench`` judges all 80."""
+"""Instances per class in the every-solver test: one of each class of :func:`judged`, at
+the first sampling instant (the far starts, where the bounds are active and the local
+minima are), to keep the test suite fast; ``make bench-full`` judges them all."""
+VEHICLE_WEIGHTING = "logistic 1"
+"""The one weighting whose named-vehicle instances the tests judge (the Falcon's: all four):
+the vehicles' other classes added 170 s to these tests on a loaded machine."""
+
+
+def judged(inst: Instance) -> bool:
+    """Whether the tests judge this instance of the shipped set."""
+    return not inst.scenario.startswith("vehicle-") or inst.weighting == VEHICLE_WEIGHTING
+
+
+CLASSES = len({i.klass for i in load_set().instances if judged(i)})
+"""Instance classes (scenario / weighting) the tests judge."""
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -36,8 +54,20 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.fixture(scope="module")
-def cset() -> CertifiedSet:
-    return load_set()
+def set_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shipped set reduced to the :func:`judged` instances, as a certified-set file."""
+    doc = dict(load_set().document)
+    doc["instances"] = [i for i in doc["instances"] if not i["scenario"].startswith("vehicle-")
+                        or i["weighting"] == VEHICLE_WEIGHTING]  # fmt: skip
+    doc["sha256"] = content_hash(doc)
+    path = tmp_path_factory.mktemp("set") / "certified.json"
+    write_set(path, doc)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cset(set_file: Path) -> CertifiedSet:
+    return load_set(set_file)
 
 
 def test_every_contract_has_tolerances() -> None:
@@ -53,7 +83,7 @@ def test_every_registered_solver_conforms_or_is_declared_not_to(
     """The verdict agrees with the registry: conforms, or does not and says why (a declared
     solver that starts to conform fails here too: its declaration is then out of date)."""
     rows, loops, verdict = check(Candidate(name, {}), cset, per_class=PER_CLASS)
-    assert len(rows) == 20 and len(loops) == 2
+    assert len(rows) == len({i.klass for i in cset.instances}) and len(loops) == 2
     declared = REGISTRY[name].nonconformance
     if declared and verdict.conforms:  # the subset may miss the declared instances
         verdict = check(Candidate(name, {}), cset)[2]
@@ -66,14 +96,16 @@ def test_every_registered_solver_conforms_or_is_declared_not_to(
 @pytest.mark.parametrize(
     ("plugin", "expected"),
     [
-        ("PerturbedFirstInput", "20 of 20 instances: claims success where the answer is "
-         "wrong (worst "),
-        ("ClaimsWarmStart", "20 of 20 instances: claims success where the answer is wrong "
-         "(worst "),
+        ("PerturbedFirstInput", f"{CLASSES} of {CLASSES} instances: claims success where the "
+         "answer is wrong (worst "),
+        ("ClaimsWarmStart", f"{CLASSES} of {CLASSES} instances: claims success where the "
+         "answer is wrong (worst "),
     ],
 )  # fmt: skip
-def test_a_wrong_plugin_fails_conformance_saying_why(plugin: str, expected: str) -> None:
-    proc = cli("conformance", "--solver", f"{WRONG}:{plugin}", "--per-class", "1")
+def test_a_wrong_plugin_fails_conformance_saying_why(set_file: Path, plugin: str,
+                                                     expected: str) -> None:  # fmt: skip
+    proc = cli("conformance", "--solver", f"{WRONG}:{plugin}", "--per-class", "1", "--set",
+               str(set_file))  # fmt: skip
     assert proc.returncode == 1, proc.stderr
     verdict = [line for line in proc.stderr.splitlines() if line.startswith("verdict: ")]
     assert len(verdict) == 1 and "does not conform (contract converged)" in verdict[0]
@@ -81,9 +113,9 @@ def test_a_wrong_plugin_fails_conformance_saying_why(plugin: str, expected: str)
     assert "off the optimum: cost gap" in verdict[0]
 
 
-def test_the_perturbed_first_input_is_measured() -> None:
+def test_the_perturbed_first_input_is_measured(set_file: Path) -> None:
     """The 1 % shift of the first surge thrust shows as a first-input error of 1e-2."""
-    cset = load_set()
+    cset = load_set(set_file)
     rows, _, verdict = check(Candidate(f"{WRONG}:PerturbedFirstInput", {}), cset, per_class=1,
                              closed_loops=False)  # fmt: skip
     errors = pd.DataFrame(rows).first_input_err
@@ -91,15 +123,17 @@ def test_the_perturbed_first_input_is_measured() -> None:
     assert not verdict.conforms
 
 
-def test_the_example_plugin_conforms_and_is_stored(tmp_path: Path) -> None:
-    """The outside solver of examples/ through the whole certified set and both loops."""
-    proc = cli("conformance", "--solver", EXAMPLE, "--out", str(tmp_path))
+def test_the_example_plugin_conforms_and_is_stored(set_file: Path, tmp_path: Path) -> None:
+    """The outside solver of examples/ through the tested certified set and both loops."""
+    proc = cli("conformance", "--solver", EXAMPLE, "--set", str(set_file), "--out",
+               str(tmp_path))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert f"verdict: {EXAMPLE} conforms (contract converged)" in proc.stderr
     verdicts = pd.read_csv(tmp_path / "conformance_verdicts.csv")
     assert list(verdicts.solver) == [EXAMPLE] and bool(verdicts.conforms.iloc[0])
-    assert verdicts.instances.iloc[0] == 80 and verdicts.accuracy.iloc[0] == "tol=1e-12"
-    assert len(pd.read_csv(tmp_path / "conformance.csv")) == 80
+    total = len(load_set(set_file).instances)
+    assert verdicts.instances.iloc[0] == total and verdicts.accuracy.iloc[0] == "tol=1e-12"
+    assert len(pd.read_csv(tmp_path / "conformance.csv")) == total
     assert len(pd.read_csv(tmp_path / "conformance_loops.csv")) == 2
 
 
@@ -134,15 +168,16 @@ def test_the_converged_sweep_ends_tighter_than_it_starts(cset: CertifiedSet) -> 
     assert (summary.not_success == 0).all()
 
 
-def test_the_report_shows_conformance_and_precision(tmp_path: Path) -> None:
+def test_the_report_shows_conformance_and_precision(set_file: Path, tmp_path: Path) -> None:
     config = tmp_path / "c.toml"
     config.write_text(f'solvers = ["ipopt", "{EXAMPLE}"]\nscenarios = ["paper"]\nsteps = 10\n'
                       'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     run_suite(list(load_suite_config(config).cases), tmp_path, workers=1)
-    assert cli("conformance", "--solver", f"ipopt,{WRONG}:ClaimsWarmStart", "--per-class", "1",
-               "--out", str(tmp_path), "--no-fail").returncode == 0  # fmt: skip
-    assert cli("precision", "--solvers", f"ipopt,{EXAMPLE}", "--per-class", "1", "--out",
-               str(tmp_path)).returncode == 0  # fmt: skip
+    done = cli("conformance", "--solver", f"ipopt,{WRONG}:ClaimsWarmStart", "--per-class", "1",
+               "--set", str(set_file), "--out", str(tmp_path), "--no-fail")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert cli("precision", "--solvers", f"ipopt,{EXAMPLE}", "--per-class", "1", "--set",
+               str(set_file), "--out", str(tmp_path)).returncode == 0  # fmt: skip
     md_path, _ = render_report(tmp_path)
     md = md_path.read_text()
     assert "## Solver checks: conformance and work-precision" in md
