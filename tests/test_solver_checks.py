@@ -35,8 +35,9 @@ PER_CLASS = 1
 the first sampling instant (the far starts, where the bounds are active and the local
 minima are), to keep the test suite fast; ``make bench-full`` judges them all."""
 VEHICLE_WEIGHTING = "logistic 1"
-"""The one weighting whose named-vehicle instances the tests judge (the Falcon's: all four):
-the vehicles' other classes added 170 s to these tests on a loaded machine."""
+"""The one weighting whose named-vehicle instances the tests judge (the Falcon's: all four),
+so that the vehicles cost these tests about a minute; ``make bench-full`` judges every
+class."""
 
 
 def judged(inst: Instance) -> bool:
