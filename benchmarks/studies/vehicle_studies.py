@@ -16,12 +16,13 @@ from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, HORIZON_CSV, PER_VEHICLE_DIR
 from formulations.named_vehicles import NAMED_VEHICLES
 
-HORIZON_SOLVERS = ("pmp", "pmp-rt", "ipopt", "sqp", "fatrop", "acados-rti")
+HORIZON_SOLVERS = ("pmp", "pmp-rt", "ipopt", "fatrop", "acados-rti")
 """The horizon lines run on each vehicle: one per method family of the paper-scenario
-study (barrier PMP, its real-time variant, interior point, SQP, structure-exploiting
-interior point, a real-time peer), each at every N of ``configs/studies/horizon.toml``.
-The lines left out are the paper study's backend variants and sqp-rti, whose failed solves
-on both vehicles its registry entry declares."""
+study (barrier PMP, its real-time variant, interior point, structure-exploiting interior
+point, a real-time SQP peer), each at every N of ``configs/studies/horizon.toml``. Left
+out: the paper study's backend variants, sqp-rti (its failed solves on both vehicles are
+declared in the registry) and sqp, whose solves fail on vehicle-otter beyond N = 20
+(docs/cli.md, horizon)."""
 EXPORTED = "pmp-rt"
 """The solver exported as C on each vehicle (the paper scenario's export study's)."""
 
