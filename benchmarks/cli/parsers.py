@@ -144,6 +144,8 @@ def _add_horizon(sub: Any) -> None:
                          "number of cores)")  # fmt: skip
     horizon.add_argument("--passes", type=positive_int, default=PASSES,
                          help=f"timed passes (default {PASSES})")  # fmt: skip
+    horizon.add_argument("--scenario", default="paper",
+                         help="the named scenario run at each N (default paper)")  # fmt: skip
     horizon.add_argument("--out", required=True, type=Path)
 
 
