@@ -15,12 +15,14 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
+from benchmarks.policies.spec import logistic
 from benchmarks.studies.files import PER_VEHICLE_DIR
 from benchmarks.studies.horizon import horizon_study
 from benchmarks.studies.registry import core_names, studies
 from benchmarks.studies.vehicle_studies import vehicles
 from formulations.named_vehicles import NAMED_VEHICLES
 from reports.sections.per_vehicle import per_vehicle_tables
+from solvers.reference import SolverRef
 from tests.tolerances import EXPORT_TRAJECTORY_ABS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,7 +57,8 @@ def test_a_vehicle_horizon_run_and_its_report_tables(tmp_path: Path) -> None:
     section titles the table with the vehicle and the scenario."""
     folder = tmp_path / PER_VEHICLE_DIR / "otter"
     table = horizon_study(folder, steps=3, horizons=(10, 20), workers=1, passes=1,
-                          solvers=(("pmp", {}, None),), scenario="vehicle-otter")  # fmt: skip
+                          solvers=((SolverRef("pmp"), None),),
+                          scenario="vehicle-otter")  # fmt: skip
     assert list(table.N) == [10, 20] and set(table.scenario) == {"vehicle-otter"}
     assert (table.failures == 0).all() and (table.median_ms > 0).all()
     stored = pd.read_csv(folder / "horizon.csv")
@@ -93,8 +96,8 @@ def test_the_export_builds_and_runs_each_vehicle(tmp_path: Path, vehicle: str) -
     run = subprocess.run([str(out / "closed_loop")], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stdout + run.stderr
     c = pd.read_csv(out / "steps.csv")
-    _, py, _ = run_case(CaseConfig(solver="pmp-rt", policy="logistic", beta=1.0,
-                                   scenario=scenario, steps=EXPORT_STEPS))  # fmt: skip
+    _, py, _ = run_case(CaseConfig(solver="pmp-rt", policy=logistic(1.0), scenario=scenario,
+                                   steps=EXPORT_STEPS))  # fmt: skip
     assert len(c) == len(py) == EXPORT_STEPS + 1
     np.testing.assert_allclose(c[STATES].to_numpy(), py[STATES].to_numpy(), rtol=0,
                                atol=EXPORT_TRAJECTORY_ABS)  # fmt: skip

@@ -3,28 +3,34 @@ bench-full``): the Falcon's are the paper scenario's own studies (:mod:`.horizon
 :mod:`.export_c`).
 
 Each vehicle NAME gets ``DIR/per-vehicle/NAME/``: ``horizon.csv`` (``horizon --scenario
-vehicle-NAME`` with :data:`HORIZON_SOLVERS`) and ``export/export_timing.json`` (``export
---solver pmp-rt --scenario vehicle-NAME --measure``); ``reports/sections/per_vehicle.py``
-shows both per vehicle. The horizon study sets its points up itself before it times any,
-so neither declares set-ups for ``compile-ahead`` (which ``bench`` stops before the last
-stage that has some: nothing compiles beside the paper horizon study's timed runs).
+vehicle-NAME`` with the ``vehicle_lines`` of ``configs/studies/horizon.toml``) and
+``export/export_timing.json`` (``export --solver S --scenario vehicle-NAME --measure``, S
+the paper export study's solver, :func:`~benchmarks.studies.export_c.study_solver`);
+``reports/sections/per_vehicle.py`` shows both per vehicle. The horizon study sets its
+points up itself before it times any, so neither declares set-ups for ``compile-ahead``
+(which ``bench`` stops before the last stage that has some: nothing compiles beside the
+paper horizon study's timed runs).
 """
 
 from __future__ import annotations
 
 from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, HORIZON_CSV, PER_VEHICLE_DIR
+from benchmarks.studies.horizon import LINES
+from formulations.errors import ConfigError
 from formulations.named_vehicles import NAMED_VEHICLES
+from formulations.toml_files import read_toml
+from solvers.reference import SolverRef
 
-HORIZON_SOLVERS = ("pmp", "pmp-rt", "ipopt", "fatrop", "acados-rti")
-"""The horizon lines run on each vehicle: one per method family of the paper-scenario
-study (barrier PMP, its real-time variant, interior point, structure-exploiting interior
-point, a real-time SQP peer), each at every N of ``configs/studies/horizon.toml``. Left
-out: the paper study's backend variants, sqp-rti (its failed solves on both vehicles are
-declared in the registry) and sqp, whose solves fail on vehicle-otter beyond N = 20
-(docs/cli.md, horizon)."""
-EXPORTED = "pmp-rt"
-"""The solver exported as C on each vehicle (the paper scenario's export study's)."""
+
+def horizon_solvers() -> list[str]:
+    """The horizon lines run on each vehicle (``vehicle_lines`` of the horizon study's
+    config, each validated), at every N of that config."""
+    doc = read_toml(LINES, "horizon config", LINES.name)
+    names = doc.get("vehicle_lines", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{LINES.name}: vehicle_lines must be a list of solver specs")
+    return [SolverRef.parse(n, f"{LINES.name}: vehicle_lines").label for n in names]
 
 
 def vehicles() -> list[str]:
@@ -33,12 +39,15 @@ def vehicles() -> list[str]:
 
 
 def _horizon_argv(d: str) -> Argv:
-    return tuple(("horizon", "--scenario", f"vehicle-{v}", "--solvers", ",".join(HORIZON_SOLVERS),
+    return tuple(("horizon", "--scenario", f"vehicle-{v}", "--solvers", ",".join(horizon_solvers()),
                   "--out", f"{d}/{PER_VEHICLE_DIR}/{v}") for v in vehicles())  # fmt: skip
 
 
 def _export_argv(d: str) -> Argv:
-    return tuple(("export", "--solver", EXPORTED, "--scenario", f"vehicle-{v}", "--measure",
+    from benchmarks.studies.export_c import study_solver
+
+    exported = study_solver()
+    return tuple(("export", "--solver", exported, "--scenario", f"vehicle-{v}", "--measure",
                   "--out", f"{d}/{PER_VEHICLE_DIR}/{v}/{EXPORT_DIR}")
                  for v in vehicles())  # fmt: skip
 

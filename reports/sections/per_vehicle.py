@@ -12,7 +12,7 @@ import pandas as pd
 from benchmarks.studies.files import PER_VEHICLE_DIR
 from reports.sections import Section
 from reports.sections.horizon import horizon_table
-from reports.tables import export_timing_table
+from reports.speed_tables import export_timing_table
 
 
 def per_vehicle_tables(root: Path) -> list[dict[str, Any]]:
