@@ -6,7 +6,7 @@ weight of that state); later states differ with the closed loops. The trace's fi
 holds each solver's predicted objectives J1 and J2 of its returned inputs (recomputed on
 the Euler rollout, docs/outputs.md), so its cost ``alpha J1 + (1 - alpha) J2`` compares
 directly. A solver whose declared contract promises an optimum (``converged`` or
-``barrier``, :mod:`benchmarks.studies.contracts`) and whose first solve returned
+``barrier``, :mod:`benchmarks.studies.solver_contracts`) and whose first solve returned
 ``success`` counts; a real-time one (one iteration an instant) promises none and is left
 out. Two of them with costs further apart than the contract allows (its ``allowed_gap``:
 1e-6 relative, plus the barrier's bias for a barrier solver) stopped at different
@@ -29,8 +29,8 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.policies.kinds import PLAIN_POLICIES
-from benchmarks.studies.contracts import tolerances
 from benchmarks.studies.files import FIRST_MINIMA_CSV
+from benchmarks.studies.solver_contracts import tolerances
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario
 from reports.common import declared, plural, scenario_order

@@ -10,7 +10,7 @@ Optional class attributes declare what the solver promises, as the registry's
 
 ``contract``
     ``"converged"`` (default), ``"barrier"`` or ``"real-time"`` (see
-    :mod:`benchmarks.studies.contracts`).
+    :mod:`benchmarks.studies.solver_contracts`).
 ``accuracy_option``, ``accuracy_sweep``
     The constructor keyword of its accuracy knob and the values to sweep, loosest first
     (see :mod:`benchmarks.studies.precision`).

@@ -24,7 +24,7 @@ from solvers.base import Solver
 
 CONTRACTS = ("converged", "barrier", "real-time")
 """What one cold ``solve`` promises (the tolerance classes of
-:mod:`benchmarks.studies.contracts`)."""
+:mod:`benchmarks.studies.solver_contracts`)."""
 
 
 @dataclass(frozen=True)

@@ -130,20 +130,28 @@ def test_acados_hpipm_is_not_the_casadi_wheels(paper: Problem) -> None:
     assert "casadi/libhpipm.so" in maps
 
 
-def test_the_rti_on_hpipm_takes_acados_build_and_both_builds_agree(
+def test_each_sqp_on_hpipm_takes_its_build(paper: Problem) -> None:
+    """``sqp-rti[qp=hpipm]`` links acados's HPIPM (the X64_INTEL_HASWELL build) in mode
+    ``speed`` where that build runs, else the casadi wheel's in mode ``robust``;
+    ``sqp[qp=hpipm]`` always the casadi wheel's in mode ``robust``; their settings say so."""
+    rti = make_solver("sqp-rti", paper, qp_solver="hpipm").settings()
+    exact = make_solver("sqp", paper, qp_solver="hpipm").settings()
+    fast = hpipm_backend.haswell_available()
+    assert (rti["qp_build"], rti["qp_mode"]) == (
+        ("haswell", "speed") if fast else ("generic", "robust")
+    )
+    assert (exact["qp_build"], exact["qp_mode"]) == ("generic", "robust")
+
+
+@pytest.mark.skipif(
+    not hpipm_backend.haswell_available(),
+    reason="acados's HPIPM build needs AVX2 and FMA, which this CPU lacks",
+)
+def test_both_hpipm_builds_reach_the_same_step(
     paper: Problem, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """``sqp-rti[qp=hpipm]`` links acados's HPIPM (the X64_INTEL_HASWELL build) in mode
-    ``speed``, ``sqp[qp=hpipm]`` the casadi wheel's in mode ``robust``, as their settings
-    say; on the same real-time step both builds reach the same QP solution (their BLASFEO
+    """On the same real-time step both builds reach the same QP solution (their BLASFEO
     kernels round differently), loaded in one process each from its own file."""
-    if not hpipm_backend.haswell_available():
-        pytest.skip("this CPU lacks AVX2 or FMA: the generic build serves both")
-    rti = make_solver("sqp-rti", paper, qp_solver="hpipm")
-    exact = make_solver("sqp", paper, qp_solver="hpipm")
-    rti_qp, exact_qp = rti.settings(), exact.settings()
-    assert (rti_qp["qp_build"], rti_qp["qp_mode"]) == ("haswell", "speed")
-    assert (exact_qp["qp_build"], exact_qp["qp_mode"]) == ("generic", "robust")
     steps = {}
     for build in hpipm_backend.BUILDS:
         monkeypatch.setattr(

@@ -22,8 +22,8 @@ from benchmarks.studies.certified_set import (
     write_set,
 )
 from benchmarks.studies.conformance import Candidate, check, select
-from benchmarks.studies.contracts import CONTRACT_TOLERANCES
 from benchmarks.studies.precision import summarise, sweep
+from benchmarks.studies.solver_contracts import CONTRACT_TOLERANCES
 from reports.render import render_report
 from solvers.registry import CONTRACTS, REGISTRY
 

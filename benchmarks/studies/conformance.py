@@ -1,7 +1,8 @@
 """Conformance of one solver: the certified open-loop set and two closed loops.
 
 Each certified instance is solved once from a cold start (``reset`` first, no warm
-start), timed, and judged by the solver's contract (:mod:`benchmarks.studies.contracts`) against
+start), timed, and judged by the solver's contract
+(:mod:`benchmarks.studies.solver_contracts`) against
 every certified local minimum of the instance: the answer *matches* a minimum when its
 cost gap and first-input error are within the tolerances (the global minimum is tried
 first). Then the closed loops (paper and paper-ff, logistic beta = 1) are run as
@@ -26,12 +27,12 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.contracts import Tolerances, tolerances
 from benchmarks.studies.files import (
     CONFORMANCE_INSTANCES_CSV,
     CONFORMANCE_LOOPS_CSV,
     CONFORMANCE_VERDICTS_CSV,
 )
+from benchmarks.studies.solver_contracts import Tolerances, tolerances
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult, Status
