@@ -25,6 +25,7 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from benchmarks.harness.io import atomic_write_text
+from benchmarks.harness.outcome import STOPPED
 from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
 from benchmarks.policies.kinds import SOLVING_POLICIES
 from benchmarks.studies.files import (
@@ -282,6 +283,11 @@ def report_context(root: Path) -> dict[str, Any]:
     table = load_results(root)
     if table.empty:
         raise StoreError(f"{root}: no results to report (run the suite first)")
+    if table.status.isin(STOPPED).all():
+        stopped = ", ".join(f"{k}: {s}" for k, s in zip(table.key, table.status, strict=True))
+        raise StoreError(f"{root}: every run stopped before its end ({stopped}): nothing to "
+                         "report; results.csv holds each one's reason, --rerun-failed runs "
+                         "them again")  # fmt: skip
     prepared = prepare(table)
     scenarios = scenarios_of(prepared, root)
     prepared = with_vehicles(with_durations(prepared, scenarios), scenarios)

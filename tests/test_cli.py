@@ -229,6 +229,32 @@ def test_a_run_folder_holds_one_run(tmp_path: Path) -> None:
     assert proc.stderr.startswith(f"error: {old}: a run's folder from before") \
         and "re-run it" in proc.stderr  # fmt: skip
     assert not (old / "report.md").exists()
+    config = tmp_path / "one.toml"
+    config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 3\n'
+                      'policies = [{ kind = "fixed", alpha = 0.5 }]\n')  # fmt: skip
+    proc = cli("suite", "--config", str(config), "--workers", "1", "--out", str(out))
+    assert proc.returncode == 2 and proc.stderr.startswith(f"error: out: {out} holds a single run")
+    assert load_results(out).key.tolist() == ["pmp/fixed(alpha=0.7)/paper"]  # untouched
+
+
+WELL = Path(__file__).resolve().parent / "plugins" / "misbehaving.py"
+
+
+def test_a_run_whose_solver_raises_is_work_not_done(tmp_path: Path) -> None:
+    """A solver whose set-up raises: one line naming the error, exit 3 (the work could not
+    be done), nothing written."""
+    plugin = tmp_path / "raising.py"
+    plugin.write_text(WELL.read_text() + "\n\nclass Raising(WellBehaved):\n"
+                      "    def setup(self, problem):\n"
+                      "        raise RuntimeError('no licence')\n")  # fmt: skip
+    out = tmp_path / "run"
+    proc = cli("run", "--solver", f"{plugin}:Raising", "--policy", "fixed", "--alpha", "0.5",
+               "--steps", "3", "--out", str(out))  # fmt: skip
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "error: the run raised RuntimeError: no licence"
+    )
+    assert not (out / "summary.json").exists() and not (out / "results.csv").exists()
 
 
 def test_report_of_a_run_folder(outputs: tuple[Path, Path]) -> None:

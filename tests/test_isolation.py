@@ -252,3 +252,25 @@ def test_workers_that_end_together_with_fewer_jobs_left_than_idle_workers() -> N
         seen.append(result)
         time.sleep(0.5)  # both running jobs end before the supervisor looks again
     assert sorted(seen) == sorted(jobs)
+
+
+def test_a_suite_whose_every_run_stopped_stays_readable(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every run crashed: the table still has every required column (empty scores), so the
+    same command reuses the stopped row, ``--rerun-failed`` computes it again, and the
+    report says in one line that there is nothing to report and why."""
+    config = _config(tmp_path, [plugin("SegfaultAtFifth")])
+    out = tmp_path / "out"
+    assert main(["suite", "--config", str(config), "--workers", "1", "--out", str(out)]) == 1
+    (row,) = load_results(out).itertuples()
+    assert row.status == "crashed" and pd.isna(row.path_rms_m)
+    assert main(["suite", "--config", str(config), "--workers", "1", "--out", str(out)]) == 1
+    assert "1 reused (same hash), 0 computed" in capsys.readouterr().err
+    assert main(["suite", "--config", str(config), "--workers", "1", "--rerun-failed",
+                 "--out", str(out)]) == 1  # fmt: skip
+    assert "0 reused (same hash), 1 computed" in capsys.readouterr().err
+    assert main(["report", str(out)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: ") and "every run stopped before its end" in line
+    assert "crashed" in line and "--rerun-failed" in line

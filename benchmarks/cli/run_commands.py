@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.exit_codes import EXIT_FAILED
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_json
@@ -66,12 +67,16 @@ def _use_tls(scheduler: str | None, tls_dir: Path | None) -> None:
 
 def cmd_suite(args: argparse.Namespace) -> int:
     from benchmarks.harness.outcome import STOPPED
+    from benchmarks.harness.run_folder import is_run_dir
     from benchmarks.harness.store import load_results
     from benchmarks.harness.suite import Plan, RunLimits, Terminated, progress_bar, run_suite
     from benchmarks.harness.suite_config import load_suite_config
 
     config = load_suite_config(args.config)
     check_output_dir(args.out)
+    if is_run_dir(args.out):
+        raise ConfigError(f"out: {args.out} holds a single run (summary.json, from run); "
+                          "give the suite a folder of its own")  # fmt: skip
     if args.out.is_dir():
         load_results(args.out)  # a folder that holds something else fails here, before any run
     _use_tls(args.scheduler, args.tls_dir)
@@ -210,7 +215,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except Exception as exc:  # the run itself raised (a solver's set-up, a backend)
         print(f"error: the run raised {type(exc).__name__}: {str(exc).splitlines()[0]}",
               file=sys.stderr)  # fmt: skip
-        return 1
+        return EXIT_FAILED
     write_run_dir(args.out, case, outcome, summary)
     conv = summary["convergence_time_s"]
     runs, gcc_s = gcc_tally()

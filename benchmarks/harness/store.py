@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -70,11 +71,14 @@ def load_results(root: Path) -> pd.DataFrame:
 
 
 def save_results(root: Path, rows: list[dict[str, Any]]) -> pd.DataFrame:
-    """Write ``rows`` (one per key) as the summary table, sorted stably."""
+    """Write ``rows`` (one per key) as the summary table, sorted stably. Every required
+    column is written, empty where no row has it (every run stopped before its scores)."""
     table = pd.DataFrame(rows)
     if table.empty:
         table = pd.DataFrame(columns=sorted(REQUIRED))
     else:
+        absent = sorted(REQUIRED - set(table.columns))
+        table = table.assign(**dict.fromkeys(absent, math.nan))
         table = table.sort_values(SORT_KEYS, kind="stable", na_position="first")
         first = [c for c in ["key", "hash", *SORT_KEYS, "status"] if c in table.columns]
         table = table[first + sorted(c for c in table.columns if c not in first)]
