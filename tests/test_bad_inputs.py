@@ -51,6 +51,8 @@ FILES = {
     "suite_solver_key.toml": 'solver = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
     "suite_two_mistakes.toml": 'solvers = ["pmpx", "sqp"]\nscenarios = ["paper", "nope"]\n'
                                'weights = [{kind = "fixed", alpha = 0.5}]\n',
+    "suite_unknown_and_more.toml": 'colour = "red"\nsolvers = ["pmpx"]\nscenarios = ["nope"]\n'
+                                   'policies = [{kind = "fixed", alpha = 1.5}]\n',
     "suite_two_policies.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nweights = [{kind = '
                                '"logistc", beta = 1.0}, {kind = "fixed", alpha = 1.5}]\n',
     "suite_seeds.toml": 'solvers = ["pmp"]\nscenarios = ["paper"]\nseeds = [0, 0]\nweights = [{kind = "fixed", alpha = 0.5}]\n',
@@ -254,6 +256,9 @@ CASES = [
      "error: config: 2 problems: solver: unknown key (known: "),
     (("suite", "--config", "suite_two_mistakes.toml", "--out", "OUT"),
      "error: config: 2 problems: solvers: unknown solver 'pmpx' (known: "),
+    # an unknown key does not hide the other problems
+    (("suite", "--config", "suite_unknown_and_more.toml", "--out", "OUT"),
+     "error: config: 4 problems: colour: unknown key (known: "),
     (("suite", "--config", "suite_two_policies.toml", "--out", "OUT"),
      "error: config: 2 problems: weights[0] needs kind = one of fixed, logistic, stabilizing, "
      "lexicographic, got 'logistc'; did you mean 'logistic'?; weights[1].alpha: must be in "
@@ -275,7 +280,8 @@ HINTS = {"suite_solver_key.toml": "did you mean 'solvers'?", "horizn.toml": "did
          "iz.toml": "did you mean 'I_z'?", "mass_key.toml": "did you mean 'm'?",
          "suite_daqpp.toml": "did you mean 'daqp'?", "robustnes": "did you mean 'robustness'?",
          "sqpp": "did you mean 'sqp'?",
-         "suite_two_mistakes.toml": "; scenarios: unknown name 'nope' (known: "}  # fmt: skip
+         "suite_two_mistakes.toml": "; scenarios: unknown name 'nope' (known: ",
+         "suite_unknown_and_more.toml": "policies[0].alpha: must be in (0, 1), got 1.5"}  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "message"), CASES, ids=[" ".join(a)[:60] for a, _ in CASES])

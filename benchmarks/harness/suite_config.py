@@ -277,17 +277,19 @@ def _config_path(spec: str | Path) -> Path:
     return path
 
 
-def _check_keys(doc: dict[str, Any], problems: _Problems) -> None:
-    """Every key of the config known, the required lists given and non-empty."""
+def _check_keys(doc: dict[str, Any], problems: _Problems) -> bool:
+    """Every key of the config known, the required lists given and non-empty; returns
+    whether the required lists are there (the rest of the check needs them; an unknown key
+    does not stop it)."""
     for key in doc:
         if key not in _KEYS:
             problems.found.append(str(unknown_key("", key, _KEYS)))
     required = ["solvers", policy_key(doc)]
     if "vehicles" not in doc or "scenarios" in doc:
         required.insert(1, "scenarios")
-    for key in required:
-        if not isinstance(doc.get(key), list) or not doc[key]:
-            problems.found.append(f"{key} must be a non-empty list")
+    missing = [key for key in required if not isinstance(doc.get(key), list) or not doc[key]]
+    problems.found.extend(f"{key} must be a non-empty list" for key in missing)
+    return not missing
 
 
 def load_suite_config(spec: str | Path) -> SuiteConfig:
@@ -297,10 +299,11 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     path = _config_path(spec)
     doc = read_toml(path, "config", str(spec))
     problems = _Problems()
-    _check_keys(doc, problems)
+    complete = _check_keys(doc, problems)
     with problems.check():
         doc["scenarios"] = list(doc.get("scenarios", [])) + _vehicle_entries(doc)
-    problems.raise_any()
+    if not complete or not doc.get("scenarios"):
+        problems.raise_any()
     with problems.check():
         seeds = _seeds(doc)
     offset = doc.get("initial_offset_m", 0.0)
