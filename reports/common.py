@@ -40,6 +40,25 @@ def plural(n: int, word: str, several: str | None = None) -> str:
     return f"{n} {noun(n, word, several)}"
 
 
+def side_by_side(t: pd.DataFrame) -> str:
+    """How many runs the suites computed at a time, from the stored rows."""
+    counts = (sorted({int(n) for n in t.runs_side_by_side.dropna()})
+              if "runs_side_by_side" in t else [])  # fmt: skip
+    if not counts:
+        return "an unrecorded number of runs at a time"
+    span = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
+    return f"{span} {noun(counts[-1], 'run')} at a time"
+
+
+def paper_scenarios_text(t: pd.DataFrame) -> str:
+    """The paper's scenarios that ``t`` holds, for a title: ``the paper's two scenarios``,
+    ``the paper's scenario paper``."""
+    present = [s for s in PAPER_SCENARIOS if s in set(t.scenario)]
+    if len(present) == len(PAPER_SCENARIOS):
+        return "the paper's two scenarios"
+    return f"the paper's scenario {present[0]}" if present else "the paper's scenarios"
+
+
 def scenario_order(names: Any) -> list[str]:
     """The paper's scenarios first (in their order), then the others alphabetically."""
     unique = sorted({str(n) for n in names})

@@ -14,7 +14,16 @@ from benchmarks.harness.store import load_results
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, RESULTS_CSV, SPEED_DIR
 from reports import solver_checks
 from reports.analysis import core_ms, fastest_peer
-from reports.common import common_runs, fmt, is_peer, prepare, scenario_order, table
+from reports.common import (
+    common_runs,
+    fmt,
+    is_peer,
+    paper_scenarios_text,
+    prepare,
+    scenario_order,
+    side_by_side,
+    table,
+)
 
 
 def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
@@ -37,7 +46,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
                      fmt(float(g.failures.fillna(0).sum()), "{:.0f}")])  # fmt: skip
     rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
     title = (
-        "Peers and the suite's own solvers on the same runs (the paper's two scenarios, "
+        f"Peers and the suite's own solvers on the same runs ({paper_scenarios_text(plain)}, "
         "fixed and logistic weights): median over runs of the per-run median step time, "
         f"and its multiple of the fastest peer's ({best[0]}); core: the same on the "
         "solver's own clock where it reports one (the step less the call from Python)"
@@ -85,10 +94,11 @@ def peer_findings(t: pd.DataFrame) -> list[str]:
 
 SPEED_RUN_CONDITIONS = "one worker, one run at a time: the targets' conditions"
 PROTOCOL_CONDITIONS = "the timing protocol: one pinned CPU, solvers interleaved pass by pass"
-STUDY_RUN_CONDITIONS = "the study's runs, two workers in parallel: ~10-30 % above one worker"
+STUDY_RUN_CONDITIONS = "the study's runs"
+"""The conditions of the study's own timings; the title adds how many ran at a time."""
 
 
-def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
+def speed_target_table(t: pd.DataFrame, conditions: str | None = None,
                        accuracy: dict[str, tuple[str, str]] | None = None
                        ) -> dict[str, Any] | None:  # fmt: skip
     """Each solver's median over the paper scenarios' fixed and logistic runs of the per-run
@@ -98,6 +108,8 @@ def speed_target_table(t: pd.DataFrame, conditions: str = STUDY_RUN_CONDITIONS,
     reached)) two columns say at which tolerance each solver ran and which error it reached
     on the certified set."""
     plain = common_runs(t)
+    if conditions is None:
+        conditions = f"{STUDY_RUN_CONDITIONS}, {side_by_side(t)}"
     if "speed_target_ms" not in plain:
         return None
     best = fastest_peer(t)
@@ -229,4 +241,4 @@ def _speed_targets(root: Path, t: pd.DataFrame) -> dict[str, Any] | None:
     if (speed_root / RESULTS_CSV).is_file():
         return speed_target_table(prepare(load_results(speed_root)), SPEED_RUN_CONDITIONS,
                                   accuracy)  # fmt: skip
-    return speed_target_table(t, accuracy=accuracy)
+    return speed_target_table(t, f"{STUDY_RUN_CONDITIONS}, {side_by_side(t)}", accuracy)

@@ -28,8 +28,9 @@ from reports.analysis import RANKED, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,
     fmt,
-    noun,
+    paper_scenarios_text,
     scenario_order,
+    side_by_side,
     table,
 )
 
@@ -161,7 +162,7 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     title = (
         "Rankings: per score, the shifted geometric mean over a solver's runs divided by "
         "the best solver's: ratios (1.00 = the best), not milliseconds or metres; the "
-        "fixed and logistic runs of the paper's two scenarios"
+        f"fixed and logistic runs of {paper_scenarios_text(t)}"
     )
     return table(title, header, rows, "rankings", f"shifts: {notes}")
 
@@ -191,21 +192,11 @@ def limitations(t: pd.DataFrame, speed_runs: bool = False) -> list[str]:
          "step times (the solving policies, the scenarios beyond the paper, the real-time "
          "and Monte-Carlo runs, the precision sweep) are wall-clock inside the study, "
          if protocol else "Timings are wall-clock ")
-        + f"on this machine ({cores} cores), {_side_by_side(t)} in the "
+        + f"on this machine ({cores} cores), {side_by_side(t)} in the "
         f"study{' (one in the speed runs)' if speed_runs else ''}, with whatever else ran on "
         "it: compare ratios within one report, not absolute values across reports."
     )  # fmt: skip
     return out
-
-
-def _side_by_side(t: pd.DataFrame) -> str:
-    """How many runs the suites computed at a time, from the stored rows."""
-    counts = (sorted({int(n) for n in t.runs_side_by_side.dropna()})
-              if "runs_side_by_side" in t else [])  # fmt: skip
-    if not counts:
-        return "an unrecorded number of runs at a time"
-    span = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
-    return f"{span} {noun(counts[-1], 'run')} at a time"
 
 
 POLICY_COLUMNS = [

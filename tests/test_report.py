@@ -211,3 +211,19 @@ def test_speed_targets_come_from_the_one_worker_runs_when_present(tmp_path: Path
     fallback = _speed_targets(tmp_path / "nowhere", study)
     assert fallback is not None and STUDY_RUN_CONDITIONS in fallback["title"]
     assert fallback["rows"][0][2] == "9.000"
+
+
+def test_titles_name_the_scenarios_and_the_runs_at_a_time_the_store_holds() -> None:
+    """A suite of the paper scenario alone, one run at a time, is described as such (not as
+    the paper's two scenarios on two workers)."""
+    import pandas as pd
+
+    from reports.common import paper_scenarios_text, side_by_side
+
+    one = pd.DataFrame({"scenario": ["paper", "paper"], "runs_side_by_side": [1.0, 1.0]})
+    both = pd.DataFrame({"scenario": ["paper", "paper-ff"], "runs_side_by_side": [2.0, 1.0]})
+    assert paper_scenarios_text(one) == "the paper's scenario paper"
+    assert paper_scenarios_text(both) == "the paper's two scenarios"
+    assert side_by_side(one) == "1 run at a time"
+    assert side_by_side(both) == "1 to 2 runs at a time"
+    assert side_by_side(one.drop(columns="runs_side_by_side")).startswith("an unrecorded")
