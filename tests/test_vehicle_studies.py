@@ -82,7 +82,10 @@ def test_horizon_refuses_an_unknown_scenario(tmp_path: Path) -> None:
 @pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
                     reason="needs gcc and make")  # fmt: skip
 @pytest.mark.slow
-@pytest.mark.parametrize("vehicle", vehicles())
+# the underactuated vehicle: its number of inputs differs from the Falcon's, whose export
+# tests/test_export.py covers (the supply ship has the Falcon's three inputs); one vehicle
+# keeps make test within CI's time
+@pytest.mark.parametrize("vehicle", ["otter"])
 def test_the_export_builds_and_runs_each_vehicle(tmp_path: Path, vehicle: str) -> None:
     """export pmp-rt on vehicle-NAME (its own number of inputs), ``make``, ``closed_loop``:
     the trajectory of ``run --solver pmp-rt --scenario vehicle-NAME``."""
