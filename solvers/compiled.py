@@ -69,14 +69,14 @@ def compile_library(tag: str, functions: list[ca.Function], optimisation: str = 
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         return None, "interpreted (no C compiler)"
-    flags = (optimisation, *FLAGS[1:])
+    flags = (optimisation, *FLAGS[1:], *gcc_compile.CPU_FLAGS)
     with tempfile.TemporaryDirectory(prefix="mompc-compile-") as tmp:
         gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
         for f in functions:
             gen.add(f)
         gen.generate(tmp + os.sep)
         source = Path(tmp, f"{tag}.c")
-        digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+        digest = gcc_compile.cache_digest(source.read_bytes(), flags)
         library = compile_cache.CACHE / f"{tag}-{digest}.so"
         if not rebuild and compile_cache.looks_valid(library):
             return library, "gcc " + optimisation

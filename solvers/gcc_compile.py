@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import hashlib
 import os
 import shutil
@@ -24,6 +25,34 @@ predicts it better than the instruction count; docs/solvers.md, "Compiled code")
 for the announcement, not a promise."""
 ANNOUNCE_S = 10.0
 """Compiles expected to take longer than this (s) are announced on stderr."""
+
+
+CPU_FLAGS = ("-march=native", "-ffp-contract=off")
+"""Appended to every gcc run of the suite: the instructions of this machine's CPU (acados's
+BLASFEO and HPIPM come built for one too), with no fused multiply-add contraction, so that
+the results equal a build for the generic CPU to the last bit (docs/solvers.md, "Compiled
+code"). The cache key holds the CPU's identity (:func:`cpu_identity`)."""
+
+
+@functools.cache
+def cpu_identity() -> str:
+    """The CPU's model name and instruction-set flags from ``/proc/cpuinfo`` (empty where it
+    cannot be read): part of every compiled library's cache key, so that a cache moved to
+    another CPU builds its libraries again rather than loading code it may not run."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return ""
+    keep = ("model name", "flags", "Features", "CPU implementer", "CPU part")
+    lines = {line.split(":", 1)[0].strip(): line for line in text.splitlines()
+             if line.split(":", 1)[0].strip() in keep}  # fmt: skip
+    return "\n".join(lines[k] for k in sorted(lines))
+
+
+def cache_digest(text: bytes, flags: tuple[str, ...]) -> str:
+    """The cache key of a library built from ``text`` with ``flags`` on this CPU (16 hex)."""
+    key = text + " ".join(flags).encode() + cpu_identity().encode()
+    return hashlib.sha256(key).hexdigest()[:16]
 
 
 def estimate_s(source_bytes: int) -> float:
@@ -110,9 +139,9 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
-    flags = ("-O2", "-fPIC", "-shared", *extra)
+    flags = ("-O2", "-fPIC", "-shared", *extra, *CPU_FLAGS)
     text = b"".join(f.read_bytes() for f in (source, *companions))
-    digest = hashlib.sha256(text + " ".join(flags).encode()).hexdigest()[:16]
+    digest = cache_digest(text, flags)
     cache = compile_cache.CACHE
     library = cache / f"{tag}-{digest}.so"
     if compile_cache.looks_valid(library):

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import solvers.compiled as compiled
+from formulations.problem import Problem
 from solvers import compile_cache, gcc_compile
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -208,3 +209,45 @@ def test_one_process_compiles_and_loads_the_same_graphs_once(
     assert note == "gcc -O1" and generated == ["memo", "memo"]  # the changed graph only
     assert float(again[0](0.3)) == float(first[0](0.3)) == pytest.approx(float(f(0.3)))
     assert float(other[0](0.3)) != float(first[0](0.3))
+
+
+def _linearisation_probe(paper: Problem) -> ca.Function:
+    """The paper's Gauss-Newton stage blocks (the residual's Jacobian and J^T J, the Euler
+    step's Jacobian): multiply-add chains where a fused multiply-add would round apart."""
+    p = paper.parametric
+    x, w = ca.SX.sym("x", paper.nx), ca.SX.sym("w", paper.nu)
+    sr, vsr, alpha = ca.SX.sym("sr"), ca.SX.sym("vsr"), ca.SX.sym("alpha")
+    theta = ca.SX.sym("theta", len(p.theta_names))
+    xw = ca.vertcat(x, w)
+    J = ca.jacobian(p.stage_residual(x, w, sr, vsr, alpha, theta), xw)
+    A = ca.jacobian(p.step(x, w, theta), xw)
+    return ca.Function("fma_probe", [x, w, sr, vsr, alpha, theta], [J.T @ J, A])
+
+
+def test_the_cpu_flags_change_no_bit_of_a_result(
+    cache: Path, paper: Problem, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Built for this CPU (``gcc_compile.CPU_FLAGS``) and for the generic one, the same
+    function gives the same bits on 300 random points; the two builds are two entries."""
+    probe = _linearisation_probe(paper)
+    native, _ = compiled.compile_library("fma_probe", [probe], "-O2")
+    monkeypatch.setattr(gcc_compile, "CPU_FLAGS", ())
+    generic, _ = compiled.compile_library("fma_probe", [probe], "-O2")
+    assert native is not None and generic is not None and native != generic
+    a, b = ca.external("fma_probe", str(native)), ca.external("fma_probe", str(generic))
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        args = [0.3 * rng.normal(size=paper.nx), rng.normal(size=paper.nu),
+                rng.uniform(0, 10), rng.uniform(0.5, 1.5), rng.uniform(0.01, 0.99),
+                paper.theta * (1 + 0.1 * rng.normal(size=paper.theta.size))]  # fmt: skip
+        for out_a, out_b in zip(a(*args), b(*args), strict=True):
+            assert np.isfinite(np.array(out_a)).all()
+            assert np.array_equal(np.array(out_a), np.array(out_b))
+
+
+def test_a_library_built_on_another_cpu_is_not_loaded(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache key holds the CPU's identity: the same source and flags on another CPU
+    name another entry."""
+    here = gcc_compile.cache_digest(b"int f(void);", ("-O2",))
+    monkeypatch.setattr(gcc_compile, "cpu_identity", lambda: "model name : another CPU")
+    assert gcc_compile.cache_digest(b"int f(void);", ("-O2",)) != here
