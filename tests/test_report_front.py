@@ -284,3 +284,32 @@ def test_horizon_table_separates_the_work_an_iteration_from_the_iterations(
     assert "docs/scores.md (Horizon study)" in board["title"]
     row = board["rows"][0]
     assert row[-2] == "3, 3, 3, 6" and row[-1] == "1.00" and float(row[-3]) > 1.2
+
+
+def test_horizon_levels_table_times_each_class_against_its_fastest_peer(
+    tmp_path: Path,
+) -> None:
+    """Wall and core at each N, each divided by the fastest peer of the solver's class
+    there; a peer with a failed solve is no yardstick; no core reads '-'."""
+    from reports.sections.horizon import horizon_levels_table
+
+    rows = [  # solver, N, wall, core, peer, real-time, failures
+        ("fast-peer", 10, 0.10, 0.05, True, True, 0),
+        ("fast-peer", 20, 0.20, 0.10, True, True, 0),
+        ("failing-peer", 20, 0.01, 0.01, True, True, 3),
+        ("slow-peer", 10, 1.00, 0.80, True, False, 0),
+        ("ours-rt", 10, 0.025, 0.0125, False, True, 0),
+        ("ours-rt", 20, 0.05, None, False, True, 0),
+        ("ours", 10, 0.20, 0.40, False, False, 0),
+    ]
+    pd.DataFrame(rows, columns=["solver", "N", "wall_median_ms", "core_median_ms",
+                                "solver_peer", "solver_realtime", "failures"]).to_csv(
+        tmp_path / "horizon.csv", index=False)  # fmt: skip
+    board = horizon_levels_table(tmp_path)
+    assert board is not None and board["header"] == ["solver", "role", "class", "N = 10",
+                                                     "N = 20"]  # fmt: skip
+    cells = {r[0]: r[3:] for r in board["rows"]}
+    assert cells["ours-rt"] == ["0.025 / 0.013 (0.25 / 0.25)", "0.050 / - (0.25 / -)"]
+    assert cells["ours"] == ["0.200 / 0.400 (0.20 / 0.50)", "-"]
+    assert cells["fast-peer"][1] == "0.200 / 0.100 (1.00 / 1.00)"
+    assert {r[0]: r[1:3] for r in board["rows"]}["ours"] == ["ours", "converged"]

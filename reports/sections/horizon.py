@@ -84,10 +84,63 @@ def horizon_table(root: Path) -> dict[str, Any] | None:
     )
 
 
+LEVELS = ("wall_median_ms", "core_median_ms")
+"""The two clocks of every step: the call from Python, the solver's own core."""
+
+
+def _fastest_peers(at_n: pd.DataFrame, level: str) -> dict[bool, float]:
+    """The fastest peer's median at one N on the clock ``level`` (``wall_median_ms`` or
+    ``core_median_ms``) per class (real-time or not), of the peers without a failed solve."""
+    peers = at_n[at_n.solver_peer.astype(bool) & (at_n.failures.fillna(0) == 0)]
+    return {bool(rt): float(g[level].min()) for rt, g in peers.groupby("solver_realtime")
+            if g[level].notna().any()}  # fmt: skip
+
+
+def _level_cell(row: pd.Series, best: dict[str, dict[bool, float]]) -> str:
+    """``wall / core (wall's, core's multiple of the fastest peer's)`` of one solver at one N."""
+    realtime = bool(row.solver_realtime)
+    values = [row.wall_median_ms, row.core_median_ms]
+    multiples = [v / best[level][realtime] if realtime in best[level] and pd.notna(v) else None
+                 for v, level in zip(values, LEVELS, strict=True)]  # fmt: skip
+    text = " / ".join(fmt(v, "{:.3f}") for v in values)
+    return f"{text} ({' / '.join(fmt(m, '{:.2f}') for m in multiples)})"
+
+
+def horizon_levels_table(root: Path) -> dict[str, Any] | None:
+    """The horizon study's two levels of time at each N, each against the fastest peer of
+    its class (real-time solvers against real-time peers, converged against converged)."""
+    path = root / HORIZON_CSV
+    if not path.is_file():
+        return None
+    study = pd.read_csv(path)
+    if not set(LEVELS) | {"solver_peer", "solver_realtime"} <= set(study.columns):
+        return None
+    Ns = sorted(study.N.unique())
+    best = {n: {level: _fastest_peers(study[study.N.eq(n)], level) for level in LEVELS}
+            for n in Ns}  # fmt: skip
+    rows = []
+    for solver, g in study.groupby("solver"):
+        by_n = {int(row.N): _level_cell(row, best[row.N]) for _, row in g.iterrows()}
+        role = "peer" if bool(g.solver_peer.iloc[0]) else "ours"
+        kind = "real-time" if bool(g.solver_realtime.iloc[0]) else "converged"
+        rows.append([solver, role, kind, *(by_n.get(int(n), "-") for n in Ns)])
+    rows.sort(key=lambda r: (r[2], r[1], r[0]))
+    title = (
+        "The same study at two levels: median wall time of the call from Python / median "
+        "core time on the solver's own clock (ms, '-' where it reports none), and in "
+        "brackets each one's multiple of the fastest peer's of the same class at that N "
+        "(real-time solvers against the fastest real-time peer, converged against the "
+        "fastest converged one; peers with a failed solve at that N are not a yardstick). "
+        "The difference of the two levels is what the interface from Python costs"
+    )
+    header = ["solver", "role", "class", *(f"N = {n}" for n in Ns)]
+    return table(title, header, rows, "horizon-levels")
+
+
 def _build(root: Path, runs: pd.DataFrame) -> list[dict[str, Any]]:
     del runs  # the study has its own file
-    found = horizon_table(root)
-    return [found] if found is not None else []
+    found = [horizon_table(root), horizon_levels_table(root)]
+    return [f for f in found if f is not None]
 
 
 SECTION = Section("horizon", "Solve time against the horizon", "studies", _build)
