@@ -78,6 +78,34 @@ def test_riccati_solution_is_a_kkt_point(paper: Problem, ipopt: Solver, seed: in
     assert max(stat, eq, box, wrong) < QP_KKT_REL
 
 
+@pytest.mark.parametrize("hessian", ["gauss-newton", "exact"])
+def test_riccati_over_the_dynamics_patterns_equals_the_dense_sweep(
+    paper: Problem, ipopt: Solver, hessian: str
+) -> None:
+    """The backward sweep over A's and B's structural patterns (a third and a seventh of
+    their entries on the paper) gives the dense sweep's step and multipliers to the bit."""
+    from solvers.sqp.linearisation import dynamics_patterns
+
+    A, B = dynamics_patterns(paper)
+    assert A.nnz() < paper.nx**2 / 2 and B.nnz() < paper.nx * paper.nu / 2
+    for seed in range(3):
+        qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
+        sparse, dense = RiccatiBackend(), RiccatiBackend()
+        sparse.setup(qp, data)
+        dense.setup(qp, data)
+        dense._lib.rqp_set_pattern(dense._handle, None, None, None, None)
+        a, b = sparse.solve(data), dense.solve(data)
+        assert a.ok and b.ok and a.iterations == b.iterations
+        assert np.array_equal(a.d, b.d) and np.array_equal(a.y, b.y)
+    # the patterns are what the sweep reads: A's diagonal alone gives another step
+    eye = [np.arange(paper.nx + 1, dtype=np.intc), np.arange(paper.nx, dtype=np.intc)]
+    dense_b = [np.arange(0, paper.nx * paper.nu + 1, paper.nx, dtype=np.intc),
+               np.tile(np.arange(paper.nx, dtype=np.intc), paper.nu)]  # fmt: skip
+    as_c = [np.ctypeslib.as_ctypes(x) for x in (*eye, *dense_b)]
+    dense._lib.rqp_set_pattern(dense._handle, *as_c)
+    assert not np.array_equal(dense.solve(data).d, a.d)
+
+
 def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
     paper: Problem, ipopt: Solver
 ) -> None:

@@ -59,6 +59,22 @@ def _linearisation_functions(parametric: ParametricFunctions, N: int, nx: int, n
                                      flat_max_n)  # fmt: skip
 
 
+def dynamics_patterns(problem: Problem) -> tuple[ca.Sparsity, ca.Sparsity]:
+    """The structural patterns of every stage's ``A = df/dx`` (nx, nx) and ``B = df/dw``
+    (nx, nu) in ``sqp_linearise`` (the same Jacobians of the problem's Euler step): the
+    entries outside them are exact zeros at every point."""
+    return _dynamics_patterns(problem.parametric, problem.nx, problem.nu)
+
+
+@per_process
+def _dynamics_patterns(parametric: ParametricFunctions, nx: int, nu: int
+                       ) -> tuple[ca.Sparsity, ca.Sparsity]:  # fmt: skip
+    """:func:`dynamics_patterns` from the parametric functions and the sizes."""
+    x, w = ca.SX.sym("x", nx), ca.SX.sym("w", nu)
+    f = parametric.step(x, w, ca.SX.sym("theta", len(parametric.theta_names)))
+    return ca.jacobian(f, x).sparsity(), ca.jacobian(f, w).sparsity()
+
+
 def _stage_functions(parametric: ParametricFunctions, nx: int, nu: int, hessian: Hessian
                      ) -> tuple[ca.Function, ca.Function, ca.Function]:  # fmt: skip
     """One stage's ``sqp_stage`` (Hessian block, gradient, A, B, defect, cost; the

@@ -17,11 +17,21 @@ import ctypes
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from solvers.sqp.backends.base import QpResult
 from solvers.sqp.backends.stage_qp import DOUBLE_P, StageQpCall, build_library, declare
+from solvers.sqp.linearisation import dynamics_patterns
 from solvers.sqp.transcription import QpData, QpTranscription
+
+INT_P = ctypes.POINTER(ctypes.c_int)
+
+
+def _csc(pattern: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
+    """A pattern's column starts and rows (CSC, rows ascending) as C ints."""
+    return (np.ascontiguousarray(pattern.colind(), dtype=np.intc),
+            np.ascontiguousarray(pattern.row(), dtype=np.intc))  # fmt: skip
 
 
 def riccati_library(nx: int, nu: int) -> ctypes.CDLL:
@@ -35,6 +45,8 @@ def riccati_library(nx: int, nu: int) -> ctypes.CDLL:
     library.rqp_create.argtypes = [*[ctypes.c_int] * 3, DOUBLE_P, ctypes.c_double,
                                    ctypes.c_double, ctypes.c_int]  # fmt: skip
     library.rqp_free.argtypes = [ctypes.c_void_p]
+    library.rqp_set_pattern.restype = None
+    library.rqp_set_pattern.argtypes = [ctypes.c_void_p, *[INT_P] * 4]
     declare(library.rqp_solve)
     return library
 
@@ -77,6 +89,8 @@ class RiccatiBackend:
         )  # fmt: skip
         if not self._handle:
             raise RuntimeError("riccati_qp: the library's compiled sizes differ from the QP's")
+        patterns = [a for sp in dynamics_patterns(qp.problem) for a in _csc(sp)]
+        self._lib.rqp_set_pattern(self._handle, *(a.ctypes.data_as(INT_P) for a in patterns))
         self._address = declare(self._lib.rqp_solve)
         self._call = StageQpCall(qp, self._lib.rqp_solve, self._handle)
 

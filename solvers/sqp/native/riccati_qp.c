@@ -63,6 +63,8 @@ typedef struct {
     int *W;             /* working set: 0 free, -1 held at lbu, +1 held at ubu */
     int *free_idx;
     double *scale;      /* the inputs' ranges (nu) */
+    int *a_start, *a_rows; /* A's structural pattern by columns: rows a_rows[a_start[j]..] */
+    int *b_start, *b_rows; /* B's, likewise (dense until rqp_set_pattern) */
     double tol_bound, tol_dual;
     int max_iter;
 } rqp_t;
@@ -111,7 +113,38 @@ void *rqp_create(int N, int nx, int nu, const double *scale, double tol_bound,
     s->tmp = calloc(n * n, sizeof(double));
     s->W = calloc(N * nu, sizeof(int));
     s->free_idx = calloc(nu, sizeof(int));
+    s->a_start = calloc(nx + 1, sizeof(int));
+    s->a_rows = calloc(nx * nx, sizeof(int));
+    s->b_start = calloc(nu + 1, sizeof(int));
+    s->b_rows = calloc(nx * nu, sizeof(int));
+    rqp_set_pattern(s, NULL, NULL, NULL, NULL);
     return s;
+}
+
+/* A pattern of `cols` columns of `nx` rows by columns (start, rows: CSC, rows ascending)
+ * into (out_start, out_rows); NULL: every entry. */
+static void copy_pattern(int nx, int cols, const int *start, const int *rows,
+                         int *out_start, int *out_rows) {
+    int j, l, m = 0;
+    out_start[0] = 0;
+    for (j = 0; j < cols; j++) {
+        if (start == NULL)
+            for (l = 0; l < nx; l++) out_rows[m++] = l;
+        else
+            for (l = start[j]; l < start[j + 1]; l++) out_rows[m++] = rows[l];
+        out_start[j + 1] = m;
+    }
+}
+
+/* The structural patterns of every stage's A (nx x nx) and B (nx x nu), by columns (CSC,
+ * rows ascending; NULL: dense): the backward sweep's products skip the entries outside
+ * them, which are exact zeros, in the dense products' order, so its results are the
+ * dense sweep's to the bit. */
+void rqp_set_pattern(void *handle, const int *a_start, const int *a_rows,
+                     const int *b_start, const int *b_rows) {
+    rqp_t *s = handle;
+    copy_pattern(s->nx, s->nx, a_start, a_rows, s->a_start, s->a_rows);
+    copy_pattern(s->nx, s->nu, b_start, b_rows, s->b_start, s->b_rows);
 }
 
 void rqp_free(void *handle) {
@@ -121,6 +154,7 @@ void rqp_free(void *handle) {
     free(s->du); free(s->dux); free(s->dx); free(s->g); free(s->PA); free(s->PB);
     free(s->s); free(s->Qh); free(s->S); free(s->Rh); free(s->qx); free(s->r); free(s->L);
     free(s->rhs); free(s->tmp); free(s->W); free(s->free_idx); free(s->scale);
+    free(s->a_start); free(s->a_rows); free(s->b_start); free(s->b_rows);
     free(s);
 }
 
@@ -129,6 +163,15 @@ static inline double dot(const double *restrict a, const double *restrict b, int
     double v = 0.0;
     int l;
     for (l = 0; l < m; l++) v += a[l] * b[l];
+    return v;
+}
+
+/* sum_l a[l] col[l] over the rows l of a pattern's column (count entries, ascending). */
+static inline double pattern_dot(const double *restrict a, const double *restrict col,
+                                 const int *restrict rows, int count) {
+    double v = 0.0;
+    int l;
+    for (l = 0; l < count; l++) v += a[rows[l]] * col[rows[l]];
     return v;
 }
 
@@ -200,16 +243,55 @@ static void cholesky_solve(const double *L, int m, int ld, double *b, int ncol, 
     }
 }
 
+/* One stage's products of the backward sweep into the handle's scratch: PA = Pn A,
+ * PB = Pn B, s = Pn c + pn, Qh = Hxx + A^T PA (upper triangle), S = Hux + B^T PA,
+ * Rh = Huu + B^T PB, qx = q_x + A^T s, r = q_u + B^T s; A's and B's columns over their
+ * patterns. */
+static void stage_products(rqp_t *s, const double *Hk, const double *qk, const double *Ak,
+                           const double *Bk, const double *ck, const double *Pn,
+                           const double *pn) {
+    const int nx = NX_OF(s), nu = NU_OF(s), n = nx + nu;
+    const int *as = s->a_start, *ar = s->a_rows, *bs = s->b_start, *br = s->b_rows;
+    double *restrict PA = s->PA, *restrict PB = s->PB, *restrict sv = s->s;
+    double *restrict Qh = s->Qh, *restrict S = s->S, *restrict Rh = s->Rh;
+    int i, j, a, b;
+    /* PA = Pn A, PB = Pn B, s = Pn c + pn (A's and B's columns over their patterns) */
+    for (j = 0; j < nx; j++)
+        for (i = 0; i < nx; i++)
+            PA[i + j * nx] = pattern_dot(Pn + i * nx, Ak + j * nx, ar + as[j], as[j + 1] - as[j]);
+    for (j = 0; j < nu; j++)
+        for (i = 0; i < nx; i++)
+            PB[i + j * nx] = pattern_dot(Pn + i * nx, Bk + j * nx, br + bs[j], bs[j + 1] - bs[j]);
+    for (i = 0; i < nx; i++) sv[i] = pn[i] + dot(Pn + i * nx, ck, nx);
+    /* Qh = Hxx + A^T PA (upper triangle), S = Hux + B^T PA, Rh = Huu + B^T PB, qx, r */
+    for (j = 0; j < nx; j++)
+        for (i = 0; i <= j; i++)
+            Qh[i + j * nx] = Hk[i + j * n] +
+                             pattern_dot(PA + j * nx, Ak + i * nx, ar + as[i], as[i + 1] - as[i]);
+    for (j = 0; j < nx; j++)
+        for (a = 0; a < nu; a++)
+            S[a + j * nu] = Hk[(nx + a) + j * n] +
+                            pattern_dot(PA + j * nx, Bk + a * nx, br + bs[a], bs[a + 1] - bs[a]);
+    for (b = 0; b < nu; b++)
+        for (a = 0; a < nu; a++)
+            Rh[a + b * nu] = Hk[(nx + a) + (nx + b) * n] +
+                             pattern_dot(PB + b * nx, Bk + a * nx, br + bs[a], bs[a + 1] - bs[a]);
+    for (i = 0; i < nx; i++)
+        s->qx[i] = qk[i] + pattern_dot(sv, Ak + i * nx, ar + as[i], as[i + 1] - as[i]);
+    for (a = 0; a < nu; a++)
+        s->r[a] = qk[nx + a] + pattern_dot(sv, Bk + a * nx, br + bs[a], bs[a + 1] - bs[a]);
+}
+
 /* Backward Riccati sweep of the subproblem (W's inputs fixed at du) from stage `top` down
  * to 0; stages above keep their value functions. Every product is a dot product of
- * contiguous columns (P symmetric: its rows are its columns). Returns 0 if a reduced input
+ * contiguous columns (P symmetric: its rows are its columns), those with A or B over their
+ * patterns (rqp_set_pattern). Returns 0 if a reduced input
  * Hessian is not positive definite. */
 static int backward(rqp_t *s, int top, const double *H, const double *A, const double *B,
                     const double *q, const double *c) {
     const int nx = NX_OF(s), nu = NU_OF(s), n = nx + nu;
     int N = s->N, k, i, j, a, b, nf;
-    double *restrict PA = s->PA, *restrict PB = s->PB, *restrict sv = s->s;
-    double *restrict Qh = s->Qh, *restrict S = s->S, *restrict Rh = s->Rh;
+    const double *restrict Qh = s->Qh, *restrict S = s->S, *restrict Rh = s->Rh;
     for (k = top; k >= 0; k--) {
         const double *Hk = k == N - 1 ? s->Hf : H + k * n * n;
         const double *qk = k == N - 1 ? s->qf : q + k * n;
@@ -220,23 +302,7 @@ static int backward(rqp_t *s, int top, const double *H, const double *A, const d
         const double *v = s->du + k * nu;
         const int *Wk = s->W + k * nu;
         double x;
-        /* PA = Pn A, PB = Pn B, s = Pn c + pn */
-        for (j = 0; j < nx; j++)
-            for (i = 0; i < nx; i++) PA[i + j * nx] = dot(Pn + i * nx, Ak + j * nx, nx);
-        for (j = 0; j < nu; j++)
-            for (i = 0; i < nx; i++) PB[i + j * nx] = dot(Pn + i * nx, Bk + j * nx, nx);
-        for (i = 0; i < nx; i++) sv[i] = pn[i] + dot(Pn + i * nx, ck, nx);
-        /* Qh = Hxx + A^T PA (upper triangle), S = Hux + B^T PA, Rh = Huu + B^T PB, qx, r */
-        for (j = 0; j < nx; j++)
-            for (i = 0; i <= j; i++) Qh[i + j * nx] = Hk[i + j * n] + dot(Ak + i * nx, PA + j * nx, nx);
-        for (j = 0; j < nx; j++)
-            for (a = 0; a < nu; a++)
-                S[a + j * nu] = Hk[(nx + a) + j * n] + dot(Bk + a * nx, PA + j * nx, nx);
-        for (b = 0; b < nu; b++)
-            for (a = 0; a < nu; a++)
-                Rh[a + b * nu] = Hk[(nx + a) + (nx + b) * n] + dot(Bk + a * nx, PB + b * nx, nx);
-        for (i = 0; i < nx; i++) s->qx[i] = qk[i] + dot(Ak + i * nx, sv, nx);
-        for (a = 0; a < nu; a++) s->r[a] = qk[nx + a] + dot(Bk + a * nx, sv, nx);
+        stage_products(s, Hk, qk, Ak, Bk, ck, Pn, pn);
         /* the free inputs' reduced Hessian and right-hand sides [S_F, r_F + Rh_FC v_C] */
         nf = 0;
         for (a = 0; a < nu; a++)

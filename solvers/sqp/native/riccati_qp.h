@@ -4,6 +4,8 @@
 
 void *rqp_create(int N, int nx, int nu, const double *scale, double tol_bound,
                  double tol_dual, int max_iter);
+void rqp_set_pattern(void *handle, const int *a_start, const int *a_rows,
+                     const int *b_start, const int *b_rows);
 void rqp_free(void *handle);
 int rqp_solve_on(void *handle, const int *held, const double *H, const double *T,
                  const double *A, const double *B, const double *q, const double *c,
