@@ -52,3 +52,8 @@ def experiment_of(problem: Problem) -> Experiment:
     """The experiment of the named scenario whose spec ``problem`` holds (by its name): the
     plant a test runs a closed loop of ``problem`` on."""
     return load_scenario(problem.spec.name).experiment
+
+
+def initial_state(problem: Problem) -> np.ndarray:
+    """The initial state of :func:`experiment_of` ``problem`` (7,)."""
+    return np.array(experiment_of(problem).initial_state)

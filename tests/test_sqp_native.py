@@ -12,10 +12,12 @@ from formulations.weights import FixedWeight, LogisticWeight
 from solvers.base import Solver, Status
 from solvers.registry import make_solver
 from solvers.sqp.backends.osqp_backend import OsqpBackend
+from solvers.sqp.backends.osqp_native import osqp_library
 from solvers.sqp.backends.riccati_backend import RiccatiBackend
 from solvers.sqp.solver import SqpSolver
 from solvers.sqp.transcription import QpData, QpTranscription
-from tests.conftest import experiment_of, seeded_states
+from tests.conftest import experiment_of, initial_state, seeded_states
+from tests.osqp_oracle import PythonOsqp
 from tests.sqp_oracle import python_loop
 from tests.test_sqp import _perturbed_qp
 from tests.tolerances import (
@@ -94,7 +96,7 @@ def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
     result = backend.solve(data)
     assert result.ok and result.iterations > 1
     assert max(_kkt(qp, data, result.d, result.y)) < QP_KKT_REL
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     from solvers.warmstart import cold_start
 
     data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
@@ -105,7 +107,7 @@ def test_riccati_adds_and_releases_bounds_from_a_wrong_warm_start(
 def test_riccati_reports_an_indefinite_reduced_hessian(paper: Problem) -> None:
     """A QP whose input block is negative definite is not solved: the status says why."""
     qp = QpTranscription(paper, hessian="gauss-newton")
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     from solvers.warmstart import cold_start
 
     data = qp.linearise(qp.pack(*cold_start(paper, xi0)), xi0, 0.5)
@@ -125,17 +127,32 @@ def test_riccati_reports_an_indefinite_reduced_hessian(paper: Problem) -> None:
 def test_osqp_c_api_equals_its_python_interface(paper: Problem, ipopt: Solver, seed: int,
                                                hessian: str) -> None:  # fmt: skip
     """The same OSQP, settings and scaling through the C API and through the Python
-    interface: the same ADMM iterations, the same step and multipliers to 1e-12."""
+    interface (the oracle): the same ADMM iterations, the same step and multipliers to
+    1e-12."""
     qp, data = _perturbed_qp(paper, ipopt, seed, hessian, 1e-3)
-    native, python = OsqpBackend(), OsqpBackend(native=False)
+    native = OsqpBackend()
     native.setup(qp, data)
-    python.setup(qp, data)
-    assert native.native_solver() is not None and python.native_solver() is None
+    python = PythonOsqp(native, qp, data)
+    assert native.native_solver() is not None
     for _ in range(2):  # the second QP warm-starts from the first's multipliers
         a, b = native.solve(data), python.solve(data)
         assert a.ok and b.ok and a.iterations == b.iterations
         assert np.max(np.abs(a.d - b.d) / _width(qp)) < SAME_SOLVER_REL
         assert np.max(np.abs(a.y - b.y)) < SAME_SOLVER_REL * np.max(np.abs(b.y))
+
+
+def test_the_osqp_backend_refuses_without_a_c_compiler(
+    paper: Problem, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without gcc the OSQP backend, and the SQP on it, cannot be set up: a RuntimeError
+    that says why (the C API is the backend's only way to OSQP)."""
+    monkeypatch.setenv("CC", "no-such-compiler-mompc")
+    osqp_library.cache_clear()
+    try:
+        with pytest.raises(RuntimeError, match="no C compiler"):
+            SqpSolver(qp_solver="osqp").setup(paper)
+    finally:
+        osqp_library.cache_clear()
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -4,16 +4,14 @@ osqp wheel, for :class:`~solvers.sqp.backends.osqp_backend.OsqpBackend`.
 The wheel ships OSQP's public headers and exports its C API from its extension module; the
 C file includes those headers and links that module, so it runs the very solver that
 ``import osqp`` loads, called without the Python interface's conversions and, from the C
-iterations of :mod:`solvers.sqp.engine`, without Python at all. Unavailable (None) when
-compilation is off (``MOMPC_NO_COMPILE=1``), without a C compiler, with a wheel built for
-other number types, or if the library's defaults do not match its headers: the backend
-then uses OSQP's Python interface.
+iterations of :mod:`solvers.sqp.engine`, without Python at all. It is the backend's only
+way to OSQP: without a C compiler, or with a wheel that lacks the C API or is built for
+other number types, the backend cannot be set up (RuntimeError).
 """
 
 from __future__ import annotations
 
 import ctypes
-import os
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -30,24 +28,24 @@ INT_P = ctypes.POINTER(ctypes.c_int)
 
 
 @cache
-def osqp_library() -> ctypes.CDLL | None:
-    """The C wrapper linked against the wheel's OSQP (cached), or None (module docstring)."""
-    if os.environ.get("MOMPC_NO_COMPILE") == "1":
-        return None
+def osqp_library() -> ctypes.CDLL:
+    """The C wrapper linked against the wheel's OSQP (cached); RuntimeError with the reason
+    where it cannot be built (module docstring)."""
     try:
         import osqp.ext_builtin as ext
-    except ImportError:
-        return None
+    except ImportError as error:
+        raise RuntimeError(f"osqp_qp: the osqp wheel has no C API to link ({error})") from None
     if ext.OSQP_USE_LONG or ext.OSQP_USE_FLOAT:  # the headers below assume int, double
-        return None
+        raise RuntimeError("osqp_qp: the osqp wheel is built for long ints or floats, "
+                           "osqp_qp.c for int and double")  # fmt: skip
     module = Path(ext.__file__).resolve()
     public = module.parent / "codegen" / "codegen_src" / "inc" / "public"
     flags = (f"-I{public}", f"-I{NATIVE}", str(module))
     try:
         library = build_library("osqp_qp", "osqp_qp.c", flags,
                                 ("osqp_configure.h", "riccati_qp.h", "riccati_qp.c"))  # fmt: skip
-    except (RuntimeError, OSError):
-        return None
+    except OSError as error:  # built, but the wheel's module does not load with it
+        raise RuntimeError(f"osqp_qp: the library does not load ({error})") from None
     library.oqp_create.restype = ctypes.c_void_p
     library.oqp_create.argtypes = [
         *[ctypes.c_int] * 4, INT_P, INT_P, ctypes.c_int, INT_P, INT_P, ctypes.c_int, INT_P,
