@@ -69,8 +69,8 @@ __all__ = [
     "vehicle_scenario",
 ]  # fmt: skip
 
-SPEC_FIELDS = tuple(f.name for f in dataclasses.fields(ProblemSpec) if f.name != "start")
-"""The scenario's fields that are its spec's (the spec's ``start`` is the initial state)."""
+SPEC_FIELDS = tuple(f.name for f in dataclasses.fields(ProblemSpec))
+"""The scenario's fields that are its spec's (``dt`` is also the experiment's)."""
 EXPERIMENT_FIELDS = tuple(f.name for f in dataclasses.fields(Experiment))
 """The scenario's fields that are its experiment's (``dt`` is both's)."""
 
@@ -102,8 +102,7 @@ class Scenario:
     estimate_current: bool = False
 
     def __post_init__(self) -> None:
-        spec = ProblemSpec(**{k: getattr(self, k) for k in SPEC_FIELDS},
-                           start=self.initial_state)  # fmt: skip
+        spec = ProblemSpec(**{k: getattr(self, k) for k in SPEC_FIELDS})
         k = n_inputs(self.vehicle)
         if n_inputs(self.plant_vehicle) != k:
             raise ConfigError(f"plant_vehicle: has {n_inputs(self.plant_vehicle)} inputs, the "

@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
+import casadi as ca
+
 from formulations.errors import ConfigError, finite_number
 from formulations.paths import Path, Sinusoid
 from formulations.vehicle import Vehicle, VehicleParams, n_inputs
@@ -135,10 +137,6 @@ class ProblemSpec:
     estimate_current : bool
         The prediction model carries an estimate of the ocean current that the closed
         loop's observer sets (docs/problem.md, Current estimate).
-    start : tuple of 7 floats
-        ``[x, y, psi, u, v, r, s]``: the state the controller is told to expect at t = 0,
-        before its first measurement (a solver's set-up may prepare its first QP there);
-        the scenario sets it to the experiment's initial state.
     """
 
     name: str = "paper"
@@ -151,7 +149,6 @@ class ProblemSpec:
     cost_weights: CostWeights = field(default_factory=CostWeights)
     bounds: InputBounds = field(default_factory=InputBounds)
     estimate_current: bool = False
-    start: tuple[float, ...] = (0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -174,7 +171,6 @@ class ProblemSpec:
         if not isinstance(self.estimate_current, bool):
             raise ConfigError(f"estimate_current: expected true or false, got "
                               f"{self.estimate_current!r}")  # fmt: skip
-        object.__setattr__(self, "start", vector("initial_state", list(self.start), NX))
 
     def _check_input_sizes(self) -> None:
         """The bounds and input weights sized for the vehicle's inputs and ``v_s``."""
@@ -191,3 +187,13 @@ class ProblemSpec:
     def nu(self) -> int:
         """Input size: the vehicle's ``k`` force inputs and the path speed ``v_s``."""
         return n_inputs(self.vehicle) + 1
+
+
+def state_on_path(spec: ProblemSpec) -> tuple[float, ...]:
+    """``[x, y, psi, u, v, r, s]`` at the path's first point ``s_min``: there, along the
+    path's heading, at the desired surge, without sway or yaw rate. A state of the problem
+    alone (no experiment), where a solver's set-up may build a first QP."""
+    s = spec.path.s_min
+    p, dp, _ = spec.path.geometry(s)
+    heading = float(spec.path.heading(ca.SX(s), ca.SX(dp)))
+    return (float(p[0]), float(p[1]), heading, spec.surge_ref, 0.0, 0.0, s)

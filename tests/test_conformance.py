@@ -8,6 +8,7 @@ import pytest
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.registry import REGISTRY, make_solver
+from tests.conftest import initial_state
 
 NOT_OPTIMAL_IN_ONE_CALL = "real-time contract: a fixed budget per call, not a converged optimum"
 SOLVERS = [
@@ -27,7 +28,7 @@ def solvers(paper: Problem) -> dict[str, Solver]:
 def test_contract(paper: Problem, solvers: dict[str, Solver], name: str) -> None:
     """Shapes, bounds, finiteness, status, warm start and determinism."""
     solver = solvers[name]
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     first = solver.solve(xi0, 0.5)
     assert first.status is Status.SUCCESS
     assert first.x.shape == (paper.N, paper.nu)
@@ -55,7 +56,7 @@ def test_cold_solve_reaches_ipopt_optimum(
 ) -> None:
     """From the paper's initial state every converged solver finds IPOPT's cost (1e-6 rel.,
     with room for the barrier's ~gamma per active bound)."""
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     ref = paper.evaluate(xi0, solvers["ipopt"].solve(xi0, 0.5).x, 0.5)[0]
     ours = solvers[name].solve(xi0, 0.5)
     cost = paper.evaluate(xi0, ours.x, 0.5)[0]

@@ -10,7 +10,7 @@ from benchmarks.studies.pareto import alpha_grid, monotonicity_breaks, non_domin
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.registry import make_solver
-from tests.conftest import seeded_states
+from tests.conftest import initial_state, seeded_states
 from tests.tolerances import PARETO_SAME_FRONT_REL, SAME_MINIMUM_COST_REL
 
 
@@ -36,7 +36,7 @@ def test_alpha_grid_is_logit_spaced_and_checked() -> None:
 
 @pytest.fixture(scope="module")
 def fronts(paper: Problem) -> dict[str, object]:
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     grid = alpha_grid(9)
     return {name: pareto_front(paper, make_solver(name, paper), xi0, grid)
             for name in ("ipopt", "pmp", "sqp")}  # fmt: skip

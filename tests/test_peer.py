@@ -9,7 +9,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.spec import logistic
 from formulations.problem import Problem
 from solvers.registry import make_solver
-from tests.conftest import seeded_states
+from tests.conftest import initial_state, seeded_states
 from tests.tolerances import SQP_COST_REL, SQP_FIRST_INPUT_FRAC
 
 pytest.importorskip("do_mpc")
@@ -22,7 +22,7 @@ def dompc(paper: Problem):  # type: ignore[no-untyped-def]
 
 def test_peer_reaches_ipopts_optimum(paper: Problem, ipopt, dompc) -> None:  # type: ignore[no-untyped-def]
     width = paper.ub - paper.lb
-    states = [np.array(paper.spec.start), *seeded_states(6, seed=21)]
+    states = [initial_state(paper), *seeded_states(6, seed=21)]
     for xi in states:
         xi = paper.wrap_heading(xi)
         ref = ipopt.solve(xi, 0.5)
@@ -36,7 +36,7 @@ def test_peer_reaches_ipopts_optimum(paper: Problem, ipopt, dompc) -> None:  # t
 
 
 def test_peer_cold_start_forgets_the_previous_solve(paper: Problem, dompc) -> None:  # type: ignore[no-untyped-def]
-    xi = np.array(paper.spec.start)
+    xi = initial_state(paper)
     first = dompc.solve(xi, 0.5)
     dompc.solve(seeded_states(1, seed=2)[0], 0.9)  # something else in between
     again = dompc.solve(xi, 0.5)  # warm_start None: cold

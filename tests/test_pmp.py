@@ -15,7 +15,7 @@ from solvers.pmp.barrier import barrier_model
 from solvers.pmp.graphs import build_sweep
 from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
-from tests.conftest import paper_with_horizon, seeded_states
+from tests.conftest import initial_state, paper_with_horizon, seeded_states
 from tests.oracles.pmp_newton import python_twin
 from tests.tolerances import (
     ACTIVE_BOUND_FRAC,
@@ -127,7 +127,7 @@ def test_barrier_bias_against_the_constrained_optimum(
 def test_returned_inputs_strictly_inside_and_stationary(paper: Problem, name: str) -> None:
     solver = make_solver(name, paper)
     previous = None
-    xi = np.array(paper.spec.start)
+    xi = initial_state(paper)
     for _ in range(15):
         result = solver.solve(xi, 0.5, previous)
         assert result.status is Status.SUCCESS
@@ -220,7 +220,7 @@ def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
     the shifted Newton hit its 100-iteration cap at 1.7x IPOPT's cost; the Gauss-Newton
     fallback converges (36 iterations; N = 40: 23)."""
     problem = paper_with_horizon(N)
-    xi0 = np.array(problem.spec.start)
+    xi0 = initial_state(problem)
     ours = make_solver("pmp", problem, compiled=False).solve(xi0, 0.5)
     ref = make_solver("ipopt", problem).solve(xi0, 0.5)
     assert ours.status is Status.SUCCESS, ours.message

@@ -11,7 +11,7 @@ from formulations.weights import LogisticWeight
 from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
 from solvers.warmstart import shifted_inputs
-from tests.conftest import experiment_of, paper_with_horizon
+from tests.conftest import experiment_of, initial_state, paper_with_horizon
 from tests.oracles.pmp_newton import PythonPmpNewton, python_twin
 from tests.tolerances import LIFTED_VS_PLAIN_POSITION_ABS, WARM_START_SHIFT_FRAC
 
@@ -45,7 +45,7 @@ def test_lifted_and_plain_iterations_give_the_same_closed_loop() -> None:
 def test_closed_loop_trial_is_tangent_to_the_newton_direction(paper: Problem) -> None:
     """The closed-loop trial point of step length t is U + t d to first order in t."""
     solver = _twin(paper)
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     u = solver.solve(xi0, 0.5).x.ravel() * 0.9 + 0.1 * np.tile([0, 0, 0, 1.0], paper.N)
     it = solver.newton_step(xi0, u, 0.5)
     assert it.d is not None and it.X is not None and it.K is not None and it.dX is not None
@@ -65,7 +65,7 @@ def test_feedback_warm_start_is_the_shift_where_the_prediction_holds(paper: Prob
     """Started from the state that the previous solution predicted, the feedback warm start
     has no deviation to correct: it is the previous inputs advanced by one stage."""
     solver = _twin(paper)
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     previous = solver.solve(xi0, 0.5)
     U0 = solver.starting_inputs(previous.states[1], previous)
     width = np.tile(paper.ub - paper.lb, paper.N)
@@ -76,7 +76,7 @@ def test_shift_search_from_any_exponent_finds_the_same_shift(paper: Problem) -> 
     """pmp-rt's search for the smallest shift 1e-2 8^j starts at the previous instant's j:
     from any start it finds the shift (and direction) of the search from j = 0."""
     solver = _twin(paper, "pmp-rt")
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     u = solver.starting_inputs(xi0, None)
     reference = solver.newton_step(xi0, u, 0.5)
     assert reference.mu > 0 and reference.d is not None  # the exact matrix is indefinite here

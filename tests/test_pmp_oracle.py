@@ -17,7 +17,7 @@ from solvers.base import CORE_TIME, Status
 from solvers.pmp.native import CONTROLLER_SOURCE, STRUCTS
 from solvers.pmp.newton import PmpNewtonSolver
 from solvers.registry import make_solver
-from tests.conftest import experiment_of
+from tests.conftest import experiment_of, initial_state
 from tests.oracles.pmp_newton import python_twin
 
 STEPS = 12
@@ -54,7 +54,7 @@ def test_a_solve_reports_what_the_python_solve_did(paper: Problem) -> None:
     """Cold, warm (shifted and not), and from a foreign warm start: the same inputs,
     states, objective, status, message, iterations, info and carried warm start."""
     c, py = _pair(paper, "pmp")
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     first = c.solve(xi0, 0.5)
     foreign = type(first)(first.x, first.states, first.fun, first.status, first.nit)
     for args in ((xi0, 0.5), (first.states[1], 0.5, first), (xi0, 0.7, first, False),
@@ -76,7 +76,7 @@ def test_a_time_budget_stops_at_the_last_accepted_iterate(paper: Problem) -> Non
     returns it with status DEADLINE; without one it converges in more."""
     solver = make_solver("pmp", paper)
     assert isinstance(solver, PmpNewtonSolver)
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     free = solver.solve(xi0, 0.5)
     solver.set_time_budget(1e-7)
     bounded = solver.solve(xi0, 0.5)

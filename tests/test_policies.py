@@ -19,7 +19,7 @@ from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.registry import make_solver
 from solvers.warmstart import shift
-from tests.conftest import experiment_of, seeded_states
+from tests.conftest import experiment_of, initial_state, seeded_states
 from tests.tolerances import LEX_J2_REL, VALUE_BOUND_REL
 
 STEPS = 40
@@ -86,7 +86,7 @@ def test_stabilizing_alpha_is_the_closest_feasible(paper: Problem, pmp, stabiliz
 
 def test_bound_is_the_shifted_previous_solution(paper: Problem, pmp) -> None:  # type: ignore[no-untyped-def]
     policy = StabilizingWeight(beta=10.0)
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     first = policy.decide(paper, pmp, xi0, None)
     assert first.info["value_bound"] == np.inf and first.result is not None
     xi1 = paper.wrap_heading(paper.rollout(xi0, first.result.x)[1])
@@ -103,7 +103,7 @@ def test_lexicographic_by_weight_matches_the_direct_constraint(
     """IPOPT with the J1 <= J1* + eps row against the weighted-sum root search of a solver
     without such a row: the same J2 and a J1 at (not over) the bound."""
     solver = make_solver(name, paper)
-    for xi in [np.array(paper.spec.start), *seeded_states(3, seed=11)]:
+    for xi in [initial_state(paper), *seeded_states(3, seed=11)]:
         xi = paper.wrap_heading(xi)
         direct = LexicographicWeight(method="constraint").decide(paper, ipopt, xi, None)
         by_weight = LexicographicWeight(method="weight").decide(paper, solver, xi, None)
@@ -120,7 +120,7 @@ def test_lexicographic_by_weight_matches_the_direct_constraint(
 
 def test_lexicographic_second_stage_beats_the_front(paper: Problem, ipopt) -> None:  # type: ignore[no-untyped-def]
     """No weighted-sum point that meets the J1 bound has a lower J2."""
-    xi = np.array(paper.spec.start)
+    xi = initial_state(paper)
     decision = LexicographicWeight().decide(paper, ipopt, xi, None)
     assert decision.result is not None
     j2_lex = paper.evaluate(xi, decision.result.x, 0.0)[2]
@@ -133,7 +133,7 @@ def test_lexicographic_second_stage_beats_the_front(paper: Problem, ipopt) -> No
 
 
 def test_pmp_has_no_constraint_row(paper: Problem, pmp) -> None:  # type: ignore[no-untyped-def]
-    xi = np.array(paper.spec.start)
+    xi = initial_state(paper)
     with pytest.raises(ConfigError, match="use method = weight"):
         LexicographicWeight(method="constraint").decide(paper, pmp, xi, None)
 

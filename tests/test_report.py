@@ -7,7 +7,6 @@ import re
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from benchmarks.harness.io import write_csv
@@ -19,6 +18,7 @@ from formulations.scenario import load_scenario
 from reports.analysis import shifted_geometric_mean
 from reports.render import render_report
 from solvers.registry import make_solver
+from tests.conftest import initial_state
 
 SECTIONS = ["## Leaderboard", "## The paper's claims checked", "## The paper's figures",
             "## Details", "### The problem in brief", "### Rankings and speed",
@@ -42,7 +42,7 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_suite(list(load_suite_config(config).cases), out, workers=2)
     problem = build_problem(load_scenario("paper"))
     front, marks = pareto_study(problem, {"pmp": make_solver("pmp", problem)},
-                                np.array(problem.spec.start), points=5)  # fmt: skip
+                                initial_state(problem), points=5)  # fmt: skip
     write_csv(out / "pareto" / "paper" / "pareto.csv", front)
     write_csv(out / "pareto" / "paper" / "marks.csv", marks)
     render_report(out)

@@ -63,7 +63,7 @@ def test_the_disturbed_named_scenarios_have_paper_ff_spec(name: str) -> None:
 
 def test_the_spec_and_the_experiment_hold_every_field_of_the_scenario() -> None:
     """Every scenario field belongs to one of the two (``dt`` to both), and the two give the
-    scenario back; the spec's start is the experiment's initial state."""
+    scenario back."""
     fields = [f.name for f in dataclasses.fields(Scenario)]
     assert sorted({*SPEC_FIELDS, *EXPERIMENT_FIELDS}) == sorted(fields)
     assert set(SPEC_FIELDS) & set(EXPERIMENT_FIELDS) == {"dt"}
@@ -72,7 +72,7 @@ def test_the_spec_and_the_experiment_hold_every_field_of_the_scenario() -> None:
         values = {**{k: getattr(spec, k) for k in SPEC_FIELDS},
                   **{k: getattr(experiment, k) for k in EXPERIMENT_FIELDS}}  # fmt: skip
         assert Scenario(**values) == scenario
-        assert spec.start == experiment.initial_state == scenario.initial_state
+        assert experiment.initial_state == scenario.initial_state
     assert build_problem(spec).spec is spec
 
 

@@ -19,7 +19,7 @@ from solvers.sqp.backends.qpsolvers_backend import QpsolversBackend
 from solvers.sqp.convexify import convexify, convexify_function
 from solvers.sqp.solver import SqpSolver
 from solvers.sqp.transcription import QpTranscription
-from tests.conftest import experiment_of, paper_with_horizon, seeded_states
+from tests.conftest import experiment_of, initial_state, paper_with_horizon, seeded_states
 from tests.tolerances import (
     CLOSED_LOOP_PATH_RMS_REL,
     CLOSED_LOOP_SURGE_ABS,
@@ -249,7 +249,7 @@ def test_cold_start_at_long_horizons_reaches_ipopt_optimum(N: int) -> None:
     still at 20x IPOPT's cost after 100 iterations); its Gauss-Newton phase reaches IPOPT's
     optimum (measured: 13 iterations at both). Interpreted CasADi: no long compile."""
     problem = paper_with_horizon(N)
-    xi0 = np.array(problem.spec.start)
+    xi0 = initial_state(problem)
     ours = make_solver("sqp", problem, compiled=False).solve(xi0, 0.5)
     ref = make_solver("ipopt", problem).solve(xi0, 0.5)
     assert ours.status is Status.SUCCESS, ours.message
@@ -327,7 +327,7 @@ def test_rti_steps_are_projected_onto_the_input_boxes(paper: Problem) -> None:
     solver = make_solver("sqp-rti", paper)
     assert isinstance(solver, SqpSolver) and solver._qp is not None
     qp = solver._qp
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     states = np.tile(xi0, (paper.N + 1, 1))
     inputs = np.tile(paper.ub, (paper.N, 1))  # every input on its upper bound
     data = qp.linearise(qp.pack(states, inputs), xi0, 0.5)
@@ -399,7 +399,7 @@ def test_the_exact_qp_by_riccati_where_the_sweep_fails_on_a_free_input() -> None
 def test_unconvexified_needs_a_shifted_linearisation(paper: Problem, sqp: SqpSolver) -> None:
     """At a converged point of the paper's start no block needs a shift: no exact blocks kept,
     and no unconvexified QP."""
-    xi0 = np.array(paper.spec.start)
+    xi0 = initial_state(paper)
     result = sqp.solve(xi0, 0.5)
     assert sqp._qp is not None and isinstance(result.warm, np.ndarray)
     data = sqp._qp.linearise(sqp._qp.pack(result.states, result.x), xi0, 0.5, result.warm)

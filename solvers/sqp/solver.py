@@ -38,6 +38,7 @@ import numpy as np
 
 from formulations.errors import ConfigError
 from formulations.problem import Problem
+from formulations.spec import state_on_path
 from solvers.base import FloatArray, SolveResult, Status, Stopwatch, check_time_budget
 from solvers.sqp.backends import QpBackend, backend_entry, make_backend
 from solvers.sqp.backends.base import TimeLimitedQp
@@ -156,6 +157,9 @@ class SqpSolver(SqpLoop):
     _time_limited: TimeLimitedQp | None = field(default=None, repr=False)
     """The backend where it takes a time limit (found once at set-up, not per QP)."""
     _exact_qp: RiccatiBackend | None = field(default=None, repr=False)
+    _set_up_at_first_solve: bool = field(default=False, repr=False)
+    """The backend's set-up reads the first QP's values: the first solve sets it up again
+    at its own state (:meth:`_set_up_again`)."""
 
     def set_time_budget(self, seconds: float | None) -> None:
         """Wall time (s) a solve may take (None: no budget): another SQP iteration starts
@@ -229,17 +233,31 @@ class SqpSolver(SqpLoop):
         convexified = backend_entry(self.qp_solver).needs_convex or self.indefinite == "shift"
         self._qp = QpTranscription(problem, compiled=self.compiled, hessian=self.hessian,
                                    convexified=convexified)  # fmt: skip
-        xi0 = problem.augment(np.array(problem.spec.start))
-        states, inputs = cold_start(problem, xi0)
-        first = self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
+        # a first QP at a state of the spec's: the backend's libraries build here
+        first = self._first_qp(problem.augment(np.array(state_on_path(problem.spec))))
         self._backend = make_backend(self.qp_solver, self.rti, self._backend_options())
         self._backend.setup(self._qp, first)
+        self._set_up_at_first_solve = backend_entry(self.qp_solver).reads_first_qp
         self._time_limited = self._backend if isinstance(self._backend, TimeLimitedQp) else None
         scale = np.ones(self._qp.n)
         scale[self._qp.w_index] = np.tile(problem.ub - problem.lb, problem.N)
         self._scale = scale
         self._rho_vec = np.zeros(self._qp.n_eq)
         self._exact_qp = self._exact_qp_solver(first)
+        self._engine = self._make_engine()
+
+    def _first_qp(self, xi0: FloatArray) -> QpData:
+        """The Gauss-Newton-or-exact QP at the cold start from ``xi0`` (alpha 0.5)."""
+        assert self._qp is not None
+        states, inputs = cold_start(self._problem, xi0)
+        return self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
+
+    def _set_up_again(self, xi0: FloatArray) -> None:
+        """Set a backend whose set-up reads the first QP's values up again on the first
+        QP at the first solve's state ``xi0`` (once after :meth:`setup`), and its engine."""
+        assert self._qp is not None and self._backend is not None
+        self._set_up_at_first_solve = False
+        self._backend.setup(self._qp, self._first_qp(np.asarray(xi0, dtype=float)))
         self._engine = self._make_engine()
 
     def _make_engine(self) -> SqpEngine | None:
@@ -286,6 +304,8 @@ class SqpSolver(SqpLoop):
         qp = self._qp
         if qp is None or self._backend is None:
             raise RuntimeError("SqpSolver.solve called before setup")
+        if self._set_up_at_first_solve:
+            self._set_up_again(xi0)
         if self._engine is not None:
             return self._solve_in_c(self._engine, xi0, alpha, warm_start, shift)
         xi0 = np.asarray(xi0, dtype=float)

@@ -32,12 +32,15 @@ class BackendEntry:
     takes, and whether it needs a convex QP (``needs_convex``; False: a stage-wise Riccati
     recursion, which needs only each stage's reduced input Hessian positive definite, takes
     the exact Hessian's blocks unconvexified and reports a QP where one is not with
-    :attr:`~solvers.sqp.backends.base.QpResult.not_definite`)."""
+    :attr:`~solvers.sqp.backends.base.QpResult.not_definite`), and whether its set-up reads
+    the values of the first QP (``reads_first_qp``: OSQP's equilibration; the SQP then sets
+    it up again at its first solve's state)."""
 
     factory: str
     reads: tuple[str, ...] = ()
     hessians: tuple[str, ...] = HESSIANS
     needs_convex: bool = True
+    reads_first_qp: bool = False
 
     def make(self, rti: bool, options: Mapping[str, Any]) -> QpBackend:
         module, function = self.factory.split(":")
@@ -49,7 +52,9 @@ class BackendEntry:
 
 _HERE = "solvers.sqp.backends"
 BACKENDS: dict[str, BackendEntry] = {
-    "osqp": BackendEntry(f"{_HERE}.osqp_backend:for_sqp", reads=("qp_max_iter",)),
+    "osqp": BackendEntry(
+        f"{_HERE}.osqp_backend:for_sqp", reads=("qp_max_iter",), reads_first_qp=True
+    ),
     "daqp-condensed": BackendEntry(f"{_HERE}.daqp_condensed:for_sqp"),
     "hpipm": BackendEntry(f"{_HERE}.hpipm_backend:for_sqp"),
     "riccati": BackendEntry(f"{_HERE}.riccati_backend:for_sqp", needs_convex=False),
