@@ -222,8 +222,8 @@ _TOP_KEYS = {
     "initial_state", "plant_substeps", "path", "vehicle", "plant_vehicle", "cost_weights",
     "bounds", "plant", "deadline_ms", "estimate_current",
 }  # fmt: skip
-LEGACY_WEIGHTS = "weights"
-"""The old name of ``[cost_weights]``, still read (scenario files stored before the rename)."""
+RENAMED = {"weights": "cost_weights"}
+"""Keys of an older scenario file and their names now: unknown, named in the error's hint."""
 
 
 def _table(doc: Mapping[str, Any], key: str) -> dict[str, Any]:
@@ -275,8 +275,12 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     other key overrides one field. Unknown keys are rejected.
     """
     for key in doc:
-        if key not in _TOP_KEYS | {LEGACY_WEIGHTS}:
-            raise unknown_key("", key, _TOP_KEYS, source)
+        if key not in _TOP_KEYS:
+            error = str(unknown_key("", key, _TOP_KEYS, source))
+            if key in RENAMED:  # the hint names the new key, not the closest one
+                error = error.removesuffix(did_you_mean(key, sorted(_TOP_KEYS)))
+                error += f"; renamed {RENAMED[key]}"
+            raise ConfigError(error)
     base_name = doc.get("base", "paper")
     if not isinstance(base_name, str) or base_name not in NAMED_SCENARIOS:
         raise ConfigError(
@@ -298,13 +302,11 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     # The plant follows the model unless it is given on its own.
     plant_base = vehicle if "plant_vehicle" not in doc else base.plant_vehicle
     changes["plant_vehicle"] = _vehicle(plant_base, _table(doc, "plant_vehicle"), "plant_vehicle")
-    if "cost_weights" in doc and LEGACY_WEIGHTS in doc:
-        raise ConfigError("scenario: give [cost_weights] only ([weights] is its old name)")
-    key = LEGACY_WEIGHTS if LEGACY_WEIGHTS in doc else "cost_weights"
-    weights = _table(doc, key)
+    weights = _table(doc, "cost_weights")
     for name in weights:
         if name not in {f.name for f in dataclasses.fields(CostWeights)}:
-            raise unknown_key(key, name, [f.name for f in dataclasses.fields(CostWeights)])
+            raise unknown_key("cost_weights", name,
+                              [f.name for f in dataclasses.fields(CostWeights)])  # fmt: skip
     changes["cost_weights"] = dataclasses.replace(base.cost_weights, **weights)
     bounds = _table(doc, "bounds")
     for name in bounds:

@@ -74,7 +74,8 @@ toml_values = st.recursive(
 )  # fmt: skip
 keys = st.sampled_from(["name", "base", "input_penalty", "dt", "horizon", "duration_s",
                         "surge_ref", "initial_state", "plant_substeps", "path", "vehicle",
-                        "plant_vehicle", "weights", "bounds", "other"])  # fmt: skip
+                        "plant_vehicle", "cost_weights", "weights", "bounds",
+                        "other"])  # fmt: skip
 
 
 @settings(max_examples=300, deadline=None)

@@ -86,7 +86,8 @@ def test_a_file_resolves_base_and_overrides(tmp_path: Path) -> None:
     ("horizn = 20\n", "did you mean 'horizon'?"),
     ("[vehicle]\nI_Z = 13\n", "did you mean 'I_z'?"),
     ("[cost_weights]\nq1 = [1, 1, 1, 1, 1, 1, 1]\n", "did you mean 'Q1'?"),
-    ("[weights]\nQ1 = [1, 1, 1, 1, 1, 1, 1]\n[cost_weights]\n", "give [cost_weights] only"),
+    ("[weights]\nQ1 = [1, 1, 1, 1, 1, 1, 1]\n", "weights: unknown key in "),
+    ("[weights]\nQ1 = [1, 1, 1, 1, 1, 1, 1]\n", "vehicle); renamed cost_weights"),
     ("[bounds]\nlowr = [0, 0, 0, 0]\n", "did you mean 'lower'?"),
     ("[plant]\ncurent = [0, 0.2]\n", "did you mean 'current'?"),
     ("[path]\namplitud = 2\n", "path.amplitud: unknown key for path kind 'sinusoid' (known: "
@@ -107,12 +108,3 @@ def test_absurd_horizons_are_bounded() -> None:
     assert dataclasses.replace(base, horizon=MAX_HORIZON).horizon == MAX_HORIZON
     with pytest.raises(ConfigError, match=f"horizon: at most {MAX_HORIZON} stages, got 2000"):
         dataclasses.replace(base, horizon=2000)
-
-
-def test_a_file_of_the_old_weights_table_reads_as_cost_weights() -> None:
-    """Stored scenario files written before the rename call the cost matrices [weights]."""
-    from formulations.scenario import scenario_from_mapping
-
-    old = scenario_from_mapping({"weights": {"Q1": [1.0] * 7}})
-    new = scenario_from_mapping({"cost_weights": {"Q1": [1.0] * 7}})
-    assert old.cost_weights == new.cost_weights and old.cost_weights.Q1 == (1.0,) * 7
