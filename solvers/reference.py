@@ -24,7 +24,6 @@ spell options the short way."""
 _SHORT = {long: alias for alias, long in OPTION_ALIASES.items()}
 _TEXT = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
-_LABEL = re.compile(r"([^\[\]]+)\[(.*)\]")
 
 
 def option_value(text: str) -> Any:
@@ -106,15 +105,3 @@ def split_refs(text: str) -> list[str]:
             current += char
     out.append(current)
     return [s.strip() for s in out if s.strip()]
-
-
-def respell(key: str) -> str:
-    """A run key or solver label with its bracketed option names spelt as
-    :attr:`SolverRef.label` spells them (``sqp[qp_solver=daqp]/...`` ->
-    ``sqp[qp=daqp]/...``); anything else unchanged (nothing is validated)."""
-    head, sep, rest = key.partition("/")
-    match = _LABEL.fullmatch(head)
-    pairs = [item.partition("=") for item in match.group(2).split(",")] if match else []
-    if match is None or not all(eq for _, eq, _ in pairs):
-        return key
-    return f"{SolverRef(match.group(1), {k: v for k, _, v in pairs}).label}{sep}{rest}"

@@ -15,7 +15,8 @@ import pytest
 from benchmarks.cli.main import build_parser
 from benchmarks.exit_codes import EXIT_INTERNAL
 from benchmarks.harness.cases import CaseConfig
-from benchmarks.harness.suite import _renamed, interleaved
+from benchmarks.harness.run_task import run_hash
+from benchmarks.harness.suite import interleaved, plan_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.policies.spec import fixed, logistic
 from benchmarks.studies import bench
@@ -228,15 +229,17 @@ def test_labels_are_spelt_as_in_the_configs() -> None:
     assert all(f'"{label}"' in doc for label in labels)
 
 
-def test_a_relabelled_run_replaces_its_stored_row() -> None:
+def test_a_run_stored_under_an_old_label_is_not_reused(tmp_path: Path) -> None:
+    """A stored row keyed by the long option name (``sqp[qp_solver=daqp]/...``), its hash
+    the case's, is no row of the case (``sqp[qp=daqp]/...``): the case runs."""
     case = CaseConfig("sqp", policy=logistic(1.0), solver_options={"qp_solver": "daqp"})
     assert case.label() == "sqp[qp=daqp]/logistic(beta=1)/paper"
     old = "sqp[qp_solver=daqp]/logistic(beta=1)/paper"
-    other = "pmp/logistic(beta=1)/paper"
-    rows = {old: {"key": old}, other: {"key": other}}
-    assert _renamed(rows, [case]) == [old]
-    pmp = CaseConfig("pmp", policy=logistic(1.0))
-    assert _renamed(rows, [pmp]) == []
+    h = run_hash(case, {})
+    plan = plan_suite([case], tmp_path, {old: {"key": old, "hash": h, "status": "ok"}}, False)
+    assert [task.case for task in plan.todo] == [case] and plan.reused == 0
+    stored = {case.label(): {"key": case.label(), "hash": h, "status": "ok"}}
+    assert plan_suite([case], tmp_path, stored, False).todo == []
 
 
 def test_the_suite_starts_each_worker_on_another_solver() -> None:

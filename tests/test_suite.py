@@ -19,7 +19,7 @@ from benchmarks.policies.spec import fixed, logistic
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario, scenario_to_toml
 from solvers.provenance import solver_source_stamp
-from solvers.reference import SolverRef, respell
+from solvers.reference import SolverRef
 from solvers.registry import REGISTRY, SolverSpec, register
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -200,26 +200,32 @@ def test_a_plugin_solver_s_source_is_in_the_hash(
     assert solver_source_stamp(REGISTRY["pmp"]) == "repository"
 
 
-def test_labels_are_spelt_as_in_the_configs(tmp_path: Path) -> None:
-    from benchmarks.gate.perf_check import compare_deterministic, compare_stored, respelt
+def test_a_baseline_gates_the_runs_it_names_as_labels_spell_them() -> None:
+    """Labels spell ``qp``; a figure recorded under the long option name
+    (``sqp[qp_solver=...]``) names no run and gates nothing, one under the label does; the
+    stored baseline names its runs as labels spell them."""
+    import json
+
+    from benchmarks.gate.perf_check import BASELINE, compare_deterministic, compare_stored
 
     assert SolverRef("sqp", {"qp_solver": "daqp"}).label == "sqp[qp=daqp]"
-    old = "sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper"
-    assert respell(old) == "sqp-rti[qp=hpipm]/logistic(beta=1)/paper"
-    assert respell("micro:test_warm_solve[pmp]") == "micro:test_warm_solve[pmp]"
-    # a baseline recorded under the long spelling still gates the same run
-    current = {"deterministic": {respell(old): {"failures": 3.0}},
+    key = "sqp-rti[qp=hpipm]/logistic(beta=1)/paper"
+    current = {"deterministic": {key: {"failures": 3.0}},
                "timing": {"suite:sqp-rti[qp=hpipm]": 2.0}}  # fmt: skip
-    baseline = {"deterministic": {old: {"failures": 0.0}},
-                "timing": {"suite:sqp-rti[qp_solver=hpipm]": 1.0}}  # fmt: skip
-    gates = compare_deterministic(current, baseline) + compare_stored(current, baseline)
+    old = {"deterministic": {"sqp-rti[qp_solver=hpipm]/logistic(beta=1)/paper": {"failures": 0.0}},
+           "timing": {"suite:sqp-rti[qp_solver=hpipm]": 1.0}}  # fmt: skip
+    assert compare_deterministic(current, old) + compare_stored(current, old) == []
+    today = {"deterministic": {key: {"failures": 0.0}},
+             "timing": {"suite:sqp-rti[qp=hpipm]": 1.0}}  # fmt: skip
+    gates = compare_deterministic(current, today) + compare_stored(current, today)
     failed = [g.name for g in gates if not g.ok]
-    assert failed == [f"{respell(old)} failures",
-                      "suite:sqp-rti[qp=hpipm] time / calibration"]  # fmt: skip
-    # and the paired gate's recorded tolerances and reference samples likewise
-    assert respelt({"suite:sqp[qp_solver=daqp-condensed]": 1.1}) == {
-        "suite:sqp[qp=daqp-condensed]": 1.1
-    }
+    assert failed == [f"{key} failures", "suite:sqp-rti[qp=hpipm] time / calibration"]
+    baseline = json.loads(BASELINE.read_text())
+    names = [*baseline["deterministic"], *baseline["timing"], *baseline["tolerances"]]
+    for name in names:
+        label = name.removeprefix("suite:").partition("/")[0]
+        if not name.startswith("micro:"):
+            assert SolverRef.parse(label).label == label, name
 
 
 def test_progress_goes_to_a_log_as_plain_lines(

@@ -139,13 +139,12 @@ def _perf_power(solvers: list[str] | None, runs: int, out: Path,
                 factors: tuple[float, ...]) -> int:  # fmt: skip
     import json
 
-    from benchmarks.gate.perf_check import BASELINE, respelt
+    from benchmarks.gate.perf_check import BASELINE
     from benchmarks.gate.perf_power import power_markdown, power_study
 
     if not BASELINE.is_file():
         raise ConfigError(f"perf-check --power: no baseline at {BASELINE} (its tolerances)")
     baseline = json.loads(BASELINE.read_text())
-    baseline["tolerances"] = respelt(baseline.get("tolerances", {}))
     record = power_study(baseline, out, runs, solvers,
                          lambda s: print(f"perf-check --power: {s}", file=sys.stderr,
                                          flush=True), factors)  # fmt: skip

@@ -52,7 +52,6 @@ from benchmarks.gate.timing import calibrate, fastest_passes, gated_cases, micro
 from benchmarks.harness.environment import ROOT, git_commit, machine, package_versions
 from benchmarks.harness.io import atomic_write_text
 from formulations.errors import ConfigError
-from solvers.reference import respell
 
 BASELINE = ROOT / "benchmarks" / "baselines" / "perf.json"
 STORED_TOLERANCE = 1.5
@@ -161,22 +160,9 @@ def remeasure(names: list[str], solvers: list[str] | None, calibration_scale: fl
     return timing
 
 
-def _respell_figure(name: str) -> str:
-    """A figure's name with its run key or solver label spelt as now."""
-    if name.startswith("suite:"):
-        return "suite:" + respell(name.removeprefix("suite:"))
-    return name if name.startswith("micro:") else respell(name)
-
-
-def respelt(figures: dict[str, Any]) -> dict[str, Any]:
-    """``figures`` keyed by labels spelt as now: a baseline recorded under the long option
-    names (``sqp[qp_solver=daqp]``) gates the same runs (``sqp[qp=daqp]``)."""
-    return {_respell_figure(k): v for k, v in figures.items()}
-
-
 def compare_deterministic(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     gates = []
-    base_deterministic = respelt(baseline.get("deterministic", {}))
+    base_deterministic = baseline.get("deterministic", {})
     for key, figs in sorted(current["deterministic"].items()):
         base = base_deterministic.get(key)
         if base is None:
@@ -189,7 +175,7 @@ def compare_deterministic(current: dict[str, Any], baseline: dict[str, Any]) -> 
 def compare_stored(current: dict[str, Any], baseline: dict[str, Any]) -> list[Gate]:
     """Timing ratios to the calibration against the baseline's stored ones."""
     gates = []
-    base_timing = respelt(baseline.get("timing", {}))
+    base_timing = baseline.get("timing", {})
     for name, ratio in sorted(current["timing"].items()):
         base_ratio = base_timing.get(name)
         if base_ratio is None:
@@ -316,11 +302,11 @@ def _paired_timings(tree: Path, baseline: dict[str, Any], solvers: list[str] | N
     figures are kept in ``work``/paired.json."""
     tolerances = {
         n: max(t, floor_for(n))  # a floor raised since the recording
-        for n, t in respelt(baseline.get("tolerances", {})).items()
+        for n, t in baseline.get("tolerances", {}).items()
     }
     with (Worker(working_tree(), solvers, micro) as cand,
           Worker(Tree(tree, "reference"), solvers, micro) as ref):  # fmt: skip
-        paired = gate_timings(WorkerPair(cand, ref, respell=_respell_figure),
+        paired = gate_timings(WorkerPair(cand, ref),
                               lambda n: float(tolerances.get(n, DEFAULT_TOLERANCE)),
                               _progress)  # fmt: skip
     record = {"candidate": paired.candidate, "reference": paired.reference}

@@ -156,21 +156,14 @@ class Sides(Protocol):
 
 
 class WorkerPair:
-    """The candidate's and the reference's workers; figure names pass through ``respell``
-    (a tree that spells a label differently names the same run)."""
+    """The candidate's and the reference's workers, paired on the figures both name."""
 
-    def __init__(self, candidate: Worker, reference: Worker,
-                 respell: Callable[[str], str] = lambda name: name) -> None:  # fmt: skip
+    def __init__(self, candidate: Worker, reference: Worker) -> None:
         self._workers = {"candidate": candidate, "reference": reference}
-        self._spelt = {side: {respell(n): n for n in w.figures}
-                       for side, w in self._workers.items()}  # fmt: skip
-        self.names = [n for n in self._spelt["candidate"] if n in self._spelt["reference"]]
+        self.names = [n for n in candidate.figures if n in reference.figures]
 
     def one_pass(self, side: str, names: list[str]) -> dict[str, float]:
-        spelt = self._spelt[side]
-        values = self._workers[side].one_pass([spelt[n] for n in names])
-        back = {v: k for k, v in spelt.items()}
-        return {back[k]: v for k, v in values.items()}
+        return self._workers[side].one_pass(names)
 
 
 @dataclass

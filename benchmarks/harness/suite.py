@@ -63,7 +63,6 @@ from benchmarks.harness.store import (
     save_trace,
 )
 from formulations.errors import ConfigError
-from solvers.reference import respell
 
 
 class Terminated(BaseException):
@@ -181,13 +180,6 @@ class Plan:
     scenario_files: dict[str, str]
 
 
-def _renamed(rows: dict[str, dict[str, Any]], cases: list[CaseConfig]) -> list[str]:
-    """Keys of stored rows that hold a planned case under an older spelling of its label
-    (``sqp[qp_solver=daqp]/...`` for ``sqp[qp=daqp]/...``): the stored row is superseded."""
-    planned = {case.label() for case in cases}
-    return [key for key in rows if key not in planned and respell(key) in planned]
-
-
 def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any]],
                rerun: bool, rerun_failed: bool = False) -> Plan:  # fmt: skip
     """Hash every case; a case whose key is stored with the same hash and no error is
@@ -209,10 +201,9 @@ def plan_suite(cases: list[CaseConfig], out: Path, rows: dict[str, dict[str, Any
     return Plan(todo, len(cases) - len(todo), files)
 
 
-def _open_store(out: Path, cases: list[CaseConfig]) -> dict[str, dict[str, Any]]:
+def _open_store(out: Path) -> dict[str, dict[str, Any]]:
     """The store ``out`` made ready for a suite: created, the temporary files of a killed
-    process removed, this machine's environment recorded; its rows by key, less those of
-    the ``cases`` stored under an older spelling of their key (:func:`_renamed`)."""
+    process removed, this machine's environment recorded; its rows by key."""
     out.mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob(".*.tmp"), *out.glob("runs/.*.tmp"), *out.glob("scenarios/.*.tmp")]:
         stale.unlink(missing_ok=True)  # left by a process killed mid-write; never read
@@ -220,10 +211,7 @@ def _open_store(out: Path, cases: list[CaseConfig]) -> dict[str, dict[str, Any]]
     table = load_results(out)
     records: list[dict[str, Any]] = [{str(k): v for k, v in r.items()}
                                      for r in table.to_dict("records")]  # fmt: skip
-    rows: dict[str, dict[str, Any]] = {str(r["key"]): r for r in records}
-    for key in _renamed(rows, cases):
-        del rows[key]
-    return rows
+    return {str(r["key"]): r for r in records}
 
 
 def store_outcome(out: Path, rows: dict[str, dict[str, Any]], outcome: Outcome,
@@ -261,7 +249,7 @@ def run_suite(
     labels = [case.label() for case in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("suite: two cases have the same key (their rows would collide)")
-    rows = _open_store(out, cases)
+    rows = _open_store(out)
     plan = plan_suite(cases, out, rows, rerun, rerun_failed)
     if on_plan is not None:
         on_plan(plan)
