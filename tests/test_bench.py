@@ -195,7 +195,7 @@ def test_compile_ahead_sets_up_each_later_solver_once() -> None:
     assert [s.name for s in ahead_of_time(select_studies("default,realtime"))] == ["realtime"]
     assert ahead_of_time(select_studies("default")) == []
     failures: list[str] = []
-    bad = SolverSetup("nope", (), once[0].scenario)
+    bad = SolverSetup(SolverRef("nope"), once[0].scenario)
     assert compile_ahead([bad], failures.append) == 1 and "1 failed" in failures[-1]
     assert failures[0].startswith("compile-ahead: nope on paper-ff: ConfigError: ")
 

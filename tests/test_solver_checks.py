@@ -25,6 +25,7 @@ from benchmarks.studies.conformance import Candidate, check, select
 from benchmarks.studies.precision import summarise, sweep
 from benchmarks.studies.solver_contracts import CONTRACT_TOLERANCES
 from reports.render import render_report
+from solvers.reference import SolverRef
 from solvers.registry import CONTRACTS, REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,11 +84,11 @@ def test_every_registered_solver_conforms_or_is_declared_not_to(
 ) -> None:
     """The verdict agrees with the registry: conforms, or does not and says why (a declared
     solver that starts to conform fails here too: its declaration is then out of date)."""
-    rows, loops, verdict = check(Candidate(name, {}), cset, per_class=PER_CLASS)
+    rows, loops, verdict = check(Candidate(SolverRef(name)), cset, per_class=PER_CLASS)
     assert len(rows) == len({i.klass for i in cset.instances}) and len(loops) == 2
     declared = REGISTRY[name].nonconformance
     if declared and verdict.conforms:  # the subset may miss the declared instances
-        verdict = check(Candidate(name, {}), cset)[2]
+        verdict = check(Candidate(SolverRef(name)), cset)[2]
     if declared:
         assert not verdict.conforms, f"{name} conforms now: remove its declaration"
     else:
@@ -117,8 +118,8 @@ def test_a_wrong_plugin_fails_conformance_saying_why(set_file: Path, plugin: str
 def test_the_perturbed_first_input_is_measured(set_file: Path) -> None:
     """The 1 % shift of the first surge thrust shows as a first-input error of 1e-2."""
     cset = load_set(set_file)
-    rows, _, verdict = check(Candidate(f"{WRONG}:PerturbedFirstInput", {}), cset, per_class=1,
-                             closed_loops=False)  # fmt: skip
+    wrong = Candidate(SolverRef(f"{WRONG}:PerturbedFirstInput"))
+    rows, _, verdict = check(wrong, cset, per_class=1, closed_loops=False)
     errors = pd.DataFrame(rows).first_input_err
     assert np.allclose(errors, 1e-2, rtol=1e-3), errors.describe()
     assert not verdict.conforms

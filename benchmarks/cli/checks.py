@@ -119,10 +119,10 @@ def candidates(text: str, where: str) -> list[Candidate]:
     out = []
     for item in split_refs(text):
         if item == "registered":
-            out += [Candidate(name, {}) for name, spec in REGISTRY.items() if spec.available()]
+            out += [Candidate(SolverRef(name)) for name, spec in REGISTRY.items()
+                    if spec.available()]  # fmt: skip
         else:
-            ref = SolverRef.parse(item, where)
-            out.append(Candidate(ref.name, dict(ref.options)))
+            out.append(Candidate(SolverRef.parse(item, where)))
     if not out:
         raise ConfigError(f"{where}: give at least one solver")
     return out
@@ -183,7 +183,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     frames = []
     swept = []
     for c in chosen:
-        spec = check_solver_name(c.name)
+        spec = check_solver_name(c.ref.name)
         if spec.accuracy_option is None:
             print(f"{c.label}: skipped, it declares no accuracy knob ({spec.contract})",
                   file=sys.stderr)  # fmt: skip
@@ -192,7 +192,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     tic = time.perf_counter()
     results = in_order(_sweep, swept, args.workers, cset, instances)
     for c, rows in zip(swept, results, strict=True):
-        spec = check_solver_name(c.name)
+        spec = check_solver_name(c.ref.name)
         frames.append(rows)
         summary = precision.summarise(rows)
         print(f"{c.label}: {len(summary)} settings of {spec.accuracy_option} x "
@@ -218,7 +218,7 @@ def _sweep(candidate: Candidate, cset: Any, instances: list[Any]) -> Any:
     """:func:`benchmarks.studies.precision.sweep` of one candidate (a picklable task)."""
     from benchmarks.studies import precision
 
-    return precision.sweep(candidate.name, candidate.options, cset, instances)
+    return precision.sweep(candidate.ref.name, dict(candidate.ref.options), cset, instances)
 
 
 def _cmd_certify(args: argparse.Namespace) -> int:

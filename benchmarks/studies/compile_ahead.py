@@ -17,7 +17,6 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any
 
 from benchmarks.harness.cases import case_scenario
 from benchmarks.harness.suite_config import load_suite_config
@@ -30,31 +29,29 @@ from solvers.registry import make_solver
 
 @dataclass(frozen=True)
 class SolverSetup:
-    """One solver (registered name or plugin, its options) on one scenario: what a study
+    """One solver (registered or plugin, with its options) on one scenario: what a study
     builds before its first solve."""
 
-    solver: str
-    options: tuple[tuple[str, Any], ...]
+    ref: SolverRef
     scenario: Scenario
 
     def label(self) -> str:
-        return f"{SolverRef(self.solver, dict(self.options)).label} on {self.scenario.name}"
+        return f"{self.ref.label} on {self.scenario.name}"
 
     def key(self) -> tuple[str, str]:
         """Equal for set-ups that build the same solver: the initial state (a Monte-Carlo
         draw) is not part of the controller."""
         start = (0.0,) * len(self.scenario.initial_state)
         base = dataclasses.replace(self.scenario, initial_state=start)
-        return SolverRef(self.solver, dict(self.options)).label, scenario_to_toml(base)
+        return self.ref.label, scenario_to_toml(base)
 
     def build(self) -> None:
-        make_solver(self.solver, build_problem(self.scenario), **dict(self.options))
+        make_solver(self.ref.name, build_problem(self.scenario), **self.ref.options)
 
 
 def suite_setups(config: str) -> list[SolverSetup]:
     """The set-ups of a suite config's cases."""
-    return [SolverSetup(case.solver, tuple(sorted(case.solver_options.items())),
-                        case_scenario(case))
+    return [SolverSetup(case.ref, case_scenario(case))
             for case in load_suite_config(config).cases]  # fmt: skip
 
 

@@ -46,23 +46,23 @@ NOT_MEASURED = {k: math.nan for k in ("cost", "gap_rel", "match_gap_rel", "first
 
 @dataclass(frozen=True)
 class Candidate:
-    """A solver under test: registered name or plugin, options, label, contract."""
+    """A solver under test (registered or plugin, with its options), its label and
+    contract."""
 
-    name: str
-    options: dict[str, Any]
+    ref: SolverRef
 
     @property
     def label(self) -> str:
-        return SolverRef(self.name, self.options).label
+        return self.ref.label
 
     @property
     def contract(self) -> str:
-        return check_solver_name(self.name).contract
+        return check_solver_name(self.ref.name).contract
 
     @property
     def declared(self) -> str:
         """The registry's declared reason for not conforming ("" for none)."""
-        return check_solver_name(self.name).nonconformance
+        return check_solver_name(self.ref.name).nonconformance
 
 
 @dataclass
@@ -192,8 +192,8 @@ def run_instances(candidate: Candidate, cset: CertifiedSet, instances: list[Inst
     solvers: dict[str, Solver] = {}
     for inst in instances:
         if inst.scenario not in solvers:
-            solvers[inst.scenario] = make_solver(candidate.name, problems[inst.scenario],
-                                                 **candidate.options)  # fmt: skip
+            solvers[inst.scenario] = make_solver(candidate.ref.name, problems[inst.scenario],
+                                                 **candidate.ref.options)  # fmt: skip
             gamma = barrier_gamma(solvers[inst.scenario], tol)
             settings = solvers[inst.scenario].settings()
         result, elapsed, error = _cold_solve(solvers[inst.scenario], inst)
@@ -230,8 +230,8 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
     rows = []
     for scenario, ref in sorted(cset.closed_loops.items()):
         policy = PolicySpec.of_value("logistic", float(ref["beta"]))
-        case = CaseConfig(solver=candidate.name, policy=policy, scenario=scenario,
-                          solver_options=candidate.options)  # fmt: skip
+        case = CaseConfig(solver=candidate.ref.name, policy=policy, scenario=scenario,
+                          solver_options=dict(candidate.ref.options))  # fmt: skip
         summary, _, _ = run_case(case)
         rms, ref_rms = summary["path_rms_m"], float(ref["path_rms_m"])
         wrong = []
@@ -267,14 +267,14 @@ def run_closed_loops(candidate: Candidate, cset: CertifiedSet) -> list[dict[str,
 def accuracy_text(candidate: Candidate, settings: dict[str, Any]) -> str:
     """``tol=1e-08``: the declared accuracy knob (and the keywords its sweep sets with it,
     e.g. the PMP's step tolerance) at the values the solver ran with; "" without a knob."""
-    spec = check_solver_name(candidate.name)
+    spec = check_solver_name(candidate.ref.name)
     if spec.accuracy_option is None:
         return ""
     keys = [spec.accuracy_option]
     keys += sorted({k for p in spec.accuracy_points() for k in p} - {spec.accuracy_option})
     parts = []
     for key in keys:
-        value = candidate.options.get(key, settings.get(key))
+        value = candidate.ref.options.get(key, settings.get(key))
         parts.append(f"{key}={value:g}" if isinstance(value, (int, float)) else f"{key}={value}")
     return ",".join(parts)
 

@@ -218,10 +218,11 @@ def horizon_setups() -> list[Any]:
     """The set-ups of the study's points (its default lines), for ``bench`` to compile
     ahead."""
     from benchmarks.studies.compile_ahead import SolverSetup
+    from solvers.reference import SolverRef
 
     lines = horizon_lines()
     points = horizon_points(lines.solvers, lines.horizons, 1)
-    return [SolverSetup(name, tuple(sorted(options.items())), horizon_scenario(n))
+    return [SolverSetup(SolverRef(name, options), horizon_scenario(n))
             for name, options, n, _, _ in points]  # fmt: skip
 
 
