@@ -90,3 +90,20 @@ def test_the_closed_loop_refuses_an_experiment_of_another_sampling_period(
 ) -> None:
     with pytest.raises(ValueError, match="dt"):
         run_closed_loop(paper, Experiment(dt=0.05), ipopt, LogisticWeight(1.0), steps=1)
+
+
+@pytest.mark.parametrize("name", ["paper", "circle-centre", "figure-eight", "spline"])
+def test_the_state_on_the_path_is_there_along_it_at_the_desired_surge(name: str) -> None:
+    """The set-up state of a spec: on the path's first point, heading along the tangent
+    (the heading error there is zero), at ``surge_ref``, without sway or yaw rate."""
+    import numpy as np
+
+    from formulations.spec import state_on_path
+
+    spec = load_scenario(name).spec
+    x, y, psi, u, v, r, s = state_on_path(spec)
+    p, dp, _ = spec.path.geometry(spec.path.s_min)
+    assert (x, y, s) == (float(p[0]), float(p[1]), spec.path.s_min)
+    tangent = np.array(dp).ravel() / np.linalg.norm(np.array(dp))
+    assert np.allclose([np.cos(psi), np.sin(psi)], tangent, atol=1e-12)
+    assert (u, v, r) == (spec.surge_ref, 0.0, 0.0)

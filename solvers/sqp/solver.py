@@ -20,9 +20,10 @@ the scaled stationarity ``max_i |q + A^T y|_i s_i / max(1, J)`` is below ``kkt_t
 (``s_i`` the input's range for inputs, 1 for states) and the dynamics residual is below
 ``feas_tol``.
 
-Where the QP backend has a C solver (``osqp`` through its C API, ``riccati``) and the
-functions are compiled, a solve is one call of the C engine (:mod:`solvers.sqp.engine`);
-otherwise the Python loop of :mod:`solvers.sqp.loop`.
+The QP backends ``osqp`` (OSQP's C API) and ``riccati`` are C solvers built with gcc
+(without it their set-up raises RuntimeError); on them, with the functions compiled, a
+solve is one call of the C engine (:mod:`solvers.sqp.engine`); the other backends, and
+interpreted functions, iterate in the Python loop of :mod:`solvers.sqp.loop`.
 """
 
 from __future__ import annotations
@@ -72,8 +73,8 @@ class SqpSolver(SqpLoop):
     Parameters
     ----------
     qp_solver : str
-        ``osqp`` (default; matrices updated in place, through OSQP's C API where it
-        builds), ``riccati`` (the Riccati-based active set in C:
+        ``osqp`` (default; matrices updated in place, through OSQP's C API), ``riccati``
+        (the Riccati-based active set in C:
         :mod:`solvers.sqp.backends.riccati_backend`), ``hpipm``, ``qpoases`` (on the condensed QP),
         ``daqp-condensed`` (the states eliminated, DAQP on the dense input QP:
         :mod:`solvers.sqp.backends.daqp_condensed`), any installed qpsolvers backend (``daqp``,
