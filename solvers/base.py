@@ -119,6 +119,16 @@ class Solver(Protocol):
 
 
 @runtime_checkable
+class StartsAtState(Protocol):
+    """An optional capability: a solver whose set-up is finished at a run's first measured
+    state. ``start_at(xi0)`` is called by the closed loop once per run, after ``reset`` and
+    outside the timed region, with the state its first solve gets (the controller's start-up
+    on its first measurement); a solver that has nothing left to do there does nothing."""
+
+    def start_at(self, xi0: FloatArray) -> None: ...
+
+
+@runtime_checkable
 class TimeBudgeted(Protocol):
     """An optional capability: a solver that turns a time budget into its own stopping rule.
 

@@ -7,6 +7,8 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.spec import logistic
+from formulations.problem import Problem
+from solvers.base import SolveResult
 from tests.tolerances import (
     ABSOLUTE_SURGE_MAX,
     ALPHA_FINAL_MAX,
@@ -93,3 +95,35 @@ def test_a_fallback_plan_that_overflows_gives_way_to_the_cold_start() -> None:
         fb = _fallback(problem, wild, xi)
     cold_states, cold_inputs = cold_start(problem, xi)
     assert np.array_equal(fb.states, cold_states) and np.array_equal(fb.x, cold_inputs)
+
+
+def test_the_closed_loop_starts_a_solver_at_its_first_state_outside_the_timed_solve(
+    paper: Problem,
+) -> None:
+    """A solver with ``start_at`` hears the run's first measured state once, before its
+    first solve, which then gets that same state; the SQP on OSQP (whose set-up reads the
+    first QP) has then nothing left to set up inside the timed solve."""
+    from benchmarks.harness.closed_loop import run_closed_loop
+    from formulations.weights import LogisticWeight
+    from solvers.sqp.solver import SqpSolver
+    from tests.conftest import experiment_of
+
+    heard: list[tuple[str, np.ndarray]] = []
+
+    class Recording(SqpSolver):
+        def start_at(self, xi0: np.ndarray) -> None:
+            heard.append(("start", np.array(xi0)))
+            super().start_at(xi0)
+            assert not self._set_up_at_first_solve
+
+        def solve(self, xi0: np.ndarray, *args: object, **kwargs: object) -> SolveResult:
+            heard.append(("solve", np.array(xi0)))
+            return super().solve(xi0, *args, **kwargs)  # type: ignore[arg-type]
+
+    solver = Recording(rti=True, hessian="gauss-newton")
+    solver.setup(paper)
+    assert solver._set_up_at_first_solve  # osqp's set-up reads the first QP's values
+    log = run_closed_loop(paper, experiment_of(paper), solver, LogisticWeight(1.0), steps=3)
+    assert log.run_status == "ok"
+    assert [kind for kind, _ in heard] == ["start", "solve", "solve", "solve"]
+    assert np.array_equal(heard[0][1], heard[1][1])

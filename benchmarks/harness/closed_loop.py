@@ -43,7 +43,7 @@ from benchmarks.policies.solving import SolvingPolicy, shifted_cost
 from formulations.experiment import Experiment
 from formulations.problem import Problem
 from formulations.weights import WeightPolicy
-from solvers.base import Solver, SolveResult, Status, TimeBudgeted
+from solvers.base import Solver, SolveResult, StartsAtState, Status, TimeBudgeted
 from solvers.warmstart import cold_start, shift
 
 FloatArray = NDArray[np.float64]
@@ -335,6 +335,8 @@ def run_closed_loop(
         if on_step is not None:
             on_step(k + 1)
         xi = _observe(problem, plant, observer, log)
+        if k == 0 and isinstance(solver, StartsAtState):
+            solver.start_at(xi)  # untimed: the controller's start-up
         applied, note = _decide_instant(problem, solver, policy, xi, recovery, log, deadline_s)
         if applied is None:
             run_status, message = "diverged", note

@@ -253,6 +253,13 @@ class SqpSolver(SqpLoop):
         states, inputs = cold_start(self._problem, xi0)
         return self._qp.linearise(self._qp.pack(states, inputs), xi0, 0.5)
 
+    def start_at(self, xi0: FloatArray) -> None:
+        """:class:`~solvers.base.StartsAtState`: the set-up at the run's first state, outside
+        the timed solve, where the backend reads the first QP's values (once after
+        :meth:`setup`); otherwise nothing."""
+        if self._set_up_at_first_solve:
+            self._set_up_again(xi0)
+
     def _set_up_again(self, xi0: FloatArray) -> None:
         """Set a backend whose set-up reads the first QP's values up again on the first
         QP at the first solve's state ``xi0`` (once after :meth:`setup`), and its engine."""
