@@ -127,3 +127,13 @@ def test_the_closed_loop_starts_a_solver_at_its_first_state_outside_the_timed_so
     assert log.run_status == "ok"
     assert [kind for kind, _ in heard] == ["start", "solve", "solve", "solve"]
     assert np.array_equal(heard[0][1], heard[1][1])
+    # a second run from another start equals a fresh solver's: reset sets it up again
+    import dataclasses
+
+    other = dataclasses.replace(experiment_of(paper), initial_state=(1.0, -0.5, 0.3, 0.2, 0.0,
+                                                                     0.0, 0.0))  # fmt: skip
+    again = run_closed_loop(paper, other, solver, LogisticWeight(1.0), steps=3)
+    fresh = SqpSolver(rti=True, hessian="gauss-newton")
+    fresh.setup(paper)
+    first = run_closed_loop(paper, other, fresh, LogisticWeight(1.0), steps=3)
+    assert np.array_equal(again.states, first.states)

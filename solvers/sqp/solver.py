@@ -301,9 +301,13 @@ class SqpSolver(SqpLoop):
         return solver
 
     def reset(self) -> None:
-        """Forget the QP backend's internal warm start (penalties restart every solve)."""
+        """Forget the QP backend's internal warm start (penalties restart every solve), and
+        set a backend whose set-up reads the first QP up again at the next first state
+        (:meth:`start_at`), so that a run's result does not depend on the solver's earlier
+        runs."""
         if self._backend is not None:
             self._backend.reset()
+            self._set_up_at_first_solve = backend_entry(self.qp_solver).reads_first_qp
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
