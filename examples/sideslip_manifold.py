@@ -63,7 +63,7 @@ def main(solvers: list[str]) -> None:
     manifold.manifold_state = sideslip_state  # the feed-forward's manifold
     setattr(problem, "manifold_state", sideslip_state)  # noqa: B010 (the costs' manifold)
     from benchmarks.harness.cases import CaseConfig, run_case
-    from benchmarks.policies.spec import PolicySpec
+    from benchmarks.policies.policy_spec import PolicySpec
 
     for name in solvers:
         case = CaseConfig(solver=name, policy=PolicySpec.of_value("logistic", 1.0),

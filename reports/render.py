@@ -39,7 +39,6 @@ from benchmarks.studies.files import (
 from formulations.scenario import Scenario
 from reports import figures, headline, solver_checks
 from reports.analysis import leaderboard_points
-from reports.brief import problem_brief, weighting_answer, what_was_compared
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -49,7 +48,7 @@ from reports.common import (
     with_durations,
 )
 from reports.first_state import disagreement_answer
-from reports.front import GAP_FLOOR, leaderboard, solver_answer
+from reports.leaderboard import GAP_FLOOR, leaderboard, solver_answer
 from reports.realtime import (
     nominal_runs,
     realtime_findings,
@@ -69,6 +68,7 @@ from reports.speed_tables import (
     speed_target_table,
 )
 from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
+from reports.study_description import problem_brief, weighting_answer, what_was_compared
 from reports.tables import (
     environment_table,
     limit_table,

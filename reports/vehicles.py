@@ -23,7 +23,7 @@ from formulations.scenario import Scenario
 from formulations.vehicle_identity import vehicle_name
 from reports.analysis import fastest_peer, leaderboard_points
 from reports.common import common_runs, plural, role
-from reports.front import GAP_HEADER, _yardstick_text, leaderboard
+from reports.leaderboard import GAP_HEADER, _yardstick_text, leaderboard
 
 MOVES_SHOWN = 3
 """How many of the largest moves in rank the sentence names."""

@@ -13,7 +13,7 @@ pytest.importorskip("acados_template")
 
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.closed_loop import run_closed_loop
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from solvers import compile_cache
 from solvers.base import Solver, Status

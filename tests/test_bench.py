@@ -17,7 +17,7 @@ from benchmarks.exit_codes import EXIT_INTERNAL
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.suite import _renamed, interleaved
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.policies.spec import fixed, logistic
+from benchmarks.policies.policy_spec import fixed, logistic
 from benchmarks.studies import bench
 from benchmarks.studies.compile_ahead import SolverSetup, compile_ahead, distinct, suite_setups
 from benchmarks.studies.horizon import horizon_lines, horizon_study

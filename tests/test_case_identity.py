@@ -14,7 +14,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.run_task import Task, row_base
-from benchmarks.policies.spec import PolicySpec, fixed, logistic
+from benchmarks.policies.policy_spec import PolicySpec, fixed, logistic
 
 CASES = {
     "logistic": (CaseConfig("pmp", logistic(1.0)), "3b283444865c930a",

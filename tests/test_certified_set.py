@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from benchmarks.studies.certificates import KKT_TOL, MULTIPLIER_FLOOR, Certifier
 from benchmarks.studies.certified_set import (
     DATA,

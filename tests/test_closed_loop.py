@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from tests.tolerances import (
     ABSOLUTE_SURGE_MAX,
     ALPHA_FINAL_MAX,

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.harness.current_observer import CurrentObserver
+from benchmarks.harness.ocean_current_observer import CurrentObserver
 from benchmarks.harness.plant import Plant
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import PlantDisturbance, load_scenario, scenario_from_mapping

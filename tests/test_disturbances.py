@@ -11,7 +11,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, initial_state, run_case
 from benchmarks.harness.plant import Plant
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import (

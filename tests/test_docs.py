@@ -23,7 +23,7 @@ from benchmarks.harness.environment import code_stamp
 from benchmarks.harness.run_task import Task, execute_case, run_hash
 from benchmarks.harness.suite_config import _KEYS, CONFIG_DIR, load_suite_config
 from benchmarks.harness.trace import STEP_COLUMNS
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.paths import PATH_KINDS
 from formulations.scenario import (
     _TOP_KEYS,

@@ -19,7 +19,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.io import write_json
 from benchmarks.harness.scores import path_distance
 from benchmarks.harness.trace import STEP_COLUMNS
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario
 from formulations.weights import LogisticWeight

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.closed_loop import run_closed_loop
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight
 from solvers.registry import REGISTRY, SolverSpec, register

@@ -14,7 +14,7 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from formulations.weights import FixedWeight
 from solvers.base import Solver, Status

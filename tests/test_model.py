@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.plant import rk4_step
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from formulations.scenario import Scenario, load_scenario
 from tests.tolerances import FD_REL

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from solvers.registry import make_solver
 from tests.conftest import seeded_states

@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from benchmarks.studies.physical_limit import minimum_time
 from formulations.scenario import PlantDisturbance, load_scenario
 

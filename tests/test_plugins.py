@@ -14,7 +14,7 @@ from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.run_task import run_hash
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.reference import SolverRef, split_refs

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.peers.ipopt_casadi import IpoptSolver

@@ -8,12 +8,12 @@ import pytest
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.policies.kinds import POLICIES, POLICY_PARAMETERS
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.policies.solving import (
     InstantSolves,
     LexicographicWeight,
     StabilizingWeight,
 )
-from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from formulations.weights import LogisticWeight

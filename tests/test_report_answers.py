@@ -20,12 +20,12 @@ from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV, FIRST_MINIMA_CSV
 from formulations.scenario import load_scenario
 from reports import headline
-from reports.brief import weighting_answer
 from reports.common import prepare, scenarios_of
 from reports.first_state import disagreement_answer, disagreements
-from reports.front import GAP_HEADER, conformance, leaderboard, solver_answer
+from reports.leaderboard import GAP_HEADER, conformance, leaderboard, solver_answer
 from reports.render import _traces, render_report
-from tests.test_report_front import study
+from reports.study_description import weighting_answer
+from tests.test_report_leaderboard import study
 
 ROOT = Path(__file__).resolve().parents[1]
 # a 5 m circle, a heavier vehicle with every damping coefficient x1.5: at t = 0 IPOPT and

@@ -15,7 +15,7 @@ from benchmarks.harness.scores import (
     path_progress,
     score_run,
 )
-from benchmarks.policies.spec import fixed, logistic
+from benchmarks.policies.policy_spec import fixed, logistic
 from formulations.paths import Circle, Sinusoid
 from formulations.problem import build_problem
 from formulations.scenario import load_scenario

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import fixed, logistic
+from benchmarks.policies.policy_spec import fixed, logistic
 from formulations.problem import Problem
 from solvers.base import Solver, Status
 from solvers.registry import make_solver

@@ -15,7 +15,7 @@ from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.run_task import run_hash
 from benchmarks.harness.suite import Plan, run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.policies.spec import fixed, logistic
+from benchmarks.policies.policy_spec import fixed, logistic
 from formulations.errors import ConfigError
 from formulations.scenario import load_scenario, scenario_to_toml
 from solvers.provenance import solver_source_stamp

@@ -17,7 +17,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, scenario_radius_m
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import CONFIG_DIR, load_suite_config
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from benchmarks.studies.registry import core_names, study_names
 from formulations.errors import ConfigError
 from formulations.named_vehicles import NAMED_VEHICLES, SUPPLY_LENGTH

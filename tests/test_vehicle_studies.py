@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from benchmarks.studies.files import PER_VEHICLE_DIR
 from benchmarks.studies.horizon import horizon_study
 from benchmarks.studies.registry import core_names, studies

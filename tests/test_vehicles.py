@@ -15,7 +15,7 @@ import pytest
 from benchmarks.cli.main import main
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.plant import rk4_step
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.errors import ConfigError
 from formulations.manifold import feedforward_thrust
 from formulations.matrix_vehicle import IDENTITY, MatrixVehicle
@@ -32,7 +32,7 @@ from formulations.parameters import structure_key
 from formulations.problem import FUNCTIONS, build_problem
 from formulations.scenario import NAMED_SCENARIOS, scenario_from_mapping
 from formulations.vehicle import VehicleParams, as_matrix_vehicle
-from reports.brief import _vehicle_text
+from reports.study_description import _vehicle_text
 
 FALCON_TABLE: dict[str, Any] = {
     "model": "matrix", "M": [[283.6, 0, 0], [0, 593.2, 0], [0, 0, 29.0]],

@@ -19,7 +19,7 @@ from benchmarks.harness.cases import CaseConfig
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_json
 from benchmarks.policies.kinds import POLICY_PARAMETERS, resolve_policy_options
-from benchmarks.policies.spec import PolicySpec, fixed
+from benchmarks.policies.policy_spec import PolicySpec, fixed
 from benchmarks.studies.files import EXPORT_TIMING_JSON
 from formulations.errors import ConfigError
 from formulations.problem import build_problem

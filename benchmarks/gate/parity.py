@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmarks.gate.trees import commit_tree
+from benchmarks.gate.commit_tree import commit_tree
 from benchmarks.harness.environment import ROOT
 from benchmarks.harness.score_catalogue import DETERMINISTIC
 from benchmarks.harness.store import load_results, load_trace

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Protocol
 
-from benchmarks.gate.trees import commit_tree
+from benchmarks.gate.commit_tree import commit_tree
 from solvers.compile_cache import CACHE
 
 PASSES = 8

@@ -23,7 +23,7 @@ from benchmarks.harness.outcome import run_outcome
 from benchmarks.harness.scores import path_distance, score_run
 from benchmarks.harness.trace import run_trace
 from benchmarks.harness.value_trace import value_trace_scores
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import (

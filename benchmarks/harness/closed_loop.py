@@ -23,8 +23,9 @@ The plant (:mod:`benchmarks.harness.plant`) simulates the run's
 :class:`~formulations.problem.Problem` only, never the experiment.
 
 When the prediction model carries a current estimate (the spec's ``estimate_current``),
-the observer of :mod:`benchmarks.harness.current_observer` updates it from each measurement and it
-is appended to the measured state that every solver and the weight policy see.
+the observer of :mod:`benchmarks.harness.ocean_current_observer` updates it from each
+measurement and it is appended to the measured state that every solver and the weight
+policy see.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
-from benchmarks.harness.current_observer import CurrentObserver
+from benchmarks.harness.ocean_current_observer import CurrentObserver
 from benchmarks.harness.plant import Plant
 from benchmarks.policies.solving import SolvingPolicy, shifted_cost
 from formulations.experiment import Experiment

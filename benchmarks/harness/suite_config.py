@@ -42,7 +42,7 @@ from benchmarks.policies.kinds import (
     POLICY_PARAMETERS,
     resolve_policy_options,
 )
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from formulations.errors import ConfigError, did_you_mean, unknown_key
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import check_deadline_ms, load_scenario

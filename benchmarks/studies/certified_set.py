@@ -34,7 +34,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import git_commit, package_versions
 from benchmarks.harness.io import atomic_write_text
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.certificates import (
     ACTIVE_FRAC,
     CURVATURE_REL,

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Argv, Study
 from benchmarks.studies.files import (

@@ -37,7 +37,7 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.harness.closed_loop import MAX_CONSECUTIVE_FAILURES
 from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
 from benchmarks.studies.timing import PASSES, pinned

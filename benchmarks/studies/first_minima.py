@@ -32,7 +32,7 @@ import pandas as pd
 
 from benchmarks.harness.io import write_csv
 from benchmarks.harness.store import load_results, stored_scenario
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.certificates import Certifier
 from benchmarks.studies.certified_set import Plan, reference_minima, starting_points
 from benchmarks.studies.contract import Command, Study, positive_int

@@ -39,7 +39,7 @@ from benchmarks.harness.closed_loop import run_closed_loop
 from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import write_csv
 from benchmarks.harness.suite_config import CONFIG_DIR
-from benchmarks.policies.spec import PolicySpec
+from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.contract import Study
 from benchmarks.studies.files import HORIZON_CSV
 from benchmarks.studies.timing import PASSES, TimedCase, run_timing

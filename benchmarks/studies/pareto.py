@@ -119,7 +119,7 @@ def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[fl
 def marked_weights(problem: Problem, xi: FloatArray) -> list[tuple[str, float]]:
     """(label, alpha) of the default study's fixed weights and of its logistic choices at
     ``xi``."""
-    from benchmarks.policies.spec import PolicySpec
+    from benchmarks.policies.policy_spec import PolicySpec
 
     alphas, betas = marked_parameters()
     xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from benchmarks.harness.plant import Plant, rk4_step
-from benchmarks.policies.spec import logistic
+from benchmarks.policies.policy_spec import logistic
 from formulations.errors import ConfigError
 from formulations.experiment import Experiment
 from formulations.problem import Problem

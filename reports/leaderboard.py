@@ -1,5 +1,5 @@
 """The report's first screen: the leaderboard, the data of the headline figure and the
-answer to "which solver?" (the study's description: :mod:`reports.brief`).
+answer to "which solver?" (the study's description: :mod:`reports.study_description`).
 
 Every number is computed here from the stored runs; the templates only render.
 """

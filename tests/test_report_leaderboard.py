@@ -19,7 +19,7 @@ from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
 from reports.analysis import agreement, leaderboard_points
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim, verdict_counts
 from reports.common import prepare
-from reports.front import conformance, leaderboard, solver_answer
+from reports.leaderboard import conformance, leaderboard, solver_answer
 from reports.render import render_report
 from reports.speed_tables import peer_findings
 from solvers.registry import REGISTRY
@@ -247,7 +247,7 @@ def test_the_problem_brief_names_what_only_the_plant_has() -> None:
     """A scenario beyond the paper that differs in its plant says how (it used to read
     word for word like paper-ff)."""
     from formulations.scenario import load_scenario
-    from reports.brief import _plant_text
+    from reports.study_description import _plant_text
 
     assert _plant_text(load_scenario("paper")) == ""
     assert "ocean current of (0, 0.2) m/s in the plant only" in _plant_text(
