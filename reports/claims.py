@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
-from benchmarks.studies.files import HORIZON_CSV
+from benchmarks.studies.horizon import HORIZON_CSV
 from formulations.scenario import Scenario
 from formulations.vehicle import VehicleParams
 from reports.analysis import median_step_ms

@@ -29,7 +29,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.policies.kinds import PLAIN_POLICIES
-from benchmarks.studies.files import FIRST_MINIMA_CSV
+from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from benchmarks.studies.solver_contracts import tolerances
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario

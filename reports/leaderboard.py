@@ -13,7 +13,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.policies.kinds import PLAIN_POLICIES
-from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
 from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
 from reports.common import (
     common_runs,

@@ -28,14 +28,9 @@ from benchmarks.harness.io import atomic_write_text
 from benchmarks.harness.outcome import STOPPED
 from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
 from benchmarks.policies.kinds import SOLVING_POLICIES
-from benchmarks.studies.files import (
-    HORIZON_CSV,
-    PARETO_CSV,
-    PARETO_DIR,
-    PARETO_MARKS_CSV,
-    PRECISION_CSV,
-    SPEED_DIR,
-)
+from benchmarks.studies.horizon import HORIZON_CSV
+from benchmarks.studies.pareto import PARETO_CSV, PARETO_DIR, PARETO_MARKS_CSV
+from benchmarks.studies.precision import PRECISION_CSV
 from formulations.scenario import Scenario
 from reports import figures, headline, solver_checks
 from reports.analysis import leaderboard_points
@@ -59,6 +54,7 @@ from reports.realtime import (
 from reports.sections import adjusted, placed
 from reports.sections.horizon import horizon_table
 from reports.speed_tables import (
+    SPEED_DIR,
     SPEED_RUN_CONDITIONS,
     STUDY_RUN_CONDITIONS,
     _speed_targets,

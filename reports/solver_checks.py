@@ -14,7 +14,8 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.harness.io import format_cell
-from benchmarks.studies.files import CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV, PRECISION_CSV
+from benchmarks.studies.conformance import CONFORMANCE_LOOPS_CSV, CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.precision import PRECISION_CSV
 
 _fmt = format_cell
 

@@ -10,8 +10,8 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.harness.store import load_results
-from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, RESULTS_CSV, SPEED_DIR
+from benchmarks.harness.store import RESULTS_CSV, load_results
+from benchmarks.studies.export_c import EXPORT_DIR, EXPORT_TIMING_JSON
 from reports import solver_checks
 from reports.analysis import core_ms, fastest_peer
 from reports.common import (
@@ -24,6 +24,10 @@ from reports.common import (
     side_by_side,
     table,
 )
+
+SPEED_DIR = "speed"
+"""Where a store of ``configs/speed.toml``'s runs is read from, if a user made one
+(``make bench`` times those solvers under the timing protocol instead)."""
 
 
 def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:

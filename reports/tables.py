@@ -18,12 +18,9 @@ from benchmarks.exit_codes import meaning
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.score_catalogue import column
 from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
-from benchmarks.studies.files import (
-    LIMITS_CSV,
-    PARETO_CSV,
-    PARETO_DIR,
-    STAGES_JSON,
-)
+from benchmarks.studies.bench import STAGES_JSON
+from benchmarks.studies.pareto import PARETO_CSV, PARETO_DIR
+from benchmarks.studies.physical_limit import LIMITS_CSV
 from reports.analysis import RANKED, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,

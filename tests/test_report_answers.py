@@ -17,7 +17,8 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV, FIRST_MINIMA_CSV
+from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from formulations.scenario import load_scenario
 from reports import headline
 from reports.common import prepare, scenarios_of

@@ -15,7 +15,7 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.files import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
 from reports.analysis import agreement, leaderboard_points
 from reports.claims import FAILS, HOLDS, PARTLY, speed_claim, verdict_counts
 from reports.common import prepare

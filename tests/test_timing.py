@@ -17,8 +17,9 @@ import pytest
 
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
-from benchmarks.studies.files import TIMING_CONDITIONS_JSON, TIMING_CSV
 from benchmarks.studies.timing import (
+    TIMING_CONDITIONS_JSON,
+    TIMING_CSV,
     disagreeing,
     run_timing,
     set_up,

@@ -16,10 +16,9 @@ import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.policy_spec import logistic
-from benchmarks.studies.files import PER_VEHICLE_DIR
 from benchmarks.studies.horizon import horizon_study
 from benchmarks.studies.registry import core_names, studies
-from benchmarks.studies.vehicle_studies import vehicles
+from benchmarks.studies.vehicle_studies import PER_VEHICLE_DIR, vehicles
 from formulations.named_vehicles import NAMED_VEHICLES
 from reports.sections.per_vehicle import per_vehicle_tables
 from solvers.reference import SolverRef

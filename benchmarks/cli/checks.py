@@ -174,7 +174,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
     from benchmarks.studies import precision
     from benchmarks.studies.certified_set import DATA, load_set
     from benchmarks.studies.conformance import select
-    from benchmarks.studies.files import PRECISION_CSV, PRECISION_INSTANCES_CSV
+    from benchmarks.studies.precision import PRECISION_CSV, PRECISION_INSTANCES_CSV
     from reports.figures import work_precision
 
     chosen = candidates(args.solvers, "--solvers")

@@ -20,7 +20,7 @@ from benchmarks.harness.environment import usable_cores
 from benchmarks.harness.io import check_output_dir, check_output_file, write_json
 from benchmarks.policies.kinds import POLICY_PARAMETERS, resolve_policy_options
 from benchmarks.policies.policy_spec import PolicySpec, fixed
-from benchmarks.studies.files import EXPORT_TIMING_JSON
+from benchmarks.studies.export_c import EXPORT_TIMING_JSON
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import NX, load_scenario

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness.io import check_output_dir, write_csv, write_json
-from benchmarks.studies.files import LIMITS_CSV, PARETO_CSV, PARETO_MARKS_CSV
 from benchmarks.studies.horizon import horizon_lines
+from benchmarks.studies.pareto import PARETO_CSV, PARETO_MARKS_CSV
+from benchmarks.studies.physical_limit import LIMITS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import MAX_HORIZON, NX, load_scenario

@@ -33,6 +33,9 @@ from benchmarks.harness.io import atomic_write_bytes, atomic_write_text
 from benchmarks.harness.score_catalogue import SCORES
 from formulations.scenario import Scenario, load_scenario, scenario_from_mapping, scenario_to_toml
 
+RESULTS_CSV = "results.csv"
+"""The suite's summary table (one row per run; ``runs/`` holds the per-step traces)."""
+
 SORT_KEYS = ["scenario", "solver_label", "policy", "alpha", "beta", "seed"]
 IDENTITY = {"key", "hash", "solver", "solver_label", "policy", "alpha", "beta", "scenario",
             "seed"}  # fmt: skip
@@ -46,7 +49,7 @@ class StoreError(ValueError):
 
 
 def results_path(root: Path) -> Path:
-    return root / "results.csv"
+    return root / RESULTS_CSV
 
 
 def trace_path(root: Path, run_hash: str) -> Path:

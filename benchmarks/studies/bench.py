@@ -30,9 +30,11 @@ from typing import Any
 from benchmarks.exit_codes import EXIT_FINDINGS, EXIT_INTERRUPTED, meaning
 from benchmarks.harness.io import write_json
 from benchmarks.studies.contract import Study
-from benchmarks.studies.files import STAGES_JSON
 from benchmarks.studies.registry import ahead_of_time, grouped, not_run, select_studies
 from solvers.gcc_compile import COMPILE_LOG_ENV
+
+STAGES_JSON = "stages.json"
+"""Written by ``bench``: the wall and CPU time of each stage."""
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -27,17 +27,16 @@ from benchmarks.harness.cases import CaseConfig, run_case
 from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.files import (
-    CONFORMANCE_INSTANCES_CSV,
-    CONFORMANCE_LOOPS_CSV,
-    CONFORMANCE_VERDICTS_CSV,
-)
 from benchmarks.studies.solver_contracts import Tolerances, tolerances
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult, Status
 from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
+
+CONFORMANCE_INSTANCES_CSV = "conformance.csv"
+CONFORMANCE_LOOPS_CSV = "conformance_loops.csv"
+CONFORMANCE_VERDICTS_CSV = "conformance_verdicts.csv"
 
 CLAIMS_SUCCESS = "claims success where the answer is wrong"
 NOT_MEASURED = {k: math.nan for k in ("cost", "gap_rel", "match_gap_rel", "first_input_err",

@@ -19,11 +19,11 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.io import format_cell, write_csv
-from benchmarks.studies.conformance import Verdict
-from benchmarks.studies.files import (
+from benchmarks.studies.conformance import (
     CONFORMANCE_INSTANCES_CSV,
     CONFORMANCE_LOOPS_CSV,
     CONFORMANCE_VERDICTS_CSV,
+    Verdict,
 )
 
 CLASS_COLUMNS = [

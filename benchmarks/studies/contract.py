@@ -1,6 +1,7 @@
 """The study contract: what one study of ``make bench`` declares, in its own module.
 
-A study module defines ``STUDIES``, a tuple of :class:`Study`; the registry
+A study module defines ``STUDIES``, a tuple of :class:`Study`, and names the files it
+writes as its own constants (its report section reads them by these names); the registry
 (:mod:`benchmarks.studies.registry`) finds every such module of this package, so adding a
 study touches its module, its report section (``reports/sections/``) and its test.
 """

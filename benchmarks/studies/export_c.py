@@ -39,7 +39,6 @@ from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
 from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.contract import Study
-from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON
 from benchmarks.studies.timing import PASSES, pinned
 from formulations.errors import ConfigError
 from formulations.measured import logistic_weight_function, wrap_heading_function
@@ -50,6 +49,10 @@ from formulations.weights import LogisticWeight
 from solvers.exportable import ExportableSolver, NativeController
 from solvers.generated_c import Value, c_header, generate, largest
 from solvers.registry import REGISTRY, check_solver_name, solver_instance
+
+EXPORT_DIR = "export"
+EXPORT_TIMING_JSON = "export_timing.json"
+"""Written by ``export --measure`` into its folder."""
 
 TEMPLATES = Path(__file__).resolve().parents[1] / "export_templates"
 """The solver-independent C sources: the driver and the Makefile."""

@@ -31,17 +31,19 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.harness.io import write_csv
-from benchmarks.harness.store import load_results, stored_scenario
+from benchmarks.harness.store import RESULTS_CSV, load_results, stored_scenario
 from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.certificates import Certifier
 from benchmarks.studies.certified_set import Plan, reference_minima, starting_points
 from benchmarks.studies.contract import Command, Study, positive_int
-from benchmarks.studies.files import FIRST_MINIMA_CSV, RESULTS_CSV
 from formulations.errors import ConfigError
 from formulations.problem import build_problem
 from formulations.scenario import Scenario
 from formulations.weights import WeightPolicy
 from solvers.peers.ipopt_casadi import IpoptSolver
+
+FIRST_MINIMA_CSV = "first_state_minima.csv"
+"""The multi-start at the study's first states."""
 
 COLUMNS = ["scenario", "weighting", "alpha", "minimum", "cost", "is_global", "reached",
            "starts", "converged", "saddles", "skipped"]  # fmt: skip

@@ -41,7 +41,6 @@ from benchmarks.harness.io import write_csv
 from benchmarks.harness.suite_config import CONFIG_DIR
 from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.contract import Study
-from benchmarks.studies.files import HORIZON_CSV
 from benchmarks.studies.timing import PASSES, TimedCase, run_timing
 from formulations.problem import Problem, build_problem
 from formulations.scenario import Scenario, load_scenario
@@ -49,6 +48,9 @@ from formulations.toml_files import read_toml
 from solvers.base import Solver
 from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
+
+HORIZON_CSV = "horizon.csv"
+"""The study's rows, one per solver and horizon N."""
 
 STEPS = 60
 """Closed-loop steps per point: 6 s from the paper's start, the approach to the path and 5 s

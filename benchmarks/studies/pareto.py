@@ -17,10 +17,14 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.files import PARETO_DIR
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult
+
+PARETO_DIR = "pareto"
+"""One folder per scenario, each with :data:`PARETO_CSV` and :data:`PARETO_MARKS_CSV`."""
+PARETO_CSV = "pareto.csv"
+PARETO_MARKS_CSV = "marks.csv"
 
 PARETO_COLUMNS = ["solver", "alpha", "J1", "J2", "cost", "status", "iterations",
                   "solve_time_s", "non_dominated"]  # fmt: skip

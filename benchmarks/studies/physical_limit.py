@@ -22,8 +22,10 @@ import numpy as np
 from benchmarks.harness.plant import rk4, rk4_step, vehicle_dynamics
 from benchmarks.harness.scores import path_distance, scenario_radius_m
 from benchmarks.studies.contract import Study
-from benchmarks.studies.files import LIMITS_CSV
 from formulations.scenario import Scenario
+
+LIMITS_CSV = "limits.csv"
+"""The study's rows, one per scenario."""
 
 
 @dataclass(frozen=True)

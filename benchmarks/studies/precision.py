@@ -23,11 +23,13 @@ import pandas as pd
 
 from benchmarks.studies.certified_set import CertifiedSet, Instance
 from benchmarks.studies.contract import Study
-from benchmarks.studies.files import PRECISION_CSV, PRECISION_INSTANCES_CSV
 from formulations.problem import Problem
 from solvers.base import Solver
 from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
+
+PRECISION_CSV = "precision.csv"
+PRECISION_INSTANCES_CSV = "precision_instances.csv"
 
 
 def nearest_minimum_errors(problem: Problem, inst: Instance, x: np.ndarray

@@ -5,7 +5,8 @@ Every module of :mod:`benchmarks.studies` that defines ``STUDIES`` (a tuple of
 declared order, the report last. ``bench`` runs them in that order (consecutive studies
 that need not run alone side by side, as one stage), ``bench --list`` prints them, ``bench
 --only`` runs some of them, and ``python -m benchmarks`` adds the sub-command of each that
-declares one. The file names they write are in :mod:`benchmarks.studies.files`.
+declares one. A study names the files it writes in its own module (``Study.files``, from
+the module's constants that its report section reads them by).
 """
 
 from __future__ import annotations

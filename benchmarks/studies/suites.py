@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from benchmarks.harness.store import RESULTS_CSV
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.files import RESULTS_CSV
 
 
 def suite_argv(config: str, *extra: str, sub: str = "") -> Callable[[str], Argv]:

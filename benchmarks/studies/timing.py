@@ -47,15 +47,19 @@ import pandas as pd
 from benchmarks.gate.perf_paired import worker_cpu
 from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
-from benchmarks.harness.store import load_results, load_trace
+from benchmarks.harness.store import RESULTS_CSV, load_results, load_trace
 from benchmarks.policies.kinds import PLAIN_POLICIES, Policy
 from benchmarks.studies.contract import Command, Study, positive_int
-from benchmarks.studies.files import RESULTS_CSV, TIMING_CONDITIONS_JSON, TIMING_CSV
 from formulations.errors import ConfigError
 from formulations.experiment import Experiment
 from formulations.problem import Problem, build_problem
 from solvers.base import CORE_TIME, Solver
 from solvers.registry import make_solver
+
+TIMING_CSV = "timing.csv"
+"""The timing protocol's rows."""
+TIMING_CONDITIONS_JSON = "timing_conditions.json"
+"""The protocol's conditions: the CPU, the passes, the load, the clock and its cost."""
 
 PASSES = 3
 """Most timed passes; each figure's interval is over the passes run."""

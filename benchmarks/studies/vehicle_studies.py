@@ -15,12 +15,16 @@ paper horizon study's timed runs).
 from __future__ import annotations
 
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.files import EXPORT_DIR, EXPORT_TIMING_JSON, HORIZON_CSV, PER_VEHICLE_DIR
-from benchmarks.studies.horizon import LINES
+from benchmarks.studies.export_c import EXPORT_DIR, EXPORT_TIMING_JSON
+from benchmarks.studies.horizon import HORIZON_CSV, LINES
 from formulations.errors import ConfigError
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.toml_files import read_toml
 from solvers.reference import SolverRef
+
+PER_VEHICLE_DIR = "per-vehicle"
+"""One folder per named vehicle but the Falcon, each with the horizon study's file and the
+export study's folder."""
 
 
 def horizon_solvers() -> list[str]:

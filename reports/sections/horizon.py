@@ -8,8 +8,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.studies.files import HORIZON_CSV
-from benchmarks.studies.horizon import horizon_lines, loglog_slope
+from benchmarks.studies.horizon import HORIZON_CSV, horizon_lines, loglog_slope
 from reports.common import fmt, table
 from reports.sections import Section
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.studies.files import PER_VEHICLE_DIR
+from benchmarks.studies.vehicle_studies import PER_VEHICLE_DIR
 from reports.sections import Section
 from reports.sections.horizon import horizon_table
 from reports.speed_tables import export_timing_table

@@ -14,8 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.studies.files import TIMING_CONDITIONS_JSON, TIMING_CSV
-from benchmarks.studies.timing import summarise
+from benchmarks.studies.timing import TIMING_CONDITIONS_JSON, TIMING_CSV, summarise
 from reports.common import fmt, table
 from reports.sections import Section
 
