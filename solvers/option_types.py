@@ -53,8 +53,10 @@ def check_solver_options(name: str, options: dict[str, Any], where: str = "") ->
     """``options`` checked against the constructor fields of solver ``name``: every key a
     public field (the registered name excepted), every value of the field's type (an int
     where a float is expected becomes a float). Then the solver is constructed (not set up),
-    which runs its own checks (e.g. the SQP's QP backend). ``where`` prefixes messages."""
-    spec = check_solver_name(name)
+    which runs its own checks (e.g. the SQP's QP backend). ``where`` prefixes messages:
+    the config key or command-line option, then the reference's text (``--solver:
+    'sqp[x=1]'``); an unknown solver name is reported under the key or option alone."""
+    spec = check_solver_name(name, where.partition(": ")[0] or "solver")
     cls = solver_class(spec)
     if spec.plugin or not dataclasses.is_dataclass(cls):  # keywords only: its own checks
         check_options(spec, options)

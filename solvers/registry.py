@@ -377,17 +377,18 @@ def solver_class(spec: SolverSpec) -> type:
     return cls
 
 
-def check_solver_name(name: str) -> SolverSpec:
+def check_solver_name(name: str, where: str = "solver") -> SolverSpec:
     """The spec of ``name`` (registered, or a plugin ``module:Class``/``file.py:Class``),
-    or a ConfigError with a did-you-mean hint."""
+    or a ConfigError with a did-you-mean hint; ``where`` begins its message (the config
+    key or the command-line option that gave the name)."""
     if plugins.is_plugin(name):
         return plugin_spec(name)
     if name not in REGISTRY:
-        raise ConfigError(f"solver: unknown solver {name!r} (known: {', '.join(REGISTRY)})"
+        raise ConfigError(f"{where}: unknown solver {name!r} (known: {', '.join(REGISTRY)})"
                           + did_you_mean(name, REGISTRY))  # fmt: skip
     spec = REGISTRY[name]
     if not spec.available():
-        raise ConfigError(f"solver: {name!r} needs {', '.join(spec.requires)}, not installed")
+        raise ConfigError(f"{where}: {name!r} needs {', '.join(spec.requires)}, not installed")
     return spec
 
 

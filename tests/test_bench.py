@@ -172,7 +172,7 @@ def test_a_finished_background_process_is_recorded_with_its_cpu_time(tmp_path: P
     assert record["status"] == 2 and record["cpu_s"] > 0 and "stopped" not in record["what"]
     assert record["seconds"] == pytest.approx(ahead.ended - ahead.started, abs=0.1)
     log = (tmp_path / ".logs" / "compile-ahead.log").read_text()
-    assert "error: config: file not found" in log
+    assert "error: --config: file not found" in log
 
 
 def test_compile_ahead_stops_before_the_last_stage_that_sets_up_solvers() -> None:

@@ -219,7 +219,7 @@ def test_a_run_folder_holds_one_run(tmp_path: Path) -> None:
     (suite / "results.csv").write_bytes((out / "results.csv").read_bytes())
     proc = cli("run", "--solver", "pmp", "--policy", "fixed", "--alpha", "0.5", "--steps", "3",
                "--out", str(suite))  # fmt: skip
-    assert proc.returncode == 2 and proc.stderr.startswith(f"error: out: {suite} holds a suite's")
+    assert proc.returncode == 2 and proc.stderr.startswith(f"error: --out: {suite} holds a suite's")
     old = tmp_path / "old"
     old.mkdir()
     for name in ("summary.json", "steps.csv"):
@@ -233,7 +233,8 @@ def test_a_run_folder_holds_one_run(tmp_path: Path) -> None:
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 3\n'
                       'policies = [{ kind = "fixed", alpha = 0.5 }]\n')  # fmt: skip
     proc = cli("suite", "--config", str(config), "--workers", "1", "--out", str(out))
-    assert proc.returncode == 2 and proc.stderr.startswith(f"error: out: {out} holds a single run")
+    assert proc.returncode == 2
+    assert proc.stderr.startswith(f"error: --out: {out} holds a single run")
     assert load_results(out).key.tolist() == ["pmp/fixed(alpha=0.7)/paper"]  # untouched
 
 

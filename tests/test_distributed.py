@@ -180,7 +180,7 @@ def test_a_worker_on_other_code_is_refused_before_any_run(tmp_path: Path) -> Non
         proc = _suite("--config", "quick", "--scheduler", address, "--out", str(tmp_path / "o"))
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: scheduler: worker tcp://127.0.0.1:"), lines[0]
+    assert lines[0].startswith("error: --scheduler: worker tcp://127.0.0.1:"), lines[0]
     assert "+dirty." in lines[0] and "(the client's: " in lines[0]
     assert not (tmp_path / "o").exists()  # refused before anything was written
 
@@ -193,7 +193,7 @@ def test_a_scheduler_that_cannot_import_the_suite_is_named(tmp_path: Path) -> No
         proc = _suite("--config", "quick", "--scheduler", address, "--out", str(tmp_path / "o"))
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"error: scheduler: the cluster at {address} cannot load the "
+    assert lines[0].startswith(f"error: --scheduler: the cluster at {address} cannot load the "
                                "suite's code (ModuleNotFoundError"), lines[0]  # fmt: skip
     assert lines[0].endswith("with PYTHONPATH=$PWD (README: Run a study)")
     assert not (tmp_path / "o").exists()

@@ -111,7 +111,7 @@ def test_the_scheduler_killed_the_same_command_resumes_from_the_store(tmp_path: 
         _, err = remote.communicate(timeout=120)
     lines = err.strip().splitlines()
     assert remote.returncode == 2, err
-    assert lines[-1].startswith(f"error: scheduler: lost the connection to {address}"), err
+    assert lines[-1].startswith(f"error: --scheduler: lost the connection to {address}"), err
     stored = len(load_results(out))
     assert 1 <= stored < 4
     with cluster(tmp_path / "logs-again", {ROOT: 2}) as address:

@@ -176,9 +176,9 @@ def test_a_tls_cluster_runs_certified_clients_only(tmp_path: Path) -> None:
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1, (name, proc.stderr)
     none, foreign = refused["none"].stderr, refused["foreign"].stderr
-    assert none.startswith(f"error: scheduler: {address} takes only clients with a "
+    assert none.startswith(f"error: --scheduler: {address} takes only clients with a "
                            "certificate of its CA: give --tls-dir")  # fmt: skip
-    assert foreign.startswith(f"error: scheduler: {address} refused this client's certificate")
+    assert foreign.startswith(f"error: --scheduler: {address} refused this client's certificate")
     assert not (tmp_path / "x").exists()
     handshakes = re.findall(r"TLS handshake failed with remote .*?: \[SSL: (\w+)\]", scheduler_log)
     assert "PEER_DID_NOT_RETURN_A_CERTIFICATE" in handshakes  # the raw client

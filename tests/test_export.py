@@ -122,12 +122,12 @@ def test_the_library_is_self_contained(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("--solver", "ipopt"), "error: solver: 'ipopt' cannot be exported as C (exportable: "),
-        (("--solver", "pmq"), "error: solver: unknown solver 'pmq'"),
-        (("--solver", "pmp-rt", "--beta", "0"), "error: beta: must be a positive finite number"),
+        (("--solver", "ipopt"), "error: --solver: 'ipopt' cannot be exported as C (exportable: "),
+        (("--solver", "pmq"), "error: --solver: unknown solver 'pmq'"),
+        (("--solver", "pmp-rt", "--beta", "0"), "error: --beta: must be a positive finite number"),
         (("--solver", "pmp-rt", "--scenario", "noise"),
-         "error: scenario: 'noise' has measurement noise"),
-        (("--solver", "pmp-rt", "--steps", "0"), "error: argument --steps: expected an integer"),
+         "error: --scenario: 'noise' has measurement noise"),
+        (("--solver", "pmp-rt", "--steps", "0"), "error: --steps: expected an integer"),
     ],
 )  # fmt: skip
 def test_bad_export_input(tmp_path: Path, args: tuple[str, ...], message: str) -> None:

@@ -95,22 +95,22 @@ BROKEN = "import numpy\nraise RuntimeError('boom at import')\n"
     ("spec", "message"),
     [
         ("no_such_package.mod:Solver",
-         "error: solver: 'no_such_package.mod:Solver' does not import: ModuleNotFoundError: "
+         "error: --solver: 'no_such_package.mod:Solver' does not import: ModuleNotFoundError: "
          "No module named 'no_such_package'"),
-        ("missing/solver.py:Solver", "error: solver: 'missing/solver.py:Solver': file not found"),
+        ("missing/solver.py:Solver", "error: --solver: 'missing/solver.py:Solver': file not found"),
         ("BROKEN:Solver", "does not import: RuntimeError: boom at import"),
         ("examples/single_shooting.py:Nope",
-         "error: solver: 'examples/single_shooting.py:Nope': examples/single_shooting.py has no "
+         "error: --solver: 'examples/single_shooting.py:Nope': examples/single_shooting.py has no "
          "class 'Nope'"),
         ("tests.plugins.wrong_solvers:NotASolver",
-         "error: solver: 'tests.plugins.wrong_solvers:NotASolver' does not implement the Solver "
+         "error: --solver: 'tests.plugins.wrong_solvers:NotASolver' does not implement the Solver "
          "protocol (solvers.base): missing reset, settings"),
         (f"{FILE_SPEC}[colour=red]",
-         f"error: solver: '{FILE_SPEC}' takes no option 'colour' (known: "),
+         f"error: --solver: '{FILE_SPEC}' takes no option 'colour' (known: "),
         ("examples/single_shooting.py:", "error: --solver: malformed solver entry "
          "'examples/single_shooting.py:' (expected name[key=value], package.module:Class[...] "
          "or path/file.py:Class[...])"),
-        ("no-dots.txt:Solver", "error: solver: 'no-dots.txt:Solver': 'no-dots.txt' is neither "
+        ("no-dots.txt:Solver", "error: --solver: 'no-dots.txt:Solver': 'no-dots.txt' is neither "
          "a module name nor a .py file"),
     ],
 )  # fmt: skip

@@ -245,4 +245,4 @@ def test_the_multi_start_at_the_first_states_names_each_solvers_minimum(
                f"and {label}" in text for label in placed)  # fmt: skip
     # a folder without a suite's results is refused in one line
     proc = _cli("minima", "--out", str(tmp_path / "nothing"))
-    assert proc.returncode == 2 and proc.stderr.startswith("error: out: ")
+    assert proc.returncode == 2 and proc.stderr.startswith("error: --out: ")

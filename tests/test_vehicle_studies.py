@@ -74,7 +74,7 @@ def test_horizon_refuses_an_unknown_scenario(tmp_path: Path) -> None:
     done = cli("horizon", "--scenario", "vehicle-nope", "--out", str(tmp_path / "h"))
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: scenario: unknown name 'vehicle-nope'")
+    assert len(lines) == 1 and lines[0].startswith("error: --scenario: unknown name 'vehicle-nope'")
     assert not (tmp_path / "h").exists()
 
 

@@ -204,7 +204,7 @@ def _cmd_precision(args: argparse.Namespace) -> int:
                   f"{r.first_input_median:.1e} max {r.first_input_max:.1e}, "
                   f"{r.not_success} not success", file=sys.stderr)  # fmt: skip
     if not frames:
-        raise ConfigError("solvers: none of them declares an accuracy knob")
+        raise ConfigError("--solvers: none of them declares an accuracy knob")
     rows = pd.concat(frames, ignore_index=True)
     write_csv(args.out / PRECISION_INSTANCES_CSV, rows)
     table = precision.summarise(rows)

@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import NoReturn
+import re
+from collections.abc import Sequence
+from typing import Any, NoReturn
 
 from benchmarks.exit_codes import EXIT_USAGE
 from benchmarks.policies.kinds import PARAMETER_MEANING, POLICIES
 from benchmarks.studies.contract import positive_int
+from formulations.errors import did_you_mean
 from formulations.scenario import NAMED_SCENARIOS
 from solvers.registry import REGISTRY
 
-__all__ = ["EXIT_USAGE", "SCENARIO_HELP", "Parser", "finite_float", "option_help",
+__all__ = ["EXIT_USAGE", "SCENARIO_HELP", "Parser", "as_typed", "finite_float", "option_help",
            "policy_help", "positive_float", "positive_int", "spec_help"]  # fmt: skip
 
 
@@ -22,11 +25,42 @@ def spec_help() -> str:
             "path/file.py:Class, optionally with [key=value,...]")  # fmt: skip
 
 
+ARGUMENT = re.compile(r"^argument ([^/:\s]+)(?:/[^:\s]+)*: ")
+"""argparse's ``argument --policy/--weights: `` before a message about that argument."""
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message instead of usage + message."""
+    """argparse with a one-line error message instead of usage + message, naming the
+    option as the help shows it (``--steps: ...``, as every other error about a value
+    given on the command line does) and suggesting the closest of an option's choices."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"error: {message}\n")
+        named = ARGUMENT.sub(r"\1: ", message)
+        self.exit(EXIT_USAGE, f"error: {named}\n")
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        if action.choices is not None and value not in action.choices:
+            names = [str(c) for c in action.choices]
+            hint = did_you_mean(value, names)
+            message = f"invalid choice: {value!r} (choose from {', '.join(names)}){hint}"
+            raise argparse.ArgumentError(action, message)
+
+
+def as_typed(message: str, parser: argparse.ArgumentParser, argv: Sequence[str]) -> str:
+    """``message`` (``field: what is wrong``) with its field named by the option that gave
+    the value (``alpha: ...`` -> ``--alpha: ...``, ``qp_solver: ...`` -> ``--qp-solver:
+    ...``): the option of ``parser`` whose name is the field, if ``argv`` gave it (by any
+    of its names or an abbreviation), under its first name as the help shows it; any
+    other message as it is (a key of a scenario file keeps its own name)."""
+    field, sep, rest = message.partition(": ")
+    key = field.lstrip("-").replace("-", "_")
+    typed = [t.split("=", 1)[0] for t in argv if t.startswith("--") and len(t) > 2]
+    for action in parser._actions if sep else []:
+        options = [o for o in action.option_strings if o.startswith("--")]
+        names = {action.dest, *(o[2:].replace("-", "_") for o in options)}
+        if key in names and any(o.startswith(t) for o in options for t in typed):
+            return f"{options[0]}: {rest}"
+    return message
 
 
 def finite_float(text: str) -> float:

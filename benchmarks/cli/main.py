@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from benchmarks.cli.checks import CHECK_COMMANDS, add_check_parsers
-from benchmarks.cli.common import Parser, positive_int, spec_help
+from benchmarks.cli.common import Parser, as_typed, positive_int, spec_help
 from benchmarks.cli.examples import EXAMPLES, command
 from benchmarks.cli.info import INFO_COMMANDS, add_info_parsers
 from benchmarks.cli.parity_command import add_parity_parser, cmd_parity
@@ -62,6 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    """The sub-command ``name``'s parser of :func:`build_parser`'s ``parser``."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    found: argparse.ArgumentParser = sub.choices[name]
+    return found
+
+
 STUDY_COMMANDS = {s.name: s.command.main for s in studies() if s.command is not None}
 """The sub-commands the studies declare."""
 
@@ -75,18 +82,24 @@ COMMANDS = {"run": cmd_run, "pareto": cmd_pareto, "limit": cmd_limit, "solve": c
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the command; bad input -> one line on stderr, exit 2."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    typed = sys.argv[1:] if argv is None else list(argv)
+
+    def named(exc: Exception) -> str:  # the option as typed (benchmarks.cli.common)
+        return as_typed(str(exc), command_parser(parser, args.command), typed)
+
     try:
         return COMMANDS[args.command](args)
     except (ConfigError, StoreError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {named(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # a write that the up-front checks could not foresee
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except RuntimeError as exc:  # work that could not be done (a measurement, a build)
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {named(exc)}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

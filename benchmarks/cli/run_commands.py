@@ -152,7 +152,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     one_run = is_run_dir(args.dir)
     if args.figures_to is not None:
         if one_run:
-            raise ConfigError(f"figures-to: {args.dir} is one run's folder; the README's "
+            raise ConfigError(f"--figures-to: {args.dir} is one run's folder; the README's "
                               "figures come from a suite's (make bench: reports/out)")  # fmt: skip
         check_output_dir(args.figures_to, "figures-to")
     md, html = (render_run_report if one_run else render_report)(args.dir)
@@ -161,7 +161,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         made = [args.dir / "figures" / name for name in README_FIGURES]
         missing = [p.name for p in made if not p.is_file()]
         if missing:
-            raise ConfigError(f"figures-to: the report of {args.dir} has no {', '.join(missing)} "
+            raise ConfigError(f"--figures-to: the report of {args.dir} has no {', '.join(missing)} "
                               "(the headline needs a reference solver's runs, Fig. 1 the "
                               "scenario paper)")  # fmt: skip
         args.figures_to.mkdir(parents=True, exist_ok=True)
@@ -186,7 +186,7 @@ def _solver_spec(solver: str, qp_solver: str | None) -> tuple[str, dict[str, Any
     if qp_solver is not None:
         backend = check_solver_name(name).check_qp_backend(qp_solver)
         if "qp_solver" in options:
-            raise ConfigError("qp-solver: given twice (in --solver and --qp-solver)")
+            raise ConfigError("--qp-solver: given twice (in --solver and --qp-solver)")
         options = check_solver_options(name, {**options, "qp_solver": backend})
     return name, options
 
@@ -195,7 +195,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from benchmarks.harness.run_folder import check_run_out, record_run, write_run_dir
 
     if args.deadline is not None and not args.deadline > 0:
-        raise ConfigError(f"deadline: must be a positive number of ms, got {args.deadline:g}")
+        raise ConfigError(f"--deadline: must be a positive number of ms, got {args.deadline:g}")
     name, options = _solver_spec(args.solver, args.qp_solver)
     params = resolve_policy_options(
         args.policy, {p: getattr(args, p) for p in POLICY_PARAMETERS},
@@ -237,11 +237,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _read_states(path: Path) -> list[np.ndarray]:
     if not path.is_file():
-        raise ConfigError(f"states: file not found: {path}")
+        raise ConfigError(f"--states: file not found: {path}")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"states: {path} is not valid JSON: {exc}") from None
+        raise ConfigError(f"--states: {path} is not valid JSON: {exc}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("states"), list) or not doc["states"]:
         raise ConfigError(f'states: {path} must hold {{"states": [[x, y, psi, u, v, r, s], ...]}}')
     out = []

@@ -27,9 +27,9 @@ def _factors(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise ConfigError(f"factors: expected comma-separated numbers, got {text!r}") from None
+        raise ConfigError(f"--factors: expected comma-separated numbers, got {text!r}") from None
     if not values or not all(1.0 < v < math.inf for v in values):
-        raise ConfigError(f"factors: expected numbers above 1, got {text!r}")
+        raise ConfigError(f"--factors: expected numbers above 1, got {text!r}")
     return values
 
 
@@ -38,12 +38,12 @@ def _horizons(text: str) -> tuple[int, ...]:
     try:
         values = tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise ConfigError(f"horizons: expected comma-separated integers, got {text!r}") from None
+        raise ConfigError(f"--horizons: expected comma-separated integers, got {text!r}") from None
     if not values or any(n < 1 for n in values):
-        raise ConfigError(f"horizons: expected integers >= 1, got {text!r}")
+        raise ConfigError(f"--horizons: expected integers >= 1, got {text!r}")
     too_long = [n for n in values if n > MAX_HORIZON]
     if too_long:
-        raise ConfigError(f"horizons: at most {MAX_HORIZON} stages, got {too_long[0]} (the "
+        raise ConfigError(f"--horizons: at most {MAX_HORIZON} stages, got {too_long[0]} (the "
                           "solvers' set-up grows with N: minutes to hours beyond it)")  # fmt: skip
     return values
 
@@ -117,9 +117,9 @@ def cmd_perf_check(args: argparse.Namespace) -> int:
     if args.solvers:
         solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
         for s in solvers:
-            check_solver_name(s)
+            check_solver_name(s, "--solvers")
     if not args.calibration_scale > 0:
-        raise ConfigError(f"calibration-scale: must be positive, got {args.calibration_scale!r}")
+        raise ConfigError(f"--calibration-scale: must be positive, got {args.calibration_scale!r}")
     if args.reason and not args.update_baseline:
         raise ConfigError("--reason: applies only with --update-baseline")
     if args.out is not None:
@@ -163,21 +163,21 @@ def _pareto_state(args: argparse.Namespace) -> np.ndarray | None:
         try:
             values = [float(v) for v in args.state.split(",")]
         except ValueError:
-            raise ConfigError(f"state: expected {NX} comma-separated numbers, got "
+            raise ConfigError(f"--state: expected {NX} comma-separated numbers, got "
                               f"{args.state!r}") from None  # fmt: skip
         if len(values) != NX or not all(math.isfinite(v) for v in values):
-            raise ConfigError(f"state: expected {NX} finite numbers, got {args.state!r}")
+            raise ConfigError(f"--state: expected {NX} finite numbers, got {args.state!r}")
         return np.array(values)
     if args.run is not None:
         import pandas as pd
 
         path = args.run / "steps.csv"
         if not path.is_file():
-            raise ConfigError(f"run: {path} not found (a folder written by `run`)")
+            raise ConfigError(f"--run: {path} not found (a folder written by `run`)")
         steps = pd.read_csv(path)
         step = 0 if args.step is None else args.step
         if not 0 <= step < len(steps):
-            raise ConfigError(f"step: {path} has steps 0..{len(steps) - 1}, got {step}")
+            raise ConfigError(f"--step: {path} has steps 0..{len(steps) - 1}, got {step}")
         row: np.ndarray = steps.loc[step, ["x", "y", "psi", "u", "v", "r", "s"]].to_numpy(float)
         return row
     return None
@@ -192,7 +192,7 @@ def cmd_pareto(args: argparse.Namespace) -> int:
         raise ConfigError("--solvers: give at least one solver")
     refs = [SolverRef.parse(n, "--solvers") for n in names]  # all validated before any setup
     if args.points < 2:
-        raise ConfigError(f"points: need at least 2, got {args.points}")
+        raise ConfigError(f"--points: need at least 2, got {args.points}")
     scenario = load_scenario(args.scenario)
     state = _pareto_state(args)
     check_output_dir(args.out)

@@ -17,7 +17,7 @@ from functools import cache
 
 import benchmarks.studies as package
 from benchmarks.studies.contract import Study
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, did_you_mean
 
 REPORT = Study("report", "report", "report.md and report.html",
                lambda d: (("report", d),), ("report.md", "report.html"),
@@ -62,8 +62,9 @@ def select_studies(only: str | None) -> list[Study]:
     wanted = [n.strip() for n in only.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in study_names()]
     if unknown or not wanted:
+        hint = did_you_mean(unknown[0], study_names()) if unknown else ""
         raise ConfigError(f"--only: unknown study {', '.join(unknown) or repr(only)}; "
-                          f"expected some of {', '.join(study_names())}")  # fmt: skip
+                          f"expected some of {', '.join(study_names())}{hint}")  # fmt: skip
     return [s for s in studies() if s.name in wanted]
 
 
