@@ -17,7 +17,8 @@ import pandas as pd
 import pytest
 import tomllib
 
-from benchmarks.cli.main import COMMANDS, main
+from benchmarks.cli.common import as_typed
+from benchmarks.cli.main import COMMANDS, build_parser, command_parser, main
 from benchmarks.harness.score_catalogue import DETERMINISTIC, SCORES
 from benchmarks.harness.store import load_results, load_trace, stored_scenario
 from benchmarks.harness.trace import STEP_COLUMNS, TRACE_COLUMNS
@@ -348,3 +349,17 @@ def test_run_says_what_it_compiled_and_another_vehicle_compiles_nothing(tmp_path
 
     assert "gcc compiled" in run("paper", "a")
     assert "nothing compiled (cached or interpreted)" in run(str(heavy), "b")
+
+
+def test_an_error_names_the_option_that_gave_the_value() -> None:
+    """The field of a message is the option the user typed for it, by its first name (an
+    abbreviation or an alias typed); a field no typed option has keeps its name."""
+    run = command_parser(build_parser(), "run")
+    typed = ["--solver", "pmp", "--weights", "fixed", "--alph", "2", "--qp-solver=x"]
+    assert as_typed("alpha: must be in (0, 1), got 2.0", run, typed) == \
+        "--alpha: must be in (0, 1), got 2.0"  # fmt: skip
+    assert as_typed("qp_solver: unknown 'x'", run, typed) == "--qp-solver: unknown 'x'"
+    assert as_typed("policy: not plain", run, typed) == "--policy: not plain"
+    assert as_typed("--solver: 'pmp[a=1]': unknown", run, typed) == "--solver: 'pmp[a=1]': unknown"
+    for untouched in ("beta: must be > 0", "vehicle.m: expected a number", "no field"):
+        assert as_typed(untouched, run, typed) == untouched
