@@ -28,18 +28,12 @@ from benchmarks.harness.io import atomic_write_text
 from benchmarks.harness.outcome import STOPPED
 from benchmarks.harness.store import StoreError, load_environment, load_results, load_trace
 from benchmarks.policies.kinds import SOLVING_POLICIES
-from benchmarks.studies.files import (
-    HORIZON_CSV,
-    PARETO_CSV,
-    PARETO_DIR,
-    PARETO_MARKS_CSV,
-    PRECISION_CSV,
-    SPEED_DIR,
-)
+from benchmarks.studies.horizon import HORIZON_CSV
+from benchmarks.studies.pareto import PARETO_CSV, PARETO_DIR, PARETO_MARKS_CSV
+from benchmarks.studies.precision import PRECISION_CSV
 from formulations.scenario import Scenario
 from reports import figures, headline, solver_checks
 from reports.analysis import leaderboard_points
-from reports.brief import problem_brief, weighting_answer, what_was_compared
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -49,7 +43,7 @@ from reports.common import (
     with_durations,
 )
 from reports.first_state import disagreement_answer
-from reports.front import GAP_FLOOR, leaderboard, solver_answer
+from reports.leaderboard import GAP_FLOOR, leaderboard, solver_answer
 from reports.realtime import (
     nominal_runs,
     realtime_findings,
@@ -60,6 +54,7 @@ from reports.realtime import (
 from reports.sections import adjusted, placed
 from reports.sections.horizon import horizon_table
 from reports.speed_tables import (
+    SPEED_DIR,
     SPEED_RUN_CONDITIONS,
     STUDY_RUN_CONDITIONS,
     _speed_targets,
@@ -69,6 +64,7 @@ from reports.speed_tables import (
     speed_target_table,
 )
 from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
+from reports.study_description import problem_brief, weighting_answer, what_was_compared
 from reports.tables import (
     environment_table,
     limit_table,

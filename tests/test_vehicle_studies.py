@@ -15,11 +15,10 @@ import pandas as pd
 import pytest
 
 from benchmarks.harness.cases import CaseConfig, run_case
-from benchmarks.policies.spec import logistic
-from benchmarks.studies.files import PER_VEHICLE_DIR
+from benchmarks.policies.policy_spec import logistic
 from benchmarks.studies.horizon import horizon_study
 from benchmarks.studies.registry import core_names, studies
-from benchmarks.studies.vehicle_studies import vehicles
+from benchmarks.studies.vehicle_studies import PER_VEHICLE_DIR, vehicles
 from formulations.named_vehicles import NAMED_VEHICLES
 from reports.sections.per_vehicle import per_vehicle_tables
 from solvers.reference import SolverRef
@@ -75,7 +74,7 @@ def test_horizon_refuses_an_unknown_scenario(tmp_path: Path) -> None:
     done = cli("horizon", "--scenario", "vehicle-nope", "--out", str(tmp_path / "h"))
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: scenario: unknown name 'vehicle-nope'")
+    assert len(lines) == 1 and lines[0].startswith("error: --scenario: unknown name 'vehicle-nope'")
     assert not (tmp_path / "h").exists()
 
 

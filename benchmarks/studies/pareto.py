@@ -17,10 +17,14 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.studies.contract import Argv, Study
-from benchmarks.studies.files import PARETO_DIR
 from formulations.errors import ConfigError
 from formulations.problem import Problem
 from solvers.base import FloatArray, Solver, SolveResult
+
+PARETO_DIR = "pareto"
+"""One folder per scenario, each with :data:`PARETO_CSV` and :data:`PARETO_MARKS_CSV`."""
+PARETO_CSV = "pareto.csv"
+PARETO_MARKS_CSV = "marks.csv"
 
 PARETO_COLUMNS = ["solver", "alpha", "J1", "J2", "cost", "status", "iterations",
                   "solve_time_s", "non_dominated"]  # fmt: skip
@@ -119,7 +123,7 @@ def marked_parameters(config: str = MARKED_CONFIG) -> tuple[list[float], list[fl
 def marked_weights(problem: Problem, xi: FloatArray) -> list[tuple[str, float]]:
     """(label, alpha) of the default study's fixed weights and of its logistic choices at
     ``xi``."""
-    from benchmarks.policies.spec import PolicySpec
+    from benchmarks.policies.policy_spec import PolicySpec
 
     alphas, betas = marked_parameters()
     xi = problem.wrap_heading(problem.augment(np.asarray(xi, dtype=float)))

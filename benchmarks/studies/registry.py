@@ -5,7 +5,8 @@ Every module of :mod:`benchmarks.studies` that defines ``STUDIES`` (a tuple of
 declared order, the report last. ``bench`` runs them in that order (consecutive studies
 that need not run alone side by side, as one stage), ``bench --list`` prints them, ``bench
 --only`` runs some of them, and ``python -m benchmarks`` adds the sub-command of each that
-declares one. The file names they write are in :mod:`benchmarks.studies.files`.
+declares one. A study names the files it writes in its own module (``Study.files``, from
+the module's constants that its report section reads them by).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from functools import cache
 
 import benchmarks.studies as package
 from benchmarks.studies.contract import Study
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, did_you_mean
 
 REPORT = Study("report", "report", "report.md and report.html",
                lambda d: (("report", d),), ("report.md", "report.html"),
@@ -61,8 +62,9 @@ def select_studies(only: str | None) -> list[Study]:
     wanted = [n.strip() for n in only.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in study_names()]
     if unknown or not wanted:
+        hint = did_you_mean(unknown[0], study_names()) if unknown else ""
         raise ConfigError(f"--only: unknown study {', '.join(unknown) or repr(only)}; "
-                          f"expected some of {', '.join(study_names())}")  # fmt: skip
+                          f"expected some of {', '.join(study_names())}{hint}")  # fmt: skip
     return [s for s in studies() if s.name in wanted]
 
 
