@@ -33,7 +33,7 @@ from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from benchmarks.studies.solver_contracts import tolerances
 from formulations.errors import ConfigError
 from formulations.scenario import Scenario
-from reports.common import declared, plural, scenario_order
+from reports.common import declared, plural, reference_label, scenario_order
 from solvers.registry import check_solver_name
 
 Traces = Callable[[str], pd.DataFrame | None]
@@ -121,6 +121,27 @@ def disagreements(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario
                         "lowest": lowest, "above": sorted(above, key=lambda a: -a[1]),
                         "each": each, "order": order.get(str(scenario), len(order))})  # fmt: skip
     return sorted(out, key=lambda d: (d["order"], d["weighting"]))
+
+
+def below_reference(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Scenario]
+                    ) -> set[str]:  # fmt: skip
+    """The solvers that at some first state reached a lower cost than the reference's,
+    beyond their contract's tolerance, and at none a higher one: where the reference stopped
+    at a worse local minimum, they found a better one (so their closed loops differ from
+    the reference's for a reason that is not theirs)."""
+    ref = reference_label(t)
+    lower: set[str] = set()
+    higher: set[str] = set()
+    for d in disagreements(t, traces, scenarios):
+        if ref not in d["each"]:
+            continue
+        ref_cost = d["each"][ref][0]
+        for label, (cost, allowed) in d["each"].items():
+            if label != ref and ref_cost - cost > allowed:
+                lower.add(label)
+            elif label != ref and cost - ref_cost > allowed:
+                higher.add(label)
+    return lower - higher
 
 
 def stored_minima(root: Path | None) -> dict[tuple[str, str], list[float]]:

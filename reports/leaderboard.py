@@ -177,7 +177,8 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         )
         + "success: converged, then moving along the path (at least a tenth of the "
         "desired speed), no bound violated, never diverged (no timing in it: the code and "
-        "the inputs decide it); "
+        "the inputs decide it; a run whose closed loop recovered from failed solves can "
+        "be a success, their count is the last column); "
         + _timed_by_text(t)
         + "median: of the per-run median step times; p99 and max: "
         "the worst run's; x fastest peer: the step time over that of "
@@ -187,7 +188,10 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         "shown)"
         + "; core: the solver's own clock for the solve where it reports one (its C code's "
         "timer, or CasADi's around the plugin), the rest of the step being the call from "
-        "Python (-: not reported; x fastest peer: against that peer's core)"
+        "Python (-: not reported; x fastest peer: against that peer's core). The solvers' "
+        "own clocks are wall clocks; where the protocol timed the runs the median is CPU "
+        "time, so on a busy machine, where a process also waits for the CPU, a core can "
+        "read above the median (the timing section gives both clocks of every solver)"
         + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )
@@ -239,14 +243,17 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
     )
 
 
-def solver_answer(t: pd.DataFrame, root: Path) -> str:
+def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] = frozenset()
+                  ) -> str:  # fmt: skip
     """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
     whose closed loops match the reference's (agreement below :data:`AGREEMENT`) with every
     run a success and that passed the conformance check (without conformance results: the
     fastest that matches), with its step time from Python and in its own core against the
     fastest peer's and the fastest peer's of its kind; then the fastest that matches if it
     is another (with why it was not picked), and the fastest of all with its agreement if it
-    does not match; "" without leaderboard runs."""
+    does not match; "" without leaderboard runs. A solver in ``below_reference``
+    (:func:`reports.first_state.below_reference`: at a first state it found a lower minimum
+    than the reference's) counts as matching, and the answer says why its loops differ."""
     points = [p for p in timed_points(t, root) if math.isfinite(p["median_ms"])]
     if not points:
         return ""
@@ -262,14 +269,19 @@ def solver_answer(t: pd.DataFrame, root: Path) -> str:
                      "fastest peer")  # fmt: skip
         return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}"
 
-    exact = [p for p in points if p["role"] != "reference" and p["gap"] < AGREEMENT
-             and p["success"] >= 1.0]  # fmt: skip
+    exact = [p for p in points if p["role"] != "reference" and p["success"] >= 1.0
+             and (p["gap"] < AGREEMENT or p["label"] in below_reference)]  # fmt: skip
     checked = [p for p in exact if conforms(verdicts.get(p["label"]))]
     pick = checked[0] if checked else (exact[0] if exact else None)
     sentences = []
     if pick is not None:
-        sentences.append(f"{pick['label']}: its closed loops match the reference's (relative "
-                         f"path-RMS gap below {AGREEMENT:.0e}) with every run a success"
+        why = (f"its closed loops match the reference's (relative path-RMS gap below "
+               f"{AGREEMENT:.0e})" if pick["gap"] < AGREEMENT else
+               f"its closed loops differ from the reference's (relative path-RMS gap "
+               f"{_gap_text(pick['gap'], False)}) because at the first state it found a "
+               "lower minimum than the reference (which stopped at a worse local minimum: "
+               "see the first state below)")  # fmt: skip
+        sentences.append(f"{pick['label']}: {why}, with every run a success"
                          + (" and it passed the conformance check" if checked else ""))  # fmt: skip
         sentences.append(_speed(pick, points, peer[0] if peer else None))
         if exact[0] is not pick:

@@ -42,7 +42,7 @@ from reports.common import (
     scenarios_of,
     with_durations,
 )
-from reports.first_state import disagreement_answer
+from reports.first_state import below_reference, disagreement_answer
 from reports.leaderboard import GAP_FLOOR, leaderboard, solver_answer
 from reports.realtime import (
     nominal_runs,
@@ -325,7 +325,8 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
     context: dict[str, Any] = {
-        "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(t, root),
+        "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(
+            t, root, frozenset(below_reference(t, traces, scenarios))),
         "weighting_answer": weighting_answer(t, scenarios),
         "first_state": disagreement_answer(t, traces, scenarios, root),
         "headline": headline_figure(t, root),

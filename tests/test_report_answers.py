@@ -22,7 +22,7 @@ from benchmarks.studies.first_minima import FIRST_MINIMA_CSV
 from formulations.scenario import load_scenario
 from reports import headline
 from reports.common import prepare, scenarios_of
-from reports.first_state import disagreement_answer, disagreements
+from reports.first_state import below_reference, disagreement_answer, disagreements
 from reports.leaderboard import GAP_HEADER, conformance, leaderboard, solver_answer
 from reports.render import _traces, render_report
 from reports.study_description import weighting_answer
@@ -175,6 +175,18 @@ def test_converged_solvers_that_stop_at_different_minima_are_named(two_minima: P
                                                                scenarios)  # fmt: skip
 
 
+def test_the_solvers_at_a_lower_minimum_than_the_reference_are_found(two_minima: Path) -> None:
+    """On the ring the SQP's first solve reaches a lower cost than IPOPT's (the reference):
+    it is below the reference (the leaderboard's answer then does not rank it out)."""
+    table = prepare(pd.read_csv(two_minima / "results.csv"))
+    scenarios = scenarios_of(table, two_minima)
+    (ring,) = disagreements(table, _traces(two_minima), scenarios)
+    assert ring["lowest"] == ["sqp"] and [a for a, _ in ring["above"]] == ["ipopt"]
+    assert below_reference(table, _traces(two_minima), scenarios) == {"sqp"}
+    paper = table[table.scenario == "paper"]
+    assert below_reference(paper, _traces(two_minima), scenarios) == set()
+
+
 def test_the_run_report_shows_the_resolved_scenario(tmp_path: Path) -> None:
     scenario = tmp_path / "heavy.toml"
     scenario.write_text('base = "paper-ff"\n[vehicle]\nm = 150.0\n')
@@ -214,7 +226,7 @@ def test_figures_to_copies_the_readme_figures(two_minima: Path, tmp_path: Path) 
     (run / "summary.json").write_text('{"scenario": "paper", "status": "ok"}')
     (run / "steps.csv").write_text("t\n0\n")
     proc = _cli("report", str(run), "--figures-to", str(tmp_path / "nowhere"))
-    assert proc.returncode == 2 and proc.stderr.startswith("error: figures-to: ")
+    assert proc.returncode == 2 and proc.stderr.startswith("error: --figures-to: ")
     assert not (tmp_path / "nowhere").exists() and not (run / "report.md").exists()
 
 

@@ -101,6 +101,21 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
     assert solver_answer(t.iloc[0:0], tmp_path) == ""
 
 
+def test_the_solver_answer_takes_a_solver_at_a_lower_minimum_than_the_reference(
+    tmp_path: Path,
+) -> None:
+    """The fastest converged solver's loops differ from the reference's by 1e-3: ranked out,
+    unless it found a lower minimum than the reference, which the answer then says."""
+    t = study()
+    t.loc[t.solver_label == "pontryagin", "path_rms_m"] = 0.01001
+    t = prepare(t)
+    assert not solver_answer(t, tmp_path).startswith("pontryagin:")
+    text = solver_answer(t, tmp_path, frozenset({"pontryagin"}))
+    assert text.startswith("pontryagin: its closed loops differ from the reference's "
+                           "(relative path-RMS gap 1.0e-03) because at the first state it "
+                           "found a lower minimum than the reference")  # fmt: skip
+
+
 def test_the_solver_answer_gives_both_clocks_for_the_pick_and_each_peer(tmp_path: Path) -> None:
     """The pick's step from Python and in its own core, each compared peer with its own two
     figures: a pick faster from Python may be slower on the cores."""
