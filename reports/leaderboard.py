@@ -23,7 +23,7 @@ from reports.common import (
     scenario_order,
     table,
 )
-from reports.sections.timing import protocol_ratios
+from reports.sections.timing import UNSTABLE_SPREAD, protocol_ratios, unstable_labels
 
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
@@ -243,6 +243,14 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
     )
 
 
+def _unstable_text(label: str, root: Path) -> str:
+    """The caveat on a pick whose protocol timing is marked unstable ("" otherwise)."""
+    if label not in unstable_labels(root):
+        return ""
+    return (f" (its timing is marked unstable: the protocol's passes ranged over more than "
+            f"{UNSTABLE_SPREAD:.0%} of its median, see the timing section)")  # fmt: skip
+
+
 def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] = frozenset()
                   ) -> str:  # fmt: skip
     """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
@@ -283,7 +291,8 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
                "see the first state below)")  # fmt: skip
         sentences.append(f"{pick['label']}: {why}, with every run a success"
                          + (" and it passed the conformance check" if checked else ""))  # fmt: skip
-        sentences.append(_speed(pick, points, peer[0] if peer else None))
+        sentences.append(_speed(pick, points, peer[0] if peer else None)
+                         + _unstable_text(pick["label"], root))  # fmt: skip
         if exact[0] is not pick:
             verdict = verdicts.get(exact[0]["label"])
             why = ("it was not conformance-checked (make bench checks the registered "

@@ -92,7 +92,12 @@ def verdict(g: pd.DataFrame, deadline: bool) -> str:
     runs = int((g.deadline_misses.fillna(0) > 0).sum()) if "deadline_misses" in g else over
     word = "missed deadlines" if deadline else "steps over 100 ms"
     return (f"not real-time: {over} {word} in {runs} of {len(g)} runs, worst "
-            f"{g.solve_max_ms.astype(float).max():.0f} ms")  # fmt: skip
+            f"{_worst_ms(float(g.solve_max_ms.astype(float).max()))} ms")  # fmt: skip
+
+
+def _worst_ms(ms: float) -> str:
+    """A worst step in ms to the digits that show it above the period (100.5, not 100)."""
+    return f"{ms:.0f}" if ms >= PERIOD_MS + 1 or ms < PERIOD_MS - 1 else f"{ms:.1f}"
 
 
 def _by_solver_and_policy(runs: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:

@@ -249,7 +249,8 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     if slow and not brisk.empty:
         holding = f" and hold at least {RECOMMEND_SURGE_SHARE:.0%} of u_r"
         out += (
-            f" Also left out, slower than {RECOMMEND_SURGE_SHARE:.0%} of u_r (they "
+            f" {'Also left' if left_out else 'Left'} out, slower than "
+            f"{RECOMMEND_SURGE_SHARE:.0%} of u_r (they "
             f"follow the path by barely moving along it): "
             + ", ".join(f"{w} ({good.surge[w]:.2f} m/s)" for w in slow)
             + "."

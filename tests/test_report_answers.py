@@ -91,9 +91,9 @@ def test_which_weighting_does_not_recommend_a_crawl() -> None:
     text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
     assert "logistic 1 follows the path closest: 11.00 mm" in text
     assert (
-        "Also left out, slower than 50% of u_r (they follow the path by barely moving "
+        " Left out, slower than 50% of u_r (they follow the path by barely moving "
         "along it): fixed 0.99 (0.24 m/s), stabilizing 10 (0.12 m/s)."
-    ) in text
+    ) in text  # nothing left out before it: "Left", not "Also left"
     assert (
         "of the 1 weighting whose runs are a success (converged, moving along the "
         "path) and hold at least 50% of u_r, logistic 1" in text

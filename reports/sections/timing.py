@@ -8,7 +8,6 @@ figure is used only for the stored run it timed (same key and hash).
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +130,21 @@ def _pass_rule(conditions: dict[str, Any]) -> str:
     )
 
 
+def _unstable(median: float, lo: float, hi: float) -> bool:
+    """Whether a figure's passes ranged over more than :data:`UNSTABLE_SPREAD` of it."""
+    return bool(median) and (hi - lo) / median > UNSTABLE_SPREAD
+
+
+def unstable_labels(root: Path) -> set[str]:
+    """The solver labels whose protocol medians are marked unstable (empty without)."""
+    rows = protocol_rows(root)
+    if rows is None:
+        return set()
+    s = summarise(rows, None)
+    return {str(r["solver_label"]) for r in s.to_dict("records")
+            if _unstable(r["median_ms"], r["median_lo_ms"], r["median_hi_ms"])}  # fmt: skip
+
+
 def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
     """Per solver: the protocol's median step with its range over the passes, the ratio
     to the yardstick, p99, worst step, first solve, core time and the replay check."""
@@ -142,8 +156,7 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
     body = []
     for r in s.to_dict("records"):
         median, lo, hi = float(r["median_ms"]), float(r["median_lo_ms"]), float(r["median_hi_ms"])
-        spread = (hi - lo) / median if median else math.nan
-        mark = " (unstable)" if spread > UNSTABLE_SPREAD else ""
+        mark = " (unstable)" if _unstable(median, lo, hi) else ""
         body.append([str(r["solver_label"]), f"{median:.3f}{mark}", f"[{lo:.3f}, {hi:.3f}]",
                      fmt(r["vs_yardstick"], "{:.2f}"), fmt(r["wall_median_ms"], "{:.3f}"),
                      fmt(r["wall_vs_yardstick"], "{:.2f}"), fmt(r["p99_ms"], "{:.3f}"),
