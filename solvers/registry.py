@@ -271,6 +271,7 @@ register(
         family="sqp",
         accuracy_option="kkt_tol",
         accuracy_sweep=KKT_SWEEP,
+        **declared("sqp"),
     )
 )
 register(
