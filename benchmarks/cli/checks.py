@@ -232,7 +232,8 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
     plan = Plan()
     total = len(plan.scenarios) * len(plan.weightings) * len(plan.steps)
-    print(f"certify: {total} instances, {plan.random_starts + 2} starts each, then "
+    more = ", ".join(f"{n + 2} on {s}" for s, n in plan.scenario_starts)
+    print(f"certify: {total} instances, {plan.random_starts + 2} starts each ({more}), then "
           f"{len(plan.closed_loops)} reference closed loops", file=sys.stderr)  # fmt: skip
     tic = time.perf_counter()
     done = [0]

@@ -57,6 +57,13 @@ FORMAT = "mompc-certified-set/1"
 SAME_POINT_FRAC = 1e-6
 """Two polished minima are the same point when no input differs by more than this
 fraction of its range (polished copies of one minimum agree to ~1e-12)."""
+OTTER_STARTS = 1000
+"""Random starts of each ``vehicle-otter`` instance (the others take ``Plan.random_starts``):
+its instances are cheap to solve, and their local minima other than the global one have
+small basins (docs/adding-a-solver.md, "The certified set")."""
+MINIMA_SEED = 20261224
+"""The seed of the random starts of the ``minima`` command
+(:mod:`benchmarks.studies.first_minima`), with its case's index as the stream."""
 CLOSED_LOOP_SCORES = ("convergence_time_s", "path_rms_m", "path_max_m", "speed_mean",
                       "speed_rms", "constraint_margin", "violations", "failures")  # fmt: skip
 
@@ -68,7 +75,12 @@ class Plan:
     ``weightings``: (kind, value) with kind ``fixed`` (value alpha) or ``logistic`` (value
     beta); ``steps``: the sampling instants taken from each closed loop; ``random_starts``:
     seeded random input sequences per instance, thrusts uniform within ``start_scales`` of
-    half their range (cycled), v_s uniform in its box.
+    half their range (cycled), v_s uniform in its box; ``scenario_starts``: (scenario,
+    count) whose instances take ``count`` such sequences instead, drawn from the same seeded
+    stream (their first ``random_starts`` are the others' draws); ``known_starts``: (instance
+    id, seed, stream) whose instance also starts from the ``random_starts`` sequences of that
+    other seed and stream, a multi-start outside this plan that reached a local minimum the
+    plan's own starts miss.
     """
 
     scenarios: tuple[str, ...] = ("paper", "paper-ff", "circle-centre", "figure-eight",
@@ -77,6 +89,10 @@ class Plan:
                                                  ("fixed", 0.99), ("logistic", 1.0))  # fmt: skip
     steps: tuple[int, ...] = (0, 5, 15, 40)
     random_starts: int = 30
+    scenario_starts: tuple[tuple[str, int], ...] = (("vehicle-otter", OTTER_STARTS),)
+    known_starts: tuple[tuple[str, int, int], ...] = (
+        ("vehicle-otter/logistic 1/k00", MINIMA_SEED, 8),
+    )
     start_scales: tuple[float, ...] = (0.05, 0.2, 0.5, 1.0)
     seed: int = 20261216
     reference_tol: float = 1e-10
@@ -162,25 +178,47 @@ def draw_states(problem: Problem, experiment: Experiment, kind: str, value: floa
     return out
 
 
-def starting_points(problem: Problem, xi: FloatArray, rng: np.random.Generator, plan: Plan
-                    ) -> list[SolveResult | None]:  # fmt: skip
-    """None (IPOPT's own cold start), the cold start moved inside the bounds, and
-    ``plan.random_starts`` seeded random input sequences (with their rollouts)."""
-    inside = strictly_inside(problem, cold_start(problem, xi)[1])
-    inputs = [inside]
+def random_inputs(problem: Problem, rng: np.random.Generator, plan: Plan, count: int
+                  ) -> list[FloatArray]:  # fmt: skip
+    """``count`` seeded random input sequences (N, nu) of ``plan``'s kind (see :class:`Plan`)."""
     k = problem.nu - 1  # the vehicle's inputs, v_s last
     half = (problem.ub[:k] - problem.lb[:k]) / 2
     centre = (problem.ub[:k] + problem.lb[:k]) / 2
-    for i in range(plan.random_starts):
+    out = []
+    for i in range(count):
         scale = plan.start_scales[i % len(plan.start_scales)]
         thrust = centre + rng.uniform(-scale, scale, (problem.N, k)) * half
         vs = rng.uniform(problem.lb[k], problem.ub[k], (problem.N, 1))
-        inputs.append(np.hstack([thrust, vs]))
+        out.append(np.hstack([thrust, vs]))
+    return out
+
+
+def starting_points(problem: Problem, xi: FloatArray, rng: np.random.Generator, plan: Plan,
+                    count: int | None = None, extra: tuple[FloatArray, ...] = ()
+                    ) -> list[SolveResult | None]:  # fmt: skip
+    """None (IPOPT's own cold start), the cold start moved inside the bounds, ``count``
+    (default ``plan.random_starts``) seeded random input sequences and the ``extra`` input
+    sequences (each with its rollout)."""
+    inside = strictly_inside(problem, cold_start(problem, xi)[1])
+    count = plan.random_starts if count is None else count
+    inputs = [inside, *random_inputs(problem, rng, plan, count), *extra]
     starts: list[SolveResult | None] = [None]
     for U in inputs:
         starts.append(SolveResult(x=U, states=problem.rollout(xi, U), fun=math.nan,
                                   status=Status.SUCCESS, nit=0))  # fmt: skip
     return starts
+
+
+def instance_starts(problem: Problem, xi: FloatArray, plan: Plan, ident: str, scenario: str,
+                    index: int) -> list[SolveResult | None]:  # fmt: skip
+    """The starts of instance ``ident`` (number ``index`` of the plan, seeding its stream):
+    :func:`starting_points` with the scenario's count and the instance's known starts."""
+    rng = np.random.default_rng([plan.seed, index])
+    count = dict(plan.scenario_starts).get(scenario, plan.random_starts)
+    extra = [U for known, seed, stream in plan.known_starts if known == ident
+             for U in random_inputs(problem, np.random.default_rng([seed, stream]), plan,
+                                    plan.random_starts)]  # fmt: skip
+    return starting_points(problem, xi, rng, plan, count, tuple(extra))
 
 
 def reference_minima(
@@ -234,8 +272,7 @@ def certify_instances(plan: Plan, progress: Callable[[str], None] | None = None,
                     continue
                 tic = time.perf_counter()
                 index = (i_scenario * len(plan.weightings) + i_weight) * len(plan.steps) + i_step
-                rng = np.random.default_rng([plan.seed, index])
-                starts = starting_points(problem, xi, rng, plan)
+                starts = instance_starts(problem, xi, plan, ident, scenario, index)
                 minima, converged, saddles = reference_minima(problem, certifier, reference,
                                                               xi, alpha, starts)  # fmt: skip
                 if not minima:

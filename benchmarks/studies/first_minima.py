@@ -34,7 +34,12 @@ from benchmarks.harness.io import write_csv
 from benchmarks.harness.store import load_results, stored_scenario
 from benchmarks.policies.spec import PolicySpec
 from benchmarks.studies.certificates import Certifier
-from benchmarks.studies.certified_set import Plan, reference_minima, starting_points
+from benchmarks.studies.certified_set import (
+    MINIMA_SEED,
+    Plan,
+    reference_minima,
+    starting_points,
+)
 from benchmarks.studies.contract import Command, Study, positive_int
 from benchmarks.studies.files import FIRST_MINIMA_CSV, RESULTS_CSV
 from formulations.errors import ConfigError
@@ -45,7 +50,7 @@ from solvers.peers.ipopt_casadi import IpoptSolver
 
 COLUMNS = ["scenario", "weighting", "alpha", "minimum", "cost", "is_global", "reached",
            "starts", "converged", "saddles", "skipped"]  # fmt: skip
-SEED = 20261224
+SEED = MINIMA_SEED
 """The random starts' seed (with the case's index)."""
 
 
