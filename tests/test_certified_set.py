@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,9 +20,12 @@ from benchmarks.studies.certified_set import (
     certify_instances,
     load_set,
 )
+from benchmarks.studies.conformance import CLAIMS_SUCCESS, judge
+from benchmarks.studies.solver_contracts import tolerances
 from formulations.errors import ConfigError
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.problem import Problem
+from solvers.base import Status
 from tests.tolerances import PERTURBATION_COST_REL, PERTURBATION_FRAC
 
 MAX_BYTES = 400_000
@@ -30,6 +34,9 @@ REGENERATED = ("circle-centre/fixed 0.9/k05", "paper-ff/logistic 1/k15",
                "vehicle-otter/logistic 1/k00")  # fmt: skip
 """One instance with several local minima, two with the logistic weight, one of them of a
 vehicle without a sway input (the Otter, three inputs a stage)."""
+KNOWN_LOCAL = "vehicle-otter/logistic 1/k00"
+"""An instance of the Otter with local minima beside the global one (one of them reached
+from its known start)."""
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +178,40 @@ def test_the_certificates_tell_a_minimum_from_a_near_miss_on_each_vehicle(
             near[free[0]] += 1e-7 * width[free[0]]
             missed = certifier.certify(inst.state, near.reshape(best.x.shape), inst.alpha)
             assert missed.kkt_residual > 10 * KKT_TOL, (inst.id, missed.kkt_residual)
+
+
+def test_the_otters_rare_local_minima_are_recorded(cset: CertifiedSet) -> None:
+    """The Otter's instances took their own, larger multi-start (and one instance its known
+    start): the set records local minima beside the global one on the Otter, each reached
+    from few starts, the global one from nearly all."""
+    plan = _stored_plan(cset)
+    counts = dict(plan.scenario_starts)
+    otter = [i for i in cset.instances if i.scenario == "vehicle-otter"]
+    assert counts["vehicle-otter"] > 10 * plan.random_starts
+    for inst in otter:
+        known = sum(k == inst.id for k, _, _ in plan.known_starts)
+        assert inst.starts == 2 + counts["vehicle-otter"] + known * plan.random_starts, inst.id
+        assert inst.best.starts >= 0.9 * inst.converged, inst.id
+    several = [i for i in otter if len(i.minima) > 1]
+    assert len(several) >= len(otter) // 2
+    assert len(next(i for i in otter if i.id == KNOWN_LOCAL).minima) >= 2
+    others = [i for i in cset.instances if i.scenario != "vehicle-otter"]
+    assert all(i.starts == 2 + plan.random_starts for i in others)
+
+
+def test_an_answer_at_a_recorded_local_minimum_is_judged_a_local_minimum(
+    cset: CertifiedSet, problems: dict[str, Problem]
+) -> None:
+    """A converged solver's answer at the Otter's recorded non-global minimum passes as
+    ``local 2``; judged against the global minimum alone, the same answer claims success
+    off the optimum."""
+    inst = next(i for i in cset.instances if i.id == KNOWN_LOCAL)
+    p = problems[inst.scenario]
+    tol = tolerances("converged")
+    local = inst.minima[1]
+    assert local.certificate.cost > 1.05 * inst.best.certificate.cost
+    row = judge(p, inst, local.x, Status.SUCCESS, tol, 0.0)
+    assert row["passed"] and row["matched"] == "local 2", row
+    alone = dataclasses.replace(inst, minima=inst.minima[:1])
+    row = judge(p, alone, local.x, Status.SUCCESS, tol, 0.0)
+    assert not row["passed"] and row["kind"] == CLAIMS_SUCCESS, row
