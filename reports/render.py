@@ -91,8 +91,10 @@ CAPTIONS = {
     "relative gap of the path RMS: agreement, not accuracy). The label gives the solver's "
     "path RMS after convergence (median over the runs, mm): how closely it follows the "
     "path, which a solver that agrees less may do better than the reference. Markers on "
-    "the dotted floor agree to better than {floor:.0e}; the real-time variants, one "
-    "iteration per sampling instant, sit higher: they trade that agreement for speed. The "
+    "the dotted floor agree to better than {floor:.0e}; a real-time variant, one "
+    "iteration per sampling instant, trades that agreement for speed, and a converged "
+    "solver sits higher where it stopped at another local minimum than the reference (the "
+    "first state's answer above says where). The "
     "gap has no sign: a path RMS below the reference's counts as far as one above it. A "
     "hollow marker is a solver some of whose runs were not a success; its label gives its "
     "success rate.",

@@ -208,17 +208,18 @@ the vehicle moves along the path)."""
 
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     """The answer to "which weighting?" (which follows the path best), from the reference
-    solver's runs, one clause per paper scenario (their costs differ, so do their
-    answers): among the weightings whose runs are all a success (converged and moving
-    along the path, docs/outputs.md) and that hold at least :data:`RECOMMEND_SURGE_SHARE`
-    of u_r (when any does), the lowest path RMS with the mean surge it costs,
-    and the trade-off in one line (the weighting whose surge is closest to u_r, with its
-    path RMS); the weightings left out are named; "" without those runs."""
+    solver's runs, one clause per paper scenario (their costs differ, so do their answers;
+    a study without them: one per scenario of its own): among the weightings whose runs are
+    all a success (converged and moving along the path, docs/outputs.md) and that hold at
+    least :data:`RECOMMEND_SURGE_SHARE` of u_r (when any does), the lowest path RMS with the
+    mean surge it costs, and the trade-off in one line (the weighting whose surge is
+    closest to u_r, with its path RMS); the weightings left out are named; "" without those
+    runs."""
     ref = reference_label(t)
-    runs = t[
-        (t.solver_label == ref) & t.scenario.isin(PAPER_SCENARIOS) & (~t.status.isin(NO_SCORES))
-    ]
-    clauses = [c for name in PAPER_SCENARIOS if name in scenarios
+    names = [n for n in PAPER_SCENARIOS if n in set(t.scenario)] or [
+        str(n) for n in scenario_order(t.scenario)]  # fmt: skip
+    runs = t[(t.solver_label == ref) & t.scenario.isin(names) & (~t.status.isin(NO_SCORES))]
+    clauses = [c for name in names if name in scenarios
                and (c := _weighting_clause(runs[runs.scenario == name], name,
                                            scenarios[name].surge_ref))]  # fmt: skip
     if ref is None or not clauses:

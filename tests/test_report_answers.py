@@ -80,6 +80,10 @@ def test_which_weighting_chooses_among_the_successful_ones_and_names_the_trade_o
     text = weighting_answer(_weighting_study(none), {"paper": load_scenario("paper")})
     assert "no weighting's runs are all a success" in text and "follows" not in text
     assert weighting_answer(_weighting_study(rows).iloc[0:0], {}) == ""
+    # a study of the user's own scenarios, none of the paper's: one clause per scenario
+    own = _weighting_study(rows).replace({"scenario": {"paper": "mine", "paper-ff": "theirs"}})
+    text = weighting_answer(own, {"mine": load_scenario("paper"), "theirs": load_scenario("paper")})
+    assert "On mine, of the 2 weightings" in text and "On theirs, of the 2" in text
 
 
 def test_which_weighting_does_not_recommend_a_crawl() -> None:
