@@ -24,6 +24,7 @@ from reports.common import (
     run_success,
     scenario_order,
 )
+from solvers.plugins import is_plugin
 
 POLICY_ORDER = {kind: i for i, kind in enumerate(POLICIES)}
 """The order in which the study's weightings are listed (the policy registry's)."""
@@ -79,6 +80,25 @@ def _deadline_runs_text(t: pd.DataFrame, deadline_runs: int, acted: int) -> str:
     return "all in the real-time section" + (f": {', '.join(parts)}" if parts else "")
 
 
+def solver_kinds(t: pd.DataFrame, solvers: list[str]) -> str:
+    """How the solvers ``solvers`` (labels) divide: "7 registered and their QP-backend
+    variants, and 1 plugin; " ("" when every label is a registered solver of its own): a
+    plugin (a ``solver`` named ``where:Class``) counts apart from the registered."""
+    if "solver" not in t:
+        return ""
+    plugin_rows = t.solver.astype(str).map(is_plugin)
+    registered = t.solver[~plugin_rows].nunique()
+    registered_labels = t.solver_label[~plugin_rows].nunique()
+    plugin_labels = t.solver_label[plugin_rows].nunique()
+    if registered_labels == len(solvers) and registered_labels == registered:
+        return ""
+    own = f"{registered} registered" if registered else ""
+    if registered_labels > registered:
+        own += " and their QP-backend variants" + ("," if plugin_labels else "")
+    plugins = plural(plugin_labels, "plugin") if plugin_labels else ""
+    return (f"{own} and {plugins}" if own and plugins else own or plugins) + "; "
+
+
 def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
                       deadline_runs: int = 0, acted: int = 0) -> str:  # fmt: skip
     """One paragraph: the solvers (peers, reference), scenarios, weightings, run length and
@@ -94,9 +114,7 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
     paper = [s for s in names if s in PAPER_SCENARIOS]
     others = [s for s in names if s not in PAPER_SCENARIOS]
     weightings = weighting_list(t)
-    registered = t.solver.nunique() if "solver" in t else len(solvers)
-    variants = (f"{registered} registered and their QP-backend variants; "
-                if registered < len(solvers) else "")  # fmt: skip
+    variants = solver_kinds(t, solvers)
     text = (f"{plural(len(solvers), 'solver')} ({variants}{plural(len(peers), 'peer')}"
             + (f", the reference {ref} among them" if ref else "") + ") in closed loop "
             "against a simulated "

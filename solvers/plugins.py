@@ -33,6 +33,10 @@ from formulations.errors import ConfigError
 
 PROTOCOL_METHODS = ("setup", "solve", "reset", "settings")
 """The callables of :class:`solvers.base.Solver`; ``name`` is checked on the instance."""
+CALLED_METHODS = (*PROTOCOL_METHODS, "start_at")
+"""The methods the suite calls on a solver (``start_at``: :class:`solvers.base.StartsAtState`)."""
+_LOADED: list[type] = []
+"""The plugin classes :func:`load_plugin` has returned in this process."""
 SOLVE_ARGUMENTS = ("xi0", "alpha", "warm_start", "shift")
 
 _CLASS = re.compile(r"^[A-Za-z_]\w*$")
@@ -119,7 +123,46 @@ def load_plugin(target: str) -> type:
     if gaps:
         raise ConfigError(f"solver: {target!r} does not implement the Solver protocol "
                           f"(solvers.base): missing {', '.join(gaps)}")  # fmt: skip
+    _LOADED.append(cls)
     return cls
+
+
+def _shown(filename: str) -> str:
+    """``filename`` relative to the current directory when it lies inside it."""
+    path = Path(filename)
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return filename
+
+
+def raised_where(exc: BaseException) -> str:
+    """Where in a plugin ``exc`` was raised, from its traceback: ``in the plugin's
+    settings(), raised at mine/wrapped.py line 12`` (the outermost plugin method of
+    :data:`CALLED_METHODS` on the traceback, the line where it was raised); "" when no
+    plugin method is on it."""
+    method = ""
+    tb = exc.__traceback__
+    last = None
+    while tb is not None:
+        frame = tb.tb_frame
+        owner = frame.f_locals.get("self") if frame.f_code.co_name in CALLED_METHODS else None
+        if not method and owner is not None and isinstance(owner, tuple(_LOADED)):
+            method = frame.f_code.co_name
+        last = tb
+        tb = tb.tb_next
+    if not method or last is None:
+        return ""
+    return (f"in the plugin's {method}(), raised at {_shown(last.tb_frame.f_code.co_filename)} "
+            f"line {last.tb_lineno}")  # fmt: skip
+
+
+def exception_line(exc: BaseException) -> str:
+    """One line for an exception a run raised: ``Type: first line of its message``, then,
+    when a plugin's method raised it, where (:func:`raised_where`) in parentheses."""
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    where = raised_where(exc)
+    return f"{text} ({where})" if where else text
 
 
 def source_digest(cls: type) -> str:

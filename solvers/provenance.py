@@ -44,10 +44,14 @@ def solver_source_stamp(spec: SolverSpec) -> str:
 
 def solver_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
     """What decides solver ``name`` with ``options``, as plain data for the run hash: its
-    spec, the options given, its resolved ``settings()`` (constructed, not set up) and the
-    stamp of its code."""
+    spec, the options given, the stamp of its code and, for a registered solver, its
+    resolved ``settings()`` (constructed, not set up: the defaults its options leave). A
+    plugin is never asked for its settings before its ``setup``: its file's digest and its
+    options decide it, and it is not constructed here."""
     spec = check_solver_name(name)
-    solver = solver_class(spec)(**{**spec.options, **options})
-    return {"name": name, "module": spec.module, "class": spec.cls,
-            "registered_options": spec.options, "options": options,
-            "settings": solver.settings(), "source": solver_source_stamp(spec)}  # fmt: skip
+    identity = {"name": name, "module": spec.module, "class": spec.cls,
+                "registered_options": spec.options, "options": options,
+                "source": solver_source_stamp(spec)}  # fmt: skip
+    if not spec.plugin:
+        identity["settings"] = solver_class(spec)(**{**spec.options, **options}).settings()
+    return identity

@@ -3,8 +3,10 @@
 A reference is written ``name[key=value,...]`` (``sqp[qp=daqp]``, ``pmp[max_iter=3]``) or,
 for a plugin, ``package.module:Class[...]`` / ``path/file.py:Class[...]``. This module is
 the one place that parses such a text, validates its options against the solver's
-constructor, spells its label (short option names, sorted) and maps the short names of
-:data:`OPTION_ALIASES` to the constructor fields they stand for.
+constructor, spells its label (short option names, sorted; a plugin by the name it
+declares, :func:`solvers.registry.display_name`) and maps the short names of
+:data:`OPTION_ALIASES` to the constructor fields they stand for, for the registered solvers
+that take a QP backend only (a plugin's options are its own).
 """
 
 from __future__ import annotations
@@ -19,11 +21,20 @@ from solvers.option_types import check_solver_options
 
 OPTION_ALIASES = {"qp": "qp_solver"}
 """Short option names (``sqp[qp=daqp]``) and the constructor field each stands for; labels
-spell options the short way."""
+spell options the short way. They apply to the registered solvers that declare a QP backend
+(``SolverSpec.qp_backends``), never to a plugin."""
 
-_SHORT = {long: alias for alias, long in OPTION_ALIASES.items()}
 _TEXT = re.compile(r"^([A-Za-z0-9_-]+|[^\[\]:]+:[A-Za-z_]\w*)(?:\[(.*)\])?$")
 """A registered name or a plugin ``where:Class``, then ``[key=value,...]``."""
+
+
+def aliases(name: str) -> dict[str, str]:
+    """The short option names solver ``name`` takes: :data:`OPTION_ALIASES` for a
+    registered solver that declares a QP backend, none for the others and for plugins."""
+    from solvers.registry import REGISTRY
+
+    spec = REGISTRY.get(name)
+    return OPTION_ALIASES if spec is not None and spec.qp_backends is not None else {}
 
 
 def option_value(text: str) -> Any:
@@ -45,7 +56,8 @@ def option_value(text: str) -> Any:
 class SolverRef:
     """A solver ``name`` (registered or plugin) with its constructor ``options`` (the long
     field names, ``qp_solver`` not ``qp``). Two references are equal when their names and
-    options are; :attr:`label` is the spelling configs, run keys and tables use."""
+    options are; :attr:`label` is the spelling configs, run keys and tables use (a plugin
+    under the name it declares, :func:`solvers.registry.display_name`)."""
 
     name: str
     options: Mapping[str, Any] = field(default_factory=dict)
@@ -56,10 +68,14 @@ class SolverRef:
     @property
     def label(self) -> str:
         """``sqp`` or, with options, ``sqp[qp=daqp]``: short names, sorted by them."""
+        from solvers.registry import display_name
+
+        name = display_name(self.name)
         if not self.options:
-            return self.name
-        items = sorted((_SHORT.get(k, k), v) for k, v in self.options.items())
-        return f"{self.name}[{','.join(f'{k}={v}' for k, v in items)}]"
+            return name
+        short = {long: alias for alias, long in aliases(self.name).items()}
+        items = sorted((short.get(k, k), v) for k, v in self.options.items())
+        return f"{name}[{','.join(f'{k}={v}' for k, v in items)}]"
 
     def __str__(self) -> str:
         return self.label
@@ -77,12 +93,13 @@ class SolverRef:
                               "path/file.py:Class[...])")  # fmt: skip
         name, body = match.group(1), match.group(2)
         options: dict[str, Any] = {}
+        short = aliases(name)
         for item in body.split(",") if body else []:
             key, sep, raw = item.partition("=")
             if not sep or not key.strip():
                 raise ConfigError(f"{where}: {text!r}: malformed option {item.strip()!r} "
                                   "(expected key=value)")  # fmt: skip
-            options[OPTION_ALIASES.get(key.strip(), key.strip())] = option_value(raw.strip())
+            options[short.get(key.strip(), key.strip())] = option_value(raw.strip())
         return cls(name, check_solver_options(name, options, where=f"{where}: {text!r}"))
 
 

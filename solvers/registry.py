@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import re
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -367,6 +368,25 @@ def plugin_spec(target: str) -> SolverSpec:
                       family=str(getattr(cls, "family", "")),
                       realtime=bool(getattr(cls, "realtime", False)),
                       plugin_source=plugins.source_digest(cls))  # fmt: skip
+
+
+PLAIN_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+"""What a registered name is spelt with, and a plugin's declared name must be to label it."""
+
+
+def display_name(name: str) -> str:
+    """The name solver ``name`` is labelled by in run keys, results.csv and the report: a
+    registered name as it is; a plugin (``where:Class``) by the ``name`` its class declares
+    (a class attribute, e.g. ``name = "my-sqp"``) when that is a plain name (letters,
+    digits, ``-``, ``_``) that no registered solver has, else by ``where:Class``. Two plugins
+    of one config that declare one name would label runs alike: the config is refused. The
+    run's identity (its hash) holds ``where:Class``, never this label."""
+    if not plugins.is_plugin(name):
+        return name
+    declared = getattr(plugins.load_plugin(name), "name", None)
+    if isinstance(declared, str) and PLAIN_NAME.match(declared) and declared not in REGISTRY:
+        return declared
+    return name
 
 
 def solver_class(spec: SolverSpec) -> type:

@@ -243,8 +243,8 @@ WELL = Path(__file__).resolve().parent / "plugins" / "misbehaving.py"
 
 
 def test_a_run_whose_solver_raises_is_work_not_done(tmp_path: Path) -> None:
-    """A solver whose set-up raises: one line naming the error, exit 3 (the work could not
-    be done), nothing written."""
+    """A solver whose set-up raises: one line naming the error and where the plugin raised
+    it, exit 3 (the work could not be done), nothing written."""
     plugin = tmp_path / "raising.py"
     plugin.write_text(WELL.read_text() + "\n\nclass Raising(WellBehaved):\n"
                       "    def setup(self, problem):\n"
@@ -254,7 +254,9 @@ def test_a_run_whose_solver_raises_is_work_not_done(tmp_path: Path) -> None:
                "--steps", "3", "--out", str(out))  # fmt: skip
     assert proc.returncode == 3, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == (
-        "error: the run raised RuntimeError: no licence"
+        f"error: the run raised RuntimeError: no licence (in the plugin's setup(), raised at "
+        f"{plugin} line {len(WELL.read_text().splitlines()) + 5}); --traceback prints its "
+        "traceback"
     )
     assert not (out / "summary.json").exists() and not (out / "results.csv").exists()
 

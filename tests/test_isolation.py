@@ -93,7 +93,7 @@ def test_a_segfault_costs_its_run_alone(tmp_path: Path, reference: Path,
     md = render_report(out)[0].read_text()
     assert "## Runs that did not finish" in md
     assert "| crashed | 5 | the run's process was killed by signal 11 (SIGSEGV) at step 5" in md
-    assert md.count("SegfaultAtFifth (1 crashed) |") >= 2  # rankings, every score per run
+    assert md.count("segfault (1 crashed) |") >= 2  # its declared name; rankings, every score
     assert "1 run did not finish (1 crashed)" in md
 
     # a second call: the crash is a result, reused; --rerun-failed computes it again
@@ -229,11 +229,11 @@ def test_a_crash_in_conformance_is_a_non_conformance_with_its_reason(
     assert code == 1, err
     assert "verdict: pmp conforms" in err
     assert (
-        f"verdict: {plugin('SegfaultAtFifth')} does not conform (contract converged): the "
+        "verdict: segfault does not conform (contract converged): the "
         "check did not finish: its process was killed by signal 11 (SIGSEGV)"
     ) in err
     verdicts = pd.read_csv(out / "conformance_verdicts.csv").set_index("solver")
-    crashed = verdicts.loc[plugin("SegfaultAtFifth")]
+    crashed = verdicts.loc["segfault"]  # the name the plugin declares
     assert not crashed.conforms and crashed.instances == 0
     assert "killed by signal 11 (SIGSEGV)" in crashed.reason
     assert bool(verdicts.loc["pmp"].conforms)

@@ -49,7 +49,8 @@ def test_file_and_module_plugins_run_in_a_suite(tmp_path: Path) -> None:
                       'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     cases = list(load_suite_config(config).cases)
     table = run_suite(cases, tmp_path / "out", workers=2)
-    assert set(table.solver_label) == {FILE_SPEC, f"{MODULE_SPEC}[tol=1e-10]", "ipopt"}
+    # both the example, by the name it declares
+    assert set(table.solver_label) == {"single-shooting", "single-shooting[tol=1e-10]", "ipopt"}
     assert (table.status == "ok").all(), table[["key", "status", "message"]]
     ipopt = table[table.solver == "ipopt"].path_rms_m.iloc[0]
     for spec in (FILE_SPEC, MODULE_SPEC):

@@ -30,6 +30,8 @@ from solvers.registry import CONTRACTS, REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = "examples/single_shooting.py:SingleShootingSolver"
+EXAMPLE_LABEL = "single-shooting"
+"""The name the example declares: its label in verdicts, tables and the report."""
 WRONG = "tests.plugins.wrong_solvers"
 PER_CLASS = 1
 """Instances per class in the every-solver test: one of each class of :func:`judged`, at
@@ -130,9 +132,9 @@ def test_the_example_plugin_conforms_and_is_stored(set_file: Path, tmp_path: Pat
     proc = cli("conformance", "--solver", EXAMPLE, "--set", str(set_file), "--out",
                str(tmp_path))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert f"verdict: {EXAMPLE} conforms (contract converged)" in proc.stderr
+    assert f"verdict: {EXAMPLE_LABEL} conforms (contract converged)" in proc.stderr
     verdicts = pd.read_csv(tmp_path / "conformance_verdicts.csv")
-    assert list(verdicts.solver) == [EXAMPLE] and bool(verdicts.conforms.iloc[0])
+    assert list(verdicts.solver) == [EXAMPLE_LABEL] and bool(verdicts.conforms.iloc[0])
     total = len(load_set(set_file).instances)
     assert verdicts.instances.iloc[0] == total and verdicts.accuracy.iloc[0] == "tol=1e-12"
     assert len(pd.read_csv(tmp_path / "conformance.csv")) == total
@@ -183,8 +185,8 @@ def test_the_report_shows_conformance_and_precision(set_file: Path, tmp_path: Pa
     md_path, _ = render_report(tmp_path)
     md = md_path.read_text()
     assert "## Solver checks: conformance and work-precision" in md
-    assert f"| {WRONG}:ClaimsWarmStart | converged | does not conform: " in md
+    assert "| claims-warm-start | converged | does not conform: " in md
     assert "| ipopt | converged | conforms" in md
-    assert "| ipopt | tol=1e-10 |" in md and f"| {EXAMPLE} | tol=1e-12 |" in md
+    assert "| ipopt | tol=1e-10 |" in md and f"| {EXAMPLE_LABEL} | tol=1e-12 |" in md
     assert "figures/precision.png" in md
     assert "| ipopt | 1 | " in md and "| tol=1e-08 |" in md  # the speed table's setting

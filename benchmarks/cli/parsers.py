@@ -51,6 +51,8 @@ def add_run_parsers(sub: Any) -> None:
                      help="deadline mode: each decision within MS ms (default: the "
                           "scenario's deadline_ms, off)")  # fmt: skip
     run.add_argument("--out", required=True, type=Path, help="a folder")
+    run.add_argument("--traceback", action="store_true",
+                     help="when the run raises, its traceback before the error")  # fmt: skip
 
     solve = command(sub, "solve", "open-loop solves from given states -> OUT.json")
     solve.add_argument("--solver", required=True, help=spec_help())

@@ -8,6 +8,7 @@ import json
 import shutil
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ from formulations.problem import build_problem
 from formulations.scenario import NX, load_scenario
 from solvers.gcc_compile import gcc_tally
 from solvers.option_types import check_solver_options
+from solvers.plugins import exception_line
 from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
 
@@ -213,8 +215,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ConfigError:
         raise
     except Exception as exc:  # the run itself raised (a solver's set-up, a backend)
-        print(f"error: the run raised {type(exc).__name__}: {str(exc).splitlines()[0]}",
-              file=sys.stderr)  # fmt: skip
+        if args.traceback:
+            traceback.print_exception(exc, file=sys.stderr)
+        hint = "" if args.traceback else "; --traceback prints its traceback"
+        print(f"error: the run raised {exception_line(exc)}{hint}", file=sys.stderr)
         return EXIT_FAILED
     write_run_dir(args.out, case, outcome, summary)
     conv = summary["convergence_time_s"]

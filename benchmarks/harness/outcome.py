@@ -34,6 +34,7 @@ import numpy as np
 from benchmarks.harness.closed_loop import RunLog
 from benchmarks.harness.scores import CONVERGENCE_RADIUS_M, MIN_PATH_PROGRESS, radius_text
 from solvers.base import Status
+from solvers.plugins import exception_line
 
 STATUSES = ("ok", "failures", "diverged", "error", "crashed", "timeout", "out-of-memory")
 
@@ -95,8 +96,10 @@ def run_outcome(log: RunLog, scores: dict[str, Any], dt: float) -> dict[str, Any
 
 
 def error_outcome(exc: BaseException) -> dict[str, Any]:
-    """The outcome of a run that raised: status ``error`` and the exception's first line."""
-    text = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    """The outcome of a run that raised: status ``error`` and the exception's first line,
+    with where it was raised when a plugin's method raised it
+    (:func:`solvers.plugins.exception_line`)."""
+    text = exception_line(exc)
     return {"status": "error", "success": False, "realtime_ok": None, "failures": None,
             "message": text}  # fmt: skip
 

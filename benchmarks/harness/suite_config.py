@@ -189,6 +189,8 @@ def _check_unique(cases: list[CaseConfig]) -> None:
         if other is not case:
             same = (f"scenarios {other.scenario!r} and {case.scenario!r} are both named "
                     f"{case.scenario_name!r}" if other.scenario != case.scenario
+                    else f"the plugins {other.solver!r} and {case.solver!r} declare one name "
+                    "(give one of them another name)" if other.solver != case.solver
                     else "an entry is repeated")  # fmt: skip
             raise ConfigError(f"config: two runs would be {case.label()!r}: {same}")
 
