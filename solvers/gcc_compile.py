@@ -19,12 +19,17 @@ from pathlib import Path
 
 from solvers import compile_cache
 
-SECONDS_PER_MB = 8.0
-"""gcc -O1 time per MB of generated C, s, from this repository's functions (the C size
-predicts it better than the instruction count; docs/solvers.md, "Compiled code"). A guide
-for the announcement, not a promise."""
+SECONDS_PER_MB: dict[str, float] = {"-O0": 2.0, "-Og": 4.5, "-O1": 8.0, "-O2": 18.0,
+                                    "-O3": 22.0}  # fmt: skip
+"""gcc's CPU time per MB of C at each optimisation level, s, on an idle core, from this
+repository's generated and hand-written C (the C size predicts it better than the
+instruction count; docs/solvers.md, "Compiled code"). A level not listed counts as
+``-O2``. A guide for the announcement, not a promise."""
+STARTUP_S = 0.3
+"""gcc's CPU time beside the C's size (start-up, headers, linking), s, a run."""
 ANNOUNCE_S = 10.0
-"""Compiles expected to take longer than this (s) are announced on stderr."""
+"""Compiles expected to take longer than this (s of wall time, at the machine's load when
+they start) are announced on stderr."""
 
 
 CPU_FLAGS = ("-march=native", "-ffp-contract=off")
@@ -55,9 +60,54 @@ def cache_digest(text: bytes, flags: tuple[str, ...]) -> str:
     return hashlib.sha256(key).hexdigest()[:16]
 
 
-def estimate_s(source_bytes: int) -> float:
-    """About how long gcc -O1 takes on ``source_bytes`` of generated C, s."""
-    return source_bytes / 1e6 * SECONDS_PER_MB
+def optimisation_level(flags: tuple[str, ...]) -> str:
+    """The optimisation level gcc applies for ``flags``: the last ``-O...`` (``-O0``
+    without one)."""
+    levels = [f for f in flags if f.startswith("-O")]
+    return levels[-1] if levels else "-O0"
+
+
+def estimate_s(source_bytes: int, level: str = "-O1") -> float:
+    """About how much CPU time gcc at ``level`` takes on ``source_bytes`` of C, s, on an
+    idle core (:data:`SECONDS_PER_MB`, :data:`STARTUP_S`)."""
+    per_mb = SECONDS_PER_MB.get(level, SECONDS_PER_MB["-O2"])
+    return STARTUP_S + source_bytes / 1e6 * per_mb
+
+
+def machine_load() -> tuple[float, int]:
+    """The 1-minute load average and the number of cores (0 load where it cannot be read)."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = 0.0
+    return load, os.cpu_count() or 1
+
+
+def expected_wall_s(cpu_s: float, load: float, cores: int) -> float:
+    """About how long a compile of ``cpu_s`` CPU seconds takes with ``load`` runnable
+    processes on ``cores`` cores, s: stretched by the load per core when it exceeds 1."""
+    return cpu_s * max(1.0, load / cores)
+
+
+@contextlib.contextmanager
+def announced(what: str, size: int, level: str) -> Iterator[None]:
+    """Around a gcc run of ``size`` bytes of C at ``level``: when it is expected to take
+    more than :data:`ANNOUNCE_S` at the present load, say so first (what it builds, the
+    estimate, the load when it stretches it) and, once built, how long it took."""
+    cpu = estimate_s(size, level)
+    load, cores = machine_load()
+    wall = expected_wall_s(cpu, load, cores)
+    if wall <= ANNOUNCE_S:
+        yield
+        return
+    loaded = (f"; about {cpu:.0f} s on an idle core, the load is {load:.1f} on {cores} "
+              f"cores" if wall > cpu else "")  # fmt: skip
+    print(f"compiling {what} ({size / 1e6:.1f} MB of C) with gcc {level}: about {wall:.0f} s, "
+          f"once (cached in {compile_cache.CACHE}){loaded}",
+          file=sys.stderr, flush=True)  # fmt: skip
+    tic = time.perf_counter()
+    yield
+    print(f"compiled {what} in {time.perf_counter() - tic:.0f} s", file=sys.stderr, flush=True)
 
 
 _PURPOSE: contextvars.ContextVar[str] = contextvars.ContextVar("compile_purpose", default="")
@@ -75,26 +125,17 @@ def compiling_for(purpose: str) -> Iterator[None]:
 
 
 def run_gcc(compiler: str, source: Path, tag: str, flags: tuple[str, ...]) -> Path:
-    """Compile ``source`` next to it with ``flags``; announce it first if it will take a
-    while."""
+    """Compile ``source`` next to it with ``flags``; announced if it will take a while
+    (:func:`announced`)."""
     size = source.stat().st_size
-    expected = estimate_s(size)
+    level = optimisation_level(flags)
     what = f"{tag} for {_PURPOSE.get()}" if _PURPOSE.get() else tag
-    if expected > ANNOUNCE_S:
-        print(
-            f"compiling {what} ({size / 1e6:.1f} MB of C) with gcc {flags[0]}: about "
-            f"{expected:.0f} s, once (cached in {compile_cache.CACHE})",
-            file=sys.stderr,
-            flush=True,
-        )
-    tic = time.perf_counter()
     built = source.with_suffix(".so")
-    subprocess.run([compiler, *flags, str(source), "-o", str(built)],
-                   check=True, capture_output=True)  # fmt: skip
-    seconds = time.perf_counter() - tic
-    if expected > ANNOUNCE_S:
-        print(f"compiled {what} in {seconds:.0f} s", file=sys.stderr, flush=True)
-    log_compile(tag, size, flags[0], seconds)
+    with announced(what, size, level):
+        tic = time.perf_counter()
+        subprocess.run([compiler, *flags, str(source), "-o", str(built)],
+                       check=True, capture_output=True)  # fmt: skip
+        log_compile(tag, size, level, time.perf_counter() - tic)
     return built
 
 
@@ -133,9 +174,10 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
     (include paths, libraries), cached by the hash of the source, its ``companions`` (further
     C files compiled with it, headers it includes) and the flags, published atomically.
     ``includes`` are folders passed as ``-I`` that do not enter the hash (a temporary folder
-    of generated code, whose files are ``companions``). A build expected to take more than
-    :data:`ANNOUNCE_S` is announced on stderr, as ``what`` when given. Raises RuntimeError
-    (with gcc's message) if it does not build."""
+    of generated code, whose files are ``companions``); gcc applies the last ``-O`` of the
+    flags (``extra`` may set another level than ``-O2``). A build expected to take more than
+    :data:`ANNOUNCE_S` is announced on stderr, as ``what`` when given (:func:`announced`).
+    Raises RuntimeError (with gcc's message) if it does not build."""
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError(f"{tag}: no C compiler (gcc) to build {source.name}")
@@ -152,15 +194,13 @@ def compile_c_source(tag: str, source: Path, extra: tuple[str, ...] = (),
         if compile_cache.looks_valid(library):  # another process built it meanwhile
             return library
         built = Path(tmp, f"{tag}.so")
-        expected = estimate_s(len(text))
-        if expected > ANNOUNCE_S:
-            print(f"compiling {what or tag} with gcc {flags[0]}: about {expected:.0f} s, "
-                  f"once (cached in {cache})", file=sys.stderr, flush=True)  # fmt: skip
-        tic = time.perf_counter()
-        done = subprocess.run([compiler, *units, "-o", str(built), *flags,
-                               *(f"-I{d}" for d in includes)],
-                              capture_output=True, text=True)  # fmt: skip
-        log_compile(tag, len(text), flags[0], time.perf_counter() - tic)
+        level = optimisation_level(flags)
+        with announced(what or tag, len(text), level):
+            tic = time.perf_counter()
+            done = subprocess.run([compiler, *units, "-o", str(built), *flags,
+                                   *(f"-I{d}" for d in includes)],
+                                  capture_output=True, text=True)  # fmt: skip
+            log_compile(tag, len(text), level, time.perf_counter() - tic)
         if done.returncode != 0:
             raise RuntimeError(f"{tag}: gcc failed on {source.name}: {done.stderr.strip()}")
         compile_cache.publish(built, library)

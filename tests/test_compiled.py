@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -97,10 +98,11 @@ def test_a_long_compile_says_what_and_how_long(
     cache: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setattr(gcc_compile, "ANNOUNCE_S", 0.0)
+    monkeypatch.setattr(gcc_compile, "machine_load", lambda: (0.0, 2))  # an idle machine
     compiled.compile_functions("probe", [_function()])
     err = capsys.readouterr().err.splitlines()
-    assert err[0].startswith("compiling probe (0.0 MB of C) with gcc -O1: about 0 s, once "
-                             f"(cached in {cache})")  # fmt: skip
+    assert err[0] == (f"compiling probe (0.0 MB of C) with gcc -O1: about 0 s, once "
+                      f"(cached in {cache})")  # fmt: skip
     assert err[1].startswith("compiled probe in ")
     compiled.compile_functions("probe", [_function()])  # cached: silent
     assert capsys.readouterr().err == ""
@@ -109,6 +111,51 @@ def test_a_long_compile_says_what_and_how_long(
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("compiling probe for pmp on scenario heavy (0.0 MB of C)")
     assert err[1].startswith("compiled probe for pmp on scenario heavy in ")
+
+
+def test_the_estimate_follows_the_level_and_the_load(
+    cache: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """gcc spends more per MB at -O2/-O3 than at -O1/-Og; a compile that would pass the
+    threshold only because the machine is loaded is announced, with the load."""
+    mb = 1_000_000
+    assert gcc_compile.estimate_s(mb, "-Og") < gcc_compile.estimate_s(mb, "-O1") \
+        < gcc_compile.estimate_s(mb, "-O2") < gcc_compile.estimate_s(mb, "-O3")  # fmt: skip
+    assert gcc_compile.optimisation_level(("-O2", "-fPIC", "-O3")) == "-O3"
+    idle = gcc_compile.estimate_s(0)
+    monkeypatch.setattr(gcc_compile, "ANNOUNCE_S", 2 * idle)
+    monkeypatch.setattr(gcc_compile, "machine_load", lambda: (0.0, 2))
+    compiled.compile_functions("probe", [_function()])
+    assert capsys.readouterr().err == ""  # below the threshold on an idle machine
+    monkeypatch.setattr(gcc_compile, "machine_load", lambda: (6.0, 2))
+    compiled.compile_functions("probe", [_function(terms=3)])
+    err = capsys.readouterr().err.splitlines()
+    said = re.fullmatch(r"compiling probe \(0\.0 MB of C\) with gcc -O1: about (\d+) s, once "
+                        r"\(cached in .*\); about (\d+) s on an idle core, the load is 6\.0 "
+                        r"on 2 cores", err[0])  # fmt: skip
+    assert said is not None, err
+    assert int(said[1]) == round(3 * idle) and int(said[2]) == round(idle)
+    assert err[1].startswith("compiled probe in ")
+
+
+def test_a_c_source_is_announced_at_the_level_gcc_applies(
+    cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    """A hand-written C source whose flags set -O3 over the default -O2: announced and
+    logged as -O3, and said when built, as the generated functions' compiles are."""
+    source = tmp_path / "probe.c"
+    source.write_text("double probe(double x) { return 2.0 * x; }\n")
+    log = tmp_path / "compiles.log"
+    monkeypatch.setenv(gcc_compile.COMPILE_LOG_ENV, str(log))
+    monkeypatch.setattr(gcc_compile, "ANNOUNCE_S", 0.0)
+    monkeypatch.setattr(gcc_compile, "machine_load", lambda: (0.0, 2))
+    gcc_compile.compile_c_source("c_probe", source, ("-O3",), what="the probe")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("compiling the probe (0.0 MB of C) with gcc -O3: about 0 s, once")
+    assert err[1].startswith("compiled the probe in ")
+    tag, size, level, _ = log.read_text().split("\t")
+    assert (tag, int(size), level) == ("c_probe", len(source.read_bytes()), "-O3")
 
 
 SCRIPT = """
