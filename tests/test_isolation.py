@@ -143,7 +143,7 @@ def test_limits_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         with pytest.raises(SystemExit) as exc:
             main(["suite", "--config", str(config), option, value, "--out", str(tmp_path / "o")])
         assert exc.value.code != 0
-        assert f"argument {option}" in capsys.readouterr().err
+        assert capsys.readouterr().err.startswith(f"error: {option}: ")
 
 
 def _children(pid: int) -> list[int]:

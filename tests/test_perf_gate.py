@@ -234,7 +234,7 @@ def test_power_study_refuses_factors_not_above_one(factors: str) -> None:
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "perf-check", "--power",
                            "--factors", factors], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)  # fmt: skip
-    assert proc.returncode == 2 and proc.stderr.strip().startswith("error: factors:"), proc.stderr
+    assert proc.returncode == 2 and proc.stderr.strip().startswith("error: --factors:"), proc.stderr
 
 
 def test_paired_ratio_needs_both_trees() -> None:

@@ -21,7 +21,6 @@ from solvers.pmp.barrier import barrier_model
 from solvers.pmp.newton import PmpNewtonSolver
 from solvers.pmp.riccati import build_riccati_newton
 from solvers.registry import make_solver
-from tests.conftest import initial_state
 
 needs_gcc = pytest.mark.skipif(
     shutil.which(os.environ.get("CC", "gcc")) is None or os.environ.get("MOMPC_NO_COMPILE") == "1",
@@ -51,9 +50,10 @@ def _solver(name: str, problem: Problem) -> PmpNewtonSolver:
 
 
 def _solves(solver: PmpNewtonSolver, problem: Problem) -> np.ndarray:
-    """A cold solve and STEPS warm-started ones from the scenario's initial state, each
-    from the previous solution's predicted next state: their inputs and states."""
-    xi0 = initial_state(problem)
+    """A cold solve and STEPS warm-started ones from the paper's initial state (every
+    variant's), each from the previous solution's predicted next state: their inputs and
+    states."""
+    xi0 = np.array(load_scenario("paper").experiment.initial_state)
     result = solver.solve(xi0, 0.5)
     rows = [np.hstack([result.x.ravel(), result.states.ravel()])]
     for _ in range(STEPS):
