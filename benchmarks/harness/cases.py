@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -21,11 +20,11 @@ import pandas as pd
 from benchmarks.harness.closed_loop import RunLog, run_closed_loop
 from benchmarks.harness.outcome import run_outcome
 from benchmarks.harness.scores import path_distance, score_run
+from benchmarks.harness.solver_pool import SolverPool, pool_key, set_up
 from benchmarks.harness.trace import run_trace
 from benchmarks.harness.value_trace import value_trace_scores
 from benchmarks.policies.spec import PolicySpec
 from formulations.errors import ConfigError
-from formulations.problem import build_problem
 from formulations.scenario import (
     Scenario,
     check_deadline_ms,
@@ -34,7 +33,7 @@ from formulations.scenario import (
 )
 from formulations.vehicle_identity import vehicle_name
 from solvers.reference import SolverRef
-from solvers.registry import SolverSpec, check_solver_name, make_solver
+from solvers.registry import SolverSpec, check_solver_name
 
 
 @dataclass(frozen=True)
@@ -170,25 +169,31 @@ def case_scenario(case: CaseConfig) -> Scenario:
     return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
 
 
-def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None
+def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None,
+             pool: SolverPool | None = None
              ) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:  # fmt: skip
     """Run ``case``; returns (summary, trace, raw log): the trace is
     :func:`~benchmarks.harness.trace.run_trace`'s. Bad input raises ConfigError.
 
     The scenario is the case's resolved one (never re-read from its file); ``on_step``
-    hears each sampling instant's number as it starts (:func:`run_closed_loop`)."""
+    hears each sampling instant's number as it starts (:func:`run_closed_loop`). With a
+    ``pool`` the solver is taken from it where an earlier run set it up for the same
+    solver and scenario (``setup_s`` 0), and given back after a run that ended ``ok``
+    (:mod:`benchmarks.harness.solver_pool`); without one it is set up for this run."""
     scenario = case_scenario(case)
-    problem = build_problem(scenario.spec)  # the solver sees the spec, never the experiment
-    policy = case.policy.build()
-    tic = time.perf_counter()
     spec = case.solver_entry
-    solver = make_solver(spec, problem, **case.solver_options)
-    setup_s = time.perf_counter() - tic
+    key = pool_key(case.solver, case.solver_options, case.resolved_scenario, scenario)
+    problem, solver, setup_s = (pool.take(key, spec, scenario, case.solver_options)
+                                if pool is not None
+                                else set_up(spec, scenario, case.solver_options))  # fmt: skip
+    policy = case.policy.build()
     deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
     deadline_s = None if deadline_ms is None else deadline_ms / 1e3
     log = run_closed_loop(problem, scenario.experiment, solver, policy, steps=case.steps,
                           seed=case.seed,
                           deadline_s=deadline_s, on_step=on_step)  # fmt: skip
+    if pool is not None and log.run_status == "ok":
+        pool.give_back(key, spec, problem, solver)
     nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(log, problem, deadline_ms, nearest=nearest)
     outcome = run_outcome(log, scores, problem.dt)

@@ -27,6 +27,7 @@ from benchmarks.harness.isolation import (
 )
 from benchmarks.harness.outcome import error_outcome
 from benchmarks.harness.scores import INPUT_NAMES
+from benchmarks.harness.solver_pool import SolverPool
 from benchmarks.policies.kinds import POLICY_PARAMETERS
 from formulations.errors import ConfigError
 from solvers.provenance import solver_identity
@@ -137,28 +138,34 @@ def check_worker(stamp: dict[str, Any]) -> None:
         )
 
 
-def record_case(task: Task, on_step: StepCounter | None = None
-                ) -> tuple[Outcome, dict[str, Any]]:  # fmt: skip
+def record_case(task: Task, on_step: StepCounter | None = None,
+                pool: SolverPool | None = None) -> tuple[Outcome, dict[str, Any]]:  # fmt: skip
     """Run ``task``'s case in this process into its one record: the row and trace the store
     keeps (:class:`Outcome`) and the summary the row is flattened from (``run``'s
-    summary.json). Raises what the run raises."""
+    summary.json), its solver from ``pool`` where it holds one (:func:`run_case`). Raises
+    what the run raises."""
     base = row_base(task)
     tic = time.perf_counter()
-    summary, trace, _ = run_case(task.case, on_step=on_step)
+    summary, trace, _ = run_case(task.case, on_step=on_step, pool=pool)
     row = _summary_row(base, summary)
     row["wall_s"] = time.perf_counter() - tic
     return Outcome(row, trace), summary
 
 
+WORKER_POOL = SolverPool()
+"""The solvers this process (a suite's worker) keeps set up between its runs."""
+
+
 def execute_case(task: Task, on_step: StepCounter | None = None) -> Outcome:
-    """Run one case in this process (:func:`record_case`). Refuses (raises
-    :class:`WorkerMismatch`) if this process's code is not the client's; otherwise never
-    raises: an exception inside the run becomes an error row. ``on_step`` hears each
-    sampling instant's number."""
+    """Run one case in this process (:func:`record_case`), its solver kept in
+    :data:`WORKER_POOL` for the worker's later runs of the same solver and scenario.
+    Refuses (raises :class:`WorkerMismatch`) if this process's code is not the client's;
+    otherwise never raises: an exception inside the run becomes an error row. ``on_step``
+    hears each sampling instant's number."""
     check_worker(task.stamp)
     tic = time.perf_counter()
     try:
-        return record_case(task, on_step)[0]
+        return record_case(task, on_step, WORKER_POOL)[0]
     except Exception as exc:  # a crashing run is a recorded failure, not a crashed suite
         row = {**row_base(task), **error_outcome(exc), "wall_s": time.perf_counter() - tic}
         return Outcome(row)

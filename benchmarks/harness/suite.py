@@ -13,8 +13,10 @@ its message; locally, every run executes in a supervised worker process
 (``crashed``), runs past its wall-time limit (``timeout``) or past its memory limit
 (``out-of-memory``) becomes a row of its own, with the last step it reached; the other
 runs go on. Such a row is a result: a later call reuses it unless asked to rerun failed
-runs. The table is rewritten atomically after every run, so an interrupted suite (SIGINT,
-SIGTERM) leaves every completed run on disk, and the same command later completes the rest.
+runs. Each run's trace is written as it arrives and the table rewritten atomically at most
+every :data:`~benchmarks.harness.table_writer.TABLE_EVERY_S` s in the background and when
+the suite ends, so an interrupted suite (SIGINT, SIGTERM) leaves every completed run on
+disk, and the same command later completes the rest.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ from benchmarks.harness.store import (
     save_scenario,
     save_trace,
 )
+from benchmarks.harness.table_writer import TableWriter
 from formulations.errors import ConfigError
 from solvers.reference import respell
 
@@ -227,16 +230,21 @@ def _open_store(out: Path, cases: list[CaseConfig]) -> dict[str, dict[str, Any]]
 
 
 def store_outcome(out: Path, rows: dict[str, dict[str, Any]], outcome: Outcome,
-                  scenario_file: str, side_by_side: float) -> None:  # fmt: skip
+                  scenario_file: str, side_by_side: float,
+                  table: TableWriter | None = None) -> None:  # fmt: skip
     """Store one run in ``out``: its trace (if it has one), then its row, stamped with its
     scenario's file and the number of runs that ran side by side with it (NaN: unknown),
-    into ``rows`` (by key), the table rewritten."""
+    into ``rows`` (by key), the table rewritten now (by ``table`` in the background, when
+    given)."""
     if outcome.trace is not None:
         save_trace(out, outcome.row["hash"], outcome.trace)
     outcome.row["scenario_file"] = scenario_file
     outcome.row["runs_side_by_side"] = side_by_side
     rows[outcome.row["key"]] = outcome.row
-    save_results(out, list(rows.values()))
+    if table is not None:
+        table.submit(list(rows.values()))
+    else:
+        save_results(out, list(rows.values()))
 
 
 def run_suite(
@@ -274,19 +282,21 @@ def run_suite(
     _STOP.clear()
     previous = ({s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
                 if _main_thread() else {})  # fmt: skip
+    table = TableWriter(out)
     try:
         for outcome in results:
             if _STOP.is_set():
                 raise Terminated()
             scenario_file = plan.scenario_files[outcome.row["key"]]
-            store_outcome(out, rows, outcome, scenario_file, side_by_side)
+            store_outcome(out, rows, outcome, scenario_file, side_by_side, table)
             if progress is not None:
                 progress(1)
     finally:
         results.close()  # stops the workers now, not when the generator is collected
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return save_results(out, list(rows.values()))
+        written = table.close(list(rows.values()))  # every stored run, interrupted or not
+    return written
 
 
 def _main_thread() -> bool:

@@ -107,14 +107,18 @@ def timed_cases(config: Any) -> list[CaseConfig]:
 
 
 def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConfig,
-                     steps: int) -> tuple[np.ndarray, str]:  # fmt: skip
+                     steps: int, identities: dict[tuple[str, str], dict[str, Any]] | None = None
+                     ) -> tuple[np.ndarray, str]:  # fmt: skip
+    """The stored run's applied inputs (its first ``steps``) and its hash, checked against
+    the case's (``identities``: the solver identities already taken, by solver and
+    options)."""
     from benchmarks.harness.run_task import run_hash
 
     row = rows.get(case.label())
     if row is None or row.get("status") == "error":
         raise ConfigError(f"timing: no stored run of {case.label()} in {root}; run the study "
                           "first (python -m benchmarks suite --config ... --out DIR)")  # fmt: skip
-    if row.get("hash") != run_hash(case):
+    if row.get("hash") != run_hash(case, identities):
         raise ConfigError(f"timing: the stored run of {case.label()} in {root} was made by "
                           "other code or inputs; run the study again first")  # fmt: skip
     trace = load_trace(root, str(row["hash"]))
@@ -132,9 +136,10 @@ def set_up(cases: list[CaseConfig], root: Path, steps: int,
     table = load_results(root)
     rows = {str(r["key"]): {str(k): v for k, v in r.items()} for r in table.to_dict("records")}
     solvers: dict[tuple[str, str], tuple[Problem, Solver]] = {}
+    identities: dict[tuple[str, str], dict[str, Any]] = {}
     out = []
     for case in cases:
-        recorded, run_hash = _recorded_inputs(root, rows, case, steps)
+        recorded, run_hash = _recorded_inputs(root, rows, case, steps, identities)
         key = (case.solver_label(), json.dumps(case.resolved_scenario, sort_keys=True, default=str))
         if key not in solvers:
             if progress is not None:
