@@ -303,13 +303,21 @@ def report_context(root: Path) -> dict[str, Any]:
     timing = (pd.concat([free, mc_free]), pd.concat([held, mc_held]))
     traces = _traces(root)
     # the figures (most of the report's time, all of it matplotlib) are drawn in two more
-    # processes meanwhile, the paper's in one and the others in the other; an error there
-    # is raised here
+    # processes meanwhile, each paper scenario's as one task and the others as another;
+    # with two paper scenarios or more, this process draws the last one's after its
+    # tables; an error there is raised here
+    names = [s for s in scenario_order(t.scenario) if s in PAPER_SCENARIOS]
+    mine = names[-1:] if len(names) > 1 else []
     with cf.ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        paper = pool.submit(_paper_figures_from_store, t, root, scenarios)
+        papers = [pool.submit(_paper_figures_from_store, t[t.scenario == name], root, scenarios)
+                  for name in names if name not in mine]  # fmt: skip
         more = pool.submit(_more_figures_from_store, t, mc, root, scenarios)
         context = _context(root, t, mc, timing, acted, held, traces, scenarios)
-        context["paper_figures"], context["more_figures"] = paper.result(), more.result()
+        drawn = [paper_figures(t[t.scenario == name], root, traces, scenarios) for name in mine]
+        context["paper_figures"] = [f for p in papers for f in p.result()] + [
+            f for figs in drawn for f in figs
+        ]
+        context["more_figures"] = more.result()
     context["limitations"] = (
         limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
         + realtime_limitations(*timing)
