@@ -80,3 +80,16 @@ def test_the_table_follows_its_rows_and_closes_with_the_last(tmp_path: Path) -> 
     table = writer.close([row, {**row, "key": "b"}, {**row, "key": "c"}])
     assert list(table.key) == ["a", "b", "c"]
     assert list(load_results(tmp_path).key) == ["a", "b", "c"]
+
+
+def test_a_solver_that_keeps_state_out_of_reset_s_reach_is_not_pooled() -> None:
+    """CasADi's sqpmethod on qpOASES hot-starts from the previous call's active set: a
+    second run on the same object would differ from a fresh one, so it is set up anew."""
+    qp = {"qp_solver": "qpoases"}
+    pool = SolverPool()
+    run_case(CaseConfig("casadi-sqp", logistic(1.0), steps=60, solver_options=qp), pool=pool)
+    assert len(pool) == 0
+    second = CaseConfig("casadi-sqp", fixed(0.99), steps=60, solver_options=qp)
+    summary, pooled, _ = run_case(second, pool=pool)
+    assert summary["setup_s"] > 0.0
+    assert _same(pooled, run_case(second)[1])

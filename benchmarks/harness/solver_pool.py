@@ -11,7 +11,9 @@ that their inputs are the stored ones).
 
 A solver goes back to the pool only after a run that ended ``ok``: one that raised or
 diverged is dropped, and the next run sets up a fresh one. Plugin solvers are never
-pooled (their ``reset`` is not the repository's to vouch for). The pool holds at most
+pooled (their ``reset`` is not the repository's to vouch for), nor a solver whose
+``reusable`` attribute is False (it keeps state that ``reset`` cannot reach, e.g. a QP
+solver inside a library that hot-starts from its previous call). The pool holds at most
 :data:`POOL_SIZE` solvers, the least recently used dropped first (a Monte-Carlo sweep's
 every draw is a scenario of its own).
 """
@@ -52,6 +54,13 @@ def set_up(spec: SolverSpec, scenario: Scenario, options: dict[str, Any]
     return problem, solver, time.perf_counter() - tic
 
 
+def reusable(solver: Solver) -> bool:
+    """The solver's own word (its ``reusable`` attribute) that a run on it after another
+    equals a run on a fresh one; True where it says nothing (a registered solver's
+    ``reset`` forgets its warm starts, checked by the parity and the timing protocol)."""
+    return bool(getattr(solver, "reusable", True))
+
+
 class SolverPool:
     """Set-up solvers by :func:`pool_key`, at most ``size`` of them."""
 
@@ -75,7 +84,7 @@ class SolverPool:
                   solver: Solver) -> None:  # fmt: skip
         """Keep ``solver`` for the next run of ``key`` (not a plugin's), the least recently
         used dropped beyond :attr:`size`."""
-        if spec.plugin or self.size <= 0:
+        if spec.plugin or self.size <= 0 or not reusable(solver):
             return
         self._held[key] = (problem, solver)
         self._held.move_to_end(key)

@@ -287,3 +287,11 @@ class CasadiSqpSolver(_NlpsolBase):
         if stats.get("success", False):
             return Status.SUCCESS
         return IPOPT_STATUS.get(text, Status.FAILED)
+
+    @property
+    def reusable(self) -> bool:
+        """Whether a run on this solver set up by an earlier run equals a run on a fresh one
+        (:mod:`benchmarks.harness.solver_pool`): with ``qrqp`` it does; the other QP
+        plugins are kept by CasADi between calls with their own state (qpOASES hot-starts
+        from the previous call's active set), which ``reset`` cannot reach."""
+        return self.qp_solver == "qrqp"
