@@ -102,7 +102,7 @@ measures and takes off."""
 
 
 def _finite(result: SolveResult) -> bool:
-    return bool(np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.states)))
+    return bool(np.isfinite(result.x).all() and np.isfinite(result.states).all())
 
 
 def _fallback(problem: Problem, last_good: SolveResult | None, xi: FloatArray) -> SolveResult:
@@ -272,7 +272,7 @@ def _decide_instant(problem: Problem, solver: Solver, policy: WeightPolicy | Sol
     late = deadline_s is not None and elapsed > deadline_s
     log.misses.append(late)
     log.bounds.append(_shifted_value(problem, warm, xi, log.alpha[-1] if log.alpha else None))
-    if result is not None and not np.all(np.isfinite(result.first_input)):
+    if result is not None and not np.isfinite(result.first_input).all():
         nan = float("nan")
         log.record(result, alpha, elapsed, result.first_input,
                    Status.NUMERICAL_ERROR.value, nan, nan, False, extra)  # fmt: skip
@@ -342,7 +342,7 @@ def run_closed_loop(
         if note and not message:
             message = note
         new_state = plant.step(applied)
-        if not np.all(np.isfinite(new_state)):
+        if not np.isfinite(new_state).all():
             run_status, message = "diverged", "non-finite plant state"
             break
         states.append(new_state.copy())

@@ -93,9 +93,11 @@ def save_trace(root: Path, run_hash: str, trace: pd.DataFrame) -> None:
     atomic_write_bytes(trace_path(root, run_hash), buffer.getvalue())
 
 
-def load_trace(root: Path, run_hash: str) -> pd.DataFrame | None:
+def load_trace(root: Path, run_hash: str, columns: list[str] | None = None
+               ) -> pd.DataFrame | None:  # fmt: skip
+    """One run's per-step trace (only ``columns``, when given); None if it has none."""
     path = trace_path(root, run_hash)
-    return pd.read_parquet(path) if path.is_file() else None
+    return pd.read_parquet(path, columns=columns) if path.is_file() else None
 
 
 def save_environment(root: Path, env: dict[str, Any]) -> None:

@@ -121,7 +121,7 @@ def _recorded_inputs(root: Path, rows: dict[str, dict[str, Any]], case: CaseConf
     if row.get("hash") != run_hash(case, identities):
         raise ConfigError(f"timing: the stored run of {case.label()} in {root} was made by "
                           "other code or inputs; run the study again first")  # fmt: skip
-    trace = load_trace(root, str(row["hash"]))
+    trace = load_trace(root, str(row["hash"]), list(INPUT_COLUMNS))
     if trace is None:
         raise ConfigError(f"timing: the stored run of {case.label()} has no trace in {root}")
     inputs = trace.loc[:, list(INPUT_COLUMNS)].to_numpy(float)
