@@ -128,7 +128,8 @@ class _NlpsolBase(ABC):
         return self._library
 
     def reset(self) -> None:  # noqa: B027 (a no-op for every plugin, not a hook)
-        """Nothing is kept between solves; warm starts come in as arguments."""
+        """Nothing of this object's is kept between solves (warm starts come in as
+        arguments); a QP plugin's own state inside CasADi is, out of reach (``reusable``)."""
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
