@@ -128,7 +128,8 @@ class _NlpsolBase(ABC):
         return self._library
 
     def reset(self) -> None:  # noqa: B027 (a no-op for every plugin, not a hook)
-        """Nothing is kept between solves; warm starts come in as arguments."""
+        """Nothing of this object's is kept between solves (warm starts come in as
+        arguments); a QP plugin's own state inside CasADi is, out of reach (``reusable``)."""
 
     def solve(
         self, xi0: FloatArray, alpha: float, warm_start: SolveResult | None = None,
@@ -287,3 +288,11 @@ class CasadiSqpSolver(_NlpsolBase):
         if stats.get("success", False):
             return Status.SUCCESS
         return IPOPT_STATUS.get(text, Status.FAILED)
+
+    @property
+    def reusable(self) -> bool:
+        """Whether a run on this solver set up by an earlier run equals a run on a fresh one
+        (:mod:`benchmarks.harness.solver_pool`): with ``qrqp`` it does; the other QP
+        plugins are kept by CasADi between calls with their own state (qpOASES hot-starts
+        from the previous call's active set), which ``reset`` cannot reach."""
+        return self.qp_solver == "qrqp"
