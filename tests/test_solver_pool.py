@@ -16,7 +16,7 @@ from benchmarks.harness.environment import ROOT
 from benchmarks.harness.solver_pool import SolverPool, pool_key
 from benchmarks.harness.store import load_results
 from benchmarks.harness.table_writer import TableWriter
-from benchmarks.policies.spec import fixed, logistic
+from benchmarks.policies.policy_spec import fixed, logistic
 
 STEPS = 25
 PLUGIN = f"{ROOT / 'tests' / 'plugins' / 'misbehaving.py'}:WellBehaved"
