@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 
@@ -29,15 +29,17 @@ def did_you_mean(word: object, choices: Iterable[str]) -> str:
     return f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
 
 
-def unknown_key(where: str, key: object, known: Iterable[str], source: str = "") -> ConfigError:
+def unknown_key(where: str, key: object, known: Iterable[str], source: str = "",
+                renamed: Mapping[str, str] | None = None) -> ConfigError:  # fmt: skip
     """The error for a key that is not one of ``known``: names the field (``where.key``, or
-    ``key`` alone when ``where`` is empty), lists the known keys and suggests the closest."""
+    ``key`` alone when ``where`` is empty), lists the known keys and suggests the closest,
+    or, for a key of an older file in ``renamed``, names its new name."""
     names = sorted(known)
     field = f"{where}.{field_name(key)}" if where else field_name(key)
     place = f" in {source}" if source else ""
-    return ConfigError(
-        f"{field}: unknown key{place} (known: {', '.join(names)}){did_you_mean(key, names)}"
-    )
+    hint = (f"; renamed {renamed[key]}" if renamed and isinstance(key, str) and key in renamed
+            else did_you_mean(key, names))  # fmt: skip
+    return ConfigError(f"{field}: unknown key{place} (known: {', '.join(names)}){hint}")
 
 
 def finite_number(name: str, value: Any) -> float:

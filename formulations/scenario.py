@@ -276,11 +276,7 @@ def scenario_from_mapping(doc: Mapping[str, Any], source: str = "scenario") -> S
     """
     for key in doc:
         if key not in _TOP_KEYS:
-            error = str(unknown_key("", key, _TOP_KEYS, source))
-            if key in RENAMED:  # the hint names the new key, not the closest one
-                error = error.removesuffix(did_you_mean(key, sorted(_TOP_KEYS)))
-                error += f"; renamed {RENAMED[key]}"
-            raise ConfigError(error)
+            raise unknown_key("", key, _TOP_KEYS, source, RENAMED)
     base_name = doc.get("base", "paper")
     if not isinstance(base_name, str) or base_name not in NAMED_SCENARIOS:
         raise ConfigError(

@@ -99,7 +99,7 @@ def test_bench_records_each_stage_and_goes_on_past_a_failing_one(
     crash.write_text(f'solvers = ["{PLUGINS}:SegfaultAtFifth"]\nscenarios = ["paper"]\n'
                      'steps = 6\npolicies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     suite = ("suite", "--config", str(crash), "--workers", "1", "--out", str(tmp_path / "s"))
-    run = ("run", "--solver", "pmp", "--weights", "fixed", "--alpha", "0.5", "--steps", "2",
+    run = ("run", "--solver", "pmp", "--policy", "fixed", "--alpha", "0.5", "--steps", "2",
            "--out", str(tmp_path / "one"))  # fmt: skip
     stages = [bench.Stage("crashing suite", "a suite whose one run segfaults", (suite,)),
               bench.Stage("report", "of a folder without results", (("report", str(tmp_path)),)),

@@ -47,7 +47,7 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("scenario", ["paper", "paper-ff"])
 def test_run_writes_summary_and_steps(tmp_path: Path, scenario: str) -> None:
     out = tmp_path / scenario
-    proc = cli("run", "--solver", "ipopt", "--weights", "logistic", "--beta", "1",
+    proc = cli("run", "--solver", "ipopt", "--policy", "logistic", "--beta", "1",
                "--scenario", scenario, "--steps", "30", "--out", str(out))  # fmt: skip
     assert proc.stderr.splitlines()[0] == f"running ipopt/logistic(beta=1)/{scenario} ..."
     assert proc.returncode == 0, proc.stderr
@@ -78,7 +78,7 @@ def test_solve_writes_one_solution_per_state(tmp_path: Path) -> None:
 def test_pareto_from_a_run_step(tmp_path: Path) -> None:
     """``run`` then ``pareto --run DIR --step K``: the front at that measured state."""
     run_dir = tmp_path / "run"
-    assert cli("run", "--solver", "pmp", "--weights", "stabilizing", "--beta", "10",
+    assert cli("run", "--solver", "pmp", "--policy", "stabilizing", "--beta", "10",
                "--steps", "6", "--out", str(run_dir)).returncode == 0  # fmt: skip
     out = tmp_path / "front"
     done = cli("pareto", "--solvers", "pmp,ipopt", "--run", str(run_dir), "--step", "5",
@@ -122,12 +122,12 @@ def test_top_level_help_names_every_command(capsys: pytest.CaptureFixture[str]) 
 def outputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """One case two ways: ``run`` into a folder, and the same case through the suite."""
     root = tmp_path_factory.mktemp("outputs")
-    proc = cli("run", "--solver", "pmp", "--weights", "logistic", "--beta", "1", "--steps",
+    proc = cli("run", "--solver", "pmp", "--policy", "logistic", "--beta", "1", "--steps",
                "30", "--out", str(root / "run"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     config = root / "c.toml"
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 30\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     proc = cli("suite", "--config", str(config), "--workers", "1", "--out", str(root / "suite"))
     assert proc.returncode == 0, proc.stderr
     return root / "run", root / "suite"
@@ -357,7 +357,7 @@ def test_an_error_names_the_option_that_gave_the_value() -> None:
     """The field of a message is the option the user typed for it, by its first name (an
     abbreviation or an alias typed); a field no typed option has keeps its name."""
     run = command_parser(build_parser(), "run")
-    typed = ["--solver", "pmp", "--weights", "fixed", "--alph", "2", "--qp-solver=x"]
+    typed = ["--solver", "pmp", "--pol", "fixed", "--alph", "2", "--qp-solver=x"]
     assert as_typed("alpha: must be in (0, 1), got 2.0", run, typed) == \
         "--alpha: must be in (0, 1), got 2.0"  # fmt: skip
     assert as_typed("qp_solver: unknown 'x'", run, typed) == "--qp-solver: unknown 'x'"

@@ -142,7 +142,7 @@ def test_the_quick_suite_through_dask_processes_equals_the_local_pool(tmp_path: 
     mc = tmp_path / "mc.toml"
     mc.write_text('solvers = ["pmp", "ipopt"]\nscenarios = ["noise", "circle-centre"]\n'
                   'steps = 20\nseeds = 2\ninitial_offset_m = 2.0\ninitial_heading = "any"\n'
-                  'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                  'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     for config in ("quick", str(mc)):
         local = _suite("--config", config, "--workers", "2", "--out", str(tmp_path / "local"))
         assert local.returncode == 0, local.stderr

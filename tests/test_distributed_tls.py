@@ -24,7 +24,7 @@ pytest.importorskip("distributed")
 
 START_TIMEOUT_S = 60.0
 TINY = ('solvers = ["pmp", "ipopt"]\nscenarios = ["paper"]\nsteps = 5\n'
-        'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+        'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
 
 
 def tls_args(tls: str, role: str) -> list[str]:

@@ -299,7 +299,7 @@ def test_every_summary_key_and_step_column_is_documented(tmp_path: Path) -> None
     """The keys that ``run`` writes (a 3-step run) and the columns of steps.csv."""
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "run", "--solver", "ipopt",
-                           "--weights", "logistic", "--beta", "1", "--steps", "3",
+                           "--policy", "logistic", "--beta", "1", "--steps", "3",
                            "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr

@@ -112,7 +112,7 @@ def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int
     config = tmp_path / "c.toml"
     # 12 full-length runs (~0.5 s each): the signal lands while most are still to come
     config.write_text('solvers = ["pmp", "ipopt", "pmp-rt"]\nscenarios = ["paper", "paper-ff"]\n'
-                      'weights = [{kind = "logistic", beta = 1.0}, '
+                      'policies = [{kind = "logistic", beta = 1.0}, '
                       '{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "benchmarks", "suite", "--config", str(config), "--workers",

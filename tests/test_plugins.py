@@ -33,7 +33,7 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("spec", [FILE_SPEC, f"{MODULE_SPEC}[tol=1e-10]"])
 def test_plugin_runs_through_run(tmp_path: Path, spec: str) -> None:
     out = tmp_path / "run"
-    proc = cli("run", "--solver", spec, "--weights", "logistic", "--beta", "1", "--steps", "12",
+    proc = cli("run", "--solver", spec, "--policy", "logistic", "--beta", "1", "--steps", "12",
                "--out", str(out))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -46,7 +46,7 @@ def test_file_and_module_plugins_run_in_a_suite(tmp_path: Path) -> None:
     config = tmp_path / "plugins.toml"
     config.write_text(f'solvers = ["{FILE_SPEC}", "{MODULE_SPEC}[tol=1e-10]", "ipopt"]\n'
                       'scenarios = ["paper-ff"]\nsteps = 12\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     cases = list(load_suite_config(config).cases)
     table = run_suite(cases, tmp_path / "out", workers=2)
     # both the example, by the name it declares
@@ -119,7 +119,7 @@ def test_bad_plugin_specs_give_one_line(tmp_path: Path, spec: str, message: str)
     broken = tmp_path / "broken.py"
     broken.write_text(BROKEN)
     spec = spec.replace("BROKEN", str(broken))
-    for args in (("run", "--solver", spec, "--weights", "fixed", "--out", str(tmp_path / "o")),
+    for args in (("run", "--solver", spec, "--policy", "fixed", "--out", str(tmp_path / "o")),
                  ("conformance", "--solver", spec)):  # fmt: skip
         proc = cli(*args)
         assert proc.returncode == 2, proc.stderr

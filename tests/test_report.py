@@ -33,7 +33,7 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("study")
     config = root / "c.toml"
     config.write_text('solvers = ["pmp", "ipopt"]\nscenarios = ["paper", "paper-ff"]\nsteps = 40\n'
-                      'weights = [{kind = "logistic", beta = 0.1}, '
+                      'policies = [{kind = "logistic", beta = 0.1}, '
                       '{kind = "logistic", beta = 1.0}, {kind = "logistic", beta = 10.0}, '
                       '{kind = "fixed", alpha = 0.5}, '
                       '{kind = "stabilizing", beta = 10.0, solvers = ["pmp"]}, '
@@ -199,7 +199,7 @@ def test_speed_targets_come_from_the_one_worker_runs_when_present(tmp_path: Path
 
     config = tmp_path / "speed.toml"
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 10\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     run_suite(list(load_suite_config(config).cases), tmp_path / "speed", workers=1)
     columns = ["solver", "solver_label", "scenario", "policy", "solve_median_ms",
                "speed_target_ms"]  # fmt: skip

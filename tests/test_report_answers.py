@@ -151,7 +151,7 @@ def two_minima(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "ring5.toml").write_text(RING)
     (root / "c.toml").write_text('solvers = ["ipopt", "sqp", "sqp-rti"]\n'
                                  'scenarios = ["paper", "ring5.toml"]\nsteps = 2\n'
-                                 'weights = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
+                                 'policies = [{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     out = root / "out"
     run_suite(list(load_suite_config(root / "c.toml").cases), out, workers=1)
     return out

@@ -177,7 +177,7 @@ def _ring_study_report(tmp_path: Path, extra: str, scenarios: list[str], steps: 
     names = ", ".join(f'"{n}"' for n in [*scenarios, str(scenario)])
     config = tmp_path / "c.toml"
     config.write_text(f'solvers = ["pmp", "ipopt"]\nscenarios = [{names}]\nsteps = {steps}\n'
-                      f'weights = [{{kind = "logistic", beta = {beta}}}]\n')  # fmt: skip
+                      f'policies = [{{kind = "logistic", beta = {beta}}}]\n')  # fmt: skip
     out = tmp_path / "out"
     run_suite(list(load_suite_config(config).cases), out, workers=1)
     return render_report(out)[0].read_text()

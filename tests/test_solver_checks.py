@@ -175,7 +175,7 @@ def test_the_converged_sweep_ends_tighter_than_it_starts(cset: CertifiedSet) -> 
 def test_the_report_shows_conformance_and_precision(set_file: Path, tmp_path: Path) -> None:
     config = tmp_path / "c.toml"
     config.write_text(f'solvers = ["ipopt", "{EXAMPLE}"]\nscenarios = ["paper"]\nsteps = 10\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     run_suite(list(load_suite_config(config).cases), tmp_path, workers=1)
     done = cli("conformance", "--solver", f"ipopt,{WRONG}:ClaimsWarmStart", "--per-class", "1",
                "--set", str(set_file), "--out", str(tmp_path), "--no-fail")  # fmt: skip

@@ -109,7 +109,7 @@ def test_its_section_is_found_and_left_out_without_its_file(tmp_path: Path) -> N
 def test_the_report_renders_the_added_section(tmp_path: Path) -> None:
     config = tmp_path / "c.toml"
     config.write_text('solvers = ["pmp"]\nscenarios = ["paper"]\nsteps = 5\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     out = tmp_path / "out"
     run_suite(list(load_suite_config(config).cases), out, workers=1)
     pd.DataFrame({"scenario": ["paper"], "runs": [1]}).to_csv(out / "tally.csv", index=False)

@@ -31,7 +31,7 @@ SCORES = ["convergence_time_s", "path_rms_m", "path_max_m", "speed_rms", "speed_
 def _config(tmp_path: Path, solvers: str, steps: int = 15, name: str = "c.toml") -> Path:
     f = tmp_path / name
     f.write_text(f'solvers = [{solvers}]\nscenarios = ["paper"]\nsteps = {steps}\n'
-                 'weights = [{kind = "logistic", beta = 1.0}, '
+                 'policies = [{kind = "logistic", beta = 1.0}, '
                  '{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
     return f
 
@@ -140,7 +140,7 @@ def test_editing_a_scenario_file_recomputes_its_runs(tmp_path: Path) -> None:
     scenario.write_text('base = "paper"\n[vehicle]\nm = 116\n')
     config = tmp_path / "c.toml"
     config.write_text(f'solvers = ["pmp"]\nscenarios = ["{scenario}"]\nsteps = 10\n'
-                      'weights = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
+                      'policies = [{kind = "logistic", beta = 1.0}]\n')  # fmt: skip
     out = tmp_path / "out"
     assert ": 0 reused (same hash), 1 computed;" in _suite_cli(config, out)
     light = pd.read_csv(out / "results.csv").iloc[0]

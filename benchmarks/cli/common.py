@@ -26,7 +26,7 @@ def spec_help() -> str:
 
 
 ARGUMENT = re.compile(r"^argument ([^/:\s]+)(?:/[^:\s]+)*: ")
-"""argparse's ``argument --policy/--weights: `` before a message about that argument."""
+"""argparse's ``argument --policy: `` before a message about that argument."""
 
 
 class Parser(argparse.ArgumentParser):

@@ -28,14 +28,7 @@ def add_run_parsers(sub: Any) -> None:
     run = command(sub, "run", "one closed-loop run -> a one-run store (results.csv, "
                   "runs/HASH.parquet), summary.json, steps.csv")  # fmt: skip
     run.add_argument("--solver", required=True, help=spec_help())
-    run.add_argument(
-        "--policy",
-        "--weights",
-        dest="policy",
-        required=True,
-        choices=list(POLICY_KINDS),
-        help=policy_help(),
-    )  # --weights: its old name
+    run.add_argument("--policy", required=True, choices=list(POLICY_KINDS), help=policy_help())
     for option in POLICY_PARAMETERS:
         run.add_argument(f"--{option}", type=finite_float, default=None,
                          help=option_help(option))  # fmt: skip

@@ -65,8 +65,6 @@ def load_results(root: Path) -> pd.DataFrame:
         table = pd.read_csv(path, dtype={"hash": str, "key": str, "status": str, "message": str})
     except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
         raise StoreError(f"{path}: unreadable results table ({exc})") from None
-    if "weights" in table.columns and "policy" not in table.columns:
-        table = table.rename(columns={"weights": "policy"})  # the column's first name
     missing = REQUIRED - set(table.columns)
     if missing:
         raise StoreError(f"{path}: missing columns {', '.join(sorted(missing))}")

@@ -14,7 +14,7 @@ A config is TOML::
     deadline_ms = 100                                # optional: the deadline mode
     run_timeout_s = 600                              # optional: per-run wall-time and
     memory_limit_mb = 4096                           # memory limits (default: generous)
-    weights = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0},
+    policies = [{kind = "fixed", alpha = 0.5}, {kind = "logistic", beta = 1.0},
                {kind = "stabilizing", beta = 10.0, slack = 0.0, solvers = ["ipopt"]},
                {kind = "lexicographic", eps = 0.05}]
 
@@ -50,10 +50,12 @@ from formulations.toml_files import read_toml
 from solvers.reference import SolverRef
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-_KEYS = {"solvers", "scenarios", "vehicles", "seeds", "steps", "policies", "weights",
+_KEYS = {"solvers", "scenarios", "vehicles", "seeds", "steps", "policies",
          "initial_offset_m", "initial_heading", "deadline_ms", "run_timeout_s",
          "memory_limit_mb"}  # fmt: skip
-"""A config's keys; ``weights`` is the old name of ``policies``."""
+"""A config's keys."""
+RENAMED = {"weights": "policies"}
+"""Keys of an older config and their names now: unknown, named in the error's hint."""
 _WEIGHT_KEYS = {"kind", "solvers", *POLICY_PARAMETERS}
 
 
@@ -120,19 +122,11 @@ def vehicle_scenarios(value: Any) -> list[str]:
     return [f"vehicle-{name}" for name in names]
 
 
-def policy_key(doc: dict[str, Any]) -> str:
-    """``policies``, or ``weights`` (its old name) where a config uses that; both is an
-    error."""
-    if "policies" in doc and "weights" in doc:
-        raise ConfigError("config: give policies or weights (its old name), not both")
-    return "weights" if "weights" in doc else "policies"
-
-
 def _policies(doc: dict[str, Any], problems: _Problems) -> list[_PolicyEntry]:
     """The weight policies, each with its options resolved (required given, defaults
     filled, options of other policies refused); an entry's problem goes to ``problems``
     and the next entry is checked."""
-    key_name = policy_key(doc)
+    key_name = "policies"
     out = []
     for i, entry in enumerate(doc[key_name]):
         with problems.check():
@@ -285,8 +279,8 @@ def _check_keys(doc: dict[str, Any], problems: _Problems) -> bool:
     does not stop it)."""
     for key in doc:
         if key not in _KEYS:
-            problems.found.append(str(unknown_key("", key, _KEYS)))
-    required = ["solvers", policy_key(doc)]
+            problems.found.append(str(unknown_key("", key, _KEYS, renamed=RENAMED)))
+    required = ["solvers", "policies"]
     if "vehicles" not in doc or "scenarios" in doc:
         required.insert(1, "scenarios")
     missing = [key for key in required if not isinstance(doc.get(key), list) or not doc[key]]

@@ -52,11 +52,10 @@ def _linearisation_functions(parametric: ParametricFunctions, N: int, nx: int, n
     tag = f"sqp_{hessian.replace('-', '_')}{raw}_N{N}"
     # Flat graphs at -Og (about as fast as -O2 for a quarter of the gcc time). The
     # convexified exact one is flat up to N = 10 and looped beyond at -O3; the
-    # unconvexified one looped at every N at -O3; the Gauss-Newton one looped at every N
-    # at -Og: the levels that made the shortest steps (docs/solvers.md, "Compiled code").
+    # unconvexified one and the Gauss-Newton one looped at every N at -O3: the levels
+    # that made the shortest steps (docs/solvers.md, "Compiled code").
     flat_max_n = FLAT_MAX_N if exact and convexified else 0
-    return compile_stagewise_located(tag, funcs, N, "-Og", "-O3" if exact else "-Og",
-                                     flat_max_n)  # fmt: skip
+    return compile_stagewise_located(tag, funcs, N, "-Og", "-O3", flat_max_n)
 
 
 def dynamics_patterns(problem: Problem) -> tuple[ca.Sparsity, ca.Sparsity]:
