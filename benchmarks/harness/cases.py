@@ -25,6 +25,7 @@ from benchmarks.harness.trace import run_trace
 from benchmarks.harness.value_trace import value_trace_scores
 from benchmarks.policies.policy_spec import PolicySpec
 from formulations.errors import ConfigError
+from formulations.problem import Problem
 from formulations.scenario import (
     Scenario,
     check_deadline_ms,
@@ -32,6 +33,7 @@ from formulations.scenario import (
     scenario_to_mapping,
 )
 from formulations.vehicle_identity import vehicle_name
+from solvers.base import Solver
 from solvers.reference import SolverRef
 from solvers.registry import SolverSpec, check_solver_name
 
@@ -169,35 +171,15 @@ def case_scenario(case: CaseConfig) -> Scenario:
     return dataclasses.replace(scenario, initial_state=initial_state(case, scenario))
 
 
-def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None,
-             pool: SolverPool | None = None
-             ) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:  # fmt: skip
-    """Run ``case``; returns (summary, trace, raw log): the trace is
-    :func:`~benchmarks.harness.trace.run_trace`'s. Bad input raises ConfigError.
-
-    The scenario is the case's resolved one (never re-read from its file); ``on_step``
-    hears each sampling instant's number as it starts (:func:`run_closed_loop`). With a
-    ``pool`` the solver is taken from it where an earlier run set it up for the same
-    solver and scenario (``setup_s`` 0), and given back after a run that ended ``ok``
-    (:mod:`benchmarks.harness.solver_pool`); without one it is set up for this run."""
-    scenario = case_scenario(case)
+def _summary(case: CaseConfig, scenario: Scenario, problem: Problem, solver: Solver,
+             log: RunLog, deadline_ms: float | None, nearest: Any, setup_s: float
+             ) -> dict[str, Any]:  # fmt: skip
+    """The run's summary row: the case and its solver's declarations, the scores from the
+    plant trajectory (``nearest``: its path distance), the counters and the outcome."""
     spec = case.solver_entry
-    key = pool_key(case.solver, case.solver_options, case.resolved_scenario, scenario)
-    problem, solver, setup_s = (pool.take(key, spec, scenario, case.solver_options)
-                                if pool is not None
-                                else set_up(spec, scenario, case.solver_options))  # fmt: skip
-    policy = case.policy.build()
-    deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
-    deadline_s = None if deadline_ms is None else deadline_ms / 1e3
-    log = run_closed_loop(problem, scenario.experiment, solver, policy, steps=case.steps,
-                          seed=case.seed,
-                          deadline_s=deadline_s, on_step=on_step)  # fmt: skip
-    if pool is not None and log.run_status == "ok":
-        pool.give_back(key, spec, problem, solver)
-    nearest = path_distance(scenario.path, log.states[:, :2])
     scores = score_run(log, problem, deadline_ms, nearest=nearest)
     outcome = run_outcome(log, scores, problem.dt)
-    summary: dict[str, Any] = {
+    return {
         "solver": case.solver,
         "solver_settings": solver.settings(),
         "solver_peer": spec.peer,
@@ -230,4 +212,33 @@ def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None,
         "case": case.identity(),
         "scenario_resolved": case.resolved_scenario,
     }
+
+
+def run_case(case: CaseConfig, on_step: Callable[[int], object] | None = None,
+             pool: SolverPool | None = None
+             ) -> tuple[dict[str, Any], pd.DataFrame, RunLog]:  # fmt: skip
+    """Run ``case``; returns (summary, trace, raw log): the trace is
+    :func:`~benchmarks.harness.trace.run_trace`'s. Bad input raises ConfigError.
+
+    The scenario is the case's resolved one (never re-read from its file); ``on_step``
+    hears each sampling instant's number as it starts (:func:`run_closed_loop`). With a
+    ``pool`` the solver is taken from it where an earlier run set it up for the same
+    solver and scenario (``setup_s`` 0), and given back after a run that ended ``ok``
+    (:mod:`benchmarks.harness.solver_pool`); without one it is set up for this run."""
+    scenario = case_scenario(case)
+    spec = case.solver_entry
+    key = pool_key(case.solver, case.solver_options, case.resolved_scenario, scenario)
+    problem, solver, setup_s = (pool.take(key, spec, scenario, case.solver_options)
+                                if pool is not None
+                                else set_up(spec, scenario, case.solver_options))  # fmt: skip
+    policy = case.policy.build()
+    deadline_ms = case.deadline_ms if case.deadline_ms is not None else scenario.deadline_ms
+    deadline_s = None if deadline_ms is None else deadline_ms / 1e3
+    log = run_closed_loop(problem, scenario.experiment, solver, policy, steps=case.steps,
+                          seed=case.seed,
+                          deadline_s=deadline_s, on_step=on_step)  # fmt: skip
+    if pool is not None and log.run_status == "ok":
+        pool.give_back(key, spec, problem, solver)
+    nearest = path_distance(scenario.path, log.states[:, :2])
+    summary = _summary(case, scenario, problem, solver, log, deadline_ms, nearest, setup_s)
     return summary, run_trace(log, problem.nu, nearest[0]), log
