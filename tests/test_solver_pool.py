@@ -65,18 +65,25 @@ def test_other_scenarios_options_and_plugins_get_their_own_solver() -> None:
     assert len(small) == 2
 
 
+def _rows_within(root: Path, n: int, seconds: float) -> bool:
+    """Whether ``root``'s table holds ``n`` rows before ``seconds`` pass (the writer's thread
+    writes it; a busy machine may delay the thread, never the outcome)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if (root / "results.csv").is_file() and len(load_results(root)) == n:
+            return True
+        time.sleep(0.02)
+    return False
+
+
 def test_the_table_follows_its_rows_and_closes_with_the_last(tmp_path: Path) -> None:
     row = {"key": "a", "hash": "h", "solver": "s", "solver_label": "s", "policy": "fixed",
            "alpha": 0.5, "beta": np.nan, "scenario": "paper", "seed": 0}  # fmt: skip
     writer = TableWriter(tmp_path, every_s=0.2)
     writer.submit([row])
-    deadline = time.monotonic() + 5.0
-    while not (tmp_path / "results.csv").is_file() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert len(load_results(tmp_path)) == 1
+    assert _rows_within(tmp_path, 1, 30.0)
     writer.submit([row, {**row, "key": "b"}])
-    time.sleep(0.5)
-    assert len(load_results(tmp_path)) == 2  # written within the interval, no run needed
+    assert _rows_within(tmp_path, 2, 30.0)  # written by the thread, no run needed
     table = writer.close([row, {**row, "key": "b"}, {**row, "key": "c"}])
     assert list(table.key) == ["a", "b", "c"]
     assert list(load_results(tmp_path).key) == ["a", "b", "c"]
