@@ -23,7 +23,14 @@ from reports.common import (
     scenario_order,
     table,
 )
-from reports.sections.timing import UNSTABLE_SPREAD, protocol_ratios, unstable_labels
+from reports.sections.timing import (
+    BUSY_LOAD,
+    UNSTABLE_SPREAD,
+    busy,
+    protocol_conditions,
+    protocol_ratios,
+    unstable_labels,
+)
 
 GAP_FLOOR = 1e-9
 """Relative gaps below this are drawn on the headline figure's floor (and printed as 0)."""
@@ -244,11 +251,17 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
 
 
 def _unstable_text(label: str, root: Path) -> str:
-    """The caveat on a pick whose protocol timing is marked unstable ("" otherwise)."""
-    if label not in unstable_labels(root):
-        return ""
-    return (f" (its timing is marked unstable: the protocol's passes ranged over more than "
-            f"{UNSTABLE_SPREAD:.0%} of its median, see the timing section)")  # fmt: skip
+    """The caveats on the pick's timing: marked unstable (its protocol passes spread), or
+    taken on a busy machine; "" without either."""
+    notes = []
+    if label in unstable_labels(root):
+        notes.append(f"its timing is marked unstable: the protocol's passes ranged over more "
+                     f"than {UNSTABLE_SPREAD:.0%} of its median")  # fmt: skip
+    conditions = protocol_conditions(root)
+    if conditions is not None and busy(conditions):
+        notes.append(f"the machine was busy while the protocol timed (load average above "
+                     f"{BUSY_LOAD:g}): the ratios are rougher than usual")  # fmt: skip
+    return f" ({'; '.join(notes)}; see the timing section)" if notes else ""
 
 
 def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] = frozenset()

@@ -176,7 +176,11 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
             f"{UNSTABLE_SPREAD:.0%} of the median; wall: the same solves on the wall clock, "
             "preemptions by other work included (a long solve meets more of them, so wall "
             "ratios grow with the machine's load); core: the solver's own clock, where it "
-            "reports one (the rest of the step is the call from Python)")  # fmt: skip
+            "reports one (the rest of the step is the call from Python). Here a solver's "
+            "median is the median over passes of each pass's median over the runs; the "
+            "leaderboard's is the median over the runs of each run's median over passes, "
+            "so the two can differ by a few per cent, and the ratios, the median of the "
+            "per-pass ratios, are the same in both")  # fmt: skip
     return table(title, header, body, "timing-protocol", note)
 
 
