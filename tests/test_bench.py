@@ -208,8 +208,9 @@ def test_horizon_study_on_two_workers(tmp_path: Path) -> None:
     stored = pd.read_csv(tmp_path / "horizon.csv")
     assert set(stored.solver_family) == {"interior-point", "barrier-pmp"}
     assert stored.solver_reference.tolist() == [True, True, False]
-    # timed under the protocol: CPU-time medians over the passes, the same decisions in each
-    assert (stored.passes == 3).all() and stored.replay_equal.all()
+    # timed under the protocol: CPU-time medians over the passes (two, a third while two
+    # disagree: how many depends on the machine's steadiness), the same decisions in each
+    assert stored.passes.between(2, 3).all() and stored.replay_equal.all()
     assert (stored.median_lo_ms <= stored.median_ms).all()
     assert (stored.median_ms <= stored.median_hi_ms).all()
     assert (stored.wall_median_ms > 0).all()
