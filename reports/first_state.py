@@ -194,7 +194,8 @@ def disagreement_answer(t: pd.DataFrame, traces: Traces, scenarios: dict[str, Sc
         return ""
     found = disagreements(t, traces, scenarios)
     if not found:
-        return (f"At the first state (t = 0) of each of the {compared} cases with two or more "
+        cases_text = f"each of the {compared} cases" if compared > 1 else "the one case"
+        return (f"At the first state (t = 0) of {cases_text} with two or more "
                 "solvers that promise an optimum, they reached the same cost (within their "
                 "contracts' tolerance: 1e-6 relative, plus a barrier's bias).")  # fmt: skip
     minima = stored_minima(root)

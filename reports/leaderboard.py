@@ -205,7 +205,7 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
 
 
 def _times(mine: float, theirs: float) -> str:
-    """``2.1x faster`` / ``1.3x slower`` / ``as fast`` (within 5 %)."""
+    """``2.1x faster than`` / ``1.3x slower than`` / ``about as fast as`` (within 5 %)."""
     if not (math.isfinite(mine) and math.isfinite(theirs)) or mine <= 0 or theirs <= 0:
         return ""
     ratio = theirs / mine
@@ -243,7 +243,8 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
         theirs = f"{q['median_ms']:.3f} ms"
         core_ratio = _times(core, q["core_ms"])
         if core_ratio:
-            theirs += f"; core {q['core_ms']:.3f} ms, {core_ratio.removesuffix(' than')}"
+            theirs += (f"; core {q['core_ms']:.3f} ms, "
+                       f"{core_ratio.removesuffix(' than').removesuffix(' as')}")  # fmt: skip
         parts.append(f"{_times(p['median_ms'], q['median_ms'])} {q['label']}, {what} ({theirs})")
     return f"A step takes {p['median_ms']:.3f} ms from Python{own}" + (
         ": " + "; ".join(parts) if parts else ""

@@ -124,7 +124,7 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
                f" ({_deadline_runs_text(t, deadline_runs, acted)})" if deadline_runs else "")
             + (f" and {plural(len(mc), 'Monte-Carlo run')}" if len(mc) else "") + ". "
             + (f"The paper's {noun(len(paper), 'scenario')} {', '.join(paper)}"
-               if paper else "Scenarios ")
+               if paper else ("Scenarios " if len(others) > 1 else "Scenario "))
             + (f" and {len(others)} beyond the paper ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))
             + f"; weightings {', '.join(weightings)}; runs of {_durations(t, scenarios)}, "

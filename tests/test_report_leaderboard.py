@@ -194,7 +194,7 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
     assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead
-    assert "Scenarios ring;" in lead
+    assert "Scenario ring;" in lead
     # no paper scenario ran: the leaderboard ranks on the study's own scenario, the
     # rankings (over the paper's scenarios) say why they are empty
     board = md[md.index("## Leaderboard") : md.index("## The paper's claims")]
