@@ -110,7 +110,8 @@ def test_faulty_solver_in_a_case_gives_a_diverged_summary(faulty_registered: Non
 def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int,
                                                         workers: str) -> None:  # fmt: skip
     config = tmp_path / "c.toml"
-    # 12 full-length runs (~0.5 s each): the signal lands while most are still to come
+    # 12 full-length runs; the table is first written as soon as the first run ends (later
+    # rewrites come every TABLE_EVERY_S), and the signal lands then, while most are to come
     config.write_text('solvers = ["pmp", "ipopt", "pmp-rt"]\nscenarios = ["paper", "paper-ff"]\n'
                       'policies = [{kind = "logistic", beta = 1.0}, '
                       '{kind = "fixed", alpha = 0.5}]\n')  # fmt: skip
@@ -122,7 +123,7 @@ def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int
     deadline = time.monotonic() + 120
     results = out / "results.csv"
     while time.monotonic() < deadline:
-        if results.is_file() and len(pd.read_csv(results)) >= 2:
+        if results.is_file() and len(pd.read_csv(results)) >= 1:
             break
         time.sleep(0.05)
     os.kill(proc.pid, sig)
@@ -131,7 +132,7 @@ def test_an_interrupted_suite_loses_nothing_and_resumes(tmp_path: Path, sig: int
         assert proc.returncode == 130, err
         assert err.strip().splitlines()[-1].startswith("error: interrupted;"), err
     done = pd.read_csv(results)
-    assert 2 <= len(done) < 12, "kill the suite before it finishes"
+    assert 1 <= len(done) < 12, "kill the suite before it finishes"
     assert (done.status == "ok").all()
     assert all((out / "runs" / f"{h}.parquet").is_file() for h in done.hash)
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
