@@ -3,7 +3,8 @@
 A plugin is a class that implements the :class:`solvers.base.Solver` protocol. It is named
 by where it lives, never registered: a module importable from ``PYTHONPATH`` (the
 repository root is on it when the suite runs), or a Python file (a relative path is taken
-from the current directory). Every problem becomes a :class:`ConfigError` of one line.
+from the current directory; in a suite config, from the config's folder first, as scenario
+files are). Every problem becomes a :class:`ConfigError` of one line.
 
 Optional class attributes declare what the solver promises, as the registry's
 :class:`solvers.registry.SolverSpec` fields do for registered solvers:
@@ -29,7 +30,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from formulations.errors import ConfigError
+from formulations.errors import ConfigError, did_you_mean
 
 PROTOCOL_METHODS = ("setup", "solve", "reset", "settings")
 """The callables of :class:`solvers.base.Solver`; ``name`` is checked on the instance."""
@@ -118,7 +119,13 @@ def load_plugin(target: str) -> type:
     module = _import(where, target)
     cls = getattr(module, name, None)
     if not isinstance(cls, type):
-        raise ConfigError(f"solver: {target!r}: {where} has no class {name!r}")
+        classes = [
+            k
+            for k, v in vars(module).items()
+            if isinstance(v, type) and callable(getattr(v, "solve", None))
+        ]
+        raise ConfigError(f"solver: {target!r}: {where} has no class {name!r}"
+                          f"{did_you_mean(name, classes)}")  # fmt: skip
     gaps = protocol_gaps(cls)
     if gaps:
         raise ConfigError(f"solver: {target!r} does not implement the Solver protocol "

@@ -103,6 +103,8 @@ BROKEN = "import numpy\nraise RuntimeError('boom at import')\n"
         ("examples/single_shooting.py:Nope",
          "error: --solver: 'examples/single_shooting.py:Nope': examples/single_shooting.py has no "
          "class 'Nope'"),
+        ("examples/single_shooting.py:SingleShootingSolve",
+         "has no class 'SingleShootingSolve'; did you mean 'SingleShootingSolver'?"),
         ("tests.plugins.wrong_solvers:NotASolver",
          "error: --solver: 'tests.plugins.wrong_solvers:NotASolver' does not implement the Solver "
          "protocol (solvers.base): missing reset, settings"),

@@ -158,3 +158,23 @@ def test_the_report_counts_plugins_apart() -> None:
     assert solver_kinds(t.drop(index=2), labels[:-1]) == "2 registered and 1 plugin; "
     assert solver_kinds(t.drop(index=3), labels) == "2 registered and their QP-backend variants; "
     assert solver_kinds(t.drop(index=[2, 3]), ["ipopt", "sqp"]) == ""
+
+
+def test_a_configs_plugin_file_is_found_next_to_the_config(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``mine/wrapped.py:Wrapped`` in a config resolves next to the config first, as its
+    scenario files do, whatever the working directory."""
+    (tmp_path / "study" / "mine").mkdir(parents=True)
+    plugin(tmp_path / "study" / "mine", name="beside")
+    config = tmp_path / "study" / "c.toml"
+    config.write_text('solvers = ["mine/wrapped.py:Wrapped[gamma=1e-3]"]\n'
+                      'scenarios = ["paper"]\npolicies = [{kind = "fixed", alpha = 0.5}]\n'
+                      "steps = 3\n")  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    (case,) = load_suite_config(config).cases
+    assert case.solver == f"{tmp_path / 'study' / 'mine' / 'wrapped.py'}:Wrapped"
+    assert case.solver_options == {"gamma": 1e-3}
+    config.write_text(config.read_text().replace("mine/", "elsewhere/"))
+    with pytest.raises(ConfigError, match=r"file not found: elsewhere/wrapped\.py"):
+        load_suite_config(config)

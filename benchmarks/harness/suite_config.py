@@ -47,6 +47,7 @@ from formulations.errors import ConfigError, did_you_mean, unknown_key
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import check_deadline_ms, load_scenario
 from formulations.toml_files import read_toml
+from solvers.plugins import is_plugin
 from solvers.reference import SolverRef
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -206,6 +207,20 @@ def beside_config(config: Path, scenario: str) -> str:
     return scenario
 
 
+def plugin_beside_config(config: Path, entry: Any) -> Any:
+    """A solver entry naming a plugin file by a relative path (``mine/solver.py:Class[...]``)
+    as the path of the file next to the config, where there is one, as scenario files are
+    (:func:`beside_config`); every other entry unchanged."""
+    if not isinstance(entry, str) or not is_plugin(entry):
+        return entry
+    head, bracket, options = entry.strip().partition("[")
+    where, _, cls = head.rpartition(":")
+    file = Path(where)
+    if file.suffix != ".py" or file.is_absolute() or not (config.parent / file).is_file():
+        return entry
+    return f"{config.parent / file}:{cls}{bracket}{options}"
+
+
 @contextmanager
 def _config_entry(key: str) -> Iterator[None]:
     """Errors about an entry of the config's list ``key`` read ``config: KEY: ...``, whatever
@@ -316,7 +331,7 @@ def load_suite_config(spec: str | Path) -> SuiteConfig:
     solvers = []
     for entry in doc["solvers"]:
         with problems.check(), _config_entry("solvers"):
-            solvers.append(SolverRef.parse(entry))
+            solvers.append(SolverRef.parse(plugin_beside_config(path, entry)))
     for i, scenario in enumerate(doc["scenarios"]):
         with problems.check():
             if not isinstance(scenario, str):
