@@ -334,7 +334,12 @@ def stage_table(root: Path) -> dict[str, Any] | None:
     rows.append(["total", "every stage above (the wall time of those in order; a background "
                  "one overlapped them)", f"{total:.0f}", f"{cpu:.0f}", f"{gcc:.0f}", "",
                  ""])  # fmt: skip
-    title = (f"make bench, started {doc.get('started', '-')}: wall time and CPU time of each "
+    speed = doc.get("calibration_ms")
+    machine = (f" on a machine that ran the fixed calibration workload in {speed:.1f} ms at "
+               "the start (the perf gate's: CasADi calls and Cholesky solves from Python; "
+               "a slower hour reads more: compare benches of different hours by it)"
+               if isinstance(speed, (int, float)) else "")  # fmt: skip
+    title = (f"make bench, started {doc.get('started', '-')}{machine}: wall time and CPU time of each "
              "stage (s; CPU above wall: the stage kept several cores busy), the time its processes "
              "spent in gcc compiling generated code (s, summed over its gcc runs; 0 with a warm "
              "compile cache) and the machine's "
@@ -347,5 +352,6 @@ def stage_table(root: Path) -> dict[str, Any] | None:
               "commands"]  # fmt: skip
     result = table(title, header, rows, "stages")
     result["total_s"] = total
+    result["calibration_ms"] = speed if isinstance(speed, (int, float)) else None
     result["not_run"] = ", ".join(str(t) for t in doc.get("not_run", []))
     return result

@@ -125,6 +125,7 @@ def test_bench_records_each_stage_and_goes_on_past_a_failing_one(
     assert (tmp_path / "s" / "results.csv").is_file()
     assert (tmp_path / "one" / "summary.json").is_file()
     assert 3.0 <= install["seconds"] < 10.0
+    assert doc["calibration_ms"] > 0  # the machine's speed at the start
     assert one["cpu_s"] > 0 and one["commands"][0].startswith("python -m benchmarks run")
     assert all(s["load"] >= 0 for s in (install, one, report))
     # the background process ran beside the stages: recorded, not in the total wall time
@@ -308,8 +309,15 @@ def test_make_bench_runs_the_core_studies_and_bench_full_every_one(
     assert "real time" in left and "horizon" in left and "report" not in left
     (tmp_path / "stages.json").write_text(
         json.dumps(
-            {"started": "-", "not_run": left, "stages": [{"name": "default study", "seconds": 1}]}
+            {
+                "started": "-",
+                "not_run": left,
+                "calibration_ms": 31.25,
+                "stages": [{"name": "default study", "seconds": 1}],
+            }
         )
     )
     table = stage_table(tmp_path)
     assert table is not None and table["not_run"].startswith("vehicles, real time, robustness")
+    assert table["calibration_ms"] == 31.25
+    assert "ran the fixed calibration workload in 31.2 ms" in table["title"]

@@ -1,6 +1,8 @@
 """The whole study of ``make bench``: the studies of :func:`benchmarks.studies.registry.studies` in
 order, then the report, with the wall time of each stage written to ``DIR/stages.json``
-(the report shows them).
+(the report shows them), and the machine's speed at the start: the perf gate's fixed
+calibration workload (:func:`benchmarks.gate.timing.calibrate`, ms; a slower hour reads
+more), by which benches of different hours compare.
 
 A stage is one study, or several consecutive ones whose numbers are not timings (the
 physical limit, the Pareto fronts and the conformance verdicts), run side by side. Each
@@ -28,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.exit_codes import EXIT_FINDINGS, EXIT_INTERRUPTED, meaning
+from benchmarks.gate.timing import calibrate
 from benchmarks.harness.io import write_json
 from benchmarks.studies.contract import Study
 from benchmarks.studies.registry import ahead_of_time, grouped, not_run, select_studies
@@ -259,6 +262,7 @@ def run_bench(
                         "commands": ["make .venv/.installed"]})  # fmt: skip
     ran = [s.name for s in select_studies(only)]
     doc: dict[str, Any] = {"started": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                           "calibration_ms": round(calibrate() * 1e3, 2),
                            "studies": ran, "not_run": [s.title for s in not_run(ran)],
                            "stages": records}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
