@@ -28,7 +28,7 @@ from formulations.experiment import Experiment
 from formulations.problem import Problem
 from formulations.scenario import load_scenario
 from formulations.toml_files import read_toml
-from solvers.base import SolveResult
+from solvers.base import SolveResult, StartsAtState
 from solvers.registry import REGISTRY, check_solver_name, make_solver
 
 ROUNDS = 50
@@ -82,13 +82,19 @@ def _warm_pair(problem: Problem, name: str) -> tuple[Any, np.ndarray, SolveResul
 
 
 def warm_solve(problem: Problem, name: str) -> MicroCase:
-    """One warm-started solve of solver ``name`` from the state after the paper's first step
-    (the solver reset before each round, so every round solves the same problem)."""
-    solver, xi1, warm = _warm_pair(problem, name)
+    """The second solve of a run, as the closed loop times it: warm-started from the first
+    solve's plan, from the state after the paper's first step. Each round resets the solver,
+    starts it at the paper's initial state where it declares
+    :class:`~solvers.base.StartsAtState` and solves there (untimed, as a run's start-up and
+    first solve), so every round solves the same problem with the backend state a run has."""
+    solver, xi1, _ = _warm_pair(problem, name)
+    xi0 = np.array(_paper().initial_state)
 
     def setup() -> tuple[Any, ...]:
         solver.reset()
-        return xi1, ALPHA, warm
+        if isinstance(solver, StartsAtState):
+            solver.start_at(xi0)
+        return xi1, ALPHA, solver.solve(xi0, ALPHA)
 
     def info(result: SolveResult) -> dict[str, Any]:
         return {"iterations": int(result.nit), "status": result.status.value,
