@@ -73,8 +73,44 @@ CASE_KEYS = ["scenario", "weighting"]
 """What makes two runs of different solvers the same case in the leaderboard's run set."""
 
 
+def protocol_figures(g: pd.DataFrame) -> dict[str, float] | None:
+    """The timing protocol's per-solver figures for the runs ``g`` of one solver (ms:
+    ``median`` over its passes of each pass's median over the runs, with the passes'
+    ``lo`` and ``hi``; ``p99``, the median over passes of the worst run's; ``max``, the
+    worst step of all passes; ``core``), when the protocol timed exactly these runs; else
+    None (a subset or a superset of them is not what its figures describe)."""
+    if not len(g) or "protocol_runs" not in g or "timed_by" not in g:
+        return None
+    if not bool((g.timed_by == "protocol").all()):
+        return None
+    runs = g.key.nunique() if "key" in g else len(g)
+    if not bool((g.protocol_runs.astype(float) == runs).all()):
+        return None
+    first = g.iloc[0]
+    return {k: float(first[f"protocol_{k}_ms"]) for k in ("median", "lo", "hi", "p99", "max",
+                                                            "core")}  # fmt: skip
+
+
+def median_text(t: pd.DataFrame) -> str:
+    """What :func:`median_step_ms` is on the common runs of ``t``, for a title: the timing
+    protocol's figure where it timed them all, else the median over runs of the run
+    medians."""
+    plain = common_runs(t)
+    if len(plain) and all(protocol_figures(g) is not None
+                          for _, g in plain.groupby("solver_label")):  # fmt: skip
+        return ("median step time: the timing protocol's, the same figure as the "
+                "leaderboard's (CPU time, the median over its passes of each pass's median "
+                "over the runs)")  # fmt: skip
+    return "median step time: the median over runs of the per-run median step time"
+
+
 def median_step_ms(g: pd.DataFrame) -> float:
-    """Median over the runs of the per-run median step time (ms)."""
+    """A solver's median step time (ms) over its runs ``g``: the timing protocol's figure
+    where it timed exactly these runs (:func:`protocol_figures`), else the median over the
+    runs of the per-run median step time."""
+    found = protocol_figures(g)
+    if found is not None:
+        return found["median"]
     return float(g.solve_median_ms.astype(float).median()) if len(g) else math.nan
 
 
@@ -122,11 +158,26 @@ def _success_rate(g: pd.DataFrame) -> float:
 
 
 def core_ms(g: pd.DataFrame) -> float:
-    """Median over the runs of the solver's own core time per step (ms; nan where the
-    solver reports none): the timing protocol's where it timed the runs."""
+    """The solver's own core time per step (ms; nan where the solver reports none): the
+    timing protocol's figure where it timed exactly these runs, else the median over the
+    runs."""
+    found = protocol_figures(g)
+    if found is not None:
+        return found["core"]
     column = "core_median_ms" if "core_median_ms" in g else "core_time_median_ms"
     values = g[column].astype(float).dropna() if column in g else pd.Series(dtype=float)
     return float(values.median()) if len(values) else math.nan
+
+
+def worst_ms(g: pd.DataFrame, column: str) -> float:
+    """The worst run's ``solve_p99_ms`` or ``solve_max_ms`` (ms): the timing protocol's
+    figure where it timed exactly these runs (p99: the median over its passes of the
+    worst run's; max: the worst step of all passes, as its table), else the largest over
+    the runs."""
+    found = protocol_figures(g)
+    if found is not None:
+        return found["p99" if column == "solve_p99_ms" else "max"]
+    return _max(g, column)
 
 
 def _max(g: pd.DataFrame, column: str) -> float:
@@ -143,7 +194,9 @@ def yardstick(t: pd.DataFrame) -> str | None:
 def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
                        ) -> list[dict[str, Any]]:  # fmt: skip
     """One record per solver over the common runs, fastest first: label, role, family,
-    runs, success rate, median step (ms, median over runs), worst run's p99 and max (ms),
+    runs, success rate, median step (ms: :func:`median_step_ms`, the protocol's with its
+    passes' range ``lo_ms``, ``hi_ms`` where it timed the runs, ``protocol``), the worst
+    run's p99 and max (ms, :func:`worst_ms`),
     ratio to the fastest peer (``ratios``' where given: the timing protocol's median of
     per-pass ratios), path RMS (mm) and speed RMS (m/s) medians, failed solves, and the
     agreement gap to the reference."""
@@ -155,10 +208,14 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
     points = []
     for label, g in plain.groupby("solver_label"):
         median = median_step_ms(g)
+        timed = protocol_figures(g)
         points.append({
+            "protocol": timed is not None,
+            "lo_ms": timed["lo"] if timed else math.nan,
+            "hi_ms": timed["hi"] if timed else math.nan,
             "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
             "success": _success_rate(g), "median_ms": median,
-            "p99_ms": _max(g, "solve_p99_ms"), "max_ms": _max(g, "solve_max_ms"),
+            "p99_ms": worst_ms(g, "solve_p99_ms"), "max_ms": worst_ms(g, "solve_max_ms"),
             "vs_peer": ratios.get(str(label), median / peer[1] if peer else math.nan),
             "core_ms": core_ms(g), "core_vs_peer": core_ms(g) / peer_core,
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,

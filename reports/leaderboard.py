@@ -94,15 +94,29 @@ def timed_points(t: pd.DataFrame, root: Path) -> list[dict[str, Any]]:
     return leaderboard_points(t, protocol_ratios(root, yardstick(t)))
 
 
-def _timed_by_text(t: pd.DataFrame) -> str:
-    """Where the leaderboard's step times come from."""
-    plain = common_runs(t)
-    if "timed_by" in plain and bool((plain.timed_by == "protocol").all()):
-        return ("step times from the timing protocol (one pinned CPU, solvers interleaved "
-                "pass by pass: how, under Rankings and speed), ")  # fmt: skip
-    return ("step times as measured inside the study's own runs (side by side with other "
-            "runs and compiles: rough; `python -m benchmarks timing` takes them under the "
-            "protocol), ")  # fmt: skip
+def _timed_by_text(points: list[dict[str, Any]]) -> str:
+    """Where the leaderboard's step times come from, and what its median, p99 and max are
+    (the timing protocol's per-solver figures, which every section of the report shows,
+    where it timed a solver's runs)."""
+    timed = [p["label"] for p in points if p["protocol"]]
+    protocol = (
+        "step times from the timing protocol (one pinned CPU, solvers interleaved pass by "
+        "pass, CPU time: how, under Rankings and speed), each solver's one figure, the same "
+        "in every section of this report and in the protocol's table: median: the median over "
+        "its passes of each pass's median over these runs; p99: the median over its passes "
+        "of the worst run's p99; max: the worst step of all passes"
+    )
+    study = (
+        "step times as measured inside the study's own runs (side by side with other runs "
+        "and compiles: rough; `python -m benchmarks timing` takes them under the protocol): "
+        "median: of the per-run median step times; p99 and max: the worst run's"
+    )
+    if len(timed) == len(points):
+        return protocol + "; "
+    if not timed:
+        return study + "; "
+    rest = ", ".join(p["label"] for p in points if not p["protocol"])
+    return f"{protocol}; for {rest}, which the protocol did not time, {study}; "
 
 
 def leaderboard(t: pd.DataFrame, root: Path, protocol: bool = True) -> dict[str, Any] | None:
@@ -113,7 +127,8 @@ def leaderboard(t: pd.DataFrame, root: Path, protocol: bool = True) -> dict[str,
     if not points:
         return None
     verdicts = conformance(root)
-    header = ["solver", "role", GAP_HEADER, "success", "median (ms)", "p99 (ms)", "max (ms)",
+    header = ["solver", "role", GAP_HEADER, "success", "median (ms)",
+              "worst run's p99 (ms)", "max (ms)",
               "x fastest peer", "core (ms)", "core x fastest peer", "path RMS (mm)",
               "speed RMS (m/s)", "failed solves"]  # fmt: skip
     if verdicts:
@@ -186,9 +201,8 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         "desired speed), no bound violated, never diverged (no timing in it: the code and "
         "the inputs decide it; a run whose closed loop recovered from failed solves can "
         "be a success, their count is the last column); "
-        + _timed_by_text(t)
-        + "median: of the per-run median step times; p99 and max: "
-        "the worst run's; x fastest peer: the step time over that of "
+        + _timed_by_text(points)
+        + "x fastest peer: the step time over that of "
         + _yardstick_text(peer, points)
         + " (where the timing protocol timed the runs, the median of its per-pass ratios, "
         "each pass's solvers timed side by side, so not always the ratio of the medians "

@@ -13,7 +13,7 @@ import pandas as pd
 from benchmarks.harness.store import RESULTS_CSV, load_results
 from benchmarks.studies.export_c import EXPORT_DIR, EXPORT_TIMING_JSON
 from reports import solver_checks
-from reports.analysis import core_ms, fastest_peer
+from reports.analysis import core_ms, fastest_peer, median_step_ms, median_text
 from reports.common import (
     common_runs,
     fmt,
@@ -40,7 +40,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     best_core = core_ms(plain[plain.solver_label == best[0]])
     rows = []
     for label, g in plain.groupby("solver_label", sort=True):
-        median = float(g.solve_median_ms.median())
+        median = median_step_ms(g)
         core = core_ms(g)
         rows.append([str(label), "peer" if is_peer(g) else "ours", str(len(g)),
                      fmt(median, "{:.3f}"), fmt(median / best[1], "{:.2f}"),
@@ -51,7 +51,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
     title = (
         f"Peers and the suite's own solvers on the same runs ({paper_scenarios_text(plain)}, "
-        "fixed and logistic weights): median over runs of the per-run median step time, "
+        f"fixed and logistic weights): {median_text(t)}, "
         f"and its multiple of the fastest peer's ({best[0]}); core: the same on the "
         "solver's own clock where it reports one (the step less the call from Python)"
     )
@@ -122,7 +122,7 @@ def speed_target_table(t: pd.DataFrame, conditions: str | None = None,
         target = float(g.speed_target_ms.astype(float).max())
         if not math.isfinite(target):
             continue
-        median = float(g.solve_median_ms.median())
+        median = median_step_ms(g)
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
         ratio = fmt(median / best[1], "{:.2f}") if best else "-"
         row = [
@@ -144,8 +144,8 @@ def speed_target_table(t: pd.DataFrame, conditions: str | None = None,
     if best and best[0] not in {r[0] for r in rows}:
         peer += " (it declares no target of its own, so it has no row)"
     title = (
-        "Speed against the targets: median over runs of the per-step median solve time "
-        f"(ms), scenario {scenarios}, fixed and logistic weights, N = 10, warm-started "
+        f"Speed against the targets: {median_text(t)} (ms), scenario {scenarios}, fixed and "
+        "logistic weights, N = 10, warm-started "
         f"({conditions}); fastest peer in these runs (of the peers that solved all of "
         f"them): {peer}"
     )

@@ -23,7 +23,7 @@ from formulations.scenario import Scenario
 from formulations.vehicle_identity import vehicle_name
 from reports.analysis import fastest_peer, leaderboard_points
 from reports.common import common_runs, plural, role
-from reports.leaderboard import GAP_HEADER, _yardstick_text, leaderboard
+from reports.leaderboard import GAP_HEADER, _timed_by_text, _yardstick_text, leaderboard
 
 MOVES_SHOWN = 3
 """How many of the largest moves in rank the sentence names."""
@@ -164,6 +164,7 @@ def vehicle_leaderboards(t: pd.DataFrame, root: Path) -> list[dict[str, Any]] | 
             board["note"] = (f"the columns as in {order[0]}'s table; x fastest peer: the step "
                              f"time over that of {_yardstick_text(fastest_peer(runs), points)}"
                              "; not ranked: a solver without a scored fixed or logistic run "
-                             "here, its runs' statuses and first message")  # fmt: skip
+                             "here, its runs' statuses and first message; "
+                             + _timed_by_text(points).removesuffix("; "))  # fmt: skip
         boards.append(board)
     return boards

@@ -8,6 +8,7 @@ figure is used only for the stored run it timed (same key and hash).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,28 @@ def apply_protocol(t: pd.DataFrame, root: Path) -> pd.DataFrame:
     for figure, (column, _) in TIMED_COLUMNS.items():
         out.loc[timed, column] = found[figure].to_numpy(float)
     out.loc[timed, "timed_by"] = "protocol"
+    return _with_solver_figures(out, rows, timed)
+
+
+SOLVER_FIGURES = {"protocol_median_ms": "median_ms", "protocol_lo_ms": "median_lo_ms",
+                  "protocol_hi_ms": "median_hi_ms", "protocol_p99_ms": "p99_ms",
+                  "protocol_max_ms": "max_ms", "protocol_core_ms": "core_median_ms"}  # fmt: skip
+"""The column each timed run carries -> the protocol's per-solver figure it holds
+(:func:`benchmarks.studies.timing.summarise`: the one figure of a solver the report shows)."""
+
+
+def _with_solver_figures(out: pd.DataFrame, rows: pd.DataFrame, timed: Any) -> pd.DataFrame:
+    """``out`` with each timed run carrying its solver's per-solver protocol figures
+    (:data:`SOLVER_FIGURES`) and ``protocol_runs``, the number of runs they cover (a set of
+    runs is described by them only when it is exactly those runs)."""
+    summary = summarise(rows, None).set_index("solver_label")
+    counts = rows.groupby("solver_label").key.nunique()
+    labels = out.loc[timed, "solver_label"].astype(str)
+    for column, figure in SOLVER_FIGURES.items():
+        out[column] = math.nan
+        out.loc[timed, column] = labels.map(summary[figure]).to_numpy(float)
+    out["protocol_runs"] = math.nan
+    out.loc[timed, "protocol_runs"] = labels.map(counts).to_numpy(float)
     return out
 
 
@@ -170,17 +193,18 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
                   "work ran, and these figures carry its noise")  # fmt: skip
     name = yardstick or "yardstick"
     header = ["solver", "median CPU (ms)", "range over passes", f"x {name}", "median wall (ms)",
-              f"wall x {name}", "p99 CPU (ms)", "max CPU / wall (ms)", "first solve (ms)",
-              "core median (ms)", "same decisions as the study"]  # fmt: skip
+              f"wall x {name}", "worst run's p99 CPU (ms)", "max CPU / wall (ms)",
+              "first solve (ms)", "core median (ms)", "same decisions as the study"]  # fmt: skip
     note = (f"(unstable): the passes' CPU medians ranged over more than "
             f"{UNSTABLE_SPREAD:.0%} of the median; wall: the same solves on the wall clock, "
             "preemptions by other work included (a long solve meets more of them, so wall "
             "ratios grow with the machine's load); core: the solver's own clock, where it "
-            "reports one (the rest of the step is the call from Python). Here a solver's "
-            "median is the median over passes of each pass's median over the runs; the "
-            "leaderboard's is the median over the runs of each run's median over passes, "
-            "so the two can differ by a few per cent, and the ratios, the median of the "
-            "per-pass ratios, are the same in both")  # fmt: skip
+            "reports one (the rest of the step is the call from Python). A solver's median is "
+            "the median over passes of each pass's median over the runs, its p99 the median "
+            "over passes of the worst run's p99, its max the worst step of all passes, its "
+            "ratios the median of the per-pass ratios: the figures every section of the "
+            "report shows for these runs (the leaderboard, the answers, the headline "
+            "figure, the peers and the speed targets)")  # fmt: skip
     return table(title, header, body, "timing-protocol", note)
 
 
