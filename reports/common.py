@@ -20,6 +20,7 @@ from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.store import stored_scenario
 from benchmarks.policies.kinds import PLAIN_POLICIES, POLICIES, POLICY_PARAMETERS
 from formulations.scenario import Scenario
+from solvers.plugins import is_plugin
 
 PAPER_SCENARIOS = ("paper", "paper-ff")
 """The paper's scenarios: first in every table, and the runs every solver makes."""
@@ -144,11 +145,19 @@ def is_peer(g: pd.DataFrame) -> bool:
     return declared(g, "solver_peer")
 
 
+def is_plugin_run(g: pd.DataFrame) -> bool:
+    """The runs' solver was loaded as a plugin (its ``solver`` is ``where:Class``)."""
+    return "solver" in g and bool(g.solver.astype(str).map(is_plugin).any())
+
+
 def role(g: pd.DataFrame) -> str:
-    """``reference``, ``peer`` or ``ours``, as the runs' solver declares itself."""
+    """``reference``, ``peer``, ``plugin`` (a solver loaded as a plugin, never the suite's
+    own) or ``ours``, as the runs' solver declares itself."""
     if declared(g, "solver_reference"):
         return "reference"
-    return "peer" if is_peer(g) else "ours"
+    if is_peer(g):
+        return "peer"
+    return "plugin" if is_plugin_run(g) else "ours"
 
 
 def reference_label(t: pd.DataFrame) -> str | None:

@@ -15,7 +15,7 @@ from matplotlib.transforms import Bbox
 from reports.figures import save
 
 FAMILY_COLOURS = {"interior-point": "C0", "barrier-pmp": "C3", "sqp": "C2"}
-ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o"}
+ROLE_MARKERS = {"reference": "*", "peer": "s", "ours": "o", "plugin": "D"}
 
 
 def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
@@ -116,6 +116,8 @@ def _headline_axes(ax: Axes, points: list[dict[str, Any]], floor: float) -> None
     for family, colour in FAMILY_COLOURS.items():
         ax.scatter([], [], color=colour, marker="o", s=25, label=family)
     for kind, marker in ROLE_MARKERS.items():
+        if kind == "plugin" and not any(p["role"] == kind for p in points):
+            continue
         ax.scatter([], [], color="w", edgecolors="k", marker=marker, s=25, label=kind)
     if any(0.0 <= p.get("success", math.nan) < 1.0 for p in points):
         ax.scatter([], [], facecolors="none", edgecolors="0.3", linewidths=1.4, marker="o",

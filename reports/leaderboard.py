@@ -23,6 +23,7 @@ from reports.common import (
     scenario_order,
     table,
 )
+from benchmarks.studies.timing import AGREEMENT as AGREEMENT_OF_PASSES
 from reports.sections.timing import (
     BUSY_LOAD,
     UNSTABLE_SPREAD,
@@ -176,6 +177,7 @@ def _leaderboard_title(t: pd.DataFrame) -> str:
 def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
                       points: list[dict[str, Any]], verdicts: bool) -> str:  # fmt: skip
     """The leaderboard's note: what each column means and how its times were taken."""
+    protocol = any(p["protocol"] for p in points)
     return (
         f"{GAP_HEADER}: agreement with the reference's closed loop, the median over the "
         "cases of the relative path-RMS gap to the reference solver's run of the same case "
@@ -183,8 +185,9 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         "the path: that is the path RMS column; the solvers at the floor are tied: their closed "
         f"loops are the reference's to that precision; below {AGREEMENT:.0e} a solver's "
         "closed loops count as matching the reference's, the opening answer's criterion; "
-        "the certified set's cost gaps under Solver checks tell their open-loop accuracy "
-        "apart); "
+        + ("the certified set's cost gaps under Solver checks tell their open-loop accuracy "
+           "apart); " if verdicts else "the conformance study's cost gaps on a certified "
+           "open-loop set tell their open-loop accuracy apart: `make bench-full` runs it); ")
         + (
             "conformance: the verdict on the certified open-loop set and two closed loops, "
             "with the contract the solver declares and was judged by, in brackets (Solver "
@@ -192,7 +195,7 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
             "same up to the log barrier's bias; real-time, only finite inputs within their "
             "bounds and its closed loops, so that a real-time solver conforms far from the "
             "optimum; declared: its registry entry says it does not, with the measured "
-            "reason; -: not checked (make bench checks each registered name at its default "
+            "reason; -: not checked (`make bench-full` checks each registered name at its default "
             "options and the QP-backend variants of the speed runs, configs/speed.toml); "
             if verdicts
             else ""
@@ -204,15 +207,16 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         + _timed_by_text(points)
         + "x fastest peer: the step time over that of "
         + _yardstick_text(peer, points)
-        + " (where the timing protocol timed the runs, the median of its per-pass ratios, "
-        "each pass's solvers timed side by side, so not always the ratio of the medians "
-        "shown)"
+        + (" (where the timing protocol timed the runs, the median of its per-pass ratios, "
+           "each pass's solvers timed side by side, so not always the ratio of the medians "
+           "shown)" if protocol else "")
         + "; core: the solver's own clock for the solve where it reports one (its C code's "
         "timer, or CasADi's around the plugin), the rest of the step being the call from "
         "Python (-: not reported; x fastest peer: against that peer's core). The solvers' "
-        "own clocks are wall clocks; where the protocol timed the runs the median is CPU "
-        "time, so on a busy machine, where a process also waits for the CPU, a core can "
-        "read above the median (the timing section gives both clocks of every solver)"
+        "own clocks are wall clocks"
+        + ("; where the protocol timed the runs the median is CPU time, so on a busy "
+           "machine, where a process also waits for the CPU, a core can read above the "
+           "median (the timing section gives both clocks of every solver)" if protocol else "")
         + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )
@@ -279,6 +283,51 @@ def _unstable_text(label: str, root: Path) -> str:
     return f" ({'; '.join(notes)}; see the timing section)" if notes else ""
 
 
+TIE = AGREEMENT_OF_PASSES
+"""Two candidates whose step times are within this share of each other are within the
+timing protocol's own resolution (its passes count as agreeing within it): the answer
+names them as tied. Under the protocol the share is the median of their per-pass ratios
+(each pass times the two side by side, so a pass that the machine's load slowed slows
+both), else the ratio of their medians."""
+
+
+def _tied(p: dict[str, Any], q: dict[str, Any], ratios: dict[str, float]) -> bool:
+    """Whether ``q``'s step time is within :data:`TIE` of ``p``'s (``ratios``: the
+    protocol's per-pass ratios to ``p``, by label)."""
+    ratio = ratios.get(q["label"]) if p["protocol"] and q["protocol"] else None
+    if ratio is None or not math.isfinite(ratio):
+        ratio = q["median_ms"] / p["median_ms"]
+    return abs(ratio - 1.0) <= TIE
+
+
+def _named(p: dict[str, Any]) -> str:
+    """A solver's label, with ``(a plugin)`` for one loaded as a plugin."""
+    return f"{p['label']} (a plugin)" if p["role"] == "plugin" else str(p["label"])
+
+
+def _pick_sentence(pick: dict[str, Any], pool: list[dict[str, Any]], checked: bool,
+                   root: Path) -> str:  # fmt: skip
+    """Why ``pick`` is the answer; where candidates of ``pool`` (those it was picked among)
+    are within the protocol's resolution of its step time (:func:`_tied`), they are named
+    as tied with it."""
+    why = (f"its closed loops match the reference's (relative path-RMS gap below "
+           f"{AGREEMENT:.0e})" if pick["gap"] < AGREEMENT else
+           f"its closed loops differ from the reference's (relative path-RMS gap "
+           f"{_gap_text(pick['gap'], False)}) because at the first state it found a "
+           "lower minimum than the reference (which stopped at a worse local minimum: "
+           "see the first state below)")  # fmt: skip
+    passed = " and it passed the conformance check" if checked else ""
+    ratios = protocol_ratios(root, pick["label"])
+    tied = [q for q in pool if q is not pick and _tied(pick, q, ratios)]
+    if not tied:
+        return f"{_named(pick)}: {why}, with every run a success{passed}"
+    times = ", ".join(f"{_named(q)} {q['median_ms']:.3f} ms" for q in [pick, *tied])
+    return (f"A tie: {times} a step, within {TIE:.0%} of each other, the timing "
+            "protocol's own resolution (the agreement it asks of its passes), so none is "
+            "picked over the others by speed; each matches the reference's closed loops "
+            f"with every run a success{passed}; the first, {_named(pick)}: {why}")  # fmt: skip
+
+
 def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] = frozenset()
                   ) -> str:  # fmt: skip
     """The answer to "which solver?", from the leaderboard's runs: one pick, the fastest
@@ -311,19 +360,12 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
     pick = checked[0] if checked else (exact[0] if exact else None)
     sentences = []
     if pick is not None:
-        why = (f"its closed loops match the reference's (relative path-RMS gap below "
-               f"{AGREEMENT:.0e})" if pick["gap"] < AGREEMENT else
-               f"its closed loops differ from the reference's (relative path-RMS gap "
-               f"{_gap_text(pick['gap'], False)}) because at the first state it found a "
-               "lower minimum than the reference (which stopped at a worse local minimum: "
-               "see the first state below)")  # fmt: skip
-        sentences.append(f"{pick['label']}: {why}, with every run a success"
-                         + (" and it passed the conformance check" if checked else ""))  # fmt: skip
+        sentences.append(_pick_sentence(pick, checked or exact, bool(checked), root))
         sentences.append(_speed(pick, points, peer[0] if peer else None)
                          + _unstable_text(pick["label"], root))  # fmt: skip
         if exact[0] is not pick:
             verdict = verdicts.get(exact[0]["label"])
-            why = ("it was not conformance-checked (make bench checks the registered "
+            why = ("it was not conformance-checked (`make bench-full` checks the registered "
                    "solvers at their default options and the speed runs' variants)"
                    if verdict is None
                    else f"it did not pass the conformance check ({verdict})")  # fmt: skip

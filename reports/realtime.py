@@ -16,7 +16,7 @@ import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.policies.kinds import SOLVING_POLICIES
-from reports.common import plural
+from reports.common import plural, scenario_order
 from solvers.reference import name_of
 from solvers.registry import REGISTRY
 
@@ -172,10 +172,18 @@ def realtime_findings(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:
 
 def _reason(g: pd.DataFrame) -> str:
     """The measured reason for the runs' failed solves that their solver's registry entry
-    declares (``failure_reason``; a QP variant shares its solver's), "" without one."""
+    declares (a QP variant shares its solver's): its ``failure_reason`` for any scenario
+    and its ``failure_reason_on`` of each scenario where these runs failed solves (never
+    one of a scenario they do not hold); "" without one."""
     names = g.solver if "solver" in g else g.solver_label.map(name_of)
     spec = REGISTRY.get(str(names.iloc[0])) if len(g) else None
-    return spec.failure_reason if spec is not None else ""
+    if spec is None:
+        return ""
+    failing = g[g.failures.fillna(0) > 0].scenario.astype(str)
+    pieces = [spec.failure_reason] if spec.failure_reason else []
+    pieces += [f"on {name}: {spec.failure_reason_on[name]}"
+               for name in scenario_order(failing) if name in spec.failure_reason_on]  # fmt: skip
+    return "; ".join(pieces)
 
 
 def realtime_limitations(free: pd.DataFrame, held: pd.DataFrame) -> list[str]:

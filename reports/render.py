@@ -64,7 +64,12 @@ from reports.speed_tables import (
     speed_target_table,
 )
 from reports.stopped import mark_tables, solver_marks, stopped_limitations, stopped_table
-from reports.study_description import problem_brief, weighting_answer, what_was_compared
+from reports.study_description import (
+    problem_brief,
+    weighting_answer,
+    weighting_glosses,
+    what_was_compared,
+)
 from reports.tables import (
     environment_table,
     limit_table,
@@ -76,6 +81,7 @@ from reports.tables import (
     stage_table,
     study_limitations,
     summary_tables,
+    untimed_runs,
 )
 from reports.vehicles import vehicle_leaderboards, with_vehicles
 
@@ -93,8 +99,8 @@ CAPTIONS = {
     "path, which a solver that agrees less may do better than the reference. Markers on "
     "the dotted floor agree to better than {floor:.0e}; a real-time variant, one "
     "iteration per sampling instant, trades that agreement for speed, and a converged "
-    "solver sits higher where it stopped at another local minimum than the reference (the "
-    "first state's answer above says where). The "
+    "solver sits higher where it stopped at another local minimum than the reference"
+    "{where}. The "
     "gap has no sign: a path RMS below the reference's counts as far as one above it. A "
     "hollow marker is a solver some of whose runs were not a success; its label gives its "
     "success rate.",
@@ -133,6 +139,10 @@ CAPTIONS = {
 }
 """What to look at in each figure (the figure's caption)."""
 HEADLINE_TITLE = "Speed against agreement with the reference's closed loop"
+TITLE = ("MO-MPC path-following benchmark: which solver, how fast, how close to the "
+         "reference solver's closed loop")  # fmt: skip
+"""The report's title: what it measures (agreement with the reference's closed loop, not
+accuracy; the path RMS is in the leaderboard)."""
 
 
 @cache
@@ -145,14 +155,18 @@ def _figure(root: Path, title: str, caption: str, path: Path, ident: str = "") -
             "data": _image_data(path), "id": ident}  # fmt: skip
 
 
-def headline_figure(t: pd.DataFrame, root: Path) -> dict[str, str] | None:
-    """Median step time against the agreement with the reference, one marker per solver."""
+def headline_figure(t: pd.DataFrame, root: Path, first_state: bool = False
+                    ) -> dict[str, str] | None:  # fmt: skip
+    """Median step time against the agreement with the reference, one marker per solver
+    (``first_state``: the report answers whether the solvers agree at the first state,
+    which the caption then points to)."""
     points = leaderboard_points(t)
     if not any(math.isfinite(p["gap"]) for p in points):  # no reference solver among the runs
         return None
     path = headline.headline(points, GAP_FLOOR, root / "figures")
-    return _figure(root, HEADLINE_TITLE, CAPTIONS["headline"].format(floor=GAP_FLOOR), path,
-                   "headline")  # fmt: skip
+    where = " (the first state's answer above says where)" if first_state else ""
+    caption = CAPTIONS["headline"].format(floor=GAP_FLOOR, where=where)
+    return _figure(root, HEADLINE_TITLE, caption, path, "headline")
 
 
 def paper_figures(t: pd.DataFrame, root: Path, traces: Traces, scenarios: dict[str, Scenario]
@@ -317,7 +331,8 @@ def report_context(root: Path) -> dict[str, Any]:
         ]
         context["more_figures"] = more.result()
     context["limitations"] = (
-        limitations(t, speed_runs=(root / SPEED_DIR).is_dir())
+        limitations(t, speed_runs=(root / SPEED_DIR).is_dir(),
+                    untimed=untimed_runs(t, mc, timing[1]))
         + realtime_limitations(*timing)
         + study_limitations(horizon_table(root), context["stages"])
         + stopped_limitations(prepared)
@@ -334,12 +349,17 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     """The report's context but the figures and the limitations."""
     claims = paper_claims(t, root, scenarios)
     compared = what_was_compared(t, mc, scenarios, len(held), acted)
+    weightings, gloss = weighting_answer(t, scenarios), weighting_glosses(t)
+    if weightings:  # the labels glossed where the first screen first names them
+        weightings += f" {gloss}"
+    else:
+        compared += f" {gloss}"
     context: dict[str, Any] = {
-        "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(
+        "title": TITLE, "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(
             t, root, frozenset(below_reference(t, traces, scenarios))),
-        "weighting_answer": weighting_answer(t, scenarios),
-        "first_state": disagreement_answer(t, traces, scenarios, root),
-        "headline": headline_figure(t, root),
+        "weighting_answer": weightings,
+        "first_state": (first := disagreement_answer(t, traces, scenarios, root)),
+        "headline": headline_figure(t, root, bool(first)),
         "claims": claims, "verdicts": verdict_counts(claims),
         "problem": problem_brief(t, scenarios),
         "ranking": rankings(t), "speed_targets": _speed_targets(root, t),

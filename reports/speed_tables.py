@@ -18,6 +18,7 @@ from reports.common import (
     common_runs,
     fmt,
     is_peer,
+    role,
     paper_scenarios_text,
     prepare,
     scenario_order,
@@ -42,7 +43,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     for label, g in plain.groupby("solver_label", sort=True):
         median = median_step_ms(g)
         core = core_ms(g)
-        rows.append([str(label), "peer" if is_peer(g) else "ours", str(len(g)),
+        rows.append([str(label), "peer" if is_peer(g) else role(g), str(len(g)),
                      fmt(median, "{:.3f}"), fmt(median / best[1], "{:.2f}"),
                      fmt(core, "{:.3f}"), fmt(core / best_core, "{:.2f}"),
                      fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),

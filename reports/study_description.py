@@ -14,9 +14,12 @@ from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.scores import input_labels
 from benchmarks.policies.kinds import POLICIES
 from formulations.scenario import Scenario
-from formulations.vehicle import Vehicle, VehicleParams
+from formulations.named_vehicles import NAMED_VEHICLES
+from formulations.vehicle import Vehicle, VehicleParams, n_inputs
+from formulations.vehicle_identity import CUSTOM, vehicle_name
 from reports.common import (
     PAPER_SCENARIOS,
+    family_of,
     noun,
     plural,
     reference_label,
@@ -99,6 +102,57 @@ def solver_kinds(t: pd.DataFrame, solvers: list[str]) -> str:
     return (f"{own} and {plugins}" if own and plugins else own or plugins) + "; "
 
 
+def weighting_glosses(t: pd.DataFrame) -> str:
+    """What each weight policy of the study is, as the policy declares it
+    (:attr:`benchmarks.policies.kinds.PolicyKind.gloss`), in one sentence; "" without."""
+    kinds = [k for k in POLICIES if k in set(t.policy)]
+    glosses = [POLICIES[k].gloss for k in kinds if POLICIES[k].gloss]
+    return f"The weightings' labels: {'; '.join(glosses)}." if glosses else ""
+
+
+def _solver_names(labels: list[str], t: pd.DataFrame) -> str:
+    """``ipopt (interior-point), pmp (barrier-pmp) and sqp (sqp)``: the labels with the
+    family each declares."""
+    families = {str(k): family_of(g) for k, g in t.groupby("solver_label")}
+    named = [f"{x} ({families[x]})" if families.get(x) else x for x in labels]
+    return ", ".join(named[:-1]) + f" and {named[-1]}" if len(named) > 1 else named[0]
+
+
+def _which_solvers(solvers: list[str], t: pd.DataFrame) -> str:
+    """``one solver of each family`` where ``solvers`` are that (their declared families
+    distinct and every family of the study's), else ``fewer solvers``."""
+    families = {str(k): family_of(g) for k, g in t.groupby("solver_label")}
+    theirs = [families.get(s, "") for s in solvers]
+    if all(theirs) and len(set(theirs)) == len(theirs) == len(set(families.values())):
+        return "one solver of each family"
+    return "fewer solvers"
+
+
+def weighting_coverage(t: pd.DataFrame) -> str:
+    """Which weightings ran for which solvers, with the runs each group makes, where not
+    every solver ran every weighting ("" where they did): the weightings of one solver set
+    together, and why a group of weight policies that decide an instant by several solves
+    ran for fewer solvers (each solver's family as it declares it)."""
+    every = sorted(set(t.solver_label))
+    groups: dict[tuple[str, ...], list[str]] = {}
+    for w in weighting_list(t):
+        groups.setdefault(tuple(sorted(set(t[t.weighting == w].solver_label))), []).append(w)
+    if len(groups) == 1 and next(iter(groups)) == tuple(every):
+        return ""
+    parts = []
+    for solvers, ws in sorted(groups.items(), key=lambda g: -len(g[0])):
+        runs = int(t.weighting.isin(ws).sum())
+        kinds = set(t[t.weighting.isin(ws)].policy)
+        who = ("every solver" if list(solvers) == every
+               else f"{_solver_names(list(solvers), t)} only")  # fmt: skip
+        why = ""
+        if list(solvers) != every and all(POLICIES[k].solving for k in kinds if k in POLICIES):
+            why = (", weight policies that decide each instant by several solves, run for "
+                   + _which_solvers(list(solvers), t))  # fmt: skip
+        parts.append(f"{', '.join(ws)} for {who}{why}: {plural(runs, 'run')}")
+    return "; ".join(parts)
+
+
 def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Scenario],
                       deadline_runs: int = 0, acted: int = 0) -> str:  # fmt: skip
     """One paragraph: the solvers (peers, reference), scenarios, weightings, run length and
@@ -119,6 +173,7 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
             + (f", the reference {ref} among them" if ref else "") + ") in closed loop "
             "against a simulated "
             f"plant: {plural(len(t), 'nominal run')}"
+            + (f" (the weightings: {coverage})" if (coverage := weighting_coverage(t)) else "")
             + (f" ({_deadline_text(t)})" if _deadline_text(t) else "")
             + (f", {plural(deadline_runs, 'run')} in deadline mode"
                f" ({_deadline_runs_text(t, deadline_runs, acted)})" if deadline_runs else "")
@@ -155,18 +210,30 @@ def _changed(vehicle: Vehicle) -> str:
                      if getattr(vehicle, f.name) != getattr(falcon, f.name))  # fmt: skip
 
 
+def describe_vehicle(vehicle: Vehicle) -> str:
+    """The vehicle as its coefficients say: a named vehicle by its name and source
+    (``the named vehicle falcon (Saab SeaEye Falcon ROV)``), a scenario's own diagonal
+    model by what differs from the Falcon's, a scenario's own matrix model by its
+    inputs (``a matrix-model vehicle with 2 inputs (F_1, F_2)``)."""
+    name = vehicle_name(vehicle)
+    if name != CUSTOM:
+        named = NAMED_VEHICLES[name]
+        inputs = "" if isinstance(vehicle, VehicleParams) else f", {n_inputs(vehicle)} inputs"
+        return f"the named vehicle {name} ({named.source.split(',')[0]}{inputs})"
+    if not isinstance(vehicle, VehicleParams):
+        return (f"a matrix-model vehicle with {n_inputs(vehicle)} inputs "
+                f"({', '.join(vehicle.inputs)}), the scenario's own")  # fmt: skip
+    return (f"a vehicle of the scenario's own coefficients ({_changed(vehicle)}; the "
+            "Falcon's otherwise)")  # fmt: skip
+
+
 def _vehicle_text(sc: Scenario) -> str:
-    """What the scenario changes of the vehicle (SI units, docs/problem.md), "" if nothing."""
-    model, plant = _changed(sc.vehicle), _changed(sc.plant_vehicle)
-    parts = []
-    if model.startswith("matrix"):
-        parts.append(f"a matrix vehicle ({model})")
-    elif model:
-        parts.append(f"vehicle coefficients {model} (the Falcon's otherwise)")
-    if plant != model:
-        parts.append(f"the simulated plant's {plant or 'the Falcon'} (the controller's model "
-                     f"{'as above' if model else 'the Falcon'})")  # fmt: skip
-    return f"; {'; '.join(parts)}" if parts else ""
+    """The scenario's vehicle as its resolved scenario has it (SI units, docs/problem.md),
+    and the simulated plant's where it differs."""
+    text = f"; the vehicle: {describe_vehicle(sc.vehicle)}"
+    if sc.plant_vehicle != sc.vehicle:
+        text += f"; the simulated plant's: {describe_vehicle(sc.plant_vehicle)}"
+    return text
 
 
 def _plant_text(sc: Scenario) -> str:
@@ -206,8 +273,7 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
         )
     weightings = weighting_list(t)
     lines.append(
-        "The vehicle is the Saab SeaEye Falcon (3 DOF) where a scenario does not say "
-        "otherwise. The controller minimises alpha J1 + "
+        "The controller minimises alpha J1 + "
         "(1 - alpha) J2: J1 penalises the distance to the zero-path-error manifold (path "
         "convergence), J2 the distance to a reference moving at the desired surge (speed "
         f"assignment); alpha per run: {', '.join(weightings)} (fixed alpha, or the paper's "

@@ -164,9 +164,22 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     return table(title, header, rows, "rankings", f"shifts: {notes}")
 
 
-def limitations(t: pd.DataFrame, speed_runs: bool = False) -> list[str]:
+def untimed_runs(t: pd.DataFrame, mc: pd.DataFrame, held: pd.DataFrame) -> list[str]:
+    """The kinds of runs of this report whose step times the timing protocol does not
+    take (they keep the study's own wall-clock figures): the solving policies, the
+    scenarios beyond the paper, the real-time study's runs in deadline mode ``held``, the
+    Monte-Carlo runs ``mc``; only those the report holds."""
+    kinds = [("the solving policies", bool(t.policy.isin(SOLVING_POLICIES).any())),
+             ("the scenarios beyond the paper", bool((~t.scenario.isin(PAPER_SCENARIOS)).any())),
+             ("the real-time runs", not held.empty), ("the Monte-Carlo runs", not mc.empty)]  # fmt: skip
+    return [name for name, present in kinds if present]
+
+
+def limitations(t: pd.DataFrame, speed_runs: bool = False, untimed: list[str] | None = None
+                ) -> list[str]:  # fmt: skip
     """Failed solves, stalls and errored runs per solver, and what the timings are
-    (``speed_runs``: the study has the one-worker speed runs)."""
+    (``speed_runs``: the study has the one-worker speed runs; ``untimed``: the runs of the
+    report the timing protocol did not time, :func:`untimed_runs`)."""
     out = []
     cores = str(t.cores.dropna().iloc[0]) if "cores" in t and t.cores.notna().any() else "-"
     for s in sorted(t.solver_label.unique()):
@@ -183,17 +196,26 @@ def limitations(t: pd.DataFrame, speed_runs: bool = False) -> list[str]:
         for _, r in errors.iterrows():
             out.append(f"{r['key']}: run error: {r.get('message', '')}")
     protocol = "timed_by" in t and bool((t.timed_by == "protocol").any())
-    out.append(
-        ("The leaderboard's, the speed table's and the peers' step times are the timing "
-         "protocol's (CPU time on one pinned CPU, Rankings and speed says how); the other "
-         "step times (the solving policies, the scenarios beyond the paper, the real-time "
-         "and Monte-Carlo runs, the precision sweep) are wall-clock inside the study, "
-         if protocol else "Timings are wall-clock ")
-        + f"on this machine ({cores} cores), {side_by_side(t)} in the "
-        f"study{' (one in the speed runs)' if speed_runs else ''}, with whatever else ran on "
-        "it: compare ratios within one report, not absolute values across reports."
-    )  # fmt: skip
+    out.append(_timings_text(t, cores, speed_runs, protocol, untimed or []))
     return out
+
+
+def _timings_text(t: pd.DataFrame, cores: str, speed_runs: bool, protocol: bool,
+                  untimed: list[str]) -> str:  # fmt: skip
+    """The limitation of the report's timings: which are the protocol's, which wall-clock
+    inside the study (only kinds of runs the report holds)."""
+    study = (f"on this machine ({cores} cores), {side_by_side(t)} in the "
+             f"study{' (one in the speed runs)' if speed_runs else ''}, with whatever else ran "
+             "on it")  # fmt: skip
+    across = ": compare ratios within one report, not absolute values across reports."
+    if not protocol:
+        return f"Timings are wall-clock {study}{across}"
+    text = ("The leaderboard's, the speed table's and the peers' step times are the timing "
+            "protocol's (CPU time on one pinned CPU, Rankings and speed says how)")  # fmt: skip
+    if not untimed:
+        return f"{text}, on this machine ({cores} cores){across}"
+    return (f"{text}; the other step times ({', '.join(untimed)}) are wall-clock inside the "
+            f"study, {study}{across}")  # fmt: skip
 
 
 POLICY_COLUMNS = [

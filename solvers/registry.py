@@ -77,8 +77,10 @@ class SolverSpec:
     several keywords at once, e.g. the barrier weight with a step tolerance to match).
     ``nonconformance`` declares, with the measured reason, that the solver is known not
     to conform ("": it conforms). ``failure_reason`` is the measured reason for the failed
-    solves its method explains, which the report prints where such failures occur ("":
-    none declared). ``counters`` maps a summary column to the per-step ``info`` key whose
+    solves its method explains on any scenario, which the report prints where such
+    failures occur ("": none declared); ``failure_reason_on`` the measured reasons that
+    hold for one scenario each (by its name), printed only where that scenario's runs
+    failed solves. ``counters`` maps a summary column to the per-step ``info`` key whose
     sum over a run the harness stores there (a count the solver reports, e.g. its stalled
     steps). ``plugin_source`` is set for plugins only (a digest of their file, part of a
     run's identity).
@@ -103,6 +105,7 @@ class SolverSpec:
     accuracy_sweep: tuple[float | dict[str, float], ...] = ()
     nonconformance: str = ""
     failure_reason: str = ""
+    failure_reason_on: dict[str, str] = field(default_factory=dict)
     counters: dict[str, str] = field(default_factory=dict)
     plugin_source: str = ""
 
@@ -161,19 +164,31 @@ class Declared(TypedDict, total=False):
     """A solver's entry of :data:`DECLARED_FAILURES` (the :class:`SolverSpec` fields)."""
 
     failure_reason: str
+    failure_reason_on: dict[str, str]
     nonconformance: str
+
+
+def _declaration_ok(entry: object) -> bool:
+    """Whether ``entry`` is a table of :class:`Declared`'s keys, each a string but
+    ``failure_reason_on``, a table of strings by scenario."""
+    if not isinstance(entry, dict) or set(entry) - set(Declared.__annotations__):
+        return False
+    on = entry.get("failure_reason_on", {})
+    texts = [v for k, v in entry.items() if k != "failure_reason_on"]
+    return (isinstance(on, dict) and all(isinstance(v, str) for v in on.values())
+            and all(isinstance(v, str) for v in texts))  # fmt: skip
 
 
 def read_declared_failures(path: Path) -> dict[str, Declared]:
     """The declarations of the file ``path`` by solver name, each checked: a table of
-    ``failure_reason`` and ``nonconformance`` strings (a ConfigError otherwise)."""
+    ``failure_reason`` and ``nonconformance`` strings and a ``failure_reason_on`` table of
+    strings by scenario (a ConfigError otherwise)."""
     doc = read_toml(path, "solvers", path.name)
-    keys = set(Declared.__annotations__)
     for name, entry in doc.items():
-        if not isinstance(entry, dict) or set(entry) - keys \
-                or not all(isinstance(v, str) for v in entry.values()):  # fmt: skip
-            raise ConfigError(f"solvers: {path.name}: [{name}] takes only "
-                              f"{' and '.join(sorted(keys))} strings")  # fmt: skip
+        if not _declaration_ok(entry):
+            raise ConfigError(f"solvers: {path.name}: [{name}] takes only failure_reason "
+                              "and nonconformance strings and a failure_reason_on table of "
+                              "strings by scenario")  # fmt: skip
     return doc
 
 
@@ -183,10 +198,13 @@ def _declared_failures() -> dict[str, Declared]:
 
 
 def declared(name: str) -> Declared:
-    """The ``failure_reason`` and ``nonconformance`` that :data:`DECLARED_FAILURES` holds
-    for solver ``name`` (empty: it declares neither)."""
+    """The ``failure_reason``, ``failure_reason_on`` and ``nonconformance`` that
+    :data:`DECLARED_FAILURES` holds for solver ``name`` (empty: it declares none)."""
     entry = _declared_failures().get(name, Declared())
-    return Declared(**entry)
+    out = Declared(**entry)
+    if "failure_reason_on" in out:
+        out["failure_reason_on"] = dict(out["failure_reason_on"])
+    return out
 
 
 def register(spec: SolverSpec) -> None:

@@ -93,7 +93,7 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
         "solver,conforms,declared,reason\nfast-ip,True,,\n"
     )
     unchecked = solver_answer(t, tmp_path)
-    assert "the fastest peer; it was not conformance-checked (make bench checks" in unchecked
+    assert "the fastest peer; it was not conformance-checked (`make bench-full` checks" in unchecked
     faster_rt = t.assign(solve_median_ms=t.solve_median_ms.where(t.solver_label != "one-step",
                                                                  0.1))  # fmt: skip
     last = solver_answer(faster_rt, tmp_path)
@@ -189,7 +189,8 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     brief = md[md.index("### The problem in brief") : md.index("### Rankings and speed")]
     assert "circle of radius 3 m" in brief and "3 s (30 steps of 0.1 s)" in brief
     assert (
-        "logistic 2" in brief and "vehicle coefficients m 139.2 (the Falcon's otherwise)" in brief
+        "logistic 2" in brief
+        and "a vehicle of the scenario's own coefficients (m 139.2; the Falcon's otherwise)" in brief
     )
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))

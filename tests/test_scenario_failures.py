@@ -25,7 +25,7 @@ STEPS = 20
 steps 2 and 3; the full 200 steps add none on any scenario)."""
 DECLARED = {("sqp-rti", "vehicle-supply"), ("sqp-rti", "vehicle-otter")}
 """(solver, scenario) whose failed solves the solver's registry entry explains (its
-``failure_reason`` names the scenario)."""
+``failure_reason_on`` holds the scenario's reason)."""
 
 
 def _cases() -> list[object]:
@@ -34,7 +34,7 @@ def _cases() -> list[object]:
         for solver in SOLVERS:
             marks = []
             if (solver, scenario) in DECLARED:
-                reason = REGISTRY[solver].failure_reason
+                reason = REGISTRY[solver].failure_reason_on[scenario]
                 marks.append(pytest.mark.xfail(strict=True, reason=reason))
             cases.append(pytest.param(solver, scenario, marks=marks, id=f"{solver}-{scenario}"))
     return cases
@@ -51,10 +51,10 @@ def test_no_failed_solve_on_a_named_scenario(solver_name: str, scenario_name: st
 
 
 def test_every_declared_exception_has_a_measured_reason() -> None:
-    """Each declared exception's solver states its measured reason, naming the scenario."""
+    """Each declared exception's solver states its measured reason for the scenario."""
     for solver, scenario in DECLARED:
         assert scenario in NAMED_SCENARIOS
-        assert scenario in REGISTRY[solver].failure_reason
+        assert REGISTRY[solver].failure_reason_on[scenario]
 
 
 def test_the_declared_failures_are_data_of_registered_solvers(tmp_path: Path) -> None:
@@ -67,7 +67,11 @@ def test_the_declared_failures_are_data_of_registered_solvers(tmp_path: Path) ->
             assert getattr(REGISTRY[name], key) == text and text
     for name in set(REGISTRY) - set(doc):
         assert REGISTRY[name].failure_reason == REGISTRY[name].nonconformance == ""
+        assert REGISTRY[name].failure_reason_on == {}
     bad = tmp_path / "bad.toml"
     bad.write_text('[pmp]\nreason = "typo of failure_reason"\n')
     with pytest.raises(ConfigError, match=r"\[pmp\] takes only failure_reason and nonconformance"):
+        read_declared_failures(bad)
+    bad.write_text('[pmp.failure_reason_on]\npaper = 3\n')
+    with pytest.raises(ConfigError, match=r"a failure_reason_on table of strings by scenario"):
         read_declared_failures(bad)

@@ -129,8 +129,10 @@ def test_a_third_pass_runs_only_while_the_passes_disagree(tmp_path: Path) -> Non
 
 
 def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> None:
-    """The leaderboard's medians are the protocol's (median over its passes), its note and
-    the timing section say how they were taken."""
+    """The leaderboard's median and worst run's p99 are the protocol's per-solver figures,
+    the same as the protocol's table (the median over passes of each pass's median over
+    the runs; of the worst run's p99), its note and the timing section say how they were
+    taken."""
     config, out = _study(tmp_path, "study")
     cases = set_up(timed_cases(load_suite_config(config)), out, STEPS)
     rows, conditions = run_timing(cases, passes=2, warmup=1)
@@ -140,9 +142,13 @@ def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> No
     text = md.read_text()
     assert "How the timings were taken: one process pinned to CPU" in text
     assert "step times from the timing protocol" in text
-    pmp = rows[rows.solver_label == "pmp"].groupby("key").median_ms.median().median()
-    line = next(r for r in text.splitlines() if r.startswith("| pmp |"))
-    assert f"| {pmp:.3f} |" in line
+    mine = rows[rows.solver_label == "pmp"]
+    median = mine.groupby("pass").median_ms.median().median()
+    p99 = mine.groupby("pass").p99_ms.max().median()
+    lines = [r for r in text.splitlines() if r.startswith("| pmp |")]
+    board, protocol = lines[0], lines[1]  # the leaderboard's row, the protocol table's
+    assert f"| {median:.3f} | {p99:.3f} |" in board
+    assert protocol.startswith(f"| pmp | {median:.3f}") and f"| {p99:.3f} |" in protocol
 
 
 @contextmanager

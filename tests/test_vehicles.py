@@ -194,7 +194,7 @@ def test_the_falcon_as_a_matrix_vehicle_has_the_same_closed_loop(tmp_path: Path)
 
 def test_the_report_names_a_matrix_vehicle() -> None:
     text = _vehicle_text(NAMED_SCENARIOS["vehicle-supply"]())
-    assert text == "; a matrix vehicle (matrix model, inputs X/X_max, Y/Y_max, N/N_max)"
+    assert text == "; the vehicle: the named vehicle supply (offshore supply vessel, 3 inputs)"
 
 
 OTTER_TABLE: dict[str, Any] = {

@@ -42,7 +42,9 @@ class PolicyKind:
     built from them and whether it decides the instant itself (``solving``).
 
     ``shown`` are the options every label carries; an optional option not in it appears in
-    a label only when it differs from its default."""
+    a label only when it differs from its default. ``gloss`` says what the policy is in
+    one line, in the form of its label with a letter for each option's value (the report
+    prints it beside the weightings it names)."""
 
     name: str
     build: Callable[[Mapping[str, float]], Policy]
@@ -50,6 +52,7 @@ class PolicyKind:
     defaults: Mapping[str, float] = field(default_factory=dict)
     shown: tuple[str, ...] = ()
     solving: bool = False
+    gloss: str = ""
 
     @property
     def takes(self) -> tuple[str, ...]:
@@ -86,13 +89,21 @@ POLICIES: dict[str, PolicyKind] = {
     p.name: p
     for p in (
         PolicyKind("fixed", lambda o: FixedWeight(o["alpha"]), required=("alpha",),
-                   shown=("alpha",)),
+                   shown=("alpha",), gloss="fixed A: the weight alpha = A on J1 at every step"),
         PolicyKind("logistic", lambda o: LogisticWeight(o["beta"]), required=("beta",),
-                   shown=("beta",)),
+                   shown=("beta",),
+                   gloss="logistic B: the paper's alpha = 1 / (1 + exp(-B Er)) of the path "
+                         "error Er, near 1 far from the path"),
         PolicyKind("stabilizing", _stabilizing, required=("beta",), defaults={"slack": 0.0},
-                   shown=("beta",), solving=True),
+                   shown=("beta",), solving=True,
+                   gloss="stabilizing B slack S: the alpha closest to logistic B's whose "
+                         "optimal value stays below the previous weight's cost of the "
+                         "shifted previous plan (eq. 22), that bound relaxed by the share S "
+                         "(0 where the label shows no slack)"),
         PolicyKind("lexicographic", lambda o: LexicographicWeight(eps_rel=o["eps"]),
-                   defaults={"eps": 0.05}, shown=("eps",), solving=True),
+                   defaults={"eps": 0.05}, shown=("eps",), solving=True,
+                   gloss="lexicographic E: J1 minimised first, then J2 with J1 held within "
+                         "the share E above its minimum"),
     )
 }  # fmt: skip
 """Every weight policy by name, in the order the command line and the report list them."""

@@ -11,6 +11,7 @@ import pandas as pd
 from benchmarks.studies.horizon import HORIZON_CSV, horizon_lines, loglog_slope
 from reports.common import fmt, table
 from reports.sections import Section
+from solvers.plugins import is_plugin
 
 
 def _steps(study: pd.DataFrame) -> str:
@@ -120,7 +121,8 @@ def horizon_levels_table(root: Path) -> dict[str, Any] | None:
     rows = []
     for solver, g in study.groupby("solver"):
         by_n = {int(row.N): _level_cell(row, best[row.N]) for _, row in g.iterrows()}
-        role = "peer" if bool(g.solver_peer.iloc[0]) else "ours"
+        name = str(g.solver_name.iloc[0]) if "solver_name" in g else str(solver)
+        role = "peer" if bool(g.solver_peer.iloc[0]) else "plugin" if is_plugin(name) else "ours"
         kind = "real-time" if bool(g.solver_realtime.iloc[0]) else "converged"
         rows.append([solver, role, kind, *(by_n.get(int(n), "-") for n in Ns)])
     rows.sort(key=lambda r: (r[2], r[1], r[0]))
