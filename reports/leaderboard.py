@@ -14,6 +14,7 @@ import pandas as pd
 
 from benchmarks.policies.kinds import PLAIN_POLICIES
 from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.timing import AGREEMENT as AGREEMENT_OF_PASSES
 from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
 from reports.common import (
     common_runs,
@@ -23,7 +24,6 @@ from reports.common import (
     scenario_order,
     table,
 )
-from benchmarks.studies.timing import AGREEMENT as AGREEMENT_OF_PASSES
 from reports.sections.timing import (
     BUSY_LOAD,
     UNSTABLE_SPREAD,
@@ -185,9 +185,13 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         "the path: that is the path RMS column; the solvers at the floor are tied: their closed "
         f"loops are the reference's to that precision; below {AGREEMENT:.0e} a solver's "
         "closed loops count as matching the reference's, the opening answer's criterion; "
-        + ("the certified set's cost gaps under Solver checks tell their open-loop accuracy "
-           "apart); " if verdicts else "the conformance study's cost gaps on a certified "
-           "open-loop set tell their open-loop accuracy apart: `make bench-full` runs it); ")
+        + (
+            "the certified set's cost gaps under Solver checks tell their open-loop accuracy "
+            "apart); "
+            if verdicts
+            else "the conformance study's cost gaps on a certified "
+            "open-loop set tell their open-loop accuracy apart: `make bench-full` runs it); "
+        )
         + (
             "conformance: the verdict on the certified open-loop set and two closed loops, "
             "with the contract the solver declares and was judged by, in brackets (Solver "
@@ -207,16 +211,24 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
         + _timed_by_text(points)
         + "x fastest peer: the step time over that of "
         + _yardstick_text(peer, points)
-        + (" (where the timing protocol timed the runs, the median of its per-pass ratios, "
-           "each pass's solvers timed side by side, so not always the ratio of the medians "
-           "shown)" if protocol else "")
+        + (
+            " (where the timing protocol timed the runs, the median of its per-pass ratios, "
+            "each pass's solvers timed side by side, so not always the ratio of the medians "
+            "shown)"
+            if protocol
+            else ""
+        )
         + "; core: the solver's own clock for the solve where it reports one (its C code's "
         "timer, or CasADi's around the plugin), the rest of the step being the call from "
         "Python (-: not reported; x fastest peer: against that peer's core). The solvers' "
         "own clocks are wall clocks"
-        + ("; where the protocol timed the runs the median is CPU time, so on a busy "
-           "machine, where a process also waits for the CPU, a core can read above the "
-           "median (the timing section gives both clocks of every solver)" if protocol else "")
+        + (
+            "; where the protocol timed the runs the median is CPU time, so on a busy "
+            "machine, where a process also waits for the CPU, a core can read above the "
+            "median (the timing section gives both clocks of every solver)"
+            if protocol
+            else ""
+        )
         + "; path RMS after convergence and speed RMS over the second half, medians "
         "over the runs; failed solves: summed"
     )

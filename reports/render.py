@@ -331,8 +331,9 @@ def report_context(root: Path) -> dict[str, Any]:
         ]
         context["more_figures"] = more.result()
     context["limitations"] = (
-        limitations(t, speed_runs=(root / SPEED_DIR).is_dir(),
-                    untimed=untimed_runs(t, mc, timing[1]))
+        limitations(
+            t, speed_runs=(root / SPEED_DIR).is_dir(), untimed=untimed_runs(t, mc, timing[1])
+        )
         + realtime_limitations(*timing)
         + study_limitations(horizon_table(root), context["stages"])
         + stopped_limitations(prepared)

@@ -13,8 +13,8 @@ import pandas as pd
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.scores import input_labels
 from benchmarks.policies.kinds import POLICIES
-from formulations.scenario import Scenario
 from formulations.named_vehicles import NAMED_VEHICLES
+from formulations.scenario import Scenario
 from formulations.vehicle import Vehicle, VehicleParams, n_inputs
 from formulations.vehicle_identity import CUSTOM, vehicle_name
 from reports.common import (

@@ -169,9 +169,10 @@ def untimed_runs(t: pd.DataFrame, mc: pd.DataFrame, held: pd.DataFrame) -> list[
     take (they keep the study's own wall-clock figures): the solving policies, the
     scenarios beyond the paper, the real-time study's runs in deadline mode ``held``, the
     Monte-Carlo runs ``mc``; only those the report holds."""
+    beyond = bool((~t.scenario.isin(PAPER_SCENARIOS)).any())
     kinds = [("the solving policies", bool(t.policy.isin(SOLVING_POLICIES).any())),
-             ("the scenarios beyond the paper", bool((~t.scenario.isin(PAPER_SCENARIOS)).any())),
-             ("the real-time runs", not held.empty), ("the Monte-Carlo runs", not mc.empty)]  # fmt: skip
+             ("the scenarios beyond the paper", beyond), ("the real-time runs", not held.empty),
+             ("the Monte-Carlo runs", not mc.empty)]  # fmt: skip
     return [name for name, present in kinds if present]
 
 

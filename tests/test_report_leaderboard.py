@@ -188,10 +188,8 @@ def test_the_description_follows_the_study_that_ran(tmp_path: Path) -> None:
     md = _ring_study_report(tmp_path, "[vehicle]\nm = 139.2\n", [], steps=30, beta=2.0)
     brief = md[md.index("### The problem in brief") : md.index("### Rankings and speed")]
     assert "circle of radius 3 m" in brief and "3 s (30 steps of 0.1 s)" in brief
-    assert (
-        "logistic 2" in brief
-        and "a vehicle of the scenario's own coefficients (m 139.2; the Falcon's otherwise)" in brief
-    )
+    own = "a vehicle of the scenario's own coefficients (m 139.2; the Falcon's otherwise)"
+    assert "logistic 2" in brief and own in brief
     assert "sinusoid" not in brief and "20 s" not in brief and "beta = 0.1" not in brief
     lead = next(line for line in md.splitlines() if line.startswith("2 solvers"))
     assert "2 solvers" in lead and "runs of 3 s (30 steps of 0.1 s), horizon N = 10" in lead

@@ -72,6 +72,6 @@ def test_the_declared_failures_are_data_of_registered_solvers(tmp_path: Path) ->
     bad.write_text('[pmp]\nreason = "typo of failure_reason"\n')
     with pytest.raises(ConfigError, match=r"\[pmp\] takes only failure_reason and nonconformance"):
         read_declared_failures(bad)
-    bad.write_text('[pmp.failure_reason_on]\npaper = 3\n')
+    bad.write_text("[pmp.failure_reason_on]\npaper = 3\n")
     with pytest.raises(ConfigError, match=r"a failure_reason_on table of strings by scenario"):
         read_declared_failures(bad)

@@ -1,0 +1,223 @@
+"""The report's first screen says nothing that misleads: one step-time figure per solver
+(the timing protocol's) wherever a section shows it, one p99, a tie named as a tie, the
+weightings that ran for only some solvers, a title for what is measured, references only
+to what the report holds, the weightings' labels glossed, plugins shown as plugins, and
+each scenario's own vehicle."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmarks.harness.suite import run_suite
+from benchmarks.harness.suite_config import load_suite_config
+from benchmarks.policies.kinds import POLICIES
+from formulations.scenario import load_scenario, scenario_from_mapping
+from reports.analysis import leaderboard_points
+from reports.common import prepare
+from reports.leaderboard import leaderboard, solver_answer
+from reports.realtime import realtime_limitations
+from reports.render import TITLE, render_report
+from reports.sections.timing import apply_protocol, protocol_table
+from reports.speed_tables import peer_findings, peer_table
+from reports.study_description import (
+    describe_vehicle,
+    problem_brief,
+    weighting_glosses,
+    what_was_compared,
+)
+from reports.tables import limitations, untimed_runs
+from tests.test_plugins_newcomer import plugin
+
+# (label, solver as given, peer, reference, family): the reference, a peer, two of ours
+SOLVERS = [("slow-ip", "slow-ip", True, True, "interior-point"),
+           ("fast-ip", "fast-ip", True, False, "interior-point"),
+           ("pontryagin", "pontryagin", False, False, "barrier-pmp"),
+           ("wrapper", "mine.py:Wrapper", False, False, "barrier-pmp")]  # fmt: skip
+CASES = [("fixed", 0.5, math.nan), ("logistic", math.nan, 1.0), ("logistic", math.nan, 10.0)]
+# per solver and case, the step times (ms) of the protocol's two passes
+PASSES = {"slow-ip": [(3.0, 3.2), (3.1, 3.3), (3.4, 3.0)],
+          "fast-ip": [(0.0, 2.0), (1.0, 1.0), (1.2, 1.2)],
+          "pontryagin": [(0.40, 0.44), (0.42, 0.40), (0.41, 0.43)],
+          "wrapper": [(0.41, 0.45), (0.43, 0.41), (0.42, 0.44)]}  # fmt: skip
+
+
+def study(root: Path, passes: dict[str, list[tuple[float, float]]] | None = None
+          ) -> pd.DataFrame:  # fmt: skip
+    """Three paper cases per solver, every closed loop the reference's (path RMS 10 mm),
+    the study's own step times 1 ms, and the protocol's two passes in ``root``
+    (``passes``, default :data:`PASSES`; each run's p99 twice its median, its max three
+    times)."""
+    passes = passes or PASSES
+    rows, timed = [], []
+    for label, solver, peer, ref, family in SOLVERS:
+        for k, (policy, alpha, beta) in enumerate(CASES):
+            key = f"{label}/{policy}({alpha if policy == 'fixed' else beta})/paper"
+            rows.append({"key": key, "hash": f"h{len(rows)}", "solver": solver,
+                         "solver_label": label, "scenario": "paper", "policy": policy,
+                         "alpha": alpha, "beta": beta, "status": "ok", "path_rms_m": 0.010,
+                         "solve_median_ms": 1.0, "iterations_median": 3, "solver_peer": peer,
+                         "solver_reference": ref, "solver_family": family,
+                         "solver_realtime": False})  # fmt: skip
+            for n, ms in enumerate(passes[label][k]):
+                timed.append({"solver_label": label, "key": key, "hash": f"h{len(rows) - 1}",
+                              "pass": n, "median_ms": ms, "wall_median_ms": ms,
+                              "p99_ms": 2 * ms, "max_ms": 3 * ms, "wall_max_ms": 3 * ms,
+                              "first_ms": 4 * ms, "core_median_ms": ms / 2,
+                              "replay_equal": True})  # fmt: skip
+    t = pd.DataFrame(rows)
+    t = t.assign(path_max_m=t.path_rms_m, effort=1.0, speed_rms=0.2, speed_mean=0.8,
+                 failures=0, solve_p99_ms=2.0, solve_max_ms=3.0, success=True, steps=200,
+                 speed_target_ms=10.0)  # fmt: skip
+    pd.DataFrame(timed).to_csv(root / "timing.csv", index=False)
+    (root / "timing_conditions.json").write_text('{"passes": 2, "cases": 3, "steps": 60}')
+    return apply_protocol(prepare(t), root)
+
+
+def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
+    """fast-ip's passes give a median over passes of the pass medians of 1.1 ms, where the
+    median over its runs of each run's median over passes is 1.0 ms: the leaderboard, the
+    answers, the headline's points, the peers' table and the protocol's table all read
+    1.1 ms; its worst run's p99, the median over passes of the worst run's, 3.2 ms (the
+    largest of the runs' medians over passes would be 2.4 ms)."""
+    t = study(tmp_path)
+    board = leaderboard(t, tmp_path)
+    assert board is not None
+    row = next(r for r in board["rows"] if r[0] == "fast-ip")
+    col = board["header"].index("median (ms)")
+    assert row[col] == "1.100" and board["header"][col + 1] == "worst run's p99 (ms)"
+    assert row[col + 1] == "3.200" and row[col + 2] == "6.00"
+    assert "each solver's one figure, the same in every section" in board["note"]
+    assert {p["label"]: p["median_ms"] for p in leaderboard_points(t)}["fast-ip"] == 1.1
+    protocol = protocol_table(tmp_path, "fast-ip")
+    assert protocol is not None
+    mine = next(r for r in protocol["rows"] if r[0] == "fast-ip")
+    assert mine[1].startswith("1.100") and mine[6] == "3.200"
+    peers = peer_table(t)
+    assert peers is not None and next(r for r in peers["rows"] if r[0] == "fast-ip")[3] == "1.100"
+    assert "the timing protocol's, the same figure as the leaderboard's" in peers["title"]
+    assert "fast-ip, the fastest peer (1.100 ms" in solver_answer(t, tmp_path)
+
+
+def test_candidates_within_the_protocols_resolution_are_named_as_tied(tmp_path: Path) -> None:
+    """The plugin wrapping pontryagin times within 5 % of it pass by pass: the answer names
+    both as tied, the plugin as a plugin; 20 % slower, pontryagin is the pick."""
+    t = study(tmp_path)
+    text = solver_answer(t, tmp_path)
+    assert text.startswith("A tie: pontryagin 0.420 ms, wrapper (a plugin) 0.430 ms a step, "
+                           "within 5% of each other")  # fmt: skip
+    slower_passes = {**PASSES, "wrapper": [(0.5, 0.53), (0.5, 0.5), (0.51, 0.52)]}
+    slower = solver_answer(study(tmp_path, slower_passes), tmp_path)
+    assert slower.startswith("pontryagin: its closed loops match") and "tie" not in slower
+
+
+def test_a_plugin_shows_as_a_plugin_never_as_ours(tmp_path: Path) -> None:
+    t = study(tmp_path)
+    board = leaderboard(t, tmp_path)
+    assert board is not None
+    roles = {r[0]: r[1] for r in board["rows"]}
+    assert roles == {"slow-ip": "reference", "fast-ip": "peer", "pontryagin": "ours",
+                     "wrapper": "plugin"}  # fmt: skip
+    peers = peer_table(t)
+    assert peers is not None and {r[0]: r[1] for r in peers["rows"]}["wrapper"] == "plugin"
+    assert "of the suite's own solvers 1 of 1 are faster" in peer_findings(t)[0]
+
+
+def test_the_description_says_which_weightings_ran_for_which_solvers(tmp_path: Path) -> None:
+    t = study(tmp_path)
+    lexi = t[(t.solver_label == "slow-ip") & (t.policy == "fixed")].assign(
+        policy="lexicographic", alpha=math.nan, eps=0.05, key="slow-ip/lexi/paper"
+    )
+    runs = prepare(pd.concat([t, lexi], ignore_index=True))
+    text = what_was_compared(runs, runs.iloc[0:0], {"paper": load_scenario("paper")})
+    assert ("13 nominal runs (the weightings: fixed 0.5, logistic 1, logistic 10 for every "
+            "solver: 12 runs; lexicographic 0.05 for slow-ip (interior-point) only, weight "
+            "policies that decide each instant by several solves, run for fewer solvers: "
+            "1 run)") in text  # fmt: skip
+    assert "the weightings:" not in what_was_compared(
+        t, t.iloc[0:0], {"paper": load_scenario("paper")}
+    )
+
+
+def test_the_weightings_labels_are_glossed_from_the_policies_declarations() -> None:
+    for name, kind in POLICIES.items():
+        assert kind.gloss.startswith(f"{name} ")
+    t = pd.DataFrame({"policy": ["fixed", "lexicographic"]})
+    gloss = weighting_glosses(t)
+    assert POLICIES["fixed"].gloss in gloss and POLICIES["lexicographic"].gloss in gloss
+    assert "logistic B" not in gloss
+
+
+def test_each_scenario_is_described_with_its_own_vehicle() -> None:
+    """A user's two-thruster matrix craft is not the Falcon; a named vehicle is named."""
+    craft = {"base": "otter", "B": [[1, 1], [0, 0], [0.4, -0.4]], "inputs": ["T_1", "T_2"],
+             "units": ["N", "N"]}  # fmt: skip
+    mine = scenario_from_mapping({"base": "vehicle-otter", "name": "craft", "vehicle": craft})
+    assert describe_vehicle(mine.vehicle) == ("a matrix-model vehicle with 2 inputs (T_1, T_2), "
+                                              "the scenario's own")  # fmt: skip
+    runs = prepare(pd.DataFrame({"scenario": ["craft"], "steps": [10], "policy": ["fixed"],
+                                 "alpha": [0.5], "beta": [math.nan], "status": ["ok"],
+                                 "path_rms_m": [0.01],
+                                 "path_max_m": [0.01], "effort": [1.0]}))  # fmt: skip
+    brief = " ".join(problem_brief(runs, {"craft": mine}))
+    assert "a matrix-model vehicle with 2 inputs" in brief and "Falcon" not in brief
+    assert describe_vehicle(load_scenario("paper").vehicle).startswith(
+        "the named vehicle falcon (Saab SeaEye Falcon ROV"
+    )
+
+
+def test_a_failure_reason_is_given_only_for_runs_the_report_holds() -> None:
+    """casadi-sqp's measured reason is of vehicle-supply (the vehicles study): a report
+    whose failed solves are on paper-ff does not cite it."""
+    runs = pd.DataFrame({"solver": ["casadi-sqp"], "solver_label": ["casadi-sqp"],
+                         "scenario": ["paper-ff"], "failures": [7]})  # fmt: skip
+    assert realtime_limitations(runs, runs.iloc[0:0]) == []
+    supply = runs.assign(scenario="vehicle-supply")
+    (line,) = realtime_limitations(supply, supply.iloc[0:0])
+    assert line.startswith("casadi-sqp: 7 failed solves; measured reason: on vehicle-supply: ")
+
+
+def test_the_timings_limitation_names_only_runs_the_report_holds(tmp_path: Path) -> None:
+    t = study(tmp_path)
+    assert untimed_runs(t, t.iloc[0:0], t.iloc[0:0]) == []
+    text = limitations(t, untimed=[])[-1]
+    assert "Monte-Carlo" not in text and "precision" not in text and "real-time" not in text
+    lexi = t.iloc[:1].assign(policy="lexicographic")
+    assert untimed_runs(pd.concat([t, lexi]), t.iloc[0:0], t.iloc[0:0]) == ["the solving policies"]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """The report of a real suite: ipopt, pmp and a plugin wrapping pmp on paper, fixed and
+    logistic weights, the lexicographic policy for ipopt only (5 steps)."""
+    root = tmp_path_factory.mktemp("first-screen")
+    target = plugin(root, "my-pmp")
+    config = root / "c.toml"
+    config.write_text(f'solvers = ["ipopt", "pmp", "{target}"]\nscenarios = ["paper"]\n'
+                      'steps = 5\npolicies = [{ kind = "fixed", alpha = 0.5 }, '
+                      '{ kind = "logistic", beta = 1.0 }, '
+                      '{ kind = "lexicographic", eps = 0.05, solvers = ["ipopt"] }]\n')  # fmt: skip
+    out = root / "out"
+    run_suite(list(load_suite_config(config).cases), out, workers=1)
+    return render_report(out)[0].read_text()
+
+
+def test_the_rendered_first_screen(report: str) -> None:
+    """The title says agreement, not accuracy; the plugin is a plugin; the weightings that
+    ran for one solver are said; the first screen glosses the labels it names; nothing
+    points to a section or study the report does not hold."""
+    assert report.startswith(f"# {TITLE}\n") and "optimum" not in TITLE
+    assert "reference solver's closed loop" in TITLE
+    assert next(r for r in report.splitlines() if r.startswith("| my-pmp |")).startswith(
+        "| my-pmp | plugin |"
+    )
+    first = report[: report.index("## Leaderboard")]
+    assert "lexicographic 0.05 for ipopt (interior-point) only" in first
+    assert POLICIES["lexicographic"].gloss in first and POLICIES["fixed"].gloss in first
+    assert "Solver checks" not in report and "vehicles study" not in report
+    assert "Weight policies and the Pareto front" not in report
+    assert "### Weight policies\n" in report
+    assert "Monte-Carlo runs" not in report and "the precision sweep" not in report
