@@ -87,8 +87,20 @@ def protocol_figures(g: pd.DataFrame) -> dict[str, float] | None:
     if not bool((g.protocol_runs.astype(float) == runs).all()):
         return None
     first = g.iloc[0]
-    return {k: float(first[f"protocol_{k}_ms"]) for k in ("median", "lo", "hi", "p99", "max",
-                                                            "core")}  # fmt: skip
+    found = {k: float(first[f"protocol_{k}_ms"]) for k in ("median", "lo", "hi", "p99", "max",
+                                                             "core")}  # fmt: skip
+    found["vs_peer"] = float(first.get("protocol_vs_peer", math.nan))
+    return found
+
+
+def peer_ratio(g: pd.DataFrame, peer: tuple[str, float] | None) -> float:
+    """The runs ``g``'s step time over the fastest peer's ``peer``: the timing protocol's
+    median of per-pass ratios where it timed exactly these runs, else the ratio of the
+    medians."""
+    found = protocol_figures(g)
+    if found is not None and math.isfinite(found["vs_peer"]):
+        return found["vs_peer"]
+    return median_step_ms(g) / peer[1] if peer else math.nan
 
 
 def median_text(t: pd.DataFrame) -> str:
@@ -216,7 +228,7 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
             "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
             "success": _success_rate(g), "median_ms": median,
             "p99_ms": worst_ms(g, "solve_p99_ms"), "max_ms": worst_ms(g, "solve_max_ms"),
-            "vs_peer": ratios.get(str(label), median / peer[1] if peer else math.nan),
+            "vs_peer": ratios.get(str(label), peer_ratio(g, peer)),
             "core_ms": core_ms(g), "core_vs_peer": core_ms(g) / peer_core,
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),

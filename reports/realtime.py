@@ -132,7 +132,8 @@ def worst_case_table(runs: pd.DataFrame, deadline: bool) -> dict[str, Any] | Non
                      f"runs), against the {PERIOD_MS:.0f} ms sampling period; timed inside "
                      "the study's own runs, side by side with others: worst cases include "
                      "the machine's preemptions",
-            "header": ["solver", "runs", *scenarios, "worst first solve (ms)",
+            "header": ["solver", "runs", *(f"{s}: the study's p99 / max (ms)" for s in scenarios),
+                       "worst first solve (ms)",
                        "missed deadlines" if deadline else "steps over 100 ms", "verdict"],
             "rows": rows}  # fmt: skip
 

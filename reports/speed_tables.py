@@ -13,7 +13,7 @@ import pandas as pd
 from benchmarks.harness.store import RESULTS_CSV, load_results
 from benchmarks.studies.export_c import EXPORT_DIR, EXPORT_TIMING_JSON
 from reports import solver_checks
-from reports.analysis import core_ms, fastest_peer, median_step_ms, median_text
+from reports.analysis import core_ms, fastest_peer, median_step_ms, median_text, peer_ratio
 from reports.common import (
     common_runs,
     fmt,
@@ -44,7 +44,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
         median = median_step_ms(g)
         core = core_ms(g)
         rows.append([str(label), "peer" if is_peer(g) else role(g), str(len(g)),
-                     fmt(median, "{:.3f}"), fmt(median / best[1], "{:.2f}"),
+                     fmt(median, "{:.3f}"), fmt(peer_ratio(g, best), "{:.2f}"),
                      fmt(core, "{:.3f}"), fmt(core / best_core, "{:.2f}"),
                      fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),
                      fmt(float(g.speed_mean.median()), "{:.3f}"),
@@ -53,7 +53,8 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
     title = (
         f"Peers and the suite's own solvers on the same runs ({paper_scenarios_text(plain)}, "
         f"fixed and logistic weights): {median_text(t)}, "
-        f"and its multiple of the fastest peer's ({best[0]}); core: the same on the "
+        f"and its multiple of the fastest peer's ({best[0]}; the leaderboard's, the median of "
+        "the per-pass ratios where the protocol timed the runs); core: the same on the "
         "solver's own clock where it reports one (the step less the call from Python)"
     )
     header = [
@@ -125,7 +126,7 @@ def speed_target_table(t: pd.DataFrame, conditions: str | None = None,
             continue
         median = median_step_ms(g)
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
-        ratio = fmt(median / best[1], "{:.2f}") if best else "-"
+        ratio = fmt(peer_ratio(g, best), "{:.2f}") if best else "-"
         row = [
             str(label),
             str(len(g)),

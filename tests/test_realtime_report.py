@@ -33,7 +33,12 @@ def _rows() -> pd.DataFrame:
 def test_the_worst_case_table_includes_the_cold_first_solve_and_gives_a_verdict() -> None:
     table = worst_case_table(_rows(), deadline=False)
     assert table is not None
-    assert table["header"][:4] == ["solver", "runs", "line", "paper"]
+    assert table["header"][:4] == [
+        "solver",
+        "runs",
+        "line: the study's p99 / max (ms)",
+        "paper: the study's p99 / max (ms)",
+    ]
     rows = {r[0]: r for r in table["rows"]}
     assert set(rows) == {"pmp", "pmp (lexicographic)", "sqp"}  # a solving policy apart
     assert rows["pmp"][-1] == "real-time"

@@ -22,7 +22,7 @@ from reports.leaderboard import leaderboard, solver_answer
 from reports.realtime import realtime_limitations
 from reports.render import TITLE, render_report
 from reports.sections.timing import apply_protocol, protocol_table
-from reports.speed_tables import peer_findings, peer_table
+from reports.speed_tables import peer_findings, peer_table, speed_target_table
 from reports.study_description import (
     describe_vehicle,
     problem_brief,
@@ -40,7 +40,7 @@ SOLVERS = [("slow-ip", "slow-ip", True, True, "interior-point"),
 CASES = [("fixed", 0.5, math.nan), ("logistic", math.nan, 1.0), ("logistic", math.nan, 10.0)]
 # per solver and case, the step times (ms) of the protocol's two passes
 PASSES = {"slow-ip": [(3.0, 3.2), (3.1, 3.3), (3.4, 3.0)],
-          "fast-ip": [(0.0, 2.0), (1.0, 1.0), (1.2, 1.2)],
+          "fast-ip": [(0.0, 3.0), (1.0, 2.0), (1.2, 2.2)],
           "pontryagin": [(0.40, 0.44), (0.42, 0.40), (0.41, 0.43)],
           "wrapper": [(0.41, 0.45), (0.43, 0.41), (0.42, 0.44)]}  # fmt: skip
 
@@ -78,28 +78,38 @@ def study(root: Path, passes: dict[str, list[tuple[float, float]]] | None = None
 
 
 def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
-    """fast-ip's passes give a median over passes of the pass medians of 1.1 ms, where the
-    median over its runs of each run's median over passes is 1.0 ms: the leaderboard, the
-    answers, the headline's points, the peers' table and the protocol's table all read
-    1.1 ms; its worst run's p99, the median over passes of the worst run's, 3.2 ms (the
-    largest of the runs' medians over passes would be 2.4 ms)."""
+    """fast-ip's passes give a median over passes of the pass medians of 1.6 ms, where the
+    median over its runs of each run's median over passes is 1.5 ms: the leaderboard, the
+    answers, the headline's points, the peers' and the speed targets' tables and the
+    protocol's table all read 1.6 ms; its worst run's p99, the median over passes of the
+    worst run's, 4.2 ms (the largest of the runs' medians over passes would be 3.4 ms);
+    pontryagin's ratio to it, the median of the per-pass ratios, 0.30 everywhere (the
+    ratio of the medians would be 0.26)."""
     t = study(tmp_path)
     board = leaderboard(t, tmp_path)
     assert board is not None
     row = next(r for r in board["rows"] if r[0] == "fast-ip")
     col = board["header"].index("median (ms)")
-    assert row[col] == "1.100" and board["header"][col + 1] == "worst run's p99 (ms)"
-    assert row[col + 1] == "3.200" and row[col + 2] == "6.00"
+    assert row[col] == "1.600" and board["header"][col + 1] == "worst run's p99 (ms)"
+    assert row[col + 1] == "4.200" and row[col + 2] == "9.00"
     assert "each solver's one figure, the same in every section" in board["note"]
-    assert {p["label"]: p["median_ms"] for p in leaderboard_points(t)}["fast-ip"] == 1.1
+    assert {p["label"]: p["median_ms"] for p in leaderboard_points(t)}["fast-ip"] == 1.6
     protocol = protocol_table(tmp_path, "fast-ip")
     assert protocol is not None
     mine = next(r for r in protocol["rows"] if r[0] == "fast-ip")
-    assert mine[1].startswith("1.100") and mine[6] == "3.200"
+    assert mine[1].startswith("1.600") and mine[6] == "4.200"
     peers = peer_table(t)
-    assert peers is not None and next(r for r in peers["rows"] if r[0] == "fast-ip")[3] == "1.100"
+    assert peers is not None and next(r for r in peers["rows"] if r[0] == "fast-ip")[3] == "1.600"
     assert "the timing protocol's, the same figure as the leaderboard's" in peers["title"]
-    assert "fast-ip, the fastest peer (1.100 ms" in solver_answer(t, tmp_path)
+    assert "fast-ip, the fastest peer (1.600 ms" in solver_answer(t, tmp_path)
+    # the ratio to the fastest peer: the protocol's median of per-pass ratios everywhere
+    assert row[board["header"].index("x fastest peer")] == "1.00"
+    targets = speed_target_table(t)
+    assert targets is not None
+    mine = {"leaderboard": next(r for r in board["rows"] if r[0] == "pontryagin")[col + 3],
+            "targets": next(r for r in targets["rows"] if r[0] == "pontryagin")[-1],
+            "peers": next(r for r in peers["rows"] if r[0] == "pontryagin")[4]}  # fmt: skip
+    assert mine == {"leaderboard": "0.30", "targets": "0.30", "peers": "0.30"}
 
 
 def test_candidates_within_the_protocols_resolution_are_named_as_tied(tmp_path: Path) -> None:
@@ -221,3 +231,4 @@ def test_the_rendered_first_screen(report: str) -> None:
     assert "Weight policies and the Pareto front" not in report
     assert "### Weight policies\n" in report
     assert "Monte-Carlo runs" not in report and "the precision sweep" not in report
+    assert "### Real time: the study's own steps against the sampling period" in report

@@ -77,8 +77,10 @@ SOLVER_FIGURES = {"protocol_median_ms": "median_ms", "protocol_lo_ms": "median_l
 
 def _with_solver_figures(out: pd.DataFrame, rows: pd.DataFrame, timed: Any) -> pd.DataFrame:
     """``out`` with each timed run carrying its solver's per-solver protocol figures
-    (:data:`SOLVER_FIGURES`) and ``protocol_runs``, the number of runs they cover (a set of
-    runs is described by them only when it is exactly those runs)."""
+    (:data:`SOLVER_FIGURES`), ``protocol_runs``, the number of runs they cover (a set of
+    runs is described by them only when it is exactly those runs), and
+    ``protocol_vs_peer``, its ratio to the fastest peer's (the median of the per-pass
+    ratios)."""
     summary = summarise(rows, None).set_index("solver_label")
     counts = rows.groupby("solver_label").key.nunique()
     labels = out.loc[timed, "solver_label"].astype(str)
@@ -87,6 +89,12 @@ def _with_solver_figures(out: pd.DataFrame, rows: pd.DataFrame, timed: Any) -> p
         out.loc[timed, column] = labels.map(summary[figure]).to_numpy(float)
     out["protocol_runs"] = math.nan
     out.loc[timed, "protocol_runs"] = labels.map(counts).to_numpy(float)
+    from reports.analysis import yardstick  # the yardstick reads the figures just stamped
+
+    peer = yardstick(out)
+    ratios = summarise(rows, peer).set_index("solver_label").vs_yardstick
+    out["protocol_vs_peer"] = math.nan
+    out.loc[timed, "protocol_vs_peer"] = labels.map(ratios).to_numpy(float)
     return out
 
 
