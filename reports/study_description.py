@@ -182,7 +182,8 @@ def what_was_compared(t: pd.DataFrame, mc: pd.DataFrame, scenarios: dict[str, Sc
                if paper else ("Scenarios " if len(others) > 1 else "Scenario "))
             + (f" and {len(others)} beyond the paper ({', '.join(others)})" if others and paper
                else (", ".join(others) if others else ""))
-            + f"; weightings {', '.join(weightings)}; runs of {_durations(t, scenarios)}, "
+            + ("" if coverage else f"; weightings {', '.join(weightings)}")
+            + f"; runs of {_durations(t, scenarios)}, "
             f"horizon N = {_horizons(t, scenarios)}.")  # fmt: skip
     return text
 
