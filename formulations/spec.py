@@ -102,7 +102,10 @@ class InputBounds:
 
     def __post_init__(self) -> None:
         lower = vector("bounds.lower", list(self.lower), None)
-        upper = vector("bounds.upper", list(self.upper), len(lower))
+        upper = vector("bounds.upper", list(self.upper), None)
+        if len(lower) != len(upper):
+            raise ConfigError(f"bounds: lower has {len(lower)} entries and upper {len(upper)}: "
+                              "both need one per input (the vehicle's inputs and v_s)")  # fmt: skip
         for i, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
             if not lo < hi:
                 raise ConfigError(f"bounds: lower[{i}] = {lo!r} must be below upper[{i}] = {hi!r}")

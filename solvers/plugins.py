@@ -146,22 +146,26 @@ def _shown(filename: str) -> str:
 def raised_where(exc: BaseException) -> str:
     """Where in a plugin ``exc`` was raised, from its traceback: ``in the plugin's
     settings(), raised at mine/wrapped.py line 12`` (the outermost plugin method of
-    :data:`CALLED_METHODS` on the traceback, the line where it was raised); "" when no
-    plugin method is on it."""
-    method = ""
+    :data:`CALLED_METHODS` on the traceback, the line where it was raised), or, when code
+    the plugin called raised it, ``..., from its call at mine/wrapped.py line 15`` (the
+    plugin file's last line on the traceback); "" when no plugin method is on it."""
+    method, plugin_file = "", ""
     tb = exc.__traceback__
-    last = None
+    last = in_plugin = None
     while tb is not None:
-        frame = tb.tb_frame
-        owner = frame.f_locals.get("self") if frame.f_code.co_name in CALLED_METHODS else None
+        code = tb.tb_frame.f_code
+        owner = tb.tb_frame.f_locals.get("self") if code.co_name in CALLED_METHODS else None
         if not method and owner is not None and isinstance(owner, tuple(_LOADED)):
-            method = frame.f_code.co_name
+            method, plugin_file = code.co_name, code.co_filename
+        if method and code.co_filename == plugin_file:
+            in_plugin = tb
         last = tb
         tb = tb.tb_next
-    if not method or last is None:
+    if not method or last is None or in_plugin is None:
         return ""
-    return (f"in the plugin's {method}(), raised at {_shown(last.tb_frame.f_code.co_filename)} "
-            f"line {last.tb_lineno}")  # fmt: skip
+    how = "raised at" if in_plugin is last else "from its call at"
+    return (f"in the plugin's {method}(), {how} {_shown(plugin_file)} "
+            f"line {in_plugin.tb_lineno}")  # fmt: skip
 
 
 def exception_line(exc: BaseException) -> str:

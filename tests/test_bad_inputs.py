@@ -73,6 +73,7 @@ FILES = {
     "matrix_d.toml": '[vehicle]\nbase = "supply"\nD_linear = [[1, 0, 0], [0, 1, 9], [0, -9, -1]]\n',
     "matrix_quad.toml": '[vehicle]\nbase = "supply"\nD_quadratic = [[-1, 0, 0], [0, 0, 0], [0, 0, 0]]\n',
     "matrix_b.toml": '[plant_vehicle]\nbase = "supply"\nB = [[1, 0, 0], [0, 1, 0], [0, 0, 0]]\n',
+    "bounds_short.toml": '[bounds]\nlower = [-2000, -2000, -900]\n',
     "matrix_shape.toml": '[vehicle]\nbase = "supply"\nB = [[1, 0, 0], [0, 1, 0]]\n',
     "matrix_nan.toml": '[vehicle]\nbase = "supply"\nD_cubic = [[0, 0, 0], [0, nan, 0], [0, 0, 0]]\n',
     "matrix_units.toml": '[vehicle]\nmodel = "matrix"\nM = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n'
@@ -134,6 +135,7 @@ CASES = [
     ((*RUN, "--scenario", "matrix_d.toml"), "error: vehicle.D_linear: adds energy: the symmetric part"),
     (("scenario", "matrix_quad.toml"), "error: vehicle.D_quadratic[0][0]: adds energy: a diagonal entry must be >= 0, got -1.0"),
     (("scenario", "matrix_b.toml"), "error: plant_vehicle.B: must be of full column rank (singular values 1, 1, 0)"),
+    (("scenario", "bounds_short.toml"), "error: bounds: lower has 3 entries and upper 4: both need one per input (the vehicle's inputs and v_s)"),
     (("scenario", "matrix_shape.toml"), "error: vehicle.B: expected a 3 x k matrix"),
     (("scenario", "matrix_nan.toml"), "error: vehicle.D_cubic[1][1]: must be finite, got nan"),
     (("scenario", "matrix_units.toml"), 'error: vehicle.units: required for model = "matrix"'),

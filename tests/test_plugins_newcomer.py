@@ -111,6 +111,21 @@ def test_a_plugin_that_raises_says_in_which_method(tmp_path: Path) -> None:
     assert proc.stderr.strip().splitlines()[-1].endswith(f"{path} line {line})")
 
 
+def test_bad_input_raised_by_what_a_plugin_calls_names_the_plugins_call(tmp_path: Path) -> None:
+    """A ConfigError from the solver a plugin wraps (an option it passed on) stays one line
+    of bad input (exit 2) and says which of the plugin's methods and lines made the call."""
+    path = tmp_path / "passes_on.py"
+    path.write_text(WRAPPER.replace("gamma=self.gamma)", "gamma=self.gamma, colour=self.qp)"))
+    line = 1 + WRAPPER.splitlines().index('        self._inner = make_solver("pmp", problem, '
+                                          'gamma=self.gamma)')  # fmt: skip
+    proc = cli("run", "--solver", f"{path}:Wrapped", "--policy", "fixed", "--alpha", "0.5",
+               "--steps", "3", "--out", str(tmp_path / "run"))  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "colour" in last, last
+    assert last.endswith(f"(in the plugin's setup(), from its call at {path} line {line})"), last
+
+
 def test_the_qp_shorthand_leaves_a_plugins_options_alone(tmp_path: Path) -> None:
     target = plugin(tmp_path)
     ref = SolverRef.parse(f"{target}[qp=mine]")

@@ -27,7 +27,7 @@ from formulations.problem import build_problem
 from formulations.scenario import NX, load_scenario
 from solvers.gcc_compile import gcc_tally
 from solvers.option_types import check_solver_options
-from solvers.plugins import exception_line
+from solvers.plugins import exception_line, raised_where
 from solvers.reference import SolverRef
 from solvers.registry import check_solver_name, make_solver
 
@@ -212,7 +212,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"running {case.label()} ...", file=sys.stderr)
     try:
         outcome, summary = record_run(case)
-    except ConfigError:
+    except ConfigError as exc:  # bad input; raised inside a plugin's method, it says where
+        where = raised_where(exc)
+        if where:
+            raise ConfigError(f"{exc} ({where})") from None
         raise
     except Exception as exc:  # the run itself raised (a solver's set-up, a backend)
         if args.traceback:

@@ -299,7 +299,9 @@ def _check_keys(doc: dict[str, Any], problems: _Problems) -> bool:
     if "vehicles" not in doc or "scenarios" in doc:
         required.insert(1, "scenarios")
     missing = [key for key in required if not isinstance(doc.get(key), list) or not doc[key]]
-    problems.found.extend(f"{key} must be a non-empty list" for key in missing)
+    problems.found.extend(f"{key} must be a non-empty list"
+                          + (" (unless vehicles is given)" if key == "scenarios" else "")
+                          for key in missing)  # fmt: skip
     return not missing
 
 
