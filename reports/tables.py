@@ -21,7 +21,7 @@ from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.studies.bench import STAGES_JSON
 from benchmarks.studies.pareto import PARETO_CSV, PARETO_DIR
 from benchmarks.studies.physical_limit import LIMITS_CSV
-from reports.analysis import RANKED, ranking_means, wilson_interval
+from reports.analysis import RANKED, median_step_ms, ranking_means, wilson_interval
 from reports.common import (
     PAPER_SCENARIOS,
     fmt,
@@ -132,6 +132,27 @@ def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
     return out
 
 
+STEP_COLUMN = "solve_median_ms"
+"""The rankings' step-time score: not a geometric mean but each solver's one figure."""
+STEP_HEADER = "median step time (x fastest)"
+"""The rankings' column of :data:`STEP_COLUMN`."""
+
+
+def _with_step_figures(t: pd.DataFrame, means: dict[str, dict[str, float]],
+                       best: dict[str, float]) -> tuple[dict[str, dict[str, float]],
+                                                        dict[str, float]]:  # fmt: skip
+    """``means`` and ``best`` with the step time replaced by each solver's one median
+    step time over its scored runs (:func:`reports.analysis.median_step_ms`: the
+    leaderboard's figure, the timing protocol's where it timed them), so that the
+    rankings' ratio is that figure's."""
+    ok = t[~t.status.isin(NO_SCORES)]
+    for s in means:
+        runs = ok[ok.solver_label == s]
+        means[s][STEP_COLUMN] = median_step_ms(runs) if len(runs) else math.nan
+    figures = [means[s][STEP_COLUMN] for s in means if math.isfinite(means[s][STEP_COLUMN])]
+    return means, {**best, STEP_COLUMN: min(figures, default=math.nan)}
+
+
 def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     """Per solver: shifted geometric mean of each score over all its runs, divided by the
     best solver's (1.0 is best); None without runs of the paper's scenarios. A run that
@@ -143,8 +164,10 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
     if t.empty:
         return None
     solvers = sorted(t.solver_label.unique())
-    header = ["solver", "runs", "success rate"] + [f"{title} (x best)" for _, title, _, _ in RANKED]
-    means, best = ranking_means(t)
+    header = ["solver", "runs", "success rate"] + [
+        STEP_HEADER if col == STEP_COLUMN else f"{title} (x best)" for col, title, _, _ in RANKED
+    ]
+    means, best = _with_step_figures(t, *ranking_means(t))
     rows = []
     for s in solvers:
         runs = t[t.solver_label == s]
@@ -155,11 +178,14 @@ def rankings(t: pd.DataFrame) -> dict[str, Any] | None:
             cells.append(fmt(m / b if b and math.isfinite(b) and b > 0 else math.nan, "{:.2f}"))
         rows.append(cells)
     rows.sort(key=lambda r: float(r[3]) if r[3] != "-" else math.inf)
-    notes = ", ".join(f"{title} shift {shift:g} {unit}" for _, title, shift, unit in RANKED)
+    notes = ", ".join(f"{title} shift {shift:g} {unit}" for col, title, shift, unit in RANKED
+                      if col != STEP_COLUMN)  # fmt: skip
     title = (
         "Rankings: per score, the shifted geometric mean over a solver's runs divided by "
-        "the best solver's: ratios (1.00 = the best), not milliseconds or metres; the "
-        f"fixed and logistic runs of {paper_scenarios_text(t)}"
+        "the best solver's: ratios (1.00 = the best), not milliseconds or metres; but the "
+        f"step time: {STEP_HEADER}, each solver's one median step time (the leaderboard's "
+        "figure, the timing protocol's where it timed the runs) over the fastest solver's, "
+        f"the ratio of the two medians; the fixed and logistic runs of {paper_scenarios_text(t)}"
     )
     return table(title, header, rows, "rankings", f"shifts: {notes}")
 
@@ -359,8 +385,8 @@ def stage_table(root: Path) -> dict[str, Any] | None:
                  ""])  # fmt: skip
     speed = doc.get("calibration_ms")
     machine = (f" on a machine that ran the fixed calibration workload in {speed:.1f} ms at "
-               "the start (the perf gate's: CasADi calls and Cholesky solves from Python; "
-               "a slower hour reads more: compare benches of different hours by it)"
+               "the bench's start (the perf gate's: CasADi calls and Cholesky solves from "
+               "Python; a slower hour reads more)"
                if isinstance(speed, (int, float)) else "")  # fmt: skip
     title = (f"make bench, started {doc.get('started', '-')}{machine}: wall time and CPU time "
              "of each stage (s; CPU above wall: the stage kept several cores busy), the time its "

@@ -124,8 +124,8 @@ def conditions_text(conditions: dict[str, Any]) -> str:
     speed = ""
     if start.get("calibration_s") and end.get("calibration_s"):
         speed = (f"; the fixed calibration workload took {start['calibration_s'] * 1e3:.0f} ms "
-                 f"before and {end['calibration_s'] * 1e3:.0f} ms after (the machine's speed "
-                 "in this hour, to compare reports of different hours)")  # fmt: skip
+                 f"before the timing protocol and {end['calibration_s'] * 1e3:.0f} ms after it "
+                 "(how the machine's speed moved while the protocol timed)")  # fmt: skip
     mhz = start.get("cpu_mhz")
     return (
         f"{pinned}, every solver set up and compiled first and nothing else of the study "
