@@ -20,7 +20,7 @@ import pandas as pd
 from benchmarks.harness.outcome import NO_SCORES
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import Scenario
-from formulations.vehicle_identity import vehicle_name
+from formulations.vehicle_identity import CUSTOM, vehicle_name
 from reports.analysis import fastest_peer, leaderboard_points
 from reports.common import common_runs, plural, role
 from reports.leaderboard import GAP_HEADER, _timed_by_text, _yardstick_text, leaderboard
@@ -29,12 +29,22 @@ MOVES_SHOWN = 3
 """How many of the largest moves in rank the sentence names."""
 
 
+def own_vehicle_label(scenario: str) -> str:
+    """The label of a scenario's own vehicle (no named vehicle's coefficients): the
+    scenario's name, with `` (own vehicle)`` where that name is a named vehicle's."""
+    return f"{scenario} (own vehicle)" if scenario in NAMED_VEHICLES else scenario
+
+
 def with_vehicles(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> pd.DataFrame:
     """``t`` with every row's ``vehicle``: the stored one, else its scenario's prediction
-    vehicle's name (a store from before the column)."""
+    vehicle's name (a store from before the column); a vehicle of a scenario's own
+    coefficients (stored as :data:`~formulations.vehicle_identity.CUSTOM`) is labelled by
+    its scenario's name (:func:`own_vehicle_label`)."""
     derived = t.scenario.map({n: vehicle_name(sc.vehicle) for n, sc in scenarios.items()})
     stored = t["vehicle"] if "vehicle" in t else pd.Series(pd.NA, index=t.index, dtype=object)
-    return t.assign(vehicle=stored.where(stored.notna(), derived).fillna("custom").astype(str))
+    names = stored.where(stored.notna(), derived).fillna(CUSTOM).astype(str)
+    own = t.scenario.astype(str).map(own_vehicle_label)
+    return t.assign(vehicle=names.where(names != CUSTOM, own))
 
 
 def vehicle_order(names: Any) -> list[str]:
