@@ -230,7 +230,9 @@ def _leaderboard_note(t: pd.DataFrame, peer: tuple[str, float] | None,
             else ""
         )
         + "; path RMS after convergence and speed RMS over the second half, medians "
-        "over the runs; failed solves: summed"
+        f"over the leaderboard's {plural(common_runs(t).groupby(CASE_KEYS).ngroups, 'case')} "
+        "(every weighting of its title: the answer on weightings gives one weighting's); "
+        "failed solves: summed"
     )
 
 
@@ -262,12 +264,13 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
     own = f", {core:.3f} ms in the solver's own core" if math.isfinite(core) else ""
     by_label = {q["label"]: q for q in points}
     named = (
-        [(by_label[peer], "the fastest peer")] if peer in by_label and peer != p["label"] else []
-    )
+        [(by_label[peer], _as_peer(by_label[peer], "the fastest peer"))]
+        if peer in by_label and peer != p["label"] else []
+    )  # fmt: skip
     kin = _kin(p, points)
     if kin is not None and kin["label"] != peer:
         kind = "real-time" if p["realtime"] else "converged"
-        named.append((kin, f"the fastest {kind} peer"))
+        named.append((kin, _as_peer(kin, f"the fastest {kind} peer")))
     parts = []
     for q, what in named:
         theirs = f"{q['median_ms']:.3f} ms"
@@ -279,6 +282,16 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
     return f"A step takes {p['median_ms']:.3f} ms from Python{own}" + (
         ": " + "; ".join(parts) if parts else ""
     )
+
+
+STUDY_TIMES = "the study's own timing, rough"
+"""How the answer qualifies step times the timing protocol did not take."""
+
+
+def _as_peer(q: dict[str, Any], what: str) -> str:
+    """How the answer names peer ``q``: ``what`` (``the fastest peer``), but the reference
+    as the reference, never as a competitor of its own yardstick."""
+    return "the reference" if q["role"] == "reference" else what
 
 
 def _unstable_text(label: str, root: Path) -> str:
@@ -306,10 +319,29 @@ both), else the ratio of their medians."""
 def _tied(p: dict[str, Any], q: dict[str, Any], ratios: dict[str, float]) -> bool:
     """Whether ``q``'s step time is within :data:`TIE` of ``p``'s (``ratios``: the
     protocol's per-pass ratios to ``p``, by label)."""
-    ratio = ratios.get(q["label"]) if p["protocol"] and q["protocol"] else None
+    if not (p["protocol"] and q["protocol"]):
+        return False
+    ratio = ratios.get(q["label"])
     if ratio is None or not math.isfinite(ratio):
         ratio = q["median_ms"] / p["median_ms"]
     return abs(ratio - 1.0) <= TIE
+
+
+def close_text(pick: dict[str, Any], pool: list[dict[str, Any]]) -> str:
+    """Without the protocol's timings, the candidates of ``pool`` whose study's own step
+    times are within :data:`TIE` of ``pick``'s: the pick named as the faster, the timings
+    as rough; "" when none is that close or the protocol timed the pick."""
+    if pick["protocol"]:
+        return ""
+    close = [q for q in pool if q is not pick and not q["protocol"]
+             and abs(q["median_ms"] / pick["median_ms"] - 1.0) <= TIE]  # fmt: skip
+    if not close:
+        return ""
+    others = ", ".join(f"{_named(q)} ({q['median_ms']:.3f} ms)" for q in close)
+    return (
+        f"; the faster, at {pick['median_ms']:.3f} ms a step, than {others} by "
+        f"{STUDY_TIMES} (`python -m benchmarks timing` tells so close a pair apart)"
+    )
 
 
 def _named(p: dict[str, Any]) -> str:
@@ -332,7 +364,7 @@ def _pick_sentence(pick: dict[str, Any], pool: list[dict[str, Any]], checked: bo
     ratios = protocol_ratios(root, pick["label"])
     tied = [q for q in pool if q is not pick and _tied(pick, q, ratios)]
     if not tied:
-        return f"{_named(pick)}: {why}, with every run a success{passed}"
+        return f"{_named(pick)}: {why}, with every run a success{passed}{close_text(pick, pool)}"
     times = ", ".join(f"{_named(q)} {q['median_ms']:.3f} ms" for q in [pick, *tied])
     return (f"A tie: {times} a step, within {TIE:.0%} of each other, the timing "
             "protocol's own resolution (the agreement it asks of its passes), so none is "
@@ -362,8 +394,9 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
         if peer and p["label"] != peer[0] and math.isfinite(p["vs_peer"]) and p["vs_peer"] > 0:
             faster = p["vs_peer"] < 1.0
             times = 1.0 / p["vs_peer"] if faster else p["vs_peer"]
-            ratio = (f", {times:.1f}x {'faster' if faster else 'slower'} than {peer[0]}, the "
-                     "fastest peer")  # fmt: skip
+            yard = next((q for q in points if q["label"] == peer[0]), None)
+            who = _as_peer(yard, "the fastest peer") if yard else "the fastest peer"
+            ratio = f", {times:.1f}x {'faster' if faster else 'slower'} than {peer[0]}, {who}"
         return f"{p['label']}, {p['median_ms']:.3f} ms a step{ratio}"
 
     exact = [p for p in points if p["role"] != "reference" and p["success"] >= 1.0

@@ -34,6 +34,7 @@ from benchmarks.studies.precision import PRECISION_CSV
 from formulations.scenario import Scenario
 from reports import figures, headline, solver_checks
 from reports.analysis import leaderboard_points
+from reports.answer_scope import scoped_solver_answer
 from reports.claims import paper_claims, verdict_counts
 from reports.common import (
     PAPER_SCENARIOS,
@@ -43,7 +44,7 @@ from reports.common import (
     with_durations,
 )
 from reports.first_state import below_reference, disagreement_answer
-from reports.leaderboard import GAP_FLOOR, leaderboard, solver_answer
+from reports.leaderboard import GAP_FLOOR, leaderboard
 from reports.realtime import (
     nominal_runs,
     realtime_findings,
@@ -356,7 +357,8 @@ def _context(root: Path, t: pd.DataFrame, mc: pd.DataFrame,
     else:
         compared += f" {gloss}"
     context: dict[str, Any] = {
-        "title": TITLE, "n_runs": len(t), "compared": compared, "solver_answer": solver_answer(
+        "title": TITLE, "n_runs": len(t), "compared": compared,
+        "solver_answer": scoped_solver_answer(
             t, root, frozenset(below_reference(t, traces, scenarios))),
         "weighting_answer": weightings,
         "first_state": (first := disagreement_answer(t, traces, scenarios, root)),

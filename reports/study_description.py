@@ -17,6 +17,7 @@ from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import Scenario
 from formulations.vehicle import Vehicle, VehicleParams, n_inputs
 from formulations.vehicle_identity import CUSTOM, vehicle_name
+from reports.answer_scope import no_reference_text, weighting_scenarios
 from reports.common import (
     PAPER_SCENARIOS,
     family_of,
@@ -294,22 +295,24 @@ the vehicle moves along the path)."""
 def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
     """The answer to "which weighting?" (which follows the path best), from the reference
     solver's runs, one clause per paper scenario (their costs differ, so do their answers;
-    a study without them: one per scenario of its own): among the weightings whose runs are
+    a study without them: one per scenario of its own) and per scenario of a vehicle they
+    do not cover (:func:`reports.answer_scope.weighting_scenarios`, which also names the
+    scenarios left out, as do the ones without reference runs): among the weightings whose runs are
     all a success (converged and moving along the path, docs/outputs.md) and that hold at
     least :data:`RECOMMEND_SURGE_SHARE` of u_r (when any does), the lowest path RMS with the
     mean surge it costs, and the trade-off in one line (the weighting whose surge is
     closest to u_r, with its path RMS); the weightings left out are named; "" without those
     runs."""
     ref = reference_label(t)
-    names = [n for n in PAPER_SCENARIOS if n in set(t.scenario)] or [
-        str(n) for n in scenario_order(t.scenario)]  # fmt: skip
+    names, left_out = weighting_scenarios(t)
     runs = t[(t.solver_label == ref) & t.scenario.isin(names) & (~t.status.isin(NO_SCORES))]
     clauses = [c for name in names if name in scenarios
                and (c := _weighting_clause(runs[runs.scenario == name], name,
                                            scenarios[name].surge_ref))]  # fmt: skip
     if ref is None or not clauses:
         return ""
-    return f"From {ref}'s runs (the reference; medians per weighting): " + " ".join(clauses)
+    return (f"From {ref}'s runs (the reference; each figure one weighting's median): "
+            + " ".join(clauses) + no_reference_text(t, names, ref) + left_out)  # fmt: skip
 
 
 def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
