@@ -12,6 +12,7 @@ Falcon's table ranks that did not run on a vehicle are named in its sentence.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,12 @@ def with_vehicles(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> pd.DataFra
     names = stored.where(stored.notna(), derived).fillna(CUSTOM).astype(str)
     own = t.scenario.astype(str).map(own_vehicle_label)
     return t.assign(vehicle=names.where(names != CUSTOM, own))
+
+
+def _slug(name: str) -> str:
+    """``name`` as an HTML anchor: runs of other characters than letters, digits, ``_``
+    and ``-`` become one ``-`` (``falcon (own vehicle)``: ``falcon-own-vehicle``)."""
+    return re.sub(r"[^\w-]+", "-", name).strip("-")
 
 
 def vehicle_order(names: Any) -> list[str]:
@@ -163,7 +170,7 @@ def vehicle_leaderboards(t: pd.DataFrame, root: Path) -> list[dict[str, Any]] | 
         board = {
             **board,
             "title": f"Vehicle {name} ({count}): {board['title']}",
-            "id": "leaderboard" if i == 0 else f"leaderboard-{name}",
+            "id": "leaderboard" if i == 0 else f"leaderboard-{_slug(name)}",
             "vehicle": name,
         }
         if i == 0:

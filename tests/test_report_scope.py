@@ -96,7 +96,11 @@ def test_a_users_own_vehicle_is_labelled_by_its_scenario(tmp_path: Path) -> None
     boards = vehicle_leaderboards(two_vehicles(tmp_path), tmp_path)
     assert boards is not None
     assert [b["title"].split(" (")[0] for b in boards] == ["Vehicle falcon", "Vehicle light-auv"]
-    assert "custom" not in boards[1]["change"]
+    assert "custom" not in boards[1]["change"] and boards[1]["id"] == "leaderboard-light-auv"
+    t = two_vehicles(tmp_path)
+    t = t.assign(vehicle=t.vehicle.replace("light-auv", "falcon (own vehicle)"))
+    boards = vehicle_leaderboards(t, tmp_path)
+    assert boards is not None and boards[1]["id"] == "leaderboard-falcon-own-vehicle"
 
 
 def test_the_solver_answer_covers_every_vehicle(tmp_path: Path) -> None:
