@@ -82,19 +82,18 @@ def _warm_pair(problem: Problem, name: str) -> tuple[Any, np.ndarray, SolveResul
 
 
 def warm_solve(problem: Problem, name: str) -> MicroCase:
-    """The second solve of a run, as the closed loop times it: warm-started from the first
-    solve's plan, from the state after the paper's first step. Each round resets the solver,
-    starts it at the paper's initial state where it declares
-    :class:`~solvers.base.StartsAtState` and solves there (untimed, as a run's start-up and
-    first solve), so every round solves the same problem with the backend state a run has."""
-    solver, xi1, _ = _warm_pair(problem, name)
+    """One warm-started solve of solver ``name`` from the state after the paper's first step
+    (the solver reset before each round, so every round solves the same problem, and, where
+    it declares :class:`~solvers.base.StartsAtState`, started at the paper's initial state
+    untimed, as a run starts it)."""
+    solver, xi1, warm = _warm_pair(problem, name)
     xi0 = np.array(_paper().initial_state)
 
     def setup() -> tuple[Any, ...]:
         solver.reset()
         if isinstance(solver, StartsAtState):
             solver.start_at(xi0)
-        return xi1, ALPHA, solver.solve(xi0, ALPHA)
+        return xi1, ALPHA, warm
 
     def info(result: SolveResult) -> dict[str, Any]:
         return {"iterations": int(result.nit), "status": result.status.value,
