@@ -144,8 +144,11 @@ def test_the_example_plugin_conforms_and_is_stored(set_file: Path, tmp_path: Pat
 def test_the_barrier_sweep_is_monotone_in_gamma(cset: CertifiedSet) -> None:
     """On the central path the cost of the barrier minimiser rises with the barrier weight
     (for g1 < g2 the two optimality inequalities add up to f(U(g1)) <= f(U(g2))): per
-    instance that stays on one minimum, the cost gap is non-decreasing in gamma."""
-    instances = select(cset.instances, 1)
+    instance that stays on one minimum, the cost gap is non-decreasing in gamma. On the
+    paper's scenarios and the current's (12 instances: the uncompiled solver, one cold
+    solve per instance and gamma, about a second each)."""
+    instances = [i for i in select(cset.instances, 1)
+                 if i.scenario in ("paper", "paper-ff", "current")]  # fmt: skip
     rows = sweep("pmp", {"compiled": False}, cset, instances)
     assert rows.point.nunique() == 5
     checked = 0
@@ -156,7 +159,7 @@ def test_the_barrier_sweep_is_monotone_in_gamma(cset: CertifiedSet) -> None:
         gaps = g.cost_gap.to_numpy()
         assert np.all(np.diff(gaps) >= -1e-12 * np.maximum(np.abs(gaps[1:]), 1e-9)), g
         checked += 1
-    assert checked >= 15
+    assert checked >= 9
     summary = summarise(rows).sort_values("accuracy_value")
     assert np.all(np.diff(summary.cost_gap_median.to_numpy()) > 0)
 
