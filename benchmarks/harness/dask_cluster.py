@@ -89,7 +89,8 @@ def connect(address: str) -> Any:
 def dask_results(tasks: list[Task], address: str) -> Generator[Outcome, None, None]:
     """Every task's outcome from the Dask cluster at ``address``: a worker lost in a run
     has Dask compute the run again elsewhere; a run that kills every worker it is given
-    (Dask's KilledWorker) is a crashed row; a lost scheduler is a :class:`ClusterError`."""
+    (Dask's KilledWorker) is a crashed row; a lost scheduler (its futures cancelled or a
+    result's transfer broken) is a :class:`ClusterError`."""
     import distributed
 
     dask: Any = distributed  # untyped
@@ -102,16 +103,18 @@ def dask_results(tasks: list[Task], address: str) -> Generator[Outcome, None, No
         for future in dask.as_completed(futures):
             try:
                 yield future.result()
-            except CancelledError as exc:  # the scheduler is gone: so is every future
-                lost = True
-                raise ClusterError(
-                    f"scheduler: lost the connection to {address} ({_first_line(exc)}); "
-                    "the runs completed so far are stored: start the scheduler and the "
-                    "workers again and run the same command to complete the rest"
-                ) from None
             except dask.KilledWorker as exc:  # the run killed every worker it was given
                 why = f"the Dask workers that ran it died ({_first_line(exc)})"
                 yield Outcome({**row_base(of[future]), **stopped_outcome("crashed", why)})
+    except (CancelledError, OSError) as exc:  # the scheduler is gone: so is every future
+        # (cancelled, or a result's transfer broken: Dask's CommClosedError is an OSError;
+        # a run's own exceptions are rows, execute_case never raises)
+        lost = True
+        raise ClusterError(
+            f"scheduler: lost the connection to {address} ({_first_line(exc)}); "
+            "the runs completed so far are stored: start the scheduler and the "
+            "workers again and run the same command to complete the rest"
+        ) from None
     except BaseException:
         if not lost:
             client.cancel(futures)
