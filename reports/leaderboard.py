@@ -316,6 +316,11 @@ names them as tied. Under the protocol the share is the median of their per-pass
 both), else the ratio of their medians."""
 
 
+def _within_tie(ratio: float) -> bool:
+    """Whether a step-time ratio of two candidates is within :data:`TIE` of one."""
+    return abs(ratio - 1.0) <= TIE
+
+
 def _tied(p: dict[str, Any], q: dict[str, Any], ratios: dict[str, float]) -> bool:
     """Whether ``q``'s step time is within :data:`TIE` of ``p``'s (``ratios``: the
     protocol's per-pass ratios to ``p``, by label)."""
@@ -324,7 +329,7 @@ def _tied(p: dict[str, Any], q: dict[str, Any], ratios: dict[str, float]) -> boo
     ratio = ratios.get(q["label"])
     if ratio is None or not math.isfinite(ratio):
         ratio = q["median_ms"] / p["median_ms"]
-    return abs(ratio - 1.0) <= TIE
+    return _within_tie(ratio)
 
 
 def close_text(pick: dict[str, Any], pool: list[dict[str, Any]]) -> str:
@@ -334,7 +339,7 @@ def close_text(pick: dict[str, Any], pool: list[dict[str, Any]]) -> str:
     if pick["protocol"]:
         return ""
     close = [q for q in pool if q is not pick and not q["protocol"]
-             and abs(q["median_ms"] / pick["median_ms"] - 1.0) <= TIE]  # fmt: skip
+             and _within_tie(q["median_ms"] / pick["median_ms"])]  # fmt: skip
     if not close:
         return ""
     others = ", ".join(f"{_named(q)} ({q['median_ms']:.3f} ms)" for q in close)

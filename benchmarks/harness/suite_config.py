@@ -190,6 +190,14 @@ def _check_unique(cases: list[CaseConfig]) -> None:
             raise ConfigError(f"config: two runs would be {case.label()!r}: {same}")
 
 
+def _next_to(config: Path, file: Path, suffix: str) -> Path | None:
+    """The file ``file`` next to the config ``config`` when ``file`` is a relative path
+    ending in ``suffix`` and the config's folder holds it; else None."""
+    if file.suffix != suffix or file.is_absolute() or not (config.parent / file).is_file():
+        return None
+    return config.parent / file
+
+
 def beside_config(config: Path, scenario: str) -> str:
     """A relative scenario file of the config ``config`` as the path of the file next to the
     config, where there is one (a config and its scenarios travel together); else as given
@@ -197,8 +205,8 @@ def beside_config(config: Path, scenario: str) -> str:
     file = Path(scenario)
     if file.suffix != ".toml" or file.is_absolute():
         return scenario
-    beside = config.parent / file
-    if beside.is_file():
+    beside = _next_to(config, file, ".toml")
+    if beside is not None:
         return str(beside)
     if not file.is_file():
         raise ConfigError(f"config: scenario file {scenario} not found next to the config "
@@ -215,10 +223,8 @@ def plugin_beside_config(config: Path, entry: Any) -> Any:
         return entry
     head, bracket, options = entry.strip().partition("[")
     where, _, cls = head.rpartition(":")
-    file = Path(where)
-    if file.suffix != ".py" or file.is_absolute() or not (config.parent / file).is_file():
-        return entry
-    return f"{config.parent / file}:{cls}{bracket}{options}"
+    beside = _next_to(config, Path(where), ".py")
+    return entry if beside is None else f"{beside}:{cls}{bracket}{options}"
 
 
 @contextmanager
