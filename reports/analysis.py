@@ -18,6 +18,7 @@ from reports.common import (
     declared,
     family_of,
     is_peer,
+    pass_column,
     reference_label,
     role,
     run_success,
@@ -73,34 +74,58 @@ CASE_KEYS = ["scenario", "weighting"]
 """What makes two runs of different solvers the same case in the leaderboard's run set."""
 
 
-def protocol_figures(g: pd.DataFrame) -> dict[str, float] | None:
-    """The timing protocol's per-solver figures for the runs ``g`` of one solver (ms:
-    ``median`` over its passes of each pass's median over the runs, with the passes'
-    ``lo`` and ``hi``; ``p99``, the median over passes of the worst run's; ``max``, the
-    worst step of all passes; ``core``), when the protocol timed exactly these runs; else
-    None (a subset or a superset of them is not what its figures describe)."""
-    if not len(g) or "protocol_runs" not in g or "timed_by" not in g:
-        return None
-    if not bool((g.timed_by == "protocol").all()):
-        return None
-    runs = g.key.nunique() if "key" in g else len(g)
-    if not bool((g.protocol_runs.astype(float) == runs).all()):
-        return None
-    first = g.iloc[0]
-    found = {k: float(first[f"protocol_{k}_ms"]) for k in ("median", "lo", "hi", "p99", "max",
-                                                             "core")}  # fmt: skip
-    found["vs_peer"] = float(first.get("protocol_vs_peer", math.nan))
-    return found
+def _passes(g: pd.DataFrame) -> list[int]:
+    """The protocol's passes whose figures the runs ``g`` carry (:func:`pass_column`)."""
+    prefix, suffix = "protocol_pass", "_median_ms"
+    return sorted(int(c[len(prefix):-len(suffix)]) for c in g.columns
+                  if c.startswith(prefix) and c.endswith(suffix))  # fmt: skip
 
 
-def peer_ratio(g: pd.DataFrame, peer: tuple[str, float] | None) -> float:
-    """The runs ``g``'s step time over the fastest peer's ``peer``: the timing protocol's
-    median of per-pass ratios where it timed exactly these runs, else the ratio of the
-    medians."""
-    found = protocol_figures(g)
-    if found is not None and math.isfinite(found["vs_peer"]):
-        return found["vs_peer"]
-    return median_step_ms(g) / peer[1] if peer else math.nan
+def protocol_figures(g: pd.DataFrame) -> dict[str, Any] | None:
+    """The timing protocol's figures for the runs ``g`` of one solver, when it timed every
+    one of them (else None): per pass the median over the runs of their median step, the
+    worst run's p99 and worst step and the median core time (``passes``: pass -> median);
+    then, as the protocol's table combines a solver's passes (ms), ``median`` the median
+    over the passes with their range ``lo``, ``hi``, ``p99`` the median over the passes,
+    ``max`` the worst of all, ``core`` the median over the passes."""
+    if not len(g) or "timed_by" not in g or not bool((g.timed_by == "protocol").all()):
+        return None
+    passes = [k for k in _passes(g) if g[pass_column("median", k)].notna().all()]
+    if not passes:
+        return None
+
+    def per_pass(figure: str, how: str) -> pd.Series:
+        values = {k: g[pass_column(figure, k)].astype(float) for k in passes}
+        return pd.Series({k: float(getattr(v, how)()) for k, v in values.items()})
+
+    medians = per_pass("median", "median")
+    return {"median": float(medians.median()), "lo": float(medians.min()),
+            "hi": float(medians.max()), "p99": float(per_pass("p99", "max").median()),
+            "max": float(per_pass("max", "max").max()),
+            "core": float(per_pass("core", "median").median()),
+            "passes": medians.to_dict()}  # fmt: skip
+
+
+def pass_ratio(mine: dict[int, float], theirs: dict[int, float]) -> float:
+    """The median over the passes both timed of ``mine`` over ``theirs`` (each pass ->
+    a median step time, :func:`protocol_figures`' ``passes``): a load that slowed one pass
+    slowed both of its figures and cancels; nan without a common pass."""
+    ratios = [mine[k] / theirs[k] for k in mine if k in theirs and theirs[k] > 0]
+    return float(np.median(ratios)) if ratios else math.nan
+
+
+def peer_ratio(g: pd.DataFrame, scope: pd.DataFrame, peer: tuple[str, float] | None) -> float:
+    """The runs ``g``'s step time over the fastest peer ``peer``'s runs in ``scope`` (the
+    runs being compared): the timing protocol's median of per-pass ratios where it timed
+    both, else the ratio of the medians."""
+    if peer is None:
+        return math.nan
+    mine, theirs = protocol_figures(g), protocol_figures(scope[scope.solver_label == peer[0]])
+    if mine is not None and theirs is not None:
+        ratio = pass_ratio(mine["passes"], theirs["passes"])
+        if math.isfinite(ratio):
+            return ratio
+    return median_step_ms(g) / peer[1]
 
 
 def median_text(t: pd.DataFrame) -> str:
@@ -118,11 +143,11 @@ def median_text(t: pd.DataFrame) -> str:
 
 def median_step_ms(g: pd.DataFrame) -> float:
     """A solver's median step time (ms) over its runs ``g``: the timing protocol's figure
-    where it timed exactly these runs (:func:`protocol_figures`), else the median over the
+    where it timed every one of these runs (:func:`protocol_figures`), else the median over the
     runs of the per-run median step time."""
     found = protocol_figures(g)
     if found is not None:
-        return found["median"]
+        return float(found["median"])
     return float(g.solve_median_ms.astype(float).median()) if len(g) else math.nan
 
 
@@ -171,11 +196,11 @@ def _success_rate(g: pd.DataFrame) -> float:
 
 def core_ms(g: pd.DataFrame) -> float:
     """The solver's own core time per step (ms; nan where the solver reports none): the
-    timing protocol's figure where it timed exactly these runs, else the median over the
+    timing protocol's figure where it timed every one of these runs, else the median over the
     runs."""
     found = protocol_figures(g)
     if found is not None:
-        return found["core"]
+        return float(found["core"])
     column = "core_median_ms" if "core_median_ms" in g else "core_time_median_ms"
     values = g[column].astype(float).dropna() if column in g else pd.Series(dtype=float)
     return float(values.median()) if len(values) else math.nan
@@ -183,12 +208,12 @@ def core_ms(g: pd.DataFrame) -> float:
 
 def worst_ms(g: pd.DataFrame, column: str) -> float:
     """The worst run's ``solve_p99_ms`` or ``solve_max_ms`` (ms): the timing protocol's
-    figure where it timed exactly these runs (p99: the median over its passes of the
+    figure where it timed every one of these runs (p99: the median over its passes of the
     worst run's; max: the worst step of all passes, as its table), else the largest over
     the runs."""
     found = protocol_figures(g)
     if found is not None:
-        return found["p99" if column == "solve_p99_ms" else "max"]
+        return float(found["p99" if column == "solve_p99_ms" else "max"])
     return _max(g, column)
 
 
@@ -203,18 +228,17 @@ def yardstick(t: pd.DataFrame) -> str | None:
     return peer[0] if peer else None
 
 
-def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
-                       ) -> list[dict[str, Any]]:  # fmt: skip
+def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
     """One record per solver over the common runs, fastest first: label, role, family,
     runs, success rate, median step (ms: :func:`median_step_ms`, the protocol's with its
     passes' range ``lo_ms``, ``hi_ms`` where it timed the runs, ``protocol``), the worst
-    run's p99 and max (ms, :func:`worst_ms`),
-    ratio to the fastest peer (``ratios``' where given: the timing protocol's median of
-    per-pass ratios), path RMS (mm) and speed RMS (m/s) medians, failed solves, and the
-    agreement gap to the reference."""
+    run's p99 and max (ms, :func:`worst_ms`), ratio to the fastest peer
+    (:func:`peer_ratio`: the protocol's median of per-pass ratios where it timed both),
+    each pass's median (``passes``, empty where the protocol did not time the runs), path
+    RMS (mm) and speed RMS (m/s) medians, failed solves, and the agreement gap to the
+    reference."""
     plain = common_runs(t)
     peer = fastest_peer(t)
-    ratios = ratios or {}
     peer_core = core_ms(plain[plain.solver_label == peer[0]]) if peer else math.nan
     gaps = agreement(t)
     points = []
@@ -228,7 +252,7 @@ def leaderboard_points(t: pd.DataFrame, ratios: dict[str, float] | None = None
             "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
             "success": _success_rate(g), "median_ms": median,
             "p99_ms": worst_ms(g, "solve_p99_ms"), "max_ms": worst_ms(g, "solve_max_ms"),
-            "vs_peer": ratios.get(str(label), peer_ratio(g, peer)),
+            "vs_peer": peer_ratio(g, plain, peer), "passes": timed["passes"] if timed else {},
             "core_ms": core_ms(g), "core_vs_peer": core_ms(g) / peer_core,
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),

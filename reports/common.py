@@ -182,3 +182,9 @@ def with_durations(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> pd.DataFr
     sampling period), which counts as the convergence time of a run that never converged."""
     dt = t.scenario.map({name: sc.dt for name, sc in scenarios.items()}).astype(float)
     return t.assign(duration_s=t.steps.astype(float) * dt)
+
+
+def pass_column(figure: str, k: int) -> str:
+    """The column of a timed run's timing-protocol ``figure`` (``median``, ``p99``, ``max``,
+    ``core``) in pass ``k`` (ms; :mod:`reports.sections.timing` stamps them)."""
+    return f"protocol_pass{k}_{figure}_ms"

@@ -53,17 +53,26 @@ def _spread_labels(ax: Axes, texts: list[Any], step_pt: float = 7.0,
                                     "shrinkA": 0, "shrinkB": 2})  # fmt: skip
 
 
-def headline(points: list[dict[str, Any]], floor: float, out: Path) -> Path:
+def headline(points: list[dict[str, Any]], floor: float, out: Path,
+             matching: float | None = None) -> Path:  # fmt: skip
     """Speed against agreement with the reference's closed loop, one marker per solver:
     median step time (ms) against the relative path-RMS gap to the reference solver's
     closed loop, both log scales; colour the family, shape the role; gaps below ``floor``
-    (the reference's 0 among them) on the floor. Each label gives the solver's path RMS
-    (median, mm; ``path_rms_mm`` of the point), the path accuracy itself, which the gap is
-    not: a solver may follow the path closer than the reference and agree less."""
+    (the reference's 0 among them) on the floor, a dashed line at ``matching`` (the gap
+    below which a closed loop counts as the reference's) where given. Each label gives the
+    solver's path RMS (median, mm; ``path_rms_mm`` of the point), the path accuracy itself,
+    which the gap is not: a solver may follow the path closer than the reference and agree
+    less."""
     fig, ax = plt.subplots(figsize=(6.2, 5.2))
     texts = [text for i, p in enumerate(sorted(points, key=lambda q: (q["gap"], q["median_ms"])))
              if (text := _draw_point(ax, i, p, floor)) is not None]  # fmt: skip
     _headline_axes(ax, points, floor)
+    if matching is not None:
+        ax.axhline(matching, color="0.45", lw=0.8, ls="--")
+        ax.annotate(f"below: matches the reference (gap < {matching:.0e})", (1.0, matching),
+                    xycoords=("axes fraction", "data"), xytext=(-3, 2),
+                    textcoords="offset points", ha="right", va="bottom", fontsize=6,
+                    color="0.35")  # fmt: skip
     ax.margins(x=0.3, y=0.25)
     fig.tight_layout()
     fig.canvas.draw()

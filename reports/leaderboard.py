@@ -15,7 +15,7 @@ import pandas as pd
 from benchmarks.policies.kinds import PLAIN_POLICIES
 from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
 from benchmarks.studies.timing import AGREEMENT as AGREEMENT_OF_PASSES
-from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, yardstick
+from reports.analysis import CASE_KEYS, fastest_peer, leaderboard_points, pass_ratio
 from reports.common import (
     common_runs,
     fmt,
@@ -29,8 +29,6 @@ from reports.sections.timing import (
     UNSTABLE_SPREAD,
     busy,
     protocol_conditions,
-    protocol_ratios,
-    unstable_labels,
 )
 
 GAP_FLOOR = 1e-9
@@ -89,12 +87,6 @@ def _yardstick_text(peer: tuple[str, float] | None, points: list[dict[str, Any]]
     return f"{which} ({peer[0]}, {peer[1]:.3f} ms)"
 
 
-def timed_points(t: pd.DataFrame, root: Path) -> list[dict[str, Any]]:
-    """:func:`leaderboard_points` with the timing protocol's per-pass ratios where
-    ``root`` holds them."""
-    return leaderboard_points(t, protocol_ratios(root, yardstick(t)))
-
-
 def _timed_by_text(points: list[dict[str, Any]]) -> str:
     """Where the leaderboard's step times come from, and what its median, p99 and max are
     (the timing protocol's per-solver figures, which every section of the report shows,
@@ -102,8 +94,9 @@ def _timed_by_text(points: list[dict[str, Any]]) -> str:
     timed = [p["label"] for p in points if p["protocol"]]
     protocol = (
         "step times from the timing protocol (one pinned CPU, solvers interleaved pass by "
-        "pass, CPU time: how, under Rankings and speed), each solver's one figure, the same "
-        "in every section of this report and in the protocol's table: median: the median over "
+        "pass, CPU time: how, under Rankings and speed), each solver's figure over these "
+        "runs, combined from the protocol's passes as in every section of this report (the "
+        "protocol's table combines all of a solver's timed runs): median: the median over "
         "its passes of each pass's median over these runs; p99: the median over its passes "
         "of the worst run's p99; max: the worst step of all passes"
     )
@@ -120,11 +113,10 @@ def _timed_by_text(points: list[dict[str, Any]]) -> str:
     return f"{protocol}; for {rest}, which the protocol did not time, {study}; "
 
 
-def leaderboard(t: pd.DataFrame, root: Path, protocol: bool = True) -> dict[str, Any] | None:
-    """The leaderboard table: one row per solver on the runs every solver makes
-    (``protocol``: with the timing protocol's ratios where ``root`` holds them; else the
-    ratios of the runs' own medians)."""
-    points = timed_points(t, root) if protocol else leaderboard_points(t)
+def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
+    """The leaderboard table: one row per solver on the runs every solver makes (the
+    timing protocol's figures where it timed them, :func:`leaderboard_points`)."""
+    points = leaderboard_points(t)
     if not points:
         return None
     verdicts = conformance(root)
@@ -257,11 +249,10 @@ def _kin(p: dict[str, Any], points: list[dict[str, Any]]) -> dict[str, Any] | No
     return min(kin, key=lambda q: q["median_ms"]) if kin else None
 
 
-def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) -> str:
-    """The pick's step time from Python and in its own core, against the fastest peer and
-    the fastest peer of its own kind (each with its own two figures)."""
-    core = p["core_ms"]
-    own = f", {core:.3f} ms in the solver's own core" if math.isfinite(core) else ""
+def _compared(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None
+              ) -> list[tuple[dict[str, Any], str]]:  # fmt: skip
+    """The peers the answer measures the pick ``p`` against, each with how it names them:
+    the fastest peer, and the fastest peer of ``p``'s own kind where that is another."""
     by_label = {q["label"]: q for q in points}
     named = (
         [(by_label[peer], _as_peer(by_label[peer], "the fastest peer"))]
@@ -271,6 +262,14 @@ def _speed(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None) ->
     if kin is not None and kin["label"] != peer:
         kind = "real-time" if p["realtime"] else "converged"
         named.append((kin, _as_peer(kin, f"the fastest {kind} peer")))
+    return named
+
+
+def _speed(p: dict[str, Any], named: list[tuple[dict[str, Any], str]]) -> str:
+    """The pick's step time from Python and in its own core, against the ``named`` peers
+    (:func:`_compared`, each with its own two figures)."""
+    core = p["core_ms"]
+    own = f", {core:.3f} ms in the solver's own core" if math.isfinite(core) else ""
     parts = []
     for q, what in named:
         theirs = f"{q['median_ms']:.3f} ms"
@@ -294,18 +293,40 @@ def _as_peer(q: dict[str, Any], what: str) -> str:
     return "the reference" if q["role"] == "reference" else what
 
 
-def _unstable_text(label: str, root: Path) -> str:
-    """The caveats on the pick's timing: marked unstable (its protocol passes spread), or
-    taken on a busy machine; "" without either."""
+def unstable(p: dict[str, Any]) -> bool:
+    """Whether the protocol's passes of ``p``'s figure range over more than
+    :data:`UNSTABLE_SPREAD` of its median (False where the protocol did not time it)."""
+    spread = (p["hi_ms"] - p["lo_ms"]) / p["median_ms"] if p["median_ms"] > 0 else math.nan
+    return bool(p["protocol"] and math.isfinite(spread) and spread > UNSTABLE_SPREAD)
+
+
+def _caveats(timed: list[dict[str, Any]], root: Path) -> str:
+    """The caveats on the step times of ``timed`` (the pick first, then the peers it is
+    measured against): the pick's timed inside the study (rough), the solvers whose
+    protocol passes spread (each named), the protocol run on a busy machine; "" without."""
     notes = []
-    if label in unstable_labels(root):
-        notes.append(f"its timing is marked unstable: the protocol's passes ranged over more "
-                     f"than {UNSTABLE_SPREAD:.0%} of its median")  # fmt: skip
+    if timed and not timed[0]["protocol"]:
+        notes.append(f"{STUDY_TIMES}: `python -m benchmarks timing` times it under the "
+                     "protocol")  # fmt: skip
+    protocol = []
+    spread = [p["label"] for p in timed if unstable(p)]
+    if spread:
+        whose = (f"{spread[0]}'s timing is" if len(spread) == 1
+                 else f"the timings of {_and(spread)} are")  # fmt: skip
+        protocol.append(f"{whose} marked unstable: the protocol's passes ranged over more "
+                        f"than {UNSTABLE_SPREAD:.0%} of the median")  # fmt: skip
     conditions = protocol_conditions(root)
-    if conditions is not None and busy(conditions):
-        notes.append(f"the machine was busy while the protocol timed (load average above "
-                     f"{BUSY_LOAD:g}): the ratios are rougher than usual")  # fmt: skip
-    return f" ({'; '.join(notes)}; see the timing section)" if notes else ""
+    if any(p["protocol"] for p in timed) and conditions is not None and busy(conditions):
+        protocol.append(f"the machine was busy while the protocol timed (load average above "
+                        f"{BUSY_LOAD:g}): the ratios are rougher than usual")  # fmt: skip
+    if protocol:
+        notes.append("; ".join(protocol) + "; see the timing section")
+    return f" ({'; '.join(notes)})" if notes else ""
+
+
+def _and(names: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
 
 
 TIE = AGREEMENT_OF_PASSES
@@ -321,23 +342,28 @@ def _within_tie(ratio: float) -> bool:
     return abs(ratio - 1.0) <= TIE
 
 
-def _tied(p: dict[str, Any], q: dict[str, Any], ratios: dict[str, float]) -> bool:
-    """Whether ``q``'s step time is within :data:`TIE` of ``p``'s (``ratios``: the
-    protocol's per-pass ratios to ``p``, by label)."""
+def _tied(p: dict[str, Any], q: dict[str, Any]) -> bool:
+    """Whether ``q``'s step time is within :data:`TIE` of ``p``'s under the timing
+    protocol (the median of their per-pass ratios; False unless it timed both)."""
     if not (p["protocol"] and q["protocol"]):
         return False
-    ratio = ratios.get(q["label"])
-    if ratio is None or not math.isfinite(ratio):
+    ratio = pass_ratio(q["passes"], p["passes"])
+    if not math.isfinite(ratio):
         ratio = q["median_ms"] / p["median_ms"]
     return _within_tie(ratio)
 
 
 def close_text(pick: dict[str, Any], pool: list[dict[str, Any]]) -> str:
-    """Without the protocol's timings, the candidates of ``pool`` whose study's own step
-    times are within :data:`TIE` of ``pick``'s: the pick named as the faster, the timings
-    as rough; "" when none is that close or the protocol timed the pick."""
+    """The candidates of ``pool`` whose step times are within :data:`TIE` of ``pick``'s:
+    under the protocol named as tied with it (:func:`_tied`); without it, the pick named as
+    the faster by the study's own timings, which are rough; "" when none is that close."""
     if pick["protocol"]:
-        return ""
+        tied = [q for q in pool if q is not pick and _tied(pick, q)]
+        if not tied:
+            return ""
+        others = ", ".join(f"{_named(q)} ({q['median_ms']:.3f} ms)" for q in tied)
+        return (f"; tied with {others}, within {TIE:.0%}, the timing protocol's own "
+                "resolution")  # fmt: skip
     close = [q for q in pool if q is not pick and not q["protocol"]
              and _within_tie(q["median_ms"] / pick["median_ms"])]  # fmt: skip
     if not close:
@@ -354,8 +380,7 @@ def _named(p: dict[str, Any]) -> str:
     return f"{p['label']} (a plugin)" if p["role"] == "plugin" else str(p["label"])
 
 
-def _pick_sentence(pick: dict[str, Any], pool: list[dict[str, Any]], checked: bool,
-                   root: Path) -> str:  # fmt: skip
+def _pick_sentence(pick: dict[str, Any], pool: list[dict[str, Any]], checked: bool) -> str:
     """Why ``pick`` is the answer; where candidates of ``pool`` (those it was picked among)
     are within the protocol's resolution of its step time (:func:`_tied`), they are named
     as tied with it."""
@@ -366,8 +391,7 @@ def _pick_sentence(pick: dict[str, Any], pool: list[dict[str, Any]], checked: bo
            "lower minimum than the reference (which stopped at a worse local minimum: "
            "see the first state below)")  # fmt: skip
     passed = " and it passed the conformance check" if checked else ""
-    ratios = protocol_ratios(root, pick["label"])
-    tied = [q for q in pool if q is not pick and _tied(pick, q, ratios)]
+    tied = [q for q in pool if q is not pick and _tied(pick, q)]
     if not tied:
         return f"{_named(pick)}: {why}, with every run a success{passed}{close_text(pick, pool)}"
     times = ", ".join(f"{_named(q)} {q['median_ms']:.3f} ms" for q in [pick, *tied])
@@ -388,7 +412,7 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
     does not match; "" without leaderboard runs. A solver in ``below_reference``
     (:func:`reports.first_state.below_reference`: at a first state it found a lower minimum
     than the reference's) counts as matching, and the answer says why its loops differ."""
-    points = [p for p in timed_points(t, root) if math.isfinite(p["median_ms"])]
+    points = [p for p in leaderboard_points(t) if math.isfinite(p["median_ms"])]
     if not points:
         return ""
     peer = fastest_peer(t)
@@ -410,16 +434,19 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
     pick = checked[0] if checked else (exact[0] if exact else None)
     sentences = []
     if pick is not None:
-        sentences.append(_pick_sentence(pick, checked or exact, bool(checked), root))
-        sentences.append(_speed(pick, points, peer[0] if peer else None)
-                         + _unstable_text(pick["label"], root))  # fmt: skip
+        sentences.append(_pick_sentence(pick, checked or exact, bool(checked)))
+        named = _compared(pick, points, peer[0] if peer else None)
+        sentences.append(_speed(pick, named)
+                         + _caveats([pick, *(q for q, _ in named)], root))  # fmt: skip
         if exact[0] is not pick:
             verdict = verdicts.get(exact[0]["label"])
             why = ("it was not conformance-checked (`make bench-full` checks the registered "
                    "solvers at their default options and the speed runs' variants)"
                    if verdict is None
                    else f"it did not pass the conformance check ({verdict})")  # fmt: skip
-            sentences.append(f"Faster, its closed loops matching too: {step(exact[0])}; {why}")
+            speed = ("As fast (within the protocol's resolution)" if _tied(pick, exact[0])
+                     else "Faster")  # fmt: skip
+            sentences.append(f"{speed}, its closed loops matching too: {step(exact[0])}; {why}")
     if not exact or points[0] is not exact[0]:
         p = points[0]
         sentences.append(f"The fastest of all, {p['label']} ({p['median_ms']:.3f} ms), "

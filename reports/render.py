@@ -44,7 +44,7 @@ from reports.common import (
     with_durations,
 )
 from reports.first_state import below_reference, disagreement_answer
-from reports.leaderboard import GAP_FLOOR, leaderboard
+from reports.leaderboard import AGREEMENT, GAP_FLOOR, leaderboard
 from reports.realtime import (
     nominal_runs,
     realtime_findings,
@@ -98,10 +98,10 @@ CAPTIONS = {
     "relative gap of the path RMS: agreement, not accuracy). The label gives the solver's "
     "path RMS after convergence (median over the runs, mm): how closely it follows the "
     "path, which a solver that agrees less may do better than the reference. Markers on "
-    "the dotted floor agree to better than {floor:.0e}; a real-time variant, one "
-    "iteration per sampling instant, trades that agreement for speed, and a converged "
-    "solver sits higher where it stopped at another local minimum than the reference"
-    "{where}. The "
+    "the dotted floor agree to better than {floor:.0e}; a "
+    "real-time variant, one iteration per sampling instant, trades that agreement for "
+    "speed, and a converged solver sits higher where it stopped at another local minimum "
+    "than the reference{where}. The "
     "gap has no sign: a path RMS below the reference's counts as far as one above it. A "
     "hollow marker is a solver some of whose runs were not a success; its label gives its "
     "success rate.",
@@ -164,7 +164,7 @@ def headline_figure(t: pd.DataFrame, root: Path, first_state: bool = False
     points = leaderboard_points(t)
     if not any(math.isfinite(p["gap"]) for p in points):  # no reference solver among the runs
         return None
-    path = headline.headline(points, GAP_FLOOR, root / "figures")
+    path = headline.headline(points, GAP_FLOOR, root / "figures", AGREEMENT)
     where = " (the first state's answer above says where)" if first_state else ""
     caption = CAPTIONS["headline"].format(floor=GAP_FLOOR, where=where)
     return _figure(root, HEADLINE_TITLE, caption, path, "headline")

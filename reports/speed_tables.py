@@ -44,7 +44,7 @@ def peer_table(t: pd.DataFrame) -> dict[str, Any] | None:
         median = median_step_ms(g)
         core = core_ms(g)
         rows.append([str(label), "peer" if is_peer(g) else role(g), str(len(g)),
-                     fmt(median, "{:.3f}"), fmt(peer_ratio(g, best), "{:.2f}"),
+                     fmt(median, "{:.3f}"), fmt(peer_ratio(g, plain, best), "{:.2f}"),
                      fmt(core, "{:.3f}"), fmt(core / best_core, "{:.2f}"),
                      fmt(float(g.path_rms_m.median()) * 1e3, "{:.2f}"),
                      fmt(float(g.speed_mean.median()), "{:.3f}"),
@@ -126,7 +126,7 @@ def speed_target_table(t: pd.DataFrame, conditions: str | None = None,
             continue
         median = median_step_ms(g)
         verdict = "met" if median <= target else f"missed ({median / target:.2f}x the target)"
-        ratio = fmt(peer_ratio(g, best), "{:.2f}") if best else "-"
+        ratio = fmt(peer_ratio(g, plain, best), "{:.2f}") if best else "-"
         row = [
             str(label),
             str(len(g)),

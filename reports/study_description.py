@@ -285,6 +285,9 @@ def problem_brief(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> list[str]:
     return lines
 
 
+SURGE_RESOLUTION = 0.01
+"""Mean surges within this share of u_r of the closest to u_r hold it as closely: of those,
+the trade-off names the one closest to the path (and says the resolution)."""
 RECOMMEND_SURGE_SHARE = 0.5
 """The answer to "which weighting?" recommends only weightings whose mean surge over the
 second half is at least this share of u_r: below it the speed-assignment objective is
@@ -349,7 +352,9 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
         return (f"On {name}, no weighting's runs are all a success (converged and moving "
                 f"along the path), so none is recommended.{out}")  # fmt: skip
     best = str(good.rms.idxmin())
-    closest = str((good.surge - u_r).abs().idxmin())
+    off = (good.surge - u_r).abs()
+    near = good[off <= off.min() + SURGE_RESOLUTION * u_r]
+    closest = str(near.rms.idxmin())
     among = (
         f"of the {plural(len(good), 'weighting')} whose runs are a success (converged, "
         f"moving along the path){holding}, "
@@ -363,5 +368,7 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
         return text + f", the study's only weighting.{out}"
     if closest == best:
         return text + f", and none of them holds the surge closer to u_r: no trade-off.{out}"
-    return (text + f"; the trade-off: {closest} holds the surge closest to u_r, "
-            f"{good.surge[closest]:.2f} m/s, at {good.rms[closest]:.2f} mm.{out}")  # fmt: skip
+    tied = f" (to {SURGE_RESOLUTION:.0%} of u_r)" if len(near) > 1 else ""
+    surge, rms = good.surge[closest], good.rms[closest]
+    return (text + f"; the trade-off: {closest} holds the surge closest to u_r{tied}, "
+            f"{surge:.2f} m/s, at {rms:.2f} mm.{out}")  # fmt: skip

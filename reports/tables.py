@@ -17,6 +17,7 @@ import pandas as pd
 from benchmarks.exit_codes import meaning
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.score_catalogue import column
+from benchmarks.harness.store import StoreError, load_environment
 from benchmarks.policies.kinds import PLAIN_POLICIES, SOLVING_POLICIES
 from benchmarks.studies.bench import STAGES_JSON
 from benchmarks.studies.pareto import PARETO_CSV, PARETO_DIR
@@ -39,8 +40,8 @@ SUMMARY_COLUMNS = [
     column("constraint_margin"), column("violations"),
     ("effort_kN2s", "effort (kN^2 s)", "{:.3g}"), column("solve_median_ms"),
     column("solve_p95_ms"), column("solve_p99_ms"), column("solve_max_ms"),
-    column("solve_first_ms"), column("iterations_median"), column("failures"),
-    ("stalls", "stalls", "{:.0f}"),
+    column("solve_first_ms"), ("timed_by", "timed by", "{}"), column("iterations_median"),
+    column("failures"), ("stalls", "stalls", "{:.0f}"),
 ]  # fmt: skip
 """The per-scenario tables' columns: the catalogue's scores (benchmarks/harness/
 score_catalogue.py) and the report's derived ones (mm, kN^2 s, the weighting)."""
@@ -127,10 +128,19 @@ def summary_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
                 [c[1] for c in SUMMARY_COLUMNS],
                 rows,
                 f"scenario-{scenario}",
+                TIMED_BY_NOTE,
             )
         )
     return out
 
+
+TIMED_BY_NOTE = (
+    "median, p95, p99, max and first (the first, cold solve): the run's step times; timed by "
+    "protocol: the timing protocol's CPU time of the run repeated on one pinned CPU, the "
+    "median over its passes (max: the worst of them); study: the wall clock inside the "
+    "study's own run, beside other runs (rough)"
+)
+"""What the per-run tables' step-time columns are, by their ``timed by`` column."""
 
 STEP_COLUMN = "solve_median_ms"
 """The rankings' step-time score: not a geometric mean but each solver's one figure."""
@@ -403,4 +413,28 @@ def stage_table(root: Path) -> dict[str, Any] | None:
     result["total_s"] = total
     result["calibration_ms"] = speed if isinstance(speed, (int, float)) else None
     result["not_run"] = ", ".join(str(t) for t in doc.get("not_run", []))
+    result["shared"] = _shared_text(stages, root)
     return result
+
+
+SHARED_LOAD = 1.5
+"""A stage's load average per core above which the bench shared the machine."""
+
+
+def _shared_text(stages: list[dict[str, Any]], root: Path) -> str:
+    """``, beside other work (...)`` when a stage started at a 1-minute load average above
+    :data:`SHARED_LOAD` times the machine's cores (environment.json; the bench's own
+    workers and background compiles stay below it): its wall times are stretched by that
+    work, which the calibration (the fastest of its repeats) does not show; "" otherwise."""
+    try:
+        cores = int(load_environment(root)["machine"]["cores"])
+    except (StoreError, KeyError, TypeError, ValueError):
+        return ""
+    loads = [float(s["load"]) for s in stages
+             if isinstance(s.get("load"), (int, float)) and not s.get("background")]  # fmt: skip
+    if not loads or max(loads) <= SHARED_LOAD * cores:
+        return ""
+    return (
+        f", beside other work (load average up to {max(loads):.1f} on {cores} cores: "
+        "its times are stretched by it, which the calibration does not show)"
+    )

@@ -157,7 +157,7 @@ def vehicle_leaderboards(t: pd.DataFrame, root: Path) -> list[dict[str, Any]] | 
     base_points: list[dict[str, Any]] = []
     for i, name in enumerate(order):
         runs = t[t.vehicle == name]
-        board = leaderboard(runs, root, protocol=i == 0)
+        board = leaderboard(runs, root)
         if board is None:
             board = {"title": f"no fixed or logistic runs with scores on {name}",
                      "header": [], "rows": [], "id": "", "note": ""}  # fmt: skip

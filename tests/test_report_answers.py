@@ -86,6 +86,19 @@ def test_which_weighting_chooses_among_the_successful_ones_and_names_the_trade_o
     assert "On mine, of the 2 weightings" in text and "On theirs, of the 2" in text
 
 
+def test_the_trade_off_of_surges_equal_to_the_resolution_is_the_closer_path() -> None:
+    """Two weightings whose surges differ by 0.003 m/s (0.3 % of u_r) hold u_r equally:
+    the trade-off names the one of them closer to the path, not the one 0.003 m/s closer."""
+    rows = [("fixed 0.99", 9.0, 0.60, True), ("fixed 0.5", 11.71, 0.800, True),
+            ("logistic 0.1", 11.67, 0.797, True), ("logistic 10", 10.5, 0.70, True)]  # fmt: skip
+    text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
+    assert ("the trade-off: logistic 0.1 holds the surge closest to u_r (to 1% of u_r), "
+            "0.80 m/s, at 11.67 mm.") in text  # fmt: skip
+    rows[2] = ("logistic 0.1", 11.67, 0.70, True)  # now 10 % of u_r away: fixed 0.5 again
+    text = weighting_answer(_weighting_study(rows), {"paper": load_scenario("paper")})
+    assert "the trade-off: fixed 0.5 holds the surge closest to u_r, 0.80 m/s, at 11.71 mm." in text
+
+
 def test_which_weighting_does_not_recommend_a_crawl() -> None:
     """A weighting that is a success but holds less than half of u_r (the speed
     assignment lost) is named and not recommended while a brisker one is a success; when

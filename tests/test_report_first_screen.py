@@ -15,6 +15,8 @@ import pytest
 from benchmarks.harness.suite import run_suite
 from benchmarks.harness.suite_config import load_suite_config
 from benchmarks.policies.kinds import POLICIES
+from benchmarks.studies.conformance import CONFORMANCE_VERDICTS_CSV
+from benchmarks.studies.timing import summarise
 from formulations.scenario import load_scenario, scenario_from_mapping
 from reports.analysis import leaderboard_points
 from reports.common import prepare
@@ -92,7 +94,10 @@ def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
     col = board["header"].index("median (ms)")
     assert row[col] == "1.600" and board["header"][col + 1] == "worst run's p99 (ms)"
     assert row[col + 1] == "4.200" and row[col + 2] == "9.00"
-    assert "each solver's one figure, the same in every section" in board["note"]
+    assert (
+        "each solver's figure over these runs, combined from the protocol's passes as "
+        "in every section"
+    ) in board["note"]
     assert {p["label"]: p["median_ms"] for p in leaderboard_points(t)}["fast-ip"] == 1.6
     protocol = protocol_table(tmp_path, "fast-ip")
     assert protocol is not None
@@ -122,6 +127,54 @@ def test_candidates_within_the_protocols_resolution_are_named_as_tied(tmp_path: 
     slower_passes = {**PASSES, "wrapper": [(0.5, 0.53), (0.5, 0.5), (0.51, 0.52)]}
     slower = solver_answer(study(tmp_path, slower_passes), tmp_path)
     assert slower.startswith("pontryagin: its closed loops match") and "tie" not in slower
+
+
+def test_a_subset_of_the_timed_runs_has_the_protocols_figures_of_that_subset(
+    tmp_path: Path,
+) -> None:
+    """A table of some of a solver's timed runs (a vehicle's, a scenario's) shows the
+    protocol's figures combined over those runs' passes, exactly as the protocol combines a
+    solver's runs (``summarise`` on their rows), never the study's own rough timing; the
+    per-pass ratios to the fastest peer over the same runs."""
+    t = study(tmp_path)
+    some = t[t.weighting != "fixed 0.5"]
+    rows = pd.read_csv(tmp_path / "timing.csv")
+    rows = rows[rows.key.isin(set(some.key))]
+    expected = summarise(rows, "fast-ip").set_index("solver_label")
+    points = {p["label"]: p for p in leaderboard_points(some)}
+    for label, p in points.items():
+        assert p["protocol"]
+        assert p["median_ms"] == pytest.approx(expected.median_ms[label])
+        assert (p["lo_ms"], p["hi_ms"]) == pytest.approx(
+            (expected.median_lo_ms[label], expected.median_hi_ms[label])
+        )
+        assert p["p99_ms"] == pytest.approx(expected.p99_ms[label])
+        assert p["vs_peer"] == pytest.approx(expected.vs_yardstick[label])
+    # fast-ip's passes over these two cases: (1.0, 2.0), (1.2, 2.2) -> medians 1.1, 2.1
+    assert points["fast-ip"]["median_ms"] == pytest.approx(1.6)
+    assert "rough" not in solver_answer(some, tmp_path)
+
+
+def test_the_answer_names_each_solver_whose_timing_is_unstable(tmp_path: Path) -> None:
+    """fast-ip's passes range over more than 20 % of its median: the caveat names it (the
+    pick's own passes agree, so it is not the pick's)."""
+    text = solver_answer(study(tmp_path), tmp_path)
+    assert "(fast-ip's timing is marked unstable: the protocol's passes ranged over" in text
+    assert "its timing is marked unstable" not in text
+
+
+def test_a_faster_unchecked_solver_within_the_resolution_is_as_fast(tmp_path: Path) -> None:
+    """The pick is the one that passed the conformance check (the plugin); pontryagin,
+    unchecked, times within 5 % of it: named as fast as the pick, never as faster."""
+    t = study(tmp_path)
+    (tmp_path / CONFORMANCE_VERDICTS_CSV).write_text(
+        "solver,conforms,declared,reason\nwrapper,True,,\n"
+    )
+    text = solver_answer(t, tmp_path)
+    assert text.startswith("wrapper (a plugin): its closed loops match")
+    assert ("As fast (within the protocol's resolution), its closed loops matching too: "
+            "pontryagin, 0.420 ms a step") in text  # fmt: skip
+    assert "Faster, its closed loops" not in text
 
 
 def test_a_plugin_shows_as_a_plugin_never_as_ours(tmp_path: Path) -> None:

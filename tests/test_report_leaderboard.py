@@ -84,7 +84,11 @@ def test_the_solver_answer_names_the_fastest_that_matches_the_reference(tmp_path
     )
     checked = solver_answer(t, tmp_path)
     assert checked.startswith("fast-ip: its closed loops match")
-    assert "A step takes 0.800 ms from Python." in checked
+    # timed inside the study only: the pick's figure is called rough, with how to do better
+    assert (
+        "A step takes 0.800 ms from Python (the study's own timing, rough: `python -m "
+        "benchmarks timing` times it under the protocol)"
+    ) in checked
     assert "and it passed the conformance check." in checked
     assert ("Faster, its closed loops matching too: pontryagin, 0.400 ms a step, 2.0x "
             "faster than fast-ip, the fastest peer; it did not pass the conformance check "
@@ -124,7 +128,7 @@ def test_the_solver_answer_gives_both_clocks_for_the_pick_and_each_peer(tmp_path
     text = solver_answer(t, tmp_path)
     assert ("A step takes 0.400 ms from Python, 0.300 ms in the solver's own core: 2.0x "
             "faster than fast-ip, the fastest peer (0.800 ms; core 0.250 ms, 1.2x "
-            "slower).") in text  # fmt: skip
+            "slower) (the study's own timing, rough") in text  # fmt: skip
 
 
 def test_conformance_verdicts_add_their_column(tmp_path: Path) -> None:

@@ -15,13 +15,18 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.studies.timing import TIMING_CONDITIONS_JSON, TIMING_CSV, summarise
-from reports.common import fmt, table
+from reports.common import fmt, pass_column, table
 from reports.sections import Section
 
-TIMED_COLUMNS = {"median_ms": ("solve_median_ms", "median"), "p99_ms": ("solve_p99_ms", "median"),
+TIMED_COLUMNS = {"median_ms": ("solve_median_ms", "median"), "p95_ms": ("solve_p95_ms", "median"),
+                 "p99_ms": ("solve_p99_ms", "median"),
                  "max_ms": ("solve_max_ms", "max"), "first_ms": ("solve_first_ms", "median"),
                  "core_median_ms": ("core_median_ms", "median")}  # fmt: skip
 """Protocol figure -> (the run's column it replaces, how the passes are combined)."""
+OPTIONAL_FIGURES = {"p95_ms"}
+"""Figures a protocol's rows may lack (rows written before it was recorded): a timed run's
+column is then left empty rather than holding the study's own figure beside the
+protocol's."""
 
 UNSTABLE_SPREAD = 0.2
 """A figure whose passes range over more than this share of its median is marked."""
@@ -36,7 +41,8 @@ def protocol_rows(root: Path) -> pd.DataFrame | None:
     if not path.is_file():
         return None
     rows = pd.read_csv(path)
-    needed = {"solver_label", "key", "hash", "pass", "wall_median_ms", *TIMED_COLUMNS}
+    needed = {"solver_label", "key", "hash", "pass", "wall_median_ms",
+              *(f for f in TIMED_COLUMNS if f not in OPTIONAL_FIGURES)}  # fmt: skip
     return rows if not rows.empty and needed <= set(rows.columns) else None
 
 
@@ -54,7 +60,8 @@ def apply_protocol(t: pd.DataFrame, root: Path) -> pd.DataFrame:
     rows = protocol_rows(root)
     if rows is None:
         return out
-    combined = rows.groupby(["key", "hash"]).agg(
+    combined = rows.reindex(columns=[*rows.columns, *(OPTIONAL_FIGURES - set(rows.columns))])
+    combined = combined.groupby(["key", "hash"]).agg(
         **{figure: (figure, how) for figure, (_, how) in TIMED_COLUMNS.items()}
     )
     index = pd.MultiIndex.from_arrays([out.key.astype(str), out.hash.astype(str)])
@@ -65,47 +72,29 @@ def apply_protocol(t: pd.DataFrame, root: Path) -> pd.DataFrame:
     for figure, (column, _) in TIMED_COLUMNS.items():
         out.loc[timed, column] = found[figure].to_numpy(float)
     out.loc[timed, "timed_by"] = "protocol"
-    return _with_solver_figures(out, rows, timed)
+    return _with_pass_figures(out, rows, timed)
 
 
-SOLVER_FIGURES = {"protocol_median_ms": "median_ms", "protocol_lo_ms": "median_lo_ms",
-                  "protocol_hi_ms": "median_hi_ms", "protocol_p99_ms": "p99_ms",
-                  "protocol_max_ms": "max_ms", "protocol_core_ms": "core_median_ms"}  # fmt: skip
-"""The column each timed run carries -> the protocol's per-solver figure it holds
-(:func:`benchmarks.studies.timing.summarise`: the one figure of a solver the report shows)."""
+PASS_FIGURES = {"median": "median_ms", "p99": "p99_ms", "max": "max_ms",
+                "core": "core_median_ms"}  # fmt: skip
+"""The figures each timed run carries for every pass -> the protocol's row column: from
+them :func:`reports.analysis.protocol_figures` combines the passes of any set of runs the
+way :func:`benchmarks.studies.timing.summarise` combines all of a solver's."""
 
 
-def _with_solver_figures(out: pd.DataFrame, rows: pd.DataFrame, timed: Any) -> pd.DataFrame:
-    """``out`` with each timed run carrying its solver's per-solver protocol figures
-    (:data:`SOLVER_FIGURES`), ``protocol_runs``, the number of runs they cover (a set of
-    runs is described by them only when it is exactly those runs), and
-    ``protocol_vs_peer``, its ratio to the fastest peer's (the median of the per-pass
-    ratios)."""
-    summary = summarise(rows, None).set_index("solver_label")
-    counts = rows.groupby("solver_label").key.nunique()
-    labels = out.loc[timed, "solver_label"].astype(str)
-    for column, figure in SOLVER_FIGURES.items():
-        out[column] = math.nan
-        out.loc[timed, column] = labels.map(summary[figure]).to_numpy(float)
-    out["protocol_runs"] = math.nan
-    out.loc[timed, "protocol_runs"] = labels.map(counts).to_numpy(float)
-    from reports.analysis import yardstick  # the yardstick reads the figures just stamped
-
-    peer = yardstick(out)
-    ratios = summarise(rows, peer).set_index("solver_label").vs_yardstick
-    out["protocol_vs_peer"] = math.nan
-    out.loc[timed, "protocol_vs_peer"] = labels.map(ratios).to_numpy(float)
+def _with_pass_figures(out: pd.DataFrame, rows: pd.DataFrame, timed: Any) -> pd.DataFrame:
+    """``out`` with each timed run's own figures of every pass (:data:`PASS_FIGURES`,
+    :func:`pass_column`), nan in a pass that did not time it."""
+    index = pd.MultiIndex.from_arrays([out.key.astype(str), out.hash.astype(str)])
+    for k, one in rows.groupby("pass"):
+        by_run = one.set_index(["key", "hash"])
+        by_run = by_run[~by_run.index.duplicated()]
+        found = by_run.reindex(index[timed])
+        for figure, column in PASS_FIGURES.items():
+            name = pass_column(figure, int(str(k)))
+            out[name] = math.nan
+            out.loc[timed, name] = found[column].to_numpy(float)
     return out
-
-
-def protocol_ratios(root: Path, yardstick: str | None) -> dict[str, float]:
-    """Per solver label, its step time over ``yardstick``'s as the median of the per-pass
-    ratios; empty without protocol figures or yardstick."""
-    rows = protocol_rows(root)
-    if rows is None or yardstick is None or yardstick not in set(rows.solver_label):
-        return {}
-    summary = summarise(rows, yardstick)
-    return {str(r["solver_label"]): float(r["vs_yardstick"]) for r in summary.to_dict("records")}
 
 
 def busy(conditions: dict[str, Any]) -> bool:
@@ -164,16 +153,6 @@ def _pass_rule(conditions: dict[str, Any]) -> str:
 def _unstable(median: float, lo: float, hi: float) -> bool:
     """Whether a figure's passes ranged over more than :data:`UNSTABLE_SPREAD` of it."""
     return bool(median) and (hi - lo) / median > UNSTABLE_SPREAD
-
-
-def unstable_labels(root: Path) -> set[str]:
-    """The solver labels whose protocol medians are marked unstable (empty without)."""
-    rows = protocol_rows(root)
-    if rows is None:
-        return set()
-    s = summarise(rows, None)
-    return {str(r["solver_label"]) for r in s.to_dict("records")
-            if _unstable(r["median_ms"], r["median_lo_ms"], r["median_hi_ms"])}  # fmt: skip
 
 
 def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
