@@ -83,11 +83,12 @@ def _passes(g: pd.DataFrame) -> list[int]:
 
 def protocol_figures(g: pd.DataFrame) -> dict[str, Any] | None:
     """The timing protocol's figures for the runs ``g`` of one solver, when it timed every
-    one of them (else None): per pass the median over the runs of their median step, the
-    worst run's p99 and worst step and the median core time (``passes``: pass -> median);
-    then, as the protocol's table combines a solver's passes (ms), ``median`` the median
-    over the passes with their range ``lo``, ``hi``, ``p99`` the median over the passes,
-    ``max`` the worst of all, ``core`` the median over the passes."""
+    one of them (else None): per pass the median over the runs of their median step, their
+    worst step and median core time (``passes``: pass -> median); then, as the protocol's
+    table combines a solver's passes (ms), ``median`` the median over the passes with their
+    range ``lo``, ``hi``, ``max`` the worst of all, ``core`` the median over the passes, and
+    ``p99`` the worst run's (each run's the median over its passes, as the per-run tables
+    give it)."""
     if not len(g) or "timed_by" not in g or not bool((g.timed_by == "protocol").all()):
         return None
     passes = [k for k in _passes(g) if g[pass_column("median", k)].notna().all()]
@@ -100,10 +101,16 @@ def protocol_figures(g: pd.DataFrame) -> dict[str, Any] | None:
 
     medians = per_pass("median", "median")
     return {"median": float(medians.median()), "lo": float(medians.min()),
-            "hi": float(medians.max()), "p99": float(per_pass("p99", "max").median()),
+            "hi": float(medians.max()), "p99": float(_worst_run_p99(g, passes)),
             "max": float(per_pass("max", "max").max()),
             "core": float(per_pass("core", "median").median()),
             "passes": medians.to_dict()}  # fmt: skip
+
+
+def _worst_run_p99(g: pd.DataFrame, passes: list[int]) -> float:
+    """The largest over the runs ``g`` of each run's p99 median over ``passes`` (ms)."""
+    per_run = g[[pass_column("p99", k) for k in passes]].astype(float).median(axis=1)
+    return float(per_run.max())
 
 
 def pass_ratio(mine: dict[int, float], theirs: dict[int, float]) -> float:
@@ -208,9 +215,9 @@ def core_ms(g: pd.DataFrame) -> float:
 
 def worst_ms(g: pd.DataFrame, column: str) -> float:
     """The worst run's ``solve_p99_ms`` or ``solve_max_ms`` (ms): the timing protocol's
-    figure where it timed every one of these runs (p99: the median over its passes of the
-    worst run's; max: the worst step of all passes, as its table), else the largest over
-    the runs."""
+    figure where it timed every one of these runs (p99: the worst run's, each run's the
+    median over the passes; max: the worst step of all passes, as its table), else the
+    largest over the runs."""
     found = protocol_figures(g)
     if found is not None:
         return float(found["p99" if column == "solve_p99_ms" else "max"])

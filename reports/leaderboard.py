@@ -97,8 +97,9 @@ def _timed_by_text(points: list[dict[str, Any]]) -> str:
         "pass, CPU time: how, under Rankings and speed), each solver's figure over these "
         "runs, combined from the protocol's passes as in every section of this report (the "
         "protocol's table combines all of a solver's timed runs): median: the median over "
-        "its passes of each pass's median over these runs; p99: the median over its passes "
-        "of the worst run's p99; max: the worst step of all passes"
+        "its passes of each pass's median over these runs; p99: the worst run's p99, each "
+        "run's the median over the passes (the per-run tables' p99); max: the worst step of "
+        "all passes"
     )
     study = (
         "step times as measured inside the study's own runs (side by side with other runs "
@@ -135,7 +136,9 @@ def leaderboard(t: pd.DataFrame, root: Path) -> dict[str, Any] | None:
 def _leaderboard_row(p: dict[str, Any], verdicts: dict[str, str]) -> list[str]:
     """The leaderboard's row of point ``p`` (with its conformance verdict if any)."""
     row = [p["label"], p["role"], _gap_text(p["gap"], p["role"] == "reference"),
-           f"{p['success']:.2f}", fmt(p["median_ms"], "{:.3f}"), fmt(p["p99_ms"], "{:.3f}"),
+           f"{p['success']:.2f}",
+           fmt(p["median_ms"], "{:.3f}") + (" (unstable)" if unstable(p) else ""),
+           fmt(p["p99_ms"], "{:.3f}"),
            fmt(p["max_ms"], "{:.2f}"), fmt(p["vs_peer"], "{:.2f}"),
            fmt(p["core_ms"], "{:.3f}"), fmt(p["core_vs_peer"], "{:.2f}"),
            fmt(p["path_rms_mm"], "{:.2f}"), fmt(p["speed_rms"], "{:.3f}"),
@@ -318,10 +321,20 @@ def _caveats(timed: list[dict[str, Any]], root: Path) -> str:
     conditions = protocol_conditions(root)
     if any(p["protocol"] for p in timed) and conditions is not None and busy(conditions):
         protocol.append(f"the machine was busy while the protocol timed (load average above "
-                        f"{BUSY_LOAD:g}): the ratios are rougher than usual")  # fmt: skip
+                        f"{BUSY_LOAD:g}): its step times may read longer than on a quiet "
+                        "machine, its per-pass ratios less so")  # fmt: skip
     if protocol:
         notes.append("; ".join(protocol) + "; see the timing section")
     return f" ({'; '.join(notes)})" if notes else ""
+
+
+def _rms_beside(p: dict[str, Any], points: list[dict[str, Any]]) -> str:
+    """`` (path RMS a mm, the reference's b mm)``: how closely ``p`` follows the path
+    beside the reference, which the gap does not tell; "" without a reference point."""
+    ref = next((q for q in points if q["role"] == "reference"), None)
+    if ref is None or not (math.isfinite(p["path_rms_mm"]) and math.isfinite(ref["path_rms_mm"])):
+        return ""
+    return f" (path RMS {p['path_rms_mm']:.2f} mm, the reference's {ref['path_rms_mm']:.2f} mm)"
 
 
 def _and(names: list[str]) -> str:
@@ -454,5 +467,5 @@ def solver_answer(t: pd.DataFrame, root: Path, below_reference: frozenset[str] =
                             "has no path-RMS gap to compare (the reference's runs never "
                             "converged)" if math.isnan(p["gap"]) else
                             f"has a relative path-RMS gap of {_gap_text(p['gap'], False)} to "
-                            "the reference's closed loop"))  # fmt: skip
+                            f"the reference's closed loop{_rms_beside(p, points)}"))  # fmt: skip
     return " ".join(f"{x}." for x in sentences)

@@ -83,8 +83,9 @@ def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
     """fast-ip's passes give a median over passes of the pass medians of 1.6 ms, where the
     median over its runs of each run's median over passes is 1.5 ms: the leaderboard, the
     answers, the headline's points, the peers' and the speed targets' tables and the
-    protocol's table all read 1.6 ms; its worst run's p99, the median over passes of the
-    worst run's, 4.2 ms (the largest of the runs' medians over passes would be 3.4 ms);
+    protocol's table all read 1.6 ms; its worst run's p99, each run's the median over the
+    passes as the per-run tables give it, 3.4 ms (the median over passes of each pass's
+    worst run would be 4.2 ms: above every run's own p99);
     pontryagin's ratio to it, the median of the per-pass ratios, 0.30 everywhere (the
     ratio of the medians would be 0.26)."""
     t = study(tmp_path)
@@ -92,8 +93,8 @@ def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
     assert board is not None
     row = next(r for r in board["rows"] if r[0] == "fast-ip")
     col = board["header"].index("median (ms)")
-    assert row[col] == "1.600" and board["header"][col + 1] == "worst run's p99 (ms)"
-    assert row[col + 1] == "4.200" and row[col + 2] == "9.00"
+    assert row[col] == "1.600 (unstable)" and board["header"][col + 1] == "worst run's p99 (ms)"
+    assert row[col + 1] == "3.400" and row[col + 2] == "9.00"
     assert (
         "each solver's figure over these runs, combined from the protocol's passes as "
         "in every section"
@@ -102,7 +103,7 @@ def test_every_section_shows_one_step_time_per_solver(tmp_path: Path) -> None:
     protocol = protocol_table(tmp_path, "fast-ip")
     assert protocol is not None
     mine = next(r for r in protocol["rows"] if r[0] == "fast-ip")
-    assert mine[1].startswith("1.600") and mine[6] == "4.200"
+    assert mine[1].startswith("1.600") and mine[6] == "3.400"
     peers = peer_table(t)
     assert peers is not None and next(r for r in peers["rows"] if r[0] == "fast-ip")[3] == "1.600"
     assert "the timing protocol's, the same figure as the leaderboard's" in peers["title"]

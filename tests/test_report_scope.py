@@ -76,7 +76,7 @@ def test_the_rankings_step_time_is_the_leaderboards_figure(tmp_path: Path) -> No
     ranked = rankings(t)
     assert board is not None and ranked is not None
     col = board["header"].index("median (ms)")
-    medians = {r[0]: float(r[col]) for r in board["rows"]}
+    medians = {r[0]: float(r[col].split()[0]) for r in board["rows"]}  # "1.600 (unstable)"
     step = ranked["header"].index("median step time (x fastest)")
     ratios = {r[0]: r[step] for r in ranked["rows"]}
     fastest = min(medians.values())

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -131,8 +132,8 @@ def test_a_third_pass_runs_only_while_the_passes_disagree(tmp_path: Path) -> Non
 def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> None:
     """The leaderboard's median and worst run's p99 are the protocol's per-solver figures,
     the same as the protocol's table (the median over passes of each pass's median over
-    the runs; of the worst run's p99), its note and the timing section say how they were
-    taken."""
+    the runs; the worst run's p99, each run's the median over the passes), its note and the
+    timing section say how they were taken."""
     config, out = _study(tmp_path, "study")
     cases = set_up(timed_cases(load_suite_config(config)), out, STEPS)
     rows, conditions = run_timing(cases, passes=2, warmup=1)
@@ -144,10 +145,11 @@ def test_the_report_takes_its_step_times_from_the_protocol(tmp_path: Path) -> No
     assert "step times from the timing protocol" in text
     mine = rows[rows.solver_label == "pmp"]
     median = mine.groupby("pass").median_ms.median().median()
-    p99 = mine.groupby("pass").p99_ms.max().median()
+    p99 = mine.groupby("key").p99_ms.median().max()
     lines = [r for r in text.splitlines() if r.startswith("| pmp |")]
     board, protocol = lines[0], lines[1]  # the leaderboard's row, the protocol table's
-    assert f"| {median:.3f} | {p99:.3f} |" in board
+    # the median marked "(unstable)" where its passes spread: what the machine's load did
+    assert re.search(rf"\| {median:.3f}( \(unstable\))? \| {p99:.3f} \|", board), board
     assert protocol.startswith(f"| pmp | {median:.3f}") and f"| {p99:.3f} |" in protocol
 
 

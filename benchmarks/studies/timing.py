@@ -389,19 +389,21 @@ def summarise(rows: pd.DataFrame, yardstick: str | None) -> pd.DataFrame:
     """One row per solver label: the median over passes of the pass's median (over
     cases) of the per-run median CPU time (``median_ms``) with the passes' range
     (``median_lo_ms``, ``median_hi_ms``) and the same of wall time (``wall_median_ms``),
-    the median over passes of the worst case's p99, the worst step of all passes (CPU and
+    the worst case's p99 (each case's the median over its passes, as the per-run tables
+    give it), the worst step of all passes (CPU and
     wall), the median first solve, the core median, the ratios to ``yardstick``'s as the
     median of per-pass ratios (``vs_yardstick``, ``wall_vs_yardstick``) and whether
     every timed run was the stored one (``replay_equal``)."""
     per_pass = _per_pass(rows)
     ref = per_pass[per_pass.solver_label == yardstick] if yardstick is not None else None
+    worst_p99 = rows.groupby(["solver_label", "key"]).p99_ms.median().groupby(level=0).max()
     out = []
     for label, g in per_pass.groupby("solver_label"):
         out.append({
             "solver_label": str(label), "median_ms": float(g.median_ms.median()),
             "median_lo_ms": float(g.median_ms.min()), "median_hi_ms": float(g.median_ms.max()),
             "wall_median_ms": float(g.wall_median_ms.median()),
-            "p99_ms": float(g.p99_ms.median()), "max_ms": float(g.max_ms.max()),
+            "p99_ms": float(worst_p99[label]), "max_ms": float(g.max_ms.max()),
             "wall_max_ms": float(g.wall_max_ms.max()), "first_ms": float(g.first_ms.median()),
             "core_median_ms": float(g.core_median_ms.median()),
             "vs_yardstick": _ratio(g, ref, "median_ms"),

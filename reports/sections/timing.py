@@ -187,8 +187,9 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
             "preemptions by other work included (a long solve meets more of them, so wall "
             "ratios grow with the machine's load); core: the solver's own clock, where it "
             "reports one (the rest of the step is the call from Python). A solver's median is "
-            "the median over passes of each pass's median over the runs, its p99 the median "
-            "over passes of the worst run's p99, its max the worst step of all passes, its "
+            "the median over passes of each pass's median over the runs, its p99 the worst "
+            "run's p99 (each run's the median over the passes), its max the worst step of "
+            "all passes, its "
             "ratios the median of the per-pass ratios: the figures every section of the "
             "report shows for these runs (the leaderboard, the answers, the headline "
             "figure, the peers and the speed targets)")  # fmt: skip
