@@ -30,6 +30,7 @@ from reports.common import (
     plain_paper_runs,
     plural,
     reference_label,
+    study_median_ms,
 )
 
 HOLDS, PARTLY, FAILS = "holds", "holds in part", "does not hold"
@@ -232,7 +233,8 @@ def stability_claim(t: pd.DataFrame) -> Claim | None:
                 f"bound at {bound} steps ({int(a.weight_increases)} logistic). The remaining "
                 "rises come from the shifted sequence (no terminal ingredients, the speed "
                 f"reference restarted each instant). Cost: {b.solves_per_step:.2f} solves per "
-                f"step, median {b.solve_median_ms / a.solve_median_ms:.1f}x the logistic step."
+                f"step, median {study_median_ms(b) / study_median_ms(a):.1f}x the logistic step "
+                "(the study's own step times of both)."
             )
             return _claim("With the stabilizing weight of eq. (22) the value function does "
                           "not rise.", "section V, eq. (22)", verdict, evidence)  # fmt: skip

@@ -9,6 +9,7 @@ family, a real-time variant) comes from its registry entry, stamped into every r
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -188,3 +189,17 @@ def pass_column(figure: str, k: int) -> str:
     """The column of a timed run's timing-protocol ``figure`` (``median``, ``p99``, ``max``,
     ``core``) in pass ``k`` (ms; :mod:`reports.sections.timing` stamps them)."""
     return f"protocol_pass{k}_{figure}_ms"
+
+
+STUDY_MEDIAN = "study_solve_median_ms"
+"""Every run's median step as its study measured it (ms), kept beside the timing protocol's
+(which replaces ``solve_median_ms`` where it timed the run): for ratios between runs the
+protocol timed and runs it did not, on one clock."""
+
+
+def study_median_ms(run: pd.Series) -> float:
+    """A run's median step as its study measured it (ms): the wall clock inside the study,
+    also where the timing protocol replaced its ``solve_median_ms``."""
+    value = run.get(STUDY_MEDIAN)
+    value = run.get("solve_median_ms") if value is None or pd.isna(value) else value
+    return float(value) if value is not None and not pd.isna(value) else math.nan

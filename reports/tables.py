@@ -29,6 +29,7 @@ from reports.common import (
     paper_scenarios_text,
     scenario_order,
     side_by_side,
+    study_median_ms,
     table,
 )
 
@@ -258,7 +259,7 @@ def _timings_text(t: pd.DataFrame, cores: str, speed_runs: bool, protocol: bool,
 POLICY_COLUMNS = [
     ("solver_label", "solver", "{}"), ("weighting", "policy", "{}"), ("status", "status", "{}"),
     ("convergence_time_s", "conv. (s)", "{:.1f}"), ("path_rms_mm", "path RMS (mm)", "{:.2f}"),
-    ("speed_mean", "mean surge (m/s)", "{:.3f}"), ("solve_median_ms", "median (ms)", "{:.3f}"),
+    ("speed_mean", "mean surge (m/s)", "{:.3f}"), ("study_median", "median (ms)", "{:.3f}"),
     ("cost_ratio", "x logistic 10", "{:.2f}"), ("solves_per_step", "solves/step", "{:.2f}"),
     ("value_increases", "V rises", "{:.0f}"), ("value_increase_max", "max rise", "{:.3f}"),
     ("weight_increases", "V > bound", "{:.0f}"), ("failures", "failed", "{:.0f}"),
@@ -278,11 +279,12 @@ def policy_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
         for solver in solvers:
             mine = sc[sc.solver_label == solver]
             base = mine[(mine.policy == "logistic") & np.isclose(mine.beta.astype(float), 10.0)]
-            ref = float(base.solve_median_ms.iloc[0]) if len(base) else math.nan
+            ref = study_median_ms(base.iloc[0]) if len(base) else math.nan
             picked = pd.concat([base, mine[mine.policy.isin(SOLVING_POLICIES)]])
             for _, r in picked.iterrows():
                 r = r.copy()
-                r["cost_ratio"] = r.solve_median_ms / ref if ref > 0 else math.nan
+                r["study_median"] = study_median_ms(r)
+                r["cost_ratio"] = r.study_median / ref if ref > 0 else math.nan
                 if r.policy == "lexicographic":  # no weighted-sum value: see the caption
                     for col in ("value_increases", "value_increase_max", "weight_increases"):
                         r[col] = math.nan
@@ -294,7 +296,9 @@ def policy_tables(t: pd.DataFrame) -> list[dict[str, Any]]:
             "V = alpha J1 + (1 - alpha) J2 rose; V > bound: steps where the weight put V "
             "above eq. (22)'s bound; none for the lexicographic policy, whose equivalent "
             "weight mu / (1 + mu) sits within 1e-4 of 1 on the path, where V is all "
-            "round-off in it)"
+            "round-off in it); median: the study's own step time of every row (wall clock "
+            "inside the study, rough), the logistic run's too, so that the ratio compares "
+            "one clock"
         )
         out.append(table(title, [c[1] for c in POLICY_COLUMNS], rows, f"policies-{scenario}"))
     return out

@@ -31,7 +31,7 @@ from reports.study_description import (
     weighting_glosses,
     what_was_compared,
 )
-from reports.tables import limitations, untimed_runs
+from reports.tables import limitations, policy_tables, untimed_runs
 from tests.test_plugins_newcomer import plugin
 
 # (label, solver as given, peer, reference, family): the reference, a peer, two of ours
@@ -176,6 +176,30 @@ def test_a_faster_unchecked_solver_within_the_resolution_is_as_fast(tmp_path: Pa
     assert ("As fast (within the protocol's resolution), its closed loops matching too: "
             "pontryagin, 0.420 ms a step") in text  # fmt: skip
     assert "Faster, its closed loops" not in text
+
+
+def test_the_weight_policies_cost_is_a_ratio_on_one_clock(tmp_path: Path) -> None:
+    """The protocol replaced pontryagin's logistic-10 median (1 ms inside the study) by its
+    CPU figure (0.42 ms); its stabilizing run (3 ms, the study's own) is compared with the
+    logistic run's study figure: 3.00x, not 7.14x; the table shows both rows' study figures."""
+    t = study(tmp_path)
+    stab = t[(t.solver_label == "pontryagin") & (t.weighting == "logistic 10")].assign(
+        policy="stabilizing",
+        weighting="stabilizing 10",
+        solve_median_ms=3.0,
+        study_solve_median_ms=3.0,
+        timed_by="study",
+        key="pontryagin/stabilizing/paper",
+        value_increases=0,
+        value_increase_max=0.0,
+        weight_increases=0,
+        solves_per_step=2.0,
+    )
+    table = policy_tables(pd.concat([t.assign(value_increases=0), stab]))[0]
+    rows = {r[1]: r for r in table["rows"] if r[0] == "pontryagin"}
+    ratio, median = table["header"].index("x logistic 10"), table["header"].index("median (ms)")
+    assert rows["stabilizing 10"][ratio] == "3.00"
+    assert rows["logistic 10"][median] == "1.000" and rows["logistic 10"][ratio] == "1.00"
 
 
 def test_a_plugin_shows_as_a_plugin_never_as_ours(tmp_path: Path) -> None:

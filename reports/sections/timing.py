@@ -15,7 +15,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.studies.timing import TIMING_CONDITIONS_JSON, TIMING_CSV, summarise
-from reports.common import fmt, pass_column, table
+from reports.common import STUDY_MEDIAN, fmt, pass_column, table
 from reports.sections import Section
 
 TIMED_COLUMNS = {"median_ms": ("solve_median_ms", "median"), "p95_ms": ("solve_p95_ms", "median"),
@@ -57,6 +57,7 @@ def apply_protocol(t: pd.DataFrame, root: Path) -> pd.DataFrame:
     protocol, or the study's own runs."""
     out = t.copy()
     out["timed_by"] = "study"
+    out[STUDY_MEDIAN] = out.solve_median_ms if "solve_median_ms" in out else math.nan
     rows = protocol_rows(root)
     if rows is None:
         return out
