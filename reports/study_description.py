@@ -12,7 +12,7 @@ import pandas as pd
 
 from benchmarks.harness.outcome import NO_SCORES
 from benchmarks.harness.scores import input_labels
-from benchmarks.policies.kinds import POLICIES
+from benchmarks.policies.kinds import POLICIES, SOLVING_POLICIES
 from formulations.named_vehicles import NAMED_VEHICLES
 from formulations.scenario import Scenario
 from formulations.vehicle import Vehicle, VehicleParams, n_inputs
@@ -27,6 +27,7 @@ from reports.common import (
     role,
     run_success,
     scenario_order,
+    study_median_ms,
 )
 from solvers.plugins import is_plugin
 
@@ -318,6 +319,22 @@ def weighting_answer(t: pd.DataFrame, scenarios: dict[str, Scenario]) -> str:
             + " ".join(clauses) + no_reference_text(t, names, ref) + left_out)  # fmt: skip
 
 
+def _solving_cost(runs: pd.DataFrame, weighting: str) -> str:
+    """``, a policy of several solves an instant (...)`` when ``weighting`` is one of the
+    solving policies: its solves a step and its step time over the same solver's logistic
+    10 step, both as the study measured them; "" otherwise."""
+    mine = runs[runs.weighting == weighting]
+    if mine.empty or "policy" not in mine or mine.policy.iloc[0] not in SOLVING_POLICIES:
+        return ""
+    base = runs[(runs.policy == "logistic") & (runs.beta.astype(float) == 10.0)]
+    ratio = (study_median_ms(mine.iloc[0]) / study_median_ms(base.iloc[0])
+             if len(base) else float("nan"))  # fmt: skip
+    solves = float(mine.solves_per_step.median()) if "solves_per_step" in mine else float("nan")
+    parts = [f"{solves:.1f} solves a step"] if solves == solves else []
+    parts += [f"{ratio:.1f}x the logistic 10 step"] if ratio == ratio else []
+    return f", a policy of several solves an instant ({', '.join(parts)})" if parts else ""
+
+
 def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
     """The answer on one scenario's runs (medians per weighting), or ""."""
     per = (
@@ -361,9 +378,10 @@ def _weighting_clause(runs: pd.DataFrame, name: str, u_r: float) -> str:
         if len(per) > 1
         else ""
     )
+    share = good.surge[best] / u_r
     text = (f"On {name}, {among}{best} follows the path closest: "
             f"{good.rms[best]:.2f} mm path RMS at a mean surge of {good.surge[best]:.2f} m/s "
-            f"({good.surge[best] / u_r:.0%} of u_r = {u_r:g} m/s)")  # fmt: skip
+            f"({share:.0%} of u_r = {u_r:g} m/s){_solving_cost(runs, best)}")  # fmt: skip
     if len(per) == 1:
         return text + f", the study's only weighting.{out}"
     if closest == best:

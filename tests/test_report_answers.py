@@ -99,6 +99,24 @@ def test_the_trade_off_of_surges_equal_to_the_resolution_is_the_closer_path() ->
     assert "the trade-off: fixed 0.5 holds the surge closest to u_r, 0.80 m/s, at 11.71 mm." in text
 
 
+def test_a_solving_policy_recommended_comes_with_its_cost() -> None:
+    """lexicographic 0.05 follows the path closest; it decides each instant by two solves
+    and its steps took 3 ms inside the study against logistic 10's 1 ms (the protocol's
+    0.4 ms beside it is on another clock): the answer gives 2.0 solves and 3.0x."""
+    rows = [("lexicographic 0.05", 7.7, 0.67, True), ("logistic 10", 11.0, 0.97, True)]
+    t = _weighting_study(rows).assign(
+        policy=lambda d: d.weighting.str.split().str[0],
+        beta=10.0,
+        solves_per_step=lambda d: d.policy.map({"lexicographic": 2.0, "logistic": 1.0}),
+        solve_median_ms=lambda d: d.policy.map({"lexicographic": 3.0, "logistic": 0.4}),
+        study_solve_median_ms=lambda d: d.policy.map({"lexicographic": 3.0, "logistic": 1.0}),
+    )
+    text = weighting_answer(t, {"paper": load_scenario("paper")})
+    assert ("lexicographic 0.05 follows the path closest: 7.70 mm path RMS at a mean surge "
+            "of 0.67 m/s (67% of u_r = 1 m/s), a policy of several solves an instant (2.0 "
+            "solves a step, 3.0x the logistic 10 step)") in text  # fmt: skip
+
+
 def test_which_weighting_does_not_recommend_a_crawl() -> None:
     """A weighting that is a success but holds less than half of u_r (the speed
     assignment lost) is named and not recommended while a brisker one is a success; when
