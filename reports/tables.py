@@ -408,9 +408,9 @@ def stage_table(root: Path) -> dict[str, Any] | None:
              "with a warm compile cache) and the machine's "
              "1-minute load average when it started (the previous stage's processes and "
              "bench's own background compiles count in it; well above the number of cores, "
-             "other work shared the machine and stretched the wall times); the report's own "
-             "rendering "
-             "comes after and is not in it")  # fmt: skip
+             "other work shared the machine and stretched the wall times)"
+             + ("" if any(s.get("name") == "report" for s in stages) else
+                "; the report's own rendering comes after and is not in it"))  # fmt: skip
     header = ["stage", "what", "wall time (s)", "CPU time (s)", "gcc (s, runs)", "load at start",
               "commands"]  # fmt: skip
     result = table(title, header, rows, "stages")
