@@ -29,6 +29,7 @@ from reports.sections.timing import (
     UNSTABLE_SPREAD,
     busy,
     protocol_conditions,
+    spread_unstable,
 )
 
 GAP_FLOOR = 1e-9
@@ -254,7 +255,7 @@ def _kin(p: dict[str, Any], points: list[dict[str, Any]]) -> dict[str, Any] | No
 
 def _compared(p: dict[str, Any], points: list[dict[str, Any]], peer: str | None
               ) -> list[tuple[dict[str, Any], str]]:  # fmt: skip
-    """The peers the answer measures the pick ``p`` against, each with how it names them:
+    """The peers the answer compares the pick ``p`` with, each with how it names them:
     the fastest peer, and the fastest peer of ``p``'s own kind where that is another."""
     by_label = {q["label"]: q for q in points}
     named = (
@@ -299,13 +300,12 @@ def _as_peer(q: dict[str, Any], what: str) -> str:
 def unstable(p: dict[str, Any]) -> bool:
     """Whether the protocol's passes of ``p``'s figure range over more than
     :data:`UNSTABLE_SPREAD` of its median (False where the protocol did not time it)."""
-    spread = (p["hi_ms"] - p["lo_ms"]) / p["median_ms"] if p["median_ms"] > 0 else math.nan
-    return bool(p["protocol"] and math.isfinite(spread) and spread > UNSTABLE_SPREAD)
+    return bool(p["protocol"] and spread_unstable(p["median_ms"], p["lo_ms"], p["hi_ms"]))
 
 
 def _caveats(timed: list[dict[str, Any]], root: Path) -> str:
     """The caveats on the step times of ``timed`` (the pick first, then the peers it is
-    measured against): the pick's timed inside the study (rough), the solvers whose
+    compared with): the pick's timed inside the study (rough), the solvers whose
     protocol passes spread (each named), the protocol run on a busy machine; "" without."""
     notes = []
     if timed and not timed[0]["protocol"]:

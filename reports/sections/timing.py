@@ -151,9 +151,9 @@ def _pass_rule(conditions: dict[str, Any]) -> str:
     )
 
 
-def _unstable(median: float, lo: float, hi: float) -> bool:
+def spread_unstable(median: float, lo: float, hi: float) -> bool:
     """Whether a figure's passes ranged over more than :data:`UNSTABLE_SPREAD` of it."""
-    return bool(median) and (hi - lo) / median > UNSTABLE_SPREAD
+    return bool(median > 0 and (hi - lo) / median > UNSTABLE_SPREAD)
 
 
 def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
@@ -167,7 +167,7 @@ def protocol_table(root: Path, yardstick: str | None) -> dict[str, Any] | None:
     body = []
     for r in s.to_dict("records"):
         median, lo, hi = float(r["median_ms"]), float(r["median_lo_ms"]), float(r["median_hi_ms"])
-        mark = " (unstable)" if _unstable(median, lo, hi) else ""
+        mark = " (unstable)" if spread_unstable(median, lo, hi) else ""
         body.append([str(r["solver_label"]), f"{median:.3f}{mark}", f"[{lo:.3f}, {hi:.3f}]",
                      fmt(r["vs_yardstick"], "{:.2f}"), fmt(r["wall_median_ms"], "{:.3f}"),
                      fmt(r["wall_vs_yardstick"], "{:.2f}"), fmt(r["p99_ms"], "{:.3f}"),
