@@ -4,6 +4,7 @@ the machine's load."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import re
@@ -28,6 +29,7 @@ from benchmarks.studies.timing import (
     time_run,
     timed_cases,
 )
+from benchmarks.studies.timing_process import frozen_heap
 from reports.render import render_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,14 +93,26 @@ def test_a_timed_run_that_is_not_the_stored_one_is_flagged(tmp_path: Path) -> No
     assert not figures["replay_equal"] and figures["replay_max_diff"] > 1e-4
 
 
-def test_run_timing_restores_the_processs_cpus(tmp_path: Path) -> None:
+def test_run_timing_restores_the_processs_cpus_and_its_collector(tmp_path: Path) -> None:
     config, out = _study(tmp_path, "study")
     before = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     cases = set_up(timed_cases(load_suite_config(config))[:2], out, 5)
-    rows, _ = run_timing(cases, passes=1, warmup=0)
+    rows, conditions = run_timing(cases, passes=1, warmup=0)
     assert len(rows) == 2
     if before is not None:
         assert os.sched_getaffinity(0) == before
+    assert gc.get_freeze_count() == 0 and conditions["gc_full_collections"] >= 0
+
+
+def test_the_set_up_is_out_of_the_collectors_reach_while_timing() -> None:
+    """Inside the context the objects alive at its start are frozen (a full collection
+    does not scan them) and full collections are counted; after it, nothing is frozen."""
+    kept = [[i] for i in range(10_000)]
+    with frozen_heap() as full_collections:
+        assert gc.get_freeze_count() >= len(kept)
+        gc.collect()
+        assert full_collections() == 1
+    assert gc.get_freeze_count() == 0
 
 
 def test_passes_disagree_where_a_solvers_pass_medians_range_beyond_the_agreement() -> None:

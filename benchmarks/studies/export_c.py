@@ -39,7 +39,8 @@ from benchmarks.harness.io import atomic_write_text, write_json
 from benchmarks.harness.plant import rk4_step
 from benchmarks.policies.policy_spec import PolicySpec
 from benchmarks.studies.contract import Study
-from benchmarks.studies.timing import PASSES, pinned
+from benchmarks.studies.timing import PASSES
+from benchmarks.studies.timing_process import pinned
 from formulations.errors import ConfigError
 from formulations.measured import logistic_weight_function, wrap_heading_function
 from formulations.nearest import distance_function

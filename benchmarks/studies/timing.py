@@ -35,8 +35,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,12 +43,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmarks.gate.perf_paired import worker_cpu
 from benchmarks.harness.cases import CaseConfig, case_scenario
 from benchmarks.harness.closed_loop import CPU_TIME, run_closed_loop
 from benchmarks.harness.store import RESULTS_CSV, load_results, load_trace
 from benchmarks.policies.kinds import PLAIN_POLICIES, Policy
 from benchmarks.studies.contract import Command, Study, positive_int
+from benchmarks.studies.timing_process import cpu_mhz, frozen_heap, pinned
 from formulations.errors import ConfigError
 from formulations.experiment import Experiment
 from formulations.problem import Problem, build_problem
@@ -210,43 +209,6 @@ def time_run(tc: TimedCase, clock_cost: float = 0.0) -> dict[str, Any]:
     }  # fmt: skip
 
 
-@contextmanager
-def pinned(cpu: int | None) -> Iterator[int | None]:
-    """This process (and the children it starts) pinned to ``cpu`` while the context
-    lasts (default: the perf gate's timing CPU, :func:`worker_cpu`), its CPUs restored
-    after; yields the CPU, or None where affinity is not supported."""
-    if not hasattr(os, "sched_setaffinity"):
-        yield None
-        return
-    allowed = os.sched_getaffinity(0)
-    chosen = worker_cpu() if cpu is None else cpu
-    if chosen not in allowed:
-        raise ConfigError(f"timing: --cpu {chosen} is not one this process may run on "
-                          f"({sorted(allowed)})")  # fmt: skip
-    os.sched_setaffinity(0, {chosen})
-    try:
-        yield chosen
-    finally:
-        os.sched_setaffinity(0, allowed)
-
-
-def cpu_mhz(cpu: int | None) -> float | None:
-    """The CPU's current clock from /proc/cpuinfo (MHz), None where the machine does not
-    say."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return None
-    blocks = [b for b in text.split("\n\n") if b.strip()]
-    for block in blocks:
-        fields = dict(line.split(":", 1) for line in block.splitlines() if ":" in line)
-        fields = {k.strip(): v.strip() for k, v in fields.items()}
-        if cpu is None or fields.get("processor") == str(cpu):
-            mhz = fields.get("cpu MHz")
-            return float(mhz) if mhz else None
-    return None
-
-
 def _moment(cpu: int | None) -> dict[str, Any]:
     from benchmarks.gate.timing import calibrate
 
@@ -286,10 +248,13 @@ def run_timing(cases: list[TimedCase], passes: int = PASSES, warmup: int = WARMU
     case, then ``min_passes`` passes of every case and more, up to ``passes``, while
     :func:`disagreeing` names a solver. Returns the rows (label, key, pass and
     :func:`time_run`'s figures) and the conditions (CPU, passes, load, clock, the gate's
-    calibration workload before and after)."""
-    with pinned(cpu) as chosen:
-        return _timed_passes(cases, passes, warmup, chosen, progress,
-                             min(min_passes, passes), agreement)  # fmt: skip
+    calibration workload before and after, the full collections of the garbage collector
+    while it timed)."""
+    with pinned(cpu) as chosen, frozen_heap() as collections:
+        rows, conditions = _timed_passes(cases, passes, warmup, chosen, progress,
+                                         min(min_passes, passes), agreement)  # fmt: skip
+        conditions["gc_full_collections"] = collections()
+        return rows, conditions
 
 
 def _timed_passes(cases: list[TimedCase], passes: int, warmup: int, pinned: int | None,

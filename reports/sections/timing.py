@@ -131,7 +131,19 @@ def conditions_text(conditions: dict[str, Any]) -> str:
         f"{fmt(start.get('load_1min'), '{:.2f}')} at the start, "
         f"{fmt(end.get('load_1min'), '{:.2f}')} at the end"
         + (f"; CPU clock {mhz:.0f} MHz" if mhz else "")
+        + _collector_text(conditions)
         + speed
+    )
+
+
+def _collector_text(conditions: dict[str, Any]) -> str:
+    """How the garbage collector stood while the protocol timed, where recorded."""
+    count = conditions.get("gc_full_collections")
+    if count is None:
+        return ""
+    return (
+        f"; the set-up's objects out of the garbage collector's reach, {count} full "
+        "collection(s) while it timed"
     )
 
 
