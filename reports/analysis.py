@@ -127,12 +127,19 @@ def peer_ratio(g: pd.DataFrame, scope: pd.DataFrame, peer: tuple[str, float] | N
     both, else the ratio of the medians."""
     if peer is None:
         return math.nan
-    mine, theirs = protocol_figures(g), protocol_figures(scope[scope.solver_label == peer[0]])
+    theirs = protocol_figures(scope[scope.solver_label == peer[0]])
+    return _ratio_to_peer(protocol_figures(g), theirs, median_step_ms(g), peer)
+
+
+def _ratio_to_peer(mine: dict[str, Any] | None, theirs: dict[str, Any] | None, median: float,
+                   peer: tuple[str, float]) -> float:  # fmt: skip
+    """:func:`peer_ratio` from the two solvers' :func:`protocol_figures` (None where the
+    protocol did not time them) and the solver's median step ``median`` (ms)."""
     if mine is not None and theirs is not None:
         ratio = pass_ratio(mine["passes"], theirs["passes"])
         if math.isfinite(ratio):
             return ratio
-    return median_step_ms(g) / peer[1]
+    return median / peer[1]
 
 
 def median_text(t: pd.DataFrame) -> str:
@@ -246,21 +253,26 @@ def leaderboard_points(t: pd.DataFrame) -> list[dict[str, Any]]:
     reference."""
     plain = common_runs(t)
     peer = fastest_peer(t)
-    peer_core = core_ms(plain[plain.solver_label == peer[0]]) if peer else math.nan
+    peer_runs = plain[plain.solver_label == peer[0]] if peer else plain.iloc[0:0]
+    peer_timed = protocol_figures(peer_runs)
+    peer_core = core_ms(peer_runs) if peer else math.nan
     gaps = agreement(t)
     points = []
     for label, g in plain.groupby("solver_label"):
-        median = median_step_ms(g)
-        timed = protocol_figures(g)
+        timed = protocol_figures(g)  # once per solver: the figures below derive from it
+        median = float(timed["median"]) if timed else median_step_ms(g)
+        core = float(timed["core"]) if timed else core_ms(g)
+        ratio = _ratio_to_peer(timed, peer_timed, median, peer) if peer else math.nan
         points.append({
             "protocol": timed is not None,
             "lo_ms": timed["lo"] if timed else math.nan,
             "hi_ms": timed["hi"] if timed else math.nan,
             "label": str(label), "role": role(g), "family": family_of(g), "runs": len(g),
             "success": _success_rate(g), "median_ms": median,
-            "p99_ms": worst_ms(g, "solve_p99_ms"), "max_ms": worst_ms(g, "solve_max_ms"),
-            "vs_peer": peer_ratio(g, plain, peer), "passes": timed["passes"] if timed else {},
-            "core_ms": core_ms(g), "core_vs_peer": core_ms(g) / peer_core,
+            "p99_ms": float(timed["p99"]) if timed else worst_ms(g, "solve_p99_ms"),
+            "max_ms": float(timed["max"]) if timed else worst_ms(g, "solve_max_ms"),
+            "vs_peer": ratio, "passes": timed["passes"] if timed else {},
+            "core_ms": core, "core_vs_peer": core / peer_core,
             "path_rms_mm": float(g.path_rms_m.astype(float).median()) * 1e3,
             "speed_rms": float(g.speed_rms.astype(float).median()),
             "failures": int(g.failures.fillna(0).sum()),
